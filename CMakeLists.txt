@@ -1,0 +1,100 @@
+cmake_minimum_required(VERSION 3.16)
+# C is enabled because the tests' PCL -> VTK -> MPI::MPI_C looks for an MPI C compiler.
+project(propeml LANGUAGES C CXX)
+
+# ----------------------------------------------------------------------------
+# Build settings
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  # OctoMap in Debug is ~10x slower: Release unless asked otherwise.
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+set(PROPEML_SANITIZE "" CACHE STRING
+    "Sanitizers for every target, e.g. 'address,undefined' or 'thread' (empty: none)")
+option(PROPEML_BUILD_BENCH "Build propeml_bench (Google Benchmark)" ON)
+option(PROPEML_WERROR "Treat warnings of propeml's own code as errors" OFF)
+
+if(PROPEML_SANITIZE)
+  add_compile_options(-fsanitize=${PROPEML_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
+  add_link_options(-fsanitize=${PROPEML_SANITIZE})
+endif()
+
+set(PROPEML_WARNINGS -Wall -Wextra -Wpedantic)
+if(PROPEML_WERROR)
+  list(APPEND PROPEML_WARNINGS -Werror)
+endif()
+
+# ----------------------------------------------------------------------------
+# Dependencies (all from Debian's own packages)
+find_package(catkin REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(octomap REQUIRED)
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES propeml_core
+)
+
+# ----------------------------------------------------------------------------
+# Core library: ROS-free (Eigen, OctoMap; PCD files are read by our own
+# reader, as PCL 1.13's crashes on malformed files)
+add_library(propeml_core
+  src/core/io.cpp
+  src/core/link_features.cpp
+  src/core/occupancy_map.cpp
+  src/core/radio.cpp
+  src/core/synthetic.cpp
+)
+target_include_directories(propeml_core PUBLIC include)
+target_include_directories(propeml_core SYSTEM PUBLIC ${OCTOMAP_INCLUDE_DIRS})
+target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES})
+target_compile_options(propeml_core PRIVATE ${PROPEML_WARNINGS})
+set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# ----------------------------------------------------------------------------
+# Command-line tools (need no roscore; rosrun-able from devel/lib/propeml)
+add_executable(propeml_features src/tools/propeml_features.cpp)
+target_link_libraries(propeml_features PRIVATE propeml_core)
+target_compile_options(propeml_features PRIVATE ${PROPEML_WARNINGS})
+
+install(TARGETS propeml_core
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
+install(TARGETS propeml_features RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+
+# ----------------------------------------------------------------------------
+# Tests of the core (gtest, no roscore): `ctest` in the build folder
+enable_testing()
+find_package(GTest REQUIRED)
+# PCL writes the PCD fixtures the tests read back (cross-check of our reader).
+find_package(PCL REQUIRED COMPONENTS common io)
+include(GoogleTest)
+file(GLOB PROPEML_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test/core/*.cpp)
+add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
+target_include_directories(propeml_core_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main pthread
+  ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
+target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
+target_compile_definitions(propeml_core_tests PRIVATE
+  PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>")
+add_dependencies(propeml_core_tests propeml_features)
+gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
+
+# ----------------------------------------------------------------------------
+# Benchmarks (Google Benchmark; built, never part of the test run)
+if(PROPEML_BUILD_BENCH)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_executable(propeml_bench test/bench/propeml_bench.cpp)
+    target_link_libraries(propeml_bench PRIVATE propeml_core benchmark::benchmark)
+    target_compile_options(propeml_bench PRIVATE ${PROPEML_WARNINGS})
+  else()
+    message(STATUS "Google Benchmark not found: propeml_bench is not built")
+  endif()
+endif()

@@ -1,0 +1,122 @@
+#pragma once
+/// @file link_features.h
+/// PropEM link features: everything the models know about one tx -> rx link,
+/// computed from the occupancy map. See docs/propem.md for the definitions.
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "propeml/expected.h"
+#include "propeml/occupancy_map.h"
+
+namespace propeml {
+
+/// Parameters of the feature extraction.
+struct FeatureParams {
+  /// Carrier frequency [Hz], (1 MHz, 1 THz). 2.4 GHz: the 2.4 GHz mesh radios of SubT.
+  double carrier_frequency_hz = 2.4e9;
+  /// Links shorter than this [m] are refused (tx == rx is degenerate:
+  /// log-distance and Fresnel terms are undefined). (0, 10].
+  double min_link_distance_m = 0.05;
+  /// Links longer than this [m] are refused (bounds the work of one query). (>= 1).
+  double max_link_distance_m = 2000.0;
+  /// Two-ray: lowest reflection term [dB] (destructive nulls are clamped here). < 0.
+  double reflection_floor_db = -40.0;
+  /// Two-ray: the floor is searched straight down from each antenna, at most
+  /// this far [m]. > 0.
+  double floor_search_m = 10.0;
+  /// Two-ray: antenna height [m] used when no occupied voxel lies below an
+  /// antenna within floor_search_m (unknown floor). > 0.
+  double default_antenna_height_m = 0.5;
+  /// Two-ray: heights are at least this [m] (antenna inside an occupied voxel). > 0.
+  double min_antenna_height_m = 0.05;
+  /// Diffraction sweep: step along the line of sight, in voxels. (0, 10].
+  double sweep_step_voxels = 1.0;
+  /// Diffraction sweep: search radius for obstacles beside a clear line of
+  /// sight, as a multiple of the local first-Fresnel-zone radius. (0, 10].
+  /// 1 sweeps exactly the first Fresnel zone: max_v >= -sqrt(2) then.
+  double fresnel_search_factor = 1.0;
+  /// Diffraction sweep: where the line of sight runs through occupied
+  /// voxels, the nearest free edge is searched at most this far [m]; a
+  /// deeper obstruction counts as this height. > 0.
+  double max_edge_search_m = 10.0;
+
+  /// Throws ParamError naming the key (`features.<field>`) and the value.
+  void validate() const;
+  double wavelength_m() const;
+};
+
+/// Every feature of one link. Lengths in metres, losses in dB.
+struct LinkFeatures {
+  double distance_m = 0.0;      ///< |rx - tx|
+  double log10_distance = 0.0;  ///< log10(distance_m / 1 m)
+
+  // Line of sight (3D DDA through the voxels, both end voxels included).
+  int n_free = 0;
+  int n_occupied = 0;
+  int n_maybe = 0;
+  int n_unknown = 0;
+  double free_length_m = 0.0;  ///< length of the segment inside free voxels
+  double occupied_length_m = 0.0;
+  double maybe_length_m = 0.0;
+  double unknown_length_m = 0.0;
+  double not_free_length_m = 0.0;     ///< occupied + maybe + unknown length
+  bool strictly_visible = false;      ///< every voxel on the line of sight is free
+  bool strictly_not_visible = false;  ///< at least one voxel on it is occupied
+
+  // Two-ray ground reflection.
+  double tx_height_m = 0.0;  ///< antenna height above the floor found below it
+  double rx_height_m = 0.0;
+  bool tx_floor_found = false;  ///< false: default_antenna_height_m was used
+  bool rx_floor_found = false;
+  double reflection_loss_db = 0.0;  ///< two-ray term, [reflection_floor_db, +6.02]; + = gain
+
+  // Knife-edge diffraction over the first Fresnel zone.
+  double max_v = 0.0;                ///< worst Fresnel-Kirchhoff v of the sweep
+  double max_v_distance_m = 0.0;     ///< where (distance from tx) max_v was found
+  double diffraction_loss_db = 0.0;  ///< J(max_v) of ITU-R P.526, >= 0
+  double fresnel_radius_m = 0.0;     ///< first Fresnel radius at mid-link
+
+  int n_not_free() const { return n_occupied + n_maybe + n_unknown; }
+  int n_voxels() const { return n_free + n_occupied + n_maybe + n_unknown; }
+};
+
+/// Column names and values of LinkFeatures, in one fixed order (CSV, tables).
+std::vector<std::string> linkFeatureNames();
+std::vector<double> linkFeatureValues(const LinkFeatures& f);
+
+/// Computes link features against an occupancy map.
+class LinkFeatureExtractor {
+ public:
+  /// Throws ParamError if `params` is invalid.
+  explicit LinkFeatureExtractor(const FeatureParams& params = FeatureParams());
+
+  const FeatureParams& params() const { return params_; }
+
+  /// Features of the link tx -> rx (map frame, metres), read under one
+  /// consistent view of the map. Errors (never NaN): a non-finite or
+  /// non-addressable end, a link shorter than min_link_distance_m (tx == rx)
+  /// or longer than max_link_distance_m. Ends in unmapped space are fine:
+  /// their voxels are unknown.
+  Expected<LinkFeatures> compute(const OccupancyMap& map, const Eigen::Vector3d& tx,
+                                 const Eigen::Vector3d& rx) const;
+
+  /// The same, on a view the caller already holds (batches of links).
+  Expected<LinkFeatures> compute(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx) const;
+
+ private:
+  void lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                   LinkFeatures& f) const;
+  void reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                  LinkFeatures& f) const;
+  void diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                   LinkFeatures& f) const;
+  /// Height above the first occupied voxel below p; false if none within floor_search_m.
+  bool heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p, double& height_m) const;
+
+  FeatureParams params_;
+  double wavelength_m_;
+};
+
+}  // namespace propeml

@@ -1,0 +1,394 @@
+#pragma once
+/// @file occupancy_map.h
+/// The PropEM occupancy map: an octomap::OcTree fed with registered LiDAR
+/// scans (log-odds Bayesian updates along each ray), plus a dense cache of the
+/// four voxel classes that line-of-sight queries read.
+///
+/// Concurrency (the node integrates scans and answers link queries at once):
+/// - `insertScan()` / `setVoxel()` / `clear()` are serialised by a writer
+///   mutex. The expensive part (ray casting and the OcTree update) runs without
+///   blocking readers: readers never touch the OcTree.
+/// - The voxel-class cache is guarded by a reader/writer lock. A writer takes
+///   it exclusively only to apply the voxels its scan changed (O(changed
+///   voxels), well under a millisecond for a 16k-point scan); a `ReadView`
+///   holds it shared for its whole lifetime, so one link query sees one
+///   consistent map.
+/// - Do not call a writer method from a thread that holds a ReadView: it
+///   would wait for itself.
+
+#include <octomap/OcTree.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <shared_mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "propeml/expected.h"
+
+namespace propeml {
+
+/// OctoMap's key of the voxel whose lower corner is the origin (16-bit keys).
+constexpr int kKeyCentre = 32768;
+
+/// Class of one voxel, by thresholding its occupancy probability p.
+enum class VoxelClass : std::uint8_t {
+  kUnknown = 0,        ///< never observed (no OcTree node)
+  kFree = 1,           ///< p <= MapParams::free_threshold
+  kMaybeOccupied = 2,  ///< free_threshold < p < occupied_threshold
+  kOccupied = 3,       ///< p >= MapParams::occupied_threshold
+};
+
+/// "unknown", "free", "maybe_occupied", "occupied".
+const char* toString(VoxelClass c);
+
+/// Parameters of the occupancy map. Defaults are those of the node.
+struct MapParams {
+  /// Voxel edge length [m]; allowed [0.2, 1.5] (the paper used up to 1.5 m).
+  /// 0.5 m resolves 2-3 m wide corridors and keeps integration fast.
+  double resolution_m = 0.5;
+  /// Occupancy probability of a voxel holding a scan end point, (0.5, 1).
+  double prob_hit = 0.7;
+  /// Occupancy probability of a voxel a ray passes through, (0, 0.5).
+  double prob_miss = 0.4;
+  /// Log-odds clamping bounds as probabilities: (0, 0.5) and (0.5, 1).
+  double clamping_min = 0.12;
+  double clamping_max = 0.97;
+  /// Rays longer than this [m] clear free space up to max_range_m and mark
+  /// nothing occupied (a "no return" or a far, unreliable return). (0, 1000].
+  double max_range_m = 40.0;
+  /// p <= free_threshold: free. One miss on a new voxel (p = 0.4) is free.
+  double free_threshold = 0.45;
+  /// p >= occupied_threshold: occupied. One hit on a new voxel (0.7) is occupied.
+  double occupied_threshold = 0.65;
+
+  /// Throws ParamError naming the key (`map.<field>`) and the value.
+  void validate() const;
+};
+
+/// What one scan insertion did.
+struct ScanStats {
+  std::size_t points_in = 0;              ///< points given
+  std::size_t points_used = 0;            ///< points ray-cast
+  std::size_t dropped_nonfinite = 0;      ///< NaN / Inf points, dropped
+  std::size_t dropped_out_of_bounds = 0;  ///< outside the addressable map, dropped
+  std::size_t beyond_max_range = 0;       ///< rays truncated at max_range_m (free only)
+  std::size_t voxels_updated = 0;         ///< OcTree voxels updated (free + hit)
+};
+
+/// Dense cache of voxel classes, in blocks of 16^3 voxels addressed by
+/// OctoMap keys. Not thread-safe by itself: OccupancyMap guards it.
+class ClassGrid {
+ public:
+  static constexpr int kBlockBits = 4;
+  static constexpr int kBlockSize = 1 << kBlockBits;
+  static constexpr int kBlockVoxels = kBlockSize * kBlockSize * kBlockSize;
+  using Block = std::array<std::uint8_t, kBlockVoxels>;
+
+  VoxelClass get(const octomap::OcTreeKey& k) const {
+    const Block* b = findBlock(blockId(k));
+    return b ? static_cast<VoxelClass>((*b)[localIndex(k)]) : VoxelClass::kUnknown;
+  }
+  void set(const octomap::OcTreeKey& k, VoxelClass c);
+  void clear();
+
+  /// Voxels whose class is not unknown.
+  std::size_t numKnown() const { return num_known_; }
+  /// Key bounds of the known voxels (valid when numKnown() > 0).
+  const octomap::OcTreeKey& minKey() const { return min_key_; }
+  const octomap::OcTreeKey& maxKey() const { return max_key_; }
+
+  /// Calls f(key, cls) for every known voxel (any order).
+  template <typename F>
+  void forEachKnown(F&& f) const {
+    for (const auto& [id, block] : blocks_) {
+      const octomap::OcTreeKey base = blockBase(id);
+      for (int i = 0; i < kBlockVoxels; ++i) {
+        const auto c = static_cast<VoxelClass>((*block)[static_cast<std::size_t>(i)]);
+        if (c == VoxelClass::kUnknown) continue;
+        octomap::OcTreeKey k(static_cast<octomap::key_type>(base[0] + (i & (kBlockSize - 1))),
+                             static_cast<octomap::key_type>(base[1] + ((i >> kBlockBits) & (kBlockSize - 1))),
+                             static_cast<octomap::key_type>(base[2] + (i >> (2 * kBlockBits))));
+        f(k, c);
+      }
+    }
+  }
+
+  /// Sequential lookups along a ray mostly stay in one block: the cursor
+  /// remembers the last block so most steps skip the hash lookup.
+  class Cursor {
+   public:
+    explicit Cursor(const ClassGrid& g) : grid_(&g) {}
+    VoxelClass get(const octomap::OcTreeKey& k) {
+      const std::uint64_t id = blockId(k);
+      if (id != id_) {
+        id_ = id;
+        block_ = grid_->findBlock(id);
+      }
+      return block_ ? static_cast<VoxelClass>((*block_)[localIndex(k)]) : VoxelClass::kUnknown;
+    }
+
+   private:
+    const ClassGrid* grid_;
+    std::uint64_t id_ = ~std::uint64_t{0};
+    const Block* block_ = nullptr;
+  };
+
+ private:
+  static std::uint64_t blockId(const octomap::OcTreeKey& k) {
+    return (std::uint64_t{k[0]} >> kBlockBits) | ((std::uint64_t{k[1]} >> kBlockBits) << 16) |
+           ((std::uint64_t{k[2]} >> kBlockBits) << 32);
+  }
+  static octomap::OcTreeKey blockBase(std::uint64_t id) {
+    return octomap::OcTreeKey(static_cast<octomap::key_type>((id & 0xFFFF) << kBlockBits),
+                              static_cast<octomap::key_type>(((id >> 16) & 0xFFFF) << kBlockBits),
+                              static_cast<octomap::key_type>(((id >> 32) & 0xFFFF) << kBlockBits));
+  }
+  static std::size_t localIndex(const octomap::OcTreeKey& k) {
+    constexpr unsigned m = kBlockSize - 1;
+    return (k[0] & m) | ((k[1] & m) << kBlockBits) | ((k[2] & m) << (2 * kBlockBits));
+  }
+  const Block* findBlock(std::uint64_t id) const {
+    auto it = blocks_.find(id);
+    return it == blocks_.end() ? nullptr : it->second.get();
+  }
+
+  std::unordered_map<std::uint64_t, std::unique_ptr<Block>> blocks_;
+  std::size_t num_known_ = 0;
+  octomap::OcTreeKey min_key_{0, 0, 0};
+  octomap::OcTreeKey max_key_{0, 0, 0};
+};
+
+/// OctoMap's key arithmetic for one resolution (same formulae as
+/// OcTreeBaseImpl::coordToKey / keyToCoord).
+class KeyCoder {
+ public:
+  explicit KeyCoder(double resolution) : resolution_(resolution), inv_resolution_(1.0 / resolution) {}
+  double resolution() const { return resolution_; }
+  /// p is addressable iff every coordinate c satisfies
+  /// -32768 <= floor(c / resolution) < 32768 (OctoMap's 16-bit keys):
+  /// +-16.4 km at 0.5 m. NaN / Inf are not addressable.
+  bool addressable(const Eigen::Vector3d& p) const {
+    for (int i = 0; i < 3; ++i) {
+      const double s = std::floor(p[i] * inv_resolution_);
+      if (!(s >= -kKeyCentre && s < kKeyCentre)) return false;  // also false for NaN
+    }
+    return true;
+  }
+  /// Key of the voxel holding p; false if p is not addressable.
+  bool keyOf(const Eigen::Vector3d& p, octomap::OcTreeKey& key) const {
+    if (!addressable(p)) return false;
+    for (int i = 0; i < 3; ++i) {
+      key[i] = static_cast<octomap::key_type>(static_cast<int>(std::floor(inv_resolution_ * p[i])) + kKeyCentre);
+    }
+    return true;
+  }
+  /// Centre of the voxel `key`.
+  Eigen::Vector3d centre(const octomap::OcTreeKey& key) const {
+    Eigen::Vector3d c;
+    for (int i = 0; i < 3; ++i) c[i] = (double(int(key[i]) - kKeyCentre) + 0.5) * resolution_;
+    return c;
+  }
+
+ private:
+  double resolution_;
+  double inv_resolution_;
+};
+
+class OccupancyMap;
+
+/// A consistent, read-only view of the voxel classes. Holds the map's shared
+/// lock while it lives: keep it for one query (or one batch), not forever.
+/// Not to be shared between threads (each thread takes its own).
+class MapReadView {
+ public:
+  double resolution() const { return resolution_; }
+
+  /// Class of the voxel holding p; unknown outside the addressable map.
+  VoxelClass classAt(const Eigen::Vector3d& p);
+  VoxelClass classAt(const octomap::OcTreeKey& k) { return cursor_.get(k); }
+
+  /// Traverses the voxels of the segment from -> to with a 3D DDA
+  /// (Amanatides & Woo, the same arithmetic as OcTree::computeRayKeys, so the
+  /// same voxels), both end voxels included. For each voxel calls
+  /// `visit(key, cls, t_enter_m, t_exit_m)` where t is the distance from
+  /// `from` along the segment, clipped to [0, length]; `visit` returns false
+  /// to stop early. Returns false (and visits nothing) if an end is not
+  /// finite or outside the addressable map.
+  template <typename Visit>
+  bool traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit);
+
+  /// Key arithmetic of this map (addressable range, key of a point, centre).
+  const KeyCoder& keys() const { return coder_; }
+
+ private:
+  friend class OccupancyMap;
+  MapReadView(std::shared_mutex& m, const ClassGrid& g, const KeyCoder& coder)
+      : lock_(m), cursor_(g), coder_(coder), resolution_(coder.resolution()) {}
+
+  std::shared_lock<std::shared_mutex> lock_;
+  ClassGrid::Cursor cursor_;
+  KeyCoder coder_;
+  double resolution_;
+};
+
+/// The occupancy map. See the file comment for the thread-safety contract.
+class OccupancyMap {
+ public:
+  /// Throws ParamError if `params` is invalid.
+  explicit OccupancyMap(const MapParams& params = MapParams());
+  ~OccupancyMap();
+  OccupancyMap(const OccupancyMap&) = delete;
+  OccupancyMap& operator=(const OccupancyMap&) = delete;
+
+  const MapParams& params() const { return params_; }
+  double resolution() const { return params_.resolution_m; }
+
+  /// Integrates one registered scan: every point is a LiDAR return in the map
+  /// frame, seen from `sensor_origin` (map frame). Each ray updates the voxels
+  /// it crosses as misses and its end voxel as a hit (a voxel both crossed
+  /// and hit in one scan counts as a hit); a ray longer than max_range_m
+  /// updates free space up to max_range_m and marks nothing occupied.
+  /// NaN/Inf points and points outside the addressable map are dropped and
+  /// counted; an empty scan is fine (nothing changes). Fails (and changes
+  /// nothing) only if the origin is not finite or not addressable.
+  Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin,
+                                 const std::vector<Eigen::Vector3f>& points);
+
+  /// Sets the voxel holding p to a class (a representative log-odds value:
+  /// free -> clamping_min, occupied -> clamping_max, maybe -> between the
+  /// thresholds). For fixtures and prior maps. Returns false (and changes
+  /// nothing) if p is not finite or not addressable, or if c is unknown (an
+  /// observed voxel cannot be forgotten; use clear()).
+  bool setVoxel(const Eigen::Vector3d& p, VoxelClass c);
+
+  /// Removes everything.
+  void clear();
+
+  /// A read view (shared lock) for queries.
+  MapReadView read() const { return MapReadView(grid_mutex_, grid_, coder_); }
+
+  /// Key arithmetic of this map.
+  const KeyCoder& keys() const { return coder_; }
+
+  /// Class of the voxel holding p (takes a read view for this one lookup).
+  VoxelClass classAt(const Eigen::Vector3d& p) const { return read().classAt(p); }
+
+  /// Number of known (observed) voxels.
+  std::size_t numKnownVoxels() const;
+  /// Axis-aligned box covering every known voxel; empty box if none.
+  Eigen::AlignedBox3d knownBounds() const;
+
+  /// Writes the OcTree as an OctoMap binary file (.bt, for octovis).
+  bool writeBinary(const std::string& path) const;
+
+  /// Class of a log-odds value under this map's thresholds.
+  VoxelClass classify(float log_odds) const {
+    if (log_odds >= occupied_log_odds_) return VoxelClass::kOccupied;
+    if (log_odds <= free_log_odds_) return VoxelClass::kFree;
+    return VoxelClass::kMaybeOccupied;
+  }
+
+  /// The underlying tree, for callers that need OctoMap itself (benchmarks,
+  /// export). Only safe while no other thread writes to this map.
+  const octomap::OcTree& tree() const { return *tree_; }
+
+ private:
+  struct Update {
+    octomap::OcTreeKey key;
+    VoxelClass cls;
+  };
+
+  MapParams params_;
+  KeyCoder coder_;
+  float free_log_odds_;
+  float occupied_log_odds_;
+
+  mutable std::mutex write_mutex_;  // serialises writers; guards tree_
+  std::unique_ptr<octomap::OcTree> tree_;
+  octomap::KeySet free_keys_, hit_keys_;  // reused between scans
+  std::vector<Update> updates_;
+  octomap::Pointcloud cloud_;
+
+  mutable std::shared_mutex grid_mutex_;  // guards grid_
+  ClassGrid grid_;
+};
+
+// ---------------------------------------------------------------------------
+// MapReadView::traverse (template)
+
+template <typename Visit>
+bool MapReadView::traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit) {
+  octomap::OcTreeKey key_from, key_to;
+  if (!coder_.keyOf(from, key_from) || !coder_.keyOf(to, key_to)) return false;
+  // Same float/double arithmetic as OcTreeBaseImpl::computeRayKeys.
+  const octomap::point3d o(static_cast<float>(from.x()), static_cast<float>(from.y()),
+                           static_cast<float>(from.z()));
+  const octomap::point3d e(static_cast<float>(to.x()), static_cast<float>(to.y()),
+                           static_cast<float>(to.z()));
+  octomap::point3d dir = e - o;
+  const float length = static_cast<float>(dir.norm());
+  if (key_from == key_to) {
+    visit(key_from, cursor_.get(key_from), 0.0, static_cast<double>(length));
+    return true;
+  }
+  dir /= length;
+
+  int step[3];
+  double t_max[3];
+  double t_delta[3];
+  octomap::OcTreeKey key = key_from;
+  for (int i = 0; i < 3; ++i) {
+    if (dir(i) > 0.0f) {
+      step[i] = 1;
+    } else if (dir(i) < 0.0f) {
+      step[i] = -1;
+    } else {
+      step[i] = 0;
+    }
+    if (step[i] != 0) {
+      double border = (double(int(key[i]) - kKeyCentre) + 0.5) * resolution_;
+      border += static_cast<float>(step[i] * resolution_ * 0.5);
+      t_max[i] = (border - o(i)) / dir(i);
+      t_delta[i] = resolution_ / std::fabs(dir(i));
+    } else {
+      t_max[i] = std::numeric_limits<double>::max();
+      t_delta[i] = std::numeric_limits<double>::max();
+    }
+  }
+  const double len = length;
+  auto clip = [len](double t) { return t < 0.0 ? 0.0 : (t > len ? len : t); };
+
+  double t_enter = 0.0;
+  double t_exit = std::min(std::min(t_max[0], t_max[1]), t_max[2]);
+  if (!visit(key, cursor_.get(key), 0.0, clip(t_exit))) return true;
+  // A segment crosses at most |dk0| + |dk1| + |dk2| voxel borders; the bound
+  // only guards against a numerical surprise, it is never the normal exit.
+  long budget = 4;
+  for (int i = 0; i < 3; ++i) budget += std::labs(long(key_to[i]) - long(key_from[i])) + 1;
+  while (budget-- > 0) {
+    int dim;
+    if (t_max[0] < t_max[1]) {
+      dim = t_max[0] < t_max[2] ? 0 : 2;
+    } else {
+      dim = t_max[1] < t_max[2] ? 1 : 2;
+    }
+    t_enter = t_max[dim];
+    key[dim] = static_cast<octomap::key_type>(key[dim] + step[dim]);
+    t_max[dim] += t_delta[dim];
+    if (key == key_to) break;
+    t_exit = std::min(std::min(t_max[0], t_max[1]), t_max[2]);
+    if (t_exit > len) break;  // rounding missed key_to: finish there as OctoMap does
+    if (!visit(key, cursor_.get(key), clip(t_enter), clip(t_exit))) return true;
+  }
+  visit(key_to, cursor_.get(key_to), clip(t_enter), len);
+  return true;
+}
+
+}  // namespace propeml

@@ -1,0 +1,23 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>propeml</name>
+  <version>0.1.0</version>
+  <description>
+    PropEM-L: predicts the radio signal strength between two points of an
+    underground space from the 3D occupancy map that robots build with LiDAR.
+    A ROS-free core library (OctoMap integration, link features, models) and
+    ROS 1 tools around it.
+  </description>
+  <maintainer email="propeml@example.org">propeml developers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+
+  <depend>eigen</depend>
+  <depend>octomap</depend>
+  <depend>libpcl-all-dev</depend>
+
+  <test_depend>gtest</test_depend>
+  <test_depend>libpcl-all-dev</test_depend>
+  <test_depend>benchmark</test_depend>
+</package>

@@ -1,0 +1,251 @@
+#include "propeml/link_features.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "propeml/radio.h"
+
+namespace propeml {
+
+namespace {
+
+void requireRange(const char* key, double v, double lo, double hi, bool lo_open, bool hi_open,
+                  const char* unit) {
+  const bool ok = (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
+  if (!ok) {
+    std::ostringstream req;
+    req << "must be in " << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]") << unit;
+    throw paramError(std::string("features.") + key, v, req.str());
+  }
+}
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+std::string formatPoint(const Eigen::Vector3d& p) {
+  std::ostringstream os;
+  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
+  return os.str();
+}
+
+/// One feature column: its name and how to read it.
+struct Column {
+  const char* name;
+  double (*get)(const LinkFeatures&);
+};
+
+const Column kColumns[] = {
+    {"distance_m", [](const LinkFeatures& f) { return f.distance_m; }},
+    {"log10_distance", [](const LinkFeatures& f) { return f.log10_distance; }},
+    {"n_free", [](const LinkFeatures& f) { return double(f.n_free); }},
+    {"n_occupied", [](const LinkFeatures& f) { return double(f.n_occupied); }},
+    {"n_maybe", [](const LinkFeatures& f) { return double(f.n_maybe); }},
+    {"n_unknown", [](const LinkFeatures& f) { return double(f.n_unknown); }},
+    {"free_length_m", [](const LinkFeatures& f) { return f.free_length_m; }},
+    {"occupied_length_m", [](const LinkFeatures& f) { return f.occupied_length_m; }},
+    {"maybe_length_m", [](const LinkFeatures& f) { return f.maybe_length_m; }},
+    {"unknown_length_m", [](const LinkFeatures& f) { return f.unknown_length_m; }},
+    {"not_free_length_m", [](const LinkFeatures& f) { return f.not_free_length_m; }},
+    {"strictly_visible", [](const LinkFeatures& f) { return f.strictly_visible ? 1.0 : 0.0; }},
+    {"strictly_not_visible", [](const LinkFeatures& f) { return f.strictly_not_visible ? 1.0 : 0.0; }},
+    {"tx_height_m", [](const LinkFeatures& f) { return f.tx_height_m; }},
+    {"rx_height_m", [](const LinkFeatures& f) { return f.rx_height_m; }},
+    {"tx_floor_found", [](const LinkFeatures& f) { return f.tx_floor_found ? 1.0 : 0.0; }},
+    {"rx_floor_found", [](const LinkFeatures& f) { return f.rx_floor_found ? 1.0 : 0.0; }},
+    {"reflection_loss_db", [](const LinkFeatures& f) { return f.reflection_loss_db; }},
+    {"max_v", [](const LinkFeatures& f) { return f.max_v; }},
+    {"max_v_distance_m", [](const LinkFeatures& f) { return f.max_v_distance_m; }},
+    {"diffraction_loss_db", [](const LinkFeatures& f) { return f.diffraction_loss_db; }},
+    {"fresnel_radius_m", [](const LinkFeatures& f) { return f.fresnel_radius_m; }},
+};
+
+}  // namespace
+
+void FeatureParams::validate() const {
+  requireRange("carrier_frequency_hz", carrier_frequency_hz, 1e6, 1e12, true, true, " Hz");
+  requireRange("min_link_distance_m", min_link_distance_m, 0.0, 10.0, true, false, " m");
+  requireRange("max_link_distance_m", max_link_distance_m, 1.0, 1e5, false, false, " m");
+  if (!(max_link_distance_m > min_link_distance_m)) {
+    throw paramError("features.max_link_distance_m", max_link_distance_m,
+                     "must exceed features.min_link_distance_m");
+  }
+  requireRange("reflection_floor_db", reflection_floor_db, -200.0, 0.0, false, true, " dB");
+  requireRange("floor_search_m", floor_search_m, 0.0, 1000.0, true, false, " m");
+  requireRange("default_antenna_height_m", default_antenna_height_m, 0.0, 100.0, true, false, " m");
+  requireRange("min_antenna_height_m", min_antenna_height_m, 0.0, 100.0, true, false, " m");
+  requireRange("sweep_step_voxels", sweep_step_voxels, 0.0, 10.0, true, false, "");
+  requireRange("fresnel_search_factor", fresnel_search_factor, 0.0, 10.0, true, false, "");
+  requireRange("max_edge_search_m", max_edge_search_m, 0.0, 1000.0, true, false, " m");
+}
+
+double FeatureParams::wavelength_m() const { return propeml::wavelength_m(carrier_frequency_hz); }
+
+std::vector<std::string> linkFeatureNames() {
+  std::vector<std::string> names;
+  for (const Column& c : kColumns) names.emplace_back(c.name);
+  return names;
+}
+
+std::vector<double> linkFeatureValues(const LinkFeatures& f) {
+  std::vector<double> values;
+  for (const Column& c : kColumns) values.push_back(c.get(f));
+  return values;
+}
+
+LinkFeatureExtractor::LinkFeatureExtractor(const FeatureParams& params) : params_(params) {
+  params_.validate();
+  wavelength_m_ = params_.wavelength_m();
+}
+
+Expected<LinkFeatures> LinkFeatureExtractor::compute(const OccupancyMap& map, const Eigen::Vector3d& tx,
+                                                     const Eigen::Vector3d& rx) const {
+  MapReadView view = map.read();
+  return compute(view, tx, rx);
+}
+
+Expected<LinkFeatures> LinkFeatureExtractor::compute(MapReadView& view, const Eigen::Vector3d& tx,
+                                                     const Eigen::Vector3d& rx) const {
+  using Result = Expected<LinkFeatures>;
+  if (!tx.allFinite()) return Result::failure("tx position " + formatPoint(tx) + " is not finite");
+  if (!rx.allFinite()) return Result::failure("rx position " + formatPoint(rx) + " is not finite");
+  if (!view.keys().addressable(tx)) {
+    return Result::failure("tx position " + formatPoint(tx) + " is outside the addressable map");
+  }
+  if (!view.keys().addressable(rx)) {
+    return Result::failure("rx position " + formatPoint(rx) + " is outside the addressable map");
+  }
+  LinkFeatures f;
+  f.distance_m = (rx - tx).norm();
+  if (f.distance_m < params_.min_link_distance_m) {
+    std::ostringstream os;
+    os << "tx and rx are " << f.distance_m << " m apart, less than features.min_link_distance_m = "
+       << params_.min_link_distance_m << " m";
+    return Result::failure(os.str());
+  }
+  if (f.distance_m > params_.max_link_distance_m) {
+    std::ostringstream os;
+    os << "link is " << f.distance_m << " m long, more than features.max_link_distance_m = "
+       << params_.max_link_distance_m << " m";
+    return Result::failure(os.str());
+  }
+  f.log10_distance = std::log10(f.distance_m);
+  lineOfSight(view, tx, rx, f);
+  reflection(view, tx, rx, f);
+  diffraction(view, tx, rx, f);
+  return f;
+}
+
+void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                                       LinkFeatures& f) const {
+  view.traverse(tx, rx, [&f](const octomap::OcTreeKey&, VoxelClass c, double t0, double t1) {
+    const double len = t1 - t0;
+    switch (c) {
+      case VoxelClass::kFree:
+        ++f.n_free;
+        f.free_length_m += len;
+        break;
+      case VoxelClass::kOccupied:
+        ++f.n_occupied;
+        f.occupied_length_m += len;
+        break;
+      case VoxelClass::kMaybeOccupied:
+        ++f.n_maybe;
+        f.maybe_length_m += len;
+        break;
+      case VoxelClass::kUnknown:
+        ++f.n_unknown;
+        f.unknown_length_m += len;
+        break;
+    }
+    return true;
+  });
+  f.not_free_length_m = f.occupied_length_m + f.maybe_length_m + f.unknown_length_m;
+  f.strictly_visible = f.n_free == f.n_voxels();
+  f.strictly_not_visible = f.n_occupied > 0;
+}
+
+bool LinkFeatureExtractor::heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p, double& height_m) const {
+  const Eigen::Vector3d bottom = p - Eigen::Vector3d(0.0, 0.0, params_.floor_search_m);
+  bool found = false;
+  double top = 0.0;
+  const double half = 0.5 * view.resolution();
+  view.traverse(p, bottom, [&](const octomap::OcTreeKey& k, VoxelClass c, double, double) {
+    if (c != VoxelClass::kOccupied) return true;
+    found = true;
+    top = view.keys().centre(k).z() + half;
+    return false;
+  });
+  if (found) height_m = std::max(p.z() - top, params_.min_antenna_height_m);
+  return found;
+}
+
+void LinkFeatureExtractor::reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                                      LinkFeatures& f) const {
+  f.tx_height_m = params_.default_antenna_height_m;
+  f.rx_height_m = params_.default_antenna_height_m;
+  f.tx_floor_found = heightAboveFloor(view, tx, f.tx_height_m);
+  f.rx_floor_found = heightAboveFloor(view, rx, f.rx_height_m);
+  const double horizontal = (rx - tx).head<2>().norm();
+  f.reflection_loss_db =
+      twoRayReflection_db(horizontal, f.tx_height_m, f.rx_height_m, wavelength_m_, params_.reflection_floor_db);
+}
+
+void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                                       LinkFeatures& f) const {
+  const double d = f.distance_m;
+  const Eigen::Vector3d u = (rx - tx) / d;
+  // Perpendiculars: horizontal (u x z; x for a vertical link) and vertical.
+  Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ());
+  if (side.norm() < 1e-6) side = u.cross(Eigen::Vector3d::UnitX());
+  side.normalize();
+  const Eigen::Vector3d up = side.cross(u).normalized();
+  const Eigen::Vector3d dirs[4] = {side, -side, up, -up};
+
+  f.fresnel_radius_m = fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_m_);
+  const double step = params_.sweep_step_voxels * view.resolution();
+  const int n = std::max(1, static_cast<int>(std::ceil(d / step)));
+  double best_v = -kInf;
+  double best_t = 0.5 * d;
+  for (int i = 0; i < n; ++i) {
+    const double t = (i + 0.5) * d / n;
+    const double d1 = t;
+    const double d2 = d - t;
+    const Eigen::Vector3d p = tx + t * u;
+    double h;  // obstacle height relative to the line of sight
+    if (view.classAt(p) == VoxelClass::kOccupied) {
+      // The line of sight runs through an obstacle: h = distance to its nearest free edge.
+      h = params_.max_edge_search_m;
+      for (const Eigen::Vector3d& dir : dirs) {
+        view.traverse(p, p + params_.max_edge_search_m * dir,
+                      [&h](const octomap::OcTreeKey&, VoxelClass c, double t0, double) {
+                        if (c == VoxelClass::kOccupied) return true;
+                        h = std::min(h, t0);
+                        return false;
+                      });
+      }
+    } else {
+      // Clear here: h = -(distance to the nearest occupied voxel in the Fresnel zone).
+      const double radius = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
+      double clearance = radius;
+      for (const Eigen::Vector3d& dir : dirs) {
+        view.traverse(p, p + radius * dir, [&clearance](const octomap::OcTreeKey&, VoxelClass c, double t0, double) {
+          if (c != VoxelClass::kOccupied) return true;
+          clearance = std::min(clearance, t0);
+          return false;
+        });
+      }
+      h = -clearance;
+    }
+    const double v = fresnelV(h, d1, d2, wavelength_m_);
+    if (v > best_v) {
+      best_v = v;
+      best_t = t;
+    }
+  }
+  f.max_v = best_v;
+  f.max_v_distance_m = best_t;
+  f.diffraction_loss_db = knifeEdgeLoss_db(best_v);
+}
+
+}  // namespace propeml

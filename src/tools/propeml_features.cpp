@@ -1,0 +1,330 @@
+// propeml_features: builds a PropEM occupancy map from scans on disk (or from
+// a generated straight + L-shaped tunnel) and prints the link features of
+// given tx/rx pairs as a table and as CSV. Needs no roscore.
+//
+// Run `propeml_features --help` for the options.
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <sys/stat.h>
+#include <vector>
+
+#include "propeml/io.h"
+#include "propeml/link_features.h"
+#include "propeml/occupancy_map.h"
+#include "propeml/synthetic.h"
+
+namespace {
+
+const char* kUsage = R"(usage: propeml_features [options]
+
+Builds a PropEM occupancy map from LiDAR scans and prints the features of
+radio links (table on stdout, then CSV).
+
+Scans (default: a generated straight + L-shaped tunnel, 4 m x 3 m section):
+  --scans FILE.csv        table with columns origin_x_m, origin_y_m,
+                          origin_z_m, file (PCD path, relative to the CSV's
+                          folder); other columns are ignored. Points in the
+                          map frame. (The scans.csv of a propeml mission.)
+  --scan FILE.pcd@X,Y,Z   one scan and its sensor origin (repeatable)
+  --write-scans DIR       also write the scans used as DIR/clouds/*.pcd and
+                          DIR/scans.csv (try it on the generated tunnel)
+Links (default: five links of the generated tunnel):
+  --link TX,TY,TZ,RX,RY,RZ   one link, map frame, metres (repeatable)
+  --links FILE.csv        columns tx_x_m, tx_y_m, tx_z_m, rx_x_m, rx_y_m, rx_z_m
+Map and radio:
+  --resolution M          voxel size [m] (default 0.5, allowed 0.2 .. 1.5)
+  --max-range M           LiDAR max range [m] (default 40)
+  --frequency-hz HZ       carrier frequency (default 2.4e9)
+Output:
+  --csv FILE              write the CSV to FILE instead of stdout
+  --save-map FILE.bt      write the OctoMap (.bt, for octovis)
+  --quiet                 no table, CSV only
+  --help
+
+Exit status: 0 ok; 1 a file could not be read or a link had no features
+(its error is printed); 2 bad command line.
+)";
+
+struct Link {
+  Eigen::Vector3d tx, rx;
+};
+struct ScanFile {
+  std::string path;
+  Eigen::Vector3d origin;
+};
+
+struct Options {
+  std::string scans_csv;
+  std::vector<ScanFile> scans;
+  std::string write_scans_dir;
+  std::vector<Link> links;
+  std::string links_csv;
+  std::string csv_out;
+  std::string save_map;
+  bool quiet = false;
+  propeml::MapParams map;
+  propeml::FeatureParams features;
+};
+
+[[noreturn]] void usageError(const std::string& msg) {
+  std::cerr << "propeml_features: " << msg << "\n(see propeml_features --help)\n";
+  std::exit(2);
+}
+
+std::vector<double> parseNumbers(const std::string& s, std::size_t n, const std::string& what) {
+  std::vector<double> v;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    char* end = nullptr;
+    const double x = std::strtod(item.c_str(), &end);
+    if (item.empty() || *end != '\0') usageError(what + ": '" + item + "' is not a number");
+    v.push_back(x);
+  }
+  if (v.size() != n) usageError(what + ": expected " + std::to_string(n) + " comma-separated numbers, got '" + s + "'");
+  return v;
+}
+
+double parseNumber(const std::string& s, const std::string& what) { return parseNumbers(s, 1, what)[0]; }
+
+Options parseArgs(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) usageError(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--help" || a == "-h") {
+      std::cout << kUsage;
+      std::exit(0);
+    } else if (a == "--scans") {
+      o.scans_csv = next();
+    } else if (a == "--scan") {
+      const std::string v = next();
+      const auto at = v.rfind('@');
+      if (at == std::string::npos) usageError("--scan wants FILE.pcd@X,Y,Z, got '" + v + "'");
+      const auto xyz = parseNumbers(v.substr(at + 1), 3, "--scan origin");
+      o.scans.push_back({v.substr(0, at), Eigen::Vector3d(xyz[0], xyz[1], xyz[2])});
+    } else if (a == "--write-scans") {
+      o.write_scans_dir = next();
+    } else if (a == "--link") {
+      const auto v = parseNumbers(next(), 6, "--link");
+      o.links.push_back({Eigen::Vector3d(v[0], v[1], v[2]), Eigen::Vector3d(v[3], v[4], v[5])});
+    } else if (a == "--links") {
+      o.links_csv = next();
+    } else if (a == "--resolution") {
+      o.map.resolution_m = parseNumber(next(), a);
+    } else if (a == "--max-range") {
+      o.map.max_range_m = parseNumber(next(), a);
+    } else if (a == "--frequency-hz") {
+      o.features.carrier_frequency_hz = parseNumber(next(), a);
+    } else if (a == "--csv") {
+      o.csv_out = next();
+    } else if (a == "--save-map") {
+      o.save_map = next();
+    } else if (a == "--quiet") {
+      o.quiet = true;
+    } else {
+      usageError("unknown argument '" + a + "'");
+    }
+  }
+  try {
+    o.map.validate();
+    o.features.validate();
+  } catch (const propeml::ParamError& e) {
+    usageError(e.what());
+  }
+  return o;
+}
+
+[[noreturn]] void fail(const std::string& msg) {
+  std::cerr << "propeml_features: " << msg << "\n";
+  std::exit(1);
+}
+
+std::vector<ScanFile> readScansCsv(const std::string& path) {
+  auto table = propeml::CsvTable::read(path);
+  if (!table) fail(table.error());
+  const auto& t = table.value();
+  const std::string missing = t.requireColumns({"origin_x_m", "origin_y_m", "origin_z_m", "file"});
+  if (!missing.empty()) fail(missing);
+  std::vector<ScanFile> scans;
+  const std::string dir = propeml::parentDirectory(path);
+  for (std::size_t r = 0; r < t.rows(); ++r) {
+    Eigen::Vector3d o;
+    const char* cols[3] = {"origin_x_m", "origin_y_m", "origin_z_m"};
+    for (int i = 0; i < 3; ++i) {
+      auto v = t.number(r, cols[i]);
+      if (!v) fail(v.error());
+      o[i] = v.value();
+    }
+    scans.push_back({propeml::joinPath(dir, t.text(r, "file")), o});
+  }
+  return scans;
+}
+
+std::vector<Link> readLinksCsv(const std::string& path) {
+  auto table = propeml::CsvTable::read(path);
+  if (!table) fail(table.error());
+  const auto& t = table.value();
+  const std::vector<std::string> cols = {"tx_x_m", "tx_y_m", "tx_z_m", "rx_x_m", "rx_y_m", "rx_z_m"};
+  const std::string missing = t.requireColumns(cols);
+  if (!missing.empty()) fail(missing);
+  std::vector<Link> links;
+  for (std::size_t r = 0; r < t.rows(); ++r) {
+    double v[6];
+    for (int i = 0; i < 6; ++i) {
+      auto x = t.number(r, cols[static_cast<std::size_t>(i)]);
+      if (!x) fail(x.error());
+      v[i] = x.value();
+    }
+    links.push_back({Eigen::Vector3d(v[0], v[1], v[2]), Eigen::Vector3d(v[3], v[4], v[5])});
+  }
+  return links;
+}
+
+/// Integrates one scan, reporting dropped points on stderr.
+void integrate(propeml::OccupancyMap& map, const Eigen::Vector3d& origin, const std::vector<Eigen::Vector3f>& pts,
+               const std::string& label) {
+  auto st = map.insertScan(origin, pts);
+  if (!st) fail(label + ": " + st.error());
+  if (st->dropped_nonfinite + st->dropped_out_of_bounds > 0) {
+    std::cerr << label << ": dropped " << st->dropped_nonfinite << " NaN/Inf and " << st->dropped_out_of_bounds
+              << " out-of-map points\n";
+  }
+}
+
+void writeScanFiles(const std::string& dir, const std::vector<ScanFile>& scans,
+                    const std::vector<std::vector<Eigen::Vector3f>>& clouds) {
+  ::mkdir(dir.c_str(), 0755);
+  ::mkdir((dir + "/clouds").c_str(), 0755);
+  std::ofstream csv(dir + "/scans.csv");
+  if (!csv) fail(dir + "/scans.csv: cannot write");
+  csv << "t_s,robot_id,origin_x_m,origin_y_m,origin_z_m,file\n";
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    char name[64];
+    std::snprintf(name, sizeof(name), "clouds/scan_%04zu.pcd", i);
+    const std::string err = propeml::savePcd(dir + "/" + name, clouds[i]);
+    if (!err.empty()) fail(err);
+    csv << std::setprecision(9) << double(i) << ",robot1," << scans[i].origin.x() << "," << scans[i].origin.y() << ","
+        << scans[i].origin.z() << "," << name << "\n";
+  }
+  std::cerr << "wrote " << scans.size() << " scans to " << dir << "/scans.csv\n";
+}
+
+std::string formatLink(const Link& l) {
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(1) << "(" << l.tx.x() << "," << l.tx.y() << "," << l.tx.z() << ")->("
+     << l.rx.x() << "," << l.rx.y() << "," << l.rx.z() << ")";
+  return os.str();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options opt = parseArgs(argc, argv);
+  propeml::OccupancyMap map(opt.map);
+  propeml::LinkFeatureExtractor extractor(opt.features);
+
+  // --- scans
+  std::vector<ScanFile> scans = opt.scans;
+  if (!opt.scans_csv.empty()) {
+    auto more = readScansCsv(opt.scans_csv);
+    scans.insert(scans.end(), more.begin(), more.end());
+  }
+  const bool generated = scans.empty();
+  std::vector<std::vector<Eigen::Vector3f>> clouds;
+  if (generated) {
+    const propeml::BoxWorld world = propeml::straightAndLTunnel();
+    propeml::LidarModel lidar;
+    lidar.range_noise_m = 0.02;
+    std::uint64_t seed = 1;
+    for (const Eigen::Vector3d& o : propeml::straightAndLTunnelRoute(2.0)) {
+      scans.push_back({"generated", o});
+      clouds.push_back(propeml::simulateScan(world, o, lidar, seed++));
+    }
+    std::cerr << "generated tunnel: straight drift x in [-2, 60] m + branch y up to 40 m, 4 m x 3 m, "
+              << scans.size() << " scans of " << lidar.beams << "x" << lidar.azimuth_steps << " rays\n";
+  } else {
+    for (const ScanFile& s : scans) {
+      auto pts = propeml::loadPcd(s.path);
+      if (!pts) fail(pts.error());
+      clouds.push_back(std::move(pts.value()));
+    }
+  }
+  std::size_t n_points = 0;
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    integrate(map, scans[i].origin, clouds[i], generated ? "scan " + std::to_string(i) : scans[i].path);
+    n_points += clouds[i].size();
+  }
+  std::cerr << "map: " << n_points << " points integrated, " << map.numKnownVoxels() << " known voxels at "
+            << opt.map.resolution_m << " m\n";
+  if (!opt.write_scans_dir.empty()) writeScanFiles(opt.write_scans_dir, scans, clouds);
+  if (!opt.save_map.empty() && !map.writeBinary(opt.save_map)) fail(opt.save_map + ": cannot write the map");
+
+  // --- links
+  std::vector<Link> links = opt.links;
+  if (!opt.links_csv.empty()) {
+    auto more = readLinksCsv(opt.links_csv);
+    links.insert(links.end(), more.begin(), more.end());
+  }
+  if (links.empty()) {
+    links = {
+        {{2, 0, 1}, {20, 0, 1}},    // line of sight, short
+        {{2, 0, 1}, {55, 0, 1}},    // line of sight, along the whole drift
+        {{2, 0, 1}, {58, 20, 1}},   // around the corner
+        {{20, 0, 1}, {58, 35, 1}},  // deep in the branch: through rock
+        {{2, 0, 1}, {2, 30, 1}},    // into never-seen rock: unknown space
+    };
+  }
+
+  int failures = 0;
+  std::vector<std::string> names = propeml::linkFeatureNames();
+  std::ostringstream csv;
+  csv << "link,tx_x_m,tx_y_m,tx_z_m,rx_x_m,rx_y_m,rx_z_m";
+  for (const auto& n : names) csv << "," << n;
+  csv << "\n";
+  if (!opt.quiet) {
+    std::printf("%-4s %-32s %7s %5s %5s %5s %5s %7s %3s %4s %5s %5s %7s %6s %6s %6s\n", "link", "tx -> rx [m]", "dist_m",
+                "free", "occ", "maybe", "unkn", "nfree_m", "vis", "nvis", "h_tx", "h_rx", "RL_db", "max_v", "DL_db",
+                "r_F_m");
+  }
+  for (std::size_t i = 0; i < links.size(); ++i) {
+    const Link& l = links[i];
+    auto res = extractor.compute(map, l.tx, l.rx);
+    if (!res) {
+      ++failures;
+      std::cerr << "link " << i << " " << formatLink(l) << ": " << res.error() << "\n";
+      if (!opt.quiet) std::printf("%-4zu %-32s error: %s\n", i, formatLink(l).c_str(), res.error().c_str());
+      continue;
+    }
+    const propeml::LinkFeatures& f = res.value();
+    if (!opt.quiet) {
+      std::printf("%-4zu %-32s %7.2f %5d %5d %5d %5d %7.2f %3d %4d %5.2f %5.2f %7.2f %6.2f %6.2f %6.2f\n", i,
+                  formatLink(l).c_str(), f.distance_m, f.n_free, f.n_occupied, f.n_maybe, f.n_unknown,
+                  f.not_free_length_m, f.strictly_visible ? 1 : 0, f.strictly_not_visible ? 1 : 0, f.tx_height_m,
+                  f.rx_height_m, f.reflection_loss_db, f.max_v, f.diffraction_loss_db, f.fresnel_radius_m);
+    }
+    csv << i << std::setprecision(9) << "," << l.tx.x() << "," << l.tx.y() << "," << l.tx.z() << "," << l.rx.x() << ","
+        << l.rx.y() << "," << l.rx.z();
+    for (double v : propeml::linkFeatureValues(f)) csv << "," << v;
+    csv << "\n";
+  }
+
+  if (opt.csv_out.empty()) {
+    if (!opt.quiet) std::cout << "\nCSV:\n";
+    std::cout << csv.str();
+  } else {
+    std::ofstream out(opt.csv_out);
+    if (!(out << csv.str())) fail(opt.csv_out + ": cannot write");
+    std::cerr << "wrote " << opt.csv_out << "\n";
+  }
+  return failures > 0 ? 1 : 0;
+}

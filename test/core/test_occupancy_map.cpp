@@ -1,0 +1,329 @@
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <thread>
+
+#include "propeml/link_features.h"
+#include "propeml/occupancy_map.h"
+#include "propeml/synthetic.h"
+
+namespace propeml {
+namespace {
+
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// --- parameters ------------------------------------------------------------
+
+void expectParamError(const MapParams& p, const std::string& key) {
+  try {
+    p.validate();
+    ADD_FAILURE() << "no error for " << key;
+  } catch (const ParamError& e) {
+    EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(" = "), std::string::npos) << e.what();
+  }
+}
+
+TEST(MapParams, DefaultsAreValid) { EXPECT_NO_THROW(MapParams().validate()); }
+
+TEST(MapParams, EachBadValueNamesItsKey) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  struct Case {
+    const char* key;
+    void (*set)(MapParams&, double);
+    std::vector<double> bad;
+  };
+  const Case cases[] = {
+      {"map.resolution_m", [](MapParams& p, double v) { p.resolution_m = v; }, {0.1, 1.6, 0.0, -1.0, nan}},
+      {"map.prob_hit", [](MapParams& p, double v) { p.prob_hit = v; }, {0.5, 1.0, 0.3, nan}},
+      {"map.prob_miss", [](MapParams& p, double v) { p.prob_miss = v; }, {0.5, 0.0, 0.7, nan}},
+      {"map.clamping_min", [](MapParams& p, double v) { p.clamping_min = v; }, {0.0, 0.5, nan}},
+      {"map.clamping_max", [](MapParams& p, double v) { p.clamping_max = v; }, {0.5, 1.0, nan}},
+      {"map.max_range_m", [](MapParams& p, double v) { p.max_range_m = v; }, {0.0, -5.0, 2000.0, nan}},
+      {"map.free_threshold", [](MapParams& p, double v) { p.free_threshold = v; }, {0.0, 0.05, 0.7, nan}},
+      {"map.occupied_threshold", [](MapParams& p, double v) { p.occupied_threshold = v; }, {0.4, 0.99, 1.0, nan}},
+  };
+  for (const Case& c : cases) {
+    for (double v : c.bad) {
+      MapParams p;
+      c.set(p, v);
+      expectParamError(p, c.key);
+    }
+  }
+  MapParams p;
+  p.resolution_m = 0.05;
+  EXPECT_THROW(OccupancyMap m(p), ParamError);
+}
+
+// --- scan integration ---------------------------------------------------------
+
+TEST(OccupancyMap, OneRayMarksFreeThenOccupied) {
+  OccupancyMap map;  // 0.5 m
+  const Eigen::Vector3d o(0.1, 0.1, 0.1);
+  auto st = map.insertScan(o, {Eigen::Vector3f(5.1f, 0.1f, 0.1f)});
+  ASSERT_TRUE(st) << st.error();
+  EXPECT_EQ(st->points_used, 1u);
+  EXPECT_EQ(st->voxels_updated, 11u);  // 10 crossed (incl. the origin voxel) + the hit
+  EXPECT_EQ(map.classAt(o), VoxelClass::kFree);
+  EXPECT_EQ(map.classAt({2.6, 0.1, 0.1}), VoxelClass::kFree);
+  EXPECT_EQ(map.classAt({5.1, 0.1, 0.1}), VoxelClass::kOccupied);
+  EXPECT_EQ(map.classAt({5.6, 0.1, 0.1}), VoxelClass::kUnknown);
+  EXPECT_EQ(map.classAt({2.6, 1.1, 0.1}), VoxelClass::kUnknown);
+  EXPECT_EQ(map.numKnownVoxels(), 11u);
+  // A later ray through the hit voxel lowers it to maybe-occupied (hit + miss:
+  // p = 0.61), a second miss (p = 0.51) still maybe, then free.
+  const Eigen::Vector3f beyond(8.1f, 0.1f, 0.1f);
+  ASSERT_TRUE(map.insertScan(o, {beyond}));
+  EXPECT_EQ(map.classAt({5.1, 0.1, 0.1}), VoxelClass::kMaybeOccupied);
+  ASSERT_TRUE(map.insertScan(o, {beyond}));
+  EXPECT_EQ(map.classAt({5.1, 0.1, 0.1}), VoxelClass::kMaybeOccupied);
+  ASSERT_TRUE(map.insertScan(o, {beyond}));
+  EXPECT_EQ(map.classAt({5.1, 0.1, 0.1}), VoxelClass::kFree);
+}
+
+TEST(OccupancyMap, NanAndInfPointsAreDroppedAndCounted) {
+  OccupancyMap map;
+  const Eigen::Vector3d o(0.1, 0.1, 0.1);
+  std::vector<Eigen::Vector3f> pts = {{kNaN, 0, 0}, {3.1f, 0.1f, 0.1f}, {0, kInf, 0}, {0, 0, -kInf},
+                                      {1e9f, 0, 0}};
+  auto st = map.insertScan(o, pts);
+  ASSERT_TRUE(st) << st.error();
+  EXPECT_EQ(st->points_in, 5u);
+  EXPECT_EQ(st->dropped_nonfinite, 3u);
+  EXPECT_EQ(st->dropped_out_of_bounds, 1u);
+  EXPECT_EQ(st->points_used, 1u);
+  EXPECT_EQ(map.classAt({3.1, 0.1, 0.1}), VoxelClass::kOccupied);
+  EXPECT_EQ(map.numKnownVoxels(), 7u);
+}
+
+TEST(OccupancyMap, EmptyScanChangesNothing) {
+  OccupancyMap map;
+  auto st = map.insertScan({0, 0, 0}, {});
+  ASSERT_TRUE(st);
+  EXPECT_EQ(st->points_used, 0u);
+  EXPECT_EQ(map.numKnownVoxels(), 0u);
+  EXPECT_TRUE(map.knownBounds().isEmpty());
+}
+
+TEST(OccupancyMap, BadOriginIsAnErrorAndChangesNothing) {
+  OccupancyMap map;
+  const std::vector<Eigen::Vector3f> pts = {{1, 1, 1}};
+  auto nan = map.insertScan({std::nan(""), 0, 0}, pts);
+  EXPECT_FALSE(nan);
+  EXPECT_NE(nan.error().find("sensor origin"), std::string::npos);
+  EXPECT_FALSE(map.insertScan({1e7, 0, 0}, pts));
+  EXPECT_EQ(map.numKnownVoxels(), 0u);
+}
+
+TEST(OccupancyMap, RayLongerThanMaxRangeClearsOnlyUpToMaxRange) {
+  MapParams p;
+  p.max_range_m = 10.0;
+  OccupancyMap map(p);
+  const Eigen::Vector3d o(0.1, 0.1, 0.1);
+  // A return at 30 m (e.g. a far wall seen through dust) is beyond max range.
+  auto st = map.insertScan(o, {Eigen::Vector3f(30.1f, 0.1f, 0.1f)});
+  ASSERT_TRUE(st);
+  EXPECT_EQ(st->beyond_max_range, 1u);
+  EXPECT_EQ(map.classAt({9.6, 0.1, 0.1}), VoxelClass::kFree);       // inside max range: cleared
+  EXPECT_EQ(map.classAt({10.4, 0.1, 0.1}), VoxelClass::kUnknown);   // past max range: untouched
+  EXPECT_EQ(map.classAt({30.1, 0.1, 0.1}), VoxelClass::kUnknown);   // the far end: not marked occupied
+  // An occupied voxel beyond max range is neither cleared nor confirmed.
+  map.setVoxel({20.1, 0.1, 0.1}, VoxelClass::kOccupied);
+  ASSERT_TRUE(map.insertScan(o, {Eigen::Vector3f(30.1f, 0.1f, 0.1f)}));
+  EXPECT_EQ(map.classAt({20.1, 0.1, 0.1}), VoxelClass::kOccupied);
+}
+
+TEST(OccupancyMap, SetVoxelAndBounds) {
+  OccupancyMap map;
+  EXPECT_TRUE(map.setVoxel({1.2, -3.3, 0.7}, VoxelClass::kOccupied));
+  EXPECT_TRUE(map.setVoxel({-2.2, 4.1, 2.9}, VoxelClass::kMaybeOccupied));
+  EXPECT_TRUE(map.setVoxel({0.2, 0.2, 0.2}, VoxelClass::kFree));
+  EXPECT_FALSE(map.setVoxel({std::nan(""), 0, 0}, VoxelClass::kFree));
+  EXPECT_EQ(map.classAt({1.2, -3.3, 0.7}), VoxelClass::kOccupied);
+  EXPECT_EQ(map.classAt({-2.2, 4.1, 2.9}), VoxelClass::kMaybeOccupied);
+  EXPECT_EQ(map.classAt({0.2, 0.2, 0.2}), VoxelClass::kFree);
+  EXPECT_EQ(map.numKnownVoxels(), 3u);
+  const Eigen::AlignedBox3d b = map.knownBounds();
+  EXPECT_DOUBLE_EQ(b.min().x(), -2.5);
+  EXPECT_DOUBLE_EQ(b.max().x(), 1.5);
+  EXPECT_DOUBLE_EQ(b.min().y(), -3.5);
+  EXPECT_DOUBLE_EQ(b.max().z(), 3.0);
+  EXPECT_FALSE(map.setVoxel({0.2, 0.2, 0.2}, VoxelClass::kUnknown));
+  EXPECT_EQ(map.classAt({0.2, 0.2, 0.2}), VoxelClass::kFree);
+  EXPECT_EQ(map.numKnownVoxels(), 3u);
+  map.clear();
+  EXPECT_EQ(map.numKnownVoxels(), 0u);
+  EXPECT_EQ(map.classAt({1.2, -3.3, 0.7}), VoxelClass::kUnknown);
+}
+
+// --- the class cache against OctoMap itself ----------------------------------
+
+OccupancyMap& tunnelMap(double resolution) {
+  static std::map<double, std::unique_ptr<OccupancyMap>> maps;
+  auto& m = maps[resolution];
+  if (!m) {
+    MapParams p;
+    p.resolution_m = resolution;
+    m = std::make_unique<OccupancyMap>(p);
+    const BoxWorld world = straightAndLTunnel();
+    LidarModel lidar;
+    lidar.azimuth_steps = 360;
+    lidar.range_noise_m = 0.03;
+    std::uint64_t seed = 7;
+    for (const auto& o : straightAndLTunnelRoute(3.0)) {
+      EXPECT_TRUE(m->insertScan(o, simulateScan(world, o, lidar, seed++)));
+    }
+  }
+  return *m;
+}
+
+VoxelClass treeClass(const OccupancyMap& map, const octomap::OcTreeKey& k) {
+  const octomap::OcTreeNode* n = map.tree().search(k);
+  return n ? map.classify(n->getLogOdds()) : VoxelClass::kUnknown;
+}
+
+TEST(OccupancyMap, CacheAgreesWithTreeEverywhere) {
+  for (double res : {0.5, 0.2}) {
+    const OccupancyMap& map = tunnelMap(res);
+    ASSERT_GT(map.numKnownVoxels(), 1000u);
+    std::size_t counts[4] = {0, 0, 0, 0};
+    MapReadView view = map.read();
+    // Every voxel of the tree (pruned nodes expanded) has the same class in the cache.
+    std::size_t tree_voxels = 0;
+    for (auto it = map.tree().begin_leafs(), end = map.tree().end_leafs(); it != end; ++it) {
+      const VoxelClass expected = map.classify(it->getLogOdds());
+      const int span = 1 << (map.tree().getTreeDepth() - it.getDepth());
+      const octomap::OcTreeKey base = it.getIndexKey();
+      for (int dx = 0; dx < span; ++dx) {
+        for (int dy = 0; dy < span; ++dy) {
+          for (int dz = 0; dz < span; ++dz) {
+            const octomap::OcTreeKey k(base[0] + dx, base[1] + dy, base[2] + dz);
+            ASSERT_EQ(view.classAt(k), expected);
+            ++tree_voxels;
+          }
+        }
+      }
+      counts[static_cast<int>(expected)]++;
+    }
+    EXPECT_EQ(tree_voxels, map.numKnownVoxels()) << "resolution " << res;
+    EXPECT_GT(counts[static_cast<int>(VoxelClass::kFree)], 0u);
+    EXPECT_GT(counts[static_cast<int>(VoxelClass::kOccupied)], 0u);
+    EXPECT_GT(counts[static_cast<int>(VoxelClass::kMaybeOccupied)], 0u);
+  }
+}
+
+TEST(OccupancyMap, TraversalVisitsTheSameVoxelsAsComputeRayKeys) {
+  const OccupancyMap& map = tunnelMap(0.5);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> x(-5, 65), y(-5, 45), z(-1, 4);
+  octomap::KeyRay ray;
+  int compared = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const Eigen::Vector3d a(x(rng), y(rng), z(rng));
+    const Eigen::Vector3d b = i % 3 == 0 ? Eigen::Vector3d(a.x() + 0.3, a.y(), a.z()) : Eigen::Vector3d(x(rng), y(rng), z(rng));
+    const octomap::point3d oa(float(a.x()), float(a.y()), float(a.z())), ob(float(b.x()), float(b.y()), float(b.z()));
+    ASSERT_TRUE(map.tree().computeRayKeys(oa, ob, ray));
+    std::vector<octomap::OcTreeKey> expected(ray.begin(), ray.end());
+    expected.push_back(map.tree().coordToKey(ob));  // computeRayKeys leaves out the end voxel
+    std::vector<octomap::OcTreeKey> got;
+    std::vector<VoxelClass> got_cls;
+    double total = 0.0;
+    double last_exit = 0.0;
+    MapReadView view = map.read();
+    ASSERT_TRUE(view.traverse(a, b, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+      got.push_back(k);
+      got_cls.push_back(c);
+      EXPECT_LE(t0, t1 + 1e-9);
+      EXPECT_NEAR(t0, last_exit, 1e-4);  // contiguous
+      last_exit = t1;
+      total += t1 - t0;
+      return true;
+    }));
+    ASSERT_EQ(got, expected) << "segment " << i;
+    for (std::size_t j = 0; j < got.size(); ++j) ASSERT_EQ(got_cls[j], treeClass(map, got[j]));
+    EXPECT_NEAR(total, (b - a).norm(), 1e-4);
+    ++compared;
+  }
+  EXPECT_EQ(compared, 3000);
+}
+
+TEST(OccupancyMap, TraversalRefusesNonAddressableEnds) {
+  OccupancyMap map;
+  MapReadView view = map.read();
+  int visits = 0;
+  auto count = [&](const octomap::OcTreeKey&, VoxelClass, double, double) { return ++visits > 0; };
+  EXPECT_FALSE(view.traverse({0, 0, 0}, {std::nan(""), 0, 0}, count));
+  EXPECT_FALSE(view.traverse({0, 0, 0}, {1e6, 0, 0}, count));
+  EXPECT_EQ(visits, 0);
+  EXPECT_TRUE(view.traverse({0.1, 0.1, 0.1}, {0.2, 0.2, 0.2}, count));  // same voxel
+  EXPECT_EQ(visits, 1);
+}
+
+// --- concurrency ---------------------------------------------------------------
+
+TEST(OccupancyMap, ConcurrentReadersWithAWriter) {
+  // One writer integrates the tunnel scan by scan while two readers compute
+  // link features. Readers must always see a consistent map (lengths add up,
+  // the voxel count of a link is fixed by geometry) and, once the writer is
+  // done, get exactly what a single thread gets. Run under ThreadSanitizer
+  // with PROPEML_SANITIZE=thread.
+  OccupancyMap map;
+  const LinkFeatureExtractor ex;
+  const BoxWorld world = straightAndLTunnel();
+  LidarModel lidar;
+  lidar.azimuth_steps = 256;
+  const auto route = straightAndLTunnelRoute(4.0);
+  std::vector<std::vector<Eigen::Vector3f>> scans;
+  for (std::size_t i = 0; i < route.size(); ++i) scans.push_back(simulateScan(world, route[i], lidar, i));
+  const std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> links = {
+      {{2, 0, 1}, {40, 0, 1}}, {{2, 0, 1}, {58, 20, 1}}, {{10, 1, 2}, {58, 35, 0.5}}};
+  std::vector<int> n_voxels;
+  {
+    OccupancyMap empty;
+    for (const auto& l : links) n_voxels.push_back(ex.compute(empty, l.first, l.second)->n_voxels());
+  }
+
+  std::atomic<bool> done{false};
+  std::atomic<int> reads{0};
+  std::atomic<int> bad{0};
+  auto reader = [&]() {
+    int iterations = 0;
+    // Keep reading until the writer is done, and at least 50 times.
+    while (!done.load() || iterations < 50) {
+      for (std::size_t i = 0; i < links.size(); ++i) {
+        auto f = ex.compute(map, links[i].first, links[i].second);
+        const bool consistent = f && f->n_voxels() == n_voxels[i] &&
+                                std::abs(f->free_length_m + f->not_free_length_m - f->distance_m) < 1e-3 &&
+                                std::isfinite(f->diffraction_loss_db) && std::isfinite(f->reflection_loss_db);
+        if (!consistent) bad.fetch_add(1);
+      }
+      ++iterations;
+      reads.fetch_add(1);
+    }
+  };
+  std::thread r1(reader), r2(reader);
+  std::thread writer([&]() {
+    for (std::size_t i = 0; i < scans.size(); ++i) EXPECT_TRUE(map.insertScan(route[i], scans[i]));
+    done.store(true);
+  });
+  writer.join();
+  r1.join();
+  r2.join();
+  EXPECT_EQ(bad.load(), 0);
+  EXPECT_GE(reads.load(), 100);
+
+  OccupancyMap serial;
+  for (std::size_t i = 0; i < scans.size(); ++i) ASSERT_TRUE(serial.insertScan(route[i], scans[i]));
+  for (const auto& l : links) {
+    const auto a = ex.compute(map, l.first, l.second);
+    const auto b = ex.compute(serial, l.first, l.second);
+    EXPECT_EQ(linkFeatureValues(*a), linkFeatureValues(*b));
+  }
+}
+
+}  // namespace
+}  // namespace propeml

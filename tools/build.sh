@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Configures and builds propeml (Release) in a build folder, after installing
+# any missing Debian package.
+#   tools/build.sh [BUILD_DIR] [extra cmake arguments...]
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+"$root/tools/install_deps.sh"
+build=${1:-$root/build/release}
+shift || true
+# Debian's ROS (ROS_DISTRO=Debian); catkin_pkg lives in Debian's python3, not pyenv's.
+cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release \
+  -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 "$@"
+cmake --build "$build" -j"$(nproc)"
