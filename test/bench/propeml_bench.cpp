@@ -1,1 +1,228 @@
-int main() { return 0; }
+// propeml_bench: each propeml operation side by side with the plain OctoMap
+// calls a user would otherwise write, in the same run.
+//
+//   build/release/devel/lib/propeml/propeml_bench            (all)
+//   build/release/devel/lib/propeml/propeml_bench --benchmark_filter=Insert
+//
+// Not part of the test run: speed is measured here, not asserted in tests.
+
+#include <benchmark/benchmark.h>
+
+#include <map>
+#include <memory>
+#include <random>
+
+#include "propeml/link_features.h"
+#include "propeml/occupancy_map.h"
+#include "propeml/synthetic.h"
+
+namespace {
+
+using propeml::VoxelClass;
+
+// --- scan insertion: 16 x 1024 rays in a 4 m x 3 m tunnel ------------------------
+
+constexpr int kScanCycle = 100;  // origins 0.1 m apart, then repeated
+
+struct ScanSet {
+  std::vector<Eigen::Vector3d> origins;
+  std::vector<std::vector<Eigen::Vector3f>> points;  // as propeml takes them
+  std::vector<octomap::Pointcloud> clouds;           // as OctoMap takes them
+};
+
+const ScanSet& tunnelScans() {
+  static const ScanSet set = [] {
+    ScanSet s;
+    const propeml::BoxWorld world = propeml::straightTunnel(200.0, 4.0, 3.0);
+    propeml::LidarModel lidar;  // 16 x 1024, +-15 deg
+    lidar.range_noise_m = 0.02;
+    for (int i = 0; i < kScanCycle; ++i) {
+      const Eigen::Vector3d o(50.0 + 0.1 * i, 0.3, 1.0);
+      s.origins.push_back(o);
+      s.points.push_back(propeml::simulateScan(world, o, lidar, std::uint64_t(i)));
+      octomap::Pointcloud pc;
+      for (const auto& p : s.points.back()) pc.push_back(p.x(), p.y(), p.z());
+      s.clouds.push_back(pc);
+    }
+    return s;
+  }();
+  return set;
+}
+
+propeml::MapParams mapParams(double resolution) {
+  propeml::MapParams p;
+  p.resolution_m = resolution;
+  return p;
+}
+
+void BM_InsertScan_Propeml(benchmark::State& state) {
+  const double res = state.range(0) / 10.0;
+  const ScanSet& scans = tunnelScans();
+  propeml::OccupancyMap map(mapParams(res));
+  std::size_t i = 0, points = 0;
+  for (auto _ : state) {
+    const std::size_t k = i++ % scans.origins.size();
+    auto st = map.insertScan(scans.origins[k], scans.points[k]);
+    benchmark::DoNotOptimize(st);
+    points += scans.points[k].size();
+  }
+  state.SetItemsProcessed(std::int64_t(points));
+  state.counters["points_per_s"] = benchmark::Counter(double(points), benchmark::Counter::kIsRate);
+}
+
+void BM_InsertScan_OctoMap(benchmark::State& state) {
+  const double res = state.range(0) / 10.0;
+  const ScanSet& scans = tunnelScans();
+  const propeml::MapParams p = mapParams(res);
+  octomap::OcTree tree(res);
+  tree.setProbHit(p.prob_hit);
+  tree.setProbMiss(p.prob_miss);
+  tree.setClampingThresMin(p.clamping_min);
+  tree.setClampingThresMax(p.clamping_max);
+  std::size_t i = 0, points = 0;
+  for (auto _ : state) {
+    const std::size_t k = i++ % scans.origins.size();
+    const Eigen::Vector3d& o = scans.origins[k];
+    tree.insertPointCloud(scans.clouds[k], octomap::point3d(float(o.x()), float(o.y()), float(o.z())),
+                          p.max_range_m);
+    points += scans.clouds[k].size();
+  }
+  state.SetItemsProcessed(std::int64_t(points));
+  state.counters["points_per_s"] = benchmark::Counter(double(points), benchmark::Counter::kIsRate);
+}
+
+// Same iteration count for both, so both build the same map.
+BENCHMARK(BM_InsertScan_Propeml)->Arg(2)->Arg(5)->Iterations(kScanCycle)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_InsertScan_OctoMap)->Arg(2)->Arg(5)->Iterations(kScanCycle)->Unit(benchmark::kMillisecond);
+
+// --- line-of-sight class counts for 50 m and 150 m links --------------------------
+
+/// A 200 m drift (4 m x 3 m) scanned every 2 m, at 0.5 m.
+const propeml::OccupancyMap& driftMap() {
+  static const std::unique_ptr<propeml::OccupancyMap> map = [] {
+    auto m = std::make_unique<propeml::OccupancyMap>(mapParams(0.5));
+    const propeml::BoxWorld world = propeml::straightTunnel(200.0, 4.0, 3.0);
+    propeml::LidarModel lidar;
+    lidar.azimuth_steps = 512;
+    for (int i = 0; i <= 100; ++i) {
+      const Eigen::Vector3d o(2.0 * i, 0.0, 1.0);
+      (void)m->insertScan(o, propeml::simulateScan(world, o, lidar, std::uint64_t(i)));
+    }
+    return m;
+  }();
+  return *map;
+}
+
+struct Link {
+  Eigen::Vector3d tx, rx;
+};
+
+/// 256 links of a given length, starting in the drift, pointing mostly
+/// along it (some leave it through a wall).
+const std::vector<Link>& links(int length_m) {
+  static std::map<int, std::vector<Link>> cache;
+  auto& v = cache[length_m];
+  if (v.empty()) {
+    std::mt19937 rng{static_cast<std::uint32_t>(length_m)};
+    std::uniform_real_distribution<double> x(1.0, 199.0 - length_m), y(-1.8, 1.8), z(0.3, 2.7), dy(-0.02, 0.02),
+        dz(-0.01, 0.01);
+    for (int i = 0; i < 256; ++i) {
+      const Eigen::Vector3d tx(x(rng), y(rng), z(rng));
+      const Eigen::Vector3d dir = Eigen::Vector3d(1.0, dy(rng), dz(rng)).normalized();
+      v.push_back({tx, tx + length_m * dir});
+    }
+  }
+  return v;
+}
+
+struct Counts {
+  int c[4] = {0, 0, 0, 0};
+  bool operator==(const Counts& o) const {
+    return c[0] == o.c[0] && c[1] == o.c[1] && c[2] == o.c[2] && c[3] == o.c[3];
+  }
+};
+
+Counts countsPropeml(propeml::MapReadView& view, const Link& l) {
+  Counts n;
+  view.traverse(l.tx, l.rx, [&n](const octomap::OcTreeKey&, VoxelClass c, double, double) {
+    ++n.c[int(c)];
+    return true;
+  });
+  return n;
+}
+
+/// What a user would write with OctoMap alone: computeRayKeys, the end voxel,
+/// and a search per key.
+Counts countsOctoMap(const propeml::OccupancyMap& map, const octomap::OcTree& tree, octomap::KeyRay& ray,
+                     const Link& l) {
+  Counts n;
+  const octomap::point3d a(float(l.tx.x()), float(l.tx.y()), float(l.tx.z()));
+  const octomap::point3d b(float(l.rx.x()), float(l.rx.y()), float(l.rx.z()));
+  tree.computeRayKeys(a, b, ray);
+  auto classify = [&](const octomap::OcTreeKey& k) {
+    const octomap::OcTreeNode* node = tree.search(k);
+    ++n.c[int(node ? map.classify(node->getLogOdds()) : VoxelClass::kUnknown)];
+  };
+  for (const auto& k : ray) classify(k);
+  classify(tree.coordToKey(b));
+  return n;
+}
+
+void BM_LosCounts_Propeml(benchmark::State& state) {
+  const auto& map = driftMap();
+  const auto& ls = links(int(state.range(0)));
+  // Same answers as the OctoMap way, checked once before timing.
+  {
+    octomap::KeyRay ray;
+    auto view = map.read();
+    for (const Link& l : ls) {
+      if (!(countsPropeml(view, l) == countsOctoMap(map, map.tree(), ray, l))) {
+        state.SkipWithError("class counts differ from computeRayKeys + search");
+        return;
+      }
+    }
+  }
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto view = map.read();
+    Counts n = countsPropeml(view, ls[i++ % ls.size()]);
+    benchmark::DoNotOptimize(n);
+  }
+  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+void BM_LosCounts_OctoMap(benchmark::State& state) {
+  const auto& map = driftMap();
+  const auto& ls = links(int(state.range(0)));
+  octomap::KeyRay ray;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    Counts n = countsOctoMap(map, map.tree(), ray, ls[i++ % ls.size()]);
+    benchmark::DoNotOptimize(n);
+  }
+  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+BENCHMARK(BM_LosCounts_Propeml)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LosCounts_OctoMap)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+
+// --- the full feature set (line of sight, two-ray, Fresnel sweep) -----------------
+
+void BM_LinkFeatures(benchmark::State& state) {
+  const auto& map = driftMap();
+  const auto& ls = links(int(state.range(0)));
+  const propeml::LinkFeatureExtractor ex;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const Link& l = ls[i++ % ls.size()];
+    auto f = ex.compute(map, l.tx, l.rx);
+    benchmark::DoNotOptimize(f);
+  }
+  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+BENCHMARK(BM_LinkFeatures)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Builds and runs every propeml test (the README's test command; .ci/run runs it).
+#  1. the core tests under AddressSanitizer + UndefinedBehaviorSanitizer
+#     (build/asan): any sanitizer report fails the run;
+#  2. every test in the Release build (build/release), with ctest.
+# Installs missing Debian packages first. The output ends with ctest's
+# closing line for the Release build.
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+jobs=$(nproc)
+
+echo "== propeml: core tests under ASan + UBSan (build/asan)"
+"$root/tools/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF >"$root/build/asan-build.log" 2>&1 || {
+  tail -50 "$root/build/asan-build.log"; echo "ASan build failed"; exit 1; }
+export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
+export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+# pipefail: a failing ctest fails this script even though tail succeeds.
+(cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure -R '^core\.' | tail -4)
+
+echo "== propeml: all tests (build/release)"
+"$root/tools/build.sh" "$root/build/release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
+  tail -50 "$root/build/release-build.log"; echo "Release build failed"; exit 1; }
+cd "$root/build/release"
+ctest -j"$jobs" --output-on-failure
