@@ -27,7 +27,7 @@
 #include <mutex>
 #include <shared_mutex>
 #include <string>
-#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "propeml/expected.h"
@@ -107,7 +107,7 @@ class ClassGrid {
   /// Calls f(key, cls) for every known voxel (any order).
   template <typename F>
   void forEachKnown(F&& f) const {
-    for (const auto& [id, block] : blocks_) {
+    for (const auto& [id, block] : storage_) {
       const octomap::OcTreeKey base = blockBase(id);
       for (int i = 0; i < kBlockVoxels; ++i) {
         const auto c = static_cast<VoxelClass>((*block)[static_cast<std::size_t>(i)]);
@@ -131,13 +131,29 @@ class ClassGrid {
         id_ = id;
         block_ = grid_->findBlock(id);
       }
-      return block_ ? static_cast<VoxelClass>((*block_)[localIndex(k)]) : VoxelClass::kUnknown;
+      index_ = static_cast<unsigned>(localIndex(k));
+      return block_ ? static_cast<VoxelClass>((*block_)[index_]) : VoxelClass::kUnknown;
+    }
+    /// Class of k when the previous lookup was the key k - s e_D (a DDA step
+    /// of s = +-1 along axis D): no hashing unless the step leaves the block.
+    template <int D>
+    VoxelClass stepped(const octomap::OcTreeKey& k, int s) {
+      constexpr unsigned kShift = D * kBlockBits;
+      constexpr unsigned kMask = kBlockSize - 1;
+      const unsigned local = k[D] & kMask;
+      index_ = (index_ & ~(kMask << kShift)) | (local << kShift);
+      if (local == (s > 0 ? 0u : kMask)) {
+        id_ = blockId(k);
+        block_ = grid_->findBlock(id_);
+      }
+      return block_ ? static_cast<VoxelClass>((*block_)[index_]) : VoxelClass::kUnknown;
     }
 
    private:
     const ClassGrid* grid_;
     std::uint64_t id_ = ~std::uint64_t{0};
     const Block* block_ = nullptr;
+    unsigned index_ = 0;
   };
 
  private:
@@ -154,12 +170,27 @@ class ClassGrid {
     constexpr unsigned m = kBlockSize - 1;
     return (k[0] & m) | ((k[1] & m) << kBlockBits) | ((k[2] & m) << (2 * kBlockBits));
   }
-  const Block* findBlock(std::uint64_t id) const {
-    auto it = blocks_.find(id);
-    return it == blocks_.end() ? nullptr : it->second.get();
+  /// Open addressing, linear probing, power-of-two table (load <= 1/2): a
+  /// lookup is a multiply, a shift and usually one compare.
+  static constexpr std::uint64_t kEmptySlot = ~std::uint64_t{0};
+  std::size_t slotOf(std::uint64_t id) const {
+    return static_cast<std::size_t>((id * 0x9E3779B97F4A7C15ull) >> hash_shift_);
   }
+  const Block* findBlock(std::uint64_t id) const {
+    if (slot_ids_.empty()) return nullptr;
+    const std::size_t mask = slot_ids_.size() - 1;
+    for (std::size_t i = slotOf(id);; i = (i + 1) & mask) {
+      if (slot_ids_[i] == id) return slot_blocks_[i];
+      if (slot_ids_[i] == kEmptySlot) return nullptr;
+    }
+  }
+  Block* insertBlock(std::uint64_t id);
+  void rehash(std::size_t slots);
 
-  std::unordered_map<std::uint64_t, std::unique_ptr<Block>> blocks_;
+  std::vector<std::pair<std::uint64_t, std::unique_ptr<Block>>> storage_;
+  std::vector<std::uint64_t> slot_ids_;
+  std::vector<Block*> slot_blocks_;
+  int hash_shift_ = 64;
   std::size_t num_known_ = 0;
   octomap::OcTreeKey min_key_{0, 0, 0};
   octomap::OcTreeKey max_key_{0, 0, 0};
@@ -201,6 +232,15 @@ class KeyCoder {
   double inv_resolution_;
 };
 
+/// Voxel counts and segment lengths per class along a line of sight,
+/// indexed by VoxelClass.
+struct ClassTally {
+  std::array<int, 4> count{};
+  std::array<double, 4> length_m{};
+  int of(VoxelClass c) const { return count[static_cast<std::size_t>(c)]; }
+  double lengthOf(VoxelClass c) const { return length_m[static_cast<std::size_t>(c)]; }
+};
+
 class OccupancyMap;
 
 /// A consistent, read-only view of the voxel classes. Holds the map's shared
@@ -223,6 +263,10 @@ class MapReadView {
   /// finite or outside the addressable map.
   template <typename Visit>
   bool traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit);
+
+  /// Per-class voxel counts and lengths [m] of the segment from -> to (the
+  /// voxels of traverse()); all zero if an end is not addressable.
+  ClassTally tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to);
 
   /// Key arithmetic of this map (addressable range, key of a point, centre).
   const KeyCoder& keys() const { return coder_; }
@@ -364,30 +408,58 @@ bool MapReadView::traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& t
   }
   const double len = length;
   auto clip = [len](double t) { return t < 0.0 ? 0.0 : (t > len ? len : t); };
+  // Hot loop: t_max in scalars (registers) and a local copy of the block
+  // cursor, so no step waits on a store to memory.
+  ClassGrid::Cursor cursor = cursor_;
+  double tx = t_max[0], ty = t_max[1], tz = t_max[2];
+  const int sx = step[0], sy = step[1], sz = step[2];
 
   double t_enter = 0.0;
-  double t_exit = std::min(std::min(t_max[0], t_max[1]), t_max[2]);
-  if (!visit(key, cursor_.get(key), 0.0, clip(t_exit))) return true;
+  double t_exit = std::min(std::min(tx, ty), tz);
+  if (!visit(key, cursor.get(key), 0.0, clip(t_exit))) {
+    cursor_ = cursor;
+    return true;
+  }
   // A segment crosses at most |dk0| + |dk1| + |dk2| voxel borders; the bound
   // only guards against a numerical surprise, it is never the normal exit.
   long budget = 4;
   for (int i = 0; i < 3; ++i) budget += std::labs(long(key_to[i]) - long(key_from[i])) + 1;
+  VoxelClass c = VoxelClass::kUnknown;
   while (budget-- > 0) {
-    int dim;
-    if (t_max[0] < t_max[1]) {
-      dim = t_max[0] < t_max[2] ? 0 : 2;
+    // Same tie-breaking as computeRayKeys: x only if strictly smallest, then y, else z.
+    if (tx < ty) {
+      if (tx < tz) {
+        t_enter = tx;
+        key[0] = static_cast<octomap::key_type>(key[0] + sx);
+        tx += t_delta[0];
+        c = cursor.template stepped<0>(key, sx);
+      } else {
+        t_enter = tz;
+        key[2] = static_cast<octomap::key_type>(key[2] + sz);
+        tz += t_delta[2];
+        c = cursor.template stepped<2>(key, sz);
+      }
+    } else if (ty < tz) {
+      t_enter = ty;
+      key[1] = static_cast<octomap::key_type>(key[1] + sy);
+      ty += t_delta[1];
+      c = cursor.template stepped<1>(key, sy);
     } else {
-      dim = t_max[1] < t_max[2] ? 1 : 2;
+      t_enter = tz;
+      key[2] = static_cast<octomap::key_type>(key[2] + sz);
+      tz += t_delta[2];
+      c = cursor.template stepped<2>(key, sz);
     }
-    t_enter = t_max[dim];
-    key[dim] = static_cast<octomap::key_type>(key[dim] + step[dim]);
-    t_max[dim] += t_delta[dim];
     if (key == key_to) break;
-    t_exit = std::min(std::min(t_max[0], t_max[1]), t_max[2]);
+    t_exit = std::min(std::min(tx, ty), tz);
     if (t_exit > len) break;  // rounding missed key_to: finish there as OctoMap does
-    if (!visit(key, cursor_.get(key), clip(t_enter), clip(t_exit))) return true;
+    if (!visit(key, c, clip(t_enter), clip(t_exit))) {
+      cursor_ = cursor;
+      return true;
+    }
   }
-  visit(key_to, cursor_.get(key_to), clip(t_enter), len);
+  visit(key_to, key == key_to ? c : cursor.get(key_to), clip(t_enter), len);
+  cursor_ = cursor;
   return true;
 }
 

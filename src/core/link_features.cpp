@@ -138,28 +138,15 @@ Expected<LinkFeatures> LinkFeatureExtractor::compute(MapReadView& view, const Ei
 
 void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                        LinkFeatures& f) const {
-  view.traverse(tx, rx, [&f](const octomap::OcTreeKey&, VoxelClass c, double t0, double t1) {
-    const double len = t1 - t0;
-    switch (c) {
-      case VoxelClass::kFree:
-        ++f.n_free;
-        f.free_length_m += len;
-        break;
-      case VoxelClass::kOccupied:
-        ++f.n_occupied;
-        f.occupied_length_m += len;
-        break;
-      case VoxelClass::kMaybeOccupied:
-        ++f.n_maybe;
-        f.maybe_length_m += len;
-        break;
-      case VoxelClass::kUnknown:
-        ++f.n_unknown;
-        f.unknown_length_m += len;
-        break;
-    }
-    return true;
-  });
+  const ClassTally t = view.tally(tx, rx);
+  f.n_free = t.of(VoxelClass::kFree);
+  f.n_occupied = t.of(VoxelClass::kOccupied);
+  f.n_maybe = t.of(VoxelClass::kMaybeOccupied);
+  f.n_unknown = t.of(VoxelClass::kUnknown);
+  f.free_length_m = t.lengthOf(VoxelClass::kFree);
+  f.occupied_length_m = t.lengthOf(VoxelClass::kOccupied);
+  f.maybe_length_m = t.lengthOf(VoxelClass::kMaybeOccupied);
+  f.unknown_length_m = t.lengthOf(VoxelClass::kUnknown);
   f.not_free_length_m = f.occupied_length_m + f.maybe_length_m + f.unknown_length_m;
   f.strictly_visible = f.n_free == f.n_voxels();
   f.strictly_not_visible = f.n_occupied > 0;

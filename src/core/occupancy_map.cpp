@@ -60,15 +60,46 @@ void MapParams::validate() const {
 // ---------------------------------------------------------------------------
 // ClassGrid
 
+void ClassGrid::rehash(std::size_t slots) {
+  slot_ids_.assign(slots, kEmptySlot);
+  slot_blocks_.assign(slots, nullptr);
+  int bits = 0;
+  while ((std::size_t{1} << bits) < slots) ++bits;
+  hash_shift_ = 64 - bits;
+  const std::size_t mask = slots - 1;
+  for (auto& [id, block] : storage_) {
+    std::size_t i = slotOf(id);
+    while (slot_ids_[i] != kEmptySlot) i = (i + 1) & mask;
+    slot_ids_[i] = id;
+    slot_blocks_[i] = block.get();
+  }
+}
+
+ClassGrid::Block* ClassGrid::insertBlock(std::uint64_t id) {
+  auto block = std::make_unique<Block>();
+  block->fill(static_cast<std::uint8_t>(VoxelClass::kUnknown));
+  Block* raw = block.get();
+  storage_.emplace_back(id, std::move(block));
+  if (2 * storage_.size() > slot_ids_.size()) {
+    rehash(std::max<std::size_t>(64, 2 * slot_ids_.size()));  // re-inserts the new block too
+  } else {
+    const std::size_t mask = slot_ids_.size() - 1;
+    std::size_t i = slotOf(id);
+    while (slot_ids_[i] != kEmptySlot) i = (i + 1) & mask;
+    slot_ids_[i] = id;
+    slot_blocks_[i] = raw;
+  }
+  return raw;
+}
+
 void ClassGrid::set(const octomap::OcTreeKey& k, VoxelClass c) {
   const std::uint64_t id = blockId(k);
-  auto it = blocks_.find(id);
-  if (it == blocks_.end()) {
+  Block* block = const_cast<Block*>(findBlock(id));
+  if (!block) {
     if (c == VoxelClass::kUnknown) return;
-    it = blocks_.emplace(id, std::make_unique<Block>()).first;
-    it->second->fill(static_cast<std::uint8_t>(VoxelClass::kUnknown));
+    block = insertBlock(id);
   }
-  std::uint8_t& cell = (*it->second)[localIndex(k)];
+  std::uint8_t& cell = (*block)[localIndex(k)];
   const bool was_known = cell != static_cast<std::uint8_t>(VoxelClass::kUnknown);
   const bool is_known = c != VoxelClass::kUnknown;
   cell = static_cast<std::uint8_t>(c);
@@ -88,7 +119,10 @@ void ClassGrid::set(const octomap::OcTreeKey& k, VoxelClass c) {
 }
 
 void ClassGrid::clear() {
-  blocks_.clear();
+  storage_.clear();
+  slot_ids_.clear();
+  slot_blocks_.clear();
+  hash_shift_ = 64;
   num_known_ = 0;
 }
 
@@ -98,6 +132,32 @@ void ClassGrid::clear() {
 VoxelClass MapReadView::classAt(const Eigen::Vector3d& p) {
   octomap::OcTreeKey k;
   return coder_.keyOf(p, k) ? cursor_.get(k) : VoxelClass::kUnknown;
+}
+
+ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to) {
+  // Accumulate runs of one class: the tally arrays are touched only where
+  // the class changes, so the per-voxel work is one well-predicted compare
+  // (a switch per voxel mispredicts at every wall; an array indexed per
+  // voxel chains each step on a store-to-load round trip).
+  ClassTally t;
+  VoxelClass run_class = VoxelClass::kUnknown;
+  int run_count = 0;
+  double run_start = 0.0, run_end = 0.0;
+  traverse(from, to, [&](const octomap::OcTreeKey&, VoxelClass c, double t0, double t1) {
+    if (c != run_class) {
+      t.count[static_cast<std::size_t>(run_class)] += run_count;
+      t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
+      run_class = c;
+      run_count = 0;
+      run_start = t0;
+    }
+    ++run_count;
+    run_end = t1;
+    return true;
+  });
+  t.count[static_cast<std::size_t>(run_class)] += run_count;
+  t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
+  return t;
 }
 
 // ---------------------------------------------------------------------------

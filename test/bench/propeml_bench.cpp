@@ -143,11 +143,9 @@ struct Counts {
 };
 
 Counts countsPropeml(propeml::MapReadView& view, const Link& l) {
+  const propeml::ClassTally t = view.tally(l.tx, l.rx);
   Counts n;
-  view.traverse(l.tx, l.rx, [&n](const octomap::OcTreeKey&, VoxelClass c, double, double) {
-    ++n.c[int(c)];
-    return true;
-  });
+  for (int i = 0; i < 4; ++i) n.c[i] = t.count[std::size_t(i)];
   return n;
 }
 
