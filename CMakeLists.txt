@@ -72,19 +72,25 @@ install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINAT
 # Tests of the core (gtest, no roscore): `ctest` in the build folder
 enable_testing()
 find_package(GTest REQUIRED)
-# PCL writes the PCD fixtures the tests read back (cross-check of our reader).
-find_package(PCL REQUIRED COMPONENTS common io)
 include(GoogleTest)
 file(GLOB PROPEML_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test/core/*.cpp)
 add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
-target_include_directories(propeml_core_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
-target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main pthread
-  ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
+target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>")
 add_dependencies(propeml_core_tests propeml_features)
 gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
+
+# Our PCD reader against files written by PCL (a binary of its own: PCL pulls
+# in VTK and OpenNI2, which the core tests should not link).
+find_package(PCL REQUIRED COMPONENTS common io)
+add_executable(propeml_pcl_tests test/pcl/test_pcd_against_pcl.cpp)
+target_include_directories(propeml_pcl_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(propeml_pcl_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main
+  ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
+target_compile_options(propeml_pcl_tests PRIVATE ${PROPEML_WARNINGS})
+gtest_discover_tests(propeml_pcl_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
 
 # ----------------------------------------------------------------------------
 # Benchmarks (Google Benchmark; built, never part of the test run)

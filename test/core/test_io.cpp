@@ -1,8 +1,5 @@
 #include <gtest/gtest.h>
 
-#include <pcl/io/pcd_io.h>
-#include <pcl/point_types.h>
-
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -66,57 +63,31 @@ TEST(Paths, JoinAndParent) {
   EXPECT_EQ(joinPath(".", "x.pcd"), "x.pcd");
 }
 
-TEST(Pcd, RoundTripAllThreeEncodings) {
+TEST(Pcd, RoundTrip) {
   const std::string dir = tempDir();
   std::vector<Eigen::Vector3f> pts = {{1.5f, -2.25f, 3.0f}, {0, 0, 0}, {100.125f, 7, -1}};
   ASSERT_EQ(savePcd(dir + "/b.pcd", pts), "");
   auto b = loadPcd(dir + "/b.pcd");
   ASSERT_TRUE(b) << b.error();
   EXPECT_EQ(b.value(), pts);
-
-  pcl::PointCloud<pcl::PointXYZ> cloud;
-  for (const auto& p : pts) cloud.push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  pcl::PCDWriter w;
-  ASSERT_EQ(w.writeASCII(dir + "/a.pcd", cloud, 8), 0);
-  ASSERT_EQ(w.writeBinaryCompressed(dir + "/c.pcd", cloud), 0);
-  for (const char* name : {"/a.pcd", "/c.pcd"}) {
-    auto r = loadPcd(dir + name);
-    ASSERT_TRUE(r) << r.error();
-    ASSERT_EQ(r->size(), pts.size());
-    for (std::size_t i = 0; i < pts.size(); ++i) EXPECT_TRUE(r.value()[i].isApprox(pts[i], 1e-6f)) << name;
-  }
+  ASSERT_EQ(savePcd(dir + "/empty.pcd", {}), "");
+  auto e = loadPcd(dir + "/empty.pcd");
+  ASSERT_TRUE(e) << e.error();
+  EXPECT_TRUE(e->empty());
+  EXPECT_NE(savePcd("/nonexistent/dir/x.pcd", pts), "");
 }
 
-TEST(Pcd, ExtraFieldsAndNaNPointsWrittenByPcl) {
+TEST(Pcd, AsciiWithNaNAndExtraFields) {
   const std::string dir = tempDir();
-  pcl::PointCloud<pcl::PointXYZI> cloud;
-  for (int i = 0; i < 1000; ++i) {
-    pcl::PointXYZI p;
-    p.x = 0.5f * i;
-    p.y = -0.25f * i;
-    p.z = i % 7 == 0 ? std::numeric_limits<float>::quiet_NaN() : 1.0f + i;
-    p.intensity = float(i % 13);
-    cloud.push_back(p);
-  }
-  pcl::PCDWriter w;
-  ASSERT_EQ(w.writeBinary(dir + "/b.pcd", cloud), 0);
-  ASSERT_EQ(w.writeBinaryCompressed(dir + "/c.pcd", cloud), 0);
-  ASSERT_EQ(w.writeASCII(dir + "/a.pcd", cloud), 0);
-  for (const char* name : {"/b.pcd", "/c.pcd", "/a.pcd"}) {
-    auto r = loadPcd(dir + name);
-    ASSERT_TRUE(r) << r.error();
-    ASSERT_EQ(r->size(), cloud.size()) << name;
-    for (std::size_t i = 0; i < cloud.size(); ++i) {
-      const auto& q = r.value()[i];
-      EXPECT_NEAR(q.x(), cloud[i].x, 1e-4f) << name << " " << i;
-      EXPECT_NEAR(q.y(), cloud[i].y, 1e-4f) << name << " " << i;
-      if (std::isnan(cloud[i].z)) {
-        EXPECT_TRUE(std::isnan(q.z())) << name << " " << i;
-      } else {
-        EXPECT_NEAR(q.z(), cloud[i].z, 1e-3f) << name << " " << i;
-      }
-    }
-  }
+  const std::string path = dir + "/a.pcd";
+  std::ofstream(path) << "# .PCD v0.7\nVERSION 0.7\nFIELDS intensity x y z\nSIZE 4 4 4 4\nTYPE F F F F\n"
+                         "COUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n"
+                         "7 1.5 2 3\n8 nan 0 1\n";
+  auto r = loadPcd(path);
+  ASSERT_TRUE(r) << r.error();
+  ASSERT_EQ(r->size(), 2u);
+  EXPECT_EQ(r.value()[0], Eigen::Vector3f(1.5f, 2, 3));
+  EXPECT_TRUE(std::isnan(r.value()[1].x()));
 }
 
 std::string fileWith(const std::string& dir, const std::string& name, const std::string& content) {
