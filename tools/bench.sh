@@ -4,5 +4,5 @@
 # Benchmark, e.g. tools/bench.sh --benchmark_filter=LosCounts
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-"$root/tools/build.sh" "$root/build/release" >/dev/null
-exec "$root/build/release/devel/lib/propeml/propeml_bench" "$@"
+"$root/tools/build.sh" "$root/build-release" >/dev/null
+exec "$root/build-release/devel/lib/propeml/propeml_bench" "$@"

@@ -5,7 +5,7 @@
 # propeml_features (see `propeml_features --help`).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-"$root/tools/build.sh" "$root/build/release" >"$root/build-demo.log" 2>&1 || {
-  tail -50 "$root/build-demo.log"; echo "build failed (log: build-demo.log)"; exit 1; }
-rm -f "$root/build-demo.log"
-exec "$root/build/release/devel/lib/propeml/propeml_features" "$@"
+mkdir -p "$root/build"
+"$root/tools/build.sh" "$root/build-release" >"$root/build/demo-build.log" 2>&1 || {
+  tail -50 "$root/build/demo-build.log"; echo "build failed (log: build/demo-build.log)"; exit 1; }
+exec "$root/build-release/devel/lib/propeml/propeml_features" "$@"

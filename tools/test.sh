@@ -2,12 +2,13 @@
 # Builds and runs every propeml test (the README's test command; .ci/run runs it).
 #  1. the core tests under AddressSanitizer + UndefinedBehaviorSanitizer
 #     (build/asan): any sanitizer report fails the run;
-#  2. every test in the Release build (build/release), with ctest.
+#  2. every test in the Release build (build-release), with ctest.
 # Installs missing Debian packages first. The output ends with ctest's
 # closing line for the Release build.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 jobs=$(nproc)
+mkdir -p "$root/build"
 
 echo "== propeml: core tests under ASan + UBSan (build/asan)"
 "$root/tools/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
@@ -18,8 +19,8 @@ export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 # pipefail: a failing ctest fails this script even though tail succeeds.
 (cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure -R '^core\.' | tail -4)
 
-echo "== propeml: all tests (build/release)"
-"$root/tools/build.sh" "$root/build/release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
+echo "== propeml: all tests (build-release)"
+"$root/tools/build.sh" "$root/build-release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
   tail -50 "$root/build/release-build.log"; echo "Release build failed"; exit 1; }
-cd "$root/build/release"
+cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure

@@ -1,8 +1,8 @@
 // propeml_bench: each propeml operation side by side with the plain OctoMap
 // calls a user would otherwise write, in the same run.
 //
-//   build/release/devel/lib/propeml/propeml_bench            (all)
-//   build/release/devel/lib/propeml/propeml_bench --benchmark_filter=Insert
+//   build-release/devel/lib/propeml/propeml_bench            (all)
+//   build-release/devel/lib/propeml/propeml_bench --benchmark_filter=Insert
 //
 // Not part of the test run: speed is measured here, not asserted in tests.
 
