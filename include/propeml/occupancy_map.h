@@ -207,8 +207,9 @@ class KeyCoder {
   /// +-16.4 km at 0.5 m. NaN / Inf are not addressable.
   bool addressable(const Eigen::Vector3d& p) const {
     for (int i = 0; i < 3; ++i) {
-      const double s = std::floor(p[i] * inv_resolution_);
-      if (!(s >= -kKeyCentre && s < kKeyCentre)) return false;  // also false for NaN
+      // floor(s) in [-32768, 32768)  <=>  s in [-32768, 32768); false for NaN
+      const double s = p[i] * inv_resolution_;
+      if (!(s >= -kKeyCentre && s < kKeyCentre)) return false;
     }
     return true;
   }
