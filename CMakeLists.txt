@@ -45,8 +45,10 @@ catkin_package(
 add_library(propeml_core
   src/core/io.cpp
   src/core/link_features.cpp
+  src/core/mission.cpp
   src/core/occupancy_map.cpp
   src/core/radio.cpp
+  src/core/replay.cpp
   src/core/synthetic.cpp
 )
 target_include_directories(propeml_core PUBLIC include)

@@ -4,6 +4,7 @@
 //
 // Run `propeml_features --help` for the options.
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -16,15 +17,25 @@
 
 #include "propeml/io.h"
 #include "propeml/link_features.h"
+#include "propeml/mission.h"
 #include "propeml/occupancy_map.h"
+#include "propeml/replay.h"
 #include "propeml/synthetic.h"
 
 namespace {
 
 const char* kUsage = R"(usage: propeml_features [options]
+       propeml_features MISSION_DIR --out SAMPLES.csv [--no-augment] [map options]
 
 Builds a PropEM occupancy map from LiDAR scans and prints the features of
 radio links (table on stdout, then CSV).
+
+With a mission directory (format propeml-mission/1, docs/mission_format.md):
+replays it causally (every scan integrated before any later RSS row is
+featurised) and writes one row per sample: time, radios, positions, rss,
+path loss, augmented flag and every link feature.
+  --out FILE.csv          where the samples go (required with a mission)
+  --no-augment            no noise-floor samples for silent links
 
 Scans (default: a generated straight + L-shaped tunnel, 4 m x 3 m section):
   --scans FILE.csv        table with columns origin_x_m, origin_y_m,
@@ -68,6 +79,9 @@ struct Options {
   std::string csv_out;
   std::string save_map;
   bool quiet = false;
+  std::string mission_dir;
+  std::string samples_out;
+  bool augment = true;
   propeml::MapParams map;
   propeml::FeatureParams features;
 };
@@ -131,10 +145,18 @@ Options parseArgs(int argc, char** argv) {
       o.save_map = next();
     } else if (a == "--quiet") {
       o.quiet = true;
+    } else if (a == "--out") {
+      o.samples_out = next();
+    } else if (a == "--no-augment") {
+      o.augment = false;
+    } else if (!a.empty() && a[0] != '-' && o.mission_dir.empty()) {
+      o.mission_dir = a;
     } else {
       usageError("unknown argument '" + a + "'");
     }
   }
+  if (!o.mission_dir.empty() && o.samples_out.empty()) usageError("a mission needs --out SAMPLES.csv");
+  if (o.mission_dir.empty() && !o.samples_out.empty()) usageError("--out goes with a mission directory");
   try {
     o.map.validate();
     o.features.validate();
@@ -228,8 +250,42 @@ std::string formatLink(const Link& l) {
 
 }  // namespace
 
+/// Mission mode: causal replay into a samples CSV.
+int replayMission(const Options& opt) {
+  propeml::LoadReport report;
+  auto mission = propeml::loadMission(opt.mission_dir, &report);
+  for (const auto& w : report.warnings) std::cerr << "warning: " << w << "\n";
+  if (!mission) fail(mission.error());
+  propeml::FeatureParams features = opt.features;
+  features.carrier_frequency_hz = mission->carrier_frequency_hz;
+  propeml::ReplayParams rp;
+  rp.augment = opt.augment;
+  propeml::MissionReplay replay(mission.value(), opt.map, features, rp);
+  const std::string tmp = opt.samples_out + ".tmp";
+  std::ofstream out(tmp);
+  if (!out) fail(opt.samples_out + ": cannot write");
+  out << propeml::sampleCsvHeader() << "\n";
+  const auto t0 = std::chrono::steady_clock::now();
+  const propeml::ReplayStats st = replay.run([&out](const propeml::Sample& s) { out << propeml::sampleCsvRow(s) << "\n"; });
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  out.close();
+  if (!out || std::rename(tmp.c_str(), opt.samples_out.c_str()) != 0) fail(opt.samples_out + ": cannot write");
+  for (const auto& w : st.warnings) std::cerr << "warning: " << w << "\n";
+  std::fprintf(stderr,
+               "mission %s: %.0f s, %zu radios, %zu scans integrated (%zu failed, %zu points), %zu rss rows\n"
+               "samples: %zu measured + %zu augmented -> %s\n"
+               "dropped: %zu unknown position, %zu static-radio outlier, %zu degenerate link; %zu rows skipped at load\n"
+               "replay %.2f s: load %.2f s, integrate %.2f s, features %.2f s\n",
+               mission->name.c_str(), mission->endTime() - mission->startTime(), mission->radios.size(),
+               st.scans_integrated, st.scans_failed, st.points_integrated, st.rss_rows, st.samples_measured,
+               st.samples_augmented, opt.samples_out.c_str(), st.dropped_unknown_position, st.dropped_outlier,
+               st.dropped_degenerate, report.skipped_rows, total, st.load_s, st.integrate_s, st.features_s);
+  return 0;
+}
+
 int main(int argc, char** argv) {
   Options opt = parseArgs(argc, argv);
+  if (!opt.mission_dir.empty()) return replayMission(opt);
   propeml::OccupancyMap map(opt.map);
   propeml::LinkFeatureExtractor extractor(opt.features);
 

@@ -1,0 +1,190 @@
+#include "propeml/replay.h"
+
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <limits>
+#include <map>
+#include <sstream>
+
+#include "propeml/io.h"
+
+namespace propeml {
+
+void ReplayParams::validate() const {
+  tracks.validate();
+  if (!(augment_silence_s > 0.0 && augment_silence_s <= 3600.0)) {
+    throw paramError("replay.augment_silence_s", augment_silence_s, "must be in (0, 3600] s");
+  }
+  if (!(augment_period_s > 0.0 && augment_period_s <= 60.0)) {
+    throw paramError("replay.augment_period_s", augment_period_s, "must be in (0, 60] s");
+  }
+}
+
+namespace {
+const ReplayParams& validated(const ReplayParams& p) {
+  p.validate();
+  return p;
+}
+
+double seconds(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+}  // namespace
+
+MissionReplay::MissionReplay(const Mission& mission, const MapParams& map_params,
+                             const FeatureParams& feature_params, const ReplayParams& replay_params)
+    : mission_(mission),
+      map_(map_params),
+      extractor_(feature_params),
+      params_(validated(replay_params)),
+      tracks_(mission, replay_params.tracks) {}
+
+ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_sample) {
+  using Clock = std::chrono::steady_clock;
+  ReplayStats st;
+  const std::size_t n_radios = mission_.radios.size();
+  // Per unordered pair (i < j): the last report in either direction, and
+  // since when both positions have been known.
+  const double never = -std::numeric_limits<double>::infinity();
+  std::vector<double> last_report(n_radios * n_radios, never);
+  std::vector<double> known_since(n_radios * n_radios, std::numeric_limits<double>::quiet_NaN());
+  std::map<std::string, std::size_t> index;
+  for (std::size_t i = 0; i < n_radios; ++i) index[mission_.radios[i].id] = i;
+  auto pair = [n_radios](std::size_t a, std::size_t b) { return a < b ? a * n_radios + b : b * n_radios + a; };
+
+  auto emit = [&](Sample& s, const RadioPosition& tx, const RadioPosition& rx) {
+    s.tx = tx.position;
+    s.rx = rx.position;
+    const auto t0 = Clock::now();
+    auto f = extractor_.compute(map_, s.tx, s.rx);
+    st.features_s += seconds(t0, Clock::now());
+    if (!f) {
+      ++st.dropped_degenerate;
+      return;
+    }
+    s.features = f.value();
+    (s.augmented ? st.samples_augmented : st.samples_measured)++;
+    on_sample(s);
+  };
+
+  std::size_t next_scan = 0;
+  auto integrateUpTo = [&](double t) {
+    while (next_scan < mission_.scans.size() && mission_.scans[next_scan].t_s <= t) {
+      const ScanRecord& scan = mission_.scans[next_scan++];
+      const auto t0 = Clock::now();
+      auto pts = loadPcd(scan.path);
+      const auto t1 = Clock::now();
+      st.load_s += seconds(t0, t1);
+      if (!pts) {
+        ++st.scans_failed;
+        st.warnings.push_back(pts.error() + " (scans.csv:" + std::to_string(scan.line) + ", scan skipped)");
+        continue;
+      }
+      auto res = map_.insertScan(scan.origin, pts.value());
+      st.integrate_s += seconds(t1, Clock::now());
+      if (!res) {
+        ++st.scans_failed;
+        st.warnings.push_back("scans.csv:" + std::to_string(scan.line) + ": " + res.error() + " (scan skipped)");
+        continue;
+      }
+      ++st.scans_integrated;
+      st.points_integrated += res->points_used;
+    }
+  };
+
+  const double start = mission_.startTime();
+  const double end = mission_.endTime();
+  const double period = params_.augment_period_s;
+  long next_tick = 0;  // augmentation tick k is at start + k * period
+  std::size_t next_rss = 0;
+  const std::size_t n_ticks = params_.augment ? std::size_t(std::floor((end - start) / period)) + 1 : 0;
+
+  auto tick = [&](double t) {
+    std::vector<RadioPosition> pos(n_radios);
+    for (std::size_t i = 0; i < n_radios; ++i) pos[i] = tracks_.at(mission_.radios[i].id, t);
+    for (std::size_t i = 0; i < n_radios; ++i) {
+      for (std::size_t j = i + 1; j < n_radios; ++j) {
+        const std::size_t p = pair(i, j);
+        if (!pos[i].known() || !pos[j].known()) {
+          known_since[p] = std::numeric_limits<double>::quiet_NaN();
+          continue;
+        }
+        if (std::isnan(known_since[p])) known_since[p] = t;
+        const double silent_since = std::max(last_report[p], known_since[p]);
+        // 1e-9: tick times are sums of periods, the silence is a whole number of them
+        if (t - silent_since + 1e-9 < params_.augment_silence_s) continue;
+        Sample s;
+        s.t_s = t;
+        s.tx_id = mission_.radios[i].id;
+        s.rx_id = mission_.radios[j].id;
+        s.rss_dbm = mission_.noise_floor_dbm;
+        s.path_loss_db = mission_.radios[i].tx_power_dbm - mission_.noise_floor_dbm;
+        s.augmented = true;
+        emit(s, pos[i], pos[j]);
+      }
+    }
+  };
+
+  // Merge RSS rows and augmentation ticks in time order; scans go first.
+  while (next_rss < mission_.rss.size() || std::size_t(next_tick) < n_ticks) {
+    const double t_rss = next_rss < mission_.rss.size() ? mission_.rss[next_rss].t_s
+                                                        : std::numeric_limits<double>::infinity();
+    const double t_tick = std::size_t(next_tick) < n_ticks ? start + double(next_tick) * period
+                                                           : std::numeric_limits<double>::infinity();
+    if (t_rss <= t_tick) {
+      const RssRecord& row = mission_.rss[next_rss++];
+      ++st.rss_rows;
+      integrateUpTo(row.t_s);
+      const std::size_t a = index.at(row.tx_id), b = index.at(row.rx_id);
+      last_report[pair(a, b)] = row.t_s;  // heard: the link is not lost, used or not
+      const RadioPosition tx = tracks_.at(row.tx_id, row.t_s);
+      const RadioPosition rx = tracks_.at(row.rx_id, row.t_s);
+      if (tx.status == RadioPosition::Status::kOutlier || rx.status == RadioPosition::Status::kOutlier) {
+        ++st.dropped_outlier;
+        continue;
+      }
+      if (!tx.known() || !rx.known()) {
+        ++st.dropped_unknown_position;
+        continue;
+      }
+      Sample s;
+      s.t_s = row.t_s;
+      s.tx_id = row.tx_id;
+      s.rx_id = row.rx_id;
+      s.rss_dbm = row.rss_dbm;
+      s.path_loss_db = mission_.radios[a].tx_power_dbm - row.rss_dbm;
+      emit(s, tx, rx);
+    } else {
+      integrateUpTo(t_tick);
+      tick(t_tick);
+      ++next_tick;
+    }
+  }
+  integrateUpTo(std::numeric_limits<double>::infinity());  // the map ends complete
+  return st;
+}
+
+std::vector<Sample> MissionReplay::runAll(ReplayStats* stats) {
+  std::vector<Sample> out;
+  ReplayStats st = run([&out](const Sample& s) { out.push_back(s); });
+  if (stats) *stats = st;
+  return out;
+}
+
+std::string sampleCsvHeader() {
+  std::string h = "t_s,tx_id,rx_id,tx_x_m,tx_y_m,tx_z_m,rx_x_m,rx_y_m,rx_z_m,rss_dbm,path_loss_db,augmented";
+  for (const auto& n : linkFeatureNames()) h += "," + n;
+  return h;
+}
+
+std::string sampleCsvRow(const Sample& s) {
+  std::ostringstream os;
+  os << std::setprecision(10) << s.t_s << "," << s.tx_id << "," << s.rx_id << "," << s.tx.x() << "," << s.tx.y() << ","
+     << s.tx.z() << "," << s.rx.x() << "," << s.rx.y() << "," << s.rx.z() << "," << s.rss_dbm << "," << s.path_loss_db
+     << "," << (s.augmented ? 1 : 0);
+  for (double v : linkFeatureValues(s.features)) os << "," << v;
+  return os.str();
+}
+
+}  // namespace propeml
