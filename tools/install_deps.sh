@@ -30,6 +30,8 @@ PKGS=(
   libgtest-dev googletest libbenchmark-dev
   # visualisation (rviz under Xvfb, screenshots)
   rviz xvfb xauth imagemagick
+  # mission simulator (tools/sim): Dr.Jit CPU backend (LLVM 15 crashes it), venv
+  libllvm19 python3-venv
 )
 
 missing=()
