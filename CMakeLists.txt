@@ -80,7 +80,8 @@ add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
 target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
-  PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>")
+  PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>"
+  PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions")
 add_dependencies(propeml_core_tests propeml_features)
 gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
 
@@ -93,6 +94,16 @@ target_link_libraries(propeml_pcl_tests PRIVATE propeml_core GTest::gtest GTest:
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
 target_compile_options(propeml_pcl_tests PRIVATE ${PROPEML_WARNINGS})
 gtest_discover_tests(propeml_pcl_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
+
+# The mission simulator, once: install (Sionna RT into build/sim-venv), a
+# --quick mission, its replay, determinism. Needs PyPI the first time.
+option(PROPEML_SIM_SMOKE_TEST "Register the simulator smoke test" ON)
+if(PROPEML_SIM_SMOKE_TEST)
+  add_test(NAME sim.quick_smoke
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/sim/quick_smoke.sh $<TARGET_FILE:propeml_features>
+            ${CMAKE_CURRENT_BINARY_DIR}/sim_smoke)
+  set_tests_properties(sim.quick_smoke PROPERTIES TIMEOUT 900)
+endif()
 
 # ----------------------------------------------------------------------------
 # Benchmarks (Google Benchmark; built, never part of the test run)

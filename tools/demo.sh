@@ -1,11 +1,19 @@
 #!/usr/bin/env bash
-# The README's main job: builds propeml (installing missing Debian packages)
-# and runs propeml_features on the generated straight + L-shaped tunnel,
-# printing the features of a few links. Extra arguments go to
-# propeml_features (see `propeml_features --help`).
+# The README's main job: builds propeml (installing missing Debian packages),
+# then
+#  1. runs propeml_features on the generated straight + L-shaped tunnel and
+#     prints the features of a few links;
+#  2. replays the bundled mine mission causally and writes its training
+#     samples (build/demo/mine_seed1_samples.csv).
+# Arguments, if any, go to the first propeml_features run instead.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-mkdir -p "$root/build"
+mkdir -p "$root/build/demo"
 "$root/tools/build.sh" "$root/build-release" >"$root/build/demo-build.log" 2>&1 || {
   tail -50 "$root/build/demo-build.log"; echo "build failed (log: build/demo-build.log)"; exit 1; }
-exec "$root/build-release/devel/lib/propeml/propeml_features" "$@"
+exe="$root/build-release/devel/lib/propeml/propeml_features"
+echo "== link features in a generated tunnel"
+"$exe" "$@"
+echo
+echo "== causal replay of the bundled mission data/missions/mine_seed1"
+"$exe" "$root/data/missions/mine_seed1" --out "$root/build/demo/mine_seed1_samples.csv"
