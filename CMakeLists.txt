@@ -33,6 +33,7 @@ endif()
 find_package(catkin REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(octomap REQUIRED)
+find_package(Ceres REQUIRED)
 
 catkin_package(
   INCLUDE_DIRS include
@@ -40,12 +41,13 @@ catkin_package(
 )
 
 # ----------------------------------------------------------------------------
-# Core library: ROS-free (Eigen, OctoMap; PCD files are read by our own
-# reader, as PCL 1.13's crashes on malformed files)
+# Core library: ROS-free (Eigen, OctoMap, Ceres; PCD files are read by our
+# own reader, as PCL 1.13's crashes on malformed files)
 add_library(propeml_core
   src/core/io.cpp
   src/core/link_features.cpp
   src/core/mission.cpp
+  src/core/models.cpp
   src/core/occupancy_map.cpp
   src/core/radio.cpp
   src/core/replay.cpp
@@ -53,7 +55,7 @@ add_library(propeml_core
 )
 target_include_directories(propeml_core PUBLIC include)
 target_include_directories(propeml_core SYSTEM PUBLIC ${OCTOMAP_INCLUDE_DIRS})
-target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES})
+target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres)
 target_compile_options(propeml_core PRIVATE ${PROPEML_WARNINGS})
 set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

@@ -15,6 +15,7 @@
 
   <depend>eigen</depend>
   <depend>octomap</depend>
+  <depend>libceres-dev</depend>
   <depend>libpcl-all-dev</depend>
 
   <test_depend>gtest</test_depend>

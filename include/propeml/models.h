@@ -1,0 +1,61 @@
+#pragma once
+/// @file models.h
+/// The eleven path-loss models of PropEM-L: six conventional models fitted by
+/// least squares (Ceres) and five MLPs (mlp.h). Every model predicts the path
+/// loss [dB] of a link from its LinkFeatures.
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "propeml/expected.h"
+#include "propeml/link_features.h"
+#include "propeml/mlp.h"
+
+namespace propeml {
+
+/// A labelled example: the features of a link and its measured path loss.
+struct Example {
+  LinkFeatures features;
+  double path_loss_db = 0.0;
+};
+
+class PathLossModel {
+ public:
+  virtual ~PathLossModel() = default;
+  virtual std::string name() const = 0;
+  /// Fits from scratch on the examples (offline training).
+  virtual Expected<bool> fit(const std::vector<Example>& examples) = 0;
+  /// The online update: `recent` are the examples since the last update,
+  /// `all` every example of the current mission so far. Conventional models
+  /// refit on `all`; MLPs train `epochs` epochs on `recent` from their
+  /// current weights. A failed update leaves the model as it was.
+  virtual Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all,
+                                int epochs) = 0;
+  /// Predicted path loss [dB]; finite for any finite features.
+  virtual double predict(const LinkFeatures& f) const = 0;
+  /// Fitted parameters by name ("environment inference"); empty for MLPs.
+  virtual std::map<std::string, double> parameters() const { return {}; }
+  virtual bool fitted() const = 0;
+  virtual std::unique_ptr<PathLossModel> clone() const = 0;
+  /// Writes the model to a file atomically; returns "" or an error.
+  virtual std::string save(const std::string& path) const = 0;
+};
+
+/// The model names, in table order: simple_path_loss, visibility,
+/// shadowing_heuristic, two_ray, knife_edge, reflection_diffraction, nn_vis,
+/// nn_vox, nn_ref, nn_diff, nn_all.
+const std::vector<std::string>& modelNames();
+
+/// A new, unfitted model by name; an error for an unknown name. MLPs use
+/// `mlp` (hidden width, depth, Adam, epochs, seed).
+Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp = MlpParams());
+
+/// Reads a model written by PathLossModel::save (the name is in the file).
+Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp = MlpParams());
+
+/// The MLP input vector of a model (empty name -> error).
+std::vector<double> mlpInputs(const std::string& model, const LinkFeatures& f);
+
+}  // namespace propeml

@@ -1,0 +1,401 @@
+#include "propeml/models.h"
+
+#include <ceres/ceres.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <iomanip>
+#include <sstream>
+
+namespace propeml {
+
+const std::vector<std::string>& modelNames() {
+  static const std::vector<std::string> names = {
+      "simple_path_loss", "visibility", "shadowing_heuristic", "two_ray", "knife_edge", "reflection_diffraction",
+      "nn_vis",           "nn_vox",     "nn_ref",              "nn_diff", "nn_all"};
+  return names;
+}
+
+namespace {
+
+constexpr const char* kConventionalMagic = "propeml-model/1";
+
+// ---------------------------------------------------------------------------
+// Conventional models: PL = theta . phi(f) + offset(f), fitted by Ceres.
+
+constexpr int kMaxTerms = 3;
+
+/// Residual theta . phi + offset - PL of one example (N parameters).
+template <int N>
+struct LinearResidual {
+  double phi[N];
+  double offset;
+  double target;
+  template <typename T>
+  bool operator()(const T* const theta, T* residual) const {
+    T r = T(offset - target);
+    for (int i = 0; i < N; ++i) r += theta[i] * T(phi[i]);
+    residual[0] = r;
+    return true;
+  }
+};
+
+/// One least-squares line (or plane) over a subset of the examples.
+struct LinearFit {
+  std::vector<std::string> names;  // parameter names
+  std::vector<double> theta;
+  std::vector<double> lower;  // lower bounds (-inf: none)
+  std::size_t n = 0;          // examples used
+};
+
+using PhiFn = std::function<void(const LinkFeatures&, double* phi)>;
+using OffsetFn = std::function<double(const LinkFeatures&)>;
+
+/// 10 log10(d / 1 m): the log-distance regressor (eta is per decade / 10).
+double tenLogD(const LinkFeatures& f) { return 10.0 * f.log10_distance; }
+
+Expected<bool> solve(LinearFit& fit, const std::vector<const Example*>& ex, const PhiFn& phi, const OffsetFn& off) {
+  const int N = int(fit.theta.size());
+  fit.n = ex.size();
+  if (ex.size() < std::size_t(N)) {
+    return Expected<bool>::failure("needs at least " + std::to_string(N) + " examples, got " +
+                                   std::to_string(ex.size()));
+  }
+  ceres::Problem problem;
+  double* theta = fit.theta.data();
+  for (const Example* e : ex) {
+    double p[kMaxTerms] = {0, 0, 0};
+    phi(e->features, p);
+    const double o = off(e->features);
+    ceres::CostFunction* cost = nullptr;
+    if (N == 2) {
+      cost = new ceres::AutoDiffCostFunction<LinearResidual<2>, 1, 2>(
+          new LinearResidual<2>{{p[0], p[1]}, o, e->path_loss_db});
+    } else {
+      cost = new ceres::AutoDiffCostFunction<LinearResidual<3>, 1, 3>(
+          new LinearResidual<3>{{p[0], p[1], p[2]}, o, e->path_loss_db});
+    }
+    problem.AddResidualBlock(cost, nullptr, theta);
+  }
+  for (int i = 0; i < N; ++i) {
+    if (std::isfinite(fit.lower[std::size_t(i)])) problem.SetParameterLowerBound(theta, i, fit.lower[std::size_t(i)]);
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = 50;
+  options.logging_type = ceres::SILENT;
+  options.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  for (double t : fit.theta) {
+    if (!std::isfinite(t)) return Expected<bool>::failure("least squares did not converge");
+  }
+  if (summary.termination_type == ceres::FAILURE) return Expected<bool>::failure(summary.BriefReport());
+  return true;
+}
+
+/// A line PL0 + eta * 10 log10 d plus an optional third term, with a fixed
+/// offset; optionally on a subset of the examples.
+struct LineSpec {
+  std::string suffix;  // parameter name suffix, e.g. "_los"
+  std::function<bool(const LinkFeatures&)> select;  // which examples
+};
+
+class ConventionalModel : public PathLossModel {
+ public:
+  struct Spec {
+    std::string name;
+    std::vector<LineSpec> lines;         // one fit per line (visibility: two)
+    std::function<std::size_t(const LinkFeatures&)> which;  // line used for a prediction
+    std::string third_name;              // "" for a plain line, else the extra term's parameter
+    std::function<double(const LinkFeatures&)> third;  // its regressor
+    double third_lower = -INFINITY;
+    OffsetFn offset;                     // fixed term added to the line
+  };
+
+  explicit ConventionalModel(Spec spec) : spec_(std::move(spec)) { reset(); }
+
+  std::string name() const override { return spec_.name; }
+  bool fitted() const override { return fitted_; }
+  std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<ConventionalModel>(*this); }
+
+  Expected<bool> fit(const std::vector<Example>& examples) override {
+    ConventionalModel trial(*this);
+    trial.reset();
+    auto r = trial.fitAll(examples);
+    if (!r) return r;
+    *this = trial;  // only a successful fit replaces the model
+    return true;
+  }
+
+  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>& all, int) override {
+    return fit(all);
+  }
+
+  double predict(const LinkFeatures& f) const override {
+    const LinearFit& fit = fits_[spec_.which ? spec_.which(f) : 0];
+    double pl = fit.theta[0] + fit.theta[1] * tenLogD(f);
+    if (!spec_.third_name.empty()) pl += fit.theta[2] * spec_.third(f);
+    if (spec_.offset) pl += spec_.offset(f);
+    return pl;
+  }
+
+  std::map<std::string, double> parameters() const override {
+    std::map<std::string, double> p;
+    for (std::size_t l = 0; l < fits_.size(); ++l) {
+      for (std::size_t i = 0; i < fits_[l].names.size(); ++i) p[fits_[l].names[i]] = fits_[l].theta[i];
+      p["n" + spec_.lines[l].suffix] = double(fits_[l].n);
+    }
+    return p;
+  }
+
+  std::string save(const std::string& path) const override {
+    const std::string tmp = path + ".tmp";
+    {
+      std::ofstream out(tmp, std::ios::trunc);
+      if (!out) return path + ": cannot write";
+      out << kConventionalMagic << "\nmodel " << spec_.name << "\nfitted " << (fitted_ ? 1 : 0) << "\n"
+          << std::setprecision(17);
+      for (const auto& fit : fits_) {
+        out << "line " << fit.n;
+        for (double t : fit.theta) out << " " << t;
+        out << "\n";
+      }
+      out << "end\n";
+      if (!out.flush()) return path + ": cannot write";
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot replace";
+    return "";
+  }
+
+  /// Reads the fitted lines from a stream positioned after the model line.
+  std::string read(std::istream& in) {
+    std::string k;
+    int fitted = 0;
+    if (!(in >> k) || k != "fitted" || !(in >> fitted)) return "corrupt header";
+    for (auto& fit : fits_) {
+      if (!(in >> k) || k != "line" || !(in >> fit.n)) return "missing line";
+      for (double& t : fit.theta) {
+        if (!(in >> t) || !std::isfinite(t)) return "corrupt parameters";
+      }
+    }
+    if (!(in >> k) || k != "end") return "truncated";
+    fitted_ = fitted != 0;
+    return "";
+  }
+
+ private:
+  void reset() {
+    fits_.clear();
+    for (const LineSpec& l : spec_.lines) {
+      LinearFit fit;
+      fit.names = {"pl0" + l.suffix + "_db", "eta" + l.suffix};
+      // an untrained model is a free-space-like prior: 40 dB at 1 m, eta = 2
+      fit.theta = {40.0, 2.0};
+      fit.lower = {-INFINITY, -INFINITY};
+      if (!spec_.third_name.empty()) {
+        fit.names.push_back(spec_.third_name);
+        fit.theta.push_back(0.0);
+        fit.lower.push_back(spec_.third_lower);
+      }
+      fits_.push_back(fit);
+    }
+    fitted_ = false;
+  }
+
+  Expected<bool> fitAll(const std::vector<Example>& examples) {
+    std::vector<const Example*> all;
+    for (const Example& e : examples) all.push_back(&e);
+    const bool third = !spec_.third_name.empty();
+    auto third_fn = spec_.third;
+    PhiFn phi = [third, third_fn](const LinkFeatures& f, double* p) {
+      p[0] = 1.0;
+      p[1] = tenLogD(f);
+      if (third) p[2] = third_fn(f);
+    };
+    OffsetFn off = spec_.offset ? spec_.offset : OffsetFn([](const LinkFeatures&) { return 0.0; });
+    for (std::size_t l = 0; l < fits_.size(); ++l) {
+      std::vector<const Example*> subset;
+      for (const Example* e : all) {
+        if (!spec_.lines[l].select || spec_.lines[l].select(e->features)) subset.push_back(e);
+      }
+      // A subset too small for its own line (e.g. no line-of-sight link at
+      // all) gets the line of every example; its count says so.
+      const bool own = subset.size() >= fits_[l].theta.size() + 1;
+      auto r = solve(fits_[l], own ? subset : all, phi, off);
+      if (!r) return Expected<bool>::failure(spec_.name + ": " + r.error());
+      fits_[l].n = own ? subset.size() : 0;
+    }
+    fitted_ = true;
+    return true;
+  }
+
+  Spec spec_;
+  std::vector<LinearFit> fits_;
+  bool fitted_ = false;
+};
+
+ConventionalModel::Spec conventionalSpec(const std::string& name) {
+  ConventionalModel::Spec s;
+  s.name = name;
+  s.lines = {{"", nullptr}};
+  if (name == "visibility") {
+    s.lines = {{"_los", [](const LinkFeatures& f) { return f.strictly_visible; }},
+               {"_nlos", [](const LinkFeatures& f) { return !f.strictly_visible; }}};
+    s.which = [](const LinkFeatures& f) { return f.strictly_visible ? std::size_t(0) : std::size_t(1); };
+  } else if (name == "shadowing_heuristic") {
+    s.third_name = "alpha_db_per_m";
+    s.third = [](const LinkFeatures& f) { return f.not_free_length_m; };
+    s.third_lower = 0.0;
+  } else if (name == "two_ray") {
+    s.offset = [](const LinkFeatures& f) { return -f.reflection_loss_db; };
+  } else if (name == "knife_edge") {
+    s.offset = [](const LinkFeatures& f) { return f.diffraction_loss_db; };
+  } else if (name == "reflection_diffraction") {
+    // Filiposka & Trajanov: a clear first Fresnel zone -> two-ray; otherwise
+    // diffraction, ignoring constructive reflection.
+    s.offset = [](const LinkFeatures& f) {
+      if (f.max_v <= -0.8) return -f.reflection_loss_db;
+      return -std::min(f.reflection_loss_db, 0.0) + f.diffraction_loss_db;
+    };
+  }
+  return s;
+}
+
+bool isConventional(const std::string& name) {
+  const auto& n = modelNames();
+  return std::find(n.begin(), n.begin() + 6, name) != n.begin() + 6;
+}
+
+// ---------------------------------------------------------------------------
+// MLP models
+
+class MlpModel : public PathLossModel {
+ public:
+  MlpModel(std::string name, const MlpParams& params)
+      : name_(std::move(name)), mlp_(int(mlpInputs(name_, LinkFeatures()).size()), params) {}
+  MlpModel(std::string name, Mlp mlp) : name_(std::move(name)), mlp_(std::move(mlp)) {}
+
+  std::string name() const override { return name_; }
+  bool fitted() const override { return mlp_.trained(); }
+  std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<MlpModel>(*this); }
+
+  Expected<bool> fit(const std::vector<Example>& examples) override {
+    Eigen::MatrixXd X;
+    Eigen::VectorXd y;
+    matrices(examples, X, y);
+    Mlp trial = mlp_;
+    auto r = trial.train(X, y);
+    if (!r) return Expected<bool>::failure(name_ + ": " + r.error());
+    mlp_ = trial;
+    return true;
+  }
+
+  Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>&, int epochs) override {
+    if (recent.empty()) return true;
+    Eigen::MatrixXd X;
+    Eigen::VectorXd y;
+    matrices(recent, X, y);
+    auto r = mlp_.trainOnline(X, y, epochs);  // restores its weights on failure
+    if (!r) return Expected<bool>::failure(name_ + ": " + r.error());
+    return true;
+  }
+
+  double predict(const LinkFeatures& f) const override {
+    if (!mlp_.trained()) return 40.0 + 20.0 * f.log10_distance;  // untrained: free-space-like prior
+    const std::vector<double> in = mlpInputs(name_, f);
+    const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(in.data(), Eigen::Index(in.size()));
+    const double p = mlp_.predict(x);
+    return std::isfinite(p) ? p : 40.0 + 20.0 * f.log10_distance;
+  }
+
+  std::string save(const std::string& path) const override {
+    const std::string tmp = path + ".tmp";
+    {
+      std::ofstream out(tmp, std::ios::trunc);
+      if (!out) return path + ": cannot write";
+      out << kConventionalMagic << "\nmodel " << name_ << "\n";
+      mlp_.write(out);
+      if (!out.flush()) return path + ": cannot write";
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot replace";
+    return "";
+  }
+
+  const Mlp& mlp() const { return mlp_; }
+
+ private:
+  void matrices(const std::vector<Example>& ex, Eigen::MatrixXd& X, Eigen::VectorXd& y) const {
+    X.resize(mlp_.inputs(), Eigen::Index(ex.size()));
+    y.resize(Eigen::Index(ex.size()));
+    for (std::size_t i = 0; i < ex.size(); ++i) {
+      const std::vector<double> in = mlpInputs(name_, ex[i].features);
+      for (std::size_t k = 0; k < in.size(); ++k) X(Eigen::Index(k), Eigen::Index(i)) = in[k];
+      y(Eigen::Index(i)) = ex[i].path_loss_db;
+    }
+  }
+
+  std::string name_;
+  Mlp mlp_;
+};
+
+}  // namespace
+
+std::vector<double> mlpInputs(const std::string& model, const LinkFeatures& f) {
+  const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;
+  if (model == "nn_vis") return {f.log10_distance, vis, nvis};
+  if (model == "nn_vox") {
+    return {f.log10_distance, double(f.n_occupied), double(f.n_maybe), double(f.n_free), double(f.n_unknown)};
+  }
+  if (model == "nn_ref") return {f.log10_distance, f.reflection_loss_db};
+  if (model == "nn_diff") return {f.log10_distance, f.diffraction_loss_db};
+  if (model == "nn_all") {
+    return {f.log10_distance, double(f.n_occupied), double(f.n_maybe), double(f.n_free), double(f.n_unknown),
+            vis, nvis, f.diffraction_loss_db};
+  }
+  return {};
+}
+
+Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp) {
+  using Result = Expected<std::unique_ptr<PathLossModel>>;
+  const auto& names = modelNames();
+  if (std::find(names.begin(), names.end(), name) == names.end()) {
+    std::string all;
+    for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
+    return Result::failure("unknown model '" + name + "' (models: " + all + ")");
+  }
+  if (isConventional(name)) return Result(std::make_unique<ConventionalModel>(conventionalSpec(name)));
+  try {
+    return Result(std::make_unique<MlpModel>(name, mlp));
+  } catch (const ParamError& e) {
+    return Result::failure(e.what());
+  }
+}
+
+Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp) {
+  using Result = Expected<std::unique_ptr<PathLossModel>>;
+  std::ifstream in(path);
+  if (!in) return Result::failure(path + ": cannot open model file");
+  std::string magic, key, name;
+  std::getline(in, magic);
+  if (magic != kConventionalMagic) return Result::failure(path + ": not a " + std::string(kConventionalMagic) + " file");
+  if (!(in >> key >> name) || key != "model") return Result::failure(path + ": no model line");
+  if (isConventional(name)) {
+    auto m = std::make_unique<ConventionalModel>(conventionalSpec(name));
+    const std::string err = m->read(in);
+    if (!err.empty()) return Result::failure(path + ": " + err);
+    return Result(std::move(m));
+  }
+  if (mlpInputs(name, LinkFeatures()).empty()) return Result::failure(path + ": unknown model '" + name + "'");
+  auto m = Mlp::read(in, path, mlp);  // the rest of the file is the network
+  if (!m) return Result::failure(m.error());
+  if (m->inputs() != int(mlpInputs(name, LinkFeatures()).size())) {
+    return Result::failure(path + ": " + name + " needs " + std::to_string(mlpInputs(name, LinkFeatures()).size()) +
+                           " inputs, the file has " + std::to_string(m->inputs()));
+  }
+  return Result(std::make_unique<MlpModel>(name, m.value()));
+}
+
+}  // namespace propeml

@@ -1,0 +1,200 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <random>
+
+#include "propeml/models.h"
+
+namespace propeml {
+namespace {
+
+/// Synthetic examples over 2..200 m: half visible, not-free lengths,
+/// reflection and diffraction terms; path loss from `truth` plus noise.
+std::vector<Example> synthetic(const std::function<double(const LinkFeatures&)>& truth, double noise_db,
+                               std::uint32_t seed, int n = 600) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> logd(std::log10(2.0), std::log10(200.0)), u(0, 1);
+  std::normal_distribution<double> noise(0, noise_db);
+  std::vector<Example> ex;
+  for (int i = 0; i < n; ++i) {
+    Example e;
+    LinkFeatures& f = e.features;
+    f.log10_distance = logd(rng);
+    f.distance_m = std::pow(10.0, f.log10_distance);
+    f.strictly_visible = u(rng) < 0.5;
+    f.strictly_not_visible = !f.strictly_visible && u(rng) < 0.7;
+    f.not_free_length_m = f.strictly_visible ? 0.0 : 30.0 * u(rng);
+    f.n_occupied = f.strictly_not_visible ? 1 + int(5 * u(rng)) : 0;
+    f.n_free = int(f.distance_m / 0.5);
+    f.reflection_loss_db = -20.0 + 26.0 * u(rng);
+    f.max_v = -1.4 + 4.0 * u(rng);
+    f.diffraction_loss_db = f.max_v > -0.78 ? 6.9 + 20 * std::log10(std::sqrt((f.max_v - 0.1) * (f.max_v - 0.1) + 1) + f.max_v - 0.1) : 0.0;
+    e.path_loss_db = truth(f) + noise(rng);
+    ex.push_back(e);
+  }
+  return ex;
+}
+
+double mae(const PathLossModel& m, const std::vector<Example>& ex) {
+  double s = 0;
+  for (const auto& e : ex) s += std::fabs(m.predict(e.features) - e.path_loss_db);
+  return s / double(ex.size());
+}
+
+std::unique_ptr<PathLossModel> fitted(const std::string& name, const std::vector<Example>& ex) {
+  auto m = makeModel(name);
+  EXPECT_TRUE(m) << m.error();
+  auto r = m.value()->fit(ex);
+  EXPECT_TRUE(r) << r.error();
+  return std::move(m.value());
+}
+
+TEST(Models, NamesAndUnknownName) {
+  ASSERT_EQ(modelNames().size(), 11u);
+  for (const auto& n : modelNames()) {
+    auto m = makeModel(n);
+    ASSERT_TRUE(m) << n;
+    EXPECT_EQ(m.value()->name(), n);
+    EXPECT_FALSE(m.value()->fitted());
+    EXPECT_TRUE(std::isfinite(m.value()->predict(LinkFeatures())));  // an untrained prior
+  }
+  auto bad = makeModel("nn_magic");
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().find("unknown model 'nn_magic'"), std::string::npos);
+}
+
+TEST(Models, LogDistanceRecoversItsParameters) {
+  const auto ex = synthetic([](const LinkFeatures& f) { return 35.0 + 10 * 2.7 * f.log10_distance; }, 0.0, 1);
+  auto m = fitted("simple_path_loss", ex);
+  EXPECT_NEAR(m->parameters().at("pl0_db"), 35.0, 1e-6);
+  EXPECT_NEAR(m->parameters().at("eta"), 2.7, 1e-8);
+  EXPECT_EQ(m->parameters().at("n"), 600.0);
+  EXPECT_LT(mae(*m, ex), 1e-6);
+}
+
+TEST(Models, VisibilityFitsTwoLines) {
+  const auto ex = synthetic(
+      [](const LinkFeatures& f) {
+        return f.strictly_visible ? 30.0 + 20.0 * f.log10_distance : 45.0 + 35.0 * f.log10_distance;
+      },
+      0.0, 2);
+  auto m = fitted("visibility", ex);
+  const auto p = m->parameters();
+  EXPECT_NEAR(p.at("pl0_los_db"), 30.0, 1e-6);
+  EXPECT_NEAR(p.at("eta_los"), 2.0, 1e-7);
+  EXPECT_NEAR(p.at("pl0_nlos_db"), 45.0, 1e-6);
+  EXPECT_NEAR(p.at("eta_nlos"), 3.5, 1e-7);
+  EXPECT_GT(p.at("n_los"), 200.0);
+  // the log-distance model cannot do this
+  EXPECT_GT(mae(*fitted("simple_path_loss", ex), ex), 3.0);
+}
+
+TEST(Models, ShadowingFindsTheLossPerMetreAndKeepsItNonNegative) {
+  const auto ex = synthetic(
+      [](const LinkFeatures& f) { return 40.0 + 18.0 * f.log10_distance + 0.43 * f.not_free_length_m; }, 0.5, 3);
+  auto m = fitted("shadowing_heuristic", ex);
+  EXPECT_NEAR(m->parameters().at("alpha_db_per_m"), 0.43, 0.02);
+  EXPECT_NEAR(m->parameters().at("eta"), 1.8, 0.05);
+  // a gain per metre of rock is not physical: bounded at 0
+  const auto neg = synthetic(
+      [](const LinkFeatures& f) { return 40.0 + 18.0 * f.log10_distance - 0.5 * f.not_free_length_m; }, 0.0, 4);
+  EXPECT_GE(fitted("shadowing_heuristic", neg)->parameters().at("alpha_db_per_m"), 0.0);
+}
+
+TEST(Models, TwoRayKnifeEdgeAndReflectionDiffractionUseTheirTerms) {
+  const auto two = synthetic(
+      [](const LinkFeatures& f) { return 38.0 + 21.0 * f.log10_distance - f.reflection_loss_db; }, 0.0, 5);
+  auto tr = fitted("two_ray", two);
+  EXPECT_NEAR(tr->parameters().at("eta"), 2.1, 1e-7);
+  EXPECT_LT(mae(*tr, two), 1e-6);
+
+  const auto ke = synthetic(
+      [](const LinkFeatures& f) { return 38.0 + 21.0 * f.log10_distance + f.diffraction_loss_db; }, 0.0, 6);
+  auto k = fitted("knife_edge", ke);
+  EXPECT_NEAR(k->parameters().at("pl0_db"), 38.0, 1e-6);
+  EXPECT_LT(mae(*k, ke), 1e-6);
+
+  const auto rd = synthetic(
+      [](const LinkFeatures& f) {
+        const double line = 38.0 + 21.0 * f.log10_distance;
+        return f.max_v <= -0.8 ? line - f.reflection_loss_db
+                               : line - std::min(f.reflection_loss_db, 0.0) + f.diffraction_loss_db;
+      },
+      0.0, 7);
+  auto r = fitted("reflection_diffraction", rd);
+  EXPECT_LT(mae(*r, rd), 1e-6);
+  EXPECT_GT(mae(*fitted("knife_edge", rd), rd), 1.0);
+}
+
+TEST(Models, MlpsLearnAndDifferFromTheLine) {
+  const auto ex = synthetic(
+      [](const LinkFeatures& f) {
+        return 35.0 + 22.0 * f.log10_distance + (f.strictly_visible ? 0.0 : 12.0) + 0.3 * f.diffraction_loss_db;
+      },
+      1.0, 8, 3000);
+  const double line = mae(*fitted("simple_path_loss", ex), ex);
+  for (const char* n : {"nn_vis", "nn_all"}) {
+    auto m = fitted(n, ex);
+    EXPECT_TRUE(m->fitted());
+    EXPECT_LT(mae(*m, ex), 0.5 * line) << n;
+  }
+}
+
+TEST(Models, SaveLoadRoundTripForEveryModel) {
+  const auto ex = synthetic([](const LinkFeatures& f) { return 35.0 + 25.0 * f.log10_distance; }, 2.0, 9);
+  char tmpl[] = "/tmp/propeml_models_XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  for (const auto& n : modelNames()) {
+    auto m = fitted(n, ex);
+    const std::string path = dir + "/" + n + ".txt";
+    ASSERT_EQ(m->save(path), "") << n;
+    auto l = loadModel(path);
+    ASSERT_TRUE(l) << l.error();
+    EXPECT_EQ(l.value()->name(), n);
+    EXPECT_TRUE(l.value()->fitted());
+    for (std::size_t i = 0; i < ex.size(); i += 37) {
+      EXPECT_NEAR(l.value()->predict(ex[i].features), m->predict(ex[i].features), 1e-9) << n;
+    }
+  }
+  {
+    std::ofstream(dir + "/junk.txt") << "propeml-model/1\nmodel visibility\nfitted 1\nline 3 1 2\n";
+  }
+  auto junk = loadModel(dir + "/junk.txt");
+  ASSERT_FALSE(junk);
+  EXPECT_NE(junk.error().find("junk.txt"), std::string::npos);
+  {
+    std::ofstream(dir + "/who.txt") << "propeml-model/1\nmodel nn_magic\n";
+  }
+  EXPECT_FALSE(loadModel(dir + "/who.txt"));
+  EXPECT_FALSE(loadModel(dir + "/none.txt"));
+}
+
+TEST(Models, AFailedFitLeavesTheModelAsItWas) {
+  const auto ex = synthetic([](const LinkFeatures& f) { return 35.0 + 25.0 * f.log10_distance; }, 0.0, 10);
+  auto m = fitted("simple_path_loss", ex);
+  const double before = m->predict(ex[0].features);
+  EXPECT_FALSE(m->fit({}));
+  EXPECT_FALSE(m->fit({ex[0]}));
+  EXPECT_EQ(m->predict(ex[0].features), before);
+  auto nn = fitted("nn_vox", ex);
+  const double nn_before = nn->predict(ex[0].features);
+  Example bad = ex[0];
+  bad.path_loss_db = std::nan("");
+  EXPECT_FALSE(nn->update({bad}, {bad}, 10));
+  EXPECT_EQ(nn->predict(ex[0].features), nn_before);
+}
+
+TEST(Models, OnlineUpdateAdaptsToANewEnvironment) {
+  const auto old_env = synthetic([](const LinkFeatures& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 11, 2000);
+  const auto new_env = synthetic([](const LinkFeatures& f) { return 50.0 + 30.0 * f.log10_distance; }, 1.0, 12, 400);
+  for (const char* n : {"simple_path_loss", "nn_vox"}) {
+    auto m = fitted(n, old_env);
+    const double before = mae(*m, new_env);
+    ASSERT_TRUE(m->update(new_env, new_env, 10)) << n;
+    EXPECT_LT(mae(*m, new_env), 0.5 * before) << n;
+  }
+}
+
+}  // namespace
+}  // namespace propeml
