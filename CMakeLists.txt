@@ -44,6 +44,7 @@ catkin_package(
 # Core library: ROS-free (Eigen, OctoMap, Ceres; PCD files are read by our
 # own reader, as PCL 1.13's crashes on malformed files)
 add_library(propeml_core
+  src/core/evaluation.cpp
   src/core/io.cpp
   src/core/link_features.cpp
   src/core/mission.cpp
@@ -65,11 +66,15 @@ add_executable(propeml_features src/tools/propeml_features.cpp)
 target_link_libraries(propeml_features PRIVATE propeml_core)
 target_compile_options(propeml_features PRIVATE ${PROPEML_WARNINGS})
 
+add_executable(propeml_eval src/tools/propeml_eval.cpp)
+target_link_libraries(propeml_eval PRIVATE propeml_core)
+target_compile_options(propeml_eval PRIVATE ${PROPEML_WARNINGS})
+
 install(TARGETS propeml_core
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
-install(TARGETS propeml_features RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(TARGETS propeml_features propeml_eval RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 
 # ----------------------------------------------------------------------------
@@ -83,8 +88,9 @@ target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>"
+  PROPEML_EVAL_EXE="$<TARGET_FILE:propeml_eval>"
   PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions")
-add_dependencies(propeml_core_tests propeml_features)
+add_dependencies(propeml_core_tests propeml_features propeml_eval)
 gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
 
 # Our PCD reader against files written by PCL (a binary of its own: PCL pulls

@@ -1,0 +1,317 @@
+// propeml_eval: trains the eleven PropEM-L models on one mission and scores
+// them there (holdout), on other missions (offline) and while adapting to
+// them (online), as in the paper's Tables I-III.
+//
+//   propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
+//                [--seed N] [--json FILE] [--save-models DIR]
+
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "propeml/evaluation.h"
+#include "propeml/mission.h"
+#include "propeml/replay.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+const char* kUsage = R"(usage: propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
+                    [--seed N] [--json FILE] [--save-models DIR]
+                    [--period S] [--epochs N] [--no-augment]
+
+Trains all 11 models (6 conventional, 5 MLPs) on a random 70 % of the train
+mission's samples and scores them (mean absolute error of the path loss, dB):
+  holdout  on the other 30 % of the train mission;
+  offline  on every sample of each --eval mission;
+  online   (--online) on each --eval mission, replayed in time order from the
+           offline models: every --period s (60) of mission time the MLPs
+           train --epochs (10) epochs on the last period's samples and the
+           conventional models are refit on the mission so far; each sample
+           is predicted before any update that used it.
+Prints the MAE tables, the feature correlations with the measured RSS and the
+fitted parameters; --json writes them; --save-models writes the models
+trained on the train mission (DIR/<model>.model, for the node).
+)";
+
+[[noreturn]] void usage(const std::string& msg) {
+  std::cerr << "propeml_eval: " << msg << "\n(see propeml_eval --help)\n";
+  std::exit(2);
+}
+
+[[noreturn]] void fail(const std::string& msg) {
+  std::cerr << "propeml_eval: " << msg << "\n";
+  std::exit(1);
+}
+
+struct Options {
+  std::string train;
+  std::vector<std::string> eval;
+  bool online = false;
+  bool augment = true;
+  std::string json, save_models;
+  propeml::EvalParams params;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) usage(a + " needs a value");
+      return argv[++i];
+    };
+    auto number = [&](const std::string& s) {
+      char* end = nullptr;
+      const double v = std::strtod(s.c_str(), &end);
+      if (s.empty() || *end) usage(a + ": '" + s + "' is not a number");
+      return v;
+    };
+    if (a == "--help" || a == "-h") {
+      std::cout << kUsage;
+      std::exit(0);
+    } else if (a == "--train") {
+      o.train = next();
+    } else if (a == "--eval") {
+      o.eval.push_back(next());
+    } else if (a == "--online") {
+      o.online = true;
+    } else if (a == "--no-augment") {
+      o.augment = false;
+    } else if (a == "--seed") {
+      const double s = number(next());
+      if (s < 0 || s != std::floor(s)) usage("--seed wants a non-negative integer");
+      o.params.seed = std::uint64_t(s);
+    } else if (a == "--json") {
+      o.json = next();
+    } else if (a == "--save-models") {
+      o.save_models = next();
+    } else if (a == "--period") {
+      o.params.online_period_s = number(next());
+    } else if (a == "--epochs") {
+      o.params.online_epochs = int(number(next()));
+    } else {
+      usage("unknown argument '" + a + "'");
+    }
+  }
+  if (o.train.empty()) usage("--train MISSION_DIR is required");
+  o.params.mlp.seed = o.params.seed;
+  try {
+    o.params.validate();
+  } catch (const propeml::ParamError& e) {
+    usage(e.what());
+  }
+  return o;
+}
+
+struct MissionData {
+  std::string name;
+  std::vector<propeml::Sample> samples;
+};
+
+MissionData replay(const std::string& dir, bool augment) {
+  const auto t0 = Clock::now();
+  propeml::LoadReport report;
+  auto mission = propeml::loadMission(dir, &report);
+  if (!mission) fail(mission.error());
+  for (const auto& w : report.warnings) std::cerr << "warning: " << w << "\n";
+  propeml::FeatureParams fp;
+  fp.carrier_frequency_hz = mission->carrier_frequency_hz;
+  propeml::ReplayParams rp;
+  rp.augment = augment;
+  propeml::MissionReplay r(mission.value(), propeml::MapParams(), fp, rp);
+  propeml::ReplayStats st;
+  MissionData d{mission->name, r.runAll(&st)};
+  std::fprintf(stderr, "[eval] %s: %zu samples (%zu measured, %zu augmented) in %.1f s\n", d.name.c_str(),
+               d.samples.size(), st.samples_measured, st.samples_augmented,
+               std::chrono::duration<double>(Clock::now() - t0).count());
+  return d;
+}
+
+struct Result {
+  std::string mission, mode;
+  std::map<std::string, propeml::Score> scores;
+};
+
+std::string jsonNumber(double v) {
+  if (!std::isfinite(v)) return "null";
+  std::ostringstream os;
+  os.precision(10);
+  os << v;
+  return os.str();
+}
+
+std::string jsonString(const std::string& s) {
+  std::string o = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') o += '\\';
+    o += c;
+  }
+  return o + "\"";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options opt = parse(argc, argv);
+  const auto t_start = Clock::now();
+  double t_replay = 0, t_train = 0, t_online = 0;
+
+  auto t0 = Clock::now();
+  const MissionData train = replay(opt.train, opt.augment);
+  std::vector<MissionData> evals;
+  for (const auto& e : opt.eval) evals.push_back(replay(e, opt.augment));
+  t_replay = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (train.samples.size() < 10) fail(train.name + ": only " + std::to_string(train.samples.size()) + " samples");
+
+  // --- holdout split
+  std::vector<std::size_t> idx(train.samples.size());
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+  std::mt19937_64 rng(opt.params.seed);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  const std::size_t n_train = std::size_t(std::round(opt.params.holdout_train_fraction * double(idx.size())));
+  std::vector<std::size_t> tr(idx.begin(), idx.begin() + long(n_train)), te(idx.begin() + long(n_train), idx.end());
+  std::sort(tr.begin(), tr.end());
+  std::sort(te.begin(), te.end());
+  std::vector<propeml::Sample> train_part, test_part;
+  for (auto i : tr) train_part.push_back(train.samples[i]);
+  for (auto i : te) test_part.push_back(train.samples[i]);
+
+  t0 = Clock::now();
+  auto models = propeml::ModelSet::create(opt.params.mlp);
+  if (!models) fail(models.error());
+  std::fprintf(stderr, "[eval] training 11 models on %zu samples of %s\n", train_part.size(), train.name.c_str());
+  auto fitted = models.value().fit(train_part);
+  if (!fitted) fail(fitted.error());
+  t_train = std::chrono::duration<double>(Clock::now() - t0).count();
+
+  std::vector<Result> results;
+  results.push_back({train.name, "holdout", propeml::scoreModels(models.value(), test_part)});
+  for (const auto& e : evals) results.push_back({e.name, "offline", propeml::scoreModels(models.value(), e.samples)});
+  t0 = Clock::now();
+  if (opt.online) {
+    for (const auto& e : evals) {
+      std::fprintf(stderr, "[eval] online on %s (%zu samples, update every %.0f s)\n", e.name.c_str(),
+                   e.samples.size(), opt.params.online_period_s);
+      propeml::ModelSet adapting = models.value();
+      results.push_back({e.name, "online", propeml::onlineScore(adapting, e.samples, opt.params)});
+    }
+  }
+  t_online = std::chrono::duration<double>(Clock::now() - t0).count();
+
+  if (!opt.save_models.empty()) {
+    ::mkdir(opt.save_models.c_str(), 0755);
+    const std::string err = models->save(opt.save_models);
+    if (!err.empty()) fail(err);
+    std::fprintf(stderr, "[eval] models written to %s\n", opt.save_models.c_str());
+  }
+
+  // --- tables
+  std::printf("Mean absolute error of the path loss [dB] (all samples / measured only)\n");
+  std::printf("%-24s", "model");
+  for (const auto& r : results) std::printf(" %22s", (r.mission + "/" + r.mode).substr(0, 22).c_str());
+  std::printf("\n");
+  for (const auto& name : propeml::modelNames()) {
+    std::printf("%-24s", name.c_str());
+    for (const auto& r : results) {
+      const auto& s = r.scores.at(name);
+      std::printf("        %6.2f / %6.2f", s.mae_db, s.mae_measured_db);
+    }
+    std::printf("\n");
+  }
+  std::printf("%-24s", "samples");
+  for (const auto& r : results) {
+    const auto& s = r.scores.begin()->second;
+    std::printf("    %8zu / %8zu", s.n, s.n_measured);
+  }
+  std::printf("\n\nPearson correlation with the measured RSS\n%-24s", "feature");
+  std::vector<const MissionData*> all_missions = {&train};
+  for (const auto& e : evals) all_missions.push_back(&e);
+  std::map<std::string, std::map<std::string, double>> corr;
+  for (const auto* m : all_missions) {
+    corr[m->name] = propeml::featureCorrelations(m->samples);
+    std::printf(" %14s", m->name.substr(0, 14).c_str());
+  }
+  std::printf("\n");
+  for (const auto& f : propeml::correlationFeatures()) {
+    std::printf("%-24s", f.c_str());
+    for (const auto* m : all_missions) std::printf(" %14.3f", corr[m->name][f]);
+    std::printf("\n");
+  }
+  std::printf("\nFitted parameters (trained on %s)\n", train.name.c_str());
+  for (const auto& m : models->models()) {
+    const auto p = m->parameters();
+    if (p.empty()) continue;
+    std::printf("%-24s", m->name().c_str());
+    for (const auto& [k, v] : p) std::printf(" %s=%.3f", k.c_str(), v);
+    std::printf("\n");
+  }
+  const double total = std::chrono::duration<double>(Clock::now() - t_start).count();
+  std::fprintf(stderr, "[eval] %.1f s: replay %.1f s, training %.1f s, online %.1f s\n", total, t_replay, t_train,
+               t_online);
+
+  // --- JSON
+  if (!opt.json.empty()) {
+    std::ostringstream js;
+    js << "{\"train\": " << jsonString(train.name) << ",\n \"results\": [";
+    for (std::size_t i = 0; i < results.size(); ++i) {
+      const auto& r = results[i];
+      js << (i ? ",\n  " : "\n  ") << "{\"mission\": " << jsonString(r.mission) << ", \"mode\": " << jsonString(r.mode)
+         << ", \"models\": {";
+      bool first = true;
+      for (const auto& name : propeml::modelNames()) {
+        const auto& s = r.scores.at(name);
+        js << (first ? "" : ", ") << jsonString(name) << ": {\"mae_db\": " << jsonNumber(s.mae_db)
+           << ", \"n\": " << s.n << ", \"mae_measured_db\": " << jsonNumber(s.mae_measured_db)
+           << ", \"n_measured\": " << s.n_measured << "}";
+        first = false;
+      }
+      js << "}}";
+    }
+    js << "],\n \"correlation\": {";
+    bool first_m = true;
+    for (const auto* m : all_missions) {
+      js << (first_m ? "" : ", ") << jsonString(m->name) << ": {";
+      bool first = true;
+      for (const auto& f : propeml::correlationFeatures()) {
+        js << (first ? "" : ", ") << jsonString(f) << ": " << jsonNumber(corr[m->name][f]);
+        first = false;
+      }
+      js << "}";
+      first_m = false;
+    }
+    js << "},\n \"parameters\": {";
+    bool first_p = true;
+    for (const auto& m : models->models()) {
+      const auto p = m->parameters();
+      if (p.empty()) continue;
+      js << (first_p ? "" : ", ") << jsonString(m->name()) << ": {";
+      bool first = true;
+      for (const auto& [k, v] : p) {
+        js << (first ? "" : ", ") << jsonString(k) << ": " << jsonNumber(v);
+        first = false;
+      }
+      js << "}";
+      first_p = false;
+    }
+    js << "}}\n";
+    const std::string tmp = opt.json + ".tmp";
+    {
+      std::ofstream out(tmp);
+      if (!(out << js.str()) || !out.flush()) fail(opt.json + ": cannot write");
+    }
+    if (std::rename(tmp.c_str(), opt.json.c_str()) != 0) fail(opt.json + ": cannot write");
+  }
+  return 0;
+}

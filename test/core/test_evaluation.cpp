@@ -1,0 +1,122 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "propeml/evaluation.h"
+
+namespace propeml {
+namespace {
+
+/// A mission's samples, one every 0.5 s for `duration_s`, whose path loss
+/// follows pl0 + 10 eta log10 d.
+std::vector<Sample> samples(double duration_s, double pl0, double eta, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> logd(0.3, 2.3);
+  std::normal_distribution<double> noise(0, 1.0);
+  std::vector<Sample> out;
+  for (double t = 0; t < duration_s; t += 0.5) {
+    Sample s;
+    s.t_s = t;
+    s.features.log10_distance = logd(rng);
+    s.features.distance_m = std::pow(10.0, s.features.log10_distance);
+    s.features.n_free = int(2 * s.features.distance_m);
+    s.features.strictly_visible = true;
+    s.path_loss_db = pl0 + 10 * eta * s.features.log10_distance + noise(rng);
+    s.rss_dbm = 20.0 - s.path_loss_db;
+    s.augmented = out.size() % 10 == 9;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(Evaluation, ScoresSplitMeasuredAndAugmented) {
+  auto set = ModelSet::create(MlpParams());
+  ASSERT_TRUE(set);
+  const auto train = samples(600, 30, 2.5, 1);
+  ASSERT_TRUE(set.value().fit(train));
+  const auto scores = scoreModels(set.value(), train);
+  ASSERT_EQ(scores.size(), 11u);
+  const Score& s = scores.at("simple_path_loss");
+  EXPECT_EQ(s.n, train.size());
+  EXPECT_EQ(s.n_measured, train.size() - train.size() / 10);
+  EXPECT_NEAR(s.mae_db, std::sqrt(2.0 / M_PI), 0.1);  // |N(0, 1)| has mean 0.80
+}
+
+TEST(Evaluation, OnlineIsPrequentialAndAdapts) {
+  auto set = ModelSet::create(MlpParams());
+  ASSERT_TRUE(set);
+  ASSERT_TRUE(set.value().fit(samples(600, 30, 2.5, 2)));
+  // The new environment loses 15 dB more: offline models are 15 dB off.
+  const auto mission = samples(600, 45, 2.5, 3);
+  const auto offline = scoreModels(set.value(), mission);
+  EvalParams p;
+  ModelSet adapting = set.value();
+  const auto online = onlineScore(adapting, mission, p);
+  for (const char* n : {"simple_path_loss", "nn_vox"}) {
+    EXPECT_GT(offline.at(n).mae_db, 12.0) << n;
+    EXPECT_LT(online.at(n).mae_db, 0.5 * offline.at(n).mae_db) << n;
+  }
+  // Only the first minute, predicted before any update: exactly the offline error.
+  const std::vector<Sample> first(mission.begin(), mission.begin() + 120);  // t < 60 s
+  ModelSet again = set.value();
+  const auto first_online = onlineScore(again, first, p);
+  const auto first_offline = scoreModels(set.value(), first);
+  for (const auto& n : modelNames()) EXPECT_DOUBLE_EQ(first_online.at(n).mae_db, first_offline.at(n).mae_db) << n;
+  // The models it was given have adapted.
+  EXPECT_LT(std::fabs(adapting.find("simple_path_loss")->predict(mission[0].features) - mission[0].path_loss_db), 5.0);
+}
+
+TEST(Evaluation, SaveAndLoadAModelSet) {
+  auto set = ModelSet::create(MlpParams());
+  ASSERT_TRUE(set);
+  const auto train = samples(300, 30, 2.5, 4);
+  ASSERT_TRUE(set.value().fit(train));
+  char tmpl[] = "/tmp/propeml_set_XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  ASSERT_EQ(set->save(dir), "");
+  auto loaded = ModelSet::load(dir);
+  ASSERT_TRUE(loaded) << loaded.error();
+  const auto a = scoreModels(set.value(), train), b = scoreModels(loaded.value(), train);
+  for (const auto& n : modelNames()) EXPECT_NEAR(a.at(n).mae_db, b.at(n).mae_db, 1e-9) << n;
+  std::remove((dir + "/nn_all.model").c_str());
+  auto missing = ModelSet::load(dir);
+  ASSERT_FALSE(missing);
+  EXPECT_NE(missing.error().find("nn_all.model"), std::string::npos);
+}
+
+TEST(Evaluation, CorrelationsWithMeasuredRss) {
+  auto s = samples(300, 30, 2.5, 5);
+  const auto c = featureCorrelations(s);
+  EXPECT_LT(c.at("log10_distance"), -0.95);  // farther: weaker
+  EXPECT_TRUE(std::isnan(c.at("strictly_visible")));  // constant here
+}
+
+// --- the CLI ---------------------------------------------------------------------
+
+std::string run(const std::string& args, int* status) {
+  FILE* p = popen((std::string(PROPEML_EVAL_EXE) + " " + args + " 2>&1").c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && std::fgets(buf, sizeof(buf), p)) out += buf;
+  const int rc = p ? pclose(p) : -1;
+  *status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  return out;
+}
+
+TEST(EvalTool, BadArgumentsAndUnreadableMissions) {
+  int rc = 0;
+  EXPECT_NE(run("", &rc).find("--train"), std::string::npos);
+  EXPECT_EQ(rc, 2);
+  const std::string out = run("--train /nonexistent/mission", &rc);
+  EXPECT_EQ(rc, 1);
+  EXPECT_NE(out.find("/nonexistent/mission/mission.yaml: cannot open"), std::string::npos) << out;
+  run("--train x --period 0", &rc);
+  EXPECT_EQ(rc, 2);
+}
+
+}  // namespace
+}  // namespace propeml
