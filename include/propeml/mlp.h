@@ -22,7 +22,33 @@
 
 #include "propeml/expected.h"
 
+#if defined(__SSE__) || defined(_M_X64)
+#include <xmmintrin.h>
+#define PROPEML_HAS_MXCSR 1
+#endif
+
 namespace propeml {
+
+/// While alive, denormal floats are flushed to zero (x86 MXCSR FTZ + DAZ;
+/// a no-op elsewhere). Adam's moment estimates of dead ReLU units decay
+/// geometrically into the denormal range, where every operation costs ~100
+/// cycles; their value there is irrelevant (they are divided by
+/// sqrt(v) + epsilon).
+class FlushDenormals {
+ public:
+#ifdef PROPEML_HAS_MXCSR
+  FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | 0x8040u); }
+  ~FlushDenormals() { _mm_setcsr(saved_); }
+
+ private:
+  unsigned saved_;
+#else
+  FlushDenormals() = default;
+#endif
+ public:
+  FlushDenormals(const FlushDenormals&) = delete;
+  FlushDenormals& operator=(const FlushDenormals&) = delete;
+};
 
 struct MlpParams {
   int hidden = 16;              ///< units per hidden layer, [1, 1024]
@@ -162,11 +188,15 @@ class Mlp {
   }
   /// One Adam step on a standardized batch; returns the batch loss.
   double adamStep(const Matrix& Xs, const Vector& ys) {
+    const FlushDenormals ftz;
     Forward& fw = work_;
     forward(Xs, fw);
     const Eigen::Index B = Xs.cols();
-    Eigen::RowVectorXf err = fw.out - ys.transpose();
-    backward(fw, (2.0f / float(B)) * err);
+    Eigen::RowVectorXf& err = err_;  // workspace: no allocation per step
+    err.noalias() = fw.out - ys.transpose();
+    const double loss = double(err.squaredNorm()) / double(B);
+    err *= 2.0f / float(B);
+    backward(fw, err);
     ++adam_t_;
     const float lr = float(params_.learning_rate);
     const float b1 = float(params_.beta1), b2 = float(params_.beta2), eps = float(params_.epsilon);
@@ -180,7 +210,7 @@ class Mlp {
       L.vb = b2 * L.vb + (1 - b2) * L.db.cwiseAbs2();
       L.b.array() -= lr * (L.mb.array() / c1) / ((L.vb.array() / c2).sqrt() + eps);
     }
-    return double(err.squaredNorm()) / double(B);
+    return loss;
   }
   /// X standardized with the stored z-scores.
   Matrix standardize(const Eigen::MatrixXd& X) const {
@@ -349,28 +379,40 @@ class Mlp {
 
   void forward(const Matrix& Xs, Forward& fw) const {
     fw.a.resize(layers_.size());
-    fw.a[0] = Xs;
+    fw.a[0] = Xs;  // kept for the backward pass (a copy: the caller's batch may change)
     for (std::size_t l = 0; l + 1 < layers_.size(); ++l) {
       fw.a[l + 1].noalias() = layers_[l].W * fw.a[l];
-      fw.a[l + 1].colwise() += layers_[l].b;
-      fw.a[l + 1] = fw.a[l + 1].cwiseMax(0.0f);
+      fw.a[l + 1] = (fw.a[l + 1].colwise() + layers_[l].b).cwiseMax(0.0f);
     }
     const Layer& o = layers_.back();
     fw.out.noalias() = o.W * fw.a.back();
     fw.out.array() += o.b(0);
   }
 
-  /// Gradients of the loss given d(loss)/d(out) (1 x B).
+  /// Gradients of the loss given d(loss)/d(out) (1 x B). Uses member
+  /// workspaces, one per layer, so that a training step allocates nothing.
   void backward(const Forward& fw, const Eigen::RowVectorXf& dout) {
-    Matrix delta = dout;  // 1 x B
+    deltas_.resize(layers_.size());
+    back_.resize(layers_.size());
+    deltas_.back() = dout;  // 1 x B
     for (std::size_t l = layers_.size(); l-- > 0;) {
       Layer& L = layers_[l];
+      const Matrix& delta = deltas_[l];
       L.dW.noalias() = delta * fw.a[l].transpose();
       L.db = delta.rowwise().sum();
       if (l == 0) break;
-      Matrix back = L.W.transpose() * delta;
-      delta = (fw.a[l].array() > 0.0f).select(back, 0.0f);  // ReLU derivative
+      back_[l - 1].noalias() = L.W.transpose() * delta;
+      // ReLU derivative, as a plain loop the compiler vectorises
+      Matrix& next = deltas_[l - 1];
+      next.resize(back_[l - 1].rows(), back_[l - 1].cols());
+      reluGrad(fw.a[l].data(), back_[l - 1].data(), next.data(), next.size());
     }
+  }
+
+  /// d = b where a > 0, else 0: branch-free so that it vectorises.
+  static void reluGrad(const float* __restrict__ a, const float* __restrict__ b, float* __restrict__ d,
+                       Eigen::Index n) {
+    for (Eigen::Index i = 0; i < n; ++i) d[i] = b[i] * static_cast<float>(a[i] > 0.0f);
   }
 
   double mse(const Matrix& Xs, const Vector& ys) const {
@@ -457,7 +499,9 @@ class Mlp {
   double y_mean_ = 0.0, y_std_ = 1.0;
   bool trained_ = false;
   long adam_t_ = 0;
-  Forward work_;
+  Forward work_;  // workspaces of adamStep (not state: copies need not share them)
+  Eigen::RowVectorXf err_;
+  std::vector<Matrix> deltas_, back_;
 };
 
 }  // namespace propeml

@@ -13,6 +13,7 @@
 #include <random>
 
 #include "propeml/link_features.h"
+#include "propeml/mlp.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/synthetic.h"
 
@@ -220,6 +221,24 @@ void BM_LinkFeatures(benchmark::State& state) {
 }
 
 BENCHMARK(BM_LinkFeatures)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+
+// --- one Adam step of the 16-unit MLP (test/bench/torch_adam_step.py: the same in PyTorch)
+
+void BM_MlpAdamStep(benchmark::State& state) {
+  const int batch = int(state.range(0));
+  constexpr int kInputs = 8;  // nn_all's inputs
+  propeml::Mlp mlp(kInputs, propeml::MlpParams());
+  std::mt19937 rng(1);
+  std::normal_distribution<float> n(0.0f, 1.0f);
+  propeml::Mlp::Matrix X(kInputs, batch);
+  propeml::Mlp::Vector y(batch);
+  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = n(rng);
+  for (int i = 0; i < batch; ++i) y(i) = X(0, i) - 0.5f * X(1, i) * X(1, i);
+  for (auto _ : state) benchmark::DoNotOptimize(mlp.adamStep(X, y));
+  state.counters["steps_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+BENCHMARK(BM_MlpAdamStep)->Arg(32)->Arg(256)->Arg(2048)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

@@ -7,7 +7,7 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 exe=$1
 work=$2
 rm -rf "$work"
-"$root/tools/sim/run.sh" --quick --family urban --seed 2 --out "$work/mission" 2>&1 | tail -2
+"$root/tools/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/mission" 2>&1 | tail -2
 for f in mission.yaml radios.csv poses.csv scans.csv rss.csv; do
   test -s "$work/mission/$f" || { echo "missing $f"; exit 1; }
 done
@@ -20,7 +20,7 @@ cat "$work/replay.log"
 samples=$(($(wc -l < "$work/samples.csv") - 1))
 [ "$samples" -ge "$reports" ] || { echo "$samples samples < $reports reports"; exit 1; }
 grep -q "0 rows skipped at load" "$work/replay.log" || { echo "rows skipped"; exit 1; }
-# deterministic: the same seed gives the same RSS reports
-"$root/tools/sim/run.sh" --quick --family urban --seed 2 --out "$work/again" >/dev/null 2>&1
+# deterministic: the same seed (one thread) gives the same RSS reports, bit for bit
+"$root/tools/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/again" >/dev/null 2>&1
 cmp "$work/mission/rss.csv" "$work/again/rss.csv" || { echo "not deterministic"; exit 1; }
 echo "sim smoke: $scans scans, $reports reports, $samples samples, deterministic"

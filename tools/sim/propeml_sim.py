@@ -380,7 +380,12 @@ def main(argv=None):
     ap.add_argument("--max-depth", type=int, default=5)
     ap.add_argument("--samples-per-src", type=int, default=100000)
     ap.add_argument("--max-paths-per-src", type=int, default=2000000)
+    ap.add_argument("--threads", type=int, default=0,
+                    help="Dr.Jit worker threads (0: all cores). Results are bit-identical between runs "
+                         "only with 1: multi-threaded reductions add in a varying order (~0.1 dB)")
     args = ap.parse_args(argv)
+    if args.threads > 0:
+        dr.set_thread_count(args.threads)
     if args.quick:
         args.duration = min(args.duration, 40.0)
         args.robots = 1
