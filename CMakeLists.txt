@@ -84,6 +84,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB PROPEML_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test/core/*.cpp)
 add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
+target_include_directories(propeml_core_tests PRIVATE test)
 target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
@@ -97,6 +98,7 @@ gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "cor
 # in VTK and OpenNI2, which the core tests should not link).
 find_package(PCL REQUIRED COMPONENTS common io)
 add_executable(propeml_pcl_tests test/pcl/test_pcd_against_pcl.cpp)
+target_include_directories(propeml_pcl_tests PRIVATE test)
 target_include_directories(propeml_pcl_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(propeml_pcl_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})

@@ -9,16 +9,12 @@
 #include <string>
 
 #include "propeml/io.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/propeml_test_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  EXPECT_NE(d, nullptr);
-  return d ? d : "/tmp";
-}
+using test::tempDir;
 
 TEST(CsvTable, ColumnsByNameInAnyOrderExtrasIgnored) {
   auto t = CsvTable::parse("# comment\nb, a ,extra\n1, 2.5, x\n\n-3e2,4,y\n", "t.csv");

@@ -13,16 +13,12 @@
 #include <string>
 
 #include "propeml/io.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
 
-std::string tempDir() {
-  char tmpl[] = "/tmp/propeml_pcl_test_XXXXXX";
-  const char* d = mkdtemp(tmpl);
-  EXPECT_NE(d, nullptr);
-  return d ? d : "/tmp";
-}
+using test::tempDir;
 
 TEST(PcdAgainstPcl, RoundTripAllThreeEncodings) {
   const std::string dir = tempDir();
