@@ -405,14 +405,10 @@ class Mlp {
       // ReLU derivative, as a plain loop the compiler vectorises
       Matrix& next = deltas_[l - 1];
       next.resize(back_[l - 1].rows(), back_[l - 1].cols());
-      reluGrad(fw.a[l].data(), back_[l - 1].data(), next.data(), next.size());
+      // relu'(z) = 1 where a = relu(z) > 0; a >= 0, so min(a * 1e30, 1) is that
+      // mask, in arithmetic Eigen vectorises (a comparison and select is scalar here).
+      next.array() = back_[l - 1].array() * (fw.a[l].array() * 1e30f).min(1.0f);
     }
-  }
-
-  /// d = b where a > 0, else 0: branch-free so that it vectorises.
-  static void reluGrad(const float* __restrict__ a, const float* __restrict__ b, float* __restrict__ d,
-                       Eigen::Index n) {
-    for (Eigen::Index i = 0; i < n; ++i) d[i] = b[i] * static_cast<float>(a[i] > 0.0f);
   }
 
   double mse(const Matrix& Xs, const Vector& ys) const {
