@@ -82,6 +82,7 @@ struct Options {
   std::string mission_dir;
   std::string samples_out;
   bool augment = true;
+  bool frequency_given = false;
   propeml::MapParams map;
   propeml::FeatureParams features;
 };
@@ -139,6 +140,7 @@ Options parseArgs(int argc, char** argv) {
       o.map.max_range_m = parseNumber(next(), a);
     } else if (a == "--frequency-hz") {
       o.features.carrier_frequency_hz = parseNumber(next(), a);
+      o.frequency_given = true;
     } else if (a == "--csv") {
       o.csv_out = next();
     } else if (a == "--save-map") {
@@ -156,6 +158,9 @@ Options parseArgs(int argc, char** argv) {
     }
   }
   if (!o.mission_dir.empty() && o.samples_out.empty()) usageError("a mission needs --out SAMPLES.csv");
+  if (!o.mission_dir.empty() && o.frequency_given) {
+    usageError("--frequency-hz goes with scans: a mission's carrier is its mission.yaml carrier_frequency_hz");
+  }
   if (o.mission_dir.empty() && !o.samples_out.empty()) usageError("--out goes with a mission directory");
   try {
     o.map.validate();
