@@ -191,6 +191,13 @@ TEST(FeaturesTool, BadInputGivesAClearErrorAndStatus) {
   EXPECT_NE(out.find("/nonexistent/scans.csv"), std::string::npos) << out;
   out = run("--scan /nonexistent/a.pcd@0,0,0", &rc);
   EXPECT_EQ(rc, 1);
+  // a mission has its own carrier: a second one on the command line is refused, not ignored
+  out = run(std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1 --out /tmp/propeml_x.csv --frequency-hz 5e9", &rc);
+  EXPECT_EQ(rc, 2);
+  EXPECT_NE(out.find("carrier_frequency_hz"), std::string::npos) << out;
+  out = run("/nonexistent/mission --out /tmp/propeml_x.csv", &rc);
+  EXPECT_EQ(rc, 1);
+  EXPECT_NE(out.find("/nonexistent/mission/mission.yaml"), std::string::npos) << out;
   // tx == rx: reported, the other links still printed, status 1.
   out = run("--quiet --link 1,0,1,1,0,1 --link 1,0,1,10,0,1", &rc);
   EXPECT_EQ(rc, 1);
