@@ -65,6 +65,9 @@ struct Mission {
   double endTime() const;
 };
 
+/// Longest time span a mission may cover (7 days) [s].
+constexpr double kMaxMissionSpan_s = 7.0 * 86400.0;
+
 /// Warnings of a load: rows skipped, unknown yaml keys. Every message names
 /// the file and line.
 struct LoadReport {
@@ -79,6 +82,7 @@ struct LoadReport {
 /// duplicated id, no radio at all. Skipped with a warning (counted): a
 /// poses/scans/rss row with a bad or non-finite number, an unknown radio id,
 /// a missing PCD file, an RSS row with tx == rx. Unknown yaml keys warn.
+/// Times spanning more than kMaxMissionSpan_s are an error (mixed units).
 Expected<Mission> loadMission(const std::string& directory, LoadReport* report = nullptr);
 
 /// Where a radio is at a time.

@@ -270,6 +270,11 @@ Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
   if (h.record_size == 0 || usize != h.record_size * h.points) {
     return Result::failure(fail(path, "PCD compressed data size does not match POINTS x record size"));
   }
+  // LZF expands at most ~33x (a 3-byte back reference yields 264 bytes):
+  // refuse a header that claims more before allocating it.
+  if (std::uint64_t(usize) > 100 * (std::uint64_t(csize) + 1)) {
+    return Result::failure(fail(path, "PCD compressed data is corrupt (impossible compression ratio)"));
+  }
   std::vector<unsigned char> raw(usize);
   if (usize > 0 && !lzfDecompress(data + 8, csize, raw.data(), usize)) {
     return Result::failure(fail(path, "PCD compressed data is corrupt"));

@@ -285,6 +285,15 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
     m.rss.push_back(row);
   }
   std::stable_sort(m.rss.begin(), m.rss.end(), [](const RssRecord& a, const RssRecord& b) { return a.t_s < b.t_s; });
+  // A stray time (0 among UNIX times, milliseconds among seconds) would make
+  // the replay step through years of 1 s augmentation ticks: refuse it.
+  const double span = m.endTime() - m.startTime();
+  if (span > kMaxMissionSpan_s) {
+    std::ostringstream os;
+    os << directory << ": times span " << span << " s (from " << m.startTime() << " to " << m.endTime()
+       << " s), more than " << kMaxMissionSpan_s / 86400.0 << " days: a time column is in other units or wrong";
+    return Result::failure(os.str());
+  }
   return m;
 }
 

@@ -129,6 +129,9 @@ TEST(Pcd, MalformedFilesAreErrors) {
       {"compressed_sizes", hdr + "DATA binary_compressed\n" + std::string("\x04\0\0\0\x10\0\0\0abcd", 12), "does not match"},
       {"compressed_corrupt", hdr + "DATA binary_compressed\n" + std::string("\x04\0\0\0\xb0\x04\0\0\xff\xff\xff\xff", 12),
        "corrupt"},
+      {"compressed_ratio", "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 100000000\nDATA binary_compressed\n" +
+                               std::string("\x04\0\0\0" "\x00\x8c\x86\x47" "abcd", 12),  // 4 bytes claiming 1.2e9
+       "impossible compression ratio"},
       {"huge_points", "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 1000000000000\nDATA binary\n", "shorter"},
   };
   for (const Case& c : cases) {

@@ -102,6 +102,7 @@ TEST(MissionLoader, StructuralProblemsAreErrorsNamingFileAndLine) {
       {"poses column", [](Fixture& f) { f.poses = "t_s,radio_id,x_m,y_m\n"; }, "poses.csv: missing column(s): z_m"},
       {"ragged rss", [](Fixture& f) { f.rss += "6,base,r1\n"; }, "rss.csv:3: 3 cells, the header has 4"},
       {"no scans.csv", [](Fixture& f) { f.scans = "<none>"; }, "scans.csv: cannot open"},
+      {"time span", [](Fixture& f) { f.rss += "1700000000,base,r1,-50\n"; }, "more than 7 days"},
   };
   for (const Case& c : cases) {
     Fixture f;
