@@ -15,7 +15,6 @@
 namespace propeml {
 
 enum class RadioKind { kBase, kRelay, kRobot };
-const char* toString(RadioKind k);
 
 struct Radio {
   std::string id;

@@ -104,22 +104,6 @@ class ClassGrid {
   const octomap::OcTreeKey& minKey() const { return min_key_; }
   const octomap::OcTreeKey& maxKey() const { return max_key_; }
 
-  /// Calls f(key, cls) for every known voxel (any order).
-  template <typename F>
-  void forEachKnown(F&& f) const {
-    for (const auto& [id, block] : storage_) {
-      const octomap::OcTreeKey base = blockBase(id);
-      for (int i = 0; i < kBlockVoxels; ++i) {
-        const auto c = static_cast<VoxelClass>((*block)[static_cast<std::size_t>(i)]);
-        if (c == VoxelClass::kUnknown) continue;
-        octomap::OcTreeKey k(static_cast<octomap::key_type>(base[0] + (i & (kBlockSize - 1))),
-                             static_cast<octomap::key_type>(base[1] + ((i >> kBlockBits) & (kBlockSize - 1))),
-                             static_cast<octomap::key_type>(base[2] + (i >> (2 * kBlockBits))));
-        f(k, c);
-      }
-    }
-  }
-
   /// Sequential lookups along a ray mostly stay in one block: the cursor
   /// remembers the last block so most steps skip the hash lookup.
   class Cursor {
@@ -160,11 +144,6 @@ class ClassGrid {
   static std::uint64_t blockId(const octomap::OcTreeKey& k) {
     return (std::uint64_t{k[0]} >> kBlockBits) | ((std::uint64_t{k[1]} >> kBlockBits) << 16) |
            ((std::uint64_t{k[2]} >> kBlockBits) << 32);
-  }
-  static octomap::OcTreeKey blockBase(std::uint64_t id) {
-    return octomap::OcTreeKey(static_cast<octomap::key_type>((id & 0xFFFF) << kBlockBits),
-                              static_cast<octomap::key_type>(((id >> 16) & 0xFFFF) << kBlockBits),
-                              static_cast<octomap::key_type>(((id >> 32) & 0xFFFF) << kBlockBits));
   }
   static std::size_t localIndex(const octomap::OcTreeKey& k) {
     constexpr unsigned m = kBlockSize - 1;
@@ -249,7 +228,7 @@ class OccupancyMap;
 /// Not to be shared between threads (each thread takes its own).
 class MapReadView {
  public:
-  double resolution() const { return resolution_; }
+  double resolution() const { return coder_.resolution(); }
 
   /// Class of the voxel holding p; unknown outside the addressable map.
   VoxelClass classAt(const Eigen::Vector3d& p);
@@ -275,12 +254,11 @@ class MapReadView {
  private:
   friend class OccupancyMap;
   MapReadView(std::shared_mutex& m, const ClassGrid& g, const KeyCoder& coder)
-      : lock_(m), cursor_(g), coder_(coder), resolution_(coder.resolution()) {}
+      : lock_(m), cursor_(g), coder_(coder) {}
 
   std::shared_lock<std::shared_mutex> lock_;
   ClassGrid::Cursor cursor_;
   KeyCoder coder_;
-  double resolution_;
 };
 
 /// The occupancy map. See the file comment for the thread-safety contract.
@@ -398,10 +376,10 @@ bool MapReadView::traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& t
       step[i] = 0;
     }
     if (step[i] != 0) {
-      double border = (double(int(key[i]) - kKeyCentre) + 0.5) * resolution_;
-      border += static_cast<float>(step[i] * resolution_ * 0.5);
+      double border = (double(int(key[i]) - kKeyCentre) + 0.5) * resolution();
+      border += static_cast<float>(step[i] * resolution() * 0.5);
       t_max[i] = (border - o(i)) / dir(i);
-      t_delta[i] = resolution_ / std::fabs(dir(i));
+      t_delta[i] = resolution() / std::fabs(dir(i));
     } else {
       t_max[i] = std::numeric_limits<double>::max();
       t_delta[i] = std::numeric_limits<double>::max();

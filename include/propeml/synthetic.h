@@ -16,14 +16,10 @@ class BoxWorld {
  public:
   explicit BoxWorld(std::vector<Eigen::AlignedBox3d> free_boxes);
 
-  bool isFree(const Eigen::Vector3d& p) const;
-
   /// Distance from `origin` (in free space) along unit `dir` to the first
   /// solid surface, or +inf if there is none within `max_range_m` (or if the
   /// origin is not in free space).
   double castRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range_m) const;
-
-  const std::vector<Eigen::AlignedBox3d>& boxes() const { return boxes_; }
 
  private:
   std::vector<Eigen::AlignedBox3d> boxes_;

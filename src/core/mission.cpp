@@ -12,18 +12,6 @@
 
 namespace propeml {
 
-const char* toString(RadioKind k) {
-  switch (k) {
-    case RadioKind::kBase:
-      return "base";
-    case RadioKind::kRelay:
-      return "relay";
-    case RadioKind::kRobot:
-      return "robot";
-  }
-  return "invalid";
-}
-
 const Radio* Mission::radio(const std::string& id) const {
   for (const Radio& r : radios) {
     if (r.id == id) return &r;

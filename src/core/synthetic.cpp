@@ -30,13 +30,6 @@ double exitDistance(const Eigen::AlignedBox3d& b, const Eigen::Vector3d& p, cons
 
 BoxWorld::BoxWorld(std::vector<Eigen::AlignedBox3d> free_boxes) : boxes_(std::move(free_boxes)) {}
 
-bool BoxWorld::isFree(const Eigen::Vector3d& p) const {
-  for (const auto& b : boxes_) {
-    if (inside(b, p)) return true;
-  }
-  return false;
-}
-
 double BoxWorld::castRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range_m) const {
   constexpr double kNudge = 1e-7;
   double t = 0.0;
