@@ -30,33 +30,37 @@ endif()
 
 # ----------------------------------------------------------------------------
 # Dependencies (all from Debian's own packages)
-find_package(catkin REQUIRED)
+# ROS 1 (only the wrapper, the node and mission_to_bag use these; the core does not)
+find_package(catkin REQUIRED COMPONENTS
+  roscpp message_generation std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs
+  visualization_msgs tf2 tf2_ros tf2_msgs rosbag_storage)
+find_package(ZLIB REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(octomap REQUIRED)
 find_package(Ceres REQUIRED)
 
+add_message_files(FILES
+  RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
+  EnvironmentEstimate.msg NodeStatus.msg)
+add_service_files(FILES
+  GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv)
+generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES propeml_core
+  LIBRARIES propeml_core propeml_ros
+  CATKIN_DEPENDS message_runtime roscpp std_msgs geometry_msgs sensor_msgs nav_msgs
+                 visualization_msgs tf2 tf2_ros tf2_msgs
 )
 
 # ----------------------------------------------------------------------------
 # Core library: ROS-free (Eigen, OctoMap, Ceres; PCD files are read by our
 # own reader, as PCL 1.13's crashes on malformed files)
-add_library(propeml_core
-  src/core/evaluation.cpp
-  src/core/io.cpp
-  src/core/link_features.cpp
-  src/core/mission.cpp
-  src/core/models.cpp
-  src/core/occupancy_map.cpp
-  src/core/radio.cpp
-  src/core/replay.cpp
-  src/core/synthetic.cpp
-)
+file(GLOB PROPEML_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/core/*.cpp)
+add_library(propeml_core ${PROPEML_CORE_SOURCES})
 target_include_directories(propeml_core PUBLIC include)
 target_include_directories(propeml_core SYSTEM PUBLIC ${OCTOMAP_INCLUDE_DIRS})
-target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres)
+target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres ZLIB::ZLIB)
 target_compile_options(propeml_core PRIVATE ${PROPEML_WARNINGS})
 set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -76,6 +80,11 @@ install(TARGETS propeml_core
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
 install(TARGETS propeml_features propeml_eval RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+
+# ----------------------------------------------------------------------------
+# ROS wrapper, node and ROS tools
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/ros_node.cmake)
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/mission_to_bag.cmake OPTIONAL)
 
 # ----------------------------------------------------------------------------
 # Tests of the core (gtest, no roscore): `ctest` in the build folder

@@ -17,8 +17,26 @@
   <depend>octomap</depend>
   <depend>libceres-dev</depend>
   <depend>libpcl-all-dev</depend>
+  <depend>zlib</depend>
+
+  <build_depend>message_generation</build_depend>
+  <exec_depend>message_runtime</exec_depend>
+  <depend>roscpp</depend>
+  <depend>std_msgs</depend>
+  <depend>std_srvs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>nav_msgs</depend>
+  <depend>visualization_msgs</depend>
+  <depend>tf2</depend>
+  <depend>tf2_ros</depend>
+  <depend>tf2_msgs</depend>
+  <depend>rosbag_storage</depend>
+  <exec_depend>rosbag</exec_depend>
+  <exec_depend>rviz</exec_depend>
 
   <test_depend>gtest</test_depend>
+  <test_depend>rostest</test_depend>
   <test_depend>libpcl-all-dev</test_depend>
   <test_depend>benchmark</test_depend>
 </package>

@@ -104,7 +104,22 @@ struct TrackParams {
 /// Position lookups over a mission's pose rows.
 class RadioTracks {
  public:
+  /// No radio yet (live use: radios and samples are added as they come).
+  explicit RadioTracks(const TrackParams& params);
+  /// Every radio and pose row of a mission (static radios' outliers flagged).
   RadioTracks(const Mission& mission, const TrackParams& params);
+
+  /// Adds a radio with no sample (no-op if known; its kind stays).
+  void addRadio(const std::string& radio_id, bool is_static);
+  bool hasRadio(const std::string& radio_id) const { return tracks_.count(radio_id) != 0; }
+  /// Adds a position sample (kept in time order; a sample at the time of an
+  /// existing one replaces it). Live samples are never outliers. False for an
+  /// unknown radio or a non-finite sample.
+  bool addSample(const std::string& radio_id, const PoseSample& sample);
+  /// Forgets a robot's samples older than t_s, keeping the last one before
+  /// it (bounded memory in a long mission). Static radios keep everything.
+  void prune(double t_s);
+
   /// Robots: linear interpolation between the samples around t, the nearest
   /// sample held at the ends; unknown if no sample within max_pose_gap_s.
   /// Static radios: unknown before their first row, then the latest row at

@@ -82,7 +82,6 @@ class MissionReplay {
   OccupancyMap map_;
   LinkFeatureExtractor extractor_;
   ReplayParams params_;
-  RadioTracks tracks_;
 };
 
 /// CSV header and row of a sample (time, ids, positions, path loss, flags,

@@ -297,6 +297,44 @@ void TrackParams::validate() const {
   }
 }
 
+RadioTracks::RadioTracks(const TrackParams& params) : params_(params) { params_.validate(); }
+
+void RadioTracks::addRadio(const std::string& radio_id, bool is_static) {
+  if (tracks_.count(radio_id)) return;
+  Track tr;
+  tr.is_static = is_static;
+  tracks_[radio_id] = std::move(tr);
+}
+
+bool RadioTracks::addSample(const std::string& radio_id, const PoseSample& sample) {
+  auto it = tracks_.find(radio_id);
+  if (it == tracks_.end() || !std::isfinite(sample.t_s) || !sample.position.allFinite()) return false;
+  Track& tr = it->second;
+  auto pos = std::lower_bound(tr.samples.begin(), tr.samples.end(), sample.t_s,
+                              [](const PoseSample& p, double t) { return p.t_s < t; });
+  const std::size_t i = std::size_t(pos - tr.samples.begin());
+  if (pos != tr.samples.end() && pos->t_s == sample.t_s) {
+    *pos = sample;
+    tr.outlier[i] = false;
+  } else {
+    tr.samples.insert(pos, sample);
+    tr.outlier.insert(tr.outlier.begin() + long(i), false);
+  }
+  return true;
+}
+
+void RadioTracks::prune(double t_s) {
+  for (auto& [id, tr] : tracks_) {
+    if (tr.is_static) continue;
+    auto first_kept = std::lower_bound(tr.samples.begin(), tr.samples.end(), t_s,
+                                       [](const PoseSample& p, double t) { return p.t_s < t; });
+    if (first_kept == tr.samples.begin()) continue;
+    const long n = long(first_kept - tr.samples.begin()) - 1;  // keep the one just before t
+    tr.samples.erase(tr.samples.begin(), tr.samples.begin() + n);
+    tr.outlier.erase(tr.outlier.begin(), tr.outlier.begin() + n);
+  }
+}
+
 RadioTracks::RadioTracks(const Mission& mission, const TrackParams& params) : params_(params) {
   params_.validate();
   for (const Radio& radio : mission.radios) {

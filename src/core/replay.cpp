@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "propeml/io.h"
+#include "propeml/link_sampler.h"
 
 namespace propeml {
 
@@ -37,25 +38,14 @@ MissionReplay::MissionReplay(const Mission& mission, const MapParams& map_params
     : mission_(mission),
       map_(map_params),
       extractor_(feature_params),
-      params_(validated(replay_params)),
-      tracks_(mission, replay_params.tracks) {}
+      params_(validated(replay_params)) {}
 
 ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_sample) {
   using Clock = std::chrono::steady_clock;
   ReplayStats st;
-  const std::size_t n_radios = mission_.radios.size();
-  // Per unordered pair (i < j): the last report in either direction, and
-  // since when both positions have been known.
-  const double never = -std::numeric_limits<double>::infinity();
-  std::vector<double> last_report(n_radios * n_radios, never);
-  std::vector<double> known_since(n_radios * n_radios, std::numeric_limits<double>::quiet_NaN());
-  std::map<std::string, std::size_t> index;
-  for (std::size_t i = 0; i < n_radios; ++i) index[mission_.radios[i].id] = i;
-  auto pair = [n_radios](std::size_t a, std::size_t b) { return a < b ? a * n_radios + b : b * n_radios + a; };
+  LinkSampler sampler(params_, mission_);
 
-  auto emit = [&](Sample& s, const RadioPosition& tx, const RadioPosition& rx) {
-    s.tx = tx.position;
-    s.rx = rx.position;
+  auto emit = [&](Sample& s) {
     const auto t0 = Clock::now();
     auto f = extractor_.compute(map_, s.tx, s.rx);
     st.features_s += seconds(t0, Clock::now());
@@ -100,32 +90,6 @@ ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_samp
   std::size_t next_rss = 0;
   const std::size_t n_ticks = params_.augment ? std::size_t(std::floor((end - start) / period)) + 1 : 0;
 
-  auto tick = [&](double t) {
-    std::vector<RadioPosition> pos(n_radios);
-    for (std::size_t i = 0; i < n_radios; ++i) pos[i] = tracks_.at(mission_.radios[i].id, t);
-    for (std::size_t i = 0; i < n_radios; ++i) {
-      for (std::size_t j = i + 1; j < n_radios; ++j) {
-        const std::size_t p = pair(i, j);
-        if (!pos[i].known() || !pos[j].known()) {
-          known_since[p] = std::numeric_limits<double>::quiet_NaN();
-          continue;
-        }
-        if (std::isnan(known_since[p])) known_since[p] = t;
-        const double silent_since = std::max(last_report[p], known_since[p]);
-        // 1e-9: tick times are sums of periods, the silence is a whole number of them
-        if (t - silent_since + 1e-9 < params_.augment_silence_s) continue;
-        Sample s;
-        s.t_s = t;
-        s.tx_id = mission_.radios[i].id;
-        s.rx_id = mission_.radios[j].id;
-        s.rss_dbm = mission_.noise_floor_dbm;
-        s.path_loss_db = mission_.radios[i].tx_power_dbm - mission_.noise_floor_dbm;
-        s.augmented = true;
-        emit(s, pos[i], pos[j]);
-      }
-    }
-  };
-
   // Merge RSS rows and augmentation ticks in time order; scans go first.
   while (next_rss < mission_.rss.size() || std::size_t(next_tick) < n_ticks) {
     const double t_rss = next_rss < mission_.rss.size() ? mission_.rss[next_rss].t_s
@@ -136,28 +100,25 @@ ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_samp
       const RssRecord& row = mission_.rss[next_rss++];
       ++st.rss_rows;
       integrateUpTo(row.t_s);
-      const std::size_t a = index.at(row.tx_id), b = index.at(row.rx_id);
-      last_report[pair(a, b)] = row.t_s;  // heard: the link is not lost, used or not
-      const RadioPosition tx = tracks_.at(row.tx_id, row.t_s);
-      const RadioPosition rx = tracks_.at(row.rx_id, row.t_s);
-      if (tx.status == RadioPosition::Status::kOutlier || rx.status == RadioPosition::Status::kOutlier) {
-        ++st.dropped_outlier;
-        continue;
-      }
-      if (!tx.known() || !rx.known()) {
-        ++st.dropped_unknown_position;
-        continue;
-      }
       Sample s;
-      s.t_s = row.t_s;
-      s.tx_id = row.tx_id;
-      s.rx_id = row.rx_id;
-      s.rss_dbm = row.rss_dbm;
-      s.path_loss_db = mission_.radios[a].tx_power_dbm - row.rss_dbm;
-      emit(s, tx, rx);
+      switch (sampler.onReport(row, s)) {
+        case LinkSampler::Outcome::kSample:
+          emit(s);
+          break;
+        case LinkSampler::Outcome::kOutlier:
+          ++st.dropped_outlier;
+          break;
+        case LinkSampler::Outcome::kUnknownPosition:
+          ++st.dropped_unknown_position;
+          break;
+        case LinkSampler::Outcome::kUnknownRadio:  // loadMission skips these rows
+        case LinkSampler::Outcome::kSameRadio:
+          ++st.dropped_degenerate;
+          break;
+      }
     } else {
       integrateUpTo(t_tick);
-      tick(t_tick);
+      for (Sample& s : sampler.tick(t_tick)) emit(s);
       ++next_tick;
     }
   }

@@ -1,0 +1,1 @@
+# the ROS wrapper library, the node and their tests (filled in by the node work)

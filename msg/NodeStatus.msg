@@ -1,0 +1,19 @@
+# Counters of the node (published on ~status at 1 Hz).
+Header header
+uint64 scans_received
+uint64 scans_integrated
+uint64 scans_dropped_no_transform   # no transform / pose within the timeout
+uint64 scans_dropped_queue_full     # integration could not keep up
+uint64 scans_dropped_bad            # malformed cloud (missing x/y/z, bad sizes)
+uint64 points_integrated
+float64 integration_lag_s           # (ROS time of integration) - (stamp) of the last scan integrated
+float64 integration_lag_max_s
+uint64 rss_received
+uint64 samples_measured
+uint64 samples_augmented
+uint64 rss_dropped_unknown_radio
+uint64 rss_dropped_unknown_position
+uint64 rss_dropped_degenerate
+uint64 updates
+uint64 signal_map_refreshes
+uint64 map_known_voxels
