@@ -67,6 +67,12 @@ struct MapParams {
   double free_threshold = 0.45;
   /// p >= occupied_threshold: occupied. One hit on a new voxel (0.7) is occupied.
   double occupied_threshold = 0.65;
+  /// Cast one ray per end voxel of a scan (the first point falling in it)
+  /// instead of one per point. Every end voxel is still marked occupied; a
+  /// few free voxels crossed only by the skipped rays miss this scan's
+  /// update. A dense LiDAR (30k points, most of them in a few thousand wall
+  /// voxels) integrates several times faster. Off: exactly insertPointCloud.
+  bool one_ray_per_end_voxel = false;
 
   /// Throws ParamError naming the key (`map.<field>`) and the value.
   void validate() const;
@@ -75,7 +81,8 @@ struct MapParams {
 /// What one scan insertion did.
 struct ScanStats {
   std::size_t points_in = 0;              ///< points given
-  std::size_t points_used = 0;            ///< points ray-cast
+  std::size_t points_used = 0;            ///< finite, addressable points (ray-cast or merged)
+  std::size_t rays_merged = 0;            ///< points not ray-cast: their end voxel had a ray (one_ray_per_end_voxel)
   std::size_t dropped_nonfinite = 0;      ///< NaN / Inf points, dropped
   std::size_t dropped_out_of_bounds = 0;  ///< outside the addressable map, dropped
   std::size_t beyond_max_range = 0;       ///< rays truncated at max_range_m (free only)
@@ -335,7 +342,7 @@ class OccupancyMap {
 
   mutable std::mutex write_mutex_;  // serialises writers; guards tree_
   std::unique_ptr<octomap::OcTree> tree_;
-  octomap::KeySet free_keys_, hit_keys_;  // reused between scans
+  octomap::KeySet free_keys_, hit_keys_, end_keys_;  // reused between scans
   std::vector<Update> updates_;
   octomap::Pointcloud cloud_;
 

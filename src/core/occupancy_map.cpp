@@ -196,6 +196,7 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   cloud_.clear();
   cloud_.reserve(points.size());
   const double max_range_sq = params_.max_range_m * params_.max_range_m;
+  end_keys_.clear();
   for (const Eigen::Vector3f& p : points) {
     const Eigen::Vector3d pd = p.cast<double>();
     if (!pd.allFinite()) {
@@ -204,10 +205,18 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
       ++st.dropped_out_of_bounds;
     } else {
       if ((pd - sensor_origin).squaredNorm() > max_range_sq) ++st.beyond_max_range;
+      if (params_.one_ray_per_end_voxel) {
+        octomap::OcTreeKey k;
+        coder_.keyOf(pd, k);
+        if (!end_keys_.insert(k).second) {
+          ++st.rays_merged;
+          continue;
+        }
+      }
       cloud_.push_back(p.x(), p.y(), p.z());
     }
   }
-  st.points_used = cloud_.size();
+  st.points_used = cloud_.size() + st.rays_merged;
   if (cloud_.size() == 0) return st;
 
   const octomap::point3d origin(static_cast<float>(sensor_origin.x()), static_cast<float>(sensor_origin.y()),

@@ -325,5 +325,41 @@ TEST(OccupancyMap, ConcurrentReadersWithAWriter) {
   }
 }
 
+// --- one ray per end voxel ---------------------------------------------------
+
+TEST(OccupancyMap, OneRayPerEndVoxelKeepsEveryHitAndASubsetOfTheFreeVoxels) {
+  const BoxWorld world = straightAndLTunnel();
+  LidarModel lidar;  // 16 x 1024: many points per wall voxel
+  const Eigen::Vector3d o = straightAndLTunnelRoute(3.0)[2];
+  const std::vector<Eigen::Vector3f> scan = simulateScan(world, o, lidar, 3);
+  MapParams exact_p, merged_p;
+  merged_p.one_ray_per_end_voxel = true;
+  OccupancyMap exact(exact_p), merged(merged_p);
+  auto se = exact.insertScan(o, scan);
+  auto sm = merged.insertScan(o, scan);
+  ASSERT_TRUE(se && sm);
+  EXPECT_EQ(se->rays_merged, 0u);
+  EXPECT_GT(sm->rays_merged, scan.size() / 2);  // most points share an end voxel
+  EXPECT_EQ(sm->points_used, se->points_used);
+  // Single scan: every voxel the merged map knows, the exact one knows with
+  // the same class; every occupied voxel of the exact map is occupied in both.
+  std::size_t occupied = 0, free_exact = 0, free_merged = 0;
+  MapReadView ve = exact.read(), vm = merged.read();
+  for (auto it = exact.tree().begin_leafs(), end = exact.tree().end_leafs(); it != end; ++it) {
+    const octomap::OcTreeKey k = it.getKey();
+    const VoxelClass ce = ve.classAt(k), cm = vm.classAt(k);
+    if (ce == VoxelClass::kOccupied) {
+      ++occupied;
+      EXPECT_EQ(cm, VoxelClass::kOccupied);
+    }
+    if (ce == VoxelClass::kFree) ++free_exact;
+    if (cm == VoxelClass::kFree) ++free_merged;
+  }
+  EXPECT_EQ(merged.numKnownVoxels() <= exact.numKnownVoxels(), true);
+  EXPECT_GT(occupied, 100u);
+  EXPECT_LE(free_merged, free_exact);
+  EXPECT_GT(double(free_merged), 0.9 * double(free_exact));  // a few free voxels lost, not many
+}
+
 }  // namespace
 }  // namespace propeml

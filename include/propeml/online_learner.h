@@ -1,0 +1,114 @@
+#pragma once
+/// @file online_learner.h
+/// Online learning of the node (ROS-free): samples stream in; every update
+/// the MLPs train a few epochs on the samples of the last window and the
+/// conventional models refit on every sample of this mission (as
+/// onlineScore() does offline). Predictions always use a consistent snapshot
+/// of the models: training works on a copy that is swapped in when done, so
+/// a caller never waits on training.
+///
+/// Thread safety: every method may be called from any thread. update() is
+/// meant for one worker thread (concurrent update() calls are serialised).
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "propeml/evaluation.h"
+
+namespace propeml {
+
+struct LearningParams {
+  /// Starting models: a directory written by `propeml_eval --save-models` or
+  /// the save_models service ("" : untrained models, a log-distance prior).
+  std::string models_directory;
+  /// The model answering predict_rss with an empty model name and drawing the signal map.
+  std::string default_model = "nn_all";
+  /// Online update every ... [s] of ROS time, [1, 3600].
+  double update_period_s = 60.0;
+  /// MLP epochs per update, [1, 1000].
+  int epochs = 10;
+  /// MLPs train on the samples of the last window_s [s], [1, 3600].
+  double window_s = 60.0;
+  /// Samples kept for the conventional refits (the oldest go first), [100, 1e7].
+  int max_samples = 200000;
+  MlpParams mlp;
+  void validate() const;  ///< throws ParamError (`learning.<field>`)
+};
+
+/// What one update did.
+struct UpdateReport {
+  bool ran = false;            ///< false: no new sample since the last update
+  std::size_t recent = 0;      ///< samples the MLPs trained on
+  std::size_t all = 0;         ///< samples the conventional models refit on
+  std::vector<std::string> errors;  ///< models whose update failed (they stay as they were)
+  double train_s = 0.0;        ///< wall time of the training
+  /// Prequential MAE [dB] of each model on the samples that arrived since the
+  /// previous update, predicted by the models as they were when each arrived.
+  std::map<std::string, Score> period_scores;
+};
+
+/// Prequential MAE of one minute of sample time.
+struct MinuteScore {
+  long minute = 0;  ///< floor((t - first sample's t) / 60)
+  std::map<std::string, Score> scores;
+};
+
+class OnlineLearner {
+ public:
+  /// Loads the starting models (or makes untrained ones). Errors: invalid
+  /// parameters (message names the key), unknown default model, unreadable
+  /// model files.
+  static Expected<std::unique_ptr<OnlineLearner>> create(const LearningParams& params);
+
+  const LearningParams& params() const { return params_; }
+
+  /// A new sample (features computed): scored by the current models, stored.
+  void addSample(const Sample& s);
+
+  /// One online update with the samples up to now (see file comment).
+  UpdateReport update();
+
+  /// The current models (an immutable snapshot: keep it for a batch of predictions).
+  std::shared_ptr<const ModelSet> models() const;
+
+  /// Writes every model to DIR/<name>.model; "" or an error. The directory is created if missing.
+  std::string save(const std::string& directory) const;
+  /// Replaces every model by DIR/<name>.model, all or nothing; "" or an error.
+  std::string load(const std::string& directory);
+
+  std::size_t numSamples() const;
+  std::size_t numMeasured() const;
+  std::size_t numAugmented() const;
+  std::size_t numUpdates() const;
+  /// Prequential MAE per minute of sample time (every model), in minute order.
+  std::vector<MinuteScore> minuteScores() const;
+  /// Prequential MAE of every model over the whole stream so far.
+  std::map<std::string, Score> totalScores() const;
+
+ private:
+  explicit OnlineLearner(const LearningParams& params) : params_(params) {}
+
+  struct Acc {
+    double sum = 0, sum_measured = 0;
+    std::size_t n = 0, n_measured = 0;
+    void add(double err, bool augmented);
+    Score score() const;
+  };
+
+  LearningParams params_;
+  std::mutex update_mutex_;        // serialises update()
+  mutable std::mutex mutex_;       // guards everything below
+  std::shared_ptr<const ModelSet> models_;
+  std::vector<Sample> samples_;    // this mission, oldest first
+  std::size_t n_measured_ = 0, n_augmented_ = 0, n_updates_ = 0;
+  std::size_t new_since_update_ = 0;
+  std::map<std::string, Acc> period_, total_;
+  std::map<long, std::map<std::string, Acc>> minutes_;
+  double first_t_ = 0.0;
+  bool have_first_ = false;
+};
+
+}  // namespace propeml

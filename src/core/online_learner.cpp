@@ -1,0 +1,193 @@
+#include "propeml/online_learner.h"
+
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+namespace propeml {
+
+void LearningParams::validate() const {
+  const auto& names = modelNames();
+  if (std::find(names.begin(), names.end(), default_model) == names.end()) {
+    std::string all;
+    for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
+    throw paramError("learning.default_model", "'" + default_model + "'", "must be one of " + all);
+  }
+  if (!(update_period_s >= 1.0 && update_period_s <= 3600.0)) {
+    throw paramError("learning.update_period_s", update_period_s, "must be in [1, 3600] s");
+  }
+  if (!(epochs >= 1 && epochs <= 1000)) throw paramError("learning.epochs", epochs, "must be in [1, 1000]");
+  if (!(window_s >= 1.0 && window_s <= 3600.0)) {
+    throw paramError("learning.window_s", window_s, "must be in [1, 3600] s");
+  }
+  if (!(max_samples >= 100 && max_samples <= 10000000)) {
+    throw paramError("learning.max_samples", max_samples, "must be in [100, 1e7]");
+  }
+  mlp.validate();
+}
+
+void OnlineLearner::Acc::add(double err, bool augmented) {
+  sum += err;
+  ++n;
+  if (!augmented) {
+    sum_measured += err;
+    ++n_measured;
+  }
+}
+
+Score OnlineLearner::Acc::score() const {
+  Score s;
+  s.n = n;
+  s.n_measured = n_measured;
+  s.mae_db = n ? sum / double(n) : std::numeric_limits<double>::quiet_NaN();
+  s.mae_measured_db = n_measured ? sum_measured / double(n_measured) : std::numeric_limits<double>::quiet_NaN();
+  return s;
+}
+
+Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params) {
+  using R = Expected<std::unique_ptr<OnlineLearner>>;
+  try {
+    params.validate();
+  } catch (const ParamError& e) {
+    return R::failure(e.what());
+  }
+  std::unique_ptr<OnlineLearner> l(new OnlineLearner(params));
+  if (params.models_directory.empty()) {
+    auto s = ModelSet::create(params.mlp);
+    if (!s) return R::failure(s.error());
+    l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
+  } else {
+    auto s = ModelSet::load(params.models_directory, params.mlp);
+    if (!s) return R::failure("learning.models_directory = " + params.models_directory + ": " + s.error());
+    l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
+  }
+  return R(std::move(l));
+}
+
+std::shared_ptr<const ModelSet> OnlineLearner::models() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return models_;
+}
+
+void OnlineLearner::addSample(const Sample& s) {
+  const std::shared_ptr<const ModelSet> m = models();
+  std::vector<std::pair<std::string, double>> err;
+  err.reserve(m->models().size());
+  for (const auto& model : m->models()) {
+    err.emplace_back(model->name(), std::fabs(model->predict(s.features) - s.path_loss_db));
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!have_first_) {
+    have_first_ = true;
+    first_t_ = s.t_s;
+  }
+  const long minute = long(std::floor((s.t_s - first_t_) / 60.0));
+  auto& mins = minutes_[minute];
+  for (const auto& [name, e] : err) {
+    period_[name].add(e, s.augmented);
+    total_[name].add(e, s.augmented);
+    mins[name].add(e, s.augmented);
+  }
+  samples_.push_back(s);
+  if (samples_.size() > std::size_t(params_.max_samples)) {
+    samples_.erase(samples_.begin(), samples_.begin() + long(samples_.size() - std::size_t(params_.max_samples)));
+  }
+  (s.augmented ? n_augmented_ : n_measured_)++;
+  ++new_since_update_;
+}
+
+UpdateReport OnlineLearner::update() {
+  std::lock_guard<std::mutex> serial(update_mutex_);
+  UpdateReport rep;
+  std::vector<Example> all, recent;
+  std::shared_ptr<const ModelSet> current;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [name, acc] : period_) rep.period_scores[name] = acc.score();
+    period_.clear();
+    if (new_since_update_ == 0) return rep;
+    new_since_update_ = 0;
+    current = models_;
+    const double t_last = samples_.back().t_s;
+    all.reserve(samples_.size());
+    for (const Sample& s : samples_) {
+      all.push_back({s.features, s.path_loss_db});
+      if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
+    }
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  ModelSet next(*current);  // train a copy; predictions keep using `current`
+  for (auto& m : next.models()) {
+    auto r = m->update(recent, all, params_.epochs);
+    if (!r) rep.errors.push_back(r.error());
+  }
+  rep.train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  rep.ran = true;
+  rep.recent = recent.size();
+  rep.all = all.size();
+  std::lock_guard<std::mutex> lock(mutex_);
+  models_ = std::make_shared<const ModelSet>(std::move(next));
+  ++n_updates_;
+  return rep;
+}
+
+std::string OnlineLearner::save(const std::string& directory) const {
+  if (directory.empty()) return "empty directory";
+  struct stat st {};
+  if (::stat(directory.c_str(), &st) != 0) {
+    if (::mkdir(directory.c_str(), 0777) != 0) return directory + ": cannot create the directory";
+  } else if (!S_ISDIR(st.st_mode)) {
+    return directory + ": not a directory";
+  }
+  return models()->save(directory);
+}
+
+std::string OnlineLearner::load(const std::string& directory) {
+  if (directory.empty()) return "empty directory";
+  auto s = ModelSet::load(directory, params_.mlp);
+  if (!s) return s.error();
+  std::lock_guard<std::mutex> lock(mutex_);
+  models_ = std::make_shared<const ModelSet>(std::move(s.value()));
+  return "";
+}
+
+std::size_t OnlineLearner::numSamples() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return n_measured_ + n_augmented_;
+}
+std::size_t OnlineLearner::numMeasured() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return n_measured_;
+}
+std::size_t OnlineLearner::numAugmented() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return n_augmented_;
+}
+std::size_t OnlineLearner::numUpdates() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return n_updates_;
+}
+
+std::vector<MinuteScore> OnlineLearner::minuteScores() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<MinuteScore> out;
+  for (const auto& [minute, accs] : minutes_) {
+    MinuteScore m;
+    m.minute = minute;
+    for (const auto& [name, a] : accs) m.scores[name] = a.score();
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+std::map<std::string, Score> OnlineLearner::totalScores() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::map<std::string, Score> out;
+  for (const auto& [name, a] : total_) out[name] = a.score();
+  return out;
+}
+
+}  // namespace propeml
