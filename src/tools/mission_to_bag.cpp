@@ -1,0 +1,666 @@
+// mission_to_bag: converts a propeml-mission/1 directory (docs/mission_format.md)
+// into a rosbag the propeml node can be fed with (`rosbag play --clock`), and
+// optionally the node's radio parameters as a rosparam yaml. Needs no roscore.
+//
+// Run `mission_to_bag --help` for the options and the conventions.
+
+#include <rosbag/bag.h>
+#include <rosbag/exceptions.h>
+#include <ros/time.h>
+#include <geometry_msgs/TransformStamped.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <sensor_msgs/PointField.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include <propeml/RelayAnnouncement.h>
+#include <propeml/RssMeasurement.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <vector>
+
+#include "propeml/io.h"
+#include "propeml/mission.h"
+
+namespace {
+
+const char* kUsage = R"(usage: mission_to_bag MISSION_DIR OUT.bag [--params OUT.yaml] [--start-s S]
+                      [--duration-s D] [--map-frame FRAME]
+
+Converts a propeml-mission/1 directory into a rosbag for the propeml node
+(play it with `rosbag play --clock OUT.bag`; no roscore is needed to convert).
+
+  --params OUT.yaml  also write the node's rosparam yaml (radios, carrier,
+                     noise floor, topics, time offset); written atomically
+  --start-s S        first event at mission start + S [s] (default 0)
+  --duration-s D     last event at mission start + S + D [s] (default: the
+                     whole mission); the window is closed: [start+S, start+S+D]
+  --map-frame FRAME  the map frame (default: the mission's frame_id)
+  --help
+
+Time: bag time = mission time + offset. The offset is 0 if the mission starts
+at or after 1000 s (e.g. Unix times), else the smallest multiple of 1000 s
+that brings the mission start to >= 1000 s (ROS time 0 is invalid, and nodes
+computing `now - duration` must not go below 0). It is printed and written
+into the params yaml (mission_time_offset_s).
+
+Topics:
+  /tf                 tf2_msgs/TFMessage, one transform per message:
+                      FRAME -> <robot>/base_link at every pose row of a robot
+                      (translation = antenna position, identity rotation);
+                      FRAME -> <robot>/lidar at every scan (translation = the
+                      scan origin, identity rotation, stamp = the scan's)
+  /<robot>/points     sensor_msgs/PointCloud2 in <robot>/lidar: x y z float32,
+                      the PCD's points minus the scan origin
+  /rss                propeml/RssMeasurement, one per rss.csv row (noise NaN)
+  /relays             propeml/RelayAnnouncement: a base or relay at each pose
+                      row that is not an outlier (> 3 m from the per-axis median
+                      of its rows) and moved by > 0.01 m since its last
+                      announcement. A radio put down before the window is
+                      announced at the window start (header stamp = its
+                      put-down time).
+At equal times the bag holds, in this order: robot tf, relays, lidar tf +
+cloud, rss.
+
+Exit status: 0 ok (skipped scans and mission warnings are printed on stderr);
+2 bad command line, mission load failure, unwritable output.
+)";
+
+constexpr double kMinBagTime_s = 1000.0;
+constexpr double kRelayMoved_m = 0.01;
+
+struct Options {
+  std::string mission_dir;
+  std::string bag_path;
+  std::string params_path;
+  double start_s = 0.0;
+  std::optional<double> duration_s;
+  std::string map_frame;  // empty: the mission's frame_id
+};
+
+/// An error that ends the program with exit status 2.
+struct Fatal {
+  std::string message;
+};
+
+[[noreturn]] void usageError(const std::string& msg) {
+  throw Fatal{msg + "\n(see mission_to_bag --help)"};
+}
+
+double parseNumber(const std::string& text, const std::string& option) {
+  const char* s = text.c_str();
+  char* end = nullptr;
+  errno = 0;
+  const double x = std::strtod(s, &end);
+  if (text.empty() || end == s || *end != '\0' || errno == ERANGE || !std::isfinite(x)) {
+    usageError(option + ": '" + text + "' is not a finite number");
+  }
+  return x;
+}
+
+/// A frame id tf2 accepts: non-empty, no leading '/', no blanks.
+bool validFrame(const std::string& f) {
+  if (f.empty() || f[0] == '/') return false;
+  for (char c : f) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '/' || c == '-' || c == '.')) return false;
+  }
+  return true;
+}
+
+/// A valid ROS graph name component (a robot id becomes /<id>/points).
+bool validNameComponent(const std::string& id) {
+  if (id.empty() || !std::isalpha(static_cast<unsigned char>(id[0]))) return false;
+  for (char c : id) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_')) return false;
+  }
+  return true;
+}
+
+Options parseArgs(int argc, char** argv) {
+  Options o;
+  std::vector<std::string> positional;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) usageError(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--help" || a == "-h") {
+      std::cout << kUsage;
+      std::exit(0);
+    } else if (a == "--params") {
+      o.params_path = next();
+      if (o.params_path.empty()) usageError("--params: empty path");
+    } else if (a == "--start-s") {
+      o.start_s = parseNumber(next(), a);
+      if (o.start_s < 0.0) usageError("--start-s: " + std::string(argv[i]) + " must be >= 0");
+    } else if (a == "--duration-s") {
+      o.duration_s = parseNumber(next(), a);
+      if (*o.duration_s < 0.0) usageError("--duration-s: " + std::string(argv[i]) + " must be >= 0");
+    } else if (a == "--map-frame") {
+      o.map_frame = next();
+      if (!validFrame(o.map_frame)) {
+        usageError("--map-frame: '" + o.map_frame + "' is not a tf2 frame id (non-empty, no leading '/', [A-Za-z0-9_/.-])");
+      }
+    } else if (a.size() > 1 && a[0] == '-') {
+      usageError("unknown option '" + a + "'");
+    } else {
+      positional.push_back(a);
+    }
+  }
+  if (positional.size() != 2) {
+    usageError("expected MISSION_DIR and OUT.bag, got " + std::to_string(positional.size()) + " positional argument(s)");
+  }
+  o.mission_dir = positional[0];
+  o.bag_path = positional[1];
+  if (o.mission_dir.empty()) usageError("empty MISSION_DIR");
+  if (o.bag_path.empty()) usageError("empty OUT.bag");
+  if (!o.params_path.empty() && o.params_path == o.bag_path) usageError("--params and OUT.bag are the same file");
+  return o;
+}
+
+/// Shortest text that reads back as the same double, always with a '.' so
+/// that YAML 1.1 (PyYAML, rosparam) reads it as a float ("20.0", "2400000000.0").
+std::string yamlFloat(double x) {
+  if (std::isnan(x)) return ".nan";
+  if (std::isinf(x)) return x > 0 ? ".inf" : "-.inf";
+  if (x == std::floor(x) && std::fabs(x) < 1e15) {
+    std::ostringstream os;
+    os << std::fixed << std::setprecision(1) << x;
+    return os.str();
+  }
+  std::string s;
+  for (int p = 1; p <= 17; ++p) {
+    std::ostringstream os;
+    os << std::setprecision(p) << x;
+    s = os.str();
+    if (std::strtod(s.c_str(), nullptr) == x) break;
+  }
+  const auto e = s.find_first_of("eE");
+  // YAML 1.1 floats need a '.' ("1e-05" would be a string; iostreams sign the exponent)
+  if (e != std::string::npos && s.find('.') == std::string::npos) s.insert(e, ".0");
+  return s;
+}
+
+/// A YAML scalar for a string: plain when unambiguous, else double-quoted.
+std::string yamlString(const std::string& s) {
+  static const char* kSpecial[] = {"y", "n", "yes", "no", "on", "off", "true", "false", "null", "~"};
+  bool plain = !s.empty() && (std::isalpha(static_cast<unsigned char>(s[0])) || s[0] == '_' || s[0] == '/');
+  for (char c : s) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '/' || c == '.' || c == '-')) plain = false;
+  }
+  std::string lower = s;
+  std::transform(lower.begin(), lower.end(), lower.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  for (const char* w : kSpecial) {
+    if (lower == w) plain = false;
+  }
+  if (plain) return s;
+  std::string q = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') {
+      q += '\\';
+      q += c;
+    } else if (c == '\n') {
+      q += "\\n";
+    } else {
+      q += c;
+    }
+  }
+  return q + "\"";
+}
+
+std::string oneLine(std::string s) {
+  for (char& c : s) {
+    if (c == '\n' || c == '\r') c = ' ';
+  }
+  return s;
+}
+
+/// Offset [s] added to mission times: 0 if the mission starts at or after
+/// kMinBagTime_s, else the smallest multiple of 1000 s bringing it there.
+double timeOffset(double mission_start) {
+  if (mission_start >= kMinBagTime_s) return 0.0;
+  return std::ceil((kMinBagTime_s - mission_start) / 1000.0) * 1000.0;
+}
+
+ros::Time bagTime(double mission_t, double offset) {
+  ros::Time t;
+  t.fromSec(mission_t + offset);
+  return t;
+}
+
+std::string fmt(double x, int precision = 3) {
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(precision) << x;
+  return os.str();
+}
+
+std::string tmpName(const std::string& path) { return path + ".tmp." + std::to_string(::getpid()); }
+
+geometry_msgs::TransformStamped transform(const ros::Time& stamp, const std::string& parent, const std::string& child,
+                                          const Eigen::Vector3d& translation) {
+  geometry_msgs::TransformStamped tf;
+  tf.header.stamp = stamp;
+  tf.header.frame_id = parent;
+  tf.child_frame_id = child;
+  tf.transform.translation.x = translation.x();
+  tf.transform.translation.y = translation.y();
+  tf.transform.translation.z = translation.z();
+  tf.transform.rotation.x = 0.0;
+  tf.transform.rotation.y = 0.0;
+  tf.transform.rotation.z = 0.0;
+  tf.transform.rotation.w = 1.0;
+  return tf;
+}
+
+sensor_msgs::PointCloud2 cloudMessage(const std::vector<Eigen::Vector3f>& points, const Eigen::Vector3d& origin,
+                                      const ros::Time& stamp, const std::string& frame) {
+  sensor_msgs::PointCloud2 c;
+  c.header.stamp = stamp;
+  c.header.frame_id = frame;
+  c.height = 1;
+  c.width = static_cast<uint32_t>(points.size());
+  const char* names[3] = {"x", "y", "z"};
+  for (int k = 0; k < 3; ++k) {
+    sensor_msgs::PointField f;
+    f.name = names[k];
+    f.offset = static_cast<uint32_t>(4 * k);
+    f.datatype = sensor_msgs::PointField::FLOAT32;
+    f.count = 1;
+    c.fields.push_back(f);
+  }
+  const uint16_t probe = 1;
+  unsigned char first_byte = 0;
+  std::memcpy(&first_byte, &probe, 1);
+  c.is_bigendian = first_byte == 0;
+  c.point_step = 12;
+  c.row_step = c.point_step * c.width;
+  c.data.resize(std::size_t(c.row_step));
+  bool dense = true;
+  unsigned char* out = c.data.data();
+  for (const Eigen::Vector3f& p : points) {
+    float xyz[3];
+    for (int k = 0; k < 3; ++k) xyz[k] = static_cast<float>(double(p[k]) - origin[k]);
+    if (!(std::isfinite(xyz[0]) && std::isfinite(xyz[1]) && std::isfinite(xyz[2]))) dense = false;
+    std::memcpy(out, xyz, sizeof xyz);
+    out += sizeof xyz;
+  }
+  c.is_dense = dense;
+  return c;
+}
+
+/// One message (or message pair) to write, sorted by time then rank.
+struct Event {
+  enum Kind { kRobotTf = 0, kRelay = 1, kScan = 2, kRss = 3 };
+  double t = 0.0;  // bag (write) time, mission time
+  Kind kind = kRobotTf;
+  std::size_t seq = 0;  // source order among equal (t, kind)
+  // payload
+  const std::string* radio = nullptr;  // robot / static radio id
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();
+  double stamp_t = 0.0;  // header stamp (mission time; differs from t only for pre-window relays)
+  std::size_t index = 0;  // scan / rss index
+};
+
+struct TopicCount {
+  std::size_t messages = 0;
+  double first = std::numeric_limits<double>::infinity();
+  double last = -std::numeric_limits<double>::infinity();
+  void add(double t) {
+    ++messages;
+    first = std::min(first, t);
+    last = std::max(last, t);
+  }
+};
+
+std::string buildParams(const propeml::Mission& m, const Options& o, const std::string& map_frame, double offset,
+                        double t0, double t1) {
+  std::ostringstream y;
+  y << "# generated by mission_to_bag from " << oneLine(o.mission_dir) << "\n";
+  y << "# mission '" << oneLine(m.name) << "', events in mission time [" << fmt(t0) << ", " << fmt(t1) << "] s\n";
+  y << "# bag / ROS time = mission time + mission_time_offset_s (" << yamlFloat(offset) << " s)\n";
+  y << "mission_time_offset_s: " << yamlFloat(offset) << "\n";
+  y << "map_frame: " << yamlString(map_frame) << "\n";
+  y << "sampling:\n  noise_floor_dbm: " << yamlFloat(m.noise_floor_dbm) << "\n";
+  y << "features:\n  carrier_frequency_hz: " << yamlFloat(m.carrier_frequency_hz) << "\n";
+  y << "robots:";
+  bool any = false;
+  for (const propeml::Radio& r : m.radios) {
+    if (r.kind != propeml::RadioKind::kRobot) continue;
+    any = true;
+    y << "\n  - id: " << yamlString(r.id) << "\n";
+    y << "    radio_id: " << yamlString(r.id) << "\n";
+    y << "    tx_power_dbm: " << yamlFloat(r.tx_power_dbm) << "\n";
+    y << "    pose_source: tf\n";
+    y << "    frame: " << yamlString(r.id + "/base_link") << "\n";
+    y << "    antenna_offset_m: [0.0, 0.0, 0.0]\n";
+    y << "    cloud_topics: [" << yamlString("/" + r.id + "/points") << "]";
+  }
+  y << (any ? "\n" : " []\n");
+  y << "relay_topic: /relays\n";
+  y << "rss_topic: /rss\n";
+  return y.str();
+}
+
+int run(int argc, char** argv) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  const Options o = parseArgs(argc, argv);
+  ros::Time::init();  // (only ros::Time(sec) conversions are used; no node, no roscore)
+
+  struct stat st {};
+  if (::stat(o.mission_dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
+    throw Fatal{"mission directory '" + o.mission_dir + "' does not exist or is not a directory"};
+  }
+  propeml::LoadReport report;
+  auto loaded = propeml::loadMission(o.mission_dir, &report);
+  for (const std::string& w : report.warnings) std::cerr << "mission_to_bag: warning: " << w << "\n";
+  if (!loaded) throw Fatal{"cannot load mission '" + o.mission_dir + "': " + loaded.error()};
+  const propeml::Mission& m = loaded.value();
+
+  const std::string map_frame = !o.map_frame.empty() ? o.map_frame : (m.frame_id.empty() ? "map" : m.frame_id);
+  if (!validFrame(map_frame)) {
+    throw Fatal{"the mission's frame_id '" + map_frame + "' is not a tf2 frame id: pass --map-frame"};
+  }
+  for (const propeml::Radio& r : m.radios) {
+    if (r.kind == propeml::RadioKind::kRobot && !validNameComponent(r.id)) {
+      throw Fatal{"robot id '" + r.id + "' cannot be part of a ROS name (topic /<robot>/points, frame <robot>/base_link): "
+                  "it must start with a letter and hold only [A-Za-z0-9_]"};
+    }
+  }
+  std::set<std::string> scan_robots_warned;
+  std::size_t scans_skipped = 0;  // bad robot name, unreadable PCD
+
+  const double start = m.startTime();
+  const double t0 = start + o.start_s;
+  if (t0 > m.endTime()) {
+    usageError("--start-s " + fmt(o.start_s) + ": the mission '" + m.name + "' lasts " + fmt(m.endTime() - start) +
+               " s (mission time [" + fmt(start) + ", " + fmt(m.endTime()) + "] s)");
+  }
+  // no event lies after the mission end: a longer window ends there
+  const double t1 = o.duration_s ? std::min(t0 + *o.duration_s, m.endTime()) : m.endTime();
+  const double offset = timeOffset(start);
+  constexpr double kMaxRosTime = double(std::numeric_limits<uint32_t>::max()) - 1.0;
+  if (m.endTime() + offset > kMaxRosTime) {
+    throw Fatal{"mission times up to " + fmt(m.endTime()) + " s do not fit ROS time (< 2^32 s)"};
+  }
+  auto inWindow = [&](double t) { return t >= t0 && t <= t1; };
+
+  // ---- events
+  std::vector<Event> events;
+  std::size_t seq = 0;
+  for (const propeml::Radio& r : m.radios) {
+    if (r.kind != propeml::RadioKind::kRobot) continue;
+    auto it = m.poses.find(r.id);
+    if (it == m.poses.end()) continue;
+    for (const propeml::PoseSample& p : it->second) {
+      if (!inWindow(p.t_s)) continue;
+      Event e;
+      e.t = e.stamp_t = p.t_s;
+      e.kind = Event::kRobotTf;
+      e.seq = seq++;
+      e.radio = &r.id;
+      e.position = p.position;
+      events.push_back(e);
+    }
+  }
+  // Static radios: the same outlier rule as the replay (RadioTracks itself).
+  const propeml::RadioTracks tracks(m, propeml::TrackParams{});
+  std::size_t outlier_rows = 0;
+  for (const propeml::Radio& r : m.radios) {
+    if (!r.isStatic()) continue;
+    auto it = m.poses.find(r.id);
+    if (it == m.poses.end()) continue;
+    std::optional<Eigen::Vector3d> announced;
+    // put down before the window: announce where it is at the window start
+    const propeml::PoseSample* before = nullptr;
+    for (const propeml::PoseSample& p : it->second) {
+      if (p.t_s < t0) before = &p;
+    }
+    if (before) {
+      const propeml::RadioPosition pos = tracks.at(r.id, before->t_s);
+      if (pos.known()) {
+        Event e;
+        e.t = t0;
+        e.stamp_t = before->t_s;
+        e.kind = Event::kRelay;
+        e.seq = seq++;
+        e.radio = &r.id;
+        e.position = pos.position;
+        events.push_back(e);
+        announced = pos.position;
+      }
+    }
+    for (const propeml::PoseSample& p : it->second) {
+      if (!inWindow(p.t_s)) continue;
+      const propeml::RadioPosition pos = tracks.at(r.id, p.t_s);
+      if (pos.status == propeml::RadioPosition::Status::kOutlier) {
+        ++outlier_rows;
+        continue;
+      }
+      if (!pos.known()) continue;
+      if (announced && (pos.position - *announced).norm() <= kRelayMoved_m) continue;
+      Event e;
+      e.t = e.stamp_t = p.t_s;
+      e.kind = Event::kRelay;
+      e.seq = seq++;
+      e.radio = &r.id;
+      e.position = pos.position;
+      events.push_back(e);
+      announced = pos.position;
+    }
+  }
+  for (std::size_t i = 0; i < m.scans.size(); ++i) {
+    if (!inWindow(m.scans[i].t_s)) continue;
+    const std::string& robot = m.scans[i].robot_id;
+    if (!validNameComponent(robot)) {
+      std::cerr << "mission_to_bag: warning: scans.csv:" << m.scans[i].line << ": robot_id '" << robot
+                << "' cannot be part of a ROS name: scan skipped\n";
+      ++scans_skipped;
+      continue;
+    }
+    const propeml::Radio* radio = m.radio(robot);
+    if ((!radio || radio->kind != propeml::RadioKind::kRobot) && scan_robots_warned.insert(robot).second) {
+      std::cerr << "mission_to_bag: warning: scans of '" << robot << "', which is no robot of radios.csv: its clouds "
+                << "are written to /" << robot << "/points but the params yaml does not list it\n";
+    }
+    Event e;
+    e.t = e.stamp_t = m.scans[i].t_s;
+    e.kind = Event::kScan;
+    e.seq = seq++;
+    e.index = i;
+    events.push_back(e);
+  }
+  for (std::size_t i = 0; i < m.rss.size(); ++i) {
+    if (!inWindow(m.rss[i].t_s)) continue;
+    Event e;
+    e.t = e.stamp_t = m.rss[i].t_s;
+    e.kind = Event::kRss;
+    e.seq = seq++;
+    e.index = i;
+    events.push_back(e);
+  }
+  std::sort(events.begin(), events.end(), [](const Event& a, const Event& b) {
+    if (a.t != b.t) return a.t < b.t;
+    if (a.kind != b.kind) return a.kind < b.kind;
+    return a.seq < b.seq;
+  });
+
+  // ---- outputs: both to temporary files, renamed at the end
+  const std::string bag_tmp = tmpName(o.bag_path);
+  const std::string params_tmp = o.params_path.empty() ? std::string() : tmpName(o.params_path);
+  struct Cleanup {
+    std::vector<std::string> files;
+    ~Cleanup() {
+      for (const auto& f : files) std::remove(f.c_str());
+    }
+  } cleanup;
+
+  if (!o.params_path.empty()) {
+    cleanup.files.push_back(params_tmp);
+    std::ofstream f(params_tmp, std::ios::out | std::ios::trunc);
+    if (!f) throw Fatal{"cannot write the params file '" + o.params_path + "' (" + std::strerror(errno) + ")"};
+    f << buildParams(m, o, map_frame, offset, t0, t1);
+    f.close();
+    if (!f) throw Fatal{"cannot write the params file '" + o.params_path + "'"};
+  }
+
+  std::map<std::string, TopicCount> counts;
+  std::size_t lidar_tfs = 0, base_tfs = 0, points = 0, nonfinite_clouds = 0;
+  {
+    rosbag::Bag bag;
+    cleanup.files.push_back(bag_tmp);
+    try {
+      bag.open(bag_tmp, rosbag::bagmode::Write);
+    } catch (const rosbag::BagException& e) {
+      throw Fatal{"cannot write the bag '" + o.bag_path + "': " + e.what()};
+    }
+    try {
+      for (const Event& e : events) {
+        const ros::Time bt = bagTime(e.t, offset);
+        switch (e.kind) {
+          case Event::kRobotTf: {
+            tf2_msgs::TFMessage msg;
+            msg.transforms.push_back(transform(bt, map_frame, *e.radio + "/base_link", e.position));
+            bag.write("/tf", bt, msg);
+            counts["/tf"].add(e.t);
+            ++base_tfs;
+            break;
+          }
+          case Event::kRelay: {
+            const propeml::Radio* r = m.radio(*e.radio);
+            propeml::RelayAnnouncement msg;
+            msg.header.stamp = bagTime(e.stamp_t, offset);
+            msg.header.frame_id = map_frame;
+            msg.radio_id = *e.radio;
+            msg.kind = r->kind == propeml::RadioKind::kBase ? "base" : "relay";
+            msg.position.x = e.position.x();
+            msg.position.y = e.position.y();
+            msg.position.z = e.position.z();
+            msg.tx_power_dbm = static_cast<float>(r->tx_power_dbm);
+            bag.write("/relays", bt, msg);
+            counts["/relays"].add(e.t);
+            break;
+          }
+          case Event::kScan: {
+            const propeml::ScanRecord& s = m.scans[e.index];
+            auto pcd = propeml::loadPcd(s.path);
+            if (!pcd) {
+              std::cerr << "mission_to_bag: warning: scans.csv:" << s.line << ": scan skipped: " << pcd.error() << "\n";
+              ++scans_skipped;
+              break;
+            }
+            const std::string lidar = s.robot_id + "/lidar";
+            tf2_msgs::TFMessage tf;
+            tf.transforms.push_back(transform(bt, map_frame, lidar, s.origin));
+            bag.write("/tf", bt, tf);
+            counts["/tf"].add(e.t);
+            ++lidar_tfs;
+            const sensor_msgs::PointCloud2 cloud = cloudMessage(pcd.value(), s.origin, bt, lidar);
+            if (!cloud.is_dense) ++nonfinite_clouds;
+            points += pcd.value().size();
+            const std::string topic = "/" + s.robot_id + "/points";
+            bag.write(topic, bt, cloud);
+            counts[topic].add(e.t);
+            break;
+          }
+          case Event::kRss: {
+            const propeml::RssRecord& r = m.rss[e.index];
+            propeml::RssMeasurement msg;
+            msg.header.stamp = bt;
+            msg.tx_id = r.tx_id;
+            msg.rx_id = r.rx_id;
+            msg.rss_dbm = static_cast<float>(r.rss_dbm);
+            msg.noise_dbm = std::numeric_limits<float>::quiet_NaN();
+            bag.write("/rss", bt, msg);
+            counts["/rss"].add(e.t);
+            break;
+          }
+        }
+      }
+      bag.close();
+    } catch (const rosbag::BagException& e) {
+      throw Fatal{"writing the bag '" + o.bag_path + "' failed: " + e.what()};
+    }
+  }
+  if (std::rename(bag_tmp.c_str(), o.bag_path.c_str()) != 0) {
+    throw Fatal{"cannot write the bag '" + o.bag_path + "' (rename: " + std::strerror(errno) + ")"};
+  }
+  cleanup.files.erase(std::find(cleanup.files.begin(), cleanup.files.end(), bag_tmp));
+  if (!o.params_path.empty()) {
+    if (std::rename(params_tmp.c_str(), o.params_path.c_str()) != 0) {
+      throw Fatal{"cannot write the params file '" + o.params_path + "' (rename: " + std::strerror(errno) + ")"};
+    }
+    cleanup.files.clear();
+  }
+
+  // ---- summary
+  double first = std::numeric_limits<double>::infinity(), last = -first;
+  std::size_t total = 0;
+  for (const auto& [topic, c] : counts) {
+    first = std::min(first, c.first);
+    last = std::max(last, c.last);
+    total += c.messages;
+  }
+  struct stat bst {};
+  const double bag_mb = ::stat(o.bag_path.c_str(), &bst) == 0 ? double(bst.st_size) / 1e6 : 0.0;
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  std::cout << "mission_to_bag: " << m.name << " (" << o.mission_dir << ") -> " << o.bag_path << "\n";
+  std::cout << "  mission time:  [" << fmt(m.startTime()) << ", " << fmt(m.endTime()) << "] s, window ["
+            << fmt(t0) << ", " << fmt(t1) << "] s\n";
+  std::cout << "  time offset:   bag time = mission time + " << fmt(offset, 1) << " s (mission_time_offset_s)\n";
+  if (total > 0) {
+    std::cout << "  bag time:      [" << fmt(first + offset) << ", " << fmt(last + offset) << "] s (mission ["
+              << fmt(first) << ", " << fmt(last) << "] s)\n";
+  } else {
+    std::cout << "  bag time:      no message in the window\n";
+    std::cerr << "mission_to_bag: warning: no event of the mission lies in the window [" << fmt(t0) << ", " << fmt(t1)
+              << "] s: the bag is empty\n";
+  }
+  std::cout << "  map frame:     " << map_frame << "\n";
+  std::cout << "  messages:      " << total << "\n";
+  for (const auto& [topic, c] : counts) {
+    std::cout << "    " << std::left << std::setw(20) << topic << std::right << std::setw(7) << c.messages;
+    if (topic == "/tf") std::cout << "  (" << base_tfs << " <robot>/base_link, " << lidar_tfs << " <robot>/lidar)";
+    std::cout << "\n";
+  }
+  std::cout << "  points:        " << points << " (" << nonfinite_clouds << " clouds with non-finite points)\n";
+  std::cout << "  skipped:       " << scans_skipped << " scans (PCD unreadable or bad robot id), " << outlier_rows
+            << " static-radio outlier rows, " << report.skipped_rows << " mission rows at load\n";
+  std::cout << "  bag size:      " << fmt(bag_mb, 2) << " MB, " << fmt(wall_s, 2) << " s\n";
+  if (!o.params_path.empty()) std::cout << "  params:        " << o.params_path << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const Fatal& f) {
+    std::cerr << "mission_to_bag: " << f.message << "\n";
+  } catch (const std::exception& e) {
+    std::cerr << "mission_to_bag: error: " << e.what() << "\n";
+  } catch (...) {
+    std::cerr << "mission_to_bag: unknown error\n";
+  }
+  return 2;
+}
