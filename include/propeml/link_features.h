@@ -48,7 +48,7 @@ struct FeatureParams {
 };
 
 /// Every feature of one link. Lengths in metres, losses in dB.
-struct LinkFeatures {
+struct LinkFeatureSet {
   double distance_m = 0.0;      ///< |rx - tx|
   double log10_distance = 0.0;  ///< log10(distance_m / 1 m)
 
@@ -82,9 +82,9 @@ struct LinkFeatures {
   int n_voxels() const { return n_free + n_occupied + n_maybe + n_unknown; }
 };
 
-/// Column names and values of LinkFeatures, in one fixed order (CSV, tables).
+/// Column names and values of LinkFeatureSet, in one fixed order (CSV, tables).
 std::vector<std::string> linkFeatureNames();
-std::vector<double> linkFeatureValues(const LinkFeatures& f);
+std::vector<double> linkFeatureValues(const LinkFeatureSet& f);
 
 /// Computes link features against an occupancy map.
 class LinkFeatureExtractor {
@@ -99,19 +99,19 @@ class LinkFeatureExtractor {
   /// non-addressable end, a link shorter than min_link_distance_m (tx == rx)
   /// or longer than max_link_distance_m. Ends in unmapped space are fine:
   /// their voxels are unknown.
-  Expected<LinkFeatures> compute(const OccupancyMap& map, const Eigen::Vector3d& tx,
+  Expected<LinkFeatureSet> compute(const OccupancyMap& map, const Eigen::Vector3d& tx,
                                  const Eigen::Vector3d& rx) const;
 
   /// The same, on a view the caller already holds (batches of links).
-  Expected<LinkFeatures> compute(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx) const;
+  Expected<LinkFeatureSet> compute(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx) const;
 
  private:
   void lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                   LinkFeatures& f) const;
+                   LinkFeatureSet& f) const;
   void reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                  LinkFeatures& f) const;
+                  LinkFeatureSet& f) const;
   void diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                   LinkFeatures& f) const;
+                   LinkFeatureSet& f) const;
   /// Height above the first occupied voxel below p; false if none within floor_search_m.
   bool heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p, double& height_m) const;
 

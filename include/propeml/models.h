@@ -2,7 +2,7 @@
 /// @file models.h
 /// The eleven path-loss models of PropEM-L: six conventional models fitted by
 /// least squares (Ceres) and five MLPs (mlp.h). Every model predicts the path
-/// loss [dB] of a link from its LinkFeatures.
+/// loss [dB] of a link from its LinkFeatureSet.
 
 #include <map>
 #include <memory>
@@ -17,7 +17,7 @@ namespace propeml {
 
 /// A labelled example: the features of a link and its measured path loss.
 struct Example {
-  LinkFeatures features;
+  LinkFeatureSet features;
   double path_loss_db = 0.0;
 };
 
@@ -34,7 +34,7 @@ class PathLossModel {
   virtual Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all,
                                 int epochs) = 0;
   /// Predicted path loss [dB]; finite for any finite features.
-  virtual double predict(const LinkFeatures& f) const = 0;
+  virtual double predict(const LinkFeatureSet& f) const = 0;
   /// Fitted parameters by name ("environment inference"); empty for MLPs.
   virtual std::map<std::string, double> parameters() const { return {}; }
   virtual bool fitted() const = 0;
@@ -56,6 +56,6 @@ Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, cons
 Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp = MlpParams());
 
 /// The MLP input vector of a model (empty name -> error).
-std::vector<double> mlpInputs(const std::string& model, const LinkFeatures& f);
+std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f);
 
 }  // namespace propeml

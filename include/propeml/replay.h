@@ -35,7 +35,7 @@ struct Sample {
   std::string rx_id;
   Eigen::Vector3d tx = Eigen::Vector3d::Zero();
   Eigen::Vector3d rx = Eigen::Vector3d::Zero();
-  LinkFeatures features;
+  LinkFeatureSet features;
   /// tx_power_dbm(tx) - rss_dbm; for augmented samples rss = the noise floor.
   double path_loss_db = 0.0;
   /// The rss the path loss came from [dBm].

@@ -156,7 +156,7 @@ const std::vector<std::string>& correlationFeatures() {
 
 std::map<std::string, double> featureCorrelations(const std::vector<Sample>& samples) {
   std::map<std::string, double> out;
-  auto value = [](const std::string& name, const LinkFeatures& f) {
+  auto value = [](const std::string& name, const LinkFeatureSet& f) {
     if (name == "log10_distance") return f.log10_distance;
     if (name == "strictly_visible") return f.strictly_visible ? 1.0 : 0.0;
     if (name == "n_not_free") return double(f.n_not_free());

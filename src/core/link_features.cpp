@@ -32,32 +32,32 @@ std::string formatPoint(const Eigen::Vector3d& p) {
 /// One feature column: its name and how to read it.
 struct Column {
   const char* name;
-  double (*get)(const LinkFeatures&);
+  double (*get)(const LinkFeatureSet&);
 };
 
 const Column kColumns[] = {
-    {"distance_m", [](const LinkFeatures& f) { return f.distance_m; }},
-    {"log10_distance", [](const LinkFeatures& f) { return f.log10_distance; }},
-    {"n_free", [](const LinkFeatures& f) { return double(f.n_free); }},
-    {"n_occupied", [](const LinkFeatures& f) { return double(f.n_occupied); }},
-    {"n_maybe", [](const LinkFeatures& f) { return double(f.n_maybe); }},
-    {"n_unknown", [](const LinkFeatures& f) { return double(f.n_unknown); }},
-    {"free_length_m", [](const LinkFeatures& f) { return f.free_length_m; }},
-    {"occupied_length_m", [](const LinkFeatures& f) { return f.occupied_length_m; }},
-    {"maybe_length_m", [](const LinkFeatures& f) { return f.maybe_length_m; }},
-    {"unknown_length_m", [](const LinkFeatures& f) { return f.unknown_length_m; }},
-    {"not_free_length_m", [](const LinkFeatures& f) { return f.not_free_length_m; }},
-    {"strictly_visible", [](const LinkFeatures& f) { return f.strictly_visible ? 1.0 : 0.0; }},
-    {"strictly_not_visible", [](const LinkFeatures& f) { return f.strictly_not_visible ? 1.0 : 0.0; }},
-    {"tx_height_m", [](const LinkFeatures& f) { return f.tx_height_m; }},
-    {"rx_height_m", [](const LinkFeatures& f) { return f.rx_height_m; }},
-    {"tx_floor_found", [](const LinkFeatures& f) { return f.tx_floor_found ? 1.0 : 0.0; }},
-    {"rx_floor_found", [](const LinkFeatures& f) { return f.rx_floor_found ? 1.0 : 0.0; }},
-    {"reflection_loss_db", [](const LinkFeatures& f) { return f.reflection_loss_db; }},
-    {"max_v", [](const LinkFeatures& f) { return f.max_v; }},
-    {"max_v_distance_m", [](const LinkFeatures& f) { return f.max_v_distance_m; }},
-    {"diffraction_loss_db", [](const LinkFeatures& f) { return f.diffraction_loss_db; }},
-    {"fresnel_radius_m", [](const LinkFeatures& f) { return f.fresnel_radius_m; }},
+    {"distance_m", [](const LinkFeatureSet& f) { return f.distance_m; }},
+    {"log10_distance", [](const LinkFeatureSet& f) { return f.log10_distance; }},
+    {"n_free", [](const LinkFeatureSet& f) { return double(f.n_free); }},
+    {"n_occupied", [](const LinkFeatureSet& f) { return double(f.n_occupied); }},
+    {"n_maybe", [](const LinkFeatureSet& f) { return double(f.n_maybe); }},
+    {"n_unknown", [](const LinkFeatureSet& f) { return double(f.n_unknown); }},
+    {"free_length_m", [](const LinkFeatureSet& f) { return f.free_length_m; }},
+    {"occupied_length_m", [](const LinkFeatureSet& f) { return f.occupied_length_m; }},
+    {"maybe_length_m", [](const LinkFeatureSet& f) { return f.maybe_length_m; }},
+    {"unknown_length_m", [](const LinkFeatureSet& f) { return f.unknown_length_m; }},
+    {"not_free_length_m", [](const LinkFeatureSet& f) { return f.not_free_length_m; }},
+    {"strictly_visible", [](const LinkFeatureSet& f) { return f.strictly_visible ? 1.0 : 0.0; }},
+    {"strictly_not_visible", [](const LinkFeatureSet& f) { return f.strictly_not_visible ? 1.0 : 0.0; }},
+    {"tx_height_m", [](const LinkFeatureSet& f) { return f.tx_height_m; }},
+    {"rx_height_m", [](const LinkFeatureSet& f) { return f.rx_height_m; }},
+    {"tx_floor_found", [](const LinkFeatureSet& f) { return f.tx_floor_found ? 1.0 : 0.0; }},
+    {"rx_floor_found", [](const LinkFeatureSet& f) { return f.rx_floor_found ? 1.0 : 0.0; }},
+    {"reflection_loss_db", [](const LinkFeatureSet& f) { return f.reflection_loss_db; }},
+    {"max_v", [](const LinkFeatureSet& f) { return f.max_v; }},
+    {"max_v_distance_m", [](const LinkFeatureSet& f) { return f.max_v_distance_m; }},
+    {"diffraction_loss_db", [](const LinkFeatureSet& f) { return f.diffraction_loss_db; }},
+    {"fresnel_radius_m", [](const LinkFeatureSet& f) { return f.fresnel_radius_m; }},
 };
 
 }  // namespace
@@ -87,7 +87,7 @@ std::vector<std::string> linkFeatureNames() {
   return names;
 }
 
-std::vector<double> linkFeatureValues(const LinkFeatures& f) {
+std::vector<double> linkFeatureValues(const LinkFeatureSet& f) {
   std::vector<double> values;
   for (const Column& c : kColumns) values.push_back(c.get(f));
   return values;
@@ -98,15 +98,15 @@ LinkFeatureExtractor::LinkFeatureExtractor(const FeatureParams& params) : params
   wavelength_m_ = params_.wavelength_m();
 }
 
-Expected<LinkFeatures> LinkFeatureExtractor::compute(const OccupancyMap& map, const Eigen::Vector3d& tx,
+Expected<LinkFeatureSet> LinkFeatureExtractor::compute(const OccupancyMap& map, const Eigen::Vector3d& tx,
                                                      const Eigen::Vector3d& rx) const {
   MapReadView view = map.read();
   return compute(view, tx, rx);
 }
 
-Expected<LinkFeatures> LinkFeatureExtractor::compute(MapReadView& view, const Eigen::Vector3d& tx,
+Expected<LinkFeatureSet> LinkFeatureExtractor::compute(MapReadView& view, const Eigen::Vector3d& tx,
                                                      const Eigen::Vector3d& rx) const {
-  using Result = Expected<LinkFeatures>;
+  using Result = Expected<LinkFeatureSet>;
   if (!tx.allFinite()) return Result::failure("tx position " + formatPoint(tx) + " is not finite");
   if (!rx.allFinite()) return Result::failure("rx position " + formatPoint(rx) + " is not finite");
   if (!view.keys().addressable(tx)) {
@@ -115,7 +115,7 @@ Expected<LinkFeatures> LinkFeatureExtractor::compute(MapReadView& view, const Ei
   if (!view.keys().addressable(rx)) {
     return Result::failure("rx position " + formatPoint(rx) + " is outside the addressable map");
   }
-  LinkFeatures f;
+  LinkFeatureSet f;
   f.distance_m = (rx - tx).norm();
   if (f.distance_m < params_.min_link_distance_m) {
     std::ostringstream os;
@@ -137,7 +137,7 @@ Expected<LinkFeatures> LinkFeatureExtractor::compute(MapReadView& view, const Ei
 }
 
 void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                                       LinkFeatures& f) const {
+                                       LinkFeatureSet& f) const {
   const ClassTally t = view.tally(tx, rx);
   f.n_free = t.of(VoxelClass::kFree);
   f.n_occupied = t.of(VoxelClass::kOccupied);
@@ -168,7 +168,7 @@ bool LinkFeatureExtractor::heightAboveFloor(MapReadView& view, const Eigen::Vect
 }
 
 void LinkFeatureExtractor::reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                                      LinkFeatures& f) const {
+                                      LinkFeatureSet& f) const {
   f.tx_height_m = params_.default_antenna_height_m;
   f.rx_height_m = params_.default_antenna_height_m;
   f.tx_floor_found = heightAboveFloor(view, tx, f.tx_height_m);
@@ -179,7 +179,7 @@ void LinkFeatureExtractor::reflection(MapReadView& view, const Eigen::Vector3d& 
 }
 
 void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                                       LinkFeatures& f) const {
+                                       LinkFeatureSet& f) const {
   const double d = f.distance_m;
   const Eigen::Vector3d u = (rx - tx) / d;
   // Perpendiculars: horizontal (u x z; x for a vertical link) and vertical.

@@ -50,11 +50,11 @@ struct LinearFit {
   std::size_t n = 0;          // examples used
 };
 
-using PhiFn = std::function<void(const LinkFeatures&, double* phi)>;
-using OffsetFn = std::function<double(const LinkFeatures&)>;
+using PhiFn = std::function<void(const LinkFeatureSet&, double* phi)>;
+using OffsetFn = std::function<double(const LinkFeatureSet&)>;
 
 /// 10 log10(d / 1 m): the log-distance regressor (eta is per decade / 10).
-double tenLogD(const LinkFeatures& f) { return 10.0 * f.log10_distance; }
+double tenLogD(const LinkFeatureSet& f) { return 10.0 * f.log10_distance; }
 
 Expected<bool> solve(LinearFit& fit, const std::vector<const Example*>& ex, const PhiFn& phi, const OffsetFn& off) {
   const int N = int(fit.theta.size());
@@ -100,7 +100,7 @@ Expected<bool> solve(LinearFit& fit, const std::vector<const Example*>& ex, cons
 /// offset; optionally on a subset of the examples.
 struct LineSpec {
   std::string suffix;  // parameter name suffix, e.g. "_los"
-  std::function<bool(const LinkFeatures&)> select;  // which examples
+  std::function<bool(const LinkFeatureSet&)> select;  // which examples
 };
 
 class ConventionalModel : public PathLossModel {
@@ -108,9 +108,9 @@ class ConventionalModel : public PathLossModel {
   struct Spec {
     std::string name;
     std::vector<LineSpec> lines;         // one fit per line (visibility: two)
-    std::function<std::size_t(const LinkFeatures&)> which;  // line used for a prediction
+    std::function<std::size_t(const LinkFeatureSet&)> which;  // line used for a prediction
     std::string third_name;              // "" for a plain line, else the extra term's parameter
-    std::function<double(const LinkFeatures&)> third;  // its regressor
+    std::function<double(const LinkFeatureSet&)> third;  // its regressor
     double third_lower = -INFINITY;
     OffsetFn offset;                     // fixed term added to the line
   };
@@ -134,7 +134,7 @@ class ConventionalModel : public PathLossModel {
     return fit(all);
   }
 
-  double predict(const LinkFeatures& f) const override {
+  double predict(const LinkFeatureSet& f) const override {
     const LinearFit& fit = fits_[spec_.which ? spec_.which(f) : 0];
     double pl = fit.theta[0] + fit.theta[1] * tenLogD(f);
     if (!spec_.third_name.empty()) pl += fit.theta[2] * spec_.third(f);
@@ -210,12 +210,12 @@ class ConventionalModel : public PathLossModel {
     for (const Example& e : examples) all.push_back(&e);
     const bool third = !spec_.third_name.empty();
     auto third_fn = spec_.third;
-    PhiFn phi = [third, third_fn](const LinkFeatures& f, double* p) {
+    PhiFn phi = [third, third_fn](const LinkFeatureSet& f, double* p) {
       p[0] = 1.0;
       p[1] = tenLogD(f);
       if (third) p[2] = third_fn(f);
     };
-    OffsetFn off = spec_.offset ? spec_.offset : OffsetFn([](const LinkFeatures&) { return 0.0; });
+    OffsetFn off = spec_.offset ? spec_.offset : OffsetFn([](const LinkFeatureSet&) { return 0.0; });
     for (std::size_t l = 0; l < fits_.size(); ++l) {
       std::vector<const Example*> subset;
       for (const Example* e : all) {
@@ -242,21 +242,21 @@ ConventionalModel::Spec conventionalSpec(const std::string& name) {
   s.name = name;
   s.lines = {{"", nullptr}};
   if (name == "visibility") {
-    s.lines = {{"_los", [](const LinkFeatures& f) { return f.strictly_visible; }},
-               {"_nlos", [](const LinkFeatures& f) { return !f.strictly_visible; }}};
-    s.which = [](const LinkFeatures& f) { return f.strictly_visible ? std::size_t(0) : std::size_t(1); };
+    s.lines = {{"_los", [](const LinkFeatureSet& f) { return f.strictly_visible; }},
+               {"_nlos", [](const LinkFeatureSet& f) { return !f.strictly_visible; }}};
+    s.which = [](const LinkFeatureSet& f) { return f.strictly_visible ? std::size_t(0) : std::size_t(1); };
   } else if (name == "shadowing_heuristic") {
     s.third_name = "alpha_db_per_m";
-    s.third = [](const LinkFeatures& f) { return f.not_free_length_m; };
+    s.third = [](const LinkFeatureSet& f) { return f.not_free_length_m; };
     s.third_lower = 0.0;
   } else if (name == "two_ray") {
-    s.offset = [](const LinkFeatures& f) { return -f.reflection_loss_db; };
+    s.offset = [](const LinkFeatureSet& f) { return -f.reflection_loss_db; };
   } else if (name == "knife_edge") {
-    s.offset = [](const LinkFeatures& f) { return f.diffraction_loss_db; };
+    s.offset = [](const LinkFeatureSet& f) { return f.diffraction_loss_db; };
   } else if (name == "reflection_diffraction") {
     // Filiposka & Trajanov: a clear first Fresnel zone -> two-ray; otherwise
     // diffraction, ignoring constructive reflection.
-    s.offset = [](const LinkFeatures& f) {
+    s.offset = [](const LinkFeatureSet& f) {
       if (f.max_v <= -0.8) return -f.reflection_loss_db;
       return -std::min(f.reflection_loss_db, 0.0) + f.diffraction_loss_db;
     };
@@ -275,7 +275,7 @@ bool isConventional(const std::string& name) {
 class MlpModel : public PathLossModel {
  public:
   MlpModel(std::string name, const MlpParams& params)
-      : name_(std::move(name)), mlp_(int(mlpInputs(name_, LinkFeatures()).size()), params) {}
+      : name_(std::move(name)), mlp_(int(mlpInputs(name_, LinkFeatureSet()).size()), params) {}
   MlpModel(std::string name, Mlp mlp) : name_(std::move(name)), mlp_(std::move(mlp)) {}
 
   std::string name() const override { return name_; }
@@ -303,7 +303,7 @@ class MlpModel : public PathLossModel {
     return true;
   }
 
-  double predict(const LinkFeatures& f) const override {
+  double predict(const LinkFeatureSet& f) const override {
     if (!mlp_.trained()) return 40.0 + 20.0 * f.log10_distance;  // untrained: free-space-like prior
     const std::vector<double> in = mlpInputs(name_, f);
     const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(in.data(), Eigen::Index(in.size()));
@@ -343,7 +343,7 @@ class MlpModel : public PathLossModel {
 
 }  // namespace
 
-std::vector<double> mlpInputs(const std::string& model, const LinkFeatures& f) {
+std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f) {
   const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;
   if (model == "nn_vis") return {f.log10_distance, vis, nvis};
   if (model == "nn_vox") {
@@ -388,11 +388,11 @@ Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, cons
     if (!err.empty()) return Result::failure(path + ": " + err);
     return Result(std::move(m));
   }
-  if (mlpInputs(name, LinkFeatures()).empty()) return Result::failure(path + ": unknown model '" + name + "'");
+  if (mlpInputs(name, LinkFeatureSet()).empty()) return Result::failure(path + ": unknown model '" + name + "'");
   auto m = Mlp::read(in, path, mlp);  // the rest of the file is the network
   if (!m) return Result::failure(m.error());
-  if (m->inputs() != int(mlpInputs(name, LinkFeatures()).size())) {
-    return Result::failure(path + ": " + name + " needs " + std::to_string(mlpInputs(name, LinkFeatures()).size()) +
+  if (m->inputs() != int(mlpInputs(name, LinkFeatureSet()).size())) {
+    return Result::failure(path + ": " + name + " needs " + std::to_string(mlpInputs(name, LinkFeatureSet()).size()) +
                            " inputs, the file has " + std::to_string(m->inputs()));
   }
   return Result(std::make_unique<MlpModel>(name, m.value()));

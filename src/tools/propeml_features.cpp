@@ -366,7 +366,7 @@ int main(int argc, char** argv) {
       if (!opt.quiet) std::printf("%-4zu %-32s error: %s\n", i, formatLink(l).c_str(), res.error().c_str());
       continue;
     }
-    const propeml::LinkFeatures& f = res.value();
+    const propeml::LinkFeatureSet& f = res.value();
     if (!opt.quiet) {
       std::printf("%-4zu %-32s %7.2f %5d %5d %5d %5d %7.2f %3d %4d %5.2f %5.2f %7.2f %6.2f %6.2f %6.2f\n", i,
                   formatLink(l).c_str(), f.distance_m, f.n_free, f.n_occupied, f.n_maybe, f.n_unknown,

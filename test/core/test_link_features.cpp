@@ -31,11 +31,11 @@ void freeCorridor(OccupancyMap& map) { fill(map, {0, -2, 0.5}, {21, 2, 3}, Voxel
 const Eigen::Vector3d kTx(1.1, 0.3, 1.3);
 const Eigen::Vector3d kRx(20.1, 0.3, 1.3);  // 19 m along +x: voxels x = 2 .. 40, 39 of them
 
-LinkFeatures features(const OccupancyMap& map, const Eigen::Vector3d& tx = kTx, const Eigen::Vector3d& rx = kRx,
+LinkFeatureSet features(const OccupancyMap& map, const Eigen::Vector3d& tx = kTx, const Eigen::Vector3d& rx = kRx,
                       const FeatureParams& p = FeatureParams()) {
   auto f = LinkFeatureExtractor(p).compute(map, tx, rx);
   EXPECT_TRUE(f) << f.error();
-  return f ? f.value() : LinkFeatures();
+  return f ? f.value() : LinkFeatureSet();
 }
 
 TEST(FeatureParams, DefaultsAreValidAndBadValuesNameTheirKey) {
@@ -87,10 +87,10 @@ TEST(FeatureParams, DefaultsAreValidAndBadValuesNameTheirKey) {
   EXPECT_THROW(LinkFeatureExtractor ex(p), ParamError);
 }
 
-TEST(LinkFeatures, FreeSpace) {
+TEST(LinkFeatureSet, FreeSpace) {
   OccupancyMap map;
   freeCorridor(map);
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_DOUBLE_EQ(f.distance_m, 19.0);
   EXPECT_NEAR(f.log10_distance, std::log10(19.0), 1e-12);
   EXPECT_EQ(f.n_free, 39);
@@ -105,9 +105,9 @@ TEST(LinkFeatures, FreeSpace) {
   EXPECT_NEAR(f.fresnel_radius_m, std::sqrt(wavelength_m(2.4e9) * 19.0 / 4.0), 1e-9);
 }
 
-TEST(LinkFeatures, UnknownSpace) {
+TEST(LinkFeatureSet, UnknownSpace) {
   OccupancyMap map;  // nothing observed
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_EQ(f.n_unknown, 39);
   EXPECT_EQ(f.n_free + f.n_occupied + f.n_maybe, 0);
   EXPECT_NEAR(f.unknown_length_m, 19.0, 1e-5);
@@ -122,13 +122,13 @@ TEST(LinkFeatures, UnknownSpace) {
   EXPECT_EQ(f.diffraction_loss_db, 0.0);
 }
 
-TEST(LinkFeatures, WallOfKnownThickness) {
+TEST(LinkFeatureSet, WallOfKnownThickness) {
   for (int thickness_voxels : {1, 2, 5}) {
     OccupancyMap map;
     freeCorridor(map);
     const double t = thickness_voxels * kRes;
     fill(map, {10, -2, 0.5}, {10 + t, 2, 3}, VoxelClass::kOccupied);
-    const LinkFeatures f = features(map);
+    const LinkFeatureSet f = features(map);
     EXPECT_EQ(f.n_occupied, thickness_voxels);
     EXPECT_EQ(f.n_free, 39 - thickness_voxels);
     EXPECT_NEAR(f.occupied_length_m, t, 1e-5);
@@ -142,12 +142,12 @@ TEST(LinkFeatures, WallOfKnownThickness) {
   }
 }
 
-TEST(LinkFeatures, MaybeOccupiedWallIsNeitherVisibleNorBlocked) {
+TEST(LinkFeatureSet, MaybeOccupiedWallIsNeitherVisibleNorBlocked) {
   OccupancyMap map;
   fill(map, {0, -2, 0.5}, {15, 2, 3}, VoxelClass::kFree);  // a never-seen slab at x in [15, 15.5)
   fill(map, {15.5, -2, 0.5}, {21, 2, 3}, VoxelClass::kFree);
   fill(map, {10, -2, 0.5}, {11, 2, 3}, VoxelClass::kMaybeOccupied);
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_EQ(f.n_maybe, 2);
   EXPECT_EQ(f.n_unknown, 1);
   EXPECT_EQ(f.n_occupied, 0);
@@ -159,23 +159,23 @@ TEST(LinkFeatures, MaybeOccupiedWallIsNeitherVisibleNorBlocked) {
   EXPECT_FALSE(f.strictly_not_visible);
 }
 
-TEST(LinkFeatures, DiagonalLinkLengthsAddUp) {
+TEST(LinkFeatureSet, DiagonalLinkLengthsAddUp) {
   OccupancyMap map;
   freeCorridor(map);
   fill(map, {8, -2, 0.5}, {9, 2, 3}, VoxelClass::kOccupied);
   const Eigen::Vector3d tx(1.3, -1.7, 0.9), rx(19.6, 1.8, 2.7);
-  const LinkFeatures f = features(map, tx, rx);
+  const LinkFeatureSet f = features(map, tx, rx);
   EXPECT_NEAR(f.free_length_m + f.not_free_length_m, (rx - tx).norm(), 1e-4);
   EXPECT_GE(f.n_occupied, 2);
   // The slanted ray crosses the 1 m thick wall over 1 m * |d| / dx.
   EXPECT_NEAR(f.occupied_length_m, 1.0 * (rx - tx).norm() / (rx - tx).x(), 1e-4);
 }
 
-TEST(LinkFeatures, TwoRayUsesTheFloorBelowEachAntenna) {
+TEST(LinkFeatureSet, TwoRayUsesTheFloorBelowEachAntenna) {
   OccupancyMap map;
   freeCorridor(map);
   fill(map, {0, -2, 0}, {21, 2, 0.5}, VoxelClass::kOccupied);  // floor: top at z = 0.5
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_TRUE(f.tx_floor_found);
   EXPECT_TRUE(f.rx_floor_found);
   EXPECT_NEAR(f.tx_height_m, 0.8, 1e-9);
@@ -186,21 +186,21 @@ TEST(LinkFeatures, TwoRayUsesTheFloorBelowEachAntenna) {
   // rx over a pit: floor 2 m lower there.
   fill(map, {19, -2, -1.5}, {21, 2, 0.5}, VoxelClass::kFree);
   fill(map, {19, -2, -2}, {21, 2, -1.5}, VoxelClass::kOccupied);
-  const LinkFeatures g = features(map);
+  const LinkFeatureSet g = features(map);
   EXPECT_NEAR(g.rx_height_m, 2.8, 1e-9);
   EXPECT_NEAR(g.reflection_loss_db, twoRayReflection_db(19.0, 0.8, 2.8, wavelength_m(2.4e9), -40.0), 1e-9);
 }
 
-TEST(LinkFeatures, FloorBelowSearchDepthIsUnknown) {
+TEST(LinkFeatureSet, FloorBelowSearchDepthIsUnknown) {
   OccupancyMap map;
   fill(map, {0, -2, -20}, {21, 2, -19.5}, VoxelClass::kOccupied);  // 20 m down
   FeatureParams p;
   p.default_antenna_height_m = 0.7;
-  const LinkFeatures f = features(map, kTx, kRx, p);
+  const LinkFeatureSet f = features(map, kTx, kRx, p);
   EXPECT_FALSE(f.tx_floor_found);
   EXPECT_DOUBLE_EQ(f.tx_height_m, 0.7);
   p.floor_search_m = 30.0;
-  const LinkFeatures g = features(map, kTx, kRx, p);
+  const LinkFeatureSet g = features(map, kTx, kRx, p);
   EXPECT_TRUE(g.tx_floor_found);
   EXPECT_NEAR(g.tx_height_m, 1.3 + 19.5, 1e-9);
 }
@@ -211,13 +211,13 @@ double analyticV(double h, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
   return fresnelV(h, d1, d2, wavelength_m(2.4e9));
 }
 
-TEST(LinkFeatures, WallEdgeBelowTheLineOfSightGivesAnalyticV) {
+TEST(LinkFeatureSet, WallEdgeBelowTheLineOfSightGivesAnalyticV) {
   // A wall across the corridor at x in [10, 10.5) whose top edge is at z = 1.0;
   // the line of sight passes 0.3 m above the edge.
   OccupancyMap map;
   freeCorridor(map);
   fill(map, {10, -2, 0.5}, {10.5, 2, 1.0}, VoxelClass::kOccupied);
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_TRUE(f.strictly_visible);
   const double v = analyticV(-0.3, kTx, kRx, 10.25);
   const double one_voxel = std::fabs(analyticV(kRes, kTx, kRx, 10.25));
@@ -227,12 +227,12 @@ TEST(LinkFeatures, WallEdgeBelowTheLineOfSightGivesAnalyticV) {
   EXPECT_GT(f.diffraction_loss_db, 0.0);  // the edge is inside the Fresnel zone: v > -0.78
 }
 
-TEST(LinkFeatures, WallEdgeAboveTheLineOfSightGivesPositiveV) {
+TEST(LinkFeatureSet, WallEdgeAboveTheLineOfSightGivesPositiveV) {
   // The same wall, now 0.2 m above the line of sight: the ray crosses it.
   OccupancyMap map;
   freeCorridor(map);
   fill(map, {10, -2, 0.5}, {10.5, 2, 1.5}, VoxelClass::kOccupied);
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_TRUE(f.strictly_not_visible);
   EXPECT_EQ(f.n_occupied, 1);
   const double v = analyticV(0.2, kTx, kRx, 10.25);
@@ -242,18 +242,18 @@ TEST(LinkFeatures, WallEdgeAboveTheLineOfSightGivesPositiveV) {
   EXPECT_NEAR(f.diffraction_loss_db, knifeEdgeLoss_db(f.max_v), 1e-12);
 }
 
-TEST(LinkFeatures, SideWallInsideTheFresnelZoneIsFoundHorizontally) {
+TEST(LinkFeatureSet, SideWallInsideTheFresnelZoneIsFoundHorizontally) {
   // A pillar beside the line of sight, its face 0.7 m to the left (+y).
   OccupancyMap map;
   freeCorridor(map);
   fill(map, {10, 1.0, 0.5}, {10.5, 2, 3}, VoxelClass::kOccupied);
-  const LinkFeatures f = features(map);
+  const LinkFeatureSet f = features(map);
   EXPECT_TRUE(f.strictly_visible);
   EXPECT_NEAR(f.max_v, analyticV(-0.7, kTx, kRx, 10.25), std::fabs(analyticV(kRes, kTx, kRx, 10.25)));
   EXPECT_GT(f.max_v, -std::sqrt(2.0) + 0.05);  // found: not the clear-zone value
 }
 
-TEST(LinkFeatures, DegenerateInputIsAClearError) {
+TEST(LinkFeatureSet, DegenerateInputIsAClearError) {
   OccupancyMap map;
   freeCorridor(map);
   const LinkFeatureExtractor ex;
@@ -279,15 +279,15 @@ TEST(LinkFeatures, DegenerateInputIsAClearError) {
   EXPECT_THROW(same.value(), std::logic_error);
 }
 
-TEST(LinkFeatures, OutsideTheMappedAreaIsUnknownNotAnError) {
+TEST(LinkFeatureSet, OutsideTheMappedAreaIsUnknownNotAnError) {
   OccupancyMap map;
   freeCorridor(map);
-  const LinkFeatures f = features(map, {5, 0, 1}, {300, 200, 50});
+  const LinkFeatureSet f = features(map, {5, 0, 1}, {300, 200, 50});
   EXPECT_GT(f.n_unknown, 0);
   EXPECT_GT(f.n_free, 0);
 }
 
-TEST(LinkFeatures, NeverNaNOnRandomLinksThroughATunnel) {
+TEST(LinkFeatureSet, NeverNaNOnRandomLinksThroughATunnel) {
   OccupancyMap map;
   const BoxWorld world = straightAndLTunnel();
   LidarModel lidar;
@@ -317,9 +317,9 @@ TEST(LinkFeatures, NeverNaNOnRandomLinksThroughATunnel) {
   EXPECT_GT(corner->diffraction_loss_db, 10.0);
 }
 
-TEST(LinkFeatures, NamesAndValuesLineUp) {
+TEST(LinkFeatureSet, NamesAndValuesLineUp) {
   const auto names = linkFeatureNames();
-  LinkFeatures f;
+  LinkFeatureSet f;
   f.distance_m = 3.0;
   f.n_maybe = 7;
   f.strictly_visible = true;

@@ -11,7 +11,7 @@ namespace {
 
 /// Synthetic examples over 2..200 m: half visible, not-free lengths,
 /// reflection and diffraction terms; path loss from `truth` plus noise.
-std::vector<Example> synthetic(const std::function<double(const LinkFeatures&)>& truth, double noise_db,
+std::vector<Example> synthetic(const std::function<double(const LinkFeatureSet&)>& truth, double noise_db,
                                std::uint32_t seed, int n = 600) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> logd(std::log10(2.0), std::log10(200.0)), u(0, 1);
@@ -19,7 +19,7 @@ std::vector<Example> synthetic(const std::function<double(const LinkFeatures&)>&
   std::vector<Example> ex;
   for (int i = 0; i < n; ++i) {
     Example e;
-    LinkFeatures& f = e.features;
+    LinkFeatureSet& f = e.features;
     f.log10_distance = logd(rng);
     f.distance_m = std::pow(10.0, f.log10_distance);
     f.strictly_visible = u(rng) < 0.5;
@@ -57,7 +57,7 @@ TEST(Models, NamesAndUnknownName) {
     ASSERT_TRUE(m) << n;
     EXPECT_EQ(m.value()->name(), n);
     EXPECT_FALSE(m.value()->fitted());
-    EXPECT_TRUE(std::isfinite(m.value()->predict(LinkFeatures())));  // an untrained prior
+    EXPECT_TRUE(std::isfinite(m.value()->predict(LinkFeatureSet())));  // an untrained prior
   }
   auto bad = makeModel("nn_magic");
   ASSERT_FALSE(bad);
@@ -65,7 +65,7 @@ TEST(Models, NamesAndUnknownName) {
 }
 
 TEST(Models, LogDistanceRecoversItsParameters) {
-  const auto ex = synthetic([](const LinkFeatures& f) { return 35.0 + 10 * 2.7 * f.log10_distance; }, 0.0, 1);
+  const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 10 * 2.7 * f.log10_distance; }, 0.0, 1);
   auto m = fitted("simple_path_loss", ex);
   EXPECT_NEAR(m->parameters().at("pl0_db"), 35.0, 1e-6);
   EXPECT_NEAR(m->parameters().at("eta"), 2.7, 1e-8);
@@ -75,7 +75,7 @@ TEST(Models, LogDistanceRecoversItsParameters) {
 
 TEST(Models, VisibilityFitsTwoLines) {
   const auto ex = synthetic(
-      [](const LinkFeatures& f) {
+      [](const LinkFeatureSet& f) {
         return f.strictly_visible ? 30.0 + 20.0 * f.log10_distance : 45.0 + 35.0 * f.log10_distance;
       },
       0.0, 2);
@@ -92,31 +92,31 @@ TEST(Models, VisibilityFitsTwoLines) {
 
 TEST(Models, ShadowingFindsTheLossPerMetreAndKeepsItNonNegative) {
   const auto ex = synthetic(
-      [](const LinkFeatures& f) { return 40.0 + 18.0 * f.log10_distance + 0.43 * f.not_free_length_m; }, 0.5, 3);
+      [](const LinkFeatureSet& f) { return 40.0 + 18.0 * f.log10_distance + 0.43 * f.not_free_length_m; }, 0.5, 3);
   auto m = fitted("shadowing_heuristic", ex);
   EXPECT_NEAR(m->parameters().at("alpha_db_per_m"), 0.43, 0.02);
   EXPECT_NEAR(m->parameters().at("eta"), 1.8, 0.05);
   // a gain per metre of rock is not physical: bounded at 0
   const auto neg = synthetic(
-      [](const LinkFeatures& f) { return 40.0 + 18.0 * f.log10_distance - 0.5 * f.not_free_length_m; }, 0.0, 4);
+      [](const LinkFeatureSet& f) { return 40.0 + 18.0 * f.log10_distance - 0.5 * f.not_free_length_m; }, 0.0, 4);
   EXPECT_GE(fitted("shadowing_heuristic", neg)->parameters().at("alpha_db_per_m"), 0.0);
 }
 
 TEST(Models, TwoRayKnifeEdgeAndReflectionDiffractionUseTheirTerms) {
   const auto two = synthetic(
-      [](const LinkFeatures& f) { return 38.0 + 21.0 * f.log10_distance - f.reflection_loss_db; }, 0.0, 5);
+      [](const LinkFeatureSet& f) { return 38.0 + 21.0 * f.log10_distance - f.reflection_loss_db; }, 0.0, 5);
   auto tr = fitted("two_ray", two);
   EXPECT_NEAR(tr->parameters().at("eta"), 2.1, 1e-7);
   EXPECT_LT(mae(*tr, two), 1e-6);
 
   const auto ke = synthetic(
-      [](const LinkFeatures& f) { return 38.0 + 21.0 * f.log10_distance + f.diffraction_loss_db; }, 0.0, 6);
+      [](const LinkFeatureSet& f) { return 38.0 + 21.0 * f.log10_distance + f.diffraction_loss_db; }, 0.0, 6);
   auto k = fitted("knife_edge", ke);
   EXPECT_NEAR(k->parameters().at("pl0_db"), 38.0, 1e-6);
   EXPECT_LT(mae(*k, ke), 1e-6);
 
   const auto rd = synthetic(
-      [](const LinkFeatures& f) {
+      [](const LinkFeatureSet& f) {
         const double line = 38.0 + 21.0 * f.log10_distance;
         return f.max_v <= -0.8 ? line - f.reflection_loss_db
                                : line - std::min(f.reflection_loss_db, 0.0) + f.diffraction_loss_db;
@@ -129,7 +129,7 @@ TEST(Models, TwoRayKnifeEdgeAndReflectionDiffractionUseTheirTerms) {
 
 TEST(Models, MlpsLearnAndDifferFromTheLine) {
   const auto ex = synthetic(
-      [](const LinkFeatures& f) {
+      [](const LinkFeatureSet& f) {
         return 35.0 + 22.0 * f.log10_distance + (f.strictly_visible ? 0.0 : 12.0) + 0.3 * f.diffraction_loss_db;
       },
       1.0, 8, 3000);
@@ -142,7 +142,7 @@ TEST(Models, MlpsLearnAndDifferFromTheLine) {
 }
 
 TEST(Models, SaveLoadRoundTripForEveryModel) {
-  const auto ex = synthetic([](const LinkFeatures& f) { return 35.0 + 25.0 * f.log10_distance; }, 2.0, 9);
+  const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 2.0, 9);
   char tmpl[] = "/tmp/propeml_models_XXXXXX";
   const std::string dir = mkdtemp(tmpl);
   for (const auto& n : modelNames()) {
@@ -171,7 +171,7 @@ TEST(Models, SaveLoadRoundTripForEveryModel) {
 }
 
 TEST(Models, AFailedFitLeavesTheModelAsItWas) {
-  const auto ex = synthetic([](const LinkFeatures& f) { return 35.0 + 25.0 * f.log10_distance; }, 0.0, 10);
+  const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 0.0, 10);
   auto m = fitted("simple_path_loss", ex);
   const double before = m->predict(ex[0].features);
   EXPECT_FALSE(m->fit({}));
@@ -186,8 +186,8 @@ TEST(Models, AFailedFitLeavesTheModelAsItWas) {
 }
 
 TEST(Models, OnlineUpdateAdaptsToANewEnvironment) {
-  const auto old_env = synthetic([](const LinkFeatures& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 11, 2000);
-  const auto new_env = synthetic([](const LinkFeatures& f) { return 50.0 + 30.0 * f.log10_distance; }, 1.0, 12, 400);
+  const auto old_env = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 11, 2000);
+  const auto new_env = synthetic([](const LinkFeatureSet& f) { return 50.0 + 30.0 * f.log10_distance; }, 1.0, 12, 400);
   for (const char* n : {"simple_path_loss", "nn_vox"}) {
     auto m = fitted(n, old_env);
     const double before = mae(*m, new_env);

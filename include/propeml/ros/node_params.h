@@ -1,0 +1,88 @@
+#pragma once
+/// @file node_params.h
+/// Every parameter of propeml_node: the core Params structs plus the ROS
+/// wiring (frames, topics, robots, static radios). ROS-free: filled by
+/// params_loader.h from the parameter server, validated here. Defaults are
+/// the struct defaults; config/propeml.yaml documents every key.
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "propeml/link_features.h"
+#include "propeml/mission.h"
+#include "propeml/occupancy_map.h"
+#include "propeml/online_learner.h"
+#include "propeml/replay.h"
+#include "propeml/signal_map.h"
+#include "propeml/top_view.h"
+
+namespace propeml {
+
+/// How the node learns where a robot is.
+enum class PoseSource {
+  kTf,        ///< tf2: map_frame -> frame
+  kPose,      ///< geometry_msgs/PoseStamped on pose_topic (map frame)
+  kOdometry,  ///< nav_msgs/Odometry on pose_topic (pose in the map frame)
+};
+
+/// One robot: its radio, its pose source and its LiDAR topics.
+struct RobotParams {
+  std::string id;        ///< robots[i].id, required, unique
+  std::string radio_id;  ///< the id its RSS reports use (default: id)
+  double tx_power_dbm = 20.0;  ///< [-30, 40] dBm
+  PoseSource pose_source = PoseSource::kTf;
+  /// tf: the robot's frame (its pose is map_frame -> frame); pose/odometry:
+  /// the frame the pose describes (clouds in another frame are related to it
+  /// by a static tf). Default "<id>/base_link".
+  std::string frame;
+  std::string pose_topic;  ///< pose/odometry: required
+  Eigen::Vector3d antenna_offset_m = Eigen::Vector3d::Zero();  ///< antenna in `frame` [m]
+  std::vector<std::string> cloud_topics;  ///< sensor_msgs/PointCloud2 topics of this robot's LiDARs
+};
+
+/// A static radio known from the start (a base station, a relay placed before the run).
+struct StaticRadioParams {
+  std::string id;
+  RadioKind kind = RadioKind::kBase;  ///< "base" or "relay"
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< antenna, map frame [m]
+  double tx_power_dbm = 20.0;  ///< [-30, 40] dBm
+};
+
+struct NodeParams {
+  std::string map_frame = "map";  ///< REP-105 map frame: every position is in it
+  MapParams map;
+  FeatureParams features;
+  ReplayParams sampling;          ///< key "sampling": the 1 s rule and augmentation
+  double noise_floor_dbm = -94.0;  ///< sampling.noise_floor_dbm: RSS of an augmented sample, [-200, 0]
+  LearningParams learning;
+  SignalMapParams signal_map;
+  TopViewParams top_view;
+  std::vector<RobotParams> robots;
+  std::vector<StaticRadioParams> static_radios;
+  std::string rss_topic = "/rss";        ///< propeml/RssMeasurement
+  std::string relay_topic = "/relays";   ///< propeml/RelayAnnouncement ("" : none)
+  /// A cloud waits at most this long [s] for its transform / pose at its
+  /// stamp, then it is dropped (counted, warned). (0, 10].
+  double transform_timeout_s = 0.5;
+  /// Clouds waiting to be integrated; when full the oldest is dropped (counted). [1, 1000].
+  int scan_queue_size = 10;
+  /// tf robots: their pose is sampled from tf at this rate [Hz] for the radio tracks. [1, 200].
+  double pose_sample_hz = 20.0;
+  /// Queries (services) with an end farther than this [m] outside the box of
+  /// the known voxels are refused (a typo in a coordinate, a wrong frame);
+  /// no check while the map is empty. [0, 1e5].
+  double query_margin_m = 100.0;
+  /// ROS time - this = mission time in the node's log (a bag written by
+  /// mission_to_bag shifts mission time by it). [0, 1e10] s.
+  double mission_time_offset_s = 0.0;
+  /// ~status is published at this rate [Hz]. [0.1, 100].
+  double status_hz = 1.0;
+
+  /// Throws ParamError naming the key (e.g. `robots[1].pose_topic`) and the value.
+  void validate() const;
+};
+
+const char* toString(PoseSource s);
+
+}  // namespace propeml

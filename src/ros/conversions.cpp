@@ -1,0 +1,145 @@
+#include "propeml/ros/conversions.h"
+
+#include <cstring>
+
+namespace propeml {
+
+namespace {
+const sensor_msgs::PointField* field(const sensor_msgs::PointCloud2& c, const std::string& name) {
+  for (const auto& f : c.fields) {
+    if (f.name == name) return &f;
+  }
+  return nullptr;
+}
+}  // namespace
+
+Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointCloud2& c, const Eigen::Isometry3d& T) {
+  using R = Expected<std::vector<Eigen::Vector3f>>;
+  const sensor_msgs::PointField* f[3] = {field(c, "x"), field(c, "y"), field(c, "z")};
+  for (int i = 0; i < 3; ++i) {
+    if (!f[i]) return R::failure("cloud has no x, y, z fields");
+    if (f[i]->datatype != sensor_msgs::PointField::FLOAT32 && f[i]->datatype != sensor_msgs::PointField::FLOAT64) {
+      return R::failure("cloud field " + f[i]->name + " is not FLOAT32/FLOAT64");
+    }
+    const std::size_t size = f[i]->datatype == sensor_msgs::PointField::FLOAT32 ? 4 : 8;
+    if (std::size_t(f[i]->offset) + size > c.point_step) return R::failure("cloud field " + f[i]->name + " exceeds point_step");
+  }
+  if (c.is_bigendian) return R::failure("big-endian clouds are not supported");
+  const std::size_t n = std::size_t(c.width) * std::size_t(c.height);
+  if (c.point_step == 0 && n > 0) return R::failure("cloud point_step is 0");
+  if (std::size_t(c.row_step) < std::size_t(c.width) * c.point_step ||
+      c.data.size() < std::size_t(c.row_step) * c.height) {
+    return R::failure("cloud data size " + std::to_string(c.data.size()) + " does not match width " +
+                      std::to_string(c.width) + " x height " + std::to_string(c.height));
+  }
+  std::vector<Eigen::Vector3f> out;
+  out.reserve(n);
+  const Eigen::Matrix3d Rm = T.linear();
+  const Eigen::Vector3d t = T.translation();
+  for (std::size_t row = 0; row < c.height; ++row) {
+    const std::uint8_t* base = c.data.data() + row * c.row_step;
+    for (std::size_t col = 0; col < c.width; ++col) {
+      const std::uint8_t* p = base + col * c.point_step;
+      Eigen::Vector3d v;
+      for (int i = 0; i < 3; ++i) {
+        if (f[i]->datatype == sensor_msgs::PointField::FLOAT32) {
+          float x;
+          std::memcpy(&x, p + f[i]->offset, 4);
+          v[i] = x;
+        } else {
+          double x;
+          std::memcpy(&x, p + f[i]->offset, 8);
+          v[i] = x;
+        }
+      }
+      out.push_back((Rm * v + t).cast<float>());
+    }
+  }
+  return out;
+}
+
+sensor_msgs::PointCloud2 pointsToCloud(const std::vector<Eigen::Vector3f>& points, const std::string& frame_id) {
+  sensor_msgs::PointCloud2 c;
+  c.header.frame_id = frame_id;
+  c.height = 1;
+  c.width = std::uint32_t(points.size());
+  const char* names[3] = {"x", "y", "z"};
+  for (int i = 0; i < 3; ++i) {
+    sensor_msgs::PointField f;
+    f.name = names[i];
+    f.offset = std::uint32_t(4 * i);
+    f.datatype = sensor_msgs::PointField::FLOAT32;
+    f.count = 1;
+    c.fields.push_back(f);
+  }
+  c.point_step = 12;
+  c.row_step = 12 * c.width;
+  c.is_dense = true;
+  c.data.resize(c.row_step);
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    std::memcpy(c.data.data() + 12 * i, points[i].data(), 12);
+    if (!points[i].allFinite()) c.is_dense = false;
+  }
+  return c;
+}
+
+propeml::LinkFeatures toMsg(const LinkFeatureSet& f) {
+  propeml::LinkFeatures m;
+  m.distance_m = f.distance_m;
+  m.log10_distance = f.log10_distance;
+  m.n_free = f.n_free;
+  m.n_occupied = f.n_occupied;
+  m.n_maybe = f.n_maybe;
+  m.n_unknown = f.n_unknown;
+  m.free_length_m = f.free_length_m;
+  m.occupied_length_m = f.occupied_length_m;
+  m.maybe_length_m = f.maybe_length_m;
+  m.unknown_length_m = f.unknown_length_m;
+  m.not_free_length_m = f.not_free_length_m;
+  m.strictly_visible = f.strictly_visible;
+  m.strictly_not_visible = f.strictly_not_visible;
+  m.tx_height_m = f.tx_height_m;
+  m.rx_height_m = f.rx_height_m;
+  m.tx_floor_found = f.tx_floor_found;
+  m.rx_floor_found = f.rx_floor_found;
+  m.reflection_loss_db = f.reflection_loss_db;
+  m.max_v = f.max_v;
+  m.max_v_distance_m = f.max_v_distance_m;
+  m.diffraction_loss_db = f.diffraction_loss_db;
+  m.fresnel_radius_m = f.fresnel_radius_m;
+  return m;
+}
+
+sensor_msgs::PointCloud2 signalMapToCloud(const SignalMap& m, const TopViewParams& colours,
+                                          const std::string& frame_id) {
+  sensor_msgs::PointCloud2 c;
+  c.header.frame_id = frame_id;
+  c.height = 1;
+  c.width = std::uint32_t(m.cells.size());
+  const char* names[5] = {"x", "y", "z", "rss_dbm", "rgb"};
+  for (int i = 0; i < 5; ++i) {
+    sensor_msgs::PointField f;
+    f.name = names[i];
+    f.offset = std::uint32_t(4 * i);
+    f.datatype = sensor_msgs::PointField::FLOAT32;
+    f.count = 1;
+    c.fields.push_back(f);
+  }
+  c.point_step = 20;
+  c.row_step = 20 * c.width;
+  c.is_dense = true;
+  c.data.resize(c.row_step);
+  for (std::size_t i = 0; i < m.cells.size(); ++i) {
+    const SignalCell& cell = m.cells[i];
+    const float v[4] = {float(cell.position.x()), float(cell.position.y()), float(cell.position.z()),
+                        float(cell.rss_dbm)};
+    const Rgb col = rssColor(cell.rss_dbm, colours.rss_min_dbm, colours.rss_max_dbm);
+    const std::uint32_t packed = (std::uint32_t(col.r) << 16) | (std::uint32_t(col.g) << 8) | std::uint32_t(col.b);
+    std::uint8_t* p = c.data.data() + 20 * i;
+    std::memcpy(p, v, 16);
+    std::memcpy(p + 16, &packed, 4);
+  }
+  return c;
+}
+
+}  // namespace propeml

@@ -1,0 +1,106 @@
+#include "propeml/ros/node_params.h"
+
+#include <set>
+
+namespace propeml {
+
+const char* toString(PoseSource s) {
+  switch (s) {
+    case PoseSource::kTf:
+      return "tf";
+    case PoseSource::kPose:
+      return "pose";
+    case PoseSource::kOdometry:
+      return "odometry";
+  }
+  return "?";
+}
+
+namespace {
+void checkPower(const std::string& key, double v) {
+  if (!(v >= -30.0 && v <= 40.0)) throw paramError(key, v, "must be in [-30, 40] dBm");
+}
+void checkTopic(const std::string& key, const std::string& v, bool may_be_empty) {
+  if (v.empty() && may_be_empty) return;
+  if (v.empty()) throw paramError(key, "''", "must not be empty");
+  for (char c : v) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '/' || c == '~')) {
+      throw paramError(key, "'" + v + "'", "is not a valid ROS name");
+    }
+  }
+}
+}  // namespace
+
+void NodeParams::validate() const {
+  checkTopic("map_frame", map_frame, false);
+  map.validate();
+  features.validate();
+  sampling.validate();
+  if (!(noise_floor_dbm >= -200.0 && noise_floor_dbm <= 0.0)) {
+    throw paramError("sampling.noise_floor_dbm", noise_floor_dbm, "must be in [-200, 0] dBm");
+  }
+  learning.validate();
+  signal_map.validate();
+  if (signal_map.resolution_m < map.resolution_m) {
+    throw paramError("signal_map.resolution_m", signal_map.resolution_m,
+                     "must be >= map.resolution_m (" + std::to_string(map.resolution_m) + ")");
+  }
+  top_view.validate();
+  checkTopic("rss_topic", rss_topic, false);
+  checkTopic("relay_topic", relay_topic, true);
+  if (!(transform_timeout_s > 0.0 && transform_timeout_s <= 10.0)) {
+    throw paramError("transform_timeout_s", transform_timeout_s, "must be in (0, 10] s");
+  }
+  if (!(scan_queue_size >= 1 && scan_queue_size <= 1000)) {
+    throw paramError("scan_queue_size", scan_queue_size, "must be in [1, 1000]");
+  }
+  if (!(pose_sample_hz >= 1.0 && pose_sample_hz <= 200.0)) {
+    throw paramError("pose_sample_hz", pose_sample_hz, "must be in [1, 200] Hz");
+  }
+  if (!(query_margin_m >= 0.0 && query_margin_m <= 1e5)) {
+    throw paramError("query_margin_m", query_margin_m, "must be in [0, 1e5] m");
+  }
+  if (!(mission_time_offset_s >= 0.0 && mission_time_offset_s <= 1e10)) {
+    throw paramError("mission_time_offset_s", mission_time_offset_s, "must be in [0, 1e10] s");
+  }
+  if (!(status_hz >= 0.1 && status_hz <= 100.0)) throw paramError("status_hz", status_hz, "must be in [0.1, 100] Hz");
+
+  std::set<std::string> radio_ids, robot_ids, topics;
+  for (std::size_t i = 0; i < robots.size(); ++i) {
+    const RobotParams& r = robots[i];
+    const std::string k = "robots[" + std::to_string(i) + "].";
+    if (r.id.empty()) throw paramError(k + "id", "''", "must not be empty");
+    if (!robot_ids.insert(r.id).second) throw paramError(k + "id", "'" + r.id + "'", "is used by another robot");
+    if (r.radio_id.empty()) throw paramError(k + "radio_id", "''", "must not be empty");
+    if (!radio_ids.insert(r.radio_id).second) {
+      throw paramError(k + "radio_id", "'" + r.radio_id + "'", "is used by another radio");
+    }
+    checkPower(k + "tx_power_dbm", r.tx_power_dbm);
+    checkTopic(k + "frame", r.frame, false);
+    if (r.pose_source != PoseSource::kTf) checkTopic(k + "pose_topic", r.pose_topic, false);
+    if (!r.antenna_offset_m.allFinite() || r.antenna_offset_m.norm() > 10.0) {
+      throw paramError(k + "antenna_offset_m", r.antenna_offset_m.transpose(), "must be finite, at most 10 m");
+    }
+    for (std::size_t j = 0; j < r.cloud_topics.size(); ++j) {
+      const std::string kt = k + "cloud_topics[" + std::to_string(j) + "]";
+      checkTopic(kt, r.cloud_topics[j], false);
+      if (!topics.insert(r.cloud_topics[j]).second) {
+        throw paramError(kt, "'" + r.cloud_topics[j] + "'", "is subscribed already");
+      }
+    }
+  }
+  const KeyCoder coder(map.resolution_m);
+  for (std::size_t i = 0; i < static_radios.size(); ++i) {
+    const StaticRadioParams& r = static_radios[i];
+    const std::string k = "static_radios[" + std::to_string(i) + "].";
+    if (r.id.empty()) throw paramError(k + "id", "''", "must not be empty");
+    if (!radio_ids.insert(r.id).second) throw paramError(k + "id", "'" + r.id + "'", "is used by another radio");
+    if (r.kind == RadioKind::kRobot) throw paramError(k + "kind", "robot", "must be base or relay");
+    if (!coder.addressable(r.position_m)) {
+      throw paramError(k + "position_m", r.position_m.transpose(), "must be finite and inside the addressable map");
+    }
+    checkPower(k + "tx_power_dbm", r.tx_power_dbm);
+  }
+}
+
+}  // namespace propeml

@@ -1,0 +1,296 @@
+#include "propeml/ros/params_loader.h"
+
+#include <cmath>
+#include <functional>
+#include <map>
+#include <set>
+#include <sstream>
+
+namespace propeml {
+
+namespace {
+
+using XmlRpc::XmlRpcValue;
+
+std::string show(const XmlRpcValue& v) {
+  switch (v.getType()) {
+    case XmlRpcValue::TypeString:
+      return "'" + static_cast<std::string>(const_cast<XmlRpcValue&>(v)) + "'";
+    case XmlRpcValue::TypeInvalid:
+      return "(nothing)";
+    default: {
+      std::ostringstream os;
+      v.write(os);
+      return os.str();
+    }
+  }
+}
+
+/// One struct of the tree; every key read is ticked off, the rest are unknown.
+class Section {
+ public:
+  Section(const XmlRpcValue& v, std::string prefix) : v_(v), prefix_(std::move(prefix)) {
+    if (v_.getType() != XmlRpcValue::TypeStruct) {
+      throw paramError(prefix_.empty() ? "(root)" : prefix_.substr(0, prefix_.size() - 1), show(v_),
+                       "must be a mapping of keys");
+    }
+  }
+
+  bool has(const std::string& key) const { return const_cast<XmlRpcValue&>(v_).hasMember(key); }
+  const XmlRpcValue& at(const std::string& key) {
+    seen_.insert(key);
+    return const_cast<XmlRpcValue&>(v_)[key];
+  }
+  std::string key(const std::string& k) const { return prefix_ + k; }
+
+  void get(const std::string& k, double& out) {
+    if (!has(k)) return;
+    out = toDouble(at(k), key(k));
+  }
+  void get(const std::string& k, int& out) {
+    if (!has(k)) return;
+    out = toInt(at(k), key(k));
+  }
+  void get(const std::string& k, std::uint64_t& out) {
+    if (!has(k)) return;
+    const int v = toInt(at(k), key(k));
+    if (v < 0) throw paramError(key(k), v, "must be >= 0");
+    out = std::uint64_t(v);
+  }
+  void get(const std::string& k, std::size_t& out, int) {
+    if (!has(k)) return;
+    const int v = toInt(at(k), key(k));
+    if (v < 0) throw paramError(key(k), v, "must be >= 0");
+    out = std::size_t(v);
+  }
+  void get(const std::string& k, bool& out) {
+    if (!has(k)) return;
+    const XmlRpcValue& v = at(k);
+    if (v.getType() != XmlRpcValue::TypeBoolean) throw paramError(key(k), show(v), "must be true or false");
+    out = static_cast<bool>(const_cast<XmlRpcValue&>(v));
+  }
+  void get(const std::string& k, std::string& out) {
+    if (!has(k)) return;
+    out = toString(at(k), key(k));
+  }
+  void get(const std::string& k, Eigen::Vector3d& out) {
+    if (!has(k)) return;
+    const XmlRpcValue& v = at(k);
+    if (v.getType() != XmlRpcValue::TypeArray || v.size() != 3) {
+      throw paramError(key(k), show(v), "must be a list of 3 numbers [x, y, z]");
+    }
+    for (int i = 0; i < 3; ++i) out[i] = toDouble(v[i], key(k) + "[" + std::to_string(i) + "]");
+  }
+  void get(const std::string& k, std::vector<std::string>& out) {
+    if (!has(k)) return;
+    const XmlRpcValue& v = at(k);
+    if (v.getType() != XmlRpcValue::TypeArray) throw paramError(key(k), show(v), "must be a list of strings");
+    out.clear();
+    for (int i = 0; i < v.size(); ++i) out.push_back(toString(v[i], key(k) + "[" + std::to_string(i) + "]"));
+  }
+  /// A nested struct (absent: an empty one).
+  template <typename F>
+  void section(const std::string& k, F&& fill) {
+    if (!has(k)) return;
+    Section s(at(k), key(k) + ".");
+    fill(s);
+    s.finish();
+  }
+  /// A list of structs.
+  template <typename F>
+  void list(const std::string& k, F&& fill_item) {
+    if (!has(k)) return;
+    const XmlRpcValue& v = at(k);
+    if (v.getType() != XmlRpcValue::TypeArray) throw paramError(key(k), show(v), "must be a list");
+    for (int i = 0; i < v.size(); ++i) {
+      Section s(v[i], key(k) + "[" + std::to_string(i) + "].");
+      fill_item(s, i);
+      s.finish();
+    }
+  }
+  /// Unknown keys are errors.
+  void finish() const {
+    for (auto it = const_cast<XmlRpcValue&>(v_).begin(); it != const_cast<XmlRpcValue&>(v_).end(); ++it) {
+      if (!seen_.count(it->first)) {
+        throw paramError(key(it->first), show(it->second), "is not a parameter of propeml_node (a typo?)");
+      }
+    }
+  }
+
+  static double toDouble(const XmlRpcValue& v, const std::string& key) {
+    if (v.getType() == XmlRpcValue::TypeDouble) return static_cast<double>(const_cast<XmlRpcValue&>(v));
+    if (v.getType() == XmlRpcValue::TypeInt) return static_cast<int>(const_cast<XmlRpcValue&>(v));
+    throw paramError(key, show(v), "must be a number");
+  }
+  static int toInt(const XmlRpcValue& v, const std::string& key) {
+    if (v.getType() == XmlRpcValue::TypeInt) return static_cast<int>(const_cast<XmlRpcValue&>(v));
+    if (v.getType() == XmlRpcValue::TypeDouble) {
+      const double d = static_cast<double>(const_cast<XmlRpcValue&>(v));
+      if (std::isfinite(d) && d == std::floor(d) && std::fabs(d) < 2e9) return int(d);
+    }
+    throw paramError(key, show(v), "must be an integer");
+  }
+  static std::string toString(const XmlRpcValue& v, const std::string& key) {
+    if (v.getType() == XmlRpcValue::TypeString) return static_cast<std::string>(const_cast<XmlRpcValue&>(v));
+    throw paramError(key, show(v), "must be a string");
+  }
+
+ private:
+  const XmlRpcValue& v_;
+  std::string prefix_;
+  std::set<std::string> seen_;
+};
+
+void fillMap(Section& s, MapParams& p) {
+  s.get("resolution_m", p.resolution_m);
+  s.get("prob_hit", p.prob_hit);
+  s.get("prob_miss", p.prob_miss);
+  s.get("clamping_min", p.clamping_min);
+  s.get("clamping_max", p.clamping_max);
+  s.get("max_range_m", p.max_range_m);
+  s.get("free_threshold", p.free_threshold);
+  s.get("occupied_threshold", p.occupied_threshold);
+  s.get("one_ray_per_end_voxel", p.one_ray_per_end_voxel);
+}
+
+void fillFeatures(Section& s, FeatureParams& p) {
+  s.get("carrier_frequency_hz", p.carrier_frequency_hz);
+  s.get("min_link_distance_m", p.min_link_distance_m);
+  s.get("max_link_distance_m", p.max_link_distance_m);
+  s.get("reflection_floor_db", p.reflection_floor_db);
+  s.get("floor_search_m", p.floor_search_m);
+  s.get("default_antenna_height_m", p.default_antenna_height_m);
+  s.get("min_antenna_height_m", p.min_antenna_height_m);
+  s.get("sweep_step_voxels", p.sweep_step_voxels);
+  s.get("fresnel_search_factor", p.fresnel_search_factor);
+  s.get("max_edge_search_m", p.max_edge_search_m);
+}
+
+void fillSampling(Section& s, NodeParams& n) {
+  s.get("max_pose_gap_s", n.sampling.tracks.max_pose_gap_s);
+  s.get("static_outlier_m", n.sampling.tracks.static_outlier_m);
+  s.get("augment", n.sampling.augment);
+  s.get("augment_silence_s", n.sampling.augment_silence_s);
+  s.get("augment_period_s", n.sampling.augment_period_s);
+  s.get("noise_floor_dbm", n.noise_floor_dbm);
+}
+
+void fillLearning(Section& s, LearningParams& p) {
+  s.get("models_directory", p.models_directory);
+  s.get("default_model", p.default_model);
+  s.get("update_period_s", p.update_period_s);
+  s.get("epochs", p.epochs);
+  s.get("window_s", p.window_s);
+  s.get("max_samples", p.max_samples);
+  s.section("mlp", [&p](Section& m) {
+    m.get("hidden", p.mlp.hidden);
+    m.get("layers", p.mlp.layers);
+    m.get("learning_rate", p.mlp.learning_rate);
+    m.get("beta1", p.mlp.beta1);
+    m.get("beta2", p.mlp.beta2);
+    m.get("epsilon", p.mlp.epsilon);
+    m.get("batch_size", p.mlp.batch_size);
+    m.get("max_epochs", p.mlp.max_epochs);
+    m.get("validation_fraction", p.mlp.validation_fraction);
+    m.get("patience", p.mlp.patience);
+    m.get("seed", p.mlp.seed);
+  });
+}
+
+void fillSignalMap(Section& s, SignalMapParams& p) {
+  s.get("resolution_m", p.resolution_m);
+  s.get("antenna_height_m", p.antenna_height_m);
+  s.get("floor_search_m", p.floor_search_m);
+  s.get("refresh_period_s", p.refresh_period_s);
+  s.get("connectivity_threshold_dbm", p.connectivity_threshold_dbm);
+  s.get("max_cells", p.max_cells, 0);
+  s.get("threads", p.threads);
+}
+
+void fillTopView(Section& s, TopViewParams& p) {
+  s.get("pixels_per_m", p.pixels_per_m);
+  s.get("rss_min_dbm", p.rss_min_dbm);
+  s.get("rss_max_dbm", p.rss_max_dbm);
+  s.get("max_image_px", p.max_image_px);
+  s.get("title", p.title);
+}
+
+}  // namespace
+
+NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
+  NodeParams n;
+  XmlRpcValue empty;
+  if (root_value.getType() == XmlRpcValue::TypeInvalid) {
+    n.validate();
+    return n;
+  }
+  Section root(root_value, "");
+  root.get("map_frame", n.map_frame);
+  root.section("map", [&n](Section& s) { fillMap(s, n.map); });
+  root.section("features", [&n](Section& s) { fillFeatures(s, n.features); });
+  root.section("sampling", [&n](Section& s) { fillSampling(s, n); });
+  root.section("learning", [&n](Section& s) { fillLearning(s, n.learning); });
+  root.section("signal_map", [&n](Section& s) { fillSignalMap(s, n.signal_map); });
+  root.section("top_view", [&n](Section& s) { fillTopView(s, n.top_view); });
+  root.get("rss_topic", n.rss_topic);
+  root.get("relay_topic", n.relay_topic);
+  root.get("transform_timeout_s", n.transform_timeout_s);
+  root.get("scan_queue_size", n.scan_queue_size);
+  root.get("pose_sample_hz", n.pose_sample_hz);
+  root.get("status_hz", n.status_hz);
+  root.get("query_margin_m", n.query_margin_m);
+  root.get("mission_time_offset_s", n.mission_time_offset_s);
+  root.list("robots", [&n](Section& s, int) {
+    RobotParams r;
+    s.get("id", r.id);
+    r.radio_id = r.id;
+    r.frame = r.id + "/base_link";
+    s.get("radio_id", r.radio_id);
+    s.get("tx_power_dbm", r.tx_power_dbm);
+    std::string source = "tf";
+    s.get("pose_source", source);
+    if (source == "tf") {
+      r.pose_source = PoseSource::kTf;
+    } else if (source == "pose") {
+      r.pose_source = PoseSource::kPose;
+    } else if (source == "odometry") {
+      r.pose_source = PoseSource::kOdometry;
+    } else {
+      throw paramError(s.key("pose_source"), "'" + source + "'", "must be tf, pose or odometry");
+    }
+    s.get("frame", r.frame);
+    s.get("pose_topic", r.pose_topic);
+    s.get("antenna_offset_m", r.antenna_offset_m);
+    s.get("cloud_topics", r.cloud_topics);
+    n.robots.push_back(r);
+  });
+  root.list("static_radios", [&n](Section& s, int) {
+    StaticRadioParams r;
+    s.get("id", r.id);
+    std::string kind = "base";
+    s.get("kind", kind);
+    if (kind == "base") {
+      r.kind = RadioKind::kBase;
+    } else if (kind == "relay") {
+      r.kind = RadioKind::kRelay;
+    } else {
+      throw paramError(s.key("kind"), "'" + kind + "'", "must be base or relay");
+    }
+    if (!s.has("position_m")) throw paramError(s.key("position_m"), "(missing)", "is required: [x, y, z] in the map frame");
+    s.get("position_m", r.position_m);
+    s.get("tx_power_dbm", r.tx_power_dbm);
+    n.static_radios.push_back(r);
+  });
+  root.finish();
+  // The map and the features share the carrier frequency, the signal map the threads.
+  n.validate();
+  return n;
+}
+
+NodeParams loadNodeParams(const ros::NodeHandle& private_nh) {
+  XmlRpc::XmlRpcValue root;
+  if (!private_nh.getParam(private_nh.getNamespace(), root)) return parseNodeParams(XmlRpc::XmlRpcValue());
+  return parseNodeParams(root);
+}
+
+}  // namespace propeml
