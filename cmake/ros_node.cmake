@@ -20,3 +20,17 @@ install(TARGETS propeml_ros
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION})
 install(TARGETS propeml_node RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY launch config rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION} OPTIONAL)
+
+# Unit tests of the wrapper (no roscore): parameter loading, conversions.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB PROPEML_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/unit/*.cpp)
+if(PROPEML_ROS_UNIT_TEST_SOURCES)
+  add_executable(propeml_ros_unit_tests ${PROPEML_ROS_UNIT_TEST_SOURCES})
+  target_include_directories(propeml_ros_unit_tests PRIVATE test)
+  target_link_libraries(propeml_ros_unit_tests PRIVATE propeml_ros GTest::gtest GTest::gtest_main)
+  target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS})
+  target_compile_definitions(propeml_ros_unit_tests PRIVATE
+    PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml")
+  gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
+endif()
