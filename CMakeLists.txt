@@ -85,6 +85,7 @@ install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINAT
 # ROS wrapper, node and ROS tools
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/ros_node.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/mission_to_bag.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/load_test.cmake OPTIONAL)
 
 # ----------------------------------------------------------------------------
 # Tests of the core (gtest, no roscore): `ctest` in the build folder
