@@ -34,3 +34,14 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
     PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml")
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()
+
+# rostest: the node's interface end to end (a bag in, services and topics
+# checked against the core). Registered with ctest; needs no running roscore.
+find_package(rostest QUIET)
+add_executable(propeml_node_interface_test test/ros/rostest/test_node_interface.cpp)
+target_include_directories(propeml_node_interface_test PRIVATE test)
+target_link_libraries(propeml_node_interface_test PRIVATE propeml_ros GTest::gtest)
+target_compile_options(propeml_node_interface_test PRIVATE ${PROPEML_WARNINGS})
+add_test(NAME ros.node_interface
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/rostest_node)
+set_tests_properties(ros.node_interface PROPERTIES TIMEOUT 900)

@@ -17,3 +17,5 @@ uint64 rss_dropped_degenerate
 uint64 updates
 uint64 signal_map_refreshes
 uint64 map_known_voxels
+uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once
+uint32 radios_known                 # radios (robots, bases, relays) the node knows

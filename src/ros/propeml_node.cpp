@@ -357,6 +357,15 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.updates = learner_->numUpdates();
   st.signal_map_refreshes = signal_refreshes_;
   st.map_known_voxels = map_.numKnownVoxels();
+  {
+    std::lock_guard<std::mutex> lock(sampler_mutex_);
+    st.radios_known = std::uint32_t(sampler_.radios().size());
+    std::uint32_t with_pose = 0;
+    for (std::size_t i = 0; i < params_.robots.size(); ++i) {
+      if (!pose_buffers_[i].poses.empty() || last_tf_sample_.count(params_.robots[i].radio_id)) ++with_pose;
+    }
+    st.robots_with_pose = with_pose;
+  }
   status_pub_.publish(st);
 }
 
