@@ -30,7 +30,8 @@ class PathLossModel {
   /// The online update: `recent` are the examples since the last update,
   /// `all` every example of the current mission so far. Conventional models
   /// refit on `all`; MLPs train `epochs` epochs on `recent` from their
-  /// current weights. A failed update leaves the model as it was.
+  /// current weights (an untrained MLP is fitted on `all` instead). A failed
+  /// update leaves the model as it was.
   virtual Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all,
                                 int epochs) = 0;
   /// Predicted path loss [dB]; finite for any finite features.

@@ -293,8 +293,11 @@ class MlpModel : public PathLossModel {
     return true;
   }
 
-  Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>&, int epochs) override {
+  Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all, int epochs) override {
     if (recent.empty()) return true;
+    // An untrained network (no starting model) gets a full fit on everything
+    // so far first: a few epochs from random weights predict nonsense.
+    if (!mlp_.trained()) return fit(all.empty() ? recent : all);
     Eigen::MatrixXd X;
     Eigen::VectorXd y;
     matrices(recent, X, y);

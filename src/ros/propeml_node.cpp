@@ -628,7 +628,13 @@ void PropemlNode::publishSignalMap(const SignalMap& m) {
   // legend: a colour bar beside the map with dBm labels
   Eigen::AlignedBox3d box = map_.knownBounds();
   if (box.isEmpty()) box.extend(Eigen::Vector3d::Zero());
-  const double x0 = box.max().x() + 3.0, y0 = box.min().y(), z0 = box.max().z();
+  // at the cells' height: a top-down view cut below the ceiling still shows it
+  double z0 = box.min().z();
+  if (!m.cells.empty()) {
+    z0 = m.cells.front().position.z();
+    for (const SignalCell& c : m.cells) z0 = std::min(z0, c.position.z());
+  }
+  const double x0 = box.max().x() + 3.0, y0 = box.min().y();
   const double bar_len = std::max(10.0, 0.5 * (box.max().y() - box.min().y()));
   const int steps = 20;
   visualization_msgs::Marker bar = base;
@@ -693,6 +699,7 @@ void PropemlNode::publishSignalMap(const SignalMap& m) {
     visualization_msgs::Marker t = s;
     t.id = int(2 * i + 1);
     t.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
+    t.pose.position.y += 1.0;  // beside the sphere, readable from above
     t.pose.position.z += 1.2;
     t.scale.x = t.scale.y = 0.0;
     t.scale.z = 1.0;

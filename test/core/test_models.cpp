@@ -196,5 +196,19 @@ TEST(Models, OnlineUpdateAdaptsToANewEnvironment) {
   }
 }
 
+TEST(Models, AnUntrainedMlpIsFittedOnEverythingAtItsFirstUpdate) {
+  const auto env = synthetic([](const LinkFeatureSet& f) { return 50.0 + 30.0 * f.log10_distance; }, 1.0, 13, 400);
+  const std::vector<Example> recent(env.begin() + 350, env.end());
+  auto m = makeModel("nn_vox");
+  ASSERT_TRUE(m);
+  ASSERT_FALSE(m.value()->fitted());
+  ASSERT_TRUE(m.value()->update(recent, env, 10));
+  EXPECT_TRUE(m.value()->fitted());
+  // as good as a full offline fit on the same data, not 10 epochs from random weights
+  auto offline = fitted("nn_vox", env);
+  EXPECT_LT(mae(*m.value(), env), 1.5 * mae(*offline, env) + 0.5);
+  EXPECT_LT(mae(*m.value(), env), 3.0);
+}
+
 }  // namespace
 }  // namespace propeml
