@@ -1,0 +1,111 @@
+#pragma once
+/// @file signal_map.h
+/// The signal-strength map of the node: the best predicted RSS from a set of
+/// static radios (base station, dropped relays) at receiver positions spread
+/// over the explored free space, so a person sees where the link ends.
+///
+/// Thread safety: every function reads the map only through read views
+/// (OccupancyMap::read()), never through OccupancyMap::tree(), so it may run
+/// on a worker thread while scans are integrated.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "propeml/expected.h"
+#include "propeml/link_features.h"
+#include "propeml/models.h"
+#include "propeml/occupancy_map.h"
+
+namespace propeml {
+
+struct SignalMapParams {
+  /// Grid cell edge [m]: one receiver position per cell. (0, 20] and at
+  /// least the map resolution (checked by signalMapCells / computeSignalMap).
+  double resolution_m = 1.0;
+  /// Receiver antenna height above the floor [m], (0, 5].
+  double antenna_height_m = 0.5;
+  /// The floor is searched at most this far below a free voxel [m], (0, 20].
+  double floor_search_m = 3.0;
+  /// Used by the node: the map is recomputed every this [s], [0.5, 3600].
+  double refresh_period_s = 10.0;
+  /// A cell whose best RSS is at least this [dBm] has a link, [-200, 50].
+  double connectivity_threshold_dbm = -85.0;
+  /// Bound on the work of one refresh, >= 1: beyond this many candidate
+  /// cells, the first max_cells (in the sorted order) are kept and
+  /// SignalMap::truncated is set.
+  std::size_t max_cells = 100000;
+  /// Worker threads of computeSignalMap, [1, 64].
+  int threads = 1;
+
+  /// Throws ParamError naming the key (`signal_map.<field>`) and the value.
+  void validate() const;
+};
+
+/// A radio that stays where it was put (base station, relay).
+struct StaticRadio {
+  std::string id;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< antenna, map frame [m]
+  double tx_power_dbm = 0.0;
+};
+
+struct SignalCell {
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< receiver antenna position (map frame) [m]
+  double rss_dbm = 0.0;    ///< best predicted RSS over the radios [dBm] (always finite)
+  int best_radio = 0;      ///< index into SignalMap::radios
+  bool connected = false;  ///< rss_dbm >= connectivity_threshold_dbm
+};
+
+struct SignalMap {
+  std::vector<SignalCell> cells;  ///< in the order of signalMapCells (cells without any link omitted)
+  std::vector<StaticRadio> radios;
+  double connectivity_threshold_dbm = -85.0;
+  double resolution_m = 1.0;        ///< SignalMapParams::resolution_m (cell edge, for drawing)
+  std::size_t links = 0;            ///< (cell, radio) predictions made
+  std::size_t candidate_cells = 0;  ///< cells found before the max_cells bound
+  bool truncated = false;           ///< candidate_cells > max_cells
+  double compute_s = 0.0;           ///< wall time of computeSignalMap [s]
+};
+
+/// Candidate receiver positions over the explored free space. For each known
+/// FREE voxel with centre c whose first non-free voxel below (at most
+/// floor_search_m below c) is occupied or maybe-occupied — the floor, top
+/// face z_f — the point (c.x, c.y, z_f + antenna_height_m), if that point
+/// lies in a free voxel. A floor under unknown space, or none within reach,
+/// gives nothing. Each (column, floor) gives one point however tall the free
+/// space above it is.
+/// The points are binned into a 3D grid of resolution_m (bins aligned to
+/// multiples of resolution_m); one point per bin: the mean of its points, or,
+/// if that mean is not in a free voxel (a stepped floor), the bin's point
+/// nearest to the mean. Multi-level spaces (a drift above another) give
+/// several z bins. Sorted by bin index (x, then y, then z), at most max_cells
+/// (`*truncated` says whether more were found).
+/// Errors: invalid params (the ParamError message), resolution_m below the
+/// map resolution.
+Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, const SignalMapParams& p,
+                                                      bool* truncated = nullptr);
+
+/// For every cell of signalMapCells and every radio: rss = tx_power_dbm -
+/// model.predict(features(radio -> cell)); the best radio is kept. Pairs
+/// whose features fail (too close, too long) or whose prediction is not
+/// finite are skipped; cells with no radio left are omitted. The threads
+/// take the cells one at a time, in rounds of ~5 ms: each thread reads a
+/// round under a read view of its own, and at the end of a round every
+/// thread releases its view and waits for the others, so a scan integration
+/// (which needs the map's lock exclusively, and with std::shared_mutex gets
+/// it only when no reader at all holds it) waits about one round, never the
+/// whole refresh. Each thread predicts with its own clone() of the model
+/// (the bundled models' predict() is const and keeps no state, but
+/// PathLossModel does not promise it). The result does not depend on
+/// `threads` (on a map that does not change meanwhile).
+/// Errors: invalid params, no radio, a non-finite radio position or power.
+Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                     const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                     const SignalMapParams& p);
+
+/// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected` (connected: 0/1), one
+/// row per cell, atomically (temp file + rename). Returns "" or an error.
+std::string writeSignalMapCsv(const std::string& path, const SignalMap& m);
+
+}  // namespace propeml

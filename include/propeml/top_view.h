@@ -1,0 +1,95 @@
+#pragma once
+/// @file top_view.h
+/// A top view of the map and its signal map as a PNG picture for people
+/// (operators, reports), and the RSS colour scale shared with the node's
+/// rviz markers. The map is read only through read views (never tree()).
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "propeml/occupancy_map.h"
+#include "propeml/signal_map.h"
+
+namespace propeml {
+
+struct Rgb {
+  std::uint8_t r = 0, g = 0, b = 0;
+  bool operator==(const Rgb& o) const { return r == o.r && g == o.g && b == o.b; }
+  bool operator!=(const Rgb& o) const { return !(*this == o); }
+};
+
+/// Colour of an RSS value on the scale [min_dbm, max_dbm] (clamped): the
+/// Turbo-like ramp, dark blue (weak) -> cyan -> green -> yellow -> red (strong).
+/// NaN is the weak end; if !(max_dbm > min_dbm) every value gets the middle.
+Rgb rssColor(double rss_dbm, double min_dbm, double max_dbm);
+
+struct TopViewParams {
+  double pixels_per_m = 8.0;    ///< (0, 100]
+  double rss_min_dbm = -100.0;  ///< colour scale, [-300, 100], min < max
+  double rss_max_dbm = -30.0;
+  /// The image's larger side is at most this [px] (pixels_per_m reduced if needed), [512, 16384].
+  int max_image_px = 4096;
+  std::string title;  ///< drawn at the top (may be empty)
+  /// Throws ParamError naming the key (`top_view.<field>`) and the value.
+  void validate() const;
+};
+
+/// Fixed parts of the picture around the map area [px], at ui_scale 1 (a
+/// picture with a larger side of ~2000 px or more draws them, and every
+/// text, dot and line, TopViewLayout::ui_scale times larger).
+constexpr int kTopViewMargin = 16;        ///< left of and right of the map area
+constexpr int kTopViewTitleHeight = 40;   ///< above the map area
+constexpr int kTopViewBottomHeight = 56;  ///< below the map area (scale bar, axes)
+constexpr int kTopViewLegendWidth = 190;  ///< right of the map area's right margin
+constexpr int kTopViewLegendHeight = 400;  ///< least height of the map-area row (the legend needs it)
+
+/// Where things are in the picture.
+struct TopViewLayout {
+  int width = 0, height = 0;  ///< image size [px]
+  /// Size of the decorations (text, legend, dots): round(larger map side [px]
+  /// at the requested pixels_per_m, at most max_image_px) / 1000), in [1, 4].
+  int ui_scale = 1;
+  double pixels_per_m = 0.0;  ///< used (TopViewParams::pixels_per_m, reduced to fit max_image_px)
+  /// World rectangle (x, y) drawn in the map area [m]: the known voxels'
+  /// bounds grown to hold every signal cell and radio.
+  Eigen::AlignedBox2d area;
+  int map_x = 0, map_y = 0;  ///< top-left pixel of the map area
+  int map_w = 0, map_h = 0;  ///< map area size [px]: ceil(area size * pixels_per_m)
+  /// Pixel (column, row) holding the map-frame point (x, y): x to the
+  /// right, y up. May lie outside the image.
+  Eigen::Vector2i pixelOf(double x, double y) const;
+};
+
+/// The layout writeTopViewPng uses for this map, signal map and params
+/// (params must be valid). With u = ui_scale: width = map_w + u (2
+/// kTopViewMargin + kTopViewLegendWidth); height = max(map_h, u
+/// kTopViewLegendHeight) + u (kTopViewTitleHeight + kTopViewBottomHeight);
+/// the map area is vertically centred in its row.
+TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p);
+
+/// A top view (x right, y up: the REP-103 map frame seen from above) of the
+/// occupied voxels (grey, darker = more occupied voxels in the column; a
+/// column with free voxels shows as free), the explored free space (light),
+/// the signal-map cells colour-coded by rssColor over the free pixels of
+/// their square (cells below the connectivity threshold dimmed and hatched,
+/// so a person sees where the link ends; of several cells over one column
+/// the strongest is drawn), the static radios (a white, black-ringed dot and
+/// its id, placed clear of other dots and labels where possible), a legend
+/// (colour bar with dBm ticks, the connectivity threshold marked, symbols,
+/// counts), a scale bar in metres, the map axes and the title. Text in a
+/// built-in 5x7 bitmap font (A-Z, a-z, 0-9, - . _ : / ( ) [ ] < > = % , + ?
+/// and space; any other character draws as '?'). The map is read through
+/// read views only. Written atomically as an 8-bit RGB PNG. Returns "" or an
+/// error.
+std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
+                            const TopViewParams& p);
+
+/// Writes an 8-bit RGB PNG (rgb: row-major, top row first, 3 bytes per
+/// pixel; zlib-compressed, filter type 0), atomically (temp + rename).
+/// Returns "" or an error (bad size, unwritable path).
+std::string writePng(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb);
+
+}  // namespace propeml

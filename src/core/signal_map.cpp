@@ -1,0 +1,358 @@
+#include "propeml/signal_map.h"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <fstream>
+#include <iomanip>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+namespace propeml {
+
+void SignalMapParams::validate() const {
+  auto bad = [](const char* k, auto v, const char* req) { return paramError(std::string("signal_map.") + k, v, req); };
+  if (!(resolution_m > 0 && resolution_m <= 20)) throw bad("resolution_m", resolution_m, "must be in (0, 20] m");
+  if (!(antenna_height_m > 0 && antenna_height_m <= 5)) {
+    throw bad("antenna_height_m", antenna_height_m, "must be in (0, 5] m");
+  }
+  if (!(floor_search_m > 0 && floor_search_m <= 20)) {
+    throw bad("floor_search_m", floor_search_m, "must be in (0, 20] m");
+  }
+  if (!(refresh_period_s >= 0.5 && refresh_period_s <= 3600)) {
+    throw bad("refresh_period_s", refresh_period_s, "must be in [0.5, 3600] s");
+  }
+  if (!(connectivity_threshold_dbm >= -200 && connectivity_threshold_dbm <= 50)) {
+    throw bad("connectivity_threshold_dbm", connectivity_threshold_dbm, "must be in [-200, 50] dBm");
+  }
+  if (max_cells < 1) throw bad("max_cells", max_cells, "must be >= 1");
+  if (threads < 1 || threads > 64) throw bad("threads", threads, "must be in [1, 64]");
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+/// Checks the params and their fit to the map; "" or the message.
+std::string checkParams(const OccupancyMap& map, const SignalMapParams& p) {
+  try {
+    p.validate();
+  } catch (const ParamError& e) {
+    return e.what();
+  }
+  // A small tolerance: 0.5 must accept a map resolution stored as 0.5000000001.
+  if (p.resolution_m < map.resolution() * (1.0 - 1e-9)) {
+    std::ostringstream req;
+    req << "must be >= the map resolution (" << map.resolution() << " m)";
+    return paramError("signal_map.resolution_m", p.resolution_m, req.str()).what();
+  }
+  return "";
+}
+
+using BinIndex = std::array<std::int64_t, 3>;
+
+struct BinnedPoint {
+  BinIndex bin;
+  Eigen::Vector3d point;
+};
+
+/// Cells without the max_cells bound (every bin, sorted).
+Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p) {
+  using Result = Expected<std::vector<Eigen::Vector3d>>;
+  // knownBounds() takes the map's shared lock itself: call it before taking
+  // the view (a second shared lock on one thread is undefined behaviour). A
+  // scan integrated in between only means this refresh misses its voxels.
+  const Eigen::AlignedBox3d box = map.knownBounds();
+  std::vector<Eigen::Vector3d> cells;
+  if (box.isEmpty()) return cells;
+
+  const KeyCoder& keys = map.keys();
+  const double res = map.resolution();
+  const double half = 0.5 * res;
+  octomap::OcTreeKey kmin, kmax;
+  if (!keys.keyOf(box.min() + Eigen::Vector3d::Constant(half), kmin) ||
+      !keys.keyOf(box.max() - Eigen::Vector3d::Constant(half), kmax)) {
+    return Result::failure("signal map: the known bounds are not addressable");
+  }
+
+  // Sweep the box in tiles of 16 x 16 columns (the ClassGrid block size), z
+  // outermost inside a tile: consecutive lookups stay in one 16^3 block, so
+  // the cursor hashes once per block, not once per voxel. A fresh read view
+  // per row of tiles keeps the map's shared lock short (scan integration
+  // waits for it); a column is always read under one view.
+  constexpr int B = ClassGrid::kBlockSize;
+  struct Column {
+    int floor_kz = -1;  // key z of the nearest non-free voxel below, -1: none seen (unknown)
+    VoxelClass floor_cls = VoxelClass::kUnknown;
+    bool done = true;   // this floor already gave its point (or cannot)
+  };
+  std::array<Column, B * B> col;
+  std::vector<BinnedPoint> points;
+  const int kx0 = kmin[0], kx1 = kmax[0], ky0 = kmin[1], ky1 = kmax[1], kz0 = kmin[2], kz1 = kmax[2];
+  const double r = p.resolution_m;
+  auto binOf = [r](double v) { return static_cast<std::int64_t>(std::floor(v / r)); };
+
+  for (int tx = kx0 / B * B; tx <= kx1; tx += B) {
+    const int xa = std::max(tx, kx0), xb = std::min(tx + B - 1, kx1);
+    MapReadView view = map.read();
+    for (int ty = ky0 / B * B; ty <= ky1; ty += B) {
+      const int ya = std::max(ty, ky0), yb = std::min(ty + B - 1, ky1);
+      col.fill(Column());
+      octomap::OcTreeKey k;
+      for (int kz = kz0; kz <= kz1; ++kz) {
+        k[2] = static_cast<octomap::key_type>(kz);
+        for (int ky = ya; ky <= yb; ++ky) {
+          k[1] = static_cast<octomap::key_type>(ky);
+          for (int kx = xa; kx <= xb; ++kx) {
+            k[0] = static_cast<octomap::key_type>(kx);
+            Column& c = col[std::size_t((ky - ty) * B + (kx - tx))];
+            const VoxelClass cls = view.classAt(k);
+            if (cls != VoxelClass::kFree) {
+              c.floor_kz = kz;
+              c.floor_cls = cls;
+              c.done = cls == VoxelClass::kUnknown;  // free space above unknown: no floor
+              continue;
+            }
+            if (c.done) continue;
+            c.done = true;  // the lowest free voxel above a floor decides for the whole column part
+            // Distance from this voxel's centre down to the floor's top face;
+            // the free voxels above are farther, so if this one is out of
+            // reach, so are they.
+            octomap::OcTreeKey floor_key = k;
+            floor_key[2] = static_cast<octomap::key_type>(c.floor_kz);
+            const double floor_top = keys.centre(floor_key).z() + half;
+            const Eigen::Vector3d centre = keys.centre(k);
+            if (centre.z() - floor_top > p.floor_search_m + 1e-9) continue;
+            const Eigen::Vector3d q(centre.x(), centre.y(), floor_top + p.antenna_height_m);
+            if (view.classAt(q) != VoxelClass::kFree) continue;
+            points.push_back({BinIndex{binOf(q.x()), binOf(q.y()), binOf(q.z())}, q});
+          }
+        }
+      }
+    }
+  }
+
+  MapReadView view = map.read();
+  std::stable_sort(points.begin(), points.end(),
+                   [](const BinnedPoint& a, const BinnedPoint& b) { return a.bin < b.bin; });
+  for (std::size_t i = 0; i < points.size();) {
+    std::size_t j = i;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (; j < points.size() && points[j].bin == points[i].bin; ++j) sum += points[j].point;
+    const Eigen::Vector3d mean = sum / double(j - i);
+    if (view.classAt(mean) == VoxelClass::kFree) {
+      cells.push_back(mean);
+    } else {
+      // A stepped or sloped floor: the mean may sit in the floor. Take the
+      // bin's own point nearest to it (free when it was found).
+      std::size_t best = i;
+      for (std::size_t m = i + 1; m < j; ++m) {
+        if ((points[m].point - mean).squaredNorm() < (points[best].point - mean).squaredNorm()) best = m;
+      }
+      cells.push_back(points[best].point);
+    }
+    i = j;
+  }
+  return cells;
+}
+
+}  // namespace
+
+Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, const SignalMapParams& p,
+                                                      bool* truncated) {
+  using Result = Expected<std::vector<Eigen::Vector3d>>;
+  if (truncated) *truncated = false;
+  if (const std::string e = checkParams(map, p); !e.empty()) return Result::failure(e);
+  auto cells = allCells(map, p);
+  if (!cells) return cells;
+  if (cells->size() > p.max_cells) {
+    cells.value().resize(p.max_cells);
+    if (truncated) *truncated = true;
+  }
+  return cells;
+}
+
+namespace {
+
+/// How long the workers of computeSignalMap read under their views before
+/// they all release them together. A view holds the map's shared lock, and
+/// a scan integration waits for it (exclusively, to apply its voxels).
+/// std::shared_mutex on glibc prefers readers: a writer gets in only when
+/// no reader holds the lock at all, so workers whose views merely alternate
+/// would keep it out for the whole refresh. Rounds, ended by a rendezvous of
+/// every worker with its view released, bound the wait to about one round
+/// (plus one cell).
+constexpr std::chrono::milliseconds kRound{5};
+
+/// A reusable barrier (C++17 has no std::barrier). The last thread to arrive
+/// decides, for everyone, whether to go on.
+class Rendezvous {
+ public:
+  explicit Rendezvous(std::size_t n) : n_(n) {}
+  /// Waits for all n threads; returns the decision `last()` of the last one.
+  template <typename Decide>
+  bool arriveAndWait(Decide&& last) {
+    std::unique_lock<std::mutex> lock(m_);
+    const std::size_t gen = generation_;
+    if (++arrived_ == n_) {
+      arrived_ = 0;
+      go_on_ = last();
+      ++generation_;
+      cv_.notify_all();
+      return go_on_;
+    }
+    cv_.wait(lock, [&] { return generation_ != gen; });
+    return go_on_;  // stays until every thread of this generation has read it: none can arrive again before
+  }
+
+ private:
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::size_t n_, arrived_ = 0, generation_ = 0;
+  bool go_on_ = true;
+};
+
+}  // namespace
+
+Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                     const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                     const SignalMapParams& p) {
+  using Result = Expected<SignalMap>;
+  const auto start = Clock::now();
+  if (const std::string e = checkParams(map, p); !e.empty()) return Result::failure(e);
+  if (radios.empty()) return Result::failure("signal map: no static radio");
+  for (const StaticRadio& r : radios) {
+    if (!r.position.allFinite()) return Result::failure("signal map: radio '" + r.id + "' has a non-finite position");
+    if (!std::isfinite(r.tx_power_dbm)) {
+      return Result::failure("signal map: radio '" + r.id + "' has a non-finite transmit power");
+    }
+  }
+
+  SignalMap out;
+  out.radios = radios;
+  out.connectivity_threshold_dbm = p.connectivity_threshold_dbm;
+  out.resolution_m = p.resolution_m;
+  auto all = allCells(map, p);
+  if (!all) return Result::failure(all.error());
+  std::vector<Eigen::Vector3d> cells = std::move(all.value());
+  out.candidate_cells = cells.size();
+  if (cells.size() > p.max_cells) {
+    cells.resize(p.max_cells);
+    out.truncated = true;
+  }
+
+  struct Slot {
+    SignalCell cell;
+    bool valid = false;
+  };
+  std::vector<Slot> slots(cells.size());
+  std::atomic<std::size_t> next_cell{0};
+  std::atomic<std::size_t> links{0};
+  std::atomic<bool> failed{false};
+  std::mutex error_mutex;
+  std::string error;
+  const std::size_t n_threads = std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p.threads), cells.size()));
+  Rendezvous rendezvous(n_threads);
+
+  // One worker: rounds of cells taken one at a time (dynamic load balance;
+  // the result of a cell does not depend on which thread computed it, nor
+  // under which view), each round under one read view.
+  auto work = [&](const PathLossModel& m) {
+    std::size_t my_links = 0;
+    bool go_on = true;
+    while (go_on) {
+      try {
+        MapReadView view = map.read();
+        const auto round_end = Clock::now() + kRound;
+        for (std::size_t i = next_cell++; i < cells.size() && !failed; i = next_cell++) {
+          Slot& s = slots[i];
+          for (std::size_t r = 0; r < radios.size(); ++r) {
+            auto f = extractor.compute(view, radios[r].position, cells[i]);
+            if (!f) continue;
+            const double rss = radios[r].tx_power_dbm - m.predict(f.value());
+            ++my_links;
+            if (!std::isfinite(rss)) continue;
+            if (!s.valid || rss > s.cell.rss_dbm) {
+              s.cell.rss_dbm = rss;
+              s.cell.best_radio = int(r);
+              s.valid = true;
+            }
+          }
+          if (s.valid) {
+            s.cell.position = cells[i];
+            s.cell.connected = s.cell.rss_dbm >= p.connectivity_threshold_dbm;
+          }
+          if (Clock::now() >= round_end) break;
+        }
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (error.empty()) error = std::string("signal map: ") + e.what();
+        failed = true;
+      }
+      // every view is released here: a waiting scan integration gets in
+      go_on = rendezvous.arriveAndWait([&] { return !failed && next_cell < cells.size(); });
+    }
+    links += my_links;
+  };
+
+  if (n_threads == 1) {
+    work(model);
+  } else {
+    // PathLossModel does not promise a thread-safe predict(): one clone per thread.
+    std::vector<std::unique_ptr<PathLossModel>> clones;
+    for (std::size_t t = 0; t < n_threads; ++t) clones.push_back(model.clone());
+    std::vector<std::thread> pool;
+    for (std::size_t t = 0; t < n_threads; ++t) pool.emplace_back(work, std::cref(*clones[t]));
+    for (auto& th : pool) th.join();
+  }
+  if (!error.empty()) return Result::failure(error);
+
+  out.links = links;
+  out.cells.reserve(slots.size());
+  for (const Slot& s : slots) {
+    if (s.valid) out.cells.push_back(s.cell);
+  }
+  out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return out;
+}
+
+std::string writeSignalMapCsv(const std::string& path, const SignalMap& m) {
+  for (const StaticRadio& r : m.radios) {
+    if (r.id.find_first_of(",\n\r") != std::string::npos) {
+      return path + ": radio id '" + r.id + "' cannot be written to CSV (contains a comma or a line break)";
+    }
+  }
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    if (!out) return path + ": cannot write";
+    out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected\n" << std::fixed;
+    for (const SignalCell& c : m.cells) {
+      const std::string id = c.best_radio >= 0 && std::size_t(c.best_radio) < m.radios.size()
+                                 ? m.radios[std::size_t(c.best_radio)].id
+                                 : std::string();
+      out << std::setprecision(3) << c.position.x() << "," << c.position.y() << "," << c.position.z() << ","
+          << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "\n";
+    }
+    out.flush();
+    if (!out) {
+      std::remove(tmp.c_str());
+      return path + ": cannot write";
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return path + ": cannot replace";
+  }
+  return "";
+}
+
+}  // namespace propeml
