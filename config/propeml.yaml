@@ -99,3 +99,8 @@ static_radios: []           # list. Radios known from the start (more come on re
 #    kind: base                       # base | relay, default base
 #    position_m: [0.0, 0.0, 1.5]      # [x, y, z] [m] in map_frame, required
 #    tx_power_dbm: 20.0               # double [dBm], [-30, 40], default 20
+
+on_shutdown:                # written when the node stops ("" = not written)
+  models_directory: ""      # string. The learned models (as save_models does)
+  top_view_png: ""          # string. The last signal map as a PNG top view (as save_signal_map does)
+  signal_map_csv: ""        # string. ... as CSV

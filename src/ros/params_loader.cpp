@@ -240,6 +240,11 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   root.get("status_hz", n.status_hz);
   root.get("query_margin_m", n.query_margin_m);
   root.get("mission_time_offset_s", n.mission_time_offset_s);
+  root.section("on_shutdown", [&n](Section& s) {
+    s.get("models_directory", n.shutdown_models_directory);
+    s.get("top_view_png", n.shutdown_top_view_png);
+    s.get("signal_map_csv", n.shutdown_signal_map_csv);
+  });
   root.list("robots", [&n](Section& s, int) {
     RobotParams r;
     s.get("id", r.id);

@@ -170,6 +170,44 @@ PropemlNode::~PropemlNode() {
   queue_cv_.notify_all();
   for (auto& t : threads_) t.join();
   logMinuteScores(true);
+  const auto total = learner_->totalScores();
+  for (const char* name : {params_.learning.default_model.c_str(), "simple_path_loss"}) {
+    auto it = total.find(name);
+    if (it != total.end() && it->second.n > 0) {
+      ROS_INFO("propeml: online MAE over the whole run: %s %.2f dB (n=%lu, measured only %.2f dB)", name,
+               it->second.mae_db, static_cast<unsigned long>(it->second.n), it->second.mae_measured_db);
+    }
+  }
+  if (!params_.shutdown_models_directory.empty()) {
+    const std::string err = learner_->save(params_.shutdown_models_directory);
+    if (err.empty()) {
+      ROS_INFO("propeml: models saved to %s", params_.shutdown_models_directory.c_str());
+    } else {
+      ROS_ERROR("propeml: models not saved: %s", err.c_str());
+    }
+  }
+  std::shared_ptr<const SignalMap> m;
+  {
+    std::lock_guard<std::mutex> lock(signal_mutex_);
+    m = signal_map_;
+  }
+  if (!m && (!params_.shutdown_top_view_png.empty() || !params_.shutdown_signal_map_csv.empty())) {
+    ROS_ERROR("propeml: no signal map to write (none computed: no static radio or no map)");
+  } else if (m) {
+    if (!params_.shutdown_top_view_png.empty()) {
+      const std::string err = writeTopViewPng(params_.shutdown_top_view_png, map_, *m, params_.top_view);
+      if (err.empty()) {
+        ROS_INFO("propeml: signal map top view written to %s (%zu cells, %zu radios)",
+                 params_.shutdown_top_view_png.c_str(), m->cells.size(), m->radios.size());
+      } else {
+        ROS_ERROR("propeml: top view not written: %s", err.c_str());
+      }
+    }
+    if (!params_.shutdown_signal_map_csv.empty()) {
+      const std::string err = writeSignalMapCsv(params_.shutdown_signal_map_csv, *m);
+      if (!err.empty()) ROS_ERROR("propeml: signal map CSV not written: %s", err.c_str());
+    }
+  }
 }
 
 // --------------------------------------------------------------------------

@@ -76,6 +76,10 @@ struct NodeParams {
   /// ROS time - this = mission time in the node's log (a bag written by
   /// mission_to_bag shifts mission time by it). [0, 1e10] s.
   double mission_time_offset_s = 0.0;
+  /// Written when the node shuts down ("" : not written): the models
+  /// (on_shutdown.models_directory), the last signal map as a PNG top view
+  /// (on_shutdown.top_view_png) and as CSV (on_shutdown.signal_map_csv).
+  std::string shutdown_models_directory, shutdown_top_view_png, shutdown_signal_map_csv;
   /// ~status is published at this rate [Hz]. [0.1, 100].
   double status_hz = 1.0;
 
