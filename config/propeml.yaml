@@ -26,11 +26,11 @@ map:                        # the OctoMap (core: MapParams)
                                 #       every hit kept, a few free voxels miss an update). See README "Speed".
 
 features:                   # link features (core: FeatureParams)
-  carrier_frequency_hz: 2.4e9     # double [Hz], (1e6, 1e12)
+  carrier_frequency_hz: 2.4e+9    # double [Hz], (1e6, 1e12). Write exponents with a sign (rosparam reads 2.4e9 as a string)
   min_link_distance_m: 0.05       # double [m], (0, 10]. Shorter links (tx == rx) are refused
-  max_link_distance_m: 2000.0     # double [m], >= 1. Longer links are refused
+  max_link_distance_m: 2000.0     # double [m], [1, 1e5]. Longer links are refused
   reflection_floor_db: -40.0      # double [dB], < 0. Two-ray: lowest reflection term
-  floor_search_m: 10.0            # double [m], > 0. Two-ray: floor searched this far below an antenna
+  floor_search_m: 10.0            # double [m], (0, 1000]. Two-ray: floor searched this far below an antenna
   default_antenna_height_m: 0.5   # double [m], > 0. Two-ray: height when no floor is found
   min_antenna_height_m: 0.05      # double [m], > 0
   sweep_step_voxels: 1.0          # double [voxels], (0, 10]. Fresnel-zone sweep step
@@ -39,7 +39,7 @@ features:                   # link features (core: FeatureParams)
 
 sampling:                   # RSS reports -> training samples (core: ReplayParams, the "Missions" rules)
   max_pose_gap_s: 1.0       # double [s], (0, 60]. A robot's position is unknown without a pose within this
-  static_outlier_m: 3.0     # double [m], > 0. Mission files only: static radio rows this far off their median
+  static_outlier_m: 3.0     # double [m], (0, 1000]. Mission files only: static radio rows this far off their median
   augment: true             # bool. Noise-floor samples for links that went silent
   augment_silence_s: 120.0  # double [s], (0, 3600]. ... silent (no report either way) for this long
   augment_period_s: 1.0     # double [s], (0, 60]. ... one per pair per this period
@@ -60,7 +60,7 @@ learning:                   # online learning (core: LearningParams)
     learning_rate: 0.01     # double, (0, 1]. Adam step size
     beta1: 0.9              # double, [0, 1)
     beta2: 0.999            # double, [0, 1)
-    epsilon: 1.0e-8         # double, > 0
+    epsilon: 1.0e-8         # double, (0, 1)
     batch_size: 2048        # int, [1, 1e6]
     max_epochs: 100         # int, [1, 1e5]. Offline training only
     validation_fraction: 0.2  # double, [0, 0.9]. Offline early stopping
@@ -78,9 +78,9 @@ signal_map:                 # the predicted-RSS map over the explored space (cor
 
 top_view:                   # colours of the signal map (rviz markers, cloud rgb) and the PNG of save_signal_map
   pixels_per_m: 8.0         # double [px/m], (0, 100]
-  rss_min_dbm: -100.0       # double [dBm]. Colour scale: weakest
-  rss_max_dbm: -30.0        # double [dBm]. ... strongest (> rss_min_dbm)
-  max_image_px: 4096        # int [px]. Larger side of the PNG
+  rss_min_dbm: -100.0       # double [dBm], [-300, 100]. Colour scale: weakest
+  rss_max_dbm: -30.0        # double [dBm], [-300, 100]. ... strongest (> rss_min_dbm)
+  max_image_px: 4096        # int [px], [512, 16384]. Larger side of the PNG
   title: ""                 # string. Title of the PNG
 
 robots: []                  # list. One entry per robot:

@@ -4,7 +4,10 @@
 #include "propeml/ros/params_loader.h"
 #include "propeml/ros/propeml_node.h"
 
+#include <cstdio>
+
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // log lines appear as they are written, even through a pipe
   ros::init(argc, argv, "propeml");
   ros::NodeHandle nh, pnh("~");
   try {

@@ -20,6 +20,20 @@ namespace {
 void checkPower(const std::string& key, double v) {
   if (!(v >= -30.0 && v <= 40.0)) throw paramError(key, v, "must be in [-30, 40] dBm");
 }
+/// Runs a core validate() whose messages use another prefix than the node's key.
+template <typename F>
+void renamed(const std::string& core_prefix, const std::string& node_prefix, F&& validate) {
+  try {
+    validate();
+  } catch (const ParamError& e) {
+    std::string m = e.what();
+    if (m.rfind(core_prefix, 0) == 0) m = node_prefix + m.substr(core_prefix.size());
+    throw ParamError(m);
+  }
+}
+
+void checkFrame(const std::string& key, const std::string& v);
+
 void checkTopic(const std::string& key, const std::string& v, bool may_be_empty) {
   if (v.empty() && may_be_empty) return;
   if (v.empty()) throw paramError(key, "''", "must not be empty");
@@ -29,17 +43,21 @@ void checkTopic(const std::string& key, const std::string& v, bool may_be_empty)
     }
   }
 }
+void checkFrame(const std::string& key, const std::string& v) {
+  checkTopic(key, v, false);
+  if (v[0] == '/') throw paramError(key, "'" + v + "'", "must not start with '/' (tf2 frame ids have no leading slash)");
+}
 }  // namespace
 
 void NodeParams::validate() const {
-  checkTopic("map_frame", map_frame, false);
+  checkFrame("map_frame", map_frame);
   map.validate();
   features.validate();
-  sampling.validate();
+  renamed("replay.", "sampling.", [this] { sampling.validate(); });
   if (!(noise_floor_dbm >= -200.0 && noise_floor_dbm <= 0.0)) {
     throw paramError("sampling.noise_floor_dbm", noise_floor_dbm, "must be in [-200, 0] dBm");
   }
-  learning.validate();
+  renamed("mlp.", "learning.mlp.", [this] { learning.validate(); });
   signal_map.validate();
   if (signal_map.resolution_m < map.resolution_m) {
     throw paramError("signal_map.resolution_m", signal_map.resolution_m,
@@ -76,7 +94,7 @@ void NodeParams::validate() const {
       throw paramError(k + "radio_id", "'" + r.radio_id + "'", "is used by another radio");
     }
     checkPower(k + "tx_power_dbm", r.tx_power_dbm);
-    checkTopic(k + "frame", r.frame, false);
+    checkFrame(k + "frame", r.frame);
     if (r.pose_source != PoseSource::kTf) checkTopic(k + "pose_topic", r.pose_topic, false);
     if (!r.antenna_offset_m.allFinite() || r.antenna_offset_m.norm() > 10.0) {
       throw paramError(k + "antenna_offset_m", r.antenna_offset_m.transpose(), "must be finite, at most 10 m");

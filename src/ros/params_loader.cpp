@@ -18,6 +18,8 @@ std::string show(const XmlRpcValue& v) {
       return "'" + static_cast<std::string>(const_cast<XmlRpcValue&>(v)) + "'";
     case XmlRpcValue::TypeInvalid:
       return "(nothing)";
+    case XmlRpcValue::TypeBoolean:
+      return static_cast<bool>(const_cast<XmlRpcValue&>(v)) ? "true" : "false";
     default: {
       std::ostringstream os;
       v.write(os);
