@@ -45,3 +45,11 @@ target_compile_options(propeml_node_interface_test PRIVATE ${PROPEML_WARNINGS})
 add_test(NAME ros.node_interface
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/rostest_node)
 set_tests_properties(ros.node_interface PROPERTIES TIMEOUT 900)
+set_tests_properties(ros.node_interface PROPERTIES RUN_SERIAL TRUE)
+
+# rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
+# (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
+add_test(NAME ros.rviz_screenshot
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
+          ${CMAKE_BINARY_DIR})
+set_tests_properties(ros.rviz_screenshot PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)

@@ -6,6 +6,7 @@
 
 #include <boost/bind/bind.hpp>
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <iomanip>
 #include <sstream>
@@ -37,6 +38,17 @@ std::string fmt(double v, int prec = 2) {
   std::ostringstream os;
   os << std::fixed << std::setprecision(prec) << v;
   return os.str();
+}
+
+/// INFO that also works after ros::shutdown() (rosconsole drops it then),
+/// e.g. the final summary written from the destructor.
+void info(const std::string& line) {
+  if (ros::ok()) {
+    ROS_INFO_STREAM(line);
+  } else {
+    std::printf("[ INFO] %s\n", line.c_str());
+    std::fflush(stdout);
+  }
 }
 
 void atomicMax(std::atomic<double>& a, double v) {
@@ -174,14 +186,14 @@ PropemlNode::~PropemlNode() {
   for (const char* name : {params_.learning.default_model.c_str(), "simple_path_loss"}) {
     auto it = total.find(name);
     if (it != total.end() && it->second.n > 0) {
-      ROS_INFO("propeml: online MAE over the whole run: %s %.2f dB (n=%lu, measured only %.2f dB)", name,
-               it->second.mae_db, static_cast<unsigned long>(it->second.n), it->second.mae_measured_db);
+      info(std::string("propeml: online MAE over the whole run: ") + name + " " + fmt(it->second.mae_db) + " dB (n=" +
+           std::to_string(it->second.n) + "; measured samples only " + fmt(it->second.mae_measured_db) + " dB)");
     }
   }
   if (!params_.shutdown_models_directory.empty()) {
     const std::string err = learner_->save(params_.shutdown_models_directory);
     if (err.empty()) {
-      ROS_INFO("propeml: models saved to %s", params_.shutdown_models_directory.c_str());
+      info("propeml: models saved to " + params_.shutdown_models_directory);
     } else {
       ROS_ERROR("propeml: models not saved: %s", err.c_str());
     }
@@ -197,8 +209,8 @@ PropemlNode::~PropemlNode() {
     if (!params_.shutdown_top_view_png.empty()) {
       const std::string err = writeTopViewPng(params_.shutdown_top_view_png, map_, *m, params_.top_view);
       if (err.empty()) {
-        ROS_INFO("propeml: signal map top view written to %s (%zu cells, %zu radios)",
-                 params_.shutdown_top_view_png.c_str(), m->cells.size(), m->radios.size());
+        info("propeml: signal map top view written to " + params_.shutdown_top_view_png + " (" +
+             std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) + " radios)");
       } else {
         ROS_ERROR("propeml: top view not written: %s", err.c_str());
       }
@@ -538,9 +550,9 @@ void PropemlNode::logMinuteScores(bool all) {
     auto d = m.scores.find(dm);
     auto l = m.scores.find("simple_path_loss");
     if (d == m.scores.end()) continue;
-    ROS_INFO("propeml: online MAE minute %ld: %s %.2f dB, simple_path_loss %.2f dB (n=%lu)", m.minute, dm.c_str(),
-             d->second.mae_db, l != m.scores.end() ? l->second.mae_db : std::nan(""),
-             static_cast<unsigned long>(d->second.n));
+    info("propeml: online MAE minute " + std::to_string(m.minute) + ": " + dm + " " + fmt(d->second.mae_db) +
+         " dB, simple_path_loss " + fmt(l != m.scores.end() ? l->second.mae_db : std::nan("")) + " dB (n=" +
+         std::to_string(d->second.n) + ")");
   }
   minutes_logged_ = std::max(minutes_logged_, complete);
 }
