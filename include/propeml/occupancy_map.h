@@ -25,6 +25,8 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <pthread.h>
+
 #include <shared_mutex>
 #include <string>
 #include <utility>
@@ -230,6 +232,28 @@ struct ClassTally {
 
 class OccupancyMap;
 
+/// A reader/writer lock that prefers writers (glibc's pthread rwlock with
+/// PTHREAD_RWLOCK_PREFER_WRITER_NONRECURSIVE_NP): a waiting writer blocks new
+/// readers, so a stream of overlapping queries (services, RSS callbacks, the
+/// signal map) cannot starve scan integration, which std::shared_mutex on
+/// glibc allows. Readers must not nest: a thread holding a view must not
+/// take another lock of the same map (it could wait behind a writer that
+/// waits for it). Meets the SharedMutex requirements (std::shared_lock).
+class WriterPreferringMutex {
+ public:
+  WriterPreferringMutex();
+  ~WriterPreferringMutex();
+  WriterPreferringMutex(const WriterPreferringMutex&) = delete;
+  WriterPreferringMutex& operator=(const WriterPreferringMutex&) = delete;
+  void lock();
+  void unlock();
+  void lock_shared();
+  void unlock_shared();
+
+ private:
+  pthread_rwlock_t rw_;
+};
+
 /// A consistent, read-only view of the voxel classes. Holds the map's shared
 /// lock while it lives: keep it for one query (or one batch), not forever.
 /// Not to be shared between threads (each thread takes its own).
@@ -260,10 +284,10 @@ class MapReadView {
 
  private:
   friend class OccupancyMap;
-  MapReadView(std::shared_mutex& m, const ClassGrid& g, const KeyCoder& coder)
+  MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder)
       : lock_(m), cursor_(g), coder_(coder) {}
 
-  std::shared_lock<std::shared_mutex> lock_;
+  std::shared_lock<WriterPreferringMutex> lock_;
   ClassGrid::Cursor cursor_;
   KeyCoder coder_;
 };
@@ -346,7 +370,7 @@ class OccupancyMap {
   std::vector<Update> updates_;
   octomap::Pointcloud cloud_;
 
-  mutable std::shared_mutex grid_mutex_;  // guards grid_
+  mutable WriterPreferringMutex grid_mutex_;  // guards grid_
   ClassGrid grid_;
 };
 

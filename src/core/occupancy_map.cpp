@@ -1,5 +1,7 @@
 #include "propeml/occupancy_map.h"
 
+#include <stdexcept>
+
 #include <algorithm>
 #include <limits>
 
@@ -27,6 +29,19 @@ void requireOpen(const char* key, double v, double lo, double hi) {
   }
 }
 }  // namespace
+
+WriterPreferringMutex::WriterPreferringMutex() {
+  pthread_rwlockattr_t attr;
+  pthread_rwlockattr_init(&attr);
+  pthread_rwlockattr_setkind_np(&attr, PTHREAD_RWLOCK_PREFER_WRITER_NONRECURSIVE_NP);
+  if (pthread_rwlock_init(&rw_, &attr) != 0) throw std::runtime_error("pthread_rwlock_init failed");
+  pthread_rwlockattr_destroy(&attr);
+}
+WriterPreferringMutex::~WriterPreferringMutex() { pthread_rwlock_destroy(&rw_); }
+void WriterPreferringMutex::lock() { pthread_rwlock_wrlock(&rw_); }
+void WriterPreferringMutex::unlock() { pthread_rwlock_unlock(&rw_); }
+void WriterPreferringMutex::lock_shared() { pthread_rwlock_rdlock(&rw_); }
+void WriterPreferringMutex::unlock_shared() { pthread_rwlock_unlock(&rw_); }
 
 void MapParams::validate() const {
   if (!(resolution_m >= 0.2 && resolution_m <= 1.5)) {
@@ -237,7 +252,7 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
     updates_.push_back({k, classify(n->getLogOdds())});
   }
   st.voxels_updated = updates_.size();
-  std::unique_lock<std::shared_mutex> lock(grid_mutex_);
+  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   for (const Update& u : updates_) grid_.set(u.key, u.cls);
   return st;
 }
@@ -261,7 +276,7 @@ bool OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
       tree_->setNodeValue(k, octomap::logodds(params_.clamping_max));
       break;
   }
-  std::unique_lock<std::shared_mutex> lock(grid_mutex_);
+  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.set(k, c);
   return true;
 }
@@ -269,17 +284,17 @@ bool OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
 void OccupancyMap::clear() {
   std::lock_guard<std::mutex> writer(write_mutex_);
   tree_->clear();
-  std::unique_lock<std::shared_mutex> lock(grid_mutex_);
+  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.clear();
 }
 
 std::size_t OccupancyMap::numKnownVoxels() const {
-  std::shared_lock<std::shared_mutex> lock(grid_mutex_);
+  std::shared_lock<WriterPreferringMutex> lock(grid_mutex_);
   return grid_.numKnown();
 }
 
 Eigen::AlignedBox3d OccupancyMap::knownBounds() const {
-  std::shared_lock<std::shared_mutex> lock(grid_mutex_);
+  std::shared_lock<WriterPreferringMutex> lock(grid_mutex_);
   Eigen::AlignedBox3d box;  // empty
   if (grid_.numKnown() == 0) return box;
   const double h = 0.5 * params_.resolution_m;
