@@ -16,6 +16,9 @@ uint64 rss_dropped_unknown_position
 uint64 rss_dropped_degenerate
 uint64 updates
 uint64 signal_map_refreshes
+uint32 signal_map_cells             # cells of the last signal map
+uint32 signal_map_radios            # static radios of the last signal map
+float64 signal_map_compute_s        # wall time of the last signal-map refresh
 uint64 map_known_voxels
 uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once
 uint32 radios_known                 # radios (robots, bases, relays) the node knows

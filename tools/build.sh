@@ -13,4 +13,6 @@ shift || true
 # Debian's ROS (ROS_DISTRO=Debian); catkin_pkg lives in Debian's python3, not pyenv's.
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release \
   -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 "$@"
-cmake --build "$build" -j"$(nproc)"
+# PROPEML_BUILD_TARGETS: only these targets (default: all)
+# shellcheck disable=SC2086
+cmake --build "$build" -j"$(nproc)" ${PROPEML_BUILD_TARGETS:+--target $PROPEML_BUILD_TARGETS}

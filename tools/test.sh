@@ -11,7 +11,8 @@ jobs=$(nproc)
 mkdir -p "$root/build"
 
 echo "== propeml: core tests under ASan + UBSan (build/asan)"
-"$root/tools/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features propeml_eval" \
+  "$root/tools/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF >"$root/build/asan-build.log" 2>&1 || {
   tail -50 "$root/build/asan-build.log"; echo "ASan build failed"; exit 1; }
 export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1

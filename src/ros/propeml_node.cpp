@@ -406,6 +406,14 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.rss_dropped_degenerate = rss_degenerate_;
   st.updates = learner_->numUpdates();
   st.signal_map_refreshes = signal_refreshes_;
+  {
+    std::lock_guard<std::mutex> lock(signal_mutex_);
+    if (signal_map_) {
+      st.signal_map_cells = std::uint32_t(signal_map_->cells.size());
+      st.signal_map_radios = std::uint32_t(signal_map_->radios.size());
+      st.signal_map_compute_s = signal_map_->compute_s;
+    }
+  }
   st.map_known_voxels = map_.numKnownVoxels();
   {
     std::lock_guard<std::mutex> lock(sampler_mutex_);
