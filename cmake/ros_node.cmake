@@ -49,6 +49,7 @@ set_tests_properties(ros.node_interface PROPERTIES RUN_SERIAL TRUE)
 
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
+file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)
 add_test(NAME ros.rviz_screenshot
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
           ${CMAKE_BINARY_DIR})

@@ -810,6 +810,20 @@ void PropemlNode::publishSignalMap(const SignalMap& m) {
 // Services
 
 namespace {
+/// Runs a service handler; an exception (a bug) becomes an error response
+/// and a log line instead of a failed call.
+template <typename Res, typename F>
+bool guarded(const char* service, Res& res, F&& handler) {
+  try {
+    return handler();
+  } catch (const std::exception& e) {
+    ROS_ERROR("propeml: %s failed: %s", service, e.what());
+    res.success = false;
+    res.message = std::string("internal error: ") + e.what();
+    return true;
+  }
+}
+
 /// "" if p is usable as a query end, else why not.
 std::string checkEnd(const char* name, const geometry_msgs::Point& p, const OccupancyMap& map, double margin_m) {
   const Eigen::Vector3d v = toEigen(p);
@@ -825,6 +839,10 @@ std::string checkEnd(const char* name, const geometry_msgs::Point& p, const Occu
 }  // namespace
 
 bool PropemlNode::getLinkFeatures(propeml::GetLinkFeatures::Request& req, propeml::GetLinkFeatures::Response& res) {
+  return guarded("getLinkFeatures", res, [&] { return getLinkFeaturesImpl(req, res); });
+}
+
+bool PropemlNode::getLinkFeaturesImpl(propeml::GetLinkFeatures::Request& req, propeml::GetLinkFeatures::Response& res) {
   std::string why = checkEnd("tx", req.tx, map_, params_.query_margin_m);
   if (why.empty()) why = checkEnd("rx", req.rx, map_, params_.query_margin_m);
   if (!why.empty()) {
@@ -840,6 +858,10 @@ bool PropemlNode::getLinkFeatures(propeml::GetLinkFeatures::Request& req, propem
 }
 
 bool PropemlNode::predictRss(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res) {
+  return guarded("predictRss", res, [&] { return predictRssImpl(req, res); });
+}
+
+bool PropemlNode::predictRssImpl(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res) {
   res.success = false;
   std::string why = checkEnd("tx", req.tx, map_, params_.query_margin_m);
   if (why.empty()) why = checkEnd("rx", req.rx, map_, params_.query_margin_m);
@@ -879,6 +901,10 @@ bool PropemlNode::predictRss(propeml::PredictRss::Request& req, propeml::Predict
 }
 
 bool PropemlNode::saveModels(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res) {
+  return guarded("saveModels", res, [&] { return saveModelsImpl(req, res); });
+}
+
+bool PropemlNode::saveModelsImpl(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res) {
   res.message = learner_->save(req.directory);
   res.success = res.message.empty();
   if (res.success) ROS_INFO("propeml: models saved to %s", req.directory.c_str());
@@ -886,6 +912,10 @@ bool PropemlNode::saveModels(propeml::SaveModels::Request& req, propeml::SaveMod
 }
 
 bool PropemlNode::loadModels(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res) {
+  return guarded("loadModels", res, [&] { return loadModelsImpl(req, res); });
+}
+
+bool PropemlNode::loadModelsImpl(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res) {
   res.message = learner_->load(req.directory);
   res.success = res.message.empty();
   if (res.success) {
@@ -896,6 +926,10 @@ bool PropemlNode::loadModels(propeml::LoadModels::Request& req, propeml::LoadMod
 }
 
 bool PropemlNode::saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res) {
+  return guarded("saveSignalMap", res, [&] { return saveSignalMapImpl(req, res); });
+}
+
+bool PropemlNode::saveSignalMapImpl(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res) {
   std::shared_ptr<const SignalMap> m;
   {
     std::lock_guard<std::mutex> lock(signal_mutex_);

@@ -76,6 +76,11 @@ class PropemlNode {
   bool saveModels(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res);
   bool loadModels(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res);
   bool saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res);
+  bool getLinkFeaturesImpl(propeml::GetLinkFeatures::Request& req, propeml::GetLinkFeatures::Response& res);
+  bool predictRssImpl(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res);
+  bool saveModelsImpl(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res);
+  bool loadModelsImpl(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res);
+  bool saveSignalMapImpl(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res);
 
   // workers
   void integrationLoop();

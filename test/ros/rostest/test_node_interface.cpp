@@ -42,6 +42,20 @@ namespace propeml {
 namespace {
 
 std::string g_bag, g_mission;
+
+/// A service call on a persistent connection (no master lookup per call),
+/// reconnecting once if the connection dropped.
+template <typename Srv>
+bool call(const std::string& name, Srv& srv) {
+  static std::map<std::string, ros::ServiceClient> clients;
+  static std::mutex m;
+  std::lock_guard<std::mutex> lock(m);
+  ros::ServiceClient& c = clients[name];
+  if (!c.isValid()) c = ros::NodeHandle().serviceClient<Srv>(name, true);
+  if (c.call(srv)) return true;
+  c = ros::NodeHandle().serviceClient<Srv>(name, true);
+  return c.call(srv);
+}
 double g_window_s = 30.0;
 
 geometry_msgs::Point pt(const Eigen::Vector3d& v) {
@@ -276,7 +290,7 @@ TEST_F(NodeFixture, LinkFeaturesEqualTheCoreOnTheSameScans) {
     propeml::GetLinkFeatures srv;
     srv.request.tx = pt(tx);
     srv.request.rx = pt(rx);
-    ASSERT_TRUE(ros::service::call("/propeml/get_link_features", srv));
+    ASSERT_TRUE(call("/propeml/get_link_features", srv));
     auto f = ex.compute(*core_map_, tx, rx);
     ASSERT_EQ(srv.response.success, f.ok()) << srv.response.message;
     if (!f) continue;
@@ -314,7 +328,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
 
   propeml::LoadModels load;
   load.request.directory = dir;
-  ASSERT_TRUE(ros::service::call("/propeml/load_models", load));
+  ASSERT_TRUE(call("/propeml/load_models", load));
   ASSERT_TRUE(load.response.success) << load.response.message;
 
   auto check = [&](const ModelSet& expected) {
@@ -323,7 +337,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
       srv.request.tx = pt(tx);
       srv.request.rx = pt(rx);
       srv.request.tx_power_dbm = 20.0;
-      ASSERT_TRUE(ros::service::call("/propeml/predict_rss", srv));
+      ASSERT_TRUE(call("/propeml/predict_rss", srv));
       auto f = ex.compute(*core_map_, tx, rx);
       ASSERT_EQ(srv.response.success, f.ok()) << srv.response.message;
       if (!f) continue;
@@ -352,7 +366,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
     srv.request.rx = pt(l.second);
     srv.request.tx_power_dbm = 10.0;
     srv.request.model = "visibility";
-    ASSERT_TRUE(ros::service::call("/propeml/predict_rss", srv));
+    ASSERT_TRUE(call("/propeml/predict_rss", srv));
     if (srv.response.success) {
       EXPECT_EQ(srv.response.model, "visibility");
       auto f = ex.compute(*core_map_, l.first, l.second);
@@ -364,21 +378,21 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   const std::string dir2 = test::tempDir() + "/saved";
   propeml::SaveModels save;
   save.request.directory = dir2;
-  ASSERT_TRUE(ros::service::call("/propeml/save_models", save));
+  ASSERT_TRUE(call("/propeml/save_models", save));
   ASSERT_TRUE(save.response.success) << save.response.message;
   auto reread = ModelSet::load(dir2, mp);
   ASSERT_TRUE(reread) << reread.error();
   check(reread.value());
   propeml::LoadModels load2;
   load2.request.directory = dir2;
-  ASSERT_TRUE(ros::service::call("/propeml/load_models", load2));
+  ASSERT_TRUE(call("/propeml/load_models", load2));
   ASSERT_TRUE(load2.response.success) << load2.response.message;
   check(*models);
 
   // a bad directory changes nothing
   propeml::LoadModels bad;
   bad.request.directory = dir + "/does_not_exist";
-  ASSERT_TRUE(ros::service::call("/propeml/load_models", bad));
+  ASSERT_TRUE(call("/propeml/load_models", bad));
   EXPECT_FALSE(bad.response.success);
   EXPECT_NE(bad.response.message.find("does_not_exist"), std::string::npos) << bad.response.message;
   check(*models);
@@ -407,7 +421,7 @@ TEST_F(NodeFixture, BadRequestsGetAClearErrorAndTheNodeKeepsServing) {
     srv.request.rx = pt(c.rx);
     srv.request.tx_power_dbm = c.power;
     srv.request.model = c.model;
-    ASSERT_TRUE(ros::service::call("/propeml/predict_rss", srv)) << c.expect;
+    ASSERT_TRUE(call("/propeml/predict_rss", srv)) << c.expect;
     EXPECT_FALSE(srv.response.success) << c.expect;
     EXPECT_NE(srv.response.message.find(c.expect), std::string::npos)
         << "expected '" << c.expect << "' in: " << srv.response.message;
@@ -416,7 +430,7 @@ TEST_F(NodeFixture, BadRequestsGetAClearErrorAndTheNodeKeepsServing) {
   propeml::GetLinkFeatures gf;
   gf.request.tx = pt(a);
   gf.request.rx = pt(a);
-  ASSERT_TRUE(ros::service::call("/propeml/get_link_features", gf));
+  ASSERT_TRUE(call("/propeml/get_link_features", gf));
   EXPECT_FALSE(gf.response.success);
   EXPECT_FALSE(gf.response.message.empty());
   // still serving
@@ -424,7 +438,7 @@ TEST_F(NodeFixture, BadRequestsGetAClearErrorAndTheNodeKeepsServing) {
   ok.request.tx = pt(a);
   ok.request.rx = pt(b);
   ok.request.tx_power_dbm = 20.0;
-  ASSERT_TRUE(ros::service::call("/propeml/predict_rss", ok));
+  ASSERT_TRUE(call("/propeml/predict_rss", ok));
   EXPECT_TRUE(ok.response.success) << ok.response.message;
   EXPECT_TRUE(std::isfinite(ok.response.rss_dbm));
 }
@@ -465,7 +479,7 @@ TEST_F(NodeFixture, SignalMapAndEnvironmentPublishSaneValues) {
   propeml::SaveSignalMap srv;
   srv.request.png_path = dir + "/map.png";
   srv.request.csv_path = dir + "/map.csv";
-  ASSERT_TRUE(ros::service::call("/propeml/save_signal_map", srv));
+  ASSERT_TRUE(call("/propeml/save_signal_map", srv));
   ASSERT_TRUE(srv.response.success) << srv.response.message;
   struct stat st {};
   ASSERT_EQ(::stat(srv.request.png_path.c_str(), &st), 0);
@@ -475,7 +489,7 @@ TEST_F(NodeFixture, SignalMapAndEnvironmentPublishSaneValues) {
   EXPECT_GT(csv->rows(), 20u);
   propeml::SaveSignalMap bad;
   bad.request.png_path = "/nonexistent_dir/x.png";
-  ASSERT_TRUE(ros::service::call("/propeml/save_signal_map", bad));
+  ASSERT_TRUE(call("/propeml/save_signal_map", bad));
   EXPECT_FALSE(bad.response.success);
   EXPECT_FALSE(bad.response.message.empty());
 }
