@@ -53,7 +53,8 @@ roslaunch propeml demo.launch bag:="$out/urban.bag" robots_config:="$out/urban_r
 echo
 echo "== summary ($(( $(date +%s) - start )) s wall)"
 grep -h "online MAE minute" "$out/node/node.log" | sed 's/\x1b\[[0-9;]*m//g; s/.*propeml: //' || true
-grep -h "online MAE over the whole run" "$out/node/node.log" | sed 's/\x1b\[[0-9;]*m//g; s/.*propeml: //' || true
+grep -h -E "online MAE over the whole run|last signal map|scans integrated" "$out/node/node.log" |
+  sed 's/\x1b\[[0-9;]*m//g; s/.*propeml: //' || true
 if [ -s "$out/node/signal_map.png" ]; then
   echo "final signal-strength map (top view): $out/node/signal_map.png"
   echo "its cells (CSV):                       $out/node/signal_map.csv"

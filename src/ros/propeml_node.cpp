@@ -203,6 +203,15 @@ PropemlNode::~PropemlNode() {
     std::lock_guard<std::mutex> lock(signal_mutex_);
     m = signal_map_;
   }
+  if (m) {
+    info("propeml: last signal map: " + std::to_string(m->cells.size()) + " cells x " +
+         std::to_string(m->radios.size()) + " radios (" + std::to_string(m->links) + " links) in " +
+         fmt(m->compute_s, 3) + " s; " + std::to_string(signal_refreshes_.load()) + " refreshes");
+  }
+  info("propeml: scans integrated " + std::to_string(scans_integrated_.load()) + " of " +
+       std::to_string(scans_received_.load()) + " received (dropped: " + std::to_string(scans_no_tf_.load()) +
+       " no transform, " + std::to_string(scans_queue_full_.load()) + " queue full, " +
+       std::to_string(scans_bad_.load()) + " malformed); integration lag max " + fmt(lag_max_s_.load(), 3) + " s");
   if (!m && (!params_.shutdown_top_view_png.empty() || !params_.shutdown_signal_map_csv.empty())) {
     ROS_ERROR("propeml: no signal map to write (none computed: no static radio or no map)");
   } else if (m) {
