@@ -75,6 +75,8 @@ Load generator and meter for propeml_node (needs a roscore and the node).
   --node NS             the node's namespace (default /propeml)
   --node-pid PID        the node's pid, for its CPU use (/proc/PID/stat)
   --drain-timeout-s S   longest wait for the last scans after publishing (default 60)
+  --baseline-s S        after the drain, S seconds of predict_rss calls with no
+                        scans streaming, for comparison (default 10; 0: none)
   --offline-breakdown   no ROS: time cloudToPoints and OccupancyMap::insertScan
                         on the pre-generated scans (and OctoMap's computeUpdate /
                         updateNode phases separately) and exit
@@ -101,6 +103,7 @@ struct Options {
   std::string node = "/propeml";
   int node_pid = 0;
   double drain_timeout_s = 60.0;
+  double baseline_s = 10.0;
   bool offline = false;
   double resolution = 0.5;
   double max_range_map = 40.0;
@@ -175,6 +178,8 @@ Options parseArgs(const std::vector<std::string>& args) {
       o.node_pid = int(toDouble(a, next()));
     } else if (a == "--drain-timeout-s") {
       o.drain_timeout_s = toDouble(a, next());
+    } else if (a == "--baseline-s") {
+      o.baseline_s = toDouble(a, next());
     } else if (a == "--offline-breakdown") {
       o.offline = true;
     } else if (a == "--resolution") {
@@ -286,7 +291,8 @@ std::vector<RobotScans> makeScans(const Options& o, const World& w, double& mean
 double percentile(std::vector<double> v, double q) {  // nearest rank
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
-  const std::size_t idx = std::size_t(std::ceil(q * double(v.size()))) == 0 ? 0 : std::size_t(std::ceil(q * double(v.size()))) - 1;
+  const double rank = std::ceil(q * double(v.size()));  // 1-based
+  const std::size_t idx = rank < 1.0 ? 0 : std::size_t(rank) - 1;
   return v[std::min(idx, v.size() - 1)];
 }
 
@@ -378,13 +384,15 @@ int offlineBreakdown(const Options& o, const std::vector<RobotScans>& robots, do
     mp.max_range_m = o.max_range_map;
     mp.one_ray_per_end_voxel = one_ray;
     propeml::OccupancyMap map(mp);
-    octomap::OcTree tree(o.resolution);
-    tree.setProbHit(mp.prob_hit);
-    tree.setProbMiss(mp.prob_miss);
-    tree.setClampingThresMin(mp.clamping_min);
-    tree.setClampingThresMax(mp.clamping_max);
+    octomap::OcTree tree(o.resolution), lazy_tree(o.resolution);
+    for (octomap::OcTree* t : {&tree, &lazy_tree}) {
+      t->setProbHit(mp.prob_hit);
+      t->setProbMiss(mp.prob_miss);
+      t->setClampingThresMin(mp.clamping_min);
+      t->setClampingThresMax(mp.clamping_max);
+    }
     for (int pass = 1; pass <= 2; ++pass) {
-      double t_conv = 0, t_insert = 0, t_compute = 0, t_update = 0, t_dedup = 0;
+      double t_conv = 0, t_insert = 0, t_compute = 0, t_update = 0, t_dedup = 0, t_lazy = 0;
       std::size_t n = 0, free_keys = 0, hit_keys = 0, rays = 0, voxels = 0;
       const auto wall0 = std::chrono::steady_clock::now();
       const auto cpu0 = Clock::now();
@@ -421,6 +429,12 @@ int offlineBreakdown(const Options& o, const std::vector<RobotScans>& robots, do
           for (const auto& k : fk) tree.updateNode(k, false, false);
           for (const auto& k : hk) tree.updateNode(k, true, false);
           auto t6 = Clock::now();
+          // updateNode with lazy_eval (inner nodes once per scan): the same leaves
+          auto t7 = Clock::now();
+          for (const auto& k : fk) lazy_tree.updateNode(k, false, true);
+          for (const auto& k : hk) lazy_tree.updateNode(k, true, true);
+          lazy_tree.updateInnerOccupancy();
+          t_lazy += ms(Clock::now() - t7);
           t_dedup += ms(t4 - t3);
           t_compute += ms(t5 - t4);
           t_update += ms(t6 - t5);
@@ -436,7 +450,8 @@ int offlineBreakdown(const Options& o, const std::vector<RobotScans>& robots, do
                 << (pass == 1 ? " (empty map)" : " (same scans again)") << ": per scan cloudToPoints "
                 << fmt(t_conv / dn) << " ms, insertScan " << fmt(t_insert / dn) << " ms (" << fmt(1000.0 * dn / (t_conv + t_insert), 1)
                 << " scans/s on one core); raw OctoMap: end-voxel dedup " << fmt(t_dedup / dn) << " ms, computeUpdate "
-                << fmt(t_compute / dn) << " ms, updateNode " << fmt(t_update / dn) << " ms; rays " << fmt(double(rays) / dn, 0)
+                << fmt(t_compute / dn) << " ms, updateNode " << fmt(t_update / dn) << " ms (lazy_eval + one updateInnerOccupancy: "
+                << fmt(t_lazy / dn) << " ms); rays " << fmt(double(rays) / dn, 0)
                 << ", free keys " << fmt(double(free_keys) / dn, 0) << ", hit keys " << fmt(double(hit_keys) / dn, 0)
                 << ", voxels updated " << fmt(double(voxels) / dn, 0) << "; wall/CPU " << fmt(wall_over_cpu) << "\n";
     }
@@ -452,6 +467,87 @@ struct StatusLog {
   std::condition_variable cv;
   std::deque<std::pair<ros::WallTime, propeml::NodeStatus>> all;  // received wall time, message
 };
+
+struct PredictStats {
+  std::vector<double> ms;  // latency of every completed call
+  std::vector<double> at_s;  // when it started [s since the start]
+  std::uint64_t ok = 0, refused = 0, failed = 0;
+  std::string last_refusal;
+  double elapsed_s = 0.0;
+};
+
+/// Calls `service` with random tx/rx in the world's free space (>= 1 m apart
+/// horizontally) at `hz` (0: back to back) while `run`; one persistent
+/// connection (re-opened if it breaks).
+PredictStats runPredictor(ros::NodeHandle& nh, const std::string& service, const World& world, double hz,
+                          const std::atomic<bool>& run, std::uint64_t seed) {
+  PredictStats st;
+  std::mt19937_64 rng(seed);
+  std::vector<double> weights;
+  for (const auto& b : world.boxes) weights.push_back((b.max() - b.min()).head<2>().prod());
+  std::discrete_distribution<std::size_t> pick(weights.begin(), weights.end());
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  auto randomPoint = [&] {
+    const auto& b = world.boxes[pick(rng)];
+    const Eigen::Vector3d lo = b.min() + Eigen::Vector3d(0.3, 0.3, 0.3), hi = b.max() - Eigen::Vector3d(0.3, 0.3, 0.3);
+    geometry_msgs::Point p;
+    p.x = lo.x() + (hi.x() - lo.x()) * u(rng);
+    p.y = lo.y() + (hi.y() - lo.y()) * u(rng);
+    p.z = lo.z() + (hi.z() - lo.z()) * u(rng);
+    return p;
+  };
+  ros::ServiceClient client = nh.serviceClient<propeml::PredictRss>(service, true);
+  const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(hz > 0.0 ? 1.0 / hz : 0.0));
+  const ros::WallTime start = ros::WallTime::now();
+  auto next = std::chrono::steady_clock::now();
+  while (run && ros::ok()) {
+    propeml::PredictRss srv;
+    srv.request.tx = randomPoint();
+    do {
+      srv.request.rx = randomPoint();
+    } while (std::hypot(srv.request.rx.x - srv.request.tx.x, srv.request.rx.y - srv.request.tx.y) < 1.0);
+    srv.request.tx_power_dbm = 20.0;
+    if (!client.isValid()) client = nh.serviceClient<propeml::PredictRss>(service, true);
+    const ros::WallTime t0 = ros::WallTime::now();
+    const bool ok = client.call(srv);
+    const double dt = (ros::WallTime::now() - t0).toSec() * 1000.0;
+    if (!ok) {
+      ++st.failed;
+    } else {
+      st.ms.push_back(dt);
+      st.at_s.push_back((t0 - start).toSec());
+      if (srv.response.success) {
+        ++st.ok;
+      } else {
+        ++st.refused;
+        st.last_refusal = srv.response.message;
+      }
+    }
+    if (hz > 0.0) {
+      next += period;
+      const auto now = std::chrono::steady_clock::now();
+      if (next < now) next = now;  // no catching up after a slow call
+      std::this_thread::sleep_until(next);
+    }
+  }
+  st.elapsed_s = (ros::WallTime::now() - start).toSec();
+  return st;
+}
+
+void printPredict(const char* label, const PredictStats& p) {
+  std::cout << label << "p50 " << fmt(percentile(p.ms, 0.5)) << ", p90 " << fmt(percentile(p.ms, 0.9)) << ", p99 "
+            << fmt(percentile(p.ms, 0.99)) << ", max " << fmt(percentile(p.ms, 1.0)) << "; count " << p.ms.size()
+            << " (" << fmt(double(p.ms.size()) / std::max(1e-9, p.elapsed_s), 1) << "/s; success " << p.ok
+            << ", refused " << p.refused << ", call failed " << p.failed << ")\n";
+  if (!p.last_refusal.empty()) std::cout << "  last refusal: " << p.last_refusal << "\n";
+  std::vector<std::size_t> idx(p.ms.size());
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+  std::sort(idx.begin(), idx.end(), [&p](std::size_t a, std::size_t b) { return p.ms[a] > p.ms[b]; });
+  std::cout << "  slowest calls [ms @ s since start]:";
+  for (std::size_t i = 0; i < idx.size() && i < 8; ++i) std::cout << " " << fmt(p.ms[idx[i]], 1) << "@" << fmt(p.at_s[idx[i]], 1);
+  std::cout << "\n";
+}
 
 }  // namespace
 
@@ -534,58 +630,9 @@ int main(int argc, char** argv) {
   double max_late_ms = 0.0;
 
   // predict_rss client thread
-  std::vector<double> predict_ms;
-  std::uint64_t predict_ok = 0, predict_refused = 0, predict_failed = 0;
-  std::string last_refusal;
-  std::thread predictor([&] {
-    std::mt19937_64 rng(7);
-    std::vector<double> weights;
-    for (const auto& b : world.boxes) weights.push_back((b.max() - b.min()).head<2>().prod());
-    std::discrete_distribution<std::size_t> pick(weights.begin(), weights.end());
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    auto randomPoint = [&] {
-      const auto& b = world.boxes[pick(rng)];
-      const Eigen::Vector3d lo = b.min() + Eigen::Vector3d(0.3, 0.3, 0.3), hi = b.max() - Eigen::Vector3d(0.3, 0.3, 0.3);
-      geometry_msgs::Point p;
-      p.x = lo.x() + (hi.x() - lo.x()) * u(rng);
-      p.y = lo.y() + (hi.y() - lo.y()) * u(rng);
-      p.z = lo.z() + (hi.z() - lo.z()) * u(rng);
-      return p;
-    };
-    ros::ServiceClient client = nh.serviceClient<propeml::PredictRss>(service, true);
-    const auto period = o.predict_hz > 0.0 ? std::chrono::duration<double>(1.0 / o.predict_hz)
-                                           : std::chrono::duration<double>(0.0);
-    auto next = std::chrono::steady_clock::now();
-    while (publishing && ros::ok()) {
-      propeml::PredictRss srv;
-      srv.request.tx = randomPoint();
-      do {
-        srv.request.rx = randomPoint();
-      } while (std::hypot(srv.request.rx.x - srv.request.tx.x, srv.request.rx.y - srv.request.tx.y) < 1.0);
-      srv.request.tx_power_dbm = 20.0;
-      if (!client.isValid()) client = nh.serviceClient<propeml::PredictRss>(service, true);
-      const ros::WallTime t0 = ros::WallTime::now();
-      const bool ok = client.call(srv);
-      const double dt = (ros::WallTime::now() - t0).toSec() * 1000.0;
-      if (!ok) {
-        ++predict_failed;
-      } else {
-        predict_ms.push_back(dt);
-        if (srv.response.success) {
-          ++predict_ok;
-        } else {
-          ++predict_refused;
-          last_refusal = srv.response.message;
-        }
-      }
-      if (o.predict_hz > 0.0) {
-        next += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
-        const auto now = std::chrono::steady_clock::now();
-        if (next < now) next = now;  // no catching up after a slow call
-        std::this_thread::sleep_until(next);
-      }
-    }
-  });
+  std::atomic<bool> predicting{true};
+  PredictStats predict;
+  std::thread predictor([&] { predict = runPredictor(nh, service, world, o.predict_hz, predicting, 7); });
 
   // RSS thread: every pair of radios (robots + base) at rss_hz, both directions alternating.
   std::thread rss_thread([&] {
@@ -675,6 +722,7 @@ int main(int argc, char** argv) {
   const CpuSnapshot self1 = cpuSnapshot(int(getpid()));
   const std::string load1 = loadAverage();
   publishing = false;
+  predicting = false;
   predictor.join();
   rss_thread.join();
   const double window_s = (wall1 - wall0).toSec();
@@ -722,6 +770,16 @@ int main(int argc, char** argv) {
     drain_s = (status.all.back().first - wall1).toSec();
   }
 
+  // predict_rss on the same map with no scans streaming (the reference for the figures above)
+  PredictStats baseline;
+  if (o.baseline_s > 0.0) {
+    std::atomic<bool> run{true};
+    std::thread t([&] { baseline = runPredictor(nh, service, world, o.predict_hz, run, 8); });
+    std::this_thread::sleep_for(std::chrono::duration<double>(o.baseline_s));  // the measurement's length
+    run = false;
+    t.join();
+  }
+
   // ---- report
   const auto d = [&](std::uint64_t a, std::uint64_t b) { return static_cast<unsigned long long>(a - b); };
   const std::uint64_t received = last.scans_received - initial.scans_received;
@@ -764,22 +822,21 @@ int main(int argc, char** argv) {
             << d(last.points_integrated, initial.points_integrated) << "\n";
   std::cout << "integration lag         last " << fmt(last.integration_lag_s, 3) << " s, max "
             << fmt(last.integration_lag_max_s, 3) << " s\n";
-  std::cout << "predict_rss [ms]        p50 " << fmt(percentile(predict_ms, 0.5)) << ", p90 "
-            << fmt(percentile(predict_ms, 0.9)) << ", p99 " << fmt(percentile(predict_ms, 0.99)) << ", max "
-            << fmt(percentile(predict_ms, 1.0)) << "; count " << predict_ms.size() << " ("
-            << fmt(double(predict_ms.size()) / window_s, 1) << "/s; success " << predict_ok << ", refused "
-            << predict_refused << ", call failed " << predict_failed << ")\n";
-  if (!last_refusal.empty()) std::cout << "  last refusal: " << last_refusal << "\n";
+  printPredict("predict_rss [ms]        ", predict);
+  if (o.baseline_s > 0.0) printPredict("  ... no scans [ms]     ", baseline);
   std::cout << "rss                     published " << rss_published << ", node received "
             << d(last.rss_received, initial.rss_received) << ", samples measured "
             << d(last.samples_measured, initial.samples_measured) << ", dropped unknown position "
             << d(last.rss_dropped_unknown_position, initial.rss_dropped_unknown_position) << ", degenerate "
             << d(last.rss_dropped_degenerate, initial.rss_dropped_degenerate) << "\n";
   std::cout << "node                    map_known_voxels " << last.map_known_voxels << ", learning updates "
-            << last.updates << ", signal map refreshes " << last.signal_map_refreshes << "\n";
+            << last.updates << ", signal map refreshes " << last.signal_map_refreshes << " (last: " << last.signal_map_cells
+            << " cells, " << fmt(last.signal_map_compute_s, 3) << " s)\n";
   if (cpu0.process >= 0.0 && cpu1.process >= 0.0) {
     std::cout << "node CPU                " << fmt(100.0 * (cpu1.process - cpu0.process) / window_s, 0)
-              << " % of one core over the window (pid " << o.node_pid << "); per thread:\n";
+              << " % of one core over the window (pid " << o.node_pid
+              << "); per thread (the integration thread is the 8th by tid in the current node: main, 4 roscpp, "
+                 "tf listener, timers, then integration, learning, signal map, 4 spinner threads):\n";
     std::vector<std::pair<double, int>> per;
     for (const auto& [tid, c] : cpu1.threads) {
       auto it = cpu0.threads.find(tid);
@@ -788,11 +845,12 @@ int main(int argc, char** argv) {
     std::sort(per.rbegin(), per.rend());
     for (std::size_t i = 0; i < per.size() && i < 8; ++i) {
       if (per[i].first <= 0.0) break;
-      std::cout << "    tid " << per[i].second << " (" << cpu1.names.at(per[i].second) << "): "
+      const auto pos = std::distance(cpu1.threads.begin(), cpu1.threads.find(per[i].second));
+      std::cout << "    tid " << per[i].second << " (" << cpu1.names.at(per[i].second) << ", thread #" << pos + 1
+                << " by tid): "
                 << fmt(100.0 * per[i].first / window_s, 0) << " %";
-      if (i == 0 && integrated > 0)
-        std::cout << "  = " << fmt(1000.0 * per[i].first / double(d(end_of_window.scans_integrated, initial.scans_integrated)), 1)
-                  << " ms CPU per scan integrated in the window (if this is the integration thread)";
+      const std::uint64_t in_window = d(end_of_window.scans_integrated, initial.scans_integrated);
+      if (i == 0 && in_window > 0) std::cout << " (" << fmt(1000.0 * per[i].first / double(in_window), 1) << " ms per scan integrated)";
       std::cout << "\n";
     }
   } else if (o.node_pid > 0) {
