@@ -469,13 +469,16 @@ bool PropemlNode::cloudTransform(const PendingCloud& pc, Eigen::Isometry3d& T, s
 }
 
 void PropemlNode::integrationLoop() {
+  bool idle = true;  // the last pass found no cloud ready
   while (true) {
     PendingCloud pc;
     Eigen::Isometry3d T;
     bool ready = false;
     {
       std::unique_lock<std::mutex> lock(queue_mutex_);
-      queue_cv_.wait_for(lock, std::chrono::milliseconds(5));
+      // Wait only when there is nothing to do: for a new cloud, or (clouds
+      // waiting for their transform) at most 5 ms before looking again.
+      if (idle) queue_cv_.wait_for(lock, std::chrono::milliseconds(5));
       {
         std::lock_guard<std::mutex> wl(worker_mutex_);
         if (stop_) return;
@@ -500,6 +503,7 @@ void PropemlNode::integrationLoop() {
         }
       }
     }
+    idle = !ready;
     if (!ready) continue;
     auto pts = cloudToPoints(*pc.cloud, T);
     if (!pts) {
