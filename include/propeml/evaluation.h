@@ -30,6 +30,14 @@ struct Score {
   std::size_t n_measured = 0;
 };
 
+/// Sums absolute errors into a Score (NaN MAE when empty).
+struct ScoreAccumulator {
+  double sum = 0, sum_measured = 0;
+  std::size_t n = 0, n_measured = 0;
+  void add(double abs_error_db, bool augmented);
+  Score score() const;
+};
+
 /// All eleven models, in modelNames() order.
 class ModelSet {
  public:

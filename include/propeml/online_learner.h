@@ -91,12 +91,7 @@ class OnlineLearner {
  private:
   explicit OnlineLearner(const LearningParams& params) : params_(params) {}
 
-  struct Acc {
-    double sum = 0, sum_measured = 0;
-    std::size_t n = 0, n_measured = 0;
-    void add(double err, bool augmented);
-    Score score() const;
-  };
+  using Acc = ScoreAccumulator;
 
   LearningParams params_;
   std::mutex update_mutex_;        // serialises update()

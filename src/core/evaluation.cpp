@@ -84,33 +84,28 @@ std::vector<Example> toExamples(const std::vector<Sample>& samples) {
   return ex;
 }
 
-namespace {
-struct Accumulator {
-  double sum = 0, sum_measured = 0;
-  std::size_t n = 0, n_measured = 0;
-  void add(double err, bool augmented) {
-    sum += err;
-    ++n;
-    if (!augmented) {
-      sum_measured += err;
-      ++n_measured;
-    }
+void ScoreAccumulator::add(double abs_error_db, bool augmented) {
+  sum += abs_error_db;
+  ++n;
+  if (!augmented) {
+    sum_measured += abs_error_db;
+    ++n_measured;
   }
-  Score score() const {
-    Score s;
-    s.n = n;
-    s.n_measured = n_measured;
-    s.mae_db = n ? sum / double(n) : std::numeric_limits<double>::quiet_NaN();
-    s.mae_measured_db = n_measured ? sum_measured / double(n_measured) : std::numeric_limits<double>::quiet_NaN();
-    return s;
-  }
-};
-}  // namespace
+}
+
+Score ScoreAccumulator::score() const {
+  Score s;
+  s.n = n;
+  s.n_measured = n_measured;
+  s.mae_db = n ? sum / double(n) : std::numeric_limits<double>::quiet_NaN();
+  s.mae_measured_db = n_measured ? sum_measured / double(n_measured) : std::numeric_limits<double>::quiet_NaN();
+  return s;
+}
 
 std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vector<Sample>& samples) {
   std::map<std::string, Score> out;
   for (const auto& m : models.models()) {
-    Accumulator acc;
+    ScoreAccumulator acc;
     for (const Sample& s : samples) acc.add(std::fabs(m->predict(s.features) - s.path_loss_db), s.augmented);
     out[m->name()] = acc.score();
   }
@@ -120,10 +115,10 @@ std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vect
 std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sample>& samples,
                                          const EvalParams& params) {
   params.validate();
-  std::map<std::string, Accumulator> acc;
+  std::map<std::string, ScoreAccumulator> acc;
   if (samples.empty()) {
     std::map<std::string, Score> out;
-    for (const auto& m : models.models()) out[m->name()] = Accumulator().score();
+    for (const auto& m : models.models()) out[m->name()] = ScoreAccumulator().score();
     return out;
   }
   std::vector<Example> all;  // this mission so far (before the next update)

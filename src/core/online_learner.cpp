@@ -29,24 +29,6 @@ void LearningParams::validate() const {
   mlp.validate();
 }
 
-void OnlineLearner::Acc::add(double err, bool augmented) {
-  sum += err;
-  ++n;
-  if (!augmented) {
-    sum_measured += err;
-    ++n_measured;
-  }
-}
-
-Score OnlineLearner::Acc::score() const {
-  Score s;
-  s.n = n;
-  s.n_measured = n_measured;
-  s.mae_db = n ? sum / double(n) : std::numeric_limits<double>::quiet_NaN();
-  s.mae_measured_db = n_measured ? sum_measured / double(n_measured) : std::numeric_limits<double>::quiet_NaN();
-  return s;
-}
-
 Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params) {
   using R = Expected<std::unique_ptr<OnlineLearner>>;
   try {

@@ -1,0 +1,227 @@
+// The node's online learner and its live sampling rules (ROS-free).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <thread>
+
+#include "propeml/link_sampler.h"
+#include "propeml/online_learner.h"
+#include "test_util.h"
+
+namespace propeml {
+namespace {
+
+/// Samples of a log-distance environment, one every 0.1 s from t0.
+std::vector<Sample> stream(double pl0, double eta, double t0, int n, std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> logd(std::log10(2.0), std::log10(150.0)), u(0.0, 1.0);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::vector<Sample> out;
+  for (int i = 0; i < n; ++i) {
+    Sample s;
+    s.t_s = t0 + 0.1 * i;
+    LinkFeatureSet& f = s.features;
+    f.log10_distance = logd(rng);
+    f.distance_m = std::pow(10.0, f.log10_distance);
+    f.strictly_visible = u(rng) < 0.5;
+    f.n_free = int(f.distance_m / 0.5);
+    f.free_length_m = f.distance_m;
+    f.fresnel_radius_m = 0.1 * std::sqrt(f.distance_m);
+    s.path_loss_db = pl0 + 10.0 * eta * f.log10_distance + noise(rng);
+    s.augmented = i % 10 == 0;
+    out.push_back(s);
+  }
+  return out;
+}
+
+double mae(const PathLossModel& m, const std::vector<Sample>& s) {
+  double sum = 0;
+  for (const Sample& x : s) sum += std::fabs(m.predict(x.features) - x.path_loss_db);
+  return sum / double(s.size());
+}
+
+TEST(LearningParams, BadValuesNameTheirKey) {
+  EXPECT_NO_THROW(LearningParams().validate());
+  auto expectKey = [](LearningParams p, const std::string& key) {
+    try {
+      p.validate();
+      ADD_FAILURE() << key << " accepted";
+    } catch (const ParamError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind(key + " = ", 0), 0u) << e.what();
+    }
+  };
+  LearningParams p;
+  p.default_model = "nn_magic";
+  expectKey(p, "learning.default_model");
+  p = LearningParams();
+  p.update_period_s = 0.5;
+  expectKey(p, "learning.update_period_s");
+  p = LearningParams();
+  p.epochs = 0;
+  expectKey(p, "learning.epochs");
+  p = LearningParams();
+  p.window_s = std::nan("");
+  expectKey(p, "learning.window_s");
+  p = LearningParams();
+  p.max_samples = 10;
+  expectKey(p, "learning.max_samples");
+}
+
+TEST(OnlineLearner, CreateErrors) {
+  LearningParams p;
+  p.default_model = "bogus";
+  auto a = OnlineLearner::create(p);
+  ASSERT_FALSE(a);
+  EXPECT_NE(a.error().find("learning.default_model"), std::string::npos);
+  p = LearningParams();
+  p.models_directory = "/nonexistent/models";
+  auto b = OnlineLearner::create(p);
+  ASSERT_FALSE(b);
+  EXPECT_NE(b.error().find("/nonexistent/models"), std::string::npos) << b.error();
+}
+
+TEST(OnlineLearner, AdaptsToANewEnvironmentAndScoresPrequentially) {
+  auto l = OnlineLearner::create(LearningParams());
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  EXPECT_FALSE(learner.update().ran);  // nothing yet
+  const auto first = stream(60.0, 3.5, 0.0, 600, 1);  // 60 s of samples
+  for (const Sample& s : first) learner.addSample(s);
+  EXPECT_EQ(learner.numSamples(), 600u);
+  EXPECT_EQ(learner.numAugmented(), 60u);
+  const std::shared_ptr<const ModelSet> before = learner.models();
+  const double untrained = mae(*before->find("simple_path_loss"), first);
+  const UpdateReport rep = learner.update();
+  ASSERT_TRUE(rep.ran);
+  EXPECT_TRUE(rep.errors.empty());
+  EXPECT_EQ(rep.all, 600u);
+  EXPECT_EQ(rep.recent, 600u);
+  // the period's prequential score is that of the models before the update
+  EXPECT_NEAR(rep.period_scores.at("simple_path_loss").mae_db, untrained, 1e-9);
+  EXPECT_EQ(rep.period_scores.at("nn_all").n, 600u);
+  EXPECT_EQ(rep.period_scores.at("nn_all").n_measured, 540u);
+  EXPECT_EQ(learner.numUpdates(), 1u);
+  // adapted: much better than the prior on the same environment
+  const auto later = stream(60.0, 3.5, 60.0, 300, 2);
+  const std::shared_ptr<const ModelSet> after = learner.models();
+  EXPECT_LT(mae(*after->find("simple_path_loss"), later), 2.0);
+  EXPECT_LT(mae(*after->find("nn_all"), later), 0.5 * mae(*before->find("nn_all"), later));
+  // the snapshot taken before the update did not change under its holder
+  EXPECT_NEAR(mae(*before->find("simple_path_loss"), first), untrained, 1e-12);
+  EXPECT_NE(before.get(), after.get());
+  // no new sample: no update
+  EXPECT_FALSE(learner.update().ran);
+  // per minute of sample time: minute 0 holds the first 600 samples
+  for (const Sample& s : later) learner.addSample(s);
+  const auto minutes = learner.minuteScores();
+  ASSERT_EQ(minutes.size(), 2u);
+  EXPECT_EQ(minutes[0].minute, 0);
+  EXPECT_EQ(minutes[0].scores.at("nn_all").n, 600u);
+  EXPECT_EQ(minutes[1].minute, 1);
+  EXPECT_EQ(minutes[1].scores.at("nn_all").n, 300u);
+  EXPECT_LT(minutes[1].scores.at("simple_path_loss").mae_db, minutes[0].scores.at("simple_path_loss").mae_db);
+  EXPECT_EQ(learner.totalScores().at("nn_all").n, 900u);
+}
+
+TEST(OnlineLearner, SaveLoadRoundTripsAndABadLoadChangesNothing) {
+  auto l = OnlineLearner::create(LearningParams());
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  for (const Sample& s : stream(50.0, 3.0, 0.0, 400, 3)) learner.addSample(s);
+  ASSERT_TRUE(learner.update().ran);
+  const auto probe = stream(50.0, 3.0, 100.0, 50, 4);
+  const auto saved = learner.models();
+  const std::string dir = test::tempDir() + "/models";  // created by save()
+  ASSERT_EQ(learner.save(dir), "");
+  EXPECT_NE(learner.save("/proc/forbidden/models"), "");
+
+  LearningParams p;
+  p.models_directory = dir;
+  auto other = OnlineLearner::create(p);
+  ASSERT_TRUE(other) << other.error();
+  for (const auto& name : modelNames()) {
+    EXPECT_NEAR(mae(*other.value()->models()->find(name), probe), mae(*saved->find(name), probe), 1e-6) << name;
+  }
+  const std::string err = learner.load(dir + "/missing");
+  EXPECT_NE(err, "");
+  EXPECT_EQ(learner.models().get(), saved.get());  // unchanged
+  EXPECT_EQ(learner.load(dir), "");
+  EXPECT_NEAR(mae(*learner.models()->find("nn_all"), probe), mae(*saved->find("nn_all"), probe), 1e-6);
+}
+
+TEST(OnlineLearner, SamplesArriveWhileUpdating) {
+  auto l = OnlineLearner::create(LearningParams());
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  const auto a = stream(55.0, 3.2, 0.0, 2000, 5), b = stream(55.0, 3.2, 200.0, 2000, 6);
+  for (std::size_t i = 0; i < 500; ++i) learner.addSample(a[i]);
+  std::thread writer([&] {
+    for (std::size_t i = 500; i < a.size(); ++i) learner.addSample(a[i]);
+  });
+  std::thread reader([&] {
+    double sum = 0;
+    for (const Sample& s : b) sum += learner.models()->find("nn_all")->predict(s.features);
+    EXPECT_TRUE(std::isfinite(sum));
+  });
+  const UpdateReport r1 = learner.update();
+  writer.join();
+  reader.join();
+  EXPECT_TRUE(r1.ran);
+  EXPECT_EQ(learner.numSamples(), 2000u);
+  EXPECT_TRUE(learner.update().ran);  // the samples added during the first update
+  EXPECT_EQ(learner.numUpdates(), 2u);
+}
+
+// --- LinkSampler live --------------------------------------------------------
+
+TEST(LinkSampler, LiveReportsFollowTheOneSecondRuleAndAugmentAfterSilence) {
+  ReplayParams p;
+  LinkSampler s(p, -94.0);
+  s.setRadio({"base", RadioKind::kBase, 20.0});
+  s.setRadio({"r1", RadioKind::kRobot, 17.0});
+  Sample out;
+  EXPECT_EQ(s.onReport({10.0, "base", "ghost", -60.0, 0}, out), LinkSampler::Outcome::kUnknownRadio);
+  EXPECT_EQ(s.onReport({10.0, "base", "base", -60.0, 0}, out), LinkSampler::Outcome::kSameRadio);
+  EXPECT_EQ(s.onReport({10.0, "base", "r1", -60.0, 0}, out), LinkSampler::Outcome::kUnknownPosition);
+  ASSERT_TRUE(s.tracks().addSample("base", {0.0, Eigen::Vector3d(0, 0, 1.5)}));
+  ASSERT_TRUE(s.tracks().addSample("r1", {20.0, Eigen::Vector3d(10, 0, 0.5)}));
+  ASSERT_TRUE(s.tracks().addSample("r1", {21.0, Eigen::Vector3d(12, 0, 0.5)}));
+  EXPECT_FALSE(s.tracks().addSample("nobody", {21.0, Eigen::Vector3d::Zero()}));
+  EXPECT_FALSE(s.tracks().addSample("r1", {22.0, Eigen::Vector3d(NAN, 0, 0)}));
+  // 1.5 s after the last pose: unknown; between two poses: interpolated
+  EXPECT_EQ(s.onReport({22.5, "base", "r1", -60.0, 0}, out), LinkSampler::Outcome::kUnknownPosition);
+  ASSERT_EQ(s.onReport({20.5, "r1", "base", -70.0, 0}, out), LinkSampler::Outcome::kSample);
+  EXPECT_NEAR(out.tx.x(), 11.0, 1e-12);
+  EXPECT_DOUBLE_EQ(out.path_loss_db, 17.0 + 70.0);
+  EXPECT_FALSE(out.augmented);
+  // silent for 120 s with both positions known -> noise-floor samples
+  s.tracks().addSample("r1", {200.0, Eigen::Vector3d(50, 0, 0.5)});
+  s.tracks().addSample("r1", {300.0, Eigen::Vector3d(50, 0, 0.5)});
+  for (double t = 200.0; t < 300.0; t += 1.0) s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)});
+  std::size_t augmented = 0;
+  for (double t = 200.0; t <= 300.0; t += 1.0) {
+    for (const Sample& a : s.tick(t)) {
+      ++augmented;
+      EXPECT_TRUE(a.augmented);
+      EXPECT_DOUBLE_EQ(a.rss_dbm, -94.0);
+      EXPECT_DOUBLE_EQ(a.path_loss_db, 20.0 + 94.0);  // from base (first radio)
+    }
+  }
+  // known since t = 200 (the pair was not known at earlier ticks), silent since
+  // the report at 22.5: ticks 320.. would augment; up to 300 none yet
+  EXPECT_EQ(augmented, 0u);
+  for (double t = 301.0; t <= 330.0; t += 1.0) {
+    s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)});
+    augmented += s.tick(t).size();
+  }
+  EXPECT_EQ(augmented, 11u);  // ticks 320 .. 330
+  // prune keeps the last sample before t and the static radio
+  s.tracks().prune(329.5);
+  EXPECT_TRUE(s.tracks().at("r1", 329.2).known());
+  EXPECT_FALSE(s.tracks().at("r1", 300.0).known());
+  EXPECT_TRUE(s.tracks().at("base", 5.0).known());
+}
+
+}  // namespace
+}  // namespace propeml
