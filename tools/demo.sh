@@ -49,7 +49,7 @@ start=$(date +%s)
 roslaunch propeml demo.launch bag:="$out/urban.bag" robots_config:="$out/urban_robots.yaml" \
   models_directory:="$out/models" out_dir:="$out/node" rate:="$rate" gui:="$gui" 2>&1 |
   tee "$out/node/node.log" | grep --line-buffered -E "propeml: (online MAE|update|base|relay|signal map top|models saved)" |
-  sed -u 's/\x1b\[[0-9;]*m//g; s/^\[ *INFO\] \[[0-9.]*\(, [0-9.]*\)\?\]: //' || true
+  sed -u 's/\x1b\[[0-9;]*m//g; s/^\[ *INFO\] \(\[[0-9.]*\(, [0-9.]*\)\?\]: \)\?//' || true
 echo
 echo "== summary ($(( $(date +%s) - start )) s wall)"
 grep -h "online MAE minute" "$out/node/node.log" | sed 's/\x1b\[[0-9;]*m//g; s/.*propeml: //' || true
