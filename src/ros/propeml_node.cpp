@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cmath>
 #include <iomanip>
+#include <limits>
 #include <sstream>
 
 #include "propeml/ros/conversions.h"
@@ -622,12 +623,11 @@ void PropemlNode::publishEnvironment() {
 
 std::vector<StaticRadio> PropemlNode::staticRadios() {
   std::vector<StaticRadio> out;
-  const double t = ros::Time::now().toSec();
   std::lock_guard<std::mutex> lock(sampler_mutex_);
   for (const Radio& r : sampler_.radios()) {
     if (!r.isStatic()) continue;
-    // the latest known position (static radios are held from their announcement on)
-    const RadioPosition p = sampler_.tracks().at(r.id, std::max(t, 1e12));
+    // the latest announced position, even one stamped a little ahead of now
+    const RadioPosition p = sampler_.tracks().at(r.id, std::numeric_limits<double>::max());
     if (p.known()) out.push_back({r.id, p.position, r.tx_power_dbm});
   }
   return out;
@@ -788,13 +788,13 @@ void PropemlNode::publishSignalMap(const SignalMap& m) {
   occ.type = visualization_msgs::Marker::CUBE_LIST;
   occ.scale.x = occ.scale.y = occ.scale.z = map_.resolution();
   {
-    MapReadView view = map_.read();
-    const KeyCoder& k = view.keys();
+    const KeyCoder& k = map_.keys();
     octomap::OcTreeKey lo, hi;
     if (k.keyOf(box.min(), lo) && k.keyOf(box.max(), hi)) {
       const double zr = std::max(1e-6, box.max().z() - box.min().z());
       constexpr std::size_t kMaxVoxels = 300000;
       for (unsigned x = lo[0]; x <= hi[0] && occ.points.size() < kMaxVoxels; ++x) {
+        MapReadView view = map_.read();  // one slice at a time: integration is not held up
         for (unsigned y = lo[1]; y <= hi[1]; ++y) {
           for (unsigned z = lo[2]; z <= hi[2]; ++z) {
             const octomap::OcTreeKey key(x, y, z);
