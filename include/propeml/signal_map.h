@@ -28,6 +28,10 @@ struct SignalMapParams {
   double antenna_height_m = 0.5;
   /// The floor is searched at most this far below a free voxel [m], (0, 20].
   double floor_search_m = 3.0;
+  /// A cell needs this much headroom [m] above its floor with no occupied or
+  /// maybe-occupied voxel (a robot fits there): it keeps cells off the tops
+  /// of partly mapped walls under a ceiling. [0, 10]; 0: no check.
+  double min_clearance_m = 1.5;
   /// Used by the node: the map is recomputed every this [s], [0.5, 3600].
   double refresh_period_s = 10.0;
   /// A cell whose best RSS is at least this [dBm] has a link, [-200, 50].

@@ -27,6 +27,9 @@ void SignalMapParams::validate() const {
   if (!(floor_search_m > 0 && floor_search_m <= 20)) {
     throw bad("floor_search_m", floor_search_m, "must be in (0, 20] m");
   }
+  if (!(min_clearance_m >= 0 && min_clearance_m <= 10)) {
+    throw bad("min_clearance_m", min_clearance_m, "must be in [0, 10] m");
+  }
   if (!(refresh_period_s >= 0.5 && refresh_period_s <= 3600)) {
     throw bad("refresh_period_s", refresh_period_s, "must be in [0.5, 3600] s");
   }
@@ -133,6 +136,12 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
             if (centre.z() - floor_top > p.floor_search_m + 1e-9) continue;
             const Eigen::Vector3d q(centre.x(), centre.y(), floor_top + p.antenna_height_m);
             if (view.classAt(q) != VoxelClass::kFree) continue;
+            bool clear = true;  // headroom: nothing (maybe) occupied up to min_clearance_m above the floor
+            for (double dz = half; clear && dz < p.min_clearance_m; dz += 2.0 * half) {
+              const VoxelClass above = view.classAt(Eigen::Vector3d(centre.x(), centre.y(), floor_top + dz));
+              clear = above == VoxelClass::kFree || above == VoxelClass::kUnknown;
+            }
+            if (!clear) continue;
             points.push_back({BinIndex{binOf(q.x()), binOf(q.y()), binOf(q.z())}, q});
           }
         }

@@ -203,6 +203,7 @@ void fillSignalMap(Section& s, SignalMapParams& p) {
   s.get("resolution_m", p.resolution_m);
   s.get("antenna_height_m", p.antenna_height_m);
   s.get("floor_search_m", p.floor_search_m);
+  s.get("min_clearance_m", p.min_clearance_m);
   s.get("refresh_period_s", p.refresh_period_s);
   s.get("connectivity_threshold_dbm", p.connectivity_threshold_dbm);
   s.get("max_cells", p.max_cells, 0);

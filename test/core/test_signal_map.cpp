@@ -51,6 +51,7 @@ TEST(SignalMapParams, EachBadValueNamesItsKey) {
       {"signal_map.resolution_m", [](SignalMapParams& p, double v) { p.resolution_m = v; }, {0.0, -1.0, 20.5, kNaN}},
       {"signal_map.antenna_height_m", [](SignalMapParams& p, double v) { p.antenna_height_m = v; }, {0.0, 5.1, kNaN}},
       {"signal_map.floor_search_m", [](SignalMapParams& p, double v) { p.floor_search_m = v; }, {0.0, 21.0, kNaN}},
+      {"signal_map.min_clearance_m", [](SignalMapParams& p, double v) { p.min_clearance_m = v; }, {-0.1, 10.5, kNaN}},
       {"signal_map.refresh_period_s",
        [](SignalMapParams& p, double v) { p.refresh_period_s = v; },
        {0.4, 3601.0, kNaN}},
@@ -171,6 +172,26 @@ TEST(SignalMapCells, NoCellOverUnknownOffTheFloorOrWhereTheAntennaIsNotFree) {
   auto none = signalMapCells(map, p);
   ASSERT_TRUE(none);
   EXPECT_TRUE(none->empty());
+}
+
+TEST(SignalMapCells, NoCellWithoutHeadroomUnderALowCeiling) {
+  OccupancyMap map;
+  corridor(map);
+  // a ceiling 1 m above the floor over x in [10, 20] (e.g. the top of a partly mapped wall under a roof)
+  fillBox(map, {10, 0, 1.0}, {20, 4, 3.0}, VoxelClass::kOccupied);
+  SignalMapParams p;  // min_clearance_m 1.5
+  auto cells = signalMapCells(map, p);
+  ASSERT_TRUE(cells) << cells.error();
+  EXPECT_EQ(cells->size(), 10u * 4u);
+  for (const auto& c : *cells) EXPECT_LT(c.x(), 10.0);
+  p.min_clearance_m = 1.0;  // the ceiling's underside is exactly 1 m up: enough
+  auto low = signalMapCells(map, p);
+  ASSERT_TRUE(low);
+  EXPECT_EQ(low->size(), 20u * 4u);
+  p.min_clearance_m = 0.0;  // no check
+  auto none = signalMapCells(map, p);
+  ASSERT_TRUE(none);
+  EXPECT_EQ(none->size(), 20u * 4u);
 }
 
 TEST(SignalMapCells, TwoLevelCorridorGivesTwoLevels) {

@@ -146,6 +146,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.signal_map.resolution_m, want.signal_map.resolution_m);
   EXPECT_EQ(got.signal_map.antenna_height_m, want.signal_map.antenna_height_m);
   EXPECT_EQ(got.signal_map.floor_search_m, want.signal_map.floor_search_m);
+  EXPECT_EQ(got.signal_map.min_clearance_m, want.signal_map.min_clearance_m);
   EXPECT_EQ(got.signal_map.refresh_period_s, want.signal_map.refresh_period_s);
   EXPECT_EQ(got.signal_map.connectivity_threshold_dbm, want.signal_map.connectivity_threshold_dbm);
   EXPECT_EQ(got.signal_map.max_cells, want.signal_map.max_cells);
@@ -227,6 +228,7 @@ XmlRpcValue everyKeyNonDefault() {
   sm["resolution_m"] = 2.0;
   sm["antenna_height_m"] = 1.0;
   sm["floor_search_m"] = 4.0;
+  sm["min_clearance_m"] = 2.5;
   sm["refresh_period_s"] = 5.0;
   sm["connectivity_threshold_dbm"] = -80.0;
   sm["max_cells"] = 5000;
@@ -306,6 +308,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.signal_map.resolution_m = 2.0;
   n.signal_map.antenna_height_m = 1.0;
   n.signal_map.floor_search_m = 4.0;
+  n.signal_map.min_clearance_m = 2.5;
   n.signal_map.refresh_period_s = 5.0;
   n.signal_map.connectivity_threshold_dbm = -80.0;
   n.signal_map.max_cells = 5000;
