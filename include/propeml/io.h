@@ -52,6 +52,11 @@ class CsvTable {
   std::vector<int> lines_;
 };
 
+/// Writes `bytes` to `path` atomically: to `path`.tmp, then renamed over
+/// `path` (a reader never sees half a file; the old file stays on failure).
+/// "" or "<path>: cannot write" / "<path>: cannot replace".
+std::string writeFileAtomically(const std::string& path, const std::string& bytes);
+
 /// Directory part of a path ("" -> ".").
 std::string parentDirectory(const std::string& path);
 /// `relative` resolved against `directory` unless it is absolute.

@@ -409,4 +409,24 @@ std::string joinPath(const std::string& directory, const std::string& relative) 
   return directory + "/" + relative;
 }
 
+std::string writeFileAtomically(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return path + ": cannot write";
+    out.write(bytes.data(), std::streamsize(bytes.size()));
+    out.flush();
+    if (!out) {
+      out.close();
+      std::remove(tmp.c_str());
+      return path + ": cannot write";
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return path + ": cannot replace";
+  }
+  return "";
+}
+
 }  // namespace propeml

@@ -1,5 +1,7 @@
 #include "propeml/models.h"
 
+#include "propeml/io.h"
+
 #include <ceres/ceres.h>
 
 #include <cmath>
@@ -152,22 +154,16 @@ class ConventionalModel : public PathLossModel {
   }
 
   std::string save(const std::string& path) const override {
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream out(tmp, std::ios::trunc);
-      if (!out) return path + ": cannot write";
-      out << kConventionalMagic << "\nmodel " << spec_.name << "\nfitted " << (fitted_ ? 1 : 0) << "\n"
-          << std::setprecision(17);
-      for (const auto& fit : fits_) {
-        out << "line " << fit.n;
-        for (double t : fit.theta) out << " " << t;
-        out << "\n";
-      }
-      out << "end\n";
-      if (!out.flush()) return path + ": cannot write";
+    std::ostringstream out;
+    out << kConventionalMagic << "\nmodel " << spec_.name << "\nfitted " << (fitted_ ? 1 : 0) << "\n"
+        << std::setprecision(17);
+    for (const auto& fit : fits_) {
+      out << "line " << fit.n;
+      for (double t : fit.theta) out << " " << t;
+      out << "\n";
     }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot replace";
-    return "";
+    out << "end\n";
+    return writeFileAtomically(path, out.str());
   }
 
   /// Reads the fitted lines from a stream positioned after the model line.
@@ -315,16 +311,10 @@ class MlpModel : public PathLossModel {
   }
 
   std::string save(const std::string& path) const override {
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream out(tmp, std::ios::trunc);
-      if (!out) return path + ": cannot write";
-      out << kConventionalMagic << "\nmodel " << name_ << "\n";
-      mlp_.write(out);
-      if (!out.flush()) return path + ": cannot write";
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot replace";
-    return "";
+    std::ostringstream out;
+    out << kConventionalMagic << "\nmodel " << name_ << "\n";
+    mlp_.write(out);
+    return writeFileAtomically(path, out.str());
   }
 
   const Mlp& mlp() const { return mlp_; }

@@ -1,5 +1,7 @@
 #include "propeml/signal_map.h"
 
+#include "propeml/io.h"
+
 #include <algorithm>
 #include <array>
 #include <atomic>
@@ -339,29 +341,16 @@ std::string writeSignalMapCsv(const std::string& path, const SignalMap& m) {
       return path + ": radio id '" + r.id + "' cannot be written to CSV (contains a comma or a line break)";
     }
   }
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    if (!out) return path + ": cannot write";
-    out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected\n" << std::fixed;
-    for (const SignalCell& c : m.cells) {
-      const std::string id = c.best_radio >= 0 && std::size_t(c.best_radio) < m.radios.size()
-                                 ? m.radios[std::size_t(c.best_radio)].id
-                                 : std::string();
-      out << std::setprecision(3) << c.position.x() << "," << c.position.y() << "," << c.position.z() << ","
-          << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "\n";
-    }
-    out.flush();
-    if (!out) {
-      std::remove(tmp.c_str());
-      return path + ": cannot write";
-    }
+  std::ostringstream out;
+  out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected\n" << std::fixed;
+  for (const SignalCell& c : m.cells) {
+    const std::string id = c.best_radio >= 0 && std::size_t(c.best_radio) < m.radios.size()
+                               ? m.radios[std::size_t(c.best_radio)].id
+                               : std::string();
+    out << std::setprecision(3) << c.position.x() << "," << c.position.y() << "," << c.position.z() << ","
+        << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "\n";
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return path + ": cannot replace";
-  }
-  return "";
+  return writeFileAtomically(path, out.str());
 }
 
 }  // namespace propeml

@@ -1,5 +1,7 @@
 #include "propeml/top_view.h"
 
+#include "propeml/io.h"
+
 #include <zlib.h>
 
 #include <algorithm>
@@ -76,25 +78,6 @@ void putChunk(std::string& out, const char type[4], const std::uint8_t* data, st
   put32(out, static_cast<std::uint32_t>(crc));
 }
 
-std::string writeFileAtomically(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return path + ": cannot write";
-    out.write(bytes.data(), std::streamsize(bytes.size()));
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      return path + ": cannot write";
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return path + ": cannot replace";
-  }
-  return "";
-}
 
 }  // namespace
 

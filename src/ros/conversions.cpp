@@ -1,6 +1,7 @@
 #include "propeml/ros/conversions.h"
 
 #include <cstring>
+#include <initializer_list>
 
 namespace propeml {
 
@@ -10,6 +11,27 @@ const sensor_msgs::PointField* field(const sensor_msgs::PointCloud2& c, const st
     if (f.name == name) return &f;
   }
   return nullptr;
+}
+/// An unorganised, dense cloud of n points whose fields are consecutive FLOAT32s.
+sensor_msgs::PointCloud2 float32Cloud(const std::string& frame_id, std::size_t n,
+                                      std::initializer_list<const char*> names) {
+  sensor_msgs::PointCloud2 c;
+  c.header.frame_id = frame_id;
+  c.height = 1;
+  c.width = std::uint32_t(n);
+  for (const char* name : names) {
+    sensor_msgs::PointField f;
+    f.name = name;
+    f.offset = std::uint32_t(4 * c.fields.size());
+    f.datatype = sensor_msgs::PointField::FLOAT32;
+    f.count = 1;
+    c.fields.push_back(f);
+  }
+  c.point_step = std::uint32_t(4 * c.fields.size());
+  c.row_step = c.point_step * c.width;
+  c.is_dense = true;
+  c.data.resize(c.row_step);
+  return c;
 }
 }  // namespace
 
@@ -59,23 +81,7 @@ Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointClo
 }
 
 sensor_msgs::PointCloud2 pointsToCloud(const std::vector<Eigen::Vector3f>& points, const std::string& frame_id) {
-  sensor_msgs::PointCloud2 c;
-  c.header.frame_id = frame_id;
-  c.height = 1;
-  c.width = std::uint32_t(points.size());
-  const char* names[3] = {"x", "y", "z"};
-  for (int i = 0; i < 3; ++i) {
-    sensor_msgs::PointField f;
-    f.name = names[i];
-    f.offset = std::uint32_t(4 * i);
-    f.datatype = sensor_msgs::PointField::FLOAT32;
-    f.count = 1;
-    c.fields.push_back(f);
-  }
-  c.point_step = 12;
-  c.row_step = 12 * c.width;
-  c.is_dense = true;
-  c.data.resize(c.row_step);
+  sensor_msgs::PointCloud2 c = float32Cloud(frame_id, points.size(), {"x", "y", "z"});
   for (std::size_t i = 0; i < points.size(); ++i) {
     std::memcpy(c.data.data() + 12 * i, points[i].data(), 12);
     if (!points[i].allFinite()) c.is_dense = false;
@@ -112,23 +118,7 @@ propeml::LinkFeatures toMsg(const LinkFeatureSet& f) {
 
 sensor_msgs::PointCloud2 signalMapToCloud(const SignalMap& m, const TopViewParams& colours,
                                           const std::string& frame_id) {
-  sensor_msgs::PointCloud2 c;
-  c.header.frame_id = frame_id;
-  c.height = 1;
-  c.width = std::uint32_t(m.cells.size());
-  const char* names[5] = {"x", "y", "z", "rss_dbm", "rgb"};
-  for (int i = 0; i < 5; ++i) {
-    sensor_msgs::PointField f;
-    f.name = names[i];
-    f.offset = std::uint32_t(4 * i);
-    f.datatype = sensor_msgs::PointField::FLOAT32;
-    f.count = 1;
-    c.fields.push_back(f);
-  }
-  c.point_step = 20;
-  c.row_step = 20 * c.width;
-  c.is_dense = true;
-  c.data.resize(c.row_step);
+  sensor_msgs::PointCloud2 c = float32Cloud(frame_id, m.cells.size(), {"x", "y", "z", "rss_dbm", "rgb"});
   for (std::size_t i = 0; i < m.cells.size(); ++i) {
     const SignalCell& cell = m.cells[i];
     const float v[4] = {float(cell.position.x()), float(cell.position.y()), float(cell.position.z()),

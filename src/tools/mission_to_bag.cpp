@@ -407,19 +407,24 @@ int run(int argc, char** argv) {
   // ---- events
   std::vector<Event> events;
   std::size_t seq = 0;
+  auto addRadioEvent = [&events, &seq](double t, double stamp_t, Event::Kind kind, const std::string& radio,
+                                       const Eigen::Vector3d& position) {
+    Event e;
+    e.t = t;
+    e.stamp_t = stamp_t;
+    e.kind = kind;
+    e.seq = seq++;
+    e.radio = &radio;
+    e.position = position;
+    events.push_back(e);
+  };
   for (const propeml::Radio& r : m.radios) {
     if (r.kind != propeml::RadioKind::kRobot) continue;
     auto it = m.poses.find(r.id);
     if (it == m.poses.end()) continue;
     for (const propeml::PoseSample& p : it->second) {
       if (!inWindow(p.t_s)) continue;
-      Event e;
-      e.t = e.stamp_t = p.t_s;
-      e.kind = Event::kRobotTf;
-      e.seq = seq++;
-      e.radio = &r.id;
-      e.position = p.position;
-      events.push_back(e);
+      addRadioEvent(p.t_s, p.t_s, Event::kRobotTf, r.id, p.position);
     }
   }
   // Static radios: the same outlier rule as the replay (RadioTracks itself).
@@ -438,14 +443,7 @@ int run(int argc, char** argv) {
     if (before) {
       const propeml::RadioPosition pos = tracks.at(r.id, before->t_s);
       if (pos.known()) {
-        Event e;
-        e.t = t0;
-        e.stamp_t = before->t_s;
-        e.kind = Event::kRelay;
-        e.seq = seq++;
-        e.radio = &r.id;
-        e.position = pos.position;
-        events.push_back(e);
+        addRadioEvent(t0, before->t_s, Event::kRelay, r.id, pos.position);
         announced = pos.position;
       }
     }
@@ -458,13 +456,7 @@ int run(int argc, char** argv) {
       }
       if (!pos.known()) continue;
       if (announced && (pos.position - *announced).norm() <= kRelayMoved_m) continue;
-      Event e;
-      e.t = e.stamp_t = p.t_s;
-      e.kind = Event::kRelay;
-      e.seq = seq++;
-      e.radio = &r.id;
-      e.position = pos.position;
-      events.push_back(e);
+      addRadioEvent(p.t_s, p.t_s, Event::kRelay, r.id, pos.position);
       announced = pos.position;
     }
   }
