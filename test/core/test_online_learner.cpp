@@ -168,9 +168,19 @@ TEST(OnlineLearner, SamplesArriveWhileUpdating) {
   writer.join();
   reader.join();
   EXPECT_TRUE(r1.ran);
+  EXPECT_GE(r1.all, 500u);
   EXPECT_EQ(learner.numSamples(), 2000u);
-  EXPECT_TRUE(learner.update().ran);  // the samples added during the first update
-  EXPECT_EQ(learner.numUpdates(), 2u);
+  // Samples that arrived after the first update took its data are not lost:
+  // the next update trains on all of them (how many came late depends on timing).
+  const UpdateReport r2 = learner.update();
+  if (r1.all < 2000u) {
+    EXPECT_TRUE(r2.ran);
+    EXPECT_EQ(r2.all, 2000u);
+    EXPECT_EQ(learner.numUpdates(), 2u);
+  } else {
+    EXPECT_FALSE(r2.ran);
+    EXPECT_EQ(learner.numUpdates(), 1u);
+  }
 }
 
 // --- LinkSampler live --------------------------------------------------------
