@@ -86,4 +86,32 @@ std::map<std::string, double> featureCorrelations(const std::vector<Sample>& sam
 /// The names of featureCorrelations(), in table order.
 const std::vector<std::string>& correlationFeatures();
 
+/// How the map's visibility classes agree with the true line of sight
+/// (Sample::true_los) over one set of samples.
+struct VisibilityAgreement {
+  std::size_t n_true_visible = 0;                  ///< samples truly in line of sight
+  std::size_t n_visible_strictly_visible = 0;      ///< ... of them features.strictly_visible
+  std::size_t n_true_blocked = 0;                  ///< samples truly blocked
+  std::size_t n_blocked_strictly_not_visible = 0;  ///< ... of them features.strictly_not_visible
+  /// Shares of the above (NaN when there is no such sample).
+  double visibleAsStrictlyVisible() const;
+  double blockedAsStrictlyNotVisible() const;
+};
+
+/// The unordered kinds of a pair of radios, base before relay before robot:
+/// "base-robot", "relay-relay", ...
+std::string pairKind(RadioKind a, RadioKind b);
+
+/// Every pair kind, in table order: base-robot, base-relay, relay-robot,
+/// relay-relay, robot-robot, base-base.
+const std::vector<std::string>& pairKinds();
+
+/// visibilityAgreement per pair kind (the radios' kinds from the mission),
+/// over the measured samples with a known true_los; augmented samples, those
+/// of unknown truth and those of a radio not in the mission are left out. A
+/// pair kind with no such sample is absent: an empty map when the mission
+/// has no line-of-sight truth.
+std::map<std::string, VisibilityAgreement> visibilityAgreement(const std::vector<Sample>& samples,
+                                                               const Mission& mission);
+
 }  // namespace propeml

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <cstdint>
 #include <map>
 #include <string>
 #include <vector>
@@ -43,6 +44,10 @@ struct RssRecord {
   std::string rx_id;
   double rss_dbm = 0.0;
   int line = 0;  ///< line in rss.csv
+  /// The true geometric line of sight of the link at this time, from the
+  /// optional `los` column (a simulator's ground truth): 1 visible, 0
+  /// blocked, -1 unknown (no column, an empty or a bad cell).
+  std::int8_t true_los = -1;
 };
 
 /// A loaded mission: everything but the point clouds (read during replay).
@@ -80,7 +85,8 @@ struct LoadReport {
 /// yaml value, a ragged CSV row, a radios.csv row with a bad kind, power or a
 /// duplicated id, no radio at all. Skipped with a warning (counted): a
 /// poses/scans/rss row with a bad or non-finite number, an unknown radio id,
-/// a missing PCD file, an RSS row with tx == rx. Unknown yaml keys warn.
+/// a missing PCD file, an RSS row with tx == rx. Unknown yaml keys warn, and
+/// so does an rss.csv `los` cell other than 0, 1 or empty (kept: truth unknown).
 /// Times spanning more than kMaxMissionSpan_s are an error (mixed units).
 Expected<Mission> loadMission(const std::string& directory, LoadReport* report = nullptr);
 

@@ -4,6 +4,7 @@
 /// sees the data live: scans are integrated in time order and each RSS row is
 /// featurised on the map as it was known at its time.
 
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -41,6 +42,9 @@ struct Sample {
   /// The rss the path loss came from [dBm].
   double rss_dbm = 0.0;
   bool augmented = false;
+  /// The true line of sight of a measured sample (RssRecord::true_los): 1
+  /// visible, 0 blocked, -1 unknown (always for augmented samples).
+  std::int8_t true_los = -1;
 };
 
 struct ReplayStats {
@@ -85,7 +89,7 @@ class MissionReplay {
 };
 
 /// CSV header and row of a sample (time, ids, positions, path loss, flags,
-/// every link feature).
+/// true_los, every link feature).
 std::string sampleCsvHeader();
 std::string sampleCsvRow(const Sample& s);
 

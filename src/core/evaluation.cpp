@@ -1,5 +1,6 @@
 #include "propeml/evaluation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -175,6 +176,58 @@ std::map<std::string, double> featureCorrelations(const std::vector<Sample>& sam
     const double vx = sxx - sx * sx / double(n), vy = syy - sy * sy / double(n);
     out[name] = (n > 1 && vx > 1e-12 && vy > 1e-12) ? cov / std::sqrt(vx * vy)
                                                     : std::numeric_limits<double>::quiet_NaN();
+  }
+  return out;
+}
+
+double VisibilityAgreement::visibleAsStrictlyVisible() const {
+  return n_true_visible ? double(n_visible_strictly_visible) / double(n_true_visible)
+                        : std::numeric_limits<double>::quiet_NaN();
+}
+
+double VisibilityAgreement::blockedAsStrictlyNotVisible() const {
+  return n_true_blocked ? double(n_blocked_strictly_not_visible) / double(n_true_blocked)
+                        : std::numeric_limits<double>::quiet_NaN();
+}
+
+std::string pairKind(RadioKind a, RadioKind b) {
+  auto name = [](RadioKind k) {
+    switch (k) {
+      case RadioKind::kBase:
+        return "base";
+      case RadioKind::kRelay:
+        return "relay";
+      case RadioKind::kRobot:
+        break;
+    }
+    return "robot";
+  };
+  if (int(a) > int(b)) std::swap(a, b);  // enum order: base, relay, robot
+  return std::string(name(a)) + "-" + name(b);
+}
+
+const std::vector<std::string>& pairKinds() {
+  static const std::vector<std::string> kinds = {"base-robot",  "base-relay",  "relay-robot",
+                                                 "relay-relay", "robot-robot", "base-base"};
+  return kinds;
+}
+
+std::map<std::string, VisibilityAgreement> visibilityAgreement(const std::vector<Sample>& samples,
+                                                               const Mission& mission) {
+  std::map<std::string, VisibilityAgreement> out;
+  for (const Sample& s : samples) {
+    if (s.augmented || (s.true_los != 0 && s.true_los != 1)) continue;
+    const Radio* tx = mission.radio(s.tx_id);
+    const Radio* rx = mission.radio(s.rx_id);
+    if (!tx || !rx) continue;
+    VisibilityAgreement& a = out[pairKind(tx->kind, rx->kind)];
+    if (s.true_los == 1) {
+      ++a.n_true_visible;
+      if (s.features.strictly_visible) ++a.n_visible_strictly_visible;
+    } else {
+      ++a.n_true_blocked;
+      if (s.features.strictly_not_visible) ++a.n_blocked_strictly_not_visible;
+    }
   }
   return out;
 }

@@ -64,6 +64,7 @@ LinkSampler::Outcome LinkSampler::onReport(const RssRecord& row, Sample& out) {
   out.tx = tx.position;
   out.rx = rx.position;
   out.rss_dbm = row.rss_dbm;
+  out.true_los = row.true_los;
   out.path_loss_db = radios_[ia->second].tx_power_dbm - row.rss_dbm;
   return Outcome::kSample;
 }

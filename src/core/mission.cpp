@@ -249,6 +249,7 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
   const std::string rss_path = joinPath(directory, "rss.csv");
   auto rss = readTable(rss_path, {"t_s", "tx_id", "rx_id", "rss_dbm"});
   if (!rss) return Result::failure(rss.error());
+  const bool has_los = rss->has("los");  // optional: the true line of sight
   for (std::size_t r = 0; r < rss->rows(); ++r) {
     const std::string where = rss_path + ":" + std::to_string(rss->line(r)) + ": ";
     RssRecord row;
@@ -270,6 +271,14 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
     if (!numbers(*rss, r, {"t_s", "rss_dbm"}, v, w)) continue;
     row.t_s = v[0];
     row.rss_dbm = v[1];
+    if (has_los) {
+      const std::string& los = rss->text(r, "los");
+      if (los == "1" || los == "0") {
+        row.true_los = los == "1" ? 1 : 0;
+      } else if (!los.empty()) {
+        w.warn(where + "column 'los': '" + los + "' is not 0, 1 or empty (line of sight unknown)");
+      }
+    }
     m.rss.push_back(row);
   }
   std::stable_sort(m.rss.begin(), m.rss.end(), [](const RssRecord& a, const RssRecord& b) { return a.t_s < b.t_s; });

@@ -134,7 +134,7 @@ std::vector<Sample> MissionReplay::runAll(ReplayStats* stats) {
 }
 
 std::string sampleCsvHeader() {
-  std::string h = "t_s,tx_id,rx_id,tx_x_m,tx_y_m,tx_z_m,rx_x_m,rx_y_m,rx_z_m,rss_dbm,path_loss_db,augmented";
+  std::string h = "t_s,tx_id,rx_id,tx_x_m,tx_y_m,tx_z_m,rx_x_m,rx_y_m,rx_z_m,rss_dbm,path_loss_db,augmented,true_los";
   for (const auto& n : linkFeatureNames()) h += "," + n;
   return h;
 }
@@ -143,7 +143,7 @@ std::string sampleCsvRow(const Sample& s) {
   std::ostringstream os;
   os << std::setprecision(10) << s.t_s << "," << s.tx_id << "," << s.rx_id << "," << s.tx.x() << "," << s.tx.y() << ","
      << s.tx.z() << "," << s.rx.x() << "," << s.rx.y() << "," << s.rx.z() << "," << s.rss_dbm << "," << s.path_loss_db
-     << "," << (s.augmented ? 1 : 0);
+     << "," << (s.augmented ? 1 : 0) << "," << int(s.true_los);
   for (double v : linkFeatureValues(s.features)) os << "," << v;
   return os.str();
 }

@@ -40,8 +40,10 @@ mission's samples and scores them (mean absolute error of the path loss, dB):
            train --epochs (10) epochs on the last period's samples and the
            conventional models are refit on the mission so far; each sample
            is predicted before any update that used it.
-Prints the MAE tables, the feature correlations with the measured RSS and the
-fitted parameters; --json writes them; --save-models writes the models
+Prints the MAE tables, the feature correlations with the measured RSS, how
+the map's visibility classes agree with the true line of sight (rss.csv's
+optional `los`) per pair kind, and the fitted parameters; --json writes
+them; --save-models writes the models
 trained on the train mission (DIR/<model>.model, for the node).
 )";
 
@@ -118,6 +120,8 @@ Options parse(int argc, char** argv) {
 struct MissionData {
   std::string name;
   std::vector<propeml::Sample> samples;
+  /// The map's visibility classes against the true line of sight, per pair kind.
+  std::map<std::string, propeml::VisibilityAgreement> visibility;
 };
 
 MissionData replay(const std::string& dir, bool augment) {
@@ -132,7 +136,8 @@ MissionData replay(const std::string& dir, bool augment) {
   rp.augment = augment;
   propeml::MissionReplay r(mission.value(), propeml::MapParams(), fp, rp);
   propeml::ReplayStats st;
-  MissionData d{mission->name, r.runAll(&st)};
+  MissionData d{mission->name, r.runAll(&st), {}};
+  d.visibility = propeml::visibilityAgreement(d.samples, mission.value());
   std::fprintf(stderr, "[eval] %s: %zu samples (%zu measured, %zu augmented) in %.1f s\n", d.name.c_str(),
                d.samples.size(), st.samples_measured, st.samples_augmented,
                std::chrono::duration<double>(Clock::now() - t0).count());
@@ -249,6 +254,31 @@ int main(int argc, char** argv) {
     for (const auto* m : all_missions) std::printf(" %14.3f", corr[m->name][f]);
     std::printf("\n");
   }
+  std::printf(
+      "\nThe map's visibility classes against the true line of sight (rss.csv los), measured samples\n"
+      "%-16s %-12s %13s %24s %13s %28s\n",
+      "mission", "pair kind", "truly visible", "as strictly_visible", "truly blocked", "as strictly_not_visible");
+  auto percent = [](double share) {
+    char buf[16];
+    if (std::isfinite(share)) {
+      std::snprintf(buf, sizeof buf, "%5.1f %%", 100.0 * share);
+    } else {
+      std::snprintf(buf, sizeof buf, "%7s", "-");
+    }
+    return std::string(buf);
+  };
+  for (const auto* m : all_missions) {
+    if (m->visibility.empty()) std::printf("%-16s no line-of-sight truth\n", m->name.substr(0, 16).c_str());
+    for (const auto& kind : propeml::pairKinds()) {
+      const auto it = m->visibility.find(kind);
+      if (it == m->visibility.end()) continue;
+      const auto& a = it->second;
+      std::printf("%-16s %-12s %13zu %14zu (%s) %13zu %18zu (%s)\n", m->name.substr(0, 16).c_str(), kind.c_str(),
+                  a.n_true_visible, a.n_visible_strictly_visible, percent(a.visibleAsStrictlyVisible()).c_str(),
+                  a.n_true_blocked, a.n_blocked_strictly_not_visible,
+                  percent(a.blockedAsStrictlyNotVisible()).c_str());
+    }
+  }
   std::printf("\nFitted parameters (trained on %s)\n", train.name.c_str());
   for (const auto& m : models->models()) {
     const auto p = m->parameters();
@@ -286,6 +316,26 @@ int main(int argc, char** argv) {
       bool first = true;
       for (const auto& f : propeml::correlationFeatures()) {
         js << (first ? "" : ", ") << jsonString(f) << ": " << jsonNumber(corr[m->name][f]);
+        first = false;
+      }
+      js << "}";
+      first_m = false;
+    }
+    js << "},\n \"visibility_agreement\": {";
+    first_m = true;
+    for (const auto* m : all_missions) {
+      js << (first_m ? "" : ", ") << jsonString(m->name) << ": {";
+      bool first = true;
+      for (const auto& kind : propeml::pairKinds()) {
+        const auto it = m->visibility.find(kind);
+        if (it == m->visibility.end()) continue;
+        const auto& a = it->second;
+        js << (first ? "" : ", ") << jsonString(kind) << ": {\"n_true_visible\": " << a.n_true_visible
+           << ", \"n_visible_strictly_visible\": " << a.n_visible_strictly_visible
+           << ", \"visible_as_strictly_visible\": " << jsonNumber(a.visibleAsStrictlyVisible())
+           << ", \"n_true_blocked\": " << a.n_true_blocked
+           << ", \"n_blocked_strictly_not_visible\": " << a.n_blocked_strictly_not_visible
+           << ", \"blocked_as_strictly_not_visible\": " << jsonNumber(a.blockedAsStrictlyNotVisible()) << "}";
         first = false;
       }
       js << "}";

@@ -22,6 +22,8 @@ RSS between every pair of radios, every --report-period seconds, is
 tx_power + 10 log10(sum of |a|^2 over Sionna RT PathSolver paths: line of
 sight, specular reflections up to --max-depth, first-order diffraction) plus
 Gaussian measurement noise; reports below --sensitivity-dbm are omitted.
+Each RSS row also gets its true geometric line of sight (`los`, 1/0: a ray
+test of the tx-rx segment on the same meshes, tools/sim/truth_los.py).
 Everything is deterministic for a given --seed (PathSolver(deterministic=True),
 numpy's seeded generator).
 """
@@ -41,6 +43,8 @@ mi.set_variant("llvm_ad_mono_polarized")
 import drjit as dr  # noqa: E402
 import sionna.rt as rt  # noqa: E402
 from sionna.rt.path_solvers.sb_candidate_generator import SBCandidateGenerator  # noqa: E402
+
+import truth_los  # noqa: E402  (tools/sim/truth_los.py: the true line of sight of the RSS rows)
 
 # The specular-chain dedup table silently drops paths when too small; 2^26
 # loses nothing measurable (1e6 by default).
@@ -493,6 +497,9 @@ def main(argv=None):
         fh.write("t_s,tx_id,rx_id,rss_dbm\n")
         for r in rss:
             fh.write("%.3f,%s,%s,%.2f\n" % r)
+    # the `los` column: the same code as tools/sim/run.sh --truth-los-only, on
+    # the rows and positions as written (the replay's positions)
+    truth_los.print_shares(name, truth_los.add_los_column(out, scene.mi_scene))
     print("wrote %s: %d radios (%d relays dropped), %d scans, %d RSS reports, %.0f s (ray tracing %.0f s)"
           % (out, len(all_radios), sum(relays_dropped.values()), len(scans), len(rss), time.time() - t0,
              ray_time), file=sys.stderr)
