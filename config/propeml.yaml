@@ -24,6 +24,9 @@ map:                        # the OctoMap (core: MapParams)
   occupied_threshold: 0.65  # double, p >= this: occupied (between: maybe occupied)
   one_ray_per_end_voxel: false  # bool. Cast one ray per end voxel instead of per point (dense LiDARs: several x faster;
                                 #       every hit kept, a few free voxels miss an update). See README "Speed".
+  surface_planes: true      # bool. A plane fitted to each voxel's hits: a line of sight is blocked only where it meets
+                            #       the surface (antennas near floors, walls, ceilings). See docs/propem.md "Surfaces"
+  surface_max_thickness_m: 0.06  # double [m], [0.005, 1]. Hits farther than this (RMS) from their plane: no surface, solid
 
 features:                   # link features (core: FeatureParams)
   carrier_frequency_hz: 2.4e+9    # double [Hz], (1e6, 1e12). Write exponents with a sign (rosparam reads 2.4e9 as a string)
@@ -36,6 +39,7 @@ features:                   # link features (core: FeatureParams)
   sweep_step_voxels: 1.0          # double [voxels], (0, 10]. Fresnel-zone sweep step
   fresnel_search_factor: 1.0      # double, (0, 10]. Sweep radius in first-Fresnel-zone radii
   max_edge_search_m: 10.0         # double [m], > 0. Deepest knife edge searched through occupied voxels
+  end_clearance_m: 0.5            # double [m], [0, 5]. Unknown voxels this close to an antenna count as free (0: off)
 
 sampling:                   # RSS reports -> training samples (core: ReplayParams, the "Missions" rules)
   max_pose_gap_s: 1.0       # double [s], (0, 60]. A robot's position is unknown without a pose within this

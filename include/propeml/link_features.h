@@ -41,6 +41,10 @@ struct FeatureParams {
   /// voxels, the nearest free edge is searched at most this far [m]; a
   /// deeper obstruction counts as this height. > 0.
   double max_edge_search_m = 10.0;
+  /// Line of sight: unknown voxels within this distance [m] of either antenna
+  /// count as free (an antenna is in air; a robot's antenna voxel is often in
+  /// its own LiDAR's blind cone). [0, 5]; 0: off.
+  double end_clearance_m = 0.5;
 
   /// Throws ParamError naming the key (`features.<field>`) and the value.
   void validate() const;

@@ -29,6 +29,7 @@
 
 #include <shared_mutex>
 #include <string>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -75,6 +76,19 @@ struct MapParams {
   /// update. A dense LiDAR (30k points, most of them in a few thousand wall
   /// voxels) integrates several times faster. Off: exactly insertPointCloud.
   bool one_ray_per_end_voxel = false;
+  /// Keep a plane fitted to the LiDAR hits of every voxel (sub-voxel surface
+  /// positions): a line of sight through an occupied voxel counts as blocked
+  /// only if it meets the voxel's surface, so antennas near a floor, a wall
+  /// or a ceiling (a relay 0.3 m above the floor in a 0.5 m voxel) are not
+  /// blocked by the surface beside them. Voxels whose hits are not planar
+  /// (corners, rubble, too few hits) stay solid. Off: every occupied voxel is
+  /// solid (the paper's features). See docs/propem.md "Surfaces".
+  bool surface_planes = true;
+  /// Hits of a voxel whose RMS distance from their fitted plane exceeds this
+  /// [m] are not a surface (the voxel stays solid). [0.005, 1]. The default
+  /// covers 3 cm LiDAR range noise; a corner of two walls in a 0.5 m voxel
+  /// spreads ~0.1 m.
+  double surface_max_thickness_m = 0.06;
 
   /// Throws ParamError naming the key (`map.<field>`) and the value.
   void validate() const;
@@ -221,6 +235,34 @@ class KeyCoder {
   double inv_resolution_;
 };
 
+/// A plane fitted to the LiDAR hits of one voxel: the surface inside it.
+/// s(p) = normal . (p - voxel centre) - offset_m is the signed distance of p
+/// from the plane. When `oriented`, the normal points to the side the hits
+/// were seen from (air, s > 0) and s < 0 is solid; otherwise (seen from both
+/// sides: a thin panel) only the plane itself is solid.
+struct SurfacePlane {
+  Eigen::Vector3f normal = Eigen::Vector3f::UnitZ();
+  float offset_m = 0.0f;
+  bool oriented = false;
+};
+
+/// Running sums of the hits of one voxel (positions relative to its centre).
+struct HitStats {
+  std::uint32_t n = 0;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sum_outer = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d sum_view = Eigen::Vector3d::Zero();  ///< unit vectors hit -> sensor
+  Eigen::Matrix3d sum_view_outer = Eigen::Matrix3d::Zero();
+  std::uint64_t last_scan = 0;  ///< the map's scan counter when last hit (bookkeeping)
+  void add(const Eigen::Vector3d& rel, const Eigen::Vector3d& to_sensor_unit);
+  /// The plane of the hits: false if they are not a surface (fewer than 5
+  /// hits, RMS thickness above `max_thickness_m`, or spread along a line so
+  /// the plane is ambiguous).
+  bool fit(double max_thickness_m, double resolution_m, SurfacePlane& out) const;
+  /// RMS distance of the hits from the plane normal . rel = offset (+inf without hits).
+  double rmsDistance(const Eigen::Vector3d& normal, double offset) const;
+};
+
 /// Voxel counts and segment lengths per class along a line of sight,
 /// indexed by VoxelClass.
 struct ClassTally {
@@ -249,6 +291,11 @@ class WriterPreferringMutex {
   void unlock();
   void lock_shared();
   void unlock_shared();
+  /// Non-blocking: false if the lock is held exclusively, or held shared
+  /// (try_lock); false if it is held exclusively or a writer waits for it
+  /// (try_lock_shared: the writer preference).
+  bool try_lock();
+  bool try_lock_shared();
 
  private:
   pthread_rwlock_t rw_;
@@ -276,21 +323,55 @@ class MapReadView {
   bool traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit);
 
   /// Per-class voxel counts and lengths [m] of the segment from -> to (the
-  /// voxels of traverse()); all zero if an end is not addressable.
-  ClassTally tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to);
+  /// voxels of traverse()); all zero if an end is not addressable. With
+  /// surface planes (MapParams::surface_planes), an occupied or
+  /// maybe-occupied voxel whose part of the segment stays on the air side of
+  /// its surface counts as free (the radio sees past the surface beside it).
+  /// Unknown voxels lying wholly within `end_clearance_m` of either end count
+  /// as free: an antenna is in air (a robot's own voxel is often in its
+  /// LiDAR's blind cone).
+  ClassTally tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m = 0.0);
+
+  /// The surface plane of voxel k, or nullptr (no plane: an occupied voxel is
+  /// solid throughout).
+  const SurfacePlane* surfaceOf(const octomap::OcTreeKey& k) const;
+
+  /// The part [t0, t1] of the segment from + t dir (dir a unit vector) that
+  /// lies in voxel k, known to be occupied: the first t at which it is inside
+  /// the obstacle, or +infinity if it stays in air (only with a plane). No
+  /// plane: t0.
+  double obstacleEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from, const Eigen::Vector3d& dir,
+                       double t0, double t1) const;
+  /// The reverse, for a segment starting inside an obstacle: the first t of
+  /// [t0, t1] in air in voxel k (occupied), or +infinity (no plane: solid).
+  double airEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from, const Eigen::Vector3d& dir, double t0,
+                  double t1) const;
+  /// True if p is inside an obstacle: its voxel is occupied and p is not on
+  /// the air side of the voxel's surface.
+  bool insideObstacle(const Eigen::Vector3d& p);
 
   /// Key arithmetic of this map (addressable range, key of a point, centre).
   const KeyCoder& keys() const { return coder_; }
 
  private:
   friend class OccupancyMap;
-  MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder)
-      : lock_(m), cursor_(g), coder_(coder) {}
+  using PlaneMap = std::unordered_map<std::uint64_t, SurfacePlane>;
+  MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
+      : lock_(m), cursor_(g), coder_(coder), planes_(planes) {}
+  /// Signed distance of from + t dir from the plane of voxel k.
+  double signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
+                        const Eigen::Vector3d& dir, double t) const;
 
   std::shared_lock<WriterPreferringMutex> lock_;
   ClassGrid::Cursor cursor_;
   KeyCoder coder_;
+  const PlaneMap* planes_;  ///< nullptr: surface planes are off
 };
+
+/// 64-bit id of an OctoMap key (hash-map key of per-voxel data).
+inline std::uint64_t keyId(const octomap::OcTreeKey& k) {
+  return std::uint64_t{k[0]} | (std::uint64_t{k[1]} << 16) | (std::uint64_t{k[2]} << 32);
+}
 
 /// The occupancy map. See the file comment for the thread-safety contract.
 class OccupancyMap {
@@ -326,7 +407,9 @@ class OccupancyMap {
   void clear();
 
   /// A read view (shared lock) for queries.
-  MapReadView read() const { return MapReadView(grid_mutex_, grid_, coder_); }
+  MapReadView read() const {
+    return MapReadView(grid_mutex_, grid_, coder_, params_.surface_planes ? &planes_ : nullptr);
+  }
 
   /// Key arithmetic of this map.
   const KeyCoder& keys() const { return coder_; }
@@ -336,6 +419,10 @@ class OccupancyMap {
 
   /// Number of known (observed) voxels.
   std::size_t numKnownVoxels() const;
+  /// Number of voxels with a surface plane (0 when surface_planes is off).
+  std::size_t numSurfacePlanes() const;
+  /// The hit sums of voxel k (empty if none), for diagnostics and tests.
+  HitStats hitStatsOf(const octomap::OcTreeKey& k) const;
   /// Axis-aligned box covering every known voxel; empty box if none.
   Eigen::AlignedBox3d knownBounds() const;
 
@@ -358,6 +445,8 @@ class OccupancyMap {
     octomap::OcTreeKey key;
     VoxelClass cls;
   };
+  /// A neighbour's plane that the hits h of voxel k lie on (writers only).
+  bool extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h, SurfacePlane& out) const;
 
   MapParams params_;
   KeyCoder coder_;
@@ -369,9 +458,16 @@ class OccupancyMap {
   octomap::KeySet free_keys_, hit_keys_, end_keys_;  // reused between scans
   std::vector<Update> updates_;
   octomap::Pointcloud cloud_;
+  std::unordered_map<std::uint64_t, HitStats> hit_stats_;  // guarded by write_mutex_
+  std::uint64_t scan_count_ = 0;
+  std::vector<std::pair<std::uint64_t, octomap::OcTreeKey>> touched_;  // voxels hit by this scan
+  std::vector<std::pair<std::uint64_t, SurfacePlane>> plane_updates_;
+  std::vector<std::uint64_t> plane_removals_;
+  std::unordered_map<std::uint64_t, SurfacePlane> fresh_planes_;  // this scan's own fits
 
-  mutable WriterPreferringMutex grid_mutex_;  // guards grid_
+  mutable WriterPreferringMutex grid_mutex_;  // guards grid_ and planes_
   ClassGrid grid_;
+  MapReadView::PlaneMap planes_;
 };
 
 // ---------------------------------------------------------------------------

@@ -77,6 +77,7 @@ void FeatureParams::validate() const {
   requireRange("sweep_step_voxels", sweep_step_voxels, 0.0, 10.0, true, false, "");
   requireRange("fresnel_search_factor", fresnel_search_factor, 0.0, 10.0, true, false, "");
   requireRange("max_edge_search_m", max_edge_search_m, 0.0, 1000.0, true, false, " m");
+  requireRange("end_clearance_m", end_clearance_m, 0.0, 5.0, false, false, " m");
 }
 
 double FeatureParams::wavelength_m() const { return propeml::wavelength_m(carrier_frequency_hz); }
@@ -138,7 +139,7 @@ Expected<LinkFeatureSet> LinkFeatureExtractor::compute(MapReadView& view, const 
 
 void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                        LinkFeatureSet& f) const {
-  const ClassTally t = view.tally(tx, rx);
+  const ClassTally t = view.tally(tx, rx, params_.end_clearance_m);
   f.n_free = t.of(VoxelClass::kFree);
   f.n_occupied = t.of(VoxelClass::kOccupied);
   f.n_maybe = t.of(VoxelClass::kMaybeOccupied);
@@ -153,17 +154,32 @@ void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d&
 }
 
 bool LinkFeatureExtractor::heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p, double& height_m) const {
-  const Eigen::Vector3d bottom = p - Eigen::Vector3d(0.0, 0.0, params_.floor_search_m);
-  bool found = false;
-  double top = 0.0;
-  const double half = 0.5 * view.resolution();
-  view.traverse(p, bottom, [&](const octomap::OcTreeKey& k, VoxelClass c, double, double) {
-    if (c != VoxelClass::kOccupied) return true;
-    found = true;
-    top = view.keys().centre(k).z() + half;
-    return false;
+  // Straight down to the first obstacle: the top face of an occupied voxel,
+  // or the floor surface inside it (surface planes: a relay 0.3 m above the
+  // floor in the floor's voxel is 0.3 m high, not inside the floor).
+  const Eigen::Vector3d down(0.0, 0.0, -1.0);
+  const Eigen::Vector3d bottom = p + params_.floor_search_m * down;
+  double depth = std::numeric_limits<double>::infinity();
+  view.traverse(p, bottom, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+    if (c != VoxelClass::kOccupied) {
+      // A floor whose voxels came out free or maybe-occupied (LiDAR rays
+      // grazing a floor cross its voxels far more often than they end in
+      // them): its hits' upward-facing plane is still the floor.
+      const SurfacePlane* s = view.surfaceOf(k);
+      if (!s || !s->oriented || s->normal.z() < 0.7f) return true;
+      depth = view.obstacleEntry(k, p, down, t0, t1);
+      return !(depth < std::numeric_limits<double>::infinity());
+    }
+    if (view.surfaceOf(k) == nullptr) {
+      // Solid voxel: its top face (p inside it: a negative depth, clamped below).
+      depth = p.z() - (view.keys().centre(k).z() + 0.5 * view.resolution());
+      return false;
+    }
+    depth = view.obstacleEntry(k, p, down, t0, t1);  // +inf: the segment stays in air here
+    return !(depth < std::numeric_limits<double>::infinity());
   });
-  if (found) height_m = std::max(p.z() - top, params_.min_antenna_height_m);
+  const bool found = depth < std::numeric_limits<double>::infinity();
+  if (found) height_m = std::max(depth, params_.min_antenna_height_m);
   return found;
 }
 
@@ -200,25 +216,28 @@ void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d&
     const double d2 = d - t;
     const Eigen::Vector3d p = tx + t * u;
     double h;  // obstacle height relative to the line of sight
-    if (view.classAt(p) == VoxelClass::kOccupied) {
+    if (view.insideObstacle(p)) {
       // The line of sight runs through an obstacle: h = distance to its nearest free edge.
       h = params_.max_edge_search_m;
       for (const Eigen::Vector3d& dir : dirs) {
         view.traverse(p, p + params_.max_edge_search_m * dir,
-                      [&h](const octomap::OcTreeKey&, VoxelClass c, double t0, double) {
-                        if (c == VoxelClass::kOccupied) return true;
-                        h = std::min(h, t0);
+                      [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+                        const double air = c == VoxelClass::kOccupied ? view.airEntry(k, p, dir, t0, t1) : t0;
+                        if (!(air < kInf)) return true;
+                        h = std::min(h, air);
                         return false;
                       });
       }
     } else {
-      // Clear here: h = -(distance to the nearest occupied voxel in the Fresnel zone).
+      // Clear here: h = -(distance to the nearest obstacle in the Fresnel zone).
       const double radius = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
       double clearance = radius;
       for (const Eigen::Vector3d& dir : dirs) {
-        view.traverse(p, p + radius * dir, [&clearance](const octomap::OcTreeKey&, VoxelClass c, double t0, double) {
+        view.traverse(p, p + radius * dir, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
           if (c != VoxelClass::kOccupied) return true;
-          clearance = std::min(clearance, t0);
+          const double hit = view.obstacleEntry(k, p, dir, t0, t1);
+          if (!(hit < kInf)) return true;
+          clearance = std::min(clearance, hit);
           return false;
         });
       }

@@ -1,5 +1,6 @@
 #include "propeml/occupancy_map.h"
 
+#include <Eigen/Eigenvalues>
 #include <stdexcept>
 
 #include <algorithm>
@@ -42,6 +43,8 @@ void WriterPreferringMutex::lock() { pthread_rwlock_wrlock(&rw_); }
 void WriterPreferringMutex::unlock() { pthread_rwlock_unlock(&rw_); }
 void WriterPreferringMutex::lock_shared() { pthread_rwlock_rdlock(&rw_); }
 void WriterPreferringMutex::unlock_shared() { pthread_rwlock_unlock(&rw_); }
+bool WriterPreferringMutex::try_lock() { return pthread_rwlock_trywrlock(&rw_) == 0; }
+bool WriterPreferringMutex::try_lock_shared() { return pthread_rwlock_tryrdlock(&rw_) == 0; }
 
 void MapParams::validate() const {
   if (!(resolution_m >= 0.2 && resolution_m <= 1.5)) {
@@ -53,6 +56,9 @@ void MapParams::validate() const {
   requireOpen("clamping_max", clamping_max, 0.5, 1.0);
   if (!(max_range_m > 0.0 && max_range_m <= 1000.0)) {
     throw paramError("map.max_range_m", max_range_m, "must be in (0, 1000] m");
+  }
+  if (!(surface_max_thickness_m >= 0.005 && surface_max_thickness_m <= 1.0)) {
+    throw paramError("map.surface_max_thickness_m", surface_max_thickness_m, "must be in [0.005, 1] m");
   }
   requireOpen("free_threshold", free_threshold, 0.0, 1.0);
   requireOpen("occupied_threshold", occupied_threshold, 0.0, 1.0);
@@ -70,6 +76,96 @@ void MapParams::validate() const {
                      "must be <= map.clamping_max = " + std::to_string(clamping_max) +
                          " (otherwise no voxel can ever be occupied)");
   }
+}
+
+// ---------------------------------------------------------------------------
+// Surface planes
+
+void HitStats::add(const Eigen::Vector3d& rel, const Eigen::Vector3d& to_sensor_unit) {
+  ++n;
+  sum += rel;
+  sum_outer.noalias() += rel * rel.transpose();
+  sum_view += to_sensor_unit;
+  sum_view_outer.noalias() += to_sensor_unit * to_sensor_unit.transpose();
+}
+
+bool HitStats::fit(double max_thickness_m, double resolution_m, SurfacePlane& out) const {
+  if (n < 5) return false;
+  const double inv = 1.0 / double(n);
+  const Eigen::Vector3d mean = sum * inv;
+  const Eigen::Matrix3d cov = sum_outer * inv - mean * mean.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+  es.computeDirect(cov);
+  const Eigen::Vector3d lambda = es.eigenvalues().cwiseMax(0.0);  // ascending
+  const double thickness = std::sqrt(lambda[0]);
+  const double spread = std::sqrt(lambda[1]);
+  // Not a surface: too thick (a corner, rubble), or the hits lie along a line
+  // (one LiDAR ring through the voxel: the plane's tilt is undetermined).
+  if (thickness > max_thickness_m || spread < 0.05 * resolution_m || thickness > 0.5 * spread) return false;
+  Eigen::Vector3d normal = es.eigenvectors().col(0).normalized();
+  if (!normal.allFinite()) return false;
+  // Orientation: towards the side the hits were seen from. Consistent when
+  // the mean of n . v (v: unit vector hit -> sensor) is most of its RMS: the
+  // hits were seen from one side. A panel seen from both sides is unoriented.
+  const double mean_dot = normal.dot(sum_view) * inv;
+  const double rms_dot = std::sqrt(std::max(normal.dot(sum_view_outer * normal) * inv, 0.0));
+  if (mean_dot < 0.0) normal = -normal;
+  out.normal = normal.cast<float>();
+  out.offset_m = static_cast<float>(normal.dot(mean));
+  out.oriented = rms_dot > 0.0 && std::abs(mean_dot) >= 0.5 * rms_dot;
+  return true;
+}
+
+double HitStats::rmsDistance(const Eigen::Vector3d& normal, double offset) const {
+  if (n == 0) return std::numeric_limits<double>::infinity();
+  const double ms = (normal.dot(sum_outer * normal) - 2.0 * offset * normal.dot(sum)) / double(n) + offset * offset;
+  return std::sqrt(std::max(ms, 0.0));
+}
+
+const SurfacePlane* MapReadView::surfaceOf(const octomap::OcTreeKey& k) const {
+  if (!planes_) return nullptr;
+  const auto it = planes_->find(keyId(k));
+  return it == planes_->end() ? nullptr : &it->second;
+}
+
+double MapReadView::signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
+                                   const Eigen::Vector3d& dir, double t) const {
+  return s.normal.cast<double>().dot(from + t * dir - coder_.centre(k)) - double(s.offset_m);
+}
+
+double MapReadView::obstacleEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from,
+                                  const Eigen::Vector3d& dir, double t0, double t1) const {
+  const SurfacePlane* s = surfaceOf(k);
+  if (!s) return t0;
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  const double s0 = signedDistance(k, *s, from, dir, t0);
+  const double s1 = signedDistance(k, *s, from, dir, t1);
+  auto crossing = [&] { return s0 == s1 ? t0 : t0 + (t1 - t0) * s0 / (s0 - s1); };
+  if (s->oriented) {
+    if (s0 < 0.0) return t0;
+    return s1 < 0.0 ? crossing() : kNone;
+  }
+  return (s0 <= 0.0) != (s1 <= 0.0) || s0 == 0.0 ? crossing() : kNone;
+}
+
+double MapReadView::airEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from, const Eigen::Vector3d& dir,
+                             double t0, double t1) const {
+  const SurfacePlane* s = surfaceOf(k);
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  if (!s) return kNone;
+  if (!s->oriented) return t0;  // only the plane itself is solid
+  const double s0 = signedDistance(k, *s, from, dir, t0);
+  if (s0 >= 0.0) return t0;
+  const double s1 = signedDistance(k, *s, from, dir, t1);
+  return s1 > 0.0 ? t0 + (t1 - t0) * s0 / (s0 - s1) : kNone;
+}
+
+bool MapReadView::insideObstacle(const Eigen::Vector3d& p) {
+  octomap::OcTreeKey k;
+  if (!coder_.keyOf(p, k) || cursor_.get(k) != VoxelClass::kOccupied) return false;
+  const SurfacePlane* s = surfaceOf(k);
+  if (!s) return true;
+  return s->oriented && signedDistance(k, *s, p, Eigen::Vector3d::Zero(), 0.0) < 0.0;
 }
 
 // ---------------------------------------------------------------------------
@@ -149,7 +245,7 @@ VoxelClass MapReadView::classAt(const Eigen::Vector3d& p) {
   return coder_.keyOf(p, k) ? cursor_.get(k) : VoxelClass::kUnknown;
 }
 
-ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to) {
+ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m) {
   // Accumulate runs of one class: the tally arrays are touched only where
   // the class changes, so the per-voxel work is one well-predicted compare
   // (a switch per voxel mispredicts at every wall; an array indexed per
@@ -158,7 +254,16 @@ ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d
   VoxelClass run_class = VoxelClass::kUnknown;
   int run_count = 0;
   double run_start = 0.0, run_end = 0.0;
-  traverse(from, to, [&](const octomap::OcTreeKey&, VoxelClass c, double t0, double t1) {
+  const double length = (to - from).norm();
+  const Eigen::Vector3d dir = length > 0.0 ? Eigen::Vector3d((to - from) / length) : Eigen::Vector3d::UnitX();
+  traverse(from, to, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+    // A surface voxel the segment does not meet is air for this segment.
+    if (planes_ && (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied) &&
+        obstacleEntry(k, from, dir, t0, t1) == std::numeric_limits<double>::infinity()) {
+      c = VoxelClass::kFree;
+    } else if (c == VoxelClass::kUnknown && (t1 <= end_clearance_m || t0 >= length - end_clearance_m)) {
+      c = VoxelClass::kFree;  // beside an antenna: air
+    }
     if (c != run_class) {
       t.count[static_cast<std::size_t>(run_class)] += run_count;
       t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
@@ -212,6 +317,8 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   cloud_.reserve(points.size());
   const double max_range_sq = params_.max_range_m * params_.max_range_m;
   end_keys_.clear();
+  touched_.clear();
+  ++scan_count_;
   for (const Eigen::Vector3f& p : points) {
     const Eigen::Vector3d pd = p.cast<double>();
     if (!pd.allFinite()) {
@@ -219,7 +326,21 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
     } else if (!coder_.addressable(pd)) {
       ++st.dropped_out_of_bounds;
     } else {
-      if ((pd - sensor_origin).squaredNorm() > max_range_sq) ++st.beyond_max_range;
+      const double range_sq = (pd - sensor_origin).squaredNorm();
+      if (range_sq > max_range_sq) {
+        ++st.beyond_max_range;
+      } else if (params_.surface_planes && range_sq > 0.0) {
+        // A hit: its position inside its voxel feeds the voxel's surface plane.
+        octomap::OcTreeKey k;
+        coder_.keyOf(pd, k);
+        const std::uint64_t id = keyId(k);
+        HitStats& h = hit_stats_[id];
+        if (h.last_scan != scan_count_) {
+          h.last_scan = scan_count_;
+          touched_.emplace_back(id, k);
+        }
+        h.add(pd - coder_.centre(k), (sensor_origin - pd) / std::sqrt(range_sq));
+      }
       if (params_.one_ray_per_end_voxel) {
         octomap::OcTreeKey k;
         coder_.keyOf(pd, k);
@@ -233,6 +354,27 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   }
   st.points_used = cloud_.size() + st.rays_merged;
   if (cloud_.size() == 0) return st;
+  plane_updates_.clear();
+  plane_removals_.clear();
+  // Own planes first, then the voxels without one try their neighbours'
+  // (this scan's new planes included).
+  fresh_planes_.clear();
+  for (const auto& [id, k] : touched_) {
+    SurfacePlane plane;
+    if (hit_stats_[id].fit(params_.surface_max_thickness_m, params_.resolution_m, plane)) {
+      fresh_planes_[id] = plane;
+      plane_updates_.emplace_back(id, plane);
+    }
+  }
+  for (const auto& [id, k] : touched_) {
+    if (fresh_planes_.count(id)) continue;
+    SurfacePlane plane;
+    if (extendNeighbourPlane(k, hit_stats_[id], plane)) {
+      plane_updates_.emplace_back(id, plane);
+    } else {
+      plane_removals_.push_back(id);
+    }
+  }
 
   const octomap::point3d origin(static_cast<float>(sensor_origin.x()), static_cast<float>(sensor_origin.y()),
                                 static_cast<float>(sensor_origin.z()));
@@ -254,7 +396,52 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   st.voxels_updated = updates_.size();
   std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   for (const Update& u : updates_) grid_.set(u.key, u.cls);
+  for (const auto& [id, plane] : plane_updates_) planes_[id] = plane;
+  for (const std::uint64_t id : plane_removals_) planes_.erase(id);
   return st;
+}
+
+bool OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h, SurfacePlane& out) const {
+  // Too few or too spread hits for a plane of their own (a floor voxel that
+  // holds a few hits of a LiDAR ring): the surface of a neighbour continues
+  // into this voxel if these hits lie on it. Of the neighbours' planes (as of
+  // the previous scans), the one they fit best. A corner's hits fit neither
+  // wall's plane: the voxel stays solid. Only writers touch planes_, and
+  // writers are serialised: no lock needed here.
+  double best = params_.surface_max_thickness_m;
+  bool found = false;
+  for (int dx = -1; dx <= 1; ++dx) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dz = -1; dz <= 1; ++dz) {
+        if (dx == 0 && dy == 0 && dz == 0) continue;
+        const octomap::OcTreeKey nk(static_cast<octomap::key_type>(k[0] + dx), static_cast<octomap::key_type>(k[1] + dy),
+                                    static_cast<octomap::key_type>(k[2] + dz));
+        const std::uint64_t nid = keyId(nk);
+        const SurfacePlane* found_plane = nullptr;
+        const auto fresh = fresh_planes_.find(nid);
+        if (fresh != fresh_planes_.end()) {
+          found_plane = &fresh->second;
+        } else {
+          const auto it = planes_.find(nid);
+          if (it != planes_.end()) found_plane = &it->second;
+        }
+        if (!found_plane) continue;
+        const SurfacePlane& p = *found_plane;
+        const Eigen::Vector3d n = p.normal.cast<double>();
+        const Eigen::Vector3d delta = params_.resolution_m * Eigen::Vector3d(dx, dy, dz);  // centre(nk) - centre(k)
+        const double offset = double(p.offset_m) + n.dot(delta);
+        const double rms = h.rmsDistance(n, offset);
+        if (rms <= best) {
+          best = rms;
+          out.normal = p.normal;
+          out.offset_m = static_cast<float>(offset);
+          out.oriented = p.oriented;
+          found = true;
+        }
+      }
+    }
+  }
+  return found;
 }
 
 bool OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
@@ -276,16 +463,31 @@ bool OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
       tree_->setNodeValue(k, octomap::logodds(params_.clamping_max));
       break;
   }
+  hit_stats_.erase(keyId(k));  // a voxel set by hand has no surface: solid or free throughout
   std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.set(k, c);
+  planes_.erase(keyId(k));
   return true;
 }
 
 void OccupancyMap::clear() {
   std::lock_guard<std::mutex> writer(write_mutex_);
   tree_->clear();
+  hit_stats_.clear();
   std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.clear();
+  planes_.clear();
+}
+
+HitStats OccupancyMap::hitStatsOf(const octomap::OcTreeKey& k) const {
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  const auto it = hit_stats_.find(keyId(k));
+  return it == hit_stats_.end() ? HitStats() : it->second;
+}
+
+std::size_t OccupancyMap::numSurfacePlanes() const {
+  std::shared_lock<WriterPreferringMutex> lock(grid_mutex_);
+  return planes_.size();
 }
 
 std::size_t OccupancyMap::numKnownVoxels() const {

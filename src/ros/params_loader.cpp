@@ -153,6 +153,8 @@ void fillMap(Section& s, MapParams& p) {
   s.get("free_threshold", p.free_threshold);
   s.get("occupied_threshold", p.occupied_threshold);
   s.get("one_ray_per_end_voxel", p.one_ray_per_end_voxel);
+  s.get("surface_planes", p.surface_planes);
+  s.get("surface_max_thickness_m", p.surface_max_thickness_m);
 }
 
 void fillFeatures(Section& s, FeatureParams& p) {
@@ -166,6 +168,7 @@ void fillFeatures(Section& s, FeatureParams& p) {
   s.get("sweep_step_voxels", p.sweep_step_voxels);
   s.get("fresnel_search_factor", p.fresnel_search_factor);
   s.get("max_edge_search_m", p.max_edge_search_m);
+  s.get("end_clearance_m", p.end_clearance_m);
 }
 
 void fillSampling(Section& s, NodeParams& n) {

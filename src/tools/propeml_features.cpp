@@ -51,6 +51,7 @@ Links (default: five links of the generated tunnel):
 Map and radio:
   --resolution M          voxel size [m] (default 0.5, allowed 0.2 .. 1.5)
   --max-range M           LiDAR max range [m] (default 40)
+  --no-surface-planes     every occupied voxel solid (no sub-voxel surface planes)
   --frequency-hz HZ       carrier frequency (default 2.4e9)
 Output:
   --csv FILE              write the CSV to FILE instead of stdout
@@ -151,6 +152,8 @@ Options parseArgs(int argc, char** argv) {
       o.samples_out = next();
     } else if (a == "--no-augment") {
       o.augment = false;
+    } else if (a == "--no-surface-planes") {
+      o.map.surface_planes = false;
     } else if (!a.empty() && a[0] != '-' && o.mission_dir.empty()) {
       o.mission_dir = a;
     } else {

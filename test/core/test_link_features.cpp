@@ -107,7 +107,16 @@ TEST(LinkFeatureSet, FreeSpace) {
 
 TEST(LinkFeatureSet, UnknownSpace) {
   OccupancyMap map;  // nothing observed
-  const LinkFeatureSet f = features(map);
+  // By default the antennas' own voxels (within end_clearance_m, 0.5 m) are
+  // air: 2 free voxels of 0.4 m and 0.1 m, the 37 between them unknown.
+  const LinkFeatureSet d = features(map);
+  EXPECT_EQ(d.n_unknown, 37);
+  EXPECT_EQ(d.n_free, 2);
+  EXPECT_NEAR(d.free_length_m, 0.5, 1e-5);
+  EXPECT_FALSE(d.strictly_visible);
+  FeatureParams no_clearance;
+  no_clearance.end_clearance_m = 0.0;
+  const LinkFeatureSet f = features(map, kTx, kRx, no_clearance);
   EXPECT_EQ(f.n_unknown, 39);
   EXPECT_EQ(f.n_free + f.n_occupied + f.n_maybe, 0);
   EXPECT_NEAR(f.unknown_length_m, 19.0, 1e-5);

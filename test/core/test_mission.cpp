@@ -276,7 +276,9 @@ TEST(Replay, ALaterScanDoesNotChangeAnEarlierRowsFeatures) {
   ASSERT_EQ(samples.size(), 2u);
   EXPECT_EQ(st.scans_integrated, 1u);
   EXPECT_EQ(samples[0].features.n_occupied, 0);  // the map at t = 10 had no wall
-  EXPECT_EQ(samples[0].features.n_unknown, samples[0].features.n_voxels());
+  // nothing known but the antennas' own voxels (features.end_clearance_m: air)
+  EXPECT_EQ(samples[0].features.n_unknown, samples[0].features.n_voxels() - 2);
+  EXPECT_EQ(samples[0].features.n_free, 2);
   EXPECT_GT(samples[1].features.n_occupied, 0);  // at t = 30 it has
   EXPECT_TRUE(samples[1].features.strictly_not_visible);
 

@@ -106,6 +106,8 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.map.free_threshold, want.map.free_threshold);
   EXPECT_EQ(got.map.occupied_threshold, want.map.occupied_threshold);
   EXPECT_EQ(got.map.one_ray_per_end_voxel, want.map.one_ray_per_end_voxel);
+  EXPECT_EQ(got.map.surface_planes, want.map.surface_planes);
+  EXPECT_EQ(got.map.surface_max_thickness_m, want.map.surface_max_thickness_m);
   // features
   EXPECT_EQ(got.features.carrier_frequency_hz, want.features.carrier_frequency_hz);
   EXPECT_EQ(got.features.min_link_distance_m, want.features.min_link_distance_m);
@@ -117,6 +119,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.features.sweep_step_voxels, want.features.sweep_step_voxels);
   EXPECT_EQ(got.features.fresnel_search_factor, want.features.fresnel_search_factor);
   EXPECT_EQ(got.features.max_edge_search_m, want.features.max_edge_search_m);
+  EXPECT_EQ(got.features.end_clearance_m, want.features.end_clearance_m);
   // sampling
   EXPECT_EQ(got.sampling.tracks.max_pose_gap_s, want.sampling.tracks.max_pose_gap_s);
   EXPECT_EQ(got.sampling.tracks.static_outlier_m, want.sampling.tracks.static_outlier_m);
@@ -183,6 +186,8 @@ XmlRpcValue everyKeyNonDefault() {
   m["free_threshold"] = 0.4;
   m["occupied_threshold"] = 0.7;
   m["one_ray_per_end_voxel"] = true;
+  m["surface_planes"] = false;
+  m["surface_max_thickness_m"] = 0.1;
 
   XmlRpcValue& f = v["features"];
   f["carrier_frequency_hz"] = 5.8e9;
@@ -195,6 +200,7 @@ XmlRpcValue everyKeyNonDefault() {
   f["sweep_step_voxels"] = 0.5;
   f["fresnel_search_factor"] = 1.5;
   f["max_edge_search_m"] = 12.0;
+  f["end_clearance_m"] = 0.0;
 
   XmlRpcValue& s = v["sampling"];
   s["max_pose_gap_s"] = 2.0;
@@ -272,6 +278,8 @@ NodeParams everyKeyNonDefaultExpected() {
   n.map.free_threshold = 0.4;
   n.map.occupied_threshold = 0.7;
   n.map.one_ray_per_end_voxel = true;
+  n.map.surface_planes = false;
+  n.map.surface_max_thickness_m = 0.1;
   n.features.carrier_frequency_hz = 5.8e9;
   n.features.min_link_distance_m = 0.1;
   n.features.max_link_distance_m = 1500.0;
@@ -282,6 +290,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.features.sweep_step_voxels = 0.5;
   n.features.fresnel_search_factor = 1.5;
   n.features.max_edge_search_m = 12.0;
+  n.features.end_clearance_m = 0.0;
   n.sampling.tracks.max_pose_gap_s = 2.0;
   n.sampling.tracks.static_outlier_m = 4.0;
   n.sampling.augment = false;
@@ -388,6 +397,8 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   const NodeParams d;
   EXPECT_NE(a.map.resolution_m, d.map.resolution_m);
   EXPECT_NE(a.map.one_ray_per_end_voxel, d.map.one_ray_per_end_voxel);
+  EXPECT_NE(a.map.surface_planes, d.map.surface_planes);
+  EXPECT_NE(a.map.surface_max_thickness_m, d.map.surface_max_thickness_m);
   EXPECT_NE(a.features.carrier_frequency_hz, d.features.carrier_frequency_hz);
   EXPECT_NE(a.sampling.augment, d.sampling.augment);
   EXPECT_NE(a.noise_floor_dbm, d.noise_floor_dbm);
@@ -591,6 +602,8 @@ std::vector<BadCase> badCases() {
       "0.7");
   add("map_bool_given_int", [](XmlRpcValue& v) { v["map"]["one_ray_per_end_voxel"] = 1; },
       "map.one_ray_per_end_voxel", "1");
+  add("map_surface_thickness_zero", [](XmlRpcValue& v) { v["map"]["surface_max_thickness_m"] = 0.0; },
+      "map.surface_max_thickness_m", "0");
   add("map_number_given_string", [](XmlRpcValue& v) { v["map"]["resolution_m"] = str("0.5"); }, "map.resolution_m",
       "'0.5'");
   add("map_typo_key", [](XmlRpcValue& v) { v["map"]["resolutoin_m"] = 0.5; }, "map.resolutoin_m", "0.5");
@@ -598,6 +611,8 @@ std::vector<BadCase> badCases() {
   // --- features
   add("features_carrier_too_low", [](XmlRpcValue& v) { v["features"]["carrier_frequency_hz"] = 1e5; },
       "features.carrier_frequency_hz", "100000");
+  add("features_end_clearance_negative", [](XmlRpcValue& v) { v["features"]["end_clearance_m"] = -0.5; },
+      "features.end_clearance_m", "-0.5");
   add("features_carrier_given_string", [](XmlRpcValue& v) { v["features"]["carrier_frequency_hz"] = str("2.4e9"); },
       "features.carrier_frequency_hz", "'2.4e9'");
   add("features_max_link_below_1", [](XmlRpcValue& v) { v["features"]["max_link_distance_m"] = 0.5; },
