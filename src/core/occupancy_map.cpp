@@ -401,44 +401,47 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   return st;
 }
 
+namespace {
+/// The neighbours whose planes may continue into a voxel: its 6 faces and 12 edges.
+constexpr int kNeighbourOffsets[18][3] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},  {0, -1, 0}, {0, 0, 1},   {0, 0, -1},
+                                          {1, 1, 0},  {1, -1, 0}, {-1, 1, 0}, {-1, -1, 0}, {1, 0, 1},  {1, 0, -1},
+                                          {-1, 0, 1}, {-1, 0, -1}, {0, 1, 1}, {0, 1, -1}, {0, -1, 1}, {0, -1, -1}};
+}  // namespace
+
 bool OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h, SurfacePlane& out) const {
   // Too few or too spread hits for a plane of their own (a floor voxel that
   // holds a few hits of a LiDAR ring): the surface of a neighbour continues
-  // into this voxel if these hits lie on it. Of the neighbours' planes (as of
-  // the previous scans), the one they fit best. A corner's hits fit neither
+  // into this voxel if these hits lie on it. Of the planes of its 18 face and
+  // edge neighbours (this scan's own fits, else the earlier ones), the one
+  // they fit best. A corner's hits fit neither
   // wall's plane: the voxel stays solid. Only writers touch planes_, and
   // writers are serialised: no lock needed here.
   double best = params_.surface_max_thickness_m;
   bool found = false;
-  for (int dx = -1; dx <= 1; ++dx) {
-    for (int dy = -1; dy <= 1; ++dy) {
-      for (int dz = -1; dz <= 1; ++dz) {
-        if (dx == 0 && dy == 0 && dz == 0) continue;
-        const octomap::OcTreeKey nk(static_cast<octomap::key_type>(k[0] + dx), static_cast<octomap::key_type>(k[1] + dy),
-                                    static_cast<octomap::key_type>(k[2] + dz));
-        const std::uint64_t nid = keyId(nk);
-        const SurfacePlane* found_plane = nullptr;
-        const auto fresh = fresh_planes_.find(nid);
-        if (fresh != fresh_planes_.end()) {
-          found_plane = &fresh->second;
-        } else {
-          const auto it = planes_.find(nid);
-          if (it != planes_.end()) found_plane = &it->second;
-        }
-        if (!found_plane) continue;
-        const SurfacePlane& p = *found_plane;
-        const Eigen::Vector3d n = p.normal.cast<double>();
-        const Eigen::Vector3d delta = params_.resolution_m * Eigen::Vector3d(dx, dy, dz);  // centre(nk) - centre(k)
-        const double offset = double(p.offset_m) + n.dot(delta);
-        const double rms = h.rmsDistance(n, offset);
-        if (rms <= best) {
-          best = rms;
-          out.normal = p.normal;
-          out.offset_m = static_cast<float>(offset);
-          out.oriented = p.oriented;
-          found = true;
-        }
-      }
+  for (const auto& d : kNeighbourOffsets) {
+    const int dx = d[0], dy = d[1], dz = d[2];
+    const octomap::OcTreeKey nk(static_cast<octomap::key_type>(k[0] + dx), static_cast<octomap::key_type>(k[1] + dy),
+                                static_cast<octomap::key_type>(k[2] + dz));
+    const std::uint64_t nid = keyId(nk);
+    const SurfacePlane* p = nullptr;
+    const auto fresh = fresh_planes_.find(nid);
+    if (fresh != fresh_planes_.end()) {
+      p = &fresh->second;
+    } else {
+      const auto it = planes_.find(nid);
+      if (it != planes_.end()) p = &it->second;
+    }
+    if (!p) continue;
+    const Eigen::Vector3d n = p->normal.cast<double>();
+    const Eigen::Vector3d delta = params_.resolution_m * Eigen::Vector3d(dx, dy, dz);  // centre(nk) - centre(k)
+    const double offset = double(p->offset_m) + n.dot(delta);
+    const double rms = h.rmsDistance(n, offset);
+    if (rms <= best) {
+      best = rms;
+      out.normal = p->normal;
+      out.offset_m = static_cast<float>(offset);
+      out.oriented = p->oriented;
+      found = true;
     }
   }
   return found;
