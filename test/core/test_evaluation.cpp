@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "propeml/evaluation.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
@@ -75,8 +76,8 @@ TEST(Evaluation, SaveAndLoadAModelSet) {
   ASSERT_TRUE(set);
   const auto train = samples(300, 30, 2.5, 4);
   ASSERT_TRUE(set.value().fit(train));
-  char tmpl[] = "/tmp/propeml_set_XXXXXX";
-  const std::string dir = mkdtemp(tmpl);
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   ASSERT_EQ(set->save(dir), "");
   auto loaded = ModelSet::load(dir);
   ASSERT_TRUE(loaded) << loaded.error();

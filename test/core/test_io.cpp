@@ -60,7 +60,8 @@ TEST(Paths, JoinAndParent) {
 }
 
 TEST(Pcd, RoundTrip) {
-  const std::string dir = tempDir();
+  const auto tmp = tempDir();
+  const std::string& dir = tmp.path();
   std::vector<Eigen::Vector3f> pts = {{1.5f, -2.25f, 3.0f}, {0, 0, 0}, {100.125f, 7, -1}};
   ASSERT_EQ(savePcd(dir + "/b.pcd", pts), "");
   auto b = loadPcd(dir + "/b.pcd");
@@ -74,7 +75,8 @@ TEST(Pcd, RoundTrip) {
 }
 
 TEST(Pcd, AsciiWithNaNAndExtraFields) {
-  const std::string dir = tempDir();
+  const auto tmp = tempDir();
+  const std::string& dir = tmp.path();
   const std::string path = dir + "/a.pcd";
   std::ofstream(path) << "# .PCD v0.7\nVERSION 0.7\nFIELDS intensity x y z\nSIZE 4 4 4 4\nTYPE F F F F\n"
                          "COUNT 1 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n"
@@ -92,7 +94,8 @@ std::string fileWith(const std::string& dir, const std::string& name, const std:
 }
 
 TEST(Pcd, MalformedFilesAreErrors) {
-  const std::string dir = tempDir();
+  const auto tmp = tempDir();
+  const std::string& dir = tmp.path();
   auto missing = loadPcd(dir + "/none.pcd");
   ASSERT_FALSE(missing);
   EXPECT_NE(missing.error().find("cannot open"), std::string::npos);
@@ -163,7 +166,8 @@ std::string readFile(const std::string& path) {
 }
 
 TEST(FeaturesTool, GeneratedTunnelThenTheSameScansFromPcdFiles) {
-  const std::string dir = tempDir();
+  const auto tmp = tempDir();
+  const std::string& dir = tmp.path();
   int rc = 0;
   const std::string out = run("--write-scans " + dir + "/scans --csv " + dir + "/gen.csv", &rc);
   ASSERT_EQ(rc, 0) << out;
@@ -183,6 +187,8 @@ TEST(FeaturesTool, GeneratedTunnelThenTheSameScansFromPcdFiles) {
 }
 
 TEST(FeaturesTool, BadInputGivesAClearErrorAndStatus) {
+  const auto tmp = tempDir();
+  const std::string out_csv = tmp / "x.csv";  // refused runs must not write it
   int rc = 0;
   std::string out = run("--resolution 0.05", &rc);
   EXPECT_EQ(rc, 2);
@@ -195,12 +201,13 @@ TEST(FeaturesTool, BadInputGivesAClearErrorAndStatus) {
   out = run("--scan /nonexistent/a.pcd@0,0,0", &rc);
   EXPECT_EQ(rc, 1);
   // a mission has its own carrier: a second one on the command line is refused, not ignored
-  out = run(std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1 --out /tmp/propeml_x.csv --frequency-hz 5e9", &rc);
+  out = run(std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1 --out " + out_csv + " --frequency-hz 5e9", &rc);
   EXPECT_EQ(rc, 2);
   EXPECT_NE(out.find("carrier_frequency_hz"), std::string::npos) << out;
-  out = run("/nonexistent/mission --out /tmp/propeml_x.csv", &rc);
+  out = run("/nonexistent/mission --out " + out_csv, &rc);
   EXPECT_EQ(rc, 1);
   EXPECT_NE(out.find("/nonexistent/mission/mission.yaml"), std::string::npos) << out;
+  EXPECT_FALSE(std::ifstream(out_csv).good());
   // tx == rx: reported, the other links still printed, status 1.
   out = run("--quiet --link 1,0,1,1,0,1 --link 1,0,1,10,0,1", &rc);
   EXPECT_EQ(rc, 1);

@@ -18,9 +18,9 @@ namespace propeml {
 namespace {
 
 /// A mission of a base and a robot (poses every second from 0 to `end_s`)
-/// with the given rss.csv text.
-std::string writeMission(const std::string& rss, int end_s = 10) {
-  const std::string dir = test::tempDir();
+/// with the given rss.csv text, in `tmp` (which the caller keeps alive).
+std::string writeMission(const test::TempDir& tmp, const std::string& rss, int end_s = 10) {
+  const std::string& dir = tmp.path();
   std::ofstream(dir + "/mission.yaml") << "format: propeml-mission/1\nname: los\nframe_id: map\n"
                                           "carrier_frequency_hz: 2.4e9\nnoise_floor_dbm: -94\n";
   std::ofstream(dir + "/radios.csv") << "radio_id,kind,tx_power_dbm\nbase,base,20\nr1,robot,20\n";
@@ -33,7 +33,8 @@ std::string writeMission(const std::string& rss, int end_s = 10) {
 }
 
 TEST(LineOfSightTruth, LoaderReadsTheOptionalLosColumn) {
-  const std::string dir = writeMission(
+  const auto tmp = test::tempDir();
+  const std::string dir = writeMission(tmp,
       "t_s,tx_id,rx_id,rss_dbm,los\n1,base,r1,-40,1\n2,base,r1,-50,0\n3,base,r1,-60,\n4,r1,base,-61,yes\n"
       "5,r1,base,-62,2\n");
   LoadReport report;
@@ -52,7 +53,8 @@ TEST(LineOfSightTruth, LoaderReadsTheOptionalLosColumn) {
 }
 
 TEST(LineOfSightTruth, NoColumnMeansUnknown) {
-  auto m = loadMission(writeMission("t_s,tx_id,rx_id,rss_dbm\n1,base,r1,-40\n"));
+  const auto tmp = test::tempDir();
+  auto m = loadMission(writeMission(tmp, "t_s,tx_id,rx_id,rss_dbm\n1,base,r1,-40\n"));
   ASSERT_TRUE(m) << m.error();
   ASSERT_EQ(m->rss.size(), 1u);
   EXPECT_EQ(m->rss[0].true_los, -1);
@@ -62,7 +64,8 @@ TEST(LineOfSightTruth, NoColumnMeansUnknown) {
 
 TEST(LineOfSightTruth, MeasuredSamplesCarryItAugmentedOnesDoNot) {
   // reports at 1 and 2 s, then 200 s of silence: augmented samples after 122 s
-  auto m = loadMission(writeMission("t_s,tx_id,rx_id,rss_dbm,los\n1,base,r1,-40,1\n2,r1,base,-50,0\n", 200));
+  const auto tmp = test::tempDir();
+  auto m = loadMission(writeMission(tmp, "t_s,tx_id,rx_id,rss_dbm,los\n1,base,r1,-40,1\n2,r1,base,-50,0\n", 200));
   ASSERT_TRUE(m) << m.error();
   MissionReplay replay(m.value(), MapParams(), FeatureParams());
   const auto samples = replay.runAll();

@@ -5,17 +5,22 @@
 #include <cstdlib>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "propeml/io.h"
 #include "propeml/mission.h"
 #include "propeml/replay.h"
 #include "propeml/synthetic.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
 
-/// A mission written to a fresh temp directory, field by field.
+/// A mission written to a fresh temp directory, field by field. The
+/// directories write() makes live as long as the fixture (and its copies):
+/// a replay reads the scans' PCD files after the load.
 struct Fixture {
   std::string yaml =
       "format: propeml-mission/1\nname: fixture\nframe_id: map\ncarrier_frequency_hz: 2.4e9\n"
@@ -25,10 +30,11 @@ struct Fixture {
   std::string scans = "t_s,robot_id,origin_x_m,origin_y_m,origin_z_m,file\n";
   std::string rss = "t_s,tx_id,rx_id,rss_dbm\n5,base,r1,-50\n";
   std::map<std::string, std::vector<Eigen::Vector3f>> clouds;
+  mutable std::vector<std::shared_ptr<const test::TempDir>> dirs;
 
   std::string write() const {
-    char tmpl[] = "/tmp/propeml_mission_XXXXXX";
-    const std::string dir = mkdtemp(tmpl);
+    dirs.push_back(std::make_shared<const test::TempDir>());
+    const std::string dir = dirs.back()->path();
     auto put = [&](const std::string& name, const std::string& text) {
       if (text != "<none>") std::ofstream(dir + "/" + name) << text;
     };
@@ -199,7 +205,8 @@ Fixture silentPair(double end_s) {
 
 TEST(Replay, SilentFor120SecondsGetsNoiseFloorSamples) {
   {
-    const Mission m = load(silentPair(130));
+    const Fixture f = silentPair(130);
+    const Mission m = load(f);
     MissionReplay replay(m, MapParams(), FeatureParams());
     ReplayStats st;
     const auto samples = replay.runAll(&st);
@@ -214,14 +221,16 @@ TEST(Replay, SilentFor120SecondsGetsNoiseFloorSamples) {
     EXPECT_DOUBLE_EQ(samples.front().path_loss_db, 17.0 + 70.0);
   }
   {
-    const Mission m = load(silentPair(129));  // silent for 119 s only
+    const Fixture f = silentPair(129);  // silent for 119 s only
+    const Mission m = load(f);
     MissionReplay replay(m, MapParams(), FeatureParams());
     ReplayStats st;
     replay.runAll(&st);
     EXPECT_EQ(st.samples_augmented, 0u);
   }
   {
-    const Mission m = load(silentPair(135.5));  // one per pair per second: 130 .. 135
+    const Fixture f = silentPair(135.5);  // one per pair per second: 130 .. 135
+    const Mission m = load(f);
     MissionReplay replay(m, MapParams(), FeatureParams());
     ReplayStats st;
     replay.runAll(&st);

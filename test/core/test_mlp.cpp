@@ -5,14 +5,10 @@
 #include <random>
 
 #include "propeml/mlp.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
-
-std::string tempPath(const std::string& name) {
-  char tmpl[] = "/tmp/propeml_mlp_XXXXXX";
-  return std::string(mkdtemp(tmpl)) + "/" + name;
-}
 
 /// y = 3 sin(x0) + x1^2 - 2 x2 on [-2, 2]^3.
 void knownFunction(int n, std::uint32_t seed, Eigen::MatrixXd& X, Eigen::VectorXd& y) {
@@ -104,7 +100,8 @@ TEST(Mlp, SaveLoadRoundTripGivesIdenticalPredictions) {
   p.max_epochs = 30;
   Mlp m(3, p);
   ASSERT_TRUE(m.train(X, y));
-  const std::string path = tempPath("m.txt");
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "m.txt";
   ASSERT_EQ(m.save(path), "");
   auto l = Mlp::load(path);
   ASSERT_TRUE(l) << l.error();
@@ -122,12 +119,13 @@ TEST(Mlp, CorruptOrMismatchedFilesAreRefused) {
   p.max_epochs = 5;
   Mlp m(3, p);
   ASSERT_TRUE(m.train(X, y));
-  const std::string path = tempPath("m.txt");
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "m.txt";
   ASSERT_EQ(m.save(path), "");
   std::ifstream in(path);
   const std::string good((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   auto variant = [&](const std::string& text) {
-    const std::string bad = tempPath("bad.txt");
+    const std::string bad = tmp / "bad.txt";
     std::ofstream(bad) << text;
     return Mlp::load(bad);
   };

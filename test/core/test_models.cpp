@@ -5,6 +5,7 @@
 #include <random>
 
 #include "propeml/models.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
@@ -143,8 +144,8 @@ TEST(Models, MlpsLearnAndDifferFromTheLine) {
 
 TEST(Models, SaveLoadRoundTripForEveryModel) {
   const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 2.0, 9);
-  char tmpl[] = "/tmp/propeml_models_XXXXXX";
-  const std::string dir = mkdtemp(tmpl);
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   for (const auto& n : modelNames()) {
     auto m = fitted(n, ex);
     const std::string path = dir + "/" + n + ".txt";

@@ -1,9 +1,19 @@
 #include <gtest/gtest.h>
 
+#include <linux/futex.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <functional>
 #include <limits>
+#include <mutex>
+#include <optional>
 #include <random>
+#include <string>
 #include <thread>
 
 #include "propeml/link_features.h"
@@ -265,6 +275,180 @@ TEST(OccupancyMap, TraversalRefusesNonAddressableEnds) {
 
 // --- concurrency ---------------------------------------------------------------
 
+// The writer preference of the map's lock, checked on the lock itself and
+// through OccupancyMap::read() / setVoxel() / insertScan(). Deterministic: no
+// sleep, no time limit. Every step waits (yielding) for a state the kernel
+// reports, not for time to pass: a thread is "waiting for the lock" only when
+// /proc/self/task/<tid>/syscall shows it asleep in a futex wait whose address
+// lies inside the lock (or the map) object. A sleeping thread's syscall is
+// only reported once it sleeps, and glibc's rwlock puts a thread to sleep
+// only after it has registered as a waiter in the lock word (a writer sets
+// WRLOCKED first), so from then on the lock knows a writer waits, whatever
+// the scheduling. The outcome is then fixed by glibc's rules for
+// PTHREAD_RWLOCK_PREFER_WRITER_NONRECURSIVE_NP (man pthread_rwlockattr_setkind_np;
+// nptl/pthread_rwlock_common.c): while a writer waits, no new reader gets in
+// (tryrdlock: EBUSY; rdlock: waits), and the last reader's unlock hands the
+// lock to the writer. Should a thread block elsewhere for good (the lock
+// moved out of the object), the wait never ends and ctest's timeout fails
+// the test; it cannot pass. This replaces the signal-map test that measured
+// wall times (see test_signal_map.cpp).
+
+pid_t threadId() { return static_cast<pid_t>(::syscall(SYS_gettid)); }
+
+enum class Seen { kWaitingOnTheLock, kReturned, kCannotTell };
+
+/// Whether thread `tid` of this process sleeps in a futex wait on an address
+/// in [lo, lo + size). nullopt: /proc has no such thread (it has exited).
+std::optional<bool> sleepsInFutexWaitOn(pid_t tid, const void* lo, std::size_t size) {
+  std::ifstream in("/proc/self/task/" + std::to_string(tid) + "/syscall");
+  std::string nr, addr, op;
+  if (!(in >> nr)) return std::nullopt;
+  // "running" while on a CPU or runnable; "<nr> <arg0> <arg1> ..." while asleep in a syscall
+  if (nr != std::to_string(SYS_futex) || !(in >> addr >> op)) return false;
+  const std::uintptr_t a = std::stoull(addr, nullptr, 16), begin = reinterpret_cast<std::uintptr_t>(lo);
+  const int cmd = int(std::stoul(op, nullptr, 16)) & FUTEX_CMD_MASK;
+  return (cmd == FUTEX_WAIT || cmd == FUTEX_WAIT_BITSET) && a >= begin && a < begin + size;
+}
+
+/// Runs `f` on a thread of its own; the test waits until that thread sleeps
+/// on a given lock, or has returned.
+class Probe {
+ public:
+  template <typename F>
+  explicit Probe(F f) : thread_([this, f] {
+      tid_ = threadId();
+      f();
+      returned_ = true;
+    }) {}
+  ~Probe() { join(); }
+  Probe(const Probe&) = delete;
+  Probe& operator=(const Probe&) = delete;
+  void join() {
+    if (thread_.joinable()) thread_.join();
+  }
+  bool returned() const { return returned_; }
+
+  /// Yields until the thread sleeps in a futex wait inside [lo, lo + size)
+  /// or has returned (one of the two always happens).
+  Seen waitUntilWaitingOn(const void* lo, std::size_t size) const {
+    while (tid_ == 0) std::this_thread::yield();
+    for (;;) {
+      if (returned_) return Seen::kReturned;
+      const std::optional<bool> waiting = sleepsInFutexWaitOn(tid_, lo, size);
+      if (!waiting) return returned_ ? Seen::kReturned : Seen::kCannotTell;
+      if (*waiting) return Seen::kWaitingOnTheLock;
+      std::this_thread::yield();
+    }
+  }
+
+ private:
+  std::atomic<pid_t> tid_{0};
+  std::atomic<bool> returned_{false};
+  std::thread thread_;  // last: starts once the flags exist
+};
+
+/// f() on a short-lived thread of its own (a reader other than the test's).
+template <typename F>
+bool onAnotherThread(F f) {
+  bool r = false;
+  std::thread([&] { r = f(); }).join();
+  return r;
+}
+
+TEST(WriterPreferringMutex, AWaitingWriterGoesBeforeANewReader) {
+  WriterPreferringMutex m;
+  std::mutex log_mutex;
+  std::string order;  // "W" when the writer holds the lock, "R" when the late reader does
+  auto note = [&](char c) {
+    std::lock_guard<std::mutex> lock(log_mutex);
+    order += c;
+  };
+  auto tryShared = [&] {
+    if (!m.try_lock_shared()) return false;
+    m.unlock_shared();
+    return true;
+  };
+  auto tryExclusive = [&] {
+    if (!m.try_lock()) return false;
+    m.unlock();
+    return true;
+  };
+  // No ASSERT until every thread is joined: a fatal failure would return
+  // with the lock held and a thread blocked on it.
+  EXPECT_TRUE(onAnotherThread(tryExclusive));  // free
+  m.lock_shared();  // the reader holding its view
+  // readers share, a writer is excluded
+  EXPECT_TRUE(onAnotherThread(tryShared));
+  EXPECT_FALSE(onAnotherThread(tryExclusive));
+
+  Probe writer([&] {
+    m.lock();
+    note('W');
+    m.unlock();
+  });
+  const Seen w = writer.waitUntilWaitingOn(&m, sizeof m);
+  EXPECT_EQ(w, Seen::kWaitingOnTheLock) << (w == Seen::kReturned ? "the writer got in while a reader held the lock"
+                                                                  : "no /proc/self/task/<tid>/syscall");
+  // A writer waits: a new reader must not get in ahead of it ...
+  EXPECT_FALSE(onAnotherThread(tryShared)) << "a new reader overtook the waiting writer";
+  // ... nor one that blocks: it waits too, and gets in after the writer.
+  Probe reader([&] {
+    m.lock_shared();
+    note('R');
+    m.unlock_shared();
+  });
+  const Seen r = reader.waitUntilWaitingOn(&m, sizeof m);
+  EXPECT_EQ(r, Seen::kWaitingOnTheLock) << (r == Seen::kReturned ? "a new reader overtook the waiting writer"
+                                                                  : "no /proc/self/task/<tid>/syscall");
+  EXPECT_FALSE(writer.returned());
+  m.unlock_shared();  // the view is released: the writer first, then the reader
+  writer.join();
+  reader.join();
+  EXPECT_EQ(order, "WR");
+  EXPECT_TRUE(onAnotherThread(tryExclusive));  // free again
+}
+
+TEST(OccupancyMap, AWaitingWriterGoesBeforeANewReadView) {
+  // The same through the map: a view (MapReadView) holds the lock shared,
+  // setVoxel() and insertScan() take it exclusively. The map's only futexes
+  // are its lock and its writer mutex, which no other thread holds here, so
+  // a thread asleep on an address inside the map waits for the lock. The
+  // late reader proves the order: it sees what the writer wrote.
+  struct Writer {
+    const char* name;
+    std::function<bool(OccupancyMap&)> write;
+    Eigen::Vector3d written;  // a voxel the write makes occupied
+  };
+  const std::vector<Writer> writers = {
+      {"setVoxel", [](OccupancyMap& m) { return m.setVoxel({1.2, 3.4, 0.7}, VoxelClass::kOccupied); }, {1.2, 3.4, 0.7}},
+      {"insertScan",
+       [](OccupancyMap& m) { return bool(m.insertScan({0, 0, 1}, {Eigen::Vector3f(5.1f, 0.1f, 1.1f)})); },
+       {5.1, 0.1, 1.1}},
+  };
+  for (const Writer& wr : writers) {
+    SCOPED_TRACE(wr.name);
+    OccupancyMap map;
+    std::optional<MapReadView> view(map.read());  // the query in progress
+    std::atomic<bool> wrote{false};
+    Probe writer([&] { wrote = wr.write(map); });
+    const Seen w = writer.waitUntilWaitingOn(&map, sizeof map);
+    EXPECT_EQ(w, Seen::kWaitingOnTheLock) << (w == Seen::kReturned ? "the write got in while a view was held"
+                                                                    : "no /proc/self/task/<tid>/syscall");
+    VoxelClass late = VoxelClass::kUnknown;
+    Probe reader([&] { late = map.read().classAt(wr.written); });
+    const Seen r = reader.waitUntilWaitingOn(&map, sizeof map);
+    EXPECT_EQ(r, Seen::kWaitingOnTheLock) << (r == Seen::kReturned ? "a new view overtook the waiting write"
+                                                                    : "no /proc/self/task/<tid>/syscall");
+    EXPECT_EQ(view->classAt(wr.written), VoxelClass::kUnknown);  // the held view is unchanged
+    view.reset();
+    writer.join();
+    reader.join();
+    EXPECT_TRUE(wrote);
+    EXPECT_EQ(late, VoxelClass::kOccupied) << "the late view did not see the write: it got in first";
+    EXPECT_EQ(map.classAt(wr.written), VoxelClass::kOccupied);
+  }
+}
+
 TEST(OccupancyMap, ConcurrentReadersWithAWriter) {
   // One writer integrates the tunnel scan by scan while two readers compute
   // link features. Readers must always see a consistent map (lengths add up,
@@ -321,6 +505,7 @@ TEST(OccupancyMap, ConcurrentReadersWithAWriter) {
   for (const auto& l : links) {
     const auto a = ex.compute(map, l.first, l.second);
     const auto b = ex.compute(serial, l.first, l.second);
+    ASSERT_TRUE(a && b) << a.error() << b.error();
     EXPECT_EQ(linkFeatureValues(*a), linkFeatureValues(*b));
   }
 }
@@ -343,19 +528,35 @@ TEST(OccupancyMap, OneRayPerEndVoxelKeepsEveryHitAndASubsetOfTheFreeVoxels) {
   EXPECT_EQ(sm->points_used, se->points_used);
   // Single scan: every voxel the merged map knows, the exact one knows with
   // the same class; every occupied voxel of the exact map is occupied in both.
-  std::size_t occupied = 0, free_exact = 0, free_merged = 0;
+  // Over every voxel of the exact tree (pruned leaves expanded): the merged
+  // map's known voxels found there must be all it knows.
+  std::size_t occupied = 0, free_exact = 0, free_merged = 0, merged_known = 0;
   MapReadView ve = exact.read(), vm = merged.read();
+  const int depth = exact.tree().getTreeDepth();
   for (auto it = exact.tree().begin_leafs(), end = exact.tree().end_leafs(); it != end; ++it) {
-    const octomap::OcTreeKey k = it.getKey();
-    const VoxelClass ce = ve.classAt(k), cm = vm.classAt(k);
-    if (ce == VoxelClass::kOccupied) {
-      ++occupied;
-      EXPECT_EQ(cm, VoxelClass::kOccupied);
+    const int span = 1 << (depth - int(it.getDepth()));
+    const octomap::OcTreeKey base = it.getIndexKey();
+    for (int dx = 0; dx < span; ++dx) {
+      for (int dy = 0; dy < span; ++dy) {
+        for (int dz = 0; dz < span; ++dz) {
+          const octomap::OcTreeKey k(base[0] + dx, base[1] + dy, base[2] + dz);
+          const VoxelClass ce = ve.classAt(k), cm = vm.classAt(k);
+          if (ce == VoxelClass::kOccupied) {
+            ++occupied;
+            EXPECT_EQ(cm, VoxelClass::kOccupied);
+          }
+          if (cm != VoxelClass::kUnknown) {
+            ++merged_known;
+            EXPECT_EQ(cm, ce);
+          }
+          if (ce == VoxelClass::kFree) ++free_exact;
+          if (cm == VoxelClass::kFree) ++free_merged;
+        }
+      }
     }
-    if (ce == VoxelClass::kFree) ++free_exact;
-    if (cm == VoxelClass::kFree) ++free_merged;
   }
-  EXPECT_EQ(merged.numKnownVoxels() <= exact.numKnownVoxels(), true);
+  EXPECT_EQ(merged_known, merged.numKnownVoxels());  // the merged map knows nothing the exact one does not
+  EXPECT_LE(merged.numKnownVoxels(), exact.numKnownVoxels());
   EXPECT_GT(occupied, 100u);
   EXPECT_LE(free_merged, free_exact);
   EXPECT_GT(double(free_merged), 0.9 * double(free_exact));  // a few free voxels lost, not many

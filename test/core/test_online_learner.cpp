@@ -132,7 +132,8 @@ TEST(OnlineLearner, SaveLoadRoundTripsAndABadLoadChangesNothing) {
   ASSERT_TRUE(learner.update().ran);
   const auto probe = stream(50.0, 3.0, 100.0, 50, 4);
   const auto saved = learner.models();
-  const std::string dir = test::tempDir() + "/models";  // created by save()
+  const auto tmp = test::tempDir();
+  const std::string dir = tmp / "models";  // created by save()
   ASSERT_EQ(learner.save(dir), "");
   EXPECT_NE(learner.save("/proc/forbidden/models"), "");
 
@@ -172,6 +173,13 @@ TEST(OnlineLearner, SamplesArriveWhileUpdating) {
   EXPECT_EQ(learner.numSamples(), 2000u);
   // Samples that arrived after the first update took its data are not lost:
   // the next update trains on all of them (how many came late depends on timing).
+  // Both branches check the same rule; which one runs depends on the threads,
+  // not on the learner. The first update trains on a snapshot of the samples
+  // that had arrived when it took its data (r1.all, at least the 500 added
+  // before the threads). If some came later (r1.all < 2000), they are new to
+  // the learner: the second update must run, and over all 2000. If none came
+  // late (the writer finished first), there is nothing new and a second
+  // update must not run. Either way no sample is lost or counted twice.
   const UpdateReport r2 = learner.update();
   if (r1.all < 2000u) {
     EXPECT_TRUE(r2.ran);
@@ -210,20 +218,19 @@ TEST(LinkSampler, LiveReportsFollowTheOneSecondRuleAndAugmentAfterSilence) {
   s.tracks().addSample("r1", {300.0, Eigen::Vector3d(50, 0, 0.5)});
   for (double t = 200.0; t < 300.0; t += 1.0) s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)});
   std::size_t augmented = 0;
-  for (double t = 200.0; t <= 300.0; t += 1.0) {
-    for (const Sample& a : s.tick(t)) {
-      ++augmented;
-      EXPECT_TRUE(a.augmented);
-      EXPECT_DOUBLE_EQ(a.rss_dbm, -94.0);
-      EXPECT_DOUBLE_EQ(a.path_loss_db, 20.0 + 94.0);  // from base (first radio)
-    }
-  }
+  for (double t = 200.0; t <= 300.0; t += 1.0) augmented += s.tick(t).size();
   // known since t = 200 (the pair was not known at earlier ticks), silent since
   // the report at 22.5: ticks 320.. would augment; up to 300 none yet
   EXPECT_EQ(augmented, 0u);
   for (double t = 301.0; t <= 330.0; t += 1.0) {
     s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)});
-    augmented += s.tick(t).size();
+    for (const Sample& a : s.tick(t)) {
+      ++augmented;
+      EXPECT_GE(t, 320.0);
+      EXPECT_TRUE(a.augmented);
+      EXPECT_DOUBLE_EQ(a.rss_dbm, -94.0);
+      EXPECT_DOUBLE_EQ(a.path_loss_db, 20.0 + 94.0);  // from base (first radio)
+    }
   }
   EXPECT_EQ(augmented, 11u);  // ticks 320 .. 330
   // prune keeps the last sample before t and the static radio

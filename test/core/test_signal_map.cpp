@@ -1,7 +1,6 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -465,63 +464,50 @@ TEST(ComputeSignalMap, ScanBuiltMapGivesFiniteValuesWhileScansAreIntegrated) {
   corridor(map);
   const LinkFeatureExtractor extractor;
   const auto model = logDistanceModel();
-  std::atomic<bool> stop{false};
+  std::atomic<bool> stop{false}, writer_ended{false};
+  std::atomic<int> scans{0};
   std::thread writer([&] {
     std::vector<Eigen::Vector3f> pts;
     for (int i = 0; i < 200; ++i) pts.emplace_back(float(0.1 * i), 3.9f, 2.9f);
-    while (!stop) ASSERT_TRUE(map.insertScan({10, 2, 1}, pts));
+    while (!stop) {
+      auto st = map.insertScan({10, 2, 1}, pts);
+      if (!st) {
+        ADD_FAILURE() << st.error();
+        break;
+      }
+      ++scans;
+    }
+    writer_ended = true;
   });
+  // the writer is integrating when the first refresh starts (whether a scan
+  // lands inside a given refresh is up to the scheduler: TSan checks the rest)
+  while (scans == 0 && !writer_ended) std::this_thread::yield();
   SignalMapParams p;
   p.resolution_m = 0.5;
   p.threads = 2;
-  for (int k = 0; k < 3; ++k) {
-    auto sm = computeSignalMap(map, extractor, *model, twoRadios(), p);
+  std::vector<Expected<SignalMap>> maps;
+  for (int k = 0; k < 3; ++k) maps.push_back(computeSignalMap(map, extractor, *model, twoRadios(), p));
+  stop = true;
+  writer.join();  // before any ASSERT: a fatal failure must not leave it running
+  EXPECT_GE(scans, 1);
+  for (const auto& sm : maps) {
     ASSERT_TRUE(sm) << sm.error();
-    EXPECT_GT(sm->cells.size(), 0u);
+    EXPECT_GE(sm->cells.size(), 40u * 8u);  // at least the corridor's floor
     for (const auto& c : sm->cells) ASSERT_TRUE(std::isfinite(c.rss_dbm));
   }
-  stop = true;
-  writer.join();
 }
 
-TEST(ComputeSignalMap, ARefreshDoesNotStarveScanIntegration) {
-  // std::shared_mutex lets a writer in only when no reader holds it: workers
-  // whose views merely alternate would keep a scan out for the whole
-  // refresh. The rounds release every view together every few milliseconds.
-  OccupancyMap map;
-  fillBox(map, {0, 0, -0.5}, {120, 4, 0}, VoxelClass::kOccupied);
-  fillBox(map, {0, 0, 0}, {120, 4, 3}, VoxelClass::kFree);
-  const LinkFeatureExtractor extractor;
-  const auto model = logDistanceModel();
-  const std::vector<StaticRadio> radios = {{"a", Eigen::Vector3d(1, 2, 1.5), 20},
-                                           {"b", Eigen::Vector3d(60, 2, 1.5), 20},
-                                           {"c", Eigen::Vector3d(119, 2, 1.5), 20}};
-  SignalMapParams p;
-  p.resolution_m = 0.5;
-  p.threads = 2;
-  std::atomic<bool> stop{false};
-  std::atomic<int> writes{0};
-  double worst_s = 0.0;
-  std::thread writer([&] {
-    while (!stop) {
-      const auto t0 = std::chrono::steady_clock::now();
-      map.setVoxel({300, 300, 0}, VoxelClass::kOccupied);
-      worst_s = std::max(worst_s, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      ++writes;
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-    }
-  });
-  auto sm = computeSignalMap(map, extractor, *model, radios, p);
-  stop = true;
-  writer.join();
-  ASSERT_TRUE(sm) << sm.error();
-  EXPECT_EQ(sm->cells.size(), 240u * 8u);
-  // a starved writer waits the whole refresh (and writes about once)
-  EXPECT_GT(writes, 3) << "refresh " << sm->compute_s << " s";
-  if (sm->compute_s > 0.05) {
-    EXPECT_LT(worst_s, 0.5 * sm->compute_s) << "refresh " << sm->compute_s << " s";
-  }
-}
+// A refresh must not starve scan integration. That rests on two things:
+// (1) computeSignalMap's workers hold a view for one round (kRound in
+// signal_map.cpp) and then all release it; (2) the map's lock prefers
+// writers, so the view a worker takes next waits behind a waiting scan.
+// (2) is tested deterministically on the lock itself and through the map in
+// test_occupancy_map.cpp (WriterPreferringMutex.AWaitingWriterGoesBeforeANewReader,
+// OccupancyMap.AWaitingWriterGoesBeforeANewReadView). (1) is not tested here:
+// a round ends on the wall clock, so any refresh-level check needs a sleep or
+// a time threshold (the test that stood here measured the writer's worst
+// wait against the refresh time, and checked nothing at all when the refresh
+// took under 50 ms). A deterministic one needs a hook in signal_map.cpp.
 
 // --- CSV ------------------------------------------------------------------------
 
@@ -533,7 +519,8 @@ TEST(SignalMapCsv, WritesEveryCellAtomically) {
   p.connectivity_threshold_dbm = -45.0;
   auto sm = computeSignalMap(map, LinkFeatureExtractor(), *model, twoRadios(), p);
   ASSERT_TRUE(sm);
-  const std::string dir = test::tempDir();
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   const std::string path = dir + "/signal_map.csv";
   ASSERT_EQ(writeSignalMapCsv(path, *sm), "");
   EXPECT_FALSE(std::ifstream(path + ".tmp").good());

@@ -142,7 +142,8 @@ TEST(Png, WritesADecodableRgbImage) {
       rgb[i + 2] = std::uint8_t(x * y);
     }
   }
-  const std::string path = test::tempDir() + "/t.png";
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "t.png";
   ASSERT_EQ(writePng(path, w, h, rgb), "");
   EXPECT_FALSE(std::ifstream(path + ".tmp").good());
   Png png;
@@ -163,7 +164,8 @@ TEST(Png, WritesADecodableRgbImage) {
 }
 
 TEST(Png, ErrorsAreMessagesNeverCrashes) {
-  const std::string dir = test::tempDir();
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   EXPECT_NE(writePng(dir + "/a.png", 0, 1, {}), "");
   EXPECT_NE(writePng(dir + "/a.png", 2, 2, std::vector<std::uint8_t>(11)), "");
   EXPECT_NE(writePng(dir + "/a.png", 100000, 100000, {}), "");
@@ -219,7 +221,8 @@ TEST(TopView, PictureOfACorridor) {
   const SignalMap sm = corridorSignalMap(map, -45.0);
   TopViewParams p;
   p.title = "Corridor: test [1/2] (a_b)";
-  const std::string path = test::tempDir() + "/top.png";
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "top.png";
   ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
   EXPECT_FALSE(std::ifstream(path + ".tmp").good());
   Png png;
@@ -313,7 +316,8 @@ TEST(TopView, TwoLevelsDrawTheStrongerCell) {
   sm.cells.push_back({Eigen::Vector3d(5.5, 0.5, 4.0), -40.0, 0, true});
   sm.cells.push_back({Eigen::Vector3d(7.5, 0.5, 4.0), -95.0, 0, true});
   sm.cells.push_back({Eigen::Vector3d(7.5, 0.5, 0.5), -60.0, 0, true});
-  const std::string path = test::tempDir() + "/two.png";
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "two.png";
   const TopViewParams p;
   ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
   Png png;
@@ -335,7 +339,8 @@ TEST(TopView, LargeMapIsScaledDownToMaxImagePx) {
   EXPECT_LT(L.pixels_per_m, 100.0);
   EXPECT_LE(std::max(L.width, L.height), 1000);
   EXPECT_GE(L.width, 990);  // the width limits: used to the full
-  const std::string path = test::tempDir() + "/big.png";
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "big.png";
   ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
@@ -352,7 +357,8 @@ TEST(TopView, ZoomedOutPixelsKeepThinWalls) {
   const TopViewLayout L = topViewLayout(map, sm, p);
   EXPECT_EQ(L.map_w, 20);
   EXPECT_EQ(L.map_h, 5);
-  const std::string path = test::tempDir() + "/small.png";
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "small.png";
   ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
@@ -377,7 +383,8 @@ TEST(TopView, BigPicturesDrawLargerDecorations) {
   EXPECT_EQ(L.map_w, 2000);
   EXPECT_EQ(L.width, 2000 + 2 * (2 * kTopViewMargin + kTopViewLegendWidth));
   EXPECT_EQ(L.height, 2 * kTopViewLegendHeight + 2 * (kTopViewTitleHeight + kTopViewBottomHeight));
-  const std::string path = test::tempDir() + "/u2.png";
+  const auto tmp = test::tempDir();
+  const std::string path = tmp / "u2.png";
   ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
@@ -394,7 +401,8 @@ TEST(TopView, ErrorsAndEmptyInputs) {
   const SignalMap sm = corridorSignalMap(map, -85.0);
   const std::string err = writeTopViewPng("/nonexistent_propeml_dir/top.png", map, sm, TopViewParams());
   EXPECT_NE(err.find("/nonexistent_propeml_dir/top.png"), std::string::npos) << err;
-  const std::string dir = test::tempDir();
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   EXPECT_NE(writeTopViewPng(dir, map, sm, TopViewParams()), "");  // a directory
   TopViewParams p;
   p.pixels_per_m = 0;

@@ -21,7 +21,8 @@ namespace {
 using test::tempDir;
 
 TEST(PcdAgainstPcl, RoundTripAllThreeEncodings) {
-  const std::string dir = tempDir();
+  const auto tmp = tempDir();
+  const std::string& dir = tmp.path();
   std::vector<Eigen::Vector3f> pts = {{1.5f, -2.25f, 3.0f}, {0, 0, 0}, {100.125f, 7, -1}};
   ASSERT_EQ(savePcd(dir + "/b.pcd", pts), "");
   auto b = loadPcd(dir + "/b.pcd");
@@ -42,7 +43,8 @@ TEST(PcdAgainstPcl, RoundTripAllThreeEncodings) {
 }
 
 TEST(PcdAgainstPcl, ExtraFieldsAndNaNPoints) {
-  const std::string dir = tempDir();
+  const auto tmp = tempDir();
+  const std::string& dir = tmp.path();
   pcl::PointCloud<pcl::PointXYZI> cloud;
   for (int i = 0; i < 1000; ++i) {
     pcl::PointXYZI p;

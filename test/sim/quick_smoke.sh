@@ -19,7 +19,8 @@ reports=$(($(wc -l < "$work/mission/rss.csv") - 1))
 cat "$work/replay.log"
 samples=$(($(wc -l < "$work/samples.csv") - 1))
 [ "$samples" -ge "$reports" ] || { echo "$samples samples < $reports reports"; exit 1; }
-grep -q "0 rows skipped at load" "$work/replay.log" || { echo "rows skipped"; exit 1; }
+# "; 0 rows": a bare "0 rows skipped" would also match "10 rows skipped"
+grep -q "; 0 rows skipped at load" "$work/replay.log" || { echo "rows skipped"; exit 1; }
 # deterministic: the same seed (one thread) gives the same RSS reports, bit for bit
 "$root/tools/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/again" >/dev/null 2>&1
 cmp "$work/mission/rss.csv" "$work/again/rss.csv" || { echo "not deterministic"; exit 1; }

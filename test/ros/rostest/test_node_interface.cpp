@@ -303,6 +303,13 @@ TEST_F(NodeFixture, LinkFeaturesEqualTheCoreOnTheSameScans) {
 /// Models fitted here, loaded into the node, must predict as the core does;
 /// saved by the node and read back, they must predict the same again.
 TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
+  // Lower bounds on the links compared (seeded links on a fixed map: the
+  // same every run; all of them have features today). A link without
+  // features (e.g. longer than features.max_link_distance_m) must fail on
+  // both sides, and only a few may.
+  constexpr std::size_t kMinSamples = 360;  // of 400
+  constexpr int kMinChecked = 18;            // of 20, per check()
+  constexpr int kMinNamed = 8;               // of 10
   // Fit models on synthetic samples of this map.
   const LinkFeatureExtractor ex{FeatureParams()};
   std::vector<Sample> samples;
@@ -316,6 +323,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
     s.path_loss_db = 40.0 + 25.0 * f->log10_distance + 0.8 * f->not_free_length_m + noise(rng);
     samples.push_back(s);
   }
+  ASSERT_GE(samples.size(), kMinSamples);
   MlpParams mp;
   mp.max_epochs = 30;
   auto created = ModelSet::create(mp);
@@ -323,7 +331,8 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   ModelSet& fitted = created.value();
   ASSERT_TRUE(fitted.fit(samples));
   const ModelSet* models = &fitted;
-  const std::string dir = test::tempDir();
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   ASSERT_EQ(models->save(dir), "");
 
   propeml::LoadModels load;
@@ -331,7 +340,9 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   ASSERT_TRUE(call("/propeml/load_models", load));
   ASSERT_TRUE(load.response.success) << load.response.message;
 
+  int compared = 0;  // links of the last check() that the core has features for
   auto check = [&](const ModelSet& expected) {
+    compared = 0;
     for (const auto& [tx, rx] : links(20, 5)) {
       propeml::PredictRss srv;
       srv.request.tx = pt(tx);
@@ -354,28 +365,38 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
         EXPECT_TRUE(std::isfinite(p.rss_dbm));
       }
       expectSameFeatures(srv.response.features, f.value());
+      ++compared;
     }
   };
   check(*models);
+  EXPECT_GE(compared, kMinChecked);
 
-  // a named model
+  // a named model: the node must answer with it whenever the core has the
+  // link's features (a node refusing named models fails here)
   {
-    propeml::PredictRss srv;
-    const auto l = links(1, 99)[0];
-    srv.request.tx = pt(l.first);
-    srv.request.rx = pt(l.second);
-    srv.request.tx_power_dbm = 10.0;
-    srv.request.model = "visibility";
-    ASSERT_TRUE(call("/propeml/predict_rss", srv));
-    if (srv.response.success) {
+    int named = 0;
+    for (const auto& [tx, rx] : links(10, 99)) {
+      propeml::PredictRss srv;
+      srv.request.tx = pt(tx);
+      srv.request.rx = pt(rx);
+      srv.request.tx_power_dbm = 10.0;
+      srv.request.model = "visibility";
+      ASSERT_TRUE(call("/propeml/predict_rss", srv));
+      auto f = ex.compute(*core_map_, tx, rx);
+      ASSERT_EQ(srv.response.success, f.ok()) << srv.response.message;
+      if (!f) continue;
       EXPECT_EQ(srv.response.model, "visibility");
-      auto f = ex.compute(*core_map_, l.first, l.second);
-      EXPECT_NEAR(srv.response.rss_dbm, 10.0 - models->find("visibility")->predict(f.value()), 1e-6);
+      const double pl = models->find("visibility")->predict(f.value());
+      EXPECT_NEAR(srv.response.path_loss_db, pl, 1e-6);
+      EXPECT_NEAR(srv.response.rss_dbm, 10.0 - pl, 1e-6);
+      ++named;
     }
+    EXPECT_GE(named, kMinNamed);
   }
 
   // save through the service, read back in the core, load again
-  const std::string dir2 = test::tempDir() + "/saved";
+  const auto tmp2 = test::tempDir();
+  const std::string dir2 = tmp2 / "saved";
   propeml::SaveModels save;
   save.request.directory = dir2;
   ASSERT_TRUE(call("/propeml/save_models", save));
@@ -383,11 +404,13 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   auto reread = ModelSet::load(dir2, mp);
   ASSERT_TRUE(reread) << reread.error();
   check(reread.value());
+  EXPECT_GE(compared, kMinChecked);
   propeml::LoadModels load2;
   load2.request.directory = dir2;
   ASSERT_TRUE(call("/propeml/load_models", load2));
   ASSERT_TRUE(load2.response.success) << load2.response.message;
   check(*models);
+  EXPECT_GE(compared, kMinChecked);
 
   // a bad directory changes nothing
   propeml::LoadModels bad;
@@ -396,6 +419,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   EXPECT_FALSE(bad.response.success);
   EXPECT_NE(bad.response.message.find("does_not_exist"), std::string::npos) << bad.response.message;
   check(*models);
+  EXPECT_GE(compared, kMinChecked);
 }
 
 TEST_F(NodeFixture, BadRequestsGetAClearErrorAndTheNodeKeepsServing) {
@@ -475,7 +499,8 @@ TEST_F(NodeFixture, SignalMapAndEnvironmentPublishSaneValues) {
   EXPECT_FALSE(env->parameter_names.empty());
 
   // and the PNG / CSV of it
-  const std::string dir = test::tempDir();
+  const auto tmp = test::tempDir();
+  const std::string& dir = tmp.path();
   propeml::SaveSignalMap srv;
   srv.request.png_path = dir + "/map.png";
   srv.request.csv_path = dir + "/map.csv";

@@ -413,6 +413,7 @@ TEST(SignalMapToCloud, ColourScaleFollowsTheParams) {
   b.rss_min_dbm = -60.0;
   b.rss_max_dbm = -20.0;  // -60: the weak end
   const PointCloud2 ca = signalMapToCloud(m, a, "map"), cb = signalMapToCloud(m, b, "map");
+  ASSERT_NE(findField(ca, "rgb"), nullptr);
   const std::size_t at = findField(ca, "rgb")->offset;
   const Rgb wa = rssColor(-60.0, -100.0, -60.0), wb = rssColor(-60.0, -60.0, -20.0);
   ASSERT_NE(wa, wb);
