@@ -56,10 +56,12 @@ propeml::MapParams mapParams(double resolution) {
   return p;
 }
 
-void BM_InsertScan_Propeml(benchmark::State& state) {
+void insertScans(benchmark::State& state, bool surface_planes) {
   const double res = state.range(0) / 10.0;
   const ScanSet& scans = tunnelScans();
-  propeml::OccupancyMap map(mapParams(res));
+  propeml::MapParams mp = mapParams(res);
+  mp.surface_planes = surface_planes;
+  propeml::OccupancyMap map(mp);
   std::size_t i = 0, points = 0;
   for (auto _ : state) {
     const std::size_t k = i++ % scans.origins.size();
@@ -70,6 +72,11 @@ void BM_InsertScan_Propeml(benchmark::State& state) {
   state.SetItemsProcessed(std::int64_t(points));
   state.counters["points_per_s"] = benchmark::Counter(double(points), benchmark::Counter::kIsRate);
 }
+
+/// propeml's integration (surface planes on, the default).
+void BM_InsertScan_Propeml(benchmark::State& state) { insertScans(state, true); }
+/// The same without the surface planes (map.surface_planes = false): their cost.
+void BM_InsertScan_PropemlNoPlanes(benchmark::State& state) { insertScans(state, false); }
 
 void BM_InsertScan_OctoMap(benchmark::State& state) {
   const double res = state.range(0) / 10.0;
@@ -94,6 +101,7 @@ void BM_InsertScan_OctoMap(benchmark::State& state) {
 
 // Same iteration count for both, so both build the same map.
 BENCHMARK(BM_InsertScan_Propeml)->Arg(2)->Arg(5)->Iterations(kScanCycle)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_InsertScan_PropemlNoPlanes)->Arg(2)->Arg(5)->Iterations(kScanCycle)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_InsertScan_OctoMap)->Arg(2)->Arg(5)->Iterations(kScanCycle)->Unit(benchmark::kMillisecond);
 
 // --- line-of-sight class counts for 50 m and 150 m links --------------------------

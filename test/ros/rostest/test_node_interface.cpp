@@ -255,7 +255,13 @@ std::size_t NodeFixture::core_scans_ = 0;
 std::unique_ptr<OccupancyMap> NodeFixture::core_map_;
 Eigen::AlignedBox3d NodeFixture::bounds_;
 
+/// Voxel counts and classes exactly; continuous values to float precision:
+/// the node receives each cloud in the LiDAR frame and places it through tf
+/// (float points), the core reads the same points in the map frame, so a
+/// point differs by ~1e-6 m, and the surface planes fitted to the points
+/// (MapParams::surface_planes: floor heights, sweep distances) by as much.
 void expectSameFeatures(const propeml::LinkFeatures& m, const LinkFeatureSet& f) {
+  constexpr double kFloat = 1e-4;  // [m] or [dB]: a few float ulps of a 100 m map, far below any real difference
   EXPECT_DOUBLE_EQ(m.distance_m, f.distance_m);
   EXPECT_EQ(m.n_free, f.n_free);
   EXPECT_EQ(m.n_occupied, f.n_occupied);
@@ -264,10 +270,10 @@ void expectSameFeatures(const propeml::LinkFeatures& m, const LinkFeatureSet& f)
   EXPECT_NEAR(m.not_free_length_m, f.not_free_length_m, 1e-9);
   EXPECT_EQ(m.strictly_visible, f.strictly_visible);
   EXPECT_EQ(m.strictly_not_visible, f.strictly_not_visible);
-  EXPECT_NEAR(m.reflection_loss_db, f.reflection_loss_db, 1e-9);
-  EXPECT_NEAR(m.diffraction_loss_db, f.diffraction_loss_db, 1e-9);
-  EXPECT_NEAR(m.max_v, f.max_v, 1e-9);
-  EXPECT_NEAR(m.tx_height_m, f.tx_height_m, 1e-9);
+  EXPECT_NEAR(m.reflection_loss_db, f.reflection_loss_db, kFloat);
+  EXPECT_NEAR(m.diffraction_loss_db, f.diffraction_loss_db, kFloat);
+  EXPECT_NEAR(m.max_v, f.max_v, kFloat);
+  EXPECT_NEAR(m.tx_height_m, f.tx_height_m, kFloat);
 }
 
 TEST_F(NodeFixture, EveryCloudIsIntegrated) {
