@@ -106,10 +106,15 @@ BENCHMARK(BM_InsertScan_OctoMap)->Arg(2)->Arg(5)->Iterations(kScanCycle)->Unit(b
 
 // --- line-of-sight class counts for 50 m and 150 m links --------------------------
 
-/// A 200 m drift (4 m x 3 m) scanned every 2 m, at 0.5 m.
-const propeml::OccupancyMap& driftMap() {
-  static const std::unique_ptr<propeml::OccupancyMap> map = [] {
-    auto m = std::make_unique<propeml::OccupancyMap>(mapParams(0.5));
+/// A 200 m drift (4 m x 3 m) scanned every 2 m, at 0.5 m; with or without
+/// surface planes (the same OcTree and voxel classes either way).
+const propeml::OccupancyMap& driftMap(bool surface_planes) {
+  static std::map<bool, std::unique_ptr<propeml::OccupancyMap>> maps;
+  std::unique_ptr<propeml::OccupancyMap>& map = maps[surface_planes];
+  if (!map) map = [surface_planes] {
+    propeml::MapParams p = mapParams(0.5);
+    p.surface_planes = surface_planes;
+    auto m = std::make_unique<propeml::OccupancyMap>(p);
     const propeml::BoxWorld world = propeml::straightTunnel(200.0, 4.0, 3.0);
     propeml::LidarModel lidar;
     lidar.azimuth_steps = 512;
@@ -175,8 +180,9 @@ Counts countsOctoMap(const propeml::OccupancyMap& map, const octomap::OcTree& tr
   return n;
 }
 
+/// The raw voxel classes (no surface planes): exactly OctoMap's answer.
 void BM_LosCounts_Propeml(benchmark::State& state) {
-  const auto& map = driftMap();
+  const auto& map = driftMap(false);
   const auto& ls = links(int(state.range(0)));
   // Same answers as the OctoMap way, checked once before timing.
   {
@@ -199,7 +205,7 @@ void BM_LosCounts_Propeml(benchmark::State& state) {
 }
 
 void BM_LosCounts_OctoMap(benchmark::State& state) {
-  const auto& map = driftMap();
+  const auto& map = driftMap(false);
   const auto& ls = links(int(state.range(0)));
   octomap::KeyRay ray;
   std::size_t i = 0;
@@ -210,13 +216,27 @@ void BM_LosCounts_OctoMap(benchmark::State& state) {
   state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
 }
 
+/// With surface planes (the default): surface voxels a link does not meet count as free.
+void BM_LosCounts_PropemlPlanes(benchmark::State& state) {
+  const auto& map = driftMap(true);
+  const auto& ls = links(int(state.range(0)));
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto view = map.read();
+    Counts n = countsPropeml(view, ls[i++ % ls.size()]);
+    benchmark::DoNotOptimize(n);
+  }
+  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
 BENCHMARK(BM_LosCounts_Propeml)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LosCounts_PropemlPlanes)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LosCounts_OctoMap)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
 
 // --- the full feature set (line of sight, two-ray, Fresnel sweep) -----------------
 
 void BM_LinkFeatures(benchmark::State& state) {
-  const auto& map = driftMap();
+  const auto& map = driftMap(true);
   const auto& ls = links(int(state.range(0)));
   const propeml::LinkFeatureExtractor ex;
   std::size_t i = 0;
