@@ -3,7 +3,7 @@
 // them (online), as in the paper's Tables I-III.
 //
 //   propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
-//                [--seed N] [--json FILE] [--save-models DIR]
+//                [--seed N] [--json FILE] [--save-models DIR] [--split-s T]
 
 #include <sys/stat.h>
 
@@ -13,6 +13,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <random>
 #include <sstream>
@@ -29,7 +30,7 @@ using Clock = std::chrono::steady_clock;
 
 const char* kUsage = R"(usage: propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
                     [--seed N] [--json FILE] [--save-models DIR]
-                    [--period S] [--epochs N] [--no-augment]
+                    [--period S] [--epochs N] [--no-augment] [--split-s T]
 
 Trains all 11 models (6 conventional, 5 MLPs) on a random 70 % of the train
 mission's samples and scores them (mean absolute error of the path loss, dB):
@@ -40,6 +41,12 @@ mission's samples and scores them (mean absolute error of the path loss, dB):
            train --epochs (10) epochs on the last period's samples and the
            conventional models are refit on the mission so far; each sample
            is predicted before any update that used it.
+With --split-s T the split is in time instead: the models train on every
+sample of the train mission with t < T s, holdout scores its samples with
+t >= T, and offline / online score only the samples with t >= T of each
+--eval mission (each mission is still replayed from its start, so the map
+and features are those the node would have). `--train M --eval M --split-s T`
+trains on the first part of a mission and evaluates on the rest.
 Prints the MAE tables, the feature correlations with the measured RSS, how
 the map's visibility classes agree with the true line of sight (rss.csv's
 optional `los`) per pair kind, and the fitted parameters; --json writes
@@ -62,6 +69,7 @@ struct Options {
   std::vector<std::string> eval;
   bool online = false;
   bool augment = true;
+  double split_s = std::numeric_limits<double>::quiet_NaN();  ///< --split-s T (NaN: random holdout split)
   std::string json, save_models;
   propeml::EvalParams params;
 };
@@ -101,6 +109,9 @@ Options parse(int argc, char** argv) {
       o.save_models = next();
     } else if (a == "--period") {
       o.params.online_period_s = number(next());
+    } else if (a == "--split-s") {
+      o.split_s = number(next());
+      if (!std::isfinite(o.split_s)) usage("--split-s wants a finite time [s]");
     } else if (a == "--epochs") {
       o.params.online_epochs = int(number(next()));
     } else {
@@ -180,18 +191,33 @@ int main(int argc, char** argv) {
   t_replay = std::chrono::duration<double>(Clock::now() - t0).count();
   if (train.samples.size() < 10) fail(train.name + ": only " + std::to_string(train.samples.size()) + " samples");
 
-  // --- holdout split
-  std::vector<std::size_t> idx(train.samples.size());
-  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
-  std::mt19937_64 rng(opt.params.seed);
-  std::shuffle(idx.begin(), idx.end(), rng);
-  const std::size_t n_train = std::size_t(std::round(opt.params.holdout_train_fraction * double(idx.size())));
-  std::vector<std::size_t> tr(idx.begin(), idx.begin() + long(n_train)), te(idx.begin() + long(n_train), idx.end());
-  std::sort(tr.begin(), tr.end());
-  std::sort(te.begin(), te.end());
+  // --- holdout split: random, or in time (--split-s)
   std::vector<propeml::Sample> train_part, test_part;
-  for (auto i : tr) train_part.push_back(train.samples[i]);
-  for (auto i : te) test_part.push_back(train.samples[i]);
+  if (std::isfinite(opt.split_s)) {
+    for (const auto& s : train.samples) (s.t_s < opt.split_s ? train_part : test_part).push_back(s);
+    if (train_part.size() < 10) {
+      fail(train.name + ": only " + std::to_string(train_part.size()) + " samples before --split-s");
+    }
+    for (auto& e : evals) {
+      e.samples.erase(std::remove_if(e.samples.begin(), e.samples.end(),
+                                     [&](const propeml::Sample& s) { return s.t_s < opt.split_s; }),
+                      e.samples.end());
+      if (e.samples.empty()) fail(e.name + ": no sample at or after --split-s");
+    }
+    std::fprintf(stderr, "[eval] split at t = %.1f s: %zu samples before, %zu after\n", opt.split_s,
+                 train_part.size(), test_part.size());
+  } else {
+    std::vector<std::size_t> idx(train.samples.size());
+    for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+    std::mt19937_64 rng(opt.params.seed);
+    std::shuffle(idx.begin(), idx.end(), rng);
+    const std::size_t n_train = std::size_t(std::round(opt.params.holdout_train_fraction * double(idx.size())));
+    std::vector<std::size_t> tr(idx.begin(), idx.begin() + long(n_train)), te(idx.begin() + long(n_train), idx.end());
+    std::sort(tr.begin(), tr.end());
+    std::sort(te.begin(), te.end());
+    for (auto i : tr) train_part.push_back(train.samples[i]);
+    for (auto i : te) test_part.push_back(train.samples[i]);
+  }
 
   t0 = Clock::now();
   auto models = propeml::ModelSet::create(opt.params.mlp);
