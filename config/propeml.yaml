@@ -55,7 +55,7 @@ learning:                   # online learning (core: LearningParams)
                             #   visibility, shadowing_heuristic, two_ray, knife_edge, reflection_diffraction, nn_vis,
                             #   nn_vox, nn_ref, nn_diff, nn_all
   update_period_s: 60.0     # double [s], [1, 3600]. Online update period (ROS time)
-  epochs: 10                # int, [1, 1000]. MLP epochs per update
+  epochs: 100               # int, [1, 1000]. Most MLP epochs of an update (the held-back newest samples choose how many)
   window_s: 60.0            # double [s], [1, 3600]. MLPs train on the samples of the last window_s
   max_samples: 200000       # int, [100, 1e7]. Samples kept for the conventional refits (oldest dropped)
   mlp:                      # the MLPs (core: MlpParams; must match saved models' shape)

@@ -17,7 +17,7 @@ struct EvalParams {
   double holdout_train_fraction = 0.7;  ///< of the train mission's samples, (0, 1)
   std::uint64_t seed = 1;               ///< holdout split and MLP weights
   double online_period_s = 60.0;        ///< online update every ... of mission time, > 0
-  int online_epochs = 10;               ///< MLP epochs per online update, >= 1
+  int online_epochs = 100;              ///< most MLP epochs of an online update (PathLossModel::update), >= 1
   MlpParams mlp;
   void validate() const;  ///< throws ParamError (`eval.<field>`)
 };
@@ -71,8 +71,9 @@ std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vect
 
 /// Prequential online evaluation of one mission (samples in time order,
 /// as MissionReplay makes them), starting from `models`: every
-/// online_period_s of mission time the MLPs train online_epochs epochs on the
-/// samples of the last period and the conventional models are refit on every
+/// online_period_s of mission time the MLPs are updated on the samples of
+/// the last period (up to online_epochs epochs, guarded: PathLossModel::update)
+/// and the conventional models are refit on every
 /// sample of this mission so far; each sample is predicted by the models as
 /// they were before any update that used it. `models` ends adapted.
 std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sample>& samples,

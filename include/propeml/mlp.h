@@ -4,7 +4,9 @@
 /// Eigen: inputs -> `layers` x `hidden` ReLU units -> 1 linear output.
 /// L2 loss, Adam, mini-batches, early stopping on a validation part; inputs
 /// and target z-scored with statistics learned on the training data and
-/// stored with the model; deterministic for a given seed.
+/// stored with the model; deterministic for a given seed. Online updates are
+/// guarded (updateOnline): applied only if they predict the newest examples
+/// better.
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -62,6 +64,21 @@ struct MlpParams {
   double validation_fraction = 0.2;  ///< held out for early stopping, [0, 0.9]
   int patience = 10;            ///< epochs without validation gain before stopping, [1, 1e5]
   std::uint64_t seed = 1;       ///< weights, shuffling, validation split
+  // The guarded online update (Mlp::updateOnline, the MLP models' update()):
+  /// Newest share of the recent examples held back to judge an update,
+  /// [0, 0.9]; 0: no check, every update trains all its epochs (the rule
+  /// before the guard).
+  double online_holdout_fraction = 0.25;
+  /// An update is applied only if it lowers the MAE on the held-back
+  /// examples by more than this [dB], [0, 100].
+  double online_min_gain_db = 0.3;
+  /// Older examples of this mission (drawn at random, seeded, from before
+  /// the recent ones) trained on with them, per recent example, [0, 100]; 0:
+  /// recent examples only. Keeps an update on one area from forgetting the
+  /// areas the mission saw before; the price: after a change of environment
+  /// within a mission, the older examples of the other one slow the
+  /// adaptation down until they are a minority.
+  double online_rehearsal = 1.0;
 
   /// Throws ParamError (`mlp.<field>`).
   void validate() const {
@@ -78,6 +95,15 @@ struct MlpParams {
       throw bad("validation_fraction", validation_fraction, "must be in [0, 0.9]");
     }
     if (patience < 1 || patience > 100000) throw bad("patience", patience, "must be in [1, 1e5]");
+    if (!(online_holdout_fraction >= 0 && online_holdout_fraction <= 0.9)) {
+      throw bad("online_holdout_fraction", online_holdout_fraction, "must be in [0, 0.9]");
+    }
+    if (!(online_min_gain_db >= 0 && online_min_gain_db <= 100)) {
+      throw bad("online_min_gain_db", online_min_gain_db, "must be in [0, 100] dB");
+    }
+    if (!(online_rehearsal >= 0 && online_rehearsal <= 100)) {
+      throw bad("online_rehearsal", online_rehearsal, "must be in [0, 100]");
+    }
   }
 };
 
@@ -86,6 +112,16 @@ struct MlpTrainReport {
   double train_mse = 0.0;       ///< in target units^2 (dB^2)
   double validation_mse = 0.0;  ///< NaN without a validation part
   bool early_stopped = false;
+};
+
+/// What a guarded online update (Mlp::updateOnline) did.
+struct MlpOnlineReport {
+  bool accepted = false;       ///< the weights changed
+  int epochs = 0;              ///< epochs of the applied update (0: none)
+  std::size_t n_train = 0;     ///< examples the candidate trained on
+  std::size_t n_holdout = 0;   ///< newest examples held back to judge it (0: no check)
+  double holdout_mae_before = std::numeric_limits<double>::quiet_NaN();  ///< current model [dB]
+  double holdout_mae_after = std::numeric_limits<double>::quiet_NaN();   ///< best candidate [dB]
 };
 
 class Mlp {
@@ -133,6 +169,71 @@ class Mlp {
       trained_ = true;
     }
     return fit(X, y, epochs, false);
+  }
+
+  /// The guarded online update. The last `n_recent` columns of (X, y) are
+  /// the recent examples in time order (all columns if n_recent < 0); any
+  /// columns before them are older examples (rehearsal), trained on but
+  /// never held back. The newest online_holdout_fraction of the recent ones
+  /// are held back; a candidate copy trains up to `epochs` epochs (as
+  /// trainOnline) on the other columns, its MAE on the held-back examples
+  /// measured after every epoch, 0 epochs (the current model) included. The
+  /// update is applied only if the best epoch count beats the current
+  /// model's held-back MAE by more than online_min_gain_db: then the model
+  /// continues from its current weights for that many epochs on every
+  /// column. Otherwise the model is left exactly as it was: an update that
+  /// does not predict the newest examples better is not taken. With
+  /// online_holdout_fraction 0 this is trainOnline(X, y, epochs); an
+  /// untrained model is trained from scratch (train()) instead. Errors (bad
+  /// data, divergence) leave the weights as they were.
+  Expected<MlpOnlineReport> updateOnline(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, int epochs,
+                                         Eigen::Index n_recent = -1) {
+    using R = Expected<MlpOnlineReport>;
+    if (auto e = checkData(X, y); !e.empty()) return R::failure(e);
+    if (epochs < 1) return R::failure("updateOnline: epochs must be >= 1");
+    const Eigen::Index N = X.cols();
+    if (n_recent < 0 || n_recent > N) n_recent = N;
+    MlpOnlineReport rep;
+    if (!trained_ || params_.online_holdout_fraction <= 0.0) {
+      auto r = trained_ ? trainOnline(X, y, epochs) : train(X, y);
+      if (!r) return R::failure(r.error());
+      rep.accepted = true;
+      rep.epochs = r->epochs;
+      rep.n_train = std::size_t(N);
+      return rep;
+    }
+    const Eigen::Index n_hold =
+        std::max<Eigen::Index>(1, Eigen::Index(std::llround(params_.online_holdout_fraction * double(n_recent))));
+    if (n_recent < 1 || n_hold >= N) return rep;  // too few examples to judge an update: none
+    const Eigen::Index n_train = N - n_hold;
+    rep.n_train = std::size_t(n_train);
+    rep.n_holdout = std::size_t(n_hold);
+    const Eigen::MatrixXd Xt = X.leftCols(n_train), Xh = X.rightCols(n_hold);
+    const Eigen::VectorXd yt = y.head(n_train), yh = y.tail(n_hold);
+    auto holdoutMae = [&](const Mlp& m) { return (m.predict(Xh) - yh).cwiseAbs().mean(); };
+    rep.holdout_mae_before = holdoutMae(*this);
+    const bool before_finite = std::isfinite(rep.holdout_mae_before);
+    double best = before_finite ? rep.holdout_mae_before : std::numeric_limits<double>::infinity();
+    int best_epochs = 0;
+    Mlp candidate = *this;
+    for (int e = 1; e <= epochs; ++e) {
+      if (!candidate.fit(Xt, yt, 1, false)) break;  // diverged: the epochs so far are the candidates
+      const double m = holdoutMae(candidate);
+      if (std::isfinite(m) && m < best) {
+        best = m;
+        best_epochs = e;
+      }
+    }
+    rep.holdout_mae_after = best_epochs > 0 ? best : rep.holdout_mae_before;
+    // (a current model without a finite held-back MAE loses to any finite candidate)
+    if (best_epochs == 0 || (before_finite && !(best < rep.holdout_mae_before - params_.online_min_gain_db))) {
+      return rep;
+    }
+    auto r = fit(X, y, best_epochs, false);  // restores the weights on failure
+    if (!r) return R::failure(r.error());
+    rep.accepted = true;
+    rep.epochs = best_epochs;
+    return rep;
   }
 
   /// Prediction for one input (n_inputs) / for columns of X.

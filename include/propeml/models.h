@@ -28,10 +28,21 @@ class PathLossModel {
   /// Fits from scratch on the examples (offline training).
   virtual Expected<bool> fit(const std::vector<Example>& examples) = 0;
   /// The online update: `recent` are the examples since the last update,
-  /// `all` every example of the current mission so far. Conventional models
-  /// refit on `all`; MLPs train `epochs` epochs on `recent` from their
-  /// current weights (an untrained MLP is fitted on `all` instead). A failed
-  /// update leaves the model as it was.
+  /// `all` every example of the current mission so far (`recent` its newest
+  /// part), both in time order. Conventional models refit on `all` (a few
+  /// parameters on many examples; not guarded). An MLP's update is guarded
+  /// so that it does not make a model that already fits worse
+  /// (Mlp::updateOnline, MlpParams::online_*): the newest 25 % of `recent`
+  /// are held back; a candidate copy trains from the current weights on the
+  /// rest of `recent` plus as many older examples of the mission (a seeded
+  /// random draw from `all` before `recent`, so that an update on one area
+  /// does not forget the areas seen before) for 1 to `epochs` epochs, and
+  /// the epoch count with the lowest MAE on the held-back examples is
+  /// chosen. Only if that beats the current model's MAE there by more than
+  /// 0.3 dB does the model train that many epochs on all of them, held-back
+  /// examples included; otherwise it stays exactly as it was. An untrained
+  /// MLP is fitted on `all` instead. The value: whether the model changed
+  /// (false: the guard kept it). A failed update leaves the model as it was.
   virtual Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all,
                                 int epochs) = 0;
   /// Predicted path loss [dB]; finite for any finite features.

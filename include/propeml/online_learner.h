@@ -1,9 +1,13 @@
 #pragma once
 /// @file online_learner.h
 /// Online learning of the node (ROS-free): samples stream in; every update
-/// the MLPs train a few epochs on the samples of the last window and the
-/// conventional models refit on every sample of this mission (as
-/// onlineScore() does offline). Predictions always use a consistent snapshot
+/// the MLPs train on the samples of the last window, guarded (an update is
+/// applied only if it predicts the window's newest quarter better: see
+/// PathLossModel::update), and the conventional models refit on every
+/// sample of this mission (as onlineScore() does offline). With window_s
+/// longer than update_period_s the held-back newest samples may include
+/// some the previous update trained on, which favours the current model (a
+/// more cautious check). Predictions always use a consistent snapshot
 /// of the models: training works on a copy that is swapped in when done, so
 /// a caller never waits on training.
 ///
@@ -28,8 +32,9 @@ struct LearningParams {
   std::string default_model = "nn_all";
   /// Online update every ... [s] of ROS time, [1, 3600].
   double update_period_s = 60.0;
-  /// MLP epochs per update, [1, 1000].
-  int epochs = 10;
+  /// The most MLP epochs of an update (the held-back newest samples choose
+  /// how many, 0 included: PathLossModel::update), [1, 1000].
+  int epochs = 100;
   /// MLPs train on the samples of the last window_s [s], [1, 3600].
   double window_s = 60.0;
   /// Samples kept for the conventional refits (the oldest go first), [100, 1e7].
@@ -41,9 +46,10 @@ struct LearningParams {
 /// What one update did.
 struct UpdateReport {
   bool ran = false;            ///< false: no new sample since the last update
-  std::size_t recent = 0;      ///< samples the MLPs trained on
+  std::size_t recent = 0;      ///< samples of the MLPs' window (`recent` of PathLossModel::update)
   std::size_t all = 0;         ///< samples the conventional models refit on
   std::vector<std::string> errors;  ///< models whose update failed (they stay as they were)
+  std::vector<std::string> kept;    ///< MLPs whose guarded update was not applied (PathLossModel::update)
   double train_s = 0.0;        ///< wall time of the training
   /// Prequential MAE [dB] of each model on the samples that arrived since the
   /// previous update, predicted by the models as they were when each arrived.

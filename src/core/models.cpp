@@ -4,11 +4,14 @@
 
 #include <ceres/ceres.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <functional>
 #include <iomanip>
+#include <iterator>
+#include <random>
 #include <sstream>
 
 namespace propeml {
@@ -290,16 +293,29 @@ class MlpModel : public PathLossModel {
   }
 
   Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all, int epochs) override {
-    if (recent.empty()) return true;
+    if (recent.empty()) return false;
     // An untrained network (no starting model) gets a full fit on everything
     // so far first: a few epochs from random weights predict nonsense.
     if (!mlp_.trained()) return fit(all.empty() ? recent : all);
+    // Guarded (Mlp::updateOnline): applied only if it predicts the newest
+    // recent examples better. It trains on the recent examples and, first,
+    // online_rehearsal times as many older ones of this mission (`all`
+    // before `recent`, a seeded random draw in time order).
+    std::vector<Example> ex;
+    const std::size_t n_older = all.size() > recent.size() ? all.size() - recent.size() : 0;
+    const std::size_t n_rehearse =
+        std::min(n_older, std::size_t(std::llround(mlp_.params().online_rehearsal * double(recent.size()))));
+    if (n_rehearse > 0) {
+      std::mt19937_64 rng(mlp_.params().seed ^ (0xD1B54A32D192ED03ull * std::uint64_t(all.size())));
+      std::sample(all.begin(), all.begin() + long(n_older), std::back_inserter(ex), n_rehearse, rng);
+    }
+    ex.insert(ex.end(), recent.begin(), recent.end());
     Eigen::MatrixXd X;
     Eigen::VectorXd y;
-    matrices(recent, X, y);
-    auto r = mlp_.trainOnline(X, y, epochs);  // restores its weights on failure
+    matrices(ex, X, y);
+    auto r = mlp_.updateOnline(X, y, epochs, Eigen::Index(recent.size()));  // a failure restores the weights
     if (!r) return Expected<bool>::failure(name_ + ": " + r.error());
-    return true;
+    return r->accepted;
   }
 
   double predict(const LinkFeatureSet& f) const override {

@@ -104,7 +104,11 @@ UpdateReport OnlineLearner::update() {
   ModelSet next(*current);  // train a copy; predictions keep using `current`
   for (auto& m : next.models()) {
     auto r = m->update(recent, all, params_.epochs);
-    if (!r) rep.errors.push_back(r.error());
+    if (!r) {
+      rep.errors.push_back(r.error());
+    } else if (!r.value()) {
+      rep.kept.push_back(m->name());
+    }
   }
   rep.train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   rep.ran = true;

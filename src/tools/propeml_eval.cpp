@@ -30,17 +30,25 @@ using Clock = std::chrono::steady_clock;
 
 const char* kUsage = R"(usage: propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
                     [--seed N] [--json FILE] [--save-models DIR]
-                    [--period S] [--epochs N] [--no-augment] [--split-s T]
+                    [--period S] [--epochs N] [--online-holdout F] [--online-min-gain DB]
+                    [--online-rehearsal R] [--no-augment] [--split-s T]
 
 Trains all 11 models (6 conventional, 5 MLPs) on a random 70 % of the train
 mission's samples and scores them (mean absolute error of the path loss, dB):
   holdout  on the other 30 % of the train mission;
   offline  on every sample of each --eval mission;
   online   (--online) on each --eval mission, replayed in time order from the
-           offline models: every --period s (60) of mission time the MLPs
-           train --epochs (10) epochs on the last period's samples and the
-           conventional models are refit on the mission so far; each sample
-           is predicted before any update that used it.
+           offline models: every --period s (60) of mission time the
+           conventional models are refit on the mission so far and each MLP
+           is updated on the last period's samples, guarded: a copy trains
+           up to --epochs (100) epochs on them (and on --online-rehearsal
+           (1) times as many older samples of the mission) but the newest
+           --online-holdout (0.25) of them; the epoch count that predicts
+           those best is taken, and only if it beats the current model there
+           by more than --online-min-gain dB (0.3), as many epochs on all of
+           them; otherwise the MLP stays as it was. (--online-holdout 0
+           --online-rehearsal 0 --epochs 10: the unguarded rule before.)
+           Each sample is predicted before any update that used it.
 With --split-s T the split is in time instead: the models train on every
 sample of the train mission with t < T s, holdout scores its samples with
 t >= T, and offline / online score only the samples with t >= T of each
@@ -109,6 +117,12 @@ Options parse(int argc, char** argv) {
       o.save_models = next();
     } else if (a == "--period") {
       o.params.online_period_s = number(next());
+    } else if (a == "--online-holdout") {
+      o.params.mlp.online_holdout_fraction = number(next());
+    } else if (a == "--online-min-gain") {
+      o.params.mlp.online_min_gain_db = number(next());
+    } else if (a == "--online-rehearsal") {
+      o.params.mlp.online_rehearsal = number(next());
     } else if (a == "--split-s") {
       o.split_s = number(next());
       if (!std::isfinite(o.split_s)) usage("--split-s wants a finite time [s]");
