@@ -31,7 +31,8 @@ using Clock = std::chrono::steady_clock;
 const char* kUsage = R"(usage: propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
                     [--seed N] [--json FILE] [--save-models DIR]
                     [--period S] [--epochs N] [--online-holdout F] [--online-min-gain DB]
-                    [--online-rehearsal R] [--no-augment] [--split-s T]
+                    [--online-rehearsal R] [--no-augment] [--split-s T] [--no-surface-planes]
+                    [--end-clearance-m M]
 
 Trains all 11 models (6 conventional, 5 MLPs) on a random 70 % of the train
 mission's samples and scores them (mean absolute error of the path loss, dB):
@@ -78,6 +79,8 @@ struct Options {
   bool online = false;
   bool augment = true;
   double split_s = std::numeric_limits<double>::quiet_NaN();  ///< --split-s T (NaN: random holdout split)
+  propeml::MapParams map;  ///< --no-surface-planes: map.surface_planes = false
+  double end_clearance_m = propeml::FeatureParams().end_clearance_m;  ///< --end-clearance-m M
   std::string json, save_models;
   propeml::EvalParams params;
 };
@@ -107,6 +110,10 @@ Options parse(int argc, char** argv) {
       o.online = true;
     } else if (a == "--no-augment") {
       o.augment = false;
+    } else if (a == "--no-surface-planes") {
+      o.map.surface_planes = false;
+    } else if (a == "--end-clearance-m") {
+      o.end_clearance_m = number(next());
     } else if (a == "--seed") {
       const double s = number(next());
       if (s < 0 || s != std::floor(s)) usage("--seed wants a non-negative integer");
@@ -136,6 +143,9 @@ Options parse(int argc, char** argv) {
   o.params.mlp.seed = o.params.seed;
   try {
     o.params.validate();
+    propeml::FeatureParams fp;
+    fp.end_clearance_m = o.end_clearance_m;
+    fp.validate();
   } catch (const propeml::ParamError& e) {
     usage(e.what());
   }
@@ -149,7 +159,8 @@ struct MissionData {
   std::map<std::string, propeml::VisibilityAgreement> visibility;
 };
 
-MissionData replay(const std::string& dir, bool augment) {
+MissionData replay(const std::string& dir, bool augment, const propeml::MapParams& map_params,
+                   double end_clearance_m) {
   const auto t0 = Clock::now();
   propeml::LoadReport report;
   auto mission = propeml::loadMission(dir, &report);
@@ -157,9 +168,10 @@ MissionData replay(const std::string& dir, bool augment) {
   for (const auto& w : report.warnings) std::cerr << "warning: " << w << "\n";
   propeml::FeatureParams fp;
   fp.carrier_frequency_hz = mission->carrier_frequency_hz;
+  fp.end_clearance_m = end_clearance_m;
   propeml::ReplayParams rp;
   rp.augment = augment;
-  propeml::MissionReplay r(mission.value(), propeml::MapParams(), fp, rp);
+  propeml::MissionReplay r(mission.value(), map_params, fp, rp);
   propeml::ReplayStats st;
   MissionData d{mission->name, r.runAll(&st), {}};
   d.visibility = propeml::visibilityAgreement(d.samples, mission.value());
@@ -199,9 +211,9 @@ int main(int argc, char** argv) {
   double t_replay = 0, t_train = 0, t_online = 0;
 
   auto t0 = Clock::now();
-  const MissionData train = replay(opt.train, opt.augment);
+  const MissionData train = replay(opt.train, opt.augment, opt.map, opt.end_clearance_m);
   std::vector<MissionData> evals;
-  for (const auto& e : opt.eval) evals.push_back(replay(e, opt.augment));
+  for (const auto& e : opt.eval) evals.push_back(replay(e, opt.augment, opt.map, opt.end_clearance_m));
   t_replay = std::chrono::duration<double>(Clock::now() - t0).count();
   if (train.samples.size() < 10) fail(train.name + ": only " + std::to_string(train.samples.size()) + " samples");
 
