@@ -555,6 +555,10 @@ void PropemlNode::learningLoop() {
       }
       os << " (n=" << ps->second.n << ")";
     }
+    if (!rep.kept.empty()) {
+      os << "; not applied (no better on the newest samples):";
+      for (const std::string& m : rep.kept) os << " " << m;
+    }
     ROS_INFO_STREAM(os.str());
     for (const std::string& e : rep.errors) ROS_WARN_STREAM("propeml: update kept the previous model: " << e);
     publishEnvironment();
