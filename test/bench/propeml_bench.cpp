@@ -180,6 +180,17 @@ Counts countsOctoMap(const propeml::OccupancyMap& map, const octomap::OcTree& tr
   return n;
 }
 
+/// Times propeml's class counts over the links, one read view per link.
+void timeLosCounts(benchmark::State& state, const propeml::OccupancyMap& map, const std::vector<Link>& ls) {
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto view = map.read();
+    Counts n = countsPropeml(view, ls[i++ % ls.size()]);
+    benchmark::DoNotOptimize(n);
+  }
+  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
 /// The raw voxel classes (no surface planes): exactly OctoMap's answer.
 void BM_LosCounts_Propeml(benchmark::State& state) {
   const auto& map = driftMap(false);
@@ -195,13 +206,7 @@ void BM_LosCounts_Propeml(benchmark::State& state) {
       }
     }
   }
-  std::size_t i = 0;
-  for (auto _ : state) {
-    auto view = map.read();
-    Counts n = countsPropeml(view, ls[i++ % ls.size()]);
-    benchmark::DoNotOptimize(n);
-  }
-  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+  timeLosCounts(state, map, ls);
 }
 
 void BM_LosCounts_OctoMap(benchmark::State& state) {
@@ -218,15 +223,7 @@ void BM_LosCounts_OctoMap(benchmark::State& state) {
 
 /// With surface planes (the default): surface voxels a link does not meet count as free.
 void BM_LosCounts_PropemlPlanes(benchmark::State& state) {
-  const auto& map = driftMap(true);
-  const auto& ls = links(int(state.range(0)));
-  std::size_t i = 0;
-  for (auto _ : state) {
-    auto view = map.read();
-    Counts n = countsPropeml(view, ls[i++ % ls.size()]);
-    benchmark::DoNotOptimize(n);
-  }
-  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+  timeLosCounts(state, driftMap(true), links(int(state.range(0))));
 }
 
 BENCHMARK(BM_LosCounts_Propeml)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
