@@ -460,7 +460,14 @@ class OccupancyMap {
   octomap::Pointcloud cloud_;
   std::unordered_map<std::uint64_t, HitStats> hit_stats_;  // guarded by write_mutex_
   std::uint64_t scan_count_ = 0;
-  std::vector<std::pair<std::uint64_t, octomap::OcTreeKey>> touched_;  // voxels hit by this scan
+  /// Voxels hit by this scan: id, key and their sums (unordered_map
+  /// elements stay put while the map grows, so the pointers stay valid).
+  struct Touched {
+    std::uint64_t id;
+    octomap::OcTreeKey key;
+    const HitStats* hits;
+  };
+  std::vector<Touched> touched_;
   std::vector<std::pair<std::uint64_t, SurfacePlane>> plane_updates_;
   std::vector<std::uint64_t> plane_removals_;
   std::unordered_map<std::uint64_t, SurfacePlane> fresh_planes_;  // this scan's own fits

@@ -337,7 +337,7 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
         HitStats& h = hit_stats_[id];
         if (h.last_scan != scan_count_) {
           h.last_scan = scan_count_;
-          touched_.emplace_back(id, k);
+          touched_.push_back({id, k, &h});
         }
         h.add(pd - coder_.centre(k), (sensor_origin - pd) / std::sqrt(range_sq));
       }
@@ -359,20 +359,20 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   // Own planes first, then the voxels without one try their neighbours'
   // (this scan's new planes included).
   fresh_planes_.clear();
-  for (const auto& [id, k] : touched_) {
+  for (const Touched& t : touched_) {
     SurfacePlane plane;
-    if (hit_stats_[id].fit(params_.surface_max_thickness_m, params_.resolution_m, plane)) {
-      fresh_planes_[id] = plane;
-      plane_updates_.emplace_back(id, plane);
+    if (t.hits->fit(params_.surface_max_thickness_m, params_.resolution_m, plane)) {
+      fresh_planes_[t.id] = plane;
+      plane_updates_.emplace_back(t.id, plane);
     }
   }
-  for (const auto& [id, k] : touched_) {
-    if (fresh_planes_.count(id)) continue;
+  for (const Touched& t : touched_) {
+    if (fresh_planes_.count(t.id)) continue;
     SurfacePlane plane;
-    if (extendNeighbourPlane(k, hit_stats_[id], plane)) {
-      plane_updates_.emplace_back(id, plane);
+    if (extendNeighbourPlane(t.key, *t.hits, plane)) {
+      plane_updates_.emplace_back(t.id, plane);
     } else {
-      plane_removals_.push_back(id);
+      plane_removals_.push_back(t.id);
     }
   }
 
