@@ -47,6 +47,7 @@ add_service_files(FILES
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
+find_package(CLI11 REQUIRED)  # the command-line tools' argument parsing (header-only)
   INCLUDE_DIRS include
   LIBRARIES propeml_core propeml_ros
   CATKIN_DEPENDS message_runtime roscpp std_msgs geometry_msgs sensor_msgs nav_msgs
@@ -67,11 +68,11 @@ set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # ----------------------------------------------------------------------------
 # Command-line tools (need no roscore; rosrun-able from devel/lib/propeml)
 add_executable(propeml_features src/tools/propeml_features.cpp)
-target_link_libraries(propeml_features PRIVATE propeml_core)
+target_link_libraries(propeml_features PRIVATE propeml_core CLI11::CLI11)
 target_compile_options(propeml_features PRIVATE ${PROPEML_WARNINGS})
 
 add_executable(propeml_eval src/tools/propeml_eval.cpp)
-target_link_libraries(propeml_eval PRIVATE propeml_core)
+target_link_libraries(propeml_eval PRIVATE propeml_core CLI11::CLI11)
 target_compile_options(propeml_eval PRIVATE ${PROPEML_WARNINGS})
 
 install(TARGETS propeml_core

@@ -26,6 +26,8 @@ PKGS=(
   libtf2-msgs-dev libpcl-conversions-dev
   # core library dependencies
   libeigen3-dev liboctomap-dev libpcl-dev libceres-dev
+  # command-line tools' argument parsing
+  libcli11-dev
   # tests and benchmarks
   libgtest-dev googletest libbenchmark-dev
   # visualisation (rviz under Xvfb, screenshots)

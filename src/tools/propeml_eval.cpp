@@ -23,30 +23,30 @@
 #include "propeml/evaluation.h"
 #include "propeml/mission.h"
 #include "propeml/replay.h"
+#include "cli.h"
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
 
-const char* kUsage = R"(usage: propeml_eval --train MISSION_DIR [--eval MISSION_DIR ...] [--online]
-                    [--seed N] [--json FILE] [--save-models DIR]
-                    [--period S] [--epochs N] [--online-holdout F] [--online-min-gain DB]
-                    [--online-rehearsal R] [--no-augment] [--split-s T] [--no-surface-planes]
-                    [--end-clearance-m M]
+const char* kDescription =
+    "Trains the 11 PropEM-L models on one mission and scores them there (holdout), on other missions "
+    "(offline) and while adapting to them (online).";
 
+const char* kFooter = R"(
 Trains all 11 models (6 conventional, 5 MLPs) on a random 70 % of the train
 mission's samples and scores them (mean absolute error of the path loss, dB):
   holdout  on the other 30 % of the train mission;
   offline  on every sample of each --eval mission;
   online   (--online) on each --eval mission, replayed in time order from the
-           offline models: every --period s (60) of mission time the
+           offline models: every --period s of mission time the
            conventional models are refit on the mission so far and each MLP
            is updated on the last period's samples, guarded: a copy trains
-           up to --epochs (100) epochs on them (and on --online-rehearsal
-           (1) times as many older samples of the mission) but the newest
-           --online-holdout (0.25) of them; the epoch count that predicts
+           up to --epochs epochs on them (and on --online-rehearsal
+           times as many older samples of the mission) but the newest
+           --online-holdout of them; the epoch count that predicts
            those best is taken, and only if it beats the current model there
-           by more than --online-min-gain dB (0.3), as many epochs on all of
+           by more than --online-min-gain dB, as many epochs on all of
            them; otherwise the MLP stays as it was. (--online-holdout 0
            --online-rehearsal 0 --epochs 10: the unguarded rule before.)
            Each sample is predicted before any update that used it.
@@ -61,12 +61,9 @@ the map's visibility classes agree with the true line of sight (rss.csv's
 optional `los`) per pair kind, and the fitted parameters; --json writes
 them; --save-models writes the models
 trained on the train mission (DIR/<model>.model, for the node).
-)";
 
-[[noreturn]] void usage(const std::string& msg) {
-  std::cerr << "propeml_eval: " << msg << "\n(see propeml_eval --help)\n";
-  std::exit(2);
-}
+Exit status: 0 ok; 1 a mission could not be read or the run failed; 2 bad
+command line.)";
 
 [[noreturn]] void fail(const std::string& msg) {
   std::cerr << "propeml_eval: " << msg << "\n";
@@ -87,59 +84,41 @@ struct Options {
 
 Options parse(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) usage(a + " needs a value");
-      return argv[++i];
-    };
-    auto number = [&](const std::string& s) {
-      char* end = nullptr;
-      const double v = std::strtod(s.c_str(), &end);
-      if (s.empty() || *end) usage(a + ": '" + s + "' is not a number");
-      return v;
-    };
-    if (a == "--help" || a == "-h") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (a == "--train") {
-      o.train = next();
-    } else if (a == "--eval") {
-      o.eval.push_back(next());
-    } else if (a == "--online") {
-      o.online = true;
-    } else if (a == "--no-augment") {
-      o.augment = false;
-    } else if (a == "--no-surface-planes") {
-      o.map.surface_planes = false;
-    } else if (a == "--end-clearance-m") {
-      o.end_clearance_m = number(next());
-    } else if (a == "--seed") {
-      const double s = number(next());
-      if (s < 0 || s != std::floor(s)) usage("--seed wants a non-negative integer");
-      o.params.seed = std::uint64_t(s);
-    } else if (a == "--json") {
-      o.json = next();
-    } else if (a == "--save-models") {
-      o.save_models = next();
-    } else if (a == "--period") {
-      o.params.online_period_s = number(next());
-    } else if (a == "--online-holdout") {
-      o.params.mlp.online_holdout_fraction = number(next());
-    } else if (a == "--online-min-gain") {
-      o.params.mlp.online_min_gain_db = number(next());
-    } else if (a == "--online-rehearsal") {
-      o.params.mlp.online_rehearsal = number(next());
-    } else if (a == "--split-s") {
-      o.split_s = number(next());
-      if (!std::isfinite(o.split_s)) usage("--split-s wants a finite time [s]");
-    } else if (a == "--epochs") {
-      o.params.online_epochs = int(number(next()));
-    } else {
-      usage("unknown argument '" + a + "'");
-    }
-  }
-  if (o.train.empty()) usage("--train MISSION_DIR is required");
+  CLI::App app(kDescription, "propeml_eval");
+  propeml::cli::configure(app);
+  app.footer(kFooter);
+  app.add_option("--train", o.train, "mission directory to train on")->required()->type_name("MISSION_DIR");
+  app.add_option("--eval", o.eval, "mission directory to score offline / online on (repeatable)")
+      ->type_name("MISSION_DIR")
+      ->allow_extra_args(false);
+  app.add_flag("--online", o.online, "also score online learning on each --eval mission");
+  app.add_option("--seed", o.params.seed, "holdout split and MLP weights")
+      ->type_name("N")
+      ->check(propeml::cli::nonNegativeInteger());
+  app.add_option("--json", o.json, "write the results as JSON")->type_name("FILE");
+  app.add_option("--save-models", o.save_models, "write the models trained on the train mission")
+      ->type_name("DIR");
+  app.add_option("--period", o.params.online_period_s, "online update period of mission time [s]")
+      ->type_name("S");
+  app.add_option("--epochs", o.params.online_epochs, "most MLP epochs of an online update")->type_name("N");
+  app.add_option("--online-holdout", o.params.mlp.online_holdout_fraction,
+                 "share of an update's newest samples held back to choose the epochs")
+      ->type_name("F");
+  app.add_option("--online-min-gain", o.params.mlp.online_min_gain_db,
+                 "gain on the held-back samples an update must beat [dB]")
+      ->type_name("DB");
+  app.add_option("--online-rehearsal", o.params.mlp.online_rehearsal,
+                 "older samples of the mission per new one in an update")
+      ->type_name("R");
+  app.add_flag_function("--no-augment", [&o](std::int64_t) { o.augment = false; }, "no noise-floor samples for silent links");
+  app.add_option("--split-s", o.split_s, "split the train mission in time at T [s] instead of at random")
+      ->type_name("T")
+      ->default_str("none: random split")
+      ->check(propeml::cli::finite());
+  app.add_flag_function("--no-surface-planes", [&o](std::int64_t) { o.map.surface_planes = false; },
+               "every occupied voxel solid (the features before the surface planes)");
+  app.add_option("--end-clearance-m", o.end_clearance_m, "features.end_clearance_m")->type_name("M");
+  propeml::cli::parseOrExit(app, argc, argv);
   o.params.mlp.seed = o.params.seed;
   try {
     o.params.validate();
@@ -147,7 +126,7 @@ Options parse(int argc, char** argv) {
     fp.end_clearance_m = o.end_clearance_m;
     fp.validate();
   } catch (const propeml::ParamError& e) {
-    usage(e.what());
+    propeml::cli::usageError(app, e.what());
   }
   return o;
 }
