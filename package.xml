@@ -30,6 +30,7 @@
   <depend>visualization_msgs</depend>
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
+  <depend>tf2_eigen</depend>
   <depend>tf2_msgs</depend>
   <depend>rosbag_storage</depend>
   <exec_depend>rosbag</exec_depend>

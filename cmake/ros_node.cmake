@@ -4,7 +4,14 @@ add_library(propeml_ros
   src/ros/conversions.cpp
   src/ros/node_params.cpp
   src/ros/params_loader.cpp
-  src/ros/propeml_node.cpp)
+  src/ros/cloud_integrator.cpp
+  src/ros/learning_worker.cpp
+  src/ros/markers.cpp
+  src/ros/node_context.cpp
+  src/ros/propeml_node.cpp
+  src/ros/query_services.cpp
+  src/ros/robot_inputs.cpp
+  src/ros/signal_map_worker.cpp)
 target_include_directories(propeml_ros PUBLIC include ${CATKIN_DEVEL_PREFIX}/${CATKIN_GLOBAL_INCLUDE_DESTINATION})
 target_include_directories(propeml_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_link_libraries(propeml_ros PUBLIC propeml_core ${catkin_LIBRARIES})

@@ -1,0 +1,50 @@
+#pragma once
+/// @file learning_worker.h
+/// The learning worker of propeml_node: every learning.update_period_s one
+/// OnlineLearner::update() on a thread of its own, its log line, the
+/// per-minute online MAE and ~environment.
+
+#include <ros/node_handle.h>
+#include <ros/publisher.h>
+
+#include <mutex>
+
+#include "propeml/ros/node_context.h"
+#include "propeml/ros/periodic_worker.h"
+
+namespace propeml {
+
+class LearningWorker {
+ public:
+  /// Advertises ~environment (latched) on `pnh` and publishes it once.
+  LearningWorker(NodeContext& ctx, ros::NodeHandle& pnh);
+
+  void start() { worker_.start(); }
+  void trigger() { worker_.trigger(); }
+  void stop() { worker_.stop(); }
+
+  /// ~environment from the current models and scores.
+  void publishEnvironment();
+  /// Logs the minutes of online MAE not logged yet (`all`: also the last,
+  /// maybe incomplete, minute) and, with `all`, the MAE over the whole run.
+  void logScores(bool all);
+
+  /// ROS wall clock of the last update that ran, and whether it had errors.
+  struct Health {
+    double last_update_s = 0.0;  ///< ROS time of the last update that ran; 0: none yet
+    bool last_errors = false;    ///< it kept a previous model because of an error
+  };
+  Health health() const;
+
+ private:
+  void update();
+
+  NodeContext& ctx_;
+  ros::Publisher env_pub_;
+  mutable std::mutex mutex_;  // guards minutes_logged_, health_
+  std::size_t minutes_logged_ = 0;
+  Health health_;
+  PeriodicWorker worker_;
+};
+
+}  // namespace propeml

@@ -1,0 +1,34 @@
+#pragma once
+/// @file markers.h
+/// The node's rviz markers as pure functions of the core types (no node
+/// state, no roscore): unit-tested in test/ros/unit/test_markers.cpp.
+
+#include <std_msgs/Header.h>
+#include <visualization_msgs/MarkerArray.h>
+
+#include <Eigen/Geometry>
+#include <cstddef>
+#include <string>
+
+#include "propeml/occupancy_map.h"
+#include "propeml/signal_map.h"
+#include "propeml/top_view.h"
+
+namespace propeml {
+
+/// ~signal_map_markers: the cells colour-coded by RSS (namespace `rss_link`,
+/// opaque; `rss_no_link`, faint: below the connectivity threshold; an empty
+/// one is a DELETE), a colour bar with dBm labels beside `known_bounds`
+/// (`legend`) and every radio as a sphere with its label (`radios`).
+/// `model` names the model in the legend's title.
+visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen::AlignedBox3d& known_bounds,
+                                                 const TopViewParams& colours, const std::string& model,
+                                                 const std_msgs::Header& header);
+
+/// ~map_markers: one CUBE_LIST (namespace `occupied`) of the map's occupied
+/// voxels inside `bounds`, grey by height, at most `max_voxels` of them.
+/// The map is read one x slice at a time (integration is not held up).
+visualization_msgs::Marker occupiedVoxelsMarker(const OccupancyMap& map, const Eigen::AlignedBox3d& bounds,
+                                                const std_msgs::Header& header, std::size_t max_voxels = 300000);
+
+}  // namespace propeml

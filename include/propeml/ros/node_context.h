@@ -1,0 +1,70 @@
+#pragma once
+/// @file node_context.h
+/// The state the parts of propeml_node share (see propeml_node.h): the
+/// parameters, the map, the learner, the radio tracks, tf, the last signal
+/// map and the counters of ~status. Each part holds a reference to it; the
+/// node owns it and outlives every part.
+
+#include <tf2_ros/buffer.h>
+
+#include <atomic>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "propeml/link_features.h"
+#include "propeml/link_sampler.h"
+#include "propeml/occupancy_map.h"
+#include "propeml/online_learner.h"
+#include "propeml/ros/node_params.h"
+#include "propeml/signal_map.h"
+
+namespace propeml {
+
+/// The counters of NodeStatus (every one since the start).
+struct NodeCounters {
+  std::atomic<std::uint64_t> scans_received{0}, scans_integrated{0}, scans_no_tf{0}, scans_queue_full{0},
+      scans_bad{0}, points_integrated{0}, rss_received{0}, rss_unknown_radio{0}, rss_unknown_position{0},
+      rss_degenerate{0}, signal_refreshes{0};
+  std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
+};
+
+/// Raises `a` to `v` if v is larger (lock-free).
+inline void atomicMax(std::atomic<double>& a, double v) {
+  double cur = a.load();
+  while (v > cur && !a.compare_exchange_weak(cur, v)) {
+  }
+}
+
+struct NodeContext {
+  /// Throws std::runtime_error if the starting models cannot be loaded.
+  explicit NodeContext(const NodeParams& p);
+
+  const NodeParams params;
+  OccupancyMap map;  ///< thread-safe (see occupancy_map.h)
+  const LinkFeatureExtractor extractor;
+  std::unique_ptr<OnlineLearner> learner;  ///< thread-safe
+  tf2_ros::Buffer tf_buffer;               ///< thread-safe
+
+  std::mutex sampler_mutex;  ///< guards sampler and last_pose_t
+  LinkSampler sampler;
+  /// robot radio id -> stamp of its latest pose sample (tf or topic)
+  std::map<std::string, double> last_pose_t;
+
+  NodeCounters counters;
+
+  /// Computes the features of `s` on the map and hands it to the learner; a
+  /// sample whose features cannot be computed is counted (rss_degenerate).
+  void addSample(Sample& s);
+
+  std::shared_ptr<const SignalMap> signalMap() const;
+  void setSignalMap(std::shared_ptr<const SignalMap> m);
+
+ private:
+  mutable std::mutex signal_mutex_;
+  std::shared_ptr<const SignalMap> signal_map_;
+};
+
+}  // namespace propeml

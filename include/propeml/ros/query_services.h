@@ -1,0 +1,41 @@
+#pragma once
+/// @file query_services.h
+/// The services of propeml_node (README "Services"): link features and RSS
+/// predictions on the current map, saving / loading the models, writing the
+/// signal map. Each runs on a spinner thread; none waits on integration.
+
+#include <ros/node_handle.h>
+#include <ros/service_server.h>
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "propeml/GetLinkFeatures.h"
+#include "propeml/LoadModels.h"
+#include "propeml/PredictRss.h"
+#include "propeml/SaveModels.h"
+#include "propeml/SaveSignalMap.h"
+#include "propeml/ros/node_context.h"
+
+namespace propeml {
+
+class QueryServices {
+ public:
+  /// Advertises the services on `pnh`; `on_models_loaded` runs after a
+  /// successful load_models (the node republishes ~environment).
+  QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::function<void()> on_models_loaded);
+
+  bool getLinkFeatures(propeml::GetLinkFeatures::Request& req, propeml::GetLinkFeatures::Response& res);
+  bool predictRss(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res);
+  bool saveModels(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res);
+  bool loadModels(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res);
+  bool saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res);
+
+ private:
+  NodeContext& ctx_;
+  std::function<void()> on_models_loaded_;
+  std::vector<ros::ServiceServer> services_;
+};
+
+}  // namespace propeml

@@ -1,0 +1,44 @@
+#pragma once
+/// @file signal_map_worker.h
+/// The signal-map worker of propeml_node: every signal_map.refresh_period_s
+/// a new map of the static radios with the default model, on a thread of
+/// its own, published on ~signal_map, ~signal_map_markers and ~map_markers.
+
+#include <ros/node_handle.h>
+#include <ros/publisher.h>
+
+#include <string>
+#include <vector>
+
+#include "propeml/ros/node_context.h"
+#include "propeml/ros/periodic_worker.h"
+
+namespace propeml {
+
+class SignalMapWorker {
+ public:
+  /// Advertises the three topics (latched) on `pnh`.
+  SignalMapWorker(NodeContext& ctx, ros::NodeHandle& pnh);
+
+  void start() { worker_.start(); }
+  void trigger() { worker_.trigger(); }
+  void stop() { worker_.stop(); }
+
+  /// The static radios whose position is known (their latest one).
+  static std::vector<StaticRadio> staticRadios(NodeContext& ctx);
+
+  /// The last refresh's error ("" if it succeeded or was skipped).
+  std::string lastError() const;
+
+ private:
+  void refresh();
+  void publish(const SignalMap& m);
+
+  NodeContext& ctx_;
+  ros::Publisher cloud_pub_, markers_pub_, map_markers_pub_;
+  mutable std::mutex mutex_;
+  std::string last_error_;
+  PeriodicWorker worker_;
+};
+
+}  // namespace propeml

@@ -1,0 +1,118 @@
+#include "propeml/ros/cloud_integrator.h"
+
+#include <ros/console.h>
+#include <tf2_eigen/tf2_eigen.h>
+
+#include <chrono>
+
+#include "propeml/ros/conversions.h"
+
+namespace propeml {
+
+void CloudIntegrator::start() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  stop_ = false;
+  if (!thread_.joinable()) thread_ = std::thread(&CloudIntegrator::loop, this);
+}
+
+void CloudIntegrator::stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void CloudIntegrator::enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, std::size_t robot) {
+  ++ctx_.counters.scans_received;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (int(queue_.size()) >= ctx_.params.scan_queue_size) {
+    queue_.pop_front();
+    ++ctx_.counters.scans_queue_full;
+    ROS_WARN_THROTTLE(5.0, "propeml: integration is behind, oldest queued cloud dropped (%lu so far)",
+                      static_cast<unsigned long>(ctx_.counters.scans_queue_full.load()));
+  }
+  queue_.push_back({cloud, robot, ros::Time::now()});
+  cv_.notify_one();
+}
+
+std::size_t CloudIntegrator::clear() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::size_t n = queue_.size();
+  queue_.clear();
+  return n;
+}
+
+bool CloudIntegrator::cloudTransform(const NodeContext& ctx, const sensor_msgs::PointCloud2& cloud,
+                                     std::size_t robot, Eigen::Isometry3d& T, std::string& why) {
+  const RobotParams& r = ctx.params.robots[robot];
+  const std::string& frame = cloud.header.frame_id.empty() ? r.frame : cloud.header.frame_id;
+  try {
+    T = tf2::transformToEigen(ctx.tf_buffer.lookupTransform(ctx.params.map_frame, frame, cloud.header.stamp));
+    return true;
+  } catch (const tf2::TransformException& e) {
+    why = e.what();
+    return false;
+  }
+}
+
+void CloudIntegrator::loop() {
+  bool idle = true;  // the last pass found no cloud ready
+  while (true) {
+    Pending pc;
+    Eigen::Isometry3d T;
+    bool ready = false;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      // Wait only when there is nothing to do: for a new cloud, or (clouds
+      // waiting for their transform) at most 5 ms before looking again.
+      if (idle && !stop_) cv_.wait_for(lock, std::chrono::milliseconds(5));
+      if (stop_) return;
+      const ros::Time now = ros::Time::now();
+      for (auto it = queue_.begin(); it != queue_.end();) {
+        std::string why;
+        if (cloudTransform(ctx_, *it->cloud, it->robot, T, why)) {
+          pc = *it;
+          queue_.erase(it);
+          ready = true;
+          break;
+        }
+        if ((now - it->arrived).toSec() > ctx_.params.transform_timeout_s) {
+          ++ctx_.counters.scans_no_tf;
+          ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s (frame %s) dropped: no transform to %s within %.2f s: %s",
+                            ctx_.params.robots[it->robot].id.c_str(), it->cloud->header.frame_id.c_str(),
+                            ctx_.params.map_frame.c_str(), ctx_.params.transform_timeout_s, why.c_str());
+          it = queue_.erase(it);
+        } else {
+          ++it;
+        }
+      }
+    }
+    idle = !ready;
+    if (ready) integrate(pc, T);
+  }
+}
+
+void CloudIntegrator::integrate(const Pending& pc, const Eigen::Isometry3d& T) {
+  const std::string& robot = ctx_.params.robots[pc.robot].id;
+  auto pts = cloudToPoints(*pc.cloud, T);
+  if (!pts) {
+    ++ctx_.counters.scans_bad;
+    ROS_WARN_THROTTLE(5.0, "propeml: malformed cloud of robot %s dropped: %s", robot.c_str(), pts.error().c_str());
+    return;
+  }
+  auto res = ctx_.map.insertScan(T.translation(), pts.value());
+  if (!res) {
+    ++ctx_.counters.scans_bad;
+    ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s dropped: %s", robot.c_str(), res.error().c_str());
+    return;
+  }
+  ++ctx_.counters.scans_integrated;
+  ctx_.counters.points_integrated += res->points_used;
+  const double lag = (ros::Time::now() - pc.cloud->header.stamp).toSec();
+  ctx_.counters.lag_s = lag;
+  atomicMax(ctx_.counters.lag_max_s, lag);
+}
+
+}  // namespace propeml

@@ -1,0 +1,158 @@
+#include "propeml/ros/markers.h"
+
+#include <algorithm>
+
+#include "log_util.h"
+
+namespace propeml {
+
+namespace {
+
+std_msgs::ColorRGBA colour(const Rgb& c, float alpha) {
+  std_msgs::ColorRGBA m;
+  m.r = float(c.r) / 255.0f;
+  m.g = float(c.g) / 255.0f;
+  m.b = float(c.b) / 255.0f;
+  m.a = alpha;
+  return m;
+}
+
+geometry_msgs::Point point(const Eigen::Vector3d& v) {
+  geometry_msgs::Point p;
+  p.x = v.x();
+  p.y = v.y();
+  p.z = v.z();
+  return p;
+}
+
+visualization_msgs::Marker baseMarker(const std_msgs::Header& header) {
+  visualization_msgs::Marker base;
+  base.header = header;
+  base.pose.orientation.w = 1.0;
+  base.action = visualization_msgs::Marker::ADD;
+  return base;
+}
+
+visualization_msgs::Marker text(const visualization_msgs::Marker& base, const std::string& ns, int id,
+                                const Eigen::Vector3d& at, double height, const std::string& s) {
+  visualization_msgs::Marker t = base;
+  t.ns = ns;
+  t.id = id;
+  t.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
+  t.pose.position = point(at);
+  t.scale.z = height;
+  t.color.r = t.color.g = t.color.b = t.color.a = 1.0f;
+  t.text = s;
+  return t;
+}
+
+}  // namespace
+
+visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen::AlignedBox3d& known_bounds,
+                                                 const TopViewParams& tv, const std::string& model,
+                                                 const std_msgs::Header& header) {
+  visualization_msgs::MarkerArray arr;
+  const visualization_msgs::Marker base = baseMarker(header);
+
+  // cells: with a link (opaque) and without (faint)
+  for (int connected = 1; connected >= 0; --connected) {
+    visualization_msgs::Marker c = base;
+    c.ns = connected ? "rss_link" : "rss_no_link";
+    c.id = 0;
+    c.type = visualization_msgs::Marker::CUBE_LIST;
+    c.scale.x = c.scale.y = m.resolution_m * 0.95;
+    c.scale.z = 0.1;
+    for (const SignalCell& cell : m.cells) {
+      if (cell.connected != bool(connected)) continue;
+      c.points.push_back(point(cell.position));
+      c.colors.push_back(colour(rssColor(cell.rss_dbm, tv.rss_min_dbm, tv.rss_max_dbm), connected ? 0.9f : 0.3f));
+    }
+    if (c.points.empty()) c.action = visualization_msgs::Marker::DELETE;
+    arr.markers.push_back(c);
+  }
+  // legend: a colour bar beside the map with dBm labels
+  Eigen::AlignedBox3d box = known_bounds;
+  if (box.isEmpty()) box.extend(Eigen::Vector3d::Zero());
+  // at the cells' height: a top-down view cut below the ceiling still shows it
+  double z0 = box.min().z();
+  if (!m.cells.empty()) {
+    z0 = m.cells.front().position.z();
+    for (const SignalCell& c : m.cells) z0 = std::min(z0, c.position.z());
+  }
+  const double x0 = box.max().x() + 3.0, y0 = box.min().y();
+  const double bar_len = std::max(10.0, 0.5 * (box.max().y() - box.min().y()));
+  const int steps = 20;
+  visualization_msgs::Marker bar = base;
+  bar.ns = "legend";
+  bar.id = 0;
+  bar.type = visualization_msgs::Marker::CUBE_LIST;
+  bar.scale.x = 1.0;
+  bar.scale.y = bar_len / steps;
+  bar.scale.z = 0.1;
+  for (int i = 0; i < steps; ++i) {
+    const double rss = tv.rss_min_dbm + (tv.rss_max_dbm - tv.rss_min_dbm) * (i + 0.5) / steps;
+    bar.points.push_back(point({x0, y0 + bar_len * (i + 0.5) / steps, z0}));
+    bar.colors.push_back(colour(rssColor(rss, tv.rss_min_dbm, tv.rss_max_dbm), 1.0f));
+  }
+  arr.markers.push_back(bar);
+  for (int i = 0; i <= 4; ++i) {
+    arr.markers.push_back(text(base, "legend", 1 + i, {x0 + 2.5, y0 + bar_len * i / 4.0, z0}, 1.0,
+                               fmt(tv.rss_min_dbm + (tv.rss_max_dbm - tv.rss_min_dbm) * i / 4.0, 0) + " dBm"));
+  }
+  arr.markers.push_back(text(base, "legend", 10, {x0, y0 + bar_len + 2.0, z0}, 1.2,
+                             "predicted RSS (" + model + "), link >= " + fmt(m.connectivity_threshold_dbm, 0) +
+                                 " dBm"));
+  // radios
+  for (std::size_t i = 0; i < m.radios.size(); ++i) {
+    visualization_msgs::Marker s = base;
+    s.ns = "radios";
+    s.id = int(2 * i);
+    s.type = visualization_msgs::Marker::SPHERE;
+    s.pose.position = point(m.radios[i].position);
+    s.scale.x = s.scale.y = s.scale.z = 0.8;
+    s.color.r = 1.0f;
+    s.color.g = 0.2f;
+    s.color.b = 1.0f;
+    s.color.a = 1.0f;
+    arr.markers.push_back(s);
+    // beside the sphere, readable from above
+    visualization_msgs::Marker t =
+        text(base, "radios", int(2 * i + 1), m.radios[i].position + Eigen::Vector3d(0.0, 1.0, 1.2), 1.0,
+             m.radios[i].id + " (" + fmt(m.radios[i].tx_power_dbm, 0) + " dBm)");
+    arr.markers.push_back(t);
+  }
+  return arr;
+}
+
+visualization_msgs::Marker occupiedVoxelsMarker(const OccupancyMap& map, const Eigen::AlignedBox3d& bounds,
+                                                const std_msgs::Header& header, std::size_t max_voxels) {
+  visualization_msgs::Marker occ = baseMarker(header);
+  occ.ns = "occupied";
+  occ.id = 0;
+  occ.type = visualization_msgs::Marker::CUBE_LIST;
+  occ.scale.x = occ.scale.y = occ.scale.z = map.resolution();
+  if (bounds.isEmpty()) return occ;
+  const KeyCoder& k = map.keys();
+  octomap::OcTreeKey lo, hi;
+  if (!k.keyOf(bounds.min(), lo) || !k.keyOf(bounds.max(), hi)) return occ;
+  const double zr = std::max(1e-6, bounds.max().z() - bounds.min().z());
+  for (unsigned x = lo[0]; x <= hi[0] && occ.points.size() < max_voxels; ++x) {
+    MapReadView view = map.read();  // one slice at a time: integration is not held up
+    for (unsigned y = lo[1]; y <= hi[1] && occ.points.size() < max_voxels; ++y) {
+      for (unsigned z = lo[2]; z <= hi[2] && occ.points.size() < max_voxels; ++z) {
+        const octomap::OcTreeKey key(x, y, z);
+        if (view.classAt(key) != VoxelClass::kOccupied) continue;
+        const Eigen::Vector3d c = k.centre(key);
+        occ.points.push_back(point(c));
+        const float g = float(0.35 + 0.5 * (c.z() - bounds.min().z()) / zr);
+        std_msgs::ColorRGBA col;
+        col.r = col.g = col.b = g;
+        col.a = 1.0f;
+        occ.colors.push_back(col);
+      }
+    }
+  }
+  return occ;
+}
+
+}  // namespace propeml

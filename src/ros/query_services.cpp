@@ -1,0 +1,151 @@
+#include "propeml/ros/query_services.h"
+
+#include <ros/console.h>
+
+#include "log_util.h"
+#include "propeml/ros/conversions.h"
+
+namespace propeml {
+
+namespace {
+
+/// Runs a service handler; an exception (a bug) becomes an error response
+/// and a log line instead of a failed call.
+template <typename Res, typename F>
+bool guarded(const char* service, Res& res, F&& handler) {
+  try {
+    return handler();
+  } catch (const std::exception& e) {
+    ROS_ERROR("propeml: %s failed: %s", service, e.what());
+    res.success = false;
+    res.message = std::string("internal error: ") + e.what();
+    return true;
+  }
+}
+
+/// "" if p is usable as a query end, else why not.
+std::string checkEnd(const char* name, const Eigen::Vector3d& v, const OccupancyMap& map, double margin_m) {
+  if (!v.allFinite()) return std::string(name) + " is not finite";
+  const Eigen::AlignedBox3d box = map.knownBounds();
+  if (!box.isEmpty() && box.exteriorDistance(v) > margin_m) {
+    return std::string(name) + " (" + fmt(v.x()) + ", " + fmt(v.y()) + ", " + fmt(v.z()) + ") is " +
+           fmt(box.exteriorDistance(v), 1) + " m outside the mapped space (query_margin_m " + fmt(margin_m, 1) +
+           "): wrong frame or coordinates?";
+  }
+  return "";
+}
+
+}  // namespace
+
+QueryServices::QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::function<void()> on_models_loaded)
+    : ctx_(ctx), on_models_loaded_(std::move(on_models_loaded)) {
+  services_.push_back(pnh.advertiseService("get_link_features", &QueryServices::getLinkFeatures, this));
+  services_.push_back(pnh.advertiseService("predict_rss", &QueryServices::predictRss, this));
+  services_.push_back(pnh.advertiseService("save_models", &QueryServices::saveModels, this));
+  services_.push_back(pnh.advertiseService("load_models", &QueryServices::loadModels, this));
+  services_.push_back(pnh.advertiseService("save_signal_map", &QueryServices::saveSignalMap, this));
+}
+
+bool QueryServices::getLinkFeatures(propeml::GetLinkFeatures::Request& req,
+                                    propeml::GetLinkFeatures::Response& res) {
+  return guarded("get_link_features", res, [&] {
+    const Eigen::Vector3d tx = toEigen(req.tx), rx = toEigen(req.rx);
+    std::string why = checkEnd("tx", tx, ctx_.map, ctx_.params.query_margin_m);
+    if (why.empty()) why = checkEnd("rx", rx, ctx_.map, ctx_.params.query_margin_m);
+    if (!why.empty()) {
+      res.success = false;
+      res.message = why;
+      return true;
+    }
+    auto f = ctx_.extractor.compute(ctx_.map, tx, rx);
+    res.success = f.ok();
+    res.message = f.error();
+    if (f) res.features = toMsg(f.value());
+    return true;
+  });
+}
+
+bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res) {
+  return guarded("predict_rss", res, [&] {
+    res.success = false;
+    const Eigen::Vector3d tx = toEigen(req.tx), rx = toEigen(req.rx);
+    std::string why = checkEnd("tx", tx, ctx_.map, ctx_.params.query_margin_m);
+    if (why.empty()) why = checkEnd("rx", rx, ctx_.map, ctx_.params.query_margin_m);
+    if (why.empty() && !(req.tx_power_dbm >= -100.0 && req.tx_power_dbm <= 100.0)) {
+      why = "tx_power_dbm " + std::to_string(req.tx_power_dbm) + " is not in [-100, 100] dBm";
+    }
+    const auto models = ctx_.learner->models();
+    const std::string name = req.model.empty() ? ctx_.params.learning.default_model : req.model;
+    const PathLossModel* model = models->find(name);
+    if (why.empty() && !model) {
+      why = "unknown model '" + name + "'; models:";
+      for (const auto& n : modelNames()) why += " " + n;
+    }
+    if (!why.empty()) {
+      res.message = why;
+      return true;
+    }
+    auto f = ctx_.extractor.compute(ctx_.map, tx, rx);
+    if (!f) {
+      res.message = f.error();
+      return true;
+    }
+    res.success = true;
+    res.model = name;
+    res.features = toMsg(f.value());
+    res.path_loss_db = model->predict(f.value());
+    res.rss_dbm = req.tx_power_dbm - res.path_loss_db;
+    for (const auto& m : models->models()) {
+      propeml::ModelPrediction p;
+      p.model = m->name();
+      p.fitted = m->fitted();
+      p.path_loss_db = m->predict(f.value());
+      p.rss_dbm = req.tx_power_dbm - p.path_loss_db;
+      res.predictions.push_back(p);
+    }
+    return true;
+  });
+}
+
+bool QueryServices::saveModels(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res) {
+  return guarded("save_models", res, [&] {
+    res.message = ctx_.learner->save(req.directory);
+    res.success = res.message.empty();
+    if (res.success) ROS_INFO("propeml: models saved to %s", req.directory.c_str());
+    return true;
+  });
+}
+
+bool QueryServices::loadModels(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res) {
+  return guarded("load_models", res, [&] {
+    res.message = ctx_.learner->load(req.directory);
+    res.success = res.message.empty();
+    if (res.success) {
+      ROS_INFO("propeml: models loaded from %s", req.directory.c_str());
+      if (on_models_loaded_) on_models_loaded_();
+    }
+    return true;
+  });
+}
+
+bool QueryServices::saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res) {
+  return guarded("save_signal_map", res, [&] {
+    const std::shared_ptr<const SignalMap> m = ctx_.signalMap();
+    res.success = false;
+    if (!m) {
+      res.message = "no signal map yet (it needs a static radio and a map; refresh every " +
+                    fmt(ctx_.params.signal_map.refresh_period_s, 1) + " s)";
+      return true;
+    }
+    std::string err;
+    if (!req.png_path.empty()) err = writeTopViewPng(req.png_path, ctx_.map, *m, ctx_.params.top_view);
+    if (err.empty() && !req.csv_path.empty()) err = writeSignalMapCsv(req.csv_path, *m);
+    res.success = err.empty();
+    res.message = err.empty() ? std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) +
+                                    " radios, computed in " + fmt(m->compute_s, 3) + " s"
+                              : err;
+    return true;
+  });
+}
+
+}  // namespace propeml

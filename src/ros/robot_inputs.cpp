@@ -1,0 +1,208 @@
+#include "propeml/ros/robot_inputs.h"
+
+#include <ros/console.h>
+#include <tf2_eigen/tf2_eigen.h>
+
+#include <boost/bind/bind.hpp>
+#include <cmath>
+
+namespace propeml {
+
+RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator& integrator)
+    : ctx_(ctx), integrator_(integrator) {
+  using boost::placeholders::_1;
+  const NodeParams& p = ctx_.params;
+  bool any_tf = false;
+  {
+    std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+    for (const RobotParams& r : p.robots) ctx_.sampler.setRadio({r.radio_id, RadioKind::kRobot, r.tx_power_dbm});
+    for (const StaticRadioParams& s : p.static_radios) {
+      ctx_.sampler.setRadio({s.id, s.kind, s.tx_power_dbm});
+      ctx_.sampler.tracks().addSample(s.id, {0.0, s.position_m});  // known from the start
+    }
+  }
+  for (std::size_t i = 0; i < p.robots.size(); ++i) {
+    const RobotParams& r = p.robots[i];
+    for (const std::string& topic : r.cloud_topics) {
+      subs_.push_back(nh.subscribe<sensor_msgs::PointCloud2>(
+          topic, 5,
+          boost::function<void(const sensor_msgs::PointCloud2::ConstPtr&)>(
+              [this, i](const sensor_msgs::PointCloud2::ConstPtr& m) { integrator_.enqueue(m, i); }),
+          ros::VoidConstPtr(), ros::TransportHints().tcpNoDelay()));
+    }
+    if (r.pose_source == PoseSource::kPose) {
+      subs_.push_back(nh.subscribe<geometry_msgs::PoseStamped>(
+          r.pose_topic, 50,
+          boost::function<void(const geometry_msgs::PoseStamped::ConstPtr&)>(
+              [this, i](const geometry_msgs::PoseStamped::ConstPtr& m) { onRobotPose(i, m->header, m->pose); })));
+    } else if (r.pose_source == PoseSource::kOdometry) {
+      subs_.push_back(nh.subscribe<nav_msgs::Odometry>(
+          r.pose_topic, 50,
+          boost::function<void(const nav_msgs::Odometry::ConstPtr&)>(
+              [this, i](const nav_msgs::Odometry::ConstPtr& m) { onRobotPose(i, m->header, m->pose.pose); })));
+    } else {
+      any_tf = true;
+    }
+  }
+  subs_.push_back(nh.subscribe(p.rss_topic, 1000, &RobotInputs::onRss, this));
+  if (!p.relay_topic.empty()) subs_.push_back(nh.subscribe(p.relay_topic, 100, &RobotInputs::onRelay, this));
+  if (any_tf) {
+    timers_.push_back(nh.createTimer(ros::Duration(1.0 / p.pose_sample_hz), &RobotInputs::onPoseSampleTimer, this));
+  }
+  if (p.sampling.augment) {
+    timers_.push_back(
+        nh.createTimer(ros::Duration(p.sampling.augment_period_s), &RobotInputs::onAugmentTimer, this));
+  }
+}
+
+void RobotInputs::shutdown() {
+  for (auto& t : timers_) t.stop();
+  for (auto& s : subs_) s.shutdown();
+}
+
+void RobotInputs::addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T) {
+  // caller holds ctx_.sampler_mutex
+  ctx_.last_pose_t[r.radio_id] = t;
+  ctx_.sampler.tracks().addSample(r.radio_id, {t, T * r.antenna_offset_m});
+  ctx_.sampler.tracks().prune(t - 60.0);
+}
+
+void RobotInputs::onRobotPose(std::size_t robot, const std_msgs::Header& header, const geometry_msgs::Pose& pose) {
+  const RobotParams& r = ctx_.params.robots[robot];
+  if (!header.frame_id.empty() && header.frame_id != ctx_.params.map_frame) {
+    ROS_WARN_THROTTLE(10.0, "propeml: pose of robot %s is in frame '%s', not the map frame '%s': ignored",
+                      r.id.c_str(), header.frame_id.c_str(), ctx_.params.map_frame.c_str());
+    return;
+  }
+  geometry_msgs::Pose p = pose;
+  Eigen::Quaterniond q;
+  tf2::fromMsg(p.orientation, q);
+  q = (q.norm() > 1e-6 && std::isfinite(q.norm())) ? q.normalized() : Eigen::Quaterniond::Identity();
+  p.orientation = tf2::toMsg(q);
+  Eigen::Isometry3d T;
+  tf2::fromMsg(p, T);
+  const double t = header.stamp.toSec();
+  if (!T.translation().allFinite() || !T.linear().allFinite() || !(t > 0.0)) {
+    ROS_WARN_THROTTLE(10.0, "propeml: non-finite pose or zero stamp of robot %s ignored", r.id.c_str());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+  auto last = ctx_.last_pose_t.find(r.radio_id);
+  if (last != ctx_.last_pose_t.end() && t <= last->second) return;  // out of order: ignored
+  geometry_msgs::TransformStamped ts = tf2::eigenToTransform(T);
+  ts.header.stamp = header.stamp;
+  ts.header.frame_id = ctx_.params.map_frame;
+  ts.child_frame_id = r.frame;
+  ctx_.tf_buffer.setTransform(ts, "propeml:" + r.pose_topic, false);
+  addTrackSample(r, t, T);
+}
+
+void RobotInputs::onPoseSampleTimer(const ros::TimerEvent&) {
+  for (const RobotParams& r : ctx_.params.robots) {
+    if (r.pose_source != PoseSource::kTf) continue;
+    geometry_msgs::TransformStamped ts;
+    try {
+      ts = ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, r.frame, ros::Time(0));
+    } catch (const tf2::TransformException&) {
+      continue;  // not yet: its position is unknown (RSS reports are dropped, counted)
+    }
+    const double t = ts.header.stamp.toSec();
+    std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+    auto it = ctx_.last_pose_t.find(r.radio_id);
+    if (it != ctx_.last_pose_t.end() && it->second >= t) continue;
+    addTrackSample(r, t, tf2::transformToEigen(ts));
+  }
+}
+
+void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
+  ++ctx_.counters.rss_received;
+  RssRecord row;
+  row.t_s = msg->header.stamp.isZero() ? ros::Time::now().toSec() : msg->header.stamp.toSec();
+  row.tx_id = msg->tx_id;
+  row.rx_id = msg->rx_id;
+  row.rss_dbm = msg->rss_dbm;
+  if (!std::isfinite(row.rss_dbm) || row.rss_dbm < -200.0 || row.rss_dbm > 50.0) {
+    ++ctx_.counters.rss_degenerate;
+    ROS_WARN_THROTTLE(10.0, "propeml: RSS report %s -> %s with rss_dbm %f ignored", row.tx_id.c_str(),
+                      row.rx_id.c_str(), double(msg->rss_dbm));
+    return;
+  }
+  Sample s;
+  LinkSampler::Outcome outcome;
+  {
+    std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+    outcome = ctx_.sampler.onReport(row, s);
+  }
+  switch (outcome) {
+    case LinkSampler::Outcome::kSample:
+      ctx_.addSample(s);
+      break;
+    case LinkSampler::Outcome::kUnknownRadio:
+      ++ctx_.counters.rss_unknown_radio;
+      ROS_WARN_THROTTLE(10.0, "propeml: RSS report of an unknown radio (%s -> %s) ignored", row.tx_id.c_str(),
+                        row.rx_id.c_str());
+      break;
+    case LinkSampler::Outcome::kSameRadio:
+      ++ctx_.counters.rss_degenerate;
+      break;
+    case LinkSampler::Outcome::kOutlier:
+    case LinkSampler::Outcome::kUnknownPosition:
+      ++ctx_.counters.rss_unknown_position;
+      break;
+  }
+}
+
+void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
+  RadioKind kind;
+  if (msg->kind == "relay" || msg->kind.empty()) {
+    kind = RadioKind::kRelay;
+  } else if (msg->kind == "base") {
+    kind = RadioKind::kBase;
+  } else {
+    ROS_ERROR("propeml: relay announcement of %s with kind '%s' (not relay or base) ignored", msg->radio_id.c_str(),
+              msg->kind.c_str());
+    return;
+  }
+  Eigen::Vector3d p(msg->position.x, msg->position.y, msg->position.z);
+  if (!msg->header.frame_id.empty() && msg->header.frame_id != ctx_.params.map_frame) {
+    try {
+      p = tf2::transformToEigen(
+              ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, msg->header.frame_id, ros::Time(0))) *
+          p;
+    } catch (const tf2::TransformException& e) {
+      ROS_ERROR("propeml: relay announcement of %s in frame %s ignored: %s", msg->radio_id.c_str(),
+                msg->header.frame_id.c_str(), e.what());
+      return;
+    }
+  }
+  const double power = msg->tx_power_dbm;
+  if (msg->radio_id.empty() || !ctx_.map.keys().addressable(p) || !(power >= -30.0 && power <= 40.0)) {
+    ROS_ERROR("propeml: relay announcement '%s' at (%f, %f, %f), %f dBm ignored: needs an id, a position inside the "
+              "map and a power in [-30, 40] dBm",
+              msg->radio_id.c_str(), p.x(), p.y(), p.z(), power);
+    return;
+  }
+  std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+  const Radio* existing = ctx_.sampler.radio(msg->radio_id);
+  if (existing && existing->kind == RadioKind::kRobot) {
+    ROS_ERROR("propeml: relay announcement '%s' ignored: that id is a robot's radio", msg->radio_id.c_str());
+    return;
+  }
+  ctx_.sampler.setRadio({msg->radio_id, kind, power});
+  const double t = msg->header.stamp.isZero() ? ros::Time::now().toSec() : msg->header.stamp.toSec();
+  ctx_.sampler.tracks().addSample(msg->radio_id, {t, p});
+  ROS_INFO("propeml: %s %s at (%.2f, %.2f, %.2f), %.1f dBm", kind == RadioKind::kBase ? "base" : "relay",
+           msg->radio_id.c_str(), p.x(), p.y(), p.z(), power);
+}
+
+void RobotInputs::onAugmentTimer(const ros::TimerEvent&) {
+  const double t = ros::Time::now().toSec();
+  std::vector<Sample> due;
+  {
+    std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+    due = ctx_.sampler.tick(t);
+  }
+  for (Sample& s : due) ctx_.addSample(s);
+}
+
+}  // namespace propeml
