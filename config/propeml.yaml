@@ -2,16 +2,16 @@
 # These values ARE the defaults (the Params structs of the core library);
 # a key left out keeps its default. A bad value or an unknown key stops the
 # node with a message naming the key and the value.
+# Subscribed topics are relative names, not parameters: rss, relays and each
+# robot's cloud_topics / pose_topic; remap them in the launch file, e.g.
+# <remap from="rss" to="/mesh/rss"/>.
 
 map_frame: map              # string. REP-105 frame of every position (clouds, poses, radios, queries)
-rss_topic: /rss             # string. propeml/RssMeasurement reports
-relay_topic: /relays        # string. propeml/RelayAnnouncement of dropped relays / bases ("" = none)
 transform_timeout_s: 0.5    # double [s], (0, 10]. A cloud waits this long for its transform/pose, then is dropped
 scan_queue_size: 10         # int, [1, 1000]. Clouds waiting for integration; when full the oldest is dropped
 pose_sample_hz: 20.0        # double [Hz], [1, 200]. tf robots: how often their pose is sampled for the radio tracks
 query_margin_m: 100.0       # double [m], [0, 1e5]. Service queries farther than this outside the mapped box are refused
 status_hz: 1.0              # double [Hz], [0.1, 100]. Rate of ~status
-mission_time_offset_s: 0.0  # double [s], [0, 1e10]. Log messages show ROS time minus this (mission_to_bag bags: 1000)
 
 map:                        # the OctoMap (core: MapParams)
   resolution_m: 0.5         # double [m], [0.2, 1.5]. Voxel edge
@@ -20,8 +20,8 @@ map:                        # the OctoMap (core: MapParams)
   clamping_min: 0.12        # double, (0, 0.5). Log-odds clamping bounds, as probabilities
   clamping_max: 0.97        # double, (0.5, 1)
   max_range_m: 40.0         # double [m], (0, 1000]. Longer rays clear free space up to here and mark nothing
-  free_threshold: 0.45      # double, p <= this: free
-  occupied_threshold: 0.65  # double, p >= this: occupied (between: maybe occupied)
+  free_threshold: 0.45      # double, (0, 1). p <= this: free
+  occupied_threshold: 0.65  # double, (0, 1). p >= this: occupied (between: maybe occupied)
   one_ray_per_end_voxel: false  # bool. Cast one ray per end voxel instead of per point (dense LiDARs: several x faster;
                                 #       every hit kept, a few free voxels miss an update). See README "Speed".
   surface_planes: true      # bool. A plane fitted to each voxel's hits: a line of sight is blocked only where it meets
@@ -32,13 +32,13 @@ features:                   # link features (core: FeatureParams)
   carrier_frequency_hz: 2.4e+9    # double [Hz], (1e6, 1e12). Write exponents with a sign (rosparam reads 2.4e9 as a string)
   min_link_distance_m: 0.05       # double [m], (0, 10]. Shorter links (tx == rx) are refused
   max_link_distance_m: 2000.0     # double [m], [1, 1e5]. Longer links are refused
-  reflection_floor_db: -40.0      # double [dB], < 0. Two-ray: lowest reflection term
+  reflection_floor_db: -40.0      # double [dB], [-200, 0). Two-ray: lowest reflection term
   floor_search_m: 10.0            # double [m], (0, 1000]. Two-ray: floor searched this far below an antenna
-  default_antenna_height_m: 0.5   # double [m], > 0. Two-ray: height when no floor is found
-  min_antenna_height_m: 0.05      # double [m], > 0
+  default_antenna_height_m: 0.5   # double [m], (0, 100]. Two-ray: height when no floor is found
+  min_antenna_height_m: 0.05      # double [m], (0, 100]
   sweep_step_voxels: 1.0          # double [voxels], (0, 10]. Fresnel-zone sweep step
   fresnel_search_factor: 1.0      # double, (0, 10]. Sweep radius in first-Fresnel-zone radii
-  max_edge_search_m: 10.0         # double [m], > 0. Deepest knife edge searched through occupied voxels
+  max_edge_search_m: 10.0         # double [m], (0, 1000]. Deepest knife edge searched through occupied voxels
   end_clearance_m: 0.5            # double [m], [0, 5]. Unknown voxels this close to an antenna count as free (0: off)
 
 sampling:                   # RSS reports -> training samples (core: ReplayParams, the "Missions" rules)
@@ -51,9 +51,9 @@ sampling:                   # RSS reports -> training samples (core: ReplayParam
 
 learning:                   # online learning (core: LearningParams)
   models_directory: ""      # string. Starting models (propeml_eval --save-models DIR); "" = untrained (log-distance prior)
-  default_model: nn_all     # string. Model of predict_rss with no model name, and of the signal map: simple_path_loss,
-                            #   visibility, shadowing_heuristic, two_ray, knife_edge, reflection_diffraction, nn_vis,
-                            #   nn_vox, nn_ref, nn_diff, nn_all
+  default_model: nn_all     # string, a model name. Model of predict_rss with no model name, and of the signal map:
+                            #   simple_path_loss, visibility, shadowing_heuristic, two_ray, knife_edge,
+                            #   reflection_diffraction, nn_vis, nn_vox, nn_ref, nn_diff, nn_all
   update_period_s: 60.0     # double [s], [1, 3600]. Online update period (ROS time)
   epochs: 100               # int, [1, 1000]. Most MLP epochs of an update (the held-back newest samples choose how many)
   window_s: 60.0            # double [s], [1, 3600]. MLPs train on the samples of the last window_s
@@ -69,10 +69,16 @@ learning:                   # online learning (core: LearningParams)
     max_epochs: 100         # int, [1, 1e5]. Offline training only
     validation_fraction: 0.2  # double, [0, 0.9]. Offline early stopping
     patience: 10            # int, [1, 1e5]
-    seed: 1                 # int, >= 0
+    seed: 1                 # int, >= 0. Weights, shuffling, validation split
+    online_holdout_fraction: 0.25  # double, [0, 0.9]. Online update: newest share of the recent samples held back to
+                                   #   judge it; 0: no check, always applied
+    online_min_gain_db: 0.3        # double [dB], [0, 100]. Online update: applied only if it lowers the held-back MAE
+                                   #   by more than this
+    online_rehearsal: 1.0          # double, [0, 100]. Online update: older samples of the mission trained on per recent
+                                   #   sample (keeps what was learned)
 
 signal_map:                 # the predicted-RSS map over the explored space (core: SignalMapParams)
-  resolution_m: 1.0         # double [m], [map.resolution_m, 20]. Cell edge
+  resolution_m: 1.0         # double [m], (0, 20]. Cell edge (>= map.resolution_m)
   antenna_height_m: 0.5     # double [m], (0, 5]. Receiver antenna height above the floor
   floor_search_m: 3.0       # double [m], (0, 20]. The floor is searched this far below a free voxel
   min_clearance_m: 1.5      # double [m], [0, 10]. Headroom a cell needs above its floor (no occupied voxel); 0 = no check
@@ -95,11 +101,13 @@ robots: []                  # list. One entry per robot:
 #    pose_source: tf                  # tf | pose | odometry, default tf
 #    frame: husky1/base_link          # string, default <id>/base_link. tf: robot frame (map -> frame);
 #                                     #   pose/odometry: the frame the pose describes
-#    pose_topic: /husky1/pose         # string. pose: geometry_msgs/PoseStamped, odometry: nav_msgs/Odometry (map frame)
+#    pose_topic: husky1/pose          # relative name, default <id>/pose (pose) or <id>/odom (odometry).
+#                                     #   pose: geometry_msgs/PoseStamped, odometry: nav_msgs/Odometry (map frame)
 #    antenna_offset_m: [0.0, 0.0, 0.2]  # [x, y, z] [m] in `frame`, default 0
-#    cloud_topics: [/husky1/points]   # list of sensor_msgs/PointCloud2 topics (any frame with a transform)
+#    cloud_topics: [husky1/points]    # relative names, default [<id>/points]. sensor_msgs/PointCloud2 topics
+#                                     #   (any frame with a transform)
 
-static_radios: []           # list. Radios known from the start (more come on relay_topic):
+static_radios: []           # list. Radios known from the start (more come on relays):
 #  - id: base                         # string, required, unique among all radios
 #    kind: base                       # base | relay, default base
 #    position_m: [0.0, 0.0, 1.5]      # [x, y, z] [m] in map_frame, required

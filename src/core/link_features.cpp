@@ -1,5 +1,7 @@
 #include "propeml/link_features.h"
 
+#include "propeml/param_table.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -10,16 +12,6 @@
 namespace propeml {
 
 namespace {
-
-void requireRange(const char* key, double v, double lo, double hi, bool lo_open, bool hi_open,
-                  const char* unit) {
-  const bool ok = (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
-  if (!ok) {
-    std::ostringstream req;
-    req << "must be in " << (lo_open ? "(" : "[") << lo << ", " << hi << (hi_open ? ")" : "]") << unit;
-    throw paramError(std::string("features.") + key, v, req.str());
-  }
-}
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -63,21 +55,11 @@ const Column kColumns[] = {
 }  // namespace
 
 void FeatureParams::validate() const {
-  requireRange("carrier_frequency_hz", carrier_frequency_hz, 1e6, 1e12, true, true, " Hz");
-  requireRange("min_link_distance_m", min_link_distance_m, 0.0, 10.0, true, false, " m");
-  requireRange("max_link_distance_m", max_link_distance_m, 1.0, 1e5, false, false, " m");
+  checkRanges(*this, "features.");  // the ranges of param_table.cpp
   if (!(max_link_distance_m > min_link_distance_m)) {
     throw paramError("features.max_link_distance_m", max_link_distance_m,
                      "must exceed features.min_link_distance_m");
   }
-  requireRange("reflection_floor_db", reflection_floor_db, -200.0, 0.0, false, true, " dB");
-  requireRange("floor_search_m", floor_search_m, 0.0, 1000.0, true, false, " m");
-  requireRange("default_antenna_height_m", default_antenna_height_m, 0.0, 100.0, true, false, " m");
-  requireRange("min_antenna_height_m", min_antenna_height_m, 0.0, 100.0, true, false, " m");
-  requireRange("sweep_step_voxels", sweep_step_voxels, 0.0, 10.0, true, false, "");
-  requireRange("fresnel_search_factor", fresnel_search_factor, 0.0, 10.0, true, false, "");
-  requireRange("max_edge_search_m", max_edge_search_m, 0.0, 1000.0, true, false, " m");
-  requireRange("end_clearance_m", end_clearance_m, 0.0, 5.0, false, false, " m");
 }
 
 double FeatureParams::wavelength_m() const { return propeml::wavelength_m(carrier_frequency_hz); }

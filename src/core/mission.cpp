@@ -1,5 +1,7 @@
 #include "propeml/mission.h"
 
+#include "propeml/param_table.h"
+
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -297,14 +299,7 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
 // ---------------------------------------------------------------------------
 // Radio tracks
 
-void TrackParams::validate() const {
-  if (!(max_pose_gap_s > 0.0 && max_pose_gap_s <= 60.0)) {
-    throw paramError("replay.max_pose_gap_s", max_pose_gap_s, "must be in (0, 60] s");
-  }
-  if (!(static_outlier_m > 0.0 && static_outlier_m <= 1000.0)) {
-    throw paramError("replay.static_outlier_m", static_outlier_m, "must be in (0, 1000] m");
-  }
-}
+void TrackParams::validate() const { checkRanges(*this, "replay."); }  // the ranges of param_table.cpp
 
 RadioTracks::RadioTracks(const TrackParams& params) : params_(params) { params_.validate(); }
 

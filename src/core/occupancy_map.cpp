@@ -1,5 +1,7 @@
 #include "propeml/occupancy_map.h"
 
+#include "propeml/param_table.h"
+
 #include <Eigen/Eigenvalues>
 #include <stdexcept>
 
@@ -22,14 +24,6 @@ const char* toString(VoxelClass c) {
   return "invalid";
 }
 
-namespace {
-void requireOpen(const char* key, double v, double lo, double hi) {
-  if (!(v > lo && v < hi)) {
-    throw paramError(std::string("map.") + key, v,
-                     "must be in (" + std::to_string(lo) + ", " + std::to_string(hi) + ")");
-  }
-}
-}  // namespace
 
 WriterPreferringMutex::WriterPreferringMutex() {
   pthread_rwlockattr_t attr;
@@ -47,21 +41,7 @@ bool WriterPreferringMutex::try_lock() { return pthread_rwlock_trywrlock(&rw_) =
 bool WriterPreferringMutex::try_lock_shared() { return pthread_rwlock_tryrdlock(&rw_) == 0; }
 
 void MapParams::validate() const {
-  if (!(resolution_m >= 0.2 && resolution_m <= 1.5)) {
-    throw paramError("map.resolution_m", resolution_m, "must be in [0.2, 1.5] m");
-  }
-  requireOpen("prob_hit", prob_hit, 0.5, 1.0);
-  requireOpen("prob_miss", prob_miss, 0.0, 0.5);
-  requireOpen("clamping_min", clamping_min, 0.0, 0.5);
-  requireOpen("clamping_max", clamping_max, 0.5, 1.0);
-  if (!(max_range_m > 0.0 && max_range_m <= 1000.0)) {
-    throw paramError("map.max_range_m", max_range_m, "must be in (0, 1000] m");
-  }
-  if (!(surface_max_thickness_m >= 0.005 && surface_max_thickness_m <= 1.0)) {
-    throw paramError("map.surface_max_thickness_m", surface_max_thickness_m, "must be in [0.005, 1] m");
-  }
-  requireOpen("free_threshold", free_threshold, 0.0, 1.0);
-  requireOpen("occupied_threshold", occupied_threshold, 0.0, 1.0);
+  checkRanges(*this, "map.");  // the ranges of param_table.cpp
   if (!(free_threshold < occupied_threshold)) {
     throw paramError("map.free_threshold", free_threshold,
                      "must be below map.occupied_threshold = " + std::to_string(occupied_threshold));

@@ -9,17 +9,13 @@
 
 #include "propeml/io.h"
 #include "propeml/link_sampler.h"
+#include "propeml/param_table.h"
 
 namespace propeml {
 
 void ReplayParams::validate() const {
   tracks.validate();
-  if (!(augment_silence_s > 0.0 && augment_silence_s <= 3600.0)) {
-    throw paramError("replay.augment_silence_s", augment_silence_s, "must be in (0, 3600] s");
-  }
-  if (!(augment_period_s > 0.0 && augment_period_s <= 60.0)) {
-    throw paramError("replay.augment_period_s", augment_period_s, "must be in (0, 60] s");
-  }
+  checkRanges(*this, "replay.");  // the ranges of param_table.cpp
 }
 
 namespace {

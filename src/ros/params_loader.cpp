@@ -5,6 +5,9 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <variant>
+
+#include "propeml/param_table.h"
 
 namespace propeml {
 
@@ -143,82 +146,23 @@ class Section {
   std::set<std::string> seen_;
 };
 
-void fillMap(Section& s, MapParams& p) {
-  s.get("resolution_m", p.resolution_m);
-  s.get("prob_hit", p.prob_hit);
-  s.get("prob_miss", p.prob_miss);
-  s.get("clamping_min", p.clamping_min);
-  s.get("clamping_max", p.clamping_max);
-  s.get("max_range_m", p.max_range_m);
-  s.get("free_threshold", p.free_threshold);
-  s.get("occupied_threshold", p.occupied_threshold);
-  s.get("one_ray_per_end_voxel", p.one_ray_per_end_voxel);
-  s.get("surface_planes", p.surface_planes);
-  s.get("surface_max_thickness_m", p.surface_max_thickness_m);
-}
-
-void fillFeatures(Section& s, FeatureParams& p) {
-  s.get("carrier_frequency_hz", p.carrier_frequency_hz);
-  s.get("min_link_distance_m", p.min_link_distance_m);
-  s.get("max_link_distance_m", p.max_link_distance_m);
-  s.get("reflection_floor_db", p.reflection_floor_db);
-  s.get("floor_search_m", p.floor_search_m);
-  s.get("default_antenna_height_m", p.default_antenna_height_m);
-  s.get("min_antenna_height_m", p.min_antenna_height_m);
-  s.get("sweep_step_voxels", p.sweep_step_voxels);
-  s.get("fresnel_search_factor", p.fresnel_search_factor);
-  s.get("max_edge_search_m", p.max_edge_search_m);
-  s.get("end_clearance_m", p.end_clearance_m);
+/// Reads every key of P's parameter table (param_table.h) present in `s`.
+template <class P>
+void fillFromTable(Section& s, P& p) {
+  for (const ParamDecl<P>& d : paramTable<P>()) {
+    std::visit([&s, &p, &d](auto member) { s.get(d.key, p.*member); }, d.member);
+  }
 }
 
 void fillSampling(Section& s, NodeParams& n) {
-  s.get("max_pose_gap_s", n.sampling.tracks.max_pose_gap_s);
-  s.get("static_outlier_m", n.sampling.tracks.static_outlier_m);
-  s.get("augment", n.sampling.augment);
-  s.get("augment_silence_s", n.sampling.augment_silence_s);
-  s.get("augment_period_s", n.sampling.augment_period_s);
+  fillFromTable(s, n.sampling.tracks);
+  fillFromTable(s, n.sampling);
   s.get("noise_floor_dbm", n.noise_floor_dbm);
 }
 
 void fillLearning(Section& s, LearningParams& p) {
-  s.get("models_directory", p.models_directory);
-  s.get("default_model", p.default_model);
-  s.get("update_period_s", p.update_period_s);
-  s.get("epochs", p.epochs);
-  s.get("window_s", p.window_s);
-  s.get("max_samples", p.max_samples);
-  s.section("mlp", [&p](Section& m) {
-    m.get("hidden", p.mlp.hidden);
-    m.get("layers", p.mlp.layers);
-    m.get("learning_rate", p.mlp.learning_rate);
-    m.get("beta1", p.mlp.beta1);
-    m.get("beta2", p.mlp.beta2);
-    m.get("epsilon", p.mlp.epsilon);
-    m.get("batch_size", p.mlp.batch_size);
-    m.get("max_epochs", p.mlp.max_epochs);
-    m.get("validation_fraction", p.mlp.validation_fraction);
-    m.get("patience", p.mlp.patience);
-    m.get("seed", p.mlp.seed);
-  });
-}
-
-void fillSignalMap(Section& s, SignalMapParams& p) {
-  s.get("resolution_m", p.resolution_m);
-  s.get("antenna_height_m", p.antenna_height_m);
-  s.get("floor_search_m", p.floor_search_m);
-  s.get("min_clearance_m", p.min_clearance_m);
-  s.get("refresh_period_s", p.refresh_period_s);
-  s.get("connectivity_threshold_dbm", p.connectivity_threshold_dbm);
-  s.get("max_cells", p.max_cells, 0);
-  s.get("threads", p.threads);
-}
-
-void fillTopView(Section& s, TopViewParams& p) {
-  s.get("pixels_per_m", p.pixels_per_m);
-  s.get("rss_min_dbm", p.rss_min_dbm);
-  s.get("rss_max_dbm", p.rss_max_dbm);
-  s.get("max_image_px", p.max_image_px);
-  s.get("title", p.title);
+  fillFromTable(s, p);
+  s.section("mlp", [&p](Section& m) { fillFromTable(m, p.mlp); });
 }
 
 }  // namespace
@@ -232,20 +176,17 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   }
   Section root(root_value, "");
   root.get("map_frame", n.map_frame);
-  root.section("map", [&n](Section& s) { fillMap(s, n.map); });
-  root.section("features", [&n](Section& s) { fillFeatures(s, n.features); });
+  root.section("map", [&n](Section& s) { fillFromTable(s, n.map); });
+  root.section("features", [&n](Section& s) { fillFromTable(s, n.features); });
   root.section("sampling", [&n](Section& s) { fillSampling(s, n); });
   root.section("learning", [&n](Section& s) { fillLearning(s, n.learning); });
-  root.section("signal_map", [&n](Section& s) { fillSignalMap(s, n.signal_map); });
-  root.section("top_view", [&n](Section& s) { fillTopView(s, n.top_view); });
-  root.get("rss_topic", n.rss_topic);
-  root.get("relay_topic", n.relay_topic);
+  root.section("signal_map", [&n](Section& s) { fillFromTable(s, n.signal_map); });
+  root.section("top_view", [&n](Section& s) { fillFromTable(s, n.top_view); });
   root.get("transform_timeout_s", n.transform_timeout_s);
   root.get("scan_queue_size", n.scan_queue_size);
   root.get("pose_sample_hz", n.pose_sample_hz);
   root.get("status_hz", n.status_hz);
   root.get("query_margin_m", n.query_margin_m);
-  root.get("mission_time_offset_s", n.mission_time_offset_s);
   root.section("on_shutdown", [&n](Section& s) {
     s.get("models_directory", n.shutdown_models_directory);
     s.get("top_view_png", n.shutdown_top_view_png);
@@ -270,8 +211,10 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
       throw paramError(s.key("pose_source"), "'" + source + "'", "must be tf, pose or odometry");
     }
     s.get("frame", r.frame);
+    if (r.pose_source != PoseSource::kTf) r.pose_topic = r.id + (r.pose_source == PoseSource::kPose ? "/pose" : "/odom");
     s.get("pose_topic", r.pose_topic);
     s.get("antenna_offset_m", r.antenna_offset_m);
+    r.cloud_topics = {r.id + "/points"};
     s.get("cloud_topics", r.cloud_topics);
     n.robots.push_back(r);
   });

@@ -83,13 +83,10 @@ std::string paramErrorOf(const XmlRpcValue& root) {
 void expectSameParams(const NodeParams& got, const NodeParams& want) {
   // top level
   EXPECT_EQ(got.map_frame, want.map_frame);
-  EXPECT_EQ(got.rss_topic, want.rss_topic);
-  EXPECT_EQ(got.relay_topic, want.relay_topic);
   EXPECT_EQ(got.transform_timeout_s, want.transform_timeout_s);
   EXPECT_EQ(got.scan_queue_size, want.scan_queue_size);
   EXPECT_EQ(got.pose_sample_hz, want.pose_sample_hz);
   EXPECT_EQ(got.query_margin_m, want.query_margin_m);
-  EXPECT_EQ(got.mission_time_offset_s, want.mission_time_offset_s);
   EXPECT_EQ(got.status_hz, want.status_hz);
   EXPECT_EQ(got.shutdown_models_directory, want.shutdown_models_directory);
   EXPECT_EQ(got.shutdown_top_view_png, want.shutdown_top_view_png);
@@ -145,6 +142,9 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.learning.mlp.validation_fraction, want.learning.mlp.validation_fraction);
   EXPECT_EQ(got.learning.mlp.patience, want.learning.mlp.patience);
   EXPECT_EQ(got.learning.mlp.seed, want.learning.mlp.seed);
+  EXPECT_EQ(got.learning.mlp.online_holdout_fraction, want.learning.mlp.online_holdout_fraction);
+  EXPECT_EQ(got.learning.mlp.online_min_gain_db, want.learning.mlp.online_min_gain_db);
+  EXPECT_EQ(got.learning.mlp.online_rehearsal, want.learning.mlp.online_rehearsal);
   // signal_map
   EXPECT_EQ(got.signal_map.resolution_m, want.signal_map.resolution_m);
   EXPECT_EQ(got.signal_map.antenna_height_m, want.signal_map.antenna_height_m);
@@ -167,14 +167,11 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
 XmlRpcValue everyKeyNonDefault() {
   XmlRpcValue v;
   v["map_frame"] = str("world");
-  v["rss_topic"] = str("/radio/rss");
-  v["relay_topic"] = str("");
   v["transform_timeout_s"] = 0.25;
   v["scan_queue_size"] = 25;
   v["pose_sample_hz"] = 10.0;
   v["query_margin_m"] = 50.0;
   v["status_hz"] = 2.0;
-  v["mission_time_offset_s"] = 1000.0;
 
   XmlRpcValue& m = v["map"];
   m["resolution_m"] = 0.25;
@@ -229,6 +226,9 @@ XmlRpcValue everyKeyNonDefault() {
   mlp["validation_fraction"] = 0.1;
   mlp["patience"] = 5;
   mlp["seed"] = 42;
+  mlp["online_holdout_fraction"] = 0.5;
+  mlp["online_min_gain_db"] = 1.0;
+  mlp["online_rehearsal"] = 2.0;
 
   XmlRpcValue& sm = v["signal_map"];
   sm["resolution_m"] = 2.0;
@@ -261,14 +261,11 @@ XmlRpcValue everyKeyNonDefault() {
 NodeParams everyKeyNonDefaultExpected() {
   NodeParams n;
   n.map_frame = "world";
-  n.rss_topic = "/radio/rss";
-  n.relay_topic = "";
   n.transform_timeout_s = 0.25;
   n.scan_queue_size = 25;
   n.pose_sample_hz = 10.0;
   n.query_margin_m = 50.0;
   n.status_hz = 2.0;
-  n.mission_time_offset_s = 1000.0;
   n.map.resolution_m = 0.25;
   n.map.prob_hit = 0.8;
   n.map.prob_miss = 0.3;
@@ -314,6 +311,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.mlp.validation_fraction = 0.1;
   n.learning.mlp.patience = 5;
   n.learning.mlp.seed = 42;
+  n.learning.mlp.online_holdout_fraction = 0.5;
+  n.learning.mlp.online_min_gain_db = 1.0;
+  n.learning.mlp.online_rehearsal = 2.0;
   n.signal_map.resolution_m = 2.0;
   n.signal_map.antenna_height_m = 1.0;
   n.signal_map.floor_search_m = 4.0;
@@ -364,7 +364,6 @@ TEST(ParseNodeParams, EmptyMappingGivesTheDefaults) {
   ASSERT_EQ(root.getType(), XmlRpcValue::TypeStruct);
   const NodeParams p = parseNodeParams(root);
   const NodeParams d;
-  EXPECT_EQ(p.rss_topic, "/rss");
   EXPECT_EQ(p.features.carrier_frequency_hz, d.features.carrier_frequency_hz);
   EXPECT_EQ(p.sampling.augment, d.sampling.augment);
   EXPECT_EQ(p.signal_map.max_cells, d.signal_map.max_cells);
@@ -406,8 +405,6 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.learning.mlp.epsilon, d.learning.mlp.epsilon);
   EXPECT_NE(a.signal_map.max_cells, d.signal_map.max_cells);
   EXPECT_NE(a.top_view.title, d.top_view.title);
-  EXPECT_NE(a.relay_topic, d.relay_topic);
-  EXPECT_NE(a.mission_time_offset_s, d.mission_time_offset_s);
   EXPECT_NE(a.status_hz, d.status_hz);
   EXPECT_NE(a.shutdown_models_directory, d.shutdown_models_directory);
   EXPECT_NE(a.shutdown_top_view_png, d.shutdown_top_view_png);
@@ -477,7 +474,6 @@ TEST(ParseNodeParams, BoundaryValuesAreAccepted) {
 
 TEST(ParseNodeParams, RobotDefaults) {
   XmlRpcValue r = robot("husky1");
-  r["cloud_topics"] = slist({"/husky1/points"});
   XmlRpcValue root;
   root["robots"] = list({r});
   const NodeParams p = parseNodeParams(root);
@@ -490,7 +486,15 @@ TEST(ParseNodeParams, RobotDefaults) {
   EXPECT_EQ(got.pose_topic, "");
   EXPECT_EQ(got.tx_power_dbm, 20.0);
   EXPECT_EQ(got.antenna_offset_m, Eigen::Vector3d::Zero());
-  EXPECT_EQ(got.cloud_topics, std::vector<std::string>({"/husky1/points"}));
+  EXPECT_EQ(got.cloud_topics, std::vector<std::string>({"husky1/points"}));  // relative: remapped in launch files
+  // pose / odometry robots: <id>/pose, <id>/odom
+  XmlRpcValue a = robot("a"), b = robot("b");
+  a["pose_source"] = str("pose");
+  b["pose_source"] = str("odometry");
+  root["robots"] = list({a, b});
+  const NodeParams q = parseNodeParams(root);
+  EXPECT_EQ(q.robots[0].pose_topic, "a/pose");
+  EXPECT_EQ(q.robots[1].pose_topic, "b/odom");
 }
 
 TEST(ParseNodeParams, RobotEveryKey) {
@@ -499,17 +503,17 @@ TEST(ParseNodeParams, RobotEveryKey) {
   r["tx_power_dbm"] = -25;  // int for a double
   r["pose_source"] = str("odometry");
   r["frame"] = str("spot/body");
-  r["pose_topic"] = str("/spot/odom");
+  r["pose_topic"] = str("spot/odom");
   XmlRpcValue off;
   off.setSize(3);
   off[0] = 0.1;
   off[1] = 0;  // int inside the list
   off[2] = 1;
   r["antenna_offset_m"] = off;
-  r["cloud_topics"] = slist({"/spot/front", "/spot/rear"});
+  r["cloud_topics"] = slist({"spot/front", "spot/rear"});
   XmlRpcValue r2 = robot("husky");
   r2["pose_source"] = str("pose");
-  r2["pose_topic"] = str("/husky/pose");
+  r2["pose_topic"] = str("husky/pose_cov");
   r2["cloud_topics"] = list({});
   XmlRpcValue r3 = robot("tfbot");
   r3["pose_source"] = str("tf");
@@ -523,12 +527,12 @@ TEST(ParseNodeParams, RobotEveryKey) {
   EXPECT_EQ(a.tx_power_dbm, -25.0);
   EXPECT_EQ(a.pose_source, PoseSource::kOdometry);
   EXPECT_EQ(a.frame, "spot/body");
-  EXPECT_EQ(a.pose_topic, "/spot/odom");
+  EXPECT_EQ(a.pose_topic, "spot/odom");
   EXPECT_EQ(a.antenna_offset_m, Eigen::Vector3d(0.1, 0.0, 1.0));
-  EXPECT_EQ(a.cloud_topics, std::vector<std::string>({"/spot/front", "/spot/rear"}));
+  EXPECT_EQ(a.cloud_topics, std::vector<std::string>({"spot/front", "spot/rear"}));
   EXPECT_EQ(p.robots[1].id, "husky");
   EXPECT_EQ(p.robots[1].pose_source, PoseSource::kPose);
-  EXPECT_EQ(p.robots[1].pose_topic, "/husky/pose");
+  EXPECT_EQ(p.robots[1].pose_topic, "husky/pose_cov");
   EXPECT_EQ(p.robots[1].frame, "husky/base_link");
   EXPECT_TRUE(p.robots[1].cloud_topics.empty());
   EXPECT_EQ(p.robots[2].pose_source, PoseSource::kTf);
@@ -687,9 +691,10 @@ std::vector<BadCase> badCases() {
   add("root_not_a_mapping", [](XmlRpcValue& v) { v = 5; }, "(root)", "5");
   add("map_frame_empty", [](XmlRpcValue& v) { v["map_frame"] = str(""); }, "map_frame", "''");
   add("map_frame_with_space", [](XmlRpcValue& v) { v["map_frame"] = str("my map"); }, "map_frame", "'my map'");
-  add("rss_topic_empty", [](XmlRpcValue& v) { v["rss_topic"] = str(""); }, "rss_topic", "''");
-  add("relay_topic_bad_name", [](XmlRpcValue& v) { v["relay_topic"] = str("/re lays"); }, "relay_topic",
-      "'/re lays'");
+  // the topics are relative names remapped in launch files, no longer parameters
+  add("rss_topic_is_gone", [](XmlRpcValue& v) { v["rss_topic"] = str("/rss"); }, "rss_topic", "'/rss'");
+  add("relay_topic_is_gone", [](XmlRpcValue& v) { v["relay_topic"] = str("/relays"); }, "relay_topic",
+      "'/relays'");
   add("transform_timeout_too_long", [](XmlRpcValue& v) { v["transform_timeout_s"] = 11.0; }, "transform_timeout_s",
       "11");
   add("transform_timeout_zero", [](XmlRpcValue& v) { v["transform_timeout_s"] = 0; }, "transform_timeout_s", "0");
@@ -699,8 +704,9 @@ std::vector<BadCase> badCases() {
   add("pose_sample_hz_too_slow", [](XmlRpcValue& v) { v["pose_sample_hz"] = 0.5; }, "pose_sample_hz", "0.5");
   add("status_hz_too_slow", [](XmlRpcValue& v) { v["status_hz"] = 0.05; }, "status_hz", "0.05");
   add("query_margin_negative", [](XmlRpcValue& v) { v["query_margin_m"] = -1.0; }, "query_margin_m", "-1");
-  add("mission_time_offset_negative", [](XmlRpcValue& v) { v["mission_time_offset_s"] = -2.5; },
-      "mission_time_offset_s", "-2.5");
+  // the node logs ROS time: the bag's time offset is mission_to_bag's business
+  add("mission_time_offset_is_gone", [](XmlRpcValue& v) { v["mission_time_offset_s"] = 1000.0; },
+      "mission_time_offset_s", "1000");
   add("top_level_typo_key", [](XmlRpcValue& v) { v["rss_topik"] = str("/rss"); }, "rss_topik", "'/rss'");
   add("top_level_unknown_section", [](XmlRpcValue& v) { v["mapp"]["resolution_m"] = 0.5; }, "mapp", "0.5");
   add("on_shutdown_png_given_number", [](XmlRpcValue& v) { v["on_shutdown"]["top_view_png"] = 5; },
@@ -716,7 +722,7 @@ std::vector<BadCase> badCases() {
   add("robot_missing_id",
       [](XmlRpcValue& v) {
         XmlRpcValue r;
-        r["cloud_topics"] = slist({"/b/points"});
+        r["cloud_topics"] = slist({"b/points"});
         v["robots"] = list({robot("a"), r});
       },
       "robots[1].id", "''");
@@ -756,13 +762,36 @@ std::vector<BadCase> badCases() {
         v["robots"] = list({a});
       },
       "robots[0].pose_source", "'gps'");
-  add("robot_pose_without_topic",
+  add("robot_pose_empty_topic",
       [](XmlRpcValue& v) {
         XmlRpcValue b = robot("b");
         b["pose_source"] = str("pose");
+        b["pose_topic"] = str("");
         v["robots"] = list({robot("a"), b});
       },
       "robots[1].pose_topic", "''");
+  add("robot_pose_absolute_topic",
+      [](XmlRpcValue& v) {
+        XmlRpcValue b = robot("b");
+        b["pose_source"] = str("pose");
+        b["pose_topic"] = str("/b/pose");
+        v["robots"] = list({b});
+      },
+      "robots[0].pose_topic", "'/b/pose'");
+  add("robot_cloud_topic_absolute",
+      [](XmlRpcValue& v) {
+        XmlRpcValue a = robot("a");
+        a["cloud_topics"] = slist({"/a/points"});
+        v["robots"] = list({a});
+      },
+      "robots[0].cloud_topics[0]", "'/a/points'");
+  add("robot_cloud_topic_private",
+      [](XmlRpcValue& v) {
+        XmlRpcValue a = robot("a");
+        a["cloud_topics"] = slist({"~points"});
+        v["robots"] = list({a});
+      },
+      "robots[0].cloud_topics[0]", "'~points'");
   add("robot_odometry_bad_topic",
       [](XmlRpcValue& v) {
         XmlRpcValue a = robot("a");
@@ -797,18 +826,18 @@ std::vector<BadCase> badCases() {
   add("robot_cloud_topic_twice_across_robots",
       [](XmlRpcValue& v) {
         XmlRpcValue a = robot("a"), b = robot("b");
-        a["cloud_topics"] = slist({"/a/points"});
-        b["cloud_topics"] = slist({"/b/points", "/a/points"});
+        a["cloud_topics"] = slist({"a/points"});
+        b["cloud_topics"] = slist({"b/points", "a/points"});
         v["robots"] = list({a, b});
       },
-      "robots[1].cloud_topics[1]", "'/a/points'");
+      "robots[1].cloud_topics[1]", "'a/points'");
   add("robot_cloud_topic_twice_in_one_robot",
       [](XmlRpcValue& v) {
         XmlRpcValue a = robot("a");
-        a["cloud_topics"] = slist({"/p", "/p"});
+        a["cloud_topics"] = slist({"p", "p"});
         v["robots"] = list({a});
       },
-      "robots[0].cloud_topics[1]", "'/p'");
+      "robots[0].cloud_topics[1]", "'p'");
   add("robot_cloud_topics_not_a_list",
       [](XmlRpcValue& v) {
         XmlRpcValue a = robot("a");
