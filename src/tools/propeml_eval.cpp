@@ -90,6 +90,7 @@ Options parse(int argc, char** argv) {
   app.add_option("--train", o.train, "mission directory to train on")->required()->type_name("MISSION_DIR");
   app.add_option("--eval", o.eval, "mission directory to score offline / online on (repeatable)")
       ->type_name("MISSION_DIR")
+      ->default_str("")
       ->allow_extra_args(false);
   app.add_flag("--online", o.online, "also score online learning on each --eval mission");
   app.add_option("--seed", o.params.seed, "holdout split and MLP weights")

@@ -21,47 +21,22 @@
 #include "propeml/occupancy_map.h"
 #include "propeml/replay.h"
 #include "propeml/synthetic.h"
+#include "cli.h"
 
 namespace {
 
-const char* kUsage = R"(usage: propeml_features [options]
-       propeml_features MISSION_DIR --out SAMPLES.csv [--no-augment] [map options]
+const char* kDescription =
+    "Builds a PropEM occupancy map from LiDAR scans and prints the features of radio links (table on stdout, "
+    "then CSV).\n\n"
+    "Scans: a generated straight + L-shaped tunnel (4 m x 3 m section) unless --scans / --scan are given.\n"
+    "Links: five links of the generated tunnel unless --link / --links are given.\n"
+    "With a MISSION_DIR (format propeml-mission/1, docs/mission_format.md): replays it causally (every scan\n"
+    "integrated before any later RSS row is featurised) and writes one row per sample to --out: time, radios,\n"
+    "positions, rss, path loss, augmented flag and every link feature.";
 
-Builds a PropEM occupancy map from LiDAR scans and prints the features of
-radio links (table on stdout, then CSV).
-
-With a mission directory (format propeml-mission/1, docs/mission_format.md):
-replays it causally (every scan integrated before any later RSS row is
-featurised) and writes one row per sample: time, radios, positions, rss,
-path loss, augmented flag and every link feature.
-  --out FILE.csv          where the samples go (required with a mission)
-  --no-augment            no noise-floor samples for silent links
-
-Scans (default: a generated straight + L-shaped tunnel, 4 m x 3 m section):
-  --scans FILE.csv        table with columns origin_x_m, origin_y_m,
-                          origin_z_m, file (PCD path, relative to the CSV's
-                          folder); other columns are ignored. Points in the
-                          map frame. (The scans.csv of a propeml mission.)
-  --scan FILE.pcd@X,Y,Z   one scan and its sensor origin (repeatable)
-  --write-scans DIR       also write the scans used as DIR/clouds/*.pcd and
-                          DIR/scans.csv (try it on the generated tunnel)
-Links (default: five links of the generated tunnel):
-  --link TX,TY,TZ,RX,RY,RZ   one link, map frame, metres (repeatable)
-  --links FILE.csv        columns tx_x_m, tx_y_m, tx_z_m, rx_x_m, rx_y_m, rx_z_m
-Map and radio:
-  --resolution M          voxel size [m] (default 0.5, allowed 0.2 .. 1.5)
-  --max-range M           LiDAR max range [m] (default 40)
-  --no-surface-planes     every occupied voxel solid (no sub-voxel surface planes)
-  --frequency-hz HZ       carrier frequency (default 2.4e9)
-Output:
-  --csv FILE              write the CSV to FILE instead of stdout
-  --save-map FILE.bt      write the OctoMap (.bt, for octovis)
-  --quiet                 no table, CSV only
-  --help
-
+const char* kFooter = R"(
 Exit status: 0 ok; 1 a file could not be read or a link had no features
-(its error is printed); 2 bad command line.
-)";
+(its error is printed); 2 bad command line.)";
 
 struct Link {
   Eigen::Vector3d tx, rx;
@@ -88,88 +63,68 @@ struct Options {
   propeml::FeatureParams features;
 };
 
-[[noreturn]] void usageError(const std::string& msg) {
-  std::cerr << "propeml_features: " << msg << "\n(see propeml_features --help)\n";
-  std::exit(2);
-}
-
-std::vector<double> parseNumbers(const std::string& s, std::size_t n, const std::string& what) {
-  std::vector<double> v;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    char* end = nullptr;
-    const double x = std::strtod(item.c_str(), &end);
-    if (item.empty() || *end != '\0') usageError(what + ": '" + item + "' is not a number");
-    v.push_back(x);
-  }
-  if (v.size() != n) usageError(what + ": expected " + std::to_string(n) + " comma-separated numbers, got '" + s + "'");
-  return v;
-}
-
-double parseNumber(const std::string& s, const std::string& what) { return parseNumbers(s, 1, what)[0]; }
-
 Options parseArgs(int argc, char** argv) {
   Options o;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) usageError(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--help" || a == "-h") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (a == "--scans") {
-      o.scans_csv = next();
-    } else if (a == "--scan") {
-      const std::string v = next();
-      const auto at = v.rfind('@');
-      if (at == std::string::npos) usageError("--scan wants FILE.pcd@X,Y,Z, got '" + v + "'");
-      const auto xyz = parseNumbers(v.substr(at + 1), 3, "--scan origin");
-      o.scans.push_back({v.substr(0, at), Eigen::Vector3d(xyz[0], xyz[1], xyz[2])});
-    } else if (a == "--write-scans") {
-      o.write_scans_dir = next();
-    } else if (a == "--link") {
-      const auto v = parseNumbers(next(), 6, "--link");
-      o.links.push_back({Eigen::Vector3d(v[0], v[1], v[2]), Eigen::Vector3d(v[3], v[4], v[5])});
-    } else if (a == "--links") {
-      o.links_csv = next();
-    } else if (a == "--resolution") {
-      o.map.resolution_m = parseNumber(next(), a);
-    } else if (a == "--max-range") {
-      o.map.max_range_m = parseNumber(next(), a);
-    } else if (a == "--frequency-hz") {
-      o.features.carrier_frequency_hz = parseNumber(next(), a);
-      o.frequency_given = true;
-    } else if (a == "--csv") {
-      o.csv_out = next();
-    } else if (a == "--save-map") {
-      o.save_map = next();
-    } else if (a == "--quiet") {
-      o.quiet = true;
-    } else if (a == "--out") {
-      o.samples_out = next();
-    } else if (a == "--no-augment") {
-      o.augment = false;
-    } else if (a == "--no-surface-planes") {
-      o.map.surface_planes = false;
-    } else if (!a.empty() && a[0] != '-' && o.mission_dir.empty()) {
-      o.mission_dir = a;
-    } else {
-      usageError("unknown argument '" + a + "'");
-    }
+  CLI::App app(kDescription, "propeml_features");
+  propeml::cli::configure(app);
+  app.footer(kFooter);
+  app.add_option("MISSION_DIR", o.mission_dir, "a propeml mission to replay into --out")->type_name("");
+  app.add_option("--out", o.samples_out, "where a mission's samples go (required with a mission)")
+      ->type_name("FILE.csv");
+  app.add_flag_function("--no-augment", [&o](std::int64_t) { o.augment = false; },
+                        "no noise-floor samples for silent links (mission)");
+  app.add_option("--scans", o.scans_csv,
+                 "table with columns origin_x_m, origin_y_m, origin_z_m, file (PCD path, relative to the CSV's "
+                 "folder); other columns are ignored; points in the map frame (a propeml mission's scans.csv)")
+      ->type_name("FILE.csv");
+  std::vector<std::string> scan_args, link_args;
+  app.add_option("--scan", scan_args, "one scan and its sensor origin (repeatable)")
+      ->type_name("FILE.pcd@X,Y,Z")
+      ->default_str("")
+      ->allow_extra_args(false);
+  app.add_option("--write-scans", o.write_scans_dir,
+                 "also write the scans used as DIR/clouds/*.pcd and DIR/scans.csv (try it on the generated tunnel)")
+      ->type_name("DIR");
+  app.add_option("--link", link_args, "one link, map frame, metres (repeatable)")
+      ->type_name("TX,TY,TZ,RX,RY,RZ")
+      ->default_str("")
+      ->allow_extra_args(false);
+  app.add_option("--links", o.links_csv, "links with columns tx_x_m, tx_y_m, tx_z_m, rx_x_m, rx_y_m, rx_z_m")
+      ->type_name("FILE.csv");
+  app.add_option("--resolution", o.map.resolution_m, "voxel size [m] (map.resolution_m)")->type_name("M");
+  app.add_option("--max-range", o.map.max_range_m, "LiDAR max range [m] (map.max_range_m)")->type_name("M");
+  app.add_flag_function("--no-surface-planes", [&o](std::int64_t) { o.map.surface_planes = false; },
+                        "every occupied voxel solid (no sub-voxel surface planes)");
+  app.add_option("--frequency-hz", o.features.carrier_frequency_hz, "carrier frequency [Hz] (scans only)")
+      ->type_name("HZ");
+  app.add_option("--csv", o.csv_out, "write the CSV to FILE instead of stdout")->type_name("FILE");
+  app.add_option("--save-map", o.save_map, "write the OctoMap (.bt, for octovis)")->type_name("FILE.bt");
+  app.add_flag("--quiet", o.quiet, "no table, CSV only");
+  propeml::cli::parseOrExit(app, argc, argv);
+  o.frequency_given = app.count("--frequency-hz") > 0;
+  for (const std::string& v : scan_args) {
+    const auto at = v.rfind('@');
+    if (at == std::string::npos) propeml::cli::usageError(app, "--scan wants FILE.pcd@X,Y,Z, got '" + v + "'");
+    const auto xyz = propeml::cli::numberList(app, v.substr(at + 1), 3, "--scan origin");
+    o.scans.push_back({v.substr(0, at), Eigen::Vector3d(xyz[0], xyz[1], xyz[2])});
   }
-  if (!o.mission_dir.empty() && o.samples_out.empty()) usageError("a mission needs --out SAMPLES.csv");
+  for (const std::string& s : link_args) {
+    const auto v = propeml::cli::numberList(app, s, 6, "--link");
+    o.links.push_back({Eigen::Vector3d(v[0], v[1], v[2]), Eigen::Vector3d(v[3], v[4], v[5])});
+  }
+  if (!o.mission_dir.empty() && o.samples_out.empty()) propeml::cli::usageError(app, "a mission needs --out SAMPLES.csv");
   if (!o.mission_dir.empty() && o.frequency_given) {
-    usageError("--frequency-hz goes with scans: a mission's carrier is its mission.yaml carrier_frequency_hz");
+    propeml::cli::usageError(
+        app, "--frequency-hz goes with scans: a mission's carrier is its mission.yaml carrier_frequency_hz");
   }
-  if (o.mission_dir.empty() && !o.samples_out.empty()) usageError("--out goes with a mission directory");
+  if (o.mission_dir.empty() && !o.samples_out.empty()) {
+    propeml::cli::usageError(app, "--out goes with a mission directory");
+  }
   try {
     o.map.validate();
     o.features.validate();
   } catch (const propeml::ParamError& e) {
-    usageError(e.what());
+    propeml::cli::usageError(app, e.what());
   }
   return o;
 }

@@ -47,43 +47,12 @@
 #include "propeml/occupancy_map.h"
 #include "propeml/ros/conversions.h"
 #include "propeml/synthetic.h"
+#include "cli.h"
 
 namespace {
 
-const char* kUsage = R"(usage: propeml_load_test [options]
-
-Load generator and meter for propeml_node (needs a roscore and the node).
-
-  --robots N            robots (default 3): robot1..robotN, frames robotK/lidar,
-                        clouds on /robotK/points
-  --rate-hz HZ          scans per robot per second (default 10)
-  --duration-s S        publishing time [s] (default 60)
-  --scans-per-robot N   pre-generated scans per robot (default 20), cycled
-                        back and forth along the robot's stretch of the route
-  --world W             tunnel: the generated straight + L tunnel (4 m x 3 m,
-                        96 m of route; every ray returns); mine: a 200 m x 6 m
-                        x 4 m main drift with six 80 m cross-cuts (long rays,
-                        some without return) (default tunnel)
-  --beams N --azimuth N LiDAR channels x columns (default 32 x 1024)
-  --fov-deg A           vertical field of view, +-A/2 (default 30)
-  --range-m M           LiDAR range (default 100)
-  --noise-m M           range noise (default 0.02)
-  --rss-hz HZ           RSS reports per radio pair per second (default 5; 0: none)
-  --base-id ID          the static radio of the node's parameters (default base)
-  --base-position X,Y,Z its position (default 1,0,1.5)
-  --predict-hz HZ       predict_rss calls per second (default 50; 0: back to back)
-  --node NS             the node's namespace (default /propeml)
-  --node-pid PID        the node's pid, for its CPU use (/proc/PID/stat)
-  --drain-timeout-s S   longest wait for the last scans after publishing (default 60)
-  --baseline-s S        after the drain, S seconds of predict_rss calls with no
-                        scans streaming, for comparison (default 10; 0: none)
-  --offline-breakdown   no ROS: time cloudToPoints and OccupancyMap::insertScan
-                        on the pre-generated scans (and OctoMap's computeUpdate /
-                        updateNode phases separately) and exit
-  --resolution M        map resolution of --offline-breakdown (default 0.5)
-  --max-range-m M       map max_range_m of --offline-breakdown (default 40)
-  --help
-)";
+const char* kDescription =
+    "Load generator and meter for propeml_node (needs a roscore and the node; tools/load_test.sh starts both).";
 
 struct Options {
   int robots = 3;
@@ -109,94 +78,68 @@ struct Options {
   double max_range_map = 40.0;
 };
 
-[[noreturn]] void usageError(const std::string& msg) {
-  std::cerr << "propeml_load_test: " << msg << "\n" << kUsage;
-  std::exit(2);
-}
-
-double toDouble(const std::string& key, const std::string& v) {
-  try {
-    std::size_t pos = 0;
-    const double d = std::stod(v, &pos);
-    if (pos != v.size() || !std::isfinite(d)) throw std::invalid_argument(v);
-    return d;
-  } catch (const std::exception&) {
-    usageError(key + " " + v + ": not a number");
-  }
-}
-
-Options parseArgs(const std::vector<std::string>& args) {
+/// Parses the command line (after ros::init removed the ROS remappings).
+Options parseArgs(int argc, char** argv) {
   Options o;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= args.size()) usageError(a + " needs a value");
-      return args[++i];
-    };
-    if (a == "--help" || a == "-h") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (a == "--robots") {
-      o.robots = int(toDouble(a, next()));
-    } else if (a == "--rate-hz") {
-      o.rate_hz = toDouble(a, next());
-    } else if (a == "--duration-s") {
-      o.duration_s = toDouble(a, next());
-    } else if (a == "--scans-per-robot") {
-      o.scans_per_robot = int(toDouble(a, next()));
-    } else if (a == "--world") {
-      o.world = next();
-    } else if (a == "--beams") {
-      o.beams = int(toDouble(a, next()));
-    } else if (a == "--azimuth") {
-      o.azimuth = int(toDouble(a, next()));
-    } else if (a == "--fov-deg") {
-      o.fov_deg = toDouble(a, next());
-    } else if (a == "--range-m") {
-      o.range_m = toDouble(a, next());
-    } else if (a == "--noise-m") {
-      o.noise_m = toDouble(a, next());
-    } else if (a == "--rss-hz") {
-      o.rss_hz = toDouble(a, next());
-    } else if (a == "--base-id") {
-      o.base_id = next();
-    } else if (a == "--base-position") {
-      const std::string v = next();
-      std::stringstream ss(v);
-      std::string part;
-      int k = 0;
-      while (std::getline(ss, part, ',')) {
-        if (k >= 3) usageError(a + " " + v + ": needs X,Y,Z");
-        o.base_position[k++] = toDouble(a, part);
-      }
-      if (k != 3) usageError(a + " " + v + ": needs X,Y,Z");
-    } else if (a == "--predict-hz") {
-      o.predict_hz = toDouble(a, next());
-    } else if (a == "--node") {
-      o.node = next();
-    } else if (a == "--node-pid") {
-      o.node_pid = int(toDouble(a, next()));
-    } else if (a == "--drain-timeout-s") {
-      o.drain_timeout_s = toDouble(a, next());
-    } else if (a == "--baseline-s") {
-      o.baseline_s = toDouble(a, next());
-    } else if (a == "--offline-breakdown") {
-      o.offline = true;
-    } else if (a == "--resolution") {
-      o.resolution = toDouble(a, next());
-    } else if (a == "--max-range-m") {
-      o.max_range_map = toDouble(a, next());
-    } else {
-      usageError("unknown option " + a);
-    }
+  CLI::App app(kDescription, "propeml_load_test");
+  propeml::cli::configure(app);
+  const auto& finite = propeml::cli::finite();
+  app.add_option("--robots", o.robots, "robots: robot1..robotN, frames robotK/lidar, clouds on /robotK/points")
+      ->type_name("N")
+      ->check(CLI::Range(1, 100).description(""));
+  app.add_option("--rate-hz", o.rate_hz, "scans per robot per second, (0, 100]")->type_name("HZ")->check(finite);
+  app.add_option("--duration-s", o.duration_s, "publishing time [s], > 0")->type_name("S")->check(finite);
+  app.add_option("--scans-per-robot", o.scans_per_robot,
+                 "pre-generated scans per robot, cycled back and forth along the robot's stretch of the route")
+      ->type_name("N")
+      ->check(CLI::PositiveNumber.description(""));
+  app.add_option("--world", o.world,
+                 "tunnel: the generated straight + L tunnel (4 m x 3 m, 96 m of route; every ray returns); mine: a "
+                 "200 m x 6 m x 4 m main drift with six 80 m cross-cuts (long rays, some without return)")
+      ->type_name("W")
+      ->check(CLI::IsMember({"tunnel", "mine"}).description(""));
+  app.add_option("--beams", o.beams, "LiDAR channels")->type_name("N")->check(CLI::PositiveNumber.description(""));
+  app.add_option("--azimuth", o.azimuth, "LiDAR columns")->type_name("N")->check(CLI::PositiveNumber.description(""));
+  app.add_option("--fov-deg", o.fov_deg, "vertical field of view, +-A/2")->type_name("A")->check(finite);
+  app.add_option("--range-m", o.range_m, "LiDAR range [m]")->type_name("M")->check(finite);
+  app.add_option("--noise-m", o.noise_m, "range noise [m]")->type_name("M")->check(finite);
+  app.add_option("--rss-hz", o.rss_hz, "RSS reports per radio pair per second (0: none)")
+      ->type_name("HZ")
+      ->check(finite);
+  app.add_option("--base-id", o.base_id, "the static radio of the node's parameters")->type_name("ID");
+  std::string base_position;
+  app.add_option("--base-position", base_position, "its position")->type_name("X,Y,Z")->default_str("1,0,1.5");
+  app.add_option("--predict-hz", o.predict_hz, "predict_rss calls per second (0: back to back)")
+      ->type_name("HZ")
+      ->check(finite);
+  app.add_option("--node", o.node, "the node's namespace")->type_name("NS");
+  app.add_option("--node-pid", o.node_pid, "the node's pid, for its CPU use (/proc/PID/stat)")->type_name("PID");
+  app.add_option("--drain-timeout-s", o.drain_timeout_s, "longest wait for the last scans after publishing")
+      ->type_name("S")
+      ->check(finite);
+  app.add_option("--baseline-s", o.baseline_s,
+                 "after the drain, S seconds of predict_rss calls with no scans streaming, for comparison (0: none)")
+      ->type_name("S")
+      ->check(finite);
+  app.add_flag("--offline-breakdown", o.offline,
+               "no ROS: time cloudToPoints and OccupancyMap::insertScan on the pre-generated scans (and OctoMap's "
+               "computeUpdate / updateNode phases separately) and exit");
+  app.add_option("--resolution", o.resolution, "map resolution of --offline-breakdown [m]")
+      ->type_name("M")
+      ->check(finite);
+  app.add_option("--max-range-m", o.max_range_map, "map max_range_m of --offline-breakdown")
+      ->type_name("M")
+      ->check(finite);
+  propeml::cli::parseOrExit(app, argc, argv);
+  if (!base_position.empty()) {
+    const auto v = propeml::cli::numberList(app, base_position, 3, "--base-position");
+    o.base_position = Eigen::Vector3d(v[0], v[1], v[2]);
   }
-  if (o.robots < 1 || o.robots > 100) usageError("--robots must be in [1, 100]");
-  if (!(o.rate_hz > 0.0 && o.rate_hz <= 100.0)) usageError("--rate-hz must be in (0, 100]");
-  if (!(o.duration_s > 0.0)) usageError("--duration-s must be > 0");
-  if (o.scans_per_robot < 1) usageError("--scans-per-robot must be >= 1");
-  if (o.world != "tunnel" && o.world != "mine") usageError("--world must be tunnel or mine");
-  if (o.beams < 1 || o.azimuth < 1) usageError("--beams and --azimuth must be >= 1");
-  if (!(o.rss_hz >= 0.0) || !(o.predict_hz >= 0.0)) usageError("--rss-hz and --predict-hz must be >= 0");
+  if (!(o.rate_hz > 0.0 && o.rate_hz <= 100.0)) propeml::cli::usageError(app, "--rate-hz must be in (0, 100]");
+  if (!(o.duration_s > 0.0)) propeml::cli::usageError(app, "--duration-s must be > 0");
+  if (!(o.rss_hz >= 0.0) || !(o.predict_hz >= 0.0)) {
+    propeml::cli::usageError(app, "--rss-hz and --predict-hz must be >= 0");
+  }
   return o;
 }
 
@@ -553,8 +496,7 @@ void printPredict(const char* label, const PredictStats& p) {
 
 int main(int argc, char** argv) {
   ros::init(argc, argv, "propeml_load_test", ros::init_options::NoSigintHandler);
-  std::vector<std::string> args(argv + 1, argv + argc);  // ROS remappings removed by ros::init
-  const Options o = parseArgs(args);
+  const Options o = parseArgs(argc, argv);  // ROS remappings removed by ros::init
   const World world = makeWorld(o.world);
 
   std::cout << "propeml_load_test: generating " << o.robots << " x " << o.scans_per_robot << " scans (" << o.world
