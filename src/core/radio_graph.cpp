@@ -1,0 +1,197 @@
+#include "propeml/radio_graph.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <functional>
+#include <queue>
+#include <tuple>
+#include <utility>
+
+namespace propeml {
+
+const char* toString(RadioVertexKind k) {
+  switch (k) {
+    case RadioVertexKind::kBase:
+      return "base";
+    case RadioVertexKind::kRelay:
+      return "relay";
+    case RadioVertexKind::kRobot:
+      return "robot";
+  }
+  return "?";
+}
+
+void RadioGraphParams::validate() const {
+  if (!(connectivity_threshold_dbm >= -200.0 && connectivity_threshold_dbm <= 50.0)) {
+    throw paramError("radio_graph.connectivity_threshold_dbm", connectivity_threshold_dbm,
+                     "must be in [-200, 50] dBm");
+  }
+  if (!(measurement_window_s >= 0.0 && measurement_window_s <= 3600.0)) {
+    throw paramError("radio_graph.measurement_window_s", measurement_window_s, "must be in [0, 3600] s");
+  }
+  if (!(measurement_std_db > 0.0 && measurement_std_db <= 50.0)) {
+    throw paramError("radio_graph.measurement_std_db", measurement_std_db, "must be in (0, 50] dB");
+  }
+  if (!(min_p_link >= 0.0 && min_p_link < 1.0)) {
+    throw paramError("radio_graph.min_p_link", min_p_link, "must be in [0, 1)");
+  }
+}
+
+double linkUpProbability(double rss_dbm, double std_db, double threshold_dbm) {
+  if (std::isnan(rss_dbm) || std::isnan(threshold_dbm)) return 0.0;
+  if (rss_dbm == std::numeric_limits<double>::infinity()) return 1.0;
+  if (rss_dbm == -std::numeric_limits<double>::infinity()) return 0.0;
+  if (!(std_db > 0.0) || !std::isfinite(std_db)) return rss_dbm >= threshold_dbm ? 1.0 : 0.0;
+  const double z = (rss_dbm - threshold_dbm) / std_db;
+  return std::clamp(0.5 * std::erfc(-z / std::sqrt(2.0)), 0.0, 1.0);
+}
+
+void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<RadioVertex>& vertices,
+                             const std::vector<LinkMeasurement>& measurements, double now_s,
+                             const RadioGraphParams& params) {
+  params.validate();
+  // Sum and count of the recent reports per pair, in the weaker direction.
+  std::map<std::pair<std::size_t, std::size_t>, std::pair<double, std::size_t>> recent;
+  for (const LinkMeasurement& m : measurements) {
+    if (m.a >= vertices.size() || m.b >= vertices.size() || m.a == m.b) continue;
+    if (!std::isfinite(m.rss_dbm) || !std::isfinite(m.tx_power_dbm) || !std::isfinite(m.t_s)) continue;
+    if (m.t_s < now_s - params.measurement_window_s || m.t_s > now_s + 1e-9) continue;
+    const std::size_t a = std::min(m.a, m.b), b = std::max(m.a, m.b);
+    const double weaker = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
+    auto& acc = recent[{a, b}];
+    acc.first += m.rss_dbm - m.tx_power_dbm + weaker;
+    acc.second += 1;
+  }
+  const double var_m = params.measurement_std_db * params.measurement_std_db;
+  for (RadioEdge& e : edges) {
+    const auto it = recent.find({std::min(e.a, e.b), std::max(e.a, e.b)});
+    if (it == recent.end()) continue;
+    const double n = double(it->second.second);
+    const double mean_m = it->second.first / n;
+    const bool prior_ok = std::isfinite(e.rss_dbm) && e.std_db > 0.0 && std::isfinite(e.std_db);
+    if (prior_ok) {
+      const double w_p = 1.0 / (e.std_db * e.std_db), w_m = n / var_m;
+      e.rss_dbm = (w_p * e.rss_dbm + w_m * mean_m) / (w_p + w_m);
+      e.std_db = 1.0 / std::sqrt(w_p + w_m);
+    } else {
+      e.rss_dbm = mean_m;
+      e.std_db = params.measurement_std_db / std::sqrt(n);
+    }
+    e.measured = true;
+    e.n_measurements = it->second.second;
+    e.p_link = linkUpProbability(e.rss_dbm, e.std_db, params.connectivity_threshold_dbm);
+  }
+}
+
+int RadioGraph::find(const std::string& id) const {
+  for (std::size_t i = 0; i < vertices.size(); ++i) {
+    if (vertices[i].id == id) return int(i);
+  }
+  return -1;
+}
+
+Expected<RadioGraph> solveRadioGraph(std::vector<RadioVertex> vertices, std::vector<RadioEdge> edges,
+                                     const RadioGraphParams& params) {
+  using Result = Expected<RadioGraph>;
+  try {
+    params.validate();
+  } catch (const ParamError& e) {
+    return Result::failure(e.what());
+  }
+  RadioGraph g;
+  g.vertices = std::move(vertices);
+  g.edges = std::move(edges);
+  g.connectivity_threshold_dbm = params.connectivity_threshold_dbm;
+  const std::size_t n = g.vertices.size();
+  g.connectivity.assign(n, Connectivity());
+  bool any_base = false;
+  for (const RadioVertex& v : g.vertices) any_base |= v.kind == RadioVertexKind::kBase;
+  if (!any_base) return Result::failure("the radio graph has no base station");
+
+  // adjacency: (neighbour, cost = -log p, edge index)
+  struct Arc {
+    std::size_t to;
+    double cost;
+    std::size_t edge;
+  };
+  std::vector<std::vector<Arc>> adj(n);
+  for (std::size_t i = 0; i < g.edges.size(); ++i) {
+    RadioEdge& e = g.edges[i];
+    if (e.a >= n || e.b >= n || e.a == e.b) continue;
+    if (e.a > e.b) std::swap(e.a, e.b);
+    if (!std::isfinite(e.p_link)) e.p_link = 0.0;
+    e.p_link = std::clamp(e.p_link, 0.0, 1.0);
+    if (e.p_link <= 0.0 || e.p_link < params.min_p_link) continue;
+    const double cost = -std::log(e.p_link);
+    adj[e.a].push_back({e.b, cost, i});
+    adj[e.b].push_back({e.a, cost, i});
+  }
+  // Dijkstra from every base at once; key (cost, hops).
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> cost(n, inf);
+  std::vector<int> hops(n, -1);
+  std::vector<std::ptrdiff_t> next(n, -1), via(n, -1);  // next vertex towards the base, and the edge to it
+  using Key = std::tuple<double, int, std::size_t>;
+  std::priority_queue<Key, std::vector<Key>, std::greater<Key>> queue;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (g.vertices[i].kind != RadioVertexKind::kBase) continue;
+    cost[i] = 0.0;
+    hops[i] = 0;
+    queue.emplace(0.0, 0, i);
+  }
+  while (!queue.empty()) {
+    const auto [c, h, u] = queue.top();
+    queue.pop();
+    if (c > cost[u] || (c == cost[u] && h > hops[u])) continue;
+    // Robots do not relay: a path may end at a robot but not pass through one.
+    if (g.vertices[u].kind == RadioVertexKind::kRobot) continue;
+    for (const Arc& a : adj[u]) {
+      const double nc = c + a.cost;
+      const int nh = h + 1;
+      if (nc < cost[a.to] - 1e-12 || (std::fabs(nc - cost[a.to]) <= 1e-12 && nh < hops[a.to])) {
+        cost[a.to] = nc;
+        hops[a.to] = nh;
+        next[a.to] = std::ptrdiff_t(u);
+        via[a.to] = std::ptrdiff_t(a.edge);
+        queue.emplace(nc, nh, a.to);
+      }
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    Connectivity& c = g.connectivity[i];
+    if (hops[i] < 0) continue;
+    c.hops = hops[i];
+    c.p_connected = std::exp(-cost[i]);
+    c.bottleneck_rss_dbm = inf;
+    std::size_t v = i;
+    c.path.push_back(v);
+    while (next[v] >= 0) {
+      c.bottleneck_rss_dbm = std::min(c.bottleneck_rss_dbm, g.edges[std::size_t(via[v])].rss_dbm);
+      v = std::size_t(next[v]);
+      c.path.push_back(v);
+    }
+  }
+  return g;
+}
+
+CellConnectivity connectCell(const RadioGraph& graph, const std::vector<double>& p_link_to_vertex) {
+  CellConnectivity best;
+  const std::size_t n = std::min(graph.vertices.size(), p_link_to_vertex.size());
+  for (std::size_t i = 0; i < n; ++i) {
+    if (graph.vertices[i].kind == RadioVertexKind::kRobot) continue;
+    const double p = p_link_to_vertex[i];
+    if (!(p >= 0.0 && p <= 1.0)) continue;
+    const Connectivity& c = graph.connectivity[i];
+    if (!c.connected()) continue;
+    const double pc = p * c.p_connected;
+    if (pc > best.p_connected || (pc == best.p_connected && best.first_radio >= 0 && c.hops + 1 < best.hops)) {
+      best.p_connected = pc;
+      best.first_radio = int(i);
+      best.hops = c.hops + 1;
+    }
+  }
+  return best;
+}
+
+}  // namespace propeml
