@@ -6,15 +6,12 @@ robots:
   - id: robot1
     pose_source: tf
     frame: robot1/lidar
-    cloud_topics: [/robot1/points]
   - id: robot2
     pose_source: tf
     frame: robot2/lidar
-    cloud_topics: [/robot2/points]
   - id: robot3
     pose_source: tf
     frame: robot3/lidar
-    cloud_topics: [/robot3/points]
 static_radios:
   - id: base
     kind: base

@@ -33,9 +33,8 @@ void LearningWorker::update() {
   auto ps = rep.period_scores.find(dm);
   auto pl = rep.period_scores.find("simple_path_loss");
   std::ostringstream os;
-  os << "propeml: update " << ctx_.learner->numUpdates() << " at mission time "
-     << fmt(ros::Time::now().toSec() - ctx_.params.mission_time_offset_s, 1) << " s (" << rep.recent << " recent / "
-     << rep.all << " samples, " << fmt(rep.train_s, 2) << " s)";
+  os << "propeml: update " << ctx_.learner->numUpdates() << " at ROS time " << fmt(ros::Time::now().toSec(), 1)
+     << " s (" << rep.recent << " recent / " << rep.all << " samples, " << fmt(rep.train_s, 2) << " s)";
   if (ps != rep.period_scores.end() && ps->second.n > 0) {
     os << "; online MAE of the last period: " << dm << " " << fmt(ps->second.mae_db) << " dB";
     if (pl != rep.period_scores.end() && dm != "simple_path_loss") {

@@ -34,8 +34,7 @@ void renamed(const std::string& core_prefix, const std::string& node_prefix, F&&
 
 void checkFrame(const std::string& key, const std::string& v);
 
-void checkTopic(const std::string& key, const std::string& v, bool may_be_empty) {
-  if (v.empty() && may_be_empty) return;
+void checkName(const std::string& key, const std::string& v) {
   if (v.empty()) throw paramError(key, "''", "must not be empty");
   for (char c : v) {
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '/' || c == '~')) {
@@ -43,8 +42,16 @@ void checkTopic(const std::string& key, const std::string& v, bool may_be_empty)
     }
   }
 }
+/// A subscribed topic: a relative name, which users remap in the launch file.
+void checkTopic(const std::string& key, const std::string& v) {
+  checkName(key, v);
+  if (v[0] == '/' || v[0] == '~') {
+    throw paramError(key, "'" + v + "'",
+                     "must be a relative name (e.g. robot1/points); remap it to the real topic in the launch file");
+  }
+}
 void checkFrame(const std::string& key, const std::string& v) {
-  checkTopic(key, v, false);
+  checkName(key, v);
   if (v[0] == '/') throw paramError(key, "'" + v + "'", "must not start with '/' (tf2 frame ids have no leading slash)");
 }
 }  // namespace
@@ -64,8 +71,6 @@ void NodeParams::validate() const {
                      "must be >= map.resolution_m (" + std::to_string(map.resolution_m) + ")");
   }
   top_view.validate();
-  checkTopic("rss_topic", rss_topic, false);
-  checkTopic("relay_topic", relay_topic, true);
   if (!(transform_timeout_s > 0.0 && transform_timeout_s <= 10.0)) {
     throw paramError("transform_timeout_s", transform_timeout_s, "must be in (0, 10] s");
   }
@@ -77,9 +82,6 @@ void NodeParams::validate() const {
   }
   if (!(query_margin_m >= 0.0 && query_margin_m <= 1e5)) {
     throw paramError("query_margin_m", query_margin_m, "must be in [0, 1e5] m");
-  }
-  if (!(mission_time_offset_s >= 0.0 && mission_time_offset_s <= 1e10)) {
-    throw paramError("mission_time_offset_s", mission_time_offset_s, "must be in [0, 1e10] s");
   }
   if (!(status_hz >= 0.1 && status_hz <= 100.0)) throw paramError("status_hz", status_hz, "must be in [0.1, 100] Hz");
 
@@ -95,13 +97,13 @@ void NodeParams::validate() const {
     }
     checkPower(k + "tx_power_dbm", r.tx_power_dbm);
     checkFrame(k + "frame", r.frame);
-    if (r.pose_source != PoseSource::kTf) checkTopic(k + "pose_topic", r.pose_topic, false);
+    if (r.pose_source != PoseSource::kTf) checkTopic(k + "pose_topic", r.pose_topic);
     if (!r.antenna_offset_m.allFinite() || r.antenna_offset_m.norm() > 10.0) {
       throw paramError(k + "antenna_offset_m", r.antenna_offset_m.transpose(), "must be finite, at most 10 m");
     }
     for (std::size_t j = 0; j < r.cloud_topics.size(); ++j) {
       const std::string kt = k + "cloud_topics[" + std::to_string(j) + "]";
-      checkTopic(kt, r.cloud_topics[j], false);
+      checkTopic(kt, r.cloud_topics[j]);
       if (!topics.insert(r.cloud_topics[j]).second) {
         throw paramError(kt, "'" + r.cloud_topics[j] + "'", "is subscribed already");
       }

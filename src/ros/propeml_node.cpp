@@ -115,6 +115,7 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
     st.signal_map_compute_s = m->compute_s;
   }
   st.map_known_voxels = ctx_.map.numKnownVoxels();
+  st.relays_refused = c.relays_refused;
   {
     std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
     st.radios_known = std::uint32_t(ctx_.sampler.radios().size());

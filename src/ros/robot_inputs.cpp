@@ -44,8 +44,9 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
       any_tf = true;
     }
   }
-  subs_.push_back(nh.subscribe(p.rss_topic, 1000, &RobotInputs::onRss, this));
-  if (!p.relay_topic.empty()) subs_.push_back(nh.subscribe(p.relay_topic, 100, &RobotInputs::onRelay, this));
+  // relative names: remapped by the user in the launch file
+  subs_.push_back(nh.subscribe("rss", 1000, &RobotInputs::onRss, this));
+  subs_.push_back(nh.subscribe("relays", 100, &RobotInputs::onRelay, this));
   if (any_tf) {
     timers_.push_back(nh.createTimer(ros::Duration(1.0 / p.pose_sample_hz), &RobotInputs::onPoseSampleTimer, this));
   }
@@ -154,13 +155,14 @@ void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
 
 void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
   RadioKind kind;
-  if (msg->kind == "relay" || msg->kind.empty()) {
+  if (msg->kind == propeml::RelayAnnouncement::RELAY) {
     kind = RadioKind::kRelay;
-  } else if (msg->kind == "base") {
+  } else if (msg->kind == propeml::RelayAnnouncement::BASE) {
     kind = RadioKind::kBase;
   } else {
-    ROS_ERROR("propeml: relay announcement of %s with kind '%s' (not relay or base) ignored", msg->radio_id.c_str(),
-              msg->kind.c_str());
+    ++ctx_.counters.relays_refused;
+    ROS_ERROR("propeml: relay announcement of %s with kind %u (not RELAY=0 or BASE=1) ignored", msg->radio_id.c_str(),
+              unsigned(msg->kind));
     return;
   }
   Eigen::Vector3d p(msg->position.x, msg->position.y, msg->position.z);
@@ -170,6 +172,7 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
               ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, msg->header.frame_id, ros::Time(0))) *
           p;
     } catch (const tf2::TransformException& e) {
+      ++ctx_.counters.relays_refused;
       ROS_ERROR("propeml: relay announcement of %s in frame %s ignored: %s", msg->radio_id.c_str(),
                 msg->header.frame_id.c_str(), e.what());
       return;
@@ -177,6 +180,7 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
   }
   const double power = msg->tx_power_dbm;
   if (msg->radio_id.empty() || !ctx_.map.keys().addressable(p) || !(power >= -30.0 && power <= 40.0)) {
+    ++ctx_.counters.relays_refused;
     ROS_ERROR("propeml: relay announcement '%s' at (%f, %f, %f), %f dBm ignored: needs an id, a position inside the "
               "map and a power in [-30, 40] dBm",
               msg->radio_id.c_str(), p.x(), p.y(), p.z(), power);
@@ -185,6 +189,7 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
   std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
   const Radio* existing = ctx_.sampler.radio(msg->radio_id);
   if (existing && existing->kind == RadioKind::kRobot) {
+    ++ctx_.counters.relays_refused;
     ROS_ERROR("propeml: relay announcement '%s' ignored: that id is a robot's radio", msg->radio_id.c_str());
     return;
   }

@@ -170,7 +170,10 @@ class UrbanWindow : public ::testing::Test {
     ASSERT_NE(bag_, nullptr);
     t0_ = mission_->startTime();
     t1_ = t0_ + 30.0;
-    offset_ = yamlNumber(readFile(dir_->path() + "/urban.yaml"), "mission_time_offset_s");
+    const std::string yaml = readFile(dir_->path() + "/urban.yaml");
+    // the offset is the bag tool's: a comment for the reader, no parameter of the node
+    EXPECT_EQ(yaml.find("mission_time_offset_s"), std::string::npos) << yaml;
+    offset_ = yamlNumber(yaml, "# time_offset_s");
     ASSERT_TRUE(std::isfinite(offset_));
   }
   bool in(double t) const { return t >= t0_ && t <= t1_; }
@@ -388,7 +391,8 @@ TEST_F(UrbanWindow, RelayAnnouncementsAreTheStaticRadiosPutDown) {
     const propeml::Radio* r = mission_->radio(a.radio_id);
     ASSERT_NE(r, nullptr);
     ASSERT_TRUE(r->isStatic());
-    EXPECT_EQ(a.kind, r->kind == propeml::RadioKind::kBase ? "base" : "relay");
+    EXPECT_EQ(a.kind, r->kind == propeml::RadioKind::kBase ? propeml::RelayAnnouncement::BASE
+                                                          : propeml::RelayAnnouncement::RELAY);
     EXPECT_FLOAT_EQ(a.tx_power_dbm, float(r->tx_power_dbm));
     EXPECT_EQ(a.header.frame_id, "map");
     EXPECT_EQ(a.header.stamp, t);
@@ -427,12 +431,13 @@ TEST_F(UrbanWindow, ParamsYamlListsEveryRobot) {
     EXPECT_NE(block.find("pose_source: tf\n"), std::string::npos) << block;
     EXPECT_NE(block.find("frame: " + r.id + "/base_link\n"), std::string::npos) << block;
     EXPECT_NE(block.find("antenna_offset_m: [0.0, 0.0, 0.0]\n"), std::string::npos) << block;
-    EXPECT_NE(block.find("cloud_topics: [/" + r.id + "/points]\n"), std::string::npos) << block;
+    EXPECT_NE(block.find("cloud_topics: [" + r.id + "/points]\n"), std::string::npos) << block;
     EXPECT_NEAR(yamlNumber(block, "    tx_power_dbm"), r.tx_power_dbm, 1e-9) << block;
   }
   EXPECT_EQ(robots, 2u);
-  EXPECT_NE(yaml.find("\nrelay_topic: /relays\n"), std::string::npos);
-  EXPECT_NE(yaml.find("\nrss_topic: /rss\n"), std::string::npos);
+  // the node's subscriptions are relative names (remapped in launch files), not parameters
+  EXPECT_EQ(yaml.find("rss_topic"), std::string::npos);
+  EXPECT_EQ(yaml.find("relay_topic"), std::string::npos);
   // written atomically: no temporary left
   EXPECT_TRUE(temporaries(dir_->path()).empty());
 }
@@ -519,9 +524,9 @@ TEST(MissionToBag, SmallMissionRulesAndEpochTimes) {
   // and the repeated row are not announced
   ASSERT_EQ(bag.relays.size(), 3u);
   EXPECT_EQ(bag.relays[0].second.radio_id, "base");
-  EXPECT_EQ(bag.relays[0].second.kind, "base");
+  EXPECT_EQ(bag.relays[0].second.kind, propeml::RelayAnnouncement::BASE);
   EXPECT_EQ(bag.relays[1].second.radio_id, "r1");
-  EXPECT_EQ(bag.relays[1].second.kind, "relay");
+  EXPECT_EQ(bag.relays[1].second.kind, propeml::RelayAnnouncement::RELAY);
   EXPECT_NEAR(bag.relays[1].first.toSec(), t_base + 1, 1e-6);
   EXPECT_EQ(bag.relays[1].second.position.x, 0.0);
   EXPECT_NEAR(bag.relays[2].first.toSec(), t_base + 4, 1e-6);
@@ -539,7 +544,7 @@ TEST(MissionToBag, SmallMissionRulesAndEpochTimes) {
   EXPECT_TRUE(std::isnan(pts[2].x()));
   for (const auto& [t, tf] : bag.tfs) EXPECT_EQ(tf.header.frame_id, "world");
   const std::string yaml = readFile(dir + "/small.yaml");
-  EXPECT_EQ(yamlNumber(yaml, "mission_time_offset_s"), 0.0) << yaml;
+  EXPECT_EQ(yamlNumber(yaml, "# time_offset_s"), 0.0) << yaml;
   EXPECT_NE(yaml.find("\nmap_frame: world\n"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("  noise_floor_dbm: -90.5\n"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("  carrier_frequency_hz: 5800000000.0\n"), std::string::npos) << yaml;

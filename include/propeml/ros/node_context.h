@@ -27,7 +27,7 @@ namespace propeml {
 struct NodeCounters {
   std::atomic<std::uint64_t> scans_received{0}, scans_integrated{0}, scans_no_tf{0}, scans_queue_full{0},
       scans_bad{0}, points_integrated{0}, rss_received{0}, rss_unknown_radio{0}, rss_unknown_position{0},
-      rss_degenerate{0}, signal_refreshes{0};
+      rss_degenerate{0}, signal_refreshes{0}, relays_refused{0};
   std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
 };
 

@@ -36,9 +36,14 @@ struct RobotParams {
   /// the frame the pose describes (clouds in another frame are related to it
   /// by a static tf). Default "<id>/base_link".
   std::string frame;
-  std::string pose_topic;  ///< pose/odometry: required
+  /// pose: geometry_msgs/PoseStamped, odometry: nav_msgs/Odometry; a
+  /// relative name (remap it in the launch file). Default "<id>/pose" or
+  /// "<id>/odom"; unused for tf robots.
+  std::string pose_topic;
   Eigen::Vector3d antenna_offset_m = Eigen::Vector3d::Zero();  ///< antenna in `frame` [m]
-  std::vector<std::string> cloud_topics;  ///< sensor_msgs/PointCloud2 topics of this robot's LiDARs
+  /// sensor_msgs/PointCloud2 topics of this robot's LiDARs: relative names
+  /// (remap them in the launch file). Default ["<id>/points"].
+  std::vector<std::string> cloud_topics;
 };
 
 /// A static radio known from the start (a base station, a relay placed before the run).
@@ -60,8 +65,6 @@ struct NodeParams {
   TopViewParams top_view;
   std::vector<RobotParams> robots;
   std::vector<StaticRadioParams> static_radios;
-  std::string rss_topic = "/rss";        ///< propeml/RssMeasurement
-  std::string relay_topic = "/relays";   ///< propeml/RelayAnnouncement ("" : none)
   /// A cloud waits at most this long [s] for its transform / pose at its
   /// stamp, then it is dropped (counted, warned). (0, 10].
   double transform_timeout_s = 0.5;
@@ -73,9 +76,6 @@ struct NodeParams {
   /// the known voxels are refused (a typo in a coordinate, a wrong frame);
   /// no check while the map is empty. [0, 1e5].
   double query_margin_m = 100.0;
-  /// ROS time - this = mission time in the node's log (a bag written by
-  /// mission_to_bag shifts mission time by it). [0, 1e10] s.
-  double mission_time_offset_s = 0.0;
   /// Written when the node shuts down ("" : not written): the models
   /// (on_shutdown.models_directory), the last signal map as a PNG top view
   /// (on_shutdown.top_view_png) and as CSV (on_shutdown.signal_map_csv).
