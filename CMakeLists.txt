@@ -34,7 +34,8 @@ endif()
 find_package(catkin REQUIRED COMPONENTS
   roscpp message_generation std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs
   visualization_msgs tf2 tf2_ros tf2_msgs tf2_eigen rosbag_storage)
-find_package(ZLIB REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)  # the top view's drawing and PNG
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(octomap REQUIRED)
 find_package(Ceres REQUIRED)
@@ -61,7 +62,7 @@ file(GLOB PROPEML_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src
 add_library(propeml_core ${PROPEML_CORE_SOURCES})
 target_include_directories(propeml_core PUBLIC include)
 target_include_directories(propeml_core SYSTEM PUBLIC ${OCTOMAP_INCLUDE_DIRS})
-target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres ZLIB::ZLIB)
+target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres PkgConfig::CAIRO)
 target_compile_options(propeml_core PRIVATE ${PROPEML_WARNINGS})
 set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -96,7 +97,8 @@ include(GoogleTest)
 file(GLOB PROPEML_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test/core/*.cpp)
 add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
 target_include_directories(propeml_core_tests PRIVATE test)
-target_link_libraries(propeml_core_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main pthread)
+# cairo: the top-view test decodes the PNG with cairo_image_surface_create_from_png
+target_link_libraries(propeml_core_tests PRIVATE propeml_core PkgConfig::CAIRO GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>"

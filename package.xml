@@ -17,7 +17,7 @@
   <depend>octomap</depend>
   <depend>libceres-dev</depend>
   <depend>libpcl-all-dev</depend>
-  <depend>zlib</depend>
+  <depend>libcairo2-dev</depend>
 
   <build_depend>message_generation</build_depend>
   <exec_depend>message_runtime</exec_depend>

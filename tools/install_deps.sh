@@ -26,6 +26,8 @@ PKGS=(
   libtf2-msgs-dev libpcl-conversions-dev
   # core library dependencies
   libeigen3-dev liboctomap-dev libpcl-dev libceres-dev
+  # the top view's drawing (Cairo) and its text's font
+  libcairo2-dev fonts-dejavu-core
   # command-line tools' argument parsing
   libcli11-dev
   # tests and benchmarks

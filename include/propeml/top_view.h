@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "propeml/expected.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/signal_map.h"
 
@@ -76,20 +77,21 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
 /// the signal-map cells colour-coded by rssColor over the free pixels of
 /// their square (cells below the connectivity threshold dimmed and hatched,
 /// so a person sees where the link ends; of several cells over one column
-/// the strongest is drawn), the static radios (a white, black-ringed dot and
-/// its id, placed clear of other dots and labels where possible), a legend
-/// (colour bar with dBm ticks, the connectivity threshold marked, symbols,
-/// counts), a scale bar in metres, the map axes and the title. Text in a
-/// built-in 5x7 bitmap font (A-Z, a-z, 0-9, - . _ : / ( ) [ ] < > = % , + ?
-/// and space; any other character draws as '?'). The map is read through
-/// read views only. Written atomically as an 8-bit RGB PNG. Returns "" or an
-/// error.
+/// the strongest is drawn), the static radios (a white, black-ringed dot
+/// centred on the radio's pixel, and its id, placed clear of other dots and
+/// labels where possible), a legend (colour bar with dBm ticks, the
+/// connectivity threshold marked, symbols, counts), a scale bar in metres,
+/// the map axes and the title, as an 8-bit RGB PNG (the PNG file's bytes).
+/// Drawn with Cairo: the map area is a raster (one exact colour per pixel),
+/// the rest anti-aliased vector lines and text in the system's sans-serif
+/// font (DejaVu Sans on Debian); invalid UTF-8 and control characters in
+/// the title and radio ids draw as '?'. The map is read through read views
+/// only. An error for bad params or when Cairo fails (e.g. out of memory).
+Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p);
+
+/// renderTopViewPng written to `path` atomically (temp + rename). Returns ""
+/// or an error (naming the path when it cannot be written).
 std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
                             const TopViewParams& p);
-
-/// Writes an 8-bit RGB PNG (rgb: row-major, top row first, 3 bytes per
-/// pixel; zlib-compressed, filter type 0), atomically (temp + rename).
-/// Returns "" or an error (bad size, unwritable path).
-std::string writePng(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb);
 
 }  // namespace propeml

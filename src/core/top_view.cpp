@@ -2,16 +2,15 @@
 
 #include "propeml/io.h"
 
-#include <zlib.h>
+#include <cairo.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdio>
-#include <fstream>
 #include <iterator>
 #include <limits>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <utility>
 
@@ -56,192 +55,10 @@ void TopViewParams::validate() const {
 }
 
 // ---------------------------------------------------------------------------
-// PNG
+// Drawing (Cairo: the map area is a raster written into the image surface,
+// everything else vector with anti-aliased lines and text)
 
 namespace {
-
-void put32(std::string& out, std::uint32_t v) {
-  out.push_back(char((v >> 24) & 0xFF));
-  out.push_back(char((v >> 16) & 0xFF));
-  out.push_back(char((v >> 8) & 0xFF));
-  out.push_back(char(v & 0xFF));
-}
-
-/// One PNG chunk: length, type, data, CRC-32 of type + data.
-void putChunk(std::string& out, const char type[4], const std::uint8_t* data, std::size_t n) {
-  put32(out, static_cast<std::uint32_t>(n));
-  const std::size_t type_at = out.size();
-  out.append(type, 4);
-  out.append(reinterpret_cast<const char*>(data), n);
-  const uLong crc = crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(out.data() + type_at),
-                          static_cast<uInt>(n + 4));
-  put32(out, static_cast<std::uint32_t>(crc));
-}
-
-
-}  // namespace
-
-std::string writePng(const std::string& path, int width, int height, const std::vector<std::uint8_t>& rgb) {
-  // A bound on memory too: 2^28 pixels (16384 x 16384) is 768 MB of RGB.
-  if (width < 1 || height < 1 || std::int64_t(width) * std::int64_t(height) > (std::int64_t(1) << 28)) {
-    return path + ": bad image size " + std::to_string(width) + " x " + std::to_string(height);
-  }
-  const std::size_t row = 3 * std::size_t(width);
-  if (rgb.size() != row * std::size_t(height)) {
-    return path + ": " + std::to_string(rgb.size()) + " bytes of pixels for " + std::to_string(width) + " x " +
-           std::to_string(height) + " RGB";
-  }
-  std::vector<std::uint8_t> raw((row + 1) * std::size_t(height));
-  for (int y = 0; y < height; ++y) {
-    std::uint8_t* dst = raw.data() + std::size_t(y) * (row + 1);
-    dst[0] = 0;  // filter type None
-    std::copy_n(rgb.data() + std::size_t(y) * row, row, dst + 1);
-  }
-  uLongf z_size = compressBound(static_cast<uLong>(raw.size()));
-  std::vector<std::uint8_t> z(z_size);
-  if (compress2(z.data(), &z_size, raw.data(), static_cast<uLong>(raw.size()), 6) != Z_OK) {
-    return path + ": zlib compression failed";
-  }
-  std::string png("\x89PNG\r\n\x1a\n", 8);
-  std::array<std::uint8_t, 13> ihdr{};
-  for (int i = 0; i < 4; ++i) {
-    ihdr[std::size_t(i)] = std::uint8_t((std::uint32_t(width) >> (24 - 8 * i)) & 0xFF);
-    ihdr[std::size_t(4 + i)] = std::uint8_t((std::uint32_t(height) >> (24 - 8 * i)) & 0xFF);
-  }
-  ihdr[8] = 8;   // bit depth
-  ihdr[9] = 2;   // colour type: RGB
-  ihdr[10] = 0;  // compression: deflate
-  ihdr[11] = 0;  // filter method 0
-  ihdr[12] = 0;  // no interlace
-  putChunk(png, "IHDR", ihdr.data(), ihdr.size());
-  putChunk(png, "IDAT", z.data(), z_size);
-  putChunk(png, "IEND", nullptr, 0);
-  return writeFileAtomically(path, png);
-}
-
-// ---------------------------------------------------------------------------
-// Drawing
-
-namespace {
-
-/// The 5x7 font: '#' is ink. Lower case has its own glyphs.
-struct GlyphDef {
-  char c;
-  const char* rows[7];
-};
-
-// clang-format off
-const GlyphDef kGlyphs[] = {
-    {' ', {".....", ".....", ".....", ".....", ".....", ".....", "....."}},
-    {'A', {".###.", "#...#", "#...#", "#####", "#...#", "#...#", "#...#"}},
-    {'B', {"####.", "#...#", "#...#", "####.", "#...#", "#...#", "####."}},
-    {'C', {".###.", "#...#", "#....", "#....", "#....", "#...#", ".###."}},
-    {'D', {"###..", "#..#.", "#...#", "#...#", "#...#", "#..#.", "###.."}},
-    {'E', {"#####", "#....", "#....", "####.", "#....", "#....", "#####"}},
-    {'F', {"#####", "#....", "#....", "####.", "#....", "#....", "#...."}},
-    {'G', {".###.", "#...#", "#....", "#.###", "#...#", "#...#", ".####"}},
-    {'H', {"#...#", "#...#", "#...#", "#####", "#...#", "#...#", "#...#"}},
-    {'I', {".###.", "..#..", "..#..", "..#..", "..#..", "..#..", ".###."}},
-    {'J', {"..###", "...#.", "...#.", "...#.", "...#.", "#..#.", ".##.."}},
-    {'K', {"#...#", "#..#.", "#.#..", "##...", "#.#..", "#..#.", "#...#"}},
-    {'L', {"#....", "#....", "#....", "#....", "#....", "#....", "#####"}},
-    {'M', {"#...#", "##.##", "#.#.#", "#.#.#", "#...#", "#...#", "#...#"}},
-    {'N', {"#...#", "#...#", "##..#", "#.#.#", "#..##", "#...#", "#...#"}},
-    {'O', {".###.", "#...#", "#...#", "#...#", "#...#", "#...#", ".###."}},
-    {'P', {"####.", "#...#", "#...#", "####.", "#....", "#....", "#...."}},
-    {'Q', {".###.", "#...#", "#...#", "#...#", "#.#.#", "#..#.", ".##.#"}},
-    {'R', {"####.", "#...#", "#...#", "####.", "#.#..", "#..#.", "#...#"}},
-    {'S', {".####", "#....", "#....", ".###.", "....#", "....#", "####."}},
-    {'T', {"#####", "..#..", "..#..", "..#..", "..#..", "..#..", "..#.."}},
-    {'U', {"#...#", "#...#", "#...#", "#...#", "#...#", "#...#", ".###."}},
-    {'V', {"#...#", "#...#", "#...#", "#...#", "#...#", ".#.#.", "..#.."}},
-    {'W', {"#...#", "#...#", "#...#", "#.#.#", "#.#.#", "#.#.#", ".#.#."}},
-    {'X', {"#...#", "#...#", ".#.#.", "..#..", ".#.#.", "#...#", "#...#"}},
-    {'Y', {"#...#", "#...#", ".#.#.", "..#..", "..#..", "..#..", "..#.."}},
-    {'Z', {"#####", "....#", "...#.", "..#..", ".#...", "#....", "#####"}},
-    {'a', {".....", ".....", ".###.", "....#", ".####", "#...#", ".####"}},
-    {'b', {"#....", "#....", "#.##.", "##..#", "#...#", "#...#", "####."}},
-    {'c', {".....", ".....", ".###.", "#....", "#....", "#...#", ".###."}},
-    {'d', {"....#", "....#", ".##.#", "#..##", "#...#", "#...#", ".####"}},
-    {'e', {".....", ".....", ".###.", "#...#", "#####", "#....", ".###."}},
-    {'f', {"..##.", ".#..#", ".#...", "###..", ".#...", ".#...", ".#..."}},
-    {'g', {".....", ".####", "#...#", "#...#", ".####", "....#", ".###."}},
-    {'h', {"#....", "#....", "#.##.", "##..#", "#...#", "#...#", "#...#"}},
-    {'i', {"..#..", ".....", ".##..", "..#..", "..#..", "..#..", ".###."}},
-    {'j', {"...#.", ".....", "..##.", "...#.", "...#.", "#..#.", ".##.."}},
-    {'k', {"#....", "#....", "#..#.", "#.#..", "##...", "#.#..", "#..#."}},
-    {'l', {".##..", "..#..", "..#..", "..#..", "..#..", "..#..", ".###."}},
-    {'m', {".....", ".....", "##.#.", "#.#.#", "#.#.#", "#...#", "#...#"}},
-    {'n', {".....", ".....", "#.##.", "##..#", "#...#", "#...#", "#...#"}},
-    {'o', {".....", ".....", ".###.", "#...#", "#...#", "#...#", ".###."}},
-    {'p', {".....", "####.", "#...#", "#...#", "####.", "#....", "#...."}},
-    {'q', {".....", ".####", "#...#", "#...#", ".####", "....#", "....#"}},
-    {'r', {".....", ".....", "#.##.", "##..#", "#....", "#....", "#...."}},
-    {'s', {".....", ".....", ".####", "#....", ".###.", "....#", "####."}},
-    {'t', {".#...", ".#...", "###..", ".#...", ".#...", ".#..#", "..##."}},
-    {'u', {".....", ".....", "#...#", "#...#", "#...#", "#..##", ".##.#"}},
-    {'v', {".....", ".....", "#...#", "#...#", "#...#", ".#.#.", "..#.."}},
-    {'w', {".....", ".....", "#...#", "#...#", "#.#.#", "#.#.#", ".#.#."}},
-    {'x', {".....", ".....", "#...#", ".#.#.", "..#..", ".#.#.", "#...#"}},
-    {'y', {".....", "#...#", "#...#", "#...#", ".####", "....#", ".###."}},
-    {'z', {".....", ".....", "#####", "...#.", "..#..", ".#...", "#####"}},
-    {'0', {".###.", "#...#", "#..##", "#.#.#", "##..#", "#...#", ".###."}},
-    {'1', {"..#..", ".##..", "..#..", "..#..", "..#..", "..#..", ".###."}},
-    {'2', {".###.", "#...#", "....#", "...#.", "..#..", ".#...", "#####"}},
-    {'3', {"#####", "...#.", "..#..", "...#.", "....#", "#...#", ".###."}},
-    {'4', {"...#.", "..##.", ".#.#.", "#..#.", "#####", "...#.", "...#."}},
-    {'5', {"#####", "#....", "####.", "....#", "....#", "#...#", ".###."}},
-    {'6', {"..##.", ".#...", "#....", "####.", "#...#", "#...#", ".###."}},
-    {'7', {"#####", "....#", "...#.", "..#..", ".#...", ".#...", ".#..."}},
-    {'8', {".###.", "#...#", "#...#", ".###.", "#...#", "#...#", ".###."}},
-    {'9', {".###.", "#...#", "#...#", ".####", "....#", "...#.", ".##.."}},
-    {'-', {".....", ".....", ".....", "#####", ".....", ".....", "....."}},
-    {'.', {".....", ".....", ".....", ".....", ".....", ".##..", ".##.."}},
-    {'_', {".....", ".....", ".....", ".....", ".....", ".....", "#####"}},
-    {':', {".....", ".##..", ".##..", ".....", ".##..", ".##..", "....."}},
-    {'/', {".....", "....#", "...#.", "..#..", ".#...", "#....", "....."}},
-    {'(', {"...#.", "..#..", ".#...", ".#...", ".#...", "..#..", "...#."}},
-    {')', {".#...", "..#..", "...#.", "...#.", "...#.", "..#..", ".#..."}},
-    {'[', {".###.", ".#...", ".#...", ".#...", ".#...", ".#...", ".###."}},
-    {']', {".###.", "...#.", "...#.", "...#.", "...#.", "...#.", ".###."}},
-    {'>', {".#...", "..#..", "...#.", "....#", "...#.", "..#..", ".#..."}},
-    {'<', {"...#.", "..#..", ".#...", "#....", ".#...", "..#..", "...#."}},
-    {'=', {".....", ".....", "#####", ".....", "#####", ".....", "....."}},
-    {'%', {"##...", "##..#", "...#.", "..#..", ".#...", "#..##", "...##"}},
-    {',', {".....", ".....", ".....", ".....", ".##..", "..#..", ".#..."}},
-    {'+', {".....", "..#..", "..#..", "#####", "..#..", "..#..", "....."}},
-    {'?', {".###.", "#...#", "....#", "...#.", "..#..", ".....", "..#.."}},
-};
-// clang-format on
-
-/// Glyph bitmaps by character (7 rows of 5 bits, bit 4 = leftmost);
-/// characters without a glyph draw as '?'.
-class Font {
- public:
-  static const Font& get() {
-    static const Font f;
-    return f;
-  }
-  const std::array<std::uint8_t, 7>& glyph(char c) const {
-    const auto u = static_cast<unsigned char>(c);
-    return has_[u] ? bits_[u] : bits_[static_cast<unsigned char>('?')];
-  }
-
- private:
-  Font() {
-    for (const GlyphDef& g : kGlyphs) {
-      const auto u = static_cast<unsigned char>(g.c);
-      for (int r = 0; r < 7; ++r) {
-        std::uint8_t b = 0;
-        for (int i = 0; i < 5; ++i) b = std::uint8_t((b << 1) | (g.rows[r][i] == '#' ? 1 : 0));
-        bits_[u][std::size_t(r)] = b;
-      }
-      has_[u] = true;
-    }
-  }
-  std::array<std::array<std::uint8_t, 7>, 256> bits_{};
-  std::array<bool, 256> has_{};
-};
 
 constexpr Rgb kBackground{255, 255, 255};  // unknown space
 constexpr Rgb kFree{226, 232, 238};        // explored free space
@@ -250,6 +67,10 @@ constexpr Rgb kWhite{255, 255, 255};
 constexpr Rgb kFrame{150, 150, 150};
 constexpr Rgb kHatch{70, 70, 70};
 constexpr Rgb kRadioFill{255, 255, 255};
+
+/// Font sizes [px at ui_scale 1]: legend and labels, title.
+constexpr double kTextPx = 14.0;
+constexpr double kTitlePx = 18.0;
 
 /// Grey of a wall column with n occupied voxels: 1 -> light, >= 12 -> dark.
 Rgb wallGrey(int n) {
@@ -266,92 +87,26 @@ Rgb dim(const Rgb& c) {
 /// ... and hatched: diagonal lines u pixels wide every 5 u pixels.
 bool hatched(int x, int y, int u = 1) { return ((x + y) / u) % 5 == 0; }
 
-class Canvas {
- public:
-  Canvas(int w, int h, Rgb fill) : w_(w), h_(h), px_(std::size_t(w) * std::size_t(h) * 3) {
-    for (std::size_t i = 0; i < px_.size(); i += 3) {
-      px_[i] = fill.r;
-      px_[i + 1] = fill.g;
-      px_[i + 2] = fill.b;
+/// `s` with every byte that is not part of valid UTF-8, and every control
+/// character, replaced by '?' (Cairo refuses invalid UTF-8).
+std::string printable(const std::string& s) {
+  std::string out;
+  for (std::size_t i = 0; i < s.size();) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    std::size_t n = c < 0x80 ? 1 : (c >> 5) == 0x6 ? 2 : (c >> 4) == 0xE ? 3 : (c >> 3) == 0x1E ? 4 : 0;
+    for (std::size_t k = 1; n > 0 && k < n; ++k) {
+      if (i + k >= s.size() || (static_cast<unsigned char>(s[i + k]) >> 6) != 0x2) n = 0;
+    }
+    if (n == 0 || (n == 1 && (c < 0x20 || c == 0x7F))) {
+      out += '?';
+      ++i;
+    } else {
+      out.append(s, i, n);
+      i += n;
     }
   }
-  int width() const { return w_; }
-  int height() const { return h_; }
-  const std::vector<std::uint8_t>& pixels() const { return px_; }
-
-  void set(int x, int y, Rgb c) {
-    if (x < 0 || y < 0 || x >= w_ || y >= h_) return;
-    std::uint8_t* p = &px_[(std::size_t(y) * std::size_t(w_) + std::size_t(x)) * 3];
-    p[0] = c.r;
-    p[1] = c.g;
-    p[2] = c.b;
-  }
-  /// Pixels [x0, x1) x [y0, y1).
-  void fill(int x0, int y0, int x1, int y1, Rgb c) {
-    x0 = std::max(x0, 0), y0 = std::max(y0, 0), x1 = std::min(x1, w_), y1 = std::min(y1, h_);
-    for (int y = y0; y < y1; ++y) {
-      for (int x = x0; x < x1; ++x) set(x, y, c);
-    }
-  }
-  /// Outline of [x0, x1) x [y0, y1), `t` pixels thick, inside the rectangle.
-  void frame(int x0, int y0, int x1, int y1, Rgb c, int t = 1) {
-    fill(x0, y0, x1, y0 + t, c);
-    fill(x0, y1 - t, x1, y1, c);
-    fill(x0, y0, x0 + t, y1, c);
-    fill(x1 - t, y0, x1, y1, c);
-  }
-  void disc(int cx, int cy, double r, Rgb c) {
-    const int R = int(std::ceil(r));
-    for (int dy = -R; dy <= R; ++dy) {
-      for (int dx = -R; dx <= R; ++dx) {
-        if (dx * dx + dy * dy <= r * r) set(cx + dx, cy + dy, c);
-      }
-    }
-  }
-  /// Text with its top-left corner at (x, y), glyphs scaled `s` times,
-  /// optionally with a one-pixel halo (readable over any background).
-  void text(int x, int y, const std::string& s, int scale, Rgb ink, const Rgb* halo = nullptr) {
-    if (halo) {
-      const int t = std::max(1, scale / 2);  // halo thickness
-      for (int dy = -t; dy <= t; ++dy) {
-        for (int dx = -t; dx <= t; ++dx) {
-          if (dx != 0 || dy != 0) glyphs(x + dx, y + dy, s, scale, *halo);
-        }
-      }
-    }
-    glyphs(x, y, s, scale, ink);
-  }
-  /// Copies `src` with its top-left corner at (x, y), each pixel as s x s.
-  void blit(const Canvas& src, int x, int y, int s) {
-    for (int j = 0; j < src.h_; ++j) {
-      for (int i = 0; i < src.w_; ++i) {
-        const std::uint8_t* q = &src.px_[(std::size_t(j) * std::size_t(src.w_) + std::size_t(i)) * 3];
-        fill(x + i * s, y + j * s, x + (i + 1) * s, y + (j + 1) * s, Rgb{q[0], q[1], q[2]});
-      }
-    }
-  }
-  static int textWidth(const std::string& s, int scale) { return s.empty() ? 0 : int(s.size()) * 6 * scale - scale; }
-  static int textHeight(int scale) { return 7 * scale; }
-
- private:
-  void glyphs(int x, int y, const std::string& s, int scale, Rgb ink) {
-    const Font& font = Font::get();
-    for (char ch : s) {
-      const auto& g = font.glyph(ch);
-      for (int r = 0; r < 7; ++r) {
-        for (int i = 0; i < 5; ++i) {
-          if (g[std::size_t(r)] & (1u << (4 - i))) {
-            fill(x + i * scale, y + r * scale, x + (i + 1) * scale, y + (r + 1) * scale, ink);
-          }
-        }
-      }
-      x += 6 * scale;
-    }
-  }
-
-  int w_, h_;
-  std::vector<std::uint8_t> px_;
-};
+  return out;
+}
 
 std::string formatNumber(double v, int decimals) {
   std::ostringstream os;
@@ -360,6 +115,103 @@ std::string formatNumber(double v, int decimals) {
   os << v;
   return os.str();
 }
+
+/// Thin drawing helpers over a Cairo context, in the context's user units.
+class Pen {
+ public:
+  explicit Pen(cairo_t* cr) : cr_(cr) {}
+  cairo_t* cr() const { return cr_; }
+  void colour(Rgb c) { cairo_set_source_rgb(cr_, c.r / 255.0, c.g / 255.0, c.b / 255.0); }
+  /// [x0, x1) x [y0, y1), filled.
+  void fill(double x0, double y0, double x1, double y1, Rgb c) {
+    colour(c);
+    cairo_rectangle(cr_, x0, y0, x1 - x0, y1 - y0);
+    cairo_fill(cr_);
+  }
+  /// Outline of [x0, x1) x [y0, y1), `t` thick, inside the rectangle.
+  void frame(double x0, double y0, double x1, double y1, Rgb c, double t = 1) {
+    colour(c);
+    cairo_set_line_width(cr_, t);
+    cairo_rectangle(cr_, x0 + 0.5 * t, y0 + 0.5 * t, x1 - x0 - t, y1 - y0 - t);
+    cairo_stroke(cr_);
+  }
+  void disc(double cx, double cy, double r, Rgb c) {
+    colour(c);
+    cairo_new_sub_path(cr_);
+    cairo_arc(cr_, cx, cy, r, 0.0, 2.0 * M_PI);
+    cairo_fill(cr_);
+  }
+  void line(double x0, double y0, double x1, double y1, double width, Rgb c) {
+    colour(c);
+    cairo_set_line_width(cr_, width);
+    cairo_move_to(cr_, x0, y0);
+    cairo_line_to(cr_, x1, y1);
+    cairo_stroke(cr_);
+  }
+  /// Diagonal hatching lines (every 5 units, 1 unit wide) over [x0, x1) x [y0, y1).
+  void hatch(double x0, double y0, double x1, double y1, Rgb c) {
+    cairo_save(cr_);
+    cairo_rectangle(cr_, x0, y0, x1 - x0, y1 - y0);
+    cairo_clip(cr_);
+    colour(c);
+    cairo_set_line_width(cr_, 1.0);
+    for (double d = std::floor((x0 + y0) / 5.0) * 5.0; d <= x1 + y1; d += 5.0) {
+      cairo_move_to(cr_, d - y0 + 1.0, y0 - 1.0);
+      cairo_line_to(cr_, d - y1 - 1.0, y1 + 1.0);
+    }
+    cairo_stroke(cr_);
+    cairo_restore(cr_);
+  }
+  /// A filled arrow head at (x, y) pointing along (dx, dy) (unit vector), `len` long.
+  void arrowHead(double x, double y, double dx, double dy, double len, Rgb c) {
+    colour(c);
+    cairo_move_to(cr_, x, y);
+    cairo_line_to(cr_, x - len * dx - 0.5 * len * dy, y - len * dy + 0.5 * len * dx);
+    cairo_line_to(cr_, x - len * dx + 0.5 * len * dy, y - len * dy - 0.5 * len * dx);
+    cairo_close_path(cr_);
+    cairo_fill(cr_);
+  }
+
+  /// Selects the font (DejaVu Sans or the system's sans-serif) at `px` em size.
+  void font(double px, bool bold = false) {
+    cairo_select_font_face(cr_, "sans-serif", CAIRO_FONT_SLANT_NORMAL,
+                           bold ? CAIRO_FONT_WEIGHT_BOLD : CAIRO_FONT_WEIGHT_NORMAL);
+    cairo_set_font_size(cr_, px);
+  }
+  /// Advance width of `s` in the current font.
+  double textWidth(const std::string& s) {
+    cairo_text_extents_t e;
+    cairo_text_extents(cr_, printable(s).c_str(), &e);
+    return e.x_advance;
+  }
+  /// Height of the capitals of the current font (the text's box height here).
+  double capHeight() {
+    cairo_text_extents_t e;
+    cairo_text_extents(cr_, "H", &e);
+    return -e.y_bearing;
+  }
+  /// Text with its left end at x and the top of its capitals at y; with a
+  /// halo (an outline in `halo`, readable over any background) if given.
+  void text(double x, double y, const std::string& s, Rgb ink, const Rgb* halo = nullptr, double halo_w = 0) {
+    const std::string t = printable(s);
+    cairo_move_to(cr_, x, y + capHeight());
+    if (halo) {
+      cairo_text_path(cr_, t.c_str());
+      colour(*halo);
+      cairo_set_line_width(cr_, 2.0 * halo_w);
+      cairo_set_line_join(cr_, CAIRO_LINE_JOIN_ROUND);
+      cairo_stroke_preserve(cr_);
+      colour(ink);
+      cairo_fill(cr_);
+    } else {
+      colour(ink);
+      cairo_show_text(cr_, t.c_str());
+    }
+  }
+
+ private:
+  cairo_t* cr_;
+};
 
 /// The occupancy of the map area, per pixel, from the voxel columns each
 /// pixel covers: the most occupied voxels of a wall column (occupied voxels
@@ -454,85 +306,87 @@ double niceBelow(double v) {
   return e;
 }
 
-/// The legend panel at unit scale, origin top-left: the colour bar with its
-/// dBm ticks and the connectivity threshold, the symbols, counts, and the map
-/// axes at the bottom.
-void drawLegend(Canvas& img, const SignalMap& signal, const TopViewParams& p, double cell_m) {
-  const int lx = 0;
-  int ly = 0;
-  img.text(lx, ly, "RSS [dBm]", 2, kBlack);
-  const int bar_x = lx + 2, bar_w = 22, bar_y = ly + 26, bar_h = 180;
+/// The legend panel in unit coordinates (the caller scales it by ui_scale),
+/// origin top-left, `height` tall: the colour bar with its dBm ticks and the
+/// connectivity threshold, the symbols, counts, and the map axes at the
+/// bottom.
+void drawLegend(Pen& pen, const SignalMap& signal, const TopViewParams& p, double cell_m, double height) {
+  const double lx = 0;
+  double ly = 0;
+  pen.font(kTextPx);
+  pen.text(lx, ly, "RSS [dBm]", kBlack);
+  const double bar_x = lx + 2, bar_w = 22, bar_y = ly + 26, bar_h = 180;
   const double span = p.rss_max_dbm - p.rss_min_dbm;
   const double thr = signal.connectivity_threshold_dbm;
-  for (int y = 0; y < bar_h; ++y) {
+  auto barY = [&](double v) { return bar_y + std::round((p.rss_max_dbm - v) / span * bar_h); };
+  for (int y = 0; y < int(bar_h); ++y) {  // one row per unit: the exact colours of the scale
     const double v = p.rss_max_dbm - span * (y + 0.5) / bar_h;
     const Rgb c = rssColor(v, p.rss_min_dbm, p.rss_max_dbm);
-    for (int x = bar_x; x < bar_x + bar_w; ++x) {
-      img.set(x, bar_y + y, v >= thr ? c : (hatched(x, bar_y + y) ? kHatch : dim(c)));
-    }
+    pen.fill(bar_x, bar_y + y, bar_x + bar_w, bar_y + y + 1, v >= thr ? c : dim(c));
   }
-  img.frame(bar_x - 1, bar_y - 1, bar_x + bar_w + 1, bar_y + bar_h + 1, kBlack);
+  if (thr > p.rss_min_dbm) {
+    const double y = std::min(std::max(barY(thr), bar_y), bar_y + bar_h);
+    pen.hatch(bar_x, y, bar_x + bar_w, bar_y + bar_h, kHatch);
+  }
+  pen.frame(bar_x - 1, bar_y - 1, bar_x + bar_w + 1, bar_y + bar_h + 1, kBlack);
   double step = 5;
   for (double s : {5.0, 10.0, 20.0, 50.0, 100.0}) {
     step = s;
     if (span / s <= 8) break;
   }
-  auto barY = [&](double v) { return bar_y + int(std::lround((p.rss_max_dbm - v) / span * bar_h)); };
+  const double cap = pen.capHeight();
   for (double v = std::ceil(p.rss_min_dbm / step) * step; v <= p.rss_max_dbm + 1e-9; v += step) {
-    const int y = std::min(barY(v), bar_y + bar_h - 1);
-    img.fill(bar_x + bar_w, y, bar_x + bar_w + 5, y + 1, kBlack);
-    img.text(bar_x + bar_w + 8, y - 6, formatNumber(v, 0), 2, kBlack);
+    const double y = std::min(barY(v), bar_y + bar_h - 1);
+    pen.fill(bar_x + bar_w, y, bar_x + bar_w + 5, y + 1, kBlack);
+    pen.text(bar_x + bar_w + 8, y + 0.5 - 0.5 * cap, formatNumber(v, 0), kBlack);
   }
   if (thr >= p.rss_min_dbm && thr <= p.rss_max_dbm) {
     // the threshold: a bold line across the bar, dotted past the tick labels to "link"
-    const int y = barY(thr);
-    const int tx = bar_x + bar_w + 8 + Canvas::textWidth("-100", 2) + 8;
-    img.fill(bar_x - 4, y - 1, bar_x + bar_w + 4, y + 1, kBlack);
-    for (int x = bar_x + bar_w + 4; x < tx - 2; x += 4) img.fill(x, y - 1, x + 2, y + 1, kBlack);
-    img.text(tx, y - 7, "link", 2, kBlack);
+    const double y = barY(thr);
+    const double tx = bar_x + bar_w + 8 + pen.textWidth("-100") + 8;
+    pen.fill(bar_x - 4, y - 1, bar_x + bar_w + 4, y + 1, kBlack);
+    for (double x = bar_x + bar_w + 4; x < tx - 2; x += 4) pen.fill(x, y - 1, x + 2, y + 1, kBlack);
+    pen.text(tx, y - 0.5 * cap, "link", kBlack);
   }
   ly = bar_y + bar_h + 16;
   auto item = [&](const std::string& label) {
-    img.text(lx + 30, ly + 3, label, 2, kBlack);
+    pen.text(lx + 30, ly + 10 - 0.5 * cap, label, kBlack);
     ly += 24;
   };
-  img.disc(lx + 11, ly + 10, 7.0, kBlack);
-  img.disc(lx + 11, ly + 10, 4.5, kRadioFill);
+  pen.disc(lx + 12, ly + 10.5, 7.0, kBlack);
+  pen.disc(lx + 12, ly + 10.5, 4.5, kRadioFill);
   item("radio");
   {
     const Rgb c = rssColor(thr - 5.0, p.rss_min_dbm, p.rss_max_dbm);
-    for (int y = ly + 2; y < ly + 19; ++y) {
-      for (int x = lx + 2; x < lx + 22; ++x) img.set(x, y, hatched(x, y) ? kHatch : dim(c));
-    }
-    img.frame(lx + 1, ly + 1, lx + 23, ly + 20, kFrame);
+    pen.fill(lx + 2, ly + 2, lx + 22, ly + 19, dim(c));
+    pen.hatch(lx + 2, ly + 2, lx + 22, ly + 19, kHatch);
+    pen.frame(lx + 1, ly + 1, lx + 23, ly + 20, kFrame);
     item("no link");
-    img.text(lx + 30, ly - 2, "< " + formatNumber(thr, 0) + " dBm", 2, kBlack);
+    pen.text(lx + 30, ly - 4, "< " + formatNumber(thr, 0) + " dBm", kBlack);
     ly += 20;
   }
-  img.fill(lx + 2, ly + 2, lx + 22, ly + 19, wallGrey(6));
+  pen.fill(lx + 2, ly + 2, lx + 22, ly + 19, wallGrey(6));
   item("wall");
-  img.fill(lx + 2, ly + 2, lx + 22, ly + 19, kFree);
-  img.frame(lx + 1, ly + 1, lx + 23, ly + 20, kFrame);
+  pen.fill(lx + 2, ly + 2, lx + 22, ly + 19, kFree);
+  pen.frame(lx + 1, ly + 1, lx + 23, ly + 20, kFrame);
   item("free");
   std::size_t linked = 0;
   for (const SignalCell& c : signal.cells) linked += c.connected ? 1 : 0;
   ly += 6;
-  img.text(lx, ly, std::to_string(signal.cells.size()) + " cells", 2, kBlack);
+  pen.text(lx, ly, std::to_string(signal.cells.size()) + " cells", kBlack);
   ly += 20;
-  img.text(lx, ly, std::to_string(linked) + " linked", 2, kBlack);
+  pen.text(lx, ly, std::to_string(linked) + " linked", kBlack);
   ly += 20;
-  img.text(lx, ly, "cell " + formatNumber(cell_m, cell_m < 1 ? 1 : 0) + (signal.truncated ? " m, cut" : " m"), 2,
+  pen.text(lx, ly, "cell " + formatNumber(cell_m, cell_m < 1 ? 1 : 0) + (signal.truncated ? " m, cut" : " m"),
            kBlack);
   // the map axes, x right and y up
-  const int ax = lx + 8, ay = img.height() - 12;
-  img.fill(ax, ay - 1, ax + 34, ay + 1, kBlack);
-  img.fill(ax - 1, ay - 34, ax + 1, ay, kBlack);
-  for (int d = 0; d < 5; ++d) {  // arrow heads
-    img.fill(ax + 34 - d, ay - 1 - d, ax + 35 - d, ay + 1 + d, kBlack);
-    img.fill(ax - 1 - d, ay - 34 + d, ax + 1 + d, ay - 33 + d, kBlack);
-  }
-  img.text(ax + 40, ay - 7, "x", 2, kBlack);
-  img.text(ax + 6, ay - 40, "y", 2, kBlack);
+  const double ax = lx + 8, ay = height - 12;
+  pen.line(ax, ay, ax + 30, ay, 2, kBlack);
+  pen.line(ax, ay + 1, ax, ay - 30, 2, kBlack);
+  pen.arrowHead(ax + 38, ay, 1, 0, 10, kBlack);
+  pen.arrowHead(ax, ay - 38, 0, -1, 10, kBlack);
+  pen.text(ax + 44, ay - 0.5 * cap, "x", kBlack);
+  pen.text(ax + 8, ay - 44, "y", kBlack);
 }
 
 }  // namespace
@@ -601,113 +455,149 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
 // ---------------------------------------------------------------------------
 // The picture
 
-std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
-                            const TopViewParams& p) {
+namespace {
+
+struct CairoDeleter {
+  void operator()(cairo_surface_t* s) const { cairo_surface_destroy(s); }
+  void operator()(cairo_t* c) const { cairo_destroy(c); }
+};
+
+cairo_status_t appendToString(void* closure, const unsigned char* data, unsigned int length) {
+  static_cast<std::string*>(closure)->append(reinterpret_cast<const char*>(data), length);
+  return CAIRO_STATUS_SUCCESS;
+}
+
+}  // namespace
+
+Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p) {
+  using Result = Expected<std::string>;
   try {
     p.validate();
   } catch (const ParamError& e) {
-    return e.what();
+    return Result::failure(e.what());
   }
   const TopViewLayout L = topViewLayout(map, signal, p);
-  Canvas img(L.width, L.height, kWhite);
+  std::unique_ptr<cairo_surface_t, CairoDeleter> surface(
+      cairo_image_surface_create(CAIRO_FORMAT_RGB24, L.width, L.height));
+  if (cairo_surface_status(surface.get()) != CAIRO_STATUS_SUCCESS) {
+    return Result::failure("top view " + std::to_string(L.width) + " x " + std::to_string(L.height) +
+                           " px: " + cairo_status_to_string(cairo_surface_status(surface.get())));
+  }
+  std::unique_ptr<cairo_t, CairoDeleter> context(cairo_create(surface.get()));
+  cairo_t* cr = context.get();
+  Pen pen(cr);
+  pen.colour(kWhite);
+  cairo_paint(cr);
   const double ppm = L.pixels_per_m;
   const int u = L.ui_scale;
 
-  // --- occupancy: per pixel, the voxel columns it covers. A pixel is a wall
-  // if one of them has occupied voxels and no free one, else free if one has
-  // a free voxel, else unknown.
-  enum : std::uint8_t { kPixUnknown = 0, kPixFree = 1, kPixWall = 2 };
-  const PixelOccupancy occ = pixelOccupancy(map, L);
-  std::vector<std::uint8_t> kind(std::size_t(L.map_w) * std::size_t(L.map_h), kPixUnknown);
-  for (int j = 0; j < L.map_h; ++j) {
-    for (int i = 0; i < L.map_w; ++i) {
-      const std::size_t q = std::size_t(j) * std::size_t(L.map_w) + std::size_t(i);
-      Rgb c = kBackground;
-      std::uint8_t k = kPixUnknown;
-      if (occ.wall[q] > 0) {
-        c = wallGrey(occ.wall[q]);
-        k = kPixWall;
-      } else if (occ.free[q]) {
-        c = kFree;
-        k = kPixFree;
-      }
-      kind[std::size_t(j) * std::size_t(L.map_w) + std::size_t(i)] = k;
-      img.set(L.map_x + i, L.map_y + j, c);
-    }
-  }
-
-  // --- signal cells: the strongest of each column, painted over the free
-  // pixels of its square (walls and unknown space stay visible)
-  const double r = cellSize(signal);
-  std::map<std::pair<long long, long long>, std::size_t> best;
-  for (std::size_t k = 0; k < signal.cells.size(); ++k) {
-    const SignalCell& c = signal.cells[k];
-    if (!map.keys().addressable(c.position) || !std::isfinite(c.rss_dbm)) continue;
-    const std::pair<long long, long long> bin(static_cast<long long>(std::floor(c.position.x() / r)),
-                                              static_cast<long long>(std::floor(c.position.y() / r)));
-    auto it = best.find(bin);
-    if (it == best.end()) {
-      best.emplace(bin, k);
-    } else if (c.rss_dbm > signal.cells[it->second].rss_dbm) {
-      it->second = k;
-    }
-  }
-  for (const auto& [bin, k] : best) {
-    const SignalCell& c = signal.cells[k];
-    const Eigen::Vector2i a = L.pixelOf(double(bin.first) * r, double(bin.second + 1) * r);
-    const Eigen::Vector2i b = L.pixelOf(double(bin.first + 1) * r, double(bin.second) * r);
-    const Rgb colour = rssColor(c.rss_dbm, p.rss_min_dbm, p.rss_max_dbm);
-    const Rgb faded = dim(colour);
-    for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
-      for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
-        if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
-        img.set(x, y, c.connected ? colour : (hatched(x, y, u) ? kHatch : faded));
+  // --- the map area, a raster: per pixel, the voxel columns it covers. A
+  // pixel is a wall if one of them has occupied voxels and no free one, else
+  // free if one has a free voxel, else unknown. Signal cells are painted over
+  // the free pixels of their square (walls and unknown space stay visible).
+  {
+    cairo_surface_flush(surface.get());
+    unsigned char* data = cairo_image_surface_get_data(surface.get());
+    const int stride = cairo_image_surface_get_stride(surface.get());
+    auto set = [&](int x, int y, Rgb c) {  // RGB24: one native-endian 0x00RRGGBB word per pixel
+      std::uint32_t* row = reinterpret_cast<std::uint32_t*>(data + std::ptrdiff_t(y) * stride);
+      row[x] = (std::uint32_t(c.r) << 16) | (std::uint32_t(c.g) << 8) | std::uint32_t(c.b);
+    };
+    enum : std::uint8_t { kPixUnknown = 0, kPixFree = 1, kPixWall = 2 };
+    const PixelOccupancy occ = pixelOccupancy(map, L);
+    std::vector<std::uint8_t> kind(std::size_t(L.map_w) * std::size_t(L.map_h), kPixUnknown);
+    for (int j = 0; j < L.map_h; ++j) {
+      for (int i = 0; i < L.map_w; ++i) {
+        const std::size_t q = std::size_t(j) * std::size_t(L.map_w) + std::size_t(i);
+        Rgb c = kBackground;
+        if (occ.wall[q] > 0) {
+          c = wallGrey(occ.wall[q]);
+          kind[q] = kPixWall;
+        } else if (occ.free[q]) {
+          c = kFree;
+          kind[q] = kPixFree;
+        }
+        set(L.map_x + i, L.map_y + j, c);
       }
     }
+    // the strongest cell of each column
+    const double r = cellSize(signal);
+    std::map<std::pair<long long, long long>, std::size_t> best;
+    for (std::size_t k = 0; k < signal.cells.size(); ++k) {
+      const SignalCell& c = signal.cells[k];
+      if (!map.keys().addressable(c.position) || !std::isfinite(c.rss_dbm)) continue;
+      const std::pair<long long, long long> bin(static_cast<long long>(std::floor(c.position.x() / r)),
+                                                static_cast<long long>(std::floor(c.position.y() / r)));
+      auto it = best.find(bin);
+      if (it == best.end()) {
+        best.emplace(bin, k);
+      } else if (c.rss_dbm > signal.cells[it->second].rss_dbm) {
+        it->second = k;
+      }
+    }
+    for (const auto& [bin, k] : best) {
+      const SignalCell& c = signal.cells[k];
+      const Eigen::Vector2i a = L.pixelOf(double(bin.first) * r, double(bin.second + 1) * r);
+      const Eigen::Vector2i b = L.pixelOf(double(bin.first + 1) * r, double(bin.second) * r);
+      const Rgb colour = rssColor(c.rss_dbm, p.rss_min_dbm, p.rss_max_dbm);
+      const Rgb faded = dim(colour);
+      for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
+        for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
+          if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
+          set(x, y, c.connected ? colour : (hatched(x, y, u) ? kHatch : faded));
+        }
+      }
+    }
+    cairo_surface_mark_dirty(surface.get());
   }
-  img.frame(L.map_x - 1, L.map_y - 1, L.map_x + L.map_w + 1, L.map_y + L.map_h + 1, kFrame);
+  pen.frame(L.map_x - 1, L.map_y - 1, L.map_x + L.map_w + 1, L.map_y + L.map_h + 1, kFrame);
 
   // --- radios: every dot, then the labels, each at the first of eight places
   // around its dot that overlaps no dot, no earlier label, the legend, the
   // scale bar or the title (else where it overlaps least)
   struct Box {
-    int x0, y0, x1, y1;
+    double x0, y0, x1, y1;
   };
   const int lx = L.map_x + L.map_w + u * kTopViewMargin;  // the legend column
   const int sb_y = L.map_y + L.map_h + 18 * u;             // the scale bar
   const double len_m = niceBelow(std::max(L.map_w / 3.0, 1.0) / ppm);
   const int len_px = std::max(1, int(std::lround(len_m * ppm)));
   const std::string len_text = formatNumber(len_m, len_m < 1 ? 1 : 0) + " m";
+  pen.font(kTitlePx * u, true);
+  const double title_w = pen.textWidth(p.title), title_h = pen.capHeight();
+  pen.font(kTextPx * u);
+  const double text_h = pen.capHeight();
   std::vector<Box> taken = {
-      {lx - 4 * u, 0, L.width, L.height},
-      {L.map_x, sb_y - 6 * u, L.map_x + len_px + 8 * u + Canvas::textWidth(len_text, 2 * u), sb_y + 10 * u},
-      {u * kTopViewMargin, 10 * u, u * kTopViewMargin + Canvas::textWidth(p.title, 2 * u),
-       14 * u + Canvas::textHeight(2 * u)}};
-  std::vector<std::pair<Eigen::Vector2i, const StaticRadio*>> dots;
+      {double(lx - 4 * u), 0.0, double(L.width), double(L.height)},
+      {double(L.map_x), double(sb_y - 6 * u), L.map_x + len_px + 8.0 * u + pen.textWidth(len_text),
+       double(sb_y + 10 * u)},
+      {double(u * kTopViewMargin), 10.0 * u, u * kTopViewMargin + title_w, 14.0 * u + title_h}};
+  std::vector<std::pair<Eigen::Vector2d, const StaticRadio*>> dots;
   for (const StaticRadio& radio : signal.radios) {
     if (!map.keys().addressable(radio.position)) continue;
     const Eigen::Vector2i q = L.pixelOf(radio.position.x(), radio.position.y());
-    img.disc(q.x(), q.y(), 7.0 * u, kBlack);
-    img.disc(q.x(), q.y(), 4.5 * u, kRadioFill);
-    dots.emplace_back(q, &radio);
-    taken.push_back({q.x() - 8 * u, q.y() - 8 * u, q.x() + 9 * u, q.y() + 9 * u});
+    const Eigen::Vector2d c(q.x() + 0.5, q.y() + 0.5);  // the pixel's centre
+    pen.disc(c.x(), c.y(), 7.0 * u, kBlack);
+    pen.disc(c.x(), c.y(), 4.5 * u, kRadioFill);
+    dots.emplace_back(c, &radio);
+    taken.push_back({c.x() - 8.5 * u, c.y() - 8.5 * u, c.x() + 8.5 * u, c.y() + 8.5 * u});
   }
   for (const auto& [q, radio] : dots) {
-    const int w = Canvas::textWidth(radio->id, 2 * u), h = Canvas::textHeight(2 * u);
-    const int x = q.x(), y = q.y(), a = 11 * u, b = 8 * u;
+    const double w = pen.textWidth(radio->id), h = text_h;
+    const double x = q.x(), y = q.y(), a = 11.0 * u, b = 8.0 * u;
     // right, left, above, below (centred, then flush left / right of the dot)
-    const Box places[] = {{x + a, y - h / 2, x + a + w, y - h / 2 + h}, {x - a - w, y - h / 2, x - a, y - h / 2 + h},
-                          {x - w / 2, y - a - h, x - w / 2 + w, y - a},   {x - w / 2, y + a, x - w / 2 + w, y + a + h},
-                          {x + b - w, y - a - h, x + b, y - a},           {x + b - w, y + a, x + b, y + a + h},
-                          {x - b, y - a - h, x - b + w, y - a},           {x - b, y + a, x - b + w, y + a + h}};
+    const Box places[] = {{x + a, y - h / 2, x + a + w, y + h / 2}, {x - a - w, y - h / 2, x - a, y + h / 2},
+                          {x - w / 2, y - a - h, x + w / 2, y - a},   {x - w / 2, y + a, x + w / 2, y + a + h},
+                          {x + b - w, y - a - h, x + b, y - a},       {x + b - w, y + a, x + b, y + a + h},
+                          {x - b, y - a - h, x - b + w, y - a},       {x - b, y + a, x - b + w, y + a + h}};
     const Box* pick = nullptr;
-    long best = std::numeric_limits<long>::max();
+    double best = std::numeric_limits<double>::max();
     for (const Box& c : places) {
       if (c.x0 < 0 || c.y0 < 0 || c.x1 > L.width || c.y1 > L.height) continue;
-      long overlap = 0;
+      double overlap = 0;
       for (const Box& t : taken) {
-        const long ox = std::min(c.x1 + 2 * u, t.x1) - std::max(c.x0 - 2 * u, t.x0);
-        const long oy = std::min(c.y1 + 2 * u, t.y1) - std::max(c.y0 - 2 * u, t.y0);
+        const double ox = std::min(c.x1 + 2 * u, t.x1) - std::max(c.x0 - 2 * u, t.x0);
+        const double oy = std::min(c.y1 + 2 * u, t.y1) - std::max(c.y0 - 2 * u, t.y0);
         if (ox > 0 && oy > 0) overlap += ox * oy;
       }
       if (overlap < best) {
@@ -717,24 +607,45 @@ std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, co
       if (overlap == 0) break;
     }
     if (!pick) pick = &places[0];  // nowhere inside: clipped
-    img.text(pick->x0, pick->y0, radio->id, 2 * u, kBlack, &kWhite);
+    pen.text(pick->x0, pick->y0, radio->id, kBlack, &kWhite, 2.0 * u);
     taken.push_back(*pick);
   }
 
   // --- title
-  if (!p.title.empty()) img.text(u * kTopViewMargin, 12 * u, p.title, 2 * u, kBlack);
+  if (!p.title.empty()) {
+    pen.font(kTitlePx * u, true);
+    pen.text(u * kTopViewMargin, 12 * u, p.title, kBlack);
+    pen.font(kTextPx * u);
+  }
 
   // --- scale bar (under the map)
-  img.fill(L.map_x, sb_y, L.map_x + len_px, sb_y + 4 * u, kBlack);
-  img.fill(L.map_x, sb_y - 4 * u, L.map_x + 2 * u, sb_y + 8 * u, kBlack);
-  img.fill(L.map_x + len_px - 2 * u, sb_y - 4 * u, L.map_x + len_px, sb_y + 8 * u, kBlack);
-  img.text(L.map_x + len_px + 8 * u, sb_y - 5 * u, len_text, 2 * u, kBlack);
+  pen.fill(L.map_x, sb_y, L.map_x + len_px, sb_y + 4 * u, kBlack);
+  pen.fill(L.map_x, sb_y - 4 * u, L.map_x + 2 * u, sb_y + 8 * u, kBlack);
+  pen.fill(L.map_x + len_px - 2 * u, sb_y - 4 * u, L.map_x + len_px, sb_y + 8 * u, kBlack);
+  pen.text(L.map_x + len_px + 8 * u, sb_y + 2 * u - 0.5 * text_h, len_text, kBlack);
 
-  // --- legend and axes: drawn at unit scale, copied in u times larger
-  Canvas legend(kTopViewLegendWidth, kTopViewLegendHeight + kTopViewBottomHeight, kWhite);
-  drawLegend(legend, signal, p, r);
-  img.blit(legend, lx, u * kTopViewTitleHeight, u);
-  return writePng(path, img.width(), img.height(), img.pixels());
+  // --- legend and axes, in unit coordinates scaled by u
+  cairo_save(cr);
+  cairo_translate(cr, lx, u * kTopViewTitleHeight);
+  cairo_scale(cr, u, u);
+  drawLegend(pen, signal, p, cellSize(signal), kTopViewLegendHeight + kTopViewBottomHeight);
+  cairo_restore(cr);
+
+  if (cairo_status(cr) != CAIRO_STATUS_SUCCESS) {
+    return Result::failure(std::string("top view: ") + cairo_status_to_string(cairo_status(cr)));
+  }
+  cairo_surface_flush(surface.get());
+  std::string png;
+  const cairo_status_t st = cairo_surface_write_to_png_stream(surface.get(), appendToString, &png);
+  if (st != CAIRO_STATUS_SUCCESS) return Result::failure(std::string("top view PNG: ") + cairo_status_to_string(st));
+  return png;
+}
+
+std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
+                            const TopViewParams& p) {
+  const Expected<std::string> png = renderTopViewPng(map, signal, p);
+  if (!png) return png.error();
+  return writeFileAtomically(path, png.value());
 }
 
 }  // namespace propeml

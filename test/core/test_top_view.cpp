@@ -1,4 +1,4 @@
-#include <dlfcn.h>
+#include <cairo.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -14,88 +14,57 @@
 namespace propeml {
 namespace {
 
-// --- a minimal PNG reader (8-bit RGB, filter 0 only: what writePng makes) ----
+// --- the PNG, read back with Cairo's own PNG reader (libpng) -------------------
 
 struct Png {
   int width = 0, height = 0;
-  int bit_depth = 0, colour_type = 0, interlace = -1;
-  std::vector<std::uint8_t> rgb;
-  bool filters_zero = true;
-  bool crcs_ok = true;
-  std::vector<std::string> chunks;
+  int bit_depth = 0, colour_type = -1;  ///< from the IHDR chunk
+  std::vector<std::uint32_t> px;        ///< 0x00RRGGBB (or 0xAARRGGBB), row-major
   Rgb at(int x, int y) const {
-    const std::size_t i = (std::size_t(y) * std::size_t(width) + std::size_t(x)) * 3;
-    return Rgb{rgb[i], rgb[i + 1], rgb[i + 2]};
+    const std::uint32_t v = px[std::size_t(y) * std::size_t(width) + std::size_t(x)];
+    return Rgb{std::uint8_t((v >> 16) & 0xFF), std::uint8_t((v >> 8) & 0xFF), std::uint8_t(v & 0xFF)};
+  }
+  /// Pixels of [x0, x1) x [y0, y1) darker than `max_sum` (r + g + b).
+  int dark(int x0, int y0, int x1, int y1, int max_sum = 180) const {
+    int n = 0;
+    for (int y = std::max(y0, 0); y < std::min(y1, height); ++y) {
+      for (int x = std::max(x0, 0); x < std::min(x1, width); ++x) {
+        const Rgb c = at(x, y);
+        n += int(c.r) + c.g + c.b <= max_sum;
+      }
+    }
+    return n;
   }
 };
-
-/// zlib's uncompress(), looked up at run time: the test binary does not link
-/// zlib itself (propeml_core links it privately), but it is loaded with
-/// libpropeml_core, so this is the system zlib, independent of our writer.
-using UncompressFn = int (*)(unsigned char* dest, unsigned long* dest_len, const unsigned char* src,
-                             unsigned long src_len);
-UncompressFn zlibUncompress() {
-  void* lib = dlopen("libz.so.1", RTLD_NOW | RTLD_NOLOAD);
-  if (!lib) lib = dlopen("libz.so.1", RTLD_NOW);
-  return lib ? reinterpret_cast<UncompressFn>(dlsym(lib, "uncompress")) : nullptr;
-}
-
-/// CRC-32 of PNG (ISO 3309, reflected, polynomial 0xEDB88320), bit by bit:
-/// an implementation of our own, independent of the writer's zlib crc32().
-std::uint32_t crc32Png(const std::uint8_t* p, std::size_t n) {
-  std::uint32_t c = 0xFFFFFFFFu;
-  for (std::size_t i = 0; i < n; ++i) {
-    c ^= p[i];
-    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
-  }
-  return c ^ 0xFFFFFFFFu;
-}
-
-std::uint32_t be32(const std::string& s, std::size_t at) {
-  return (std::uint32_t(std::uint8_t(s[at])) << 24) | (std::uint32_t(std::uint8_t(s[at + 1])) << 16) |
-         (std::uint32_t(std::uint8_t(s[at + 2])) << 8) | std::uint32_t(std::uint8_t(s[at + 3]));
-}
 
 /// Empty message on success.
 std::string readPng(const std::string& path, Png& png) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return "cannot open";
   const std::string s((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (s.size() < 8 || s.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) != 0) return "no PNG signature";
-  std::string idat;
-  for (std::size_t at = 8; at + 12 <= s.size();) {
-    const std::uint32_t n = be32(s, at);
-    if (at + 12 + n > s.size()) return "truncated chunk";
-    const std::string type = s.substr(at + 4, 4);
-    png.chunks.push_back(type);
-    const std::uint32_t crc = crc32Png(reinterpret_cast<const std::uint8_t*>(s.data() + at + 4), n + 4);
-    if (crc != be32(s, at + 8 + n)) png.crcs_ok = false;
-    if (type == "IHDR") {
-      if (n != 13) return "IHDR length";
-      png.width = int(be32(s, at + 8));
-      png.height = int(be32(s, at + 12));
-      png.bit_depth = std::uint8_t(s[at + 16]);
-      png.colour_type = std::uint8_t(s[at + 17]);
-      png.interlace = std::uint8_t(s[at + 20]);
-    } else if (type == "IDAT") {
-      idat += s.substr(at + 8, n);
-    }
-    at += 12 + n;
+  // the signature, then IHDR: width, height, bit depth, colour type
+  if (s.size() < 33 || s.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) != 0) return "no PNG signature";
+  if (s.compare(12, 4, "IHDR") != 0) return "no IHDR first";
+  png.bit_depth = std::uint8_t(s[24]);
+  png.colour_type = std::uint8_t(s[25]);
+  cairo_surface_t* img = cairo_image_surface_create_from_png(path.c_str());
+  if (cairo_surface_status(img) != CAIRO_STATUS_SUCCESS) {
+    const std::string err = cairo_status_to_string(cairo_surface_status(img));
+    cairo_surface_destroy(img);
+    return err;
   }
-  const std::size_t row = 1 + 3 * std::size_t(png.width);
-  std::vector<std::uint8_t> raw(row * std::size_t(png.height));
-  const UncompressFn uncompress = zlibUncompress();
-  if (!uncompress) return "zlib's uncompress() not found";
-  unsigned long raw_size = raw.size();
-  if (uncompress(raw.data(), &raw_size, reinterpret_cast<const unsigned char*>(idat.data()), idat.size()) != 0 ||
-      raw_size != raw.size()) {
-    return "IDAT does not inflate to the image size";
-  }
+  cairo_surface_flush(img);
+  png.width = cairo_image_surface_get_width(img);
+  png.height = cairo_image_surface_get_height(img);
+  const int stride = cairo_image_surface_get_stride(img);
+  const unsigned char* data = cairo_image_surface_get_data(img);
   for (int y = 0; y < png.height; ++y) {
-    const std::uint8_t* r = raw.data() + std::size_t(y) * row;
-    if (r[0] != 0) png.filters_zero = false;
-    png.rgb.insert(png.rgb.end(), r + 1, r + row);
+    const auto* row = reinterpret_cast<const std::uint32_t*>(data + std::ptrdiff_t(y) * stride);
+    png.px.insert(png.px.end(), row, row + png.width);
   }
+  const cairo_format_t format = cairo_image_surface_get_format(img);
+  cairo_surface_destroy(img);
+  if (format != CAIRO_FORMAT_RGB24 && format != CAIRO_FORMAT_ARGB32) return "not an RGB image";
   return "";
 }
 
@@ -127,52 +96,6 @@ TEST(RssColor, EndsClampAndRamp) {
   }
   // a degenerate scale: the middle colour, never a crash
   EXPECT_EQ(rssColor(-50, -60, -60), rssColor(-95, -60, -60));
-}
-
-// --- writePng ---------------------------------------------------------------------
-
-TEST(Png, WritesADecodableRgbImage) {
-  const int w = 5, h = 3;
-  std::vector<std::uint8_t> rgb(std::size_t(w * h * 3));
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      const std::size_t i = std::size_t(y * w + x) * 3;
-      rgb[i] = std::uint8_t(10 * x);
-      rgb[i + 1] = std::uint8_t(100 + 20 * y);
-      rgb[i + 2] = std::uint8_t(x * y);
-    }
-  }
-  const auto tmp = test::tempDir();
-  const std::string path = tmp / "t.png";
-  ASSERT_EQ(writePng(path, w, h, rgb), "");
-  EXPECT_FALSE(std::ifstream(path + ".tmp").good());
-  Png png;
-  ASSERT_EQ(readPng(path, png), "");
-  EXPECT_EQ(png.width, w);
-  EXPECT_EQ(png.height, h);
-  EXPECT_EQ(png.bit_depth, 8);
-  EXPECT_EQ(png.colour_type, 2);
-  EXPECT_EQ(png.interlace, 0);
-  EXPECT_TRUE(png.filters_zero);
-  EXPECT_TRUE(png.crcs_ok);
-  ASSERT_GE(png.chunks.size(), 3u);
-  EXPECT_EQ(png.chunks.front(), "IHDR");
-  EXPECT_EQ(png.chunks.back(), "IEND");
-  EXPECT_EQ(png.rgb, rgb);
-  EXPECT_EQ(png.at(4, 2), (Rgb{40, 140, 8}));
-  EXPECT_EQ(png.at(0, 0), (Rgb{0, 100, 0}));
-}
-
-TEST(Png, ErrorsAreMessagesNeverCrashes) {
-  const auto tmp = test::tempDir();
-  const std::string& dir = tmp.path();
-  EXPECT_NE(writePng(dir + "/a.png", 0, 1, {}), "");
-  EXPECT_NE(writePng(dir + "/a.png", 2, 2, std::vector<std::uint8_t>(11)), "");
-  EXPECT_NE(writePng(dir + "/a.png", 100000, 100000, {}), "");
-  const std::string err = writePng("/nonexistent_propeml_dir/a.png", 1, 1, {1, 2, 3});
-  EXPECT_NE(err.find("/nonexistent_propeml_dir/a.png"), std::string::npos) << err;
-  EXPECT_NE(writePng(dir, 1, 1, {1, 2, 3}), "");  // a directory
-  EXPECT_FALSE(std::ifstream(dir + "/a.png").good());
 }
 
 // --- writeTopViewPng ----------------------------------------------------------------
@@ -227,8 +150,13 @@ TEST(TopView, PictureOfACorridor) {
   EXPECT_FALSE(std::ifstream(path + ".tmp").good());
   Png png;
   ASSERT_EQ(readPng(path, png), "");
-  EXPECT_TRUE(png.filters_zero);
-  EXPECT_TRUE(png.crcs_ok);
+  EXPECT_EQ(png.bit_depth, 8);
+  EXPECT_EQ(png.colour_type, 2);  // RGB, no alpha
+  // the file holds exactly the rendered bytes
+  const auto rendered = renderTopViewPng(map, sm, p);
+  ASSERT_TRUE(rendered) << rendered.error();
+  std::ifstream in(path, std::ios::binary);
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()), rendered.value());
 
   // size: the known bounds (20 m x 5 m) at 8 px/m, plus the fixed frame
   const int map_w = 160, map_h = 40;
@@ -295,12 +223,21 @@ TEST(TopView, PictureOfACorridor) {
     }
   }
   EXPECT_TRUE(strong_in_legend);
-  // text was drawn (title row has black pixels)
-  int title_ink = 0;
-  for (int y = 0; y < kTopViewTitleHeight; ++y) {
-    for (int x = 0; x < png.width; ++x) title_ink += png.at(x, y) == Rgb{0, 0, 0};
-  }
-  EXPECT_GT(title_ink, 100);
+  // text was drawn: the title row has dark (anti-aliased black) pixels from
+  // the left margin on, and only as far as the title's ~26 characters reach
+  const int title_ink = png.dark(0, 0, png.width, kTopViewTitleHeight);
+  EXPECT_GT(title_ink, 150);
+  EXPECT_GT(png.dark(kTopViewMargin, 0, kTopViewMargin + 40, kTopViewTitleHeight), 20);  // "Co"
+  EXPECT_EQ(png.dark(png.width - 60, 0, png.width, kTopViewTitleHeight), 0);
+  // the legend: "RSS [dBm]" above the bar, tick labels right of it, the
+  // symbols' labels below it, the axes at the bottom
+  const int lx = L.map_x + L.map_w + kTopViewMargin, ly = kTopViewTitleHeight;
+  EXPECT_GT(png.dark(lx, ly, lx + 100, ly + 20), 60);
+  EXPECT_GT(png.dark(lx + 30, ly + 20, lx + 70, ly + 210), 60);
+  EXPECT_GT(png.dark(lx + 30, ly + 220, lx + 120, ly + 320), 100);
+  EXPECT_GT(png.dark(lx, png.height - 60, lx + 70, png.height), 80);
+  // nothing dark between the colour bar's ticks and the legend's right edge, below "link"
+  EXPECT_EQ(png.dark(lx + 130, ly + 20, png.width, ly + 210), 0);
 }
 
 TEST(TopView, TwoLevelsDrawTheStrongerCell) {
@@ -427,6 +364,14 @@ TEST(TopView, ErrorsAndEmptyInputs) {
   odd.radios.push_back({"far", Eigen::Vector3d(1e7, 0, 1), 0});  // outside the addressable map
   odd.resolution_m = 0;
   EXPECT_EQ(writeTopViewPng(dir + "/odd.png", map, odd, TopViewParams()), "");
+  // invalid UTF-8 and control characters in ids and the title: drawn as '?', never an error
+  SignalMap bytes = sm;
+  bytes.radios.push_back({"bad\xff\x01id\xe2\x82", Eigen::Vector3d(10, 2, 1), 0});
+  TopViewParams odd_title;
+  odd_title.title = "t\xc3(\n\t\x7f";
+  ASSERT_EQ(writeTopViewPng(dir + "/bytes.png", map, bytes, odd_title), "");
+  ASSERT_EQ(readPng(dir + "/bytes.png", png), "");
+  EXPECT_GT(png.dark(0, 0, 80, kTopViewTitleHeight), 20);  // the title was drawn
   const TopViewLayout L = topViewLayout(map, odd, TopViewParams());
   EXPECT_TRUE(L.area.isApprox(topViewLayout(map, sm, TopViewParams()).area));
   EXPECT_DOUBLE_EQ(L.pixels_per_m, 8.0);
