@@ -1,6 +1,7 @@
 #include "propeml/ros/query_services.h"
 
 #include <ros/console.h>
+#include <tf2_eigen/tf2_eigen.h>
 
 #include "log_util.h"
 #include "propeml/ros/conversions.h"
@@ -37,6 +38,30 @@ std::string checkEnd(const char* name, const Eigen::Vector3d& v, const Occupancy
 
 }  // namespace
 
+std::string QueryServices::toMapFrame(const char* name, const geometry_msgs::PointStamped& p,
+                                      Eigen::Vector3d& out) const {
+  out = toEigen(p.point);
+  const std::string& frame = p.header.frame_id;
+  if (frame.empty() || frame == ctx_.params.map_frame) return "";
+  try {
+    out = tf2::transformToEigen(ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, frame, p.header.stamp)) * out;
+    return "";
+  } catch (const tf2::TransformException& e) {
+    return std::string(name) + " is in frame '" + frame + "', which tf2 cannot transform into the map frame '" +
+           ctx_.params.map_frame + "': " + e.what();
+  }
+}
+
+std::string QueryServices::queryEnds(const geometry_msgs::PointStamped& tx_msg,
+                                     const geometry_msgs::PointStamped& rx_msg, Eigen::Vector3d& tx,
+                                     Eigen::Vector3d& rx) const {
+  std::string why = toMapFrame("tx", tx_msg, tx);
+  if (why.empty()) why = toMapFrame("rx", rx_msg, rx);
+  if (why.empty()) why = checkEnd("tx", tx, ctx_.map, ctx_.params.query_margin_m);
+  if (why.empty()) why = checkEnd("rx", rx, ctx_.map, ctx_.params.query_margin_m);
+  return why;
+}
+
 QueryServices::QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::function<void()> on_models_loaded)
     : ctx_(ctx), on_models_loaded_(std::move(on_models_loaded)) {
   services_.push_back(pnh.advertiseService("get_link_features", &QueryServices::getLinkFeatures, this));
@@ -49,9 +74,8 @@ QueryServices::QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::functi
 bool QueryServices::getLinkFeatures(propeml::GetLinkFeatures::Request& req,
                                     propeml::GetLinkFeatures::Response& res) {
   return guarded("get_link_features", res, [&] {
-    const Eigen::Vector3d tx = toEigen(req.tx), rx = toEigen(req.rx);
-    std::string why = checkEnd("tx", tx, ctx_.map, ctx_.params.query_margin_m);
-    if (why.empty()) why = checkEnd("rx", rx, ctx_.map, ctx_.params.query_margin_m);
+    Eigen::Vector3d tx, rx;
+    const std::string why = queryEnds(req.tx, req.rx, tx, rx);
     if (!why.empty()) {
       res.success = false;
       res.message = why;
@@ -68,9 +92,8 @@ bool QueryServices::getLinkFeatures(propeml::GetLinkFeatures::Request& req,
 bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res) {
   return guarded("predict_rss", res, [&] {
     res.success = false;
-    const Eigen::Vector3d tx = toEigen(req.tx), rx = toEigen(req.rx);
-    std::string why = checkEnd("tx", tx, ctx_.map, ctx_.params.query_margin_m);
-    if (why.empty()) why = checkEnd("rx", rx, ctx_.map, ctx_.params.query_margin_m);
+    Eigen::Vector3d tx, rx;
+    std::string why = queryEnds(req.tx, req.rx, tx, rx);
     if (why.empty() && !(req.tx_power_dbm >= -100.0 && req.tx_power_dbm <= 100.0)) {
       why = "tx_power_dbm " + std::to_string(req.tx_power_dbm) + " is not in [-100, 100] dBm";
     }

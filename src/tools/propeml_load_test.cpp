@@ -446,10 +446,11 @@ PredictStats runPredictor(ros::NodeHandle& nh, const std::string& service, const
   auto next = std::chrono::steady_clock::now();
   while (run && ros::ok()) {
     propeml::PredictRss srv;
-    srv.request.tx = randomPoint();
+    srv.request.tx.point = randomPoint();  // empty frame_id: the map frame
     do {
-      srv.request.rx = randomPoint();
-    } while (std::hypot(srv.request.rx.x - srv.request.tx.x, srv.request.rx.y - srv.request.tx.y) < 1.0);
+      srv.request.rx.point = randomPoint();
+    } while (std::hypot(srv.request.rx.point.x - srv.request.tx.point.x,
+                        srv.request.rx.point.y - srv.request.tx.point.y) < 1.0);
     srv.request.tx_power_dbm = 20.0;
     if (!client.isValid()) client = nh.serviceClient<propeml::PredictRss>(service, true);
     const ros::WallTime t0 = ros::WallTime::now();

@@ -4,9 +4,11 @@
 /// predictions on the current map, saving / loading the models, writing the
 /// signal map. Each runs on a spinner thread; none waits on integration.
 
+#include <geometry_msgs/PointStamped.h>
 #include <ros/node_handle.h>
 #include <ros/service_server.h>
 
+#include <Eigen/Core>
 #include <functional>
 #include <string>
 #include <vector>
@@ -33,6 +35,13 @@ class QueryServices {
   bool saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res);
 
  private:
+  /// `p` in the map frame (tf2 at its stamp; an empty frame is the map
+  /// frame); "" or why not (`name`: tx or rx).
+  std::string toMapFrame(const char* name, const geometry_msgs::PointStamped& p, Eigen::Vector3d& out) const;
+  /// Both ends in the map frame, finite and near the mapped space; "" or why not.
+  std::string queryEnds(const geometry_msgs::PointStamped& tx_msg, const geometry_msgs::PointStamped& rx_msg,
+                        Eigen::Vector3d& tx, Eigen::Vector3d& rx) const;
+
   NodeContext& ctx_;
   std::function<void()> on_models_loaded_;
   std::vector<ros::ServiceServer> services_;

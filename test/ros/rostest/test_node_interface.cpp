@@ -20,7 +20,9 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <sensor_msgs/point_cloud2_iterator.h>
 #include <sys/stat.h>
+#include <tf2_eigen/tf2_eigen.h>
 #include <tf2_msgs/TFMessage.h>
+#include <tf2_ros/static_transform_broadcaster.h>
 
 #include <cmath>
 #include <functional>
@@ -58,11 +60,13 @@ bool call(const std::string& name, Srv& srv) {
 }
 double g_window_s = 30.0;
 
-geometry_msgs::Point pt(const Eigen::Vector3d& v) {
-  geometry_msgs::Point p;
-  p.x = v.x();
-  p.y = v.y();
-  p.z = v.z();
+/// A query end in `frame` ("" : the map frame).
+geometry_msgs::PointStamped pt(const Eigen::Vector3d& v, const std::string& frame = "") {
+  geometry_msgs::PointStamped p;
+  p.header.frame_id = frame;
+  p.point.x = v.x();
+  p.point.y = v.y();
+  p.point.z = v.z();
   return p;
 }
 
@@ -471,6 +475,73 @@ TEST_F(NodeFixture, BadRequestsGetAClearErrorAndTheNodeKeepsServing) {
   ASSERT_TRUE(call("/propeml/predict_rss", ok));
   EXPECT_TRUE(ok.response.success) << ok.response.message;
   EXPECT_TRUE(std::isfinite(ok.response.rss_dbm));
+}
+
+/// A query in another frame (known to the node from /tf_static only) gets the
+/// answer of the same points in the map frame; a frame tf2 does not know is
+/// refused with a message naming it.
+TEST_F(NodeFixture, QueriesInAnotherFrameEqualTheMapFrameAndUnknownFramesAreRefused) {
+  const Eigen::Isometry3d T =  // map -> query_frame
+      Eigen::Translation3d(12.5, -3.0, 0.75) * Eigen::AngleAxisd(0.6, Eigen::Vector3d(0.1, 0.2, 1.0).normalized());
+  geometry_msgs::TransformStamped ts = tf2::eigenToTransform(T);
+  ts.header.stamp = ros::Time::now();
+  ts.header.frame_id = "map";
+  ts.child_frame_id = "query_frame";
+  tf2_ros::StaticTransformBroadcaster broadcaster;
+  broadcaster.sendTransform(ts);
+  auto inQueryFrame = [&T](const Eigen::Vector3d& m) { return pt(T.inverse() * m, "query_frame"); };
+  const Eigen::Vector3d a = bounds_.center(), b = a + Eigen::Vector3d(3.0, 1.0, 0.0);
+  // the node has the frame once a query in it succeeds
+  ASSERT_TRUE(waitFor(
+      [&] {
+        propeml::PredictRss srv;
+        srv.request.tx = inQueryFrame(a);
+        srv.request.rx = pt(b);
+        srv.request.tx_power_dbm = 20.0;
+        return call("/propeml/predict_rss", srv) && srv.response.success;
+      },
+      30.0))
+      << "the node never learned query_frame from /tf_static";
+  int compared = 0;
+  for (const auto& [tx, rx] : links(20, 13)) {
+    propeml::PredictRss in_map, in_other;
+    in_map.request.tx = pt(tx);
+    in_map.request.rx = pt(rx);
+    in_other.request.tx = inQueryFrame(tx);
+    in_other.request.rx = inQueryFrame(rx);
+    in_map.request.tx_power_dbm = in_other.request.tx_power_dbm = 15.0;
+    ASSERT_TRUE(call("/propeml/predict_rss", in_map));
+    ASSERT_TRUE(call("/propeml/predict_rss", in_other));
+    ASSERT_EQ(in_map.response.success, in_other.response.success) << in_other.response.message;
+    if (!in_map.response.success) continue;
+    EXPECT_NEAR(in_other.response.rss_dbm, in_map.response.rss_dbm, 1e-6);
+    EXPECT_NEAR(in_other.response.features.distance_m, in_map.response.features.distance_m, 1e-9);
+    EXPECT_EQ(in_other.response.features.n_free, in_map.response.features.n_free);
+    EXPECT_EQ(in_other.response.features.n_occupied, in_map.response.features.n_occupied);
+    propeml::GetLinkFeatures gf;
+    gf.request.tx = pt(tx, "map");  // the map frame named explicitly
+    gf.request.rx = inQueryFrame(rx);
+    ASSERT_TRUE(call("/propeml/get_link_features", gf));
+    ASSERT_TRUE(gf.response.success) << gf.response.message;
+    EXPECT_NEAR(gf.response.features.distance_m, in_map.response.features.distance_m, 1e-9);
+    ++compared;
+  }
+  EXPECT_GE(compared, 18);
+  // an unknown frame: refused, naming it
+  propeml::PredictRss bad;
+  bad.request.tx = pt(a);
+  bad.request.rx = pt(b, "no_such_frame");
+  bad.request.tx_power_dbm = 20.0;
+  ASSERT_TRUE(call("/propeml/predict_rss", bad));
+  EXPECT_FALSE(bad.response.success);
+  EXPECT_NE(bad.response.message.find("rx is in frame 'no_such_frame'"), std::string::npos) << bad.response.message;
+  EXPECT_TRUE(bad.response.predictions.empty());
+  propeml::GetLinkFeatures badf;
+  badf.request.tx = pt(a, "no_such_frame");
+  badf.request.rx = pt(b);
+  ASSERT_TRUE(call("/propeml/get_link_features", badf));
+  EXPECT_FALSE(badf.response.success);
+  EXPECT_NE(badf.response.message.find("tx is in frame 'no_such_frame'"), std::string::npos) << badf.response.message;
 }
 
 TEST_F(NodeFixture, SignalMapAndEnvironmentPublishSaneValues) {
