@@ -73,7 +73,7 @@ target_link_libraries(propeml_features PRIVATE propeml_core CLI11::CLI11)
 target_compile_options(propeml_features PRIVATE ${PROPEML_WARNINGS})
 
 add_executable(propeml_eval src/tools/propeml_eval.cpp)
-target_link_libraries(propeml_eval PRIVATE propeml_core CLI11::CLI11)
+target_link_libraries(propeml_eval PRIVATE propeml_core CLI11::CLI11 PkgConfig::CAIRO)  # cairo: --plots
 target_compile_options(propeml_eval PRIVATE ${PROPEML_WARNINGS})
 
 install(TARGETS propeml_core

@@ -3,6 +3,7 @@
 /// The evaluation of the paper (Tables I-III): holdout, offline transfer to
 /// other missions, prequential online adaptation, and feature correlations.
 
+#include <array>
 #include <map>
 #include <memory>
 #include <string>
@@ -18,8 +19,55 @@ struct EvalParams {
   std::uint64_t seed = 1;               ///< holdout split and MLP weights
   double online_period_s = 60.0;        ///< online update every ... of mission time, > 0
   int online_epochs = 100;              ///< most MLP epochs of an online update (PathLossModel::update), >= 1
+  /// The link event scored by the calibration figures: RSS >= this [dBm], [-200, 50].
+  double link_threshold_dbm = -85.0;
   MlpParams mlp;
+  UncertaintyParams uncertainty;
   void validate() const;  ///< throws ParamError (`eval.<field>`)
+};
+
+/// Bins of the reliability diagram (predicted link probability in [i/10, (i+1)/10)).
+constexpr int kReliabilityBins = 10;
+
+/// Revisit bands of onlineScore: the distance of a sample's receiving
+/// position from the nearest position measured earlier with the same static
+/// radio (revisitBands): 0-2 m, 2-10 m, > 10 m, never.
+constexpr int kRevisitBands = 4;
+const std::array<const char*, kRevisitBands>& revisitBandNames();  ///< "0-2m", "2-10m", "gt10m", "never"
+
+/// How well a model's predictive distribution is calibrated over a set of
+/// samples. Interval coverage and width: measured samples only. The link
+/// event "RSS >= link_threshold_dbm" (an augmented noise-floor sample is a
+/// lost link), predicted as PathLossModel::linkProbability with the
+/// sample's transmit power (rss_dbm + path_loss_db): Brier score, log loss
+/// (natural log, p clamped to [1e-6, 1 - 1e-6]) and expected calibration
+/// error over kReliabilityBins bins, over all samples. `*_constant_std`:
+/// the same mean with the constant std of the model's offline training
+/// residuals (ResidualScale::constantStdDb), the reference. NaN when empty.
+struct CalibrationScore {
+  double coverage_50 = 0, coverage_80 = 0, coverage_90 = 0;
+  double interval_width_90_db = 0;  ///< mean width of the central 90 % interval
+  double brier = 0, log_loss = 0, ece = 0;
+  double brier_constant_std = 0, log_loss_constant_std = 0, ece_constant_std = 0;
+  double coverage_90_constant_std = 0;
+  /// Reliability diagram: per bin, samples, mean predicted probability,
+  /// observed frequency of the link (NaN for an empty bin).
+  std::array<std::size_t, kReliabilityBins> bin_n{}, bin_n_constant_std{};
+  std::array<double, kReliabilityBins> bin_predicted{}, bin_observed{};
+  std::array<double, kReliabilityBins> bin_predicted_constant_std{}, bin_observed_constant_std{};
+};
+
+/// Sums a model's predictions into a CalibrationScore.
+struct CalibrationAccumulator {
+  /// `p` the model's distribution for the sample, `constant_std_db` the reference std.
+  void add(const Prediction& p, double constant_std_db, const Sample& s, double link_threshold_dbm);
+  CalibrationScore score() const;
+
+  std::size_t n = 0, n_measured = 0;
+  double covered[3] = {0, 0, 0}, covered_90_constant = 0, width_90 = 0;
+  double brier = 0, brier_constant = 0, log_loss = 0, log_loss_constant = 0;
+  std::array<std::size_t, kReliabilityBins> bin_n{}, bin_n_c{};
+  std::array<double, kReliabilityBins> bin_p{}, bin_y{}, bin_p_c{}, bin_y_c{};
 };
 
 /// Mean absolute error of predicted vs measured path loss [dB].
@@ -28,6 +76,11 @@ struct Score {
   std::size_t n = 0;
   double mae_measured_db = 0.0;  ///< over the measured samples only
   std::size_t n_measured = 0;
+  /// The predictive distribution (scoreModels, onlineScore; NaN elsewhere).
+  CalibrationScore calibration;
+  /// onlineScore: MAE over every sample by revisit band (revisitBands); NaN when empty or not computed.
+  std::array<double, kRevisitBands> mae_by_revisit_db{};
+  std::array<std::size_t, kRevisitBands> n_by_revisit{};
 };
 
 /// Sums absolute errors into a Score (NaN MAE when empty).
@@ -35,7 +88,13 @@ struct ScoreAccumulator {
   double sum = 0, sum_measured = 0;
   std::size_t n = 0, n_measured = 0;
   void add(double abs_error_db, bool augmented);
+  /// add() plus the calibration of the model's distribution and the revisit band (-1: none).
+  void add(const Prediction& p, double constant_std_db, const Sample& s, double link_threshold_dbm,
+           int revisit_band = -1);
   Score score() const;
+  CalibrationAccumulator calibration;
+  std::array<double, kRevisitBands> sum_by_revisit{};
+  std::array<std::size_t, kRevisitBands> n_by_revisit{};
 };
 
 /// All eleven models, in modelNames() order.
@@ -48,13 +107,14 @@ class ModelSet {
   ModelSet& operator=(ModelSet&&) = default;
 
   /// Unfitted models.
-  static Expected<ModelSet> create(const MlpParams& mlp);
+  static Expected<ModelSet> create(const MlpParams& mlp, const UncertaintyParams& uncertainty = UncertaintyParams());
   /// Fits every model on the samples; the first failure is returned.
   Expected<bool> fit(const std::vector<Sample>& samples);
   /// Writes every model as DIR/<name>.model (atomically, one by one).
   std::string save(const std::string& directory) const;
-  /// Reads DIR/<name>.model for every model.
-  static Expected<ModelSet> load(const std::string& directory, const MlpParams& mlp = MlpParams());
+  /// Reads DIR/<name>.model for every model (loadModel).
+  static Expected<ModelSet> load(const std::string& directory, const MlpParams& mlp = MlpParams(),
+                                 const UncertaintyParams& uncertainty = UncertaintyParams());
 
   std::vector<std::unique_ptr<PathLossModel>>& models() { return models_; }
   const std::vector<std::unique_ptr<PathLossModel>>& models() const { return models_; }
@@ -66,8 +126,20 @@ class ModelSet {
 
 std::vector<Example> toExamples(const std::vector<Sample>& samples);
 
-/// Scores every model on the samples.
-std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vector<Sample>& samples);
+/// Scores every model on the samples: MAE and the calibration of the
+/// distribution for the link event RSS >= link_threshold_dbm.
+std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vector<Sample>& samples,
+                                         double link_threshold_dbm = -85.0);
+
+/// For each sample (in time order), its revisit band: the distance from
+/// the position of one end of the link to the nearest position of that end
+/// in an earlier measured sample in which the other end was the same radio
+/// at the same place (within 0.5 m: a static radio, or a robot that stood
+/// still), the smaller over the two ends: 0 (0-2 m), 1 (2-10 m), 2 (> 10 m),
+/// 3 (never: no such sample). "Earlier" means in an earlier update period
+/// of onlineScore (periods of period_s from the first sample's time): the
+/// samples the models had learned from when this one was predicted.
+std::vector<int> revisitBands(const std::vector<Sample>& samples, double period_s);
 
 /// Prequential online evaluation of one mission (samples in time order,
 /// as MissionReplay makes them), starting from `models`: every
@@ -75,7 +147,11 @@ std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vect
 /// the last period (up to online_epochs epochs, guarded: PathLossModel::update)
 /// and the conventional models are refit on every
 /// sample of this mission so far; each sample is predicted by the models as
-/// they were before any update that used it. `models` ends adapted.
+/// they were before any update that used it. After each sample is scored,
+/// every model's std is calibrated online with it
+/// (PathLossModel::calibrateOnline, a prequential residual).
+/// The scores hold the calibration (params.link_threshold_dbm) and the MAE
+/// by revisit band. `models` ends adapted.
 std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sample>& samples,
                                          const EvalParams& params);
 

@@ -2,7 +2,9 @@
 /// @file models.h
 /// The eleven path-loss models of PropEM-L: six conventional models fitted by
 /// least squares (Ceres) and five MLPs (mlp.h). Every model predicts the path
-/// loss [dB] of a link from its LinkFeatureSet.
+/// loss [dB] of a link from its LinkFeatureSet, and its predictive
+/// distribution (predictDistribution: mean and standard deviation, from the
+/// model's ResidualScale, prediction.h).
 
 #include <map>
 #include <memory>
@@ -12,6 +14,7 @@
 #include "propeml/expected.h"
 #include "propeml/link_features.h"
 #include "propeml/mlp.h"
+#include "propeml/prediction.h"
 
 namespace propeml {
 
@@ -19,14 +22,20 @@ namespace propeml {
 struct Example {
   LinkFeatureSet features;
   double path_loss_db = 0.0;
+  /// A noise-floor sample (the link was silent): its path loss is a lower
+  /// bound. Trained on like any other, never used to calibrate the std.
+  bool augmented = false;
 };
 
 class PathLossModel {
  public:
   virtual ~PathLossModel() = default;
   virtual std::string name() const = 0;
-  /// Fits from scratch on the examples (offline training).
-  virtual Expected<bool> fit(const std::vector<Example>& examples) = 0;
+  /// Fits from scratch on the examples (offline training), then learns the
+  /// residual scale from the fitted model's residuals on the measured
+  /// examples (ResidualScale::fitOffline; the online corrections restart).
+  /// A failed fit leaves the model as it was.
+  Expected<bool> fit(const std::vector<Example>& examples);
   /// The online update: `recent` are the examples since the last update,
   /// `all` every example of the current mission so far (`recent` its newest
   /// part), both in time order. Conventional models refit on `all` (a few
@@ -47,12 +56,37 @@ class PathLossModel {
                                 int epochs) = 0;
   /// Predicted path loss [dB]; finite for any finite features.
   virtual double predict(const LinkFeatureSet& f) const = 0;
+
+  /// The predictive distribution of the path loss: mean predict(f), std
+  /// uncertainty().stdDb(f) (finite, >= UncertaintyParams::min_std_db).
+  Prediction predictDistribution(const LinkFeatureSet& f) const { return {predict(f), uncertainty_.stdDb(f)}; }
+  /// P(RSS >= threshold_dbm) of the link for a transmit power [dBm]:
+  /// predictDistribution(f).linkProbability(tx_power_dbm, threshold_dbm).
+  double linkProbability(const LinkFeatureSet& f, double tx_power_dbm, double threshold_dbm) const {
+    return predictDistribution(f).linkProbability(tx_power_dbm, threshold_dbm);
+  }
+  /// The online calibration of the std: a measured example (augmented ones
+  /// are skipped) is predicted by the model as it is now and its residual
+  /// fed to ResidualScale::observe (adaptive conformal inference). Call it
+  /// with each new example as it arrives, before the model learns from it,
+  /// so the residuals are prequential (onlineScore and
+  /// OnlineLearner::addSample do).
+  void calibrateOnline(const Example& arrived);
+  /// The residual-scale model (state saved with the model).
+  const ResidualScale& uncertainty() const { return uncertainty_; }
+  ResidualScale& uncertainty() { return uncertainty_; }
   /// Fitted parameters by name ("environment inference"); empty for MLPs.
   virtual std::map<std::string, double> parameters() const { return {}; }
   virtual bool fitted() const = 0;
   virtual std::unique_ptr<PathLossModel> clone() const = 0;
-  /// Writes the model to a file atomically; returns "" or an error.
+  /// Writes the model to a file atomically (propeml-model/2: the mean
+  /// model and its ResidualScale); returns "" or an error.
   virtual std::string save(const std::string& path) const = 0;
+
+ protected:
+  /// The fit of the mean (fit() then calibrates the std).
+  virtual Expected<bool> fitMean(const std::vector<Example>& examples) = 0;
+  ResidualScale uncertainty_;
 };
 
 /// The model names, in table order: simple_path_loss, visibility,
@@ -60,12 +94,20 @@ class PathLossModel {
 /// nn_vox, nn_ref, nn_diff, nn_all.
 const std::vector<std::string>& modelNames();
 
-/// A new, unfitted model by name; an error for an unknown name. MLPs use
-/// `mlp` (hidden width, depth, Adam, epochs, seed).
-Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp = MlpParams());
+/// A new, unfitted model by name; an error for an unknown name or bad
+/// params. MLPs use `mlp` (hidden width, depth, Adam, epochs, seed); every
+/// model's std uses `uncertainty`.
+Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp = MlpParams(),
+                                                   const UncertaintyParams& uncertainty = UncertaintyParams());
 
 /// Reads a model written by PathLossModel::save (the name is in the file).
-Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp = MlpParams());
+/// Files of format propeml-model/2 hold the residual scale; a
+/// propeml-model/1 file (before the predictive distribution) loads with an
+/// unfitted scale (std = uncertainty.prior_std_db until the online
+/// calibration corrects it; uncertainty().fitted() is false). Any other
+/// format is refused, naming the file and the formats this build reads.
+Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp = MlpParams(),
+                                                   const UncertaintyParams& uncertainty = UncertaintyParams());
 
 /// The MLP input vector of a model (empty name -> error).
 std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f);

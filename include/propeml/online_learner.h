@@ -9,7 +9,11 @@
 /// some the previous update trained on, which favours the current model (a
 /// more cautious check). Predictions always use a consistent snapshot
 /// of the models: training works on a copy that is swapped in when done, so
-/// a caller never waits on training.
+/// a caller never waits on training. Every model's predictive std is
+/// calibrated online with each measured sample as it arrives
+/// (ResidualScale::observe with the residual of the current snapshot's
+/// prediction, as onlineScore does); models() returns a snapshot with the
+/// scales as of the last sample (a new snapshot only when they changed).
 ///
 /// Thread safety: every method may be called from any thread. update() is
 /// meant for one worker thread (concurrent update() calls are serialised).
@@ -40,6 +44,8 @@ struct LearningParams {
   /// Samples kept for the conventional refits (the oldest go first), [100, 1e7].
   int max_samples = 200000;
   MlpParams mlp;
+  /// The predictive std of every model (prediction.h), calibrated online with every measured sample.
+  UncertaintyParams uncertainty;
   void validate() const;  ///< throws ParamError (`learning.<field>`)
 };
 
@@ -71,13 +77,15 @@ class OnlineLearner {
 
   const LearningParams& params() const { return params_; }
 
-  /// A new sample (features computed): scored by the current models, stored.
+  /// A new sample (features computed): scored by the current models,
+  /// calibrates their std (if measured), stored.
   void addSample(const Sample& s);
 
   /// One online update with the samples up to now (see file comment).
   UpdateReport update();
 
-  /// The current models (an immutable snapshot: keep it for a batch of predictions).
+  /// The current models (an immutable snapshot: keep it for a batch of
+  /// predictions), with their std calibrated up to the newest sample.
   std::shared_ptr<const ModelSet> models() const;
 
   /// Writes every model to DIR/<name>.model; "" or an error. The directory is created if missing.
@@ -102,7 +110,12 @@ class OnlineLearner {
   LearningParams params_;
   std::mutex update_mutex_;        // serialises update()
   mutable std::mutex mutex_;       // guards everything below
-  std::shared_ptr<const ModelSet> models_;
+  mutable std::shared_ptr<const ModelSet> models_;  // scales as of the last publish
+  std::vector<ResidualScale> scales_;  // live scales, models_' order
+  mutable bool scales_changed_ = false;  // scales_ differ from models_'
+  std::size_t generation_ = 0;         // +1 whenever update() or load() swaps new means in
+  void takeScales();                   // scales_ = models_' (mutex_ held)
+  void publishScales() const;          // models_ gets scales_ if changed (mutex_ held)
   std::vector<Sample> samples_;    // this mission, oldest first
   std::size_t n_measured_ = 0, n_augmented_ = 0, n_updates_ = 0;
   std::size_t new_since_update_ = 0;

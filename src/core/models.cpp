@@ -25,7 +25,16 @@ const std::vector<std::string>& modelNames() {
 
 namespace {
 
-constexpr const char* kConventionalMagic = "propeml-model/1";
+/// The model file: "propeml-model/2", "model NAME", the ResidualScale line,
+/// then the model's own part. propeml-model/1 (before the predictive
+/// distribution) had no ResidualScale line.
+constexpr const char* kMagic = "propeml-model/2";
+constexpr const char* kMagicV1 = "propeml-model/1";
+
+void writeHeader(std::ostream& out, const std::string& name, const ResidualScale& u) {
+  out << kMagic << "\nmodel " << name << "\n";
+  u.write(out);
+}
 
 // ---------------------------------------------------------------------------
 // Conventional models: PL = theta . phi(f) + offset(f), fitted by Ceres.
@@ -126,7 +135,7 @@ class ConventionalModel : public PathLossModel {
   bool fitted() const override { return fitted_; }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<ConventionalModel>(*this); }
 
-  Expected<bool> fit(const std::vector<Example>& examples) override {
+  Expected<bool> fitMean(const std::vector<Example>& examples) override {
     ConventionalModel trial(*this);
     trial.reset();
     auto r = trial.fitAll(examples);
@@ -136,7 +145,7 @@ class ConventionalModel : public PathLossModel {
   }
 
   Expected<bool> update(const std::vector<Example>&, const std::vector<Example>& all, int) override {
-    return fit(all);
+    return fitMean(all);  // the std keeps its offline scale and online corrections
   }
 
   double predict(const LinkFeatureSet& f) const override {
@@ -158,8 +167,8 @@ class ConventionalModel : public PathLossModel {
 
   std::string save(const std::string& path) const override {
     std::ostringstream out;
-    out << kConventionalMagic << "\nmodel " << spec_.name << "\nfitted " << (fitted_ ? 1 : 0) << "\n"
-        << std::setprecision(17);
+    writeHeader(out, spec_.name, uncertainty_);
+    out << "fitted " << (fitted_ ? 1 : 0) << "\n" << std::setprecision(17);
     for (const auto& fit : fits_) {
       out << "line " << fit.n;
       for (double t : fit.theta) out << " " << t;
@@ -281,7 +290,7 @@ class MlpModel : public PathLossModel {
   bool fitted() const override { return mlp_.trained(); }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<MlpModel>(*this); }
 
-  Expected<bool> fit(const std::vector<Example>& examples) override {
+  Expected<bool> fitMean(const std::vector<Example>& examples) override {
     Eigen::MatrixXd X;
     Eigen::VectorXd y;
     matrices(examples, X, y);
@@ -328,7 +337,7 @@ class MlpModel : public PathLossModel {
 
   std::string save(const std::string& path) const override {
     std::ostringstream out;
-    out << kConventionalMagic << "\nmodel " << name_ << "\n";
+    writeHeader(out, name_, uncertainty_);
     mlp_.write(out);
     return writeFileAtomically(path, out.str());
   }
@@ -352,6 +361,22 @@ class MlpModel : public PathLossModel {
 
 }  // namespace
 
+Expected<bool> PathLossModel::fit(const std::vector<Example>& examples) {
+  auto r = fitMean(examples);
+  if (!r) return r;
+  std::vector<Residual> residuals;
+  residuals.reserve(examples.size());
+  for (const Example& e : examples) {
+    if (!e.augmented) residuals.push_back({e.features, e.path_loss_db - predict(e.features)});
+  }
+  uncertainty_.fitOffline(residuals);
+  return r;
+}
+
+void PathLossModel::calibrateOnline(const Example& e) {
+  if (!e.augmented) uncertainty_.observe(e.features, e.path_loss_db - predict(e.features));
+}
+
 std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f) {
   const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;
   if (model == "nn_vis") return {f.log10_distance, vis, nvis};
@@ -367,7 +392,8 @@ std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f)
   return {};
 }
 
-Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp) {
+Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp,
+                                                   const UncertaintyParams& uncertainty) {
   using Result = Expected<std::unique_ptr<PathLossModel>>;
   const auto& names = modelNames();
   if (std::find(names.begin(), names.end(), name) == names.end()) {
@@ -375,26 +401,48 @@ Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, cons
     for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
     return Result::failure("unknown model '" + name + "' (models: " + all + ")");
   }
-  if (isConventional(name)) return Result(std::make_unique<ConventionalModel>(conventionalSpec(name)));
   try {
-    return Result(std::make_unique<MlpModel>(name, mlp));
+    std::unique_ptr<PathLossModel> m;
+    if (isConventional(name)) {
+      m = std::make_unique<ConventionalModel>(conventionalSpec(name));
+    } else {
+      m = std::make_unique<MlpModel>(name, mlp);
+    }
+    m->uncertainty() = ResidualScale(uncertainty);
+    return Result(std::move(m));
   } catch (const ParamError& e) {
     return Result::failure(e.what());
   }
 }
 
-Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp) {
+Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp,
+                                                   const UncertaintyParams& uncertainty) {
   using Result = Expected<std::unique_ptr<PathLossModel>>;
   std::ifstream in(path);
   if (!in) return Result::failure(path + ": cannot open model file");
   std::string magic, key, name;
   std::getline(in, magic);
-  if (magic != kConventionalMagic) return Result::failure(path + ": not a " + std::string(kConventionalMagic) + " file");
+  if (!magic.empty() && magic.back() == '\r') magic.pop_back();
+  if (magic != kMagic && magic != kMagicV1) {
+    return Result::failure(path + ": not a propeml model file (this build reads " + std::string(kMagic) + " and " +
+                           kMagicV1 + ")");
+  }
   if (!(in >> key >> name) || key != "model") return Result::failure(path + ": no model line");
+  ResidualScale scale;
+  try {
+    scale = ResidualScale(uncertainty);
+  } catch (const ParamError& e) {
+    return Result::failure(e.what());
+  }
+  if (magic == kMagic) {  // propeml-model/1 files have none: the prior
+    const std::string err = scale.read(in);
+    if (!err.empty()) return Result::failure(path + ": " + err);
+  }
   if (isConventional(name)) {
     auto m = std::make_unique<ConventionalModel>(conventionalSpec(name));
     const std::string err = m->read(in);
     if (!err.empty()) return Result::failure(path + ": " + err);
+    m->uncertainty() = scale;
     return Result(std::move(m));
   }
   if (mlpInputs(name, LinkFeatureSet()).empty()) return Result::failure(path + ": unknown model '" + name + "'");
@@ -404,7 +452,9 @@ Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, cons
     return Result::failure(path + ": " + name + " needs " + std::to_string(mlpInputs(name, LinkFeatureSet()).size()) +
                            " inputs, the file has " + std::to_string(m->inputs()));
   }
-  return Result(std::make_unique<MlpModel>(name, m.value()));
+  auto model = std::make_unique<MlpModel>(name, m.value());
+  model->uncertainty() = scale;
+  return Result(std::move(model));
 }
 
 }  // namespace propeml

@@ -27,6 +27,7 @@ void LearningParams::validate() const {
     throw paramError("learning.max_samples", max_samples, "must be in [100, 1e7]");
   }
   mlp.validate();
+  uncertainty.validate();
 }
 
 Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params) {
@@ -38,30 +39,62 @@ Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningPar
   }
   std::unique_ptr<OnlineLearner> l(new OnlineLearner(params));
   if (params.models_directory.empty()) {
-    auto s = ModelSet::create(params.mlp);
+    auto s = ModelSet::create(params.mlp, params.uncertainty);
     if (!s) return R::failure(s.error());
     l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
+    l->takeScales();
   } else {
-    auto s = ModelSet::load(params.models_directory, params.mlp);
+    auto s = ModelSet::load(params.models_directory, params.mlp, params.uncertainty);
     if (!s) return R::failure("learning.models_directory = " + params.models_directory + ": " + s.error());
     l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
+    l->takeScales();
   }
   return R(std::move(l));
 }
 
+void OnlineLearner::takeScales() {
+  scales_.clear();
+  for (const auto& m : models_->models()) scales_.push_back(m->uncertainty());
+  scales_changed_ = false;
+}
+
+void OnlineLearner::publishScales() const {
+  if (!scales_changed_) return;
+  auto next = std::make_shared<ModelSet>(*models_);
+  for (std::size_t i = 0; i < next->models().size() && i < scales_.size(); ++i) {
+    next->models()[i]->uncertainty() = scales_[i];
+  }
+  models_ = std::move(next);
+  scales_changed_ = false;
+}
+
 std::shared_ptr<const ModelSet> OnlineLearner::models() const {
   std::lock_guard<std::mutex> lock(mutex_);
+  publishScales();
   return models_;
 }
 
 void OnlineLearner::addSample(const Sample& s) {
-  const std::shared_ptr<const ModelSet> m = models();
+  std::shared_ptr<const ModelSet> m;
+  std::size_t generation = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    m = models_;  // the means of the current snapshot (its scales may lag: scales_ are live)
+    generation = generation_;
+  }
   std::vector<std::pair<std::string, double>> err;
+  std::vector<double> residual;
   err.reserve(m->models().size());
   for (const auto& model : m->models()) {
-    err.emplace_back(model->name(), std::fabs(model->predict(s.features) - s.path_loss_db));
+    const double r = s.path_loss_db - model->predict(s.features);
+    err.emplace_back(model->name(), std::fabs(r));
+    residual.push_back(r);
   }
   std::lock_guard<std::mutex> lock(mutex_);
+  if (!s.augmented && generation == generation_) {  // (new means swapped in meanwhile: not their residual)
+    for (std::size_t i = 0; i < scales_.size() && i < residual.size(); ++i) scales_[i].observe(s.features, residual[i]);
+    scales_changed_ = true;
+  }
   if (!have_first_) {
     have_first_ = true;
     first_t_ = s.t_s;
@@ -96,7 +129,7 @@ UpdateReport OnlineLearner::update() {
     const double t_last = samples_.back().t_s;
     all.reserve(samples_.size());
     for (const Sample& s : samples_) {
-      all.push_back({s.features, s.path_loss_db});
+      all.push_back({s.features, s.path_loss_db, s.augmented});
       if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
     }
   }
@@ -115,7 +148,18 @@ UpdateReport OnlineLearner::update() {
   rep.recent = recent.size();
   rep.all = all.size();
   std::lock_guard<std::mutex> lock(mutex_);
+  // the live scales carry on (they kept learning while this trained); an
+  // MLP fitted from scratch here (it was untrained) has a fresh offline scale
+  for (std::size_t i = 0; i < next.models().size() && i < scales_.size(); ++i) {
+    if (!current->models()[i]->uncertainty().fitted() && next.models()[i]->uncertainty().fitted()) {
+      scales_[i] = next.models()[i]->uncertainty();
+    } else {
+      next.models()[i]->uncertainty() = scales_[i];
+    }
+  }
+  scales_changed_ = false;
   models_ = std::make_shared<const ModelSet>(std::move(next));
+  ++generation_;
   ++n_updates_;
   return rep;
 }
@@ -133,10 +177,12 @@ std::string OnlineLearner::save(const std::string& directory) const {
 
 std::string OnlineLearner::load(const std::string& directory) {
   if (directory.empty()) return "empty directory";
-  auto s = ModelSet::load(directory, params_.mlp);
+  auto s = ModelSet::load(directory, params_.mlp, params_.uncertainty);
   if (!s) return s.error();
   std::lock_guard<std::mutex> lock(mutex_);
   models_ = std::make_shared<const ModelSet>(std::move(s.value()));
+  takeScales();
+  ++generation_;
   return "";
 }
 

@@ -8,6 +8,8 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <array>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +21,8 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include <cairo.h>
 
 #include "propeml/evaluation.h"
 #include "propeml/mission.h"
@@ -56,6 +60,17 @@ t >= T, and offline / online score only the samples with t >= T of each
 --eval mission (each mission is still replayed from its start, so the map
 and features are those the node would have). `--train M --eval M --split-s T`
 trains on the first part of a mission and evaluates on the rest.
+The predictive distribution of every model (mean and std: its residual
+scale, calibrated online with every sample in online mode) is scored on each
+(mission, mode): coverage of the central 50 / 80 / 90 % intervals and the
+mean width of the 90 % one (measured samples), and for the link event
+RSS >= --link-threshold-dbm (-85; a noise-floor sample is a lost link) the
+Brier score, log loss and expected calibration error (10 bins), each beside
+the same model with a constant std from its training residuals; online
+also the MAE by how far the receiver is from where the same static radio
+was measured in an earlier update period (0-2 m, 2-10 m, > 10 m, never).
+--plots DIR writes a reliability diagram of the default model (nn_all) per
+(mission, mode) as DIR/reliability_<mission>_<mode>.png.
 Prints the MAE tables, the feature correlations with the measured RSS, how
 the map's visibility classes agree with the true line of sight (rss.csv's
 optional `los`) per pair kind, and the fitted parameters; --json writes
@@ -78,7 +93,7 @@ struct Options {
   double split_s = std::numeric_limits<double>::quiet_NaN();  ///< --split-s T (NaN: random holdout split)
   propeml::MapParams map;  ///< --no-surface-planes: map.surface_planes = false
   double end_clearance_m = propeml::FeatureParams().end_clearance_m;  ///< --end-clearance-m M
-  std::string json, save_models;
+  std::string json, save_models, plots;
   propeml::EvalParams params;
 };
 
@@ -119,6 +134,22 @@ Options parse(int argc, char** argv) {
   app.add_flag_function("--no-surface-planes", [&o](std::int64_t) { o.map.surface_planes = false; },
                "every occupied voxel solid (the features before the surface planes)");
   app.add_option("--end-clearance-m", o.end_clearance_m, "features.end_clearance_m")->type_name("M");
+  app.add_option("--link-threshold-dbm", o.params.link_threshold_dbm,
+                 "the link event of the calibration scores: RSS >= this [dBm]")
+      ->type_name("DBM")
+      ->check(propeml::cli::finite());
+  app.add_option("--plots", o.plots, "write reliability diagrams (PNG) of nn_all to this directory")
+      ->type_name("DIR");
+  app.add_option("--aci-step-global", o.params.uncertainty.aci_step_global,
+                 "uncertainty.aci_step_global: online step of the global log std scale")
+      ->type_name("G");
+  app.add_option("--aci-step-bin", o.params.uncertainty.aci_step_bin,
+                 "uncertainty.aci_step_bin: online step of a link bin's log std scale")
+      ->type_name("G");
+  app.add_option("--train-epochs", o.params.mlp.max_epochs, "mlp.max_epochs: most epochs of the offline MLP training")
+      ->type_name("N");
+  app.add_option("--patience", o.params.mlp.patience, "mlp.patience: epochs without validation gain before stopping")
+      ->type_name("N");
   propeml::cli::parseOrExit(app, argc, argv);
   o.params.mlp.seed = o.params.seed;
   try {
@@ -165,6 +196,122 @@ struct Result {
   std::string mission, mode;
   std::map<std::string, propeml::Score> scores;
 };
+
+/// One panel of a reliability diagram at (x0, y0), size w x h: the mean
+/// predicted probability against the observed frequency per bin (dots
+/// sized by the bin's share of samples), the diagonal, the title.
+void drawReliability(cairo_t* cr, double x0, double y0, double w, double h, const std::string& title,
+                     const std::array<std::size_t, propeml::kReliabilityBins>& n,
+                     const std::array<double, propeml::kReliabilityBins>& p,
+                     const std::array<double, propeml::kReliabilityBins>& y, double ece, double brier) {
+  const double m = 48, pw = w - 2 * m, ph = h - 2 * m;
+  auto X = [&](double v) { return x0 + m + v * pw; };
+  auto Y = [&](double v) { return y0 + m + (1 - v) * ph; };
+  cairo_set_source_rgb(cr, 0.96, 0.96, 0.96);
+  cairo_rectangle(cr, X(0), Y(1), pw, ph);
+  cairo_fill(cr);
+  cairo_set_line_width(cr, 1.0);
+  cairo_set_source_rgb(cr, 0.8, 0.8, 0.8);
+  for (int i = 1; i < 10; ++i) {
+    cairo_move_to(cr, X(i / 10.0), Y(0));
+    cairo_line_to(cr, X(i / 10.0), Y(1));
+    cairo_move_to(cr, X(0), Y(i / 10.0));
+    cairo_line_to(cr, X(1), Y(i / 10.0));
+  }
+  cairo_stroke(cr);
+  cairo_set_source_rgb(cr, 0.4, 0.4, 0.4);
+  cairo_move_to(cr, X(0), Y(0));
+  cairo_line_to(cr, X(1), Y(1));
+  cairo_stroke(cr);
+  std::size_t total = 0;
+  for (std::size_t c : n) total += c;
+  cairo_set_source_rgb(cr, 0.1, 0.35, 0.75);
+  cairo_set_line_width(cr, 2.0);
+  bool first = true;
+  for (int b = 0; b < propeml::kReliabilityBins; ++b) {
+    if (!n[std::size_t(b)]) continue;
+    if (first) {
+      cairo_move_to(cr, X(p[std::size_t(b)]), Y(y[std::size_t(b)]));
+    } else {
+      cairo_line_to(cr, X(p[std::size_t(b)]), Y(y[std::size_t(b)]));
+    }
+    first = false;
+  }
+  cairo_stroke(cr);
+  for (int b = 0; b < propeml::kReliabilityBins; ++b) {
+    if (!n[std::size_t(b)]) continue;
+    const double share = total ? double(n[std::size_t(b)]) / double(total) : 0.0;
+    cairo_arc(cr, X(p[std::size_t(b)]), Y(y[std::size_t(b)]), 3.0 + 12.0 * std::sqrt(share), 0, 2 * M_PI);
+    cairo_fill(cr);
+  }
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_rectangle(cr, X(0), Y(1), pw, ph);
+  cairo_set_line_width(cr, 1.0);
+  cairo_stroke(cr);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+  cairo_set_font_size(cr, 12);
+  for (int i = 0; i <= 10; i += 2) {
+    char buf[8];
+    std::snprintf(buf, sizeof buf, "%.1f", i / 10.0);
+    cairo_move_to(cr, X(i / 10.0) - 8, Y(0) + 16);
+    cairo_show_text(cr, buf);
+    cairo_move_to(cr, X(0) - 28, Y(i / 10.0) + 4);
+    cairo_show_text(cr, buf);
+  }
+  cairo_move_to(cr, X(0.25), Y(0) + 34);
+  cairo_show_text(cr, "predicted P(link)");
+  cairo_save(cr);
+  cairo_move_to(cr, X(0) - 36, Y(0.25));
+  cairo_rotate(cr, -M_PI / 2);
+  cairo_show_text(cr, "observed frequency");
+  cairo_restore(cr);
+  cairo_set_font_size(cr, 13);
+  cairo_move_to(cr, X(0), Y(1) - 24);
+  cairo_show_text(cr, title.c_str());
+  char stats[96];
+  std::snprintf(stats, sizeof stats, "ECE %.3f   Brier %.4f   n %zu", ece, brier, total);
+  cairo_set_font_size(cr, 12);
+  cairo_move_to(cr, X(0), Y(1) - 8);
+  cairo_show_text(cr, stats);
+}
+
+/// DIR/reliability_<mission>_<mode>.png: the model's distribution beside
+/// the constant-std reference. "" or an error.
+std::string writeReliabilityPng(const std::string& path, const std::string& what, const std::string& model,
+                                const propeml::CalibrationScore& c, double threshold_dbm) {
+  const int W = 900, H = 470;
+  cairo_surface_t* surface = cairo_image_surface_create(CAIRO_FORMAT_RGB24, W, H);
+  cairo_t* cr = cairo_create(surface);
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_paint(cr);
+  char head[200];
+  std::snprintf(head, sizeof head, "%s, %s: P(RSS >= %.0f dBm), reliability", what.c_str(), model.c_str(),
+                threshold_dbm);
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_BOLD);
+  cairo_set_font_size(cr, 14);
+  cairo_move_to(cr, 16, 20);
+  cairo_show_text(cr, head);
+  drawReliability(cr, 0, 20, W / 2.0, H - 20, "residual scale + online calibration", c.bin_n, c.bin_predicted,
+                  c.bin_observed, c.ece, c.brier);
+  drawReliability(cr, W / 2.0, 20, W / 2.0, H - 20, "constant std (training residuals)", c.bin_n_constant_std,
+                  c.bin_predicted_constant_std, c.bin_observed_constant_std, c.ece_constant_std,
+                  c.brier_constant_std);
+  cairo_destroy(cr);
+  const std::string tmp = path + ".tmp";
+  const cairo_status_t st = cairo_surface_write_to_png(surface, tmp.c_str());
+  cairo_surface_destroy(surface);
+  if (st != CAIRO_STATUS_SUCCESS) return path + ": cannot write PNG (" + cairo_status_to_string(st) + ")";
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot write";
+  return "";
+}
+
+std::string fileSafe(std::string s) {
+  for (char& c : s) {
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.')) c = '_';
+  }
+  return s;
+}
 
 std::string jsonNumber(double v) {
   if (!std::isfinite(v)) return "null";
@@ -226,7 +373,7 @@ int main(int argc, char** argv) {
   }
 
   t0 = Clock::now();
-  auto models = propeml::ModelSet::create(opt.params.mlp);
+  auto models = propeml::ModelSet::create(opt.params.mlp, opt.params.uncertainty);
   if (!models) fail(models.error());
   std::fprintf(stderr, "[eval] training 11 models on %zu samples of %s\n", train_part.size(), train.name.c_str());
   auto fitted = models.value().fit(train_part);
@@ -234,8 +381,11 @@ int main(int argc, char** argv) {
   t_train = std::chrono::duration<double>(Clock::now() - t0).count();
 
   std::vector<Result> results;
-  results.push_back({train.name, "holdout", propeml::scoreModels(models.value(), test_part)});
-  for (const auto& e : evals) results.push_back({e.name, "offline", propeml::scoreModels(models.value(), e.samples)});
+  const double thr = opt.params.link_threshold_dbm;
+  results.push_back({train.name, "holdout", propeml::scoreModels(models.value(), test_part, thr)});
+  for (const auto& e : evals) {
+    results.push_back({e.name, "offline", propeml::scoreModels(models.value(), e.samples, thr)});
+  }
   t0 = Clock::now();
   if (opt.online) {
     for (const auto& e : evals) {
@@ -272,7 +422,50 @@ int main(int argc, char** argv) {
     const auto& s = r.scores.begin()->second;
     std::printf("    %8zu / %8zu", s.n, s.n_measured);
   }
-  std::printf("\n\nPearson correlation with the measured RSS\n%-24s", "feature");
+  std::printf("\n");
+
+  for (const auto& r : results) {
+    std::printf(
+        "\nPredictive distribution, %s/%s: interval coverage (measured samples) and the link event RSS >= "
+        "%.1f dBm (all samples); [c]: constant std from the training residuals\n",
+        r.mission.c_str(), r.mode.c_str(), thr);
+    std::printf("%-24s %6s %6s %6s %8s %7s %7s %9s %9s %7s %7s %8s\n", "model", "cov50", "cov80", "cov90",
+                "width90", "cov90c", "brier", "brier[c]", "logloss", "ece", "ece[c]", "std[c]");
+    for (const auto& name : propeml::modelNames()) {
+      const auto& c = r.scores.at(name).calibration;
+      const auto* m = models->find(name);
+      std::printf("%-24s %6.3f %6.3f %6.3f %8.1f %7.3f %7.4f %9.4f %9.3f %7.3f %7.3f %8.2f\n", name.c_str(),
+                  c.coverage_50, c.coverage_80, c.coverage_90, c.interval_width_90_db, c.coverage_90_constant_std,
+                  c.brier, c.brier_constant_std, c.log_loss, c.ece, c.ece_constant_std,
+                  m ? m->uncertainty().constantStdDb() : std::nan(""));
+    }
+    if (r.mode == "online") {
+      std::printf("Online MAE [dB] by the receiver's distance from the nearest position measured in an earlier "
+                  "period with the same static radio (samples)\n%-24s", "model");
+      for (const char* b : propeml::revisitBandNames()) std::printf(" %16s", b);
+      std::printf("\n");
+      for (const auto& name : propeml::modelNames()) {
+        const auto& s = r.scores.at(name);
+        std::printf("%-24s", name.c_str());
+        for (int b = 0; b < propeml::kRevisitBands; ++b) {
+          std::printf("   %6.2f (%5zu)", s.mae_by_revisit_db[std::size_t(b)], s.n_by_revisit[std::size_t(b)]);
+        }
+        std::printf("\n");
+      }
+    }
+  }
+  if (!opt.plots.empty()) {
+    ::mkdir(opt.plots.c_str(), 0755);
+    for (const auto& r : results) {
+      const std::string path = opt.plots + "/reliability_" + fileSafe(r.mission) + "_" + r.mode + ".png";
+      const std::string err =
+          writeReliabilityPng(path, r.mission + "/" + r.mode, "nn_all", r.scores.at("nn_all").calibration, thr);
+      if (!err.empty()) fail(err);
+      std::fprintf(stderr, "[eval] %s\n", path.c_str());
+    }
+  }
+
+  std::printf("\nPearson correlation with the measured RSS\n%-24s", "feature");
   std::vector<const MissionData*> all_missions = {&train};
   for (const auto& e : evals) all_missions.push_back(&e);
   std::map<std::string, std::map<std::string, double>> corr;
@@ -326,7 +519,8 @@ int main(int argc, char** argv) {
   // --- JSON
   if (!opt.json.empty()) {
     std::ostringstream js;
-    js << "{\"train\": " << jsonString(train.name) << ",\n \"results\": [";
+    js << "{\"train\": " << jsonString(train.name) << ",\n \"link_threshold_dbm\": " << jsonNumber(thr)
+       << ",\n \"results\": [";
     for (std::size_t i = 0; i < results.size(); ++i) {
       const auto& r = results[i];
       js << (i ? ",\n  " : "\n  ") << "{\"mission\": " << jsonString(r.mission) << ", \"mode\": " << jsonString(r.mode)
@@ -336,7 +530,26 @@ int main(int argc, char** argv) {
         const auto& s = r.scores.at(name);
         js << (first ? "" : ", ") << jsonString(name) << ": {\"mae_db\": " << jsonNumber(s.mae_db)
            << ", \"n\": " << s.n << ", \"mae_measured_db\": " << jsonNumber(s.mae_measured_db)
-           << ", \"n_measured\": " << s.n_measured << "}";
+           << ", \"n_measured\": " << s.n_measured;
+        const auto& c = s.calibration;
+        js << ", \"coverage_50\": " << jsonNumber(c.coverage_50) << ", \"coverage_80\": " << jsonNumber(c.coverage_80)
+           << ", \"coverage_90\": " << jsonNumber(c.coverage_90)
+           << ", \"interval_width_90_db\": " << jsonNumber(c.interval_width_90_db)
+           << ", \"brier\": " << jsonNumber(c.brier) << ", \"log_loss\": " << jsonNumber(c.log_loss)
+           << ", \"ece\": " << jsonNumber(c.ece) << ", \"brier_constant_std\": " << jsonNumber(c.brier_constant_std)
+           << ", \"coverage_90_constant_std\": " << jsonNumber(c.coverage_90_constant_std)
+           << ", \"log_loss_constant_std\": " << jsonNumber(c.log_loss_constant_std)
+           << ", \"ece_constant_std\": " << jsonNumber(c.ece_constant_std);
+        if (r.mode == "online") {
+          js << ", \"mae_by_revisit_db\": {";
+          for (int b = 0; b < propeml::kRevisitBands; ++b) {
+            js << (b ? ", " : "") << jsonString(propeml::revisitBandNames()[std::size_t(b)]) << ": {\"mae_db\": "
+               << jsonNumber(s.mae_by_revisit_db[std::size_t(b)]) << ", \"n\": " << s.n_by_revisit[std::size_t(b)]
+               << "}";
+          }
+          js << "}";
+        }
+        js << "}";
         first = false;
       }
       js << "}}";

@@ -1,0 +1,136 @@
+#pragma once
+/// @file prediction.h
+/// The predictive distribution of a link's path loss, and the residual-scale
+/// model that gives every PathLossModel its standard deviation.
+///
+/// A prediction is Gaussian in dB: PL ~ N(mean_db, std_db^2), so the RSS is
+/// N(tx_power_dbm - mean_db, std_db^2). std_db = sigma_bin(f) * exp(g +
+/// b_bin(f)):
+///  - sigma_bin: learned offline from the model's training residuals, per
+///    bin of (line-of-sight class: strictly visible / strictly not visible /
+///    neither) x (distance band: < 10, 10-30, 30-100, >= 100 m), as the 90 %
+///    quantile of |residual| / 1.645 (a bin with few examples is shrunk to
+///    the global value);
+///  - g, b_bin: online log-scale corrections by adaptive conformal inference
+///    (Gibbs & Candes 2021) on the central 90 % interval: after each measured
+///    sample, g += gamma_global (miss - 0.1) and b_bin += gamma_bin (miss -
+///    0.1), miss = 1 if the residual fell outside mean +- 1.645 std. The
+///    long-run miss rate goes to 10 % whatever the drift, globally and per
+///    bin. See docs/propem.md, "The predictive distribution".
+
+#include <array>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "propeml/link_features.h"
+
+namespace propeml {
+
+/// Standard normal CDF and its inverse (p in (0, 1); clamped to 1e-12 .. 1 - 1e-12).
+double normalCdf(double z);
+double normalQuantile(double p);
+
+/// A Gaussian predictive distribution of the path loss [dB].
+struct Prediction {
+  double mean_db = 0.0;  ///< predicted path loss (PathLossModel::predict)
+  double std_db = 1.0;   ///< predictive standard deviation, > 0
+
+  /// The q-quantile of the path loss [dB], q in (0, 1) (clamped to 1e-12 .. 1 - 1e-12).
+  double quantile(double q) const;
+  /// The central interval of the path loss holding `coverage` (0, 1) of the
+  /// probability: {lower, upper} [dB].
+  std::array<double, 2> interval(double coverage) const;
+  /// The same interval of the RSS [dBm] for a transmit power: {lower, upper}.
+  std::array<double, 2> rssInterval(double tx_power_dbm, double coverage) const;
+  /// P(RSS >= threshold_dbm) = P(PL <= tx_power_dbm - threshold_dbm), in [0, 1].
+  double linkProbability(double tx_power_dbm, double threshold_dbm) const;
+};
+
+/// Settings of the residual-scale model (one set for every model).
+struct UncertaintyParams {
+  /// Std of an untrained model, or of one loaded from a file written before
+  /// the distribution existed (propeml-model/1) [dB], (0, 100].
+  double prior_std_db = 8.0;
+  /// The smallest std ever predicted [dB], (0, 50].
+  double min_std_db = 0.5;
+  /// ACI step of the global log scale per measured sample, [0, 1]; 0: no
+  /// online correction (the offline scale only).
+  double aci_step_global = 0.02;
+  /// ACI step of a bin's own log scale per measured sample of that bin, [0, 1].
+  double aci_step_bin = 0.02;
+  /// Offline: a bin with n training examples gets sigma^2 = (n sigma_bin^2
+  /// + k sigma_global^2) / (n + k), this k, [0, 1e6].
+  double shrinkage_examples = 50.0;
+  /// The log scales stay within +- this (exp(3) = 20x), (0, 10].
+  double max_log_scale = 3.0;
+  void validate() const;  ///< throws ParamError (`uncertainty.<field>`)
+};
+
+/// One residual of a model: features of the link and measured - predicted path loss [dB].
+struct Residual {
+  LinkFeatureSet features;
+  double residual_db = 0.0;
+};
+
+/// The residual-scale model of one PathLossModel (see the file comment).
+/// A value type: copied with the model (PathLossModel::clone).
+class ResidualScale {
+ public:
+  static constexpr int kVisClasses = 3;
+  static constexpr int kDistanceBands = 4;
+  static constexpr int kBins = kVisClasses * kDistanceBands;
+
+  ResidualScale() = default;
+  /// Throws ParamError on bad params.
+  explicit ResidualScale(const UncertaintyParams& p);
+
+  const UncertaintyParams& params() const { return params_; }
+  /// New settings; the learned scales are kept. Throws ParamError on bad ones.
+  void setParams(const UncertaintyParams& p);
+
+  /// The bin of a link: vis class (0 strictly visible, 1 strictly not
+  /// visible, 2 neither) * kDistanceBands + distance band.
+  static int bin(const LinkFeatureSet& f);
+
+  /// Learns sigma_bin from offline residuals (the model's training
+  /// residuals of measured examples) and resets the online corrections.
+  /// Fewer than 10 residuals: the prior. Non-finite residuals are skipped.
+  void fitOffline(const std::vector<Residual>& residuals);
+  /// One online step of adaptive conformal inference with a prequential
+  /// residual (measured sample, predicted before the model learned from it).
+  /// A non-finite residual is ignored.
+  void observe(const LinkFeatureSet& f, double residual_db);
+
+  /// The predictive std [dB] of a link (>= min_std_db, finite).
+  double stdDb(const LinkFeatureSet& f) const;
+  /// RMS of the offline residuals [dB] (the constant-std reference; the
+  /// prior before fitOffline).
+  double constantStdDb() const { return constant_std_db_; }
+  bool fitted() const { return fitted_; }
+  double globalLogScale() const { return global_log_; }
+  std::size_t observations() const { return n_observed_; }
+
+  /// Text form: one line `uncertainty 1 <fitted> <constant> <global> <n>
+  /// <12 sigma> <12 log offsets>`.
+  void write(std::ostream& out) const;
+  /// Reads write()'s line; "" or an error.
+  std::string read(std::istream& in);
+
+ private:
+  UncertaintyParams params_;
+  bool fitted_ = false;
+  double constant_std_db_ = UncertaintyParams().prior_std_db;
+  double global_log_ = 0.0;
+  std::size_t n_observed_ = 0;
+  std::array<double, kBins> sigma_db_ = filled(UncertaintyParams().prior_std_db);
+  std::array<double, kBins> bin_log_ = filled(0.0);
+
+  static std::array<double, kBins> filled(double v) {
+    std::array<double, kBins> a{};
+    a.fill(v);
+    return a;
+  }
+};
+
+}  // namespace propeml

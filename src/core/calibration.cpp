@@ -1,0 +1,178 @@
+#include <algorithm>
+#include <boost/math/special_functions/erf.hpp>
+#include <cmath>
+#include <iomanip>
+#include <istream>
+#include <ostream>
+
+#include "propeml/expected.h"
+#include "propeml/prediction.h"
+
+namespace propeml {
+
+namespace {
+constexpr double kMissRate = 0.1;       // ACI targets the central 90 % interval
+constexpr double kZ90 = 1.6448536269514722;  // its half width in std
+constexpr double kPMin = 1e-12;
+constexpr int kMinOffline = 10;
+}  // namespace
+
+double normalCdf(double z) {
+  if (std::isnan(z)) return 0.5;
+  return 0.5 * std::erfc(-z / std::sqrt(2.0));
+}
+
+double normalQuantile(double p) {
+  p = std::clamp(std::isnan(p) ? 0.5 : p, kPMin, 1.0 - kPMin);
+  return -std::sqrt(2.0) * boost::math::erfc_inv(2.0 * p);
+}
+
+double Prediction::quantile(double q) const { return mean_db + std_db * normalQuantile(q); }
+
+std::array<double, 2> Prediction::interval(double coverage) const {
+  const double c = std::clamp(std::isnan(coverage) ? 0.0 : coverage, 0.0, 1.0 - 2 * kPMin);
+  return {quantile(0.5 - 0.5 * c), quantile(0.5 + 0.5 * c)};
+}
+
+std::array<double, 2> Prediction::rssInterval(double tx_power_dbm, double coverage) const {
+  const auto pl = interval(coverage);
+  return {tx_power_dbm - pl[1], tx_power_dbm - pl[0]};
+}
+
+double Prediction::linkProbability(double tx_power_dbm, double threshold_dbm) const {
+  const double margin = tx_power_dbm - threshold_dbm - mean_db;  // PL below this: linked
+  if (!(std_db > 0)) return margin >= 0 ? 1.0 : 0.0;
+  return std::clamp(normalCdf(margin / std_db), 0.0, 1.0);
+}
+
+void UncertaintyParams::validate() const {
+  auto bad = [](const char* k, double v, const char* req) {
+    return paramError(std::string("uncertainty.") + k, v, req);
+  };
+  if (!(prior_std_db > 0 && prior_std_db <= 100)) throw bad("prior_std_db", prior_std_db, "must be in (0, 100] dB");
+  if (!(min_std_db > 0 && min_std_db <= 50)) throw bad("min_std_db", min_std_db, "must be in (0, 50] dB");
+  if (!(aci_step_global >= 0 && aci_step_global <= 1)) {
+    throw bad("aci_step_global", aci_step_global, "must be in [0, 1]");
+  }
+  if (!(aci_step_bin >= 0 && aci_step_bin <= 1)) throw bad("aci_step_bin", aci_step_bin, "must be in [0, 1]");
+  if (!(shrinkage_examples >= 0 && shrinkage_examples <= 1e6)) {
+    throw bad("shrinkage_examples", shrinkage_examples, "must be in [0, 1e6]");
+  }
+  if (!(max_log_scale > 0 && max_log_scale <= 10)) throw bad("max_log_scale", max_log_scale, "must be in (0, 10]");
+}
+
+ResidualScale::ResidualScale(const UncertaintyParams& p) : params_(p) {
+  params_.validate();
+  constant_std_db_ = p.prior_std_db;
+  sigma_db_ = filled(p.prior_std_db);
+}
+
+void ResidualScale::setParams(const UncertaintyParams& p) {
+  p.validate();
+  const bool prior = !fitted_;
+  params_ = p;
+  if (prior) {
+    constant_std_db_ = p.prior_std_db;
+    sigma_db_ = filled(p.prior_std_db);
+  }
+}
+
+int ResidualScale::bin(const LinkFeatureSet& f) {
+  const int vis = f.strictly_visible ? 0 : (f.strictly_not_visible ? 1 : 2);
+  const double d = f.distance_m;
+  const int band = !(d >= 10.0) ? 0 : (d < 30.0 ? 1 : (d < 100.0 ? 2 : 3));
+  return vis * kDistanceBands + band;
+}
+
+void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
+  std::array<std::vector<double>, kBins> abs_by_bin;
+  std::vector<double> all;
+  double sum_sq = 0;
+  for (const Residual& r : residuals) {
+    if (!std::isfinite(r.residual_db)) continue;
+    const double a = std::fabs(r.residual_db);
+    abs_by_bin[std::size_t(bin(r.features))].push_back(a);
+    all.push_back(a);
+    sum_sq += a * a;
+  }
+  global_log_ = 0.0;
+  bin_log_ = filled(0.0);
+  n_observed_ = 0;
+  if (all.size() < std::size_t(kMinOffline)) {
+    fitted_ = false;
+    constant_std_db_ = params_.prior_std_db;
+    sigma_db_ = filled(params_.prior_std_db);
+    return;
+  }
+  // the scale whose central 90 % interval holds 90 % of the residuals (split
+  // conformal per bin, a Gaussian shape between the levels)
+  auto q90Scale = [](std::vector<double>& v) {
+    const std::size_t k = std::min(v.size() - 1, std::size_t(std::ceil(0.9 * double(v.size()))) - 1);
+    std::nth_element(v.begin(), v.begin() + long(k), v.end());
+    return v[k] / kZ90;
+  };
+  const double floor = params_.min_std_db;
+  const double s_global = std::max(floor, q90Scale(all));
+  for (int b = 0; b < kBins; ++b) {
+    auto& v = abs_by_bin[std::size_t(b)];
+    const double n = double(v.size()), k = params_.shrinkage_examples;
+    const double s_bin = v.empty() ? s_global : std::max(floor, q90Scale(v));
+    sigma_db_[std::size_t(b)] = n + k > 0 ? std::sqrt((n * s_bin * s_bin + k * s_global * s_global) / (n + k)) : s_global;
+  }
+  constant_std_db_ = std::max(floor, std::sqrt(sum_sq / double(all.size())));
+  fitted_ = true;
+}
+
+void ResidualScale::observe(const LinkFeatureSet& f, double residual_db) {
+  if (!std::isfinite(residual_db)) return;
+  const std::size_t b = std::size_t(bin(f));
+  const bool miss = std::fabs(residual_db) > kZ90 * stdDb(f);
+  const double step = (miss ? 1.0 : 0.0) - kMissRate;
+  const double m = params_.max_log_scale;
+  global_log_ = std::clamp(global_log_ + params_.aci_step_global * step, -m, m);
+  bin_log_[b] = std::clamp(bin_log_[b] + params_.aci_step_bin * step, -m, m);
+  ++n_observed_;
+}
+
+double ResidualScale::stdDb(const LinkFeatureSet& f) const {
+  const std::size_t b = std::size_t(bin(f));
+  const double s = sigma_db_[b] * std::exp(global_log_ + bin_log_[b]);
+  return std::isfinite(s) ? std::max(params_.min_std_db, s) : params_.prior_std_db;
+}
+
+void ResidualScale::write(std::ostream& out) const {
+  out << std::setprecision(17) << "uncertainty 1 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
+      << global_log_ << " " << n_observed_;
+  for (double s : sigma_db_) out << " " << s;
+  for (double l : bin_log_) out << " " << l;
+  out << "\n";
+}
+
+std::string ResidualScale::read(std::istream& in) {
+  std::string key;
+  int version = 0, fitted = 0;
+  ResidualScale r(*this);
+  if (!(in >> key) || key != "uncertainty") return "no uncertainty line";
+  if (!(in >> version) || version != 1) return "unsupported uncertainty version (this build reads 1)";
+  if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return "corrupt uncertainty line";
+  for (double& s : r.sigma_db_) {
+    if (!(in >> s)) return "corrupt uncertainty line";
+  }
+  for (double& l : r.bin_log_) {
+    if (!(in >> l)) return "corrupt uncertainty line";
+  }
+  if (!(r.constant_std_db_ > 0) || !std::isfinite(r.constant_std_db_) || !std::isfinite(r.global_log_)) {
+    return "corrupt uncertainty values";
+  }
+  for (int b = 0; b < kBins; ++b) {
+    if (!(r.sigma_db_[std::size_t(b)] > 0) || !std::isfinite(r.sigma_db_[std::size_t(b)]) ||
+        !std::isfinite(r.bin_log_[std::size_t(b)])) {
+      return "corrupt uncertainty values";
+    }
+  }
+  r.fitted_ = fitted != 0;
+  *this = r;
+  return "";
+}
+
+}  // namespace propeml
