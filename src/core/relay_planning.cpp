@@ -1,0 +1,293 @@
+#include "propeml/relay_planning.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <queue>
+#include <sstream>
+#include <unordered_map>
+
+namespace propeml {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+void requireIn(const char* key, double v, double lo, double hi, bool lo_open, const char* unit) {
+  const bool ok = (lo_open ? v > lo : v >= lo) && v <= hi;
+  if (!ok) {
+    std::ostringstream req;
+    req << "must be in " << (lo_open ? "(" : "[") << lo << ", " << hi << "]" << unit;
+    throw paramError(key, v, req.str());
+  }
+}
+
+struct BinHash {
+  std::size_t operator()(const std::pair<long, long>& b) const {
+    return std::hash<long>()(b.first) * 1000003u ^ std::hash<long>()(b.second);
+  }
+};
+
+std::string formatPoint(const Eigen::Vector3d& p) {
+  std::ostringstream os;
+  os.precision(3);
+  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
+  return os.str();
+}
+
+}  // namespace
+
+void CellGraphParams::validate() const {
+  requireIn("planning.resolution_m", resolution_m, 0.0, 20.0, true, " m");
+  requireIn("planning.max_step_m", max_step_m, 0.0, 10.0, true, " m");
+  requireIn("planning.snap_distance_m", snap_distance_m, 0.0, 100.0, true, " m");
+}
+
+void RelayAdviceParams::validate() const {
+  requireIn("relay_advice.p_drop", p_drop, 0.0, 1.0, true, "");
+  requireIn("relay_advice.p_min", p_min, 0.0, 1.0, true, "");
+  requireIn("relay_advice.p_keep", p_keep, p_drop, 1.0, false, " (and >= relay_advice.p_drop)");
+  requireIn("relay_advice.max_candidates", max_candidates, 1, 10000, false, "");
+  requireIn("relay_advice.max_link_distance_m", max_link_distance_m, 0.0, 1e4, true, " m");
+  requireIn("relay_advice.goal_radius_m", goal_radius_m, 0.0, 1000.0, true, " m");
+}
+
+const char* toString(RelayAction a) {
+  switch (a) {
+    case RelayAction::kKeepGoing:
+      return "keep_going";
+    case RelayAction::kDropNow:
+      return "drop_now";
+    case RelayAction::kGoBack:
+      return "go_back";
+    case RelayAction::kNoneKnown:
+      return "none_known";
+  }
+  return "?";
+}
+
+Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, const CellGraphParams& params) {
+  using R = Expected<CellGraph>;
+  try {
+    params.validate();
+  } catch (const ParamError& e) {
+    return R::failure(e.what());
+  }
+  CellGraph g;
+  g.params_ = params;
+  g.cells_ = cells;
+  g.adj_.assign(cells.size(), {});
+  std::unordered_map<std::pair<long, long>, std::vector<std::size_t>, BinHash> bins;
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    if (!cells[i].allFinite() || cells[i].cwiseAbs().maxCoeff() > 1e7) {
+      return R::failure("cell " + std::to_string(i) + " has a non-finite or absurd position");
+    }
+    const std::pair<long, long> b{long(std::floor(cells[i].x() / params.resolution_m)),
+                                  long(std::floor(cells[i].y() / params.resolution_m))};
+    bins[b].push_back(i);
+  }
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    const long bx = long(std::floor(cells[i].x() / params.resolution_m));
+    const long by = long(std::floor(cells[i].y() / params.resolution_m));
+    for (long dx = -1; dx <= 1; ++dx) {
+      for (long dy = -1; dy <= 1; ++dy) {
+        const auto it = bins.find({bx + dx, by + dy});
+        if (it == bins.end()) continue;
+        for (std::size_t j : it->second) {
+          if (j == i) continue;
+          if (std::fabs(cells[j].z() - cells[i].z()) > params.max_step_m) continue;
+          g.adj_[i].emplace_back(j, (cells[j] - cells[i]).norm());
+        }
+      }
+    }
+  }
+  return g;
+}
+
+Expected<std::size_t> CellGraph::snap(const Eigen::Vector3d& p) const {
+  using R = Expected<std::size_t>;
+  if (!p.allFinite()) return R::failure("the position is not finite");
+  if (cells_.empty()) return R::failure("the map has no cells yet (nothing explored)");
+  std::size_t best = 0;
+  double best_d = kInf;
+  for (std::size_t i = 0; i < cells_.size(); ++i) {
+    const double d = (cells_[i] - p).norm();
+    if (d < best_d) {
+      best_d = d;
+      best = i;
+    }
+  }
+  if (best_d > params_.snap_distance_m) {
+    std::ostringstream os;
+    os.precision(3);
+    os << "the position " << formatPoint(p) << " is not in the explored free space (the nearest cell is " << best_d
+       << " m away, more than " << params_.snap_distance_m << " m)";
+    return R::failure(os.str());
+  }
+  return best;
+}
+
+CellGraph::Paths CellGraph::shortestPaths(std::size_t start) const {
+  Paths out;
+  out.length_m.assign(cells_.size(), kInf);
+  out.previous.assign(cells_.size(), -1);
+  if (start >= cells_.size()) return out;
+  using Key = std::pair<double, std::size_t>;
+  std::priority_queue<Key, std::vector<Key>, std::greater<Key>> queue;
+  out.length_m[start] = 0.0;
+  queue.emplace(0.0, start);
+  while (!queue.empty()) {
+    const auto [d, u] = queue.top();
+    queue.pop();
+    if (d > out.length_m[u]) continue;
+    for (const auto& [v, w] : adj_[u]) {
+      if (d + w < out.length_m[v]) {
+        out.length_m[v] = d + w;
+        out.previous[v] = long(u);
+        queue.emplace(d + w, v);
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<std::size_t> CellGraph::Paths::to(std::size_t goal) const {
+  std::vector<std::size_t> path;
+  if (goal >= length_m.size() || !std::isfinite(length_m[goal])) return path;
+  for (long v = long(goal); v >= 0; v = previous[std::size_t(v)]) path.push_back(std::size_t(v));
+  std::reverse(path.begin(), path.end());
+  return path;
+}
+
+Expected<NearestConnected> nearestConnected(const CellGraph& graph, const std::vector<double>& p_connected,
+                                            const Eigen::Vector3d& start, double p_min) {
+  using R = Expected<NearestConnected>;
+  if (!(p_min >= 0.0 && p_min <= 1.0)) return R::failure("p_min = " + std::to_string(p_min) + ": must be in [0, 1]");
+  if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
+  const auto s = graph.snap(start);
+  if (!s) return R::failure(s.error());
+  const CellGraph::Paths paths = graph.shortestPaths(*s);
+  NearestConnected out;
+  double best = kInf;
+  for (std::size_t i = 0; i < graph.size(); ++i) {
+    const double p = p_connected[i];
+    if (!(p >= p_min) || !(paths.length_m[i] < best)) continue;
+    best = paths.length_m[i];
+    out.found = true;
+    out.cell = i;
+    out.p_connected = p;
+  }
+  if (!out.found) return out;
+  out.path_length_m = best;
+  for (std::size_t i : paths.to(out.cell)) out.path.push_back(graph.cell(i));
+  return out;
+}
+
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params) {
+  using R = Expected<RelayAdvice>;
+  try {
+    params.validate();
+  } catch (const ParamError& e) {
+    return R::failure(e.what());
+  }
+  if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
+  if (!p_link) return R::failure("no link probability function");
+  for (const auto& g : goals) {
+    if (!g.allFinite()) return R::failure("a goal point is not finite");
+  }
+  const auto s = graph.snap(robot);
+  if (!s) return R::failure(s.error());
+  const CellGraph::Paths paths = graph.shortestPaths(*s);
+  auto pc = [&p_connected](std::size_t i) {
+    const double p = p_connected[i];
+    return p >= 0.0 && p <= 1.0 ? p : 0.0;
+  };
+
+  RelayAdvice advice;
+  advice.robot_p_connected = pc(*s);
+  // targets: reachable, not connected today (near a goal, if any)
+  std::vector<std::size_t> targets, candidates;
+  for (std::size_t i = 0; i < graph.size(); ++i) {
+    if (!std::isfinite(paths.length_m[i])) continue;
+    if (pc(i) >= params.p_drop) candidates.push_back(i);
+    if (pc(i) >= params.p_min) continue;
+    bool wanted = goals.empty();
+    for (const auto& g : goals) wanted |= (graph.cell(i) - g).norm() <= params.goal_radius_m;
+    if (wanted) targets.push_back(i);
+  }
+  advice.cells_target = targets.size();
+  if (candidates.empty()) {
+    advice.action = RelayAction::kNoneKnown;
+    advice.reason = "no explored cell the robot can reach is connected to a base with p >= " +
+                    std::to_string(params.p_drop);
+    return advice;
+  }
+  // at most max_candidates, spread evenly by path distance; the robot's cell first
+  std::sort(candidates.begin(), candidates.end(),
+            [&paths](std::size_t a, std::size_t b) { return paths.length_m[a] < paths.length_m[b]; });
+  std::vector<std::size_t> chosen;
+  const std::size_t k = std::size_t(params.max_candidates);
+  if (candidates.size() <= k) {
+    chosen = candidates;
+  } else {
+    for (std::size_t j = 0; j < k; ++j) chosen.push_back(candidates[(j * (candidates.size() - 1)) / (k - 1 == 0 ? 1 : k - 1)]);
+    chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
+  }
+  const bool robot_qualifies = pc(*s) >= params.p_drop;
+  if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
+
+  auto gain = [&](std::size_t c) {
+    std::size_t n = 0;
+    const double p_c = pc(c);
+    for (std::size_t t : targets) {
+      if ((graph.cell(t) - graph.cell(c)).norm() > params.max_link_distance_m) continue;
+      const double p = p_link(graph.cell(c), graph.cell(t));
+      if (p >= 0.0 && p <= 1.0 && p * p_c >= params.p_min) ++n;
+    }
+    return n;
+  };
+  std::size_t best = chosen.front(), best_gain = 0, robot_gain = 0;
+  bool have = false;
+  for (std::size_t c : chosen) {
+    const std::size_t g = gain(c);
+    if (c == *s) robot_gain = g;
+    if (!have || g > best_gain || (g == best_gain && paths.length_m[c] < paths.length_m[best])) {
+      best = c;
+      best_gain = g;
+      have = true;
+    }
+  }
+  advice.drop_position = graph.cell(best);
+  advice.drop_p_connected = pc(best);
+  advice.cells_gained = best_gain;
+  auto goBack = [&](const std::string& why) {
+    advice.action = RelayAction::kGoBack;
+    for (std::size_t i : paths.to(best)) advice.path.push_back(graph.cell(i));
+    advice.reason = why + "; the best drop point " + formatPoint(advice.drop_position) + " is " +
+                    std::to_string(int(std::lround(paths.length_m[best]))) + " m back and would connect " +
+                    std::to_string(best_gain) + " of " + std::to_string(targets.size()) + " cells";
+  };
+  if (!robot_qualifies) {
+    goBack("the robot's own connection (p = " + std::to_string(advice.robot_p_connected) + ") is below p_drop");
+  } else if (advice.robot_p_connected >= params.p_keep) {
+    advice.action = RelayAction::kKeepGoing;
+    advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
+                    "); the best drop point so far is " + formatPoint(advice.drop_position);
+  } else if (double(robot_gain) >= 0.9 * double(best_gain)) {
+    advice.action = RelayAction::kDropNow;
+    advice.drop_position = graph.cell(*s);
+    advice.drop_p_connected = pc(*s);
+    advice.cells_gained = robot_gain;
+    advice.reason = "the connection is fading (p = " + std::to_string(advice.robot_p_connected) +
+                    "): drop here, it connects " + std::to_string(robot_gain) + " of " +
+                    std::to_string(targets.size()) + " cells";
+  } else {
+    goBack("the connection is fading here and this spot covers less than the best one");
+  }
+  return advice;
+}
+
+}  // namespace propeml
