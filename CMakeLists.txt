@@ -18,6 +18,15 @@ set(PROPEML_SANITIZE "" CACHE STRING
 option(PROPEML_BUILD_BENCH "Build propeml_bench (Google Benchmark)" ON)
 option(PROPEML_WERROR "Treat warnings of propeml's own code as errors" OFF)
 
+option(PROPEML_BUILD_FUZZ "Build the libFuzzer targets of test/fuzz (clang; every target gets ASan + UBSan + coverage)" OFF)
+if(PROPEML_BUILD_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PROPEML_BUILD_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang")
+  endif()
+  set(PROPEML_SANITIZE address,undefined)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 if(PROPEML_SANITIZE)
   add_compile_options(-fsanitize=${PROPEML_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
   add_link_options(-fsanitize=${PROPEML_SANITIZE})
@@ -88,6 +97,9 @@ install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINAT
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/ros_node.cmake)
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/mission_to_bag.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/load_test.cmake OPTIONAL)
+if(PROPEML_BUILD_FUZZ)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/fuzz.cmake)
+endif()
 
 # ----------------------------------------------------------------------------
 # Tests of the core (gtest, no roscore): `ctest` in the build folder

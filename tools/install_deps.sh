@@ -32,6 +32,8 @@ PKGS=(
   libcli11-dev
   # tests and benchmarks
   libgtest-dev googletest libbenchmark-dev
+  # fuzz targets (test/fuzz: clang + libFuzzer, yaml text of the parameter target)
+  clang libclang-rt-14-dev libyaml-cpp-dev
   # visualisation (rviz under Xvfb, screenshots)
   rviz xvfb xauth imagemagick
   # mission simulator (tools/sim): Dr.Jit CPU backend (LLVM 15 crashes it), venv

@@ -329,7 +329,15 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
           continue;
         }
       }
-      cloud_.push_back(p.x(), p.y(), p.z());
+      if (range_sq < 1e-6) {
+        // Within 1 mm of the origin: a ray of length 0, ending in the origin's
+        // voxel. OctoMap's computeRayKeys divides by the float ray length: a
+        // point 1e-29 m across a voxel border from the origin (length 0 in
+        // float) walked its ray buffer off the end (heap overflow, fuzzing).
+        cloud_.push_back(float(sensor_origin.x()), float(sensor_origin.y()), float(sensor_origin.z()));
+      } else {
+        cloud_.push_back(p.x(), p.y(), p.z());
+      }
     }
   }
   st.points_used = cloud_.size() + st.rays_merged;

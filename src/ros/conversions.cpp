@@ -48,7 +48,10 @@ Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointClo
   }
   if (c.is_bigendian) return R::failure("big-endian clouds are not supported");
   const std::size_t n = std::size_t(c.width) * std::size_t(c.height);
-  if (c.point_step == 0 && n > 0) return R::failure("cloud point_step is 0");
+  // No point (width or height 0): nothing to read. Returned here, as a cloud of
+  // 0 x 4e9 points would otherwise walk 4e9 empty rows (found by fuzzing).
+  if (n == 0) return std::vector<Eigen::Vector3f>();
+  if (c.point_step == 0) return R::failure("cloud point_step is 0");
   if (std::size_t(c.row_step) < std::size_t(c.width) * c.point_step ||
       c.data.size() < std::size_t(c.row_step) * c.height) {
     return R::failure("cloud data size " + std::to_string(c.data.size()) + " does not match width " +

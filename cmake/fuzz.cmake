@@ -1,0 +1,34 @@
+# libFuzzer targets of test/fuzz (PROPEML_BUILD_FUZZ=ON, clang only). The
+# compile flags (ASan + UBSan + coverage on every target, the core library
+# included) are set in CMakeLists.txt before any target; this file adds the
+# fuzz targets. Run one: tools/fuzz.sh TARGET SECONDS; CI: tools/test.sh.
+find_package(yaml-cpp REQUIRED)  # Debian libyaml-cpp-dev: the yaml text of the parameter target
+
+set(PROPEML_FUZZ_TARGETS fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2 fuzz_link_query)
+
+add_executable(fuzz_mission test/fuzz/fuzz_mission.cpp)
+add_executable(fuzz_pcd test/fuzz/fuzz_pcd.cpp)
+add_executable(fuzz_model test/fuzz/fuzz_model.cpp)
+add_executable(fuzz_link_query test/fuzz/fuzz_link_query.cpp)
+target_compile_definitions(fuzz_link_query PRIVATE
+  PROPEML_FUZZ_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/test/fuzz/corpus/fuzz_model")
+
+# The ROS-side targets compile the wrapper's ROS-free-enough sources
+# themselves (no node, no roscore).
+add_executable(fuzz_params_yaml test/fuzz/fuzz_params_yaml.cpp src/ros/params_loader.cpp src/ros/node_params.cpp)
+target_link_libraries(fuzz_params_yaml PRIVATE yaml-cpp)
+add_executable(fuzz_pointcloud2 test/fuzz/fuzz_pointcloud2.cpp src/ros/conversions.cpp)
+foreach(t fuzz_params_yaml fuzz_pointcloud2)
+  target_include_directories(${t} PRIVATE ${CATKIN_DEVEL_PREFIX}/${CATKIN_GLOBAL_INCLUDE_DESTINATION})
+  target_include_directories(${t} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+  target_link_libraries(${t} PRIVATE ${catkin_LIBRARIES})
+  add_dependencies(${t} ${${PROJECT_NAME}_EXPORTED_TARGETS})
+endforeach()
+
+foreach(t ${PROPEML_FUZZ_TARGETS})
+  target_include_directories(${t} PRIVATE test)
+  target_link_libraries(${t} PRIVATE propeml_core)
+  target_compile_options(${t} PRIVATE ${PROPEML_WARNINGS})
+  target_link_options(${t} PRIVATE -fsanitize=fuzzer)
+endforeach()
+add_custom_target(propeml_fuzz DEPENDS ${PROPEML_FUZZ_TARGETS})

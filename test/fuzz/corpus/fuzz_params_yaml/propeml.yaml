@@ -1,0 +1,111 @@
+# propeml_node parameters: every key, with its type, default and unit.
+# These values ARE the defaults (the Params structs of the core library);
+# a key left out keeps its default. A bad value or an unknown key stops the
+# node with a message naming the key and the value.
+
+map_frame: map              # string. REP-105 frame of every position (clouds, poses, radios, queries)
+rss_topic: /rss             # string. propeml/RssMeasurement reports
+relay_topic: /relays        # string. propeml/RelayAnnouncement of dropped relays / bases ("" = none)
+transform_timeout_s: 0.5    # double [s], (0, 10]. A cloud waits this long for its transform/pose, then is dropped
+scan_queue_size: 10         # int, [1, 1000]. Clouds waiting for integration; when full the oldest is dropped
+pose_sample_hz: 20.0        # double [Hz], [1, 200]. tf robots: how often their pose is sampled for the radio tracks
+query_margin_m: 100.0       # double [m], [0, 1e5]. Service queries farther than this outside the mapped box are refused
+status_hz: 1.0              # double [Hz], [0.1, 100]. Rate of ~status
+mission_time_offset_s: 0.0  # double [s], [0, 1e10]. Log messages show ROS time minus this (mission_to_bag bags: 1000)
+
+map:                        # the OctoMap (core: MapParams)
+  resolution_m: 0.5         # double [m], [0.2, 1.5]. Voxel edge
+  prob_hit: 0.7             # double, (0.5, 1). Occupancy probability of a scan end point's voxel
+  prob_miss: 0.4            # double, (0, 0.5). ... of a voxel a ray passes through
+  clamping_min: 0.12        # double, (0, 0.5). Log-odds clamping bounds, as probabilities
+  clamping_max: 0.97        # double, (0.5, 1)
+  max_range_m: 40.0         # double [m], (0, 1000]. Longer rays clear free space up to here and mark nothing
+  free_threshold: 0.45      # double, p <= this: free
+  occupied_threshold: 0.65  # double, p >= this: occupied (between: maybe occupied)
+  one_ray_per_end_voxel: false  # bool. Cast one ray per end voxel instead of per point (dense LiDARs: several x faster;
+                                #       every hit kept, a few free voxels miss an update). See README "Speed".
+  surface_planes: true      # bool. A plane fitted to each voxel's hits: a line of sight is blocked only where it meets
+                            #       the surface (antennas near floors, walls, ceilings). See docs/propem.md "Surfaces"
+  surface_max_thickness_m: 0.06  # double [m], [0.005, 1]. Hits farther than this (RMS) from their plane: no surface, solid
+
+features:                   # link features (core: FeatureParams)
+  carrier_frequency_hz: 2.4e+9    # double [Hz], (1e6, 1e12). Write exponents with a sign (rosparam reads 2.4e9 as a string)
+  min_link_distance_m: 0.05       # double [m], (0, 10]. Shorter links (tx == rx) are refused
+  max_link_distance_m: 2000.0     # double [m], [1, 1e5]. Longer links are refused
+  reflection_floor_db: -40.0      # double [dB], < 0. Two-ray: lowest reflection term
+  floor_search_m: 10.0            # double [m], (0, 1000]. Two-ray: floor searched this far below an antenna
+  default_antenna_height_m: 0.5   # double [m], > 0. Two-ray: height when no floor is found
+  min_antenna_height_m: 0.05      # double [m], > 0
+  sweep_step_voxels: 1.0          # double [voxels], (0, 10]. Fresnel-zone sweep step
+  fresnel_search_factor: 1.0      # double, (0, 10]. Sweep radius in first-Fresnel-zone radii
+  max_edge_search_m: 10.0         # double [m], > 0. Deepest knife edge searched through occupied voxels
+  end_clearance_m: 0.5            # double [m], [0, 5]. Unknown voxels this close to an antenna count as free (0: off)
+
+sampling:                   # RSS reports -> training samples (core: ReplayParams, the "Missions" rules)
+  max_pose_gap_s: 1.0       # double [s], (0, 60]. A robot's position is unknown without a pose within this
+  static_outlier_m: 3.0     # double [m], (0, 1000]. Mission files only: static radio rows this far off their median
+  augment: true             # bool. Noise-floor samples for links that went silent
+  augment_silence_s: 120.0  # double [s], (0, 3600]. ... silent (no report either way) for this long
+  augment_period_s: 1.0     # double [s], (0, 60]. ... one per pair per this period
+  noise_floor_dbm: -94.0    # double [dBm], [-200, 0]. RSS of an augmented sample
+
+learning:                   # online learning (core: LearningParams)
+  models_directory: ""      # string. Starting models (propeml_eval --save-models DIR); "" = untrained (log-distance prior)
+  default_model: nn_all     # string. Model of predict_rss with no model name, and of the signal map: simple_path_loss,
+                            #   visibility, shadowing_heuristic, two_ray, knife_edge, reflection_diffraction, nn_vis,
+                            #   nn_vox, nn_ref, nn_diff, nn_all
+  update_period_s: 60.0     # double [s], [1, 3600]. Online update period (ROS time)
+  epochs: 100               # int, [1, 1000]. Most MLP epochs of an update (the held-back newest samples choose how many)
+  window_s: 60.0            # double [s], [1, 3600]. MLPs train on the samples of the last window_s
+  max_samples: 200000       # int, [100, 1e7]. Samples kept for the conventional refits (oldest dropped)
+  mlp:                      # the MLPs (core: MlpParams; must match saved models' shape)
+    hidden: 16              # int, [1, 1024]. Units per hidden layer
+    layers: 1               # int, [1, 8]
+    learning_rate: 0.01     # double, (0, 1]. Adam step size
+    beta1: 0.9              # double, [0, 1)
+    beta2: 0.999            # double, [0, 1)
+    epsilon: 1.0e-8         # double, (0, 1)
+    batch_size: 2048        # int, [1, 1e6]
+    max_epochs: 100         # int, [1, 1e5]. Offline training only
+    validation_fraction: 0.2  # double, [0, 0.9]. Offline early stopping
+    patience: 10            # int, [1, 1e5]
+    seed: 1                 # int, >= 0
+
+signal_map:                 # the predicted-RSS map over the explored space (core: SignalMapParams)
+  resolution_m: 1.0         # double [m], [map.resolution_m, 20]. Cell edge
+  antenna_height_m: 0.5     # double [m], (0, 5]. Receiver antenna height above the floor
+  floor_search_m: 3.0       # double [m], (0, 20]. The floor is searched this far below a free voxel
+  min_clearance_m: 1.5      # double [m], [0, 10]. Headroom a cell needs above its floor (no occupied voxel); 0 = no check
+  refresh_period_s: 10.0    # double [s], [0.5, 3600]. Recomputed this often (worker thread)
+  connectivity_threshold_dbm: -85.0  # double [dBm], [-200, 50]. A cell at least this strong has a link
+  max_cells: 100000         # int, >= 1. Bound on the cells of one refresh
+  threads: 1                # int, [1, 64]. Worker threads of one refresh
+
+top_view:                   # colours of the signal map (rviz markers, cloud rgb) and the PNG of save_signal_map
+  pixels_per_m: 8.0         # double [px/m], (0, 100]
+  rss_min_dbm: -100.0       # double [dBm], [-300, 100]. Colour scale: weakest
+  rss_max_dbm: -30.0        # double [dBm], [-300, 100]. ... strongest (> rss_min_dbm)
+  max_image_px: 4096        # int [px], [512, 16384]. Larger side of the PNG
+  title: ""                 # string. Title of the PNG
+
+robots: []                  # list. One entry per robot:
+#  - id: husky1                       # string, required, unique
+#    radio_id: husky1                 # string, default: id. The id its RSS reports use
+#    tx_power_dbm: 20.0               # double [dBm], [-30, 40], default 20
+#    pose_source: tf                  # tf | pose | odometry, default tf
+#    frame: husky1/base_link          # string, default <id>/base_link. tf: robot frame (map -> frame);
+#                                     #   pose/odometry: the frame the pose describes
+#    pose_topic: /husky1/pose         # string. pose: geometry_msgs/PoseStamped, odometry: nav_msgs/Odometry (map frame)
+#    antenna_offset_m: [0.0, 0.0, 0.2]  # [x, y, z] [m] in `frame`, default 0
+#    cloud_topics: [/husky1/points]   # list of sensor_msgs/PointCloud2 topics (any frame with a transform)
+
+static_radios: []           # list. Radios known from the start (more come on relay_topic):
+#  - id: base                         # string, required, unique among all radios
+#    kind: base                       # base | relay, default base
+#    position_m: [0.0, 0.0, 1.5]      # [x, y, z] [m] in map_frame, required
+#    tx_power_dbm: 20.0               # double [dBm], [-30, 40], default 20
+
+on_shutdown:                # written when the node stops ("" = not written)
+  models_directory: ""      # string. The learned models (as save_models does)
+  top_view_png: ""          # string. The last signal map as a PNG top view (as save_signal_map does)
+  signal_map_csv: ""        # string. ... as CSV

@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# Runs the libFuzzer targets of test/fuzz (clang, ASan + UBSan + coverage) in
+# build/fuzz (built first, after installing any missing Debian package).
+#
+#   tools/fuzz.sh TARGET|all SECONDS [libFuzzer options...]
+#
+# TARGET: fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2
+# fuzz_link_query, or `all` (one after the other, SECONDS each). Each run
+# starts from the seeds in test/fuzz/corpus/TARGET (read only) and keeps what
+# it finds in build/fuzz/corpus/TARGET (reused by the next run; with
+# PROPEML_FUZZ_FRESH=1 that folder is emptied first, as CI does). A crash, a
+# sanitizer report, a leak, an input taking > 10 s or > 2 GB fails the run;
+# the input is written to build/fuzz/artifacts/ (replay: the target binary
+# with the file as its argument). The last lines give per target the
+# executions, libFuzzer's coverage (cov: edges, ft: features) and corpus.
+#   PROPEML_FUZZ_NO_BUILD=1  use the binaries as built (tools/test.sh builds them)
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+all_targets=(fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2 fuzz_link_query)
+if [ $# -lt 2 ]; then
+  echo "usage: tools/fuzz.sh TARGET|all SECONDS [libFuzzer options...]  (targets: ${all_targets[*]})" >&2
+  exit 2
+fi
+target=$1 seconds=$2
+shift 2
+if [ "$target" = all ]; then targets=("${all_targets[@]}"); else targets=("$target"); fi
+for t in "${targets[@]}"; do
+  [[ " ${all_targets[*]} " == *" $t "* ]] || { echo "tools/fuzz.sh: unknown target '$t' (targets: ${all_targets[*]})" >&2; exit 2; }
+done
+[[ "$seconds" =~ ^[1-9][0-9]*$ ]] || { echo "tools/fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2; }
+
+build=$root/build/fuzz
+if [ "${PROPEML_FUZZ_NO_BUILD:-0}" != 1 ]; then
+  PROPEML_BUILD_TARGETS="${targets[*]}" "$root/tools/build.sh" "$build" \
+    -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DPROPEML_BUILD_FUZZ=ON -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$build-build.log" 2>&1 || {
+    tail -50 "$build-build.log"; echo "fuzz build failed (log: $build-build.log)"; exit 1; }
+fi
+
+export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
+export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+mkdir -p "$build/artifacts"
+summary=()
+status=0
+for t in "${targets[@]}"; do
+  corpus=$build/corpus/$t
+  [ "${PROPEML_FUZZ_FRESH:-0}" = 1 ] && rm -rf "$corpus"
+  mkdir -p "$corpus"
+  log=$build/$t.log
+  echo "== $t: ${seconds} s (log: $log)"
+  rc=0
+  # The run's own corpus first: libFuzzer writes new inputs only there.
+  (cd "$build" && "$build/devel/lib/propeml/$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+     -print_final_stats=1 -artifact_prefix="$build/artifacts/$t-" "$@" "$corpus" "$root/test/fuzz/corpus/$t") \
+     >"$log" 2>&1 || rc=$?
+  done_line=$(grep -E '^#[0-9]+ +DONE' "$log" | tail -1 || true)
+  if [ $rc -ne 0 ] || [ -z "$done_line" ]; then
+    grep -E 'ERROR|SUMMARY|property violated|Test unit written|deadly|timeout' "$log" | head -20 || true
+    echo "$t FAILED (exit $rc); log: $log"
+    summary+=("$t: FAILED (exit $rc)")
+    status=1
+  else
+    summary+=("$t: $(echo "$done_line" | sed -E 's/^#([0-9]+) +DONE +/execs \1 /')")
+  fi
+done
+echo "== fuzz summary (${seconds} s each)"
+printf '%s\n' "${summary[@]}"
+exit $status
