@@ -34,7 +34,8 @@ struct SignalMapParams {
   double min_clearance_m = 1.5;
   /// Used by the node: the map is recomputed every this [s], [0.5, 3600].
   double refresh_period_s = 10.0;
-  /// A cell whose best RSS is at least this [dBm] has a link, [-200, 50].
+  /// A cell whose best RSS is at least this [dBm] has a link, [-200, 50];
+  /// also the threshold of SignalCell::p_link.
   double connectivity_threshold_dbm = -85.0;
   /// Bound on the work of one refresh, >= 1: beyond this many candidate
   /// cells, the first max_cells (in the sorted order) are kept and
@@ -59,6 +60,13 @@ struct SignalCell {
   double rss_dbm = 0.0;    ///< best predicted RSS over the radios [dBm] (always finite)
   int best_radio = 0;      ///< index into SignalMap::radios
   bool connected = false;  ///< rss_dbm >= connectivity_threshold_dbm
+  /// Predictive std of the best radio's RSS [dB] (PathLossModel::predictDistribution).
+  double rss_std_db = 0.0;
+  /// The probability of a link: the largest over the radios of
+  /// P(RSS >= connectivity_threshold_dbm) (PathLossModel::linkProbability),
+  /// in [0, 1]. A lower bound of P(at least one radio links) whatever the
+  /// dependence between the radios' errors.
+  double p_link = 0.0;
 };
 
 struct SignalMap {
@@ -91,7 +99,8 @@ Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, c
                                                       bool* truncated = nullptr);
 
 /// For every cell of signalMapCells and every radio: rss = tx_power_dbm -
-/// model.predict(features(radio -> cell)); the best radio is kept. Pairs
+/// model.predict(features(radio -> cell)); the best radio is kept (with its
+/// predictive std), and p_link is the largest link probability. Pairs
 /// whose features fail (too close, too long) or whose prediction is not
 /// finite are skipped; cells with no radio left are omitted. The threads
 /// take the cells one at a time, in rounds of ~5 ms: each thread reads a
@@ -108,8 +117,9 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
                                      const SignalMapParams& p);
 
-/// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected` (connected: 0/1), one
-/// row per cell, atomically (temp file + rename). Returns "" or an error.
+/// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link`
+/// (connected: 0/1; p_link to 4 decimals), one row per cell, atomically
+/// (temp file + rename). Returns "" or an error.
 std::string writeSignalMapCsv(const std::string& path, const SignalMap& m);
 
 }  // namespace propeml

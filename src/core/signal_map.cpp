@@ -288,14 +288,18 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
           for (std::size_t r = 0; r < radios.size(); ++r) {
             auto f = extractor.compute(view, radios[r].position, cells[i]);
             if (!f) continue;
-            const double rss = radios[r].tx_power_dbm - m.predict(f.value());
+            const Prediction pred = m.predictDistribution(f.value());
+            const double rss = radios[r].tx_power_dbm - pred.mean_db;
             ++my_links;
             if (!std::isfinite(rss)) continue;
+            const double p_link = pred.linkProbability(radios[r].tx_power_dbm, p.connectivity_threshold_dbm);
             if (!s.valid || rss > s.cell.rss_dbm) {
               s.cell.rss_dbm = rss;
               s.cell.best_radio = int(r);
-              s.valid = true;
+              s.cell.rss_std_db = pred.std_db;
             }
+            s.cell.p_link = s.valid ? std::max(s.cell.p_link, p_link) : p_link;
+            s.valid = true;
           }
           if (s.valid) {
             s.cell.position = cells[i];
@@ -342,13 +346,14 @@ std::string writeSignalMapCsv(const std::string& path, const SignalMap& m) {
     }
   }
   std::ostringstream out;
-  out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected\n" << std::fixed;
+  out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link\n" << std::fixed;
   for (const SignalCell& c : m.cells) {
     const std::string id = c.best_radio >= 0 && std::size_t(c.best_radio) < m.radios.size()
                                ? m.radios[std::size_t(c.best_radio)].id
                                : std::string();
     out << std::setprecision(3) << c.position.x() << "," << c.position.y() << "," << c.position.z() << ","
-        << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "\n";
+        << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "," << c.rss_std_db
+        << "," << std::setprecision(4) << c.p_link << "\n";
   }
   return writeFileAtomically(path, out.str());
 }

@@ -543,5 +543,54 @@ TEST(SignalMapCsv, WritesEveryCellAtomically) {
   EXPECT_NE(writeSignalMapCsv(path, bad), "");
 }
 
+// p_link of a cell: the largest link probability over the radios (the
+// model's predictive distribution at connectivity_threshold_dbm), in the CSV too.
+TEST(ComputeSignalMap, PLinkIsTheBestRadiosLinkProbability) {
+  OccupancyMap map;
+  corridor(map);
+  auto model = logDistanceModel();
+  UncertaintyParams up;
+  up.prior_std_db = 6.0;  // the test model has no residuals to learn a scale from: a known std
+  model->uncertainty() = ResidualScale(up);
+  const auto radios = twoRadios();
+  SignalMapParams p;
+  p.connectivity_threshold_dbm = -45.0;
+  const LinkFeatureExtractor extractor;
+  auto sm = computeSignalMap(map, extractor, *model, radios, p);
+  ASSERT_TRUE(sm) << sm.error();
+  ASSERT_FALSE(sm->cells.empty());
+  std::size_t sure = 0, unsure = 0;
+  for (const SignalCell& c : sm->cells) {
+    double best = 0.0;
+    for (const StaticRadio& r : radios) {
+      auto f = extractor.compute(map, r.position, c.position);
+      ASSERT_TRUE(f) << f.error();
+      best = std::max(best, model->linkProbability(*f, r.tx_power_dbm, -45.0));
+    }
+    EXPECT_NEAR(c.p_link, best, 1e-12);
+    EXPECT_DOUBLE_EQ(c.rss_std_db, 6.0);
+    EXPECT_GE(c.p_link, 0.0);
+    EXPECT_LE(c.p_link, 1.0);
+    // connected: the best radio's mean RSS is at or above the threshold, so its P >= 0.5
+    if (c.connected) {
+      EXPECT_GE(c.p_link, 0.5 - 1e-12);
+    }
+    sure += c.p_link > 0.99 || c.p_link < 0.01;
+    unsure += c.p_link > 0.2 && c.p_link < 0.8;
+  }
+  EXPECT_GT(sure, 0u);
+  EXPECT_GT(unsure, 0u);  // the link's end is uncertain over a few metres
+  const auto tmp = test::tempDir();
+  const std::string path = tmp.path() + "/signal_map.csv";
+  ASSERT_EQ(writeSignalMapCsv(path, *sm), "");
+  auto t = CsvTable::read(path);
+  ASSERT_TRUE(t) << t.error();
+  ASSERT_EQ(t->requireColumns({"rss_std_db", "p_link"}), "");
+  for (std::size_t i = 0; i < t->rows(); ++i) {
+    EXPECT_NEAR(t->number(i, "p_link").value(), sm->cells[i].p_link, 5.1e-5);
+    EXPECT_NEAR(t->number(i, "rss_std_db").value(), 6.0, 0.006);
+  }
+}
+
 }  // namespace
 }  // namespace propeml
