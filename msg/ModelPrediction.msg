@@ -4,3 +4,5 @@ string model          # one of simple_path_loss, visibility, shadowing_heuristic
 bool fitted           # false: the model has not been trained yet (it predicts its prior)
 float64 path_loss_db
 float64 rss_dbm       # tx_power_dbm - path_loss_db
+float64 std_db        # predictive standard deviation [dB]
+float64 p_link        # P(RSS >= the request's link threshold)

@@ -97,6 +97,11 @@ bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::Predi
     if (why.empty() && !(req.tx_power_dbm >= -100.0 && req.tx_power_dbm <= 100.0)) {
       why = "tx_power_dbm " + std::to_string(req.tx_power_dbm) + " is not in [-100, 100] dBm";
     }
+    const double threshold =
+        req.link_threshold_dbm == 0.0 ? ctx_.params.signal_map.connectivity_threshold_dbm : req.link_threshold_dbm;
+    if (why.empty() && !(threshold >= -200.0 && threshold <= 50.0)) {
+      why = "link_threshold_dbm " + std::to_string(req.link_threshold_dbm) + " is not in [-200, 50] dBm (0: the default)";
+    }
     const auto models = ctx_.learner->models();
     const std::string name = req.model.empty() ? ctx_.params.learning.default_model : req.model;
     const PathLossModel* model = models->find(name);
@@ -116,14 +121,24 @@ bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::Predi
     res.success = true;
     res.model = name;
     res.features = toMsg(f.value());
-    res.path_loss_db = model->predict(f.value());
-    res.rss_dbm = req.tx_power_dbm - res.path_loss_db;
+    const Prediction d = model->predictDistribution(f.value());
+    res.path_loss_db = d.mean_db;
+    res.rss_dbm = req.tx_power_dbm - d.mean_db;
+    res.rss_std_db = d.std_db;
+    const auto interval = d.rssInterval(req.tx_power_dbm, 0.8);
+    res.rss_lower_80_dbm = interval[0];
+    res.rss_upper_80_dbm = interval[1];
+    res.link_threshold_dbm = threshold;
+    res.p_link = d.linkProbability(req.tx_power_dbm, threshold);
     for (const auto& m : models->models()) {
+      const Prediction md = m->predictDistribution(f.value());
       propeml::ModelPrediction p;
       p.model = m->name();
       p.fitted = m->fitted();
-      p.path_loss_db = m->predict(f.value());
-      p.rss_dbm = req.tx_power_dbm - p.path_loss_db;
+      p.path_loss_db = md.mean_db;
+      p.rss_dbm = req.tx_power_dbm - md.mean_db;
+      p.std_db = md.std_db;
+      p.p_link = md.linkProbability(req.tx_power_dbm, threshold);
       res.predictions.push_back(p);
     }
     return true;

@@ -366,6 +366,17 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
       const double pl = expected.find("nn_all")->predict(f.value());
       EXPECT_NEAR(srv.response.path_loss_db, pl, 1e-6);
       EXPECT_NEAR(srv.response.rss_dbm, 20.0 - pl, 1e-6);
+      // the predictive distribution of the core's model (no sample reached the node since the load)
+      const Prediction d = expected.find("nn_all")->predictDistribution(f.value());
+      EXPECT_NEAR(srv.response.rss_std_db, d.std_db, 1e-6);
+      EXPECT_GT(srv.response.rss_std_db, 0.0);
+      const auto iv = d.rssInterval(20.0, 0.8);
+      EXPECT_NEAR(srv.response.rss_lower_80_dbm, iv[0], 1e-6);
+      EXPECT_NEAR(srv.response.rss_upper_80_dbm, iv[1], 1e-6);
+      EXPECT_LT(srv.response.rss_lower_80_dbm, srv.response.rss_dbm);
+      EXPECT_GT(srv.response.rss_upper_80_dbm, srv.response.rss_dbm);
+      EXPECT_DOUBLE_EQ(srv.response.link_threshold_dbm, -85.0);  // 0 in the request: the configured threshold
+      EXPECT_NEAR(srv.response.p_link, d.linkProbability(20.0, -85.0), 1e-9);
       ASSERT_EQ(srv.response.predictions.size(), modelNames().size());
       for (std::size_t i = 0; i < modelNames().size(); ++i) {
         const auto& p = srv.response.predictions[i];
@@ -373,6 +384,8 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
         EXPECT_TRUE(p.fitted);
         EXPECT_NEAR(p.path_loss_db, expected.find(p.model)->predict(f.value()), 1e-6) << p.model;
         EXPECT_TRUE(std::isfinite(p.rss_dbm));
+        EXPECT_NEAR(p.std_db, expected.find(p.model)->predictDistribution(f.value()).std_db, 1e-6) << p.model;
+        EXPECT_NEAR(p.p_link, expected.find(p.model)->linkProbability(f.value(), 20.0, -85.0), 1e-9) << p.model;
       }
       expectSameFeatures(srv.response.features, f.value());
       ++compared;
@@ -391,6 +404,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
       srv.request.rx = pt(rx);
       srv.request.tx_power_dbm = 10.0;
       srv.request.model = "visibility";
+      srv.request.link_threshold_dbm = -70.0;
       ASSERT_TRUE(call("/propeml/predict_rss", srv));
       auto f = ex.compute(*core_map_, tx, rx);
       ASSERT_EQ(srv.response.success, f.ok()) << srv.response.message;
@@ -399,6 +413,8 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
       const double pl = models->find("visibility")->predict(f.value());
       EXPECT_NEAR(srv.response.path_loss_db, pl, 1e-6);
       EXPECT_NEAR(srv.response.rss_dbm, 10.0 - pl, 1e-6);
+      EXPECT_DOUBLE_EQ(srv.response.link_threshold_dbm, -70.0);
+      EXPECT_NEAR(srv.response.p_link, models->find("visibility")->linkProbability(f.value(), 10.0, -70.0), 1e-9);
       ++named;
     }
     EXPECT_GE(named, kMinNamed);
@@ -468,6 +484,16 @@ TEST_F(NodeFixture, BadRequestsGetAClearErrorAndTheNodeKeepsServing) {
   EXPECT_FALSE(gf.response.success);
   EXPECT_FALSE(gf.response.message.empty());
   // still serving
+  for (const double threshold : {nan, -500.0}) {
+    propeml::PredictRss srv;
+    srv.request.tx = pt(a);
+    srv.request.rx = pt(b);
+    srv.request.tx_power_dbm = 20.0;
+    srv.request.link_threshold_dbm = threshold;
+    ASSERT_TRUE(call("/propeml/predict_rss", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("link_threshold_dbm"), std::string::npos) << srv.response.message;
+  }
   propeml::PredictRss ok;
   ok.request.tx = pt(a);
   ok.request.rx = pt(b);
