@@ -119,5 +119,48 @@ TEST(EvalTool, BadArgumentsAndUnreadableMissions) {
   EXPECT_EQ(rc, 2);
 }
 
+// The calibration figures of every model in the JSON with the keys of issue
+// 9, the threshold at the top, a reliability diagram per (mission, mode).
+TEST(EvalTool, CalibrationKeysAndReliabilityPlots) {
+  const auto tmp = test::tempDir();
+  const std::string urban = std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1";
+  const std::string json = tmp.path() + "/eval.json", plots = tmp.path() + "/plots";
+  int rc = 0;
+  const std::string out = run("--train " + urban + " --eval " + urban + " --online --link-threshold-dbm -80 --json " +
+                                  json + " --plots " + plots,
+                              &rc);
+  ASSERT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("Predictive distribution, urban_seed1/online"), std::string::npos) << out;
+  EXPECT_NE(out.find("Online MAE [dB] by the receiver's distance"), std::string::npos) << out;
+  std::ifstream in(json);
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string j = text.str();
+  EXPECT_NE(j.find("\"link_threshold_dbm\": -80"), std::string::npos);
+  for (const char* key : {"coverage_50", "coverage_80", "coverage_90", "interval_width_90_db", "brier", "log_loss",
+                          "ece", "brier_constant_std", "coverage_90_constant_std", "mae_by_revisit_db"}) {
+    // every model of every (mission, mode) has the key (mae_by_revisit_db: online only)
+    std::size_t n = 0;
+    for (std::size_t at = j.find(std::string("\"") + key + "\": "); at != std::string::npos;
+         at = j.find(std::string("\"") + key + "\": ", at + 1)) {
+      ++n;
+    }
+    EXPECT_EQ(n, std::string(key) == "mae_by_revisit_db" ? 11u : 33u) << key;
+  }
+  EXPECT_EQ(j.find("\"coverage_90\": null"), std::string::npos);
+  for (const char* mode : {"holdout", "offline", "online"}) {
+    std::ifstream png(plots + "/reliability_urban_seed1_" + mode + ".png", std::ios::binary);
+    char magic[8] = {};
+    ASSERT_TRUE(png.read(magic, 8)) << mode;
+    EXPECT_EQ(std::string(magic + 1, 3), "PNG") << mode;
+  }
+  run("--train " + urban + " --link-threshold-dbm 400", &rc);
+  EXPECT_EQ(rc, 2);
+  run("--train " + urban + " --link-threshold-dbm nan", &rc);
+  EXPECT_EQ(rc, 2);
+  run("--train " + urban + " --aci-step-global -1", &rc);
+  EXPECT_EQ(rc, 2);
+}
+
 }  // namespace
 }  // namespace propeml
