@@ -2,7 +2,11 @@
 # Builds and runs every propeml test (the README's test command; .ci/run runs it).
 #  1. the core tests under AddressSanitizer + UndefinedBehaviorSanitizer
 #     (build/asan): any sanitizer report fails the run;
-#  2. every test in the Release build (build-release), with ctest.
+#  2. every libFuzzer target (test/fuzz) for PROPEML_FUZZ_SECONDS (default 20)
+#     on its seed corpus, ASan + UBSan (build/fuzz, clang): any crash,
+#     sanitizer report, leak or input slower than 10 s fails the run;
+#  3. the core concurrency tests under ThreadSanitizer (build/tsan);
+#  4. every test in the Release build (build-release), with ctest.
 # Installs missing Debian packages first. The output ends with ctest's
 # closing line for the Release build.
 set -euo pipefail
@@ -19,6 +23,25 @@ export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_strin
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 # pipefail: a failing ctest fails this script even though tail succeeds.
 (cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure -R '^core\.' | tail -4)
+
+echo "== propeml: fuzz targets, ${PROPEML_FUZZ_SECONDS:-20} s each on their seed corpus (build/fuzz)"
+stage_start=$SECONDS
+PROPEML_FUZZ_FRESH=1 "$root/tools/fuzz.sh" all "${PROPEML_FUZZ_SECONDS:-20}" >"$root/build/fuzz-run.log" 2>&1 || {
+  tail -60 "$root/build/fuzz-run.log"; echo "fuzz stage failed (inputs in build/fuzz/artifacts/)"; exit 1; }
+tail -7 "$root/build/fuzz-run.log"
+echo "fuzz stage: $((SECONDS - stage_start)) s"
+
+echo "== propeml: core concurrency tests under ThreadSanitizer (build/tsan)"
+stage_start=$SECONDS
+PROPEML_BUILD_TARGETS="propeml_core_tests" "$root/tools/build.sh" "$root/build/tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$root/build/tsan-build.log" 2>&1 || {
+  tail -50 "$root/build/tsan-build.log"; echo "TSan build failed"; exit 1; }
+# halt_on_error: the first data race or lock-order inversion fails the stage.
+TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build/tsan/devel/lib/propeml/propeml_core_tests" \
+  --gtest_filter='WriterPreferringMutex.*:OccupancyMap.*:OnlineLearner.*:ComputeSignalMap.*' \
+  >"$root/build/tsan-tests.log" 2>&1 || { tail -80 "$root/build/tsan-tests.log"; echo "TSan stage failed"; exit 1; }
+tail -2 "$root/build/tsan-tests.log"
+echo "TSan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: all tests (build-release)"
 "$root/tools/build.sh" "$root/build-release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
