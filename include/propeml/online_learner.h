@@ -88,7 +88,9 @@ class OnlineLearner {
   /// predictions), with their std calibrated up to the newest sample.
   std::shared_ptr<const ModelSet> models() const;
 
-  /// Writes every model to DIR/<name>.model; "" or an error. The directory is created if missing.
+  /// Saves the current models into DIR all or nothing (saveModelSet, model_store.h:
+  /// a reader sees the old set or the new one); "" or an error (the models stay).
+  /// The directory is created if missing.
   std::string save(const std::string& directory) const;
   /// Replaces every model by DIR/<name>.model, all or nothing; "" or an error.
   std::string load(const std::string& directory);

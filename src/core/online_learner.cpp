@@ -1,6 +1,6 @@
 #include "propeml/online_learner.h"
 
-#include <sys/stat.h>
+#include "propeml/model_store.h"
 
 #include <algorithm>
 #include <chrono>
@@ -44,7 +44,7 @@ Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningPar
     l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
     l->takeScales();
   } else {
-    auto s = ModelSet::load(params.models_directory, params.mlp, params.uncertainty);
+    auto s = loadModelSet(params.models_directory, params.mlp, params.uncertainty);
     if (!s) return R::failure("learning.models_directory = " + params.models_directory + ": " + s.error());
     l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
     l->takeScales();
@@ -165,19 +165,12 @@ UpdateReport OnlineLearner::update() {
 }
 
 std::string OnlineLearner::save(const std::string& directory) const {
-  if (directory.empty()) return "empty directory";
-  struct stat st {};
-  if (::stat(directory.c_str(), &st) != 0) {
-    if (::mkdir(directory.c_str(), 0777) != 0) return directory + ": cannot create the directory";
-  } else if (!S_ISDIR(st.st_mode)) {
-    return directory + ": not a directory";
-  }
-  return models()->save(directory);
+  return saveModelSet(*models(), directory);  // all or nothing (model_store.h)
 }
 
 std::string OnlineLearner::load(const std::string& directory) {
   if (directory.empty()) return "empty directory";
-  auto s = ModelSet::load(directory, params_.mlp, params_.uncertainty);
+  auto s = loadModelSet(directory, params_.mlp, params_.uncertainty);
   if (!s) return s.error();
   std::lock_guard<std::mutex> lock(mutex_);
   models_ = std::make_shared<const ModelSet>(std::move(s.value()));

@@ -26,6 +26,7 @@
 
 #include "propeml/evaluation.h"
 #include "propeml/mission.h"
+#include "propeml/model_store.h"
 #include "propeml/replay.h"
 #include "cli.h"
 
@@ -398,8 +399,7 @@ int main(int argc, char** argv) {
   t_online = std::chrono::duration<double>(Clock::now() - t0).count();
 
   if (!opt.save_models.empty()) {
-    ::mkdir(opt.save_models.c_str(), 0755);
-    const std::string err = models->save(opt.save_models);
+    const std::string err = propeml::saveModelSet(models.value(), opt.save_models);  // all or nothing
     if (!err.empty()) fail(err);
     std::fprintf(stderr, "[eval] models written to %s\n", opt.save_models.c_str());
   }
