@@ -92,7 +92,8 @@ class OnlineLearner {
   /// a reader sees the old set or the new one); "" or an error (the models stay).
   /// The directory is created if missing.
   std::string save(const std::string& directory) const;
-  /// Replaces every model by DIR/<name>.model, all or nothing; "" or an error.
+  /// Replaces every model by the set saved in DIR (loadModelSet: a manifest
+  /// set, or a plain DIR/<name>.model directory), all or nothing; "" or an error.
   std::string load(const std::string& directory);
 
   std::size_t numSamples() const;
