@@ -121,16 +121,19 @@ propeml::LinkFeatures toMsg(const LinkFeatureSet& f) {
 
 sensor_msgs::PointCloud2 signalMapToCloud(const SignalMap& m, const TopViewParams& colours,
                                           const std::string& frame_id) {
-  sensor_msgs::PointCloud2 c = float32Cloud(frame_id, m.cells.size(), {"x", "y", "z", "rss_dbm", "rgb"});
+  sensor_msgs::PointCloud2 c =
+      float32Cloud(frame_id, m.cells.size(), {"x", "y", "z", "rss_dbm", "rgb", "rss_std_db", "p_link"});
   for (std::size_t i = 0; i < m.cells.size(); ++i) {
     const SignalCell& cell = m.cells[i];
     const float v[4] = {float(cell.position.x()), float(cell.position.y()), float(cell.position.z()),
                         float(cell.rss_dbm)};
+    const float w[2] = {float(cell.rss_std_db), float(cell.p_link)};
     const Rgb col = rssColor(cell.rss_dbm, colours.rss_min_dbm, colours.rss_max_dbm);
     const std::uint32_t packed = (std::uint32_t(col.r) << 16) | (std::uint32_t(col.g) << 8) | std::uint32_t(col.b);
-    std::uint8_t* p = c.data.data() + 20 * i;
+    std::uint8_t* p = c.data.data() + c.point_step * i;
     std::memcpy(p, v, 16);
     std::memcpy(p + 16, &packed, 4);
+    std::memcpy(p + 20, w, 8);
   }
   return c;
 }

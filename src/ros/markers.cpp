@@ -1,6 +1,7 @@
 #include "propeml/ros/markers.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "log_util.h"
 
@@ -24,6 +25,18 @@ geometry_msgs::Point point(const Eigen::Vector3d& v) {
   p.z = v.z();
   return p;
 }
+
+}  // namespace
+
+Rgb linkProbabilityColor(double p) {
+  if (!(p >= 0.0)) p = 0.0;  // NaN: no link
+  p = std::min(p, 1.0);
+  auto mix = [](double a, double b, double u) { return std::uint8_t(std::lround(a + (b - a) * u)); };
+  if (p < 0.5) return Rgb{mix(200, 230, 2 * p), mix(30, 200, 2 * p), mix(30, 40, 2 * p)};
+  return Rgb{mix(230, 30, 2 * p - 1), mix(200, 170, 2 * p - 1), mix(40, 60, 2 * p - 1)};
+}
+
+namespace {
 
 visualization_msgs::Marker baseMarker(const std_msgs::Header& header) {
   visualization_msgs::Marker base;
@@ -66,6 +79,22 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
       if (cell.connected != bool(connected)) continue;
       c.points.push_back(point(cell.position));
       c.colors.push_back(colour(rssColor(cell.rss_dbm, tv.rss_min_dbm, tv.rss_max_dbm), connected ? 0.9f : 0.3f));
+    }
+    if (c.points.empty()) c.action = visualization_msgs::Marker::DELETE;
+    arr.markers.push_back(c);
+  }
+  // p_link: the probability of a link at the connectivity threshold, red (0) -> yellow (0.5) -> green (1),
+  // just above the RSS cells (toggle the namespaces in rviz to see one or the other)
+  {
+    visualization_msgs::Marker c = base;
+    c.ns = "p_link";
+    c.id = 0;
+    c.type = visualization_msgs::Marker::CUBE_LIST;
+    c.scale.x = c.scale.y = m.resolution_m * 0.95;
+    c.scale.z = 0.1;
+    for (const SignalCell& cell : m.cells) {
+      c.points.push_back(point(cell.position + Eigen::Vector3d(0, 0, 0.15)));
+      c.colors.push_back(colour(linkProbabilityColor(cell.p_link), 0.9f));
     }
     if (c.points.empty()) c.action = visualization_msgs::Marker::DELETE;
     arr.markers.push_back(c);

@@ -16,10 +16,15 @@
 
 namespace propeml {
 
+/// Colour of a link probability: red (0) -> yellow (0.5) -> green (1); NaN is 0.
+Rgb linkProbabilityColor(double p);
+
 /// ~signal_map_markers: the cells colour-coded by RSS (namespace `rss_link`,
 /// opaque; `rss_no_link`, faint: below the connectivity threshold; an empty
-/// one is a DELETE), a colour bar with dBm labels beside `known_bounds`
-/// (`legend`) and every radio as a sphere with its label (`radios`).
+/// one is a DELETE), the cells coloured by their p_link (`p_link`, 0.15 m
+/// above: linkProbabilityColor), a colour bar with dBm labels beside
+/// `known_bounds` (`legend`) and every radio as a sphere with its label
+/// (`radios`).
 /// `model` names the model in the legend's title.
 visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen::AlignedBox3d& known_bounds,
                                                  const TopViewParams& colours, const std::string& model,

@@ -339,10 +339,10 @@ TEST(SignalMapToCloud, FieldsAndLayout) {
   EXPECT_EQ(c.header.frame_id, "map");
   EXPECT_EQ(c.height, 1u);
   EXPECT_EQ(c.width, m.cells.size());
-  ASSERT_EQ(c.fields.size(), 5u);
-  const char* names[5] = {"x", "y", "z", "rss_dbm", "rgb"};
+  ASSERT_EQ(c.fields.size(), 7u);
+  const char* names[7] = {"x", "y", "z", "rss_dbm", "rgb", "rss_std_db", "p_link"};
   std::set<std::uint32_t> offsets;
-  for (int i = 0; i < 5; ++i) {
+  for (int i = 0; i < 7; ++i) {
     const PointField* f = findField(c, names[i]);
     ASSERT_NE(f, nullptr) << names[i];
     EXPECT_EQ(f->datatype, PointField::FLOAT32) << names[i];
@@ -351,8 +351,8 @@ TEST(SignalMapToCloud, FieldsAndLayout) {
     EXPECT_EQ(f->offset % 4, 0u) << names[i];
     offsets.insert(f->offset);
   }
-  EXPECT_EQ(offsets.size(), 5u);  // no two fields overlap
-  EXPECT_GE(c.point_step, 20u);
+  EXPECT_EQ(offsets.size(), 7u);  // no two fields overlap
+  EXPECT_GE(c.point_step, 28u);
   EXPECT_GE(c.row_step, c.point_step * c.width);
   EXPECT_GE(c.data.size(), std::size_t(c.row_step) * c.height);
   EXPECT_FALSE(c.is_bigendian);
@@ -426,7 +426,7 @@ TEST(SignalMapToCloud, ColourScaleFollowsTheParams) {
 TEST(SignalMapToCloud, EmptyMap) {
   const PointCloud2 c = signalMapToCloud(SignalMap(), TopViewParams(), "map");
   EXPECT_EQ(c.width, 0u);
-  EXPECT_EQ(c.fields.size(), 5u);
+  EXPECT_EQ(c.fields.size(), 7u);
   EXPECT_TRUE(c.data.empty());
   const auto pts = cloudToPoints(c, Eigen::Isometry3d::Identity());
   ASSERT_TRUE(pts.ok()) << pts.error();
@@ -439,6 +439,42 @@ TEST(ToEigen, Point) {
   p.y = -2.5;
   p.z = 3.75;
   EXPECT_EQ(toEigen(p), Eigen::Vector3d(1.5, -2.5, 3.75));
+}
+
+TEST(SignalMapToCloud, FieldsCarryRssStdAndLinkProbability) {
+  SignalMap m;
+  SignalCell a;
+  a.position = Eigen::Vector3d(1.0, 2.0, 0.5);
+  a.rss_dbm = -60.0;
+  a.rss_std_db = 4.5;
+  a.p_link = 0.97;
+  SignalCell b = a;
+  b.position.x() = 3.0;
+  b.p_link = 0.25;
+  m.cells = {a, b};
+  const sensor_msgs::PointCloud2 c = signalMapToCloud(m, TopViewParams(), "map");
+  EXPECT_EQ(c.header.frame_id, "map");
+  ASSERT_EQ(c.width, 2u);
+  const std::vector<std::string> names = {"x", "y", "z", "rss_dbm", "rgb", "rss_std_db", "p_link"};
+  ASSERT_EQ(c.fields.size(), names.size());
+  for (std::size_t i = 0; i < names.size(); ++i) EXPECT_EQ(c.fields[i].name, names[i]);
+  ASSERT_EQ(c.data.size(), std::size_t(c.point_step) * 2);
+  auto at = [&c](std::size_t point, const std::string& name) {
+    for (const auto& f : c.fields) {
+      if (f.name != name) continue;
+      float v;
+      std::memcpy(&v, c.data.data() + point * c.point_step + f.offset, 4);
+      return v;
+    }
+    ADD_FAILURE() << "no field " << name;
+    return 0.0f;
+  };
+  EXPECT_FLOAT_EQ(at(0, "x"), 1.0f);
+  EXPECT_FLOAT_EQ(at(1, "x"), 3.0f);
+  EXPECT_FLOAT_EQ(at(0, "rss_dbm"), -60.0f);
+  EXPECT_FLOAT_EQ(at(0, "rss_std_db"), 4.5f);
+  EXPECT_FLOAT_EQ(at(0, "p_link"), 0.97f);
+  EXPECT_FLOAT_EQ(at(1, "p_link"), 0.25f);
 }
 
 }  // namespace

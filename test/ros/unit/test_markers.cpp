@@ -26,10 +26,12 @@ SignalMap twoCellMap() {
   a.position = Eigen::Vector3d(2.0, 2.0, 0.7);
   a.rss_dbm = -40.0;
   a.connected = true;
+  a.p_link = 0.99;
   SignalCell b;
   b.position = Eigen::Vector3d(4.0, 2.0, 0.4);
   b.rss_dbm = -95.0;
   b.connected = false;
+  b.p_link = 0.1;
   m.cells = {a, b, a};
   return m;
 }
@@ -68,6 +70,16 @@ TEST(SignalMapMarkers, CellsSplitByLinkColouredByRssRadiosLabelled) {
   const Rgb strong = rssColor(-40.0, tv.rss_min_dbm, tv.rss_max_dbm);
   EXPECT_FLOAT_EQ(link->colors[0].r, float(strong.r) / 255.0f);
   EXPECT_FLOAT_EQ(link->colors[0].g, float(strong.g) / 255.0f);
+  // p_link: every cell, 0.15 m above, coloured by its probability
+  const auto* pl = find(arr, "p_link", 0);
+  ASSERT_TRUE(pl);
+  ASSERT_EQ(pl->points.size(), 3u);
+  EXPECT_NEAR(pl->points[1].z, 0.4 + 0.15, 1e-9);
+  const Rgb likely = linkProbabilityColor(0.99), unlikely = linkProbabilityColor(0.1);
+  EXPECT_FLOAT_EQ(pl->colors[0].g, float(likely.g) / 255.0f);
+  EXPECT_FLOAT_EQ(pl->colors[1].r, float(unlikely.r) / 255.0f);
+  EXPECT_GT(likely.g, likely.r);      // green
+  EXPECT_GT(unlikely.r, unlikely.g);  // red
   // legend: beside the box's +x side, at the lowest cell's height, a bar of 20 and 5 + 1 labels
   const auto* bar = find(arr, "legend", 0);
   ASSERT_TRUE(bar);
@@ -91,7 +103,7 @@ TEST(SignalMapMarkers, CellsSplitByLinkColouredByRssRadiosLabelled) {
     EXPECT_NE(t->text.find(m.radios[i].id), std::string::npos);
     EXPECT_GT(t->pose.position.z, s->pose.position.z);
   }
-  EXPECT_EQ(arr.markers.size(), 2u + 1u + 5u + 1u + 4u);
+  EXPECT_EQ(arr.markers.size(), 2u + 1u + 1u + 5u + 1u + 4u);  // cells, p_link, bar, labels, title, radios
 }
 
 TEST(SignalMapMarkers, EmptyCellListsAreDeletesAndAnEmptyBoxIsNoCrash) {
