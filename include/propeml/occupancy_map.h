@@ -353,17 +353,40 @@ class MapReadView {
   /// Key arithmetic of this map (addressable range, key of a point, centre).
   const KeyCoder& keys() const { return coder_; }
 
+  /// Number of known (observed) voxels, as this view sees the map.
+  std::size_t numKnownVoxels() const { return grid_->numKnown(); }
+  /// Key bounds (inclusive) of the known voxels as this view sees the map;
+  /// false (lo and hi untouched) if no voxel is known.
+  bool knownKeyBounds(octomap::OcTreeKey& lo, octomap::OcTreeKey& hi) const {
+    if (grid_->numKnown() == 0) return false;
+    lo = grid_->minKey();
+    hi = grid_->maxKey();
+    return true;
+  }
+  /// Axis-aligned box covering every known voxel (their outer faces) as
+  /// this view sees the map; an empty box if none.
+  Eigen::AlignedBox3d knownBounds() const {
+    Eigen::AlignedBox3d box;  // empty
+    octomap::OcTreeKey lo(0, 0, 0), hi(0, 0, 0);
+    if (!knownKeyBounds(lo, hi)) return box;
+    const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * coder_.resolution());
+    box.extend(coder_.centre(lo) - h);
+    box.extend(coder_.centre(hi) + h);
+    return box;
+  }
+
  private:
   friend class OccupancyMap;
   using PlaneMap = std::unordered_map<std::uint64_t, SurfacePlane>;
   MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
-      : lock_(m), cursor_(g), coder_(coder), planes_(planes) {}
+      : lock_(m), cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
   /// Signed distance of from + t dir from the plane of voxel k.
   double signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
                         const Eigen::Vector3d& dir, double t) const;
 
   std::shared_lock<WriterPreferringMutex> lock_;
   ClassGrid::Cursor cursor_;
+  const ClassGrid* grid_;
   KeyCoder coder_;
   const PlaneMap* planes_;  ///< nullptr: surface planes are off
 };
@@ -423,8 +446,10 @@ class OccupancyMap {
   std::size_t numSurfacePlanes() const;
   /// The hit sums of voxel k (empty if none), for diagnostics and tests.
   HitStats hitStatsOf(const octomap::OcTreeKey& k) const;
-  /// Axis-aligned box covering every known voxel; empty box if none.
-  Eigen::AlignedBox3d knownBounds() const;
+  /// Axis-aligned box covering every known voxel; empty box if none. Takes
+  /// a read view for this one call (a thread already holding a view asks
+  /// the view: MapReadView::knownBounds()).
+  Eigen::AlignedBox3d knownBounds() const { return read().knownBounds(); }
 
   /// Writes the OcTree as an OctoMap binary file (.bt, for octovis).
   bool writeBinary(const std::string& path) const;

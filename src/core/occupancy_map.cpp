@@ -486,16 +486,6 @@ std::size_t OccupancyMap::numKnownVoxels() const {
   return grid_.numKnown();
 }
 
-Eigen::AlignedBox3d OccupancyMap::knownBounds() const {
-  std::shared_lock<WriterPreferringMutex> lock(grid_mutex_);
-  Eigen::AlignedBox3d box;  // empty
-  if (grid_.numKnown() == 0) return box;
-  const double h = 0.5 * params_.resolution_m;
-  box.extend(coder_.centre(grid_.minKey()) - Eigen::Vector3d::Constant(h));
-  box.extend(coder_.centre(grid_.maxKey()) + Eigen::Vector3d::Constant(h));
-  return box;
-}
-
 bool OccupancyMap::writeBinary(const std::string& path) const {
   std::lock_guard<std::mutex> writer(write_mutex_);
   return tree_->writeBinaryConst(path);

@@ -1,6 +1,7 @@
 #include "propeml/signal_map.h"
 
 #include "propeml/io.h"
+#include "propeml/map_iterator.h"
 
 #include <algorithm>
 #include <array>
@@ -71,85 +72,58 @@ struct BinnedPoint {
 
 /// Cells without the max_cells bound (every bin, sorted).
 Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p) {
-  using Result = Expected<std::vector<Eigen::Vector3d>>;
-  // knownBounds() takes the map's shared lock itself: call it before taking
-  // the view (a second shared lock on one thread is undefined behaviour). A
-  // scan integrated in between only means this refresh misses its voxels.
-  const Eigen::AlignedBox3d box = map.knownBounds();
-  std::vector<Eigen::Vector3d> cells;
-  if (box.isEmpty()) return cells;
-
+  // Sweep the known voxels tile by tile (map_iterator.h): z outermost inside
+  // a tile, so consecutive lookups stay in one 16^3 block; the iterator takes
+  // a fresh read view per row of tiles, so the map's shared lock is held
+  // briefly (scan integration waits for it), and a column is always read
+  // under one view. A scan integrated meanwhile only means this refresh
+  // misses some of its voxels.
   const KeyCoder& keys = map.keys();
-  const double res = map.resolution();
-  const double half = 0.5 * res;
-  octomap::OcTreeKey kmin, kmax;
-  if (!keys.keyOf(box.min() + Eigen::Vector3d::Constant(half), kmin) ||
-      !keys.keyOf(box.max() - Eigen::Vector3d::Constant(half), kmax)) {
-    return Result::failure("signal map: the known bounds are not addressable");
-  }
-
-  // Sweep the box in tiles of 16 x 16 columns (the ClassGrid block size), z
-  // outermost inside a tile: consecutive lookups stay in one 16^3 block, so
-  // the cursor hashes once per block, not once per voxel. A fresh read view
-  // per row of tiles keeps the map's shared lock short (scan integration
-  // waits for it); a column is always read under one view.
-  constexpr int B = ClassGrid::kBlockSize;
+  const double half = 0.5 * map.resolution();
   struct Column {
     int floor_kz = -1;  // key z of the nearest non-free voxel below, -1: none seen (unknown)
     VoxelClass floor_cls = VoxelClass::kUnknown;
     bool done = true;   // this floor already gave its point (or cannot)
   };
-  std::array<Column, B * B> col;
+  std::array<Column, ColumnTile::kMaxColumns> col;
   std::vector<BinnedPoint> points;
-  const int kx0 = kmin[0], kx1 = kmax[0], ky0 = kmin[1], ky1 = kmax[1], kz0 = kmin[2], kz1 = kmax[2];
   const double r = p.resolution_m;
   auto binOf = [r](double v) { return static_cast<std::int64_t>(std::floor(v / r)); };
 
-  for (int tx = kx0 / B * B; tx <= kx1; tx += B) {
-    const int xa = std::max(tx, kx0), xb = std::min(tx + B - 1, kx1);
-    MapReadView view = map.read();
-    for (int ty = ky0 / B * B; ty <= ky1; ty += B) {
-      const int ya = std::max(ty, ky0), yb = std::min(ty + B - 1, ky1);
-      col.fill(Column());
-      octomap::OcTreeKey k;
-      for (int kz = kz0; kz <= kz1; ++kz) {
-        k[2] = static_cast<octomap::key_type>(kz);
-        for (int ky = ya; ky <= yb; ++ky) {
-          k[1] = static_cast<octomap::key_type>(ky);
-          for (int kx = xa; kx <= xb; ++kx) {
-            k[0] = static_cast<octomap::key_type>(kx);
-            Column& c = col[std::size_t((ky - ty) * B + (kx - tx))];
-            const VoxelClass cls = view.classAt(k);
-            if (cls != VoxelClass::kFree) {
-              c.floor_kz = kz;
-              c.floor_cls = cls;
-              c.done = cls == VoxelClass::kUnknown;  // free space above unknown: no floor
-              continue;
-            }
-            if (c.done) continue;
-            c.done = true;  // the lowest free voxel above a floor decides for the whole column part
-            // Distance from this voxel's centre down to the floor's top face;
-            // the free voxels above are farther, so if this one is out of
-            // reach, so are they.
-            octomap::OcTreeKey floor_key = k;
-            floor_key[2] = static_cast<octomap::key_type>(c.floor_kz);
-            const double floor_top = keys.centre(floor_key).z() + half;
-            const Eigen::Vector3d centre = keys.centre(k);
-            if (centre.z() - floor_top > p.floor_search_m + 1e-9) continue;
-            const Eigen::Vector3d q(centre.x(), centre.y(), floor_top + p.antenna_height_m);
-            if (view.classAt(q) != VoxelClass::kFree) continue;
-            bool clear = true;  // headroom: nothing (maybe) occupied up to min_clearance_m above the floor
-            for (double dz = half; clear && dz < p.min_clearance_m; dz += 2.0 * half) {
-              const VoxelClass above = view.classAt(Eigen::Vector3d(centre.x(), centre.y(), floor_top + dz));
-              clear = above == VoxelClass::kFree || above == VoxelClass::kUnknown;
-            }
-            if (!clear) continue;
-            points.push_back({BinIndex{binOf(q.x()), binOf(q.y()), binOf(q.z())}, q});
-          }
-        }
+  for (MapTileIterator it(map); !it.isPastEnd(); ++it) {
+    MapReadView& view = it.view();
+    col.fill(Column());
+    it->forEachVoxel(view, [&](const octomap::OcTreeKey& k, VoxelClass cls, std::size_t ci) {
+      Column& c = col[ci];
+      if (cls != VoxelClass::kFree) {
+        c.floor_kz = k[2];
+        c.floor_cls = cls;
+        c.done = cls == VoxelClass::kUnknown;  // free space above unknown: no floor
+        return;
       }
-    }
+      if (c.done) return;
+      c.done = true;  // the lowest free voxel above a floor decides for the whole column part
+      // Distance from this voxel's centre down to the floor's top face;
+      // the free voxels above are farther, so if this one is out of
+      // reach, so are they.
+      octomap::OcTreeKey floor_key = k;
+      floor_key[2] = static_cast<octomap::key_type>(c.floor_kz);
+      const double floor_top = keys.centre(floor_key).z() + half;
+      const Eigen::Vector3d centre = keys.centre(k);
+      if (centre.z() - floor_top > p.floor_search_m + 1e-9) return;
+      const Eigen::Vector3d q(centre.x(), centre.y(), floor_top + p.antenna_height_m);
+      if (view.classAt(q) != VoxelClass::kFree) return;
+      bool clear = true;  // headroom: nothing (maybe) occupied up to min_clearance_m above the floor
+      for (double dz = half; clear && dz < p.min_clearance_m; dz += 2.0 * half) {
+        const VoxelClass above = view.classAt(Eigen::Vector3d(centre.x(), centre.y(), floor_top + dz));
+        clear = above == VoxelClass::kFree || above == VoxelClass::kUnknown;
+      }
+      if (!clear) return;
+      points.push_back({BinIndex{binOf(q.x()), binOf(q.y()), binOf(q.z())}, q});
+    });
   }
+  std::vector<Eigen::Vector3d> cells;
+  if (points.empty()) return cells;
 
   MapReadView view = map.read();
   std::stable_sort(points.begin(), points.end(),

@@ -1,6 +1,7 @@
 #include "propeml/top_view.h"
 
 #include "propeml/io.h"
+#include "propeml/map_iterator.h"
 
 #include <cairo.h>
 
@@ -226,70 +227,45 @@ PixelOccupancy pixelOccupancy(const OccupancyMap& map, const TopViewLayout& L) {
   PixelOccupancy out;
   out.wall.assign(std::size_t(L.map_w) * std::size_t(L.map_h), 0);
   out.free.assign(out.wall.size(), 0);
-  const Eigen::AlignedBox3d box = map.knownBounds();  // before any view: it takes the lock itself
-  if (box.isEmpty()) return out;
-  const KeyCoder& keys = map.keys();
   const double res = map.resolution();
-  const double half = 0.5 * res;
-  octomap::OcTreeKey kmin, kmax;
-  if (!keys.keyOf(box.min() + Eigen::Vector3d::Constant(half), kmin) ||
-      !keys.keyOf(box.max() - Eigen::Vector3d::Constant(half), kmax)) {
-    return out;
-  }
   const double ppm = L.pixels_per_m;
-  constexpr int B = ClassGrid::kBlockSize;
-  std::array<std::uint16_t, B * B> occupied;
-  std::array<std::uint8_t, B * B> free;
-  // Tiles of 16 x 16 columns, z outermost: one hash per 16^3 block. A view
-  // per row of tiles keeps the shared lock short.
-  for (int tx = int(kmin[0]) / B * B; tx <= int(kmax[0]); tx += B) {
-    const int xa = std::max(tx, int(kmin[0])), xb = std::min(tx + B - 1, int(kmax[0]));
-    MapReadView view = map.read();
-    for (int ty = int(kmin[1]) / B * B; ty <= int(kmax[1]); ty += B) {
-      const int ya = std::max(ty, int(kmin[1])), yb = std::min(ty + B - 1, int(kmax[1]));
-      occupied.fill(0);
-      free.fill(0);
-      octomap::OcTreeKey k;
-      for (int kz = kmin[2]; kz <= kmax[2]; ++kz) {
-        k[2] = static_cast<octomap::key_type>(kz);
-        for (int ky = ya; ky <= yb; ++ky) {
-          k[1] = static_cast<octomap::key_type>(ky);
-          for (int kx = xa; kx <= xb; ++kx) {
-            k[0] = static_cast<octomap::key_type>(kx);
-            const VoxelClass cls = view.classAt(k);
-            const std::size_t i = std::size_t((ky - ty) * B + (kx - tx));
-            if (cls == VoxelClass::kFree) {
-              free[i] = 1;
-            } else if (cls == VoxelClass::kOccupied && occupied[i] < 65535) {
-              ++occupied[i];
-            }
+  std::array<std::uint16_t, ColumnTile::kMaxColumns> occupied;
+  std::array<std::uint8_t, ColumnTile::kMaxColumns> free;
+  // the columns over the map area (a scan integrated since the layout may
+  // have grown the known bounds: those columns are not drawn)
+  const Eigen::AlignedBox3d region(
+      Eigen::Vector3d(L.area.min().x(), L.area.min().y(), -std::numeric_limits<double>::infinity()),
+      Eigen::Vector3d(L.area.max().x(), L.area.max().y(), std::numeric_limits<double>::infinity()));
+  for (MapTileIterator it(map, region); !it.isPastEnd(); ++it) {
+    occupied.fill(0);
+    free.fill(0);
+    it->forEachVoxel(it.view(), [&](const octomap::OcTreeKey&, VoxelClass cls, std::size_t i) {
+      if (cls == VoxelClass::kFree) {
+        free[i] = 1;
+      } else if (cls == VoxelClass::kOccupied && occupied[i] < 65535) {
+        ++occupied[i];
+      }
+    });
+    // splat the tile's columns onto the pixels they cover (at least one)
+    it->forEachColumn([&](const octomap::OcTreeKey& k, std::size_t i) {
+      if (!free[i] && !occupied[i]) return;
+      const double x0 = double(int(k[0]) - kKeyCentre) * res, y0 = double(int(k[1]) - kKeyCentre) * res;
+      const double left = (x0 - L.area.min().x()) * ppm, top = (L.area.max().y() - y0 - res) * ppm;
+      const int ia = std::max(0, int(std::floor(left + 1e-9)));
+      const int ib = std::min(L.map_w - 1, std::max(ia, int(std::ceil(left + res * ppm - 1e-9)) - 1));
+      const int ja = std::max(0, int(std::floor(top + 1e-9)));
+      const int jb = std::min(L.map_h - 1, std::max(ja, int(std::ceil(top + res * ppm - 1e-9)) - 1));
+      for (int j = ja; j <= jb; ++j) {
+        for (int x = ia; x <= ib; ++x) {
+          const std::size_t q = std::size_t(j) * std::size_t(L.map_w) + std::size_t(x);
+          if (free[i]) {
+            out.free[q] = 1;
+          } else {
+            out.wall[q] = std::max(out.wall[q], occupied[i]);
           }
         }
       }
-      // splat the tile's columns onto the pixels they cover (at least one)
-      for (int ky = ya; ky <= yb; ++ky) {
-        for (int kx = xa; kx <= xb; ++kx) {
-          const std::size_t i = std::size_t((ky - ty) * B + (kx - tx));
-          if (!free[i] && !occupied[i]) continue;
-          const double x0 = double(kx - kKeyCentre) * res, y0 = double(ky - kKeyCentre) * res;
-          const double left = (x0 - L.area.min().x()) * ppm, top = (L.area.max().y() - y0 - res) * ppm;
-          const int ia = std::max(0, int(std::floor(left + 1e-9)));
-          const int ib = std::min(L.map_w - 1, std::max(ia, int(std::ceil(left + res * ppm - 1e-9)) - 1));
-          const int ja = std::max(0, int(std::floor(top + 1e-9)));
-          const int jb = std::min(L.map_h - 1, std::max(ja, int(std::ceil(top + res * ppm - 1e-9)) - 1));
-          for (int j = ja; j <= jb; ++j) {
-            for (int x = ia; x <= ib; ++x) {
-              const std::size_t q = std::size_t(j) * std::size_t(L.map_w) + std::size_t(x);
-              if (free[i]) {
-                out.free[q] = 1;
-              } else {
-                out.wall[q] = std::max(out.wall[q], occupied[i]);
-              }
-            }
-          }
-        }
-      }
-    }
+    });
   }
   return out;
 }

@@ -1,5 +1,7 @@
 #include "propeml/ros/markers.h"
 
+#include "propeml/map_iterator.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -161,25 +163,15 @@ visualization_msgs::Marker occupiedVoxelsMarker(const OccupancyMap& map, const E
   occ.type = visualization_msgs::Marker::CUBE_LIST;
   occ.scale.x = occ.scale.y = occ.scale.z = map.resolution();
   if (bounds.isEmpty()) return occ;
-  const KeyCoder& k = map.keys();
-  octomap::OcTreeKey lo, hi;
-  if (!k.keyOf(bounds.min(), lo) || !k.keyOf(bounds.max(), hi)) return occ;
+  const OccupiedVoxels voxels = occupiedVoxels(map, max_voxels, &bounds);  // a read view per row of tiles
   const double zr = std::max(1e-6, bounds.max().z() - bounds.min().z());
-  for (unsigned x = lo[0]; x <= hi[0] && occ.points.size() < max_voxels; ++x) {
-    MapReadView view = map.read();  // one slice at a time: integration is not held up
-    for (unsigned y = lo[1]; y <= hi[1] && occ.points.size() < max_voxels; ++y) {
-      for (unsigned z = lo[2]; z <= hi[2] && occ.points.size() < max_voxels; ++z) {
-        const octomap::OcTreeKey key(x, y, z);
-        if (view.classAt(key) != VoxelClass::kOccupied) continue;
-        const Eigen::Vector3d c = k.centre(key);
-        occ.points.push_back(point(c));
-        const float g = float(0.35 + 0.5 * (c.z() - bounds.min().z()) / zr);
-        std_msgs::ColorRGBA col;
-        col.r = col.g = col.b = g;
-        col.a = 1.0f;
-        occ.colors.push_back(col);
-      }
-    }
+  for (const Eigen::Vector3d& c : voxels.centres) {
+    occ.points.push_back(point(c));
+    const float g = float(0.35 + 0.5 * (c.z() - bounds.min().z()) / zr);
+    std_msgs::ColorRGBA col;
+    col.r = col.g = col.b = g;
+    col.a = 1.0f;
+    occ.colors.push_back(col);
   }
   return occ;
 }

@@ -32,7 +32,8 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
 
 /// ~map_markers: one CUBE_LIST (namespace `occupied`) of the map's occupied
 /// voxels inside `bounds`, grey by height, at most `max_voxels` of them.
-/// The map is read one x slice at a time (integration is not held up).
+/// The map is read by occupiedVoxels() (map_iterator.h: a read view per row
+/// of 16 x 16-column tiles, so integration is not held up).
 visualization_msgs::Marker occupiedVoxelsMarker(const OccupancyMap& map, const Eigen::AlignedBox3d& bounds,
                                                 const std_msgs::Header& header, std::size_t max_voxels = 300000);
 
