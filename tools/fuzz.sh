@@ -53,14 +53,14 @@ for t in "${targets[@]}"; do
   (cd "$build" && "$build/devel/lib/propeml/$t" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
      -print_final_stats=1 -artifact_prefix="$build/artifacts/$t-" "$@" "$corpus" "$root/test/fuzz/corpus/$t") \
      >"$log" 2>&1 || rc=$?
-  done_line=$(grep -E '^#[0-9]+ +DONE' "$log" | tail -1 || true)
+  done_line=$(grep -E '^#[0-9]+[[:space:]]+DONE' "$log" | tail -1 || true)
   if [ $rc -ne 0 ] || [ -z "$done_line" ]; then
     grep -E 'ERROR|SUMMARY|property violated|Test unit written|deadly|timeout' "$log" | head -20 || true
     echo "$t FAILED (exit $rc); log: $log"
     summary+=("$t: FAILED (exit $rc)")
     status=1
   else
-    summary+=("$t: $(echo "$done_line" | sed -E 's/^#([0-9]+) +DONE +/execs \1 /')")
+    summary+=("$t: $(echo "$done_line" | sed -E 's/^#([0-9]+)[[:space:]]+DONE[[:space:]]+/execs \1 /')")
   fi
 done
 echo "== fuzz summary (${seconds} s each)"
