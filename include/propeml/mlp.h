@@ -381,12 +381,15 @@ class Mlp {
         !(in >> y_std)) {
       return Result::failure(name + ": corrupt model header");
     }
-    Mlp m;
+    // Everything is read and checked before the network is built: a header
+    // asking for 8 x 1024 hidden units in a 100-byte file is refused at once
+    // (building first took seconds and 100+ MB; found by fuzzing).
     try {
-      m = Mlp(n_in, params);
+      params.validate();
     } catch (const ParamError& e) {
       return Result::failure(name + ": " + e.what());
     }
+    if (n_in < 1 || n_in > 1024) return Result::failure(name + ": inputs must be in [1, 1024]");
     auto readVec = [&](const char* key, Vector& v, Eigen::Index n) {
       if (!expect(key)) return false;
       v.resize(n);
@@ -395,11 +398,14 @@ class Mlp {
       }
       return true;
     };
-    if (!readVec("x_mean", m.x_mean_, n_in) || !readVec("x_std", m.x_std_, n_in)) {
+    Vector x_mean, x_std;
+    if (!readVec("x_mean", x_mean, n_in) || !readVec("x_std", x_std, n_in)) {
       return Result::failure(name + ": corrupt input statistics");
     }
+    const Eigen::Index h = params.hidden;  // inputs -> layers x hidden -> 1, weights and biases
+    const Eigen::Index expected_params = h * (n_in + 1) + Eigen::Index(params.layers - 1) * h * (h + 1) + h + 1;
     Eigen::Index n_params = 0;
-    if (!expect("parameters") || !(in >> n_params) || n_params != m.parameters().size()) {
+    if (!expect("parameters") || !(in >> n_params) || n_params != expected_params) {
       return Result::failure(name + ": parameter count does not match the architecture");
     }
     Vector p(n_params);
@@ -407,9 +413,13 @@ class Mlp {
       if (!(in >> p(i)) || !std::isfinite(p(i))) return Result::failure(name + ": corrupt or truncated weights");
     }
     if (!expect("end")) return Result::failure(name + ": truncated model file");
-    if (!std::isfinite(y_mean) || !(y_std > 0) || !(m.x_std_.array() > 0).all()) {
+    if (!std::isfinite(y_mean) || !(y_std > 0) || !(x_std.array() > 0).all()) {
       return Result::failure(name + ": corrupt scaling");
     }
+    Mlp m(int(n_in), params);
+    if (m.parameters().size() != n_params) return Result::failure(name + ": parameter count does not match the architecture");
+    m.x_mean_ = x_mean;
+    m.x_std_ = x_std;
     m.setParameters(p);
     m.y_mean_ = y_mean;
     m.y_std_ = y_std;

@@ -3,8 +3,11 @@
 // (test/fuzz/corpus/<target>/regression-*), so CI's fuzz stage replays it.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <string>
 #include <vector>
 
+#include "propeml/models.h"
 #include "propeml/occupancy_map.h"
 
 namespace propeml {
@@ -32,6 +35,34 @@ TEST(FuzzRegressions, PointAHairAcrossAVoxelBorderFromTheOrigin) {
   auto r = map.insertScan(Eigen::Vector3d::Zero(), {{0.0f, -0.1f, 0.0f}});
   ASSERT_TRUE(r.ok()) << r.error();
   EXPECT_EQ(map.classAt(Eigen::Vector3d(0.0, -0.1, 0.0)), VoxelClass::kOccupied);
+}
+
+// fuzz_model, regression-timeout-8x962-hidden-in-103-bytes: a 103-byte model
+// file whose header asks for 8 hidden layers of 962 units. The reader built
+// that network (7.4 M weights, Adam state, random initialisation: seconds
+// under ASan, 100+ MB) before finding that the file holds no weights. It now
+// reads and checks the whole file first; the fuzz stage of CI replays this
+// input with a 10 s limit.
+TEST(FuzzRegressions, AModelFileAskingForAHugeNetworkIsRefusedFromItsContent) {
+  const std::string path = ::testing::TempDir() + "/propeml_huge_header.model";
+  {
+    std::ofstream out(path, std::ios::binary);
+    out << "propeml-model/1\nmodel nn_all\npropeml-mlp/1\ninputs 1\nhidden 962\nlayers 8\ntrained 1\n"
+           "target 7-0.626692101\n";
+  }
+  auto m = loadModel(path);
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.error().find(path), std::string::npos) << m.error();
+  // The same header with the right input count, statistics and a weight
+  // count that does not match: refused before any network is built.
+  {
+    std::ofstream out(path, std::ios::binary);
+    out << "propeml-model/1\nmodel nn_vis\npropeml-mlp/1\ninputs 3\nhidden 1024\nlayers 8\ntrained 1\n"
+           "target 70 10\nx_mean 0 0 0\nx_std 1 1 1\nparameters 5 1 2 3 4 5\nend\n";
+  }
+  m = loadModel(path);
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.error().find("parameter count"), std::string::npos) << m.error();
 }
 
 }  // namespace
