@@ -6,6 +6,7 @@
 /// distribution (predictDistribution: mean and standard deviation, from the
 /// model's ResidualScale, prediction.h).
 
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -25,6 +26,9 @@ struct Example {
   /// A noise-floor sample (the link was silent): its path loss is a lower
   /// bound. Trained on like any other, never used to calibrate the std.
   bool augmented = false;
+  /// The transmit power of the link [dBm] (NaN: unknown), for the online
+  /// recalibration of the link probability (PathLossModel::calibrateOnline).
+  double tx_power_dbm = std::numeric_limits<double>::quiet_NaN();
 };
 
 class PathLossModel {
@@ -59,7 +63,10 @@ class PathLossModel {
 
   /// The predictive distribution of the path loss: mean predict(f), std
   /// uncertainty().stdDb(f) (finite, >= UncertaintyParams::min_std_db).
-  Prediction predictDistribution(const LinkFeatureSet& f) const { return {predict(f), uncertainty_.stdDb(f)}; }
+  /// The link probability's online recalibration (ResidualScale::observeLink) comes with it.
+  Prediction predictDistribution(const LinkFeatureSet& f) const {
+    return {predict(f), uncertainty_.stdDb(f), uncertainty_.linkSlope(), uncertainty_.linkOffset()};
+  }
   /// P(RSS >= threshold_dbm) of the link for a transmit power [dBm]:
   /// predictDistribution(f).linkProbability(tx_power_dbm, threshold_dbm).
   double linkProbability(const LinkFeatureSet& f, double tx_power_dbm, double threshold_dbm) const {
@@ -67,7 +74,10 @@ class PathLossModel {
   }
   /// The online calibration of the std: a measured example (augmented ones
   /// are skipped) is predicted by the model as it is now and its residual
-  /// fed to ResidualScale::observe (adaptive conformal inference). Call it
+  /// fed to ResidualScale::observe (adaptive conformal inference); every
+  /// example with a finite tx_power_dbm (augmented ones too: a lost link)
+  /// also steps the link-probability recalibration
+  /// (ResidualScale::observeLink, at UncertaintyParams::link_threshold_dbm). Call it
   /// with each new example as it arrives, before the model learns from it,
   /// so the residuals are prequential (onlineScore and
   /// OnlineLearner::addSample do).

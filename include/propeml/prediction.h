@@ -16,7 +16,15 @@
 ///    sample, g += gamma_global (miss - 0.1) and b_bin += gamma_bin (miss -
 ///    0.1), miss = 1 if the residual fell outside mean +- 1.645 std. The
 ///    long-run miss rate goes to 10 % whatever the drift, globally and per
-///    bin. See docs/propem.md, "The predictive distribution".
+///    bin;
+///  - the link probability P(RSS >= threshold) = Phi(a z + c), z = (tx -
+///    threshold - mean) / std, with (a, c) = (1, 0) (the Gaussian) corrected
+///    online from every sample, measured or noise floor (a lost link), by a
+///    stochastic step towards calibration: a -= step (p - y) z, c -= step
+///    (p - y), y = 1 for a link at UncertaintyParams::link_threshold_dbm.
+///    Its fixed point has E[p - y] = 0 and E[(p - y) z] = 0. The intervals
+///    stay those of the Gaussian.
+/// See docs/propem.md, "The predictive distribution".
 
 #include <array>
 #include <iosfwd>
@@ -35,6 +43,8 @@ double normalQuantile(double p);
 struct Prediction {
   double mean_db = 0.0;  ///< predicted path loss (PathLossModel::predict)
   double std_db = 1.0;   ///< predictive standard deviation, > 0
+  /// The online recalibration of linkProbability (1, 0: the Gaussian's own).
+  double link_slope = 1.0, link_offset = 0.0;
 
   /// The q-quantile of the path loss [dB], q in (0, 1) (clamped to 1e-12 .. 1 - 1e-12).
   double quantile(double q) const;
@@ -43,7 +53,9 @@ struct Prediction {
   std::array<double, 2> interval(double coverage) const;
   /// The same interval of the RSS [dBm] for a transmit power: {lower, upper}.
   std::array<double, 2> rssInterval(double tx_power_dbm, double coverage) const;
-  /// P(RSS >= threshold_dbm) = P(PL <= tx_power_dbm - threshold_dbm), in [0, 1].
+  /// P(RSS >= threshold_dbm) = Phi(link_slope z + link_offset), z =
+  /// (tx_power_dbm - threshold_dbm - mean_db) / std_db, in [0, 1]; with
+  /// (1, 0) exactly P(PL <= tx_power_dbm - threshold_dbm) of the Gaussian.
   double linkProbability(double tx_power_dbm, double threshold_dbm) const;
 };
 
@@ -64,6 +76,10 @@ struct UncertaintyParams {
   double shrinkage_examples = 50.0;
   /// The log scales stay within +- this (exp(3) = 20x), (0, 10].
   double max_log_scale = 3.0;
+  /// The link event whose probability is recalibrated online: RSS >= this [dBm], [-200, 50].
+  double link_threshold_dbm = -85.0;
+  /// Step of that recalibration per sample, [0, 1]; 0: the Gaussian's probability.
+  double link_step = 0.03;
   void validate() const;  ///< throws ParamError (`uncertainty.<field>`)
 };
 
@@ -101,6 +117,14 @@ class ResidualScale {
   /// residual (measured sample, predicted before the model learned from it).
   /// A non-finite residual is ignored.
   void observe(const LinkFeatureSet& f, double residual_db);
+  /// One step of the link-probability recalibration with a sample of the
+  /// link event at params().link_threshold_dbm: `z` as in
+  /// Prediction::linkProbability for that threshold (clamped to +-10),
+  /// `linked` whether the RSS reached it (false for a noise-floor sample).
+  /// A non-finite z is ignored.
+  void observeLink(double z, bool linked);
+  double linkSlope() const { return link_a_; }
+  double linkOffset() const { return link_c_; }
 
   /// The predictive std [dB] of a link (>= min_std_db, finite).
   double stdDb(const LinkFeatureSet& f) const;
@@ -111,8 +135,9 @@ class ResidualScale {
   double globalLogScale() const { return global_log_; }
   std::size_t observations() const { return n_observed_; }
 
-  /// Text form: one line `uncertainty 1 <fitted> <constant> <global> <n>
-  /// <12 sigma> <12 log offsets>`.
+  /// Text form: one line `uncertainty 2 <fitted> <constant> <global> <n>
+  /// <12 sigma> <12 log offsets> <link slope> <link offset>` (version 1,
+  /// without the last two, also reads).
   void write(std::ostream& out) const;
   /// Reads write()'s line; "" or an error.
   std::string read(std::istream& in);
@@ -125,6 +150,7 @@ class ResidualScale {
   std::size_t n_observed_ = 0;
   std::array<double, kBins> sigma_db_ = filled(UncertaintyParams().prior_std_db);
   std::array<double, kBins> bin_log_ = filled(0.0);
+  double link_a_ = 1.0, link_c_ = 0.0;
 
   static std::array<double, kBins> filled(double v) {
     std::array<double, kBins> a{};

@@ -42,7 +42,9 @@ std::array<double, 2> Prediction::rssInterval(double tx_power_dbm, double covera
 double Prediction::linkProbability(double tx_power_dbm, double threshold_dbm) const {
   const double margin = tx_power_dbm - threshold_dbm - mean_db;  // PL below this: linked
   if (!(std_db > 0)) return margin >= 0 ? 1.0 : 0.0;
-  return std::clamp(normalCdf(margin / std_db), 0.0, 1.0);
+  const double z = std::clamp(margin / std_db, -1e6, 1e6);
+  const double t = (std::isfinite(link_slope) ? link_slope : 1.0) * z + (std::isfinite(link_offset) ? link_offset : 0.0);
+  return std::clamp(normalCdf(t), 0.0, 1.0);
 }
 
 void UncertaintyParams::validate() const {
@@ -59,6 +61,10 @@ void UncertaintyParams::validate() const {
     throw bad("shrinkage_examples", shrinkage_examples, "must be in [0, 1e6]");
   }
   if (!(max_log_scale > 0 && max_log_scale <= 10)) throw bad("max_log_scale", max_log_scale, "must be in (0, 10]");
+  if (!(link_threshold_dbm >= -200 && link_threshold_dbm <= 50)) {
+    throw bad("link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
+  }
+  if (!(link_step >= 0 && link_step <= 1)) throw bad("link_step", link_step, "must be in [0, 1]");
 }
 
 ResidualScale::ResidualScale(const UncertaintyParams& p) : params_(p) {
@@ -97,6 +103,8 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
   }
   global_log_ = 0.0;
   bin_log_ = filled(0.0);
+  link_a_ = 1.0;
+  link_c_ = 0.0;
   n_observed_ = 0;
   if (all.size() < std::size_t(kMinOffline)) {
     fitted_ = false;
@@ -134,6 +142,15 @@ void ResidualScale::observe(const LinkFeatureSet& f, double residual_db) {
   ++n_observed_;
 }
 
+void ResidualScale::observeLink(double z, bool linked) {
+  if (!std::isfinite(z) || params_.link_step <= 0) return;
+  z = std::clamp(z, -10.0, 10.0);
+  const double p = normalCdf(link_a_ * z + link_c_);
+  const double g = p - (linked ? 1.0 : 0.0);
+  link_a_ = std::clamp(link_a_ - params_.link_step * g * z, 0.1, 10.0);
+  link_c_ = std::clamp(link_c_ - params_.link_step * g, -10.0, 10.0);
+}
+
 double ResidualScale::stdDb(const LinkFeatureSet& f) const {
   const std::size_t b = std::size_t(bin(f));
   const double s = sigma_db_[b] * std::exp(global_log_ + bin_log_[b]);
@@ -141,11 +158,11 @@ double ResidualScale::stdDb(const LinkFeatureSet& f) const {
 }
 
 void ResidualScale::write(std::ostream& out) const {
-  out << std::setprecision(17) << "uncertainty 1 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
+  out << std::setprecision(17) << "uncertainty 2 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
       << global_log_ << " " << n_observed_;
   for (double s : sigma_db_) out << " " << s;
   for (double l : bin_log_) out << " " << l;
-  out << "\n";
+  out << " " << link_a_ << " " << link_c_ << "\n";
 }
 
 std::string ResidualScale::read(std::istream& in) {
@@ -153,7 +170,9 @@ std::string ResidualScale::read(std::istream& in) {
   int version = 0, fitted = 0;
   ResidualScale r(*this);
   if (!(in >> key) || key != "uncertainty") return "no uncertainty line";
-  if (!(in >> version) || version != 1) return "unsupported uncertainty version (this build reads 1)";
+  if (!(in >> version) || (version != 1 && version != 2)) {
+    return "unsupported uncertainty version (this build reads 1 and 2)";
+  }
   if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return "corrupt uncertainty line";
   for (double& s : r.sigma_db_) {
     if (!(in >> s)) return "corrupt uncertainty line";
@@ -161,6 +180,10 @@ std::string ResidualScale::read(std::istream& in) {
   for (double& l : r.bin_log_) {
     if (!(in >> l)) return "corrupt uncertainty line";
   }
+  r.link_a_ = 1.0;
+  r.link_c_ = 0.0;
+  if (version >= 2 && !(in >> r.link_a_ >> r.link_c_)) return "corrupt uncertainty line";
+  if (!std::isfinite(r.link_a_) || !std::isfinite(r.link_c_)) return "corrupt uncertainty values";
   if (!(r.constant_std_db_ > 0) || !std::isfinite(r.constant_std_db_) || !std::isfinite(r.global_log_)) {
     return "corrupt uncertainty values";
   }

@@ -86,7 +86,7 @@ const PathLossModel* ModelSet::find(const std::string& name) const {
 std::vector<Example> toExamples(const std::vector<Sample>& samples) {
   std::vector<Example> ex;
   ex.reserve(samples.size());
-  for (const Sample& s : samples) ex.push_back({s.features, s.path_loss_db, s.augmented});
+  for (const Sample& s : samples) ex.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
   return ex;
 }
 
@@ -274,7 +274,7 @@ std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sam
       recent_begin = all.size();
       next_update += params.online_period_s;
     }
-    all.push_back({s.features, s.path_loss_db, s.augmented});
+    all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
     for (const auto& m : models.models()) {
       acc[m->name()].add(m->predictDistribution(s.features), m->uncertainty().constantStdDb(), s,
                          params.link_threshold_dbm, bands[i]);

@@ -374,7 +374,13 @@ Expected<bool> PathLossModel::fit(const std::vector<Example>& examples) {
 }
 
 void PathLossModel::calibrateOnline(const Example& e) {
-  if (!e.augmented) uncertainty_.observe(e.features, e.path_loss_db - predict(e.features));
+  const double mean = predict(e.features);
+  if (std::isfinite(e.tx_power_dbm)) {
+    const double thr = uncertainty_.params().link_threshold_dbm;
+    const double z = (e.tx_power_dbm - thr - mean) / uncertainty_.stdDb(e.features);
+    uncertainty_.observeLink(z, !e.augmented && e.tx_power_dbm - e.path_loss_db >= thr);
+  }
+  if (!e.augmented) uncertainty_.observe(e.features, e.path_loss_db - mean);
 }
 
 std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f) {

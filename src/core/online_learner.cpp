@@ -91,8 +91,15 @@ void OnlineLearner::addSample(const Sample& s) {
     residual.push_back(r);
   }
   std::lock_guard<std::mutex> lock(mutex_);
-  if (!s.augmented && generation == generation_) {  // (new means swapped in meanwhile: not their residual)
-    for (std::size_t i = 0; i < scales_.size() && i < residual.size(); ++i) scales_[i].observe(s.features, residual[i]);
+  if (generation == generation_) {  // (new means swapped in meanwhile: not their residual)
+    const double tx = s.rss_dbm + s.path_loss_db;
+    for (std::size_t i = 0; i < scales_.size() && i < residual.size(); ++i) {
+      // as PathLossModel::calibrateOnline: the link event, then the std
+      const double thr = scales_[i].params().link_threshold_dbm;
+      const double mean = s.path_loss_db - residual[i];
+      scales_[i].observeLink((tx - thr - mean) / scales_[i].stdDb(s.features), !s.augmented && s.rss_dbm >= thr);
+      if (!s.augmented) scales_[i].observe(s.features, residual[i]);
+    }
     scales_changed_ = true;
   }
   if (!have_first_) {
@@ -129,7 +136,7 @@ UpdateReport OnlineLearner::update() {
     const double t_last = samples_.back().t_s;
     all.reserve(samples_.size());
     for (const Sample& s : samples_) {
-      all.push_back({s.features, s.path_loss_db, s.augmented});
+      all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
       if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
     }
   }

@@ -147,12 +147,16 @@ Options parse(int argc, char** argv) {
   app.add_option("--aci-step-bin", o.params.uncertainty.aci_step_bin,
                  "uncertainty.aci_step_bin: online step of a link bin's log std scale")
       ->type_name("G");
+  app.add_option("--link-step", o.params.uncertainty.link_step,
+                 "uncertainty.link_step: online step of the link-probability recalibration (0: the Gaussian's)")
+      ->type_name("S");
   app.add_option("--train-epochs", o.params.mlp.max_epochs, "mlp.max_epochs: most epochs of the offline MLP training")
       ->type_name("N");
   app.add_option("--patience", o.params.mlp.patience, "mlp.patience: epochs without validation gain before stopping")
       ->type_name("N");
   propeml::cli::parseOrExit(app, argc, argv);
   o.params.mlp.seed = o.params.seed;
+  o.params.uncertainty.link_threshold_dbm = o.params.link_threshold_dbm;  // the event recalibrated online
   try {
     o.params.validate();
     propeml::FeatureParams fp;

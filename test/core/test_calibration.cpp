@@ -233,7 +233,8 @@ TEST(ModelFile, ACorruptUncertaintyLineIsRefused) {
   std::stringstream all;
   all << in.rdbuf();
   std::string text = all.str();
-  const auto u0 = text.find("uncertainty 1 ");
+  const auto u0 = text.find("uncertainty 2 ");
+  ASSERT_NE(u0, std::string::npos);
   text.replace(u0, 14, "uncertainty 7 ");
   std::ofstream(path) << text;
   auto bad = loadModel(path);
@@ -303,6 +304,47 @@ TEST(Calibration, RevisitBandsCountOnlyEarlierPeriodsOfTheSameRadioAtTheSamePlac
   const std::vector<int> b = revisitBands(s, 60.0);
   EXPECT_EQ(b, (std::vector<int>{3, 3, 0, 1, 3, 2, 3, 3}));
   EXPECT_EQ(revisitBandNames()[2], std::string("gt10m"));
+}
+
+// The link probability is recalibrated online: a mean 6 dB too optimistic
+// (no std can fix that for the link event) is corrected so that the
+// predicted P(link) matches the frequency of links, noise-floor samples
+// counting as lost links; with link_step 0 it stays the Gaussian's.
+TEST(ResidualScale, LinkProbabilityIsRecalibratedOnline) {
+  const auto train = noisy(3000, 8, [](int) { return 4.0; });
+  const auto stream0 = noisy(8000, 9, [](int) { return 4.0; });
+  for (const double step : {0.03, 0.0}) {
+    UncertaintyParams up;
+    up.link_step = step;
+    up.link_threshold_dbm = -60.0;
+    auto m = makeModel("simple_path_loss", MlpParams(), up);
+    ASSERT_TRUE(m);
+    ASSERT_TRUE(m.value()->fit(train));
+    PathLossModel& model = *m.value();
+    double sum_p = 0, sum_y = 0;
+    for (std::size_t i = 0; i < stream0.size(); ++i) {
+      Example e = stream0[i];
+      e.path_loss_db += 6.0;  // the new environment is 6 dB worse than the model thinks
+      e.tx_power_dbm = 20.0;
+      const bool linked = e.tx_power_dbm - e.path_loss_db >= -60.0;
+      if (!linked && i % 2 == 0) e.augmented = true;  // half the lost links only as noise-floor samples
+      const double p = model.linkProbability(e.features, 20.0, -60.0);
+      if (i >= stream0.size() / 2) {
+        sum_p += p;
+        sum_y += (linked && !e.augmented) ? 1.0 : 0.0;
+      }
+      model.calibrateOnline(e);
+    }
+    const double n = double(stream0.size() / 2);
+    if (step > 0) {
+      EXPECT_NEAR(sum_p / n, sum_y / n, 0.03);
+      EXPECT_NE(model.uncertainty().linkOffset(), 0.0);
+    } else {
+      EXPECT_GT(sum_p / n - sum_y / n, 0.1);  // the Gaussian around a too optimistic mean
+      EXPECT_EQ(model.uncertainty().linkSlope(), 1.0);
+      EXPECT_EQ(model.uncertainty().linkOffset(), 0.0);
+    }
+  }
 }
 
 // The node's learner calibrates every model's std with each measured
