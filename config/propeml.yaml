@@ -76,6 +76,16 @@ learning:                   # online learning (core: LearningParams)
                                    #   by more than this
     online_rehearsal: 1.0          # double, [0, 100]. Online update: older samples of the mission trained on per recent
                                    #   sample (keeps what was learned)
+  uncertainty:              # the predictive distribution of every model (core: UncertaintyParams; docs/propem.md
+                            #   "The predictive distribution"); p_link is recalibrated at signal_map/connectivity_threshold_dbm
+    prior_std_db: 8.0       # double [dB], (0, 100]. Std of an untrained model or of a model file without one
+    min_std_db: 0.5         # double [dB], (0, 50]. The smallest std ever predicted
+    aci_step_global: 0.02   # double, [0, 1]. Online calibration of the std (adaptive conformal inference): step of the
+                            #   global log scale per measured sample; 0: the offline scale only
+    aci_step_bin: 0.02      # double, [0, 1]. ... step of a bin's own log scale (line-of-sight class x distance band)
+    shrinkage_examples: 50.0  # double, [0, 1e6]. Offline: a bin's std is shrunk to the global one
+    max_log_scale: 3.0      # double, (0, 10]. The online log scales stay within +- this (3: 20x)
+    link_step: 0.03         # double, [0, 1]. Online recalibration of p_link, step per sample; 0: the Gaussian's probability
 
 signal_map:                 # the predicted-RSS map over the explored space (core: SignalMapParams)
   resolution_m: 1.0         # double [m], (0, 20]. Cell edge (>= map.resolution_m)

@@ -80,31 +80,8 @@ struct MlpParams {
   /// adaptation down until they are a minority.
   double online_rehearsal = 1.0;
 
-  /// Throws ParamError (`mlp.<field>`).
-  void validate() const {
-    auto bad = [](const char* k, double v, const char* req) { return paramError(std::string("mlp.") + k, v, req); };
-    if (hidden < 1 || hidden > 1024) throw bad("hidden", hidden, "must be in [1, 1024]");
-    if (layers < 1 || layers > 8) throw bad("layers", layers, "must be in [1, 8]");
-    if (!(learning_rate > 0 && learning_rate <= 1)) throw bad("learning_rate", learning_rate, "must be in (0, 1]");
-    if (!(beta1 >= 0 && beta1 < 1)) throw bad("beta1", beta1, "must be in [0, 1)");
-    if (!(beta2 >= 0 && beta2 < 1)) throw bad("beta2", beta2, "must be in [0, 1)");
-    if (!(epsilon > 0 && epsilon < 1)) throw bad("epsilon", epsilon, "must be in (0, 1)");
-    if (batch_size < 1 || batch_size > 1000000) throw bad("batch_size", batch_size, "must be in [1, 1e6]");
-    if (max_epochs < 1 || max_epochs > 100000) throw bad("max_epochs", max_epochs, "must be in [1, 1e5]");
-    if (!(validation_fraction >= 0 && validation_fraction <= 0.9)) {
-      throw bad("validation_fraction", validation_fraction, "must be in [0, 0.9]");
-    }
-    if (patience < 1 || patience > 100000) throw bad("patience", patience, "must be in [1, 1e5]");
-    if (!(online_holdout_fraction >= 0 && online_holdout_fraction <= 0.9)) {
-      throw bad("online_holdout_fraction", online_holdout_fraction, "must be in [0, 0.9]");
-    }
-    if (!(online_min_gain_db >= 0 && online_min_gain_db <= 100)) {
-      throw bad("online_min_gain_db", online_min_gain_db, "must be in [0, 100] dB");
-    }
-    if (!(online_rehearsal >= 0 && online_rehearsal <= 100)) {
-      throw bad("online_rehearsal", online_rehearsal, "must be in [0, 100]");
-    }
-  }
+  /// Throws ParamError (`mlp.<field>`) for a value outside its range (param_table.h).
+  void validate() const;
 };
 
 struct MlpTrainReport {

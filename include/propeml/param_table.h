@@ -139,7 +139,8 @@ using ParamTable = std::vector<ParamDecl<P>>;
 
 /// The table of P; defined (specialised) for every Params struct of the
 /// core in param_table.cpp: MapParams, FeatureParams, TrackParams,
-/// ReplayParams, MlpParams, LearningParams, SignalMapParams, TopViewParams.
+/// ReplayParams, MlpParams, LearningParams, UncertaintyParams,
+/// SignalMapParams, TopViewParams.
 template <class P>
 const ParamTable<P>& paramTable();
 

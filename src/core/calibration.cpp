@@ -1,4 +1,6 @@
 #include <algorithm>
+
+#include "propeml/param_table.h"
 #include <boost/math/special_functions/erf.hpp>
 #include <cmath>
 #include <iomanip>
@@ -48,23 +50,11 @@ double Prediction::linkProbability(double tx_power_dbm, double threshold_dbm) co
 }
 
 void UncertaintyParams::validate() const {
-  auto bad = [](const char* k, double v, const char* req) {
-    return paramError(std::string("uncertainty.") + k, v, req);
-  };
-  if (!(prior_std_db > 0 && prior_std_db <= 100)) throw bad("prior_std_db", prior_std_db, "must be in (0, 100] dB");
-  if (!(min_std_db > 0 && min_std_db <= 50)) throw bad("min_std_db", min_std_db, "must be in (0, 50] dB");
-  if (!(aci_step_global >= 0 && aci_step_global <= 1)) {
-    throw bad("aci_step_global", aci_step_global, "must be in [0, 1]");
-  }
-  if (!(aci_step_bin >= 0 && aci_step_bin <= 1)) throw bad("aci_step_bin", aci_step_bin, "must be in [0, 1]");
-  if (!(shrinkage_examples >= 0 && shrinkage_examples <= 1e6)) {
-    throw bad("shrinkage_examples", shrinkage_examples, "must be in [0, 1e6]");
-  }
-  if (!(max_log_scale > 0 && max_log_scale <= 10)) throw bad("max_log_scale", max_log_scale, "must be in (0, 10]");
+  checkRanges(*this, "uncertainty.");  // the ranges of param_table.cpp
+  // not a key of the table (set by the node and by propeml_eval)
   if (!(link_threshold_dbm >= -200 && link_threshold_dbm <= 50)) {
-    throw bad("link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
+    throw paramError("uncertainty.link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
   }
-  if (!(link_step >= 0 && link_step <= 1)) throw bad("link_step", link_step, "must be in [0, 1]");
 }
 
 ResidualScale::ResidualScale(const UncertaintyParams& p) : params_(p) {

@@ -1,5 +1,7 @@
 #include "propeml/online_learner.h"
 
+#include "propeml/param_table.h"
+
 #include "propeml/model_store.h"
 
 #include <algorithm>
@@ -16,16 +18,7 @@ void LearningParams::validate() const {
     for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
     throw paramError("learning.default_model", "'" + default_model + "'", "must be one of " + all);
   }
-  if (!(update_period_s >= 1.0 && update_period_s <= 3600.0)) {
-    throw paramError("learning.update_period_s", update_period_s, "must be in [1, 3600] s");
-  }
-  if (!(epochs >= 1 && epochs <= 1000)) throw paramError("learning.epochs", epochs, "must be in [1, 1000]");
-  if (!(window_s >= 1.0 && window_s <= 3600.0)) {
-    throw paramError("learning.window_s", window_s, "must be in [1, 3600] s");
-  }
-  if (!(max_samples >= 100 && max_samples <= 10000000)) {
-    throw paramError("learning.max_samples", max_samples, "must be in [100, 1e7]");
-  }
+  checkRanges(*this, "learning.");  // the ranges of param_table.cpp
   mlp.validate();
   uncertainty.validate();
 }

@@ -8,6 +8,7 @@
 #include "propeml/mlp.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
+#include "propeml/prediction.h"
 #include "propeml/replay.h"
 #include "propeml/signal_map.h"
 #include "propeml/top_view.h"
@@ -71,6 +72,8 @@ std::string ParamRange::text() const {
 }
 
 using R = ParamRange;
+
+void MlpParams::validate() const { checkRanges(*this, "mlp."); }
 
 template <>
 const ParamTable<MapParams>& paramTable<MapParams>() {
@@ -234,6 +237,33 @@ const ParamTable<TopViewParams>& paramTable<TopViewParams>() {
       {"rss_max_dbm", &P::rss_max_dbm, R::closed(-300.0, 100.0), "dBm", "... strongest (> rss_min_dbm)", ""},
       {"max_image_px", &P::max_image_px, R::closed(512, 16384), "px", "Larger side of the PNG", ""},
       {"title", &P::title, R::any(), "", "Title of the PNG", ""},
+  };
+  return t;
+}
+
+template <>
+const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
+  // link_threshold_dbm is no key of its own: the node sets it to
+  // signal_map.connectivity_threshold_dbm, propeml_eval to --link-threshold-dbm.
+  using P = UncertaintyParams;
+  static const ParamTable<P> t = {
+      {"prior_std_db", &P::prior_std_db, R::leftOpen(0.0, 100.0), "dB",
+       "Std of an untrained model or of a model file without one (propeml-model/1)", ""},
+      {"min_std_db", &P::min_std_db, R::leftOpen(0.0, 50.0), "dB", "The smallest std ever predicted", ""},
+      {"aci_step_global", &P::aci_step_global, R::closed(0.0, 1.0), "",
+       "Online calibration of the std (adaptive conformal inference): step of the global log scale per measured "
+       "sample; 0: the offline scale only",
+       ""},
+      {"aci_step_bin", &P::aci_step_bin, R::closed(0.0, 1.0), "",
+       "... step of a bin's own log scale (line-of-sight class x distance band)", ""},
+      {"shrinkage_examples", &P::shrinkage_examples, R::closed(0.0, 1e6), "",
+       "Offline: a bin's std is shrunk to the global one as if it had this many more examples", ""},
+      {"max_log_scale", &P::max_log_scale, R::leftOpen(0.0, 10.0), "",
+       "The online log scales stay within +- this (3: 20x)", ""},
+      {"link_step", &P::link_step, R::closed(0.0, 1.0), "",
+       "Online recalibration of p_link at signal_map/connectivity_threshold_dbm, step per sample; 0: the Gaussian's "
+       "probability",
+       ""},
   };
   return t;
 }

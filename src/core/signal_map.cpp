@@ -1,5 +1,7 @@
 #include "propeml/signal_map.h"
 
+#include "propeml/param_table.h"
+
 #include "propeml/io.h"
 #include "propeml/map_iterator.h"
 
@@ -21,27 +23,7 @@
 
 namespace propeml {
 
-void SignalMapParams::validate() const {
-  auto bad = [](const char* k, auto v, const char* req) { return paramError(std::string("signal_map.") + k, v, req); };
-  if (!(resolution_m > 0 && resolution_m <= 20)) throw bad("resolution_m", resolution_m, "must be in (0, 20] m");
-  if (!(antenna_height_m > 0 && antenna_height_m <= 5)) {
-    throw bad("antenna_height_m", antenna_height_m, "must be in (0, 5] m");
-  }
-  if (!(floor_search_m > 0 && floor_search_m <= 20)) {
-    throw bad("floor_search_m", floor_search_m, "must be in (0, 20] m");
-  }
-  if (!(min_clearance_m >= 0 && min_clearance_m <= 10)) {
-    throw bad("min_clearance_m", min_clearance_m, "must be in [0, 10] m");
-  }
-  if (!(refresh_period_s >= 0.5 && refresh_period_s <= 3600)) {
-    throw bad("refresh_period_s", refresh_period_s, "must be in [0.5, 3600] s");
-  }
-  if (!(connectivity_threshold_dbm >= -200 && connectivity_threshold_dbm <= 50)) {
-    throw bad("connectivity_threshold_dbm", connectivity_threshold_dbm, "must be in [-200, 50] dBm");
-  }
-  if (max_cells < 1) throw bad("max_cells", max_cells, "must be >= 1");
-  if (threads < 1 || threads > 64) throw bad("threads", threads, "must be in [1, 64]");
-}
+void SignalMapParams::validate() const { checkRanges(*this, "signal_map."); }  // the ranges of param_table.cpp
 
 namespace {
 

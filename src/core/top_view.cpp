@@ -1,5 +1,7 @@
 #include "propeml/top_view.h"
 
+#include "propeml/param_table.h"
+
 #include "propeml/io.h"
 #include "propeml/map_iterator.h"
 
@@ -47,12 +49,10 @@ Rgb rssColor(double rss_dbm, double min_dbm, double max_dbm) {
 }
 
 void TopViewParams::validate() const {
-  auto bad = [](const char* k, auto v, const char* req) { return paramError(std::string("top_view.") + k, v, req); };
-  if (!(pixels_per_m > 0 && pixels_per_m <= 100)) throw bad("pixels_per_m", pixels_per_m, "must be in (0, 100]");
-  if (!(rss_min_dbm >= -300 && rss_min_dbm <= 100)) throw bad("rss_min_dbm", rss_min_dbm, "must be in [-300, 100] dBm");
-  if (!(rss_max_dbm >= -300 && rss_max_dbm <= 100)) throw bad("rss_max_dbm", rss_max_dbm, "must be in [-300, 100] dBm");
-  if (!(rss_min_dbm < rss_max_dbm)) throw bad("rss_max_dbm", rss_max_dbm, "must be > top_view.rss_min_dbm");
-  if (max_image_px < 512 || max_image_px > 16384) throw bad("max_image_px", max_image_px, "must be in [512, 16384]");
+  checkRanges(*this, "top_view.");  // the ranges of param_table.cpp
+  if (!(rss_min_dbm < rss_max_dbm)) {
+    throw paramError("top_view.rss_max_dbm", rss_max_dbm, "must be > top_view.rss_min_dbm");
+  }
 }
 
 // ---------------------------------------------------------------------------

@@ -64,7 +64,8 @@ void NodeParams::validate() const {
   if (!(noise_floor_dbm >= -200.0 && noise_floor_dbm <= 0.0)) {
     throw paramError("sampling.noise_floor_dbm", noise_floor_dbm, "must be in [-200, 0] dBm");
   }
-  renamed("mlp.", "learning.mlp.", [this] { learning.validate(); });
+  renamed("uncertainty.", "learning.uncertainty.",
+          [this] { renamed("mlp.", "learning.mlp.", [this] { learning.validate(); }); });
   signal_map.validate();
   if (signal_map.resolution_m < map.resolution_m) {
     throw paramError("signal_map.resolution_m", signal_map.resolution_m,

@@ -163,6 +163,7 @@ void fillSampling(Section& s, NodeParams& n) {
 void fillLearning(Section& s, LearningParams& p) {
   fillFromTable(s, p);
   s.section("mlp", [&p](Section& m) { fillFromTable(m, p.mlp); });
+  s.section("uncertainty", [&p](Section& u) { fillFromTable(u, p.uncertainty); });
 }
 
 }  // namespace
@@ -236,6 +237,8 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
     n.static_radios.push_back(r);
   });
   root.finish();
+  // p_link is recalibrated online at the threshold the signal map uses
+  n.learning.uncertainty.link_threshold_dbm = n.signal_map.connectivity_threshold_dbm;
   // The map and the features share the carrier frequency, the signal map the threads.
   n.validate();
   return n;

@@ -14,6 +14,7 @@
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
 #include "propeml/param_table.h"
+#include "propeml/prediction.h"
 #include "propeml/replay.h"
 #include "propeml/signal_map.h"
 #include "propeml/top_view.h"
@@ -110,6 +111,7 @@ TEST(ParamTable, ValidateEnforcesEveryRange) {
   expectValidateEnforcesTheTable<ReplayParams>("replay.");
   expectValidateEnforcesTheTable<MlpParams>("mlp.");
   expectValidateEnforcesTheTable<LearningParams>("learning.");
+  expectValidateEnforcesTheTable<UncertaintyParams>("uncertainty.");
   expectValidateEnforcesTheTable<SignalMapParams>("signal_map.");
   expectValidateEnforcesTheTable<TopViewParams>("top_view.");
 }
@@ -232,6 +234,7 @@ TEST(ParamTable, ConfigYamlMatchesTheTables) {
   expectYamlSection<ReplayParams>(leaves, "sampling.", covered);
   expectYamlSection<LearningParams>(leaves, "learning.", covered);
   expectYamlSection<MlpParams>(leaves, "learning.mlp.", covered);
+  expectYamlSection<UncertaintyParams>(leaves, "learning.uncertainty.", covered);
   expectYamlSection<SignalMapParams>(leaves, "signal_map.", covered);
   expectYamlSection<TopViewParams>(leaves, "top_view.", covered);
   // Every key of these sections is a table's (the node's own keys aside).
@@ -262,6 +265,7 @@ TEST(ParamTable, ReadmeRowsAreTheTables) {
   expectReadmeRows<ReplayParams>(readme, "sampling/");
   expectReadmeRows<LearningParams>(readme, "learning/");
   expectReadmeRows<MlpParams>(readme, "learning/mlp/");
+  expectReadmeRows<UncertaintyParams>(readme, "learning/uncertainty/");
   expectReadmeRows<SignalMapParams>(readme, "signal_map/");
   expectReadmeRows<TopViewParams>(readme, "top_view/");
 }

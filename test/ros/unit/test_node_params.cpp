@@ -145,6 +145,14 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.learning.mlp.online_holdout_fraction, want.learning.mlp.online_holdout_fraction);
   EXPECT_EQ(got.learning.mlp.online_min_gain_db, want.learning.mlp.online_min_gain_db);
   EXPECT_EQ(got.learning.mlp.online_rehearsal, want.learning.mlp.online_rehearsal);
+  EXPECT_EQ(got.learning.uncertainty.prior_std_db, want.learning.uncertainty.prior_std_db);
+  EXPECT_EQ(got.learning.uncertainty.min_std_db, want.learning.uncertainty.min_std_db);
+  EXPECT_EQ(got.learning.uncertainty.aci_step_global, want.learning.uncertainty.aci_step_global);
+  EXPECT_EQ(got.learning.uncertainty.aci_step_bin, want.learning.uncertainty.aci_step_bin);
+  EXPECT_EQ(got.learning.uncertainty.shrinkage_examples, want.learning.uncertainty.shrinkage_examples);
+  EXPECT_EQ(got.learning.uncertainty.max_log_scale, want.learning.uncertainty.max_log_scale);
+  EXPECT_EQ(got.learning.uncertainty.link_step, want.learning.uncertainty.link_step);
+  EXPECT_EQ(got.learning.uncertainty.link_threshold_dbm, want.learning.uncertainty.link_threshold_dbm);
   // signal_map
   EXPECT_EQ(got.signal_map.resolution_m, want.signal_map.resolution_m);
   EXPECT_EQ(got.signal_map.antenna_height_m, want.signal_map.antenna_height_m);
@@ -229,6 +237,14 @@ XmlRpcValue everyKeyNonDefault() {
   mlp["online_holdout_fraction"] = 0.5;
   mlp["online_min_gain_db"] = 1.0;
   mlp["online_rehearsal"] = 2.0;
+  XmlRpcValue& u = l["uncertainty"];
+  u["prior_std_db"] = 6.0;
+  u["min_std_db"] = 1.0;
+  u["aci_step_global"] = 0.05;
+  u["aci_step_bin"] = 0.01;
+  u["shrinkage_examples"] = 20.0;
+  u["max_log_scale"] = 2.0;
+  u["link_step"] = 0.1;
 
   XmlRpcValue& sm = v["signal_map"];
   sm["resolution_m"] = 2.0;
@@ -314,12 +330,20 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.mlp.online_holdout_fraction = 0.5;
   n.learning.mlp.online_min_gain_db = 1.0;
   n.learning.mlp.online_rehearsal = 2.0;
+  n.learning.uncertainty.prior_std_db = 6.0;
+  n.learning.uncertainty.min_std_db = 1.0;
+  n.learning.uncertainty.aci_step_global = 0.05;
+  n.learning.uncertainty.aci_step_bin = 0.01;
+  n.learning.uncertainty.shrinkage_examples = 20.0;
+  n.learning.uncertainty.max_log_scale = 2.0;
+  n.learning.uncertainty.link_step = 0.1;
   n.signal_map.resolution_m = 2.0;
   n.signal_map.antenna_height_m = 1.0;
   n.signal_map.floor_search_m = 4.0;
   n.signal_map.min_clearance_m = 2.5;
   n.signal_map.refresh_period_s = 5.0;
   n.signal_map.connectivity_threshold_dbm = -80.0;
+  n.learning.uncertainty.link_threshold_dbm = -80.0;  // the node sets it to the signal map's threshold
   n.signal_map.max_cells = 5000;
   n.signal_map.threads = 3;
   n.top_view.pixels_per_m = 4.0;
