@@ -13,17 +13,12 @@ add_executable(fuzz_link_query test/fuzz/fuzz_link_query.cpp)
 target_compile_definitions(fuzz_link_query PRIVATE
   PROPEML_FUZZ_MODELS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/test/fuzz/corpus/fuzz_model")
 
-# The ROS-side targets compile the wrapper's ROS-free-enough sources
-# themselves (no node, no roscore).
-add_executable(fuzz_params_yaml test/fuzz/fuzz_params_yaml.cpp src/ros/params_loader.cpp src/ros/node_params.cpp)
-target_link_libraries(fuzz_params_yaml PRIVATE yaml-cpp)
-add_executable(fuzz_pointcloud2 test/fuzz/fuzz_pointcloud2.cpp src/ros/conversions.cpp)
-foreach(t fuzz_params_yaml fuzz_pointcloud2)
-  target_include_directories(${t} PRIVATE ${CATKIN_DEVEL_PREFIX}/${CATKIN_GLOBAL_INCLUDE_DESTINATION})
-  target_include_directories(${t} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
-  target_link_libraries(${t} PRIVATE ${catkin_LIBRARIES})
-  add_dependencies(${t} ${${PROJECT_NAME}_EXPORTED_TARGETS})
-endforeach()
+# The ROS-side targets link the wrapper library (built with the same flags;
+# they call its loader and conversions, no node and no roscore).
+add_executable(fuzz_params_yaml test/fuzz/fuzz_params_yaml.cpp)
+target_link_libraries(fuzz_params_yaml PRIVATE propeml_ros yaml-cpp)
+add_executable(fuzz_pointcloud2 test/fuzz/fuzz_pointcloud2.cpp)
+target_link_libraries(fuzz_pointcloud2 PRIVATE propeml_ros)
 
 foreach(t ${PROPEML_FUZZ_TARGETS})
   target_include_directories(${t} PRIVATE test)
