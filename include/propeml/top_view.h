@@ -75,8 +75,9 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
 /// occupied voxels (grey, darker = more occupied voxels in the column; a
 /// column with free voxels shows as free), the explored free space (light),
 /// the signal-map cells colour-coded by rssColor over the free pixels of
-/// their square (cells below the connectivity threshold dimmed and hatched,
-/// so a person sees where the link ends; of several cells over one column
+/// their square (cells whose p_link, the probability of a link at the
+/// connectivity threshold, is below 0.5 dimmed and hatched, so a person sees
+/// where the link ends; of several cells over one column
 /// the strongest is drawn), the static radios (a white, black-ringed dot
 /// centred on the radio's pixel, and its id, placed clear of other dots and
 /// labels where possible), a legend (colour bar with dBm ticks, the

@@ -337,8 +337,8 @@ void drawLegend(Pen& pen, const SignalMap& signal, const TopViewParams& p, doubl
     pen.fill(lx + 2, ly + 2, lx + 22, ly + 19, dim(c));
     pen.hatch(lx + 2, ly + 2, lx + 22, ly + 19, kHatch);
     pen.frame(lx + 1, ly + 1, lx + 23, ly + 20, kFrame);
-    item("no link");
-    pen.text(lx + 30, ly - 4, "< " + formatNumber(thr, 0) + " dBm", kBlack);
+    item("link unlikely");
+    pen.text(lx + 30, ly - 4, "P(>= " + formatNumber(thr, 0) + " dBm) < 0.5", kBlack);
     ly += 20;
   }
   pen.fill(lx + 2, ly + 2, lx + 22, ly + 19, wallGrey(6));
@@ -347,7 +347,7 @@ void drawLegend(Pen& pen, const SignalMap& signal, const TopViewParams& p, doubl
   pen.frame(lx + 1, ly + 1, lx + 23, ly + 20, kFrame);
   item("free");
   std::size_t linked = 0;
-  for (const SignalCell& c : signal.cells) linked += c.connected ? 1 : 0;
+  for (const SignalCell& c : signal.cells) linked += c.p_link >= 0.5 ? 1 : 0;
   ly += 6;
   pen.text(lx, ly, std::to_string(signal.cells.size()) + " cells", kBlack);
   ly += 20;
@@ -520,7 +520,7 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
       for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
         for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
           if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
-          set(x, y, c.connected ? colour : (hatched(x, y, u) ? kHatch : faded));
+          set(x, y, c.p_link >= 0.5 ? colour : (hatched(x, y, u) ? kHatch : faded));  // a link is unlikely: hatched
         }
       }
     }

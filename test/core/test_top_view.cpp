@@ -188,7 +188,7 @@ TEST(TopView, PictureOfACorridor) {
     const Eigen::Vector2i q = L.pixelOf(c.position.x(), c.position.y());
     const Rgb drawn = png.at(q.x(), q.y());
     const Rgb colour = rssColor(c.rss_dbm, p.rss_min_dbm, p.rss_max_dbm);
-    if (c.connected) {
+    if (c.p_link >= 0.5) {  // a link is likely: solid
       EXPECT_EQ(drawn, colour) << c.position.transpose();
       ++checked;
     } else {
@@ -249,10 +249,10 @@ TEST(TopView, TwoLevelsDrawTheStrongerCell) {
   SignalMap sm;
   sm.resolution_m = 1.0;
   sm.connectivity_threshold_dbm = -200;
-  sm.cells.push_back({Eigen::Vector3d(5.5, 0.5, 0.5), -90.0, 0, true});
-  sm.cells.push_back({Eigen::Vector3d(5.5, 0.5, 4.0), -40.0, 0, true});
-  sm.cells.push_back({Eigen::Vector3d(7.5, 0.5, 4.0), -95.0, 0, true});
-  sm.cells.push_back({Eigen::Vector3d(7.5, 0.5, 0.5), -60.0, 0, true});
+  sm.cells.push_back({Eigen::Vector3d(5.5, 0.5, 0.5), -90.0, 0, true, 3.0, 1.0});
+  sm.cells.push_back({Eigen::Vector3d(5.5, 0.5, 4.0), -40.0, 0, true, 3.0, 1.0});
+  sm.cells.push_back({Eigen::Vector3d(7.5, 0.5, 4.0), -95.0, 0, true, 3.0, 1.0});
+  sm.cells.push_back({Eigen::Vector3d(7.5, 0.5, 0.5), -60.0, 0, true, 3.0, 1.0});
   const auto tmp = test::tempDir();
   const std::string path = tmp / "two.png";
   const TopViewParams p;
