@@ -42,7 +42,7 @@ endif()
 # ROS 1 (only the wrapper, the node and mission_to_bag use these; the core does not)
 find_package(catkin REQUIRED COMPONENTS
   roscpp message_generation std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs
-  visualization_msgs tf2 tf2_ros tf2_msgs tf2_eigen rosbag_storage)
+  visualization_msgs tf2 tf2_ros tf2_msgs tf2_eigen diagnostic_updater rosbag_storage)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)  # the top view's drawing and PNG
 find_package(Eigen3 REQUIRED NO_MODULE)

@@ -31,6 +31,7 @@
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
   <depend>tf2_eigen</depend>
+  <depend>diagnostic_updater</depend>
   <depend>tf2_msgs</depend>
   <depend>rosbag_storage</depend>
   <exec_depend>rosbag</exec_depend>

@@ -5,6 +5,7 @@ add_library(propeml_ros
   src/ros/node_params.cpp
   src/ros/params_loader.cpp
   src/ros/cloud_integrator.cpp
+  src/ros/diagnostics.cpp
   src/ros/learning_worker.cpp
   src/ros/markers.cpp
   src/ros/node_context.cpp
@@ -38,7 +39,8 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
   target_link_libraries(propeml_ros_unit_tests PRIVATE propeml_ros GTest::gtest GTest::gtest_main)
   target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS})
   target_compile_definitions(propeml_ros_unit_tests PRIVATE
-    PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml")
+    PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml"
+    PROPEML_README_MD="${CMAKE_CURRENT_SOURCE_DIR}/README.md")
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()
 

@@ -123,6 +123,17 @@ static_radios: []           # list. Radios known from the start (more come on re
 #    position_m: [0.0, 0.0, 1.5]      # [x, y, z] [m] in map_frame, required
 #    tx_power_dbm: 20.0               # double [dBm], [-30, 40], default 20
 
+diagnostics:                # health on /diagnostics (rqt_robot_monitor): WARN from *_warn_*, ERROR from *_error_*
+  lag_warn_s: 2.0           # double [s], (0, 1e6]. Integration lag of the last scan: WARN from here
+  lag_error_s: 10.0         # double [s], (0, 1e6]. ... ERROR from here (> lag_warn_s)
+  drop_warn_fraction: 0.05  # double, (0, 1]. Scans dropped / received since the last diagnostics update: WARN
+  drop_error_fraction: 0.5  # double, (0, 1]. ... ERROR (> drop_warn_fraction)
+  learning_warn_periods: 3.0     # double, (0, 1e6]. No learning update for this many update periods while
+                                 #   samples wait: WARN
+  learning_error_periods: 10.0   # double, (0, 1e6]. ... ERROR (> learning_warn_periods)
+  signal_map_warn_periods: 5.0   # double, (0, 1e6]. Signal map older than this many refresh periods: WARN
+  signal_map_error_periods: 20.0 # double, (0, 1e6]. ... ERROR (> signal_map_warn_periods)
+
 on_shutdown:                # written when the node stops ("" = not written)
   models_directory: ""      # string. The learned models (as save_models does)
   top_view_png: ""          # string. The last signal map as a PNG top view (as save_signal_map does)

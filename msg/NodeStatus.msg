@@ -23,3 +23,4 @@ uint64 map_known_voxels
 uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once
 uint32 radios_known                 # radios (robots, bases, relays) the node knows
 uint64 relays_refused               # relay announcements refused (bad kind, id, position, power or frame)
+uint32 time_jumps                   # times ROS time went backwards (a looped bag, a restarted simulator)

@@ -21,13 +21,20 @@ LearningWorker::Health LearningWorker::health() const {
   return health_;
 }
 
+void LearningWorker::forgetTimes() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  health_.last_update_s = 0.0;
+}
+
 void LearningWorker::update() {
+  const std::uint64_t samples = ctx_.learner->numMeasured() + ctx_.learner->numAugmented();
   const UpdateReport rep = ctx_.learner->update();
   if (!rep.ran) return;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     health_.last_update_s = ros::Time::now().toSec();
     health_.last_errors = !rep.errors.empty();
+    health_.samples_before = samples;
   }
   const std::string& dm = ctx_.params.learning.default_model;
   auto ps = rep.period_scores.find(dm);

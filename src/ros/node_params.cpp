@@ -85,6 +85,7 @@ void NodeParams::validate() const {
     throw paramError("query_margin_m", query_margin_m, "must be in [0, 1e5] m");
   }
   if (!(status_hz >= 0.1 && status_hz <= 100.0)) throw paramError("status_hz", status_hz, "must be in [0.1, 100] Hz");
+  diagnostics.validate();
 
   std::set<std::string> radio_ids, robot_ids, topics;
   for (std::size_t i = 0; i < robots.size(); ++i) {

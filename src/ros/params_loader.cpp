@@ -188,6 +188,7 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   root.get("pose_sample_hz", n.pose_sample_hz);
   root.get("status_hz", n.status_hz);
   root.get("query_margin_m", n.query_margin_m);
+  root.section("diagnostics", [&n](Section& s) { fillFromTable(s, n.diagnostics); });
   root.section("on_shutdown", [&n](Section& s) {
     s.get("models_directory", n.shutdown_models_directory);
     s.get("top_view_png", n.shutdown_top_view_png);

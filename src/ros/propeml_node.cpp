@@ -2,6 +2,8 @@
 
 #include <propeml/NodeStatus.h>
 
+#include <algorithm>
+
 #include "log_util.h"
 
 namespace propeml {
@@ -15,8 +17,17 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
       learning_(ctx_, pnh_),
       signal_map_(ctx_, pnh_),
       services_(ctx_, pnh_, [this] { learning_.publishEnvironment(); }),
-      inputs_(ctx_, nh_, integrator_) {
+      inputs_(ctx_, nh_, integrator_),
+      updater_(nh_, pnh_) {
   const NodeParams& p = ctx_.params;
+  start_s_ = ros::Time::now().toSec();
+  time_jump_.observe(start_s_);
+  updater_.setHardwareID("propeml");
+  updater_.add("integration", this, &PropemlNode::diagIntegration);
+  updater_.add("learning", this, &PropemlNode::diagLearning);
+  updater_.add("signal map", this, &PropemlNode::diagSignalMap);
+  tf_static_sub_ = nh_.subscribe("/tf_static", 100, &PropemlNode::onTfStatic, this);
+  time_jump_timer_ = nh_.createWallTimer(ros::WallDuration(0.05), [this](const ros::WallTimerEvent&) { checkTimeJump(); });
   ROS_INFO_STREAM("propeml: models " << (p.learning.models_directory.empty()
                                              ? std::string("untrained (log-distance prior)")
                                              : "from " + p.learning.models_directory)
@@ -40,6 +51,8 @@ PropemlNode::~PropemlNode() { stopEverything(); }
 void PropemlNode::stopEverything() {
   if (stopped_) return;
   stopped_ = true;
+  time_jump_timer_.stop();
+  tf_static_sub_.shutdown();
   for (auto& t : timers_) t.stop();
   inputs_.shutdown();
   integrator_.stop();
@@ -116,6 +129,7 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   }
   st.map_known_voxels = ctx_.map.numKnownVoxels();
   st.relays_refused = c.relays_refused;
+  st.time_jumps = time_jumps_;
   {
     std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
     st.radios_known = std::uint32_t(ctx_.sampler.radios().size());
@@ -124,6 +138,104 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
     st.robots_with_pose = with_pose;
   }
   status_pub_.publish(st);
+  checkTimeJump();
+  updater_.update();  // at most once per ~diagnostic_period (1 s)
+}
+
+void PropemlNode::onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lock(static_mutex_);
+  for (const auto& t : msg->transforms) static_tfs_[t.child_frame_id] = t;
+}
+
+void PropemlNode::checkTimeJump() {
+  double from = 0.0;
+  if (!time_jump_.observe([] { return ros::Time::now().toSec(); }, &from)) return;
+  const double to = ros::Time::now().toSec();
+  // tf2's listener clears its buffer too when the next /tf message comes; clearing
+  // here as well covers the pose/odometry robots, and the static transforms stay
+  ctx_.tf_buffer.clear();
+  std::size_t statics = 0;
+  {
+    std::lock_guard<std::mutex> lock(static_mutex_);
+    for (const auto& [child, t] : static_tfs_) statics += ctx_.tf_buffer.setTransform(t, "propeml:tf_static", true);
+  }
+  const std::size_t clouds = integrator_.clear();
+  inputs_.forgetTimes();
+  learning_.forgetTimes();
+  signal_map_.forgetTimes();
+  {
+    std::lock_guard<std::mutex> lock(diag_mutex_);
+    start_s_ = to;
+  }
+  ++time_jumps_;
+  ROS_WARN("propeml: ROS time jumped back from %.3f s to %.3f s (a looped bag, a restarted simulator?): cleared the "
+           "tf buffer (%zu static transforms kept), %zu queued clouds and the radio tracks; the map and the models stay",
+           from, to, statics, clouds);
+}
+
+namespace {
+void fill(diagnostic_updater::DiagnosticStatusWrapper& stat, const Health& h) {
+  stat.summary(static_cast<unsigned char>(h.level), h.message);
+}
+}  // namespace
+
+void PropemlNode::diagIntegration(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+  const NodeCounters& c = ctx_.counters;
+  IntegrationSnapshot now;
+  now.received = c.scans_received;
+  now.integrated = c.scans_integrated;
+  now.dropped = c.scans_no_tf + c.scans_queue_full + c.scans_bad;
+  now.lag_s = c.lag_s;
+  IntegrationSnapshot before;
+  {
+    std::lock_guard<std::mutex> lock(diag_mutex_);
+    before = diag_before_;
+    diag_before_ = now;
+  }
+  fill(stat, integrationHealth(now, before, ctx_.params.diagnostics));
+  stat.add("scans received", now.received);
+  stat.add("scans integrated", now.integrated);
+  stat.add("dropped: no transform", c.scans_no_tf.load());
+  stat.add("dropped: queue full", c.scans_queue_full.load());
+  stat.add("dropped: malformed", c.scans_bad.load());
+  stat.add("lag [s]", now.lag_s);
+  stat.add("lag max [s]", c.lag_max_s.load());
+  stat.add("time jumps", time_jumps_.load());
+}
+
+void PropemlNode::diagLearning(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+  const LearningWorker::Health h = learning_.health();
+  const std::uint64_t samples = ctx_.learner->numMeasured() + ctx_.learner->numAugmented();
+  double start = 0.0;
+  {
+    std::lock_guard<std::mutex> lock(diag_mutex_);
+    start = start_s_;
+  }
+  const double since = std::max(start, h.last_update_s);
+  fill(stat, learningHealth(ros::Time::now().toSec(), since, samples > h.samples_before ? samples - h.samples_before : 0,
+                            h.last_errors, ctx_.params.learning.update_period_s, ctx_.params.diagnostics));
+  stat.add("updates", ctx_.learner->numUpdates());
+  stat.add("samples measured", ctx_.learner->numMeasured());
+  stat.add("samples augmented", ctx_.learner->numAugmented());
+  stat.add("default model", ctx_.params.learning.default_model);
+}
+
+void PropemlNode::diagSignalMap(diagnostic_updater::DiagnosticStatusWrapper& stat) {
+  double start = 0.0;
+  {
+    std::lock_guard<std::mutex> lock(diag_mutex_);
+    start = start_s_;
+  }
+  const bool inputs = !SignalMapWorker::staticRadios(ctx_).empty() && ctx_.map.numKnownVoxels() > 0;
+  const double since = std::max(start, signal_map_.lastRefreshS());
+  fill(stat, signalMapHealth(ros::Time::now().toSec(), since, inputs, signal_map_.lastError(),
+                             ctx_.params.signal_map.refresh_period_s, ctx_.params.diagnostics));
+  stat.add("refreshes", ctx_.counters.signal_refreshes.load());
+  if (const auto m = ctx_.signalMap()) {
+    stat.add("cells", m->cells.size());
+    stat.add("radios", m->radios.size());
+    stat.add("compute [s]", m->compute_s);
+  }
 }
 
 }  // namespace propeml

@@ -5,6 +5,7 @@
 
 #include <boost/bind/bind.hpp>
 #include <cmath>
+#include <limits>
 
 namespace propeml {
 
@@ -59,6 +60,19 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
 void RobotInputs::shutdown() {
   for (auto& t : timers_) t.stop();
   for (auto& s : subs_) s.shutdown();
+}
+
+void RobotInputs::forgetTimes() {
+  std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+  LinkSampler fresh(ctx_.params.sampling, ctx_.params.noise_floor_dbm);
+  for (const Radio& r : ctx_.sampler.radios()) {
+    fresh.setRadio(r);
+    if (!r.isStatic()) continue;
+    const RadioPosition p = ctx_.sampler.tracks().at(r.id, std::numeric_limits<double>::max());
+    if (p.known()) fresh.tracks().addSample(r.id, {0.0, p.position});
+  }
+  ctx_.sampler = std::move(fresh);
+  ctx_.last_pose_t.clear();
 }
 
 void RobotInputs::addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T) {

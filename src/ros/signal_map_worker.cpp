@@ -35,6 +35,16 @@ std::string SignalMapWorker::lastError() const {
   return last_error_;
 }
 
+double SignalMapWorker::lastRefreshS() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return last_refresh_s_;
+}
+
+void SignalMapWorker::forgetTimes() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  last_refresh_s_ = 0.0;
+}
+
 void SignalMapWorker::refresh() {
   const std::vector<StaticRadio> radios = staticRadios(ctx_);
   if (radios.empty() || ctx_.map.numKnownVoxels() == 0) return;
@@ -44,6 +54,7 @@ void SignalMapWorker::refresh() {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     last_error_ = m ? std::string() : m.error();
+    if (m) last_refresh_s_ = ros::Time::now().toSec();
   }
   if (!m) {
     ROS_WARN_THROTTLE(30.0, "propeml: signal map not computed: %s", m.error().c_str());

@@ -29,12 +29,15 @@ class LearningWorker {
   /// maybe incomplete, minute) and, with `all`, the MAE over the whole run.
   void logScores(bool all);
 
-  /// ROS wall clock of the last update that ran, and whether it had errors.
+  /// The last update that ran (for the diagnostics).
   struct Health {
-    double last_update_s = 0.0;  ///< ROS time of the last update that ran; 0: none yet
-    bool last_errors = false;    ///< it kept a previous model because of an error
+    double last_update_s = 0.0;        ///< its ROS time; 0: none yet (or forgotten after a time jump)
+    bool last_errors = false;          ///< it kept a previous model because of an error
+    std::uint64_t samples_before = 0;  ///< samples (measured + augmented) added before it
   };
   Health health() const;
+  /// Forgets the time of the last update (ROS time went back).
+  void forgetTimes();
 
  private:
   void update();

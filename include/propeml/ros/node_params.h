@@ -14,6 +14,7 @@
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
 #include "propeml/replay.h"
+#include "propeml/ros/diagnostics.h"
 #include "propeml/signal_map.h"
 #include "propeml/top_view.h"
 
@@ -82,6 +83,7 @@ struct NodeParams {
   std::string shutdown_models_directory, shutdown_top_view_png, shutdown_signal_map_csv;
   /// ~status is published at this rate [Hz]. [0.1, 100].
   double status_hz = 1.0;
+  DiagnosticsParams diagnostics;  ///< key "diagnostics": thresholds of the /diagnostics levels
 
   /// Throws ParamError naming the key (e.g. `robots[1].pose_topic`) and the value.
   void validate() const;

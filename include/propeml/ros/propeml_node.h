@@ -13,20 +13,30 @@
 ///   map, published.
 /// Shared state: NodeContext. main() calls shutdown() after the spinner has
 /// stopped: it joins the workers and writes what on_shutdown asks for.
+/// Health goes to /diagnostics (diagnostic_updater, from the status timer).
+/// When ROS time jumps back (a looped bag, a restarted simulator) the node
+/// clears its time-stamped state (tf buffer but the static transforms,
+/// queued clouds, radio tracks) once, logs it and goes on.
 
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
+#include <tf2_msgs/TFMessage.h>
 #include <tf2_ros/transform_listener.h>
 
+#include <map>
 #include <memory>
+#include <mutex>
 #include <vector>
 
 #include "propeml/ros/cloud_integrator.h"
+#include "propeml/ros/diagnostics.h"
 #include "propeml/ros/learning_worker.h"
 #include "propeml/ros/node_context.h"
 #include "propeml/ros/node_params.h"
 #include "propeml/ros/query_services.h"
 #include "propeml/ros/robot_inputs.h"
 #include "propeml/ros/signal_map_worker.h"
+#include "propeml/ros/time_jump.h"
 
 namespace propeml {
 
@@ -50,6 +60,12 @@ class PropemlNode {
  private:
   void stopEverything();
   void onStatusTimer(const ros::TimerEvent&);
+  /// Checks ROS time for a jump back (a wall timer: it runs whatever ROS time does).
+  void checkTimeJump();
+  void onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg);
+  void diagIntegration(diagnostic_updater::DiagnosticStatusWrapper& stat);
+  void diagLearning(diagnostic_updater::DiagnosticStatusWrapper& stat);
+  void diagSignalMap(diagnostic_updater::DiagnosticStatusWrapper& stat);
 
   ros::NodeHandle nh_, pnh_;
   NodeContext ctx_;
@@ -60,7 +76,17 @@ class PropemlNode {
   QueryServices services_;
   RobotInputs inputs_;
   std::vector<ros::Timer> timers_;
+  ros::WallTimer time_jump_timer_;
+  ros::Subscriber tf_static_sub_;
   ros::Publisher status_pub_;
+  diagnostic_updater::Updater updater_;
+  TimeJumpDetector time_jump_;
+  std::atomic<std::uint32_t> time_jumps_{0};
+  std::mutex static_mutex_;  // guards static_tfs_
+  std::map<std::string, geometry_msgs::TransformStamped> static_tfs_;  ///< /tf_static by child frame, kept over jumps
+  std::mutex diag_mutex_;  // guards the members below
+  IntegrationSnapshot diag_before_;
+  double start_s_ = 0.0;  ///< ROS time of the start (or of the last time jump)
   bool stopped_ = false;
 };
 

@@ -30,6 +30,10 @@ class RobotInputs {
 
   /// Stops the timers and unsubscribes.
   void shutdown();
+  /// After ROS time went back: forgets the robots' tracks and poses and the
+  /// sampler's report history; the radios stay, static ones at their latest
+  /// position (valid from time 0).
+  void forgetTimes();
 
   /// A robot's pose at `header.stamp` in the map frame (PoseStamped and
   /// Odometry sources): into the tf2 buffer (map_frame -> robot frame) and

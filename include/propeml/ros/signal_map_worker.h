@@ -29,6 +29,10 @@ class SignalMapWorker {
 
   /// The last refresh's error ("" if it succeeded or was skipped).
   std::string lastError() const;
+  /// ROS time of the last successful refresh (0: none, or forgotten).
+  double lastRefreshS() const;
+  /// Forgets the time of the last refresh (ROS time went back).
+  void forgetTimes();
 
  private:
   void refresh();
@@ -38,6 +42,7 @@ class SignalMapWorker {
   ros::Publisher cloud_pub_, markers_pub_, map_markers_pub_;
   mutable std::mutex mutex_;
   std::string last_error_;
+  double last_refresh_s_ = 0.0;
   PeriodicWorker worker_;
 };
 

@@ -3,6 +3,7 @@
 // the same data, its topics, its answers to bad requests, and save -> load
 // of the models. No sleeps: every wait is on a condition (status counters,
 // services, messages) with a deadline.
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <propeml/EnvironmentEstimate.h>
 #include <propeml/GetLinkFeatures.h>
@@ -568,6 +569,48 @@ TEST_F(NodeFixture, QueriesInAnotherFrameEqualTheMapFrameAndUnknownFramesAreRefu
   ASSERT_TRUE(call("/propeml/get_link_features", badf));
   EXPECT_FALSE(badf.response.success);
   EXPECT_NE(badf.response.message.find("tx is in frame 'no_such_frame'"), std::string::npos) << badf.response.message;
+}
+
+/// Health on /diagnostics (diagnostic_updater): the three statuses of the
+/// node with their values.
+TEST_F(NodeFixture, HealthIsPublishedOnDiagnostics) {
+  ros::NodeHandle nh;
+  std::map<std::string, diagnostic_msgs::DiagnosticStatus> latest;  // by name
+  auto sub = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 10,
+      boost::function<void(const diagnostic_msgs::DiagnosticArray::ConstPtr&)>(
+          [&latest](const diagnostic_msgs::DiagnosticArray::ConstPtr& m) {
+            for (const auto& st : m->status) {
+              if (st.hardware_id == "propeml") latest[st.name] = st;
+            }
+          }));
+  auto find = [&latest](const std::string& suffix) -> const diagnostic_msgs::DiagnosticStatus* {
+    for (const auto& [name, st] : latest) {
+      if (name.size() >= suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0) {
+        return &st;
+      }
+    }
+    return nullptr;
+  };
+  ASSERT_TRUE(waitFor([&] { return find(": integration") && find(": learning") && find(": signal map"); }, 30.0))
+      << "no propeml statuses on /diagnostics (" << latest.size() << " seen)";
+  auto value = [](const diagnostic_msgs::DiagnosticStatus& st, const std::string& key) {
+    for (const auto& kv : st.values) {
+      if (kv.key == key) return kv.value;
+    }
+    return std::string("(missing)");
+  };
+  const auto& integration = *find(": integration");
+  EXPECT_EQ(value(integration, "scans integrated"), std::to_string(clouds_published_));
+  EXPECT_EQ(value(integration, "dropped: no transform"), "0");
+  EXPECT_LE(integration.level, diagnostic_msgs::DiagnosticStatus::ERROR);
+  // samples wait for an update (update_period_s 3600) but none is overdue; the map refreshes every second
+  const auto& learning = *find(": learning");
+  EXPECT_EQ(learning.level, diagnostic_msgs::DiagnosticStatus::OK) << learning.message;
+  EXPECT_EQ(value(learning, "default model"), "nn_all");
+  const auto& signal = *find(": signal map");
+  EXPECT_EQ(signal.level, diagnostic_msgs::DiagnosticStatus::OK) << signal.message;
+  EXPECT_NE(signal.message.find("refreshed"), std::string::npos) << signal.message;
 }
 
 TEST_F(NodeFixture, SignalMapAndEnvironmentPublishSaneValues) {

@@ -88,6 +88,15 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.pose_sample_hz, want.pose_sample_hz);
   EXPECT_EQ(got.query_margin_m, want.query_margin_m);
   EXPECT_EQ(got.status_hz, want.status_hz);
+  // diagnostics
+  EXPECT_EQ(got.diagnostics.lag_warn_s, want.diagnostics.lag_warn_s);
+  EXPECT_EQ(got.diagnostics.lag_error_s, want.diagnostics.lag_error_s);
+  EXPECT_EQ(got.diagnostics.drop_warn_fraction, want.diagnostics.drop_warn_fraction);
+  EXPECT_EQ(got.diagnostics.drop_error_fraction, want.diagnostics.drop_error_fraction);
+  EXPECT_EQ(got.diagnostics.learning_warn_periods, want.diagnostics.learning_warn_periods);
+  EXPECT_EQ(got.diagnostics.learning_error_periods, want.diagnostics.learning_error_periods);
+  EXPECT_EQ(got.diagnostics.signal_map_warn_periods, want.diagnostics.signal_map_warn_periods);
+  EXPECT_EQ(got.diagnostics.signal_map_error_periods, want.diagnostics.signal_map_error_periods);
   EXPECT_EQ(got.shutdown_models_directory, want.shutdown_models_directory);
   EXPECT_EQ(got.shutdown_top_view_png, want.shutdown_top_view_png);
   EXPECT_EQ(got.shutdown_signal_map_csv, want.shutdown_signal_map_csv);
@@ -263,6 +272,16 @@ XmlRpcValue everyKeyNonDefault() {
   tv["max_image_px"] = 2048;
   tv["title"] = str("Mine");
 
+  XmlRpcValue& dg = v["diagnostics"];
+  dg["lag_warn_s"] = 0.5;
+  dg["lag_error_s"] = 3.0;
+  dg["drop_warn_fraction"] = 0.1;
+  dg["drop_error_fraction"] = 0.9;
+  dg["learning_warn_periods"] = 2.0;
+  dg["learning_error_periods"] = 4.0;
+  dg["signal_map_warn_periods"] = 6.0;
+  dg["signal_map_error_periods"] = 30.0;
+
   XmlRpcValue& sd = v["on_shutdown"];
   sd["models_directory"] = str("/tmp/shutdown_models");
   sd["top_view_png"] = str("/tmp/top_view.png");
@@ -351,6 +370,14 @@ NodeParams everyKeyNonDefaultExpected() {
   n.top_view.rss_max_dbm = -40.0;
   n.top_view.max_image_px = 2048;
   n.top_view.title = "Mine";
+  n.diagnostics.lag_warn_s = 0.5;
+  n.diagnostics.lag_error_s = 3.0;
+  n.diagnostics.drop_warn_fraction = 0.1;
+  n.diagnostics.drop_error_fraction = 0.9;
+  n.diagnostics.learning_warn_periods = 2.0;
+  n.diagnostics.learning_error_periods = 4.0;
+  n.diagnostics.signal_map_warn_periods = 6.0;
+  n.diagnostics.signal_map_error_periods = 30.0;
   n.shutdown_models_directory = "/tmp/shutdown_models";
   n.shutdown_top_view_png = "/tmp/top_view.png";
   n.shutdown_signal_map_csv = "/tmp/cells.csv";
@@ -430,6 +457,9 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.signal_map.max_cells, d.signal_map.max_cells);
   EXPECT_NE(a.top_view.title, d.top_view.title);
   EXPECT_NE(a.status_hz, d.status_hz);
+  EXPECT_NE(a.diagnostics.lag_warn_s, d.diagnostics.lag_warn_s);
+  EXPECT_NE(a.diagnostics.drop_error_fraction, d.diagnostics.drop_error_fraction);
+  EXPECT_NE(a.diagnostics.signal_map_error_periods, d.diagnostics.signal_map_error_periods);
   EXPECT_NE(a.shutdown_models_directory, d.shutdown_models_directory);
   EXPECT_NE(a.shutdown_top_view_png, d.shutdown_top_view_png);
   EXPECT_NE(a.shutdown_signal_map_csv, d.shutdown_signal_map_csv);
@@ -733,6 +763,12 @@ std::vector<BadCase> badCases() {
       "mission_time_offset_s", "1000");
   add("top_level_typo_key", [](XmlRpcValue& v) { v["rss_topik"] = str("/rss"); }, "rss_topik", "'/rss'");
   add("top_level_unknown_section", [](XmlRpcValue& v) { v["mapp"]["resolution_m"] = 0.5; }, "mapp", "0.5");
+  add("diagnostics_lag_error_below_warn", [](XmlRpcValue& v) { v["diagnostics"]["lag_error_s"] = 1.0; },
+      "diagnostics.lag_error_s", "1");
+  add("diagnostics_drop_fraction_above_one", [](XmlRpcValue& v) { v["diagnostics"]["drop_error_fraction"] = 1.5; },
+      "diagnostics.drop_error_fraction", "1.5");
+  add("diagnostics_typo_key", [](XmlRpcValue& v) { v["diagnostics"]["lag_warn"] = 1.0; }, "diagnostics.lag_warn",
+      "1");
   add("on_shutdown_png_given_number", [](XmlRpcValue& v) { v["on_shutdown"]["top_view_png"] = 5; },
       "on_shutdown.top_view_png", "5");
   add("on_shutdown_typo_key", [](XmlRpcValue& v) { v["on_shutdown"]["models_dir"] = str("/m"); },
