@@ -38,6 +38,7 @@
 #include "propeml/io.h"
 #include "propeml/link_features.h"
 #include "propeml/mission.h"
+#include "propeml/model_store.h"
 #include "propeml/occupancy_map.h"
 #include "test_util.h"
 
@@ -428,7 +429,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   save.request.directory = dir2;
   ASSERT_TRUE(call("/propeml/save_models", save));
   ASSERT_TRUE(save.response.success) << save.response.message;
-  auto reread = ModelSet::load(dir2, mp);
+  auto reread = loadModelSet(dir2, mp);  // the node saves a committed set (model_store.h)
   ASSERT_TRUE(reread) << reread.error();
   check(reread.value());
   EXPECT_GE(compared, kMinChecked);
