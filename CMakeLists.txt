@@ -41,13 +41,14 @@ endif()
 # Dependencies (all from Debian's own packages)
 # ROS 1 (only the wrapper, the node and mission_to_bag use these; the core does not)
 find_package(catkin REQUIRED COMPONENTS
-  roscpp message_generation std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs
+  roscpp message_generation std_msgs geometry_msgs sensor_msgs nav_msgs
   visualization_msgs tf2 tf2_ros tf2_msgs tf2_eigen diagnostic_updater rosbag_storage)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)  # the top view's drawing and PNG
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(octomap REQUIRED)
 find_package(Ceres REQUIRED)
+find_package(CLI11 REQUIRED)  # the command-line tools' argument parsing (header-only)
 
 add_message_files(FILES
   RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
@@ -56,12 +57,15 @@ add_service_files(FILES
   GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
+# What a package using propeml's headers and libraries needs: the ROS
+# packages the public headers include and the two system libraries of the
+# core's public headers (Eigen, OctoMap). Ceres and Cairo are private.
 catkin_package(
-find_package(CLI11 REQUIRED)  # the command-line tools' argument parsing (header-only)
   INCLUDE_DIRS include
   LIBRARIES propeml_core propeml_ros
   CATKIN_DEPENDS message_runtime roscpp std_msgs geometry_msgs sensor_msgs nav_msgs
-                 visualization_msgs tf2 tf2_ros tf2_msgs
+                 visualization_msgs tf2 tf2_ros tf2_msgs diagnostic_updater
+  DEPENDS EIGEN3 OCTOMAP
 )
 
 # ----------------------------------------------------------------------------
@@ -102,6 +106,8 @@ if(PROPEML_BUILD_FUZZ)
 endif()
 
 # ----------------------------------------------------------------------------
+# Tests (catkin's CATKIN_ENABLE_TESTING, on by default; -DCATKIN_ENABLE_TESTING=OFF builds none)
+if(CATKIN_ENABLE_TESTING)
 # Tests of the core (gtest, no roscore): `ctest` in the build folder
 enable_testing()
 find_package(GTest REQUIRED)
@@ -140,6 +146,8 @@ if(PROPEML_SIM_SMOKE_TEST)
             ${CMAKE_CURRENT_BINARY_DIR}/sim_smoke)
   set_tests_properties(sim.quick_smoke PROPERTIES TIMEOUT 900)
 endif()
+
+endif()  # CATKIN_ENABLE_TESTING
 
 # ----------------------------------------------------------------------------
 # Benchmarks (Google Benchmark; built, never part of the test run)

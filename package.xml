@@ -16,14 +16,13 @@
   <depend>eigen</depend>
   <depend>octomap</depend>
   <depend>libceres-dev</depend>
-  <depend>libpcl-all-dev</depend>
   <depend>libcairo2-dev</depend>
+  <build_depend>libcli11-dev</build_depend>
 
   <build_depend>message_generation</build_depend>
   <exec_depend>message_runtime</exec_depend>
   <depend>roscpp</depend>
   <depend>std_msgs</depend>
-  <depend>std_srvs</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>nav_msgs</depend>

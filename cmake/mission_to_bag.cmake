@@ -10,6 +10,7 @@ target_compile_options(mission_to_bag PRIVATE ${PROPEML_WARNINGS})
 add_dependencies(mission_to_bag ${${PROJECT_NAME}_EXPORTED_TARGETS})
 install(TARGETS mission_to_bag RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 
+if(CATKIN_ENABLE_TESTING)
 # Test (gtest, no roscore): converts a window of a bundled mission, reads the bag back.
 enable_testing()
 find_package(GTest REQUIRED)
@@ -25,3 +26,4 @@ target_compile_definitions(test_mission_to_bag PRIVATE
   PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions")
 add_dependencies(test_mission_to_bag mission_to_bag ${${PROJECT_NAME}_EXPORTED_TARGETS})
 gtest_discover_tests(test_mission_to_bag DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
+endif()  # CATKIN_ENABLE_TESTING

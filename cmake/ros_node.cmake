@@ -29,6 +29,7 @@ install(TARGETS propeml_ros
 install(TARGETS propeml_node RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY launch config rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION} OPTIONAL)
 
+if(CATKIN_ENABLE_TESTING)
 # Unit tests of the wrapper (no roscore): parameter loading, conversions.
 find_package(GTest REQUIRED)
 include(GoogleTest)
@@ -63,3 +64,4 @@ add_test(NAME ros.rviz_screenshot
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
           ${CMAKE_BINARY_DIR})
 set_tests_properties(ros.rviz_screenshot PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)
+endif()  # CATKIN_ENABLE_TESTING
