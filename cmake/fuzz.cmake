@@ -1,7 +1,7 @@
 # libFuzzer targets of test/fuzz (PROPEML_BUILD_FUZZ=ON, clang only). The
 # compile flags (ASan + UBSan + coverage on every target, the core library
 # included) are set in CMakeLists.txt before any target; this file adds the
-# fuzz targets. Run one: tools/fuzz.sh TARGET SECONDS; CI: tools/test.sh.
+# fuzz targets. Run one: scripts/fuzz.sh TARGET SECONDS; CI: scripts/test.sh.
 find_package(yaml-cpp REQUIRED)  # Debian libyaml-cpp-dev: the yaml text of the parameter target
 
 set(PROPEML_FUZZ_TARGETS fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2 fuzz_link_query)

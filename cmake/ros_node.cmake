@@ -61,7 +61,7 @@ set_tests_properties(ros.node_interface PROPERTIES RUN_SERIAL TRUE)
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)
 add_test(NAME ros.rviz_screenshot
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
           ${CMAKE_BINARY_DIR})
 set_tests_properties(ros.rviz_screenshot PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)
 endif()  # CATKIN_ENABLE_TESTING

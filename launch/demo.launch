@@ -1,7 +1,7 @@
 <launch>
   <!-- The demo: a mission's rosbag (mission_to_bag) played into propeml_node,
        which starts from models trained elsewhere (propeml_eval with save-models)
-       and adapts online. tools/demo.sh runs it headless end to end.
+       and adapts online. scripts/demo.sh runs it headless end to end.
        When the bag ends everything stops (the player is required) and the
        node writes its models and the final signal map (on_shutdown). -->
   <arg name="bag" doc="the mission's bag (mission_to_bag)"/>

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """truth_los: the true geometric line of sight of every RSS row of a mission.
 
-    tools/sim/run.sh --truth-los-only MISSION_DIR [MISSION_DIR ...]
+    scripts/sim/run.sh --truth-los-only MISSION_DIR [MISSION_DIR ...]
 
 For each row of MISSION_DIR/rss.csv, the segment from the tx antenna to the
 rx antenna is ray-tested (Mitsuba's `ray_test`, batched) against the meshes

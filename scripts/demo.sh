@@ -18,7 +18,7 @@ rate=${PROPEML_DEMO_RATE:-2}
 port=${PROPEML_ROS_PORT:-11611}
 gui=${PROPEML_DEMO_GUI:-false}
 mkdir -p "$out"
-"$root/tools/build.sh" "$root/build-release" >"$out/build.log" 2>&1 || {
+"$root/scripts/build.sh" "$root/build-release" >"$out/build.log" 2>&1 || {
   tail -50 "$out/build.log"; echo "build failed (log: build/demo/build.log)"; exit 1; }
 bin="$root/build-release/devel/lib/propeml"
 

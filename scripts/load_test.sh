@@ -2,10 +2,10 @@
 # Load test of propeml_node: 3 robots x 10 Hz x ~32k-point scans (tf robots,
 # clouds in robotK/lidar), RSS reports, predict_rss calls while the scans
 # stream in. Starts its OWN roscore on a private port (never 11311), the node
-# with config/propeml.yaml + tools/load_test_robots.yaml, runs
+# with config/propeml.yaml + test/load/load_test_robots.yaml, runs
 # propeml_load_test, prints its figures and stops everything it started.
 #
-#   tools/load_test.sh [--one-ray-per-end-voxel] [--resolution M] [--duration S]
+#   scripts/load_test.sh [--one-ray-per-end-voxel] [--resolution M] [--duration S]
 #                      [--port P] [--build-dir DIR] [--no-build] [-- LOAD_TEST_ARGS...]
 #
 #   --one-ray-per-end-voxel  map/one_ray_per_end_voxel true (default: false, as config/propeml.yaml)
@@ -13,7 +13,7 @@
 #   --duration S             publishing time [s] (default 60)
 #   --port P                 the private roscore's port (default 11411)
 #   --build-dir DIR          build folder (default build/load); configured with
-#                            tools/build.sh's flags if it has no CMakeCache.txt,
+#                            scripts/build.sh's flags if it has no CMakeCache.txt,
 #                            then only propeml_node and propeml_load_test are built
 #   --no-build               use the build folder as it is
 #   -- ARGS                  passed to propeml_load_test (e.g. --world mine --predict-hz 0;
@@ -50,10 +50,10 @@ if [[ $port == 11311 ]]; then
   exit 2
 fi
 
-# ---- build (tools/build.sh's flags, only the two targets)
+# ---- build (scripts/build.sh's flags, only the two targets)
 if [[ $do_build == 1 ]]; then
   if [[ ! -f $build/CMakeCache.txt ]]; then
-    "$root/tools/install_deps.sh"
+    "$root/scripts/install_deps.sh"
     cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release \
       -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 \
       -DPROPEML_SIM_SMOKE_TEST=OFF -DPROPEML_BUILD_BENCH=OFF >"$build.configure.log" 2>&1 || {
@@ -121,7 +121,7 @@ done
 
 # ---- the node's parameters: the defaults file, the robots, the options
 rosparam load "$root/config/propeml.yaml" /propeml
-rosparam load "$root/tools/load_test_robots.yaml" /propeml
+rosparam load "$root/test/load/load_test_robots.yaml" /propeml
 # rosparam (PyYAML, YAML 1.1) reads an exponent without a sign (2.4e9) as a
 # string, which the node refuses: re-set such a value as a float.
 if [[ $(python3 -c "import yaml, sys; print(type(yaml.safe_load(open(sys.argv[1]))['features']['carrier_frequency_hz']).__name__)" \

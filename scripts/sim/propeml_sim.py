@@ -2,8 +2,8 @@
 """propeml_sim: simulates subterranean robot missions in the propeml-mission/1
 format (docs/mission_format.md), with radio ground truth from Sionna RT.
 
-    tools/sim/run.sh --family mine --seed 1 --duration 480 --out data/missions/mine_a
-    tools/sim/run.sh --quick --out /tmp/quick          # a tiny mission, ~1 min
+    scripts/sim/run.sh --family mine --seed 1 --duration 480 --out data/missions/mine_a
+    scripts/sim/run.sh --quick --out /tmp/quick          # a tiny mission, ~1 min
 
 Scene families (parametric, randomised by --seed):
   mine    wide room-and-pillar limestone mine: drifts 12-18 m wide, 5-7 m high,
@@ -23,7 +23,7 @@ tx_power + 10 log10(sum of |a|^2 over Sionna RT PathSolver paths: line of
 sight, specular reflections up to --max-depth, first-order diffraction) plus
 Gaussian measurement noise; reports below --sensitivity-dbm are omitted.
 Each RSS row also gets its true geometric line of sight (`los`, 1/0: a ray
-test of the tx-rx segment on the same meshes, tools/sim/truth_los.py).
+test of the tx-rx segment on the same meshes, scripts/sim/truth_los.py).
 Everything is deterministic for a given --seed (PathSolver(deterministic=True),
 numpy's seeded generator).
 """
@@ -44,7 +44,7 @@ import drjit as dr  # noqa: E402
 import sionna.rt as rt  # noqa: E402
 from sionna.rt.path_solvers.sb_candidate_generator import SBCandidateGenerator  # noqa: E402
 
-import truth_los  # noqa: E402  (tools/sim/truth_los.py: the true line of sight of the RSS rows)
+import truth_los  # noqa: E402  (scripts/sim/truth_los.py: the true line of sight of the RSS rows)
 
 # The specular-chain dedup table silently drops paths when too small; 2^26
 # loses nothing measurable (1e6 by default).
@@ -480,7 +480,7 @@ def main(argv=None):
         fh.write("format: propeml-mission/1\nname: %s\nframe_id: map\ncarrier_frequency_hz: %.6g\n"
                  "noise_floor_dbm: %g\ndescription: \"%s\"\nscene: %s\nseed: %d\ngenerator: \"%s\"\n"
                  % (name, args.frequency, args.noise_floor_dbm, spec.description, spec.family, args.seed,
-                    "tools/sim/run.sh " + " ".join(argv if argv is not None else sys.argv[1:])))
+                    "scripts/sim/run.sh " + " ".join(argv if argv is not None else sys.argv[1:])))
     with open(os.path.join(out, "radios.csv"), "w") as fh:
         fh.write("radio_id,kind,tx_power_dbm\n")
         for r in all_radios:
@@ -497,7 +497,7 @@ def main(argv=None):
         fh.write("t_s,tx_id,rx_id,rss_dbm\n")
         for r in rss:
             fh.write("%.3f,%s,%s,%.2f\n" % r)
-    # the `los` column: the same code as tools/sim/run.sh --truth-los-only, on
+    # the `los` column: the same code as scripts/sim/run.sh --truth-los-only, on
     # the rows and positions as written (the replay's positions)
     truth_los.print_shares(name, truth_los.add_los_column(out, scene.mi_scene))
     print("wrote %s: %d radios (%d relays dropped), %d scans, %d RSS reports, %.0f s (ray tracing %.0f s)"

@@ -16,7 +16,7 @@ mkdir -p "$root/build"
 
 echo "== propeml: core tests under ASan + UBSan (build/asan)"
 PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features propeml_eval" \
-  "$root/tools/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF >"$root/build/asan-build.log" 2>&1 || {
   tail -50 "$root/build/asan-build.log"; echo "ASan build failed"; exit 1; }
 export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
@@ -26,14 +26,14 @@ export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 
 echo "== propeml: fuzz targets, ${PROPEML_FUZZ_SECONDS:-20} s each on their seed corpus (build/fuzz)"
 stage_start=$SECONDS
-PROPEML_FUZZ_FRESH=1 "$root/tools/fuzz.sh" all "${PROPEML_FUZZ_SECONDS:-20}" >"$root/build/fuzz-run.log" 2>&1 || {
+PROPEML_FUZZ_FRESH=1 "$root/scripts/fuzz.sh" all "${PROPEML_FUZZ_SECONDS:-20}" >"$root/build/fuzz-run.log" 2>&1 || {
   tail -60 "$root/build/fuzz-run.log"; echo "fuzz stage failed (inputs in build/fuzz/artifacts/)"; exit 1; }
 tail -7 "$root/build/fuzz-run.log"
 echo "fuzz stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: core concurrency tests under ThreadSanitizer (build/tsan)"
 stage_start=$SECONDS
-PROPEML_BUILD_TARGETS="propeml_core_tests" "$root/tools/build.sh" "$root/build/tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+PROPEML_BUILD_TARGETS="propeml_core_tests" "$root/scripts/build.sh" "$root/build/tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$root/build/tsan-build.log" 2>&1 || {
   tail -50 "$root/build/tsan-build.log"; echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
@@ -44,7 +44,7 @@ tail -2 "$root/build/tsan-tests.log"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: all tests (build-release)"
-"$root/tools/build.sh" "$root/build-release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
+"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
   tail -50 "$root/build/release-build.log"; echo "Release build failed"; exit 1; }
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure

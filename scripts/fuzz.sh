@@ -2,7 +2,7 @@
 # Runs the libFuzzer targets of test/fuzz (clang, ASan + UBSan + coverage) in
 # build/fuzz (built first, after installing any missing Debian package).
 #
-#   tools/fuzz.sh TARGET|all SECONDS [libFuzzer options...]
+#   scripts/fuzz.sh TARGET|all SECONDS [libFuzzer options...]
 #
 # TARGET: fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2
 # fuzz_link_query, or `all` (one after the other, SECONDS each). Each run
@@ -13,25 +13,25 @@
 # the input is written to build/fuzz/artifacts/ (replay: the target binary
 # with the file as its argument). The last lines give per target the
 # executions, libFuzzer's coverage (cov: edges, ft: features) and corpus.
-#   PROPEML_FUZZ_NO_BUILD=1  use the binaries as built (tools/test.sh builds them)
+#   PROPEML_FUZZ_NO_BUILD=1  use the binaries as built (scripts/test.sh builds them)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 all_targets=(fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2 fuzz_link_query)
 if [ $# -lt 2 ]; then
-  echo "usage: tools/fuzz.sh TARGET|all SECONDS [libFuzzer options...]  (targets: ${all_targets[*]})" >&2
+  echo "usage: scripts/fuzz.sh TARGET|all SECONDS [libFuzzer options...]  (targets: ${all_targets[*]})" >&2
   exit 2
 fi
 target=$1 seconds=$2
 shift 2
 if [ "$target" = all ]; then targets=("${all_targets[@]}"); else targets=("$target"); fi
 for t in "${targets[@]}"; do
-  [[ " ${all_targets[*]} " == *" $t "* ]] || { echo "tools/fuzz.sh: unknown target '$t' (targets: ${all_targets[*]})" >&2; exit 2; }
+  [[ " ${all_targets[*]} " == *" $t "* ]] || { echo "scripts/fuzz.sh: unknown target '$t' (targets: ${all_targets[*]})" >&2; exit 2; }
 done
-[[ "$seconds" =~ ^[1-9][0-9]*$ ]] || { echo "tools/fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2; }
+[[ "$seconds" =~ ^[1-9][0-9]*$ ]] || { echo "scripts/fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2; }
 
 build=$root/build/fuzz
 if [ "${PROPEML_FUZZ_NO_BUILD:-0}" != 1 ]; then
-  PROPEML_BUILD_TARGETS="${targets[*]}" "$root/tools/build.sh" "$build" \
+  PROPEML_BUILD_TARGETS="${targets[*]}" "$root/scripts/build.sh" "$build" \
     -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DPROPEML_BUILD_FUZZ=ON -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$build-build.log" 2>&1 || {
     tail -50 "$build-build.log"; echo "fuzz build failed (log: $build-build.log)"; exit 1; }

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# tools/rviz_screenshot.sh OUT.png [BUILD_DIR]
+# scripts/rviz_screenshot.sh OUT.png [BUILD_DIR]
 #
 # Headless end to end: the bundled urban mission (first 90 s) played into
 # propeml_node, shown by rviz with rviz/propeml.rviz on a private Xvfb, and a
@@ -52,7 +52,7 @@ for f in devel/setup.bash devel/lib/propeml/propeml_node devel/lib/propeml/missi
   [[ -e $BUILD_DIR/$f ]] || die2 "$BUILD_DIR/$f is missing (build propeml_node and mission_to_bag there first)"
 done
 for t in roscore roslaunch rosbag rostopic rosparam rviz Xvfb import python3; do
-  command -v "$t" >/dev/null || die2 "$t not found (tools/install_deps.sh installs it)"
+  command -v "$t" >/dev/null || die2 "$t not found (scripts/install_deps.sh installs it)"
 done
 [[ -f $RVIZ_CONFIG ]] || die2 "$RVIZ_CONFIG is missing"
 [[ -d $MISSION ]] || die2 "$MISSION is missing"

@@ -3,8 +3,8 @@
 # benchmarks, demo). Idempotent: packages already installed are skipped, and
 # nothing is downloaded when everything is present.
 #
-#   tools/install_deps.sh            # everything
-#   PROPEML_DEPS_QUIET=1 tools/...   # less output
+#   scripts/install_deps.sh            # everything
+#   PROPEML_DEPS_QUIET=1 scripts/...   # less output
 set -euo pipefail
 
 PKGS=(
@@ -36,7 +36,7 @@ PKGS=(
   clang libclang-rt-14-dev libyaml-cpp-dev
   # visualisation (rviz under Xvfb, screenshots)
   rviz xvfb xauth imagemagick
-  # mission simulator (tools/sim): Dr.Jit CPU backend (LLVM 15 crashes it), venv
+  # mission simulator (scripts/sim): Dr.Jit CPU backend (LLVM 15 crashes it), venv
   libllvm19 python3-venv
 )
 

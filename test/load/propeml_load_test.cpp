@@ -8,7 +8,7 @@
 // node's status, with a timeout) until every published scan is accounted for
 // or integration stopped progressing, and prints the figures.
 //
-// Run `propeml_load_test --help` for the options. tools/load_test.sh starts a
+// Run `propeml_load_test --help` for the options. scripts/load_test.sh starts a
 // private roscore and the node and runs this.
 
 #include <propeml/NodeStatus.h>
@@ -47,12 +47,12 @@
 #include "propeml/occupancy_map.h"
 #include "propeml/ros/conversions.h"
 #include "propeml/synthetic.h"
-#include "cli.h"
+#include "../../src/tools/cli.h"  // the tools' shared CLI11 setup
 
 namespace {
 
 const char* kDescription =
-    "Load generator and meter for propeml_node (needs a roscore and the node; tools/load_test.sh starts both).";
+    "Load generator and meter for propeml_node (needs a roscore and the node; scripts/load_test.sh starts both).";
 
 struct Options {
   int robots = 3;

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Configures and builds propeml (Release) in a build folder, after installing
 # any missing Debian package.
-#   tools/build.sh [BUILD_DIR] [extra cmake arguments...]
+#   scripts/build.sh [BUILD_DIR] [extra cmake arguments...]
 # The default BUILD_DIR is build-release/: rosrun ignores executables below
 # <package>/build/, so the Release build (the one to rosrun) must not live
-# there; the sanitizer builds of tools/test.sh do (build/asan, build/tsan).
+# there; the sanitizer builds of scripts/test.sh do (build/asan, build/tsan).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-"$root/tools/install_deps.sh"
+"$root/scripts/install_deps.sh"
 build=${1:-$root/build-release}
 shift || true
 # Debian's ROS (ROS_DISTRO=Debian); catkin_pkg lives in Debian's python3, not pyenv's.

@@ -1,4 +1,4 @@
-# Robots and radios of tools/load_test.sh (propeml_load_test's defaults):
+# Robots and radios of scripts/load_test.sh (propeml_load_test's defaults):
 # three tf robots whose pose is map -> robotK/lidar (the LiDAR frame: the
 # load test publishes that transform at every scan) and a static base at the
 # tunnel's mouth. Loaded into the node's namespace after config/propeml.yaml.
