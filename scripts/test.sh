@@ -20,6 +20,8 @@ PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features pro
   -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF >"$root/build/asan-build.log" 2>&1 || {
   tail -50 "$root/build/asan-build.log"; echo "ASan build failed"; exit 1; }
 export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
+# fontconfig (via Cairo) keeps its font cache for the life of the process: not a leak of ours.
+export LSAN_OPTIONS="suppressions=$root/test/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 # pipefail: a failing ctest fails this script even though tail succeeds.
 (cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure -R '^core\.' | tail -4)
