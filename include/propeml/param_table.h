@@ -140,7 +140,8 @@ using ParamTable = std::vector<ParamDecl<P>>;
 /// The table of P; defined (specialised) for every Params struct of the
 /// core in param_table.cpp: MapParams, FeatureParams, TrackParams,
 /// ReplayParams, MlpParams, LearningParams, UncertaintyParams,
-/// SignalMapParams, TopViewParams.
+/// SignalMapParams, TopViewParams, RadioGraphParams, CellGraphParams,
+/// RelayAdviceParams (and the ROS wrapper's DiagnosticsParams).
 template <class P>
 const ParamTable<P>& paramTable();
 

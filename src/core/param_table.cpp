@@ -9,6 +9,8 @@
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
 #include "propeml/prediction.h"
+#include "propeml/radio_graph.h"
+#include "propeml/relay_planning.h"
 #include "propeml/replay.h"
 #include "propeml/signal_map.h"
 #include "propeml/top_view.h"
@@ -264,6 +266,52 @@ const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
        "Online recalibration of p_link at signal_map/connectivity_threshold_dbm, step per sample; 0: the Gaussian's "
        "probability",
        ""},
+  };
+  return t;
+}
+
+template <>
+const ParamTable<RadioGraphParams>& paramTable<RadioGraphParams>() {
+  using P = RadioGraphParams;
+  static const ParamTable<P> t = {
+      {"connectivity_threshold_dbm", &P::connectivity_threshold_dbm, R::closed(-200.0, 50.0), "dBm",
+       "A link is up when its RSS is at least this (both directions)", ""},
+      {"measurement_window_s", &P::measurement_window_s, R::closed(0.0, 3600.0), "s",
+       "RSS reports of a pair newer than this count for its edge", ""},
+      {"measurement_std_db", &P::measurement_std_db, R::leftOpen(0.0, 50.0), "dB", "Noise of one RSS report", ""},
+      {"min_p_link", &P::min_p_link, R::rightOpen(0.0, 1.0), "", "Edges less probable than this are left out of paths",
+       ""},
+  };
+  return t;
+}
+
+template <>
+const ParamTable<CellGraphParams>& paramTable<CellGraphParams>() {
+  using P = CellGraphParams;
+  static const ParamTable<P> t = {
+      {"resolution_m", &P::resolution_m, R::leftOpen(0.0, 20.0), "m", "Cell edge (signal_map.resolution_m)", ""},
+      {"max_step_m", &P::max_step_m, R::leftOpen(0.0, 10.0), "m",
+       "Largest height difference between neighbouring cells a robot drives", ""},
+      {"snap_distance_m", &P::snap_distance_m, R::leftOpen(0.0, 100.0), "m",
+       "A query position is snapped to the nearest cell within this", ""},
+  };
+  return t;
+}
+
+template <>
+const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
+  using P = RelayAdviceParams;
+  static const ParamTable<P> t = {
+      {"p_drop", &P::p_drop, R::leftOpen(0.0, 1.0), "", "A relay is dropped only where its own connection is at least this",
+       ""},
+      {"p_min", &P::p_min, R::leftOpen(0.0, 1.0), "", "A cell counts as connected at this probability", ""},
+      {"p_keep", &P::p_keep, R::leftOpen(0.0, 1.0), "",
+       "Above this the robot's own connection is comfortable: keep exploring (>= p_drop)", ""},
+      {"max_candidates", &P::max_candidates, R::closed(1, 10000), "", "Candidate drop cells evaluated", ""},
+      {"max_link_distance_m", &P::max_link_distance_m, R::leftOpen(0.0, 1e4), "m",
+       "Cells farther than this from a candidate are not counted as covered by it", ""},
+      {"goal_radius_m", &P::goal_radius_m, R::leftOpen(0.0, 1000.0), "m",
+       "With goals: the cells within this of a goal are what should stay connected", ""},
   };
   return t;
 }

@@ -1,5 +1,8 @@
 #include "propeml/radio_graph.h"
 
+#include "propeml/param_table.h"
+#include "propeml/prediction.h"
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -22,29 +25,14 @@ const char* toString(RadioVertexKind k) {
   return "?";
 }
 
-void RadioGraphParams::validate() const {
-  if (!(connectivity_threshold_dbm >= -200.0 && connectivity_threshold_dbm <= 50.0)) {
-    throw paramError("radio_graph.connectivity_threshold_dbm", connectivity_threshold_dbm,
-                     "must be in [-200, 50] dBm");
-  }
-  if (!(measurement_window_s >= 0.0 && measurement_window_s <= 3600.0)) {
-    throw paramError("radio_graph.measurement_window_s", measurement_window_s, "must be in [0, 3600] s");
-  }
-  if (!(measurement_std_db > 0.0 && measurement_std_db <= 50.0)) {
-    throw paramError("radio_graph.measurement_std_db", measurement_std_db, "must be in (0, 50] dB");
-  }
-  if (!(min_p_link >= 0.0 && min_p_link < 1.0)) {
-    throw paramError("radio_graph.min_p_link", min_p_link, "must be in [0, 1)");
-  }
-}
+void RadioGraphParams::validate() const { checkRanges(*this, "radio_graph."); }  // param_table.cpp
 
 double linkUpProbability(double rss_dbm, double std_db, double threshold_dbm) {
   if (std::isnan(rss_dbm) || std::isnan(threshold_dbm)) return 0.0;
   if (rss_dbm == std::numeric_limits<double>::infinity()) return 1.0;
   if (rss_dbm == -std::numeric_limits<double>::infinity()) return 0.0;
   if (!(std_db > 0.0) || !std::isfinite(std_db)) return rss_dbm >= threshold_dbm ? 1.0 : 0.0;
-  const double z = (rss_dbm - threshold_dbm) / std_db;
-  return std::clamp(0.5 * std::erfc(-z / std::sqrt(2.0)), 0.0, 1.0);
+  return std::clamp(normalCdf((rss_dbm - threshold_dbm) / std_db), 0.0, 1.0);
 }
 
 void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<RadioVertex>& vertices,

@@ -1,5 +1,7 @@
 #include "propeml/relay_planning.h"
 
+#include "propeml/param_table.h"
+
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -13,15 +15,6 @@ namespace propeml {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-void requireIn(const char* key, double v, double lo, double hi, bool lo_open, const char* unit) {
-  const bool ok = (lo_open ? v > lo : v >= lo) && v <= hi;
-  if (!ok) {
-    std::ostringstream req;
-    req << "must be in " << (lo_open ? "(" : "[") << lo << ", " << hi << "]" << unit;
-    throw paramError(key, v, req.str());
-  }
-}
 
 struct BinHash {
   std::size_t operator()(const std::pair<long, long>& b) const {
@@ -38,19 +31,11 @@ std::string formatPoint(const Eigen::Vector3d& p) {
 
 }  // namespace
 
-void CellGraphParams::validate() const {
-  requireIn("planning.resolution_m", resolution_m, 0.0, 20.0, true, " m");
-  requireIn("planning.max_step_m", max_step_m, 0.0, 10.0, true, " m");
-  requireIn("planning.snap_distance_m", snap_distance_m, 0.0, 100.0, true, " m");
-}
+void CellGraphParams::validate() const { checkRanges(*this, "planning."); }  // param_table.cpp
 
 void RelayAdviceParams::validate() const {
-  requireIn("relay_advice.p_drop", p_drop, 0.0, 1.0, true, "");
-  requireIn("relay_advice.p_min", p_min, 0.0, 1.0, true, "");
-  requireIn("relay_advice.p_keep", p_keep, p_drop, 1.0, false, " (and >= relay_advice.p_drop)");
-  requireIn("relay_advice.max_candidates", max_candidates, 1, 10000, false, "");
-  requireIn("relay_advice.max_link_distance_m", max_link_distance_m, 0.0, 1e4, true, " m");
-  requireIn("relay_advice.goal_radius_m", goal_radius_m, 0.0, 1000.0, true, " m");
+  checkRanges(*this, "relay_advice.");  // param_table.cpp
+  if (!(p_keep >= p_drop)) throw paramError("relay_advice.p_keep", p_keep, "must be >= relay_advice.p_drop");
 }
 
 const char* toString(RelayAction a) {

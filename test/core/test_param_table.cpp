@@ -15,6 +15,8 @@
 #include "propeml/online_learner.h"
 #include "propeml/param_table.h"
 #include "propeml/prediction.h"
+#include "propeml/radio_graph.h"
+#include "propeml/relay_planning.h"
 #include "propeml/replay.h"
 #include "propeml/signal_map.h"
 #include "propeml/top_view.h"
@@ -112,6 +114,9 @@ TEST(ParamTable, ValidateEnforcesEveryRange) {
   expectValidateEnforcesTheTable<MlpParams>("mlp.");
   expectValidateEnforcesTheTable<LearningParams>("learning.");
   expectValidateEnforcesTheTable<UncertaintyParams>("uncertainty.");
+  expectValidateEnforcesTheTable<RadioGraphParams>("radio_graph.");
+  expectValidateEnforcesTheTable<CellGraphParams>("planning.");
+  expectValidateEnforcesTheTable<RelayAdviceParams>("relay_advice.");
   expectValidateEnforcesTheTable<SignalMapParams>("signal_map.");
   expectValidateEnforcesTheTable<TopViewParams>("top_view.");
 }
