@@ -1,0 +1,136 @@
+#!/usr/bin/env bash
+# The long run (issue 13, not in CI): the bundled urban mission as a bag,
+# looped into propeml_node for an hour at a high rate. Every time the bag
+# starts again ROS time jumps back, which the node must notice (time_jumps).
+# Every minute the script samples the node's memory (VmRSS) and CPU time
+# from /proc and its counters from ~status; at the end it writes
+#   build/soak/soak.csv   one row per minute
+#   build/soak/soak.png   memory and map size over the run (gnuplot)
+# and prints a summary: memory at the start / after the map stopped growing
+# / at the end, its growth over the second half, scans dropped per cause,
+# time jumps, and the node's ERROR lines.
+#
+#   scripts/soak.sh                         # 60 min at 8x (the README's figures)
+#   PROPEML_SOAK_MINUTES=5 scripts/soak.sh  # a quick look
+# Environment: PROPEML_SOAK_MINUTES (60), PROPEML_SOAK_RATE (8),
+# PROPEML_SOAK_MISSION (data/missions/urban_seed1),
+# PROPEML_ROS_PORT (11621), PROPEML_SOAK_OUT (build/soak),
+# PROPEML_SOAK_NO_BUILD=1 (use build-release as it is).
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+minutes=${PROPEML_SOAK_MINUTES:-60}
+rate=${PROPEML_SOAK_RATE:-8}
+mission=${PROPEML_SOAK_MISSION:-$root/data/missions/urban_seed1}
+port=${PROPEML_ROS_PORT:-11621}
+out=${PROPEML_SOAK_OUT:-$root/build/soak}
+mkdir -p "$out"
+if [ "${PROPEML_SOAK_NO_BUILD:-0}" != 1 ]; then
+  "$root/scripts/build.sh" "$root/build-release" >"$out/build.log" 2>&1 || {
+    tail -50 "$out/build.log"; echo "build failed (log: $out/build.log)"; exit 1; }
+else
+  "$root/scripts/install_deps.sh" >/dev/null
+fi
+bin="$root/build-release/devel/lib/propeml"
+
+"$bin/mission_to_bag" "$mission" "$out/mission.bag" --params "$out/mission_robots.yaml" \
+  >"$out/mission_to_bag.log"
+set +u
+# shellcheck disable=SC1091
+source "$root/build-release/devel/setup.bash"
+set -u
+export ROS_MASTER_URI="http://localhost:$port" ROS_HOME="$out/ros_home"
+rm -rf "$ROS_HOME"
+if rosnode list >/dev/null 2>&1; then
+  echo "a ROS master already runs on port $port: set PROPEML_ROS_PORT to a free port"; exit 1
+fi
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null || true; done
+  for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+}
+trap cleanup EXIT
+roscore -p "$port" >"$out/roscore.log" 2>&1 &
+pids=($!)
+for _ in $(seq 1 100); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
+rosparam set /use_sim_time true
+roslaunch propeml propeml.launch robots_config:="$out/mission_robots.yaml" output:=screen >"$out/node.log" 2>&1 &
+pids=("$!" "${pids[@]}")
+node_pid=""
+for _ in $(seq 1 300); do
+  node_pid=$(pgrep -f "devel/lib/propeml/propeml_node" | head -1 || true)
+  [ -n "$node_pid" ] && rosservice list 2>/dev/null | grep -q /propeml/predict_rss && break
+  sleep 0.2
+done
+[ -n "$node_pid" ] || { echo "propeml_node did not start (log: $out/node.log)"; exit 1; }
+rosbag play --loop --clock --quiet --rate "$rate" "$out/mission.bag" >"$out/player.log" 2>&1 &
+pids=("$!" "${pids[@]}")
+hz=$(getconf CLK_TCK)
+fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received"
+echo "minute,wall_s,rss_mb,hwm_mb,cpu_s,${fields// /,}" >"$out/soak.csv"
+start=$(date +%s)
+echo "soak: $minutes min, bag looped at ${rate}x, node pid $node_pid; rows in $out/soak.csv"
+for m in $(seq 0 "$minutes"); do
+  # the sample of minute m is taken m minutes after the start
+  while [ $(( $(date +%s) - start )) -lt $(( m * 60 )) ]; do sleep 1; done
+  kill -0 "$node_pid" 2>/dev/null || { echo "soak: the node died at minute $m (log: $out/node.log)"; exit 1; }
+  rss_kb=$(awk '/^VmRSS:/ {print $2}' "/proc/$node_pid/status")
+  hwm_kb=$(awk '/^VmHWM:/ {print $2}' "/proc/$node_pid/status")
+  cpu_ticks=$(awk '{print $14 + $15}' "/proc/$node_pid/stat")
+  status=$(timeout 20 rostopic echo -n 1 /propeml/status 2>/dev/null || true)
+  row="$m,$(( $(date +%s) - start )),$(( rss_kb / 1024 )),$(( hwm_kb / 1024 )),$(( cpu_ticks / hz ))"
+  for f in $fields; do
+    v=$(awk -v k="$f:" '$1 == k {print $2; exit}' <<<"$status")
+    row="$row,${v:-}"
+  done
+  echo "$row" >>"$out/soak.csv"
+  echo "soak: $row"
+done
+
+# Plot: memory (left axis) and known voxels (right axis) per minute.
+gnuplot <<GP
+set terminal pngcairo size 900,500 font "DejaVu Sans,10" noenhanced
+set output "$out/soak.png"
+set datafile separator ","
+set title "propeml_node: $(basename "$mission") looped at ${rate}x for $minutes min"
+set xlabel "wall time [min]"
+set ylabel "resident memory [MB]"
+set y2label "known voxels [millions]"
+set ytics nomirror
+set y2tics
+set yrange [0:*]
+set y2range [0:*]
+set key bottom right
+set grid
+plot "$out/soak.csv" every ::1 using 1:3 with linespoints title "VmRSS [MB]", \
+     "" every ::1 using 1:(\$12/1e6) axes x1y2 with lines title "known voxels"
+GP
+
+/usr/bin/python3 - "$out/soak.csv" "$out/node.log" <<'PY'
+import csv, sys, re
+rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["scans_received"]]
+if len(rows) < 2:
+    sys.exit("soak: too few samples with a status")
+def f(r, k): return float(r[k])
+voxels = [f(r, "map_known_voxels") for r in rows]
+# the map stops growing: the first sample whose known voxels are >= 99 % of the last
+grown = next(i for i, v in enumerate(voxels) if v >= 0.99 * voxels[-1])
+half = rows[len(rows) // 2]
+last = rows[-1]
+mins = f(last, "minute") - f(half, "minute")
+growth = (f(last, "rss_mb") - f(half, "rss_mb")) / mins * 60 if mins > 0 else float("nan")
+log = open(sys.argv[2], errors="replace").read()
+errors = [l for l in log.splitlines() if "[ERROR]" in l]
+print(f"soak summary over {last['minute']} min ({last['wall_s']} s wall):")
+print(f"  memory: {rows[0]['rss_mb']} MB at minute {rows[0]['minute']}, {rows[grown]['rss_mb']} MB when the map "
+      f"stopped growing (minute {rows[grown]['minute']}), {last['rss_mb']} MB at the end, peak {last['hwm_mb']} MB")
+print(f"  memory growth over the second half: {growth:+.1f} MB per hour")
+print(f"  map: {voxels[-1]:.0f} known voxels; scans received {last['scans_received']}, integrated {last['scans_integrated']}")
+print(f"  dropped: no transform {last['scans_dropped_no_transform']}, queue full {last['scans_dropped_queue_full']}, "
+      f"bad {last['scans_dropped_bad']}; max integration lag {last['integration_lag_max_s']} s")
+print(f"  time jumps (bag loops): {last['time_jumps']}; learning updates {last['updates']}; "
+      f"signal-map refreshes {last['signal_map_refreshes']}; node CPU {last['cpu_s']} s")
+print(f"  node ERROR lines: {len(errors)}")
+for l in errors[:5]:
+    print("    " + re.sub(r"\x1b\[[0-9;]*m", "", l))
+PY
+echo "plot: $out/soak.png"
