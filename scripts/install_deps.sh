@@ -38,6 +38,8 @@ PKGS=(
   rviz xvfb xauth imagemagick
   # mission simulator (scripts/sim): Dr.Jit CPU backend (LLVM 15 crashes it), venv
   libllvm19 python3-venv
+  # the soak script's memory plot (scripts/soak.sh)
+  gnuplot-nox
 )
 
 missing=()
