@@ -13,7 +13,8 @@
 #   scripts/soak.sh                         # 60 min at 8x (the README's figures)
 #   PROPEML_SOAK_MINUTES=5 scripts/soak.sh  # a quick look
 # Environment: PROPEML_SOAK_MINUTES (60), PROPEML_SOAK_RATE (8),
-# PROPEML_SOAK_MISSION (data/missions/urban_seed1),
+# PROPEML_SOAK_MISSION (data/missions/urban_seed1), PROPEML_SOAK_CONFIG
+# (config/propeml.yaml),
 # PROPEML_ROS_PORT (11621), PROPEML_SOAK_OUT (build/soak),
 # PROPEML_SOAK_NO_BUILD=1 (use build-release as it is).
 set -euo pipefail
@@ -21,6 +22,7 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 minutes=${PROPEML_SOAK_MINUTES:-60}
 rate=${PROPEML_SOAK_RATE:-8}
 mission=${PROPEML_SOAK_MISSION:-$root/data/missions/urban_seed1}
+config=${PROPEML_SOAK_CONFIG:-$root/config/propeml.yaml}
 port=${PROPEML_ROS_PORT:-11621}
 out=${PROPEML_SOAK_OUT:-$root/build/soak}
 mkdir -p "$out"
@@ -53,7 +55,7 @@ roscore -p "$port" >"$out/roscore.log" 2>&1 &
 pids=($!)
 for _ in $(seq 1 100); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
 rosparam set /use_sim_time true
-roslaunch propeml propeml.launch robots_config:="$out/mission_robots.yaml" output:=screen >"$out/node.log" 2>&1 &
+roslaunch propeml propeml.launch config:="$config" robots_config:="$out/mission_robots.yaml" output:=screen >"$out/node.log" 2>&1 &
 pids=("$!" "${pids[@]}")
 node_pid=""
 for _ in $(seq 1 300); do
