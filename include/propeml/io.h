@@ -16,9 +16,9 @@ namespace propeml {
 /// drops and counts them).
 Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path);
 
-/// Writes points as a binary PCD file (fields x y z). Returns an error
-/// message on failure, empty on success.
-std::string savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points);
+/// Writes points as a binary PCD file (fields x y z), atomically (temp +
+/// rename). Fails with "<path>: cannot write PCD file".
+Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points);
 
 /// A CSV table with a header row. Columns are addressed by name, so column
 /// order is free and extra columns are ignored. Cells are separated by
@@ -36,8 +36,9 @@ class CsvTable {
   const std::string& name() const { return name_; }
   std::size_t rows() const { return cells_.size(); }
   bool has(const std::string& column) const { return index_.count(column) > 0; }
-  /// Fails naming the file and the missing columns.
-  std::string requireColumns(const std::vector<std::string>& columns) const;
+  /// Fails naming the file and the missing columns:
+  /// "<path>: missing column(s): c, d".
+  Expected<void> requireColumns(const std::vector<std::string>& columns) const;
   /// Line number in the file (1-based) of data row r.
   int line(std::size_t r) const { return lines_[r]; }
   /// Cell text; `column` must exist (requireColumns first).
@@ -54,8 +55,8 @@ class CsvTable {
 
 /// Writes `bytes` to `path` atomically: to `path`.tmp, then renamed over
 /// `path` (a reader never sees half a file; the old file stays on failure).
-/// "" or "<path>: cannot write" / "<path>: cannot replace".
-std::string writeFileAtomically(const std::string& path, const std::string& bytes);
+/// Fails with "<path>: cannot write" / "<path>: cannot replace".
+Expected<void> writeFileAtomically(const std::string& path, const std::string& bytes);
 
 /// Directory part of a path ("" -> ".").
 std::string parentDirectory(const std::string& path);

@@ -119,7 +119,8 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
 
 /// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link`
 /// (connected: 0/1; p_link to 4 decimals), one row per cell, atomically
-/// (temp file + rename). Returns "" or an error.
-std::string writeSignalMapCsv(const std::string& path, const SignalMap& m);
+/// (temp file + rename). Fails naming the path (it cannot be written, or a
+/// radio id holds a comma or a line break).
+Expected<void> writeSignalMapCsv(const std::string& path, const SignalMap& m);
 
 }  // namespace propeml

@@ -90,9 +90,9 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
 /// only. An error for bad params or when Cairo fails (e.g. out of memory).
 Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p);
 
-/// renderTopViewPng written to `path` atomically (temp + rename). Returns ""
-/// or an error (naming the path when it cannot be written).
-std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
-                            const TopViewParams& p);
+/// renderTopViewPng written to `path` atomically (temp + rename). Fails as
+/// renderTopViewPng does, or naming the path when it cannot be written.
+Expected<void> writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
+                               const TopViewParams& p);
 
 }  // namespace propeml

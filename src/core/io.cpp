@@ -293,19 +293,19 @@ Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
   return points;
 }
 
-std::string savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points) {
+Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points) {
   const std::string tmp = path + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return path + ": cannot write PCD file";
+    if (!out) return Expected<void>::failure(path + ": cannot write PCD file");
     out << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
            "COUNT 1 1 1\nWIDTH "
         << points.size() << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << points.size() << "\nDATA binary\n";
     for (const auto& p : points) out.write(reinterpret_cast<const char*>(p.data()), 3 * sizeof(float));
-    if (!out.flush()) return path + ": cannot write PCD file";
+    if (!out.flush()) return Expected<void>::failure(path + ": cannot write PCD file");
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot write PCD file";
-  return "";
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) return Expected<void>::failure(path + ": cannot write PCD file");
+  return Expected<void>::success();
 }
 
 namespace {
@@ -370,12 +370,13 @@ Expected<CsvTable> CsvTable::parse(const std::string& text, const std::string& n
   return t;
 }
 
-std::string CsvTable::requireColumns(const std::vector<std::string>& columns) const {
+Expected<void> CsvTable::requireColumns(const std::vector<std::string>& columns) const {
   std::string missing;
   for (const auto& c : columns) {
     if (!has(c)) missing += (missing.empty() ? "" : ", ") + c;
   }
-  return missing.empty() ? "" : name_ + ": missing column(s): " + missing;
+  if (!missing.empty()) return Expected<void>::failure(name_ + ": missing column(s): " + missing);
+  return Expected<void>::success();
 }
 
 const std::string& CsvTable::text(std::size_t r, const std::string& column) const {
@@ -409,24 +410,24 @@ std::string joinPath(const std::string& directory, const std::string& relative) 
   return directory + "/" + relative;
 }
 
-std::string writeFileAtomically(const std::string& path, const std::string& bytes) {
+Expected<void> writeFileAtomically(const std::string& path, const std::string& bytes) {
   const std::string tmp = path + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) return path + ": cannot write";
+    if (!out) return Expected<void>::failure(path + ": cannot write");
     out.write(bytes.data(), std::streamsize(bytes.size()));
     out.flush();
     if (!out) {
       out.close();
       std::remove(tmp.c_str());
-      return path + ": cannot write";
+      return Expected<void>::failure(path + ": cannot write");
     }
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     std::remove(tmp.c_str());
-    return path + ": cannot replace";
+    return Expected<void>::failure(path + ": cannot replace");
   }
-  return "";
+  return Expected<void>::success();
 }
 
 }  // namespace propeml

@@ -101,8 +101,7 @@ Expected<std::map<std::string, std::pair<std::string, int>>> readFlatYaml(const 
 Expected<CsvTable> readTable(const std::string& path, const std::vector<std::string>& columns) {
   auto t = CsvTable::read(path);
   if (!t) return t;
-  const std::string missing = t->requireColumns(columns);
-  if (!missing.empty()) return Expected<CsvTable>::failure(missing);
+  if (const Expected<void> st = t->requireColumns(columns); !st) return Expected<CsvTable>::failure(st.error());
   return t;
 }
 

@@ -175,7 +175,7 @@ class ConventionalModel : public PathLossModel {
       out << "\n";
     }
     out << "end\n";
-    return writeFileAtomically(path, out.str());
+    return writeFileAtomically(path, out.str()).error();
   }
 
   /// Reads the fitted lines from a stream positioned after the model line.
@@ -339,7 +339,7 @@ class MlpModel : public PathLossModel {
     std::ostringstream out;
     writeHeader(out, name_, uncertainty_);
     mlp_.write(out);
-    return writeFileAtomically(path, out.str());
+    return writeFileAtomically(path, out.str()).error();
   }
 
   const Mlp& mlp() const { return mlp_; }

@@ -29,20 +29,21 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-/// Checks the params and their fit to the map; "" or the message.
-std::string checkParams(const OccupancyMap& map, const SignalMapParams& p) {
+/// Checks the params and their fit to the map (a ParamError's message as an
+/// error: computeSignalMap takes params from a service request too).
+Expected<void> checkParams(const OccupancyMap& map, const SignalMapParams& p) {
   try {
     p.validate();
   } catch (const ParamError& e) {
-    return e.what();
+    return Expected<void>::failure(e.what());
   }
   // A small tolerance: 0.5 must accept a map resolution stored as 0.5000000001.
   if (p.resolution_m < map.resolution() * (1.0 - 1e-9)) {
     std::ostringstream req;
     req << "must be >= the map resolution (" << map.resolution() << " m)";
-    return paramError("signal_map.resolution_m", p.resolution_m, req.str()).what();
+    return Expected<void>::failure(paramError("signal_map.resolution_m", p.resolution_m, req.str()).what());
   }
-  return "";
+  return Expected<void>::success();
 }
 
 using BinIndex = std::array<std::int64_t, 3>;
@@ -137,7 +138,7 @@ Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, c
                                                       bool* truncated) {
   using Result = Expected<std::vector<Eigen::Vector3d>>;
   if (truncated) *truncated = false;
-  if (const std::string e = checkParams(map, p); !e.empty()) return Result::failure(e);
+  if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
   auto cells = allCells(map, p);
   if (!cells) return cells;
   if (cells->size() > p.max_cells) {
@@ -194,7 +195,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
                                      const SignalMapParams& p) {
   using Result = Expected<SignalMap>;
   const auto start = Clock::now();
-  if (const std::string e = checkParams(map, p); !e.empty()) return Result::failure(e);
+  if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
   if (radios.empty()) return Result::failure("signal map: no static radio");
   for (const StaticRadio& r : radios) {
     if (!r.position.allFinite()) return Result::failure("signal map: radio '" + r.id + "' has a non-finite position");
@@ -295,10 +296,11 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   return out;
 }
 
-std::string writeSignalMapCsv(const std::string& path, const SignalMap& m) {
+Expected<void> writeSignalMapCsv(const std::string& path, const SignalMap& m) {
   for (const StaticRadio& r : m.radios) {
     if (r.id.find_first_of(",\n\r") != std::string::npos) {
-      return path + ": radio id '" + r.id + "' cannot be written to CSV (contains a comma or a line break)";
+      return Expected<void>::failure(path + ": radio id '" + r.id +
+                                     "' cannot be written to CSV (contains a comma or a line break)");
     }
   }
   std::ostringstream out;

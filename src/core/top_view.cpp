@@ -617,10 +617,10 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
   return png;
 }
 
-std::string writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
-                            const TopViewParams& p) {
+Expected<void> writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
+                               const TopViewParams& p) {
   const Expected<std::string> png = renderTopViewPng(map, signal, p);
-  if (!png) return png.error();
+  if (!png) return Expected<void>::failure(png.error());
   return writeFileAtomically(path, png.value());
 }
 

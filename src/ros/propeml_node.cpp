@@ -87,17 +87,17 @@ void PropemlNode::shutdown() {
     error("propeml: no signal map to write (none computed: no static radio or no map)");
   } else if (m) {
     if (!p.shutdown_top_view_png.empty()) {
-      const std::string err = writeTopViewPng(p.shutdown_top_view_png, ctx_.map, *m, p.top_view);
-      if (err.empty()) {
+      const Expected<void> written = writeTopViewPng(p.shutdown_top_view_png, ctx_.map, *m, p.top_view);
+      if (written) {
         info("propeml: signal map top view written to " + p.shutdown_top_view_png + " (" +
              std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) + " radios)");
       } else {
-        error("propeml: top view not written: " + err);
+        error("propeml: top view not written: " + written.error());
       }
     }
     if (!p.shutdown_signal_map_csv.empty()) {
-      const std::string err = writeSignalMapCsv(p.shutdown_signal_map_csv, *m);
-      if (!err.empty()) error("propeml: signal map CSV not written: " + err);
+      const Expected<void> written = writeSignalMapCsv(p.shutdown_signal_map_csv, *m);
+      if (!written) error("propeml: signal map CSV not written: " + written.error());
     }
   }
 }

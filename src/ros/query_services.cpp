@@ -175,13 +175,13 @@ bool QueryServices::saveSignalMap(propeml::SaveSignalMap::Request& req, propeml:
                     fmt(ctx_.params.signal_map.refresh_period_s, 1) + " s)";
       return true;
     }
-    std::string err;
-    if (!req.png_path.empty()) err = writeTopViewPng(req.png_path, ctx_.map, *m, ctx_.params.top_view);
-    if (err.empty() && !req.csv_path.empty()) err = writeSignalMapCsv(req.csv_path, *m);
-    res.success = err.empty();
-    res.message = err.empty() ? std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) +
-                                    " radios, computed in " + fmt(m->compute_s, 3) + " s"
-                              : err;
+    Expected<void> written;
+    if (!req.png_path.empty()) written = writeTopViewPng(req.png_path, ctx_.map, *m, ctx_.params.top_view);
+    if (written && !req.csv_path.empty()) written = writeSignalMapCsv(req.csv_path, *m);
+    res.success = written.ok();
+    res.message = written ? std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) +
+                                " radios, computed in " + fmt(m->compute_s, 3) + " s"
+                          : written.error();
     return true;
   });
 }

@@ -138,8 +138,9 @@ std::vector<ScanFile> readScansCsv(const std::string& path) {
   auto table = propeml::CsvTable::read(path);
   if (!table) fail(table.error());
   const auto& t = table.value();
-  const std::string missing = t.requireColumns({"origin_x_m", "origin_y_m", "origin_z_m", "file"});
-  if (!missing.empty()) fail(missing);
+  if (const propeml::Expected<void> st = t.requireColumns({"origin_x_m", "origin_y_m", "origin_z_m", "file"}); !st) {
+    fail(st.error());
+  }
   std::vector<ScanFile> scans;
   const std::string dir = propeml::parentDirectory(path);
   for (std::size_t r = 0; r < t.rows(); ++r) {
@@ -160,8 +161,7 @@ std::vector<Link> readLinksCsv(const std::string& path) {
   if (!table) fail(table.error());
   const auto& t = table.value();
   const std::vector<std::string> cols = {"tx_x_m", "tx_y_m", "tx_z_m", "rx_x_m", "rx_y_m", "rx_z_m"};
-  const std::string missing = t.requireColumns(cols);
-  if (!missing.empty()) fail(missing);
+  if (const propeml::Expected<void> st = t.requireColumns(cols); !st) fail(st.error());
   std::vector<Link> links;
   for (std::size_t r = 0; r < t.rows(); ++r) {
     double v[6];
@@ -196,8 +196,7 @@ void writeScanFiles(const std::string& dir, const std::vector<ScanFile>& scans,
   for (std::size_t i = 0; i < scans.size(); ++i) {
     char name[64];
     std::snprintf(name, sizeof(name), "clouds/scan_%04zu.pcd", i);
-    const std::string err = propeml::savePcd(dir + "/" + name, clouds[i]);
-    if (!err.empty()) fail(err);
+    if (const propeml::Expected<void> st = propeml::savePcd(dir + "/" + name, clouds[i]); !st) fail(st.error());
     csv << std::setprecision(9) << double(i) << ",robot1," << scans[i].origin.x() << "," << scans[i].origin.y() << ","
         << scans[i].origin.z() << "," << name << "\n";
   }

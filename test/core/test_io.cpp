@@ -20,7 +20,7 @@ TEST(CsvTable, ColumnsByNameInAnyOrderExtrasIgnored) {
   auto t = CsvTable::parse("# comment\nb, a ,extra\n1, 2.5, x\n\n-3e2,4,y\n", "t.csv");
   ASSERT_TRUE(t) << t.error();
   EXPECT_EQ(t->rows(), 2u);
-  EXPECT_TRUE(t->requireColumns({"a", "b"}).empty());
+  EXPECT_TRUE(t->requireColumns({"a", "b"}).ok());
   EXPECT_EQ(t->number(0, "a").value(), 2.5);
   EXPECT_EQ(t->number(1, "b").value(), -300.0);
   EXPECT_EQ(t->line(1), 5);
@@ -30,7 +30,7 @@ TEST(CsvTable, ColumnsByNameInAnyOrderExtrasIgnored) {
 TEST(CsvTable, ErrorsNameFileLineAndColumn) {
   auto missing = CsvTable::parse("a,b\n1,2\n", "m.csv");
   ASSERT_TRUE(missing);
-  EXPECT_EQ(missing->requireColumns({"a", "c", "d"}), "m.csv: missing column(s): c, d");
+  EXPECT_EQ(missing->requireColumns({"a", "c", "d"}).error(), "m.csv: missing column(s): c, d");
 
   auto bad = CsvTable::parse("a,b\n1,2\n1,zz\n3,nan\n4,\n", "bad.csv");
   ASSERT_TRUE(bad);
@@ -63,15 +63,15 @@ TEST(Pcd, RoundTrip) {
   const auto tmp = tempDir();
   const std::string& dir = tmp.path();
   std::vector<Eigen::Vector3f> pts = {{1.5f, -2.25f, 3.0f}, {0, 0, 0}, {100.125f, 7, -1}};
-  ASSERT_EQ(savePcd(dir + "/b.pcd", pts), "");
+  ASSERT_EQ(savePcd(dir + "/b.pcd", pts).error(), "");
   auto b = loadPcd(dir + "/b.pcd");
   ASSERT_TRUE(b) << b.error();
   EXPECT_EQ(b.value(), pts);
-  ASSERT_EQ(savePcd(dir + "/empty.pcd", {}), "");
+  ASSERT_EQ(savePcd(dir + "/empty.pcd", {}).error(), "");
   auto e = loadPcd(dir + "/empty.pcd");
   ASSERT_TRUE(e) << e.error();
   EXPECT_TRUE(e->empty());
-  EXPECT_NE(savePcd("/nonexistent/dir/x.pcd", pts), "");
+  EXPECT_EQ(savePcd("/nonexistent/dir/x.pcd", pts).error(), "/nonexistent/dir/x.pcd: cannot write PCD file");
 }
 
 TEST(Pcd, AsciiWithNaNAndExtraFields) {

@@ -44,7 +44,7 @@ struct Fixture {
     put("scans.csv", scans);
     put("rss.csv", rss);
     ::mkdir((dir + "/clouds").c_str(), 0755);
-    for (const auto& [name, pts] : clouds) EXPECT_EQ(savePcd(dir + "/" + name, pts), "");
+    for (const auto& [name, pts] : clouds) EXPECT_EQ(savePcd(dir + "/" + name, pts).error(), "");
     return dir;
   }
 };

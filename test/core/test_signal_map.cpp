@@ -522,11 +522,11 @@ TEST(SignalMapCsv, WritesEveryCellAtomically) {
   const auto tmp = test::tempDir();
   const std::string& dir = tmp.path();
   const std::string path = dir + "/signal_map.csv";
-  ASSERT_EQ(writeSignalMapCsv(path, *sm), "");
+  ASSERT_EQ(writeSignalMapCsv(path, *sm).error(), "");
   EXPECT_FALSE(std::ifstream(path + ".tmp").good());
   auto t = CsvTable::read(path);
   ASSERT_TRUE(t) << t.error();
-  ASSERT_EQ(t->requireColumns({"x_m", "y_m", "z_m", "rss_dbm", "best_radio_id", "connected"}), "");
+  ASSERT_EQ(t->requireColumns({"x_m", "y_m", "z_m", "rss_dbm", "best_radio_id", "connected"}).error(), "");
   ASSERT_EQ(t->rows(), sm->cells.size());
   for (std::size_t i = 0; i < t->rows(); ++i) {
     const SignalCell& c = sm->cells[i];
@@ -536,11 +536,11 @@ TEST(SignalMapCsv, WritesEveryCellAtomically) {
     EXPECT_EQ(t->text(i, "best_radio_id"), sm->radios[std::size_t(c.best_radio)].id);
     EXPECT_EQ(t->text(i, "connected"), c.connected ? "1" : "0");
   }
-  const std::string err = writeSignalMapCsv("/nonexistent_propeml_dir/signal_map.csv", *sm);
+  const std::string err = writeSignalMapCsv("/nonexistent_propeml_dir/signal_map.csv", *sm).error();
   EXPECT_NE(err.find("/nonexistent_propeml_dir/signal_map.csv"), std::string::npos) << err;
   SignalMap bad = *sm;
   bad.radios[0].id = "a,b";
-  EXPECT_NE(writeSignalMapCsv(path, bad), "");
+  EXPECT_NE(writeSignalMapCsv(path, bad).error().find("radio id 'a,b' cannot be written"), std::string::npos);
 }
 
 // p_link of a cell: the largest link probability over the radios (the
@@ -582,10 +582,10 @@ TEST(ComputeSignalMap, PLinkIsTheBestRadiosLinkProbability) {
   EXPECT_GT(unsure, 0u);  // the link's end is uncertain over a few metres
   const auto tmp = test::tempDir();
   const std::string path = tmp.path() + "/signal_map.csv";
-  ASSERT_EQ(writeSignalMapCsv(path, *sm), "");
+  ASSERT_EQ(writeSignalMapCsv(path, *sm).error(), "");
   auto t = CsvTable::read(path);
   ASSERT_TRUE(t) << t.error();
-  ASSERT_EQ(t->requireColumns({"rss_std_db", "p_link"}), "");
+  ASSERT_EQ(t->requireColumns({"rss_std_db", "p_link"}).error(), "");
   for (std::size_t i = 0; i < t->rows(); ++i) {
     EXPECT_NEAR(t->number(i, "p_link").value(), sm->cells[i].p_link, 5.1e-5);
     EXPECT_NEAR(t->number(i, "rss_std_db").value(), 6.0, 0.006);

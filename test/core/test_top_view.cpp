@@ -146,7 +146,7 @@ TEST(TopView, PictureOfACorridor) {
   p.title = "Corridor: test [1/2] (a_b)";
   const auto tmp = test::tempDir();
   const std::string path = tmp / "top.png";
-  ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
+  ASSERT_EQ(writeTopViewPng(path, map, sm, p).error(), "");
   EXPECT_FALSE(std::ifstream(path + ".tmp").good());
   Png png;
   ASSERT_EQ(readPng(path, png), "");
@@ -256,7 +256,7 @@ TEST(TopView, TwoLevelsDrawTheStrongerCell) {
   const auto tmp = test::tempDir();
   const std::string path = tmp / "two.png";
   const TopViewParams p;
-  ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
+  ASSERT_EQ(writeTopViewPng(path, map, sm, p).error(), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
   const TopViewLayout L = topViewLayout(map, sm, p);
@@ -278,7 +278,7 @@ TEST(TopView, LargeMapIsScaledDownToMaxImagePx) {
   EXPECT_GE(L.width, 990);  // the width limits: used to the full
   const auto tmp = test::tempDir();
   const std::string path = tmp / "big.png";
-  ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
+  ASSERT_EQ(writeTopViewPng(path, map, sm, p).error(), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
   EXPECT_EQ(png.width, L.width);
@@ -296,7 +296,7 @@ TEST(TopView, ZoomedOutPixelsKeepThinWalls) {
   EXPECT_EQ(L.map_h, 5);
   const auto tmp = test::tempDir();
   const std::string path = tmp / "small.png";
-  ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
+  ASSERT_EQ(writeTopViewPng(path, map, sm, p).error(), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
   // the bottom row of pixels (y in [-0.5, 0.5]) holds the 0.5 m wall and free space: wall
@@ -322,7 +322,7 @@ TEST(TopView, BigPicturesDrawLargerDecorations) {
   EXPECT_EQ(L.height, 2 * kTopViewLegendHeight + 2 * (kTopViewTitleHeight + kTopViewBottomHeight));
   const auto tmp = test::tempDir();
   const std::string path = tmp / "u2.png";
-  ASSERT_EQ(writeTopViewPng(path, map, sm, p), "");
+  ASSERT_EQ(writeTopViewPng(path, map, sm, p).error(), "");
   Png png;
   ASSERT_EQ(readPng(path, png), "");
   EXPECT_EQ(png.width, L.width);
@@ -336,17 +336,17 @@ TEST(TopView, ErrorsAndEmptyInputs) {
   OccupancyMap map;
   walledCorridor(map);
   const SignalMap sm = corridorSignalMap(map, -85.0);
-  const std::string err = writeTopViewPng("/nonexistent_propeml_dir/top.png", map, sm, TopViewParams());
+  const std::string err = writeTopViewPng("/nonexistent_propeml_dir/top.png", map, sm, TopViewParams()).error();
   EXPECT_NE(err.find("/nonexistent_propeml_dir/top.png"), std::string::npos) << err;
   const auto tmp = test::tempDir();
   const std::string& dir = tmp.path();
-  EXPECT_NE(writeTopViewPng(dir, map, sm, TopViewParams()), "");  // a directory
+  EXPECT_FALSE(writeTopViewPng(dir, map, sm, TopViewParams()));  // a directory
   TopViewParams p;
   p.pixels_per_m = 0;
-  EXPECT_NE(writeTopViewPng(dir + "/x.png", map, sm, p).find("top_view.pixels_per_m = 0"), std::string::npos);
+  EXPECT_NE(writeTopViewPng(dir + "/x.png", map, sm, p).error().find("top_view.pixels_per_m = 0"), std::string::npos);
   p = TopViewParams();
   p.rss_min_dbm = -20;
-  EXPECT_NE(writeTopViewPng(dir + "/x.png", map, sm, p).find("top_view.rss_max_dbm"), std::string::npos);
+  EXPECT_NE(writeTopViewPng(dir + "/x.png", map, sm, p).error().find("top_view.rss_max_dbm"), std::string::npos);
   p = TopViewParams();
   p.max_image_px = 100;
   EXPECT_THROW(p.validate(), ParamError);
@@ -354,7 +354,7 @@ TEST(TopView, ErrorsAndEmptyInputs) {
   // nothing known, no cell, no radio: still a (blank) picture
   OccupancyMap empty;
   Png png;
-  ASSERT_EQ(writeTopViewPng(dir + "/empty.png", empty, SignalMap(), TopViewParams()), "");
+  ASSERT_EQ(writeTopViewPng(dir + "/empty.png", empty, SignalMap(), TopViewParams()).error(), "");
   ASSERT_EQ(readPng(dir + "/empty.png", png), "");
   EXPECT_GT(png.width, 0);
   // a signal map with NaN / unknown radios never crashes
@@ -363,13 +363,13 @@ TEST(TopView, ErrorsAndEmptyInputs) {
   odd.cells.push_back({Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN()), -50, 0, true});
   odd.radios.push_back({"far", Eigen::Vector3d(1e7, 0, 1), 0});  // outside the addressable map
   odd.resolution_m = 0;
-  EXPECT_EQ(writeTopViewPng(dir + "/odd.png", map, odd, TopViewParams()), "");
+  EXPECT_EQ(writeTopViewPng(dir + "/odd.png", map, odd, TopViewParams()).error(), "");
   // invalid UTF-8 and control characters in ids and the title: drawn as '?', never an error
   SignalMap bytes = sm;
   bytes.radios.push_back({"bad\xff\x01id\xe2\x82", Eigen::Vector3d(10, 2, 1), 0});
   TopViewParams odd_title;
   odd_title.title = "t\xc3(\n\t\x7f";
-  ASSERT_EQ(writeTopViewPng(dir + "/bytes.png", map, bytes, odd_title), "");
+  ASSERT_EQ(writeTopViewPng(dir + "/bytes.png", map, bytes, odd_title).error(), "");
   ASSERT_EQ(readPng(dir + "/bytes.png", png), "");
   EXPECT_GT(png.dark(0, 0, 80, kTopViewTitleHeight), 20);  // the title was drawn
   const TopViewLayout L = topViewLayout(map, odd, TopViewParams());

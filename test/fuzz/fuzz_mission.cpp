@@ -34,7 +34,7 @@ const std::string& missionDir() {
     ::mkdir((d + "/clouds").c_str(), 0777);
     const std::vector<Eigen::Vector3f> pts = {{1, 2, 3}, {4, 5, 6}};
     for (const char* c : {"/clouds/robot1_000000.pcd", "/clouds/robot2_000020.pcd"}) {
-      if (!propeml::savePcd(d + c, pts).empty()) propeml_fuzz::fail("cannot write the template clouds");
+      if (!propeml::savePcd(d + c, pts)) propeml_fuzz::fail("cannot write the template clouds");
     }
     for (int k = 0; k < 5; ++k) propeml_fuzz::writeFile(d + "/" + kFiles[k], std::string(kTemplate[k]));
     return d;

@@ -14,7 +14,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   propeml_fuzz::writeFile(in_path, data, size);
   auto pts = propeml::loadPcd(in_path);
   if (!pts) return 0;
-  if (!propeml::savePcd(out_path, pts.value()).empty()) propeml_fuzz::fail("savePcd of loaded points failed");
+  if (!propeml::savePcd(out_path, pts.value())) propeml_fuzz::fail("savePcd of loaded points failed");
   auto again = propeml::loadPcd(out_path);
   if (!again) propeml_fuzz::fail("a saved cloud does not load: " + again.error());
   if (again->size() != pts->size() ||

@@ -24,7 +24,7 @@ TEST(PcdAgainstPcl, RoundTripAllThreeEncodings) {
   const auto tmp = tempDir();
   const std::string& dir = tmp.path();
   std::vector<Eigen::Vector3f> pts = {{1.5f, -2.25f, 3.0f}, {0, 0, 0}, {100.125f, 7, -1}};
-  ASSERT_EQ(savePcd(dir + "/b.pcd", pts), "");
+  ASSERT_EQ(savePcd(dir + "/b.pcd", pts).error(), "");
   auto b = loadPcd(dir + "/b.pcd");
   ASSERT_TRUE(b) << b.error();
   EXPECT_EQ(b.value(), pts);

@@ -498,7 +498,7 @@ std::string smallMission(const std::string& dir, double t_base) {
   writeFile(dir + "/poses.csv", poses);
   mkdir((dir + "/clouds").c_str(), 0755);
   std::vector<Eigen::Vector3f> pts = {{1, 2, 3}, {4, 5, 6}, {std::nanf(""), 0, 0}};
-  EXPECT_EQ(propeml::savePcd(dir + "/clouds/good.pcd", pts), "");
+  EXPECT_EQ(propeml::savePcd(dir + "/clouds/good.pcd", pts).error(), "");
   writeFile(dir + "/clouds/bad.pcd", "this is not a PCD file\n");
   writeFile(dir + "/scans.csv", "t_s,robot_id,origin_x_m,origin_y_m,origin_z_m,file\n" + T(1) +
                                     ",rb,1,2,0.7,clouds/good.pcd\n" + T(2) + ",rb,2,2,0.7,clouds/bad.pcd\n");
