@@ -5,6 +5,7 @@ uint64 scans_integrated
 uint64 scans_dropped_no_transform   # no transform / pose within the timeout
 uint64 scans_dropped_queue_full     # integration could not keep up
 uint64 scans_dropped_bad            # malformed cloud (missing x/y/z, bad sizes)
+uint64 scans_dropped_bad_stamp      # cloud with a zero stamp or one more than 2 s ahead of ROS time
 uint64 points_integrated
 float64 integration_lag_s           # (ROS time of integration) - (stamp) of the last scan integrated
 float64 integration_lag_max_s
@@ -13,7 +14,8 @@ uint64 samples_measured
 uint64 samples_augmented
 uint64 rss_dropped_unknown_radio
 uint64 rss_dropped_unknown_position
-uint64 rss_dropped_degenerate
+uint64 rss_dropped_degenerate       # rss_dbm not finite or outside [-200, 50] dBm, tx = rx, or no features for the link
+uint64 rss_dropped_bad_stamp        # report stamped more than 2 s ahead of ROS time
 uint64 updates
 uint64 signal_map_refreshes
 uint32 signal_map_cells             # cells of the last signal map
@@ -22,5 +24,13 @@ float64 signal_map_compute_s        # wall time of the last signal-map refresh
 uint64 map_known_voxels
 uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once
 uint32 radios_known                 # radios (robots, bases, relays) the node knows
-uint64 relays_refused               # relay announcements refused (bad kind, id, position, power or frame)
+uint64 relays_refused               # relay announcements refused (bad kind, id, position, power or frame; a stamp
+                                    # more than 2 s ahead of ROS time or older than the radio's last announcement)
+uint64 relays_moved                 # announcements that moved an announced radio by more than 1 cm (accepted)
+uint64 poses_refused                # robot poses (pose / odometry topics) refused: non-finite, non-unit quaternion,
+                                    # another frame, zero stamp or one more than 2 s ahead of ROS time
+uint64 poses_out_of_order           # robot poses not newer than the robot's last one (ignored)
+uint64 transforms_refused           # /tf, /tf_static transforms kept out of the tf buffer: non-finite, non-unit
+                                    # quaternion, more than 2 s ahead of ROS time, or refused by tf2 (empty or
+                                    # self frame, older than the buffer)
 uint32 time_jumps                   # times ROS time went backwards (a looped bag, a restarted simulator)

@@ -26,6 +26,17 @@ void CloudIntegrator::stop() {
 
 void CloudIntegrator::enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, std::size_t robot) {
   ++ctx_.counters.scans_received;
+  // A zero stamp would be looked up as "the latest transform" (tf2's
+  // convention) and place the scan wherever the robot is now; a stamp ahead
+  // of ROS time has no transform and would only wait out the timeout.
+  const ros::Time now = ros::Time::now();
+  if (cloud->header.stamp.isZero() || stampAhead(cloud->header.stamp, now)) {
+    ++ctx_.counters.scans_bad_stamp;
+    ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s stamped %.3f s (ROS time %.3f s) dropped: %s",
+                      ctx_.params.robots[robot].id.c_str(), cloud->header.stamp.toSec(), now.toSec(),
+                      cloud->header.stamp.isZero() ? "zero stamp" : "stamp in the future");
+    return;
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   if (int(queue_.size()) >= ctx_.params.scan_queue_size) {
     queue_.pop_front();
@@ -33,7 +44,7 @@ void CloudIntegrator::enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, s
     ROS_WARN_THROTTLE(5.0, "propeml: integration is behind, oldest queued cloud dropped (%lu so far)",
                       static_cast<unsigned long>(ctx_.counters.scans_queue_full.load()));
   }
-  queue_.push_back({cloud, robot, ros::Time::now()});
+  queue_.push_back({cloud, robot, now});
   cv_.notify_one();
 }
 

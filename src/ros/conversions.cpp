@@ -1,5 +1,6 @@
 #include "propeml/ros/conversions.h"
 
+#include <cmath>
 #include <cstring>
 #include <initializer_list>
 
@@ -81,6 +82,22 @@ Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointClo
     }
   }
   return out;
+}
+
+std::string poseError(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q) {
+  if (!translation.allFinite()) return "non-finite translation";
+  if (!(std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && std::isfinite(q.w))) {
+    return "non-finite rotation";
+  }
+  const double n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+  if (!(std::abs(n2 - 1.0) < kQuaternionTolerance)) {
+    return "rotation quaternion of norm " + std::to_string(std::sqrt(n2)) + " (not a unit quaternion)";
+  }
+  return "";
+}
+
+bool stampAhead(const ros::Time& stamp, const ros::Time& now) {
+  return !now.isZero() && stamp.toSec() > now.toSec() + kMaxStampAhead_s;
 }
 
 sensor_msgs::PointCloud2 pointsToCloud(const std::vector<Eigen::Vector3f>& points, const std::string& frame_id) {

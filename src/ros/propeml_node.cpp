@@ -12,7 +12,6 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
     : nh_(nh),
       pnh_(pnh),
       ctx_(params),
-      tf_listener_(ctx_.tf_buffer, nh_),
       integrator_(ctx_),
       learning_(ctx_, pnh_),
       signal_map_(ctx_, pnh_),
@@ -82,7 +81,8 @@ void PropemlNode::shutdown() {
   info("propeml: scans integrated " + std::to_string(c.scans_integrated.load()) + " of " +
        std::to_string(c.scans_received.load()) + " received (dropped: " + std::to_string(c.scans_no_tf.load()) +
        " no transform, " + std::to_string(c.scans_queue_full.load()) + " queue full, " +
-       std::to_string(c.scans_bad.load()) + " malformed); integration lag max " + fmt(c.lag_max_s.load(), 3) + " s");
+       std::to_string(c.scans_bad.load()) + " malformed, " + std::to_string(c.scans_bad_stamp.load()) +
+       " bad stamp); integration lag max " + fmt(c.lag_max_s.load(), 3) + " s");
   if (!m && (!p.shutdown_top_view_png.empty() || !p.shutdown_signal_map_csv.empty())) {
     error("propeml: no signal map to write (none computed: no static radio or no map)");
   } else if (m) {
@@ -114,6 +114,7 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.points_integrated = c.points_integrated;
   st.integration_lag_s = c.lag_s;
   st.integration_lag_max_s = c.lag_max_s;
+  st.scans_dropped_bad_stamp = c.scans_bad_stamp;
   st.rss_received = c.rss_received;
   st.samples_measured = ctx_.learner->numMeasured();
   st.samples_augmented = ctx_.learner->numAugmented();
@@ -123,6 +124,7 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.updates = ctx_.learner->numUpdates();
   st.signal_map_refreshes = c.signal_refreshes;
   if (const auto m = ctx_.signalMap()) {
+  st.rss_dropped_bad_stamp = c.rss_bad_stamp;
     st.signal_map_cells = std::uint32_t(m->cells.size());
     st.signal_map_radios = std::uint32_t(m->radios.size());
     st.signal_map_compute_s = m->compute_s;
@@ -132,6 +134,10 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.time_jumps = time_jumps_;
   {
     std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+  st.relays_moved = c.relays_moved;
+  st.poses_refused = c.poses_refused;
+  st.poses_out_of_order = c.poses_out_of_order;
+  st.transforms_refused = c.transforms_refused;
     st.radios_known = std::uint32_t(ctx_.sampler.radios().size());
     std::uint32_t with_pose = 0;
     for (const RobotParams& r : ctx_.params.robots) with_pose += ctx_.last_pose_t.count(r.radio_id) ? 1 : 0;
@@ -184,7 +190,7 @@ void PropemlNode::diagIntegration(diagnostic_updater::DiagnosticStatusWrapper& s
   IntegrationSnapshot now;
   now.received = c.scans_received;
   now.integrated = c.scans_integrated;
-  now.dropped = c.scans_no_tf + c.scans_queue_full + c.scans_bad;
+  now.dropped = c.scans_no_tf + c.scans_queue_full + c.scans_bad + c.scans_bad_stamp;
   now.lag_s = c.lag_s;
   IntegrationSnapshot before;
   {
@@ -201,6 +207,9 @@ void PropemlNode::diagIntegration(diagnostic_updater::DiagnosticStatusWrapper& s
   stat.add("lag [s]", now.lag_s);
   stat.add("lag max [s]", c.lag_max_s.load());
   stat.add("time jumps", time_jumps_.load());
+  stat.add("dropped: bad stamp", c.scans_bad_stamp.load());
+  stat.add("transforms refused", c.transforms_refused.load());
+  stat.add("poses refused", c.poses_refused.load());
 }
 
 void PropemlNode::diagLearning(diagnostic_updater::DiagnosticStatusWrapper& stat) {

@@ -3,6 +3,8 @@
 #include <ros/console.h>
 #include <tf2_eigen/tf2_eigen.h>
 
+#include "propeml/ros/conversions.h"
+
 #include <boost/bind/bind.hpp>
 #include <cmath>
 #include <limits>
@@ -45,6 +47,17 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
       any_tf = true;
     }
   }
+  // tf2's TransformListener would put every transform into the buffer; these
+  // check each first (see onTf)
+  subs_.push_back(nh.subscribe<tf2_msgs::TFMessage>(
+      "/tf", 1000,
+      boost::function<void(const tf2_msgs::TFMessage::ConstPtr&)>(
+          [this](const tf2_msgs::TFMessage::ConstPtr& m) { onTf(*m, false); }),
+      ros::VoidConstPtr(), ros::TransportHints().tcpNoDelay()));
+  subs_.push_back(nh.subscribe<tf2_msgs::TFMessage>(
+      "/tf_static", 100,
+      boost::function<void(const tf2_msgs::TFMessage::ConstPtr&)>(
+          [this](const tf2_msgs::TFMessage::ConstPtr& m) { onTf(*m, true); })));
   // relative names: remapped by the user in the launch file
   subs_.push_back(nh.subscribe("rss", 1000, &RobotInputs::onRss, this));
   subs_.push_back(nh.subscribe("relays", 100, &RobotInputs::onRelay, this));
@@ -73,6 +86,7 @@ void RobotInputs::forgetTimes() {
   }
   ctx_.sampler = std::move(fresh);
   ctx_.last_pose_t.clear();
+  relay_t_.clear();
 }
 
 void RobotInputs::addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T) {
@@ -85,31 +99,75 @@ void RobotInputs::addTrackSample(const RobotParams& r, double t, const Eigen::Is
 void RobotInputs::onRobotPose(std::size_t robot, const std_msgs::Header& header, const geometry_msgs::Pose& pose) {
   const RobotParams& r = ctx_.params.robots[robot];
   if (!header.frame_id.empty() && header.frame_id != ctx_.params.map_frame) {
-    ROS_WARN_THROTTLE(10.0, "propeml: pose of robot %s is in frame '%s', not the map frame '%s': ignored",
+    ++ctx_.counters.poses_refused;
+    ROS_WARN_THROTTLE(10.0, "propeml: pose of robot %s is in frame '%s', not the map frame '%s': refused",
                       r.id.c_str(), header.frame_id.c_str(), ctx_.params.map_frame.c_str());
+    return;
+  }
+  std::string why = poseError(toEigen(pose.position), pose.orientation);
+  if (why.empty() && header.stamp.isZero()) why = "zero stamp";
+  if (why.empty() && stampAhead(header.stamp, ros::Time::now())) {
+    why = "stamp " + std::to_string(header.stamp.toSec()) + " s in the future of ROS time";
+  }
+  if (!why.empty()) {
+    ++ctx_.counters.poses_refused;
+    ROS_WARN_THROTTLE(10.0, "propeml: pose of robot %s refused: %s", r.id.c_str(), why.c_str());
     return;
   }
   geometry_msgs::Pose p = pose;
   Eigen::Quaterniond q;
   tf2::fromMsg(p.orientation, q);
-  q = (q.norm() > 1e-6 && std::isfinite(q.norm())) ? q.normalized() : Eigen::Quaterniond::Identity();
-  p.orientation = tf2::toMsg(q);
+  p.orientation = tf2::toMsg(q.normalized());  // within kQuaternionTolerance of a unit quaternion
   Eigen::Isometry3d T;
   tf2::fromMsg(p, T);
   const double t = header.stamp.toSec();
-  if (!T.translation().allFinite() || !T.linear().allFinite() || !(t > 0.0)) {
-    ROS_WARN_THROTTLE(10.0, "propeml: non-finite pose or zero stamp of robot %s ignored", r.id.c_str());
-    return;
-  }
   std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
   auto last = ctx_.last_pose_t.find(r.radio_id);
-  if (last != ctx_.last_pose_t.end() && t <= last->second) return;  // out of order: ignored
+  if (last != ctx_.last_pose_t.end() && t <= last->second) {
+    ++ctx_.counters.poses_out_of_order;
+    return;
+  }
   geometry_msgs::TransformStamped ts = tf2::eigenToTransform(T);
   ts.header.stamp = header.stamp;
   ts.header.frame_id = ctx_.params.map_frame;
   ts.child_frame_id = r.frame;
   ctx_.tf_buffer.setTransform(ts, "propeml:" + r.pose_topic, false);
   addTrackSample(r, t, T);
+}
+
+void RobotInputs::onTf(const tf2_msgs::TFMessage& msg, bool is_static) {
+  ros::Time now;
+  {
+    // ROS time went back (a looped bag): the buffer's transforms are from the
+    // future now and would make tf2 refuse every new one (as tf2's listener
+    // does, it is cleared; the static transforms are put back)
+    std::lock_guard<std::mutex> lock(tf_mutex_);
+    now = ros::Time::now();  // under the lock: callbacks on two threads see it in order
+    if (now < last_tf_now_) {
+      ctx_.tf_buffer.clear();
+      for (const auto& [child, t] : static_tfs_) ctx_.tf_buffer.setTransform(t, "propeml:tf_static", true);
+    }
+    last_tf_now_ = now;
+  }
+  const std::string authority = "propeml:" + std::string(is_static ? "/tf_static" : "/tf");
+  for (const geometry_msgs::TransformStamped& t : msg.transforms) {
+    const geometry_msgs::Vector3& v = t.transform.translation;
+    std::string why = poseError(Eigen::Vector3d(v.x, v.y, v.z), t.transform.rotation);
+    if (why.empty() && !is_static && stampAhead(t.header.stamp, now)) {
+      why = "stamp " + std::to_string(t.header.stamp.toSec()) + " s is ahead of ROS time " +
+            std::to_string(now.toSec()) + " s";
+    }
+    // tf2 refuses (and logs) an empty or self frame and data older than its cache
+    if (why.empty() && !ctx_.tf_buffer.setTransform(t, authority, is_static)) why = "refused by tf2";
+    if (!why.empty()) {
+      ++ctx_.counters.transforms_refused;
+      ROS_WARN_THROTTLE(10.0, "propeml: transform %s -> %s at %.3f s refused: %s", t.header.frame_id.c_str(),
+                        t.child_frame_id.c_str(), t.header.stamp.toSec(), why.c_str());
+    } else if (is_static) {
+      std::lock_guard<std::mutex> lock(tf_mutex_);
+      static_tfs_[t.child_frame_id] = t;
+    }
+  }
 }
 
 void RobotInputs::onPoseSampleTimer(const ros::TimerEvent&) {
@@ -136,6 +194,14 @@ void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
   row.tx_id = msg->tx_id;
   row.rx_id = msg->rx_id;
   row.rss_dbm = msg->rss_dbm;
+  if (stampAhead(msg->header.stamp, ros::Time::now())) {
+    // would take the radios' positions from the future and mark the link as
+    // heard until then (no lost-link samples)
+    ++ctx_.counters.rss_bad_stamp;
+    ROS_WARN_THROTTLE(10.0, "propeml: RSS report %s -> %s stamped %.3f s, ahead of ROS time: ignored",
+                      row.tx_id.c_str(), row.rx_id.c_str(), msg->header.stamp.toSec());
+    return;
+  }
   if (!std::isfinite(row.rss_dbm) || row.rss_dbm < -200.0 || row.rss_dbm > 50.0) {
     ++ctx_.counters.rss_degenerate;
     ROS_WARN_THROTTLE(10.0, "propeml: RSS report %s -> %s with rss_dbm %f ignored", row.tx_id.c_str(),
@@ -207,8 +273,28 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
     ROS_ERROR("propeml: relay announcement '%s' ignored: that id is a robot's radio", msg->radio_id.c_str());
     return;
   }
+  const ros::Time now = ros::Time::now();
+  const double t = msg->header.stamp.isZero() ? now.toSec() : msg->header.stamp.toSec();
+  const auto last = relay_t_.find(msg->radio_id);
+  std::string why;
+  if (stampAhead(msg->header.stamp, now)) {
+    why = "its stamp is ahead of ROS time";
+  } else if (last != relay_t_.end() && t < last->second) {
+    why = "it is older than the radio's last announcement (" + std::to_string(last->second) + " s)";
+  }
+  if (!why.empty()) {
+    ++ctx_.counters.relays_refused;
+    ROS_ERROR_THROTTLE(10.0, "propeml: relay announcement '%s' stamped %.3f s ignored: %s", msg->radio_id.c_str(),
+                       msg->header.stamp.toSec(), why.c_str());
+    return;
+  }
+  if (existing) {
+    // a relay picked up and dropped elsewhere: accepted (reports before now keep the old position), counted
+    const RadioPosition before = ctx_.sampler.tracks().at(msg->radio_id, std::numeric_limits<double>::max());
+    if (before.known() && (before.position - p).norm() > kRelayMoved_m) ++ctx_.counters.relays_moved;
+  }
   ctx_.sampler.setRadio({msg->radio_id, kind, power});
-  const double t = msg->header.stamp.isZero() ? ros::Time::now().toSec() : msg->header.stamp.toSec();
+  relay_t_[msg->radio_id] = t;
   ctx_.sampler.tracks().addSample(msg->radio_id, {t, p});
   ROS_INFO("propeml: %s %s at (%.2f, %.2f, %.2f), %.1f dBm", kind == RadioKind::kBase ? "base" : "relay",
            msg->radio_id.c_str(), p.x(), p.y(), p.z(), power);

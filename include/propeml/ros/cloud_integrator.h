@@ -31,7 +31,9 @@ class CloudIntegrator {
   void stop();
 
   /// Queues a cloud of robot `robot` (an index of params.robots); when the
-  /// queue holds scan_queue_size clouds the oldest is dropped (counted).
+  /// queue holds scan_queue_size clouds the oldest is dropped (counted). A
+  /// cloud with a zero stamp or one more than kMaxStampAhead_s ahead of ROS
+  /// time is dropped at once (counted: scans_bad_stamp).
   void enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, std::size_t robot);
   /// Drops every queued cloud (after a jump back in time); returns how many.
   std::size_t clear();

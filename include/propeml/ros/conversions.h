@@ -3,6 +3,8 @@
 /// Conversions between ROS messages and the core types (no node state).
 
 #include <geometry_msgs/Point.h>
+#include <geometry_msgs/Quaternion.h>
+#include <ros/time.h>
 #include <sensor_msgs/PointCloud2.h>
 
 #include <Eigen/Geometry>
@@ -30,6 +32,25 @@ sensor_msgs::PointCloud2 pointsToCloud(const std::vector<Eigen::Vector3f>& point
 propeml::LinkFeatures toMsg(const LinkFeatureSet& f);
 
 inline Eigen::Vector3d toEigen(const geometry_msgs::Point& p) { return {p.x, p.y, p.z}; }
+
+/// tf2's tolerance on |q|^2 - 1: tf2::BufferCore refuses a transform whose
+/// rotation is off by this much or more; so does the node for every pose.
+constexpr double kQuaternionTolerance = 0.01;
+/// How far ahead of ROS time a message's stamp may be [s] (clock skew, a
+/// /clock published at a coarse rate). A stamp farther ahead is refused: one
+/// transform far in the future makes tf2 drop every older one of its frame
+/// and refuse the good ones that follow (TF_OLD_DATA).
+constexpr double kMaxStampAhead_s = 2.0;
+
+/// Why a pose or transform cannot be used, "" if it can: a non-finite
+/// translation or rotation component, or a rotation with |q|^2 off 1 by
+/// kQuaternionTolerance or more (a zero quaternion too). A rotation within
+/// the tolerance is usable (normalise it).
+std::string poseError(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q);
+
+/// True if `stamp` is more than kMaxStampAhead_s ahead of `now`; never while
+/// `now` is zero (a simulated clock not received yet: nothing to judge by).
+bool stampAhead(const ros::Time& stamp, const ros::Time& now);
 
 /// The signal map as a cloud of x, y, z, rss_dbm (FLOAT32) and rgb (FLOAT32-packed, rviz's convention).
 sensor_msgs::PointCloud2 signalMapToCloud(const SignalMap& m, const TopViewParams& colours,

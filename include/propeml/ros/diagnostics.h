@@ -46,7 +46,7 @@ HealthLevel levelFor(double value, double warn, double error);
 struct IntegrationSnapshot {
   std::uint64_t received = 0;    ///< scans received so far
   std::uint64_t integrated = 0;  ///< scans integrated so far
-  std::uint64_t dropped = 0;     ///< scans dropped so far (no transform, queue full, malformed)
+  std::uint64_t dropped = 0;     ///< scans dropped so far (no transform, queue full, malformed, bad stamp)
   double lag_s = 0.0;            ///< lag of the last scan integrated [s]
 };
 

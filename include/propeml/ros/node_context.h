@@ -31,6 +31,9 @@ struct NodeCounters {
   std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
 };
 
+  // bad messages (NodeStatus documents each)
+  std::atomic<std::uint64_t> scans_bad_stamp{0}, poses_refused{0}, poses_out_of_order{0}, transforms_refused{0},
+      rss_bad_stamp{0}, relays_moved{0};
 /// Raises `a` to `v` if v is larger (lock-free).
 inline void atomicMax(std::atomic<double>& a, double v) {
   double cur = a.load();

@@ -21,7 +21,6 @@
 #include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <tf2_msgs/TFMessage.h>
-#include <tf2_ros/transform_listener.h>
 
 #include <map>
 #include <memory>
@@ -69,7 +68,6 @@ class PropemlNode {
 
   ros::NodeHandle nh_, pnh_;
   NodeContext ctx_;
-  tf2_ros::TransformListener tf_listener_;
   CloudIntegrator integrator_;
   LearningWorker learning_;
   SignalMapWorker signal_map_;

@@ -11,7 +11,11 @@
 #include <ros/subscriber.h>
 #include <ros/timer.h>
 #include <sensor_msgs/PointCloud2.h>
+#include <tf2_msgs/TFMessage.h>
 
+#include <map>
+#include <mutex>
+#include <string>
 #include <vector>
 
 #include "propeml/RelayAnnouncement.h"
@@ -40,8 +44,30 @@ class RobotInputs {
   /// the radio tracks. Poses in another frame, non-finite or with a zero
   /// stamp are ignored (warned).
   void onRobotPose(std::size_t robot, const std_msgs::Header& header, const geometry_msgs::Pose& pose);
+  /// /tf and /tf_static into the tf2 buffer (in place of tf2's
+  /// TransformListener), each transform checked first: a non-finite one or
+  /// one whose quaternion is off unit (poseError; tf2 itself takes an
+  /// infinite translation), or a /tf one more than kMaxStampAhead_s ahead of
+  /// ROS time (it would make tf2 drop its frame's data), is refused; so is
+  /// one tf2 refuses. Refusals are counted (transforms_refused). ROS time
+  /// going back clears the buffer (static transforms kept), as the listener
+  /// did.
+  void onTf(const tf2_msgs::TFMessage& msg, bool is_static);
+  /// An RSS report: featurised into a sample if both radios are known and
+  /// placed at its stamp; else counted by cause (unknown radio, unknown
+  /// position, degenerate: rss_dbm not finite or outside [-200, 50] dBm, a
+  /// stamp ahead of ROS time).
   void onRss(const propeml::RssMeasurement::ConstPtr& msg);
+  /// A static radio put down (RELAY / BASE). Refused (relays_refused): a bad
+  /// kind, id, position, power or frame, a stamp ahead of ROS time, or a
+  /// stamp older than the radio's last announcement. A newer announcement
+  /// at another place moves the radio (a relay picked up and dropped again;
+  /// reports stamped before it keep the old place), counted in relays_moved
+  /// when it moved more than kRelayMoved_m.
   void onRelay(const propeml::RelayAnnouncement::ConstPtr& msg);
+
+  /// An announcement this close to the radio's position [m] is not a move.
+  static constexpr double kRelayMoved_m = 0.01;
 
  private:
   void onPoseSampleTimer(const ros::TimerEvent&);
@@ -52,6 +78,10 @@ class RobotInputs {
   CloudIntegrator& integrator_;
   std::vector<ros::Subscriber> subs_;
   std::vector<ros::Timer> timers_;
+  std::map<std::string, double> relay_t_;  ///< stamp of each static radio's last announcement (sampler_mutex)
+  std::mutex tf_mutex_;                    ///< guards the two below
+  ros::Time last_tf_now_;                  ///< ROS time of the last /tf message
+  std::map<std::string, geometry_msgs::TransformStamped> static_tfs_;  ///< by child frame
 };
 
 }  // namespace propeml
