@@ -343,14 +343,7 @@ def path_gains_db(scene, solver, radios, args):
                    max_num_paths_per_src=args.max_paths_per_src, los=True, specular_reflection=True,
                    diffuse_reflection=False, refraction=False, diffraction=True, seed=args.seed)
     a_re, a_im = paths.a
-    a_re = np.array(a_re)
-    a_im = np.array(a_im)
-    valid = np.array(paths.valid)
-    power = ((a_re ** 2 + a_im ** 2) * valid).sum(axis=(1, 3, 4))  # [rx, tx]
-    with np.errstate(divide="ignore"):
-        g = 10.0 * np.log10(power)
-    g[~np.isfinite(g)] = np.nan
-    return g  # g[rx, tx]
+    return truth_los.path_gain_db(a_re, a_im, paths.valid)  # g[rx, tx]
 
 
 # ----------------------------------------------------------------------------

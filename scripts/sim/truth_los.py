@@ -115,6 +115,24 @@ def los_of_rows(mi_scene, tracks, rows):
     return out
 
 
+def path_gain_db(a_re, a_im, valid):
+    """Gain [dB] of every link, g[rx, tx] = 10 log10(sum over its valid
+    paths of |a|^2), from Sionna RT's Paths arrays: a (real, imaginary) is
+    [rx, rx antenna, tx, tx antenna, path], valid is [rx, tx, path]. NaN
+    where no path was found. (Broadcasting valid against a as it comes
+    lines up the wrong axes: with as many transmitters as receivers it
+    multiplied every link's power by the number of receivers that path slot
+    is valid for, up to 10 log10(radios) dB too high.)"""
+    a_re, a_im, valid = np.asarray(a_re), np.asarray(a_im), np.asarray(valid, dtype=bool)
+    if a_re.ndim != 5 or valid.shape != (a_re.shape[0], a_re.shape[2], a_re.shape[4]):
+        raise ValueError("path_gain_db: a %s and valid %s do not match" % (a_re.shape, valid.shape))
+    power = ((a_re ** 2 + a_im ** 2) * valid[:, None, :, None, :]).sum(axis=(1, 3, 4))
+    with np.errstate(divide="ignore"):
+        g = 10.0 * np.log10(power)
+    g[~np.isfinite(g)] = np.nan
+    return g
+
+
 def pair_kind(k1, k2):
     order = {"base": 0, "relay": 1, "robot": 2}
     a, b = sorted((k1, k2), key=lambda k: order.get(k, 3))

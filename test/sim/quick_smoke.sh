@@ -8,6 +8,30 @@ exe=$1
 work=$2
 rm -rf "$work"
 "$root/scripts/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/mission" 2>&1 | tail -2
+# The link gain from Sionna RT's arrays: valid ([rx, tx, path]) must mask a
+# ([rx, rx ant, tx, tx ant, path]) path by path. Three receivers, two
+# transmitters, paths valid for some receivers only: each gain is the sum of
+# its own valid paths' |a|^2 (the old broadcast multiplied it by the number
+# of receivers a path slot was valid for).
+DRJIT_LIBLLVM_PATH=$(dpkg -L libllvm19 | grep -E '/libLLVM\.so\.19\.1$' | head -1) \
+  "$root/build/sim-venv/bin/python" - "$root/scripts/sim" <<'PY' || { echo "path_gain_db is wrong"; exit 1; }
+import sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import truth_los
+rng = np.random.default_rng(1)
+valid = rng.random((3, 2, 4)) < 0.6
+valid[0, 0, :] = False  # a link without any path: NaN
+a_re = rng.normal(size=(3, 1, 2, 1, 4)) * valid[:, None, :, None, :]
+a_im = rng.normal(size=(3, 1, 2, 1, 4)) * valid[:, None, :, None, :]
+g = truth_los.path_gain_db(a_re, a_im, valid)
+for r in range(3):
+    for t in range(2):
+        p = sum(a_re[r, 0, t, 0, k] ** 2 + a_im[r, 0, t, 0, k] ** 2 for k in range(4) if valid[r, t, k])
+        want = 10 * np.log10(p) if p > 0 else np.nan
+        assert np.isnan(want) == np.isnan(g[r, t]) and (np.isnan(want) or abs(want - g[r, t]) < 1e-9), (r, t, g[r, t], want)
+print("path_gain_db: gains equal the sum of each link's own valid paths")
+PY
 for f in mission.yaml radios.csv poses.csv scans.csv rss.csv; do
   test -s "$work/mission/$f" || { echo "missing $f"; exit 1; }
 done
