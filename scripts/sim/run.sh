@@ -4,7 +4,12 @@
 # is missing first: Debian's libllvm19 (Dr.Jit's CPU backend; LLVM 15 crashes
 # it) and sionna-rt from PyPI. Arguments go to propeml_sim.py (--help);
 #   run.sh --truth-los-only MISSION_DIR...   runs scripts/sim/truth_los.py instead
-# (adds the true line of sight `los` to an existing mission's rss.csv).
+# (adds the true line of sight `los` to an existing mission's rss.csv);
+#   run.sh --truth-links-only MISSION_DIR [options]  runs scripts/sim/truth_links.py
+# (route_points.csv and truth_links.csv: the ray-traced gain between every pair
+# of points along the robots' routes, for propeml_relays);
+#   run.sh --correct-radio-count-gain MISSION_DIR...  removes the gain error of
+# missions simulated before 2026-12-16 (scripts/sim/correct_radio_count_gain.py).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 "$root/scripts/install_deps.sh" >/dev/null
@@ -20,5 +25,13 @@ export DRJIT_LIBLLVM_PATH="$llvm"
 if [[ "${1:-}" == --truth-los-only ]]; then
   shift
   exec "$venv/bin/python" "$root/scripts/sim/truth_los.py" "$@"
+fi
+if [[ "${1:-}" == --correct-radio-count-gain ]]; then
+  shift
+  exec "$venv/bin/python" "$root/scripts/sim/correct_radio_count_gain.py" "$@"
+fi
+if [[ "${1:-}" == --truth-links-only ]]; then
+  shift
+  exec "$venv/bin/python" "$root/scripts/sim/truth_links.py" "$@"
 fi
 exec "$venv/bin/python" "$root/scripts/sim/propeml_sim.py" "$@"
