@@ -36,6 +36,12 @@ bin="$root/build-release/devel/lib/propeml"
 
 "$bin/mission_to_bag" "$mission" "$out/mission.bag" --params "$out/mission_robots.yaml" \
   >"$out/mission_to_bag.log"
+# The node waits transform_timeout_s of ROS time for a cloud's transform: at
+# 8x that is 1/8 of it in wall time (0.5 s -> 62 ms), too short for a busy
+# machine. The same wall time as at 1x:
+timeout_s=$(/usr/bin/python3 -c "print(min(10.0, 0.5 * float('$rate')))")
+printf '\n# scripts/soak.sh: the 0.5 s default in wall time at %sx\ntransform_timeout_s: %s\n' "$rate" "$timeout_s" \
+  >>"$out/mission_robots.yaml"
 set +u
 # shellcheck disable=SC1091
 source "$root/build-release/devel/setup.bash"
@@ -51,6 +57,7 @@ cleanup() {
   for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
 }
 trap cleanup EXIT
+trap 'exit 130' INT TERM
 roscore -p "$port" >"$out/roscore.log" 2>&1 &
 pids=($!)
 for _ in $(seq 1 100); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
@@ -127,8 +134,11 @@ print(f"  memory: {rows[0]['rss_mb']} MB at minute {rows[0]['minute']}, {rows[gr
       f"stopped growing (minute {rows[grown]['minute']}), {last['rss_mb']} MB at the end, peak {last['hwm_mb']} MB")
 print(f"  memory growth over the second half: {growth:+.1f} MB per hour")
 print(f"  map: {voxels[-1]:.0f} known voxels; scans received {last['scans_received']}, integrated {last['scans_integrated']}")
+dropped = sum(int(last[k]) for k in ("scans_dropped_no_transform", "scans_dropped_queue_full", "scans_dropped_bad"))
+cleared = int(last["scans_received"]) - int(last["scans_integrated"]) - dropped
 print(f"  dropped: no transform {last['scans_dropped_no_transform']}, queue full {last['scans_dropped_queue_full']}, "
-      f"bad {last['scans_dropped_bad']}; max integration lag {last['integration_lag_max_s']} s")
+      f"bad {last['scans_dropped_bad']}; queued at a time jump or in flight at the end: {cleared}; "
+      f"max integration lag {float(last['integration_lag_max_s']):.2f} s (ROS time)")
 print(f"  time jumps (bag loops): {last['time_jumps']}; learning updates {last['updates']}; "
       f"signal-map refreshes {last['signal_map_refreshes']}; node CPU {last['cpu_s']} s")
 print(f"  node ERROR lines: {len(errors)}")
