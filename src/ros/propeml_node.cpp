@@ -111,33 +111,33 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.scans_dropped_no_transform = c.scans_no_tf;
   st.scans_dropped_queue_full = c.scans_queue_full;
   st.scans_dropped_bad = c.scans_bad;
+  st.scans_dropped_bad_stamp = c.scans_bad_stamp;
   st.points_integrated = c.points_integrated;
   st.integration_lag_s = c.lag_s;
   st.integration_lag_max_s = c.lag_max_s;
-  st.scans_dropped_bad_stamp = c.scans_bad_stamp;
   st.rss_received = c.rss_received;
   st.samples_measured = ctx_.learner->numMeasured();
   st.samples_augmented = ctx_.learner->numAugmented();
   st.rss_dropped_unknown_radio = c.rss_unknown_radio;
   st.rss_dropped_unknown_position = c.rss_unknown_position;
   st.rss_dropped_degenerate = c.rss_degenerate;
+  st.rss_dropped_bad_stamp = c.rss_bad_stamp;
   st.updates = ctx_.learner->numUpdates();
   st.signal_map_refreshes = c.signal_refreshes;
   if (const auto m = ctx_.signalMap()) {
-  st.rss_dropped_bad_stamp = c.rss_bad_stamp;
     st.signal_map_cells = std::uint32_t(m->cells.size());
     st.signal_map_radios = std::uint32_t(m->radios.size());
     st.signal_map_compute_s = m->compute_s;
   }
   st.map_known_voxels = ctx_.map.numKnownVoxels();
   st.relays_refused = c.relays_refused;
-  st.time_jumps = time_jumps_;
-  {
-    std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
   st.relays_moved = c.relays_moved;
   st.poses_refused = c.poses_refused;
   st.poses_out_of_order = c.poses_out_of_order;
   st.transforms_refused = c.transforms_refused;
+  st.time_jumps = time_jumps_;
+  {
+    std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
     st.radios_known = std::uint32_t(ctx_.sampler.radios().size());
     std::uint32_t with_pose = 0;
     for (const RobotParams& r : ctx_.params.robots) with_pose += ctx_.last_pose_t.count(r.radio_id) ? 1 : 0;
@@ -204,12 +204,12 @@ void PropemlNode::diagIntegration(diagnostic_updater::DiagnosticStatusWrapper& s
   stat.add("dropped: no transform", c.scans_no_tf.load());
   stat.add("dropped: queue full", c.scans_queue_full.load());
   stat.add("dropped: malformed", c.scans_bad.load());
-  stat.add("lag [s]", now.lag_s);
-  stat.add("lag max [s]", c.lag_max_s.load());
-  stat.add("time jumps", time_jumps_.load());
   stat.add("dropped: bad stamp", c.scans_bad_stamp.load());
   stat.add("transforms refused", c.transforms_refused.load());
   stat.add("poses refused", c.poses_refused.load());
+  stat.add("lag [s]", now.lag_s);
+  stat.add("lag max [s]", c.lag_max_s.load());
+  stat.add("time jumps", time_jumps_.load());
 }
 
 void PropemlNode::diagLearning(diagnostic_updater::DiagnosticStatusWrapper& stat) {

@@ -28,12 +28,12 @@ struct NodeCounters {
   std::atomic<std::uint64_t> scans_received{0}, scans_integrated{0}, scans_no_tf{0}, scans_queue_full{0},
       scans_bad{0}, points_integrated{0}, rss_received{0}, rss_unknown_radio{0}, rss_unknown_position{0},
       rss_degenerate{0}, signal_refreshes{0}, relays_refused{0};
-  std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
-};
-
   // bad messages (NodeStatus documents each)
   std::atomic<std::uint64_t> scans_bad_stamp{0}, poses_refused{0}, poses_out_of_order{0}, transforms_refused{0},
       rss_bad_stamp{0}, relays_moved{0};
+  std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
+};
+
 /// Raises `a` to `v` if v is larger (lock-free).
 inline void atomicMax(std::atomic<double>& a, double v) {
   double cur = a.load();
