@@ -89,11 +89,15 @@ add_executable(propeml_eval src/tools/propeml_eval.cpp)
 target_link_libraries(propeml_eval PRIVATE propeml_core CLI11::CLI11 PkgConfig::CAIRO)  # cairo: --plots
 target_compile_options(propeml_eval PRIVATE ${PROPEML_WARNINGS})
 
+add_executable(propeml_relays src/tools/propeml_relays.cpp)
+target_link_libraries(propeml_relays PRIVATE propeml_core CLI11::CLI11)
+target_compile_options(propeml_relays PRIVATE ${PROPEML_WARNINGS})
+
 install(TARGETS propeml_core
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
-install(TARGETS propeml_features propeml_eval RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(TARGETS propeml_features propeml_eval propeml_relays RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 
 # ----------------------------------------------------------------------------

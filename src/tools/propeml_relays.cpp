@@ -1,0 +1,326 @@
+// propeml_relays: relay policies on a simulated mission whose radio truth is
+// known (issue 10, section 4): the fraction of robot-time connected to a
+// base and the relays used, per policy.
+//
+//   propeml_relays MISSION_DIR --policy distance|rss|propeml|all [--models DIR]
+//                  [--relays-per-robot K] [--threshold-dbm T] [--seed S] [--json OUT]
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "propeml/io.h"
+#include "propeml/mission.h"
+#include "propeml/online_learner.h"
+#include "propeml/relay_policy.h"
+#include "cli.h"
+
+namespace {
+
+const char* kDescription =
+    "Relay policies on a simulated mission with the truth link table: the fraction of robot-time connected to a "
+    "base and the relays used.";
+
+const char* kFooter = R"(
+Needs MISSION_DIR/route_points.csv and truth_links.csv (docs/mission_format.md,
+"Truth links"). Replays the robots' routes and scans in time order in steps
+of --step-s; each robot stands at the nearest of its route points already
+passed. The static radios are the bases and the relays the policy drops (at
+a route point, at most --relays-per-robot per robot; the mission's own relays
+and rss.csv are not used). A robot is connected at a step when a path robot
+-> relays -> base exists whose every hop has truth RSS (tx power + path gain
+of the weaker direction, no noise) >= --threshold-dbm; robots do not relay.
+Policies:
+  distance  drop after --distance-m of path since the last static radio the
+            robot passed (within 3 m) or dropped, or at a junction of the
+            explored free space (>= 3 separate branches of signal-map cells
+            crossing a ring of --junction-radius-m round the robot, at least
+            10 m of path after the last static radio);
+  rss       drop when the measured RSS (truth + N(0, 2 dB)) from every static
+            radio is below --rss-drop-dbm;
+  propeml   every --advice-period-s, the advice of adviseRelay (the node's
+            ~suggest_relay) on the models learning online: drop_now drops at
+            the robot's point, go_back X at its past route point nearest X
+            (the time going back would take is ignored), keep_going and
+            none_known do nothing. Every step the reports the node would hear
+            (each direction of every pair of robots and static radios, truth
+            + N(0, 2 dB), heard when >= -92 dBm; noise-floor samples for
+            pairs silent 120 s) feed the online learner (update every 60 s).
+  all       the three, one after the other.
+connected_fraction_per_relay = connected_fraction / relays_used (null
+without a relay).
+
+Exit status: 0 ok; 1 the run failed; 2 bad input (command line, mission,
+truth tables, models).)";
+
+[[noreturn]] void badInput(const std::string& msg) {
+  std::cerr << "propeml_relays: " << msg << "\n";
+  std::exit(2);
+}
+
+[[noreturn]] void fail(const std::string& msg) {
+  std::cerr << "propeml_relays: " << msg << "\n";
+  std::exit(1);
+}
+
+std::string jsonNumber(double v) {
+  if (!std::isfinite(v)) return "null";
+  std::ostringstream os;
+  os.precision(10);
+  os << v;
+  return os.str();
+}
+
+std::string jsonString(const std::string& s) {
+  std::string o = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') {
+      o += '\\';
+      o += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", c);
+      o += buf;
+    } else {
+      o += c;
+    }
+  }
+  return o + "\"";
+}
+
+struct Options {
+  std::string mission;
+  std::vector<std::string> policies;
+  std::string models, json;
+  int relays_per_robot = -1;  ///< -1: from the mission
+  double relay_power_dbm = std::nan("");
+  propeml::RelayPolicyParams params;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  CLI::App app(kDescription, "propeml_relays");
+  propeml::cli::configure(app);
+  app.footer(kFooter);
+  app.add_option("mission", o.mission, "mission directory with route_points.csv and truth_links.csv")
+      ->required()
+      ->type_name("MISSION_DIR");
+  app.add_option("--policy", o.policies, "distance, rss, propeml or all (repeatable)")
+      ->required()
+      ->type_name("P");
+  app.add_option("--models", o.models, "starting models of the propeml policy (propeml_eval --save-models)")
+      ->type_name("DIR");
+  app.add_option("--relays-per-robot", o.relays_per_robot,
+                 "relays each robot carries (default: as many as the mission's robots dropped, else 3)")
+      ->type_name("K")
+      ->default_str("from the mission")
+      ->check(propeml::cli::nonNegativeInteger());
+  app.add_option("--threshold-dbm", o.params.threshold_dbm, "a hop is connected at this truth RSS")
+      ->type_name("T")
+      ->check(propeml::cli::finite());
+  app.add_option("--seed", o.params.seed, "measurement noise")->type_name("S")->check(propeml::cli::nonNegativeInteger());
+  app.add_option("--json", o.json, "write the results as JSON")->type_name("OUT");
+  app.add_option("--step-s", o.params.step_s, "replay step (the mission's report period)")
+      ->type_name("S")
+      ->check(propeml::cli::finite());
+  app.add_option("--relay-power-dbm", o.relay_power_dbm, "power of a dropped relay")
+      ->type_name("DBM")
+      ->default_str("the mission's relays', else 17")
+      ->check(propeml::cli::finite());
+  app.add_option("--distance-m", o.params.distance_m, "distance: path between drops")
+      ->type_name("M")
+      ->check(propeml::cli::finite());
+  app.add_option("--junction-radius-m", o.params.junction.ring_radius_m, "distance: ring of the junction test")
+      ->type_name("M")
+      ->check(propeml::cli::finite());
+  app.add_option("--rss-drop-dbm", o.params.rss_drop_dbm, "rss: drop below this from every static radio")
+      ->type_name("DBM")
+      ->check(propeml::cli::finite());
+  app.add_option("--advice-period-s", o.params.advice_period_s, "propeml: advice period of mission time")
+      ->type_name("S")
+      ->check(propeml::cli::finite());
+  app.add_option("--cells-resolution-m", o.params.cells.resolution_m, "propeml / junctions: cell edge")
+      ->type_name("M")
+      ->check(propeml::cli::finite());
+  app.add_option("--max-cells", o.params.cells.max_cells, "propeml / junctions: most cells")
+      ->type_name("N")
+      ->check(propeml::cli::nonNegativeInteger());
+  propeml::cli::parseOrExit(app, argc, argv);
+  for (const std::string& p : o.policies) {
+    if (p == "all") continue;
+    auto k = propeml::parseRelayPolicy(p);
+    if (!k) propeml::cli::usageError(app, "--policy: " + k.error());
+  }
+  try {
+    o.params.validate();
+  } catch (const propeml::ParamError& e) {
+    propeml::cli::usageError(app, e.what());
+  }
+  return o;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options opt = parse(argc, argv);
+  std::vector<propeml::RelayPolicyKind> kinds;
+  for (const std::string& p : opt.policies) {
+    if (p == "all") {
+      kinds = {propeml::RelayPolicyKind::kDistance, propeml::RelayPolicyKind::kRss, propeml::RelayPolicyKind::kPropeml};
+      break;
+    }
+    kinds.push_back(propeml::parseRelayPolicy(p).value());
+  }
+
+  propeml::LoadReport report;
+  auto mission = propeml::loadMission(opt.mission, &report);
+  if (!mission) badInput(mission.error());
+  auto truth = propeml::TruthLinks::load(opt.mission);
+  if (!truth) badInput(truth.error());
+  std::fprintf(stderr, "[relays] %s: %zu route points, %zu truth links\n", mission->name.c_str(), truth->size(),
+               truth->links());
+
+  // K and the relay power from the mission's relays (relay_<robot>_<n>).
+  std::map<std::string, int> dropped;
+  std::size_t n_relays = 0, n_robots = 0;
+  double mission_relay_power = std::nan("");
+  for (const auto& r : mission->radios) {
+    if (r.kind == propeml::RadioKind::kRobot) ++n_robots;
+    if (r.kind != propeml::RadioKind::kRelay) continue;
+    ++n_relays;
+    if (!std::isfinite(mission_relay_power)) mission_relay_power = r.tx_power_dbm;
+    for (const auto& rb : mission->radios) {
+      if (rb.kind == propeml::RadioKind::kRobot && r.id.rfind("relay_" + rb.id + "_", 0) == 0) ++dropped[rb.id];
+    }
+  }
+  if (opt.relays_per_robot >= 0) {
+    opt.params.relays_per_robot = opt.relays_per_robot;
+  } else if (!dropped.empty()) {
+    int k = 0;
+    for (const auto& [robot, n] : dropped) k = std::max(k, n);
+    opt.params.relays_per_robot = k;
+  } else if (n_relays > 0 && n_robots > 0) {
+    opt.params.relays_per_robot = int((n_relays + n_robots - 1) / n_robots);
+  } else {
+    opt.params.relays_per_robot = 3;
+  }
+  opt.params.relay_tx_power_dbm = std::isfinite(opt.relay_power_dbm)        ? opt.relay_power_dbm
+                                  : std::isfinite(mission_relay_power) ? mission_relay_power
+                                                                       : 17.0;
+  opt.params.noise_floor_dbm = mission->noise_floor_dbm;
+  try {
+    opt.params.validate();
+  } catch (const propeml::ParamError& e) {
+    badInput(e.what());
+  }
+  propeml::MapParams map_params;
+  propeml::FeatureParams feature_params;
+  feature_params.carrier_frequency_hz = mission->carrier_frequency_hz;
+  propeml::LearningParams lp;
+  lp.models_directory = opt.models;
+  lp.uncertainty.link_threshold_dbm = opt.params.threshold_dbm;
+  lp.update_period_s = opt.params.learning_update_period_s;
+
+  struct Row {
+    std::string name;
+    propeml::RelayPolicyResult r;
+    double seconds = 0.0;
+  };
+  std::vector<Row> rows;
+  for (const auto kind : kinds) {
+    propeml::RelayPolicyParams p = opt.params;
+    p.policy = kind;
+    std::unique_ptr<propeml::OnlineLearner> learner;
+    if (kind == propeml::RelayPolicyKind::kPropeml) {
+      if (opt.models.empty()) std::cerr << "warning: --policy propeml without --models: untrained models\n";
+      auto l = propeml::OnlineLearner::create(lp);
+      if (!l) badInput(l.error());
+      learner = std::move(l.value());
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    auto r = propeml::runRelayPolicy(mission.value(), truth.value(), p, map_params, feature_params, learner.get());
+    if (!r) fail(r.error());
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    for (const auto& w : r->warnings) std::cerr << "warning: " << w << "\n";
+    std::fprintf(stderr,
+                 "[relays] %s: %.1f s (map %.1f, learning %.1f, policy %.1f), %zu samples (+%zu noise floor), "
+                 "%zu updates\n",
+                 propeml::toString(kind), s, r->seconds_map, r->seconds_learning, r->seconds_policy,
+                 r->samples_measured, r->samples_augmented, r->learner_updates);
+    rows.push_back({propeml::toString(kind), r.value(), s});
+  }
+
+  auto perRelay = [](const propeml::RelayPolicyResult& r) {
+    return r.drops.empty() ? std::nan("") : r.connectedFraction() / double(r.drops.size());
+  };
+  std::printf("%s: threshold %.1f dBm, at most %d relays per robot (%.0f dBm), step %.1f s\n", mission->name.c_str(),
+              opt.params.threshold_dbm, opt.params.relays_per_robot, opt.params.relay_tx_power_dbm,
+              opt.params.step_s);
+  std::printf("%-10s %10s %7s %10s %12s  %s\n", "policy", "connected", "relays", "per relay", "robot-steps",
+              "drops (robot@t s: reason)");
+  for (const Row& row : rows) {
+    std::string drops;
+    for (const auto& d : row.r.drops) {
+      char buf[96];
+      std::snprintf(buf, sizeof buf, "%s%s@%.0f:%s", drops.empty() ? "" : " ", d.robot_id.c_str(), d.t_s,
+                    d.reason.c_str());
+      drops += buf;
+    }
+    std::printf("%-10s %9.1f%% %7zu %10.3f %12zu  %s\n", row.name.c_str(), 100.0 * row.r.connectedFraction(),
+                row.r.drops.size(), perRelay(row.r), row.r.robot_steps, drops.c_str());
+  }
+
+  if (!opt.json.empty()) {
+    std::ostringstream js;
+    js << "{\"mission\": " << jsonString(mission->name) << ",\n \"directory\": " << jsonString(opt.mission)
+       << ",\n \"threshold_dbm\": " << jsonNumber(opt.params.threshold_dbm)
+       << ",\n \"relays_per_robot\": " << opt.params.relays_per_robot
+       << ",\n \"relay_tx_power_dbm\": " << jsonNumber(opt.params.relay_tx_power_dbm)
+       << ",\n \"step_s\": " << jsonNumber(opt.params.step_s) << ",\n \"seed\": " << opt.params.seed
+       << ",\n \"models\": " << jsonString(opt.models) << ",\n \"policies\": {";
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const auto& r = rows[i].r;
+      js << (i ? ",\n  " : "\n  ") << jsonString(rows[i].name) << ": {\"connected_fraction\": "
+         << jsonNumber(r.connectedFraction()) << ", \"relays_used\": " << r.drops.size()
+         << ", \"connected_fraction_per_relay\": " << jsonNumber(perRelay(r)) << ", \"robot_steps\": " << r.robot_steps
+         << ", \"connected_steps\": " << r.connected_steps << ", \"per_robot\": {";
+      bool first = true;
+      for (const auto& [id, n] : r.robot_steps_by_robot) {
+        const auto it = r.connected_steps_by_robot.find(id);
+        const std::size_t c = it == r.connected_steps_by_robot.end() ? 0 : it->second;
+        js << (first ? "" : ", ") << jsonString(id) << ": " << jsonNumber(n ? double(c) / double(n) : 0.0);
+        first = false;
+      }
+      js << "}, \"drops\": [";
+      for (std::size_t d = 0; d < r.drops.size(); ++d) {
+        const auto& x = r.drops[d];
+        const auto& pt = truth->point(x.point);
+        js << (d ? ", " : "") << "{\"robot\": " << jsonString(x.robot_id) << ", \"relay\": " << jsonString(x.relay_id)
+           << ", \"t_s\": " << jsonNumber(x.t_s) << ", \"point\": " << jsonString(pt.id)
+           << ", \"x_m\": " << jsonNumber(pt.position_m.x()) << ", \"y_m\": " << jsonNumber(pt.position_m.y())
+           << ", \"reason\": " << jsonString(x.reason) << "}";
+      }
+      js << "], \"advice\": {";
+      first = true;
+      for (const auto& [a, n] : r.advice) {
+        js << (first ? "" : ", ") << jsonString(a) << ": " << n;
+        first = false;
+      }
+      js << "}, \"advice_errors\": " << r.advice_errors << ", \"samples_measured\": " << r.samples_measured
+         << ", \"samples_augmented\": " << r.samples_augmented << ", \"learner_updates\": " << r.learner_updates
+         << ", \"seconds\": " << jsonNumber(rows[i].seconds) << "}";
+    }
+    js << "}}\n";
+    const auto st = propeml::writeFileAtomically(opt.json, js.str());
+    if (!st) fail(st.error());
+  }
+  return 0;
+}
