@@ -84,6 +84,16 @@ void LearningWorker::logScores(bool all) {
            std::to_string(it->second.n) + "; measured samples only " + fmt(it->second.mae_measured_db) + " dB)");
     }
   }
+  // every model on one line, for comparing with propeml_eval --online
+  // (scripts/node_vs_eval.sh reads it)
+  std::ostringstream os;
+  os << "propeml: online MAE over the whole run, every model [dB, all samples]:";
+  for (const auto& [name, score] : total) {
+    if (score.n > 0) os << " " << name << "=" << fmt(score.mae_db);
+  }
+  os << " (samples: " << ctx_.learner->numMeasured() << " measured, " << ctx_.learner->numAugmented()
+     << " augmented)";
+  info(os.str());
 }
 
 void LearningWorker::publishEnvironment() {
