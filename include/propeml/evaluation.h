@@ -110,8 +110,9 @@ class ModelSet {
   static Expected<ModelSet> create(const MlpParams& mlp, const UncertaintyParams& uncertainty = UncertaintyParams());
   /// Fits every model on the samples; the first failure is returned.
   Expected<bool> fit(const std::vector<Sample>& samples);
-  /// Writes every model as DIR/<name>.model (atomically, one by one).
-  std::string save(const std::string& directory) const;
+  /// Writes every model as DIR/<name>.model (atomically, one by one); the
+  /// first failure is returned.
+  Expected<void> save(const std::string& directory) const;
   /// Reads DIR/<name>.model for every model (loadModel).
   static Expected<ModelSet> load(const std::string& directory, const MlpParams& mlp = MlpParams(),
                                  const UncertaintyParams& uncertainty = UncertaintyParams());

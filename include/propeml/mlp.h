@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "propeml/expected.h"
+#include "propeml/io.h"
 
 #if defined(__SSE__) || defined(_M_X64)
 #include <xmmintrin.h>
@@ -125,7 +126,7 @@ class Mlp {
   /// weights of the best validation epoch. Returns an error for empty or
   /// non-finite data.
   Expected<MlpTrainReport> train(const Eigen::MatrixXd& X, const Eigen::VectorXd& y) {
-    if (auto e = checkData(X, y); !e.empty()) return Expected<MlpTrainReport>::failure(e);
+    if (const auto st = checkData(X, y); !st) return Expected<MlpTrainReport>::failure(st.error());
     learnScaling(X, y);
     initWeights();
     resetAdam();
@@ -137,7 +138,7 @@ class Mlp {
   /// (X, y), all of it used for training (no early stopping): the online
   /// update. An untrained model is trained from scratch instead.
   Expected<MlpTrainReport> trainOnline(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, int epochs) {
-    if (auto e = checkData(X, y); !e.empty()) return Expected<MlpTrainReport>::failure(e);
+    if (const auto st = checkData(X, y); !st) return Expected<MlpTrainReport>::failure(st.error());
     if (epochs < 1) return Expected<MlpTrainReport>::failure("trainOnline: epochs must be >= 1");
     if (!trained_) {
       learnScaling(X, y);
@@ -166,7 +167,7 @@ class Mlp {
   Expected<MlpOnlineReport> updateOnline(const Eigen::MatrixXd& X, const Eigen::VectorXd& y, int epochs,
                                          Eigen::Index n_recent = -1) {
     using R = Expected<MlpOnlineReport>;
-    if (auto e = checkData(X, y); !e.empty()) return R::failure(e);
+    if (const auto st = checkData(X, y); !st) return R::failure(st.error());
     if (epochs < 1) return R::failure("updateOnline: epochs must be >= 1");
     const Eigen::Index N = X.cols();
     if (n_recent < 0 || n_recent > N) n_recent = N;
@@ -301,18 +302,12 @@ class Mlp {
   // --- files ------------------------------------------------------------------
 
   /// Writes the model as a versioned text file, atomically (temp + rename):
-  /// an existing model is never left half-written. Returns "" or an error.
-  std::string save(const std::string& path) const {
-    const std::string tmp = path + ".tmp";
-    {
-      std::ofstream out(tmp, std::ios::trunc);
-      if (!out) return path + ": cannot write";
-      write(out);
-      out.flush();
-      if (!out) return path + ": cannot write";
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) return path + ": cannot replace";
-    return "";
+  /// an existing model is never left half-written (writeFileAtomically:
+  /// "<path>: cannot write" / "<path>: cannot replace").
+  Expected<void> save(const std::string& path) const {
+    std::ostringstream out;
+    write(out);
+    return writeFileAtomically(path, out.str());
   }
 
   /// The text form of save(), to a stream.
@@ -418,11 +413,14 @@ class Mlp {
     Eigen::RowVectorXf out;
   };
 
-  static std::string checkData(const Eigen::MatrixXd& X, const Eigen::VectorXd& y) {
-    if (X.cols() == 0) return "no training data";
-    if (X.cols() != y.size()) return "X has " + std::to_string(X.cols()) + " samples, y " + std::to_string(y.size());
-    if (!X.allFinite() || !y.allFinite()) return "training data is not finite";
-    return "";
+  static Expected<void> checkData(const Eigen::MatrixXd& X, const Eigen::VectorXd& y) {
+    using R = Expected<void>;
+    if (X.cols() == 0) return R::failure("no training data");
+    if (X.cols() != y.size()) {
+      return R::failure("X has " + std::to_string(X.cols()) + " samples, y " + std::to_string(y.size()));
+    }
+    if (!X.allFinite() || !y.allFinite()) return R::failure("training data is not finite");
+    return R::success();
   }
 
   void learnScaling(const Eigen::MatrixXd& X, const Eigen::VectorXd& y) {

@@ -29,9 +29,9 @@
 namespace propeml {
 
 /// Saves every model of `models` into `directory` (created if missing; its
-/// parent must exist), all or nothing (see the file comment). "" or an error
-/// naming the path (the directory then holds the previous set, unchanged).
-std::string saveModelSet(const ModelSet& models, const std::string& directory);
+/// parent must exist), all or nothing (see the file comment). An error names
+/// the path (the directory then holds the previous set, unchanged).
+Expected<void> saveModelSet(const ModelSet& models, const std::string& directory);
 
 /// The directory holding the committed set of `directory`: DIR/set-<N> named
 /// by the manifest, after checking every file against the manifest's size

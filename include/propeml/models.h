@@ -90,8 +90,8 @@ class PathLossModel {
   virtual bool fitted() const = 0;
   virtual std::unique_ptr<PathLossModel> clone() const = 0;
   /// Writes the model to a file atomically (propeml-model/2: the mean
-  /// model and its ResidualScale); returns "" or an error.
-  virtual std::string save(const std::string& path) const = 0;
+  /// model and its ResidualScale); fails naming the path.
+  virtual Expected<void> save(const std::string& path) const = 0;
 
  protected:
   /// The fit of the mean (fit() then calibrates the std).

@@ -89,12 +89,13 @@ class OnlineLearner {
   std::shared_ptr<const ModelSet> models() const;
 
   /// Saves the current models into DIR all or nothing (saveModelSet, model_store.h:
-  /// a reader sees the old set or the new one); "" or an error (the models stay).
+  /// a reader sees the old set or the new one); on an error the models stay.
   /// The directory is created if missing.
-  std::string save(const std::string& directory) const;
+  Expected<void> save(const std::string& directory) const;
   /// Replaces every model by the set saved in DIR (loadModelSet: a manifest
-  /// set, or a plain DIR/<name>.model directory), all or nothing; "" or an error.
-  std::string load(const std::string& directory);
+  /// set, or a plain DIR/<name>.model directory), all or nothing (on an
+  /// error the current models stay).
+  Expected<void> load(const std::string& directory);
 
   std::size_t numSamples() const;
   std::size_t numMeasured() const;

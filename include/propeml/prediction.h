@@ -31,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "propeml/expected.h"
 #include "propeml/link_features.h"
 
 namespace propeml {
@@ -139,8 +140,8 @@ class ResidualScale {
   /// <12 sigma> <12 log offsets> <link slope> <link offset>` (version 1,
   /// without the last two, also reads).
   void write(std::ostream& out) const;
-  /// Reads write()'s line; "" or an error.
-  std::string read(std::istream& in);
+  /// Reads write()'s line (this scale is unchanged on an error).
+  Expected<void> read(std::istream& in);
 
  private:
   UncertaintyParams params_;

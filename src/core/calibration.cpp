@@ -155,37 +155,37 @@ void ResidualScale::write(std::ostream& out) const {
   out << " " << link_a_ << " " << link_c_ << "\n";
 }
 
-std::string ResidualScale::read(std::istream& in) {
+Expected<void> ResidualScale::read(std::istream& in) {
   std::string key;
   int version = 0, fitted = 0;
   ResidualScale r(*this);
-  if (!(in >> key) || key != "uncertainty") return "no uncertainty line";
+  if (!(in >> key) || key != "uncertainty") return Expected<void>::failure("no uncertainty line");
   if (!(in >> version) || (version != 1 && version != 2)) {
-    return "unsupported uncertainty version (this build reads 1 and 2)";
+    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 and 2)");
   }
-  if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return "corrupt uncertainty line";
+  if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return Expected<void>::failure("corrupt uncertainty line");
   for (double& s : r.sigma_db_) {
-    if (!(in >> s)) return "corrupt uncertainty line";
+    if (!(in >> s)) return Expected<void>::failure("corrupt uncertainty line");
   }
   for (double& l : r.bin_log_) {
-    if (!(in >> l)) return "corrupt uncertainty line";
+    if (!(in >> l)) return Expected<void>::failure("corrupt uncertainty line");
   }
   r.link_a_ = 1.0;
   r.link_c_ = 0.0;
-  if (version >= 2 && !(in >> r.link_a_ >> r.link_c_)) return "corrupt uncertainty line";
-  if (!std::isfinite(r.link_a_) || !std::isfinite(r.link_c_)) return "corrupt uncertainty values";
+  if (version >= 2 && !(in >> r.link_a_ >> r.link_c_)) return Expected<void>::failure("corrupt uncertainty line");
+  if (!std::isfinite(r.link_a_) || !std::isfinite(r.link_c_)) return Expected<void>::failure("corrupt uncertainty values");
   if (!(r.constant_std_db_ > 0) || !std::isfinite(r.constant_std_db_) || !std::isfinite(r.global_log_)) {
-    return "corrupt uncertainty values";
+    return Expected<void>::failure("corrupt uncertainty values");
   }
   for (int b = 0; b < kBins; ++b) {
     if (!(r.sigma_db_[std::size_t(b)] > 0) || !std::isfinite(r.sigma_db_[std::size_t(b)]) ||
         !std::isfinite(r.bin_log_[std::size_t(b)])) {
-      return "corrupt uncertainty values";
+      return Expected<void>::failure("corrupt uncertainty values");
     }
   }
   r.fitted_ = fitted != 0;
   *this = r;
-  return "";
+  return Expected<void>::success();
 }
 
 }  // namespace propeml

@@ -54,12 +54,11 @@ Expected<bool> ModelSet::fit(const std::vector<Sample>& samples) {
   return true;
 }
 
-std::string ModelSet::save(const std::string& directory) const {
+Expected<void> ModelSet::save(const std::string& directory) const {
   for (const auto& m : models_) {
-    const std::string err = m->save(directory + "/" + m->name() + ".model");
-    if (!err.empty()) return err;
+    if (Expected<void> st = m->save(directory + "/" + m->name() + ".model"); !st) return st;
   }
-  return "";
+  return Expected<void>::success();
 }
 
 Expected<ModelSet> ModelSet::load(const std::string& directory, const MlpParams& mlp,

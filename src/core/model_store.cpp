@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <vector>
 
@@ -46,26 +47,26 @@ struct Fd {
   Fd& operator=(const Fd&) = delete;
 };
 
-/// fsync of a file or a directory; "" or an error.
-std::string syncPath(const std::string& path, bool directory) {
+/// fsync of a file or a directory.
+Expected<void> syncPath(const std::string& path, bool directory) {
   Fd f(::open(path.c_str(), (directory ? O_RDONLY | O_DIRECTORY : O_RDONLY) | O_CLOEXEC));
-  if (f.fd < 0) return sysError(path, "cannot open");
-  if (::fsync(f.fd) != 0) return sysError(path, "cannot fsync");
-  return "";
+  if (f.fd < 0) return Expected<void>::failure(sysError(path, "cannot open"));
+  if (::fsync(f.fd) != 0) return Expected<void>::failure(sysError(path, "cannot fsync"));
+  return Expected<void>::success();
 }
 
-/// Entries of a directory (no "." and ".."); false if it cannot be read.
-bool listDirectory(const std::string& path, std::vector<std::string>& names) {
-  names.clear();
+/// Entries of a directory (no "." and ".."), sorted; "<path>: cannot list (...)".
+Expected<std::vector<std::string>> listDirectory(const std::string& path) {
   DIR* d = ::opendir(path.c_str());
-  if (!d) return false;
+  if (!d) return Expected<std::vector<std::string>>::failure(sysError(path, "cannot list"));
+  std::vector<std::string> names;
   while (const dirent* e = ::readdir(d)) {
     const std::string n = e->d_name;
     if (n != "." && n != "..") names.push_back(n);
   }
   ::closedir(d);
   std::sort(names.begin(), names.end());
-  return true;
+  return names;
 }
 
 /// N of "set-N" (N decimal), or -1.
@@ -78,22 +79,20 @@ long long setNumber(const std::string& name) {
 
 /// Removes a set directory and the files in it (sets hold only files).
 void removeSet(const std::string& path) {
-  std::vector<std::string> names;
-  if (listDirectory(path, names)) {
-    for (const auto& n : names) ::unlink((path + "/" + n).c_str());
+  if (const auto names = listDirectory(path)) {  // best effort: rmdir fails if it cannot list
+    for (const auto& n : names.value()) ::unlink((path + "/" + n).c_str());
   }
   ::rmdir(path.c_str());
 }
 
-/// Whole file; false if unreadable.
-bool readFile(const std::string& path, std::string& bytes) {
+/// Whole file; "<path>: <what> (<errno text>)" if unreadable.
+Expected<std::string> readFile(const std::string& path, const char* what) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) return false;
+  if (!in) return Expected<std::string>::failure(sysError(path, what));
   std::ostringstream s;
   s << in.rdbuf();
-  if (in.bad()) return false;
-  bytes = s.str();
-  return true;
+  if (in.bad()) return Expected<std::string>::failure(sysError(path, what));
+  return s.str();
 }
 
 unsigned long crc32Of(const std::string& bytes) {
@@ -110,17 +109,15 @@ struct Manifest {
   std::vector<ManifestEntry> files;
 };
 
-/// Parses DIR/models.manifest. A missing manifest is not an error (`exists` false).
-Expected<Manifest> readManifest(const std::string& directory, bool& exists) {
-  using R = Expected<Manifest>;
+/// Parses DIR/models.manifest. A missing manifest is not an error (nullopt).
+Expected<std::optional<Manifest>> readManifest(const std::string& directory) {
+  using R = Expected<std::optional<Manifest>>;
   const std::string path = directory + "/" + kManifest;
-  exists = false;
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0 && errno == ENOENT) return Manifest();
-  std::string text;
-  if (!readFile(path, text)) return R::failure(sysError(path, "cannot read"));
-  exists = true;
-  std::istringstream in(text);
+  if (::stat(path.c_str(), &st) != 0 && errno == ENOENT) return std::optional<Manifest>();
+  const Expected<std::string> text = readFile(path, "cannot read");
+  if (!text) return R::failure(text.error());
+  std::istringstream in(text.value());
   std::string magic, key;
   Manifest m;
   if (!std::getline(in, magic) || magic != kManifestMagic) {
@@ -136,7 +133,7 @@ Expected<Manifest> readManifest(const std::string& directory, bool& exists) {
     m.files.push_back(e);
   }
   if (key != "end" || m.files.empty()) return R::failure(path + ": truncated manifest");
-  return m;
+  return std::optional<Manifest>(std::move(m));
 }
 
 /// Takes DIR/save.lock exclusively for the lifetime of the object.
@@ -145,12 +142,12 @@ class SaveLock {
   explicit SaveLock(const std::string& directory) : path_(directory + "/" + kLock) {
     fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0666);
     if (fd_ < 0) {
-      error_ = sysError(path_, "cannot create the lock file");
+      status_ = Expected<void>::failure(sysError(path_, "cannot create the lock file"));
       return;
     }
     while (::flock(fd_, LOCK_EX) != 0) {
       if (errno != EINTR) {
-        error_ = sysError(path_, "cannot lock");
+        status_ = Expected<void>::failure(sysError(path_, "cannot lock"));
         return;
       }
     }
@@ -160,95 +157,100 @@ class SaveLock {
   }
   SaveLock(const SaveLock&) = delete;
   SaveLock& operator=(const SaveLock&) = delete;
-  const std::string& error() const { return error_; }
+  /// Whether the lock is held (an error naming the lock file if not).
+  const Expected<void>& status() const { return status_; }
 
  private:
-  std::string path_, error_;
+  std::string path_;
+  Expected<void> status_;
   int fd_ = -1;
 };
 
 }  // namespace
 
-std::string saveModelSet(const ModelSet& models, const std::string& directory) {
-  if (directory.empty()) return "empty directory";
-  if (models.models().empty()) return directory + ": no model to save";
+Expected<void> saveModelSet(const ModelSet& models, const std::string& directory) {
+  using R = Expected<void>;
+  if (directory.empty()) return R::failure("empty directory");
+  if (models.models().empty()) return R::failure(directory + ": no model to save");
   if (!isDirectory(directory)) {
     if (::mkdir(directory.c_str(), 0777) != 0 && !(errno == EEXIST && isDirectory(directory))) {
-      return sysError(directory, "cannot create the directory");
+      return R::failure(sysError(directory, "cannot create the directory"));
     }
-    const std::string err = syncPath(parentDirectory(directory), true);
-    if (!err.empty()) return err;
+    if (R st = syncPath(parentDirectory(directory), true); !st) return st;
   }
   SaveLock lock(directory);
-  if (!lock.error().empty()) return lock.error();
+  if (!lock.status()) return lock.status();
 
-  bool had_manifest = false;
-  auto current = readManifest(directory, had_manifest);
-  std::vector<std::string> names;
-  if (!listDirectory(directory, names)) return sysError(directory, "cannot list");
+  // had_manifest: a manifest is there, even one that cannot be read or
+  // parsed (then no previous set is kept, and no top-level file removed).
+  const auto current = readManifest(directory);
+  const bool had_manifest = !current || current.value().has_value();
+  const Expected<std::vector<std::string>> listed = listDirectory(directory);
+  if (!listed) return R::failure(listed.error());
+  const std::vector<std::string>& names = listed.value();
   long long next = 1;
   for (const auto& n : names) next = std::max(next, setNumber(n) + 1);
   const std::string set_name = kSetPrefix + std::to_string(next);
   const std::string set_dir = directory + "/" + set_name;
 
   // 1. The new set beside the old one (not visible to readers yet).
-  if (::mkdir(set_dir.c_str(), 0777) != 0) return sysError(set_dir, "cannot create");
-  std::string err = models.save(set_dir);
-  if (!err.empty()) {
+  if (::mkdir(set_dir.c_str(), 0777) != 0) return R::failure(sysError(set_dir, "cannot create"));
+  R st = models.save(set_dir);
+  if (!st) {
     removeSet(set_dir);
-    return err;
+    return st;
   }
   // 2. Durable: every file and the set directory, before the manifest names them.
   Manifest m;
   m.set = set_name;
-  std::vector<std::string> files;
-  if (!listDirectory(set_dir, files)) err = sysError(set_dir, "cannot list");
-  for (const auto& f : files) {
-    if (!err.empty()) break;
+  const Expected<std::vector<std::string>> files = listDirectory(set_dir);
+  if (!files) st = R::failure(files.error());
+  for (const auto& f : files ? files.value() : std::vector<std::string>()) {
+    if (!st) break;
     ManifestEntry e;
     e.file = f;
-    std::string bytes;
-    if (!readFile(set_dir + "/" + f, bytes)) {
-      err = sysError(set_dir + "/" + f, "cannot read back");
+    const Expected<std::string> bytes = readFile(set_dir + "/" + f, "cannot read back");
+    if (!bytes) {
+      st = R::failure(bytes.error());
       break;
     }
-    e.bytes = bytes.size();
-    e.crc = crc32Of(bytes);
+    e.bytes = bytes.value().size();
+    e.crc = crc32Of(bytes.value());
     m.files.push_back(e);
-    err = syncPath(set_dir + "/" + f, false);
+    st = syncPath(set_dir + "/" + f, false);
   }
-  if (err.empty()) err = syncPath(set_dir, true);
+  if (st) st = syncPath(set_dir, true);
   // 3. The commit: the manifest, written to a temporary file, fsync'ed, renamed.
   std::ostringstream text;
   text << kManifestMagic << "\nset " << m.set << "\n";
   for (const auto& e : m.files) text << "file " << e.file << " " << e.bytes << " " << std::hex << e.crc << std::dec << "\n";
   text << "end\n";
   const std::string manifest = directory + "/" + kManifest, tmp = manifest + ".tmp";
-  if (err.empty()) {
+  if (st) {
     Fd f(::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666));
     const std::string t = text.str();
     if (f.fd < 0) {
-      err = sysError(tmp, "cannot write");
+      st = R::failure(sysError(tmp, "cannot write"));
     } else if (::write(f.fd, t.data(), t.size()) != ssize_t(t.size())) {
-      err = sysError(tmp, "cannot write");
+      st = R::failure(sysError(tmp, "cannot write"));
     } else if (::fsync(f.fd) != 0) {
-      err = sysError(tmp, "cannot fsync");
+      st = R::failure(sysError(tmp, "cannot fsync"));
     }
   }
-  if (err.empty() && ::rename(tmp.c_str(), manifest.c_str()) != 0) err = sysError(manifest, "cannot replace");
-  if (!err.empty()) {
+  if (st && ::rename(tmp.c_str(), manifest.c_str()) != 0) st = R::failure(sysError(manifest, "cannot replace"));
+  if (!st) {
     ::unlink(tmp.c_str());
     removeSet(set_dir);
-    return err;
+    return st;
   }
   // Committed once the rename is on disk; a failed directory fsync leaves
   // either set (both complete), so it is reported, not undone.
-  err = syncPath(directory, true);
+  st = syncPath(directory, true);
 
   // 4. Clean-up (failures are harmless): every set but the new and the
   // previous one (a reader may still be loading it), and the plain layout's
   // top-level model files, which the manifest now overrides.
-  const std::string previous = (had_manifest && current) ? current->set : "";
+  const std::string previous = (current && current.value()) ? current.value()->set : "";
   for (const auto& n : names) {
     if (setNumber(n) >= 0 && n != previous && n != set_name) removeSet(directory + "/" + n);
   }
@@ -259,23 +261,22 @@ std::string saveModelSet(const ModelSet& models, const std::string& directory) {
       if (::lstat(top.c_str(), &st) == 0 && S_ISREG(st.st_mode)) ::unlink(top.c_str());
     }
   }
-  return err;
+  return st;
 }
 
 Expected<std::string> committedModelSetDirectory(const std::string& directory) {
   using R = Expected<std::string>;
   if (directory.empty()) return R::failure("empty directory");
   if (!isDirectory(directory)) return R::failure(directory + ": no such directory");
-  bool exists = false;
-  auto m = readManifest(directory, exists);
+  const auto m = readManifest(directory);
   if (!m) return R::failure(m.error());
-  if (!exists) return directory;  // the plain layout
-  const std::string set_dir = directory + "/" + m->set;
-  for (const auto& e : m->files) {
+  if (!m.value()) return directory;  // the plain layout
+  const std::string set_dir = directory + "/" + m.value()->set;
+  for (const auto& e : m.value()->files) {
     const std::string path = set_dir + "/" + e.file;
-    std::string bytes;
-    if (!readFile(path, bytes)) return R::failure(path + ": missing file of the committed set");
-    if (bytes.size() != e.bytes || crc32Of(bytes) != e.crc) {
+    const Expected<std::string> bytes = readFile(path, "cannot read");
+    if (!bytes) return R::failure(path + ": missing file of the committed set");
+    if (bytes.value().size() != e.bytes || crc32Of(bytes.value()) != e.crc) {
       return R::failure(path + ": does not match the manifest (size or CRC-32): the file was changed");
     }
   }

@@ -165,7 +165,7 @@ class ConventionalModel : public PathLossModel {
     return p;
   }
 
-  std::string save(const std::string& path) const override {
+  Expected<void> save(const std::string& path) const override {
     std::ostringstream out;
     writeHeader(out, spec_.name, uncertainty_);
     out << "fitted " << (fitted_ ? 1 : 0) << "\n" << std::setprecision(17);
@@ -175,23 +175,24 @@ class ConventionalModel : public PathLossModel {
       out << "\n";
     }
     out << "end\n";
-    return writeFileAtomically(path, out.str()).error();
+    return writeFileAtomically(path, out.str());
   }
 
   /// Reads the fitted lines from a stream positioned after the model line.
-  std::string read(std::istream& in) {
+  Expected<void> read(std::istream& in) {
+    using R = Expected<void>;
     std::string k;
     int fitted = 0;
-    if (!(in >> k) || k != "fitted" || !(in >> fitted)) return "corrupt header";
+    if (!(in >> k) || k != "fitted" || !(in >> fitted)) return R::failure("corrupt header");
     for (auto& fit : fits_) {
-      if (!(in >> k) || k != "line" || !(in >> fit.n)) return "missing line";
+      if (!(in >> k) || k != "line" || !(in >> fit.n)) return R::failure("missing line");
       for (double& t : fit.theta) {
-        if (!(in >> t) || !std::isfinite(t)) return "corrupt parameters";
+        if (!(in >> t) || !std::isfinite(t)) return R::failure("corrupt parameters");
       }
     }
-    if (!(in >> k) || k != "end") return "truncated";
+    if (!(in >> k) || k != "end") return R::failure("truncated");
     fitted_ = fitted != 0;
-    return "";
+    return R::success();
   }
 
  private:
@@ -335,11 +336,11 @@ class MlpModel : public PathLossModel {
     return std::isfinite(p) ? p : 40.0 + 20.0 * f.log10_distance;
   }
 
-  std::string save(const std::string& path) const override {
+  Expected<void> save(const std::string& path) const override {
     std::ostringstream out;
     writeHeader(out, name_, uncertainty_);
     mlp_.write(out);
-    return writeFileAtomically(path, out.str()).error();
+    return writeFileAtomically(path, out.str());
   }
 
   const Mlp& mlp() const { return mlp_; }
@@ -441,13 +442,11 @@ Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, cons
     return Result::failure(e.what());
   }
   if (magic == kMagic) {  // propeml-model/1 files have none: the prior
-    const std::string err = scale.read(in);
-    if (!err.empty()) return Result::failure(path + ": " + err);
+    if (const Expected<void> st = scale.read(in); !st) return Result::failure(path + ": " + st.error());
   }
   if (isConventional(name)) {
     auto m = std::make_unique<ConventionalModel>(conventionalSpec(name));
-    const std::string err = m->read(in);
-    if (!err.empty()) return Result::failure(path + ": " + err);
+    if (const Expected<void> st = m->read(in); !st) return Result::failure(path + ": " + st.error());
     m->uncertainty() = scale;
     return Result(std::move(m));
   }

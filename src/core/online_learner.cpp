@@ -164,19 +164,19 @@ UpdateReport OnlineLearner::update() {
   return rep;
 }
 
-std::string OnlineLearner::save(const std::string& directory) const {
+Expected<void> OnlineLearner::save(const std::string& directory) const {
   return saveModelSet(*models(), directory);  // all or nothing (model_store.h)
 }
 
-std::string OnlineLearner::load(const std::string& directory) {
-  if (directory.empty()) return "empty directory";
+Expected<void> OnlineLearner::load(const std::string& directory) {
+  if (directory.empty()) return Expected<void>::failure("empty directory");
   auto s = loadModelSet(directory, params_.mlp, params_.uncertainty);
-  if (!s) return s.error();
+  if (!s) return Expected<void>::failure(s.error());
   std::lock_guard<std::mutex> lock(mutex_);
   models_ = std::make_shared<const ModelSet>(std::move(s.value()));
   takeScales();
   ++generation_;
-  return "";
+  return Expected<void>::success();
 }
 
 std::size_t OnlineLearner::numSamples() const {

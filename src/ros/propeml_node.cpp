@@ -65,11 +65,11 @@ void PropemlNode::shutdown() {
   const NodeCounters& c = ctx_.counters;
   learning_.logScores(true);
   if (!p.shutdown_models_directory.empty()) {
-    const std::string err = ctx_.learner->save(p.shutdown_models_directory);
-    if (err.empty()) {
+    const Expected<void> saved = ctx_.learner->save(p.shutdown_models_directory);
+    if (saved) {
       info("propeml: models saved to " + p.shutdown_models_directory);
     } else {
-      error("propeml: models not saved: " + err);
+      error("propeml: models not saved: " + saved.error());
     }
   }
   const std::shared_ptr<const SignalMap> m = ctx_.signalMap();

@@ -147,8 +147,9 @@ bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::Predi
 
 bool QueryServices::saveModels(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res) {
   return guarded("save_models", res, [&] {
-    res.message = ctx_.learner->save(req.directory);
-    res.success = res.message.empty();
+    const Expected<void> saved = ctx_.learner->save(req.directory);
+    res.success = saved.ok();
+    res.message = saved.error();
     if (res.success) ROS_INFO("propeml: models saved to %s", req.directory.c_str());
     return true;
   });
@@ -156,8 +157,9 @@ bool QueryServices::saveModels(propeml::SaveModels::Request& req, propeml::SaveM
 
 bool QueryServices::loadModels(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res) {
   return guarded("load_models", res, [&] {
-    res.message = ctx_.learner->load(req.directory);
-    res.success = res.message.empty();
+    const Expected<void> loaded = ctx_.learner->load(req.directory);
+    res.success = loaded.ok();
+    res.message = loaded.error();
     if (res.success) {
       ROS_INFO("propeml: models loaded from %s", req.directory.c_str());
       if (on_models_loaded_) on_models_loaded_();

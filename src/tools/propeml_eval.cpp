@@ -403,8 +403,8 @@ int main(int argc, char** argv) {
   t_online = std::chrono::duration<double>(Clock::now() - t0).count();
 
   if (!opt.save_models.empty()) {
-    const std::string err = propeml::saveModelSet(models.value(), opt.save_models);  // all or nothing
-    if (!err.empty()) fail(err);
+    const propeml::Expected<void> saved = propeml::saveModelSet(models.value(), opt.save_models);  // all or nothing
+    if (!saved) fail(saved.error());
     std::fprintf(stderr, "[eval] models written to %s\n", opt.save_models.c_str());
   }
 

@@ -184,7 +184,7 @@ TEST(ModelFile, TheScaleIsSavedAndOldFilesLoadWithThePrior) {
     ASSERT_TRUE(m.value()->fit(train));
     for (int i = 0; i < 50; ++i) m.value()->calibrateOnline(Example{train[std::size_t(i)].features, 200.0});
     const std::string path = tempPath(std::string(name) + ".model");
-    ASSERT_EQ(m.value()->save(path), "");
+    ASSERT_EQ(m.value()->save(path).error(), "");
     auto back = loadModel(path);
     ASSERT_TRUE(back) << back.error();
     for (int i = 0; i < 20; ++i) {
@@ -228,7 +228,7 @@ TEST(ModelFile, ACorruptUncertaintyLineIsRefused) {
   ASSERT_TRUE(m);
   ASSERT_TRUE(m.value()->fit(noisy(200, 6, [](int) { return 1.0; })));
   const std::string path = tempPath("corrupt_u.model");
-  ASSERT_EQ(m.value()->save(path), "");
+  ASSERT_EQ(m.value()->save(path).error(), "");
   std::ifstream in(path);
   std::stringstream all;
   all << in.rdbuf();

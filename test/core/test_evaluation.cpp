@@ -78,7 +78,7 @@ TEST(Evaluation, SaveAndLoadAModelSet) {
   ASSERT_TRUE(set.value().fit(train));
   const auto tmp = test::tempDir();
   const std::string& dir = tmp.path();
-  ASSERT_EQ(set->save(dir), "");
+  ASSERT_EQ(set->save(dir).error(), "");
   auto loaded = ModelSet::load(dir);
   ASSERT_TRUE(loaded) << loaded.error();
   const auto a = scoreModels(set.value(), train), b = scoreModels(loaded.value(), train);

@@ -102,7 +102,7 @@ TEST(Mlp, SaveLoadRoundTripGivesIdenticalPredictions) {
   ASSERT_TRUE(m.train(X, y));
   const auto tmp = test::tempDir();
   const std::string path = tmp / "m.txt";
-  ASSERT_EQ(m.save(path), "");
+  ASSERT_EQ(m.save(path).error(), "");
   auto l = Mlp::load(path);
   ASSERT_TRUE(l) << l.error();
   EXPECT_EQ(l->params().layers, 2);
@@ -121,7 +121,7 @@ TEST(Mlp, CorruptOrMismatchedFilesAreRefused) {
   ASSERT_TRUE(m.train(X, y));
   const auto tmp = test::tempDir();
   const std::string path = tmp / "m.txt";
-  ASSERT_EQ(m.save(path), "");
+  ASSERT_EQ(m.save(path).error(), "");
   std::ifstream in(path);
   const std::string good((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   auto variant = [&](const std::string& text) {

@@ -88,7 +88,7 @@ int whichSet(const ModelSet& loaded, const ModelSet& a, const ModelSet& b) {
 TEST(ModelStore, ASavedSetPredictsExactlyAsBefore) {
   const std::string dir = tempDir("exact") + "/models";  // created by the save
   const ModelSet a = trainedSet(40.0, 2.5, 3);
-  ASSERT_EQ(saveModelSet(a, dir), "");
+  ASSERT_EQ(saveModelSet(a, dir).error(), "");
   auto loaded = loadModelSet(dir);
   ASSERT_TRUE(loaded.ok()) << loaded.error();
   ASSERT_EQ(loaded->models().size(), modelNames().size());
@@ -110,12 +110,12 @@ TEST(ModelStore, PlainDirectoriesOfModelFilesStillLoad) {
   // A directory as propeml wrote it before the manifest: DIR/<name>.model.
   const std::string dir = tempDir("plain");
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
-  ASSERT_EQ(a.save(dir), "");
+  ASSERT_EQ(a.save(dir).error(), "");
   auto loaded = loadModelSet(dir);
   ASSERT_TRUE(loaded.ok()) << loaded.error();
   EXPECT_EQ(whichSet(loaded.value(), a, b), 0);
   // The first save into it commits a manifest; the stale top-level files go.
-  ASSERT_EQ(saveModelSet(b, dir), "");
+  ASSERT_EQ(saveModelSet(b, dir).error(), "");
   loaded = loadModelSet(dir);
   ASSERT_TRUE(loaded.ok()) << loaded.error();
   EXPECT_EQ(whichSet(loaded.value(), a, b), 1);
@@ -126,7 +126,7 @@ TEST(ModelStore, PlainDirectoriesOfModelFilesStillLoad) {
 TEST(ModelStore, OldSetsAreRemovedButThePreviousOne) {
   const std::string dir = tempDir("gc");
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
-  for (int i = 0; i < 4; ++i) ASSERT_EQ(saveModelSet(i % 2 ? b : a, dir), "");
+  for (int i = 0; i < 4; ++i) ASSERT_EQ(saveModelSet(i % 2 ? b : a, dir).error(), "");
   struct stat st {};
   EXPECT_NE(::stat((dir + "/set-2").c_str(), &st), 0);
   EXPECT_EQ(::stat((dir + "/set-3").c_str(), &st), 0);  // the previous set: a reader may be on it
@@ -138,7 +138,7 @@ TEST(ModelStore, OldSetsAreRemovedButThePreviousOne) {
 
 TEST(ModelStore, AChangedFileOfTheCommittedSetIsAnError) {
   const std::string dir = tempDir("crc");
-  ASSERT_EQ(saveModelSet(trainedSet(40.0, 2.5, 3), dir), "");
+  ASSERT_EQ(saveModelSet(trainedSet(40.0, 2.5, 3), dir).error(), "");
   {
     std::ofstream out(dir + "/set-1/two_ray.model", std::ios::app);
     out << "# changed\n";
@@ -155,11 +155,11 @@ TEST(ModelStore, AChangedFileOfTheCommittedSetIsAnError) {
 TEST(ModelStore, ASaveKilledAtAnyPointLeavesTheOldOrTheNewSet) {
   const std::string dir = tempDir("kill");
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
-  ASSERT_EQ(a.save(dir), "");  // start from the plain layout: its first commit is killed too
+  ASSERT_EQ(a.save(dir).error(), "");  // start from the plain layout: its first commit is killed too
   // How long one save takes here (sets the range of the kill times).
   const std::string probe_dir = tempDir("kill-probe");
   const auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < 5; ++i) ASSERT_EQ(saveModelSet(i % 2 ? b : a, probe_dir), "");
+  for (int i = 0; i < 5; ++i) ASSERT_EQ(saveModelSet(i % 2 ? b : a, probe_dir).error(), "");
   const double save_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / 5;
   std::mt19937 rng(13);
   std::uniform_real_distribution<double> delay_us(0.0, 2.5 * save_us);
@@ -169,7 +169,7 @@ TEST(ModelStore, ASaveKilledAtAnyPointLeavesTheOldOrTheNewSet) {
     ASSERT_GE(pid, 0);
     if (pid == 0) {
       for (int i = 0;; ++i) {
-        if (!saveModelSet((i + round) % 2 ? b : a, dir).empty()) ::_exit(3);
+        if (!saveModelSet((i + round) % 2 ? b : a, dir)) ::_exit(3);
       }
     }
     std::this_thread::sleep_for(std::chrono::microseconds(long(delay_us(rng))));
@@ -196,12 +196,12 @@ TEST(ModelStore, AnUnwritableTargetIsAnErrorAndTheOldSetStays) {
   const std::string root = tempDir("unwritable");
   { std::ofstream(root + "/file") << "x"; }
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
-  EXPECT_NE(saveModelSet(a, root + "/file/models"), "");
-  EXPECT_NE(saveModelSet(a, root + "/file"), "");
-  EXPECT_NE(saveModelSet(a, ""), "");
+  EXPECT_NE(saveModelSet(a, root + "/file/models").error(), "");
+  EXPECT_NE(saveModelSet(a, root + "/file").error(), "");
+  EXPECT_NE(saveModelSet(a, "").error(), "");
 
   const std::string dir = root + "/models";
-  ASSERT_EQ(saveModelSet(a, dir), "");
+  ASSERT_EQ(saveModelSet(a, dir).error(), "");
   for (const rlim_t limit : {rlim_t(0), rlim_t(64), rlim_t(1500)}) {
     const pid_t pid = ::fork();
     ASSERT_GE(pid, 0);
@@ -209,7 +209,7 @@ TEST(ModelStore, AnUnwritableTargetIsAnErrorAndTheOldSetStays) {
       ::signal(SIGXFSZ, SIG_IGN);  // write() then fails with EFBIG, as on a full disk
       const rlimit rl{limit, limit};
       ::setrlimit(RLIMIT_FSIZE, &rl);
-      ::_exit(saveModelSet(b, dir).empty() ? 1 : 0);
+      ::_exit(saveModelSet(b, dir).ok() ? 1 : 0);
     }
     int status = 0;
     ASSERT_EQ(::waitpid(pid, &status, 0), pid);
@@ -227,18 +227,18 @@ TEST(ModelStore, AnUnwritableTargetIsAnErrorAndTheOldSetStays) {
   ASSERT_TRUE(learner.ok()) << learner.error();
   const std::vector<double> before = predictions(*learner.value()->models());
   EXPECT_EQ(before, predictions(a));
-  EXPECT_NE(learner.value()->save(root + "/file/models"), "");
+  EXPECT_NE(learner.value()->save(root + "/file/models").error(), "");
   EXPECT_EQ(predictions(*learner.value()->models()), before);
   // and a good save is a manifest set that a new learner starts from, predicting the same
   const std::string again = root + "/again";
-  ASSERT_EQ(learner.value()->save(again), "");
+  ASSERT_EQ(learner.value()->save(again).error(), "");
   EXPECT_TRUE(committedModelSetDirectory(again).ok());
   lp.models_directory = again;
   auto restarted = OnlineLearner::create(lp);
   ASSERT_TRUE(restarted.ok()) << restarted.error();
   EXPECT_EQ(predictions(*restarted.value()->models()), before);
   // load(): a failed load keeps the models
-  EXPECT_NE(learner.value()->load(root + "/file"), "");
+  EXPECT_NE(learner.value()->load(root + "/file").error(), "");
   EXPECT_EQ(predictions(*learner.value()->models()), before);
 }
 

@@ -149,7 +149,7 @@ TEST(Models, SaveLoadRoundTripForEveryModel) {
   for (const auto& n : modelNames()) {
     auto m = fitted(n, ex);
     const std::string path = dir + "/" + n + ".txt";
-    ASSERT_EQ(m->save(path), "") << n;
+    ASSERT_EQ(m->save(path).error(), "") << n;
     auto l = loadModel(path);
     ASSERT_TRUE(l) << l.error();
     EXPECT_EQ(l.value()->name(), n);

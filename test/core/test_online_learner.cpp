@@ -134,8 +134,8 @@ TEST(OnlineLearner, SaveLoadRoundTripsAndABadLoadChangesNothing) {
   const auto saved = learner.models();
   const auto tmp = test::tempDir();
   const std::string dir = tmp / "models";  // created by save()
-  ASSERT_EQ(learner.save(dir), "");
-  EXPECT_NE(learner.save("/proc/forbidden/models"), "");
+  ASSERT_EQ(learner.save(dir).error(), "");
+  EXPECT_NE(learner.save("/proc/forbidden/models").error(), "");
 
   LearningParams p;
   p.models_directory = dir;
@@ -144,10 +144,10 @@ TEST(OnlineLearner, SaveLoadRoundTripsAndABadLoadChangesNothing) {
   for (const auto& name : modelNames()) {
     EXPECT_NEAR(mae(*other.value()->models()->find(name), probe), mae(*saved->find(name), probe), 1e-6) << name;
   }
-  const std::string err = learner.load(dir + "/missing");
+  const std::string err = learner.load(dir + "/missing").error();
   EXPECT_NE(err, "");
   EXPECT_EQ(learner.models().get(), saved.get());  // unchanged
-  EXPECT_EQ(learner.load(dir), "");
+  EXPECT_EQ(learner.load(dir).error(), "");
   EXPECT_NEAR(mae(*learner.models()->find("nn_all"), probe), mae(*saved->find("nn_all"), probe), 1e-6);
 }
 

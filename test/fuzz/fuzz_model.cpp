@@ -61,8 +61,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (const auto& [k, v] : model.parameters()) {
     if (!std::isfinite(v)) propeml_fuzz::fail(model.name() + " parameter " + k + " is not finite");
   }
-  const std::string err = model.save(out_path);
-  if (!err.empty()) propeml_fuzz::fail("save of a loaded model failed: " + err);
+  if (const propeml::Expected<void> saved = model.save(out_path); !saved) {
+    propeml_fuzz::fail("save of a loaded model failed: " + saved.error());
+  }
   auto again = propeml::loadModel(out_path);
   if (!again) propeml_fuzz::fail("a saved model does not load: " + again.error());
   if (again.value()->name() != model.name()) propeml_fuzz::fail("model name changed by a round trip");

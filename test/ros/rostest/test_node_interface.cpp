@@ -345,7 +345,7 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   const ModelSet* models = &fitted;
   const auto tmp = test::tempDir();
   const std::string& dir = tmp.path();
-  ASSERT_EQ(models->save(dir), "");
+  ASSERT_EQ(models->save(dir).error(), "");
 
   propeml::LoadModels load;
   load.request.directory = dir;
