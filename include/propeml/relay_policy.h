@@ -40,7 +40,10 @@
 ///   CellGraph with max_step_m 0.6 m per metre of cell edge) with p_connected
 ///   of each cell from the current default model (solveRadioGraph over the
 ///   static radios with predicted edges and the recent reports combined in,
-///   then connectCell); drop_now -> drop at the robot's point; go_back X ->
+///   combineWithMeasurements, a step at which two static radios hear each
+///   other in neither direction counting as a report at the noise floor;
+///   then connectCell), recomputed after each drop so that the next robot's
+///   advice knows the new relay; drop_now -> drop at the robot's point; go_back X ->
 ///   drop at the robot's past route point nearest X (the robot is assumed to
 ///   go back and return instantly: the time it would take is ignored);
 ///   keep_going / none_known, or advice whose drop connects no new cell

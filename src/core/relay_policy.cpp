@@ -499,7 +499,13 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
         last_heard.emplace(pair_key, t);  // first time both present
         const double gain = truth.gainDb(nodes[i].point, nodes[j].point);
         if (!std::isfinite(gain)) {
-          if (gain > 0) last_heard[pair_key] = t;  // the same point: linked, nothing to learn
+          if (gain > 0) {  // the same point: linked (as strong as it gets), nothing to learn
+            last_heard[pair_key] = t;
+            for (const Node* n : {&nodes[i], &nodes[j]}) {
+              const Node* other = n == &nodes[i] ? &nodes[j] : &nodes[i];
+              if (n->robot && other->is_static) n->robot->best_static_rss_dbm = inf;
+            }
+          }
           continue;
         }
         bool heard = false;
@@ -526,6 +532,10 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
             learner->addSample(s);
             ++res.samples_measured;
           }
+        }
+        if (!heard && nodes[i].is_static && nodes[j].is_static) {
+          // two static radios that do not hear each other: a report at the noise floor
+          static_reports.push_back({*nodes[i].id, *nodes[j].id, t, params.noise_floor_dbm, nodes[i].power});
         }
         if (heard) {
           last_heard[pair_key] = t;
@@ -611,79 +621,88 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
         }
         auto graph = CellGraph::build(cells.value(), cgp);
         if (!graph) return E::failure(graph.error());
-        // The radio graph over the static radios: predicted edges + recent reports.
-        std::vector<RadioVertex> vertices;
-        for (const StaticState& s : statics) {
-          RadioVertex v;
-          v.id = s.id;
-          v.kind = s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
-          v.position_m = truth.point(s.radio.point).position_m;
-          v.tx_power_dbm = s.radio.tx_power_dbm;
-          vertices.push_back(v);
-        }
-        std::vector<RadioEdge> edges;
-        for (std::size_t a = 0; a < vertices.size(); ++a) {
-          for (std::size_t b = a + 1; b < vertices.size(); ++b) {
-            RadioEdge e;
-            e.a = a;
-            e.b = b;
-            const double p_min = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
-            if ((vertices[a].position_m - vertices[b].position_m).norm() < feature_params.min_link_distance_m) {
-              e.rss_dbm = p_min;
-              e.std_db = 1.0;
-              e.p_link = 1.0;
-            } else {
-              auto f = extractor.compute(map, vertices[a].position_m, vertices[b].position_m);
-              if (!f) continue;
-              const Prediction pred = model->predictDistribution(f.value());
-              e.rss_dbm = p_min - pred.mean_db;
-              e.std_db = pred.std_db;
-              e.p_link = pred.linkProbability(p_min, thr);
-            }
-            edges.push_back(e);
+        // The radio graph over the static radios (predicted edges + the recent
+        // reports) and each cell's connection; recomputed after every drop so
+        // the next robot's advice knows the new relay.
+        std::vector<double> p_conn;
+        auto connectCells = [&]() -> Expected<void> {
+          // The radio graph over the static radios: predicted edges + recent reports.
+          std::vector<RadioVertex> vertices;
+          for (const StaticState& s : statics) {
+            RadioVertex v;
+            v.id = s.id;
+            v.kind = s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
+            v.position_m = truth.point(s.radio.point).position_m;
+            v.tx_power_dbm = s.radio.tx_power_dbm;
+            vertices.push_back(v);
           }
-        }
-        std::vector<LinkMeasurement> meas;
-        for (const Report& r : static_reports) {
-          LinkMeasurement m;
-          bool ok_a = false, ok_b = false;
-          for (std::size_t v = 0; v < vertices.size(); ++v) {
-            if (vertices[v].id == r.tx) {
-              m.a = v;
-              ok_a = true;
-            }
-            if (vertices[v].id == r.rx) {
-              m.b = v;
-              ok_b = true;
+          std::vector<RadioEdge> edges;
+          for (std::size_t a = 0; a < vertices.size(); ++a) {
+            for (std::size_t b = a + 1; b < vertices.size(); ++b) {
+              RadioEdge e;
+              e.a = a;
+              e.b = b;
+              const double p_min = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
+              if ((vertices[a].position_m - vertices[b].position_m).norm() < feature_params.min_link_distance_m) {
+                e.rss_dbm = p_min;
+                e.std_db = 1.0;
+                e.p_link = 1.0;
+              } else {
+                auto f = extractor.compute(map, vertices[a].position_m, vertices[b].position_m);
+                if (!f) continue;
+                const Prediction pred = model->predictDistribution(f.value());
+                e.rss_dbm = p_min - pred.mean_db;
+                e.std_db = pred.std_db;
+                e.p_link = pred.linkProbability(p_min, thr);
+              }
+              edges.push_back(e);
             }
           }
-          if (!ok_a || !ok_b) continue;
-          m.t_s = r.t_s;
-          m.rss_dbm = r.rss_dbm;
-          m.tx_power_dbm = r.tx_power_dbm;
-          meas.push_back(m);
-        }
-        RadioGraphParams rgp;
-        rgp.connectivity_threshold_dbm = thr;
-        combineWithMeasurements(edges, vertices, meas, t, rgp);
-        auto rg = solveRadioGraph(vertices, edges, rgp);
-        if (!rg) return E::failure(rg.error());
-        // Each cell's connection through its best first radio.
-        std::vector<double> p_conn(graph->size(), 0.0);
-        std::vector<double> p_links(vertices.size());
-        for (std::size_t c = 0; c < graph->size(); ++c) {
-          for (std::size_t v = 0; v < vertices.size(); ++v) {
-            const Eigen::Vector3d& cp = graph->cell(c);
-            if ((cp - vertices[v].position_m).norm() < feature_params.min_link_distance_m) {
-              p_links[v] = 1.0;
-              continue;
+          std::vector<LinkMeasurement> meas;
+          for (const Report& r : static_reports) {
+            LinkMeasurement m;
+            bool ok_a = false, ok_b = false;
+            for (std::size_t v = 0; v < vertices.size(); ++v) {
+              if (vertices[v].id == r.tx) {
+                m.a = v;
+                ok_a = true;
+              }
+              if (vertices[v].id == r.rx) {
+                m.b = v;
+                ok_b = true;
+              }
             }
-            auto f = extractor.compute(map, vertices[v].position_m, cp);
-            p_links[v] = f ? model->linkProbability(f.value(), vertices[v].tx_power_dbm, thr)
-                           : std::numeric_limits<double>::quiet_NaN();
+            if (!ok_a || !ok_b) continue;
+            m.t_s = r.t_s;
+            m.rss_dbm = r.rss_dbm;
+            m.tx_power_dbm = r.tx_power_dbm;
+            meas.push_back(m);
           }
-          p_conn[c] = connectCell(rg.value(), p_links).p_connected;
-        }
+          RadioGraphParams rgp;
+          rgp.connectivity_threshold_dbm = thr;
+          combineWithMeasurements(edges, vertices, meas, t, rgp);
+          auto rg = solveRadioGraph(vertices, edges, rgp);
+          if (!rg) return Expected<void>::failure(rg.error());
+          // Each cell's connection through its best first radio.
+          p_conn.assign(graph->size(), 0.0);
+          std::vector<double> p_links(vertices.size());
+          for (std::size_t c = 0; c < graph->size(); ++c) {
+            for (std::size_t v = 0; v < vertices.size(); ++v) {
+              const Eigen::Vector3d& cp = graph->cell(c);
+              if ((cp - vertices[v].position_m).norm() < feature_params.min_link_distance_m) {
+                p_links[v] = 1.0;
+                continue;
+              }
+              auto f = extractor.compute(map, vertices[v].position_m, cp);
+              p_links[v] = f ? model->linkProbability(f.value(), vertices[v].tx_power_dbm, thr)
+                             : std::numeric_limits<double>::quiet_NaN();
+            }
+            p_conn[c] = connectCell(rg.value(), p_links).p_connected;
+          }
+
+          return Expected<void>::success();
+        };
+        if (auto st = connectCells(); !st) return E::failure(st.error());
         const double relay_power = params.relay_tx_power_dbm;
         const double min_d = feature_params.min_link_distance_m;
         LinkProbabilityFn p_link = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
@@ -701,6 +720,7 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
           }
           ++res.advice[toString(adv->action)];
           if (adv->cells_gained == 0) continue;  // a relay that connects nothing new is not worth dropping
+          if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
           if (adv->action == RelayAction::kDropNow) {
             dropRelay(rb, rb.point, t, "drop_now");
           } else if (adv->action == RelayAction::kGoBack) {
@@ -717,6 +737,7 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
             }
             dropRelay(rb, best, t, "go_back");
           }
+          if (auto st = connectCells(); !st) return E::failure(st.error());
         }
         break;
       }

@@ -1,0 +1,276 @@
+// Relay policies on missions with a truth link table (propeml_relays).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <fstream>
+#include <string>
+#include <unistd.h>
+
+#include "propeml/relay_policy.h"
+
+namespace propeml {
+namespace {
+
+std::vector<RoutePoint> line(int n, double spacing_m, const std::string& robot) {
+  std::vector<RoutePoint> p;
+  p.push_back({"base", {0, 0, 1.5}, "", 0.0});
+  for (int i = 0; i < n; ++i) {
+    char id[32];
+    std::snprintf(id, sizeof id, "%s_p%04d", robot.c_str(), i);
+    p.push_back({id, {i * spacing_m, 0, 0.9}, robot, i * spacing_m});  // 1 m/s
+  }
+  return p;
+}
+
+/// A straight corridor along x: every pair of points has path gain
+/// -40 - slope * distance [dB].
+TruthLinks corridor(int n, double slope_db_per_m = 1.0) {
+  const auto pts = line(n, 2.0, "robot1");
+  std::vector<TruthLinks::Gain> g;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = i + 1; j < pts.size(); ++j) {
+      g.push_back({pts[i].id, pts[j].id, -40.0 - slope_db_per_m * (pts[i].position_m - pts[j].position_m).norm()});
+    }
+  }
+  auto t = TruthLinks::create(pts, g);
+  EXPECT_TRUE(t.ok()) << t.error();
+  return t.value();
+}
+
+/// A base at x = 0 and robot1 driving along x at 1 m/s for `duration_s` (no scans).
+Mission corridorMission(double duration_s) {
+  Mission m;
+  m.name = "corridor";
+  m.radios = {{"base", RadioKind::kBase, 20.0}, {"robot1", RadioKind::kRobot, 20.0}};
+  m.poses["base"] = {{0.0, {0, 0, 1.5}}};
+  for (int t = 0; t <= int(duration_s); ++t) m.poses["robot1"].push_back({double(t), {double(t), 0, 0.9}});
+  return m;
+}
+
+TEST(RelayPolicy, TruthTableLookupsAndErrors) {
+  const TruthLinks t = corridor(4);
+  ASSERT_EQ(t.size(), 5u);
+  const long a = t.find("base"), b = t.find("robot1_p0002");
+  ASSERT_GE(a, 0);
+  ASSERT_GE(b, 0);
+  EXPECT_NEAR(t.gainDb(std::size_t(a), std::size_t(b)), -40.0 - std::hypot(4.0, 0.6), 1e-4);
+  EXPECT_EQ(t.gainDb(std::size_t(a), std::size_t(b)), t.gainDb(std::size_t(b), std::size_t(a)));
+  EXPECT_EQ(t.gainDb(1, 1), std::numeric_limits<double>::infinity());
+  EXPECT_EQ(t.find("nope"), -1);
+
+  auto pts = line(2, 2.0, "r");
+  EXPECT_FALSE(TruthLinks::create(pts, {{"base", "zz", -50}}).ok());          // unknown point
+  EXPECT_FALSE(TruthLinks::create(pts, {{"base", "base", -50}}).ok());        // a point with itself
+  EXPECT_FALSE(TruthLinks::create(pts, {{"base", "r_p0000", -50}, {"r_p0000", "base", -51}}).ok());  // twice
+  EXPECT_FALSE(TruthLinks::create(pts, {{"base", "r_p0000", std::nan("")}}).ok());
+  auto dup = pts;
+  dup.push_back(pts[1]);
+  EXPECT_FALSE(TruthLinks::create(dup, {}).ok());
+  EXPECT_FALSE(TruthLinks::create({}, {}).ok());
+  // a missing pair: no link
+  auto sparse = TruthLinks::create(pts, {{"base", "r_p0000", -50}});
+  ASSERT_TRUE(sparse.ok());
+  EXPECT_EQ(sparse->gainDb(0, 2), -std::numeric_limits<double>::infinity());
+}
+
+TEST(RelayPolicy, RobotPointIsTheNearestAlreadyPassedElseTheNearestOfAll) {
+  const TruthLinks t = corridor(10);  // robot1 points at x = 0, 2, ..., 18, passed at t = x
+  // at t = 5 the robot has passed x = 0, 2, 4 only: at x = 9 it still stands at x = 4's point
+  EXPECT_EQ(t.point(t.robotPoint("robot1", {9, 0, 0.9}, 5.0)).id, "robot1_p0002");
+  EXPECT_EQ(t.point(t.robotPoint("robot1", {9.2, 0, 0.9}, 100.0)).id, "robot1_p0005");  // 10 is nearest
+  // beyond the table's points: the nearest that exists
+  EXPECT_EQ(t.point(t.robotPoint("robot1", {50, 0, 0.9}, 100.0)).id, "robot1_p0009");
+  // a robot without points: the nearest point of all
+  EXPECT_EQ(t.point(t.robotPoint("robot2", {0.1, 0, 1.4}, 3.0)).id, "base");
+  EXPECT_EQ(t.passedPoints("robot1", 4.0).size(), 3u);
+  EXPECT_TRUE(t.passedPoints("robot2", 4.0).empty());
+}
+
+TEST(RelayPolicy, LoadsTheCsvFilesAndNamesWhatIsWrong) {
+  char tmpl[] = "/tmp/propeml_relay_policy_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  EXPECT_FALSE(TruthLinks::load(dir).ok());  // no files
+  std::ofstream(dir + "/route_points.csv") << "point_id,x_m,y_m,z_m,robot_id,t_s\nbase,0,0,1.5,,0\n"
+                                              "robot1_p0000,1,0,0.9,robot1,0\nrobot1_p0001,3,0,0.9,robot1,2\n";
+  auto missing = TruthLinks::load(dir);
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.error().find("truth_links.csv"), std::string::npos) << missing.error();
+  std::ofstream(dir + "/truth_links.csv") << "a,b,path_gain_db\nbase,robot1_p0000,-40.5\nrobot1_p0001,base,-60\n";
+  auto t = TruthLinks::load(dir);
+  ASSERT_TRUE(t.ok()) << t.error();
+  EXPECT_EQ(t->size(), 3u);
+  EXPECT_NEAR(t->gainDb(0, 2), -60.0, 1e-6);
+  EXPECT_EQ(t->gainDb(1, 2), -std::numeric_limits<double>::infinity());
+  std::ofstream(dir + "/truth_links.csv") << "a,b,path_gain_db\nbase,robot1_p0000,abc\n";
+  auto bad = TruthLinks::load(dir);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.error().find("truth_links.csv:2"), std::string::npos) << bad.error();
+  std::remove((dir + "/route_points.csv").c_str());
+  std::remove((dir + "/truth_links.csv").c_str());
+  rmdir(dir.c_str());
+}
+
+TEST(RelayPolicy, TruthConnectivityFollowsHopsAtOrAboveTheThreshold) {
+  // base -- a -- b in a chain, b out of the base's range
+  std::vector<RoutePoint> pts = {{"base", {0, 0, 0}, "", 0}, {"a", {50, 0, 0}, "", 0}, {"b", {100, 0, 0}, "", 0},
+                                 {"r", {150, 0, 0}, "", 0}};
+  auto t = TruthLinks::create(pts, {{"base", "a", -100}, {"a", "b", -101}, {"b", "r", -95}, {"base", "r", -150}});
+  ASSERT_TRUE(t.ok()) << t.error();
+  std::vector<TruthRadio> statics = {{0, 20, true}, {1, 17, false}, {2, 17, false}};
+  // hops: base-a min(20,17) - 100 = -83, a-b 17 - 101 = -84: both >= -85
+  auto conn = truthConnectedStatics(*t, statics, -85.0);
+  EXPECT_TRUE(conn[0] && conn[1] && conn[2]);
+  EXPECT_TRUE(truthRobotConnected(*t, statics, conn, 3, 20.0, -85.0));  // r - b: 17 - 95 = -78
+  // a stricter threshold cuts the chain after a; the robot then only has b
+  conn = truthConnectedStatics(*t, statics, -83.5);
+  EXPECT_TRUE(conn[0] && conn[1]);
+  EXPECT_FALSE(conn[2]);
+  EXPECT_FALSE(truthRobotConnected(*t, statics, conn, 3, 20.0, -83.5));
+  // at a static radio's own point: connected
+  EXPECT_TRUE(truthRobotConnected(*t, statics, conn, 1, 20.0, -83.5));
+}
+
+std::vector<Eigen::Vector3d> cellsOf(const std::vector<std::string>& rows) {
+  std::vector<Eigen::Vector3d> c;
+  for (std::size_t y = 0; y < rows.size(); ++y) {
+    for (std::size_t x = 0; x < rows[y].size(); ++x) {
+      if (rows[y][x] == '.') c.emplace_back(double(x) + 0.5, double(y) + 0.5, 0.5);
+    }
+  }
+  return c;
+}
+
+int branchesAt(const std::vector<std::string>& rows, double x, double y, double radius_m) {
+  auto g = CellGraph::build(cellsOf(rows), CellGraphParams());
+  EXPECT_TRUE(g.ok()) << g.error();
+  auto c = g->snap({x, y, 0.5});
+  EXPECT_TRUE(c.ok()) << c.error();
+  JunctionParams jp;
+  jp.ring_radius_m = radius_m;
+  jp.ring_width_m = 1.5;
+  return countBranches(*g, *c, jp);
+}
+
+TEST(RelayPolicy, JunctionsCountTheBranchesCrossingTheRing) {
+  // a crossing of two 3 m wide corridors, a T, a straight corridor, a dead end, a room
+  std::vector<std::string> cross(21, std::string(21, '#'));
+  for (int i = 0; i < 21; ++i) {
+    for (int w = 9; w <= 11; ++w) {
+      cross[std::size_t(i)][std::size_t(w)] = '.';
+      cross[std::size_t(w)][std::size_t(i)] = '.';
+    }
+  }
+  EXPECT_EQ(branchesAt(cross, 10.5, 10.5, 6.0), 4);
+  std::vector<std::string> tee = cross;
+  for (int y = 12; y < 21; ++y) {
+    for (int w = 9; w <= 11; ++w) tee[std::size_t(y)][std::size_t(w)] = '#';
+  }
+  EXPECT_EQ(branchesAt(tee, 10.5, 10.5, 6.0), 3);
+  EXPECT_EQ(branchesAt(cross, 2.5, 10.5, 6.0), 1);    // near the corridor's end: one way on
+  EXPECT_EQ(branchesAt(cross, 10.5, 17.5, 5.0), 1);   // 3.5 m from a dead end, ring 5 m
+  std::vector<std::string> straight(5, std::string(40, '.'));
+  EXPECT_EQ(branchesAt(straight, 20.5, 2.5, 6.0), 2);
+  std::vector<std::string> room(30, std::string(30, '.'));
+  EXPECT_EQ(branchesAt(room, 15.5, 15.5, 6.0), 1);  // one ring all round: open space, no junction
+}
+
+TEST(RelayPolicy, PoliciesOnAStraightCorridorWithKnownAnswers) {
+  // gain -40 - d: the base reaches d <= 65 m at -85 dBm; the robot drives 100 m
+  const TruthLinks truth = corridor(51);  // x = 0 .. 100
+  const Mission mission = corridorMission(100.0);
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relay_tx_power_dbm = 17.0;
+
+  p.policy = RelayPolicyKind::kDistance;
+  p.relays_per_robot = 0;  // no relay: connected while the base reaches (x = 0 .. 64 of 0 .. 100)
+  auto none = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(none.ok()) << none.error();
+  EXPECT_EQ(none->robot_steps, 51u);
+  EXPECT_EQ(none->connected_steps, 33u);  // hypot(64, 0.6) = 64.003 dB from -40 -> -84.0
+  EXPECT_TRUE(none->drops.empty());
+
+  p.relays_per_robot = 3;  // every 30 m: 30, 60, 90, all connected
+  auto dist = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(dist.ok()) << dist.error();
+  ASSERT_EQ(dist->drops.size(), 3u);
+  EXPECT_NEAR(truth.point(dist->drops[0].point).position_m.x(), 30.0, 1e-9);
+  EXPECT_NEAR(truth.point(dist->drops[1].point).position_m.x(), 60.0, 1e-9);
+  EXPECT_NEAR(truth.point(dist->drops[2].point).position_m.x(), 90.0, 1e-9);
+  EXPECT_EQ(dist->drops[0].reason, "distance");
+  EXPECT_EQ(dist->connected_steps, dist->robot_steps);
+  EXPECT_DOUBLE_EQ(dist->connectedFraction(), 1.0);
+
+  p.relays_per_robot = 1;  // one relay at 30 m: the robot reaches it up to 30 + 62 m (17 - 40 - 62 = -85)
+  auto one = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(one.ok());
+  ASSERT_EQ(one->drops.size(), 1u);
+  EXPECT_EQ(one->connected_steps, 47u);  // x = 0 .. 92
+
+  // rss: drop when the base's RSS falls below -75 dBm: 20 - 40 - d < -75 at d > 55 -> x = 56;
+  // the relay then carries the robot to the end (x = 100: 17 - 40 - 44 = -67): one relay, all connected
+  p.policy = RelayPolicyKind::kRss;
+  p.relays_per_robot = 3;
+  auto rss = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(rss.ok()) << rss.error();
+  ASSERT_EQ(rss->drops.size(), 1u);
+  EXPECT_NEAR(truth.point(rss->drops[0].point).position_m.x(), 56.0, 1e-9);
+  EXPECT_EQ(rss->drops[0].reason, "rss");
+  EXPECT_DOUBLE_EQ(rss->connectedFraction(), 1.0);
+
+  // with the simulator's noise the same rule drops about there (seeded: the same run twice)
+  p.noise_std_db = 2.0;
+  auto a = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  auto b = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_EQ(a->drops.size(), b->drops.size());
+  ASSERT_GE(a->drops.size(), 1u);
+  EXPECT_EQ(a->drops[0].point, b->drops[0].point);
+  EXPECT_NEAR(truth.point(a->drops[0].point).position_m.x(), 56.0, 8.0);
+}
+
+TEST(RelayPolicy, ARobotStandingAtItsRelayHearsItAndDropsNoMore) {
+  // rss rule: the robot drops at x = 56, then waits there 20 s (its point is the relay's)
+  const TruthLinks truth = corridor(51);
+  Mission m = corridorMission(0.0);
+  m.poses["robot1"].clear();
+  for (int t = 0; t <= 120; ++t) {
+    const double x = t <= 56 ? t : (t <= 76 ? 56.0 : double(t - 20));
+    m.poses["robot1"].push_back({double(t), {x, 0, 0.9}});
+  }
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.policy = RelayPolicyKind::kRss;
+  auto r = runRelayPolicy(m, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->drops.size(), 1u);
+  EXPECT_DOUBLE_EQ(r->drops[0].t_s, 56.0);
+  EXPECT_DOUBLE_EQ(r->connectedFraction(), 1.0);
+}
+
+TEST(RelayPolicy, BadInputIsRefused) {
+  const TruthLinks truth = corridor(5);
+  RelayPolicyParams p;
+  p.threshold_dbm = std::nan("");
+  EXPECT_THROW(p.validate(), ParamError);
+  auto r = runRelayPolicy(corridorMission(8), truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().find("relays.threshold_dbm"), std::string::npos) << r.error();
+  p = RelayPolicyParams();
+  p.policy = RelayPolicyKind::kPropeml;
+  auto no_learner = runRelayPolicy(corridorMission(8), truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_FALSE(no_learner.ok());
+  EXPECT_NE(no_learner.error().find("learner"), std::string::npos);
+  Mission no_base = corridorMission(8);
+  no_base.radios.erase(no_base.radios.begin());
+  EXPECT_FALSE(runRelayPolicy(no_base, truth, RelayPolicyParams(), MapParams(), FeatureParams(), nullptr).ok());
+  EXPECT_TRUE(parseRelayPolicy("rss").ok());
+  EXPECT_FALSE(parseRelayPolicy("random").ok());
+}
+
+}  // namespace
+}  // namespace propeml
