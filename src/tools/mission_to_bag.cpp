@@ -2,8 +2,10 @@
 // into a rosbag the propeml node can be fed with (`rosbag play --clock`), and
 // optionally the node's radio parameters as a rosparam yaml. Needs no roscore.
 //
-// Run `mission_to_bag --help` for the options and the conventions.
+// Run `mission_to_bag --help` for the options and the conventions (frames,
+// topics, time offset).
 
+#include <boost/make_shared.hpp>
 #include <rosbag/bag.h>
 #include <rosbag/exceptions.h>
 #include <ros/time.h>
@@ -38,26 +40,17 @@
 #include <unistd.h>
 #include <vector>
 
+#include "cli.h"
 #include "propeml/io.h"
 #include "propeml/mission.h"
 
 namespace {
 
-const char* kUsage = R"(usage: mission_to_bag MISSION_DIR OUT.bag [--params OUT.yaml] [--start-s S]
-                      [--duration-s D] [--map-frame FRAME]
+const char* kDescription =
+    "mission_to_bag: converts a propeml-mission/1 directory into a rosbag for the propeml node\n"
+    "(play it with `rosbag play --clock OUT.bag`; no roscore is needed to convert).";
 
-Converts a propeml-mission/1 directory into a rosbag for the propeml node
-(play it with `rosbag play --clock OUT.bag`; no roscore is needed to convert).
-
-  --params OUT.yaml  also write the node's rosparam yaml (radios, carrier,
-                     noise floor; the time offset as a comment); written
-                     atomically
-  --start-s S        first event at mission start + S [s] (default 0)
-  --duration-s D     last event at mission start + S + D [s] (default: the
-                     whole mission); the window is closed: [start+S, start+S+D]
-  --map-frame FRAME  the map frame (default: the mission's frame_id)
-  --help
-
+const char* kFooter = R"(
 Time: bag time = mission time + offset. The offset is 0 if the mission starts
 at or after 1000 s (e.g. Unix times), else the smallest multiple of 1000 s
 that brings the mission start to >= 1000 s (ROS time 0 is invalid, and nodes
@@ -65,14 +58,31 @@ computing `now - duration` must not go below 0). It is printed and written
 as a comment into the params yaml (# time_offset_s: ...); the node logs ROS
 time.
 
+Frames (REP-105 style, what a robot publishes):
+  FRAME -> <robot>/base_link  the robot's pose (translation = its antenna
+                              position of poses.csv, identity rotation)
+  <robot>/base_link -> <robot>/lidar  static: the scan origin minus the pose
+                              at the scan's time (linear between pose rows),
+                              estimated per robot from every scan of the
+                              mission whose pose is known (per-axis median).
+                              It must be constant within 1 mm; if it is not,
+                              or a robot's scans have no pose, the tool
+                              refuses (exit 2) unless --per-scan-lidar-tf.
+
 Topics:
+  /tf_static          tf2_msgs/TFMessage, latched, one message at the window
+                      start: <robot>/base_link -> <robot>/lidar of every
+                      robot with scans
   /tf                 tf2_msgs/TFMessage, one transform per message:
-                      FRAME -> <robot>/base_link at every pose row of a robot
-                      (translation = antenna position, identity rotation);
-                      FRAME -> <robot>/lidar at every scan (translation = the
-                      scan origin, identity rotation, stamp = the scan's)
-  /<robot>/points     sensor_msgs/PointCloud2 in <robot>/lidar: x y z float32,
-                      the PCD's points minus the scan origin
+                      FRAME -> <robot>/base_link at every pose row of a robot,
+                      and at every scan stamp without a pose row of its robot
+                      (translation = scan origin - lidar offset), so that a
+                      tf2 lookup at a cloud's stamp is exact, not interpolated
+                      (--per-scan-lidar-tf: FRAME -> <robot>/lidar at every
+                      scan instead, = the scan origin; no /tf_static)
+  /<robot>/points     sensor_msgs/PointCloud2 in <robot>/lidar, stamp = the
+                      scan's: x y z float32, the PCD's points minus the scan
+                      origin
   /rss                propeml/RssMeasurement, one per rss.csv row (noise NaN)
   /relays             propeml/RelayAnnouncement: a base or relay at each pose
                       row that is not an outlier (> 3 m from the per-axis median
@@ -80,15 +90,19 @@ Topics:
                       announcement. A radio put down before the window is
                       announced at the window start (header stamp = its
                       put-down time).
-At equal times the bag holds, in this order: robot tf, relays, lidar tf +
-cloud, rss.
+At equal times the bag holds, in this order: /tf_static, robot tf, relays,
+(lidar tf +) cloud, rss.
 
 Exit status: 0 ok (skipped scans and mission warnings are printed on stderr);
-2 bad command line, mission load failure, unwritable output.
+2 bad command line, mission load failure, a lidar offset that is not
+constant, unwritable output.
 )";
 
 constexpr double kMinBagTime_s = 1000.0;
 constexpr double kRelayMoved_m = 0.01;
+/// The largest spread [m] (per axis, from the median) of a robot's scan origin
+/// minus pose that still is one static base_link -> lidar transform.
+constexpr double kLidarOffsetTolerance_m = 1e-3;
 
 struct Options {
   std::string mission_dir;
@@ -97,6 +111,7 @@ struct Options {
   double start_s = 0.0;
   std::optional<double> duration_s;
   std::string map_frame;  // empty: the mission's frame_id
+  bool per_scan_lidar_tf = false;
 };
 
 /// An error that ends the program with exit status 2.
@@ -106,17 +121,6 @@ struct Fatal {
 
 [[noreturn]] void usageError(const std::string& msg) {
   throw Fatal{msg + "\n(see mission_to_bag --help)"};
-}
-
-double parseNumber(const std::string& text, const std::string& option) {
-  const char* s = text.c_str();
-  char* end = nullptr;
-  errno = 0;
-  const double x = std::strtod(s, &end);
-  if (text.empty() || end == s || *end != '\0' || errno == ERANGE || !std::isfinite(x)) {
-    usageError(option + ": '" + text + "' is not a finite number");
-  }
-  return x;
 }
 
 /// A frame id tf2 accepts: non-empty, no leading '/', no blanks.
@@ -139,44 +143,45 @@ bool validNameComponent(const std::string& id) {
 
 Options parseArgs(int argc, char** argv) {
   Options o;
-  std::vector<std::string> positional;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) usageError(a + " needs a value");
-      return argv[++i];
-    };
-    if (a == "--help" || a == "-h") {
-      std::cout << kUsage;
-      std::exit(0);
-    } else if (a == "--params") {
-      o.params_path = next();
-      if (o.params_path.empty()) usageError("--params: empty path");
-    } else if (a == "--start-s") {
-      o.start_s = parseNumber(next(), a);
-      if (o.start_s < 0.0) usageError("--start-s: " + std::string(argv[i]) + " must be >= 0");
-    } else if (a == "--duration-s") {
-      o.duration_s = parseNumber(next(), a);
-      if (*o.duration_s < 0.0) usageError("--duration-s: " + std::string(argv[i]) + " must be >= 0");
-    } else if (a == "--map-frame") {
-      o.map_frame = next();
-      if (!validFrame(o.map_frame)) {
-        usageError("--map-frame: '" + o.map_frame + "' is not a tf2 frame id (non-empty, no leading '/', [A-Za-z0-9_/.-])");
-      }
-    } else if (a.size() > 1 && a[0] == '-') {
-      usageError("unknown option '" + a + "'");
-    } else {
-      positional.push_back(a);
-    }
+  CLI::App app(kDescription, "mission_to_bag");
+  propeml::cli::configure(app);
+  app.footer(kFooter);
+  app.add_option("MISSION_DIR", o.mission_dir, "the propeml-mission/1 directory")->required();
+  app.add_option("OUT.bag", o.bag_path, "the bag to write (atomically)")->required();
+  app.add_option("--params", o.params_path,
+                 "also write the node's rosparam yaml (radios, carrier, noise floor; the time offset as a "
+                 "comment); written atomically")
+      ->type_name("OUT.yaml");
+  app.add_option("--start-s", o.start_s, "first event at mission start + S [s]")
+      ->type_name("S")
+      ->check(propeml::cli::finite())
+      ->check(CLI::NonNegativeNumber);
+  app.add_option_function<double>(
+         "--duration-s", [&o](double d) { o.duration_s = d; },
+         "last event at mission start + S + D [s]; the window is closed: [start+S, start+S+D]")
+      ->type_name("D")
+      ->default_str("the whole mission")
+      ->check(propeml::cli::finite())
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--map-frame", o.map_frame, "the map frame")
+      ->type_name("FRAME")
+      ->default_str("the mission's frame_id")
+      ->check(CLI::Validator(
+          [](std::string& f) -> std::string {
+            return validFrame(f) ? std::string()
+                                 : "'" + f + "' is not a tf2 frame id (non-empty, no leading '/', [A-Za-z0-9_/.-])";
+          },
+          ""));
+  app.add_flag("--per-scan-lidar-tf", o.per_scan_lidar_tf,
+               "FRAME -> <robot>/lidar on /tf at every scan instead of a static base_link -> lidar (for "
+               "missions whose lidar offset is not constant)");
+  propeml::cli::parseOrExit(app, argc, argv);
+  if (o.mission_dir.empty()) propeml::cli::usageError(app, "empty MISSION_DIR");
+  if (o.bag_path.empty()) propeml::cli::usageError(app, "empty OUT.bag");
+  if (app.count("--params") && o.params_path.empty()) propeml::cli::usageError(app, "--params: empty path");
+  if (!o.params_path.empty() && o.params_path == o.bag_path) {
+    propeml::cli::usageError(app, "--params and OUT.bag are the same file");
   }
-  if (positional.size() != 2) {
-    usageError("expected MISSION_DIR and OUT.bag, got " + std::to_string(positional.size()) + " positional argument(s)");
-  }
-  o.mission_dir = positional[0];
-  o.bag_path = positional[1];
-  if (o.mission_dir.empty()) usageError("empty MISSION_DIR");
-  if (o.bag_path.empty()) usageError("empty OUT.bag");
-  if (!o.params_path.empty() && o.params_path == o.bag_path) usageError("--params and OUT.bag are the same file");
   return o;
 }
 
@@ -310,6 +315,70 @@ sensor_msgs::PointCloud2 cloudMessage(const std::vector<Eigen::Vector3f>& points
   return c;
 }
 
+/// A robot's static base_link -> lidar translation, estimated from its scans.
+struct LidarOffset {
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  ///< per-axis median of (scan origin - pose)
+  std::size_t scans = 0;                              ///< scans with a known pose it is estimated from
+  double spread_m = 0.0;  ///< largest per-axis distance of a scan's (origin - pose) from `offset`
+};
+
+/// The lidar offset of every robot with scans (valid ROS names only: the
+/// others' scans are skipped): scan origin minus the robot's pose at the
+/// scan's time (poses.csv interpolated as the replay does; no rotation, so
+/// the map axes are the base frame's). Every scan of the mission counts, not
+/// only the window's: the offset belongs to the robot. Throws Fatal when a
+/// robot's offset is not constant within kLidarOffsetTolerance_m or none of
+/// its scans has a known pose.
+std::map<std::string, LidarOffset> estimateLidarOffsets(const propeml::Mission& m, const propeml::RadioTracks& tracks) {
+  std::map<std::string, std::vector<const propeml::ScanRecord*>> by_robot;
+  for (const propeml::ScanRecord& s : m.scans) {
+    if (validNameComponent(s.robot_id)) by_robot[s.robot_id].push_back(&s);
+  }
+  std::map<std::string, LidarOffset> out;
+  for (const auto& [robot, scans] : by_robot) {
+    std::vector<Eigen::Vector3d> d;
+    std::vector<const propeml::ScanRecord*> used;
+    for (const propeml::ScanRecord* s : scans) {
+      const propeml::RadioPosition pose = tracks.at(robot, s->t_s);
+      if (!pose.known()) continue;
+      d.push_back(s->origin - pose.position);
+      used.push_back(s);
+    }
+    if (d.empty()) {
+      throw Fatal{"robot '" + robot + "': none of its " + std::to_string(scans.size()) +
+                  " scans has a known pose (poses.csv, within 1 s), so its base_link -> lidar offset is unknown; "
+                  "pass --per-scan-lidar-tf to write map -> " + robot + "/lidar at every scan instead"};
+    }
+    LidarOffset lo;
+    lo.scans = d.size();
+    for (int k = 0; k < 3; ++k) {
+      std::vector<double> v;
+      for (const Eigen::Vector3d& x : d) v.push_back(x[k]);
+      std::nth_element(v.begin(), v.begin() + long(v.size() / 2), v.end());
+      lo.offset[k] = v[v.size() / 2];
+    }
+    std::size_t worst = 0;
+    for (std::size_t i = 0; i < d.size(); ++i) {
+      const double e = (d[i] - lo.offset).cwiseAbs().maxCoeff();
+      if (e > lo.spread_m) {
+        lo.spread_m = e;
+        worst = i;
+      }
+    }
+    if (lo.spread_m > kLidarOffsetTolerance_m) {
+      const Eigen::Vector3d& w = d[worst];
+      throw Fatal{"robot '" + robot + "': scan origin minus pose is not constant (median (" + fmt(lo.offset.x(), 4) +
+                  ", " + fmt(lo.offset.y(), 4) + ", " + fmt(lo.offset.z(), 4) + ") m, scans.csv:" +
+                  std::to_string(used[worst]->line) + " has (" + fmt(w.x(), 4) + ", " + fmt(w.y(), 4) + ", " +
+                  fmt(w.z(), 4) + ") m, " + fmt(lo.spread_m * 1000.0, 1) + " mm off, more than " +
+                  fmt(kLidarOffsetTolerance_m * 1000.0, 1) + " mm): no static base_link -> lidar transform fits; "
+                  "pass --per-scan-lidar-tf to write map -> " + robot + "/lidar at every scan instead"};
+    }
+    out[robot] = lo;
+  }
+  return out;
+}
+
 /// One message (or message pair) to write, sorted by time then rank.
 struct Event {
   enum Kind { kRobotTf = 0, kRelay = 1, kScan = 2, kRss = 3 };
@@ -390,6 +459,7 @@ int run(int argc, char** argv) {
   }
   std::set<std::string> scan_robots_warned;
   std::size_t scans_skipped = 0;  // bad robot name, unreadable PCD
+  std::size_t scan_base_tfs = 0;  // base_link transforms at scan stamps without a pose row
 
   const double start = m.startTime();
   const double t0 = start + o.start_s;
@@ -406,6 +476,11 @@ int run(int argc, char** argv) {
   }
   auto inWindow = [&](double t) { return t >= t0 && t <= t1; };
 
+  // The same interpolation and outlier rules as the replay (RadioTracks itself).
+  const propeml::RadioTracks tracks(m, propeml::TrackParams{});
+  std::map<std::string, LidarOffset> lidar_offsets;  // empty with --per-scan-lidar-tf
+  if (!o.per_scan_lidar_tf) lidar_offsets = estimateLidarOffsets(m, tracks);
+
   // ---- events
   std::vector<Event> events;
   std::size_t seq = 0;
@@ -420,6 +495,7 @@ int run(int argc, char** argv) {
     e.position = position;
     events.push_back(e);
   };
+  std::map<std::string, std::set<double>> pose_row_times;  // robot -> times with a base_link transform
   for (const propeml::Radio& r : m.radios) {
     if (r.kind != propeml::RadioKind::kRobot) continue;
     auto it = m.poses.find(r.id);
@@ -427,10 +503,9 @@ int run(int argc, char** argv) {
     for (const propeml::PoseSample& p : it->second) {
       if (!inWindow(p.t_s)) continue;
       addRadioEvent(p.t_s, p.t_s, Event::kRobotTf, r.id, p.position);
+      pose_row_times[r.id].insert(p.t_s);
     }
   }
-  // Static radios: the same outlier rule as the replay (RadioTracks itself).
-  const propeml::RadioTracks tracks(m, propeml::TrackParams{});
   std::size_t outlier_rows = 0;
   for (const propeml::Radio& r : m.radios) {
     if (!r.isStatic()) continue;
@@ -475,6 +550,13 @@ int run(int argc, char** argv) {
     if ((!radio || radio->kind != propeml::RadioKind::kRobot) && scan_robots_warned.insert(robot).second) {
       std::cerr << "mission_to_bag: warning: scans of '" << robot << "', which is no robot of radios.csv: its clouds "
                 << "are written to /" << robot << "/points but the params yaml does not list it\n";
+    }
+    // a base_link transform at the scan's own stamp: tf2 then returns the
+    // exact origin there, not one interpolated between pose rows
+    auto lo = lidar_offsets.find(robot);
+    if (lo != lidar_offsets.end() && pose_row_times[robot].insert(m.scans[i].t_s).second) {
+      addRadioEvent(m.scans[i].t_s, m.scans[i].t_s, Event::kRobotTf, robot, m.scans[i].origin - lo->second.offset);
+      ++scan_base_tfs;
     }
     Event e;
     e.t = e.stamp_t = m.scans[i].t_s;
@@ -528,6 +610,23 @@ int run(int argc, char** argv) {
       throw Fatal{"cannot write the bag '" + o.bag_path + "': " + e.what()};
     }
     try {
+      if (!events.empty() && !lidar_offsets.empty()) {
+        // one latched message (as a robot's static_transform_publisher): rosbag
+        // play publishes it latched, so a node started later gets it too
+        const ros::Time bt = bagTime(t0, offset);
+        tf2_msgs::TFMessage msg;
+        for (const auto& [robot, lo] : lidar_offsets) {
+          msg.transforms.push_back(transform(bt, robot + "/base_link", robot + "/lidar", lo.offset));
+        }
+        auto header = boost::make_shared<ros::M_string>();
+        (*header)["callerid"] = "/mission_to_bag";
+        (*header)["latching"] = "1";
+        (*header)["type"] = ros::message_traits::datatype(msg);
+        (*header)["md5sum"] = ros::message_traits::md5sum(msg);
+        (*header)["message_definition"] = ros::message_traits::definition(msg);
+        bag.write("/tf_static", bt, msg, header);
+        counts["/tf_static"].add(t0);
+      }
       for (const Event& e : events) {
         const ros::Time bt = bagTime(e.t, offset);
         switch (e.kind) {
@@ -564,11 +663,13 @@ int run(int argc, char** argv) {
               break;
             }
             const std::string lidar = s.robot_id + "/lidar";
-            tf2_msgs::TFMessage tf;
-            tf.transforms.push_back(transform(bt, map_frame, lidar, s.origin));
-            bag.write("/tf", bt, tf);
-            counts["/tf"].add(e.t);
-            ++lidar_tfs;
+            if (o.per_scan_lidar_tf) {
+              tf2_msgs::TFMessage tf;
+              tf.transforms.push_back(transform(bt, map_frame, lidar, s.origin));
+              bag.write("/tf", bt, tf);
+              counts["/tf"].add(e.t);
+              ++lidar_tfs;
+            }
             const sensor_msgs::PointCloud2 cloud = cloudMessage(pcd.value(), s.origin, bt, lidar);
             if (!cloud.is_dense) ++nonfinite_clouds;
             points += pcd.value().size();
@@ -631,10 +732,23 @@ int run(int argc, char** argv) {
               << "] s: the bag is empty\n";
   }
   std::cout << "  map frame:     " << map_frame << "\n";
+  if (o.per_scan_lidar_tf) {
+    std::cout << "  lidar:         " << map_frame << " -> <robot>/lidar on /tf at every scan (--per-scan-lidar-tf)\n";
+  }
+  for (const auto& [robot, lo] : lidar_offsets) {
+    std::cout << "  lidar offset:  " << robot << "/base_link -> " << robot << "/lidar (" << fmt(lo.offset.x(), 4) << ", "
+              << fmt(lo.offset.y(), 4) << ", " << fmt(lo.offset.z(), 4) << ") m from " << lo.scans << " scans, spread "
+              << fmt(lo.spread_m * 1000.0, 3) << " mm\n";
+  }
   std::cout << "  messages:      " << total << "\n";
   for (const auto& [topic, c] : counts) {
     std::cout << "    " << std::left << std::setw(20) << topic << std::right << std::setw(7) << c.messages;
-    if (topic == "/tf") std::cout << "  (" << base_tfs << " <robot>/base_link, " << lidar_tfs << " <robot>/lidar)";
+    if (topic == "/tf") {
+      std::cout << "  (" << base_tfs << " <robot>/base_link";
+      if (scan_base_tfs > 0) std::cout << ", " << scan_base_tfs << " of them at scan stamps without a pose row";
+      if (o.per_scan_lidar_tf) std::cout << "; " << lidar_tfs << " <robot>/lidar";
+      std::cout << ")";
+    }
     std::cout << "\n";
   }
   std::cout << "  points:        " << points << " (" << nonfinite_clouds << " clouds with non-finite points)\n";

@@ -18,6 +18,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
+#include <set>
 #include <sstream>
 #include <string>
 #include <dirent.h>
@@ -103,7 +105,9 @@ double yamlNumber(const std::string& yaml, const std::string& key) {
 struct BagContents {
   std::vector<std::pair<std::string, ros::Time>> order;  // (topic, time)
   std::map<std::string, std::size_t> counts;
-  std::vector<std::pair<ros::Time, geometry_msgs::TransformStamped>> tfs;
+  std::vector<std::pair<ros::Time, geometry_msgs::TransformStamped>> tfs;  // /tf
+  std::vector<std::pair<ros::Time, tf2_msgs::TFMessage>> statics;          // /tf_static messages
+  std::map<std::string, std::string> latching;  // topic -> its connection header's "latching"
   std::map<std::string, std::vector<std::pair<ros::Time, sensor_msgs::PointCloud2>>> clouds;
   std::vector<std::pair<ros::Time, propeml::RssMeasurement>> rss;
   std::vector<std::pair<ros::Time, propeml::RelayAnnouncement>> relays;
@@ -113,10 +117,18 @@ BagContents readBag(const std::string& path) {
   BagContents c;
   rosbag::Bag bag(path, rosbag::bagmode::Read);
   rosbag::View view(bag);
+  for (const rosbag::ConnectionInfo* ci : view.getConnections()) {
+    const auto it = ci->header ? ci->header->find("latching") : ros::M_string::const_iterator();
+    c.latching[ci->topic] = ci->header && it != ci->header->end() ? it->second : "";
+  }
   for (const rosbag::MessageInstance& m : view) {
     c.order.emplace_back(m.getTopic(), m.getTime());
     ++c.counts[m.getTopic()];
-    if (auto tf = m.instantiate<tf2_msgs::TFMessage>()) {
+    if (m.getTopic() == "/tf_static") {
+      auto tf = m.instantiate<tf2_msgs::TFMessage>();
+      EXPECT_TRUE(tf) << m.getDataType();
+      if (tf) c.statics.emplace_back(m.getTime(), *tf);
+    } else if (auto tf = m.instantiate<tf2_msgs::TFMessage>()) {
       EXPECT_EQ(tf->transforms.size(), 1u);
       for (const auto& t : tf->transforms) c.tfs.emplace_back(m.getTime(), t);
     } else if (auto pc = m.instantiate<sensor_msgs::PointCloud2>()) {
@@ -131,6 +143,28 @@ BagContents readBag(const std::string& path) {
   }
   bag.close();
   return c;
+}
+
+/// A tf2 buffer holding every transform of the bag (/tf_static as static).
+std::unique_ptr<tf2::BufferCore> tfBuffer(const BagContents& bag) {
+  auto buffer = std::make_unique<tf2::BufferCore>(ros::Duration(3600.0));
+  for (const auto& [t, msg] : bag.statics) {
+    for (const auto& tf : msg.transforms) EXPECT_TRUE(buffer->setTransform(tf, "mission_to_bag", true));
+  }
+  for (const auto& [t, tf] : bag.tfs) EXPECT_TRUE(buffer->setTransform(tf, "mission_to_bag"));
+  return buffer;
+}
+
+/// Scans in [t0, t1] whose robot has no pose row at the scan's time.
+std::size_t scansOffPoseRows(const propeml::Mission& m, double t0, double t1) {
+  std::size_t n = 0;
+  for (const auto& s : m.scans) {
+    if (s.t_s < t0 || s.t_s > t1) continue;
+    bool on_row = false;
+    for (const auto& p : m.poses.at(s.robot_id)) on_row = on_row || p.t_s == s.t_s;
+    n += on_row ? 0 : 1;
+  }
+  return n;
 }
 
 std::vector<Eigen::Vector3f> cloudPoints(const sensor_msgs::PointCloud2& c) {
@@ -212,13 +246,18 @@ TEST_F(UrbanWindow, CountsPerTopicEqualTheMissionRowsInTheWindow) {
   ASSERT_GT(scans, 0u);
   ASSERT_GT(rss, 0u);
   ASSERT_GT(statics, 0u);
-  EXPECT_EQ(bag_->counts["/tf"], robot_poses + scans);
+  // a base_link transform at every pose row and at every scan off the pose
+  // rows (none here: the scans sit on pose rows); no lidar transform on /tf
+  const std::size_t off_rows = scansOffPoseRows(*mission_, t0_, t1_);
+  EXPECT_EQ(off_rows, 0u);
+  EXPECT_EQ(bag_->counts["/tf"], robot_poses + off_rows);
+  EXPECT_EQ(bag_->counts["/tf_static"], 1u);
   EXPECT_EQ(bag_->counts["/rss"], rss);
   EXPECT_EQ(bag_->counts["/relays"], statics);
   for (const auto& [topic, n] : per_robot) EXPECT_EQ(bag_->counts[topic], n) << topic;
   std::size_t total = 0;
   for (const auto& [topic, n] : bag_->counts) total += n;
-  EXPECT_EQ(total, robot_poses + 2 * scans + rss + statics);
+  EXPECT_EQ(total, 1 + robot_poses + off_rows + scans + rss + statics);
   EXPECT_NE(result_->out.find("/rss"), std::string::npos) << result_->out;
 }
 
@@ -260,7 +299,7 @@ TEST_F(UrbanWindow, RobotTransformsArePoseRows) {
     EXPECT_EQ(tf.header.frame_id, "map");
     EXPECT_EQ(tf.transform.rotation.w, 1.0);
     EXPECT_EQ(tf.transform.rotation.x, 0.0);
-    if (tf.child_frame_id.find("/base_link") == std::string::npos) continue;
+    EXPECT_NE(tf.child_frame_id.find("/base_link"), std::string::npos) << tf.child_frame_id;
     for (const auto& e : expected) {
       if (e.second.first == tf.child_frame_id && std::fabs(e.first - mt(t)) < 1e-6) {
         EXPECT_NEAR(tf.transform.translation.x, e.second.second.x(), 1e-9);
@@ -272,6 +311,35 @@ TEST_F(UrbanWindow, RobotTransformsArePoseRows) {
     }
   }
   EXPECT_EQ(matched, expected.size());
+  EXPECT_EQ(bag_->tfs.size(), expected.size());
+}
+
+// One latched /tf_static message first: base_link -> lidar of each robot,
+// the offset of the scans (0.2 m below the antenna in this mission).
+TEST_F(UrbanWindow, StaticLidarTransformsAreLatchedAndTheScanOffset) {
+  ASSERT_EQ(bag_->statics.size(), 1u);
+  EXPECT_EQ(bag_->latching["/tf_static"], "1");
+  EXPECT_NE(bag_->latching["/tf"], "1");
+  for (const auto& [topic, t] : bag_->order) EXPECT_LE(bag_->statics[0].first, t) << topic;  // the first message
+  EXPECT_NEAR(mt(bag_->statics[0].first), t0_, 1e-6);
+  const auto& transforms = bag_->statics[0].second.transforms;
+  ASSERT_EQ(transforms.size(), 2u);
+  std::set<std::string> robots;
+  for (const auto& tf : transforms) {
+    SCOPED_TRACE(tf.child_frame_id);
+    const std::string robot = tf.header.frame_id.substr(0, tf.header.frame_id.find('/'));
+    robots.insert(robot);
+    EXPECT_EQ(tf.header.frame_id, robot + "/base_link");
+    EXPECT_EQ(tf.child_frame_id, robot + "/lidar");
+    EXPECT_NEAR(tf.transform.translation.x, 0.0, 1e-9);
+    EXPECT_NEAR(tf.transform.translation.y, 0.0, 1e-9);
+    EXPECT_NEAR(tf.transform.translation.z, -0.2, 1e-9);
+    EXPECT_EQ(tf.transform.rotation.w, 1.0);
+    EXPECT_NE(result_->out.find("lidar offset:  " + robot + "/base_link -> " + robot + "/lidar (0.0000, 0.0000, -0.2000) m"),
+              std::string::npos)
+        << result_->out;
+  }
+  EXPECT_EQ(robots, (std::set<std::string>{"robot1", "robot2"}));
 }
 
 TEST_F(UrbanWindow, CloudPlusLidarTransformIsThePcd) {
@@ -280,6 +348,7 @@ TEST_F(UrbanWindow, CloudPlusLidarTransformIsThePcd) {
     if (in(s.t_s)) scans.push_back(&s);
   }
   ASSERT_GE(scans.size(), 3u);
+  const auto buffer = tfBuffer(*bag_);
   for (const propeml::ScanRecord* s : {scans[0], scans[2], scans.back()}) {
     SCOPED_TRACE(s->path);
     const auto& clouds = bag_->clouds["/" + s->robot_id + "/points"];
@@ -288,13 +357,9 @@ TEST_F(UrbanWindow, CloudPlusLidarTransformIsThePcd) {
       if (std::fabs(mt(t) - s->t_s) < 1e-6) cloud = &c;
     }
     ASSERT_NE(cloud, nullptr);
-    const geometry_msgs::TransformStamped* lidar = nullptr;
-    for (const auto& [t, tf] : bag_->tfs) {
-      if (tf.child_frame_id == s->robot_id + "/lidar" && tf.header.stamp == cloud->header.stamp) lidar = &tf;
-    }
-    ASSERT_NE(lidar, nullptr);
     EXPECT_EQ(cloud->header.frame_id, s->robot_id + "/lidar");
-    EXPECT_EQ(lidar->header.frame_id, "map");
+    const geometry_msgs::TransformStamped lookup = buffer->lookupTransform("map", cloud->header.frame_id, cloud->header.stamp);
+    const geometry_msgs::TransformStamped* lidar = &lookup;
     ASSERT_EQ(cloud->fields.size(), 3u);
     const char* names[3] = {"x", "y", "z"};
     for (int k = 0; k < 3; ++k) {
@@ -317,6 +382,7 @@ TEST_F(UrbanWindow, CloudPlusLidarTransformIsThePcd) {
     const Eigen::Vector3f tr(float(lidar->transform.translation.x), float(lidar->transform.translation.y),
                              float(lidar->transform.translation.z));
     EXPECT_NEAR(lidar->transform.translation.x, s->origin.x(), 1e-9);
+    EXPECT_NEAR(lidar->transform.translation.y, s->origin.y(), 1e-9);
     EXPECT_NEAR(lidar->transform.translation.z, s->origin.z(), 1e-9);
     for (std::size_t i = 0; i < pts.size(); ++i) {
       const Eigen::Vector3f& p = (*pcd)[i];
@@ -332,11 +398,12 @@ TEST_F(UrbanWindow, CloudPlusLidarTransformIsThePcd) {
   }
 }
 
-// The /tf of the bag in a tf2 buffer: the lidar is exact at the cloud stamp,
-// the antenna interpolates between pose rows.
+// /tf and /tf_static of the bag in a tf2 buffer: the lidar (base_link pose
+// + static offset) is the scan origin at every cloud stamp, the antenna
+// interpolates between pose rows.
 TEST_F(UrbanWindow, Tf2LookupsAtCloudAndRssStamps) {
-  tf2::BufferCore buffer(ros::Duration(3600.0));
-  for (const auto& [t, tf] : bag_->tfs) ASSERT_TRUE(buffer.setTransform(tf, "mission_to_bag"));
+  const auto owned = tfBuffer(*bag_);
+  tf2::BufferCore& buffer = *owned;
   std::size_t clouds = 0;
   for (const auto& [topic, v] : bag_->clouds) {
     for (const auto& [t, c] : v) {
@@ -517,7 +584,14 @@ TEST(MissionToBag, SmallMissionRulesAndEpochTimes) {
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("bad.pcd"), std::string::npos) << r.err;  // warned and skipped
   const BagContents bag = readBag(dir + "/small.bag");
-  EXPECT_EQ(bag.counts.at("/tf"), 6u + 1u);  // 6 pose rows + the one readable scan
+  EXPECT_EQ(bag.counts.at("/tf"), 6u);  // 6 pose rows; the scans sit on pose rows
+  EXPECT_EQ(bag.counts.at("/tf_static"), 1u);
+  ASSERT_EQ(bag.statics.size(), 1u);
+  ASSERT_EQ(bag.statics[0].second.transforms.size(), 1u);
+  const auto& lidar = bag.statics[0].second.transforms[0];  // origin z 0.7, antenna z 0.9
+  EXPECT_EQ(lidar.header.frame_id, "rb/base_link");
+  EXPECT_EQ(lidar.child_frame_id, "rb/lidar");
+  EXPECT_NEAR(lidar.transform.translation.z, -0.2, 1e-9);
   EXPECT_EQ(bag.counts.at("/rb/points"), 1u);
   EXPECT_EQ(bag.counts.at("/rss"), 3u);
   // base at 0; r1 at 1 (0,0,0) and at 4 (1,0,0): the 5 mm nudge, the outlier
@@ -550,6 +624,88 @@ TEST(MissionToBag, SmallMissionRulesAndEpochTimes) {
   EXPECT_NE(yaml.find("  carrier_frequency_hz: 5800000000.0\n"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("    tx_power_dbm: 15.5\n"), std::string::npos) << yaml;
   EXPECT_NE(yaml.find("  - id: rb\n"), std::string::npos) << yaml;
+}
+
+/// The small mission with other scans (same PCD).
+std::string smallMissionScans(const std::string& dir, const std::vector<std::string>& rows) {
+  smallMission(dir, 0.0);
+  std::string scans = "t_s,robot_id,origin_x_m,origin_y_m,origin_z_m,file\n";
+  for (const auto& r : rows) scans += r + ",clouds/good.pcd\n";
+  writeFile(dir + "/scans.csv", scans);
+  return dir;
+}
+
+// A scan between two pose rows gets a base_link transform at its own stamp
+// (origin - offset): the tf2 lookup at the cloud's stamp is the exact origin.
+TEST(MissionToBag, ScansBetweenPoseRowsGetABaseTransformAtTheirStamp) {
+  const ScopedDir mission;
+  // rb at (i, 2, 0.9) at t = i; scans 0.2 m below its pose, at t = 1 (a row) and 2.25 (between rows)
+  const std::string mission_dir = smallMissionScans(mission.path(), {"1,rb,1,2,0.7", "2.25,rb,2.25,2,0.7"});
+  const ScopedDir scoped;
+  const auto r = runTool({mission_dir, scoped.path() + "/b.bag"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("1 of them at scan stamps without a pose row"), std::string::npos) << r.out;
+  const BagContents bag = readBag(scoped.path() + "/b.bag");
+  EXPECT_EQ(bag.counts.at("/tf"), 6u + 1u);
+  const auto buffer = tfBuffer(bag);
+  const auto& clouds = bag.clouds.at("/rb/points");
+  ASSERT_EQ(clouds.size(), 2u);
+  const double origin_x[2] = {1.0, 2.25};
+  for (int i = 0; i < 2; ++i) {
+    const auto tf = buffer->lookupTransform("world", clouds[i].second.header.frame_id, clouds[i].second.header.stamp);
+    EXPECT_NEAR(tf.transform.translation.x, origin_x[i], 1e-12);
+    EXPECT_NEAR(tf.transform.translation.y, 2.0, 1e-12);
+    EXPECT_NEAR(tf.transform.translation.z, 0.7, 1e-12);
+  }
+  // the extra base_link transform is origin - offset, the interpolated pose
+  bool found = false;
+  for (const auto& [t, tf] : bag.tfs) {
+    if (std::fabs(t.toSec() - 1002.25) > 1e-6) continue;
+    found = true;
+    EXPECT_EQ(tf.child_frame_id, "rb/base_link");
+    EXPECT_NEAR(tf.transform.translation.x, 2.25, 1e-12);
+    EXPECT_NEAR(tf.transform.translation.z, 0.9, 1e-12);
+  }
+  EXPECT_TRUE(found);
+}
+
+// A lidar offset that changes (a scan 5 cm higher) or that no pose gives:
+// refused with exit 2 naming the robot and the way out; with
+// --per-scan-lidar-tf the old layout (map -> lidar at every scan, no /tf_static).
+TEST(MissionToBag, ANonConstantLidarOffsetIsRefusedUnlessPerScanTransforms) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases = {
+      {{"1,rb,1,2,0.7", "2,rb,2,2,0.75", "3,rb,3,2,0.7"}, "scans.csv:3"},
+      {{"1,rb,1,2,0.7", "1.5,rb,1.5,2,0.7015"}, "1.5 mm off"},
+      {{"9,rb,5,2,0.7"}, "none of its 1 scans has a known pose"},  // last pose row at t = 5
+  };
+  for (const auto& [rows, needle] : cases) {
+    SCOPED_TRACE(needle);
+    const ScopedDir mission;
+    const std::string mission_dir = smallMissionScans(mission.path(), rows);
+    const ScopedDir scoped;
+    auto r = runTool({mission_dir, scoped.path() + "/x.bag"});
+    EXPECT_EQ(r.code, 2);
+    EXPECT_NE(r.err.find("robot 'rb'"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(needle), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--per-scan-lidar-tf"), std::string::npos) << r.err;
+    EXPECT_FALSE(fileExists(scoped.path() + "/x.bag"));
+    r = runTool({mission_dir, scoped.path() + "/x.bag", "--per-scan-lidar-tf"});
+    ASSERT_EQ(r.code, 0) << r.err;
+    const BagContents bag = readBag(scoped.path() + "/x.bag");
+    EXPECT_EQ(bag.counts.count("/tf_static"), 0u);
+    const auto buffer = tfBuffer(bag);
+    std::size_t lidar_tfs = 0;
+    for (const auto& [t, tf] : bag.tfs) lidar_tfs += tf.child_frame_id == "rb/lidar";
+    EXPECT_EQ(lidar_tfs, rows.size());
+    const auto& clouds = bag.clouds.at("/rb/points");
+    ASSERT_EQ(clouds.size(), rows.size());
+    const auto m = propeml::loadMission(mission_dir);
+    ASSERT_TRUE(m.ok());
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const auto tf = buffer->lookupTransform("world", "rb/lidar", clouds[i].second.header.stamp);
+      EXPECT_NEAR(tf.transform.translation.z, m->scans[i].origin.z(), 1e-12);
+    }
+  }
 }
 
 TEST(MissionToBag, MapFrameOption) {
@@ -592,15 +748,23 @@ TEST(MissionToBag, MalformedArguments) {
       {{mission_dir, dir + "/x.bag", "--start-s", "100000"}, "lasts"},  // after the mission end
       {{mission_dir, dir + "/x.bag", "--map-frame", "/map"}, "--map-frame"},
       {{mission_dir, dir + "/x.bag", "--bogus"}, "--bogus"},
-      {{mission_dir}, "OUT.bag"},
-      {{mission_dir, dir + "/x.bag", dir + "/y.bag"}, "OUT.bag"},
+      {{mission_dir}, "OUT.bag is required"},
+      {{mission_dir, dir + "/x.bag", dir + "/y.bag"}, "y.bag"},  // not expected
+      {{mission_dir, dir + "/x.bag", "--params", dir + "/x.bag"}, "the same file"},
   };
   for (const auto& [args, needle] : cases) {
     const auto r = runTool(args);
     EXPECT_EQ(r.code, 2) << needle;
     EXPECT_NE(r.err.find(needle), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("(see mission_to_bag --help)"), std::string::npos) << r.err;
   }
   EXPECT_FALSE(fileExists(dir + "/x.bag"));
+  const auto help = runTool({"--help"});
+  EXPECT_EQ(help.code, 0) << help.err;
+  for (const char* word : {"--start-s", "--duration-s", "--map-frame", "--params", "--per-scan-lidar-tf", "/tf_static",
+                           "<robot>/base_link -> <robot>/lidar"}) {
+    EXPECT_NE(help.out.find(word), std::string::npos) << word << "\n" << help.out;
+  }
 }
 
 TEST(MissionToBag, UnwritableOutputs) {

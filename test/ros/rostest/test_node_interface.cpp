@@ -120,7 +120,8 @@ class NodeFixture : public ::testing::Test {
     std::map<std::string, ros::Publisher> pubs;
     for (const rosbag::ConnectionInfo* c : view.getConnections()) {
       if (c->datatype == "tf2_msgs/TFMessage") {
-        pubs[c->topic] = nh.advertise<tf2_msgs::TFMessage>(c->topic, 1000);
+        // /tf_static latched, as rosbag play does (the bag's connection is latched)
+        pubs[c->topic] = nh.advertise<tf2_msgs::TFMessage>(c->topic, 1000, c->topic == "/tf_static");
       } else if (c->datatype == "sensor_msgs/PointCloud2") {
         pubs[c->topic] = nh.advertise<sensor_msgs::PointCloud2>(c->topic, 100);
       } else if (c->datatype == "propeml/RssMeasurement") {
@@ -134,9 +135,18 @@ class NodeFixture : public ::testing::Test {
       REQUIRE(waitFor([&pub] { return pub.getNumSubscribers() > 0; }, 30.0), topic << " has no subscriber");
     }
     REQUIRE(waitFor([&pubs] { return pubs["/tf"].getNumSubscribers() > 0; }, 30.0), "");
+    // The static transforms (base_link -> lidar, one latched message) first.
+    for (const rosbag::MessageInstance& m : view) {
+      if (m.getTopic() == "/tf_static") {
+        auto tf = m.instantiate<tf2_msgs::TFMessage>();
+        REQUIRE(tf, "/tf_static holds " << m.getDataType());
+        pubs["/tf_static"].publish(tf);
+      }
+    }
     // The first tf message can be lost while tf2's listener connects: repeat
     // it until the node has a robot pose from it.
     for (const rosbag::MessageInstance& m : view) {
+      if (m.getTopic() == "/tf_static") continue;
       if (auto tf = m.instantiate<tf2_msgs::TFMessage>()) {
         bool ok = false;
         for (int i = 0; i < 100 && !ok; ++i) {
@@ -162,12 +172,30 @@ class NodeFixture : public ::testing::Test {
       if (a->getTime() != b->getTime()) return a->getTime() < b->getTime();
       return rank(a) < rank(b);
     });
+    std::set<std::string> resolved;  // cloud frames the node has placed in the map frame
     for (const rosbag::MessageInstance* mp : order) {
       const rosbag::MessageInstance& m = *mp;
+      if (m.getTopic() == "/tf_static") continue;  // published above
       ros::Publisher& pub = pubs[m.getTopic()];
       if (auto tf = m.instantiate<tf2_msgs::TFMessage>()) {
         pub.publish(tf);
       } else if (auto cloud = m.instantiate<sensor_msgs::PointCloud2>()) {
+        // The first cloud of a frame waits until the node can place a point
+        // of that frame (its pose from /tf and the latched base_link -> lidar
+        // from /tf_static arrived): a query in a frame tf2 cannot resolve
+        // names the frame.
+        const std::string& frame = cloud->header.frame_id;
+        if (resolved.insert(frame).second) {
+          REQUIRE(waitFor(
+              [&frame] {
+                propeml::GetLinkFeatures srv;
+                srv.request.tx = pt(Eigen::Vector3d::Zero(), frame);
+                srv.request.rx = pt(Eigen::Vector3d(5.0, 0.0, 0.0));
+                return call("/propeml/get_link_features", srv) &&
+                       srv.response.message.find("is in frame '" + frame + "'") == std::string::npos;
+              },
+              30.0), "the node never resolved " << frame << " (/tf + /tf_static)");
+        }
         pub.publish(cloud);
         ++clouds;
         REQUIRE(waitFor(
