@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
+#include <optional>
 
 #include "propeml/voxel_class.h"
 
@@ -31,13 +32,14 @@ class KeyCoder {
     }
     return true;
   }
-  /// Key of the voxel holding p; false if p is not addressable.
-  bool keyOf(const Eigen::Vector3d& p, octomap::OcTreeKey& key) const {
-    if (!addressable(p)) return false;
+  /// Key of the voxel holding p; none if p is not addressable.
+  std::optional<octomap::OcTreeKey> keyOf(const Eigen::Vector3d& p) const {
+    if (!addressable(p)) return std::nullopt;
+    octomap::OcTreeKey key;
     for (int i = 0; i < 3; ++i) {
       key[i] = static_cast<octomap::key_type>(static_cast<int>(std::floor(inv_resolution_ * p[i])) + kKeyCentre);
     }
-    return true;
+    return key;
   }
   /// Centre of the voxel `key`.
   Eigen::Vector3d centre(const octomap::OcTreeKey& key) const {
@@ -49,6 +51,12 @@ class KeyCoder {
  private:
   double resolution_;
   double inv_resolution_;
+};
+
+/// An inclusive box of keys (lo[i] <= hi[i] on every axis).
+struct KeyBox {
+  octomap::OcTreeKey lo;
+  octomap::OcTreeKey hi;
 };
 
 /// 64-bit id of an OctoMap key (hash-map key of per-voxel data).

@@ -4,6 +4,7 @@
 /// computed from the occupancy map. See docs/propem.md for the definitions.
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -116,8 +117,9 @@ class LinkFeatureExtractor {
                   LinkFeatureSet& f) const;
   void diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                    LinkFeatureSet& f) const;
-  /// Height above the first occupied voxel below p; false if none within floor_search_m.
-  bool heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p, double& height_m) const;
+  /// Height above the first occupied voxel below p (at least
+  /// min_antenna_height_m); none if no floor within floor_search_m.
+  std::optional<double> heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p) const;
 
   FeatureParams params_;
   double wavelength_m_;

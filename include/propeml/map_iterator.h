@@ -132,12 +132,10 @@ class MapTileIterator {
   /// The read view of the current tile (valid until the next ++; none once
   /// past the end).
   MapReadView& view() { return *view_; }
-  /// The swept key box (inclusive); false if nothing is swept.
-  bool keyBounds(octomap::OcTreeKey& lo, octomap::OcTreeKey& hi) const {
-    if (empty_) return false;
-    lo = lo_;
-    hi = hi_;
-    return true;
+  /// The swept key box (inclusive); none if nothing is swept.
+  std::optional<KeyBox> keyBounds() const {
+    if (empty_) return std::nullopt;
+    return KeyBox{lo_, hi_};
   }
   /// The swept box in metres (the outer faces of its voxels); empty if none.
   Eigen::AlignedBox3d bounds() const;

@@ -15,6 +15,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <limits>
+#include <optional>
 #include <shared_mutex>
 #include <unordered_map>
 
@@ -92,22 +93,20 @@ class MapReadView {
   /// Number of known (observed) voxels, as this view sees the map.
   std::size_t numKnownVoxels() const { return grid_->numKnown(); }
   /// Key bounds (inclusive) of the known voxels as this view sees the map;
-  /// false (lo and hi untouched) if no voxel is known.
-  bool knownKeyBounds(octomap::OcTreeKey& lo, octomap::OcTreeKey& hi) const {
-    if (grid_->numKnown() == 0) return false;
-    lo = grid_->minKey();
-    hi = grid_->maxKey();
-    return true;
+  /// none if no voxel is known.
+  std::optional<KeyBox> knownKeyBounds() const {
+    if (grid_->numKnown() == 0) return std::nullopt;
+    return KeyBox{grid_->minKey(), grid_->maxKey()};
   }
   /// Axis-aligned box covering every known voxel (their outer faces) as
   /// this view sees the map; an empty box if none.
   Eigen::AlignedBox3d knownBounds() const {
     Eigen::AlignedBox3d box;  // empty
-    octomap::OcTreeKey lo(0, 0, 0), hi(0, 0, 0);
-    if (!knownKeyBounds(lo, hi)) return box;
+    const std::optional<KeyBox> keys = knownKeyBounds();
+    if (!keys) return box;
     const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * coder_.resolution());
-    box.extend(coder_.centre(lo) - h);
-    box.extend(coder_.centre(hi) + h);
+    box.extend(coder_.centre(keys->lo) - h);
+    box.extend(coder_.centre(keys->hi) + h);
     return box;
   }
 
@@ -132,8 +131,9 @@ class MapReadView {
 
 template <typename Visit>
 bool MapReadView::traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit) {
-  octomap::OcTreeKey key_from, key_to;
-  if (!coder_.keyOf(from, key_from) || !coder_.keyOf(to, key_to)) return false;
+  const std::optional<octomap::OcTreeKey> from_key = coder_.keyOf(from), to_key = coder_.keyOf(to);
+  if (!from_key || !to_key) return false;
+  const octomap::OcTreeKey &key_from = *from_key, &key_to = *to_key;
   // Same float/double arithmetic as OcTreeBaseImpl::computeRayKeys.
   const octomap::point3d o(static_cast<float>(from.x()), static_cast<float>(from.y()),
                            static_cast<float>(from.z()));

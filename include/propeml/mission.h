@@ -119,9 +119,9 @@ class RadioTracks {
   void addRadio(const std::string& radio_id, bool is_static);
   bool hasRadio(const std::string& radio_id) const { return tracks_.count(radio_id) != 0; }
   /// Adds a position sample (kept in time order; a sample at the time of an
-  /// existing one replaces it). Live samples are never outliers. False for an
-  /// unknown radio or a non-finite sample.
-  bool addSample(const std::string& radio_id, const PoseSample& sample);
+  /// existing one replaces it). Live samples are never outliers. Fails (and
+  /// changes nothing) for an unknown radio or a non-finite time or position.
+  Expected<void> addSample(const std::string& radio_id, const PoseSample& sample);
   /// Forgets a robot's samples older than t_s, keeping the last one before
   /// it (bounded memory in a long mission). Static radios keep everything.
   void prune(double t_s);

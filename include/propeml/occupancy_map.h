@@ -32,6 +32,7 @@
 #include <cstdint>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -73,10 +74,10 @@ class OccupancyMap {
 
   /// Sets the voxel holding p to a class (a representative log-odds value:
   /// free -> clamping_min, occupied -> clamping_max, maybe -> between the
-  /// thresholds). For fixtures and prior maps. Returns false (and changes
-  /// nothing) if p is not finite or not addressable, or if c is unknown (an
-  /// observed voxel cannot be forgotten; use clear()).
-  bool setVoxel(const Eigen::Vector3d& p, VoxelClass c);
+  /// thresholds). For fixtures and prior maps. Fails (and changes nothing)
+  /// if p is not finite or not addressable, or if c is unknown (an observed
+  /// voxel cannot be forgotten; use clear()).
+  Expected<void> setVoxel(const Eigen::Vector3d& p, VoxelClass c);
 
   /// Removes everything.
   void clear();
@@ -103,8 +104,9 @@ class OccupancyMap {
   /// the view: MapReadView::knownBounds()).
   Eigen::AlignedBox3d knownBounds() const { return read().knownBounds(); }
 
-  /// Writes the OcTree as an OctoMap binary file (.bt, for octovis).
-  bool writeBinary(const std::string& path) const;
+  /// Writes the OcTree as an OctoMap binary file (.bt, for octovis); fails
+  /// with "<path>: cannot write the OctoMap binary file".
+  Expected<void> writeBinary(const std::string& path) const;
 
   /// Class of a log-odds value under this map's thresholds.
   VoxelClass classify(float log_odds) const {
@@ -123,7 +125,7 @@ class OccupancyMap {
     VoxelClass cls;
   };
   /// A neighbour's plane that the hits h of voxel k lie on (writers only).
-  bool extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h, SurfacePlane& out) const;
+  std::optional<SurfacePlane> extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h) const;
 
   MapParams params_;
   KeyCoder coder_;

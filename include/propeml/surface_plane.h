@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <optional>
 
 namespace propeml {
 
@@ -28,10 +29,10 @@ struct HitStats {
   Eigen::Matrix3d sum_view_outer = Eigen::Matrix3d::Zero();
   std::uint64_t last_scan = 0;  ///< the map's scan counter when last hit (bookkeeping)
   void add(const Eigen::Vector3d& rel, const Eigen::Vector3d& to_sensor_unit);
-  /// The plane of the hits: false if they are not a surface (fewer than 5
+  /// The plane of the hits: none if they are not a surface (fewer than 5
   /// hits, RMS thickness above `max_thickness_m`, or spread along a line so
   /// the plane is ambiguous).
-  bool fit(double max_thickness_m, double resolution_m, SurfacePlane& out) const;
+  std::optional<SurfacePlane> fit(double max_thickness_m, double resolution_m) const;
   /// RMS distance of the hits from the plane normal . rel = offset (+inf without hits).
   double rmsDistance(const Eigen::Vector3d& normal, double offset) const;
 };

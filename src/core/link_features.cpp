@@ -135,7 +135,7 @@ void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d&
   f.strictly_not_visible = f.n_occupied > 0;
 }
 
-bool LinkFeatureExtractor::heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p, double& height_m) const {
+std::optional<double> LinkFeatureExtractor::heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p) const {
   // Straight down to the first obstacle: the top face of an occupied voxel,
   // or the floor surface inside it (surface planes: a relay 0.3 m above the
   // floor in the floor's voxel is 0.3 m high, not inside the floor).
@@ -160,17 +160,17 @@ bool LinkFeatureExtractor::heightAboveFloor(MapReadView& view, const Eigen::Vect
     depth = view.obstacleEntry(k, p, down, t0, t1);  // +inf: the segment stays in air here
     return !(depth < std::numeric_limits<double>::infinity());
   });
-  const bool found = depth < std::numeric_limits<double>::infinity();
-  if (found) height_m = std::max(depth, params_.min_antenna_height_m);
-  return found;
+  if (!(depth < std::numeric_limits<double>::infinity())) return std::nullopt;
+  return std::max(depth, params_.min_antenna_height_m);
 }
 
 void LinkFeatureExtractor::reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                       LinkFeatureSet& f) const {
-  f.tx_height_m = params_.default_antenna_height_m;
-  f.rx_height_m = params_.default_antenna_height_m;
-  f.tx_floor_found = heightAboveFloor(view, tx, f.tx_height_m);
-  f.rx_floor_found = heightAboveFloor(view, rx, f.rx_height_m);
+  const std::optional<double> tx_height = heightAboveFloor(view, tx), rx_height = heightAboveFloor(view, rx);
+  f.tx_height_m = tx_height.value_or(params_.default_antenna_height_m);
+  f.rx_height_m = rx_height.value_or(params_.default_antenna_height_m);
+  f.tx_floor_found = tx_height.has_value();
+  f.rx_floor_found = rx_height.has_value();
   const double horizontal = (rx - tx).head<2>().norm();
   f.reflection_loss_db =
       twoRayReflection_db(horizontal, f.tx_height_m, f.rx_height_m, wavelength_m_, params_.reflection_floor_db);

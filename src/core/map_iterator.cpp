@@ -13,7 +13,12 @@ MapTileIterator::MapTileIterator(const OccupancyMap& map, const Eigen::AlignedBo
 
 void MapTileIterator::start(const Eigen::AlignedBox3d* region) {
   view_.emplace(map_->read());
-  empty_ = !view_->knownKeyBounds(lo_, hi_);
+  const std::optional<KeyBox> known = view_->knownKeyBounds();
+  empty_ = !known;
+  if (known) {
+    lo_ = known->lo;
+    hi_ = known->hi;
+  }
   if (!empty_ && region) {
     if (region->isEmpty() || region->min().hasNaN() || region->max().hasNaN()) {
       empty_ = true;

@@ -48,17 +48,17 @@ double MapReadView::airEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d&
 }
 
 bool MapReadView::insideObstacle(const Eigen::Vector3d& p) {
-  octomap::OcTreeKey k;
-  if (!coder_.keyOf(p, k) || cursor_.get(k) != VoxelClass::kOccupied) return false;
-  const SurfacePlane* s = surfaceOf(k);
+  const std::optional<octomap::OcTreeKey> k = coder_.keyOf(p);
+  if (!k || cursor_.get(*k) != VoxelClass::kOccupied) return false;
+  const SurfacePlane* s = surfaceOf(*k);
   if (!s) return true;
-  return s->oriented && signedDistance(k, *s, p, Eigen::Vector3d::Zero(), 0.0) < 0.0;
+  return s->oriented && signedDistance(*k, *s, p, Eigen::Vector3d::Zero(), 0.0) < 0.0;
 }
 
 
 VoxelClass MapReadView::classAt(const Eigen::Vector3d& p) {
-  octomap::OcTreeKey k;
-  return coder_.keyOf(p, k) ? cursor_.get(k) : VoxelClass::kUnknown;
+  const std::optional<octomap::OcTreeKey> k = coder_.keyOf(p);
+  return k ? cursor_.get(*k) : VoxelClass::kUnknown;
 }
 
 ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m) {

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -118,19 +119,19 @@ struct Warner {
   }
 };
 
-/// Reads numeric columns of row r; false (and a skip warning) on the first bad one.
-bool numbers(const CsvTable& t, std::size_t r, const std::vector<std::string>& cols, std::vector<double>& out,
-             Warner& w) {
-  out.clear();
+/// Reads numeric columns of row r; none (and a skip warning) on the first bad one.
+std::optional<std::vector<double>> numbers(const CsvTable& t, std::size_t r, const std::vector<std::string>& cols,
+                                           Warner& w) {
+  std::vector<double> out;
   for (const auto& c : cols) {
     auto v = t.number(r, c);
     if (!v) {
       w.skip(v.error());
-      return false;
+      return std::nullopt;
     }
     out.push_back(v.value());
   }
-  return true;
+  return out;
 }
 
 }  // namespace
@@ -206,7 +207,6 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
   }
   if (m.radios.empty()) return Result::failure(radios_path + ": no radio");
 
-  std::vector<double> v;
   // --- poses.csv
   const std::string poses_path = joinPath(directory, "poses.csv");
   auto poses = readTable(poses_path, {"t_s", "radio_id", "x_m", "y_m", "z_m"});
@@ -217,7 +217,9 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
       w.skip(poses_path + ":" + std::to_string(poses->line(r)) + ": unknown radio_id '" + id + "'");
       continue;
     }
-    if (!numbers(*poses, r, {"t_s", "x_m", "y_m", "z_m"}, v, w)) continue;
+    const auto nums = numbers(*poses, r, {"t_s", "x_m", "y_m", "z_m"}, w);
+    if (!nums) continue;
+    const std::vector<double>& v = *nums;
     m.poses[id].push_back({v[0], Eigen::Vector3d(v[1], v[2], v[3])});
   }
   for (auto& [id, samples] : m.poses) {
@@ -230,7 +232,9 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
   auto scans = readTable(scans_path, {"t_s", "robot_id", "origin_x_m", "origin_y_m", "origin_z_m", "file"});
   if (!scans) return Result::failure(scans.error());
   for (std::size_t r = 0; r < scans->rows(); ++r) {
-    if (!numbers(*scans, r, {"t_s", "origin_x_m", "origin_y_m", "origin_z_m"}, v, w)) continue;
+    const auto nums = numbers(*scans, r, {"t_s", "origin_x_m", "origin_y_m", "origin_z_m"}, w);
+    if (!nums) continue;
+    const std::vector<double>& v = *nums;
     ScanRecord s;
     s.t_s = v[0];
     s.origin = Eigen::Vector3d(v[1], v[2], v[3]);
@@ -269,7 +273,9 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
       w.skip(where + "tx_id == rx_id '" + row.tx_id + "'");
       continue;
     }
-    if (!numbers(*rss, r, {"t_s", "rss_dbm"}, v, w)) continue;
+    const auto nums = numbers(*rss, r, {"t_s", "rss_dbm"}, w);
+    if (!nums) continue;
+    const std::vector<double>& v = *nums;
     row.t_s = v[0];
     row.rss_dbm = v[1];
     if (has_los) {
@@ -309,9 +315,15 @@ void RadioTracks::addRadio(const std::string& radio_id, bool is_static) {
   tracks_[radio_id] = std::move(tr);
 }
 
-bool RadioTracks::addSample(const std::string& radio_id, const PoseSample& sample) {
+Expected<void> RadioTracks::addSample(const std::string& radio_id, const PoseSample& sample) {
   auto it = tracks_.find(radio_id);
-  if (it == tracks_.end() || !std::isfinite(sample.t_s) || !sample.position.allFinite()) return false;
+  if (it == tracks_.end()) return Expected<void>::failure("position of an unknown radio '" + radio_id + "'");
+  if (!std::isfinite(sample.t_s) || !sample.position.allFinite()) {
+    std::ostringstream os;
+    os << "radio '" << radio_id << "': position sample (t " << sample.t_s << " s, " << sample.position.x() << ", "
+       << sample.position.y() << ", " << sample.position.z() << ") is not finite";
+    return Expected<void>::failure(os.str());
+  }
   Track& tr = it->second;
   auto pos = std::lower_bound(tr.samples.begin(), tr.samples.end(), sample.t_s,
                               [](const PoseSample& p, double t) { return p.t_s < t; });
@@ -323,7 +335,7 @@ bool RadioTracks::addSample(const std::string& radio_id, const PoseSample& sampl
     tr.samples.insert(pos, sample);
     tr.outlier.insert(tr.outlier.begin() + long(i), false);
   }
-  return true;
+  return Expected<void>::success();
 }
 
 void RadioTracks::prune(double t_s) {

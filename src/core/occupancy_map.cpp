@@ -7,6 +7,8 @@
 
 #include <algorithm>
 #include <limits>
+#include <optional>
+#include <sstream>
 
 namespace propeml {
 
@@ -94,8 +96,7 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
         ++st.beyond_max_range;
       } else if (params_.surface_planes && range_sq > 0.0) {
         // A hit: its position inside its voxel feeds the voxel's surface plane.
-        octomap::OcTreeKey k;
-        coder_.keyOf(pd, k);
+        const octomap::OcTreeKey k = *coder_.keyOf(pd);  // addressable: checked above
         const std::uint64_t id = keyId(k);
         HitStats& h = hit_stats_[id];
         if (h.last_scan != scan_count_) {
@@ -105,9 +106,7 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
         h.add(pd - coder_.centre(k), (sensor_origin - pd) / std::sqrt(range_sq));
       }
       if (params_.one_ray_per_end_voxel) {
-        octomap::OcTreeKey k;
-        coder_.keyOf(pd, k);
-        if (!end_keys_.insert(k).second) {
+        if (!end_keys_.insert(*coder_.keyOf(pd)).second) {  // addressable: checked above
           ++st.rays_merged;
           continue;
         }
@@ -131,17 +130,15 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   // (this scan's new planes included).
   fresh_planes_.clear();
   for (const Touched& t : touched_) {
-    SurfacePlane plane;
-    if (t.hits->fit(params_.surface_max_thickness_m, params_.resolution_m, plane)) {
-      fresh_planes_[t.id] = plane;
-      plane_updates_.emplace_back(t.id, plane);
+    if (const auto plane = t.hits->fit(params_.surface_max_thickness_m, params_.resolution_m)) {
+      fresh_planes_[t.id] = *plane;
+      plane_updates_.emplace_back(t.id, *plane);
     }
   }
   for (const Touched& t : touched_) {
     if (fresh_planes_.count(t.id)) continue;
-    SurfacePlane plane;
-    if (extendNeighbourPlane(t.key, *t.hits, plane)) {
-      plane_updates_.emplace_back(t.id, plane);
+    if (const auto plane = extendNeighbourPlane(t.key, *t.hits)) {
+      plane_updates_.emplace_back(t.id, *plane);
     } else {
       plane_removals_.push_back(t.id);
     }
@@ -179,7 +176,7 @@ constexpr int kNeighbourOffsets[18][3] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},  {0
                                           {-1, 0, 1}, {-1, 0, -1}, {0, 1, 1}, {0, 1, -1}, {0, -1, 1}, {0, -1, -1}};
 }  // namespace
 
-bool OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h, SurfacePlane& out) const {
+std::optional<SurfacePlane> OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h) const {
   // Too few or too spread hits for a plane of their own (a floor voxel that
   // holds a few hits of a LiDAR ring): the surface of a neighbour continues
   // into this voxel if these hits lie on it. Of the planes of its 18 face and
@@ -188,7 +185,7 @@ bool OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitSt
   // wall's plane: the voxel stays solid. Only writers touch planes_, and
   // writers are serialised: no lock needed here.
   double best = params_.surface_max_thickness_m;
-  bool found = false;
+  std::optional<SurfacePlane> found;
   for (const auto& d : kNeighbourOffsets) {
     const int dx = d[0], dy = d[1], dz = d[2];
     const octomap::OcTreeKey nk(static_cast<octomap::key_type>(k[0] + dx), static_cast<octomap::key_type>(k[1] + dy),
@@ -209,24 +206,34 @@ bool OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitSt
     const double rms = h.rmsDistance(n, offset);
     if (rms <= best) {
       best = rms;
+      SurfacePlane out;
       out.normal = p->normal;
       out.offset_m = static_cast<float>(offset);
       out.oriented = p->oriented;
-      found = true;
+      found = out;
     }
   }
   return found;
 }
 
-bool OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
-  octomap::OcTreeKey k;
+Expected<void> OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
   // OctoMap 1.9's deleteNode corrupts the tree when a deletion empties a
   // parent (its destructor asserts), so a voxel cannot be made unknown again.
-  if (c == VoxelClass::kUnknown || !coder_.keyOf(p, k)) return false;
+  if (c == VoxelClass::kUnknown) {
+    return Expected<void>::failure("setVoxel: a voxel cannot be set to unknown (use clear())");
+  }
+  const std::optional<octomap::OcTreeKey> key = coder_.keyOf(p);
+  if (!key) {
+    std::ostringstream os;
+    os << "setVoxel: (" << p.x() << ", " << p.y() << ", " << p.z()
+       << ") is not finite or outside the addressable map";
+    return Expected<void>::failure(os.str());
+  }
+  const octomap::OcTreeKey& k = *key;
   std::lock_guard<std::mutex> writer(write_mutex_);
   switch (c) {
     case VoxelClass::kUnknown:
-      return false;
+      break;  // refused above
     case VoxelClass::kFree:
       tree_->setNodeValue(k, octomap::logodds(params_.clamping_min));
       break;
@@ -241,7 +248,7 @@ bool OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
   std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.set(k, c);
   planes_.erase(keyId(k));
-  return true;
+  return Expected<void>::success();
 }
 
 void OccupancyMap::clear() {
@@ -269,9 +276,10 @@ std::size_t OccupancyMap::numKnownVoxels() const {
   return grid_.numKnown();
 }
 
-bool OccupancyMap::writeBinary(const std::string& path) const {
+Expected<void> OccupancyMap::writeBinary(const std::string& path) const {
   std::lock_guard<std::mutex> writer(write_mutex_);
-  return tree_->writeBinaryConst(path);
+  if (!tree_->writeBinaryConst(path)) return Expected<void>::failure(path + ": cannot write the OctoMap binary file");
+  return Expected<void>::success();
 }
 
 }  // namespace propeml

@@ -21,7 +21,10 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
     for (const RobotParams& r : p.robots) ctx_.sampler.setRadio({r.radio_id, RadioKind::kRobot, r.tx_power_dbm});
     for (const StaticRadioParams& s : p.static_radios) {
       ctx_.sampler.setRadio({s.id, s.kind, s.tx_power_dbm});
-      ctx_.sampler.tracks().addSample(s.id, {0.0, s.position_m});  // known from the start
+      // known from the start (the loader checked the position)
+      if (const Expected<void> st = ctx_.sampler.tracks().addSample(s.id, {0.0, s.position_m}); !st) {
+        ROS_ERROR("propeml: static radio %s: %s", s.id.c_str(), st.error().c_str());
+      }
     }
   }
   for (std::size_t i = 0; i < p.robots.size(); ++i) {
@@ -82,7 +85,10 @@ void RobotInputs::forgetTimes() {
     fresh.setRadio(r);
     if (!r.isStatic()) continue;
     const RadioPosition p = ctx_.sampler.tracks().at(r.id, std::numeric_limits<double>::max());
-    if (p.known()) fresh.tracks().addSample(r.id, {0.0, p.position});
+    if (!p.known()) continue;
+    if (const Expected<void> st = fresh.tracks().addSample(r.id, {0.0, p.position}); !st) {
+      ROS_ERROR("propeml: static radio %s not kept: %s", r.id.c_str(), st.error().c_str());
+    }
   }
   ctx_.sampler = std::move(fresh);
   ctx_.last_pose_t.clear();
@@ -92,7 +98,10 @@ void RobotInputs::forgetTimes() {
 void RobotInputs::addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T) {
   // caller holds ctx_.sampler_mutex
   ctx_.last_pose_t[r.radio_id] = t;
-  ctx_.sampler.tracks().addSample(r.radio_id, {t, T * r.antenna_offset_m});
+  if (const Expected<void> st = ctx_.sampler.tracks().addSample(r.radio_id, {t, T * r.antenna_offset_m}); !st) {
+    ++ctx_.counters.poses_refused;
+    ROS_WARN_THROTTLE(10.0, "propeml: pose of robot %s refused: %s", r.id.c_str(), st.error().c_str());
+  }
   ctx_.sampler.tracks().prune(t - 60.0);
 }
 
@@ -295,7 +304,11 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
   }
   ctx_.sampler.setRadio({msg->radio_id, kind, power});
   relay_t_[msg->radio_id] = t;
-  ctx_.sampler.tracks().addSample(msg->radio_id, {t, p});
+  if (const Expected<void> st = ctx_.sampler.tracks().addSample(msg->radio_id, {t, p}); !st) {
+    ++ctx_.counters.relays_refused;
+    ROS_ERROR("propeml: relay announcement '%s' ignored: %s", msg->radio_id.c_str(), st.error().c_str());
+    return;
+  }
   ROS_INFO("propeml: %s %s at (%.2f, %.2f, %.2f), %.1f dBm", kind == RadioKind::kBase ? "base" : "relay",
            msg->radio_id.c_str(), p.x(), p.y(), p.z(), power);
 }

@@ -285,7 +285,9 @@ int main(int argc, char** argv) {
   std::cerr << "map: " << n_points << " points integrated, " << map.numKnownVoxels() << " known voxels at "
             << opt.map.resolution_m << " m\n";
   if (!opt.write_scans_dir.empty()) writeScanFiles(opt.write_scans_dir, scans, clouds);
-  if (!opt.save_map.empty() && !map.writeBinary(opt.save_map)) fail(opt.save_map + ": cannot write the map");
+  if (!opt.save_map.empty()) {
+    if (const propeml::Expected<void> st = map.writeBinary(opt.save_map); !st) fail(st.error());
+  }
 
   // --- links
   std::vector<Link> links = opt.links;

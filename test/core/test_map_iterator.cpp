@@ -2,6 +2,7 @@
 
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <tuple>
 
@@ -27,10 +28,11 @@ struct Fixture {
         for (double z = 0.5 * r; z < 2; z += r) {
           const bool occ = z < 0.5 || x > 9;
           EXPECT_TRUE(map.setVoxel({x, y, z}, occ ? VoxelClass::kOccupied : VoxelClass::kFree));
-          octomap::OcTreeKey k(0, 0, 0);
-          EXPECT_TRUE(map.keys().keyOf({x, y, z}, k));
-          known.insert(tupleOf(k));
-          if (occ) occupied.insert(tupleOf(k));
+          const std::optional<octomap::OcTreeKey> k = map.keys().keyOf({x, y, z});
+          EXPECT_TRUE(k);
+          if (!k) continue;
+          known.insert(tupleOf(*k));
+          if (occ) occupied.insert(tupleOf(*k));
         }
       }
     }
@@ -42,8 +44,7 @@ TEST(MapTileIterator, EmptyMapGivesNoTile) {
   MapTileIterator it(map);
   EXPECT_TRUE(it.isPastEnd());
   EXPECT_TRUE(it.bounds().isEmpty());
-  octomap::OcTreeKey lo(0, 0, 0), hi(0, 0, 0);
-  EXPECT_FALSE(it.keyBounds(lo, hi));
+  EXPECT_FALSE(it.keyBounds());
   ++it;  // harmless past the end
   EXPECT_TRUE(it.isPastEnd());
   EXPECT_TRUE(occupiedVoxels(map, 100).centres.empty());
@@ -154,10 +155,10 @@ TEST(OccupiedVoxels, CentresOfEveryOccupiedVoxelUpToTheLimit) {
   EXPECT_TRUE(all.bounds.isApprox(f.map.knownBounds()));
   std::set<KeyTuple> got;
   for (const Eigen::Vector3d& c : all.centres) {
-    octomap::OcTreeKey k(0, 0, 0);
-    ASSERT_TRUE(f.map.keys().keyOf(c, k));
-    EXPECT_TRUE(f.map.keys().centre(k).isApprox(c));
-    EXPECT_TRUE(got.insert(tupleOf(k)).second);
+    const std::optional<octomap::OcTreeKey> k = f.map.keys().keyOf(c);
+    ASSERT_TRUE(k);
+    EXPECT_TRUE(f.map.keys().centre(*k).isApprox(c));
+    EXPECT_TRUE(got.insert(tupleOf(*k)).second);
   }
   EXPECT_EQ(got, f.occupied);
   const OccupiedVoxels few = occupiedVoxels(f.map, 7);
@@ -186,9 +187,10 @@ TEST(MapReadView, KnownBoundsAsTheViewSeesThem) {
   EXPECT_EQ(v.numKnownVoxels(), 2u);
   EXPECT_TRUE(v.knownBounds().isApprox(
       Eigen::AlignedBox3d(Eigen::Vector3d(-2.5, -3.5, 0), Eigen::Vector3d(1.5, 5.5, 3))));
-  octomap::OcTreeKey lo(0, 0, 0), hi(0, 0, 0);
-  ASSERT_TRUE(v.knownKeyBounds(lo, hi));
-  EXPECT_TRUE(v.keys().centre(lo).isApprox(Eigen::Vector3d(-2.25, -3.25, 0.25)));
+  const std::optional<KeyBox> keys = v.knownKeyBounds();
+  ASSERT_TRUE(keys);
+  EXPECT_TRUE(v.keys().centre(keys->lo).isApprox(Eigen::Vector3d(-2.25, -3.25, 0.25)));
+  EXPECT_TRUE(v.keys().centre(keys->hi).isApprox(Eigen::Vector3d(1.25, 5.25, 2.75)));
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -189,6 +190,25 @@ TEST(RadioTracks, StaticRadioFarFromItsMedianIsAnOutlier) {
   TrackParams bad;
   bad.max_pose_gap_s = 0;
   EXPECT_THROW(RadioTracks(m, bad), ParamError);
+}
+
+TEST(RadioTracks, LiveSamplesOfUnknownRadiosOrNonFiniteValuesAreErrors) {
+  RadioTracks tracks{TrackParams()};
+  const Expected<void> unknown = tracks.addSample("r1", {1.0, Eigen::Vector3d(1, 2, 3)});
+  ASSERT_FALSE(unknown);
+  EXPECT_EQ(unknown.error(), "position of an unknown radio 'r1'");
+  tracks.addRadio("r1", false);
+  ASSERT_EQ(tracks.addSample("r1", {1.0, Eigen::Vector3d(1, 2, 3)}).error(), "");
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const Expected<void> bad_t = tracks.addSample("r1", {nan, Eigen::Vector3d(5, 5, 5)});
+  ASSERT_FALSE(bad_t);
+  EXPECT_NE(bad_t.error().find("radio 'r1': position sample"), std::string::npos) << bad_t.error();
+  EXPECT_NE(bad_t.error().find("not finite"), std::string::npos) << bad_t.error();
+  EXPECT_FALSE(tracks.addSample("r1", {2.0, Eigen::Vector3d(nan, 0, 0)}));
+  EXPECT_FALSE(tracks.addSample("r1", {2.0, Eigen::Vector3d(0, std::numeric_limits<double>::infinity(), 0)}));
+  // the refused samples changed nothing: the one good sample, held for 1 s
+  EXPECT_TRUE(tracks.at("r1", 2.0).position.isApprox(Eigen::Vector3d(1, 2, 3)));
+  EXPECT_FALSE(tracks.at("r1", 2.01).known());
 }
 
 // --- replay ------------------------------------------------------------------------

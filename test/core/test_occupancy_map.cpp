@@ -142,7 +142,7 @@ TEST(OccupancyMap, RayLongerThanMaxRangeClearsOnlyUpToMaxRange) {
   EXPECT_EQ(map.classAt({10.4, 0.1, 0.1}), VoxelClass::kUnknown);   // past max range: untouched
   EXPECT_EQ(map.classAt({30.1, 0.1, 0.1}), VoxelClass::kUnknown);   // the far end: not marked occupied
   // An occupied voxel beyond max range is neither cleared nor confirmed.
-  map.setVoxel({20.1, 0.1, 0.1}, VoxelClass::kOccupied);
+  ASSERT_TRUE(map.setVoxel({20.1, 0.1, 0.1}, VoxelClass::kOccupied));
   ASSERT_TRUE(map.insertScan(o, {Eigen::Vector3f(30.1f, 0.1f, 0.1f)}));
   EXPECT_EQ(map.classAt({20.1, 0.1, 0.1}), VoxelClass::kOccupied);
 }
@@ -152,7 +152,10 @@ TEST(OccupancyMap, SetVoxelAndBounds) {
   EXPECT_TRUE(map.setVoxel({1.2, -3.3, 0.7}, VoxelClass::kOccupied));
   EXPECT_TRUE(map.setVoxel({-2.2, 4.1, 2.9}, VoxelClass::kMaybeOccupied));
   EXPECT_TRUE(map.setVoxel({0.2, 0.2, 0.2}, VoxelClass::kFree));
-  EXPECT_FALSE(map.setVoxel({std::nan(""), 0, 0}, VoxelClass::kFree));
+  const Expected<void> nan = map.setVoxel({std::nan(""), 0, 0}, VoxelClass::kFree);
+  EXPECT_FALSE(nan);
+  EXPECT_NE(nan.error().find("not finite or outside the addressable map"), std::string::npos) << nan.error();
+  EXPECT_FALSE(map.setVoxel({1e9, 0, 0}, VoxelClass::kFree));  // outside the 16-bit keys
   EXPECT_EQ(map.classAt({1.2, -3.3, 0.7}), VoxelClass::kOccupied);
   EXPECT_EQ(map.classAt({-2.2, 4.1, 2.9}), VoxelClass::kMaybeOccupied);
   EXPECT_EQ(map.classAt({0.2, 0.2, 0.2}), VoxelClass::kFree);
@@ -162,7 +165,9 @@ TEST(OccupancyMap, SetVoxelAndBounds) {
   EXPECT_DOUBLE_EQ(b.max().x(), 1.5);
   EXPECT_DOUBLE_EQ(b.min().y(), -3.5);
   EXPECT_DOUBLE_EQ(b.max().z(), 3.0);
-  EXPECT_FALSE(map.setVoxel({0.2, 0.2, 0.2}, VoxelClass::kUnknown));
+  const Expected<void> unknown = map.setVoxel({0.2, 0.2, 0.2}, VoxelClass::kUnknown);
+  EXPECT_FALSE(unknown);
+  EXPECT_NE(unknown.error().find("use clear()"), std::string::npos) << unknown.error();
   EXPECT_EQ(map.classAt({0.2, 0.2, 0.2}), VoxelClass::kFree);
   EXPECT_EQ(map.numKnownVoxels(), 3u);
   map.clear();
@@ -420,7 +425,7 @@ TEST(OccupancyMap, AWaitingWriterGoesBeforeANewReadView) {
     Eigen::Vector3d written;  // a voxel the write makes occupied
   };
   const std::vector<Writer> writers = {
-      {"setVoxel", [](OccupancyMap& m) { return m.setVoxel({1.2, 3.4, 0.7}, VoxelClass::kOccupied); }, {1.2, 3.4, 0.7}},
+      {"setVoxel", [](OccupancyMap& m) { return m.setVoxel({1.2, 3.4, 0.7}, VoxelClass::kOccupied).ok(); }, {1.2, 3.4, 0.7}},
       {"insertScan",
        [](OccupancyMap& m) { return bool(m.insertScan({0, 0, 1}, {Eigen::Vector3f(5.1f, 0.1f, 1.1f)})); },
        {5.1, 0.1, 1.1}},

@@ -214,16 +214,16 @@ TEST(LinkSampler, LiveReportsFollowTheOneSecondRuleAndAugmentAfterSilence) {
   EXPECT_DOUBLE_EQ(out.path_loss_db, 17.0 + 70.0);
   EXPECT_FALSE(out.augmented);
   // silent for 120 s with both positions known -> noise-floor samples
-  s.tracks().addSample("r1", {200.0, Eigen::Vector3d(50, 0, 0.5)});
-  s.tracks().addSample("r1", {300.0, Eigen::Vector3d(50, 0, 0.5)});
-  for (double t = 200.0; t < 300.0; t += 1.0) s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)});
+  ASSERT_TRUE(s.tracks().addSample("r1", {200.0, Eigen::Vector3d(50, 0, 0.5)}));
+  ASSERT_TRUE(s.tracks().addSample("r1", {300.0, Eigen::Vector3d(50, 0, 0.5)}));
+  for (double t = 200.0; t < 300.0; t += 1.0) ASSERT_TRUE(s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)}));
   std::size_t augmented = 0;
   for (double t = 200.0; t <= 300.0; t += 1.0) augmented += s.tick(t).size();
   // known since t = 200 (the pair was not known at earlier ticks), silent since
   // the report at 22.5: ticks 320.. would augment; up to 300 none yet
   EXPECT_EQ(augmented, 0u);
   for (double t = 301.0; t <= 330.0; t += 1.0) {
-    s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)});
+    ASSERT_TRUE(s.tracks().addSample("r1", {t, Eigen::Vector3d(50, 0, 0.5)}));
     for (const Sample& a : s.tick(t)) {
       ++augmented;
       EXPECT_GE(t, 320.0);

@@ -7,6 +7,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 
 #include "propeml/link_features.h"
 #include "propeml/synthetic.h"
@@ -30,8 +31,9 @@ TEST(SurfacePlanes, AFlatPatchInAVoxelGivesItsPlaneOrientedToTheSensor) {
   // Hits at z = 0.1 inside the voxel [0, 0.5)^3, seen from above.
   ASSERT_TRUE(map.insertScan({0.25, 0.25, 2.0}, floorPatch(0.02, 0.02, 0.1, 0.46, 6)));
   MapReadView v = map.read();
-  octomap::OcTreeKey k;
-  ASSERT_TRUE(v.keys().keyOf({0.25, 0.25, 0.1}, k));
+  const std::optional<octomap::OcTreeKey> key = v.keys().keyOf({0.25, 0.25, 0.1});
+  ASSERT_TRUE(key);
+  const octomap::OcTreeKey k = *key;
   ASSERT_EQ(v.classAt(k), VoxelClass::kOccupied);
   const SurfacePlane* s = v.surfaceOf(k);
   ASSERT_NE(s, nullptr);
@@ -62,9 +64,11 @@ TEST(SurfacePlanes, ACornerOrTooFewHitsStaySolid) {
   // Four hits in another voxel: too few for a plane.
   ASSERT_TRUE(map.insertScan({5.25, 0.25, 2.0}, floorPatch(5.0, 0.0, 0.1, 0.5, 2)));
   MapReadView v = map.read();
-  octomap::OcTreeKey k1, k2;
-  ASSERT_TRUE(v.keys().keyOf({0.25, 0.25, 0.25}, k1));
-  ASSERT_TRUE(v.keys().keyOf({5.25, 0.25, 0.1}, k2));
+  const std::optional<octomap::OcTreeKey> key1 = v.keys().keyOf({0.25, 0.25, 0.25}),
+                                          key2 = v.keys().keyOf({5.25, 0.25, 0.1});
+  ASSERT_TRUE(key1);
+  ASSERT_TRUE(key2);
+  const octomap::OcTreeKey k1 = *key1, k2 = *key2;
   ASSERT_EQ(v.classAt(k1), VoxelClass::kOccupied);
   ASSERT_EQ(v.classAt(k2), VoxelClass::kOccupied);
   EXPECT_EQ(v.surfaceOf(k1), nullptr);
@@ -84,8 +88,9 @@ TEST(SurfacePlanes, SetVoxelAndClearForgetThePlane_AndTheSwitchTurnsThemOff) {
   ASSERT_EQ(map.numSurfacePlanes(), 1u);
   {
     MapReadView v = map.read();
-    octomap::OcTreeKey k;
-    ASSERT_TRUE(v.keys().keyOf({0.25, 0.25, 0.3}, k));
+    const std::optional<octomap::OcTreeKey> key = v.keys().keyOf({0.25, 0.25, 0.3});
+    ASSERT_TRUE(key);
+    const octomap::OcTreeKey k = *key;
     ASSERT_NE(v.surfaceOf(k), nullptr);
     EXPECT_NEAR(v.surfaceOf(k)->offset_m, 0.3 - 0.25, 1e-5);
   }
