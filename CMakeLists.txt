@@ -52,10 +52,11 @@ find_package(CLI11 REQUIRED)  # the command-line tools' argument parsing (header
 
 add_message_files(FILES
   RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
-  EnvironmentEstimate.msg NodeStatus.msg)
+  EnvironmentEstimate.msg NodeStatus.msg RadioNode.msg RadioLink.msg RadioNetwork.msg RelaySuggestion.msg)
 add_service_files(FILES
-  GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv)
-generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+  GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv
+  GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv)
+generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs)
 
 # What a package using propeml's headers and libraries needs: the ROS
 # packages the public headers include and the two system libraries of the

@@ -1,6 +1,7 @@
 # The thin ROS wrapper (params loader, message conversions, node class), the
 # node executable and the wrapper's tests.
 add_library(propeml_ros
+  src/ros/connectivity_services.cpp
   src/ros/conversions.cpp
   src/ros/node_params.cpp
   src/ros/params_loader.cpp

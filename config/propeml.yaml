@@ -104,6 +104,24 @@ top_view:                   # colours of the signal map (rviz markers, cloud rgb
   max_image_px: 4096        # int [px], [512, 16384]. Larger side of the PNG
   title: ""                 # string. Title of the PNG
 
+radio_graph:                # the radio graph (~radio_graph; docs/connectivity.md); links at signal_map/connectivity_threshold_dbm
+  measurement_window_s: 10.0  # double [s], [0, 3600]. RSS reports of a pair newer than this count for its edge
+  measurement_std_db: 3.0   # double [dB], (0, 50]. Noise of one RSS report
+  min_p_link: 1.0e-6        # double, [0, 1). Edges less probable than this are left out of paths
+
+planning:                   # paths through the explored free space (the signal map's cells, signal_map/resolution_m apart)
+  max_step_m: 0.6           # double [m], (0, 10]. Largest height difference between neighbouring cells a robot drives
+  snap_distance_m: 2.0      # double [m], (0, 100]. A query position is snapped to the nearest cell within this
+
+relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~nearest_connected
+  p_drop: 0.9               # double, (0, 1]. A relay is dropped only where its own connection is at least this
+  p_min: 0.8                # double, (0, 1]. A cell counts as connected at this probability
+  p_keep: 0.97              # double, (0, 1]. Above this the robot's own connection is comfortable: keep exploring (>= p_drop)
+  max_candidates: 40        # int, [1, 10000]. Candidate drop cells evaluated
+  max_link_distance_m: 150.0  # double [m], (0, 10000]. Cells farther than this from a candidate are not counted as covered by it
+  goal_radius_m: 10.0       # double [m], (0, 1000]. With goals: the cells within this of a goal are what should stay connected
+  publish_period_s: 5.0     # double [s], [0.5, 3600]. ~relay_advice: each robot's advice is published this often (worker thread)
+
 robots: []                  # list. One entry per robot:
 #  - id: husky1                       # string, required, unique
 #    radio_id: husky1                 # string, default: id. The id its RSS reports use

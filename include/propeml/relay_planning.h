@@ -90,6 +90,8 @@ struct RelayAdviceParams {
   double max_link_distance_m = 150.0;
   /// Goals given: the cells within this of a goal [m] are what should stay connected, (0, 1000].
   double goal_radius_m = 10.0;
+  /// Used by the node: ~relay_advice is published every this [s], [0.5, 3600].
+  double publish_period_s = 5.0;
   void validate() const;  ///< throws ParamError (`relay_advice.<field>`)
 };
 

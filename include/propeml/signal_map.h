@@ -17,6 +17,7 @@
 #include "propeml/link_features.h"
 #include "propeml/models.h"
 #include "propeml/occupancy_map.h"
+#include "propeml/radio_graph.h"
 
 namespace propeml {
 
@@ -67,6 +68,14 @@ struct SignalCell {
   /// in [0, 1]. A lower bound of P(at least one radio links) whatever the
   /// dependence between the radios' errors.
   double p_link = 0.0;
+  /// With a radio graph (SignalMap::has_connectivity): the probability that
+  /// a receiver here is connected to a base through its best first radio
+  /// and that radio's path (connectCell, radio_graph.h), in [0, 1]; the
+  /// first radio (index into SignalMap::radios, -1: none) and the hops to
+  /// the base including the first (-1: none).
+  double p_connected = 0.0;
+  int first_radio = -1;
+  int hops = -1;
 };
 
 struct SignalMap {
@@ -78,6 +87,11 @@ struct SignalMap {
   std::size_t candidate_cells = 0;  ///< cells found before the max_cells bound
   bool truncated = false;           ///< candidate_cells > max_cells
   double compute_s = 0.0;           ///< wall time of computeSignalMap [s]
+  /// computeSignalMap had a radio graph: the cells' p_connected, first_radio, hops are set.
+  bool has_connectivity = false;
+  /// Cells below this p_connected count as not connected (drawn faint and
+  /// hatched; the node sets relay_advice.p_min), [0, 1].
+  double p_min = 0.8;
 };
 
 /// Candidate receiver positions over the explored free space. For each known
@@ -112,13 +126,20 @@ Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, c
 /// (the bundled models' predict() is const and keeps no state, but
 /// PathLossModel does not promise it). The result does not depend on
 /// `threads` (on a map that does not change meanwhile).
+/// With `graph` (its vertices include the radios, by id; their
+/// connectivity solved, e.g. by predictRadioGraph of connectivity_map.h)
+/// each cell also gets its connection to a base from the links it has
+/// predicted anyway: p_connected, first_radio, hops (connectCell over the
+/// radios' vertices), at no further prediction; has_connectivity is set.
 /// Errors: invalid params, no radio, a non-finite radio position or power.
 Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
-                                     const SignalMapParams& p);
+                                     const SignalMapParams& p, const RadioGraph* graph = nullptr);
 
 /// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link`
-/// (connected: 0/1; p_link to 4 decimals), one row per cell, atomically
+/// (connected: 0/1; p_link to 4 decimals), with connectivity
+/// (has_connectivity) also `p_connected,first_radio_id,hops` (p_connected to
+/// 4 decimals; no first radio: an empty id and -1), one row per cell, atomically
 /// (temp file + rename). Fails naming the path (it cannot be written, or a
 /// radio id holds a comma or a line break).
 Expected<void> writeSignalMapCsv(const std::string& path, const SignalMap& m);

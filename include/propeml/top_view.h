@@ -27,6 +27,10 @@ struct Rgb {
 /// NaN is the weak end; if !(max_dbm > min_dbm) every value gets the middle.
 Rgb rssColor(double rss_dbm, double min_dbm, double max_dbm);
 
+/// Colour of a probability (p_link, p_connected): red (0) -> yellow (0.5)
+/// -> green (1), clamped; NaN is 0. Also the node's rviz markers' scale.
+Rgb probabilityColor(double p);
+
 struct TopViewParams {
   double pixels_per_m = 8.0;    ///< (0, 100]
   double rss_min_dbm = -100.0;  ///< colour scale, [-300, 100], min < max
@@ -59,16 +63,22 @@ struct TopViewLayout {
   Eigen::AlignedBox2d area;
   int map_x = 0, map_y = 0;  ///< top-left pixel of the map area
   int map_w = 0, map_h = 0;  ///< map area size [px]: ceil(area size * pixels_per_m)
+  /// Map areas side by side: 1 (the RSS view), or 2 when the signal map
+  /// has connectivity (SignalMap::has_connectivity): the connectivity view,
+  /// the same area and scale, starts at column conn_x.
+  int panels = 1;
+  int conn_x = 0;  ///< first column of the connectivity view (panels == 2): map_x + map_w + ui_scale kTopViewMargin
   /// Pixel (column, row) holding the map-frame point (x, y): x to the
   /// right, y up. May lie outside the image.
   Eigen::Vector2i pixelOf(double x, double y) const;
 };
 
 /// The layout writeTopViewPng uses for this map, signal map and params
-/// (params must be valid). With u = ui_scale: width = map_w + u (2
-/// kTopViewMargin + kTopViewLegendWidth); height = max(map_h, u
-/// kTopViewLegendHeight) + u (kTopViewTitleHeight + kTopViewBottomHeight);
-/// the map area is vertically centred in its row.
+/// (params must be valid). With u = ui_scale and n = panels: width = n
+/// map_w + u ((n + 1) kTopViewMargin + kTopViewLegendWidth); height =
+/// max(map_h, u kTopViewLegendHeight) + u (kTopViewTitleHeight +
+/// kTopViewBottomHeight); the map areas are vertically centred in their
+/// row; pixels_per_m is reduced so that the n areas fit max_image_px.
 TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p);
 
 /// A top view (x right, y up: the REP-103 map frame seen from above) of the
@@ -86,7 +96,13 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
 /// Drawn with Cairo: the map area is a raster (one exact colour per pixel),
 /// the rest anti-aliased vector lines and text in the system's sans-serif
 /// font (DejaVu Sans on Debian); invalid UTF-8 and control characters in
-/// the title and radio ids draw as '?'. The map is read through read views
+/// the title and radio ids draw as '?'. With connectivity
+/// (SignalMap::has_connectivity) a second view beside the RSS view shows
+/// the same map with each cell coloured by p_connected, its probability of
+/// a connection to a base through the relays (probabilityColor; of several
+/// cells over one column the best connected; cells below SignalMap::p_min
+/// dimmed and hatched), the radios, a colour bar 0 .. 1 under it with the
+/// count of connected cells, and a caption over each view. The map is read through read views
 /// only. An error for bad params or when Cairo fails (e.g. out of memory).
 Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p);
 

@@ -312,6 +312,8 @@ const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
        "Cells farther than this from a candidate are not counted as covered by it", ""},
       {"goal_radius_m", &P::goal_radius_m, R::leftOpen(0.0, 1000.0), "m",
        "With goals: the cells within this of a goal are what should stay connected", ""},
+      {"publish_period_s", &P::publish_period_s, R::closed(0.5, 3600.0), "s",
+       "~relay_advice: each robot's advice is published this often (worker thread)", ""},
   };
   return t;
 }

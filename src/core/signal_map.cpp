@@ -16,6 +16,7 @@
 #include <exception>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <sstream>
@@ -192,7 +193,7 @@ class Rendezvous {
 
 Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
-                                     const SignalMapParams& p) {
+                                     const SignalMapParams& p, const RadioGraph* graph) {
   using Result = Expected<SignalMap>;
   const auto start = Clock::now();
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
@@ -204,8 +205,15 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
     }
   }
 
+  // with a graph: each radio's vertex (-1: not in the graph)
+  std::vector<int> vertex_of(radios.size(), -1);
+  if (graph) {
+    for (std::size_t r = 0; r < radios.size(); ++r) vertex_of[r] = graph->find(radios[r].id);
+  }
+
   SignalMap out;
   out.radios = radios;
+  out.has_connectivity = graph != nullptr;
   out.connectivity_threshold_dbm = p.connectivity_threshold_dbm;
   out.resolution_m = p.resolution_m;
   auto all = allCells(map, p);
@@ -235,6 +243,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   // under which view), each round under one read view.
   auto work = [&](const PathLossModel& m) {
     std::size_t my_links = 0;
+    std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
     bool go_on = true;
     while (go_on) {
       try {
@@ -242,6 +251,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
         const auto round_end = Clock::now() + kRound;
         for (std::size_t i = next_cell++; i < cells.size() && !failed; i = next_cell++) {
           Slot& s = slots[i];
+          if (graph) p_to_vertex.assign(graph->vertices.size(), std::numeric_limits<double>::quiet_NaN());
           for (std::size_t r = 0; r < radios.size(); ++r) {
             auto f = extractor.compute(view, radios[r].position, cells[i]);
             if (!f) continue;
@@ -257,6 +267,16 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
             }
             s.cell.p_link = s.valid ? std::max(s.cell.p_link, p_link) : p_link;
             s.valid = true;
+            if (graph && vertex_of[r] >= 0) p_to_vertex[std::size_t(vertex_of[r])] = p_link;
+          }
+          if (graph && s.valid) {
+            const CellConnectivity c = connectCell(*graph, p_to_vertex);
+            s.cell.p_connected = c.p_connected;
+            s.cell.hops = c.hops;
+            s.cell.first_radio = -1;
+            for (std::size_t r = 0; r < radios.size(); ++r) {
+              if (c.first_radio >= 0 && vertex_of[r] == c.first_radio) s.cell.first_radio = int(r);
+            }
           }
           if (s.valid) {
             s.cell.position = cells[i];
@@ -304,14 +324,23 @@ Expected<void> writeSignalMapCsv(const std::string& path, const SignalMap& m) {
     }
   }
   std::ostringstream out;
-  out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link\n" << std::fixed;
+  out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link"
+      << (m.has_connectivity ? ",p_connected,first_radio_id,hops" : "") << "\n"
+      << std::fixed;
   for (const SignalCell& c : m.cells) {
     const std::string id = c.best_radio >= 0 && std::size_t(c.best_radio) < m.radios.size()
                                ? m.radios[std::size_t(c.best_radio)].id
                                : std::string();
     out << std::setprecision(3) << c.position.x() << "," << c.position.y() << "," << c.position.z() << ","
         << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "," << c.rss_std_db
-        << "," << std::setprecision(4) << c.p_link << "\n";
+        << "," << std::setprecision(4) << c.p_link;
+    if (m.has_connectivity) {
+      const std::string first = c.first_radio >= 0 && std::size_t(c.first_radio) < m.radios.size()
+                                    ? m.radios[std::size_t(c.first_radio)].id
+                                    : std::string();
+      out << "," << c.p_connected << "," << first << "," << c.hops;
+    }
+    out << "\n";
   }
   return writeFileAtomically(path, out.str());
 }

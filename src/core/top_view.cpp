@@ -55,6 +55,14 @@ void TopViewParams::validate() const {
   }
 }
 
+Rgb probabilityColor(double p) {
+  if (!(p >= 0.0)) p = 0.0;  // NaN: no link
+  p = std::min(p, 1.0);
+  auto mix = [](double a, double b, double u) { return std::uint8_t(std::lround(a + (b - a) * u)); };
+  if (p < 0.5) return Rgb{mix(200, 230, 2 * p), mix(30, 200, 2 * p), mix(30, 40, 2 * p)};
+  return Rgb{mix(230, 30, 2 * p - 1), mix(200, 170, 2 * p - 1), mix(40, 60, 2 * p - 1)};
+}
+
 // ---------------------------------------------------------------------------
 // Drawing (Cairo: the map area is a raster written into the image surface,
 // everything else vector with anti-aliased lines and text)
@@ -411,7 +419,9 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
   const double side = std::min(std::max(W, H) * p.pixels_per_m, double(p.max_image_px));
   const int u = std::clamp(int(std::lround(side / 1000.0)), 1, 4);
   L.ui_scale = u;
-  const int avail_w = p.max_image_px - u * (2 * kTopViewMargin + kTopViewLegendWidth);
+  const int n = signal.has_connectivity ? 2 : 1;
+  L.panels = n;
+  const int avail_w = (p.max_image_px - u * ((n + 1) * kTopViewMargin + kTopViewLegendWidth)) / n;
   const int avail_h = p.max_image_px - u * (kTopViewTitleHeight + kTopViewBottomHeight);
   double ppm = p.pixels_per_m;
   if (std::ceil(W * ppm) > avail_w || std::ceil(H * ppm) > avail_h) {
@@ -421,10 +431,11 @@ TopViewLayout topViewLayout(const OccupancyMap& map, const SignalMap& signal, co
   L.map_w = std::max(1, int(std::ceil(W * ppm)));
   L.map_h = std::max(1, int(std::ceil(H * ppm)));
   const int row_h = std::max(L.map_h, u * kTopViewLegendHeight);
-  L.width = L.map_w + u * (2 * kTopViewMargin + kTopViewLegendWidth);
+  L.width = n * L.map_w + u * ((n + 1) * kTopViewMargin + kTopViewLegendWidth);
   L.height = row_h + u * (kTopViewTitleHeight + kTopViewBottomHeight);
   L.map_x = u * kTopViewMargin;
   L.map_y = u * kTopViewTitleHeight + (row_h - L.map_h) / 2;
+  L.conn_x = L.map_x + L.map_w + u * kTopViewMargin;
   return L;
 }
 
@@ -494,6 +505,7 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
           kind[q] = kPixFree;
         }
         set(L.map_x + i, L.map_y + j, c);
+        if (L.panels == 2) set(L.conn_x + i, L.map_y + j, c);
       }
     }
     // the strongest cell of each column
@@ -524,9 +536,41 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
         }
       }
     }
+    if (L.panels == 2) {
+      // the connectivity view: the best connected cell of each column
+      std::map<std::pair<long long, long long>, std::size_t> best_p;
+      for (std::size_t k = 0; k < signal.cells.size(); ++k) {
+        const SignalCell& c = signal.cells[k];
+        if (!map.keys().addressable(c.position)) continue;
+        const std::pair<long long, long long> bin(static_cast<long long>(std::floor(c.position.x() / r)),
+                                                  static_cast<long long>(std::floor(c.position.y() / r)));
+        auto it = best_p.find(bin);
+        if (it == best_p.end()) {
+          best_p.emplace(bin, k);
+        } else if (c.p_connected > signal.cells[it->second].p_connected) {
+          it->second = k;
+        }
+      }
+      const int dx = L.conn_x - L.map_x;
+      for (const auto& [bin, k] : best_p) {
+        const SignalCell& c = signal.cells[k];
+        const Eigen::Vector2i a = L.pixelOf(double(bin.first) * r, double(bin.second + 1) * r);
+        const Eigen::Vector2i b = L.pixelOf(double(bin.first + 1) * r, double(bin.second) * r);
+        const double pc = std::isfinite(c.p_connected) ? c.p_connected : 0.0;
+        const Rgb colour = probabilityColor(pc);
+        const Rgb faded = dim(colour);
+        for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
+          for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
+            if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
+            set(x + dx, y, pc >= signal.p_min ? colour : (hatched(x + dx, y, u) ? kHatch : faded));
+          }
+        }
+      }
+    }
     cairo_surface_mark_dirty(surface.get());
   }
   pen.frame(L.map_x - 1, L.map_y - 1, L.map_x + L.map_w + 1, L.map_y + L.map_h + 1, kFrame);
+  if (L.panels == 2) pen.frame(L.conn_x - 1, L.map_y - 1, L.conn_x + L.map_w + 1, L.map_y + L.map_h + 1, kFrame);
 
   // --- radios: every dot, then the labels, each at the first of eight places
   // around its dot that overlaps no dot, no earlier label, the legend, the
@@ -534,7 +578,7 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
   struct Box {
     double x0, y0, x1, y1;
   };
-  const int lx = L.map_x + L.map_w + u * kTopViewMargin;  // the legend column
+  const int lx = L.width - u * kTopViewLegendWidth;  // the legend column
   const int sb_y = L.map_y + L.map_h + 18 * u;             // the scale bar
   const double len_m = niceBelow(std::max(L.map_w / 3.0, 1.0) / ppm);
   const int len_px = std::max(1, int(std::lround(len_m * ppm)));
@@ -548,15 +592,29 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
       {double(L.map_x), double(sb_y - 6 * u), L.map_x + len_px + 8.0 * u + pen.textWidth(len_text),
        double(sb_y + 10 * u)},
       {double(u * kTopViewMargin), 10.0 * u, u * kTopViewMargin + title_w, 14.0 * u + title_h}};
+  // the connectivity view's colour bar (under it) and the captions (over the views)
+  const double cbar_w = std::min(double(L.map_w), 160.0 * u), cbar_h = 8.0 * u;
+  const std::string rss_caption = "predicted RSS", conn_caption = "P(connected to a base)";
+  if (L.panels == 2) {
+    taken.push_back({double(L.conn_x), double(sb_y - 6 * u), double(L.conn_x + L.map_w), double(sb_y + 30 * u)});
+    for (const auto& [x1, text] : {std::make_pair(L.map_x + L.map_w, rss_caption),
+                                   std::make_pair(L.conn_x + L.map_w, conn_caption)}) {
+      const double y0 = L.map_y - 8.0 * u - text_h;
+      taken.push_back({x1 - pen.textWidth(text), y0, double(x1), double(L.map_y)});
+    }
+  }
   std::vector<std::pair<Eigen::Vector2d, const StaticRadio*>> dots;
-  for (const StaticRadio& radio : signal.radios) {
-    if (!map.keys().addressable(radio.position)) continue;
-    const Eigen::Vector2i q = L.pixelOf(radio.position.x(), radio.position.y());
-    const Eigen::Vector2d c(q.x() + 0.5, q.y() + 0.5);  // the pixel's centre
-    pen.disc(c.x(), c.y(), 7.0 * u, kBlack);
-    pen.disc(c.x(), c.y(), 4.5 * u, kRadioFill);
-    dots.emplace_back(c, &radio);
-    taken.push_back({c.x() - 8.5 * u, c.y() - 8.5 * u, c.x() + 8.5 * u, c.y() + 8.5 * u});
+  for (int panel = 0; panel < L.panels; ++panel) {
+    const int dx = panel == 0 ? 0 : L.conn_x - L.map_x;
+    for (const StaticRadio& radio : signal.radios) {
+      if (!map.keys().addressable(radio.position)) continue;
+      const Eigen::Vector2i q = L.pixelOf(radio.position.x(), radio.position.y());
+      const Eigen::Vector2d c(q.x() + dx + 0.5, q.y() + 0.5);  // the pixel's centre
+      pen.disc(c.x(), c.y(), 7.0 * u, kBlack);
+      pen.disc(c.x(), c.y(), 4.5 * u, kRadioFill);
+      dots.emplace_back(c, &radio);
+      taken.push_back({c.x() - 8.5 * u, c.y() - 8.5 * u, c.x() + 8.5 * u, c.y() + 8.5 * u});
+    }
   }
   for (const auto& [q, radio] : dots) {
     const double w = pen.textWidth(radio->id), h = text_h;
@@ -599,6 +657,30 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
   pen.fill(L.map_x, sb_y - 4 * u, L.map_x + 2 * u, sb_y + 8 * u, kBlack);
   pen.fill(L.map_x + len_px - 2 * u, sb_y - 4 * u, L.map_x + len_px, sb_y + 8 * u, kBlack);
   pen.text(L.map_x + len_px + 8 * u, sb_y + 2 * u - 0.5 * text_h, len_text, kBlack);
+
+  // --- the connectivity view's colour bar, its p_min mark and the count; the captions
+  if (L.panels == 2) {
+    const double bx = L.conn_x, by = sb_y - 2 * u;
+    const int steps = std::max(1, int(cbar_w));
+    for (int i = 0; i < steps; ++i) {
+      const double pc = (i + 0.5) / steps;
+      const Rgb c = probabilityColor(pc);
+      pen.fill(bx + i, by, bx + i + 1, by + cbar_h, pc >= signal.p_min ? c : dim(c));
+    }
+    pen.hatch(bx, by, bx + cbar_w * std::clamp(signal.p_min, 0.0, 1.0), by + cbar_h, kHatch);
+    pen.frame(bx - 1, by - 1, bx + cbar_w + 1, by + cbar_h + 1, kBlack);
+    std::size_t connected = 0;
+    for (const SignalCell& c : signal.cells) connected += c.p_connected >= signal.p_min ? 1 : 0;
+    pen.text(bx, by + cbar_h + 4 * u, "0", kBlack);
+    pen.text(bx + cbar_w - pen.textWidth("1"), by + cbar_h + 4 * u, "1", kBlack);
+    const std::string count = std::to_string(connected) + " of " + std::to_string(signal.cells.size()) +
+                              " cells >= " + formatNumber(signal.p_min, 2);
+    pen.text(bx + cbar_w + 8 * u, by + 0.5 * cbar_h - 0.5 * text_h, count, kBlack);
+    for (const auto& [x1, text] : {std::make_pair(L.map_x + L.map_w, rss_caption),
+                                   std::make_pair(L.conn_x + L.map_w, conn_caption)}) {
+      pen.text(x1 - pen.textWidth(text), L.map_y - 6.0 * u - text_h, text, kBlack);
+    }
+  }
 
   // --- legend and axes, in unit coordinates scaled by u
   cairo_save(cr);

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
+#include <utility>
 
 #include "log_util.h"
 
@@ -30,13 +32,7 @@ geometry_msgs::Point point(const Eigen::Vector3d& v) {
 
 }  // namespace
 
-Rgb linkProbabilityColor(double p) {
-  if (!(p >= 0.0)) p = 0.0;  // NaN: no link
-  p = std::min(p, 1.0);
-  auto mix = [](double a, double b, double u) { return std::uint8_t(std::lround(a + (b - a) * u)); };
-  if (p < 0.5) return Rgb{mix(200, 230, 2 * p), mix(30, 200, 2 * p), mix(30, 40, 2 * p)};
-  return Rgb{mix(230, 30, 2 * p - 1), mix(200, 170, 2 * p - 1), mix(40, 60, 2 * p - 1)};
-}
+Rgb linkProbabilityColor(double p) { return probabilityColor(p); }
 
 namespace {
 
@@ -151,6 +147,103 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
         text(base, "radios", int(2 * i + 1), m.radios[i].position + Eigen::Vector3d(0.0, 1.0, 1.2), 1.0,
              m.radios[i].id + " (" + fmt(m.radios[i].tx_power_dbm, 0) + " dBm)");
     arr.markers.push_back(t);
+  }
+  return arr;
+}
+
+visualization_msgs::MarkerArray connectivityMarkers(const SignalMap& m, double p_min, const std_msgs::Header& header) {
+  visualization_msgs::MarkerArray arr;
+  const visualization_msgs::Marker base = baseMarker(header);
+  visualization_msgs::Marker strong = base, weak = base, hatch = base;
+  strong.ns = "connected";
+  weak.ns = "weakly_connected";
+  hatch.ns = "hatch";
+  for (auto* c : {&strong, &weak}) {
+    c->type = visualization_msgs::Marker::CUBE_LIST;
+    c->scale.x = c->scale.y = m.resolution_m * 0.95;
+    c->scale.z = 0.1;
+  }
+  hatch.type = visualization_msgs::Marker::LINE_LIST;
+  hatch.scale.x = std::max(0.03, 0.06 * m.resolution_m);  // line width
+  hatch.color.r = hatch.color.g = hatch.color.b = 0.1f;
+  hatch.color.a = 0.8f;
+  if (m.has_connectivity) {
+    const double h = 0.45 * m.resolution_m;
+    for (const SignalCell& cell : m.cells) {
+      const double p = std::isfinite(cell.p_connected) ? cell.p_connected : 0.0;
+      const bool ok = p >= p_min;
+      visualization_msgs::Marker& c = ok ? strong : weak;
+      c.points.push_back(point(cell.position));
+      c.colors.push_back(colour(linkProbabilityColor(p), ok ? 0.9f : 0.35f));
+      if (ok) continue;
+      const Eigen::Vector3d top = cell.position + Eigen::Vector3d(0, 0, 0.06);
+      hatch.points.push_back(point(top + Eigen::Vector3d(-h, -h, 0)));
+      hatch.points.push_back(point(top + Eigen::Vector3d(h, h, 0)));
+    }
+  }
+  for (auto* c : {&strong, &weak, &hatch}) {
+    if (c->points.empty()) c->action = visualization_msgs::Marker::DELETE;
+    arr.markers.push_back(*c);
+  }
+  return arr;
+}
+
+visualization_msgs::MarkerArray radioGraphMarkers(const RadioGraph& g, const std_msgs::Header& header,
+                                                  double min_p_link) {
+  visualization_msgs::MarkerArray arr;
+  const visualization_msgs::Marker base = baseMarker(header);
+  visualization_msgs::Marker predicted = base, measured = base, paths = base, vertices = base;
+  predicted.ns = "edges";
+  measured.ns = "measured_edges";
+  paths.ns = "paths";
+  vertices.ns = "vertices";
+  for (auto* c : {&predicted, &measured, &paths}) c->type = visualization_msgs::Marker::LINE_LIST;
+  predicted.scale.x = 0.08;
+  measured.scale.x = 0.2;
+  paths.scale.x = 0.3;
+  paths.color.r = paths.color.g = paths.color.b = paths.color.a = 1.0f;
+  vertices.type = visualization_msgs::Marker::SPHERE_LIST;
+  vertices.scale.x = vertices.scale.y = vertices.scale.z = 1.0;
+  const std::size_t n = g.vertices.size();
+  for (const RadioEdge& e : g.edges) {
+    if (e.a >= n || e.b >= n || !(e.p_link >= min_p_link)) continue;
+    visualization_msgs::Marker& c = e.measured ? measured : predicted;
+    const std_msgs::ColorRGBA col = colour(linkProbabilityColor(e.p_link), 0.8f);
+    c.points.push_back(point(g.vertices[e.a].position_m));
+    c.points.push_back(point(g.vertices[e.b].position_m));
+    c.colors.push_back(col);
+    c.colors.push_back(col);
+  }
+  // the edges of the most probable paths (each once), slightly above the others
+  std::set<std::pair<std::size_t, std::size_t>> on_path;
+  for (std::size_t i = 0; i < n && i < g.connectivity.size(); ++i) {
+    const std::vector<std::size_t>& path = g.connectivity[i].path;
+    for (std::size_t k = 1; k < path.size(); ++k) {
+      const auto key = std::minmax(path[k - 1], path[k]);
+      if (path[k - 1] >= n || path[k] >= n || !on_path.insert(key).second) continue;
+      paths.points.push_back(point(g.vertices[path[k - 1]].position_m + Eigen::Vector3d(0, 0, 0.1)));
+      paths.points.push_back(point(g.vertices[path[k]].position_m + Eigen::Vector3d(0, 0, 0.1)));
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const RadioVertex& v = g.vertices[i];
+    const Connectivity c = i < g.connectivity.size() ? g.connectivity[i] : Connectivity();
+    vertices.points.push_back(point(v.position_m));
+    vertices.colors.push_back(v.kind == RadioVertexKind::kBase ? colour(Rgb{40, 90, 230}, 1.0f)
+                                                               : colour(linkProbabilityColor(c.p_connected), 1.0f));
+  }
+  for (auto* c : {&predicted, &measured, &paths, &vertices}) {
+    if (c->points.empty()) c->action = visualization_msgs::Marker::DELETE;
+    arr.markers.push_back(*c);
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    const RadioVertex& v = g.vertices[i];
+    const Connectivity c = i < g.connectivity.size() ? g.connectivity[i] : Connectivity();
+    std::string label = v.id + " (" + toString(v.kind) + ")";
+    if (v.kind != RadioVertexKind::kBase) {
+      label += c.connected() ? " p=" + fmt(c.p_connected, 2) + " " + std::to_string(c.hops) + " hops" : " no path";
+    }
+    arr.markers.push_back(text(base, "labels", int(i), v.position_m + Eigen::Vector3d(0.0, 0.0, 1.5), 0.9, label));
   }
   return arr;
 }

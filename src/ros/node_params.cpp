@@ -72,6 +72,9 @@ void NodeParams::validate() const {
                      "must be >= map.resolution_m (" + std::to_string(map.resolution_m) + ")");
   }
   top_view.validate();
+  radio_graph.validate();
+  planning.validate();
+  relay_advice.validate();
   if (!(transform_timeout_s > 0.0 && transform_timeout_s <= 10.0)) {
     throw paramError("transform_timeout_s", transform_timeout_s, "must be in (0, 10] s");
   }

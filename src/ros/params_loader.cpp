@@ -146,10 +146,19 @@ class Section {
   std::set<std::string> seen_;
 };
 
-/// Reads every key of P's parameter table (param_table.h) present in `s`.
+/// Reads every key of P's parameter table (param_table.h) present in `s`
+/// but those of `derived` (key -> the key the node sets it from), which are
+/// refused naming that key.
 template <class P>
-void fillFromTable(Section& s, P& p) {
+void fillFromTable(Section& s, P& p, const std::map<std::string, std::string>& derived = {}) {
   for (const ParamDecl<P>& d : paramTable<P>()) {
+    const auto it = derived.find(d.key);
+    if (it != derived.end()) {
+      if (s.has(d.key)) {
+        throw paramError(s.key(d.key), show(s.at(d.key)), "is no key of its own: the node sets it to " + it->second);
+      }
+      continue;
+    }
     std::visit([&s, &p, &d](auto member) { s.get(d.key, p.*member); }, d.member);
   }
 }
@@ -183,6 +192,13 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   root.section("learning", [&n](Section& s) { fillLearning(s, n.learning); });
   root.section("signal_map", [&n](Section& s) { fillFromTable(s, n.signal_map); });
   root.section("top_view", [&n](Section& s) { fillFromTable(s, n.top_view); });
+  root.section("radio_graph", [&n](Section& s) {
+    fillFromTable(s, n.radio_graph, {{"connectivity_threshold_dbm", "signal_map.connectivity_threshold_dbm"}});
+  });
+  root.section("planning", [&n](Section& s) {
+    fillFromTable(s, n.planning, {{"resolution_m", "signal_map.resolution_m"}});
+  });
+  root.section("relay_advice", [&n](Section& s) { fillFromTable(s, n.relay_advice); });
   root.get("transform_timeout_s", n.transform_timeout_s);
   root.get("scan_queue_size", n.scan_queue_size);
   root.get("pose_sample_hz", n.pose_sample_hz);
@@ -240,6 +256,9 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   root.finish();
   // p_link is recalibrated online at the threshold the signal map uses
   n.learning.uncertainty.link_threshold_dbm = n.signal_map.connectivity_threshold_dbm;
+  // the radio graph links at the same threshold; paths move between the signal map's cells
+  n.radio_graph.connectivity_threshold_dbm = n.signal_map.connectivity_threshold_dbm;
+  n.planning.resolution_m = n.signal_map.resolution_m;
   // The map and the features share the carrier frequency, the signal map the threads.
   n.validate();
   return n;

@@ -16,6 +16,7 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
       learning_(ctx_, pnh_),
       signal_map_(ctx_, pnh_),
       services_(ctx_, pnh_, [this] { learning_.publishEnvironment(); }),
+      connectivity_(ctx_, pnh_),
       inputs_(ctx_, nh_, integrator_),
       updater_(nh_, pnh_) {
   const NodeParams& p = ctx_.params;
@@ -40,6 +41,7 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
   integrator_.start();
   learning_.start();
   signal_map_.start();
+  connectivity_.start();
   ROS_INFO_STREAM("propeml: " << p.robots.size() << " robot(s), " << p.static_radios.size()
                               << " static radio(s) from the parameters, map resolution " << p.map.resolution_m
                               << " m, frame " << p.map_frame);
@@ -57,6 +59,7 @@ void PropemlNode::stopEverything() {
   integrator_.stop();
   learning_.stop();
   signal_map_.stop();
+  connectivity_.stop();
 }
 
 void PropemlNode::shutdown() {

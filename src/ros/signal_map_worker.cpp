@@ -4,8 +4,15 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <visualization_msgs/MarkerArray.h>
 
-#include <limits>
+#include <tf2_eigen/tf2_eigen.h>
 
+#include <limits>
+#include <map>
+#include <optional>
+
+#include "propeml/RadioNetwork.h"
+#include "propeml/connectivity_map.h"
+#include "propeml/ros/connectivity_services.h"
 #include "propeml/ros/conversions.h"
 #include "propeml/ros/markers.h"
 
@@ -16,6 +23,32 @@ SignalMapWorker::SignalMapWorker(NodeContext& ctx, ros::NodeHandle& pnh)
   cloud_pub_ = pnh.advertise<sensor_msgs::PointCloud2>("signal_map", 1, true);
   markers_pub_ = pnh.advertise<visualization_msgs::MarkerArray>("signal_map_markers", 1, true);
   map_markers_pub_ = pnh.advertise<visualization_msgs::MarkerArray>("map_markers", 1, true);
+  connectivity_pub_ = pnh.advertise<visualization_msgs::MarkerArray>("connectivity_markers", 1, true);
+  graph_pub_ = pnh.advertise<propeml::RadioNetwork>("radio_graph", 1, true);
+  graph_markers_pub_ = pnh.advertise<visualization_msgs::MarkerArray>("radio_graph_markers", 1, true);
+}
+
+std::vector<RadioVertex> SignalMapWorker::graphVertices(NodeContext& ctx, const std::vector<StaticRadio>& radios) {
+  std::vector<RadioVertex> out;
+  {
+    std::lock_guard<std::mutex> lock(ctx.sampler_mutex);
+    for (const StaticRadio& r : radios) {
+      const Radio* known = ctx.sampler.radio(r.id);
+      const RadioVertexKind kind =
+          known && known->kind == RadioKind::kBase ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
+      out.push_back({r.id, kind, r.position, r.tx_power_dbm});
+    }
+  }
+  for (const RobotParams& r : ctx.params.robots) {
+    try {
+      const auto ts = ctx.tf_buffer.lookupTransform(ctx.params.map_frame, r.frame, ros::Time(0));
+      const Eigen::Vector3d p = tf2::transformToEigen(ts) * r.antenna_offset_m;
+      if (p.allFinite()) out.push_back({r.radio_id, RadioVertexKind::kRobot, p, r.tx_power_dbm});
+    } catch (const tf2::TransformException&) {
+      // no pose yet: not in the graph
+    }
+  }
+  return out;
 }
 
 std::vector<StaticRadio> SignalMapWorker::staticRadios(NodeContext& ctx) {
@@ -41,8 +74,11 @@ double SignalMapWorker::lastRefreshS() const {
 }
 
 void SignalMapWorker::forgetTimes() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  last_refresh_s_ = 0.0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_refresh_s_ = 0.0;
+  }
+  ctx_.clearRecentReports();
 }
 
 void SignalMapWorker::refresh() {
@@ -50,7 +86,30 @@ void SignalMapWorker::refresh() {
   if (radios.empty() || ctx_.map.numKnownVoxels() == 0) return;
   const auto models = ctx_.learner->models();
   const PathLossModel* model = models->find(ctx_.params.learning.default_model);
-  auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map);
+  const double now = ros::Time::now().toSec();
+  // the radio graph first (it needs a base): the cells connect through it
+  bool any_base = false;
+  std::vector<RadioVertex> vertices = graphVertices(ctx_, radios);
+  for (const RadioVertex& v : vertices) any_base |= v.kind == RadioVertexKind::kBase;
+  std::optional<RadioGraph> graph;
+  if (any_base) {
+    std::map<std::string, std::size_t> index;
+    for (std::size_t i = 0; i < vertices.size(); ++i) index[vertices[i].id] = i;
+    std::vector<LinkMeasurement> measured;
+    for (const RecentReport& r : ctx_.recentReports(now - ctx_.params.radio_graph.measurement_window_s)) {
+      const auto a = index.find(r.tx_id), b = index.find(r.rx_id);
+      if (a == index.end() || b == index.end()) continue;
+      measured.push_back({a->second, b->second, r.t_s, r.rss_dbm, vertices[a->second].tx_power_dbm});
+    }
+    auto g = predictRadioGraph(ctx_.map, ctx_.extractor, *model, vertices, measured, now, ctx_.params.radio_graph);
+    if (g) {
+      graph = std::move(g.value());
+    } else {
+      ROS_WARN_THROTTLE(30.0, "propeml: radio graph not computed: %s", g.error().c_str());
+    }
+  }
+  auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map,
+                            graph ? &*graph : nullptr);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     last_error_ = m ? std::string() : m.error();
@@ -60,21 +119,48 @@ void SignalMapWorker::refresh() {
     ROS_WARN_THROTTLE(30.0, "propeml: signal map not computed: %s", m.error().c_str());
     return;
   }
+  m.value().p_min = ctx_.params.relay_advice.p_min;
   auto shared = std::make_shared<const SignalMap>(std::move(m.value()));
+  std::shared_ptr<ConnectivityState> state;
+  if (graph) {
+    std::vector<Eigen::Vector3d> positions;
+    state = std::make_shared<ConnectivityState>();
+    for (const SignalCell& c : shared->cells) {
+      positions.push_back(c.position);
+      state->p_connected.push_back(c.p_connected);
+    }
+    auto cells = CellGraph::build(positions, ctx_.params.planning);
+    if (cells) {
+      state->signal_map = shared;
+      state->graph = std::move(*graph);
+      state->cells = std::move(cells.value());
+      state->stamp_s = now;
+    } else {
+      ROS_WARN_THROTTLE(30.0, "propeml: paths through the explored space not built: %s", cells.error().c_str());
+      state.reset();
+    }
+  }
   ctx_.setSignalMap(shared);
+  ctx_.setConnectivity(state);
   ++ctx_.counters.signal_refreshes;
-  publish(*shared);
+  publish(*shared, state.get());
   ROS_DEBUG("propeml: signal map of %zu cells x %zu radios in %.3f s", shared->cells.size(), radios.size(),
             shared->compute_s);
 }
 
-void SignalMapWorker::publish(const SignalMap& m) {
+void SignalMapWorker::publish(const SignalMap& m, const ConnectivityState* c) {
   std_msgs::Header header;
   header.stamp = ros::Time::now();
   header.frame_id = ctx_.params.map_frame;
-  sensor_msgs::PointCloud2 cloud = signalMapToCloud(m, ctx_.params.top_view, ctx_.params.map_frame);
+  sensor_msgs::PointCloud2 cloud =
+      withConnectivityFields(signalMapToCloud(m, ctx_.params.top_view, ctx_.params.map_frame), m);
   cloud.header.stamp = header.stamp;
   cloud_pub_.publish(cloud);
+  connectivity_pub_.publish(connectivityMarkers(m, ctx_.params.relay_advice.p_min, header));
+  if (c) {
+    graph_pub_.publish(radioGraphToMsg(c->graph, header));
+    graph_markers_pub_.publish(radioGraphMarkers(c->graph, header));
+  }
   const Eigen::AlignedBox3d box = ctx_.map.knownBounds();
   markers_pub_.publish(
       signalMapMarkers(m, box, ctx_.params.top_view, ctx_.params.learning.default_model, header));

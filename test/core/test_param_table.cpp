@@ -202,12 +202,17 @@ std::map<std::string, YamlLeaf> yamlLeaves(const std::string& text) {
   return out;
 }
 
+/// `skip`: keys of the table the node derives from another section (not in the yaml).
 template <class P>
 void expectYamlSection(const std::map<std::string, YamlLeaf>& leaves, const std::string& section,
-                       std::set<std::string>& covered) {
+                       std::set<std::string>& covered, const std::set<std::string>& skip = {}) {
   static const P defaults{};
   for (const ParamDecl<P>& d : paramTable<P>()) {
     const std::string key = section + d.key;
+    if (skip.count(d.key)) {
+      EXPECT_EQ(leaves.count(key), 0u) << "config/propeml.yaml has " << key << ", which the node derives";
+      continue;
+    }
     covered.insert(key);
     const auto it = leaves.find(key);
     if (it == leaves.end()) {
@@ -242,10 +247,14 @@ TEST(ParamTable, ConfigYamlMatchesTheTables) {
   expectYamlSection<UncertaintyParams>(leaves, "learning.uncertainty.", covered);
   expectYamlSection<SignalMapParams>(leaves, "signal_map.", covered);
   expectYamlSection<TopViewParams>(leaves, "top_view.", covered);
+  expectYamlSection<RadioGraphParams>(leaves, "radio_graph.", covered, {"connectivity_threshold_dbm"});
+  expectYamlSection<CellGraphParams>(leaves, "planning.", covered, {"resolution_m"});
+  expectYamlSection<RelayAdviceParams>(leaves, "relay_advice.", covered);
   // Every key of these sections is a table's (the node's own keys aside).
   const std::set<std::string> node_keys = {"sampling.noise_floor_dbm"};
   for (const auto& [key, leaf] : leaves) {
-    for (const char* s : {"map.", "features.", "sampling.", "learning.", "signal_map.", "top_view."}) {
+    for (const char* s : {"map.", "features.", "sampling.", "learning.", "signal_map.", "top_view.", "radio_graph.",
+                          "planning.", "relay_advice."}) {
       if (key.rfind(s, 0) == 0 && !covered.count(key) && !node_keys.count(key)) {
         ADD_FAILURE() << "config/propeml.yaml has " << key << ", which no parameter table declares";
       }
@@ -254,8 +263,9 @@ TEST(ParamTable, ConfigYamlMatchesTheTables) {
 }
 
 template <class P>
-void expectReadmeRows(const std::string& readme, const std::string& section) {
+void expectReadmeRows(const std::string& readme, const std::string& section, const std::set<std::string>& skip = {}) {
   for (const ParamDecl<P>& d : paramTable<P>()) {
+    if (skip.count(d.key)) continue;
     const std::string row = markdownRow(d, section);
     EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "README.md lacks the row (or it differs):\n" << row;
   }
@@ -273,6 +283,9 @@ TEST(ParamTable, ReadmeRowsAreTheTables) {
   expectReadmeRows<UncertaintyParams>(readme, "learning/uncertainty/");
   expectReadmeRows<SignalMapParams>(readme, "signal_map/");
   expectReadmeRows<TopViewParams>(readme, "top_view/");
+  expectReadmeRows<RadioGraphParams>(readme, "radio_graph/", {"connectivity_threshold_dbm"});
+  expectReadmeRows<CellGraphParams>(readme, "planning/", {"resolution_m"});
+  expectReadmeRows<RelayAdviceParams>(readme, "relay_advice/");
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "propeml/occupancy_map.h"
+#include "propeml/radio_graph.h"
 #include "propeml/signal_map.h"
 #include "propeml/top_view.h"
 
@@ -29,6 +30,25 @@ Rgb linkProbabilityColor(double p);
 visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen::AlignedBox3d& known_bounds,
                                                  const TopViewParams& colours, const std::string& model,
                                                  const std_msgs::Header& header);
+
+/// ~connectivity_markers: the cells coloured by their probability of a
+/// connection to a base (SignalCell::p_connected, linkProbabilityColor):
+/// `connected` (p >= p_min, opaque), `weakly_connected` (p < p_min, faint)
+/// and over the latter a hatch, one diagonal per cell (`hatch`, LINE_LIST),
+/// so they read as "not connected" without the colour; an empty list is a
+/// DELETE. A map without connectivity (SignalMap::has_connectivity false)
+/// gives the three as DELETEs.
+visualization_msgs::MarkerArray connectivityMarkers(const SignalMap& m, double p_min, const std_msgs::Header& header);
+
+/// ~radio_graph_markers: every edge of the graph as a line coloured by its
+/// p_link (linkProbabilityColor; `edges`, LINE_LIST; measured edges in
+/// `measured_edges`, thicker), the edges on the vertices' paths to a base
+/// (`paths`, white, on top), each vertex as a sphere coloured by its
+/// p_connected (`vertices`: blue for a base) and a label "id p=0.93 2 hops"
+/// (`labels`, id = vertex index). Edges with p_link below `min_p_link` are
+/// not drawn. Empty lists are DELETEs.
+visualization_msgs::MarkerArray radioGraphMarkers(const RadioGraph& g, const std_msgs::Header& header,
+                                                  double min_p_link = 0.01);
 
 /// ~map_markers: one CUBE_LIST (namespace `occupied`) of the map's occupied
 /// voxels inside `bounds`, grey by height, at most `max_voxels` of them.

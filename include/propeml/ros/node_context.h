@@ -8,6 +8,7 @@
 #include <tf2_ros/buffer.h>
 
 #include <atomic>
+#include <deque>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -18,6 +19,8 @@
 #include "propeml/link_sampler.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
+#include "propeml/radio_graph.h"
+#include "propeml/relay_planning.h"
 #include "propeml/ros/node_params.h"
 #include "propeml/signal_map.h"
 
@@ -32,6 +35,25 @@ struct NodeCounters {
   std::atomic<std::uint64_t> scans_bad_stamp{0}, poses_refused{0}, poses_out_of_order{0}, transforms_refused{0},
       rss_bad_stamp{0}, relays_moved{0};
   std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
+};
+
+/// A measured RSS report that became a sample (both positions known), kept
+/// for the radio graph's measured edges.
+struct RecentReport {
+  double t_s = 0.0;
+  std::string tx_id, rx_id;
+  double rss_dbm = 0.0;
+};
+
+/// What the connectivity services answer from: the last refresh's signal
+/// map with its connectivity, the radio graph and the moves between the
+/// cells (docs/connectivity.md).
+struct ConnectivityState {
+  std::shared_ptr<const SignalMap> signal_map;
+  RadioGraph graph;
+  CellGraph cells;                  ///< over signal_map->cells, in their order
+  std::vector<double> p_connected;  ///< per cell
+  double stamp_s = 0.0;             ///< ROS time of the refresh
 };
 
 /// Raises `a` to `v` if v is larger (lock-free).
@@ -65,9 +87,21 @@ struct NodeContext {
   std::shared_ptr<const SignalMap> signalMap() const;
   void setSignalMap(std::shared_ptr<const SignalMap> m);
 
+  /// The last refresh's connectivity (nullptr: none yet).
+  std::shared_ptr<const ConnectivityState> connectivity() const;
+  void setConnectivity(std::shared_ptr<const ConnectivityState> c);
+
+  /// The measured reports newer than `since_s` (oldest first).
+  std::vector<RecentReport> recentReports(double since_s) const;
+  /// Forgets the reports (ROS time went back).
+  void clearRecentReports();
+
  private:
-  mutable std::mutex signal_mutex_;
+  mutable std::mutex signal_mutex_;  // guards signal_map_ and connectivity_
   std::shared_ptr<const SignalMap> signal_map_;
+  std::shared_ptr<const ConnectivityState> connectivity_;
+  mutable std::mutex reports_mutex_;  // guards reports_
+  std::deque<RecentReport> reports_;
 };
 
 }  // namespace propeml

@@ -13,6 +13,8 @@
 #include "propeml/mission.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
+#include "propeml/radio_graph.h"
+#include "propeml/relay_planning.h"
 #include "propeml/replay.h"
 #include "propeml/ros/diagnostics.h"
 #include "propeml/signal_map.h"
@@ -64,6 +66,13 @@ struct NodeParams {
   LearningParams learning;
   SignalMapParams signal_map;
   TopViewParams top_view;
+  /// Key "radio_graph"; its connectivity_threshold_dbm is no key: the node
+  /// sets it to signal_map.connectivity_threshold_dbm.
+  RadioGraphParams radio_graph;
+  /// Key "planning" (paths through the explored space); its resolution_m is
+  /// no key: the node sets it to signal_map.resolution_m.
+  CellGraphParams planning;
+  RelayAdviceParams relay_advice;  ///< key "relay_advice" (also p_min of ~nearest_connected)
   std::vector<RobotParams> robots;
   std::vector<StaticRadioParams> static_radios;
   /// A cloud waits at most this long [s] for its transform / pose at its

@@ -4,13 +4,15 @@
 /// and parameters): wires its parts together. Threads:
 /// - ROS callbacks (an AsyncSpinner): clouds are only queued; poses, RSS
 ///   reports (featurised on the spot, tens of microseconds), relays,
-///   services, timers (RobotInputs, QueryServices). None waits on
+///   services, timers (RobotInputs, QueryServices, ConnectivityServices). None waits on
 ///   integration, training or the signal map.
 /// - integration (CloudIntegrator): places queued clouds in the map frame at
 ///   their stamp (tf2, waiting at most transform_timeout_s), inserts them;
 /// - learning (LearningWorker): every learning.update_period_s one update;
 /// - signal map (SignalMapWorker): every signal_map.refresh_period_s a new
-///   map, published.
+///   map with the radio graph and the cells' connectivity, published;
+/// - relay advice (ConnectivityServices): every relay_advice.publish_period_s
+///   each robot's advice on ~relay_advice.
 /// Shared state: NodeContext. main() calls shutdown() after the spinner has
 /// stopped: it joins the workers and writes what on_shutdown asks for.
 /// Health goes to /diagnostics (diagnostic_updater, from the status timer).
@@ -28,6 +30,7 @@
 #include <vector>
 
 #include "propeml/ros/cloud_integrator.h"
+#include "propeml/ros/connectivity_services.h"
 #include "propeml/ros/diagnostics.h"
 #include "propeml/ros/learning_worker.h"
 #include "propeml/ros/node_context.h"
@@ -72,6 +75,7 @@ class PropemlNode {
   LearningWorker learning_;
   SignalMapWorker signal_map_;
   QueryServices services_;
+  ConnectivityServices connectivity_;
   RobotInputs inputs_;
   std::vector<ros::Timer> timers_;
   ros::WallTimer time_jump_timer_;

@@ -177,6 +177,21 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.top_view.rss_max_dbm, want.top_view.rss_max_dbm);
   EXPECT_EQ(got.top_view.max_image_px, want.top_view.max_image_px);
   EXPECT_EQ(got.top_view.title, want.top_view.title);
+  // radio_graph, planning, relay_advice
+  EXPECT_EQ(got.radio_graph.connectivity_threshold_dbm, want.radio_graph.connectivity_threshold_dbm);
+  EXPECT_EQ(got.radio_graph.measurement_window_s, want.radio_graph.measurement_window_s);
+  EXPECT_EQ(got.radio_graph.measurement_std_db, want.radio_graph.measurement_std_db);
+  EXPECT_EQ(got.radio_graph.min_p_link, want.radio_graph.min_p_link);
+  EXPECT_EQ(got.planning.resolution_m, want.planning.resolution_m);
+  EXPECT_EQ(got.planning.max_step_m, want.planning.max_step_m);
+  EXPECT_EQ(got.planning.snap_distance_m, want.planning.snap_distance_m);
+  EXPECT_EQ(got.relay_advice.p_drop, want.relay_advice.p_drop);
+  EXPECT_EQ(got.relay_advice.p_min, want.relay_advice.p_min);
+  EXPECT_EQ(got.relay_advice.p_keep, want.relay_advice.p_keep);
+  EXPECT_EQ(got.relay_advice.max_candidates, want.relay_advice.max_candidates);
+  EXPECT_EQ(got.relay_advice.max_link_distance_m, want.relay_advice.max_link_distance_m);
+  EXPECT_EQ(got.relay_advice.goal_radius_m, want.relay_advice.goal_radius_m);
+  EXPECT_EQ(got.relay_advice.publish_period_s, want.relay_advice.publish_period_s);
 }
 
 /// A tree setting EVERY key of propeml_node (robots / static_radios: empty
@@ -271,6 +286,22 @@ XmlRpcValue everyKeyNonDefault() {
   tv["rss_max_dbm"] = -40.0;
   tv["max_image_px"] = 2048;
   tv["title"] = str("Mine");
+
+  XmlRpcValue& rg = v["radio_graph"];
+  rg["measurement_window_s"] = 20.0;
+  rg["measurement_std_db"] = 4.0;
+  rg["min_p_link"] = 1e-4;
+  XmlRpcValue& pl = v["planning"];
+  pl["max_step_m"] = 0.4;
+  pl["snap_distance_m"] = 3.0;
+  XmlRpcValue& ra = v["relay_advice"];
+  ra["p_drop"] = 0.85;
+  ra["p_min"] = 0.7;
+  ra["p_keep"] = 0.95;
+  ra["max_candidates"] = 20;
+  ra["max_link_distance_m"] = 100.0;
+  ra["goal_radius_m"] = 15.0;
+  ra["publish_period_s"] = 2.0;
 
   XmlRpcValue& dg = v["diagnostics"];
   dg["lag_warn_s"] = 0.5;
@@ -370,6 +401,20 @@ NodeParams everyKeyNonDefaultExpected() {
   n.top_view.rss_max_dbm = -40.0;
   n.top_view.max_image_px = 2048;
   n.top_view.title = "Mine";
+  n.radio_graph.connectivity_threshold_dbm = -80.0;  // the node sets it to the signal map's threshold
+  n.radio_graph.measurement_window_s = 20.0;
+  n.radio_graph.measurement_std_db = 4.0;
+  n.radio_graph.min_p_link = 1e-4;
+  n.planning.resolution_m = 2.0;  // the node sets it to the signal map's resolution
+  n.planning.max_step_m = 0.4;
+  n.planning.snap_distance_m = 3.0;
+  n.relay_advice.p_drop = 0.85;
+  n.relay_advice.p_min = 0.7;
+  n.relay_advice.p_keep = 0.95;
+  n.relay_advice.max_candidates = 20;
+  n.relay_advice.max_link_distance_m = 100.0;
+  n.relay_advice.goal_radius_m = 15.0;
+  n.relay_advice.publish_period_s = 2.0;
   n.diagnostics.lag_warn_s = 0.5;
   n.diagnostics.lag_error_s = 3.0;
   n.diagnostics.drop_warn_fraction = 0.1;
@@ -456,6 +501,9 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.learning.mlp.epsilon, d.learning.mlp.epsilon);
   EXPECT_NE(a.signal_map.max_cells, d.signal_map.max_cells);
   EXPECT_NE(a.top_view.title, d.top_view.title);
+  EXPECT_NE(a.radio_graph.measurement_window_s, d.radio_graph.measurement_window_s);
+  EXPECT_NE(a.planning.max_step_m, d.planning.max_step_m);
+  EXPECT_NE(a.relay_advice.publish_period_s, d.relay_advice.publish_period_s);
   EXPECT_NE(a.status_hz, d.status_hz);
   EXPECT_NE(a.diagnostics.lag_warn_s, d.diagnostics.lag_warn_s);
   EXPECT_NE(a.diagnostics.drop_error_fraction, d.diagnostics.drop_error_fraction);
@@ -741,6 +789,20 @@ std::vector<BadCase> badCases() {
   add("top_view_pixels_per_m_zero", [](XmlRpcValue& v) { v["top_view"]["pixels_per_m"] = 0.0; },
       "top_view.pixels_per_m", "0");
   add("top_view_title_given_number", [](XmlRpcValue& v) { v["top_view"]["title"] = 5; }, "top_view.title", "5");
+  // --- radio_graph, planning, relay_advice
+  add("radio_graph_std_zero", [](XmlRpcValue& v) { v["radio_graph"]["measurement_std_db"] = 0.0; },
+      "radio_graph.measurement_std_db", "0");
+  add("radio_graph_threshold_is_derived", [](XmlRpcValue& v) { v["radio_graph"]["connectivity_threshold_dbm"] = -80.0; },
+      "radio_graph.connectivity_threshold_dbm", "-80");
+  add("planning_resolution_is_derived", [](XmlRpcValue& v) { v["planning"]["resolution_m"] = 2.0; },
+      "planning.resolution_m", "2");
+  add("planning_max_step_negative", [](XmlRpcValue& v) { v["planning"]["max_step_m"] = -0.5; }, "planning.max_step_m",
+      "-0.5");
+  add("relay_advice_keep_below_drop", [](XmlRpcValue& v) { v["relay_advice"]["p_keep"] = 0.5; },
+      "relay_advice.p_keep", "0.5");
+  add("relay_advice_period_too_short", [](XmlRpcValue& v) { v["relay_advice"]["publish_period_s"] = 0.1; },
+      "relay_advice.publish_period_s", "0.1");
+  add("relay_advice_typo_key", [](XmlRpcValue& v) { v["relay_advice"]["p_mni"] = 0.5; }, "relay_advice.p_mni", "0.5");
   // --- top level
   add("root_not_a_mapping", [](XmlRpcValue& v) { v = 5; }, "(root)", "5");
   add("map_frame_empty", [](XmlRpcValue& v) { v["map_frame"] = str(""); }, "map_frame", "''");

@@ -1,0 +1,90 @@
+#include "propeml/connectivity_map.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace propeml {
+
+Expected<RadioEdge> predictEdge(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                const PathLossModel& model, const RadioVertex& a, const RadioVertex& b,
+                                double threshold_dbm) {
+  using R = Expected<RadioEdge>;
+  auto f = extractor.compute(map, a.position_m, b.position_m);
+  if (!f) return R::failure(f.error());
+  const Prediction d = model.predictDistribution(f.value());
+  if (!std::isfinite(d.mean_db)) return R::failure("the model's prediction is not finite");
+  const double weaker = std::min(a.tx_power_dbm, b.tx_power_dbm);
+  RadioEdge e;
+  e.rss_dbm = weaker - d.mean_db;
+  e.std_db = d.std_db > 0.0 && std::isfinite(d.std_db) ? d.std_db : 1e-3;
+  e.p_link = d.linkProbability(weaker, threshold_dbm);
+  return e;
+}
+
+Expected<RadioGraph> predictRadioGraph(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                       const PathLossModel& model, std::vector<RadioVertex> vertices,
+                                       const std::vector<LinkMeasurement>& measurements, double now_s,
+                                       const RadioGraphParams& params) {
+  using R = Expected<RadioGraph>;
+  try {
+    params.validate();
+  } catch (const ParamError& e) {
+    return R::failure(e.what());
+  }
+  const std::size_t n = vertices.size();
+  // every pair with a static end: predicted if it can be, else a placeholder a measurement may fill
+  std::vector<RadioEdge> edges;
+  std::vector<bool> predicted;
+  for (std::size_t a = 0; a < n; ++a) {
+    for (std::size_t b = a + 1; b < n; ++b) {
+      if (vertices[a].kind == RadioVertexKind::kRobot && vertices[b].kind == RadioVertexKind::kRobot) continue;
+      auto e = predictEdge(map, extractor, model, vertices[a], vertices[b], params.connectivity_threshold_dbm);
+      RadioEdge edge = e ? e.value() : RadioEdge();
+      edge.a = a;
+      edge.b = b;
+      edges.push_back(edge);
+      predicted.push_back(e.ok());
+    }
+  }
+  combineWithMeasurements(edges, vertices, measurements, now_s, params);
+  std::vector<RadioEdge> kept;
+  for (std::size_t i = 0; i < edges.size(); ++i) {
+    if (predicted[i] || edges[i].measured) kept.push_back(edges[i]);
+  }
+  return solveRadioGraph(std::move(vertices), std::move(kept), params);
+}
+
+Expected<PositionConnectivity> connectPosition(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                               const PathLossModel& model, const RadioGraph& graph,
+                                               const Eigen::Vector3d& position) {
+  using R = Expected<PositionConnectivity>;
+  if (!position.allFinite()) return R::failure("the position is not finite");
+  const std::size_t n = graph.vertices.size();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> p(n, nan), rss(n, -std::numeric_limits<double>::infinity());
+  for (std::size_t i = 0; i < n; ++i) {
+    const RadioVertex& v = graph.vertices[i];
+    if (v.kind == RadioVertexKind::kRobot || i >= graph.connectivity.size() || !graph.connectivity[i].connected()) {
+      continue;
+    }
+    auto f = extractor.compute(map, v.position_m, position);
+    if (!f) continue;
+    const Prediction d = model.predictDistribution(f.value());
+    if (!std::isfinite(d.mean_db)) continue;
+    p[i] = d.linkProbability(v.tx_power_dbm, graph.connectivity_threshold_dbm);
+    rss[i] = v.tx_power_dbm - d.mean_db;
+  }
+  const CellConnectivity c = connectCell(graph, p);
+  PositionConnectivity out;
+  if (c.first_radio < 0) return out;
+  const std::size_t first = std::size_t(c.first_radio);
+  const Connectivity& via = graph.connectivity[first];
+  out.p_connected = c.p_connected;
+  out.hops = c.hops;
+  out.path = via.path;
+  out.bottleneck_rss_dbm = std::min(rss[first], via.bottleneck_rss_dbm);
+  return out;
+}
+
+}  // namespace propeml

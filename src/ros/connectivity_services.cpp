@@ -1,0 +1,381 @@
+#include "propeml/ros/connectivity_services.h"
+
+#include <ros/console.h>
+#include <tf2_eigen/tf2_eigen.h>
+
+#include <cmath>
+#include <cstring>
+
+#include "log_util.h"
+#include "propeml/connectivity_map.h"
+#include "propeml/ros/conversions.h"
+
+namespace propeml {
+
+namespace {
+
+geometry_msgs::Point point(const Eigen::Vector3d& v) {
+  geometry_msgs::Point p;
+  p.x = v.x();
+  p.y = v.y();
+  p.z = v.z();
+  return p;
+}
+
+std::uint8_t kindOf(RadioVertexKind k) {
+  switch (k) {
+    case RadioVertexKind::kBase:
+      return propeml::RadioNode::BASE;
+    case RadioVertexKind::kRelay:
+      return propeml::RadioNode::RELAY;
+    case RadioVertexKind::kRobot:
+      return propeml::RadioNode::ROBOT;
+  }
+  return propeml::RadioNode::ROBOT;
+}
+
+std::uint8_t actionOf(RelayAction a) {
+  switch (a) {
+    case RelayAction::kKeepGoing:
+      return propeml::RelaySuggestion::KEEP_GOING;
+    case RelayAction::kDropNow:
+      return propeml::RelaySuggestion::DROP_NOW;
+    case RelayAction::kGoBack:
+      return propeml::RelaySuggestion::GO_BACK;
+    case RelayAction::kNoneKnown:
+      return propeml::RelaySuggestion::NONE_KNOWN;
+  }
+  return propeml::RelaySuggestion::NONE_KNOWN;
+}
+
+/// Runs a service handler; an exception (a bug) becomes an error response.
+template <typename Res, typename F>
+bool guarded(const char* service, Res& res, F&& handler) {
+  try {
+    return handler();
+  } catch (const std::exception& e) {
+    ROS_ERROR("propeml: %s failed: %s", service, e.what());
+    res.success = false;
+    res.message = std::string("internal error: ") + e.what();
+    return true;
+  }
+}
+
+std::string show(const Eigen::Vector3d& v) { return "(" + fmt(v.x()) + ", " + fmt(v.y()) + ", " + fmt(v.z()) + ")"; }
+
+}  // namespace
+
+propeml::RadioNetwork radioGraphToMsg(const RadioGraph& g, const std_msgs::Header& header) {
+  propeml::RadioNetwork m;
+  m.header = header;
+  m.connectivity_threshold_dbm = g.connectivity_threshold_dbm;
+  for (std::size_t i = 0; i < g.vertices.size(); ++i) {
+    const RadioVertex& v = g.vertices[i];
+    const Connectivity c = i < g.connectivity.size() ? g.connectivity[i] : Connectivity();
+    propeml::RadioNode mv;
+    mv.id = v.id;
+    mv.kind = kindOf(v.kind);
+    mv.position = point(v.position_m);
+    mv.tx_power_dbm = v.tx_power_dbm;
+    mv.p_connected = c.p_connected;
+    mv.hops = c.hops;
+    mv.bottleneck_rss_dbm = c.bottleneck_rss_dbm;
+    for (std::size_t k : c.path) {
+      if (k < g.vertices.size()) mv.path.push_back(g.vertices[k].id);
+    }
+    m.vertices.push_back(mv);
+  }
+  for (const RadioEdge& e : g.edges) {
+    if (e.a >= g.vertices.size() || e.b >= g.vertices.size()) continue;
+    propeml::RadioLink me;
+    me.a = g.vertices[e.a].id;
+    me.b = g.vertices[e.b].id;
+    me.rss_dbm = e.rss_dbm;
+    me.rss_std_db = e.std_db;
+    me.p_link = e.p_link;
+    me.measured = e.measured;
+    me.n_measurements = std::uint32_t(e.n_measurements);
+    m.edges.push_back(me);
+  }
+  return m;
+}
+
+nav_msgs::Path pathToMsg(const std::vector<Eigen::Vector3d>& points, const std_msgs::Header& header) {
+  nav_msgs::Path path;
+  path.header = header;
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (i + 1 < points.size()) {
+      const Eigen::Vector3d d = points[i + 1] - points[i];
+      if (d.head<2>().norm() > 1e-9) q = Eigen::AngleAxisd(std::atan2(d.y(), d.x()), Eigen::Vector3d::UnitZ());
+    }
+    geometry_msgs::PoseStamped p;
+    p.header = header;
+    p.pose.position = point(points[i]);
+    p.pose.orientation.w = q.w();
+    p.pose.orientation.x = q.x();
+    p.pose.orientation.y = q.y();
+    p.pose.orientation.z = q.z();
+    path.poses.push_back(p);
+  }
+  return path;
+}
+
+propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::string& robot_id,
+                                      const std_msgs::Header& header) {
+  propeml::RelaySuggestion m;
+  m.header = header;
+  m.robot_id = robot_id;
+  m.action = actionOf(a.action);
+  m.action_name = toString(a.action);
+  m.drop_position = point(a.drop_position);
+  m.drop_p_connected = a.drop_p_connected;
+  m.robot_p_connected = a.robot_p_connected;
+  m.cells_gained = std::uint32_t(a.cells_gained);
+  m.cells_target = std::uint32_t(a.cells_target);
+  m.path = pathToMsg(a.path, header);
+  m.reason = a.reason;
+  return m;
+}
+
+sensor_msgs::PointCloud2 withConnectivityFields(const sensor_msgs::PointCloud2& cloud, const SignalMap& m) {
+  if (cloud.width != m.cells.size() || cloud.height != 1) return cloud;
+  sensor_msgs::PointCloud2 out = cloud;
+  const std::uint32_t old_step = cloud.point_step;
+  const char* names[3] = {"p_connected", "hops", "first_radio"};
+  const std::uint8_t types[3] = {sensor_msgs::PointField::FLOAT32, sensor_msgs::PointField::INT32,
+                                 sensor_msgs::PointField::INT32};
+  for (int k = 0; k < 3; ++k) {
+    sensor_msgs::PointField f;
+    f.name = names[k];
+    f.offset = old_step + 4 * std::uint32_t(k);
+    f.datatype = types[k];
+    f.count = 1;
+    out.fields.push_back(f);
+  }
+  out.point_step = old_step + 12;
+  out.row_step = out.point_step * out.width;
+  out.data.assign(std::size_t(out.row_step), 0);
+  for (std::size_t i = 0; i < m.cells.size(); ++i) {
+    const SignalCell& c = m.cells[i];
+    std::uint8_t* p = out.data.data() + out.point_step * i;
+    std::memcpy(p, cloud.data.data() + old_step * i, old_step);
+    const float pc = m.has_connectivity && std::isfinite(c.p_connected) ? float(c.p_connected) : 0.0f;
+    const std::int32_t hops = m.has_connectivity ? std::int32_t(c.hops) : -1;
+    const std::int32_t first = m.has_connectivity ? std::int32_t(c.first_radio) : -1;
+    std::memcpy(p + old_step, &pc, 4);
+    std::memcpy(p + old_step + 4, &hops, 4);
+    std::memcpy(p + old_step + 8, &first, 4);
+  }
+  return out;
+}
+
+ConnectivityServices::ConnectivityServices(NodeContext& ctx, ros::NodeHandle& pnh)
+    : ctx_(ctx), pnh_(pnh), worker_([this] { publishAdvice(); }) {
+  services_.push_back(pnh.advertiseService("connectivity", &ConnectivityServices::connectivity, this));
+  services_.push_back(pnh.advertiseService("nearest_connected", &ConnectivityServices::nearestConnected, this));
+  services_.push_back(pnh.advertiseService("suggest_relay", &ConnectivityServices::suggestRelay, this));
+  advice_pub_ = pnh.advertise<propeml::RelaySuggestion>("relay_advice", 10);
+}
+
+void ConnectivityServices::start() {
+  worker_.start();
+  timer_ = pnh_.createTimer(ros::Duration(ctx_.params.relay_advice.publish_period_s),
+                            [this](const ros::TimerEvent&) { worker_.trigger(); });
+}
+
+void ConnectivityServices::stop() {
+  timer_.stop();
+  worker_.stop();
+}
+
+std::string ConnectivityServices::toMapFrame(const char* name, const geometry_msgs::PointStamped& p,
+                                             Eigen::Vector3d& out) const {
+  out = toEigen(p.point);
+  const std::string& frame = p.header.frame_id;
+  if (!frame.empty() && frame != ctx_.params.map_frame) {
+    try {
+      out = tf2::transformToEigen(ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, frame, p.header.stamp)) * out;
+    } catch (const tf2::TransformException& e) {
+      return std::string(name) + " is in frame '" + frame + "', which tf2 cannot transform into the map frame '" +
+             ctx_.params.map_frame + "': " + e.what();
+    }
+  }
+  if (!out.allFinite()) return std::string(name) + " is not finite";
+  const Eigen::AlignedBox3d box = ctx_.map.knownBounds();
+  const double margin = ctx_.params.query_margin_m;
+  if (!box.isEmpty() && box.exteriorDistance(out) > margin) {
+    return std::string(name) + " " + show(out) + " is " + fmt(box.exteriorDistance(out), 1) +
+           " m outside the mapped space (query_margin_m " + fmt(margin, 1) + "): wrong frame or coordinates?";
+  }
+  return "";
+}
+
+std::string ConnectivityServices::robotPosition(const std::string& id, Eigen::Vector3d& out,
+                                                const RobotParams** robot) const {
+  const RobotParams* r = nullptr;
+  for (const RobotParams& x : ctx_.params.robots) {
+    if (x.id == id || x.radio_id == id) r = &x;
+  }
+  if (!r) {
+    std::string known;
+    for (const RobotParams& x : ctx_.params.robots) known += (known.empty() ? "" : ", ") + x.id;
+    return "unknown robot '" + id + "' (robots: " + (known.empty() ? std::string("none") : known) + ")";
+  }
+  if (robot) *robot = r;
+  try {
+    const auto ts = ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, r->frame, ros::Time(0));
+    out = tf2::transformToEigen(ts) * r->antenna_offset_m;
+  } catch (const tf2::TransformException& e) {
+    return "robot '" + r->id + "' has no position yet (tf2 " + ctx_.params.map_frame + " -> " + r->frame +
+           "): " + e.what();
+  }
+  if (!out.allFinite()) return "robot '" + r->id + "' has a non-finite position";
+  return "";
+}
+
+std::shared_ptr<const ConnectivityState> ConnectivityServices::state(std::string& why) const {
+  auto s = ctx_.connectivity();
+  if (!s) {
+    why = "no connectivity map yet (it needs a base station, a map and a signal-map refresh every " +
+          fmt(ctx_.params.signal_map.refresh_period_s, 1) + " s)";
+  }
+  return s;
+}
+
+LinkProbabilityFn ConnectivityServices::linkProbability(double tx_power_dbm) const {
+  const auto models = ctx_.learner->models();
+  const PathLossModel* model = models->find(ctx_.params.learning.default_model);
+  const double threshold = ctx_.params.signal_map.connectivity_threshold_dbm;
+  const double min_d = ctx_.params.features.min_link_distance_m;
+  const NodeContext* ctx = &ctx_;
+  // `models` is captured: the model stays alive while the function is used
+  return [models, model, threshold, min_d, tx_power_dbm, ctx](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    if ((a - b).norm() < min_d) return 1.0;
+    auto f = ctx->extractor.compute(ctx->map, a, b);
+    if (!f) return 0.0;
+    return model->linkProbability(f.value(), tx_power_dbm, threshold);
+  };
+}
+
+bool ConnectivityServices::connectivity(propeml::GetConnectivity::Request& req,
+                                        propeml::GetConnectivity::Response& res) {
+  return guarded("connectivity", res, [&] {
+    res.success = false;
+    res.hops = -1;
+    res.bottleneck_rss_dbm = -std::numeric_limits<double>::infinity();
+    Eigen::Vector3d p;
+    std::string why = toMapFrame("position", req.position, p);
+    const auto s = why.empty() ? state(why) : nullptr;
+    if (!why.empty()) {
+      res.message = why;
+      return true;
+    }
+    const auto models = ctx_.learner->models();
+    const PathLossModel* model = models->find(ctx_.params.learning.default_model);
+    auto c = connectPosition(ctx_.map, ctx_.extractor, *model, s->graph, p);
+    if (!c) {
+      res.message = c.error();
+      return true;
+    }
+    res.success = true;
+    res.p_connected = c->p_connected;
+    res.hops = c->hops;
+    res.bottleneck_rss_dbm = c->bottleneck_rss_dbm;
+    for (std::size_t k : c->path) res.path.push_back(s->graph.vertices[k].id);
+    if (!c->connected()) res.message = "no path to a base: no base or connected relay has a link to " + show(p);
+    return true;
+  });
+}
+
+bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Request& req,
+                                            propeml::GetNearestConnected::Response& res) {
+  return guarded("nearest_connected", res, [&] {
+    res.success = false;
+    res.found = false;
+    Eigen::Vector3d start;
+    std::string why = req.robot_id.empty() ? toMapFrame("position", req.position, start)
+                                           : robotPosition(req.robot_id, start);
+    const auto s = why.empty() ? state(why) : nullptr;
+    if (!why.empty()) {
+      res.message = why;
+      return true;
+    }
+    const double p_min = ctx_.params.relay_advice.p_min;
+    auto n = propeml::nearestConnected(s->cells, s->p_connected, start, p_min);
+    if (!n) {
+      res.message = n.error();
+      return true;
+    }
+    res.success = true;
+    std_msgs::Header h;
+    h.frame_id = ctx_.params.map_frame;
+    h.stamp = ros::Time::now();
+    res.path.header = h;
+    if (!n->found) {
+      res.message = "none known: no explored cell reachable from " + show(start) +
+                    " has a probability of a connection to a base >= " + fmt(p_min, 2) + " (relay_advice/p_min)";
+      return true;
+    }
+    res.found = true;
+    res.cell = point(n->path.empty() ? s->cells.cell(n->cell) : n->path.back());
+    res.p_connected = n->p_connected;
+    res.path_length_m = n->path_length_m;
+    res.path = pathToMsg(n->path, h);
+    return true;
+  });
+}
+
+bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, propeml::SuggestRelay::Response& res) {
+  return guarded("suggest_relay", res, [&] {
+    res.success = false;
+    Eigen::Vector3d robot;
+    const RobotParams* r = nullptr;
+    std::string why = robotPosition(req.robot_id, robot, &r);
+    std::vector<Eigen::Vector3d> goals;
+    for (std::size_t i = 0; i < req.goals.size() && why.empty(); ++i) {
+      Eigen::Vector3d g;
+      why = toMapFrame(("goals[" + std::to_string(i) + "]").c_str(), req.goals[i], g);
+      goals.push_back(g);
+    }
+    const auto s = why.empty() ? state(why) : nullptr;
+    if (!why.empty()) {
+      res.message = why;
+      return true;
+    }
+    auto a = adviseRelay(s->cells, s->p_connected, robot, goals, linkProbability(r->tx_power_dbm),
+                         ctx_.params.relay_advice);
+    if (!a) {
+      res.message = a.error();
+      return true;
+    }
+    std_msgs::Header h;
+    h.frame_id = ctx_.params.map_frame;
+    h.stamp = ros::Time::now();
+    res.success = true;
+    res.message = a->reason;
+    res.advice = relayAdviceToMsg(a.value(), r->id, h);
+    return true;
+  });
+}
+
+void ConnectivityServices::publishAdvice() {
+  std::string why;
+  const auto s = ctx_.connectivity();
+  if (!s || advice_pub_.getNumSubscribers() == 0) return;
+  std_msgs::Header h;
+  h.frame_id = ctx_.params.map_frame;
+  h.stamp = ros::Time::now();
+  for (const RobotParams& r : ctx_.params.robots) {
+    Eigen::Vector3d p;
+    if (!robotPosition(r.id, p).empty()) continue;  // no pose yet
+    auto a = adviseRelay(s->cells, s->p_connected, p, {}, linkProbability(r.tx_power_dbm), ctx_.params.relay_advice);
+    if (!a) {
+      ROS_DEBUG_THROTTLE(30.0, "propeml: no relay advice for %s: %s", r.id.c_str(), a.error().c_str());
+      continue;
+    }
+    advice_pub_.publish(relayAdviceToMsg(a.value(), r.id, h));
+  }
+}
+
+}  // namespace propeml

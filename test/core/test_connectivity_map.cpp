@@ -1,0 +1,313 @@
+// The radio graph predicted on a map, a position's connection through it,
+// and the signal map's per-cell connectivity (connectivity_map.h,
+// computeSignalMap with a graph), on a corridor whose answers follow from a
+// log-distance model fitted exactly.
+#include <cairo.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <sstream>
+
+#include "propeml/connectivity_map.h"
+#include "propeml/models.h"
+#include "propeml/signal_map.h"
+#include "propeml/top_view.h"
+#include "test_util.h"
+
+namespace propeml {
+namespace {
+
+void fillBox(OccupancyMap& map, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, VoxelClass c) {
+  const double r = map.resolution();
+  for (double x = lo.x() + 0.5 * r; x < hi.x(); x += r) {
+    for (double y = lo.y() + 0.5 * r; y < hi.y(); y += r) {
+      for (double z = lo.z() + 0.5 * r; z < hi.z(); z += r) ASSERT_TRUE(map.setVoxel({x, y, z}, c));
+    }
+  }
+}
+
+/// A 60 m x 4 m corridor at 0.5 m: an occupied floor under 3 m of free space.
+void corridor(OccupancyMap& map) {
+  fillBox(map, {0, 0, -0.5}, {60, 4, 0}, VoxelClass::kOccupied);
+  fillBox(map, {0, 0, 0}, {60, 4, 3}, VoxelClass::kFree);
+}
+
+/// simple_path_loss fitted on exact PL = 40 + 25 log10(d).
+std::unique_ptr<PathLossModel> logDistanceModel() {
+  std::vector<Example> ex;
+  for (double d = 1.0; d < 200.0; d *= 1.3) {
+    Example e;
+    e.features.distance_m = d;
+    e.features.log10_distance = std::log10(d);
+    e.path_loss_db = 40.0 + 25.0 * std::log10(d);
+    ex.push_back(e);
+  }
+  auto m = makeModel("simple_path_loss");
+  EXPECT_TRUE(m) << m.error();
+  auto r = m.value()->fit(ex);
+  EXPECT_TRUE(r) << r.error();
+  return std::move(m.value());
+}
+
+double pl(double d) { return 40.0 + 25.0 * std::log10(d); }
+
+struct Fixture {
+  OccupancyMap map;
+  LinkFeatureExtractor extractor;
+  std::unique_ptr<PathLossModel> model = logDistanceModel();
+  std::vector<RadioVertex> vertices = {
+      {"base", RadioVertexKind::kBase, Eigen::Vector3d(1.0, 2.0, 1.5), 20.0},
+      {"relay1", RadioVertexKind::kRelay, Eigen::Vector3d(20.0, 2.0, 1.5), 20.0},
+      {"robot1", RadioVertexKind::kRobot, Eigen::Vector3d(38.0, 2.0, 1.0), 15.0},
+      {"robot2", RadioVertexKind::kRobot, Eigen::Vector3d(55.0, 2.0, 1.0), 15.0},
+  };
+  RadioGraphParams params;
+  Fixture() {
+    corridor(map);
+    params.connectivity_threshold_dbm = -55.0;  // the base reaches 25 m, the relay 25 m on, robot1 (-56 dBm) barely
+  }
+};
+
+TEST(PredictRadioGraph, EdgesArePredictedInTheWeakerDirectionAndRobotsDoNotRelay) {
+  Fixture f;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  // every pair but robot1-robot2
+  ASSERT_EQ(g->edges.size(), 5u);
+  for (const RadioEdge& e : g->edges) {
+    EXPECT_FALSE(g->vertices[e.a].kind == RadioVertexKind::kRobot && g->vertices[e.b].kind == RadioVertexKind::kRobot);
+    const RadioVertex& a = g->vertices[e.a];
+    const RadioVertex& b = g->vertices[e.b];
+    const double d = (a.position_m - b.position_m).norm();
+    const double weaker = std::min(a.tx_power_dbm, b.tx_power_dbm);
+    EXPECT_NEAR(e.rss_dbm, weaker - pl(d), 1e-3) << a.id << "-" << b.id;
+    auto feat = f.extractor.compute(f.map, a.position_m, b.position_m);
+    ASSERT_TRUE(feat) << feat.error();
+    EXPECT_NEAR(e.p_link, f.model->linkProbability(*feat, weaker, -55.0), 1e-12);
+    EXPECT_FALSE(e.measured);
+  }
+  // robot1 at 37 m from the base, 18 m from relay1: through the relay if that is more probable
+  const Connectivity& c = g->connectivity[2];
+  ASSERT_TRUE(c.connected());
+  const auto edge = [&](std::size_t a, std::size_t b) {
+    for (const RadioEdge& e : g->edges) {
+      if (std::min(e.a, e.b) == std::min(a, b) && std::max(e.a, e.b) == std::max(a, b)) return e;
+    }
+    return RadioEdge();
+  };
+  const double direct = edge(0, 2).p_link, via = edge(0, 1).p_link * edge(1, 2).p_link;
+  EXPECT_NEAR(c.p_connected, std::max(direct, via), 1e-12);
+  EXPECT_EQ(c.hops, via > direct ? 2 : 1);
+  EXPECT_EQ(c.path.front(), 2u);
+  EXPECT_EQ(c.path.back(), 0u);
+}
+
+TEST(PredictRadioGraph, ARecentMeasurementMakesAMeasuredEdgeAnOldOneDoesNot) {
+  Fixture f;
+  // relay1 hears the base at -30 dBm (predicted -52 dBm at 19 m)
+  std::vector<LinkMeasurement> m = {{0, 1, 50.0, -30.0, 20.0}};  // too old
+  for (int i = 0; i < 30; ++i) m.push_back({i % 2 ? 0u : 1u, i % 2 ? 1u : 0u, 91.0 + 0.25 * i, -30.0, 20.0});
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, m, 100.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  bool found = false;
+  for (const RadioEdge& e : g->edges) {
+    if (!(e.a == 0 && e.b == 1)) continue;  // solveRadioGraph orders a < b
+    found = true;
+    EXPECT_TRUE(e.measured);
+    EXPECT_EQ(e.n_measurements, 30u);  // both directions; the report at t = 50 s is older than the 10 s window
+    const double predicted = 20.0 - pl(19.0);
+    EXPECT_GT(e.rss_dbm, predicted + 5.0);  // pulled towards the measurements
+    EXPECT_LT(e.rss_dbm, -30.0 + 1e-9);
+    EXPECT_GT(e.p_link, 0.99);
+  }
+  EXPECT_TRUE(found);
+}
+
+TEST(PredictRadioGraph, NoBaseIsAnError) {
+  Fixture f;
+  f.vertices[0].kind = RadioVertexKind::kRelay;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_FALSE(g);
+  EXPECT_NE(g.error().find("no base"), std::string::npos) << g.error();
+}
+
+TEST(ConnectPosition, BestFirstRadioTimesItsPathAndTheBottleneck) {
+  Fixture f;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  for (const double x : {3.0, 20.0, 30.0, 45.0}) {
+    const Eigen::Vector3d p(x, 2.0, 0.5);
+    auto c = connectPosition(f.map, f.extractor, *f.model, *g, p);
+    ASSERT_TRUE(c) << c.error();
+    // by hand: max over base and relay of p_link(radio -> p) x p_connected(radio)
+    double best = 0.0;
+    std::size_t first = 99;
+    for (std::size_t r : {std::size_t(0), std::size_t(1)}) {
+      const RadioVertex& v = g->vertices[r];
+      auto feat = f.extractor.compute(f.map, v.position_m, p);
+      ASSERT_TRUE(feat);
+      const double pr = f.model->linkProbability(*feat, v.tx_power_dbm, -55.0) * g->connectivity[r].p_connected;
+      if (pr > best) best = pr, first = r;
+    }
+    EXPECT_NEAR(c->p_connected, best, 1e-12) << x;
+    if (best <= 0.0) {
+      EXPECT_FALSE(c->connected());
+      continue;
+    }
+    ASSERT_FALSE(c->path.empty());
+    EXPECT_EQ(c->path.front(), first);
+    EXPECT_EQ(c->path.back(), 0u);
+    EXPECT_EQ(c->hops, g->connectivity[first].hops + 1);
+    const double first_rss = g->vertices[first].tx_power_dbm - pl((g->vertices[first].position_m - p).norm());
+    EXPECT_NEAR(c->bottleneck_rss_dbm, std::min(first_rss, g->connectivity[first].bottleneck_rss_dbm), 1e-3);
+  }
+  auto bad = connectPosition(f.map, f.extractor, *f.model, *g,
+                             Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 0, 0));
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().find("not finite"), std::string::npos);
+}
+
+TEST(ComputeSignalMapWithGraph, EveryCellConnectsThroughItsBestFirstRadio) {
+  Fixture f;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
+                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  SignalMapParams sp;
+  sp.connectivity_threshold_dbm = -55.0;
+  auto without = computeSignalMap(f.map, f.extractor, *f.model, radios, sp);
+  auto with = computeSignalMap(f.map, f.extractor, *f.model, radios, sp, &*g);
+  ASSERT_TRUE(without) << without.error();
+  ASSERT_TRUE(with) << with.error();
+  EXPECT_FALSE(without->has_connectivity);
+  EXPECT_TRUE(with->has_connectivity);
+  ASSERT_EQ(with->cells.size(), without->cells.size());
+  ASSERT_GT(with->cells.size(), 100u);
+  std::size_t via_relay = 0, connected = 0;
+  for (std::size_t i = 0; i < with->cells.size(); ++i) {
+    const SignalCell& c = with->cells[i];
+    EXPECT_EQ(c.position, without->cells[i].position);
+    EXPECT_EQ(c.rss_dbm, without->cells[i].rss_dbm);  // the RSS view does not change
+    auto byHand = connectPosition(f.map, f.extractor, *f.model, *g, c.position);
+    ASSERT_TRUE(byHand);
+    EXPECT_NEAR(c.p_connected, byHand->p_connected, 1e-12);
+    EXPECT_EQ(c.hops, byHand->hops);
+    EXPECT_EQ(c.first_radio, byHand->path.empty() ? -1 : int(byHand->path.front()));
+    via_relay += c.first_radio == 1;
+    connected += c.p_connected >= 0.5;
+    EXPECT_LE(c.p_connected, c.p_link + 1e-12);  // never above its best single link
+  }
+  EXPECT_GT(via_relay, 0u);
+  EXPECT_GT(connected, 0u);
+  EXPECT_LT(connected, with->cells.size());
+}
+
+/// The PNG's pixels (cairo RGB24/ARGB32 words 0x00RRGGBB), or empty.
+std::vector<std::uint32_t> readPixels(const std::string& path, int& w, int& h) {
+  std::vector<std::uint32_t> px;
+  cairo_surface_t* img = cairo_image_surface_create_from_png(path.c_str());
+  if (cairo_surface_status(img) == CAIRO_STATUS_SUCCESS) {
+    cairo_surface_flush(img);
+    w = cairo_image_surface_get_width(img);
+    h = cairo_image_surface_get_height(img);
+    const int stride = cairo_image_surface_get_stride(img);
+    const unsigned char* data = cairo_image_surface_get_data(img);
+    for (int y = 0; y < h; ++y) {
+      const auto* row = reinterpret_cast<const std::uint32_t*>(data + std::ptrdiff_t(y) * stride);
+      px.insert(px.end(), row, row + w);
+    }
+  }
+  cairo_surface_destroy(img);
+  return px;
+}
+
+Rgb rgbOf(std::uint32_t v) { return Rgb{std::uint8_t(v >> 16), std::uint8_t(v >> 8), std::uint8_t(v)}; }
+
+TEST(TopViewWithConnectivity, ASecondViewColouredByPConnectedBesideAnUnchangedRssView) {
+  Fixture f;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
+                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  SignalMapParams sp;
+  sp.connectivity_threshold_dbm = -55.0;
+  auto without = computeSignalMap(f.map, f.extractor, *f.model, radios, sp);
+  auto with = computeSignalMap(f.map, f.extractor, *f.model, radios, sp, &*g);
+  ASSERT_TRUE(without && with);
+  EXPECT_DOUBLE_EQ(with->p_min, 0.8);  // the default
+  const TopViewParams tp;
+  const TopViewLayout L1 = topViewLayout(f.map, *without, tp), L2 = topViewLayout(f.map, *with, tp);
+  EXPECT_EQ(L1.panels, 1);
+  EXPECT_EQ(L2.panels, 2);
+  EXPECT_EQ(L2.map_w, L1.map_w);
+  EXPECT_EQ(L2.map_x, L1.map_x);
+  EXPECT_EQ(L2.conn_x, L2.map_x + L2.map_w + L2.ui_scale * kTopViewMargin);
+  EXPECT_EQ(L2.width, 2 * L2.map_w + L2.ui_scale * (3 * kTopViewMargin + kTopViewLegendWidth));
+  EXPECT_EQ(L1.width, L1.map_w + L1.ui_scale * (2 * kTopViewMargin + kTopViewLegendWidth));
+  const auto tmp = test::tempDir();
+  ASSERT_TRUE(writeTopViewPng(tmp / "rss.png", f.map, *without, tp));
+  ASSERT_TRUE(writeTopViewPng(tmp / "both.png", f.map, *with, tp));
+  int w1 = 0, h1 = 0, w2 = 0, h2 = 0;
+  const auto a = readPixels(tmp / "rss.png", w1, h1), b = readPixels(tmp / "both.png", w2, h2);
+  ASSERT_EQ(w2, L2.width);
+  ASSERT_EQ(h2, L2.height);
+  ASSERT_EQ(h1, h2);
+  std::size_t strong = 0, weak = 0;
+  for (const SignalCell& c : with->cells) {
+    // cell centres away from the radio dots and their labels (up to ~8 m at 8 px/m)
+    if ((c.position - radios[0].position).head<2>().norm() < 10.0 ||
+        (c.position - radios[1].position).head<2>().norm() < 10.0) {
+      continue;
+    }
+    const Eigen::Vector2i q = L2.pixelOf(std::floor(c.position.x()) + 0.5, std::floor(c.position.y()) + 0.5);
+    // the RSS view is the same picture
+    EXPECT_EQ(a[std::size_t(q.y()) * std::size_t(w1) + std::size_t(q.x())],
+              b[std::size_t(q.y()) * std::size_t(w2) + std::size_t(q.x())]);
+    const Rgb got = rgbOf(b[std::size_t(q.y()) * std::size_t(w2) + std::size_t(q.x() + L2.conn_x - L2.map_x)]);
+    if (c.p_connected >= 0.8) {
+      EXPECT_EQ(got, probabilityColor(c.p_connected)) << c.position.transpose();
+      ++strong;
+    } else {
+      EXPECT_NE(got, probabilityColor(c.p_connected)) << c.position.transpose();  // dimmed or hatched
+      ++weak;
+    }
+  }
+  EXPECT_GT(strong, 10u);  // x in [30, 45): the relay's reach
+  EXPECT_GT(weak, 10u);    // beyond
+}
+
+TEST(SignalMapCsvWithConnectivity, ThreeMoreColumns) {
+  Fixture f;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
+                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  SignalMapParams sp;
+  sp.connectivity_threshold_dbm = -55.0;
+  auto with = computeSignalMap(f.map, f.extractor, *f.model, radios, sp, &*g);
+  ASSERT_TRUE(with);
+  const auto tmp = test::tempDir();
+  ASSERT_TRUE(writeSignalMapCsv(tmp / "cells.csv", *with));
+  std::ifstream in(tmp / "cells.csv");
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link,p_connected,first_radio_id,hops");
+  std::size_t rows = 0;
+  while (std::getline(in, line)) {
+    const SignalCell& c = with->cells[rows++];
+    std::vector<std::string> cols;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) cols.push_back(x);
+    if (!line.empty() && line.back() == ',') cols.push_back("");
+    ASSERT_EQ(cols.size(), 11u) << line;
+    EXPECT_NEAR(std::stod(cols[8]), c.p_connected, 1e-4);
+    EXPECT_EQ(cols[9], c.first_radio >= 0 ? radios[std::size_t(c.first_radio)].id : std::string());
+    EXPECT_EQ(std::stoi(cols[10]), c.hops);
+  }
+  EXPECT_EQ(rows, with->cells.size());
+}
+
+}  // namespace
+}  // namespace propeml
