@@ -42,7 +42,9 @@
 ///   static radios with predicted edges and the recent reports combined in,
 ///   combineWithMeasurements, a step at which two static radios hear each
 ///   other in neither direction counting as a report at the noise floor;
-///   then connectCell), recomputed after each drop so that the next robot's
+///   then connectCell with each cell's links at min(radio power, relay
+///   power): a cell's value is that of a relay dropped there, so a second
+///   relay beside one gains nothing), recomputed after each drop so that the next robot's
 ///   advice knows the new relay; drop_now -> drop at the robot's point; go_back X ->
 ///   drop at the robot's past route point nearest X (the robot is assumed to
 ///   go back and return instantly: the time it would take is ignored);

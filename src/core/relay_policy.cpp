@@ -693,8 +693,11 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
                 p_links[v] = 1.0;
                 continue;
               }
+              // the weaker direction of a relay dropped there (a robot's, 20 dBm, is
+              // the radio's own power: only the base's 20 dBm differs, by 3 dB)
               auto f = extractor.compute(map, vertices[v].position_m, cp);
-              p_links[v] = f ? model->linkProbability(f.value(), vertices[v].tx_power_dbm, thr)
+              p_links[v] = f ? model->linkProbability(
+                                   f.value(), std::min(vertices[v].tx_power_dbm, params.relay_tx_power_dbm), thr)
                              : std::numeric_limits<double>::quiet_NaN();
             }
             p_conn[c] = connectCell(rg.value(), p_links).p_connected;
