@@ -32,5 +32,5 @@ uint64 poses_refused                # robot poses (pose / odometry topics) refus
 uint64 poses_out_of_order           # robot poses not newer than the robot's last one (ignored)
 uint64 transforms_refused           # /tf, /tf_static transforms kept out of the tf buffer: non-finite, non-unit
                                     # quaternion, more than 2 s ahead of ROS time, or refused by tf2 (empty or
-                                    # self frame, older than the buffer)
+                                    # self frame, older than the buffer, a repeated stamp)
 uint32 time_jumps                   # times ROS time went backwards (a looped bag, a restarted simulator)

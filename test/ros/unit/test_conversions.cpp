@@ -477,5 +477,80 @@ TEST(SignalMapToCloud, FieldsCarryRssStdAndLinkProbability) {
   EXPECT_FLOAT_EQ(at(1, "p_link"), 0.25f);
 }
 
+geometry_msgs::Quaternion quat(double x, double y, double z, double w) {
+  geometry_msgs::Quaternion q;
+  q.x = x;
+  q.y = y;
+  q.z = z;
+  q.w = w;
+  return q;
+}
+
+TEST(PoseError, FiniteUnitPosesPassAndTheRestIsNamed) {
+  const Eigen::Vector3d t(1.0, -2.0, 3.0);
+  EXPECT_EQ(poseError(t, quat(0, 0, 0, 1)), "");
+  EXPECT_EQ(poseError(t, quat(0.5, 0.5, 0.5, 0.5)), "");
+  EXPECT_EQ(poseError(t, quat(0, 0, 0, 1.004)), "");  // |q|^2 = 1.008: within tf2's tolerance (normalised)
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(poseError(Eigen::Vector3d(nan, 0, 0), quat(0, 0, 0, 1)), "non-finite translation");
+  EXPECT_EQ(poseError(Eigen::Vector3d(0, inf, 0), quat(0, 0, 0, 1)), "non-finite translation");
+  EXPECT_EQ(poseError(t, quat(nan, 0, 0, 1)), "non-finite rotation");
+  EXPECT_EQ(poseError(t, quat(0, 0, -inf, 1)), "non-finite rotation");
+  EXPECT_NE(poseError(t, quat(0, 0, 0, 0)).find("not a unit quaternion"), std::string::npos);  // zero
+  EXPECT_NE(poseError(t, quat(0, 0, 0, 2)).find("norm 2.0"), std::string::npos);
+  EXPECT_NE(poseError(t, quat(0, 0, 0, 1.006)).find("not a unit quaternion"), std::string::npos);  // |q|^2 1.012
+}
+
+TEST(StampAhead, OnlyStampsBeyondTheToleranceAreAhead) {
+  const ros::Time now(5000.0);
+  EXPECT_FALSE(stampAhead(ros::Time(4000.0), now));
+  EXPECT_FALSE(stampAhead(now, now));
+  EXPECT_FALSE(stampAhead(now + ros::Duration(kMaxStampAhead_s - 0.01), now));
+  EXPECT_TRUE(stampAhead(now + ros::Duration(kMaxStampAhead_s + 0.01), now));
+  EXPECT_TRUE(stampAhead(ros::Time(4.0e9), now));
+  // ROS time 0: a simulated clock not received yet, nothing is ahead
+  EXPECT_FALSE(stampAhead(ros::Time(4.0e9), ros::Time()));
+}
+
+/// Clouds whose sizes or fields lie are refused with a reason, never read out of bounds.
+TEST(CloudToPoints, LyingSizesAreRefused) {
+  const sensor_msgs::PointCloud2 good = pointsToCloud(somePoints(), "lidar");
+  ASSERT_TRUE(cloudToPoints(good, Eigen::Isometry3d::Identity()));
+  std::vector<std::pair<std::string, sensor_msgs::PointCloud2>> bad;
+  auto add = [&](const std::string& name, auto change) {
+    sensor_msgs::PointCloud2 c = good;
+    change(c);
+    bad.emplace_back(name, c);
+  };
+  add("data short of width x height", [](PointCloud2& c) { c.data.resize(c.data.size() - 1); });
+  add("point_step 0", [](PointCloud2& c) { c.point_step = 0; });
+  add("row_step below width x point_step", [](PointCloud2& c) { c.row_step -= 1; });
+  add("x beyond point_step", [](PointCloud2& c) { c.fields[0].offset = c.point_step; });
+  add("z ends beyond point_step", [](PointCloud2& c) { c.fields[2].offset = c.point_step - 2; });
+  add("FLOAT64 z beyond point_step", [](PointCloud2& c) { c.fields[2].datatype = PointField::FLOAT64; });
+  add("no z", [](PointCloud2& c) { c.fields.pop_back(); });
+  add("INT32 x", [](PointCloud2& c) { c.fields[0].datatype = PointField::INT32; });
+  add("big-endian", [](PointCloud2& c) { c.is_bigendian = true; });
+  add("4e9 rows", [](PointCloud2& c) {
+    c.width = 1;
+    c.height = 4000000000u;
+    c.row_step = c.point_step;
+  });
+  add("2^32-1 x 2^32-1 points", [](PointCloud2& c) { c.width = c.height = 0xffffffffu; });
+  for (const auto& [name, c] : bad) {
+    auto r = cloudToPoints(c, Eigen::Isometry3d::Identity());
+    EXPECT_FALSE(r) << name;
+    if (!r) {
+      EXPECT_FALSE(r.error().empty()) << name;
+    }
+  }
+  // no point (width 0) whatever the data: an empty scan
+  PointCloud2 empty = good;
+  empty.width = 0;
+  auto r = cloudToPoints(empty, Eigen::Isometry3d::Identity());
+  ASSERT_TRUE(r);
+  EXPECT_TRUE(r->empty());
+}
+
 }  // namespace
 }  // namespace propeml
