@@ -109,7 +109,7 @@ class ModelSet {
   /// Unfitted models.
   static Expected<ModelSet> create(const MlpParams& mlp, const UncertaintyParams& uncertainty = UncertaintyParams());
   /// Fits every model on the samples; the first failure is returned.
-  Expected<bool> fit(const std::vector<Sample>& samples);
+  Expected<void> fit(const std::vector<Sample>& samples);
   /// Writes every model as DIR/<name>.model (atomically, one by one); the
   /// first failure is returned.
   Expected<void> save(const std::string& directory) const;

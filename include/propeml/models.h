@@ -39,7 +39,7 @@ class PathLossModel {
   /// residual scale from the fitted model's residuals on the measured
   /// examples (ResidualScale::fitOffline; the online corrections restart).
   /// A failed fit leaves the model as it was.
-  Expected<bool> fit(const std::vector<Example>& examples);
+  Expected<void> fit(const std::vector<Example>& examples);
   /// The online update: `recent` are the examples since the last update,
   /// `all` every example of the current mission so far (`recent` its newest
   /// part), both in time order. Conventional models refit on `all` (a few
@@ -95,7 +95,7 @@ class PathLossModel {
 
  protected:
   /// The fit of the mean (fit() then calibrates the std).
-  virtual Expected<bool> fitMean(const std::vector<Example>& examples) = 0;
+  virtual Expected<void> fitMean(const std::vector<Example>& examples) = 0;
   ResidualScale uncertainty_;
 };
 

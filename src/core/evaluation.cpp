@@ -45,13 +45,12 @@ Expected<ModelSet> ModelSet::create(const MlpParams& mlp, const UncertaintyParam
   return s;
 }
 
-Expected<bool> ModelSet::fit(const std::vector<Sample>& samples) {
+Expected<void> ModelSet::fit(const std::vector<Sample>& samples) {
   const std::vector<Example> ex = toExamples(samples);
   for (auto& m : models_) {
-    auto r = m->fit(ex);
-    if (!r) return r;
+    if (Expected<void> r = m->fit(ex); !r) return r;
   }
-  return true;
+  return Expected<void>::success();
 }
 
 Expected<void> ModelSet::save(const std::string& directory) const {

@@ -70,11 +70,11 @@ using OffsetFn = std::function<double(const LinkFeatureSet&)>;
 /// 10 log10(d / 1 m): the log-distance regressor (eta is per decade / 10).
 double tenLogD(const LinkFeatureSet& f) { return 10.0 * f.log10_distance; }
 
-Expected<bool> solve(LinearFit& fit, const std::vector<const Example*>& ex, const PhiFn& phi, const OffsetFn& off) {
+Expected<void> solve(LinearFit& fit, const std::vector<const Example*>& ex, const PhiFn& phi, const OffsetFn& off) {
   const int N = int(fit.theta.size());
   fit.n = ex.size();
   if (ex.size() < std::size_t(N)) {
-    return Expected<bool>::failure("needs at least " + std::to_string(N) + " examples, got " +
+    return Expected<void>::failure("needs at least " + std::to_string(N) + " examples, got " +
                                    std::to_string(ex.size()));
   }
   ceres::Problem problem;
@@ -104,10 +104,10 @@ Expected<bool> solve(LinearFit& fit, const std::vector<const Example*>& ex, cons
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   for (double t : fit.theta) {
-    if (!std::isfinite(t)) return Expected<bool>::failure("least squares did not converge");
+    if (!std::isfinite(t)) return Expected<void>::failure("least squares did not converge");
   }
-  if (summary.termination_type == ceres::FAILURE) return Expected<bool>::failure(summary.BriefReport());
-  return true;
+  if (summary.termination_type == ceres::FAILURE) return Expected<void>::failure(summary.BriefReport());
+  return Expected<void>::success();
 }
 
 /// A line PL0 + eta * 10 log10 d plus an optional third term, with a fixed
@@ -135,17 +135,18 @@ class ConventionalModel : public PathLossModel {
   bool fitted() const override { return fitted_; }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<ConventionalModel>(*this); }
 
-  Expected<bool> fitMean(const std::vector<Example>& examples) override {
+  Expected<void> fitMean(const std::vector<Example>& examples) override {
     ConventionalModel trial(*this);
     trial.reset();
-    auto r = trial.fitAll(examples);
-    if (!r) return r;
+    if (Expected<void> r = trial.fitAll(examples); !r) return r;
     *this = trial;  // only a successful fit replaces the model
-    return true;
+    return Expected<void>::success();
   }
 
   Expected<bool> update(const std::vector<Example>&, const std::vector<Example>& all, int) override {
-    return fitMean(all);  // the std keeps its offline scale and online corrections
+    // the std keeps its offline scale and online corrections
+    if (const Expected<void> r = fitMean(all); !r) return Expected<bool>::failure(r.error());
+    return true;
   }
 
   double predict(const LinkFeatureSet& f) const override {
@@ -214,7 +215,7 @@ class ConventionalModel : public PathLossModel {
     fitted_ = false;
   }
 
-  Expected<bool> fitAll(const std::vector<Example>& examples) {
+  Expected<void> fitAll(const std::vector<Example>& examples) {
     std::vector<const Example*> all;
     for (const Example& e : examples) all.push_back(&e);
     const bool third = !spec_.third_name.empty();
@@ -234,11 +235,11 @@ class ConventionalModel : public PathLossModel {
       // all) gets the line of every example; its count says so.
       const bool own = subset.size() >= fits_[l].theta.size() + 1;
       auto r = solve(fits_[l], own ? subset : all, phi, off);
-      if (!r) return Expected<bool>::failure(spec_.name + ": " + r.error());
+      if (!r) return Expected<void>::failure(spec_.name + ": " + r.error());
       fits_[l].n = own ? subset.size() : 0;
     }
     fitted_ = true;
-    return true;
+    return Expected<void>::success();
   }
 
   Spec spec_;
@@ -291,22 +292,25 @@ class MlpModel : public PathLossModel {
   bool fitted() const override { return mlp_.trained(); }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<MlpModel>(*this); }
 
-  Expected<bool> fitMean(const std::vector<Example>& examples) override {
+  Expected<void> fitMean(const std::vector<Example>& examples) override {
     Eigen::MatrixXd X;
     Eigen::VectorXd y;
     matrices(examples, X, y);
     Mlp trial = mlp_;
     auto r = trial.train(X, y);
-    if (!r) return Expected<bool>::failure(name_ + ": " + r.error());
+    if (!r) return Expected<void>::failure(name_ + ": " + r.error());
     mlp_ = trial;
-    return true;
+    return Expected<void>::success();
   }
 
   Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all, int epochs) override {
     if (recent.empty()) return false;
     // An untrained network (no starting model) gets a full fit on everything
     // so far first: a few epochs from random weights predict nonsense.
-    if (!mlp_.trained()) return fit(all.empty() ? recent : all);
+    if (!mlp_.trained()) {
+      if (const Expected<void> r = fit(all.empty() ? recent : all); !r) return Expected<bool>::failure(r.error());
+      return true;
+    }
     // Guarded (Mlp::updateOnline): applied only if it predicts the newest
     // recent examples better. It trains on the recent examples and, first,
     // online_rehearsal times as many older ones of this mission (`all`
@@ -362,8 +366,8 @@ class MlpModel : public PathLossModel {
 
 }  // namespace
 
-Expected<bool> PathLossModel::fit(const std::vector<Example>& examples) {
-  auto r = fitMean(examples);
+Expected<void> PathLossModel::fit(const std::vector<Example>& examples) {
+  Expected<void> r = fitMean(examples);
   if (!r) return r;
   std::vector<Residual> residuals;
   residuals.reserve(examples.size());
