@@ -58,6 +58,17 @@ add_test(NAME ros.node_interface
 set_tests_properties(ros.node_interface PROPERTIES TIMEOUT 900)
 set_tests_properties(ros.node_interface PROPERTIES RUN_SERIAL TRUE)
 
+# rostest: the same bag with bad messages on every input interleaved; the
+# node counts each cause and answers on the good data as the core does.
+add_executable(propeml_bad_messages_test test/ros/rostest/test_bad_messages.cpp)
+target_include_directories(propeml_bad_messages_test PRIVATE test)
+target_link_libraries(propeml_bad_messages_test PRIVATE propeml_ros GTest::gtest)
+target_compile_options(propeml_bad_messages_test PRIVATE ${PROPEML_WARNINGS})
+add_test(NAME ros.bad_messages
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/rostest_bad_messages bad_messages)
+set_tests_properties(ros.bad_messages PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)
