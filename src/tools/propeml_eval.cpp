@@ -6,6 +6,7 @@
 //                [--seed N] [--json FILE] [--save-models DIR] [--split-s T]
 
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -13,6 +14,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <limits>
@@ -393,10 +396,23 @@ int main(int argc, char** argv) {
   }
   t0 = Clock::now();
   if (opt.online) {
+    // Online learning starts from the models as a node loads them from
+    // --save-models: through their files, which keep the weights, scaling
+    // and std but not the optimiser's state (a node starts with a fresh
+    // Adam). Continuing offline training's Adam state instead gave other
+    // online figures (mine -> urban: nn_vox 5.06 dB vs 4.62, nn_vis 6.87 vs
+    // 6.35) and a node that disagreed with this tool (scripts/node_vs_eval.sh).
+    const std::string start_dir = std::string(std::getenv("TMPDIR") ? std::getenv("TMPDIR") : "/tmp") +
+                                  "/propeml_eval_start_" + std::to_string(::getpid());
+    if (auto saved = propeml::saveModelSet(models.value(), start_dir); !saved) fail(saved.error());
+    auto start = propeml::loadModelSet(start_dir, opt.params.mlp, opt.params.uncertainty);
+    std::error_code ec;
+    std::filesystem::remove_all(start_dir, ec);
+    if (!start) fail(start.error());
     for (const auto& e : evals) {
       std::fprintf(stderr, "[eval] online on %s (%zu samples, update every %.0f s)\n", e.name.c_str(),
                    e.samples.size(), opt.params.online_period_s);
-      propeml::ModelSet adapting = models.value();
+      propeml::ModelSet adapting = start.value();
       results.push_back({e.name, "online", propeml::onlineScore(adapting, e.samples, opt.params)});
     }
   }
