@@ -74,7 +74,7 @@ done
 rosbag play --loop --clock --quiet --rate "$rate" "$out/mission.bag" >"$out/player.log" 2>&1 &
 pids=("$!" "${pids[@]}")
 hz=$(getconf CLK_TCK)
-fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received"
+fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp"
 echo "minute,wall_s,rss_mb,hwm_mb,cpu_s,${fields// /,}" >"$out/soak.csv"
 start=$(date +%s)
 echo "soak: $minutes min, bag looped at ${rate}x, node pid $node_pid; rows in $out/soak.csv"
@@ -134,10 +134,12 @@ print(f"  memory: {rows[0]['rss_mb']} MB at minute {rows[0]['minute']}, {rows[gr
       f"stopped growing (minute {rows[grown]['minute']}), {last['rss_mb']} MB at the end, peak {last['hwm_mb']} MB")
 print(f"  memory growth over the second half: {growth:+.1f} MB per hour")
 print(f"  map: {voxels[-1]:.0f} known voxels; scans received {last['scans_received']}, integrated {last['scans_integrated']}")
-dropped = sum(int(last[k]) for k in ("scans_dropped_no_transform", "scans_dropped_queue_full", "scans_dropped_bad"))
+bad_stamp = int(last.get("scans_dropped_bad_stamp") or 0)
+dropped = bad_stamp + sum(int(last[k]) for k in ("scans_dropped_no_transform", "scans_dropped_queue_full", "scans_dropped_bad"))
 cleared = int(last["scans_received"]) - int(last["scans_integrated"]) - dropped
 print(f"  dropped: no transform {last['scans_dropped_no_transform']}, queue full {last['scans_dropped_queue_full']}, "
-      f"bad {last['scans_dropped_bad']}; queued at a time jump or in flight at the end: {cleared}; "
+      f"bad {last['scans_dropped_bad']}, stamped ahead of ROS time (a loop's last cloud after the jump) {bad_stamp}; "
+      f"queued at a time jump or in flight at the end: {cleared}; "
       f"max integration lag {float(last['integration_lag_max_s']):.2f} s (ROS time)")
 print(f"  time jumps (bag loops): {last['time_jumps']}; learning updates {last['updates']}; "
       f"signal-map refreshes {last['signal_map_refreshes']}; node CPU {last['cpu_s']} s")
