@@ -69,6 +69,18 @@ add_test(NAME ros.bad_messages
           ${CMAKE_CURRENT_BINARY_DIR}/rostest_bad_messages bad_messages)
 set_tests_properties(ros.bad_messages PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
+# rostest under simulated time: the test publishes /clock, feeds part of the
+# bag, moves the clock back (rosbag play -l) and feeds it again; clouds of a
+# PoseStamped and an Odometry robot against the core map.
+add_executable(propeml_time_jump_test test/ros/rostest/test_time_jump.cpp)
+target_include_directories(propeml_time_jump_test PRIVATE test)
+target_link_libraries(propeml_time_jump_test PRIVATE propeml_ros GTest::gtest)
+target_compile_options(propeml_time_jump_test PRIVATE ${PROPEML_WARNINGS})
+add_test(NAME ros.time_jump
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/rostest_time_jump time_jump)
+set_tests_properties(ros.time_jump PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)
