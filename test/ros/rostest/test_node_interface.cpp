@@ -26,6 +26,7 @@
 #include <tf2_ros/static_transform_broadcaster.h>
 
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <mutex>
@@ -41,274 +42,10 @@
 #include "propeml/model_store.h"
 #include "propeml/occupancy_map.h"
 #include "test_util.h"
+#include "node_fixture.h"
 
 namespace propeml {
 namespace {
-
-std::string g_bag, g_mission;
-
-/// A service call on a persistent connection (no master lookup per call),
-/// reconnecting once if the connection dropped.
-template <typename Srv>
-bool call(const std::string& name, Srv& srv) {
-  static std::map<std::string, ros::ServiceClient> clients;
-  static std::mutex m;
-  std::lock_guard<std::mutex> lock(m);
-  ros::ServiceClient& c = clients[name];
-  if (!c.isValid()) c = ros::NodeHandle().serviceClient<Srv>(name, true);
-  if (c.call(srv)) return true;
-  c = ros::NodeHandle().serviceClient<Srv>(name, true);
-  return c.call(srv);
-}
-double g_window_s = 30.0;
-
-/// A query end in `frame` ("" : the map frame).
-geometry_msgs::PointStamped pt(const Eigen::Vector3d& v, const std::string& frame = "") {
-  geometry_msgs::PointStamped p;
-  p.header.frame_id = frame;
-  p.point.x = v.x();
-  p.point.y = v.y();
-  p.point.z = v.z();
-  return p;
-}
-
-/// Spins until `done()` or the wall-time deadline; false on timeout.
-bool waitFor(const std::function<bool()>& done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    // blocks until a message or service reply arrives (at most 10 ms), no sleep
-    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
-    if (done()) return true;
-  }
-  return done();
-}
-
-/// The node, fed once with the bag; shared by the tests of this binary.
-class NodeFixture : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() { setupImpl(); }
-
-  void SetUp() override { ASSERT_EQ(setup_error_, "") << "the fixture (bag playback) failed"; }
-
-#define REQUIRE(cond, msg)            \
-  do {                                \
-    if (!(cond)) {                    \
-      std::ostringstream os_;         \
-      os_ << #cond << ": " << msg;    \
-      setup_error_ = os_.str();       \
-      return;                         \
-    }                                 \
-  } while (0)
-
-  static void setupImpl() {
-    ros::NodeHandle nh;
-    status_sub_ = nh.subscribe<propeml::NodeStatus>(
-        "/propeml/status", 10, boost::function<void(const propeml::NodeStatus::ConstPtr&)>(
-                                   [](const propeml::NodeStatus::ConstPtr& m) {
-                                     std::lock_guard<std::mutex> lock(mutex_);
-                                     status_ = *m;
-                                     have_status_ = true;
-                                   }));
-    REQUIRE(ros::service::waitForService("/propeml/predict_rss", ros::Duration(60.0)), "");
-    REQUIRE(waitFor([] { return have_status_; }, 30.0), "no /propeml/status");
-
-    // Play the bag: tf, clouds, rss, relays in bag order; after each cloud
-    // wait until the node has taken it (integrated or dropped), so the
-    // node's integration order is the bag's.
-    rosbag::Bag bag(g_bag, rosbag::bagmode::Read);
-    rosbag::View view(bag);
-    std::map<std::string, ros::Publisher> pubs;
-    for (const rosbag::ConnectionInfo* c : view.getConnections()) {
-      if (c->datatype == "tf2_msgs/TFMessage") {
-        // /tf_static latched, as rosbag play does (the bag's connection is latched)
-        pubs[c->topic] = nh.advertise<tf2_msgs::TFMessage>(c->topic, 1000, c->topic == "/tf_static");
-      } else if (c->datatype == "sensor_msgs/PointCloud2") {
-        pubs[c->topic] = nh.advertise<sensor_msgs::PointCloud2>(c->topic, 100);
-      } else if (c->datatype == "propeml/RssMeasurement") {
-        pubs[c->topic] = nh.advertise<propeml::RssMeasurement>(c->topic, 1000);
-      } else if (c->datatype == "propeml/RelayAnnouncement") {
-        pubs[c->topic] = nh.advertise<propeml::RelayAnnouncement>(c->topic, 100, true);
-      }
-    }
-    for (auto& [topic, pub] : pubs) {
-      if (topic == "/tf") continue;  // tf2's listener connects on its own time; checked per cloud below
-      REQUIRE(waitFor([&pub] { return pub.getNumSubscribers() > 0; }, 30.0), topic << " has no subscriber");
-    }
-    REQUIRE(waitFor([&pubs] { return pubs["/tf"].getNumSubscribers() > 0; }, 30.0), "");
-    // The static transforms (base_link -> lidar, one latched message) first.
-    for (const rosbag::MessageInstance& m : view) {
-      if (m.getTopic() == "/tf_static") {
-        auto tf = m.instantiate<tf2_msgs::TFMessage>();
-        REQUIRE(tf, "/tf_static holds " << m.getDataType());
-        pubs["/tf_static"].publish(tf);
-      }
-    }
-    // The first tf message can be lost while tf2's listener connects: repeat
-    // it until the node has a robot pose from it.
-    for (const rosbag::MessageInstance& m : view) {
-      if (m.getTopic() == "/tf_static") continue;
-      if (auto tf = m.instantiate<tf2_msgs::TFMessage>()) {
-        bool ok = false;
-        for (int i = 0; i < 100 && !ok; ++i) {
-          pubs["/tf"].publish(tf);
-          ok = waitFor([] { return status().robots_with_pose > 0; }, 0.3);
-        }
-        REQUIRE(ok, "the node never got a robot pose from /tf");
-        break;
-      }
-    }
-    std::uint64_t clouds = 0;
-    const std::size_t robots = status().radios_known;  // the robots' radios, from the parameters
-    std::set<std::string> announced;
-    // bag order, and at equal times: tf, relays, clouds, reports (as they happened)
-    std::vector<const rosbag::MessageInstance*> order;
-    std::vector<rosbag::MessageInstance> all(view.begin(), view.end());
-    for (const auto& m : all) order.push_back(&m);
-    auto rank = [](const rosbag::MessageInstance* m) {
-      const std::string& t = m->getDataType();
-      return t == "tf2_msgs/TFMessage" ? 0 : t == "propeml/RelayAnnouncement" ? 1 : t == "sensor_msgs/PointCloud2" ? 2 : 3;
-    };
-    std::stable_sort(order.begin(), order.end(), [&rank](const rosbag::MessageInstance* a, const rosbag::MessageInstance* b) {
-      if (a->getTime() != b->getTime()) return a->getTime() < b->getTime();
-      return rank(a) < rank(b);
-    });
-    std::set<std::string> resolved;  // cloud frames the node has placed in the map frame
-    for (const rosbag::MessageInstance* mp : order) {
-      const rosbag::MessageInstance& m = *mp;
-      if (m.getTopic() == "/tf_static") continue;  // published above
-      ros::Publisher& pub = pubs[m.getTopic()];
-      if (auto tf = m.instantiate<tf2_msgs::TFMessage>()) {
-        pub.publish(tf);
-      } else if (auto cloud = m.instantiate<sensor_msgs::PointCloud2>()) {
-        // The first cloud of a frame waits until the node can place a point
-        // of that frame (its pose from /tf and the latched base_link -> lidar
-        // from /tf_static arrived): a query in a frame tf2 cannot resolve
-        // names the frame.
-        const std::string& frame = cloud->header.frame_id;
-        if (resolved.insert(frame).second) {
-          REQUIRE(waitFor(
-              [&frame] {
-                propeml::GetLinkFeatures srv;
-                srv.request.tx = pt(Eigen::Vector3d::Zero(), frame);
-                srv.request.rx = pt(Eigen::Vector3d(5.0, 0.0, 0.0));
-                return call("/propeml/get_link_features", srv) &&
-                       srv.response.message.find("is in frame '" + frame + "'") == std::string::npos;
-              },
-              30.0), "the node never resolved " << frame << " (/tf + /tf_static)");
-        }
-        pub.publish(cloud);
-        ++clouds;
-        REQUIRE(waitFor(
-            [clouds] {
-              std::lock_guard<std::mutex> lock(mutex_);
-              return status_.scans_integrated + status_.scans_dropped_no_transform + status_.scans_dropped_queue_full +
-                         status_.scans_dropped_bad >=
-                     clouds;
-            },
-            30.0), "cloud " << clouds << " not taken by the node");
-        REQUIRE(status().scans_dropped_no_transform == 0u,
-                "cloud " << clouds << " of " << cloud->header.frame_id << " at " << cloud->header.stamp << " dropped");
-      } else if (auto rss = m.instantiate<propeml::RssMeasurement>()) {
-        pub.publish(rss);
-      } else if (auto relay = m.instantiate<propeml::RelayAnnouncement>()) {
-        pub.publish(relay);
-        announced.insert(relay->radio_id);
-        // reports of this radio must not overtake its announcement (another connection)
-        const std::size_t expected = robots + announced.size();
-        REQUIRE(waitFor([expected] { return status().radios_known >= expected; }, 30.0), relay->radio_id);
-      }
-    }
-    clouds_published_ = clouds;
-    // every report delivered and processed (counted) before the tests look
-    std::uint64_t rss_rows = 0;
-    for (const rosbag::MessageInstance& m : view) {
-      if (m.getDataType() == "propeml/RssMeasurement") ++rss_rows;
-    }
-    REQUIRE(waitFor(
-        [rss_rows] {
-          std::lock_guard<std::mutex> lock(mutex_);
-          return status_.rss_received >= rss_rows;
-        },
-        30.0), "");
-
-    // The same scans into a core map, in the same order.
-    auto mission = loadMission(g_mission);
-    REQUIRE(mission, mission.error());
-    core_map_ = std::make_unique<OccupancyMap>(MapParams());
-    const double t0 = mission->startTime();
-    for (const ScanRecord& s : mission->scans) {
-      if (s.t_s > t0 + g_window_s) break;
-      auto pts = loadPcd(s.path);
-      REQUIRE(pts, pts.error());
-      REQUIRE(core_map_->insertScan(s.origin, pts.value()), "");
-      ++core_scans_;
-    }
-    bounds_ = core_map_->knownBounds();
-  }
-  static void TearDownTestSuite() {
-    status_sub_.shutdown();
-    core_map_.reset();
-  }
-
-  static propeml::NodeStatus status() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return status_;
-  }
-
-  /// Random links inside the mapped box.
-  static std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> links(int n, unsigned seed) {
-    std::mt19937 rng(seed);
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    auto point = [&] {
-      const Eigen::Vector3d span = bounds_.max() - bounds_.min();
-      return Eigen::Vector3d(bounds_.min() + Eigen::Vector3d(u(rng), u(rng), u(rng)).cwiseProduct(span));
-    };
-    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> out;
-    for (int i = 0; i < n; ++i) out.emplace_back(point(), point());
-    return out;
-  }
-
-  static std::string setup_error_;
-  static std::mutex mutex_;
-  static propeml::NodeStatus status_;
-  static bool have_status_;
-  static ros::Subscriber status_sub_;
-  static std::uint64_t clouds_published_;
-  static std::size_t core_scans_;
-  static std::unique_ptr<OccupancyMap> core_map_;
-  static Eigen::AlignedBox3d bounds_;
-};
-
-std::string NodeFixture::setup_error_;
-std::mutex NodeFixture::mutex_;
-propeml::NodeStatus NodeFixture::status_;
-bool NodeFixture::have_status_ = false;
-ros::Subscriber NodeFixture::status_sub_;
-std::uint64_t NodeFixture::clouds_published_ = 0;
-std::size_t NodeFixture::core_scans_ = 0;
-std::unique_ptr<OccupancyMap> NodeFixture::core_map_;
-Eigen::AlignedBox3d NodeFixture::bounds_;
-
-/// Voxel counts and classes exactly; continuous values to float precision:
-/// the node receives each cloud in the LiDAR frame and places it through tf
-/// (float points), the core reads the same points in the map frame, so a
-/// point differs by ~1e-6 m, and the surface planes fitted to the points
-/// (MapParams::surface_planes: floor heights, sweep distances) by as much.
-void expectSameFeatures(const propeml::LinkFeatures& m, const LinkFeatureSet& f) {
-  constexpr double kFloat = 1e-4;  // [m] or [dB]: a few float ulps of a 100 m map, far below any real difference
-  EXPECT_DOUBLE_EQ(m.distance_m, f.distance_m);
-  EXPECT_EQ(m.n_free, f.n_free);
-  EXPECT_EQ(m.n_occupied, f.n_occupied);
-  EXPECT_EQ(m.n_maybe, f.n_maybe);
-  EXPECT_EQ(m.n_unknown, f.n_unknown);
-  EXPECT_NEAR(m.not_free_length_m, f.not_free_length_m, 1e-9);
-  EXPECT_EQ(m.strictly_visible, f.strictly_visible);
-  EXPECT_EQ(m.strictly_not_visible, f.strictly_not_visible);
-  EXPECT_NEAR(m.reflection_loss_db, f.reflection_loss_db, kFloat);
-  EXPECT_NEAR(m.diffraction_loss_db, f.diffraction_loss_db, kFloat);
-  EXPECT_NEAR(m.max_v, f.max_v, kFloat);
-  EXPECT_NEAR(m.tx_height_m, f.tx_height_m, kFloat);
-}
 
 TEST_F(NodeFixture, EveryCloudIsIntegrated) {
   const auto st = status();
@@ -474,6 +211,20 @@ TEST_F(NodeFixture, PredictionsEqualTheCoreAndSaveLoadRoundTrips) {
   ASSERT_TRUE(call("/propeml/load_models", bad));
   EXPECT_FALSE(bad.response.success);
   EXPECT_NE(bad.response.message.find("does_not_exist"), std::string::npos) << bad.response.message;
+  check(*models);
+  EXPECT_GE(compared, kMinChecked);
+
+  // an unwritable target (below a regular file: no directory can be made
+  // there, even as root) is an error reply naming it; the node keeps its
+  // models and serves as before
+  const std::string file = tmp2 / "a_file";
+  { std::ofstream(file) << "not a directory\n"; }
+  propeml::SaveModels unwritable;
+  unwritable.request.directory = file + "/models";
+  ASSERT_TRUE(call("/propeml/save_models", unwritable));
+  EXPECT_FALSE(unwritable.response.success);
+  EXPECT_NE(unwritable.response.message.find(unwritable.request.directory), std::string::npos)
+      << unwritable.response.message;
   check(*models);
   EXPECT_GE(compared, kMinChecked);
 }
