@@ -6,14 +6,19 @@
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <propeml/EnvironmentEstimate.h>
+#include <propeml/GetConnectivity.h>
 #include <propeml/GetLinkFeatures.h>
+#include <propeml/GetNearestConnected.h>
 #include <propeml/LoadModels.h>
 #include <propeml/NodeStatus.h>
 #include <propeml/PredictRss.h>
+#include <propeml/RadioNetwork.h>
+#include <propeml/RelaySuggestion.h>
 #include <propeml/RelayAnnouncement.h>
 #include <propeml/RssMeasurement.h>
 #include <propeml/SaveModels.h>
 #include <propeml/SaveSignalMap.h>
+#include <propeml/SuggestRelay.h>
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <rosbag/bag.h>
@@ -35,12 +40,16 @@
 #include <set>
 #include <sstream>
 
+#include "propeml/connectivity_map.h"
 #include "propeml/evaluation.h"
 #include "propeml/io.h"
 #include "propeml/link_features.h"
 #include "propeml/mission.h"
 #include "propeml/model_store.h"
 #include "propeml/occupancy_map.h"
+#include "propeml/radio_graph.h"
+#include "propeml/relay_planning.h"
+#include "propeml/ros/conversions.h"
 #include "test_util.h"
 #include "node_fixture.h"
 
@@ -443,6 +452,432 @@ TEST_F(NodeFixture, SignalMapAndEnvironmentPublishSaneValues) {
   ASSERT_TRUE(call("/propeml/save_signal_map", bad));
   EXPECT_FALSE(bad.response.success);
   EXPECT_FALSE(bad.response.message.empty());
+}
+
+
+// ---------------------------------------------------------------------------
+// Connectivity (docs/connectivity.md): ~radio_graph, ~signal_map's
+// connectivity fields, ~connectivity, ~nearest_connected, ~suggest_relay and
+// ~relay_advice, checked against the core on the same scans with the node's
+// own models (saved through ~save_models and read back).
+
+/// The latest latched ~radio_graph and ~signal_map (with connectivity).
+struct ConnectivityView {
+  propeml::RadioNetwork::ConstPtr graph;
+  sensor_msgs::PointCloud2::ConstPtr cloud;
+  std::vector<Eigen::Vector3d> cells;
+  std::vector<double> p_connected;
+  std::vector<int> hops, first_radio;
+};
+
+ConnectivityView connectivityView() {
+  ConnectivityView v;
+  ros::NodeHandle nh;
+  auto gsub = nh.subscribe<propeml::RadioNetwork>(
+      "/propeml/radio_graph", 1,
+      boost::function<void(const propeml::RadioNetwork::ConstPtr&)>(
+          [&v](const propeml::RadioNetwork::ConstPtr& m) { v.graph = m; }));
+  auto csub = nh.subscribe<sensor_msgs::PointCloud2>(
+      "/propeml/signal_map", 1,
+      boost::function<void(const sensor_msgs::PointCloud2::ConstPtr&)>(
+          [&v](const sensor_msgs::PointCloud2::ConstPtr& m) {
+            if (m->width > 0) v.cloud = m;
+          }));
+  EXPECT_TRUE(waitFor([&] { return v.graph && v.cloud; }, 60.0)) << "no ~radio_graph / ~signal_map";
+  if (!v.cloud) return v;
+  sensor_msgs::PointCloud2ConstIterator<float> x(*v.cloud, "x"), pc(*v.cloud, "p_connected");
+  sensor_msgs::PointCloud2ConstIterator<std::int32_t> h(*v.cloud, "hops"), f(*v.cloud, "first_radio");
+  for (; x != x.end(); ++x, ++pc, ++h, ++f) {
+    v.cells.emplace_back(x[0], x[1], x[2]);
+    v.p_connected.push_back(*pc);
+    v.hops.push_back(*h);
+    v.first_radio.push_back(*f);
+  }
+  return v;
+}
+
+RadioVertexKind kindOf(std::uint8_t k) {
+  return k == propeml::RadioNode::BASE ? RadioVertexKind::kBase
+         : k == propeml::RadioNode::RELAY ? RadioVertexKind::kRelay
+                                             : RadioVertexKind::kRobot;
+}
+
+/// The node's current models, through ~save_models.
+Expected<ModelSet> nodeModels(const std::string& dir) {
+  propeml::SaveModels save;
+  save.request.directory = dir;
+  EXPECT_TRUE(call("/propeml/save_models", save));
+  EXPECT_TRUE(save.response.success) << save.response.message;
+  return loadModelSet(dir, MlpParams());
+}
+
+// p_link and p_connected come from the node's online-calibrated link
+// probability, which augmentation samples may step between the save and a
+// refresh: probabilities are compared to kP, RSS (the model's mean, no
+// calibration) to float precision.
+constexpr double kP = 0.02;
+
+TEST_F(NodeFixture, RadioGraphAndCellConnectivityEqualTheCore) {
+  const ConnectivityView v = connectivityView();
+  ASSERT_TRUE(v.graph && v.cloud);
+  const auto tmp = test::tempDir();
+  const auto models = nodeModels(tmp / "models");
+  ASSERT_TRUE(models) << models.error();
+  const PathLossModel& model = *models->find("nn_all");
+  const LinkFeatureExtractor ex{FeatureParams()};
+  const double thr = v.graph->connectivity_threshold_dbm;
+  EXPECT_DOUBLE_EQ(thr, -85.0);
+  // the vertices: the base and relays announced, then the robots with a pose
+  std::vector<RadioVertex> vertices;
+  int bases = 0, robots = 0;
+  for (const auto& mv : v.graph->vertices) {
+    vertices.push_back({mv.id, kindOf(mv.kind), toEigen(mv.position), mv.tx_power_dbm});
+    bases += mv.kind == propeml::RadioNode::BASE;
+    robots += mv.kind == propeml::RadioNode::ROBOT;
+  }
+  ASSERT_GE(bases, 1);
+  EXPECT_EQ(robots, 2);
+  std::map<std::string, std::size_t> index;
+  for (std::size_t i = 0; i < vertices.size(); ++i) index[vertices[i].id] = i;
+  // unmeasured edges: the core's prediction on the core map
+  std::vector<RadioEdge> edges;
+  int predicted = 0;
+  for (const auto& me : v.graph->edges) {
+    ASSERT_TRUE(index.count(me.a) && index.count(me.b)) << me.a << " " << me.b;
+    RadioEdge e;
+    e.a = index[me.a];
+    e.b = index[me.b];
+    e.rss_dbm = me.rss_dbm;
+    e.std_db = me.rss_std_db;
+    e.p_link = me.p_link;
+    e.measured = me.measured;
+    edges.push_back(e);
+    if (me.measured) {
+      EXPECT_GT(me.n_measurements, 0u);
+      continue;
+    }
+    auto core = predictEdge(*core_map_, ex, model, vertices[e.a], vertices[e.b], thr);
+    ASSERT_TRUE(core) << me.a << "-" << me.b << ": " << core.error();
+    EXPECT_NEAR(me.rss_dbm, core->rss_dbm, 1e-3) << me.a << "-" << me.b;
+    EXPECT_NEAR(me.rss_std_db, core->std_db, 1e-3) << me.a << "-" << me.b;
+    EXPECT_NEAR(me.p_link, core->p_link, kP) << me.a << "-" << me.b;
+    ++predicted;
+  }
+  EXPECT_GE(predicted, 1);
+  // each vertex's path: solveRadioGraph on the message's own edges
+  auto g = solveRadioGraph(vertices, edges, RadioGraphParams());
+  ASSERT_TRUE(g) << g.error();
+  for (std::size_t i = 0; i < vertices.size(); ++i) {
+    const auto& mv = v.graph->vertices[i];
+    const Connectivity& c = g->connectivity[i];
+    EXPECT_NEAR(mv.p_connected, c.p_connected, 1e-9) << mv.id;
+    EXPECT_EQ(mv.hops, c.hops) << mv.id;
+    std::vector<std::string> path;
+    for (std::size_t k : c.path) path.push_back(vertices[k].id);
+    EXPECT_EQ(mv.path, path) << mv.id;
+    if (mv.kind == propeml::RadioNode::BASE) {
+      EXPECT_EQ(mv.hops, 0);
+      EXPECT_DOUBLE_EQ(mv.p_connected, 1.0);
+    }
+  }
+  // every cell: its best first radio times that radio's path (connectPosition on the core map)
+  ASSERT_GT(v.cells.size(), 20u);
+  std::size_t compared = 0, connected = 0;
+  for (std::size_t i = 0; i < v.cells.size(); i += std::max<std::size_t>(1, v.cells.size() / 150)) {
+    auto c = connectPosition(*core_map_, ex, model, g.value(), v.cells[i]);
+    ASSERT_TRUE(c) << c.error();
+    EXPECT_NEAR(v.p_connected[i], c->p_connected, kP) << "cell " << i;
+    if (std::fabs(v.p_connected[i] - c->p_connected) < 1e-3 && c->connected()) {
+      // not a near tie of two first radios: the same one
+      EXPECT_EQ(v.hops[i], c->hops) << "cell " << i;
+    }
+    ++compared;
+    connected += v.p_connected[i] >= 0.8;
+  }
+  EXPECT_GE(compared, 20u);
+  EXPECT_GT(connected, 0u);  // the base's surroundings
+}
+
+TEST_F(NodeFixture, ConnectivityServiceEqualsTheCoreInAnyFrame) {
+  const ConnectivityView v = connectivityView();
+  ASSERT_TRUE(v.graph && v.cloud);
+  const auto tmp = test::tempDir();
+  const auto models = nodeModels(tmp / "models");
+  ASSERT_TRUE(models) << models.error();
+  const PathLossModel& model = *models->find("nn_all");
+  const LinkFeatureExtractor ex{FeatureParams()};
+  std::vector<RadioVertex> vertices;
+  std::vector<RadioEdge> edges;
+  std::map<std::string, std::size_t> index;
+  for (const auto& mv : v.graph->vertices) {
+    index[mv.id] = vertices.size();
+    vertices.push_back({mv.id, kindOf(mv.kind), toEigen(mv.position), mv.tx_power_dbm});
+  }
+  for (const auto& me : v.graph->edges) {
+    RadioEdge e;
+    e.a = index[me.a];
+    e.b = index[me.b];
+    e.rss_dbm = me.rss_dbm;
+    e.std_db = me.rss_std_db;
+    e.p_link = me.p_link;
+    edges.push_back(e);
+  }
+  auto g = solveRadioGraph(vertices, edges, RadioGraphParams());
+  ASSERT_TRUE(g) << g.error();
+  // a frame only /tf_static knows
+  const Eigen::Isometry3d T = Eigen::Translation3d(-4.0, 7.5, 0.25) * Eigen::AngleAxisd(-0.8, Eigen::Vector3d::UnitZ());
+  geometry_msgs::TransformStamped ts = tf2::eigenToTransform(T);
+  ts.header.stamp = ros::Time::now();
+  ts.header.frame_id = "map";
+  ts.child_frame_id = "connectivity_frame";
+  tf2_ros::StaticTransformBroadcaster broadcaster;
+  broadcaster.sendTransform(ts);
+  const Eigen::Vector3d first = v.cells.front();
+  ASSERT_TRUE(waitFor(
+      [&] {
+        propeml::GetConnectivity srv;
+        srv.request.position = pt(T.inverse() * first, "connectivity_frame");
+        return call("/propeml/connectivity", srv) && srv.response.success;
+      },
+      30.0))
+      << "the node never learned connectivity_frame";
+  int compared = 0, with_path = 0;
+  std::mt19937 rng(21);
+  std::vector<Eigen::Vector3d> queries;
+  for (int i = 0; i < 25; ++i) queries.push_back(v.cells[rng() % v.cells.size()]);
+  for (const auto& [a, b] : links(5, 17)) queries.push_back(a);
+  for (std::size_t i = 0; i < queries.size(); ++i) {
+    const Eigen::Vector3d& q = queries[i];
+    propeml::GetConnectivity srv, other;
+    srv.request.position = pt(q);
+    other.request.position = pt(T.inverse() * q, "connectivity_frame");
+    ASSERT_TRUE(call("/propeml/connectivity", srv));
+    ASSERT_TRUE(call("/propeml/connectivity", other));
+    ASSERT_TRUE(srv.response.success) << srv.response.message;
+    ASSERT_TRUE(other.response.success) << other.response.message;
+    auto c = connectPosition(*core_map_, ex, model, g.value(), q);
+    ASSERT_TRUE(c) << c.error();
+    EXPECT_NEAR(srv.response.p_connected, c->p_connected, kP) << q.transpose();
+    EXPECT_NEAR(other.response.p_connected, srv.response.p_connected, 1e-6) << q.transpose();
+    EXPECT_EQ(other.response.path, srv.response.path);
+    if (c->connected() && std::fabs(srv.response.p_connected - c->p_connected) < 1e-3) {
+      std::vector<std::string> path;
+      for (std::size_t k : c->path) path.push_back(vertices[k].id);
+      EXPECT_EQ(srv.response.path, path) << q.transpose();
+      EXPECT_EQ(srv.response.hops, c->hops);
+      EXPECT_NEAR(srv.response.bottleneck_rss_dbm, c->bottleneck_rss_dbm, 1e-3);
+      EXPECT_EQ(srv.response.path.back(), g->vertices[c->path.back()].id);
+      ++with_path;
+    }
+    if (!srv.response.path.empty()) {
+      EXPECT_EQ(int(srv.response.path.size()), srv.response.hops);
+      EXPECT_EQ(kindOf(v.graph->vertices[index[srv.response.path.back()]].kind), RadioVertexKind::kBase);
+    } else {
+      EXPECT_EQ(srv.response.hops, -1);
+      EXPECT_FALSE(srv.response.message.empty());
+    }
+    ++compared;
+  }
+  EXPECT_EQ(compared, 30);
+  EXPECT_GT(with_path, 0);
+}
+
+TEST_F(NodeFixture, NearestConnectedFollowsTheExploredSpaceAsTheCoreDoes) {
+  const ConnectivityView v = connectivityView();
+  ASSERT_TRUE(v.graph && v.cloud);
+  auto cells = CellGraph::build(v.cells, CellGraphParams());  // the node's defaults: 1 m cells, 0.6 m steps
+  ASSERT_TRUE(cells) << cells.error();
+  const double p_min = RelayAdviceParams().p_min;
+  int found = 0, compared = 0;
+  auto check = [&](const propeml::GetNearestConnected& srv, const Eigen::Vector3d& start) {
+    auto n = nearestConnected(cells.value(), v.p_connected, start, p_min);
+    ASSERT_TRUE(n) << n.error();
+    ASSERT_TRUE(srv.response.success) << srv.response.message;
+    ASSERT_EQ(srv.response.found, n->found) << srv.response.message;
+    ++compared;
+    if (!n->found) {
+      EXPECT_NE(srv.response.message.find("none known"), std::string::npos) << srv.response.message;
+      return;
+    }
+    ++found;
+    EXPECT_NEAR(srv.response.path_length_m, n->path_length_m, 1e-3);
+    EXPECT_GE(srv.response.p_connected, p_min);
+    EXPECT_NEAR(srv.response.p_connected, n->p_connected, 1e-6);
+    ASSERT_EQ(srv.response.path.poses.size(), n->path.size());
+    EXPECT_EQ(srv.response.path.header.frame_id, "map");
+    EXPECT_NEAR(srv.response.cell.x, n->path.back().x(), 1e-4);
+    EXPECT_NEAR(srv.response.cell.y, n->path.back().y(), 1e-4);
+    // the path never leaves the explored space: every step joins neighbouring cells
+    for (std::size_t k = 1; k < n->path.size(); ++k) {
+      const auto& a = srv.response.path.poses[k - 1].pose.position;
+      const auto& b = srv.response.path.poses[k].pose.position;
+      EXPECT_LE(std::hypot(a.x - b.x, a.y - b.y), 2.0 * std::sqrt(2.0)) << k;
+    }
+    // at least the straight-line distance
+    EXPECT_GE(srv.response.path_length_m + 1e-6, (n->path.back() - n->path.front()).norm());
+  };
+  std::mt19937 rng(8);
+  for (int i = 0; i < 15; ++i) {
+    const Eigen::Vector3d s = v.cells[rng() % v.cells.size()];
+    propeml::GetNearestConnected srv;
+    srv.request.position = pt(s);
+    ASSERT_TRUE(call("/propeml/nearest_connected", srv));
+    check(srv, s);
+  }
+  // by robot id: from its tf position (the robot vertex of ~radio_graph)
+  for (const auto& mv : v.graph->vertices) {
+    if (mv.kind != propeml::RadioNode::ROBOT) continue;
+    propeml::GetNearestConnected srv;
+    srv.request.robot_id = mv.id;
+    ASSERT_TRUE(call("/propeml/nearest_connected", srv));
+    if (!cells->snap(toEigen(mv.position))) {
+      EXPECT_FALSE(srv.response.success);
+      EXPECT_NE(srv.response.message.find("explored free space"), std::string::npos) << srv.response.message;
+      continue;
+    }
+    check(srv, toEigen(mv.position));
+  }
+  EXPECT_GE(compared, 15);
+  EXPECT_GT(found, 0);
+}
+
+TEST_F(NodeFixture, SuggestRelayAndRelayAdviceEqualTheCore) {
+  const ConnectivityView v = connectivityView();
+  ASSERT_TRUE(v.graph && v.cloud);
+  const auto tmp = test::tempDir();
+  const auto models = nodeModels(tmp / "models");
+  ASSERT_TRUE(models) << models.error();
+  const PathLossModel& model = *models->find("nn_all");
+  const LinkFeatureExtractor ex{FeatureParams()};
+  auto cells = CellGraph::build(v.cells, CellGraphParams());
+  ASSERT_TRUE(cells) << cells.error();
+  ros::NodeHandle nh;
+  std::map<std::string, propeml::RelaySuggestion> topic;
+  auto sub = nh.subscribe<propeml::RelaySuggestion>(
+      "/propeml/relay_advice", 10,
+      boost::function<void(const propeml::RelaySuggestion::ConstPtr&)>(
+          [&topic](const propeml::RelaySuggestion::ConstPtr& m) { topic[m->robot_id] = *m; }));
+  int advised = 0;
+  for (const auto& mv : v.graph->vertices) {
+    if (mv.kind != propeml::RadioNode::ROBOT) continue;
+    const Eigen::Vector3d robot = toEigen(mv.position);
+    propeml::SuggestRelay srv;
+    srv.request.robot_id = mv.id;
+    ASSERT_TRUE(call("/propeml/suggest_relay", srv));
+    if (!cells->snap(robot)) {
+      EXPECT_FALSE(srv.response.success);
+      EXPECT_NE(srv.response.message.find("explored free space"), std::string::npos) << srv.response.message;
+      continue;
+    }
+    ASSERT_TRUE(srv.response.success) << srv.response.message;
+    const auto& a = srv.response.advice;
+    EXPECT_EQ(a.robot_id, mv.id);
+    EXPECT_EQ(a.header.frame_id, "map");
+    EXPECT_FALSE(a.reason.empty());
+    // the core's advice on the same cells with the core's links at the robot's power
+    const double power = mv.tx_power_dbm;
+    LinkProbabilityFn p_link = [&](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
+      auto f = ex.compute(*core_map_, x, y);
+      return f ? model.linkProbability(f.value(), power, -85.0) : 0.0;
+    };
+    auto core = adviseRelay(cells.value(), v.p_connected, robot, {}, p_link, RelayAdviceParams());
+    ASSERT_TRUE(core) << core.error();
+    EXPECT_EQ(a.action_name, toString(core->action)) << a.reason << " / core: " << core->reason;
+    EXPECT_EQ(a.cells_target, core->cells_target);
+    if (a.action_name == toString(core->action) && core->action != RelayAction::kNoneKnown) {
+      EXPECT_NEAR(a.drop_position.x, core->drop_position.x(), 1e-4);
+      EXPECT_NEAR(a.drop_position.y, core->drop_position.y(), 1e-4);
+      EXPECT_NEAR(a.robot_p_connected, core->robot_p_connected, 1e-6);
+      // gains count links near p_min: the calibration may move a few
+      EXPECT_NEAR(double(a.cells_gained), double(core->cells_gained), 0.05 * double(core->cells_target) + 2.0);
+    }
+    if (a.action == propeml::RelaySuggestion::GO_BACK) {
+      EXPECT_FALSE(a.path.poses.empty());
+    }
+    // with a goal at the robot: only the cells near it are targets
+    propeml::SuggestRelay goal = srv;
+    goal.request.goals = {pt(robot)};
+    ASSERT_TRUE(call("/propeml/suggest_relay", goal));
+    ASSERT_TRUE(goal.response.success) << goal.response.message;
+    EXPECT_LE(goal.response.advice.cells_target, a.cells_target);
+    ++advised;
+  }
+  EXPECT_GT(advised, 0);
+  // ~relay_advice: every robot with a pose in the explored space (relay_advice/publish_period_s 1 s here)
+  ASSERT_TRUE(waitFor([&] { return int(topic.size()) >= advised; }, 30.0)) << topic.size() << " robots advised";
+  for (const auto& [id, m] : topic) {
+    propeml::SuggestRelay srv;
+    srv.request.robot_id = id;
+    ASSERT_TRUE(call("/propeml/suggest_relay", srv));
+    ASSERT_TRUE(srv.response.success) << srv.response.message;
+    EXPECT_EQ(m.action_name, srv.response.advice.action_name) << id;
+    EXPECT_NEAR(m.drop_position.x, srv.response.advice.drop_position.x, 1e-4) << id;
+  }
+}
+
+TEST_F(NodeFixture, ConnectivityBadRequestsGetClearErrors) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const Eigen::Vector3d a = bounds_.center();
+  {
+    propeml::GetConnectivity srv;
+    srv.request.position = pt(Eigen::Vector3d(nan, 0, 0));
+    ASSERT_TRUE(call("/propeml/connectivity", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("not finite"), std::string::npos) << srv.response.message;
+    srv.request.position = pt(a, "no_such_frame");
+    ASSERT_TRUE(call("/propeml/connectivity", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("position is in frame 'no_such_frame'"), std::string::npos)
+        << srv.response.message;
+    srv.request.position = pt(a + Eigen::Vector3d(0, 1e5, 0));
+    ASSERT_TRUE(call("/propeml/connectivity", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("outside the mapped space"), std::string::npos) << srv.response.message;
+  }
+  {
+    propeml::GetNearestConnected srv;
+    srv.request.robot_id = "nobody";
+    ASSERT_TRUE(call("/propeml/nearest_connected", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("unknown robot 'nobody' (robots: robot1, robot2)"), std::string::npos)
+        << srv.response.message;
+    srv.request.robot_id = "";
+    srv.request.position = pt(Eigen::Vector3d(0, nan, 0));
+    ASSERT_TRUE(call("/propeml/nearest_connected", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("not finite"), std::string::npos) << srv.response.message;
+    srv.request.position = pt(a, "no_such_frame");
+    ASSERT_TRUE(call("/propeml/nearest_connected", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("'no_such_frame'"), std::string::npos) << srv.response.message;
+    // inside the mapped box but far above every cell: not in the explored free space
+    srv.request.position = pt(Eigen::Vector3d(a.x(), a.y(), bounds_.max().z() + 20.0));
+    ASSERT_TRUE(call("/propeml/nearest_connected", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("not in the explored free space"), std::string::npos) << srv.response.message;
+  }
+  {
+    propeml::SuggestRelay srv;
+    srv.request.robot_id = "nobody";
+    ASSERT_TRUE(call("/propeml/suggest_relay", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("unknown robot 'nobody'"), std::string::npos) << srv.response.message;
+    srv.request.robot_id = "robot1";
+    srv.request.goals = {pt(a), pt(Eigen::Vector3d(nan, 0, 0))};
+    ASSERT_TRUE(call("/propeml/suggest_relay", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("goals[1] is not finite"), std::string::npos) << srv.response.message;
+    srv.request.goals = {pt(a, "no_such_frame")};
+    ASSERT_TRUE(call("/propeml/suggest_relay", srv));
+    EXPECT_FALSE(srv.response.success);
+    EXPECT_NE(srv.response.message.find("goals[0] is in frame 'no_such_frame'"), std::string::npos)
+        << srv.response.message;
+  }
+  // still serving
+  propeml::GetConnectivity ok;
+  ok.request.position = pt(a);
+  ASSERT_TRUE(call("/propeml/connectivity", ok));
+  EXPECT_TRUE(ok.response.success) << ok.response.message;
 }
 
 }  // namespace
