@@ -24,6 +24,7 @@ PKGS=(
   python3-visualization-msgs python3-nav-msgs python3-tf2-msgs python3-std-srvs
   libtf2-dev libtf2-ros-dev libtf2-eigen-dev libtf2-geometry-msgs-dev
   libtf2-msgs-dev libpcl-conversions-dev
+  libdiagnostic-updater-dev libdiagnostic-msgs-dev ros-diagnostic-msgs python3-diagnostic-msgs
   # core library dependencies
   libeigen3-dev liboctomap-dev libpcl-dev libceres-dev
   # the top view's drawing (Cairo) and its text's font
