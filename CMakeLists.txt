@@ -94,11 +94,16 @@ add_executable(propeml_relays src/tools/propeml_relays.cpp)
 target_link_libraries(propeml_relays PRIVATE propeml_core CLI11::CLI11)
 target_compile_options(propeml_relays PRIVATE ${PROPEML_WARNINGS})
 
+# The paper-scale mission (issue 11, 4; scripts/scale_mission.sh): generated, not bundled
+add_executable(propeml_scale_mission src/tools/propeml_scale_mission.cpp)
+target_link_libraries(propeml_scale_mission PRIVATE propeml_core CLI11::CLI11)
+target_compile_options(propeml_scale_mission PRIVATE ${PROPEML_WARNINGS})
+
 install(TARGETS propeml_core
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
-install(TARGETS propeml_features propeml_eval propeml_relays RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(TARGETS propeml_features propeml_eval propeml_relays propeml_scale_mission RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 
 # ----------------------------------------------------------------------------

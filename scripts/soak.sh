@@ -16,7 +16,10 @@
 # PROPEML_SOAK_MISSION (data/missions/urban_seed1), PROPEML_SOAK_CONFIG
 # (config/propeml.yaml),
 # PROPEML_ROS_PORT (11621), PROPEML_SOAK_OUT (build/soak),
-# PROPEML_SOAK_NO_BUILD=1 (use build-release as it is).
+# PROPEML_SOAK_NO_BUILD=1 (use the build folder as it is), PROPEML_SOAK_BUILD
+# (the build folder, default build-release).
+# The paper-scale mission (scripts/scale_mission.sh): PROPEML_SOAK_RATE=1
+# PROPEML_SOAK_MINUTES=80 PROPEML_SOAK_MISSION=<its directory>.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 minutes=${PROPEML_SOAK_MINUTES:-60}
@@ -25,14 +28,15 @@ mission=${PROPEML_SOAK_MISSION:-$root/data/missions/urban_seed1}
 config=${PROPEML_SOAK_CONFIG:-$root/config/propeml.yaml}
 port=${PROPEML_ROS_PORT:-11621}
 out=${PROPEML_SOAK_OUT:-$root/build/soak}
+build=${PROPEML_SOAK_BUILD:-$root/build-release}
 mkdir -p "$out"
 if [ "${PROPEML_SOAK_NO_BUILD:-0}" != 1 ]; then
-  "$root/scripts/build.sh" "$root/build-release" >"$out/build.log" 2>&1 || {
+  "$root/scripts/build.sh" "$build" >"$out/build.log" 2>&1 || {
     tail -50 "$out/build.log"; echo "build failed (log: $out/build.log)"; exit 1; }
 else
   "$root/scripts/install_deps.sh" >/dev/null
 fi
-bin="$root/build-release/devel/lib/propeml"
+bin="$build/devel/lib/propeml"
 
 "$bin/mission_to_bag" "$mission" "$out/mission.bag" --params "$out/mission_robots.yaml" \
   >"$out/mission_to_bag.log"
@@ -44,7 +48,7 @@ printf '\n# scripts/soak.sh: the 0.5 s default in wall time at %sx\ntransform_ti
   >>"$out/mission_robots.yaml"
 set +u
 # shellcheck disable=SC1091
-source "$root/build-release/devel/setup.bash"
+source "$build/devel/setup.bash"
 set -u
 export ROS_MASTER_URI="http://localhost:$port" ROS_HOME="$out/ros_home"
 rm -rf "$ROS_HOME"
@@ -66,7 +70,7 @@ roslaunch propeml propeml.launch config:="$config" robots_config:="$out/mission_
 pids=("$!" "${pids[@]}")
 node_pid=""
 for _ in $(seq 1 300); do
-  node_pid=$(pgrep -f "devel/lib/propeml/propeml_node" | head -1 || true)
+  node_pid=$(pgrep -f "$bin/propeml_node" | head -1 || true)
   [ -n "$node_pid" ] && rosservice list 2>/dev/null | grep -q /propeml/predict_rss && break
   sleep 0.2
 done

@@ -194,9 +194,12 @@ MissionData replay(const std::string& dir, bool augment, const propeml::MapParam
   propeml::ReplayStats st;
   MissionData d{mission->name, r.runAll(&st), {}};
   d.visibility = propeml::visibilityAgreement(d.samples, mission.value());
-  std::fprintf(stderr, "[eval] %s: %zu samples (%zu measured, %zu augmented) in %.1f s\n", d.name.c_str(),
-               d.samples.size(), st.samples_measured, st.samples_augmented,
-               std::chrono::duration<double>(Clock::now() - t0).count());
+  std::fprintf(stderr,
+               "[eval] %s: %zu samples (%zu measured, %zu augmented) in %.1f s (%zu scans, %zu points: reading PCDs "
+               "%.1f s, integrating %.1f s, featurising %.1f s)\n",
+               d.name.c_str(), d.samples.size(), st.samples_measured, st.samples_augmented,
+               std::chrono::duration<double>(Clock::now() - t0).count(), st.scans_integrated, st.points_integrated,
+               st.load_s, st.integrate_s, st.features_s);
   return d;
 }
 

@@ -1,0 +1,507 @@
+// propeml_scale_mission: generates a paper-scale mission (issue 11, section 4)
+// in the propeml-mission/1 format: a large room-and-pillar mine, robots
+// exploring it for 80 min, relays dropped as the links weaken, VLP-16-like
+// LiDAR scans (~30k points) and RSS reports from a cheap radio model on the
+// true geometry. Its purpose is speed and memory (replay, propeml_eval, the
+// node at 1x), not radio accuracy: no ray tracing.
+//
+//   propeml_scale_mission --out DIR [--duration-s 4800] [--robots 6]
+//                         [--static-radios 14] [--scan-period-s 4] [--seed 1] ...
+//
+// scripts/scale_mission.sh generates it and times propeml_eval on it.
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <limits>
+#include <random>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "propeml/io.h"
+#include "propeml/synthetic.h"
+#include "cli.h"
+
+namespace {
+
+const char* kDescription =
+    "Generates a paper-scale mission (80 min, 6 robots, 14 static radios, ~30k-point scans) in a box-world "
+    "room-and-pillar mine with a cheap radio model (log-distance + a loss per metre of rock on the straight line).";
+
+const char* kFooter = R"(
+World: free space = drifts --drift-m wide and --height-m high on a grid of
+--pillars-x x --pillars-y pillars (--pillar-m square, pitch drift + pillar),
+floor at z = 0; a pillar is mined out (a larger room) with probability 0.12.
+Robots start at the first junction (the base is there, 1.5 m high) 2 s apart
+and drive at --speed-mps from junction to junction: to an adjacent drift no
+robot has driven yet if there is one, else a random one (no immediate
+backtracking), so the map stops growing once the mine is explored.
+Antennas 0.9 m above the floor, LiDAR 0.7 m, relays 0.3 m.
+Scans: each robot every --scan-period-s (robot k's first at 0.5 k s), a
+spinning LiDAR of --beams x --azimuth rays over +-fov/2 (propeml's
+simulateScan on the box world, range noise --noise-m), in the map frame.
+Poses every --pose-period-s. RSS every --report-period-s for each direction
+of every pair of known radios >= 0.5 m apart:
+  rss = tx_power - (FSPL(1 m) + 10 n log10(d)) - rock_m * --rock-loss-db-per-m
+        + N(0, --rss-noise-db),
+rock_m being the length of the straight tx-rx segment outside the free
+space; a report is written if rss >= --sensitivity-dbm; los = (rock_m == 0).
+A robot drops a relay (--relay-power-dbm) when its best RSS from every static
+radio is below --relay-threshold-dbm and it is >= --relay-spacing-m from
+every static radio, until there are --static-radios static radios (base
+included); the relays are spread over the robots (ceil(relays / robots) each).)";
+
+constexpr double kPi = 3.14159265358979323846;
+
+struct Options {
+  std::string out;
+  double duration_s = 4800.0;
+  int robots = 6;
+  int static_radios = 14;
+  double scan_period_s = 4.0;
+  double pose_period_s = 0.5;
+  double report_period_s = 2.0;
+  double speed_mps = 1.0;
+  int pillars_x = 12;
+  int pillars_y = 8;
+  double drift_m = 15.0;
+  double pillar_m = 13.0;
+  double height_m = 5.5;
+  int beams = 16;
+  int azimuth = 1875;
+  double fov_deg = 30.0;
+  double range_m = 100.0;
+  double noise_m = 0.03;
+  double frequency_hz = 2.4e9;
+  double exponent = 2.0;
+  double rock_loss_db_per_m = 3.0;
+  double rss_noise_db = 2.0;
+  double sensitivity_dbm = -92.0;
+  double tx_power_dbm = 20.0;
+  double relay_power_dbm = 17.0;
+  double relay_threshold_dbm = -75.0;
+  double relay_spacing_m = 40.0;
+  double noise_floor_dbm = -94.0;
+  unsigned seed = 1;
+  int threads = 2;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  CLI::App app(kDescription, "propeml_scale_mission");
+  propeml::cli::configure(app);
+  app.footer(kFooter);
+  const auto& finite = propeml::cli::finite();
+  app.add_option("--out", o.out, "mission directory to write (created; must not hold a mission)")
+      ->required()
+      ->type_name("DIR");
+  app.add_option("--duration-s", o.duration_s, "mission length [s]")->type_name("S")->check(finite);
+  app.add_option("--robots", o.robots, "robots")->type_name("N")->check(CLI::Range(1, 100).description(""));
+  app.add_option("--static-radios", o.static_radios, "static radios, the base included (the rest: relays)")
+      ->type_name("N")
+      ->check(CLI::Range(1, 1000).description(""));
+  app.add_option("--scan-period-s", o.scan_period_s, "a scan per robot every S (the keyframe rate)")
+      ->type_name("S")
+      ->check(finite);
+  app.add_option("--pose-period-s", o.pose_period_s, "a pose per robot every S")->type_name("S")->check(finite);
+  app.add_option("--report-period-s", o.report_period_s, "RSS reports every S")->type_name("S")->check(finite);
+  app.add_option("--speed-mps", o.speed_mps, "robot speed [m/s]")->type_name("V")->check(finite);
+  app.add_option("--pillars-x", o.pillars_x, "pillars along x")->type_name("N")->check(CLI::Range(1, 200).description(""));
+  app.add_option("--pillars-y", o.pillars_y, "pillars along y")->type_name("N")->check(CLI::Range(1, 200).description(""));
+  app.add_option("--drift-m", o.drift_m, "drift width [m]")->type_name("M")->check(finite);
+  app.add_option("--pillar-m", o.pillar_m, "pillar side [m]")->type_name("M")->check(finite);
+  app.add_option("--height-m", o.height_m, "drift height [m]")->type_name("M")->check(finite);
+  app.add_option("--beams", o.beams, "LiDAR channels")->type_name("N")->check(CLI::Range(1, 1024).description(""));
+  app.add_option("--azimuth", o.azimuth, "LiDAR columns")->type_name("N")->check(CLI::Range(1, 100000).description(""));
+  app.add_option("--fov-deg", o.fov_deg, "vertical field of view, +-A/2")->type_name("A")->check(finite);
+  app.add_option("--range-m", o.range_m, "LiDAR range [m]")->type_name("M")->check(finite);
+  app.add_option("--noise-m", o.noise_m, "LiDAR range noise sigma [m]")->type_name("M")->check(finite);
+  app.add_option("--frequency-hz", o.frequency_hz, "carrier [Hz]")->type_name("HZ")->check(finite);
+  app.add_option("--exponent", o.exponent, "log-distance exponent")->type_name("N")->check(finite);
+  app.add_option("--rock-loss-db-per-m", o.rock_loss_db_per_m, "loss per metre of rock on the straight line [dB/m]")
+      ->type_name("DB")
+      ->check(finite);
+  app.add_option("--rss-noise-db", o.rss_noise_db, "RSS noise sigma [dB]")->type_name("DB")->check(finite);
+  app.add_option("--sensitivity-dbm", o.sensitivity_dbm, "weakest report [dBm]")->type_name("DBM")->check(finite);
+  app.add_option("--tx-power-dbm", o.tx_power_dbm, "base and robots [dBm]")->type_name("DBM")->check(finite);
+  app.add_option("--relay-power-dbm", o.relay_power_dbm, "relays [dBm]")->type_name("DBM")->check(finite);
+  app.add_option("--relay-threshold-dbm", o.relay_threshold_dbm, "drop a relay below this best static RSS [dBm]")
+      ->type_name("DBM")
+      ->check(finite);
+  app.add_option("--relay-spacing-m", o.relay_spacing_m, "... only this far from every static radio [m]")
+      ->type_name("M")
+      ->check(finite);
+  app.add_option("--noise-floor-dbm", o.noise_floor_dbm, "mission.yaml noise_floor_dbm")->type_name("DBM")->check(finite);
+  app.add_option("--seed", o.seed, "world, routes, noise")->type_name("N");
+  app.add_option("--threads", o.threads, "threads simulating the scans")
+      ->type_name("N")
+      ->check(CLI::Range(1, 64).description(""));
+  propeml::cli::parseOrExit(app, argc, argv);
+  auto positive = [&](double v, const char* name) {
+    if (!(v > 0.0)) propeml::cli::usageError(app, std::string(name) + " must be > 0");
+  };
+  positive(o.duration_s, "--duration-s");
+  positive(o.scan_period_s, "--scan-period-s");
+  positive(o.pose_period_s, "--pose-period-s");
+  positive(o.report_period_s, "--report-period-s");
+  positive(o.speed_mps, "--speed-mps");
+  positive(o.drift_m, "--drift-m");
+  positive(o.pillar_m, "--pillar-m");
+  positive(o.height_m, "--height-m");
+  positive(o.range_m, "--range-m");
+  positive(o.frequency_hz, "--frequency-hz");
+  positive(o.exponent, "--exponent");
+  if (!(o.fov_deg > 0.0 && o.fov_deg < 180.0)) propeml::cli::usageError(app, "--fov-deg must be in (0, 180)");
+  if (o.noise_m < 0.0 || o.rss_noise_db < 0.0 || o.rock_loss_db_per_m < 0.0 || o.relay_spacing_m < 0.0) {
+    propeml::cli::usageError(app, "--noise-m, --rss-noise-db, --rock-loss-db-per-m and --relay-spacing-m must be >= 0");
+  }
+  if (o.height_m <= 1.0) propeml::cli::usageError(app, "--height-m must be > 1 (the antennas are at 0.9 m)");
+  return o;
+}
+
+[[noreturn]] void fail(const std::string& msg) {
+  std::cerr << "propeml_scale_mission: " << msg << "\n";
+  std::exit(1);
+}
+
+// ---------------------------------------------------------------------------
+// World
+
+struct Mine {
+  std::vector<Eigen::AlignedBox3d> free;  // drifts, cross-cuts, mined-out pillars
+  double pitch = 0, length = 0, width = 0;
+  int nodes_x = 0, nodes_y = 0;
+  Eigen::Vector2d node(int i, int j, double drift) const { return {0.5 * drift + i * pitch, 0.5 * drift + j * pitch}; }
+};
+
+Mine makeMine(const Options& o, std::mt19937_64& rng) {
+  Mine m;
+  m.pitch = o.drift_m + o.pillar_m;
+  m.length = o.drift_m + o.pillars_x * m.pitch;
+  m.width = o.drift_m + o.pillars_y * m.pitch;
+  m.nodes_x = o.pillars_x + 1;
+  m.nodes_y = o.pillars_y + 1;
+  for (int j = 0; j < m.nodes_y; ++j) {  // drifts along x
+    m.free.emplace_back(Eigen::Vector3d(0, j * m.pitch, 0), Eigen::Vector3d(m.length, j * m.pitch + o.drift_m, o.height_m));
+  }
+  for (int i = 0; i < m.nodes_x; ++i) {  // cross-cuts along y
+    m.free.emplace_back(Eigen::Vector3d(i * m.pitch, 0, 0), Eigen::Vector3d(i * m.pitch + o.drift_m, m.width, o.height_m));
+  }
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int i = 0; i < o.pillars_x; ++i) {
+    for (int j = 0; j < o.pillars_y; ++j) {
+      if (u(rng) >= 0.12) continue;
+      const double x0 = i * m.pitch + o.drift_m, y0 = j * m.pitch + o.drift_m;
+      m.free.emplace_back(Eigen::Vector3d(x0, y0, 0), Eigen::Vector3d(x0 + o.pillar_m, y0 + o.pillar_m, o.height_m));
+    }
+  }
+  return m;
+}
+
+/// Length of the segment a-b outside every free box (in rock).
+double rockLength(const std::vector<Eigen::AlignedBox3d>& free, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const Eigen::Vector3d d = b - a;
+  const double len = d.norm();
+  if (len <= 0.0) return 0.0;
+  std::vector<std::pair<double, double>> in;  // parameter intervals inside a box
+  for (const auto& box : free) {
+    double t0 = 0.0, t1 = 1.0;
+    bool hit = true;
+    for (int i = 0; i < 3 && hit; ++i) {
+      if (std::abs(d[i]) < 1e-12) {
+        if (a[i] < box.min()[i] || a[i] > box.max()[i]) hit = false;
+      } else {
+        double ta = (box.min()[i] - a[i]) / d[i], tb = (box.max()[i] - a[i]) / d[i];
+        if (ta > tb) std::swap(ta, tb);
+        t0 = std::max(t0, ta);
+        t1 = std::min(t1, tb);
+        if (t0 > t1) hit = false;
+      }
+    }
+    if (hit) in.emplace_back(t0, t1);
+  }
+  std::sort(in.begin(), in.end());
+  double covered = 0.0, end = 0.0;
+  for (const auto& [s, e] : in) {
+    const double s2 = std::max(s, end);
+    if (e > s2) {
+      covered += e - s2;
+      end = e;
+    }
+  }
+  return std::max(0.0, (1.0 - covered) * len);
+}
+
+// ---------------------------------------------------------------------------
+// Routes: junction to junction, unexplored drifts first
+
+struct Route {
+  std::vector<Eigen::Vector2d> wp;
+  std::vector<double> cum;
+  double start_s = 0, speed = 1;
+  Eigen::Vector2d at(double t) const {
+    const double s = std::clamp((t - start_s) * speed, 0.0, cum.back());
+    auto it = std::upper_bound(cum.begin(), cum.end(), s);
+    std::size_t i = std::size_t(std::max<std::ptrdiff_t>(0, (it - cum.begin()) - 1));
+    if (i + 1 >= wp.size()) return wp.back();
+    const double w = (s - cum[i]) / std::max(cum[i + 1] - cum[i], 1e-9);
+    return (1 - w) * wp[i] + w * wp[i + 1];
+  }
+};
+
+std::vector<Route> makeRoutes(const Options& o, const Mine& m, std::mt19937_64& rng) {
+  using Node = std::pair<int, int>;
+  auto edgeKey = [](Node a, Node b) { return a < b ? std::make_pair(a, b) : std::make_pair(b, a); };
+  std::set<std::pair<Node, Node>> driven;
+  const int steps = int(std::ceil(o.duration_s * o.speed_mps / m.pitch)) + 2;
+  std::vector<std::vector<Node>> walks(std::size_t(o.robots), std::vector<Node>{{0, 0}});
+  std::vector<Node> prev(std::size_t(o.robots), {-1, -1});
+  // Round robin: every robot's k-th drift is driven at about the same time.
+  for (int k = 0; k < steps; ++k) {
+    for (std::size_t r = 0; r < walks.size(); ++r) {
+      const Node cur = walks[r].back();
+      std::vector<Node> options, fresh;
+      for (auto [dx, dy] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+        const Node n{cur.first + dx, cur.second + dy};
+        if (n.first < 0 || n.second < 0 || n.first >= m.nodes_x || n.second >= m.nodes_y) continue;
+        if (n != prev[r]) options.push_back(n);
+        if (!driven.count(edgeKey(cur, n))) fresh.push_back(n);
+      }
+      if (options.empty()) options.push_back(prev[r]);
+      const auto& pick = fresh.empty() ? options : fresh;
+      const Node next = pick[std::uniform_int_distribution<std::size_t>(0, pick.size() - 1)(rng)];
+      driven.insert(edgeKey(cur, next));
+      prev[r] = cur;
+      walks[r].push_back(next);
+    }
+  }
+  std::vector<Route> routes;
+  for (std::size_t r = 0; r < walks.size(); ++r) {
+    Route route;
+    route.start_s = 2.0 * double(r);
+    route.speed = o.speed_mps;
+    double c = 0.0;
+    for (const auto& n : walks[r]) {
+      const Eigen::Vector2d p = m.node(n.first, n.second, o.drift_m);
+      if (!route.wp.empty()) c += (p - route.wp.back()).norm();
+      route.wp.push_back(p);
+      route.cum.push_back(c);
+    }
+    routes.push_back(std::move(route));
+  }
+  return routes;
+}
+
+// ---------------------------------------------------------------------------
+// Output helpers
+
+std::string fmt(double v, int prec) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(prec) << v;
+  return s.str();
+}
+
+std::ofstream openOut(const std::string& path) {
+  std::ofstream f(path);
+  if (!f) fail(path + ": cannot write");
+  return f;
+}
+
+struct Radio {
+  std::string id, kind;
+  double power_dbm;
+  Eigen::Vector3d pos;
+  int robot = -1;  ///< index into the routes (robots only)
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options o = parse(argc, argv);
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(fs::path(o.out) / "mission.yaml")) fail(o.out + ": already holds a mission (remove it first)");
+  fs::create_directories(fs::path(o.out) / "clouds", ec);
+  if (ec) fail(o.out + "/clouds: cannot create: " + ec.message());
+  const auto t_start = std::chrono::steady_clock::now();
+
+  std::mt19937_64 rng(o.seed);
+  const Mine mine = makeMine(o, rng);
+  const std::vector<Route> routes = makeRoutes(o, mine, rng);
+  const double antenna_h = 0.9, lidar_h = 0.7, relay_h = 0.3;
+  auto robotPos = [&](std::size_t r, double t, double h) {
+    const Eigen::Vector2d xy = routes[r].at(t);
+    return Eigen::Vector3d(xy.x(), xy.y(), h);
+  };
+  std::vector<std::string> robot_ids;
+  for (int k = 0; k < o.robots; ++k) robot_ids.push_back("robot" + std::to_string(k + 1));
+
+  // ---- scans: the list first, then simulated on --threads threads
+  struct Scan {
+    double t;
+    std::size_t robot;
+    Eigen::Vector3d origin;
+    std::string file;
+  };
+  std::vector<Scan> scans;
+  for (std::size_t r = 0; r < routes.size(); ++r) {
+    for (double t = 0.5 * double(r); t <= o.duration_s + 1e-9; t += o.scan_period_s) {
+      char name[64];
+      std::snprintf(name, sizeof name, "clouds/%s_%07lld.pcd", robot_ids[r].c_str(), (long long)std::llround(t * 10));
+      scans.push_back({t, r, robotPos(r, t, lidar_h), name});
+    }
+  }
+  std::sort(scans.begin(), scans.end(), [](const Scan& a, const Scan& b) { return a.t < b.t || (a.t == b.t && a.robot < b.robot); });
+  const propeml::BoxWorld world(mine.free);
+  propeml::LidarModel lidar;
+  lidar.beams = o.beams;
+  lidar.azimuth_steps = o.azimuth;
+  lidar.min_elevation_deg = -0.5 * o.fov_deg;
+  lidar.max_elevation_deg = 0.5 * o.fov_deg;
+  lidar.max_range_m = o.range_m;
+  lidar.range_noise_m = o.noise_m;
+  std::atomic<std::size_t> next{0}, points{0}, done{0};
+  std::atomic<bool> failed{false};
+  std::string failure;
+  auto worker = [&] {
+    for (std::size_t i = next++; i < scans.size() && !failed; i = next++) {
+      const auto pts = propeml::simulateScan(world, scans[i].origin, lidar, std::uint64_t(o.seed) * 1000003u + i + 1);
+      auto saved = propeml::savePcd((fs::path(o.out) / scans[i].file).string(), pts);
+      if (!saved) {
+        if (!failed.exchange(true)) failure = saved.error();
+        return;
+      }
+      points += pts.size();
+      const std::size_t d = ++done;
+      if (d % 500 == 0) std::fprintf(stderr, "[scale] %zu / %zu scans\n", d, scans.size());
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int k = 0; k < o.threads; ++k) pool.emplace_back(worker);
+  for (auto& th : pool) th.join();
+  if (failed) fail(failure);
+
+  // ---- poses, radio reports and relay drops, in time order
+  std::vector<Radio> statics{{"base", "base", o.tx_power_dbm, {0.5 * o.drift_m, 0.5 * o.drift_m, 1.5}}};
+  const int relays_total = o.static_radios - 1;
+  const int relays_per_robot = o.robots > 0 ? (relays_total + o.robots - 1) / o.robots : 0;
+  std::vector<int> relays_dropped(routes.size(), 0);
+  std::ostringstream poses, rss;
+  poses << "t_s,radio_id,x_m,y_m,z_m\n";
+  rss << "t_s,tx_id,rx_id,rss_dbm,los\n";
+  poses << "0.000,base," << fmt(statics[0].pos.x(), 3) << "," << fmt(statics[0].pos.y(), 3) << ","
+        << fmt(statics[0].pos.z(), 3) << "\n";
+  const double lambda = 299792458.0 / o.frequency_hz;
+  const double fspl1 = 20.0 * std::log10(4.0 * kPi / lambda);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  std::size_t reports = 0, los_reports = 0;
+  const long n_steps = long(std::floor(o.duration_s / o.report_period_s + 1e-9)) + 1;
+  double next_pose = 0.0;
+  for (long step = 0; step < n_steps; ++step) {
+    const double t = double(step) * o.report_period_s;
+    for (; next_pose <= t + 1e-9; next_pose += o.pose_period_s) {
+      for (std::size_t r = 0; r < routes.size(); ++r) {
+        const Eigen::Vector3d p = robotPos(r, next_pose, antenna_h);
+        poses << fmt(next_pose, 3) << "," << robot_ids[r] << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3) << ","
+              << fmt(p.z(), 3) << "\n";
+      }
+    }
+    std::vector<Radio> radios = statics;
+    for (std::size_t r = 0; r < routes.size(); ++r) {
+      radios.push_back({robot_ids[r], "robot", o.tx_power_dbm, robotPos(r, t, antenna_h), int(r)});
+    }
+    std::vector<double> best(routes.size(), -std::numeric_limits<double>::infinity());
+    const std::string ts = fmt(t, 3);
+    for (std::size_t i = 0; i < radios.size(); ++i) {
+      for (std::size_t j = i + 1; j < radios.size(); ++j) {
+        const double d = (radios[i].pos - radios[j].pos).norm();
+        if (d < 0.5) continue;
+        const double rock = rockLength(mine.free, radios[i].pos, radios[j].pos);
+        const double gain = -(fspl1 + 10.0 * o.exponent * std::log10(d)) - o.rock_loss_db_per_m * rock;
+        const int los = rock <= 1e-6 ? 1 : 0;
+        for (int dir = 0; dir < 2; ++dir) {
+          const Radio& tx = dir == 0 ? radios[i] : radios[j];
+          const Radio& rx = dir == 0 ? radios[j] : radios[i];
+          const double level = tx.power_dbm + gain + o.rss_noise_db * noise(rng);
+          if (rx.robot >= 0 && tx.robot < 0) best[std::size_t(rx.robot)] = std::max(best[std::size_t(rx.robot)], level);
+          if (level >= o.sensitivity_dbm) {
+            rss << ts << "," << tx.id << "," << rx.id << "," << fmt(level, 2) << "," << los << "\n";
+            ++reports;
+            los_reports += std::size_t(los);
+          }
+        }
+      }
+    }
+    for (std::size_t r = 0; r < routes.size(); ++r) {
+      if (int(statics.size()) >= o.static_radios || relays_dropped[r] >= relays_per_robot) continue;
+      if (t < routes[r].start_s || best[r] >= o.relay_threshold_dbm) continue;
+      const Eigen::Vector3d p = robotPos(r, t, relay_h);
+      bool spaced = true;
+      for (const auto& s : statics) spaced = spaced && (s.pos - p).head<2>().norm() >= o.relay_spacing_m;
+      if (!spaced) continue;
+      ++relays_dropped[r];
+      Radio relay{"relay_" + robot_ids[r] + "_" + std::to_string(relays_dropped[r]), "relay", o.relay_power_dbm, p};
+      statics.push_back(relay);
+      poses << ts << "," << relay.id << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3) << "," << fmt(p.z(), 3) << "\n";
+    }
+  }
+
+  // ---- files
+  const std::string dir = o.out + "/";
+  {
+    auto f = openOut(dir + "radios.csv");
+    f << "radio_id,kind,tx_power_dbm\n";
+    for (const auto& s : statics) f << s.id << "," << s.kind << "," << fmt(s.power_dbm, 1) << "\n";
+    for (const auto& id : robot_ids) f << id << ",robot," << fmt(o.tx_power_dbm, 1) << "\n";
+  }
+  openOut(dir + "poses.csv") << poses.str();
+  openOut(dir + "rss.csv") << rss.str();
+  {
+    auto f = openOut(dir + "scans.csv");
+    f << "t_s,robot_id,origin_x_m,origin_y_m,origin_z_m,file\n";
+    for (const auto& s : scans) {
+      f << fmt(s.t, 3) << "," << robot_ids[s.robot] << "," << fmt(s.origin.x(), 3) << "," << fmt(s.origin.y(), 3)
+        << "," << fmt(s.origin.z(), 3) << "," << s.file << "\n";
+    }
+  }
+  std::ostringstream cmd;
+  for (int i = 0; i < argc; ++i) cmd << (i ? " " : "") << argv[i];
+  {
+    auto f = openOut(dir + "mission.yaml");
+    f << "format: propeml-mission/1\n"
+      << "name: " << fs::path(o.out).filename().string() << "\n"
+      << "frame_id: map\n"
+      << "carrier_frequency_hz: " << o.frequency_hz << "\n"
+      << "noise_floor_dbm: " << o.noise_floor_dbm << "\n"
+      << "description: \"scale mission: box-world room-and-pillar mine " << fmt(mine.length, 0) << " x "
+      << fmt(mine.width, 0) << " m, drifts " << fmt(o.drift_m, 1) << " m wide, " << fmt(o.height_m, 1)
+      << " m high; log-distance (n " << o.exponent << ") + " << o.rock_loss_db_per_m
+      << " dB per m of rock, not ray traced\"\n"
+      << "scene: scale_mine\n"
+      << "seed: " << o.seed << "\n"
+      << "duration_s: " << o.duration_s << "\n"
+      << "generator: \"" << cmd.str() << "\"\n";
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  std::printf(
+      "propeml_scale_mission: wrote %s: mine %.0f x %.0f m, %zu robots, %zu static radios (%zu relays), %zu scans "
+      "(%.0f points each on average, %zu in all), %zu RSS reports (%.0f %% line of sight), %.0f s\n",
+      o.out.c_str(), mine.length, mine.width, routes.size(), statics.size(), statics.size() - 1, scans.size(),
+      scans.empty() ? 0.0 : double(points) / double(scans.size()), std::size_t(points), reports,
+      reports ? 100.0 * double(los_reports) / double(reports) : 0.0, wall);
+  if (int(statics.size()) < o.static_radios) {
+    std::fprintf(stderr, "propeml_scale_mission: warning: only %zu of %d static radios were dropped\n", statics.size(),
+                 o.static_radios);
+  }
+  return 0;
+}
