@@ -73,7 +73,7 @@ cmd=("$bin/propeml_eval" --train "$root/data/missions/mine_seed1" --eval "$out" 
 echo "== ${cmd[*]#"$bin/"}"
 status=0
 /usr/bin/time -v "${cmd[@]}" >"$out.eval.log" 2>&1 || status=$?
-grep '^\[eval\] [0-9.]* s:' "$out.eval.log" || true
+grep -o '\[eval\] [0-9.]* s: replay.*' "$out.eval.log" || true
 grep -E '^\[eval\] .* samples' "$out.eval.log" || true
 awk -F': ' '/Elapsed \(wall clock\)/ {w = $2} /User time/ {u = $2} /System time/ {s = $2}
   /Maximum resident/ {m = $2} END {printf "   propeml_eval: wall %s, CPU %.0f s (user %s + system %s), peak memory %.0f MB\n", w, u + s, u, s, m / 1024}' \
