@@ -55,7 +55,7 @@ add_message_files(FILES
   EnvironmentEstimate.msg NodeStatus.msg RadioNode.msg RadioLink.msg RadioNetwork.msg RelaySuggestion.msg)
 add_service_files(FILES
   GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv
-  GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv)
+  GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv GetOnlineScores.srv)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs)
 
 # What a package using propeml's headers and libraries needs: the ROS

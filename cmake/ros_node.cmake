@@ -81,6 +81,19 @@ add_test(NAME ros.time_jump
           ${CMAKE_CURRENT_BINARY_DIR}/rostest_time_jump time_jump)
 set_tests_properties(ros.time_jump PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
+# rostest under simulated time (issue 9, 4): starting models fitted by the
+# core on the mine mission, a 40 s urban bag played into the node by rosbag
+# play at rate 2; every model's whole-run online MAE (~online_scores) within
+# 0.5 dB of the core's evaluator (onlineScore) on the same slice.
+add_executable(propeml_online_scores_test test/ros/rostest/test_online_scores.cpp)
+target_include_directories(propeml_online_scores_test PRIVATE test)
+target_link_libraries(propeml_online_scores_test PRIVATE propeml_ros GTest::gtest)
+target_compile_options(propeml_online_scores_test PRIVATE ${PROPEML_WARNINGS})
+add_test(NAME ros.online_scores
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/rostest_online_scores online_scores)
+set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)

@@ -54,7 +54,8 @@ learning:                   # online learning (core: LearningParams)
   default_model: nn_all     # string, a model name. Model of predict_rss with no model name, and of the signal map:
                             #   simple_path_loss, visibility, shadowing_heuristic, two_ray, knife_edge,
                             #   reflection_diffraction, nn_vis, nn_vox, nn_ref, nn_diff, nn_all
-  update_period_s: 60.0     # double [s], [1, 3600]. Online update period (ROS time)
+  update_period_s: 60.0     # double [s], [1, 3600]. Online update period (sample time from the first sample,
+                            #   as propeml_eval --online)
   epochs: 100               # int, [1, 1000]. Most MLP epochs of an update (the held-back newest samples choose how many)
   window_s: 60.0            # double [s], [1, 3600]. MLPs train on the samples of the last window_s
   max_samples: 200000       # int, [100, 1e7]. Samples kept for the conventional refits (oldest dropped)

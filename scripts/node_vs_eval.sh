@@ -7,20 +7,21 @@
 # prints, per model, the whole-run online MAE of both (all samples) and the
 # difference, with the sample counts.
 #   scripts/node_vs_eval.sh [RATE ...]        (default: 2)
-# Environment: PROPEML_NO_BUILD=1 (use build-release as it is),
-# PROPEML_ROS_PORT (11631).
+# Environment: PROPEML_BUILD_DIR (build-release/), PROPEML_NO_BUILD=1 (use
+# it as it is), PROPEML_ROS_PORT (11631). Writes into BUILD_DIR/node_vs_eval/.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-out="$root/build/node_vs_eval"
+build=${PROPEML_BUILD_DIR:-$root/build-release}
+out="$build/node_vs_eval"
 port=${PROPEML_ROS_PORT:-11631}
 rates=("$@")
 [ ${#rates[@]} -gt 0 ] || rates=(2)
 mkdir -p "$out"
 if [ "${PROPEML_NO_BUILD:-0}" != 1 ]; then
-  "$root/scripts/build.sh" "$root/build-release" >"$out/build.log" 2>&1 || {
+  "$root/scripts/build.sh" "$build" >"$out/build.log" 2>&1 || {
     tail -50 "$out/build.log"; echo "build failed (log: $out/build.log)"; exit 1; }
 fi
-bin="$root/build-release/devel/lib/propeml"
+bin="$build/devel/lib/propeml"
 mine="$root/data/missions/mine_seed1"
 urban="$root/data/missions/urban_seed1"
 rm -rf "$out/models"
@@ -29,7 +30,7 @@ rm -rf "$out/models"
 "$bin/mission_to_bag" "$urban" "$out/urban.bag" --params "$out/urban_robots.yaml" >"$out/mission_to_bag.log"
 set +u
 # shellcheck disable=SC1091
-source "$root/build-release/devel/setup.bash"
+source "$build/devel/setup.bash"
 set -u
 export ROS_MASTER_URI="http://localhost:$port"
 if rosnode list >/dev/null 2>&1; then

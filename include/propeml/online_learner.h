@@ -4,7 +4,13 @@
 /// the MLPs train on the samples of the last window, guarded (an update is
 /// applied only if it predicts the window's newest quarter better: see
 /// PathLossModel::update), and the conventional models refit on every
-/// sample of this mission (as onlineScore() does offline). With window_s
+/// sample of this mission (as onlineScore() does offline). The node's
+/// updates follow the OnlineSchedule of onlineScore (evaluation.h): one is
+/// due every update_period_s of sample time from the first sample, when a
+/// sample passes the boundary (addSample) or the clock does (tick), and
+/// trains on the samples that had arrived by then (updateDue), so that the
+/// node learns at the instants and from the samples `propeml_eval --online`
+/// does. update() is an update on every sample up to now, off the schedule. With window_s
 /// longer than update_period_s the held-back newest samples may include
 /// some the previous update trained on, which favours the current model (a
 /// more cautious check). Predictions always use a consistent snapshot
@@ -18,6 +24,7 @@
 /// Thread safety: every method may be called from any thread. update() is
 /// meant for one worker thread (concurrent update() calls are serialised).
 
+#include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -34,7 +41,8 @@ struct LearningParams {
   std::string models_directory;
   /// The model answering predict_rss with an empty model name and drawing the signal map.
   std::string default_model = "nn_all";
-  /// Online update every ... [s] of ROS time, [1, 3600].
+  /// Online update every ... [s] of sample time (from the first sample:
+  /// OnlineSchedule, as propeml_eval --online's --period), [1, 3600].
   double update_period_s = 60.0;
   /// The most MLP epochs of an update (the held-back newest samples choose
   /// how many, 0 included: PathLossModel::update), [1, 1000].
@@ -78,10 +86,33 @@ class OnlineLearner {
   const LearningParams& params() const { return params_; }
 
   /// A new sample (features computed): scored by the current models,
-  /// calibrates their std (if measured), stored.
-  void addSample(const Sample& s);
+  /// calibrates their std (if measured), stored. True if it passed an update
+  /// boundary of the schedule (it is the first sample of the new period):
+  /// an update on the samples before it is due (call updateDue()).
+  bool addSample(const Sample& s);
 
-  /// One online update with the samples up to now (see file comment).
+  /// The clock (ROS time) at now_s, called every second or so: for when the
+  /// samples stopped. The sample time now is estimated as the newest
+  /// sample's time + the clock time since a tick first saw it (stamps need
+  /// not be ROS time); once that passed the next update boundary by
+  /// kLateSample_s with no sample after the boundary, an update on the
+  /// samples so far is due (true: call updateDue()). Before the first sample
+  /// it does nothing.
+  bool tick(double now_s);
+  /// A sample stamped before a boundary may arrive this late [s] and still
+  /// be in the update at it when no later sample came (tick).
+  static constexpr double kLateSample_s = 1.0;
+
+  /// The updates made due by addSample() / tick() and not run yet, oldest
+  /// first, each on the samples that had arrived when it was made due (the
+  /// MLPs on those of the window_s before its boundary); ran = false if none
+  /// was due or the window held no sample. The report is the last update's.
+  UpdateReport updateDue();
+  /// Forgets the schedule's phase (ROS time went back): the next sample starts it again.
+  void restartSchedule();
+
+  /// One online update with the samples up to now, off the schedule (the
+  /// MLPs on those of the window_s before the newest one).
   UpdateReport update();
 
   /// The current models (an immutable snapshot: keep it for a batch of
@@ -101,13 +132,16 @@ class OnlineLearner {
   std::size_t numMeasured() const;
   std::size_t numAugmented() const;
   std::size_t numUpdates() const;
+  /// Updates made due and not run yet (updateDue()).
+  std::size_t numDue() const;
   /// Prequential MAE per minute of sample time (every model), in minute order.
   std::vector<MinuteScore> minuteScores() const;
   /// Prequential MAE of every model over the whole stream so far.
   std::map<std::string, Score> totalScores() const;
 
  private:
-  explicit OnlineLearner(const LearningParams& params) : params_(params) {}
+  explicit OnlineLearner(const LearningParams& params)
+      : params_(params), schedule_(params.update_period_s, params.window_s) {}
 
   using Acc = ScoreAccumulator;
 
@@ -120,7 +154,21 @@ class OnlineLearner {
   std::size_t generation_ = 0;         // +1 whenever update() or load() swaps new means in
   void takeScales();                   // scales_ = models_' (mutex_ held)
   void publishScales() const;          // models_ gets scales_ if changed (mutex_ held)
+  /// Trains a copy of `current` on the sets and swaps it in (update_mutex_ held, mutex_ not).
+  void train(const std::vector<Example>& recent, const std::vector<Example>& all,
+             const std::shared_ptr<const ModelSet>& current, UpdateReport& rep);
   std::vector<Sample> samples_;    // this mission, oldest first
+  std::size_t added_ = 0;          // samples ever added (samples_ holds the newest of them)
+  OnlineSchedule schedule_;
+  struct Due {
+    double boundary_s;  // the update's boundary
+    std::size_t end;    // samples added before it was made due (an added_ count)
+  };
+  std::vector<Due> due_;           // made due, not run yet, oldest first
+  double newest_t_ = -std::numeric_limits<double>::infinity();  // the newest sample's time
+  // tick(): the newest sample's time when a tick first saw added_ at tick_added_, and that tick's clock
+  std::size_t tick_added_ = 0;
+  double tick_newest_t_ = 0.0, tick_seen_s_ = 0.0;
   std::size_t n_measured_ = 0, n_augmented_ = 0, n_updates_ = 0;
   std::size_t new_since_update_ = 0;
   std::map<std::string, Acc> period_, total_;

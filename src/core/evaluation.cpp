@@ -249,6 +249,21 @@ std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vect
   return out;
 }
 
+bool OnlineSchedule::due(double t_s) {
+  if (!started_) {
+    started_ = true;
+    next_ = t_s + period_s_;
+    return false;
+  }
+  if (!(t_s >= next_)) return false;
+  boundary_ = next_;
+  // the first boundary after t_s (added up, as the boundaries before it were)
+  const double skip = std::floor((t_s - next_) / period_s_);
+  if (skip > 1e6) next_ += skip * period_s_;  // a jump far ahead: no loop over it
+  while (next_ <= t_s) next_ += period_s_;
+  return true;
+}
+
 std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sample>& samples,
                                          const EvalParams& params) {
   params.validate();
@@ -259,18 +274,18 @@ std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sam
     return out;
   }
   std::vector<Example> all;  // this mission so far (before the next update)
-  std::size_t recent_begin = 0;
-  double next_update = samples.front().t_s + params.online_period_s;
+  OnlineSchedule schedule(params.online_period_s, params.online_period_s);  // as the node's OnlineLearner
   const std::vector<int> bands = revisitBands(samples, params.online_period_s);
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const Sample& s = samples[i];
-    while (s.t_s >= next_update) {
-      const std::vector<Example> recent(all.begin() + long(recent_begin), all.end());
+    if (schedule.due(s.t_s)) {
+      std::vector<Example> recent;
+      for (std::size_t k = 0; k < i; ++k) {
+        if (schedule.recent(samples[k].t_s)) recent.push_back(all[k]);
+      }
       for (auto& m : models.models()) {
         if (!recent.empty()) (void)m->update(recent, all, params.online_epochs);  // a failed update keeps the model
       }
-      recent_begin = all.size();
-      next_update += params.online_period_s;
     }
     all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
     for (const auto& m : models.models()) {

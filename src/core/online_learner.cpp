@@ -67,7 +67,7 @@ std::shared_ptr<const ModelSet> OnlineLearner::models() const {
   return models_;
 }
 
-void OnlineLearner::addSample(const Sample& s) {
+bool OnlineLearner::addSample(const Sample& s) {
   std::shared_ptr<const ModelSet> m;
   std::size_t generation = 0;
   {
@@ -84,6 +84,9 @@ void OnlineLearner::addSample(const Sample& s) {
     residual.push_back(r);
   }
   std::lock_guard<std::mutex> lock(mutex_);
+  // the samples before this one make the update of the boundary it passed
+  const bool due = schedule_.due(s.t_s);
+  if (due) due_.push_back({schedule_.boundary(), added_});
   if (generation == generation_) {  // (new means swapped in meanwhile: not their residual)
     const double tx = s.rss_dbm + s.path_loss_db;
     for (std::size_t i = 0; i < scales_.size() && i < residual.size(); ++i) {
@@ -110,8 +113,75 @@ void OnlineLearner::addSample(const Sample& s) {
   if (samples_.size() > std::size_t(params_.max_samples)) {
     samples_.erase(samples_.begin(), samples_.begin() + long(samples_.size() - std::size_t(params_.max_samples)));
   }
+  ++added_;
+  newest_t_ = std::max(newest_t_, s.t_s);
   (s.augmented ? n_augmented_ : n_measured_)++;
   ++new_since_update_;
+  return due;
+}
+
+bool OnlineLearner::tick(double now_s) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!schedule_.started()) return false;
+  if (added_ != tick_added_) {  // new samples since the last tick: the newest one's time is about now
+    tick_added_ = added_;
+    tick_newest_t_ = newest_t_;
+    tick_seen_s_ = now_s;
+  }
+  const double sample_now = tick_newest_t_ + (now_s - tick_seen_s_) - kLateSample_s;
+  if (!(sample_now >= schedule_.next())) return false;
+  schedule_.due(sample_now);
+  due_.push_back({schedule_.boundary(), added_});
+  return true;
+}
+
+void OnlineLearner::restartSchedule() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  schedule_.restart();
+  newest_t_ = -std::numeric_limits<double>::infinity();
+  tick_added_ = added_;  // the next tick after a sample starts the estimate again
+  tick_seen_s_ = std::numeric_limits<double>::quiet_NaN();
+}
+
+std::size_t OnlineLearner::numDue() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return due_.size();
+}
+
+UpdateReport OnlineLearner::updateDue() {
+  std::lock_guard<std::mutex> serial(update_mutex_);
+  UpdateReport rep;
+  while (true) {
+    std::vector<Example> all, recent;
+    std::shared_ptr<const ModelSet> current;
+    UpdateReport r;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (due_.empty()) return rep;
+      const Due d = due_.front();  // erased when done (numDue counts it meanwhile)
+      // samples_ holds the samples added_ - samples_.size() ... added_ - 1
+      const std::size_t first = added_ - samples_.size();
+      const std::size_t n = d.end > first ? d.end - first : 0;
+      all.reserve(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        const Sample& s = samples_[i];
+        all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
+        if (OnlineSchedule::inWindow(s.t_s, d.boundary_s, params_.window_s)) recent.push_back(all.back());
+      }
+      if (recent.empty()) {  // as onlineScore: nothing new for this boundary
+        due_.erase(due_.begin());
+        continue;
+      }
+      for (const auto& [name, acc] : period_) r.period_scores[name] = acc.score();
+      period_.clear();
+      new_since_update_ = added_ - std::min(added_, d.end);
+      current = models_;
+    }
+    train(recent, all, current, r);
+    rep = std::move(r);
+    std::lock_guard<std::mutex> lock(mutex_);
+    due_.erase(due_.begin());
+  }
 }
 
 UpdateReport OnlineLearner::update() {
@@ -133,6 +203,12 @@ UpdateReport OnlineLearner::update() {
       if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
     }
   }
+  train(recent, all, current, rep);
+  return rep;
+}
+
+void OnlineLearner::train(const std::vector<Example>& recent, const std::vector<Example>& all,
+                          const std::shared_ptr<const ModelSet>& current, UpdateReport& rep) {
   const auto t0 = std::chrono::steady_clock::now();
   ModelSet next(*current);  // train a copy; predictions keep using `current`
   for (auto& m : next.models()) {
@@ -161,7 +237,6 @@ UpdateReport OnlineLearner::update() {
   models_ = std::make_shared<const ModelSet>(std::move(next));
   ++generation_;
   ++n_updates_;
-  return rep;
 }
 
 Expected<void> OnlineLearner::save(const std::string& directory) const {

@@ -197,7 +197,8 @@ const ParamTable<LearningParams>& paramTable<LearningParams>() {
        "Model of predict_rss with no model name, and of the signal map: simple_path_loss, visibility, "
        "shadowing_heuristic, two_ray, knife_edge, reflection_diffraction, nn_vis, nn_vox, nn_ref, nn_diff, nn_all",
        "a model name"},
-      {"update_period_s", &P::update_period_s, R::closed(1.0, 3600.0), "s", "Online update period (ROS time)", ""},
+      {"update_period_s", &P::update_period_s, R::closed(1.0, 3600.0), "s",
+       "Online update period (sample time from the first sample, as propeml_eval --online)", ""},
       {"epochs", &P::epochs, R::closed(1, 1000), "",
        "Most MLP epochs of an update (the held-back newest samples choose how many; none if no count predicts them "
        "better)",

@@ -14,6 +14,27 @@ LearningWorker::LearningWorker(NodeContext& ctx, ros::NodeHandle& pnh)
     : ctx_(ctx), worker_([this] { update(); }) {
   env_pub_ = pnh.advertise<propeml::EnvironmentEstimate>("environment", 1, true);
   publishEnvironment();
+  scores_srv_ = pnh.advertiseService("online_scores", &LearningWorker::onlineScores, this);
+}
+
+bool LearningWorker::onlineScores(propeml::GetOnlineScores::Request&, propeml::GetOnlineScores::Response& res) {
+  const NodeCounters& c = ctx_.counters;
+  // the counters first: a report counted here has been taken into the samples below or dropped
+  res.rss_received = c.rss_received;
+  res.rss_dropped = c.rss_unknown_radio + c.rss_unknown_position + c.rss_degenerate + c.rss_bad_stamp;
+  const auto total = ctx_.learner->totalScores();
+  for (const std::string& name : modelNames()) {
+    auto it = total.find(name);
+    res.models.push_back(name);
+    res.mae_db.push_back(it != total.end() ? it->second.mae_db : std::nan(""));
+    res.mae_measured_db.push_back(it != total.end() ? it->second.mae_measured_db : std::nan(""));
+  }
+  res.default_model = ctx_.params.learning.default_model;
+  res.samples_measured = ctx_.learner->numMeasured();
+  res.samples_augmented = ctx_.learner->numAugmented();
+  res.updates = std::uint32_t(ctx_.learner->numUpdates());
+  res.updates_due = std::uint32_t(ctx_.learner->numDue());
+  return true;
 }
 
 LearningWorker::Health LearningWorker::health() const {
@@ -24,11 +45,12 @@ LearningWorker::Health LearningWorker::health() const {
 void LearningWorker::forgetTimes() {
   std::lock_guard<std::mutex> lock(mutex_);
   health_.last_update_s = 0.0;
+  ctx_.learner->restartSchedule();
 }
 
 void LearningWorker::update() {
   const std::uint64_t samples = ctx_.learner->numMeasured() + ctx_.learner->numAugmented();
-  const UpdateReport rep = ctx_.learner->update();
+  const UpdateReport rep = ctx_.learner->updateDue();
   if (!rep.ran) return;
   {
     std::lock_guard<std::mutex> lock(mutex_);

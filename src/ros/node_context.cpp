@@ -36,7 +36,7 @@ void NodeContext::addSample(Sample& s) {
     return;
   }
   s.features = f.value();
-  learner->addSample(s);
+  if (learner->addSample(s) && on_update_due) on_update_due();
 }
 
 std::shared_ptr<const SignalMap> NodeContext::signalMap() const {

@@ -34,8 +34,13 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
                                      << ", default " << p.learning.default_model);
   status_pub_ = pnh_.advertise<propeml::NodeStatus>("status", 10);
   timers_.push_back(nh_.createTimer(ros::Duration(1.0 / p.status_hz), &PropemlNode::onStatusTimer, this));
-  timers_.push_back(nh_.createTimer(ros::Duration(p.learning.update_period_s),
-                                    [this](const ros::TimerEvent&) { learning_.trigger(); }));
+  // Online updates follow the learner's schedule in sample time (that of
+  // propeml_eval --online): a sample passing an update boundary makes one
+  // due; this timer, when the samples stopped (OnlineLearner::tick).
+  ctx_.on_update_due = [this] { learning_.trigger(); };
+  timers_.push_back(nh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) {
+    if (ctx_.learner->tick(ros::Time::now().toSec())) learning_.trigger();
+  }));
   timers_.push_back(nh_.createTimer(ros::Duration(p.signal_map.refresh_period_s),
                                     [this](const ros::TimerEvent&) { signal_map_.trigger(); }));
   integrator_.start();

@@ -27,6 +27,7 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
       }
     }
   }
+  for (const RobotParams& r : p.robots) robot_radios_.insert(r.radio_id);
   for (std::size_t i = 0; i < p.robots.size(); ++i) {
     const RobotParams& r = p.robots[i];
     for (const std::string& topic : r.cloud_topics) {
@@ -66,6 +67,9 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
   subs_.push_back(nh.subscribe("relays", 100, &RobotInputs::onRelay, this));
   if (any_tf) {
     timers_.push_back(nh.createTimer(ros::Duration(1.0 / p.pose_sample_hz), &RobotInputs::onPoseSampleTimer, this));
+  } else {
+    // (the pose-sampling timer does it for tf robots) reports whose poses did not come
+    timers_.push_back(nh.createTimer(ros::Duration(0.1), [this](const ros::TimerEvent&) { processReports(false); }));
   }
   if (p.sampling.augment) {
     timers_.push_back(
@@ -76,9 +80,11 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
 void RobotInputs::shutdown() {
   for (auto& t : timers_) t.stop();
   for (auto& s : subs_) s.shutdown();
+  flushReports();
 }
 
 void RobotInputs::forgetTimes() {
+  flushReports();  // placed on the tracks from before the jump
   std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
   LinkSampler fresh(ctx_.params.sampling, ctx_.params.noise_floor_dbm);
   for (const Radio& r : ctx_.sampler.radios()) {
@@ -130,7 +136,7 @@ void RobotInputs::onRobotPose(std::size_t robot, const std_msgs::Header& header,
   Eigen::Isometry3d T;
   tf2::fromMsg(p, T);
   const double t = header.stamp.toSec();
-  std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+  std::unique_lock<std::mutex> lock(ctx_.sampler_mutex);
   auto last = ctx_.last_pose_t.find(r.radio_id);
   if (last != ctx_.last_pose_t.end() && t <= last->second) {
     ++ctx_.counters.poses_out_of_order;
@@ -142,6 +148,8 @@ void RobotInputs::onRobotPose(std::size_t robot, const std_msgs::Header& header,
   ts.child_frame_id = r.frame;
   ctx_.tf_buffer.setTransform(ts, "propeml:" + r.pose_topic, false);
   addTrackSample(r, t, T);
+  lock.unlock();
+  processReports(false);
 }
 
 void RobotInputs::onTf(const tf2_msgs::TFMessage& msg, bool is_static) {
@@ -194,6 +202,7 @@ void RobotInputs::onPoseSampleTimer(const ros::TimerEvent&) {
     if (it != ctx_.last_pose_t.end() && it->second >= t) continue;
     addTrackSample(r, t, tf2::transformToEigen(ts));
   }
+  processReports(false);
 }
 
 void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
@@ -217,6 +226,40 @@ void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
                       row.rx_id.c_str(), double(msg->rss_dbm));
     return;
   }
+  {
+    std::lock_guard<std::mutex> lock(reports_mutex_);
+    reports_.push_back(row);
+  }
+  processReports(false);
+}
+
+void RobotInputs::flushReports() { processReports(true); }
+
+void RobotInputs::processReports(bool all) {
+  // one thread at a time, in arrival order (reports_mutex_ held throughout:
+  // featurising takes tens of microseconds)
+  std::lock_guard<std::mutex> lock(reports_mutex_);
+  const double now = ros::Time::now().toSec();
+  const double gap = ctx_.params.sampling.tracks.max_pose_gap_s;
+  while (!reports_.empty()) {
+    const RssRecord& row = reports_.front();
+    if (!all && reports_.size() <= kMaxWaitingReports && now < row.t_s + gap) {
+      // settled: every robot of the report has a pose at or after its stamp
+      std::lock_guard<std::mutex> sampler(ctx_.sampler_mutex);
+      bool settled = true;
+      for (const std::string* id : {&row.tx_id, &row.rx_id}) {
+        if (!robot_radios_.count(*id)) continue;
+        const auto it = ctx_.last_pose_t.find(*id);
+        settled = settled && it != ctx_.last_pose_t.end() && it->second >= row.t_s;
+      }
+      if (!settled) return;
+    }
+    featurise(row);
+    reports_.pop_front();
+  }
+}
+
+void RobotInputs::featurise(const RssRecord& row) {
   Sample s;
   LinkSampler::Outcome outcome;
   {

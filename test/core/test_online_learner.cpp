@@ -5,6 +5,7 @@
 #include <random>
 #include <thread>
 
+#include "propeml/evaluation.h"
 #include "propeml/link_sampler.h"
 #include "propeml/online_learner.h"
 #include "test_util.h"
@@ -188,6 +189,140 @@ TEST(OnlineLearner, SamplesArriveWhileUpdating) {
   } else {
     EXPECT_FALSE(r2.ran);
     EXPECT_EQ(learner.numUpdates(), 1u);
+  }
+}
+
+// --- the update schedule shared with onlineScore (issue 9, 4)
+
+TEST(OnlineSchedule, BoundariesFromTheFirstSampleOneUpdateForAGap) {
+  OnlineSchedule s(10.0, 10.0);
+  EXPECT_FALSE(s.started());
+  EXPECT_FALSE(s.due(100.5));  // starts: boundaries 110.5, 120.5, ...
+  EXPECT_TRUE(s.started());
+  EXPECT_DOUBLE_EQ(s.next(), 110.5);
+  EXPECT_FALSE(s.due(110.4));
+  EXPECT_TRUE(s.due(110.5));  // the first sample at the boundary: due before it
+  EXPECT_DOUBLE_EQ(s.boundary(), 110.5);
+  EXPECT_DOUBLE_EQ(s.next(), 120.5);
+  EXPECT_TRUE(s.recent(100.5));
+  EXPECT_TRUE(s.recent(110.4));
+  EXPECT_FALSE(s.recent(110.5));  // the next period's
+  EXPECT_FALSE(s.recent(100.4));
+  EXPECT_FALSE(s.due(115.0));
+  EXPECT_TRUE(s.due(151.0));  // 120.5, 130.5, 140.5 and 150.5 passed: one update, at the first
+  EXPECT_DOUBLE_EQ(s.boundary(), 120.5);
+  EXPECT_DOUBLE_EQ(s.next(), 160.5);
+  EXPECT_FALSE(s.due(160.0));
+  s.restart();  // ROS time went back
+  EXPECT_FALSE(s.due(5.0));
+  EXPECT_DOUBLE_EQ(s.next(), 15.0);
+  OnlineSchedule wide(10.0, 25.0);  // window_s longer than the period
+  wide.due(0.0);
+  ASSERT_TRUE(wide.due(10.0));
+  ASSERT_TRUE(wide.due(20.0));
+  EXPECT_TRUE(wide.recent(0.0));
+  EXPECT_FALSE(wide.recent(-5.1));
+}
+
+/// Feeds the stream, running each update as soon as a sample makes it due (as
+/// the node's worker does, with no delay); the number of updates.
+std::size_t feedOnSchedule(OnlineLearner& learner, const std::vector<Sample>& samples) {
+  std::size_t updates = 0;
+  for (const Sample& s : samples) {
+    if (learner.addSample(s)) updates += learner.updateDue().ran ? 1 : 0;
+  }
+  return updates;
+}
+
+TEST(OnlineLearner, UpdatesOnTheEvaluatorsScheduleWithItsSamples) {
+  LearningParams p;
+  p.update_period_s = 20.0;
+  p.window_s = 20.0;
+  auto l = OnlineLearner::create(p);
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  // 0.1 s apart from t = 3 to 43: boundaries at 23, 43
+  const auto a = stream(52.0, 3.1, 3.0, 401, 7);
+  for (std::size_t i = 0; i < 200; ++i) EXPECT_FALSE(learner.addSample(a[i])) << i;  // t < 23
+  EXPECT_FALSE(learner.updateDue().ran);  // none due
+  EXPECT_TRUE(learner.addSample(a[200]));  // t = 23: the update on the 200 before it is due
+  EXPECT_EQ(learner.numDue(), 1u);
+  EXPECT_FALSE(learner.tick(1e9));  // (not made due twice)
+  const UpdateReport r = learner.updateDue();
+  ASSERT_TRUE(r.ran);
+  EXPECT_EQ(r.all, 200u);
+  EXPECT_EQ(r.recent, 200u);
+  EXPECT_EQ(learner.numDue(), 0u);
+  EXPECT_EQ(learner.numUpdates(), 1u);
+  // the next update: every sample before t = 43, the MLPs on those of [23, 43)
+  for (std::size_t i = 201; i < a.size(); ++i) learner.addSample(a[i]);  // the last at t = 43
+  ASSERT_EQ(learner.numDue(), 1u);
+  const UpdateReport r2 = learner.updateDue();
+  EXPECT_EQ(r2.all, 400u);
+  EXPECT_EQ(r2.recent, 200u);
+}
+
+TEST(OnlineLearner, TheClockMakesAnUpdateDueWhenTheSamplesStop) {
+  LearningParams p;
+  p.update_period_s = 10.0;
+  p.window_s = 10.0;
+  auto l = OnlineLearner::create(p);
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  EXPECT_FALSE(learner.tick(5000.0));  // no sample: no schedule yet
+  // stamps 1000 s behind the clock (they need not be ROS time): 1000 ... 1004.9
+  for (const Sample& s : stream(50.0, 3.0, 1000.0, 50, 8)) learner.addSample(s);
+  EXPECT_FALSE(learner.tick(2005.0));  // sample time ~1004.9
+  EXPECT_FALSE(learner.tick(2010.9));  // ~1010.8: the boundary 1010 passed, but a late sample may still come
+  EXPECT_TRUE(learner.tick(2011.5));   // ~1011.4: more than kLateSample_s past it
+  EXPECT_FALSE(learner.tick(2012.0));
+  const UpdateReport r = learner.updateDue();
+  ASSERT_TRUE(r.ran);
+  EXPECT_EQ(r.all, 50u);
+  EXPECT_EQ(r.recent, 50u);
+  // a sample in the next period makes no second update at 1010
+  learner.addSample(stream(50.0, 3.0, 1012.0, 1, 9)[0]);
+  EXPECT_EQ(learner.numDue(), 0u);
+  // ROS time went back: the schedule starts again with the next sample
+  learner.restartSchedule();
+  EXPECT_FALSE(learner.tick(10.0));
+  learner.addSample(stream(50.0, 3.0, 3.0, 1, 10)[0]);
+  EXPECT_FALSE(learner.tick(10.0));
+  EXPECT_EQ(learner.numDue(), 0u);
+}
+
+TEST(OnlineLearner, LearnsWhatOnlineScoreLearnsOnTheSameStream) {
+  // the evaluator (onlineScore) and the node's learner on one stream with the
+  // same starting models and period: the same updates, so the same models
+  std::vector<Sample> samples = stream(48.0, 2.6, 0.0, 1500, 11);
+  for (const Sample& s : stream(56.0, 3.6, 150.0, 1500, 12)) samples.push_back(s);  // another environment
+  LearningParams p;
+  p.update_period_s = 30.0;
+  p.window_s = 30.0;
+  auto l = OnlineLearner::create(p);
+  ASSERT_TRUE(l);
+  const std::size_t updates = feedOnSchedule(*l.value(), samples);
+  EXPECT_EQ(updates, 9u);  // boundaries 30 ... 270 (the samples end at 299.9)
+  auto start = ModelSet::create(p.mlp, p.uncertainty);
+  ASSERT_TRUE(start);
+  ModelSet evaluated = start.value();
+  EvalParams ep;
+  ep.online_period_s = p.update_period_s;
+  ep.online_epochs = p.epochs;
+  ep.mlp = p.mlp;
+  ep.uncertainty = p.uncertainty;
+  const auto scores = onlineScore(evaluated, samples, ep);
+  const auto learned = l.value()->models();
+  const auto probe = stream(56.0, 3.6, 400.0, 200, 13);
+  for (const auto& name : modelNames()) {
+    EXPECT_NEAR(mae(*learned->find(name), probe), mae(*evaluated.find(name), probe), 1e-9) << name;
+  }
+  // the scores differ only by the first sample of each period, which the
+  // node predicts before its update runs
+  const auto total = l.value()->totalScores();
+  for (const auto& name : modelNames()) {
+    EXPECT_EQ(total.at(name).n, scores.at(name).n) << name;
+    EXPECT_NEAR(total.at(name).mae_db, scores.at(name).mae_db, 0.1) << name;
   }
 }
 

@@ -1,11 +1,15 @@
 #pragma once
 /// @file learning_worker.h
-/// The learning worker of propeml_node: every learning.update_period_s one
-/// OnlineLearner::update() on a thread of its own, its log line, the
-/// per-minute online MAE and ~environment.
+/// The learning worker of propeml_node: the online updates the learner's
+/// schedule makes due (OnlineLearner::updateDue, every
+/// learning.update_period_s of sample time) on a thread of its own, their
+/// log line, the per-minute online MAE, ~environment and the
+/// ~online_scores service (every model's whole-run online MAE).
 
 #include <ros/node_handle.h>
+#include <propeml/GetOnlineScores.h>
 #include <ros/publisher.h>
+#include <ros/service_server.h>
 
 #include <mutex>
 
@@ -16,7 +20,8 @@ namespace propeml {
 
 class LearningWorker {
  public:
-  /// Advertises ~environment (latched) on `pnh` and publishes it once.
+  /// Advertises ~environment (latched) on `pnh` and publishes it once;
+  /// serves ~online_scores.
   LearningWorker(NodeContext& ctx, ros::NodeHandle& pnh);
 
   void start() { worker_.start(); }
@@ -36,14 +41,16 @@ class LearningWorker {
     std::uint64_t samples_before = 0;  ///< samples (measured + augmented) added before it
   };
   Health health() const;
-  /// Forgets the time of the last update (ROS time went back).
+  /// Forgets the time of the last update and the schedule's phase (ROS time went back).
   void forgetTimes();
 
  private:
   void update();
+  bool onlineScores(propeml::GetOnlineScores::Request& req, propeml::GetOnlineScores::Response& res);
 
   NodeContext& ctx_;
   ros::Publisher env_pub_;
+  ros::ServiceServer scores_srv_;
   mutable std::mutex mutex_;  // guards minutes_logged_, health_
   std::size_t minutes_logged_ = 0;
   Health health_;

@@ -11,6 +11,7 @@
 #include <deque>
 #include <cstdint>
 #include <map>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -82,7 +83,11 @@ struct NodeContext {
 
   /// Computes the features of `s` on the map and hands it to the learner; a
   /// sample whose features cannot be computed is counted (rss_degenerate).
+  /// A sample that makes an online update due calls on_update_due.
   void addSample(Sample& s);
+  /// Called (on the thread adding the sample) when a sample makes an online
+  /// update due (OnlineLearner::addSample); set once before the node spins.
+  std::function<void()> on_update_due;
 
   std::shared_ptr<const SignalMap> signalMap() const;
   void setSignalMap(std::shared_ptr<const SignalMap> m);

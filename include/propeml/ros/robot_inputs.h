@@ -13,8 +13,10 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <deque>
 #include <map>
 #include <mutex>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -56,8 +58,16 @@ class RobotInputs {
   /// An RSS report: featurised into a sample if both radios are known and
   /// placed at its stamp; else counted by cause (unknown radio, unknown
   /// position, degenerate: rss_dbm not finite or outside [-200, 50] dBm, a
-  /// stamp ahead of ROS time).
+  /// stamp ahead of ROS time). A report waits (in arrival order) until each
+  /// robot of it has a pose at or after its stamp, so that it is placed
+  /// between two poses as the causal replay places it, not at the last pose
+  /// before (the report and the pose of one instant come on different
+  /// topics); at most until ROS time is sampling/max_pose_gap_s past the
+  /// stamp (then as the poses stand: held, or unknown).
   void onRss(const propeml::RssMeasurement::ConstPtr& msg);
+  /// Featurises every waiting report as the poses stand (before a shutdown
+  /// or a time jump).
+  void flushReports();
   /// A static radio put down (RELAY / BASE). Refused (relays_refused): a bad
   /// kind, id, position, power or frame, a stamp ahead of ROS time, or a
   /// stamp older than the radio's last announcement. A newer announcement
@@ -73,6 +83,11 @@ class RobotInputs {
   void onPoseSampleTimer(const ros::TimerEvent&);
   void onAugmentTimer(const ros::TimerEvent&);
   void addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T);
+  /// The waiting reports whose robots' poses are settled, oldest first
+  /// (stops at the first that must wait); `all`: every one.
+  void processReports(bool all);
+  /// A report into a sample (or a drop, counted).
+  void featurise(const RssRecord& row);
 
   NodeContext& ctx_;
   CloudIntegrator& integrator_;
@@ -82,6 +97,11 @@ class RobotInputs {
   std::mutex tf_mutex_;                    ///< guards the two below
   ros::Time last_tf_now_;                  ///< ROS time of the last /tf message
   std::map<std::string, geometry_msgs::TransformStamped> static_tfs_;  ///< by child frame
+  std::set<std::string> robot_radios_;     ///< the robots' radio ids
+  std::mutex reports_mutex_;               ///< guards reports_; taken before sampler_mutex, never inside it
+  std::deque<RssRecord> reports_;          ///< waiting for their robots' poses, in arrival order
+  /// At most this many reports wait; beyond, the oldest goes on as its poses stand.
+  static constexpr std::size_t kMaxWaitingReports = 10000;
 };
 
 }  // namespace propeml

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# ctest ros.node_interface, ros.bad_messages, ros.time_jump: writes a 30 s bag of the
-# bundled urban mission and its robots yaml, then runs the rostest NAME.test
-# (test_NAME.cpp; its own roscore on a free port).
-#   run.sh BUILD_DIR OUT_DIR [NAME]   (NAME: node_interface, the default, bad_messages or time_jump)
+# ctest ros.node_interface, ros.bad_messages, ros.time_jump, ros.online_scores: writes a
+# 30 s bag (online_scores: 40 s) of the bundled urban mission and its robots yaml, then
+# runs the rostest NAME.test (test_NAME.cpp; its own roscore on a free port).
+#   run.sh BUILD_DIR OUT_DIR [NAME]   (NAME: node_interface, the default, bad_messages, time_jump
+#                                      or online_scores)
 set -euo pipefail
 build=$1
 out=$2
@@ -15,9 +16,16 @@ set +u
 source "$build/devel/setup.bash"
 set -u
 export ROS_HOME="$out/ros_home"
-"$build/devel/lib/propeml/mission_to_bag" "$root/data/missions/urban_seed1" "$out/urban30.bag" \
-  --duration-s 30 --params "$out/urban30_robots.yaml" > "$out/mission_to_bag.log"
-robots=$out/urban30_robots.yaml
+window=30
+extra=()
+if [ "$name" = online_scores ]; then
+  window=40  # four online updates of 10 s
+  extra=(mine:="$root/data/missions/mine_seed1")
+fi
+bag=$out/urban$window.bag
+"$build/devel/lib/propeml/mission_to_bag" "$root/data/missions/urban_seed1" "$bag" \
+  --duration-s $window --params "$out/urban${window}_robots.yaml" > "$out/mission_to_bag.log"
+robots=$out/urban${window}_robots.yaml
 if [ "$name" = bad_messages ] || [ "$name" = time_jump ]; then
   # two more robots, placed by a PoseStamped and an Odometry topic (the bad poses go there)
   robots=$out/urban30_robots_bad_messages.yaml
@@ -32,8 +40,8 @@ fi
 rm -rf "$out/results"
 rostest --text --results-filename "$name.xml" --results-base-dir "$out/results" \
   "$root/test/ros/rostest/$name.test" \
-  bag:="$out/urban30.bag" robots_config:="$robots" \
-  mission:="$root/data/missions/urban_seed1" window_s:=30
+  bag:="$bag" robots_config:="$robots" \
+  mission:="$root/data/missions/urban_seed1" window_s:=$window "${extra[@]}"
 # rostest's exit code and catkin_test_results ignore skipped tests (a failed
 # fixture skips them all): every test must have run and passed. Every test:
 # as many results as the source declares (a binary that dies early, or a

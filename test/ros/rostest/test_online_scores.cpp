@@ -1,0 +1,185 @@
+// rostest of propeml_node's online learning (test/ros/rostest/online_scores.test,
+// ctest ros.online_scores; issue 9, 4): the node learns online as the core's
+// evaluator (onlineScore, `propeml_eval --online`) says it would. Starting
+// models are fitted by the core on the mine mission (its first train_s) and
+// handed to the node (~load_models); run.sh wrote the bag of the first
+// window_s of the urban mission (mission_to_bag), which `rosbag play --clock
+// --rate RATE` plays into the node under simulated time. Then every model's
+// whole-run online MAE from ~online_scores must be within 0.5 dB of
+// onlineScore's on the same slice of the mission from the same models, with
+// the node's update period; the node must have run the evaluator's updates
+// and made about as many samples. No sleeps: the test waits for the player to
+// exit and on ~online_scores' counters, with wall-time deadlines.
+#include <gtest/gtest.h>
+#include <propeml/GetOnlineScores.h>
+#include <propeml/LoadModels.h>
+#include <ros/callback_queue.h>
+#include <ros/ros.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <functional>
+#include <map>
+#include <sstream>
+#include <string>
+
+#include "propeml/evaluation.h"
+#include "propeml/mission.h"
+#include "propeml/model_store.h"
+#include "propeml/replay.h"
+#include "test_util.h"
+
+namespace propeml {
+namespace {
+
+std::string g_bag, g_urban, g_mine;
+double g_window_s = 40.0, g_train_s = 60.0, g_rate = 2.0, g_update_period_s = 10.0;
+
+/// Spins until `done()` or the wall-time deadline; false on timeout.
+bool waitFor(const std::function<bool()>& done, double timeout_s) {
+  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
+  while (ros::ok() && ros::WallTime::now() < end) {
+    // blocks until a message or service reply arrives (at most 10 ms), no sleep
+    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
+    if (done()) return true;
+  }
+  return done();
+}
+
+/// The events of a mission in [start, start + duration_s], as mission_to_bag --duration-s writes them.
+Mission slice(const Mission& m, double duration_s) {
+  const double t0 = m.startTime(), t1 = t0 + duration_s;
+  auto in = [&](double t) { return t >= t0 && t <= t1; };
+  Mission s = m;
+  for (auto& [id, poses] : s.poses) {
+    poses.erase(std::remove_if(poses.begin(), poses.end(), [&](const PoseSample& p) { return !in(p.t_s); }),
+                poses.end());
+  }
+  s.scans.erase(std::remove_if(s.scans.begin(), s.scans.end(), [&](const ScanRecord& r) { return !in(r.t_s); }),
+                s.scans.end());
+  s.rss.erase(std::remove_if(s.rss.begin(), s.rss.end(), [&](const RssRecord& r) { return !in(r.t_s); }),
+              s.rss.end());
+  return s;
+}
+
+/// A mission slice's samples, replayed by the core as the node makes them live.
+std::vector<Sample> replaySlice(const std::string& dir, double duration_s) {
+  auto m = loadMission(dir);
+  if (!m) throw std::runtime_error(m.error());
+  const Mission s = slice(m.value(), duration_s);
+  MissionReplay replay(s, MapParams(), FeatureParams(), ReplayParams());
+  return replay.runAll();
+}
+
+propeml::GetOnlineScores::Response scores() {
+  propeml::GetOnlineScores srv;
+  if (!ros::service::call("/propeml/online_scores", srv)) return {};
+  return srv.response;
+}
+
+TEST(OnlineScores, TheNodeLearnsOnlineAsTheEvaluatorSays) {
+  ASSERT_TRUE(ros::service::waitForService("/propeml/online_scores", ros::Duration(60.0)));
+  ASSERT_TRUE(ros::service::waitForService("/propeml/load_models", ros::Duration(60.0)));
+
+  // The starting models: fitted on the beginning of the mine mission, then
+  // read back from their files (as the node reads them).
+  const auto tmp = test::tempDir();
+  const std::string dir = tmp / "models";
+  {
+    const std::vector<Sample> train = replaySlice(g_mine, g_train_s);
+    ASSERT_GT(train.size(), 100u);
+    auto set = ModelSet::create(MlpParams(), UncertaintyParams());
+    ASSERT_TRUE(set) << set.error();
+    ASSERT_EQ(set.value().fit(train).error(), "");
+    ASSERT_EQ(saveModelSet(set.value(), dir).error(), "");
+  }
+  propeml::LoadModels load;
+  load.request.directory = dir;
+  ASSERT_TRUE(ros::service::call("/propeml/load_models", load));
+  ASSERT_TRUE(load.response.success) << load.response.message;
+
+  // The evaluator on the bag's slice of the urban mission, from the same models.
+  const std::vector<Sample> samples = replaySlice(g_urban, g_window_s);
+  auto evaluated = loadModelSet(dir, MlpParams(), UncertaintyParams());
+  ASSERT_TRUE(evaluated) << evaluated.error();
+  EvalParams ep;
+  ep.online_period_s = g_update_period_s;  // the node's learning/update_period_s (online_scores.test)
+  const std::map<std::string, Score> expected = onlineScore(evaluated.value(), samples, ep);
+  // its updates: boundaries passed with samples in their window
+  std::size_t updates = 0;
+  {
+    OnlineSchedule schedule(ep.online_period_s, ep.online_period_s);
+    for (std::size_t i = 0; i < samples.size(); ++i) {
+      if (!schedule.due(samples[i].t_s)) continue;
+      bool any = false;
+      for (std::size_t k = 0; k < i && !any; ++k) any = schedule.recent(samples[k].t_s);
+      updates += any ? 1 : 0;
+    }
+  }
+  ASSERT_GE(updates, 2u) << "the slice is too short for the test";
+  std::size_t measured = 0;
+  for (const Sample& s : samples) measured += s.augmented ? 0 : 1;
+
+  // Play the bag into the node at the rate, under simulated time.
+  std::uint64_t reports = 0;
+  {
+    rosbag::Bag bag(g_bag, rosbag::bagmode::Read);
+    for (const rosbag::MessageInstance& m : rosbag::View(bag)) reports += m.getDataType() == "propeml/RssMeasurement";
+  }
+  std::ostringstream cmd;
+  cmd << "rosbag play --clock --quiet --wait-for-subscribers --rate " << g_rate << " '" << g_bag << "'";
+  const ros::WallTime played_from = ros::WallTime::now();
+  ASSERT_EQ(std::system(cmd.str().c_str()), 0) << cmd.str();
+  const double played_s = (ros::WallTime::now() - played_from).toSec();
+
+  // Every report the player sent taken (a sample or dropped, counted), and
+  // every update due done.
+  propeml::GetOnlineScores::Response r;
+  ASSERT_TRUE(waitFor(
+      [&] {
+        r = scores();
+        return r.rss_received == reports && r.samples_measured + r.rss_dropped >= r.rss_received && r.updates_due == 0;
+      },
+      60.0))
+      << "reports " << r.rss_received << " of " << reports << ", samples " << r.samples_measured << ", dropped "
+      << r.rss_dropped << ", updates due " << r.updates_due;
+
+  std::ostringstream table;
+  table << "played " << reports << " reports in " << played_s << " s at rate " << g_rate << "; samples: node "
+        << r.samples_measured << " + " << r.samples_augmented << ", core " << measured << " + "
+        << samples.size() - measured << "; updates: node " << r.updates << ", core " << updates << "\n";
+  ASSERT_EQ(r.models.size(), expected.size());
+  ASSERT_EQ(r.mae_db.size(), r.models.size());
+  for (std::size_t i = 0; i < r.models.size(); ++i) {
+    const Score& e = expected.at(r.models[i]);
+    table << r.models[i] << ": node " << r.mae_db[i] << " dB, evaluator " << e.mae_db << " dB ("
+          << r.mae_db[i] - e.mae_db << ")\n";
+  }
+  std::cout << table.str();
+  EXPECT_EQ(r.updates, updates) << table.str();
+  // tf sampling vs the mission's poses may place a report near a pose gap differently (dropped by one, not the other)
+  EXPECT_NEAR(double(r.samples_measured), double(measured), 0.02 * double(measured)) << table.str();
+  for (std::size_t i = 0; i < r.models.size(); ++i) {
+    const Score& e = expected.at(r.models[i]);
+    EXPECT_NEAR(r.mae_db[i], e.mae_db, 0.5) << r.models[i] << "\n" << table.str();
+  }
+}
+
+}  // namespace
+}  // namespace propeml
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "propeml_online_scores_test");
+  ros::NodeHandle pnh("~");
+  pnh.getParam("bag", propeml::g_bag);
+  pnh.getParam("urban", propeml::g_urban);
+  pnh.getParam("mine", propeml::g_mine);
+  pnh.getParam("window_s", propeml::g_window_s);
+  pnh.getParam("train_s", propeml::g_train_s);
+  pnh.getParam("rate", propeml::g_rate);
+  pnh.getParam("update_period_s", propeml::g_update_period_s);
+  return RUN_ALL_TESTS();
+}
