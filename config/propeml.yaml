@@ -27,6 +27,8 @@ map:                        # the OctoMap (core: MapParams)
   surface_planes: true      # bool. A plane fitted to each voxel's hits: a line of sight is blocked only where it meets
                             #       the surface (antennas near floors, walls, ceilings). See docs/propem.md "Surfaces"
   surface_max_thickness_m: 0.06  # double [m], [0.005, 1]. Hits farther than this (RMS) from their plane: no surface, solid
+  integration_threads: 2    # int, [1, 2]. Threads of one scan's integration: 2 fits the surface planes beside the ray
+                            #       casting (the same map)
 
 features:                   # link features (core: FeatureParams)
   carrier_frequency_hz: 2.4e+9    # double [Hz], (1e6, 1e12). Write exponents with a sign (rosparam reads 2.4e9 as a string)

@@ -64,4 +64,10 @@ inline std::uint64_t keyId(const octomap::OcTreeKey& k) {
   return std::uint64_t{k[0]} | (std::uint64_t{k[1]} << 16) | (std::uint64_t{k[2]} << 32);
 }
 
+/// The key of a keyId().
+inline octomap::OcTreeKey keyOfId(std::uint64_t id) {
+  return octomap::OcTreeKey(static_cast<octomap::key_type>(id & 0xFFFF), static_cast<octomap::key_type>((id >> 16) & 0xFFFF),
+                            static_cast<octomap::key_type>((id >> 32) & 0xFFFF));
+}
+
 }  // namespace propeml

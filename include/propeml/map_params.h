@@ -45,6 +45,10 @@ struct MapParams {
   /// covers 3 cm LiDAR range noise; a corner of two walls in a 0.5 m voxel
   /// spreads ~0.1 m.
   double surface_max_thickness_m = 0.06;
+  /// Threads of one scan's integration, [1, 2]: with 2 the surface planes
+  /// are fitted on a second thread while the rays are cast (the same map
+  /// either way). 1 keeps the integration on the caller's thread.
+  int integration_threads = 2;
 
   /// Throws ParamError naming the key (`map.<field>`) and the value.
   void validate() const;
@@ -58,7 +62,7 @@ struct ScanStats {
   std::size_t dropped_nonfinite = 0;      ///< NaN / Inf points, dropped
   std::size_t dropped_out_of_bounds = 0;  ///< outside the addressable map, dropped
   std::size_t beyond_max_range = 0;       ///< rays truncated at max_range_m (free only)
-  std::size_t voxels_updated = 0;         ///< OcTree voxels updated (free + hit)
+  std::size_t voxels_updated = 0;         ///< voxels updated (free + hit), each once per scan
 };
 
 }  // namespace propeml

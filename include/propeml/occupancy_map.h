@@ -1,13 +1,16 @@
 #pragma once
 /// @file occupancy_map.h
-/// The PropEM occupancy map: an octomap::OcTree fed with registered LiDAR
-/// scans (log-odds Bayesian updates along each ray), plus a dense cache of the
-/// four voxel classes that line-of-sight queries read.
+/// The PropEM occupancy map: OctoMap's occupancy model fed with registered
+/// LiDAR scans (log-odds Bayesian updates along each ray, the same rays,
+/// updates and clamping as octomap::OcTree::insertPointCloud, voxel for
+/// voxel), kept in dense blocks (block_grid.h) instead of an OcTree, plus
+/// a dense cache of the four voxel classes that line-of-sight queries read.
+/// toOcTree() / writeBinary() give the OcTree for OctoMap's tools.
 ///
 /// Concurrency (the node integrates scans and answers link queries at once):
 /// - `insertScan()` / `setVoxel()` / `clear()` are serialised by a writer
 ///   mutex. The expensive part (ray casting and the OcTree update) runs without
-///   blocking readers: readers never touch the OcTree.
+///   blocking readers: readers never touch the log-odds.
 /// - The voxel-class cache is guarded by a reader/writer lock. A writer takes
 ///   it exclusively only to apply the voxels its scan changed (O(changed
 ///   voxels), well under a millisecond for a 16k-point scan); a `MapReadView`
@@ -38,6 +41,7 @@
 #include <utility>
 #include <vector>
 
+#include "propeml/block_grid.h"
 #include "propeml/class_grid.h"
 #include "propeml/expected.h"
 #include "propeml/key_coder.h"
@@ -104,9 +108,18 @@ class OccupancyMap {
   /// the view: MapReadView::knownBounds()).
   Eigen::AlignedBox3d knownBounds() const { return read().knownBounds(); }
 
-  /// Writes the OcTree as an OctoMap binary file (.bt, for octovis); fails
+  /// Writes the map as an OctoMap binary file (.bt, for octovis); fails
   /// with "<path>: cannot write the OctoMap binary file".
   Expected<void> writeBinary(const std::string& path) const;
+
+  /// The map as an OcTree (the same leaf log-odds as OcTree::insertPointCloud
+  /// of the same scans would give, pruned), for callers that need OctoMap
+  /// itself: export, benchmarks, tests. Built on each call (O(known voxels)),
+  /// under the write mutex: it waits for a scan being integrated.
+  std::unique_ptr<octomap::OcTree> toOcTree() const;
+
+  /// Log-odds of voxel k (NaN if never observed), for diagnostics and tests.
+  float logOddsOf(const octomap::OcTreeKey& k) const;
 
   /// Class of a log-odds value under this map's thresholds.
   VoxelClass classify(float log_odds) const {
@@ -115,15 +128,15 @@ class OccupancyMap {
     return VoxelClass::kMaybeOccupied;
   }
 
-  /// The underlying tree, for callers that need OctoMap itself (benchmarks,
-  /// export). Only safe while no other thread writes to this map.
-  const octomap::OcTree& tree() const { return *tree_; }
-
  private:
   struct Update {
     octomap::OcTreeKey key;
     VoxelClass cls;
   };
+  /// This scan's hits into hit_stats_, then the planes they give
+  /// (plane_updates_, plane_removals_). Reads no log-odds: may run beside
+  /// the ray casting (writers only).
+  void fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
   /// A neighbour's plane that the hits h of voxel k lie on (writers only).
   std::optional<SurfacePlane> extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h) const;
 
@@ -132,19 +145,36 @@ class OccupancyMap {
   float free_log_odds_;
   float occupied_log_odds_;
 
-  mutable std::mutex write_mutex_;  // serialises writers; guards tree_
-  std::unique_ptr<octomap::OcTree> tree_;
-  octomap::KeySet free_keys_, hit_keys_, end_keys_;  // reused between scans
-  std::vector<Update> updates_;
-  octomap::Pointcloud cloud_;
-  std::unordered_map<std::uint64_t, HitStats> hit_stats_;  // guarded by write_mutex_
+  /// The update of a voxel's log-odds by one hit (delta > 0) or miss, as
+  /// OccupancyOcTreeBase::updateNode: unknown starts at 0; no change once
+  /// clamped in that direction; clamped to [clamp_min_, clamp_max_].
+  float updated(float log_odds, float delta) const {
+    if (log_odds != log_odds) log_odds = 0.0f;  // NaN: a new voxel
+    if (delta >= 0 ? log_odds >= clamp_max_ : log_odds <= clamp_min_) return log_odds;
+    log_odds += delta;
+    if (log_odds < clamp_min_) return clamp_min_;
+    if (log_odds > clamp_max_) return clamp_max_;
+    return log_odds;
+  }
+  /// Applies one update to voxel v (key k): new log-odds, and the class
+  /// change (if any) queued for the class cache.
+  void apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta);
+
+  float clamp_min_, clamp_max_, hit_log_odds_, miss_log_odds_;
+
+  mutable std::mutex write_mutex_;  // serialises writers; guards log_odds_ and what follows
+  BlockGrid<LogOddsVoxel> log_odds_;
+  std::vector<Update> updates_;              // this scan's class changes
+  std::vector<octomap::point3d> ray_ends_;   // this scan's rays (their end voxels are not free-updated)
+  octomap::KeySet far_keys_;                 // one_ray_per_end_voxel: end voxels of this scan's rays beyond max range
+  BlockGrid<SurfaceVoxel> surfaces_;  // guarded by write_mutex_, as what follows
+  std::vector<HitStats> hit_stats_;   // SurfaceVoxel::hits - 1 indexes it
   std::uint64_t scan_count_ = 0;
-  /// Voxels hit by this scan: id, key and their sums (unordered_map
-  /// elements stay put while the map grows, so the pointers stay valid).
+  /// Voxels hit by this scan: id, key and the index of their sums.
   struct Touched {
     std::uint64_t id;
     octomap::OcTreeKey key;
-    const HitStats* hits;
+    std::uint32_t hits;
   };
   std::vector<Touched> touched_;
   std::vector<std::pair<std::uint64_t, SurfacePlane>> plane_updates_;

@@ -103,6 +103,8 @@ const ParamTable<MapParams>& paramTable<MapParams>() {
        ""},
       {"surface_max_thickness_m", &P::surface_max_thickness_m, R::closed(0.005, 1.0), "m",
        "Hits farther than this (RMS) from their fitted plane are no surface: the voxel stays solid", ""},
+      {"integration_threads", &P::integration_threads, R::closed(1, 2), "",
+       "Threads of one scan's integration: 2 fits the surface planes beside the ray casting (the same map)", ""},
   };
   return t;
 }

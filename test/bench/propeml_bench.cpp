@@ -127,6 +127,12 @@ const propeml::OccupancyMap& driftMap(bool surface_planes) {
   return *map;
 }
 
+/// The drift map as an OcTree (built once): the plain OctoMap baseline.
+const octomap::OcTree& driftTree() {
+  static const std::unique_ptr<octomap::OcTree> tree = driftMap(false).toOcTree();
+  return *tree;
+}
+
 struct Link {
   Eigen::Vector3d tx, rx;
 };
@@ -200,7 +206,7 @@ void BM_LosCounts_Propeml(benchmark::State& state) {
     octomap::KeyRay ray;
     auto view = map.read();
     for (const Link& l : ls) {
-      if (!(countsPropeml(view, l) == countsOctoMap(map, map.tree(), ray, l))) {
+      if (!(countsPropeml(view, l) == countsOctoMap(map, driftTree(), ray, l))) {
         state.SkipWithError("class counts differ from computeRayKeys + search");
         return;
       }
@@ -215,7 +221,7 @@ void BM_LosCounts_OctoMap(benchmark::State& state) {
   octomap::KeyRay ray;
   std::size_t i = 0;
   for (auto _ : state) {
-    Counts n = countsOctoMap(map, map.tree(), ray, ls[i++ % ls.size()]);
+    Counts n = countsOctoMap(map, driftTree(), ray, ls[i++ % ls.size()]);
     benchmark::DoNotOptimize(n);
   }
   state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);

@@ -95,6 +95,122 @@ TEST(OccupancyMap, OneRayMarksFreeThenOccupied) {
   EXPECT_EQ(map.classAt({5.1, 0.1, 0.1}), VoxelClass::kFree);
 }
 
+// The map keeps OctoMap's occupancy model in its own blocks: after the same
+// scans, every voxel has exactly the log-odds OcTree::insertPointCloud gives
+// (the same rays, the same once-per-scan updates, the same clamping), at
+// both resolutions, with rays beyond max range and voxels clamped by
+// repeated scans, and it knows no voxel the tree does not.
+TEST(OccupancyMap, LogOddsEqualInsertPointCloudVoxelForVoxel) {
+  for (double res : {0.5, 0.2}) {
+    MapParams p;
+    p.resolution_m = res;
+    p.max_range_m = 12.0;  // the L tunnel is longer: many rays are cut at max range
+    OccupancyMap map(p);
+    octomap::OcTree tree(res);
+    tree.setProbHit(p.prob_hit);
+    tree.setProbMiss(p.prob_miss);
+    tree.setClampingThresMin(p.clamping_min);
+    tree.setClampingThresMax(p.clamping_max);
+    const BoxWorld world = straightAndLTunnel();
+    LidarModel lidar;
+    lidar.azimuth_steps = 256;
+    lidar.range_noise_m = 0.03;
+    std::uint64_t seed = 11;
+    std::size_t beyond = 0;
+    const std::vector<Eigen::Vector3d> route = straightAndLTunnelRoute(3.0);
+    for (int pass = 0; pass < 2; ++pass) {  // the second pass clamps many voxels
+      for (const Eigen::Vector3d& o : route) {
+        const std::vector<Eigen::Vector3f> scan = simulateScan(world, o, lidar, seed++);
+        const auto st = map.insertScan(o, scan);
+        ASSERT_TRUE(st) << st.error();
+        beyond += st->beyond_max_range;
+        octomap::Pointcloud pc;
+        for (const auto& q : scan) pc.push_back(q.x(), q.y(), q.z());
+        tree.insertPointCloud(pc, octomap::point3d(float(o.x()), float(o.y()), float(o.z())), p.max_range_m);
+      }
+    }
+    EXPECT_GT(beyond, 1000u);
+    std::size_t voxels = 0, clamped = 0;
+    const int depth = int(tree.getTreeDepth());
+    for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
+      const int span = 1 << (depth - int(it.getDepth()));
+      const octomap::OcTreeKey base = it.getIndexKey();
+      for (int dx = 0; dx < span; ++dx) {
+        for (int dy = 0; dy < span; ++dy) {
+          for (int dz = 0; dz < span; ++dz) {
+            const octomap::OcTreeKey k(base[0] + dx, base[1] + dy, base[2] + dz);
+            ASSERT_EQ(map.logOddsOf(k), it->getLogOdds()) << "resolution " << res;
+            if (it->getLogOdds() <= tree.getClampingThresMinLog()) ++clamped;
+            ++voxels;
+          }
+        }
+      }
+    }
+    EXPECT_EQ(voxels, map.numKnownVoxels()) << "resolution " << res;
+    EXPECT_GT(clamped, voxels / 4) << "resolution " << res;
+    // And toOcTree() gives the same voxels back (the export path).
+    const std::unique_ptr<octomap::OcTree> exported = map.toOcTree();
+    std::size_t exported_voxels = 0;
+    for (auto it = exported->begin_leafs(), end = exported->end_leafs(); it != end; ++it) {
+      const int span = 1 << (depth - int(it.getDepth()));
+      const octomap::OcTreeKey base = it.getIndexKey();
+      for (int dx = 0; dx < span; ++dx) {
+        for (int dy = 0; dy < span; ++dy) {
+          for (int dz = 0; dz < span; ++dz) {
+            const octomap::OcTreeNode* n = tree.search(octomap::OcTreeKey(base[0] + dx, base[1] + dy, base[2] + dz));
+            ASSERT_NE(n, nullptr);
+            ASSERT_EQ(n->getLogOdds(), it->getLogOdds());
+            ++exported_voxels;
+          }
+        }
+      }
+    }
+    EXPECT_EQ(exported_voxels, voxels);
+  }
+}
+
+// With two integration threads the surface planes are fitted beside the ray
+// casting: the map (log-odds, classes, planes, hit sums) is the same as with one.
+TEST(OccupancyMap, TwoIntegrationThreadsGiveTheSameMapAsOne) {
+  MapParams one_p, two_p;
+  one_p.integration_threads = 1;
+  two_p.integration_threads = 2;
+  OccupancyMap one(one_p), two(two_p);
+  const BoxWorld world = straightAndLTunnel();
+  LidarModel lidar;
+  lidar.range_noise_m = 0.03;
+  std::uint64_t seed = 5;
+  for (const Eigen::Vector3d& o : straightAndLTunnelRoute(3.0)) {
+    const std::vector<Eigen::Vector3f> scan = simulateScan(world, o, lidar, seed++);
+    const auto a = one.insertScan(o, scan), b = two.insertScan(o, scan);
+    ASSERT_TRUE(a && b);
+    EXPECT_EQ(a->voxels_updated, b->voxels_updated);
+  }
+  ASSERT_GT(one.numSurfacePlanes(), 100u);
+  EXPECT_EQ(one.numSurfacePlanes(), two.numSurfacePlanes());
+  ASSERT_EQ(one.numKnownVoxels(), two.numKnownVoxels());
+  const std::unique_ptr<octomap::OcTree> tree = one.toOcTree();
+  MapReadView va = one.read();
+  MapReadView vb = two.read();
+  std::size_t planes = 0;
+  for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
+    if (it.getDepth() != tree->getTreeDepth()) continue;  // pruned (free) blocks: no hits, no planes
+    const octomap::OcTreeKey k = it.getKey();
+    ASSERT_EQ(one.logOddsOf(k), two.logOddsOf(k));
+    ASSERT_EQ(va.classAt(k), vb.classAt(k));
+    const SurfacePlane* pa = va.surfaceOf(k);
+    const SurfacePlane* pb = vb.surfaceOf(k);
+    ASSERT_EQ(pa == nullptr, pb == nullptr);
+    if (pa) {
+      ++planes;
+      EXPECT_EQ(pa->normal, pb->normal);
+      EXPECT_EQ(pa->offset_m, pb->offset_m);
+    }
+    EXPECT_EQ(one.hitStatsOf(k).n, two.hitStatsOf(k).n);
+  }
+  EXPECT_GT(planes, 100u);
+}
+
 TEST(OccupancyMap, NanAndInfPointsAreDroppedAndCounted) {
   OccupancyMap map;
   const Eigen::Vector3d o(0.1, 0.1, 0.1);
@@ -196,8 +312,8 @@ OccupancyMap& tunnelMap(double resolution) {
   return *m;
 }
 
-VoxelClass treeClass(const OccupancyMap& map, const octomap::OcTreeKey& k) {
-  const octomap::OcTreeNode* n = map.tree().search(k);
+VoxelClass treeClass(const OccupancyMap& map, const octomap::OcTree& tree, const octomap::OcTreeKey& k) {
+  const octomap::OcTreeNode* n = tree.search(k);
   return n ? map.classify(n->getLogOdds()) : VoxelClass::kUnknown;
 }
 
@@ -209,9 +325,10 @@ TEST(OccupancyMap, CacheAgreesWithTreeEverywhere) {
     MapReadView view = map.read();
     // Every voxel of the tree (pruned nodes expanded) has the same class in the cache.
     std::size_t tree_voxels = 0;
-    for (auto it = map.tree().begin_leafs(), end = map.tree().end_leafs(); it != end; ++it) {
+    const std::unique_ptr<octomap::OcTree> tree = map.toOcTree();
+    for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
       const VoxelClass expected = map.classify(it->getLogOdds());
-      const int span = 1 << (map.tree().getTreeDepth() - it.getDepth());
+      const int span = 1 << (tree->getTreeDepth() - it.getDepth());
       const octomap::OcTreeKey base = it.getIndexKey();
       for (int dx = 0; dx < span; ++dx) {
         for (int dy = 0; dy < span; ++dy) {
@@ -233,6 +350,7 @@ TEST(OccupancyMap, CacheAgreesWithTreeEverywhere) {
 
 TEST(OccupancyMap, TraversalVisitsTheSameVoxelsAsComputeRayKeys) {
   const OccupancyMap& map = tunnelMap(0.5);
+  const std::unique_ptr<octomap::OcTree> tree = map.toOcTree();
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> x(-5, 65), y(-5, 45), z(-1, 4);
   octomap::KeyRay ray;
@@ -241,9 +359,9 @@ TEST(OccupancyMap, TraversalVisitsTheSameVoxelsAsComputeRayKeys) {
     const Eigen::Vector3d a(x(rng), y(rng), z(rng));
     const Eigen::Vector3d b = i % 3 == 0 ? Eigen::Vector3d(a.x() + 0.3, a.y(), a.z()) : Eigen::Vector3d(x(rng), y(rng), z(rng));
     const octomap::point3d oa(float(a.x()), float(a.y()), float(a.z())), ob(float(b.x()), float(b.y()), float(b.z()));
-    ASSERT_TRUE(map.tree().computeRayKeys(oa, ob, ray));
+    ASSERT_TRUE(tree->computeRayKeys(oa, ob, ray));
     std::vector<octomap::OcTreeKey> expected(ray.begin(), ray.end());
-    expected.push_back(map.tree().coordToKey(ob));  // computeRayKeys leaves out the end voxel
+    expected.push_back(tree->coordToKey(ob));  // computeRayKeys leaves out the end voxel
     std::vector<octomap::OcTreeKey> got;
     std::vector<VoxelClass> got_cls;
     double total = 0.0;
@@ -259,7 +377,7 @@ TEST(OccupancyMap, TraversalVisitsTheSameVoxelsAsComputeRayKeys) {
       return true;
     }));
     ASSERT_EQ(got, expected) << "segment " << i;
-    for (std::size_t j = 0; j < got.size(); ++j) ASSERT_EQ(got_cls[j], treeClass(map, got[j]));
+    for (std::size_t j = 0; j < got.size(); ++j) ASSERT_EQ(got_cls[j], treeClass(map, *tree, got[j]));
     EXPECT_NEAR(total, (b - a).norm(), 1e-4);
     ++compared;
   }
@@ -537,8 +655,9 @@ TEST(OccupancyMap, OneRayPerEndVoxelKeepsEveryHitAndASubsetOfTheFreeVoxels) {
   // map's known voxels found there must be all it knows.
   std::size_t occupied = 0, free_exact = 0, free_merged = 0, merged_known = 0;
   MapReadView ve = exact.read(), vm = merged.read();
-  const int depth = exact.tree().getTreeDepth();
-  for (auto it = exact.tree().begin_leafs(), end = exact.tree().end_leafs(); it != end; ++it) {
+  const std::unique_ptr<octomap::OcTree> exact_tree = exact.toOcTree();
+  const int depth = exact_tree->getTreeDepth();
+  for (auto it = exact_tree->begin_leafs(), end = exact_tree->end_leafs(); it != end; ++it) {
     const int span = 1 << (depth - int(it.getDepth()));
     const octomap::OcTreeKey base = it.getIndexKey();
     for (int dx = 0; dx < span; ++dx) {
