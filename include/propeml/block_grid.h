@@ -41,6 +41,8 @@ class BlockGrid {
   }
   /// The block holding k, or nullptr.
   const Block* findBlock(const octomap::OcTreeKey& k) const { return find(blockId(k)); }
+  /// The block of a blockId(), or nullptr.
+  const Block* findBlockById(std::uint64_t id) const { return find(id); }
   /// Voxel k (created with its block if missing).
   Voxel& at(const octomap::OcTreeKey& k) { return blockOf(k)[localIndex(k)]; }
   /// Voxel k, or Voxel{} if its block does not exist.
