@@ -4,8 +4,10 @@
 /// computed from the occupancy map. See docs/propem.md for the definitions.
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "propeml/expected.h"
@@ -91,9 +93,60 @@ struct LinkFeatureSet {
 std::vector<std::string> linkFeatureNames();
 std::vector<double> linkFeatureValues(const LinkFeatureSet& f);
 
+/// One link of a batch: tx -> rx, map frame [m].
+struct LinkQuery {
+  Eigen::Vector3d tx = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rx = Eigen::Vector3d::Zero();
+};
+
+/// Parameters of LinkFeatureExtractor::computeBatch.
+struct LinkBatchParams {
+  /// Threads computing the batch (the calling thread is one of them), [1, 64].
+  /// No more threads than links / 16 are started.
+  int threads = 1;
+
+  /// Throws ParamError naming the key (`link_batch.threads`) and the value.
+  void validate() const;
+};
+
 /// Computes link features against an occupancy map.
+///
+/// Speed (the sweep): compute() searches the Fresnel zone of a sample only
+/// as far as could still change the result: a sample whose obstacle, if
+/// any, lies beyond the clearance that would beat the worst v found so far
+/// is not searched further, samples inside an obstacle (v >= 0) are taken
+/// first, and clear samples are skipped once one inside has v > 0. Every
+/// search is a prefix of the same traversal as computeReference()'s, so the
+/// features are the same numbers (tested). A BatchCache adds the antennas'
+/// floor heights, kept per position for the life of one read view (links
+/// from one radio search its floor once).
 class LinkFeatureExtractor {
  public:
+  /// Per-thread scratch of a batch of links read under ONE read view: the
+  /// floor height below each antenna position seen (keyed by its exact
+  /// coordinates). Valid only for the view it was used with: clear() it (or
+  /// drop it) when that view is released, since the map may change after.
+  class BatchCache {
+   public:
+    void clear() { floors_.clear(); }
+    std::size_t size() const { return floors_.size(); }
+
+   private:
+    friend class LinkFeatureExtractor;
+    struct PointKey {
+      std::uint64_t x, y, z;
+      bool operator==(const PointKey& o) const { return x == o.x && y == o.y && z == o.z; }
+    };
+    struct PointHash {
+      std::size_t operator()(const PointKey& k) const {
+        return std::size_t((k.x * 0x9E3779B97F4A7C15ull) ^ (k.y * 0xC2B2AE3D27D4EB4Full) ^
+                           (k.z * 0x165667B19E3779F9ull));
+      }
+    };
+    std::unordered_map<PointKey, std::optional<double>, PointHash> floors_;
+    std::vector<unsigned char> inside_;  ///< sweep scratch: sample i inside an obstacle
+  };
+
   /// Throws ParamError if `params` is invalid.
   explicit LinkFeatureExtractor(const FeatureParams& params = FeatureParams());
 
@@ -109,14 +162,43 @@ class LinkFeatureExtractor {
 
   /// The same, on a view the caller already holds (batches of links).
   Expected<LinkFeatureSet> compute(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx) const;
+  /// The same with a batch cache (that was only ever used with `view`).
+  Expected<LinkFeatureSet> compute(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                                   BatchCache& cache) const;
+
+  /// Features of every link of `links` (result i for links[i]: compute() of
+  /// it, errors included), all read under ONE read view taken here, on
+  /// `params.threads` threads (each with a share() of the view and its own
+  /// BatchCache). The view's shared lock is held for the whole batch, so a
+  /// scan integration waits for it: keep batches short (tens of ms) when
+  /// scans are coming in. Throws ParamError if `params` is invalid;
+  /// rethrows what a thread threw (std::bad_alloc).
+  std::vector<Expected<LinkFeatureSet>> computeBatch(const OccupancyMap& map, const std::vector<LinkQuery>& links,
+                                                     const LinkBatchParams& params = LinkBatchParams()) const;
+  /// The same on the calling thread, on a view the caller holds.
+  std::vector<Expected<LinkFeatureSet>> computeBatch(MapReadView& view, const std::vector<LinkQuery>& links) const;
+
+  /// The straightforward extraction: every sample of the sweep searched over
+  /// its whole Fresnel radius (or max_edge_search_m), in order, no cache.
+  /// The definition the fast paths are tested against and the benchmarks'
+  /// baseline; the same errors as compute().
+  Expected<LinkFeatureSet> computeReference(MapReadView& view, const Eigen::Vector3d& tx,
+                                            const Eigen::Vector3d& rx) const;
 
  private:
+  Expected<LinkFeatureSet> computeImpl(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                                       BatchCache* cache, bool reference) const;
   void lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                    LinkFeatureSet& f) const;
   void reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                  LinkFeatureSet& f) const;
+                  LinkFeatureSet& f, BatchCache* cache) const;
   void diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                    LinkFeatureSet& f) const;
+  /// The pruned sweep (same result as diffraction()).
+  void diffractionPruned(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                         LinkFeatureSet& f, std::vector<unsigned char>& inside) const;
+  /// heightAboveFloor through the cache.
+  std::optional<double> cachedHeight(MapReadView& view, const Eigen::Vector3d& p, BatchCache* cache) const;
   /// Height above the first occupied voxel below p (at least
   /// min_antenna_height_m); none if no floor within floor_search_m.
   std::optional<double> heightAboveFloor(MapReadView& view, const Eigen::Vector3d& p) const;

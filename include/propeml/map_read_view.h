@@ -90,6 +90,12 @@ class MapReadView {
   /// Key arithmetic of this map (addressable range, key of a point, centre).
   const KeyCoder& keys() const { return coder_; }
 
+  /// A view of the same map state for another thread of one batch
+  /// (LinkFeatureExtractor::computeBatch): its own lookup cursor, no lock of
+  /// its own. It borrows this view's shared lock, so it is valid only while
+  /// this view lives; destroy it first. Each thread uses its own.
+  MapReadView share() const { return MapReadView(*grid_, coder_, planes_); }
+
   /// Number of known (observed) voxels, as this view sees the map.
   std::size_t numKnownVoxels() const { return grid_->numKnown(); }
   /// Key bounds (inclusive) of the known voxels as this view sees the map;
@@ -115,11 +121,14 @@ class MapReadView {
   using PlaneMap = std::unordered_map<std::uint64_t, SurfacePlane>;
   MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
       : lock_(m), cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
+  /// share(): no lock (the parent view's is held).
+  MapReadView(const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
+      : cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
   /// Signed distance of from + t dir from the plane of voxel k.
   double signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
                         const Eigen::Vector3d& dir, double t) const;
 
-  std::shared_lock<WriterPreferringMutex> lock_;
+  std::shared_lock<WriterPreferringMutex> lock_;  ///< empty for a share()d view
   ClassGrid::Cursor cursor_;
   const ClassGrid* grid_;
   KeyCoder coder_;

@@ -72,8 +72,11 @@ class MissionReplay {
                 const ReplayParams& replay_params = ReplayParams());
 
   /// Processes every event in time order (at equal times: scans, then RSS
-  /// rows, then augmentation) and calls `on_sample` for each sample as it is
-  /// made, in time order.
+  /// rows, then augmentation) and calls `on_sample` for each sample, in time
+  /// order. The samples made between two scans are featurised together
+  /// (LinkFeatureExtractor::computeBatch, one read view) and handed to
+  /// `on_sample` before the next scan is integrated: the features are those
+  /// of the map at the time each sample was made.
   ReplayStats run(const std::function<void(const Sample&)>& on_sample);
 
   /// Convenience: run() collecting the samples.

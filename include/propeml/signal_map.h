@@ -10,7 +10,9 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <cstdint>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "propeml/expected.h"
@@ -87,11 +89,54 @@ struct SignalMap {
   std::size_t candidate_cells = 0;  ///< cells found before the max_cells bound
   bool truncated = false;           ///< candidate_cells > max_cells
   double compute_s = 0.0;           ///< wall time of computeSignalMap [s]
+  /// With a SignalMapCache: (cell, radio) links whose features were reused
+  /// from the previous refresh (counted in `links` too: they are predicted).
+  std::size_t links_reused = 0;
+  /// With a SignalMapCache: map blocks (16^3 voxels) whose classes or surface
+  /// planes changed since the previous refresh.
+  std::size_t blocks_changed = 0;
   /// computeSignalMap had a radio graph: the cells' p_connected, first_radio, hops are set.
   bool has_connectivity = false;
   /// Cells below this p_connected count as not connected (drawn faint and
   /// hatched; the node sets relay_advice.p_min), [0, 1].
   double p_min = 0.8;
+};
+
+/// What a refresh of the signal map keeps for the next one (incremental
+/// refresh, computeSignalMap's `cache`): a fingerprint of every block of
+/// 16^3 voxels (their classes and surface planes, taken in the sweep that
+/// finds the cells), and the features of every (cell, radio) link. The
+/// next refresh computes the features only of the links that are new (a
+/// new cell position or a radio at a new position) or whose reach (the
+/// segment widened by everything the extractor reads: the Fresnel search,
+/// max_edge_search_m, floor_search_m, plus two voxels) meets a block whose
+/// fingerprint changed; every link is predicted again (the model may have
+/// changed). The result equals that of a refresh without the cache (tested),
+/// except that a change made and undone while a refresh runs may go
+/// unnoticed until the link's reach changes again. Different feature or
+/// cell parameters, or another map resolution, start afresh.
+/// Memory: one LinkFeatureSet (~150 bytes) per link kept.
+/// One cache per signal map; not thread-safe (one refresh at a time).
+class SignalMapCache {
+ public:
+  void clear() { data = Data(); }
+  bool empty() const { return !data.valid; }
+  /// Links whose features are kept.
+  std::size_t links() const { return data.features.size(); }
+
+  /// Internal: read and written by computeSignalMap only.
+  struct Data {
+    bool valid = false;
+    FeatureParams features_params;
+    SignalMapParams cell_params;
+    double map_resolution_m = 0.0;
+    std::unordered_map<std::uint64_t, std::uint64_t> blocks;  ///< block id -> fingerprint
+    std::vector<Eigen::Vector3d> cells;
+    std::vector<Eigen::Vector3d> radios;       ///< radio positions (the features do not depend on the power)
+    std::vector<LinkFeatureSet> features;      ///< cells.size() x radios.size(), a row per cell
+    std::vector<unsigned char> features_ok;    ///< the extractor gave features (else the link was skipped)
+  };
+  Data data;
 };
 
 /// Candidate receiver positions over the explored free space. For each known
@@ -131,10 +176,14 @@ Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, c
 /// each cell also gets its connection to a base from the links it has
 /// predicted anyway: p_connected, first_radio, hops (connectCell over the
 /// radios' vertices), at no further prediction; has_connectivity is set.
+/// With `cache` (kept by the caller from one refresh to the next, see
+/// SignalMapCache): an incremental refresh, the same result; the cache is
+/// updated to this refresh (cleared on an error).
 /// Errors: invalid params, no radio, a non-finite radio position or power.
 Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
-                                     const SignalMapParams& p, const RadioGraph* graph = nullptr);
+                                     const SignalMapParams& p, const RadioGraph* graph = nullptr,
+                                     SignalMapCache* cache = nullptr);
 
 /// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link`
 /// (connected: 0/1; p_link to 4 decimals), with connectivity

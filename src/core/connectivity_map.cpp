@@ -3,14 +3,17 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
+#include <vector>
 
 namespace propeml {
 
-Expected<RadioEdge> predictEdge(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
-                                const PathLossModel& model, const RadioVertex& a, const RadioVertex& b,
-                                double threshold_dbm) {
+namespace {
+
+/// predictEdge from the link's features.
+Expected<RadioEdge> edgeFrom(const Expected<LinkFeatureSet>& f, const PathLossModel& model, const RadioVertex& a,
+                             const RadioVertex& b, double threshold_dbm) {
   using R = Expected<RadioEdge>;
-  auto f = extractor.compute(map, a.position_m, b.position_m);
   if (!f) return R::failure(f.error());
   const Prediction d = model.predictDistribution(f.value());
   if (!std::isfinite(d.mean_db)) return R::failure("the model's prediction is not finite");
@@ -20,6 +23,14 @@ Expected<RadioEdge> predictEdge(const OccupancyMap& map, const LinkFeatureExtrac
   e.std_db = d.std_db > 0.0 && std::isfinite(d.std_db) ? d.std_db : 1e-3;
   e.p_link = d.linkProbability(weaker, threshold_dbm);
   return e;
+}
+
+}  // namespace
+
+Expected<RadioEdge> predictEdge(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                const PathLossModel& model, const RadioVertex& a, const RadioVertex& b,
+                                double threshold_dbm) {
+  return edgeFrom(extractor.compute(map, a.position_m, b.position_m), model, a, b, threshold_dbm);
 }
 
 Expected<RadioGraph> predictRadioGraph(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
@@ -34,18 +45,26 @@ Expected<RadioGraph> predictRadioGraph(const OccupancyMap& map, const LinkFeatur
   }
   const std::size_t n = vertices.size();
   // every pair with a static end: predicted if it can be, else a placeholder a measurement may fill
-  std::vector<RadioEdge> edges;
-  std::vector<bool> predicted;
+  std::vector<std::pair<std::size_t, std::size_t>> pairs;
+  std::vector<LinkQuery> links;
   for (std::size_t a = 0; a < n; ++a) {
     for (std::size_t b = a + 1; b < n; ++b) {
       if (vertices[a].kind == RadioVertexKind::kRobot && vertices[b].kind == RadioVertexKind::kRobot) continue;
-      auto e = predictEdge(map, extractor, model, vertices[a], vertices[b], params.connectivity_threshold_dbm);
-      RadioEdge edge = e ? e.value() : RadioEdge();
-      edge.a = a;
-      edge.b = b;
-      edges.push_back(edge);
-      predicted.push_back(e.ok());
+      pairs.emplace_back(a, b);
+      links.push_back({vertices[a].position_m, vertices[b].position_m});
     }
+  }
+  const std::vector<Expected<LinkFeatureSet>> features = extractor.computeBatch(map, links);  // one read view
+  std::vector<RadioEdge> edges;
+  std::vector<bool> predicted;
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const auto [a, b] = pairs[i];
+    auto e = edgeFrom(features[i], model, vertices[a], vertices[b], params.connectivity_threshold_dbm);
+    RadioEdge edge = e ? e.value() : RadioEdge();
+    edge.a = a;
+    edge.b = b;
+    edges.push_back(edge);
+    predicted.push_back(e.ok());
   }
   combineWithMeasurements(edges, vertices, measurements, now_s, params);
   std::vector<RadioEdge> kept;
@@ -63,12 +82,14 @@ Expected<PositionConnectivity> connectPosition(const OccupancyMap& map, const Li
   const std::size_t n = graph.vertices.size();
   const double nan = std::numeric_limits<double>::quiet_NaN();
   std::vector<double> p(n, nan), rss(n, -std::numeric_limits<double>::infinity());
+  MapReadView view = map.read();  // one view and cache for the links to every vertex
+  LinkFeatureExtractor::BatchCache cache;
   for (std::size_t i = 0; i < n; ++i) {
     const RadioVertex& v = graph.vertices[i];
     if (v.kind == RadioVertexKind::kRobot || i >= graph.connectivity.size() || !graph.connectivity[i].connected()) {
       continue;
     }
-    auto f = extractor.compute(map, v.position_m, position);
+    auto f = extractor.compute(view, v.position_m, position, cache);
     if (!f) continue;
     const Prediction d = model.predictDistribution(f.value());
     if (!std::isfinite(d.mean_db)) continue;

@@ -3,9 +3,14 @@
 #include "propeml/param_table.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstring>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
 #include "propeml/radio.h"
 
@@ -14,6 +19,34 @@ namespace propeml {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+
+/// True unless no voxel of the key box around the segment a -> b (widened
+/// by `margin_m`, plus the float rounding of far coordinates, on every axis)
+/// is occupied: a traversal of that segment (float ends, so a little off
+/// the double segment) visits no voxel outside it. Not addressable, or a box
+/// of more than 12 voxels: true (the caller traverses).
+bool mayMeetOccupied(MapReadView& view, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double margin_m) {
+  const Eigen::Vector3d m =
+      Eigen::Vector3d::Constant(margin_m + 1e-6 * std::max(a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff()));
+  const std::optional<octomap::OcTreeKey> lo = view.keys().keyOf(a.cwiseMin(b) - m);
+  const std::optional<octomap::OcTreeKey> hi = view.keys().keyOf(a.cwiseMax(b) + m);
+  if (!lo || !hi) return true;
+  // a box much bigger than the voxels a traversal visits (a diagonal segment) costs more than it saves
+  const long volume = (long((*hi)[0]) - (*lo)[0] + 1) * (long((*hi)[1]) - (*lo)[1] + 1) * (long((*hi)[2]) - (*lo)[2] + 1);
+  if (volume > 12) return true;
+  octomap::OcTreeKey k;
+  for (int x = (*lo)[0]; x <= int((*hi)[0]); ++x) {
+    k[0] = static_cast<octomap::key_type>(x);
+    for (int y = (*lo)[1]; y <= int((*hi)[1]); ++y) {
+      k[1] = static_cast<octomap::key_type>(y);
+      for (int z = (*lo)[2]; z <= int((*hi)[2]); ++z) {
+        k[2] = static_cast<octomap::key_type>(z);
+        if (view.classAt(k) == VoxelClass::kOccupied) return true;
+      }
+    }
+  }
+  return false;
+}
 
 std::string formatPoint(const Eigen::Vector3d& p) {
   std::ostringstream os;
@@ -89,6 +122,75 @@ Expected<LinkFeatureSet> LinkFeatureExtractor::compute(const OccupancyMap& map, 
 
 Expected<LinkFeatureSet> LinkFeatureExtractor::compute(MapReadView& view, const Eigen::Vector3d& tx,
                                                      const Eigen::Vector3d& rx) const {
+  return computeImpl(view, tx, rx, nullptr, false);
+}
+
+Expected<LinkFeatureSet> LinkFeatureExtractor::compute(MapReadView& view, const Eigen::Vector3d& tx,
+                                                     const Eigen::Vector3d& rx, BatchCache& cache) const {
+  return computeImpl(view, tx, rx, &cache, false);
+}
+
+Expected<LinkFeatureSet> LinkFeatureExtractor::computeReference(MapReadView& view, const Eigen::Vector3d& tx,
+                                                              const Eigen::Vector3d& rx) const {
+  return computeImpl(view, tx, rx, nullptr, true);
+}
+
+void LinkBatchParams::validate() const {
+  if (threads < 1 || threads > 64) throw paramError("link_batch.threads", threads, "must be in [1, 64]");
+}
+
+std::vector<Expected<LinkFeatureSet>> LinkFeatureExtractor::computeBatch(MapReadView& view,
+                                                                       const std::vector<LinkQuery>& links) const {
+  std::vector<Expected<LinkFeatureSet>> out;
+  out.reserve(links.size());
+  BatchCache cache;
+  for (const LinkQuery& l : links) out.push_back(computeImpl(view, l.tx, l.rx, &cache, false));
+  return out;
+}
+
+std::vector<Expected<LinkFeatureSet>> LinkFeatureExtractor::computeBatch(const OccupancyMap& map,
+                                                                       const std::vector<LinkQuery>& links,
+                                                                       const LinkBatchParams& params) const {
+  params.validate();
+  constexpr std::size_t kChunk = 16;  // links a thread takes at a time
+  MapReadView view = map.read();
+  const std::size_t n_threads =
+      std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(params.threads), links.size() / kChunk));
+  if (n_threads == 1) return computeBatch(view, links);
+  std::vector<Expected<LinkFeatureSet>> out(links.size(), Expected<LinkFeatureSet>::failure("not computed"));
+  std::atomic<std::size_t> next{0};
+  std::mutex error_mutex;
+  std::exception_ptr error;
+  auto work = [&](MapReadView& v) {
+    try {
+      BatchCache cache;
+      for (std::size_t b = next.fetch_add(kChunk); b < links.size(); b = next.fetch_add(kChunk)) {
+        const std::size_t e = std::min(links.size(), b + kChunk);
+        for (std::size_t i = b; i < e; ++i) out[i] = computeImpl(v, links[i].tx, links[i].rx, &cache, false);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!error) error = std::current_exception();
+      next = links.size();
+    }
+  };
+  {
+    std::vector<MapReadView> shares;
+    shares.reserve(n_threads - 1);
+    for (std::size_t t = 1; t < n_threads; ++t) shares.push_back(view.share());
+    std::vector<std::thread> pool;
+    pool.reserve(n_threads - 1);
+    for (std::size_t t = 1; t < n_threads; ++t) pool.emplace_back(work, std::ref(shares[t - 1]));
+    work(view);
+    for (std::thread& th : pool) th.join();
+  }  // the shares go before the view
+  if (error) std::rethrow_exception(error);
+  return out;
+}
+
+Expected<LinkFeatureSet> LinkFeatureExtractor::computeImpl(MapReadView& view, const Eigen::Vector3d& tx,
+                                                         const Eigen::Vector3d& rx, BatchCache* cache,
+                                                         bool reference) const {
   using Result = Expected<LinkFeatureSet>;
   if (!tx.allFinite()) return Result::failure("tx position " + formatPoint(tx) + " is not finite");
   if (!rx.allFinite()) return Result::failure("rx position " + formatPoint(rx) + " is not finite");
@@ -114,8 +216,15 @@ Expected<LinkFeatureSet> LinkFeatureExtractor::compute(MapReadView& view, const 
   }
   f.log10_distance = std::log10(f.distance_m);
   lineOfSight(view, tx, rx, f);
-  reflection(view, tx, rx, f);
-  diffraction(view, tx, rx, f);
+  reflection(view, tx, rx, f, cache);
+  if (reference) {
+    diffraction(view, tx, rx, f);
+  } else if (cache) {
+    diffractionPruned(view, tx, rx, f, cache->inside_);
+  } else {
+    std::vector<unsigned char> inside;
+    diffractionPruned(view, tx, rx, f, inside);
+  }
   return f;
 }
 
@@ -164,9 +273,23 @@ std::optional<double> LinkFeatureExtractor::heightAboveFloor(MapReadView& view, 
   return std::max(depth, params_.min_antenna_height_m);
 }
 
+std::optional<double> LinkFeatureExtractor::cachedHeight(MapReadView& view, const Eigen::Vector3d& p,
+                                                        BatchCache* cache) const {
+  if (!cache) return heightAboveFloor(view, p);
+  BatchCache::PointKey k;
+  std::memcpy(&k.x, &p.x(), sizeof k.x);
+  std::memcpy(&k.y, &p.y(), sizeof k.y);
+  std::memcpy(&k.z, &p.z(), sizeof k.z);
+  const auto it = cache->floors_.find(k);
+  if (it != cache->floors_.end()) return it->second;
+  const std::optional<double> h = heightAboveFloor(view, p);
+  cache->floors_.emplace(k, h);
+  return h;
+}
+
 void LinkFeatureExtractor::reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                                      LinkFeatureSet& f) const {
-  const std::optional<double> tx_height = heightAboveFloor(view, tx), rx_height = heightAboveFloor(view, rx);
+                                      LinkFeatureSet& f, BatchCache* cache) const {
+  const std::optional<double> tx_height = cachedHeight(view, tx, cache), rx_height = cachedHeight(view, rx, cache);
   f.tx_height_m = tx_height.value_or(params_.default_antenna_height_m);
   f.rx_height_m = rx_height.value_or(params_.default_antenna_height_m);
   f.tx_floor_found = tx_height.has_value();
@@ -229,6 +352,127 @@ void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d&
     if (v > best_v) {
       best_v = v;
       best_t = t;
+    }
+  }
+  f.max_v = best_v;
+  f.max_v_distance_m = best_t;
+  f.diffraction_loss_db = knifeEdgeLoss_db(best_v);
+}
+
+void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                                             LinkFeatureSet& f, std::vector<unsigned char>& inside) const {
+  // The same samples, directions and traversals as diffraction(); only the
+  // order of the samples and how far each search goes differ:
+  // - v of a sample is h K (K = fresnelV(1, d1, d2) > 0). Clear: h = -c with
+  //   c in [0, radius]: v <= 0. Inside an obstacle: h >= 0, v >= 0.
+  // - the result is the largest v, the first sample (lowest index) on a tie:
+  //   any order of the samples gives it with that tie rule.
+  // - a search along one direction stops once its voxels start beyond what
+  //   could still change the sample's h (its h so far) or the result: a clear
+  //   sample beats (or ties) best_v only with c <= c* = -best_v / K, so it is
+  //   searched up to r' = c* (1 + 1e-9) (the margin is far above rounding):
+  //   a traversal cut there is a prefix of the full one (same ends, same
+  //   arithmetic), so whatever it finds below r' is what the full one finds.
+  // - a clear sample's direction is not traversed at all when no voxel of
+  //   the key box around the part that matters is occupied (mayMeetOccupied;
+  //   the margin covers the traversal's float ends, ~1e-5 m at 100 m).
+  constexpr double kBoxMargin_m = 1e-3;
+  const double d = f.distance_m;
+  const Eigen::Vector3d u = (rx - tx) / d;
+  Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ());
+  if (side.norm() < 1e-6) side = u.cross(Eigen::Vector3d::UnitX());
+  side.normalize();
+  const Eigen::Vector3d up = side.cross(u).normalized();
+  const Eigen::Vector3d dirs[4] = {side, -side, up, -up};
+
+  f.fresnel_radius_m = fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_m_);
+  const double step = params_.sweep_step_voxels * view.resolution();
+  const int n = std::max(1, static_cast<int>(std::ceil(d / step)));
+  double best_v = -kInf;
+  double best_t = 0.5 * d;
+  int best_i = -1;
+  auto consider = [&](int i, double v, double t) {
+    if (v > best_v || (v == best_v && i < best_i)) {
+      best_v = v;
+      best_t = t;
+      best_i = i;
+    }
+  };
+  auto sampleT = [&](int i) { return (i + 0.5) * d / n; };
+
+  inside.assign(std::size_t(n), 0);
+  bool any_inside = false;
+  for (int i = 0; i < n; ++i) {
+    const double t = sampleT(i);
+    const Eigen::Vector3d p = tx + t * u;
+    if (view.insideObstacle(p)) {
+      inside[std::size_t(i)] = 1;
+      any_inside = true;
+    }
+  }
+
+  // Samples inside an obstacle: h = distance to the nearest free edge (min over the directions).
+  if (any_inside) {
+    for (int i = 0; i < n; ++i) {
+      if (!inside[std::size_t(i)]) continue;
+      const double t = sampleT(i);
+      const double d1 = t, d2 = d - t;
+      const Eigen::Vector3d p = tx + t * u;
+      // h below h_out cannot reach best_v: stop searching this sample.
+      const double k = fresnelV(1.0, d1, d2, wavelength_m_);
+      const double h_out = best_v > 0.0 ? best_v / k * (1.0 - 1e-9) : -kInf;
+      double h = params_.max_edge_search_m;
+      for (const Eigen::Vector3d& dir : dirs) {
+        view.traverse(p, p + params_.max_edge_search_m * dir,
+                      [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
+                        if (t0 >= h) return false;  // air here or beyond cannot lower h
+                        const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
+                        if (!(air < kInf)) return true;
+                        h = std::min(h, air);
+                        return false;
+                      });
+        if (h < h_out) break;
+      }
+      if (h < h_out) continue;
+      consider(i, fresnelV(h, d1, d2, wavelength_m_), t);
+    }
+  }
+
+  // Clear samples: h = -(distance to the nearest obstacle in the Fresnel zone), v <= 0.
+  // Every 8th first: a good best_v early shortens the other searches.
+  if (!(best_v > 0.0)) {
+    auto clearSample = [&](int i) {
+      if (inside[std::size_t(i)]) return;
+      const double t = sampleT(i);
+      const double d1 = t, d2 = d - t;
+      const Eigen::Vector3d p = tx + t * u;
+      const double radius = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
+      double limit = kInf;  // c beyond this cannot reach best_v
+      if (best_v > -kInf) {
+        const double k = fresnelV(1.0, d1, d2, wavelength_m_);
+        limit = -best_v / k * (1.0 + 1e-9) + 1e-12;
+      }
+      double clearance = radius;
+      for (const Eigen::Vector3d& dir : dirs) {
+        const double stop = std::min(limit, clearance);
+        // No occupied voxel in the box of the part that matters: nothing to find (exact).
+        if (!mayMeetOccupied(view, p, p + std::min(stop, radius) * dir, kBoxMargin_m)) continue;
+        view.traverse(p, p + radius * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
+          if (t0 >= stop) return false;  // an obstacle here or beyond changes nothing
+          if (c != VoxelClass::kOccupied) return true;
+          const double hit = view.obstacleEntry(key, p, dir, t0, t1);
+          if (!(hit < kInf)) return true;
+          clearance = std::min(clearance, hit);
+          return false;
+        });
+      }
+      if (!(clearance < limit)) return;
+      consider(i, fresnelV(-clearance, d1, d2, wavelength_m_), t);
+    };
+    constexpr int kStride = 8;
+    for (int i = kStride / 2; i < n; i += kStride) clearSample(i);
+    for (int i = 0; i < n; ++i) {
+      if (i % kStride != kStride / 2) clearSample(i);
     }
   }
   f.max_v = best_v;

@@ -41,22 +41,36 @@ ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_samp
   ReplayStats st;
   LinkSampler sampler(params_, mission_);
 
-  auto emit = [&](Sample& s) {
+  // The samples made between two scans are featurised as one batch (one
+  // read view, the floor heights of each antenna found once) just before
+  // the next scan is integrated: the same map state as one at a time.
+  std::vector<Sample> pending;
+  std::vector<LinkQuery> links;
+  auto emit = [&](Sample& s) { pending.push_back(std::move(s)); };
+  auto flush = [&] {
+    if (pending.empty()) return;
     const auto t0 = Clock::now();
-    auto f = extractor_.compute(map_, s.tx, s.rx);
+    links.clear();
+    for (const Sample& s : pending) links.push_back({s.tx, s.rx});
+    std::vector<Expected<LinkFeatureSet>> features = extractor_.computeBatch(map_, links);
     st.features_s += seconds(t0, Clock::now());
-    if (!f) {
-      ++st.dropped_degenerate;
-      return;
+    for (std::size_t i = 0; i < pending.size(); ++i) {
+      Sample& s = pending[i];
+      if (!features[i]) {
+        ++st.dropped_degenerate;
+        continue;
+      }
+      s.features = features[i].value();
+      (s.augmented ? st.samples_augmented : st.samples_measured)++;
+      on_sample(s);
     }
-    s.features = f.value();
-    (s.augmented ? st.samples_augmented : st.samples_measured)++;
-    on_sample(s);
+    pending.clear();
   };
 
   std::size_t next_scan = 0;
   auto integrateUpTo = [&](double t) {
     while (next_scan < mission_.scans.size() && mission_.scans[next_scan].t_s <= t) {
+      flush();  // the samples so far see the map as it was when they were made
       const ScanRecord& scan = mission_.scans[next_scan++];
       const auto t0 = Clock::now();
       auto pts = loadPcd(scan.path);
@@ -118,6 +132,7 @@ ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_samp
       ++next_tick;
     }
   }
+  flush();
   integrateUpTo(std::numeric_limits<double>::infinity());  // the map ends complete
   return st;
 }

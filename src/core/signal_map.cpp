@@ -4,6 +4,7 @@
 
 #include "propeml/io.h"
 #include "propeml/map_iterator.h"
+#include "propeml/radio.h"
 
 #include <algorithm>
 #include <array>
@@ -13,6 +14,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <fstream>
 #include <iomanip>
@@ -21,6 +23,7 @@
 #include <mutex>
 #include <sstream>
 #include <thread>
+#include <unordered_map>
 
 namespace propeml {
 
@@ -54,8 +57,40 @@ struct BinnedPoint {
   Eigen::Vector3d point;
 };
 
-/// Cells without the max_cells bound (every bin, sorted).
-Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p) {
+std::uint64_t mix64(std::uint64_t x) {  // splitmix64's finaliser
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+std::uint64_t blockIdOf(const octomap::OcTreeKey& k) {
+  constexpr int b = ClassGrid::kBlockBits;
+  return (std::uint64_t{k[0]} >> b) | ((std::uint64_t{k[1]} >> b) << 16) | ((std::uint64_t{k[2]} >> b) << 32);
+}
+
+/// Fingerprint of one known voxel: its key, class and surface plane (what
+/// the link features read of it). Summed over a block (order-free).
+std::uint64_t voxelPrint(MapReadView& view, const octomap::OcTreeKey& k, VoxelClass cls) {
+  std::uint64_t h = mix64(keyId(k) * 4 + std::uint64_t(cls));
+  if (cls == VoxelClass::kOccupied || cls == VoxelClass::kMaybeOccupied) {
+    if (const SurfacePlane* s = view.surfaceOf(k)) {
+      std::uint32_t b[4];
+      std::memcpy(&b[0], &s->normal.x(), 4);
+      std::memcpy(&b[1], &s->normal.y(), 4);
+      std::memcpy(&b[2], &s->normal.z(), 4);
+      std::memcpy(&b[3], &s->offset_m, 4);
+      h = mix64(h ^ (std::uint64_t{b[0]} | std::uint64_t{b[1]} << 32));
+      h = mix64(h ^ (std::uint64_t{b[2]} | std::uint64_t{b[3]} << 32) ^ std::uint64_t(s->oriented));
+    }
+  }
+  return h;
+}
+
+/// Cells without the max_cells bound (every bin, sorted). With `blocks`:
+/// also the fingerprint of every block with a known voxel (SignalMapCache).
+Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p,
+                                                std::unordered_map<std::uint64_t, std::uint64_t>* blocks = nullptr) {
   // Sweep the known voxels tile by tile (map_iterator.h): z outermost inside
   // a tile, so consecutive lookups stay in one 16^3 block; the iterator takes
   // a fresh read view per row of tiles, so the map's shared lock is held
@@ -74,10 +109,27 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
   const double r = p.resolution_m;
   auto binOf = [r](double v) { return static_cast<std::int64_t>(std::floor(v / r)); };
 
+  // a tile is one block column swept z outermost: its blocks come one after the other
+  std::uint64_t print_block = ~std::uint64_t{0}, print = 0;
+  bool print_any = false;
+  auto flushPrint = [&] {
+    if (blocks && print_any) (*blocks)[print_block] = print;
+    print = 0;
+    print_any = false;
+  };
   for (MapTileIterator it(map); !it.isPastEnd(); ++it) {
     MapReadView& view = it.view();
     col.fill(Column());
     it->forEachVoxel(view, [&](const octomap::OcTreeKey& k, VoxelClass cls, std::size_t ci) {
+      if (blocks && cls != VoxelClass::kUnknown) {
+        const std::uint64_t id = blockIdOf(k);
+        if (id != print_block) {
+          flushPrint();
+          print_block = id;  // each block lies in one tile
+        }
+        print += voxelPrint(view, k, cls);
+        print_any = true;
+      }
       Column& c = col[ci];
       if (cls != VoxelClass::kFree) {
         c.floor_kz = k[2];
@@ -105,6 +157,8 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
       if (!clear) return;
       points.push_back({BinIndex{binOf(q.x()), binOf(q.y()), binOf(q.z())}, q});
     });
+    flushPrint();
+    print_block = ~std::uint64_t{0};
   }
   std::vector<Eigen::Vector3d> cells;
   if (points.empty()) return cells;
@@ -191,11 +245,113 @@ class Rendezvous {
 
 }  // namespace
 
+namespace {
+
+bool sameFeatureParams(const FeatureParams& a, const FeatureParams& b) {
+  return a.carrier_frequency_hz == b.carrier_frequency_hz && a.min_link_distance_m == b.min_link_distance_m &&
+         a.max_link_distance_m == b.max_link_distance_m && a.reflection_floor_db == b.reflection_floor_db &&
+         a.floor_search_m == b.floor_search_m && a.default_antenna_height_m == b.default_antenna_height_m &&
+         a.min_antenna_height_m == b.min_antenna_height_m && a.sweep_step_voxels == b.sweep_step_voxels &&
+         a.fresnel_search_factor == b.fresnel_search_factor && a.max_edge_search_m == b.max_edge_search_m &&
+         a.end_clearance_m == b.end_clearance_m;
+}
+
+/// The parameters the cells depend on.
+bool sameCellParams(const SignalMapParams& a, const SignalMapParams& b) {
+  return a.resolution_m == b.resolution_m && a.antenna_height_m == b.antenna_height_m &&
+         a.floor_search_m == b.floor_search_m && a.min_clearance_m == b.min_clearance_m && a.max_cells == b.max_cells;
+}
+
+/// Exact bits of a point (a hash key: the same cell or radio position).
+struct PointBits {
+  std::uint64_t v[3];
+  bool operator==(const PointBits& o) const { return v[0] == o.v[0] && v[1] == o.v[1] && v[2] == o.v[2]; }
+};
+PointBits bitsOf(const Eigen::Vector3d& p) {
+  PointBits b;
+  for (int i = 0; i < 3; ++i) std::memcpy(&b.v[i], &p[i], sizeof(double));
+  return b;
+}
+struct PointBitsHash {
+  std::size_t operator()(const PointBits& b) const { return std::size_t(mix64(b.v[0] ^ mix64(b.v[1] ^ mix64(b.v[2])))); }
+};
+
+/// Does the segment a -> b meet the box? (slab test)
+bool segmentMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::AlignedBox3d& box) {
+  double t0 = 0.0, t1 = 1.0;
+  const Eigen::Vector3d d = b - a;
+  for (int i = 0; i < 3; ++i) {
+    if (std::fabs(d[i]) < 1e-12) {
+      if (a[i] < box.min()[i] || a[i] > box.max()[i]) return false;
+      continue;
+    }
+    double u = (box.min()[i] - a[i]) / d[i], v = (box.max()[i] - a[i]) / d[i];
+    if (u > v) std::swap(u, v);
+    t0 = std::max(t0, u);
+    t1 = std::min(t1, v);
+    if (t0 > t1) return false;
+  }
+  return true;
+}
+
+/// The changed blocks of an incremental refresh, as boxes [m], and their union.
+struct ChangedBlocks {
+  std::vector<Eigen::AlignedBox3d> boxes;
+  Eigen::AlignedBox3d all;  // empty: nothing changed
+};
+
+ChangedBlocks changedBlocks(const std::unordered_map<std::uint64_t, std::uint64_t>& before,
+                            const std::unordered_map<std::uint64_t, std::uint64_t>& now, const KeyCoder& keys) {
+  ChangedBlocks c;
+  auto add = [&](std::uint64_t id) {
+    constexpr int b = ClassGrid::kBlockBits;
+    octomap::OcTreeKey lo, hi;
+    for (int i = 0; i < 3; ++i) {
+      lo[i] = static_cast<octomap::key_type>(((id >> (16 * i)) & 0xFFFF) << b);
+      hi[i] = static_cast<octomap::key_type>(lo[i] + ClassGrid::kBlockSize - 1);
+    }
+    const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * keys.resolution());
+    const Eigen::AlignedBox3d box(keys.centre(lo) - h, keys.centre(hi) + h);
+    c.boxes.push_back(box);
+    c.all.extend(box);
+  };
+  for (const auto& [id, print] : now) {
+    const auto it = before.find(id);
+    if (it == before.end() || it->second != print) add(id);
+  }
+  for (const auto& [id, print] : before) {
+    if (now.find(id) == now.end()) add(id);
+  }
+  return c;
+}
+
+/// Could the features of a -> b have read a changed block? `reach`: how far
+/// from the segment the extractor reads.
+bool touchesChange(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double reach, const ChangedBlocks& c) {
+  if (c.boxes.empty()) return false;
+  const Eigen::Vector3d r = Eigen::Vector3d::Constant(reach);
+  Eigen::AlignedBox3d link(a.cwiseMin(b) - r, a.cwiseMax(b) + r);
+  if (!link.intersects(c.all)) return false;
+  for (const Eigen::AlignedBox3d& box : c.boxes) {
+    if (!link.intersects(box)) continue;
+    if (segmentMeetsBox(a, b, Eigen::AlignedBox3d(box.min() - r, box.max() + r))) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
-                                     const SignalMapParams& p, const RadioGraph* graph) {
+                                     const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache) {
   using Result = Expected<SignalMap>;
   const auto start = Clock::now();
+  // the cache is rebuilt below; on an error it is left empty
+  SignalMapCache::Data before;
+  if (cache) {
+    before = std::move(cache->data);
+    cache->clear();
+  }
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
   if (radios.empty()) return Result::failure("signal map: no static radio");
   for (const StaticRadio& r : radios) {
@@ -216,7 +372,8 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   out.has_connectivity = graph != nullptr;
   out.connectivity_threshold_dbm = p.connectivity_threshold_dbm;
   out.resolution_m = p.resolution_m;
-  auto all = allCells(map, p);
+  std::unordered_map<std::uint64_t, std::uint64_t> blocks;
+  auto all = allCells(map, p, cache ? &blocks : nullptr);
   if (!all) return Result::failure(all.error());
   std::vector<Eigen::Vector3d> cells = std::move(all.value());
   out.candidate_cells = cells.size();
@@ -224,6 +381,37 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
     cells.resize(p.max_cells);
     out.truncated = true;
   }
+
+  // Incremental refresh: which links keep the features of the previous one.
+  const std::size_t n_radios = radios.size();
+  const FeatureParams& fp = extractor.params();
+  const bool reuse = cache && before.valid && sameFeatureParams(before.features_params, fp) &&
+                     sameCellParams(before.cell_params, p) && before.map_resolution_m == map.resolution();
+  std::vector<std::ptrdiff_t> old_cell(cells.size(), -1), old_radio(n_radios, -1);
+  ChangedBlocks changed;
+  if (reuse) {
+    changed = changedBlocks(before.blocks, blocks, map.keys());
+    out.blocks_changed = changed.boxes.size();
+    std::unordered_map<PointBits, std::size_t, PointBitsHash> index;
+    for (std::size_t i = 0; i < before.cells.size(); ++i) index.emplace(bitsOf(before.cells[i]), i);
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      const auto it = index.find(bitsOf(cells[i]));
+      if (it != index.end()) old_cell[i] = std::ptrdiff_t(it->second);
+    }
+    for (std::size_t r = 0; r < n_radios; ++r) {
+      for (std::size_t o = 0; o < before.radios.size(); ++o) {
+        if (bitsOf(before.radios[o]) == bitsOf(radios[r].position)) old_radio[r] = std::ptrdiff_t(o);
+      }
+    }
+  } else if (cache) {
+    out.blocks_changed = blocks.size();
+  }
+  // how far from its segment a link's features read the map
+  const double reach_base = std::max(fp.floor_search_m, fp.max_edge_search_m) + 2.0 * map.resolution();
+  const double wavelength = fp.wavelength_m();
+  std::vector<LinkFeatureSet> kept_features(cache ? cells.size() * n_radios : 0);
+  std::vector<unsigned char> kept_ok(cache ? cells.size() * n_radios : 0, 0);
+  std::atomic<std::size_t> links_reused{0};
 
   struct Slot {
     SignalCell cell;
@@ -242,20 +430,46 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   // the result of a cell does not depend on which thread computed it, nor
   // under which view), each round under one read view.
   auto work = [&](const PathLossModel& m) {
-    std::size_t my_links = 0;
+    std::size_t my_links = 0, my_reused = 0;
     std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
     bool go_on = true;
     while (go_on) {
       try {
         MapReadView view = map.read();
+        LinkFeatureExtractor::BatchCache link_cache;  // lives with this round's view only
         const auto round_end = Clock::now() + kRound;
         for (std::size_t i = next_cell++; i < cells.size() && !failed; i = next_cell++) {
           Slot& s = slots[i];
           if (graph) p_to_vertex.assign(graph->vertices.size(), std::numeric_limits<double>::quiet_NaN());
           for (std::size_t r = 0; r < radios.size(); ++r) {
-            auto f = extractor.compute(view, radios[r].position, cells[i]);
-            if (!f) continue;
-            const Prediction pred = m.predictDistribution(f.value());
+            const LinkFeatureSet* features = nullptr;
+            Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
+            const std::size_t slot = i * n_radios + r;
+            bool reused = false;
+            if (reuse && old_cell[i] >= 0 && old_radio[r] >= 0) {
+              const double d = (cells[i] - radios[r].position).norm();
+              const double reach =
+                  std::max(reach_base, fp.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength) +
+                                           2.0 * map.resolution());
+              if (!touchesChange(radios[r].position, cells[i], reach, changed)) {
+                const std::size_t o = std::size_t(old_cell[i]) * before.radios.size() + std::size_t(old_radio[r]);
+                reused = true;
+                if (before.features_ok[o]) {
+                  features = &before.features[o];
+                  ++my_reused;
+                }
+              }
+            }
+            if (!reused) {
+              f = extractor.compute(view, radios[r].position, cells[i], link_cache);
+              if (f) features = &f.value();
+            }
+            if (cache && features) {
+              kept_features[slot] = *features;
+              kept_ok[slot] = 1;
+            }
+            if (!features) continue;
+            const Prediction pred = m.predictDistribution(*features);
             const double rss = radios[r].tx_power_dbm - pred.mean_db;
             ++my_links;
             if (!std::isfinite(rss)) continue;
@@ -293,6 +507,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
       go_on = rendezvous.arriveAndWait([&] { return !failed && next_cell < cells.size(); });
     }
     links += my_links;
+    links_reused += my_reused;
   };
 
   if (n_threads == 1) {
@@ -308,6 +523,20 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   if (!error.empty()) return Result::failure(error);
 
   out.links = links;
+  out.links_reused = links_reused;
+  if (cache) {
+    SignalMapCache::Data& d = cache->data;
+    d.valid = true;
+    d.features_params = fp;
+    d.cell_params = p;
+    d.map_resolution_m = map.resolution();
+    d.blocks = std::move(blocks);
+    d.cells = cells;
+    d.radios.clear();
+    for (const StaticRadio& r : radios) d.radios.push_back(r.position);
+    d.features = std::move(kept_features);
+    d.features_ok = std::move(kept_ok);
+  }
   out.cells.reserve(slots.size());
   for (const Slot& s : slots) {
     if (s.valid) out.cells.push_back(s.cell);

@@ -109,7 +109,7 @@ void SignalMapWorker::refresh() {
     }
   }
   auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map,
-                            graph ? &*graph : nullptr);
+                            graph ? &*graph : nullptr, &cache_);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     last_error_ = m ? std::string() : m.error();

@@ -8,13 +8,18 @@
 
 #include <benchmark/benchmark.h>
 
+#include <cmath>
 #include <map>
 #include <memory>
 #include <random>
+#include <thread>
 
+#include "propeml/connectivity_map.h"
 #include "propeml/link_features.h"
 #include "propeml/mlp.h"
+#include "propeml/models.h"
 #include "propeml/occupancy_map.h"
+#include "propeml/signal_map.h"
 #include "propeml/synthetic.h"
 
 namespace {
@@ -252,6 +257,200 @@ void BM_LinkFeatures(benchmark::State& state) {
 }
 
 BENCHMARK(BM_LinkFeatures)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+
+// --- batches of links (issue 11, 2): the extractor before the pruned sweep, one
+// link at a time, next to computeBatch on 1 and 2 threads, in the same run.
+
+/// The straightforward sweep (every sample searched over its whole Fresnel
+/// radius, no cache), one read view per link: the extractor as it was.
+void BM_LinkFeaturesBatch_Reference(benchmark::State& state) {
+  const auto& map = driftMap(true);
+  const auto& ls = links(int(state.range(0)));
+  const propeml::LinkFeatureExtractor ex;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const Link& l = ls[i++ % ls.size()];
+    auto view = map.read();
+    auto f = ex.computeReference(view, l.tx, l.rx);
+    benchmark::DoNotOptimize(f);
+  }
+  state.SetItemsProcessed(std::int64_t(state.iterations()));
+  state.counters["links_per_s"] = benchmark::Counter(double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+std::vector<propeml::LinkQuery> linkQueries(int length_m) {
+  std::vector<propeml::LinkQuery> q;
+  for (const Link& l : links(length_m)) q.push_back({l.tx, l.rx});
+  return q;
+}
+
+/// computeBatch of the 256 links per iteration; Args: link length [m], threads.
+void BM_LinkFeaturesBatch(benchmark::State& state) {
+  const auto& map = driftMap(true);
+  const std::vector<propeml::LinkQuery> q = linkQueries(int(state.range(0)));
+  propeml::LinkBatchParams bp;
+  bp.threads = int(state.range(1));
+  const propeml::LinkFeatureExtractor ex;
+  {  // the same features as the reference, checked once before timing
+    auto view = map.read();
+    const auto batch = ex.computeBatch(view, q);
+    for (std::size_t i = 0; i < q.size(); ++i) {
+      const auto ref = ex.computeReference(view, q[i].tx, q[i].rx);
+      if (!batch[i] || !ref || propeml::linkFeatureValues(*batch[i]) != propeml::linkFeatureValues(*ref)) {
+        state.SkipWithError("batch features differ from the reference extractor");
+        return;
+      }
+    }
+  }
+  for (auto _ : state) {
+    auto r = ex.computeBatch(map, q, bp);
+    benchmark::DoNotOptimize(r);
+  }
+  const double n = double(state.iterations()) * double(q.size());
+  state.SetItemsProcessed(std::int64_t(n));
+  state.counters["links_per_s"] = benchmark::Counter(n, benchmark::Counter::kIsRate);
+}
+
+BENCHMARK(BM_LinkFeaturesBatch_Reference)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LinkFeaturesBatch)
+    ->Args({50, 1})->Args({50, 2})->Args({150, 1})->Args({150, 2})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// Line-of-sight counts of the 256 links per iteration under one read view
+/// (raw classes, as BM_LosCounts_Propeml), on `threads` threads (each a
+/// share() of the view); next to BM_LosCounts_OctoMap.
+void BM_LosCountsBatch(benchmark::State& state) {
+  const auto& map = driftMap(false);
+  const auto& ls = links(int(state.range(0)));
+  const int threads = int(state.range(1));
+  std::vector<Counts> out(ls.size());
+  for (auto _ : state) {
+    auto view = map.read();
+    auto run = [&](propeml::MapReadView& v, std::size_t first) {
+      for (std::size_t i = first; i < ls.size(); i += std::size_t(threads)) out[i] = countsPropeml(v, ls[i]);
+    };
+    std::vector<propeml::MapReadView> shares;
+    for (int t = 1; t < threads; ++t) shares.push_back(view.share());
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(run, std::ref(shares[std::size_t(t - 1)]), std::size_t(t));
+    run(view, 0);
+    for (auto& th : pool) th.join();
+    benchmark::DoNotOptimize(out.data());
+  }
+  const double n = double(state.iterations()) * double(ls.size());
+  state.SetItemsProcessed(std::int64_t(n));
+  state.counters["links_per_s"] = benchmark::Counter(n, benchmark::Counter::kIsRate);
+}
+
+BENCHMARK(BM_LosCountsBatch)
+    ->Args({50, 1})->Args({50, 2})->Args({150, 1})->Args({150, 2})
+    ->Unit(benchmark::kMicrosecond)->UseRealTime();
+
+// --- the signal and connectivity map (issue 11, 3): 10 radios over a
+// room-and-pillar mine set voxel by voxel (0.5 m voxels, 1 m cells, 5 m
+// pillars every 15 m, 3 m high); a full refresh next to an incremental one
+// of the stable map, in the same run. Arg: thousands of cells (10, 100).
+
+struct MineFixture {
+  std::unique_ptr<propeml::OccupancyMap> map;
+  std::vector<propeml::StaticRadio> radios;
+  std::unique_ptr<propeml::PathLossModel> model;
+  std::unique_ptr<propeml::RadioGraph> graph;
+  propeml::LinkFeatureExtractor extractor;
+  propeml::SignalMapParams params;
+};
+
+const MineFixture& pillarMine(int cells_k) {
+  static std::map<int, std::unique_ptr<MineFixture>> cache;
+  auto& f = cache[cells_k];
+  if (f) return *f;
+  f = std::make_unique<MineFixture>();
+  propeml::MapParams mp = mapParams(0.5);
+  f->map = std::make_unique<propeml::OccupancyMap>(mp);
+  // side such that the open floor (8/9 of the area, at 1 m cells) gives cells_k thousand cells
+  const double side = std::floor(std::sqrt(cells_k * 1000.0 * 9.0 / 8.0));
+  auto pillar = [](double v) { return std::fmod(v, 15.0) >= 10.0; };
+  for (double x = 0.25; x < side; x += 0.5) {
+    for (double y = 0.25; y < side; y += 0.5) {
+      const bool solid = pillar(x) && pillar(y);
+      for (double z = -0.25; z < 3.5; z += 0.5) {
+        const bool rock = solid || z < 0.0 || z > 3.0;
+        (void)f->map->setVoxel({x, y, z}, rock ? VoxelClass::kOccupied : VoxelClass::kFree);
+      }
+    }
+  }
+  for (int i = 0; i < 10; ++i) {  // a 4 x 3 grid of rooms' centres, less two
+    const double x = 5.0 + 15.0 * std::floor(double(i % 4) * (side / 15.0 - 1.0) / 3.0);
+    const double y = 5.0 + 15.0 * std::floor(double(i / 4) * (side / 15.0 - 1.0) / 2.0);
+    f->radios.push_back({"r" + std::to_string(i), Eigen::Vector3d(x, y, 1.5), 20.0});
+  }
+  std::vector<propeml::Example> ex;
+  for (double d = 1.0; d < 500.0; d *= 1.3) {
+    propeml::Example e;
+    e.features.distance_m = d;
+    e.features.log10_distance = std::log10(d);
+    e.path_loss_db = 40.0 + 25.0 * std::log10(d);
+    ex.push_back(e);
+  }
+  auto m = propeml::makeModel("simple_path_loss");
+  (void)m.value()->fit(ex);
+  f->model = std::move(m.value());
+  std::vector<propeml::RadioVertex> vertices;
+  for (const auto& r : f->radios) {
+    vertices.push_back({r.id, vertices.empty() ? propeml::RadioVertexKind::kBase : propeml::RadioVertexKind::kRelay,
+                        r.position, r.tx_power_dbm});
+  }
+  auto g = propeml::predictRadioGraph(*f->map, f->extractor, *f->model, vertices, {}, 0.0,
+                                      propeml::RadioGraphParams());
+  if (g) f->graph = std::make_unique<propeml::RadioGraph>(std::move(g.value()));
+  f->params.threads = 2;
+  f->params.max_cells = 200000;
+  return *f;
+}
+
+void signalMapCounters(benchmark::State& state, const propeml::SignalMap& m) {
+  state.counters["cells"] = double(m.cells.size());
+  state.counters["links"] = double(m.links);
+  state.counters["links_reused"] = double(m.links_reused);
+  state.counters["links_per_s"] =
+      benchmark::Counter(double(m.links) * double(state.iterations()), benchmark::Counter::kIsRate);
+}
+
+/// A full refresh (no cache) with the radio graph's connectivity, 2 threads.
+void BM_SignalMap_Full(benchmark::State& state) {
+  const MineFixture& f = pillarMine(int(state.range(0)));
+  propeml::SignalMap last;
+  for (auto _ : state) {
+    auto m = propeml::computeSignalMap(*f.map, f.extractor, *f.model, f.radios, f.params, f.graph.get());
+    if (!m) {
+      state.SkipWithError(m.error().c_str());
+      return;
+    }
+    last = std::move(m.value());
+  }
+  signalMapCounters(state, last);
+}
+
+/// An incremental refresh of the same map, which did not change since the
+/// previous refresh (the cache is filled before timing).
+void BM_SignalMap_IncrementalStable(benchmark::State& state) {
+  const MineFixture& f = pillarMine(int(state.range(0)));
+  propeml::SignalMapCache cache;
+  auto first = propeml::computeSignalMap(*f.map, f.extractor, *f.model, f.radios, f.params, f.graph.get(), &cache);
+  if (!first) {
+    state.SkipWithError(first.error().c_str());
+    return;
+  }
+  propeml::SignalMap last;
+  for (auto _ : state) {
+    auto m = propeml::computeSignalMap(*f.map, f.extractor, *f.model, f.radios, f.params, f.graph.get(), &cache);
+    last = std::move(m.value());
+  }
+  signalMapCounters(state, last);
+}
+
+BENCHMARK(BM_SignalMap_Full)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // --- one Adam step of the 16-unit MLP (test/bench/torch_adam_step.py: the same in PyTorch)
 

@@ -52,6 +52,9 @@ class SignalMapWorker {
   mutable std::mutex mutex_;
   std::string last_error_;
   double last_refresh_s_ = 0.0;
+  /// The previous refresh's fingerprints and link features: refresh() (on
+  /// the worker's thread only) recomputes only the links near map changes.
+  SignalMapCache cache_;
   PeriodicWorker worker_;
 };
 

@@ -1,0 +1,169 @@
+// Incremental refreshes of the signal map (issue 11, 3): with a
+// SignalMapCache, computeSignalMap gives what a refresh without it gives,
+// after scans, voxel changes, new radios, another model and other
+// parameters, and reuses the features of the links far from the changes.
+
+#include <gtest/gtest.h>
+
+#include <memory>
+#include <vector>
+
+#include "propeml/models.h"
+#include "propeml/signal_map.h"
+#include "propeml/synthetic.h"
+
+namespace propeml {
+namespace {
+
+/// An MLP on several features (n_free, n_occupied, visibility, distance):
+/// its predictions change when the map does.
+std::unique_ptr<PathLossModel> mlpModel(double wall_db) {
+  MlpParams mp;
+  mp.max_epochs = 20;
+  auto nn = makeModel("nn_all", mp);
+  EXPECT_TRUE(nn) << nn.error();
+  std::vector<Example> ex;
+  for (int i = 0; i < 200; ++i) {
+    Example e;
+    e.features.log10_distance = 0.1 + 0.01 * i;
+    e.features.n_free = i % 17;
+    e.features.n_occupied = i % 5;
+    e.features.strictly_visible = i % 5 == 0;
+    e.path_loss_db = 40 + 22 * e.features.log10_distance + wall_db * e.features.n_occupied;
+    ex.push_back(e);
+  }
+  EXPECT_TRUE(nn.value()->fit(ex));
+  return std::move(nn.value());
+}
+
+void expectSameMap(const SignalMap& got, const SignalMap& want) {
+  ASSERT_EQ(got.cells.size(), want.cells.size());
+  EXPECT_EQ(got.links, want.links);
+  EXPECT_EQ(got.candidate_cells, want.candidate_cells);
+  for (std::size_t i = 0; i < want.cells.size(); ++i) {
+    const SignalCell &a = got.cells[i], &b = want.cells[i];
+    ASSERT_EQ(a.position, b.position) << "cell " << i;
+    EXPECT_EQ(a.rss_dbm, b.rss_dbm) << "cell " << i;
+    EXPECT_EQ(a.best_radio, b.best_radio) << "cell " << i;
+    EXPECT_EQ(a.connected, b.connected) << "cell " << i;
+    EXPECT_EQ(a.rss_std_db, b.rss_std_db) << "cell " << i;
+    EXPECT_EQ(a.p_link, b.p_link) << "cell " << i;
+  }
+}
+
+class IncrementalSignalMap : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    route_ = straightAndLTunnelRoute(4.0);
+    lidar_.azimuth_steps = 256;
+    params_.threads = 2;
+  }
+  void scan(std::size_t from, std::size_t to) {
+    for (std::size_t i = from; i < to && i < route_.size(); ++i) {
+      ASSERT_TRUE(map_.insertScan(route_[i], simulateScan(world_, route_[i], lidar_, 100 + i)));
+    }
+  }
+  SignalMap full(const PathLossModel& model, const std::vector<StaticRadio>& radios) {
+    auto m = computeSignalMap(map_, extractor_, model, radios, params_);
+    EXPECT_TRUE(m) << m.error();
+    return m ? m.value() : SignalMap();
+  }
+  SignalMap incremental(const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                        const LinkFeatureExtractor* extractor = nullptr) {
+    auto m = computeSignalMap(map_, extractor ? *extractor : extractor_, model, radios, params_, nullptr, &cache_);
+    EXPECT_TRUE(m) << m.error();
+    return m ? m.value() : SignalMap();
+  }
+
+  OccupancyMap map_;
+  const BoxWorld world_ = straightAndLTunnel();
+  std::vector<Eigen::Vector3d> route_;
+  LidarModel lidar_;
+  LinkFeatureExtractor extractor_;
+  SignalMapParams params_;
+  SignalMapCache cache_;
+};
+
+TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
+  const auto model = mlpModel(3.0);
+  std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}, {"relay", {40.0, 1.0, 0.8}, 10.0}};
+  scan(0, 12);
+
+  // first refresh: everything computed
+  SignalMap a = incremental(*model, radios);
+  expectSameMap(a, full(*model, radios));
+  EXPECT_GT(a.links, 100u);
+  EXPECT_EQ(a.links_reused, 0u);
+  EXPECT_FALSE(cache_.empty());
+
+  // a stable map: every link reused, nothing changed
+  SignalMap b = incremental(*model, radios);
+  expectSameMap(b, full(*model, radios));
+  EXPECT_EQ(b.blocks_changed, 0u);
+  EXPECT_EQ(b.links_reused, b.links);
+
+  // more scans (the drift's end and the branch): new cells, changed blocks near them
+  scan(12, 24);
+  SignalMap c = incremental(*model, radios);
+  expectSameMap(c, full(*model, radios));
+  EXPECT_GT(c.blocks_changed, 0u);
+  EXPECT_GT(c.cells.size(), a.cells.size());
+  EXPECT_LT(c.links_reused, c.links);
+
+  // a wall set across the drift by hand (no scan)
+  for (double y = -1.75; y < 2.0; y += 0.5) {
+    for (double z = 0.25; z < 3.0; z += 0.5) ASSERT_TRUE(map_.setVoxel({20.25, y, z}, VoxelClass::kOccupied));
+  }
+  SignalMap d = incremental(*model, radios);
+  expectSameMap(d, full(*model, radios));
+  EXPECT_GT(d.blocks_changed, 0u);
+  EXPECT_GT(d.links_reused, 0u);  // the relay's links beyond x = 34 m are out of the wall's reach
+  EXPECT_LT(d.links_reused, d.links);
+
+  // a new radio: only its links are computed
+  radios.push_back({"relay2", {57.0, 20.0, 1.0}, 15.0});
+  SignalMap e = incremental(*model, radios);
+  expectSameMap(e, full(*model, radios));
+  EXPECT_EQ(e.links_reused, d.links);
+
+  // a moved radio and another model: the moved radio's links again, every prediction from the new model
+  radios[1].position = Eigen::Vector3d(42.0, 1.0, 0.8);
+  const auto other = mlpModel(8.0);
+  SignalMap f = incremental(*other, radios);
+  expectSameMap(f, full(*other, radios));
+  EXPECT_GT(f.links_reused, 0u);
+  EXPECT_LT(f.links_reused, f.links);
+
+  // other feature parameters: everything again
+  FeatureParams fp;
+  fp.fresnel_search_factor = 2.0;
+  const LinkFeatureExtractor wider(fp);
+  SignalMap g = incremental(*other, radios, &wider);
+  auto want = computeSignalMap(map_, wider, *other, radios, params_);
+  ASSERT_TRUE(want);
+  expectSameMap(g, *want);
+  EXPECT_EQ(g.links_reused, 0u);
+
+  // a cleared map: no cell, and the cache starts afresh after it
+  map_.clear();
+  SignalMap h = incremental(*other, radios, &wider);
+  EXPECT_TRUE(h.cells.empty());
+  scan(0, 6);
+  SignalMap i = incremental(*other, radios, &wider);
+  auto want_i = computeSignalMap(map_, wider, *other, radios, params_);
+  ASSERT_TRUE(want_i);
+  expectSameMap(i, *want_i);
+}
+
+TEST_F(IncrementalSignalMap, AnErrorEmptiesTheCache) {
+  const auto model = mlpModel(3.0);
+  scan(0, 6);
+  (void)incremental(*model, {{"base", {1.0, 0.0, 1.0}, 20.0}});
+  EXPECT_FALSE(cache_.empty());
+  auto m = computeSignalMap(map_, extractor_, *model, {}, params_, nullptr, &cache_);
+  EXPECT_FALSE(m);
+  EXPECT_TRUE(cache_.empty());
+}
+
+}  // namespace
+}  // namespace propeml
