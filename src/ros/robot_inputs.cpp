@@ -185,9 +185,19 @@ void RobotInputs::onTf(const tf2_msgs::TFMessage& msg, bool is_static) {
       static_tfs_[t.child_frame_id] = t;
     }
   }
+  // a waiting report may have its robot's pose now (also when the clock
+  // stopped and the sampling timer with it: the end of a bag)
+  bool waiting = false;
+  {
+    std::lock_guard<std::mutex> lock(reports_mutex_);
+    waiting = !reports_.empty();
+  }
+  if (waiting && !is_static) samplePoses();
 }
 
-void RobotInputs::onPoseSampleTimer(const ros::TimerEvent&) {
+void RobotInputs::onPoseSampleTimer(const ros::TimerEvent&) { samplePoses(); }
+
+void RobotInputs::samplePoses() {
   for (const RobotParams& r : ctx_.params.robots) {
     if (r.pose_source != PoseSource::kTf) continue;
     geometry_msgs::TransformStamped ts;
@@ -230,7 +240,7 @@ void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
     std::lock_guard<std::mutex> lock(reports_mutex_);
     reports_.push_back(row);
   }
-  processReports(false);
+  samplePoses();  // the pose of its stamp may be in the tf buffer already (and the clock stopped: a bag's end)
 }
 
 void RobotInputs::flushReports() { processReports(true); }

@@ -81,6 +81,8 @@ class RobotInputs {
 
  private:
   void onPoseSampleTimer(const ros::TimerEvent&);
+  /// tf robots: their latest transform into their tracks (if newer), then the waiting reports.
+  void samplePoses();
   void onAugmentTimer(const ros::TimerEvent&);
   void addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T);
   /// The waiting reports whose robots' poses are settled, oldest first
