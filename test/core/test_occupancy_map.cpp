@@ -190,13 +190,20 @@ TEST(OccupancyMap, TwoIntegrationThreadsGiveTheSameMapAsOne) {
   EXPECT_EQ(one.numSurfacePlanes(), two.numSurfacePlanes());
   ASSERT_EQ(one.numKnownVoxels(), two.numKnownVoxels());
   const std::unique_ptr<octomap::OcTree> tree = one.toOcTree();
+  std::vector<octomap::OcTreeKey> keys;
+  for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
+    if (it.getDepth() != tree->getTreeDepth()) continue;  // pruned (free) blocks: no hits, no planes
+    keys.push_back(it.getKey());
+  }
+  // logOddsOf / hitStatsOf take the write mutex: not while a read view is held.
+  for (const octomap::OcTreeKey& k : keys) {
+    ASSERT_EQ(one.logOddsOf(k), two.logOddsOf(k));
+    EXPECT_EQ(one.hitStatsOf(k).n, two.hitStatsOf(k).n);
+  }
   MapReadView va = one.read();
   MapReadView vb = two.read();
   std::size_t planes = 0;
-  for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
-    if (it.getDepth() != tree->getTreeDepth()) continue;  // pruned (free) blocks: no hits, no planes
-    const octomap::OcTreeKey k = it.getKey();
-    ASSERT_EQ(one.logOddsOf(k), two.logOddsOf(k));
+  for (const octomap::OcTreeKey& k : keys) {
     ASSERT_EQ(va.classAt(k), vb.classAt(k));
     const SurfacePlane* pa = va.surfaceOf(k);
     const SurfacePlane* pb = vb.surfaceOf(k);
@@ -206,7 +213,6 @@ TEST(OccupancyMap, TwoIntegrationThreadsGiveTheSameMapAsOne) {
       EXPECT_EQ(pa->normal, pb->normal);
       EXPECT_EQ(pa->offset_m, pb->offset_m);
     }
-    EXPECT_EQ(one.hitStatsOf(k).n, two.hitStatsOf(k).n);
   }
   EXPECT_GT(planes, 100u);
 }
@@ -322,10 +328,11 @@ TEST(OccupancyMap, CacheAgreesWithTreeEverywhere) {
     const OccupancyMap& map = tunnelMap(res);
     ASSERT_GT(map.numKnownVoxels(), 1000u);
     std::size_t counts[4] = {0, 0, 0, 0};
+    // toOcTree() takes the write mutex: before the read view (views must not wait on writers).
+    const std::unique_ptr<octomap::OcTree> tree = map.toOcTree();
     MapReadView view = map.read();
     // Every voxel of the tree (pruned nodes expanded) has the same class in the cache.
     std::size_t tree_voxels = 0;
-    const std::unique_ptr<octomap::OcTree> tree = map.toOcTree();
     for (auto it = tree->begin_leafs(), end = tree->end_leafs(); it != end; ++it) {
       const VoxelClass expected = map.classify(it->getLogOdds());
       const int span = 1 << (tree->getTreeDepth() - it.getDepth());
@@ -654,8 +661,8 @@ TEST(OccupancyMap, OneRayPerEndVoxelKeepsEveryHitAndASubsetOfTheFreeVoxels) {
   // Over every voxel of the exact tree (pruned leaves expanded): the merged
   // map's known voxels found there must be all it knows.
   std::size_t occupied = 0, free_exact = 0, free_merged = 0, merged_known = 0;
+  const std::unique_ptr<octomap::OcTree> exact_tree = exact.toOcTree();  // before the views (write mutex)
   MapReadView ve = exact.read(), vm = merged.read();
-  const std::unique_ptr<octomap::OcTree> exact_tree = exact.toOcTree();
   const int depth = exact_tree->getTreeDepth();
   for (auto it = exact_tree->begin_leafs(), end = exact_tree->end_leafs(); it != end; ++it) {
     const int span = 1 << (depth - int(it.getDepth()));
