@@ -114,6 +114,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.map.one_ray_per_end_voxel, want.map.one_ray_per_end_voxel);
   EXPECT_EQ(got.map.surface_planes, want.map.surface_planes);
   EXPECT_EQ(got.map.surface_max_thickness_m, want.map.surface_max_thickness_m);
+  EXPECT_EQ(got.map.integration_threads, want.map.integration_threads);
   // features
   EXPECT_EQ(got.features.carrier_frequency_hz, want.features.carrier_frequency_hz);
   EXPECT_EQ(got.features.min_link_distance_m, want.features.min_link_distance_m);
@@ -217,6 +218,7 @@ XmlRpcValue everyKeyNonDefault() {
   m["one_ray_per_end_voxel"] = true;
   m["surface_planes"] = false;
   m["surface_max_thickness_m"] = 0.1;
+  m["integration_threads"] = 1;
 
   XmlRpcValue& f = v["features"];
   f["carrier_frequency_hz"] = 5.8e9;
@@ -343,6 +345,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.map.one_ray_per_end_voxel = true;
   n.map.surface_planes = false;
   n.map.surface_max_thickness_m = 0.1;
+  n.map.integration_threads = 1;
   n.features.carrier_frequency_hz = 5.8e9;
   n.features.min_link_distance_m = 0.1;
   n.features.max_link_distance_m = 1500.0;
