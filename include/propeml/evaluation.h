@@ -22,6 +22,9 @@ struct EvalParams {
   int online_epochs = 100;              ///< most MLP epochs of an online update (PathLossModel::update), >= 1
   /// The link event scored by the calibration figures: RSS >= this [dBm], [-200, 50].
   double link_threshold_dbm = -85.0;
+  /// Threads of onlineScore (its models run side by side, one per thread at
+  /// a time), [1, 64]. The scores do not depend on it (tested).
+  int threads = 1;
   MlpParams mlp;
   UncertaintyParams uncertainty;
   void validate() const;  ///< throws ParamError (`eval.<field>`)
@@ -195,9 +198,19 @@ class OnlineSchedule {
 /// every model's std is calibrated online with it
 /// (PathLossModel::calibrateOnline, a prequential residual).
 /// The scores hold the calibration (params.link_threshold_dbm) and the MAE
-/// by revisit band. `models` ends adapted.
+/// by revisit band. `models` ends adapted. The models share nothing: each
+/// runs the mission on its own, params.threads models at a time; the
+/// scores and the adapted models are those of the models taking turns at
+/// every sample (tested).
 std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sample>& samples,
                                          const EvalParams& params);
+
+/// PathLossModel::update(recent, all, epochs) of every model of the set, on
+/// up to `threads` threads (the calling thread one of them; the models are
+/// independent, so the result is that of updating them one after another).
+/// `results` (optional): each model's result, in models() order.
+void updateModels(ModelSet& models, const std::vector<Example>& recent, const std::vector<Example>& all, int epochs,
+                  int threads, std::vector<Expected<bool>>* results = nullptr);
 
 /// Pearson correlation of log10_distance, strictly_visible, n_not_free,
 /// reflection_loss_db and diffraction_loss_db with the measured RSS (measured

@@ -26,6 +26,12 @@ struct ReplayParams {
   double augment_silence_s = 120.0;
   /// ... at most one per pair per this period [s]. (0, 60].
   double augment_period_s = 1.0;
+  /// Threads featurising each batch of samples (LinkBatchParams::threads of
+  /// LinkFeatureExtractor::computeBatch), [1, 64]. The features do not depend
+  /// on it (tested). Offline tools only (propeml_features, propeml_eval
+  /// `--threads`): not in the parameter table, so not a node parameter (the
+  /// node featurises on its own threads).
+  int feature_threads = 1;
   void validate() const;  ///< throws ParamError (`replay.<field>`)
 };
 
@@ -74,7 +80,8 @@ class MissionReplay {
   /// Processes every event in time order (at equal times: scans, then RSS
   /// rows, then augmentation) and calls `on_sample` for each sample, in time
   /// order. The samples made between two scans are featurised together
-  /// (LinkFeatureExtractor::computeBatch, one read view) and handed to
+  /// (LinkFeatureExtractor::computeBatch, one read view, on
+  /// ReplayParams::feature_threads threads) and handed to
   /// `on_sample` before the next scan is integrated: the features are those
   /// of the map at the time each sample was made.
   ReplayStats run(const std::function<void(const Sample&)>& on_sample);

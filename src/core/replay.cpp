@@ -16,6 +16,10 @@ namespace propeml {
 void ReplayParams::validate() const {
   tracks.validate();
   checkRanges(*this, "replay.");  // the ranges of param_table.cpp
+  // not in the table (not a node parameter)
+  if (feature_threads < 1 || feature_threads > 64) {
+    throw paramError("replay.feature_threads", feature_threads, "must be in [1, 64]");
+  }
 }
 
 namespace {
@@ -46,13 +50,15 @@ ReplayStats MissionReplay::run(const std::function<void(const Sample&)>& on_samp
   // the next scan is integrated: the same map state as one at a time.
   std::vector<Sample> pending;
   std::vector<LinkQuery> links;
+  LinkBatchParams batch;
+  batch.threads = params_.feature_threads;
   auto emit = [&](Sample& s) { pending.push_back(std::move(s)); };
   auto flush = [&] {
     if (pending.empty()) return;
     const auto t0 = Clock::now();
     links.clear();
     for (const Sample& s : pending) links.push_back({s.tx, s.rx});
-    std::vector<Expected<LinkFeatureSet>> features = extractor_.computeBatch(map_, links);
+    std::vector<Expected<LinkFeatureSet>> features = extractor_.computeBatch(map_, links, batch);
     st.features_s += seconds(t0, Clock::now());
     for (std::size_t i = 0; i < pending.size(); ++i) {
       Sample& s = pending[i];

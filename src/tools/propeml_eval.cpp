@@ -23,6 +23,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <cairo.h>
@@ -98,11 +99,18 @@ struct Options {
   propeml::MapParams map;  ///< --no-surface-planes: map.surface_planes = false
   double end_clearance_m = propeml::FeatureParams().end_clearance_m;  ///< --end-clearance-m M
   std::string json, save_models, plots;
-  propeml::EvalParams params;
+  propeml::EvalParams params;  ///< params.threads: --threads (also the replay's featurising threads)
 };
+
+/// The default of --threads: the machine's cores, at most 8.
+int defaultThreads() {
+  const unsigned n = std::thread::hardware_concurrency();
+  return int(std::clamp(n, 1u, 8u));
+}
 
 Options parse(int argc, char** argv) {
   Options o;
+  o.params.threads = defaultThreads();
   CLI::App app(kDescription, "propeml_eval");
   propeml::cli::configure(app);
   app.footer(kFooter);
@@ -157,6 +165,11 @@ Options parse(int argc, char** argv) {
       ->type_name("N");
   app.add_option("--patience", o.params.mlp.patience, "mlp.patience: epochs without validation gain before stopping")
       ->type_name("N");
+  app.add_option("--threads", o.params.threads,
+                 "threads featurising the replay's samples and running the online models side by side "
+                 "(the results do not depend on it)")
+      ->type_name("N")
+      ->default_str("the cores, at most 8");
   propeml::cli::parseOrExit(app, argc, argv);
   o.params.mlp.seed = o.params.seed;
   o.params.uncertainty.link_threshold_dbm = o.params.link_threshold_dbm;  // the event recalibrated online
@@ -179,7 +192,7 @@ struct MissionData {
 };
 
 MissionData replay(const std::string& dir, bool augment, const propeml::MapParams& map_params,
-                   double end_clearance_m) {
+                   double end_clearance_m, int threads) {
   const auto t0 = Clock::now();
   propeml::LoadReport report;
   auto mission = propeml::loadMission(dir, &report);
@@ -190,6 +203,7 @@ MissionData replay(const std::string& dir, bool augment, const propeml::MapParam
   fp.end_clearance_m = end_clearance_m;
   propeml::ReplayParams rp;
   rp.augment = augment;
+  rp.feature_threads = threads;
   propeml::MissionReplay r(mission.value(), map_params, fp, rp);
   propeml::ReplayStats st;
   MissionData d{mission->name, r.runAll(&st), {}};
@@ -349,9 +363,11 @@ int main(int argc, char** argv) {
   double t_replay = 0, t_train = 0, t_online = 0;
 
   auto t0 = Clock::now();
-  const MissionData train = replay(opt.train, opt.augment, opt.map, opt.end_clearance_m);
+  const MissionData train = replay(opt.train, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads);
   std::vector<MissionData> evals;
-  for (const auto& e : opt.eval) evals.push_back(replay(e, opt.augment, opt.map, opt.end_clearance_m));
+  for (const auto& e : opt.eval) {
+    evals.push_back(replay(e, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads));
+  }
   t_replay = std::chrono::duration<double>(Clock::now() - t0).count();
   if (train.samples.size() < 10) fail(train.name + ": only " + std::to_string(train.samples.size()) + " samples");
 

@@ -1,0 +1,399 @@
+// The fast paths of propeml_eval at paper scale (issue 11, section 4) give
+// the same results as the straightforward code they replaced: the replay
+// featurising on two threads, revisitBands hashed (against the quadratic
+// scan, kept here), onlineScore running its models side by side (against
+// the loop in which the models took turns at every sample, kept here), and
+// updateModels on two threads.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <random>
+#include <sstream>
+
+#include "propeml/evaluation.h"
+#include "propeml/mission.h"
+#include "propeml/replay.h"
+
+namespace propeml {
+namespace {
+
+/// The same bits (NaN equal to NaN).
+bool same(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0 || (std::isnan(a) && std::isnan(b)); }
+
+std::string readAll(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+#define EXPECT_SAME(a, b) EXPECT_TRUE(same((a), (b))) << #a << " = " << (a) << " vs " << (b)
+
+void expectSameScore(const Score& a, const Score& b, const std::string& what) {
+  SCOPED_TRACE(what);
+  EXPECT_EQ(a.n, b.n);
+  EXPECT_EQ(a.n_measured, b.n_measured);
+  EXPECT_SAME(a.mae_db, b.mae_db);
+  EXPECT_SAME(a.mae_measured_db, b.mae_measured_db);
+  for (std::size_t i = 0; i < a.mae_by_revisit_db.size(); ++i) {
+    EXPECT_SAME(a.mae_by_revisit_db[i], b.mae_by_revisit_db[i]);
+    EXPECT_EQ(a.n_by_revisit[i], b.n_by_revisit[i]);
+  }
+  const CalibrationScore &c = a.calibration, &d = b.calibration;
+  for (auto [x, y] : {std::pair{c.coverage_50, d.coverage_50}, {c.coverage_80, d.coverage_80},
+                      {c.coverage_90, d.coverage_90}, {c.interval_width_90_db, d.interval_width_90_db},
+                      {c.brier, d.brier}, {c.log_loss, d.log_loss}, {c.ece, d.ece},
+                      {c.brier_constant_std, d.brier_constant_std}, {c.log_loss_constant_std, d.log_loss_constant_std},
+                      {c.ece_constant_std, d.ece_constant_std},
+                      {c.coverage_90_constant_std, d.coverage_90_constant_std}}) {
+    EXPECT_SAME(x, y);
+  }
+  for (std::size_t i = 0; i < c.bin_n.size(); ++i) {
+    EXPECT_EQ(c.bin_n[i], d.bin_n[i]);
+    EXPECT_EQ(c.bin_n_constant_std[i], d.bin_n_constant_std[i]);
+    EXPECT_SAME(c.bin_predicted[i], d.bin_predicted[i]);
+    EXPECT_SAME(c.bin_observed[i], d.bin_observed[i]);
+    EXPECT_SAME(c.bin_predicted_constant_std[i], d.bin_predicted_constant_std[i]);
+    EXPECT_SAME(c.bin_observed_constant_std[i], d.bin_observed_constant_std[i]);
+  }
+}
+
+/// Two model sets predict the same distributions and hold the same parameters.
+void expectSameModels(const ModelSet& a, const ModelSet& b, const std::vector<Sample>& probe) {
+  ASSERT_EQ(a.models().size(), b.models().size());
+  for (std::size_t m = 0; m < a.models().size(); ++m) {
+    const PathLossModel &x = *a.models()[m], &y = *b.models()[m];
+    SCOPED_TRACE(x.name());
+    ASSERT_EQ(x.name(), y.name());
+    EXPECT_EQ(x.parameters(), y.parameters());
+    for (const Sample& s : probe) {
+      const Prediction p = x.predictDistribution(s.features), q = y.predictDistribution(s.features);
+      EXPECT_SAME(p.mean_db, q.mean_db);
+      EXPECT_SAME(p.std_db, q.std_db);
+      EXPECT_SAME(p.link_slope, q.link_slope);
+      EXPECT_SAME(p.link_offset, q.link_offset);
+    }
+    // the files: every weight, scale and fitted line (17 digits)
+    const std::string fa = ::testing::TempDir() + "/eval_parallel_a_" + x.name() + ".model",
+                      fb = ::testing::TempDir() + "/eval_parallel_b_" + x.name() + ".model";
+    ASSERT_TRUE(x.save(fa));
+    ASSERT_TRUE(y.save(fb));
+    EXPECT_EQ(readAll(fa), readAll(fb));
+    std::remove(fa.c_str());
+    std::remove(fb.c_str());
+  }
+}
+
+// --- the replay ------------------------------------------------------------
+
+TEST(EvalParallel, ReplayFeaturesDoNotDependOnTheThreads) {
+  auto m = loadMission(std::string(PROPEML_MISSIONS_DIR) + "/mine_seed1");
+  ASSERT_TRUE(m) << m.error();
+  FeatureParams fp;
+  fp.carrier_frequency_hz = m->carrier_frequency_hz;
+  ReplayParams one, two;
+  two.feature_threads = 2;
+  ReplayStats st1, st2;
+  MissionReplay r1(m.value(), MapParams(), fp, one), r2(m.value(), MapParams(), fp, two);
+  const std::vector<Sample> a = r1.runAll(&st1), b = r2.runAll(&st2);
+  ASSERT_GT(a.size(), 1000u);
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(st1.samples_augmented, st2.samples_augmented);
+  EXPECT_EQ(st1.dropped_degenerate, st2.dropped_degenerate);
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(sampleCsvRow(a[i]), sampleCsvRow(b[i])) << "sample " << i;
+    const auto fa = linkFeatureValues(a[i].features), fb = linkFeatureValues(b[i].features);
+    ASSERT_EQ(fa.size(), fb.size());
+    for (std::size_t k = 0; k < fa.size(); ++k) ASSERT_TRUE(same(fa[k], fb[k])) << "sample " << i << " feature " << k;
+  }
+}
+
+TEST(EvalParallel, ReplayFeatureThreadsAreValidated) {
+  for (int t : {0, -1, 65}) {
+    ReplayParams p;
+    p.feature_threads = t;
+    try {
+      p.validate();
+      ADD_FAILURE() << "feature_threads = " << t << " accepted";
+    } catch (const ParamError& e) {
+      EXPECT_NE(std::string(e.what()).find("replay.feature_threads"), std::string::npos) << e.what();
+    }
+  }
+  EvalParams e;
+  e.threads = 0;
+  EXPECT_THROW(e.validate(), ParamError);
+  e.threads = 64;
+  EXPECT_NO_THROW(e.validate());
+}
+
+// --- revisitBands ----------------------------------------------------------
+
+/// revisitBands as it was: for each sample, every earlier measured sample
+/// of the same radio id.
+std::vector<int> revisitBandsBruteForce(const std::vector<Sample>& samples, double period_s) {
+  constexpr double kSamePlace2 = 0.5 * 0.5;
+  std::vector<int> bands(samples.size(), 3);
+  struct Seen {
+    Eigen::Vector3d here, other;
+  };
+  std::map<std::string, std::vector<Seen>> seen;
+  if (samples.empty() || !(period_s > 0)) return bands;
+  const double t0 = samples.front().t_s;
+  std::size_t learned = 0;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const Sample& s = samples[i];
+    const double period_start = t0 + std::floor((s.t_s - t0) / period_s) * period_s;
+    for (; learned < i && samples[learned].t_s < period_start; ++learned) {
+      const Sample& e = samples[learned];
+      if (e.augmented) continue;
+      seen[e.tx_id].push_back({e.tx, e.rx});
+      seen[e.rx_id].push_back({e.rx, e.tx});
+    }
+    double best2 = std::numeric_limits<double>::infinity();
+    auto look = [&](const std::string& id, const Eigen::Vector3d& at, const Eigen::Vector3d& other) {
+      const auto it = seen.find(id);
+      if (it == seen.end()) return;
+      for (const Seen& e : it->second) {
+        if ((e.here - at).squaredNorm() <= kSamePlace2) best2 = std::min(best2, (e.other - other).squaredNorm());
+      }
+    };
+    look(s.tx_id, s.tx, s.rx);
+    look(s.rx_id, s.rx, s.tx);
+    if (std::isfinite(best2)) {
+      const double d = std::sqrt(best2);
+      bands[i] = d <= 2.0 ? 0 : (d <= 10.0 ? 1 : 2);
+    }
+  }
+  return bands;
+}
+
+/// A mission-like stream: static radios (some at one exact position, one
+/// jittering by a few cm), robots walking (sometimes standing still, at
+/// positions on and near the cells' edges), links among them; some
+/// augmented.
+std::vector<Sample> randomLinks(std::uint32_t seed, std::size_t n, double box_m) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const std::vector<std::string> ids = {"base", "relay1", "relay2", "jitter", "r1", "r2", "r3"};
+  std::vector<Eigen::Vector3d> pos = {{0, 0, 1}, {20, 0, 1}, {0.5, 0.5, 0.5}, {10, 10, 1},
+                                      {1, 1, 1}, {5, 0, 1}, {0, 5, 1}};
+  std::vector<Sample> out;
+  double t = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    t += u(rng) < 0.9 ? 0.2 * u(rng) : 0.0;  // equal times too
+    for (std::size_t r = 4; r < pos.size(); ++r) {
+      if (u(rng) < 0.3) continue;  // standing still
+      Eigen::Vector3d step(u(rng) - 0.5, u(rng) - 0.5, 0.2 * (u(rng) - 0.5));
+      pos[r] += 1.5 * step;
+      if (u(rng) < 0.05) pos[r] = pos[r].array().round();  // on cell edges
+      if (u(rng) < 0.02) pos[r] = Eigen::Vector3d(u(rng), u(rng), u(rng)) * box_m;  // a jump
+      pos[r] = pos[r].cwiseMax(-box_m).cwiseMin(box_m);
+    }
+    Sample s;
+    s.t_s = t;
+    std::size_t a = std::size_t(u(rng) * double(ids.size())) % ids.size();
+    std::size_t b = std::size_t(u(rng) * double(ids.size())) % ids.size();
+    if (a == b) b = (b + 1) % ids.size();
+    if (u(rng) < 0.7 && a < 4 && b < 4) b = 4 + std::size_t(u(rng) * 3) % 3;  // mostly static-robot
+    s.tx_id = ids[a];
+    s.rx_id = ids[b];
+    auto where = [&](std::size_t k) {
+      Eigen::Vector3d p = pos[k];
+      if (ids[k] == "jitter") p += 0.05 * Eigen::Vector3d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+      return p;
+    };
+    s.tx = where(a);
+    s.rx = where(b);
+    s.augmented = u(rng) < 0.3;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(EvalParallel, RevisitBandsEqualTheBruteForce) {
+  for (std::uint32_t seed = 1; seed <= 6; ++seed) {
+    for (double box : {6.0, 30.0}) {
+      const auto s = randomLinks(seed, 6000, box);
+      for (double period : {10.0, 60.0}) {
+        SCOPED_TRACE("seed " + std::to_string(seed) + " box " + std::to_string(box) + " period " +
+                     std::to_string(period));
+        const std::vector<int> want = revisitBandsBruteForce(s, period), got = revisitBands(s, period);
+        ASSERT_EQ(got.size(), want.size());
+        std::array<int, 4> counts{};
+        for (std::size_t i = 0; i < want.size(); ++i) {
+          ASSERT_EQ(got[i], want[i]) << "sample " << i;
+          ++counts[std::size_t(want[i])];
+        }
+        // every band occurs (the data exercise them all)
+        if (box > 10.0) {
+          for (int b = 0; b < 4; ++b) EXPECT_GT(counts[std::size_t(b)], 0) << "band " << b;
+        }
+      }
+    }
+  }
+}
+
+TEST(EvalParallel, RevisitBandsEqualTheBruteForceOnOddPositions) {
+  // Distances exactly 2 m and 10 m, 0.5 m apart "here", non-finite and huge
+  // coordinates, many samples at one place (hashed groups).
+  const double inf = std::numeric_limits<double>::infinity(), nan = std::nan("");
+  std::vector<Sample> s;
+  auto add = [&](double t, const char* tx, Eigen::Vector3d a, const char* rx, Eigen::Vector3d b, bool aug = false) {
+    Sample x;
+    x.t_s = t;
+    x.tx_id = tx;
+    x.rx_id = rx;
+    x.tx = a;
+    x.rx = b;
+    x.augmented = aug;
+    s.push_back(x);
+  };
+  const Eigen::Vector3d base(0, 0, 0);
+  for (int k = 0; k < 200; ++k) add(0.1 * k, "base", base, "r1", {10.0 + 0.01 * k, 0, 0});
+  add(30, "base", {0, 0, nan}, "r1", {0, 0, 0});
+  add(30, "base", base, "r2", {inf, 0, 0});
+  add(30, "base", base, "r2", {1e300, 0, 0});
+  add(30, "base", base, "r2", {-1e12, 3, 0});
+  add(31, "r3", {1e300, 0, 0}, "base", base);
+  for (double t = 61; t < 70; t += 1) {
+    add(t, "base", base, "r1", {12.0, 0, 0});                 // exactly 2 m from 10 m
+    add(t, "base", {0.5, 0, 0}, "r1", {22.01, 0, 0});         // here exactly 0.5 m off
+    add(t, "base", {0.3, 0.4, 0}, "r1", {21.99, 0, 0});       // 0.5 m off (3-4-5)
+    add(t, "base", base, "r1", {nan, 0, 0});
+    add(t, "base", base, "r1", {-1e12, 3, 0});
+    add(t, "base", base, "r1", {1e300, 0, 0});
+    add(t, "r3", {1e300, 0, 0}, "base", {0, 0, 0.2});
+    add(t, "r2", {inf, 0, 0}, "base", base);
+  }
+  const std::vector<int> want = revisitBandsBruteForce(s, 60.0), got = revisitBands(s, 60.0);
+  EXPECT_EQ(got, want);
+}
+
+// --- onlineScore and updateModels --------------------------------------------
+
+/// onlineScore as it was: at every sample, the models one after another.
+std::map<std::string, Score> onlineScoreTakingTurns(ModelSet& models, const std::vector<Sample>& samples,
+                                                    const EvalParams& params) {
+  std::map<std::string, ScoreAccumulator> acc;
+  std::vector<Example> all;
+  OnlineSchedule schedule(params.online_period_s, params.online_period_s);
+  const std::vector<int> bands = revisitBands(samples, params.online_period_s);
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const Sample& s = samples[i];
+    if (schedule.due(s.t_s)) {
+      std::vector<Example> recent;
+      for (std::size_t k = 0; k < i; ++k) {
+        if (schedule.recent(samples[k].t_s)) recent.push_back(all[k]);
+      }
+      for (auto& m : models.models()) {
+        if (!recent.empty()) (void)m->update(recent, all, params.online_epochs);
+      }
+    }
+    all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
+    for (const auto& m : models.models()) {
+      acc[m->name()].add(m->predictDistribution(s.features), m->uncertainty().constantStdDb(), s,
+                         params.link_threshold_dbm, bands[i]);
+      m->calibrateOnline(all.back());
+    }
+  }
+  std::map<std::string, Score> out;
+  for (const auto& [name, a] : acc) out[name] = a.score();
+  return out;
+}
+
+/// Samples with every feature the models use, a shifted environment, a gap
+/// in time (boundaries passed at once) and positions for the revisit bands.
+std::vector<Sample> onlineSamples(std::uint32_t seed, double duration_s, double shift_db) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> noise(0, 2.0);
+  std::vector<Sample> out;
+  for (double t = 0; t < duration_s; t += 0.4) {
+    if (t > 200 && t < 330) continue;  // a gap of two periods
+    Sample s;
+    s.t_s = t;
+    s.tx_id = "base";
+    s.rx_id = u(rng) < 0.5 ? "r1" : "r2";
+    s.rx = Eigen::Vector3d(30 * std::sin(t / 50), 20 * u(rng), 1);
+    s.tx = Eigen::Vector3d(0, 0, 1);
+    LinkFeatureSet& f = s.features;
+    f.distance_m = std::max(1.0, (s.rx - s.tx).norm());
+    f.log10_distance = std::log10(f.distance_m);
+    f.strictly_visible = u(rng) < 0.5;
+    f.strictly_not_visible = !f.strictly_visible && u(rng) < 0.7;
+    f.n_free = int(2 * f.distance_m);
+    f.n_occupied = f.strictly_visible ? 0 : int(10 * u(rng));
+    f.n_maybe = int(3 * u(rng));
+    f.n_unknown = int(5 * u(rng));
+    f.not_free_length_m = 0.5 * (f.n_occupied + f.n_maybe);
+    f.reflection_loss_db = 6 * (u(rng) - 0.5);
+    f.diffraction_loss_db = f.strictly_visible ? 0.0 : 20 * u(rng);
+    f.max_v = f.strictly_visible ? -1.0 : 2 * u(rng) - 0.5;
+    s.augmented = u(rng) < 0.25;
+    s.path_loss_db = s.augmented ? 120.0 + 5 * u(rng)
+                                 : 40 + shift_db + 25 * f.log10_distance + 2.5 * f.n_occupied +
+                                       0.5 * f.diffraction_loss_db + noise(rng);
+    s.rss_dbm = 20.0 - s.path_loss_db;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(EvalParallel, OnlineScoreOnTwoThreadsEqualsTheModelsTakingTurns) {
+  MlpParams mp;
+  mp.max_epochs = 20;
+  auto set = ModelSet::create(mp);
+  ASSERT_TRUE(set);
+  ASSERT_TRUE(set.value().fit(onlineSamples(1, 400, 0.0)));
+  const std::vector<Sample> mission = onlineSamples(2, 600, 12.0);
+  EvalParams p;
+  p.online_epochs = 15;
+  p.mlp = mp;
+  ModelSet turns = set.value();
+  const auto want = onlineScoreTakingTurns(turns, mission, p);
+  for (int threads : {1, 2, 3}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    p.threads = threads;
+    ModelSet side = set.value();
+    const auto got = onlineScore(side, mission, p);
+    ASSERT_EQ(got.size(), want.size());
+    for (const auto& [name, score] : want) expectSameScore(got.at(name), score, name);
+    expectSameModels(side, turns, mission);
+  }
+  // the models did adapt (the updates ran): not the offline ones any more
+  EXPECT_NE(turns.find("simple_path_loss")->parameters(), set.value().find("simple_path_loss")->parameters());
+}
+
+TEST(EvalParallel, UpdateModelsOnTwoThreadsEqualsOneAfterAnother) {
+  MlpParams mp;
+  mp.max_epochs = 20;
+  auto set = ModelSet::create(mp);
+  ASSERT_TRUE(set);
+  const std::vector<Sample> first = onlineSamples(3, 300, 0.0);
+  ASSERT_TRUE(set.value().fit(first));
+  const std::vector<Example> all = toExamples(onlineSamples(4, 200, 8.0));
+  const std::vector<Example> recent(all.end() - 150, all.end());
+  ModelSet serial = set.value();
+  for (auto& m : serial.models()) ASSERT_TRUE(m->update(recent, all, 15));
+  std::vector<Expected<bool>> results;
+  ModelSet parallel = set.value();
+  updateModels(parallel, recent, all, 15, 2, &results);
+  ASSERT_EQ(results.size(), parallel.models().size());
+  for (const auto& r : results) EXPECT_TRUE(r) << r.error();
+  expectSameModels(parallel, serial, first);
+  // an untrained set: the MLPs are fitted from scratch, the same on either
+  auto fresh = ModelSet::create(mp);
+  ASSERT_TRUE(fresh);
+  ModelSet a = fresh.value(), b = fresh.value();
+  for (auto& m : a.models()) ASSERT_TRUE(m->update(recent, all, 15));
+  updateModels(b, recent, all, 15, 2);
+  expectSameModels(a, b, first);
+}
+
+}  // namespace
+}  // namespace propeml
