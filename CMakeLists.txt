@@ -126,7 +126,9 @@ file(GLOB PROPEML_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR
 add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
 target_include_directories(propeml_core_tests PRIVATE test)
 # cairo: the top-view test decodes the PNG with cairo_image_surface_create_from_png
-target_link_libraries(propeml_core_tests PRIVATE propeml_core PkgConfig::CAIRO GTest::gtest GTest::gtest_main pthread)
+# ceres: test_eval_parallel solves the conventional models' least squares as they did before
+target_link_libraries(propeml_core_tests PRIVATE propeml_core PkgConfig::CAIRO Ceres::ceres GTest::gtest GTest::gtest_main
+                      pthread)
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>"

@@ -549,7 +549,10 @@ std::map<std::string, Score> onlineScore(ModelSet& models, const std::vector<Sam
   // as if they took turns at every sample), params.threads of them at a time.
   auto& ms = models.models();
   std::vector<ScoreAccumulator> acc(ms.size());
-  parallelFor(ms.size(), params.threads, [&](std::size_t j) {
+  parallelFor(ms.size(), params.threads, [&](std::size_t job) {
+    // the last models first: the MLPs (modelNames() order), the longest jobs
+    // at the bundled and at paper scale, so that the threads end together
+    const std::size_t j = ms.size() - 1 - job;
     PathLossModel& m = *ms[j];
     ScoreAccumulator& a = acc[j];
     std::vector<Example> all, recent;  // this mission so far (before the next update)

@@ -77,7 +77,27 @@ Expected<void> solve(LinearFit& fit, const std::vector<const Example*>& ex, cons
     return Expected<void>::failure("needs at least " + std::to_string(N) + " examples, got " +
                                    std::to_string(ex.size()));
   }
-  ceres::Problem problem;
+  // The functors and cost functions of every example in two arrays (the
+  // problem owns neither): two allocations instead of three per example and
+  // no ownership bookkeeping. The same cost functions in the same order, so
+  // the same solve as with one `new` each.
+  using Cost2 = ceres::AutoDiffCostFunction<LinearResidual<2>, 1, 2>;
+  using Cost3 = ceres::AutoDiffCostFunction<LinearResidual<3>, 1, 3>;
+  std::vector<LinearResidual<2>> f2;
+  std::vector<LinearResidual<3>> f3;
+  std::vector<Cost2> c2;
+  std::vector<Cost3> c3;
+  if (N == 2) {
+    f2.reserve(ex.size());
+    c2.reserve(ex.size());
+  } else {
+    f3.reserve(ex.size());
+    c3.reserve(ex.size());
+  }
+  ceres::Problem::Options problem_options;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.disable_all_safety_checks = true;  // one parameter block, added once
+  ceres::Problem problem(problem_options);  // after the arrays: destroyed before them
   double* theta = fit.theta.data();
   for (const Example* e : ex) {
     double p[kMaxTerms] = {0, 0, 0};
@@ -85,11 +105,11 @@ Expected<void> solve(LinearFit& fit, const std::vector<const Example*>& ex, cons
     const double o = off(e->features);
     ceres::CostFunction* cost = nullptr;
     if (N == 2) {
-      cost = new ceres::AutoDiffCostFunction<LinearResidual<2>, 1, 2>(
-          new LinearResidual<2>{{p[0], p[1]}, o, e->path_loss_db});
+      f2.push_back(LinearResidual<2>{{p[0], p[1]}, o, e->path_loss_db});
+      cost = &c2.emplace_back(&f2.back(), ceres::DO_NOT_TAKE_OWNERSHIP);
     } else {
-      cost = new ceres::AutoDiffCostFunction<LinearResidual<3>, 1, 3>(
-          new LinearResidual<3>{{p[0], p[1], p[2]}, o, e->path_loss_db});
+      f3.push_back(LinearResidual<3>{{p[0], p[1], p[2]}, o, e->path_loss_db});
+      cost = &c3.emplace_back(&f3.back(), ceres::DO_NOT_TAKE_OWNERSHIP);
     }
     problem.AddResidualBlock(cost, nullptr, theta);
   }

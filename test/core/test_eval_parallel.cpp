@@ -7,13 +7,17 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <random>
 #include <sstream>
+
+#include <ceres/ceres.h>
 
 #include "propeml/evaluation.h"
 #include "propeml/mission.h"
@@ -393,6 +397,114 @@ TEST(EvalParallel, UpdateModelsOnTwoThreadsEqualsOneAfterAnother) {
   for (auto& m : a.models()) ASSERT_TRUE(m->update(recent, all, 15));
   updateModels(b, recent, all, 15, 2);
   expectSameModels(a, b, first);
+}
+
+// --- the conventional models' least squares --------------------------------
+
+/// theta . phi + offset - target, as models.cpp's LinearResidual.
+template <int N>
+struct RefResidual {
+  double phi[N];
+  double offset;
+  double target;
+  template <typename T>
+  bool operator()(const T* const theta, T* residual) const {
+    T r = T(offset - target);
+    for (int i = 0; i < N; ++i) r += theta[i] * T(phi[i]);
+    residual[0] = r;
+    return true;
+  }
+};
+
+/// The least squares as the conventional models solved it before: one
+/// `new` cost function and functor per example, owned by the problem.
+std::vector<double> ceresOneNewEach(const std::vector<std::array<double, 3>>& phi, const std::vector<double>& offset,
+                                    const std::vector<double>& target, int n_terms, double third_lower) {
+  std::vector<double> theta = {40.0, 2.0};
+  if (n_terms == 3) theta.push_back(0.0);
+  ceres::Problem problem;
+  for (std::size_t i = 0; i < phi.size(); ++i) {
+    const auto& p = phi[i];
+    ceres::CostFunction* cost = nullptr;
+    if (n_terms == 2) {
+      cost = new ceres::AutoDiffCostFunction<RefResidual<2>, 1, 2>(new RefResidual<2>{{p[0], p[1]}, offset[i], target[i]});
+    } else {
+      cost = new ceres::AutoDiffCostFunction<RefResidual<3>, 1, 3>(
+          new RefResidual<3>{{p[0], p[1], p[2]}, offset[i], target[i]});
+    }
+    problem.AddResidualBlock(cost, nullptr, theta.data());
+  }
+  if (n_terms == 3 && std::isfinite(third_lower)) problem.SetParameterLowerBound(theta.data(), 2, third_lower);
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = 50;
+  options.logging_type = ceres::SILENT;
+  options.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  return theta;
+}
+
+TEST(EvalParallel, ConventionalFitsEqualTheSolveWithOneAllocationPerExample) {
+  const std::vector<Sample> s = onlineSamples(5, 2000, 3.0);  // 5,000 samples
+  const std::vector<Example> ex = toExamples(s);
+  auto set = ModelSet::create(MlpParams());
+  ASSERT_TRUE(set);
+  // The regressors and fixed offsets of each model (models.cpp, conventionalSpec).
+  struct Line {
+    std::string suffix;
+    std::function<bool(const LinkFeatureSet&)> select;
+  };
+  auto reference = [&](const std::string& model) {
+    std::map<std::string, double> out;
+    std::vector<Line> lines = {{"", nullptr}};
+    if (model == "visibility") {
+      lines = {{"_los", [](const LinkFeatureSet& f) { return f.strictly_visible; }},
+               {"_nlos", [](const LinkFeatureSet& f) { return !f.strictly_visible; }}};
+    }
+    const bool third = model == "shadowing_heuristic";
+    auto offset = [&](const LinkFeatureSet& f) {
+      if (model == "two_ray") return -f.reflection_loss_db;
+      if (model == "knife_edge") return f.diffraction_loss_db;
+      if (model == "reflection_diffraction") {
+        if (f.max_v <= -0.8) return -f.reflection_loss_db;
+        return -std::min(f.reflection_loss_db, 0.0) + f.diffraction_loss_db;
+      }
+      return 0.0;
+    };
+    for (const Line& l : lines) {
+      std::vector<std::array<double, 3>> phi;
+      std::vector<double> off, target;
+      for (const Example& e : ex) {
+        if (l.select && !l.select(e.features)) continue;
+        phi.push_back({1.0, 10.0 * e.features.log10_distance, third ? e.features.not_free_length_m : 0.0});
+        off.push_back(offset(e.features));
+        target.push_back(e.path_loss_db);
+      }
+      const auto theta = ceresOneNewEach(phi, off, target, third ? 3 : 2, 0.0);
+      out["pl0" + l.suffix + "_db"] = theta[0];
+      out["eta" + l.suffix] = theta[1];
+      if (third) out["alpha_db_per_m"] = theta[2];
+      out["n" + l.suffix] = double(phi.size());
+    }
+    return out;
+  };
+  for (const char* name : {"simple_path_loss", "visibility", "shadowing_heuristic", "two_ray", "knife_edge",
+                           "reflection_diffraction"}) {
+    SCOPED_TRACE(name);
+    PathLossModel* m = nullptr;
+    for (auto& p : set.value().models()) {
+      if (p->name() == name) m = p.get();
+    }
+    ASSERT_NE(m, nullptr);
+    ASSERT_TRUE(m->update(ex, ex, 1));  // a conventional update: the fit on `all`
+    const auto got = m->parameters(), want = reference(name);
+    ASSERT_EQ(got.size(), want.size());
+    for (const auto& [k, v] : want) {
+      ASSERT_TRUE(got.count(k)) << k;
+      EXPECT_SAME(got.at(k), v);
+    }
+  }
 }
 
 }  // namespace
