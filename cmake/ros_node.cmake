@@ -92,11 +92,10 @@ target_compile_options(propeml_online_scores_test PRIVATE ${PROPEML_WARNINGS})
 add_test(NAME ros.online_scores
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
           ${CMAKE_CURRENT_BINARY_DIR}/rostest_online_scores online_scores)
-# DISABLED (ctest lists it as not run) until it passes: on this 40 s slice the
-# node's MAE is 0.3-1.5 dB above the evaluator's for every model, while on the
-# whole urban mission they agree within 0.13 dB (scripts/node_vs_eval.sh 1 2);
-# see issue 9. Run it by hand: ctest -R ros.online_scores after removing DISABLED.
-set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE DISABLED TRUE)
+# The node agrees with the evaluator to ~1e-6 dB here: a report waits for the
+# clouds of its instant (RobotInputs) and a sample that came while its
+# period's update was due or training waits for it to be scored (OnlineLearner).
+set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.

@@ -24,6 +24,7 @@
 /// Thread safety: every method may be called from any thread. update() is
 /// meant for one worker thread (concurrent update() calls are serialised).
 
+#include <deque>
 #include <limits>
 #include <map>
 #include <memory>
@@ -85,10 +86,16 @@ class OnlineLearner {
 
   const LearningParams& params() const { return params_; }
 
-  /// A new sample (features computed): scored by the current models,
-  /// calibrates their std (if measured), stored. True if it passed an update
-  /// boundary of the schedule (it is the first sample of the new period):
-  /// an update on the samples before it is due (call updateDue()).
+  /// A new sample (features computed): stored, then scored (prequential
+  /// MAE) and used to calibrate the std (if measured) by the models of its
+  /// update period, as onlineScore does: at once, or, when it came after a
+  /// boundary whose update has not run yet (it is due or training), once
+  /// that update is done (updateDue()), in arrival order. So the scores do
+  /// not depend on how long training takes. At most max_samples wait:
+  /// beyond, the oldest is scored by the current models (updateDue() never
+  /// called). True if it passed an update boundary of the schedule (it is
+  /// the first sample of the new period): an update on the samples before
+  /// it is due (call updateDue()).
   bool addSample(const Sample& s);
 
   /// The clock (ROS time) at now_s, called every second or so: for when the
@@ -134,9 +141,12 @@ class OnlineLearner {
   std::size_t numUpdates() const;
   /// Updates made due and not run yet (updateDue()).
   std::size_t numDue() const;
-  /// Prequential MAE per minute of sample time (every model), in minute order.
+  /// Samples waiting for their update period's models to be scored (addSample).
+  std::size_t numUnscored() const;
+  /// Prequential MAE per minute of sample time (every model), in minute
+  /// order, of the samples scored so far.
   std::vector<MinuteScore> minuteScores() const;
-  /// Prequential MAE of every model over the whole stream so far.
+  /// Prequential MAE of every model over the samples scored so far.
   std::map<std::string, Score> totalScores() const;
 
  private:
@@ -165,6 +175,16 @@ class OnlineLearner {
     std::size_t end;    // samples added before it was made due (an added_ count)
   };
   std::vector<Due> due_;           // made due, not run yet, oldest first
+  std::size_t dues_made_ = 0, dues_done_ = 0;  // updates ever made due / run or skipped
+  struct Unscored {
+    Sample sample;
+    std::size_t dues_before;  // dues_made_ when it arrived: scored once dues_done_ reaches it
+  };
+  std::deque<Unscored> unscored_;  // waiting for their period's models, arrival order
+  bool scoring_ = false;           // a thread is in scorePending (the others leave theirs to it)
+  /// Scores the waiting samples whose period's models are in, oldest first
+  /// (mutex_ not held; predictions outside it).
+  void scorePending();
   double newest_t_ = -std::numeric_limits<double>::infinity();  // the newest sample's time
   // tick(): the newest sample's time when a tick first saw added_ at tick_added_, and that tick's clock
   std::size_t tick_added_ = 0;

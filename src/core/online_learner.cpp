@@ -68,56 +68,85 @@ std::shared_ptr<const ModelSet> OnlineLearner::models() const {
 }
 
 bool OnlineLearner::addSample(const Sample& s) {
-  std::shared_ptr<const ModelSet> m;
-  std::size_t generation = 0;
+  bool due = false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    m = models_;  // the means of the current snapshot (its scales may lag: scales_ are live)
-    generation = generation_;
-  }
-  std::vector<std::pair<std::string, double>> err;
-  std::vector<double> residual;
-  err.reserve(m->models().size());
-  for (const auto& model : m->models()) {
-    const double r = s.path_loss_db - model->predict(s.features);
-    err.emplace_back(model->name(), std::fabs(r));
-    residual.push_back(r);
-  }
-  std::lock_guard<std::mutex> lock(mutex_);
-  // the samples before this one make the update of the boundary it passed
-  const bool due = schedule_.due(s.t_s);
-  if (due) due_.push_back({schedule_.boundary(), added_});
-  if (generation == generation_) {  // (new means swapped in meanwhile: not their residual)
-    const double tx = s.rss_dbm + s.path_loss_db;
-    for (std::size_t i = 0; i < scales_.size() && i < residual.size(); ++i) {
-      // as PathLossModel::calibrateOnline: the link event, then the std
-      const double thr = scales_[i].params().link_threshold_dbm;
-      const double mean = s.path_loss_db - residual[i];
-      scales_[i].observeLink((tx - thr - mean) / scales_[i].stdDb(s.features), !s.augmented && s.rss_dbm >= thr);
-      if (!s.augmented) scales_[i].observe(s.features, residual[i]);
+    // the samples before this one make the update of the boundary it passed
+    due = schedule_.due(s.t_s);
+    if (due) {
+      due_.push_back({schedule_.boundary(), added_});
+      ++dues_made_;
     }
-    scales_changed_ = true;
+    if (!have_first_) {
+      have_first_ = true;
+      first_t_ = s.t_s;
+    }
+    samples_.push_back(s);
+    if (samples_.size() > std::size_t(params_.max_samples)) {
+      samples_.erase(samples_.begin(), samples_.begin() + long(samples_.size() - std::size_t(params_.max_samples)));
+    }
+    ++added_;
+    newest_t_ = std::max(newest_t_, s.t_s);
+    (s.augmented ? n_augmented_ : n_measured_)++;
+    ++new_since_update_;
+    unscored_.push_back({s, dues_made_});
   }
-  if (!have_first_) {
-    have_first_ = true;
-    first_t_ = s.t_s;
-  }
-  const long minute = long(std::floor((s.t_s - first_t_) / 60.0));
-  auto& mins = minutes_[minute];
-  for (const auto& [name, e] : err) {
-    period_[name].add(e, s.augmented);
-    total_[name].add(e, s.augmented);
-    mins[name].add(e, s.augmented);
-  }
-  samples_.push_back(s);
-  if (samples_.size() > std::size_t(params_.max_samples)) {
-    samples_.erase(samples_.begin(), samples_.begin() + long(samples_.size() - std::size_t(params_.max_samples)));
-  }
-  ++added_;
-  newest_t_ = std::max(newest_t_, s.t_s);
-  (s.augmented ? n_augmented_ : n_measured_)++;
-  ++new_since_update_;
+  scorePending();
   return due;
+}
+
+void OnlineLearner::scorePending() {
+  std::vector<Sample> batch;
+  while (true) {
+    std::shared_ptr<const ModelSet> m;
+    std::size_t generation = 0;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (scoring_) return;  // the thread scoring now takes ours too (it looks again before it leaves)
+      batch.clear();
+      while (!unscored_.empty() && (unscored_.front().dues_before <= dues_done_ ||
+                                    unscored_.size() > std::size_t(params_.max_samples))) {
+        batch.push_back(std::move(unscored_.front().sample));
+        unscored_.pop_front();
+      }
+      if (batch.empty()) return;
+      scoring_ = true;
+      m = models_;  // the means of the current snapshot (its scales may lag: scales_ are live)
+      generation = generation_;
+    }
+    const std::size_t k = m->models().size();
+    std::vector<double> residual(batch.size() * k);
+    for (std::size_t j = 0; j < batch.size(); ++j) {
+      for (std::size_t i = 0; i < k; ++i) {
+        residual[j * k + i] = batch[j].path_loss_db - m->models()[i]->predict(batch[j].features);
+      }
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    scoring_ = false;
+    for (std::size_t j = 0; j < batch.size(); ++j) {
+      const Sample& s = batch[j];
+      if (generation == generation_) {  // (new means swapped in meanwhile: not their residual)
+        const double tx = s.rss_dbm + s.path_loss_db;
+        for (std::size_t i = 0; i < scales_.size() && i < k; ++i) {
+          // as PathLossModel::calibrateOnline: the link event, then the std
+          const double thr = scales_[i].params().link_threshold_dbm;
+          const double mean = s.path_loss_db - residual[j * k + i];
+          scales_[i].observeLink((tx - thr - mean) / scales_[i].stdDb(s.features), !s.augmented && s.rss_dbm >= thr);
+          if (!s.augmented) scales_[i].observe(s.features, residual[j * k + i]);
+        }
+        scales_changed_ = true;
+      }
+      const long minute = long(std::floor((s.t_s - first_t_) / 60.0));
+      auto& mins = minutes_[minute];
+      for (std::size_t i = 0; i < k; ++i) {
+        const std::string& name = m->models()[i]->name();
+        const double e = std::fabs(residual[j * k + i]);
+        period_[name].add(e, s.augmented);
+        total_[name].add(e, s.augmented);
+        mins[name].add(e, s.augmented);
+      }
+    }
+  }
 }
 
 bool OnlineLearner::tick(double now_s) {
@@ -132,6 +161,7 @@ bool OnlineLearner::tick(double now_s) {
   if (!(sample_now >= schedule_.next())) return false;
   schedule_.due(sample_now);
   due_.push_back({schedule_.boundary(), added_});
+  ++dues_made_;
   return true;
 }
 
@@ -157,7 +187,7 @@ UpdateReport OnlineLearner::updateDue() {
     UpdateReport r;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      if (due_.empty()) return rep;
+      if (due_.empty()) break;
       const Due d = due_.front();  // erased when done (numDue counts it meanwhile)
       // samples_ holds the samples added_ - samples_.size() ... added_ - 1
       const std::size_t first = added_ - samples_.size();
@@ -170,7 +200,8 @@ UpdateReport OnlineLearner::updateDue() {
       }
       if (recent.empty()) {  // as onlineScore: nothing new for this boundary
         due_.erase(due_.begin());
-        continue;
+        ++dues_done_;
+        continue;  // (its waiting samples are scored after the next update, or below)
       }
       for (const auto& [name, acc] : period_) r.period_scores[name] = acc.score();
       period_.clear();
@@ -179,9 +210,15 @@ UpdateReport OnlineLearner::updateDue() {
     }
     train(recent, all, current, r);
     rep = std::move(r);
-    std::lock_guard<std::mutex> lock(mutex_);
-    due_.erase(due_.begin());
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      due_.erase(due_.begin());
+      ++dues_done_;
+    }
+    scorePending();  // the samples that came after this boundary, by the new models
   }
+  scorePending();  // (after skipped boundaries)
+  return rep;
 }
 
 UpdateReport OnlineLearner::update() {
@@ -265,6 +302,10 @@ std::size_t OnlineLearner::numMeasured() const {
 std::size_t OnlineLearner::numAugmented() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return n_augmented_;
+}
+std::size_t OnlineLearner::numUnscored() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return unscored_.size();
 }
 std::size_t OnlineLearner::numUpdates() const {
   std::lock_guard<std::mutex> lock(mutex_);

@@ -3,11 +3,36 @@
 #include <ros/console.h>
 #include <tf2_eigen/tf2_eigen.h>
 
+#include <algorithm>
 #include <chrono>
+#include <limits>
 
 #include "propeml/ros/conversions.h"
 
 namespace propeml {
+
+namespace {
+constexpr double kNone = std::numeric_limits<double>::infinity();
+}  // namespace
+
+CloudIntegrator::CloudIntegrator(NodeContext& ctx) : ctx_(ctx), in_flight_s_(kNone) {}
+
+double CloudIntegrator::oldestPendingStamp() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  double oldest = in_flight_s_;
+  for (const Pending& p : queue_) oldest = std::min(oldest, p.cloud->header.stamp.toSec());
+  return oldest;
+}
+
+void CloudIntegrator::setOnProgress(std::function<void()> hook) {
+  std::lock_guard<std::mutex> lock(hook_mutex_);
+  on_progress_ = std::move(hook);
+}
+
+void CloudIntegrator::progress() {
+  std::lock_guard<std::mutex> lock(hook_mutex_);
+  if (on_progress_) on_progress_();
+}
 
 void CloudIntegrator::start() {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -49,9 +74,13 @@ void CloudIntegrator::enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, s
 }
 
 std::size_t CloudIntegrator::clear() {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const std::size_t n = queue_.size();
-  queue_.clear();
+  std::size_t n = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    n = queue_.size();
+    queue_.clear();
+  }
+  if (n > 0) progress();
   return n;
 }
 
@@ -73,7 +102,7 @@ void CloudIntegrator::loop() {
   while (true) {
     Pending pc;
     Eigen::Isometry3d T;
-    bool ready = false;
+    bool ready = false, dropped = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       // Wait only when there is nothing to do: for a new cloud, or (clouds
@@ -85,6 +114,7 @@ void CloudIntegrator::loop() {
         std::string why;
         if (cloudTransform(ctx_, *it->cloud, it->robot, T, why)) {
           pc = *it;
+          in_flight_s_ = pc.cloud->header.stamp.toSec();
           queue_.erase(it);
           ready = true;
           break;
@@ -95,13 +125,19 @@ void CloudIntegrator::loop() {
                             ctx_.params.robots[it->robot].id.c_str(), it->cloud->header.frame_id.c_str(),
                             ctx_.params.map_frame.c_str(), ctx_.params.transform_timeout_s, why.c_str());
           it = queue_.erase(it);
+          dropped = true;
         } else {
           ++it;
         }
       }
     }
     idle = !ready;
-    if (ready) integrate(pc, T);
+    if (ready) {
+      integrate(pc, T);
+      std::lock_guard<std::mutex> lock(mutex_);
+      in_flight_s_ = kNone;
+    }
+    if (ready || dropped) progress();
   }
 }
 

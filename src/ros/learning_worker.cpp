@@ -22,6 +22,7 @@ bool LearningWorker::onlineScores(propeml::GetOnlineScores::Request&, propeml::G
   // the counters first: a report counted here has been taken into the samples below or dropped
   res.rss_received = c.rss_received;
   res.rss_dropped = c.rss_unknown_radio + c.rss_unknown_position + c.rss_degenerate + c.rss_bad_stamp;
+  res.samples_unscored = ctx_.learner->numUnscored();  // before the scores: 0 here, all of them below
   const auto total = ctx_.learner->totalScores();
   for (const std::string& name : modelNames()) {
     auto it = total.find(name);

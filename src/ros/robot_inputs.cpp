@@ -71,6 +71,17 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
     // (the pose-sampling timer does it for tf robots) reports whose poses did not come
     timers_.push_back(nh.createTimer(ros::Duration(0.1), [this](const ros::TimerEvent&) { processReports(false); }));
   }
+  // after each cloud: the reports waiting for it; on wall time: those whose
+  // clouds will not come (the clock stopped)
+  integrator_.setOnProgress([this] { processReports(false); });
+  wall_timer_ = nh.createWallTimer(ros::WallDuration(0.02), [this](const ros::WallTimerEvent&) {
+    bool waiting = false;
+    {
+      std::lock_guard<std::mutex> lock(reports_mutex_);
+      waiting = !reports_.empty();
+    }
+    if (waiting) processReports(false);
+  });
   if (p.sampling.augment) {
     timers_.push_back(
         nh.createTimer(ros::Duration(p.sampling.augment_period_s), &RobotInputs::onAugmentTimer, this));
@@ -78,6 +89,8 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
 }
 
 void RobotInputs::shutdown() {
+  integrator_.setOnProgress({});
+  wall_timer_.stop();
   for (auto& t : timers_) t.stop();
   for (auto& s : subs_) s.shutdown();
   flushReports();
@@ -238,7 +251,7 @@ void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
   }
   {
     std::lock_guard<std::mutex> lock(reports_mutex_);
-    reports_.push_back(row);
+    reports_.push_back({row, ros::WallTime::now()});
   }
   samplePoses();  // the pose of its stamp may be in the tf buffer already (and the clock stopped: a bag's end)
 }
@@ -250,9 +263,12 @@ void RobotInputs::processReports(bool all) {
   // featurising takes tens of microseconds)
   std::lock_guard<std::mutex> lock(reports_mutex_);
   const double now = ros::Time::now().toSec();
+  const ros::WallTime wall_now = ros::WallTime::now();
   const double gap = ctx_.params.sampling.tracks.max_pose_gap_s;
+  double oldest_cloud_s = -std::numeric_limits<double>::infinity();  // looked up once, when needed
+  bool oldest_known = false;
   while (!reports_.empty()) {
-    const RssRecord& row = reports_.front();
+    const RssRecord& row = reports_.front().row;
     if (!all && reports_.size() <= kMaxWaitingReports && now < row.t_s + gap) {
       // settled: every robot of the report has a pose at or after its stamp
       std::lock_guard<std::mutex> sampler(ctx_.sampler_mutex);
@@ -263,6 +279,17 @@ void RobotInputs::processReports(bool all) {
         settled = settled && it != ctx_.last_pose_t.end() && it->second >= row.t_s;
       }
       if (!settled) return;
+    }
+    if (!all && (wall_now - reports_.front().arrived).toSec() < kMaxCloudWait_s) {
+      // and every cloud of its instant is in the map: the clouds sent with it
+      // have had kReportSettle_s of ROS time to arrive, and none stamped at
+      // or before it is still queued or being integrated
+      if (now < row.t_s + kReportSettle_s) return;
+      if (!oldest_known) {
+        oldest_cloud_s = integrator_.oldestPendingStamp();
+        oldest_known = true;
+      }
+      if (oldest_cloud_s <= row.t_s) return;
     }
     featurise(row);
     reports_.pop_front();

@@ -113,8 +113,15 @@ TEST(OnlineLearner, AdaptsToANewEnvironmentAndScoresPrequentially) {
   EXPECT_NE(before.get(), after.get());
   // no new sample: no update
   EXPECT_FALSE(learner.update().ran);
-  // per minute of sample time: minute 0 holds the first 600 samples
+  // per minute of sample time: minute 0 holds the first 600 samples. The
+  // first of `later` (t = 60) passed the boundary at 60: the 300 wait for
+  // that update's models to be scored
   for (const Sample& s : later) learner.addSample(s);
+  EXPECT_EQ(learner.numDue(), 1u);
+  EXPECT_EQ(learner.numUnscored(), 300u);
+  EXPECT_EQ(learner.minuteScores().size(), 1u);
+  EXPECT_TRUE(learner.updateDue().ran);
+  EXPECT_EQ(learner.numUnscored(), 0u);
   const auto minutes = learner.minuteScores();
   ASSERT_EQ(minutes.size(), 2u);
   EXPECT_EQ(minutes[0].minute, 0);
@@ -317,12 +324,31 @@ TEST(OnlineLearner, LearnsWhatOnlineScoreLearnsOnTheSameStream) {
   for (const auto& name : modelNames()) {
     EXPECT_NEAR(mae(*learned->find(name), probe), mae(*evaluated.find(name), probe), 1e-9) << name;
   }
-  // the scores differ only by the first sample of each period, which the
-  // node predicts before its update runs
+  // and the same prequential scores: the first sample of each period waits
+  // for its update, as in onlineScore
   const auto total = l.value()->totalScores();
   for (const auto& name : modelNames()) {
     EXPECT_EQ(total.at(name).n, scores.at(name).n) << name;
-    EXPECT_NEAR(total.at(name).mae_db, scores.at(name).mae_db, 0.1) << name;
+    EXPECT_NEAR(total.at(name).mae_db, scores.at(name).mae_db, 1e-9) << name;
+  }
+
+  // Updates that run late (the node's worker trains while samples come): the
+  // samples after a boundary wait for its update to be scored, so the scores
+  // do not depend on when the updates run. Here every update runs only after
+  // the whole stream arrived.
+  auto late = OnlineLearner::create(p);
+  ASSERT_TRUE(late);
+  for (const Sample& s : samples) late.value()->addSample(s);
+  EXPECT_EQ(late.value()->numDue(), 9u);
+  EXPECT_GT(late.value()->numUnscored(), 2500u);  // every sample from t = 30 on
+  EXPECT_EQ(late.value()->updateDue().ran, true);
+  EXPECT_EQ(late.value()->numUpdates(), 9u);
+  EXPECT_EQ(late.value()->numUnscored(), 0u);
+  const auto late_total = late.value()->totalScores();
+  for (const auto& name : modelNames()) {
+    EXPECT_EQ(late_total.at(name).n, scores.at(name).n) << name;
+    EXPECT_NEAR(late_total.at(name).mae_db, scores.at(name).mae_db, 1e-9) << name;
+    EXPECT_NEAR(mae(*late.value()->models()->find(name), probe), mae(*evaluated.find(name), probe), 1e-9) << name;
   }
 }
 

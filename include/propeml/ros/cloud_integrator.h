@@ -3,7 +3,9 @@
 /// The integration worker of propeml_node: LiDAR clouds are queued by the
 /// subscriber callbacks (never blocking them) and a thread of its own places
 /// each in the map frame at its stamp (tf2, waiting at most
-/// transform_timeout_s) and inserts it into the map.
+/// transform_timeout_s) and inserts it into the map. It tells which stamps
+/// it still holds (oldestPendingStamp) and calls a hook after each cloud it
+/// is done with, so that RSS reports can wait for the clouds of their instant.
 
 #include <ros/time.h>
 #include <sensor_msgs/PointCloud2.h>
@@ -11,6 +13,7 @@
 #include <Eigen/Geometry>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -21,7 +24,7 @@ namespace propeml {
 
 class CloudIntegrator {
  public:
-  explicit CloudIntegrator(NodeContext& ctx) : ctx_(ctx) {}
+  explicit CloudIntegrator(NodeContext& ctx);
   ~CloudIntegrator() { stop(); }
   CloudIntegrator(const CloudIntegrator&) = delete;
   CloudIntegrator& operator=(const CloudIntegrator&) = delete;
@@ -37,6 +40,14 @@ class CloudIntegrator {
   void enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, std::size_t robot);
   /// Drops every queued cloud (after a jump back in time); returns how many.
   std::size_t clear();
+  /// The oldest stamp [s] of the clouds queued or being integrated (+inf:
+  /// none): every cloud received with an older stamp is in the map (or was
+  /// dropped, counted).
+  double oldestPendingStamp() const;
+  /// Called on the integration thread, outside every lock of the
+  /// integrator, after each cloud it integrated or dropped ({} : none).
+  /// Setting it waits for a call in progress to end.
+  void setOnProgress(std::function<void()> hook);
 
   /// Map-frame transform of a cloud of `robot` at the cloud's stamp (an empty
   /// frame_id is the robot's frame); false and `why`: not (yet) available.
@@ -52,10 +63,15 @@ class CloudIntegrator {
   void loop();
   void integrate(const Pending& pc, const Eigen::Isometry3d& T);
 
+  void progress();
+
   NodeContext& ctx_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;  ///< guards queue_, in_flight_s_, stop_
   std::condition_variable cv_;
   std::deque<Pending> queue_;
+  double in_flight_s_;  ///< stamp of the cloud being integrated (+inf: none)
+  std::mutex hook_mutex_;  ///< held while on_progress_ runs
+  std::function<void()> on_progress_;
   bool stop_ = false;
   std::thread thread_;
 };

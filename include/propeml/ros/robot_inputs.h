@@ -3,13 +3,15 @@
 /// What the robots send propeml_node: LiDAR clouds (queued for the
 /// CloudIntegrator), poses (PoseStamped / Odometry sources are written into
 /// the tf2 buffer, tf robots are sampled from it), RSS reports (featurised
-/// on the spot) and relay announcements; plus the augmentation timer.
+/// once their poses and the clouds of their instant are in) and relay
+/// announcements; plus the augmentation timer.
 
 #include <geometry_msgs/PoseStamped.h>
 #include <nav_msgs/Odometry.h>
 #include <ros/node_handle.h>
 #include <ros/subscriber.h>
 #include <ros/timer.h>
+#include <ros/wall_timer.h>
 #include <sensor_msgs/PointCloud2.h>
 #include <tf2_msgs/TFMessage.h>
 
@@ -63,7 +65,14 @@ class RobotInputs {
   /// between two poses as the causal replay places it, not at the last pose
   /// before (the report and the pose of one instant come on different
   /// topics); at most until ROS time is sampling/max_pose_gap_s past the
-  /// stamp (then as the poses stand: held, or unknown).
+  /// stamp (then as the poses stand: held, or unknown). Then it waits for
+  /// the clouds of its instant, so that its features see the map of every
+  /// scan stamped up to it, as the replay's do: until ROS time is
+  /// kReportSettle_s past its stamp (a cloud and a report of one instant
+  /// come on different topics, the small report often first) and the
+  /// integrator holds no cloud stamped at or before it; at most
+  /// kMaxCloudWait_s of wall time in all (a cloud whose transform never
+  /// comes; the end of a bag, when the clock stops).
   void onRss(const propeml::RssMeasurement::ConstPtr& msg);
   /// Featurises every waiting report as the poses stand (before a shutdown
   /// or a time jump).
@@ -78,6 +87,10 @@ class RobotInputs {
 
   /// An announcement this close to the radio's position [m] is not a move.
   static constexpr double kRelayMoved_m = 0.01;
+  /// A report waits until ROS time is this far past its stamp [s].
+  static constexpr double kReportSettle_s = 0.05;
+  /// The most a report waits for the clouds of its instant [s of wall time].
+  static constexpr double kMaxCloudWait_s = 2.0;
 
  private:
   void onPoseSampleTimer(const ros::TimerEvent&);
@@ -95,13 +108,18 @@ class RobotInputs {
   CloudIntegrator& integrator_;
   std::vector<ros::Subscriber> subs_;
   std::vector<ros::Timer> timers_;
+  ros::WallTimer wall_timer_;  ///< reports waiting for clouds when the clock stopped
   std::map<std::string, double> relay_t_;  ///< stamp of each static radio's last announcement (sampler_mutex)
   std::mutex tf_mutex_;                    ///< guards the two below
   ros::Time last_tf_now_;                  ///< ROS time of the last /tf message
   std::map<std::string, geometry_msgs::TransformStamped> static_tfs_;  ///< by child frame
   std::set<std::string> robot_radios_;     ///< the robots' radio ids
   std::mutex reports_mutex_;               ///< guards reports_; taken before sampler_mutex, never inside it
-  std::deque<RssRecord> reports_;          ///< waiting for their robots' poses, in arrival order
+  struct WaitingReport {
+    RssRecord row;
+    ros::WallTime arrived;
+  };
+  std::deque<WaitingReport> reports_;      ///< waiting for their robots' poses and clouds, in arrival order
   /// At most this many reports wait; beyond, the oldest goes on as its poses stand.
   static constexpr std::size_t kMaxWaitingReports = 10000;
 };

@@ -140,11 +140,12 @@ TEST(OnlineScores, TheNodeLearnsOnlineAsTheEvaluatorSays) {
   ASSERT_TRUE(waitFor(
       [&] {
         r = scores();
-        return r.rss_received == reports && r.samples_measured + r.rss_dropped >= r.rss_received && r.updates_due == 0;
+        return r.rss_received == reports && r.samples_measured + r.rss_dropped >= r.rss_received &&
+               r.updates_due == 0 && r.samples_unscored == 0;
       },
       60.0))
       << "reports " << r.rss_received << " of " << reports << ", samples " << r.samples_measured << ", dropped "
-      << r.rss_dropped << ", updates due " << r.updates_due;
+      << r.rss_dropped << ", updates due " << r.updates_due << ", unscored " << r.samples_unscored;
 
   std::ostringstream table;
   table << "played " << reports << " reports in " << played_s << " s at rate " << g_rate << "; samples: node "
