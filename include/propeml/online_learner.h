@@ -119,7 +119,11 @@ class OnlineLearner {
   void restartSchedule();
 
   /// One online update with the samples up to now, off the schedule (the
-  /// MLPs on those of the window_s before the newest one).
+  /// MLPs on those of the window_s before the newest one). It stands for
+  /// every update made due before it (they are dropped: it trained on their
+  /// samples and more), so the samples waiting for them are scored by its
+  /// models. A user driving the updates this way (propeml_relays) never
+  /// needs updateDue().
   UpdateReport update();
 
   /// The current models (an immutable snapshot: keep it for a batch of

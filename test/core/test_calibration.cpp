@@ -351,6 +351,9 @@ TEST(ResidualScale, LinkProbabilityIsRecalibratedOnline) {
 // sample, without waiting for an update.
 TEST(OnlineLearnerCalibration, StdFollowsTheStreamBetweenUpdates) {
   LearningParams lp;
+  // no update boundary within the 300 s stream: every sample is scored and
+  // calibrates as it comes (one after a due update would wait for it)
+  lp.update_period_s = 3600.0;
   auto l = OnlineLearner::create(lp);
   ASSERT_TRUE(l) << l.error();
   // untrained models predict 40 + 20 log10 d; the truth is that plus 2 dB noise

@@ -352,6 +352,27 @@ TEST(OnlineLearner, LearnsWhatOnlineScoreLearnsOnTheSameStream) {
   }
 }
 
+TEST(OnlineLearner, UpdatesOffTheScheduleStandForTheDueOnes) {
+  // propeml_relays drives the learner with update() every period and never
+  // calls updateDue(): no sample may be left waiting for a due update
+  auto l = OnlineLearner::create(LearningParams());  // period 60 s
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  const auto a = stream(52.0, 3.0, 0.0, 3000, 14);  // 0 ... 299.9 s
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    learner.addSample(a[i]);
+    if (i % 600 == 599) {  // t = 59.9, 119.9, ...: after the first sample of a period made its update due
+      EXPECT_TRUE(learner.update().ran);
+      EXPECT_EQ(learner.numDue(), 0u);
+      EXPECT_EQ(learner.numUnscored(), 0u);
+    }
+  }
+  EXPECT_EQ(learner.numUpdates(), 5u);
+  EXPECT_EQ(learner.numUnscored(), 0u);
+  EXPECT_EQ(learner.totalScores().at("nn_all").n, 3000u);
+  EXPECT_EQ(learner.models()->find("visibility")->uncertainty().observations(), learner.numMeasured());
+}
+
 // --- LinkSampler live --------------------------------------------------------
 
 TEST(LinkSampler, LiveReportsFollowTheOneSecondRuleAndAugmentAfterSilence) {
