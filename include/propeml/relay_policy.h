@@ -54,6 +54,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <string>
 #include <unordered_map>
@@ -69,6 +70,7 @@
 namespace propeml {
 
 class OnlineLearner;
+class PathLossModel;
 
 /// One point of route_points.csv.
 struct RoutePoint {
@@ -139,6 +141,40 @@ std::vector<bool> truthConnectedStatics(const TruthLinks& truth, const std::vect
 bool truthRobotConnected(const TruthLinks& truth, const std::vector<TruthRadio>& statics,
                          const std::vector<bool>& connected, std::size_t point, double tx_power_dbm,
                          double threshold_dbm);
+
+/// What the truth says about a drop point at the time of the drop: its
+/// connection through the static radios then in place (the new relay not
+/// among them), as a radio of `relay_power_dbm` there.
+struct DropTruth {
+  /// A hop >= threshold to a static radio that `connected` marks.
+  bool connected = false;
+  /// Index (in `statics`) of the strongest hop to a connected static radio, -1: none.
+  int best_radio = -1;
+  /// Its truth RSS [dBm] (-inf: none; may be below the threshold).
+  double best_hop_rss_dbm = -std::numeric_limits<double>::infinity();
+  /// The strongest hop to any static radio, connected or not (-1 / -inf: none).
+  int best_any_radio = -1;
+  double best_any_hop_rss_dbm = -std::numeric_limits<double>::infinity();
+};
+
+/// truthAtDrop: see DropTruth. `connected` as truthConnectedStatics gives it.
+DropTruth truthAtDrop(const TruthLinks& truth, const std::vector<TruthRadio>& statics,
+                      const std::vector<bool>& connected, std::size_t point, double relay_power_dbm,
+                      double threshold_dbm);
+
+/// A robot's truth link at a step.
+enum class TruthLinkState {
+  kConnected,  ///< a hop >= threshold to a static radio connected to a base
+  kStranded,   ///< hops >= threshold only to static radios not connected to a base
+  kNoLink,     ///< no hop >= threshold to any static radio
+};
+const char* toString(TruthLinkState s);
+
+/// The robot's TruthLinkState at `point`; `linked` (optional) gets the
+/// indices of the static radios it has a hop >= threshold to.
+TruthLinkState truthRobotLinkState(const TruthLinks& truth, const std::vector<TruthRadio>& statics,
+                                   const std::vector<bool>& connected, std::size_t point, double tx_power_dbm,
+                                   double threshold_dbm, std::vector<std::size_t>* linked = nullptr);
 
 /// The junction test of the distance policy.
 struct JunctionParams {
@@ -218,20 +254,92 @@ struct RelayPolicyParams {
   void validate() const;
 };
 
-/// A relay a policy dropped.
+/// A relay a policy dropped, with the diagnostic of the drop: what the
+/// policy predicted about the drop point and what the truth had there.
 struct RelayDrop {
   std::string robot_id;
   std::string relay_id;
   double t_s = 0.0;
   std::size_t point = 0;  ///< route point index
   std::string reason;     ///< "distance", "junction", "rss", "drop_now", "go_back"
+
+  // --- prediction (NaN / "" without a model)
+  /// The predicted probability that the drop point is connected to a base:
+  /// propeml: what adviseRelay used (RelayAdvice::drop_p_connected, at the
+  /// advised cell); the rules: the diagnostic model's (runRelayPolicy) at
+  /// the drop's route point, computed for information (the rules do not use it).
+  double predicted_p_connected = std::numeric_limits<double>::quiet_NaN();
+  /// The same model's prediction at the drop's route point (propeml: the
+  /// route point nearest the advised cell; the rules: = predicted_p_connected).
+  double predicted_p_at_point = std::numeric_limits<double>::quiet_NaN();
+  /// The first hop of the prediction at the advised position (connectCell's
+  /// first_radio; "" none), its predicted link probability and mean RSS
+  /// (the weaker direction) [dBm], and that radio's predicted connection.
+  std::string predicted_first_radio;
+  double predicted_first_hop_p_link = std::numeric_limits<double>::quiet_NaN();
+  double predicted_first_hop_rss_dbm = std::numeric_limits<double>::quiet_NaN();
+  double predicted_first_radio_p_connected = std::numeric_limits<double>::quiet_NaN();
+  /// propeml: distance from the advised drop position to the drop's route point [m] (the rules: 0).
+  double advised_offset_m = 0.0;
+
+  // --- truth at the drop's time (truthAtDrop: the static radios then in place)
+  bool truth_connected = false;
+  std::string truth_best_radio;  ///< strongest hop to a connected static radio ("" none)
+  double truth_best_hop_rss_dbm = -std::numeric_limits<double>::infinity();
+  std::string truth_best_any_radio;  ///< strongest hop to any static radio ("" none)
+  double truth_best_any_hop_rss_dbm = -std::numeric_limits<double>::infinity();
+  /// Truth RSS of the hop to predicted_first_radio [dBm] (NaN: no first radio)
+  /// and whether that radio was connected to a base in truth.
+  double truth_first_hop_rss_dbm = std::numeric_limits<double>::quiet_NaN();
+  bool truth_first_radio_connected = false;
+
+  /// predicted_p_connected >= advice.p_drop (the confidence propeml needs to
+  /// drop) but not connected in truth.
+  bool false_confident = false;
+  /// Robot-steps (any robot) not connected with a hop >= threshold to this
+  /// relay (TruthLinkState::kStranded on it).
+  std::size_t stranded_robot_steps = 0;
 };
+
+/// The drops' diagnostic summed over a run (RelayDrop), and why robots were
+/// not connected (TruthLinkState at each robot-step).
+struct RelayDiagnostic {
+  double p_drop = 0.9;               ///< the confidence threshold used (advice.p_drop)
+  std::size_t drops_predicted = 0;   ///< drops with a prediction
+  std::size_t drops_connected = 0;   ///< drops connected in truth when dropped
+  std::size_t false_confident = 0;   ///< RelayDrop::false_confident
+  /// ... of which the predicted first hop was below the threshold in truth
+  /// (the model over-predicted that hop), or it was up but its radio was
+  /// not connected in truth (an earlier relay's error carried on), or no first radio.
+  std::size_t false_confident_first_hop = 0, false_confident_upstream = 0, false_confident_no_first = 0;
+  std::size_t disconnected_steps = 0;  ///< robot-steps not connected
+  /// ... with no hop to any static radio (and, of those, the robot had relays left)
+  std::size_t no_link_steps = 0, no_link_steps_relays_left = 0;
+  /// ... with hops only to relays not connected to a base
+  std::size_t stranded_steps = 0;
+  /// ... of which with a hop to a false-confident relay: the connected
+  /// time lost while such relays were the robot's only link.
+  std::size_t false_confident_steps = 0;
+  /// propeml: advice given (per robot) with the robot's truth at that time;
+  /// the robot's predicted connection (RelayAdvice::robot_p_connected) >=
+  /// p_drop; ... of which the robot was not connected in truth.
+  std::size_t advice_checked = 0, advice_robot_confident = 0, advice_robot_confident_disconnected = 0;
+  /// propeml: advice whose robot was not connected in truth, by action.
+  std::map<std::string, std::size_t> advice_disconnected;
+};
+
+/// Adds a finished run's drops up into a RelayDiagnostic's drop counts
+/// (drops_*, false_confident*, from each RelayDrop's fields; the step and
+/// advice counts are left as they are). `threshold_dbm`: a first hop is up
+/// at this truth RSS.
+void summarizeDrops(const std::vector<RelayDrop>& drops, double threshold_dbm, RelayDiagnostic& out);
 
 struct RelayPolicyResult {
   std::size_t robot_steps = 0;      ///< (robot, step) with the robot's position known
   std::size_t connected_steps = 0;  ///< ... of which the robot was connected to a base
   std::map<std::string, std::size_t> robot_steps_by_robot, connected_steps_by_robot;
   std::vector<RelayDrop> drops;
+  RelayDiagnostic diagnostic;
   std::size_t steps = 0;
   std::size_t samples_measured = 0, samples_augmented = 0;  ///< fed to the learner
   std::size_t learner_updates = 0;
@@ -252,8 +360,17 @@ struct RelayPolicyResult {
 /// own relays and rss.csv are not used. A base is the route point of its id,
 /// else the point nearest its first pose. Errors: bad params, no base or no
 /// robot, a base with neither, kPropeml without a learner.
+///
+/// The diagnostic (RelayDrop's fields, RelayPolicyResult::diagnostic): at
+/// each drop, the truth (truthAtDrop) and the prediction: kPropeml's from
+/// its learner's default model as the advice had it; a rule's, only with
+/// `diagnostic_model` (e.g. the starting models' default, not learning),
+/// from that model and the static radios then in place, the same radio
+/// graph and connectCell as kPropeml's (without reports between static
+/// radios: a rule's run does not simulate them). It changes no decision.
 Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLinks& truth,
                                            const RelayPolicyParams& params, const MapParams& map_params,
-                                           const FeatureParams& feature_params, OnlineLearner* learner);
+                                           const FeatureParams& feature_params, OnlineLearner* learner,
+                                           const PathLossModel* diagnostic_model = nullptr);
 
 }  // namespace propeml

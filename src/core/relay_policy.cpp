@@ -272,6 +272,67 @@ bool truthRobotConnected(const TruthLinks& truth, const std::vector<TruthRadio>&
   return false;
 }
 
+DropTruth truthAtDrop(const TruthLinks& truth, const std::vector<TruthRadio>& statics,
+                      const std::vector<bool>& connected, std::size_t point, double relay_power_dbm,
+                      double threshold_dbm) {
+  DropTruth d;
+  for (std::size_t i = 0; i < statics.size(); ++i) {
+    const double rss = truthHopRssDbm(truth, point, relay_power_dbm, statics[i].point, statics[i].tx_power_dbm);
+    if (d.best_any_radio < 0 || rss > d.best_any_hop_rss_dbm) {
+      d.best_any_radio = int(i);
+      d.best_any_hop_rss_dbm = rss;
+    }
+    if (i < connected.size() && connected[i] && (d.best_radio < 0 || rss > d.best_hop_rss_dbm)) {
+      d.best_radio = int(i);
+      d.best_hop_rss_dbm = rss;
+    }
+  }
+  d.connected = d.best_radio >= 0 && d.best_hop_rss_dbm >= threshold_dbm;
+  return d;
+}
+
+const char* toString(TruthLinkState s) {
+  switch (s) {
+    case TruthLinkState::kConnected:
+      return "connected";
+    case TruthLinkState::kStranded:
+      return "stranded";
+    case TruthLinkState::kNoLink:
+      return "no_link";
+  }
+  return "?";
+}
+
+TruthLinkState truthRobotLinkState(const TruthLinks& truth, const std::vector<TruthRadio>& statics,
+                                   const std::vector<bool>& connected, std::size_t point, double tx_power_dbm,
+                                   double threshold_dbm, std::vector<std::size_t>* linked) {
+  if (linked) linked->clear();
+  bool any = false, conn = false;
+  for (std::size_t i = 0; i < statics.size(); ++i) {
+    if (truthHopRssDbm(truth, point, tx_power_dbm, statics[i].point, statics[i].tx_power_dbm) < threshold_dbm) continue;
+    any = true;
+    if (i < connected.size() && connected[i]) conn = true;
+    if (linked) linked->push_back(i);
+  }
+  return conn ? TruthLinkState::kConnected : any ? TruthLinkState::kStranded : TruthLinkState::kNoLink;
+}
+
+void summarizeDrops(const std::vector<RelayDrop>& drops, double threshold_dbm, RelayDiagnostic& out) {
+  for (const RelayDrop& d : drops) {
+    if (std::isfinite(d.predicted_p_connected)) ++out.drops_predicted;
+    if (d.truth_connected) ++out.drops_connected;
+    if (!d.false_confident) continue;
+    ++out.false_confident;
+    if (d.predicted_first_radio.empty() || std::isnan(d.truth_first_hop_rss_dbm)) {
+      ++out.false_confident_no_first;
+    } else if (d.truth_first_hop_rss_dbm < threshold_dbm) {
+      ++out.false_confident_first_hop;
+    } else {
+      ++out.false_confident_upstream;
+    }
+  }
+}
+
 // ---------------------------------------------------------------------------
 // Junctions
 
@@ -355,7 +416,8 @@ struct StaticState {
 
 Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLinks& truth,
                                            const RelayPolicyParams& params, const MapParams& map_params,
-                                           const FeatureParams& feature_params, OnlineLearner* learner) {
+                                           const FeatureParams& feature_params, OnlineLearner* learner,
+                                           const PathLossModel* diagnostic_model) {
   using E = Expected<RelayPolicyResult>;
   try {
     params.validate();
@@ -430,13 +492,163 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
   cgp.max_step_m = std::min(10.0, 0.6 * params.cells.resolution_m);
   cgp.snap_distance_m = std::min(100.0, std::max(cgp.snap_distance_m, 1.5 * params.cells.resolution_m));
 
-  auto dropRelay = [&](RobotState& rb, std::size_t point, double t, const std::string& reason) {
+  const std::size_t n_bases = statics.size();  // statics: the bases, then the drops in order
+  res.diagnostic.p_drop = params.advice.p_drop;
+  auto truthRadios = [&] {
+    std::vector<TruthRadio> v;
+    v.reserve(statics.size());
+    for (const StaticState& s : statics) v.push_back(s.radio);
+    return v;
+  };
+
+  // The prediction of a position's connection to a base (the diagnostic and
+  // kPropeml's cells): the radio graph over the static radios with the
+  // model's edges and the recent reports combined in, then connectCell with
+  // the position's links at min(radio power, relay power).
+  auto predictedRadioGraph = [&](const PathLossModel& model, double t) -> Expected<RadioGraph> {
+    const double thr = params.threshold_dbm;
+    std::vector<RadioVertex> vertices;
+    for (const StaticState& s : statics) {
+      RadioVertex v;
+      v.id = s.id;
+      v.kind = s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
+      v.position_m = truth.point(s.radio.point).position_m;
+      v.tx_power_dbm = s.radio.tx_power_dbm;
+      vertices.push_back(v);
+    }
+    std::vector<RadioEdge> edges;
+    for (std::size_t a = 0; a < vertices.size(); ++a) {
+      for (std::size_t b = a + 1; b < vertices.size(); ++b) {
+        RadioEdge e;
+        e.a = a;
+        e.b = b;
+        const double p_min = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
+        if ((vertices[a].position_m - vertices[b].position_m).norm() < feature_params.min_link_distance_m) {
+          e.rss_dbm = p_min;
+          e.std_db = 1.0;
+          e.p_link = 1.0;
+        } else {
+          auto f = extractor.compute(map, vertices[a].position_m, vertices[b].position_m);
+          if (!f) continue;
+          const Prediction pred = model.predictDistribution(f.value());
+          e.rss_dbm = p_min - pred.mean_db;
+          e.std_db = pred.std_db;
+          e.p_link = pred.linkProbability(p_min, thr);
+        }
+        edges.push_back(e);
+      }
+    }
+    std::vector<LinkMeasurement> meas;
+    for (const Report& r : static_reports) {
+      LinkMeasurement m;
+      bool ok_a = false, ok_b = false;
+      for (std::size_t v = 0; v < vertices.size(); ++v) {
+        if (vertices[v].id == r.tx) {
+          m.a = v;
+          ok_a = true;
+        }
+        if (vertices[v].id == r.rx) {
+          m.b = v;
+          ok_b = true;
+        }
+      }
+      if (!ok_a || !ok_b) continue;
+      m.t_s = r.t_s;
+      m.rss_dbm = r.rss_dbm;
+      m.tx_power_dbm = r.tx_power_dbm;
+      meas.push_back(m);
+    }
+    RadioGraphParams rgp;
+    rgp.connectivity_threshold_dbm = thr;
+    combineWithMeasurements(edges, vertices, meas, t, rgp);
+    return solveRadioGraph(vertices, edges, rgp);
+  };
+  // p_links: per vertex of rg, the link probability from `position` (NaN: no features).
+  auto predictedCell = [&](const PathLossModel& model, const RadioGraph& rg, const Eigen::Vector3d& position,
+                           std::vector<double>& p_links) {
+    p_links.resize(rg.vertices.size());
+    for (std::size_t v = 0; v < rg.vertices.size(); ++v) {
+      if ((position - rg.vertices[v].position_m).norm() < feature_params.min_link_distance_m) {
+        p_links[v] = 1.0;
+        continue;
+      }
+      // the weaker direction of a relay dropped there (a robot's, 20 dBm, is
+      // the radio's own power: only the base's 20 dBm differs, by 3 dB)
+      auto f = extractor.compute(map, rg.vertices[v].position_m, position);
+      p_links[v] = f ? model.linkProbability(f.value(), std::min(rg.vertices[v].tx_power_dbm, params.relay_tx_power_dbm),
+                                             params.threshold_dbm)
+                     : std::numeric_limits<double>::quiet_NaN();
+    }
+    return connectCell(rg, p_links);
+  };
+  // The diagnostic's prediction at a drop: p at `advised` (and its first hop)
+  // and at the drop's route point.
+  auto predictDrop = [&](const PathLossModel& model, double t, const Eigen::Vector3d& advised, std::size_t point,
+                         RelayDrop& d) {
+    auto rg = predictedRadioGraph(model, t);
+    if (!rg) {
+      res.warnings.push_back("t = " + std::to_string(t) + " s: the diagnostic's radio graph: " + rg.error());
+      return;
+    }
+    std::vector<double> p_links;
+    const CellConnectivity c = predictedCell(model, rg.value(), advised, p_links);
+    d.predicted_p_connected = c.p_connected;
+    const Eigen::Vector3d& at = truth.point(point).position_m;
+    d.advised_offset_m = (at - advised).norm();
+    d.predicted_p_at_point = d.advised_offset_m > 0 ? predictedCell(model, rg.value(), at, p_links).p_connected
+                                                    : c.p_connected;
+    if (c.first_radio < 0) return;
+    const std::size_t v = std::size_t(c.first_radio);
+    const RadioVertex& rv = rg->vertices[v];
+    d.predicted_first_radio = rv.id;
+    d.predicted_first_radio_p_connected = rg->connectivity[v].p_connected;
+    const double p_min = std::min(rv.tx_power_dbm, params.relay_tx_power_dbm);
+    if ((advised - rv.position_m).norm() < feature_params.min_link_distance_m) {
+      d.predicted_first_hop_p_link = 1.0;
+      d.predicted_first_hop_rss_dbm = p_min;
+      return;
+    }
+    auto f = extractor.compute(map, rv.position_m, advised);
+    if (!f) return;
+    const Prediction pred = model.predictDistribution(f.value());
+    d.predicted_first_hop_p_link = pred.linkProbability(p_min, params.threshold_dbm);
+    d.predicted_first_hop_rss_dbm = p_min - pred.mean_db;
+  };
+
+  // `d`: the drop's prediction (predictDrop) if the policy has one.
+  auto dropRelay = [&](RobotState& rb, std::size_t point, double t, const std::string& reason, RelayDrop d) {
+    if (params.policy != RelayPolicyKind::kPropeml && diagnostic_model) {
+      predictDrop(*diagnostic_model, t, truth.point(point).position_m, point, d);
+    }
+    // the truth at the drop, before this relay
+    const std::vector<TruthRadio> radios = truthRadios();
+    const std::vector<bool> conn = truthConnectedStatics(truth, radios, params.threshold_dbm);
+    const DropTruth dt = truthAtDrop(truth, radios, conn, point, params.relay_tx_power_dbm, params.threshold_dbm);
+    d.truth_connected = dt.connected;
+    if (dt.best_radio >= 0) d.truth_best_radio = statics[std::size_t(dt.best_radio)].id;
+    d.truth_best_hop_rss_dbm = dt.best_hop_rss_dbm;
+    if (dt.best_any_radio >= 0) d.truth_best_any_radio = statics[std::size_t(dt.best_any_radio)].id;
+    d.truth_best_any_hop_rss_dbm = dt.best_any_hop_rss_dbm;
+    for (std::size_t i = 0; i < statics.size() && !d.predicted_first_radio.empty(); ++i) {
+      if (statics[i].id != d.predicted_first_radio) continue;
+      d.truth_first_hop_rss_dbm =
+          truthHopRssDbm(truth, point, params.relay_tx_power_dbm, radios[i].point, radios[i].tx_power_dbm);
+      d.truth_first_radio_connected = conn[i];
+    }
+    d.false_confident = std::isfinite(d.predicted_p_connected) && d.predicted_p_connected >= params.advice.p_drop &&
+                        !d.truth_connected;
+
     StaticState s;
     s.id = "relay_" + rb.id + "_" + std::to_string(params.relays_per_robot - rb.relays_left + 1);
     s.radio.point = point;
     s.radio.tx_power_dbm = params.relay_tx_power_dbm;
     statics.push_back(s);
-    res.drops.push_back({rb.id, s.id, t, point, reason});
+    d.robot_id = rb.id;
+    d.relay_id = s.id;
+    d.t_s = t;
+    d.point = point;
+    d.reason = reason;
+    res.drops.push_back(std::move(d));
     --rb.relays_left;
     rb.path_since_static_m = 0.0;
   };
@@ -574,7 +786,7 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
         for (RobotState& rb : robots) {
           if (!rb.known || rb.relays_left <= 0) continue;
           if (rb.path_since_static_m >= params.distance_m) {
-            dropRelay(rb, rb.point, t, "distance");
+            dropRelay(rb, rb.point, t, "distance", RelayDrop());
             continue;
           }
           if (rb.path_since_static_m < params.junction_min_spacing_m) continue;
@@ -592,7 +804,7 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
           if (!c) continue;
           ++res.junction_tests;
           if (countBranches(*junction_graph, c.value(), params.junction) >= params.junction.min_branches) {
-            dropRelay(rb, rb.point, t, "junction");
+            dropRelay(rb, rb.point, t, "junction", RelayDrop());
           }
         }
         break;
@@ -600,7 +812,7 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
       case RelayPolicyKind::kRss: {
         for (RobotState& rb : robots) {
           if (!rb.known || rb.relays_left <= 0) continue;
-          if (rb.best_static_rss_dbm < params.rss_drop_dbm) dropRelay(rb, rb.point, t, "rss");
+          if (rb.best_static_rss_dbm < params.rss_drop_dbm) dropRelay(rb, rb.point, t, "rss", RelayDrop());
         }
         break;
       }
@@ -626,83 +838,14 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
         // the next robot's advice knows the new relay.
         std::vector<double> p_conn;
         auto connectCells = [&]() -> Expected<void> {
-          // The radio graph over the static radios: predicted edges + recent reports.
-          std::vector<RadioVertex> vertices;
-          for (const StaticState& s : statics) {
-            RadioVertex v;
-            v.id = s.id;
-            v.kind = s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
-            v.position_m = truth.point(s.radio.point).position_m;
-            v.tx_power_dbm = s.radio.tx_power_dbm;
-            vertices.push_back(v);
-          }
-          std::vector<RadioEdge> edges;
-          for (std::size_t a = 0; a < vertices.size(); ++a) {
-            for (std::size_t b = a + 1; b < vertices.size(); ++b) {
-              RadioEdge e;
-              e.a = a;
-              e.b = b;
-              const double p_min = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
-              if ((vertices[a].position_m - vertices[b].position_m).norm() < feature_params.min_link_distance_m) {
-                e.rss_dbm = p_min;
-                e.std_db = 1.0;
-                e.p_link = 1.0;
-              } else {
-                auto f = extractor.compute(map, vertices[a].position_m, vertices[b].position_m);
-                if (!f) continue;
-                const Prediction pred = model->predictDistribution(f.value());
-                e.rss_dbm = p_min - pred.mean_db;
-                e.std_db = pred.std_db;
-                e.p_link = pred.linkProbability(p_min, thr);
-              }
-              edges.push_back(e);
-            }
-          }
-          std::vector<LinkMeasurement> meas;
-          for (const Report& r : static_reports) {
-            LinkMeasurement m;
-            bool ok_a = false, ok_b = false;
-            for (std::size_t v = 0; v < vertices.size(); ++v) {
-              if (vertices[v].id == r.tx) {
-                m.a = v;
-                ok_a = true;
-              }
-              if (vertices[v].id == r.rx) {
-                m.b = v;
-                ok_b = true;
-              }
-            }
-            if (!ok_a || !ok_b) continue;
-            m.t_s = r.t_s;
-            m.rss_dbm = r.rss_dbm;
-            m.tx_power_dbm = r.tx_power_dbm;
-            meas.push_back(m);
-          }
-          RadioGraphParams rgp;
-          rgp.connectivity_threshold_dbm = thr;
-          combineWithMeasurements(edges, vertices, meas, t, rgp);
-          auto rg = solveRadioGraph(vertices, edges, rgp);
+          auto rg = predictedRadioGraph(*model, t);
           if (!rg) return Expected<void>::failure(rg.error());
           // Each cell's connection through its best first radio.
           p_conn.assign(graph->size(), 0.0);
-          std::vector<double> p_links(vertices.size());
+          std::vector<double> p_links;
           for (std::size_t c = 0; c < graph->size(); ++c) {
-            for (std::size_t v = 0; v < vertices.size(); ++v) {
-              const Eigen::Vector3d& cp = graph->cell(c);
-              if ((cp - vertices[v].position_m).norm() < feature_params.min_link_distance_m) {
-                p_links[v] = 1.0;
-                continue;
-              }
-              // the weaker direction of a relay dropped there (a robot's, 20 dBm, is
-              // the radio's own power: only the base's 20 dBm differs, by 3 dB)
-              auto f = extractor.compute(map, vertices[v].position_m, cp);
-              p_links[v] = f ? model->linkProbability(
-                                   f.value(), std::min(vertices[v].tx_power_dbm, params.relay_tx_power_dbm), thr)
-                             : std::numeric_limits<double>::quiet_NaN();
-            }
-            p_conn[c] = connectCell(rg.value(), p_links).p_connected;
+            p_conn[c] = predictedCell(*model, rg.value(), graph->cell(c), p_links).p_connected;
           }
-
           return Expected<void>::success();
         };
         if (auto st = connectCells(); !st) return E::failure(st.error());
@@ -722,10 +865,28 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
             continue;
           }
           ++res.advice[toString(adv->action)];
+          {
+            // the diagnostic: the robot's predicted connection against the truth now
+            const std::vector<TruthRadio> radios = truthRadios();
+            const bool now = truthRobotConnected(truth, radios, truthConnectedStatics(truth, radios, thr), rb.point,
+                                                 rb.tx_power_dbm, thr);
+            ++res.diagnostic.advice_checked;
+            if (!now) ++res.diagnostic.advice_disconnected[toString(adv->action)];
+            if (adv->robot_p_connected >= params.advice.p_drop) {
+              ++res.diagnostic.advice_robot_confident;
+              if (!now) ++res.diagnostic.advice_robot_confident_disconnected;
+            }
+          }
           if (adv->cells_gained == 0) continue;  // a relay that connects nothing new is not worth dropping
           if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
+          auto diagnosed = [&](std::size_t point) {
+            RelayDrop d;
+            predictDrop(*model, t, adv->drop_position, point, d);
+            d.predicted_p_connected = adv->drop_p_connected;  // what the advice used
+            return d;
+          };
           if (adv->action == RelayAction::kDropNow) {
-            dropRelay(rb, rb.point, t, "drop_now");
+            dropRelay(rb, rb.point, t, "drop_now", diagnosed(rb.point));
           } else if (adv->action == RelayAction::kGoBack) {
             // The robot's past route point nearest the advised drop position.
             const auto passed = truth.passedPoints(rb.id, t);
@@ -738,7 +899,7 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
                 best = p;
               }
             }
-            dropRelay(rb, best, t, "go_back");
+            dropRelay(rb, best, t, "go_back", diagnosed(best));
           }
           if (auto st = connectCells(); !st) return E::failure(st.error());
         }
@@ -748,22 +909,39 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
     res.seconds_policy += since(t0);
 
     // --- truth connectivity at this step (after the step's drops)
-    const std::vector<TruthRadio> radios = [&] {
-      std::vector<TruthRadio> v;
-      for (const StaticState& s : statics) v.push_back(s.radio);
-      return v;
-    }();
+    const std::vector<TruthRadio> radios = truthRadios();
     const std::vector<bool> conn = truthConnectedStatics(truth, radios, params.threshold_dbm);
+    std::vector<std::size_t> linked;
     for (const RobotState& rb : robots) {
       if (!rb.known) continue;
       ++res.robot_steps;
       ++res.robot_steps_by_robot[rb.id];
-      if (truthRobotConnected(truth, radios, conn, rb.point, rb.tx_power_dbm, params.threshold_dbm)) {
+      const TruthLinkState ls =
+          truthRobotLinkState(truth, radios, conn, rb.point, rb.tx_power_dbm, params.threshold_dbm, &linked);
+      if (ls == TruthLinkState::kConnected) {
         ++res.connected_steps;
         ++res.connected_steps_by_robot[rb.id];
+        continue;
       }
+      RelayDiagnostic& dg = res.diagnostic;
+      ++dg.disconnected_steps;
+      if (ls == TruthLinkState::kNoLink) {
+        ++dg.no_link_steps;
+        if (rb.relays_left > 0) ++dg.no_link_steps_relays_left;
+        continue;
+      }
+      ++dg.stranded_steps;
+      bool on_false_confident = false;
+      for (std::size_t i : linked) {
+        if (i < n_bases || i - n_bases >= res.drops.size()) continue;  // a base is always connected
+        RelayDrop& d = res.drops[i - n_bases];
+        ++d.stranded_robot_steps;
+        on_false_confident = on_false_confident || d.false_confident;
+      }
+      if (on_false_confident) ++dg.false_confident_steps;
     }
   }
+  summarizeDrops(res.drops, params.threshold_dbm, res.diagnostic);
   return res;
 }
 

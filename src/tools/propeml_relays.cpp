@@ -245,8 +245,22 @@ int main(int argc, char** argv) {
       if (!l) badInput(l.error());
       learner = std::move(l.value());
     }
+    // The rules' drops are scored, for information, by the starting models'
+    // default model (not learning: the rules' runs simulate no reports
+    // between static radios and feed no learner).
+    std::unique_ptr<propeml::OnlineLearner> diagnostic_learner;
+    const propeml::PathLossModel* diagnostic_model = nullptr;
+    std::shared_ptr<const propeml::ModelSet> diagnostic_models;
+    if (kind != propeml::RelayPolicyKind::kPropeml && !opt.models.empty()) {
+      auto l = propeml::OnlineLearner::create(lp);
+      if (!l) badInput(l.error());
+      diagnostic_learner = std::move(l.value());
+      diagnostic_models = diagnostic_learner->models();
+      diagnostic_model = diagnostic_models->find(lp.default_model);
+    }
     const auto t0 = std::chrono::steady_clock::now();
-    auto r = propeml::runRelayPolicy(mission.value(), truth.value(), p, map_params, feature_params, learner.get());
+    auto r = propeml::runRelayPolicy(mission.value(), truth.value(), p, map_params, feature_params, learner.get(),
+                                     diagnostic_model);
     if (!r) fail(r.error());
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     for (const auto& w : r->warnings) std::cerr << "warning: " << w << "\n";
@@ -277,6 +291,56 @@ int main(int argc, char** argv) {
     std::printf("%-10s %9.1f%% %7zu %10.3f %12zu  %s\n", row.name.c_str(), 100.0 * row.r.connectedFraction(),
                 row.r.drops.size(), perRelay(row.r), row.r.robot_steps, drops.c_str());
   }
+  // The diagnostic: each drop's prediction against the truth at its time,
+  // and why robots were not connected.
+  auto pct = [](std::size_t n, std::size_t of) { return of ? 100.0 * double(n) / double(of) : 0.0; };
+  auto dbm = [](double v) {
+    char buf[32];
+    if (std::isnan(v)) return std::string("?");
+    if (std::isinf(v)) return std::string(v > 0 ? "same point" : "none");
+    std::snprintf(buf, sizeof buf, "%.1f", v);
+    return std::string(buf);
+  };
+  std::printf("\ndrops: predicted p of a connection at the drop point (propeml: the advice's; rules: the starting "
+              "models', for information) against the truth then\n");
+  for (const Row& row : rows) {
+    const auto& g = row.r.diagnostic;
+    std::printf("%s: %zu drops, %zu with a prediction, %zu connected when dropped; false confident (p >= %.2f, not "
+                "connected) %zu: first hop down in truth %zu, upstream relay not connected %zu, no first hop %zu\n",
+                row.name.c_str(), row.r.drops.size(), g.drops_predicted, g.drops_connected, g.p_drop,
+                g.false_confident, g.false_confident_first_hop, g.false_confident_upstream,
+                g.false_confident_no_first);
+    std::printf("  not connected %.1f %% of robot-steps (%zu): no link %.1f %% (with relays left %.1f %%), stranded "
+                "on unconnected relays %.1f %%, of which on false-confident relays %.1f %%\n",
+                pct(g.disconnected_steps, row.r.robot_steps), g.disconnected_steps,
+                pct(g.no_link_steps, row.r.robot_steps), pct(g.no_link_steps_relays_left, row.r.robot_steps),
+                pct(g.stranded_steps, row.r.robot_steps), pct(g.false_confident_steps, row.r.robot_steps));
+    if (g.advice_checked) {
+      std::string by;
+      for (const auto& [a, n] : g.advice_disconnected) by += " " + a + " " + std::to_string(n);
+      std::printf("  advice %zu: robot predicted p >= %.2f %zu, of which not connected in truth %zu; advice to a "
+                  "robot not connected:%s\n",
+                  g.advice_checked, g.p_drop, g.advice_robot_confident, g.advice_robot_confident_disconnected,
+                  by.empty() ? " none" : by.c_str());
+    }
+    for (const auto& d : row.r.drops) {
+      std::printf("  %s@%.0f %-8s %-14s (%.1f, %.1f) p %s (at point %s, %.1f m off) first %s p_link %s pred %s dBm "
+                  "truth %s dBm%s | truth: %s, best hop %s %s dBm (any: %s %s dBm)%s; stranded %zu robot-steps\n",
+                  d.robot_id.c_str(), d.t_s, d.reason.c_str(), truth->point(d.point).id.c_str(),
+                  truth->point(d.point).position_m.x(), truth->point(d.point).position_m.y(),
+                  std::isnan(d.predicted_p_connected) ? "?" : dbm(d.predicted_p_connected * 100.0).c_str(),
+                  std::isnan(d.predicted_p_at_point) ? "?" : dbm(d.predicted_p_at_point * 100.0).c_str(),
+                  d.advised_offset_m, d.predicted_first_radio.empty() ? "-" : d.predicted_first_radio.c_str(),
+                  std::isnan(d.predicted_first_hop_p_link) ? "?" : dbm(d.predicted_first_hop_p_link * 100.0).c_str(),
+                  dbm(d.predicted_first_hop_rss_dbm).c_str(), dbm(d.truth_first_hop_rss_dbm).c_str(),
+                  d.predicted_first_radio.empty() ? "" : (d.truth_first_radio_connected ? " (connected)" : " (not connected)"),
+                  d.truth_connected ? "connected" : "NOT connected",
+                  d.truth_best_radio.empty() ? "-" : d.truth_best_radio.c_str(), dbm(d.truth_best_hop_rss_dbm).c_str(),
+                  d.truth_best_any_radio.empty() ? "-" : d.truth_best_any_radio.c_str(),
+                  dbm(d.truth_best_any_hop_rss_dbm).c_str(), d.false_confident ? " FALSE CONFIDENT" : "",
+                  d.stranded_robot_steps);
+    }
+  }
 
   if (!opt.json.empty()) {
     std::ostringstream js;
@@ -306,9 +370,48 @@ int main(int argc, char** argv) {
         js << (d ? ", " : "") << "{\"robot\": " << jsonString(x.robot_id) << ", \"relay\": " << jsonString(x.relay_id)
            << ", \"t_s\": " << jsonNumber(x.t_s) << ", \"point\": " << jsonString(pt.id)
            << ", \"x_m\": " << jsonNumber(pt.position_m.x()) << ", \"y_m\": " << jsonNumber(pt.position_m.y())
-           << ", \"reason\": " << jsonString(x.reason) << "}";
+           << ", \"reason\": " << jsonString(x.reason)
+           << ", \"predicted_p_connected\": " << jsonNumber(x.predicted_p_connected)
+           << ", \"predicted_p_at_point\": " << jsonNumber(x.predicted_p_at_point)
+           << ", \"advised_offset_m\": " << jsonNumber(x.advised_offset_m)
+           << ", \"predicted_first_radio\": " << jsonString(x.predicted_first_radio)
+           << ", \"predicted_first_hop_p_link\": " << jsonNumber(x.predicted_first_hop_p_link)
+           << ", \"predicted_first_hop_rss_dbm\": " << jsonNumber(x.predicted_first_hop_rss_dbm)
+           << ", \"predicted_first_radio_p_connected\": " << jsonNumber(x.predicted_first_radio_p_connected)
+           << ", \"truth_connected\": " << (x.truth_connected ? "true" : "false")
+           << ", \"truth_best_radio\": " << jsonString(x.truth_best_radio)
+           << ", \"truth_best_hop_rss_dbm\": " << jsonNumber(x.truth_best_hop_rss_dbm)
+           << ", \"truth_best_any_radio\": " << jsonString(x.truth_best_any_radio)
+           << ", \"truth_best_any_hop_rss_dbm\": " << jsonNumber(x.truth_best_any_hop_rss_dbm)
+           << ", \"truth_first_hop_rss_dbm\": " << jsonNumber(x.truth_first_hop_rss_dbm)
+           << ", \"truth_first_radio_connected\": " << (x.truth_first_radio_connected ? "true" : "false")
+           << ", \"false_confident\": " << (x.false_confident ? "true" : "false")
+           << ", \"stranded_robot_steps\": " << x.stranded_robot_steps << "}";
       }
-      js << "], \"advice\": {";
+      const auto& g = r.diagnostic;
+      auto frac = [&r](std::size_t n) { return jsonNumber(r.robot_steps ? double(n) / double(r.robot_steps) : 0.0); };
+      js << "], \"diagnostic\": {\"p_drop\": " << jsonNumber(g.p_drop) << ", \"drops_predicted\": " << g.drops_predicted
+         << ", \"drops_connected\": " << g.drops_connected << ", \"false_confident\": " << g.false_confident
+         << ", \"false_confident_first_hop\": " << g.false_confident_first_hop
+         << ", \"false_confident_upstream\": " << g.false_confident_upstream
+         << ", \"false_confident_no_first\": " << g.false_confident_no_first
+         << ", \"disconnected_steps\": " << g.disconnected_steps << ", \"no_link_steps\": " << g.no_link_steps
+         << ", \"no_link_steps_relays_left\": " << g.no_link_steps_relays_left
+         << ", \"stranded_steps\": " << g.stranded_steps << ", \"false_confident_steps\": " << g.false_confident_steps
+         << ", \"disconnected_fraction\": " << frac(g.disconnected_steps)
+         << ", \"no_link_fraction\": " << frac(g.no_link_steps)
+         << ", \"stranded_fraction\": " << frac(g.stranded_steps)
+         << ", \"false_confident_lost_fraction\": " << frac(g.false_confident_steps)
+         << ", \"advice_checked\": " << g.advice_checked << ", \"advice_robot_confident\": " << g.advice_robot_confident
+         << ", \"advice_robot_confident_disconnected\": " << g.advice_robot_confident_disconnected
+         << ", \"advice_disconnected\": {";
+      first = true;
+      for (const auto& [a, n] : g.advice_disconnected) {
+        js << (first ? "" : ", ") << jsonString(a) << ": " << n;
+        first = false;
+      }
+      js << "}}";
+      js << ", \"advice\": {";
       first = true;
       for (const auto& [a, n] : r.advice) {
         js << (first ? "" : ", ") << jsonString(a) << ": " << n;

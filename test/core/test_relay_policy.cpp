@@ -9,6 +9,7 @@
 #include <string>
 #include <unistd.h>
 
+#include "propeml/models.h"
 #include "propeml/relay_policy.h"
 
 namespace propeml {
@@ -250,6 +251,160 @@ TEST(RelayPolicy, ARobotStandingAtItsRelayHearsItAndDropsNoMore) {
   ASSERT_EQ(r->drops.size(), 1u);
   EXPECT_DOUBLE_EQ(r->drops[0].t_s, 56.0);
   EXPECT_DOUBLE_EQ(r->connectedFraction(), 1.0);
+}
+
+TEST(RelayPolicy, TruthAtADropAndTheRobotsLinkState) {
+  // base -- a -- b -- c in a line; the base reaches a only, a reaches b; c hears only b
+  std::vector<RoutePoint> pts = {{"base", {0, 0, 0}, "", 0}, {"a", {50, 0, 0}, "", 0}, {"b", {100, 0, 0}, "", 0},
+                                 {"c", {150, 0, 0}, "", 0}, {"x", {200, 0, 0}, "", 0}};
+  auto t = TruthLinks::create(pts, {{"base", "a", -90}, {"a", "b", -95}, {"b", "c", -80}, {"base", "c", -120}});
+  ASSERT_TRUE(t.ok()) << t.error();
+  // the base and a relay at b (b not connected: a is not a radio yet)
+  std::vector<TruthRadio> statics = {{0, 20, true}, {2, 17, false}};
+  const auto conn = truthConnectedStatics(*t, statics, -85.0);
+  ASSERT_TRUE(conn[0]);
+  ASSERT_FALSE(conn[1]);
+  // a relay dropped at a: base hop 17 - 90 = -73 (connected); b's hop -78 but b is not connected
+  DropTruth at_a = truthAtDrop(*t, statics, conn, 1, 17.0, -85.0);
+  EXPECT_TRUE(at_a.connected);
+  EXPECT_EQ(at_a.best_radio, 0);
+  EXPECT_DOUBLE_EQ(at_a.best_hop_rss_dbm, -73.0);
+  EXPECT_EQ(at_a.best_any_radio, 0);  // -73 beats b's -78
+  // at c: the base's hop 17 - 120 = -103 (too weak), b's 17 - 80 = -63 (b not connected)
+  DropTruth at_c = truthAtDrop(*t, statics, conn, 3, 17.0, -85.0);
+  EXPECT_FALSE(at_c.connected);
+  EXPECT_EQ(at_c.best_radio, 0);
+  EXPECT_DOUBLE_EQ(at_c.best_hop_rss_dbm, -103.0);
+  EXPECT_EQ(at_c.best_any_radio, 1);
+  EXPECT_DOUBLE_EQ(at_c.best_any_hop_rss_dbm, -63.0);
+  // at x: no link at all
+  DropTruth at_x = truthAtDrop(*t, statics, conn, 4, 17.0, -85.0);
+  EXPECT_FALSE(at_x.connected);
+  EXPECT_EQ(at_x.best_radio, 0);
+  EXPECT_EQ(at_x.best_hop_rss_dbm, -std::numeric_limits<double>::infinity());
+
+  std::vector<std::size_t> linked;
+  // at a: the base (-73) and b (17 - 95 = -78): connected through the base
+  EXPECT_EQ(truthRobotLinkState(*t, statics, conn, 1, 20.0, -85.0, &linked), TruthLinkState::kConnected);
+  EXPECT_EQ(linked, std::vector<std::size_t>({0, 1}));
+  EXPECT_EQ(truthRobotLinkState(*t, statics, conn, 3, 20.0, -85.0, &linked), TruthLinkState::kStranded);
+  EXPECT_EQ(linked, std::vector<std::size_t>({1}));
+  EXPECT_EQ(truthRobotLinkState(*t, statics, conn, 4, 20.0, -85.0, &linked), TruthLinkState::kNoLink);
+  EXPECT_TRUE(linked.empty());
+  // a robot at b's own point: linked to b (the same place), b still not connected
+  EXPECT_EQ(truthRobotLinkState(*t, statics, conn, 2, 20.0, -85.0), TruthLinkState::kStranded);
+}
+
+TEST(RelayPolicy, FalseConfidentDropsAreClassifiedByTheirFirstHop) {
+  RelayDiagnostic g;
+  std::vector<RelayDrop> drops(5);
+  drops[0].predicted_p_connected = 0.95;  // connected: fine
+  drops[0].truth_connected = true;
+  drops[1].predicted_p_connected = 0.97;  // the first hop was below the threshold in truth
+  drops[1].predicted_first_radio = "base";
+  drops[1].truth_first_hop_rss_dbm = -92.0;
+  drops[1].false_confident = true;
+  drops[2].predicted_p_connected = 0.93;  // first hop up, its relay not connected
+  drops[2].predicted_first_radio = "relay_robot1_1";
+  drops[2].truth_first_hop_rss_dbm = -70.0;
+  drops[2].false_confident = true;
+  drops[3].predicted_p_connected = 0.5;  // not confident, not connected: not counted as false confident
+  // drops[4]: no prediction (a rule without a diagnostic model)
+  summarizeDrops(drops, -85.0, g);
+  EXPECT_EQ(g.drops_predicted, 4u);
+  EXPECT_EQ(g.drops_connected, 1u);
+  EXPECT_EQ(g.false_confident, 2u);
+  EXPECT_EQ(g.false_confident_first_hop, 1u);
+  EXPECT_EQ(g.false_confident_upstream, 1u);
+  EXPECT_EQ(g.false_confident_no_first, 0u);
+}
+
+/// A model that predicts the corridor's path loss everywhere (40 dB + 1 dB/m):
+/// it does not know the truth's cut.
+class CorridorModel : public PathLossModel {
+ public:
+  std::string name() const override { return "corridor"; }
+  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
+  double predict(const LinkFeatureSet& f) const override { return 40.0 + f.distance_m; }
+  bool fitted() const override { return true; }
+  std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<CorridorModel>(*this); }
+  Expected<void> save(const std::string&) const override { return Expected<void>::failure("not saved"); }
+
+ protected:
+  Expected<void> fitMean(const std::vector<Example>&) override { return Expected<void>::success(); }
+};
+
+TEST(RelayPolicy, TheDiagnosticFindsARelayDroppedWhereTheModelWronglyExpectsALink) {
+  // The corridor's gains, except that the base reaches nothing beyond x = 40 m
+  // (a wall the model does not know). The rss rule drops its one relay at x = 42
+  // (the base falls silent), which the truth does not connect; the robot, linked
+  // to it up to the end (x = 100: 17 - 40 - 58 = -81 dBm), is stranded there.
+  auto pts = line(51, 2.0, "robot1");
+  std::vector<TruthLinks::Gain> g;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = i + 1; j < pts.size(); ++j) {
+      if (pts[i].id == "base" && pts[j].position_m.x() > 40.5) continue;
+      g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
+    }
+  }
+  auto truth = TruthLinks::create(pts, g);
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  const Mission mission = corridorMission(100.0);
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.policy = RelayPolicyKind::kRss;
+  p.relays_per_robot = 1;
+  const CorridorModel model;
+
+  auto r = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), nullptr, &model);
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->drops.size(), 1u);
+  const RelayDrop& d = r->drops[0];
+  EXPECT_NEAR(truth->point(d.point).position_m.x(), 42.0, 1e-9);
+  // predicted from the base (17 - 40 - 42.0 = -65 dBm, std 8 dB): p > 0.99
+  EXPECT_GT(d.predicted_p_connected, 0.99);
+  EXPECT_DOUBLE_EQ(d.predicted_p_at_point, d.predicted_p_connected);
+  EXPECT_EQ(d.advised_offset_m, 0.0);
+  EXPECT_EQ(d.predicted_first_radio, "base");
+  EXPECT_NEAR(d.predicted_first_hop_rss_dbm, 17.0 - 40.0 - std::hypot(42.0, 0.6), 1e-6);
+  EXPECT_FALSE(d.truth_connected);
+  EXPECT_EQ(d.truth_best_radio, "base");
+  EXPECT_EQ(d.truth_best_hop_rss_dbm, -std::numeric_limits<double>::infinity());
+  EXPECT_EQ(d.truth_first_hop_rss_dbm, -std::numeric_limits<double>::infinity());
+  EXPECT_TRUE(d.truth_first_radio_connected);  // the base is
+  EXPECT_TRUE(d.false_confident);
+  // x = 0 .. 40 connected (21 steps); x = 42 .. 100 (30) stranded on the relay
+  EXPECT_EQ(r->robot_steps, 51u);
+  EXPECT_EQ(r->connected_steps, 21u);
+  EXPECT_EQ(d.stranded_robot_steps, 30u);
+  const RelayDiagnostic& dg = r->diagnostic;
+  EXPECT_EQ(dg.drops_predicted, 1u);
+  EXPECT_EQ(dg.false_confident, 1u);
+  EXPECT_EQ(dg.false_confident_first_hop, 1u);
+  EXPECT_EQ(dg.disconnected_steps, 30u);
+  EXPECT_EQ(dg.stranded_steps, 30u);
+  EXPECT_EQ(dg.no_link_steps, 0u);
+  EXPECT_EQ(dg.false_confident_steps, 30u);
+
+  // The diagnostic changes no decision; without a model there is no prediction
+  // and so no false confidence, but the stranded time is the same truth.
+  auto plain = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(plain.ok()) << plain.error();
+  ASSERT_EQ(plain->drops.size(), 1u);
+  EXPECT_EQ(plain->drops[0].point, d.point);
+  EXPECT_EQ(plain->connected_steps, r->connected_steps);
+  EXPECT_TRUE(std::isnan(plain->drops[0].predicted_p_connected));
+  EXPECT_FALSE(plain->drops[0].false_confident);
+  EXPECT_EQ(plain->diagnostic.false_confident_steps, 0u);
+  EXPECT_EQ(plain->diagnostic.stranded_steps, 30u);
+
+  // No relay at all: the 30 steps have no link; relays left: none
+  p.relays_per_robot = 0;
+  auto none = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), nullptr, &model);
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(none->diagnostic.no_link_steps, 30u);
+  EXPECT_EQ(none->diagnostic.no_link_steps_relays_left, 0u);
+  EXPECT_EQ(none->diagnostic.stranded_steps, 0u);
 }
 
 TEST(RelayPolicy, BadInputIsRefused) {
