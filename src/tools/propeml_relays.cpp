@@ -57,6 +57,12 @@ Policies:
   all       the three, one after the other.
 connected_fraction_per_relay = connected_fraction / relays_used (null
 without a relay).
+The diagnostic (after the table; JSON drops[].predicted_* / truth_* and
+policies.<name>.diagnostic): each drop's predicted probability of a
+connection there (propeml: the advice's; the rules: the starting models',
+for information) against the truth at its time; false-confident drops
+(p >= 0.9, not connected); the robot-steps not connected, split into no link
+at all, stranded on relays not connected, and on false-confident relays.
 
 Exit status: 0 ok; 1 the run failed; 2 bad input (command line, mission,
 truth tables, models).)";
