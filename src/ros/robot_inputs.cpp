@@ -259,41 +259,56 @@ void RobotInputs::onRss(const propeml::RssMeasurement::ConstPtr& msg) {
 void RobotInputs::flushReports() { processReports(true); }
 
 void RobotInputs::processReports(bool all) {
-  // one thread at a time, in arrival order (reports_mutex_ held throughout:
-  // featurising takes tens of microseconds)
-  std::lock_guard<std::mutex> lock(reports_mutex_);
-  const double now = ros::Time::now().toSec();
-  const ros::WallTime wall_now = ros::WallTime::now();
-  const double gap = ctx_.params.sampling.tracks.max_pose_gap_s;
-  double oldest_cloud_s = -std::numeric_limits<double>::infinity();  // looked up once, when needed
-  bool oldest_known = false;
-  while (!reports_.empty()) {
-    const RssRecord& row = reports_.front().row;
-    if (!all && reports_.size() <= kMaxWaitingReports && now < row.t_s + gap) {
-      // settled: every robot of the report has a pose at or after its stamp
-      std::lock_guard<std::mutex> sampler(ctx_.sampler_mutex);
-      bool settled = true;
-      for (const std::string* id : {&row.tx_id, &row.rx_id}) {
-        if (!robot_radios_.count(*id)) continue;
-        const auto it = ctx_.last_pose_t.find(*id);
-        settled = settled && it != ctx_.last_pose_t.end() && it->second >= row.t_s;
-      }
-      if (!settled) return;
-    }
-    if (!all && (wall_now - reports_.front().arrived).toSec() < kMaxCloudWait_s) {
-      // and every cloud of its instant is in the map: the clouds sent with it
-      // have had kReportSettle_s of ROS time to arrive, and none stamped at
-      // or before it is still queued or being integrated
-      if (now < row.t_s + kReportSettle_s) return;
-      if (!oldest_known) {
-        oldest_cloud_s = integrator_.oldestPendingStamp();
-        oldest_known = true;
-      }
-      if (oldest_cloud_s <= row.t_s) return;
-    }
-    featurise(row);
-    reports_.pop_front();
+  // One thread featurises at a time, in arrival order; a caller finding
+  // another at it leaves its reports to that one (which looks again before
+  // it leaves; else the wall timer comes within 20 ms), so no ROS callback
+  // waits on featurising. reports_mutex_ is held only to look at and take
+  // the front report, not while it is featurised.
+  std::unique_lock<std::mutex> proc(process_mutex_, std::defer_lock);
+  if (all) {
+    proc.lock();
+  } else if (!proc.try_lock()) {
+    look_again_ = true;
+    return;
   }
+  const double gap = ctx_.params.sampling.tracks.max_pose_gap_s;
+  do {
+    look_again_ = false;
+    const double now = ros::Time::now().toSec();
+    const ros::WallTime wall_now = ros::WallTime::now();
+    // every cloud stamped before this is in the map (a cloud finishing
+    // during the pass only makes it wait longer)
+    const double oldest_cloud_s = all ? 0.0 : integrator_.oldestPendingStamp();
+    while (true) {
+      RssRecord row;
+      {
+        std::lock_guard<std::mutex> lock(reports_mutex_);
+        if (reports_.empty()) break;
+        const WaitingReport& w = reports_.front();
+        if (!all && reports_.size() <= kMaxWaitingReports && now < w.row.t_s + gap) {
+          // settled: every robot of the report has a pose at or after its stamp
+          std::lock_guard<std::mutex> sampler(ctx_.sampler_mutex);
+          bool settled = true;
+          for (const std::string* id : {&w.row.tx_id, &w.row.rx_id}) {
+            if (!robot_radios_.count(*id)) continue;
+            const auto it = ctx_.last_pose_t.find(*id);
+            settled = settled && it != ctx_.last_pose_t.end() && it->second >= w.row.t_s;
+          }
+          if (!settled) break;
+        }
+        // and every cloud of its instant is in the map: the clouds sent with
+        // it have had kReportSettle_s of ROS time to arrive, and none stamped
+        // at or before it is still queued or being integrated
+        if (!all && reports_.size() <= kMaxWaitingReports && (wall_now - w.arrived).toSec() < kMaxCloudWait_s &&
+            (now < w.row.t_s + kReportSettle_s || oldest_cloud_s <= w.row.t_s)) {
+          break;
+        }
+        row = w.row;
+        reports_.pop_front();
+      }
+      featurise(row);
+    }
+  } while (look_again_.exchange(false));
 }
 
 void RobotInputs::featurise(const RssRecord& row) {

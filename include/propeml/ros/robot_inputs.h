@@ -15,6 +15,7 @@
 #include <sensor_msgs/PointCloud2.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <atomic>
 #include <deque>
 #include <map>
 #include <mutex>
@@ -98,8 +99,10 @@ class RobotInputs {
   void samplePoses();
   void onAugmentTimer(const ros::TimerEvent&);
   void addTrackSample(const RobotParams& r, double t, const Eigen::Isometry3d& T);
-  /// The waiting reports whose robots' poses are settled, oldest first
-  /// (stops at the first that must wait); `all`: every one.
+  /// The waiting reports whose robots' poses and clouds are in, oldest
+  /// first (stops at the first that must wait); `all`: every one. One
+  /// thread at a time: a caller that finds another at it returns at once
+  /// (that one looks again before it leaves).
   void processReports(bool all);
   /// A report into a sample (or a drop, counted).
   void featurise(const RssRecord& row);
@@ -114,6 +117,8 @@ class RobotInputs {
   ros::Time last_tf_now_;                  ///< ROS time of the last /tf message
   std::map<std::string, geometry_msgs::TransformStamped> static_tfs_;  ///< by child frame
   std::set<std::string> robot_radios_;     ///< the robots' radio ids
+  std::mutex process_mutex_;               ///< held by the one thread in processReports; taken before reports_mutex_
+  std::atomic<bool> look_again_{false};    ///< a report came while another thread was processing
   std::mutex reports_mutex_;               ///< guards reports_; taken before sampler_mutex, never inside it
   struct WaitingReport {
     RssRecord row;
