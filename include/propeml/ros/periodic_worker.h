@@ -1,17 +1,31 @@
 #pragma once
 /// @file periodic_worker.h
 /// A thread that runs a job each time it is triggered (a ROS timer calls
-/// trigger()); triggers while the job runs coalesce into one more run.
+/// trigger()); triggers while the job runs coalesce into one more run. The
+/// thread (and the threads its job starts, which inherit it) runs
+/// kBackgroundNice nicer than the node's other threads: the background jobs
+/// (learning, the signal and connectivity maps, relay advice) yield the CPU
+/// to the ROS callbacks and the scan integration, so a busy map does not
+/// delay /tf and the clouds (measured: the paper-scale mission at 1x with
+/// the other core busy, clouds dropped for a /tf that came > 0.5 s late).
 
+#include <cerrno>
 #include <condition_variable>
 #include <functional>
 #include <mutex>
 #include <thread>
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 namespace propeml {
 
 class PeriodicWorker {
  public:
+  /// How much nicer the worker thread is than the thread that started it.
+  static constexpr int kBackgroundNice = 10;
+
   explicit PeriodicWorker(std::function<void()> job) : job_(std::move(job)) {}
   ~PeriodicWorker() { stop(); }
   PeriodicWorker(const PeriodicWorker&) = delete;
@@ -39,6 +53,12 @@ class PeriodicWorker {
 
  private:
   void loop() {
+    // Linux: PRIO_PROCESS with a thread id sets that thread alone; a nicer
+    // value needs no privilege (a failure leaves the thread as it was)
+    const auto tid = static_cast<id_t>(syscall(SYS_gettid));
+    errno = 0;
+    const int prio = getpriority(PRIO_PROCESS, tid);
+    if (errno == 0) (void)setpriority(PRIO_PROCESS, tid, prio + kBackgroundNice);
     while (true) {
       {
         std::unique_lock<std::mutex> lock(mutex_);
