@@ -22,12 +22,6 @@
 namespace propeml {
 namespace {
 
-std::string tempDir(const std::string& tag) {
-  std::string t = "/tmp/propeml-store-" + tag + "-XXXXXX";
-  if (!::mkdtemp(t.data())) ADD_FAILURE() << "mkdtemp";
-  return t;
-}
-
 /// Links over a range of distances and classes (the probes of a set).
 std::vector<LinkFeatureSet> probes() {
   std::vector<LinkFeatureSet> out;
@@ -86,7 +80,8 @@ int whichSet(const ModelSet& loaded, const ModelSet& a, const ModelSet& b) {
 }
 
 TEST(ModelStore, ASavedSetPredictsExactlyAsBefore) {
-  const std::string dir = tempDir("exact") + "/models";  // created by the save
+  const auto tmp = test::tempDir();
+  const std::string dir = tmp / "models";  // created by the save
   const ModelSet a = trainedSet(40.0, 2.5, 3);
   ASSERT_EQ(saveModelSet(a, dir).error(), "");
   auto loaded = loadModelSet(dir);
@@ -108,7 +103,8 @@ TEST(ModelStore, ASavedSetPredictsExactlyAsBefore) {
 
 TEST(ModelStore, PlainDirectoriesOfModelFilesStillLoad) {
   // A directory as propeml wrote it before the manifest: DIR/<name>.model.
-  const std::string dir = tempDir("plain");
+  const auto tmp = test::tempDir();  // removed at the end of the test
+  const std::string dir = tmp;
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
   ASSERT_EQ(a.save(dir).error(), "");
   auto loaded = loadModelSet(dir);
@@ -124,7 +120,8 @@ TEST(ModelStore, PlainDirectoriesOfModelFilesStillLoad) {
 }
 
 TEST(ModelStore, OldSetsAreRemovedButThePreviousOne) {
-  const std::string dir = tempDir("gc");
+  const auto tmp = test::tempDir();  // removed at the end of the test
+  const std::string dir = tmp;
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
   for (int i = 0; i < 4; ++i) ASSERT_EQ(saveModelSet(i % 2 ? b : a, dir).error(), "");
   struct stat st {};
@@ -137,7 +134,8 @@ TEST(ModelStore, OldSetsAreRemovedButThePreviousOne) {
 }
 
 TEST(ModelStore, AChangedFileOfTheCommittedSetIsAnError) {
-  const std::string dir = tempDir("crc");
+  const auto tmp = test::tempDir();  // removed at the end of the test
+  const std::string dir = tmp;
   ASSERT_EQ(saveModelSet(trainedSet(40.0, 2.5, 3), dir).error(), "");
   {
     std::ofstream out(dir + "/set-1/two_ray.model", std::ios::app);
@@ -153,11 +151,13 @@ TEST(ModelStore, AChangedFileOfTheCommittedSetIsAnError) {
 // killed with SIGKILL at a random moment; 100 times. Every time the directory
 // loads, and holds a or b, never a mix.
 TEST(ModelStore, ASaveKilledAtAnyPointLeavesTheOldOrTheNewSet) {
-  const std::string dir = tempDir("kill");
+  const auto tmp = test::tempDir();  // removed at the end of the test
+  const std::string dir = tmp;
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
   ASSERT_EQ(a.save(dir).error(), "");  // start from the plain layout: its first commit is killed too
   // How long one save takes here (sets the range of the kill times).
-  const std::string probe_dir = tempDir("kill-probe");
+  const auto probe_tmp = test::tempDir();
+  const std::string probe_dir = probe_tmp;
   const auto t0 = std::chrono::steady_clock::now();
   for (int i = 0; i < 5; ++i) ASSERT_EQ(saveModelSet(i % 2 ? b : a, probe_dir).error(), "");
   const double save_us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count() / 5;
@@ -193,7 +193,8 @@ TEST(ModelStore, ASaveKilledAtAnyPointLeavesTheOldOrTheNewSet) {
 // stop writes). An error, the old set stays on disk, the learner's models
 // stay in memory.
 TEST(ModelStore, AnUnwritableTargetIsAnErrorAndTheOldSetStays) {
-  const std::string root = tempDir("unwritable");
+  const auto tmp = test::tempDir();  // removed at the end of the test
+  const std::string root = tmp;
   { std::ofstream(root + "/file") << "x"; }
   const ModelSet a = trainedSet(40.0, 2.5, 3), b = trainedSet(55.0, 3.5, 4);
   EXPECT_NE(saveModelSet(a, root + "/file/models").error(), "");
