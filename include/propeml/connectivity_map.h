@@ -10,6 +10,7 @@
 /// const).
 
 #include <Eigen/Core>
+#include <memory>
 #include <vector>
 
 #include "propeml/expected.h"
@@ -17,6 +18,8 @@
 #include "propeml/models.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/radio_graph.h"
+#include "propeml/relay_planning.h"
+#include "propeml/signal_map.h"
 
 namespace propeml {
 
@@ -57,5 +60,32 @@ struct PositionConnectivity {
 Expected<PositionConnectivity> connectPosition(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                                const PathLossModel& model, const RadioGraph& graph,
                                                const Eigen::Vector3d& position);
+
+/// P(the link a -> b is up) with `model` at `tx_power_dbm` and
+/// `threshold_dbm` (adviseRelay's LinkProbabilityFn, as ~suggest_relay and
+/// the relay simulation use it): 1 for ends closer than the extractor's
+/// min_link_distance_m, 0 where the features fail. `model` is kept alive by
+/// the function (pass an aliasing shared_ptr of its ModelSet).
+LinkProbabilityFn modelLinkProbability(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                       std::shared_ptr<const PathLossModel> model, double tx_power_dbm,
+                                       double threshold_dbm);
+
+/// What ~connectivity, ~get_nearest_connected and ~suggest_relay answer
+/// from: the signal map with each cell's connection through a radio graph,
+/// and the moves between its cells.
+struct ConnectivityMap {
+  std::shared_ptr<const SignalMap> signal_map;
+  CellGraph cells;                  ///< over signal_map->cells, in their order
+  std::vector<double> p_connected;  ///< per cell
+};
+
+/// computeSignalMap(map, extractor, model, radios, signal_params, &graph,
+/// cache) then CellGraph::build over its cells (the node's signal-map
+/// refresh and the relay simulation both call this). Errors: theirs.
+Expected<ConnectivityMap> computeConnectivityMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                                 const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                                 const SignalMapParams& signal_params, const RadioGraph& graph,
+                                                 const CellGraphParams& cell_params, double p_min,
+                                                 SignalMapCache* cache = nullptr);
 
 }  // namespace propeml

@@ -120,10 +120,12 @@ class OnlineLearner {
 
   /// One online update with the samples up to now, off the schedule (the
   /// MLPs on those of the window_s before the newest one). It stands for
-  /// every update made due before it (they are dropped: it trained on their
-  /// samples and more), so the samples waiting for them are scored by its
-  /// models. A user driving the updates this way (propeml_relays) never
-  /// needs updateDue().
+  /// every update made due before it (they are dropped: it trains on their
+  /// samples and more). The samples waiting for them are first scored and
+  /// fed to the std and link calibration by the models as they are, which
+  /// never trained on them (prequential), and only then trained on. The
+  /// node, the evaluator and the relay simulation use updateDue(); this is
+  /// for tests and tools that want an update now.
   UpdateReport update();
 
   /// The current models (an immutable snapshot: keep it for a batch of

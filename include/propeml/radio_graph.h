@@ -83,8 +83,20 @@ struct LinkMeasurement {
 /// measurement_std_db; the edge gets the posterior (precision-weighted mean,
 /// std = 1 / sqrt(1/std^2 + n/sigma_m^2)) and p_link from it. Many
 /// consistent reports therefore dominate the prediction; one report moves it
-/// part of the way. Reports with out-of-range indices or non-finite values
-/// are ignored.
+/// part of the way. A measured hop overrides a prediction it contradicts:
+/// when the reports' mean is more than kConflictSigmas x sqrt(std^2 +
+/// sigma_m^2 / n) from the predicted RSS, the edge gets the reports alone
+/// (mean, sigma_m / sqrt(n)): a model wrong by 30 dB on a link is not
+/// averaged with one report that says so. Silence (a report at the noise
+/// floor for a pair that heard nothing over the window) counts as a report.
+/// A pair with a robot end uses only its reports of the last
+/// kMovingPairWindow_s before its newest one: the robot moves, and a report
+/// from 10 m back describes another link. Reports with out-of-range indices
+/// or non-finite values are ignored.
+/// See combineWithMeasurements.
+constexpr double kConflictSigmas = 3.0;
+constexpr double kMovingPairWindow_s = 1.0;
+
 void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<RadioVertex>& vertices,
                              const std::vector<LinkMeasurement>& measurements, double now_s,
                              const RadioGraphParams& params);

@@ -128,9 +128,12 @@ using LinkProbabilityFn = std::function<double(const Eigen::Vector3d&, const Eig
 ///   p_keep -> kKeepGoing (exploring further only widens the choice); in
 ///   between -> kDropNow if the robot's cell is worth at least 90 % of the
 ///   best candidate, else kGoBack. No candidate: kNoneKnown.
+/// `droppable` (optional, one flag per cell): the cells where the robot can
+/// drop a relay (e.g. the places it has been); null: every cell.
 /// Errors: bad params, sizes that do not match, a robot outside the explored space.
 Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
                                   const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
-                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params);
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const std::vector<bool>* droppable = nullptr);
 
 }  // namespace propeml

@@ -1,7 +1,7 @@
 #pragma once
 /// @file relay_policy.h
 /// Relay policies evaluated on a simulated mission whose radio truth is known
-/// (issue 10, section 4; the tool `propeml_relays`). ROS-free.
+/// (the tool `propeml_relays`). ROS-free.
 ///
 /// The truth: a mission's optional route_points.csv and truth_links.csv
 /// (docs/mission_format.md, "Truth links"): points every ~2 m of each robot's
@@ -9,49 +9,91 @@
 /// The RSS of a link a -> b is P_a + path_gain_db; a pair without a row has
 /// no link.
 ///
-/// runRelayPolicy() replays the mission's robot routes and scans in time
-/// order, in steps of `step_s`, with a relay policy in the loop:
-/// - a robot at time t stands at its route point: the nearest (to its
-///   poses.csv position) of its own route points already passed (t_s <= t);
-///   a robot with no such point (e.g. a table cut short) snaps to the
-///   nearest point of all;
-/// - the static radios are the bases and the relays the policy dropped, each
-///   at a route point, at most `relays_per_robot` per robot;
-/// - every step, every ordered pair among the robots and the static radios
-///   is "heard" as the node would: truth RSS + N(0, noise_std_db), reported
-///   when >= sensitivity_dbm; with a learner these reports (featurised on the
-///   map as it is at that time) feed OnlineLearner::addSample, plus a
-///   noise-floor sample for a pair silent for augment_silence_s (once per
-///   step), and OnlineLearner::update runs every learning update period;
-/// - a robot is connected at a step when a path robot -> static radios ->
+/// runRelayPolicy() replays the mission's robot routes and scans in steps of
+/// `step_s`, with a relay policy in the loop. Every policy gets the same
+/// routes, relay budget and noise (see below); what a robot does differs.
+/// - Route time: each robot follows its route (poses.csv) in its own route
+///   time, which equals mission time until it walks back to drop a relay
+///   (go_back): it then retraces its route at the speed it drove it (the
+///   route time runs backwards), drops at the route point it reaches,
+///   drives forward again to where it turned and resumes its route there,
+///   the time of the walk lost (its route is later by twice the walk; the
+///   mission still ends at the same time). It is scored at every step on the
+///   way. Its scans enter the map when its route time first passes them.
+/// - A robot at route time tau stands at its route point: the nearest (to
+///   its position at tau) of its own route points with t_s <= tau; a robot
+///   with no such point snaps to the nearest point of all.
+/// - The static radios are the bases and the relays dropped, each at a
+///   route point, at most `relays_per_robot` per robot, never within
+///   min_relay_spacing_m of another static radio.
+/// - Every step, every pair among the robots and the static radios is
+///   "heard" in each direction as the node would: truth RSS + noise,
+///   reported when >= sensitivity_dbm. A pair without a truth row does not
+///   hear each other (the truth table leaves out pairs with no path or
+///   below its min gain): it is silence like any other. The noise of a
+///   report is a function of (seed, transmitter's point, receiver's point,
+///   step), not of a shared random stream, so every policy hears the same
+///   noise on the same link at the same time whatever it dropped.
+/// - Reports, and a report at the noise floor for each pair with a static
+///   end that heard nothing in either direction (a mesh radio knows its
+///   neighbours), go into the radio graph for measurement_window_s
+///   (combineWithMeasurements: a measured hop overrides a prediction it
+///   contradicts). With a learner, the reports featurised on the map as it
+///   is then feed OnlineLearner::addSample, plus a noise-floor sample for a
+///   pair silent for augment_silence_s; when addSample says an update is
+///   due, updateDue() runs (the node's schedule, learning/update_period_s).
+/// - A robot is connected at a step when a path robot -> static radios ->
 ///   base exists whose every hop has truth RSS (no noise; the weaker
 ///   direction, min(P_a, P_b) + gain) >= threshold_dbm. Robots do not relay.
+/// - With a model (the learner's default model, or `diagnostic_model` for
+///   the rules), every robot-step also gets the predicted probability that
+///   the robot is connected: the node's radio graph (predictRadioGraph over
+///   the static radios and the robots, with the recent reports and silence)
+///   and the robot vertex's p_connected; its reliability against the truth
+///   goes into RelayPolicyResult::reliability_steps.
 ///
-/// Policies (decided each step per robot with relays left):
-/// - kDistance: drop at the robot's point when its path along the route
-///   since the last static radio it passed (within pass_radius_m) or dropped
-///   reaches distance_m, or when it stands at a junction of the explored
-///   free space (countBranches >= junction.min_branches) at least
+/// Policies (decided each step per robot on its route with relays left):
+/// - kDistance: drop at the robot's point when its path since the last
+///   static radio it passed (within pass_radius_m) or dropped reaches
+///   distance_m, or when it stands at a junction of the explored free space
+///   (countBranches >= junction.min_branches) at least
 ///   junction_min_spacing_m of path after the last static radio;
-/// - kRss: drop when the noisy measured RSS from every static radio is below
-///   rss_drop_dbm (a silent radio counts as below);
-/// - kPropeml: every advice_period_s, adviseRelay on the signal-map cells
-///   (coarse: cells.resolution_m, at most cells.max_cells; the moves of
-///   CellGraph with max_step_m 0.6 m per metre of cell edge) with p_connected
-///   of each cell from the current default model (solveRadioGraph over the
-///   static radios with predicted edges and the recent reports combined in,
-///   combineWithMeasurements, a step at which two static radios hear each
-///   other in neither direction counting as a report at the noise floor;
-///   then connectCell with each cell's links at min(radio power, relay
-///   power): a cell's value is that of a relay dropped there, so a second
-///   relay beside one gains nothing), recomputed after each drop so that the next robot's
-///   advice knows the new relay; drop_now -> drop at the robot's point; go_back X ->
-///   drop at the robot's past route point nearest X (the robot is assumed to
-///   go back and return instantly: the time it would take is ignored);
-///   keep_going / none_known, or advice whose drop connects no new cell
-///   (cells_gained 0) -> nothing.
+/// - kRss (the paper's rule): drop when the noisy measured RSS from every
+///   static radio is below rss_drop_dbm (with the noise floor -94 dBm, an
+///   SNR threshold of rss_drop_dbm + 94 dB; a silent radio counts as below);
+/// - kRssLadder: the robot's k-th relay (k = 1, 2, ...) when the measured
+///   RSS from every static radio falls below max(ladder_start_dbm - (k-1)
+///   ladder_step_db, ladder_floor_dbm) (-55, -60, ..., -85, -86 dBm);
+/// - kMarble (MARBLE's beacon rules, as summarised in the project's issue
+///   from their published code): no drop within marble_base_clear_m of a
+///   base; the robot's first drop once it has driven marble_first_m of
+///   route; after that a drop when no static radio is within
+///   marble_spacing_m, at a junction (countBranches) unless one is within
+///   marble_junction_clear_m, at a turn (>= marble_turn_move_m moved and >=
+///   marble_turn_deg of heading change since the last heading taken) unless
+///   one is within marble_turn_clear_m;
+/// - kPropeml: every advice_period_s, the node's advice: the radio graph
+///   (predictRadioGraph with the recent reports and silence), the
+///   connectivity map over signal-map cells (computeConnectivityMap, coarse:
+///   cells.resolution_m, at most cells.max_cells) and adviseRelay with the
+///   model's link probability at the relay's power (modelLinkProbability),
+///   offering as drop places only the cells near the robot's own past route
+///   points (droppable). The drop point is the robot's past route point
+///   nearest the advised cell; the probability that decides is the one at
+///   that point, with what the robot measured there (the RSS it heard from
+///   each static radio when it passed; silence as the noise floor) instead
+///   of the prediction for those radios: below advice.p_drop, no drop.
+///   drop_now drops at the robot's point; go_back walks back (see route
+///   time); keep_going / none_known, or advice that connects no new cell,
+///   do nothing;
+/// - kOracle (a reference that knows the truth): with the same actions and
+///   budget, a robot drops at its point when it is connected now and would
+///   not be at its next step's point (the route ahead, in truth), if a
+///   relay there is connected; a robot already not connected walks back to
+///   its latest past route point where a relay would be connected.
 
 #include <Eigen/Core>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
@@ -200,9 +242,11 @@ struct JunctionParams {
 /// room 1 (one ring all round). Cell out of range: 0.
 int countBranches(const CellGraph& graph, std::size_t cell, const JunctionParams& params);
 
-enum class RelayPolicyKind { kDistance, kRss, kPropeml };
+enum class RelayPolicyKind { kDistance, kRss, kRssLadder, kMarble, kPropeml, kOracle };
 const char* toString(RelayPolicyKind k);
-/// "distance", "rss", "propeml"; an error otherwise.
+/// Every policy, in the order of the table.
+std::vector<RelayPolicyKind> allRelayPolicies();
+/// "distance", "rss", "rss_ladder", "marble", "propeml", "oracle"; an error otherwise.
 Expected<RelayPolicyKind> parseRelayPolicy(const std::string& name);
 
 struct RelayPolicyParams {
@@ -244,8 +288,27 @@ struct RelayPolicyParams {
     p.max_cells = 3000;
     return p;
   }();
-  /// propeml: learning updates every this much mission time [s], [1, 3600].
-  double learning_update_period_s = 60.0;
+  /// rss_ladder: the first step [dBm], [-200, 50].
+  double ladder_start_dbm = -55.0;
+  /// rss_ladder: each further relay this much lower [dB], [0, 100].
+  double ladder_step_db = 5.0;
+  /// rss_ladder: the lowest step [dBm], [-200, 50].
+  double ladder_floor_dbm = -86.0;
+  /// marble: the robot's first drop after this much route [m], [0, 1e4].
+  double marble_first_m = 100.0;
+  /// marble: never a drop within this of a base [m], [0, 1e4].
+  double marble_base_clear_m = 10.0;
+  /// marble: a drop when no static radio is within this [m], (0, 1e4].
+  double marble_spacing_m = 30.0;
+  /// marble: a junction drop unless a static radio is within this [m], [0, 1e4].
+  double marble_junction_clear_m = 10.0;
+  /// marble: a turn drop unless a static radio is within this [m], [0, 1e4].
+  double marble_turn_clear_m = 15.0;
+  /// marble: a turn is a heading change of at least marble_turn_deg over at least this much movement [m], (0, 100].
+  double marble_turn_move_m = 4.0;
+  double marble_turn_deg = 30.0;  ///< [0, 180]
+  /// No relay is dropped within this of another static radio [m], [0, 100].
+  double min_relay_spacing_m = 1.0;
   /// Noise-floor samples for pairs silent this long [s] (0: none), [0, 3600].
   double augment_silence_s = 120.0;
   /// Noise floor of the augmented samples [dBm].
@@ -261,13 +324,16 @@ struct RelayDrop {
   std::string relay_id;
   double t_s = 0.0;
   std::size_t point = 0;  ///< route point index
-  std::string reason;     ///< "distance", "junction", "rss", "drop_now", "go_back"
+  /// "distance", "junction", "rss", "rss_ladder", "marble_first", "marble_spacing",
+  /// "marble_junction", "marble_turn", "drop_now", "go_back", "oracle_now", "oracle_back"
+  std::string reason;
 
   // --- prediction (NaN / "" without a model)
-  /// The predicted probability that the drop point is connected to a base:
-  /// propeml: what adviseRelay used (RelayAdvice::drop_p_connected, at the
-  /// advised cell); the rules: the diagnostic model's (runRelayPolicy) at
-  /// the drop's route point, computed for information (the rules do not use it).
+  /// The predicted probability that the drop point is connected to a base
+  /// (connectPosition over the node's radio graph of the static radios, with
+  /// the recent reports and silence): propeml: its model's at the advised
+  /// cell; the rules: the diagnostic model's (runRelayPolicy) at the drop's
+  /// route point, computed for information (the rules do not use it).
   double predicted_p_connected = std::numeric_limits<double>::quiet_NaN();
   /// The same model's prediction at the drop's route point (propeml: the
   /// route point nearest the advised cell; the rules: = predicted_p_connected).
@@ -281,6 +347,12 @@ struct RelayDrop {
   double predicted_first_radio_p_connected = std::numeric_limits<double>::quiet_NaN();
   /// propeml: distance from the advised drop position to the drop's route point [m] (the rules: 0).
   double advised_offset_m = 0.0;
+  /// propeml: the probability that decided, at the drop's route point with
+  /// the robot's own measurements there (NaN for the rules).
+  double decided_p_connected = std::numeric_limits<double>::quiet_NaN();
+  /// go_back: mission time of the walk back to the drop point [s] (the
+  /// robot then drives as long forward again); 0 for a drop where it stands.
+  double walk_back_s = 0.0;
 
   // --- truth at the drop's time (truthAtDrop: the static radios then in place)
   bool truth_connected = false;
@@ -293,8 +365,9 @@ struct RelayDrop {
   double truth_first_hop_rss_dbm = std::numeric_limits<double>::quiet_NaN();
   bool truth_first_radio_connected = false;
 
-  /// predicted_p_connected >= advice.p_drop (the confidence propeml needs to
-  /// drop) but not connected in truth.
+  /// The p that decided (decided_p_connected; the rules:
+  /// predicted_p_connected) >= advice.p_drop (the confidence propeml needs
+  /// to drop) but not connected in truth.
   bool false_confident = false;
   /// Robot-steps (any robot) not connected with a hop >= threshold to this
   /// relay (TruthLinkState::kStranded on it).
@@ -334,6 +407,18 @@ struct RelayDiagnostic {
 /// at this truth RSS.
 void summarizeDrops(const std::vector<RelayDrop>& drops, double threshold_dbm, RelayDiagnostic& out);
 
+/// Predicted probabilities against outcomes: 10 bins of p.
+struct ReliabilityTable {
+  static constexpr int kBins = 10;
+  std::array<std::size_t, kBins> n{}, n_true{};
+  std::array<double, kBins> sum_p{};
+  /// One prediction p (clamped to [0, 1]; NaN ignored) and its outcome.
+  void add(double p, bool outcome);
+  std::size_t total() const;
+  /// Expected calibration error: sum over bins of n_b / N |mean p_b - share true_b| (NaN when empty).
+  double ece() const;
+};
+
 struct RelayPolicyResult {
   std::size_t robot_steps = 0;      ///< (robot, step) with the robot's position known
   std::size_t connected_steps = 0;  ///< ... of which the robot was connected to a base
@@ -346,6 +431,16 @@ struct RelayPolicyResult {
   std::map<std::string, std::size_t> advice;  ///< propeml: advice counts by action
   std::size_t advice_errors = 0;             ///< propeml: advice that failed (robot off the cells, ...)
   std::size_t junction_tests = 0;
+  /// Predicted p_connected of every robot-step (RelayPolicyResult's model:
+  /// the learner's default, or the diagnostic model) against the truth.
+  ReliabilityTable reliability_steps;
+  /// The same at each drop (predicted_p_at_point against truth_connected).
+  ReliabilityTable reliability_drops;
+  /// propeml: advice to drop that the p at the drop point (with the robot's
+  /// measurements) refused, and go_back advice with no free route point.
+  std::size_t advice_refused_at_point = 0, advice_no_free_point = 0;
+  /// Mission time robots spent walking back and forth for go_back drops [s].
+  double walk_s = 0.0;
   double seconds_map = 0.0, seconds_learning = 0.0, seconds_policy = 0.0;  ///< wall time by part
   std::vector<std::string> warnings;
   /// connected_steps / robot_steps (0 without a robot step).

@@ -108,4 +108,42 @@ Expected<PositionConnectivity> connectPosition(const OccupancyMap& map, const Li
   return out;
 }
 
+LinkProbabilityFn modelLinkProbability(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                       std::shared_ptr<const PathLossModel> model, double tx_power_dbm,
+                                       double threshold_dbm) {
+  const double min_d = extractor.params().min_link_distance_m;
+  const OccupancyMap* m = &map;
+  const LinkFeatureExtractor* x = &extractor;
+  return [m, x, model, min_d, tx_power_dbm, threshold_dbm](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    if ((a - b).norm() < min_d) return 1.0;
+    auto f = x->compute(*m, a, b);
+    if (!f) return 0.0;
+    return model->linkProbability(f.value(), tx_power_dbm, threshold_dbm);
+  };
+}
+
+Expected<ConnectivityMap> computeConnectivityMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                                 const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                                 const SignalMapParams& signal_params, const RadioGraph& graph,
+                                                 const CellGraphParams& cell_params, double p_min,
+                                                 SignalMapCache* cache) {
+  using R = Expected<ConnectivityMap>;
+  auto m = computeSignalMap(map, extractor, model, radios, signal_params, &graph, cache);
+  if (!m) return R::failure(m.error());
+  m.value().p_min = p_min;
+  ConnectivityMap out;
+  std::vector<Eigen::Vector3d> positions;
+  positions.reserve(m->cells.size());
+  out.p_connected.reserve(m->cells.size());
+  for (const SignalCell& c : m->cells) {
+    positions.push_back(c.position);
+    out.p_connected.push_back(c.p_connected);
+  }
+  auto cells = CellGraph::build(positions, cell_params);
+  if (!cells) return R::failure("paths through the explored space not built: " + cells.error());
+  out.cells = std::move(cells.value());
+  out.signal_map = std::make_shared<const SignalMap>(std::move(m.value()));
+  return out;
+}
+
 }  // namespace propeml

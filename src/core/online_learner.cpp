@@ -226,34 +226,33 @@ UpdateReport OnlineLearner::update() {
   UpdateReport rep;
   std::vector<Example> all, recent;
   std::shared_ptr<const ModelSet> current;
-  std::size_t covered = 0;  // the updates made due so far: this one trains on their samples and more
-  bool nothing_new = false;
   {
+    // The updates made due so far are done by this one (it trains on their
+    // samples and more): the samples that waited for them are scored now,
+    // below, by the models as they are, which never trained on them
+    // (prequential), before this update trains on them.
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& [name, acc] : period_) rep.period_scores[name] = acc.score();
-    period_.clear();
-    covered = dues_made_;
-    nothing_new = new_since_update_ == 0;
-    if (!nothing_new) {
-      new_since_update_ = 0;
-      current = models_;
-      const double t_last = samples_.back().t_s;
-      all.reserve(samples_.size());
-      for (const Sample& s : samples_) {
-        all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
-        if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
-      }
-    }
-  }
-  if (!nothing_new) train(recent, all, current, rep);
-  {
-    // the updates made due before it are done: it trained on all their samples
-    std::lock_guard<std::mutex> lock(mutex_);
+    const std::size_t covered = dues_made_;
     const std::size_t n = std::min(due_.size(), covered - std::min(covered, dues_done_));
     due_.erase(due_.begin(), due_.begin() + long(n));
     dues_done_ = std::max(dues_done_, covered);
   }
-  scorePending();  // the samples that waited for them, by the new models
+  scorePending();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [name, acc] : period_) rep.period_scores[name] = acc.score();
+    period_.clear();
+    if (new_since_update_ == 0) return rep;  // nothing new: ran = false
+    new_since_update_ = 0;
+    current = models_;
+    const double t_last = samples_.back().t_s;
+    all.reserve(samples_.size());
+    for (const Sample& s : samples_) {
+      all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
+      if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
+    }
+  }
+  train(recent, all, current, rep);
   return rep;
 }
 

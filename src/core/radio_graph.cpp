@@ -39,13 +39,28 @@ void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<Ra
                              const std::vector<LinkMeasurement>& measurements, double now_s,
                              const RadioGraphParams& params) {
   params.validate();
+  auto usable = [&](const LinkMeasurement& m) {
+    if (m.a >= vertices.size() || m.b >= vertices.size() || m.a == m.b) return false;
+    if (!std::isfinite(m.rss_dbm) || !std::isfinite(m.tx_power_dbm) || !std::isfinite(m.t_s)) return false;
+    return m.t_s >= now_s - params.measurement_window_s && m.t_s <= now_s + 1e-9;
+  };
+  // A pair with a robot end: only its newest reports (kMovingPairWindow_s
+  // before its newest one) describe the link as it is (the robot moved).
+  std::map<std::pair<std::size_t, std::size_t>, double> newest;
+  for (const LinkMeasurement& m : measurements) {
+    if (!usable(m)) continue;
+    const std::size_t a = std::min(m.a, m.b), b = std::max(m.a, m.b);
+    if (vertices[a].kind != RadioVertexKind::kRobot && vertices[b].kind != RadioVertexKind::kRobot) continue;
+    auto it = newest.emplace(std::make_pair(a, b), m.t_s).first;
+    it->second = std::max(it->second, m.t_s);
+  }
   // Sum and count of the recent reports per pair, in the weaker direction.
   std::map<std::pair<std::size_t, std::size_t>, std::pair<double, std::size_t>> recent;
   for (const LinkMeasurement& m : measurements) {
-    if (m.a >= vertices.size() || m.b >= vertices.size() || m.a == m.b) continue;
-    if (!std::isfinite(m.rss_dbm) || !std::isfinite(m.tx_power_dbm) || !std::isfinite(m.t_s)) continue;
-    if (m.t_s < now_s - params.measurement_window_s || m.t_s > now_s + 1e-9) continue;
+    if (!usable(m)) continue;
     const std::size_t a = std::min(m.a, m.b), b = std::max(m.a, m.b);
+    const auto nt = newest.find({a, b});
+    if (nt != newest.end() && m.t_s < nt->second - kMovingPairWindow_s) continue;
     const double weaker = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
     auto& acc = recent[{a, b}];
     acc.first += m.rss_dbm - m.tx_power_dbm + weaker;
@@ -58,7 +73,12 @@ void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<Ra
     const double n = double(it->second.second);
     const double mean_m = it->second.first / n;
     const bool prior_ok = std::isfinite(e.rss_dbm) && e.std_db > 0.0 && std::isfinite(e.std_db);
-    if (prior_ok) {
+    // A prediction the reports contradict (their mean more than
+    // kConflictSigmas combined standard deviations away) is wrong here:
+    // the reports alone decide, not a compromise between the two.
+    const bool conflict =
+        prior_ok && std::fabs(mean_m - e.rss_dbm) > kConflictSigmas * std::sqrt(e.std_db * e.std_db + var_m / n);
+    if (prior_ok && !conflict) {
       const double w_p = 1.0 / (e.std_db * e.std_db), w_m = n / var_m;
       e.rss_dbm = (w_p * e.rss_dbm + w_m * mean_m) / (w_p + w_m);
       e.std_db = 1.0 / std::sqrt(w_p + w_m);

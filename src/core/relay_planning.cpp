@@ -171,7 +171,8 @@ Expected<NearestConnected> nearestConnected(const CellGraph& graph, const std::v
 
 Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
                                   const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
-                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params) {
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const std::vector<bool>* droppable) {
   using R = Expected<RelayAdvice>;
   try {
     params.validate();
@@ -179,6 +180,8 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
     return R::failure(e.what());
   }
   if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
+  if (droppable && droppable->size() != graph.size()) return R::failure("droppable has not one flag per cell");
+  auto may_drop = [droppable](std::size_t i) { return !droppable || (*droppable)[i]; };
   if (!p_link) return R::failure("no link probability function");
   for (const auto& g : goals) {
     if (!g.allFinite()) return R::failure("a goal point is not finite");
@@ -197,7 +200,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   std::vector<std::size_t> targets, candidates;
   for (std::size_t i = 0; i < graph.size(); ++i) {
     if (!std::isfinite(paths.length_m[i])) continue;
-    if (pc(i) >= params.p_drop) candidates.push_back(i);
+    if (pc(i) >= params.p_drop && may_drop(i)) candidates.push_back(i);
     if (pc(i) >= params.p_min) continue;
     bool wanted = goals.empty();
     for (const auto& g : goals) wanted |= (graph.cell(i) - g).norm() <= params.goal_radius_m;
@@ -221,7 +224,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
     for (std::size_t j = 0; j < k; ++j) chosen.push_back(candidates[(j * (candidates.size() - 1)) / (k - 1 == 0 ? 1 : k - 1)]);
     chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
   }
-  const bool robot_qualifies = pc(*s) >= params.p_drop;
+  const bool robot_qualifies = pc(*s) >= params.p_drop && may_drop(*s);
   if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
 
   auto gain = [&](std::size_t c) {

@@ -7,10 +7,11 @@
 #include <functional>
 #include <limits>
 #include <memory>
-#include <random>
+#include <optional>
 #include <set>
 #include <utility>
 
+#include "propeml/connectivity_map.h"
 #include "propeml/io.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/online_learner.h"
@@ -57,8 +58,22 @@ const ParamTable<RelayPolicyParams>& paramTable<RelayPolicyParams>() {
       {"junction_period_s", &P::junction_period_s, R::closed(0.1, 3600.0), "s", "distance: junction cells refresh", ""},
       {"rss_drop_dbm", &P::rss_drop_dbm, R::closed(-200.0, 50.0), "dBm", "rss: drop below this from every radio", ""},
       {"advice_period_s", &P::advice_period_s, R::closed(0.1, 3600.0), "s", "propeml: advice period", ""},
-      {"learning_update_period_s", &P::learning_update_period_s, R::closed(1.0, 3600.0), "s",
-       "propeml: online update period", ""},
+      {"ladder_start_dbm", &P::ladder_start_dbm, R::closed(-200.0, 50.0), "dBm", "rss_ladder: first step", ""},
+      {"ladder_step_db", &P::ladder_step_db, R::closed(0.0, 100.0), "dB", "rss_ladder: step down per relay", ""},
+      {"ladder_floor_dbm", &P::ladder_floor_dbm, R::closed(-200.0, 50.0), "dBm", "rss_ladder: lowest step", ""},
+      {"marble_first_m", &P::marble_first_m, R::closed(0.0, 1e4), "m", "marble: route before the first drop", ""},
+      {"marble_base_clear_m", &P::marble_base_clear_m, R::closed(0.0, 1e4), "m", "marble: no drop this near a base",
+       ""},
+      {"marble_spacing_m", &P::marble_spacing_m, R::leftOpen(0.0, 1e4), "m",
+       "marble: drop when no static radio is this near", ""},
+      {"marble_junction_clear_m", &P::marble_junction_clear_m, R::closed(0.0, 1e4), "m",
+       "marble: junction drop unless a static radio is this near", ""},
+      {"marble_turn_clear_m", &P::marble_turn_clear_m, R::closed(0.0, 1e4), "m",
+       "marble: turn drop unless a static radio is this near", ""},
+      {"marble_turn_move_m", &P::marble_turn_move_m, R::leftOpen(0.0, 100.0), "m", "marble: movement of a turn", ""},
+      {"marble_turn_deg", &P::marble_turn_deg, R::closed(0.0, 180.0), "deg", "marble: heading change of a turn", ""},
+      {"min_relay_spacing_m", &P::min_relay_spacing_m, R::closed(0.0, 100.0), "m",
+       "No drop this near another static radio", ""},
       {"augment_silence_s", &P::augment_silence_s, R::closed(0.0, 3600.0), "s", "Noise-floor samples after this silence",
        ""},
       {"noise_floor_dbm", &P::noise_floor_dbm, R::closed(-200.0, 50.0), "dBm", "Noise floor of augmented samples", ""},
@@ -81,17 +96,30 @@ const char* toString(RelayPolicyKind k) {
       return "distance";
     case RelayPolicyKind::kRss:
       return "rss";
+    case RelayPolicyKind::kRssLadder:
+      return "rss_ladder";
+    case RelayPolicyKind::kMarble:
+      return "marble";
     case RelayPolicyKind::kPropeml:
       return "propeml";
+    case RelayPolicyKind::kOracle:
+      return "oracle";
   }
   return "?";
 }
 
+std::vector<RelayPolicyKind> allRelayPolicies() {
+  return {RelayPolicyKind::kDistance, RelayPolicyKind::kRss,     RelayPolicyKind::kRssLadder,
+          RelayPolicyKind::kMarble,   RelayPolicyKind::kPropeml, RelayPolicyKind::kOracle};
+}
+
 Expected<RelayPolicyKind> parseRelayPolicy(const std::string& name) {
-  for (auto k : {RelayPolicyKind::kDistance, RelayPolicyKind::kRss, RelayPolicyKind::kPropeml}) {
+  std::string names;
+  for (auto k : allRelayPolicies()) {
     if (name == toString(k)) return k;
+    names += (names.empty() ? "" : ", ") + std::string(toString(k));
   }
-  return Expected<RelayPolicyKind>::failure("unknown policy '" + name + "' (distance, rss or propeml)");
+  return Expected<RelayPolicyKind>::failure("unknown policy '" + name + "' (" + names + ")");
 }
 
 // ---------------------------------------------------------------------------
@@ -387,30 +415,846 @@ int countBranches(const CellGraph& graph, std::size_t cell, const JunctionParams
 }
 
 // ---------------------------------------------------------------------------
+// Reliability
+
+void ReliabilityTable::add(double p, bool outcome) {
+  if (std::isnan(p)) return;
+  p = std::clamp(p, 0.0, 1.0);
+  const int b = std::min(kBins - 1, int(p * kBins));
+  ++n[std::size_t(b)];
+  sum_p[std::size_t(b)] += p;
+  if (outcome) ++n_true[std::size_t(b)];
+}
+
+std::size_t ReliabilityTable::total() const {
+  std::size_t t = 0;
+  for (std::size_t v : n) t += v;
+  return t;
+}
+
+double ReliabilityTable::ece() const {
+  const std::size_t all = total();
+  if (all == 0) return std::numeric_limits<double>::quiet_NaN();
+  double e = 0.0;
+  for (std::size_t b = 0; b < n.size(); ++b) {
+    if (n[b] == 0) continue;
+    const double nb = double(n[b]);
+    e += nb / double(all) * std::fabs(sum_p[b] / nb - double(n_true[b]) / nb);
+  }
+  return e;
+}
+
+// ---------------------------------------------------------------------------
 // The replay with a policy in the loop
 
 namespace {
 
+constexpr double kPi = 3.14159265358979323846;
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+/// A deterministic N(0, 1) draw of (seed, a, b, c): splitmix64 and Box-Muller.
+double hashedNormal(std::uint64_t seed, std::uint64_t a, std::uint64_t b, std::uint64_t c) {
+  auto mix = [](std::uint64_t x) {
+    x += 0x9e3779b97f4a7c15ULL;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+    return x ^ (x >> 31);
+  };
+  const std::uint64_t h1 = mix(seed ^ mix(a ^ mix(b ^ mix(c))));
+  const std::uint64_t h2 = mix(h1 ^ 0x5851f42d4c957f2dULL);
+  const double u1 = (double(h1 >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+  const double u2 = double(h2 >> 11) * (1.0 / 9007199254740992.0);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
+}
+
+/// What a robot heard from one static radio at one of its route points.
+struct Heard {
+  double sum_rss_dbm = 0.0;  ///< heard reports, as transmitted by the static radio
+  std::size_t n = 0, silent = 0;
+};
+
+enum class Walk { kRoute, kBack, kForth };
 
 struct RobotState {
   std::string id;
   double tx_power_dbm = 20.0;
-  bool known = false;             ///< position known at this step
+  int relays_left = 0, dropped = 0;
+  // route time (see the file comment)
+  Walk walk = Walk::kRoute;
+  double route_t = 0.0, delay_s = 0.0;
+  double turn_route_t = 0.0;  ///< go_back: where the walk back started (route time)
+  double target_route_t = 0.0;
+  std::size_t target_point = 0;
+  double walk_started_t = 0.0;
+  RelayDrop pending;  ///< go_back: the drop's diagnostic, taken when advised
+  double max_route_t = -std::numeric_limits<double>::infinity();  ///< scans up to here are in the map
+  std::size_t next_scan = 0;                                       ///< into its own scans
+  bool known = false;
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
   std::size_t point = 0;
   bool have_last = false;
   Eigen::Vector3d last_position = Eigen::Vector3d::Zero();
-  double path_since_static_m = 0.0;
-  int relays_left = 0;
+  double path_since_static_m = 0.0, path_total_m = 0.0;
+  // marble's turn test
+  bool have_heading = false;
+  Eigen::Vector3d heading_anchor = Eigen::Vector3d::Zero();
+  double heading_rad = 0.0;
+  bool turned = false;
   double best_static_rss_dbm = -std::numeric_limits<double>::infinity();  ///< this step, noisy
+  /// route point -> static radio id -> what it heard there
+  std::map<std::size_t, std::map<std::string, Heard>> heard_at;
 };
 
 struct StaticState {
   std::string id;
   TruthRadio radio;
 };
+
+struct Report {
+  std::string tx, rx;
+  double t_s, rss_dbm, tx_power_dbm;
+};
+
+class RelaySimulation {
+ public:
+  RelaySimulation(const Mission& mission, const TruthLinks& truth, const RelayPolicyParams& params,
+                  const MapParams& map_params, const FeatureParams& feature_params, OnlineLearner* learner,
+                  const PathLossModel* diagnostic_model)
+      : mission_(mission),
+        truth_(truth),
+        p_(params),
+        feature_params_(feature_params),
+        learner_(learner),
+        diagnostic_model_(diagnostic_model),
+        tracks_(mission, TrackParams()),
+        map_(map_params),
+        extractor_(feature_params) {
+    cgp_.resolution_m = p_.cells.resolution_m;
+    // the node's 0.6 m step per 1 m cell: the same slope on the coarser cells
+    cgp_.max_step_m = std::min(10.0, 0.6 * p_.cells.resolution_m);
+    cgp_.snap_distance_m = std::min(100.0, std::max(cgp_.snap_distance_m, 1.5 * p_.cells.resolution_m));
+    rgp_.connectivity_threshold_dbm = p_.threshold_dbm;
+    rgp_.measurement_std_db = std::max(1e-3, std::min(50.0, std::max(p_.noise_std_db, 1.0)));
+    res_.diagnostic.p_drop = p_.advice.p_drop;
+  }
+
+  Expected<RelayPolicyResult> run();
+
+ private:
+  using E = Expected<RelayPolicyResult>;
+  Expected<void> setUp();
+  void integrateScans(double t);
+  void placeRobots(double t);
+  void hearReports(double t, std::size_t step);
+  const PathLossModel* currentModel(std::shared_ptr<const ModelSet>& keep) const;
+  Expected<RadioGraph> radioGraph(const PathLossModel& model, double t, bool with_robots) const;
+  std::vector<TruthRadio> truthRadios() const;
+  bool occupied(std::size_t point) const;
+  double nearestStaticM(const Eigen::Vector3d& p, bool bases_only) const;
+  void dropRelay(RobotState& rb, std::size_t point, double t, const std::string& reason, RelayDrop d);
+  void predictDrop(const PathLossModel& model, const RadioGraph& rg, const Eigen::Vector3d& advised,
+                   std::size_t point, RelayDrop& d) const;
+  double pointProbability(const PathLossModel& model, const RadioGraph& rg, const RobotState& rb,
+                          std::size_t point) const;
+  void startWalkBack(RobotState& rb, std::size_t point, double t, RelayDrop d);
+  void advanceWalk(RobotState& rb, double t);
+  bool junctionAt(const RobotState& rb, double t);
+  Expected<void> decideRules(double t);
+  Expected<void> decidePropeml(double t);
+  void decideOracle(double t);
+  void scoreStep(double t);
+
+  const Mission& mission_;
+  const TruthLinks& truth_;
+  const RelayPolicyParams p_;
+  const FeatureParams feature_params_;
+  OnlineLearner* learner_;
+  const PathLossModel* diagnostic_model_;
+  RadioTracks tracks_;
+  OccupancyMap map_;
+  LinkFeatureExtractor extractor_;
+  CellGraphParams cgp_;
+  RadioGraphParams rgp_;
+  RelayPolicyResult res_;
+  std::vector<RobotState> robots_;
+  std::vector<StaticState> statics_;  // the bases, then the drops in order
+  std::size_t n_bases_ = 0;
+  std::map<std::string, std::vector<std::size_t>> scans_by_robot_;  // indices into mission.scans
+  std::vector<std::size_t> other_scans_;                           // scans of no robot
+  std::size_t next_other_scan_ = 0;
+  std::deque<Report> reports_;  // within the measurement window, reports and silence
+  std::map<std::pair<std::string, std::string>, double> last_heard_;
+  double next_advice_ = 0.0, next_junction_cells_ = 0.0;
+  std::unique_ptr<CellGraph> junction_graph_;
+};
+
+Expected<void> RelaySimulation::setUp() {
+  using V = Expected<void>;
+  for (const Radio& r : mission_.radios) {
+    if (r.kind == RadioKind::kRobot) {
+      RobotState s;
+      s.id = r.id;
+      s.tx_power_dbm = r.tx_power_dbm;
+      s.relays_left = p_.relays_per_robot;
+      robots_.push_back(s);
+    } else if (r.kind == RadioKind::kBase) {
+      StaticState s;
+      s.id = r.id;
+      s.radio.tx_power_dbm = r.tx_power_dbm;
+      s.radio.is_base = true;
+      const long pt = truth_.find(r.id);
+      if (pt >= 0) {
+        s.radio.point = std::size_t(pt);
+      } else {
+        const auto it = mission_.poses.find(r.id);
+        if (it == mission_.poses.end() || it->second.empty()) {
+          return V::failure("base '" + r.id + "' is neither a route point nor has a pose");
+        }
+        s.radio.point = truth_.nearest(it->second.front().position);
+      }
+      statics_.push_back(s);
+    }
+  }
+  if (statics_.empty()) return V::failure("the mission has no base station");
+  if (robots_.empty()) return V::failure("the mission has no robot");
+  n_bases_ = statics_.size();
+  for (std::size_t i = 0; i < mission_.scans.size(); ++i) {
+    const std::string& id = mission_.scans[i].robot_id;
+    bool robot = false;
+    for (const RobotState& rb : robots_) robot = robot || rb.id == id;
+    if (robot) {
+      scans_by_robot_[id].push_back(i);
+    } else {
+      other_scans_.push_back(i);
+    }
+  }
+  return V::success();
+}
+
+std::vector<TruthRadio> RelaySimulation::truthRadios() const {
+  std::vector<TruthRadio> v;
+  v.reserve(statics_.size());
+  for (const StaticState& s : statics_) v.push_back(s.radio);
+  return v;
+}
+
+bool RelaySimulation::occupied(std::size_t point) const {
+  const Eigen::Vector3d& p = truth_.point(point).position_m;
+  for (const StaticState& s : statics_) {
+    if (s.radio.point == point || (truth_.point(s.radio.point).position_m - p).norm() <= p_.min_relay_spacing_m) {
+      return true;
+    }
+  }
+  return false;
+}
+
+double RelaySimulation::nearestStaticM(const Eigen::Vector3d& p, bool bases_only) const {
+  double best = std::numeric_limits<double>::infinity();
+  for (const StaticState& s : statics_) {
+    if (bases_only && !s.radio.is_base) continue;
+    best = std::min(best, (truth_.point(s.radio.point).position_m - p).norm());
+  }
+  return best;
+}
+
+void RelaySimulation::integrateScans(double t) {
+  auto insert = [this](const ScanRecord& scan) {
+    auto pts = loadPcd(scan.path);
+    if (!pts) {
+      res_.warnings.push_back(pts.error() + " (scan skipped)");
+      return;
+    }
+    auto ins = map_.insertScan(scan.origin, pts.value());
+    if (!ins) res_.warnings.push_back("scans.csv:" + std::to_string(scan.line) + ": " + ins.error());
+  };
+  while (next_other_scan_ < other_scans_.size() && mission_.scans[other_scans_[next_other_scan_]].t_s <= t) {
+    insert(mission_.scans[other_scans_[next_other_scan_++]]);
+  }
+  for (RobotState& rb : robots_) {
+    const auto it = scans_by_robot_.find(rb.id);
+    if (it == scans_by_robot_.end()) continue;
+    while (rb.next_scan < it->second.size() && mission_.scans[it->second[rb.next_scan]].t_s <= rb.max_route_t) {
+      insert(mission_.scans[it->second[rb.next_scan++]]);
+    }
+  }
+}
+
+void RelaySimulation::advanceWalk(RobotState& rb, double t) {
+  switch (rb.walk) {
+    case Walk::kRoute:
+      rb.route_t = t - rb.delay_s;
+      break;
+    case Walk::kBack:
+      rb.route_t = std::max(rb.target_route_t, rb.turn_route_t - (t - rb.walk_started_t));
+      break;
+    case Walk::kForth: {
+      // back at the turn: resume the route, late by the whole walk
+      const double back_s = rb.turn_route_t - rb.target_route_t;
+      rb.route_t = rb.target_route_t + (t - rb.walk_started_t - back_s);
+      if (rb.route_t >= rb.turn_route_t) {
+        rb.walk = Walk::kRoute;
+        rb.delay_s += 2.0 * back_s;
+        rb.route_t = t - rb.delay_s;
+      }
+      break;
+    }
+  }
+  rb.max_route_t = std::max(rb.max_route_t, rb.route_t);
+}
+
+void RelaySimulation::placeRobots(double t) {
+  for (RobotState& rb : robots_) {
+    advanceWalk(rb, t);
+    const RadioPosition pos = tracks_.at(rb.id, rb.route_t);
+    rb.known = pos.known();
+    rb.best_static_rss_dbm = -std::numeric_limits<double>::infinity();
+    if (!rb.known) continue;
+    rb.position = pos.position;
+    rb.point = truth_.robotPoint(rb.id, rb.position, rb.route_t);
+    if (rb.walk == Walk::kBack && rb.route_t <= rb.target_route_t + 1e-9) rb.point = rb.target_point;
+    if (rb.have_last) {
+      const double step = (rb.position - rb.last_position).norm();
+      rb.path_since_static_m += step;
+      if (rb.walk == Walk::kRoute) rb.path_total_m += step;
+    }
+    rb.last_position = rb.position;
+    rb.have_last = true;
+    // Passing a static radio: the path restarts there (the distance from it, so
+    // the steps just after a drop do not restart it again and again).
+    for (const StaticState& s : statics_) {
+      const double d = (truth_.point(s.radio.point).position_m - truth_.point(rb.point).position_m).norm();
+      if (d <= p_.pass_radius_m) rb.path_since_static_m = std::min(rb.path_since_static_m, d);
+    }
+    // marble's turns: the heading over the last marble_turn_move_m of movement
+    rb.turned = false;
+    if (!rb.have_heading) {
+      rb.have_heading = true;
+      rb.heading_anchor = rb.position;
+      rb.heading_rad = std::numeric_limits<double>::quiet_NaN();
+    } else if ((rb.position - rb.heading_anchor).head<2>().norm() >= p_.marble_turn_move_m) {
+      const Eigen::Vector3d d = rb.position - rb.heading_anchor;
+      const double h = std::atan2(d.y(), d.x());
+      if (std::isfinite(rb.heading_rad)) {
+        double change = std::fabs(h - rb.heading_rad);
+        if (change > kPi) change = 2.0 * kPi - change;
+        rb.turned = change * 180.0 / kPi >= p_.marble_turn_deg;
+      }
+      rb.heading_rad = h;
+      rb.heading_anchor = rb.position;
+    }
+  }
+}
+
+void RelaySimulation::hearReports(double t, std::size_t step) {
+  struct Node {
+    const std::string* id;
+    std::size_t point;
+    double power;
+    bool is_static;
+    RobotState* robot;
+  };
+  std::vector<Node> nodes;
+  for (RobotState& rb : robots_) {
+    if (rb.known) nodes.push_back({&rb.id, rb.point, rb.tx_power_dbm, false, &rb});
+  }
+  for (const StaticState& s : statics_) nodes.push_back({&s.id, s.radio.point, s.radio.tx_power_dbm, true, nullptr});
+  auto addSample = [this, t](const Node& tx, const Node& rx, double rss, bool augmented) {
+    Sample s;
+    s.t_s = t;
+    s.tx_id = *tx.id;
+    s.rx_id = *rx.id;
+    s.tx = truth_.point(tx.point).position_m;
+    s.rx = truth_.point(rx.point).position_m;
+    auto f = extractor_.compute(map_, s.tx, s.rx);
+    if (!f) return;
+    s.features = f.value();
+    s.rss_dbm = rss;
+    s.path_loss_db = tx.power - rss;
+    s.augmented = augmented;
+    if (learner_->addSample(s)) {
+      const UpdateReport u = learner_->updateDue();
+      if (u.ran) ++res_.learner_updates;
+      for (const auto& e : u.errors) res_.warnings.push_back("t = " + std::to_string(t) + " s: update of " + e + " failed");
+    }
+    ++(augmented ? res_.samples_augmented : res_.samples_measured);
+  };
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    for (std::size_t j = i + 1; j < nodes.size(); ++j) {
+      if (!nodes[i].is_static && !nodes[j].is_static && !learner_) continue;  // nothing uses them
+      const auto pair_key = std::make_pair(*nodes[i].id, *nodes[j].id);
+      last_heard_.emplace(pair_key, t);  // first time both present
+      const double gain = truth_.gainDb(nodes[i].point, nodes[j].point);
+      if (gain == std::numeric_limits<double>::infinity()) {
+        // the same point: linked (as strong as it gets), nothing to learn
+        last_heard_[pair_key] = t;
+        for (const Node* n : {&nodes[i], &nodes[j]}) {
+          const Node* other = n == &nodes[i] ? &nodes[j] : &nodes[i];
+          if (n->robot && other->is_static) n->robot->best_static_rss_dbm = std::numeric_limits<double>::infinity();
+        }
+        continue;
+      }
+      // (no truth row: gain -inf, never heard: silence like any other)
+      bool heard = false;
+      for (int dir = 0; dir < 2; ++dir) {
+        const Node& tx = dir == 0 ? nodes[i] : nodes[j];
+        const Node& rx = dir == 0 ? nodes[j] : nodes[i];
+        const double noise =
+            p_.noise_std_db > 0 ? p_.noise_std_db * hashedNormal(std::uint64_t(p_.seed), tx.point, rx.point, step) : 0.0;
+        const double rss = tx.power + gain + noise;
+        if (!(rss >= p_.sensitivity_dbm)) continue;
+        heard = true;
+        if (tx.is_static && rx.robot) {
+          rx.robot->best_static_rss_dbm = std::max(rx.robot->best_static_rss_dbm, rss);
+          Heard& h = rx.robot->heard_at[rx.point][*tx.id];
+          h.sum_rss_dbm += rss;
+          ++h.n;
+        }
+        if (tx.is_static || rx.is_static) reports_.push_back({*tx.id, *rx.id, t, rss, tx.power});
+        if (learner_) addSample(tx, rx, rss, false);
+      }
+      const Node* robot_end = nodes[i].robot ? &nodes[i] : nodes[j].robot ? &nodes[j] : nullptr;
+      const Node* static_end = nodes[i].is_static ? &nodes[i] : nodes[j].is_static ? &nodes[j] : nullptr;
+      if (!heard && static_end) {
+        // a pair with a static end that heard nothing: a report at the noise floor
+        reports_.push_back({*nodes[i].id, *nodes[j].id, t, p_.noise_floor_dbm, nodes[i].power});
+        if (robot_end) ++robot_end->robot->heard_at[robot_end->point][*static_end->id].silent;
+      }
+      if (heard) {
+        last_heard_[pair_key] = t;
+      } else if (learner_ && p_.augment_silence_s > 0 && t - last_heard_[pair_key] >= p_.augment_silence_s) {
+        addSample(nodes[i], nodes[j], p_.noise_floor_dbm, true);
+      }
+    }
+  }
+  while (!reports_.empty() && reports_.front().t_s < t - rgp_.measurement_window_s) reports_.pop_front();
+}
+
+const PathLossModel* RelaySimulation::currentModel(std::shared_ptr<const ModelSet>& keep) const {
+  if (!learner_) return diagnostic_model_;
+  keep = learner_->models();
+  return keep->find(learner_->params().default_model);
+}
+
+Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, double t, bool with_robots) const {
+  std::vector<RadioVertex> vertices;
+  for (const StaticState& s : statics_) {
+    vertices.push_back({s.id, s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay,
+                        truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
+  }
+  if (with_robots) {
+    for (const RobotState& rb : robots_) {
+      if (rb.known) vertices.push_back({rb.id, RadioVertexKind::kRobot, truth_.point(rb.point).position_m, rb.tx_power_dbm});
+    }
+  }
+  std::map<std::string, std::size_t> index;
+  for (std::size_t i = 0; i < vertices.size(); ++i) index[vertices[i].id] = i;
+  std::vector<LinkMeasurement> meas;
+  for (const Report& r : reports_) {
+    const auto a = index.find(r.tx), b = index.find(r.rx);
+    if (a == index.end() || b == index.end()) continue;
+    meas.push_back({a->second, b->second, r.t_s, r.rss_dbm, r.tx_power_dbm});
+  }
+  // the node's code (~connectivity, the signal-map worker)
+  return predictRadioGraph(map_, extractor_, model, std::move(vertices), meas, t, rgp_);
+}
+
+double RelaySimulation::pointProbability(const PathLossModel& model, const RadioGraph& rg, const RobotState& rb,
+                                         std::size_t point) const {
+  // a relay at `point`: its link to each static radio from what the robot
+  // measured there (heard: the mean report; only silence: the noise floor),
+  // else predicted; then the best first radio (connectCell)
+  const Eigen::Vector3d& at = truth_.point(point).position_m;
+  const auto heard_it = rb.heard_at.find(point);
+  std::vector<double> p_links(rg.vertices.size(), std::numeric_limits<double>::quiet_NaN());
+  for (std::size_t v = 0; v < rg.vertices.size(); ++v) {
+    const RadioVertex& rv = rg.vertices[v];
+    if (rv.kind == RadioVertexKind::kRobot) continue;
+    const double weaker = std::min(rv.tx_power_dbm, p_.relay_tx_power_dbm);
+    if ((at - rv.position_m).norm() < feature_params_.min_link_distance_m) {
+      p_links[v] = 1.0;
+      continue;
+    }
+    if (heard_it != rb.heard_at.end()) {
+      const auto h = heard_it->second.find(rv.id);
+      if (h != heard_it->second.end() && (h->second.n > 0 || h->second.silent > 0)) {
+        const double n = double(std::max<std::size_t>(h->second.n, 1));
+        const double rss = h->second.n > 0 ? h->second.sum_rss_dbm / n : p_.noise_floor_dbm;
+        p_links[v] = linkUpProbability(rss - rv.tx_power_dbm + weaker, rgp_.measurement_std_db / std::sqrt(n),
+                                       p_.threshold_dbm);
+        continue;
+      }
+    }
+    auto f = extractor_.compute(map_, rv.position_m, at);
+    if (f) p_links[v] = model.linkProbability(f.value(), weaker, p_.threshold_dbm);
+  }
+  return connectCell(rg, p_links).p_connected;
+}
+
+void RelaySimulation::predictDrop(const PathLossModel& model, const RadioGraph& rg, const Eigen::Vector3d& advised,
+                                  std::size_t point, RelayDrop& d) const {
+  auto at = connectPosition(map_, extractor_, model, rg, advised);
+  const Eigen::Vector3d& pt = truth_.point(point).position_m;
+  d.advised_offset_m = (pt - advised).norm();
+  if (!at) return;
+  d.predicted_p_connected = at->p_connected;
+  if (d.advised_offset_m > 0) {
+    auto ap = connectPosition(map_, extractor_, model, rg, pt);
+    if (ap) d.predicted_p_at_point = ap->p_connected;
+  } else {
+    d.predicted_p_at_point = at->p_connected;
+  }
+  if (at->path.empty()) return;
+  const std::size_t v = at->path.front();
+  const RadioVertex& rv = rg.vertices[v];
+  d.predicted_first_radio = rv.id;
+  d.predicted_first_radio_p_connected = rg.connectivity[v].p_connected;
+  const double p_min = std::min(rv.tx_power_dbm, p_.relay_tx_power_dbm);
+  if ((advised - rv.position_m).norm() < feature_params_.min_link_distance_m) {
+    d.predicted_first_hop_p_link = 1.0;
+    d.predicted_first_hop_rss_dbm = p_min;
+    return;
+  }
+  auto f = extractor_.compute(map_, rv.position_m, advised);
+  if (!f) return;
+  const Prediction pred = model.predictDistribution(f.value());
+  d.predicted_first_hop_p_link = pred.linkProbability(p_min, p_.threshold_dbm);
+  d.predicted_first_hop_rss_dbm = p_min - pred.mean_db;
+}
+
+void RelaySimulation::dropRelay(RobotState& rb, std::size_t point, double t, const std::string& reason, RelayDrop d) {
+  if (!learner_ && diagnostic_model_) {
+    auto rg = radioGraph(*diagnostic_model_, t, false);
+    if (rg) {
+      predictDrop(*diagnostic_model_, rg.value(), truth_.point(point).position_m, point, d);
+    } else {
+      res_.warnings.push_back("t = " + std::to_string(t) + " s: the diagnostic's radio graph: " + rg.error());
+    }
+  }
+  // the truth at the drop, before this relay
+  const std::vector<TruthRadio> radios = truthRadios();
+  const std::vector<bool> conn = truthConnectedStatics(truth_, radios, p_.threshold_dbm);
+  const DropTruth dt = truthAtDrop(truth_, radios, conn, point, p_.relay_tx_power_dbm, p_.threshold_dbm);
+  d.truth_connected = dt.connected;
+  if (dt.best_radio >= 0) d.truth_best_radio = statics_[std::size_t(dt.best_radio)].id;
+  d.truth_best_hop_rss_dbm = dt.best_hop_rss_dbm;
+  if (dt.best_any_radio >= 0) d.truth_best_any_radio = statics_[std::size_t(dt.best_any_radio)].id;
+  d.truth_best_any_hop_rss_dbm = dt.best_any_hop_rss_dbm;
+  for (std::size_t i = 0; i < statics_.size() && !d.predicted_first_radio.empty(); ++i) {
+    if (statics_[i].id != d.predicted_first_radio) continue;
+    d.truth_first_hop_rss_dbm =
+        truthHopRssDbm(truth_, point, p_.relay_tx_power_dbm, radios[i].point, radios[i].tx_power_dbm);
+    d.truth_first_radio_connected = conn[i];
+  }
+  const double p_used = std::isfinite(d.decided_p_connected) ? d.decided_p_connected : d.predicted_p_connected;
+  d.false_confident = std::isfinite(p_used) && p_used >= p_.advice.p_drop && !d.truth_connected;
+  res_.reliability_drops.add(std::isfinite(d.decided_p_connected) ? d.decided_p_connected : d.predicted_p_at_point,
+                             d.truth_connected);
+
+  StaticState s;
+  s.id = "relay_" + rb.id + "_" + std::to_string(rb.dropped + 1);
+  s.radio.point = point;
+  s.radio.tx_power_dbm = p_.relay_tx_power_dbm;
+  statics_.push_back(s);
+  d.robot_id = rb.id;
+  d.relay_id = s.id;
+  d.t_s = t;
+  d.point = point;
+  d.reason = reason;
+  res_.drops.push_back(std::move(d));
+  --rb.relays_left;
+  ++rb.dropped;
+  rb.path_since_static_m = 0.0;
+}
+
+void RelaySimulation::startWalkBack(RobotState& rb, std::size_t point, double t, RelayDrop d) {
+  rb.walk = Walk::kBack;
+  rb.turn_route_t = rb.route_t;
+  rb.target_point = point;
+  rb.target_route_t = std::min(rb.route_t, truth_.point(point).t_s);
+  rb.walk_started_t = t;
+  d.walk_back_s = rb.turn_route_t - rb.target_route_t;
+  rb.pending = std::move(d);
+  res_.walk_s += 2.0 * (rb.turn_route_t - rb.target_route_t);
+}
+
+bool RelaySimulation::junctionAt(const RobotState& rb, double t) {
+  if (t >= next_junction_cells_ || !junction_graph_) {
+    next_junction_cells_ = t + p_.junction_period_s;
+    junction_graph_.reset();
+    auto cells = signalMapCells(map_, p_.cells);
+    if (cells && !cells->empty()) {
+      auto g = CellGraph::build(cells.value(), cgp_);
+      if (g) junction_graph_ = std::make_unique<CellGraph>(std::move(g.value()));
+    }
+  }
+  if (!junction_graph_) return false;
+  auto c = junction_graph_->snap(rb.position);
+  if (!c) return false;
+  ++res_.junction_tests;
+  return countBranches(*junction_graph_, c.value(), p_.junction) >= p_.junction.min_branches;
+}
+
+Expected<void> RelaySimulation::decideRules(double t) {
+  for (RobotState& rb : robots_) {
+    if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute || occupied(rb.point)) continue;
+    switch (p_.policy) {
+      case RelayPolicyKind::kDistance:
+        if (rb.path_since_static_m >= p_.distance_m) {
+          dropRelay(rb, rb.point, t, "distance", RelayDrop());
+        } else if (rb.path_since_static_m >= p_.junction_min_spacing_m && junctionAt(rb, t)) {
+          dropRelay(rb, rb.point, t, "junction", RelayDrop());
+        }
+        break;
+      case RelayPolicyKind::kRss:
+        if (rb.best_static_rss_dbm < p_.rss_drop_dbm) dropRelay(rb, rb.point, t, "rss", RelayDrop());
+        break;
+      case RelayPolicyKind::kRssLadder: {
+        const double step = std::max(p_.ladder_start_dbm - double(rb.dropped) * p_.ladder_step_db, p_.ladder_floor_dbm);
+        if (rb.best_static_rss_dbm < step) dropRelay(rb, rb.point, t, "rss_ladder", RelayDrop());
+        break;
+      }
+      case RelayPolicyKind::kMarble: {
+        const Eigen::Vector3d& at = truth_.point(rb.point).position_m;
+        if (nearestStaticM(at, true) <= p_.marble_base_clear_m) break;
+        const double near = nearestStaticM(at, false);
+        if (rb.dropped == 0) {
+          if (rb.path_total_m >= p_.marble_first_m) dropRelay(rb, rb.point, t, "marble_first", RelayDrop());
+        } else if (near > p_.marble_spacing_m) {
+          dropRelay(rb, rb.point, t, "marble_spacing", RelayDrop());
+        } else if (near > p_.marble_junction_clear_m && junctionAt(rb, t)) {
+          dropRelay(rb, rb.point, t, "marble_junction", RelayDrop());
+        } else if (rb.turned && near > p_.marble_turn_clear_m) {
+          dropRelay(rb, rb.point, t, "marble_turn", RelayDrop());
+        }
+        break;
+      }
+      default:
+        break;
+    }
+  }
+  return Expected<void>::success();
+}
+
+Expected<void> RelaySimulation::decidePropeml(double t) {
+  using V = Expected<void>;
+  if (t + 1e-9 < next_advice_) return V::success();
+  while (next_advice_ <= t + 1e-9) next_advice_ += p_.advice_period_s;
+  bool any = false;
+  for (const RobotState& rb : robots_) any = any || (rb.known && rb.relays_left > 0 && rb.walk == Walk::kRoute);
+  if (!any) return V::success();
+  std::shared_ptr<const ModelSet> keep;
+  const PathLossModel* model = currentModel(keep);
+  if (!model) return V::failure("no model '" + learner_->params().default_model + "'");
+  std::shared_ptr<const PathLossModel> shared_model(keep, model);
+  const double thr = p_.threshold_dbm;
+  for (RobotState& rb : robots_) {
+    if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
+    // the node's connectivity map with the static radios as they are now
+    auto rg = radioGraph(*model, t, true);
+    if (!rg) return V::failure(rg.error());
+    std::vector<StaticRadio> radios;
+    for (const StaticState& s : statics_) {
+      radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
+    }
+    auto cm = computeConnectivityMap(map_, extractor_, *model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
+    if (!cm || cm->cells.size() == 0) {
+      ++res_.advice_errors;
+      continue;
+    }
+    // where it can drop: cells near its own past route points with no static radio there
+    const std::vector<std::size_t> passed = truth_.passedPoints(rb.id, rb.route_t);
+    std::vector<bool> droppable(cm->cells.size(), false);
+    for (std::size_t pt : passed) {
+      if (occupied(pt)) continue;
+      auto c = cm->cells.snap(truth_.point(pt).position_m);
+      if (c) droppable[c.value()] = true;
+    }
+    const LinkProbabilityFn p_link = modelLinkProbability(map_, extractor_, shared_model, p_.relay_tx_power_dbm, thr);
+    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, {}, p_link, p_.advice, &droppable);
+    if (!adv) {
+      ++res_.advice_errors;
+      continue;
+    }
+    ++res_.advice[toString(adv->action)];
+    {
+      // the diagnostic: the robot's predicted connection against the truth now
+      const std::vector<TruthRadio> tr = truthRadios();
+      const bool now =
+          truthRobotConnected(truth_, tr, truthConnectedStatics(truth_, tr, thr), rb.point, rb.tx_power_dbm, thr);
+      ++res_.diagnostic.advice_checked;
+      if (!now) ++res_.diagnostic.advice_disconnected[toString(adv->action)];
+      if (adv->robot_p_connected >= p_.advice.p_drop) {
+        ++res_.diagnostic.advice_robot_confident;
+        if (!now) ++res_.diagnostic.advice_robot_confident_disconnected;
+      }
+    }
+    if (adv->cells_gained == 0) continue;  // a relay that connects nothing new is not worth dropping
+    if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
+    // the drop point: the robot's own (drop_now) or its free past route point nearest the advised cell
+    std::size_t point = rb.point;
+    if (adv->action == RelayAction::kGoBack || occupied(point)) {
+      double best_d = std::numeric_limits<double>::infinity();
+      bool found = false;
+      for (std::size_t pt : passed) {
+        if (occupied(pt)) continue;
+        const double d = (truth_.point(pt).position_m - adv->drop_position).norm();
+        if (d < best_d) {
+          best_d = d;
+          point = pt;
+          found = true;
+        }
+      }
+      if (!found) {
+        ++res_.advice_no_free_point;
+        continue;
+      }
+    }
+    auto rg_static = radioGraph(*model, t, false);
+    if (!rg_static) return V::failure(rg_static.error());
+    RelayDrop d;
+    predictDrop(*model, rg_static.value(), adv->drop_position, point, d);
+    d.decided_p_connected = pointProbability(*model, rg_static.value(), rb, point);
+    if (!(d.decided_p_connected >= p_.advice.p_drop)) {
+      ++res_.advice_refused_at_point;
+      continue;
+    }
+    if (point == rb.point) {
+      dropRelay(rb, point, t, "drop_now", std::move(d));
+    } else {
+      startWalkBack(rb, point, t, std::move(d));
+    }
+  }
+  return V::success();
+}
+
+void RelaySimulation::decideOracle(double t) {
+  const std::vector<TruthRadio> radios = truthRadios();
+  const std::vector<bool> conn = truthConnectedStatics(truth_, radios, p_.threshold_dbm);
+  for (RobotState& rb : robots_) {
+    if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
+    const bool now = truthRobotConnected(truth_, radios, conn, rb.point, rb.tx_power_dbm, p_.threshold_dbm);
+    if (now) {
+      // connected here; not at the next step's point: drop here if a relay here is connected
+      const double ahead_t = rb.route_t + p_.step_s;
+      const RadioPosition ahead = tracks_.at(rb.id, ahead_t);
+      if (!ahead.known()) continue;
+      const std::size_t next = truth_.robotPoint(rb.id, ahead.position, ahead_t);
+      if (truthRobotConnected(truth_, radios, conn, next, rb.tx_power_dbm, p_.threshold_dbm)) continue;
+      if (occupied(rb.point)) continue;
+      if (!truthAtDrop(truth_, radios, conn, rb.point, p_.relay_tx_power_dbm, p_.threshold_dbm).connected) continue;
+      RelayDrop d;
+      d.decided_p_connected = 1.0;
+      dropRelay(rb, rb.point, t, "oracle_now", std::move(d));
+    } else {
+      // not connected: back to the latest past route point where a relay is connected
+      const std::vector<std::size_t> passed = truth_.passedPoints(rb.id, rb.route_t);
+      for (auto it = passed.rbegin(); it != passed.rend(); ++it) {
+        if (occupied(*it)) continue;
+        if (!truthAtDrop(truth_, radios, conn, *it, p_.relay_tx_power_dbm, p_.threshold_dbm).connected) continue;
+        RelayDrop d;
+        d.decided_p_connected = 1.0;
+        if (*it == rb.point) {
+          dropRelay(rb, *it, t, "oracle_now", std::move(d));
+        } else {
+          startWalkBack(rb, *it, t, std::move(d));
+        }
+        break;
+      }
+    }
+  }
+}
+
+void RelaySimulation::scoreStep(double t) {
+  const std::vector<TruthRadio> radios = truthRadios();
+  const std::vector<bool> conn = truthConnectedStatics(truth_, radios, p_.threshold_dbm);
+  // the predicted connection of every robot (the node's graph with the robots in it)
+  std::shared_ptr<const ModelSet> keep;
+  const PathLossModel* model = currentModel(keep);
+  std::optional<RadioGraph> rg;
+  if (model) {
+    auto g = radioGraph(*model, t, true);
+    if (g) rg = std::move(g.value());
+  }
+  std::vector<std::size_t> linked;
+  for (const RobotState& rb : robots_) {
+    if (!rb.known) continue;
+    ++res_.robot_steps;
+    ++res_.robot_steps_by_robot[rb.id];
+    const TruthLinkState ls = truthRobotLinkState(truth_, radios, conn, rb.point, rb.tx_power_dbm, p_.threshold_dbm, &linked);
+    if (rg) {
+      const int v = rg->find(rb.id);
+      if (v >= 0) res_.reliability_steps.add(rg->connectivity[std::size_t(v)].p_connected, ls == TruthLinkState::kConnected);
+    }
+    if (ls == TruthLinkState::kConnected) {
+      ++res_.connected_steps;
+      ++res_.connected_steps_by_robot[rb.id];
+      continue;
+    }
+    RelayDiagnostic& dg = res_.diagnostic;
+    ++dg.disconnected_steps;
+    if (ls == TruthLinkState::kNoLink) {
+      ++dg.no_link_steps;
+      if (rb.relays_left > 0) ++dg.no_link_steps_relays_left;
+      continue;
+    }
+    ++dg.stranded_steps;
+    bool on_false_confident = false;
+    for (std::size_t i : linked) {
+      if (i < n_bases_ || i - n_bases_ >= res_.drops.size()) continue;  // a base is always connected
+      RelayDrop& d = res_.drops[i - n_bases_];
+      ++d.stranded_robot_steps;
+      on_false_confident = on_false_confident || d.false_confident;
+    }
+    if (on_false_confident) ++dg.false_confident_steps;
+  }
+}
+
+Expected<RelayPolicyResult> RelaySimulation::run() {
+  if (auto st = setUp(); !st) return E::failure(st.error());
+  const double start = mission_.startTime(), end = mission_.endTime();
+  next_advice_ = start + p_.advice_period_s;
+  next_junction_cells_ = start;
+  for (std::size_t k = 0;; ++k) {
+    const double t = start + double(k) * p_.step_s;
+    if (t > end + 1e-9) break;
+    ++res_.steps;
+    auto t0 = Clock::now();
+    placeRobots(t);
+    integrateScans(t);
+    res_.seconds_map += since(t0);
+    // a robot back at its go_back point drops there
+    for (RobotState& rb : robots_) {
+      if (rb.walk != Walk::kBack || rb.route_t > rb.target_route_t + 1e-9) continue;
+      rb.point = rb.target_point;
+      if (!occupied(rb.target_point)) {
+        dropRelay(rb, rb.target_point, t, p_.policy == RelayPolicyKind::kOracle ? "oracle_back" : "go_back",
+                  std::move(rb.pending));
+      }
+      rb.walk = Walk::kForth;
+      rb.walk_started_t = t - (rb.turn_route_t - rb.target_route_t);  // the walk forth starts now
+    }
+    t0 = Clock::now();
+    hearReports(t, k);
+    res_.seconds_learning += since(t0);
+    t0 = Clock::now();
+    switch (p_.policy) {
+      case RelayPolicyKind::kPropeml:
+        if (auto st = decidePropeml(t); !st) return E::failure(st.error());
+        break;
+      case RelayPolicyKind::kOracle:
+        decideOracle(t);
+        break;
+      default:
+        if (auto st = decideRules(t); !st) return E::failure(st.error());
+        break;
+    }
+    res_.seconds_policy += since(t0);
+    scoreStep(t);
+  }
+  summarizeDrops(res_.drops, p_.threshold_dbm, res_.diagnostic);
+  return std::move(res_);
+}
 
 }  // namespace
 
@@ -429,520 +1273,9 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
   if (params.policy == RelayPolicyKind::kPropeml && !learner) {
     return E::failure("the propeml policy needs the online learner (models)");
   }
-  const double inf = std::numeric_limits<double>::infinity();
-  const TrackParams track_params;
-  RadioTracks tracks(mission, track_params);
-  std::vector<RobotState> robots;
-  std::vector<StaticState> statics;
-  for (const Radio& r : mission.radios) {
-    if (r.kind == RadioKind::kRobot) {
-      RobotState s;
-      s.id = r.id;
-      s.tx_power_dbm = r.tx_power_dbm;
-      s.relays_left = params.relays_per_robot;
-      robots.push_back(s);
-    } else if (r.kind == RadioKind::kBase) {
-      StaticState s;
-      s.id = r.id;
-      s.radio.tx_power_dbm = r.tx_power_dbm;
-      s.radio.is_base = true;
-      const long p = truth.find(r.id);
-      if (p >= 0) {
-        s.radio.point = std::size_t(p);
-      } else {
-        const auto it = mission.poses.find(r.id);
-        if (it == mission.poses.end() || it->second.empty()) {
-          return E::failure("base '" + r.id + "' is neither a route point nor has a pose");
-        }
-        s.radio.point = truth.nearest(it->second.front().position);
-      }
-      statics.push_back(s);
-    }
-  }
-  if (statics.empty()) return E::failure("the mission has no base station");
-  if (robots.empty()) return E::failure("the mission has no robot");
-
-  RelayPolicyResult res;
-  OccupancyMap map(map_params);
-  LinkFeatureExtractor extractor(feature_params);
-  std::mt19937_64 rng(std::uint64_t(params.seed));
-  std::normal_distribution<double> noise(0.0, params.noise_std_db > 0 ? params.noise_std_db : 1.0);
-  auto noisy = [&](double rss) { return params.noise_std_db > 0 ? rss + noise(rng) : rss; };
-
-  const double start = mission.startTime(), end = mission.endTime();
-  std::size_t next_scan = 0;
-  double next_update = start + params.learning_update_period_s;
-  double next_advice = start + params.advice_period_s;
-  double next_junction_cells = start;
-  // Cells of the junction test (kDistance), refreshed every junction_period_s.
-  std::unique_ptr<CellGraph> junction_graph;
-  // Recent reports between static radios (for the predicted radio graph).
-  struct Report {
-    std::string tx, rx;
-    double t_s, rss_dbm, tx_power_dbm;
-  };
-  std::deque<Report> static_reports;
-  const double report_window_s = RadioGraphParams().measurement_window_s;
-  // Silence of each unordered pair of radio ids: when last heard or first both present.
-  std::map<std::pair<std::string, std::string>, double> last_heard;
-
-  CellGraphParams cgp;
-  cgp.resolution_m = params.cells.resolution_m;
-  // the node's 0.6 m step per 1 m cell: the same slope on the coarser cells
-  cgp.max_step_m = std::min(10.0, 0.6 * params.cells.resolution_m);
-  cgp.snap_distance_m = std::min(100.0, std::max(cgp.snap_distance_m, 1.5 * params.cells.resolution_m));
-
-  const std::size_t n_bases = statics.size();  // statics: the bases, then the drops in order
-  res.diagnostic.p_drop = params.advice.p_drop;
-  auto truthRadios = [&] {
-    std::vector<TruthRadio> v;
-    v.reserve(statics.size());
-    for (const StaticState& s : statics) v.push_back(s.radio);
-    return v;
-  };
-
-  // The prediction of a position's connection to a base (the diagnostic and
-  // kPropeml's cells): the radio graph over the static radios with the
-  // model's edges and the recent reports combined in, then connectCell with
-  // the position's links at min(radio power, relay power).
-  auto predictedRadioGraph = [&](const PathLossModel& model, double t) -> Expected<RadioGraph> {
-    const double thr = params.threshold_dbm;
-    std::vector<RadioVertex> vertices;
-    for (const StaticState& s : statics) {
-      RadioVertex v;
-      v.id = s.id;
-      v.kind = s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
-      v.position_m = truth.point(s.radio.point).position_m;
-      v.tx_power_dbm = s.radio.tx_power_dbm;
-      vertices.push_back(v);
-    }
-    std::vector<RadioEdge> edges;
-    for (std::size_t a = 0; a < vertices.size(); ++a) {
-      for (std::size_t b = a + 1; b < vertices.size(); ++b) {
-        RadioEdge e;
-        e.a = a;
-        e.b = b;
-        const double p_min = std::min(vertices[a].tx_power_dbm, vertices[b].tx_power_dbm);
-        if ((vertices[a].position_m - vertices[b].position_m).norm() < feature_params.min_link_distance_m) {
-          e.rss_dbm = p_min;
-          e.std_db = 1.0;
-          e.p_link = 1.0;
-        } else {
-          auto f = extractor.compute(map, vertices[a].position_m, vertices[b].position_m);
-          if (!f) continue;
-          const Prediction pred = model.predictDistribution(f.value());
-          e.rss_dbm = p_min - pred.mean_db;
-          e.std_db = pred.std_db;
-          e.p_link = pred.linkProbability(p_min, thr);
-        }
-        edges.push_back(e);
-      }
-    }
-    std::vector<LinkMeasurement> meas;
-    for (const Report& r : static_reports) {
-      LinkMeasurement m;
-      bool ok_a = false, ok_b = false;
-      for (std::size_t v = 0; v < vertices.size(); ++v) {
-        if (vertices[v].id == r.tx) {
-          m.a = v;
-          ok_a = true;
-        }
-        if (vertices[v].id == r.rx) {
-          m.b = v;
-          ok_b = true;
-        }
-      }
-      if (!ok_a || !ok_b) continue;
-      m.t_s = r.t_s;
-      m.rss_dbm = r.rss_dbm;
-      m.tx_power_dbm = r.tx_power_dbm;
-      meas.push_back(m);
-    }
-    RadioGraphParams rgp;
-    rgp.connectivity_threshold_dbm = thr;
-    combineWithMeasurements(edges, vertices, meas, t, rgp);
-    return solveRadioGraph(vertices, edges, rgp);
-  };
-  // p_links: per vertex of rg, the link probability from `position` (NaN: no features).
-  auto predictedCell = [&](const PathLossModel& model, const RadioGraph& rg, const Eigen::Vector3d& position,
-                           std::vector<double>& p_links) {
-    p_links.resize(rg.vertices.size());
-    for (std::size_t v = 0; v < rg.vertices.size(); ++v) {
-      if ((position - rg.vertices[v].position_m).norm() < feature_params.min_link_distance_m) {
-        p_links[v] = 1.0;
-        continue;
-      }
-      // the weaker direction of a relay dropped there (a robot's, 20 dBm, is
-      // the radio's own power: only the base's 20 dBm differs, by 3 dB)
-      auto f = extractor.compute(map, rg.vertices[v].position_m, position);
-      p_links[v] = f ? model.linkProbability(f.value(), std::min(rg.vertices[v].tx_power_dbm, params.relay_tx_power_dbm),
-                                             params.threshold_dbm)
-                     : std::numeric_limits<double>::quiet_NaN();
-    }
-    return connectCell(rg, p_links);
-  };
-  // The diagnostic's prediction at a drop: p at `advised` (and its first hop)
-  // and at the drop's route point.
-  auto predictDrop = [&](const PathLossModel& model, double t, const Eigen::Vector3d& advised, std::size_t point,
-                         RelayDrop& d) {
-    auto rg = predictedRadioGraph(model, t);
-    if (!rg) {
-      res.warnings.push_back("t = " + std::to_string(t) + " s: the diagnostic's radio graph: " + rg.error());
-      return;
-    }
-    std::vector<double> p_links;
-    const CellConnectivity c = predictedCell(model, rg.value(), advised, p_links);
-    d.predicted_p_connected = c.p_connected;
-    const Eigen::Vector3d& at = truth.point(point).position_m;
-    d.advised_offset_m = (at - advised).norm();
-    d.predicted_p_at_point = d.advised_offset_m > 0 ? predictedCell(model, rg.value(), at, p_links).p_connected
-                                                    : c.p_connected;
-    if (c.first_radio < 0) return;
-    const std::size_t v = std::size_t(c.first_radio);
-    const RadioVertex& rv = rg->vertices[v];
-    d.predicted_first_radio = rv.id;
-    d.predicted_first_radio_p_connected = rg->connectivity[v].p_connected;
-    const double p_min = std::min(rv.tx_power_dbm, params.relay_tx_power_dbm);
-    if ((advised - rv.position_m).norm() < feature_params.min_link_distance_m) {
-      d.predicted_first_hop_p_link = 1.0;
-      d.predicted_first_hop_rss_dbm = p_min;
-      return;
-    }
-    auto f = extractor.compute(map, rv.position_m, advised);
-    if (!f) return;
-    const Prediction pred = model.predictDistribution(f.value());
-    d.predicted_first_hop_p_link = pred.linkProbability(p_min, params.threshold_dbm);
-    d.predicted_first_hop_rss_dbm = p_min - pred.mean_db;
-  };
-
-  // `d`: the drop's prediction (predictDrop) if the policy has one.
-  auto dropRelay = [&](RobotState& rb, std::size_t point, double t, const std::string& reason, RelayDrop d) {
-    if (params.policy != RelayPolicyKind::kPropeml && diagnostic_model) {
-      predictDrop(*diagnostic_model, t, truth.point(point).position_m, point, d);
-    }
-    // the truth at the drop, before this relay
-    const std::vector<TruthRadio> radios = truthRadios();
-    const std::vector<bool> conn = truthConnectedStatics(truth, radios, params.threshold_dbm);
-    const DropTruth dt = truthAtDrop(truth, radios, conn, point, params.relay_tx_power_dbm, params.threshold_dbm);
-    d.truth_connected = dt.connected;
-    if (dt.best_radio >= 0) d.truth_best_radio = statics[std::size_t(dt.best_radio)].id;
-    d.truth_best_hop_rss_dbm = dt.best_hop_rss_dbm;
-    if (dt.best_any_radio >= 0) d.truth_best_any_radio = statics[std::size_t(dt.best_any_radio)].id;
-    d.truth_best_any_hop_rss_dbm = dt.best_any_hop_rss_dbm;
-    for (std::size_t i = 0; i < statics.size() && !d.predicted_first_radio.empty(); ++i) {
-      if (statics[i].id != d.predicted_first_radio) continue;
-      d.truth_first_hop_rss_dbm =
-          truthHopRssDbm(truth, point, params.relay_tx_power_dbm, radios[i].point, radios[i].tx_power_dbm);
-      d.truth_first_radio_connected = conn[i];
-    }
-    d.false_confident = std::isfinite(d.predicted_p_connected) && d.predicted_p_connected >= params.advice.p_drop &&
-                        !d.truth_connected;
-
-    StaticState s;
-    s.id = "relay_" + rb.id + "_" + std::to_string(params.relays_per_robot - rb.relays_left + 1);
-    s.radio.point = point;
-    s.radio.tx_power_dbm = params.relay_tx_power_dbm;
-    statics.push_back(s);
-    d.robot_id = rb.id;
-    d.relay_id = s.id;
-    d.t_s = t;
-    d.point = point;
-    d.reason = reason;
-    res.drops.push_back(std::move(d));
-    --rb.relays_left;
-    rb.path_since_static_m = 0.0;
-  };
-
-  for (std::size_t k = 0;; ++k) {
-    const double t = start + double(k) * params.step_s;
-    if (t > end + 1e-9) break;
-    ++res.steps;
-    // --- the map: scans up to t
-    auto t0 = Clock::now();
-    while (next_scan < mission.scans.size() && mission.scans[next_scan].t_s <= t) {
-      const ScanRecord& scan = mission.scans[next_scan++];
-      auto pts = loadPcd(scan.path);
-      if (!pts) {
-        res.warnings.push_back(pts.error() + " (scan skipped)");
-        continue;
-      }
-      auto ins = map.insertScan(scan.origin, pts.value());
-      if (!ins) res.warnings.push_back("scans.csv:" + std::to_string(scan.line) + ": " + ins.error());
-    }
-    res.seconds_map += since(t0);
-
-    // --- robots' positions and route points
-    for (RobotState& rb : robots) {
-      const RadioPosition pos = tracks.at(rb.id, t);
-      rb.known = pos.known();
-      rb.best_static_rss_dbm = -inf;
-      if (!rb.known) continue;
-      rb.position = pos.position;
-      rb.point = truth.robotPoint(rb.id, rb.position, t);
-      if (rb.have_last) rb.path_since_static_m += (rb.position - rb.last_position).norm();
-      rb.last_position = rb.position;
-      rb.have_last = true;
-      // Passing a static radio: the path restarts there (the distance from it, so
-      // the steps just after a drop do not restart it again and again).
-      for (const StaticState& s : statics) {
-        const double d = (truth.point(s.radio.point).position_m - truth.point(rb.point).position_m).norm();
-        if (d <= params.pass_radius_m) rb.path_since_static_m = std::min(rb.path_since_static_m, d);
-      }
-    }
-
-    // --- the reports the node would hear (and the learner's samples)
-    t0 = Clock::now();
-    struct Node {
-      const std::string* id;
-      std::size_t point;
-      double power;
-      bool is_static;
-      RobotState* robot;
-    };
-    std::vector<Node> nodes;
-    for (RobotState& rb : robots) {
-      if (rb.known) nodes.push_back({&rb.id, rb.point, rb.tx_power_dbm, false, &rb});
-    }
-    for (const StaticState& s : statics) nodes.push_back({&s.id, s.radio.point, s.radio.tx_power_dbm, true, nullptr});
-    for (std::size_t i = 0; i < nodes.size(); ++i) {
-      for (std::size_t j = i + 1; j < nodes.size(); ++j) {
-        if (nodes[i].is_static && nodes[j].is_static && !learner) continue;  // nothing uses them
-        const auto pair_key = std::make_pair(*nodes[i].id, *nodes[j].id);
-        last_heard.emplace(pair_key, t);  // first time both present
-        const double gain = truth.gainDb(nodes[i].point, nodes[j].point);
-        if (!std::isfinite(gain)) {
-          if (gain > 0) {  // the same point: linked (as strong as it gets), nothing to learn
-            last_heard[pair_key] = t;
-            for (const Node* n : {&nodes[i], &nodes[j]}) {
-              const Node* other = n == &nodes[i] ? &nodes[j] : &nodes[i];
-              if (n->robot && other->is_static) n->robot->best_static_rss_dbm = inf;
-            }
-          }
-          continue;
-        }
-        bool heard = false;
-        for (int dir = 0; dir < 2; ++dir) {
-          const Node& tx = dir == 0 ? nodes[i] : nodes[j];
-          const Node& rx = dir == 0 ? nodes[j] : nodes[i];
-          const double rss = noisy(tx.power + gain);
-          if (rss < params.sensitivity_dbm) continue;
-          heard = true;
-          if (tx.is_static && rx.robot) rx.robot->best_static_rss_dbm = std::max(rx.robot->best_static_rss_dbm, rss);
-          if (tx.is_static && rx.is_static) static_reports.push_back({*tx.id, *rx.id, t, rss, tx.power});
-          if (learner) {
-            Sample s;
-            s.t_s = t;
-            s.tx_id = *tx.id;
-            s.rx_id = *rx.id;
-            s.tx = truth.point(tx.point).position_m;
-            s.rx = truth.point(rx.point).position_m;
-            auto f = extractor.compute(map, s.tx, s.rx);
-            if (!f) continue;
-            s.features = f.value();
-            s.rss_dbm = rss;
-            s.path_loss_db = tx.power - rss;
-            learner->addSample(s);
-            ++res.samples_measured;
-          }
-        }
-        if (!heard && nodes[i].is_static && nodes[j].is_static) {
-          // two static radios that do not hear each other: a report at the noise floor
-          static_reports.push_back({*nodes[i].id, *nodes[j].id, t, params.noise_floor_dbm, nodes[i].power});
-        }
-        if (heard) {
-          last_heard[pair_key] = t;
-        } else if (learner && params.augment_silence_s > 0 && t - last_heard[pair_key] >= params.augment_silence_s) {
-          Sample s;
-          s.t_s = t;
-          s.tx_id = *nodes[i].id;
-          s.rx_id = *nodes[j].id;
-          s.tx = truth.point(nodes[i].point).position_m;
-          s.rx = truth.point(nodes[j].point).position_m;
-          auto f = extractor.compute(map, s.tx, s.rx);
-          if (f) {
-            s.features = f.value();
-            s.rss_dbm = params.noise_floor_dbm;
-            s.path_loss_db = nodes[i].power - params.noise_floor_dbm;
-            s.augmented = true;
-            learner->addSample(s);
-            ++res.samples_augmented;
-          }
-        }
-      }
-    }
-    while (!static_reports.empty() && static_reports.front().t_s < t - report_window_s) static_reports.pop_front();
-    if (learner && t >= next_update) {
-      const UpdateReport u = learner->update();
-      if (u.ran) ++res.learner_updates;
-      for (const auto& e : u.errors) res.warnings.push_back("t = " + std::to_string(t) + " s: update of " + e + " failed");
-      while (next_update <= t) next_update += params.learning_update_period_s;
-    }
-    res.seconds_learning += since(t0);
-
-    // --- the policy
-    t0 = Clock::now();
-    switch (params.policy) {
-      case RelayPolicyKind::kDistance: {
-        for (RobotState& rb : robots) {
-          if (!rb.known || rb.relays_left <= 0) continue;
-          if (rb.path_since_static_m >= params.distance_m) {
-            dropRelay(rb, rb.point, t, "distance", RelayDrop());
-            continue;
-          }
-          if (rb.path_since_static_m < params.junction_min_spacing_m) continue;
-          if (t >= next_junction_cells || !junction_graph) {
-            next_junction_cells = t + params.junction_period_s;
-            junction_graph.reset();
-            auto cells = signalMapCells(map, params.cells);
-            if (cells && !cells->empty()) {
-              auto g = CellGraph::build(cells.value(), cgp);
-              if (g) junction_graph = std::make_unique<CellGraph>(std::move(g.value()));
-            }
-          }
-          if (!junction_graph) continue;
-          auto c = junction_graph->snap(rb.position);
-          if (!c) continue;
-          ++res.junction_tests;
-          if (countBranches(*junction_graph, c.value(), params.junction) >= params.junction.min_branches) {
-            dropRelay(rb, rb.point, t, "junction", RelayDrop());
-          }
-        }
-        break;
-      }
-      case RelayPolicyKind::kRss: {
-        for (RobotState& rb : robots) {
-          if (!rb.known || rb.relays_left <= 0) continue;
-          if (rb.best_static_rss_dbm < params.rss_drop_dbm) dropRelay(rb, rb.point, t, "rss", RelayDrop());
-        }
-        break;
-      }
-      case RelayPolicyKind::kPropeml: {
-        if (t + 1e-9 < next_advice) break;
-        while (next_advice <= t + 1e-9) next_advice += params.advice_period_s;
-        bool any = false;
-        for (const RobotState& rb : robots) any = any || (rb.known && rb.relays_left > 0);
-        if (!any) break;
-        const auto models = learner->models();
-        const PathLossModel* model = models->find(learner->params().default_model);
-        if (!model) return E::failure("no model '" + learner->params().default_model + "'");
-        const double thr = params.threshold_dbm;
-        auto cells = signalMapCells(map, params.cells);
-        if (!cells || cells->empty()) {
-          ++res.advice_errors;
-          break;
-        }
-        auto graph = CellGraph::build(cells.value(), cgp);
-        if (!graph) return E::failure(graph.error());
-        // The radio graph over the static radios (predicted edges + the recent
-        // reports) and each cell's connection; recomputed after every drop so
-        // the next robot's advice knows the new relay.
-        std::vector<double> p_conn;
-        auto connectCells = [&]() -> Expected<void> {
-          auto rg = predictedRadioGraph(*model, t);
-          if (!rg) return Expected<void>::failure(rg.error());
-          // Each cell's connection through its best first radio.
-          p_conn.assign(graph->size(), 0.0);
-          std::vector<double> p_links;
-          for (std::size_t c = 0; c < graph->size(); ++c) {
-            p_conn[c] = predictedCell(*model, rg.value(), graph->cell(c), p_links).p_connected;
-          }
-          return Expected<void>::success();
-        };
-        if (auto st = connectCells(); !st) return E::failure(st.error());
-        const double relay_power = params.relay_tx_power_dbm;
-        const double min_d = feature_params.min_link_distance_m;
-        LinkProbabilityFn p_link = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-          if ((a - b).norm() < min_d) return 1.0;
-          auto f = extractor.compute(map, a, b);
-          if (!f) return 0.0;
-          return model->linkProbability(f.value(), relay_power, thr);
-        };
-        for (RobotState& rb : robots) {
-          if (!rb.known || rb.relays_left <= 0) continue;
-          auto adv = adviseRelay(graph.value(), p_conn, rb.position, {}, p_link, params.advice);
-          if (!adv) {
-            ++res.advice_errors;
-            continue;
-          }
-          ++res.advice[toString(adv->action)];
-          {
-            // the diagnostic: the robot's predicted connection against the truth now
-            const std::vector<TruthRadio> radios = truthRadios();
-            const bool now = truthRobotConnected(truth, radios, truthConnectedStatics(truth, radios, thr), rb.point,
-                                                 rb.tx_power_dbm, thr);
-            ++res.diagnostic.advice_checked;
-            if (!now) ++res.diagnostic.advice_disconnected[toString(adv->action)];
-            if (adv->robot_p_connected >= params.advice.p_drop) {
-              ++res.diagnostic.advice_robot_confident;
-              if (!now) ++res.diagnostic.advice_robot_confident_disconnected;
-            }
-          }
-          if (adv->cells_gained == 0) continue;  // a relay that connects nothing new is not worth dropping
-          if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
-          auto diagnosed = [&](std::size_t point) {
-            RelayDrop d;
-            predictDrop(*model, t, adv->drop_position, point, d);
-            d.predicted_p_connected = adv->drop_p_connected;  // what the advice used
-            return d;
-          };
-          if (adv->action == RelayAction::kDropNow) {
-            dropRelay(rb, rb.point, t, "drop_now", diagnosed(rb.point));
-          } else if (adv->action == RelayAction::kGoBack) {
-            // The robot's past route point nearest the advised drop position.
-            const auto passed = truth.passedPoints(rb.id, t);
-            std::size_t best = rb.point;
-            double best_d = (truth.point(rb.point).position_m - adv->drop_position).norm();
-            for (std::size_t p : passed) {
-              const double d = (truth.point(p).position_m - adv->drop_position).norm();
-              if (d < best_d) {
-                best_d = d;
-                best = p;
-              }
-            }
-            dropRelay(rb, best, t, "go_back", diagnosed(best));
-          }
-          if (auto st = connectCells(); !st) return E::failure(st.error());
-        }
-        break;
-      }
-    }
-    res.seconds_policy += since(t0);
-
-    // --- truth connectivity at this step (after the step's drops)
-    const std::vector<TruthRadio> radios = truthRadios();
-    const std::vector<bool> conn = truthConnectedStatics(truth, radios, params.threshold_dbm);
-    std::vector<std::size_t> linked;
-    for (const RobotState& rb : robots) {
-      if (!rb.known) continue;
-      ++res.robot_steps;
-      ++res.robot_steps_by_robot[rb.id];
-      const TruthLinkState ls =
-          truthRobotLinkState(truth, radios, conn, rb.point, rb.tx_power_dbm, params.threshold_dbm, &linked);
-      if (ls == TruthLinkState::kConnected) {
-        ++res.connected_steps;
-        ++res.connected_steps_by_robot[rb.id];
-        continue;
-      }
-      RelayDiagnostic& dg = res.diagnostic;
-      ++dg.disconnected_steps;
-      if (ls == TruthLinkState::kNoLink) {
-        ++dg.no_link_steps;
-        if (rb.relays_left > 0) ++dg.no_link_steps_relays_left;
-        continue;
-      }
-      ++dg.stranded_steps;
-      bool on_false_confident = false;
-      for (std::size_t i : linked) {
-        if (i < n_bases || i - n_bases >= res.drops.size()) continue;  // a base is always connected
-        RelayDrop& d = res.drops[i - n_bases];
-        ++d.stranded_robot_steps;
-        on_false_confident = on_false_confident || d.false_confident;
-      }
-      if (on_false_confident) ++dg.false_confident_steps;
-    }
-  }
-  summarizeDrops(res.drops, params.threshold_dbm, res.diagnostic);
-  return res;
+  if (params.policy != RelayPolicyKind::kPropeml) learner = nullptr;  // the rules learn nothing
+  RelaySimulation sim(mission, truth, params, map_params, feature_params, learner, diagnostic_model);
+  return sim.run();
 }
 
 }  // namespace propeml

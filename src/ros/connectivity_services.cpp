@@ -245,17 +245,10 @@ std::shared_ptr<const ConnectivityState> ConnectivityServices::state(std::string
 
 LinkProbabilityFn ConnectivityServices::linkProbability(double tx_power_dbm) const {
   const auto models = ctx_.learner->models();
-  const PathLossModel* model = models->find(ctx_.params.learning.default_model);
-  const double threshold = ctx_.params.signal_map.connectivity_threshold_dbm;
-  const double min_d = ctx_.params.features.min_link_distance_m;
-  const NodeContext* ctx = &ctx_;
-  // `models` is captured: the model stays alive while the function is used
-  return [models, model, threshold, min_d, tx_power_dbm, ctx](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-    if ((a - b).norm() < min_d) return 1.0;
-    auto f = ctx->extractor.compute(ctx->map, a, b);
-    if (!f) return 0.0;
-    return model->linkProbability(f.value(), tx_power_dbm, threshold);
-  };
+  // the aliasing pointer keeps the model set alive while the function is used
+  std::shared_ptr<const PathLossModel> model(models, models->find(ctx_.params.learning.default_model));
+  return modelLinkProbability(ctx_.map, ctx_.extractor, std::move(model), tx_power_dbm,
+                              ctx_.params.signal_map.connectivity_threshold_dbm);
 }
 
 bool ConnectivityServices::connectivity(propeml::GetConnectivity::Request& req,

@@ -108,37 +108,42 @@ void SignalMapWorker::refresh() {
       ROS_WARN_THROTTLE(30.0, "propeml: radio graph not computed: %s", g.error().c_str());
     }
   }
-  auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map,
-                            graph ? &*graph : nullptr, &cache_);
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    last_error_ = m ? std::string() : m.error();
-    if (m) last_refresh_s_ = ros::Time::now().toSec();
-  }
-  if (!m) {
-    ROS_WARN_THROTTLE(30.0, "propeml: signal map not computed: %s", m.error().c_str());
-    return;
-  }
-  m.value().p_min = ctx_.params.relay_advice.p_min;
-  auto shared = std::make_shared<const SignalMap>(std::move(m.value()));
+  // with a graph: the node's connectivity map (computeConnectivityMap, as the
+  // relay simulation computes it); without: the signal map alone
+  std::shared_ptr<const SignalMap> shared;
   std::shared_ptr<ConnectivityState> state;
+  std::string error;
   if (graph) {
-    std::vector<Eigen::Vector3d> positions;
-    state = std::make_shared<ConnectivityState>();
-    for (const SignalCell& c : shared->cells) {
-      positions.push_back(c.position);
-      state->p_connected.push_back(c.p_connected);
-    }
-    auto cells = CellGraph::build(positions, ctx_.params.planning);
-    if (cells) {
+    auto c = computeConnectivityMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, *graph,
+                                    ctx_.params.planning, ctx_.params.relay_advice.p_min, &cache_);
+    if (c) {
+      shared = c->signal_map;
+      state = std::make_shared<ConnectivityState>();
       state->signal_map = shared;
       state->graph = std::move(*graph);
-      state->cells = std::move(cells.value());
+      state->cells = std::move(c->cells);
+      state->p_connected = std::move(c->p_connected);
       state->stamp_s = now;
     } else {
-      ROS_WARN_THROTTLE(30.0, "propeml: paths through the explored space not built: %s", cells.error().c_str());
-      state.reset();
+      error = c.error();
     }
+  } else {
+    auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, nullptr, &cache_);
+    if (m) {
+      m.value().p_min = ctx_.params.relay_advice.p_min;
+      shared = std::make_shared<const SignalMap>(std::move(m.value()));
+    } else {
+      error = m.error();
+    }
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_error_ = error;
+    if (shared) last_refresh_s_ = ros::Time::now().toSec();
+  }
+  if (!shared) {
+    ROS_WARN_THROTTLE(30.0, "propeml: signal map not computed: %s", error.c_str());
+    return;
   }
   ctx_.setSignalMap(shared);
   ctx_.setConnectivity(state);

@@ -1,8 +1,8 @@
 // propeml_relays: relay policies on a simulated mission whose radio truth is
-// known (issue 10, section 4): the fraction of robot-time connected to a
-// base and the relays used, per policy.
+// known: the fraction of robot-time connected to a base and the relays used,
+// per policy, with the reliability of the predicted connection.
 //
-//   propeml_relays MISSION_DIR --policy distance|rss|propeml|all [--models DIR]
+//   propeml_relays MISSION_DIR --policy distance|rss|rss_ladder|marble|propeml|oracle|all [--models DIR]
 //                  [--relays-per-robot K] [--threshold-dbm T] [--seed S] [--json OUT]
 
 #include <algorithm>
@@ -31,38 +31,52 @@ const char* kDescription =
 
 const char* kFooter = R"(
 Needs MISSION_DIR/route_points.csv and truth_links.csv (docs/mission_format.md,
-"Truth links"). Replays the robots' routes and scans in time order in steps
-of --step-s; each robot stands at the nearest of its route points already
-passed. The static radios are the bases and the relays the policy drops (at
-a route point, at most --relays-per-robot per robot; the mission's own relays
-and rss.csv are not used). A robot is connected at a step when a path robot
--> relays -> base exists whose every hop has truth RSS (tx power + path gain
-of the weaker direction, no noise) >= --threshold-dbm; robots do not relay.
-Policies:
-  distance  drop after --distance-m of path since the last static radio the
-            robot passed (within 3 m) or dropped, or at a junction of the
-            explored free space (>= 3 separate branches of signal-map cells
-            crossing a ring of --junction-radius-m round the robot, at least
-            10 m of path after the last static radio);
-  rss       drop when the measured RSS (truth + N(0, 2 dB)) from every static
-            radio is below --rss-drop-dbm;
-  propeml   every --advice-period-s, the advice of adviseRelay (the node's
-            ~suggest_relay) on the models learning online: drop_now drops at
-            the robot's point, go_back X at its past route point nearest X
-            (the time going back would take is ignored), keep_going and
-            none_known do nothing. Every step the reports the node would hear
-            (each direction of every pair of robots and static radios, truth
-            + N(0, 2 dB), heard when >= -92 dBm; noise-floor samples for
-            pairs silent 120 s) feed the online learner (update every 60 s).
-  all       the three, one after the other.
+"Truth links"). Replays the robots' routes and scans in steps of --step-s
+(include/propeml/relay_policy.h says it all). Every policy gets the same
+routes, relay budget (--relays-per-robot) and noise: a report's noise is a
+function of the seed, the link's two route points and the step. Each robot
+follows its route in its own route time; a go_back drop makes it retrace
+its route at the speed it drove it, drop, drive forward again and resume,
+the walk's time lost and scored. The static radios are the bases and the
+relays dropped (at route points, never within 1 m of another). A robot is
+connected at a step when a path robot -> relays -> base exists whose every
+hop has truth RSS (tx power + path gain of the weaker direction, no noise)
+>= --threshold-dbm; robots do not relay. A pair without a truth row does not
+hear each other (silence). Policies:
+  distance    drop after --distance-m of path since the last static radio
+              the robot passed (within 3 m) or dropped, or at a junction of
+              the explored free space (>= 3 branches of signal-map cells
+              crossing a ring of --junction-radius-m, >= 10 m after the last);
+  rss         the paper's rule: drop when the measured RSS (truth + N(0, 2
+              dB)) from every static radio is below --rss-drop-dbm (an SNR
+              threshold: the noise floor is -94 dBm);
+  rss_ladder  the k-th relay when that RSS falls below the k-th step of
+              -55, -60, ..., -85, -86 dBm;
+  marble      MARBLE's beacon rules: none within 10 m of a base; the first
+              after 100 m of route; then when no static radio is within 30
+              m, at a junction unless one is within 10 m, at a turn (>= 4 m
+              moved, >= 30 deg) unless one is within 15 m;
+  propeml     every --advice-period-s, the node's own advice (the radio
+              graph with the recent reports and silence, the connectivity
+              map, adviseRelay) on the models learning online, offering only
+              places near the robot's past route points; the p at the drop
+              point, with what the robot measured there, must reach 0.9;
+  oracle      knows the truth: drops where the robot is connected and would
+              not be one step ahead; a robot already cut off walks back to
+              its latest point where a relay connects (the same actions and
+              budget): the reference for "of oracle".
+  all         every policy, one after the other.
 connected_fraction_per_relay = connected_fraction / relays_used (null
-without a relay).
-The diagnostic (after the table; JSON drops[].predicted_* / truth_* and
-policies.<name>.diagnostic): each drop's predicted probability of a
-connection there (propeml: the advice's; the rules: the starting models',
-for information) against the truth at its time; false-confident drops
-(p >= 0.9, not connected); the robot-steps not connected, split into no link
-at all, stranded on relays not connected, and on false-confident relays.
+without a relay); share_of_oracle = connected_fraction / the oracle's.
+The reliability (text and JSON policies.<name>.reliability,
+ece_p_connected): the predicted p_connected of every robot-step (propeml:
+its learner's default model; the rules: the starting models', for
+information) against the truth, in 10 bins, and at every drop.
+The diagnostic (JSON drops[].predicted_* / truth_*, policies.<name>.diagnostic):
+each drop's predicted probability of a connection against the truth at its
+time; false-confident drops (p >= 0.9, not connected); the robot-steps not
+connected, split into no link, stranded on relays not connected, and on
+false-confident relays.
 
 Exit status: 0 ok; 1 the run failed; 2 bad input (command line, mission,
 truth tables, models).)";
@@ -102,12 +116,28 @@ std::string jsonString(const std::string& s) {
   return o + "\"";
 }
 
+/// 10 bins: [{"p_lo", "p_hi", "n", "mean_p", "share_true"}] (mean_p / share_true null when empty).
+std::string reliabilityJson(const propeml::ReliabilityTable& t) {
+  std::ostringstream js;
+  js << "[";
+  for (int b = 0; b < propeml::ReliabilityTable::kBins; ++b) {
+    const std::size_t n = t.n[std::size_t(b)];
+    js << (b ? ", " : "") << "{\"p_lo\": " << jsonNumber(0.1 * b) << ", \"p_hi\": " << jsonNumber(0.1 * (b + 1))
+       << ", \"n\": " << n << ", \"mean_p\": " << jsonNumber(n ? t.sum_p[std::size_t(b)] / double(n) : std::nan(""))
+       << ", \"share_true\": "
+       << jsonNumber(n ? double(t.n_true[std::size_t(b)]) / double(n) : std::nan("")) << "}";
+  }
+  js << "]";
+  return js.str();
+}
+
 struct Options {
   std::string mission;
   std::vector<std::string> policies;
   std::string models, json;
   int relays_per_robot = -1;  ///< -1: from the mission
   double relay_power_dbm = std::nan("");
+  double update_period_s = propeml::LearningParams().update_period_s;
   propeml::RelayPolicyParams params;
 };
 
@@ -119,7 +149,7 @@ Options parse(int argc, char** argv) {
   app.add_option("mission", o.mission, "mission directory with route_points.csv and truth_links.csv")
       ->required()
       ->type_name("MISSION_DIR");
-  app.add_option("--policy", o.policies, "distance, rss, propeml or all (repeatable)")
+  app.add_option("--policy", o.policies, "distance, rss, rss_ladder, marble, propeml, oracle or all (repeatable)")
       ->required()
       ->type_name("P");
   app.add_option("--models", o.models, "starting models of the propeml policy (propeml_eval --save-models)")
@@ -153,6 +183,9 @@ Options parse(int argc, char** argv) {
   app.add_option("--advice-period-s", o.params.advice_period_s, "propeml: advice period of mission time")
       ->type_name("S")
       ->check(propeml::cli::finite());
+  app.add_option("--update-period-s", o.update_period_s, "propeml: the learner's update period (learning/update_period_s)")
+      ->type_name("S")
+      ->check(propeml::cli::finite());
   app.add_option("--cells-resolution-m", o.params.cells.resolution_m, "propeml / junctions: cell edge")
       ->type_name("M")
       ->check(propeml::cli::finite());
@@ -180,7 +213,7 @@ int main(int argc, char** argv) {
   std::vector<propeml::RelayPolicyKind> kinds;
   for (const std::string& p : opt.policies) {
     if (p == "all") {
-      kinds = {propeml::RelayPolicyKind::kDistance, propeml::RelayPolicyKind::kRss, propeml::RelayPolicyKind::kPropeml};
+      kinds = propeml::allRelayPolicies();
       break;
     }
     kinds.push_back(propeml::parseRelayPolicy(p).value());
@@ -233,7 +266,7 @@ int main(int argc, char** argv) {
   propeml::LearningParams lp;
   lp.models_directory = opt.models;
   lp.uncertainty.link_threshold_dbm = opt.params.threshold_dbm;
-  lp.update_period_s = opt.params.learning_update_period_s;
+  lp.update_period_s = opt.update_period_s;
 
   struct Row {
     std::string name;
@@ -284,8 +317,15 @@ int main(int argc, char** argv) {
   std::printf("%s: threshold %.1f dBm, at most %d relays per robot (%.0f dBm), step %.1f s\n", mission->name.c_str(),
               opt.params.threshold_dbm, opt.params.relays_per_robot, opt.params.relay_tx_power_dbm,
               opt.params.step_s);
-  std::printf("%-10s %10s %7s %10s %12s  %s\n", "policy", "connected", "relays", "per relay", "robot-steps",
-              "drops (robot@t s: reason)");
+  double oracle = std::nan("");
+  for (const Row& row : rows) {
+    if (row.name == "oracle") oracle = row.r.connectedFraction();
+  }
+  auto ofOracle = [oracle](const propeml::RelayPolicyResult& r) {
+    return oracle > 0 ? r.connectedFraction() / oracle : std::nan("");
+  };
+  std::printf("%-10s %10s %7s %10s %9s %8s %12s  %s\n", "policy", "connected", "relays", "per relay", "of oracle",
+              "ECE p", "robot-steps", "drops (robot@t s: reason)");
   for (const Row& row : rows) {
     std::string drops;
     for (const auto& d : row.r.drops) {
@@ -294,8 +334,29 @@ int main(int argc, char** argv) {
                     d.reason.c_str());
       drops += buf;
     }
-    std::printf("%-10s %9.1f%% %7zu %10.3f %12zu  %s\n", row.name.c_str(), 100.0 * row.r.connectedFraction(),
-                row.r.drops.size(), perRelay(row.r), row.r.robot_steps, drops.c_str());
+    std::printf("%-10s %9.1f%% %7zu %10.3f %9.3f %8.3f %12zu  %s\n", row.name.c_str(),
+                100.0 * row.r.connectedFraction(), row.r.drops.size(), perRelay(row.r), ofOracle(row.r),
+                row.r.reliability_steps.ece(), row.r.robot_steps, drops.c_str());
+  }
+  // p_connected against the truth: 10 bins over the robot-steps and the drops
+  std::printf("\nreliability of the predicted p_connected (bin: n, mean p, share connected in truth); ECE\n");
+  auto reliabilityLine = [](const char* what, const propeml::ReliabilityTable& t) {
+    std::string line;
+    for (int b = 0; b < propeml::ReliabilityTable::kBins; ++b) {
+      const std::size_t n = t.n[std::size_t(b)];
+      if (n == 0) continue;
+      char buf[80];
+      std::snprintf(buf, sizeof buf, " [%.1f,%.1f): %zu %.2f %.2f;", 0.1 * b, 0.1 * (b + 1), n,
+                    t.sum_p[std::size_t(b)] / double(n), double(t.n_true[std::size_t(b)]) / double(n));
+      line += buf;
+    }
+    std::printf("  %-6s ECE %.3f over %zu:%s\n", what, t.ece(), t.total(), line.empty() ? " none" : line.c_str());
+  };
+  for (const Row& row : rows) {
+    std::printf("%s (walks %.0f s, advice refused at the drop point %zu, no free point %zu)\n", row.name.c_str(),
+                row.r.walk_s, row.r.advice_refused_at_point, row.r.advice_no_free_point);
+    reliabilityLine("steps", row.r.reliability_steps);
+    reliabilityLine("drops", row.r.reliability_drops);
   }
   // The diagnostic: each drop's prediction against the truth at its time,
   // and why robots were not connected.
@@ -361,7 +422,15 @@ int main(int argc, char** argv) {
       js << (i ? ",\n  " : "\n  ") << jsonString(rows[i].name) << ": {\"connected_fraction\": "
          << jsonNumber(r.connectedFraction()) << ", \"relays_used\": " << r.drops.size()
          << ", \"connected_fraction_per_relay\": " << jsonNumber(perRelay(r)) << ", \"robot_steps\": " << r.robot_steps
-         << ", \"connected_steps\": " << r.connected_steps << ", \"per_robot\": {";
+         << ", \"connected_steps\": " << r.connected_steps
+         << ", \"share_of_oracle\": " << jsonNumber(ofOracle(r))
+         << ", \"ece_p_connected\": " << jsonNumber(r.reliability_steps.ece())
+         << ", \"ece_p_connected_drops\": " << jsonNumber(r.reliability_drops.ece())
+         << ", \"reliability\": {\"steps\": " << reliabilityJson(r.reliability_steps)
+         << ", \"drops\": " << reliabilityJson(r.reliability_drops) << "}"
+         << ", \"walk_s\": " << jsonNumber(r.walk_s)
+         << ", \"advice_refused_at_point\": " << r.advice_refused_at_point
+         << ", \"advice_no_free_point\": " << r.advice_no_free_point << ", \"per_robot\": {";
       bool first = true;
       for (const auto& [id, n] : r.robot_steps_by_robot) {
         const auto it = r.connected_steps_by_robot.find(id);
@@ -380,6 +449,8 @@ int main(int argc, char** argv) {
            << ", \"predicted_p_connected\": " << jsonNumber(x.predicted_p_connected)
            << ", \"predicted_p_at_point\": " << jsonNumber(x.predicted_p_at_point)
            << ", \"advised_offset_m\": " << jsonNumber(x.advised_offset_m)
+           << ", \"decided_p_connected\": " << jsonNumber(x.decided_p_connected)
+           << ", \"walk_back_s\": " << jsonNumber(x.walk_back_s)
            << ", \"predicted_first_radio\": " << jsonString(x.predicted_first_radio)
            << ", \"predicted_first_hop_p_link\": " << jsonNumber(x.predicted_first_hop_p_link)
            << ", \"predicted_first_hop_rss_dbm\": " << jsonNumber(x.predicted_first_hop_rss_dbm)

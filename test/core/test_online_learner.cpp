@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <random>
 #include <thread>
 
@@ -371,6 +372,35 @@ TEST(OnlineLearner, UpdatesOffTheScheduleStandForTheDueOnes) {
   EXPECT_EQ(learner.numUnscored(), 0u);
   EXPECT_EQ(learner.totalScores().at("nn_all").n, 3000u);
   EXPECT_EQ(learner.models()->find("visibility")->uncertainty().observations(), learner.numMeasured());
+}
+
+TEST(OnlineLearner, UpdatesOffTheScheduleScorePrequentially) {
+  // The samples waiting when update() runs off the schedule are scored by
+  // the models before that update, never by models that trained on them.
+  auto l = OnlineLearner::create(LearningParams());  // period 60 s, untrained models
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  const auto a = stream(52.0, 3.0, 0.0, 1200, 21);  // 0 ... 119.9 s: the t >= 60 ones wait for the due update
+  for (const Sample& s : a) learner.addSample(s);
+  ASSERT_EQ(learner.numDue(), 1u);
+  ASSERT_GT(learner.numUnscored(), 500u);
+  const auto before = learner.models();  // the models every sample was predicted by
+  std::map<std::string, double> sum;
+  for (const Sample& s : a) {
+    for (const auto& m : before->models()) sum[m->name()] += std::fabs(s.path_loss_db - m->predict(s.features));
+  }
+  ASSERT_TRUE(learner.update().ran);
+  EXPECT_EQ(learner.numUnscored(), 0u);
+  const auto total = learner.totalScores();
+  bool trained_differs = false;
+  for (const auto& m : before->models()) {
+    ASSERT_EQ(total.at(m->name()).n, a.size()) << m->name();
+    EXPECT_NEAR(total.at(m->name()).mae_db, sum[m->name()] / double(a.size()), 1e-9) << m->name();
+    // the update changed the models (else the test shows nothing)
+    const PathLossModel* after = learner.models()->find(m->name());
+    trained_differs = trained_differs || std::fabs(after->predict(a.back().features) - m->predict(a.back().features)) > 0.1;
+  }
+  EXPECT_TRUE(trained_differs);
 }
 
 // --- LinkSampler live --------------------------------------------------------

@@ -148,6 +148,43 @@ TEST(CombineWithMeasurements, PosteriorOfPredictionAndReports) {
   EXPECT_GT(edges[0].p_link, 0.9);
 }
 
+TEST(CombineWithMeasurements, AMeasuredHopOverridesAPredictionWrongBy30Db) {
+  // predicted -60 +- 4 dBm (p_link ~ 1); the hop measures -90 dBm: the model is
+  // 30 dB wrong there. One report alone decides (averaging would give -79 dBm, "up").
+  std::vector<RadioVertex> v = {vertex("base", K::kBase), vertex("r", K::kRelay)};
+  RadioEdge e = edge(0, 1, 1.0, -60.0);
+  e.std_db = 4.0;
+  RadioGraphParams p;  // sigma_m 3 dB, threshold -85 dBm
+  for (int n : {1, 3}) {
+    std::vector<RadioEdge> edges = {e};
+    std::vector<LinkMeasurement> m;
+    for (int i = 0; i < n; ++i) m.push_back({1, 0, 99.0 - i, -90.0, 20.0});
+    combineWithMeasurements(edges, v, m, 100.0, p);
+    EXPECT_NEAR(edges[0].rss_dbm, -90.0, 1e-9) << n;
+    EXPECT_NEAR(edges[0].std_db, 3.0 / std::sqrt(double(n)), 1e-9) << n;
+    EXPECT_LT(edges[0].p_link, 0.06) << n;
+    EXPECT_TRUE(edges[0].measured);
+  }
+  // silence over the window (reports at the noise floor) corrects a prediction that said "linked"
+  {
+    std::vector<RadioEdge> edges = {e};
+    std::vector<LinkMeasurement> m;
+    for (int i = 0; i < 5; ++i) m.push_back({0, 1, 92.0 + 2 * i, -94.0, 20.0});
+    combineWithMeasurements(edges, v, m, 100.0, p);
+    EXPECT_LT(edges[0].p_link, 1e-6);
+    auto g = solveRadioGraph(v, edges, p);
+    ASSERT_TRUE(g.ok());
+    EXPECT_FALSE(g->connectivity[1].connected());  // below min_p_link: no path
+  }
+  // reports consistent with the prediction still combine with it
+  {
+    std::vector<RadioEdge> edges = {e};
+    combineWithMeasurements(edges, v, {{1, 0, 99.0, -66.0, 20.0}}, 100.0, p);  // 6 dB < 3 x 5 dB
+    const double wp = 1.0 / 16.0, wm = 1.0 / 9.0;
+    EXPECT_NEAR(edges[0].rss_dbm, (wp * -60.0 + wm * -66.0) / (wp + wm), 1e-9);
+  }
+}
+
 TEST(ConnectCell, BestFirstRadioTimesItsPath) {
   const RadioGraph g = solve({vertex("base", K::kBase), vertex("r1", K::kRelay), vertex("robot", K::kRobot)},
                              {edge(0, 1, 0.5)});

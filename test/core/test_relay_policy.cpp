@@ -407,6 +407,178 @@ TEST(RelayPolicy, TheDiagnosticFindsARelayDroppedWhereTheModelWronglyExpectsALin
   EXPECT_EQ(none->diagnostic.stranded_steps, 0u);
 }
 
+TEST(RelayPolicy, SilenceBetweenARelayAndTheBaseCorrectsAPredictionOfALink) {
+  // The wall corridor again (the base reaches nothing beyond x = 40 m, which the
+  // model does not know), two relays for the rss rule: the first at x = 42, the
+  // second at x = 96 (17 - 40 - 54 = -77 < -75 from the first). The base and
+  // the first relay have no truth row: they hear nothing of each other, and
+  // that silence overrides the model's -65 dBm between them, so the second
+  // drop is predicted not connected, as it is in truth.
+  auto pts = line(51, 2.0, "robot1");
+  std::vector<TruthLinks::Gain> g;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = i + 1; j < pts.size(); ++j) {
+      if (pts[i].id == "base" && pts[j].position_m.x() > 40.5) continue;
+      g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
+    }
+  }
+  auto truth = TruthLinks::create(pts, g);
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.policy = RelayPolicyKind::kRss;
+  p.relays_per_robot = 2;
+  const CorridorModel model;
+  auto r = runRelayPolicy(corridorMission(100.0), *truth, p, MapParams(), FeatureParams(), nullptr, &model);
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->drops.size(), 2u);
+  EXPECT_NEAR(truth->point(r->drops[1].point).position_m.x(), 96.0, 1e-9);
+  EXPECT_FALSE(r->drops[1].truth_connected);
+  EXPECT_LT(r->drops[1].predicted_p_connected, 0.05);
+  EXPECT_FALSE(r->drops[1].false_confident);
+  EXPECT_TRUE(r->drops[0].false_confident);  // the first: no report between it and the base yet
+  // every robot-step's predicted connection (the robot's own reports and
+  // silence in the node's graph) against the truth: right at both ends
+  EXPECT_EQ(r->reliability_steps.total(), r->robot_steps);
+  EXPECT_LT(r->reliability_steps.ece(), 0.05);
+  EXPECT_EQ(r->reliability_drops.total(), 2u);
+}
+
+TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {
+  const TruthLinks truth = corridor(51);  // gain -40 - d, x = 0 .. 100
+  const Mission mission = corridorMission(100.0);
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relays_per_robot = 3;
+  // rss_ladder: the first relay below -55 dBm (20 - 40 - 36.005 at x = 36), the
+  // second below -60 dBm from it (17 - 40 - 38 at x = 74), the third below -65
+  // would be at x = 118: past the end
+  p.policy = RelayPolicyKind::kRssLadder;
+  auto ladder = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(ladder.ok()) << ladder.error();
+  ASSERT_EQ(ladder->drops.size(), 2u);
+  EXPECT_NEAR(truth.point(ladder->drops[0].point).position_m.x(), 36.0, 1e-9);
+  EXPECT_NEAR(truth.point(ladder->drops[1].point).position_m.x(), 74.0, 1e-9);
+  EXPECT_EQ(ladder->drops[0].reason, "rss_ladder");
+  // marble (first drop after 20 m of route here): x = 20, then when no static
+  // radio is within 30 m: x = 52, 84; a straight corridor has no turn
+  p.policy = RelayPolicyKind::kMarble;
+  p.marble_first_m = 20.0;
+  auto marble = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(marble.ok()) << marble.error();
+  ASSERT_EQ(marble->drops.size(), 3u);
+  EXPECT_NEAR(truth.point(marble->drops[0].point).position_m.x(), 20.0, 1e-9);
+  EXPECT_NEAR(truth.point(marble->drops[1].point).position_m.x(), 52.0, 1e-9);
+  EXPECT_NEAR(truth.point(marble->drops[2].point).position_m.x(), 84.0, 1e-9);
+  EXPECT_EQ(marble->drops[0].reason, "marble_first");
+  EXPECT_EQ(marble->drops[1].reason, "marble_spacing");
+  // never within marble_base_clear_m of a base
+  p.marble_first_m = 0.0;
+  p.marble_base_clear_m = 15.0;
+  auto clear = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(clear.ok());
+  ASSERT_FALSE(clear->drops.empty());
+  EXPECT_NEAR(truth.point(clear->drops[0].point).position_m.x(), 16.0, 1e-9);
+}
+
+TEST(RelayPolicy, MarbleDropsAtATurn) {
+  // an L: 0 .. 40 m along x, then along y; a turn drop unless a static radio is within 15 m
+  std::vector<RoutePoint> pts;
+  pts.push_back({"base", {0, 0, 1.5}, "", 0.0});
+  Mission m = corridorMission(0.0);
+  m.poses["robot1"].clear();
+  for (int t = 0; t <= 70; ++t) {
+    const Eigen::Vector3d pos = t <= 40 ? Eigen::Vector3d(t, 0, 0.9) : Eigen::Vector3d(40, t - 40, 0.9);
+    m.poses["robot1"].push_back({double(t), pos});
+    if (t % 2 == 0) pts.push_back({"robot1_p" + std::to_string(t), pos, "robot1", double(t)});
+  }
+  std::vector<TruthLinks::Gain> g;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = i + 1; j < pts.size(); ++j) {
+      g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
+    }
+  }
+  auto truth = TruthLinks::create(pts, g);
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.policy = RelayPolicyKind::kMarble;
+  p.relays_per_robot = 3;
+  p.marble_first_m = 10.0;     // the first at x = 10
+  p.marble_spacing_m = 100.0;  // no spacing drop here
+  auto r = runRelayPolicy(m, *truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->drops.size(), 2u);
+  EXPECT_NEAR(truth->point(r->drops[0].point).position_m.x(), 10.0, 1e-9);
+  EXPECT_EQ(r->drops[1].reason, "marble_turn");
+  // the heading is taken every 4 m of movement: the turn shows within 4 m after the corner
+  const Eigen::Vector3d at = truth->point(r->drops[1].point).position_m;
+  EXPECT_NEAR(at.x(), 40.0, 1e-9);
+  EXPECT_GT(at.y(), 0.0);
+  EXPECT_LE(at.y(), 4.0);
+}
+
+TEST(RelayPolicy, NoRelayLandsWhereAStaticRadioStands) {
+  const TruthLinks truth = corridor(51);
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.policy = RelayPolicyKind::kDistance;
+  p.distance_m = 10.0;
+  p.min_relay_spacing_m = 100.0;  // every route point up to x = 98 is within 100 m of the base
+  auto r = runRelayPolicy(corridorMission(98.0), truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(r.ok()) << r.error();
+  EXPECT_TRUE(r->drops.empty());
+  p.min_relay_spacing_m = 25.0;  // the 10 m rule drops only where nothing stands within 25 m
+  auto spaced = runRelayPolicy(corridorMission(100.0), truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(spaced.ok());
+  ASSERT_EQ(spaced->drops.size(), 3u);
+  EXPECT_NEAR(truth.point(spaced->drops[0].point).position_m.x(), 26.0, 1e-9);
+  EXPECT_NEAR(truth.point(spaced->drops[1].point).position_m.x(), 52.0, 1e-9);
+}
+
+TEST(RelayPolicy, GoingBackCostsTheWalkAndDropsWhereItWasDecided) {
+  // The oracle on the corridor: the base (20 dBm) reaches the robot up to x = 64,
+  // a relay (17 dBm) only up to x = 60 (17 - 40 - 62.003 < -85 at x = 62). At
+  // x = 64 the robot is connected but a relay there would not be; at x = 66 it
+  // has lost the base: it walks back along its route at its own speed (1 m/s)
+  // to x = 60 (6 s, t = 66 -> 72), drops there, drives forward again (t = 72 ->
+  // 78) and resumes at x = 66, 12 s late: at the end (t = 100) it is at x = 88.
+  const TruthLinks truth = corridor(51);
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.policy = RelayPolicyKind::kOracle;
+  p.relays_per_robot = 1;
+  auto r = runRelayPolicy(corridorMission(100.0), truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_EQ(r->drops.size(), 1u);
+  const RelayDrop& d = r->drops[0];
+  EXPECT_EQ(d.reason, "oracle_back");
+  EXPECT_NEAR(truth.point(d.point).position_m.x(), 60.0, 1e-9);
+  EXPECT_DOUBLE_EQ(d.t_s, 72.0);
+  EXPECT_DOUBLE_EQ(d.walk_back_s, 6.0);
+  EXPECT_DOUBLE_EQ(r->walk_s, 12.0);
+  EXPECT_TRUE(d.truth_connected);
+  // 51 steps; the one at x = 66 (t = 66) has no link; every other is connected
+  // (the relay at 60 reaches 17 - 40 - 28 = -51 dBm at x = 88)
+  EXPECT_EQ(r->robot_steps, 51u);
+  EXPECT_EQ(r->connected_steps, 50u);
+  EXPECT_EQ(r->diagnostic.no_link_steps, 1u);
+}
+
+TEST(ReliabilityTable, BinsAndExpectedCalibrationError) {
+  ReliabilityTable t;
+  EXPECT_TRUE(std::isnan(t.ece()));
+  for (int i = 0; i < 10; ++i) t.add(0.95, i < 9);  // 90 % true at p 0.95
+  for (int i = 0; i < 10; ++i) t.add(0.05, i < 3);  // 30 % true at p 0.05
+  t.add(std::nan(""), true);                        // ignored
+  t.add(1.5, true);                                 // clamped into the top bin
+  EXPECT_EQ(t.total(), 21u);
+  EXPECT_EQ(t.n[9], 11u);
+  EXPECT_EQ(t.n[0], 10u);
+  const double top = std::fabs((10 * 0.95 + 1.0) / 11.0 - 10.0 / 11.0), bottom = std::fabs(0.05 - 0.3);
+  EXPECT_NEAR(t.ece(), (11.0 * top + 10.0 * bottom) / 21.0, 1e-12);
+}
+
 TEST(RelayPolicy, BadInputIsRefused) {
   const TruthLinks truth = corridor(5);
   RelayPolicyParams p;
@@ -423,7 +595,7 @@ TEST(RelayPolicy, BadInputIsRefused) {
   Mission no_base = corridorMission(8);
   no_base.radios.erase(no_base.radios.begin());
   EXPECT_FALSE(runRelayPolicy(no_base, truth, RelayPolicyParams(), MapParams(), FeatureParams(), nullptr).ok());
-  EXPECT_TRUE(parseRelayPolicy("rss").ok());
+  for (RelayPolicyKind k : allRelayPolicies()) EXPECT_EQ(parseRelayPolicy(toString(k)).value(), k);
   EXPECT_FALSE(parseRelayPolicy("random").ok());
 }
 
