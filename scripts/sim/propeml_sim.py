@@ -13,6 +13,14 @@ Scene families (parametric, randomised by --seed):
           (ITU "concrete" + "metal").
   cave    an irregular tube (jittered cross-sections, 3-7 m across) along a
           random walk; ITU "very_dry_ground".
+  mixed   one course whose passages change kind along the way, as the DARPA
+          SubT Final's did: from the base ~70-120 m of urban concrete corridors
+          (2.5-3 m wide, 3 m high, a bypass loop, a cross junction with two
+          dead-end stubs, one thin metal panel), opening into a limestone
+          drift (marble, 12-16 m wide, 5-6 m high, 40-80 m long, 2-4 pillars),
+          then through a doorway into a cave tube (very_dry_ground, as `cave`
+          with a flat floor, 4-7 m across) for the last ~40 % of the course
+          (routes of 260-320 m with the detours).
 
 Robots drive routes through the scene at ~1 m/s from the base station and
 drop a relay when their best RSS to every static radio falls below
@@ -274,7 +282,190 @@ def cave_scene(rng, n_robots):
     return s
 
 
-FAMILIES = {"mine": mine_scene, "urban": urban_scene, "cave": cave_scene}
+def fill_complement(lo, hi, holes, z0, z1):
+    """Boxes (z0..z1) filling the rectangle lo..hi except the union of the
+    rectangles `holes` ((x0, y0, x1, y1), the free space), by cutting it
+    into the cells of every hole edge and merging solid cells along x."""
+    xs = sorted({lo[0], hi[0]} | {min(max(v, lo[0]), hi[0]) for h in holes for v in (h[0], h[2])})
+    ys = sorted({lo[1], hi[1]} | {min(max(v, lo[1]), hi[1]) for h in holes for v in (h[1], h[3])})
+    boxes = []
+    for j in range(len(ys) - 1):
+        cy = (ys[j] + ys[j + 1]) / 2
+        run = None
+        for i in range(len(xs) - 1):
+            cx = (xs[i] + xs[i + 1]) / 2
+            free = any(h[0] < cx < h[2] and h[1] < cy < h[3] for h in holes)
+            if not free and run is None:
+                run = xs[i]
+            if (free or i == len(xs) - 2) and run is not None:
+                end = xs[i] if free else xs[i + 1]
+                boxes.append(box_mesh((run, ys[j], z0), (end, ys[j + 1], z1)))
+                run = None
+    return boxes
+
+
+def _inside(poly, p):
+    """Point in polygon (even-odd), 2-D."""
+    x, y = p
+    inside = False
+    for k in range(len(poly)):
+        (x0, y0), (x1, y1) = poly[k], poly[k - 1]
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return inside
+
+
+def mixed_scene(rng, n_robots):
+    """One course whose passages change kind along the way (as the DARPA SubT
+    Final's did): from the base an urban section (concrete corridors, a
+    bypass loop, a cross junction with two dead-end stubs, one thin metal
+    panel), opening into a limestone mine drift with pillars, narrowing
+    through a doorway into a natural cave tube for the last ~40 % of the
+    route. Everything runs along +x; the sections share walls with openings."""
+    s = SceneSpec("mixed")
+    t = 2.0
+    total = rng.uniform(255.0, 290.0)  # route length along the main course [m]
+    # --- mine section (laid out first: its length decides the urban one's)
+    mw = rng.uniform(12.0, 16.0)
+    mh = rng.uniform(5.0, 6.0)
+    n_p = int(rng.integers(2, 5))
+    gaps = rng.uniform(7.0, 10.0, size=n_p + 1)
+    plen = rng.uniform(6.0, 10.0, size=n_p)
+    pwid = rng.uniform(0.3, 0.45, size=n_p) * mw
+    mine_len = float(gaps.sum() + plen.sum())
+    mine_route_est = mine_len + 4.0 * n_p  # the detours round the pillars
+    # --- urban section: main corridor along y = 0 from the base (x = 0)
+    uw = rng.uniform(2.5, 3.0)
+    uh = 3.0
+    w2 = uw / 2
+    j1 = rng.uniform(12.0, 18.0)  # bypass loop from j1 to j2, at y = side * loop_d
+    j2 = j1 + rng.uniform(18.0, 26.0)
+    j3 = j2 + rng.uniform(10.0, 16.0)  # cross junction with two dead-end stubs
+    loop_d = rng.uniform(10.0, 13.0)
+    side = 1.0 if rng.random() < 0.5 else -1.0
+    stubs = rng.uniform(8.0, 14.0, size=2)
+    urban_len = float(np.clip(0.6 * total - mine_route_est, j3 + 12.0, 120.0))
+    x_m0 = urban_len
+    x_m1 = x_m0 + mine_len
+    holes = [(-w2, -w2, x_m0, w2),  # main corridor (open into the mine)
+             (j1 - w2, min(0.0, side * loop_d) - w2, j1 + w2, max(0.0, side * loop_d) + w2),
+             (j2 - w2, min(0.0, side * loop_d) - w2, j2 + w2, max(0.0, side * loop_d) + w2),
+             (j1 - w2, side * loop_d - w2, j2 + w2, side * loop_d + w2),
+             (j3 - w2, -stubs[0] - w2, j3 + w2, stubs[1] + w2)]
+    y_lo = min(-loop_d if side < 0 else 0.0, -stubs[0]) - w2 - t
+    y_hi = max(loop_d if side > 0 else 0.0, stubs[1]) + w2 + t
+    u_lo, u_hi = (-w2 - t, y_lo), (x_m0, y_hi)
+    for b in fill_complement(u_lo, u_hi, holes, 0.0, uh):
+        s.add("concrete", b)
+    s.add("concrete", box_mesh((u_lo[0], u_lo[1], -t), (u_hi[0], u_hi[1], 0.0)))
+    s.add("concrete", box_mesh((u_lo[0], u_lo[1], uh), (u_hi[0], u_hi[1], uh + t)))
+    panel = rng.uniform(j1 + 4.0, j2 - 4.0)  # on the main corridor, beside the loop
+    ps = 1.0 if rng.random() < 0.5 else -1.0  # from one wall to 0.2 w short of the axis
+    y0, y1 = sorted((ps * w2, ps * 0.2 * uw))
+    s.add("metal", box_mesh((panel - 0.025, y0, 0.0), (panel + 0.025, y1, uh)))
+    # --- mine drift x_m0..x_m1, |y| < mw / 2, pillars on its axis
+    m2 = mw / 2
+    s.add("marble", box_mesh((x_m0 - t, -m2 - t, -t), (x_m1 + t, m2 + t, 0.0)))  # floor
+    s.add("marble", box_mesh((x_m0 - t, -m2 - t, mh), (x_m1 + t, m2 + t, mh + t)))  # roof
+    s.add("marble", box_mesh((x_m0 - t, -m2 - t, 0.0), (x_m1 + t, -m2, mh)))
+    s.add("marble", box_mesh((x_m0 - t, m2, 0.0), (x_m1 + t, m2 + t, mh)))
+    # the wall towards the urban part, with the corridor's opening
+    s.add("marble", box_mesh((x_m0 - t, -m2, 0.0), (x_m0, -w2, mh)))
+    s.add("marble", box_mesh((x_m0 - t, w2, 0.0), (x_m0, m2, mh)))
+    s.add("marble", box_mesh((x_m0 - t, -w2, uh), (x_m0, w2, mh)))
+    pillars, x = [], x_m0 + gaps[0]
+    for k in range(n_p):
+        cy = rng.uniform(-0.5, 0.5)
+        pillars.append((x, x + plen[k], cy, pwid[k] / 2))
+        s.add("marble", box_mesh((x, cy - pwid[k] / 2, -1.0), (x + plen[k], cy + pwid[k] / 2, mh + 1.0)))
+        x += plen[k] + gaps[k + 1]
+    # --- cave tube from the far wall of the drift (x_m1..x_m1 + t, a doorway
+    # cut into it), along a random walk of 3 m steps; ring 0 sits inside the
+    # wall, so the tube's open end is sealed by it
+    cave_len = 0.4 * total
+    n_rings = int(math.ceil(cave_len / 3.0)) + 2
+    pts, heading, p = [], 0.0, np.array([x_m1 + t / 2, 0.0])
+    for k in range(n_rings):
+        pts.append(p.copy())
+        if k >= 2:  # straight through the doorway, then wandering, never back towards the mine
+            heading = float(np.clip(heading + rng.normal(0, 0.35), -1.0, 1.0))
+        p = p + 3.0 * np.array([math.cos(heading), math.sin(heading)])
+    pts = np.array(pts)
+    ring_n = 14
+    radius = rng.uniform(2.0, 3.5, size=len(pts))
+    radius = np.convolve(np.pad(radius, 2, mode="edge"), np.ones(5) / 5, mode="valid")
+    rings = []
+    for k, c in enumerate(pts):
+        d = pts[min(k + 1, len(pts) - 1)] - pts[max(k - 1, 0)]
+        d = d / (np.linalg.norm(d) + 1e-9)
+        n = np.array([-d[1], d[0]])
+        ring = []
+        for m in range(ring_n):
+            a = 2 * math.pi * m / ring_n
+            r = radius[k] * (1.0 + rng.uniform(-0.15, 0.15))
+            # as cave_scene's, lowered by 0.3 radius so the floor is flat (z = 0) across ~1.2 radius
+            z = max(0.0, radius[k] * 0.9 + r * math.sin(a) * 0.9 - 0.3 * radius[k])
+            off = r * math.cos(a)
+            ring.append([c[0] + n[0] * off, c[1] + n[1] * off, z])
+        rings.append(ring)
+    verts = np.array(rings, dtype=np.float64).reshape(-1, 3)
+    faces = []
+    for k in range(len(rings) - 1):
+        for m in range(ring_n):
+            a, b = k * ring_n + m, k * ring_n + (m + 1) % ring_n
+            c, d = a + ring_n, b + ring_n
+            faces += [[a, c, b], [b, c, d]]
+    k = len(rings) - 1  # the far end capped; the near end is the doorway
+    for m in range(1, ring_n - 1):
+        faces.append([k * ring_n, k * ring_n + m, k * ring_n + m + 1])
+    s.add("very_dry_ground", (verts, np.array(faces, dtype=np.int64)))
+    # the doorway: the largest rectangle |y| < dw, 0 < z < dh (of a few
+    # proportions) inside ring 0's cross-section (y, z), with a 10 cm margin
+    ring0 = [(v[1], v[2]) for v in rings[0]]
+    best = (0.0, 0.0, 0.0)
+    for dw in np.arange(0.6, 3.0, 0.1):
+        for dh in np.arange(1.8, 6.0, 0.1):
+            edge = [(sy * dw, z) for sy in (-1, 1) for z in np.linspace(0.05, dh, 12)] + \
+                   [(y, dh) for y in np.linspace(-dw, dw, 12)]
+            if all(_inside(ring0, (y + 0.1 * np.sign(y), z + 0.1 * (z >= dh - 1e-9))) for y, z in edge):
+                if dw * dh > best[0]:
+                    best = (dw * dh, dw, dh)
+    _, dw, dh = best
+    assert dw > 0, "no doorway fits the cave's first ring"
+    wall_top = max(mh, float(verts[:, 2].max())) + t
+    s.add("marble", box_mesh((x_m1, -m2 - t, -t), (x_m1 + t, -dw, wall_top)))
+    s.add("marble", box_mesh((x_m1, dw, -t), (x_m1 + t, m2 + t, wall_top)))
+    s.add("marble", box_mesh((x_m1, -dw, dh), (x_m1 + t, dw, wall_top)))
+    s.add("marble", box_mesh((x_m1, -dw, -t), (x_m1 + t, dw, 0.0)))
+    # --- routes: the base's dead end, the urban main corridor or the loop
+    # (robots alternate, the first one's chosen at random), round each pillar
+    # on a random side, the drift's far end, the cave's centre line
+    s.base = (0.0, 0.0, 1.5)
+    first_loop = rng.random() < 0.5
+    for r in range(n_robots):
+        wp = [(0.0, 0.0), (j1, 0.0)]
+        if (r % 2 == 0) == first_loop:
+            wp += [(j1, side * loop_d), (j2, side * loop_d)]
+        wp += [(j2, 0.0), (x_m0, 0.0)]
+        for (p0, p1, cy, hw), g0, g1 in zip(pillars, gaps[:-1], gaps[1:]):
+            sgn = 1.0 if rng.random() < 0.5 else -1.0
+            ys = (cy + sgn * (hw + m2)) / 2  # the middle of the passage beside the pillar
+            wp += [(p0 - g0 / 2, 0.0), (p0, ys), (p1, ys), (p1 + g1 / 2, 0.0)]
+        wp += [(float(q[0]), float(q[1])) for q in pts[:-1]]
+        dedup = [wp[0]]
+        for q in wp[1:]:
+            if math.hypot(q[0] - dedup[-1][0], q[1] - dedup[-1][1]) > 1e-6:
+                dedup.append(q)
+        s.routes.append(dedup)
+    s.description = ("mixed course: urban concrete corridors %.1f m wide, 3 m high, %.0f m (a bypass loop "
+                     "%.0f m off the main corridor, a cross junction, one metal panel), a limestone drift "
+                     "%.0f m long, %.1f m wide, %.1f m high with %d pillars, a cave tube %.0f m long, "
+                     "4-7 m across, entered by a %.1f x %.1f m doorway"
+                     % (uw, urban_len, loop_d, mine_len, mw, mh, n_p, 3.0 * (n_rings - 1), 2 * dw, dh))
+    return s
+
+
+FAMILIES = {"mine": mine_scene, "urban": urban_scene, "cave": cave_scene, "mixed": mixed_scene}
 
 
 # ----------------------------------------------------------------------------
@@ -351,7 +542,9 @@ def path_gains_db(scene, solver, radios, args):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, help="mission directory to write")
-    ap.add_argument("--family", choices=sorted(FAMILIES), default="mine")
+    ap.add_argument("--family", choices=sorted(FAMILIES), default="mine",
+                    help="scene family: mine (room and pillar), urban (corridor grid), cave (tube), "
+                         "mixed (urban corridors, then a mine drift, then a cave tube along one course)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--name", default=None)
     ap.add_argument("--quick", action="store_true",
