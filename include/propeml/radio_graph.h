@@ -101,6 +101,22 @@ void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<Ra
                              const std::vector<LinkMeasurement>& measurements, double now_s,
                              const RadioGraphParams& params);
 
+/// Silence as evidence: `measurements` plus, for every pair with a static end
+/// (base or relay) whose two ends are on the air but that was not heard, one
+/// report at `noise_floor_dbm` (transmitter: the first vertex of the pair,
+/// at its power). Static radios are always on the air (every radio reports
+/// what it hears, as in propeml-mission/1: a base that reports nothing hears
+/// nothing); a robot is when it sent or received a report newer than now_s -
+/// window_s. A static pair is silent with no report between them in the
+/// window (the report: at now_s); a pair with a robot end, with none within
+/// kMovingPairWindow_s of the robot's newest report (the robot moved: the
+/// report is at that newest time, so it is the pair's newest). A relay that hears the robot but not the base thus counts as
+/// evidence against the predicted relay-base link (combineWithMeasurements).
+/// Robot-robot pairs get none (robots do not relay).
+std::vector<LinkMeasurement> withSilence(const std::vector<RadioVertex>& vertices,
+                                         std::vector<LinkMeasurement> measurements, double now_s, double window_s,
+                                         double noise_floor_dbm);
+
 /// A vertex's best path to a base.
 struct Connectivity {
   double p_connected = 0.0;     ///< product of p_link over the path (1 for a base)

@@ -34,11 +34,10 @@
 ///   report is a function of (seed, transmitter's point, receiver's point,
 ///   step), not of a shared random stream, so every policy hears the same
 ///   noise on the same link at the same time whatever it dropped.
-/// - Reports, and a report at the noise floor for each pair with a static
-///   end that heard nothing in either direction (a mesh radio knows its
-///   neighbours), go into the radio graph for measurement_window_s
-///   (combineWithMeasurements: a measured hop overrides a prediction it
-///   contradicts). With a learner, the reports featurised on the map as it
+/// - Reports go into the radio graph for measurement_window_s, with a
+///   report at the noise floor for each silent pair with a static end
+///   (withSilence, as the node does; combineWithMeasurements: a measured
+///   hop overrides a prediction it contradicts). With a learner, the reports featurised on the map as it
 ///   is then feed OnlineLearner::addSample, plus a noise-floor sample for a
 ///   pair silent for augment_silence_s; when addSample says an update is
 ///   due, updateDue() runs (the node's schedule, learning/update_period_s).

@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
+#include <set>
 #include <functional>
 #include <queue>
 #include <tuple>
@@ -90,6 +92,38 @@ void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<Ra
     e.n_measurements = it->second.second;
     e.p_link = linkUpProbability(e.rss_dbm, e.std_db, params.connectivity_threshold_dbm);
   }
+}
+
+std::vector<LinkMeasurement> withSilence(const std::vector<RadioVertex>& vertices,
+                                         std::vector<LinkMeasurement> measurements, double now_s, double window_s,
+                                         double noise_floor_dbm) {
+  const std::size_t n = vertices.size();
+  const double none = -std::numeric_limits<double>::infinity();
+  auto robot = [&](std::size_t i) { return vertices[i].kind == RadioVertexKind::kRobot; };
+  std::vector<double> newest(n, none);  // a vertex's newest report in the window
+  std::map<std::pair<std::size_t, std::size_t>, double> pair_newest;
+  for (const LinkMeasurement& m : measurements) {
+    if (m.a >= n || m.b >= n || m.a == m.b || !std::isfinite(m.t_s)) continue;
+    if (m.t_s < now_s - window_s || m.t_s > now_s + 1e-9) continue;
+    newest[m.a] = std::max(newest[m.a], m.t_s);
+    newest[m.b] = std::max(newest[m.b], m.t_s);
+    auto it = pair_newest.emplace(std::make_pair(std::min(m.a, m.b), std::max(m.a, m.b)), m.t_s).first;
+    it->second = std::max(it->second, m.t_s);
+  }
+  for (std::size_t a = 0; a < n; ++a) {
+    for (std::size_t b = a + 1; b < n; ++b) {
+      if (robot(a) && robot(b)) continue;
+      const std::size_t r = robot(a) ? a : robot(b) ? b : n;  // the robot end, if any
+      if (r < n && newest[r] == none) continue;               // a robot not on the air
+      const auto it = pair_newest.find({a, b});
+      // a robot's pair is silent when it was not heard at the robot's latest
+      // reports (the robot moved since); a static pair, over the window
+      const double at = r < n ? newest[r] : now_s;
+      if (it != pair_newest.end() && (r == n || it->second >= at - kMovingPairWindow_s)) continue;
+      measurements.push_back({a, b, at, noise_floor_dbm, vertices[a].tx_power_dbm});
+    }
+  }
+  return measurements;
 }
 
 int RadioGraph::find(const std::string& id) const {

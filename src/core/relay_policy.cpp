@@ -815,11 +815,8 @@ void RelaySimulation::hearReports(double t, std::size_t step) {
       }
       const Node* robot_end = nodes[i].robot ? &nodes[i] : nodes[j].robot ? &nodes[j] : nullptr;
       const Node* static_end = nodes[i].is_static ? &nodes[i] : nodes[j].is_static ? &nodes[j] : nullptr;
-      if (!heard && static_end) {
-        // a pair with a static end that heard nothing: a report at the noise floor
-        reports_.push_back({*nodes[i].id, *nodes[j].id, t, p_.noise_floor_dbm, nodes[i].power});
-        if (robot_end) ++robot_end->robot->heard_at[robot_end->point][*static_end->id].silent;
-      }
+      // (a silent pair's report at the noise floor: withSilence, in radioGraph)
+      if (!heard && static_end && robot_end) ++robot_end->robot->heard_at[robot_end->point][*static_end->id].silent;
       if (heard) {
         last_heard_[pair_key] = t;
       } else if (learner_ && p_.augment_silence_s > 0 && t - last_heard_[pair_key] >= p_.augment_silence_s) {
@@ -855,7 +852,8 @@ Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, dou
     if (a == index.end() || b == index.end()) continue;
     meas.push_back({a->second, b->second, r.t_s, r.rss_dbm, r.tx_power_dbm});
   }
-  // the node's code (~connectivity, the signal-map worker)
+  // the node's code (the signal-map worker: silence, then the graph)
+  meas = withSilence(vertices, std::move(meas), t, rgp_.measurement_window_s, p_.noise_floor_dbm);
   return predictRadioGraph(map_, extractor_, model, std::move(vertices), meas, t, rgp_);
 }
 

@@ -101,6 +101,9 @@ void SignalMapWorker::refresh() {
       if (a == index.end() || b == index.end()) continue;
       measured.push_back({a->second, b->second, r.t_s, r.rss_dbm, vertices[a->second].tx_power_dbm});
     }
+    // silence between radios on the air is a report at the noise floor (the relay simulation does the same)
+    measured = withSilence(vertices, std::move(measured), now, ctx_.params.radio_graph.measurement_window_s,
+                           ctx_.params.noise_floor_dbm);
     auto g = predictRadioGraph(ctx_.map, ctx_.extractor, *model, vertices, measured, now, ctx_.params.radio_graph);
     if (g) {
       graph = std::move(g.value());

@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
+#include <set>
 
 #include "propeml/radio_graph.h"
 
@@ -183,6 +185,30 @@ TEST(CombineWithMeasurements, AMeasuredHopOverridesAPredictionWrongBy30Db) {
     const double wp = 1.0 / 16.0, wm = 1.0 / 9.0;
     EXPECT_NEAR(edges[0].rss_dbm, (wp * -60.0 + wm * -66.0) / (wp + wm), 1e-9);
   }
+}
+
+TEST(WithSilence, SilentPairsOnTheAirGetANoiseFloorReport) {
+  // base, relay r, robots a (reporting) and b (no report in the window)
+  std::vector<RadioVertex> v = {vertex("base", K::kBase), vertex("r", K::kRelay), vertex("a", K::kRobot),
+                                vertex("b", K::kRobot)};
+  v[1].tx_power_dbm = 17.0;
+  std::vector<LinkMeasurement> m = {{1, 2, 99.0, -70.0, 17.0},   // r -> a heard at a's newest report
+                                    {0, 2, 95.0, -80.0, 20.0},   // base -> a heard 4 s before: a moved since
+                                    {0, 3, 50.0, -60.0, 20.0}};  // base -> b, too old
+  const auto out = withSilence(v, m, 100.0, 10.0, -94.0);
+  // silent pairs on the air: base-r (at now), base-a (at a's newest report); not r-a (heard),
+  // not a-b (robots), not b's (b is not on the air)
+  ASSERT_EQ(out.size(), m.size() + 2);
+  std::map<std::pair<int, int>, double> added;
+  for (std::size_t i = m.size(); i < out.size(); ++i) {
+    EXPECT_DOUBLE_EQ(out[i].rss_dbm, -94.0);
+    EXPECT_DOUBLE_EQ(out[i].tx_power_dbm, v[out[i].a].tx_power_dbm);
+    added[std::make_pair(int(out[i].a), int(out[i].b))] = out[i].t_s;
+  }
+  ASSERT_TRUE(added.count(std::make_pair(0, 1)));
+  ASSERT_TRUE(added.count(std::make_pair(0, 2)));
+  EXPECT_DOUBLE_EQ(added[std::make_pair(0, 1)], 100.0);
+  EXPECT_DOUBLE_EQ(added[std::make_pair(0, 2)], 99.0);
 }
 
 TEST(ConnectCell, BestFirstRadioTimesItsPath) {
