@@ -71,7 +71,9 @@
 ///   marble_junction_clear_m, at a turn (>= marble_turn_move_m moved and >=
 ///   marble_turn_deg of heading change since the last heading taken) unless
 ///   one is within marble_turn_clear_m;
-/// - kPropeml: every advice_period_s, the node's advice: the radio graph
+/// - kPropeml: every advice_period_s, the node's advice for the robot's goal
+///   (its route advice_lookahead_s ahead: the autonomy's planned path, what
+///   a team passes to ~suggest_relay as goals): the radio graph
 ///   (predictRadioGraph with the recent reports and silence), the
 ///   connectivity map over signal-map cells (computeConnectivityMap, coarse:
 ///   cells.resolution_m, at most cells.max_cells) and adviseRelay with the
@@ -277,6 +279,11 @@ struct RelayPolicyParams {
   double rss_drop_dbm = -75.0;
   /// propeml: advice every this much mission time [s], [0.1, 3600].
   double advice_period_s = 10.0;
+  /// propeml: the robot's goal for the advice (~suggest_relay's goals): where
+  /// its own route has it this much later [s] (its planned path; the cells
+  /// within advice.goal_radius_m of it are what should stay connected); 0:
+  /// no goal, every explored cell not connected is a target. [0, 3600].
+  double advice_lookahead_s = 20.0;
   /// propeml: the advice's settings.
   RelayAdviceParams advice;
   /// propeml and the junction test: the signal-map cells (coarse by

@@ -57,6 +57,8 @@ const ParamTable<RelayPolicyParams>& paramTable<RelayPolicyParams>() {
        "distance: least path before a junction drop", ""},
       {"junction_period_s", &P::junction_period_s, R::closed(0.1, 3600.0), "s", "distance: junction cells refresh", ""},
       {"rss_drop_dbm", &P::rss_drop_dbm, R::closed(-200.0, 50.0), "dBm", "rss: drop below this from every radio", ""},
+      {"advice_lookahead_s", &P::advice_lookahead_s, R::closed(0.0, 3600.0), "s",
+       "propeml: the goal is the robot's route this far ahead", ""},
       {"advice_period_s", &P::advice_period_s, R::closed(0.1, 3600.0), "s", "propeml: advice period", ""},
       {"ladder_start_dbm", &P::ladder_start_dbm, R::closed(-200.0, 50.0), "dBm", "rss_ladder: first step", ""},
       {"ladder_step_db", &P::ladder_step_db, R::closed(0.0, 100.0), "dB", "rss_ladder: step down per relay", ""},
@@ -1069,7 +1071,13 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
       if (c) droppable[c.value()] = true;
     }
     const LinkProbabilityFn p_link = modelLinkProbability(map_, extractor_, shared_model, p_.relay_tx_power_dbm, thr);
-    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, {}, p_link, p_.advice, &droppable);
+    std::vector<Eigen::Vector3d> goals;
+    if (p_.advice_lookahead_s > 0) {
+      const RadioPosition ahead = tracks_.at(rb.id, rb.route_t + p_.advice_lookahead_s);
+      if (!ahead.known()) continue;  // the end of its route: nothing ahead to keep connected
+      goals.push_back(ahead.position);
+    }
+    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, p_.advice, &droppable);
     if (!adv) {
       ++res_.advice_errors;
       continue;

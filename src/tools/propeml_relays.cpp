@@ -183,6 +183,10 @@ Options parse(int argc, char** argv) {
   app.add_option("--advice-period-s", o.params.advice_period_s, "propeml: advice period of mission time")
       ->type_name("S")
       ->check(propeml::cli::finite());
+  app.add_option("--advice-lookahead-s", o.params.advice_lookahead_s,
+                 "propeml: the advice's goal is the robot's route this far ahead (0: no goal)")
+      ->type_name("S")
+      ->check(propeml::cli::finite());
   app.add_option("--update-period-s", o.update_period_s, "propeml: the learner's update period (learning/update_period_s)")
       ->type_name("S")
       ->check(propeml::cli::finite());
