@@ -6,6 +6,7 @@
 /// distribution (predictDistribution: mean and standard deviation, from the
 /// model's ResidualScale, prediction.h).
 
+#include <algorithm>
 #include <limits>
 #include <map>
 #include <memory>
@@ -58,8 +59,16 @@ class PathLossModel {
   /// (false: the guard kept it). A failed update leaves the model as it was.
   virtual Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all,
                                 int epochs) = 0;
-  /// Predicted path loss [dB]; finite for any finite features.
-  virtual double predict(const LinkFeatureSet& f) const = 0;
+  /// Predicted path loss [dB]: max(pathLossLowerBoundDb(f, uncertainty().params()),
+  /// predictUnbounded(f)), so never below free space minus
+  /// UncertaintyParams::max_waveguide_gain_db; finite for any finite features.
+  /// Virtual only so that a test double may replace the whole prediction;
+  /// the models implement predictUnbounded.
+  virtual double predict(const LinkFeatureSet& f) const {
+    return std::max(lowerBoundDb(f), predictUnbounded(f));
+  }
+  /// The physical lower bound of predict() for this link [dB].
+  double lowerBoundDb(const LinkFeatureSet& f) const { return pathLossLowerBoundDb(f, uncertainty_.params()); }
 
   /// The predictive distribution of the path loss: mean predict(f), std
   /// uncertainty().stdDb(f) (finite, >= UncertaintyParams::min_std_db).
@@ -96,6 +105,12 @@ class PathLossModel {
  protected:
   /// The fit of the mean (fit() then calibrates the std).
   virtual Expected<void> fitMean(const std::vector<Example>& examples) = 0;
+  /// The model's own mean [dB], before the lower bound (finite for finite
+  /// features). The default, for a subclass that replaces predict()
+  /// instead: free space.
+  virtual double predictUnbounded(const LinkFeatureSet& f) const {
+    return freeSpacePathLossDb(f.distance_m, uncertainty_.params().carrier_frequency_hz);
+  }
   ResidualScale uncertainty_;
 };
 

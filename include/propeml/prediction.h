@@ -1,22 +1,30 @@
 #pragma once
 /// @file prediction.h
 /// The predictive distribution of a link's path loss, and the residual-scale
-/// model that gives every PathLossModel its standard deviation.
+/// model that gives every PathLossModel its standard deviation, and the
+/// physical lower bound of the path loss every model's mean respects.
 ///
 /// A prediction is Gaussian in dB: PL ~ N(mean_db, std_db^2), so the RSS is
-/// N(tx_power_dbm - mean_db, std_db^2). std_db = sigma_bin(f) * exp(g +
-/// b_bin(f)):
+/// N(tx_power_dbm - mean_db, std_db^2). The mean is at least
+/// pathLossLowerBoundDb (free space minus a bounded waveguide gain). std_db^2
+/// = (sigma_bin(f) * exp(g + b_bin(f)))^2 + u(f)^2, u(f) = min(
+/// unknown_std_db_per_m * (unknown + maybe length of the line of sight),
+/// max_unknown_std_db): the ignorance of space no LiDAR has seen, outside
+/// the online factor exp(g + b):
 ///  - sigma_bin: learned offline from the model's training residuals, per
 ///    bin of (line-of-sight class: strictly visible / strictly not visible /
 ///    neither) x (distance band: < 10, 10-30, 30-100, >= 100 m), as the 90 %
-///    quantile of |residual| / 1.645 (a bin with few examples is shrunk to
+///    quantile of sqrt(residual^2 - (1.645 u)^2) / 1.645 (the smallest scale
+///    whose whole std covers 90 % of the bin's training residuals; |residual|
+///    / 1.645 without unknown space; a bin with few examples is shrunk to
 ///    the global value);
 ///  - g, b_bin: online log-scale corrections by adaptive conformal inference
 ///    (Gibbs & Candes 2021) on the central 90 % interval: after each measured
 ///    sample, g += gamma_global (miss - 0.1) and b_bin += gamma_bin (miss -
-///    0.1), miss = 1 if the residual fell outside mean +- 1.645 std. The
-///    long-run miss rate goes to 10 % whatever the drift, globally and per
-///    bin;
+///    0.1), miss = 1 if the residual fell outside mean +- 1.645 std (the
+///    whole std, u included). The long-run miss rate goes to 10 % whatever
+///    the drift, globally and per bin, as long as the factor can reach it
+///    (u alone may over-cover a link through much unknown space);
 ///  - the link probability P(RSS >= threshold) = Phi(a z + c), z = (tx -
 ///    threshold - mean) / std, with (a, c) = (1, 0) (the Gaussian) corrected
 ///    online from every sample, measured or noise floor (a lost link), by a
@@ -60,7 +68,8 @@ struct Prediction {
   double linkProbability(double tx_power_dbm, double threshold_dbm) const;
 };
 
-/// Settings of the residual-scale model (one set for every model).
+/// Settings of the residual-scale model and of the path-loss lower bound
+/// (one set for every model).
 struct UncertaintyParams {
   /// Std of an untrained model, or of one loaded from a file written before
   /// the distribution existed (propeml-model/1) [dB], (0, 100].
@@ -81,8 +90,32 @@ struct UncertaintyParams {
   double link_threshold_dbm = -85.0;
   /// Step of that recalibration per sample, [0, 1]; 0: the Gaussian's probability.
   double link_step = 0.03;
+  /// The lower bound of every predicted path loss is free space minus this
+  /// [dB], [0, 100]: the most a tunnel (waveguide, multipath) can give over
+  /// free space. 10 dB: tunnel measurements at 2.4 GHz find path-loss
+  /// exponents down to ~1.5-1.8 in the far zone, i.e. 2-5 dB per decade
+  /// below free space; over the decade or two (10-200 m) of the links here
+  /// that is 2-10 dB, plus a few dB of constructive multipath.
+  double max_waveguide_gain_db = 10.0;
+  /// Std [dB] added (in quadrature, outside the online factor) per metre of
+  /// the line of sight in unknown or maybe-occupied voxels, [0, 100]; 0: none.
+  double unknown_std_db_per_m = 0.5;
+  /// That added std is at most this [dB], [0, 100].
+  double max_unknown_std_db = 20.0;
+  /// The carrier frequency of the bound [Hz], (1e6, 1e12). Not a key of its
+  /// own: whoever builds the models sets it to features.carrier_frequency_hz
+  /// (the node, propeml_eval: the mission's).
+  double carrier_frequency_hz = 2.4e9;
   void validate() const;  ///< throws ParamError (`uncertainty.<field>`)
 };
+
+/// Free-space path loss 20 log10(4 pi d f / c) [dB] (negative below d =
+/// lambda / (4 pi)).
+double freeSpacePathLossDb(double distance_m, double frequency_hz);
+/// The physical lower bound of the path loss of a link [dB]: free space at
+/// its distance minus p.max_waveguide_gain_db, at least 0 (a passive
+/// channel); finite for any input (a non-finite distance: 0).
+double pathLossLowerBoundDb(const LinkFeatureSet& f, const UncertaintyParams& p);
 
 /// One residual of a model: features of the link and measured - predicted path loss [dB].
 struct Residual {
@@ -111,7 +144,8 @@ class ResidualScale {
   static int bin(const LinkFeatureSet& f);
 
   /// Learns sigma_bin from offline residuals (the model's training
-  /// residuals of measured examples) and resets the online corrections.
+  /// residuals of measured examples; the unknown-space part of each is
+  /// taken out, see the file comment) and resets the online corrections.
   /// Fewer than 10 residuals: the prior. Non-finite residuals are skipped.
   void fitOffline(const std::vector<Residual>& residuals);
   /// One online step of adaptive conformal inference with a prequential
@@ -127,8 +161,14 @@ class ResidualScale {
   double linkSlope() const { return link_a_; }
   double linkOffset() const { return link_c_; }
 
-  /// The predictive std [dB] of a link (>= min_std_db, finite).
+  /// The predictive std [dB] of a link (>= min_std_db, finite):
+  /// sqrt(scaledStdDb^2 + unknownStdDb^2).
   double stdDb(const LinkFeatureSet& f) const;
+  /// The learned part: sigma_bin * exp(g + b_bin) [dB] (>= min_std_db, finite).
+  double scaledStdDb(const LinkFeatureSet& f) const;
+  /// The part for unseen space: min(unknown_std_db_per_m * (unknown_length_m
+  /// + maybe_length_m), max_unknown_std_db) [dB] (finite, >= 0).
+  double unknownStdDb(const LinkFeatureSet& f) const;
   /// RMS of the offline residuals [dB] (the constant-std reference; the
   /// prior before fitOffline).
   double constantStdDb() const { return constant_std_db_; }

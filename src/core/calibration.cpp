@@ -9,6 +9,7 @@
 
 #include "propeml/expected.h"
 #include "propeml/prediction.h"
+#include "propeml/radio.h"
 
 namespace propeml {
 
@@ -55,6 +56,22 @@ void UncertaintyParams::validate() const {
   if (!(link_threshold_dbm >= -200 && link_threshold_dbm <= 50)) {
     throw paramError("uncertainty.link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
   }
+  // not a key either: features.carrier_frequency_hz, set by whoever builds the models
+  if (!(carrier_frequency_hz > 1e6 && carrier_frequency_hz < 1e12)) {
+    throw paramError("uncertainty.carrier_frequency_hz", carrier_frequency_hz, "must be in (1e6, 1e12) Hz");
+  }
+}
+
+double freeSpacePathLossDb(double distance_m, double frequency_hz) {
+  constexpr double kPi = 3.14159265358979323846;
+  return 20.0 * std::log10(4.0 * kPi * distance_m * frequency_hz / kSpeedOfLight);
+}
+
+double pathLossLowerBoundDb(const LinkFeatureSet& f, const UncertaintyParams& p) {
+  const double d = f.distance_m;
+  if (!(d > 0) || !std::isfinite(d)) return 0.0;
+  const double b = freeSpacePathLossDb(d, p.carrier_frequency_hz) - p.max_waveguide_gain_db;
+  return std::isfinite(b) ? std::max(0.0, b) : 0.0;
 }
 
 ResidualScale::ResidualScale(const UncertaintyParams& p) : params_(p) {
@@ -86,9 +103,14 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
   double sum_sq = 0;
   for (const Residual& r : residuals) {
     if (!std::isfinite(r.residual_db)) continue;
-    const double a = std::fabs(r.residual_db);
-    abs_by_bin[std::size_t(bin(r.features))].push_back(a);
-    all.push_back(a);
+    // |r| <= z90 sqrt(s^2 + u^2) <=> s >= sqrt(r^2 - (z90 u)^2) / z90: the
+    // learned scale this residual needs beside the unknown-space part u, so
+    // that the whole std (stdDb) covers 90 % of the training residuals and
+    // the widening is not counted twice. With no unknown space: |r|.
+    const double a = std::fabs(r.residual_db), zu = kZ90 * unknownStdDb(r.features);
+    const double need = std::sqrt(std::max(0.0, a * a - zu * zu));
+    abs_by_bin[std::size_t(bin(r.features))].push_back(need);
+    all.push_back(need);
     sum_sq += a * a;
   }
   global_log_ = 0.0;
@@ -102,8 +124,9 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
     sigma_db_ = filled(params_.prior_std_db);
     return;
   }
-  // the scale whose central 90 % interval holds 90 % of the residuals (split
-  // conformal per bin, a Gaussian shape between the levels)
+  // the scale whose central 90 % interval (with the unknown-space part)
+  // holds 90 % of the residuals (split conformal per bin, a Gaussian shape
+  // between the levels)
   auto q90Scale = [](std::vector<double>& v) {
     const std::size_t k = std::min(v.size() - 1, std::size_t(std::ceil(0.9 * double(v.size()))) - 1);
     std::nth_element(v.begin(), v.begin() + long(k), v.end());
@@ -141,10 +164,27 @@ void ResidualScale::observeLink(double z, bool linked) {
   link_c_ = std::clamp(link_c_ - params_.link_step * g, -10.0, 10.0);
 }
 
-double ResidualScale::stdDb(const LinkFeatureSet& f) const {
+double ResidualScale::scaledStdDb(const LinkFeatureSet& f) const {
   const std::size_t b = std::size_t(bin(f));
   const double s = sigma_db_[b] * std::exp(global_log_ + bin_log_[b]);
   return std::isfinite(s) ? std::max(params_.min_std_db, s) : params_.prior_std_db;
+}
+
+double ResidualScale::unknownStdDb(const LinkFeatureSet& f) const {
+  const double k = params_.unknown_std_db_per_m, cap = params_.max_unknown_std_db;
+  if (!(k > 0) || !(cap > 0)) return 0.0;
+  const double len = f.unknown_length_m + f.maybe_length_m;
+  if (!std::isfinite(len)) return cap;  // no finite length: as unknown as it gets
+  return std::clamp(k * len, 0.0, cap);
+}
+
+double ResidualScale::stdDb(const LinkFeatureSet& f) const {
+  // In quadrature with the learned part and outside its online factor: the
+  // ignorance of unseen space is not the model's residual scale, so a drift
+  // of that scale (the ACI's g, b) neither shrinks nor multiplies it. The
+  // ACI still sees the whole std (observe), so it calibrates the sum.
+  const double s = scaledStdDb(f), u = unknownStdDb(f);
+  return std::sqrt(s * s + u * u);
 }
 
 void ResidualScale::write(std::ostream& out) const {

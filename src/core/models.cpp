@@ -169,7 +169,7 @@ class ConventionalModel : public PathLossModel {
     return true;
   }
 
-  double predict(const LinkFeatureSet& f) const override {
+  double predictUnbounded(const LinkFeatureSet& f) const override {
     const LinearFit& fit = fits_[spec_.which ? spec_.which(f) : 0];
     double pl = fit.theta[0] + fit.theta[1] * tenLogD(f);
     if (!spec_.third_name.empty()) pl += fit.theta[2] * spec_.third(f);
@@ -352,7 +352,7 @@ class MlpModel : public PathLossModel {
     return r->accepted;
   }
 
-  double predict(const LinkFeatureSet& f) const override {
+  double predictUnbounded(const LinkFeatureSet& f) const override {
     if (!mlp_.trained()) return 40.0 + 20.0 * f.log10_distance;  // untrained: free-space-like prior
     const std::vector<double> in = mlpInputs(name_, f);
     const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(in.data(), Eigen::Index(in.size()));

@@ -249,7 +249,9 @@ const ParamTable<TopViewParams>& paramTable<TopViewParams>() {
 template <>
 const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
   // link_threshold_dbm is no key of its own: the node sets it to
-  // signal_map.connectivity_threshold_dbm, propeml_eval to --link-threshold-dbm.
+  // signal_map.connectivity_threshold_dbm, propeml_eval to --link-threshold-dbm;
+  // nor is carrier_frequency_hz (features.carrier_frequency_hz; propeml_eval:
+  // the training mission's).
   using P = UncertaintyParams;
   static const ParamTable<P> t = {
       {"prior_std_db", &P::prior_std_db, R::leftOpen(0.0, 100.0), "dB",
@@ -269,6 +271,13 @@ const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
        "Online recalibration of p_link at signal_map/connectivity_threshold_dbm, step per sample; 0: the Gaussian's "
        "probability",
        ""},
+      {"max_waveguide_gain_db", &P::max_waveguide_gain_db, R::closed(0.0, 100.0), "dB",
+       "No model predicts a path loss below free space (features.carrier_frequency_hz) minus this: the most a tunnel "
+       "gives over free space (path-loss exponents down to ~1.5-1.8 at 2.4 GHz)",
+       ""},
+      {"unknown_std_db_per_m", &P::unknown_std_db_per_m, R::closed(0.0, 100.0), "dB/m",
+       "Std added in quadrature per metre of the line of sight in unknown or maybe-occupied voxels; 0: none", ""},
+      {"max_unknown_std_db", &P::max_unknown_std_db, R::closed(0.0, 100.0), "dB", "... at most this", ""},
   };
   return t;
 }

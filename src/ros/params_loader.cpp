@@ -256,6 +256,8 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   root.finish();
   // p_link is recalibrated online at the threshold the signal map uses
   n.learning.uncertainty.link_threshold_dbm = n.signal_map.connectivity_threshold_dbm;
+  // the models' path-loss lower bound is free space at the features' carrier
+  n.learning.uncertainty.carrier_frequency_hz = n.features.carrier_frequency_hz;
   // the radio graph links at the same threshold; paths move between the signal map's cells
   n.radio_graph.connectivity_threshold_dbm = n.signal_map.connectivity_threshold_dbm;
   n.planning.resolution_m = n.signal_map.resolution_m;

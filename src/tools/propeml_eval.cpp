@@ -161,6 +161,16 @@ Options parse(int argc, char** argv) {
   app.add_option("--link-step", o.params.uncertainty.link_step,
                  "uncertainty.link_step: online step of the link-probability recalibration (0: the Gaussian's)")
       ->type_name("S");
+  app.add_option("--max-waveguide-gain-db", o.params.uncertainty.max_waveguide_gain_db,
+                 "uncertainty.max_waveguide_gain_db: no path loss predicted below free space minus this [dB]")
+      ->type_name("DB");
+  app.add_option("--unknown-std-db-per-m", o.params.uncertainty.unknown_std_db_per_m,
+                 "uncertainty.unknown_std_db_per_m: std added per metre of unknown or maybe-occupied line of sight "
+                 "(0: none)")
+      ->type_name("K");
+  app.add_option("--max-unknown-std-db", o.params.uncertainty.max_unknown_std_db,
+                 "uncertainty.max_unknown_std_db: that added std is at most this [dB]")
+      ->type_name("DB");
   app.add_option("--train-epochs", o.params.mlp.max_epochs, "mlp.max_epochs: most epochs of the offline MLP training")
       ->type_name("N");
   app.add_option("--patience", o.params.mlp.patience, "mlp.patience: epochs without validation gain before stopping")
@@ -186,6 +196,7 @@ Options parse(int argc, char** argv) {
 
 struct MissionData {
   std::string name;
+  double carrier_frequency_hz = 0.0;
   std::vector<propeml::Sample> samples;
   /// The map's visibility classes against the true line of sight, per pair kind.
   std::map<std::string, propeml::VisibilityAgreement> visibility;
@@ -206,7 +217,7 @@ MissionData replay(const std::string& dir, bool augment, const propeml::MapParam
   rp.feature_threads = threads;
   propeml::MissionReplay r(mission.value(), map_params, fp, rp);
   propeml::ReplayStats st;
-  MissionData d{mission->name, r.runAll(&st), {}};
+  MissionData d{mission->name, mission->carrier_frequency_hz, r.runAll(&st), {}};
   d.visibility = propeml::visibilityAgreement(d.samples, mission.value());
   std::fprintf(stderr,
                "[eval] %s: %zu samples (%zu measured, %zu augmented) in %.1f s (%zu scans, %zu points: reading PCDs "
@@ -358,7 +369,7 @@ std::string jsonString(const std::string& s) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const Options opt = parse(argc, argv);
+  Options opt = parse(argc, argv);
   const auto t_start = Clock::now();
   double t_replay = 0, t_train = 0, t_online = 0;
 
@@ -369,6 +380,14 @@ int main(int argc, char** argv) {
     evals.push_back(replay(e, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads));
   }
   t_replay = std::chrono::duration<double>(Clock::now() - t0).count();
+  // the models' lower bound: free space at the training mission's carrier
+  opt.params.uncertainty.carrier_frequency_hz = train.carrier_frequency_hz;
+  for (const auto& e : evals) {
+    if (e.carrier_frequency_hz != train.carrier_frequency_hz) {
+      std::fprintf(stderr, "[eval] warning: %s is at %g Hz, the models' lower bound at %g Hz (%s)\n", e.name.c_str(),
+                   e.carrier_frequency_hz, train.carrier_frequency_hz, train.name.c_str());
+    }
+  }
   if (train.samples.size() < 10) fail(train.name + ": only " + std::to_string(train.samples.size()) + " samples");
 
   // --- holdout split: random, or in time (--split-s)

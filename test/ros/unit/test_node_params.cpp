@@ -163,6 +163,10 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.learning.uncertainty.max_log_scale, want.learning.uncertainty.max_log_scale);
   EXPECT_EQ(got.learning.uncertainty.link_step, want.learning.uncertainty.link_step);
   EXPECT_EQ(got.learning.uncertainty.link_threshold_dbm, want.learning.uncertainty.link_threshold_dbm);
+  EXPECT_EQ(got.learning.uncertainty.max_waveguide_gain_db, want.learning.uncertainty.max_waveguide_gain_db);
+  EXPECT_EQ(got.learning.uncertainty.unknown_std_db_per_m, want.learning.uncertainty.unknown_std_db_per_m);
+  EXPECT_EQ(got.learning.uncertainty.max_unknown_std_db, want.learning.uncertainty.max_unknown_std_db);
+  EXPECT_EQ(got.learning.uncertainty.carrier_frequency_hz, want.learning.uncertainty.carrier_frequency_hz);
   // signal_map
   EXPECT_EQ(got.signal_map.resolution_m, want.signal_map.resolution_m);
   EXPECT_EQ(got.signal_map.antenna_height_m, want.signal_map.antenna_height_m);
@@ -271,6 +275,9 @@ XmlRpcValue everyKeyNonDefault() {
   u["shrinkage_examples"] = 20.0;
   u["max_log_scale"] = 2.0;
   u["link_step"] = 0.1;
+  u["max_waveguide_gain_db"] = 6.0;
+  u["unknown_std_db_per_m"] = 0.25;
+  u["max_unknown_std_db"] = 12.0;
 
   XmlRpcValue& sm = v["signal_map"];
   sm["resolution_m"] = 2.0;
@@ -390,6 +397,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.uncertainty.shrinkage_examples = 20.0;
   n.learning.uncertainty.max_log_scale = 2.0;
   n.learning.uncertainty.link_step = 0.1;
+  n.learning.uncertainty.max_waveguide_gain_db = 6.0;
+  n.learning.uncertainty.unknown_std_db_per_m = 0.25;
+  n.learning.uncertainty.max_unknown_std_db = 12.0;
   n.signal_map.resolution_m = 2.0;
   n.signal_map.antenna_height_m = 1.0;
   n.signal_map.floor_search_m = 4.0;
@@ -397,6 +407,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.signal_map.refresh_period_s = 5.0;
   n.signal_map.connectivity_threshold_dbm = -80.0;
   n.learning.uncertainty.link_threshold_dbm = -80.0;  // the node sets it to the signal map's threshold
+  n.learning.uncertainty.carrier_frequency_hz = 5.8e9;  // the node sets it to the features' carrier
   n.signal_map.max_cells = 5000;
   n.signal_map.threads = 3;
   n.top_view.pixels_per_m = 4.0;
@@ -526,6 +537,7 @@ TEST(ParseNodeParams, IntegerForADoubleKeyIsAccepted) {
   const NodeParams p = parseNodeParams(root);
   EXPECT_EQ(p.map.resolution_m, 1.0);
   EXPECT_EQ(p.features.carrier_frequency_hz, 9e8);
+  EXPECT_EQ(p.learning.uncertainty.carrier_frequency_hz, 9e8);  // the models' lower bound at the same carrier
   EXPECT_EQ(p.transform_timeout_s, 2.0);
   EXPECT_EQ(p.noise_floor_dbm, -90.0);
 }
