@@ -99,7 +99,7 @@ struct UncertaintyParams {
   double max_waveguide_gain_db = 10.0;
   /// Std [dB] added (in quadrature, outside the online factor) per metre of
   /// the line of sight in unknown or maybe-occupied voxels, [0, 100]; 0: none.
-  double unknown_std_db_per_m = 0.5;
+  double unknown_std_db_per_m = 1.0;
   /// That added std is at most this [dB], [0, 100].
   double max_unknown_std_db = 20.0;
   /// The carrier frequency of the bound [Hz], (1e6, 1e12). Not a key of its
