@@ -62,9 +62,8 @@ class PathLossModel {
   /// Predicted path loss [dB]: max(pathLossLowerBoundDb(f, uncertainty().params()),
   /// predictUnbounded(f)), so never below free space minus
   /// UncertaintyParams::max_waveguide_gain_db; finite for any finite features.
-  /// Virtual only so that a test double may replace the whole prediction;
-  /// the models implement predictUnbounded.
-  virtual double predict(const LinkFeatureSet& f) const {
+  /// Not virtual: no model can predict past the bound; the models implement predictUnbounded.
+  double predict(const LinkFeatureSet& f) const {
     return std::max(lowerBoundDb(f), predictUnbounded(f));
   }
   /// The physical lower bound of predict() for this link [dB].
@@ -105,12 +104,8 @@ class PathLossModel {
  protected:
   /// The fit of the mean (fit() then calibrates the std).
   virtual Expected<void> fitMean(const std::vector<Example>& examples) = 0;
-  /// The model's own mean [dB], before the lower bound (finite for finite
-  /// features). The default, for a subclass that replaces predict()
-  /// instead: free space.
-  virtual double predictUnbounded(const LinkFeatureSet& f) const {
-    return freeSpacePathLossDb(f.distance_m, uncertainty_.params().carrier_frequency_hz);
-  }
+  /// The model's own mean [dB], before the lower bound (finite for finite features).
+  virtual double predictUnbounded(const LinkFeatureSet& f) const = 0;
   ResidualScale uncertainty_;
 };
 

@@ -270,6 +270,7 @@ int main(int argc, char** argv) {
   propeml::LearningParams lp;
   lp.models_directory = opt.models;
   lp.uncertainty.link_threshold_dbm = opt.params.threshold_dbm;
+  lp.uncertainty.carrier_frequency_hz = mission->carrier_frequency_hz;  // the physical bound's
   lp.update_period_s = opt.update_period_s;
 
   struct Row {

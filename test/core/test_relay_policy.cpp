@@ -325,8 +325,15 @@ class CorridorModel : public PathLossModel {
  public:
   std::string name() const override { return "corridor"; }
   Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
-  double predict(const LinkFeatureSet& f) const override { return 40.0 + f.distance_m; }
+  CorridorModel() {
+    // the corridors have no scans: every link crosses unknown space, which
+    // this test model does not widen (the tests check the relay logic)
+    UncertaintyParams p;
+    p.unknown_std_db_per_m = 0.0;
+    uncertainty().setParams(p);
+  }
   bool fitted() const override { return true; }
+  double predictUnbounded(const LinkFeatureSet& f) const override { return 40.0 + f.distance_m; }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<CorridorModel>(*this); }
   Expected<void> save(const std::string&) const override { return Expected<void>::failure("not saved"); }
 
