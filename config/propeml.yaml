@@ -61,6 +61,8 @@ learning:                   # online learning (core: LearningParams)
   epochs: 100               # int, [1, 1000]. Most MLP epochs of an update (the held-back newest samples choose how many)
   window_s: 60.0            # double [s], [1, 3600]. MLPs train on the samples of the last window_s
   max_samples: 200000       # int, [100, 1e7]. Samples kept for the conventional refits (oldest dropped)
+  threads: 1                # int, [1, 64]. Threads of an update (the models train side by side) and of scoring
+                            #   waiting samples; the results do not depend on it
   mlp:                      # the MLPs (core: MlpParams; must match saved models' shape)
     hidden: 16              # int, [1, 1024]. Units per hidden layer
     layers: 1               # int, [1, 8]

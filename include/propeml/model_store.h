@@ -23,7 +23,7 @@
 #include <string>
 #include <utility>
 
-#include "propeml/evaluation.h"
+#include "propeml/model_set.h"
 #include "propeml/expected.h"
 
 namespace propeml {

@@ -4,22 +4,36 @@
 /// the MLPs train on the samples of the last window, guarded (an update is
 /// applied only if it predicts the window's newest quarter better: see
 /// PathLossModel::update), and the conventional models refit on every
-/// sample of this mission (as onlineScore() does offline). The node's
-/// updates follow the OnlineSchedule of onlineScore (evaluation.h): one is
-/// due every update_period_s of sample time from the first sample, when a
+/// sample of this mission. It is the one engine of online learning: the
+/// node, `propeml_eval --online` (onlineScore, evaluation.h) and the relay
+/// simulation all drive one, so they learn and score alike by construction.
+/// The updates follow an OnlineSchedule (online_schedule.h): one is due
+/// every update_period_s of sample time from the first sample, when a
 /// sample passes the boundary (addSample) or the clock does (tick), and
-/// trains on the samples that had arrived by then (updateDue), so that the
-/// node learns at the instants and from the samples `propeml_eval --online`
-/// does. update() is an update on every sample up to now, off the schedule. With window_s
+/// trains on the samples that had arrived by then (updateDue).
+/// update() is an update on every sample up to now, off the schedule. With window_s
 /// longer than update_period_s the held-back newest samples may include
 /// some the previous update trained on, which favours the current model (a
 /// more cautious check). Predictions always use a consistent snapshot
 /// of the models: training works on a copy that is swapped in when done, so
 /// a caller never waits on training. Every model's predictive std is
-/// calibrated online with each measured sample as it arrives
-/// (ResidualScale::observe with the residual of the current snapshot's
-/// prediction, as onlineScore does); models() returns a snapshot with the
-/// scales as of the last sample (a new snapshot only when they changed).
+/// calibrated online with each sample once it is scored (as
+/// PathLossModel::calibrateOnline: ResidualScale::observeLink and, if
+/// measured, observe with the residual of the current snapshot's
+/// prediction); models() returns a snapshot with the scales as of the last
+/// scored sample (a new snapshot only when they changed).
+///
+/// Every sample is scored prequentially, by the models before they trained
+/// on it (ScoreAccumulator::add with the model's predictive distribution, the
+/// constant-std reference and the revisit band of RevisitTracker, scoring.h):
+/// MAE, the calibration of the link event RSS >= uncertainty.link_threshold_dbm
+/// and the MAE by revisit band, over the whole run (totalScores), per update
+/// period (UpdateReport::period_scores) and per minute (minuteScores).
+///
+/// Threads: an update trains the models side by side on `threads` threads,
+/// and a batch of waiting samples is predicted by the models side by side;
+/// the scales and scores are summed in sample order, so neither the models
+/// nor the scores depend on the thread count.
 ///
 /// Thread safety: every method may be called from any thread. update() is
 /// meant for one worker thread (concurrent update() calls are serialised).
@@ -32,7 +46,9 @@
 #include <string>
 #include <vector>
 
-#include "propeml/evaluation.h"
+#include "propeml/model_set.h"
+#include "propeml/online_schedule.h"
+#include "propeml/scoring.h"
 
 namespace propeml {
 
@@ -52,6 +68,9 @@ struct LearningParams {
   double window_s = 60.0;
   /// Samples kept for the conventional refits (the oldest go first), [100, 1e7].
   int max_samples = 200000;
+  /// Threads of an update (the models train side by side) and of scoring a
+  /// batch of waiting samples, [1, 64]. The models and scores do not depend on it.
+  int threads = 1;
   MlpParams mlp;
   /// The predictive std of every model (prediction.h), calibrated online with every measured sample.
   UncertaintyParams uncertainty;
@@ -66,12 +85,12 @@ struct UpdateReport {
   std::vector<std::string> errors;  ///< models whose update failed (they stay as they were)
   std::vector<std::string> kept;    ///< MLPs whose guarded update was not applied (PathLossModel::update)
   double train_s = 0.0;        ///< wall time of the training
-  /// Prequential MAE [dB] of each model on the samples that arrived since the
-  /// previous update, predicted by the models as they were when each arrived.
+  /// Prequential scores of each model on the samples scored since the
+  /// previous update, predicted by the models of their update period.
   std::map<std::string, Score> period_scores;
 };
 
-/// Prequential MAE of one minute of sample time.
+/// Prequential scores of one minute of sample time.
 struct MinuteScore {
   long minute = 0;  ///< floor((t - first sample's t) / 60)
   std::map<std::string, Score> scores;
@@ -83,12 +102,17 @@ class OnlineLearner {
   /// parameters (message names the key), unknown default model, unreadable
   /// model files.
   static Expected<std::unique_ptr<OnlineLearner>> create(const LearningParams& params);
+  /// Starts from `models` instead (params.models_directory is not read):
+  /// the evaluator's trained models, their residual scales with the settings
+  /// params.uncertainty (as loading them with it does). Errors: invalid parameters, unknown
+  /// default model, a set that is not the eleven models in modelNames() order.
+  static Expected<std::unique_ptr<OnlineLearner>> create(const LearningParams& params, ModelSet models);
 
   const LearningParams& params() const { return params_; }
 
-  /// A new sample (features computed): stored, then scored (prequential
-  /// MAE) and used to calibrate the std (if measured) by the models of its
-  /// update period, as onlineScore does: at once, or, when it came after a
+  /// A new sample (features computed): stored, then scored (prequential:
+  /// see the file comment) and used to calibrate the std by the models of its
+  /// update period: at once, or, when it came after a
   /// boundary whose update has not run yet (it is due or training), once
   /// that update is done (updateDue()), in arrival order. So the scores do
   /// not depend on how long training takes. At most max_samples wait:
@@ -149,15 +173,16 @@ class OnlineLearner {
   std::size_t numDue() const;
   /// Samples waiting for their update period's models to be scored (addSample).
   std::size_t numUnscored() const;
-  /// Prequential MAE per minute of sample time (every model), in minute
+  /// Prequential scores per minute of sample time (every model), in minute
   /// order, of the samples scored so far.
   std::vector<MinuteScore> minuteScores() const;
-  /// Prequential MAE of every model over the samples scored so far.
+  /// Prequential scores of every model over the samples scored so far
+  /// (MAE, calibration, revisit bands).
   std::map<std::string, Score> totalScores() const;
 
  private:
   explicit OnlineLearner(const LearningParams& params)
-      : params_(params), schedule_(params.update_period_s, params.window_s) {}
+      : params_(params), schedule_(params.update_period_s, params.window_s), revisit_(params.update_period_s) {}
 
   using Acc = ScoreAccumulator;
 
@@ -185,6 +210,7 @@ class OnlineLearner {
   struct Unscored {
     Sample sample;
     std::size_t dues_before;  // dues_made_ when it arrived: scored once dues_done_ reaches it
+    int revisit_band;         // RevisitTracker's, at its arrival
   };
   std::deque<Unscored> unscored_;  // waiting for their period's models, arrival order
   bool scoring_ = false;           // a thread is in scorePending (the others leave theirs to it)
@@ -197,8 +223,11 @@ class OnlineLearner {
   double tick_newest_t_ = 0.0, tick_seen_s_ = 0.0;
   std::size_t n_measured_ = 0, n_augmented_ = 0, n_updates_ = 0;
   std::size_t new_since_update_ = 0;
-  std::map<std::string, Acc> period_, total_;
-  std::map<long, std::map<std::string, Acc>> minutes_;
+  RevisitTracker revisit_;          // the revisit bands of the samples, in arrival order
+  std::vector<std::string> names_;  // the models' names, models_' order (the accumulators' too)
+  std::vector<Acc> period_, total_;
+  std::map<long, std::vector<Acc>> minutes_;
+  std::map<std::string, Score> scoresOf(const std::vector<Acc>& accs) const;
   double first_t_ = 0.0;
   bool have_first_ = false;
 };

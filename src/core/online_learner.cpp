@@ -3,6 +3,7 @@
 #include "propeml/param_table.h"
 
 #include "propeml/model_store.h"
+#include "propeml/parallel_for.h"
 
 #include <algorithm>
 #include <chrono>
@@ -30,24 +31,47 @@ Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningPar
   } catch (const ParamError& e) {
     return R::failure(e.what());
   }
-  std::unique_ptr<OnlineLearner> l(new OnlineLearner(params));
-  if (params.models_directory.empty()) {
-    auto s = ModelSet::create(params.mlp, params.uncertainty);
-    if (!s) return R::failure(s.error());
-    l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
-    l->takeScales();
-  } else {
+  if (!params.models_directory.empty()) {
     auto s = loadModelSet(params.models_directory, params.mlp, params.uncertainty);
     if (!s) return R::failure("learning.models_directory = " + params.models_directory + ": " + s.error());
+    return create(params, std::move(s.value()));
+  }
+  std::unique_ptr<OnlineLearner> l(new OnlineLearner(params));
+  {
+    auto s = ModelSet::create(params.mlp, params.uncertainty);
+    if (!s) return R::failure(s.error());
     l->models_ = std::make_shared<const ModelSet>(std::move(s.value()));
     l->takeScales();
   }
   return R(std::move(l));
 }
 
+Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params, ModelSet models) {
+  using R = Expected<std::unique_ptr<OnlineLearner>>;
+  try {
+    params.validate();
+  } catch (const ParamError& e) {
+    return R::failure(e.what());
+  }
+  const auto& names = modelNames();
+  bool same = models.models().size() == names.size();
+  for (std::size_t i = 0; same && i < names.size(); ++i) same = models.models()[i]->name() == names[i];
+  if (!same) return R::failure("the starting models are not the eleven models in table order");
+  // the learner's settings of the std, as loading them with params.uncertainty gives (the learned scales stay)
+  for (auto& m : models.models()) m->uncertainty().setParams(params.uncertainty);
+  std::unique_ptr<OnlineLearner> l(new OnlineLearner(params));
+  l->models_ = std::make_shared<const ModelSet>(std::move(models));
+  l->takeScales();
+  return R(std::move(l));
+}
+
 void OnlineLearner::takeScales() {
   scales_.clear();
-  for (const auto& m : models_->models()) scales_.push_back(m->uncertainty());
+  names_.clear();
+  for (const auto& m : models_->models()) {
+    scales_.push_back(m->uncertainty());
+    names_.push_back(m->name());
+  }
   scales_changed_ = false;
 }
 
@@ -89,14 +113,16 @@ bool OnlineLearner::addSample(const Sample& s) {
     newest_t_ = std::max(newest_t_, s.t_s);
     (s.augmented ? n_augmented_ : n_measured_)++;
     ++new_since_update_;
-    unscored_.push_back({s, dues_made_});
+    unscored_.push_back({s, dues_made_, revisit_.add(s)});
   }
   scorePending();
   return due;
 }
 
 void OnlineLearner::scorePending() {
-  std::vector<Sample> batch;
+  // batches at least this large are predicted on params_.threads threads
+  constexpr std::size_t kParallelBatch = 16;
+  std::vector<Unscored> batch;
   while (true) {
     std::shared_ptr<const ModelSet> m;
     std::size_t generation = 0;
@@ -106,7 +132,7 @@ void OnlineLearner::scorePending() {
       batch.clear();
       while (!unscored_.empty() && (unscored_.front().dues_before <= dues_done_ ||
                                     unscored_.size() > std::size_t(params_.max_samples))) {
-        batch.push_back(std::move(unscored_.front().sample));
+        batch.push_back(std::move(unscored_.front()));
         unscored_.pop_front();
       }
       if (batch.empty()) return;
@@ -114,39 +140,60 @@ void OnlineLearner::scorePending() {
       m = models_;  // the means of the current snapshot (its scales may lag: scales_ are live)
       generation = generation_;
     }
+    // the means of every model for the batch, the models side by side
     const std::size_t k = m->models().size();
-    std::vector<double> residual(batch.size() * k);
-    for (std::size_t j = 0; j < batch.size(); ++j) {
-      for (std::size_t i = 0; i < k; ++i) {
-        residual[j * k + i] = batch[j].path_loss_db - m->models()[i]->predict(batch[j].features);
-      }
+    std::vector<double> mean(batch.size() * k);
+    try {
+      parallelFor(k, batch.size() >= kParallelBatch ? params_.threads : 1, [&](std::size_t i) {
+        const PathLossModel& model = *m->models()[i];
+        for (std::size_t j = 0; j < batch.size(); ++j) mean[j * k + i] = model.predict(batch[j].sample.features);
+      });
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      scoring_ = false;
+      throw;
     }
+    // the distributions, scores and online calibration in sample order
     std::lock_guard<std::mutex> lock(mutex_);
     scoring_ = false;
+    const bool calibrate = generation == generation_;  // (new means swapped in meanwhile: not their residual)
+    const std::size_t n = std::min(k, scales_.size());
+    const double threshold = params_.uncertainty.link_threshold_dbm;
+    if (period_.size() != n) period_.assign(n, Acc());
+    if (total_.size() != n) total_.resize(n);
     for (std::size_t j = 0; j < batch.size(); ++j) {
-      const Sample& s = batch[j];
-      if (generation == generation_) {  // (new means swapped in meanwhile: not their residual)
-        const double tx = s.rss_dbm + s.path_loss_db;
-        for (std::size_t i = 0; i < scales_.size() && i < k; ++i) {
-          // as PathLossModel::calibrateOnline: the link event, then the std
-          const double thr = scales_[i].params().link_threshold_dbm;
-          const double mean = s.path_loss_db - residual[j * k + i];
-          scales_[i].observeLink((tx - thr - mean) / scales_[i].stdDb(s.features), !s.augmented && s.rss_dbm >= thr);
-          if (!s.augmented) scales_[i].observe(s.features, residual[j * k + i]);
+      const Sample& s = batch[j].sample;
+      const int band = batch[j].revisit_band;
+      auto& mins = minutes_[long(std::floor((s.t_s - first_t_) / 60.0))];
+      if (mins.size() != n) mins.resize(n);
+      const Example e = toExample(s);
+      for (std::size_t i = 0; i < n; ++i) {
+        ResidualScale& scale = scales_[i];
+        const double mu = mean[j * k + i];
+        // PathLossModel::predictDistribution of the model as it is now
+        const Prediction p{mu, scale.stdDb(s.features), scale.linkSlope(), scale.linkOffset()};
+        const double constant_std = scale.constantStdDb();
+        total_[i].add(p, constant_std, s, threshold, band);
+        period_[i].add(p, constant_std, s, threshold, band);
+        mins[i].add(p, constant_std, s, threshold, band);
+        if (!calibrate) continue;
+        // after its prediction was scored, as PathLossModel::calibrateOnline: the link event, then the std
+        if (std::isfinite(e.tx_power_dbm)) {
+          const double thr = scale.params().link_threshold_dbm;
+          scale.observeLink((e.tx_power_dbm - thr - mu) / scale.stdDb(e.features),
+                            !e.augmented && e.tx_power_dbm - e.path_loss_db >= thr);
         }
-        scales_changed_ = true;
+        if (!e.augmented) scale.observe(e.features, e.path_loss_db - mu);
       }
-      const long minute = long(std::floor((s.t_s - first_t_) / 60.0));
-      auto& mins = minutes_[minute];
-      for (std::size_t i = 0; i < k; ++i) {
-        const std::string& name = m->models()[i]->name();
-        const double e = std::fabs(residual[j * k + i]);
-        period_[name].add(e, s.augmented);
-        total_[name].add(e, s.augmented);
-        mins[name].add(e, s.augmented);
-      }
+      if (calibrate) scales_changed_ = true;
     }
   }
+}
+
+std::map<std::string, Score> OnlineLearner::scoresOf(const std::vector<Acc>& accs) const {
+  std::map<std::string, Score> out;
+  for (std::size_t i = 0; i < accs.size() && i < names_.size(); ++i) out[names_[i]] = accs[i].score();
+  return out;
 }
 
 bool OnlineLearner::tick(double now_s) {
@@ -171,6 +218,7 @@ void OnlineLearner::restartSchedule() {
   newest_t_ = -std::numeric_limits<double>::infinity();
   tick_added_ = added_;  // the next tick after a sample starts the estimate again
   tick_seen_s_ = std::numeric_limits<double>::quiet_NaN();
+  revisit_.clear();  // a new stream: its first period has no earlier one
 }
 
 std::size_t OnlineLearner::numDue() const {
@@ -195,7 +243,7 @@ UpdateReport OnlineLearner::updateDue() {
       all.reserve(n);
       for (std::size_t i = 0; i < n; ++i) {
         const Sample& s = samples_[i];
-        all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
+        all.push_back(toExample(s));
         if (OnlineSchedule::inWindow(s.t_s, d.boundary_s, params_.window_s)) recent.push_back(all.back());
       }
       if (recent.empty()) {  // as onlineScore: nothing new for this boundary
@@ -203,7 +251,7 @@ UpdateReport OnlineLearner::updateDue() {
         ++dues_done_;
         continue;  // (its waiting samples are scored after the next update, or below)
       }
-      for (const auto& [name, acc] : period_) r.period_scores[name] = acc.score();
+      r.period_scores = scoresOf(period_);
       period_.clear();
       new_since_update_ = added_ - std::min(added_, d.end);
       current = models_;
@@ -240,7 +288,7 @@ UpdateReport OnlineLearner::update() {
   scorePending();
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto& [name, acc] : period_) rep.period_scores[name] = acc.score();
+    rep.period_scores = scoresOf(period_);
     period_.clear();
     if (new_since_update_ == 0) return rep;  // nothing new: ran = false
     new_since_update_ = 0;
@@ -248,7 +296,7 @@ UpdateReport OnlineLearner::update() {
     const double t_last = samples_.back().t_s;
     all.reserve(samples_.size());
     for (const Sample& s : samples_) {
-      all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
+      all.push_back(toExample(s));
       if (s.t_s > t_last - params_.window_s) recent.push_back(all.back());
     }
   }
@@ -260,12 +308,14 @@ void OnlineLearner::train(const std::vector<Example>& recent, const std::vector<
                           const std::shared_ptr<const ModelSet>& current, UpdateReport& rep) {
   const auto t0 = std::chrono::steady_clock::now();
   ModelSet next(*current);  // train a copy; predictions keep using `current`
-  for (auto& m : next.models()) {
-    auto r = m->update(recent, all, params_.epochs);
-    if (!r) {
-      rep.errors.push_back(r.error());
-    } else if (!r.value()) {
-      rep.kept.push_back(m->name());
+  // the models side by side (independent: as if one after another)
+  std::vector<Expected<bool>> results;
+  updateModels(next, recent, all, params_.epochs, params_.threads, &results);
+  for (std::size_t i = 0; i < results.size(); ++i) {
+    if (!results[i]) {
+      rep.errors.push_back(results[i].error());
+    } else if (!results[i].value()) {
+      rep.kept.push_back(next.models()[i]->name());
     }
   }
   rep.train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -330,7 +380,7 @@ std::vector<MinuteScore> OnlineLearner::minuteScores() const {
   for (const auto& [minute, accs] : minutes_) {
     MinuteScore m;
     m.minute = minute;
-    for (const auto& [name, a] : accs) m.scores[name] = a.score();
+    m.scores = scoresOf(accs);
     out.push_back(std::move(m));
   }
   return out;
@@ -338,9 +388,7 @@ std::vector<MinuteScore> OnlineLearner::minuteScores() const {
 
 std::map<std::string, Score> OnlineLearner::totalScores() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  std::map<std::string, Score> out;
-  for (const auto& [name, a] : total_) out[name] = a.score();
-  return out;
+  return scoresOf(total_);
 }
 
 }  // namespace propeml

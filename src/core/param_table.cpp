@@ -208,6 +208,10 @@ const ParamTable<LearningParams>& paramTable<LearningParams>() {
       {"window_s", &P::window_s, R::closed(1.0, 3600.0), "s", "MLPs train on the samples of the last window_s", ""},
       {"max_samples", &P::max_samples, R::closed(100, 1e7), "",
        "Samples kept for the conventional refits (oldest dropped)", ""},
+      {"threads", &P::threads, R::closed(1, 64), "",
+       "Threads of an update (the models train side by side) and of scoring waiting samples; the results do not "
+       "depend on it",
+       ""},
   };
   return t;
 }

@@ -48,7 +48,9 @@ mission's samples and scores them (mean absolute error of the path loss, dB):
   holdout  on the other 30 % of the train mission;
   offline  on every sample of each --eval mission;
   online   (--online) on each --eval mission, replayed in time order from the
-           offline models: every --period s of mission time the
+           offline models into the node's online learner (OnlineLearner,
+           learning.update_period_s = --period): every --period s of
+           mission time the
            conventional models are refit on the mission so far and each MLP
            is updated on the last period's samples, guarded: a copy trains
            up to --epochs epochs on them (and on --online-rehearsal
@@ -100,6 +102,9 @@ struct Options {
   double end_clearance_m = propeml::FeatureParams().end_clearance_m;  ///< --end-clearance-m M
   std::string json, save_models, plots;
   propeml::EvalParams params;  ///< params.threads: --threads (also the replay's featurising threads)
+  /// The online learner's parameters: --period its update_period_s (the
+  /// rest from `params`: onlineLearningParams).
+  propeml::LearningParams learning;
 };
 
 /// The default of --threads: the machine's cores, at most 8.
@@ -126,7 +131,8 @@ Options parse(int argc, char** argv) {
   app.add_option("--json", o.json, "write the results as JSON")->type_name("FILE");
   app.add_option("--save-models", o.save_models, "write the models trained on the train mission")
       ->type_name("DIR");
-  app.add_option("--period", o.params.online_period_s, "online update period of mission time [s]")
+  app.add_option("--period", o.learning.update_period_s,
+                 "learning.update_period_s: online update period of mission time [s]")
       ->type_name("S");
   app.add_option("--epochs", o.params.online_epochs, "most MLP epochs of an online update")->type_name("N");
   app.add_option("--online-holdout", o.params.mlp.online_holdout_fraction,
@@ -166,7 +172,7 @@ Options parse(int argc, char** argv) {
   app.add_option("--patience", o.params.mlp.patience, "mlp.patience: epochs without validation gain before stopping")
       ->type_name("N");
   app.add_option("--threads", o.params.threads,
-                 "threads featurising the replay's samples and running the online models side by side "
+                 "threads featurising the replay's samples and training / predicting the online models side by side "
                  "(the results do not depend on it)")
       ->type_name("N")
       ->default_str("the cores, at most 8");
@@ -175,6 +181,8 @@ Options parse(int argc, char** argv) {
   o.params.uncertainty.link_threshold_dbm = o.params.link_threshold_dbm;  // the event recalibrated online
   try {
     o.params.validate();
+    o.learning = propeml::onlineLearningParams(o.params, o.learning);
+    o.learning.validate();
     propeml::FeatureParams fp;
     fp.end_clearance_m = o.end_clearance_m;
     fp.validate();
@@ -430,9 +438,10 @@ int main(int argc, char** argv) {
     if (!start) fail(start.error());
     for (const auto& e : evals) {
       std::fprintf(stderr, "[eval] online on %s (%zu samples, update every %.0f s)\n", e.name.c_str(),
-                   e.samples.size(), opt.params.online_period_s);
+                   e.samples.size(), opt.learning.update_period_s);
+      // the node's engine: an OnlineLearner fed the samples in order
       propeml::ModelSet adapting = start.value();
-      results.push_back({e.name, "online", propeml::onlineScore(adapting, e.samples, opt.params)});
+      results.push_back({e.name, "online", propeml::onlineScore(adapting, e.samples, opt.learning)});
     }
   }
   t_online = std::chrono::duration<double>(Clock::now() - t0).count();

@@ -280,13 +280,15 @@ TEST(EvalParallel, RevisitBandsEqualTheBruteForceOnOddPositions) {
 
 // --- onlineScore and updateModels --------------------------------------------
 
-/// onlineScore as it was: at every sample, the models one after another.
+/// onlineScore as it was before it drove an OnlineLearner: at every sample,
+/// the models one after another, each predicted, scored and calibrated
+/// online as PathLossModel does it.
 std::map<std::string, Score> onlineScoreTakingTurns(ModelSet& models, const std::vector<Sample>& samples,
-                                                    const EvalParams& params) {
+                                                    const EvalParams& params, double period_s) {
   std::map<std::string, ScoreAccumulator> acc;
   std::vector<Example> all;
-  OnlineSchedule schedule(params.online_period_s, params.online_period_s);
-  const std::vector<int> bands = revisitBands(samples, params.online_period_s);
+  OnlineSchedule schedule(period_s, period_s);
+  const std::vector<int> bands = revisitBands(samples, period_s);
   for (std::size_t i = 0; i < samples.size(); ++i) {
     const Sample& s = samples[i];
     if (schedule.due(s.t_s)) {
@@ -348,7 +350,7 @@ std::vector<Sample> onlineSamples(std::uint32_t seed, double duration_s, double 
   return out;
 }
 
-TEST(EvalParallel, OnlineScoreOnTwoThreadsEqualsTheModelsTakingTurns) {
+TEST(EvalParallel, OnlineScoreOnOneToThreeThreadsEqualsTheModelsTakingTurns) {
   MlpParams mp;
   mp.max_epochs = 20;
   auto set = ModelSet::create(mp);
@@ -359,12 +361,14 @@ TEST(EvalParallel, OnlineScoreOnTwoThreadsEqualsTheModelsTakingTurns) {
   p.online_epochs = 15;
   p.mlp = mp;
   ModelSet turns = set.value();
-  const auto want = onlineScoreTakingTurns(turns, mission, p);
+  LearningParams lp;
+  lp.update_period_s = 60.0;
+  const auto want = onlineScoreTakingTurns(turns, mission, p, lp.update_period_s);
   for (int threads : {1, 2, 3}) {
     SCOPED_TRACE("threads " + std::to_string(threads));
     p.threads = threads;
     ModelSet side = set.value();
-    const auto got = onlineScore(side, mission, p);
+    const auto got = onlineScore(side, mission, onlineLearningParams(p, lp));
     ASSERT_EQ(got.size(), want.size());
     for (const auto& [name, score] : want) expectSameScore(got.at(name), score, name);
     expectSameModels(side, turns, mission);
@@ -397,6 +401,78 @@ TEST(EvalParallel, UpdateModelsOnTwoThreadsEqualsOneAfterAnother) {
   for (auto& m : a.models()) ASSERT_TRUE(m->update(recent, all, 15));
   updateModels(b, recent, all, 15, 2);
   expectSameModels(a, b, first);
+}
+
+// --- the online learner on several threads ---------------------------------
+
+TEST(EvalParallel, TheLearnerOnTwoThreadsScoresAndLearnsAsOnOne) {
+  MlpParams mp;
+  mp.max_epochs = 20;
+  auto set = ModelSet::create(mp);
+  ASSERT_TRUE(set);
+  ASSERT_TRUE(set.value().fit(onlineSamples(1, 400, 0.0)));
+  const std::vector<Sample> mission = onlineSamples(5, 500, 10.0);
+  LearningParams lp;
+  lp.update_period_s = 50.0;
+  lp.window_s = 50.0;
+  lp.epochs = 15;
+  lp.mlp = mp;
+  struct Run {
+    std::map<std::string, Score> total;
+    std::vector<MinuteScore> minutes;
+    ModelSet models;
+    std::size_t updates = 0;
+  };
+  // late: every update runs only after the whole mission arrived, so the
+  // waiting samples are predicted in batches (the models side by side)
+  auto run = [&](int threads, bool late) {
+    lp.threads = threads;
+    auto l = OnlineLearner::create(lp, set.value());
+    EXPECT_TRUE(l) << l.error();
+    for (const Sample& s : mission) {
+      if (l.value()->addSample(s) && !late) l.value()->updateDue();
+    }
+    if (late) {
+      EXPECT_GT(l.value()->numUnscored(), 100u);
+    }
+    l.value()->updateDue();
+    EXPECT_EQ(l.value()->numUnscored(), 0u);
+    return Run{l.value()->totalScores(), l.value()->minuteScores(), *l.value()->models(), l.value()->numUpdates()};
+  };
+  const Run one = run(1, false);
+  EXPECT_GE(one.updates, 6u);  // the boundaries 50 ... 450, but those of the gap
+  for (auto [threads, late] : {std::pair{2, false}, {2, true}, {1, true}}) {
+    SCOPED_TRACE("threads " + std::to_string(threads) + (late ? ", updates late" : ""));
+    const Run got = run(threads, late);
+    EXPECT_EQ(got.updates, one.updates);
+    ASSERT_EQ(got.total.size(), 11u);
+    for (const auto& [name, score] : one.total) expectSameScore(got.total.at(name), score, name);
+    ASSERT_EQ(got.minutes.size(), one.minutes.size());
+    for (std::size_t m = 0; m < one.minutes.size(); ++m) {
+      EXPECT_EQ(got.minutes[m].minute, one.minutes[m].minute);
+      for (const auto& [name, score] : one.minutes[m].scores) {
+        expectSameScore(got.minutes[m].scores.at(name), score, name + " minute " + std::to_string(m));
+      }
+    }
+    expectSameModels(got.models, one.models, mission);
+  }
+  // the learner did learn (else the test shows nothing)
+  EXPECT_NE(one.models.find("simple_path_loss")->parameters(), set.value().find("simple_path_loss")->parameters());
+}
+
+TEST(EvalParallel, LearningThreadsAreValidated) {
+  LearningParams p;
+  for (int t : {0, 65}) {
+    p.threads = t;
+    try {
+      p.validate();
+      ADD_FAILURE() << "threads = " << t << " accepted";
+    } catch (const ParamError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("learning.threads = ", 0), 0u) << e.what();
+    }
+  }
+  p.threads = 64;
+  EXPECT_NO_THROW(p.validate());
 }
 
 // --- the conventional models' least squares --------------------------------

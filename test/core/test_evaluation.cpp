@@ -54,7 +54,7 @@ TEST(Evaluation, OnlineIsPrequentialAndAdapts) {
   // The new environment loses 15 dB more: offline models are 15 dB off.
   const auto mission = samples(600, 45, 2.5, 3);
   const auto offline = scoreModels(set.value(), mission);
-  EvalParams p;
+  const LearningParams p = onlineLearningParams(EvalParams());
   ModelSet adapting = set.value();
   const auto online = onlineScore(adapting, mission, p);
   for (const char* n : {"simple_path_loss", "nn_vox"}) {
@@ -160,6 +160,29 @@ TEST(EvalTool, CalibrationKeysAndReliabilityPlots) {
   EXPECT_EQ(rc, 2);
   run("--train " + urban + " --aci-step-global -1", &rc);
   EXPECT_EQ(rc, 2);
+}
+
+
+// `propeml_eval --online` drives an OnlineLearner on --threads threads: the
+// online results (and everything else in the JSON) do not depend on it.
+TEST(EvalTool, OnlineResultsDoNotDependOnTheThreads) {
+  const auto tmp = test::tempDir();
+  const std::string urban = std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1";
+  std::string text[2];
+  for (int threads : {1, 2}) {
+    const std::string json = tmp.path() + "/eval" + std::to_string(threads) + ".json";
+    int rc = 0;
+    const std::string out = run("--train " + urban + " --eval " + urban + " --online --period 30 --threads " +
+                                    std::to_string(threads) + " --json " + json,
+                                &rc);
+    ASSERT_EQ(rc, 0) << out;
+    std::ifstream in(json);
+    std::stringstream s;
+    s << in.rdbuf();
+    text[threads - 1] = s.str();
+  }
+  ASSERT_NE(text[0].find("\"mode\": \"online\""), std::string::npos);
+  EXPECT_EQ(text[0], text[1]);
 }
 
 }  // namespace

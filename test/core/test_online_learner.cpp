@@ -1,8 +1,12 @@
 // The node's online learner and its live sampling rules (ROS-free).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <map>
+#include <memory>
 #include <random>
 #include <thread>
 
@@ -315,11 +319,10 @@ TEST(OnlineLearner, LearnsWhatOnlineScoreLearnsOnTheSameStream) {
   ASSERT_TRUE(start);
   ModelSet evaluated = start.value();
   EvalParams ep;
-  ep.online_period_s = p.update_period_s;
   ep.online_epochs = p.epochs;
   ep.mlp = p.mlp;
   ep.uncertainty = p.uncertainty;
-  const auto scores = onlineScore(evaluated, samples, ep);
+  const auto scores = onlineScore(evaluated, samples, onlineLearningParams(ep, p));
   const auto learned = l.value()->models();
   const auto probe = stream(56.0, 3.6, 400.0, 200, 13);
   for (const auto& name : modelNames()) {
@@ -450,6 +453,173 @@ TEST(LinkSampler, LiveReportsFollowTheOneSecondRuleAndAugmentAfterSilence) {
   EXPECT_TRUE(s.tracks().at("r1", 329.2).known());
   EXPECT_FALSE(s.tracks().at("r1", 300.0).known());
   EXPECT_TRUE(s.tracks().at("base", 5.0).known());
+}
+
+
+// --- the learner's scores against a hand computation ----------------------
+
+/// A robot walking away from a static base (periods of 10 s): out along x
+/// (t < 10), back over the same positions (10 <= t < 20), then beyond them
+/// (t >= 20); every 7th sample a noise-floor one.
+std::vector<Sample> walk(std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, 3.0);
+  std::vector<Sample> out;
+  for (int i = 0; i < 60; ++i) {
+    Sample s;
+    s.t_s = 0.5 * i;
+    const double x = s.t_s < 10 ? s.t_s : (s.t_s < 20 ? 20.0 - s.t_s : 10.0 + 3.0 * (s.t_s - 20.0));
+    s.tx_id = "base";
+    s.rx_id = "robot";
+    s.tx = Eigen::Vector3d(0, 0, 1);
+    s.rx = Eigen::Vector3d(x, 5, 1);
+    LinkFeatureSet& f = s.features;
+    f.distance_m = (s.rx - s.tx).norm();
+    f.log10_distance = std::log10(f.distance_m);
+    f.strictly_visible = i % 3 != 0;
+    f.strictly_not_visible = !f.strictly_visible;
+    f.n_free = int(2 * f.distance_m);
+    f.n_occupied = f.strictly_visible ? 0 : 3;
+    f.diffraction_loss_db = f.strictly_visible ? 0.0 : 6.0;
+    s.augmented = i % 7 == 3;
+    s.rss_dbm = s.augmented ? -94.0 : 20.0 - (40.0 + 30.0 * f.log10_distance + 4.0 * f.n_occupied + noise(rng));
+    s.path_loss_db = 20.0 - s.rss_dbm;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(OnlineLearner, ScoresAsComputedByHand) {
+  // Start models fitted on another walk; the learner updates at t = 10 and 20.
+  LearningParams p;
+  p.update_period_s = 10.0;
+  p.window_s = 10.0;
+  p.uncertainty.link_threshold_dbm = -70.0;  // within the walk's RSS: links made and lost
+  auto fitted = ModelSet::create(MlpParams(), p.uncertainty);
+  ASSERT_TRUE(fitted);
+  ASSERT_TRUE(fitted.value().fit(walk(1)));
+  const double thr = p.uncertainty.link_threshold_dbm;
+  auto l = OnlineLearner::create(p, fitted.value());
+  ASSERT_TRUE(l) << l.error();
+  const std::vector<Sample> samples = walk(2);
+  // the means of each update period: the start models, then those after each update
+  std::vector<std::shared_ptr<const ModelSet>> period_models = {l.value()->models()};
+  std::vector<std::size_t> period_of;
+  for (const Sample& s : samples) {
+    if (l.value()->addSample(s)) {
+      ASSERT_TRUE(l.value()->updateDue().ran);
+      period_models.push_back(l.value()->models());
+    }
+    period_of.push_back(period_models.size() - 1);
+  }
+  ASSERT_EQ(period_models.size(), 3u);
+  const auto total = l.value()->totalScores();
+  ASSERT_EQ(total.size(), 11u);
+
+  // the revisit band: the distance to the nearest robot position of a
+  // measured sample of an earlier period (the base never moves)
+  std::vector<int> band(samples.size(), 3);
+  for (std::size_t j = 0; j < samples.size(); ++j) {
+    const double period_start = 10.0 * std::floor(samples[j].t_s / 10.0);
+    double best = std::numeric_limits<double>::infinity();
+    for (std::size_t e = 0; e < j; ++e) {
+      if (samples[e].t_s < period_start && !samples[e].augmented) best = std::min(best, (samples[e].rx - samples[j].rx).norm());
+    }
+    band[j] = !std::isfinite(best) ? 3 : (best <= 2.0 ? 0 : (best <= 10.0 ? 1 : 2));
+  }
+  std::array<std::size_t, 4> n_band{};
+  for (int b : band) ++n_band[std::size_t(b)];
+  // the walk has every band: never (the first period), 0-2 m (back over it), 2-10 m and > 10 m (beyond it)
+  for (std::size_t b = 0; b < 4; ++b) EXPECT_GT(n_band[b], 0u) << b;
+
+  const double z90 = normalQuantile(0.95), z80 = normalQuantile(0.9), z50 = normalQuantile(0.75);
+  for (const auto& name : modelNames()) {
+    SCOPED_TRACE(name);
+    ResidualScale scale = fitted.value().find(name)->uncertainty();  // stepped here as the learner should
+    const double c = scale.constantStdDb();
+    double sum = 0, sum_m = 0, cov50 = 0, cov80 = 0, cov90 = 0, cov90c = 0, width = 0;
+    double brier = 0, brier_c = 0, log_loss = 0;
+    std::size_t n_m = 0;
+    std::array<double, kReliabilityBins> bp{}, by{}, bpc{}, byc{};
+    std::array<std::size_t, kReliabilityBins> bn{}, bnc{};
+    std::array<double, 4> sum_band{};
+    for (std::size_t j = 0; j < samples.size(); ++j) {
+      const Sample& s = samples[j];
+      const double mu = period_models[period_of[j]]->find(name)->predict(s.features);
+      const double sd = scale.stdDb(s.features);
+      const double err = std::fabs(mu - s.path_loss_db);
+      sum += err;
+      sum_band[std::size_t(band[j])] += err;
+      if (!s.augmented) {
+        ++n_m;
+        sum_m += err;
+        cov50 += err <= z50 * sd;
+        cov80 += err <= z80 * sd;
+        cov90 += err <= z90 * sd;
+        cov90c += err <= z90 * c;
+        width += 2 * z90 * sd;
+      }
+      const double tx = s.rss_dbm + s.path_loss_db;
+      const double y = !s.augmented && s.rss_dbm >= thr ? 1.0 : 0.0;
+      const double pr = normalCdf(scale.linkSlope() * (tx - thr - mu) / sd + scale.linkOffset());
+      const double pc = normalCdf((tx - thr - mu) / c);
+      brier += (pr - y) * (pr - y);
+      brier_c += (pc - y) * (pc - y);
+      const double q = std::clamp(pr, 1e-6, 1 - 1e-6);
+      log_loss += y > 0 ? -std::log(q) : -std::log(1 - q);
+      const std::size_t b = std::size_t(std::min(9, int(pr * 10))), bc = std::size_t(std::min(9, int(pc * 10)));
+      ++bn[b];
+      bp[b] += pr;
+      by[b] += y;
+      ++bnc[bc];
+      bpc[bc] += pc;
+      byc[bc] += y;
+      // then the std and the link probability learn from it
+      scale.observeLink((tx - thr - mu) / sd, y > 0);
+      if (!s.augmented) scale.observe(s.features, s.path_loss_db - mu);
+    }
+    double ece = 0, ece_c = 0;
+    for (std::size_t b = 0; b < std::size_t(kReliabilityBins); ++b) {
+      ece += std::fabs(bp[b] - by[b]);
+      ece_c += std::fabs(bpc[b] - byc[b]);
+    }
+    const double n = double(samples.size()), nm = double(n_m);
+    const Score& got = total.at(name);
+    const CalibrationScore& k = got.calibration;
+    EXPECT_EQ(got.n, samples.size());
+    EXPECT_EQ(got.n_measured, n_m);
+    constexpr double tol = 1e-9;
+    EXPECT_NEAR(got.mae_db, sum / n, tol);
+    EXPECT_NEAR(got.mae_measured_db, sum_m / nm, tol);
+    EXPECT_NEAR(k.coverage_50, cov50 / nm, tol);
+    EXPECT_NEAR(k.coverage_80, cov80 / nm, tol);
+    EXPECT_NEAR(k.coverage_90, cov90 / nm, tol);
+    EXPECT_NEAR(k.coverage_90_constant_std, cov90c / nm, tol);
+    EXPECT_NEAR(k.interval_width_90_db, width / nm, tol);
+    EXPECT_NEAR(k.brier, brier / n, tol);
+    EXPECT_NEAR(k.brier_constant_std, brier_c / n, tol);
+    EXPECT_NEAR(k.log_loss, log_loss / n, tol);
+    EXPECT_NEAR(k.ece, ece / n, tol);
+    EXPECT_NEAR(k.ece_constant_std, ece_c / n, tol);
+    for (std::size_t b = 0; b < std::size_t(kReliabilityBins); ++b) {
+      EXPECT_EQ(k.bin_n[b], bn[b]) << b;
+      EXPECT_EQ(k.bin_n_constant_std[b], bnc[b]) << b;
+    }
+    for (std::size_t b = 0; b < 4; ++b) {
+      EXPECT_EQ(got.n_by_revisit[b], n_band[b]) << b;
+      EXPECT_NEAR(got.mae_by_revisit_db[b], sum_band[b] / double(n_band[b]), tol) << b;
+    }
+    // the learner's scale learned the same (its models' std now)
+    const ResidualScale& learned = l.value()->models()->find(name)->uncertainty();
+    EXPECT_EQ(learned.observations(), scale.observations());
+    for (const Sample& s : samples) EXPECT_NEAR(learned.stdDb(s.features), scale.stdDb(s.features), 1e-12);
+    EXPECT_NEAR(learned.linkSlope(), scale.linkSlope(), 1e-12);
+    EXPECT_NEAR(learned.linkOffset(), scale.linkOffset(), 1e-12);
+  }
+  // the calibration is not trivial here: some links predicted unlikely, some likely
+  const CalibrationScore& k = total.at("nn_all").calibration;
+  EXPECT_GT(k.bin_n[0] + k.bin_n[1] + k.bin_n[2], 0u);
+  EXPECT_GT(k.bin_n[7] + k.bin_n[8] + k.bin_n[9], 0u);
 }
 
 }  // namespace

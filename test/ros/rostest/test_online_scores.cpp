@@ -1,14 +1,17 @@
 // rostest of propeml_node's online learning (test/ros/rostest/online_scores.test,
 // ctest ros.online_scores; issue 9, 4): the node learns online as the core's
-// evaluator (onlineScore, `propeml_eval --online`) says it would. Starting
+// evaluator (onlineScore, `propeml_eval --online`) says it would; both drive
+// the same engine (OnlineLearner), so they must agree exactly. Starting
 // models are fitted by the core on the mine mission (its first train_s) and
 // handed to the node (~load_models); run.sh wrote the bag of the first
 // window_s of the urban mission (mission_to_bag), which `rosbag play --clock
 // --rate RATE` plays into the node under simulated time. Then every model's
-// whole-run online MAE from ~online_scores must be within 0.5 dB of
+// whole-run online MAE from ~online_scores must be within 1e-5 dB of
 // onlineScore's on the same slice of the mission from the same models, with
-// the node's update period; the node must have run the evaluator's updates
-// and made about as many samples. No sleeps: the test waits for the player to
+// the node's update period and window; the node must have run the
+// evaluator's updates and made the same samples (measured: all 178 samples
+// with the replay's features, every model within 3e-6 dB, when the node
+// first waited for the clouds of a report's instant). No sleeps: the test waits for the player to
 // exit and on ~online_scores' counters, with wall-time deadlines.
 #include <gtest/gtest.h>
 #include <propeml/GetOnlineScores.h>
@@ -28,6 +31,8 @@
 #include "propeml/evaluation.h"
 #include "propeml/mission.h"
 #include "propeml/model_store.h"
+#include "propeml/online_learner.h"
+#include "propeml/online_schedule.h"
 #include "propeml/replay.h"
 #include "test_util.h"
 
@@ -104,13 +109,14 @@ TEST(OnlineScores, TheNodeLearnsOnlineAsTheEvaluatorSays) {
   const std::vector<Sample> samples = replaySlice(g_urban, g_window_s);
   auto evaluated = loadModelSet(dir, MlpParams(), UncertaintyParams());
   ASSERT_TRUE(evaluated) << evaluated.error();
-  EvalParams ep;
-  ep.online_period_s = g_update_period_s;  // the node's learning/update_period_s (online_scores.test)
-  const std::map<std::string, Score> expected = onlineScore(evaluated.value(), samples, ep);
+  LearningParams lp;  // the node's learning/update_period_s and window_s (online_scores.test)
+  lp.update_period_s = g_update_period_s;
+  lp.window_s = g_update_period_s;
+  const std::map<std::string, Score> expected = onlineScore(evaluated.value(), samples, lp);
   // its updates: boundaries passed with samples in their window
   std::size_t updates = 0;
   {
-    OnlineSchedule schedule(ep.online_period_s, ep.online_period_s);
+    OnlineSchedule schedule(lp.update_period_s, lp.window_s);
     for (std::size_t i = 0; i < samples.size(); ++i) {
       if (!schedule.due(samples[i].t_s)) continue;
       bool any = false;
@@ -160,11 +166,15 @@ TEST(OnlineScores, TheNodeLearnsOnlineAsTheEvaluatorSays) {
   }
   std::cout << table.str();
   EXPECT_EQ(r.updates, updates) << table.str();
-  // tf sampling vs the mission's poses may place a report near a pose gap differently (dropped by one, not the other)
-  EXPECT_NEAR(double(r.samples_measured), double(measured), 0.02 * double(measured)) << table.str();
+  // the same samples: a report waits for its robots' poses and for the clouds of its instant
+  EXPECT_EQ(r.samples_measured, measured) << table.str();
+  EXPECT_EQ(r.samples_measured + r.samples_augmented, samples.size()) << table.str();
+  // the same engine on the same samples
+  ASSERT_EQ(r.mae_measured_db.size(), r.models.size());
   for (std::size_t i = 0; i < r.models.size(); ++i) {
     const Score& e = expected.at(r.models[i]);
-    EXPECT_NEAR(r.mae_db[i], e.mae_db, 0.5) << r.models[i] << "\n" << table.str();
+    EXPECT_NEAR(r.mae_db[i], e.mae_db, 1e-5) << r.models[i] << "\n" << table.str();
+    EXPECT_NEAR(r.mae_measured_db[i], e.mae_measured_db, 1e-5) << r.models[i] << "\n" << table.str();
   }
 }
 

@@ -1,0 +1,55 @@
+#pragma once
+/// @file model_set.h
+/// The eleven models as one set (the learning layer: the node's
+/// OnlineLearner, the paper evaluation and the relay simulation all hold one).
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "propeml/expected.h"
+#include "propeml/models.h"
+#include "propeml/replay.h"
+
+namespace propeml {
+
+/// All eleven models, in modelNames() order.
+class ModelSet {
+ public:
+  ModelSet() = default;
+  ModelSet(const ModelSet& other);
+  ModelSet& operator=(const ModelSet& other);
+  ModelSet(ModelSet&&) = default;
+  ModelSet& operator=(ModelSet&&) = default;
+
+  /// Unfitted models.
+  static Expected<ModelSet> create(const MlpParams& mlp, const UncertaintyParams& uncertainty = UncertaintyParams());
+  /// Fits every model on the samples; the first failure is returned.
+  Expected<void> fit(const std::vector<Sample>& samples);
+  /// Writes every model as DIR/<name>.model (atomically, one by one); the
+  /// first failure is returned.
+  Expected<void> save(const std::string& directory) const;
+  /// Reads DIR/<name>.model for every model (loadModel).
+  static Expected<ModelSet> load(const std::string& directory, const MlpParams& mlp = MlpParams(),
+                                 const UncertaintyParams& uncertainty = UncertaintyParams());
+
+  std::vector<std::unique_ptr<PathLossModel>>& models() { return models_; }
+  const std::vector<std::unique_ptr<PathLossModel>>& models() const { return models_; }
+  const PathLossModel* find(const std::string& name) const;
+
+ private:
+  std::vector<std::unique_ptr<PathLossModel>> models_;
+};
+
+/// A sample as a model's training example.
+Example toExample(const Sample& s);
+std::vector<Example> toExamples(const std::vector<Sample>& samples);
+
+/// PathLossModel::update(recent, all, epochs) of every model of the set, on
+/// up to `threads` threads (the calling thread one of them; the models are
+/// independent, so the result is that of updating them one after another).
+/// `results` (optional): each model's result, in models() order.
+void updateModels(ModelSet& models, const std::vector<Example>& recent, const std::vector<Example>& all, int epochs,
+                  int threads, std::vector<Expected<bool>>* results = nullptr);
+
+}  // namespace propeml
