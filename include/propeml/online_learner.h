@@ -28,7 +28,9 @@
 /// constant-std reference and the revisit band of RevisitTracker, scoring.h):
 /// MAE, the calibration of the link event RSS >= uncertainty.link_threshold_dbm
 /// and the MAE by revisit band, over the whole run (totalScores), per update
-/// period (UpdateReport::period_scores) and per minute (minuteScores).
+/// period (UpdateReport::period_scores) and per minute (minuteScores). The
+/// revisit tracker keeps the positions of every measured sample of the run
+/// (not capped by max_samples; a static radio's distinct positions once).
 ///
 /// Threads: an update trains the models side by side on `threads` threads,
 /// and a batch of waiting samples is predicted by the models side by side;

@@ -141,6 +141,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.learning.epochs, want.learning.epochs);
   EXPECT_EQ(got.learning.window_s, want.learning.window_s);
   EXPECT_EQ(got.learning.max_samples, want.learning.max_samples);
+  EXPECT_EQ(got.learning.threads, want.learning.threads);
   EXPECT_EQ(got.learning.mlp.hidden, want.learning.mlp.hidden);
   EXPECT_EQ(got.learning.mlp.layers, want.learning.mlp.layers);
   EXPECT_EQ(got.learning.mlp.learning_rate, want.learning.mlp.learning_rate);
@@ -248,6 +249,7 @@ XmlRpcValue everyKeyNonDefault() {
   l["epochs"] = 5;
   l["window_s"] = 120.0;
   l["max_samples"] = 5000;
+  l["threads"] = 3;
   XmlRpcValue& mlp = l["mlp"];
   mlp["hidden"] = 32;
   mlp["layers"] = 2;
@@ -369,6 +371,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.epochs = 5;
   n.learning.window_s = 120.0;
   n.learning.max_samples = 5000;
+  n.learning.threads = 3;
   n.learning.mlp.hidden = 32;
   n.learning.mlp.layers = 2;
   n.learning.mlp.learning_rate = 0.005;
