@@ -1,9 +1,10 @@
 // The fast paths of propeml_eval at paper scale (issue 11, section 4) give
 // the same results as the straightforward code they replaced: the replay
 // featurising on two threads, revisitBands hashed (against the quadratic
-// scan, kept here), onlineScore running its models side by side (against
-// the loop in which the models took turns at every sample, kept here), and
-// updateModels on two threads.
+// scan, kept here), onlineScore driving an OnlineLearner on 1-3 threads
+// (against the loop in which the models took turns at every sample, kept
+// here), the learner on two threads as on one, and updateModels on two
+// threads.
 
 #include <gtest/gtest.h>
 
