@@ -1048,17 +1048,24 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   if (!model) return V::failure("no model '" + learner_->params().default_model + "'");
   std::shared_ptr<const PathLossModel> shared_model(keep, model);
   const double thr = p_.threshold_dbm;
+  // the node's connectivity map with the static radios as they are now (again after a drop)
+  std::optional<ConnectivityMap> cm;
+  std::size_t cm_statics = 0;
   for (RobotState& rb : robots_) {
     if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
-    // the node's connectivity map with the static radios as they are now
-    auto rg = radioGraph(*model, t, true);
-    if (!rg) return V::failure(rg.error());
-    std::vector<StaticRadio> radios;
-    for (const StaticState& s : statics_) {
-      radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
+    if (!cm || cm_statics != statics_.size()) {
+      cm.reset();
+      cm_statics = statics_.size();
+      auto rg = radioGraph(*model, t, true);
+      if (!rg) return V::failure(rg.error());
+      std::vector<StaticRadio> radios;
+      for (const StaticState& s : statics_) {
+        radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
+      }
+      auto c = computeConnectivityMap(map_, extractor_, *model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
+      if (c && c->cells.size() > 0) cm = std::move(c.value());
     }
-    auto cm = computeConnectivityMap(map_, extractor_, *model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
-    if (!cm || cm->cells.size() == 0) {
+    if (!cm) {
       ++res_.advice_errors;
       continue;
     }

@@ -644,8 +644,11 @@ TEST_F(NodeFixture, ConnectivityServiceEqualsTheCoreInAnyFrame) {
   int compared = 0, with_path = 0;
   std::mt19937 rng(21);
   std::vector<Eigen::Vector3d> queries;
-  for (int i = 0; i < 25; ++i) queries.push_back(v.cells[rng() % v.cells.size()]);
-  for (const auto& [a, b] : links(5, 17)) queries.push_back(a);
+  // off the voxel faces (cells and link ends lie on them): the rounding of the
+  // frame transform must not move a query into the neighbouring voxel
+  const Eigen::Vector3d off(0.13, 0.17, 0.11);
+  for (int i = 0; i < 25; ++i) queries.push_back(v.cells[rng() % v.cells.size()] + off);
+  for (const auto& [a, b] : links(5, 17)) queries.push_back(a + off);
   for (std::size_t i = 0; i < queries.size(); ++i) {
     const Eigen::Vector3d& q = queries[i];
     propeml::GetConnectivity srv, other;
@@ -658,10 +661,7 @@ TEST_F(NodeFixture, ConnectivityServiceEqualsTheCoreInAnyFrame) {
     auto c = connectPosition(*core_map_, ex, model, g.value(), q);
     ASSERT_TRUE(c) << c.error();
     EXPECT_NEAR(srv.response.p_connected, c->p_connected, kP) << q.transpose();
-    // the same point through another frame: equal but for the rounding of the
-    // transform, which can move a query on a voxel face into the neighbouring
-    // voxel: 6e-5 measured at (13.75, 12.5, 1), y and z on faces of the 0.5 m grid
-    EXPECT_NEAR(other.response.p_connected, srv.response.p_connected, 1e-3) << q.transpose();
+    EXPECT_NEAR(other.response.p_connected, srv.response.p_connected, 1e-6) << q.transpose();
     EXPECT_EQ(other.response.path, srv.response.path);
     if (c->connected() && std::fabs(srv.response.p_connected - c->p_connected) < 1e-3) {
       std::vector<std::string> path;
