@@ -94,7 +94,7 @@ add_executable(propeml_relays src/tools/propeml_relays.cpp)
 target_link_libraries(propeml_relays PRIVATE propeml_core CLI11::CLI11)
 target_compile_options(propeml_relays PRIVATE ${PROPEML_WARNINGS})
 
-# The paper-scale mission (issue 11, 4; scripts/scale_mission.sh): generated, not bundled
+# The paper-scale mission (scripts/scale_mission.sh): generated, not bundled
 add_executable(propeml_scale_mission src/tools/propeml_scale_mission.cpp)
 target_link_libraries(propeml_scale_mission PRIVATE propeml_core CLI11::CLI11)
 target_compile_options(propeml_scale_mission PRIVATE ${PROPEML_WARNINGS})

@@ -42,7 +42,7 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
   target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS})
   target_compile_definitions(propeml_ros_unit_tests PRIVATE
     PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml"
-    PROPEML_README_MD="${CMAKE_CURRENT_SOURCE_DIR}/README.md")
+    PROPEML_REFERENCE_MD="${CMAKE_CURRENT_SOURCE_DIR}/docs/reference.md")
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()
 
@@ -81,7 +81,7 @@ add_test(NAME ros.time_jump
           ${CMAKE_CURRENT_BINARY_DIR}/rostest_time_jump time_jump)
 set_tests_properties(ros.time_jump PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
-# rostest under simulated time (issue 9, 4): starting models fitted by the
+# rostest under simulated time (the node and the evaluator agree): starting models fitted by the
 # core on the mine mission, a 40 s urban bag played into the node by rosbag
 # play at rate 2; every model's whole-run online MAE (~online_scores) within
 # 0.5 dB of the core's evaluator (onlineScore) on the same slice.

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# The README's propeml_eval figures, measured again from the bundled
+# The propeml_eval figures of docs/reference.md, measured again from the bundled
 # missions with the Release build (build-release, built by scripts/build.sh
 # unless PROPEML_NO_BUILD=1): the online MAE of the MLPs, the guarded update
 # against the unguarded one of before, on the same mission (offline on the
 # first part, online on the rest) and in a new environment (mine -> urban);
-# then the default model's closing figures of issue 9 (MAE against
+# then the default model's closing figures (MAE against
 # log-distance, 90 % coverage, Brier score against the constant-std
 # reference, ECE). Prints markdown tables. ~2 min on the 2-core machine.
 #   scripts/eval_tables.sh [OUT_DIR]     (default build/eval_tables)

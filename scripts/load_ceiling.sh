@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The load test's ceiling (issue 11, section 4): scripts/load_test.sh on the
+# The load test's ceiling: scripts/load_test.sh on the
 # long-range mine world (LiDAR rays up to 40 m, as the map's max_range_m) for
 # each robots x rate of a grid, and a table of what the node kept up with.
 # A cell "drops" when any scan was dropped (queue full, no transform, bad) or

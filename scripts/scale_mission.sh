@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The paper-scale mission (issue 11, section 4): generates it with
+# The paper-scale mission: generates it with
 # propeml_scale_mission (80 min, 6 robots, 14 static radios, 16 x 1875-ray
 # VLP-16-like scans every 4 s per robot, a cheap radio model on the true
 # geometry; not bundled: ~7200 scans, ~2.5 GB), then times propeml_eval on

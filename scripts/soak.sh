@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The long run (issue 13, not in CI): the bundled urban mission as a bag,
+# The long run (not in CI): the bundled urban mission as a bag,
 # looped into propeml_node for an hour at a high rate. Every time the bag
 # starts again ROS time jumps back, which the node must notice (time_jumps).
 # Every minute the script samples the node's memory (VmRSS) and CPU time
@@ -10,7 +10,7 @@
 # / at the end, its growth over the second half, scans dropped per cause,
 # time jumps, and the node's ERROR lines.
 #
-#   scripts/soak.sh                         # 60 min at 8x (the README's figures)
+#   scripts/soak.sh                         # 60 min at 8x (the figures of docs/reference.md)
 #   PROPEML_SOAK_MINUTES=5 scripts/soak.sh  # a quick look
 # Environment: PROPEML_SOAK_MINUTES (60), PROPEML_SOAK_RATE (8),
 # PROPEML_SOAK_MISSION (data/missions/urban_seed1), PROPEML_SOAK_CONFIG

@@ -238,6 +238,22 @@ def urban_scene(rng, n_robots):
     return s
 
 
+def tube_faces(n_rings, ring_n, capped):
+    """Triangles of a tube of n_rings rings of ring_n vertices each (vertex
+    k * ring_n + m), the rings joined in order, and a fan over each ring in
+    `capped`."""
+    faces = []
+    for k in range(n_rings - 1):
+        for m in range(ring_n):
+            a, b = k * ring_n + m, k * ring_n + (m + 1) % ring_n
+            c, d = a + ring_n, b + ring_n
+            faces += [[a, c, b], [b, c, d]]
+    for k in capped:
+        for m in range(1, ring_n - 1):
+            faces.append([k * ring_n, k * ring_n + m, k * ring_n + m + 1])
+    return faces
+
+
 def cave_scene(rng, n_robots):
     s = SceneSpec("cave")
     # centre line: a random walk of 3 m steps with smoothly varying heading
@@ -265,15 +281,7 @@ def cave_scene(rng, n_robots):
             ring.append([c[0] + n[0] * off, c[1] + n[1] * off, z])
         rings.append(ring)
     verts = np.array(rings, dtype=np.float64).reshape(-1, 3)
-    faces = []
-    for k in range(len(rings) - 1):
-        for m in range(ring_n):
-            a, b = k * ring_n + m, k * ring_n + (m + 1) % ring_n
-            c, d = a + ring_n, b + ring_n
-            faces += [[a, c, b], [b, c, d]]
-    for k in (0, len(rings) - 1):  # caps
-        for m in range(1, ring_n - 1):
-            faces.append([k * ring_n, k * ring_n + m, k * ring_n + m + 1])
+    faces = tube_faces(len(rings), ring_n, (0, len(rings) - 1))  # both ends capped
     s.add("very_dry_ground", (verts, np.array(faces, dtype=np.int64)))
     s.base = (float(pts[1][0]), float(pts[1][1]), 1.5)
     for r in range(n_robots):
@@ -409,15 +417,7 @@ def mixed_scene(rng, n_robots):
             ring.append([c[0] + n[0] * off, c[1] + n[1] * off, z])
         rings.append(ring)
     verts = np.array(rings, dtype=np.float64).reshape(-1, 3)
-    faces = []
-    for k in range(len(rings) - 1):
-        for m in range(ring_n):
-            a, b = k * ring_n + m, k * ring_n + (m + 1) % ring_n
-            c, d = a + ring_n, b + ring_n
-            faces += [[a, c, b], [b, c, d]]
-    k = len(rings) - 1  # the far end capped; the near end is the doorway
-    for m in range(1, ring_n - 1):
-        faces.append([k * ring_n, k * ring_n + m, k * ring_n + m + 1])
+    faces = tube_faces(len(rings), ring_n, (len(rings) - 1,))  # the far end capped; the near end is the doorway
     s.add("very_dry_ground", (verts, np.array(faces, dtype=np.int64)))
     # the doorway: the largest rectangle |y| < dw, 0 < z < dh (of a few
     # proportions) inside ring 0's cross-section (y, z), with a 10 cm margin

@@ -1,4 +1,4 @@
-// propeml_scale_mission: generates a paper-scale mission (issue 11, section 4)
+// propeml_scale_mission: generates a paper-scale mission (80 min, 6 robots, 14 static radios)
 // in the propeml-mission/1 format: a large room-and-pillar mine, robots
 // exploring it for 80 min, relays dropped as the links weaken, VLP-16-like
 // LiDAR scans (~30k points) and RSS reports from a cheap radio model on the

@@ -258,7 +258,7 @@ void BM_LinkFeatures(benchmark::State& state) {
 
 BENCHMARK(BM_LinkFeatures)->Arg(50)->Arg(150)->Unit(benchmark::kMicrosecond);
 
-// --- batches of links (issue 11, 2): the extractor before the pruned sweep, one
+// --- batches of links: the extractor before the pruned sweep, one
 // link at a time, next to computeBatch on 1 and 2 threads, in the same run.
 
 /// The straightforward sweep (every sample searched over its whole Fresnel
@@ -346,7 +346,7 @@ BENCHMARK(BM_LosCountsBatch)
     ->Args({50, 1})->Args({50, 2})->Args({150, 1})->Args({150, 2})
     ->Unit(benchmark::kMicrosecond)->UseRealTime();
 
-// --- the signal and connectivity map (issue 11, 3): 10 radios over a
+// --- the signal and connectivity map: 10 radios over a
 // room-and-pillar mine set voxel by voxel (0.5 m voxels, 1 m cells, 5 m
 // pillars every 15 m, 3 m high); a full refresh next to an incremental one
 // of the stable map, in the same run. Arg: thousands of cells (10, 100).

@@ -1,4 +1,4 @@
-// The fast paths of propeml_eval at paper scale (issue 11, section 4) give
+// The fast paths of propeml_eval at paper scale give
 // the same results as the straightforward code they replaced: the replay
 // featurising on two threads, revisitBands hashed (against the quadratic
 // scan, kept here), onlineScore driving an OnlineLearner on 1-3 threads

@@ -1,4 +1,4 @@
-// Batches of links (issue 11, 2): computeBatch and the pruned sweep of
+// Batches of links: computeBatch and the pruned sweep of
 // compute() give the features of the straightforward extractor
 // (computeReference), on scanned maps with and without surface planes, on
 // one and several threads, and after the map changes.

@@ -204,7 +204,7 @@ TEST(OnlineLearner, SamplesArriveWhileUpdating) {
   }
 }
 
-// --- the update schedule shared with onlineScore (issue 9, 4)
+// --- the update schedule shared with onlineScore
 
 TEST(OnlineSchedule, BoundariesFromTheFirstSampleOneUpdateForAGap) {
   OnlineSchedule s(10.0, 10.0);

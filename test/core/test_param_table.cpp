@@ -1,6 +1,6 @@
 // The parameter tables (param_table.h): every range is what validate()
 // enforces, every default is inside its range, and config/propeml.yaml and
-// the README's parameter table say what the tables say.
+// the parameter tables of docs/reference.md say what the tables say.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -267,12 +267,12 @@ void expectReadmeRows(const std::string& readme, const std::string& section, con
   for (const ParamDecl<P>& d : paramTable<P>()) {
     if (skip.count(d.key)) continue;
     const std::string row = markdownRow(d, section);
-    EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "README.md lacks the row (or it differs):\n" << row;
+    EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "docs/reference.md lacks the row (or it differs):\n" << row;
   }
 }
 
 TEST(ParamTable, ReadmeRowsAreTheTables) {
-  const std::string readme = readFile(std::string(PROPEML_SOURCE_DIR) + "/README.md");
+  const std::string readme = readFile(std::string(PROPEML_SOURCE_DIR) + "/docs/reference.md");
   ASSERT_FALSE(readme.empty());
   expectReadmeRows<MapParams>(readme, "map/");
   expectReadmeRows<FeatureParams>(readme, "features/");

@@ -41,6 +41,20 @@ TruthLinks corridor(int n, double slope_db_per_m = 1.0) {
   return t.value();
 }
 
+/// The corridor's gains, except that the base reaches nothing beyond x = 40 m
+/// (a wall no model knows of): those pairs have no truth row.
+Expected<TruthLinks> wallCorridor() {
+  auto pts = line(51, 2.0, "robot1");
+  std::vector<TruthLinks::Gain> g;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = i + 1; j < pts.size(); ++j) {
+      if (pts[i].id == "base" && pts[j].position_m.x() > 40.5) continue;
+      g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
+    }
+  }
+  return TruthLinks::create(pts, g);
+}
+
 /// A base at x = 0 and robot1 driving along x at 1 m/s for `duration_s` (no scans).
 Mission corridorMission(double duration_s) {
   Mission m;
@@ -346,15 +360,7 @@ TEST(RelayPolicy, TheDiagnosticFindsARelayDroppedWhereTheModelWronglyExpectsALin
   // (a wall the model does not know). The rss rule drops its one relay at x = 42
   // (the base falls silent), which the truth does not connect; the robot, linked
   // to it up to the end (x = 100: 17 - 40 - 58 = -81 dBm), is stranded there.
-  auto pts = line(51, 2.0, "robot1");
-  std::vector<TruthLinks::Gain> g;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    for (std::size_t j = i + 1; j < pts.size(); ++j) {
-      if (pts[i].id == "base" && pts[j].position_m.x() > 40.5) continue;
-      g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
-    }
-  }
-  auto truth = TruthLinks::create(pts, g);
+  auto truth = wallCorridor();
   ASSERT_TRUE(truth.ok()) << truth.error();
   const Mission mission = corridorMission(100.0);
   RelayPolicyParams p;
@@ -421,15 +427,7 @@ TEST(RelayPolicy, SilenceBetweenARelayAndTheBaseCorrectsAPredictionOfALink) {
   // the first relay have no truth row: they hear nothing of each other, and
   // that silence overrides the model's -65 dBm between them, so the second
   // drop is predicted not connected, as it is in truth.
-  auto pts = line(51, 2.0, "robot1");
-  std::vector<TruthLinks::Gain> g;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    for (std::size_t j = i + 1; j < pts.size(); ++j) {
-      if (pts[i].id == "base" && pts[j].position_m.x() > 40.5) continue;
-      g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
-    }
-  }
-  auto truth = TruthLinks::create(pts, g);
+  auto truth = wallCorridor();
   ASSERT_TRUE(truth.ok()) << truth.error();
   RelayPolicyParams p;
   p.noise_std_db = 0.0;

@@ -1,4 +1,4 @@
-// Incremental refreshes of the signal map (issue 11, 3): with a
+// Incremental refreshes of the signal map: with a
 // SignalMapCache, computeSignalMap gives what a refresh without it gives,
 // after scans, voxel changes, new radios, another model and other
 // parameters, and reuses the features of the links far from the changes.

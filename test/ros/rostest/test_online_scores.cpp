@@ -1,5 +1,5 @@
 // rostest of propeml_node's online learning (test/ros/rostest/online_scores.test,
-// ctest ros.online_scores; issue 9, 4): the node learns online as the core's
+// ctest ros.online_scores): the node learns online as the core's
 // evaluator (onlineScore, `propeml_eval --online`) says it would; both drive
 // the same engine (OnlineLearner), so they must agree exactly. Starting
 // models are fitted by the core on the mine mission (its first train_s) and

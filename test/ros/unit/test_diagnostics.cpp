@@ -131,7 +131,7 @@ std::string readFile(const std::string& path) {
 
 TEST(DiagnosticsParams, ConfigYamlAndReadmeSayWhatTheTableSays) {
   const std::string yaml = readFile(PROPEML_CONFIG_YAML);
-  const std::string readme = readFile(PROPEML_README_MD);
+  const std::string readme = readFile(PROPEML_REFERENCE_MD);
   ASSERT_FALSE(yaml.empty());
   ASSERT_FALSE(readme.empty());
   const auto yaml_section = yaml.find("\ndiagnostics:");
@@ -139,7 +139,7 @@ TEST(DiagnosticsParams, ConfigYamlAndReadmeSayWhatTheTableSays) {
   const DiagnosticsParams d{};
   for (const auto& decl : paramTable<DiagnosticsParams>()) {
     const std::string row = markdownRow(decl, "diagnostics/");
-    EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "README.md lacks the row (or it differs):\n" << row;
+    EXPECT_NE(readme.find(row + "\n"), std::string::npos) << "docs/reference.md lacks the row (or it differs):\n" << row;
     const std::string leaf = "\n  " + decl.key + ": " + formatYamlDouble(d.*std::get<0>(decl.member));  // all doubles
     EXPECT_NE(yaml.find(leaf, yaml_section), std::string::npos) << "config/propeml.yaml lacks" << leaf;
   }
