@@ -96,6 +96,8 @@ learning:                   # online learning (core: LearningParams)
     unknown_std_db_per_m: 1.0    # double [dB/m], [0, 100]. Std added in quadrature per metre of the line of sight in
                                  #   unknown or maybe-occupied voxels; 0: none
     max_unknown_std_db: 20.0     # double [dB], [0, 100]. ... at most this
+    aci_step_unknown: 0.05       # double, [0, 1]. Online: step of that part's own log scale (<= 0, weighted by its
+                                 #   share of the variance); 0: as the map says
 
 signal_map:                 # the predicted-RSS map over the explored space (core: SignalMapParams)
   resolution_m: 1.0         # double [m], (0, 20]. Cell edge (>= map.resolution_m)

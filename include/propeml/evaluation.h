@@ -30,10 +30,25 @@ struct EvalParams {
   /// Threads of the online learner (LearningParams::threads: its models
   /// train and predict side by side), [1, 64]. The scores do not depend on it (tested).
   int threads = 1;
+  /// The offline std from out-of-fold residuals (ModelSet::fit); its
+  /// block_s is also the block of the holdout_time split.
+  CrossFitParams cross_fit;
+  /// holdout_time: training samples this close in time to a test block are
+  /// left out (a report 2 s before a block's start is a neighbour), [0, 600] s.
+  double holdout_time_purge_s = 10.0;
   MlpParams mlp;
   UncertaintyParams uncertainty;
   void validate() const;  ///< throws ParamError (`eval.<field>`)
 };
+
+/// The holdout_time split of a mission's samples (in time order): blocks
+/// of cross_fit.block_s from the first sample; a seeded random
+/// 1 - holdout_train_fraction of the blocks (at least one, and at least one
+/// left to train on) are the test part; the training part is every sample
+/// of the other blocks farther than holdout_time_purge_s in time from every
+/// test block. Fewer than two blocks: empty parts.
+void timeBlockHoldout(const std::vector<Sample>& samples, const EvalParams& params, std::vector<Sample>& train,
+                      std::vector<Sample>& test);
 
 /// Scores every model on the samples: MAE and the calibration of the
 /// distribution for the link event RSS >= link_threshold_dbm.

@@ -13,6 +13,19 @@
 
 namespace propeml {
 
+/// Time-block cross-fitting of the offline std (ModelSet::fit): the
+/// samples fall into blocks of block_s from the first sample's time, block
+/// b into fold b mod folds, so that a held-out sample's fold holds none of
+/// the samples of the same minute of the same link (which a shuffled split
+/// would). folds < 2: the models' own training residuals.
+struct CrossFitParams {
+  int folds = 5;          ///< [0, 20]; 0 or 1: none
+  double block_s = 60.0;  ///< (0, 1e6] s
+};
+
+/// The fold of each sample (CrossFitParams), in order.
+std::vector<int> timeBlockFolds(const std::vector<Sample>& samples, const CrossFitParams& cross_fit);
+
 /// All eleven models, in modelNames() order.
 class ModelSet {
  public:
@@ -26,6 +39,10 @@ class ModelSet {
   static Expected<ModelSet> create(const MlpParams& mlp, const UncertaintyParams& uncertainty = UncertaintyParams());
   /// Fits every model on the samples; the first failure is returned.
   Expected<void> fit(const std::vector<Sample>& samples);
+  /// The same with each model's offline std from out-of-fold residuals
+  /// (PathLossModel::fit with timeBlockFolds), the models on up to
+  /// `threads` threads.
+  Expected<void> fit(const std::vector<Sample>& samples, const CrossFitParams& cross_fit, int threads = 1);
   /// Writes every model as DIR/<name>.model (atomically, one by one); the
   /// first failure is returned.
   Expected<void> save(const std::string& directory) const;

@@ -41,6 +41,14 @@ class PathLossModel {
   /// examples (ResidualScale::fitOffline; the online corrections restart).
   /// A failed fit leaves the model as it was.
   Expected<void> fit(const std::vector<Example>& examples);
+  /// The same, with the residual scale learned from out-of-fold residuals
+  /// (cross-fitting): `fold[i]` in [0, folds) is example i's fold; for each
+  /// fold a copy of the model fits its mean on the other folds and predicts
+  /// that fold, and those residuals (predicted by a mean that never saw
+  /// them) make the offline scale. The mean is fitted on every example, as
+  /// fit() does. folds < 2, a `fold` of another size, or no fold with >= 10
+  /// training examples: fit().
+  Expected<void> fit(const std::vector<Example>& examples, const std::vector<int>& fold, int folds);
   /// The online update: `recent` are the examples since the last update,
   /// `all` every example of the current mission so far (`recent` its newest
   /// part), both in time order. Conventional models refit on `all` (a few
@@ -108,6 +116,13 @@ class PathLossModel {
   virtual double predictUnbounded(const LinkFeatureSet& f) const = 0;
   ResidualScale uncertainty_;
 };
+
+/// One online calibration step of a model's scale with an example it was
+/// predicted (mean_db) before it learned from it: the link event (the
+/// model's and the constant-std reference's recalibration), then the std
+/// (ResidualScale::observe); PathLossModel::calibrateOnline and the
+/// OnlineLearner's scoring both take it.
+void calibrateScale(ResidualScale& scale, const Example& e, double mean_db);
 
 /// The model names, in table order: simple_path_loss, visibility,
 /// shadowing_heuristic, two_ray, knife_edge, reflection_diffraction, nn_vis,

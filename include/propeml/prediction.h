@@ -7,10 +7,10 @@
 /// A prediction is Gaussian in dB: PL ~ N(mean_db, std_db^2), so the RSS is
 /// N(tx_power_dbm - mean_db, std_db^2). The mean is at least
 /// pathLossLowerBoundDb (free space minus a bounded waveguide gain). std_db^2
-/// = (sigma_bin(f) * exp(g + b_bin(f)))^2 + u(f)^2, u(f) = min(
+/// = (sigma_bin(f) * exp(g + b_bin(f)))^2 + (u(f) exp(h))^2, u(f) = min(
 /// unknown_std_db_per_m * (unknown + maybe length of the line of sight),
-/// max_unknown_std_db): the ignorance of space no LiDAR has seen, outside
-/// the online factor exp(g + b):
+/// max_unknown_std_db): the ignorance of space no LiDAR has seen, with its
+/// own online factor exp(h), h <= 0 (evidence can only shrink it):
 ///  - sigma_bin: learned offline from the model's training residuals, per
 ///    bin of (line-of-sight class: strictly visible / strictly not visible /
 ///    neither) x (distance band: < 10, 10-30, 30-100, >= 100 m), as the 90 %
@@ -25,16 +25,25 @@
 ///    whole std, u included). The long-run miss rate goes to 10 % whatever
 ///    the drift, globally and per bin, as long as the factor can reach it
 ///    (u alone may over-cover a link through much unknown space);
+///  - h: the same step for the unknown-space part, weighted by its share of
+///    the variance w = (u e^h)^2 / std^2: h += aci_step_unknown w (miss -
+///    0.1), h in [-max_log_scale, 0]. A new environment starts at h = 0
+///    (as wide as the unseen space says); once its samples show the links
+///    through unseen space are covered more often than 90 %, h shrinks that
+///    part, and only that part (offline fitting resets h to 0);
 ///  - the link probability P(RSS >= threshold) = Phi(a z + c), z = (tx -
 ///    threshold - mean) / std, with (a, c) = (1, 0) (the Gaussian) corrected
 ///    online from every sample, measured or noise floor (a lost link), by a
 ///    stochastic step towards calibration: a -= step (p - y) z, c -= step
 ///    (p - y), y = 1 for a link at UncertaintyParams::link_threshold_dbm.
 ///    Its fixed point has E[p - y] = 0 and E[(p - y) z] = 0. The intervals
-///    stay those of the Gaussian.
+///    stay those of the Gaussian. The constant-std reference of the scores
+///    (constantStdDb) gets a recalibration of its own with the same step
+///    (referencePrediction), so that it is compared on equal terms.
 /// See docs/propem.md, "The predictive distribution".
 
 #include <array>
+#include <cmath>
 #include <iosfwd>
 #include <string>
 #include <vector>
@@ -102,6 +111,10 @@ struct UncertaintyParams {
   double unknown_std_db_per_m = 1.0;
   /// That added std is at most this [dB], [0, 100].
   double max_unknown_std_db = 20.0;
+  /// ACI step of the unknown-space part's log scale h per measured sample
+  /// (weighted by that part's share of the variance), [0, 1]; 0: u stays
+  /// as the map says.
+  double aci_step_unknown = 0.05;
   /// The carrier frequency of the bound [Hz], (1e6, 1e12). Not a key of its
   /// own: whoever builds the models sets it to features.carrier_frequency_hz
   /// (the node, propeml_eval: the mission's).
@@ -160,6 +173,14 @@ class ResidualScale {
   void observeLink(double z, bool linked);
   double linkSlope() const { return link_a_; }
   double linkOffset() const { return link_c_; }
+  /// The same step for the constant-std reference: `z` with constantStdDb()
+  /// as the std (the scores' reference, not part of any prediction).
+  void observeReferenceLink(double z, bool linked);
+  /// The reference distribution of the scores: `mean_db`, constantStdDb(),
+  /// the reference's own link recalibration.
+  Prediction referencePrediction(double mean_db) const {
+    return {mean_db, constant_std_db_, ref_link_a_, ref_link_c_};
+  }
 
   /// The predictive std [dB] of a link (>= min_std_db, finite):
   /// sqrt(scaledStdDb^2 + unknownStdDb^2).
@@ -167,8 +188,12 @@ class ResidualScale {
   /// The learned part: sigma_bin * exp(g + b_bin) [dB] (>= min_std_db, finite).
   double scaledStdDb(const LinkFeatureSet& f) const;
   /// The part for unseen space: min(unknown_std_db_per_m * (unknown_length_m
-  /// + maybe_length_m), max_unknown_std_db) [dB] (finite, >= 0).
-  double unknownStdDb(const LinkFeatureSet& f) const;
+  /// + maybe_length_m), max_unknown_std_db) * exp(h) [dB] (finite, >= 0).
+  double unknownStdDb(const LinkFeatureSet& f) const { return priorUnknownStdDb(f) * std::exp(unknown_log_); }
+  /// The same before the online factor exp(h).
+  double priorUnknownStdDb(const LinkFeatureSet& f) const;
+  /// h, the online log scale of the unknown-space part (<= 0).
+  double unknownLogScale() const { return unknown_log_; }
   /// RMS of the offline residuals [dB] (the constant-std reference; the
   /// prior before fitOffline).
   double constantStdDb() const { return constant_std_db_; }
@@ -176,9 +201,9 @@ class ResidualScale {
   double globalLogScale() const { return global_log_; }
   std::size_t observations() const { return n_observed_; }
 
-  /// Text form: one line `uncertainty 2 <fitted> <constant> <global> <n>
-  /// <12 sigma> <12 log offsets> <link slope> <link offset>` (version 1,
-  /// without the last two, also reads).
+  /// Text form: one line `uncertainty 3 <fitted> <constant> <global> <n>
+  /// <12 sigma> <12 log offsets> <link slope> <link offset> <h>` (version 2,
+  /// without h, and 1, without the link and h, also read).
   void write(std::ostream& out) const;
   /// Reads write()'s line (this scale is unchanged on an error).
   Expected<void> read(std::istream& in);
@@ -192,6 +217,8 @@ class ResidualScale {
   std::array<double, kBins> sigma_db_ = filled(UncertaintyParams().prior_std_db);
   std::array<double, kBins> bin_log_ = filled(0.0);
   double link_a_ = 1.0, link_c_ = 0.0;
+  double ref_link_a_ = 1.0, ref_link_c_ = 0.0;  // the reference's (not saved: a score's state)
+  double unknown_log_ = 0.0;
 
   static std::array<double, kBins> filled(double v) {
     std::array<double, kBins> a{};

@@ -33,14 +33,26 @@ const std::array<const char*, kRevisitBands>& revisitBandNames();  ///< "0-2m", 
 /// sample's transmit power (rss_dbm + path_loss_db): Brier score, log loss
 /// (natural log, p clamped to [1e-6, 1 - 1e-6]) and expected calibration
 /// error over kReliabilityBins bins, over all samples. `*_constant_std`:
-/// the same mean with the constant std of the model's offline training
-/// residuals (ResidualScale::constantStdDb), the reference. NaN when empty.
+/// the reference, the same mean with the constant std of the model's
+/// offline training residuals (ResidualScale::constantStdDb) and its own
+/// online link recalibration (ResidualScale::referencePrediction; offline
+/// none, so the same as raw); `*_constant_std_raw`: that reference without
+/// any recalibration. `*_first_600s`: over the samples of the first 600 s
+/// of the stream (from its first sample's time). `up_share_p_link_*`: the
+/// share of the samples predicted with p_link >= 0.9 (<= 0.1) whose link
+/// was up (NaN with none; `n_p_link_*` how many). NaN when empty.
 struct CalibrationScore {
   double coverage_50 = 0, coverage_80 = 0, coverage_90 = 0;
   double interval_width_90_db = 0;  ///< mean width of the central 90 % interval
   double brier = 0, log_loss = 0, ece = 0;
   double brier_constant_std = 0, log_loss_constant_std = 0, ece_constant_std = 0;
+  double brier_constant_std_raw = 0, ece_constant_std_raw = 0;
   double coverage_90_constant_std = 0;
+  double coverage_90_first_600s = 0, interval_width_90_first_600s_db = 0, brier_first_600s = 0;
+  double brier_constant_std_first_600s = 0;
+  std::size_t n_first_600s = 0;
+  double up_share_p_link_ge_0_9 = 0, up_share_p_link_le_0_1 = 0;
+  std::size_t n_p_link_ge_0_9 = 0, n_p_link_le_0_1 = 0;
   /// Reliability diagram: per bin, samples, mean predicted probability,
   /// observed frequency of the link (NaN for an empty bin).
   std::array<std::size_t, kReliabilityBins> bin_n{}, bin_n_constant_std{};
@@ -50,15 +62,24 @@ struct CalibrationScore {
 
 /// Sums a model's predictions into a CalibrationScore.
 struct CalibrationAccumulator {
-  /// `p` the model's distribution for the sample, `constant_std_db` the reference std.
+  /// `p` the model's distribution for the sample, `constant_std_db` the
+  /// reference std (no recalibration); the sample counts in no first-600-s figure.
   void add(const Prediction& p, double constant_std_db, const Sample& s, double link_threshold_dbm);
+  /// `reference` the reference distribution (ResidualScale::referencePrediction),
+  /// `first_600s` whether the sample is one of the first 600 s of the stream.
+  void add(const Prediction& p, const Prediction& reference, const Sample& s, double link_threshold_dbm,
+           bool first_600s);
   CalibrationScore score() const;
 
   std::size_t n = 0, n_measured = 0;
   double covered[3] = {0, 0, 0}, covered_90_constant = 0, width_90 = 0;
-  double brier = 0, brier_constant = 0, log_loss = 0, log_loss_constant = 0;
-  std::array<std::size_t, kReliabilityBins> bin_n{}, bin_n_c{};
-  std::array<double, kReliabilityBins> bin_p{}, bin_y{}, bin_p_c{}, bin_y_c{};
+  double brier = 0, brier_constant = 0, brier_raw = 0, log_loss = 0, log_loss_constant = 0;
+  std::array<std::size_t, kReliabilityBins> bin_n{}, bin_n_c{}, bin_n_r{};
+  std::array<double, kReliabilityBins> bin_p{}, bin_y{}, bin_p_c{}, bin_y_c{}, bin_p_r{}, bin_y_r{};
+  std::size_t n_first = 0, n_measured_first = 0;
+  double covered_90_first = 0, width_90_first = 0, brier_first = 0, brier_constant_first = 0;
+  std::size_t n_hi = 0, n_lo = 0;
+  double up_hi = 0, up_lo = 0;
 };
 
 /// Mean absolute error of predicted vs measured path loss [dB].
@@ -82,6 +103,9 @@ struct ScoreAccumulator {
   /// add() plus the calibration of the model's distribution and the revisit band (-1: none).
   void add(const Prediction& p, double constant_std_db, const Sample& s, double link_threshold_dbm,
            int revisit_band = -1);
+  /// The same with the reference distribution and the first-600-s flag (CalibrationAccumulator).
+  void add(const Prediction& p, const Prediction& reference, const Sample& s, double link_threshold_dbm,
+           bool first_600s, int revisit_band);
   Score score() const;
   CalibrationAccumulator calibration;
   std::array<double, kRevisitBands> sum_by_revisit{};

@@ -107,7 +107,7 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
     // learned scale this residual needs beside the unknown-space part u, so
     // that the whole std (stdDb) covers 90 % of the training residuals and
     // the widening is not counted twice. With no unknown space: |r|.
-    const double a = std::fabs(r.residual_db), zu = kZ90 * unknownStdDb(r.features);
+    const double a = std::fabs(r.residual_db), zu = kZ90 * priorUnknownStdDb(r.features);
     const double need = std::sqrt(std::max(0.0, a * a - zu * zu));
     abs_by_bin[std::size_t(bin(r.features))].push_back(need);
     all.push_back(need);
@@ -117,6 +117,9 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
   bin_log_ = filled(0.0);
   link_a_ = 1.0;
   link_c_ = 0.0;
+  ref_link_a_ = 1.0;
+  ref_link_c_ = 0.0;
+  unknown_log_ = 0.0;
   n_observed_ = 0;
   if (all.size() < std::size_t(kMinOffline)) {
     fitted_ = false;
@@ -147,21 +150,34 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
 void ResidualScale::observe(const LinkFeatureSet& f, double residual_db) {
   if (!std::isfinite(residual_db)) return;
   const std::size_t b = std::size_t(bin(f));
-  const bool miss = std::fabs(residual_db) > kZ90 * stdDb(f);
+  const double std_db = stdDb(f), u = unknownStdDb(f);
+  const bool miss = std::fabs(residual_db) > kZ90 * std_db;
   const double step = (miss ? 1.0 : 0.0) - kMissRate;
   const double m = params_.max_log_scale;
   global_log_ = std::clamp(global_log_ + params_.aci_step_global * step, -m, m);
   bin_log_[b] = std::clamp(bin_log_[b] + params_.aci_step_bin * step, -m, m);
+  // the unknown-space part, by its share of the variance it was judged with
+  const double w = std_db > 0 ? (u * u) / (std_db * std_db) : 0.0;
+  if (w > 0) unknown_log_ = std::clamp(unknown_log_ + params_.aci_step_unknown * w * step, -m, 0.0);
   ++n_observed_;
 }
 
-void ResidualScale::observeLink(double z, bool linked) {
-  if (!std::isfinite(z) || params_.link_step <= 0) return;
+namespace {
+/// One stochastic step of the link recalibration Phi(a z + c) (see the file comment of prediction.h).
+void stepLink(double z, bool linked, double step, double& a, double& c) {
+  if (!std::isfinite(z) || step <= 0) return;
   z = std::clamp(z, -10.0, 10.0);
-  const double p = normalCdf(link_a_ * z + link_c_);
+  const double p = normalCdf(a * z + c);
   const double g = p - (linked ? 1.0 : 0.0);
-  link_a_ = std::clamp(link_a_ - params_.link_step * g * z, 0.1, 10.0);
-  link_c_ = std::clamp(link_c_ - params_.link_step * g, -10.0, 10.0);
+  a = std::clamp(a - step * g * z, 0.1, 10.0);
+  c = std::clamp(c - step * g, -10.0, 10.0);
+}
+}  // namespace
+
+void ResidualScale::observeLink(double z, bool linked) { stepLink(z, linked, params_.link_step, link_a_, link_c_); }
+
+void ResidualScale::observeReferenceLink(double z, bool linked) {
+  stepLink(z, linked, params_.link_step, ref_link_a_, ref_link_c_);
 }
 
 double ResidualScale::scaledStdDb(const LinkFeatureSet& f) const {
@@ -170,7 +186,7 @@ double ResidualScale::scaledStdDb(const LinkFeatureSet& f) const {
   return std::isfinite(s) ? std::max(params_.min_std_db, s) : params_.prior_std_db;
 }
 
-double ResidualScale::unknownStdDb(const LinkFeatureSet& f) const {
+double ResidualScale::priorUnknownStdDb(const LinkFeatureSet& f) const {
   const double k = params_.unknown_std_db_per_m, cap = params_.max_unknown_std_db;
   if (!(k > 0) || !(cap > 0)) return 0.0;
   const double len = f.unknown_length_m + f.maybe_length_m;
@@ -181,18 +197,19 @@ double ResidualScale::unknownStdDb(const LinkFeatureSet& f) const {
 double ResidualScale::stdDb(const LinkFeatureSet& f) const {
   // In quadrature with the learned part and outside its online factor: the
   // ignorance of unseen space is not the model's residual scale, so a drift
-  // of that scale (the ACI's g, b) neither shrinks nor multiplies it. The
-  // ACI still sees the whole std (observe), so it calibrates the sum.
+  // of that scale (the ACI's g, b) neither shrinks nor multiplies it; only
+  // its own factor exp(h) does. The ACI sees the whole std (observe), so it
+  // calibrates the sum.
   const double s = scaledStdDb(f), u = unknownStdDb(f);
   return std::sqrt(s * s + u * u);
 }
 
 void ResidualScale::write(std::ostream& out) const {
-  out << std::setprecision(17) << "uncertainty 2 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
+  out << std::setprecision(17) << "uncertainty 3 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
       << global_log_ << " " << n_observed_;
   for (double s : sigma_db_) out << " " << s;
   for (double l : bin_log_) out << " " << l;
-  out << " " << link_a_ << " " << link_c_ << "\n";
+  out << " " << link_a_ << " " << link_c_ << " " << unknown_log_ << "\n";
 }
 
 Expected<void> ResidualScale::read(std::istream& in) {
@@ -200,8 +217,8 @@ Expected<void> ResidualScale::read(std::istream& in) {
   int version = 0, fitted = 0;
   ResidualScale r(*this);
   if (!(in >> key) || key != "uncertainty") return Expected<void>::failure("no uncertainty line");
-  if (!(in >> version) || (version != 1 && version != 2)) {
-    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 and 2)");
+  if (!(in >> version) || version < 1 || version > 3) {
+    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 to 3)");
   }
   if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return Expected<void>::failure("corrupt uncertainty line");
   for (double& s : r.sigma_db_) {
@@ -214,6 +231,11 @@ Expected<void> ResidualScale::read(std::istream& in) {
   r.link_c_ = 0.0;
   if (version >= 2 && !(in >> r.link_a_ >> r.link_c_)) return Expected<void>::failure("corrupt uncertainty line");
   if (!std::isfinite(r.link_a_) || !std::isfinite(r.link_c_)) return Expected<void>::failure("corrupt uncertainty values");
+  r.unknown_log_ = 0.0;
+  if (version >= 3 && !(in >> r.unknown_log_)) return Expected<void>::failure("corrupt uncertainty line");
+  if (!std::isfinite(r.unknown_log_) || r.unknown_log_ > 0) return Expected<void>::failure("corrupt uncertainty values");
+  r.ref_link_a_ = 1.0;
+  r.ref_link_c_ = 0.0;
   if (!(r.constant_std_db_ > 0) || !std::isfinite(r.constant_std_db_) || !std::isfinite(r.global_log_)) {
     return Expected<void>::failure("corrupt uncertainty values");
   }

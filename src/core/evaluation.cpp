@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <random>
 #include <stdexcept>
 
 namespace propeml {
@@ -18,17 +19,66 @@ void EvalParams::validate() const {
     throw paramError("eval.link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
   }
   if (threads < 1 || threads > 64) throw paramError("eval.threads", threads, "must be in [1, 64]");
+  if (cross_fit.folds < 0 || cross_fit.folds > 20) {
+    throw paramError("eval.cross_fit.folds", cross_fit.folds, "must be in [0, 20]");
+  }
+  if (!(cross_fit.block_s > 0.0 && cross_fit.block_s <= 1e6)) {
+    throw paramError("eval.cross_fit.block_s", cross_fit.block_s, "must be in (0, 1e6] s");
+  }
+  if (!(holdout_time_purge_s >= 0.0 && holdout_time_purge_s <= 600.0)) {
+    throw paramError("eval.holdout_time_purge_s", holdout_time_purge_s, "must be in [0, 600] s");
+  }
   mlp.validate();
   uncertainty.validate();
+}
+
+void timeBlockHoldout(const std::vector<Sample>& samples, const EvalParams& params, std::vector<Sample>& train,
+                      std::vector<Sample>& test) {
+  train.clear();
+  test.clear();
+  if (samples.empty()) return;
+  double t0 = std::numeric_limits<double>::infinity(), t1 = -t0;
+  for (const Sample& s : samples) {
+    t0 = std::min(t0, s.t_s);
+    t1 = std::max(t1, s.t_s);
+  }
+  const double L = params.cross_fit.block_s;
+  const long n_blocks = long(std::floor((t1 - t0) / L)) + 1;
+  if (n_blocks < 2) return;
+  std::vector<long> order(static_cast<std::size_t>(n_blocks));
+  for (long b = 0; b < n_blocks; ++b) order[std::size_t(b)] = b;
+  std::mt19937_64 rng(params.seed);
+  std::shuffle(order.begin(), order.end(), rng);
+  const long n_test = std::clamp(long(std::lround((1.0 - params.holdout_train_fraction) * double(n_blocks))), 1L,
+                                 n_blocks - 1);
+  std::vector<bool> is_test(std::size_t(n_blocks), false);
+  for (long i = 0; i < n_test; ++i) is_test[std::size_t(order[std::size_t(i)])] = true;
+  const double purge = params.holdout_time_purge_s;
+  for (const Sample& s : samples) {
+    const long b = std::clamp(long(std::floor((s.t_s - t0) / L)), 0L, n_blocks - 1);
+    if (is_test[std::size_t(b)]) {
+      test.push_back(s);
+      continue;
+    }
+    // the neighbouring test blocks' edges: [t0 + (b+1) L, ...) and (..., t0 + b L)
+    const double into = s.t_s - (t0 + double(b) * L), left = t0 + double(b + 1) * L - s.t_s;
+    const bool near_prev = b > 0 && is_test[std::size_t(b - 1)] && into < purge;
+    const bool near_next = b + 1 < n_blocks && is_test[std::size_t(b + 1)] && left <= purge;
+    if (!near_prev && !near_next) train.push_back(s);
+  }
 }
 
 std::map<std::string, Score> scoreModels(const ModelSet& models, const std::vector<Sample>& samples,
                                          double link_threshold_dbm) {
   std::map<std::string, Score> out;
+  double t0 = std::numeric_limits<double>::infinity();
+  for (const Sample& s : samples) t0 = std::min(t0, s.t_s);
   for (const auto& m : models.models()) {
     ScoreAccumulator acc;
-    const double c = m->uncertainty().constantStdDb();
-    for (const Sample& s : samples) acc.add(m->predictDistribution(s.features), c, s, link_threshold_dbm);
+    for (const Sample& s : samples) {
+      const Prediction p = m->predictDistribution(s.features);
+      acc.add(p, m->uncertainty().referencePrediction(p.mean_db), s, link_threshold_dbm, s.t_s - t0 < 600.0, -1);
+    }
     out[m->name()] = acc.score();
   }
   return out;

@@ -2,6 +2,10 @@
 
 #include "propeml/parallel_for.h"
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
 namespace propeml {
 
 ModelSet::ModelSet(const ModelSet& other) {
@@ -30,6 +34,29 @@ Expected<void> ModelSet::fit(const std::vector<Sample>& samples) {
   const std::vector<Example> ex = toExamples(samples);
   for (auto& m : models_) {
     if (Expected<void> r = m->fit(ex); !r) return r;
+  }
+  return Expected<void>::success();
+}
+
+std::vector<int> timeBlockFolds(const std::vector<Sample>& samples, const CrossFitParams& cf) {
+  std::vector<int> fold(samples.size(), 0);
+  if (cf.folds < 2 || !(cf.block_s > 0) || samples.empty()) return fold;
+  double t0 = std::numeric_limits<double>::infinity();
+  for (const Sample& s : samples) t0 = std::min(t0, s.t_s);
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const double b = std::floor((samples[i].t_s - t0) / cf.block_s);
+    fold[i] = std::isfinite(b) ? int(std::fmod(b, double(cf.folds))) : 0;
+  }
+  return fold;
+}
+
+Expected<void> ModelSet::fit(const std::vector<Sample>& samples, const CrossFitParams& cf, int threads) {
+  const std::vector<Example> ex = toExamples(samples);
+  const std::vector<int> fold = timeBlockFolds(samples, cf);
+  std::vector<Expected<void>> r(models_.size(), Expected<void>::success());
+  parallelFor(models_.size(), std::max(1, threads), [&](std::size_t i) { r[i] = models_[i]->fit(ex, fold, cf.folds); });
+  for (auto& x : r) {
+    if (!x) return x;
   }
   return Expected<void>::success();
 }

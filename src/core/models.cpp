@@ -386,27 +386,52 @@ class MlpModel : public PathLossModel {
 
 }  // namespace
 
-Expected<void> PathLossModel::fit(const std::vector<Example>& examples) {
+Expected<void> PathLossModel::fit(const std::vector<Example>& examples) { return fit(examples, {}, 0); }
+
+Expected<void> PathLossModel::fit(const std::vector<Example>& examples, const std::vector<int>& fold, int folds) {
   Expected<void> r = fitMean(examples);
   if (!r) return r;
   std::vector<Residual> residuals;
   residuals.reserve(examples.size());
-  for (const Example& e : examples) {
-    if (!e.augmented) residuals.push_back({e.features, e.path_loss_db - predict(e.features)});
+  if (folds >= 2 && fold.size() == examples.size()) {
+    for (int k = 0; k < folds; ++k) {
+      std::vector<Example> train;
+      std::vector<std::size_t> test;
+      for (std::size_t i = 0; i < examples.size(); ++i) {
+        if (fold[i] == k) {
+          if (!examples[i].augmented) test.push_back(i);
+        } else {
+          train.push_back(examples[i]);
+        }
+      }
+      if (train.size() < 10 || test.empty()) continue;
+      const std::unique_ptr<PathLossModel> m = clone();  // a fit from scratch on the other folds
+      if (!m->fitMean(train)) continue;
+      for (std::size_t i : test) {
+        residuals.push_back({examples[i].features, examples[i].path_loss_db - m->predict(examples[i].features)});
+      }
+    }
+  }
+  if (residuals.empty()) {  // the model's own training residuals
+    for (const Example& e : examples) {
+      if (!e.augmented) residuals.push_back({e.features, e.path_loss_db - predict(e.features)});
+    }
   }
   uncertainty_.fitOffline(residuals);
   return r;
 }
 
-void PathLossModel::calibrateOnline(const Example& e) {
-  const double mean = predict(e.features);
+void calibrateScale(ResidualScale& scale, const Example& e, double mean_db) {
   if (std::isfinite(e.tx_power_dbm)) {
-    const double thr = uncertainty_.params().link_threshold_dbm;
-    const double z = (e.tx_power_dbm - thr - mean) / uncertainty_.stdDb(e.features);
-    uncertainty_.observeLink(z, !e.augmented && e.tx_power_dbm - e.path_loss_db >= thr);
+    const double thr = scale.params().link_threshold_dbm;
+    const bool linked = !e.augmented && e.tx_power_dbm - e.path_loss_db >= thr;
+    scale.observeLink((e.tx_power_dbm - thr - mean_db) / scale.stdDb(e.features), linked);
+    scale.observeReferenceLink((e.tx_power_dbm - thr - mean_db) / scale.constantStdDb(), linked);
   }
-  if (!e.augmented) uncertainty_.observe(e.features, e.path_loss_db - mean);
+  if (!e.augmented) scale.observe(e.features, e.path_loss_db - mean_db);
 }
+
+void PathLossModel::calibrateOnline(const Example& e) { calibrateScale(uncertainty_, e, predict(e.features)); }
 
 std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f) {
   const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;

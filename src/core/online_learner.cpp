@@ -172,18 +172,14 @@ void OnlineLearner::scorePending() {
         const double mu = mean[j * k + i];
         // PathLossModel::predictDistribution of the model as it is now
         const Prediction p{mu, scale.stdDb(s.features), scale.linkSlope(), scale.linkOffset()};
-        const double constant_std = scale.constantStdDb();
-        total_[i].add(p, constant_std, s, threshold, band);
-        period_[i].add(p, constant_std, s, threshold, band);
-        mins[i].add(p, constant_std, s, threshold, band);
+        const Prediction ref = scale.referencePrediction(mu);
+        const bool first = s.t_s - first_t_ < 600.0;
+        total_[i].add(p, ref, s, threshold, first, band);
+        period_[i].add(p, ref, s, threshold, first, band);
+        mins[i].add(p, ref, s, threshold, first, band);
         if (!calibrate) continue;
         // after its prediction was scored, as PathLossModel::calibrateOnline: the link event, then the std
-        if (std::isfinite(e.tx_power_dbm)) {
-          const double thr = scale.params().link_threshold_dbm;
-          scale.observeLink((e.tx_power_dbm - thr - mu) / scale.stdDb(e.features),
-                            !e.augmented && e.tx_power_dbm - e.path_loss_db >= thr);
-        }
-        if (!e.augmented) scale.observe(e.features, e.path_loss_db - mu);
+        calibrateScale(scale, e, mu);
       }
       if (calibrate) scales_changed_ = true;
     }

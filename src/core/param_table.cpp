@@ -282,6 +282,9 @@ const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
       {"unknown_std_db_per_m", &P::unknown_std_db_per_m, R::closed(0.0, 100.0), "dB/m",
        "Std added in quadrature per metre of the line of sight in unknown or maybe-occupied voxels; 0: none", ""},
       {"max_unknown_std_db", &P::max_unknown_std_db, R::closed(0.0, 100.0), "dB", "... at most this", ""},
+      {"aci_step_unknown", &P::aci_step_unknown, R::closed(0.0, 1.0), "",
+       "Online: step of that part's own log scale (<= 0, weighted by its share of the variance); 0: as the map says",
+       ""},
   };
   return t;
 }

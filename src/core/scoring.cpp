@@ -28,7 +28,13 @@ double logLoss(double p, bool y) {
 
 void CalibrationAccumulator::add(const Prediction& p, double constant_std_db, const Sample& s,
                                  double link_threshold_dbm) {
-  const Prediction c{p.mean_db, constant_std_db};
+  add(p, Prediction{p.mean_db, constant_std_db}, s, link_threshold_dbm, false);
+}
+
+void CalibrationAccumulator::add(const Prediction& p, const Prediction& reference, const Sample& s,
+                                 double link_threshold_dbm, bool first_600s) {
+  const Prediction& c = reference;
+  const Prediction raw{c.mean_db, c.std_db};
   if (!s.augmented) {
     ++n_measured;
     for (int l = 0; l < 3; ++l) {
@@ -36,25 +42,49 @@ void CalibrationAccumulator::add(const Prediction& p, double constant_std_db, co
       covered[l] += (s.path_loss_db >= iv[0] && s.path_loss_db <= iv[1]) ? 1.0 : 0.0;
     }
     const auto iv = p.interval(0.9), ivc = c.interval(0.9);
+    const bool in90 = s.path_loss_db >= iv[0] && s.path_loss_db <= iv[1];
     width_90 += iv[1] - iv[0];
     covered_90_constant += (s.path_loss_db >= ivc[0] && s.path_loss_db <= ivc[1]) ? 1.0 : 0.0;
+    if (first_600s) {
+      ++n_measured_first;
+      covered_90_first += in90 ? 1.0 : 0.0;
+      width_90_first += iv[1] - iv[0];
+    }
   }
   const double tx = s.rss_dbm + s.path_loss_db;
   const bool linked = !s.augmented && s.rss_dbm >= link_threshold_dbm;
   const double y = linked ? 1.0 : 0.0;
   const double pp = p.linkProbability(tx, link_threshold_dbm), pc = c.linkProbability(tx, link_threshold_dbm);
+  const double pr = raw.linkProbability(tx, link_threshold_dbm);
   ++n;
   brier += (pp - y) * (pp - y);
   brier_constant += (pc - y) * (pc - y);
+  brier_raw += (pr - y) * (pr - y);
   log_loss += logLoss(pp, linked);
   log_loss_constant += logLoss(pc, linked);
-  const int b = reliabilityBin(pp), bc = reliabilityBin(pc);
-  ++bin_n[std::size_t(b)];
-  bin_p[std::size_t(b)] += pp;
-  bin_y[std::size_t(b)] += y;
-  ++bin_n_c[std::size_t(bc)];
-  bin_p_c[std::size_t(bc)] += pc;
-  bin_y_c[std::size_t(bc)] += y;
+  if (first_600s) {
+    ++n_first;
+    brier_first += (pp - y) * (pp - y);
+    brier_constant_first += (pc - y) * (pc - y);
+  }
+  if (pp >= 0.9) {
+    ++n_hi;
+    up_hi += y;
+  }
+  if (pp <= 0.1) {
+    ++n_lo;
+    up_lo += y;
+  }
+  auto bin = [](double prob, double yy, std::array<std::size_t, kReliabilityBins>& bn,
+                std::array<double, kReliabilityBins>& bp, std::array<double, kReliabilityBins>& by) {
+    const std::size_t b = std::size_t(reliabilityBin(prob));
+    ++bn[b];
+    bp[b] += prob;
+    by[b] += yy;
+  };
+  bin(pp, y, bin_n, bin_p, bin_y);
+  bin(pc, y, bin_n_c, bin_p_c, bin_y_c);
+  bin(pr, y, bin_n_r, bin_p_r, bin_y_r);
 }
 
 CalibrationScore CalibrationAccumulator::score() const {
@@ -67,9 +97,20 @@ CalibrationScore CalibrationAccumulator::score() const {
   c.coverage_90_constant_std = covered_90_constant / nm;
   c.brier = brier / na;
   c.brier_constant_std = brier_constant / na;
+  c.brier_constant_std_raw = brier_raw / na;
+  const double nmf = n_measured_first ? double(n_measured_first) : kNaN, naf = n_first ? double(n_first) : kNaN;
+  c.coverage_90_first_600s = covered_90_first / nmf;
+  c.interval_width_90_first_600s_db = width_90_first / nmf;
+  c.brier_first_600s = brier_first / naf;
+  c.brier_constant_std_first_600s = brier_constant_first / naf;
+  c.n_first_600s = n_first;
+  c.n_p_link_ge_0_9 = n_hi;
+  c.n_p_link_le_0_1 = n_lo;
+  c.up_share_p_link_ge_0_9 = n_hi ? up_hi / double(n_hi) : kNaN;
+  c.up_share_p_link_le_0_1 = n_lo ? up_lo / double(n_lo) : kNaN;
   c.log_loss = log_loss / na;
   c.log_loss_constant_std = log_loss_constant / na;
-  double ece = 0, ece_c = 0;
+  double ece = 0, ece_c = 0, ece_r = 0;
   for (int b = 0; b < kReliabilityBins; ++b) {
     const std::size_t i = std::size_t(b);
     c.bin_n[i] = bin_n[i];
@@ -80,7 +121,9 @@ CalibrationScore CalibrationAccumulator::score() const {
     c.bin_observed_constant_std[i] = bin_n_c[i] ? bin_y_c[i] / double(bin_n_c[i]) : kNaN;
     if (bin_n[i]) ece += std::fabs(bin_p[i] - bin_y[i]);
     if (bin_n_c[i]) ece_c += std::fabs(bin_p_c[i] - bin_y_c[i]);
+    if (bin_n_r[i]) ece_r += std::fabs(bin_p_r[i] - bin_y_r[i]);
   }
+  c.ece_constant_std_raw = ece_r / na;
   c.ece = ece / na;
   c.ece_constant_std = ece_c / na;
   return c;
@@ -360,9 +403,14 @@ void ScoreAccumulator::add(double abs_error_db, bool augmented) {
 
 void ScoreAccumulator::add(const Prediction& p, double constant_std_db, const Sample& s, double link_threshold_dbm,
                            int revisit_band) {
+  add(p, Prediction{p.mean_db, constant_std_db}, s, link_threshold_dbm, false, revisit_band);
+}
+
+void ScoreAccumulator::add(const Prediction& p, const Prediction& reference, const Sample& s,
+                           double link_threshold_dbm, bool first_600s, int revisit_band) {
   const double e = std::fabs(p.mean_db - s.path_loss_db);
   add(e, s.augmented);
-  calibration.add(p, constant_std_db, s, link_threshold_dbm);
+  calibration.add(p, reference, s, link_threshold_dbm, first_600s);
   if (revisit_band >= 0 && revisit_band < kRevisitBands) {
     sum_by_revisit[std::size_t(revisit_band)] += e;
     ++n_by_revisit[std::size_t(revisit_band)];

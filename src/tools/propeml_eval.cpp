@@ -45,7 +45,14 @@ const char* kDescription =
 const char* kFooter = R"(
 Trains all 11 models (6 conventional, 5 MLPs) on a random 70 % of the train
 mission's samples and scores them (mean absolute error of the path loss, dB):
-  holdout  on the other 30 % of the train mission;
+  holdout  on the other 30 % of the train mission (the paper's shuffled
+           split: a test sample usually has a training sample of the same
+           link a report earlier);
+  holdout_time  the same models trained on 70 % of the train mission's
+           --time-block-s (60 s) blocks and scored on the other 30 % (a
+           seeded draw of whole blocks; training samples within 10 s of a
+           test block left out): at ~1 m/s a block is ~60 m of route, past
+           the 10 m within which a neighbour predicts a sample;
   offline  on every sample of each --eval mission;
   online   (--online) on each --eval mission, replayed in time order from the
            offline models into the node's online learner (OnlineLearner,
@@ -61,6 +68,9 @@ mission's samples and scores them (mean absolute error of the path loss, dB):
            them; otherwise the MLP stays as it was. (--online-holdout 0
            --online-rehearsal 0 --epochs 10: the unguarded rule before.)
            Each sample is predicted before any update that used it.
+Every model's offline std comes from out-of-fold residuals (--std-folds,
+5: the 60 s blocks dealt to 5 folds; each fold predicted by a copy fitted
+on the other four), not from its own training residuals.
 With --split-s T the split is in time instead: the models train on every
 sample of the train mission with t < T s, holdout scores its samples with
 t >= T, and offline / online score only the samples with t >= T of each
@@ -145,6 +155,12 @@ Options parse(int argc, char** argv) {
                  "older samples of the mission per new one in an update")
       ->type_name("R");
   app.add_flag_function("--no-augment", [&o](std::int64_t) { o.augment = false; }, "no noise-floor samples for silent links");
+  app.add_option("--std-folds", o.params.cross_fit.folds,
+                 "the offline std from out-of-fold residuals of this many time-block folds (0: training residuals)")
+      ->type_name("K");
+  app.add_option("--time-block-s", o.params.cross_fit.block_s,
+                 "the time block of those folds and of the holdout_time split [s]")
+      ->type_name("S");
   app.add_option("--split-s", o.split_s, "split the train mission in time at T [s] instead of at random")
       ->type_name("T")
       ->default_str("none: random split")
@@ -177,6 +193,9 @@ Options parse(int argc, char** argv) {
   app.add_option("--max-unknown-std-db", o.params.uncertainty.max_unknown_std_db,
                  "uncertainty.max_unknown_std_db: that added std is at most this [dB]")
       ->type_name("DB");
+  app.add_option("--aci-step-unknown", o.params.uncertainty.aci_step_unknown,
+                 "uncertainty.aci_step_unknown: online step of that added std's own log scale (<= 0; 0: none)")
+      ->type_name("G");
   app.add_option("--train-epochs", o.params.mlp.max_epochs, "mlp.max_epochs: most epochs of the offline MLP training")
       ->type_name("N");
   app.add_option("--patience", o.params.mlp.patience, "mlp.patience: epochs without validation gain before stopping")
@@ -430,13 +449,31 @@ int main(int argc, char** argv) {
   auto models = propeml::ModelSet::create(opt.params.mlp, opt.params.uncertainty);
   if (!models) fail(models.error());
   std::fprintf(stderr, "[eval] training 11 models on %zu samples of %s\n", train_part.size(), train.name.c_str());
-  auto fitted = models.value().fit(train_part);
+  auto fitted = models.value().fit(train_part, opt.params.cross_fit, opt.params.threads);
   if (!fitted) fail(fitted.error());
-  t_train = std::chrono::duration<double>(Clock::now() - t0).count();
 
   std::vector<Result> results;
   const double thr = opt.params.link_threshold_dbm;
   results.push_back({train.name, "holdout", propeml::scoreModels(models.value(), test_part, thr)});
+  // holdout_time: whole blocks of time held out (a test sample has no
+  // training sample of the same link seconds before it, as in the shuffled
+  // split), the models of the same kind trained on the rest
+  if (!std::isfinite(opt.split_s)) {
+    std::vector<propeml::Sample> train_time, test_time;
+    propeml::timeBlockHoldout(train.samples, opt.params, train_time, test_time);
+    if (train_time.size() >= 10 && !test_time.empty()) {
+      auto time_models = propeml::ModelSet::create(opt.params.mlp, opt.params.uncertainty);
+      if (!time_models) fail(time_models.error());
+      std::fprintf(stderr, "[eval] holdout_time: %zu samples in %.0f s blocks held out, %zu trained on\n",
+                   test_time.size(), opt.params.cross_fit.block_s, train_time.size());
+      if (auto f = time_models.value().fit(train_time, opt.params.cross_fit, opt.params.threads); !f) fail(f.error());
+      results.push_back({train.name, "holdout_time", propeml::scoreModels(time_models.value(), test_time, thr)});
+    } else {
+      std::fprintf(stderr, "[eval] holdout_time: %s is too short for %.0f s blocks (no holdout_time)\n",
+                   train.name.c_str(), opt.params.cross_fit.block_s);
+    }
+  }
+  t_train = std::chrono::duration<double>(Clock::now() - t0).count();
   for (const auto& e : evals) {
     results.push_back({e.name, "offline", propeml::scoreModels(models.value(), e.samples, thr)});
   }
@@ -505,6 +542,18 @@ int main(int argc, char** argv) {
                   c.coverage_50, c.coverage_80, c.coverage_90, c.interval_width_90_db, c.coverage_90_constant_std,
                   c.brier, c.brier_constant_std, c.log_loss, c.ece, c.ece_constant_std,
                   m ? m->uncertainty().constantStdDb() : std::nan(""));
+    }
+    std::printf("%s/%s: the first 600 s; the links predicted up (p_link >= 0.9) and down (<= 0.1): the share "
+                "up (samples); brier[c]: the reference with its own recalibration, [raw] without\n",
+                r.mission.c_str(), r.mode.c_str());
+    std::printf("%-24s %9s %9s %9s %9s %16s %16s %9s\n", "model", "cov90@600", "width@600", "brier@600",
+                "brier[c]@", "up|p>=0.9", "up|p<=0.1", "brier[raw]");
+    for (const auto& name : propeml::modelNames()) {
+      const auto& c = r.scores.at(name).calibration;
+      std::printf("%-24s %9.3f %9.1f %9.4f %9.4f %7.3f (%6zu) %7.3f (%6zu) %9.4f\n", name.c_str(),
+                  c.coverage_90_first_600s, c.interval_width_90_first_600s_db, c.brier_first_600s,
+                  c.brier_constant_std_first_600s, c.up_share_p_link_ge_0_9, c.n_p_link_ge_0_9,
+                  c.up_share_p_link_le_0_1, c.n_p_link_le_0_1, c.brier_constant_std_raw);
     }
     if (r.mode == "online") {
       std::printf("Online MAE [dB] by the receiver's distance from the nearest position measured in an earlier "
@@ -607,6 +656,17 @@ int main(int argc, char** argv) {
            << ", \"coverage_90_constant_std\": " << jsonNumber(c.coverage_90_constant_std)
            << ", \"log_loss_constant_std\": " << jsonNumber(c.log_loss_constant_std)
            << ", \"ece_constant_std\": " << jsonNumber(c.ece_constant_std);
+        js << ", \"brier_constant_std_raw\": " << jsonNumber(c.brier_constant_std_raw)
+           << ", \"ece_constant_std_raw\": " << jsonNumber(c.ece_constant_std_raw)
+           << ", \"coverage_90_first_600s\": " << jsonNumber(c.coverage_90_first_600s)
+           << ", \"interval_width_90_first_600s_db\": " << jsonNumber(c.interval_width_90_first_600s_db)
+           << ", \"brier_first_600s\": " << jsonNumber(c.brier_first_600s)
+           << ", \"brier_constant_std_first_600s\": " << jsonNumber(c.brier_constant_std_first_600s)
+           << ", \"n_first_600s\": " << c.n_first_600s
+           << ", \"up_share_p_link_ge_0_9\": " << jsonNumber(c.up_share_p_link_ge_0_9)
+           << ", \"n_p_link_ge_0_9\": " << c.n_p_link_ge_0_9
+           << ", \"up_share_p_link_le_0_1\": " << jsonNumber(c.up_share_p_link_le_0_1)
+           << ", \"n_p_link_le_0_1\": " << c.n_p_link_le_0_1;
         if (r.mode == "online") {
           js << ", \"mae_by_revisit_db\": {";
           for (int b = 0; b < propeml::kRevisitBands; ++b) {

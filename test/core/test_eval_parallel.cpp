@@ -303,8 +303,9 @@ std::map<std::string, Score> onlineScoreTakingTurns(ModelSet& models, const std:
     }
     all.push_back({s.features, s.path_loss_db, s.augmented, s.rss_dbm + s.path_loss_db});
     for (const auto& m : models.models()) {
-      acc[m->name()].add(m->predictDistribution(s.features), m->uncertainty().constantStdDb(), s,
-                         params.link_threshold_dbm, bands[i]);
+      const Prediction p = m->predictDistribution(s.features);
+      acc[m->name()].add(p, m->uncertainty().referencePrediction(p.mean_db), s, params.link_threshold_dbm,
+                         s.t_s - samples.front().t_s < 600.0, bands[i]);
       m->calibrateOnline(all.back());
     }
   }

@@ -538,7 +538,11 @@ TEST(OnlineLearner, ScoresAsComputedByHand) {
     ResidualScale scale = fitted.value().find(name)->uncertainty();  // stepped here as the learner should
     const double c = scale.constantStdDb();
     double sum = 0, sum_m = 0, cov50 = 0, cov80 = 0, cov90 = 0, cov90c = 0, width = 0;
-    double brier = 0, brier_c = 0, log_loss = 0;
+    double brier = 0, brier_c = 0, brier_raw = 0, log_loss = 0;
+    double ra = 1, rc = 0;  // the reference's own link recalibration, stepped by hand
+    const double step = scale.params().link_step;
+    double up_hi = 0, up_lo = 0, cov90_first = 0, brier_first = 0;
+    std::size_t n_hi = 0, n_lo = 0, n_first = 0, n_m_first = 0;
     std::size_t n_m = 0;
     std::array<double, kReliabilityBins> bp{}, by{}, bpc{}, byc{};
     std::array<std::size_t, kReliabilityBins> bn{}, bnc{};
@@ -558,13 +562,36 @@ TEST(OnlineLearner, ScoresAsComputedByHand) {
         cov90 += err <= z90 * sd;
         cov90c += err <= z90 * c;
         width += 2 * z90 * sd;
+        if (s.t_s - samples.front().t_s < 600.0) {
+          ++n_m_first;
+          cov90_first += err <= z90 * sd;
+        }
       }
       const double tx = s.rss_dbm + s.path_loss_db;
       const double y = !s.augmented && s.rss_dbm >= thr ? 1.0 : 0.0;
       const double pr = normalCdf(scale.linkSlope() * (tx - thr - mu) / sd + scale.linkOffset());
-      const double pc = normalCdf((tx - thr - mu) / c);
+      const double pc = normalCdf(ra * (tx - thr - mu) / c + rc), praw = normalCdf((tx - thr - mu) / c);
       brier += (pr - y) * (pr - y);
       brier_c += (pc - y) * (pc - y);
+      brier_raw += (praw - y) * (praw - y);
+      if (s.t_s - samples.front().t_s < 600.0) {
+        ++n_first;
+        brier_first += (pr - y) * (pr - y);
+      }
+      if (pr >= 0.9) {
+        ++n_hi;
+        up_hi += y;
+      }
+      if (pr <= 0.1) {
+        ++n_lo;
+        up_lo += y;
+      }
+      {
+        const double zc = std::clamp((tx - thr - mu) / c, -10.0, 10.0);
+        const double g = normalCdf(ra * zc + rc) - y;
+        ra = std::clamp(ra - step * g * zc, 0.1, 10.0);
+        rc = std::clamp(rc - step * g, -10.0, 10.0);
+      }
       const double q = std::clamp(pr, 1e-6, 1 - 1e-6);
       log_loss += y > 0 ? -std::log(q) : -std::log(1 - q);
       const std::size_t b = std::size_t(std::min(9, int(pr * 10))), bc = std::size_t(std::min(9, int(pc * 10)));
@@ -598,6 +625,18 @@ TEST(OnlineLearner, ScoresAsComputedByHand) {
     EXPECT_NEAR(k.interval_width_90_db, width / nm, tol);
     EXPECT_NEAR(k.brier, brier / n, tol);
     EXPECT_NEAR(k.brier_constant_std, brier_c / n, tol);
+    EXPECT_NEAR(k.brier_constant_std_raw, brier_raw / n, tol);
+    EXPECT_EQ(k.n_p_link_ge_0_9, n_hi);
+    EXPECT_EQ(k.n_p_link_le_0_1, n_lo);
+    if (n_hi) {
+      EXPECT_NEAR(k.up_share_p_link_ge_0_9, up_hi / double(n_hi), tol);
+    }
+    if (n_lo) {
+      EXPECT_NEAR(k.up_share_p_link_le_0_1, up_lo / double(n_lo), tol);
+    }
+    EXPECT_EQ(k.n_first_600s, n_first);
+    EXPECT_NEAR(k.coverage_90_first_600s, cov90_first / double(n_m_first), tol);
+    EXPECT_NEAR(k.brier_first_600s, brier_first / double(n_first), tol);
     EXPECT_NEAR(k.log_loss, log_loss / n, tol);
     EXPECT_NEAR(k.ece, ece / n, tol);
     EXPECT_NEAR(k.ece_constant_std, ece_c / n, tol);

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <sstream>
 
 #include "propeml/models.h"
 #include "propeml/prediction.h"
@@ -196,6 +197,7 @@ TEST(UnknownSpace, TheStdGrowsWithTheUnknownLengthAndStaysFinite) {
 TEST(UnknownSpace, TheWideningIsOutsideTheOnlineFactor) {
   UncertaintyParams p;
   p.unknown_std_db_per_m = 0.5;
+  p.aci_step_unknown = 0.0;  // the unknown part as the map says
   ResidualScale s(p);
   LinkFeatureSet f = link(40.0, Path::kUnknown, 0.5);  // 20 m unknown: 10 dB
   ASSERT_NEAR(s.unknownStdDb(f), 10.0, 1e-12);
@@ -205,6 +207,40 @@ TEST(UnknownSpace, TheWideningIsOutsideTheOnlineFactor) {
   EXPECT_NEAR(s.unknownStdDb(f), 10.0, 1e-12);
   EXPECT_GT(s.stdDb(f), 10.0);
   EXPECT_LT(s.scaledStdDb(f), 0.5 * p.prior_std_db);
+}
+
+TEST(UnknownSpace, EvidenceShrinksTheWideningOnlyThroughItsOwnFactorAndNeverWidensIt) {
+  UncertaintyParams p;
+  p.unknown_std_db_per_m = 0.5;
+  ResidualScale s(p);
+  const LinkFeatureSet f = link(40.0, Path::kUnknown, 0.5);  // 20 m unknown: 10 dB before any evidence
+  const LinkFeatureSet clear = link(40.0, Path::kClear);
+  ASSERT_NEAR(s.unknownStdDb(f), 10.0, 1e-12);
+  // links through unseen space that the models predict within 1 dB: the
+  // unknown part is far too wide, and shrinks
+  for (int i = 0; i < 400; ++i) s.observe(f, (i % 2 ? 1.0 : -1.0));
+  EXPECT_LT(s.unknownLogScale(), -1.0);
+  EXPECT_LT(s.unknownStdDb(f), 4.0);
+  EXPECT_NEAR(s.priorUnknownStdDb(f), 10.0, 1e-12);
+  EXPECT_EQ(s.unknownStdDb(clear), 0.0);  // nothing unseen: nothing to shrink
+  // then a run of misses: the learned part grows back, the unknown part
+  // grows at most to what the map says
+  for (int i = 0; i < 2000; ++i) s.observe(f, 200.0);
+  EXPECT_LE(s.unknownLogScale(), 0.0);
+  EXPECT_LE(s.unknownStdDb(f), 10.0 + 1e-12);
+  EXPECT_GT(s.stdDb(f), 10.0);
+  // clear links carry no weight in h
+  ResidualScale c(p);
+  for (int i = 0; i < 400; ++i) c.observe(clear, 0.0);
+  EXPECT_EQ(c.unknownLogScale(), 0.0);
+  // h is kept by a model file's uncertainty line (version 3) and read back
+  std::stringstream io;
+  s.observe(f, 0.0);
+  s.write(io);
+  ResidualScale r(p);
+  ASSERT_TRUE(r.read(io));
+  EXPECT_EQ(r.unknownLogScale(), s.unknownLogScale());
+  EXPECT_EQ(r.stdDb(f), s.stdDb(f));
 }
 
 TEST(UnknownSpace, TheOfflineScaleTakesTheWideningOut) {
@@ -273,8 +309,12 @@ TEST(UnknownSpace, ModelsWidenTheirDistributionAndKeepItThroughSaveAndLoad) {
     rock.unknown_length_m = 20.0;
     rock.free_length_m = 40.0;
     const Prediction pc = m.value()->predictDistribution(clear), pr = m.value()->predictDistribution(rock);
-    // the same bin: 0.7 dB/m x 20 m = 14 dB more in quadrature
-    EXPECT_NEAR(pr.std_db * pr.std_db, pc.std_db * pc.std_db + 14.0 * 14.0, 1e-6) << name;
+    // the same bin: 0.7 dB/m x 20 m = 14 dB more in quadrature, times the
+    // unknown part's online factor (the calibration above may have shrunk it)
+    const double h = m.value()->uncertainty().unknownLogScale();
+    EXPECT_LE(h, 0.0);
+    const double u = 14.0 * std::exp(h);
+    EXPECT_NEAR(pr.std_db * pr.std_db, pc.std_db * pc.std_db + u * u, 1e-6) << name;
     const std::string path = tmp.path() + "/" + name + ".model";
     ASSERT_EQ(m.value()->save(path).error(), "") << name;
     auto l = loadModel(path, mlp, p);
