@@ -93,9 +93,13 @@ learning:                   # online learning (core: LearningParams)
     link_step: 0.03         # double, [0, 1]. Online recalibration of p_link, step per sample; 0: the Gaussian's probability
     max_waveguide_gain_db: 10.0  # double [dB], [0, 100]. No model predicts a path loss below free space
                                  #   (features/carrier_frequency_hz) minus this: the most a tunnel gives over free space
-    unknown_std_db_per_m: 1.0    # double [dB/m], [0, 100]. Std added in quadrature per metre of the line of sight in
+    unknown_std_db_per_m: 0.5    # double [dB/m], [0, 100]. Std added in quadrature per metre of the line of sight in
                                  #   unknown or maybe-occupied voxels; 0: none
-    max_unknown_std_db: 20.0     # double [dB], [0, 100]. ... at most this
+    novelty_std_db: 30.0         # double [dB], [0, 100]. Std added per unit of feature-space distance (z-scored) to
+                                 #   the nearest link learned from, beyond novelty_free; 0: none
+    novelty_free: 0.5            # double, [0, 100]. ... the distance that adds nothing
+    max_unknown_std_db: 20.0     # double [dB], [0, 100]. The std added for unseen space and novelty together is at
+                                 #   most this
     aci_step_unknown: 0.05       # double, [0, 1]. Online: step of that part's own log scale (<= 0, weighted by its
                                  #   share of the variance); 0: as the map says
 

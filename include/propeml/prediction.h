@@ -8,9 +8,18 @@
 /// N(tx_power_dbm - mean_db, std_db^2). The mean is at least
 /// pathLossLowerBoundDb (free space minus a bounded waveguide gain). std_db^2
 /// = (sigma_bin(f) * exp(g + b_bin(f)))^2 + (u(f) exp(h))^2, u(f) = min(
-/// unknown_std_db_per_m * (unknown + maybe length of the line of sight),
-/// max_unknown_std_db): the ignorance of space no LiDAR has seen, with its
-/// own online factor exp(h), h <= 0 (evidence can only shrink it):
+/// sqrt(m(f)^2 + v(f)^2), max_unknown_std_db), the ignorance of the model
+/// about this link, with its own online factor exp(h), h <= 0 (evidence can
+/// only shrink it):
+///  - m(f) = unknown_std_db_per_m * (unknown + maybe length of the line of
+///    sight): space no LiDAR has seen;
+///  - v(f) = novelty_std_db * max(0, n(f) - novelty_free): a link unlike
+///    those the model learned from. n(f) is the distance from the link's
+///    features (log10 distance, voxel counts by class, line-of-sight class,
+///    diffraction loss; each z-scored by the offline training set) to the
+///    nearest of up to kNoveltyReferences references: the offline
+///    examples, then a reservoir sample of everything observed online (so a
+///    new environment stops being new as its samples arrive);
 ///  - sigma_bin: learned offline from the model's training residuals, per
 ///    bin of (line-of-sight class: strictly visible / strictly not visible /
 ///    neither) x (distance band: < 10, 10-30, 30-100, >= 100 m), as the 90 %
@@ -44,6 +53,7 @@
 
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <iosfwd>
 #include <string>
 #include <vector>
@@ -108,8 +118,14 @@ struct UncertaintyParams {
   double max_waveguide_gain_db = 10.0;
   /// Std [dB] added (in quadrature, outside the online factor) per metre of
   /// the line of sight in unknown or maybe-occupied voxels, [0, 100]; 0: none.
-  double unknown_std_db_per_m = 1.0;
-  /// That added std is at most this [dB], [0, 100].
+  double unknown_std_db_per_m = 0.5;
+  /// Std [dB] added per unit of feature-space distance to the nearest
+  /// reference link beyond novelty_free, [0, 100]; 0: none.
+  double novelty_std_db = 30.0;
+  /// The distance a link may have from the references and add nothing
+  /// (the 90 % quantile of the out-of-fold distances within a mission is ~0.5), [0, 100].
+  double novelty_free = 0.5;
+  /// The added std (unseen space and novelty together) is at most this [dB], [0, 100].
   double max_unknown_std_db = 20.0;
   /// ACI step of the unknown-space part's log scale h per measured sample
   /// (weighted by that part's share of the variance), [0, 1]; 0: u stays
@@ -192,6 +208,12 @@ class ResidualScale {
   double unknownStdDb(const LinkFeatureSet& f) const { return priorUnknownStdDb(f) * std::exp(unknown_log_); }
   /// The same before the online factor exp(h).
   double priorUnknownStdDb(const LinkFeatureSet& f) const;
+  /// n(f): the feature-space distance to the nearest reference (0 with none).
+  double novelty(const LinkFeatureSet& f) const;
+  /// References of the novelty (offline examples, then the online reservoir), at most kNoveltyReferences.
+  std::size_t noveltyReferences() const { return refs_.size() / kNoveltyDims; }
+  static constexpr int kNoveltyDims = 8;
+  static constexpr std::size_t kNoveltyReferences = 400;
   /// h, the online log scale of the unknown-space part (<= 0).
   double unknownLogScale() const { return unknown_log_; }
   /// RMS of the offline residuals [dB] (the constant-std reference; the
@@ -201,9 +223,11 @@ class ResidualScale {
   double globalLogScale() const { return global_log_; }
   std::size_t observations() const { return n_observed_; }
 
-  /// Text form: one line `uncertainty 3 <fitted> <constant> <global> <n>
-  /// <12 sigma> <12 log offsets> <link slope> <link offset> <h>` (version 2,
-  /// without h, and 1, without the link and h, also read).
+  /// Text form: one line `uncertainty 4 <fitted> <constant> <global> <n>
+  /// <12 sigma> <12 log offsets> <link slope> <link offset> <h> <8 feature
+  /// means> <8 feature stds> <references seen> <k> <k x 8 references>`
+  /// (version 3, without the novelty part, 2, without h, and 1, without
+  /// the link and h, also read: no novelty).
   void write(std::ostream& out) const;
   /// Reads write()'s line (this scale is unchanged on an error).
   Expected<void> read(std::istream& in);
@@ -219,6 +243,12 @@ class ResidualScale {
   double link_a_ = 1.0, link_c_ = 0.0;
   double ref_link_a_ = 1.0, ref_link_c_ = 0.0;  // the reference's (not saved: a score's state)
   double unknown_log_ = 0.0;
+  // the novelty references, z-scored (row-major, kNoveltyDims a row)
+  std::array<double, kNoveltyDims> feat_mean_{}, feat_std_{1, 1, 1, 1, 1, 1, 1, 1};
+  std::vector<double> refs_;
+  std::uint64_t refs_seen_ = 0;  // examples offered to the reservoir so far
+  static std::array<double, kNoveltyDims> noveltyVector(const LinkFeatureSet& f);
+  void offerReference(const LinkFeatureSet& f);
 
   static std::array<double, kBins> filled(double v) {
     std::array<double, kBins> a{};

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <iomanip>
 #include <istream>
+#include <limits>
 #include <ostream>
 
 #include "propeml/expected.h"
@@ -98,6 +99,41 @@ int ResidualScale::bin(const LinkFeatureSet& f) {
 }
 
 void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
+  // the novelty references: the measured examples' features, z-scored,
+  // every k-th of them (at most kNoveltyReferences)
+  feat_mean_.fill(0.0);
+  feat_std_.fill(1.0);
+  refs_.clear();
+  refs_seen_ = 0;
+  {
+    std::vector<std::array<double, kNoveltyDims>> raw;
+    for (const Residual& r : residuals) {
+      if (std::isfinite(r.residual_db)) raw.push_back(noveltyVector(r.features));
+    }
+    if (raw.size() >= std::size_t(kMinOffline)) {
+      std::array<double, kNoveltyDims> sum{}, sq{};
+      for (const auto& v : raw) {
+        for (int d = 0; d < kNoveltyDims; ++d) {
+          sum[std::size_t(d)] += v[std::size_t(d)];
+          sq[std::size_t(d)] += v[std::size_t(d)] * v[std::size_t(d)];
+        }
+      }
+      for (int d = 0; d < kNoveltyDims; ++d) {
+        const std::size_t i = std::size_t(d);
+        feat_mean_[i] = sum[i] / double(raw.size());
+        const double var = sq[i] / double(raw.size()) - feat_mean_[i] * feat_mean_[i];
+        feat_std_[i] = var > 1e-12 ? std::sqrt(var) : 1.0;
+      }
+      const std::size_t stride = (raw.size() + kNoveltyReferences - 1) / kNoveltyReferences;
+      for (std::size_t k = 0; k < raw.size(); k += stride) {
+        for (int d = 0; d < kNoveltyDims; ++d) {
+          const std::size_t i = std::size_t(d);
+          refs_.push_back((raw[k][i] - feat_mean_[i]) / feat_std_[i]);
+        }
+      }
+      refs_seen_ = raw.size();
+    }
+  }
   std::array<std::vector<double>, kBins> abs_by_bin;
   std::vector<double> all;
   double sum_sq = 0;
@@ -160,6 +196,60 @@ void ResidualScale::observe(const LinkFeatureSet& f, double residual_db) {
   const double w = std_db > 0 ? (u * u) / (std_db * std_db) : 0.0;
   if (w > 0) unknown_log_ = std::clamp(unknown_log_ + params_.aci_step_unknown * w * step, -m, 0.0);
   ++n_observed_;
+  offerReference(f);  // after its own prediction: the next links are judged against it too
+}
+
+std::array<double, ResidualScale::kNoveltyDims> ResidualScale::noveltyVector(const LinkFeatureSet& f) {
+  const double d = std::isfinite(f.distance_m) && f.distance_m > 0 ? f.distance_m : 1.0;
+  auto finite = [](double x) { return std::isfinite(x) ? x : 0.0; };
+  return {std::log10(std::max(d, 0.01)),         double(f.n_occupied), double(f.n_maybe), double(f.n_free),
+          double(f.n_unknown),                   f.strictly_visible ? 1.0 : 0.0,
+          f.strictly_not_visible ? 1.0 : 0.0,   finite(f.diffraction_loss_db)};
+}
+
+void ResidualScale::offerReference(const LinkFeatureSet& f) {
+  if (refs_seen_ == 0) return;  // no offline references: no scale to z-score by
+  const auto v = noveltyVector(f);
+  std::array<double, kNoveltyDims> z{};
+  for (int d = 0; d < kNoveltyDims; ++d) {
+    z[std::size_t(d)] = (v[std::size_t(d)] - feat_mean_[std::size_t(d)]) / feat_std_[std::size_t(d)];
+  }
+  ++refs_seen_;
+  std::size_t slot = noveltyReferences();
+  if (slot >= kNoveltyReferences) {
+    // reservoir sampling: keep it with probability k / seen, in a slot by a hash of the count
+    std::uint64_t x = refs_seen_ * 0x9E3779B97F4A7C15ull;
+    x ^= x >> 31;
+    x *= 0xBF58476D1CE4E5B9ull;
+    x ^= x >> 29;
+    const std::uint64_t j = x % refs_seen_;
+    if (j >= kNoveltyReferences) return;
+    slot = std::size_t(j);
+  } else {
+    refs_.resize(refs_.size() + kNoveltyDims);
+  }
+  std::copy(z.begin(), z.end(), refs_.begin() + long(slot * kNoveltyDims));
+}
+
+double ResidualScale::novelty(const LinkFeatureSet& f) const {
+  const std::size_t k = noveltyReferences();
+  if (k == 0) return 0.0;
+  const auto v = noveltyVector(f);
+  std::array<double, kNoveltyDims> z{};
+  for (int d = 0; d < kNoveltyDims; ++d) {
+    z[std::size_t(d)] = (v[std::size_t(d)] - feat_mean_[std::size_t(d)]) / feat_std_[std::size_t(d)];
+  }
+  double best = std::numeric_limits<double>::infinity();
+  const double* r = refs_.data();
+  for (std::size_t i = 0; i < k; ++i, r += kNoveltyDims) {
+    double s = 0;
+    for (int d = 0; d < kNoveltyDims; ++d) {
+      const double e = z[std::size_t(d)] - r[d];
+      s += e * e;
+    }
+    best = std::min(best, s);
+  }
+  return std::isfinite(best) ? std::sqrt(best) : 0.0;
 }
 
 namespace {
@@ -188,10 +278,19 @@ double ResidualScale::scaledStdDb(const LinkFeatureSet& f) const {
 
 double ResidualScale::priorUnknownStdDb(const LinkFeatureSet& f) const {
   const double k = params_.unknown_std_db_per_m, cap = params_.max_unknown_std_db;
-  if (!(k > 0) || !(cap > 0)) return 0.0;
-  const double len = f.unknown_length_m + f.maybe_length_m;
-  if (!std::isfinite(len)) return cap;  // no finite length: as unknown as it gets
-  return std::clamp(k * len, 0.0, cap);
+  if (!(cap > 0)) return 0.0;
+  double m = 0.0;
+  if (k > 0) {
+    const double len = f.unknown_length_m + f.maybe_length_m;
+    if (!std::isfinite(len)) return cap;  // no finite length: as unknown as it gets
+    m = k * len;
+  }
+  double v = 0.0;
+  if (params_.novelty_std_db > 0 && noveltyReferences() > 0) {
+    v = params_.novelty_std_db * std::max(0.0, novelty(f) - params_.novelty_free);
+  }
+  const double u = std::sqrt(m * m + v * v);
+  return std::isfinite(u) ? std::clamp(u, 0.0, cap) : cap;
 }
 
 double ResidualScale::stdDb(const LinkFeatureSet& f) const {
@@ -205,11 +304,16 @@ double ResidualScale::stdDb(const LinkFeatureSet& f) const {
 }
 
 void ResidualScale::write(std::ostream& out) const {
-  out << std::setprecision(17) << "uncertainty 3 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
+  out << std::setprecision(17) << "uncertainty 4 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
       << global_log_ << " " << n_observed_;
   for (double s : sigma_db_) out << " " << s;
   for (double l : bin_log_) out << " " << l;
-  out << " " << link_a_ << " " << link_c_ << " " << unknown_log_ << "\n";
+  out << " " << link_a_ << " " << link_c_ << " " << unknown_log_;
+  for (double m : feat_mean_) out << " " << m;
+  for (double d : feat_std_) out << " " << d;
+  out << " " << refs_seen_ << " " << noveltyReferences();
+  for (double r : refs_) out << " " << r;
+  out << "\n";
 }
 
 Expected<void> ResidualScale::read(std::istream& in) {
@@ -217,8 +321,8 @@ Expected<void> ResidualScale::read(std::istream& in) {
   int version = 0, fitted = 0;
   ResidualScale r(*this);
   if (!(in >> key) || key != "uncertainty") return Expected<void>::failure("no uncertainty line");
-  if (!(in >> version) || version < 1 || version > 3) {
-    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 to 3)");
+  if (!(in >> version) || version < 1 || version > 4) {
+    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 to 4)");
   }
   if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return Expected<void>::failure("corrupt uncertainty line");
   for (double& s : r.sigma_db_) {
@@ -236,6 +340,26 @@ Expected<void> ResidualScale::read(std::istream& in) {
   if (!std::isfinite(r.unknown_log_) || r.unknown_log_ > 0) return Expected<void>::failure("corrupt uncertainty values");
   r.ref_link_a_ = 1.0;
   r.ref_link_c_ = 0.0;
+  r.feat_mean_.fill(0.0);
+  r.feat_std_.fill(1.0);
+  r.refs_.clear();
+  r.refs_seen_ = 0;
+  if (version >= 4) {
+    std::size_t k = 0;
+    for (double& m : r.feat_mean_) {
+      if (!(in >> m) || !std::isfinite(m)) return Expected<void>::failure("corrupt uncertainty novelty");
+    }
+    for (double& d : r.feat_std_) {
+      if (!(in >> d) || !(d > 0) || !std::isfinite(d)) return Expected<void>::failure("corrupt uncertainty novelty");
+    }
+    if (!(in >> r.refs_seen_ >> k) || k > kNoveltyReferences || k > r.refs_seen_) {
+      return Expected<void>::failure("corrupt uncertainty novelty");
+    }
+    r.refs_.resize(k * kNoveltyDims);
+    for (double& x : r.refs_) {
+      if (!(in >> x) || !std::isfinite(x)) return Expected<void>::failure("corrupt uncertainty novelty");
+    }
+  }
   if (!(r.constant_std_db_ > 0) || !std::isfinite(r.constant_std_db_) || !std::isfinite(r.global_log_)) {
     return Expected<void>::failure("corrupt uncertainty values");
   }

@@ -193,6 +193,13 @@ Options parse(int argc, char** argv) {
   app.add_option("--max-unknown-std-db", o.params.uncertainty.max_unknown_std_db,
                  "uncertainty.max_unknown_std_db: that added std is at most this [dB]")
       ->type_name("DB");
+  app.add_option("--novelty-std-db", o.params.uncertainty.novelty_std_db,
+                 "uncertainty.novelty_std_db: std added per unit of feature distance to the nearest link learned from "
+                 "beyond --novelty-free (0: none)")
+      ->type_name("DB");
+  app.add_option("--novelty-free", o.params.uncertainty.novelty_free,
+                 "uncertainty.novelty_free: the feature distance that adds nothing")
+      ->type_name("N");
   app.add_option("--aci-step-unknown", o.params.uncertainty.aci_step_unknown,
                  "uncertainty.aci_step_unknown: online step of that added std's own log scale (<= 0; 0: none)")
       ->type_name("G");

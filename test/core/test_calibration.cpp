@@ -233,7 +233,7 @@ TEST(ModelFile, ACorruptUncertaintyLineIsRefused) {
   std::stringstream all;
   all << in.rdbuf();
   std::string text = all.str();
-  const auto u0 = text.find("uncertainty 3 ");
+  const auto u0 = text.find("uncertainty 4 ");
   ASSERT_NE(u0, std::string::npos);
   text.replace(u0, 14, "uncertainty 7 ");
   std::ofstream(path) << text;

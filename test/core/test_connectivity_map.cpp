@@ -44,7 +44,12 @@ std::unique_ptr<PathLossModel> logDistanceModel() {
     e.path_loss_db = 40.0 + 25.0 * std::log10(d);
     ex.push_back(e);
   }
-  auto m = makeModel("simple_path_loss");
+  // its training links have no voxel counts: every link of the test map
+  // would be novel (UncertaintyParams::novelty_std_db) and the graph tests
+  // here are about the paths, not about the width
+  UncertaintyParams u;
+  u.novelty_std_db = 0.0;
+  auto m = makeModel("simple_path_loss", MlpParams(), u);
   EXPECT_TRUE(m) << m.error();
   auto r = m.value()->fit(ex);
   EXPECT_TRUE(r) << r.error();

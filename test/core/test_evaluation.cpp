@@ -139,13 +139,14 @@ TEST(EvalTool, CalibrationKeysAndReliabilityPlots) {
   EXPECT_NE(j.find("\"link_threshold_dbm\": -80"), std::string::npos);
   for (const char* key : {"coverage_50", "coverage_80", "coverage_90", "interval_width_90_db", "brier", "log_loss",
                           "ece", "brier_constant_std", "coverage_90_constant_std", "mae_by_revisit_db"}) {
-    // every model of every (mission, mode) has the key (mae_by_revisit_db: online only)
+    // every model of every (mission, mode: holdout, holdout_time, offline, online) has the key
+    // (mae_by_revisit_db: online only)
     std::size_t n = 0;
     for (std::size_t at = j.find(std::string("\"") + key + "\": "); at != std::string::npos;
          at = j.find(std::string("\"") + key + "\": ", at + 1)) {
       ++n;
     }
-    EXPECT_EQ(n, std::string(key) == "mae_by_revisit_db" ? 11u : 33u) << key;
+    EXPECT_EQ(n, std::string(key) == "mae_by_revisit_db" ? 11u : 44u) << key;
   }
   EXPECT_EQ(j.find("\"coverage_90\": null"), std::string::npos);
   for (const char* mode : {"holdout", "offline", "online"}) {

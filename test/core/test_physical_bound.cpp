@@ -6,6 +6,8 @@
 #include <sstream>
 
 #include "propeml/models.h"
+#include "propeml/model_set.h"
+#include "propeml/evaluation.h"
 #include "propeml/prediction.h"
 #include "test_util.h"
 
@@ -327,6 +329,77 @@ TEST(UnknownSpace, ModelsWidenTheirDistributionAndKeepItThroughSaveAndLoad) {
     }
     expectBounded(*l.value(), name + " loaded");
   }
+}
+
+
+/// A stream of links whose first half is one function of the features
+/// (clear links and a few through one or two wall voxels, 5-60 m) and whose
+/// second half another (links through 6-9 wall voxels, 2-20 m, 8 dB more
+/// loss than the first half's rule gives): a model of the first half meets
+/// a new environment.
+std::vector<Sample> shiftingStream(std::uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0, 2.0);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<Sample> out;
+  for (int i = 0; i < 1200; ++i) {
+    Sample s;
+    s.t_s = i;
+    const bool second = i >= 600;
+    const double d = second ? 2.0 + 18.0 * u(rng) : 5.0 + 55.0 * u(rng);
+    const bool wall = second || u(rng) < 0.3;  // the first half: a few thin walls too
+    s.features = link(d, wall ? Path::kOccupied : Path::kClear);
+    if (wall) s.features.n_occupied = second ? 6 + int(4 * u(rng)) : 1 + int(2 * u(rng));
+    s.path_loss_db = 40.0 + 20.0 * std::log10(d) + (wall ? 2.0 * s.features.n_occupied : 0.0) +
+                     (second ? 8.0 : 0.0) + noise(rng);
+    s.rss_dbm = 20.0 - s.path_loss_db;
+    out.push_back(s);
+  }
+  return out;
+}
+
+TEST(Novelty, ANewKindOfLinkWidensTheDistributionBeforeAnyOnlineUpdate) {
+  const std::vector<Sample> all = shiftingStream(5);
+  const std::vector<Sample> first(all.begin(), all.begin() + 600), second(all.begin() + 600, all.end());
+  auto coverage = [&](const UncertaintyParams& p, const std::string& name, double* width) {
+    MlpParams mlp;
+    mlp.max_epochs = 30;
+    auto set = ModelSet::create(mlp, p);
+    EXPECT_TRUE(set);
+    EXPECT_TRUE(set.value().fit(first, CrossFitParams{5, 60.0}));
+    const Score s = scoreModels(set.value(), second, -85.0).at(name);
+    *width = s.calibration.interval_width_90_db;
+    return s.calibration.coverage_90;
+  };
+  UncertaintyParams on, off;
+  off.novelty_std_db = 0.0;
+  for (const std::string name : {"simple_path_loss", "nn_all"}) {
+    SCOPED_TRACE(name);
+    double w_on = 0, w_off = 0;
+    const double c_on = coverage(on, name, &w_on), c_off = coverage(off, name, &w_off);
+    // without it the model is as sure as on the links it learned from, and
+    // misses; with it the unfamiliar links are covered (the cap: max_unknown_std_db)
+    EXPECT_GT(c_on, 0.85) << "width " << w_on << " without " << w_off << " coverage without " << c_off;
+    EXPECT_LT(c_off, c_on - 0.1);
+    EXPECT_GT(w_on, w_off + 20.0);
+    if (name == "simple_path_loss") {
+      EXPECT_LT(c_off, 0.5);  // blind to walls: as sure as in the clear, and wrong
+    }
+  }
+  // and the links like those learned from stay as narrow as before
+  auto set = ModelSet::create(MlpParams(), on);
+  ASSERT_TRUE(set);
+  ASSERT_TRUE(set.value().fit(first));
+  const PathLossModel& m = *set.value().find("simple_path_loss");
+  EXPECT_LT(m.uncertainty().novelty(first[100].features), 0.5);
+  EXPECT_GT(m.uncertainty().novelty(second[100].features), 1.0);
+  EXPECT_NEAR(m.uncertainty().unknownStdDb(first[100].features), 0.0, 1e-9);
+  // as the new kind arrives online, it stops being new
+  ResidualScale scale = m.uncertainty();
+  const double before = scale.novelty(second[300].features);
+  for (std::size_t i = 0; i < 250; ++i) scale.observe(second[i].features, 0.0);
+  EXPECT_LT(scale.novelty(second[300].features), 0.5 * before);
+  EXPECT_LE(scale.noveltyReferences(), ResidualScale::kNoveltyReferences);
 }
 
 }  // namespace
