@@ -49,6 +49,10 @@ find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(octomap REQUIRED)
 find_package(Ceres REQUIRED)
 find_package(CLI11 REQUIRED)  # the command-line tools' argument parsing (header-only)
+find_package(nlohmann_json 3.11 REQUIRED)  # the command-line tools' JSON (header-only)
+# src/tools/cli.h: what every command-line tool includes
+add_library(propeml_cli INTERFACE)
+target_link_libraries(propeml_cli INTERFACE CLI11::CLI11 nlohmann_json::nlohmann_json)
 
 add_message_files(FILES
   RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
@@ -83,20 +87,20 @@ set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # ----------------------------------------------------------------------------
 # Command-line tools (need no roscore; rosrun-able from devel/lib/propeml)
 add_executable(propeml_features src/tools/propeml_features.cpp)
-target_link_libraries(propeml_features PRIVATE propeml_core CLI11::CLI11)
+target_link_libraries(propeml_features PRIVATE propeml_core propeml_cli)
 target_compile_options(propeml_features PRIVATE ${PROPEML_WARNINGS})
 
 add_executable(propeml_eval src/tools/propeml_eval.cpp)
-target_link_libraries(propeml_eval PRIVATE propeml_core CLI11::CLI11 PkgConfig::CAIRO)  # cairo: --plots
+target_link_libraries(propeml_eval PRIVATE propeml_core propeml_cli PkgConfig::CAIRO)  # cairo: --plots
 target_compile_options(propeml_eval PRIVATE ${PROPEML_WARNINGS})
 
 add_executable(propeml_relays src/tools/propeml_relays.cpp)
-target_link_libraries(propeml_relays PRIVATE propeml_core CLI11::CLI11)
+target_link_libraries(propeml_relays PRIVATE propeml_core propeml_cli)
 target_compile_options(propeml_relays PRIVATE ${PROPEML_WARNINGS})
 
 # The paper-scale mission (scripts/scale_mission.sh): generated, not bundled
 add_executable(propeml_scale_mission src/tools/propeml_scale_mission.cpp)
-target_link_libraries(propeml_scale_mission PRIVATE propeml_core CLI11::CLI11)
+target_link_libraries(propeml_scale_mission PRIVATE propeml_core propeml_cli)
 target_compile_options(propeml_scale_mission PRIVATE ${PROPEML_WARNINGS})
 
 install(TARGETS propeml_core
@@ -127,7 +131,8 @@ add_executable(propeml_core_tests ${PROPEML_CORE_TEST_SOURCES})
 target_include_directories(propeml_core_tests PRIVATE test)
 # cairo: the top-view test decodes the PNG with cairo_image_surface_create_from_png
 # ceres: test_eval_parallel solves the conventional models' least squares as they did before
-target_link_libraries(propeml_core_tests PRIVATE propeml_core PkgConfig::CAIRO Ceres::ceres GTest::gtest GTest::gtest_main
+# propeml_cli: test_evaluation checks the tools' JSON writer (src/tools/cli.h)
+target_link_libraries(propeml_core_tests PRIVATE propeml_core propeml_cli PkgConfig::CAIRO Ceres::ceres GTest::gtest GTest::gtest_main
                       pthread)
 target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
 target_compile_definitions(propeml_core_tests PRIVATE
@@ -172,7 +177,7 @@ if(PROPEML_BUILD_BENCH)
   endif()
   # The replay benchmark of scan integration (plain executable: prints a table).
   add_executable(propeml_bench_integration test/bench/bench_integration.cpp)
-  target_link_libraries(propeml_bench_integration PRIVATE propeml_core CLI11::CLI11)
+  target_link_libraries(propeml_bench_integration PRIVATE propeml_core propeml_cli)
   target_compile_options(propeml_bench_integration PRIVATE ${PROPEML_WARNINGS})
   if(NOT benchmark_FOUND)
     message(STATUS "Google Benchmark not found: propeml_bench is not built")

@@ -18,6 +18,7 @@
   <depend>libceres-dev</depend>
   <depend>libcairo2-dev</depend>
   <build_depend>libcli11-dev</build_depend>
+  <build_depend>nlohmann-json3-dev</build_depend>
 
   <build_depend>message_generation</build_depend>
   <exec_depend>message_runtime</exec_depend>

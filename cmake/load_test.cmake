@@ -4,5 +4,5 @@
 # (propeml_ros brings propeml_core, the catkin libraries and the generated
 # message headers).
 add_executable(propeml_load_test test/load/propeml_load_test.cpp)
-target_link_libraries(propeml_load_test PRIVATE propeml_ros CLI11::CLI11)
+target_link_libraries(propeml_load_test PRIVATE propeml_ros propeml_cli)
 target_compile_options(propeml_load_test PRIVATE ${PROPEML_WARNINGS})

@@ -29,8 +29,8 @@ PKGS=(
   libeigen3-dev liboctomap-dev libpcl-dev libceres-dev
   # the top view's drawing (Cairo) and its text's font
   libcairo2-dev fonts-dejavu-core
-  # command-line tools' argument parsing
-  libcli11-dev
+  # command-line tools' argument parsing and JSON
+  libcli11-dev nlohmann-json3-dev
   # tests and benchmarks
   libgtest-dev googletest libbenchmark-dev
   # fuzz targets (test/fuzz: clang + libFuzzer, yaml text of the parameter target)

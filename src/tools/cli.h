@@ -1,10 +1,12 @@
 // Command-line parsing shared by propeml's tools: CLI11 (Debian libcli11-dev)
 // with one error convention. --help prints CLI11's help and exits 0; a bad
 // command line prints "<tool>: <what is wrong>" and "(see <tool> --help)" on
-// stderr and exits 2; a tool exits 1 for a run that fails (files, data).
+// stderr and exits 2; a tool exits 1 for a run that fails (files, data),
+// through fail(). The tools' JSON: jsonText().
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <cstdlib>
@@ -16,11 +18,36 @@
 namespace propeml {
 namespace cli {
 
+/// The tool's name in fail()'s message (configure() sets it from the app).
+inline std::string& toolName() {
+  static std::string name = "propeml";
+  return name;
+}
+
 /// A CLI11 application with propeml's help layout: the default value of
 /// every option shown, options described in a wide column.
 inline void configure(CLI::App& app) {
   app.option_defaults()->always_capture_default();
   app.get_formatter()->column_width(34);
+  toolName() = app.get_name();
+}
+
+/// Reports a failed run: "<tool>: <msg>" on stderr, exit status 1.
+[[noreturn]] inline void fail(const std::string& msg) {
+  std::cerr << toolName() << ": " << msg << "\n";
+  std::exit(1);
+}
+
+/// A tool's JSON document (nlohmann-json, keys in the order they were set).
+using Json = nlohmann::ordered_json;
+
+/// The text of a tool's JSON file: one value per line, a newline at the end.
+/// Strings are escaped as JSON wants (quotes, backslashes, every control
+/// character); a non-finite number (NaN, +-inf) is written as null (what
+/// nlohmann-json's serializer does with a double that is not finite); bytes
+/// that are not UTF-8 (e.g. in a path) become U+FFFD instead of an exception.
+inline std::string jsonText(const Json& j) {
+  return j.dump(1, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 
 /// Reports a bad command line (exit status 2).

@@ -36,6 +36,7 @@
 
 namespace {
 
+using propeml::cli::fail;
 using Clock = std::chrono::steady_clock;
 
 const char* kDescription =
@@ -86,11 +87,6 @@ trained on the train mission (DIR/<model>.model, for the node).
 
 Exit status: 0 ok; 1 a mission could not be read or the run failed; 2 bad
 command line.)";
-
-[[noreturn]] void fail(const std::string& msg) {
-  std::cerr << "propeml_eval: " << msg << "\n";
-  std::exit(1);
-}
 
 struct Options {
   std::string train;
@@ -357,23 +353,6 @@ std::string fileSafe(std::string s) {
   return s;
 }
 
-std::string jsonNumber(double v) {
-  if (!std::isfinite(v)) return "null";
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
-std::string jsonString(const std::string& s) {
-  std::string o = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\';
-    o += c;
-  }
-  return o + "\"";
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -585,93 +564,76 @@ int main(int argc, char** argv) {
 
   // --- JSON
   if (!opt.json.empty()) {
-    std::ostringstream js;
-    js << "{\"train\": " << jsonString(train.name) << ",\n \"link_threshold_dbm\": " << jsonNumber(thr)
-       << ",\n \"results\": [";
+    propeml::cli::Json js;
+    js["train"] = train.name;
+    js["link_threshold_dbm"] = thr;
+    js["results"] = propeml::cli::Json::array();
     for (std::size_t i = 0; i < results.size(); ++i) {
       const auto& r = results[i];
-      js << (i ? ",\n  " : "\n  ") << "{\"mission\": " << jsonString(r.mission) << ", \"mode\": " << jsonString(r.mode)
-         << ", \"models\": {";
-      bool first = true;
+      propeml::cli::Json jr;
+      jr["mission"] = r.mission;
+      jr["mode"] = r.mode;
+      jr["models"] = propeml::cli::Json::object();
       for (const auto& name : propeml::modelNames()) {
         const auto& s = r.scores.at(name);
-        js << (first ? "" : ", ") << jsonString(name) << ": {\"mae_db\": " << jsonNumber(s.mae_db)
-           << ", \"n\": " << s.n << ", \"mae_measured_db\": " << jsonNumber(s.mae_measured_db)
-           << ", \"n_measured\": " << s.n_measured;
+        auto& jm = jr["models"][name];
+        jm["mae_db"] = s.mae_db;
+        jm["n"] = s.n;
+        jm["mae_measured_db"] = s.mae_measured_db;
+        jm["n_measured"] = s.n_measured;
         const auto& c = s.calibration;
-        js << ", \"coverage_50\": " << jsonNumber(c.coverage_50) << ", \"coverage_80\": " << jsonNumber(c.coverage_80)
-           << ", \"coverage_90\": " << jsonNumber(c.coverage_90)
-           << ", \"interval_width_90_db\": " << jsonNumber(c.interval_width_90_db)
-           << ", \"brier\": " << jsonNumber(c.brier) << ", \"log_loss\": " << jsonNumber(c.log_loss)
-           << ", \"ece\": " << jsonNumber(c.ece) << ", \"brier_constant_std\": " << jsonNumber(c.brier_constant_std)
-           << ", \"coverage_90_constant_std\": " << jsonNumber(c.coverage_90_constant_std)
-           << ", \"log_loss_constant_std\": " << jsonNumber(c.log_loss_constant_std)
-           << ", \"ece_constant_std\": " << jsonNumber(c.ece_constant_std);
+        jm["coverage_50"] = c.coverage_50;
+        jm["coverage_80"] = c.coverage_80;
+        jm["coverage_90"] = c.coverage_90;
+        jm["interval_width_90_db"] = c.interval_width_90_db;
+        jm["brier"] = c.brier;
+        jm["log_loss"] = c.log_loss;
+        jm["ece"] = c.ece;
+        jm["brier_constant_std"] = c.brier_constant_std;
+        jm["coverage_90_constant_std"] = c.coverage_90_constant_std;
+        jm["log_loss_constant_std"] = c.log_loss_constant_std;
+        jm["ece_constant_std"] = c.ece_constant_std;
         if (r.mode == "online") {
-          js << ", \"mae_by_revisit_db\": {";
+          auto& jb = jm["mae_by_revisit_db"] = propeml::cli::Json::object();
           for (int b = 0; b < propeml::kRevisitBands; ++b) {
-            js << (b ? ", " : "") << jsonString(propeml::revisitBandNames()[std::size_t(b)]) << ": {\"mae_db\": "
-               << jsonNumber(s.mae_by_revisit_db[std::size_t(b)]) << ", \"n\": " << s.n_by_revisit[std::size_t(b)]
-               << "}";
+            jb[propeml::revisitBandNames()[std::size_t(b)]] = {{"mae_db", s.mae_by_revisit_db[std::size_t(b)]},
+                                                              {"n", s.n_by_revisit[std::size_t(b)]}};
           }
-          js << "}";
         }
-        js << "}";
-        first = false;
       }
-      js << "}}";
+      js["results"].push_back(std::move(jr));
     }
-    js << "],\n \"correlation\": {";
-    bool first_m = true;
+    auto& jc = js["correlation"] = propeml::cli::Json::object();
     for (const auto* m : all_missions) {
-      js << (first_m ? "" : ", ") << jsonString(m->name) << ": {";
-      bool first = true;
-      for (const auto& f : propeml::correlationFeatures()) {
-        js << (first ? "" : ", ") << jsonString(f) << ": " << jsonNumber(corr[m->name][f]);
-        first = false;
-      }
-      js << "}";
-      first_m = false;
+      auto& jmc = jc[m->name] = propeml::cli::Json::object();
+      for (const auto& f : propeml::correlationFeatures()) jmc[f] = corr[m->name][f];
     }
-    js << "},\n \"visibility_agreement\": {";
-    first_m = true;
+    auto& jv = js["visibility_agreement"] = propeml::cli::Json::object();
     for (const auto* m : all_missions) {
-      js << (first_m ? "" : ", ") << jsonString(m->name) << ": {";
-      bool first = true;
+      auto& jmv = jv[m->name] = propeml::cli::Json::object();
       for (const auto& kind : propeml::pairKinds()) {
         const auto it = m->visibility.find(kind);
         if (it == m->visibility.end()) continue;
         const auto& a = it->second;
-        js << (first ? "" : ", ") << jsonString(kind) << ": {\"n_true_visible\": " << a.n_true_visible
-           << ", \"n_visible_strictly_visible\": " << a.n_visible_strictly_visible
-           << ", \"visible_as_strictly_visible\": " << jsonNumber(a.visibleAsStrictlyVisible())
-           << ", \"n_true_blocked\": " << a.n_true_blocked
-           << ", \"n_blocked_strictly_not_visible\": " << a.n_blocked_strictly_not_visible
-           << ", \"blocked_as_strictly_not_visible\": " << jsonNumber(a.blockedAsStrictlyNotVisible()) << "}";
-        first = false;
+        jmv[kind] = {{"n_true_visible", a.n_true_visible},
+                     {"n_visible_strictly_visible", a.n_visible_strictly_visible},
+                     {"visible_as_strictly_visible", a.visibleAsStrictlyVisible()},
+                     {"n_true_blocked", a.n_true_blocked},
+                     {"n_blocked_strictly_not_visible", a.n_blocked_strictly_not_visible},
+                     {"blocked_as_strictly_not_visible", a.blockedAsStrictlyNotVisible()}};
       }
-      js << "}";
-      first_m = false;
     }
-    js << "},\n \"parameters\": {";
-    bool first_p = true;
+    auto& jp = js["parameters"] = propeml::cli::Json::object();
     for (const auto& m : models->models()) {
       const auto p = m->parameters();
       if (p.empty()) continue;
-      js << (first_p ? "" : ", ") << jsonString(m->name()) << ": {";
-      bool first = true;
-      for (const auto& [k, v] : p) {
-        js << (first ? "" : ", ") << jsonString(k) << ": " << jsonNumber(v);
-        first = false;
-      }
-      js << "}";
-      first_p = false;
+      auto& jmp = jp[m->name()] = propeml::cli::Json::object();
+      for (const auto& [k, v] : p) jmp[k] = v;
     }
-    js << "}}\n";
     const std::string tmp = opt.json + ".tmp";
     {
       std::ofstream out(tmp);
-      if (!(out << js.str()) || !out.flush()) fail(opt.json + ": cannot write");
+      if (!(out << propeml::cli::jsonText(js)) || !out.flush()) fail(opt.json + ": cannot write");
     }
     if (std::rename(tmp.c_str(), opt.json.c_str()) != 0) fail(opt.json + ": cannot write");
   }

@@ -25,6 +25,8 @@
 
 namespace {
 
+using propeml::cli::fail;
+
 const char* kDescription =
     "Builds a PropEM occupancy map from LiDAR scans and prints the features of radio links (table on stdout, "
     "then CSV).\n\n"
@@ -127,11 +129,6 @@ Options parseArgs(int argc, char** argv) {
     propeml::cli::usageError(app, e.what());
   }
   return o;
-}
-
-[[noreturn]] void fail(const std::string& msg) {
-  std::cerr << "propeml_features: " << msg << "\n";
-  std::exit(1);
 }
 
 std::vector<ScanFile> readScansCsv(const std::string& path) {

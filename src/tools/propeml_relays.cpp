@@ -25,6 +25,8 @@
 
 namespace {
 
+using propeml::cli::fail;
+
 const char* kDescription =
     "Relay policies on a simulated mission with the truth link table: the fraction of robot-time connected to a "
     "base and the relays used.";
@@ -86,49 +88,18 @@ truth tables, models).)";
   std::exit(2);
 }
 
-[[noreturn]] void fail(const std::string& msg) {
-  std::cerr << "propeml_relays: " << msg << "\n";
-  std::exit(1);
-}
-
-std::string jsonNumber(double v) {
-  if (!std::isfinite(v)) return "null";
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
-std::string jsonString(const std::string& s) {
-  std::string o = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      o += '\\';
-      o += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "\\u%04x", c);
-      o += buf;
-    } else {
-      o += c;
-    }
-  }
-  return o + "\"";
-}
-
 /// 10 bins: [{"p_lo", "p_hi", "n", "mean_p", "share_true"}] (mean_p / share_true null when empty).
-std::string reliabilityJson(const propeml::ReliabilityTable& t) {
-  std::ostringstream js;
-  js << "[";
+propeml::cli::Json reliabilityJson(const propeml::ReliabilityTable& t) {
+  propeml::cli::Json js = propeml::cli::Json::array();
   for (int b = 0; b < propeml::ReliabilityTable::kBins; ++b) {
     const std::size_t n = t.n[std::size_t(b)];
-    js << (b ? ", " : "") << "{\"p_lo\": " << jsonNumber(0.1 * b) << ", \"p_hi\": " << jsonNumber(0.1 * (b + 1))
-       << ", \"n\": " << n << ", \"mean_p\": " << jsonNumber(n ? t.sum_p[std::size_t(b)] / double(n) : std::nan(""))
-       << ", \"share_true\": "
-       << jsonNumber(n ? double(t.n_true[std::size_t(b)]) / double(n) : std::nan("")) << "}";
+    js.push_back({{"p_lo", 0.1 * b},
+                  {"p_hi", 0.1 * (b + 1)},
+                  {"n", n},
+                  {"mean_p", n ? t.sum_p[std::size_t(b)] / double(n) : std::nan("")},
+                  {"share_true", n ? double(t.n_true[std::size_t(b)]) / double(n) : std::nan("")}});
   }
-  js << "]";
-  return js.str();
+  return js;
 }
 
 struct Options {
@@ -415,96 +386,103 @@ int main(int argc, char** argv) {
   }
 
   if (!opt.json.empty()) {
-    std::ostringstream js;
-    js << "{\"mission\": " << jsonString(mission->name) << ",\n \"directory\": " << jsonString(opt.mission)
-       << ",\n \"threshold_dbm\": " << jsonNumber(opt.params.threshold_dbm)
-       << ",\n \"relays_per_robot\": " << opt.params.relays_per_robot
-       << ",\n \"relay_tx_power_dbm\": " << jsonNumber(opt.params.relay_tx_power_dbm)
-       << ",\n \"step_s\": " << jsonNumber(opt.params.step_s) << ",\n \"seed\": " << opt.params.seed
-       << ",\n \"models\": " << jsonString(opt.models) << ",\n \"policies\": {";
+    propeml::cli::Json js;
+    js["mission"] = mission->name;
+    js["directory"] = opt.mission;
+    js["threshold_dbm"] = opt.params.threshold_dbm;
+    js["relays_per_robot"] = opt.params.relays_per_robot;
+    js["relay_tx_power_dbm"] = opt.params.relay_tx_power_dbm;
+    js["step_s"] = opt.params.step_s;
+    js["seed"] = opt.params.seed;
+    js["models"] = opt.models;
+    auto& jpol = js["policies"] = propeml::cli::Json::object();
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const auto& r = rows[i].r;
-      js << (i ? ",\n  " : "\n  ") << jsonString(rows[i].name) << ": {\"connected_fraction\": "
-         << jsonNumber(r.connectedFraction()) << ", \"relays_used\": " << r.drops.size()
-         << ", \"connected_fraction_per_relay\": " << jsonNumber(perRelay(r)) << ", \"robot_steps\": " << r.robot_steps
-         << ", \"connected_steps\": " << r.connected_steps
-         << ", \"share_of_oracle\": " << jsonNumber(ofOracle(r))
-         << ", \"ece_p_connected\": " << jsonNumber(r.reliability_steps.ece())
-         << ", \"ece_p_connected_drops\": " << jsonNumber(r.reliability_drops.ece())
-         << ", \"reliability\": {\"steps\": " << reliabilityJson(r.reliability_steps)
-         << ", \"drops\": " << reliabilityJson(r.reliability_drops) << "}"
-         << ", \"walk_s\": " << jsonNumber(r.walk_s)
-         << ", \"advice_refused_at_point\": " << r.advice_refused_at_point
-         << ", \"advice_no_free_point\": " << r.advice_no_free_point << ", \"per_robot\": {";
-      bool first = true;
+      auto& jr = jpol[rows[i].name];
+      jr["connected_fraction"] = r.connectedFraction();
+      jr["relays_used"] = r.drops.size();
+      jr["connected_fraction_per_relay"] = perRelay(r);
+      jr["robot_steps"] = r.robot_steps;
+      jr["connected_steps"] = r.connected_steps;
+      jr["share_of_oracle"] = ofOracle(r);
+      jr["ece_p_connected"] = r.reliability_steps.ece();
+      jr["ece_p_connected_drops"] = r.reliability_drops.ece();
+      jr["reliability"] = {{"steps", reliabilityJson(r.reliability_steps)},
+                           {"drops", reliabilityJson(r.reliability_drops)}};
+      jr["walk_s"] = r.walk_s;
+      jr["advice_refused_at_point"] = r.advice_refused_at_point;
+      jr["advice_no_free_point"] = r.advice_no_free_point;
+      auto& jrob = jr["per_robot"] = propeml::cli::Json::object();
       for (const auto& [id, n] : r.robot_steps_by_robot) {
         const auto it = r.connected_steps_by_robot.find(id);
         const std::size_t c = it == r.connected_steps_by_robot.end() ? 0 : it->second;
-        js << (first ? "" : ", ") << jsonString(id) << ": " << jsonNumber(n ? double(c) / double(n) : 0.0);
-        first = false;
+        jrob[id] = n ? double(c) / double(n) : 0.0;
       }
-      js << "}, \"drops\": [";
+      auto& jdrops = jr["drops"] = propeml::cli::Json::array();
       for (std::size_t d = 0; d < r.drops.size(); ++d) {
         const auto& x = r.drops[d];
         const auto& pt = truth->point(x.point);
-        js << (d ? ", " : "") << "{\"robot\": " << jsonString(x.robot_id) << ", \"relay\": " << jsonString(x.relay_id)
-           << ", \"t_s\": " << jsonNumber(x.t_s) << ", \"point\": " << jsonString(pt.id)
-           << ", \"x_m\": " << jsonNumber(pt.position_m.x()) << ", \"y_m\": " << jsonNumber(pt.position_m.y())
-           << ", \"reason\": " << jsonString(x.reason)
-           << ", \"predicted_p_connected\": " << jsonNumber(x.predicted_p_connected)
-           << ", \"predicted_p_at_point\": " << jsonNumber(x.predicted_p_at_point)
-           << ", \"advised_offset_m\": " << jsonNumber(x.advised_offset_m)
-           << ", \"decided_p_connected\": " << jsonNumber(x.decided_p_connected)
-           << ", \"walk_back_s\": " << jsonNumber(x.walk_back_s)
-           << ", \"predicted_first_radio\": " << jsonString(x.predicted_first_radio)
-           << ", \"predicted_first_hop_p_link\": " << jsonNumber(x.predicted_first_hop_p_link)
-           << ", \"predicted_first_hop_rss_dbm\": " << jsonNumber(x.predicted_first_hop_rss_dbm)
-           << ", \"predicted_first_radio_p_connected\": " << jsonNumber(x.predicted_first_radio_p_connected)
-           << ", \"truth_connected\": " << (x.truth_connected ? "true" : "false")
-           << ", \"truth_best_radio\": " << jsonString(x.truth_best_radio)
-           << ", \"truth_best_hop_rss_dbm\": " << jsonNumber(x.truth_best_hop_rss_dbm)
-           << ", \"truth_best_any_radio\": " << jsonString(x.truth_best_any_radio)
-           << ", \"truth_best_any_hop_rss_dbm\": " << jsonNumber(x.truth_best_any_hop_rss_dbm)
-           << ", \"truth_first_hop_rss_dbm\": " << jsonNumber(x.truth_first_hop_rss_dbm)
-           << ", \"truth_first_radio_connected\": " << (x.truth_first_radio_connected ? "true" : "false")
-           << ", \"false_confident\": " << (x.false_confident ? "true" : "false")
-           << ", \"stranded_robot_steps\": " << x.stranded_robot_steps << "}";
+        propeml::cli::Json jd;
+        jd["robot"] = x.robot_id;
+        jd["relay"] = x.relay_id;
+        jd["t_s"] = x.t_s;
+        jd["point"] = pt.id;
+        jd["x_m"] = pt.position_m.x();
+        jd["y_m"] = pt.position_m.y();
+        jd["reason"] = x.reason;
+        jd["predicted_p_connected"] = x.predicted_p_connected;
+        jd["predicted_p_at_point"] = x.predicted_p_at_point;
+        jd["advised_offset_m"] = x.advised_offset_m;
+        jd["decided_p_connected"] = x.decided_p_connected;
+        jd["walk_back_s"] = x.walk_back_s;
+        jd["predicted_first_radio"] = x.predicted_first_radio;
+        jd["predicted_first_hop_p_link"] = x.predicted_first_hop_p_link;
+        jd["predicted_first_hop_rss_dbm"] = x.predicted_first_hop_rss_dbm;
+        jd["predicted_first_radio_p_connected"] = x.predicted_first_radio_p_connected;
+        jd["truth_connected"] = x.truth_connected;
+        jd["truth_best_radio"] = x.truth_best_radio;
+        jd["truth_best_hop_rss_dbm"] = x.truth_best_hop_rss_dbm;
+        jd["truth_best_any_radio"] = x.truth_best_any_radio;
+        jd["truth_best_any_hop_rss_dbm"] = x.truth_best_any_hop_rss_dbm;
+        jd["truth_first_hop_rss_dbm"] = x.truth_first_hop_rss_dbm;
+        jd["truth_first_radio_connected"] = x.truth_first_radio_connected;
+        jd["false_confident"] = x.false_confident;
+        jd["stranded_robot_steps"] = x.stranded_robot_steps;
+        jdrops.push_back(std::move(jd));
       }
       const auto& g = r.diagnostic;
-      auto frac = [&r](std::size_t n) { return jsonNumber(r.robot_steps ? double(n) / double(r.robot_steps) : 0.0); };
-      js << "], \"diagnostic\": {\"p_drop\": " << jsonNumber(g.p_drop) << ", \"drops_predicted\": " << g.drops_predicted
-         << ", \"drops_connected\": " << g.drops_connected << ", \"false_confident\": " << g.false_confident
-         << ", \"false_confident_first_hop\": " << g.false_confident_first_hop
-         << ", \"false_confident_upstream\": " << g.false_confident_upstream
-         << ", \"false_confident_no_first\": " << g.false_confident_no_first
-         << ", \"disconnected_steps\": " << g.disconnected_steps << ", \"no_link_steps\": " << g.no_link_steps
-         << ", \"no_link_steps_relays_left\": " << g.no_link_steps_relays_left
-         << ", \"stranded_steps\": " << g.stranded_steps << ", \"false_confident_steps\": " << g.false_confident_steps
-         << ", \"disconnected_fraction\": " << frac(g.disconnected_steps)
-         << ", \"no_link_fraction\": " << frac(g.no_link_steps)
-         << ", \"stranded_fraction\": " << frac(g.stranded_steps)
-         << ", \"false_confident_lost_fraction\": " << frac(g.false_confident_steps)
-         << ", \"advice_checked\": " << g.advice_checked << ", \"advice_robot_confident\": " << g.advice_robot_confident
-         << ", \"advice_robot_confident_disconnected\": " << g.advice_robot_confident_disconnected
-         << ", \"advice_disconnected\": {";
-      first = true;
-      for (const auto& [a, n] : g.advice_disconnected) {
-        js << (first ? "" : ", ") << jsonString(a) << ": " << n;
-        first = false;
-      }
-      js << "}}";
-      js << ", \"advice\": {";
-      first = true;
-      for (const auto& [a, n] : r.advice) {
-        js << (first ? "" : ", ") << jsonString(a) << ": " << n;
-        first = false;
-      }
-      js << "}, \"advice_errors\": " << r.advice_errors << ", \"samples_measured\": " << r.samples_measured
-         << ", \"samples_augmented\": " << r.samples_augmented << ", \"learner_updates\": " << r.learner_updates
-         << ", \"seconds\": " << jsonNumber(rows[i].seconds) << "}";
+      auto frac = [&r](std::size_t n) { return r.robot_steps ? double(n) / double(r.robot_steps) : 0.0; };
+      auto& jg = jr["diagnostic"];
+      jg["p_drop"] = g.p_drop;
+      jg["drops_predicted"] = g.drops_predicted;
+      jg["drops_connected"] = g.drops_connected;
+      jg["false_confident"] = g.false_confident;
+      jg["false_confident_first_hop"] = g.false_confident_first_hop;
+      jg["false_confident_upstream"] = g.false_confident_upstream;
+      jg["false_confident_no_first"] = g.false_confident_no_first;
+      jg["disconnected_steps"] = g.disconnected_steps;
+      jg["no_link_steps"] = g.no_link_steps;
+      jg["no_link_steps_relays_left"] = g.no_link_steps_relays_left;
+      jg["stranded_steps"] = g.stranded_steps;
+      jg["false_confident_steps"] = g.false_confident_steps;
+      jg["disconnected_fraction"] = frac(g.disconnected_steps);
+      jg["no_link_fraction"] = frac(g.no_link_steps);
+      jg["stranded_fraction"] = frac(g.stranded_steps);
+      jg["false_confident_lost_fraction"] = frac(g.false_confident_steps);
+      jg["advice_checked"] = g.advice_checked;
+      jg["advice_robot_confident"] = g.advice_robot_confident;
+      jg["advice_robot_confident_disconnected"] = g.advice_robot_confident_disconnected;
+      auto& jad = jg["advice_disconnected"] = propeml::cli::Json::object();
+      for (const auto& [a, n] : g.advice_disconnected) jad[a] = n;
+      auto& ja = jr["advice"] = propeml::cli::Json::object();
+      for (const auto& [a, n] : r.advice) ja[a] = n;
+      jr["advice_errors"] = r.advice_errors;
+      jr["samples_measured"] = r.samples_measured;
+      jr["samples_augmented"] = r.samples_augmented;
+      jr["learner_updates"] = r.learner_updates;
+      jr["seconds"] = rows[i].seconds;
     }
-    js << "}}\n";
-    const auto st = propeml::writeFileAtomically(opt.json, js.str());
+    const auto st = propeml::writeFileAtomically(opt.json, propeml::cli::jsonText(js));
     if (!st) fail(st.error());
   }
   return 0;

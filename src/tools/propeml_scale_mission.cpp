@@ -34,6 +34,8 @@
 
 namespace {
 
+using propeml::cli::fail;
+
 const char* kDescription =
     "Generates a paper-scale mission (80 min, 6 robots, 14 static radios, ~30k-point scans) in a box-world "
     "room-and-pillar mine with a cheap radio model (log-distance + a loss per metre of rock on the straight line).";
@@ -167,11 +169,6 @@ Options parse(int argc, char** argv) {
   }
   if (o.height_m <= 1.0) propeml::cli::usageError(app, "--height-m must be > 1 (the antennas are at 0.9 m)");
   return o;
-}
-
-[[noreturn]] void fail(const std::string& msg) {
-  std::cerr << "propeml_scale_mission: " << msg << "\n";
-  std::exit(1);
 }
 
 // ---------------------------------------------------------------------------

@@ -2,10 +2,13 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 
+#include "../src/tools/cli.h"
 #include "propeml/evaluation.h"
 #include "test_util.h"
 
@@ -162,6 +165,56 @@ TEST(EvalTool, CalibrationKeysAndReliabilityPlots) {
   EXPECT_EQ(rc, 2);
 }
 
+
+// The tools' JSON writer: every control character escaped (a tab and a
+// newline in a path or a name), a non-finite number written as null, bytes
+// that are not UTF-8 replaced; the text parses back to the same values.
+TEST(ToolJson, ControlCharactersNonFiniteNumbersAndBadUtf8) {
+  cli::Json j;
+  j["name"] = "a\tb\nc \"quoted\" back\\slash \x01";
+  j["nan"] = std::nan("");
+  j["inf"] = -std::numeric_limits<double>::infinity();
+  j["x"] = 0.1 + 0.2;
+  j["bad_utf8"] = std::string("x\xff\xfey");
+  const std::string text = cli::jsonText(j);
+  EXPECT_EQ(text.find('\t'), std::string::npos);
+  EXPECT_EQ(text.back(), '\n');
+  EXPECT_NE(text.find("\"nan\": null"), std::string::npos) << text;
+  const auto back = nlohmann::json::parse(text);  // throws on invalid JSON
+  EXPECT_EQ(back.at("name").get<std::string>(), "a\tb\nc \"quoted\" back\\slash \x01");
+  EXPECT_TRUE(back.at("nan").is_null());
+  EXPECT_TRUE(back.at("inf").is_null());
+  EXPECT_EQ(back.at("x").get<double>(), 0.1 + 0.2);  // round-trips exactly
+  EXPECT_EQ(back.at("bad_utf8").get<std::string>(), "x\xef\xbf\xbd\xef\xbf\xbdy");  // U+FFFD twice
+}
+
+// propeml_eval's JSON parses when the mission's name holds a tab and its
+// directory a tab and a newline.
+TEST(EvalTool, JsonParsesWithATabInTheNameAndANewlineInThePath) {
+  const auto tmp = test::tempDir();
+  const std::string dir = tmp.path() + "/urban\tseed\none";
+  std::filesystem::copy(std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1", dir,
+                        std::filesystem::copy_options::recursive);
+  std::ifstream yin(dir + "/mission.yaml");
+  std::stringstream yaml;
+  yaml << yin.rdbuf();
+  yin.close();
+  std::string y = yaml.str();
+  const std::string key = "name: urban_seed1\n";
+  ASSERT_NE(y.find(key), std::string::npos);
+  y.replace(y.find(key), key.size(), "name: urban\tseed1\n");
+  std::ofstream(dir + "/mission.yaml") << y;
+  const std::string json = tmp.path() + "/eval.json";
+  int rc = 0;
+  const std::string out = run("--train '" + dir + "' --json " + json, &rc);
+  ASSERT_EQ(rc, 0) << out;
+  std::ifstream in(json);
+  nlohmann::json j;
+  ASSERT_NO_THROW(j = nlohmann::json::parse(in));
+  EXPECT_EQ(j.at("train").get<std::string>(), "urban\tseed1");
+  EXPECT_EQ(j.at("results").at(0).at("mission").get<std::string>(), "urban\tseed1");
+  EXPECT_TRUE(j.at("correlation").contains("urban\tseed1"));
+}
 
 // `propeml_eval --online` drives an OnlineLearner on --threads threads: the
 // online results (and everything else in the JSON) do not depend on it.
