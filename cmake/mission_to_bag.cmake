@@ -3,7 +3,8 @@
 # generate_messages() and catkin_package().
 
 add_executable(mission_to_bag src/tools/mission_to_bag.cpp)
-target_link_libraries(mission_to_bag PRIVATE propeml_core propeml_cli ${catkin_LIBRARIES})
+# propeml_ros: pointsToCloud
+target_link_libraries(mission_to_bag PRIVATE propeml_ros propeml_cli ${catkin_LIBRARIES})
 target_include_directories(mission_to_bag SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_compile_options(mission_to_bag PRIVATE ${PROPEML_WARNINGS})
 # the generated message headers (devel/include/propeml/*.h)

@@ -124,4 +124,17 @@ class [[nodiscard]] Expected<void> {
   std::string message_;
 };
 
+/// `p.validate()` as an Expected<void>: its ParamError's message (which names
+/// the key and the value) as the error. For the functions that return an
+/// Expected and take Params (one conversion here, not a try/catch in each).
+template <class P>
+Expected<void> validateParams(const P& p) {
+  try {
+    p.validate();
+  } catch (const ParamError& e) {
+    return Expected<void>::failure(e.what());
+  }
+  return Expected<void>::success();
+}
+
 }  // namespace propeml

@@ -58,6 +58,12 @@ class CsvTable {
 /// Fails with "<path>: cannot write" / "<path>: cannot replace".
 Expected<void> writeFileAtomically(const std::string& path, const std::string& bytes);
 
+/// `s` without its leading and trailing spaces, tabs and carriage returns.
+std::string trim(const std::string& s);
+
+/// `v` with `decimals` digits after the point (std::fixed), for messages.
+std::string formatFixed(double v, int decimals);
+
 /// Directory part of a path ("" -> ".").
 std::string parentDirectory(const std::string& path);
 /// `relative` resolved against `directory` unless it is absolute.

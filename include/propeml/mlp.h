@@ -356,11 +356,7 @@ class Mlp {
     // Everything is read and checked before the network is built: a header
     // asking for 8 x 1024 hidden units in a 100-byte file is refused at once
     // (building first took seconds and 100+ MB; found by fuzzing).
-    try {
-      params.validate();
-    } catch (const ParamError& e) {
-      return Result::failure(name + ": " + e.what());
-    }
+    if (const auto valid = validateParams(params); !valid) return Result::failure(name + ": " + valid.error());
     if (n_in < 1 || n_in > 1024) return Result::failure(name + ": inputs must be in [1, 1024]");
     auto readVec = [&](const char* key, Vector& v, Eigen::Index n) {
       if (!expect(key)) return false;

@@ -38,11 +38,7 @@ Expected<RadioGraph> predictRadioGraph(const OccupancyMap& map, const LinkFeatur
                                        const std::vector<LinkMeasurement>& measurements, double now_s,
                                        const RadioGraphParams& params) {
   using R = Expected<RadioGraph>;
-  try {
-    params.validate();
-  } catch (const ParamError& e) {
-    return R::failure(e.what());
-  }
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
   const std::size_t n = vertices.size();
   // every pair with a static end: predicted if it can be, else a placeholder a measurement may fill
   std::vector<std::pair<std::size_t, std::size_t>> pairs;

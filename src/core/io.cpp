@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <iomanip>
 #include <sstream>
 
 namespace propeml {
@@ -308,13 +309,20 @@ Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3
   return Expected<void>::success();
 }
 
-namespace {
 std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t\r");
   if (b == std::string::npos) return "";
   const auto e = s.find_last_not_of(" \t\r");
   return s.substr(b, e - b + 1);
 }
+
+std::string formatFixed(double v, int decimals) {
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(decimals) << v;
+  return os.str();
+}
+
+namespace {
 
 std::vector<std::string> split(const std::string& line) {
   std::vector<std::string> out;

@@ -3,6 +3,7 @@
 #include "propeml/param_table.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -84,6 +85,27 @@ const Column kColumns[] = {
     {"diffraction_loss_db", [](const LinkFeatureSet& f) { return f.diffraction_loss_db; }},
     {"fresnel_radius_m", [](const LinkFeatureSet& f) { return f.fresnel_radius_m; }},
 };
+
+/// The samples and search directions of the diffraction sweep (diffraction()
+/// and diffractionPruned() must use the same): the link tx -> rx of length
+/// d, its direction u, the perpendiculars searched from each sample
+/// (horizontal u x z, u x x for a vertical link, and vertical, both ways) and
+/// the number of samples n, one every `step` m at least.
+struct DiffractionSweep {
+  double d;
+  Eigen::Vector3d u;
+  std::array<Eigen::Vector3d, 4> dirs;
+  int n;
+};
+
+DiffractionSweep diffractionSweep(const Eigen::Vector3d& tx, const Eigen::Vector3d& rx, double d, double step) {
+  const Eigen::Vector3d u = (rx - tx) / d;
+  Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ());
+  if (side.norm() < 1e-6) side = u.cross(Eigen::Vector3d::UnitX());
+  side.normalize();
+  const Eigen::Vector3d up = side.cross(u).normalized();
+  return {d, u, {side, -side, up, -up}, std::max(1, static_cast<int>(std::ceil(d / step)))};
+}
 
 }  // namespace
 
@@ -301,30 +323,20 @@ void LinkFeatureExtractor::reflection(MapReadView& view, const Eigen::Vector3d& 
 
 void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                        LinkFeatureSet& f) const {
-  const double d = f.distance_m;
-  const Eigen::Vector3d u = (rx - tx) / d;
-  // Perpendiculars: horizontal (u x z; x for a vertical link) and vertical.
-  Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ());
-  if (side.norm() < 1e-6) side = u.cross(Eigen::Vector3d::UnitX());
-  side.normalize();
-  const Eigen::Vector3d up = side.cross(u).normalized();
-  const Eigen::Vector3d dirs[4] = {side, -side, up, -up};
-
-  f.fresnel_radius_m = fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_m_);
-  const double step = params_.sweep_step_voxels * view.resolution();
-  const int n = std::max(1, static_cast<int>(std::ceil(d / step)));
+  const DiffractionSweep sw = diffractionSweep(tx, rx, f.distance_m, params_.sweep_step_voxels * view.resolution());
+  f.fresnel_radius_m = fresnelRadius_m(0.5 * sw.d, 0.5 * sw.d, wavelength_m_);
   double best_v = -kInf;
-  double best_t = 0.5 * d;
-  for (int i = 0; i < n; ++i) {
-    const double t = (i + 0.5) * d / n;
+  double best_t = 0.5 * sw.d;
+  for (int i = 0; i < sw.n; ++i) {
+    const double t = (i + 0.5) * sw.d / sw.n;
     const double d1 = t;
-    const double d2 = d - t;
-    const Eigen::Vector3d p = tx + t * u;
+    const double d2 = sw.d - t;
+    const Eigen::Vector3d p = tx + t * sw.u;
     double h;  // obstacle height relative to the line of sight
     if (view.insideObstacle(p)) {
       // The line of sight runs through an obstacle: h = distance to its nearest free edge.
       h = params_.max_edge_search_m;
-      for (const Eigen::Vector3d& dir : dirs) {
+      for (const Eigen::Vector3d& dir : sw.dirs) {
         view.traverse(p, p + params_.max_edge_search_m * dir,
                       [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
                         const double air = c == VoxelClass::kOccupied ? view.airEntry(k, p, dir, t0, t1) : t0;
@@ -337,7 +349,7 @@ void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d&
       // Clear here: h = -(distance to the nearest obstacle in the Fresnel zone).
       const double radius = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
       double clearance = radius;
-      for (const Eigen::Vector3d& dir : dirs) {
+      for (const Eigen::Vector3d& dir : sw.dirs) {
         view.traverse(p, p + radius * dir, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
           if (c != VoxelClass::kOccupied) return true;
           const double hit = view.obstacleEntry(k, p, dir, t0, t1);
@@ -377,17 +389,13 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
   //   the key box around the part that matters is occupied (mayMeetOccupied;
   //   the margin covers the traversal's float ends, ~1e-5 m at 100 m).
   constexpr double kBoxMargin_m = 1e-3;
-  const double d = f.distance_m;
-  const Eigen::Vector3d u = (rx - tx) / d;
-  Eigen::Vector3d side = u.cross(Eigen::Vector3d::UnitZ());
-  if (side.norm() < 1e-6) side = u.cross(Eigen::Vector3d::UnitX());
-  side.normalize();
-  const Eigen::Vector3d up = side.cross(u).normalized();
-  const Eigen::Vector3d dirs[4] = {side, -side, up, -up};
-
+  const DiffractionSweep sweep =
+      diffractionSweep(tx, rx, f.distance_m, params_.sweep_step_voxels * view.resolution());
+  const double d = sweep.d;
+  const Eigen::Vector3d u = sweep.u;
+  const std::array<Eigen::Vector3d, 4> dirs = sweep.dirs;
+  const int n = sweep.n;
   f.fresnel_radius_m = fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_m_);
-  const double step = params_.sweep_step_voxels * view.resolution();
-  const int n = std::max(1, static_cast<int>(std::ceil(d / step)));
   double best_v = -kInf;
   double best_t = 0.5 * d;
   int best_i = -1;

@@ -49,12 +49,6 @@ bool fileExists(const std::string& path) {
   return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
 }
 
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r") - b + 1);
-}
-
 /// mission.yaml is a flat map of `key: value` lines (comments with #, values
 /// optionally quoted); that is all propeml-mission/1 uses.
 Expected<std::map<std::string, std::pair<std::string, int>>> readFlatYaml(const std::string& path) {

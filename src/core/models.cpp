@@ -432,18 +432,17 @@ Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, cons
     for (const auto& n : names) all += (all.empty() ? "" : ", ") + n;
     return Result::failure("unknown model '" + name + "' (models: " + all + ")");
   }
-  try {
-    std::unique_ptr<PathLossModel> m;
-    if (isConventional(name)) {
-      m = std::make_unique<ConventionalModel>(conventionalSpec(name));
-    } else {
-      m = std::make_unique<MlpModel>(name, mlp);
-    }
-    m->uncertainty() = ResidualScale(uncertainty);
-    return Result(std::move(m));
-  } catch (const ParamError& e) {
-    return Result::failure(e.what());
+  for (const auto& valid : {validateParams(mlp), validateParams(uncertainty)}) {
+    if (!valid) return Result::failure(valid.error());
   }
+  std::unique_ptr<PathLossModel> m;
+  if (isConventional(name)) {
+    m = std::make_unique<ConventionalModel>(conventionalSpec(name));
+  } else {
+    m = std::make_unique<MlpModel>(name, mlp);
+  }
+  m->uncertainty() = ResidualScale(uncertainty);
+  return Result(std::move(m));
 }
 
 Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, const MlpParams& mlp,
@@ -459,12 +458,8 @@ Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, cons
                            kMagicV1 + ")");
   }
   if (!(in >> key >> name) || key != "model") return Result::failure(path + ": no model line");
-  ResidualScale scale;
-  try {
-    scale = ResidualScale(uncertainty);
-  } catch (const ParamError& e) {
-    return Result::failure(e.what());
-  }
+  if (const auto valid = validateParams(uncertainty); !valid) return Result::failure(valid.error());
+  ResidualScale scale(uncertainty);
   if (magic == kMagic) {  // propeml-model/1 files have none: the prior
     if (const Expected<void> st = scale.read(in); !st) return Result::failure(path + ": " + st.error());
   }

@@ -3,10 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#ifndef M_PI
-#define M_PI 3.14159265358979323846
-#endif
-
 namespace propeml {
 
 double knifeEdgeLoss_db(double v) {

@@ -136,11 +136,7 @@ int RadioGraph::find(const std::string& id) const {
 Expected<RadioGraph> solveRadioGraph(std::vector<RadioVertex> vertices, std::vector<RadioEdge> edges,
                                      const RadioGraphParams& params) {
   using Result = Expected<RadioGraph>;
-  try {
-    params.validate();
-  } catch (const ParamError& e) {
-    return Result::failure(e.what());
-  }
+  if (const auto valid = validateParams(params); !valid) return Result::failure(valid.error());
   RadioGraph g;
   g.vertices = std::move(vertices);
   g.edges = std::move(edges);

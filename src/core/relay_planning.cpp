@@ -54,11 +54,7 @@ const char* toString(RelayAction a) {
 
 Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, const CellGraphParams& params) {
   using R = Expected<CellGraph>;
-  try {
-    params.validate();
-  } catch (const ParamError& e) {
-    return R::failure(e.what());
-  }
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
   CellGraph g;
   g.params_ = params;
   g.cells_ = cells;
@@ -174,11 +170,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
                                   const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
                                   const std::vector<bool>* droppable) {
   using R = Expected<RelayAdvice>;
-  try {
-    params.validate();
-  } catch (const ParamError& e) {
-    return R::failure(e.what());
-  }
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
   if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
   if (droppable && droppable->size() != graph.size()) return R::failure("droppable has not one flag per cell");
   auto may_drop = [droppable](std::size_t i) { return !droppable || (*droppable)[i]; };

@@ -4,10 +4,6 @@
 #include <limits>
 #include <random>
 
-#ifndef M_PI
-#define M_PI 3.14159265358979323846
-#endif
-
 namespace propeml {
 
 namespace {

@@ -458,11 +458,7 @@ cairo_status_t appendToString(void* closure, const unsigned char* data, unsigned
 
 Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p) {
   using Result = Expected<std::string>;
-  try {
-    p.validate();
-  } catch (const ParamError& e) {
-    return Result::failure(e.what());
-  }
+  if (const auto valid = validateParams(p); !valid) return Result::failure(valid.error());
   const TopViewLayout L = topViewLayout(map, signal, p);
   std::unique_ptr<cairo_surface_t, CairoDeleter> surface(
       cairo_image_surface_create(CAIRO_FORMAT_RGB24, L.width, L.height));

@@ -1,7 +1,6 @@
 #include "propeml/ros/connectivity_services.h"
 
 #include <ros/console.h>
-#include <tf2_eigen/tf2_eigen.h>
 
 #include <cmath>
 #include <cstring>
@@ -9,18 +8,11 @@
 #include "log_util.h"
 #include "propeml/connectivity_map.h"
 #include "propeml/ros/conversions.h"
+#include "service_util.h"
 
 namespace propeml {
 
 namespace {
-
-geometry_msgs::Point point(const Eigen::Vector3d& v) {
-  geometry_msgs::Point p;
-  p.x = v.x();
-  p.y = v.y();
-  p.z = v.z();
-  return p;
-}
 
 std::uint8_t kindOf(RadioVertexKind k) {
   switch (k) {
@@ -48,21 +40,6 @@ std::uint8_t actionOf(RelayAction a) {
   return propeml::RelaySuggestion::NONE_KNOWN;
 }
 
-/// Runs a service handler; an exception (a bug) becomes an error response.
-template <typename Res, typename F>
-bool guarded(const char* service, Res& res, F&& handler) {
-  try {
-    return handler();
-  } catch (const std::exception& e) {
-    ROS_ERROR("propeml: %s failed: %s", service, e.what());
-    res.success = false;
-    res.message = std::string("internal error: ") + e.what();
-    return true;
-  }
-}
-
-std::string show(const Eigen::Vector3d& v) { return "(" + fmt(v.x()) + ", " + fmt(v.y()) + ", " + fmt(v.z()) + ")"; }
-
 }  // namespace
 
 propeml::RadioNetwork radioGraphToMsg(const RadioGraph& g, const std_msgs::Header& header) {
@@ -75,7 +52,7 @@ propeml::RadioNetwork radioGraphToMsg(const RadioGraph& g, const std_msgs::Heade
     propeml::RadioNode mv;
     mv.id = v.id;
     mv.kind = kindOf(v.kind);
-    mv.position = point(v.position_m);
+    mv.position = toPointMsg(v.position_m);
     mv.tx_power_dbm = v.tx_power_dbm;
     mv.p_connected = c.p_connected;
     mv.hops = c.hops;
@@ -111,7 +88,7 @@ nav_msgs::Path pathToMsg(const std::vector<Eigen::Vector3d>& points, const std_m
     }
     geometry_msgs::PoseStamped p;
     p.header = header;
-    p.pose.position = point(points[i]);
+    p.pose.position = toPointMsg(points[i]);
     p.pose.orientation.w = q.w();
     p.pose.orientation.x = q.x();
     p.pose.orientation.y = q.y();
@@ -128,7 +105,7 @@ propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::strin
   m.robot_id = robot_id;
   m.action = actionOf(a.action);
   m.action_name = toString(a.action);
-  m.drop_position = point(a.drop_position);
+  m.drop_position = toPointMsg(a.drop_position);
   m.drop_p_connected = a.drop_p_connected;
   m.robot_p_connected = a.robot_p_connected;
   m.cells_gained = std::uint32_t(a.cells_gained);
@@ -189,30 +166,8 @@ void ConnectivityServices::stop() {
   worker_.stop();
 }
 
-std::string ConnectivityServices::toMapFrame(const char* name, const geometry_msgs::PointStamped& p,
-                                             Eigen::Vector3d& out) const {
-  out = toEigen(p.point);
-  const std::string& frame = p.header.frame_id;
-  if (!frame.empty() && frame != ctx_.params.map_frame) {
-    try {
-      out = tf2::transformToEigen(ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, frame, p.header.stamp)) * out;
-    } catch (const tf2::TransformException& e) {
-      return std::string(name) + " is in frame '" + frame + "', which tf2 cannot transform into the map frame '" +
-             ctx_.params.map_frame + "': " + e.what();
-    }
-  }
-  if (!out.allFinite()) return std::string(name) + " is not finite";
-  const Eigen::AlignedBox3d box = ctx_.map.knownBounds();
-  const double margin = ctx_.params.query_margin_m;
-  if (!box.isEmpty() && box.exteriorDistance(out) > margin) {
-    return std::string(name) + " " + show(out) + " is " + fmt(box.exteriorDistance(out), 1) +
-           " m outside the mapped space (query_margin_m " + fmt(margin, 1) + "): wrong frame or coordinates?";
-  }
-  return "";
-}
-
-std::string ConnectivityServices::robotPosition(const std::string& id, Eigen::Vector3d& out,
-                                                const RobotParams** robot) const {
+Expected<ConnectivityServices::RobotPosition> ConnectivityServices::robotPosition(const std::string& id) const {
+  using Result = Expected<RobotPosition>;
   const RobotParams* r = nullptr;
   for (const RobotParams& x : ctx_.params.robots) {
     if (x.id == id || x.radio_id == id) r = &x;
@@ -220,25 +175,27 @@ std::string ConnectivityServices::robotPosition(const std::string& id, Eigen::Ve
   if (!r) {
     std::string known;
     for (const RobotParams& x : ctx_.params.robots) known += (known.empty() ? "" : ", ") + x.id;
-    return "unknown robot '" + id + "' (robots: " + (known.empty() ? std::string("none") : known) + ")";
+    return Result::failure("unknown robot '" + id + "' (robots: " + (known.empty() ? std::string("none") : known) +
+                           ")");
   }
-  if (robot) *robot = r;
+  Eigen::Vector3d p;
   try {
     const auto ts = ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, r->frame, ros::Time(0));
-    out = tf2::transformToEigen(ts) * r->antenna_offset_m;
+    p = tf2::transformToEigen(ts) * r->antenna_offset_m;
   } catch (const tf2::TransformException& e) {
-    return "robot '" + r->id + "' has no position yet (tf2 " + ctx_.params.map_frame + " -> " + r->frame +
-           "): " + e.what();
+    return Result::failure("robot '" + r->id + "' has no position yet (tf2 " + ctx_.params.map_frame + " -> " +
+                           r->frame + "): " + e.what());
   }
-  if (!out.allFinite()) return "robot '" + r->id + "' has a non-finite position";
-  return "";
+  if (!p.allFinite()) return Result::failure("robot '" + r->id + "' has a non-finite position");
+  return RobotPosition{r, p};
 }
 
-std::shared_ptr<const ConnectivityState> ConnectivityServices::state(std::string& why) const {
+Expected<std::shared_ptr<const ConnectivityState>> ConnectivityServices::state() const {
   auto s = ctx_.connectivity();
   if (!s) {
-    why = "no connectivity map yet (it needs a base station, a map and a signal-map refresh every " +
-          fmt(ctx_.params.signal_map.refresh_period_s, 1) + " s)";
+    return Expected<std::shared_ptr<const ConnectivityState>>::failure(
+        "no connectivity map yet (it needs a base station, a map and a signal-map refresh every " +
+        fmt(ctx_.params.signal_map.refresh_period_s, 1) + " s)");
   }
   return s;
 }
@@ -257,16 +214,15 @@ bool ConnectivityServices::connectivity(propeml::GetConnectivity::Request& req,
     res.success = false;
     res.hops = -1;
     res.bottleneck_rss_dbm = -std::numeric_limits<double>::infinity();
-    Eigen::Vector3d p;
-    std::string why = toMapFrame("position", req.position, p);
-    const auto s = why.empty() ? state(why) : nullptr;
-    if (!why.empty()) {
-      res.message = why;
+    const auto p = queryPointInMapFrame(ctx_, "position", req.position);
+    const auto s = p ? state() : Expected<std::shared_ptr<const ConnectivityState>>::failure(p.error());
+    if (!s) {
+      res.message = s.error();
       return true;
     }
     const auto models = ctx_.learner->models();
     const PathLossModel* model = models->find(ctx_.params.learning.default_model);
-    auto c = connectPosition(ctx_.map, ctx_.extractor, *model, s->graph, p);
+    auto c = connectPosition(ctx_.map, ctx_.extractor, *model, s.value()->graph, p.value());
     if (!c) {
       res.message = c.error();
       return true;
@@ -275,8 +231,10 @@ bool ConnectivityServices::connectivity(propeml::GetConnectivity::Request& req,
     res.p_connected = c->p_connected;
     res.hops = c->hops;
     res.bottleneck_rss_dbm = c->bottleneck_rss_dbm;
-    for (std::size_t k : c->path) res.path.push_back(s->graph.vertices[k].id);
-    if (!c->connected()) res.message = "no path to a base: no base or connected relay has a link to " + show(p);
+    for (std::size_t k : c->path) res.path.push_back(s.value()->graph.vertices[k].id);
+    if (!c->connected()) {
+      res.message = "no path to a base: no base or connected relay has a link to " + formatPoint(p.value());
+    }
     return true;
   });
 }
@@ -286,14 +244,21 @@ bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Reques
   return guarded("nearest_connected", res, [&] {
     res.success = false;
     res.found = false;
-    Eigen::Vector3d start;
-    std::string why = req.robot_id.empty() ? toMapFrame("position", req.position, start)
-                                           : robotPosition(req.robot_id, start);
-    const auto s = why.empty() ? state(why) : nullptr;
-    if (!why.empty()) {
-      res.message = why;
+    Expected<Eigen::Vector3d> from = Eigen::Vector3d(Eigen::Vector3d::Zero());
+    if (req.robot_id.empty()) {
+      from = queryPointInMapFrame(ctx_, "position", req.position);
+    } else if (const auto robot = robotPosition(req.robot_id)) {
+      from = robot->position_m;
+    } else {
+      from = Expected<Eigen::Vector3d>::failure(robot.error());
+    }
+    const auto st = from ? state() : Expected<std::shared_ptr<const ConnectivityState>>::failure(from.error());
+    if (!st) {
+      res.message = st.error();
       return true;
     }
+    const ConnectivityState* s = st.value().get();
+    const Eigen::Vector3d start = from.value();
     const double p_min = ctx_.params.relay_advice.p_min;
     auto n = propeml::nearestConnected(s->cells, s->p_connected, start, p_min);
     if (!n) {
@@ -306,12 +271,12 @@ bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Reques
     h.stamp = ros::Time::now();
     res.path.header = h;
     if (!n->found) {
-      res.message = "none known: no explored cell reachable from " + show(start) +
+      res.message = "none known: no explored cell reachable from " + formatPoint(start) +
                     " has a probability of a connection to a base >= " + fmt(p_min, 2) + " (relay_advice/p_min)";
       return true;
     }
     res.found = true;
-    res.cell = point(n->path.empty() ? s->cells.cell(n->cell) : n->path.back());
+    res.cell = toPointMsg(n->path.empty() ? s->cells.cell(n->cell) : n->path.back());
     res.p_connected = n->p_connected;
     res.path_length_m = n->path_length_m;
     res.path = pathToMsg(n->path, h);
@@ -322,21 +287,22 @@ bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Reques
 bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, propeml::SuggestRelay::Response& res) {
   return guarded("suggest_relay", res, [&] {
     res.success = false;
-    Eigen::Vector3d robot;
-    const RobotParams* r = nullptr;
-    std::string why = robotPosition(req.robot_id, robot, &r);
+    const auto robot = robotPosition(req.robot_id);
+    std::string why = robot.error();
     std::vector<Eigen::Vector3d> goals;
     for (std::size_t i = 0; i < req.goals.size() && why.empty(); ++i) {
-      Eigen::Vector3d g;
-      why = toMapFrame(("goals[" + std::to_string(i) + "]").c_str(), req.goals[i], g);
-      goals.push_back(g);
+      const auto g = queryPointInMapFrame(ctx_, "goals[" + std::to_string(i) + "]", req.goals[i]);
+      if (g) goals.push_back(g.value());
+      why = g.error();
     }
-    const auto s = why.empty() ? state(why) : nullptr;
-    if (!why.empty()) {
-      res.message = why;
+    const auto st = why.empty() ? state() : Expected<std::shared_ptr<const ConnectivityState>>::failure(why);
+    if (!st) {
+      res.message = st.error();
       return true;
     }
-    auto a = adviseRelay(s->cells, s->p_connected, robot, goals, linkProbability(r->tx_power_dbm),
+    const ConnectivityState* s = st.value().get();
+    const RobotParams* r = robot->robot;
+    auto a = adviseRelay(s->cells, s->p_connected, robot->position_m, goals, linkProbability(r->tx_power_dbm),
                          ctx_.params.relay_advice);
     if (!a) {
       res.message = a.error();
@@ -353,16 +319,16 @@ bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, pro
 }
 
 void ConnectivityServices::publishAdvice() {
-  std::string why;
   const auto s = ctx_.connectivity();
   if (!s || advice_pub_.getNumSubscribers() == 0) return;
   std_msgs::Header h;
   h.frame_id = ctx_.params.map_frame;
   h.stamp = ros::Time::now();
   for (const RobotParams& r : ctx_.params.robots) {
-    Eigen::Vector3d p;
-    if (!robotPosition(r.id, p).empty()) continue;  // no pose yet
-    auto a = adviseRelay(s->cells, s->p_connected, p, {}, linkProbability(r.tx_power_dbm), ctx_.params.relay_advice);
+    const auto p = robotPosition(r.id);
+    if (!p) continue;  // no pose yet
+    auto a = adviseRelay(s->cells, s->p_connected, p->position_m, {}, linkProbability(r.tx_power_dbm),
+                         ctx_.params.relay_advice);
     if (!a) {
       ROS_DEBUG_THROTTLE(30.0, "propeml: no relay advice for %s: %s", r.id.c_str(), a.error().c_str());
       continue;

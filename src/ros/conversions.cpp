@@ -84,16 +84,17 @@ Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointClo
   return out;
 }
 
-std::string poseError(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q) {
-  if (!translation.allFinite()) return "non-finite translation";
+Expected<void> checkPose(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q) {
+  if (!translation.allFinite()) return Expected<void>::failure("non-finite translation");
   if (!(std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && std::isfinite(q.w))) {
-    return "non-finite rotation";
+    return Expected<void>::failure("non-finite rotation");
   }
   const double n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
   if (!(std::abs(n2 - 1.0) < kQuaternionTolerance)) {
-    return "rotation quaternion of norm " + std::to_string(std::sqrt(n2)) + " (not a unit quaternion)";
+    return Expected<void>::failure("rotation quaternion of norm " + std::to_string(std::sqrt(n2)) +
+                                   " (not a unit quaternion)");
   }
-  return "";
+  return Expected<void>::success();
 }
 
 bool stampAhead(const ros::Time& stamp, const ros::Time& now) {

@@ -8,13 +8,11 @@
 #include <sstream>
 #include <string>
 
+#include "propeml/io.h"
+
 namespace propeml {
 
-inline std::string fmt(double v, int prec = 2) {
-  std::ostringstream os;
-  os << std::fixed << std::setprecision(prec) << v;
-  return os.str();
-}
+inline std::string fmt(double v, int decimals = 2) { return formatFixed(v, decimals); }
 
 /// INFO that also works after ros::shutdown() (rosconsole drops it then),
 /// e.g. the final summary written after the spinner stopped.

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "log_util.h"
+#include "propeml/ros/conversions.h"
 
 namespace propeml {
 
@@ -20,14 +21,6 @@ std_msgs::ColorRGBA colour(const Rgb& c, float alpha) {
   m.b = float(c.b) / 255.0f;
   m.a = alpha;
   return m;
-}
-
-geometry_msgs::Point point(const Eigen::Vector3d& v) {
-  geometry_msgs::Point p;
-  p.x = v.x();
-  p.y = v.y();
-  p.z = v.z();
-  return p;
 }
 
 }  // namespace
@@ -50,7 +43,7 @@ visualization_msgs::Marker text(const visualization_msgs::Marker& base, const st
   t.ns = ns;
   t.id = id;
   t.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
-  t.pose.position = point(at);
+  t.pose.position = toPointMsg(at);
   t.scale.z = height;
   t.color.r = t.color.g = t.color.b = t.color.a = 1.0f;
   t.text = s;
@@ -75,7 +68,7 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
     c.scale.z = 0.1;
     for (const SignalCell& cell : m.cells) {
       if (cell.connected != bool(connected)) continue;
-      c.points.push_back(point(cell.position));
+      c.points.push_back(toPointMsg(cell.position));
       c.colors.push_back(colour(rssColor(cell.rss_dbm, tv.rss_min_dbm, tv.rss_max_dbm), connected ? 0.9f : 0.3f));
     }
     if (c.points.empty()) c.action = visualization_msgs::Marker::DELETE;
@@ -91,7 +84,7 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
     c.scale.x = c.scale.y = m.resolution_m * 0.95;
     c.scale.z = 0.1;
     for (const SignalCell& cell : m.cells) {
-      c.points.push_back(point(cell.position + Eigen::Vector3d(0, 0, 0.15)));
+      c.points.push_back(toPointMsg(cell.position + Eigen::Vector3d(0, 0, 0.15)));
       c.colors.push_back(colour(linkProbabilityColor(cell.p_link), 0.9f));
     }
     if (c.points.empty()) c.action = visualization_msgs::Marker::DELETE;
@@ -118,7 +111,7 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
   bar.scale.z = 0.1;
   for (int i = 0; i < steps; ++i) {
     const double rss = tv.rss_min_dbm + (tv.rss_max_dbm - tv.rss_min_dbm) * (i + 0.5) / steps;
-    bar.points.push_back(point({x0, y0 + bar_len * (i + 0.5) / steps, z0}));
+    bar.points.push_back(toPointMsg({x0, y0 + bar_len * (i + 0.5) / steps, z0}));
     bar.colors.push_back(colour(rssColor(rss, tv.rss_min_dbm, tv.rss_max_dbm), 1.0f));
   }
   arr.markers.push_back(bar);
@@ -135,7 +128,7 @@ visualization_msgs::MarkerArray signalMapMarkers(const SignalMap& m, const Eigen
     s.ns = "radios";
     s.id = int(2 * i);
     s.type = visualization_msgs::Marker::SPHERE;
-    s.pose.position = point(m.radios[i].position);
+    s.pose.position = toPointMsg(m.radios[i].position);
     s.scale.x = s.scale.y = s.scale.z = 0.8;
     s.color.r = 1.0f;
     s.color.g = 0.2f;
@@ -173,12 +166,12 @@ visualization_msgs::MarkerArray connectivityMarkers(const SignalMap& m, double p
       const double p = std::isfinite(cell.p_connected) ? cell.p_connected : 0.0;
       const bool ok = p >= p_min;
       visualization_msgs::Marker& c = ok ? strong : weak;
-      c.points.push_back(point(cell.position));
+      c.points.push_back(toPointMsg(cell.position));
       c.colors.push_back(colour(linkProbabilityColor(p), ok ? 0.9f : 0.35f));
       if (ok) continue;
       const Eigen::Vector3d top = cell.position + Eigen::Vector3d(0, 0, 0.06);
-      hatch.points.push_back(point(top + Eigen::Vector3d(-h, -h, 0)));
-      hatch.points.push_back(point(top + Eigen::Vector3d(h, h, 0)));
+      hatch.points.push_back(toPointMsg(top + Eigen::Vector3d(-h, -h, 0)));
+      hatch.points.push_back(toPointMsg(top + Eigen::Vector3d(h, h, 0)));
     }
   }
   for (auto* c : {&strong, &weak, &hatch}) {
@@ -209,8 +202,8 @@ visualization_msgs::MarkerArray radioGraphMarkers(const RadioGraph& g, const std
     if (e.a >= n || e.b >= n || !(e.p_link >= min_p_link)) continue;
     visualization_msgs::Marker& c = e.measured ? measured : predicted;
     const std_msgs::ColorRGBA col = colour(linkProbabilityColor(e.p_link), 0.8f);
-    c.points.push_back(point(g.vertices[e.a].position_m));
-    c.points.push_back(point(g.vertices[e.b].position_m));
+    c.points.push_back(toPointMsg(g.vertices[e.a].position_m));
+    c.points.push_back(toPointMsg(g.vertices[e.b].position_m));
     c.colors.push_back(col);
     c.colors.push_back(col);
   }
@@ -221,14 +214,14 @@ visualization_msgs::MarkerArray radioGraphMarkers(const RadioGraph& g, const std
     for (std::size_t k = 1; k < path.size(); ++k) {
       const auto key = std::minmax(path[k - 1], path[k]);
       if (path[k - 1] >= n || path[k] >= n || !on_path.insert(key).second) continue;
-      paths.points.push_back(point(g.vertices[path[k - 1]].position_m + Eigen::Vector3d(0, 0, 0.1)));
-      paths.points.push_back(point(g.vertices[path[k]].position_m + Eigen::Vector3d(0, 0, 0.1)));
+      paths.points.push_back(toPointMsg(g.vertices[path[k - 1]].position_m + Eigen::Vector3d(0, 0, 0.1)));
+      paths.points.push_back(toPointMsg(g.vertices[path[k]].position_m + Eigen::Vector3d(0, 0, 0.1)));
     }
   }
   for (std::size_t i = 0; i < n; ++i) {
     const RadioVertex& v = g.vertices[i];
     const Connectivity c = i < g.connectivity.size() ? g.connectivity[i] : Connectivity();
-    vertices.points.push_back(point(v.position_m));
+    vertices.points.push_back(toPointMsg(v.position_m));
     vertices.colors.push_back(v.kind == RadioVertexKind::kBase ? colour(Rgb{40, 90, 230}, 1.0f)
                                                                : colour(linkProbabilityColor(c.p_connected), 1.0f));
   }
@@ -259,7 +252,7 @@ visualization_msgs::Marker occupiedVoxelsMarker(const OccupancyMap& map, const E
   const OccupiedVoxels voxels = occupiedVoxels(map, max_voxels, &bounds);  // a read view per row of tiles
   const double zr = std::max(1e-6, bounds.max().z() - bounds.min().z());
   for (const Eigen::Vector3d& c : voxels.centres) {
-    occ.points.push_back(point(c));
+    occ.points.push_back(toPointMsg(c));
     const float g = float(0.35 + 0.5 * (c.z() - bounds.min().z()) / zr);
     std_msgs::ColorRGBA col;
     col.r = col.g = col.b = g;

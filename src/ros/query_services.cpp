@@ -1,65 +1,20 @@
 #include "propeml/ros/query_services.h"
 
 #include <ros/console.h>
-#include <tf2_eigen/tf2_eigen.h>
 
 #include "log_util.h"
 #include "propeml/ros/conversions.h"
+#include "service_util.h"
 
 namespace propeml {
 
-namespace {
-
-/// Runs a service handler; an exception (a bug) becomes an error response
-/// and a log line instead of a failed call.
-template <typename Res, typename F>
-bool guarded(const char* service, Res& res, F&& handler) {
-  try {
-    return handler();
-  } catch (const std::exception& e) {
-    ROS_ERROR("propeml: %s failed: %s", service, e.what());
-    res.success = false;
-    res.message = std::string("internal error: ") + e.what();
-    return true;
-  }
-}
-
-/// "" if p is usable as a query end, else why not.
-std::string checkEnd(const char* name, const Eigen::Vector3d& v, const OccupancyMap& map, double margin_m) {
-  if (!v.allFinite()) return std::string(name) + " is not finite";
-  const Eigen::AlignedBox3d box = map.knownBounds();
-  if (!box.isEmpty() && box.exteriorDistance(v) > margin_m) {
-    return std::string(name) + " (" + fmt(v.x()) + ", " + fmt(v.y()) + ", " + fmt(v.z()) + ") is " +
-           fmt(box.exteriorDistance(v), 1) + " m outside the mapped space (query_margin_m " + fmt(margin_m, 1) +
-           "): wrong frame or coordinates?";
-  }
-  return "";
-}
-
-}  // namespace
-
-std::string QueryServices::toMapFrame(const char* name, const geometry_msgs::PointStamped& p,
-                                      Eigen::Vector3d& out) const {
-  out = toEigen(p.point);
-  const std::string& frame = p.header.frame_id;
-  if (frame.empty() || frame == ctx_.params.map_frame) return "";
-  try {
-    out = tf2::transformToEigen(ctx_.tf_buffer.lookupTransform(ctx_.params.map_frame, frame, p.header.stamp)) * out;
-    return "";
-  } catch (const tf2::TransformException& e) {
-    return std::string(name) + " is in frame '" + frame + "', which tf2 cannot transform into the map frame '" +
-           ctx_.params.map_frame + "': " + e.what();
-  }
-}
-
-std::string QueryServices::queryEnds(const geometry_msgs::PointStamped& tx_msg,
-                                     const geometry_msgs::PointStamped& rx_msg, Eigen::Vector3d& tx,
-                                     Eigen::Vector3d& rx) const {
-  std::string why = toMapFrame("tx", tx_msg, tx);
-  if (why.empty()) why = toMapFrame("rx", rx_msg, rx);
-  if (why.empty()) why = checkEnd("tx", tx, ctx_.map, ctx_.params.query_margin_m);
-  if (why.empty()) why = checkEnd("rx", rx, ctx_.map, ctx_.params.query_margin_m);
-  return why;
+Expected<QueryServices::Ends> QueryServices::queryEnds(const geometry_msgs::PointStamped& tx_msg,
+                                                      const geometry_msgs::PointStamped& rx_msg) const {
+  auto tx = queryPointInMapFrame(ctx_, "tx", tx_msg);
+  if (!tx) return Expected<Ends>::failure(tx.error());
+  auto rx = queryPointInMapFrame(ctx_, "rx", rx_msg);
+  if (!rx) return Expected<Ends>::failure(rx.error());
+  return Ends{tx.value(), rx.value()};
 }
 
 QueryServices::QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::function<void()> on_models_loaded)
@@ -74,14 +29,13 @@ QueryServices::QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::functi
 bool QueryServices::getLinkFeatures(propeml::GetLinkFeatures::Request& req,
                                     propeml::GetLinkFeatures::Response& res) {
   return guarded("get_link_features", res, [&] {
-    Eigen::Vector3d tx, rx;
-    const std::string why = queryEnds(req.tx, req.rx, tx, rx);
-    if (!why.empty()) {
+    const auto ends = queryEnds(req.tx, req.rx);
+    if (!ends) {
       res.success = false;
-      res.message = why;
+      res.message = ends.error();
       return true;
     }
-    auto f = ctx_.extractor.compute(ctx_.map, tx, rx);
+    auto f = ctx_.extractor.compute(ctx_.map, ends->tx, ends->rx);
     res.success = f.ok();
     res.message = f.error();
     if (f) res.features = toMsg(f.value());
@@ -92,8 +46,8 @@ bool QueryServices::getLinkFeatures(propeml::GetLinkFeatures::Request& req,
 bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::PredictRss::Response& res) {
   return guarded("predict_rss", res, [&] {
     res.success = false;
-    Eigen::Vector3d tx, rx;
-    std::string why = queryEnds(req.tx, req.rx, tx, rx);
+    const auto ends = queryEnds(req.tx, req.rx);
+    std::string why = ends.error();
     if (why.empty() && !(req.tx_power_dbm >= -100.0 && req.tx_power_dbm <= 100.0)) {
       why = "tx_power_dbm " + std::to_string(req.tx_power_dbm) + " is not in [-100, 100] dBm";
     }
@@ -113,7 +67,7 @@ bool QueryServices::predictRss(propeml::PredictRss::Request& req, propeml::Predi
       res.message = why;
       return true;
     }
-    auto f = ctx_.extractor.compute(ctx_.map, tx, rx);
+    auto f = ctx_.extractor.compute(ctx_.map, ends->tx, ends->rx);
     if (!f) {
       res.message = f.error();
       return true;

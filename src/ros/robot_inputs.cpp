@@ -132,7 +132,7 @@ void RobotInputs::onRobotPose(std::size_t robot, const std_msgs::Header& header,
                       r.id.c_str(), header.frame_id.c_str(), ctx_.params.map_frame.c_str());
     return;
   }
-  std::string why = poseError(toEigen(pose.position), pose.orientation);
+  std::string why = checkPose(toEigen(pose.position), pose.orientation).error();
   if (why.empty() && header.stamp.isZero()) why = "zero stamp";
   if (why.empty() && stampAhead(header.stamp, ros::Time::now())) {
     why = "stamp " + std::to_string(header.stamp.toSec()) + " s in the future of ROS time";
@@ -182,7 +182,7 @@ void RobotInputs::onTf(const tf2_msgs::TFMessage& msg, bool is_static) {
   const std::string authority = "propeml:" + std::string(is_static ? "/tf_static" : "/tf");
   for (const geometry_msgs::TransformStamped& t : msg.transforms) {
     const geometry_msgs::Vector3& v = t.transform.translation;
-    std::string why = poseError(Eigen::Vector3d(v.x, v.y, v.z), t.transform.rotation);
+    std::string why = checkPose(Eigen::Vector3d(v.x, v.y, v.z), t.transform.rotation).error();
     if (why.empty() && !is_static && stampAhead(t.header.stamp, now)) {
       why = "stamp " + std::to_string(t.header.stamp.toSec()) + " s is ahead of ROS time " +
             std::to_string(now.toSec()) + " s";

@@ -43,6 +43,7 @@
 #include "cli.h"
 #include "propeml/io.h"
 #include "propeml/mission.h"
+#include "propeml/ros/conversions.h"
 
 namespace {
 
@@ -255,11 +256,7 @@ ros::Time bagTime(double mission_t, double offset) {
   return t;
 }
 
-std::string fmt(double x, int precision = 3) {
-  std::ostringstream os;
-  os << std::fixed << std::setprecision(precision) << x;
-  return os.str();
-}
+std::string fmt(double x, int decimals = 3) { return propeml::formatFixed(x, decimals); }
 
 std::string tmpName(const std::string& path) { return path + ".tmp." + std::to_string(::getpid()); }
 
@@ -279,39 +276,13 @@ geometry_msgs::TransformStamped transform(const ros::Time& stamp, const std::str
   return tf;
 }
 
+/// A scan as a cloud in its lidar frame: the points (map frame) less the scan origin.
 sensor_msgs::PointCloud2 cloudMessage(const std::vector<Eigen::Vector3f>& points, const Eigen::Vector3d& origin,
                                       const ros::Time& stamp, const std::string& frame) {
-  sensor_msgs::PointCloud2 c;
+  std::vector<Eigen::Vector3f> local(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) local[i] = (points[i].cast<double>() - origin).cast<float>();
+  sensor_msgs::PointCloud2 c = propeml::pointsToCloud(local, frame);
   c.header.stamp = stamp;
-  c.header.frame_id = frame;
-  c.height = 1;
-  c.width = static_cast<uint32_t>(points.size());
-  const char* names[3] = {"x", "y", "z"};
-  for (int k = 0; k < 3; ++k) {
-    sensor_msgs::PointField f;
-    f.name = names[k];
-    f.offset = static_cast<uint32_t>(4 * k);
-    f.datatype = sensor_msgs::PointField::FLOAT32;
-    f.count = 1;
-    c.fields.push_back(f);
-  }
-  const uint16_t probe = 1;
-  unsigned char first_byte = 0;
-  std::memcpy(&first_byte, &probe, 1);
-  c.is_bigendian = first_byte == 0;
-  c.point_step = 12;
-  c.row_step = c.point_step * c.width;
-  c.data.resize(std::size_t(c.row_step));
-  bool dense = true;
-  unsigned char* out = c.data.data();
-  for (const Eigen::Vector3f& p : points) {
-    float xyz[3];
-    for (int k = 0; k < 3; ++k) xyz[k] = static_cast<float>(double(p[k]) - origin[k]);
-    if (!(std::isfinite(xyz[0]) && std::isfinite(xyz[1]) && std::isfinite(xyz[2]))) dense = false;
-    std::memcpy(out, xyz, sizeof xyz);
-    out += sizeof xyz;
-  }
-  c.is_dense = dense;
   return c;
 }
 

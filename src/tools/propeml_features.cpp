@@ -122,11 +122,8 @@ Options parseArgs(int argc, char** argv) {
   if (o.mission_dir.empty() && !o.samples_out.empty()) {
     propeml::cli::usageError(app, "--out goes with a mission directory");
   }
-  try {
-    o.map.validate();
-    o.features.validate();
-  } catch (const propeml::ParamError& e) {
-    propeml::cli::usageError(app, e.what());
+  for (const auto& valid : {propeml::validateParams(o.map), propeml::validateParams(o.features)}) {
+    if (!valid) propeml::cli::usageError(app, valid.error());
   }
   return o;
 }

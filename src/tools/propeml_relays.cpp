@@ -173,11 +173,7 @@ Options parse(int argc, char** argv) {
     auto k = propeml::parseRelayPolicy(p);
     if (!k) propeml::cli::usageError(app, "--policy: " + k.error());
   }
-  try {
-    o.params.validate();
-  } catch (const propeml::ParamError& e) {
-    propeml::cli::usageError(app, e.what());
-  }
+  if (const auto valid = propeml::validateParams(o.params); !valid) propeml::cli::usageError(app, valid.error());
   return o;
 }
 
@@ -230,11 +226,7 @@ int main(int argc, char** argv) {
                                   : std::isfinite(mission_relay_power) ? mission_relay_power
                                                                        : 17.0;
   opt.params.noise_floor_dbm = mission->noise_floor_dbm;
-  try {
-    opt.params.validate();
-  } catch (const propeml::ParamError& e) {
-    badInput(e.what());
-  }
+  if (const auto valid = propeml::validateParams(opt.params); !valid) badInput(valid.error());
   propeml::MapParams map_params;
   propeml::FeatureParams feature_params;
   feature_params.carrier_frequency_hz = mission->carrier_frequency_hz;

@@ -302,11 +302,7 @@ std::vector<Route> makeRoutes(const Options& o, const Mine& m, std::mt19937_64& 
 // ---------------------------------------------------------------------------
 // Output helpers
 
-std::string fmt(double v, int prec) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(prec) << v;
-  return s.str();
-}
+std::string fmt(double v, int decimals) { return propeml::formatFixed(v, decimals); }
 
 std::ofstream openOut(const std::string& path) {
   std::ofstream f(path);

@@ -162,13 +162,6 @@ struct YamlLeaf {
   std::string comment;  ///< text after '#', trimmed
 };
 
-std::string trim(const std::string& s) {
-  const auto a = s.find_first_not_of(" \t");
-  if (a == std::string::npos) return "";
-  const auto b = s.find_last_not_of(" \t");
-  return s.substr(a, b - a + 1);
-}
-
 /// "section.sub.key" -> leaf, for every `key: value` line.
 std::map<std::string, YamlLeaf> yamlLeaves(const std::string& text) {
   std::map<std::string, YamlLeaf> out;

@@ -44,6 +44,7 @@
 #include <thread>
 #include <vector>
 
+#include "propeml/io.h"
 #include "propeml/occupancy_map.h"
 #include "propeml/ros/conversions.h"
 #include "propeml/synthetic.h"
@@ -239,11 +240,7 @@ double percentile(std::vector<double> v, double q) {  // nearest rank
   return v[std::min(idx, v.size() - 1)];
 }
 
-std::string fmt(double v, int prec = 2) {
-  std::ostringstream os;
-  os << std::fixed << std::setprecision(prec) << v;
-  return os.str();
-}
+std::string fmt(double v, int decimals = 2) { return propeml::formatFixed(v, decimals); }
 
 /// utime + stime [s] of /proc/<path>/stat; < 0 if unreadable.
 double cpuSeconds(const std::string& stat_path, std::string* comm = nullptr) {

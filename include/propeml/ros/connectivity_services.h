@@ -66,16 +66,17 @@ class ConnectivityServices {
   bool nearestConnected(propeml::GetNearestConnected::Request& req, propeml::GetNearestConnected::Response& res);
   bool suggestRelay(propeml::SuggestRelay::Request& req, propeml::SuggestRelay::Response& res);
 
-  /// The latest antenna position of a robot (by id or radio id) from tf2;
-  /// "" or why not (unknown robot, no transform yet).
-  std::string robotPosition(const std::string& id, Eigen::Vector3d& out, const RobotParams** robot = nullptr) const;
+  struct RobotPosition {
+    const RobotParams* robot;    ///< in NodeContext::params.robots
+    Eigen::Vector3d position_m;  ///< its antenna, in the map frame
+  };
+  /// The latest antenna position of a robot (by id or radio id) from tf2, or
+  /// why not (unknown robot, no transform yet).
+  Expected<RobotPosition> robotPosition(const std::string& id) const;
 
  private:
-  /// `p` in the map frame (tf2 at its stamp; empty frame: the map frame),
-  /// finite and near the mapped space; "" or why not.
-  std::string toMapFrame(const char* name, const geometry_msgs::PointStamped& p, Eigen::Vector3d& out) const;
-  /// The last refresh's state, or nullptr and why not.
-  std::shared_ptr<const ConnectivityState> state(std::string& why) const;
+  /// The last refresh's state, or why there is none.
+  Expected<std::shared_ptr<const ConnectivityState>> state() const;
   /// P(link a -> b up) with the default model at `tx_power_dbm` (adviseRelay's LinkProbabilityFn).
   LinkProbabilityFn linkProbability(double tx_power_dbm) const;
   void publishAdvice();

@@ -33,6 +33,14 @@ propeml::LinkFeatures toMsg(const LinkFeatureSet& f);
 
 inline Eigen::Vector3d toEigen(const geometry_msgs::Point& p) { return {p.x, p.y, p.z}; }
 
+inline geometry_msgs::Point toPointMsg(const Eigen::Vector3d& v) {
+  geometry_msgs::Point p;
+  p.x = v.x();
+  p.y = v.y();
+  p.z = v.z();
+  return p;
+}
+
 /// tf2's tolerance on |q|^2 - 1: tf2::BufferCore refuses a transform whose
 /// rotation is off by this much or more; so does the node for every pose.
 constexpr double kQuaternionTolerance = 0.01;
@@ -42,11 +50,11 @@ constexpr double kQuaternionTolerance = 0.01;
 /// and refuse the good ones that follow (TF_OLD_DATA).
 constexpr double kMaxStampAhead_s = 2.0;
 
-/// Why a pose or transform cannot be used, "" if it can: a non-finite
+/// Success if a pose or transform can be used, else why not: a non-finite
 /// translation or rotation component, or a rotation with |q|^2 off 1 by
 /// kQuaternionTolerance or more (a zero quaternion too). A rotation within
 /// the tolerance is usable (normalise it).
-std::string poseError(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q);
+Expected<void> checkPose(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q);
 
 /// True if `stamp` is more than kMaxStampAhead_s ahead of `now`; never while
 /// `now` is zero (a simulated clock not received yet: nothing to judge by).

@@ -18,6 +18,7 @@
 #include "propeml/PredictRss.h"
 #include "propeml/SaveModels.h"
 #include "propeml/SaveSignalMap.h"
+#include "propeml/expected.h"
 #include "propeml/ros/node_context.h"
 
 namespace propeml {
@@ -35,12 +36,12 @@ class QueryServices {
   bool saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res);
 
  private:
-  /// `p` in the map frame (tf2 at its stamp; an empty frame is the map
-  /// frame); "" or why not (`name`: tx or rx).
-  std::string toMapFrame(const char* name, const geometry_msgs::PointStamped& p, Eigen::Vector3d& out) const;
-  /// Both ends in the map frame, finite and near the mapped space; "" or why not.
-  std::string queryEnds(const geometry_msgs::PointStamped& tx_msg, const geometry_msgs::PointStamped& rx_msg,
-                        Eigen::Vector3d& tx, Eigen::Vector3d& rx) const;
+  struct Ends {
+    Eigen::Vector3d tx, rx;
+  };
+  /// Both ends in the map frame (tf2 at their stamps; an empty frame is the
+  /// map frame), finite and near the mapped space; or why not.
+  Expected<Ends> queryEnds(const geometry_msgs::PointStamped& tx_msg, const geometry_msgs::PointStamped& rx_msg) const;
 
   NodeContext& ctx_;
   std::function<void()> on_models_loaded_;

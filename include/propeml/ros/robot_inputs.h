@@ -51,7 +51,7 @@ class RobotInputs {
   void onRobotPose(std::size_t robot, const std_msgs::Header& header, const geometry_msgs::Pose& pose);
   /// /tf and /tf_static into the tf2 buffer (in place of tf2's
   /// TransformListener), each transform checked first: a non-finite one or
-  /// one whose quaternion is off unit (poseError; tf2 itself takes an
+  /// one whose quaternion is off unit (checkPose; tf2 itself takes an
   /// infinite translation), or a /tf one more than kMaxStampAhead_s ahead of
   /// ROS time (it would make tf2 drop its frame's data), is refused; so is
   /// one tf2 refuses. Refusals are counted (transforms_refused). ROS time

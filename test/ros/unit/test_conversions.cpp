@@ -486,19 +486,19 @@ geometry_msgs::Quaternion quat(double x, double y, double z, double w) {
   return q;
 }
 
-TEST(PoseError, FiniteUnitPosesPassAndTheRestIsNamed) {
+TEST(CheckPose, FiniteUnitPosesPassAndTheRestIsNamed) {
   const Eigen::Vector3d t(1.0, -2.0, 3.0);
-  EXPECT_EQ(poseError(t, quat(0, 0, 0, 1)), "");
-  EXPECT_EQ(poseError(t, quat(0.5, 0.5, 0.5, 0.5)), "");
-  EXPECT_EQ(poseError(t, quat(0, 0, 0, 1.004)), "");  // |q|^2 = 1.008: within tf2's tolerance (normalised)
+  EXPECT_EQ(checkPose(t, quat(0, 0, 0, 1)).error(), "");
+  EXPECT_EQ(checkPose(t, quat(0.5, 0.5, 0.5, 0.5)).error(), "");
+  EXPECT_EQ(checkPose(t, quat(0, 0, 0, 1.004)).error(), "");  // |q|^2 = 1.008: within tf2's tolerance (normalised)
   const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
-  EXPECT_EQ(poseError(Eigen::Vector3d(nan, 0, 0), quat(0, 0, 0, 1)), "non-finite translation");
-  EXPECT_EQ(poseError(Eigen::Vector3d(0, inf, 0), quat(0, 0, 0, 1)), "non-finite translation");
-  EXPECT_EQ(poseError(t, quat(nan, 0, 0, 1)), "non-finite rotation");
-  EXPECT_EQ(poseError(t, quat(0, 0, -inf, 1)), "non-finite rotation");
-  EXPECT_NE(poseError(t, quat(0, 0, 0, 0)).find("not a unit quaternion"), std::string::npos);  // zero
-  EXPECT_NE(poseError(t, quat(0, 0, 0, 2)).find("norm 2.0"), std::string::npos);
-  EXPECT_NE(poseError(t, quat(0, 0, 0, 1.006)).find("not a unit quaternion"), std::string::npos);  // |q|^2 1.012
+  EXPECT_EQ(checkPose(Eigen::Vector3d(nan, 0, 0), quat(0, 0, 0, 1)).error(), "non-finite translation");
+  EXPECT_EQ(checkPose(Eigen::Vector3d(0, inf, 0), quat(0, 0, 0, 1)).error(), "non-finite translation");
+  EXPECT_EQ(checkPose(t, quat(nan, 0, 0, 1)).error(), "non-finite rotation");
+  EXPECT_EQ(checkPose(t, quat(0, 0, -inf, 1)).error(), "non-finite rotation");
+  EXPECT_NE(checkPose(t, quat(0, 0, 0, 0)).error().find("not a unit quaternion"), std::string::npos);  // zero
+  EXPECT_NE(checkPose(t, quat(0, 0, 0, 2)).error().find("norm 2.0"), std::string::npos);
+  EXPECT_NE(checkPose(t, quat(0, 0, 0, 1.006)).error().find("not a unit quaternion"), std::string::npos);  // |q|^2 1.012
 }
 
 TEST(StampAhead, OnlyStampsBeyondTheToleranceAreAhead) {
