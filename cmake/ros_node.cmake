@@ -10,7 +10,7 @@ add_library(propeml_ros
   src/ros/learning_worker.cpp
   src/ros/markers.cpp
   src/ros/node_context.cpp
-  src/ros/propeml_node.cpp
+  src/ros/node.cpp
   src/ros/query_services.cpp
   src/ros/robot_inputs.cpp
   src/ros/signal_map_worker.cpp)

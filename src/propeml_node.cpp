@@ -5,7 +5,7 @@
 #include <memory>
 
 #include "propeml/ros/params_loader.h"
-#include "propeml/ros/propeml_node.h"
+#include "propeml/ros/node.h"
 
 int main(int argc, char** argv) {
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // log lines appear as they are written, even through a pipe

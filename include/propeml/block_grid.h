@@ -58,8 +58,6 @@ class BlockGrid {
     slot_blocks_.clear();
     hash_shift_ = 64;
   }
-  /// Blocks allocated.
-  std::size_t numBlocks() const { return storage_.size(); }
 
   /// Calls f(key, voxel) for every voxel of every block.
   template <class F>

@@ -50,7 +50,6 @@ class LinkSampler {
   std::vector<Sample> tick(double t_s);
 
   const ReplayParams& params() const { return params_; }
-  double noiseFloor() const { return noise_floor_dbm_; }
 
  private:
   struct PairState {

@@ -117,7 +117,6 @@ class RadioTracks {
 
   /// Adds a radio with no sample (no-op if known; its kind stays).
   void addRadio(const std::string& radio_id, bool is_static);
-  bool hasRadio(const std::string& radio_id) const { return tracks_.count(radio_id) != 0; }
   /// Adds a position sample (kept in time order; a sample at the time of an
   /// existing one replaces it). Live samples are never outliers. Fails (and
   /// changes nothing) for an unknown radio or a non-finite time or position.

@@ -186,8 +186,6 @@ class OnlineLearner {
   explicit OnlineLearner(const LearningParams& params)
       : params_(params), schedule_(params.update_period_s, params.window_s), revisit_(params.update_period_s) {}
 
-  using Acc = ScoreAccumulator;
-
   LearningParams params_;
   std::mutex update_mutex_;        // serialises update()
   mutable std::mutex mutex_;       // guards everything below
@@ -203,11 +201,11 @@ class OnlineLearner {
   std::vector<Sample> samples_;    // this mission, oldest first
   std::size_t added_ = 0;          // samples ever added (samples_ holds the newest of them)
   OnlineSchedule schedule_;
-  struct Due {
+  struct DueUpdate {
     double boundary_s;  // the update's boundary
     std::size_t end;    // samples added before it was made due (an added_ count)
   };
-  std::vector<Due> due_;           // made due, not run yet, oldest first
+  std::vector<DueUpdate> due_;           // made due, not run yet, oldest first
   std::size_t dues_made_ = 0, dues_done_ = 0;  // updates ever made due / run or skipped
   struct Unscored {
     Sample sample;
@@ -227,9 +225,9 @@ class OnlineLearner {
   std::size_t new_since_update_ = 0;
   RevisitTracker revisit_;          // the revisit bands of the samples, in arrival order
   std::vector<std::string> names_;  // the models' names, models_' order (the accumulators' too)
-  std::vector<Acc> period_, total_;
-  std::map<long, std::vector<Acc>> minutes_;
-  std::map<std::string, Score> scoresOf(const std::vector<Acc>& accs) const;
+  std::vector<ScoreAccumulator> period_, total_;
+  std::map<long, std::vector<ScoreAccumulator>> minutes_;
+  std::map<std::string, Score> scoresOf(const std::vector<ScoreAccumulator>& accs) const;
   double first_t_ = 0.0;
   bool have_first_ = false;
 };

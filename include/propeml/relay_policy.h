@@ -211,7 +211,6 @@ enum class TruthLinkState {
   kStranded,   ///< hops >= threshold only to static radios not connected to a base
   kNoLink,     ///< no hop >= threshold to any static radio
 };
-const char* toString(TruthLinkState s);
 
 /// The robot's TruthLinkState at `point`; `linked` (optional) gets the
 /// indices of the static radios it has a hop >= threshold to.

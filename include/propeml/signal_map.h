@@ -124,7 +124,7 @@ class SignalMapCache {
   /// Links whose features are kept.
   std::size_t links() const { return data.features.size(); }
 
-  /// Internal: read and written by computeSignalMap only.
+  /// What computeSignalMap keeps between refreshes.
   struct Data {
     bool valid = false;
     FeatureParams features_params;
@@ -136,6 +136,9 @@ class SignalMapCache {
     std::vector<LinkFeatureSet> features;      ///< cells.size() x radios.size(), a row per cell
     std::vector<unsigned char> features_ok;    ///< the extractor gave features (else the link was skipped)
   };
+
+ private:
+  friend struct SignalMapCacheAccess;  // computeSignalMap's (signal_map.cpp)
   Data data;
 };
 
@@ -165,9 +168,9 @@ Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, c
 /// take the cells one at a time, in rounds of ~5 ms: each thread reads a
 /// round under a read view of its own, and at the end of a round every
 /// thread releases its view and waits for the others, so a scan integration
-/// (which needs the map's lock exclusively, and with std::shared_mutex gets
-/// it only when no reader at all holds it) waits about one round, never the
-/// whole refresh. Each thread predicts with its own clone() of the model
+/// (which needs the map's lock exclusively; the lock, a
+/// WriterPreferringMutex, lets no new view in while it waits) waits about
+/// one round, never the whole refresh. Each thread predicts with its own clone() of the model
 /// (the bundled models' predict() is const and keeps no state, but
 /// PathLossModel does not promise it). The result does not depend on
 /// `threads` (on a map that does not change meanwhile).

@@ -18,7 +18,4 @@ enum class VoxelClass : std::uint8_t {
   kOccupied = 3,       ///< p >= MapParams::occupied_threshold
 };
 
-/// "unknown", "free", "maybe_occupied", "occupied".
-const char* toString(VoxelClass c);
-
 }  // namespace propeml

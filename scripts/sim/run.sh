@@ -8,8 +8,6 @@
 #   run.sh --truth-links-only MISSION_DIR [options]  runs scripts/sim/truth_links.py
 # (route_points.csv and truth_links.csv: the ray-traced gain between every pair
 # of points along the robots' routes, for propeml_relays);
-#   run.sh --correct-radio-count-gain MISSION_DIR...  removes the gain error of
-# missions simulated before 2026-12-16 (scripts/sim/correct_radio_count_gain.py).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 "$root/scripts/install_deps.sh" >/dev/null
@@ -25,10 +23,6 @@ export DRJIT_LIBLLVM_PATH="$llvm"
 if [[ "${1:-}" == --truth-los-only ]]; then
   shift
   exec "$venv/bin/python" "$root/scripts/sim/truth_los.py" "$@"
-fi
-if [[ "${1:-}" == --correct-radio-count-gain ]]; then
-  shift
-  exec "$venv/bin/python" "$root/scripts/sim/correct_radio_count_gain.py" "$@"
 fi
 if [[ "${1:-}" == --truth-links-only ]]; then
   shift

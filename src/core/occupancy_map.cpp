@@ -14,20 +14,6 @@
 
 namespace propeml {
 
-const char* toString(VoxelClass c) {
-  switch (c) {
-    case VoxelClass::kUnknown:
-      return "unknown";
-    case VoxelClass::kFree:
-      return "free";
-    case VoxelClass::kMaybeOccupied:
-      return "maybe_occupied";
-    case VoxelClass::kOccupied:
-      return "occupied";
-  }
-  return "invalid";
-}
-
 
 void MapParams::validate() const {
   checkRanges(*this, "map.");  // the ranges of param_table.cpp

@@ -26,11 +26,7 @@ void LearningParams::validate() const {
 
 Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params) {
   using R = Expected<std::unique_ptr<OnlineLearner>>;
-  try {
-    params.validate();
-  } catch (const ParamError& e) {
-    return R::failure(e.what());
-  }
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
   if (!params.models_directory.empty()) {
     auto s = loadModelSet(params.models_directory, params.mlp, params.uncertainty);
     if (!s) return R::failure("learning.models_directory = " + params.models_directory + ": " + s.error());
@@ -48,11 +44,7 @@ Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningPar
 
 Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params, ModelSet models) {
   using R = Expected<std::unique_ptr<OnlineLearner>>;
-  try {
-    params.validate();
-  } catch (const ParamError& e) {
-    return R::failure(e.what());
-  }
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
   const auto& names = modelNames();
   bool same = models.models().size() == names.size();
   for (std::size_t i = 0; same && i < names.size(); ++i) same = models.models()[i]->name() == names[i];
@@ -159,7 +151,7 @@ void OnlineLearner::scorePending() {
     const bool calibrate = generation == generation_;  // (new means swapped in meanwhile: not their residual)
     const std::size_t n = std::min(k, scales_.size());
     const double threshold = params_.uncertainty.link_threshold_dbm;
-    if (period_.size() != n) period_.assign(n, Acc());
+    if (period_.size() != n) period_.assign(n, ScoreAccumulator());
     if (total_.size() != n) total_.resize(n);
     for (std::size_t j = 0; j < batch.size(); ++j) {
       const Sample& s = batch[j].sample;
@@ -190,7 +182,7 @@ void OnlineLearner::scorePending() {
   }
 }
 
-std::map<std::string, Score> OnlineLearner::scoresOf(const std::vector<Acc>& accs) const {
+std::map<std::string, Score> OnlineLearner::scoresOf(const std::vector<ScoreAccumulator>& accs) const {
   std::map<std::string, Score> out;
   for (std::size_t i = 0; i < accs.size() && i < names_.size(); ++i) out[names_[i]] = accs[i].score();
   return out;
@@ -236,7 +228,7 @@ UpdateReport OnlineLearner::updateDue() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       if (due_.empty()) break;
-      const Due d = due_.front();  // erased when done (numDue counts it meanwhile)
+      const DueUpdate d = due_.front();  // erased when done (numDue counts it meanwhile)
       // samples_ holds the samples added_ - samples_.size() ... added_ - 1
       const std::size_t first = added_ - samples_.size();
       const std::size_t n = d.end > first ? d.end - first : 0;

@@ -321,18 +321,6 @@ DropTruth truthAtDrop(const TruthLinks& truth, const std::vector<TruthRadio>& st
   return d;
 }
 
-const char* toString(TruthLinkState s) {
-  switch (s) {
-    case TruthLinkState::kConnected:
-      return "connected";
-    case TruthLinkState::kStranded:
-      return "stranded";
-    case TruthLinkState::kNoLink:
-      return "no_link";
-  }
-  return "?";
-}
-
 TruthLinkState truthRobotLinkState(const TruthLinks& truth, const std::vector<TruthRadio>& statics,
                                    const std::vector<bool>& connected, std::size_t point, double tx_power_dbm,
                                    double threshold_dbm, std::vector<std::size_t>* linked) {
@@ -1276,12 +1264,8 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
                                            const FeatureParams& feature_params, OnlineLearner* learner,
                                            const PathLossModel* diagnostic_model) {
   using E = Expected<RelayPolicyResult>;
-  try {
-    params.validate();
-    map_params.validate();
-    feature_params.validate();
-  } catch (const ParamError& e) {
-    return E::failure(e.what());
+  for (const auto& valid : {validateParams(params), validateParams(map_params), validateParams(feature_params)}) {
+    if (!valid) return E::failure(valid.error());
   }
   if (params.policy == RelayPolicyKind::kPropeml && !learner) {
     return E::failure("the propeml policy needs the online learner (models)");

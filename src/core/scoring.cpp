@@ -140,11 +140,11 @@ PointKey keyOf(const Eigen::Vector3d& p) {
 
 /// Finite and within 1e9 m of the origin: its cells fit in 64 bits (all map
 /// coordinates are).
-bool hashable(const Eigen::Vector3d& p) { return p.allFinite() && p.cwiseAbs().maxCoeff() <= 1e9; }
+bool fitsCellHash(const Eigen::Vector3d& p) { return p.allFinite() && p.cwiseAbs().maxCoeff() <= 1e9; }
 
 /// The least squared distance from q to the points (NaN distances never
 /// count: std::min(best, NaN) is best), +inf if none.
-double least2(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& q) {
+double minSquaredDistance(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& q) {
   double best2 = std::numeric_limits<double>::infinity();
   for (const auto& o : points) best2 = std::min(best2, (o - q).squaredNorm());
   return best2;
@@ -186,11 +186,11 @@ class RevisitGroup {
   /// never counts, as in std::min(best, NaN).)
   int band(const Eigen::Vector3d& other, int floor) const {
     if (floor == 0) return 0;
-    if (!hashed_) return std::min(floor, bandOf(least2(list_, other)));
+    if (!hashed_) return std::min(floor, bandOf(minSquaredDistance(list_, other)));
     // the positions that are not hashed (none in a map's coordinates)
-    if (!unhashed_.empty()) floor = std::min(floor, bandOf(least2(unhashed_, other)));
+    if (!unhashed_.empty()) floor = std::min(floor, bandOf(minSquaredDistance(unhashed_, other)));
     if (floor == 0 || distinct_.empty()) return floor;
-    if (!hashable(other)) return std::min(floor, bandOf(least2(distinct_list_, other)));
+    if (!fitsCellHash(other)) return std::min(floor, bandOf(minSquaredDistance(distinct_list_, other)));
     // `other` and the hashed positions are finite and below 1e9 m: so is
     // every distance between them
     if (within(near_, kNearCell_m, 2.0, other)) return 0;
@@ -205,7 +205,7 @@ class RevisitGroup {
   using Grid = std::unordered_map<Cell, std::vector<Eigen::Vector3d>, CellHash>;
 
   void insertHashed(const Eigen::Vector3d& o) {
-    if (!hashable(o)) {
+    if (!fitsCellHash(o)) {
       unhashed_.push_back(o);
       return;
     }
@@ -237,9 +237,9 @@ class RevisitGroup {
   Eigen::Vector3d here_;
   bool hashed_ = false;
   std::vector<Eigen::Vector3d> list_;      ///< before hashing: every position
-  std::vector<Eigen::Vector3d> unhashed_;  ///< hashed: the positions that are not hashable()
+  std::vector<Eigen::Vector3d> unhashed_;  ///< hashed: the positions that are not fitsCellHash()
   std::unordered_set<PointKey, PointKeyHash> distinct_;
-  std::vector<Eigen::Vector3d> distinct_list_;  ///< the hashed positions, for a query that is not hashable()
+  std::vector<Eigen::Vector3d> distinct_list_;  ///< the hashed positions, for a query that is not fitsCellHash()
   Grid near_, far_;
 };
 
@@ -250,13 +250,13 @@ struct RevisitRadio {
   std::vector<RevisitGroup> groups;
   std::unordered_map<PointKey, std::size_t, PointKeyHash> by_point;
   std::unordered_map<Cell, std::vector<std::size_t>, CellHash> by_cell;
-  std::vector<std::size_t> unhashed;  ///< groups whose position is not hashable()
+  std::vector<std::size_t> unhashed;  ///< groups whose position is not fitsCellHash()
 
   void add(const Eigen::Vector3d& here, const Eigen::Vector3d& other) {
     const auto [it, inserted] = by_point.emplace(keyOf(here), groups.size());
     if (inserted) {
       groups.emplace_back(here);
-      if (hashable(here)) {
+      if (fitsCellHash(here)) {
         by_cell[cellOf(here, kHereCell_m)].push_back(it->second);
       } else {
         unhashed.push_back(it->second);
@@ -277,7 +277,7 @@ struct RevisitRadio {
     for (std::size_t g : unhashed) {
       if (visit(g)) return 0;
     }
-    if (!hashable(at)) {  // the brute force (none in a map's coordinates)
+    if (!fitsCellHash(at)) {  // the brute force (none in a map's coordinates)
       for (std::size_t g = 0; g < groups.size(); ++g) {
         if (visit(g)) return 0;
       }

@@ -27,6 +27,11 @@
 
 namespace propeml {
 
+/// The one reader and writer of SignalMapCache's data.
+struct SignalMapCacheAccess {
+  static SignalMapCache::Data& data(SignalMapCache& c) { return c.data; }
+};
+
 void SignalMapParams::validate() const { checkRanges(*this, "signal_map."); }  // the ranges of param_table.cpp
 
 namespace {
@@ -36,11 +41,7 @@ using Clock = std::chrono::steady_clock;
 /// Checks the params and their fit to the map (a ParamError's message as an
 /// error: computeSignalMap takes params from a service request too).
 Expected<void> checkParams(const OccupancyMap& map, const SignalMapParams& p) {
-  try {
-    p.validate();
-  } catch (const ParamError& e) {
-    return Expected<void>::failure(e.what());
-  }
+  if (const auto valid = validateParams(p); !valid) return Expected<void>::failure(valid.error());
   // A small tolerance: 0.5 must accept a map resolution stored as 0.5000000001.
   if (p.resolution_m < map.resolution() * (1.0 - 1e-9)) {
     std::ostringstream req;
@@ -207,12 +208,12 @@ namespace {
 
 /// How long the workers of computeSignalMap read under their views before
 /// they all release them together. A view holds the map's shared lock, and
-/// a scan integration waits for it (exclusively, to apply its voxels).
-/// std::shared_mutex on glibc prefers readers: a writer gets in only when
-/// no reader holds the lock at all, so workers whose views merely alternate
-/// would keep it out for the whole refresh. Rounds, ended by a rendezvous of
-/// every worker with its view released, bound the wait to about one round
-/// (plus one cell).
+/// a scan integration waits for it (exclusively, to apply its voxels). The
+/// map's lock is a WriterPreferringMutex: once a writer waits, no new view
+/// gets the lock, so the writer waits only for the views already held. A
+/// worker holds its view for one round, so the writer waits about one round
+/// (plus one cell); at the rendezvous ending a round every worker has
+/// released its view, and the next round's views queue behind the writer.
 constexpr std::chrono::milliseconds kRound{5};
 
 /// A reusable barrier (C++17 has no std::barrier). The last thread to arrive
@@ -349,7 +350,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   // the cache is rebuilt below; on an error it is left empty
   SignalMapCache::Data before;
   if (cache) {
-    before = std::move(cache->data);
+    before = std::move(SignalMapCacheAccess::data(*cache));
     cache->clear();
   }
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
@@ -525,7 +526,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   out.links = links;
   out.links_reused = links_reused;
   if (cache) {
-    SignalMapCache::Data& d = cache->data;
+    SignalMapCache::Data& d = SignalMapCacheAccess::data(*cache);
     d.valid = true;
     d.features_params = fp;
     d.cell_params = p;

@@ -15,7 +15,7 @@ namespace {
 
 using XmlRpc::XmlRpcValue;
 
-std::string show(const XmlRpcValue& v) {
+std::string describeValue(const XmlRpcValue& v) {
   switch (v.getType()) {
     case XmlRpcValue::TypeString:
       return "'" + static_cast<std::string>(const_cast<XmlRpcValue&>(v)) + "'";
@@ -36,7 +36,7 @@ class Section {
  public:
   Section(const XmlRpcValue& v, std::string prefix) : v_(v), prefix_(std::move(prefix)) {
     if (v_.getType() != XmlRpcValue::TypeStruct) {
-      throw paramError(prefix_.empty() ? "(root)" : prefix_.substr(0, prefix_.size() - 1), show(v_),
+      throw paramError(prefix_.empty() ? "(root)" : prefix_.substr(0, prefix_.size() - 1), describeValue(v_),
                        "must be a mapping of keys");
     }
   }
@@ -71,7 +71,7 @@ class Section {
   void get(const std::string& k, bool& out) {
     if (!has(k)) return;
     const XmlRpcValue& v = at(k);
-    if (v.getType() != XmlRpcValue::TypeBoolean) throw paramError(key(k), show(v), "must be true or false");
+    if (v.getType() != XmlRpcValue::TypeBoolean) throw paramError(key(k), describeValue(v), "must be true or false");
     out = static_cast<bool>(const_cast<XmlRpcValue&>(v));
   }
   void get(const std::string& k, std::string& out) {
@@ -82,14 +82,14 @@ class Section {
     if (!has(k)) return;
     const XmlRpcValue& v = at(k);
     if (v.getType() != XmlRpcValue::TypeArray || v.size() != 3) {
-      throw paramError(key(k), show(v), "must be a list of 3 numbers [x, y, z]");
+      throw paramError(key(k), describeValue(v), "must be a list of 3 numbers [x, y, z]");
     }
     for (int i = 0; i < 3; ++i) out[i] = toDouble(v[i], key(k) + "[" + std::to_string(i) + "]");
   }
   void get(const std::string& k, std::vector<std::string>& out) {
     if (!has(k)) return;
     const XmlRpcValue& v = at(k);
-    if (v.getType() != XmlRpcValue::TypeArray) throw paramError(key(k), show(v), "must be a list of strings");
+    if (v.getType() != XmlRpcValue::TypeArray) throw paramError(key(k), describeValue(v), "must be a list of strings");
     out.clear();
     for (int i = 0; i < v.size(); ++i) out.push_back(toString(v[i], key(k) + "[" + std::to_string(i) + "]"));
   }
@@ -106,7 +106,7 @@ class Section {
   void list(const std::string& k, F&& fill_item) {
     if (!has(k)) return;
     const XmlRpcValue& v = at(k);
-    if (v.getType() != XmlRpcValue::TypeArray) throw paramError(key(k), show(v), "must be a list");
+    if (v.getType() != XmlRpcValue::TypeArray) throw paramError(key(k), describeValue(v), "must be a list");
     for (int i = 0; i < v.size(); ++i) {
       Section s(v[i], key(k) + "[" + std::to_string(i) + "].");
       fill_item(s, i);
@@ -117,7 +117,7 @@ class Section {
   void finish() const {
     for (auto it = const_cast<XmlRpcValue&>(v_).begin(); it != const_cast<XmlRpcValue&>(v_).end(); ++it) {
       if (!seen_.count(it->first)) {
-        throw paramError(key(it->first), show(it->second), "is not a parameter of propeml_node (a typo?)");
+        throw paramError(key(it->first), describeValue(it->second), "is not a parameter of propeml_node (a typo?)");
       }
     }
   }
@@ -125,7 +125,7 @@ class Section {
   static double toDouble(const XmlRpcValue& v, const std::string& key) {
     if (v.getType() == XmlRpcValue::TypeDouble) return static_cast<double>(const_cast<XmlRpcValue&>(v));
     if (v.getType() == XmlRpcValue::TypeInt) return static_cast<int>(const_cast<XmlRpcValue&>(v));
-    throw paramError(key, show(v), "must be a number");
+    throw paramError(key, describeValue(v), "must be a number");
   }
   static int toInt(const XmlRpcValue& v, const std::string& key) {
     if (v.getType() == XmlRpcValue::TypeInt) return static_cast<int>(const_cast<XmlRpcValue&>(v));
@@ -133,11 +133,11 @@ class Section {
       const double d = static_cast<double>(const_cast<XmlRpcValue&>(v));
       if (std::isfinite(d) && d == std::floor(d) && std::fabs(d) < 2e9) return int(d);
     }
-    throw paramError(key, show(v), "must be an integer");
+    throw paramError(key, describeValue(v), "must be an integer");
   }
   static std::string toString(const XmlRpcValue& v, const std::string& key) {
     if (v.getType() == XmlRpcValue::TypeString) return static_cast<std::string>(const_cast<XmlRpcValue&>(v));
-    throw paramError(key, show(v), "must be a string");
+    throw paramError(key, describeValue(v), "must be a string");
   }
 
  private:
@@ -155,7 +155,7 @@ void fillFromTable(Section& s, P& p, const std::map<std::string, std::string>& d
     const auto it = derived.find(d.key);
     if (it != derived.end()) {
       if (s.has(d.key)) {
-        throw paramError(s.key(d.key), show(s.at(d.key)), "is no key of its own: the node sets it to " + it->second);
+        throw paramError(s.key(d.key), describeValue(s.at(d.key)), "is no key of its own: the node sets it to " + it->second);
       }
       continue;
     }
@@ -179,7 +179,6 @@ void fillLearning(Section& s, LearningParams& p) {
 
 NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   NodeParams n;
-  XmlRpcValue empty;
   if (root_value.getType() == XmlRpcValue::TypeInvalid) {
     n.validate();
     return n;
@@ -261,7 +260,6 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   // the radio graph links at the same threshold; paths move between the signal map's cells
   n.radio_graph.connectivity_threshold_dbm = n.signal_map.connectivity_threshold_dbm;
   n.planning.resolution_m = n.signal_map.resolution_m;
-  // The map and the features share the carrier frequency, the signal map the threads.
   n.validate();
   return n;
 }

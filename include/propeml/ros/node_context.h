@@ -1,6 +1,6 @@
 #pragma once
 /// @file node_context.h
-/// The state the parts of propeml_node share (see propeml_node.h): the
+/// The state the parts of propeml_node share (see node.h): the
 /// parameters, the map, the learner, the radio tracks, tf, the last signal
 /// map and the counters of ~status. Each part holds a reference to it; the
 /// node owns it and outlives every part.

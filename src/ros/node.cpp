@@ -1,4 +1,4 @@
-#include "propeml/ros/propeml_node.h"
+#include "propeml/ros/node.h"
 
 #include <propeml/NodeStatus.h>
 
@@ -188,7 +188,7 @@ void PropemlNode::checkTimeJump() {
 }
 
 namespace {
-void fill(diagnostic_updater::DiagnosticStatusWrapper& stat, const Health& h) {
+void reportHealth(diagnostic_updater::DiagnosticStatusWrapper& stat, const Health& h) {
   stat.summary(static_cast<unsigned char>(h.level), h.message);
 }
 }  // namespace
@@ -206,7 +206,7 @@ void PropemlNode::diagIntegration(diagnostic_updater::DiagnosticStatusWrapper& s
     before = diag_before_;
     diag_before_ = now;
   }
-  fill(stat, integrationHealth(now, before, ctx_.params.diagnostics));
+  reportHealth(stat, integrationHealth(now, before, ctx_.params.diagnostics));
   stat.add("scans received", now.received);
   stat.add("scans integrated", now.integrated);
   stat.add("dropped: no transform", c.scans_no_tf.load());
@@ -229,7 +229,7 @@ void PropemlNode::diagLearning(diagnostic_updater::DiagnosticStatusWrapper& stat
     start = start_s_;
   }
   const double since = std::max(start, h.last_update_s);
-  fill(stat, learningHealth(ros::Time::now().toSec(), since, samples > h.samples_before ? samples - h.samples_before : 0,
+  reportHealth(stat, learningHealth(ros::Time::now().toSec(), since, samples > h.samples_before ? samples - h.samples_before : 0,
                             h.last_errors, ctx_.params.learning.update_period_s, ctx_.params.diagnostics));
   stat.add("updates", ctx_.learner->numUpdates());
   stat.add("samples measured", ctx_.learner->numMeasured());
@@ -245,7 +245,7 @@ void PropemlNode::diagSignalMap(diagnostic_updater::DiagnosticStatusWrapper& sta
   }
   const bool inputs = !SignalMapWorker::staticRadios(ctx_).empty() && ctx_.map.numKnownVoxels() > 0;
   const double since = std::max(start, signal_map_.lastRefreshS());
-  fill(stat, signalMapHealth(ros::Time::now().toSec(), since, inputs, signal_map_.lastError(),
+  reportHealth(stat, signalMapHealth(ros::Time::now().toSec(), since, inputs, signal_map_.lastError(),
                              ctx_.params.signal_map.refresh_period_s, ctx_.params.diagnostics));
   stat.add("refreshes", ctx_.counters.signal_refreshes.load());
   if (const auto m = ctx_.signalMap()) {

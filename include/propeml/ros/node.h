@@ -1,5 +1,5 @@
 #pragma once
-/// @file propeml_node.h
+/// @file node.h
 /// The propeml ROS node (see README.md "propeml_node" for topics, services
 /// and parameters): wires its parts together. Threads:
 /// - ROS callbacks (an AsyncSpinner): clouds are only queued; poses, RSS
