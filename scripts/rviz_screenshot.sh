@@ -23,7 +23,8 @@
 #
 # Exit status: 0 screenshot saved and it shows the signal map (prints
 # "rviz screenshot OUT.png: N coloured pixels"); 1 a step failed or timed out,
-# or the screenshot has too few coloured pixels (the reason is printed, with
+# rviz logged an [ERROR] or "Could not load", or the screenshot has too few
+# coloured pixels (the reason is printed, with
 # the tail of the log concerned); 2 bad command line, missing binaries or tools.
 set -euo pipefail
 
@@ -322,8 +323,8 @@ cp "$TMP/final.png" "$OUT"
 read -r N RED YELLOW GREEN CYAN BLUE MAGENTA BOX < <(python3 "$TMP/coloured.py" "$OUT" 1 $BG) ||
   fail "$OUT could not be read back"
 if grep -qE '\[ERROR\]|Could not load' "$TMP/rviz.log"; then
-  echo "rviz_screenshot: rviz reported errors:" >&2
   grep -E '\[ERROR\]|Could not load' "$TMP/rviz.log" | head -n 10 >&2
+  fail "rviz reported errors (above; a display of rviz/propeml.rviz it could not load or feed)" "$TMP/rviz.log"
 fi
 [[ $BOX != none ]] || fail "$OUT shows no 3D view (no pixel of its background colour $BG)" "$TMP/rviz.log"
 ((N >= MIN_PIXELS)) || fail "$OUT has $N coloured pixels in its 3D view, fewer than $MIN_PIXELS" "$TMP/rviz.log"

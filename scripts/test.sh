@@ -23,8 +23,12 @@ export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_strin
 # fontconfig (via Cairo) keeps its font cache for the life of the process: not a leak of ours.
 export LSAN_OPTIONS="suppressions=$root/test/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
-# pipefail: a failing ctest fails this script even though tail succeeds.
-(cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure -R '^core\.' | tail -4)
+# --no-tests=error: a pattern that matched nothing fails; on a failure, ctest's
+# output but the passed tests' lines (the failures' output stays visible).
+(cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure --no-tests=error -R '^core\.' \
+  >"$root/build/asan-tests.log" 2>&1) || {
+  grep -vE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Passed' "$root/build/asan-tests.log"; echo "ASan stage failed"; exit 1; }
+grep -E 'tests passed|Total Test time' "$root/build/asan-tests.log"
 
 echo "== propeml: fuzz targets, ${PROPEML_FUZZ_SECONDS:-20} s each on their seed corpus (build/fuzz)"
 stage_start=$SECONDS
@@ -39,9 +43,16 @@ PROPEML_BUILD_TARGETS="propeml_core_tests" "$root/scripts/build.sh" "$root/build
   -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$root/build/tsan-build.log" 2>&1 || {
   tail -50 "$root/build/tsan-build.log"; echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
+tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap)
+tsan_filter=$(printf '%s.*:' "${tsan_suites[@]}")
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build/tsan/devel/lib/propeml/propeml_core_tests" \
-  --gtest_filter='WriterPreferringMutex.*:OccupancyMap.*:OnlineLearner.*:ComputeSignalMap.*' \
+  --gtest_filter="${tsan_filter%:}" \
   >"$root/build/tsan-tests.log" 2>&1 || { tail -80 "$root/build/tsan-tests.log"; echo "TSan stage failed"; exit 1; }
+# every suite of the filter ran tests (a renamed suite would match nothing and pass)
+for s in "${tsan_suites[@]}"; do
+  grep -qE "^\[       OK \] $s\." "$root/build/tsan-tests.log" || {
+    echo "TSan stage failed: no test of $s ran (--gtest_filter matched none)"; exit 1; }
+done
 tail -2 "$root/build/tsan-tests.log"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 

@@ -9,6 +9,7 @@
 /// delay /tf and the clouds (measured: the paper-scale mission at 1x with
 /// the other core busy, clouds dropped for a /tf that came > 0.5 s late).
 
+#include <atomic>
 #include <cerrno>
 #include <condition_variable>
 #include <functional>
@@ -41,6 +42,12 @@ class PeriodicWorker {
     due_ = true;
     cv_.notify_all();
   }
+  /// The nice level the worker thread asked setpriority() for (its starter's
+  /// + kBackgroundNice; the kernel caps it at 19), or kNoRequest before the
+  /// thread ran or if it could not read its level.
+  int requestedNice() const { return requested_nice_.load(); }
+  static constexpr int kNoRequest = -1000;
+
   /// Waits for a running job to finish, then joins; idempotent.
   void stop() {
     {
@@ -58,7 +65,10 @@ class PeriodicWorker {
     const auto tid = static_cast<id_t>(syscall(SYS_gettid));
     errno = 0;
     const int prio = getpriority(PRIO_PROCESS, tid);
-    if (errno == 0) (void)setpriority(PRIO_PROCESS, tid, prio + kBackgroundNice);
+    if (errno == 0) {
+      requested_nice_ = prio + kBackgroundNice;
+      (void)setpriority(PRIO_PROCESS, tid, prio + kBackgroundNice);
+    }
     while (true) {
       {
         std::unique_lock<std::mutex> lock(mutex_);
@@ -74,6 +84,7 @@ class PeriodicWorker {
   std::mutex mutex_;
   std::condition_variable cv_;
   bool stop_ = false, due_ = false;
+  std::atomic<int> requested_nice_{kNoRequest};
   std::thread thread_;
 };
 

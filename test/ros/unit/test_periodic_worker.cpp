@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <condition_variable>
+#include <iostream>
 #include <mutex>
 #include <thread>
 
@@ -26,7 +27,21 @@ int threadNice() {
   return p;
 }
 
+/// Sets this thread's nice level; false if not allowed (less nice needs
+/// CAP_SYS_NICE or RLIMIT_NICE).
+bool setThreadNice(int level) {
+  return setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), level) == 0;
+}
+
+// The worker must be kBackgroundNice nicer than its starter. The test starts
+// it from a level where that differs from the cap (19): from the test's own
+// level if it is <= 9, else from 9 if the test may lower its level (root).
+// Under `nice 19` without that right, the job's level cannot differ from the
+// starter's, and the level the worker asked for is what shows it set one.
 TEST(PeriodicWorker, RunsItsJobNicerThanItsStarterAndOnlyOnTrigger) {
+  const int original = threadNice();
+  const int kHighestUncapped = 19 - PeriodicWorker::kBackgroundNice;
+  if (original > kHighestUncapped) setThreadNice(kHighestUncapped);  // may fail: checked below
   std::mutex m;
   std::condition_variable cv;
   int runs = 0, job_nice = -100, spawned_nice = -100;
@@ -49,10 +64,18 @@ TEST(PeriodicWorker, RunsItsJobNicerThanItsStarterAndOnlyOnTrigger) {
   }
   w.stop();
   EXPECT_EQ(runs, 1);  // one trigger, one run
+  EXPECT_EQ(w.requestedNice(), starter + PeriodicWorker::kBackgroundNice);
   const int expected = std::min(19, starter + PeriodicWorker::kBackgroundNice);  // 19: the nicest there is
   EXPECT_EQ(job_nice, expected);
   EXPECT_EQ(spawned_nice, expected);
+  if (starter <= kHighestUncapped) {
+    EXPECT_GT(job_nice, starter);  // the job's level differs: a worker that set none would fail here
+  } else {
+    std::cout << "[ NOTE ] the test runs at nice " << starter << " and may not lower it: only the requested level "
+              << "shows the worker's setpriority\n";
+  }
   EXPECT_EQ(threadNice(), starter);  // the starter is as it was
+  setThreadNice(original);           // nicer again (always allowed)
 }
 
 }  // namespace
