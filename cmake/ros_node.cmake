@@ -42,6 +42,7 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
   target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS})
   target_compile_definitions(propeml_ros_unit_tests PRIVATE
     PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml"
+    PROPEML_ROBOTS_EXAMPLE_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/robots.example.yaml"
     PROPEML_REFERENCE_MD="${CMAKE_CURRENT_SOURCE_DIR}/docs/reference.md")
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()

@@ -132,7 +132,7 @@ relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~neare
   goal_radius_m: 10.0       # double [m], (0, 1000]. With goals: the cells within this of a goal are what should stay connected
   publish_period_s: 5.0     # double [s], [0.5, 3600]. ~relay_advice: each robot's advice is published this often (worker thread)
 
-robots: []                  # list. One entry per robot:
+robots: []                  # list. One entry per robot (config/robots.example.yaml: a whole team):
 #  - id: husky1                       # string, required, unique
 #    radio_id: husky1                 # string, default: id. The id its RSS reports use
 #    tx_power_dbm: 20.0               # double [dBm], [-30, 40], default 20

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <functional>
 #include <initializer_list>
 #include <limits>
@@ -1224,6 +1225,68 @@ TEST(ConfigYaml, ParsesToExactlyTheDefaults) {
 // YAML 1.1) loads the file into the parameter server.
 TEST(ConfigYaml, LoadedByRosparamParsesToExactlyTheDefaults) {
   expectConfigIsTheDefaults(yamlToXmlRpc(PROPEML_CONFIG_YAML, "rosparam"));
+}
+
+// config/robots.example.yaml, the commented team the README's quick start
+// copies: loaded as roslaunch loads robots_config (rosparam) on top of
+// config/propeml.yaml, parsed by the node's own loader; every key is read
+// into its field, and every key line of it carries a comment.
+TEST(RobotsExampleYaml, LoadsWithTheNodesLoader) {
+  XmlRpcValue tree = yamlToXmlRpc(PROPEML_CONFIG_YAML, "rosparam");
+  const XmlRpcValue team = yamlToXmlRpc(PROPEML_ROBOTS_EXAMPLE_YAML, "rosparam");
+  ASSERT_EQ(team.getType(), XmlRpcValue::TypeStruct);
+  for (auto it = const_cast<XmlRpcValue&>(team).begin(); it != const_cast<XmlRpcValue&>(team).end(); ++it) {
+    tree[it->first] = it->second;  // rosparam load: the second file's keys replace the first's
+  }
+  NodeParams p;
+  try {
+    p = parseNodeParams(tree);
+  } catch (const ParamError& e) {
+    FAIL() << "config/robots.example.yaml is refused: " << e.what();
+  }
+  ASSERT_EQ(p.robots.size(), 2u);
+  const RobotParams& tf_robot = p.robots[0];
+  EXPECT_EQ(tf_robot.id, "husky1");
+  EXPECT_EQ(tf_robot.pose_source, PoseSource::kTf);
+  EXPECT_EQ(tf_robot.frame, "husky1/base_link");
+  EXPECT_EQ(tf_robot.antenna_offset_m, Eigen::Vector3d(0.0, 0.0, 0.5));
+  EXPECT_EQ(tf_robot.cloud_topics, std::vector<std::string>({"husky1/velodyne_points"}));
+  const RobotParams& odom_robot = p.robots[1];
+  EXPECT_EQ(odom_robot.id, "spot1");
+  EXPECT_EQ(odom_robot.radio_id, "spot1_radio");
+  EXPECT_EQ(odom_robot.tx_power_dbm, 17.0);
+  EXPECT_EQ(odom_robot.pose_source, PoseSource::kOdometry);
+  EXPECT_EQ(odom_robot.frame, "spot1/body");
+  EXPECT_EQ(odom_robot.pose_topic, "spot1/odom");
+  ASSERT_EQ(p.static_radios.size(), 2u);
+  EXPECT_EQ(p.static_radios[0].id, "base");
+  EXPECT_EQ(p.static_radios[0].kind, RadioKind::kBase);
+  EXPECT_EQ(p.static_radios[0].position_m, Eigen::Vector3d(0.0, 0.0, 1.5));
+  EXPECT_EQ(p.static_radios[1].id, "relay1");
+  EXPECT_EQ(p.static_radios[1].kind, RadioKind::kRelay);
+  EXPECT_EQ(p.static_radios[1].position_m, Eigen::Vector3d(25.0, 4.0, 1.0));
+  // the rest is config/propeml.yaml's: the defaults
+  NodeParams rest = p;
+  rest.robots.clear();
+  rest.static_radios.clear();
+  expectSameParams(rest, NodeParams());
+
+  std::ifstream in(PROPEML_ROBOTS_EXAMPLE_YAML);
+  ASSERT_TRUE(in) << PROPEML_ROBOTS_EXAMPLE_YAML;
+  std::string line;
+  int n = 0, keys = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    const auto first = line.find_first_not_of(" -");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const auto colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    const bool section = line.find_first_not_of(' ', colon + 1) == std::string::npos;  // robots:, static_radios:
+    if (section) continue;
+    ++keys;
+    EXPECT_NE(line.find(" # ", colon), std::string::npos) << "line " << n << " has no comment: " << line;
+  }
+  EXPECT_GE(keys, 20);
 }
 
 }  // namespace
