@@ -102,7 +102,7 @@ set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)
 add_test(NAME ros.rviz_screenshot
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
-          ${CMAKE_BINARY_DIR})
+  COMMAND ${CMAKE_COMMAND} -E env PROPEML_BUILD_DIR=${CMAKE_BINARY_DIR}
+          ${CMAKE_CURRENT_SOURCE_DIR}/scripts/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png)
 set_tests_properties(ros.rviz_screenshot PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)
 endif()  # CATKIN_ENABLE_TESTING

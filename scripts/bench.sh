@@ -11,11 +11,13 @@
 #     ~5 min, cached in build/bench/mine_lr; 3 robots, 16 x 512 beams, 60 m).
 # Arguments go to propeml_bench (Google Benchmark), e.g.
 #   scripts/bench.sh --benchmark_filter=LosCounts
-# PROPEML_BENCH_ONLY=gbench|integration runs one part.
+# PROPEML_BENCH_ONLY=gbench|integration runs one part; PROPEML_BUILD_DIR (default
+# build-release), PROPEML_NO_BUILD=1 (use it as it is).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-"$root/scripts/build.sh" "$root/build-release" >/dev/null
-bin="$root/build-release/devel/lib/propeml"
+build=${PROPEML_BUILD_DIR:-$root/build-release}
+"$root/scripts/build.sh" "$build"
+bin="$build/devel/lib/propeml"
 only=${PROPEML_BENCH_ONLY:-}
 if [ "$only" != integration ]; then
   "$bin/propeml_bench" "$@"

@@ -2,17 +2,60 @@
 # Configures and builds propeml (Release) in a build folder, after installing
 # any missing Debian package.
 #   scripts/build.sh [BUILD_DIR] [extra cmake arguments...]
-# The default BUILD_DIR is build-release/: rosrun ignores executables below
-# <package>/build/, so the Release build (the one to rosrun) must not live
-# there; the sanitizer builds of scripts/test.sh do (build/asan, build/tsan).
+# BUILD_DIR: default $PROPEML_BUILD_DIR, else build-release/. rosrun ignores
+# executables below <package>/build/, so the Release build (the one to
+# rosrun) must not live there; the sanitizer builds of scripts/test.sh do
+# (build/asan, build/tsan).
+# Environment (every script that builds goes through here):
+#   PROPEML_BUILD_DIR=DIR     the build folder when none is given
+#   PROPEML_BUILD_TARGETS=".." only these targets (default: all)
+#   PROPEML_NO_BUILD=1        build nothing: use BUILD_DIR as it is (it must
+#                             hold a configured build)
+# Prints what it builds and how long that takes, then the build's progress
+# (cmake's "[ NN%]" line every 10 % or 30 s) and the time it took; the whole
+# output is in BUILD_DIR/build.log (its tail is printed on a failure).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-"$root/scripts/install_deps.sh"
-build=${1:-$root/build-release}
+build=${1:-${PROPEML_BUILD_DIR:-$root/build-release}}
 shift || true
+if [[ ${PROPEML_NO_BUILD:-0} == 1 ]]; then
+  [[ -f $build/CMakeCache.txt ]] || { echo "build.sh: PROPEML_NO_BUILD=1 but $build holds no build" >&2; exit 1; }
+  echo "build.sh: PROPEML_NO_BUILD=1: using $build as it is"
+  exit 0
+fi
+PROPEML_DEPS_QUIET=1 "$root/scripts/install_deps.sh"
+mkdir -p "$build"
+log=$build/build.log
+what=${PROPEML_BUILD_TARGETS:-everything (core, tools, node, tests, benchmarks)}
+if [[ -f $build/CMakeCache.txt ]]; then
+  echo "build.sh: building $what in $build (incremental: seconds to minutes)"
+else
+  echo "build.sh: building $what in $build: a first build, ~10 min on 2 cores for everything" \
+    "(ccache makes a rebuild faster)"
+fi
+start=$SECONDS
 # Debian's ROS (ROS_DISTRO=Debian); catkin_pkg lives in Debian's python3, not pyenv's.
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release \
-  -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 "$@"
-# PROPEML_BUILD_TARGETS: only these targets (default: all)
+  -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 "$@" >"$log" 2>&1 || {
+  tail -n 40 "$log"; echo "build.sh: configure failed (log: $log)"; exit 1; }
+# cmake's output to the log; its "[ NN%]" lines on the screen every 10 % or 30 s
+progress() {
+  local line pct last_pct=-10 last_t=$SECONDS
+  while IFS= read -r line; do
+    printf '%s\n' "$line" >>"$log"
+    [[ $line =~ ^\[\ *([0-9]+)%\] ]] || continue
+    pct=${BASH_REMATCH[1]}
+    if ((pct >= last_pct + 10 || SECONDS - last_t >= 30)); then
+      echo "build.sh: [$(printf '%3d' "$pct")%] $((SECONDS - start)) s: ${line#*] }"
+      last_pct=$pct
+      last_t=$SECONDS
+    fi
+  done
+}
 # shellcheck disable=SC2086
-cmake --build "$build" -j"$(nproc)" ${PROPEML_BUILD_TARGETS:+--target $PROPEML_BUILD_TARGETS}
+if ! cmake --build "$build" -j"$(nproc)" ${PROPEML_BUILD_TARGETS:+--target $PROPEML_BUILD_TARGETS} 2>&1 | progress; then
+  tail -n 50 "$log"
+  echo "build.sh: build failed after $((SECONDS - start)) s (log: $log)"
+  exit 1
+fi
+echo "build.sh: built in $((SECONDS - start)) s"

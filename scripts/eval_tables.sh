@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The propeml_eval figures of docs/reference.md, measured again from the bundled
-# missions with the Release build (build-release, built by scripts/build.sh
-# unless PROPEML_NO_BUILD=1): the online MAE of the MLPs, the guarded update
+# missions with the Release build (PROPEML_BUILD_DIR, default build-release,
+# built by scripts/build.sh unless PROPEML_NO_BUILD=1): the online MAE of the MLPs, the guarded update
 # against the unguarded one of before, on the same mission (offline on the
 # first part, online on the rest) and in a new environment (mine -> urban);
 # then the default model's closing figures (MAE against
@@ -11,18 +11,17 @@
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 out=${1:-$root/build/eval_tables}
+build=${PROPEML_BUILD_DIR:-$root/build-release}
 mkdir -p "$out"
-if [ "${PROPEML_NO_BUILD:-0}" != 1 ]; then
-  "$root/scripts/build.sh" "$root/build-release" >"$out/build.log" 2>&1 || {
-    tail -50 "$out/build.log"; echo "build failed (log: $out/build.log)"; exit 1; }
-fi
-eval_bin="$root/build-release/devel/lib/propeml/propeml_eval"
+"$root/scripts/build.sh" "$build"
+eval_bin="$build/devel/lib/propeml/propeml_eval"
 mine="$root/data/missions/mine_seed1"
 urban="$root/data/missions/urban_seed1"
 before=(--online-holdout 0 --online-rehearsal 0 --epochs 10)
 run() {  # NAME ARGS...: one propeml_eval run, its JSON in $out/NAME.json
   local name=$1
   shift
+  echo "eval_tables: $name (propeml_eval $*)" >&2
   "$eval_bin" "$@" --json "$out/$name.json" >"$out/$name.txt" 2>&1 || { cat "$out/$name.txt"; exit 1; }
 }
 run mine_guarded --train "$mine" --eval "$mine" --online --split-s 240

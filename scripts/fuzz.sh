@@ -13,7 +13,7 @@
 # the input is written to build/fuzz/artifacts/ (replay: the target binary
 # with the file as its argument). The last lines give per target the
 # executions, libFuzzer's coverage (cov: edges, ft: features) and corpus.
-#   PROPEML_FUZZ_NO_BUILD=1  use the binaries as built (scripts/test.sh builds them)
+#   PROPEML_NO_BUILD=1       use the binaries as built
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 all_targets=(fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2 fuzz_link_query)
@@ -30,12 +30,9 @@ done
 [[ "$seconds" =~ ^[1-9][0-9]*$ ]] || { echo "scripts/fuzz.sh: SECONDS must be a positive integer, got '$seconds'" >&2; exit 2; }
 
 build=$root/build/fuzz
-if [ "${PROPEML_FUZZ_NO_BUILD:-0}" != 1 ]; then
-  PROPEML_BUILD_TARGETS="${targets[*]}" "$root/scripts/build.sh" "$build" \
-    -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DPROPEML_BUILD_FUZZ=ON -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$build-build.log" 2>&1 || {
-    tail -50 "$build-build.log"; echo "fuzz build failed (log: $build-build.log)"; exit 1; }
-fi
+PROPEML_BUILD_TARGETS="${targets[*]}" "$root/scripts/build.sh" "$build" \
+  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DPROPEML_BUILD_FUZZ=ON -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF
 
 export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1

@@ -6,29 +6,28 @@
 # not accounted for at the end of the drain.
 #
 #   scripts/load_ceiling.sh [--robots "3 6"] [--rates "10 20"] [--duration S]
-#                           [--resolution M] [--build-dir DIR] [--no-build]
-#                           [--lock FILE] [-- LOAD_TEST_ARGS...]
+#                           [--resolution M] [--lock FILE] [-- LOAD_TEST_ARGS...]
 #
 #   --robots LIST     robot counts (default "3 6 9")
 #   --rates LIST      scans per robot per second (default "10 20")
 #   --duration S      publishing time of each cell [s] (default 30)
 #   --resolution M    map/resolution_m (default 0.5)
-#   --build-dir DIR   build folder (default build/load), built once unless --no-build
 #   --lock FILE       each cell runs under flock FILE (default /tmp/propeml-build.lock,
 #                     so builds do not disturb it; "" for none)
 #   -- ARGS           more propeml_load_test arguments (default world: --world mine
 #                     --range-m 40 --beams 32 --azimuth 1024, ~30k points a scan)
 # Writes each cell's output to $OUT/cell_R_HZ.log (OUT: PROPEML_CEILING_OUT,
 # default build/load_ceiling) and the table to $OUT/ceiling.txt. PROPEML_COMMIT: the
-# commit named in the table (default: the tree's HEAD).
+# commit named in the table (default: the tree's HEAD). PROPEML_BUILD_DIR: the
+# build folder (default build/load), built once unless PROPEML_NO_BUILD=1.
+# Prints each cell's row as it finishes (duration + ~20 s a cell).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 robots_list="3 6 9"
 rates_list="10 20"
 duration=30
 resolution=0.5
-build=$root/build/load
-do_build=1
+build=$(realpath -m "${PROPEML_BUILD_DIR:-$root/build/load}")
 lock=/tmp/propeml-build.lock
 extra=()
 while [[ $# -gt 0 ]]; do
@@ -37,11 +36,9 @@ while [[ $# -gt 0 ]]; do
     --rates) rates_list=$2; shift ;;
     --duration) duration=$2; shift ;;
     --resolution) resolution=$2; shift ;;
-    --build-dir) build=$(realpath -m "$2"); shift ;;
-    --no-build) do_build=0 ;;
     --lock) lock=$2; shift ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,/^set -euo/{/^#/p}' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "load_ceiling.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -49,16 +46,11 @@ done
 out=${PROPEML_CEILING_OUT:-$root/build/load_ceiling}
 mkdir -p "$out"
 world=(--world mine --range-m 40 --beams 32 --azimuth 1024)
-lt=("$root/scripts/load_test.sh" --build-dir "$build" --resolution "$resolution" --duration "$duration")
-if [[ $do_build == 1 ]]; then
-  if [[ -n $lock ]]; then
-    flock "$lock" env PROPEML_BUILD_TARGETS="propeml_node propeml_load_test" "$root/scripts/build.sh" "$build" \
-      >"$out/build.log" 2>&1 || { tail -30 "$out/build.log"; exit 1; }
-  else
-    PROPEML_BUILD_TARGETS="propeml_node propeml_load_test" "$root/scripts/build.sh" "$build" >"$out/build.log" 2>&1 ||
-      { tail -30 "$out/build.log"; exit 1; }
-  fi
-fi
+lt=(env PROPEML_BUILD_DIR="$build" PROPEML_NO_BUILD=1 "$root/scripts/load_test.sh" --resolution "$resolution"
+    --duration "$duration")
+build_cmd=(env PROPEML_BUILD_TARGETS="propeml_node propeml_load_test" "$root/scripts/build.sh" "$build"
+           -DPROPEML_SIM_SMOKE_TEST=OFF -DPROPEML_BUILD_BENCH=OFF)
+if [[ -n $lock ]]; then flock "$lock" "${build_cmd[@]}"; else "${build_cmd[@]}"; fi
 commit=${PROPEML_COMMIT:-$(git -C "$root" rev-parse --short HEAD 2>/dev/null || echo unknown)}
 {
   echo "load ceiling at $commit: mine world ${world[*]} ${extra[*]}, resolution $resolution m, $duration s per cell, $(nproc) cores"
@@ -68,7 +60,7 @@ commit=${PROPEML_COMMIT:-$(git -C "$root" rev-parse --short HEAD 2>/dev/null || 
 for r in $robots_list; do
   for hz in $rates_list; do
     log=$out/cell_${r}_${hz}.log
-    cmd=("${lt[@]}" --no-build -- "${world[@]}" --robots "$r" --rate-hz "$hz" "${extra[@]}")
+    cmd=("${lt[@]}" -- "${world[@]}" --robots "$r" --rate-hz "$hz" "${extra[@]}")
     status=0
     if [[ -n $lock ]]; then flock "$lock" "${cmd[@]}" >"$log" 2>&1 || status=$?; else "${cmd[@]}" >"$log" 2>&1 || status=$?; fi
     pts=$(awk '/^== propeml load test/ {for (i = 1; i <= NF; ++i) if ($i == "mean") print $(i + 1)}' "$log")

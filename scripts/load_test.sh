@@ -6,19 +6,19 @@
 # propeml_load_test, prints its figures and stops everything it started.
 #
 #   scripts/load_test.sh [--one-ray-per-end-voxel] [--resolution M] [--duration S]
-#                      [--port P] [--build-dir DIR] [--no-build] [-- LOAD_TEST_ARGS...]
+#                      [--port P] [-- LOAD_TEST_ARGS...]
 #
 #   --one-ray-per-end-voxel  map/one_ray_per_end_voxel true (default: false, as config/propeml.yaml)
 #   --resolution M           map/resolution_m (default 0.5)
 #   --duration S             publishing time [s] (default 60)
 #   --port P                 the private roscore's port (default 11411)
-#   --build-dir DIR          build folder (default build/load); configured with
-#                            scripts/build.sh's flags if it has no CMakeCache.txt,
-#                            then only propeml_node and propeml_load_test are built
-#   --no-build               use the build folder as it is
 #   -- ARGS                  passed to propeml_load_test (e.g. --world mine --predict-hz 0;
 #                            see propeml_load_test --help)
 #
+# Environment: PROPEML_BUILD_DIR (the build folder, default build/load; only
+# propeml_node and propeml_load_test are built, by scripts/build.sh),
+# PROPEML_NO_BUILD=1 (use it as it is).
+# Takes the build, then --duration plus ~20 s; prints the figures at the end.
 # Logs: $ROS_HOME (default /tmp/ros_load): roscore.log, propeml_node.log, ROS logs.
 # The executables are run by path: rosrun ignores everything below <package>/build/.
 set -euo pipefail
@@ -28,8 +28,7 @@ one_ray=false
 resolution=0.5
 duration=60
 port=11411
-build=$root/build/load
-do_build=1
+build=${PROPEML_BUILD_DIR:-$root/build/load}
 extra=()
 while [[ $# -gt 0 ]]; do
   case $1 in
@@ -37,31 +36,18 @@ while [[ $# -gt 0 ]]; do
     --resolution) resolution=$2; shift ;;
     --duration) duration=$2; shift ;;
     --port) port=$2; shift ;;
-    --build-dir) build=$2; shift ;;
-    --no-build) do_build=0 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,/^set -euo/{/^#/p}' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "load_test.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
   shift
 done
-if [[ $port == 11311 ]]; then
-  echo "load_test.sh: port 11311 is the shared default; use a private port" >&2
-  exit 2
-fi
+# shellcheck source=lib/roscore.sh
+source "$root/scripts/lib/roscore.sh"
 
-# ---- build (scripts/build.sh's flags, only the two targets)
-if [[ $do_build == 1 ]]; then
-  if [[ ! -f $build/CMakeCache.txt ]]; then
-    "$root/scripts/install_deps.sh"
-    cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release \
-      -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 \
-      -DPROPEML_SIM_SMOKE_TEST=OFF -DPROPEML_BUILD_BENCH=OFF >"$build.configure.log" 2>&1 || {
-      tail -30 "$build.configure.log"; echo "load_test.sh: configure failed" >&2; exit 1; }
-  fi
-  cmake --build "$build" --target propeml_node propeml_load_test -j"$(nproc)" >"$build.build.log" 2>&1 || {
-    tail -40 "$build.build.log"; echo "load_test.sh: build failed" >&2; exit 1; }
-fi
+# ---- build (only the two targets)
+PROPEML_BUILD_TARGETS="propeml_node propeml_load_test" "$root/scripts/build.sh" "$build" \
+  -DPROPEML_SIM_SMOKE_TEST=OFF -DPROPEML_BUILD_BENCH=OFF
 node_exe=$build/devel/lib/propeml/propeml_node
 test_exe=$build/devel/lib/propeml/propeml_load_test
 for f in "$node_exe" "$test_exe" "$build/devel/setup.bash"; do
@@ -73,51 +59,21 @@ set +u
 # shellcheck disable=SC1091
 source "$build/devel/setup.bash"
 set -u
-export ROS_MASTER_URI=http://localhost:$port
 export ROS_HOME=${ROS_HOME:-/tmp/ros_load}
 mkdir -p "$ROS_HOME"
-unset ROS_IP ROS_HOSTNAME
-export ROS_HOSTNAME=localhost
 
-core_pid=""
 node_pid=""
-stop_group() {  # pid of a setsid'ed process (= its process group): INT, then KILL after 10 s
-  local pid=$1
-  [[ -n $pid ]] || return 0
-  kill -0 "$pid" 2>/dev/null || return 0
-  kill -INT -- "-$pid" 2>/dev/null || true
-  for _ in $(seq 100); do
-    kill -0 "$pid" 2>/dev/null || break
-    sleep 0.1
-  done
-  kill -KILL -- "-$pid" 2>/dev/null || true
-  wait "$pid" 2>/dev/null || true
-}
 cleanup() {
-  stop_group "$node_pid"
+  propeml_stop_group "$node_pid"
   node_pid=""
-  stop_group "$core_pid"
-  core_pid=""
+  roscore_stop
 }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-if rosparam get /run_id >/dev/null 2>&1; then
-  echo "load_test.sh: a ROS master already answers on port $port: pick another --port" >&2
-  exit 1
-fi
-
-echo "== load_test.sh: resolution $resolution m, one_ray_per_end_voxel $one_ray, $duration s, master $ROS_MASTER_URI"
+echo "== load_test.sh: resolution $resolution m, one_ray_per_end_voxel $one_ray, $duration s, master port $port"
 echo "   before: $(uptime); compilers running: $(pgrep -c cc1plus || true)"
-
-setsid roscore -p "$port" >"$ROS_HOME/roscore.log" 2>&1 &
-core_pid=$!
-deadline=$((SECONDS + 30))
-until rosparam get /run_id >/dev/null 2>&1; do
-  kill -0 "$core_pid" 2>/dev/null || { cat "$ROS_HOME/roscore.log"; echo "load_test.sh: roscore died" >&2; exit 1; }
-  (( SECONDS < deadline )) || { echo "load_test.sh: roscore did not come up in 30 s" >&2; exit 1; }
-  sleep 0.2
-done
+roscore_start "$port" "$ROS_HOME/roscore.log"
 
 # ---- the node's parameters: the defaults file, the robots, the options
 rosparam load "$root/config/propeml.yaml" /propeml

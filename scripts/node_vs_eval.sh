@@ -1,6 +1,5 @@
 #!/usr/bin/env bash
-# Issue 9, section 4: does the node learn online as propeml_eval --online
-# says it would? Trains the models on the bundled mine mission
+# Does the node learn online as propeml_eval --online says it would? Trains the models on the bundled mine mission
 # (propeml_eval --save-models), scores them online on the urban mission
 # offline (propeml_eval --online), then plays the urban mission's bag
 # (mission_to_bag) into propeml_node from the same models at each RATE and
@@ -9,22 +8,23 @@
 #   scripts/node_vs_eval.sh [RATE ...]        (default: 2)
 # Environment: PROPEML_BUILD_DIR (build-release/), PROPEML_NO_BUILD=1 (use
 # it as it is), PROPEML_ROS_PORT (11631). Writes into BUILD_DIR/node_vs_eval/.
+# Takes ~1 min for the models, then ~300 / RATE + 30 s per rate (after the build).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck source=lib/roscore.sh
+source "$root/scripts/lib/roscore.sh"
 build=${PROPEML_BUILD_DIR:-$root/build-release}
 out="$build/node_vs_eval"
 port=${PROPEML_ROS_PORT:-11631}
 rates=("$@")
 [ ${#rates[@]} -gt 0 ] || rates=(2)
 mkdir -p "$out"
-if [ "${PROPEML_NO_BUILD:-0}" != 1 ]; then
-  "$root/scripts/build.sh" "$build" >"$out/build.log" 2>&1 || {
-    tail -50 "$out/build.log"; echo "build failed (log: $out/build.log)"; exit 1; }
-fi
+"$root/scripts/build.sh" "$build"
 bin="$build/devel/lib/propeml"
 mine="$root/data/missions/mine_seed1"
 urban="$root/data/missions/urban_seed1"
 rm -rf "$out/models"
+echo "node_vs_eval: training on $(basename "$mine"), scoring online on $(basename "$urban") (propeml_eval)"
 "$bin/propeml_eval" --train "$mine" --eval "$urban" --online --json "$out/eval.json" --save-models "$out/models" \
   >"$out/eval.txt" 2>&1 || { cat "$out/eval.txt"; exit 1; }
 "$bin/mission_to_bag" "$urban" "$out/urban.bag" --params "$out/urban_robots.yaml" >"$out/mission_to_bag.log"
@@ -32,20 +32,16 @@ set +u
 # shellcheck disable=SC1091
 source "$build/devel/setup.bash"
 set -u
-export ROS_MASTER_URI="http://localhost:$port"
-if rosnode list >/dev/null 2>&1; then
-  echo "a ROS master already runs on port $port: set PROPEML_ROS_PORT to a free port"; exit 1
-fi
+trap roscore_stop EXIT
 for rate in "${rates[@]}"; do
   node_out="$out/node_rate$rate"
   rm -rf "$node_out" && mkdir -p "$node_out"
   export ROS_HOME="$node_out/ros_home"
-  roscore -p "$port" >"$node_out/roscore.log" 2>&1 &
-  core_pid=$!
-  for _ in $(seq 1 100); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
+  echo "node_vs_eval: the bag at ${rate}x into propeml_node (~$((300 / rate + 30)) s; log: $node_out/node.log)"
+  roscore_start "$port" "$node_out/roscore.log"
   roslaunch propeml demo.launch bag:="$out/urban.bag" robots_config:="$out/urban_robots.yaml" \
     models_directory:="$out/models" out_dir:="$node_out" rate:="$rate" >"$node_out/node.log" 2>&1 || true
-  kill "$core_pid" 2>/dev/null; wait "$core_pid" 2>/dev/null || true
+  roscore_stop
 done
 /usr/bin/python3 - "$out" "${rates[@]}" <<'PY'
 import json, re, sys

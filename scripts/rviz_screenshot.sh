@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# scripts/rviz_screenshot.sh OUT.png [BUILD_DIR]
+# scripts/rviz_screenshot.sh OUT.png
 #
 # Headless end to end: the bundled urban mission (first 90 s) played into
 # propeml_node, shown by rviz with rviz/propeml.rviz on a private Xvfb, and a
 # screenshot of it saved to OUT.png and checked for RSS-coloured pixels.
 #
-# Builds nothing: BUILD_DIR (default build-release, relative to the current
-# directory or to the repository) must hold devel/setup.bash and
+# Builds nothing: PROPEML_BUILD_DIR (default build-release/ of the
+# repository) must hold devel/setup.bash and
 # devel/lib/propeml/{propeml_node,mission_to_bag}.
 #
 # Everything runs privately: its own roscore on port $PROPEML_ROS_PORT
@@ -15,6 +15,7 @@
 # starts is stopped on exit.
 #
 # Environment:
+#   PROPEML_BUILD_DIR       the build folder (default build-release)
 #   PROPEML_ROS_PORT        roscore port (default 11511)
 #   PROPEML_RVIZ_TIMEOUT_S  overall timeout of each wait (default 120)
 #   PROPEML_RVIZ_MIN_PIXELS coloured pixels the 3D view must have (default 5000)
@@ -28,16 +29,15 @@
 # the tail of the log concerned); 2 bad command line, missing binaries or tools.
 set -euo pipefail
 
-usage() { echo "usage: $0 OUT.png [BUILD_DIR]" >&2; exit 2; }
-[[ $# -ge 1 && $# -le 2 ]] || usage
+usage() { echo "usage: $0 OUT.png" >&2; exit 2; }
+[[ $# -eq 1 ]] || usage
 [[ $1 == -h || $1 == --help ]] && { sed -n '2,/^set -euo/{/^#/p}' "$0" | sed 's/^# \{0,1\}//'; exit 0; }
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck source=lib/roscore.sh
+source "$ROOT/scripts/lib/roscore.sh"
 OUT=$1
-BUILD_DIR=${2:-build-release}
-if [[ $BUILD_DIR != /* ]]; then
-  if [[ -d $BUILD_DIR ]]; then BUILD_DIR=$(cd "$BUILD_DIR" && pwd); else BUILD_DIR=$ROOT/$BUILD_DIR; fi
-fi
+BUILD_DIR=$(realpath -m "${PROPEML_BUILD_DIR:-$ROOT/build-release}")
 PORT=${PROPEML_ROS_PORT:-11511}
 TIMEOUT_S=${PROPEML_RVIZ_TIMEOUT_S:-120}
 MIN_PIXELS=${PROPEML_RVIZ_MIN_PIXELS:-5000}
@@ -45,8 +45,6 @@ MISSION=$ROOT/data/missions/urban_seed1
 RVIZ_CONFIG=${PROPEML_RVIZ_CONFIG:-$ROOT/rviz/propeml.rviz}
 
 die2() { echo "rviz_screenshot: $*" >&2; exit 2; }
-[[ $PORT =~ ^[0-9]+$ && $PORT -ge 1024 && $PORT -le 65535 ]] || die2 "PROPEML_ROS_PORT=$PORT is not a port in [1024, 65535]"
-[[ $PORT != 11311 ]] || die2 "PROPEML_ROS_PORT=11311 is the shared default master port: use a private one"
 [[ $TIMEOUT_S =~ ^[0-9]+$ && $TIMEOUT_S -gt 0 ]] || die2 "PROPEML_RVIZ_TIMEOUT_S=$TIMEOUT_S is not a positive integer"
 [[ $MIN_PIXELS =~ ^[0-9]+$ ]] || die2 "PROPEML_RVIZ_MIN_PIXELS=$MIN_PIXELS is not an integer"
 for f in devel/setup.bash devel/lib/propeml/propeml_node devel/lib/propeml/mission_to_bag; do
@@ -67,22 +65,11 @@ PIDS=()  # process-group leaders (setsid), stopped in reverse order
 elapsed() { python3 -c "import sys; print('%.1f' % (float(sys.argv[2]) - float(sys.argv[1])))" "$T0" "$(date +%s.%N)"; }
 log() { echo "rviz_screenshot [$(elapsed) s]: $*"; }
 
-stop_group() {  # stop_group PID: SIGINT, then SIGTERM, then SIGKILL the group led by PID
-  local pid=$1 i
-  kill -0 "$pid" 2>/dev/null || return 0
-  kill -INT -- "-$pid" 2>/dev/null || true
-  for i in $(seq 1 20); do kill -0 "$pid" 2>/dev/null || break; sleep 0.25; done
-  if kill -0 "$pid" 2>/dev/null; then
-    kill -TERM -- "-$pid" 2>/dev/null || true
-    for i in $(seq 1 12); do kill -0 "$pid" 2>/dev/null || break; sleep 0.25; done
-  fi
-  kill -KILL -- "-$pid" 2>/dev/null || true
-  wait "$pid" 2>/dev/null || true
-}
 cleanup() {
   local rc=$? i
   trap - EXIT INT TERM
-  for ((i = ${#PIDS[@]} - 1; i >= 0; i--)); do stop_group "${PIDS[i]}"; done
+  for ((i = ${#PIDS[@]} - 1; i >= 0; i--)); do propeml_stop_group "${PIDS[i]}"; done
+  roscore_stop
   if [[ ${PROPEML_KEEP_TMP:-0} == 1 ]]; then echo "rviz_screenshot: temp dir kept: $TMP" >&2; else rm -rf "$TMP"; fi
   exit "$rc"
 }
@@ -118,30 +105,15 @@ wait_for() {
 alive() { kill -0 "$1" 2>/dev/null; }
 
 # --- ROS: a private master ----------------------------------------------------
-if python3 -c "import socket,sys; s=socket.socket(); s.settimeout(1); sys.exit(0 if s.connect_ex(('127.0.0.1', int(sys.argv[1]))) == 0 else 1)" "$PORT"; then
-  fail "port $PORT is already in use (another master?): set PROPEML_ROS_PORT to a free port"
-fi
 set +u
 # shellcheck disable=SC1091
 source "$BUILD_DIR/devel/setup.bash"
 set -u
-export ROS_MASTER_URI=http://127.0.0.1:$PORT
-export ROS_HOSTNAME=127.0.0.1
-unset ROS_IP ROS_NAMESPACE
+unset ROS_NAMESPACE
 export ROS_HOME=$TMP/ros_home
 mkdir -p "$ROS_HOME"
 log "roscore on port $PORT, ROS_HOME $ROS_HOME"
-start "$TMP/roscore.log" roscore -p "$PORT"
-ROSCORE_PID=$LAST_PID
-master_up() {
-  alive "$ROSCORE_PID" || fail "roscore exited" "$TMP/roscore.log"
-  python3 - "$ROS_MASTER_URI" <<'PY' 2>/dev/null
-import sys, xmlrpc.client
-code, _, _ = xmlrpc.client.ServerProxy(sys.argv[1]).getParam('/rviz_screenshot', '/rosdistro')
-sys.exit(0 if code == 1 else 1)
-PY
-}
-wait_for "the master" "$TIMEOUT_S" master_up || fail "the master did not come up in $TIMEOUT_S s" "$TMP/roscore.log"
+PROPEML_ROSCORE_WAIT_S=$TIMEOUT_S roscore_start "$PORT" "$TMP/roscore.log"
 rosparam set /use_sim_time true
 
 # --- the mission as a bag, the node's parameters -----------------------------

@@ -7,47 +7,40 @@
 # scale mission (one replay of it: its map, features and samples), under
 # /usr/bin/time -v. Prints the wall time, the CPU time and the peak memory.
 #
-#   scripts/scale_mission.sh OUT_DIR [--build-dir DIR] [--no-build] [--no-eval]
-#                            [--eval-args "ARGS"] [-- GENERATOR_ARGS...]
+#   scripts/scale_mission.sh OUT_DIR [--no-eval] [--eval-args "ARGS"] [-- GENERATOR_ARGS...]
 #
 #   OUT_DIR          the mission directory; generated unless it holds a mission.yaml
 #                    (remove it to regenerate)
-#   --build-dir DIR  build folder (default build-release), built with scripts/build.sh
-#                    (only propeml_scale_mission and propeml_eval)
-#   --no-build       use the build folder as it is
 #   --no-eval        generate only
 #   --eval-args A    more propeml_eval arguments (e.g. "--split-s 600")
 #   -- ARGS          passed to propeml_scale_mission (e.g. --duration-s 600 for a slice;
 #                    see propeml_scale_mission --help)
+# Environment: PROPEML_BUILD_DIR (default build-release; only
+# propeml_scale_mission and propeml_eval are built, by scripts/build.sh),
+# PROPEML_NO_BUILD=1 (use it as it is).
 # Writes OUT_DIR.generate.log, OUT_DIR.eval.log (propeml_eval's output and
 # /usr/bin/time's report) and OUT_DIR.eval.json.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-[[ $# -ge 1 && $1 != -* ]] || { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
+[[ $# -ge 1 && $1 != -* ]] || { sed -n '2,/^set -euo/{/^#/p}' "$0" | sed 's/^# \{0,1\}//'; exit 2; }
 out=$(realpath -m "$1")
 shift
-build=$root/build-release
-do_build=1
+build=$(realpath -m "${PROPEML_BUILD_DIR:-$root/build-release}")
 do_eval=1
 eval_args=""
 gen=()
 while [[ $# -gt 0 ]]; do
   case $1 in
-    --build-dir) build=$(realpath -m "$2"); shift ;;
-    --no-build) do_build=0 ;;
     --no-eval) do_eval=0 ;;
     --eval-args) eval_args=$2; shift ;;
     --) shift; gen=("$@"); break ;;
-    -h|--help) sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,/^set -euo/{/^#/p}' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "scale_mission.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
   shift
 done
 
-if [[ $do_build == 1 ]]; then
-  PROPEML_BUILD_TARGETS="propeml_scale_mission propeml_eval" "$root/scripts/build.sh" "$build" >"$out.build.log" 2>&1 || {
-    tail -40 "$out.build.log"; echo "scale_mission.sh: build failed (log: $out.build.log)" >&2; exit 1; }
-fi
+PROPEML_BUILD_TARGETS="propeml_scale_mission propeml_eval" "$root/scripts/build.sh" "$build"
 bin=$build/devel/lib/propeml
 for f in propeml_scale_mission propeml_eval; do
   [[ -x $bin/$f ]] || { echo "scale_mission.sh: $bin/$f is missing (build first)" >&2; exit 1; }

@@ -16,26 +16,25 @@
 # PROPEML_SOAK_MISSION (data/missions/urban_seed1), PROPEML_SOAK_CONFIG
 # (config/propeml.yaml),
 # PROPEML_ROS_PORT (11621), PROPEML_SOAK_OUT (build/soak),
-# PROPEML_SOAK_NO_BUILD=1 (use the build folder as it is), PROPEML_SOAK_BUILD
-# (the build folder, default build-release).
+# PROPEML_BUILD_DIR (the build folder, default build-release),
+# PROPEML_NO_BUILD=1 (use it as it is).
+# Prints a line a minute (memory, map size, scans) while it runs.
 # The paper-scale mission (scripts/scale_mission.sh): PROPEML_SOAK_RATE=1
 # PROPEML_SOAK_MINUTES=80 PROPEML_SOAK_MISSION=<its directory>.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+# shellcheck source=lib/roscore.sh
+source "$root/scripts/lib/roscore.sh"
 minutes=${PROPEML_SOAK_MINUTES:-60}
 rate=${PROPEML_SOAK_RATE:-8}
 mission=${PROPEML_SOAK_MISSION:-$root/data/missions/urban_seed1}
 config=${PROPEML_SOAK_CONFIG:-$root/config/propeml.yaml}
 port=${PROPEML_ROS_PORT:-11621}
 out=${PROPEML_SOAK_OUT:-$root/build/soak}
-build=${PROPEML_SOAK_BUILD:-$root/build-release}
+build=${PROPEML_BUILD_DIR:-$root/build-release}
 mkdir -p "$out"
-if [ "${PROPEML_SOAK_NO_BUILD:-0}" != 1 ]; then
-  "$root/scripts/build.sh" "$build" >"$out/build.log" 2>&1 || {
-    tail -50 "$out/build.log"; echo "build failed (log: $out/build.log)"; exit 1; }
-else
-  "$root/scripts/install_deps.sh" >/dev/null
-fi
+echo "soak: $minutes min of the bag at ${rate}x into propeml_node (out: $out)"
+"$root/scripts/build.sh" "$build"
 bin="$build/devel/lib/propeml"
 
 "$bin/mission_to_bag" "$mission" "$out/mission.bag" --params "$out/mission_robots.yaml" \
@@ -50,21 +49,17 @@ set +u
 # shellcheck disable=SC1091
 source "$build/devel/setup.bash"
 set -u
-export ROS_MASTER_URI="http://localhost:$port" ROS_HOME="$out/ros_home"
+export ROS_HOME="$out/ros_home"
 rm -rf "$ROS_HOME"
-if rosnode list >/dev/null 2>&1; then
-  echo "a ROS master already runs on port $port: set PROPEML_ROS_PORT to a free port"; exit 1
-fi
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null || true; done
   for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+  roscore_stop
 }
 trap cleanup EXIT
 trap 'exit 130' INT TERM
-roscore -p "$port" >"$out/roscore.log" 2>&1 &
-pids=($!)
-for _ in $(seq 1 100); do rosnode list >/dev/null 2>&1 && break; sleep 0.2; done
+roscore_start "$port" "$out/roscore.log"
 rosparam set /use_sim_time true
 roslaunch propeml propeml.launch config:="$config" robots_config:="$out/mission_robots.yaml" output:=screen >"$out/node.log" 2>&1 &
 pids=("$!" "${pids[@]}")

@@ -15,10 +15,11 @@ jobs=$(nproc)
 mkdir -p "$root/build"
 
 echo "== propeml: core tests under ASan + UBSan (build/asan)"
+stage_start=$SECONDS
+# scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log
 PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features propeml_eval" \
   "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF >"$root/build/asan-build.log" 2>&1 || {
-  tail -50 "$root/build/asan-build.log"; echo "ASan build failed"; exit 1; }
+  -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF || { echo "ASan build failed"; exit 1; }
 export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
 # fontconfig (via Cairo) keeps its font cache for the life of the process: not a leak of ours.
 export LSAN_OPTIONS="suppressions=$root/test/lsan.supp:print_suppressions=0"
@@ -29,6 +30,7 @@ export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
   >"$root/build/asan-tests.log" 2>&1) || {
   grep -vE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Passed' "$root/build/asan-tests.log"; echo "ASan stage failed"; exit 1; }
 grep -E 'tests passed|Total Test time' "$root/build/asan-tests.log"
+echo "ASan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: fuzz targets, ${PROPEML_FUZZ_SECONDS:-20} s each on their seed corpus (build/fuzz)"
 stage_start=$SECONDS
@@ -40,8 +42,7 @@ echo "fuzz stage: $((SECONDS - stage_start)) s"
 echo "== propeml: core concurrency tests under ThreadSanitizer (build/tsan)"
 stage_start=$SECONDS
 PROPEML_BUILD_TARGETS="propeml_core_tests" "$root/scripts/build.sh" "$root/build/tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF >"$root/build/tsan-build.log" 2>&1 || {
-  tail -50 "$root/build/tsan-build.log"; echo "TSan build failed"; exit 1; }
+  -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
 tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap)
 tsan_filter=$(printf '%s.*:' "${tsan_suites[@]}")
@@ -57,7 +58,6 @@ tail -2 "$root/build/tsan-tests.log"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: all tests (build-release)"
-"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON >"$root/build/release-build.log" 2>&1 || {
-  tail -50 "$root/build/release-build.log"; echo "Release build failed"; exit 1; }
+"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON || { echo "Release build failed"; exit 1; }
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure

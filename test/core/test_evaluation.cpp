@@ -122,8 +122,8 @@ TEST(EvalTool, BadArgumentsAndUnreadableMissions) {
   EXPECT_EQ(rc, 2);
 }
 
-// The calibration figures of every model in the JSON with the keys of issue
-// 9, the threshold at the top, a reliability diagram per (mission, mode).
+// The calibration figures of every model in the JSON under their keys, the
+// threshold at the top, a reliability diagram per (mission, mode).
 TEST(EvalTool, CalibrationKeysAndReliabilityPlots) {
   const auto tmp = test::tempDir();
   const std::string urban = std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1";
