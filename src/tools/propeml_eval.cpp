@@ -185,15 +185,12 @@ Options parse(int argc, char** argv) {
   propeml::cli::parseOrExit(app, argc, argv);
   o.params.mlp.seed = o.params.seed;
   o.params.uncertainty.link_threshold_dbm = o.params.link_threshold_dbm;  // the event recalibrated online
-  try {
-    o.params.validate();
-    o.learning = propeml::onlineLearningParams(o.params, o.learning);
-    o.learning.validate();
-    propeml::FeatureParams fp;
-    fp.end_clearance_m = o.end_clearance_m;
-    fp.validate();
-  } catch (const propeml::ParamError& e) {
-    propeml::cli::usageError(app, e.what());
+  o.learning = propeml::onlineLearningParams(o.params, o.learning);
+  propeml::FeatureParams fp;
+  fp.end_clearance_m = o.end_clearance_m;
+  for (const auto& valid :
+       {propeml::validateParams(o.params), propeml::validateParams(o.learning), propeml::validateParams(fp)}) {
+    if (!valid) propeml::cli::usageError(app, valid.error());
   }
   return o;
 }
