@@ -10,7 +10,7 @@ add_library(propeml_ros
   src/ros/learning_worker.cpp
   src/ros/markers.cpp
   src/ros/node_context.cpp
-  src/ros/propeml_node.cpp
+  src/ros/node.cpp
   src/ros/query_services.cpp
   src/ros/robot_inputs.cpp
   src/ros/signal_map_worker.cpp)
@@ -42,6 +42,7 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
   target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS})
   target_compile_definitions(propeml_ros_unit_tests PRIVATE
     PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml"
+    PROPEML_ROBOTS_EXAMPLE_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/robots.example.yaml"
     PROPEML_REFERENCE_MD="${CMAKE_CURRENT_SOURCE_DIR}/docs/reference.md")
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()
@@ -101,7 +102,7 @@ set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)
 add_test(NAME ros.rviz_screenshot
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png
-          ${CMAKE_BINARY_DIR})
+  COMMAND ${CMAKE_COMMAND} -E env PROPEML_BUILD_DIR=${CMAKE_BINARY_DIR}
+          ${CMAKE_CURRENT_SOURCE_DIR}/scripts/rviz_screenshot.sh ${CMAKE_BINARY_DIR}/artifacts/rviz_screenshot.png)
 set_tests_properties(ros.rviz_screenshot PROPERTIES RUN_SERIAL TRUE TIMEOUT 600)
 endif()  # CATKIN_ENABLE_TESTING

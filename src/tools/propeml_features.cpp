@@ -25,6 +25,8 @@
 
 namespace {
 
+using propeml::cli::fail;
+
 const char* kDescription =
     "Builds a PropEM occupancy map from LiDAR scans and prints the features of radio links (table on stdout, "
     "then CSV).\n\n"
@@ -120,18 +122,10 @@ Options parseArgs(int argc, char** argv) {
   if (o.mission_dir.empty() && !o.samples_out.empty()) {
     propeml::cli::usageError(app, "--out goes with a mission directory");
   }
-  try {
-    o.map.validate();
-    o.features.validate();
-  } catch (const propeml::ParamError& e) {
-    propeml::cli::usageError(app, e.what());
+  for (const auto& valid : {propeml::validateParams(o.map), propeml::validateParams(o.features)}) {
+    if (!valid) propeml::cli::usageError(app, valid.error());
   }
   return o;
-}
-
-[[noreturn]] void fail(const std::string& msg) {
-  std::cerr << "propeml_features: " << msg << "\n";
-  std::exit(1);
 }
 
 std::vector<ScanFile> readScansCsv(const std::string& path) {

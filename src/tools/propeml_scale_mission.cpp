@@ -34,6 +34,8 @@
 
 namespace {
 
+using propeml::cli::fail;
+
 const char* kDescription =
     "Generates a paper-scale mission (80 min, 6 robots, 14 static radios, ~30k-point scans) in a box-world "
     "room-and-pillar mine with a cheap radio model (log-distance + a loss per metre of rock on the straight line).";
@@ -169,11 +171,6 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-[[noreturn]] void fail(const std::string& msg) {
-  std::cerr << "propeml_scale_mission: " << msg << "\n";
-  std::exit(1);
-}
-
 // ---------------------------------------------------------------------------
 // World
 
@@ -305,11 +302,7 @@ std::vector<Route> makeRoutes(const Options& o, const Mine& m, std::mt19937_64& 
 // ---------------------------------------------------------------------------
 // Output helpers
 
-std::string fmt(double v, int prec) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(prec) << v;
-  return s.str();
-}
+std::string fmt(double v, int decimals) { return propeml::formatFixed(v, decimals); }
 
 std::ofstream openOut(const std::string& path) {
   std::ofstream f(path);
