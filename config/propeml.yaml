@@ -131,6 +131,9 @@ relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~neare
   max_link_distance_m: 150.0  # double [m], (0, 10000]. Cells farther than this from a candidate are not counted as covered by it
   goal_radius_m: 10.0       # double [m], (0, 1000]. With goals: the cells within this of a goal are what should stay connected
   publish_period_s: 5.0     # double [s], [0.5, 3600]. ~relay_advice: each robot's advice is published this often (worker thread)
+  min_static_spacing_m: 10.0  # double [m], [0, 1000]. No drop cell within this of a base or relay (it would connect little new)
+  ahead_share: 0.5          # double, (0, 1]. With goals: drop now while still well connected when this share of the goal cells is not connected
+  pace_share: 0.5           # double, [0, 10]. With a budget: an early drop waits pace_share x (time left / relays left) after the last
 
 robots: []                  # list. One entry per robot:
 #  - id: husky1                       # string, required, unique

@@ -14,6 +14,7 @@
 
 #include <Eigen/Core>
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -92,7 +93,37 @@ struct RelayAdviceParams {
   double goal_radius_m = 10.0;
   /// Used by the node: ~relay_advice is published every this [s], [0.5, 3600].
   double publish_period_s = 5.0;
+  /// No drop cell within this of a static radio given in RelayContext [m]: a
+  /// relay there covers nearly what that radio covers already, [0, 1000].
+  double min_static_spacing_m = 10.0;
+  /// With goals, a robot still well connected (p >= p_keep) is told to drop
+  /// now when at least this share of the cells near its goals are not
+  /// connected (the link ahead falls) and its own cell would connect them, (0, 1].
+  double ahead_share = 0.5;
+  /// Pacing, with a budget in RelayContext: such an early drop (before the
+  /// robot's own link fades) is advised only once the time since the robot's
+  /// last drop reaches pace_share x (mission time left / relays left), the
+  /// even spread of what it carries over what is left; 0: no pacing, [0, 10].
+  double pace_share = 0.5;
   void validate() const;  ///< throws ParamError (`relay_advice.<field>`)
+};
+
+/// What the advice may know beyond the map; every field optional.
+struct RelayContext {
+  /// The cells where the robot can drop a relay (one flag per cell, e.g. the
+  /// places it has been); null: every cell.
+  const std::vector<bool>* droppable = nullptr;
+  /// The static radios in place (bases, relays): no drop cell within
+  /// min_static_spacing_m of one.
+  std::vector<Eigen::Vector3d> statics;
+  /// The budget: relays the robot still carries (<= 0: not given, no pacing).
+  int relays_left = 0;
+  /// Mission time left [s] (not > 0: not given, no pacing).
+  double time_left_s = 0.0;
+  /// Time since the robot's last drop, or since the mission started [s] (NaN: not given, no pacing).
+  double since_last_drop_s = std::numeric_limits<double>::quiet_NaN();
+  /// Whether pacing applies: all three budget fields given.
+  bool hasBudget() const { return relays_left > 0 && time_left_s > 0 && since_last_drop_s >= 0; }
 };
 
 enum class RelayAction { kKeepGoing, kDropNow, kGoBack, kNoneKnown };
@@ -117,20 +148,40 @@ using LinkProbabilityFn = std::function<double(const Eigen::Vector3d&, const Eig
 /// - Targets: the reachable cells not connected today (p < p_min): with
 ///   goals, those within goal_radius_m of a goal; without, all of them (the
 ///   explored space ahead of the robot).
-/// - Candidates: the reachable cells whose own connection is >= p_drop; at
-///   most max_candidates of them, spread evenly by path distance from the
-///   robot (the robot's own cell always included when it qualifies).
+/// - Candidates: the reachable cells whose own connection is >= p_drop,
+///   droppable (RelayContext::droppable) and not within min_static_spacing_m
+///   of a static radio (RelayContext::statics: a relay next to one connects
+///   little new); at most max_candidates of them, spread evenly by path
+///   distance from the robot (the robot's own cell always included when it
+///   qualifies).
 /// - A candidate's value: the targets within max_link_distance_m that a
 ///   relay there would connect, p_link(candidate, target) * p(candidate) >=
 ///   p_min. The best: most cells, then the shortest way back.
-/// - The action: the robot's own connection below p_drop -> kGoBack to the
-///   best candidate (it can no longer drop where it stands); at or above
-///   p_keep -> kKeepGoing (exploring further only widens the choice); in
-///   between -> kDropNow if the robot's cell is worth at least 90 % of the
-///   best candidate, else kGoBack. No candidate: kNoneKnown.
-/// `droppable` (optional, one flag per cell): the cells where the robot can
-/// drop a relay (e.g. the places it has been); null: every cell.
-/// Errors: bad params, sizes that do not match, a robot outside the explored space.
+/// - The action, from the robot's own connection p:
+///   - below p_drop -> kGoBack to the best candidate (it can no longer drop
+///     where it stands);
+///   - at or above p_keep -> kKeepGoing, unless the link ahead falls: with
+///     goals, at least ahead_share of the cells near the goals are targets
+///     (not connected), the robot's own cell qualifies and is worth >= 90 %
+///     of the best candidate and connects at least one target -> kDropNow
+///     while the robot can still drop where it stands (a walk back later
+///     costs its time and the time disconnected on the way). With a budget
+///     (RelayContext::hasBudget) this early drop is paced: only once
+///     since_last_drop_s >= pace_share * time_left_s / relays_left, so that
+///     a robot does not spend its relays back to back early in the mission
+///     and keeps them for the passages still ahead; otherwise kKeepGoing
+///     with the reason saying when the pace allows the next one;
+///   - in between (the link fades) -> kDropNow if the robot's cell
+///     qualifies and is worth at least 90 % of the best candidate, else
+///     kGoBack. The fading link is never paced.
+///   No candidate: kNoneKnown.
+/// Errors: bad params, sizes that do not match, a robot outside the
+/// explored space, a static radio or goal not finite.
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const RelayContext& context);
+/// The same with only the droppable flags (null: every cell) and nothing else known.
 Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
                                   const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
                                   const LinkProbabilityFn& p_link, const RelayAdviceParams& params,

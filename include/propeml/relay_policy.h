@@ -284,6 +284,9 @@ struct RelayPolicyParams {
   /// within advice.goal_radius_m of it are what should stay connected); 0:
   /// no goal, every explored cell not connected is a target. [0, 3600].
   double advice_lookahead_s = 20.0;
+  /// propeml: drop_now where the robot's own link fades even when the advice
+  /// knows no target cell it would connect (nothing explored ahead yet).
+  bool fading_drop = true;
   /// propeml: the advice's settings.
   RelayAdviceParams advice;
   /// propeml and the junction test: the signal-map cells (coarse by

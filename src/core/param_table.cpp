@@ -330,6 +330,12 @@ const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
        "With goals: the cells within this of a goal are what should stay connected", ""},
       {"publish_period_s", &P::publish_period_s, R::closed(0.5, 3600.0), "s",
        "~relay_advice: each robot's advice is published this often (worker thread)", ""},
+      {"min_static_spacing_m", &P::min_static_spacing_m, R::closed(0.0, 1000.0), "m",
+       "No drop cell within this of a base or relay (it would connect little new)", ""},
+      {"ahead_share", &P::ahead_share, R::leftOpen(0.0, 1.0), "",
+       "With goals: drop now while still well connected when this share of the goal cells is not connected", ""},
+      {"pace_share", &P::pace_share, R::closed(0.0, 10.0), "",
+       "With a budget: an early drop waits pace_share x (time left / relays left) after the last", ""},
   };
   return t;
 }

@@ -173,15 +173,34 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
                                   const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
                                   const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
                                   const std::vector<bool>* droppable) {
+  RelayContext context;
+  context.droppable = droppable;
+  return adviseRelay(graph, p_connected, robot, goals, p_link, params, context);
+}
+
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const RelayContext& context) {
   using R = Expected<RelayAdvice>;
   try {
     params.validate();
   } catch (const ParamError& e) {
     return R::failure(e.what());
   }
+  const std::vector<bool>* droppable = context.droppable;
   if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
   if (droppable && droppable->size() != graph.size()) return R::failure("droppable has not one flag per cell");
-  auto may_drop = [droppable](std::size_t i) { return !droppable || (*droppable)[i]; };
+  for (const auto& st : context.statics) {
+    if (!st.allFinite()) return R::failure("a static radio's position is not finite");
+  }
+  auto may_drop = [&](std::size_t i) {
+    if (droppable && !(*droppable)[i]) return false;
+    for (const auto& st : context.statics) {
+      if ((graph.cell(i) - st).norm() < params.min_static_spacing_m) return false;
+    }
+    return true;
+  };
   if (!p_link) return R::failure("no link probability function");
   for (const auto& g : goals) {
     if (!g.allFinite()) return R::failure("a goal point is not finite");
@@ -198,19 +217,24 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   advice.robot_p_connected = pc(*s);
   // targets: reachable, not connected today (near a goal, if any)
   std::vector<std::size_t> targets, candidates;
+  std::size_t goal_cells = 0;  // reachable cells near a goal, connected or not
   for (std::size_t i = 0; i < graph.size(); ++i) {
     if (!std::isfinite(paths.length_m[i])) continue;
     if (pc(i) >= params.p_drop && may_drop(i)) candidates.push_back(i);
-    if (pc(i) >= params.p_min) continue;
     bool wanted = goals.empty();
-    for (const auto& g : goals) wanted |= (graph.cell(i) - g).norm() <= params.goal_radius_m;
+    for (const auto& g : goals) wanted = wanted || (graph.cell(i) - g).norm() <= params.goal_radius_m;
+    if (wanted) ++goal_cells;
+    if (pc(i) >= params.p_min) continue;
     if (wanted) targets.push_back(i);
   }
   advice.cells_target = targets.size();
   if (candidates.empty()) {
     advice.action = RelayAction::kNoneKnown;
     advice.reason = "no explored cell the robot can reach is connected to a base with p >= " +
-                    std::to_string(params.p_drop);
+                    std::to_string(params.p_drop) +
+                    (context.statics.empty() ? std::string()
+                                             : " and at least " + std::to_string(params.min_static_spacing_m) +
+                                                   " m from a static radio");
     return advice;
   }
   // at most max_candidates, spread evenly by path distance; the robot's cell first
@@ -224,7 +248,8 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
     for (std::size_t j = 0; j < k; ++j) chosen.push_back(candidates[(j * (candidates.size() - 1)) / (k - 1 == 0 ? 1 : k - 1)]);
     chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
   }
-  const bool robot_qualifies = pc(*s) >= params.p_drop && may_drop(*s);
+  const bool robot_linked = pc(*s) >= params.p_drop;
+  const bool robot_qualifies = robot_linked && may_drop(*s);
   if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
 
   auto gain = [&](std::size_t c) {
@@ -258,20 +283,44 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
                     std::to_string(int(std::lround(paths.length_m[best]))) + " m back and would connect " +
                     std::to_string(best_gain) + " of " + std::to_string(targets.size()) + " cells";
   };
-  if (!robot_qualifies) {
-    goBack("the robot's own connection (p = " + std::to_string(advice.robot_p_connected) + ") is below p_drop");
-  } else if (advice.robot_p_connected >= params.p_keep) {
-    advice.action = RelayAction::kKeepGoing;
-    advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
-                    "); the best drop point so far is " + formatPoint(advice.drop_position);
-  } else if (double(robot_gain) >= 0.9 * double(best_gain)) {
+  auto dropHere = [&](const std::string& why) {
     advice.action = RelayAction::kDropNow;
     advice.drop_position = graph.cell(*s);
     advice.drop_p_connected = pc(*s);
     advice.cells_gained = robot_gain;
-    advice.reason = "the connection is fading (p = " + std::to_string(advice.robot_p_connected) +
-                    "): drop here, it connects " + std::to_string(robot_gain) + " of " +
+    advice.reason = why + ": drop here, it connects " + std::to_string(robot_gain) + " of " +
                     std::to_string(targets.size()) + " cells";
+  };
+  const bool robot_worth = robot_qualifies && double(robot_gain) >= 0.9 * double(best_gain);
+  if (!robot_linked) {
+    goBack("the robot's own connection (p = " + std::to_string(advice.robot_p_connected) + ") is below p_drop");
+  } else if (advice.robot_p_connected >= params.p_keep) {
+    // the link ahead: the share of the cells near the goals that are not connected
+    const double ahead_lost = goal_cells > 0 ? double(targets.size()) / double(goal_cells) : 0.0;
+    const bool falls = !goals.empty() && goal_cells > 0 && ahead_lost >= params.ahead_share && robot_worth &&
+                       robot_gain > 0;
+    double wait_s = 0.0;
+    if (falls && context.hasBudget() && params.pace_share > 0) {
+      const double pace_s = params.pace_share * context.time_left_s / double(context.relays_left);
+      wait_s = pace_s - context.since_last_drop_s;
+    }
+    if (falls && wait_s <= 0.0) {
+      std::ostringstream os;
+      os.precision(2);
+      os << "the robot is connected (p = " << advice.robot_p_connected << ") but " << 100.0 * ahead_lost
+         << " % of the cells near its goals are not";
+      dropHere(os.str());
+    } else {
+      advice.action = RelayAction::kKeepGoing;
+      advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
+                      "); the best drop point so far is " + formatPoint(advice.drop_position);
+      if (falls) {
+        advice.reason += "; the link ahead falls, but the relay budget's pace allows the next drop in " +
+                         std::to_string(int(std::ceil(wait_s))) + " s";
+      }
+    }
+  } else if (robot_worth) {
+    dropHere("the connection is fading (p = " + std::to_string(advice.robot_p_connected) + ")");
   } else {
     goBack("the connection is fading here and this spot covers less than the best one");
   }

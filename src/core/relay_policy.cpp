@@ -482,6 +482,7 @@ struct RobotState {
   std::string id;
   double tx_power_dbm = 20.0;
   int relays_left = 0, dropped = 0;
+  double last_drop_t = 0.0;  ///< mission time of its last drop (the mission's start before the first)
   // route time (see the file comment)
   Walk walk = Walk::kRoute;
   double route_t = 0.0, delay_s = 0.0;
@@ -964,6 +965,7 @@ void RelaySimulation::dropRelay(RobotState& rb, std::size_t point, double t, con
   res_.drops.push_back(std::move(d));
   --rb.relays_left;
   ++rb.dropped;
+  rb.last_drop_t = t;
   rb.path_since_static_m = 0.0;
 }
 
@@ -1077,6 +1079,10 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
       auto c = cm->cells.snap(truth_.point(pt).position_m);
       if (c) droppable[c.value()] = true;
     }
+    if (!occupied(rb.point)) {  // drop_now lands on the robot's route point
+      auto c = cm->cells.snap(rb.position);
+      if (c) droppable[c.value()] = true;
+    }
     const LinkProbabilityFn p_link = modelLinkProbability(map_, extractor_, shared_model, p_.relay_tx_power_dbm, thr);
     std::vector<Eigen::Vector3d> goals;
     if (p_.advice_lookahead_s > 0) {
@@ -1084,7 +1090,14 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
       if (!ahead.known()) continue;  // the end of its route: nothing ahead to keep connected
       goals.push_back(ahead.position);
     }
-    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, p_.advice, &droppable);
+    // what the node's ~suggest_relay gets from a team: the static radios in place and the budget
+    RelayContext ctx;
+    ctx.droppable = &droppable;
+    for (const StaticState& st : statics_) ctx.statics.push_back(truth_.point(st.radio.point).position_m);
+    ctx.relays_left = rb.relays_left;
+    ctx.time_left_s = mission_.endTime() - t;
+    ctx.since_last_drop_s = t - rb.last_drop_t;
+    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, p_.advice, ctx);
     if (!adv) {
       ++res_.advice_errors;
       continue;
@@ -1102,7 +1115,9 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
         if (!now) ++res_.diagnostic.advice_robot_confident_disconnected;
       }
     }
-    if (adv->cells_gained == 0) continue;  // a relay that connects nothing new is not worth dropping
+    // a relay that connects nothing new is not worth walking back for; one
+    // dropped where the robot's own link fades keeps the route ahead connected
+    if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) continue;
     if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
     // the drop point: the robot's own (drop_now) or its free past route point nearest the advised cell
     std::size_t point = rb.point;
@@ -1227,6 +1242,7 @@ Expected<RelayPolicyResult> RelaySimulation::run() {
   if (auto st = setUp(); !st) return E::failure(st.error());
   const double start = mission_.startTime(), end = mission_.endTime();
   next_advice_ = start + p_.advice_period_s;
+  for (RobotState& rb : robots_) rb.last_drop_t = start;
   next_junction_cells_ = start;
   for (std::size_t k = 0;; ++k) {
     const double t = start + double(k) * p_.step_s;

@@ -319,6 +319,14 @@ bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Reques
   });
 }
 
+RelayContext ConnectivityServices::relayContext(const ConnectivityState& s) {
+  RelayContext c;
+  for (const RadioVertex& v : s.graph.vertices) {
+    if (v.kind != RadioVertexKind::kRobot) c.statics.push_back(v.position_m);
+  }
+  return c;
+}
+
 bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, propeml::SuggestRelay::Response& res) {
   return guarded("suggest_relay", res, [&] {
     res.success = false;
@@ -336,8 +344,15 @@ bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, pro
       res.message = why;
       return true;
     }
+    RelayContext context = relayContext(*s);
+    if (req.relays_left > 0 && req.mission_time_left_s > 0 && std::isfinite(req.mission_time_left_s) &&
+        std::isfinite(req.since_last_drop_s) && req.since_last_drop_s >= 0) {
+      context.relays_left = req.relays_left;
+      context.time_left_s = req.mission_time_left_s;
+      context.since_last_drop_s = req.since_last_drop_s;
+    }
     auto a = adviseRelay(s->cells, s->p_connected, robot, goals, linkProbability(r->tx_power_dbm),
-                         ctx_.params.relay_advice);
+                         ctx_.params.relay_advice, context);
     if (!a) {
       res.message = a.error();
       return true;
@@ -362,7 +377,8 @@ void ConnectivityServices::publishAdvice() {
   for (const RobotParams& r : ctx_.params.robots) {
     Eigen::Vector3d p;
     if (!robotPosition(r.id, p).empty()) continue;  // no pose yet
-    auto a = adviseRelay(s->cells, s->p_connected, p, {}, linkProbability(r.tx_power_dbm), ctx_.params.relay_advice);
+    auto a = adviseRelay(s->cells, s->p_connected, p, {}, linkProbability(r.tx_power_dbm), ctx_.params.relay_advice,
+                         relayContext(*s));
     if (!a) {
       ROS_DEBUG_THROTTLE(30.0, "propeml: no relay advice for %s: %s", r.id.c_str(), a.error().c_str());
       continue;

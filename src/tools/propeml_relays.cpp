@@ -187,6 +187,22 @@ Options parse(int argc, char** argv) {
                  "propeml: the advice's goal is the robot's route this far ahead (0: no goal)")
       ->type_name("S")
       ->check(propeml::cli::finite());
+  app.add_option("--fading-drop", o.params.fading_drop,
+                 "propeml: drop where the robot's link fades even if no explored cell ahead is known to gain (0/1)");
+  app.add_option("--min-static-spacing-m", o.params.advice.min_static_spacing_m,
+                 "propeml: no drop within this of a base or relay (relay_advice/min_static_spacing_m)")
+      ->type_name("M")
+      ->check(propeml::cli::finite());
+  app.add_option("--ahead-share", o.params.advice.ahead_share,
+                 "propeml: drop while still connected when this share of the goal's cells is not "
+                 "(relay_advice/ahead_share)")
+      ->type_name("X")
+      ->check(propeml::cli::finite());
+  app.add_option("--pace-share", o.params.advice.pace_share,
+                 "propeml: an early drop waits this x (time left / relays left) after the last "
+                 "(relay_advice/pace_share; 0: no pacing)")
+      ->type_name("X")
+      ->check(propeml::cli::finite());
   app.add_option("--update-period-s", o.update_period_s, "propeml: the learner's update period (learning/update_period_s)")
       ->type_name("S")
       ->check(propeml::cli::finite());

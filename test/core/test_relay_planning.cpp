@@ -153,5 +153,107 @@ TEST(AdviseRelay, GoalsSelectTheTargetsAndNothingConnectedIsNoneKnown) {
   EXPECT_NE(c.error().find("relay_advice.p_keep"), std::string::npos);
 }
 
+TEST(AdviseRelay, TheLinkAheadFallingDropsWhileTheRobotIsStillConnected) {
+  // At x = 15.5 the robot is well connected (p 0.99 >= p_keep); its goal at
+  // x = 40.5 (its route ahead) is not: the cells within 5 m (35.5 .. 45.5)
+  // are all below p_min. A relay where it stands reaches them (30 m), as
+  // far as one at the farthest drop cell (29.5) does: drop now, no walk back.
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  RelayAdviceParams p;
+  p.goal_radius_m = 5.0;
+  const Eigen::Vector3d robot{15.5, 0.5, 0.5}, goal{40.5, 0.5, 0.5};
+  const auto a = adviseRelay(g, d.p, robot, {goal}, linkWithin30m, p);
+  ASSERT_TRUE(a.ok()) << a.error();
+  EXPECT_EQ(a->action, RelayAction::kDropNow) << a->reason;
+  EXPECT_NEAR(a->drop_position.x(), 15.5, 1e-9);
+  EXPECT_EQ(a->cells_target, 11u);
+  EXPECT_EQ(a->cells_gained, 11u);
+  // the goal still connected (x = 25.5: 20.5 .. 30.5, p >= 0.93): keep going
+  const auto near = adviseRelay(g, d.p, robot, {{25.5, 0.5, 0.5}}, linkWithin30m, p);
+  ASSERT_TRUE(near.ok());
+  EXPECT_EQ(near->action, RelayAction::kKeepGoing) << near->reason;
+  // less than ahead_share of the goal's cells lost: keep going (goal 32.5:
+  // 27.5 .. 37.5, of which 30.5 .. 37.5 are lost: 8 of 11, 0.73)
+  const Eigen::Vector3d edge{32.5, 0.5, 0.5};
+  p.ahead_share = 0.8;
+  const auto part = adviseRelay(g, d.p, robot, {edge}, linkWithin30m, p);
+  ASSERT_TRUE(part.ok());
+  EXPECT_EQ(part->action, RelayAction::kKeepGoing) << part->reason;
+  p.ahead_share = 0.7;
+  const auto most = adviseRelay(g, d.p, robot, {edge}, linkWithin30m, p);
+  ASSERT_TRUE(most.ok());
+  EXPECT_EQ(most->action, RelayAction::kDropNow) << most->reason;
+  // without goals nothing says where the robot goes: keep going
+  const auto none = adviseRelay(g, d.p, robot, {}, linkWithin30m, RelayAdviceParams());
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(none->action, RelayAction::kKeepGoing);
+}
+
+TEST(AdviseRelay, TheBudgetPacesEarlyDropsButNeverAFadingLink) {
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  RelayAdviceParams p;
+  p.goal_radius_m = 5.0;
+  p.pace_share = 0.5;
+  RelayContext ctx;
+  ctx.relays_left = 2;
+  ctx.time_left_s = 200.0;  // the pace: 0.5 x 200 / 2 = 50 s between early drops
+  ctx.since_last_drop_s = 20.0;
+  const Eigen::Vector3d goal{40.5, 0.5, 0.5};
+  const auto wait = adviseRelay(g, d.p, {15.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
+  ASSERT_TRUE(wait.ok()) << wait.error();
+  EXPECT_EQ(wait->action, RelayAction::kKeepGoing) << wait->reason;
+  EXPECT_NE(wait->reason.find("pace allows the next drop in 30 s"), std::string::npos) << wait->reason;
+  ctx.since_last_drop_s = 50.0;
+  const auto now = adviseRelay(g, d.p, {15.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
+  ASSERT_TRUE(now.ok());
+  EXPECT_EQ(now->action, RelayAction::kDropNow) << now->reason;
+  // more relays left or less time: an earlier pace
+  ctx.since_last_drop_s = 20.0;
+  ctx.relays_left = 6;  // 0.5 x 200 / 6 = 16.7 s
+  const auto many = adviseRelay(g, d.p, {15.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
+  ASSERT_TRUE(many.ok());
+  EXPECT_EQ(many->action, RelayAction::kDropNow) << many->reason;
+  // no budget given, or pace_share 0: no pacing
+  ctx.relays_left = 2;
+  p.pace_share = 0.0;
+  const auto unpaced = adviseRelay(g, d.p, {15.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
+  ASSERT_TRUE(unpaced.ok());
+  EXPECT_EQ(unpaced->action, RelayAction::kDropNow);
+  // a fading link (x = 29.5, p 0.93) drops now whatever the pace
+  p.pace_share = 10.0;
+  ctx.since_last_drop_s = 0.0;
+  const auto fading = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
+  ASSERT_TRUE(fading.ok());
+  EXPECT_EQ(fading->action, RelayAction::kDropNow) << fading->reason;
+}
+
+TEST(AdviseRelay, NoDropNextToAStaticRadio) {
+  // A relay stands at x = 25: the cells within min_static_spacing_m (10 m)
+  // of it are no drop place. At x = 29.5 (fading) the robot cannot drop
+  // where it stands; the best place left is x = 14.5 (it covers up to 44.5).
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  RelayContext ctx;
+  ctx.statics = {{25.0, 0.5, 0.5}};
+  const auto a = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), ctx);
+  ASSERT_TRUE(a.ok()) << a.error();
+  EXPECT_EQ(a->action, RelayAction::kGoBack) << a->reason;
+  EXPECT_NEAR(a->drop_position.x(), 14.5, 1e-9);
+  RelayAdviceParams p;
+  p.min_static_spacing_m = 0.0;  // off: as without the relay
+  const auto off = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, p, ctx);
+  ASSERT_TRUE(off.ok());
+  EXPECT_EQ(off->action, RelayAction::kDropNow);
+  // every drop cell near a static radio: none known; a static radio not finite: an error
+  ctx.statics = {{0.0, 0.5, 0.5}, {15.0, 0.5, 0.5}, {28.0, 0.5, 0.5}};
+  const auto none = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), ctx);
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(none->action, RelayAction::kNoneKnown);
+  ctx.statics = {{std::nan(""), 0.0, 0.0}};
+  EXPECT_FALSE(adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), ctx).ok());
+}
+
 }  // namespace
 }  // namespace propeml

@@ -9,7 +9,10 @@
 #include <string>
 #include <unistd.h>
 
+#include "propeml/io.h"
+#include "propeml/model_set.h"
 #include "propeml/models.h"
+#include "propeml/online_learner.h"
 #include "propeml/relay_policy.h"
 
 namespace propeml {
@@ -447,6 +450,112 @@ TEST(RelayPolicy, SilenceBetweenARelayAndTheBaseCorrectsAPredictionOfALink) {
   EXPECT_EQ(r->reliability_steps.total(), r->robot_steps);
   EXPECT_LT(r->reliability_steps.ece(), 0.05);
   EXPECT_EQ(r->reliability_drops.total(), 2u);
+}
+
+/// A model that knows the wall corridor's wall as a range: a link is
+/// 40 + d dB of loss up to 40 m, 125 dB beyond (it sees only the distance, so
+/// it is pessimistic about the relays, which reach farther in truth).
+class RangeModel : public PathLossModel {
+ public:
+  explicit RangeModel(std::string name) : name_(std::move(name)) {}
+  std::string name() const override { return name_; }
+  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
+  bool fitted() const override { return true; }
+  double predictUnbounded(const LinkFeatureSet& f) const override {
+    return f.distance_m <= 40.0 ? 40.0 + f.distance_m : 125.0;  // -105 dBm from 20 dBm: unheard
+  }
+  std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<RangeModel>(*this); }
+  Expected<void> save(const std::string&) const override { return Expected<void>::failure("not saved"); }
+
+ protected:
+  Expected<void> fitMean(const std::vector<Example>&) override { return Expected<void>::success(); }
+
+ private:
+  std::string name_;
+};
+
+TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsIt) {
+  // The wall corridor (the base reaches nothing beyond x = 40 m; a relay at
+  // 17 dBm reaches 62 m), mapped before the mission (a floor 3 m wide). The
+  // rss rule hears the base at -60 dBm at x = 40 and nothing at x = 42: it
+  // drops there, where no path reaches the base, and the robot is stranded
+  // on that relay to the end. The propeml policy, with a model that knows
+  // the base's range, sees 20 s ahead (x + 20) that the cells beyond 40 m
+  // lose the link while the robot is still connected, and drops where it
+  // stands, inside the range: no walk back, never cut off.
+  auto truth = wallCorridor();
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  Mission mission = corridorMission(100.0);
+  char tmpl[] = "/tmp/propeml_relay_e2e_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  // the corridor mapped at t = 0 (by no robot of the mission): a floor 3 m
+  // wide scanned every 2 m from 1.2 m above it, each scan 3 m either side
+  // (short rays: a grazing ray would clear the floor it passes over)
+  for (int x = -2; x <= 110; x += 2) {
+    std::vector<Eigen::Vector3f> pts;
+    for (double dx = -3.0; dx <= 3.0; dx += 0.25) {
+      for (double y = -1.5; y <= 1.5; y += 0.25) pts.emplace_back(float(x + dx), float(y), 0.0f);
+    }
+    ScanRecord sc;
+    sc.t_s = 0.0;
+    sc.origin = {double(x), 0.0, 1.2};
+    sc.path = dir + "/scan_" + std::to_string(x + 2) + ".pcd";
+    ASSERT_TRUE(savePcd(sc.path, pts).ok());
+    mission.scans.push_back(sc);
+  }
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relays_per_robot = 2;
+
+  p.policy = RelayPolicyKind::kRss;
+  auto rss = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), nullptr);
+  ASSERT_TRUE(rss.ok()) << rss.error();
+  ASSERT_GE(rss->drops.size(), 1u);
+  EXPECT_NEAR(truth->point(rss->drops[0].point).position_m.x(), 42.0, 1e-9);
+  EXPECT_FALSE(rss->drops[0].truth_connected);
+  EXPECT_GT(rss->diagnostic.stranded_steps, 20u);
+
+  LearningParams lp;
+  lp.uncertainty.unknown_std_db_per_m = 0.0;  // the test model's std stays as set
+  auto set = ModelSet::create(lp.mlp, lp.uncertainty);
+  ASSERT_TRUE(set.ok()) << set.error();
+  ModelSet models = std::move(set.value());
+  for (auto& m : models.models()) {
+    if (m->name() == lp.default_model) {
+      m = std::make_unique<RangeModel>(lp.default_model);
+      m->uncertainty().setParams(lp.uncertainty);
+    }
+  }
+  auto learner = OnlineLearner::create(lp, std::move(models));
+  ASSERT_TRUE(learner.ok()) << learner.error();
+  p.policy = RelayPolicyKind::kPropeml;
+  p.advice_period_s = 2.0;
+  auto pm = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.value().get());
+  ASSERT_TRUE(pm.ok()) << pm.error();
+  std::string advice;
+  for (const auto& [a, n] : pm->advice) advice += " " + a + " " + std::to_string(n);
+  ASSERT_GE(pm->drops.size(), 1u) << "advice:" << advice << "; refused at the point " << pm->advice_refused_at_point
+                                  << ", errors " << pm->advice_errors;
+  const RelayDrop& first = pm->drops[0];
+  EXPECT_EQ(first.reason, "drop_now");
+  EXPECT_LT(truth->point(first.point).position_m.x(), 40.0);
+  EXPECT_GT(truth->point(first.point).position_m.x(), 10.0);  // not next to the base
+  EXPECT_TRUE(first.truth_connected);
+  EXPECT_GE(first.decided_p_connected, 0.9);
+  EXPECT_DOUBLE_EQ(pm->walk_s, 0.0);
+  // at x = 20 half of the cells around the goal (x 30 .. 50) lie beyond the
+  // base's range; the second relay is paced: with 1 relay left and 60 s to
+  // go at t = 40, not before 0.5 x 60 / 1 = 30 s after the first (t = 48,
+  // as the time left shrinks), though the link ahead falls from t = 40
+  EXPECT_NEAR(truth->point(first.point).position_m.x(), 20.0, 1e-9);
+  ASSERT_EQ(pm->drops.size(), 2u);
+  EXPECT_DOUBLE_EQ(pm->drops[1].t_s, 48.0);
+  EXPECT_TRUE(pm->drops[1].truth_connected);
+  EXPECT_EQ(pm->diagnostic.stranded_steps, 0u);
+  EXPECT_GT(pm->connectedFraction(), rss->connectedFraction() + 0.3);
+  for (int x = 0; x <= 112; x += 2) std::remove((dir + "/scan_" + std::to_string(x) + ".pcd").c_str());
+  rmdir(dir.c_str());
 }
 
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {

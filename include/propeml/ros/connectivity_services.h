@@ -78,6 +78,8 @@ class ConnectivityServices {
   std::shared_ptr<const ConnectivityState> state(std::string& why) const;
   /// P(link a -> b up) with the default model at `tx_power_dbm` (adviseRelay's LinkProbabilityFn).
   LinkProbabilityFn linkProbability(double tx_power_dbm) const;
+  /// The advice's context from the refresh: the bases and relays of its graph (no drop next to one).
+  static RelayContext relayContext(const ConnectivityState& s);
   void publishAdvice();
 
   NodeContext& ctx_;

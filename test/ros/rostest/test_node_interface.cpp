@@ -783,7 +783,11 @@ TEST_F(NodeFixture, SuggestRelayAndRelayAdviceEqualTheCore) {
       auto f = ex.compute(*core_map_, x, y);
       return f ? model.linkProbability(f.value(), power, -85.0) : 0.0;
     };
-    auto core = adviseRelay(cells.value(), v.p_connected, robot, {}, p_link, RelayAdviceParams());
+    RelayContext context;  // the node's: no drop next to a base or relay of its graph
+    for (const auto& sv : v.graph->vertices) {
+      if (sv.kind != propeml::RadioNode::ROBOT) context.statics.push_back(toEigen(sv.position));
+    }
+    auto core = adviseRelay(cells.value(), v.p_connected, robot, {}, p_link, RelayAdviceParams(), context);
     ASSERT_TRUE(core) << core.error();
     EXPECT_EQ(a.action_name, toString(core->action)) << a.reason << " / core: " << core->reason;
     EXPECT_EQ(a.cells_target, core->cells_target);
