@@ -198,6 +198,9 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.relay_advice.max_link_distance_m, want.relay_advice.max_link_distance_m);
   EXPECT_EQ(got.relay_advice.goal_radius_m, want.relay_advice.goal_radius_m);
   EXPECT_EQ(got.relay_advice.publish_period_s, want.relay_advice.publish_period_s);
+  EXPECT_EQ(got.relay_advice.min_static_spacing_m, want.relay_advice.min_static_spacing_m);
+  EXPECT_EQ(got.relay_advice.ahead_share, want.relay_advice.ahead_share);
+  EXPECT_EQ(got.relay_advice.pace_share, want.relay_advice.pace_share);
 }
 
 /// A tree setting EVERY key of propeml_node (robots / static_radios: empty
@@ -313,6 +316,9 @@ XmlRpcValue everyKeyNonDefault() {
   ra["max_link_distance_m"] = 100.0;
   ra["goal_radius_m"] = 15.0;
   ra["publish_period_s"] = 2.0;
+  ra["min_static_spacing_m"] = 5.0;
+  ra["ahead_share"] = 0.6;
+  ra["pace_share"] = 1.0;
 
   XmlRpcValue& dg = v["diagnostics"];
   dg["lag_warn_s"] = 0.5;
@@ -432,6 +438,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.relay_advice.max_link_distance_m = 100.0;
   n.relay_advice.goal_radius_m = 15.0;
   n.relay_advice.publish_period_s = 2.0;
+  n.relay_advice.min_static_spacing_m = 5.0;
+  n.relay_advice.ahead_share = 0.6;
+  n.relay_advice.pace_share = 1.0;
   n.diagnostics.lag_warn_s = 0.5;
   n.diagnostics.lag_error_s = 3.0;
   n.diagnostics.drop_warn_fraction = 0.1;
@@ -521,6 +530,9 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.radio_graph.measurement_window_s, d.radio_graph.measurement_window_s);
   EXPECT_NE(a.planning.max_step_m, d.planning.max_step_m);
   EXPECT_NE(a.relay_advice.publish_period_s, d.relay_advice.publish_period_s);
+  EXPECT_NE(a.relay_advice.min_static_spacing_m, d.relay_advice.min_static_spacing_m);
+  EXPECT_NE(a.relay_advice.ahead_share, d.relay_advice.ahead_share);
+  EXPECT_NE(a.relay_advice.pace_share, d.relay_advice.pace_share);
   EXPECT_NE(a.status_hz, d.status_hz);
   EXPECT_NE(a.diagnostics.lag_warn_s, d.diagnostics.lag_warn_s);
   EXPECT_NE(a.diagnostics.drop_error_fraction, d.diagnostics.drop_error_fraction);
