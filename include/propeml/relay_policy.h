@@ -286,6 +286,15 @@ struct RelayPolicyParams {
   /// propeml: drop_now where the robot's own link fades even when the advice
   /// knows no target cell it would connect (nothing explored ahead yet).
   bool fading_drop = true;
+  /// propeml: when the robot has lost the chain by its own measurements (p
+  /// at its point, from what it heard there, below 0.5: more likely lost
+  /// than linked) and the
+  /// advice has no drop it trusts (no cell it would gain, or a drop refused
+  /// at the point), the robot returns along its route to the newest past
+  /// point whose measured link makes a relay there connected with p >=
+  /// advice.p_drop (and at least advice.min_static_spacing_m from every base
+  /// and relay) and drops there: evidence over an unsure prediction.
+  bool retreat_on_loss = true;
   /// propeml: the advice's settings.
   RelayAdviceParams advice;
   /// propeml and the junction test: the signal-map cells (coarse by
@@ -447,6 +456,8 @@ struct RelayPolicyResult {
   /// propeml: advice to drop that the p at the drop point (with the robot's
   /// measurements) refused, and go_back advice with no free route point.
   std::size_t advice_refused_at_point = 0, advice_no_free_point = 0;
+  /// propeml: walks back to the newest point with a measured link (RelayPolicyParams::retreat_on_loss).
+  std::size_t advice_retreats = 0;
   /// Mission time robots spent walking back and forth for go_back drops [s].
   double walk_s = 0.0;
   double seconds_map = 0.0, seconds_learning = 0.0, seconds_policy = 0.0;  ///< wall time by part

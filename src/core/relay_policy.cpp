@@ -549,6 +549,8 @@ class RelaySimulation {
   double pointProbability(const PathLossModel& model, const RadioGraph& rg, const RobotState& rb,
                           std::size_t point) const;
   void startWalkBack(RobotState& rb, std::size_t point, double t, RelayDrop d);
+  Expected<void> retreatOnLoss(const PathLossModel& model, RobotState& rb, const std::vector<std::size_t>& passed,
+                               double t);
   void advanceWalk(RobotState& rb, double t);
   bool junctionAt(const RobotState& rb, double t);
   Expected<void> decideRules(double t);
@@ -1105,7 +1107,10 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     }
     // a relay that connects nothing new is not worth walking back for; one
     // dropped where the robot's own link fades keeps the route ahead connected
-    if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) continue;
+    if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) {
+      if (auto r = retreatOnLoss(*model, rb, passed, t); !r) return r;
+      continue;
+    }
     if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
     // the drop point: the robot's own (drop_now) or its free past route point nearest the advised cell
     std::size_t point = rb.point;
@@ -1133,6 +1138,7 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     d.decided_p_connected = pointProbability(*model, rg_static.value(), rb, point);
     if (!(d.decided_p_connected >= p_.advice.p_drop)) {
       ++res_.advice_refused_at_point;
+      if (auto r = retreatOnLoss(*model, rb, passed, t); !r) return r;
       continue;
     }
     if (point == rb.point) {
@@ -1140,6 +1146,36 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     } else {
       startWalkBack(rb, point, t, std::move(d));
     }
+  }
+  return V::success();
+}
+
+Expected<void> RelaySimulation::retreatOnLoss(const PathLossModel& model, RobotState& rb,
+                                             const std::vector<std::size_t>& passed, double t) {
+  using V = Expected<void>;
+  if (!p_.retreat_on_loss || rb.relays_left <= 0 || rb.walk != Walk::kRoute) return V::success();
+  auto rg = radioGraph(model, t, false);
+  if (!rg) return V::failure(rg.error());
+  // lost by its own measurements where it is
+  if (pointProbability(model, rg.value(), rb, rb.point) >= 0.5) return V::success();
+  // the newest past point where what it heard makes a relay connected
+  for (auto it = passed.rbegin(); it != passed.rend(); ++it) {
+    const std::size_t pt = *it;
+    if (pt == rb.point || occupied(pt)) continue;
+    const Eigen::Vector3d& at = truth_.point(pt).position_m;
+    bool near_static = false;
+    for (const StaticState& st : statics_) {
+      near_static = near_static || (truth_.point(st.radio.point).position_m - at).norm() < p_.advice.min_static_spacing_m;
+    }
+    if (near_static || rb.heard_at.find(pt) == rb.heard_at.end()) continue;  // nothing measured there
+    const double p = pointProbability(model, rg.value(), rb, pt);
+    if (!(p >= p_.advice.p_drop)) continue;
+    RelayDrop d;
+    predictDrop(model, rg.value(), at, pt, d);
+    d.decided_p_connected = p;
+    ++res_.advice_retreats;
+    startWalkBack(rb, pt, t, std::move(d));
+    return V::success();
   }
   return V::success();
 }

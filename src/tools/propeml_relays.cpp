@@ -160,6 +160,9 @@ Options parse(int argc, char** argv) {
       ->check(propeml::cli::finite());
   app.add_option("--fading-drop", o.params.fading_drop,
                  "propeml: drop where the robot's link fades even if no explored cell ahead is known to gain (0/1)");
+  app.add_option("--retreat-on-loss", o.params.retreat_on_loss,
+                 "propeml: a robot that lost the chain by its measurements, with no drop the advice trusts, walks back "
+                 "to its newest point with a measured link and drops there (0/1)");
   app.add_option("--min-static-spacing-m", o.params.advice.min_static_spacing_m,
                  "propeml: no drop within this of a base or relay (relay_advice/min_static_spacing_m)")
       ->type_name("M")
@@ -337,8 +340,9 @@ int main(int argc, char** argv) {
     std::printf("  %-6s ECE %.3f over %zu:%s\n", what, t.ece(), t.total(), line.empty() ? " none" : line.c_str());
   };
   for (const Row& row : rows) {
-    std::printf("%s (walks %.0f s, advice refused at the drop point %zu, no free point %zu)\n", row.name.c_str(),
-                row.r.walk_s, row.r.advice_refused_at_point, row.r.advice_no_free_point);
+    std::printf("%s (walks %.0f s, advice refused at the drop point %zu, no free point %zu, retreats %zu)\n",
+                row.name.c_str(), row.r.walk_s, row.r.advice_refused_at_point, row.r.advice_no_free_point,
+                row.r.advice_retreats);
     reliabilityLine("steps", row.r.reliability_steps);
     reliabilityLine("drops", row.r.reliability_drops);
   }
@@ -419,6 +423,7 @@ int main(int argc, char** argv) {
                            {"drops", reliabilityJson(r.reliability_drops)}};
       jr["walk_s"] = r.walk_s;
       jr["advice_refused_at_point"] = r.advice_refused_at_point;
+      jr["advice_retreats"] = r.advice_retreats;
       jr["advice_no_free_point"] = r.advice_no_free_point;
       auto& jrob = jr["per_robot"] = propeml::cli::Json::object();
       for (const auto& [id, n] : r.robot_steps_by_robot) {

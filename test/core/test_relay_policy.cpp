@@ -457,12 +457,12 @@ TEST(RelayPolicy, SilenceBetweenARelayAndTheBaseCorrectsAPredictionOfALink) {
 /// it is pessimistic about the relays, which reach farther in truth).
 class RangeModel : public PathLossModel {
  public:
-  explicit RangeModel(std::string name) : name_(std::move(name)) {}
+  explicit RangeModel(std::string name, double range_m = 40.0) : name_(std::move(name)), range_m_(range_m) {}
   std::string name() const override { return name_; }
   Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
   bool fitted() const override { return true; }
   double predictUnbounded(const LinkFeatureSet& f) const override {
-    return f.distance_m <= 40.0 ? 40.0 + f.distance_m : 125.0;  // -105 dBm from 20 dBm: unheard
+    return f.distance_m <= range_m_ ? 40.0 + f.distance_m : 125.0;  // -105 dBm from 20 dBm: unheard
   }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<RangeModel>(*this); }
   Expected<void> save(const std::string&) const override { return Expected<void>::failure("not saved"); }
@@ -472,7 +472,47 @@ class RangeModel : public PathLossModel {
 
  private:
   std::string name_;
+  double range_m_;
 };
+
+/// The corridor mission mapped at t = 0 (by no robot of the mission): a
+/// floor 3 m wide scanned every 2 m from 1.2 m above it, each scan 3 m
+/// either side (short rays: a grazing ray would clear the floor it passes
+/// over); the scans' PCD files in `dir`.
+Mission mappedCorridorMission(const std::string& dir) {
+  Mission mission = corridorMission(100.0);
+  for (int x = -2; x <= 110; x += 2) {
+    std::vector<Eigen::Vector3f> pts;
+    for (double dx = -3.0; dx <= 3.0; dx += 0.25) {
+      for (double y = -1.5; y <= 1.5; y += 0.25) pts.emplace_back(float(x + dx), float(y), 0.0f);
+    }
+    ScanRecord sc;
+    sc.t_s = 0.0;
+    sc.origin = {double(x), 0.0, 1.2};
+    sc.path = dir + "/scan_" + std::to_string(x + 2) + ".pcd";
+    EXPECT_TRUE(savePcd(sc.path, pts).ok());
+    mission.scans.push_back(sc);
+  }
+  return mission;
+}
+
+/// The node's learner with `model` as its default model (its std as set: no unseen-space part).
+std::unique_ptr<OnlineLearner> learnerWith(std::unique_ptr<PathLossModel> model) {
+  LearningParams lp;
+  lp.uncertainty.unknown_std_db_per_m = 0.0;
+  auto set = ModelSet::create(lp.mlp, lp.uncertainty);
+  EXPECT_TRUE(set.ok()) << set.error();
+  ModelSet models = std::move(set.value());
+  for (auto& m : models.models()) {
+    if (m->name() == lp.default_model) {
+      m = std::move(model);
+      m->uncertainty().setParams(lp.uncertainty);
+    }
+  }
+  auto learner = OnlineLearner::create(lp, std::move(models));
+  EXPECT_TRUE(learner.ok()) << learner.error();
+  return std::move(learner.value());
+}
 
 TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsIt) {
   // The wall corridor (the base reaches nothing beyond x = 40 m; a relay at
@@ -485,25 +525,10 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   // stands, inside the range: no walk back, never cut off.
   auto truth = wallCorridor();
   ASSERT_TRUE(truth.ok()) << truth.error();
-  Mission mission = corridorMission(100.0);
   char tmpl[] = "/tmp/propeml_relay_e2e_XXXXXX";
   ASSERT_NE(mkdtemp(tmpl), nullptr);
   const std::string dir = tmpl;
-  // the corridor mapped at t = 0 (by no robot of the mission): a floor 3 m
-  // wide scanned every 2 m from 1.2 m above it, each scan 3 m either side
-  // (short rays: a grazing ray would clear the floor it passes over)
-  for (int x = -2; x <= 110; x += 2) {
-    std::vector<Eigen::Vector3f> pts;
-    for (double dx = -3.0; dx <= 3.0; dx += 0.25) {
-      for (double y = -1.5; y <= 1.5; y += 0.25) pts.emplace_back(float(x + dx), float(y), 0.0f);
-    }
-    ScanRecord sc;
-    sc.t_s = 0.0;
-    sc.origin = {double(x), 0.0, 1.2};
-    sc.path = dir + "/scan_" + std::to_string(x + 2) + ".pcd";
-    ASSERT_TRUE(savePcd(sc.path, pts).ok());
-    mission.scans.push_back(sc);
-  }
+  const Mission mission = mappedCorridorMission(dir);
   RelayPolicyParams p;
   p.noise_std_db = 0.0;
   p.relays_per_robot = 2;
@@ -517,21 +542,10 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   EXPECT_GT(rss->diagnostic.stranded_steps, 20u);
 
   LearningParams lp;
-  lp.uncertainty.unknown_std_db_per_m = 0.0;  // the test model's std stays as set
-  auto set = ModelSet::create(lp.mlp, lp.uncertainty);
-  ASSERT_TRUE(set.ok()) << set.error();
-  ModelSet models = std::move(set.value());
-  for (auto& m : models.models()) {
-    if (m->name() == lp.default_model) {
-      m = std::make_unique<RangeModel>(lp.default_model);
-      m->uncertainty().setParams(lp.uncertainty);
-    }
-  }
-  auto learner = OnlineLearner::create(lp, std::move(models));
-  ASSERT_TRUE(learner.ok()) << learner.error();
+  const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model));
   p.policy = RelayPolicyKind::kPropeml;
   p.advice_period_s = 2.0;
-  auto pm = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.value().get());
+  auto pm = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
   ASSERT_TRUE(pm.ok()) << pm.error();
   std::string advice;
   for (const auto& [a, n] : pm->advice) advice += " " + a + " " + std::to_string(n);
@@ -555,6 +569,52 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   EXPECT_EQ(pm->diagnostic.stranded_steps, 0u);
   EXPECT_GT(pm->connectedFraction(), rss->connectedFraction() + 0.3);
   for (int x = 0; x <= 112; x += 2) std::remove((dir + "/scan_" + std::to_string(x) + ".pcd").c_str());
+  rmdir(dir.c_str());
+}
+
+TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDropsThere) {
+  // The same corridor with a blind model: it says the base reaches 200 m, so
+  // the advice never sees a cell to gain. Past x = 40 the robot hears the
+  // base no more (silence, its own measurement): it is lost, and walks back
+  // to its newest route point where what it heard makes a relay connected,
+  // drops there and resumes; without the retreat it stays cut off. Advice
+  // every 30 s (at x = 30 the base is heard well and the blind model sees
+  // nothing to fear ahead; at x = 60 the robot is out of range, where a
+  // relay would be as cut off as the robot).
+  auto truth = wallCorridor();
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  char tmpl[] = "/tmp/propeml_relay_retreat_XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  const Mission mission = mappedCorridorMission(dir);
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relays_per_robot = 2;
+  p.policy = RelayPolicyKind::kPropeml;
+  p.advice_period_s = 30.0;
+  LearningParams lp;
+  auto run = [&](bool retreat) {
+    p.retreat_on_loss = retreat;
+    const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0));
+    auto r = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
+    EXPECT_TRUE(r.ok()) << r.error();
+    return std::move(r.value());
+  };
+  const RelayPolicyResult without = run(false), with = run(true);
+  EXPECT_TRUE(without.drops.empty());
+  EXPECT_EQ(without.advice_retreats, 0u);
+  ASSERT_GE(with.drops.size(), 1u);
+  EXPECT_GE(with.advice_retreats, 1u);
+  const RelayDrop& d = with.drops[0];
+  EXPECT_EQ(d.reason, "go_back");
+  EXPECT_TRUE(d.truth_connected);
+  EXPECT_GE(d.decided_p_connected, 0.9);
+  const double x = truth->point(d.point).position_m.x();
+  EXPECT_LE(x, 40.0);  // where the base was last heard
+  EXPECT_GE(x, 30.0);  // the newest such point, not one near the base
+  EXPECT_GT(with.walk_s, 0.0);  // the walk back is paid
+  EXPECT_GT(with.connectedFraction(), without.connectedFraction() + 0.2);
+  for (int x2 = 0; x2 <= 112; x2 += 2) std::remove((dir + "/scan_" + std::to_string(x2) + ".pcd").c_str());
   rmdir(dir.c_str());
 }
 
