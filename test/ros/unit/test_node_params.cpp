@@ -168,6 +168,9 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.learning.uncertainty.max_waveguide_gain_db, want.learning.uncertainty.max_waveguide_gain_db);
   EXPECT_EQ(got.learning.uncertainty.unknown_std_db_per_m, want.learning.uncertainty.unknown_std_db_per_m);
   EXPECT_EQ(got.learning.uncertainty.max_unknown_std_db, want.learning.uncertainty.max_unknown_std_db);
+  EXPECT_EQ(got.learning.uncertainty.novelty_std_db, want.learning.uncertainty.novelty_std_db);
+  EXPECT_EQ(got.learning.uncertainty.novelty_free, want.learning.uncertainty.novelty_free);
+  EXPECT_EQ(got.learning.uncertainty.aci_step_unknown, want.learning.uncertainty.aci_step_unknown);
   EXPECT_EQ(got.learning.uncertainty.carrier_frequency_hz, want.learning.uncertainty.carrier_frequency_hz);
   // signal_map
   EXPECT_EQ(got.signal_map.resolution_m, want.signal_map.resolution_m);
@@ -284,6 +287,9 @@ XmlRpcValue everyKeyNonDefault() {
   u["max_waveguide_gain_db"] = 6.0;
   u["unknown_std_db_per_m"] = 0.25;
   u["max_unknown_std_db"] = 12.0;
+  u["novelty_std_db"] = 7.5;
+  u["novelty_free"] = 0.75;
+  u["aci_step_unknown"] = 0.125;
 
   XmlRpcValue& sm = v["signal_map"];
   sm["resolution_m"] = 2.0;
@@ -410,6 +416,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.uncertainty.max_waveguide_gain_db = 6.0;
   n.learning.uncertainty.unknown_std_db_per_m = 0.25;
   n.learning.uncertainty.max_unknown_std_db = 12.0;
+  n.learning.uncertainty.novelty_std_db = 7.5;
+  n.learning.uncertainty.novelty_free = 0.75;
+  n.learning.uncertainty.aci_step_unknown = 0.125;
   n.signal_map.resolution_m = 2.0;
   n.signal_map.antenna_height_m = 1.0;
   n.signal_map.floor_search_m = 4.0;
