@@ -248,6 +248,7 @@ class ResidualScale {
   std::vector<double> refs_;
   std::uint64_t refs_seen_ = 0;  // examples offered to the reservoir so far
   static std::array<double, kNoveltyDims> noveltyVector(const LinkFeatureSet& f);
+  std::array<double, kNoveltyDims> zScored(const LinkFeatureSet& f) const;  // noveltyVector, z-scored
   void offerReference(const LinkFeatureSet& f);
 
   static std::array<double, kBins> filled(double v) {

@@ -186,7 +186,8 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
 void ResidualScale::observe(const LinkFeatureSet& f, double residual_db) {
   if (!std::isfinite(residual_db)) return;
   const std::size_t b = std::size_t(bin(f));
-  const double std_db = stdDb(f), u = unknownStdDb(f);
+  // stdDb's parts, each once (the unknown part's novelty is the costly one)
+  const double sc = scaledStdDb(f), u = unknownStdDb(f), std_db = std::sqrt(sc * sc + u * u);
   const bool miss = std::fabs(residual_db) > kZ90 * std_db;
   const double step = (miss ? 1.0 : 0.0) - kMissRate;
   const double m = params_.max_log_scale;
@@ -207,13 +208,16 @@ std::array<double, ResidualScale::kNoveltyDims> ResidualScale::noveltyVector(con
           f.strictly_not_visible ? 1.0 : 0.0,   finite(f.diffraction_loss_db)};
 }
 
-void ResidualScale::offerReference(const LinkFeatureSet& f) {
-  if (refs_seen_ == 0) return;  // no offline references: no scale to z-score by
+std::array<double, ResidualScale::kNoveltyDims> ResidualScale::zScored(const LinkFeatureSet& f) const {
   const auto v = noveltyVector(f);
   std::array<double, kNoveltyDims> z{};
-  for (int d = 0; d < kNoveltyDims; ++d) {
-    z[std::size_t(d)] = (v[std::size_t(d)] - feat_mean_[std::size_t(d)]) / feat_std_[std::size_t(d)];
-  }
+  for (std::size_t d = 0; d < std::size_t(kNoveltyDims); ++d) z[d] = (v[d] - feat_mean_[d]) / feat_std_[d];
+  return z;
+}
+
+void ResidualScale::offerReference(const LinkFeatureSet& f) {
+  if (refs_seen_ == 0) return;  // no offline references: no scale to z-score by
+  const auto z = zScored(f);
   ++refs_seen_;
   std::size_t slot = noveltyReferences();
   if (slot >= kNoveltyReferences) {
@@ -234,11 +238,7 @@ void ResidualScale::offerReference(const LinkFeatureSet& f) {
 double ResidualScale::novelty(const LinkFeatureSet& f) const {
   const std::size_t k = noveltyReferences();
   if (k == 0) return 0.0;
-  const auto v = noveltyVector(f);
-  std::array<double, kNoveltyDims> z{};
-  for (int d = 0; d < kNoveltyDims; ++d) {
-    z[std::size_t(d)] = (v[std::size_t(d)] - feat_mean_[std::size_t(d)]) / feat_std_[std::size_t(d)];
-  }
+  const auto z = zScored(f);
   double best = std::numeric_limits<double>::infinity();
   const double* r = refs_.data();
   for (std::size_t i = 0; i < k; ++i, r += kNoveltyDims) {

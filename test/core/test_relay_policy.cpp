@@ -14,6 +14,7 @@
 #include "propeml/models.h"
 #include "propeml/online_learner.h"
 #include "propeml/relay_policy.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
@@ -525,10 +526,8 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   // stands, inside the range: no walk back, never cut off.
   auto truth = wallCorridor();
   ASSERT_TRUE(truth.ok()) << truth.error();
-  char tmpl[] = "/tmp/propeml_relay_e2e_XXXXXX";
-  ASSERT_NE(mkdtemp(tmpl), nullptr);
-  const std::string dir = tmpl;
-  const Mission mission = mappedCorridorMission(dir);
+  const auto dir = test::tempDir();  // removed with its scans at the end
+  const Mission mission = mappedCorridorMission(dir.path());
   RelayPolicyParams p;
   p.noise_std_db = 0.0;
   p.relays_per_robot = 2;
@@ -568,8 +567,6 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   EXPECT_TRUE(pm->drops[1].truth_connected);
   EXPECT_EQ(pm->diagnostic.stranded_steps, 0u);
   EXPECT_GT(pm->connectedFraction(), rss->connectedFraction() + 0.3);
-  for (int x = 0; x <= 112; x += 2) std::remove((dir + "/scan_" + std::to_string(x) + ".pcd").c_str());
-  rmdir(dir.c_str());
 }
 
 TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDropsThere) {
@@ -583,10 +580,8 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   // relay would be as cut off as the robot).
   auto truth = wallCorridor();
   ASSERT_TRUE(truth.ok()) << truth.error();
-  char tmpl[] = "/tmp/propeml_relay_retreat_XXXXXX";
-  ASSERT_NE(mkdtemp(tmpl), nullptr);
-  const std::string dir = tmpl;
-  const Mission mission = mappedCorridorMission(dir);
+  const auto dir = test::tempDir();  // removed with its scans at the end
+  const Mission mission = mappedCorridorMission(dir.path());
   RelayPolicyParams p;
   p.noise_std_db = 0.0;
   p.relays_per_robot = 2;
@@ -614,8 +609,6 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   EXPECT_GE(x, 30.0);  // the newest such point, not one near the base
   EXPECT_GT(with.walk_s, 0.0);  // the walk back is paid
   EXPECT_GT(with.connectedFraction(), without.connectedFraction() + 0.2);
-  for (int x2 = 0; x2 <= 112; x2 += 2) std::remove((dir + "/scan_" + std::to_string(x2) + ".pcd").c_str());
-  rmdir(dir.c_str());
 }
 
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {
