@@ -76,7 +76,7 @@ catkin_package(
 # ----------------------------------------------------------------------------
 # Core library: ROS-free (Eigen, OctoMap, Ceres; PCD files are read by our
 # own reader, as PCL 1.13's crashes on malformed files)
-file(GLOB PROPEML_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/core/*.cpp)
+file(GLOB PROPEML_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/core/*/*.cpp)
 add_library(propeml_core ${PROPEML_CORE_SOURCES})
 target_include_directories(propeml_core PUBLIC include)
 target_include_directories(propeml_core SYSTEM PUBLIC ${OCTOMAP_INCLUDE_DIRS})
@@ -108,7 +108,9 @@ install(TARGETS propeml_core
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
 install(TARGETS propeml_features propeml_eval propeml_relays propeml_scale_mission RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
-install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+# The core's headers are its API; the node's (include/propeml/ros/) are internal.
+install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION}
+  FILES_MATCHING PATTERN "*.h" PATTERN "ros" EXCLUDE)
 
 # ----------------------------------------------------------------------------
 # ROS wrapper, node and ROS tools
@@ -153,6 +155,10 @@ target_link_libraries(propeml_pcl_tests PRIVATE propeml_core GTest::gtest GTest:
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
 target_compile_options(propeml_pcl_tests PRIVATE ${PROPEML_WARNINGS})
 gtest_discover_tests(propeml_pcl_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
+
+# The core's layout: each stage includes only itself and earlier stages, and no ROS.
+add_test(NAME core.layout COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layout.py
+                                  ${CMAKE_CURRENT_SOURCE_DIR})
 
 # The mission simulator, once: install (Sionna RT into build/sim-venv), a
 # --quick mission, its replay, determinism. Needs PyPI the first time.

@@ -6,7 +6,7 @@
 #include <cstring>
 
 #include "log_util.h"
-#include "propeml/connectivity_map.h"
+#include "propeml/decisions/connectivity_map.h"
 #include "propeml/ros/conversions.h"
 #include "service_util.h"
 

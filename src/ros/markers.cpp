@@ -1,6 +1,6 @@
 #include "propeml/ros/markers.h"
 
-#include "propeml/map_iterator.h"
+#include "propeml/map/map_iterator.h"
 
 #include <algorithm>
 #include <cmath>

@@ -7,7 +7,7 @@
 #include <sstream>
 #include <variant>
 
-#include "propeml/param_table.h"
+#include "propeml/common/param_table.h"
 
 namespace propeml {
 

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "log_util.h"
-#include "propeml/expected.h"
+#include "propeml/common/expected.h"
 #include "propeml/ros/conversions.h"
 #include "propeml/ros/node_context.h"
 

@@ -11,7 +11,7 @@
 #include <optional>
 
 #include "propeml/RadioNetwork.h"
-#include "propeml/connectivity_map.h"
+#include "propeml/decisions/connectivity_map.h"
 #include "propeml/ros/connectivity_services.h"
 #include "propeml/ros/conversions.h"
 #include "propeml/ros/markers.h"

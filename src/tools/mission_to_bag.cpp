@@ -41,8 +41,8 @@
 #include <vector>
 
 #include "cli.h"
-#include "propeml/io.h"
-#include "propeml/mission.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
 #include "propeml/ros/conversions.h"
 
 namespace {

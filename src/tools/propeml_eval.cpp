@@ -28,10 +28,10 @@
 
 #include <cairo.h>
 
-#include "propeml/evaluation.h"
-#include "propeml/mission.h"
-#include "propeml/model_store.h"
-#include "propeml/replay.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/io/mission.h"
+#include "propeml/models/model_store.h"
+#include "propeml/learning/replay.h"
 #include "cli.h"
 
 namespace {

@@ -15,12 +15,12 @@
 #include <sys/stat.h>
 #include <vector>
 
-#include "propeml/io.h"
-#include "propeml/link_features.h"
-#include "propeml/mission.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/replay.h"
-#include "propeml/synthetic.h"
+#include "propeml/io/io.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/mission.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/learning/replay.h"
+#include "propeml/io/synthetic.h"
 #include "cli.h"
 
 namespace {

@@ -17,10 +17,10 @@
 #include <string>
 #include <vector>
 
-#include "propeml/io.h"
-#include "propeml/mission.h"
-#include "propeml/online_learner.h"
-#include "propeml/relay_policy.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/decisions/relay_policy.h"
 #include "cli.h"
 
 namespace {
@@ -34,7 +34,7 @@ const char* kDescription =
 const char* kFooter = R"(
 Needs MISSION_DIR/route_points.csv and truth_links.csv (docs/mission_format.md,
 "Truth links"). Replays the robots' routes and scans in steps of --step-s
-(include/propeml/relay_policy.h says it all). Every policy gets the same
+(include/propeml/decisions/relay_policy.h says it all). Every policy gets the same
 routes, relay budget (--relays-per-robot) and noise: a report's noise is a
 function of the seed, the link's two route points and the step. Each robot
 follows its route in its own route time; a go_back drop makes it retrace

@@ -28,8 +28,8 @@
 #include <utility>
 #include <vector>
 
-#include "propeml/io.h"
-#include "propeml/synthetic.h"
+#include "propeml/io/io.h"
+#include "propeml/io/synthetic.h"
 #include "cli.h"
 
 namespace {

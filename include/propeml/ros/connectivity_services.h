@@ -26,11 +26,11 @@
 #include "propeml/RadioNetwork.h"
 #include "propeml/RelaySuggestion.h"
 #include "propeml/SuggestRelay.h"
-#include "propeml/radio_graph.h"
-#include "propeml/relay_planning.h"
+#include "propeml/decisions/radio_graph.h"
+#include "propeml/decisions/relay_planning.h"
 #include "propeml/ros/node_context.h"
 #include "propeml/ros/periodic_worker.h"
-#include "propeml/signal_map.h"
+#include "propeml/decisions/signal_map.h"
 
 namespace propeml {
 

@@ -12,10 +12,10 @@
 #include <vector>
 
 #include "propeml/LinkFeatures.h"
-#include "propeml/expected.h"
-#include "propeml/link_features.h"
-#include "propeml/signal_map.h"
-#include "propeml/top_view.h"
+#include "propeml/common/expected.h"
+#include "propeml/features/link_features.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/draw/top_view.h"
 
 namespace propeml {
 

@@ -8,7 +8,7 @@
 #include <cstdint>
 #include <string>
 
-#include "propeml/param_table.h"
+#include "propeml/common/param_table.h"
 
 namespace propeml {
 

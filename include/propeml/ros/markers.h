@@ -10,10 +10,10 @@
 #include <cstddef>
 #include <string>
 
-#include "propeml/occupancy_map.h"
-#include "propeml/radio_graph.h"
-#include "propeml/signal_map.h"
-#include "propeml/top_view.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/decisions/radio_graph.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/draw/top_view.h"
 
 namespace propeml {
 

@@ -16,14 +16,14 @@
 #include <mutex>
 #include <string>
 
-#include "propeml/link_features.h"
-#include "propeml/link_sampler.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/online_learner.h"
-#include "propeml/radio_graph.h"
-#include "propeml/relay_planning.h"
+#include "propeml/features/link_features.h"
+#include "propeml/learning/link_sampler.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/decisions/radio_graph.h"
+#include "propeml/decisions/relay_planning.h"
 #include "propeml/ros/node_params.h"
-#include "propeml/signal_map.h"
+#include "propeml/decisions/signal_map.h"
 
 namespace propeml {
 

@@ -9,16 +9,16 @@
 #include <string>
 #include <vector>
 
-#include "propeml/link_features.h"
-#include "propeml/mission.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/online_learner.h"
-#include "propeml/radio_graph.h"
-#include "propeml/relay_planning.h"
-#include "propeml/replay.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/mission.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/decisions/radio_graph.h"
+#include "propeml/decisions/relay_planning.h"
+#include "propeml/learning/replay.h"
 #include "propeml/ros/diagnostics.h"
-#include "propeml/signal_map.h"
-#include "propeml/top_view.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/draw/top_view.h"
 
 namespace propeml {
 

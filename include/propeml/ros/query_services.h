@@ -18,7 +18,7 @@
 #include "propeml/PredictRss.h"
 #include "propeml/SaveModels.h"
 #include "propeml/SaveSignalMap.h"
-#include "propeml/expected.h"
+#include "propeml/common/expected.h"
 #include "propeml/ros/node_context.h"
 
 namespace propeml {

@@ -1,0 +1,199 @@
+#pragma once
+/// @file propeml/decisions/signal_map.h
+/// The signal-strength map of the node: the best predicted RSS from a set of
+/// static radios (base station, dropped relays) at receiver positions spread
+/// over the explored free space, so a person sees where the link ends.
+///
+/// Thread safety: every function reads the map only through read views
+/// (OccupancyMap::read()), never through OccupancyMap::tree(), so it may run
+/// on a worker thread while scans are integrated.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "propeml/common/expected.h"
+#include "propeml/features/link_features.h"
+#include "propeml/models/models.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/decisions/radio_graph.h"
+
+namespace propeml {
+
+struct SignalMapParams {
+  /// Grid cell edge [m]: one receiver position per cell. (0, 20] and at
+  /// least the map resolution (checked by signalMapCells / computeSignalMap).
+  double resolution_m = 1.0;
+  /// Receiver antenna height above the floor [m], (0, 5].
+  double antenna_height_m = 0.5;
+  /// The floor is searched at most this far below a free voxel [m], (0, 20].
+  double floor_search_m = 3.0;
+  /// A cell needs this much headroom [m] above its floor with no occupied or
+  /// maybe-occupied voxel (a robot fits there): it keeps cells off the tops
+  /// of partly mapped walls under a ceiling. [0, 10]; 0: no check.
+  double min_clearance_m = 1.5;
+  /// Used by the node: the map is recomputed every this [s], [0.5, 3600].
+  double refresh_period_s = 10.0;
+  /// A cell whose best RSS is at least this [dBm] has a link, [-200, 50];
+  /// also the threshold of SignalCell::p_link.
+  double connectivity_threshold_dbm = -85.0;
+  /// Bound on the work of one refresh, >= 1: beyond this many candidate
+  /// cells, the first max_cells (in the sorted order) are kept and
+  /// SignalMap::truncated is set.
+  std::size_t max_cells = 100000;
+  /// Worker threads of computeSignalMap, [1, 64].
+  int threads = 1;
+
+  /// Throws ParamError naming the key (`signal_map.<field>`) and the value.
+  void validate() const;
+};
+
+/// A radio that stays where it was put (base station, relay).
+struct StaticRadio {
+  std::string id;
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< antenna, map frame [m]
+  double tx_power_dbm = 0.0;
+};
+
+struct SignalCell {
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  ///< receiver antenna position (map frame) [m]
+  double rss_dbm = 0.0;    ///< best predicted RSS over the radios [dBm] (always finite)
+  int best_radio = 0;      ///< index into SignalMap::radios
+  bool connected = false;  ///< rss_dbm >= connectivity_threshold_dbm
+  /// Predictive std of the best radio's RSS [dB] (PathLossModel::predictDistribution).
+  double rss_std_db = 0.0;
+  /// The probability of a link: the largest over the radios of
+  /// P(RSS >= connectivity_threshold_dbm) (PathLossModel::linkProbability),
+  /// in [0, 1]. A lower bound of P(at least one radio links) whatever the
+  /// dependence between the radios' errors.
+  double p_link = 0.0;
+  /// With a radio graph (SignalMap::has_connectivity): the probability that
+  /// a receiver here is connected to a base through its best first radio
+  /// and that radio's path (connectCell, radio_graph.h), in [0, 1]; the
+  /// first radio (index into SignalMap::radios, -1: none) and the hops to
+  /// the base including the first (-1: none).
+  double p_connected = 0.0;
+  int first_radio = -1;
+  int hops = -1;
+};
+
+struct SignalMap {
+  std::vector<SignalCell> cells;  ///< in the order of signalMapCells (cells without any link omitted)
+  std::vector<StaticRadio> radios;
+  double connectivity_threshold_dbm = -85.0;
+  double resolution_m = 1.0;        ///< SignalMapParams::resolution_m (cell edge, for drawing)
+  std::size_t links = 0;            ///< (cell, radio) predictions made
+  std::size_t candidate_cells = 0;  ///< cells found before the max_cells bound
+  bool truncated = false;           ///< candidate_cells > max_cells
+  double compute_s = 0.0;           ///< wall time of computeSignalMap [s]
+  /// With a SignalMapCache: (cell, radio) links whose features were reused
+  /// from the previous refresh (counted in `links` too: they are predicted).
+  std::size_t links_reused = 0;
+  /// With a SignalMapCache: map blocks (16^3 voxels) whose classes or surface
+  /// planes changed since the previous refresh.
+  std::size_t blocks_changed = 0;
+  /// computeSignalMap had a radio graph: the cells' p_connected, first_radio, hops are set.
+  bool has_connectivity = false;
+  /// Cells below this p_connected count as not connected (drawn faint and
+  /// hatched; the node sets relay_advice.p_min), [0, 1].
+  double p_min = 0.8;
+};
+
+/// What a refresh of the signal map keeps for the next one (incremental
+/// refresh, computeSignalMap's `cache`): a fingerprint of every block of
+/// 16^3 voxels (their classes and surface planes, taken in the sweep that
+/// finds the cells), and the features of every (cell, radio) link. The
+/// next refresh computes the features only of the links that are new (a
+/// new cell position or a radio at a new position) or whose reach (the
+/// segment widened by everything the extractor reads: the Fresnel search,
+/// max_edge_search_m, floor_search_m, plus two voxels) meets a block whose
+/// fingerprint changed; every link is predicted again (the model may have
+/// changed). The result equals that of a refresh without the cache (tested),
+/// except that a change made and undone while a refresh runs may go
+/// unnoticed until the link's reach changes again. Different feature or
+/// cell parameters, or another map resolution, start afresh.
+/// Memory: one LinkFeatureSet (~150 bytes) per link kept.
+/// One cache per signal map; not thread-safe (one refresh at a time).
+class SignalMapCache {
+ public:
+  void clear() { data = Data(); }
+  bool empty() const { return !data.valid; }
+  /// Links whose features are kept.
+  std::size_t links() const { return data.features.size(); }
+
+  /// What computeSignalMap keeps between refreshes.
+  struct Data {
+    bool valid = false;
+    FeatureParams features_params;
+    SignalMapParams cell_params;
+    double map_resolution_m = 0.0;
+    std::unordered_map<std::uint64_t, std::uint64_t> blocks;  ///< block id -> fingerprint
+    std::vector<Eigen::Vector3d> cells;
+    std::vector<Eigen::Vector3d> radios;       ///< radio positions (the features do not depend on the power)
+    std::vector<LinkFeatureSet> features;      ///< cells.size() x radios.size(), a row per cell
+    std::vector<unsigned char> features_ok;    ///< the extractor gave features (else the link was skipped)
+  };
+
+ private:
+  friend struct SignalMapCacheAccess;  // computeSignalMap's (signal_map.cpp)
+  Data data;
+};
+
+/// Candidate receiver positions over the explored free space. For each known
+/// FREE voxel with centre c whose first non-free voxel below (at most
+/// floor_search_m below c) is occupied or maybe-occupied — the floor, top
+/// face z_f — the point (c.x, c.y, z_f + antenna_height_m), if that point
+/// lies in a free voxel. A floor under unknown space, or none within reach,
+/// gives nothing. Each (column, floor) gives one point however tall the free
+/// space above it is.
+/// The points are binned into a 3D grid of resolution_m (bins aligned to
+/// multiples of resolution_m); one point per bin: the mean of its points, or,
+/// if that mean is not in a free voxel (a stepped floor), the bin's point
+/// nearest to the mean. Multi-level spaces (a drift above another) give
+/// several z bins. Sorted by bin index (x, then y, then z), at most max_cells
+/// (`*truncated` says whether more were found).
+/// Errors: invalid params (the ParamError message), resolution_m below the
+/// map resolution.
+Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, const SignalMapParams& p,
+                                                      bool* truncated = nullptr);
+
+/// For every cell of signalMapCells and every radio: rss = tx_power_dbm -
+/// model.predict(features(radio -> cell)); the best radio is kept (with its
+/// predictive std), and p_link is the largest link probability. Pairs
+/// whose features fail (too close, too long) or whose prediction is not
+/// finite are skipped; cells with no radio left are omitted. The threads
+/// take the cells one at a time, in rounds of ~5 ms: each thread reads a
+/// round under a read view of its own, and at the end of a round every
+/// thread releases its view and waits for the others, so a scan integration
+/// (which needs the map's lock exclusively; the lock, a
+/// WriterPreferringMutex, lets no new view in while it waits) waits about
+/// one round, never the whole refresh. Each thread predicts with its own clone() of the model
+/// (the bundled models' predict() is const and keeps no state, but
+/// PathLossModel does not promise it). The result does not depend on
+/// `threads` (on a map that does not change meanwhile).
+/// With `graph` (its vertices include the radios, by id; their
+/// connectivity solved, e.g. by predictRadioGraph of connectivity_map.h)
+/// each cell also gets its connection to a base from the links it has
+/// predicted anyway: p_connected, first_radio, hops (connectCell over the
+/// radios' vertices), at no further prediction; has_connectivity is set.
+/// With `cache` (kept by the caller from one refresh to the next, see
+/// SignalMapCache): an incremental refresh, the same result; the cache is
+/// updated to this refresh (cleared on an error).
+/// Errors: invalid params, no radio, a non-finite radio position or power.
+Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                     const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                     const SignalMapParams& p, const RadioGraph* graph = nullptr,
+                                     SignalMapCache* cache = nullptr);
+
+/// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link`
+/// (connected: 0/1; p_link to 4 decimals), with connectivity
+/// (has_connectivity) also `p_connected,first_radio_id,hops` (p_connected to
+/// 4 decimals; no first radio: an empty id and -1), one row per cell, atomically
+/// (temp file + rename). Fails naming the path (it cannot be written, or a
+/// radio id holds a comma or a line break).
+Expected<void> writeSignalMapCsv(const std::string& path, const SignalMap& m);
+
+}  // namespace propeml

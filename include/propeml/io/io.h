@@ -1,0 +1,72 @@
+#pragma once
+/// @file propeml/io/io.h
+/// File input/output of the core: PCD point clouds and header-addressed CSV.
+
+#include <Eigen/Core>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "propeml/common/expected.h"
+
+namespace propeml {
+
+/// Reads the x, y, z fields of a PCL PCD file (ascii, binary or
+/// binary_compressed). Points are returned as stored (NaN included: the map
+/// drops and counts them).
+Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path);
+
+/// Writes points as a binary PCD file (fields x y z), atomically (temp +
+/// rename). Fails with "<path>: cannot write PCD file".
+Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points);
+
+/// A CSV table with a header row. Columns are addressed by name, so column
+/// order is free and extra columns are ignored. Cells are separated by
+/// commas and trimmed of surrounding blanks; quoting is not supported.
+/// Blank lines and lines starting with '#' are skipped.
+class CsvTable {
+ public:
+  /// Reads `path`. Fails with "<path>: ..." on an unreadable file, an empty
+  /// file or a duplicated column; a row with a different cell count than the
+  /// header fails with "<path>:<line>: ...".
+  static Expected<CsvTable> read(const std::string& path);
+  /// Parses text (for tests); `name` stands for the path in messages.
+  static Expected<CsvTable> parse(const std::string& text, const std::string& name);
+
+  const std::string& name() const { return name_; }
+  std::size_t rows() const { return cells_.size(); }
+  bool has(const std::string& column) const { return index_.count(column) > 0; }
+  /// Fails naming the file and the missing columns:
+  /// "<path>: missing column(s): c, d".
+  Expected<void> requireColumns(const std::vector<std::string>& columns) const;
+  /// Line number in the file (1-based) of data row r.
+  int line(std::size_t r) const { return lines_[r]; }
+  /// Cell text; `column` must exist (requireColumns first).
+  const std::string& text(std::size_t r, const std::string& column) const;
+  /// Cell as a finite number; fails with "<path>:<line>: column '<c>': ...".
+  Expected<double> number(std::size_t r, const std::string& column) const;
+
+ private:
+  std::string name_;
+  std::map<std::string, std::size_t> index_;
+  std::vector<std::vector<std::string>> cells_;
+  std::vector<int> lines_;
+};
+
+/// Writes `bytes` to `path` atomically: to `path`.tmp, then renamed over
+/// `path` (a reader never sees half a file; the old file stays on failure).
+/// Fails with "<path>: cannot write" / "<path>: cannot replace".
+Expected<void> writeFileAtomically(const std::string& path, const std::string& bytes);
+
+/// `s` without its leading and trailing spaces, tabs and carriage returns.
+std::string trim(const std::string& s);
+
+/// `v` with `decimals` digits after the point (std::fixed), for messages.
+std::string formatFixed(double v, int decimals);
+
+/// Directory part of a path ("" -> ".").
+std::string parentDirectory(const std::string& path);
+/// `relative` resolved against `directory` unless it is absolute.
+std::string joinPath(const std::string& directory, const std::string& relative);
+
+}  // namespace propeml

@@ -1,0 +1,238 @@
+#pragma once
+/// @file propeml/map/map_read_view.h
+/// A consistent read-only view of the map's voxel classes and surface
+/// planes: voxel lookups, line-of-sight traversal and tallies, the known
+/// bounds as the view sees them (part of occupancy_map.h, which documents
+/// the locking; OccupancyMap::read() makes one).
+
+#include <octomap/octomap_types.h>  // first: OcTreeKey.h needs its includes (vector, uint16_t)
+#include <octomap/OcTreeKey.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <limits>
+#include <optional>
+#include <shared_mutex>
+#include <unordered_map>
+
+#include "propeml/map/class_grid.h"
+#include "propeml/map/key_coder.h"
+#include "propeml/map/surface_plane.h"
+#include "propeml/map/voxel_class.h"
+#include "propeml/common/writer_preferring_mutex.h"
+
+namespace propeml {
+
+/// Voxel counts and segment lengths per class along a line of sight,
+/// indexed by VoxelClass.
+struct ClassTally {
+  std::array<int, 4> count{};
+  std::array<double, 4> length_m{};
+  int of(VoxelClass c) const { return count[static_cast<std::size_t>(c)]; }
+  double lengthOf(VoxelClass c) const { return length_m[static_cast<std::size_t>(c)]; }
+};
+
+class OccupancyMap;
+
+/// A consistent, read-only view of the voxel classes. Holds the map's shared
+/// lock while it lives: keep it for one query (or one batch), not forever.
+/// Not to be shared between threads (each thread takes its own).
+class MapReadView {
+ public:
+  double resolution() const { return coder_.resolution(); }
+
+  /// Class of the voxel holding p; unknown outside the addressable map.
+  VoxelClass classAt(const Eigen::Vector3d& p);
+  VoxelClass classAt(const octomap::OcTreeKey& k) { return cursor_.get(k); }
+
+  /// Traverses the voxels of the segment from -> to with a 3D DDA
+  /// (Amanatides & Woo, the same arithmetic as OcTree::computeRayKeys, so the
+  /// same voxels), both end voxels included. For each voxel calls
+  /// `visit(key, cls, t_enter_m, t_exit_m)` where t is the distance from
+  /// `from` along the segment, clipped to [0, length]; `visit` returns false
+  /// to stop early. Returns false (and visits nothing) if an end is not
+  /// finite or outside the addressable map.
+  template <typename Visit>
+  bool traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit);
+
+  /// Per-class voxel counts and lengths [m] of the segment from -> to (the
+  /// voxels of traverse()); all zero if an end is not addressable. With
+  /// surface planes (MapParams::surface_planes), an occupied or
+  /// maybe-occupied voxel whose part of the segment stays on the air side of
+  /// its surface counts as free (the radio sees past the surface beside it).
+  /// Unknown voxels lying wholly within `end_clearance_m` of either end count
+  /// as free: an antenna is in air (a robot's own voxel is often in its
+  /// LiDAR's blind cone).
+  ClassTally tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m = 0.0);
+
+  /// The surface plane of voxel k, or nullptr (no plane: an occupied voxel is
+  /// solid throughout).
+  const SurfacePlane* surfaceOf(const octomap::OcTreeKey& k) const;
+
+  /// The part [t0, t1] of the segment from + t dir (dir a unit vector) that
+  /// lies in voxel k, known to be occupied: the first t at which it is inside
+  /// the obstacle, or +infinity if it stays in air (only with a plane). No
+  /// plane: t0.
+  double obstacleEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from, const Eigen::Vector3d& dir,
+                       double t0, double t1) const;
+  /// The reverse, for a segment starting inside an obstacle: the first t of
+  /// [t0, t1] in air in voxel k (occupied), or +infinity (no plane: solid).
+  double airEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from, const Eigen::Vector3d& dir, double t0,
+                  double t1) const;
+  /// True if p is inside an obstacle: its voxel is occupied and p is not on
+  /// the air side of the voxel's surface.
+  bool insideObstacle(const Eigen::Vector3d& p);
+
+  /// Key arithmetic of this map (addressable range, key of a point, centre).
+  const KeyCoder& keys() const { return coder_; }
+
+  /// A view of the same map state for another thread of one batch
+  /// (LinkFeatureExtractor::computeBatch): its own lookup cursor, no lock of
+  /// its own. It borrows this view's shared lock, so it is valid only while
+  /// this view lives; destroy it first. Each thread uses its own.
+  MapReadView share() const { return MapReadView(*grid_, coder_, planes_); }
+
+  /// Number of known (observed) voxels, as this view sees the map.
+  std::size_t numKnownVoxels() const { return grid_->numKnown(); }
+  /// Key bounds (inclusive) of the known voxels as this view sees the map;
+  /// none if no voxel is known.
+  std::optional<KeyBox> knownKeyBounds() const {
+    if (grid_->numKnown() == 0) return std::nullopt;
+    return KeyBox{grid_->minKey(), grid_->maxKey()};
+  }
+  /// Axis-aligned box covering every known voxel (their outer faces) as
+  /// this view sees the map; an empty box if none.
+  Eigen::AlignedBox3d knownBounds() const {
+    Eigen::AlignedBox3d box;  // empty
+    const std::optional<KeyBox> keys = knownKeyBounds();
+    if (!keys) return box;
+    const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * coder_.resolution());
+    box.extend(coder_.centre(keys->lo) - h);
+    box.extend(coder_.centre(keys->hi) + h);
+    return box;
+  }
+
+ private:
+  friend class OccupancyMap;
+  using PlaneMap = std::unordered_map<std::uint64_t, SurfacePlane>;
+  MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
+      : lock_(m), cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
+  /// share(): no lock (the parent view's is held).
+  MapReadView(const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
+      : cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
+  /// Signed distance of from + t dir from the plane of voxel k.
+  double signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
+                        const Eigen::Vector3d& dir, double t) const;
+
+  std::shared_lock<WriterPreferringMutex> lock_;  ///< empty for a share()d view
+  ClassGrid::Cursor cursor_;
+  const ClassGrid* grid_;
+  KeyCoder coder_;
+  const PlaneMap* planes_;  ///< nullptr: surface planes are off
+};
+
+// ---------------------------------------------------------------------------
+// MapReadView::traverse (template)
+
+template <typename Visit>
+bool MapReadView::traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit) {
+  const std::optional<octomap::OcTreeKey> from_key = coder_.keyOf(from), to_key = coder_.keyOf(to);
+  if (!from_key || !to_key) return false;
+  const octomap::OcTreeKey &key_from = *from_key, &key_to = *to_key;
+  // Same float/double arithmetic as OcTreeBaseImpl::computeRayKeys.
+  const octomap::point3d o(static_cast<float>(from.x()), static_cast<float>(from.y()),
+                           static_cast<float>(from.z()));
+  const octomap::point3d e(static_cast<float>(to.x()), static_cast<float>(to.y()),
+                           static_cast<float>(to.z()));
+  octomap::point3d dir = e - o;
+  const float length = static_cast<float>(dir.norm());
+  if (key_from == key_to) {
+    visit(key_from, cursor_.get(key_from), 0.0, static_cast<double>(length));
+    return true;
+  }
+  dir /= length;
+
+  int step[3];
+  double t_max[3];
+  double t_delta[3];
+  octomap::OcTreeKey key = key_from;
+  for (int i = 0; i < 3; ++i) {
+    if (dir(i) > 0.0f) {
+      step[i] = 1;
+    } else if (dir(i) < 0.0f) {
+      step[i] = -1;
+    } else {
+      step[i] = 0;
+    }
+    if (step[i] != 0) {
+      double border = (double(int(key[i]) - kKeyCentre) + 0.5) * resolution();
+      border += static_cast<float>(step[i] * resolution() * 0.5);
+      t_max[i] = (border - o(i)) / dir(i);
+      t_delta[i] = resolution() / std::fabs(dir(i));
+    } else {
+      t_max[i] = std::numeric_limits<double>::max();
+      t_delta[i] = std::numeric_limits<double>::max();
+    }
+  }
+  const double len = length;
+  auto clip = [len](double t) { return t < 0.0 ? 0.0 : (t > len ? len : t); };
+  // Hot loop: t_max in scalars (registers) and a local copy of the block
+  // cursor, so no step waits on a store to memory.
+  ClassGrid::Cursor cursor = cursor_;
+  double tx = t_max[0], ty = t_max[1], tz = t_max[2];
+  const int sx = step[0], sy = step[1], sz = step[2];
+
+  double t_enter = 0.0;
+  double t_exit = std::min(std::min(tx, ty), tz);
+  if (!visit(key, cursor.get(key), 0.0, clip(t_exit))) {
+    cursor_ = cursor;
+    return true;
+  }
+  // A segment crosses at most |dk0| + |dk1| + |dk2| voxel borders; the bound
+  // only guards against a numerical surprise, it is never the normal exit.
+  long budget = 4;
+  for (int i = 0; i < 3; ++i) budget += std::labs(long(key_to[i]) - long(key_from[i])) + 1;
+  VoxelClass c = VoxelClass::kUnknown;
+  while (budget-- > 0) {
+    // Same tie-breaking as computeRayKeys: x only if strictly smallest, then y, else z.
+    if (tx < ty) {
+      if (tx < tz) {
+        t_enter = tx;
+        key[0] = static_cast<octomap::key_type>(key[0] + sx);
+        tx += t_delta[0];
+        c = cursor.template stepped<0>(key, sx);
+      } else {
+        t_enter = tz;
+        key[2] = static_cast<octomap::key_type>(key[2] + sz);
+        tz += t_delta[2];
+        c = cursor.template stepped<2>(key, sz);
+      }
+    } else if (ty < tz) {
+      t_enter = ty;
+      key[1] = static_cast<octomap::key_type>(key[1] + sy);
+      ty += t_delta[1];
+      c = cursor.template stepped<1>(key, sy);
+    } else {
+      t_enter = tz;
+      key[2] = static_cast<octomap::key_type>(key[2] + sz);
+      tz += t_delta[2];
+      c = cursor.template stepped<2>(key, sz);
+    }
+    if (key == key_to) break;
+    t_exit = std::min(std::min(tx, ty), tz);
+    if (t_exit > len) break;  // rounding missed key_to: finish there as OctoMap does
+    if (!visit(key, c, clip(t_enter), clip(t_exit))) {
+      cursor_ = cursor;
+      return true;
+    }
+  }
+  visit(key_to, key == key_to ? c : cursor.get(key_to), clip(t_enter), len);
+  cursor_ = cursor;
+  return true;
+}
+
+}  // namespace propeml

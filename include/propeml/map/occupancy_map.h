@@ -1,0 +1,189 @@
+#pragma once
+/// @file propeml/map/occupancy_map.h
+/// The PropEM occupancy map: OctoMap's occupancy model fed with registered
+/// LiDAR scans (log-odds Bayesian updates along each ray, the same rays,
+/// updates and clamping as octomap::OcTree::insertPointCloud, voxel for
+/// voxel), kept in dense blocks (block_grid.h) instead of an OcTree, plus
+/// a dense cache of the four voxel classes that line-of-sight queries read.
+/// toOcTree() / writeBinary() give the OcTree for OctoMap's tools.
+///
+/// Concurrency (the node integrates scans and answers link queries at once):
+/// - `insertScan()` / `setVoxel()` / `clear()` are serialised by a writer
+///   mutex. The expensive part (ray casting and the OcTree update) runs without
+///   blocking readers: readers never touch the log-odds.
+/// - The voxel-class cache is guarded by a reader/writer lock. A writer takes
+///   it exclusively only to apply the voxels its scan changed (O(changed
+///   voxels), well under a millisecond for a 16k-point scan); a `MapReadView`
+///   holds it shared for its whole lifetime, so one link query sees one
+///   consistent map.
+/// - Do not call a writer method from a thread that holds a MapReadView: it
+///   would wait for itself. A thread holds one view of a map at a time (views
+///   must not nest): what it needs of the map while it holds one (classes,
+///   surfaces, the known bounds and counts) it asks that view.
+///
+/// The map's types, one header each (this header includes them all):
+/// voxel_class.h (VoxelClass, kKeyCentre), map_params.h (MapParams,
+/// ScanStats), key_coder.h (KeyCoder, keyId), class_grid.h (ClassGrid),
+/// surface_plane.h (SurfacePlane, HitStats), writer_preferring_mutex.h,
+/// map_read_view.h (MapReadView, ClassTally); the sweep over the map is
+/// map_iterator.h.
+
+#include <octomap/OcTree.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "propeml/map/block_grid.h"
+#include "propeml/map/class_grid.h"
+#include "propeml/common/expected.h"
+#include "propeml/map/key_coder.h"
+#include "propeml/map/map_params.h"
+#include "propeml/map/map_read_view.h"
+#include "propeml/map/surface_plane.h"
+#include "propeml/map/voxel_class.h"
+#include "propeml/common/writer_preferring_mutex.h"
+
+namespace propeml {
+
+/// The occupancy map. See the file comment for the thread-safety contract.
+class OccupancyMap {
+ public:
+  /// Throws ParamError if `params` is invalid.
+  explicit OccupancyMap(const MapParams& params = MapParams());
+  ~OccupancyMap();
+  OccupancyMap(const OccupancyMap&) = delete;
+  OccupancyMap& operator=(const OccupancyMap&) = delete;
+
+  const MapParams& params() const { return params_; }
+  double resolution() const { return params_.resolution_m; }
+
+  /// Integrates one registered scan: every point is a LiDAR return in the map
+  /// frame, seen from `sensor_origin` (map frame). Each ray updates the voxels
+  /// it crosses as misses and its end voxel as a hit (a voxel both crossed
+  /// and hit in one scan counts as a hit); a ray longer than max_range_m
+  /// updates free space up to max_range_m and marks nothing occupied.
+  /// NaN/Inf points and points outside the addressable map are dropped and
+  /// counted; an empty scan is fine (nothing changes). Fails (and changes
+  /// nothing) only if the origin is not finite or not addressable.
+  Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin,
+                                 const std::vector<Eigen::Vector3f>& points);
+
+  /// Sets the voxel holding p to a class (a representative log-odds value:
+  /// free -> clamping_min, occupied -> clamping_max, maybe -> between the
+  /// thresholds). For fixtures and prior maps. Fails (and changes nothing)
+  /// if p is not finite or not addressable, or if c is unknown (an observed
+  /// voxel cannot be forgotten; use clear()).
+  Expected<void> setVoxel(const Eigen::Vector3d& p, VoxelClass c);
+
+  /// Removes everything.
+  void clear();
+
+  /// A read view (shared lock) for queries.
+  MapReadView read() const {
+    return MapReadView(grid_mutex_, grid_, coder_, params_.surface_planes ? &planes_ : nullptr);
+  }
+
+  /// Key arithmetic of this map.
+  const KeyCoder& keys() const { return coder_; }
+
+  /// Class of the voxel holding p (takes a read view for this one lookup).
+  VoxelClass classAt(const Eigen::Vector3d& p) const { return read().classAt(p); }
+
+  /// Number of known (observed) voxels.
+  std::size_t numKnownVoxels() const;
+  /// Number of voxels with a surface plane (0 when surface_planes is off).
+  std::size_t numSurfacePlanes() const;
+  /// The hit sums of voxel k (empty if none), for diagnostics and tests.
+  HitStats hitStatsOf(const octomap::OcTreeKey& k) const;
+  /// Axis-aligned box covering every known voxel; empty box if none. Takes
+  /// a read view for this one call (a thread already holding a view asks
+  /// the view: MapReadView::knownBounds()).
+  Eigen::AlignedBox3d knownBounds() const { return read().knownBounds(); }
+
+  /// Writes the map as an OctoMap binary file (.bt, for octovis); fails
+  /// with "<path>: cannot write the OctoMap binary file".
+  Expected<void> writeBinary(const std::string& path) const;
+
+  /// The map as an OcTree (the same leaf log-odds as OcTree::insertPointCloud
+  /// of the same scans would give, pruned), for callers that need OctoMap
+  /// itself: export, benchmarks, tests. Built on each call (O(known voxels)),
+  /// under the write mutex: it waits for a scan being integrated.
+  std::unique_ptr<octomap::OcTree> toOcTree() const;
+
+  /// Log-odds of voxel k (NaN if never observed), for diagnostics and tests.
+  float logOddsOf(const octomap::OcTreeKey& k) const;
+
+  /// Class of a log-odds value under this map's thresholds.
+  VoxelClass classify(float log_odds) const {
+    if (log_odds >= occupied_log_odds_) return VoxelClass::kOccupied;
+    if (log_odds <= free_log_odds_) return VoxelClass::kFree;
+    return VoxelClass::kMaybeOccupied;
+  }
+
+ private:
+  struct Update {
+    octomap::OcTreeKey key;
+    VoxelClass cls;
+  };
+  /// This scan's hits into hit_stats_, then the planes they give
+  /// (plane_updates_, plane_removals_). Reads no log-odds: may run beside
+  /// the ray casting (writers only).
+  void fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
+  /// A neighbour's plane that the hits h of voxel k lie on (writers only).
+  std::optional<SurfacePlane> extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h) const;
+
+  MapParams params_;
+  KeyCoder coder_;
+  float free_log_odds_;
+  float occupied_log_odds_;
+
+  /// The update of a voxel's log-odds by one hit (delta > 0) or miss, as
+  /// OccupancyOcTreeBase::updateNode: unknown starts at 0; no change once
+  /// clamped in that direction; clamped to [clamp_min_, clamp_max_].
+  float updated(float log_odds, float delta) const {
+    if (log_odds != log_odds) log_odds = 0.0f;  // NaN: a new voxel
+    if (delta >= 0 ? log_odds >= clamp_max_ : log_odds <= clamp_min_) return log_odds;
+    log_odds += delta;
+    if (log_odds < clamp_min_) return clamp_min_;
+    if (log_odds > clamp_max_) return clamp_max_;
+    return log_odds;
+  }
+  /// Applies one update to voxel v (key k): new log-odds, and the class
+  /// change (if any) queued for the class cache.
+  void apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta);
+
+  float clamp_min_, clamp_max_, hit_log_odds_, miss_log_odds_;
+
+  mutable std::mutex write_mutex_;  // serialises writers; guards log_odds_ and what follows
+  BlockGrid<LogOddsVoxel> log_odds_;
+  std::vector<Update> updates_;              // this scan's class changes
+  std::vector<octomap::point3d> ray_ends_;   // this scan's rays (their end voxels are not free-updated)
+  octomap::KeySet far_keys_;                 // one_ray_per_end_voxel: end voxels of this scan's rays beyond max range
+  BlockGrid<SurfaceVoxel> surfaces_;  // guarded by write_mutex_, as what follows
+  std::vector<HitStats> hit_stats_;   // SurfaceVoxel::hits - 1 indexes it
+  std::uint64_t scan_count_ = 0;
+  /// Voxels hit by this scan: id, key and the index of their sums.
+  struct Touched {
+    std::uint64_t id;
+    octomap::OcTreeKey key;
+    std::uint32_t hits;
+  };
+  std::vector<Touched> touched_;
+  std::vector<std::pair<std::uint64_t, SurfacePlane>> plane_updates_;
+  std::vector<std::uint64_t> plane_removals_;
+  std::unordered_map<std::uint64_t, SurfacePlane> fresh_planes_;  // this scan's own fits
+
+  mutable WriterPreferringMutex grid_mutex_;  // guards grid_ and planes_
+  ClassGrid grid_;
+  MapReadView::PlaneMap planes_;
+};
+
+}  // namespace propeml

@@ -1,0 +1,363 @@
+#include "propeml/decisions/relay_planning.h"
+
+#include "propeml/common/param_table.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <queue>
+#include <sstream>
+#include <unordered_map>
+
+namespace propeml {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+struct BinHash {
+  std::size_t operator()(const std::pair<long, long>& b) const {
+    return std::hash<long>()(b.first) * 1000003u ^ std::hash<long>()(b.second);
+  }
+};
+
+std::string formatPoint(const Eigen::Vector3d& p) {
+  std::ostringstream os;
+  os.precision(3);
+  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
+  return os.str();
+}
+
+}  // namespace
+
+template <>
+const ParamTable<CellGraphParams>& paramTable<CellGraphParams>() {
+  using P = CellGraphParams;
+  using R = ParamRange;
+  static const ParamTable<P> t = {
+      {"resolution_m", &P::resolution_m, R::leftOpen(0.0, 20.0), "m", "Cell edge (signal_map.resolution_m)", ""},
+      {"max_step_m", &P::max_step_m, R::leftOpen(0.0, 10.0), "m",
+       "Largest height difference between neighbouring cells a robot drives", ""},
+      {"snap_distance_m", &P::snap_distance_m, R::leftOpen(0.0, 100.0), "m",
+       "A query position is snapped to the nearest cell within this", ""},
+  };
+  return t;
+}
+
+void CellGraphParams::validate() const { checkRanges(*this, "planning."); }
+
+template <>
+const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
+  using P = RelayAdviceParams;
+  using R = ParamRange;
+  static const ParamTable<P> t = {
+      {"p_drop", &P::p_drop, R::leftOpen(0.0, 1.0), "", "A relay is dropped only where its own connection is at least this",
+       ""},
+      {"p_min", &P::p_min, R::leftOpen(0.0, 1.0), "", "A cell counts as connected at this probability", ""},
+      {"p_keep", &P::p_keep, R::leftOpen(0.0, 1.0), "",
+       "Above this the robot's own connection is comfortable: keep exploring (>= p_drop)", ""},
+      {"max_candidates", &P::max_candidates, R::closed(1, 10000), "", "Candidate drop cells evaluated", ""},
+      {"max_link_distance_m", &P::max_link_distance_m, R::leftOpen(0.0, 1e4), "m",
+       "Cells farther than this from a candidate are not counted as covered by it", ""},
+      {"goal_radius_m", &P::goal_radius_m, R::leftOpen(0.0, 1000.0), "m",
+       "With goals: the cells within this of a goal are what should stay connected", ""},
+      {"publish_period_s", &P::publish_period_s, R::closed(0.5, 3600.0), "s",
+       "~relay_advice: each robot's advice is published this often (worker thread)", ""},
+      {"min_static_spacing_m", &P::min_static_spacing_m, R::closed(0.0, 1000.0), "m",
+       "No drop cell within this of a base or relay (it would connect little new)", ""},
+      {"ahead_share", &P::ahead_share, R::leftOpen(0.0, 1.0), "",
+       "With goals: drop now while still well connected when this share of the goal cells is not connected", ""},
+      {"pace_share", &P::pace_share, R::closed(0.0, 10.0), "",
+       "With a budget: an early drop waits pace_share x (time left / relays left) after the last", ""},
+  };
+  return t;
+}
+
+void RelayAdviceParams::validate() const {
+  checkRanges(*this, "relay_advice.");
+  if (!(p_keep >= p_drop)) throw paramError("relay_advice.p_keep", p_keep, "must be >= relay_advice.p_drop");
+}
+
+const char* toString(RelayAction a) {
+  switch (a) {
+    case RelayAction::kKeepGoing:
+      return "keep_going";
+    case RelayAction::kDropNow:
+      return "drop_now";
+    case RelayAction::kGoBack:
+      return "go_back";
+    case RelayAction::kNoneKnown:
+      return "none_known";
+  }
+  return "?";
+}
+
+Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, const CellGraphParams& params) {
+  using R = Expected<CellGraph>;
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
+  CellGraph g;
+  g.params_ = params;
+  g.cells_ = cells;
+  g.adj_.assign(cells.size(), {});
+  std::unordered_map<std::pair<long, long>, std::vector<std::size_t>, BinHash> bins;
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    if (!cells[i].allFinite() || cells[i].cwiseAbs().maxCoeff() > 1e7) {
+      return R::failure("cell " + std::to_string(i) + " has a non-finite or absurd position");
+    }
+    const std::pair<long, long> b{long(std::floor(cells[i].x() / params.resolution_m)),
+                                  long(std::floor(cells[i].y() / params.resolution_m))};
+    bins[b].push_back(i);
+  }
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    const long bx = long(std::floor(cells[i].x() / params.resolution_m));
+    const long by = long(std::floor(cells[i].y() / params.resolution_m));
+    for (long dx = -1; dx <= 1; ++dx) {
+      for (long dy = -1; dy <= 1; ++dy) {
+        const auto it = bins.find({bx + dx, by + dy});
+        if (it == bins.end()) continue;
+        for (std::size_t j : it->second) {
+          if (j == i) continue;
+          if (std::fabs(cells[j].z() - cells[i].z()) > params.max_step_m) continue;
+          g.adj_[i].emplace_back(j, (cells[j] - cells[i]).norm());
+        }
+      }
+    }
+  }
+  return g;
+}
+
+Expected<std::size_t> CellGraph::snap(const Eigen::Vector3d& p) const {
+  using R = Expected<std::size_t>;
+  if (!p.allFinite()) return R::failure("the position is not finite");
+  if (cells_.empty()) return R::failure("the map has no cells yet (nothing explored)");
+  std::size_t best = 0;
+  double best_d = kInf;
+  for (std::size_t i = 0; i < cells_.size(); ++i) {
+    const double d = (cells_[i] - p).norm();
+    if (d < best_d) {
+      best_d = d;
+      best = i;
+    }
+  }
+  if (best_d > params_.snap_distance_m) {
+    std::ostringstream os;
+    os.precision(3);
+    os << "the position " << formatPoint(p) << " is not in the explored free space (the nearest cell is " << best_d
+       << " m away, more than " << params_.snap_distance_m << " m)";
+    return R::failure(os.str());
+  }
+  return best;
+}
+
+CellGraph::Paths CellGraph::shortestPaths(std::size_t start) const {
+  Paths out;
+  out.length_m.assign(cells_.size(), kInf);
+  out.previous.assign(cells_.size(), -1);
+  if (start >= cells_.size()) return out;
+  using Key = std::pair<double, std::size_t>;
+  std::priority_queue<Key, std::vector<Key>, std::greater<Key>> queue;
+  out.length_m[start] = 0.0;
+  queue.emplace(0.0, start);
+  while (!queue.empty()) {
+    const auto [d, u] = queue.top();
+    queue.pop();
+    if (d > out.length_m[u]) continue;
+    for (const auto& [v, w] : adj_[u]) {
+      if (d + w < out.length_m[v]) {
+        out.length_m[v] = d + w;
+        out.previous[v] = long(u);
+        queue.emplace(d + w, v);
+      }
+    }
+  }
+  return out;
+}
+
+std::vector<std::size_t> CellGraph::Paths::to(std::size_t goal) const {
+  std::vector<std::size_t> path;
+  if (goal >= length_m.size() || !std::isfinite(length_m[goal])) return path;
+  for (long v = long(goal); v >= 0; v = previous[std::size_t(v)]) path.push_back(std::size_t(v));
+  std::reverse(path.begin(), path.end());
+  return path;
+}
+
+Expected<NearestConnected> nearestConnected(const CellGraph& graph, const std::vector<double>& p_connected,
+                                            const Eigen::Vector3d& start, double p_min) {
+  using R = Expected<NearestConnected>;
+  if (!(p_min >= 0.0 && p_min <= 1.0)) return R::failure("p_min = " + std::to_string(p_min) + ": must be in [0, 1]");
+  if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
+  const auto s = graph.snap(start);
+  if (!s) return R::failure(s.error());
+  const CellGraph::Paths paths = graph.shortestPaths(*s);
+  NearestConnected out;
+  double best = kInf;
+  for (std::size_t i = 0; i < graph.size(); ++i) {
+    const double p = p_connected[i];
+    if (!(p >= p_min) || !(paths.length_m[i] < best)) continue;
+    best = paths.length_m[i];
+    out.found = true;
+    out.cell = i;
+    out.p_connected = p;
+  }
+  if (!out.found) return out;
+  out.path_length_m = best;
+  for (std::size_t i : paths.to(out.cell)) out.path.push_back(graph.cell(i));
+  return out;
+}
+
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const std::vector<bool>* droppable) {
+  RelayContext context;
+  context.droppable = droppable;
+  return adviseRelay(graph, p_connected, robot, goals, p_link, params, context);
+}
+
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const RelayContext& context) {
+  using R = Expected<RelayAdvice>;
+  if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
+  const std::vector<bool>* droppable = context.droppable;
+  if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
+  if (droppable && droppable->size() != graph.size()) return R::failure("droppable has not one flag per cell");
+  for (const auto& st : context.statics) {
+    if (!st.allFinite()) return R::failure("a static radio's position is not finite");
+  }
+  auto may_drop = [&](std::size_t i) {
+    if (droppable && !(*droppable)[i]) return false;
+    for (const auto& st : context.statics) {
+      if ((graph.cell(i) - st).norm() < params.min_static_spacing_m) return false;
+    }
+    return true;
+  };
+  if (!p_link) return R::failure("no link probability function");
+  for (const auto& g : goals) {
+    if (!g.allFinite()) return R::failure("a goal point is not finite");
+  }
+  const auto s = graph.snap(robot);
+  if (!s) return R::failure(s.error());
+  const CellGraph::Paths paths = graph.shortestPaths(*s);
+  auto pc = [&p_connected](std::size_t i) {
+    const double p = p_connected[i];
+    return p >= 0.0 && p <= 1.0 ? p : 0.0;
+  };
+
+  RelayAdvice advice;
+  advice.robot_p_connected = pc(*s);
+  // targets: reachable, not connected today (near a goal, if any)
+  std::vector<std::size_t> targets, candidates;
+  std::size_t goal_cells = 0;  // reachable cells near a goal, connected or not
+  for (std::size_t i = 0; i < graph.size(); ++i) {
+    if (!std::isfinite(paths.length_m[i])) continue;
+    if (pc(i) >= params.p_drop && may_drop(i)) candidates.push_back(i);
+    bool wanted = goals.empty();
+    for (const auto& g : goals) wanted = wanted || (graph.cell(i) - g).norm() <= params.goal_radius_m;
+    if (wanted) ++goal_cells;
+    if (pc(i) >= params.p_min) continue;
+    if (wanted) targets.push_back(i);
+  }
+  advice.cells_target = targets.size();
+  if (candidates.empty()) {
+    advice.action = RelayAction::kNoneKnown;
+    advice.reason = "no explored cell the robot can reach is connected to a base with p >= " +
+                    std::to_string(params.p_drop) +
+                    (context.statics.empty() ? std::string()
+                                             : " and at least " + std::to_string(params.min_static_spacing_m) +
+                                                   " m from a static radio");
+    return advice;
+  }
+  // at most max_candidates, spread evenly by path distance; the robot's cell first
+  std::sort(candidates.begin(), candidates.end(),
+            [&paths](std::size_t a, std::size_t b) { return paths.length_m[a] < paths.length_m[b]; });
+  std::vector<std::size_t> chosen;
+  const std::size_t k = std::size_t(params.max_candidates);
+  if (candidates.size() <= k) {
+    chosen = candidates;
+  } else {
+    for (std::size_t j = 0; j < k; ++j) chosen.push_back(candidates[(j * (candidates.size() - 1)) / (k - 1 == 0 ? 1 : k - 1)]);
+    chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
+  }
+  const bool robot_linked = pc(*s) >= params.p_drop;
+  const bool robot_qualifies = robot_linked && may_drop(*s);
+  if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
+
+  auto gain = [&](std::size_t c) {
+    std::size_t n = 0;
+    const double p_c = pc(c);
+    for (std::size_t t : targets) {
+      if ((graph.cell(t) - graph.cell(c)).norm() > params.max_link_distance_m) continue;
+      const double p = p_link(graph.cell(c), graph.cell(t));
+      if (p >= 0.0 && p <= 1.0 && p * p_c >= params.p_min) ++n;
+    }
+    return n;
+  };
+  std::size_t best = chosen.front(), best_gain = 0, robot_gain = 0;
+  bool have = false;
+  for (std::size_t c : chosen) {
+    const std::size_t g = gain(c);
+    if (c == *s) robot_gain = g;
+    if (!have || g > best_gain || (g == best_gain && paths.length_m[c] < paths.length_m[best])) {
+      best = c;
+      best_gain = g;
+      have = true;
+    }
+  }
+  advice.drop_position = graph.cell(best);
+  advice.drop_p_connected = pc(best);
+  advice.cells_gained = best_gain;
+  auto goBack = [&](const std::string& why) {
+    advice.action = RelayAction::kGoBack;
+    for (std::size_t i : paths.to(best)) advice.path.push_back(graph.cell(i));
+    advice.reason = why + "; the best drop point " + formatPoint(advice.drop_position) + " is " +
+                    std::to_string(int(std::lround(paths.length_m[best]))) + " m back and would connect " +
+                    std::to_string(best_gain) + " of " + std::to_string(targets.size()) + " cells";
+  };
+  auto dropHere = [&](const std::string& why) {
+    advice.action = RelayAction::kDropNow;
+    advice.drop_position = graph.cell(*s);
+    advice.drop_p_connected = pc(*s);
+    advice.cells_gained = robot_gain;
+    advice.reason = why + ": drop here, it connects " + std::to_string(robot_gain) + " of " +
+                    std::to_string(targets.size()) + " cells";
+  };
+  const bool robot_worth = robot_qualifies && double(robot_gain) >= 0.9 * double(best_gain);
+  if (!robot_linked) {
+    goBack("the robot's own connection (p = " + std::to_string(advice.robot_p_connected) + ") is below p_drop");
+  } else if (advice.robot_p_connected >= params.p_keep) {
+    // the link ahead: the share of the cells near the goals that are not connected
+    const double ahead_lost = goal_cells > 0 ? double(targets.size()) / double(goal_cells) : 0.0;
+    const bool falls = !goals.empty() && goal_cells > 0 && ahead_lost >= params.ahead_share && robot_worth &&
+                       robot_gain > 0;
+    double wait_s = 0.0;
+    if (falls && context.hasBudget() && params.pace_share > 0) {
+      const double pace_s = params.pace_share * context.time_left_s / double(context.relays_left);
+      wait_s = pace_s - context.since_last_drop_s;
+    }
+    if (falls && wait_s <= 0.0) {
+      std::ostringstream os;
+      os.precision(2);
+      os << "the robot is connected (p = " << advice.robot_p_connected << ") but " << 100.0 * ahead_lost
+         << " % of the cells near its goals are not";
+      dropHere(os.str());
+    } else {
+      advice.action = RelayAction::kKeepGoing;
+      advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
+                      "); the best drop point so far is " + formatPoint(advice.drop_position);
+      if (falls) {
+        advice.reason += "; the link ahead falls, but the relay budget's pace allows the next drop in " +
+                         std::to_string(int(std::ceil(wait_s))) + " s";
+      }
+    }
+  } else if (robot_worth) {
+    dropHere("the connection is fading (p = " + std::to_string(advice.robot_p_connected) + ")");
+  } else {
+    goBack("the connection is fading here and this spot covers less than the best one");
+  }
+  return advice;
+}
+
+}  // namespace propeml

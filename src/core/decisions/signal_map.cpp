@@ -1,0 +1,600 @@
+#include "propeml/decisions/signal_map.h"
+
+#include "propeml/common/param_table.h"
+
+#include "propeml/io/io.h"
+#include "propeml/map/map_iterator.h"
+#include "propeml/features/radio.h"
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <thread>
+#include <unordered_map>
+
+namespace propeml {
+
+/// The one reader and writer of SignalMapCache's data.
+struct SignalMapCacheAccess {
+  static SignalMapCache::Data& data(SignalMapCache& c) { return c.data; }
+};
+
+template <>
+const ParamTable<SignalMapParams>& paramTable<SignalMapParams>() {
+  using P = SignalMapParams;
+  using R = ParamRange;
+  static const ParamTable<P> t = {
+      {"resolution_m", &P::resolution_m, R::leftOpen(0.0, 20.0), "m", "Cell edge (>= map.resolution_m)", ""},
+      {"antenna_height_m", &P::antenna_height_m, R::leftOpen(0.0, 5.0), "m",
+       "Receiver antenna height above the floor", ""},
+      {"floor_search_m", &P::floor_search_m, R::leftOpen(0.0, 20.0), "m",
+       "The floor is searched this far below a free voxel", ""},
+      {"min_clearance_m", &P::min_clearance_m, R::closed(0.0, 10.0), "m",
+       "Headroom a cell needs above its floor (no occupied voxel); 0 = no check", ""},
+      {"refresh_period_s", &P::refresh_period_s, R::closed(0.5, 3600.0), "s",
+       "Recomputed this often (worker thread)", ""},
+      {"connectivity_threshold_dbm", &P::connectivity_threshold_dbm, R::closed(-200.0, 50.0), "dBm",
+       "A cell at least this strong has a link", ""},
+      {"max_cells", &P::max_cells, R::atLeast(1), "", "Bound on the cells of one refresh", ""},
+      {"threads", &P::threads, R::closed(1, 64), "", "Worker threads of one refresh", ""},
+  };
+  return t;
+}
+
+void SignalMapParams::validate() const { checkRanges(*this, "signal_map."); }
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+/// Checks the params and their fit to the map (a ParamError's message as an
+/// error: computeSignalMap takes params from a service request too).
+Expected<void> checkParams(const OccupancyMap& map, const SignalMapParams& p) {
+  if (const auto valid = validateParams(p); !valid) return Expected<void>::failure(valid.error());
+  // A small tolerance: 0.5 must accept a map resolution stored as 0.5000000001.
+  if (p.resolution_m < map.resolution() * (1.0 - 1e-9)) {
+    std::ostringstream req;
+    req << "must be >= the map resolution (" << map.resolution() << " m)";
+    return Expected<void>::failure(paramError("signal_map.resolution_m", p.resolution_m, req.str()).what());
+  }
+  return Expected<void>::success();
+}
+
+using BinIndex = std::array<std::int64_t, 3>;
+
+struct BinnedPoint {
+  BinIndex bin;
+  Eigen::Vector3d point;
+};
+
+std::uint64_t mix64(std::uint64_t x) {  // splitmix64's finaliser
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+std::uint64_t blockIdOf(const octomap::OcTreeKey& k) {
+  constexpr int b = ClassGrid::kBlockBits;
+  return (std::uint64_t{k[0]} >> b) | ((std::uint64_t{k[1]} >> b) << 16) | ((std::uint64_t{k[2]} >> b) << 32);
+}
+
+/// Fingerprint of one known voxel: its key, class and surface plane (what
+/// the link features read of it). Summed over a block (order-free).
+std::uint64_t voxelPrint(MapReadView& view, const octomap::OcTreeKey& k, VoxelClass cls) {
+  std::uint64_t h = mix64(keyId(k) * 4 + std::uint64_t(cls));
+  if (cls == VoxelClass::kOccupied || cls == VoxelClass::kMaybeOccupied) {
+    if (const SurfacePlane* s = view.surfaceOf(k)) {
+      std::uint32_t b[4];
+      std::memcpy(&b[0], &s->normal.x(), 4);
+      std::memcpy(&b[1], &s->normal.y(), 4);
+      std::memcpy(&b[2], &s->normal.z(), 4);
+      std::memcpy(&b[3], &s->offset_m, 4);
+      h = mix64(h ^ (std::uint64_t{b[0]} | std::uint64_t{b[1]} << 32));
+      h = mix64(h ^ (std::uint64_t{b[2]} | std::uint64_t{b[3]} << 32) ^ std::uint64_t(s->oriented));
+    }
+  }
+  return h;
+}
+
+/// Cells without the max_cells bound (every bin, sorted). With `blocks`:
+/// also the fingerprint of every block with a known voxel (SignalMapCache).
+Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p,
+                                                std::unordered_map<std::uint64_t, std::uint64_t>* blocks = nullptr) {
+  // Sweep the known voxels tile by tile (map_iterator.h): z outermost inside
+  // a tile, so consecutive lookups stay in one 16^3 block; the iterator takes
+  // a fresh read view per row of tiles, so the map's shared lock is held
+  // briefly (scan integration waits for it), and a column is always read
+  // under one view. A scan integrated meanwhile only means this refresh
+  // misses some of its voxels.
+  const KeyCoder& keys = map.keys();
+  const double half = 0.5 * map.resolution();
+  struct Column {
+    int floor_kz = -1;  // key z of the nearest non-free voxel below, -1: none seen (unknown)
+    VoxelClass floor_cls = VoxelClass::kUnknown;
+    bool done = true;   // this floor already gave its point (or cannot)
+  };
+  std::array<Column, ColumnTile::kMaxColumns> col;
+  std::vector<BinnedPoint> points;
+  const double r = p.resolution_m;
+  auto binOf = [r](double v) { return static_cast<std::int64_t>(std::floor(v / r)); };
+
+  // a tile is one block column swept z outermost: its blocks come one after the other
+  std::uint64_t print_block = ~std::uint64_t{0}, print = 0;
+  bool print_any = false;
+  auto flushPrint = [&] {
+    if (blocks && print_any) (*blocks)[print_block] = print;
+    print = 0;
+    print_any = false;
+  };
+  for (MapTileIterator it(map); !it.isPastEnd(); ++it) {
+    MapReadView& view = it.view();
+    col.fill(Column());
+    it->forEachVoxel(view, [&](const octomap::OcTreeKey& k, VoxelClass cls, std::size_t ci) {
+      if (blocks && cls != VoxelClass::kUnknown) {
+        const std::uint64_t id = blockIdOf(k);
+        if (id != print_block) {
+          flushPrint();
+          print_block = id;  // each block lies in one tile
+        }
+        print += voxelPrint(view, k, cls);
+        print_any = true;
+      }
+      Column& c = col[ci];
+      if (cls != VoxelClass::kFree) {
+        c.floor_kz = k[2];
+        c.floor_cls = cls;
+        c.done = cls == VoxelClass::kUnknown;  // free space above unknown: no floor
+        return;
+      }
+      if (c.done) return;
+      c.done = true;  // the lowest free voxel above a floor decides for the whole column part
+      // Distance from this voxel's centre down to the floor's top face;
+      // the free voxels above are farther, so if this one is out of
+      // reach, so are they.
+      octomap::OcTreeKey floor_key = k;
+      floor_key[2] = static_cast<octomap::key_type>(c.floor_kz);
+      const double floor_top = keys.centre(floor_key).z() + half;
+      const Eigen::Vector3d centre = keys.centre(k);
+      if (centre.z() - floor_top > p.floor_search_m + 1e-9) return;
+      const Eigen::Vector3d q(centre.x(), centre.y(), floor_top + p.antenna_height_m);
+      if (view.classAt(q) != VoxelClass::kFree) return;
+      bool clear = true;  // headroom: nothing (maybe) occupied up to min_clearance_m above the floor
+      for (double dz = half; clear && dz < p.min_clearance_m; dz += 2.0 * half) {
+        const VoxelClass above = view.classAt(Eigen::Vector3d(centre.x(), centre.y(), floor_top + dz));
+        clear = above == VoxelClass::kFree || above == VoxelClass::kUnknown;
+      }
+      if (!clear) return;
+      points.push_back({BinIndex{binOf(q.x()), binOf(q.y()), binOf(q.z())}, q});
+    });
+    flushPrint();
+    print_block = ~std::uint64_t{0};
+  }
+  std::vector<Eigen::Vector3d> cells;
+  if (points.empty()) return cells;
+
+  MapReadView view = map.read();
+  std::stable_sort(points.begin(), points.end(),
+                   [](const BinnedPoint& a, const BinnedPoint& b) { return a.bin < b.bin; });
+  for (std::size_t i = 0; i < points.size();) {
+    std::size_t j = i;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (; j < points.size() && points[j].bin == points[i].bin; ++j) sum += points[j].point;
+    const Eigen::Vector3d mean = sum / double(j - i);
+    if (view.classAt(mean) == VoxelClass::kFree) {
+      cells.push_back(mean);
+    } else {
+      // A stepped or sloped floor: the mean may sit in the floor. Take the
+      // bin's own point nearest to it (free when it was found).
+      std::size_t best = i;
+      for (std::size_t m = i + 1; m < j; ++m) {
+        if ((points[m].point - mean).squaredNorm() < (points[best].point - mean).squaredNorm()) best = m;
+      }
+      cells.push_back(points[best].point);
+    }
+    i = j;
+  }
+  return cells;
+}
+
+}  // namespace
+
+Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, const SignalMapParams& p,
+                                                      bool* truncated) {
+  using Result = Expected<std::vector<Eigen::Vector3d>>;
+  if (truncated) *truncated = false;
+  if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
+  auto cells = allCells(map, p);
+  if (!cells) return cells;
+  if (cells->size() > p.max_cells) {
+    cells.value().resize(p.max_cells);
+    if (truncated) *truncated = true;
+  }
+  return cells;
+}
+
+namespace {
+
+/// How long the workers of computeSignalMap read under their views before
+/// they all release them together. A view holds the map's shared lock, and
+/// a scan integration waits for it (exclusively, to apply its voxels). The
+/// map's lock is a WriterPreferringMutex: once a writer waits, no new view
+/// gets the lock, so the writer waits only for the views already held. A
+/// worker holds its view for one round, so the writer waits about one round
+/// (plus one cell); at the rendezvous ending a round every worker has
+/// released its view, and the next round's views queue behind the writer.
+constexpr std::chrono::milliseconds kRound{5};
+
+/// A reusable barrier (C++17 has no std::barrier). The last thread to arrive
+/// decides, for everyone, whether to go on.
+class Rendezvous {
+ public:
+  explicit Rendezvous(std::size_t n) : n_(n) {}
+  /// Waits for all n threads; returns the decision `last()` of the last one.
+  template <typename Decide>
+  bool arriveAndWait(Decide&& last) {
+    std::unique_lock<std::mutex> lock(m_);
+    const std::size_t gen = generation_;
+    if (++arrived_ == n_) {
+      arrived_ = 0;
+      go_on_ = last();
+      ++generation_;
+      cv_.notify_all();
+      return go_on_;
+    }
+    cv_.wait(lock, [&] { return generation_ != gen; });
+    return go_on_;  // stays until every thread of this generation has read it: none can arrive again before
+  }
+
+ private:
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::size_t n_, arrived_ = 0, generation_ = 0;
+  bool go_on_ = true;
+};
+
+}  // namespace
+
+namespace {
+
+bool sameFeatureParams(const FeatureParams& a, const FeatureParams& b) {
+  return a.carrier_frequency_hz == b.carrier_frequency_hz && a.min_link_distance_m == b.min_link_distance_m &&
+         a.max_link_distance_m == b.max_link_distance_m && a.reflection_floor_db == b.reflection_floor_db &&
+         a.floor_search_m == b.floor_search_m && a.default_antenna_height_m == b.default_antenna_height_m &&
+         a.min_antenna_height_m == b.min_antenna_height_m && a.sweep_step_voxels == b.sweep_step_voxels &&
+         a.fresnel_search_factor == b.fresnel_search_factor && a.max_edge_search_m == b.max_edge_search_m &&
+         a.end_clearance_m == b.end_clearance_m;
+}
+
+/// The parameters the cells depend on.
+bool sameCellParams(const SignalMapParams& a, const SignalMapParams& b) {
+  return a.resolution_m == b.resolution_m && a.antenna_height_m == b.antenna_height_m &&
+         a.floor_search_m == b.floor_search_m && a.min_clearance_m == b.min_clearance_m && a.max_cells == b.max_cells;
+}
+
+/// Exact bits of a point (a hash key: the same cell or radio position).
+struct PointBits {
+  std::uint64_t v[3];
+  bool operator==(const PointBits& o) const { return v[0] == o.v[0] && v[1] == o.v[1] && v[2] == o.v[2]; }
+};
+PointBits bitsOf(const Eigen::Vector3d& p) {
+  PointBits b;
+  for (int i = 0; i < 3; ++i) std::memcpy(&b.v[i], &p[i], sizeof(double));
+  return b;
+}
+struct PointBitsHash {
+  std::size_t operator()(const PointBits& b) const { return std::size_t(mix64(b.v[0] ^ mix64(b.v[1] ^ mix64(b.v[2])))); }
+};
+
+/// Does the segment a -> b meet the box? (slab test)
+bool segmentMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::AlignedBox3d& box) {
+  double t0 = 0.0, t1 = 1.0;
+  const Eigen::Vector3d d = b - a;
+  for (int i = 0; i < 3; ++i) {
+    if (std::fabs(d[i]) < 1e-12) {
+      if (a[i] < box.min()[i] || a[i] > box.max()[i]) return false;
+      continue;
+    }
+    double u = (box.min()[i] - a[i]) / d[i], v = (box.max()[i] - a[i]) / d[i];
+    if (u > v) std::swap(u, v);
+    t0 = std::max(t0, u);
+    t1 = std::min(t1, v);
+    if (t0 > t1) return false;
+  }
+  return true;
+}
+
+/// The changed blocks of an incremental refresh, as boxes [m], and their union.
+struct ChangedBlocks {
+  std::vector<Eigen::AlignedBox3d> boxes;
+  Eigen::AlignedBox3d all;  // empty: nothing changed
+};
+
+ChangedBlocks changedBlocks(const std::unordered_map<std::uint64_t, std::uint64_t>& before,
+                            const std::unordered_map<std::uint64_t, std::uint64_t>& now, const KeyCoder& keys) {
+  ChangedBlocks c;
+  auto add = [&](std::uint64_t id) {
+    constexpr int b = ClassGrid::kBlockBits;
+    octomap::OcTreeKey lo, hi;
+    for (int i = 0; i < 3; ++i) {
+      lo[i] = static_cast<octomap::key_type>(((id >> (16 * i)) & 0xFFFF) << b);
+      hi[i] = static_cast<octomap::key_type>(lo[i] + ClassGrid::kBlockSize - 1);
+    }
+    const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * keys.resolution());
+    const Eigen::AlignedBox3d box(keys.centre(lo) - h, keys.centre(hi) + h);
+    c.boxes.push_back(box);
+    c.all.extend(box);
+  };
+  for (const auto& [id, print] : now) {
+    const auto it = before.find(id);
+    if (it == before.end() || it->second != print) add(id);
+  }
+  for (const auto& [id, print] : before) {
+    if (now.find(id) == now.end()) add(id);
+  }
+  return c;
+}
+
+/// Could the features of a -> b have read a changed block? `reach`: how far
+/// from the segment the extractor reads.
+bool touchesChange(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double reach, const ChangedBlocks& c) {
+  if (c.boxes.empty()) return false;
+  const Eigen::Vector3d r = Eigen::Vector3d::Constant(reach);
+  Eigen::AlignedBox3d link(a.cwiseMin(b) - r, a.cwiseMax(b) + r);
+  if (!link.intersects(c.all)) return false;
+  for (const Eigen::AlignedBox3d& box : c.boxes) {
+    if (!link.intersects(box)) continue;
+    if (segmentMeetsBox(a, b, Eigen::AlignedBox3d(box.min() - r, box.max() + r))) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                     const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                     const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache) {
+  using Result = Expected<SignalMap>;
+  const auto start = Clock::now();
+  // the cache is rebuilt below; on an error it is left empty
+  SignalMapCache::Data before;
+  if (cache) {
+    before = std::move(SignalMapCacheAccess::data(*cache));
+    cache->clear();
+  }
+  if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
+  if (radios.empty()) return Result::failure("signal map: no static radio");
+  for (const StaticRadio& r : radios) {
+    if (!r.position.allFinite()) return Result::failure("signal map: radio '" + r.id + "' has a non-finite position");
+    if (!std::isfinite(r.tx_power_dbm)) {
+      return Result::failure("signal map: radio '" + r.id + "' has a non-finite transmit power");
+    }
+  }
+
+  // with a graph: each radio's vertex (-1: not in the graph)
+  std::vector<int> vertex_of(radios.size(), -1);
+  if (graph) {
+    for (std::size_t r = 0; r < radios.size(); ++r) vertex_of[r] = graph->find(radios[r].id);
+  }
+
+  SignalMap out;
+  out.radios = radios;
+  out.has_connectivity = graph != nullptr;
+  out.connectivity_threshold_dbm = p.connectivity_threshold_dbm;
+  out.resolution_m = p.resolution_m;
+  std::unordered_map<std::uint64_t, std::uint64_t> blocks;
+  auto all = allCells(map, p, cache ? &blocks : nullptr);
+  if (!all) return Result::failure(all.error());
+  std::vector<Eigen::Vector3d> cells = std::move(all.value());
+  out.candidate_cells = cells.size();
+  if (cells.size() > p.max_cells) {
+    cells.resize(p.max_cells);
+    out.truncated = true;
+  }
+
+  // Incremental refresh: which links keep the features of the previous one.
+  const std::size_t n_radios = radios.size();
+  const FeatureParams& fp = extractor.params();
+  const bool reuse = cache && before.valid && sameFeatureParams(before.features_params, fp) &&
+                     sameCellParams(before.cell_params, p) && before.map_resolution_m == map.resolution();
+  std::vector<std::ptrdiff_t> old_cell(cells.size(), -1), old_radio(n_radios, -1);
+  ChangedBlocks changed;
+  if (reuse) {
+    changed = changedBlocks(before.blocks, blocks, map.keys());
+    out.blocks_changed = changed.boxes.size();
+    std::unordered_map<PointBits, std::size_t, PointBitsHash> index;
+    for (std::size_t i = 0; i < before.cells.size(); ++i) index.emplace(bitsOf(before.cells[i]), i);
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      const auto it = index.find(bitsOf(cells[i]));
+      if (it != index.end()) old_cell[i] = std::ptrdiff_t(it->second);
+    }
+    for (std::size_t r = 0; r < n_radios; ++r) {
+      for (std::size_t o = 0; o < before.radios.size(); ++o) {
+        if (bitsOf(before.radios[o]) == bitsOf(radios[r].position)) old_radio[r] = std::ptrdiff_t(o);
+      }
+    }
+  } else if (cache) {
+    out.blocks_changed = blocks.size();
+  }
+  // how far from its segment a link's features read the map
+  const double reach_base = std::max(fp.floor_search_m, fp.max_edge_search_m) + 2.0 * map.resolution();
+  const double wavelength = fp.wavelength_m();
+  std::vector<LinkFeatureSet> kept_features(cache ? cells.size() * n_radios : 0);
+  std::vector<unsigned char> kept_ok(cache ? cells.size() * n_radios : 0, 0);
+  std::atomic<std::size_t> links_reused{0};
+
+  struct Slot {
+    SignalCell cell;
+    bool valid = false;
+  };
+  std::vector<Slot> slots(cells.size());
+  std::atomic<std::size_t> next_cell{0};
+  std::atomic<std::size_t> links{0};
+  std::atomic<bool> failed{false};
+  std::mutex error_mutex;
+  std::string error;
+  const std::size_t n_threads = std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p.threads), cells.size()));
+  Rendezvous rendezvous(n_threads);
+
+  // One worker: rounds of cells taken one at a time (dynamic load balance;
+  // the result of a cell does not depend on which thread computed it, nor
+  // under which view), each round under one read view.
+  auto work = [&](const PathLossModel& m) {
+    std::size_t my_links = 0, my_reused = 0;
+    std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
+    bool go_on = true;
+    while (go_on) {
+      try {
+        MapReadView view = map.read();
+        LinkFeatureExtractor::BatchCache link_cache;  // lives with this round's view only
+        const auto round_end = Clock::now() + kRound;
+        for (std::size_t i = next_cell++; i < cells.size() && !failed; i = next_cell++) {
+          Slot& s = slots[i];
+          if (graph) p_to_vertex.assign(graph->vertices.size(), std::numeric_limits<double>::quiet_NaN());
+          for (std::size_t r = 0; r < radios.size(); ++r) {
+            const LinkFeatureSet* features = nullptr;
+            Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
+            const std::size_t slot = i * n_radios + r;
+            bool reused = false;
+            if (reuse && old_cell[i] >= 0 && old_radio[r] >= 0) {
+              const double d = (cells[i] - radios[r].position).norm();
+              const double reach =
+                  std::max(reach_base, fp.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength) +
+                                           2.0 * map.resolution());
+              if (!touchesChange(radios[r].position, cells[i], reach, changed)) {
+                const std::size_t o = std::size_t(old_cell[i]) * before.radios.size() + std::size_t(old_radio[r]);
+                reused = true;
+                if (before.features_ok[o]) {
+                  features = &before.features[o];
+                  ++my_reused;
+                }
+              }
+            }
+            if (!reused) {
+              f = extractor.compute(view, radios[r].position, cells[i], link_cache);
+              if (f) features = &f.value();
+            }
+            if (cache && features) {
+              kept_features[slot] = *features;
+              kept_ok[slot] = 1;
+            }
+            if (!features) continue;
+            const Prediction pred = m.predictDistribution(*features);
+            const double rss = radios[r].tx_power_dbm - pred.mean_db;
+            ++my_links;
+            if (!std::isfinite(rss)) continue;
+            const double p_link = pred.linkProbability(radios[r].tx_power_dbm, p.connectivity_threshold_dbm);
+            if (!s.valid || rss > s.cell.rss_dbm) {
+              s.cell.rss_dbm = rss;
+              s.cell.best_radio = int(r);
+              s.cell.rss_std_db = pred.std_db;
+            }
+            s.cell.p_link = s.valid ? std::max(s.cell.p_link, p_link) : p_link;
+            s.valid = true;
+            if (graph && vertex_of[r] >= 0) p_to_vertex[std::size_t(vertex_of[r])] = p_link;
+          }
+          if (graph && s.valid) {
+            const CellConnectivity c = connectCell(*graph, p_to_vertex);
+            s.cell.p_connected = c.p_connected;
+            s.cell.hops = c.hops;
+            s.cell.first_radio = -1;
+            for (std::size_t r = 0; r < radios.size(); ++r) {
+              if (c.first_radio >= 0 && vertex_of[r] == c.first_radio) s.cell.first_radio = int(r);
+            }
+          }
+          if (s.valid) {
+            s.cell.position = cells[i];
+            s.cell.connected = s.cell.rss_dbm >= p.connectivity_threshold_dbm;
+          }
+          if (Clock::now() >= round_end) break;
+        }
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (error.empty()) error = std::string("signal map: ") + e.what();
+        failed = true;
+      }
+      // every view is released here: a waiting scan integration gets in
+      go_on = rendezvous.arriveAndWait([&] { return !failed && next_cell < cells.size(); });
+    }
+    links += my_links;
+    links_reused += my_reused;
+  };
+
+  if (n_threads == 1) {
+    work(model);
+  } else {
+    // PathLossModel does not promise a thread-safe predict(): one clone per thread.
+    std::vector<std::unique_ptr<PathLossModel>> clones;
+    for (std::size_t t = 0; t < n_threads; ++t) clones.push_back(model.clone());
+    std::vector<std::thread> pool;
+    for (std::size_t t = 0; t < n_threads; ++t) pool.emplace_back(work, std::cref(*clones[t]));
+    for (auto& th : pool) th.join();
+  }
+  if (!error.empty()) return Result::failure(error);
+
+  out.links = links;
+  out.links_reused = links_reused;
+  if (cache) {
+    SignalMapCache::Data& d = SignalMapCacheAccess::data(*cache);
+    d.valid = true;
+    d.features_params = fp;
+    d.cell_params = p;
+    d.map_resolution_m = map.resolution();
+    d.blocks = std::move(blocks);
+    d.cells = cells;
+    d.radios.clear();
+    for (const StaticRadio& r : radios) d.radios.push_back(r.position);
+    d.features = std::move(kept_features);
+    d.features_ok = std::move(kept_ok);
+  }
+  out.cells.reserve(slots.size());
+  for (const Slot& s : slots) {
+    if (s.valid) out.cells.push_back(s.cell);
+  }
+  out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return out;
+}
+
+Expected<void> writeSignalMapCsv(const std::string& path, const SignalMap& m) {
+  for (const StaticRadio& r : m.radios) {
+    if (r.id.find_first_of(",\n\r") != std::string::npos) {
+      return Expected<void>::failure(path + ": radio id '" + r.id +
+                                     "' cannot be written to CSV (contains a comma or a line break)");
+    }
+  }
+  std::ostringstream out;
+  out << "x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link"
+      << (m.has_connectivity ? ",p_connected,first_radio_id,hops" : "") << "\n"
+      << std::fixed;
+  for (const SignalCell& c : m.cells) {
+    const std::string id = c.best_radio >= 0 && std::size_t(c.best_radio) < m.radios.size()
+                               ? m.radios[std::size_t(c.best_radio)].id
+                               : std::string();
+    out << std::setprecision(3) << c.position.x() << "," << c.position.y() << "," << c.position.z() << ","
+        << std::setprecision(2) << c.rss_dbm << "," << id << "," << (c.connected ? 1 : 0) << "," << c.rss_std_db
+        << "," << std::setprecision(4) << c.p_link;
+    if (m.has_connectivity) {
+      const std::string first = c.first_radio >= 0 && std::size_t(c.first_radio) < m.radios.size()
+                                    ? m.radios[std::size_t(c.first_radio)].id
+                                    : std::string();
+      out << "," << c.p_connected << "," << first << "," << c.hops;
+    }
+    out << "\n";
+  }
+  return writeFileAtomically(path, out.str());
+}
+
+}  // namespace propeml

@@ -1,0 +1,441 @@
+#include "propeml/io/io.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iomanip>
+#include <sstream>
+
+namespace propeml {
+
+// ---------------------------------------------------------------------------
+// PCD (PCL's point cloud format), read without PCL: PCL 1.13's reader crashes
+// on some malformed files, and a bad file must be an error, never a crash.
+
+namespace {
+
+struct PcdField {
+  std::string name;
+  int size = 4;
+  char type = 'F';
+  int count = 1;
+  std::size_t offset = 0;  // in a packed (binary) record
+};
+
+struct PcdHeader {
+  std::vector<PcdField> fields;
+  std::size_t points = 0;
+  std::size_t record_size = 0;
+  std::string data;
+};
+
+std::string fail(const std::string& path, const std::string& what) { return path + ": " + what; }
+
+double readValue(const unsigned char* p, const PcdField& f) {
+  switch (f.type) {
+    case 'F':
+      if (f.size == 4) {
+        float v;
+        std::memcpy(&v, p, 4);
+        return v;
+      } else {
+        double v;
+        std::memcpy(&v, p, 8);
+        return v;
+      }
+    case 'I':
+      switch (f.size) {
+        case 1: return double(*reinterpret_cast<const std::int8_t*>(p));
+        case 2: { std::int16_t v; std::memcpy(&v, p, 2); return v; }
+        case 4: { std::int32_t v; std::memcpy(&v, p, 4); return v; }
+        default: { std::int64_t v; std::memcpy(&v, p, 8); return double(v); }
+      }
+    default:  // 'U'
+      switch (f.size) {
+        case 1: return double(*p);
+        case 2: { std::uint16_t v; std::memcpy(&v, p, 2); return v; }
+        case 4: { std::uint32_t v; std::memcpy(&v, p, 4); return v; }
+        default: { std::uint64_t v; std::memcpy(&v, p, 8); return double(v); }
+      }
+  }
+}
+
+/// LZF decompression (the codec of PCD binary_compressed), bounds-checked.
+bool lzfDecompress(const unsigned char* in, std::size_t in_len, unsigned char* out, std::size_t out_len) {
+  std::size_t ip = 0, op = 0;
+  while (ip < in_len) {
+    unsigned ctrl = in[ip++];
+    if (ctrl < 32) {  // literal run of ctrl + 1 bytes
+      const std::size_t n = ctrl + 1;
+      if (ip + n > in_len || op + n > out_len) return false;
+      std::memcpy(out + op, in + ip, n);
+      ip += n;
+      op += n;
+    } else {  // back reference
+      std::size_t len = ctrl >> 5;
+      if (len == 7) {
+        if (ip >= in_len) return false;
+        len += in[ip++];
+      }
+      if (ip >= in_len) return false;
+      const std::size_t back = ((ctrl & 0x1f) << 8) + in[ip++] + 1;
+      len += 2;
+      if (back > op || op + len > out_len) return false;
+      for (std::size_t i = 0; i < len; ++i, ++op) out[op] = out[op - back];
+    }
+  }
+  return op == out_len;
+}
+
+}  // namespace
+
+Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
+  using Result = Expected<std::vector<Eigen::Vector3f>>;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Result::failure(fail(path, "cannot open PCD file"));
+  std::stringstream buf;
+  buf << in.rdbuf();
+  const std::string bytes = buf.str();
+
+  // --- header: keyword lines up to and including DATA
+  PcdHeader h;
+  std::vector<int> sizes, counts;
+  std::vector<char> types;
+  std::size_t width = 0, height = 1, pos = 0;
+  bool have_points = false, have_width = false;
+  int line_no = 0;
+  while (h.data.empty()) {
+    if (pos >= bytes.size()) return Result::failure(fail(path, "not a PCD file (no DATA line)"));
+    std::size_t eol = bytes.find('\n', pos);
+    if (eol == std::string::npos) eol = bytes.size();
+    std::string line = bytes.substr(pos, eol - pos);
+    pos = eol + 1;
+    ++line_no;
+    if (line_no > 64) return Result::failure(fail(path, "not a PCD file (no DATA line in the first 64 lines)"));
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string key;
+    ls >> key;
+    std::vector<std::string> vals;
+    for (std::string v; ls >> v;) vals.push_back(v);
+    auto number = [&](const std::string& v, long long lo, long long hi, long long& out) {
+      char* end = nullptr;
+      errno = 0;
+      out = std::strtoll(v.c_str(), &end, 10);
+      return !v.empty() && *end == '\0' && errno == 0 && out >= lo && out <= hi;
+    };
+    const std::string where = "header line " + std::to_string(line_no) + " (" + key + "): ";
+    long long n = 0;
+    if (key == "VERSION" || key == "VIEWPOINT") {
+      continue;  // points are in the map frame already; the viewpoint is not used
+    } else if (key == "FIELDS" || key == "COLUMNS") {
+      for (const auto& v : vals) h.fields.push_back({v});
+    } else if (key == "SIZE") {
+      for (const auto& v : vals) {
+        if (!number(v, 1, 8, n) || (n != 1 && n != 2 && n != 4 && n != 8)) {
+          return Result::failure(fail(path, where + "bad size '" + v + "'"));
+        }
+        sizes.push_back(int(n));
+      }
+    } else if (key == "TYPE") {
+      for (const auto& v : vals) {
+        if (v.size() != 1 || (v[0] != 'F' && v[0] != 'I' && v[0] != 'U')) {
+          return Result::failure(fail(path, where + "bad type '" + v + "'"));
+        }
+        types.push_back(v[0]);
+      }
+    } else if (key == "COUNT") {
+      for (const auto& v : vals) {
+        if (!number(v, 1, 1 << 20, n)) return Result::failure(fail(path, where + "bad count '" + v + "'"));
+        counts.push_back(int(n));
+      }
+    } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
+      if (vals.size() != 1 || !number(vals[0], 0, 1LL << 40, n)) {
+        return Result::failure(fail(path, where + "bad value"));
+      }
+      if (key == "WIDTH") {
+        width = std::size_t(n);
+        have_width = true;
+      } else if (key == "HEIGHT") {
+        height = std::size_t(n);
+      } else {
+        h.points = std::size_t(n);
+        have_points = true;
+      }
+    } else if (key == "DATA") {
+      if (vals.size() != 1 || (vals[0] != "ascii" && vals[0] != "binary" && vals[0] != "binary_compressed")) {
+        return Result::failure(fail(path, where + "unknown data encoding"));
+      }
+      h.data = vals[0];
+    } else {
+      return Result::failure(fail(path, "not a PCD file (unexpected '" + key + "' on line " +
+                                            std::to_string(line_no) + ")"));
+    }
+  }
+  if (h.fields.empty()) return Result::failure(fail(path, "PCD header has no FIELDS"));
+  if (counts.empty()) counts.assign(h.fields.size(), 1);
+  if (sizes.size() != h.fields.size() || types.size() != h.fields.size() || counts.size() != h.fields.size()) {
+    return Result::failure(fail(path, "PCD header: FIELDS, SIZE, TYPE and COUNT differ in length"));
+  }
+  if (!have_points) {
+    if (!have_width) return Result::failure(fail(path, "PCD header has neither POINTS nor WIDTH"));
+    h.points = width * height;
+  } else if (have_width && width * height != h.points) {
+    return Result::failure(fail(path, "PCD header: POINTS differs from WIDTH x HEIGHT"));
+  }
+  int ix = -1, iy = -1, iz = -1;
+  for (std::size_t i = 0; i < h.fields.size(); ++i) {
+    PcdField& f = h.fields[i];
+    f.size = sizes[i];
+    f.type = types[i];
+    f.count = counts[i];
+    if (f.type == 'F' && f.size != 4 && f.size != 8) {
+      return Result::failure(fail(path, "PCD field '" + f.name + "': float of size " + std::to_string(f.size)));
+    }
+    f.offset = h.record_size;
+    h.record_size += std::size_t(f.size) * std::size_t(f.count);
+    if (f.name == "x") ix = int(i);
+    if (f.name == "y") iy = int(i);
+    if (f.name == "z") iz = int(i);
+  }
+  if (ix < 0 || iy < 0 || iz < 0) return Result::failure(fail(path, "PCD file has no x, y, z fields"));
+  const PcdField* xyz[3] = {&h.fields[std::size_t(ix)], &h.fields[std::size_t(iy)], &h.fields[std::size_t(iz)]};
+
+  std::vector<Eigen::Vector3f> points;
+  const std::size_t remaining = bytes.size() - std::min(pos, bytes.size());
+  if (h.data == "ascii") {
+    std::size_t values_per_point = 0;
+    std::vector<std::size_t> first_value;  // index of each field's first value in a line
+    for (const auto& f : h.fields) {
+      first_value.push_back(values_per_point);
+      values_per_point += std::size_t(f.count);
+    }
+    // Each point takes at least two bytes ("0\n"): refuse absurd counts before reserving.
+    if (h.points > remaining) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+    points.reserve(h.points);
+    std::istringstream data(bytes.substr(std::min(pos, bytes.size())));
+    std::string line;
+    int data_line = line_no;
+    while (points.size() < h.points && std::getline(data, line)) {
+      ++data_line;
+      std::istringstream ls(line);
+      std::vector<std::string> cells;
+      for (std::string c; ls >> c;) cells.push_back(c);
+      if (cells.empty()) continue;
+      if (cells.size() != values_per_point) {
+        return Result::failure(fail(path, "line " + std::to_string(data_line) + ": " + std::to_string(cells.size()) +
+                                              " values, expected " + std::to_string(values_per_point)));
+      }
+      Eigen::Vector3f p;
+      const int idx[3] = {ix, iy, iz};
+      for (int k = 0; k < 3; ++k) {
+        const std::string& c = cells[first_value[std::size_t(idx[k])]];
+        char* end = nullptr;
+        const double v = std::strtod(c.c_str(), &end);
+        if (end == c.c_str() || *end != '\0') {
+          return Result::failure(fail(path, "line " + std::to_string(data_line) + ": '" + c + "' is not a number"));
+        }
+        p[k] = float(v);  // nan stays nan: the map drops and counts it
+      }
+      points.push_back(p);
+    }
+    if (points.size() != h.points) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+    return points;
+  }
+
+  const unsigned char* data = reinterpret_cast<const unsigned char*>(bytes.data()) + std::min(pos, bytes.size());
+  if (h.data == "binary") {
+    if (h.record_size == 0 || remaining / h.record_size < h.points) {
+      return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+    }
+    points.reserve(h.points);
+    for (std::size_t i = 0; i < h.points; ++i) {
+      const unsigned char* rec = data + i * h.record_size;
+      points.emplace_back(float(readValue(rec + xyz[0]->offset, *xyz[0])), float(readValue(rec + xyz[1]->offset, *xyz[1])),
+                          float(readValue(rec + xyz[2]->offset, *xyz[2])));
+    }
+    return points;
+  }
+
+  // binary_compressed: u32 compressed size, u32 uncompressed size, LZF data;
+  // uncompressed, each field's values are stored contiguously (field after field).
+  if (remaining < 8) return Result::failure(fail(path, "PCD compressed data is truncated"));
+  std::uint32_t csize = 0, usize = 0;
+  std::memcpy(&csize, data, 4);
+  std::memcpy(&usize, data + 4, 4);
+  if (csize > remaining - 8) return Result::failure(fail(path, "PCD compressed data is truncated"));
+  if (h.record_size == 0 || usize != h.record_size * h.points) {
+    return Result::failure(fail(path, "PCD compressed data size does not match POINTS x record size"));
+  }
+  // LZF expands at most ~33x (a 3-byte back reference yields 264 bytes):
+  // refuse a header that claims more before allocating it.
+  if (std::uint64_t(usize) > 100 * (std::uint64_t(csize) + 1)) {
+    return Result::failure(fail(path, "PCD compressed data is corrupt (impossible compression ratio)"));
+  }
+  std::vector<unsigned char> raw(usize);
+  if (usize > 0 && !lzfDecompress(data + 8, csize, raw.data(), usize)) {
+    return Result::failure(fail(path, "PCD compressed data is corrupt"));
+  }
+  std::size_t field_start[3] = {0, 0, 0};
+  for (int k = 0; k < 3; ++k) field_start[k] = xyz[k]->offset * h.points;  // SoA: offset scales by count
+  points.reserve(h.points);
+  for (std::size_t i = 0; i < h.points; ++i) {
+    Eigen::Vector3f p;
+    for (int k = 0; k < 3; ++k) {
+      const std::size_t stride = std::size_t(xyz[k]->size) * std::size_t(xyz[k]->count);
+      p[k] = float(readValue(raw.data() + field_start[k] + i * stride, *xyz[k]));
+    }
+    points.push_back(p);
+  }
+  return points;
+}
+
+Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return Expected<void>::failure(path + ": cannot write PCD file");
+    out << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+           "COUNT 1 1 1\nWIDTH "
+        << points.size() << "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << points.size() << "\nDATA binary\n";
+    for (const auto& p : points) out.write(reinterpret_cast<const char*>(p.data()), 3 * sizeof(float));
+    if (!out.flush()) return Expected<void>::failure(path + ": cannot write PCD file");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) return Expected<void>::failure(path + ": cannot write PCD file");
+  return Expected<void>::success();
+}
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r");
+  if (b == std::string::npos) return "";
+  const auto e = s.find_last_not_of(" \t\r");
+  return s.substr(b, e - b + 1);
+}
+
+std::string formatFixed(double v, int decimals) {
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(decimals) << v;
+  return os.str();
+}
+
+namespace {
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cell;
+  std::istringstream is(line);
+  while (std::getline(is, cell, ',')) out.push_back(trim(cell));
+  if (!line.empty() && line.back() == ',') out.emplace_back();
+  return out;
+}
+}  // namespace
+
+Expected<CsvTable> CsvTable::read(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return Expected<CsvTable>::failure(path + ": cannot open file");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return parse(ss.str(), path);
+}
+
+Expected<CsvTable> CsvTable::parse(const std::string& text, const std::string& name) {
+  using Result = Expected<CsvTable>;
+  CsvTable t;
+  t.name_ = name;
+  std::istringstream is(text);
+  std::string line;
+  int lineno = 0;
+  bool have_header = false;
+  std::size_t width = 0;
+  while (std::getline(is, line)) {
+    ++lineno;
+    const std::string stripped = trim(line);
+    if (stripped.empty() || stripped[0] == '#') continue;
+    std::vector<std::string> cells = split(stripped);
+    if (!have_header) {
+      for (std::size_t i = 0; i < cells.size(); ++i) {
+        if (cells[i].empty()) return Result::failure(name + ":" + std::to_string(lineno) + ": empty column name");
+        if (!t.index_.emplace(cells[i], i).second) {
+          return Result::failure(name + ":" + std::to_string(lineno) + ": duplicated column '" + cells[i] + "'");
+        }
+      }
+      width = cells.size();
+      have_header = true;
+      continue;
+    }
+    if (cells.size() != width) {
+      return Result::failure(name + ":" + std::to_string(lineno) + ": " + std::to_string(cells.size()) +
+                             " cells, the header has " + std::to_string(width));
+    }
+    t.cells_.push_back(std::move(cells));
+    t.lines_.push_back(lineno);
+  }
+  if (!have_header) return Result::failure(name + ": empty file (no header row)");
+  return t;
+}
+
+Expected<void> CsvTable::requireColumns(const std::vector<std::string>& columns) const {
+  std::string missing;
+  for (const auto& c : columns) {
+    if (!has(c)) missing += (missing.empty() ? "" : ", ") + c;
+  }
+  if (!missing.empty()) return Expected<void>::failure(name_ + ": missing column(s): " + missing);
+  return Expected<void>::success();
+}
+
+const std::string& CsvTable::text(std::size_t r, const std::string& column) const {
+  return cells_.at(r).at(index_.at(column));
+}
+
+Expected<double> CsvTable::number(std::size_t r, const std::string& column) const {
+  const std::string& s = text(r, column);
+  const std::string where = name_ + ":" + std::to_string(lines_[r]) + ": column '" + column + "': ";
+  if (s.empty()) return Expected<double>::failure(where + "empty cell");
+  errno = 0;
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (end != s.c_str() + s.size() || errno == ERANGE) {
+    return Expected<double>::failure(where + "'" + s + "' is not a number");
+  }
+  if (!std::isfinite(v)) return Expected<double>::failure(where + "'" + s + "' is not finite");
+  return v;
+}
+
+std::string parentDirectory(const std::string& path) {
+  const auto slash = path.find_last_of('/');
+  if (slash == std::string::npos) return ".";
+  if (slash == 0) return "/";
+  return path.substr(0, slash);
+}
+
+std::string joinPath(const std::string& directory, const std::string& relative) {
+  if (!relative.empty() && relative[0] == '/') return relative;
+  if (directory.empty() || directory == ".") return relative;
+  return directory + "/" + relative;
+}
+
+Expected<void> writeFileAtomically(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) return Expected<void>::failure(path + ": cannot write");
+    out.write(bytes.data(), std::streamsize(bytes.size()));
+    out.flush();
+    if (!out) {
+      out.close();
+      std::remove(tmp.c_str());
+      return Expected<void>::failure(path + ": cannot write");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return Expected<void>::failure(path + ": cannot replace");
+  }
+  return Expected<void>::success();
+}
+
+}  // namespace propeml

@@ -1,0 +1,99 @@
+#include "propeml/map/map_read_view.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace propeml {
+
+// ---------------------------------------------------------------------------
+// MapReadView
+
+const SurfacePlane* MapReadView::surfaceOf(const octomap::OcTreeKey& k) const {
+  if (!planes_) return nullptr;
+  const auto it = planes_->find(keyId(k));
+  return it == planes_->end() ? nullptr : &it->second;
+}
+
+double MapReadView::signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
+                                   const Eigen::Vector3d& dir, double t) const {
+  return s.normal.cast<double>().dot(from + t * dir - coder_.centre(k)) - double(s.offset_m);
+}
+
+double MapReadView::obstacleEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from,
+                                  const Eigen::Vector3d& dir, double t0, double t1) const {
+  const SurfacePlane* s = surfaceOf(k);
+  if (!s) return t0;
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  const double s0 = signedDistance(k, *s, from, dir, t0);
+  const double s1 = signedDistance(k, *s, from, dir, t1);
+  auto crossing = [&] { return s0 == s1 ? t0 : t0 + (t1 - t0) * s0 / (s0 - s1); };
+  if (s->oriented) {
+    if (s0 < 0.0) return t0;
+    return s1 < 0.0 ? crossing() : kNone;
+  }
+  return (s0 <= 0.0) != (s1 <= 0.0) || s0 == 0.0 ? crossing() : kNone;
+}
+
+double MapReadView::airEntry(const octomap::OcTreeKey& k, const Eigen::Vector3d& from, const Eigen::Vector3d& dir,
+                             double t0, double t1) const {
+  const SurfacePlane* s = surfaceOf(k);
+  constexpr double kNone = std::numeric_limits<double>::infinity();
+  if (!s) return kNone;
+  if (!s->oriented) return t0;  // only the plane itself is solid
+  const double s0 = signedDistance(k, *s, from, dir, t0);
+  if (s0 >= 0.0) return t0;
+  const double s1 = signedDistance(k, *s, from, dir, t1);
+  return s1 > 0.0 ? t0 + (t1 - t0) * s0 / (s0 - s1) : kNone;
+}
+
+bool MapReadView::insideObstacle(const Eigen::Vector3d& p) {
+  const std::optional<octomap::OcTreeKey> k = coder_.keyOf(p);
+  if (!k || cursor_.get(*k) != VoxelClass::kOccupied) return false;
+  const SurfacePlane* s = surfaceOf(*k);
+  if (!s) return true;
+  return s->oriented && signedDistance(*k, *s, p, Eigen::Vector3d::Zero(), 0.0) < 0.0;
+}
+
+
+VoxelClass MapReadView::classAt(const Eigen::Vector3d& p) {
+  const std::optional<octomap::OcTreeKey> k = coder_.keyOf(p);
+  return k ? cursor_.get(*k) : VoxelClass::kUnknown;
+}
+
+ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m) {
+  // Accumulate runs of one class: the tally arrays are touched only where
+  // the class changes, so the per-voxel work is one well-predicted compare
+  // (a switch per voxel mispredicts at every wall; an array indexed per
+  // voxel chains each step on a store-to-load round trip).
+  ClassTally t;
+  VoxelClass run_class = VoxelClass::kUnknown;
+  int run_count = 0;
+  double run_start = 0.0, run_end = 0.0;
+  const double length = (to - from).norm();
+  const Eigen::Vector3d dir = length > 0.0 ? Eigen::Vector3d((to - from) / length) : Eigen::Vector3d::UnitX();
+  traverse(from, to, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+    // A surface voxel the segment does not meet is air for this segment.
+    if (planes_ && (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied) &&
+        obstacleEntry(k, from, dir, t0, t1) == std::numeric_limits<double>::infinity()) {
+      c = VoxelClass::kFree;
+    } else if (c == VoxelClass::kUnknown && (t1 <= end_clearance_m || t0 >= length - end_clearance_m)) {
+      c = VoxelClass::kFree;  // beside an antenna: air
+    }
+    if (c != run_class) {
+      t.count[static_cast<std::size_t>(run_class)] += run_count;
+      t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
+      run_class = c;
+      run_count = 0;
+      run_start = t0;
+    }
+    ++run_count;
+    run_end = t1;
+    return true;
+  });
+  t.count[static_cast<std::size_t>(run_class)] += run_count;
+  t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
+  return t;
+}
+
+}  // namespace propeml

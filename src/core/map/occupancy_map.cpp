@@ -1,0 +1,488 @@
+#include "propeml/map/occupancy_map.h"
+
+#include "propeml/common/param_table.h"
+
+#include <Eigen/Eigenvalues>
+#include <future>
+#include <stdexcept>
+#include <system_error>
+
+#include <algorithm>
+#include <limits>
+#include <optional>
+#include <sstream>
+
+namespace propeml {
+
+
+template <>
+const ParamTable<MapParams>& paramTable<MapParams>() {
+  using P = MapParams;
+  using R = ParamRange;
+  static const ParamTable<P> t = {
+      {"resolution_m", &P::resolution_m, R::closed(0.2, 1.5), "m", "Voxel edge", ""},
+      {"prob_hit", &P::prob_hit, R::open(0.5, 1.0), "", "Occupancy probability of a scan end point's voxel", ""},
+      {"prob_miss", &P::prob_miss, R::open(0.0, 0.5), "", "... of a voxel a ray passes through", ""},
+      {"clamping_min", &P::clamping_min, R::open(0.0, 0.5), "", "Log-odds clamping bounds, as probabilities", ""},
+      {"clamping_max", &P::clamping_max, R::open(0.5, 1.0), "", "", ""},
+      {"max_range_m", &P::max_range_m, R::leftOpen(0.0, 1000.0), "m",
+       "Longer rays clear free space up to here and mark nothing", ""},
+      {"free_threshold", &P::free_threshold, R::open(0.0, 1.0), "",
+       "p <= this: free (>= clamping_min, < occupied_threshold)", ""},
+      {"occupied_threshold", &P::occupied_threshold, R::open(0.0, 1.0), "",
+       "p >= this: occupied, between: maybe occupied (<= clamping_max)", ""},
+      {"one_ray_per_end_voxel", &P::one_ray_per_end_voxel, R::any(), "",
+       "Cast one ray per end voxel instead of per point (dense LiDARs: several x faster; every hit kept, a few free "
+       "voxels miss an update). See README \"Speed\".",
+       ""},
+      {"surface_planes", &P::surface_planes, R::any(), "",
+       "A plane fitted to each voxel's LiDAR hits: a line of sight is blocked only where it meets the surface "
+       "(antennas near floors, walls, ceilings); off: every occupied voxel is solid. See docs/propem.md \"Surfaces "
+       "inside voxels\"",
+       ""},
+      {"surface_max_thickness_m", &P::surface_max_thickness_m, R::closed(0.005, 1.0), "m",
+       "Hits farther than this (RMS) from their fitted plane are no surface: the voxel stays solid", ""},
+      {"integration_threads", &P::integration_threads, R::closed(1, 2), "",
+       "Threads of one scan's integration: 2 fits the surface planes beside the ray casting (the same map)", ""},
+  };
+  return t;
+}
+
+void MapParams::validate() const {
+  checkRanges(*this, "map.");
+  if (!(free_threshold < occupied_threshold)) {
+    throw paramError("map.free_threshold", free_threshold,
+                     "must be below map.occupied_threshold = " + std::to_string(occupied_threshold));
+  }
+  if (free_threshold < clamping_min) {
+    throw paramError("map.free_threshold", free_threshold,
+                     "must be >= map.clamping_min = " + std::to_string(clamping_min) +
+                         " (otherwise no voxel can ever be free)");
+  }
+  if (occupied_threshold > clamping_max) {
+    throw paramError("map.occupied_threshold", occupied_threshold,
+                     "must be <= map.clamping_max = " + std::to_string(clamping_max) +
+                         " (otherwise no voxel can ever be occupied)");
+  }
+}
+
+// ---------------------------------------------------------------------------
+// OccupancyMap
+
+namespace {
+const MapParams& validated(const MapParams& p) {
+  p.validate();
+  return p;
+}
+}  // namespace
+
+OccupancyMap::OccupancyMap(const MapParams& params) : params_(validated(params)), coder_(params_.resolution_m) {
+  free_log_odds_ = octomap::logodds(params_.free_threshold);
+  occupied_log_odds_ = octomap::logodds(params_.occupied_threshold);
+  // The same float values as OcTree's setClampingThresMin/Max, setProbHit/Miss.
+  clamp_min_ = octomap::logodds(params_.clamping_min);
+  clamp_max_ = octomap::logodds(params_.clamping_max);
+  hit_log_odds_ = octomap::logodds(params_.prob_hit);
+  miss_log_odds_ = octomap::logodds(params_.prob_miss);
+}
+
+OccupancyMap::~OccupancyMap() = default;
+
+void OccupancyMap::apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta) {
+  float& lo = v.log_odds;
+  const VoxelClass before = lo != lo ? VoxelClass::kUnknown : classify(lo);
+  lo = updated(lo, delta);
+  const VoxelClass after = classify(lo);
+  if (after != before) updates_.push_back({k, after});
+}
+
+namespace {
+
+/// p rounded to float. Out of line on purpose: inlined, GCC 12.2's SLP
+/// vectoriser (-O2 and -O3) dropped the rounding, and the rays started from
+/// the double origin (a ray of 15.000000000000002 m crossed another voxel
+/// than OctoMap's from 15 m; the test against insertPointCloud caught it).
+[[gnu::noinline]] octomap::point3d floatPoint(const Eigen::Vector3d& p) {
+  return octomap::point3d(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
+}
+
+/// OcTreeBaseImpl::coordToKeyChecked for a float point (the same formula).
+bool keyOfPoint(const KeyCoder& coder, const octomap::point3d& p, octomap::OcTreeKey* key) {
+  const std::optional<octomap::OcTreeKey> k = coder.keyOf(Eigen::Vector3d(p.x(), p.y(), p.z()));
+  if (!k) return false;
+  *key = *k;
+  return true;
+}
+
+/// The voxels OcTreeBaseImpl::computeRayKeys(origin, end) returns, in its
+/// order and with its arithmetic (Amanatides & Woo in float / double as
+/// OctoMap 1.9 does it), so that a scan updates exactly the voxels
+/// insertPointCloud updates: visit(key) for the origin's voxel and every
+/// voxel crossed, the end voxel excluded. Nothing if the end is not
+/// addressable or lies in the origin's voxel.
+template <class Visit>
+void castRayKeys(const KeyCoder& coder, const octomap::point3d& origin, const octomap::OcTreeKey& key_origin,
+                 const octomap::point3d& end, Visit&& visit) {
+  octomap::OcTreeKey key_end;
+  if (!keyOfPoint(coder, end, &key_end)) return;
+  if (key_origin == key_end) return;
+  visit(key_origin);
+  octomap::point3d direction = end - origin;
+  const float length = static_cast<float>(direction.norm());
+  direction /= length;
+  const double resolution = coder.resolution();
+  // Per axis: the step, the ray parameter of the next voxel border and the
+  // parameter per voxel (OctoMap's tMax and tDelta), in scalars: arrays
+  // indexed by the axis kept the loop waiting on memory.
+  int step[3];
+  double t_max[3], t_delta[3];
+  for (unsigned i = 0; i < 3; ++i) {
+    if (direction(i) > 0.0) {
+      step[i] = 1;
+    } else if (direction(i) < 0.0) {
+      step[i] = -1;
+    } else {
+      step[i] = 0;
+    }
+    if (step[i] != 0) {
+      double border = (double(int(key_origin[i]) - kKeyCentre) + 0.5) * resolution;  // keyToCoord
+      border += static_cast<float>(step[i] * resolution * 0.5);
+      t_max[i] = (border - origin(i)) / direction(i);
+      t_delta[i] = resolution / std::fabs(direction(i));
+    } else {
+      t_max[i] = std::numeric_limits<double>::max();
+      t_delta[i] = std::numeric_limits<double>::max();
+    }
+  }
+  const int sx = step[0], sy = step[1], sz = step[2];
+  const double dx = t_delta[0], dy = t_delta[1], dz = t_delta[2];
+  double tx = t_max[0], ty = t_max[1], tz = t_max[2];
+  int kx = key_origin[0], ky = key_origin[1], kz = key_origin[2];
+  const int ex = key_end[0], ey = key_end[1], ez = key_end[2];
+  const double len = length;
+  for (;;) {
+    // The axis of the smallest t_max, ties as OctoMap breaks them.
+    if (tx < ty) {
+      if (tx < tz) {
+        kx += sx;
+        tx += dx;
+      } else {
+        kz += sz;
+        tz += dz;
+      }
+    } else if (ty < tz) {
+      ky += sy;
+      ty += dy;
+    } else {
+      kz += sz;
+      tz += dz;
+    }
+    if (kx == ex && ky == ey && kz == ez) return;
+    // Past the end point without meeting its voxel (rounding): stop, as OctoMap does.
+    if (std::min(std::min(tx, ty), tz) > len) return;
+    visit(octomap::OcTreeKey(static_cast<octomap::key_type>(kx), static_cast<octomap::key_type>(ky),
+                             static_cast<octomap::key_type>(kz)));
+  }
+}
+
+}  // namespace
+
+Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origin,
+                                             const std::vector<Eigen::Vector3f>& points) {
+  if (!coder_.addressable(sensor_origin)) {
+    return Expected<ScanStats>::failure(
+        "sensor origin (" + std::to_string(sensor_origin.x()) + ", " + std::to_string(sensor_origin.y()) + ", " +
+        std::to_string(sensor_origin.z()) + ") is not finite or outside the addressable map");
+  }
+  // OctoMap takes the origin as a float point; so do the rays here.
+  const octomap::point3d origin = floatPoint(sensor_origin);
+  octomap::OcTreeKey key_origin;
+  if (!keyOfPoint(coder_, origin, &key_origin)) {
+    return Expected<ScanStats>::failure("sensor origin is outside the addressable map once rounded to float");
+  }
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  ScanStats st;
+  st.points_in = points.size();
+  ray_ends_.clear();
+  ray_ends_.reserve(points.size());
+  far_keys_.clear();
+  updates_.clear();
+  ++scan_count_;
+  // This scan's stamps: a voxel stamped >= free_stamp was updated by it
+  // (hit_stamp: as a hit). Stamps replace OctoMap's per-scan key sets.
+  const std::uint32_t free_stamp = static_cast<std::uint32_t>(2 * scan_count_);
+  const std::uint32_t hit_stamp = free_stamp + 1;
+  const double max_range = params_.max_range_m;
+  BlockGrid<LogOddsVoxel>::Cursor cursor(log_odds_);
+  // Pass 1: the end voxels (hits). They go first: a voxel both crossed and
+  // hit in one scan counts as a hit (as insertPointCloud's computeUpdate).
+  for (const Eigen::Vector3f& p : points) {
+    const Eigen::Vector3d pd = p.cast<double>();
+    if (!pd.allFinite()) {
+      ++st.dropped_nonfinite;
+      continue;
+    }
+    if (!coder_.addressable(pd)) {
+      ++st.dropped_out_of_bounds;
+      continue;
+    }
+    const octomap::point3d pf(p.x(), p.y(), p.z());
+    if ((pf - origin).norm() > max_range) {  // OctoMap's test, in its arithmetic
+      ++st.beyond_max_range;
+      const octomap::point3d end = origin + (pf - origin).normalized() * static_cast<float>(max_range);
+      if (params_.one_ray_per_end_voxel && !far_keys_.insert(*coder_.keyOf(pd)).second) {
+        ++st.rays_merged;
+        continue;
+      }
+      ray_ends_.push_back(end);
+      continue;
+    }
+    const double range_sq = (pd - sensor_origin).squaredNorm();
+    // Within 1 mm of the origin: a ray of length 0, ending in the origin's
+    // voxel (a point 1e-29 m across a voxel border from the origin has
+    // length 0 in float, and a ray walk would divide by it).
+    const bool at_origin = range_sq < 1e-6;
+    const octomap::OcTreeKey key_end = at_origin ? key_origin : *coder_.keyOf(pd);  // addressable: checked above
+    LogOddsVoxel& v = cursor.at(key_end);
+    if (v.stamp == hit_stamp) {
+      if (params_.one_ray_per_end_voxel) {
+        ++st.rays_merged;
+        continue;
+      }
+    } else {
+      v.stamp = hit_stamp;
+      apply(v, key_end, hit_log_odds_);
+      ++st.voxels_updated;
+    }
+    ray_ends_.push_back(at_origin ? origin : pf);
+  }
+  st.points_used = ray_ends_.size() + st.rays_merged;
+  // The surface planes need none of what the ray casting writes (they read
+  // the hits and the planes, never the log-odds): with two integration
+  // threads they are fitted beside it.
+  std::future<void> planes;
+  plane_updates_.clear();
+  plane_removals_.clear();
+  if (params_.surface_planes && st.points_used > 0) {
+    auto job = [this, &points, &sensor_origin] { fitSurfaces(sensor_origin, points); };
+    if (params_.integration_threads >= 2) {
+      try {
+        planes = std::async(std::launch::async, job);
+      } catch (const std::system_error&) {
+        job();  // no thread to be had: the same work, in turn
+      }
+    } else {
+      job();
+    }
+  }
+  // Pass 2: the voxels the rays cross, each updated once as a miss.
+  for (const octomap::point3d& end : ray_ends_) {
+    castRayKeys(coder_, origin, key_origin, end, [&](const octomap::OcTreeKey& k) {
+      LogOddsVoxel& v = cursor.at(k);
+      if (v.stamp >= free_stamp) return;  // this scan's already (free or hit)
+      v.stamp = free_stamp;
+      ++st.voxels_updated;
+      if (v.log_odds <= clamp_min_) return;  // free and clamped: a miss changes nothing
+      apply(v, k, miss_log_odds_);
+    });
+  }
+  if (planes.valid()) planes.get();  // rethrows what the surface job threw
+  if (st.points_used == 0) return st;
+  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
+  for (const Update& u : updates_) grid_.set(u.key, u.cls);
+  for (const auto& [id, plane] : plane_updates_) planes_[id] = plane;
+  for (const std::uint64_t id : plane_removals_) planes_.erase(id);
+  lock.unlock();
+  for (const auto& [id, plane] : plane_updates_) surfaces_.at(keyOfId(id)).plane = true;
+  for (const std::uint64_t id : plane_removals_) surfaces_.at(keyOfId(id)).plane = false;
+  return st;
+}
+
+void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points) {
+  const octomap::point3d origin = floatPoint(sensor_origin);
+  const double max_range = params_.max_range_m;
+  touched_.clear();
+  BlockGrid<SurfaceVoxel>::Cursor surface_cursor(surfaces_);
+  for (const Eigen::Vector3f& p : points) {
+    const Eigen::Vector3d pd = p.cast<double>();
+    if (!pd.allFinite() || !coder_.addressable(pd)) continue;
+    if ((octomap::point3d(p.x(), p.y(), p.z()) - origin).norm() > max_range) continue;  // as insertScan
+    const double range_sq = (pd - sensor_origin).squaredNorm();
+    if (!(range_sq > 0.0)) continue;
+    // A hit: its position inside its voxel feeds the voxel's surface plane.
+    const octomap::OcTreeKey k = *coder_.keyOf(pd);  // addressable: checked above
+    const std::uint64_t id = keyId(k);
+    SurfaceVoxel& sv = surface_cursor.at(k);
+    if (sv.hits == 0) {
+      hit_stats_.emplace_back();
+      sv.hits = static_cast<std::uint32_t>(hit_stats_.size());
+    }
+    HitStats& h = hit_stats_[sv.hits - 1];
+    if (h.last_scan != scan_count_) {
+      h.last_scan = scan_count_;
+      touched_.push_back({id, k, sv.hits - 1});
+    }
+    h.add(pd - coder_.centre(k), (sensor_origin - pd) / std::sqrt(range_sq));
+  }
+  // Own planes first, then the voxels without one try their neighbours'
+  // (this scan's new planes included).
+  fresh_planes_.clear();
+  for (const Touched& t : touched_) {
+    if (const auto plane = hit_stats_[t.hits].fit(params_.surface_max_thickness_m, params_.resolution_m)) {
+      fresh_planes_[t.id] = *plane;
+      plane_updates_.emplace_back(t.id, *plane);
+      surfaces_.at(t.key).plane = true;  // (false again at the end of the scan if it has none then)
+    }
+  }
+  for (const Touched& t : touched_) {
+    if (fresh_planes_.count(t.id)) continue;
+    if (const auto plane = extendNeighbourPlane(t.key, hit_stats_[t.hits])) {
+      plane_updates_.emplace_back(t.id, *plane);
+    } else {
+      plane_removals_.push_back(t.id);
+    }
+  }
+}
+
+namespace {
+/// The neighbours whose planes may continue into a voxel: its 6 faces and 12 edges.
+constexpr int kNeighbourOffsets[18][3] = {{1, 0, 0},  {-1, 0, 0}, {0, 1, 0},  {0, -1, 0}, {0, 0, 1},   {0, 0, -1},
+                                          {1, 1, 0},  {1, -1, 0}, {-1, 1, 0}, {-1, -1, 0}, {1, 0, 1},  {1, 0, -1},
+                                          {-1, 0, 1}, {-1, 0, -1}, {0, 1, 1}, {0, 1, -1}, {0, -1, 1}, {0, -1, -1}};
+}  // namespace
+
+std::optional<SurfacePlane> OccupancyMap::extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h) const {
+  // Too few or too spread hits for a plane of their own (a floor voxel that
+  // holds a few hits of a LiDAR ring): the surface of a neighbour continues
+  // into this voxel if these hits lie on it. Of the planes of its 18 face and
+  // edge neighbours (this scan's own fits, else the earlier ones), the one
+  // they fit best. A corner's hits fit neither
+  // wall's plane: the voxel stays solid. Only writers touch planes_, and
+  // writers are serialised: no lock needed here.
+  double best = params_.surface_max_thickness_m;
+  std::optional<SurfacePlane> found;
+  for (const auto& d : kNeighbourOffsets) {
+    const int dx = d[0], dy = d[1], dz = d[2];
+    const octomap::OcTreeKey nk(static_cast<octomap::key_type>(k[0] + dx), static_cast<octomap::key_type>(k[1] + dy),
+                                static_cast<octomap::key_type>(k[2] + dz));
+    if (!surfaces_.get(nk).plane) continue;  // no plane there: skip the tables
+    const std::uint64_t nid = keyId(nk);
+    const SurfacePlane* p = nullptr;
+    const auto fresh = fresh_planes_.find(nid);
+    if (fresh != fresh_planes_.end()) {
+      p = &fresh->second;
+    } else {
+      const auto it = planes_.find(nid);
+      if (it != planes_.end()) p = &it->second;
+    }
+    if (!p) continue;
+    const Eigen::Vector3d n = p->normal.cast<double>();
+    const Eigen::Vector3d delta = params_.resolution_m * Eigen::Vector3d(dx, dy, dz);  // centre(nk) - centre(k)
+    const double offset = double(p->offset_m) + n.dot(delta);
+    const double rms = h.rmsDistance(n, offset);
+    if (rms <= best) {
+      best = rms;
+      SurfacePlane out;
+      out.normal = p->normal;
+      out.offset_m = static_cast<float>(offset);
+      out.oriented = p->oriented;
+      found = out;
+    }
+  }
+  return found;
+}
+
+Expected<void> OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
+  // OctoMap 1.9's deleteNode corrupts the tree when a deletion empties a
+  // parent (its destructor asserts), so a voxel cannot be made unknown again.
+  if (c == VoxelClass::kUnknown) {
+    return Expected<void>::failure("setVoxel: a voxel cannot be set to unknown (use clear())");
+  }
+  const std::optional<octomap::OcTreeKey> key = coder_.keyOf(p);
+  if (!key) {
+    std::ostringstream os;
+    os << "setVoxel: (" << p.x() << ", " << p.y() << ", " << p.z()
+       << ") is not finite or outside the addressable map";
+    return Expected<void>::failure(os.str());
+  }
+  const octomap::OcTreeKey& k = *key;
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  float& lo = log_odds_.at(k).log_odds;
+  switch (c) {
+    case VoxelClass::kUnknown:
+      break;  // refused above
+    case VoxelClass::kFree:
+      lo = clamp_min_;
+      break;
+    case VoxelClass::kMaybeOccupied:
+      lo = 0.5f * (free_log_odds_ + occupied_log_odds_);
+      break;
+    case VoxelClass::kOccupied:
+      lo = clamp_max_;
+      break;
+  }
+  // A voxel set by hand has no surface: solid or free throughout.
+  if (const SurfaceVoxel sv = surfaces_.get(k); sv.hits || sv.plane) {
+    if (sv.hits) hit_stats_[sv.hits - 1] = HitStats();  // its sums start again (the slot is kept)
+    surfaces_.at(k).plane = false;
+  }
+  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
+  grid_.set(k, c);
+  planes_.erase(keyId(k));
+  return Expected<void>::success();
+}
+
+void OccupancyMap::clear() {
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  log_odds_.clear();
+  surfaces_.clear();
+  hit_stats_.clear();
+  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
+  grid_.clear();
+  planes_.clear();
+}
+
+HitStats OccupancyMap::hitStatsOf(const octomap::OcTreeKey& k) const {
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  const SurfaceVoxel sv = surfaces_.get(k);
+  return sv.hits ? hit_stats_[sv.hits - 1] : HitStats();
+}
+
+std::size_t OccupancyMap::numSurfacePlanes() const {
+  std::shared_lock<WriterPreferringMutex> lock(grid_mutex_);
+  return planes_.size();
+}
+
+std::size_t OccupancyMap::numKnownVoxels() const {
+  std::shared_lock<WriterPreferringMutex> lock(grid_mutex_);
+  return grid_.numKnown();
+}
+
+std::unique_ptr<octomap::OcTree> OccupancyMap::toOcTree() const {
+  auto tree = std::make_unique<octomap::OcTree>(params_.resolution_m);
+  tree->setProbHit(params_.prob_hit);
+  tree->setProbMiss(params_.prob_miss);
+  tree->setClampingThresMin(params_.clamping_min);
+  tree->setClampingThresMax(params_.clamping_max);
+  tree->setOccupancyThres(params_.occupied_threshold);
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  log_odds_.forEach([&](const octomap::OcTreeKey& k, const LogOddsVoxel& v) {
+    if (v.log_odds == v.log_odds) tree->setNodeValue(k, v.log_odds, true);  // NaN: unknown
+  });
+  tree->updateInnerOccupancy();
+  tree->prune();
+  return tree;
+}
+
+float OccupancyMap::logOddsOf(const octomap::OcTreeKey& k) const {
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  return log_odds_.get(k).log_odds;
+}
+
+Expected<void> OccupancyMap::writeBinary(const std::string& path) const {
+  const std::unique_ptr<octomap::OcTree> tree = toOcTree();
+  if (!tree->writeBinaryConst(path)) return Expected<void>::failure(path + ": cannot write the OctoMap binary file");
+  return Expected<void>::success();
+}
+
+}  // namespace propeml
