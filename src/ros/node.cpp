@@ -72,10 +72,10 @@ void PropemlNode::shutdown() {
   const NodeParams& p = ctx_.params;
   const NodeCounters& c = ctx_.counters;
   learning_.logScores(true);
-  if (!p.shutdown_models_directory.empty()) {
-    const Expected<void> saved = ctx_.learner->save(p.shutdown_models_directory);
+  if (!p.on_shutdown.models_directory.empty()) {
+    const Expected<void> saved = ctx_.learner->save(p.on_shutdown.models_directory);
     if (saved) {
-      info("propeml: models saved to " + p.shutdown_models_directory);
+      info("propeml: models saved to " + p.on_shutdown.models_directory);
     } else {
       error("propeml: models not saved: " + saved.error());
     }
@@ -91,20 +91,20 @@ void PropemlNode::shutdown() {
        " no transform, " + std::to_string(c.scans_queue_full.load()) + " queue full, " +
        std::to_string(c.scans_bad.load()) + " malformed, " + std::to_string(c.scans_bad_stamp.load()) +
        " bad stamp); integration lag max " + fmt(c.lag_max_s.load(), 3) + " s");
-  if (!m && (!p.shutdown_top_view_png.empty() || !p.shutdown_signal_map_csv.empty())) {
+  if (!m && (!p.on_shutdown.top_view_png.empty() || !p.on_shutdown.signal_map_csv.empty())) {
     error("propeml: no signal map to write (none computed: no static radio or no map)");
   } else if (m) {
-    if (!p.shutdown_top_view_png.empty()) {
-      const Expected<void> written = writeTopViewPng(p.shutdown_top_view_png, ctx_.map, *m, p.top_view);
+    if (!p.on_shutdown.top_view_png.empty()) {
+      const Expected<void> written = writeTopViewPng(p.on_shutdown.top_view_png, ctx_.map, *m, p.top_view);
       if (written) {
-        info("propeml: signal map top view written to " + p.shutdown_top_view_png + " (" +
+        info("propeml: signal map top view written to " + p.on_shutdown.top_view_png + " (" +
              std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) + " radios)");
       } else {
         error("propeml: top view not written: " + written.error());
       }
     }
-    if (!p.shutdown_signal_map_csv.empty()) {
-      const Expected<void> written = writeSignalMapCsv(p.shutdown_signal_map_csv, *m);
+    if (!p.on_shutdown.signal_map_csv.empty()) {
+      const Expected<void> written = writeSignalMapCsv(p.on_shutdown.signal_map_csv, *m);
       if (!written) error("propeml: signal map CSV not written: " + written.error());
     }
   }

@@ -18,7 +18,7 @@ NodeContext::NodeContext(const NodeParams& p)
       extractor(p.features),
       learner(makeLearner(p.learning)),
       tf_buffer(ros::Duration(30.0)),
-      sampler(p.sampling, p.noise_floor_dbm) {}
+      sampler(p.sampling, p.sampling_node.noise_floor_dbm) {}
 
 void NodeContext::addSample(Sample& s) {
   if (!s.augmented) {

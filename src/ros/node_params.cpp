@@ -16,6 +16,47 @@ const char* toString(PoseSource s) {
   return "?";
 }
 
+template <>
+const ParamTable<NodeParams>& paramTable<NodeParams>() {
+  using P = NodeParams;
+  using R = ParamRange;
+  static const ParamTable<P> t = {
+      {"map_frame", &P::map_frame, R::any(), "", "REP-105 frame of every position (clouds, poses, radios, queries)", ""},
+      {"transform_timeout_s", &P::transform_timeout_s, R::leftOpen(0.0, 10.0), "s",
+       "A cloud waits this long for its transform/pose, then is dropped", ""},
+      {"scan_queue_size", &P::scan_queue_size, R::closed(1, 1000), "",
+       "Clouds waiting for integration; when full the oldest is dropped", ""},
+      {"pose_sample_hz", &P::pose_sample_hz, R::closed(1.0, 200.0), "Hz",
+       "tf robots: how often their pose is sampled for the radio tracks", ""},
+      {"query_margin_m", &P::query_margin_m, R::closed(0.0, 1e5), "m",
+       "Service queries farther than this outside the mapped box are refused", ""},
+      {"status_hz", &P::status_hz, R::closed(0.1, 100.0), "Hz", "Rate of ~status", ""},
+  };
+  return t;
+}
+
+template <>
+const ParamTable<NodeSamplingParams>& paramTable<NodeSamplingParams>() {
+  using P = NodeSamplingParams;
+  static const ParamTable<P> t = {
+      {"noise_floor_dbm", &P::noise_floor_dbm, ParamRange::closed(-200.0, 0.0), "dBm", "RSS of an augmented sample", ""},
+  };
+  return t;
+}
+
+template <>
+const ParamTable<ShutdownParams>& paramTable<ShutdownParams>() {
+  using P = ShutdownParams;
+  using R = ParamRange;
+  static const ParamTable<P> t = {
+      {"models_directory", &P::models_directory, R::any(), "", "The learned models (as save_models does)", ""},
+      {"top_view_png", &P::top_view_png, R::any(), "",
+       "The last signal map as a PNG top view (as save_signal_map does)", ""},
+      {"signal_map_csv", &P::signal_map_csv, R::any(), "", "... as CSV", ""},
+  };
+  return t;
+}
+
 namespace {
 void checkPower(const std::string& key, double v) {
   if (!(v >= -30.0 && v <= 40.0)) throw paramError(key, v, "must be in [-30, 40] dBm");
@@ -57,13 +98,12 @@ void checkFrame(const std::string& key, const std::string& v) {
 }  // namespace
 
 void NodeParams::validate() const {
+  checkRanges(*this, "");
   checkFrame("map_frame", map_frame);
   map.validate();
   features.validate();
   renamed("replay.", "sampling.", [this] { sampling.validate(); });
-  if (!(noise_floor_dbm >= -200.0 && noise_floor_dbm <= 0.0)) {
-    throw paramError("sampling.noise_floor_dbm", noise_floor_dbm, "must be in [-200, 0] dBm");
-  }
+  checkRanges(sampling_node, "sampling.");
   renamed("uncertainty.", "learning.uncertainty.",
           [this] { renamed("mlp.", "learning.mlp.", [this] { learning.validate(); }); });
   signal_map.validate();
@@ -75,19 +115,6 @@ void NodeParams::validate() const {
   radio_graph.validate();
   planning.validate();
   relay_advice.validate();
-  if (!(transform_timeout_s > 0.0 && transform_timeout_s <= 10.0)) {
-    throw paramError("transform_timeout_s", transform_timeout_s, "must be in (0, 10] s");
-  }
-  if (!(scan_queue_size >= 1 && scan_queue_size <= 1000)) {
-    throw paramError("scan_queue_size", scan_queue_size, "must be in [1, 1000]");
-  }
-  if (!(pose_sample_hz >= 1.0 && pose_sample_hz <= 200.0)) {
-    throw paramError("pose_sample_hz", pose_sample_hz, "must be in [1, 200] Hz");
-  }
-  if (!(query_margin_m >= 0.0 && query_margin_m <= 1e5)) {
-    throw paramError("query_margin_m", query_margin_m, "must be in [0, 1e5] m");
-  }
-  if (!(status_hz >= 0.1 && status_hz <= 100.0)) throw paramError("status_hz", status_hz, "must be in [0.1, 100] Hz");
   diagnostics.validate();
 
   std::set<std::string> radio_ids, robot_ids, topics;

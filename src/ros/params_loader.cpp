@@ -166,7 +166,7 @@ void fillFromTable(Section& s, P& p, const std::map<std::string, std::string>& d
 void fillSampling(Section& s, NodeParams& n) {
   fillFromTable(s, n.sampling.tracks);
   fillFromTable(s, n.sampling);
-  s.get("noise_floor_dbm", n.noise_floor_dbm);
+  fillFromTable(s, n.sampling_node);
 }
 
 void fillLearning(Section& s, LearningParams& p) {
@@ -184,7 +184,7 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
     return n;
   }
   Section root(root_value, "");
-  root.get("map_frame", n.map_frame);
+  fillFromTable(root, n);
   root.section("map", [&n](Section& s) { fillFromTable(s, n.map); });
   root.section("features", [&n](Section& s) { fillFromTable(s, n.features); });
   root.section("sampling", [&n](Section& s) { fillSampling(s, n); });
@@ -198,17 +198,8 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
     fillFromTable(s, n.planning, {{"resolution_m", "signal_map.resolution_m"}});
   });
   root.section("relay_advice", [&n](Section& s) { fillFromTable(s, n.relay_advice); });
-  root.get("transform_timeout_s", n.transform_timeout_s);
-  root.get("scan_queue_size", n.scan_queue_size);
-  root.get("pose_sample_hz", n.pose_sample_hz);
-  root.get("status_hz", n.status_hz);
-  root.get("query_margin_m", n.query_margin_m);
   root.section("diagnostics", [&n](Section& s) { fillFromTable(s, n.diagnostics); });
-  root.section("on_shutdown", [&n](Section& s) {
-    s.get("models_directory", n.shutdown_models_directory);
-    s.get("top_view_png", n.shutdown_top_view_png);
-    s.get("signal_map_csv", n.shutdown_signal_map_csv);
-  });
+  root.section("on_shutdown", [&n](Section& s) { fillFromTable(s, n.on_shutdown); });
   root.list("robots", [&n](Section& s, int) {
     RobotParams r;
     s.get("id", r.id);

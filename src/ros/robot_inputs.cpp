@@ -99,7 +99,7 @@ void RobotInputs::shutdown() {
 void RobotInputs::forgetTimes() {
   flushReports();  // placed on the tracks from before the jump
   std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
-  LinkSampler fresh(ctx_.params.sampling, ctx_.params.noise_floor_dbm);
+  LinkSampler fresh(ctx_.params.sampling, ctx_.params.sampling_node.noise_floor_dbm);
   for (const Radio& r : ctx_.sampler.radios()) {
     fresh.setRadio(r);
     if (!r.isStatic()) continue;

@@ -103,7 +103,7 @@ void SignalMapWorker::refresh() {
     }
     // silence between radios on the air is a report at the noise floor (the relay simulation does the same)
     measured = withSilence(vertices, std::move(measured), now, ctx_.params.radio_graph.measurement_window_s,
-                           ctx_.params.noise_floor_dbm);
+                           ctx_.params.sampling_node.noise_floor_dbm);
     auto g = predictRadioGraph(ctx_.map, ctx_.extractor, *model, vertices, measured, now, ctx_.params.radio_graph);
     if (g) {
       graph = std::move(g.value());

@@ -21,9 +21,9 @@
 #include <vector>
 
 #include "../../src/tools/cli.h"
-#include "propeml/io.h"
-#include "propeml/mission.h"
-#include "propeml/occupancy_map.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
+#include "propeml/map/occupancy_map.h"
 
 namespace {
 

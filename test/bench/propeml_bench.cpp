@@ -14,13 +14,13 @@
 #include <random>
 #include <thread>
 
-#include "propeml/connectivity_map.h"
-#include "propeml/link_features.h"
-#include "propeml/mlp.h"
-#include "propeml/models.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/signal_map.h"
-#include "propeml/synthetic.h"
+#include "propeml/decisions/connectivity_map.h"
+#include "propeml/features/link_features.h"
+#include "propeml/models/mlp.h"
+#include "propeml/models/models.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/io/synthetic.h"
 
 namespace {
 

@@ -6,8 +6,8 @@
 #include <fstream>
 #include <string>
 
-#include "propeml/mission.h"
-#include "propeml/replay.h"
+#include "propeml/io/mission.h"
+#include "propeml/learning/replay.h"
 
 namespace propeml {
 namespace {

@@ -9,9 +9,9 @@
 #include <random>
 #include <sstream>
 
-#include "propeml/evaluation.h"
-#include "propeml/online_learner.h"
-#include "propeml/prediction.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/models/prediction.h"
 
 namespace propeml {
 namespace {

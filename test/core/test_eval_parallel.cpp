@@ -20,9 +20,9 @@
 
 #include <ceres/ceres.h>
 
-#include "propeml/evaluation.h"
-#include "propeml/mission.h"
-#include "propeml/replay.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/io/mission.h"
+#include "propeml/learning/replay.h"
 
 namespace propeml {
 namespace {

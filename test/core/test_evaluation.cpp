@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "../src/tools/cli.h"
-#include "propeml/evaluation.h"
+#include "propeml/learning/evaluation.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -5,7 +5,7 @@
 #include <string>
 #include <type_traits>
 
-#include "propeml/expected.h"
+#include "propeml/common/expected.h"
 
 namespace {
 

@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "propeml/models.h"
-#include "propeml/occupancy_map.h"
+#include "propeml/models/models.h"
+#include "propeml/map/occupancy_map.h"
 
 namespace propeml {
 namespace {

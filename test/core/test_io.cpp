@@ -8,7 +8,7 @@
 #include <sstream>
 #include <string>
 
-#include "propeml/io.h"
+#include "propeml/io/io.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -8,10 +8,10 @@
 #include <string>
 #include <vector>
 
-#include "propeml/evaluation.h"
-#include "propeml/io.h"
-#include "propeml/mission.h"
-#include "propeml/replay.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
+#include "propeml/learning/replay.h"
 #include "test_util.h"
 
 namespace propeml {

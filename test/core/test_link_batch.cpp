@@ -10,8 +10,8 @@
 #include <random>
 #include <vector>
 
-#include "propeml/link_features.h"
-#include "propeml/synthetic.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/synthetic.h"
 
 namespace propeml {
 namespace {

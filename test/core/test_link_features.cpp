@@ -4,9 +4,9 @@
 #include <limits>
 #include <random>
 
-#include "propeml/link_features.h"
-#include "propeml/radio.h"
-#include "propeml/synthetic.h"
+#include "propeml/features/link_features.h"
+#include "propeml/features/radio.h"
+#include "propeml/io/synthetic.h"
 
 namespace propeml {
 namespace {

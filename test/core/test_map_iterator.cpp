@@ -6,7 +6,7 @@
 #include <set>
 #include <tuple>
 
-#include "propeml/map_iterator.h"
+#include "propeml/map/map_iterator.h"
 
 namespace propeml {
 namespace {

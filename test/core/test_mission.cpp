@@ -10,10 +10,10 @@
 #include <string>
 #include <vector>
 
-#include "propeml/io.h"
-#include "propeml/mission.h"
-#include "propeml/replay.h"
-#include "propeml/synthetic.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
+#include "propeml/learning/replay.h"
+#include "propeml/io/synthetic.h"
 #include "test_util.h"
 
 namespace propeml {

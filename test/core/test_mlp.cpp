@@ -4,7 +4,7 @@
 #include <fstream>
 #include <random>
 
-#include "propeml/mlp.h"
+#include "propeml/models/mlp.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -15,8 +15,8 @@
 #include <random>
 #include <thread>
 
-#include "propeml/model_store.h"
-#include "propeml/online_learner.h"
+#include "propeml/models/model_store.h"
+#include "propeml/learning/online_learner.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -4,7 +4,7 @@
 #include <fstream>
 #include <random>
 
-#include "propeml/models.h"
+#include "propeml/models/models.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -16,9 +16,9 @@
 #include <string>
 #include <thread>
 
-#include "propeml/link_features.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/synthetic.h"
+#include "propeml/features/link_features.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/io/synthetic.h"
 
 namespace propeml {
 namespace {

@@ -10,9 +10,9 @@
 #include <random>
 #include <thread>
 
-#include "propeml/evaluation.h"
-#include "propeml/link_sampler.h"
-#include "propeml/online_learner.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/learning/link_sampler.h"
+#include "propeml/learning/online_learner.h"
 #include "test_util.h"
 
 namespace propeml {

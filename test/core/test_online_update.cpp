@@ -10,9 +10,9 @@
 #include <map>
 #include <random>
 
-#include "propeml/mlp.h"
-#include "propeml/models.h"
-#include "propeml/online_learner.h"
+#include "propeml/models/mlp.h"
+#include "propeml/models/models.h"
+#include "propeml/learning/online_learner.h"
 
 namespace propeml {
 namespace {

@@ -8,18 +8,18 @@
 #include <set>
 #include <sstream>
 
-#include "propeml/link_features.h"
-#include "propeml/mission.h"
-#include "propeml/mlp.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/online_learner.h"
-#include "propeml/param_table.h"
-#include "propeml/prediction.h"
-#include "propeml/radio_graph.h"
-#include "propeml/relay_planning.h"
-#include "propeml/replay.h"
-#include "propeml/signal_map.h"
-#include "propeml/top_view.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/mission.h"
+#include "propeml/models/mlp.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/common/param_table.h"
+#include "propeml/models/prediction.h"
+#include "propeml/decisions/radio_graph.h"
+#include "propeml/decisions/relay_planning.h"
+#include "propeml/learning/replay.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/draw/top_view.h"
 
 #ifndef PROPEML_SOURCE_DIR
 #error "PROPEML_SOURCE_DIR must be defined (CMakeLists.txt)"

@@ -5,10 +5,10 @@
 #include <random>
 #include <sstream>
 
-#include "propeml/models.h"
-#include "propeml/model_set.h"
-#include "propeml/evaluation.h"
-#include "propeml/prediction.h"
+#include "propeml/models/models.h"
+#include "propeml/models/model_set.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/models/prediction.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <complex>
 
-#include "propeml/radio.h"
+#include "propeml/features/radio.h"
 
 namespace propeml {
 namespace {

@@ -5,7 +5,7 @@
 #include <map>
 #include <set>
 
-#include "propeml/radio_graph.h"
+#include "propeml/decisions/radio_graph.h"
 
 namespace propeml {
 namespace {

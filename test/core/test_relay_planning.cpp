@@ -3,7 +3,7 @@
 
 #include <cmath>
 
-#include "propeml/relay_planning.h"
+#include "propeml/decisions/relay_planning.h"
 
 namespace propeml {
 namespace {

@@ -9,11 +9,11 @@
 #include <string>
 #include <unistd.h>
 
-#include "propeml/io.h"
-#include "propeml/model_set.h"
-#include "propeml/models.h"
-#include "propeml/online_learner.h"
-#include "propeml/relay_policy.h"
+#include "propeml/io/io.h"
+#include "propeml/models/model_set.h"
+#include "propeml/models/models.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/decisions/relay_policy.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -9,9 +9,9 @@
 #include <thread>
 #include <tuple>
 
-#include "propeml/io.h"
-#include "propeml/models.h"
-#include "propeml/signal_map.h"
+#include "propeml/io/io.h"
+#include "propeml/models/models.h"
+#include "propeml/decisions/signal_map.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -8,9 +8,9 @@
 #include <memory>
 #include <vector>
 
-#include "propeml/models.h"
-#include "propeml/signal_map.h"
-#include "propeml/synthetic.h"
+#include "propeml/models/models.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/io/synthetic.h"
 
 namespace propeml {
 namespace {

@@ -9,8 +9,8 @@
 #include <memory>
 #include <optional>
 
-#include "propeml/link_features.h"
-#include "propeml/synthetic.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/synthetic.h"
 
 namespace propeml {
 namespace {

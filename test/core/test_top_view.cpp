@@ -6,9 +6,9 @@
 #include <iterator>
 #include <limits>
 
-#include "propeml/models.h"
-#include "propeml/signal_map.h"
-#include "propeml/top_view.h"
+#include "propeml/models/models.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/draw/top_view.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -15,10 +15,10 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "propeml/evaluation.h"
-#include "propeml/link_features.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/synthetic.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/features/link_features.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/io/synthetic.h"
 
 namespace {
 

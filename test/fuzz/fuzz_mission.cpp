@@ -8,8 +8,8 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "propeml/io.h"
-#include "propeml/mission.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
 
 namespace {
 

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "fuzz_util.h"
-#include "propeml/models.h"
+#include "propeml/models/models.h"
 
 namespace {
 

@@ -16,9 +16,9 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "propeml/link_features.h"
-#include "propeml/occupancy_map.h"
-#include "propeml/online_learner.h"
+#include "propeml/features/link_features.h"
+#include "propeml/map/occupancy_map.h"
+#include "propeml/learning/online_learner.h"
 #include "propeml/ros/params_loader.h"
 
 namespace {

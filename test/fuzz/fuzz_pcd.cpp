@@ -6,7 +6,7 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "propeml/io.h"
+#include "propeml/io/io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static const std::string in_path = propeml_fuzz::scratchDir() + "/in.pcd";

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "fuzz_util.h"
-#include "propeml/occupancy_map.h"
+#include "propeml/map/occupancy_map.h"
 #include "propeml/ros/conversions.h"
 
 namespace {

@@ -44,10 +44,10 @@
 #include <thread>
 #include <vector>
 
-#include "propeml/io.h"
-#include "propeml/occupancy_map.h"
+#include "propeml/io/io.h"
+#include "propeml/map/occupancy_map.h"
 #include "propeml/ros/conversions.h"
-#include "propeml/synthetic.h"
+#include "propeml/io/synthetic.h"
 #include "../../src/tools/cli.h"  // the tools' shared CLI11 setup
 
 namespace {

@@ -12,7 +12,7 @@
 #include <limits>
 #include <string>
 
-#include "propeml/io.h"
+#include "propeml/io/io.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -27,8 +27,8 @@
 #include <sys/wait.h>
 #include <vector>
 
-#include "propeml/io.h"
-#include "propeml/mission.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
 #include "test_util.h"
 
 namespace {

@@ -107,6 +107,14 @@ struct ParamDecl {
         return std::numeric_limits<double>::quiet_NaN();
     }
   }
+  // GCC 12 inlines every alternative of the switch below for a struct
+  // without a string member (NodeSamplingParams: one double) and warns that
+  // the string branch would read past it (-Warray-bounds); that branch runs
+  // only for a string member.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Warray-bounds"
+#endif
   /// The value in `p` as config/propeml.yaml writes it: 0.5, 2.4e+9, 100, true, "", nn_all.
   std::string valueText(const P& p) const {
     switch (member.index()) {
@@ -124,6 +132,9 @@ struct ParamDecl {
         return std::to_string(p.*std::get<4>(member));
     }
   }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
   /// The README's type column: "double [m], [0.2, 1.5]", "int, [1, 8]", "bool".
   std::string typeText() const {
     std::string t = typeName();

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "propeml/common/param_table.h"
 #include "propeml/features/link_features.h"
 #include "propeml/io/mission.h"
 #include "propeml/map/occupancy_map.h"
@@ -57,12 +58,29 @@ struct StaticRadioParams {
   double tx_power_dbm = 20.0;  ///< [-30, 40] dBm
 };
 
+/// Key "sampling": the node's own key beside ReplayParams' (the replay reads
+/// the noise floor from the mission file).
+struct NodeSamplingParams {
+  double noise_floor_dbm = -94.0;  ///< RSS of an augmented sample [dBm], [-200, 0]
+};
+
+/// Key "on_shutdown": written when the node shuts down ("" : not written).
+struct ShutdownParams {
+  std::string models_directory;  ///< the learned models
+  std::string top_view_png;      ///< the last signal map as a PNG top view
+  std::string signal_map_csv;    ///< ... as CSV
+};
+
+/// Every key of the node. Its own scalar keys (map_frame, transform_timeout_s,
+/// ...) have a parameter table like every core struct (paramTable<NodeParams>,
+/// node_params.cpp), as have NodeSamplingParams and ShutdownParams; the
+/// robots and static radios are lists, checked by validate().
 struct NodeParams {
   std::string map_frame = "map";  ///< REP-105 map frame: every position is in it
   MapParams map;
   FeatureParams features;
   ReplayParams sampling;          ///< key "sampling": the 1 s rule and augmentation
-  double noise_floor_dbm = -94.0;  ///< sampling.noise_floor_dbm: RSS of an augmented sample, [-200, 0]
+  NodeSamplingParams sampling_node;  ///< key "sampling" too: noise_floor_dbm
   LearningParams learning;
   SignalMapParams signal_map;
   TopViewParams top_view;
@@ -86,10 +104,7 @@ struct NodeParams {
   /// the known voxels are refused (a typo in a coordinate, a wrong frame);
   /// no check while the map is empty. [0, 1e5].
   double query_margin_m = 100.0;
-  /// Written when the node shuts down ("" : not written): the models
-  /// (on_shutdown.models_directory), the last signal map as a PNG top view
-  /// (on_shutdown.top_view_png) and as CSV (on_shutdown.signal_map_csv).
-  std::string shutdown_models_directory, shutdown_top_view_png, shutdown_signal_map_csv;
+  ShutdownParams on_shutdown;  ///< key "on_shutdown"
   /// ~status is published at this rate [Hz]. [0.1, 100].
   double status_hz = 1.0;
   DiagnosticsParams diagnostics;  ///< key "diagnostics": thresholds of the /diagnostics levels
@@ -99,5 +114,12 @@ struct NodeParams {
 };
 
 const char* toString(PoseSource s);
+
+template <>
+const ParamTable<NodeParams>& paramTable<NodeParams>();
+template <>
+const ParamTable<NodeSamplingParams>& paramTable<NodeSamplingParams>();
+template <>
+const ParamTable<ShutdownParams>& paramTable<ShutdownParams>();
 
 }  // namespace propeml

@@ -35,12 +35,12 @@
 #include <set>
 #include <sstream>
 
-#include "propeml/evaluation.h"
-#include "propeml/io.h"
-#include "propeml/link_features.h"
-#include "propeml/mission.h"
-#include "propeml/model_store.h"
-#include "propeml/occupancy_map.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/io/io.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/mission.h"
+#include "propeml/models/model_store.h"
+#include "propeml/map/occupancy_map.h"
 #include "test_util.h"
 
 namespace propeml {

@@ -28,12 +28,12 @@
 #include <sstream>
 #include <string>
 
-#include "propeml/evaluation.h"
-#include "propeml/mission.h"
-#include "propeml/model_store.h"
-#include "propeml/online_learner.h"
-#include "propeml/online_schedule.h"
-#include "propeml/replay.h"
+#include "propeml/learning/evaluation.h"
+#include "propeml/io/mission.h"
+#include "propeml/models/model_store.h"
+#include "propeml/learning/online_learner.h"
+#include "propeml/learning/online_schedule.h"
+#include "propeml/learning/replay.h"
 #include "test_util.h"
 
 namespace propeml {

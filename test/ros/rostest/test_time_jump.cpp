@@ -34,10 +34,10 @@
 #include <set>
 #include <sstream>
 
-#include "propeml/io.h"
-#include "propeml/link_features.h"
-#include "propeml/mission.h"
-#include "propeml/occupancy_map.h"
+#include "propeml/io/io.h"
+#include "propeml/features/link_features.h"
+#include "propeml/io/mission.h"
+#include "propeml/map/occupancy_map.h"
 
 namespace propeml {
 namespace {

@@ -14,6 +14,7 @@
 #include <initializer_list>
 #include <limits>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -98,9 +99,9 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.diagnostics.learning_error_periods, want.diagnostics.learning_error_periods);
   EXPECT_EQ(got.diagnostics.signal_map_warn_periods, want.diagnostics.signal_map_warn_periods);
   EXPECT_EQ(got.diagnostics.signal_map_error_periods, want.diagnostics.signal_map_error_periods);
-  EXPECT_EQ(got.shutdown_models_directory, want.shutdown_models_directory);
-  EXPECT_EQ(got.shutdown_top_view_png, want.shutdown_top_view_png);
-  EXPECT_EQ(got.shutdown_signal_map_csv, want.shutdown_signal_map_csv);
+  EXPECT_EQ(got.on_shutdown.models_directory, want.on_shutdown.models_directory);
+  EXPECT_EQ(got.on_shutdown.top_view_png, want.on_shutdown.top_view_png);
+  EXPECT_EQ(got.on_shutdown.signal_map_csv, want.on_shutdown.signal_map_csv);
   EXPECT_EQ(got.robots.size(), want.robots.size());
   EXPECT_EQ(got.static_radios.size(), want.static_radios.size());
   // map
@@ -134,7 +135,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.sampling.augment, want.sampling.augment);
   EXPECT_EQ(got.sampling.augment_silence_s, want.sampling.augment_silence_s);
   EXPECT_EQ(got.sampling.augment_period_s, want.sampling.augment_period_s);
-  EXPECT_EQ(got.noise_floor_dbm, want.noise_floor_dbm);
+  EXPECT_EQ(got.sampling_node.noise_floor_dbm, want.sampling_node.noise_floor_dbm);
   // learning
   EXPECT_EQ(got.learning.models_directory, want.learning.models_directory);
   EXPECT_EQ(got.learning.default_model, want.learning.default_model);
@@ -384,7 +385,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.sampling.augment = false;
   n.sampling.augment_silence_s = 90.0;
   n.sampling.augment_period_s = 2.0;
-  n.noise_floor_dbm = -97.0;
+  n.sampling_node.noise_floor_dbm = -97.0;
   n.learning.models_directory = "/tmp/models";
   n.learning.default_model = "knife_edge";
   n.learning.update_period_s = 30.0;
@@ -459,9 +460,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.diagnostics.learning_error_periods = 4.0;
   n.diagnostics.signal_map_warn_periods = 6.0;
   n.diagnostics.signal_map_error_periods = 30.0;
-  n.shutdown_models_directory = "/tmp/shutdown_models";
-  n.shutdown_top_view_png = "/tmp/top_view.png";
-  n.shutdown_signal_map_csv = "/tmp/cells.csv";
+  n.on_shutdown.models_directory = "/tmp/shutdown_models";
+  n.on_shutdown.top_view_png = "/tmp/top_view.png";
+  n.on_shutdown.signal_map_csv = "/tmp/cells.csv";
   return n;
 }
 
@@ -532,7 +533,7 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.map.surface_max_thickness_m, d.map.surface_max_thickness_m);
   EXPECT_NE(a.features.carrier_frequency_hz, d.features.carrier_frequency_hz);
   EXPECT_NE(a.sampling.augment, d.sampling.augment);
-  EXPECT_NE(a.noise_floor_dbm, d.noise_floor_dbm);
+  EXPECT_NE(a.sampling_node.noise_floor_dbm, d.sampling_node.noise_floor_dbm);
   EXPECT_NE(a.learning.mlp.seed, d.learning.mlp.seed);
   EXPECT_NE(a.learning.mlp.epsilon, d.learning.mlp.epsilon);
   EXPECT_NE(a.signal_map.max_cells, d.signal_map.max_cells);
@@ -547,9 +548,9 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.diagnostics.lag_warn_s, d.diagnostics.lag_warn_s);
   EXPECT_NE(a.diagnostics.drop_error_fraction, d.diagnostics.drop_error_fraction);
   EXPECT_NE(a.diagnostics.signal_map_error_periods, d.diagnostics.signal_map_error_periods);
-  EXPECT_NE(a.shutdown_models_directory, d.shutdown_models_directory);
-  EXPECT_NE(a.shutdown_top_view_png, d.shutdown_top_view_png);
-  EXPECT_NE(a.shutdown_signal_map_csv, d.shutdown_signal_map_csv);
+  EXPECT_NE(a.on_shutdown.models_directory, d.on_shutdown.models_directory);
+  EXPECT_NE(a.on_shutdown.top_view_png, d.on_shutdown.top_view_png);
+  EXPECT_NE(a.on_shutdown.signal_map_csv, d.on_shutdown.signal_map_csv);
 }
 
 TEST(ParseNodeParams, IntegerForADoubleKeyIsAccepted) {
@@ -564,7 +565,7 @@ TEST(ParseNodeParams, IntegerForADoubleKeyIsAccepted) {
   EXPECT_EQ(p.features.carrier_frequency_hz, 9e8);
   EXPECT_EQ(p.learning.uncertainty.carrier_frequency_hz, 9e8);  // the models' lower bound at the same carrier
   EXPECT_EQ(p.transform_timeout_s, 2.0);
-  EXPECT_EQ(p.noise_floor_dbm, -90.0);
+  EXPECT_EQ(p.sampling_node.noise_floor_dbm, -90.0);
 }
 
 TEST(ParseNodeParams, IntegralDoubleForAnIntKeyIsAccepted) {
@@ -1308,6 +1309,58 @@ TEST(RobotsExampleYaml, LoadsWithTheNodesLoader) {
     EXPECT_NE(line.find(" # ", colon), std::string::npos) << "line " << n << " has no comment: " << line;
   }
   EXPECT_GE(keys, 20);
+}
+
+}  // namespace
+}  // namespace propeml
+
+namespace propeml {
+namespace {
+
+std::string fileText(const char* path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+template <class P>
+void expectReferenceRows(const std::string& reference, const std::string& section) {
+  for (const ParamDecl<P>& d : paramTable<P>()) {
+    const std::string row = markdownRow(d, section);
+    EXPECT_NE(reference.find(row + "\n"), std::string::npos) << "docs/reference.md lacks the row (or it differs):\n"
+                                                              << row;
+  }
+}
+
+// The node's own keys have tables like the core's: the reference's rows are
+// printed from them, and a value outside a table's range is refused naming it.
+TEST(NodeParamTables, ReferenceRowsAreTheTables) {
+  const std::string reference = fileText(PROPEML_REFERENCE_MD);
+  ASSERT_FALSE(reference.empty());
+  expectReferenceRows<NodeParams>(reference, "");
+  expectReferenceRows<NodeSamplingParams>(reference, "sampling/");
+  expectReferenceRows<ShutdownParams>(reference, "on_shutdown/");
+}
+
+TEST(NodeParamTables, EveryNumericKeyOfTheTablesIsCheckedAtItsBounds) {
+  for (const ParamDecl<NodeParams>& d : paramTable<NodeParams>()) {
+    if (!d.numeric()) continue;
+    for (const double bad : {d.range.lo - 1.0, d.range.hi + 1.0}) {
+      XmlRpc::XmlRpcValue root;
+      if (d.member.index() == 1) {
+        root[d.key] = static_cast<int>(bad);
+      } else {
+        root[d.key] = bad;
+      }
+      try {
+        parseNodeParams(root);
+        ADD_FAILURE() << d.key << " = " << bad << " was accepted";
+      } catch (const ParamError& e) {
+        EXPECT_EQ(std::string(e.what()).rfind(d.key + " = ", 0), 0u) << e.what();
+      }
+    }
+  }
 }
 
 }  // namespace
