@@ -115,6 +115,51 @@ propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::strin
   return m;
 }
 
+void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, const Eigen::Vector3d& position,
+                        const std::vector<Eigen::Vector3d>& goals, const propeml::SuggestRelay::Request& req,
+                        const RouteLinks& route, const LinkProbabilityFn& p_link, const NodeParams& params,
+                        const std_msgs::Header& header, propeml::SuggestRelay::Response& res) {
+  res.success = false;
+  res.retreat = false;
+  res.retreat_point = geometry_msgs::Point();
+  res.retreat_p_connected = 0.0;
+  res.retreat_reason.clear();
+  RelayContext context;
+  for (const RadioVertex& v : s.graph.vertices) {
+    if (v.kind != RadioVertexKind::kRobot) context.statics.push_back(v.position_m);
+  }
+  if (req.relays_left > 0 && req.mission_time_left_s > 0 && std::isfinite(req.mission_time_left_s) &&
+      std::isfinite(req.since_last_drop_s) && req.since_last_drop_s >= 0) {
+    context.relays_left = req.relays_left;
+    context.time_left_s = req.mission_time_left_s;
+    context.since_last_drop_s = req.since_last_drop_s;
+  } else if (req.relays_left > 0) {
+    context.relays_left = req.relays_left;  // the retreat needs only the relays (no pacing without the rest)
+  }
+  context.route = &route;
+  context.radio_graph = &s.graph;
+  context.measured.relay_tx_power_dbm = robot.tx_power_dbm;
+  context.measured.measurement_std_db = params.radio_graph.measurement_std_db;
+  context.measured.noise_floor_dbm = params.noise_floor_dbm;
+  context.measured.min_link_distance_m = params.features.min_link_distance_m;
+  auto a = adviseRelay(s.cells, s.p_connected, position, goals, p_link, params.relay_advice, context);
+  if (!a) {
+    res.message = a.error();
+    return;
+  }
+  res.success = true;
+  res.message = a->reason;
+  res.advice = relayAdviceToMsg(a.value(), robot.id, header);
+  const RetreatAdvice& r = a->retreat;
+  res.retreat = r.advised;
+  res.retreat_reason = r.reason;
+  if (r.found) {
+    res.retreat_point = toPointMsg(r.point);
+    res.retreat_p_connected = r.p_connected;
+  }
+  if (r.advised) res.message += "; retreat: " + r.reason;
+}
+
 sensor_msgs::PointCloud2 withConnectivityFields(const sensor_msgs::PointCloud2& cloud, const SignalMap& m) {
   if (cloud.width != m.cells.size() || cloud.height != 1) return cloud;
   sensor_msgs::PointCloud2 out = cloud;
@@ -308,27 +353,13 @@ bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, pro
       res.message = st.error();
       return true;
     }
-    const ConnectivityState* s = st.value().get();
     const RobotParams* r = robot->robot;
-    RelayContext context = relayContext(*s);
-    if (req.relays_left > 0 && req.mission_time_left_s > 0 && std::isfinite(req.mission_time_left_s) &&
-        std::isfinite(req.since_last_drop_s) && req.since_last_drop_s >= 0) {
-      context.relays_left = req.relays_left;
-      context.time_left_s = req.mission_time_left_s;
-      context.since_last_drop_s = req.since_last_drop_s;
-    }
-    auto a = adviseRelay(s->cells, s->p_connected, robot->position_m, goals, linkProbability(r->tx_power_dbm),
-                         ctx_.params.relay_advice, context);
-    if (!a) {
-      res.message = a.error();
-      return true;
-    }
     std_msgs::Header h;
     h.frame_id = ctx_.params.map_frame;
     h.stamp = ros::Time::now();
-    res.success = true;
-    res.message = a->reason;
-    res.advice = relayAdviceToMsg(a.value(), r->id, h);
+    ctx_.noteRouteSilence(h.stamp.toSec());  // the route's silence up to now
+    suggestRelayAnswer(*st.value(), *r, robot->position_m, goals, req, ctx_.routeLinks(r->radio_id),
+                       linkProbability(r->tx_power_dbm), ctx_.params, h, res);
     return true;
   });
 }

@@ -1,5 +1,6 @@
 #include "propeml/ros/node_context.h"
 
+#include <set>
 #include <stdexcept>
 
 namespace propeml {
@@ -28,6 +29,26 @@ void NodeContext::addSample(Sample& s) {
     const double keep_s = params.radio_graph.measurement_window_s + 5.0;
     while (!reports_.empty() && (reports_.front().t_s < s.t_s - keep_s || reports_.size() > 100000)) {
       reports_.pop_front();
+    }
+  }
+  if (!s.augmented) {
+    // a robot-static report: the robot's route heard that radio there
+    bool tx_robot = false, rx_robot = false;
+    for (const RobotParams& r : params.robots) {
+      tx_robot = tx_robot || r.radio_id == s.tx_id;
+      rx_robot = rx_robot || r.radio_id == s.rx_id;
+    }
+    if (tx_robot != rx_robot) {
+      std::lock_guard<std::mutex> lock(routes_mutex_);
+      const std::string& robot = tx_robot ? s.tx_id : s.rx_id;
+      auto it = routes_.find(robot);
+      if (it == routes_.end()) {
+        it = routes_
+                 .emplace(robot, RouteLinks(params.relay_advice.route_place_radius_m,
+                                            std::size_t(params.relay_advice.route_max_places)))
+                 .first;
+      }
+      it->second.heard(tx_robot ? s.tx : s.rx, s.t_s, tx_robot ? s.rx_id : s.tx_id, -s.path_loss_db);
     }
   }
   auto f = extractor.compute(map, s.tx, s.rx);
@@ -73,8 +94,74 @@ std::vector<RecentReport> NodeContext::recentReports(double since_s) const {
 }
 
 void NodeContext::clearRecentReports() {
-  std::lock_guard<std::mutex> lock(reports_mutex_);
-  reports_.clear();
+  {
+    std::lock_guard<std::mutex> lock(reports_mutex_);
+    reports_.clear();
+  }
+  std::lock_guard<std::mutex> lock(routes_mutex_);
+  routes_.clear();
+  silence_t_.clear();
+}
+
+RouteLinks NodeContext::routeLinks(const std::string& robot_radio_id) const {
+  std::lock_guard<std::mutex> lock(routes_mutex_);
+  const auto it = routes_.find(robot_radio_id);
+  if (it != routes_.end()) return it->second;
+  return RouteLinks(params.relay_advice.route_place_radius_m, std::size_t(params.relay_advice.route_max_places));
+}
+
+void NodeContext::noteRouteSilence(double now_s) {
+  const std::vector<RecentReport> reports = recentReports(now_s - params.radio_graph.measurement_window_s);
+  struct Silence {
+    std::string robot, radio;
+    Eigen::Vector3d at;
+    double t_s;
+  };
+  std::vector<Silence> silences;
+  std::map<std::string, double> newest;  // robot radio id -> its newest report
+  {
+    std::lock_guard<std::mutex> lock(sampler_mutex);
+    std::set<std::string> statics;
+    for (const Radio& r : sampler.radios()) {
+      if (r.isStatic()) statics.insert(r.id);
+    }
+    for (const RobotParams& robot : params.robots) {
+      double t_new = -std::numeric_limits<double>::infinity();
+      for (const RecentReport& r : reports) {
+        if (r.tx_id == robot.radio_id || r.rx_id == robot.radio_id) t_new = std::max(t_new, r.t_s);
+      }
+      if (!std::isfinite(t_new)) continue;  // not on the air
+      {
+        std::lock_guard<std::mutex> routes(routes_mutex_);
+        const auto done = silence_t_.find(robot.radio_id);
+        if (done != silence_t_.end() && done->second >= t_new) continue;
+      }
+      newest[robot.radio_id] = t_new;
+      const RadioPosition at = sampler.tracks().at(robot.radio_id, t_new);
+      if (!at.known()) continue;
+      for (const std::string& st : statics) {
+        if (!sampler.tracks().at(st, t_new).known()) continue;  // not in place then
+        bool heard = false;
+        for (const RecentReport& r : reports) {
+          const bool pair = (r.tx_id == robot.radio_id && r.rx_id == st) || (r.rx_id == robot.radio_id && r.tx_id == st);
+          heard = heard || (pair && r.t_s >= t_new - kMovingPairWindow_s);
+        }
+        if (!heard) silences.push_back({robot.radio_id, st, at.position, t_new});
+      }
+    }
+  }
+  std::lock_guard<std::mutex> lock(routes_mutex_);
+  for (const auto& [robot, t] : newest) silence_t_[robot] = t;
+  for (const Silence& s : silences) {
+    auto it = routes_.find(s.robot);
+    if (it == routes_.end()) {
+      it = routes_
+               .emplace(s.robot, RouteLinks(params.relay_advice.route_place_radius_m,
+                                            std::size_t(params.relay_advice.route_max_places)))
+               .first;
+    }
+    it->second.silent(s.at, s.t_s, s.radio);
+  }
 }
 
 }  // namespace propeml

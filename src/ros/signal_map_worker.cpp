@@ -87,6 +87,7 @@ void SignalMapWorker::refresh() {
   const auto models = ctx_.learner->models();
   const PathLossModel* model = models->find(ctx_.params.learning.default_model);
   const double now = ros::Time::now().toSec();
+  ctx_.noteRouteSilence(now);  // the robots' routes: who did not hear whom (the retreat's evidence)
   // the radio graph first (it needs a base): the cells connect through it
   bool any_base = false;
   std::vector<RadioVertex> vertices = graphVertices(ctx_, radios);

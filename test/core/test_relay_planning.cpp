@@ -255,5 +255,185 @@ TEST(AdviseRelay, NoDropNextToAStaticRadio) {
   EXPECT_FALSE(adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), ctx).ok());
 }
 
+
+/// The retreat's world: the drift's cells, all predicted connected (a blind
+/// model: p_connected 0.99 everywhere, every link up), a base at x = 0 whose
+/// graph is only itself, and a route x = 2, 4, ..., 60 along which the robot
+/// heard the base (path gain -60 dB: -40 dBm from 20 dBm, linked) up to
+/// x = 30 and nothing after (silence).
+struct RetreatWorld {
+  std::vector<Eigen::Vector3d> cells;
+  std::vector<double> p;
+  RadioGraph graph;
+  RouteLinks route;
+  RelayContext context;
+  RetreatWorld(double heard_until_x = 30.0, double route_until_x = 60.0) {
+    for (int x = 0; x <= 100; ++x) {
+      cells.emplace_back(x + 0.5, 0.5, 0.5);
+      p.push_back(0.99);
+    }
+    auto g = solveRadioGraph({{"base", RadioVertexKind::kBase, {0.5, 0.5, 0.5}, 20.0}}, {}, RadioGraphParams());
+    EXPECT_TRUE(g.ok()) << g.error();
+    graph = *g;
+    for (double x = 2.0; x <= route_until_x + 1e-9; x += 2.0) {
+      const Eigen::Vector3d at(x + 0.5, 0.5, 0.5);
+      if (x <= heard_until_x) {
+        route.heard(at, x, "base", -60.0);
+      } else {
+        route.silent(at, x, "base");
+      }
+    }
+    context.statics = {{0.5, 0.5, 0.5}};
+    context.relays_left = 2;
+    context.route = &route;
+    context.radio_graph = &graph;
+    context.measured.relay_tx_power_dbm = 17.0;
+  }
+};
+
+double alwaysUp(const Eigen::Vector3d&, const Eigen::Vector3d&) { return 1.0; }
+
+TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNewestMeasuredLink) {
+  RetreatWorld w;
+  const CellGraph g = graphOf(w.cells);
+  const Eigen::Vector3d robot(60.5, 0.5, 0.5);
+  const auto a = adviseRelay(g, w.p, robot, {}, alwaysUp, RelayAdviceParams(), w.context);
+  ASSERT_TRUE(a.ok()) << a.error();
+  // the map (blind) says all is well; the robot's own measurements say it is lost
+  EXPECT_EQ(a->action, RelayAction::kKeepGoing) << a->reason;
+  const RetreatAdvice& r = a->retreat;
+  EXPECT_TRUE(r.lost);
+  EXPECT_LT(r.robot_p_measured, 0.01);
+  ASSERT_TRUE(r.found) << r.reason;
+  EXPECT_TRUE(r.advised) << r.reason;
+  // the newest place where it heard the base: x = 30 (not one nearer the base)
+  EXPECT_NEAR(r.point.x(), 30.5, 1e-9);
+  EXPECT_GE(r.p_connected, 0.9);
+  EXPECT_NEAR(r.since_s, 30.0, 1e-9);
+  EXPECT_NE(r.reason.find("walk back"), std::string::npos) << r.reason;
+
+  // where it heard the base last, it is not lost: no retreat
+  RetreatWorld near(30.0, 30.0);
+  const auto b = adviseRelay(g, near.p, {30.5, 0.5, 0.5}, {}, alwaysUp, RelayAdviceParams(), near.context);
+  ASSERT_TRUE(b.ok()) << b.error();
+  EXPECT_FALSE(b->retreat.lost);
+  EXPECT_FALSE(b->retreat.advised);
+  EXPECT_GT(b->retreat.robot_p_measured, 0.9);
+
+  // no relay left, no route, or the retreat off: none
+  RelayContext none = w.context;
+  none.relays_left = 0;
+  const auto c = adviseRelay(g, w.p, robot, {}, alwaysUp, RelayAdviceParams(), none);
+  ASSERT_TRUE(c.ok());
+  EXPECT_FALSE(c->retreat.lost || c->retreat.advised);
+  none = w.context;
+  none.route = nullptr;
+  const auto d = adviseRelay(g, w.p, robot, {}, alwaysUp, RelayAdviceParams(), none);
+  ASSERT_TRUE(d.ok());
+  EXPECT_FALSE(d->retreat.advised);
+  RelayAdviceParams off;
+  off.retreat_p_lost = 0.0;
+  const auto e = adviseRelay(g, w.p, robot, {}, alwaysUp, off, w.context);
+  ASSERT_TRUE(e.ok());
+  EXPECT_FALSE(e->retreat.advised);
+
+  // heard only near the base (within min_static_spacing_m of it): lost, but no place qualifies
+  RetreatWorld close(8.0);
+  const auto f = adviseRelay(g, close.p, robot, {}, alwaysUp, RelayAdviceParams(), close.context);
+  ASSERT_TRUE(f.ok());
+  EXPECT_TRUE(f->retreat.lost);
+  EXPECT_FALSE(f->retreat.found);
+  EXPECT_FALSE(f->retreat.advised);
+  EXPECT_NE(f->retreat.reason.find("no place"), std::string::npos) << f->retreat.reason;
+
+  // a weak measured link (-88 dBm from the relay's 17 dBm at -105 dB) does not qualify: the newest strong one does
+  RetreatWorld weak;
+  weak.route.heard({40.5, 0.5, 0.5}, 61.0, "base", -105.0);  // revisited x = 40 later, weakly heard
+  weak.route.silent({60.5, 0.5, 0.5}, 62.0, "base");         // and back where it is lost
+  const auto h = adviseRelay(g, weak.p, robot, {}, alwaysUp, RelayAdviceParams(), weak.context);
+  ASSERT_TRUE(h.ok());
+  ASSERT_TRUE(h->retreat.advised) << h->retreat.reason;
+  EXPECT_NEAR(h->retreat.point.x(), 30.5, 1e-9);
+}
+
+TEST(AdviseRelay, AGoBackTheMeasurementsTrustGoesBeforeTheRetreat) {
+  // the drift's map: the robot at x = 60 is cut off, the best drop cell is
+  // near x = 30 (p 0.93), which it measured well: the go_back is trusted;
+  // measured silence there instead: the retreat is advised
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  RetreatWorld w;
+  const auto a = adviseRelay(g, d.p, {60.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), w.context);
+  ASSERT_TRUE(a.ok()) << a.error();
+  ASSERT_EQ(a->action, RelayAction::kGoBack) << a->reason;
+  ASSERT_GT(a->cells_gained, 0u);
+  EXPECT_TRUE(a->retreat.lost);
+  EXPECT_TRUE(a->retreat.found);
+  const long at = w.route.near(a->drop_position);
+  ASSERT_GE(at, 0);  // the go_back's cell is a measured place of the route
+  EXPECT_FALSE(a->retreat.advised) << a->retreat.reason;
+  // the same route but silent everywhere past x = 10: the go_back's place is not trusted
+  RetreatWorld s(10.0);  // x = 10 is just 10 m from the base: a place that qualifies
+  const auto b = adviseRelay(g, d.p, {60.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), s.context);
+  ASSERT_TRUE(b.ok()) << b.error();
+  ASSERT_EQ(b->action, RelayAction::kGoBack);
+  ASSERT_TRUE(b->retreat.found) << b->retreat.reason;
+  EXPECT_TRUE(b->retreat.advised) << b->retreat.reason;
+  EXPECT_NEAR(b->retreat.point.x(), 10.5, 1e-9);
+}
+
+TEST(RouteLinks, PlacesMergeWithinTheRadiusAreBoundedAndIgnoreBadInput) {
+  RouteLinks r(1.0, 3);
+  r.heard({0, 0, 0}, 0.0, "base", -60.0);
+  r.heard({0.5, 0, 0}, 1.0, "base", -70.0);  // the same place
+  r.silent({0.6, 0, 0}, 2.0, "relay");
+  ASSERT_EQ(r.places().size(), 1u);
+  const RoutePlace& p0 = r.places()[0];
+  EXPECT_EQ(p0.heard.at("base").n, 2u);
+  EXPECT_NEAR(p0.heard.at("base").sum_gain_db, -130.0, 1e-9);
+  EXPECT_EQ(p0.heard.at("relay").silent, 1u);
+  EXPECT_NEAR(p0.last_t_s, 2.0, 1e-12);
+  for (int k = 1; k <= 3; ++k) r.heard({2.0 * k, 0, 0}, 2.0 + k, "base", -60.0);
+  ASSERT_EQ(r.places().size(), 3u);  // the oldest forgotten
+  EXPECT_NEAR(r.places().front().position_m.x(), 2.0, 1e-12);
+  EXPECT_EQ(r.latest(), 2);
+  EXPECT_EQ(r.near({4.4, 0, 0}), 1);
+  EXPECT_EQ(r.near({8.5, 0, 0}), -1);
+  r.heard({4.2, 0, 0}, 9.0, "base", -60.0);  // back at x = 4: that place, now the latest
+  EXPECT_EQ(r.latest(), 1);
+  EXPECT_EQ(r.places().size(), 3u);
+  const double nan = std::nan("");
+  r.heard({nan, 0, 0}, 10.0, "base", -60.0);
+  r.heard({9, 0, 0}, nan, "base", -60.0);
+  r.heard({9, 0, 0}, 10.0, "base", nan);
+  r.silent({nan, 0, 0}, 10.0, "base");
+  EXPECT_EQ(r.places().size(), 3u);
+  EXPECT_EQ(r.latest(), 1);
+  r.clear();
+  EXPECT_TRUE(r.places().empty());
+  EXPECT_EQ(r.latest(), -1);
+}
+
+TEST(MeasuredRelayProbability, MeasurementsOverridePredictionsSilenceIsTheNoiseFloor) {
+  auto g = solveRadioGraph({{"base", RadioVertexKind::kBase, {0, 0, 0}, 20.0}}, {}, RadioGraphParams());
+  ASSERT_TRUE(g.ok()) << g.error();
+  MeasuredLinkParams m;
+  m.relay_tx_power_dbm = 17.0;
+  const Eigen::Vector3d at(50, 0, 0);
+  // nothing measured: the prediction
+  EXPECT_NEAR(measuredRelayProbability(*g, nullptr, at, alwaysUp, m), 1.0, 1e-12);
+  RoutePlace place;
+  place.heard["base"].silent = 3;  // only silence: a report at -94 dBm, far below -85
+  EXPECT_LT(measuredRelayProbability(*g, &place, at, alwaysUp, m), 1e-3);
+  place.heard["base"].n = 2;  // heard twice at -60 dB: -43 dBm at the relay's 17 dBm
+  place.heard["base"].sum_gain_db = -120.0;
+  EXPECT_GT(measuredRelayProbability(*g, &place, at, [](const Eigen::Vector3d&, const Eigen::Vector3d&) { return 0.0; }, m),
+            0.999);
+  // at the threshold (-85 dBm = 17 - 102): a coin
+  place.heard["base"].sum_gain_db = -204.0;
+  EXPECT_NEAR(measuredRelayProbability(*g, &place, at, alwaysUp, m), 0.5, 1e-6);
+  // next to the radio: linked whatever was heard
+  EXPECT_NEAR(measuredRelayProbability(*g, &place, {0.01, 0, 0}, alwaysUp, m), 1.0, 1e-12);
+}
 }  // namespace
 }  // namespace propeml

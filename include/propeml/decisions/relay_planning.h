@@ -13,12 +13,15 @@
 /// never leave the explored space.
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <functional>
 #include <limits>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "propeml/common/expected.h"
+#include "propeml/decisions/radio_graph.h"
 
 namespace propeml {
 
@@ -105,8 +108,83 @@ struct RelayAdviceParams {
   /// last drop reaches pace_share x (mission time left / relays left), the
   /// even spread of what it carries over what is left; 0: no pacing, [0, 10].
   double pace_share = 0.5;
+  /// The retreat (RelayContext::route): the robot counts as lost when the
+  /// probability that a relay where it stands connects, from what it
+  /// measured there, is below this; 0: no retreat, [0, 1].
+  double retreat_p_lost = 0.5;
+  /// RouteLinks: reports within this of a place are measurements of that
+  /// place [m], (0, 100].
+  double route_place_radius_m = 1.0;
+  /// RouteLinks: at most this many places per robot (the oldest forgotten
+  /// first), [1, 100000].
+  int route_max_places = 2000;
   void validate() const;  ///< throws ParamError (`relay_advice.<field>`)
 };
+
+/// What a static radio sounded like at one place of a robot's route.
+struct HeardRadio {
+  double sum_gain_db = 0.0;  ///< path gains of the reports heard (RSS - the transmitter's power)
+  std::size_t n = 0;         ///< reports heard
+  std::size_t silent = 0;    ///< times the pair was on the air and nothing was heard
+};
+
+/// A place of a robot's route and what it measured there.
+struct RoutePlace {
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< the first measurement's position
+  double first_t_s = 0.0, last_t_s = 0.0;
+  std::map<std::string, HeardRadio> heard;  ///< by static radio id
+};
+
+/// A robot's recent route with the links it measured to the static radios
+/// (bases, relays), the evidence of the retreat (adviseRelay). Bounded: a
+/// measurement within place_radius_m of a known place (the one updated last
+/// first, then the nearest) goes to it, else it starts a new place; beyond
+/// max_places the oldest place is forgotten. Non-finite input is ignored.
+/// Not thread-safe (the node guards it).
+class RouteLinks {
+ public:
+  explicit RouteLinks(double place_radius_m = RelayAdviceParams().route_place_radius_m,
+                      std::size_t max_places = std::size_t(RelayAdviceParams().route_max_places));
+  /// The robot at `at` heard static radio `radio_id` at t_s with this path
+  /// gain (the report's RSS minus its transmitter's power; either direction).
+  void heard(const Eigen::Vector3d& at, double t_s, const std::string& radio_id, double path_gain_db);
+  /// The robot at `at` was on the air at t_s and did not hear `radio_id`.
+  void silent(const Eigen::Vector3d& at, double t_s, const std::string& radio_id);
+  /// In the order they were first visited (oldest first).
+  const std::vector<RoutePlace>& places() const { return places_; }
+  /// The place measured last (where the robot stands, as far as its
+  /// measurements go), or -1.
+  long latest() const { return latest_; }
+  /// The nearest place within place_radius_m of p, or -1.
+  long near(const Eigen::Vector3d& p) const;
+  void clear();
+
+ private:
+  RoutePlace* placeAt(const Eigen::Vector3d& at, double t_s);
+  double radius_m_;
+  std::size_t max_places_;
+  std::vector<RoutePlace> places_;
+  long latest_ = -1;
+};
+
+/// How a relay's links are judged from what a robot measured (the retreat).
+struct MeasuredLinkParams {
+  double relay_tx_power_dbm = 20.0;  ///< the relay the robot would drop
+  /// Noise of one report [dB] (RadioGraphParams::measurement_std_db): a mean of n has std / sqrt(n), > 0.
+  double measurement_std_db = 3.0;
+  double noise_floor_dbm = -94.0;    ///< a radio only silent at a place: a report at this, as transmitted
+  double min_link_distance_m = 0.05;  ///< closer to a radio than this: linked (FeatureParams)
+};
+
+/// P(a relay at `position` reaches a base), from what the robot measured at
+/// `place` (null: nothing measured): connectCell over the graph's bases and
+/// relays with, for each, the link's probability from the place's
+/// measurements (the mean path gain heard, std measurement_std_db /
+/// sqrt(n), at min(radio's power, relay's power); only silence: a report at
+/// the noise floor) and where the place has none of that radio, p_link's
+/// prediction (p_link(radio, position), at the relay's power).
+double measuredRelayProbability(const RadioGraph& graph, const RoutePlace* place, const Eigen::Vector3d& position,
+                                const LinkProbabilityFn& p_link, const MeasuredLinkParams& params);
 
 /// What the advice may know beyond the map; every field optional.
 struct RelayContext {
@@ -124,10 +202,34 @@ struct RelayContext {
   double since_last_drop_s = std::numeric_limits<double>::quiet_NaN();
   /// Whether pacing applies: all three budget fields given.
   bool hasBudget() const { return relays_left > 0 && time_left_s > 0 && since_last_drop_s >= 0; }
+  /// The retreat (adviseRelay): the robot's recent route with what it
+  /// measured there, and the radio graph of the static radios (the one the
+  /// cells' p_connected came from); both needed, and relays_left > 0.
+  const RouteLinks* route = nullptr;
+  const RadioGraph* radio_graph = nullptr;
+  MeasuredLinkParams measured;
 };
 
 enum class RelayAction { kKeepGoing, kDropNow, kGoBack, kNoneKnown };
 const char* toString(RelayAction a);
+
+/// Where a robot that lost the chain walks back to drop a relay.
+struct RetreatAdvice {
+  /// The robot is lost by its own measurements: a relay where it last
+  /// measured would reach a base with p (robot_p_measured) < retreat_p_lost.
+  bool lost = false;
+  /// Lost, and a place of its route qualifies (point below).
+  bool found = false;
+  /// Walk back to `point` and drop there: found, and the advice has no
+  /// go_back to a drop its measurements trust (RelayAdvice::action is then
+  /// what it was; the retreat replaces it).
+  bool advised = false;
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  double p_connected = 0.0;  ///< a relay there, from what the robot measured there
+  double robot_p_measured = std::numeric_limits<double>::quiet_NaN();
+  double since_s = 0.0;  ///< how long ago the robot measured there (the newest measurement there) [s]
+  std::string reason;
+};
 
 struct RelayAdvice {
   RelayAction action = RelayAction::kNoneKnown;
@@ -138,6 +240,7 @@ struct RelayAdvice {
   std::size_t cells_target = 0;       ///< target cells not connected today
   std::vector<Eigen::Vector3d> path;  ///< kGoBack: from the robot's cell to the drop cell
   std::string reason;                 ///< one sentence for the operator
+  RetreatAdvice retreat;              ///< with RelayContext::route
 };
 
 /// P(a link between two positions is up), e.g. the default model's
@@ -175,6 +278,20 @@ using LinkProbabilityFn = std::function<double(const Eigen::Vector3d&, const Eig
 ///     qualifies and is worth at least 90 % of the best candidate, else
 ///     kGoBack. The fading link is never paced.
 ///   No candidate: kNoneKnown.
+/// - The retreat (RetreatAdvice; with RelayContext::route and radio_graph,
+///   relays_left > 0 and retreat_p_lost > 0): evidence over an unsure
+///   prediction. The robot's own p is measuredRelayProbability at the place
+///   it measured last (RouteLinks::latest(); what it heard where it stands);
+///   below retreat_p_lost it is lost (a drop there would not connect,
+///   whatever the map predicts). Its retreat point is then the newest place
+///   of its route (by the time it last measured there), other than that one and not within min_static_spacing_m
+///   of a static radio, where a relay would reach a base with p >= p_drop
+///   from what the robot measured there. The retreat is advised unless the
+///   action is kGoBack to a drop that connects a target cell and whose p
+///   from the measurements at the place nearest it (RouteLinks::near; else
+///   the prediction) is >= p_drop: the robot walks back to the retreat point
+///   along its route and drops there. The action and its fields stay as
+///   computed above.
 /// Errors: bad params, sizes that do not match, a robot outside the
 /// explored space, a static radio or goal not finite.
 Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,

@@ -45,6 +45,19 @@ nav_msgs::Path pathToMsg(const std::vector<Eigen::Vector3d>& points, const std_m
 propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::string& robot_id,
                                       const std_msgs::Header& header);
 
+/// What ~suggest_relay answers from a refresh's state (the service without
+/// its tf lookups; unit-tested in test/ros/unit/test_markers.cpp): the core
+/// advice (adviseRelay) for `robot` at `position` with the goals, the
+/// request's budget (all three fields valid, else none), no drop next to a
+/// base or relay of the state's graph, and the retreat from `route` (the
+/// robot's measured route, NodeContext::routeLinks) through that graph at
+/// the robot's power. `res`: success and message (the advice's reason, then
+/// the retreat's when advised), advice and the retreat fields.
+void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, const Eigen::Vector3d& position,
+                        const std::vector<Eigen::Vector3d>& goals, const propeml::SuggestRelay::Request& req,
+                        const RouteLinks& route, const LinkProbabilityFn& p_link, const NodeParams& params,
+                        const std_msgs::Header& header, propeml::SuggestRelay::Response& res);
+
 /// `cloud` (one point per cell of `m`, in order: signalMapToCloud) with the
 /// connectivity fields appended: p_connected (FLOAT32; 0 without
 /// connectivity), hops and first_radio (INT32; -1: none; first_radio indexes

@@ -98,8 +98,23 @@ struct NodeContext {
 
   /// The measured reports newer than `since_s` (oldest first).
   std::vector<RecentReport> recentReports(double since_s) const;
-  /// Forgets the reports (ROS time went back).
+  /// Forgets the reports and the robots' routes (ROS time went back).
   void clearRecentReports();
+
+  /// The retreat's evidence (~suggest_relay, RelayContext::route): what a
+  /// robot (by radio id) heard from the static radios at the places of its
+  /// recent route, a copy (empty: nothing yet). Fed by addSample (each
+  /// measured report between the robot and a static radio, either
+  /// direction, at the robot's position of the report) and
+  /// noteRouteSilence; bounded by relay_advice.route_max_places per robot.
+  RouteLinks routeLinks(const std::string& robot_radio_id) const;
+  /// Silence into the robots' routes, by withSilence's rule: a robot on the
+  /// air (a report newer than now_s - radio_graph.measurement_window_s)
+  /// that has no report with a static radio within kMovingPairWindow_s of
+  /// its newest report did not hear it at its position then (its track),
+  /// if that radio was in place then. Each newest report once. The
+  /// signal-map refresh calls it.
+  void noteRouteSilence(double now_s);
 
  private:
   mutable std::mutex signal_mutex_;  // guards signal_map_ and connectivity_
@@ -107,6 +122,9 @@ struct NodeContext {
   std::shared_ptr<const ConnectivityState> connectivity_;
   mutable std::mutex reports_mutex_;  // guards reports_
   std::deque<RecentReport> reports_;
+  mutable std::mutex routes_mutex_;  // guards routes_ and silence_t_; taken after sampler_mutex, never around it
+  std::map<std::string, RouteLinks> routes_;  // by robot radio id
+  std::map<std::string, double> silence_t_;  // the newest report each robot's silence was noted for
 };
 
 }  // namespace propeml

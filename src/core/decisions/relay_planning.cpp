@@ -29,6 +29,72 @@ std::string formatPoint(const Eigen::Vector3d& p) {
   return os.str();
 }
 
+/// The retreat of adviseRelay (RetreatAdvice), once the action is known.
+void retreatFrom(const Eigen::Vector3d& robot, const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                 const RelayContext& context, RelayAdvice& advice) {
+  const RouteLinks* route = context.route;
+  if (!route || !context.radio_graph || context.relays_left <= 0 || !(params.retreat_p_lost > 0)) return;
+  const RadioGraph& rg = *context.radio_graph;
+  const std::vector<RoutePlace>& places = route->places();
+  const long own = route->latest();
+  const RoutePlace* here = own >= 0 ? &places[std::size_t(own)] : nullptr;
+  RetreatAdvice& r = advice.retreat;
+  r.robot_p_measured =
+      measuredRelayProbability(rg, here, here ? here->position_m : robot, p_link, context.measured);
+  if (!(r.robot_p_measured < params.retreat_p_lost)) return;
+  r.lost = true;
+  const double now_s = here ? here->last_t_s : 0.0;
+  // newest first: by the time the robot last measured there (after a walk
+  // back and forth that is the order along its route again)
+  std::vector<std::size_t> order(places.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&places](std::size_t a, std::size_t b) { return places[a].last_t_s > places[b].last_t_s; });
+  for (std::size_t i : order) {
+    if (long(i) == own) continue;
+    const RoutePlace& place = places[i];
+    bool near_static = false;
+    for (const auto& st : context.statics) {
+      near_static = near_static || (place.position_m - st).norm() < params.min_static_spacing_m;
+    }
+    if (near_static || place.heard.empty()) continue;
+    const double p = measuredRelayProbability(rg, &place, place.position_m, p_link, context.measured);
+    if (!(p >= params.p_drop)) continue;
+    r.found = true;
+    r.point = place.position_m;
+    r.p_connected = p;
+    r.since_s = std::max(0.0, now_s - place.last_t_s);
+    break;
+  }
+  std::ostringstream os;
+  os.precision(2);
+  os << "lost by its own measurements (a relay where it last measured would connect with p = " << r.robot_p_measured
+     << ")";
+  if (!r.found) {
+    os << "; no place of its recent route where it measured a link makes a relay connected with p >= "
+       << params.p_drop;
+    r.reason = os.str();
+    return;
+  }
+  // a go_back to a drop the measurements trust goes first
+  bool trusted_go_back = false;
+  if (advice.action == RelayAction::kGoBack && advice.cells_gained > 0) {
+    const long at = route->near(advice.drop_position);
+    const RoutePlace* place = at >= 0 ? &places[std::size_t(at)] : nullptr;
+    trusted_go_back =
+        measuredRelayProbability(rg, place, advice.drop_position, p_link, context.measured) >= params.p_drop;
+  }
+  os << "; the newest place where it measured a link that makes a relay connected (p = " << r.p_connected
+     << ") is " << formatPoint(r.point) << ", measured " << std::lround(r.since_s) << " s ago";
+  if (trusted_go_back) {
+    os << "; the advised go_back is trusted by the measurements there and goes first";
+  } else {
+    r.advised = true;
+    os << ": walk back there and drop the relay";
+  }
+  r.reason = os.str();
+}
+
 }  // namespace
 
 template <>
@@ -91,6 +157,95 @@ const char* toString(RelayAction a) {
       return "none_known";
   }
   return "?";
+}
+
+RouteLinks::RouteLinks(double place_radius_m, std::size_t max_places)
+    : radius_m_(std::isfinite(place_radius_m) && place_radius_m > 0 ? place_radius_m : 1.0),
+      max_places_(std::max<std::size_t>(1, max_places)) {}
+
+void RouteLinks::clear() {
+  places_.clear();
+  latest_ = -1;
+}
+
+long RouteLinks::near(const Eigen::Vector3d& p) const {
+  if (!p.allFinite()) return -1;
+  long best = -1;
+  double best_d = radius_m_;
+  for (std::size_t i = 0; i < places_.size(); ++i) {
+    const double d = (places_[i].position_m - p).norm();
+    if (d <= best_d) {
+      best_d = d;
+      best = long(i);
+    }
+  }
+  return best;
+}
+
+RoutePlace* RouteLinks::placeAt(const Eigen::Vector3d& at, double t_s) {
+  if (!at.allFinite() || !std::isfinite(t_s)) return nullptr;
+  long i = -1;
+  if (latest_ >= 0 && (places_[std::size_t(latest_)].position_m - at).norm() <= radius_m_) {
+    i = latest_;
+  } else {
+    i = near(at);
+  }
+  if (i < 0) {
+    if (places_.size() >= max_places_) {
+      places_.erase(places_.begin());
+      if (latest_ >= 0) --latest_;
+    }
+    RoutePlace place;
+    place.position_m = at;
+    place.first_t_s = t_s;
+    place.last_t_s = t_s;
+    places_.push_back(std::move(place));
+    i = long(places_.size()) - 1;
+  }
+  latest_ = i;
+  RoutePlace& place = places_[std::size_t(i)];
+  place.last_t_s = std::max(place.last_t_s, t_s);
+  return &place;
+}
+
+void RouteLinks::heard(const Eigen::Vector3d& at, double t_s, const std::string& radio_id, double path_gain_db) {
+  if (!std::isfinite(path_gain_db)) return;
+  RoutePlace* place = placeAt(at, t_s);
+  if (!place) return;
+  HeardRadio& h = place->heard[radio_id];
+  h.sum_gain_db += path_gain_db;
+  ++h.n;
+}
+
+void RouteLinks::silent(const Eigen::Vector3d& at, double t_s, const std::string& radio_id) {
+  RoutePlace* place = placeAt(at, t_s);
+  if (place) ++place->heard[radio_id].silent;
+}
+
+double measuredRelayProbability(const RadioGraph& graph, const RoutePlace* place, const Eigen::Vector3d& position,
+                                const LinkProbabilityFn& p_link, const MeasuredLinkParams& params) {
+  std::vector<double> p_links(graph.vertices.size(), std::numeric_limits<double>::quiet_NaN());
+  for (std::size_t v = 0; v < graph.vertices.size(); ++v) {
+    const RadioVertex& rv = graph.vertices[v];
+    if (rv.kind == RadioVertexKind::kRobot) continue;
+    if ((position - rv.position_m).norm() < params.min_link_distance_m) {
+      p_links[v] = 1.0;
+      continue;
+    }
+    const double weaker = std::min(rv.tx_power_dbm, params.relay_tx_power_dbm);
+    if (place) {
+      const auto h = place->heard.find(rv.id);
+      if (h != place->heard.end() && (h->second.n > 0 || h->second.silent > 0)) {
+        const double n = double(std::max<std::size_t>(h->second.n, 1));
+        const double gain = h->second.n > 0 ? h->second.sum_gain_db / n : params.noise_floor_dbm - rv.tx_power_dbm;
+        p_links[v] = linkUpProbability(gain + weaker, params.measurement_std_db / std::sqrt(n),
+                                       graph.connectivity_threshold_dbm);
+        continue;
+      }
+    }
+    if (p_link) p_links[v] = p_link(rv.position_m, position);
+  }
+  return connectCell(graph, p_links).p_connected;
 }
 
 Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, const CellGraphParams& params) {
@@ -227,6 +382,13 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   for (const auto& st : context.statics) {
     if (!st.allFinite()) return R::failure("a static radio's position is not finite");
   }
+  if (context.route) {
+    const MeasuredLinkParams& m = context.measured;
+    if (!(m.measurement_std_db > 0 && std::isfinite(m.measurement_std_db)) || !std::isfinite(m.relay_tx_power_dbm) ||
+        !std::isfinite(m.noise_floor_dbm) || !(m.min_link_distance_m >= 0)) {
+      return R::failure("the retreat's measured-link settings are not finite (or the measurement std is not > 0)");
+    }
+  }
   auto may_drop = [&](std::size_t i) {
     if (droppable && !(*droppable)[i]) return false;
     for (const auto& st : context.statics) {
@@ -268,6 +430,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
                     (context.statics.empty() ? std::string()
                                              : " and at least " + std::to_string(params.min_static_spacing_m) +
                                                    " m from a static radio");
+    retreatFrom(robot, p_link, params, context, advice);
     return advice;
   }
   // at most max_candidates, spread evenly by path distance; the robot's cell first
@@ -357,6 +520,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   } else {
     goBack("the connection is fading here and this spot covers less than the best one");
   }
+  retreatFrom(robot, p_link, params, context, advice);
   return advice;
 }
 

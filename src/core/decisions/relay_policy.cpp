@@ -458,12 +458,6 @@ double hashedNormal(std::uint64_t seed, std::uint64_t a, std::uint64_t b, std::u
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
 }
 
-/// What a robot heard from one static radio at one of its route points.
-struct Heard {
-  double sum_rss_dbm = 0.0;  ///< heard reports, as transmitted by the static radio
-  std::size_t n = 0, silent = 0;
-};
-
 enum class Walk { kRoute, kBack, kForth };
 
 struct RobotState {
@@ -493,8 +487,9 @@ struct RobotState {
   double heading_rad = 0.0;
   bool turned = false;
   double best_static_rss_dbm = -std::numeric_limits<double>::infinity();  ///< this step, noisy
-  /// route point -> static radio id -> what it heard there
-  std::map<std::size_t, std::map<std::string, Heard>> heard_at;
+  /// What it heard from the static radios at its route points (the node's
+  /// memory of a robot's recent route, fed at the route point it stands on).
+  RouteLinks route;
 };
 
 struct StaticState {
@@ -546,11 +541,14 @@ class RelaySimulation {
   void dropRelay(RobotState& rb, std::size_t point, double t, const std::string& reason, RelayDrop d);
   void predictDrop(const PathLossModel& model, const RadioGraph& rg, const Eigen::Vector3d& advised,
                    std::size_t point, RelayDrop& d) const;
-  double pointProbability(const PathLossModel& model, const RadioGraph& rg, const RobotState& rb,
-                          std::size_t point) const;
+  /// P(a relay at the route point reaches a base) from what the robot measured there (measuredRelayProbability).
+  double pointProbability(const RadioGraph& rg, const RobotState& rb, std::size_t point,
+                          const LinkProbabilityFn& p_link) const;
+  MeasuredLinkParams measuredLinkParams() const;
   void startWalkBack(RobotState& rb, std::size_t point, double t, RelayDrop d);
-  Expected<void> retreatOnLoss(const PathLossModel& model, RobotState& rb, const std::vector<std::size_t>& passed,
-                               double t);
+  /// Walks back to the advice's retreat point (RetreatAdvice): the robot's passed route point there.
+  void retreat(const PathLossModel& model, const RadioGraph& rg, RobotState& rb,
+               const std::vector<std::size_t>& passed, const RetreatAdvice& r, double t);
   void advanceWalk(RobotState& rb, double t);
   bool junctionAt(const RobotState& rb, double t);
   Expected<void> decideRules(double t);
@@ -587,6 +585,7 @@ Expected<void> RelaySimulation::setUp() {
   for (const Radio& r : mission_.radios) {
     if (r.kind == RadioKind::kRobot) {
       RobotState s;
+      s.route = RouteLinks(p_.advice.route_place_radius_m, std::size_t(p_.advice.route_max_places));
       s.id = r.id;
       s.tx_power_dbm = r.tx_power_dbm;
       s.relays_left = p_.relays_per_robot;
@@ -799,9 +798,7 @@ void RelaySimulation::hearReports(double t, std::size_t step) {
         heard = true;
         if (tx.is_static && rx.robot) {
           rx.robot->best_static_rss_dbm = std::max(rx.robot->best_static_rss_dbm, rss);
-          Heard& h = rx.robot->heard_at[rx.point][*tx.id];
-          h.sum_rss_dbm += rss;
-          ++h.n;
+          rx.robot->route.heard(truth_.point(rx.point).position_m, t, *tx.id, rss - tx.power);
         }
         if (tx.is_static || rx.is_static) reports_.push_back({*tx.id, *rx.id, t, rss, tx.power});
         if (learner_) addSample(tx, rx, rss, false);
@@ -809,7 +806,9 @@ void RelaySimulation::hearReports(double t, std::size_t step) {
       const Node* robot_end = nodes[i].robot ? &nodes[i] : nodes[j].robot ? &nodes[j] : nullptr;
       const Node* static_end = nodes[i].is_static ? &nodes[i] : nodes[j].is_static ? &nodes[j] : nullptr;
       // (a silent pair's report at the noise floor: withSilence, in radioGraph)
-      if (!heard && static_end && robot_end) ++robot_end->robot->heard_at[robot_end->point][*static_end->id].silent;
+      if (!heard && static_end && robot_end) {
+        robot_end->robot->route.silent(truth_.point(robot_end->point).position_m, t, *static_end->id);
+      }
       if (heard) {
         last_heard_[pair_key] = t;
       } else if (learner_ && p_.augment_silence_s > 0 && t - last_heard_[pair_key] >= p_.augment_silence_s) {
@@ -850,36 +849,23 @@ Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, dou
   return predictRadioGraph(map_, extractor_, model, std::move(vertices), meas, t, rgp_);
 }
 
-double RelaySimulation::pointProbability(const PathLossModel& model, const RadioGraph& rg, const RobotState& rb,
-                                         std::size_t point) const {
-  // a relay at `point`: its link to each static radio from what the robot
-  // measured there (heard: the mean report; only silence: the noise floor),
-  // else predicted; then the best first radio (connectCell)
+double RelaySimulation::pointProbability(const RadioGraph& rg, const RobotState& rb, std::size_t point,
+                                         const LinkProbabilityFn& p_link) const {
+  // the node's code: a relay at `point` judged from what the robot measured
+  // there (its route's place at the point), else predicted
   const Eigen::Vector3d& at = truth_.point(point).position_m;
-  const auto heard_it = rb.heard_at.find(point);
-  std::vector<double> p_links(rg.vertices.size(), std::numeric_limits<double>::quiet_NaN());
-  for (std::size_t v = 0; v < rg.vertices.size(); ++v) {
-    const RadioVertex& rv = rg.vertices[v];
-    if (rv.kind == RadioVertexKind::kRobot) continue;
-    const double weaker = std::min(rv.tx_power_dbm, p_.relay_tx_power_dbm);
-    if ((at - rv.position_m).norm() < feature_params_.min_link_distance_m) {
-      p_links[v] = 1.0;
-      continue;
-    }
-    if (heard_it != rb.heard_at.end()) {
-      const auto h = heard_it->second.find(rv.id);
-      if (h != heard_it->second.end() && (h->second.n > 0 || h->second.silent > 0)) {
-        const double n = double(std::max<std::size_t>(h->second.n, 1));
-        const double rss = h->second.n > 0 ? h->second.sum_rss_dbm / n : p_.noise_floor_dbm;
-        p_links[v] = linkUpProbability(rss - rv.tx_power_dbm + weaker, rgp_.measurement_std_db / std::sqrt(n),
-                                       p_.threshold_dbm);
-        continue;
-      }
-    }
-    auto f = extractor_.compute(map_, rv.position_m, at);
-    if (f) p_links[v] = model.linkProbability(f.value(), weaker, p_.threshold_dbm);
-  }
-  return connectCell(rg, p_links).p_connected;
+  const long place = rb.route.near(at);
+  return measuredRelayProbability(rg, place >= 0 ? &rb.route.places()[std::size_t(place)] : nullptr, at, p_link,
+                                  measuredLinkParams());
+}
+
+MeasuredLinkParams RelaySimulation::measuredLinkParams() const {
+  MeasuredLinkParams m;
+  m.relay_tx_power_dbm = p_.relay_tx_power_dbm;
+  m.measurement_std_db = rgp_.measurement_std_db;
+  m.noise_floor_dbm = p_.noise_floor_dbm;
+  m.min_link_distance_m = feature_params_.min_link_distance_m;
+  return m;
 }
 
 void RelaySimulation::predictDrop(const PathLossModel& model, const RadioGraph& rg, const Eigen::Vector3d& advised,
@@ -1042,11 +1028,13 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   const double thr = p_.threshold_dbm;
   // the node's connectivity map with the static radios as they are now (again after a drop)
   std::optional<ConnectivityMap> cm;
+  std::optional<RadioGraph> cm_graph;  // the graph the map's cells connect through
   std::size_t cm_statics = 0;
   for (RobotState& rb : robots_) {
     if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
     if (!cm || cm_statics != statics_.size()) {
       cm.reset();
+      cm_graph.reset();
       cm_statics = statics_.size();
       auto rg = radioGraph(*model, t, true);
       if (!rg) return V::failure(rg.error());
@@ -1055,7 +1043,10 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
         radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
       }
       auto c = computeConnectivityMap(map_, extractor_, *model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
-      if (c && c->cells.size() > 0) cm = std::move(c.value());
+      if (c && c->cells.size() > 0) {
+        cm = std::move(c.value());
+        cm_graph = std::move(rg.value());
+      }
     }
     if (!cm) {
       ++res_.advice_errors;
@@ -1087,6 +1078,10 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     ctx.relays_left = rb.relays_left;
     ctx.time_left_s = mission_.endTime() - t;
     ctx.since_last_drop_s = t - rb.last_drop_t;
+    // and what the node keeps of the robot's route: the retreat's evidence
+    if (p_.retreat_on_loss) ctx.route = &rb.route;
+    ctx.radio_graph = &*cm_graph;
+    ctx.measured = measuredLinkParams();
     auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, p_.advice, ctx);
     if (!adv) {
       ++res_.advice_errors;
@@ -1105,12 +1100,16 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
         if (!now) ++res_.diagnostic.advice_robot_confident_disconnected;
       }
     }
-    // a relay that connects nothing new is not worth walking back for; one
-    // dropped where the robot's own link fades keeps the route ahead connected
-    if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) {
-      if (auto r = retreatOnLoss(*model, rb, passed, t); !r) return r;
+    // lost by its own measurements with no go_back the measurements trust: the advice's retreat
+    if (adv->retreat.advised) {
+      auto rg_static = radioGraph(*model, t, false);
+      if (!rg_static) return V::failure(rg_static.error());
+      retreat(*model, rg_static.value(), rb, passed, adv->retreat, t);
       continue;
     }
+    // a relay that connects nothing new is not worth walking back for; one
+    // dropped where the robot's own link fades keeps the route ahead connected
+    if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) continue;
     if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
     // the drop point: the robot's own (drop_now) or its free past route point nearest the advised cell
     std::size_t point = rb.point;
@@ -1135,10 +1134,11 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     if (!rg_static) return V::failure(rg_static.error());
     RelayDrop d;
     predictDrop(*model, rg_static.value(), adv->drop_position, point, d);
-    d.decided_p_connected = pointProbability(*model, rg_static.value(), rb, point);
+    d.decided_p_connected = pointProbability(*cm_graph, rb, point, p_link);
     if (!(d.decided_p_connected >= p_.advice.p_drop)) {
+      // the drop's own route point refuses it: the advice's retreat point, if it found one
       ++res_.advice_refused_at_point;
-      if (auto r = retreatOnLoss(*model, rb, passed, t); !r) return r;
+      if (adv->retreat.found) retreat(*model, rg_static.value(), rb, passed, adv->retreat, t);
       continue;
     }
     if (point == rb.point) {
@@ -1150,34 +1150,28 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   return V::success();
 }
 
-Expected<void> RelaySimulation::retreatOnLoss(const PathLossModel& model, RobotState& rb,
-                                             const std::vector<std::size_t>& passed, double t) {
-  using V = Expected<void>;
-  if (!p_.retreat_on_loss || rb.relays_left <= 0 || rb.walk != Walk::kRoute) return V::success();
-  auto rg = radioGraph(model, t, false);
-  if (!rg) return V::failure(rg.error());
-  // lost by its own measurements where it is
-  if (pointProbability(model, rg.value(), rb, rb.point) >= 0.5) return V::success();
-  // the newest past point where what it heard makes a relay connected
-  for (auto it = passed.rbegin(); it != passed.rend(); ++it) {
-    const std::size_t pt = *it;
-    if (pt == rb.point || occupied(pt)) continue;
-    const Eigen::Vector3d& at = truth_.point(pt).position_m;
-    bool near_static = false;
-    for (const StaticState& st : statics_) {
-      near_static = near_static || (truth_.point(st.radio.point).position_m - at).norm() < p_.advice.min_static_spacing_m;
+void RelaySimulation::retreat(const PathLossModel& model, const RadioGraph& rg, RobotState& rb,
+                              const std::vector<std::size_t>& passed, const RetreatAdvice& r, double t) {
+  // the route point it passed at the advised place (the places are its route points)
+  std::size_t point = rb.point;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (std::size_t pt : passed) {
+    if (occupied(pt)) continue;
+    const double d = (truth_.point(pt).position_m - r.point).norm();
+    if (d < best_d) {
+      best_d = d;
+      point = pt;
     }
-    if (near_static || rb.heard_at.find(pt) == rb.heard_at.end()) continue;  // nothing measured there
-    const double p = pointProbability(model, rg.value(), rb, pt);
-    if (!(p >= p_.advice.p_drop)) continue;
-    RelayDrop d;
-    predictDrop(model, rg.value(), at, pt, d);
-    d.decided_p_connected = p;
-    ++res_.advice_retreats;
-    startWalkBack(rb, pt, t, std::move(d));
-    return V::success();
   }
-  return V::success();
+  if (!std::isfinite(best_d) || point == rb.point) {
+    ++res_.advice_no_free_point;
+    return;
+  }
+  RelayDrop d;
+  predictDrop(model, rg, truth_.point(point).position_m, point, d);
+  d.decided_p_connected = r.p_connected;
+  ++res_.advice_retreats;
+  startWalkBack(rb, point, t, std::move(d));
 }
 
 void RelaySimulation::decideOracle(double t) {
