@@ -86,7 +86,12 @@
 ///   of the prediction for those radios: below advice.p_drop, no drop.
 ///   drop_now drops at the robot's point; go_back walks back (see route
 ///   time); keep_going / none_known, or advice that connects no new cell,
-///   do nothing;
+///   do nothing. The retreat is the advice's too (RetreatAdvice, with each
+///   robot's RouteLinks: what it heard from the static radios at each route
+///   point it stood on, silence included, fed as the node feeds its own):
+///   an advised retreat walks the robot back to its passed route point at
+///   the retreat point and drops there; a drop refused at its point falls
+///   back on the retreat point when the advice found one;
 /// - kOracle (a reference that knows the truth): with the same actions and
 ///   budget, a robot drops at its point when it is connected now and would
 ///   not be at its next step's point (the route ahead, in truth), if a
@@ -286,14 +291,11 @@ struct RelayPolicyParams {
   /// propeml: drop_now where the robot's own link fades even when the advice
   /// knows no target cell it would connect (nothing explored ahead yet).
   bool fading_drop = true;
-  /// propeml: when the robot has lost the chain by its own measurements (p
-  /// at its point, from what it heard there, below 0.5: more likely lost
-  /// than linked) and the
-  /// advice has no drop it trusts (no cell it would gain, or a drop refused
-  /// at the point), the robot returns along its route to the newest past
-  /// point whose measured link makes a relay there connected with p >=
-  /// advice.p_drop (and at least advice.min_static_spacing_m from every base
-  /// and relay) and drops there: evidence over an unsure prediction.
+  /// propeml: the advice gets each robot's route with what it measured
+  /// there (RelayContext::route), so that it can advise the retreat of a
+  /// robot that lost the chain by its own measurements (adviseRelay,
+  /// RetreatAdvice: back to the newest place whose measured link makes a
+  /// relay there connected, drop there); false: no route, no retreat.
   bool retreat_on_loss = true;
   /// propeml: the advice's settings.
   RelayAdviceParams advice;

@@ -760,7 +760,7 @@ TEST_F(NodeFixture, SuggestRelayAndRelayAdviceEqualTheCore) {
       "/propeml/relay_advice", 10,
       boost::function<void(const propeml::RelaySuggestion::ConstPtr&)>(
           [&topic](const propeml::RelaySuggestion::ConstPtr& m) { topic[m->robot_id] = *m; }));
-  int advised = 0;
+  int advised = 0, retreats = 0;
   for (const auto& mv : v.graph->vertices) {
     if (mv.kind != propeml::RadioNode::ROBOT) continue;
     const Eigen::Vector3d robot = toEigen(mv.position);
@@ -801,6 +801,23 @@ TEST_F(NodeFixture, SuggestRelayAndRelayAdviceEqualTheCore) {
     if (a.action == propeml::RelaySuggestion::GO_BACK) {
       EXPECT_FALSE(a.path.poses.empty());
     }
+    // without relays_left no retreat; with it (alone: no pacing) the same
+    // advice, and a retreat only to a place the robot's measurements trust
+    EXPECT_FALSE(srv.response.retreat);
+    EXPECT_TRUE(srv.response.retreat_reason.empty()) << srv.response.retreat_reason;
+    propeml::SuggestRelay budget = srv;
+    budget.request.relays_left = 2;
+    ASSERT_TRUE(call("/propeml/suggest_relay", budget));
+    ASSERT_TRUE(budget.response.success) << budget.response.message;
+    EXPECT_EQ(budget.response.advice.action_name, a.action_name);
+    if (budget.response.retreat) {
+      ++retreats;
+      EXPECT_GE(budget.response.retreat_p_connected, RelayAdviceParams().p_drop);
+      for (const Eigen::Vector3d& st : context.statics) {
+        EXPECT_GE((toEigen(budget.response.retreat_point) - st).norm(), RelayAdviceParams().min_static_spacing_m);
+      }
+      EXPECT_NE(budget.response.message.find("retreat: "), std::string::npos) << budget.response.message;
+    }
     // with a goal at the robot: only the cells near it are targets
     propeml::SuggestRelay goal = srv;
     goal.request.goals = {pt(robot)};
@@ -810,6 +827,7 @@ TEST_F(NodeFixture, SuggestRelayAndRelayAdviceEqualTheCore) {
     ++advised;
   }
   EXPECT_GT(advised, 0);
+  RecordProperty("retreats", retreats);  // the bag's robots end connected or not: either is valid here
   // ~relay_advice: every robot with a pose in the explored space (relay_advice/publish_period_s 1 s here)
   ASSERT_TRUE(waitFor([&] { return int(topic.size()) >= advised; }, 30.0)) << topic.size() << " robots advised";
   for (const auto& [id, m] : topic) {

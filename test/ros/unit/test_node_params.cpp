@@ -206,6 +206,9 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.relay_advice.min_static_spacing_m, want.relay_advice.min_static_spacing_m);
   EXPECT_EQ(got.relay_advice.ahead_share, want.relay_advice.ahead_share);
   EXPECT_EQ(got.relay_advice.pace_share, want.relay_advice.pace_share);
+  EXPECT_EQ(got.relay_advice.retreat_p_lost, want.relay_advice.retreat_p_lost);
+  EXPECT_EQ(got.relay_advice.route_place_radius_m, want.relay_advice.route_place_radius_m);
+  EXPECT_EQ(got.relay_advice.route_max_places, want.relay_advice.route_max_places);
 }
 
 /// A tree setting EVERY key of propeml_node (robots / static_radios: empty
@@ -327,6 +330,9 @@ XmlRpcValue everyKeyNonDefault() {
   ra["min_static_spacing_m"] = 5.0;
   ra["ahead_share"] = 0.6;
   ra["pace_share"] = 1.0;
+  ra["retreat_p_lost"] = 0.3;
+  ra["route_place_radius_m"] = 2.0;
+  ra["route_max_places"] = 500;
 
   XmlRpcValue& dg = v["diagnostics"];
   dg["lag_warn_s"] = 0.5;
@@ -452,6 +458,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.relay_advice.min_static_spacing_m = 5.0;
   n.relay_advice.ahead_share = 0.6;
   n.relay_advice.pace_share = 1.0;
+  n.relay_advice.retreat_p_lost = 0.3;
+  n.relay_advice.route_place_radius_m = 2.0;
+  n.relay_advice.route_max_places = 500;
   n.diagnostics.lag_warn_s = 0.5;
   n.diagnostics.lag_error_s = 3.0;
   n.diagnostics.drop_warn_fraction = 0.1;
@@ -544,6 +553,9 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.relay_advice.min_static_spacing_m, d.relay_advice.min_static_spacing_m);
   EXPECT_NE(a.relay_advice.ahead_share, d.relay_advice.ahead_share);
   EXPECT_NE(a.relay_advice.pace_share, d.relay_advice.pace_share);
+  EXPECT_NE(a.relay_advice.retreat_p_lost, d.relay_advice.retreat_p_lost);
+  EXPECT_NE(a.relay_advice.route_place_radius_m, d.relay_advice.route_place_radius_m);
+  EXPECT_NE(a.relay_advice.route_max_places, d.relay_advice.route_max_places);
   EXPECT_NE(a.status_hz, d.status_hz);
   EXPECT_NE(a.diagnostics.lag_warn_s, d.diagnostics.lag_warn_s);
   EXPECT_NE(a.diagnostics.drop_error_fraction, d.diagnostics.drop_error_fraction);
