@@ -121,6 +121,10 @@ struct RelayAdviceParams {
   void validate() const;  ///< throws ParamError (`relay_advice.<field>`)
 };
 
+/// P(a link between two positions is up), e.g. the default model's
+/// linkProbability with a relay's power; must be thread-compatible const.
+using LinkProbabilityFn = std::function<double(const Eigen::Vector3d&, const Eigen::Vector3d&)>;
+
 /// What a static radio sounded like at one place of a robot's route.
 struct HeardRadio {
   double sum_gain_db = 0.0;  ///< path gains of the reports heard (RSS - the transmitter's power)
@@ -242,10 +246,6 @@ struct RelayAdvice {
   std::string reason;                 ///< one sentence for the operator
   RetreatAdvice retreat;              ///< with RelayContext::route
 };
-
-/// P(a link between two positions is up), e.g. the default model's
-/// linkProbability with a relay's power; must be thread-compatible const.
-using LinkProbabilityFn = std::function<double(const Eigen::Vector3d&, const Eigen::Vector3d&)>;
 
 /// Where the robot at `robot` should drop its next relay.
 /// - Targets: the reachable cells not connected today (p < p_min): with

@@ -136,6 +136,12 @@ const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
        "With goals: drop now while still well connected when this share of the goal cells is not connected", ""},
       {"pace_share", &P::pace_share, R::closed(0.0, 10.0), "",
        "With a budget: an early drop waits pace_share x (time left / relays left) after the last", ""},
+      {"retreat_p_lost", &P::retreat_p_lost, R::closed(0.0, 1.0), "",
+       "The retreat: lost when a relay where the robot last measured would connect with p below this (0: off)", ""},
+      {"route_place_radius_m", &P::route_place_radius_m, R::leftOpen(0.0, 100.0), "m",
+       "The retreat's memory: reports within this of a place of the robot's route measure that place", ""},
+      {"route_max_places", &P::route_max_places, R::closed(1, 100000), "",
+       "The retreat's memory: places kept per robot (the oldest forgotten first)", ""},
   };
   return t;
 }
