@@ -140,7 +140,7 @@ void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, co
   context.radio_graph = &s.graph;
   context.measured.relay_tx_power_dbm = robot.tx_power_dbm;
   context.measured.measurement_std_db = params.radio_graph.measurement_std_db;
-  context.measured.noise_floor_dbm = params.noise_floor_dbm;
+  context.measured.noise_floor_dbm = params.sampling_node.noise_floor_dbm;
   context.measured.min_link_distance_m = params.features.min_link_distance_m;
   auto a = adviseRelay(s.cells, s.p_connected, position, goals, p_link, params.relay_advice, context);
   if (!a) {

@@ -116,7 +116,7 @@ struct RelayAdviceParams {
   /// place [m], (0, 100].
   double route_place_radius_m = 1.0;
   /// RouteLinks: at most this many places per robot (the oldest forgotten
-  /// first), [1, 100000].
+  /// first), [1, 1e5].
   int route_max_places = 2000;
   void validate() const;  ///< throws ParamError (`relay_advice.<field>`)
 };
