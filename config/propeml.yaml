@@ -140,7 +140,6 @@ relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~neare
   min_static_spacing_m: 10.0  # double [m], [0, 1000]. No drop cell within this of a base or relay (it would connect little new)
   ahead_share: 0.5          # double, (0, 1]. With goals: drop now while still well connected when this share of the goal cells is not connected
   pace_share: 0.5           # double, [0, 10]. With a budget: an early drop waits pace_share x (time left / relays left) after the last
-  max_drop_hop_dbm: -65.0   # double [dBm], [-200, 0]. No drop where the robot measured a base or relay stronger than this (a relay there repeats it; 0: off)
   retreat_p_lost: 0.5       # double, [0, 1]. The retreat: lost when a relay where the robot last measured would connect with p below this (0: off)
   route_place_radius_m: 1.0  # double [m], (0, 100]. The retreat's memory: reports within this of a place of the robot's route measure that place
   route_max_places: 2000    # int, [1, 1e5]. The retreat's memory: places kept per robot (the oldest forgotten first)

@@ -163,11 +163,6 @@ Options parse(int argc, char** argv) {
   app.add_option("--retreat-on-loss", o.params.retreat_on_loss,
                  "propeml: a robot that lost the chain by its measurements, with no drop the advice trusts, walks back "
                  "to its newest point with a measured link and drops there (0/1)");
-  app.add_option("--max-drop-hop-dbm", o.params.advice.max_drop_hop_dbm,
-                 "propeml: no drop where the robot measured a base or relay stronger than this "
-                 "(relay_advice/max_drop_hop_dbm; 0: off)")
-      ->type_name("DBM")
-      ->check(propeml::cli::finite());
   app.add_option("--min-static-spacing-m", o.params.advice.min_static_spacing_m,
                  "propeml: no drop within this of a base or relay (relay_advice/min_static_spacing_m)")
       ->type_name("M")

@@ -43,7 +43,6 @@ class CellGraph {
 
   std::size_t size() const { return cells_.size(); }
   const Eigen::Vector3d& cell(std::size_t i) const { return cells_[i]; }
-  double resolutionM() const { return params_.resolution_m; }
   /// The nearest cell within snap_distance_m of p, or an error saying how
   /// far the nearest one is ("not in the explored free space").
   Expected<std::size_t> snap(const Eigen::Vector3d& p) const;
@@ -109,13 +108,6 @@ struct RelayAdviceParams {
   /// last drop reaches pace_share x (mission time left / relays left), the
   /// even spread of what it carries over what is left; 0: no pacing, [0, 10].
   double pace_share = 0.5;
-  /// With RelayContext::route: no drop cell where the robot measured a base
-  /// or relay at a hop stronger than this [dBm] (the mean path gain heard
-  /// there at the weaker of the radio's and the relay's power; the place
-  /// nearest the cell within route_place_radius_m + half a cell's
-  /// diagonal): a relay
-  /// there would repeat that radio and reach little farther; 0: off, [-200, 0].
-  double max_drop_hop_dbm = -65.0;
   /// The retreat (RelayContext::route): the robot counts as lost when the
   /// probability that a relay where it stands connects, from what it
   /// measured there, is below this; 0: no retreat, [0, 1].
@@ -168,9 +160,7 @@ class RouteLinks {
   /// measurements go), or -1.
   long latest() const { return latest_; }
   /// The nearest place within place_radius_m of p, or -1.
-  long near(const Eigen::Vector3d& p) const { return near(p, radius_m_); }
-  /// The nearest place within `within_m` of p, or -1.
-  long near(const Eigen::Vector3d& p, double within_m) const;
+  long near(const Eigen::Vector3d& p) const;
   void clear();
 
  private:

@@ -295,8 +295,7 @@ struct RelayPolicyParams {
   /// there (RelayContext::route), so that it can advise the retreat of a
   /// robot that lost the chain by its own measurements (adviseRelay,
   /// RetreatAdvice: back to the newest place whose measured link makes a
-  /// relay there connected, drop there); false: the advice's
-  /// retreat_p_lost 0, no retreat.
+  /// relay there connected, drop there); false: no route, no retreat.
   bool retreat_on_loss = true;
   /// propeml: the advice's settings.
   RelayAdviceParams advice;

@@ -136,8 +136,6 @@ const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
        "With goals: drop now while still well connected when this share of the goal cells is not connected", ""},
       {"pace_share", &P::pace_share, R::closed(0.0, 10.0), "",
        "With a budget: an early drop waits pace_share x (time left / relays left) after the last", ""},
-      {"max_drop_hop_dbm", &P::max_drop_hop_dbm, R::closed(-200.0, 0.0), "dBm",
-       "No drop where the robot measured a base or relay stronger than this (a relay there repeats it; 0: off)", ""},
       {"retreat_p_lost", &P::retreat_p_lost, R::closed(0.0, 1.0), "",
        "The retreat: lost when a relay where the robot last measured would connect with p below this (0: off)", ""},
       {"route_place_radius_m", &P::route_place_radius_m, R::leftOpen(0.0, 100.0), "m",
@@ -176,10 +174,10 @@ void RouteLinks::clear() {
   latest_ = -1;
 }
 
-long RouteLinks::near(const Eigen::Vector3d& p, double within_m) const {
+long RouteLinks::near(const Eigen::Vector3d& p) const {
   if (!p.allFinite()) return -1;
   long best = -1;
-  double best_d = within_m;
+  double best_d = radius_m_;
   for (std::size_t i = 0; i < places_.size(); ++i) {
     const double d = (places_[i].position_m - p).norm();
     if (d <= best_d) {
@@ -397,30 +395,11 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
       return R::failure("the retreat's measured-link settings are not finite (or the measurement std is not > 0)");
     }
   }
-  // the strongest hop to a static radio the robot measured at the place of a cell (-inf: none measured)
-  auto measured_hop = [&](std::size_t i) {
-    double best = -std::numeric_limits<double>::infinity();
-    if (!context.route) return best;
-    const long at = context.route->near(graph.cell(i), params.route_place_radius_m +
-                                                         0.5 * std::sqrt(2.0) * graph.resolutionM());
-    if (at < 0) return best;
-    for (const auto& [id, h] : context.route->places()[std::size_t(at)].heard) {
-      if (h.n == 0) continue;
-      double power = context.measured.relay_tx_power_dbm;
-      if (context.radio_graph) {
-        const int v = context.radio_graph->find(id);
-        if (v >= 0) power = std::min(power, context.radio_graph->vertices[std::size_t(v)].tx_power_dbm);
-      }
-      best = std::max(best, h.sum_gain_db / double(h.n) + power);
-    }
-    return best;
-  };
   auto may_drop = [&](std::size_t i) {
     if (droppable && !(*droppable)[i]) return false;
     for (const auto& st : context.statics) {
       if ((graph.cell(i) - st).norm() < params.min_static_spacing_m) return false;
     }
-    if (params.max_drop_hop_dbm < 0 && measured_hop(i) > params.max_drop_hop_dbm) return false;
     return true;
   };
   if (!p_link) return R::failure("no link probability function");

@@ -1026,8 +1026,6 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   if (!model) return V::failure("no model '" + learner_->params().default_model + "'");
   std::shared_ptr<const PathLossModel> shared_model(keep, model);
   const double thr = p_.threshold_dbm;
-  RelayAdviceParams advice_params = p_.advice;
-  if (!p_.retreat_on_loss) advice_params.retreat_p_lost = 0.0;  // no retreat
   // the node's connectivity map with the static radios as they are now (again after a drop)
   std::optional<ConnectivityMap> cm;
   std::optional<RadioGraph> cm_graph;  // the graph the map's cells connect through
@@ -1081,10 +1079,10 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     ctx.time_left_s = mission_.endTime() - t;
     ctx.since_last_drop_s = t - rb.last_drop_t;
     // and what the node keeps of the robot's route: the retreat's evidence
-    ctx.route = &rb.route;
+    if (p_.retreat_on_loss) ctx.route = &rb.route;
     ctx.radio_graph = &*cm_graph;
     ctx.measured = measuredLinkParams();
-    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, advice_params, ctx);
+    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, p_.advice, ctx);
     if (!adv) {
       ++res_.advice_errors;
       continue;

@@ -206,7 +206,6 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.relay_advice.min_static_spacing_m, want.relay_advice.min_static_spacing_m);
   EXPECT_EQ(got.relay_advice.ahead_share, want.relay_advice.ahead_share);
   EXPECT_EQ(got.relay_advice.pace_share, want.relay_advice.pace_share);
-  EXPECT_EQ(got.relay_advice.max_drop_hop_dbm, want.relay_advice.max_drop_hop_dbm);
   EXPECT_EQ(got.relay_advice.retreat_p_lost, want.relay_advice.retreat_p_lost);
   EXPECT_EQ(got.relay_advice.route_place_radius_m, want.relay_advice.route_place_radius_m);
   EXPECT_EQ(got.relay_advice.route_max_places, want.relay_advice.route_max_places);
@@ -331,7 +330,6 @@ XmlRpcValue everyKeyNonDefault() {
   ra["min_static_spacing_m"] = 5.0;
   ra["ahead_share"] = 0.6;
   ra["pace_share"] = 1.0;
-  ra["max_drop_hop_dbm"] = -55.0;
   ra["retreat_p_lost"] = 0.3;
   ra["route_place_radius_m"] = 2.0;
   ra["route_max_places"] = 500;
@@ -460,7 +458,6 @@ NodeParams everyKeyNonDefaultExpected() {
   n.relay_advice.min_static_spacing_m = 5.0;
   n.relay_advice.ahead_share = 0.6;
   n.relay_advice.pace_share = 1.0;
-  n.relay_advice.max_drop_hop_dbm = -55.0;
   n.relay_advice.retreat_p_lost = 0.3;
   n.relay_advice.route_place_radius_m = 2.0;
   n.relay_advice.route_max_places = 500;
@@ -556,7 +553,6 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.relay_advice.min_static_spacing_m, d.relay_advice.min_static_spacing_m);
   EXPECT_NE(a.relay_advice.ahead_share, d.relay_advice.ahead_share);
   EXPECT_NE(a.relay_advice.pace_share, d.relay_advice.pace_share);
-  EXPECT_NE(a.relay_advice.max_drop_hop_dbm, d.relay_advice.max_drop_hop_dbm);
   EXPECT_NE(a.relay_advice.retreat_p_lost, d.relay_advice.retreat_p_lost);
   EXPECT_NE(a.relay_advice.route_place_radius_m, d.relay_advice.route_place_radius_m);
   EXPECT_NE(a.relay_advice.route_max_places, d.relay_advice.route_max_places);
