@@ -25,12 +25,6 @@ struct PcdField {
   std::size_t offset = 0;  // in a packed (binary) record
 };
 
-struct PcdHeader {
-  std::vector<PcdField> fields;
-  std::size_t points = 0;
-  std::size_t record_size = 0;
-  std::string data;
-};
 
 std::string fail(const std::string& path, const std::string& what) { return path + ": " + what; }
 
@@ -92,22 +86,142 @@ bool lzfDecompress(const unsigned char* in, std::size_t in_len, unsigned char* o
 
 }  // namespace
 
-Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
-  using Result = Expected<std::vector<Eigen::Vector3f>>;
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Result::failure(fail(path, "cannot open PCD file"));
-  std::stringstream buf;
-  buf << in.rdbuf();
-  const std::string bytes = buf.str();
+namespace {
 
-  // --- header: keyword lines up to and including DATA
-  PcdHeader h;
+using PcdPoints = std::vector<Eigen::Vector3f>;
+
+/// The header's keyword values as written, before they are checked together.
+struct PcdHeaderKeys {
+  std::vector<std::string> names;
   std::vector<int> sizes, counts;
   std::vector<char> types;
-  std::size_t width = 0, height = 1, pos = 0;
+  std::size_t width = 0, height = 1, points = 0;
   bool have_points = false, have_width = false;
+  std::string data;  // the DATA encoding; empty until the DATA line
+};
+
+/// The checked header: the fields' packed layout and where the body starts.
+struct PcdHeader {
+  std::vector<PcdField> fields;
+  std::size_t points = 0;
+  std::size_t record_size = 0;
+  std::string data;
+  std::size_t body_start = 0;  // offset of the first byte after the DATA line (at most the file's size)
+  int header_lines = 0;        // lines up to and including DATA
+  std::size_t xyz[3] = {0, 0, 0};  // indices of the x, y and z fields
+};
+
+/// A whole decimal number of `v` in [lo, hi].
+bool parseInteger(const std::string& v, long long lo, long long hi, long long& out) {
+  char* end = nullptr;
+  errno = 0;
+  out = std::strtoll(v.c_str(), &end, 10);
+  return !v.empty() && *end == '\0' && errno == 0 && out >= lo && out <= hi;
+}
+
+/// One header line's keyword and values into `keys`.
+Expected<void> readPcdHeaderLine(const std::string& path, const std::string& key, const std::vector<std::string>& vals,
+                                 int line_no, PcdHeaderKeys& keys) {
+  using Result = Expected<void>;
+  const std::string where = "header line " + std::to_string(line_no) + " (" + key + "): ";
+  long long n = 0;
+  if (key == "VERSION" || key == "VIEWPOINT") {
+    // points are in the map frame already; the viewpoint is not used
+  } else if (key == "FIELDS" || key == "COLUMNS") {
+    for (const auto& v : vals) keys.names.push_back(v);
+  } else if (key == "SIZE") {
+    for (const auto& v : vals) {
+      if (!parseInteger(v, 1, 8, n) || (n != 1 && n != 2 && n != 4 && n != 8)) {
+        return Result::failure(fail(path, where + "bad size '" + v + "'"));
+      }
+      keys.sizes.push_back(int(n));
+    }
+  } else if (key == "TYPE") {
+    for (const auto& v : vals) {
+      if (v.size() != 1 || (v[0] != 'F' && v[0] != 'I' && v[0] != 'U')) {
+        return Result::failure(fail(path, where + "bad type '" + v + "'"));
+      }
+      keys.types.push_back(v[0]);
+    }
+  } else if (key == "COUNT") {
+    for (const auto& v : vals) {
+      if (!parseInteger(v, 1, 1 << 20, n)) return Result::failure(fail(path, where + "bad count '" + v + "'"));
+      keys.counts.push_back(int(n));
+    }
+  } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
+    if (vals.size() != 1 || !parseInteger(vals[0], 0, 1LL << 40, n)) {
+      return Result::failure(fail(path, where + "bad value"));
+    }
+    if (key == "WIDTH") {
+      keys.width = std::size_t(n);
+      keys.have_width = true;
+    } else if (key == "HEIGHT") {
+      keys.height = std::size_t(n);
+    } else {
+      keys.points = std::size_t(n);
+      keys.have_points = true;
+    }
+  } else if (key == "DATA") {
+    if (vals.size() != 1 || (vals[0] != "ascii" && vals[0] != "binary" && vals[0] != "binary_compressed")) {
+      return Result::failure(fail(path, where + "unknown data encoding"));
+    }
+    keys.data = vals[0];
+  } else {
+    return Result::failure(
+        fail(path, "not a PCD file (unexpected '" + key + "' on line " + std::to_string(line_no) + ")"));
+  }
+  return Result::success();
+}
+
+/// The fields' types, sizes and counts checked together, and their packed
+/// layout; the point count from POINTS or WIDTH x HEIGHT.
+Expected<void> layOutPcdFields(const std::string& path, PcdHeaderKeys keys, PcdHeader& h) {
+  using Result = Expected<void>;
+  for (const auto& name : keys.names) h.fields.push_back({name});
+  if (h.fields.empty()) return Result::failure(fail(path, "PCD header has no FIELDS"));
+  if (keys.counts.empty()) keys.counts.assign(h.fields.size(), 1);
+  if (keys.sizes.size() != h.fields.size() || keys.types.size() != h.fields.size() ||
+      keys.counts.size() != h.fields.size()) {
+    return Result::failure(fail(path, "PCD header: FIELDS, SIZE, TYPE and COUNT differ in length"));
+  }
+  if (!keys.have_points) {
+    if (!keys.have_width) return Result::failure(fail(path, "PCD header has neither POINTS nor WIDTH"));
+    h.points = keys.width * keys.height;
+  } else {
+    h.points = keys.points;
+    if (keys.have_width && keys.width * keys.height != h.points) {
+      return Result::failure(fail(path, "PCD header: POINTS differs from WIDTH x HEIGHT"));
+    }
+  }
+  int ix = -1, iy = -1, iz = -1;
+  for (std::size_t i = 0; i < h.fields.size(); ++i) {
+    PcdField& f = h.fields[i];
+    f.size = keys.sizes[i];
+    f.type = keys.types[i];
+    f.count = keys.counts[i];
+    if (f.type == 'F' && f.size != 4 && f.size != 8) {
+      return Result::failure(fail(path, "PCD field '" + f.name + "': float of size " + std::to_string(f.size)));
+    }
+    f.offset = h.record_size;
+    h.record_size += std::size_t(f.size) * std::size_t(f.count);
+    if (f.name == "x") ix = int(i);
+    if (f.name == "y") iy = int(i);
+    if (f.name == "z") iz = int(i);
+  }
+  if (ix < 0 || iy < 0 || iz < 0) return Result::failure(fail(path, "PCD file has no x, y, z fields"));
+  h.xyz[0] = std::size_t(ix);
+  h.xyz[1] = std::size_t(iy);
+  h.xyz[2] = std::size_t(iz);
+  return Result::success();
+}
+
+/// The header: keyword lines up to and including DATA.
+Expected<PcdHeader> parsePcdHeader(const std::string& path, const std::string& bytes) {
+  using Result = Expected<PcdHeader>;
+  PcdHeaderKeys keys;
+  std::size_t pos = 0;
   int line_no = 0;
-  while (h.data.empty()) {
+  while (keys.data.empty()) {
     if (pos >= bytes.size()) return Result::failure(fail(path, "not a PCD file (no DATA line)"));
     std::size_t eol = bytes.find('\n', pos);
     if (eol == std::string::npos) eol = bytes.size();
@@ -122,147 +236,86 @@ Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
     ls >> key;
     std::vector<std::string> vals;
     for (std::string v; ls >> v;) vals.push_back(v);
-    auto number = [&](const std::string& v, long long lo, long long hi, long long& out) {
+    if (const Expected<void> st = readPcdHeaderLine(path, key, vals, line_no, keys); !st) {
+      return Result::failure(st.error());
+    }
+  }
+  PcdHeader h;
+  h.data = keys.data;
+  h.body_start = std::min(pos, bytes.size());
+  h.header_lines = line_no;
+  if (const Expected<void> st = layOutPcdFields(path, std::move(keys), h); !st) return Result::failure(st.error());
+  return h;
+}
+
+/// DATA ascii: one point a line, its values separated by white space.
+Expected<PcdPoints> readPcdAscii(const std::string& path, const PcdHeader& h, const std::string& bytes) {
+  using Result = Expected<PcdPoints>;
+  const std::size_t remaining = bytes.size() - h.body_start;
+  std::size_t values_per_point = 0;
+  std::vector<std::size_t> first_value;  // index of each field's first value in a line
+  for (const auto& f : h.fields) {
+    first_value.push_back(values_per_point);
+    values_per_point += std::size_t(f.count);
+  }
+  // Each point takes at least two bytes ("0\n"): refuse absurd counts before reserving.
+  if (h.points > remaining) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+  PcdPoints points;
+  points.reserve(h.points);
+  std::istringstream data(bytes.substr(h.body_start));
+  std::string line;
+  int data_line = h.header_lines;
+  while (points.size() < h.points && std::getline(data, line)) {
+    ++data_line;
+    std::istringstream ls(line);
+    std::vector<std::string> cells;
+    for (std::string c; ls >> c;) cells.push_back(c);
+    if (cells.empty()) continue;
+    if (cells.size() != values_per_point) {
+      return Result::failure(fail(path, "line " + std::to_string(data_line) + ": " + std::to_string(cells.size()) +
+                                            " values, expected " + std::to_string(values_per_point)));
+    }
+    Eigen::Vector3f p;
+    for (int k = 0; k < 3; ++k) {
+      const std::string& c = cells[first_value[h.xyz[k]]];
       char* end = nullptr;
-      errno = 0;
-      out = std::strtoll(v.c_str(), &end, 10);
-      return !v.empty() && *end == '\0' && errno == 0 && out >= lo && out <= hi;
-    };
-    const std::string where = "header line " + std::to_string(line_no) + " (" + key + "): ";
-    long long n = 0;
-    if (key == "VERSION" || key == "VIEWPOINT") {
-      continue;  // points are in the map frame already; the viewpoint is not used
-    } else if (key == "FIELDS" || key == "COLUMNS") {
-      for (const auto& v : vals) h.fields.push_back({v});
-    } else if (key == "SIZE") {
-      for (const auto& v : vals) {
-        if (!number(v, 1, 8, n) || (n != 1 && n != 2 && n != 4 && n != 8)) {
-          return Result::failure(fail(path, where + "bad size '" + v + "'"));
-        }
-        sizes.push_back(int(n));
+      const double v = std::strtod(c.c_str(), &end);
+      if (end == c.c_str() || *end != '\0') {
+        return Result::failure(fail(path, "line " + std::to_string(data_line) + ": '" + c + "' is not a number"));
       }
-    } else if (key == "TYPE") {
-      for (const auto& v : vals) {
-        if (v.size() != 1 || (v[0] != 'F' && v[0] != 'I' && v[0] != 'U')) {
-          return Result::failure(fail(path, where + "bad type '" + v + "'"));
-        }
-        types.push_back(v[0]);
-      }
-    } else if (key == "COUNT") {
-      for (const auto& v : vals) {
-        if (!number(v, 1, 1 << 20, n)) return Result::failure(fail(path, where + "bad count '" + v + "'"));
-        counts.push_back(int(n));
-      }
-    } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
-      if (vals.size() != 1 || !number(vals[0], 0, 1LL << 40, n)) {
-        return Result::failure(fail(path, where + "bad value"));
-      }
-      if (key == "WIDTH") {
-        width = std::size_t(n);
-        have_width = true;
-      } else if (key == "HEIGHT") {
-        height = std::size_t(n);
-      } else {
-        h.points = std::size_t(n);
-        have_points = true;
-      }
-    } else if (key == "DATA") {
-      if (vals.size() != 1 || (vals[0] != "ascii" && vals[0] != "binary" && vals[0] != "binary_compressed")) {
-        return Result::failure(fail(path, where + "unknown data encoding"));
-      }
-      h.data = vals[0];
-    } else {
-      return Result::failure(fail(path, "not a PCD file (unexpected '" + key + "' on line " +
-                                            std::to_string(line_no) + ")"));
+      p[k] = float(v);  // nan stays nan: the map drops and counts it
     }
+    points.push_back(p);
   }
-  if (h.fields.empty()) return Result::failure(fail(path, "PCD header has no FIELDS"));
-  if (counts.empty()) counts.assign(h.fields.size(), 1);
-  if (sizes.size() != h.fields.size() || types.size() != h.fields.size() || counts.size() != h.fields.size()) {
-    return Result::failure(fail(path, "PCD header: FIELDS, SIZE, TYPE and COUNT differ in length"));
-  }
-  if (!have_points) {
-    if (!have_width) return Result::failure(fail(path, "PCD header has neither POINTS nor WIDTH"));
-    h.points = width * height;
-  } else if (have_width && width * height != h.points) {
-    return Result::failure(fail(path, "PCD header: POINTS differs from WIDTH x HEIGHT"));
-  }
-  int ix = -1, iy = -1, iz = -1;
-  for (std::size_t i = 0; i < h.fields.size(); ++i) {
-    PcdField& f = h.fields[i];
-    f.size = sizes[i];
-    f.type = types[i];
-    f.count = counts[i];
-    if (f.type == 'F' && f.size != 4 && f.size != 8) {
-      return Result::failure(fail(path, "PCD field '" + f.name + "': float of size " + std::to_string(f.size)));
-    }
-    f.offset = h.record_size;
-    h.record_size += std::size_t(f.size) * std::size_t(f.count);
-    if (f.name == "x") ix = int(i);
-    if (f.name == "y") iy = int(i);
-    if (f.name == "z") iz = int(i);
-  }
-  if (ix < 0 || iy < 0 || iz < 0) return Result::failure(fail(path, "PCD file has no x, y, z fields"));
-  const PcdField* xyz[3] = {&h.fields[std::size_t(ix)], &h.fields[std::size_t(iy)], &h.fields[std::size_t(iz)]};
+  if (points.size() != h.points) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+  return points;
+}
 
-  std::vector<Eigen::Vector3f> points;
-  const std::size_t remaining = bytes.size() - std::min(pos, bytes.size());
-  if (h.data == "ascii") {
-    std::size_t values_per_point = 0;
-    std::vector<std::size_t> first_value;  // index of each field's first value in a line
-    for (const auto& f : h.fields) {
-      first_value.push_back(values_per_point);
-      values_per_point += std::size_t(f.count);
-    }
-    // Each point takes at least two bytes ("0\n"): refuse absurd counts before reserving.
-    if (h.points > remaining) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
-    points.reserve(h.points);
-    std::istringstream data(bytes.substr(std::min(pos, bytes.size())));
-    std::string line;
-    int data_line = line_no;
-    while (points.size() < h.points && std::getline(data, line)) {
-      ++data_line;
-      std::istringstream ls(line);
-      std::vector<std::string> cells;
-      for (std::string c; ls >> c;) cells.push_back(c);
-      if (cells.empty()) continue;
-      if (cells.size() != values_per_point) {
-        return Result::failure(fail(path, "line " + std::to_string(data_line) + ": " + std::to_string(cells.size()) +
-                                              " values, expected " + std::to_string(values_per_point)));
-      }
-      Eigen::Vector3f p;
-      const int idx[3] = {ix, iy, iz};
-      for (int k = 0; k < 3; ++k) {
-        const std::string& c = cells[first_value[std::size_t(idx[k])]];
-        char* end = nullptr;
-        const double v = std::strtod(c.c_str(), &end);
-        if (end == c.c_str() || *end != '\0') {
-          return Result::failure(fail(path, "line " + std::to_string(data_line) + ": '" + c + "' is not a number"));
-        }
-        p[k] = float(v);  // nan stays nan: the map drops and counts it
-      }
-      points.push_back(p);
-    }
-    if (points.size() != h.points) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
-    return points;
+/// DATA binary: packed records, one a point.
+Expected<PcdPoints> readPcdBinary(const std::string& path, const PcdHeader& h, const std::string& bytes) {
+  const std::size_t remaining = bytes.size() - h.body_start;
+  if (h.record_size == 0 || remaining / h.record_size < h.points) {
+    return Expected<PcdPoints>::failure(fail(path, "PCD file is shorter than its POINTS"));
   }
-
-  const unsigned char* data = reinterpret_cast<const unsigned char*>(bytes.data()) + std::min(pos, bytes.size());
-  if (h.data == "binary") {
-    if (h.record_size == 0 || remaining / h.record_size < h.points) {
-      return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
-    }
-    points.reserve(h.points);
-    for (std::size_t i = 0; i < h.points; ++i) {
-      const unsigned char* rec = data + i * h.record_size;
-      points.emplace_back(float(readValue(rec + xyz[0]->offset, *xyz[0])), float(readValue(rec + xyz[1]->offset, *xyz[1])),
-                          float(readValue(rec + xyz[2]->offset, *xyz[2])));
-    }
-    return points;
+  const unsigned char* data = reinterpret_cast<const unsigned char*>(bytes.data()) + h.body_start;
+  const PcdField* xyz[3] = {&h.fields[h.xyz[0]], &h.fields[h.xyz[1]], &h.fields[h.xyz[2]]};
+  PcdPoints points;
+  points.reserve(h.points);
+  for (std::size_t i = 0; i < h.points; ++i) {
+    const unsigned char* rec = data + i * h.record_size;
+    points.emplace_back(float(readValue(rec + xyz[0]->offset, *xyz[0])), float(readValue(rec + xyz[1]->offset, *xyz[1])),
+                        float(readValue(rec + xyz[2]->offset, *xyz[2])));
   }
+  return points;
+}
 
-  // binary_compressed: u32 compressed size, u32 uncompressed size, LZF data;
-  // uncompressed, each field's values are stored contiguously (field after field).
+/// DATA binary_compressed: u32 compressed size, u32 uncompressed size, LZF
+/// data; uncompressed, each field's values are stored contiguously (field
+/// after field).
+Expected<PcdPoints> readPcdBinaryCompressed(const std::string& path, const PcdHeader& h, const std::string& bytes) {
+  using Result = Expected<PcdPoints>;
+  const std::size_t remaining = bytes.size() - h.body_start;
+  const unsigned char* data = reinterpret_cast<const unsigned char*>(bytes.data()) + h.body_start;
   if (remaining < 8) return Result::failure(fail(path, "PCD compressed data is truncated"));
   std::uint32_t csize = 0, usize = 0;
   std::memcpy(&csize, data, 4);
@@ -280,8 +333,10 @@ Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
   if (usize > 0 && !lzfDecompress(data + 8, csize, raw.data(), usize)) {
     return Result::failure(fail(path, "PCD compressed data is corrupt"));
   }
+  const PcdField* xyz[3] = {&h.fields[h.xyz[0]], &h.fields[h.xyz[1]], &h.fields[h.xyz[2]]};
   std::size_t field_start[3] = {0, 0, 0};
   for (int k = 0; k < 3; ++k) field_start[k] = xyz[k]->offset * h.points;  // SoA: offset scales by count
+  PcdPoints points;
   points.reserve(h.points);
   for (std::size_t i = 0; i < h.points; ++i) {
     Eigen::Vector3f p;
@@ -292,6 +347,22 @@ Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
     points.push_back(p);
   }
   return points;
+}
+
+}  // namespace
+
+Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
+  using Result = Expected<PcdPoints>;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Result::failure(fail(path, "cannot open PCD file"));
+  std::stringstream buf;
+  buf << in.rdbuf();
+  const std::string bytes = buf.str();
+  const Expected<PcdHeader> header = parsePcdHeader(path, bytes);
+  if (!header) return Result::failure(header.error());
+  if (header->data == "ascii") return readPcdAscii(path, *header, bytes);
+  if (header->data == "binary") return readPcdBinary(path, *header, bytes);
+  return readPcdBinaryCompressed(path, *header, bytes);
 }
 
 Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points) {
