@@ -468,6 +468,297 @@ cairo_status_t appendToString(void* closure, const unsigned char* data, unsigned
   return CAIRO_STATUS_SUCCESS;
 }
 
+/// The pixels of an RGB24 image surface, written directly (between a flush
+/// and a mark_dirty of the surface).
+class Raster {
+ public:
+  explicit Raster(cairo_surface_t* surface)
+      : data_(cairo_image_surface_get_data(surface)), stride_(cairo_image_surface_get_stride(surface)) {}
+  /// RGB24: one native-endian 0x00RRGGBB word per pixel.
+  void set(int x, int y, Rgb c) {
+    std::uint32_t* row = reinterpret_cast<std::uint32_t*>(data_ + std::ptrdiff_t(y) * stride_);
+    row[x] = (std::uint32_t(c.r) << 16) | (std::uint32_t(c.g) << 8) | std::uint32_t(c.b);
+  }
+
+ private:
+  unsigned char* data_;
+  int stride_;
+};
+
+/// What a pixel of the map area shows under the signal.
+enum PixelKind : std::uint8_t { kPixUnknown = 0, kPixFree = 1, kPixWall = 2 };
+
+/// Paints the map area of each view by occupancy: a pixel is a wall if one
+/// of the voxel columns it covers has occupied voxels and no free one, else
+/// free if one has a free voxel, else unknown. Returns each pixel's kind
+/// (row-major over map_w x map_h).
+std::vector<std::uint8_t> drawOccupancy(Raster& raster, const OccupancyMap& map, const TopViewLayout& L) {
+  const PixelOccupancy occ = pixelOccupancy(map, L);
+  std::vector<std::uint8_t> kind(std::size_t(L.map_w) * std::size_t(L.map_h), kPixUnknown);
+  for (int j = 0; j < L.map_h; ++j) {
+    for (int i = 0; i < L.map_w; ++i) {
+      const std::size_t q = std::size_t(j) * std::size_t(L.map_w) + std::size_t(i);
+      Rgb c = kBackground;
+      if (occ.wall[q] > 0) {
+        c = wallGrey(occ.wall[q]);
+        kind[q] = kPixWall;
+      } else if (occ.free[q]) {
+        c = kFree;
+        kind[q] = kPixFree;
+      }
+      raster.set(L.map_x + i, L.map_y + j, c);
+      if (L.panels == 2) raster.set(L.conn_x + i, L.map_y + j, c);
+    }
+  }
+  return kind;
+}
+
+/// A column of signal cells: the cell-sized square (x, y) / cell edge, floored.
+using CellColumn = std::pair<long long, long long>;
+
+/// Per column, the index of the cell with the largest `value` (the first of
+/// equals). Cells outside the addressable map are left out, and so are those
+/// whose value is not finite if `finite_only`.
+std::map<CellColumn, std::size_t> bestCellPerColumn(const OccupancyMap& map, const SignalMap& signal,
+                                                    double SignalCell::*value, bool finite_only) {
+  const double r = cellSize(signal);
+  std::map<CellColumn, std::size_t> best;
+  for (std::size_t k = 0; k < signal.cells.size(); ++k) {
+    const SignalCell& c = signal.cells[k];
+    if (!map.keys().addressable(c.position) || (finite_only && !std::isfinite(c.*value))) continue;
+    const CellColumn bin(static_cast<long long>(std::floor(c.position.x() / r)),
+                         static_cast<long long>(std::floor(c.position.y() / r)));
+    auto it = best.find(bin);
+    if (it == best.end()) {
+      best.emplace(bin, k);
+    } else if (c.*value > signal.cells[it->second].*value) {
+      it->second = k;
+    }
+  }
+  return best;
+}
+
+/// Paints the free pixels of a column's square, in the view `dx` pixels
+/// right of the RSS view: in `colour` if `linked`, else dimmed and hatched.
+void paintColumn(Raster& raster, const TopViewLayout& L, const std::vector<std::uint8_t>& kind, const CellColumn& bin,
+                 double r, int dx, Rgb colour, bool linked) {
+  const Eigen::Vector2i a = L.pixelOf(double(bin.first) * r, double(bin.second + 1) * r);
+  const Eigen::Vector2i b = L.pixelOf(double(bin.first + 1) * r, double(bin.second) * r);
+  const Rgb faded = dim(colour);
+  const int u = L.ui_scale;
+  for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
+    for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
+      if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
+      raster.set(x + dx, y, linked ? colour : (hatched(x + dx, y, u) ? kHatch : faded));
+    }
+  }
+}
+
+/// The map area, a raster: the occupancy, and the signal cells painted over
+/// the free pixels of their square (walls and unknown space stay visible):
+/// the strongest cell of each column in the RSS view, hatched where a link
+/// is unlikely; the best connected one in the connectivity view.
+void drawMapArea(cairo_surface_t* surface, const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p,
+                 const TopViewLayout& L) {
+  cairo_surface_flush(surface);
+  Raster raster(surface);
+  const std::vector<std::uint8_t> kind = drawOccupancy(raster, map, L);
+  const double r = cellSize(signal);
+  for (const auto& [bin, k] : bestCellPerColumn(map, signal, &SignalCell::rss_dbm, true)) {
+    const SignalCell& c = signal.cells[k];
+    paintColumn(raster, L, kind, bin, r, 0, rssColor(c.rss_dbm, p.rss_min_dbm, p.rss_max_dbm), c.p_link >= 0.5);
+  }
+  if (L.panels == 2) {
+    const int dx = L.conn_x - L.map_x;
+    for (const auto& [bin, k] : bestCellPerColumn(map, signal, &SignalCell::p_connected, false)) {
+      const SignalCell& c = signal.cells[k];
+      const double pc = std::isfinite(c.p_connected) ? c.p_connected : 0.0;
+      paintColumn(raster, L, kind, bin, r, dx, probabilityColor(pc), pc >= signal.p_min);
+    }
+  }
+  cairo_surface_mark_dirty(surface);
+}
+
+/// A rectangle in pixels.
+struct Box {
+  double x0, y0, x1, y1;
+};
+
+/// Where the annotations around the map area go [px], and the sizes of the
+/// texts that place them.
+struct Annotations {
+  int lx = 0;    // the legend column
+  int sb_y = 0;  // the scale bar
+  double len_m = 0;
+  int len_px = 0;
+  std::string len_text;
+  double title_w = 0, title_h = 0, text_h = 0;
+  double cbar_w = 0, cbar_h = 0;  // the connectivity view's colour bar (under it)
+  std::string rss_caption = "predicted RSS", conn_caption = "P(connected to a base)";  // over the views
+};
+
+/// The annotations' places; leaves the text font selected.
+Annotations annotations(Pen& pen, const TopViewLayout& L, const TopViewParams& p) {
+  const int u = L.ui_scale;
+  const double ppm = L.pixels_per_m;
+  Annotations a;
+  a.lx = L.width - u * kTopViewLegendWidth;
+  a.sb_y = L.map_y + L.map_h + 18 * u;
+  a.len_m = niceBelow(std::max(L.map_w / 3.0, 1.0) / ppm);
+  a.len_px = std::max(1, int(std::lround(a.len_m * ppm)));
+  a.len_text = formatNumber(a.len_m, a.len_m < 1 ? 1 : 0) + " m";
+  pen.font(kTitlePx * u, true);
+  a.title_w = pen.textWidth(p.title);
+  a.title_h = pen.capHeight();
+  pen.font(kTextPx * u);
+  a.text_h = pen.capHeight();
+  a.cbar_w = std::min(double(L.map_w), 160.0 * u);
+  a.cbar_h = 8.0 * u;
+  return a;
+}
+
+/// What a radio's label must not cover: the legend, the scale bar, the
+/// title and, with two views, the colour bar and the captions.
+std::vector<Box> reservedBoxes(Pen& pen, const TopViewLayout& L, const Annotations& a) {
+  const int u = L.ui_scale;
+  std::vector<Box> taken = {
+      {double(a.lx - 4 * u), 0.0, double(L.width), double(L.height)},
+      {double(L.map_x), double(a.sb_y - 6 * u), L.map_x + a.len_px + 8.0 * u + pen.textWidth(a.len_text),
+       double(a.sb_y + 10 * u)},
+      {double(u * kTopViewMargin), 10.0 * u, u * kTopViewMargin + a.title_w, 14.0 * u + a.title_h}};
+  if (L.panels == 2) {
+    taken.push_back({double(L.conn_x), double(a.sb_y - 6 * u), double(L.conn_x + L.map_w), double(a.sb_y + 30 * u)});
+    for (const auto& [x1, text] : {std::make_pair(L.map_x + L.map_w, a.rss_caption),
+                                   std::make_pair(L.conn_x + L.map_w, a.conn_caption)}) {
+      const double y0 = L.map_y - 8.0 * u - a.text_h;
+      taken.push_back({x1 - pen.textWidth(text), y0, double(x1), double(L.map_y)});
+    }
+  }
+  return taken;
+}
+
+/// Every radio's dot in each view, each dot's box added to `taken`; returns
+/// the dots' centres.
+std::vector<std::pair<Eigen::Vector2d, const StaticRadio*>> drawRadioDots(Pen& pen, const OccupancyMap& map,
+                                                                          const SignalMap& signal,
+                                                                          const TopViewLayout& L,
+                                                                          std::vector<Box>& taken) {
+  const int u = L.ui_scale;
+  std::vector<std::pair<Eigen::Vector2d, const StaticRadio*>> dots;
+  for (int panel = 0; panel < L.panels; ++panel) {
+    const int dx = panel == 0 ? 0 : L.conn_x - L.map_x;
+    for (const StaticRadio& radio : signal.radios) {
+      if (!map.keys().addressable(radio.position)) continue;
+      const Eigen::Vector2i q = L.pixelOf(radio.position.x(), radio.position.y());
+      const Eigen::Vector2d c(q.x() + dx + 0.5, q.y() + 0.5);  // the pixel's centre
+      pen.disc(c.x(), c.y(), 7.0 * u, kBlack);
+      pen.disc(c.x(), c.y(), 4.5 * u, kRadioFill);
+      dots.emplace_back(c, &radio);
+      taken.push_back({c.x() - 8.5 * u, c.y() - 8.5 * u, c.x() + 8.5 * u, c.y() + 8.5 * u});
+    }
+  }
+  return dots;
+}
+
+/// The box of a `w` x `h` label beside the dot at `q`: the first of eight
+/// places around it that overlaps nothing in `taken`, else the one that
+/// overlaps least (the first place if none is inside the picture).
+Box labelPlace(const Eigen::Vector2d& q, double w, double h, const TopViewLayout& L, const std::vector<Box>& taken) {
+  const int u = L.ui_scale;
+  const double x = q.x(), y = q.y(), a = 11.0 * u, b = 8.0 * u;
+  // right, left, above, below (centred, then flush left / right of the dot)
+  const Box places[] = {{x + a, y - h / 2, x + a + w, y + h / 2}, {x - a - w, y - h / 2, x - a, y + h / 2},
+                        {x - w / 2, y - a - h, x + w / 2, y - a},   {x - w / 2, y + a, x + w / 2, y + a + h},
+                        {x + b - w, y - a - h, x + b, y - a},       {x + b - w, y + a, x + b, y + a + h},
+                        {x - b, y - a - h, x - b + w, y - a},       {x - b, y + a, x - b + w, y + a + h}};
+  const Box* pick = nullptr;
+  double best = std::numeric_limits<double>::max();
+  for (const Box& c : places) {
+    if (c.x0 < 0 || c.y0 < 0 || c.x1 > L.width || c.y1 > L.height) continue;
+    double overlap = 0;
+    for (const Box& t : taken) {
+      const double ox = std::min(c.x1 + 2 * u, t.x1) - std::max(c.x0 - 2 * u, t.x0);
+      const double oy = std::min(c.y1 + 2 * u, t.y1) - std::max(c.y0 - 2 * u, t.y0);
+      if (ox > 0 && oy > 0) overlap += ox * oy;
+    }
+    if (overlap < best) {
+      best = overlap;
+      pick = &c;
+    }
+    if (overlap == 0) break;
+  }
+  if (!pick) pick = &places[0];  // nowhere inside: clipped
+  return *pick;
+}
+
+/// Radios: every dot, then the labels, each at the first of eight places
+/// around its dot that overlaps no dot, no earlier label, the legend, the
+/// scale bar or the title (else where it overlaps least).
+void drawRadios(Pen& pen, const OccupancyMap& map, const SignalMap& signal, const TopViewLayout& L,
+                const Annotations& a, std::vector<Box> taken) {
+  const int u = L.ui_scale;
+  for (const auto& [q, radio] : drawRadioDots(pen, map, signal, L, taken)) {
+    const Box place = labelPlace(q, pen.textWidth(radio->id), a.text_h, L, taken);
+    pen.text(place.x0, place.y0, radio->id, kBlack, &kWhite, 2.0 * u);
+    taken.push_back(place);
+  }
+}
+
+/// The title, and the scale bar under the map.
+void drawTitleAndScaleBar(Pen& pen, const TopViewLayout& L, const TopViewParams& p, const Annotations& a) {
+  const int u = L.ui_scale;
+  if (!p.title.empty()) {
+    pen.font(kTitlePx * u, true);
+    pen.text(u * kTopViewMargin, 12 * u, p.title, kBlack);
+    pen.font(kTextPx * u);
+  }
+  const int sb_y = a.sb_y, len_px = a.len_px;
+  pen.fill(L.map_x, sb_y, L.map_x + len_px, sb_y + 4 * u, kBlack);
+  pen.fill(L.map_x, sb_y - 4 * u, L.map_x + 2 * u, sb_y + 8 * u, kBlack);
+  pen.fill(L.map_x + len_px - 2 * u, sb_y - 4 * u, L.map_x + len_px, sb_y + 8 * u, kBlack);
+  pen.text(L.map_x + len_px + 8 * u, sb_y + 2 * u - 0.5 * a.text_h, a.len_text, kBlack);
+}
+
+/// The connectivity view's colour bar, its p_min mark and the count; the
+/// captions over the views.
+void drawConnectivityScale(Pen& pen, const SignalMap& signal, const TopViewLayout& L, const Annotations& a) {
+  const int u = L.ui_scale;
+  const double cbar_w = a.cbar_w, cbar_h = a.cbar_h, text_h = a.text_h;
+  const double bx = L.conn_x, by = a.sb_y - 2 * u;
+  const int steps = std::max(1, int(cbar_w));
+  for (int i = 0; i < steps; ++i) {
+    const double pc = (i + 0.5) / steps;
+    const Rgb c = probabilityColor(pc);
+    pen.fill(bx + i, by, bx + i + 1, by + cbar_h, pc >= signal.p_min ? c : dim(c));
+  }
+  pen.hatch(bx, by, bx + cbar_w * std::clamp(signal.p_min, 0.0, 1.0), by + cbar_h, kHatch);
+  pen.frame(bx - 1, by - 1, bx + cbar_w + 1, by + cbar_h + 1, kBlack);
+  std::size_t connected = 0;
+  for (const SignalCell& c : signal.cells) connected += c.p_connected >= signal.p_min ? 1 : 0;
+  pen.text(bx, by + cbar_h + 4 * u, "0", kBlack);
+  pen.text(bx + cbar_w - pen.textWidth("1"), by + cbar_h + 4 * u, "1", kBlack);
+  const std::string count = std::to_string(connected) + " of " + std::to_string(signal.cells.size()) +
+                            " cells >= " + formatNumber(signal.p_min, 2);
+  pen.text(bx + cbar_w + 8 * u, by + 0.5 * cbar_h - 0.5 * text_h, count, kBlack);
+  for (const auto& [x1, text] : {std::make_pair(L.map_x + L.map_w, a.rss_caption),
+                                 std::make_pair(L.conn_x + L.map_w, a.conn_caption)}) {
+    pen.text(x1 - pen.textWidth(text), L.map_y - 6.0 * u - text_h, text, kBlack);
+  }
+}
+
+/// The surface as PNG bytes, or the Cairo error of the drawing or encoding.
+Expected<std::string> encodePng(cairo_surface_t* surface, cairo_t* cr) {
+  using Result = Expected<std::string>;
+  if (cairo_status(cr) != CAIRO_STATUS_SUCCESS) {
+    return Result::failure(std::string("top view: ") + cairo_status_to_string(cairo_status(cr)));
+  }
+  cairo_surface_flush(surface);
+  std::string png;
+  const cairo_status_t st = cairo_surface_write_to_png_stream(surface, appendToString, &png);
+  if (st != CAIRO_STATUS_SUCCESS) return Result::failure(std::string("top view PNG: ") + cairo_status_to_string(st));
+  return png;
+}
+
 }  // namespace
 
 Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap& signal, const TopViewParams& p) {
@@ -485,228 +776,24 @@ Expected<std::string> renderTopViewPng(const OccupancyMap& map, const SignalMap&
   Pen pen(cr);
   pen.colour(kWhite);
   cairo_paint(cr);
-  const double ppm = L.pixels_per_m;
-  const int u = L.ui_scale;
 
-  // --- the map area, a raster: per pixel, the voxel columns it covers. A
-  // pixel is a wall if one of them has occupied voxels and no free one, else
-  // free if one has a free voxel, else unknown. Signal cells are painted over
-  // the free pixels of their square (walls and unknown space stay visible).
-  {
-    cairo_surface_flush(surface.get());
-    unsigned char* data = cairo_image_surface_get_data(surface.get());
-    const int stride = cairo_image_surface_get_stride(surface.get());
-    auto set = [&](int x, int y, Rgb c) {  // RGB24: one native-endian 0x00RRGGBB word per pixel
-      std::uint32_t* row = reinterpret_cast<std::uint32_t*>(data + std::ptrdiff_t(y) * stride);
-      row[x] = (std::uint32_t(c.r) << 16) | (std::uint32_t(c.g) << 8) | std::uint32_t(c.b);
-    };
-    enum : std::uint8_t { kPixUnknown = 0, kPixFree = 1, kPixWall = 2 };
-    const PixelOccupancy occ = pixelOccupancy(map, L);
-    std::vector<std::uint8_t> kind(std::size_t(L.map_w) * std::size_t(L.map_h), kPixUnknown);
-    for (int j = 0; j < L.map_h; ++j) {
-      for (int i = 0; i < L.map_w; ++i) {
-        const std::size_t q = std::size_t(j) * std::size_t(L.map_w) + std::size_t(i);
-        Rgb c = kBackground;
-        if (occ.wall[q] > 0) {
-          c = wallGrey(occ.wall[q]);
-          kind[q] = kPixWall;
-        } else if (occ.free[q]) {
-          c = kFree;
-          kind[q] = kPixFree;
-        }
-        set(L.map_x + i, L.map_y + j, c);
-        if (L.panels == 2) set(L.conn_x + i, L.map_y + j, c);
-      }
-    }
-    // the strongest cell of each column
-    const double r = cellSize(signal);
-    std::map<std::pair<long long, long long>, std::size_t> best;
-    for (std::size_t k = 0; k < signal.cells.size(); ++k) {
-      const SignalCell& c = signal.cells[k];
-      if (!map.keys().addressable(c.position) || !std::isfinite(c.rss_dbm)) continue;
-      const std::pair<long long, long long> bin(static_cast<long long>(std::floor(c.position.x() / r)),
-                                                static_cast<long long>(std::floor(c.position.y() / r)));
-      auto it = best.find(bin);
-      if (it == best.end()) {
-        best.emplace(bin, k);
-      } else if (c.rss_dbm > signal.cells[it->second].rss_dbm) {
-        it->second = k;
-      }
-    }
-    for (const auto& [bin, k] : best) {
-      const SignalCell& c = signal.cells[k];
-      const Eigen::Vector2i a = L.pixelOf(double(bin.first) * r, double(bin.second + 1) * r);
-      const Eigen::Vector2i b = L.pixelOf(double(bin.first + 1) * r, double(bin.second) * r);
-      const Rgb colour = rssColor(c.rss_dbm, p.rss_min_dbm, p.rss_max_dbm);
-      const Rgb faded = dim(colour);
-      for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
-        for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
-          if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
-          set(x, y, c.p_link >= 0.5 ? colour : (hatched(x, y, u) ? kHatch : faded));  // a link is unlikely: hatched
-        }
-      }
-    }
-    if (L.panels == 2) {
-      // the connectivity view: the best connected cell of each column
-      std::map<std::pair<long long, long long>, std::size_t> best_p;
-      for (std::size_t k = 0; k < signal.cells.size(); ++k) {
-        const SignalCell& c = signal.cells[k];
-        if (!map.keys().addressable(c.position)) continue;
-        const std::pair<long long, long long> bin(static_cast<long long>(std::floor(c.position.x() / r)),
-                                                  static_cast<long long>(std::floor(c.position.y() / r)));
-        auto it = best_p.find(bin);
-        if (it == best_p.end()) {
-          best_p.emplace(bin, k);
-        } else if (c.p_connected > signal.cells[it->second].p_connected) {
-          it->second = k;
-        }
-      }
-      const int dx = L.conn_x - L.map_x;
-      for (const auto& [bin, k] : best_p) {
-        const SignalCell& c = signal.cells[k];
-        const Eigen::Vector2i a = L.pixelOf(double(bin.first) * r, double(bin.second + 1) * r);
-        const Eigen::Vector2i b = L.pixelOf(double(bin.first + 1) * r, double(bin.second) * r);
-        const double pc = std::isfinite(c.p_connected) ? c.p_connected : 0.0;
-        const Rgb colour = probabilityColor(pc);
-        const Rgb faded = dim(colour);
-        for (int y = std::max(a.y(), L.map_y); y < std::min(b.y(), L.map_y + L.map_h); ++y) {
-          for (int x = std::max(a.x(), L.map_x); x < std::min(b.x(), L.map_x + L.map_w); ++x) {
-            if (kind[std::size_t(y - L.map_y) * std::size_t(L.map_w) + std::size_t(x - L.map_x)] != kPixFree) continue;
-            set(x + dx, y, pc >= signal.p_min ? colour : (hatched(x + dx, y, u) ? kHatch : faded));
-          }
-        }
-      }
-    }
-    cairo_surface_mark_dirty(surface.get());
-  }
+  drawMapArea(surface.get(), map, signal, p, L);
   pen.frame(L.map_x - 1, L.map_y - 1, L.map_x + L.map_w + 1, L.map_y + L.map_h + 1, kFrame);
   if (L.panels == 2) pen.frame(L.conn_x - 1, L.map_y - 1, L.conn_x + L.map_w + 1, L.map_y + L.map_h + 1, kFrame);
 
-  // --- radios: every dot, then the labels, each at the first of eight places
-  // around its dot that overlaps no dot, no earlier label, the legend, the
-  // scale bar or the title (else where it overlaps least)
-  struct Box {
-    double x0, y0, x1, y1;
-  };
-  const int lx = L.width - u * kTopViewLegendWidth;  // the legend column
-  const int sb_y = L.map_y + L.map_h + 18 * u;             // the scale bar
-  const double len_m = niceBelow(std::max(L.map_w / 3.0, 1.0) / ppm);
-  const int len_px = std::max(1, int(std::lround(len_m * ppm)));
-  const std::string len_text = formatNumber(len_m, len_m < 1 ? 1 : 0) + " m";
-  pen.font(kTitlePx * u, true);
-  const double title_w = pen.textWidth(p.title), title_h = pen.capHeight();
-  pen.font(kTextPx * u);
-  const double text_h = pen.capHeight();
-  std::vector<Box> taken = {
-      {double(lx - 4 * u), 0.0, double(L.width), double(L.height)},
-      {double(L.map_x), double(sb_y - 6 * u), L.map_x + len_px + 8.0 * u + pen.textWidth(len_text),
-       double(sb_y + 10 * u)},
-      {double(u * kTopViewMargin), 10.0 * u, u * kTopViewMargin + title_w, 14.0 * u + title_h}};
-  // the connectivity view's colour bar (under it) and the captions (over the views)
-  const double cbar_w = std::min(double(L.map_w), 160.0 * u), cbar_h = 8.0 * u;
-  const std::string rss_caption = "predicted RSS", conn_caption = "P(connected to a base)";
-  if (L.panels == 2) {
-    taken.push_back({double(L.conn_x), double(sb_y - 6 * u), double(L.conn_x + L.map_w), double(sb_y + 30 * u)});
-    for (const auto& [x1, text] : {std::make_pair(L.map_x + L.map_w, rss_caption),
-                                   std::make_pair(L.conn_x + L.map_w, conn_caption)}) {
-      const double y0 = L.map_y - 8.0 * u - text_h;
-      taken.push_back({x1 - pen.textWidth(text), y0, double(x1), double(L.map_y)});
-    }
-  }
-  std::vector<std::pair<Eigen::Vector2d, const StaticRadio*>> dots;
-  for (int panel = 0; panel < L.panels; ++panel) {
-    const int dx = panel == 0 ? 0 : L.conn_x - L.map_x;
-    for (const StaticRadio& radio : signal.radios) {
-      if (!map.keys().addressable(radio.position)) continue;
-      const Eigen::Vector2i q = L.pixelOf(radio.position.x(), radio.position.y());
-      const Eigen::Vector2d c(q.x() + dx + 0.5, q.y() + 0.5);  // the pixel's centre
-      pen.disc(c.x(), c.y(), 7.0 * u, kBlack);
-      pen.disc(c.x(), c.y(), 4.5 * u, kRadioFill);
-      dots.emplace_back(c, &radio);
-      taken.push_back({c.x() - 8.5 * u, c.y() - 8.5 * u, c.x() + 8.5 * u, c.y() + 8.5 * u});
-    }
-  }
-  for (const auto& [q, radio] : dots) {
-    const double w = pen.textWidth(radio->id), h = text_h;
-    const double x = q.x(), y = q.y(), a = 11.0 * u, b = 8.0 * u;
-    // right, left, above, below (centred, then flush left / right of the dot)
-    const Box places[] = {{x + a, y - h / 2, x + a + w, y + h / 2}, {x - a - w, y - h / 2, x - a, y + h / 2},
-                          {x - w / 2, y - a - h, x + w / 2, y - a},   {x - w / 2, y + a, x + w / 2, y + a + h},
-                          {x + b - w, y - a - h, x + b, y - a},       {x + b - w, y + a, x + b, y + a + h},
-                          {x - b, y - a - h, x - b + w, y - a},       {x - b, y + a, x - b + w, y + a + h}};
-    const Box* pick = nullptr;
-    double best = std::numeric_limits<double>::max();
-    for (const Box& c : places) {
-      if (c.x0 < 0 || c.y0 < 0 || c.x1 > L.width || c.y1 > L.height) continue;
-      double overlap = 0;
-      for (const Box& t : taken) {
-        const double ox = std::min(c.x1 + 2 * u, t.x1) - std::max(c.x0 - 2 * u, t.x0);
-        const double oy = std::min(c.y1 + 2 * u, t.y1) - std::max(c.y0 - 2 * u, t.y0);
-        if (ox > 0 && oy > 0) overlap += ox * oy;
-      }
-      if (overlap < best) {
-        best = overlap;
-        pick = &c;
-      }
-      if (overlap == 0) break;
-    }
-    if (!pick) pick = &places[0];  // nowhere inside: clipped
-    pen.text(pick->x0, pick->y0, radio->id, kBlack, &kWhite, 2.0 * u);
-    taken.push_back(*pick);
-  }
+  const Annotations a = annotations(pen, L, p);
+  drawRadios(pen, map, signal, L, a, reservedBoxes(pen, L, a));
+  drawTitleAndScaleBar(pen, L, p, a);
+  if (L.panels == 2) drawConnectivityScale(pen, signal, L, a);
 
-  // --- title
-  if (!p.title.empty()) {
-    pen.font(kTitlePx * u, true);
-    pen.text(u * kTopViewMargin, 12 * u, p.title, kBlack);
-    pen.font(kTextPx * u);
-  }
-
-  // --- scale bar (under the map)
-  pen.fill(L.map_x, sb_y, L.map_x + len_px, sb_y + 4 * u, kBlack);
-  pen.fill(L.map_x, sb_y - 4 * u, L.map_x + 2 * u, sb_y + 8 * u, kBlack);
-  pen.fill(L.map_x + len_px - 2 * u, sb_y - 4 * u, L.map_x + len_px, sb_y + 8 * u, kBlack);
-  pen.text(L.map_x + len_px + 8 * u, sb_y + 2 * u - 0.5 * text_h, len_text, kBlack);
-
-  // --- the connectivity view's colour bar, its p_min mark and the count; the captions
-  if (L.panels == 2) {
-    const double bx = L.conn_x, by = sb_y - 2 * u;
-    const int steps = std::max(1, int(cbar_w));
-    for (int i = 0; i < steps; ++i) {
-      const double pc = (i + 0.5) / steps;
-      const Rgb c = probabilityColor(pc);
-      pen.fill(bx + i, by, bx + i + 1, by + cbar_h, pc >= signal.p_min ? c : dim(c));
-    }
-    pen.hatch(bx, by, bx + cbar_w * std::clamp(signal.p_min, 0.0, 1.0), by + cbar_h, kHatch);
-    pen.frame(bx - 1, by - 1, bx + cbar_w + 1, by + cbar_h + 1, kBlack);
-    std::size_t connected = 0;
-    for (const SignalCell& c : signal.cells) connected += c.p_connected >= signal.p_min ? 1 : 0;
-    pen.text(bx, by + cbar_h + 4 * u, "0", kBlack);
-    pen.text(bx + cbar_w - pen.textWidth("1"), by + cbar_h + 4 * u, "1", kBlack);
-    const std::string count = std::to_string(connected) + " of " + std::to_string(signal.cells.size()) +
-                              " cells >= " + formatNumber(signal.p_min, 2);
-    pen.text(bx + cbar_w + 8 * u, by + 0.5 * cbar_h - 0.5 * text_h, count, kBlack);
-    for (const auto& [x1, text] : {std::make_pair(L.map_x + L.map_w, rss_caption),
-                                   std::make_pair(L.conn_x + L.map_w, conn_caption)}) {
-      pen.text(x1 - pen.textWidth(text), L.map_y - 6.0 * u - text_h, text, kBlack);
-    }
-  }
-
-  // --- legend and axes, in unit coordinates scaled by u
+  // the legend and axes, in unit coordinates scaled by ui_scale
+  const int u = L.ui_scale;
   cairo_save(cr);
-  cairo_translate(cr, lx, u * kTopViewTitleHeight);
+  cairo_translate(cr, a.lx, u * kTopViewTitleHeight);
   cairo_scale(cr, u, u);
   drawLegend(pen, signal, p, cellSize(signal), kTopViewLegendHeight + kTopViewBottomHeight);
   cairo_restore(cr);
-
-  if (cairo_status(cr) != CAIRO_STATUS_SUCCESS) {
-    return Result::failure(std::string("top view: ") + cairo_status_to_string(cairo_status(cr)));
-  }
-  cairo_surface_flush(surface.get());
-  std::string png;
-  const cairo_status_t st = cairo_surface_write_to_png_stream(surface.get(), appendToString, &png);
-  if (st != CAIRO_STATUS_SUCCESS) return Result::failure(std::string("top view PNG: ") + cairo_status_to_string(st));
-  return png;
+  return encodePng(surface.get(), cr);
 }
 
 Expected<void> writeTopViewPng(const std::string& path, const OccupancyMap& map, const SignalMap& signal,
