@@ -49,13 +49,16 @@ bool fileExists(const std::string& path) {
   return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
 }
 
+/// mission.yaml's keys: value and line.
+using FlatYaml = std::map<std::string, std::pair<std::string, int>>;
+
 /// mission.yaml is a flat map of `key: value` lines (comments with #, values
 /// optionally quoted); that is all propeml-mission/1 uses.
-Expected<std::map<std::string, std::pair<std::string, int>>> readFlatYaml(const std::string& path) {
-  using Result = Expected<std::map<std::string, std::pair<std::string, int>>>;
+Expected<FlatYaml> readFlatYaml(const std::string& path) {
+  using Result = Expected<FlatYaml>;
   std::ifstream in(path);
   if (!in) return Result::failure(path + ": cannot open file");
-  std::map<std::string, std::pair<std::string, int>> kv;
+  FlatYaml kv;
   std::string line;
   int n = 0;
   while (std::getline(in, line)) {
@@ -128,19 +131,25 @@ std::optional<std::vector<double>> numbers(const CsvTable& t, std::size_t r, con
   return out;
 }
 
-}  // namespace
+/// A finite number from the value of `key`; an error naming the line otherwise.
+Expected<double> yamlNumber(const FlatYaml& kv, const std::string& yaml_path, const std::string& key) {
+  const auto& [text, line] = kv.at(key);
+  char* end = nullptr;
+  const double out = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0' || !std::isfinite(out)) {
+    return Expected<double>::failure(yaml_path + ":" + std::to_string(line) + ": " + key + ": '" + text +
+                                     "' is not a finite number");
+  }
+  return out;
+}
 
-Expected<Mission> loadMission(const std::string& directory, LoadReport* report) {
-  using Result = Expected<Mission>;
-  Warner w{report};
-  Mission m;
-  m.directory = directory;
-
-  // --- mission.yaml
+/// mission.yaml: the format, name, frame and radio constants into `m`.
+Expected<void> readMissionYaml(const std::string& directory, Mission& m, Warner& w) {
+  using Result = Expected<void>;
   const std::string yaml_path = joinPath(directory, "mission.yaml");
   auto yaml = readFlatYaml(yaml_path);
   if (!yaml) return Result::failure(yaml.error());
-  const auto& kv = yaml.value();
+  const FlatYaml& kv = yaml.value();
   const std::set<std::string> required = {"format", "name", "frame_id", "carrier_frequency_hz", "noise_floor_dbm"};
   const std::set<std::string> optional = {"description", "generator", "seed", "scene", "duration_s"};
   for (const auto& key : required) {
@@ -151,15 +160,6 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
       w.warn(yaml_path + ":" + std::to_string(value.second) + ": unknown key '" + key + "' ignored");
     }
   }
-  auto yamlNumber = [&](const std::string& key, double& out) -> std::string {
-    const auto& [text, line] = kv.at(key);
-    char* end = nullptr;
-    out = std::strtod(text.c_str(), &end);
-    if (text.empty() || *end != '\0' || !std::isfinite(out)) {
-      return yaml_path + ":" + std::to_string(line) + ": " + key + ": '" + text + "' is not a finite number";
-    }
-    return "";
-  };
   if (kv.at("format").first != "propeml-mission/1") {
     return Result::failure(yaml_path + ":" + std::to_string(kv.at("format").second) + ": format '" +
                            kv.at("format").first + "' is not propeml-mission/1");
@@ -167,14 +167,21 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
   m.name = kv.at("name").first;
   m.frame_id = kv.at("frame_id").first;
   if (m.name.empty() || m.frame_id.empty()) return Result::failure(yaml_path + ": name and frame_id must not be empty");
-  std::string err = yamlNumber("carrier_frequency_hz", m.carrier_frequency_hz);
-  if (err.empty()) err = yamlNumber("noise_floor_dbm", m.noise_floor_dbm);
-  if (!err.empty()) return Result::failure(err);
+  const Expected<double> frequency = yamlNumber(kv, yaml_path, "carrier_frequency_hz");
+  if (!frequency) return Result::failure(frequency.error());
+  m.carrier_frequency_hz = frequency.value();
+  const Expected<double> noise_floor = yamlNumber(kv, yaml_path, "noise_floor_dbm");
+  if (!noise_floor) return Result::failure(noise_floor.error());
+  m.noise_floor_dbm = noise_floor.value();
   if (!(m.carrier_frequency_hz > 1e6 && m.carrier_frequency_hz < 1e12)) {
     return Result::failure(yaml_path + ": carrier_frequency_hz must be in (1e6, 1e12) Hz");
   }
+  return Result::success();
+}
 
-  // --- radios.csv (errors are final: everything else refers to it)
+/// radios.csv into m.radios (errors are final: everything else refers to it).
+Expected<void> readRadios(const std::string& directory, Mission& m) {
+  using Result = Expected<void>;
   const std::string radios_path = joinPath(directory, "radios.csv");
   auto radios = readTable(radios_path, {"radio_id", "kind", "tx_power_dbm"});
   if (!radios) return Result::failure(radios.error());
@@ -200,11 +207,14 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
     m.radios.push_back(radio);
   }
   if (m.radios.empty()) return Result::failure(radios_path + ": no radio");
+  return Result::success();
+}
 
-  // --- poses.csv
+/// poses.csv into m.poses, each radio's in time order.
+Expected<void> readPoses(const std::string& directory, Mission& m, Warner& w) {
   const std::string poses_path = joinPath(directory, "poses.csv");
   auto poses = readTable(poses_path, {"t_s", "radio_id", "x_m", "y_m", "z_m"});
-  if (!poses) return Result::failure(poses.error());
+  if (!poses) return Expected<void>::failure(poses.error());
   for (std::size_t r = 0; r < poses->rows(); ++r) {
     const std::string id = poses->text(r, "radio_id");
     if (!m.radio(id)) {
@@ -220,11 +230,14 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
     std::stable_sort(samples.begin(), samples.end(),
                      [](const PoseSample& a, const PoseSample& b) { return a.t_s < b.t_s; });
   }
+  return Expected<void>::success();
+}
 
-  // --- scans.csv
+/// scans.csv into m.scans, in time order (a row whose PCD file is missing is skipped).
+Expected<void> readScans(const std::string& directory, Mission& m, Warner& w) {
   const std::string scans_path = joinPath(directory, "scans.csv");
   auto scans = readTable(scans_path, {"t_s", "robot_id", "origin_x_m", "origin_y_m", "origin_z_m", "file"});
-  if (!scans) return Result::failure(scans.error());
+  if (!scans) return Expected<void>::failure(scans.error());
   for (std::size_t r = 0; r < scans->rows(); ++r) {
     const auto nums = numbers(*scans, r, {"t_s", "origin_x_m", "origin_y_m", "origin_z_m"}, w);
     if (!nums) continue;
@@ -243,11 +256,15 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
   }
   std::stable_sort(m.scans.begin(), m.scans.end(),
                    [](const ScanRecord& a, const ScanRecord& b) { return a.t_s < b.t_s; });
+  return Expected<void>::success();
+}
 
-  // --- rss.csv
+/// rss.csv into m.rss, in time order (rows naming an unknown radio, or the
+/// same radio twice, are skipped).
+Expected<void> readRss(const std::string& directory, Mission& m, Warner& w) {
   const std::string rss_path = joinPath(directory, "rss.csv");
   auto rss = readTable(rss_path, {"t_s", "tx_id", "rx_id", "rss_dbm"});
-  if (!rss) return Result::failure(rss.error());
+  if (!rss) return Expected<void>::failure(rss.error());
   const bool has_los = rss->has("los");  // optional: the true line of sight
   for (std::size_t r = 0; r < rss->rows(); ++r) {
     const std::string where = rss_path + ":" + std::to_string(rss->line(r)) + ": ";
@@ -283,15 +300,35 @@ Expected<Mission> loadMission(const std::string& directory, LoadReport* report) 
     m.rss.push_back(row);
   }
   std::stable_sort(m.rss.begin(), m.rss.end(), [](const RssRecord& a, const RssRecord& b) { return a.t_s < b.t_s; });
-  // A stray time (0 among UNIX times, milliseconds among seconds) would make
-  // the replay step through years of 1 s augmentation ticks: refuse it.
+  return Expected<void>::success();
+}
+
+/// A stray time (0 among UNIX times, milliseconds among seconds) would make
+/// the replay step through years of 1 s augmentation ticks: refuse it.
+Expected<void> checkTimeSpan(const std::string& directory, const Mission& m) {
   const double span = m.endTime() - m.startTime();
   if (span > kMaxMissionSpan_s) {
     std::ostringstream os;
     os << directory << ": times span " << span << " s (from " << m.startTime() << " to " << m.endTime()
        << " s), more than " << kMaxMissionSpan_s / 86400.0 << " days: a time column is in other units or wrong";
-    return Result::failure(os.str());
+    return Expected<void>::failure(os.str());
   }
+  return Expected<void>::success();
+}
+
+}  // namespace
+
+Expected<Mission> loadMission(const std::string& directory, LoadReport* report) {
+  using Result = Expected<Mission>;
+  Warner w{report};
+  Mission m;
+  m.directory = directory;
+  if (const Expected<void> st = readMissionYaml(directory, m, w); !st) return Result::failure(st.error());
+  if (const Expected<void> st = readRadios(directory, m); !st) return Result::failure(st.error());
+  if (const Expected<void> st = readPoses(directory, m, w); !st) return Result::failure(st.error());
+  if (const Expected<void> st = readScans(directory, m, w); !st) return Result::failure(st.error());
+  if (const Expected<void> st = readRss(directory, m, w); !st) return Result::failure(st.error());
+  if (const Expected<void> st = checkTimeSpan(directory, m); !st) return Result::failure(st.error());
   return m;
 }
 
