@@ -376,122 +376,136 @@ std::string fileSafe(std::string s) {
   return s;
 }
 
-}  // namespace
+double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-int main(int argc, char** argv) {
-  Options opt = parse(argc, argv);
-  const auto t_start = Clock::now();
-  double t_replay = 0, t_train = 0, t_online = 0;
-
-  auto t0 = Clock::now();
-  const MissionData train = replay(opt.train, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads);
+/// The train and --eval missions, replayed.
+struct Missions {
+  MissionData train;
   std::vector<MissionData> evals;
-  for (const auto& e : opt.eval) {
-    evals.push_back(replay(e, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads));
+  /// The train mission, then the --eval ones.
+  std::vector<const MissionData*> all() const {
+    std::vector<const MissionData*> out = {&train};
+    for (const auto& e : evals) out.push_back(&e);
+    return out;
   }
-  t_replay = std::chrono::duration<double>(Clock::now() - t0).count();
-  // the models' lower bound: free space at the training mission's carrier
-  opt.params.uncertainty.carrier_frequency_hz = train.carrier_frequency_hz;
-  for (const auto& e : evals) {
-    if (e.carrier_frequency_hz != train.carrier_frequency_hz) {
-      std::fprintf(stderr, "[eval] warning: %s is at %g Hz, the models' lower bound at %g Hz (%s)\n", e.name.c_str(),
-                   e.carrier_frequency_hz, train.carrier_frequency_hz, train.name.c_str());
-    }
-  }
-  if (train.samples.size() < 10) fail(train.name + ": only " + std::to_string(train.samples.size()) + " samples");
+};
 
-  // --- holdout split: random, or in time (--split-s)
-  std::vector<propeml::Sample> train_part, test_part;
-  if (std::isfinite(opt.split_s)) {
-    for (const auto& s : train.samples) (s.t_s < opt.split_s ? train_part : test_part).push_back(s);
-    if (train_part.size() < 10) {
-      fail(train.name + ": only " + std::to_string(train_part.size()) + " samples before --split-s");
+/// Replays every mission; sets the models' lower bound (free space at the
+/// train mission's carrier), warning of an --eval mission at another one.
+Missions replayMissions(Options& opt) {
+  Missions ms{replay(opt.train, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads), {}};
+  for (const auto& e : opt.eval) {
+    ms.evals.push_back(replay(e, opt.augment, opt.map, opt.end_clearance_m, opt.params.threads));
+  }
+  opt.params.uncertainty.carrier_frequency_hz = ms.train.carrier_frequency_hz;
+  for (const auto& e : ms.evals) {
+    if (e.carrier_frequency_hz != ms.train.carrier_frequency_hz) {
+      std::fprintf(stderr, "[eval] warning: %s is at %g Hz, the models' lower bound at %g Hz (%s)\n", e.name.c_str(),
+                   e.carrier_frequency_hz, ms.train.carrier_frequency_hz, ms.train.name.c_str());
     }
-    for (auto& e : evals) {
+  }
+  if (ms.train.samples.size() < 10) {
+    fail(ms.train.name + ": only " + std::to_string(ms.train.samples.size()) + " samples");
+  }
+  return ms;
+}
+
+/// The train mission's samples split into training and holdout ones.
+struct HoldoutSplit {
+  std::vector<propeml::Sample> train_part, test_part;
+};
+
+/// The holdout split: random, or in time (--split-s; then the --eval
+/// missions keep only their samples at or after it).
+HoldoutSplit holdoutSplit(const Options& opt, Missions& ms) {
+  HoldoutSplit h;
+  const MissionData& train = ms.train;
+  if (std::isfinite(opt.split_s)) {
+    for (const auto& s : train.samples) (s.t_s < opt.split_s ? h.train_part : h.test_part).push_back(s);
+    if (h.train_part.size() < 10) {
+      fail(train.name + ": only " + std::to_string(h.train_part.size()) + " samples before --split-s");
+    }
+    for (auto& e : ms.evals) {
       e.samples.erase(std::remove_if(e.samples.begin(), e.samples.end(),
                                      [&](const propeml::Sample& s) { return s.t_s < opt.split_s; }),
                       e.samples.end());
       if (e.samples.empty()) fail(e.name + ": no sample at or after --split-s");
     }
     std::fprintf(stderr, "[eval] split at t = %.1f s: %zu samples before, %zu after\n", opt.split_s,
-                 train_part.size(), test_part.size());
-  } else {
-    std::vector<std::size_t> idx(train.samples.size());
-    for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
-    std::mt19937_64 rng(opt.params.seed);
-    std::shuffle(idx.begin(), idx.end(), rng);
-    const std::size_t n_train = std::size_t(std::round(opt.params.holdout_train_fraction * double(idx.size())));
-    std::vector<std::size_t> tr(idx.begin(), idx.begin() + long(n_train)), te(idx.begin() + long(n_train), idx.end());
-    std::sort(tr.begin(), tr.end());
-    std::sort(te.begin(), te.end());
-    for (auto i : tr) train_part.push_back(train.samples[i]);
-    for (auto i : te) test_part.push_back(train.samples[i]);
+                 h.train_part.size(), h.test_part.size());
+    return h;
   }
+  std::vector<std::size_t> idx(train.samples.size());
+  for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+  std::mt19937_64 rng(opt.params.seed);
+  std::shuffle(idx.begin(), idx.end(), rng);
+  const std::size_t n_train = std::size_t(std::round(opt.params.holdout_train_fraction * double(idx.size())));
+  std::vector<std::size_t> tr(idx.begin(), idx.begin() + long(n_train)), te(idx.begin() + long(n_train), idx.end());
+  std::sort(tr.begin(), tr.end());
+  std::sort(te.begin(), te.end());
+  for (auto i : tr) h.train_part.push_back(train.samples[i]);
+  for (auto i : te) h.test_part.push_back(train.samples[i]);
+  return h;
+}
 
-  t0 = Clock::now();
+/// The 11 models fitted on the training part of the train mission.
+propeml::ModelSet fitModels(const Options& opt, const std::vector<propeml::Sample>& samples,
+                            const std::string& train_name) {
   auto models = propeml::ModelSet::create(opt.params.mlp, opt.params.uncertainty);
   if (!models) fail(models.error());
-  std::fprintf(stderr, "[eval] training 11 models on %zu samples of %s\n", train_part.size(), train.name.c_str());
-  auto fitted = models.value().fit(train_part, opt.params.cross_fit, opt.params.threads);
-  if (!fitted) fail(fitted.error());
+  std::fprintf(stderr, "[eval] training 11 models on %zu samples of %s\n", samples.size(), train_name.c_str());
+  if (auto f = models.value().fit(samples, opt.params.cross_fit, opt.params.threads); !f) fail(f.error());
+  return std::move(models.value());
+}
 
-  std::vector<Result> results;
-  const double thr = opt.params.link_threshold_dbm;
-  results.push_back({train.name, "holdout", propeml::scoreModels(models.value(), test_part, thr)});
-  // holdout_time: whole blocks of time held out (a test sample has no
-  // training sample of the same link seconds before it, as in the shuffled
-  // split), the models of the same kind trained on the rest
-  if (!std::isfinite(opt.split_s)) {
-    std::vector<propeml::Sample> train_time, test_time;
-    propeml::timeBlockHoldout(train.samples, opt.params, train_time, test_time);
-    if (train_time.size() >= 10 && !test_time.empty()) {
-      auto time_models = propeml::ModelSet::create(opt.params.mlp, opt.params.uncertainty);
-      if (!time_models) fail(time_models.error());
-      std::fprintf(stderr, "[eval] holdout_time: %zu samples in %.0f s blocks held out, %zu trained on\n",
-                   test_time.size(), opt.params.cross_fit.block_s, train_time.size());
-      if (auto f = time_models.value().fit(train_time, opt.params.cross_fit, opt.params.threads); !f) fail(f.error());
-      results.push_back({train.name, "holdout_time", propeml::scoreModels(time_models.value(), test_time, thr)});
-    } else {
-      std::fprintf(stderr, "[eval] holdout_time: %s is too short for %.0f s blocks (no holdout_time)\n",
-                   train.name.c_str(), opt.params.cross_fit.block_s);
-    }
+/// holdout_time: whole blocks of time held out (a test sample has no
+/// training sample of the same link seconds before it, as in the shuffled
+/// split), the models of the same kind trained on the rest. Appended to
+/// `results` unless the train mission is too short.
+void scoreHoldoutTime(const Options& opt, const MissionData& train, std::vector<Result>& results) {
+  std::vector<propeml::Sample> train_time, test_time;
+  propeml::timeBlockHoldout(train.samples, opt.params, train_time, test_time);
+  if (train_time.size() >= 10 && !test_time.empty()) {
+    auto time_models = propeml::ModelSet::create(opt.params.mlp, opt.params.uncertainty);
+    if (!time_models) fail(time_models.error());
+    std::fprintf(stderr, "[eval] holdout_time: %zu samples in %.0f s blocks held out, %zu trained on\n",
+                 test_time.size(), opt.params.cross_fit.block_s, train_time.size());
+    if (auto f = time_models.value().fit(train_time, opt.params.cross_fit, opt.params.threads); !f) fail(f.error());
+    results.push_back({train.name, "holdout_time",
+                       propeml::scoreModels(time_models.value(), test_time, opt.params.link_threshold_dbm)});
+  } else {
+    std::fprintf(stderr, "[eval] holdout_time: %s is too short for %.0f s blocks (no holdout_time)\n",
+                 train.name.c_str(), opt.params.cross_fit.block_s);
   }
-  t_train = std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+/// Online learning on each --eval mission, appended to `results`. It starts
+/// from the models as a node loads them from --save-models: through their
+/// files, which keep the weights, scaling and std but not the optimiser's
+/// state (a node starts with a fresh Adam). Continuing offline training's
+/// Adam state instead gave other online figures (mine -> urban: nn_vox 5.06
+/// dB vs 4.62, nn_vis 6.87 vs 6.35) and a node that disagreed with this tool
+/// (scripts/node_vs_eval.sh).
+void scoreOnline(const Options& opt, const propeml::ModelSet& models, const std::vector<MissionData>& evals,
+                 std::vector<Result>& results) {
+  const std::string start_dir = std::string(std::getenv("TMPDIR") ? std::getenv("TMPDIR") : "/tmp") +
+                                "/propeml_eval_start_" + std::to_string(::getpid());
+  if (auto saved = propeml::saveModelSet(models, start_dir); !saved) fail(saved.error());
+  auto start = propeml::loadModelSet(start_dir, opt.params.mlp, opt.params.uncertainty);
+  std::error_code ec;
+  std::filesystem::remove_all(start_dir, ec);
+  if (!start) fail(start.error());
   for (const auto& e : evals) {
-    results.push_back({e.name, "offline", propeml::scoreModels(models.value(), e.samples, thr)});
+    std::fprintf(stderr, "[eval] online on %s (%zu samples, update every %.0f s)\n", e.name.c_str(),
+                 e.samples.size(), opt.learning.update_period_s);
+    // the node's engine: an OnlineLearner fed the samples in order
+    propeml::ModelSet adapting = start.value();
+    results.push_back({e.name, "online", propeml::onlineScore(adapting, e.samples, opt.learning)});
   }
-  t0 = Clock::now();
-  if (opt.online) {
-    // Online learning starts from the models as a node loads them from
-    // --save-models: through their files, which keep the weights, scaling
-    // and std but not the optimiser's state (a node starts with a fresh
-    // Adam). Continuing offline training's Adam state instead gave other
-    // online figures (mine -> urban: nn_vox 5.06 dB vs 4.62, nn_vis 6.87 vs
-    // 6.35) and a node that disagreed with this tool (scripts/node_vs_eval.sh).
-    const std::string start_dir = std::string(std::getenv("TMPDIR") ? std::getenv("TMPDIR") : "/tmp") +
-                                  "/propeml_eval_start_" + std::to_string(::getpid());
-    if (auto saved = propeml::saveModelSet(models.value(), start_dir); !saved) fail(saved.error());
-    auto start = propeml::loadModelSet(start_dir, opt.params.mlp, opt.params.uncertainty);
-    std::error_code ec;
-    std::filesystem::remove_all(start_dir, ec);
-    if (!start) fail(start.error());
-    for (const auto& e : evals) {
-      std::fprintf(stderr, "[eval] online on %s (%zu samples, update every %.0f s)\n", e.name.c_str(),
-                   e.samples.size(), opt.learning.update_period_s);
-      // the node's engine: an OnlineLearner fed the samples in order
-      propeml::ModelSet adapting = start.value();
-      results.push_back({e.name, "online", propeml::onlineScore(adapting, e.samples, opt.learning)});
-    }
-  }
-  t_online = std::chrono::duration<double>(Clock::now() - t0).count();
+}
 
-  if (!opt.save_models.empty()) {
-    const propeml::Expected<void> saved = propeml::saveModelSet(models.value(), opt.save_models);  // all or nothing
-    if (!saved) fail(saved.error());
-    std::fprintf(stderr, "[eval] models written to %s\n", opt.save_models.c_str());
-  }
-
-  // --- tables
+/// The MAE of every model in every (mission, mode), and the sample counts.
+void printMaeTable(const std::vector<Result>& results) {
   std::printf("Mean absolute error of the path loss [dB] (all samples / measured only)\n");
   std::printf("%-24s", "model");
   for (const auto& r : results) std::printf(" %22s", (r.mission + "/" + r.mode).substr(0, 22).c_str());
@@ -510,64 +524,75 @@ int main(int argc, char** argv) {
     std::printf("    %8zu / %8zu", s.n, s.n_measured);
   }
   std::printf("\n");
+}
 
+/// The online MAE of every model by revisit band.
+void printRevisitTable(const Result& r) {
+  std::printf("Online MAE [dB] by the receiver's distance from the nearest position measured in an earlier "
+              "period with the same static radio (samples)\n%-24s", "model");
+  for (const char* b : propeml::revisitBandNames()) std::printf(" %16s", b);
+  std::printf("\n");
+  for (const auto& name : propeml::modelNames()) {
+    const auto& s = r.scores.at(name);
+    std::printf("%-24s", name.c_str());
+    for (int b = 0; b < propeml::kRevisitBands; ++b) {
+      std::printf("   %6.2f (%5zu)", s.mae_by_revisit_db[std::size_t(b)], s.n_by_revisit[std::size_t(b)]);
+    }
+    std::printf("\n");
+  }
+}
+
+/// The predictive distribution's scores of one (mission, mode): the whole
+/// of it, the first 600 s and, online, the MAE by revisit band.
+void printCalibration(const Result& r, const propeml::ModelSet& models, double thr) {
+  std::printf(
+      "\nPredictive distribution, %s/%s: interval coverage (measured samples) and the link event RSS >= "
+      "%.1f dBm (all samples); [c]: constant std from the training residuals\n",
+      r.mission.c_str(), r.mode.c_str(), thr);
+  std::printf("%-24s %6s %6s %6s %8s %7s %7s %9s %9s %7s %7s %8s\n", "model", "cov50", "cov80", "cov90",
+              "width90", "cov90c", "brier", "brier[c]", "logloss", "ece", "ece[c]", "std[c]");
+  for (const auto& name : propeml::modelNames()) {
+    const auto& c = r.scores.at(name).calibration;
+    const auto* m = models.find(name);
+    std::printf("%-24s %6.3f %6.3f %6.3f %8.1f %7.3f %7.4f %9.4f %9.3f %7.3f %7.3f %8.2f\n", name.c_str(),
+                c.coverage_50, c.coverage_80, c.coverage_90, c.interval_width_90_db, c.coverage_90_constant_std,
+                c.brier, c.brier_constant_std, c.log_loss, c.ece, c.ece_constant_std,
+                m ? m->uncertainty().constantStdDb() : std::nan(""));
+  }
+  std::printf("%s/%s: the first 600 s; the links predicted up (p_link >= 0.9) and down (<= 0.1): the share "
+              "up (samples); brier[c]: the reference with its own recalibration, [raw] without\n",
+              r.mission.c_str(), r.mode.c_str());
+  std::printf("%-24s %9s %9s %9s %9s %16s %16s %9s\n", "model", "cov90@600", "width@600", "brier@600",
+              "brier[c]@", "up|p>=0.9", "up|p<=0.1", "brier[raw]");
+  for (const auto& name : propeml::modelNames()) {
+    const auto& c = r.scores.at(name).calibration;
+    std::printf("%-24s %9.3f %9.1f %9.4f %9.4f %7.3f (%6zu) %7.3f (%6zu) %9.4f\n", name.c_str(),
+                c.coverage_90_first_600s, c.interval_width_90_first_600s_db, c.brier_first_600s,
+                c.brier_constant_std_first_600s, c.up_share_p_link_ge_0_9, c.n_p_link_ge_0_9,
+                c.up_share_p_link_le_0_1, c.n_p_link_le_0_1, c.brier_constant_std_raw);
+  }
+  if (r.mode == "online") printRevisitTable(r);
+}
+
+/// --plots: a reliability diagram of nn_all per (mission, mode).
+void writePlots(const std::string& dir, const std::vector<Result>& results, double thr) {
+  ::mkdir(dir.c_str(), 0755);
   for (const auto& r : results) {
-    std::printf(
-        "\nPredictive distribution, %s/%s: interval coverage (measured samples) and the link event RSS >= "
-        "%.1f dBm (all samples); [c]: constant std from the training residuals\n",
-        r.mission.c_str(), r.mode.c_str(), thr);
-    std::printf("%-24s %6s %6s %6s %8s %7s %7s %9s %9s %7s %7s %8s\n", "model", "cov50", "cov80", "cov90",
-                "width90", "cov90c", "brier", "brier[c]", "logloss", "ece", "ece[c]", "std[c]");
-    for (const auto& name : propeml::modelNames()) {
-      const auto& c = r.scores.at(name).calibration;
-      const auto* m = models->find(name);
-      std::printf("%-24s %6.3f %6.3f %6.3f %8.1f %7.3f %7.4f %9.4f %9.3f %7.3f %7.3f %8.2f\n", name.c_str(),
-                  c.coverage_50, c.coverage_80, c.coverage_90, c.interval_width_90_db, c.coverage_90_constant_std,
-                  c.brier, c.brier_constant_std, c.log_loss, c.ece, c.ece_constant_std,
-                  m ? m->uncertainty().constantStdDb() : std::nan(""));
-    }
-    std::printf("%s/%s: the first 600 s; the links predicted up (p_link >= 0.9) and down (<= 0.1): the share "
-                "up (samples); brier[c]: the reference with its own recalibration, [raw] without\n",
-                r.mission.c_str(), r.mode.c_str());
-    std::printf("%-24s %9s %9s %9s %9s %16s %16s %9s\n", "model", "cov90@600", "width@600", "brier@600",
-                "brier[c]@", "up|p>=0.9", "up|p<=0.1", "brier[raw]");
-    for (const auto& name : propeml::modelNames()) {
-      const auto& c = r.scores.at(name).calibration;
-      std::printf("%-24s %9.3f %9.1f %9.4f %9.4f %7.3f (%6zu) %7.3f (%6zu) %9.4f\n", name.c_str(),
-                  c.coverage_90_first_600s, c.interval_width_90_first_600s_db, c.brier_first_600s,
-                  c.brier_constant_std_first_600s, c.up_share_p_link_ge_0_9, c.n_p_link_ge_0_9,
-                  c.up_share_p_link_le_0_1, c.n_p_link_le_0_1, c.brier_constant_std_raw);
-    }
-    if (r.mode == "online") {
-      std::printf("Online MAE [dB] by the receiver's distance from the nearest position measured in an earlier "
-                  "period with the same static radio (samples)\n%-24s", "model");
-      for (const char* b : propeml::revisitBandNames()) std::printf(" %16s", b);
-      std::printf("\n");
-      for (const auto& name : propeml::modelNames()) {
-        const auto& s = r.scores.at(name);
-        std::printf("%-24s", name.c_str());
-        for (int b = 0; b < propeml::kRevisitBands; ++b) {
-          std::printf("   %6.2f (%5zu)", s.mae_by_revisit_db[std::size_t(b)], s.n_by_revisit[std::size_t(b)]);
-        }
-        std::printf("\n");
-      }
-    }
+    const std::string path = dir + "/reliability_" + fileSafe(r.mission) + "_" + r.mode + ".png";
+    const std::string err =
+        writeReliabilityPng(path, r.mission + "/" + r.mode, "nn_all", r.scores.at("nn_all").calibration, thr);
+    if (!err.empty()) fail(err);
+    std::fprintf(stderr, "[eval] %s\n", path.c_str());
   }
-  if (!opt.plots.empty()) {
-    ::mkdir(opt.plots.c_str(), 0755);
-    for (const auto& r : results) {
-      const std::string path = opt.plots + "/reliability_" + fileSafe(r.mission) + "_" + r.mode + ".png";
-      const std::string err =
-          writeReliabilityPng(path, r.mission + "/" + r.mode, "nn_all", r.scores.at("nn_all").calibration, thr);
-      if (!err.empty()) fail(err);
-      std::fprintf(stderr, "[eval] %s\n", path.c_str());
-    }
-  }
+}
 
+/// Per mission, each feature's correlation with the measured RSS.
+using Correlations = std::map<std::string, std::map<std::string, double>>;
+
+/// The feature correlations of every mission, printed; returned for the JSON.
+Correlations printCorrelations(const std::vector<const MissionData*>& all_missions) {
   std::printf("\nPearson correlation with the measured RSS\n%-24s", "feature");
-  std::vector<const MissionData*> all_missions = {&train};
-  for (const auto& e : evals) all_missions.push_back(&e);
-  std::map<std::string, std::map<std::string, double>> corr;
+  Correlations corr;
   for (const auto* m : all_missions) {
     corr[m->name] = propeml::featureCorrelations(m->samples);
     std::printf(" %14s", m->name.substr(0, 14).c_str());
@@ -578,19 +603,27 @@ int main(int argc, char** argv) {
     for (const auto* m : all_missions) std::printf(" %14.3f", corr[m->name][f]);
     std::printf("\n");
   }
+  return corr;
+}
+
+/// "12.3 %", or "-" for no share, 7 characters wide.
+std::string percent(double share) {
+  char buf[16];
+  if (std::isfinite(share)) {
+    std::snprintf(buf, sizeof buf, "%5.1f %%", 100.0 * share);
+  } else {
+    std::snprintf(buf, sizeof buf, "%7s", "-");
+  }
+  return std::string(buf);
+}
+
+/// How the map's visibility classes agree with the true line of sight, per
+/// mission and pair kind.
+void printVisibility(const std::vector<const MissionData*>& all_missions) {
   std::printf(
       "\nThe map's visibility classes against the true line of sight (rss.csv los), measured samples\n"
       "%-16s %-12s %13s %24s %13s %28s\n",
       "mission", "pair kind", "truly visible", "as strictly_visible", "truly blocked", "as strictly_not_visible");
-  auto percent = [](double share) {
-    char buf[16];
-    if (std::isfinite(share)) {
-      std::snprintf(buf, sizeof buf, "%5.1f %%", 100.0 * share);
-    } else {
-      std::snprintf(buf, sizeof buf, "%7s", "-");
-    }
-    return std::string(buf);
-  };
   for (const auto* m : all_missions) {
     if (m->visibility.empty()) std::printf("%-16s no line-of-sight truth\n", m->name.substr(0, 16).c_str());
     for (const auto& kind : propeml::pairKinds()) {
@@ -603,103 +636,157 @@ int main(int argc, char** argv) {
                   percent(a.blockedAsStrictlyNotVisible()).c_str());
     }
   }
-  std::printf("\nFitted parameters (trained on %s)\n", train.name.c_str());
-  for (const auto& m : models->models()) {
+}
+
+/// The fitted parameters of every model that has any.
+void printParameters(const propeml::ModelSet& models, const std::string& train_name) {
+  std::printf("\nFitted parameters (trained on %s)\n", train_name.c_str());
+  for (const auto& m : models.models()) {
     const auto p = m->parameters();
     if (p.empty()) continue;
     std::printf("%-24s", m->name().c_str());
     for (const auto& [k, v] : p) std::printf(" %s=%.3f", k.c_str(), v);
     std::printf("\n");
   }
-  const double total = std::chrono::duration<double>(Clock::now() - t_start).count();
-  std::fprintf(stderr, "[eval] %.1f s: replay %.1f s, training %.1f s, online %.1f s\n", total, t_replay, t_train,
-               t_online);
+}
 
-  // --- JSON
-  if (!opt.json.empty()) {
-    propeml::cli::Json js;
-    js["train"] = train.name;
-    js["link_threshold_dbm"] = thr;
-    js["results"] = propeml::cli::Json::array();
-    for (std::size_t i = 0; i < results.size(); ++i) {
-      const auto& r = results[i];
-      propeml::cli::Json jr;
-      jr["mission"] = r.mission;
-      jr["mode"] = r.mode;
-      jr["models"] = propeml::cli::Json::object();
-      for (const auto& name : propeml::modelNames()) {
-        const auto& s = r.scores.at(name);
-        auto& jm = jr["models"][name];
-        jm["mae_db"] = s.mae_db;
-        jm["n"] = s.n;
-        jm["mae_measured_db"] = s.mae_measured_db;
-        jm["n_measured"] = s.n_measured;
-        const auto& c = s.calibration;
-        jm["coverage_50"] = c.coverage_50;
-        jm["coverage_80"] = c.coverage_80;
-        jm["coverage_90"] = c.coverage_90;
-        jm["interval_width_90_db"] = c.interval_width_90_db;
-        jm["brier"] = c.brier;
-        jm["log_loss"] = c.log_loss;
-        jm["ece"] = c.ece;
-        jm["brier_constant_std"] = c.brier_constant_std;
-        jm["coverage_90_constant_std"] = c.coverage_90_constant_std;
-        jm["log_loss_constant_std"] = c.log_loss_constant_std;
-        jm["ece_constant_std"] = c.ece_constant_std;
-        jm["brier_constant_std_raw"] = c.brier_constant_std_raw;
-        jm["ece_constant_std_raw"] = c.ece_constant_std_raw;
-        jm["coverage_90_first_600s"] = c.coverage_90_first_600s;
-        jm["interval_width_90_first_600s_db"] = c.interval_width_90_first_600s_db;
-        jm["brier_first_600s"] = c.brier_first_600s;
-        jm["brier_constant_std_first_600s"] = c.brier_constant_std_first_600s;
-        jm["n_first_600s"] = c.n_first_600s;
-        jm["up_share_p_link_ge_0_9"] = c.up_share_p_link_ge_0_9;
-        jm["n_p_link_ge_0_9"] = c.n_p_link_ge_0_9;
-        jm["up_share_p_link_le_0_1"] = c.up_share_p_link_le_0_1;
-        jm["n_p_link_le_0_1"] = c.n_p_link_le_0_1;
-        if (r.mode == "online") {
-          auto& jb = jm["mae_by_revisit_db"] = propeml::cli::Json::object();
-          for (int b = 0; b < propeml::kRevisitBands; ++b) {
-            jb[propeml::revisitBandNames()[std::size_t(b)]] = {{"mae_db", s.mae_by_revisit_db[std::size_t(b)]},
-                                                              {"n", s.n_by_revisit[std::size_t(b)]}};
-          }
-        }
-      }
-      js["results"].push_back(std::move(jr));
+/// One model's scores in one (mission, mode), as JSON.
+propeml::cli::Json scoreJson(const propeml::Score& s, bool online) {
+  propeml::cli::Json jm;
+  jm["mae_db"] = s.mae_db;
+  jm["n"] = s.n;
+  jm["mae_measured_db"] = s.mae_measured_db;
+  jm["n_measured"] = s.n_measured;
+  const auto& c = s.calibration;
+  jm["coverage_50"] = c.coverage_50;
+  jm["coverage_80"] = c.coverage_80;
+  jm["coverage_90"] = c.coverage_90;
+  jm["interval_width_90_db"] = c.interval_width_90_db;
+  jm["brier"] = c.brier;
+  jm["log_loss"] = c.log_loss;
+  jm["ece"] = c.ece;
+  jm["brier_constant_std"] = c.brier_constant_std;
+  jm["coverage_90_constant_std"] = c.coverage_90_constant_std;
+  jm["log_loss_constant_std"] = c.log_loss_constant_std;
+  jm["ece_constant_std"] = c.ece_constant_std;
+  jm["brier_constant_std_raw"] = c.brier_constant_std_raw;
+  jm["ece_constant_std_raw"] = c.ece_constant_std_raw;
+  jm["coverage_90_first_600s"] = c.coverage_90_first_600s;
+  jm["interval_width_90_first_600s_db"] = c.interval_width_90_first_600s_db;
+  jm["brier_first_600s"] = c.brier_first_600s;
+  jm["brier_constant_std_first_600s"] = c.brier_constant_std_first_600s;
+  jm["n_first_600s"] = c.n_first_600s;
+  jm["up_share_p_link_ge_0_9"] = c.up_share_p_link_ge_0_9;
+  jm["n_p_link_ge_0_9"] = c.n_p_link_ge_0_9;
+  jm["up_share_p_link_le_0_1"] = c.up_share_p_link_le_0_1;
+  jm["n_p_link_le_0_1"] = c.n_p_link_le_0_1;
+  if (online) {
+    auto& jb = jm["mae_by_revisit_db"] = propeml::cli::Json::object();
+    for (int b = 0; b < propeml::kRevisitBands; ++b) {
+      jb[propeml::revisitBandNames()[std::size_t(b)]] = {{"mae_db", s.mae_by_revisit_db[std::size_t(b)]},
+                                                        {"n", s.n_by_revisit[std::size_t(b)]}};
     }
-    auto& jc = js["correlation"] = propeml::cli::Json::object();
-    for (const auto* m : all_missions) {
-      auto& jmc = jc[m->name] = propeml::cli::Json::object();
-      for (const auto& f : propeml::correlationFeatures()) jmc[f] = corr[m->name][f];
-    }
-    auto& jv = js["visibility_agreement"] = propeml::cli::Json::object();
-    for (const auto* m : all_missions) {
-      auto& jmv = jv[m->name] = propeml::cli::Json::object();
-      for (const auto& kind : propeml::pairKinds()) {
-        const auto it = m->visibility.find(kind);
-        if (it == m->visibility.end()) continue;
-        const auto& a = it->second;
-        jmv[kind] = {{"n_true_visible", a.n_true_visible},
-                     {"n_visible_strictly_visible", a.n_visible_strictly_visible},
-                     {"visible_as_strictly_visible", a.visibleAsStrictlyVisible()},
-                     {"n_true_blocked", a.n_true_blocked},
-                     {"n_blocked_strictly_not_visible", a.n_blocked_strictly_not_visible},
-                     {"blocked_as_strictly_not_visible", a.blockedAsStrictlyNotVisible()}};
-      }
-    }
-    auto& jp = js["parameters"] = propeml::cli::Json::object();
-    for (const auto& m : models->models()) {
-      const auto p = m->parameters();
-      if (p.empty()) continue;
-      auto& jmp = jp[m->name()] = propeml::cli::Json::object();
-      for (const auto& [k, v] : p) jmp[k] = v;
-    }
-    const std::string tmp = opt.json + ".tmp";
-    {
-      std::ofstream out(tmp);
-      if (!(out << propeml::cli::jsonText(js)) || !out.flush()) fail(opt.json + ": cannot write");
-    }
-    if (std::rename(tmp.c_str(), opt.json.c_str()) != 0) fail(opt.json + ": cannot write");
   }
+  return jm;
+}
+
+/// The correlations, visibility agreement and fitted parameters, as JSON
+/// members of `js`.
+void addMissionJson(propeml::cli::Json& js, const std::vector<const MissionData*>& all_missions,
+                    const Correlations& corr, const propeml::ModelSet& models) {
+  auto& jc = js["correlation"] = propeml::cli::Json::object();
+  for (const auto* m : all_missions) {
+    auto& jmc = jc[m->name] = propeml::cli::Json::object();
+    for (const auto& f : propeml::correlationFeatures()) jmc[f] = corr.at(m->name).at(f);
+  }
+  auto& jv = js["visibility_agreement"] = propeml::cli::Json::object();
+  for (const auto* m : all_missions) {
+    auto& jmv = jv[m->name] = propeml::cli::Json::object();
+    for (const auto& kind : propeml::pairKinds()) {
+      const auto it = m->visibility.find(kind);
+      if (it == m->visibility.end()) continue;
+      const auto& a = it->second;
+      jmv[kind] = {{"n_true_visible", a.n_true_visible},
+                   {"n_visible_strictly_visible", a.n_visible_strictly_visible},
+                   {"visible_as_strictly_visible", a.visibleAsStrictlyVisible()},
+                   {"n_true_blocked", a.n_true_blocked},
+                   {"n_blocked_strictly_not_visible", a.n_blocked_strictly_not_visible},
+                   {"blocked_as_strictly_not_visible", a.blockedAsStrictlyNotVisible()}};
+    }
+  }
+  auto& jp = js["parameters"] = propeml::cli::Json::object();
+  for (const auto& m : models.models()) {
+    const auto p = m->parameters();
+    if (p.empty()) continue;
+    auto& jmp = jp[m->name()] = propeml::cli::Json::object();
+    for (const auto& [k, v] : p) jmp[k] = v;
+  }
+}
+
+/// --json: every result, the correlations, the visibility agreement and the
+/// fitted parameters, written atomically to `path`.
+void writeJson(const std::string& path, const Missions& ms, const std::vector<Result>& results,
+               const Correlations& corr, const propeml::ModelSet& models, double thr) {
+  propeml::cli::Json js;
+  js["train"] = ms.train.name;
+  js["link_threshold_dbm"] = thr;
+  js["results"] = propeml::cli::Json::array();
+  for (const auto& r : results) {
+    propeml::cli::Json jr;
+    jr["mission"] = r.mission;
+    jr["mode"] = r.mode;
+    jr["models"] = propeml::cli::Json::object();
+    for (const auto& name : propeml::modelNames()) {
+      jr["models"][name] = scoreJson(r.scores.at(name), r.mode == "online");
+    }
+    js["results"].push_back(std::move(jr));
+  }
+  addMissionJson(js, ms.all(), corr, models);
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    if (!(out << propeml::cli::jsonText(js)) || !out.flush()) fail(path + ": cannot write");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) fail(path + ": cannot write");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options opt = parse(argc, argv);
+  const auto t_start = Clock::now();
+
+  auto t0 = Clock::now();
+  Missions ms = replayMissions(opt);
+  const double t_replay = secondsSince(t0);
+  const HoldoutSplit split = holdoutSplit(opt, ms);
+
+  t0 = Clock::now();
+  const propeml::ModelSet models = fitModels(opt, split.train_part, ms.train.name);
+  std::vector<Result> results;
+  const double thr = opt.params.link_threshold_dbm;
+  results.push_back({ms.train.name, "holdout", propeml::scoreModels(models, split.test_part, thr)});
+  if (!std::isfinite(opt.split_s)) scoreHoldoutTime(opt, ms.train, results);
+  const double t_train = secondsSince(t0);
+  for (const auto& e : ms.evals) results.push_back({e.name, "offline", propeml::scoreModels(models, e.samples, thr)});
+  t0 = Clock::now();
+  if (opt.online) scoreOnline(opt, models, ms.evals, results);
+  const double t_online = secondsSince(t0);
+
+  if (!opt.save_models.empty()) {
+    const propeml::Expected<void> saved = propeml::saveModelSet(models, opt.save_models);  // all or nothing
+    if (!saved) fail(saved.error());
+    std::fprintf(stderr, "[eval] models written to %s\n", opt.save_models.c_str());
+  }
+
+  printMaeTable(results);
+  for (const auto& r : results) printCalibration(r, models, thr);
+  if (!opt.plots.empty()) writePlots(opt.plots, results, thr);
+  const Correlations corr = printCorrelations(ms.all());
+  printVisibility(ms.all());
+  printParameters(models, ms.train.name);
+  std::fprintf(stderr, "[eval] %.1f s: replay %.1f s, training %.1f s, online %.1f s\n", secondsSince(t_start),
+               t_replay, t_train, t_online);
+  if (!opt.json.empty()) writeJson(opt.json, ms, results, corr, models, thr);
   return 0;
 }
