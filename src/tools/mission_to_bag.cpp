@@ -403,21 +403,22 @@ std::string buildParams(const propeml::Mission& m, const Options& o, const std::
   return y.str();
 }
 
-int run(int argc, char** argv) {
-  const auto wall0 = std::chrono::steady_clock::now();
-  const Options o = parseArgs(argc, argv);
-  ros::Time::init();  // (only ros::Time(sec) conversions are used; no node, no roscore)
-
+/// The mission directory, loaded (its warnings printed) and checked: the
+/// map frame and every robot id must make valid ROS names.
+propeml::Mission loadCheckedMission(const Options& o, propeml::LoadReport& report) {
   struct stat st {};
   if (::stat(o.mission_dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
     throw Fatal{"mission directory '" + o.mission_dir + "' does not exist or is not a directory"};
   }
-  propeml::LoadReport report;
   auto loaded = propeml::loadMission(o.mission_dir, &report);
   for (const std::string& w : report.warnings) std::cerr << "mission_to_bag: warning: " << w << "\n";
   if (!loaded) throw Fatal{"cannot load mission '" + o.mission_dir + "': " + loaded.error()};
-  const propeml::Mission& m = loaded.value();
+  return std::move(loaded.value());
+}
 
+/// The map frame (--map-frame, else the mission's frame_id, else "map"),
+/// checked with the robot ids.
+std::string checkedMapFrame(const Options& o, const propeml::Mission& m) {
   const std::string map_frame = !o.map_frame.empty() ? o.map_frame : (m.frame_id.empty() ? "map" : m.frame_id);
   if (!validFrame(map_frame)) {
     throw Fatal{"the mission's frame_id '" + map_frame + "' is not a tf2 frame id: pass --map-frame"};
@@ -428,150 +429,312 @@ int run(int argc, char** argv) {
                   "it must start with a letter and hold only [A-Za-z0-9_]"};
     }
   }
-  std::set<std::string> scan_robots_warned;
-  std::size_t scans_skipped = 0;  // bad robot name, unreadable PCD
-  std::size_t scan_base_tfs = 0;  // base_link transforms at scan stamps without a pose row
+  return map_frame;
+}
 
-  const double start = m.startTime();
-  const double t0 = start + o.start_s;
-  if (t0 > m.endTime()) {
-    usageError("--start-s " + fmt(o.start_s) + ": the mission '" + m.name + "' lasts " + fmt(m.endTime() - start) +
-               " s (mission time [" + fmt(start) + ", " + fmt(m.endTime()) + "] s)");
+/// The events' window in mission time and the offset to bag time.
+struct Window {
+  double start = 0.0;  // the mission's start
+  double t0 = 0.0, t1 = 0.0;  // the window, closed
+  double offset = 0.0;  // bag time = mission time + offset
+  bool contains(double t) const { return t >= t0 && t <= t1; }
+};
+
+/// The window of --start-s and --duration-s (refused if it starts after the
+/// mission ends; it ends at the mission end at the latest).
+Window eventWindow(const Options& o, const propeml::Mission& m) {
+  Window w;
+  w.start = m.startTime();
+  w.t0 = w.start + o.start_s;
+  if (w.t0 > m.endTime()) {
+    usageError("--start-s " + fmt(o.start_s) + ": the mission '" + m.name + "' lasts " + fmt(m.endTime() - w.start) +
+               " s (mission time [" + fmt(w.start) + ", " + fmt(m.endTime()) + "] s)");
   }
   // no event lies after the mission end: a longer window ends there
-  const double t1 = o.duration_s ? std::min(t0 + *o.duration_s, m.endTime()) : m.endTime();
-  const double offset = timeOffset(start);
+  w.t1 = o.duration_s ? std::min(w.t0 + *o.duration_s, m.endTime()) : m.endTime();
+  w.offset = timeOffset(w.start);
   constexpr double kMaxRosTime = double(std::numeric_limits<uint32_t>::max()) - 1.0;
-  if (m.endTime() + offset > kMaxRosTime) {
+  if (m.endTime() + w.offset > kMaxRosTime) {
     throw Fatal{"mission times up to " + fmt(m.endTime()) + " s do not fit ROS time (< 2^32 s)"};
   }
-  auto inWindow = [&](double t) { return t >= t0 && t <= t1; };
+  return w;
+}
 
-  // The same interpolation and outlier rules as the replay (RadioTracks itself).
-  const propeml::RadioTracks tracks(m, propeml::TrackParams{});
-  std::map<std::string, LidarOffset> lidar_offsets;  // empty with --per-scan-lidar-tf
-  if (!o.per_scan_lidar_tf) lidar_offsets = estimateLidarOffsets(m, tracks);
+/// What was written and skipped, for the summary.
+struct Tally {
+  std::map<std::string, TopicCount> counts;
+  std::size_t lidar_tfs = 0, base_tfs = 0, points = 0, nonfinite_clouds = 0;
+  std::size_t scans_skipped = 0;  // bad robot name, unreadable PCD
+  std::size_t scan_base_tfs = 0;  // base_link transforms at scan stamps without a pose row
+  std::size_t outlier_rows = 0;   // static-radio rows that are outliers
+};
 
-  // ---- events
-  std::vector<Event> events;
-  std::size_t seq = 0;
-  auto addRadioEvent = [&events, &seq](double t, double stamp_t, Event::Kind kind, const std::string& radio,
-                                       const Eigen::Vector3d& position) {
+/// The events of the window, in the order they are collected (the source
+/// order among equal times and kinds).
+class EventCollector {
+ public:
+  EventCollector(const propeml::Mission& m, const Window& w, const propeml::RadioTracks& tracks,
+                 const std::map<std::string, LidarOffset>& lidar_offsets, Tally& tally)
+      : m_(m), w_(w), tracks_(tracks), lidar_offsets_(lidar_offsets), tally_(tally) {}
+
+  /// Every event, sorted by time, then kind, then source order.
+  std::vector<Event> collect() {
+    robotPoses();
+    staticRadios();
+    scans();
+    rss();
+    std::sort(events_.begin(), events_.end(), [](const Event& a, const Event& b) {
+      if (a.t != b.t) return a.t < b.t;
+      if (a.kind != b.kind) return a.kind < b.kind;
+      return a.seq < b.seq;
+    });
+    return std::move(events_);
+  }
+
+ private:
+  void addRadioEvent(double t, double stamp_t, Event::Kind kind, const std::string& radio,
+                     const Eigen::Vector3d& position) {
     Event e;
     e.t = t;
     e.stamp_t = stamp_t;
     e.kind = kind;
-    e.seq = seq++;
+    e.seq = seq_++;
     e.radio = &radio;
     e.position = position;
-    events.push_back(e);
-  };
-  std::map<std::string, std::set<double>> pose_row_times;  // robot -> times with a base_link transform
-  for (const propeml::Radio& r : m.radios) {
-    if (r.kind != propeml::RadioKind::kRobot) continue;
-    auto it = m.poses.find(r.id);
-    if (it == m.poses.end()) continue;
-    for (const propeml::PoseSample& p : it->second) {
-      if (!inWindow(p.t_s)) continue;
-      addRadioEvent(p.t_s, p.t_s, Event::kRobotTf, r.id, p.position);
-      pose_row_times[r.id].insert(p.t_s);
+    events_.push_back(e);
+  }
+  void addIndexEvent(double t, Event::Kind kind, std::size_t index) {
+    Event e;
+    e.t = e.stamp_t = t;
+    e.kind = kind;
+    e.seq = seq_++;
+    e.index = index;
+    events_.push_back(e);
+  }
+
+  /// FRAME -> <robot>/base_link at every pose row of a robot.
+  void robotPoses() {
+    for (const propeml::Radio& r : m_.radios) {
+      if (r.kind != propeml::RadioKind::kRobot) continue;
+      auto it = m_.poses.find(r.id);
+      if (it == m_.poses.end()) continue;
+      for (const propeml::PoseSample& p : it->second) {
+        if (!w_.contains(p.t_s)) continue;
+        addRadioEvent(p.t_s, p.t_s, Event::kRobotTf, r.id, p.position);
+        pose_row_times_[r.id].insert(p.t_s);
+      }
     }
   }
-  std::size_t outlier_rows = 0;
-  for (const propeml::Radio& r : m.radios) {
-    if (!r.isStatic()) continue;
-    auto it = m.poses.find(r.id);
-    if (it == m.poses.end()) continue;
-    std::optional<Eigen::Vector3d> announced;
-    // put down before the window: announce where it is at the window start
-    const propeml::PoseSample* before = nullptr;
-    for (const propeml::PoseSample& p : it->second) {
-      if (p.t_s < t0) before = &p;
-    }
-    if (before) {
-      const propeml::RadioPosition pos = tracks.at(r.id, before->t_s);
-      if (pos.known()) {
-        addRadioEvent(t0, before->t_s, Event::kRelay, r.id, pos.position);
+
+  /// The announcements of the bases and relays: where one is at the window
+  /// start if put down before it, then wherever it moved to.
+  void staticRadios() {
+    for (const propeml::Radio& r : m_.radios) {
+      if (!r.isStatic()) continue;
+      auto it = m_.poses.find(r.id);
+      if (it == m_.poses.end()) continue;
+      std::optional<Eigen::Vector3d> announced;
+      // put down before the window: announce where it is at the window start
+      const propeml::PoseSample* before = nullptr;
+      for (const propeml::PoseSample& p : it->second) {
+        if (p.t_s < w_.t0) before = &p;
+      }
+      if (before) {
+        const propeml::RadioPosition pos = tracks_.at(r.id, before->t_s);
+        if (pos.known()) {
+          addRadioEvent(w_.t0, before->t_s, Event::kRelay, r.id, pos.position);
+          announced = pos.position;
+        }
+      }
+      for (const propeml::PoseSample& p : it->second) {
+        if (!w_.contains(p.t_s)) continue;
+        const propeml::RadioPosition pos = tracks_.at(r.id, p.t_s);
+        if (pos.status == propeml::RadioPosition::Status::kOutlier) {
+          ++tally_.outlier_rows;
+          continue;
+        }
+        if (!pos.known()) continue;
+        if (announced && (pos.position - *announced).norm() <= kRelayMoved_m) continue;
+        addRadioEvent(p.t_s, p.t_s, Event::kRelay, r.id, pos.position);
         announced = pos.position;
       }
     }
-    for (const propeml::PoseSample& p : it->second) {
-      if (!inWindow(p.t_s)) continue;
-      const propeml::RadioPosition pos = tracks.at(r.id, p.t_s);
-      if (pos.status == propeml::RadioPosition::Status::kOutlier) {
-        ++outlier_rows;
+  }
+
+  /// Every scan of a robot with a valid name, with a base_link transform at
+  /// its stamp if its robot has no pose row there.
+  void scans() {
+    std::set<std::string> scan_robots_warned;
+    for (std::size_t i = 0; i < m_.scans.size(); ++i) {
+      if (!w_.contains(m_.scans[i].t_s)) continue;
+      const std::string& robot = m_.scans[i].robot_id;
+      if (!validNameComponent(robot)) {
+        std::cerr << "mission_to_bag: warning: scans.csv:" << m_.scans[i].line << ": robot_id '" << robot
+                  << "' cannot be part of a ROS name: scan skipped\n";
+        ++tally_.scans_skipped;
         continue;
       }
-      if (!pos.known()) continue;
-      if (announced && (pos.position - *announced).norm() <= kRelayMoved_m) continue;
-      addRadioEvent(p.t_s, p.t_s, Event::kRelay, r.id, pos.position);
-      announced = pos.position;
+      const propeml::Radio* radio = m_.radio(robot);
+      if ((!radio || radio->kind != propeml::RadioKind::kRobot) && scan_robots_warned.insert(robot).second) {
+        std::cerr << "mission_to_bag: warning: scans of '" << robot << "', which is no robot of radios.csv: its clouds "
+                  << "are written to /" << robot << "/points but the params yaml does not list it\n";
+      }
+      // a base_link transform at the scan's own stamp: tf2 then returns the
+      // exact origin there, not one interpolated between pose rows
+      auto lo = lidar_offsets_.find(robot);
+      if (lo != lidar_offsets_.end() && pose_row_times_[robot].insert(m_.scans[i].t_s).second) {
+        addRadioEvent(m_.scans[i].t_s, m_.scans[i].t_s, Event::kRobotTf, robot, m_.scans[i].origin - lo->second.offset);
+        ++tally_.scan_base_tfs;
+      }
+      addIndexEvent(m_.scans[i].t_s, Event::kScan, i);
     }
   }
-  for (std::size_t i = 0; i < m.scans.size(); ++i) {
-    if (!inWindow(m.scans[i].t_s)) continue;
-    const std::string& robot = m.scans[i].robot_id;
-    if (!validNameComponent(robot)) {
-      std::cerr << "mission_to_bag: warning: scans.csv:" << m.scans[i].line << ": robot_id '" << robot
-                << "' cannot be part of a ROS name: scan skipped\n";
-      ++scans_skipped;
-      continue;
-    }
-    const propeml::Radio* radio = m.radio(robot);
-    if ((!radio || radio->kind != propeml::RadioKind::kRobot) && scan_robots_warned.insert(robot).second) {
-      std::cerr << "mission_to_bag: warning: scans of '" << robot << "', which is no robot of radios.csv: its clouds "
-                << "are written to /" << robot << "/points but the params yaml does not list it\n";
-    }
-    // a base_link transform at the scan's own stamp: tf2 then returns the
-    // exact origin there, not one interpolated between pose rows
-    auto lo = lidar_offsets.find(robot);
-    if (lo != lidar_offsets.end() && pose_row_times[robot].insert(m.scans[i].t_s).second) {
-      addRadioEvent(m.scans[i].t_s, m.scans[i].t_s, Event::kRobotTf, robot, m.scans[i].origin - lo->second.offset);
-      ++scan_base_tfs;
-    }
-    Event e;
-    e.t = e.stamp_t = m.scans[i].t_s;
-    e.kind = Event::kScan;
-    e.seq = seq++;
-    e.index = i;
-    events.push_back(e);
-  }
-  for (std::size_t i = 0; i < m.rss.size(); ++i) {
-    if (!inWindow(m.rss[i].t_s)) continue;
-    Event e;
-    e.t = e.stamp_t = m.rss[i].t_s;
-    e.kind = Event::kRss;
-    e.seq = seq++;
-    e.index = i;
-    events.push_back(e);
-  }
-  std::sort(events.begin(), events.end(), [](const Event& a, const Event& b) {
-    if (a.t != b.t) return a.t < b.t;
-    if (a.kind != b.kind) return a.kind < b.kind;
-    return a.seq < b.seq;
-  });
 
-  // ---- outputs: both to temporary files, renamed at the end
+  /// Every rss.csv row.
+  void rss() {
+    for (std::size_t i = 0; i < m_.rss.size(); ++i) {
+      if (w_.contains(m_.rss[i].t_s)) addIndexEvent(m_.rss[i].t_s, Event::kRss, i);
+    }
+  }
+
+  const propeml::Mission& m_;
+  const Window& w_;
+  const propeml::RadioTracks& tracks_;
+  const std::map<std::string, LidarOffset>& lidar_offsets_;
+  Tally& tally_;
+  std::vector<Event> events_;
+  std::size_t seq_ = 0;
+  std::map<std::string, std::set<double>> pose_row_times_;  // robot -> times with a base_link transform
+};
+
+/// Writes the events into an open bag, counting them in `tally`.
+class BagWriter {
+ public:
+  BagWriter(rosbag::Bag& bag, const Options& o, const propeml::Mission& m, const std::string& map_frame,
+            const Window& w, Tally& tally)
+      : bag_(bag), o_(o), m_(m), map_frame_(map_frame), w_(w), tally_(tally) {}
+
+  /// One latched message (as a robot's static_transform_publisher): rosbag
+  /// play publishes it latched, so a node started later gets it too.
+  void tfStatic(const std::map<std::string, LidarOffset>& lidar_offsets) {
+    const ros::Time bt = bagTime(w_.t0, w_.offset);
+    tf2_msgs::TFMessage msg;
+    for (const auto& [robot, lo] : lidar_offsets) {
+      msg.transforms.push_back(transform(bt, robot + "/base_link", robot + "/lidar", lo.offset));
+    }
+    auto header = boost::make_shared<ros::M_string>();
+    (*header)["callerid"] = "/mission_to_bag";
+    (*header)["latching"] = "1";
+    (*header)["type"] = ros::message_traits::datatype(msg);
+    (*header)["md5sum"] = ros::message_traits::md5sum(msg);
+    (*header)["message_definition"] = ros::message_traits::definition(msg);
+    bag_.write("/tf_static", bt, msg, header);
+    tally_.counts["/tf_static"].add(w_.t0);
+  }
+
+  void event(const Event& e) {
+    const ros::Time bt = bagTime(e.t, w_.offset);
+    switch (e.kind) {
+      case Event::kRobotTf: {
+        tf2_msgs::TFMessage msg;
+        msg.transforms.push_back(transform(bt, map_frame_, *e.radio + "/base_link", e.position));
+        bag_.write("/tf", bt, msg);
+        tally_.counts["/tf"].add(e.t);
+        ++tally_.base_tfs;
+        break;
+      }
+      case Event::kRelay: relay(e, bt); break;
+      case Event::kScan: scan(e, bt); break;
+      case Event::kRss: {
+        const propeml::RssRecord& r = m_.rss[e.index];
+        propeml::RssMeasurement msg;
+        msg.header.stamp = bt;
+        msg.tx_id = r.tx_id;
+        msg.rx_id = r.rx_id;
+        msg.rss_dbm = static_cast<float>(r.rss_dbm);
+        msg.noise_dbm = std::numeric_limits<float>::quiet_NaN();
+        bag_.write("/rss", bt, msg);
+        tally_.counts["/rss"].add(e.t);
+        break;
+      }
+    }
+  }
+
+ private:
+  void relay(const Event& e, const ros::Time& bt) {
+    const propeml::Radio* r = m_.radio(*e.radio);
+    propeml::RelayAnnouncement msg;
+    msg.header.stamp = bagTime(e.stamp_t, w_.offset);
+    msg.header.frame_id = map_frame_;
+    msg.radio_id = *e.radio;
+    msg.kind = r->kind == propeml::RadioKind::kBase ? propeml::RelayAnnouncement::BASE
+                                                    : propeml::RelayAnnouncement::RELAY;
+    msg.position.x = e.position.x();
+    msg.position.y = e.position.y();
+    msg.position.z = e.position.z();
+    msg.tx_power_dbm = static_cast<float>(r->tx_power_dbm);
+    bag_.write("/relays", bt, msg);
+    tally_.counts["/relays"].add(e.t);
+  }
+
+  /// The scan's cloud (skipped with a warning if its PCD cannot be read),
+  /// after FRAME -> <robot>/lidar with --per-scan-lidar-tf.
+  void scan(const Event& e, const ros::Time& bt) {
+    const propeml::ScanRecord& s = m_.scans[e.index];
+    auto pcd = propeml::loadPcd(s.path);
+    if (!pcd) {
+      std::cerr << "mission_to_bag: warning: scans.csv:" << s.line << ": scan skipped: " << pcd.error() << "\n";
+      ++tally_.scans_skipped;
+      return;
+    }
+    const std::string lidar = s.robot_id + "/lidar";
+    if (o_.per_scan_lidar_tf) {
+      tf2_msgs::TFMessage tf;
+      tf.transforms.push_back(transform(bt, map_frame_, lidar, s.origin));
+      bag_.write("/tf", bt, tf);
+      tally_.counts["/tf"].add(e.t);
+      ++tally_.lidar_tfs;
+    }
+    const sensor_msgs::PointCloud2 cloud = cloudMessage(pcd.value(), s.origin, bt, lidar);
+    if (!cloud.is_dense) ++tally_.nonfinite_clouds;
+    tally_.points += pcd.value().size();
+    const std::string topic = "/" + s.robot_id + "/points";
+    bag_.write(topic, bt, cloud);
+    tally_.counts[topic].add(e.t);
+  }
+
+  rosbag::Bag& bag_;
+  const Options& o_;
+  const propeml::Mission& m_;
+  const std::string& map_frame_;
+  const Window& w_;
+  Tally& tally_;
+};
+
+/// Files removed when it goes out of scope (the temporary outputs).
+struct Cleanup {
+  std::vector<std::string> files;
+  ~Cleanup() {
+    for (const auto& f : files) std::remove(f.c_str());
+  }
+};
+
+/// The bag and (--params) the params yaml, both written to temporary files
+/// and renamed at the end.
+void writeOutputs(const Options& o, const propeml::Mission& m, const std::string& map_frame, const Window& w,
+                  const std::map<std::string, LidarOffset>& lidar_offsets, const std::vector<Event>& events,
+                  Tally& tally) {
   const std::string bag_tmp = tmpName(o.bag_path);
   const std::string params_tmp = o.params_path.empty() ? std::string() : tmpName(o.params_path);
-  struct Cleanup {
-    std::vector<std::string> files;
-    ~Cleanup() {
-      for (const auto& f : files) std::remove(f.c_str());
-    }
-  } cleanup;
-
+  Cleanup cleanup;
   if (!o.params_path.empty()) {
     cleanup.files.push_back(params_tmp);
     std::ofstream f(params_tmp, std::ios::out | std::ios::trunc);
     if (!f) throw Fatal{"cannot write the params file '" + o.params_path + "' (" + std::strerror(errno) + ")"};
-    f << buildParams(m, o, map_frame, offset, t0, t1);
+    f << buildParams(m, o, map_frame, w.offset, w.t0, w.t1);
     f.close();
     if (!f) throw Fatal{"cannot write the params file '" + o.params_path + "'"};
   }
-
-  std::map<std::string, TopicCount> counts;
-  std::size_t lidar_tfs = 0, base_tfs = 0, points = 0, nonfinite_clouds = 0;
   {
     rosbag::Bag bag;
     cleanup.files.push_back(bag_tmp);
@@ -581,88 +744,9 @@ int run(int argc, char** argv) {
       throw Fatal{"cannot write the bag '" + o.bag_path + "': " + e.what()};
     }
     try {
-      if (!events.empty() && !lidar_offsets.empty()) {
-        // one latched message (as a robot's static_transform_publisher): rosbag
-        // play publishes it latched, so a node started later gets it too
-        const ros::Time bt = bagTime(t0, offset);
-        tf2_msgs::TFMessage msg;
-        for (const auto& [robot, lo] : lidar_offsets) {
-          msg.transforms.push_back(transform(bt, robot + "/base_link", robot + "/lidar", lo.offset));
-        }
-        auto header = boost::make_shared<ros::M_string>();
-        (*header)["callerid"] = "/mission_to_bag";
-        (*header)["latching"] = "1";
-        (*header)["type"] = ros::message_traits::datatype(msg);
-        (*header)["md5sum"] = ros::message_traits::md5sum(msg);
-        (*header)["message_definition"] = ros::message_traits::definition(msg);
-        bag.write("/tf_static", bt, msg, header);
-        counts["/tf_static"].add(t0);
-      }
-      for (const Event& e : events) {
-        const ros::Time bt = bagTime(e.t, offset);
-        switch (e.kind) {
-          case Event::kRobotTf: {
-            tf2_msgs::TFMessage msg;
-            msg.transforms.push_back(transform(bt, map_frame, *e.radio + "/base_link", e.position));
-            bag.write("/tf", bt, msg);
-            counts["/tf"].add(e.t);
-            ++base_tfs;
-            break;
-          }
-          case Event::kRelay: {
-            const propeml::Radio* r = m.radio(*e.radio);
-            propeml::RelayAnnouncement msg;
-            msg.header.stamp = bagTime(e.stamp_t, offset);
-            msg.header.frame_id = map_frame;
-            msg.radio_id = *e.radio;
-            msg.kind = r->kind == propeml::RadioKind::kBase ? propeml::RelayAnnouncement::BASE
-                                                            : propeml::RelayAnnouncement::RELAY;
-            msg.position.x = e.position.x();
-            msg.position.y = e.position.y();
-            msg.position.z = e.position.z();
-            msg.tx_power_dbm = static_cast<float>(r->tx_power_dbm);
-            bag.write("/relays", bt, msg);
-            counts["/relays"].add(e.t);
-            break;
-          }
-          case Event::kScan: {
-            const propeml::ScanRecord& s = m.scans[e.index];
-            auto pcd = propeml::loadPcd(s.path);
-            if (!pcd) {
-              std::cerr << "mission_to_bag: warning: scans.csv:" << s.line << ": scan skipped: " << pcd.error() << "\n";
-              ++scans_skipped;
-              break;
-            }
-            const std::string lidar = s.robot_id + "/lidar";
-            if (o.per_scan_lidar_tf) {
-              tf2_msgs::TFMessage tf;
-              tf.transforms.push_back(transform(bt, map_frame, lidar, s.origin));
-              bag.write("/tf", bt, tf);
-              counts["/tf"].add(e.t);
-              ++lidar_tfs;
-            }
-            const sensor_msgs::PointCloud2 cloud = cloudMessage(pcd.value(), s.origin, bt, lidar);
-            if (!cloud.is_dense) ++nonfinite_clouds;
-            points += pcd.value().size();
-            const std::string topic = "/" + s.robot_id + "/points";
-            bag.write(topic, bt, cloud);
-            counts[topic].add(e.t);
-            break;
-          }
-          case Event::kRss: {
-            const propeml::RssRecord& r = m.rss[e.index];
-            propeml::RssMeasurement msg;
-            msg.header.stamp = bt;
-            msg.tx_id = r.tx_id;
-            msg.rx_id = r.rx_id;
-            msg.rss_dbm = static_cast<float>(r.rss_dbm);
-            msg.noise_dbm = std::numeric_limits<float>::quiet_NaN();
-            bag.write("/rss", bt, msg);
-            counts["/rss"].add(e.t);
-            break;
-          }
-        }
-      }
+      BagWriter writer(bag, o, m, map_frame, w, tally);
+      if (!events.empty() && !lidar_offsets.empty()) writer.tfStatic(lidar_offsets);
+      for (const Event& e : events) writer.event(e);
       bag.close();
     } catch (const rosbag::BagException& e) {
       throw Fatal{"writing the bag '" + o.bag_path + "' failed: " + e.what()};
@@ -678,29 +762,48 @@ int run(int argc, char** argv) {
     }
     cleanup.files.clear();
   }
+}
 
-  // ---- summary
+/// The message count of every topic, with what the /tf ones are.
+void printTopicCounts(const Options& o, const Tally& tally) {
+  for (const auto& [topic, c] : tally.counts) {
+    std::cout << "    " << std::left << std::setw(20) << topic << std::right << std::setw(7) << c.messages;
+    if (topic == "/tf") {
+      std::cout << "  (" << tally.base_tfs << " <robot>/base_link";
+      if (tally.scan_base_tfs > 0) {
+        std::cout << ", " << tally.scan_base_tfs << " of them at scan stamps without a pose row";
+      }
+      if (o.per_scan_lidar_tf) std::cout << "; " << tally.lidar_tfs << " <robot>/lidar";
+      std::cout << ")";
+    }
+    std::cout << "\n";
+  }
+}
+
+/// The summary on stdout (and a warning on stderr for an empty bag).
+void printSummary(const Options& o, const propeml::Mission& m, const std::string& map_frame, const Window& w,
+                  const std::map<std::string, LidarOffset>& lidar_offsets, const Tally& tally,
+                  const propeml::LoadReport& report, double wall_s) {
   double first = std::numeric_limits<double>::infinity(), last = -first;
   std::size_t total = 0;
-  for (const auto& [topic, c] : counts) {
+  for (const auto& [topic, c] : tally.counts) {
     first = std::min(first, c.first);
     last = std::max(last, c.last);
     total += c.messages;
   }
   struct stat bst {};
   const double bag_mb = ::stat(o.bag_path.c_str(), &bst) == 0 ? double(bst.st_size) / 1e6 : 0.0;
-  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   std::cout << "mission_to_bag: " << m.name << " (" << o.mission_dir << ") -> " << o.bag_path << "\n";
   std::cout << "  mission time:  [" << fmt(m.startTime()) << ", " << fmt(m.endTime()) << "] s, window ["
-            << fmt(t0) << ", " << fmt(t1) << "] s\n";
-  std::cout << "  time offset:   bag time = mission time + " << fmt(offset, 1) << " s\n";
+            << fmt(w.t0) << ", " << fmt(w.t1) << "] s\n";
+  std::cout << "  time offset:   bag time = mission time + " << fmt(w.offset, 1) << " s\n";
   if (total > 0) {
-    std::cout << "  bag time:      [" << fmt(first + offset) << ", " << fmt(last + offset) << "] s (mission ["
+    std::cout << "  bag time:      [" << fmt(first + w.offset) << ", " << fmt(last + w.offset) << "] s (mission ["
               << fmt(first) << ", " << fmt(last) << "] s)\n";
   } else {
     std::cout << "  bag time:      no message in the window\n";
-    std::cerr << "mission_to_bag: warning: no event of the mission lies in the window [" << fmt(t0) << ", " << fmt(t1)
-              << "] s: the bag is empty\n";
+    std::cerr << "mission_to_bag: warning: no event of the mission lies in the window [" << fmt(w.t0) << ", "
+              << fmt(w.t1) << "] s: the bag is empty\n";
   }
   std::cout << "  map frame:     " << map_frame << "\n";
   if (o.per_scan_lidar_tf) {
@@ -712,21 +815,32 @@ int run(int argc, char** argv) {
               << fmt(lo.spread_m * 1000.0, 3) << " mm\n";
   }
   std::cout << "  messages:      " << total << "\n";
-  for (const auto& [topic, c] : counts) {
-    std::cout << "    " << std::left << std::setw(20) << topic << std::right << std::setw(7) << c.messages;
-    if (topic == "/tf") {
-      std::cout << "  (" << base_tfs << " <robot>/base_link";
-      if (scan_base_tfs > 0) std::cout << ", " << scan_base_tfs << " of them at scan stamps without a pose row";
-      if (o.per_scan_lidar_tf) std::cout << "; " << lidar_tfs << " <robot>/lidar";
-      std::cout << ")";
-    }
-    std::cout << "\n";
-  }
-  std::cout << "  points:        " << points << " (" << nonfinite_clouds << " clouds with non-finite points)\n";
-  std::cout << "  skipped:       " << scans_skipped << " scans (PCD unreadable or bad robot id), " << outlier_rows
-            << " static-radio outlier rows, " << report.skipped_rows << " mission rows at load\n";
+  printTopicCounts(o, tally);
+  std::cout << "  points:        " << tally.points << " (" << tally.nonfinite_clouds
+            << " clouds with non-finite points)\n";
+  std::cout << "  skipped:       " << tally.scans_skipped << " scans (PCD unreadable or bad robot id), "
+            << tally.outlier_rows << " static-radio outlier rows, " << report.skipped_rows << " mission rows at load\n";
   std::cout << "  bag size:      " << fmt(bag_mb, 2) << " MB, " << fmt(wall_s, 2) << " s\n";
   if (!o.params_path.empty()) std::cout << "  params:        " << o.params_path << "\n";
+}
+
+int run(int argc, char** argv) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  const Options o = parseArgs(argc, argv);
+  ros::Time::init();  // (only ros::Time(sec) conversions are used; no node, no roscore)
+  propeml::LoadReport report;
+  const propeml::Mission m = loadCheckedMission(o, report);
+  const std::string map_frame = checkedMapFrame(o, m);
+  const Window w = eventWindow(o, m);
+  // The same interpolation and outlier rules as the replay (RadioTracks itself).
+  const propeml::RadioTracks tracks(m, propeml::TrackParams{});
+  std::map<std::string, LidarOffset> lidar_offsets;  // empty with --per-scan-lidar-tf
+  if (!o.per_scan_lidar_tf) lidar_offsets = estimateLidarOffsets(m, tracks);
+  Tally tally;
+  const std::vector<Event> events = EventCollector(m, w, tracks, lidar_offsets, tally).collect();
+  writeOutputs(o, m, map_frame, w, lidar_offsets, events, tally);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  printSummary(o, m, map_frame, w, lidar_offsets, tally, report, wall_s);
   return 0;
 }
 
