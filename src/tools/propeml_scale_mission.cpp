@@ -317,44 +317,56 @@ struct Radio {
   int robot = -1;  ///< index into the routes (robots only)
 };
 
-}  // namespace
+/// Antenna, LiDAR and relay heights above the floor [m].
+constexpr double kAntennaHeight_m = 0.9, kLidarHeight_m = 0.7, kRelayHeight_m = 0.3;
 
-int main(int argc, char** argv) {
-  const Options o = parse(argc, argv);
+/// The robots: their routes and ids.
+struct Robots {
+  std::vector<Route> routes;
+  std::vector<std::string> ids;
+  std::size_t size() const { return routes.size(); }
+  /// Robot r's position at t, `h` above the floor.
+  Eigen::Vector3d at(std::size_t r, double t, double h) const {
+    const Eigen::Vector2d xy = routes[r].at(t);
+    return Eigen::Vector3d(xy.x(), xy.y(), h);
+  }
+};
+
+struct Scan {
+  double t;
+  std::size_t robot;
+  Eigen::Vector3d origin;
+  std::string file;
+};
+
+/// The output directory with its clouds/ folder (refused if it holds a mission).
+void prepareOutDir(const Options& o) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (fs::exists(fs::path(o.out) / "mission.yaml")) fail(o.out + ": already holds a mission (remove it first)");
   fs::create_directories(fs::path(o.out) / "clouds", ec);
   if (ec) fail(o.out + "/clouds: cannot create: " + ec.message());
-  const auto t_start = std::chrono::steady_clock::now();
+}
 
-  std::mt19937_64 rng(o.seed);
-  const Mine mine = makeMine(o, rng);
-  const std::vector<Route> routes = makeRoutes(o, mine, rng);
-  const double antenna_h = 0.9, lidar_h = 0.7, relay_h = 0.3;
-  auto robotPos = [&](std::size_t r, double t, double h) {
-    const Eigen::Vector2d xy = routes[r].at(t);
-    return Eigen::Vector3d(xy.x(), xy.y(), h);
-  };
-  std::vector<std::string> robot_ids;
-  for (int k = 0; k < o.robots; ++k) robot_ids.push_back("robot" + std::to_string(k + 1));
-
-  // ---- scans: the list first, then simulated on --threads threads
-  struct Scan {
-    double t;
-    std::size_t robot;
-    Eigen::Vector3d origin;
-    std::string file;
-  };
+/// Every robot's scans (robot k's first at 0.5 k s, then every
+/// --scan-period-s), in time order.
+std::vector<Scan> listScans(const Options& o, const Robots& robots) {
   std::vector<Scan> scans;
-  for (std::size_t r = 0; r < routes.size(); ++r) {
+  for (std::size_t r = 0; r < robots.size(); ++r) {
     for (double t = 0.5 * double(r); t <= o.duration_s + 1e-9; t += o.scan_period_s) {
       char name[64];
-      std::snprintf(name, sizeof name, "clouds/%s_%07lld.pcd", robot_ids[r].c_str(), (long long)std::llround(t * 10));
-      scans.push_back({t, r, robotPos(r, t, lidar_h), name});
+      std::snprintf(name, sizeof name, "clouds/%s_%07lld.pcd", robots.ids[r].c_str(), (long long)std::llround(t * 10));
+      scans.push_back({t, r, robots.at(r, t, kLidarHeight_m), name});
     }
   }
   std::sort(scans.begin(), scans.end(), [](const Scan& a, const Scan& b) { return a.t < b.t || (a.t == b.t && a.robot < b.robot); });
+  return scans;
+}
+
+/// Simulates and writes every scan's PCD on --threads threads; returns the
+/// number of points written.
+std::size_t simulateScans(const Options& o, const Mine& mine, const std::vector<Scan>& scans) {
+  namespace fs = std::filesystem;
   const propeml::BoxWorld world(mine.free);
   propeml::LidarModel lidar;
   lidar.beams = o.beams;
@@ -383,118 +395,172 @@ int main(int argc, char** argv) {
   for (int k = 0; k < o.threads; ++k) pool.emplace_back(worker);
   for (auto& th : pool) th.join();
   if (failed) fail(failure);
+  return points;
+}
 
-  // ---- poses, radio reports and relay drops, in time order
-  std::vector<Radio> statics{{"base", "base", o.tx_power_dbm, {0.5 * o.drift_m, 0.5 * o.drift_m, 1.5}}};
-  const int relays_total = o.static_radios - 1;
-  const int relays_per_robot = o.robots > 0 ? (relays_total + o.robots - 1) / o.robots : 0;
-  std::vector<int> relays_dropped(routes.size(), 0);
+/// The radio side of the mission: the static radios (the base, then the
+/// relays in drop order), poses.csv and rss.csv.
+struct RadioLog {
+  std::vector<Radio> statics;
   std::ostringstream poses, rss;
-  poses << "t_s,radio_id,x_m,y_m,z_m\n";
-  rss << "t_s,tx_id,rx_id,rss_dbm,los\n";
-  poses << "0.000,base," << fmt(statics[0].pos.x(), 3) << "," << fmt(statics[0].pos.y(), 3) << ","
-        << fmt(statics[0].pos.z(), 3) << "\n";
+  std::size_t reports = 0, los_reports = 0;
+};
+
+/// The RSS reports at time t of every pair of radios >= 0.5 m apart, each
+/// direction (`noise` draws the RSS noise from `rng`: one distribution for
+/// the whole mission); returns each robot's strongest level from a static
+/// radio.
+std::vector<double> reportLinks(const Options& o, const Mine& mine, const std::vector<Radio>& radios,
+                                std::size_t n_robots, const std::string& ts, std::mt19937_64& rng,
+                                std::normal_distribution<double>& noise, RadioLog& radio_log) {
   const double lambda = 299792458.0 / o.frequency_hz;
   const double fspl1 = 20.0 * std::log10(4.0 * kPi / lambda);
+  std::vector<double> best(n_robots, -std::numeric_limits<double>::infinity());
+  for (std::size_t i = 0; i < radios.size(); ++i) {
+    for (std::size_t j = i + 1; j < radios.size(); ++j) {
+      const double d = (radios[i].pos - radios[j].pos).norm();
+      if (d < 0.5) continue;
+      const double rock = rockLength(mine.free, radios[i].pos, radios[j].pos);
+      const double gain = -(fspl1 + 10.0 * o.exponent * std::log10(d)) - o.rock_loss_db_per_m * rock;
+      const int los = rock <= 1e-6 ? 1 : 0;
+      for (int dir = 0; dir < 2; ++dir) {
+        const Radio& tx = dir == 0 ? radios[i] : radios[j];
+        const Radio& rx = dir == 0 ? radios[j] : radios[i];
+        const double level = tx.power_dbm + gain + o.rss_noise_db * noise(rng);
+        if (rx.robot >= 0 && tx.robot < 0) best[std::size_t(rx.robot)] = std::max(best[std::size_t(rx.robot)], level);
+        if (level >= o.sensitivity_dbm) {
+          radio_log.rss << ts << "," << tx.id << "," << rx.id << "," << fmt(level, 2) << "," << los << "\n";
+          ++radio_log.reports;
+          radio_log.los_reports += std::size_t(los);
+        }
+      }
+    }
+  }
+  return best;
+}
+
+/// A relay dropped by each robot whose best link from a static radio is
+/// below --relay-threshold-dbm, while it has relays left and is
+/// --relay-spacing-m from every static radio.
+void dropRelays(const Options& o, const Robots& robots, double t, const std::string& ts,
+                const std::vector<double>& best, std::vector<int>& relays_dropped, RadioLog& radio_log) {
+  const int relays_total = o.static_radios - 1;
+  const int relays_per_robot = o.robots > 0 ? (relays_total + o.robots - 1) / o.robots : 0;
+  for (std::size_t r = 0; r < robots.size(); ++r) {
+    if (int(radio_log.statics.size()) >= o.static_radios || relays_dropped[r] >= relays_per_robot) continue;
+    if (t < robots.routes[r].start_s || best[r] >= o.relay_threshold_dbm) continue;
+    const Eigen::Vector3d p = robots.at(r, t, kRelayHeight_m);
+    bool spaced = true;
+    for (const auto& s : radio_log.statics) spaced = spaced && (s.pos - p).head<2>().norm() >= o.relay_spacing_m;
+    if (!spaced) continue;
+    ++relays_dropped[r];
+    Radio relay{"relay_" + robots.ids[r] + "_" + std::to_string(relays_dropped[r]), "relay", o.relay_power_dbm, p};
+    radio_log.statics.push_back(relay);
+    radio_log.poses << ts << "," << relay.id << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3) << "," << fmt(p.z(), 3)
+                    << "\n";
+  }
+}
+
+/// Poses, radio reports and relay drops, in time order.
+void simulateRadios(const Options& o, const Mine& mine, const Robots& robots, std::mt19937_64& rng,
+                    RadioLog& radio_log) {
+  radio_log.statics = {{"base", "base", o.tx_power_dbm, {0.5 * o.drift_m, 0.5 * o.drift_m, 1.5}}};
+  std::vector<int> relays_dropped(robots.size(), 0);
+  radio_log.poses << "t_s,radio_id,x_m,y_m,z_m\n";
+  radio_log.rss << "t_s,tx_id,rx_id,rss_dbm,los\n";
+  const Eigen::Vector3d& base = radio_log.statics[0].pos;
+  radio_log.poses << "0.000,base," << fmt(base.x(), 3) << "," << fmt(base.y(), 3) << "," << fmt(base.z(), 3) << "\n";
   std::normal_distribution<double> noise(0.0, 1.0);
-  std::size_t reports = 0, los_reports = 0;
   const long n_steps = long(std::floor(o.duration_s / o.report_period_s + 1e-9)) + 1;
   double next_pose = 0.0;
   for (long step = 0; step < n_steps; ++step) {
     const double t = double(step) * o.report_period_s;
     for (; next_pose <= t + 1e-9; next_pose += o.pose_period_s) {
-      for (std::size_t r = 0; r < routes.size(); ++r) {
-        const Eigen::Vector3d p = robotPos(r, next_pose, antenna_h);
-        poses << fmt(next_pose, 3) << "," << robot_ids[r] << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3) << ","
-              << fmt(p.z(), 3) << "\n";
+      for (std::size_t r = 0; r < robots.size(); ++r) {
+        const Eigen::Vector3d p = robots.at(r, next_pose, kAntennaHeight_m);
+        radio_log.poses << fmt(next_pose, 3) << "," << robots.ids[r] << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3)
+                        << "," << fmt(p.z(), 3) << "\n";
       }
     }
-    std::vector<Radio> radios = statics;
-    for (std::size_t r = 0; r < routes.size(); ++r) {
-      radios.push_back({robot_ids[r], "robot", o.tx_power_dbm, robotPos(r, t, antenna_h), int(r)});
+    std::vector<Radio> radios = radio_log.statics;
+    for (std::size_t r = 0; r < robots.size(); ++r) {
+      radios.push_back({robots.ids[r], "robot", o.tx_power_dbm, robots.at(r, t, kAntennaHeight_m), int(r)});
     }
-    std::vector<double> best(routes.size(), -std::numeric_limits<double>::infinity());
     const std::string ts = fmt(t, 3);
-    for (std::size_t i = 0; i < radios.size(); ++i) {
-      for (std::size_t j = i + 1; j < radios.size(); ++j) {
-        const double d = (radios[i].pos - radios[j].pos).norm();
-        if (d < 0.5) continue;
-        const double rock = rockLength(mine.free, radios[i].pos, radios[j].pos);
-        const double gain = -(fspl1 + 10.0 * o.exponent * std::log10(d)) - o.rock_loss_db_per_m * rock;
-        const int los = rock <= 1e-6 ? 1 : 0;
-        for (int dir = 0; dir < 2; ++dir) {
-          const Radio& tx = dir == 0 ? radios[i] : radios[j];
-          const Radio& rx = dir == 0 ? radios[j] : radios[i];
-          const double level = tx.power_dbm + gain + o.rss_noise_db * noise(rng);
-          if (rx.robot >= 0 && tx.robot < 0) best[std::size_t(rx.robot)] = std::max(best[std::size_t(rx.robot)], level);
-          if (level >= o.sensitivity_dbm) {
-            rss << ts << "," << tx.id << "," << rx.id << "," << fmt(level, 2) << "," << los << "\n";
-            ++reports;
-            los_reports += std::size_t(los);
-          }
-        }
-      }
-    }
-    for (std::size_t r = 0; r < routes.size(); ++r) {
-      if (int(statics.size()) >= o.static_radios || relays_dropped[r] >= relays_per_robot) continue;
-      if (t < routes[r].start_s || best[r] >= o.relay_threshold_dbm) continue;
-      const Eigen::Vector3d p = robotPos(r, t, relay_h);
-      bool spaced = true;
-      for (const auto& s : statics) spaced = spaced && (s.pos - p).head<2>().norm() >= o.relay_spacing_m;
-      if (!spaced) continue;
-      ++relays_dropped[r];
-      Radio relay{"relay_" + robot_ids[r] + "_" + std::to_string(relays_dropped[r]), "relay", o.relay_power_dbm, p};
-      statics.push_back(relay);
-      poses << ts << "," << relay.id << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3) << "," << fmt(p.z(), 3) << "\n";
-    }
+    const std::vector<double> best = reportLinks(o, mine, radios, robots.size(), ts, rng, noise, radio_log);
+    dropRelays(o, robots, t, ts, best, relays_dropped, radio_log);
   }
+}
 
-  // ---- files
+/// radios.csv, poses.csv, rss.csv, scans.csv and mission.yaml (its
+/// generator: the command line).
+void writeMissionFiles(const Options& o, const Mine& mine, const Robots& robots, const RadioLog& radio_log,
+                       const std::vector<Scan>& scans, int argc, char** argv) {
+  namespace fs = std::filesystem;
   const std::string dir = o.out + "/";
   {
     auto f = openOut(dir + "radios.csv");
     f << "radio_id,kind,tx_power_dbm\n";
-    for (const auto& s : statics) f << s.id << "," << s.kind << "," << fmt(s.power_dbm, 1) << "\n";
-    for (const auto& id : robot_ids) f << id << ",robot," << fmt(o.tx_power_dbm, 1) << "\n";
+    for (const auto& s : radio_log.statics) f << s.id << "," << s.kind << "," << fmt(s.power_dbm, 1) << "\n";
+    for (const auto& id : robots.ids) f << id << ",robot," << fmt(o.tx_power_dbm, 1) << "\n";
   }
-  openOut(dir + "poses.csv") << poses.str();
-  openOut(dir + "rss.csv") << rss.str();
+  openOut(dir + "poses.csv") << radio_log.poses.str();
+  openOut(dir + "rss.csv") << radio_log.rss.str();
   {
     auto f = openOut(dir + "scans.csv");
     f << "t_s,robot_id,origin_x_m,origin_y_m,origin_z_m,file\n";
     for (const auto& s : scans) {
-      f << fmt(s.t, 3) << "," << robot_ids[s.robot] << "," << fmt(s.origin.x(), 3) << "," << fmt(s.origin.y(), 3)
+      f << fmt(s.t, 3) << "," << robots.ids[s.robot] << "," << fmt(s.origin.x(), 3) << "," << fmt(s.origin.y(), 3)
         << "," << fmt(s.origin.z(), 3) << "," << s.file << "\n";
     }
   }
   std::ostringstream cmd;
   for (int i = 0; i < argc; ++i) cmd << (i ? " " : "") << argv[i];
-  {
-    auto f = openOut(dir + "mission.yaml");
-    f << "format: propeml-mission/1\n"
-      << "name: " << fs::path(o.out).filename().string() << "\n"
-      << "frame_id: map\n"
-      << "carrier_frequency_hz: " << o.frequency_hz << "\n"
-      << "noise_floor_dbm: " << o.noise_floor_dbm << "\n"
-      << "description: \"scale mission: box-world room-and-pillar mine " << fmt(mine.length, 0) << " x "
-      << fmt(mine.width, 0) << " m, drifts " << fmt(o.drift_m, 1) << " m wide, " << fmt(o.height_m, 1)
-      << " m high; log-distance (n " << o.exponent << ") + " << o.rock_loss_db_per_m
-      << " dB per m of rock, not ray traced\"\n"
-      << "scene: scale_mine\n"
-      << "seed: " << o.seed << "\n"
-      << "duration_s: " << o.duration_s << "\n"
-      << "generator: \"" << cmd.str() << "\"\n";
-  }
+  auto f = openOut(dir + "mission.yaml");
+  f << "format: propeml-mission/1\n"
+    << "name: " << fs::path(o.out).filename().string() << "\n"
+    << "frame_id: map\n"
+    << "carrier_frequency_hz: " << o.frequency_hz << "\n"
+    << "noise_floor_dbm: " << o.noise_floor_dbm << "\n"
+    << "description: \"scale mission: box-world room-and-pillar mine " << fmt(mine.length, 0) << " x "
+    << fmt(mine.width, 0) << " m, drifts " << fmt(o.drift_m, 1) << " m wide, " << fmt(o.height_m, 1)
+    << " m high; log-distance (n " << o.exponent << ") + " << o.rock_loss_db_per_m
+    << " dB per m of rock, not ray traced\"\n"
+    << "scene: scale_mine\n"
+    << "seed: " << o.seed << "\n"
+    << "duration_s: " << o.duration_s << "\n"
+    << "generator: \"" << cmd.str() << "\"\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options o = parse(argc, argv);
+  prepareOutDir(o);
+  const auto t_start = std::chrono::steady_clock::now();
+
+  std::mt19937_64 rng(o.seed);
+  const Mine mine = makeMine(o, rng);
+  Robots robots{makeRoutes(o, mine, rng), {}};
+  for (int k = 0; k < o.robots; ++k) robots.ids.push_back("robot" + std::to_string(k + 1));
+
+  const std::vector<Scan> scans = listScans(o, robots);
+  const std::size_t points = simulateScans(o, mine, scans);
+  RadioLog radio_log;
+  simulateRadios(o, mine, robots, rng, radio_log);
+  writeMissionFiles(o, mine, robots, radio_log, scans, argc, argv);
+
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   std::printf(
       "propeml_scale_mission: wrote %s: mine %.0f x %.0f m, %zu robots, %zu static radios (%zu relays), %zu scans "
       "(%.0f points each on average, %zu in all), %zu RSS reports (%.0f %% line of sight), %.0f s\n",
-      o.out.c_str(), mine.length, mine.width, routes.size(), statics.size(), statics.size() - 1, scans.size(),
-      scans.empty() ? 0.0 : double(points) / double(scans.size()), std::size_t(points), reports,
-      reports ? 100.0 * double(los_reports) / double(reports) : 0.0, wall);
-  if (int(statics.size()) < o.static_radios) {
-    std::fprintf(stderr, "propeml_scale_mission: warning: only %zu of %d static radios were dropped\n", statics.size(),
-                 o.static_radios);
+      o.out.c_str(), mine.length, mine.width, robots.size(), radio_log.statics.size(), radio_log.statics.size() - 1,
+      scans.size(),
+      scans.empty() ? 0.0 : double(points) / double(scans.size()), points, radio_log.reports,
+      radio_log.reports ? 100.0 * double(radio_log.los_reports) / double(radio_log.reports) : 0.0, wall);
+  if (int(radio_log.statics.size()) < o.static_radios) {
+    std::fprintf(stderr, "propeml_scale_mission: warning: only %zu of %d static radios were dropped\n",
+                 radio_log.statics.size(), o.static_radios);
   }
   return 0;
 }
