@@ -455,6 +455,29 @@ TEST(LinkSampler, LiveReportsFollowTheOneSecondRuleAndAugmentAfterSilence) {
   EXPECT_TRUE(s.tracks().at("base", 5.0).known());
 }
 
+// Reports delivered late (a robot back in range sends its buffer): an old
+// report is still a sample at its own time, and it does not make a pair that
+// was heard since look silent.
+TEST(LinkSampler, ALateReportDoesNotMoveTheSilenceBack) {
+  ReplayParams p;  // augment_silence_s 120
+  LinkSampler s(p, -94.0);
+  s.setRadio({"base", RadioKind::kBase, 20.0});
+  s.setRadio({"r1", RadioKind::kRobot, 17.0});
+  ASSERT_TRUE(s.tracks().addSample("base", {0.0, Eigen::Vector3d(0, 0, 1.5)}));
+  for (double t = 0.0; t <= 300.0; t += 1.0) ASSERT_TRUE(s.tracks().addSample("r1", {t, Eigen::Vector3d(10, 0, 0.5)}));
+  Sample out;
+  std::size_t augmented = s.tick(0.0).size();
+  ASSERT_EQ(s.onReport({200.0, "base", "r1", -60.0, 0}, out), LinkSampler::Outcome::kSample);
+  // the burst: a report of t = 50 arrives after the one of t = 200
+  ASSERT_EQ(s.onReport({50.0, "r1", "base", -55.0, 0}, out), LinkSampler::Outcome::kSample);
+  EXPECT_DOUBLE_EQ(out.t_s, 50.0);
+  EXPECT_NEAR(out.tx.x(), 10.0, 1e-12);
+  for (double t = 201.0; t <= 300.0; t += 1.0) augmented += s.tick(t).size();
+  // silent since 200: ticks from 320 would augment; with the silence moved
+  // back to 50 every tick from 201 would have
+  EXPECT_EQ(augmented, 0u);
+}
+
 
 // --- the learner's scores against a hand computation ----------------------
 

@@ -1,5 +1,7 @@
 #include "propeml/learning/link_sampler.h"
 
+#include <algorithm>
+
 #include <cmath>
 #include <stdexcept>
 
@@ -49,7 +51,9 @@ LinkSampler::Outcome LinkSampler::onReport(const RssRecord& row, Sample& out) {
   if (ia == index_.end() || ib == index_.end()) return Outcome::kUnknownRadio;
   if (ia->second == ib->second) return Outcome::kSameRadio;
   PairState& ps = pair(ia->second, ib->second);
-  ps.last_report = row.t_s;  // heard: the link is not lost, used or not
+  // heard: the link is not lost, used or not. A report older than one
+  // already heard (late, from a buffer) does not move the silence back.
+  ps.last_report = ps.heard ? std::max(ps.last_report, row.t_s) : row.t_s;
   ps.heard = true;
   const RadioPosition tx = tracks_.at(row.tx_id, row.t_s);
   const RadioPosition rx = tracks_.at(row.rx_id, row.t_s);
