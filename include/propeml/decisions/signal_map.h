@@ -46,6 +46,15 @@ struct SignalMapParams {
   std::size_t max_cells = 100000;
   /// Worker threads of computeSignalMap, [1, 64].
   int threads = 1;
+  /// Features from link fields (link_field.h): one traversal per (cell,
+  /// radio) link, with the Fresnel-zone search read from distances computed
+  /// once per refresh instead of searched around every sample; the line of
+  /// sight and the two-ray term are the extractor's, the diffraction term
+  /// close to it (docs/propem.md "Link fields" gives how close, measured).
+  /// Every refresh is then a full one: a cache is left empty. A box of the
+  /// cells and radios beyond LinkFieldParams::max_voxels falls back to the
+  /// per-link features (SignalMap::link_field says which ran).
+  bool link_field = false;
 
   /// Throws ParamError naming the key (`signal_map.<field>`) and the value.
   void validate() const;
@@ -97,6 +106,8 @@ struct SignalMap {
   std::size_t blocks_changed = 0;
   /// computeSignalMap had a radio graph: the cells' p_connected, first_radio, hops are set.
   bool has_connectivity = false;
+  /// The features came from link fields (SignalMapParams::link_field).
+  bool link_field = false;
   /// Cells below this p_connected count as not connected (drawn faint and
   /// hatched; the node sets relay_advice.p_min), [0, 1].
   double p_min = 0.8;

@@ -166,6 +166,19 @@ class LinkFeatureExtractor {
   Expected<LinkFeatureSet> compute(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                    BatchCache& cache) const;
 
+  /// The line-of-sight features of tx -> rx (the class counts and lengths,
+  /// strictly_visible, strictly_not_visible) into f, as compute() sets them;
+  /// the ends must be addressable (else every count is 0).
+  void lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
+                   LinkFeatureSet& f) const;
+
+  /// Height of an antenna at p above the floor, as the two-ray term finds it
+  /// (the first obstacle straight below p within floor_search_m, at least
+  /// min_antenna_height_m); none if no floor is found.
+  std::optional<double> floorHeight(MapReadView& view, const Eigen::Vector3d& p) const {
+    return heightAboveFloor(view, p);
+  }
+
   /// Features of every link of `links` (result i for links[i]: compute() of
   /// it, errors included), all read under ONE read view taken here, on
   /// `params.threads` threads (each with a share() of the view and its own
@@ -188,8 +201,6 @@ class LinkFeatureExtractor {
  private:
   Expected<LinkFeatureSet> computeImpl(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                        BatchCache* cache, bool reference) const;
-  void lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
-                   LinkFeatureSet& f) const;
   void reflection(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                   LinkFeatureSet& f, BatchCache* cache) const;
   void diffraction(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,

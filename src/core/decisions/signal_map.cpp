@@ -5,6 +5,7 @@
 #include "propeml/io/io.h"
 #include "propeml/map/map_iterator.h"
 #include "propeml/features/radio.h"
+#include "propeml/features/link_field.h"
 
 #include <algorithm>
 #include <array>
@@ -50,6 +51,10 @@ const ParamTable<SignalMapParams>& paramTable<SignalMapParams>() {
        "A cell at least this strong has a link", ""},
       {"max_cells", &P::max_cells, R::atLeast(1), "", "Bound on the cells of one refresh", ""},
       {"threads", &P::threads, R::closed(1, 64), "", "Worker threads of one refresh", ""},
+      {"link_field", &P::link_field, R::any(), "",
+       "Features from link fields: one traversal per link, the Fresnel search read from distances computed once "
+       "per refresh (see docs/propem.md \"Link fields\"); every refresh is then a full one",
+       ""},
   };
   return t;
 }
@@ -364,6 +369,101 @@ bool touchesChange(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double re
 
 }  // namespace
 
+namespace {
+
+/// computeSignalMap's cells from link fields: the radios are shared out to
+/// the threads (each sweeps whole radios and predicts its links with its
+/// own clone of the model), then each cell takes its best radio as the
+/// per-link path does. The same result for any number of threads.
+Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, const PathLossModel& model,
+                              const std::vector<StaticRadio>& radios, const SignalMapParams& p,
+                              const RadioGraph* graph, const std::vector<int>& vertex_of, SignalMap& out) {
+  const std::size_t n_cells = field.numCells(), n_radios = radios.size();
+  struct LinkPrediction {
+    double rss_dbm, std_db, p_link;
+    unsigned char state;  // 0: no features, 1: a prediction, 2: predicted but not finite
+  };
+  std::vector<LinkPrediction> pred(n_cells * n_radios, LinkPrediction{0.0, 0.0, 0.0, 0});
+  std::atomic<std::size_t> next_radio{0};
+  std::mutex error_mutex;
+  std::string error;
+  auto work = [&](const PathLossModel& m) {
+    try {
+      std::vector<LinkFeatureSet> features;
+      std::vector<unsigned char> ok;
+      for (std::size_t r = next_radio++; r < n_radios; r = next_radio++) {
+        field.compute(map, r, features, ok);
+        for (std::size_t i = 0; i < n_cells; ++i) {
+          if (!ok[i]) continue;
+          const Prediction pr = m.predictDistribution(features[i]);
+          LinkPrediction& lp = pred[i * n_radios + r];
+          lp.rss_dbm = radios[r].tx_power_dbm - pr.mean_db;
+          lp.std_db = pr.std_db;
+          lp.state = std::isfinite(lp.rss_dbm) ? 1 : 2;
+          if (lp.state == 1) lp.p_link = pr.linkProbability(radios[r].tx_power_dbm, p.connectivity_threshold_dbm);
+        }
+      }
+    } catch (const std::exception& e) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (error.empty()) error = std::string("signal map: ") + e.what();
+      next_radio = n_radios;
+    }
+  };
+  const std::size_t n_threads = std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p.threads), n_radios));
+  if (n_threads == 1) {
+    work(model);
+  } else {
+    std::vector<std::unique_ptr<PathLossModel>> clones;
+    for (std::size_t t = 0; t < n_threads; ++t) clones.push_back(model.clone());
+    std::vector<std::thread> pool;
+    for (std::size_t t = 0; t < n_threads; ++t) pool.emplace_back(work, std::cref(*clones[t]));
+    for (auto& th : pool) th.join();
+  }
+  if (!error.empty()) return Expected<void>::failure(error);
+
+  // each cell: its best radio, as the per-link path
+  const std::vector<Eigen::Vector3d>& cells = field.cells();
+  std::vector<double> p_to_vertex;
+  std::size_t links = 0;
+  out.cells.reserve(n_cells);
+  for (std::size_t i = 0; i < n_cells; ++i) {
+    SignalCell cell;
+    bool valid = false;
+    if (graph) p_to_vertex.assign(graph->vertices.size(), std::numeric_limits<double>::quiet_NaN());
+    for (std::size_t r = 0; r < n_radios; ++r) {
+      const LinkPrediction& lp = pred[i * n_radios + r];
+      if (lp.state == 0) continue;
+      ++links;
+      if (lp.state != 1) continue;
+      if (!valid || lp.rss_dbm > cell.rss_dbm) {
+        cell.rss_dbm = lp.rss_dbm;
+        cell.best_radio = int(r);
+        cell.rss_std_db = lp.std_db;
+      }
+      cell.p_link = valid ? std::max(cell.p_link, lp.p_link) : lp.p_link;
+      valid = true;
+      if (graph && vertex_of[r] >= 0) p_to_vertex[std::size_t(vertex_of[r])] = lp.p_link;
+    }
+    if (!valid) continue;
+    if (graph) {
+      const CellConnectivity c = connectCell(*graph, p_to_vertex);
+      cell.p_connected = c.p_connected;
+      cell.hops = c.hops;
+      cell.first_radio = -1;
+      for (std::size_t r = 0; r < n_radios; ++r) {
+        if (c.first_radio >= 0 && vertex_of[r] == c.first_radio) cell.first_radio = int(r);
+      }
+    }
+    cell.position = cells[i];
+    cell.connected = cell.rss_dbm >= p.connectivity_threshold_dbm;
+    out.cells.push_back(cell);
+  }
+  out.links = links;
+  return Expected<void>::success();
+}
+
+}  // namespace
+
 Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
                                      const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache) {
@@ -403,6 +503,24 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   if (cells.size() > p.max_cells) {
     cells.resize(p.max_cells);
     out.truncated = true;
+  }
+
+  if (p.link_field) {
+    Expected<LinkField> field = Expected<LinkField>::failure("not built");
+    {
+      std::vector<Eigen::Vector3d> positions;
+      for (const StaticRadio& r : radios) positions.push_back(r.position);
+      field = LinkField::build(map, extractor, cells, positions);
+    }
+    if (field) {
+      const Expected<void> done = fieldSignalMap(map, field.value(), model, radios, p, graph, vertex_of, out);
+      if (!done) return Result::failure(done.error());
+      out.link_field = true;
+      out.links_reused = 0;
+      out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
+      return out;
+    }
+    // else (a box too big for a field): the per-link features below
   }
 
   // Incremental refresh: which links keep the features of the previous one.

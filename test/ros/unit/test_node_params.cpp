@@ -182,6 +182,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.signal_map.connectivity_threshold_dbm, want.signal_map.connectivity_threshold_dbm);
   EXPECT_EQ(got.signal_map.max_cells, want.signal_map.max_cells);
   EXPECT_EQ(got.signal_map.threads, want.signal_map.threads);
+  EXPECT_EQ(got.signal_map.link_field, want.signal_map.link_field);
   // top_view
   EXPECT_EQ(got.top_view.pixels_per_m, want.top_view.pixels_per_m);
   EXPECT_EQ(got.top_view.rss_min_dbm, want.top_view.rss_min_dbm);
@@ -301,6 +302,7 @@ XmlRpcValue everyKeyNonDefault() {
   sm["connectivity_threshold_dbm"] = -80.0;
   sm["max_cells"] = 5000;
   sm["threads"] = 3;
+  sm["link_field"] = true;
 
   XmlRpcValue& tv = v["top_view"];
   tv["pixels_per_m"] = 4.0;
@@ -430,6 +432,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.uncertainty.carrier_frequency_hz = 5.8e9;  // the node sets it to the features' carrier
   n.signal_map.max_cells = 5000;
   n.signal_map.threads = 3;
+  n.signal_map.link_field = true;
   n.top_view.pixels_per_m = 4.0;
   n.top_view.rss_min_dbm = -110.0;
   n.top_view.rss_max_dbm = -40.0;
@@ -537,6 +540,7 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.learning.mlp.seed, d.learning.mlp.seed);
   EXPECT_NE(a.learning.mlp.epsilon, d.learning.mlp.epsilon);
   EXPECT_NE(a.signal_map.max_cells, d.signal_map.max_cells);
+  EXPECT_NE(a.signal_map.link_field, d.signal_map.link_field);
   EXPECT_NE(a.top_view.title, d.top_view.title);
   EXPECT_NE(a.radio_graph.measurement_window_s, d.radio_graph.measurement_window_s);
   EXPECT_NE(a.planning.max_step_m, d.planning.max_step_m);
