@@ -4,7 +4,9 @@
 //
 // Run `propeml_features --help` for the options.
 
+#include <algorithm>
 #include <chrono>
+#include <memory>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -21,6 +23,11 @@
 #include "propeml/map/occupancy_map.h"
 #include "propeml/learning/replay.h"
 #include "propeml/io/synthetic.h"
+#include "propeml/decisions/connectivity_map.h"
+#include "propeml/decisions/signal_map.h"
+#include "propeml/features/link_field.h"
+#include "propeml/models/model_set.h"
+#include "propeml/models/models.h"
 #include "cli.h"
 
 namespace {
@@ -61,6 +68,9 @@ struct Options {
   std::string samples_out;
   bool augment = true;
   bool frequency_given = false;
+  bool field_check = false;
+  std::string field_links_out;
+  int threads = 2;
   propeml::MapParams map;
   propeml::FeatureParams features;
 };
@@ -71,8 +81,18 @@ Options parseArgs(int argc, char** argv) {
   propeml::cli::configure(app);
   app.footer(kFooter);
   app.add_option("MISSION_DIR", o.mission_dir, "a propeml mission to replay into --out")->type_name("");
-  app.add_option("--out", o.samples_out, "where a mission's samples go (required with a mission)")
+  app.add_option("--out", o.samples_out, "where a mission's samples go (required with a mission, unless --field-check)")
       ->type_name("FILE.csv");
+  app.add_flag("--field-check", o.field_check,
+               "with a MISSION_DIR: replay it, fit nn_all on its samples, then compare the link fields (link_field.h) "
+               "with the exact per-link features over the final signal map's cells and the mission's static radios "
+               "(per feature, per prediction, per cell of the signal map), and time both");
+  app.add_option("--field-links", o.field_links_out,
+                 "with --field-check: also write every compared link (radio, cell, the default model's features and "
+                 "prediction, exact then field) to FILE")
+      ->type_name("FILE.csv");
+  app.add_option("--threads", o.threads, "threads of --field-check's signal maps and exact batches")
+      ->check(CLI::Range(1, 64));
   app.add_flag_function("--no-augment", [&o](std::int64_t) { o.augment = false; },
                         "no noise-floor samples for silent links (mission)");
   app.add_option("--scans", o.scans_csv,
@@ -114,7 +134,10 @@ Options parseArgs(int argc, char** argv) {
     const auto v = propeml::cli::numberList(app, s, 6, "--link");
     o.links.push_back({Eigen::Vector3d(v[0], v[1], v[2]), Eigen::Vector3d(v[3], v[4], v[5])});
   }
-  if (!o.mission_dir.empty() && o.samples_out.empty()) propeml::cli::usageError(app, "a mission needs --out SAMPLES.csv");
+  if (o.field_check && o.mission_dir.empty()) propeml::cli::usageError(app, "--field-check needs a MISSION_DIR");
+  if (!o.mission_dir.empty() && o.samples_out.empty() && !o.field_check) {
+    propeml::cli::usageError(app, "a mission needs --out SAMPLES.csv (or --field-check)");
+  }
   if (!o.mission_dir.empty() && o.frequency_given) {
     propeml::cli::usageError(
         app, "--frequency-hz goes with scans: a mission's carrier is its mission.yaml carrier_frequency_hz");
@@ -239,8 +262,226 @@ int replayMission(const Options& opt) {
   return 0;
 }
 
+
+namespace {
+
+/// Percentiles of |errors| (sorted copy).
+struct Spread {
+  double p50 = 0, p95 = 0, p99 = 0, max = 0, mean = 0;
+};
+Spread spreadOf(std::vector<double> v) {
+  Spread s;
+  if (v.empty()) return s;
+  for (double& x : v) x = std::fabs(x);
+  std::sort(v.begin(), v.end());
+  auto at = [&](double q) { return v[std::min(v.size() - 1, std::size_t(q * double(v.size() - 1) + 0.5))]; };
+  s.p50 = at(0.5);
+  s.p95 = at(0.95);
+  s.p99 = at(0.99);
+  s.max = v.back();
+  double sum = 0;
+  for (double x : v) sum += x;
+  s.mean = sum / double(v.size());
+  return s;
+}
+double fractionWithin(const std::vector<double>& v, double bound) {
+  if (v.empty()) return 1.0;
+  std::size_t n = 0;
+  for (double x : v) n += std::fabs(x) <= bound ? 1 : 0;
+  return double(n) / double(v.size());
+}
+
+}  // namespace
+
+/// --field-check: the link fields against the exact per-link features on a mission's final map.
+int fieldCheck(const Options& opt) {
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+  propeml::LoadReport report;
+  auto mission = propeml::loadMission(opt.mission_dir, &report);
+  if (!mission) fail(mission.error());
+  propeml::FeatureParams features = opt.features;
+  features.carrier_frequency_hz = mission->carrier_frequency_hz;
+  propeml::ReplayParams rp;
+  rp.augment = opt.augment;
+  rp.feature_threads = opt.threads;
+  propeml::MissionReplay replay(mission.value(), opt.map, features, rp);
+  const std::vector<propeml::Sample> samples = replay.runAll();
+  const propeml::OccupancyMap& map = replay.map();
+  const propeml::LinkFeatureExtractor extractor(features);
+
+  // the default model, fitted on the mission's samples
+  propeml::UncertaintyParams up;
+  up.carrier_frequency_hz = features.carrier_frequency_hz;
+  auto made = propeml::makeModel("nn_all", propeml::MlpParams(), up);
+  if (!made) fail(made.error());
+  std::unique_ptr<propeml::PathLossModel> model = std::move(made.value());
+  if (const auto st = model->fit(propeml::toExamples(samples)); !st) fail("nn_all: " + st.error());
+
+  // the static radios where they ended up
+  const propeml::RadioTracks tracks(mission.value(), propeml::TrackParams());
+  std::vector<propeml::StaticRadio> radios;
+  std::vector<propeml::RadioVertex> vertices;
+  for (const propeml::Radio& r : mission->radios) {
+    if (!r.isStatic()) continue;
+    const propeml::RadioPosition at = tracks.at(r.id, mission->endTime());
+    if (!at.known()) continue;
+    radios.push_back({r.id, at.position, r.tx_power_dbm});
+    vertices.push_back({r.id, r.kind == propeml::RadioKind::kBase ? propeml::RadioVertexKind::kBase
+                                                                   : propeml::RadioVertexKind::kRelay,
+                        at.position, r.tx_power_dbm});
+  }
+  if (radios.empty()) fail(opt.mission_dir + ": no static radio with a known position");
+  auto graph = propeml::predictRadioGraph(map, extractor, *model, vertices, {}, mission->endTime(),
+                                          propeml::RadioGraphParams());
+  if (!graph) fail("radio graph: " + graph.error());
+
+  propeml::SignalMapParams sp;
+  sp.threads = opt.threads;
+  auto cells_or = propeml::signalMapCells(map, sp);
+  if (!cells_or) fail(cells_or.error());
+  const std::vector<Eigen::Vector3d>& cells = cells_or.value();
+  std::vector<Eigen::Vector3d> positions;
+  for (const auto& r : radios) positions.push_back(r.position);
+
+  // per link: the features, the prediction
+  auto t0 = Clock::now();
+  auto field = propeml::LinkField::build(map, extractor, cells, positions);
+  if (!field) fail(field.error());
+  const double build_s = seconds(t0);
+  const char* names[] = {"n_occupied", "n_maybe", "n_free", "n_unknown", "unknown+maybe_length_m",
+                         "max_v", "diffraction_loss_db", "reflection_loss_db"};
+  constexpr int kFeatures = 8;
+  std::vector<double> err[kFeatures], mean_err, std_err, plink_err;
+  std::size_t vis_mismatch = 0, nvis_mismatch = 0, links = 0, only_one = 0;
+  double field_s = 0, exact_s = 0;
+  std::ofstream dump;
+  if (!opt.field_links_out.empty()) {
+    dump.open(opt.field_links_out);
+    if (!dump) fail(opt.field_links_out + ": cannot write");
+    dump << "radio,x_m,y_m,z_m";
+    for (const char* side : {"exact", "field"}) {
+      for (const char* n : {"distance_m", "n_free", "n_occupied", "n_maybe", "n_unknown", "unknown_maybe_length_m",
+                            "strictly_visible", "strictly_not_visible", "max_v", "max_v_distance_m",
+                            "diffraction_loss_db", "mean_db", "std_db"}) {
+        dump << "," << side << "_" << n;
+      }
+    }
+    dump << "\n";
+  }
+  for (std::size_t r = 0; r < radios.size(); ++r) {
+    std::vector<propeml::LinkFeatureSet> approx;
+    std::vector<unsigned char> ok;
+    t0 = Clock::now();
+    field.value().compute(map, r, approx, ok);
+    field_s += seconds(t0);
+    std::vector<propeml::LinkQuery> q;
+    for (const auto& c : cells) q.push_back({radios[r].position, c});
+    propeml::LinkBatchParams bp;
+    bp.threads = opt.threads;
+    t0 = Clock::now();
+    const auto exact = extractor.computeBatch(map, q, bp);
+    exact_s += seconds(t0);
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      if (bool(exact[i]) != bool(ok[i])) {
+        ++only_one;
+        continue;
+      }
+      if (!ok[i]) continue;
+      const propeml::LinkFeatureSet &a = approx[i], &e = exact[i].value();
+      ++links;
+      err[0].push_back(a.n_occupied - e.n_occupied);
+      err[1].push_back(a.n_maybe - e.n_maybe);
+      err[2].push_back(a.n_free - e.n_free);
+      err[3].push_back(a.n_unknown - e.n_unknown);
+      err[4].push_back((a.unknown_length_m + a.maybe_length_m) - (e.unknown_length_m + e.maybe_length_m));
+      err[5].push_back(a.max_v - e.max_v);
+      err[6].push_back(a.diffraction_loss_db - e.diffraction_loss_db);
+      err[7].push_back(a.reflection_loss_db - e.reflection_loss_db);
+      vis_mismatch += a.strictly_visible != e.strictly_visible;
+      nvis_mismatch += a.strictly_not_visible != e.strictly_not_visible;
+      const propeml::Prediction pa = model->predictDistribution(a), pe = model->predictDistribution(e);
+      mean_err.push_back(pa.mean_db - pe.mean_db);
+      std_err.push_back(pa.std_db - pe.std_db);
+      plink_err.push_back(pa.linkProbability(radios[r].tx_power_dbm, sp.connectivity_threshold_dbm) -
+                          pe.linkProbability(radios[r].tx_power_dbm, sp.connectivity_threshold_dbm));
+      if (dump.is_open()) {
+        dump << radios[r].id << std::setprecision(6) << "," << cells[i].x() << "," << cells[i].y() << ","
+             << cells[i].z();
+        for (const auto* f : {&e, &a}) {
+          const propeml::Prediction& pr = f == &e ? pe : pa;
+          dump << "," << f->distance_m << "," << f->n_free << "," << f->n_occupied << "," << f->n_maybe << ","
+               << f->n_unknown << "," << f->unknown_length_m + f->maybe_length_m << "," << f->strictly_visible << ","
+               << f->strictly_not_visible << "," << f->max_v << "," << f->max_v_distance_m << ","
+               << f->diffraction_loss_db << "," << pr.mean_db << "," << pr.std_db;
+        }
+        dump << "\n";
+      }
+    }
+  }
+  std::printf("mission %s: %zu samples, final map %zu known voxels; %zu cells x %zu static radios; field box %zu "
+              "voxels\n",
+              mission->name.c_str(), samples.size(), map.numKnownVoxels(), cells.size(), radios.size(),
+              field.value().voxels());
+  std::printf("links compared: %zu (%zu with features on one side only)\n", links, only_one);
+  std::printf("%-24s %9s %9s %9s %9s %9s\n", "|field - exact|", "mean", "p50", "p95", "p99", "max");
+  auto row = [](const char* name, const Spread& s) {
+    std::printf("%-24s %9.3f %9.3f %9.3f %9.3f %9.3f\n", name, s.mean, s.p50, s.p95, s.p99, s.max);
+  };
+  for (int k = 0; k < kFeatures; ++k) row(names[k], spreadOf(err[k]));
+  std::printf("%-24s %8.2f %%\n", "strictly_visible differs", 100.0 * double(vis_mismatch) / double(std::max<std::size_t>(links, 1)));
+  std::printf("%-24s %8.2f %%\n", "strictly_not_visible differs",
+              100.0 * double(nvis_mismatch) / double(std::max<std::size_t>(links, 1)));
+  row("nn_all mean [dB]", spreadOf(mean_err));
+  row("nn_all std [dB]", spreadOf(std_err));
+  row("p_link", spreadOf(plink_err));
+  std::printf("links: nn_all mean within 1 dB: %.1f %%, p_link within 0.05: %.1f %%\n",
+              100.0 * fractionWithin(mean_err, 1.0), 100.0 * fractionWithin(plink_err, 0.05));
+  std::printf("features, 1 thread per radio: field %.3f s (+ build %.3f s), exact batch on %d threads %.3f s\n",
+              field_s, build_s, opt.threads, exact_s);
+
+  // the signal map both ways
+  t0 = Clock::now();
+  auto exact_map = propeml::computeSignalMap(map, extractor, *model, radios, sp, &graph.value());
+  const double exact_map_s = seconds(t0);
+  if (!exact_map) fail(exact_map.error());
+  propeml::SignalMapParams fsp = sp;
+  fsp.link_field = true;
+  t0 = Clock::now();
+  auto field_map = propeml::computeSignalMap(map, extractor, *model, radios, fsp, &graph.value());
+  const double field_map_s = seconds(t0);
+  if (!field_map) fail(field_map.error());
+  std::vector<double> rss_err, pc_err;
+  std::size_t i = 0, j = 0, unmatched = 0;
+  const auto &ec = exact_map->cells, &fc = field_map->cells;
+  while (i < ec.size() && j < fc.size()) {  // both in the order of the cells; a cell may be missing on one side
+    if (ec[i].position == fc[j].position) {
+      rss_err.push_back(fc[j].rss_dbm - ec[i].rss_dbm);
+      pc_err.push_back(fc[j].p_connected - ec[i].p_connected);
+      ++i;
+      ++j;
+    } else if (std::lexicographical_compare(ec[i].position.data(), ec[i].position.data() + 3, fc[j].position.data(),
+                                            fc[j].position.data() + 3)) {
+      ++i;
+      ++unmatched;
+    } else {
+      ++j;
+      ++unmatched;
+    }
+  }
+  unmatched += (ec.size() - i) + (fc.size() - j);
+  std::printf("signal map: %zu cells compared (%zu on one side only); exact %.3f s, field %.3f s (%.1fx), %d threads\n",
+              rss_err.size(), unmatched, exact_map_s, field_map_s, exact_map_s / field_map_s, opt.threads);
+  row("cell rss [dB]", spreadOf(rss_err));
+  row("cell p_connected", spreadOf(pc_err));
+  std::printf("cells: rss within 1 dB: %.1f %%, p_connected within 0.05: %.1f %%\n", 100.0 * fractionWithin(rss_err, 1.0),
+              100.0 * fractionWithin(pc_err, 0.05));
+  return 0;
+}
+
 int main(int argc, char** argv) {
   Options opt = parseArgs(argc, argv);
+  if (opt.field_check) return fieldCheck(opt);
   if (!opt.mission_dir.empty()) return replayMission(opt);
   propeml::OccupancyMap map(opt.map);
   propeml::LinkFeatureExtractor extractor(opt.features);

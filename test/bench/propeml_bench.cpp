@@ -449,7 +449,26 @@ void BM_SignalMap_IncrementalStable(benchmark::State& state) {
   signalMapCounters(state, last);
 }
 
+/// A full refresh from link fields (SignalMapParams::link_field: one sweep
+/// per radio), the same map, radios, graph and threads as BM_SignalMap_Full.
+void BM_SignalMap_Field(benchmark::State& state) {
+  const MineFixture& f = pillarMine(int(state.range(0)));
+  propeml::SignalMapParams p = f.params;
+  p.link_field = true;
+  propeml::SignalMap last;
+  for (auto _ : state) {
+    auto m = propeml::computeSignalMap(*f.map, f.extractor, *f.model, f.radios, p, f.graph.get());
+    if (!m || !m->link_field) {
+      state.SkipWithError(m ? "the field was not used" : m.error().c_str());
+      return;
+    }
+    last = std::move(m.value());
+  }
+  signalMapCounters(state, last);
+}
+
 BENCHMARK(BM_SignalMap_Full)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SignalMap_Field)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // --- one Adam step of the 16-unit MLP (test/bench/torch_adam_step.py: the same in PyTorch)
