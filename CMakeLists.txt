@@ -28,7 +28,15 @@ if(PROPEML_BUILD_FUZZ)
 endif()
 
 if(PROPEML_SANITIZE)
-  add_compile_options(-fsanitize=${PROPEML_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all -g)
+  # Line tables only: a report's stack names every function and line, and the
+  # debug information costs a fraction of -g's compile time.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    set(PROPEML_SANITIZE_DEBUG -gline-tables-only)
+  else()
+    set(PROPEML_SANITIZE_DEBUG -g1)
+  endif()
+  add_compile_options(-fsanitize=${PROPEML_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all
+                      ${PROPEML_SANITIZE_DEBUG})
   add_link_options(-fsanitize=${PROPEML_SANITIZE})
 endif()
 
@@ -40,38 +48,55 @@ endif()
 # ----------------------------------------------------------------------------
 # Dependencies (all from Debian's own packages)
 # ROS 1 (only the wrapper, the node and mission_to_bag use these; the core does not)
-find_package(catkin REQUIRED COMPONENTS
-  roscpp message_generation std_msgs geometry_msgs sensor_msgs nav_msgs
-  visualization_msgs tf2 tf2_ros tf2_msgs tf2_eigen diagnostic_updater rosbag_storage)
+option(PROPEML_WITH_ROS "Build the ROS wrapper, the node, its tools and tests (OFF: the ROS-free core, its tools, tests, benchmarks and fuzz targets, with no ROS package needed)" ON)
+if(PROPEML_WITH_ROS)
+  find_package(catkin REQUIRED COMPONENTS
+    roscpp message_generation std_msgs geometry_msgs sensor_msgs nav_msgs
+    visualization_msgs tf2 tf2_ros tf2_msgs tf2_eigen diagnostic_updater rosbag_storage)
+else()
+  # Plain CMake, laid out as catkin lays out a devel space, so that the
+  # scripts find the binaries in the same places.
+  set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/devel/lib/propeml)
+  set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/devel/lib)
+  set(CATKIN_PACKAGE_LIB_DESTINATION lib)
+  set(CATKIN_PACKAGE_BIN_DESTINATION lib/propeml)
+  set(CATKIN_GLOBAL_BIN_DESTINATION bin)
+  set(CATKIN_PACKAGE_INCLUDE_DESTINATION include/propeml)
+  set(BUILD_SHARED_LIBS ON)  # as catkin builds them
+  option(CATKIN_ENABLE_TESTING "Build the tests" ON)
+endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)  # the top view's drawing and PNG
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(octomap REQUIRED)
 find_package(Ceres REQUIRED)
+find_package(ZLIB REQUIRED)  # the model files' CRC-32
 find_package(CLI11 REQUIRED)  # the command-line tools' argument parsing (header-only)
 find_package(nlohmann_json 3.11 REQUIRED)  # the command-line tools' JSON (header-only)
 # src/tools/cli.h: what every command-line tool includes
 add_library(propeml_cli INTERFACE)
 target_link_libraries(propeml_cli INTERFACE CLI11::CLI11 nlohmann_json::nlohmann_json)
 
-add_message_files(FILES
-  RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
-  EnvironmentEstimate.msg NodeStatus.msg RadioNode.msg RadioLink.msg RadioNetwork.msg RelaySuggestion.msg)
-add_service_files(FILES
-  GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv
-  GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv GetOnlineScores.srv)
-generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs)
+if(PROPEML_WITH_ROS)
+  add_message_files(FILES
+    RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
+    EnvironmentEstimate.msg NodeStatus.msg RadioNode.msg RadioLink.msg RadioNetwork.msg RelaySuggestion.msg)
+  add_service_files(FILES
+    GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv
+    GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv GetOnlineScores.srv)
+  generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs)
 
-# What a package using propeml's headers and libraries needs: the ROS
-# packages the public headers include and the two system libraries of the
-# core's public headers (Eigen, OctoMap). Ceres and Cairo are private.
-catkin_package(
-  INCLUDE_DIRS include
-  LIBRARIES propeml_core propeml_ros
-  CATKIN_DEPENDS message_runtime roscpp std_msgs geometry_msgs sensor_msgs nav_msgs
-                 visualization_msgs tf2 tf2_ros tf2_msgs diagnostic_updater
-  DEPENDS EIGEN3 OCTOMAP
-)
+  # What a package using propeml's headers and libraries needs: the ROS
+  # packages the public headers include and the two system libraries of the
+  # core's public headers (Eigen, OctoMap). Ceres and Cairo are private.
+  catkin_package(
+    INCLUDE_DIRS include
+    LIBRARIES propeml_core propeml_ros
+    CATKIN_DEPENDS message_runtime roscpp std_msgs geometry_msgs sensor_msgs nav_msgs
+                   visualization_msgs tf2 tf2_ros tf2_msgs diagnostic_updater
+    DEPENDS EIGEN3 OCTOMAP
+  )
+endif()
 
 # ----------------------------------------------------------------------------
 # Core library: ROS-free (Eigen, OctoMap, Ceres; PCD files are read by our
@@ -80,7 +105,7 @@ file(GLOB PROPEML_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src
 add_library(propeml_core ${PROPEML_CORE_SOURCES})
 target_include_directories(propeml_core PUBLIC include)
 target_include_directories(propeml_core SYSTEM PUBLIC ${OCTOMAP_INCLUDE_DIRS})
-target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres PkgConfig::CAIRO)
+target_link_libraries(propeml_core PUBLIC Eigen3::Eigen ${OCTOMAP_LIBRARIES} PRIVATE Ceres::ceres PkgConfig::CAIRO ZLIB::ZLIB)
 target_compile_options(propeml_core PRIVATE ${PROPEML_WARNINGS})
 set_target_properties(propeml_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -114,9 +139,11 @@ install(DIRECTORY include/propeml/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINAT
 
 # ----------------------------------------------------------------------------
 # ROS wrapper, node and ROS tools
-include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/ros_node.cmake)
-include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/mission_to_bag.cmake OPTIONAL)
-include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/load_test.cmake OPTIONAL)
+if(PROPEML_WITH_ROS)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/ros_node.cmake)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/mission_to_bag.cmake OPTIONAL)
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/load_test.cmake OPTIONAL)
+endif()
 if(PROPEML_BUILD_FUZZ)
   include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/fuzz.cmake)
 endif()
@@ -144,6 +171,18 @@ target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 add_dependencies(propeml_core_tests propeml_features propeml_eval)
 gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
+
+# The suites with threads (the map's lock, the map's integration threads, the
+# online learner, the signal map's workers) in a binary of their own: what
+# scripts/test.sh runs under ThreadSanitizer, without compiling every test.
+add_executable(propeml_concurrency_tests EXCLUDE_FROM_ALL
+  test/core/test_occupancy_map.cpp test/core/test_online_learner.cpp test/core/test_signal_map.cpp)
+target_include_directories(propeml_concurrency_tests PRIVATE test)
+target_link_libraries(propeml_concurrency_tests PRIVATE propeml_core propeml_cli GTest::gtest GTest::gtest_main pthread)
+target_compile_options(propeml_concurrency_tests PRIVATE ${PROPEML_WARNINGS})
+target_compile_definitions(propeml_concurrency_tests PRIVATE
+  PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions"
+  PROPEML_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
 # Our PCD reader against files written by PCL (a binary of its own: PCL pulls
 # in VTK and OpenNI2, which the core tests should not link).

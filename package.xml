@@ -17,6 +17,7 @@
   <depend>octomap</depend>
   <depend>libceres-dev</depend>
   <depend>libcairo2-dev</depend>
+  <depend>zlib</depend>
   <build_depend>libcli11-dev</build_depend>
   <build_depend>nlohmann-json3-dev</build_depend>
 

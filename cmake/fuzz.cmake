@@ -2,9 +2,8 @@
 # compile flags (ASan + UBSan + coverage on every target, the core library
 # included) are set in CMakeLists.txt before any target; this file adds the
 # fuzz targets. Run one: scripts/fuzz.sh TARGET SECONDS; CI: scripts/test.sh.
-find_package(yaml-cpp REQUIRED)  # Debian libyaml-cpp-dev: the yaml text of the parameter target
 
-set(PROPEML_FUZZ_TARGETS fuzz_mission fuzz_pcd fuzz_model fuzz_params_yaml fuzz_pointcloud2 fuzz_link_query)
+set(PROPEML_FUZZ_TARGETS fuzz_mission fuzz_pcd fuzz_model fuzz_link_query)
 
 add_executable(fuzz_mission test/fuzz/fuzz_mission.cpp)
 add_executable(fuzz_pcd test/fuzz/fuzz_pcd.cpp)
@@ -15,10 +14,14 @@ target_compile_definitions(fuzz_link_query PRIVATE
 
 # The ROS-side targets link the wrapper library (built with the same flags;
 # they call its loader and conversions, no node and no roscore).
-add_executable(fuzz_params_yaml test/fuzz/fuzz_params_yaml.cpp)
-target_link_libraries(fuzz_params_yaml PRIVATE propeml_ros yaml-cpp)
-add_executable(fuzz_pointcloud2 test/fuzz/fuzz_pointcloud2.cpp)
-target_link_libraries(fuzz_pointcloud2 PRIVATE propeml_ros)
+if(PROPEML_WITH_ROS)
+  find_package(yaml-cpp REQUIRED)  # Debian libyaml-cpp-dev: the yaml text of the parameter target
+  add_executable(fuzz_params_yaml test/fuzz/fuzz_params_yaml.cpp)
+  target_link_libraries(fuzz_params_yaml PRIVATE propeml_ros yaml-cpp)
+  add_executable(fuzz_pointcloud2 test/fuzz/fuzz_pointcloud2.cpp)
+  target_link_libraries(fuzz_pointcloud2 PRIVATE propeml_ros)
+  list(APPEND PROPEML_FUZZ_TARGETS fuzz_params_yaml fuzz_pointcloud2)
+endif()
 
 foreach(t ${PROPEML_FUZZ_TARGETS})
   target_include_directories(${t} PRIVATE test)

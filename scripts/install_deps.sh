@@ -28,7 +28,7 @@ PKGS=(
   # core library dependencies
   libeigen3-dev liboctomap-dev libpcl-dev libceres-dev
   # the top view's drawing (Cairo) and its text's font
-  libcairo2-dev fonts-dejavu-core
+  libcairo2-dev fonts-dejavu-core zlib1g-dev
   # command-line tools' argument parsing and JSON
   libcli11-dev nlohmann-json3-dev
   # tests and benchmarks

@@ -1,25 +1,34 @@
 #!/usr/bin/env bash
 # Builds and runs every propeml test (the README's test command; .ci/run runs it).
 #  1. the core tests under AddressSanitizer + UndefinedBehaviorSanitizer
-#     (build/asan): any sanitizer report fails the run;
+#     (build/asan, built without ROS): any sanitizer report fails the run;
 #  2. every libFuzzer target (test/fuzz) for PROPEML_FUZZ_SECONDS (default 20)
 #     on its seed corpus, ASan + UBSan (build/fuzz, clang): any crash,
 #     sanitizer report, leak or input slower than 10 s fails the run;
-#  3. the core concurrency tests under ThreadSanitizer (build/tsan);
+#  3. the concurrency tests (their own binary) under ThreadSanitizer
+#     (build/tsan, built without ROS);
 #  4. every test in the Release build (build-release), with ctest.
-# Installs missing Debian packages first. The output ends with ctest's
-# closing line for the Release build.
+# Installs missing Debian packages first. Prints each stage's time; the output
+# ends with ctest's closing line for the Release build.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 jobs=$(nproc)
 mkdir -p "$root/build"
 
-echo "== propeml: core tests under ASan + UBSan (build/asan)"
+# The sanitizer builds: optimised as RelWithDebInfo but with line tables only
+# (CMakeLists.txt adds -g1 / -gline-tables-only with PROPEML_SANITIZE: every
+# frame of a report named, at a fraction of -g's compile time), and without
+# ROS where nothing of ROS is built (the core needs none: checked here).
+san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG")
+echo "== propeml: core tests under ASan + UBSan, built without ROS (build/asan)"
 stage_start=$SECONDS
 # scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log
 PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features propeml_eval" \
-  "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF || { echo "ASan build failed"; exit 1; }
+  "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" \
+  -DPROPEML_WITH_ROS=OFF -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF \
+  -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "ASan build failed"; exit 1; }
+echo "ASan build: $((SECONDS - stage_start)) s"
+tests_start=$SECONDS
 export ASAN_OPTIONS=halt_on_error=1:abort_on_error=0:detect_leaks=1:strict_string_checks=1
 # fontconfig (via Cairo) keeps its font cache for the life of the process: not a leak of ours.
 export LSAN_OPTIONS="suppressions=$root/test/lsan.supp:print_suppressions=0"
@@ -30,7 +39,7 @@ export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
   >"$root/build/asan-tests.log" 2>&1) || {
   grep -vE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Passed' "$root/build/asan-tests.log"; echo "ASan stage failed"; exit 1; }
 grep -E 'tests passed|Total Test time' "$root/build/asan-tests.log"
-echo "ASan stage: $((SECONDS - stage_start)) s"
+echo "ASan stage: $((SECONDS - stage_start)) s (tests $((SECONDS - tests_start)) s)"
 
 echo "== propeml: fuzz targets, ${PROPEML_FUZZ_SECONDS:-20} s each on their seed corpus (build/fuzz)"
 stage_start=$SECONDS
@@ -39,14 +48,15 @@ PROPEML_FUZZ_FRESH=1 "$root/scripts/fuzz.sh" all "${PROPEML_FUZZ_SECONDS:-20}" >
 tail -7 "$root/build/fuzz-run.log"
 echo "fuzz stage: $((SECONDS - stage_start)) s"
 
-echo "== propeml: core concurrency tests under ThreadSanitizer (build/tsan)"
+echo "== propeml: concurrency tests under ThreadSanitizer, built without ROS (build/tsan)"
 stage_start=$SECONDS
-PROPEML_BUILD_TARGETS="propeml_core_tests" "$root/scripts/build.sh" "$root/build/tsan" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+PROPEML_BUILD_TARGETS="propeml_concurrency_tests" "$root/scripts/build.sh" "$root/build/tsan" \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" -DPROPEML_WITH_ROS=OFF \
   -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
 tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap)
 tsan_filter=$(printf '%s.*:' "${tsan_suites[@]}")
-TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build/tsan/devel/lib/propeml/propeml_core_tests" \
+TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build/tsan/devel/lib/propeml/propeml_concurrency_tests" \
   --gtest_filter="${tsan_filter%:}" \
   >"$root/build/tsan-tests.log" 2>&1 || { tail -80 "$root/build/tsan-tests.log"; echo "TSan stage failed"; exit 1; }
 # every suite of the filter ran tests (a renamed suite would match nothing and pass)
@@ -58,6 +68,8 @@ tail -2 "$root/build/tsan-tests.log"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: all tests (build-release)"
+stage_start=$SECONDS
 "$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON || { echo "Release build failed"; exit 1; }
+echo "Release build: $((SECONDS - stage_start)) s; the tests follow (ctest's closing line last; $SECONDS s so far)"
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure
