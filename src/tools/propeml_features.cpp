@@ -293,103 +293,148 @@ double fractionWithin(const std::vector<double>& v, double bound) {
 
 }  // namespace
 
-/// --field-check: the link fields against the exact per-link features on a mission's final map.
-int fieldCheck(const Options& opt) {
-  using Clock = std::chrono::steady_clock;
-  auto seconds = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+/// What --field-check compares on: a mission's final map, nn_all fitted on
+/// its samples, its static radios where they ended up, the signal-map cells.
+/// Filled in place (the replay refers to the mission).
+struct FieldCheckCase {
+  propeml::Mission mission;
+  std::unique_ptr<propeml::MissionReplay> replay;  ///< owns the map
+  std::vector<propeml::Sample> samples;
+  std::unique_ptr<propeml::LinkFeatureExtractor> extractor;
+  std::unique_ptr<propeml::PathLossModel> model;
+  std::vector<propeml::StaticRadio> radios;
+  propeml::RadioGraph graph;
+  propeml::SignalMapParams sp;
+  std::vector<Eigen::Vector3d> cells;
+};
+
+void loadFieldCheckCase(const Options& opt, FieldCheckCase& c) {
   propeml::LoadReport report;
   auto mission = propeml::loadMission(opt.mission_dir, &report);
   if (!mission) fail(mission.error());
+  c.mission = std::move(mission.value());
   propeml::FeatureParams features = opt.features;
-  features.carrier_frequency_hz = mission->carrier_frequency_hz;
+  features.carrier_frequency_hz = c.mission.carrier_frequency_hz;
   propeml::ReplayParams rp;
   rp.augment = opt.augment;
   rp.feature_threads = opt.threads;
-  propeml::MissionReplay replay(mission.value(), opt.map, features, rp);
-  const std::vector<propeml::Sample> samples = replay.runAll();
-  const propeml::OccupancyMap& map = replay.map();
-  const propeml::LinkFeatureExtractor extractor(features);
+  c.replay = std::make_unique<propeml::MissionReplay>(c.mission, opt.map, features, rp);
+  c.samples = c.replay->runAll();
+  c.extractor = std::make_unique<propeml::LinkFeatureExtractor>(features);
 
   // the default model, fitted on the mission's samples
   propeml::UncertaintyParams up;
   up.carrier_frequency_hz = features.carrier_frequency_hz;
   auto made = propeml::makeModel("nn_all", propeml::MlpParams(), up);
   if (!made) fail(made.error());
-  std::unique_ptr<propeml::PathLossModel> model = std::move(made.value());
-  if (const auto st = model->fit(propeml::toExamples(samples)); !st) fail("nn_all: " + st.error());
+  c.model = std::move(made.value());
+  if (const auto st = c.model->fit(propeml::toExamples(c.samples)); !st) fail("nn_all: " + st.error());
 
   // the static radios where they ended up
-  const propeml::RadioTracks tracks(mission.value(), propeml::TrackParams());
-  std::vector<propeml::StaticRadio> radios;
+  const propeml::RadioTracks tracks(c.mission, propeml::TrackParams());
   std::vector<propeml::RadioVertex> vertices;
-  for (const propeml::Radio& r : mission->radios) {
+  for (const propeml::Radio& r : c.mission.radios) {
     if (!r.isStatic()) continue;
-    const propeml::RadioPosition at = tracks.at(r.id, mission->endTime());
+    const propeml::RadioPosition at = tracks.at(r.id, c.mission.endTime());
     if (!at.known()) continue;
-    radios.push_back({r.id, at.position, r.tx_power_dbm});
+    c.radios.push_back({r.id, at.position, r.tx_power_dbm});
     vertices.push_back({r.id, r.kind == propeml::RadioKind::kBase ? propeml::RadioVertexKind::kBase
                                                                    : propeml::RadioVertexKind::kRelay,
                         at.position, r.tx_power_dbm});
   }
-  if (radios.empty()) fail(opt.mission_dir + ": no static radio with a known position");
-  auto graph = propeml::predictRadioGraph(map, extractor, *model, vertices, {}, mission->endTime(),
+  if (c.radios.empty()) fail(opt.mission_dir + ": no static radio with a known position");
+  auto graph = propeml::predictRadioGraph(c.replay->map(), *c.extractor, *c.model, vertices, {}, c.mission.endTime(),
                                           propeml::RadioGraphParams());
   if (!graph) fail("radio graph: " + graph.error());
+  c.graph = std::move(graph.value());
 
-  propeml::SignalMapParams sp;
-  sp.threads = opt.threads;
-  auto cells_or = propeml::signalMapCells(map, sp);
-  if (!cells_or) fail(cells_or.error());
-  const std::vector<Eigen::Vector3d>& cells = cells_or.value();
+  c.sp.threads = opt.threads;
+  auto cells = propeml::signalMapCells(c.replay->map(), c.sp);
+  if (!cells) fail(cells.error());
+  c.cells = std::move(cells.value());
+
+}
+
+/// Per link (every cell to every static radio): the field's features and
+/// nn_all's prediction against the exact extractor's.
+struct LinkComparison {
+  static constexpr int kFeatures = 8;
+  std::vector<double> err[kFeatures], mean_err, std_err, plink_err;
+  std::size_t vis_mismatch = 0, nvis_mismatch = 0, links = 0, only_one = 0;
+  double build_s = 0, field_s = 0, exact_s = 0;
+  std::size_t field_voxels = 0;
+};
+
+/// The --field-links CSV's header.
+void writeFieldLinksHeader(std::ofstream& dump) {
+  dump << "radio,x_m,y_m,z_m";
+  for (const char* side : {"exact", "field"}) {
+    for (const char* n : {"distance_m", "n_free", "n_occupied", "n_maybe", "n_unknown", "unknown_maybe_length_m",
+                          "strictly_visible", "strictly_not_visible", "max_v", "max_v_distance_m",
+                          "diffraction_loss_db", "mean_db", "std_db"}) {
+      dump << "," << side << "_" << n;
+    }
+  }
+  dump << "\n";
+}
+
+void writeFieldLinksRow(std::ofstream& dump, const std::string& radio, const Eigen::Vector3d& cell,
+                        const propeml::LinkFeatureSet& e, const propeml::LinkFeatureSet& a,
+                        const propeml::Prediction& pe, const propeml::Prediction& pa) {
+  dump << radio << std::setprecision(6) << "," << cell.x() << "," << cell.y() << "," << cell.z();
+  for (const auto* f : {&e, &a}) {
+    const propeml::Prediction& pr = f == &e ? pe : pa;
+    dump << "," << f->distance_m << "," << f->n_free << "," << f->n_occupied << "," << f->n_maybe << ","
+         << f->n_unknown << "," << f->unknown_length_m + f->maybe_length_m << "," << f->strictly_visible << ","
+         << f->strictly_not_visible << "," << f->max_v << "," << f->max_v_distance_m << ","
+         << f->diffraction_loss_db << "," << pr.mean_db << "," << pr.std_db;
+  }
+  dump << "\n";
+}
+
+LinkComparison compareLinks(const Options& opt, const FieldCheckCase& c) {
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+  const propeml::OccupancyMap& map = c.replay->map();
+  const propeml::LinkFeatureExtractor& extractor = *c.extractor;
+  const auto& radios = c.radios;
+  const auto& cells = c.cells;
+  LinkComparison k;
+  auto& err = k.err;
   std::vector<Eigen::Vector3d> positions;
   for (const auto& r : radios) positions.push_back(r.position);
-
-  // per link: the features, the prediction
   auto t0 = Clock::now();
   auto field = propeml::LinkField::build(map, extractor, cells, positions);
   if (!field) fail(field.error());
-  const double build_s = seconds(t0);
-  const char* names[] = {"n_occupied", "n_maybe", "n_free", "n_unknown", "unknown+maybe_length_m",
-                         "max_v", "diffraction_loss_db", "reflection_loss_db"};
-  constexpr int kFeatures = 8;
-  std::vector<double> err[kFeatures], mean_err, std_err, plink_err;
-  std::size_t vis_mismatch = 0, nvis_mismatch = 0, links = 0, only_one = 0;
-  double field_s = 0, exact_s = 0;
+  k.build_s = seconds(t0);
+  k.field_voxels = field.value().voxels();
   std::ofstream dump;
   if (!opt.field_links_out.empty()) {
     dump.open(opt.field_links_out);
     if (!dump) fail(opt.field_links_out + ": cannot write");
-    dump << "radio,x_m,y_m,z_m";
-    for (const char* side : {"exact", "field"}) {
-      for (const char* n : {"distance_m", "n_free", "n_occupied", "n_maybe", "n_unknown", "unknown_maybe_length_m",
-                            "strictly_visible", "strictly_not_visible", "max_v", "max_v_distance_m",
-                            "diffraction_loss_db", "mean_db", "std_db"}) {
-        dump << "," << side << "_" << n;
-      }
-    }
-    dump << "\n";
+    writeFieldLinksHeader(dump);
   }
   for (std::size_t r = 0; r < radios.size(); ++r) {
     std::vector<propeml::LinkFeatureSet> approx;
     std::vector<unsigned char> ok;
     t0 = Clock::now();
     field.value().compute(map, r, approx, ok);
-    field_s += seconds(t0);
+    k.field_s += seconds(t0);
     std::vector<propeml::LinkQuery> q;
-    for (const auto& c : cells) q.push_back({radios[r].position, c});
+    for (const auto& cell : cells) q.push_back({radios[r].position, cell});
     propeml::LinkBatchParams bp;
     bp.threads = opt.threads;
     t0 = Clock::now();
     const auto exact = extractor.computeBatch(map, q, bp);
-    exact_s += seconds(t0);
+    k.exact_s += seconds(t0);
     for (std::size_t i = 0; i < cells.size(); ++i) {
       if (bool(exact[i]) != bool(ok[i])) {
-        ++only_one;
+        ++k.only_one;
         continue;
       }
       if (!ok[i]) continue;
       const propeml::LinkFeatureSet &a = approx[i], &e = exact[i].value();
-      ++links;
+      ++k.links;
       err[0].push_back(a.n_occupied - e.n_occupied);
       err[1].push_back(a.n_maybe - e.n_maybe);
       err[2].push_back(a.n_free - e.n_free);
@@ -398,37 +443,39 @@ int fieldCheck(const Options& opt) {
       err[5].push_back(a.max_v - e.max_v);
       err[6].push_back(a.diffraction_loss_db - e.diffraction_loss_db);
       err[7].push_back(a.reflection_loss_db - e.reflection_loss_db);
-      vis_mismatch += a.strictly_visible != e.strictly_visible;
-      nvis_mismatch += a.strictly_not_visible != e.strictly_not_visible;
-      const propeml::Prediction pa = model->predictDistribution(a), pe = model->predictDistribution(e);
-      mean_err.push_back(pa.mean_db - pe.mean_db);
-      std_err.push_back(pa.std_db - pe.std_db);
-      plink_err.push_back(pa.linkProbability(radios[r].tx_power_dbm, sp.connectivity_threshold_dbm) -
-                          pe.linkProbability(radios[r].tx_power_dbm, sp.connectivity_threshold_dbm));
-      if (dump.is_open()) {
-        dump << radios[r].id << std::setprecision(6) << "," << cells[i].x() << "," << cells[i].y() << ","
-             << cells[i].z();
-        for (const auto* f : {&e, &a}) {
-          const propeml::Prediction& pr = f == &e ? pe : pa;
-          dump << "," << f->distance_m << "," << f->n_free << "," << f->n_occupied << "," << f->n_maybe << ","
-               << f->n_unknown << "," << f->unknown_length_m + f->maybe_length_m << "," << f->strictly_visible << ","
-               << f->strictly_not_visible << "," << f->max_v << "," << f->max_v_distance_m << ","
-               << f->diffraction_loss_db << "," << pr.mean_db << "," << pr.std_db;
-        }
-        dump << "\n";
-      }
+      k.vis_mismatch += a.strictly_visible != e.strictly_visible;
+      k.nvis_mismatch += a.strictly_not_visible != e.strictly_not_visible;
+      const propeml::Prediction pa = c.model->predictDistribution(a), pe = c.model->predictDistribution(e);
+      k.mean_err.push_back(pa.mean_db - pe.mean_db);
+      k.std_err.push_back(pa.std_db - pe.std_db);
+      k.plink_err.push_back(pa.linkProbability(radios[r].tx_power_dbm, c.sp.connectivity_threshold_dbm) -
+                            pe.linkProbability(radios[r].tx_power_dbm, c.sp.connectivity_threshold_dbm));
+      if (dump.is_open()) writeFieldLinksRow(dump, radios[r].id, cells[i], e, a, pe, pa);
     }
   }
+  return k;
+}
+
+void printSpreadRow(const char* name, const Spread& s) {
+  std::printf("%-24s %9.3f %9.3f %9.3f %9.3f %9.3f\n", name, s.mean, s.p50, s.p95, s.p99, s.max);
+}
+
+void printLinkComparison(const Options& opt, const FieldCheckCase& c, const LinkComparison& k) {
+  const char* names[] = {"n_occupied", "n_maybe", "n_free", "n_unknown", "unknown+maybe_length_m",
+                         "max_v", "diffraction_loss_db", "reflection_loss_db"};
+  const auto& err = k.err;
+  const std::size_t links = k.links, only_one = k.only_one, vis_mismatch = k.vis_mismatch,
+                    nvis_mismatch = k.nvis_mismatch;
+  const auto &mean_err = k.mean_err, &std_err = k.std_err, &plink_err = k.plink_err;
+  const double field_s = k.field_s, build_s = k.build_s, exact_s = k.exact_s;
+  auto row = printSpreadRow;
   std::printf("mission %s: %zu samples, final map %zu known voxels; %zu cells x %zu static radios; field box %zu "
               "voxels\n",
-              mission->name.c_str(), samples.size(), map.numKnownVoxels(), cells.size(), radios.size(),
-              field.value().voxels());
+              c.mission.name.c_str(), c.samples.size(), c.replay->map().numKnownVoxels(), c.cells.size(),
+              c.radios.size(), k.field_voxels);
   std::printf("links compared: %zu (%zu with features on one side only)\n", links, only_one);
   std::printf("%-24s %9s %9s %9s %9s %9s\n", "|field - exact|", "mean", "p50", "p95", "p99", "max");
-  auto row = [](const char* name, const Spread& s) {
-    std::printf("%-24s %9.3f %9.3f %9.3f %9.3f %9.3f\n", name, s.mean, s.p50, s.p95, s.p99, s.max);
-  };
-  for (int k = 0; k < kFeatures; ++k) row(names[k], spreadOf(err[k]));
+  for (int f = 0; f < LinkComparison::kFeatures; ++f) row(names[f], spreadOf(err[f]));
   std::printf("%-24s %8.2f %%\n", "strictly_visible differs", 100.0 * double(vis_mismatch) / double(std::max<std::size_t>(links, 1)));
   std::printf("%-24s %8.2f %%\n", "strictly_not_visible differs",
               100.0 * double(nvis_mismatch) / double(std::max<std::size_t>(links, 1)));
@@ -440,15 +487,27 @@ int fieldCheck(const Options& opt) {
   std::printf("features, 1 thread per radio: field %.3f s (+ build %.3f s), exact batch on %d threads %.3f s\n",
               field_s, build_s, opt.threads, exact_s);
 
-  // the signal map both ways
-  t0 = Clock::now();
-  auto exact_map = propeml::computeSignalMap(map, extractor, *model, radios, sp, &graph.value());
+}
+
+/// The signal map computed both ways, cell by cell.
+void compareSignalMaps(const Options& opt, const FieldCheckCase& c) {
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+  const propeml::OccupancyMap& map = c.replay->map();
+  const propeml::LinkFeatureExtractor& extractor = *c.extractor;
+  const propeml::PathLossModel* model = c.model.get();
+  const auto& radios = c.radios;
+  const auto& sp = c.sp;
+  const auto* graph = &c.graph;
+  auto row = printSpreadRow;
+  auto t0 = Clock::now();
+  auto exact_map = propeml::computeSignalMap(map, extractor, *model, radios, sp, graph);
   const double exact_map_s = seconds(t0);
   if (!exact_map) fail(exact_map.error());
   propeml::SignalMapParams fsp = sp;
   fsp.link_field = true;
   t0 = Clock::now();
-  auto field_map = propeml::computeSignalMap(map, extractor, *model, radios, fsp, &graph.value());
+  auto field_map = propeml::computeSignalMap(map, extractor, *model, radios, fsp, graph);
   const double field_map_s = seconds(t0);
   if (!field_map) fail(field_map.error());
   std::vector<double> rss_err, pc_err;
@@ -476,6 +535,15 @@ int fieldCheck(const Options& opt) {
   row("cell p_connected", spreadOf(pc_err));
   std::printf("cells: rss within 1 dB: %.1f %%, p_connected within 0.05: %.1f %%\n", 100.0 * fractionWithin(rss_err, 1.0),
               100.0 * fractionWithin(pc_err, 0.05));
+}
+
+/// --field-check: the link fields against the exact per-link features on a mission's final map.
+int fieldCheck(const Options& opt) {
+  FieldCheckCase c;
+  loadFieldCheckCase(opt, c);
+  const LinkComparison k = compareLinks(opt, c);
+  printLinkComparison(opt, c, k);
+  compareSignalMaps(opt, c);
   return 0;
 }
 

@@ -196,10 +196,13 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-}  // namespace
+struct Row {
+  std::string name;
+  propeml::RelayPolicyResult r;
+  double seconds = 0.0;
+};
 
-int main(int argc, char** argv) {
-  Options opt = parse(argc, argv);
+std::vector<propeml::RelayPolicyKind> policyKinds(const Options& opt) {
   std::vector<propeml::RelayPolicyKind> kinds;
   for (const std::string& p : opt.policies) {
     if (p == "all") {
@@ -208,25 +211,21 @@ int main(int argc, char** argv) {
     }
     kinds.push_back(propeml::parseRelayPolicy(p).value());
   }
+  return kinds;
+}
 
-  propeml::LoadReport report;
-  auto mission = propeml::loadMission(opt.mission, &report);
-  if (!mission) badInput(mission.error());
-  auto truth = propeml::TruthLinks::load(opt.mission);
-  if (!truth) badInput(truth.error());
-  std::fprintf(stderr, "[relays] %s: %zu route points, %zu truth links\n", mission->name.c_str(), truth->size(),
-               truth->links());
-
-  // K and the relay power from the mission's relays (relay_<robot>_<n>).
+/// The relay budget (K per robot) and the relays' power: the options', else
+/// the mission's relays' (relay_<robot>_<n>), else 3 and 17 dBm.
+void setBudget(Options& opt, const propeml::Mission& mission) {
   std::map<std::string, int> dropped;
   std::size_t n_relays = 0, n_robots = 0;
   double mission_relay_power = std::nan("");
-  for (const auto& r : mission->radios) {
+  for (const auto& r : mission.radios) {
     if (r.kind == propeml::RadioKind::kRobot) ++n_robots;
     if (r.kind != propeml::RadioKind::kRelay) continue;
     ++n_relays;
     if (!std::isfinite(mission_relay_power)) mission_relay_power = r.tx_power_dbm;
-    for (const auto& rb : mission->radios) {
+    for (const auto& rb : mission.radios) {
       if (rb.kind == propeml::RadioKind::kRobot && r.id.rfind("relay_" + rb.id + "_", 0) == 0) ++dropped[rb.id];
     }
   }
@@ -244,22 +243,26 @@ int main(int argc, char** argv) {
   opt.params.relay_tx_power_dbm = std::isfinite(opt.relay_power_dbm)        ? opt.relay_power_dbm
                                   : std::isfinite(mission_relay_power) ? mission_relay_power
                                                                        : 17.0;
-  opt.params.noise_floor_dbm = mission->noise_floor_dbm;
+  opt.params.noise_floor_dbm = mission.noise_floor_dbm;
   if (const auto valid = propeml::validateParams(opt.params); !valid) badInput(valid.error());
-  propeml::MapParams map_params;
-  propeml::FeatureParams feature_params;
-  feature_params.carrier_frequency_hz = mission->carrier_frequency_hz;
+}
+
+propeml::LearningParams learningParams(const Options& opt, const propeml::Mission& mission) {
   propeml::LearningParams lp;
   lp.models_directory = opt.models;
   lp.uncertainty.link_threshold_dbm = opt.params.threshold_dbm;
-  lp.uncertainty.carrier_frequency_hz = mission->carrier_frequency_hz;  // the physical bound's
+  lp.uncertainty.carrier_frequency_hz = mission.carrier_frequency_hz;  // the physical bound's
   lp.update_period_s = opt.update_period_s;
+  return lp;
+}
 
-  struct Row {
-    std::string name;
-    propeml::RelayPolicyResult r;
-    double seconds = 0.0;
-  };
+/// Runs every policy of `kinds` on the mission, in turn.
+std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::RelayPolicyKind>& kinds,
+                             const propeml::Mission& mission, const propeml::TruthLinks& truth) {
+  propeml::MapParams map_params;
+  propeml::FeatureParams feature_params;
+  feature_params.carrier_frequency_hz = mission.carrier_frequency_hz;
+  const propeml::LearningParams lp = learningParams(opt, mission);
   std::vector<Row> rows;
   for (const auto kind : kinds) {
     propeml::RelayPolicyParams p = opt.params;
@@ -285,7 +288,7 @@ int main(int argc, char** argv) {
       diagnostic_model = diagnostic_models->find(lp.default_model);
     }
     const auto t0 = std::chrono::steady_clock::now();
-    auto r = propeml::runRelayPolicy(mission.value(), truth.value(), p, map_params, feature_params, learner.get(),
+    auto r = propeml::runRelayPolicy(mission, truth, p, map_params, feature_params, learner.get(),
                                      diagnostic_model);
     if (!r) fail(r.error());
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -298,19 +301,31 @@ int main(int argc, char** argv) {
     rows.push_back({propeml::toString(kind), r.value(), s});
   }
 
-  auto perRelay = [](const propeml::RelayPolicyResult& r) {
-    return r.drops.empty() ? std::nan("") : r.connectedFraction() / double(r.drops.size());
-  };
-  std::printf("%s: threshold %.1f dBm, at most %d relays per robot (%.0f dBm), step %.1f s\n", mission->name.c_str(),
-              opt.params.threshold_dbm, opt.params.relays_per_robot, opt.params.relay_tx_power_dbm,
-              opt.params.step_s);
+  return rows;
+}
+
+double perRelay(const propeml::RelayPolicyResult& r) {
+  return r.drops.empty() ? std::nan("") : r.connectedFraction() / double(r.drops.size());
+}
+
+/// The oracle's connected fraction among `rows` (NaN: no oracle run).
+double oracleFraction(const std::vector<Row>& rows) {
   double oracle = std::nan("");
   for (const Row& row : rows) {
     if (row.name == "oracle") oracle = row.r.connectedFraction();
   }
-  auto ofOracle = [oracle](const propeml::RelayPolicyResult& r) {
-    return oracle > 0 ? r.connectedFraction() / oracle : std::nan("");
-  };
+  return oracle;
+}
+
+double ofOracle(double oracle, const propeml::RelayPolicyResult& r) {
+  return oracle > 0 ? r.connectedFraction() / oracle : std::nan("");
+}
+
+void printSummary(const Options& opt, const propeml::Mission& mission, const std::vector<Row>& rows) {
+  std::printf("%s: threshold %.1f dBm, at most %d relays per robot (%.0f dBm), step %.1f s\n", mission.name.c_str(),
+              opt.params.threshold_dbm, opt.params.relays_per_robot, opt.params.relay_tx_power_dbm,
+              opt.params.step_s);
+  const double oracle = oracleFraction(rows);
   std::printf("%-10s %10s %7s %10s %9s %8s %12s  %s\n", "policy", "connected", "relays", "per relay", "of oracle",
               "ECE p", "robot-steps", "drops (robot@t s: reason)");
   for (const Row& row : rows) {
@@ -322,9 +337,12 @@ int main(int argc, char** argv) {
       drops += buf;
     }
     std::printf("%-10s %9.1f%% %7zu %10.3f %9.3f %8.3f %12zu  %s\n", row.name.c_str(),
-                100.0 * row.r.connectedFraction(), row.r.drops.size(), perRelay(row.r), ofOracle(row.r),
+                100.0 * row.r.connectedFraction(), row.r.drops.size(), perRelay(row.r), ofOracle(oracle, row.r),
                 row.r.reliability_steps.ece(), row.r.robot_steps, drops.c_str());
   }
+}
+
+void printReliability(const std::vector<Row>& rows) {
   // p_connected against the truth: 10 bins over the robot-steps and the drops
   std::printf("\nreliability of the predicted p_connected (bin: n, mean p, share connected in truth); ECE\n");
   auto reliabilityLine = [](const char* what, const propeml::ReliabilityTable& t) {
@@ -346,6 +364,9 @@ int main(int argc, char** argv) {
     reliabilityLine("steps", row.r.reliability_steps);
     reliabilityLine("drops", row.r.reliability_drops);
   }
+}
+
+void printDiagnostic(const std::vector<Row>& rows, const propeml::TruthLinks& truth) {
   // The diagnostic: each drop's prediction against the truth at its time,
   // and why robots were not connected.
   auto pct = [](std::size_t n, std::size_t of) { return of ? 100.0 * double(n) / double(of) : 0.0; };
@@ -381,8 +402,8 @@ int main(int argc, char** argv) {
     for (const auto& d : row.r.drops) {
       std::printf("  %s@%.0f %-8s %-14s (%.1f, %.1f) p %s (at point %s, %.1f m off) first %s p_link %s pred %s dBm "
                   "truth %s dBm%s | truth: %s, best hop %s %s dBm (any: %s %s dBm)%s; stranded %zu robot-steps\n",
-                  d.robot_id.c_str(), d.t_s, d.reason.c_str(), truth->point(d.point).id.c_str(),
-                  truth->point(d.point).position_m.x(), truth->point(d.point).position_m.y(),
+                  d.robot_id.c_str(), d.t_s, d.reason.c_str(), truth.point(d.point).id.c_str(),
+                  truth.point(d.point).position_m.x(), truth.point(d.point).position_m.y(),
                   std::isnan(d.predicted_p_connected) ? "?" : dbm(d.predicted_p_connected * 100.0).c_str(),
                   std::isnan(d.predicted_p_at_point) ? "?" : dbm(d.predicted_p_at_point * 100.0).c_str(),
                   d.advised_offset_m, d.predicted_first_radio.empty() ? "-" : d.predicted_first_radio.c_str(),
@@ -396,107 +417,129 @@ int main(int argc, char** argv) {
                   d.stranded_robot_steps);
     }
   }
+}
 
-  if (!opt.json.empty()) {
-    propeml::cli::Json js;
-    js["mission"] = mission->name;
-    js["directory"] = opt.mission;
-    js["threshold_dbm"] = opt.params.threshold_dbm;
-    js["relays_per_robot"] = opt.params.relays_per_robot;
-    js["relay_tx_power_dbm"] = opt.params.relay_tx_power_dbm;
-    js["step_s"] = opt.params.step_s;
-    js["seed"] = opt.params.seed;
-    js["models"] = opt.models;
-    auto& jpol = js["policies"] = propeml::cli::Json::object();
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-      const auto& r = rows[i].r;
-      auto& jr = jpol[rows[i].name];
-      jr["connected_fraction"] = r.connectedFraction();
-      jr["relays_used"] = r.drops.size();
-      jr["connected_fraction_per_relay"] = perRelay(r);
-      jr["robot_steps"] = r.robot_steps;
-      jr["connected_steps"] = r.connected_steps;
-      jr["share_of_oracle"] = ofOracle(r);
-      jr["ece_p_connected"] = r.reliability_steps.ece();
-      jr["ece_p_connected_drops"] = r.reliability_drops.ece();
-      jr["reliability"] = {{"steps", reliabilityJson(r.reliability_steps)},
-                           {"drops", reliabilityJson(r.reliability_drops)}};
-      jr["walk_s"] = r.walk_s;
-      jr["advice_refused_at_point"] = r.advice_refused_at_point;
-      jr["advice_retreats"] = r.advice_retreats;
-      jr["advice_no_free_point"] = r.advice_no_free_point;
-      auto& jrob = jr["per_robot"] = propeml::cli::Json::object();
-      for (const auto& [id, n] : r.robot_steps_by_robot) {
-        const auto it = r.connected_steps_by_robot.find(id);
-        const std::size_t c = it == r.connected_steps_by_robot.end() ? 0 : it->second;
-        jrob[id] = n ? double(c) / double(n) : 0.0;
-      }
-      auto& jdrops = jr["drops"] = propeml::cli::Json::array();
-      for (std::size_t d = 0; d < r.drops.size(); ++d) {
-        const auto& x = r.drops[d];
-        const auto& pt = truth->point(x.point);
-        propeml::cli::Json jd;
-        jd["robot"] = x.robot_id;
-        jd["relay"] = x.relay_id;
-        jd["t_s"] = x.t_s;
-        jd["point"] = pt.id;
-        jd["x_m"] = pt.position_m.x();
-        jd["y_m"] = pt.position_m.y();
-        jd["reason"] = x.reason;
-        jd["predicted_p_connected"] = x.predicted_p_connected;
-        jd["predicted_p_at_point"] = x.predicted_p_at_point;
-        jd["advised_offset_m"] = x.advised_offset_m;
-        jd["decided_p_connected"] = x.decided_p_connected;
-        jd["walk_back_s"] = x.walk_back_s;
-        jd["predicted_first_radio"] = x.predicted_first_radio;
-        jd["predicted_first_hop_p_link"] = x.predicted_first_hop_p_link;
-        jd["predicted_first_hop_rss_dbm"] = x.predicted_first_hop_rss_dbm;
-        jd["predicted_first_radio_p_connected"] = x.predicted_first_radio_p_connected;
-        jd["truth_connected"] = x.truth_connected;
-        jd["truth_best_radio"] = x.truth_best_radio;
-        jd["truth_best_hop_rss_dbm"] = x.truth_best_hop_rss_dbm;
-        jd["truth_best_any_radio"] = x.truth_best_any_radio;
-        jd["truth_best_any_hop_rss_dbm"] = x.truth_best_any_hop_rss_dbm;
-        jd["truth_first_hop_rss_dbm"] = x.truth_first_hop_rss_dbm;
-        jd["truth_first_radio_connected"] = x.truth_first_radio_connected;
-        jd["false_confident"] = x.false_confident;
-        jd["stranded_robot_steps"] = x.stranded_robot_steps;
-        jdrops.push_back(std::move(jd));
-      }
-      const auto& g = r.diagnostic;
-      auto frac = [&r](std::size_t n) { return r.robot_steps ? double(n) / double(r.robot_steps) : 0.0; };
-      auto& jg = jr["diagnostic"];
-      jg["p_drop"] = g.p_drop;
-      jg["drops_predicted"] = g.drops_predicted;
-      jg["drops_connected"] = g.drops_connected;
-      jg["false_confident"] = g.false_confident;
-      jg["false_confident_first_hop"] = g.false_confident_first_hop;
-      jg["false_confident_upstream"] = g.false_confident_upstream;
-      jg["false_confident_no_first"] = g.false_confident_no_first;
-      jg["disconnected_steps"] = g.disconnected_steps;
-      jg["no_link_steps"] = g.no_link_steps;
-      jg["no_link_steps_relays_left"] = g.no_link_steps_relays_left;
-      jg["stranded_steps"] = g.stranded_steps;
-      jg["false_confident_steps"] = g.false_confident_steps;
-      jg["disconnected_fraction"] = frac(g.disconnected_steps);
-      jg["no_link_fraction"] = frac(g.no_link_steps);
-      jg["stranded_fraction"] = frac(g.stranded_steps);
-      jg["false_confident_lost_fraction"] = frac(g.false_confident_steps);
-      jg["advice_checked"] = g.advice_checked;
-      jg["advice_robot_confident"] = g.advice_robot_confident;
-      jg["advice_robot_confident_disconnected"] = g.advice_robot_confident_disconnected;
-      auto& jad = jg["advice_disconnected"] = propeml::cli::Json::object();
-      for (const auto& [a, n] : g.advice_disconnected) jad[a] = n;
-      auto& ja = jr["advice"] = propeml::cli::Json::object();
-      for (const auto& [a, n] : r.advice) ja[a] = n;
-      jr["advice_errors"] = r.advice_errors;
-      jr["samples_measured"] = r.samples_measured;
-      jr["samples_augmented"] = r.samples_augmented;
-      jr["learner_updates"] = r.learner_updates;
-      jr["seconds"] = rows[i].seconds;
+void writeJson(const Options& opt, const propeml::Mission& mission, const propeml::TruthLinks& truth,
+               const std::vector<Row>& rows) {
+  const double oracle = oracleFraction(rows);
+  propeml::cli::Json js;
+  js["mission"] = mission.name;
+  js["directory"] = opt.mission;
+  js["threshold_dbm"] = opt.params.threshold_dbm;
+  js["relays_per_robot"] = opt.params.relays_per_robot;
+  js["relay_tx_power_dbm"] = opt.params.relay_tx_power_dbm;
+  js["step_s"] = opt.params.step_s;
+  js["seed"] = opt.params.seed;
+  js["models"] = opt.models;
+  auto& jpol = js["policies"] = propeml::cli::Json::object();
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const auto& r = rows[i].r;
+    auto& jr = jpol[rows[i].name];
+    jr["connected_fraction"] = r.connectedFraction();
+    jr["relays_used"] = r.drops.size();
+    jr["connected_fraction_per_relay"] = perRelay(r);
+    jr["robot_steps"] = r.robot_steps;
+    jr["connected_steps"] = r.connected_steps;
+    jr["share_of_oracle"] = ofOracle(oracle, r);
+    jr["ece_p_connected"] = r.reliability_steps.ece();
+    jr["ece_p_connected_drops"] = r.reliability_drops.ece();
+    jr["reliability"] = {{"steps", reliabilityJson(r.reliability_steps)},
+                         {"drops", reliabilityJson(r.reliability_drops)}};
+    jr["walk_s"] = r.walk_s;
+    jr["advice_refused_at_point"] = r.advice_refused_at_point;
+    jr["advice_retreats"] = r.advice_retreats;
+    jr["advice_no_free_point"] = r.advice_no_free_point;
+    auto& jrob = jr["per_robot"] = propeml::cli::Json::object();
+    for (const auto& [id, n] : r.robot_steps_by_robot) {
+      const auto it = r.connected_steps_by_robot.find(id);
+      const std::size_t c = it == r.connected_steps_by_robot.end() ? 0 : it->second;
+      jrob[id] = n ? double(c) / double(n) : 0.0;
     }
-    const auto st = propeml::writeFileAtomically(opt.json, propeml::cli::jsonText(js));
-    if (!st) fail(st.error());
+    auto& jdrops = jr["drops"] = propeml::cli::Json::array();
+    for (std::size_t d = 0; d < r.drops.size(); ++d) {
+      const auto& x = r.drops[d];
+      const auto& pt = truth.point(x.point);
+      propeml::cli::Json jd;
+      jd["robot"] = x.robot_id;
+      jd["relay"] = x.relay_id;
+      jd["t_s"] = x.t_s;
+      jd["point"] = pt.id;
+      jd["x_m"] = pt.position_m.x();
+      jd["y_m"] = pt.position_m.y();
+      jd["reason"] = x.reason;
+      jd["predicted_p_connected"] = x.predicted_p_connected;
+      jd["predicted_p_at_point"] = x.predicted_p_at_point;
+      jd["advised_offset_m"] = x.advised_offset_m;
+      jd["decided_p_connected"] = x.decided_p_connected;
+      jd["walk_back_s"] = x.walk_back_s;
+      jd["predicted_first_radio"] = x.predicted_first_radio;
+      jd["predicted_first_hop_p_link"] = x.predicted_first_hop_p_link;
+      jd["predicted_first_hop_rss_dbm"] = x.predicted_first_hop_rss_dbm;
+      jd["predicted_first_radio_p_connected"] = x.predicted_first_radio_p_connected;
+      jd["truth_connected"] = x.truth_connected;
+      jd["truth_best_radio"] = x.truth_best_radio;
+      jd["truth_best_hop_rss_dbm"] = x.truth_best_hop_rss_dbm;
+      jd["truth_best_any_radio"] = x.truth_best_any_radio;
+      jd["truth_best_any_hop_rss_dbm"] = x.truth_best_any_hop_rss_dbm;
+      jd["truth_first_hop_rss_dbm"] = x.truth_first_hop_rss_dbm;
+      jd["truth_first_radio_connected"] = x.truth_first_radio_connected;
+      jd["false_confident"] = x.false_confident;
+      jd["stranded_robot_steps"] = x.stranded_robot_steps;
+      jdrops.push_back(std::move(jd));
+    }
+    const auto& g = r.diagnostic;
+    auto frac = [&r](std::size_t n) { return r.robot_steps ? double(n) / double(r.robot_steps) : 0.0; };
+    auto& jg = jr["diagnostic"];
+    jg["p_drop"] = g.p_drop;
+    jg["drops_predicted"] = g.drops_predicted;
+    jg["drops_connected"] = g.drops_connected;
+    jg["false_confident"] = g.false_confident;
+    jg["false_confident_first_hop"] = g.false_confident_first_hop;
+    jg["false_confident_upstream"] = g.false_confident_upstream;
+    jg["false_confident_no_first"] = g.false_confident_no_first;
+    jg["disconnected_steps"] = g.disconnected_steps;
+    jg["no_link_steps"] = g.no_link_steps;
+    jg["no_link_steps_relays_left"] = g.no_link_steps_relays_left;
+    jg["stranded_steps"] = g.stranded_steps;
+    jg["false_confident_steps"] = g.false_confident_steps;
+    jg["disconnected_fraction"] = frac(g.disconnected_steps);
+    jg["no_link_fraction"] = frac(g.no_link_steps);
+    jg["stranded_fraction"] = frac(g.stranded_steps);
+    jg["false_confident_lost_fraction"] = frac(g.false_confident_steps);
+    jg["advice_checked"] = g.advice_checked;
+    jg["advice_robot_confident"] = g.advice_robot_confident;
+    jg["advice_robot_confident_disconnected"] = g.advice_robot_confident_disconnected;
+    auto& jad = jg["advice_disconnected"] = propeml::cli::Json::object();
+    for (const auto& [a, n] : g.advice_disconnected) jad[a] = n;
+    auto& ja = jr["advice"] = propeml::cli::Json::object();
+    for (const auto& [a, n] : r.advice) ja[a] = n;
+    jr["advice_errors"] = r.advice_errors;
+    jr["samples_measured"] = r.samples_measured;
+    jr["samples_augmented"] = r.samples_augmented;
+    jr["learner_updates"] = r.learner_updates;
+    jr["seconds"] = rows[i].seconds;
   }
+  const auto st = propeml::writeFileAtomically(opt.json, propeml::cli::jsonText(js));
+  if (!st) fail(st.error());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options opt = parse(argc, argv);
+  const std::vector<propeml::RelayPolicyKind> kinds = policyKinds(opt);
+  propeml::LoadReport report;
+  auto mission = propeml::loadMission(opt.mission, &report);
+  if (!mission) badInput(mission.error());
+  auto truth = propeml::TruthLinks::load(opt.mission);
+  if (!truth) badInput(truth.error());
+  std::fprintf(stderr, "[relays] %s: %zu route points, %zu truth links\n", mission->name.c_str(), truth->size(),
+               truth->links());
+  setBudget(opt, mission.value());
+  const std::vector<Row> rows = runPolicies(opt, kinds, mission.value(), truth.value());
+  printSummary(opt, mission.value(), rows);
+  printReliability(rows);
+  printDiagnostic(rows, truth.value());
+  if (!opt.json.empty()) writeJson(opt, mission.value(), truth.value(), rows);
   return 0;
 }
