@@ -84,16 +84,14 @@ std::size_t CloudIntegrator::clear() {
   return n;
 }
 
-bool CloudIntegrator::cloudTransform(const NodeContext& ctx, const sensor_msgs::PointCloud2& cloud,
-                                     std::size_t robot, Eigen::Isometry3d& T, std::string& why) {
+Expected<Eigen::Isometry3d> CloudIntegrator::cloudTransform(const NodeContext& ctx, const sensor_msgs::PointCloud2& cloud,
+                                                            std::size_t robot) {
   const RobotParams& r = ctx.params.robots[robot];
   const std::string& frame = cloud.header.frame_id.empty() ? r.frame : cloud.header.frame_id;
   try {
-    T = tf2::transformToEigen(ctx.tf_buffer.lookupTransform(ctx.params.map_frame, frame, cloud.header.stamp));
-    return true;
+    return tf2::transformToEigen(ctx.tf_buffer.lookupTransform(ctx.params.map_frame, frame, cloud.header.stamp));
   } catch (const tf2::TransformException& e) {
-    why = e.what();
-    return false;
+    return Expected<Eigen::Isometry3d>::failure(e.what());
   }
 }
 
@@ -111,8 +109,9 @@ void CloudIntegrator::loop() {
       if (stop_) return;
       const ros::Time now = ros::Time::now();
       for (auto it = queue_.begin(); it != queue_.end();) {
-        std::string why;
-        if (cloudTransform(ctx_, *it->cloud, it->robot, T, why)) {
+        const Expected<Eigen::Isometry3d> transform = cloudTransform(ctx_, *it->cloud, it->robot);
+        if (transform) {
+          T = transform.value();
           pc = *it;
           in_flight_s_ = pc.cloud->header.stamp.toSec();
           queue_.erase(it);
@@ -123,7 +122,7 @@ void CloudIntegrator::loop() {
           ++ctx_.counters.scans_no_tf;
           ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s (frame %s) dropped: no transform to %s within %.2f s: %s",
                             ctx_.params.robots[it->robot].id.c_str(), it->cloud->header.frame_id.c_str(),
-                            ctx_.params.map_frame.c_str(), ctx_.params.transform_timeout_s, why.c_str());
+                            ctx_.params.map_frame.c_str(), ctx_.params.transform_timeout_s, transform.error().c_str());
           it = queue_.erase(it);
           dropped = true;
         } else {

@@ -91,12 +91,12 @@ Health learningHealth(double now_s, double since_s, std::uint64_t waiting, bool 
   return h;
 }
 
-Health signalMapHealth(double now_s, double since_s, bool has_inputs, const std::string& last_error,
+Health signalMapHealth(double now_s, double since_s, bool has_inputs, const Expected<void>& last_refresh,
                        double refresh_period_s, const DiagnosticsParams& p) {
   Health h;
-  if (!last_error.empty()) {
+  if (!last_refresh) {
     h.level = HealthLevel::kError;
-    h.message = "not computed: " + last_error;
+    h.message = "not computed: " + last_refresh.error();
     return h;
   }
   if (!has_inputs) {

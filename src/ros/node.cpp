@@ -245,7 +245,7 @@ void PropemlNode::diagSignalMap(diagnostic_updater::DiagnosticStatusWrapper& sta
   }
   const bool inputs = !SignalMapWorker::staticRadios(ctx_).empty() && ctx_.map.numKnownVoxels() > 0;
   const double since = std::max(start, signal_map_.lastRefreshS());
-  reportHealth(stat, signalMapHealth(ros::Time::now().toSec(), since, inputs, signal_map_.lastError(),
+  reportHealth(stat, signalMapHealth(ros::Time::now().toSec(), since, inputs, signal_map_.lastRefresh(),
                              ctx_.params.signal_map.refresh_period_s, ctx_.params.diagnostics));
   stat.add("refreshes", ctx_.counters.signal_refreshes.load());
   if (const auto m = ctx_.signalMap()) {

@@ -63,9 +63,9 @@ std::vector<StaticRadio> SignalMapWorker::staticRadios(NodeContext& ctx) {
   return out;
 }
 
-std::string SignalMapWorker::lastError() const {
+Expected<void> SignalMapWorker::lastRefresh() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return last_error_;
+  return last_refresh_;
 }
 
 double SignalMapWorker::lastRefreshS() const {
@@ -116,7 +116,7 @@ void SignalMapWorker::refresh() {
   // relay simulation computes it); without: the signal map alone
   std::shared_ptr<const SignalMap> shared;
   std::shared_ptr<ConnectivityState> state;
-  std::string error;
+  Expected<void> result = Expected<void>::success();
   if (graph) {
     auto c = computeConnectivityMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, *graph,
                                     ctx_.params.planning, ctx_.params.relay_advice.p_min, &cache_);
@@ -129,7 +129,7 @@ void SignalMapWorker::refresh() {
       state->p_connected = std::move(c->p_connected);
       state->stamp_s = now;
     } else {
-      error = c.error();
+      result = Expected<void>::failure(c.error());
     }
   } else {
     auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, nullptr, &cache_);
@@ -137,16 +137,16 @@ void SignalMapWorker::refresh() {
       m.value().p_min = ctx_.params.relay_advice.p_min;
       shared = std::make_shared<const SignalMap>(std::move(m.value()));
     } else {
-      error = m.error();
+      result = Expected<void>::failure(m.error());
     }
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    last_error_ = error;
+    last_refresh_ = result;
     if (shared) last_refresh_s_ = ros::Time::now().toSec();
   }
   if (!shared) {
-    ROS_WARN_THROTTLE(30.0, "propeml: signal map not computed: %s", error.c_str());
+    ROS_WARN_THROTTLE(30.0, "propeml: signal map not computed: %s", result.error().c_str());
     return;
   }
   ctx_.setSignalMap(shared);

@@ -63,8 +63,8 @@
 /// - kRssLadder: the robot's k-th relay (k = 1, 2, ...) when the measured
 ///   RSS from every static radio falls below max(ladder_start_dbm - (k-1)
 ///   ladder_step_db, ladder_floor_dbm) (-55, -60, ..., -85, -86 dBm);
-/// - kMarble (MARBLE's beacon rules, as summarised in the project's issue
-///   from their published code): no drop within marble_base_clear_m of a
+/// - kMarble (MARBLE's beacon rules, as read from their published beacon
+///   monitors): no drop within marble_base_clear_m of a
 ///   base; the robot's first drop once it has driven marble_first_m of
 ///   route; after that a drop when no static radio is within
 ///   marble_spacing_m, at a junction (countBranches) unless one is within

@@ -50,9 +50,9 @@ class CloudIntegrator {
   void setOnProgress(std::function<void()> hook);
 
   /// Map-frame transform of a cloud of `robot` at the cloud's stamp (an empty
-  /// frame_id is the robot's frame); false and `why`: not (yet) available.
-  static bool cloudTransform(const NodeContext& ctx, const sensor_msgs::PointCloud2& cloud, std::size_t robot,
-                             Eigen::Isometry3d& T, std::string& why);
+  /// frame_id is the robot's frame); a failure says why it is not (yet) available.
+  static Expected<Eigen::Isometry3d> cloudTransform(const NodeContext& ctx, const sensor_msgs::PointCloud2& cloud,
+                                                    std::size_t robot);
 
  private:
   struct Pending {

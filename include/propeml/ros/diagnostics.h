@@ -64,9 +64,9 @@ Health learningHealth(double now_s, double since_s, std::uint64_t waiting, bool 
                       const DiagnosticsParams& p);
 
 /// Age of the signal map (since its last refresh, or the start) in refresh
-/// periods, once it has inputs (a static radio and a map); an error of the
-/// last computation is kError.
-Health signalMapHealth(double now_s, double since_s, bool has_inputs, const std::string& last_error,
+/// periods, once it has inputs (a static radio and a map); a failed last
+/// computation is kError.
+Health signalMapHealth(double now_s, double since_s, bool has_inputs, const Expected<void>& last_refresh,
                        double refresh_period_s, const DiagnosticsParams& p);
 
 }  // namespace propeml

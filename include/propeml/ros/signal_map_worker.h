@@ -36,8 +36,8 @@ class SignalMapWorker {
   /// their order, then every robot with a tf position (its radio id).
   static std::vector<RadioVertex> graphVertices(NodeContext& ctx, const std::vector<StaticRadio>& radios);
 
-  /// The last refresh's error ("" if it succeeded or was skipped).
-  std::string lastError() const;
+  /// The last refresh: success (also when skipped or none yet) or its error.
+  Expected<void> lastRefresh() const;
   /// ROS time of the last successful refresh (0: none, or forgotten).
   double lastRefreshS() const;
   /// Forgets the time of the last refresh and the recent RSS reports (ROS time went back).
@@ -50,7 +50,7 @@ class SignalMapWorker {
   NodeContext& ctx_;
   ros::Publisher cloud_pub_, markers_pub_, map_markers_pub_, connectivity_pub_, graph_pub_, graph_markers_pub_;
   mutable std::mutex mutex_;
-  std::string last_error_;
+  Expected<void> last_refresh_ = Expected<void>::success();
   double last_refresh_s_ = 0.0;
   /// The previous refresh's fingerprints and link features: refresh() (on
   /// the worker's thread only) recomputes only the links near map changes.

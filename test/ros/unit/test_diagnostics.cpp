@@ -88,11 +88,12 @@ TEST(LearningHealth, StaleUpdatesWhileSamplesWaitAndErrors) {
 
 TEST(SignalMapHealth, AgeInRefreshPeriodsOnceItHasInputs) {
   const DiagnosticsParams p;  // 5 / 20 periods
-  EXPECT_EQ(signalMapHealth(1000.0, 0.0, false, "", 10.0, p).level, HealthLevel::kOk);  // no radio yet
-  EXPECT_EQ(signalMapHealth(1000.0, 990.0, true, "", 10.0, p).level, HealthLevel::kOk);
-  EXPECT_EQ(signalMapHealth(1000.0, 940.0, true, "", 10.0, p).level, HealthLevel::kWarn);
-  EXPECT_EQ(signalMapHealth(1000.0, 700.0, true, "", 10.0, p).level, HealthLevel::kError);
-  const Health e = signalMapHealth(1000.0, 999.0, true, "model nn_all not found", 10.0, p);
+  const Expected<void> ok = Expected<void>::success();
+  EXPECT_EQ(signalMapHealth(1000.0, 0.0, false, ok, 10.0, p).level, HealthLevel::kOk);  // no radio yet
+  EXPECT_EQ(signalMapHealth(1000.0, 990.0, true, ok, 10.0, p).level, HealthLevel::kOk);
+  EXPECT_EQ(signalMapHealth(1000.0, 940.0, true, ok, 10.0, p).level, HealthLevel::kWarn);
+  EXPECT_EQ(signalMapHealth(1000.0, 700.0, true, ok, 10.0, p).level, HealthLevel::kError);
+  const Health e = signalMapHealth(1000.0, 999.0, true, Expected<void>::failure("model nn_all not found"), 10.0, p);
   EXPECT_EQ(e.level, HealthLevel::kError);
   EXPECT_NE(e.message.find("model nn_all not found"), std::string::npos);
 }
