@@ -375,6 +375,22 @@ namespace {
 /// the threads (each sweeps whole radios and predicts its links with its
 /// own clone of the model), then each cell takes its best radio as the
 /// per-link path does. The same result for any number of threads.
+/// Runs `work(model)` on `n_threads` threads, each with a clone of the model
+/// (PathLossModel does not promise a thread-safe predict()), or on the
+/// calling thread with the model itself when n_threads is 1.
+template <class Work>
+void runWithModelClones(std::size_t n_threads, const PathLossModel& model, Work& work) {
+  if (n_threads == 1) {
+    work(model);
+    return;
+  }
+  std::vector<std::unique_ptr<PathLossModel>> clones;
+  for (std::size_t t = 0; t < n_threads; ++t) clones.push_back(model.clone());
+  std::vector<std::thread> pool;
+  for (std::size_t t = 0; t < n_threads; ++t) pool.emplace_back(std::ref(work), std::cref(*clones[t]));
+  for (auto& th : pool) th.join();
+}
+
 Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, const PathLossModel& model,
                               const std::vector<StaticRadio>& radios, const SignalMapParams& p,
                               const RadioGraph* graph, const std::vector<int>& vertex_of, SignalMap& out) {
@@ -410,15 +426,7 @@ Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, c
     }
   };
   const std::size_t n_threads = std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p.threads), n_radios));
-  if (n_threads == 1) {
-    work(model);
-  } else {
-    std::vector<std::unique_ptr<PathLossModel>> clones;
-    for (std::size_t t = 0; t < n_threads; ++t) clones.push_back(model.clone());
-    std::vector<std::thread> pool;
-    for (std::size_t t = 0; t < n_threads; ++t) pool.emplace_back(work, std::cref(*clones[t]));
-    for (auto& th : pool) th.join();
-  }
+  runWithModelClones(n_threads, model, work);
   if (!error.empty()) return Expected<void>::failure(error);
 
   // each cell: its best radio, as the per-link path
@@ -651,16 +659,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
     links_reused += my_reused;
   };
 
-  if (n_threads == 1) {
-    work(model);
-  } else {
-    // PathLossModel does not promise a thread-safe predict(): one clone per thread.
-    std::vector<std::unique_ptr<PathLossModel>> clones;
-    for (std::size_t t = 0; t < n_threads; ++t) clones.push_back(model.clone());
-    std::vector<std::thread> pool;
-    for (std::size_t t = 0; t < n_threads; ++t) pool.emplace_back(work, std::cref(*clones[t]));
-    for (auto& th : pool) th.join();
-  }
+  runWithModelClones(n_threads, model, work);
   if (!error.empty()) return Result::failure(error);
 
   out.links = links;
