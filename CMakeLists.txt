@@ -176,7 +176,8 @@ gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "cor
 # online learner, the signal map's workers) in a binary of their own: what
 # scripts/test.sh runs under ThreadSanitizer, without compiling every test.
 add_executable(propeml_concurrency_tests EXCLUDE_FROM_ALL
-  test/core/test_occupancy_map.cpp test/core/test_online_learner.cpp test/core/test_signal_map.cpp)
+  test/core/test_occupancy_map.cpp test/core/test_online_learner.cpp test/core/test_signal_map.cpp
+  test/core/test_link_field.cpp)
 target_include_directories(propeml_concurrency_tests PRIVATE test)
 target_link_libraries(propeml_concurrency_tests PRIVATE propeml_core propeml_cli GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_concurrency_tests PRIVATE ${PROPEML_WARNINGS})
