@@ -553,6 +553,19 @@ class RelaySimulation {
   bool junctionAt(const RobotState& rb, double t);
   Expected<void> decideRules(double t);
   Expected<void> decidePropeml(double t);
+  /// The connectivity map (and the graph its cells connect through) with the
+  /// static radios as they are now; empty when it has no cell.
+  Expected<void> connectivityNow(const PathLossModel& model, double t, std::optional<ConnectivityMap>& cm,
+                                 std::optional<RadioGraph>& graph);
+  /// Where the robot can drop: cells near its own past route points with no
+  /// static radio there, and its own point (drop_now).
+  std::vector<bool> droppableCells(const ConnectivityMap& cm, const RobotState& rb,
+                                   const std::vector<std::size_t>& passed);
+  /// The diagnostic: the robot's predicted connection against the truth now.
+  void noteAdviceAgainstTruth(const RelayAdvice& adv, const RobotState& rb);
+  /// The free past route point nearest `position` (none: every one is taken).
+  std::optional<std::size_t> nearestFreePoint(const std::vector<std::size_t>& passed,
+                                              const Eigen::Vector3d& position);
   void decideOracle(double t);
   void scoreStep(double t);
 
@@ -1033,37 +1046,15 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   for (RobotState& rb : robots_) {
     if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
     if (!cm || cm_statics != statics_.size()) {
-      cm.reset();
-      cm_graph.reset();
       cm_statics = statics_.size();
-      auto rg = radioGraph(*model, t, true);
-      if (!rg) return V::failure(rg.error());
-      std::vector<StaticRadio> radios;
-      for (const StaticState& s : statics_) {
-        radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
-      }
-      auto c = computeConnectivityMap(map_, extractor_, *model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
-      if (c && c->cells.size() > 0) {
-        cm = std::move(c.value());
-        cm_graph = std::move(rg.value());
-      }
+      if (auto st = connectivityNow(*model, t, cm, cm_graph); !st) return st;
     }
     if (!cm) {
       ++res_.advice_errors;
       continue;
     }
-    // where it can drop: cells near its own past route points with no static radio there
     const std::vector<std::size_t> passed = truth_.passedPoints(rb.id, rb.route_t);
-    std::vector<bool> droppable(cm->cells.size(), false);
-    for (std::size_t pt : passed) {
-      if (occupied(pt)) continue;
-      auto c = cm->cells.snap(truth_.point(pt).position_m);
-      if (c) droppable[c.value()] = true;
-    }
-    if (!occupied(rb.point)) {  // drop_now lands on the robot's route point
-      auto c = cm->cells.snap(rb.position);
-      if (c) droppable[c.value()] = true;
-    }
+    const std::vector<bool> droppable = droppableCells(*cm, rb, passed);
     const LinkProbabilityFn p_link = modelLinkProbability(map_, extractor_, shared_model, p_.relay_tx_power_dbm, thr);
     std::vector<Eigen::Vector3d> goals;
     if (p_.advice_lookahead_s > 0) {
@@ -1088,18 +1079,7 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
       continue;
     }
     ++res_.advice[toString(adv->action)];
-    {
-      // the diagnostic: the robot's predicted connection against the truth now
-      const std::vector<TruthRadio> tr = truthRadios();
-      const bool now =
-          truthRobotConnected(truth_, tr, truthConnectedStatics(truth_, tr, thr), rb.point, rb.tx_power_dbm, thr);
-      ++res_.diagnostic.advice_checked;
-      if (!now) ++res_.diagnostic.advice_disconnected[toString(adv->action)];
-      if (adv->robot_p_connected >= p_.advice.p_drop) {
-        ++res_.diagnostic.advice_robot_confident;
-        if (!now) ++res_.diagnostic.advice_robot_confident_disconnected;
-      }
-    }
+    noteAdviceAgainstTruth(adv.value(), rb);
     // lost by its own measurements with no go_back the measurements trust: the advice's retreat
     if (adv->retreat.advised) {
       auto rg_static = radioGraph(*model, t, false);
@@ -1114,21 +1094,12 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     // the drop point: the robot's own (drop_now) or its free past route point nearest the advised cell
     std::size_t point = rb.point;
     if (adv->action == RelayAction::kGoBack || occupied(point)) {
-      double best_d = std::numeric_limits<double>::infinity();
-      bool found = false;
-      for (std::size_t pt : passed) {
-        if (occupied(pt)) continue;
-        const double d = (truth_.point(pt).position_m - adv->drop_position).norm();
-        if (d < best_d) {
-          best_d = d;
-          point = pt;
-          found = true;
-        }
-      }
-      if (!found) {
+      const std::optional<std::size_t> free = nearestFreePoint(passed, adv->drop_position);
+      if (!free) {
         ++res_.advice_no_free_point;
         continue;
       }
+      point = *free;
     }
     auto rg_static = radioGraph(*model, t, false);
     if (!rg_static) return V::failure(rg_static.error());
@@ -1148,6 +1119,67 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     }
   }
   return V::success();
+}
+
+Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, double t,
+                                               std::optional<ConnectivityMap>& cm, std::optional<RadioGraph>& graph) {
+  cm.reset();
+  graph.reset();
+  auto rg = radioGraph(model, t, true);
+  if (!rg) return Expected<void>::failure(rg.error());
+  std::vector<StaticRadio> radios;
+  for (const StaticState& s : statics_) {
+    radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
+  }
+  auto c = computeConnectivityMap(map_, extractor_, model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
+  if (c && c->cells.size() > 0) {
+    cm = std::move(c.value());
+    graph = std::move(rg.value());
+  }
+  return Expected<void>::success();
+}
+
+std::vector<bool> RelaySimulation::droppableCells(const ConnectivityMap& cm, const RobotState& rb,
+                                                  const std::vector<std::size_t>& passed) {
+  std::vector<bool> droppable(cm.cells.size(), false);
+  for (std::size_t pt : passed) {
+    if (occupied(pt)) continue;
+    auto c = cm.cells.snap(truth_.point(pt).position_m);
+    if (c) droppable[c.value()] = true;
+  }
+  if (!occupied(rb.point)) {  // drop_now lands on the robot's route point
+    auto c = cm.cells.snap(rb.position);
+    if (c) droppable[c.value()] = true;
+  }
+  return droppable;
+}
+
+void RelaySimulation::noteAdviceAgainstTruth(const RelayAdvice& adv, const RobotState& rb) {
+  const double thr = p_.threshold_dbm;
+  const std::vector<TruthRadio> tr = truthRadios();
+  const bool now =
+      truthRobotConnected(truth_, tr, truthConnectedStatics(truth_, tr, thr), rb.point, rb.tx_power_dbm, thr);
+  ++res_.diagnostic.advice_checked;
+  if (!now) ++res_.diagnostic.advice_disconnected[toString(adv.action)];
+  if (adv.robot_p_connected >= p_.advice.p_drop) {
+    ++res_.diagnostic.advice_robot_confident;
+    if (!now) ++res_.diagnostic.advice_robot_confident_disconnected;
+  }
+}
+
+std::optional<std::size_t> RelaySimulation::nearestFreePoint(const std::vector<std::size_t>& passed,
+                                                             const Eigen::Vector3d& position) {
+  double best_d = std::numeric_limits<double>::infinity();
+  std::optional<std::size_t> best;
+  for (std::size_t pt : passed) {
+    if (occupied(pt)) continue;
+    const double d = (truth_.point(pt).position_m - position).norm();
+    if (d < best_d) {
+      best_d = d;
+      best = pt;
+    }
+  }
+  return best;
 }
 
 void RelaySimulation::retreat(const PathLossModel& model, const RadioGraph& rg, RobotState& rb,
