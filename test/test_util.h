@@ -6,6 +6,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <system_error>
@@ -44,6 +46,14 @@ class TempDir {
 
 /// A fresh directory for one test's files (see TempDir); C++17 elides the copy.
 inline TempDir tempDir() { return TempDir(); }
+
+/// The whole text of a file ("" if it cannot be read).
+inline std::string readFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
 
 }  // namespace test
 }  // namespace propeml

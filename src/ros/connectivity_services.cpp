@@ -115,6 +115,14 @@ propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::strin
   return m;
 }
 
+RelayContext relayContext(const ConnectivityState& s) {
+  RelayContext c;
+  for (const RadioVertex& v : s.graph.vertices) {
+    if (v.kind != RadioVertexKind::kRobot) c.statics.push_back(v.position_m);
+  }
+  return c;
+}
+
 void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, const Eigen::Vector3d& position,
                         const std::vector<Eigen::Vector3d>& goals, const propeml::SuggestRelay::Request& req,
                         const RouteLinks& route, const LinkProbabilityFn& p_link, const NodeParams& params,
@@ -124,17 +132,14 @@ void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, co
   res.retreat_point = geometry_msgs::Point();
   res.retreat_p_connected = 0.0;
   res.retreat_reason.clear();
-  RelayContext context;
-  for (const RadioVertex& v : s.graph.vertices) {
-    if (v.kind != RadioVertexKind::kRobot) context.statics.push_back(v.position_m);
-  }
-  if (req.relays_left > 0 && req.mission_time_left_s > 0 && std::isfinite(req.mission_time_left_s) &&
-      std::isfinite(req.since_last_drop_s) && req.since_last_drop_s >= 0) {
-    context.relays_left = req.relays_left;
-    context.time_left_s = req.mission_time_left_s;
-    context.since_last_drop_s = req.since_last_drop_s;
-  } else if (req.relays_left > 0) {
-    context.relays_left = req.relays_left;  // the retreat needs only the relays (no pacing without the rest)
+  RelayContext context = relayContext(s);
+  if (req.relays_left > 0) {
+    context.relays_left = req.relays_left;  // the retreat needs only the relays; the pacing the rest too
+    if (req.mission_time_left_s > 0 && std::isfinite(req.mission_time_left_s) && std::isfinite(req.since_last_drop_s) &&
+        req.since_last_drop_s >= 0) {
+      context.time_left_s = req.mission_time_left_s;
+      context.since_last_drop_s = req.since_last_drop_s;
+    }
   }
   context.route = &route;
   context.radio_graph = &s.graph;
@@ -327,14 +332,6 @@ bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Reques
     res.path = pathToMsg(n->path, h);
     return true;
   });
-}
-
-RelayContext ConnectivityServices::relayContext(const ConnectivityState& s) {
-  RelayContext c;
-  for (const RadioVertex& v : s.graph.vertices) {
-    if (v.kind != RadioVertexKind::kRobot) c.statics.push_back(v.position_m);
-  }
-  return c;
 }
 
 bool ConnectivityServices::suggestRelay(propeml::SuggestRelay::Request& req, propeml::SuggestRelay::Response& res) {

@@ -40,15 +40,8 @@ void NodeContext::addSample(Sample& s) {
     }
     if (tx_robot != rx_robot) {
       std::lock_guard<std::mutex> lock(routes_mutex_);
-      const std::string& robot = tx_robot ? s.tx_id : s.rx_id;
-      auto it = routes_.find(robot);
-      if (it == routes_.end()) {
-        it = routes_
-                 .emplace(robot, RouteLinks(params.relay_advice.route_place_radius_m,
-                                            std::size_t(params.relay_advice.route_max_places)))
-                 .first;
-      }
-      it->second.heard(tx_robot ? s.tx : s.rx, s.t_s, tx_robot ? s.rx_id : s.tx_id, -s.path_loss_db);
+      routeLocked(tx_robot ? s.tx_id : s.rx_id)
+          .heard(tx_robot ? s.tx : s.rx, s.t_s, tx_robot ? s.rx_id : s.tx_id, -s.path_loss_db);
     }
   }
   auto f = extractor.compute(map, s.tx, s.rx);
@@ -107,7 +100,17 @@ RouteLinks NodeContext::routeLinks(const std::string& robot_radio_id) const {
   std::lock_guard<std::mutex> lock(routes_mutex_);
   const auto it = routes_.find(robot_radio_id);
   if (it != routes_.end()) return it->second;
+  return emptyRoute();
+}
+
+RouteLinks NodeContext::emptyRoute() const {
   return RouteLinks(params.relay_advice.route_place_radius_m, std::size_t(params.relay_advice.route_max_places));
+}
+
+RouteLinks& NodeContext::routeLocked(const std::string& robot_radio_id) {
+  auto it = routes_.find(robot_radio_id);
+  if (it == routes_.end()) it = routes_.emplace(robot_radio_id, emptyRoute()).first;
+  return it->second;
 }
 
 void NodeContext::noteRouteSilence(double now_s) {
@@ -152,16 +155,7 @@ void NodeContext::noteRouteSilence(double now_s) {
   }
   std::lock_guard<std::mutex> lock(routes_mutex_);
   for (const auto& [robot, t] : newest) silence_t_[robot] = t;
-  for (const Silence& s : silences) {
-    auto it = routes_.find(s.robot);
-    if (it == routes_.end()) {
-      it = routes_
-               .emplace(s.robot, RouteLinks(params.relay_advice.route_place_radius_m,
-                                            std::size_t(params.relay_advice.route_max_places)))
-               .first;
-    }
-    it->second.silent(s.at, s.t_s, s.radio);
-  }
+  for (const Silence& s : silences) routeLocked(s.robot).silent(s.at, s.t_s, s.radio);
 }
 
 }  // namespace propeml

@@ -158,12 +158,7 @@ std::string run(const std::string& args, int* status) {
   return out;
 }
 
-std::string readFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using test::readFile;
 
 TEST(FeaturesTool, GeneratedTunnelThenTheSameScansFromPcdFiles) {
   const auto tmp = tempDir();

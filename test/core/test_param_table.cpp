@@ -20,6 +20,7 @@
 #include "propeml/learning/replay.h"
 #include "propeml/decisions/signal_map.h"
 #include "propeml/draw/top_view.h"
+#include "test_util.h"
 
 #ifndef PROPEML_SOURCE_DIR
 #error "PROPEML_SOURCE_DIR must be defined (CMakeLists.txt)"
@@ -28,12 +29,7 @@
 namespace propeml {
 namespace {
 
-std::string readFile(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
+using test::readFile;
 
 /// Sets a numeric member of `p` from a double.
 template <class P>

@@ -41,12 +41,7 @@ struct RunResult {
   std::string out, err;
 };
 
-std::string readFile(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
+using propeml::test::readFile;
 
 void writeFile(const std::string& path, const std::string& text) {
   std::ofstream f(path);

@@ -171,6 +171,8 @@ class LinkFeatureExtractor {
   /// the ends must be addressable (else every count is 0).
   void lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                    LinkFeatureSet& f) const;
+  /// The same features from the tally of a traversal (MapReadView::tally's).
+  static void setLineOfSight(const ClassTally& t, LinkFeatureSet& f);
 
   /// Height of an antenna at p above the floor, as the two-ray term finds it
   /// (the first obstacle straight below p within floor_search_m, at least

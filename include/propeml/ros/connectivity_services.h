@@ -53,6 +53,9 @@ propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::strin
 /// robot's measured route, NodeContext::routeLinks) through that graph at
 /// the robot's power. `res`: success and message (the advice's reason, then
 /// the retreat's when advised), advice and the retreat fields.
+/// The advice's context from a refresh: the bases and relays of its graph (no drop next to one).
+RelayContext relayContext(const ConnectivityState& s);
+
 void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, const Eigen::Vector3d& position,
                         const std::vector<Eigen::Vector3d>& goals, const propeml::SuggestRelay::Request& req,
                         const RouteLinks& route, const LinkProbabilityFn& p_link, const NodeParams& params,
@@ -92,8 +95,6 @@ class ConnectivityServices {
   Expected<std::shared_ptr<const ConnectivityState>> state() const;
   /// P(link a -> b up) with the default model at `tx_power_dbm` (adviseRelay's LinkProbabilityFn).
   LinkProbabilityFn linkProbability(double tx_power_dbm) const;
-  /// The advice's context from the refresh: the bases and relays of its graph (no drop next to one).
-  static RelayContext relayContext(const ConnectivityState& s);
   void publishAdvice();
 
   NodeContext& ctx_;

@@ -125,6 +125,10 @@ struct NodeContext {
   mutable std::mutex routes_mutex_;  // guards routes_ and silence_t_; taken after sampler_mutex, never around it
   std::map<std::string, RouteLinks> routes_;  // by robot radio id
   std::map<std::string, double> silence_t_;  // the newest report each robot's silence was noted for
+  /// An empty route memory with the relay_advice bounds.
+  RouteLinks emptyRoute() const;
+  /// The route memory of a robot radio, made empty on first use; routes_mutex_ held.
+  RouteLinks& routeLocked(const std::string& robot_radio_id);
 };
 
 }  // namespace propeml

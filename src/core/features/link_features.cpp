@@ -282,7 +282,10 @@ Expected<LinkFeatureSet> LinkFeatureExtractor::computeImpl(MapReadView& view, co
 
 void LinkFeatureExtractor::lineOfSight(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
                                        LinkFeatureSet& f) const {
-  const ClassTally t = view.tally(tx, rx, params_.end_clearance_m);
+  setLineOfSight(view.tally(tx, rx, params_.end_clearance_m), f);
+}
+
+void LinkFeatureExtractor::setLineOfSight(const ClassTally& t, LinkFeatureSet& f) {
   f.n_free = t.of(VoxelClass::kFree);
   f.n_occupied = t.of(VoxelClass::kOccupied);
   f.n_maybe = t.of(VoxelClass::kMaybeOccupied);

@@ -470,17 +470,7 @@ void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<
       });
       tally.count[static_cast<std::size_t>(run_class)] += run_count;
       tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-      f.n_free = tally.of(VoxelClass::kFree);
-      f.n_occupied = tally.of(VoxelClass::kOccupied);
-      f.n_maybe = tally.of(VoxelClass::kMaybeOccupied);
-      f.n_unknown = tally.of(VoxelClass::kUnknown);
-      f.free_length_m = tally.lengthOf(VoxelClass::kFree);
-      f.occupied_length_m = tally.lengthOf(VoxelClass::kOccupied);
-      f.maybe_length_m = tally.lengthOf(VoxelClass::kMaybeOccupied);
-      f.unknown_length_m = tally.lengthOf(VoxelClass::kUnknown);
-      f.not_free_length_m = f.occupied_length_m + f.maybe_length_m + f.unknown_length_m;
-      f.strictly_visible = f.n_free == f.n_voxels();
-      f.strictly_not_visible = f.n_occupied > 0;
+      LinkFeatureExtractor::setLineOfSight(tally, f);
       // two-ray: exact (the antennas' floor heights were searched in build())
       const std::optional<double>& tx_h = radio_floor_[radio];
       const std::optional<double>& rx_h = cell_floor_[i];

@@ -13,6 +13,7 @@
 #include "propeml/ros/diagnostics.h"
 #include "propeml/ros/node_params.h"
 #include "propeml/ros/time_jump.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
@@ -123,12 +124,7 @@ TEST(DiagnosticsParams, ValidateNamesTheKeyAndWantsWarnBelowError) {
   EXPECT_THROW(n.validate(), ParamError);
 }
 
-std::string readFile(const std::string& path) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
+using test::readFile;
 
 TEST(DiagnosticsParams, ConfigYamlAndReadmeSayWhatTheTableSays) {
   const std::string yaml = readFile(PROPEML_CONFIG_YAML);

@@ -14,11 +14,11 @@
 #include <initializer_list>
 #include <limits>
 #include <set>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include "propeml/ros/params_loader.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
@@ -1333,13 +1333,6 @@ TEST(RobotsExampleYaml, LoadsWithTheNodesLoader) {
 namespace propeml {
 namespace {
 
-std::string fileText(const char* path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 template <class P>
 void expectReferenceRows(const std::string& reference, const std::string& section) {
   for (const ParamDecl<P>& d : paramTable<P>()) {
@@ -1352,7 +1345,7 @@ void expectReferenceRows(const std::string& reference, const std::string& sectio
 // The node's own keys have tables like the core's: the reference's rows are
 // printed from them, and a value outside a table's range is refused naming it.
 TEST(NodeParamTables, ReferenceRowsAreTheTables) {
-  const std::string reference = fileText(PROPEML_REFERENCE_MD);
+  const std::string reference = test::readFile(PROPEML_REFERENCE_MD);
   ASSERT_FALSE(reference.empty());
   expectReferenceRows<NodeParams>(reference, "");
   expectReferenceRows<NodeSamplingParams>(reference, "sampling/");
