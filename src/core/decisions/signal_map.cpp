@@ -371,13 +371,22 @@ bool touchesChange(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double re
 
 namespace {
 
-/// computeSignalMap's cells from link fields: the radios are shared out to
-/// the threads (each sweeps whole radios and predicts its links with its
-/// own clone of the model), then each cell takes its best radio as the
-/// per-link path does. The same result for any number of threads.
 /// Runs `work(model)` on `n_threads` threads, each with a clone of the model
 /// (PathLossModel does not promise a thread-safe predict()), or on the
 /// calling thread with the model itself when n_threads is 1.
+/// A cell's connectivity through the graph from its p_link to each vertex
+/// (NaN: no link); first_radio: the radio of the first vertex (-1: none).
+void setConnectivity(const RadioGraph& graph, const std::vector<double>& p_to_vertex,
+                     const std::vector<int>& vertex_of, SignalCell& cell) {
+  const CellConnectivity c = connectCell(graph, p_to_vertex);
+  cell.p_connected = c.p_connected;
+  cell.hops = c.hops;
+  cell.first_radio = -1;
+  for (std::size_t r = 0; r < vertex_of.size(); ++r) {
+    if (c.first_radio >= 0 && vertex_of[r] == c.first_radio) cell.first_radio = int(r);
+  }
+}
+
 template <class Work>
 void runWithModelClones(std::size_t n_threads, const PathLossModel& model, Work& work) {
   if (n_threads == 1) {
@@ -391,6 +400,10 @@ void runWithModelClones(std::size_t n_threads, const PathLossModel& model, Work&
   for (auto& th : pool) th.join();
 }
 
+/// computeSignalMap's cells from link fields: the radios are shared out to
+/// the threads (each sweeps whole radios and predicts its links with its
+/// own clone of the model), then each cell takes its best radio as the
+/// per-link path does. The same result for any number of threads.
 Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, const PathLossModel& model,
                               const std::vector<StaticRadio>& radios, const SignalMapParams& p,
                               const RadioGraph* graph, const std::vector<int>& vertex_of, SignalMap& out) {
@@ -453,21 +466,266 @@ Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, c
       if (graph && vertex_of[r] >= 0) p_to_vertex[std::size_t(vertex_of[r])] = lp.p_link;
     }
     if (!valid) continue;
-    if (graph) {
-      const CellConnectivity c = connectCell(*graph, p_to_vertex);
-      cell.p_connected = c.p_connected;
-      cell.hops = c.hops;
-      cell.first_radio = -1;
-      for (std::size_t r = 0; r < n_radios; ++r) {
-        if (c.first_radio >= 0 && vertex_of[r] == c.first_radio) cell.first_radio = int(r);
-      }
-    }
+    if (graph) setConnectivity(*graph, p_to_vertex, vertex_of, cell);
     cell.position = cells[i];
     cell.connected = cell.rss_dbm >= p.connectivity_threshold_dbm;
     out.cells.push_back(cell);
   }
   out.links = links;
   return Expected<void>::success();
+}
+
+}  // namespace
+
+namespace {
+
+/// computeSignalMap's radios: at least one, each with a finite position and
+/// transmit power.
+Expected<void> checkRadios(const std::vector<StaticRadio>& radios) {
+  if (radios.empty()) return Expected<void>::failure("signal map: no static radio");
+  for (const StaticRadio& r : radios) {
+    if (!r.position.allFinite()) {
+      return Expected<void>::failure("signal map: radio '" + r.id + "' has a non-finite position");
+    }
+    if (!std::isfinite(r.tx_power_dbm)) {
+      return Expected<void>::failure("signal map: radio '" + r.id + "' has a non-finite transmit power");
+    }
+  }
+  return Expected<void>::success();
+}
+
+/// With a graph: each radio's vertex (-1: not in the graph); without one, all -1.
+std::vector<int> radioVertices(const std::vector<StaticRadio>& radios, const RadioGraph* graph) {
+  std::vector<int> vertex_of(radios.size(), -1);
+  if (graph) {
+    for (std::size_t r = 0; r < radios.size(); ++r) vertex_of[r] = graph->find(radios[r].id);
+  }
+  return vertex_of;
+}
+
+/// The link field of the cells and the radios' positions (an error: e.g. a
+/// box too big for a field).
+Expected<LinkField> radioLinkField(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                   const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios) {
+  std::vector<Eigen::Vector3d> positions;
+  for (const StaticRadio& r : radios) positions.push_back(r.position);
+  return LinkField::build(map, extractor, cells, positions);
+}
+
+/// Incremental refresh: which links keep the features of the previous one.
+struct ReusePlan {
+  bool reuse = false;  // the previous refresh's features fit (same params, map resolution)
+  std::vector<std::ptrdiff_t> old_cell, old_radio;  // index in the previous refresh, -1: none
+  ChangedBlocks changed;
+};
+
+/// The reuse plan of a refresh against the cache's previous one (`cached`:
+/// there is a cache); sets out.blocks_changed with a cache.
+ReusePlan planReuse(const SignalMapCache::Data& before, bool cached,
+                    const std::unordered_map<std::uint64_t, std::uint64_t>& blocks,
+                    const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios,
+                    const OccupancyMap& map, const FeatureParams& fp, const SignalMapParams& p, SignalMap& out) {
+  ReusePlan plan;
+  plan.reuse = cached && before.valid && sameFeatureParams(before.features_params, fp) &&
+               sameCellParams(before.cell_params, p) && before.map_resolution_m == map.resolution();
+  plan.old_cell.assign(cells.size(), -1);
+  plan.old_radio.assign(radios.size(), -1);
+  if (plan.reuse) {
+    plan.changed = changedBlocks(before.blocks, blocks, map.keys());
+    out.blocks_changed = plan.changed.boxes.size();
+    std::unordered_map<PointBits, std::size_t, PointBitsHash> index;
+    for (std::size_t i = 0; i < before.cells.size(); ++i) index.emplace(bitsOf(before.cells[i]), i);
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      const auto it = index.find(bitsOf(cells[i]));
+      if (it != index.end()) plan.old_cell[i] = std::ptrdiff_t(it->second);
+    }
+    for (std::size_t r = 0; r < radios.size(); ++r) {
+      for (std::size_t o = 0; o < before.radios.size(); ++o) {
+        if (bitsOf(before.radios[o]) == bitsOf(radios[r].position)) plan.old_radio[r] = std::ptrdiff_t(o);
+      }
+    }
+  } else if (cached) {
+    out.blocks_changed = blocks.size();
+  }
+  return plan;
+}
+
+/// A cell of the per-link path: valid once a radio predicted it.
+struct Slot {
+  SignalCell cell;
+  bool valid = false;
+};
+
+/// The per-link path of computeSignalMap: each link's features from the
+/// extractor, or from the previous refresh where the map did not change
+/// near the link; each cell takes its best radio. With `keep`, every link's
+/// features are kept for the next refresh (kept_features, kept_ok: a row
+/// per cell).
+class PerLinkRefresh {
+ public:
+  PerLinkRefresh(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                 const std::vector<StaticRadio>& radios, const std::vector<Eigen::Vector3d>& cells,
+                 const SignalMapParams& p, const RadioGraph* graph, const std::vector<int>& vertex_of,
+                 const SignalMapCache::Data& before, const ReusePlan& plan, bool keep)
+      : kept_features(keep ? cells.size() * radios.size() : 0),
+        kept_ok(keep ? cells.size() * radios.size() : 0, 0),
+        map_(map), extractor_(extractor), fp_(extractor.params()), radios_(radios), cells_(cells), p_(p),
+        graph_(graph), vertex_of_(vertex_of), before_(before), plan_(plan),
+        // how far from its segment a link's features read the map
+        reach_base_(std::max(fp_.floor_search_m, fp_.max_edge_search_m) + 2.0 * map.resolution()),
+        wavelength_(fp_.wavelength_m()), keep_(keep) {}
+
+  /// Computes every cell on n_threads threads, each with its own clone of
+  /// the model: rounds of cells taken one at a time (dynamic load balance;
+  /// the result of a cell does not depend on which thread computed it, nor
+  /// under which view), each round under one read view. Sets out.links and
+  /// out.links_reused, appends the valid cells to out.cells.
+  Expected<void> run(const PathLossModel& model, SignalMap& out) {
+    slots_.assign(cells_.size(), Slot());
+    const std::size_t n_threads =
+        std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p_.threads), cells_.size()));
+    Rendezvous rendezvous(n_threads);
+    auto work = [&](const PathLossModel& m) { worker(m, rendezvous); };
+    runWithModelClones(n_threads, model, work);
+    if (!error_.empty()) return Expected<void>::failure(error_);
+    out.links = links_;
+    out.links_reused = links_reused_;
+    out.cells.reserve(slots_.size());
+    for (const Slot& s : slots_) {
+      if (s.valid) out.cells.push_back(s.cell);
+    }
+    return Expected<void>::success();
+  }
+
+  std::vector<LinkFeatureSet> kept_features;
+  std::vector<unsigned char> kept_ok;
+
+ private:
+  /// One worker thread: rounds of cells until none is left (or one failed).
+  void worker(const PathLossModel& m, Rendezvous& rendezvous) {
+    std::size_t my_links = 0, my_reused = 0;
+    std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
+    bool go_on = true;
+    while (go_on) {
+      try {
+        MapReadView view = map_.read();
+        LinkFeatureExtractor::BatchCache link_cache;  // lives with this round's view only
+        const auto round_end = Clock::now() + kRound;
+        for (std::size_t i = next_cell_++; i < cells_.size() && !failed_; i = next_cell_++) {
+          computeCell(view, link_cache, m, i, p_to_vertex, my_links, my_reused);
+          if (Clock::now() >= round_end) break;
+        }
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(error_mutex_);
+        if (error_.empty()) error_ = std::string("signal map: ") + e.what();
+        failed_ = true;
+      }
+      // every view is released here: a waiting scan integration gets in
+      go_on = rendezvous.arriveAndWait([&] { return !failed_ && next_cell_ < cells_.size(); });
+    }
+    links_ += my_links;
+    links_reused_ += my_reused;
+  }
+
+  /// Cell i from each radio: its best radio, largest p_link, connectivity.
+  void computeCell(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, const PathLossModel& m,
+                   std::size_t i, std::vector<double>& p_to_vertex, std::size_t& my_links, std::size_t& my_reused) {
+    Slot& s = slots_[i];
+    if (graph_) p_to_vertex.assign(graph_->vertices.size(), std::numeric_limits<double>::quiet_NaN());
+    for (std::size_t r = 0; r < radios_.size(); ++r) {
+      Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
+      const LinkFeatureSet* features = linkFeatures(view, link_cache, i, r, f, my_reused);
+      if (!features) continue;
+      const Prediction pred = m.predictDistribution(*features);
+      const double rss = radios_[r].tx_power_dbm - pred.mean_db;
+      ++my_links;
+      if (!std::isfinite(rss)) continue;
+      const double p_link = pred.linkProbability(radios_[r].tx_power_dbm, p_.connectivity_threshold_dbm);
+      if (!s.valid || rss > s.cell.rss_dbm) {
+        s.cell.rss_dbm = rss;
+        s.cell.best_radio = int(r);
+        s.cell.rss_std_db = pred.std_db;
+      }
+      s.cell.p_link = s.valid ? std::max(s.cell.p_link, p_link) : p_link;
+      s.valid = true;
+      if (graph_ && vertex_of_[r] >= 0) p_to_vertex[std::size_t(vertex_of_[r])] = p_link;
+    }
+    if (graph_ && s.valid) setConnectivity(*graph_, p_to_vertex, vertex_of_, s.cell);
+    if (s.valid) {
+      s.cell.position = cells_[i];
+      s.cell.connected = s.cell.rss_dbm >= p_.connectivity_threshold_dbm;
+    }
+  }
+
+  /// The features of radio r -> cell i (nullptr: none): the previous
+  /// refresh's if the link could not have read a changed block, else the
+  /// extractor's (into `f`). Kept with `keep`.
+  const LinkFeatureSet* linkFeatures(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, std::size_t i,
+                                     std::size_t r, Expected<LinkFeatureSet>& f, std::size_t& my_reused) {
+    const LinkFeatureSet* features = nullptr;
+    const std::size_t slot = i * radios_.size() + r;
+    bool reused = false;
+    if (plan_.reuse && plan_.old_cell[i] >= 0 && plan_.old_radio[r] >= 0) {
+      const double d = (cells_[i] - radios_[r].position).norm();
+      const double reach =
+          std::max(reach_base_, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_) +
+                                    2.0 * map_.resolution());
+      if (!touchesChange(radios_[r].position, cells_[i], reach, plan_.changed)) {
+        const std::size_t o =
+            std::size_t(plan_.old_cell[i]) * before_.radios.size() + std::size_t(plan_.old_radio[r]);
+        reused = true;
+        if (before_.features_ok[o]) {
+          features = &before_.features[o];
+          ++my_reused;
+        }
+      }
+    }
+    if (!reused) {
+      f = extractor_.compute(view, radios_[r].position, cells_[i], link_cache);
+      if (f) features = &f.value();
+    }
+    if (keep_ && features) {
+      kept_features[slot] = *features;
+      kept_ok[slot] = 1;
+    }
+    return features;
+  }
+
+  const OccupancyMap& map_;
+  const LinkFeatureExtractor& extractor_;
+  const FeatureParams& fp_;
+  const std::vector<StaticRadio>& radios_;
+  const std::vector<Eigen::Vector3d>& cells_;
+  const SignalMapParams& p_;
+  const RadioGraph* graph_;
+  const std::vector<int>& vertex_of_;
+  const SignalMapCache::Data& before_;
+  const ReusePlan& plan_;
+  const double reach_base_, wavelength_;
+  const bool keep_;
+  std::vector<Slot> slots_;
+  std::atomic<std::size_t> next_cell_{0};
+  std::atomic<std::size_t> links_{0}, links_reused_{0};
+  std::atomic<bool> failed_{false};
+  std::mutex error_mutex_;
+  std::string error_;
+};
+
+/// Keeps this refresh in the cache for the next one.
+void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMapParams& p, const OccupancyMap& map,
+                 std::unordered_map<std::uint64_t, std::uint64_t>&& blocks, const std::vector<Eigen::Vector3d>& cells,
+                 const std::vector<StaticRadio>& radios, PerLinkRefresh& refresh) {
+  SignalMapCache::Data& d = SignalMapCacheAccess::data(cache);
+  d.valid = true;
+  d.features_params = fp;
+  d.cell_params = p;
+  d.map_resolution_m = map.resolution();
+  d.blocks = std::move(blocks);
+  d.cells = cells;
+  d.radios.clear();
+  for (const StaticRadio& r : radios) d.radios.push_back(r.position);
+  d.features = std::move(refresh.kept_features);
+  d.features_ok = std::move(refresh.kept_ok);
 }
 
 }  // namespace
@@ -484,19 +742,8 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
     cache->clear();
   }
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
-  if (radios.empty()) return Result::failure("signal map: no static radio");
-  for (const StaticRadio& r : radios) {
-    if (!r.position.allFinite()) return Result::failure("signal map: radio '" + r.id + "' has a non-finite position");
-    if (!std::isfinite(r.tx_power_dbm)) {
-      return Result::failure("signal map: radio '" + r.id + "' has a non-finite transmit power");
-    }
-  }
-
-  // with a graph: each radio's vertex (-1: not in the graph)
-  std::vector<int> vertex_of(radios.size(), -1);
-  if (graph) {
-    for (std::size_t r = 0; r < radios.size(); ++r) vertex_of[r] = graph->find(radios[r].id);
-  }
+  if (const Expected<void> st = checkRadios(radios); !st) return Result::failure(st.error());
+  const std::vector<int> vertex_of = radioVertices(radios, graph);
 
   SignalMap out;
   out.radios = radios;
@@ -514,12 +761,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   }
 
   if (p.link_field) {
-    Expected<LinkField> field = Expected<LinkField>::failure("not built");
-    {
-      std::vector<Eigen::Vector3d> positions;
-      for (const StaticRadio& r : radios) positions.push_back(r.position);
-      field = LinkField::build(map, extractor, cells, positions);
-    }
+    const Expected<LinkField> field = radioLinkField(map, extractor, cells, radios);
     if (field) {
       const Expected<void> done = fieldSignalMap(map, field.value(), model, radios, p, graph, vertex_of, out);
       if (!done) return Result::failure(done.error());
@@ -531,156 +773,11 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
     // else (a box too big for a field): the per-link features below
   }
 
-  // Incremental refresh: which links keep the features of the previous one.
-  const std::size_t n_radios = radios.size();
   const FeatureParams& fp = extractor.params();
-  const bool reuse = cache && before.valid && sameFeatureParams(before.features_params, fp) &&
-                     sameCellParams(before.cell_params, p) && before.map_resolution_m == map.resolution();
-  std::vector<std::ptrdiff_t> old_cell(cells.size(), -1), old_radio(n_radios, -1);
-  ChangedBlocks changed;
-  if (reuse) {
-    changed = changedBlocks(before.blocks, blocks, map.keys());
-    out.blocks_changed = changed.boxes.size();
-    std::unordered_map<PointBits, std::size_t, PointBitsHash> index;
-    for (std::size_t i = 0; i < before.cells.size(); ++i) index.emplace(bitsOf(before.cells[i]), i);
-    for (std::size_t i = 0; i < cells.size(); ++i) {
-      const auto it = index.find(bitsOf(cells[i]));
-      if (it != index.end()) old_cell[i] = std::ptrdiff_t(it->second);
-    }
-    for (std::size_t r = 0; r < n_radios; ++r) {
-      for (std::size_t o = 0; o < before.radios.size(); ++o) {
-        if (bitsOf(before.radios[o]) == bitsOf(radios[r].position)) old_radio[r] = std::ptrdiff_t(o);
-      }
-    }
-  } else if (cache) {
-    out.blocks_changed = blocks.size();
-  }
-  // how far from its segment a link's features read the map
-  const double reach_base = std::max(fp.floor_search_m, fp.max_edge_search_m) + 2.0 * map.resolution();
-  const double wavelength = fp.wavelength_m();
-  std::vector<LinkFeatureSet> kept_features(cache ? cells.size() * n_radios : 0);
-  std::vector<unsigned char> kept_ok(cache ? cells.size() * n_radios : 0, 0);
-  std::atomic<std::size_t> links_reused{0};
-
-  struct Slot {
-    SignalCell cell;
-    bool valid = false;
-  };
-  std::vector<Slot> slots(cells.size());
-  std::atomic<std::size_t> next_cell{0};
-  std::atomic<std::size_t> links{0};
-  std::atomic<bool> failed{false};
-  std::mutex error_mutex;
-  std::string error;
-  const std::size_t n_threads = std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p.threads), cells.size()));
-  Rendezvous rendezvous(n_threads);
-
-  // One worker: rounds of cells taken one at a time (dynamic load balance;
-  // the result of a cell does not depend on which thread computed it, nor
-  // under which view), each round under one read view.
-  auto work = [&](const PathLossModel& m) {
-    std::size_t my_links = 0, my_reused = 0;
-    std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
-    bool go_on = true;
-    while (go_on) {
-      try {
-        MapReadView view = map.read();
-        LinkFeatureExtractor::BatchCache link_cache;  // lives with this round's view only
-        const auto round_end = Clock::now() + kRound;
-        for (std::size_t i = next_cell++; i < cells.size() && !failed; i = next_cell++) {
-          Slot& s = slots[i];
-          if (graph) p_to_vertex.assign(graph->vertices.size(), std::numeric_limits<double>::quiet_NaN());
-          for (std::size_t r = 0; r < radios.size(); ++r) {
-            const LinkFeatureSet* features = nullptr;
-            Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
-            const std::size_t slot = i * n_radios + r;
-            bool reused = false;
-            if (reuse && old_cell[i] >= 0 && old_radio[r] >= 0) {
-              const double d = (cells[i] - radios[r].position).norm();
-              const double reach =
-                  std::max(reach_base, fp.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength) +
-                                           2.0 * map.resolution());
-              if (!touchesChange(radios[r].position, cells[i], reach, changed)) {
-                const std::size_t o = std::size_t(old_cell[i]) * before.radios.size() + std::size_t(old_radio[r]);
-                reused = true;
-                if (before.features_ok[o]) {
-                  features = &before.features[o];
-                  ++my_reused;
-                }
-              }
-            }
-            if (!reused) {
-              f = extractor.compute(view, radios[r].position, cells[i], link_cache);
-              if (f) features = &f.value();
-            }
-            if (cache && features) {
-              kept_features[slot] = *features;
-              kept_ok[slot] = 1;
-            }
-            if (!features) continue;
-            const Prediction pred = m.predictDistribution(*features);
-            const double rss = radios[r].tx_power_dbm - pred.mean_db;
-            ++my_links;
-            if (!std::isfinite(rss)) continue;
-            const double p_link = pred.linkProbability(radios[r].tx_power_dbm, p.connectivity_threshold_dbm);
-            if (!s.valid || rss > s.cell.rss_dbm) {
-              s.cell.rss_dbm = rss;
-              s.cell.best_radio = int(r);
-              s.cell.rss_std_db = pred.std_db;
-            }
-            s.cell.p_link = s.valid ? std::max(s.cell.p_link, p_link) : p_link;
-            s.valid = true;
-            if (graph && vertex_of[r] >= 0) p_to_vertex[std::size_t(vertex_of[r])] = p_link;
-          }
-          if (graph && s.valid) {
-            const CellConnectivity c = connectCell(*graph, p_to_vertex);
-            s.cell.p_connected = c.p_connected;
-            s.cell.hops = c.hops;
-            s.cell.first_radio = -1;
-            for (std::size_t r = 0; r < radios.size(); ++r) {
-              if (c.first_radio >= 0 && vertex_of[r] == c.first_radio) s.cell.first_radio = int(r);
-            }
-          }
-          if (s.valid) {
-            s.cell.position = cells[i];
-            s.cell.connected = s.cell.rss_dbm >= p.connectivity_threshold_dbm;
-          }
-          if (Clock::now() >= round_end) break;
-        }
-      } catch (const std::exception& e) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (error.empty()) error = std::string("signal map: ") + e.what();
-        failed = true;
-      }
-      // every view is released here: a waiting scan integration gets in
-      go_on = rendezvous.arriveAndWait([&] { return !failed && next_cell < cells.size(); });
-    }
-    links += my_links;
-    links_reused += my_reused;
-  };
-
-  runWithModelClones(n_threads, model, work);
-  if (!error.empty()) return Result::failure(error);
-
-  out.links = links;
-  out.links_reused = links_reused;
-  if (cache) {
-    SignalMapCache::Data& d = SignalMapCacheAccess::data(*cache);
-    d.valid = true;
-    d.features_params = fp;
-    d.cell_params = p;
-    d.map_resolution_m = map.resolution();
-    d.blocks = std::move(blocks);
-    d.cells = cells;
-    d.radios.clear();
-    for (const StaticRadio& r : radios) d.radios.push_back(r.position);
-    d.features = std::move(kept_features);
-    d.features_ok = std::move(kept_ok);
-  }
-  out.cells.reserve(slots.size());
-  for (const Slot& s : slots) {
-    if (s.valid) out.cells.push_back(s.cell);
-  }
+  const ReusePlan plan = planReuse(before, cache != nullptr, blocks, cells, radios, map, fp, p, out);
+  PerLinkRefresh refresh(map, extractor, radios, cells, p, graph, vertex_of, before, plan, cache != nullptr);
+  if (const Expected<void> done = refresh.run(model, out); !done) return Result::failure(done.error());
+  if (cache) keepRefresh(*cache, fp, p, map, std::move(blocks), cells, radios, refresh);
   out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
   return out;
 }
