@@ -71,17 +71,12 @@ double sampleV(double h, double t, double d2, double wavelength, double factor) 
 
 }  // namespace
 
-Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
-                                     const std::vector<Eigen::Vector3d>& cells,
-                                     const std::vector<Eigen::Vector3d>& radios, const LinkFieldParams& params) {
-  using Result = Expected<LinkField>;
-  if (params.max_voxels < 1) return Result::failure("link field: max_voxels must be >= 1");
-  if (params.exact_radius_voxels < 0 || params.exact_radius_voxels > 64) {
-    return Result::failure("link field: exact_radius_voxels must be in [0, 64], got " +
-                           std::to_string(params.exact_radius_voxels));
-  }
-  const KeyCoder& keys = map.keys();
-  int lo[3] = {INT_MAX, INT_MAX, INT_MAX}, hi[3] = {INT_MIN, INT_MIN, INT_MIN};
+namespace {
+
+/// Extends the key box [lo, hi] over the cells and the radios; the error of
+/// the first that is not finite or not addressable, "" if none.
+std::string extendKeyBox(const KeyCoder& keys, const std::vector<Eigen::Vector3d>& cells,
+                         const std::vector<Eigen::Vector3d>& radios, int lo[3], int hi[3]) {
   auto extend = [&](const Eigen::Vector3d& p, const char* what, std::size_t i) -> std::string {
     if (!p.allFinite() || !keys.addressable(p)) {
       return std::string("link field: ") + what + " " + std::to_string(i) + " " + formatPoint(p) +
@@ -95,11 +90,221 @@ Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureE
     return {};
   };
   for (std::size_t i = 0; i < cells.size(); ++i) {
-    if (std::string e = extend(cells[i], "cell", i); !e.empty()) return Result::failure(e);
+    if (std::string e = extend(cells[i], "cell", i); !e.empty()) return e;
   }
   for (std::size_t i = 0; i < radios.size(); ++i) {
-    if (std::string e = extend(radios[i], "radio", i); !e.empty()) return Result::failure(e);
+    if (std::string e = extend(radios[i], "radio", i); !e.empty()) return e;
   }
+  return {};
+}
+
+}  // namespace
+
+/// build()'s reading of the map into a field whose box is set: each voxel's
+/// class, surface plane and insideness, then the Fresnel search distances.
+struct LinkField::Builder {
+  LinkField& f;
+  MapReadView& view;
+  const KeyCoder& keys;
+  int margin;  // a row leaving the box is walked on this many voxels
+  double max_edge_search_m;
+
+  struct Voxel {
+    VoxelClass cls;
+    const SurfacePlane* plane;
+  };
+  struct HitAir {
+    double hit, air;  // from the centre along the direction [m]
+  };
+  /// One search direction: its step in voxels, unit vector, centre-to-centre length.
+  struct Way {
+    std::array<int, 3> e;
+    Eigen::Vector3d u;
+    double len;
+  };
+
+  octomap::OcTreeKey keyAt(int x, int y, int z) const {
+    return octomap::OcTreeKey(static_cast<octomap::key_type>(f.lo_[0] + x),
+                              static_cast<octomap::key_type>(f.lo_[1] + y),
+                              static_cast<octomap::key_type>(f.lo_[2] + z));
+  }
+  Eigen::Vector3d centreAt(int x, int y, int z) const { return keys.centre(keyAt(x, y, z)); }
+
+  /// The class and plane of voxel (x, y, z): the field's inside the box, the view's outside.
+  Voxel voxelAt(int x, int y, int z) const {
+    if (x >= 0 && y >= 0 && z >= 0 && x < f.nx_ && y < f.ny_ && z < f.nz_) {
+      const std::size_t i = f.index(x, y, z);
+      const std::int32_t p = f.plane_of_[i];
+      return {static_cast<VoxelClass>(f.cls_[i] & kClassMask), p >= 0 ? &f.planes_[std::size_t(p)] : nullptr};
+    }
+    const octomap::OcTreeKey k = keyAt(x, y, z);
+    const VoxelClass c = view.classAt(k);
+    return {c, c == VoxelClass::kOccupied ? view.surfaceOf(k) : nullptr};
+  }
+
+  /// Classes, surface planes, insideness of each voxel's centre.
+  void readVoxels() {
+    const std::size_t n = std::size_t(f.nx_) * std::size_t(f.ny_) * std::size_t(f.nz_);
+    f.cls_.assign(n, 0);
+    f.plane_of_.assign(n, -1);
+    for (int z = 0; z < f.nz_; ++z) {
+      for (int y = 0; y < f.ny_; ++y) {
+        for (int x = 0; x < f.nx_; ++x) {
+          const octomap::OcTreeKey k = keyAt(x, y, z);
+          const VoxelClass c = view.classAt(k);
+          std::uint8_t b = static_cast<std::uint8_t>(c);
+          const SurfacePlane* s = nullptr;
+          if (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied) s = view.surfaceOf(k);
+          const std::size_t i = f.index(x, y, z);
+          if (s) {
+            f.plane_of_[i] = std::int32_t(f.planes_.size());
+            f.planes_.push_back(*s);
+            b |= kPlane;
+          }
+          // MapReadView::insideObstacle at the centre: no plane, or the solid side of an oriented one
+          if (c == VoxelClass::kOccupied && (!s || (s->oriented && -double(s->offset_m) < 0.0))) b |= kInside;
+          f.cls_[i] = b;
+        }
+      }
+    }
+  }
+
+  /// The Fresnel search distances: for each voxel and direction, from its
+  /// centre along the direction, the first obstacle (a clear centre) or the
+  /// first air (a centre inside an obstacle), as the extractor's traversal
+  /// finds them but along the row of voxel centres. A recurrence along each
+  /// row (the voxel ahead first); rows leaving the box are walked on for
+  /// `margin` voxels through the view.
+  void searchDistances() {
+    Search far_search;
+    std::fill(std::begin(far_search.d), std::end(far_search.d), kFar);
+    f.search_.assign(f.cls_.size(), far_search);
+    const std::array<std::array<int, 3>, 10> dirs = {{{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {1, 1, 0},
+                                                      {-1, -1, 0}, {1, -1, 0}, {-1, 1, 0}, {0, 0, 1}, {0, 0, -1}}};
+    std::vector<HitAir> plane_cur(std::size_t(f.nx_) * std::size_t(f.ny_)), plane_prev(plane_cur.size());
+    for (std::size_t di = 0; di < dirs.size(); ++di) {
+      const std::array<int, 3>& e = dirs[di];
+      const Way w{e, Eigen::Vector3d(e[0], e[1], e[2]).normalized(),
+                  f.resolution_ * Eigen::Vector3d(e[0], e[1], e[2]).norm()};
+      searchDirection(w, di, plane_cur, plane_prev);
+    }
+  }
+
+  /// The search distances along direction di, row by row (the voxel ahead
+  /// first); plane_cur / plane_prev: the z plane being done and the one before.
+  void searchDirection(const Way& w, std::size_t di, std::vector<HitAir>& plane_cur, std::vector<HitAir>& plane_prev) {
+    const std::array<int, 3>& e = w.e;
+    auto order = [](int count, int step, int i) { return step > 0 ? count - 1 - i : i; };  // the voxel ahead first
+    for (int zi = 0; zi < f.nz_; ++zi) {
+      const int z = order(f.nz_, e[2], zi);
+      for (int yi = 0; yi < f.ny_; ++yi) {
+        const int y = order(f.ny_, e[1], yi);
+        for (int xi = 0; xi < f.nx_; ++xi) {
+          const int x = order(f.nx_, e[0], xi);
+          const std::size_t i = f.index(x, y, z);
+          const std::uint8_t b = f.cls_[i];
+          const HitAir r = fromVoxel(w, x, y, z, e[2] != 0 ? plane_prev : plane_cur);
+          plane_cur[std::size_t(x) + std::size_t(f.nx_) * std::size_t(y)] = r;
+          const double value = (b & kInside) ? std::min(r.air, max_edge_search_m) : r.hit;
+          const auto units = static_cast<std::uint16_t>(std::min(double(kFar), std::round(value / f.unit_m_)));
+          f.search_[i].d[di] = units;
+        }
+      }
+      std::swap(plane_cur, plane_prev);
+    }
+  }
+
+  /// The first obstacle and air from the centre of (x, y, z) along w, from
+  /// the voxel ahead's (in `ahead_plane`, of its z plane) or, if that one
+  /// leaves the box, by a walk through the view.
+  HitAir fromVoxel(const Way& w, int x, int y, int z, const std::vector<HitAir>& ahead_plane) const {
+    const std::array<int, 3>& e = w.e;
+    const std::size_t i = f.index(x, y, z);
+    const std::uint8_t b = f.cls_[i];
+    const int xn = x + e[0], yn = y + e[1], zn = z + e[2];
+    const bool next_in = xn >= 0 && yn >= 0 && zn >= 0 && xn < f.nx_ && yn < f.ny_ && zn < f.nz_;
+    if (!next_in) return walk(w, x, y, z);
+    HitAir r;
+    const VoxelClass c = static_cast<VoxelClass>(b & kClassMask);
+    HitAir own_half{kInf, 0.0};
+    if (b & kPlane) {
+      own_half = secondHalf(w, {c, &f.planes_[std::size_t(f.plane_of_[i])]}, centreAt(x, y, z));
+    } else if (c == VoxelClass::kOccupied) {
+      own_half = {0.0, kInf};
+    }
+    const HitAir& ahead = ahead_plane[std::size_t(xn) + std::size_t(f.nx_) * std::size_t(yn)];
+    const std::uint8_t nb = f.cls_[f.index(xn, yn, zn)];
+    if (!(own_half.hit < kInf) && !(nb & kPlane) && (nb & kClassMask) != std::uint8_t(VoxelClass::kOccupied)) {
+      // the common case: a free (or maybe, or unknown) voxel ahead, no plane
+      r.hit = w.len + ahead.hit;
+      r.air = own_half.air < kInf ? own_half.air : 0.5 * w.len;
+    } else {
+      const Voxel next{static_cast<VoxelClass>(nb & kClassMask),
+                       (nb & kPlane) ? &f.planes_[std::size_t(f.plane_of_[f.index(xn, yn, zn)])] : nullptr};
+      r = combine(w, own_half, next, centreAt(xn, yn, zn), ahead);
+    }
+    return r;
+  }
+
+  // the halves of voxel (x, y, z) along u: entry face -> centre, centre -> exit face
+  HitAir firstHalf(const Way& w, const Voxel& v, const Eigen::Vector3d& c) const {
+    if (v.cls != VoxelClass::kOccupied) return {kInf, 0.0};
+    if (!v.plane) return {0.0, kInf};
+    const Eigen::Vector3d from = c - 0.5 * w.len * w.u;
+    return {planeObstacleEntry(*v.plane, c, from, w.u, 0.0, 0.5 * w.len),
+            planeAirEntry(*v.plane, c, from, w.u, 0.0, 0.5 * w.len)};
+  }
+  HitAir secondHalf(const Way& w, const Voxel& v, const Eigen::Vector3d& c) const {
+    if (v.cls != VoxelClass::kOccupied) return {kInf, 0.0};
+    if (!v.plane) return {0.0, kInf};
+    return {planeObstacleEntry(*v.plane, c, c, w.u, 0.0, 0.5 * w.len),
+            planeAirEntry(*v.plane, c, c, w.u, 0.0, 0.5 * w.len)};
+  }
+
+  /// From the centre of (x, y, z) on, the voxel ahead known: own second half, else the next voxel.
+  HitAir combine(const Way& w, const HitAir& own, const Voxel& next, const Eigen::Vector3d& next_c,
+                 const HitAir& ahead) const {
+    HitAir r = own;
+    const HitAir first = firstHalf(w, next, next_c);
+    if (!(r.hit < kInf)) r.hit = first.hit < kInf ? 0.5 * w.len + first.hit : w.len + ahead.hit;
+    if (!(r.air < kInf)) r.air = first.air < kInf ? 0.5 * w.len + first.air : w.len + ahead.air;
+    return r;
+  }
+
+  /// A row leaving the box: walk it through the view.
+  HitAir walk(const Way& w, int x, int y, int z) const {
+    const std::array<int, 3>& e = w.e;
+    HitAir r{kInf, kInf};
+    for (int j = 0; j <= margin && !(r.hit < kInf && r.air < kInf); ++j) {
+      const int xj = x + j * e[0], yj = y + j * e[1], zj = z + j * e[2];
+      const Voxel v = voxelAt(xj, yj, zj);
+      const Eigen::Vector3d c = centreAt(xj, yj, zj);
+      const double base = (double(j) - 0.5) * w.len;
+      if (j > 0) {
+        const HitAir first = firstHalf(w, v, c);
+        if (!(r.hit < kInf) && first.hit < kInf) r.hit = base + first.hit;
+        if (!(r.air < kInf) && first.air < kInf) r.air = base + first.air;
+      }
+      const HitAir second = secondHalf(w, v, c);
+      if (!(r.hit < kInf) && second.hit < kInf) r.hit = base + 0.5 * w.len + second.hit;
+      if (!(r.air < kInf) && second.air < kInf) r.air = base + 0.5 * w.len + second.air;
+    }
+    return r;
+  }
+};
+
+Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                     const std::vector<Eigen::Vector3d>& cells,
+                                     const std::vector<Eigen::Vector3d>& radios, const LinkFieldParams& params) {
+  using Result = Expected<LinkField>;
+  if (params.max_voxels < 1) return Result::failure("link field: max_voxels must be >= 1");
+  if (params.exact_radius_voxels < 0 || params.exact_radius_voxels > 64) {
+    return Result::failure("link field: exact_radius_voxels must be in [0, 64], got " +
+                           std::to_string(params.exact_radius_voxels));
+  }
+  const KeyCoder& keys = map.keys();
+  int lo[3] = {INT_MAX, INT_MAX, INT_MAX}, hi[3] = {INT_MIN, INT_MIN, INT_MIN};
+  if (const std::string e = extendKeyBox(keys, cells, radios, lo, hi); !e.empty()) return Result::failure(e);
   LinkField f(extractor);
   f.params_ = params;
   f.resolution_ = map.resolution();
@@ -118,7 +323,6 @@ Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureE
   f.nx_ = hi[0] - lo[0] + 1;
   f.ny_ = hi[1] - lo[1] + 1;
   f.nz_ = hi[2] - lo[2] + 1;
-  const std::size_t n = std::size_t(voxels);
   const FeatureParams& fp = extractor.params();
   const double wavelength = fp.wavelength_m();
   // the farthest a search reaches: the edge search, or the widest Fresnel zone of a link across the box
@@ -128,156 +332,13 @@ Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureE
   const int margin = int(std::ceil(reach / res)) + 1;
 
   MapReadView view = map.read();
-  auto keyAt = [&](int x, int y, int z) {
-    return octomap::OcTreeKey(static_cast<octomap::key_type>(lo[0] + x), static_cast<octomap::key_type>(lo[1] + y),
-                              static_cast<octomap::key_type>(lo[2] + z));
-  };
-  // classes, surface planes, insideness of each voxel's centre
-  f.cls_.assign(n, 0);
-  f.plane_of_.assign(n, -1);
-  for (int z = 0; z < f.nz_; ++z) {
-    for (int y = 0; y < f.ny_; ++y) {
-      for (int x = 0; x < f.nx_; ++x) {
-        const octomap::OcTreeKey k = keyAt(x, y, z);
-        const VoxelClass c = view.classAt(k);
-        std::uint8_t b = static_cast<std::uint8_t>(c);
-        const SurfacePlane* s = nullptr;
-        if (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied) s = view.surfaceOf(k);
-        const std::size_t i = f.index(x, y, z);
-        if (s) {
-          f.plane_of_[i] = std::int32_t(f.planes_.size());
-          f.planes_.push_back(*s);
-          b |= kPlane;
-        }
-        // MapReadView::insideObstacle at the centre: no plane, or the solid side of an oriented one
-        if (c == VoxelClass::kOccupied && (!s || (s->oriented && -double(s->offset_m) < 0.0))) b |= kInside;
-        f.cls_[i] = b;
-      }
-    }
-  }
+  Builder builder{f, view, keys, margin, fp.max_edge_search_m};
+  builder.readVoxels();
   f.cell_floor_.resize(cells.size());
   for (std::size_t i = 0; i < cells.size(); ++i) f.cell_floor_[i] = extractor.floorHeight(view, cells[i]);
   f.radio_floor_.resize(radios.size());
   for (std::size_t i = 0; i < radios.size(); ++i) f.radio_floor_[i] = extractor.floorHeight(view, radios[i]);
-
-  // The Fresnel search distances: for each voxel and direction, from its
-  // centre along the direction, the first obstacle (a clear centre) or the
-  // first air (a centre inside an obstacle), as the extractor's traversal
-  // finds them but along the row of voxel centres. A recurrence along each
-  // row (the voxel ahead first); rows leaving the box are walked on for
-  // `margin` voxels through the view.
-  Search far_search;
-  std::fill(std::begin(far_search.d), std::end(far_search.d), kFar);
-  f.search_.assign(n, far_search);
-  struct Voxel {
-    VoxelClass cls;
-    const SurfacePlane* plane;
-  };
-  auto voxelAt = [&](int x, int y, int z) -> Voxel {
-    if (x >= 0 && y >= 0 && z >= 0 && x < f.nx_ && y < f.ny_ && z < f.nz_) {
-      const std::size_t i = f.index(x, y, z);
-      const std::int32_t p = f.plane_of_[i];
-      return {static_cast<VoxelClass>(f.cls_[i] & kClassMask), p >= 0 ? &f.planes_[std::size_t(p)] : nullptr};
-    }
-    const octomap::OcTreeKey k = keyAt(x, y, z);
-    const VoxelClass c = view.classAt(k);
-    return {c, c == VoxelClass::kOccupied ? view.surfaceOf(k) : nullptr};
-  };
-  auto centreAt = [&](int x, int y, int z) { return keys.centre(keyAt(x, y, z)); };
-  const std::array<std::array<int, 3>, 10> dirs = {{{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {1, 1, 0},
-                                                    {-1, -1, 0}, {1, -1, 0}, {-1, 1, 0}, {0, 0, 1}, {0, 0, -1}}};
-  struct HitAir {
-    double hit, air;  // from the centre along the direction [m]
-  };
-  std::vector<HitAir> plane_cur(std::size_t(f.nx_) * std::size_t(f.ny_)), plane_prev(plane_cur.size());
-  for (std::size_t di = 0; di < dirs.size(); ++di) {
-    const std::array<int, 3>& e = dirs[di];
-    const Eigen::Vector3d u = Eigen::Vector3d(e[0], e[1], e[2]).normalized();
-    const double len = res * Eigen::Vector3d(e[0], e[1], e[2]).norm();  // centre to centre
-    // the halves of voxel (x, y, z) along u: entry face -> centre, centre -> exit face
-    auto firstHalf = [&](const Voxel& v, const Eigen::Vector3d& c) -> HitAir {
-      if (v.cls != VoxelClass::kOccupied) return {kInf, 0.0};
-      if (!v.plane) return {0.0, kInf};
-      const Eigen::Vector3d from = c - 0.5 * len * u;
-      return {planeObstacleEntry(*v.plane, c, from, u, 0.0, 0.5 * len),
-              planeAirEntry(*v.plane, c, from, u, 0.0, 0.5 * len)};
-    };
-    auto secondHalf = [&](const Voxel& v, const Eigen::Vector3d& c) -> HitAir {
-      if (v.cls != VoxelClass::kOccupied) return {kInf, 0.0};
-      if (!v.plane) return {0.0, kInf};
-      return {planeObstacleEntry(*v.plane, c, c, u, 0.0, 0.5 * len), planeAirEntry(*v.plane, c, c, u, 0.0, 0.5 * len)};
-    };
-    // from the centre of (x, y, z) on, the voxel ahead known: own second half, else the next voxel
-    auto combine = [&](const HitAir& own, const Voxel& next, const Eigen::Vector3d& next_c, const HitAir& ahead) {
-      HitAir r = own;
-      const HitAir first = firstHalf(next, next_c);
-      if (!(r.hit < kInf)) r.hit = first.hit < kInf ? 0.5 * len + first.hit : len + ahead.hit;
-      if (!(r.air < kInf)) r.air = first.air < kInf ? 0.5 * len + first.air : len + ahead.air;
-      return r;
-    };
-    // a row leaving the box: walk it through the view
-    auto walk = [&](int x, int y, int z) -> HitAir {
-      HitAir r{kInf, kInf};
-      for (int j = 0; j <= margin && !(r.hit < kInf && r.air < kInf); ++j) {
-        const int xj = x + j * e[0], yj = y + j * e[1], zj = z + j * e[2];
-        const Voxel v = voxelAt(xj, yj, zj);
-        const Eigen::Vector3d c = centreAt(xj, yj, zj);
-        const double base = (double(j) - 0.5) * len;
-        if (j > 0) {
-          const HitAir first = firstHalf(v, c);
-          if (!(r.hit < kInf) && first.hit < kInf) r.hit = base + first.hit;
-          if (!(r.air < kInf) && first.air < kInf) r.air = base + first.air;
-        }
-        const HitAir second = secondHalf(v, c);
-        if (!(r.hit < kInf) && second.hit < kInf) r.hit = base + 0.5 * len + second.hit;
-        if (!(r.air < kInf) && second.air < kInf) r.air = base + 0.5 * len + second.air;
-      }
-      return r;
-    };
-    auto order = [](int count, int step, int i) { return step > 0 ? count - 1 - i : i; };  // the voxel ahead first
-    for (int zi = 0; zi < f.nz_; ++zi) {
-      const int z = order(f.nz_, e[2], zi);
-      for (int yi = 0; yi < f.ny_; ++yi) {
-        const int y = order(f.ny_, e[1], yi);
-        for (int xi = 0; xi < f.nx_; ++xi) {
-          const int x = order(f.nx_, e[0], xi);
-          const std::size_t i = f.index(x, y, z);
-          const std::uint8_t b = f.cls_[i];
-          const int xn = x + e[0], yn = y + e[1], zn = z + e[2];
-          const bool next_in = xn >= 0 && yn >= 0 && zn >= 0 && xn < f.nx_ && yn < f.ny_ && zn < f.nz_;
-          HitAir r;
-          if (!next_in) {
-            r = walk(x, y, z);
-          } else {
-            const VoxelClass c = static_cast<VoxelClass>(b & kClassMask);
-            HitAir own_half{kInf, 0.0};
-            if (b & kPlane) {
-              own_half = secondHalf({c, &f.planes_[std::size_t(f.plane_of_[i])]}, centreAt(x, y, z));
-            } else if (c == VoxelClass::kOccupied) {
-              own_half = {0.0, kInf};
-            }
-            const std::vector<HitAir>& src = e[2] != 0 ? plane_prev : plane_cur;
-            const HitAir& ahead = src[std::size_t(xn) + std::size_t(f.nx_) * std::size_t(yn)];
-            const std::uint8_t nb = f.cls_[f.index(xn, yn, zn)];
-            if (!(own_half.hit < kInf) && !(nb & kPlane) && (nb & kClassMask) != std::uint8_t(VoxelClass::kOccupied)) {
-              // the common case: a free (or maybe, or unknown) voxel ahead, no plane
-              r.hit = len + ahead.hit;
-              r.air = own_half.air < kInf ? own_half.air : 0.5 * len;
-            } else {
-              const Voxel next{static_cast<VoxelClass>(nb & kClassMask),
-                               (nb & kPlane) ? &f.planes_[std::size_t(f.plane_of_[f.index(xn, yn, zn)])] : nullptr};
-              r = combine(own_half, next, centreAt(xn, yn, zn), ahead);
-            }
-          }
-          plane_cur[std::size_t(x) + std::size_t(f.nx_) * std::size_t(y)] = r;
-          const double value = (b & kInside) ? std::min(r.air, fp.max_edge_search_m) : r.hit;
-          const auto units = static_cast<std::uint16_t>(std::min(double(kFar), std::round(value / f.unit_m_)));
-          f.search_[i].d[di] = units;
-        }
-      }
-      std::swap(plane_cur, plane_prev);
-    }
-  }
+  builder.searchDistances();
   return Result(std::move(f));
 }
 
