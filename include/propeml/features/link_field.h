@@ -100,7 +100,8 @@ class LinkField {
     std::uint16_t d[2 * kAxes];
   };
   static constexpr std::uint8_t kClassMask = 3, kInside = 4, kPlane = 8;
-  struct Builder;  ///< build()'s reading of the map (link_field.cpp)
+  struct Builder;   ///< build()'s reading of the map (link_field.cpp)
+  struct LinkWalk;  ///< compute()'s traversal of one link (link_field.cpp)
 
   LinkField(const LinkFeatureExtractor& extractor) : extractor_(extractor) {}
   std::size_t index(int x, int y, int z) const {

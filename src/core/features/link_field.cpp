@@ -73,6 +73,10 @@ double sampleV(double h, double t, double d2, double wavelength, double factor) 
 
 namespace {
 
+/// The search axes' unit vectors (+ way), by axis (LinkField::Search): x, y, x+y, x-y, z.
+const double kS2 = std::sqrt(0.5);
+const Eigen::Vector3d kSearchAxes[5] = {{1, 0, 0}, {0, 1, 0}, {kS2, kS2, 0}, {kS2, -kS2, 0}, {0, 0, 1}};
+
 /// Extends the key box [lo, hi] over the cells and the radios; the error of
 /// the first that is not finite or not addressable, "" if none.
 std::string extendKeyBox(const KeyCoder& keys, const std::vector<Eigen::Vector3d>& cells,
@@ -342,6 +346,220 @@ Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureE
   return Result(std::move(f));
 }
 
+/// compute()'s features of one link from the field: one traversal from the
+/// radio to the cell, with the line-of-sight tally (MapReadView::tally's
+/// rules, the same voxels and lengths) and a Fresnel sample per voxel.
+struct LinkField::LinkWalk {
+  const LinkField& lf;
+  MapReadView& view;
+  const KeyCoder& keys;
+  const FeatureParams& fp;
+  const Eigen::Vector3d& R;  // the radio
+  const Eigen::Vector3d& P;  // the cell
+  const double d, res, wavelength, factor;
+  const Eigen::Vector3d u;  // the unit vector from R to P
+  // the Fresnel search's interpolation between the stored horizontal ways
+  int sector = 0;
+  double cos_a = 0.0, sin_a = 0.0;
+  // the extractor's samples: t_j = (j + 1/2) d / n, j < n
+  int n_samples = 0;
+  double spacing = 0.0, inv_d = 0.0, f2 = 0.0;
+  // the worst sample so far (the largest key: h^2 / r^2 inside, -h^2 / r^2 clear)
+  double best_key = -kInf, best_t = 0.0, best_h = 0.0;
+  // the extractor's search directions from a sample (diffraction()'s)
+  Eigen::Vector3d side_dir, up_dir;
+  // the line-of-sight tally, a run of voxels of one class at a time
+  ClassTally tally;
+  VoxelClass run_class = VoxelClass::kUnknown;
+  int run_count = 0;
+  double run_start = 0.0, run_end = 0.0;
+
+  LinkWalk(const LinkField& field, MapReadView& v, const KeyCoder& k, const Eigen::Vector3d& radio,
+           const Eigen::Vector3d& cell, double distance)
+      : lf(field), view(v), keys(k), fp(field.extractor_.params()), R(radio), P(cell), d(distance),
+        res(field.resolution_), wavelength(fp.wavelength_m()), factor(fp.fresnel_search_factor),
+        u((cell - radio) / distance) {
+    // The Fresnel search of this link: along its horizontal perpendicular
+    // (-u.y, u.x) both ways, from the two stored horizontal ways around
+    // each (45 degrees apart): 1 / distance is a*cos + b*sin of the angle
+    // for a plane, so that interpolation is exact for a planar wall; and
+    // along +-z (the vertical perpendicular of a level link).
+    double theta = std::atan2(u.x(), -u.y());  // of the perpendicular's + way
+    if (theta < 0.0) theta += 2.0 * kPi;
+    sector = std::min(7, int(theta / (0.25 * kPi)));
+    const double alpha = theta - sector * 0.25 * kPi;
+    cos_a = std::cos(alpha);
+    sin_a = std::sin(alpha);
+    n_samples = std::max(1, int(std::ceil(d / (fp.sweep_step_voxels * res))));
+    spacing = d / n_samples;
+    inv_d = 1.0 / d;
+    f2 = factor * factor;
+    best_t = 0.5 * d;
+    Eigen::Vector3d sd = u.cross(Eigen::Vector3d::UnitZ());
+    if (sd.norm() < 1e-6) sd = u.cross(Eigen::Vector3d::UnitX());
+    side_dir = Eigen::Vector3d(sd.normalized());
+    up_dir = side_dir.cross(u).normalized();
+  }
+
+  /// Walks the link and fills f (all but the distance) from the tally, the
+  /// antennas' floors (radio `radio`, cell `cell`) and the worst sample.
+  void run(std::size_t radio, std::size_t cell, LinkFeatureSet& f) {
+    view.traverse(R, P, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+      return visit(k, c, t0, t1);
+    });
+    tally.count[static_cast<std::size_t>(run_class)] += run_count;
+    tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
+    LinkFeatureExtractor::setLineOfSight(tally, f);
+    // two-ray: exact (the antennas' floor heights were searched in build())
+    const std::optional<double>& tx_h = lf.radio_floor_[radio];
+    const std::optional<double>& rx_h = lf.cell_floor_[cell];
+    f.tx_height_m = tx_h.value_or(fp.default_antenna_height_m);
+    f.rx_height_m = rx_h.value_or(fp.default_antenna_height_m);
+    f.tx_floor_found = tx_h.has_value();
+    f.rx_floor_found = rx_h.has_value();
+    f.reflection_loss_db = twoRayReflection_db((P - R).head<2>().norm(), f.tx_height_m, f.rx_height_m, wavelength,
+                                               fp.reflection_floor_db);
+    // knife edge: the worst sample
+    f.max_v = best_key > -kInf ? sampleV(best_h, best_t, d - best_t, wavelength, factor) : -std::sqrt(2.0) * factor;
+    f.max_v_distance_m = best_t;
+    f.diffraction_loss_db = knifeEdgeLoss_db(f.max_v);
+    f.fresnel_radius_m = fresnelRadius_m(0.5 * d, 0.5 * d, wavelength);
+  }
+
+  /// One voxel of the traversal ([t0, t1] of the line): into the tally, and
+  /// the extractor's samples in it.
+  bool visit(const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
+    const bool surface = !lf.planes_.empty() && (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied);
+    if (surface && view.obstacleEntry(k, R, u, t0, t1) == kInf) {
+      c = VoxelClass::kFree;
+    } else if (c == VoxelClass::kUnknown && (t1 <= fp.end_clearance_m || t0 >= d - fp.end_clearance_m)) {
+      c = VoxelClass::kFree;
+    }
+    if (c != run_class) {
+      tally.count[static_cast<std::size_t>(run_class)] += run_count;
+      tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
+      run_class = c;
+      run_count = 0;
+      run_start = t0;
+    }
+    ++run_count;
+    run_end = t1;
+    // the extractor's samples in this voxel's part of the line
+    const int j0 = std::max(0, int(std::ceil(t0 / spacing - 0.5)));
+    if (j0 >= n_samples || (double(j0) + 0.5) * spacing > t1) return true;
+    const int x = int(k[0]) - lf.lo_[0], y = int(k[1]) - lf.lo_[1], z = int(k[2]) - lf.lo_[2];
+    if (x < 0 || y < 0 || z < 0 || x >= lf.nx_ || y >= lf.ny_ || z >= lf.nz_) return true;  // cannot happen: the box holds the line
+    const std::size_t vi = lf.index(x, y, z);
+    const Eigen::Vector3d centre = keys.centre(k);
+    for (int j = j0; j < n_samples && (double(j) + 0.5) * spacing <= t1; ++j) sample(j, vi, centre);
+    return true;
+  }
+
+  /// Sample j, in voxel vi (centre `centre`): its obstruction h, kept if it is the worst so far.
+  void sample(int j, std::size_t vi, const Eigen::Vector3d& centre) {
+    const std::uint8_t byte = lf.cls_[vi];
+    const Search& se = lf.search_[vi];
+    const double t = (double(j) + 0.5) * spacing;
+    const Eigen::Vector3d p = R + t * u;
+    const Eigen::Vector3d off = p - centre;  // the sample's offset from the voxel centre
+    bool inside = (byte & kInside) != 0;
+    if (byte & kPlane) {
+      const SurfacePlane& s = lf.planes_[std::size_t(lf.plane_of_[vi])];
+      inside = (byte & kClassMask) == std::uint8_t(VoxelClass::kOccupied) && s.oriented &&
+               signedDistance(s, Eigen::Vector3d::Zero(), off) < 0.0;
+    }
+    const double r2 = wavelength * t * (d - t) * inv_d;
+    double h;
+    if (!inside && !(byte & kInside)) {
+      // a clear sample: v <= 0, none once an inside one is the worst;
+      // nor if even its nearest stored distance (less the offset and
+      // the interpolation's 1 / cos 22.5 at most) is too far to be
+      if (best_key >= 0.0) return;
+      std::uint16_t nearest = std::min(se.d[8], se.d[9]);
+      for (int w = 0; w < 8; ++w) nearest = std::min(nearest, se.d[w]);
+      const double lower = std::max(0.0, (double(nearest) * lf.unit_m_ - off.norm()) * 0.92);
+      if (!(-std::min(lower * lower / r2, f2) > best_key)) return;
+      h = std::min(along(se, off, 0), along(se, off, 4));
+      h = std::min(h, inside ? fp.max_edge_search_m : 1e3);
+    } else if (inside) {
+      // inside an obstacle, unless even the deepest obstruction here
+      // could not be the worst: a solid voxel (no plane) from the stored
+      // distances; a surface voxel (a LiDAR shell, whose edge often lies
+      // between the stored ways) by the extractor's own search
+      const double cap = fp.max_edge_search_m;
+      if (!(cap * cap / r2 > best_key)) return;
+      const double h_out = best_key > 0.0 ? std::sqrt(best_key * r2) * (1.0 - 1e-9) : 0.0;
+      if (!(byte & kPlane) && (byte & kInside)) {
+        h = std::min(std::min(along(se, off, 0), along(se, off, 4)), cap);
+      } else {
+        h = exactSearch(p, true, 0.0, h_out);
+      }
+      if (h < h_out) return;
+    } else {
+      // a surface voxel whose centre is inside but the sample is not: the extractor's own search
+      h = exactSearch(p, false, std::sqrt(r2) * factor, 0.0);
+    }
+    const double key = inside ? h * h / r2 : -std::min(h * h / r2, f2);
+    if (key > best_key) {
+      best_key = key;
+      best_t = t;
+      best_h = inside ? h : -h;
+    }
+  }
+
+  /// The distance from a sample (offset `off` from its voxel's centre) along
+  /// stored way w: the centre's, less the offset along it.
+  double way(const Search& se, const Eigen::Vector3d& off, int w) const {
+    const int axis = kWayAxis[w];
+    const double sign = kWaySign[w];
+    const std::uint16_t e = se.d[2 * axis + (sign < 0.0 ? 1 : 0)];
+    if (e >= kFar) return kInf;
+    return std::max(0.0, double(e) * lf.unit_m_ - sign * kSearchAxes[axis].dot(off));
+  }
+
+  /// The horizontal perpendicular's way nearest after stored way w.
+  double between(const Search& se, const Eigen::Vector3d& off, int w) const {
+    const double d1 = way(se, off, w), d2 = way(se, off, (w + 1) % 8);
+    if (!(d1 > 1e-9) || !(d2 > 1e-9)) return 0.0;
+    const double i1 = d1 < kInf ? 1.0 / d1 : 0.0, i2 = d2 < kInf ? 1.0 / d2 : 0.0;
+    const double b_coef = (i2 - i1 * kCos45) / kCos45;
+    const double inv = i1 * cos_a + b_coef * sin_a;
+    return inv > 1e-9 ? 1.0 / inv : kInf;
+  }
+
+  /// which = 0: along the horizontal perpendicular, 4: the vertical (both ways).
+  double along(const Search& se, const Eigen::Vector3d& off, int which) const {
+    if (which == 4) return std::min(way(se, off, 8), way(se, off, 9));
+    return std::min(between(se, off, sector), between(se, off, (sector + 4) % 8));
+  }
+
+  /// The extractor's search from sample p: the nearest free edge (`in`:
+  /// inside an obstacle) or obstacle (clear, within `radius`); an inside
+  /// sample's search stops once its h is below h_out (it cannot be the worst then).
+  double exactSearch(const Eigen::Vector3d& p, bool in, double radius, double h_out) {
+    double h = in ? fp.max_edge_search_m : radius;
+    for (const Eigen::Vector3d& dir : {side_dir, Eigen::Vector3d(-side_dir), up_dir, Eigen::Vector3d(-up_dir)}) {
+      if (in && h < h_out) break;
+      view.traverse(p, p + h * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double a0, double a1) {
+        if (a0 >= h) return false;
+        if (in) {
+          const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, a0, a1) : a0;
+          if (!(air < kInf)) return true;
+          h = std::min(h, air);
+          return false;
+        }
+        if (c != VoxelClass::kOccupied) return true;
+        const double hit = view.obstacleEntry(key, p, dir, a0, a1);
+        if (!(hit < kInf)) return true;
+        h = std::min(h, hit);
+        return false;
+      });
+    }
+    return h;
+  }
+
+};
+
 void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<LinkFeatureSet>& out,
                         std::vector<unsigned char>& ok) const {
   if (radio >= radios_.size()) throw std::out_of_range("LinkField::compute: no radio " + std::to_string(radio));
@@ -349,13 +567,9 @@ void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<
   ok.assign(cells_.size(), 0);
   if (cells_.empty()) return;
   const FeatureParams& fp = extractor_.params();
-  const double res = resolution_, wavelength = fp.wavelength_m(), factor = fp.fresnel_search_factor;
   const Eigen::Vector3d& R = radios_[radio];
-  const KeyCoder keys(res);
+  const KeyCoder keys(resolution_);
   const octomap::OcTreeKey rk = *keys.keyOf(R);
-  // the search directions' unit vectors (+ way), by axis
-  const double s2 = std::sqrt(0.5);
-  const Eigen::Vector3d axes[kAxes] = {{1, 0, 0}, {0, 1, 0}, {s2, s2, 0}, {s2, -s2, 0}, {0, 0, 1}};
 
   // Chunks of cells, each under a fresh read view, so that a scan
   // integration waits for one chunk (a few ms) at most.
@@ -380,172 +594,7 @@ void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<
       LinkFeatureSet& f = out[i];
       f.distance_m = d;
       f.log10_distance = std::log10(d);
-      const Eigen::Vector3d u = (P - R) / d;
-      // The Fresnel search of this link: along its horizontal perpendicular
-      // (-u.y, u.x) both ways, from the two stored horizontal ways around
-      // each (45 degrees apart): 1 / distance is a*cos + b*sin of the angle
-      // for a plane, so that interpolation is exact for a planar wall; and
-      // along +-z (the vertical perpendicular of a level link).
-      double theta = std::atan2(u.x(), -u.y());  // of the perpendicular's + way
-      if (theta < 0.0) theta += 2.0 * kPi;
-      const int sector = std::min(7, int(theta / (0.25 * kPi)));
-      const double alpha = theta - sector * 0.25 * kPi;
-      const double cos_a = std::cos(alpha), sin_a = std::sin(alpha);
-      // the extractor's samples: t_j = (j + 1/2) d / n, j < n
-      const int n_samples = std::max(1, int(std::ceil(d / (fp.sweep_step_voxels * res))));
-      const double spacing = d / n_samples;
-      const double inv_d = 1.0 / d, f2 = factor * factor;
-      double best_key = -kInf, best_t = 0.5 * d, best_h = 0.0;
-
-      // One traversal: the line-of-sight tally (MapReadView::tally's rules,
-      // the same voxels and lengths) and a Fresnel sample per voxel.
-      // the extractor's search from one sample (diffraction()'s): the
-      // nearest free edge (inside an obstacle) or obstacle (clear, within `radius`)
-      const Eigen::Vector3d side_dir = [&] {
-        Eigen::Vector3d sd = u.cross(Eigen::Vector3d::UnitZ());
-        if (sd.norm() < 1e-6) sd = u.cross(Eigen::Vector3d::UnitX());
-        return Eigen::Vector3d(sd.normalized());
-      }();
-      const Eigen::Vector3d up_dir = side_dir.cross(u).normalized();
-      // (`h_out`: an inside sample's search stops once its h is below it, it cannot be the worst then)
-      auto exactSearch = [&](MapReadView& v, const Eigen::Vector3d& p, bool in, double radius, double h_out) {
-        double h = in ? fp.max_edge_search_m : radius;
-        for (const Eigen::Vector3d& dir : {side_dir, Eigen::Vector3d(-side_dir), up_dir, Eigen::Vector3d(-up_dir)}) {
-          if (in && h < h_out) break;
-          v.traverse(p, p + h * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double a0, double a1) {
-            if (a0 >= h) return false;
-            if (in) {
-              const double air = c == VoxelClass::kOccupied ? v.airEntry(key, p, dir, a0, a1) : a0;
-              if (!(air < kInf)) return true;
-              h = std::min(h, air);
-              return false;
-            }
-            if (c != VoxelClass::kOccupied) return true;
-            const double hit = v.obstacleEntry(key, p, dir, a0, a1);
-            if (!(hit < kInf)) return true;
-            h = std::min(h, hit);
-            return false;
-          });
-        }
-        return h;
-      };
-      ClassTally tally;
-      VoxelClass run_class = VoxelClass::kUnknown;
-      int run_count = 0;
-      double run_start = 0.0, run_end = 0.0;
-      const bool planes = !planes_.empty();
-      view.traverse(R, P, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
-        const bool surface = planes && (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied);
-        if (surface && view.obstacleEntry(k, R, u, t0, t1) == kInf) {
-          c = VoxelClass::kFree;
-        } else if (c == VoxelClass::kUnknown && (t1 <= fp.end_clearance_m || t0 >= d - fp.end_clearance_m)) {
-          c = VoxelClass::kFree;
-        }
-        if (c != run_class) {
-          tally.count[static_cast<std::size_t>(run_class)] += run_count;
-          tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-          run_class = c;
-          run_count = 0;
-          run_start = t0;
-        }
-        ++run_count;
-        run_end = t1;
-        // the extractor's samples in this voxel's part of the line
-        const int j0 = std::max(0, int(std::ceil(t0 / spacing - 0.5)));
-        if (j0 >= n_samples || (double(j0) + 0.5) * spacing > t1) return true;
-        const int x = int(k[0]) - lo_[0], y = int(k[1]) - lo_[1], z = int(k[2]) - lo_[2];
-        if (x < 0 || y < 0 || z < 0 || x >= nx_ || y >= ny_ || z >= nz_) return true;  // cannot happen: the box holds the line
-        const std::size_t vi = index(x, y, z);
-        const Eigen::Vector3d centre = keys.centre(k);
-        const std::uint8_t byte = cls_[vi];
-        const Search& se = search_[vi];
-        for (int j = j0; j < n_samples && (double(j) + 0.5) * spacing <= t1; ++j) {
-        const double t = (double(j) + 0.5) * spacing;
-        const Eigen::Vector3d p = R + t * u;
-        const Eigen::Vector3d off = p - centre;  // the sample's offset from the voxel centre
-        bool inside = (byte & kInside) != 0;
-        if (byte & kPlane) {
-          const SurfacePlane& s = planes_[std::size_t(plane_of_[vi])];
-          inside = (byte & kClassMask) == std::uint8_t(VoxelClass::kOccupied) && s.oriented &&
-                   signedDistance(s, Eigen::Vector3d::Zero(), off) < 0.0;
-        }
-        // the distance from the sample along a stored way: the centre's, less the offset along it
-        auto way = [&](int w) {
-          const int axis = kWayAxis[w];
-          const double sign = kWaySign[w];
-          const std::uint16_t e = se.d[2 * axis + (sign < 0.0 ? 1 : 0)];
-          if (e >= kFar) return kInf;
-          return std::max(0.0, double(e) * unit_m_ - sign * axes[axis].dot(off));
-        };
-        auto between = [&](int w) {  // the horizontal perpendicular's way nearest after stored way w
-          const double d1 = way(w), d2 = way((w + 1) % 8);
-          if (!(d1 > 1e-9) || !(d2 > 1e-9)) return 0.0;
-          const double i1 = d1 < kInf ? 1.0 / d1 : 0.0, i2 = d2 < kInf ? 1.0 / d2 : 0.0;
-          const double b_coef = (i2 - i1 * kCos45) / kCos45;
-          const double inv = i1 * cos_a + b_coef * sin_a;
-          return inv > 1e-9 ? 1.0 / inv : kInf;
-        };
-        auto along = [&](int which) {  // 0: the horizontal perpendicular, 4: the vertical (both ways)
-          if (which == 4) return std::min(way(8), way(9));
-          return std::min(between(sector), between((sector + 4) % 8));
-        };
-        const double r2 = wavelength * t * (d - t) * inv_d;
-        double h;
-        if (!inside && !(byte & kInside)) {
-          // a clear sample: v <= 0, none once an inside one is the worst;
-          // nor if even its nearest stored distance (less the offset and
-          // the interpolation's 1 / cos 22.5 at most) is too far to be
-          if (best_key >= 0.0) continue;
-          std::uint16_t nearest = std::min(se.d[8], se.d[9]);
-          for (int w = 0; w < 8; ++w) nearest = std::min(nearest, se.d[w]);
-          const double lower = std::max(0.0, (double(nearest) * unit_m_ - off.norm()) * 0.92);
-          if (!(-std::min(lower * lower / r2, f2) > best_key)) continue;
-          h = std::min(along(0), along(4));
-          h = std::min(h, inside ? fp.max_edge_search_m : 1e3);
-        } else if (inside) {
-          // inside an obstacle, unless even the deepest obstruction here
-          // could not be the worst: a solid voxel (no plane) from the stored
-          // distances; a surface voxel (a LiDAR shell, whose edge often lies
-          // between the stored ways) by the extractor's own search
-          const double cap = fp.max_edge_search_m;
-          if (!(cap * cap / r2 > best_key)) continue;
-          const double h_out = best_key > 0.0 ? std::sqrt(best_key * r2) * (1.0 - 1e-9) : 0.0;
-          if (!(byte & kPlane) && (byte & kInside)) {
-            h = std::min(std::min(along(0), along(4)), cap);
-          } else {
-            h = exactSearch(view, p, true, 0.0, h_out);
-          }
-          if (h < h_out) continue;
-        } else {
-          // a surface voxel whose centre is inside but the sample is not: the extractor's own search
-          h = exactSearch(view, p, false, std::sqrt(r2) * factor, 0.0);
-        }
-        const double key = inside ? h * h / r2 : -std::min(h * h / r2, f2);
-        if (key > best_key) {
-          best_key = key;
-          best_t = t;
-          best_h = inside ? h : -h;
-        }
-        }
-        return true;
-      });
-      tally.count[static_cast<std::size_t>(run_class)] += run_count;
-      tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-      LinkFeatureExtractor::setLineOfSight(tally, f);
-      // two-ray: exact (the antennas' floor heights were searched in build())
-      const std::optional<double>& tx_h = radio_floor_[radio];
-      const std::optional<double>& rx_h = cell_floor_[i];
-      f.tx_height_m = tx_h.value_or(fp.default_antenna_height_m);
-      f.rx_height_m = rx_h.value_or(fp.default_antenna_height_m);
-      f.tx_floor_found = tx_h.has_value();
-      f.rx_floor_found = rx_h.has_value();
-      f.reflection_loss_db = twoRayReflection_db((P - R).head<2>().norm(), f.tx_height_m, f.rx_height_m, wavelength,
-                                                 fp.reflection_floor_db);
-      // knife edge: the worst sample
-      f.max_v = best_key > -kInf ? sampleV(best_h, best_t, d - best_t, wavelength, factor) : -std::sqrt(2.0) * factor;
-      f.max_v_distance_m = best_t;
-      f.diffraction_loss_db = knifeEdgeLoss_db(f.max_v);
-      f.fresnel_radius_m = fresnelRadius_m(0.5 * d, 0.5 * d, wavelength);
+      LinkWalk(*this, view, keys, R, P, d).run(radio, i, f);
       ok[i] = 1;
     }
   }
