@@ -376,15 +376,19 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   return adviseRelay(graph, p_connected, robot, goals, p_link, params, context);
 }
 
-Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
-                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
-                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
-                                  const RelayContext& context) {
-  using R = Expected<RelayAdvice>;
+namespace {
+
+/// adviseRelay's inputs: the params, one value (and flag) per cell, finite
+/// static radios and goals, the retreat's settings, a link probability function.
+Expected<void> checkAdviceInputs(const CellGraph& graph, const std::vector<double>& p_connected,
+                                 const std::vector<Eigen::Vector3d>& goals, const LinkProbabilityFn& p_link,
+                                 const RelayAdviceParams& params, const RelayContext& context) {
+  using R = Expected<void>;
   if (const auto valid = validateParams(params); !valid) return R::failure(valid.error());
-  const std::vector<bool>* droppable = context.droppable;
   if (p_connected.size() != graph.size()) return R::failure("p_connected has not one value per cell");
-  if (droppable && droppable->size() != graph.size()) return R::failure("droppable has not one flag per cell");
+  if (context.droppable && context.droppable->size() != graph.size()) {
+    return R::failure("droppable has not one flag per cell");
+  }
   for (const auto& st : context.statics) {
     if (!st.allFinite()) return R::failure("a static radio's position is not finite");
   }
@@ -395,51 +399,57 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
       return R::failure("the retreat's measured-link settings are not finite (or the measurement std is not > 0)");
     }
   }
-  auto may_drop = [&](std::size_t i) {
-    if (droppable && !(*droppable)[i]) return false;
-    for (const auto& st : context.statics) {
-      if ((graph.cell(i) - st).norm() < params.min_static_spacing_m) return false;
-    }
-    return true;
-  };
   if (!p_link) return R::failure("no link probability function");
   for (const auto& g : goals) {
     if (!g.allFinite()) return R::failure("a goal point is not finite");
   }
-  const auto s = graph.snap(robot);
-  if (!s) return R::failure(s.error());
-  const CellGraph::Paths paths = graph.shortestPaths(*s);
-  auto pc = [&p_connected](std::size_t i) {
-    const double p = p_connected[i];
-    return p >= 0.0 && p <= 1.0 ? p : 0.0;
-  };
+  return R::success();
+}
 
-  RelayAdvice advice;
-  advice.robot_p_connected = pc(*s);
-  // targets: reachable, not connected today (near a goal, if any)
-  std::vector<std::size_t> targets, candidates;
-  std::size_t goal_cells = 0;  // reachable cells near a goal, connected or not
+/// May the robot drop a relay at cell i: droppable, and not within
+/// min_static_spacing_m of a static radio.
+bool mayDrop(const CellGraph& graph, const RelayAdviceParams& params, const RelayContext& context, std::size_t i) {
+  if (context.droppable && !(*context.droppable)[i]) return false;
+  for (const auto& st : context.statics) {
+    if ((graph.cell(i) - st).norm() < params.min_static_spacing_m) return false;
+  }
+  return true;
+}
+
+/// Cell i's p_connected, 0 if it is not a probability.
+double pConnectedOf(const std::vector<double>& p_connected, std::size_t i) {
+  const double p = p_connected[i];
+  return p >= 0.0 && p <= 1.0 ? p : 0.0;
+}
+
+/// The cells the robot can reach that matter to adviseRelay.
+struct ReachableCells {
+  std::vector<std::size_t> targets;     // not connected today (near a goal, if any)
+  std::vector<std::size_t> candidates;  // connected with p >= p_drop, where a relay may be dropped
+  std::size_t goal_cells = 0;           // near a goal, connected or not
+};
+
+ReachableCells reachableCells(const CellGraph& graph, const std::vector<double>& p_connected,
+                              const CellGraph::Paths& paths, const std::vector<Eigen::Vector3d>& goals,
+                              const RelayAdviceParams& params, const RelayContext& context) {
+  ReachableCells out;
   for (std::size_t i = 0; i < graph.size(); ++i) {
     if (!std::isfinite(paths.length_m[i])) continue;
-    if (pc(i) >= params.p_drop && may_drop(i)) candidates.push_back(i);
+    const double pc = pConnectedOf(p_connected, i);
+    if (pc >= params.p_drop && mayDrop(graph, params, context, i)) out.candidates.push_back(i);
     bool wanted = goals.empty();
     for (const auto& g : goals) wanted = wanted || (graph.cell(i) - g).norm() <= params.goal_radius_m;
-    if (wanted) ++goal_cells;
-    if (pc(i) >= params.p_min) continue;
-    if (wanted) targets.push_back(i);
+    if (wanted) ++out.goal_cells;
+    if (pc >= params.p_min) continue;
+    if (wanted) out.targets.push_back(i);
   }
-  advice.cells_target = targets.size();
-  if (candidates.empty()) {
-    advice.action = RelayAction::kNoneKnown;
-    advice.reason = "no explored cell the robot can reach is connected to a base with p >= " +
-                    std::to_string(params.p_drop) +
-                    (context.statics.empty() ? std::string()
-                                             : " and at least " + std::to_string(params.min_static_spacing_m) +
-                                                   " m from a static radio");
-    retreatFrom(robot, p_link, params, context, advice);
-    return advice;
-  }
-  // at most max_candidates, spread evenly by path distance; the robot's cell first
+  return out;
+}
+
+/// At most max_candidates of the candidates, spread evenly by path distance
+/// (sorts `candidates` by it).
+std::vector<std::size_t> spreadCandidates(std::vector<std::size_t>& candidates, const CellGraph::Paths& paths,
+                                          const RelayAdviceParams& params) {
   std::sort(candidates.begin(), candidates.end(),
             [&paths](std::size_t a, std::size_t b) { return paths.length_m[a] < paths.length_m[b]; });
   std::vector<std::size_t> chosen;
@@ -450,13 +460,21 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
     for (std::size_t j = 0; j < k; ++j) chosen.push_back(candidates[(j * (candidates.size() - 1)) / (k - 1 == 0 ? 1 : k - 1)]);
     chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
   }
-  const bool robot_linked = pc(*s) >= params.p_drop;
-  const bool robot_qualifies = robot_linked && may_drop(*s);
-  if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
+  return chosen;
+}
 
+/// The chosen drop point that connects the most targets (the nearer of
+/// equals), and what the robot's own cell would connect.
+struct BestDrop {
+  std::size_t cell = 0, gain = 0, robot_gain = 0;
+};
+
+BestDrop bestDrop(const CellGraph& graph, const std::vector<double>& p_connected, const CellGraph::Paths& paths,
+                  const std::vector<std::size_t>& chosen, const std::vector<std::size_t>& targets,
+                  std::size_t robot_cell, const LinkProbabilityFn& p_link, const RelayAdviceParams& params) {
   auto gain = [&](std::size_t c) {
     std::size_t n = 0;
-    const double p_c = pc(c);
+    const double p_c = pConnectedOf(p_connected, c);
     for (std::size_t t : targets) {
       if ((graph.cell(t) - graph.cell(c)).norm() > params.max_link_distance_m) continue;
       const double p = p_link(graph.cell(c), graph.cell(t));
@@ -464,67 +482,127 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
     }
     return n;
   };
-  std::size_t best = chosen.front(), best_gain = 0, robot_gain = 0;
+  BestDrop best;
+  best.cell = chosen.front();
   bool have = false;
   for (std::size_t c : chosen) {
     const std::size_t g = gain(c);
-    if (c == *s) robot_gain = g;
-    if (!have || g > best_gain || (g == best_gain && paths.length_m[c] < paths.length_m[best])) {
-      best = c;
-      best_gain = g;
+    if (c == robot_cell) best.robot_gain = g;
+    if (!have || g > best.gain || (g == best.gain && paths.length_m[c] < paths.length_m[best.cell])) {
+      best.cell = c;
+      best.gain = g;
       have = true;
     }
   }
-  advice.drop_position = graph.cell(best);
-  advice.drop_p_connected = pc(best);
-  advice.cells_gained = best_gain;
-  auto goBack = [&](const std::string& why) {
-    advice.action = RelayAction::kGoBack;
-    for (std::size_t i : paths.to(best)) advice.path.push_back(graph.cell(i));
-    advice.reason = why + "; the best drop point " + formatPoint(advice.drop_position) + " is " +
-                    std::to_string(int(std::lround(paths.length_m[best]))) + " m back and would connect " +
-                    std::to_string(best_gain) + " of " + std::to_string(targets.size()) + " cells";
-  };
-  auto dropHere = [&](const std::string& why) {
-    advice.action = RelayAction::kDropNow;
-    advice.drop_position = graph.cell(*s);
-    advice.drop_p_connected = pc(*s);
-    advice.cells_gained = robot_gain;
-    advice.reason = why + ": drop here, it connects " + std::to_string(robot_gain) + " of " +
-                    std::to_string(targets.size()) + " cells";
-  };
-  const bool robot_worth = robot_qualifies && double(robot_gain) >= 0.9 * double(best_gain);
+  return best;
+}
+
+/// Advice kGoBack to the best drop point, the path to it, and why.
+void adviseGoBack(const std::string& why, const CellGraph& graph, const CellGraph::Paths& paths,
+                  const BestDrop& best, std::size_t n_targets, RelayAdvice& advice) {
+  advice.action = RelayAction::kGoBack;
+  for (std::size_t i : paths.to(best.cell)) advice.path.push_back(graph.cell(i));
+  advice.reason = why + "; the best drop point " + formatPoint(advice.drop_position) + " is " +
+                  std::to_string(int(std::lround(paths.length_m[best.cell]))) + " m back and would connect " +
+                  std::to_string(best.gain) + " of " + std::to_string(n_targets) + " cells";
+}
+
+/// Advice kDropNow at the robot's cell, and why.
+void adviseDropHere(const std::string& why, const CellGraph& graph, const std::vector<double>& p_connected,
+                    std::size_t robot_cell, const BestDrop& best, std::size_t n_targets, RelayAdvice& advice) {
+  advice.action = RelayAction::kDropNow;
+  advice.drop_position = graph.cell(robot_cell);
+  advice.drop_p_connected = pConnectedOf(p_connected, robot_cell);
+  advice.cells_gained = best.robot_gain;
+  advice.reason = why + ": drop here, it connects " + std::to_string(best.robot_gain) + " of " +
+                  std::to_string(n_targets) + " cells";
+}
+
+/// The robot is still well connected (p >= p_keep): drop here if the link
+/// ahead falls (a share >= ahead_share of the cells near the goals is not
+/// connected, this spot is worth it) and the relay budget's pace allows;
+/// else keep going.
+void adviseWhileConnected(const CellGraph& graph, const std::vector<double>& p_connected, std::size_t robot_cell,
+                          const ReachableCells& cells, const BestDrop& best, bool robot_worth, bool have_goals,
+                          const RelayAdviceParams& params, const RelayContext& context, RelayAdvice& advice) {
+  const std::size_t n_targets = cells.targets.size();
+  // the link ahead: the share of the cells near the goals that are not connected
+  const double ahead_lost = cells.goal_cells > 0 ? double(n_targets) / double(cells.goal_cells) : 0.0;
+  const bool falls = have_goals && cells.goal_cells > 0 && ahead_lost >= params.ahead_share && robot_worth &&
+                     best.robot_gain > 0;
+  double wait_s = 0.0;
+  if (falls && context.hasBudget() && params.pace_share > 0) {
+    const double pace_s = params.pace_share * context.time_left_s / double(context.relays_left);
+    wait_s = pace_s - context.since_last_drop_s;
+  }
+  if (falls && wait_s <= 0.0) {
+    std::ostringstream os;
+    os.precision(2);
+    os << "the robot is connected (p = " << advice.robot_p_connected << ") but " << 100.0 * ahead_lost
+       << " % of the cells near its goals are not";
+    adviseDropHere(os.str(), graph, p_connected, robot_cell, best, n_targets, advice);
+    return;
+  }
+  advice.action = RelayAction::kKeepGoing;
+  advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
+                  "); the best drop point so far is " + formatPoint(advice.drop_position);
+  if (falls) {
+    advice.reason += "; the link ahead falls, but the relay budget's pace allows the next drop in " +
+                     std::to_string(int(std::ceil(wait_s))) + " s";
+  }
+}
+
+}  // namespace
+
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+                                  const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
+                                  const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                  const RelayContext& context) {
+  using R = Expected<RelayAdvice>;
+  if (const auto ok = checkAdviceInputs(graph, p_connected, goals, p_link, params, context); !ok) {
+    return R::failure(ok.error());
+  }
+  const auto s = graph.snap(robot);
+  if (!s) return R::failure(s.error());
+  const CellGraph::Paths paths = graph.shortestPaths(*s);
+
+  RelayAdvice advice;
+  advice.robot_p_connected = pConnectedOf(p_connected, *s);
+  ReachableCells cells = reachableCells(graph, p_connected, paths, goals, params, context);
+  const std::size_t n_targets = cells.targets.size();
+  advice.cells_target = n_targets;
+  if (cells.candidates.empty()) {
+    advice.action = RelayAction::kNoneKnown;
+    advice.reason = "no explored cell the robot can reach is connected to a base with p >= " +
+                    std::to_string(params.p_drop) +
+                    (context.statics.empty() ? std::string()
+                                             : " and at least " + std::to_string(params.min_static_spacing_m) +
+                                                   " m from a static radio");
+    retreatFrom(robot, p_link, params, context, advice);
+    return advice;
+  }
+  // the candidates to weigh; the robot's cell first
+  std::vector<std::size_t> chosen = spreadCandidates(cells.candidates, paths, params);
+  const bool robot_linked = pConnectedOf(p_connected, *s) >= params.p_drop;
+  const bool robot_qualifies = robot_linked && mayDrop(graph, params, context, *s);
+  if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
+
+  const BestDrop best = bestDrop(graph, p_connected, paths, chosen, cells.targets, *s, p_link, params);
+  advice.drop_position = graph.cell(best.cell);
+  advice.drop_p_connected = pConnectedOf(p_connected, best.cell);
+  advice.cells_gained = best.gain;
+  const bool robot_worth = robot_qualifies && double(best.robot_gain) >= 0.9 * double(best.gain);
   if (!robot_linked) {
-    goBack("the robot's own connection (p = " + std::to_string(advice.robot_p_connected) + ") is below p_drop");
+    adviseGoBack("the robot's own connection (p = " + std::to_string(advice.robot_p_connected) + ") is below p_drop",
+                 graph, paths, best, n_targets, advice);
   } else if (advice.robot_p_connected >= params.p_keep) {
-    // the link ahead: the share of the cells near the goals that are not connected
-    const double ahead_lost = goal_cells > 0 ? double(targets.size()) / double(goal_cells) : 0.0;
-    const bool falls = !goals.empty() && goal_cells > 0 && ahead_lost >= params.ahead_share && robot_worth &&
-                       robot_gain > 0;
-    double wait_s = 0.0;
-    if (falls && context.hasBudget() && params.pace_share > 0) {
-      const double pace_s = params.pace_share * context.time_left_s / double(context.relays_left);
-      wait_s = pace_s - context.since_last_drop_s;
-    }
-    if (falls && wait_s <= 0.0) {
-      std::ostringstream os;
-      os.precision(2);
-      os << "the robot is connected (p = " << advice.robot_p_connected << ") but " << 100.0 * ahead_lost
-         << " % of the cells near its goals are not";
-      dropHere(os.str());
-    } else {
-      advice.action = RelayAction::kKeepGoing;
-      advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
-                      "); the best drop point so far is " + formatPoint(advice.drop_position);
-      if (falls) {
-        advice.reason += "; the link ahead falls, but the relay budget's pace allows the next drop in " +
-                         std::to_string(int(std::ceil(wait_s))) + " s";
-      }
-    }
+    adviseWhileConnected(graph, p_connected, *s, cells, best, robot_worth, !goals.empty(), params, context, advice);
   } else if (robot_worth) {
-    dropHere("the connection is fading (p = " + std::to_string(advice.robot_p_connected) + ")");
+    adviseDropHere("the connection is fading (p = " + std::to_string(advice.robot_p_connected) + ")", graph,
+                   p_connected, *s, best, n_targets, advice);
   } else {
-    goBack("the connection is fading here and this spot covers less than the best one");
+    adviseGoBack("the connection is fading here and this spot covers less than the best one", graph, paths, best,
+                 n_targets, advice);
   }
   retreatFrom(robot, p_link, params, context, advice);
   return advice;
