@@ -199,6 +199,9 @@ gtest_discover_tests(propeml_pcl_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core
 # The core's layout: each stage includes only itself and earlier stages, and no ROS.
 add_test(NAME core.layout COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layout.py
                                   ${CMAKE_CURRENT_SOURCE_DIR})
+# No function outside the tests over 120 lines (scripts/long_functions.py lists those over 100).
+add_test(NAME core.function_length COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/long_functions.py
+                                           --root ${CMAKE_CURRENT_SOURCE_DIR} --fail-over 120 src include)
 
 # The mission simulator, once: install (Sionna RT into build/sim-venv), a
 # --quick mission, its replay, determinism. Needs PyPI the first time.

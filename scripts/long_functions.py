@@ -191,7 +191,7 @@ def main():
     if a.fail_over is not None:
         over = sum(r[0] > a.fail_over for r in rows)
         if over:
-            print(f"long_functions.py: FAILED: {over} over the limit of {a.fail_over} lines", file=sys.stderr)
+            print(f"long_functions.py: FAILED: {over} over the limit of {a.fail_over} lines")
             return 1
     return 0
 
