@@ -151,8 +151,12 @@ endif()
 # ----------------------------------------------------------------------------
 # Tests (catkin's CATKIN_ENABLE_TESTING, on by default; -DCATKIN_ENABLE_TESTING=OFF builds none)
 if(CATKIN_ENABLE_TESTING)
-# Tests of the core (gtest, no roscore): `ctest` in the build folder
 enable_testing()
+# Tests of the core (gtest, no roscore): `ctest` in the build folder.
+# scripts/test.sh runs them once, under ASan + UBSan (build/asan), and turns
+# them off in its Release build (build-release), which runs every other test.
+option(PROPEML_CORE_TESTS "Build the core's test binaries (propeml_core_tests, propeml_concurrency_tests, propeml_pcl_tests)" ON)
+if(PROPEML_CORE_TESTS)
 find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB PROPEML_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test/core/*.cpp)
@@ -195,6 +199,7 @@ target_link_libraries(propeml_pcl_tests PRIVATE propeml_core GTest::gtest GTest:
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
 target_compile_options(propeml_pcl_tests PRIVATE ${PROPEML_WARNINGS})
 gtest_discover_tests(propeml_pcl_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
+endif()  # PROPEML_CORE_TESTS
 
 # The core's layout: each stage includes only itself and earlier stages, and no ROS.
 add_test(NAME core.layout COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layout.py

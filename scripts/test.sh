@@ -7,7 +7,11 @@
 #     sanitizer report, leak or input slower than 10 s fails the run;
 #  3. the concurrency tests (their own binary) under ThreadSanitizer
 #     (build/tsan, built without ROS);
-#  4. every test in the Release build (build-release), with ctest.
+#  4. every other test in the Release build (build-release), with ctest: the
+#     node, its rostests, the tools, the simulator's smoke test. The core's
+#     test binaries ran in stage 1 and are not built here
+#     (-DPROPEML_CORE_TESTS=OFF, kept in build-release's cache: configure it
+#     with -DPROPEML_CORE_TESTS=ON to build and run them in Release too).
 # Installs missing Debian packages first. Prints each stage's time; the output
 # ends with ctest's closing line for the Release build.
 set -euo pipefail
@@ -67,9 +71,9 @@ done
 tail -2 "$root/build/tsan-tests.log"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 
-echo "== propeml: all tests (build-release)"
+echo "== propeml: every other test (build-release; the core's ran in the ASan stage)"
 stage_start=$SECONDS
-"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON || { echo "Release build failed"; exit 1; }
+"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON -DPROPEML_CORE_TESTS=OFF || { echo "Release build failed"; exit 1; }
 echo "Release build: $((SECONDS - stage_start)) s; the tests follow (ctest's closing line last; $SECONDS s so far)"
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure

@@ -9,8 +9,9 @@
 #include <sstream>
 
 #include "propeml/features/link_features.h"
+#include "propeml/io/io.h"
 #include "propeml/io/mission.h"
-#include "propeml/models/mlp.h"
+#include "propeml/models/mlp_params.h"
 #include "propeml/map/occupancy_map.h"
 #include "propeml/learning/online_learner.h"
 #include "propeml/common/param_table.h"

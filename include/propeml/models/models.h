@@ -15,7 +15,7 @@
 
 #include "propeml/common/expected.h"
 #include "propeml/features/link_features.h"
-#include "propeml/models/mlp.h"
+#include "propeml/models/mlp_params.h"
 #include "propeml/models/prediction.h"
 
 namespace propeml {

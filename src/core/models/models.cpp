@@ -2,6 +2,7 @@
 
 #include "propeml/common/param_table.h"
 #include "propeml/io/io.h"
+#include "propeml/models/mlp.h"
 
 #include <ceres/ceres.h>
 
