@@ -156,6 +156,10 @@ enable_testing()
 # scripts/test.sh runs them once, under ASan + UBSan (build/asan), and turns
 # them off in its Release build (build-release), which runs every other test.
 option(PROPEML_CORE_TESTS "Build the core's test binaries (propeml_core_tests, propeml_concurrency_tests, propeml_pcl_tests)" ON)
+# The test files' own optimisation (the core they test keeps the build
+# type's): scripts/test.sh's sanitizer stages use -O1, as a test file under
+# ASan + UBSan compiles in ~0.6x the CPU time of -O2.
+set(PROPEML_TEST_OPTIMIZATION "" CACHE STRING "Optimisation flag of the core's test files, e.g. -O1 (empty: the build type's)")
 if(PROPEML_CORE_TESTS)
 find_package(GTest REQUIRED)
 include(GoogleTest)
@@ -167,7 +171,7 @@ target_include_directories(propeml_core_tests PRIVATE test)
 # propeml_cli: test_evaluation checks the tools' JSON writer (src/tools/cli.h)
 target_link_libraries(propeml_core_tests PRIVATE propeml_core propeml_cli PkgConfig::CAIRO Ceres::ceres GTest::gtest GTest::gtest_main
                       pthread)
-target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS})
+target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS} ${PROPEML_TEST_OPTIMIZATION})
 target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>"
   PROPEML_EVAL_EXE="$<TARGET_FILE:propeml_eval>"
@@ -184,7 +188,7 @@ add_executable(propeml_concurrency_tests EXCLUDE_FROM_ALL
   test/core/test_link_field.cpp)
 target_include_directories(propeml_concurrency_tests PRIVATE test)
 target_link_libraries(propeml_concurrency_tests PRIVATE propeml_core propeml_cli GTest::gtest GTest::gtest_main pthread)
-target_compile_options(propeml_concurrency_tests PRIVATE ${PROPEML_WARNINGS})
+target_compile_options(propeml_concurrency_tests PRIVATE ${PROPEML_WARNINGS} ${PROPEML_TEST_OPTIMIZATION})
 target_compile_definitions(propeml_concurrency_tests PRIVATE
   PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions"
   PROPEML_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
@@ -197,7 +201,7 @@ target_include_directories(propeml_pcl_tests PRIVATE test)
 target_include_directories(propeml_pcl_tests SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(propeml_pcl_tests PRIVATE propeml_core GTest::gtest GTest::gtest_main
   ${PCL_COMMON_LIBRARIES} ${PCL_IO_LIBRARIES})
-target_compile_options(propeml_pcl_tests PRIVATE ${PROPEML_WARNINGS})
+target_compile_options(propeml_pcl_tests PRIVATE ${PROPEML_WARNINGS} ${PROPEML_TEST_OPTIMIZATION})
 gtest_discover_tests(propeml_pcl_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
 endif()  # PROPEML_CORE_TESTS
 

@@ -23,7 +23,10 @@ mkdir -p "$root/build"
 # (CMakeLists.txt adds -g1 / -gline-tables-only with PROPEML_SANITIZE: every
 # frame of a report named, at a fraction of -g's compile time), and without
 # ROS where nothing of ROS is built (the core needs none: checked here).
-san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG")
+# The test files themselves at -O1 (PROPEML_TEST_OPTIMIZATION; the core at -O2):
+# under ASan + UBSan a test file compiles in ~0.6x the CPU time of -O2.
+san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG"
+           -DPROPEML_TEST_OPTIMIZATION=-O1)
 echo "== propeml: core tests under ASan + UBSan, built without ROS (build/asan)"
 stage_start=$SECONDS
 # scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log
