@@ -7,7 +7,11 @@
 #     sanitizer report, leak or input slower than 10 s fails the run;
 #  3. the concurrency tests (their own binary) under ThreadSanitizer
 #     (build/tsan, built without ROS);
-#  4. every test in the Release build (build-release), with ctest.
+#  4. every other test in the Release build (build-release), with ctest: the
+#     node, its rostests, the tools, the simulator's smoke test. The core's
+#     test binaries ran in stage 1 and are not built here
+#     (-DPROPEML_CORE_TESTS=OFF, kept in build-release's cache: configure it
+#     with -DPROPEML_CORE_TESTS=ON to build and run them in Release too).
 # Installs missing Debian packages first. Prints each stage's time; the output
 # ends with ctest's closing line for the Release build.
 set -euo pipefail
@@ -19,7 +23,10 @@ mkdir -p "$root/build"
 # (CMakeLists.txt adds -g1 / -gline-tables-only with PROPEML_SANITIZE: every
 # frame of a report named, at a fraction of -g's compile time), and without
 # ROS where nothing of ROS is built (the core needs none: checked here).
-san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG")
+# The test files themselves at -O1 (PROPEML_TEST_OPTIMIZATION; the core at -O2):
+# under ASan + UBSan a test file compiles in ~0.6x the CPU time of -O2.
+san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG"
+           -DPROPEML_TEST_OPTIMIZATION=-O1)
 echo "== propeml: core tests under ASan + UBSan, built without ROS (build/asan)"
 stage_start=$SECONDS
 # scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log
@@ -67,9 +74,9 @@ done
 tail -2 "$root/build/tsan-tests.log"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 
-echo "== propeml: all tests (build-release)"
+echo "== propeml: every other test (build-release; the core's ran in the ASan stage)"
 stage_start=$SECONDS
-"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON || { echo "Release build failed"; exit 1; }
+"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON -DPROPEML_CORE_TESTS=OFF || { echo "Release build failed"; exit 1; }
 echo "Release build: $((SECONDS - stage_start)) s; the tests follow (ctest's closing line last; $SECONDS s so far)"
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure
