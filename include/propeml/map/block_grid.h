@@ -43,12 +43,28 @@ class BlockGrid {
   const Block* findBlock(const octomap::OcTreeKey& k) const { return find(blockId(k)); }
   /// The block of a blockId(), or nullptr.
   const Block* findBlockById(std::uint64_t id) const { return find(id); }
+  Block* findBlockById(std::uint64_t id) { return find(id); }
   /// Voxel k (created with its block if missing).
   Voxel& at(const octomap::OcTreeKey& k) { return blockOf(k)[localIndex(k)]; }
   /// Voxel k, or Voxel{} if its block does not exist.
   Voxel get(const octomap::OcTreeKey& k) const {
     const Block* b = findBlock(k);
     return b ? (*b)[localIndex(k)] : Voxel{};
+  }
+
+  /// Calls f(key, voxel) for every voxel of block `id` (nothing if it does not exist).
+  template <class F>
+  void forEachOfBlock(std::uint64_t id, F&& f) {
+    Block* block = find(id);
+    if (!block) return;
+    const int bx = int(id & 0xFFFF) << kBlockBits, by = int((id >> 16) & 0xFFFF) << kBlockBits,
+              bz = int((id >> 32) & 0xFFFF) << kBlockBits;
+    for (int i = 0; i < kBlockVoxels; ++i) {
+      const octomap::OcTreeKey k(static_cast<octomap::key_type>(bx + (i & (kBlockSize - 1))),
+                                 static_cast<octomap::key_type>(by + ((i >> kBlockBits) & (kBlockSize - 1))),
+                                 static_cast<octomap::key_type>(bz + (i >> (2 * kBlockBits))));
+      f(k, (*block)[std::size_t(i)]);
+    }
   }
 
   /// Removes everything.

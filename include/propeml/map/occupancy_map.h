@@ -38,6 +38,7 @@
 #include <optional>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 #include <vector>
 
@@ -75,6 +76,49 @@ class OccupancyMap {
   /// nothing) only if the origin is not finite or not addressable.
   Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin,
                                  const std::vector<Eigen::Vector3f>& points);
+
+  /// Block ids (BlockGrid::blockId) of the map's 16^3-voxel blocks, sorted.
+  using BlockIds = std::vector<std::uint64_t>;
+  /// insertScan(), and the blocks its rays and hits visited into
+  /// `touched_blocks` (every block whose voxels it updated, sorted; unchanged on a failure).
+  Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points,
+                                 BlockIds* touched_blocks);
+  /// The blocks insertScan(sensor_origin, points) would visit, changing
+  /// nothing (a superset with one_ray_per_end_voxel: every ray counted).
+  /// Takes the write mutex (waits for a scan being integrated).
+  Expected<BlockIds> blocksTouched(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
+
+  /// A rebuild of some blocks (map/scan_store.h drives it): rebuild(blocks)
+  /// clears their log-odds and surface sums, Rebuild::insertScan() integrates
+  /// a scan into those blocks only (its updates elsewhere are dropped), and
+  /// commit() (or the destructor) publishes the blocks' classes and planes
+  /// to the readers in one exclusive lock of the class cache. Replaying, in
+  /// their original order, every scan that touched the blocks gives them the
+  /// log-odds a map built from scratch from those scans has, voxel for voxel
+  /// (a voxel's log-odds depend only on the updates it got, in their order).
+  /// The Rebuild holds the write mutex for its lifetime: other writers wait;
+  /// readers keep seeing the map as it was until commit().
+  class Rebuild {
+   public:
+    Rebuild(Rebuild&& other) noexcept;
+    Rebuild(const Rebuild&) = delete;
+    Rebuild& operator=(const Rebuild&) = delete;
+    Rebuild& operator=(Rebuild&&) = delete;
+    ~Rebuild();
+    /// OccupancyMap::insertScan restricted to the rebuilt blocks.
+    Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
+    /// Publishes the rebuilt blocks (once; the destructor calls it if needed).
+    void commit();
+
+   private:
+    friend class OccupancyMap;
+    Rebuild(OccupancyMap& map, const BlockIds& blocks);
+    OccupancyMap* map_;
+    std::unique_lock<std::mutex> writer_;
+  };
+  /// Starts a rebuild of `blocks` (see Rebuild). Do not call another writer
+  /// method of this map while the Rebuild lives: it would wait for itself.
+  Rebuild rebuild(const BlockIds& blocks) { return Rebuild(*this, blocks); }
 
   /// Sets the voxel holding p to a class (a representative log-odds value:
   /// free -> clamping_min, occupied -> clamping_max, maybe -> between the
@@ -133,10 +177,32 @@ class OccupancyMap {
     octomap::OcTreeKey key;
     VoxelClass cls;
   };
+  /// What one integration may touch and records: only the blocks in `only`
+  /// (all if null), the blocks visited into `seen` (if not null); `publish`:
+  /// class changes and planes go to the readers (false in a rebuild or a dry run).
+  struct Gate {
+    const std::unordered_set<std::uint64_t>* only = nullptr;
+    BlockIds* seen = nullptr;
+    bool publish = true;
+    bool surfaces = true;
+  };
+  /// insertScan's work under the write mutex (held by the caller).
+  ScanStats integrateLocked(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
+                            const std::vector<Eigen::Vector3f>& points, const Gate& gate);
+  /// Validates the origin: its float point's key, or the error.
+  Expected<octomap::OcTreeKey> originKey(const Eigen::Vector3d& sensor_origin) const;
+  /// The rebuild's start and end (writer mutex held).
+  void beginRebuild(const BlockIds& blocks);
+  void commitRebuild();
+  /// The plane of voxel id `nid` a neighbour search sees (a rebuilt block's
+  /// own staged planes during a rebuild), or nullptr.
+  const SurfacePlane* committedPlane(std::uint64_t nid, const octomap::OcTreeKey& nk) const;
   /// This scan's hits into hit_stats_, then the planes they give
   /// (plane_updates_, plane_removals_). Reads no log-odds: may run beside
   /// the ray casting (writers only).
-  void fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
+  /// `only`: a rebuild's blocks (hits elsewhere are skipped), or null.
+  void fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points,
+                   const std::unordered_set<std::uint64_t>* only);
   /// A neighbour's plane that the hits h of voxel k lie on (writers only).
   std::optional<SurfacePlane> extendNeighbourPlane(const octomap::OcTreeKey& k, const HitStats& h) const;
 
@@ -167,6 +233,7 @@ class OccupancyMap {
   std::vector<Update> updates_;              // this scan's class changes
   std::vector<octomap::point3d> ray_ends_;   // this scan's rays (their end voxels are not free-updated)
   octomap::KeySet far_keys_;                 // one_ray_per_end_voxel: end voxels of this scan's rays beyond max range
+  octomap::KeySet gated_end_keys_;           // one_ray_per_end_voxel: end voxels outside a rebuild's blocks
   BlockGrid<SurfaceVoxel> surfaces_;  // guarded by write_mutex_, as what follows
   std::vector<HitStats> hit_stats_;   // SurfaceVoxel::hits - 1 indexes it
   std::uint64_t scan_count_ = 0;
@@ -180,6 +247,12 @@ class OccupancyMap {
   std::vector<std::pair<std::uint64_t, SurfacePlane>> plane_updates_;
   std::vector<std::uint64_t> plane_removals_;
   std::unordered_map<std::uint64_t, SurfacePlane> fresh_planes_;  // this scan's own fits
+
+  /// The rebuild in progress (guarded by write_mutex_): its blocks and the
+  /// planes of their voxels so far (published at commit).
+  bool rebuilding_ = false;
+  std::unordered_set<std::uint64_t> rebuild_blocks_;
+  MapReadView::PlaneMap rebuild_planes_;
 
   mutable WriterPreferringMutex grid_mutex_;  // guards grid_ and planes_
   ClassGrid grid_;

@@ -187,25 +187,103 @@ void castRayKeys(const KeyCoder& coder, const octomap::point3d& origin, const oc
 
 }  // namespace
 
-Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origin,
-                                             const std::vector<Eigen::Vector3f>& points) {
+namespace {
+
+/// The log-odds voxels one integration may update: only those of the gate's
+/// blocks (all without a gate), recording the blocks visited. Remembers the
+/// last block, so most steps of a ray skip the hash lookups.
+class GatedCursor {
+ public:
+  using Grid = BlockGrid<LogOddsVoxel>;
+  GatedCursor(Grid& grid, const std::unordered_set<std::uint64_t>* only, OccupancyMap::BlockIds* seen)
+      : grid_(&grid), only_(only), seen_(seen) {}
+  /// Voxel k (created with its block), or nullptr if outside the gate.
+  LogOddsVoxel* at(const octomap::OcTreeKey& k) {
+    const std::uint64_t id = Grid::blockId(k);
+    if (id != id_) {
+      id_ = id;
+      if (seen_) seen_->push_back(id);
+      block_ = only_ && !only_->count(id) ? nullptr : &grid_->blockOf(k);
+    }
+    return block_ ? &(*block_)[Grid::localIndex(k)] : nullptr;
+  }
+
+ private:
+  Grid* grid_;
+  const std::unordered_set<std::uint64_t>* only_;
+  OccupancyMap::BlockIds* seen_;
+  std::uint64_t id_ = ~std::uint64_t{0};
+  Grid::Block* block_ = nullptr;
+};
+
+void sortUnique(OccupancyMap::BlockIds* ids) {
+  std::sort(ids->begin(), ids->end());
+  ids->erase(std::unique(ids->begin(), ids->end()), ids->end());
+}
+
+}  // namespace
+
+Expected<octomap::OcTreeKey> OccupancyMap::originKey(const Eigen::Vector3d& sensor_origin) const {
   if (!coder_.addressable(sensor_origin)) {
-    return Expected<ScanStats>::failure(
+    return Expected<octomap::OcTreeKey>::failure(
         "sensor origin (" + std::to_string(sensor_origin.x()) + ", " + std::to_string(sensor_origin.y()) + ", " +
         std::to_string(sensor_origin.z()) + ") is not finite or outside the addressable map");
   }
   // OctoMap takes the origin as a float point; so do the rays here.
-  const octomap::point3d origin = floatPoint(sensor_origin);
   octomap::OcTreeKey key_origin;
-  if (!keyOfPoint(coder_, origin, &key_origin)) {
-    return Expected<ScanStats>::failure("sensor origin is outside the addressable map once rounded to float");
+  if (!keyOfPoint(coder_, floatPoint(sensor_origin), &key_origin)) {
+    return Expected<octomap::OcTreeKey>::failure("sensor origin is outside the addressable map once rounded to float");
   }
+  return key_origin;
+}
+
+Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origin,
+                                             const std::vector<Eigen::Vector3f>& points) {
+  return insertScan(sensor_origin, points, nullptr);
+}
+
+Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origin,
+                                             const std::vector<Eigen::Vector3f>& points, BlockIds* touched_blocks) {
+  const Expected<octomap::OcTreeKey> key_origin = originKey(sensor_origin);
+  if (!key_origin.ok()) return Expected<ScanStats>::failure(key_origin.error());
   std::lock_guard<std::mutex> writer(write_mutex_);
+  Gate gate;
+  BlockIds seen;
+  if (touched_blocks) gate.seen = &seen;
+  const ScanStats st = integrateLocked(sensor_origin, key_origin.value(), points, gate);
+  if (touched_blocks) {
+    sortUnique(&seen);
+    *touched_blocks = std::move(seen);
+  }
+  return st;
+}
+
+Expected<OccupancyMap::BlockIds> OccupancyMap::blocksTouched(const Eigen::Vector3d& sensor_origin,
+                                                             const std::vector<Eigen::Vector3f>& points) {
+  const Expected<octomap::OcTreeKey> key_origin = originKey(sensor_origin);
+  if (!key_origin.ok()) return Expected<BlockIds>::failure(key_origin.error());
+  std::lock_guard<std::mutex> writer(write_mutex_);
+  const std::unordered_set<std::uint64_t> none;
+  BlockIds seen;
+  Gate gate;
+  gate.only = &none;
+  gate.seen = &seen;
+  gate.publish = false;
+  gate.surfaces = false;
+  (void)integrateLocked(sensor_origin, key_origin.value(), points, gate);
+  sortUnique(&seen);
+  return seen;
+}
+
+ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
+                                        const std::vector<Eigen::Vector3f>& points, const Gate& gate) {
+  const octomap::point3d origin = floatPoint(sensor_origin);
   ScanStats st;
   st.points_in = points.size();
   ray_ends_.clear();
   ray_ends_.reserve(points.size());
   far_keys_.clear();
+  gated_end_keys_.clear();
   updates_.clear();
   ++scan_count_;
   // This scan's stamps: a voxel stamped >= free_stamp was updated by it
@@ -213,7 +291,7 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   const std::uint32_t free_stamp = static_cast<std::uint32_t>(2 * scan_count_);
   const std::uint32_t hit_stamp = free_stamp + 1;
   const double max_range = params_.max_range_m;
-  BlockGrid<LogOddsVoxel>::Cursor cursor(log_odds_);
+  GatedCursor cursor(log_odds_, gate.only, gate.seen);
   // Pass 1: the end voxels (hits). They go first: a voxel both crossed and
   // hit in one scan counts as a hit (as insertPointCloud's computeUpdate).
   for (const Eigen::Vector3f& p : points) {
@@ -243,16 +321,20 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
     // length 0 in float, and a ray walk would divide by it).
     const bool at_origin = range_sq < 1e-6;
     const octomap::OcTreeKey key_end = at_origin ? key_origin : *coder_.keyOf(pd);  // addressable: checked above
-    LogOddsVoxel& v = cursor.at(key_end);
-    if (v.stamp == hit_stamp) {
-      if (params_.one_ray_per_end_voxel) {
-        ++st.rays_merged;
-        continue;
+    if (LogOddsVoxel* v = cursor.at(key_end)) {
+      if (v->stamp == hit_stamp) {
+        if (params_.one_ray_per_end_voxel) {
+          ++st.rays_merged;
+          continue;
+        }
+      } else {
+        v->stamp = hit_stamp;
+        apply(*v, key_end, hit_log_odds_);
+        ++st.voxels_updated;
       }
-    } else {
-      v.stamp = hit_stamp;
-      apply(v, key_end, hit_log_odds_);
-      ++st.voxels_updated;
+    } else if (params_.one_ray_per_end_voxel && !gated_end_keys_.insert(key_end).second) {
+      ++st.rays_merged;  // outside the gate: the same rays merged as when the voxel is updated
+      continue;
     }
     ray_ends_.push_back(at_origin ? origin : pf);
   }
@@ -263,8 +345,8 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   std::future<void> planes;
   plane_updates_.clear();
   plane_removals_.clear();
-  if (params_.surface_planes && st.points_used > 0) {
-    auto job = [this, &points, &sensor_origin] { fitSurfaces(sensor_origin, points); };
+  if (params_.surface_planes && gate.surfaces && st.points_used > 0) {
+    auto job = [this, &points, &sensor_origin, &gate] { fitSurfaces(sensor_origin, points, gate.only); };
     if (params_.integration_threads >= 2) {
       try {
         planes = std::async(std::launch::async, job);
@@ -278,27 +360,112 @@ Expected<ScanStats> OccupancyMap::insertScan(const Eigen::Vector3d& sensor_origi
   // Pass 2: the voxels the rays cross, each updated once as a miss.
   for (const octomap::point3d& end : ray_ends_) {
     castRayKeys(coder_, origin, key_origin, end, [&](const octomap::OcTreeKey& k) {
-      LogOddsVoxel& v = cursor.at(k);
-      if (v.stamp >= free_stamp) return;  // this scan's already (free or hit)
-      v.stamp = free_stamp;
+      LogOddsVoxel* v = cursor.at(k);
+      if (!v || v->stamp >= free_stamp) return;  // outside the gate, or this scan's already (free or hit)
+      v->stamp = free_stamp;
       ++st.voxels_updated;
-      if (v.log_odds <= clamp_min_) return;  // free and clamped: a miss changes nothing
-      apply(v, k, miss_log_odds_);
+      if (v->log_odds <= clamp_min_) return;  // free and clamped: a miss changes nothing
+      apply(*v, k, miss_log_odds_);
     });
   }
   if (planes.valid()) planes.get();  // rethrows what the surface job threw
   if (st.points_used == 0) return st;
-  std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
-  for (const Update& u : updates_) grid_.set(u.key, u.cls);
-  for (const auto& [id, plane] : plane_updates_) planes_[id] = plane;
-  for (const std::uint64_t id : plane_removals_) planes_.erase(id);
-  lock.unlock();
+  if (gate.publish) {
+    std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
+    for (const Update& u : updates_) grid_.set(u.key, u.cls);
+    for (const auto& [id, plane] : plane_updates_) planes_[id] = plane;
+    for (const std::uint64_t id : plane_removals_) planes_.erase(id);
+  } else if (rebuilding_) {  // the rebuild's classes are read from the log-odds at commit
+    for (const auto& [id, plane] : plane_updates_) rebuild_planes_[id] = plane;
+    for (const std::uint64_t id : plane_removals_) rebuild_planes_.erase(id);
+  }
   for (const auto& [id, plane] : plane_updates_) surfaces_.at(keyOfId(id)).plane = true;
   for (const std::uint64_t id : plane_removals_) surfaces_.at(keyOfId(id)).plane = false;
   return st;
 }
 
-void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points) {
+// ---------------------------------------------------------------------------
+// Rebuild
+
+OccupancyMap::Rebuild::Rebuild(OccupancyMap& map, const BlockIds& blocks) : map_(&map), writer_(map.write_mutex_) {
+  map_->beginRebuild(blocks);
+}
+
+OccupancyMap::Rebuild::Rebuild(Rebuild&& other) noexcept : map_(other.map_), writer_(std::move(other.writer_)) {
+  other.map_ = nullptr;
+}
+
+OccupancyMap::Rebuild::~Rebuild() { commit(); }
+
+Expected<ScanStats> OccupancyMap::Rebuild::insertScan(const Eigen::Vector3d& sensor_origin,
+                                                      const std::vector<Eigen::Vector3f>& points) {
+  if (!map_) return Expected<ScanStats>::failure("Rebuild::insertScan: the rebuild is committed");
+  const Expected<octomap::OcTreeKey> key_origin = map_->originKey(sensor_origin);
+  if (!key_origin.ok()) return Expected<ScanStats>::failure(key_origin.error());
+  Gate gate;
+  gate.only = &map_->rebuild_blocks_;
+  gate.publish = false;
+  return map_->integrateLocked(sensor_origin, key_origin.value(), points, gate);
+}
+
+void OccupancyMap::Rebuild::commit() {
+  if (!map_) return;
+  map_->commitRebuild();
+  map_ = nullptr;
+  writer_.unlock();
+}
+
+void OccupancyMap::beginRebuild(const BlockIds& blocks) {
+  rebuilding_ = true;
+  rebuild_blocks_.clear();
+  rebuild_blocks_.insert(blocks.begin(), blocks.end());
+  rebuild_planes_.clear();
+  for (const std::uint64_t id : blocks) {
+    if (auto* b = log_odds_.findBlockById(id)) b->fill(LogOddsVoxel{});
+    // The surface sums start again (their slots are kept); the readers keep
+    // their planes until the commit.
+    surfaces_.forEachOfBlock(id, [&](const octomap::OcTreeKey&, SurfaceVoxel& sv) {
+      if (sv.hits) hit_stats_[sv.hits - 1] = HitStats();
+      sv.plane = false;
+    });
+  }
+}
+
+void OccupancyMap::commitRebuild() {
+  // Only writers change grid_ and planes_, and this is the writer: the
+  // changes are found without the readers' lock and applied under it.
+  updates_.clear();
+  for (const std::uint64_t id : rebuild_blocks_) {
+    log_odds_.forEachOfBlock(id, [&](const octomap::OcTreeKey& k, const LogOddsVoxel& v) {
+      const VoxelClass c = v.log_odds != v.log_odds ? VoxelClass::kUnknown : classify(v.log_odds);
+      if (grid_.get(k) != c) updates_.push_back({k, c});
+    });
+  }
+  std::vector<std::uint64_t> stale;
+  for (const auto& entry : planes_) {
+    if (rebuild_blocks_.count(BlockGrid<SurfaceVoxel>::blockId(keyOfId(entry.first)))) stale.push_back(entry.first);
+  }
+  {
+    std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
+    for (const Update& u : updates_) grid_.set(u.key, u.cls);
+    for (const std::uint64_t id : stale) planes_.erase(id);
+    for (const auto& [id, plane] : rebuild_planes_) planes_[id] = plane;
+  }
+  updates_.clear();
+  rebuilding_ = false;
+  rebuild_blocks_.clear();
+  rebuild_planes_.clear();
+}
+
+const SurfacePlane* OccupancyMap::committedPlane(std::uint64_t nid, const octomap::OcTreeKey& nk) const {
+  const MapReadView::PlaneMap& from =
+      rebuilding_ && rebuild_blocks_.count(BlockGrid<SurfaceVoxel>::blockId(nk)) ? rebuild_planes_ : planes_;
+  const auto it = from.find(nid);
+  return it != from.end() ? &it->second : nullptr;
+}
+
+void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points,
+                               const std::unordered_set<std::uint64_t>* only) {
   const octomap::point3d origin = floatPoint(sensor_origin);
   const double max_range = params_.max_range_m;
   touched_.clear();
@@ -311,6 +478,7 @@ void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::
     if (!(range_sq > 0.0)) continue;
     // A hit: its position inside its voxel feeds the voxel's surface plane.
     const octomap::OcTreeKey k = *coder_.keyOf(pd);  // addressable: checked above
+    if (only && !only->count(BlockGrid<SurfaceVoxel>::blockId(k))) continue;  // a rebuild: outside its blocks
     const std::uint64_t id = keyId(k);
     SurfaceVoxel& sv = surface_cursor.at(k);
     if (sv.hits == 0) {
@@ -367,14 +535,8 @@ std::optional<SurfacePlane> OccupancyMap::extendNeighbourPlane(const octomap::Oc
                                 static_cast<octomap::key_type>(k[2] + dz));
     if (!surfaces_.get(nk).plane) continue;  // no plane there: skip the tables
     const std::uint64_t nid = keyId(nk);
-    const SurfacePlane* p = nullptr;
     const auto fresh = fresh_planes_.find(nid);
-    if (fresh != fresh_planes_.end()) {
-      p = &fresh->second;
-    } else {
-      const auto it = planes_.find(nid);
-      if (it != planes_.end()) p = &it->second;
-    }
+    const SurfacePlane* p = fresh != fresh_planes_.end() ? &fresh->second : committedPlane(nid, nk);
     if (!p) continue;
     const Eigen::Vector3d n = p->normal.cast<double>();
     const Eigen::Vector3d delta = params_.resolution_m * Eigen::Vector3d(dx, dy, dz);  // centre(nk) - centre(k)
