@@ -80,11 +80,12 @@ target_link_libraries(propeml_cli INTERFACE CLI11::CLI11 nlohmann_json::nlohmann
 if(PROPEML_WITH_ROS)
   add_message_files(FILES
     RssMeasurement.msg RelayAnnouncement.msg LinkFeatures.msg ModelPrediction.msg
-    EnvironmentEstimate.msg NodeStatus.msg RadioNode.msg RadioLink.msg RadioNetwork.msg RelaySuggestion.msg)
+    EnvironmentEstimate.msg NodeStatus.msg RadioNode.msg RadioLink.msg RadioNetwork.msg RelaySuggestion.msg
+    KeyedScan.msg PoseGraphUpdate.msg)
   add_service_files(FILES
     GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv
     GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv GetOnlineScores.srv)
-  generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs)
+  generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs sensor_msgs)
 
   # What a package using propeml's headers and libraries needs: the ROS
   # packages the public headers include and the two system libraries of the
@@ -177,7 +178,7 @@ gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "cor
 # scripts/test.sh runs under ThreadSanitizer, without compiling every test.
 add_executable(propeml_concurrency_tests EXCLUDE_FROM_ALL
   test/core/test_occupancy_map.cpp test/core/test_online_learner.cpp test/core/test_signal_map.cpp
-  test/core/test_link_field.cpp)
+  test/core/test_link_field.cpp test/core/test_scan_store.cpp)
 target_include_directories(propeml_concurrency_tests PRIVATE test)
 target_link_libraries(propeml_concurrency_tests PRIVATE propeml_core propeml_cli GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_concurrency_tests PRIVATE ${PROPEML_WARNINGS})

@@ -7,6 +7,7 @@ add_library(propeml_ros
   src/ros/params_loader.cpp
   src/ros/cloud_integrator.cpp
   src/ros/diagnostics.cpp
+  src/ros/keyed_inputs.cpp
   src/ros/learning_worker.cpp
   src/ros/markers.cpp
   src/ros/node_context.cpp
@@ -97,6 +98,18 @@ add_test(NAME ros.online_scores
 # clouds of its instant (RobotInputs) and a sample that came while its
 # period's update was due or training waits for it to be scored (OnlineLearner).
 set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+
+# rostest of the keyed inputs: a burst of five-minute-old keyed scans at
+# drifted poses (no tf), a pose-graph update with the true poses; the node's
+# map must be the core's of the true poses (voxel count, link features).
+add_executable(propeml_keyed_scans_test test/ros/rostest/test_keyed_scans.cpp)
+target_include_directories(propeml_keyed_scans_test PRIVATE test)
+target_link_libraries(propeml_keyed_scans_test PRIVATE propeml_ros GTest::gtest)
+target_compile_options(propeml_keyed_scans_test PRIVATE ${PROPEML_WARNINGS})
+add_test(NAME ros.keyed_scans
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/rostest_keyed_scans keyed_scans)
+set_tests_properties(ros.keyed_scans PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.

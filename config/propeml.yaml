@@ -9,6 +9,8 @@
 map_frame: map              # string. REP-105 frame of every position (clouds, poses, radios, queries)
 transform_timeout_s: 0.5    # double [s], (0, 10]. A cloud waits this long for its transform/pose, then is dropped
 scan_queue_size: 10         # int, [1, 1000]. Clouds waiting for integration; when full the oldest is dropped
+keyed_queue_size: 2000      # int, [1, 100000]. Keyed scans and pose-graph updates waiting for integration (bursts);
+                            #       when full the oldest keyed scan is dropped
 pose_sample_hz: 20.0        # double [Hz], [1, 200]. tf robots: how often their pose is sampled for the radio tracks
 query_margin_m: 100.0       # double [m], [0, 1e5]. Service queries farther than this outside the mapped box are refused
 status_hz: 1.0              # double [Hz], [0.1, 100]. Rate of ~status
@@ -29,6 +31,13 @@ map:                        # the OctoMap (core: MapParams)
   surface_max_thickness_m: 0.06  # double [m], [0.005, 1]. Hits farther than this (RMS) from their plane: no surface, solid
   integration_threads: 2    # int, [1, 2]. Threads of one scan's integration: 2 fits the surface planes beside the ray
                             #       casting (the same map)
+
+scan_store:                 # the scans pose-graph corrections move (core: ScanStoreParams); kept only when a robot has a
+                            #   keyed_scan_topic or pose_graph_topic (then its clouds too: the scans without a keyframe)
+  max_memory_mb: 2048.0     # double [MB], [1, 1e6]. Bound of the stored scans (points, block lists); past it the oldest
+                            #       scans are evicted and their keyframes fixed
+  point_quantum_m: 0.005    # double [m], [0.001, 0.05]. Quantum of a keyed scan's stored coordinates (int16 offsets in the
+                            #       keyframe frame; 32767 quanta must exceed map.max_range_m)
 
 features:                   # link features (core: FeatureParams)
   carrier_frequency_hz: 2.4e+9    # double [Hz], (1e6, 1e12). Write exponents with a sign (rosparam reads 2.4e9 as a string)
@@ -159,6 +168,10 @@ robots: []                  # list. One entry per robot (config/robots.example.y
 #    antenna_offset_m: [0.0, 0.0, 0.2]  # [x, y, z] [m] in `frame`, default 0
 #    cloud_topics: [husky1/points]    # relative names, default [<id>/points]. sensor_msgs/PointCloud2 topics
 #                                     #   (any frame with a transform)
+#    keyed_scan_topic: husky1/keyed_scans  # relative name, default "" (none). propeml/KeyedScan: a SLAM's keyframe
+#                                     #   scans with their poses (no tf; late bursts integrated)
+#    pose_graph_topic: husky1/pose_graph   # relative name, default "" (none). propeml/PoseGraphUpdate: corrected
+#                                     #   keyframe poses; the map moves their scans
 
 static_radios: []           # list. Radios known from the start (more come on relays):
 #  - id: base                         # string, required, unique among all radios

@@ -34,3 +34,16 @@ uint64 transforms_refused           # /tf, /tf_static transforms kept out of the
                                     # quaternion, more than 2 s ahead of ROS time, or refused by tf2 (empty or
                                     # self frame, older than the buffer, a repeated stamp)
 uint32 time_jumps                   # times ROS time went backwards (a looped bag, a restarted simulator)
+uint64 keyed_scans_received         # propeml/KeyedScan messages (robots[i].keyed_scan_topic)
+uint64 keyed_scans_integrated       # ... integrated at their keyframe pose (no tf lookup)
+uint64 keyed_scans_refused          # ... refused: another robot's id or frame, bad pose, malformed cloud, key repeated
+uint64 keyed_scans_dropped_queue_full  # ... dropped: keyed_queue_size waiting (integration far behind a burst)
+uint64 pose_updates_received        # propeml/PoseGraphUpdate messages (robots[i].pose_graph_topic)
+uint64 pose_updates_applied         # ... applied (their keyframes' scans moved, the map blocks they touch rebuilt)
+uint64 pose_updates_refused         # ... refused, nothing changed: another robot or frame, bad pose, unknown key
+uint64 keyframes_moved              # keyframes moved by the updates applied
+uint64 keyframes_frozen             # keyframes an update could not move: evicted past scan_store/max_memory_mb, or
+                                    # touching the blocks of an evicted scan
+uint64 stored_scans                 # scans the scan store keeps (keyed and the clouds without a keyframe; 0: no store)
+uint64 stored_scans_evicted         # scans evicted past scan_store/max_memory_mb (oldest first)
+float64 stored_scans_mb             # memory of the stored scans [MB] (<= scan_store/max_memory_mb)

@@ -21,6 +21,9 @@ double CloudIntegrator::oldestPendingStamp() const {
   std::lock_guard<std::mutex> lock(mutex_);
   double oldest = in_flight_s_;
   for (const Pending& p : queue_) oldest = std::min(oldest, p.cloud->header.stamp.toSec());
+  for (const KeyedJob& j : keyed_) {
+    if (j.scan) oldest = std::min(oldest, j.stamp_s);
+  }
   return oldest;
 }
 
@@ -73,12 +76,26 @@ void CloudIntegrator::enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, s
   cv_.notify_one();
 }
 
+void CloudIntegrator::enqueueKeyed(KeyedJob job) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (int(keyed_.size()) >= ctx_.params.keyed_queue_size) {
+    auto oldest = std::find_if(keyed_.begin(), keyed_.end(), [](const KeyedJob& j) { return j.scan; });
+    keyed_.erase(oldest != keyed_.end() ? oldest : keyed_.begin());
+    ++ctx_.counters.keyed_queue_full;
+    ROS_WARN_THROTTLE(5.0, "propeml: keyed inputs are behind, oldest queued keyed scan dropped (%lu so far)",
+                      static_cast<unsigned long>(ctx_.counters.keyed_queue_full.load()));
+  }
+  keyed_.push_back(std::move(job));
+  cv_.notify_one();
+}
+
 std::size_t CloudIntegrator::clear() {
   std::size_t n = 0;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    n = queue_.size();
+    n = queue_.size() + keyed_.size();
     queue_.clear();
+    keyed_.clear();
   }
   if (n > 0) progress();
   return n;
@@ -95,42 +112,66 @@ Expected<Eigen::Isometry3d> CloudIntegrator::cloudTransform(const NodeContext& c
   }
 }
 
+bool CloudIntegrator::takeReadyCloud(Pending* pc, Eigen::Isometry3d* T, bool* dropped) {
+  const ros::Time now = ros::Time::now();
+  for (auto it = queue_.begin(); it != queue_.end();) {
+    const Expected<Eigen::Isometry3d> transform = cloudTransform(ctx_, *it->cloud, it->robot);
+    if (transform) {
+      *T = transform.value();
+      *pc = *it;
+      in_flight_s_ = pc->cloud->header.stamp.toSec();
+      queue_.erase(it);
+      return true;
+    }
+    if ((now - it->arrived).toSec() > ctx_.params.transform_timeout_s) {
+      ++ctx_.counters.scans_no_tf;
+      ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s (frame %s) dropped: no transform to %s within %.2f s: %s",
+                        ctx_.params.robots[it->robot].id.c_str(), it->cloud->header.frame_id.c_str(),
+                        ctx_.params.map_frame.c_str(), ctx_.params.transform_timeout_s, transform.error().c_str());
+      it = queue_.erase(it);
+      *dropped = true;
+    } else {
+      ++it;
+    }
+  }
+  return false;
+}
+
 void CloudIntegrator::loop() {
-  bool idle = true;  // the last pass found no cloud ready
+  bool idle = true;  // the last pass found nothing to do
   while (true) {
     Pending pc;
     Eigen::Isometry3d T;
-    bool ready = false, dropped = false;
+    KeyedJob job;
+    bool ready = false, dropped = false, keyed = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      // Wait only when there is nothing to do: for a new cloud, or (clouds
-      // waiting for their transform) at most 5 ms before looking again.
-      if (idle && !stop_) cv_.wait_for(lock, std::chrono::milliseconds(5));
+      // Wait only when there is nothing to do: for a new cloud or keyed job,
+      // or (clouds waiting for their transform) at most 5 ms before looking again.
+      if (idle && keyed_.empty() && !stop_) cv_.wait_for(lock, std::chrono::milliseconds(5));
       if (stop_) return;
-      const ros::Time now = ros::Time::now();
-      for (auto it = queue_.begin(); it != queue_.end();) {
-        const Expected<Eigen::Isometry3d> transform = cloudTransform(ctx_, *it->cloud, it->robot);
-        if (transform) {
-          T = transform.value();
-          pc = *it;
-          in_flight_s_ = pc.cloud->header.stamp.toSec();
-          queue_.erase(it);
-          ready = true;
-          break;
-        }
-        if ((now - it->arrived).toSec() > ctx_.params.transform_timeout_s) {
-          ++ctx_.counters.scans_no_tf;
-          ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s (frame %s) dropped: no transform to %s within %.2f s: %s",
-                            ctx_.params.robots[it->robot].id.c_str(), it->cloud->header.frame_id.c_str(),
-                            ctx_.params.map_frame.c_str(), ctx_.params.transform_timeout_s, transform.error().c_str());
-          it = queue_.erase(it);
-          dropped = true;
-        } else {
-          ++it;
-        }
+      // One keyed job, then one cloud: a long correction delays the clouds
+      // (they wait in their queue) but takes no turn twice.
+      if (!keyed_.empty()) {
+        job = std::move(keyed_.front());
+        keyed_.pop_front();
+        keyed = true;
+        if (job.scan) in_flight_s_ = job.stamp_s;
       }
     }
-    idle = !ready;
+    if (keyed) {
+      job.run();
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        in_flight_s_ = kNone;
+      }
+      progress();
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ready = takeReadyCloud(&pc, &T, &dropped);
+    }
+    idle = !ready && !keyed;
     if (ready) {
       integrate(pc, T);
       std::lock_guard<std::mutex> lock(mutex_);
@@ -148,7 +189,9 @@ void CloudIntegrator::integrate(const Pending& pc, const Eigen::Isometry3d& T) {
     ROS_WARN_THROTTLE(5.0, "propeml: malformed cloud of robot %s dropped: %s", robot.c_str(), pts.error().c_str());
     return;
   }
-  auto res = ctx_.map.insertScan(T.translation(), pts.value());
+  // With a scan store the cloud is kept (a fixed scan: a correction's rebuild replays it).
+  auto res = ctx_.scans ? ctx_.scans->addFixed(T.translation(), pts.value())
+                        : ctx_.map.insertScan(T.translation(), pts.value());
   if (!res) {
     ++ctx_.counters.scans_bad;
     ROS_WARN_THROTTLE(5.0, "propeml: cloud of robot %s dropped: %s", robot.c_str(), res.error().c_str());

@@ -84,6 +84,70 @@ Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointClo
   return out;
 }
 
+namespace {
+/// Why a keyed message of `robot` is refused ("" : it is not): another robot's id, another frame.
+std::string keyedHeaderError(const std::string& what, const std::string& robot_id, const std::string& frame_id,
+                             const std::string& robot, const std::string& map_frame) {
+  if (!robot_id.empty() && robot_id != robot) {
+    return what + " of robot '" + robot_id + "' on the topic of robot '" + robot + "'";
+  }
+  if (!frame_id.empty() && frame_id != map_frame) {
+    return what + " in frame '" + frame_id + "', not the map frame '" + map_frame + "'";
+  }
+  return "";
+}
+
+/// The pose as the core's keyframe pose, or why it is refused (checkPose).
+Expected<KeyframePose> keyframePoseOf(const geometry_msgs::Pose& p) {
+  const Eigen::Vector3d t(p.position.x, p.position.y, p.position.z);
+  if (const Expected<void> ok = checkPose(t, p.orientation); !ok) return Expected<KeyframePose>::failure(ok.error());
+  KeyframePose out;
+  out.position = t;
+  out.orientation = Eigen::Quaterniond(p.orientation.w, p.orientation.x, p.orientation.y, p.orientation.z).normalized();
+  return out;
+}
+}  // namespace
+
+Expected<KeyframeScan> keyframeScanOf(const propeml::KeyedScan& msg, const std::string& robot,
+                                      const std::string& map_frame) {
+  using R = Expected<KeyframeScan>;
+  const std::string what = "keyed scan " + std::to_string(msg.key);
+  if (const std::string e = keyedHeaderError(what, msg.robot_id, msg.header.frame_id, robot, map_frame); !e.empty()) {
+    return R::failure(e);
+  }
+  const Expected<KeyframePose> pose = keyframePoseOf(msg.pose);
+  if (!pose) return R::failure(what + ": pose " + pose.error());
+  Expected<std::vector<Eigen::Vector3f>> points = cloudToPoints(msg.cloud, Eigen::Isometry3d::Identity());
+  if (!points) return R::failure(what + ": " + points.error());
+  KeyframeScan s;
+  s.robot = robot;
+  s.key = msg.key;
+  s.pose = pose.value();
+  s.points = std::move(points.value());
+  return s;
+}
+
+Expected<std::vector<KeyPoseUpdate>> poseUpdatesOf(const propeml::PoseGraphUpdate& msg, const std::string& robot,
+                                                   const std::string& map_frame) {
+  using R = Expected<std::vector<KeyPoseUpdate>>;
+  if (const std::string e = keyedHeaderError("pose-graph update", msg.robot_id, msg.header.frame_id, robot, map_frame);
+      !e.empty()) {
+    return R::failure(e);
+  }
+  if (msg.keys.size() != msg.poses.size()) {
+    return R::failure("pose-graph update with " + std::to_string(msg.keys.size()) + " keys and " +
+                      std::to_string(msg.poses.size()) + " poses");
+  }
+  std::vector<KeyPoseUpdate> out;
+  out.reserve(msg.keys.size());
+  for (std::size_t i = 0; i < msg.keys.size(); ++i) {
+    const Expected<KeyframePose> pose = keyframePoseOf(msg.poses[i]);
+    if (!pose) return R::failure("pose-graph update: key " + std::to_string(msg.keys[i]) + ": pose " + pose.error());
+    out.push_back({msg.keys[i], pose.value()});
+  }
+  return out;
+}
+
 Expected<void> checkPose(const Eigen::Vector3d& translation, const geometry_msgs::Quaternion& q) {
   if (!translation.allFinite()) return Expected<void>::failure("non-finite translation");
   if (!(std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && std::isfinite(q.w))) {

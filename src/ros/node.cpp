@@ -18,6 +18,7 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
       services_(ctx_, pnh_, [this] { learning_.publishEnvironment(); }),
       connectivity_(ctx_, pnh_),
       inputs_(ctx_, nh_, integrator_),
+      keyed_inputs_(ctx_, nh_, integrator_),
       updater_(nh_, pnh_) {
   const NodeParams& p = ctx_.params;
   start_s_ = ros::Time::now().toSec();
@@ -61,6 +62,7 @@ void PropemlNode::stopEverything() {
   tf_static_sub_.shutdown();
   for (auto& t : timers_) t.stop();
   inputs_.shutdown();
+  keyed_inputs_.shutdown();
   integrator_.stop();
   learning_.stop();
   signal_map_.stop();
@@ -144,6 +146,21 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.poses_out_of_order = c.poses_out_of_order;
   st.transforms_refused = c.transforms_refused;
   st.time_jumps = time_jumps_;
+  st.keyed_scans_received = c.keyed_received;
+  st.keyed_scans_integrated = c.keyed_integrated;
+  st.keyed_scans_refused = c.keyed_refused;
+  st.keyed_scans_dropped_queue_full = c.keyed_queue_full;
+  st.pose_updates_received = c.pose_updates_received;
+  st.pose_updates_applied = c.pose_updates_applied;
+  st.pose_updates_refused = c.pose_updates_refused;
+  st.keyframes_moved = c.keyframes_moved;
+  st.keyframes_frozen = c.keyframes_frozen;
+  if (ctx_.scans) {
+    const ScanStoreStats ss = ctx_.scans->stats();
+    st.stored_scans = ss.keyed_scans + ss.fixed_scans;
+    st.stored_scans_evicted = ss.evicted_scans;
+    st.stored_scans_mb = double(ss.bytes) / 1e6;
+  }
   {
     std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
     st.radios_known = std::uint32_t(ctx_.sampler.radios().size());

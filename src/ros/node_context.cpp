@@ -16,6 +16,7 @@ std::unique_ptr<OnlineLearner> makeLearner(const LearningParams& p) {
 NodeContext::NodeContext(const NodeParams& p)
     : params(p),
       map(p.map),
+      scans(p.keyedInputs() ? std::make_unique<ScanStore>(map, p.scan_store) : nullptr),
       extractor(p.features),
       learner(makeLearner(p.learning)),
       tf_buffer(ros::Duration(30.0)),

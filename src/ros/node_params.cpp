@@ -4,6 +4,13 @@
 
 namespace propeml {
 
+bool NodeParams::keyedInputs() const {
+  for (const RobotParams& r : robots) {
+    if (!r.keyed_scan_topic.empty() || !r.pose_graph_topic.empty()) return true;
+  }
+  return false;
+}
+
 const char* toString(PoseSource s) {
   switch (s) {
     case PoseSource::kTf:
@@ -26,6 +33,10 @@ const ParamTable<NodeParams>& paramTable<NodeParams>() {
        "A cloud waits this long for its transform/pose, then is dropped", ""},
       {"scan_queue_size", &P::scan_queue_size, R::closed(1, 1000), "",
        "Clouds waiting for integration; when full the oldest is dropped", ""},
+      {"keyed_queue_size", &P::keyed_queue_size, R::closed(1, 100000), "",
+       "Keyed scans and pose-graph updates waiting for integration (bursts); when full the oldest keyed scan is "
+       "dropped",
+       ""},
       {"pose_sample_hz", &P::pose_sample_hz, R::closed(1.0, 200.0), "Hz",
        "tf robots: how often their pose is sampled for the radio tracks", ""},
       {"query_margin_m", &P::query_margin_m, R::closed(0.0, 1e5), "m",
@@ -116,6 +127,7 @@ void NodeParams::validate() const {
   planning.validate();
   relay_advice.validate();
   diagnostics.validate();
+  scan_store.validateFor(map);
 
   std::set<std::string> radio_ids, robot_ids, topics;
   for (std::size_t i = 0; i < robots.size(); ++i) {
@@ -139,6 +151,12 @@ void NodeParams::validate() const {
       if (!topics.insert(r.cloud_topics[j]).second) {
         throw paramError(kt, "'" + r.cloud_topics[j] + "'", "is subscribed already");
       }
+    }
+    for (const auto& [name, topic] : {std::pair<const char*, const std::string*>{"keyed_scan_topic", &r.keyed_scan_topic},
+                                      {"pose_graph_topic", &r.pose_graph_topic}}) {
+      if (topic->empty()) continue;  // none
+      checkTopic(k + name, *topic);
+      if (!topics.insert(*topic).second) throw paramError(k + name, "'" + *topic + "'", "is subscribed already");
     }
   }
   const KeyCoder coder(map.resolution_m);

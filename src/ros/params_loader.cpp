@@ -200,6 +200,7 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
   root.section("relay_advice", [&n](Section& s) { fillFromTable(s, n.relay_advice); });
   root.section("diagnostics", [&n](Section& s) { fillFromTable(s, n.diagnostics); });
   root.section("on_shutdown", [&n](Section& s) { fillFromTable(s, n.on_shutdown); });
+  root.section("scan_store", [&n](Section& s) { fillFromTable(s, n.scan_store); });
   root.list("robots", [&n](Section& s, int) {
     RobotParams r;
     s.get("id", r.id);
@@ -224,6 +225,8 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
     s.get("antenna_offset_m", r.antenna_offset_m);
     r.cloud_topics = {r.id + "/points"};
     s.get("cloud_topics", r.cloud_topics);
+    s.get("keyed_scan_topic", r.keyed_scan_topic);
+    s.get("pose_graph_topic", r.pose_graph_topic);
     n.robots.push_back(r);
   });
   root.list("static_radios", [&n](Section& s, int) {

@@ -12,6 +12,7 @@
 #include "propeml/io/mission.h"
 #include "propeml/models/mlp.h"
 #include "propeml/map/occupancy_map.h"
+#include "propeml/map/scan_store.h"
 #include "propeml/learning/online_learner.h"
 #include "propeml/common/param_table.h"
 #include "propeml/models/prediction.h"
@@ -115,6 +116,7 @@ TEST(ParamTable, ValidateEnforcesEveryRange) {
   expectValidateEnforcesTheTable<RelayAdviceParams>("relay_advice.");
   expectValidateEnforcesTheTable<SignalMapParams>("signal_map.");
   expectValidateEnforcesTheTable<TopViewParams>("top_view.");
+  expectValidateEnforcesTheTable<ScanStoreParams>("scan_store.");
 }
 
 TEST(ParamTable, RangeText) {
@@ -239,11 +241,12 @@ TEST(ParamTable, ConfigYamlMatchesTheTables) {
   expectYamlSection<RadioGraphParams>(leaves, "radio_graph.", covered, {"connectivity_threshold_dbm"});
   expectYamlSection<CellGraphParams>(leaves, "planning.", covered, {"resolution_m"});
   expectYamlSection<RelayAdviceParams>(leaves, "relay_advice.", covered);
+  expectYamlSection<ScanStoreParams>(leaves, "scan_store.", covered);
   // Every key of these sections is a table's (the node's own keys aside).
   const std::set<std::string> node_keys = {"sampling.noise_floor_dbm"};
   for (const auto& [key, leaf] : leaves) {
     for (const char* s : {"map.", "features.", "sampling.", "learning.", "signal_map.", "top_view.", "radio_graph.",
-                          "planning.", "relay_advice."}) {
+                          "planning.", "relay_advice.", "scan_store."}) {
       if (key.rfind(s, 0) == 0 && !covered.count(key) && !node_keys.count(key)) {
         ADD_FAILURE() << "config/propeml.yaml has " << key << ", which no parameter table declares";
       }
@@ -275,6 +278,7 @@ TEST(ParamTable, ReadmeRowsAreTheTables) {
   expectReadmeRows<RadioGraphParams>(readme, "radio_graph/", {"connectivity_threshold_dbm"});
   expectReadmeRows<CellGraphParams>(readme, "planning/", {"resolution_m"});
   expectReadmeRows<RelayAdviceParams>(readme, "relay_advice/");
+  expectReadmeRows<ScanStoreParams>(readme, "scan_store/");
 }
 
 }  // namespace

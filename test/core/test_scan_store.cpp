@@ -6,7 +6,9 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <atomic>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "propeml/io/synthetic.h"
@@ -335,6 +337,37 @@ TEST(ScanStore, ParamsNameTheirKeys) {
   } catch (const ParamError& e) {
     EXPECT_NE(std::string(e.what()).find("map.max_range_m"), std::string::npos) << e.what();
   }
+}
+
+TEST(ScanStore, ReadersSeeTheOldMapOrTheNewDuringACorrection) {
+  // The class cache changes in one exclusive lock at the commit: a view
+  // taken during the replay sees the map before, one after sees the map
+  // after, never a mix (its known-voxel count is one of the two).
+  const std::size_t n = 30;
+  OccupancyMap map, scratch;
+  ScanStore store(map), truth(scratch);
+  for (std::size_t i = 0; i < n; ++i) ASSERT_TRUE(store.addKeyed(keyed(i, drifted(i))).ok());
+  buildTrue(truth, range(0, n));
+  const std::size_t before = map.numKnownVoxels(), after = scratch.numKnownVoxels();
+  ASSERT_NE(before, after);
+  std::atomic<bool> done{false};
+  std::atomic<std::size_t> views{0}, mixed{0};
+  std::thread reader([&] {
+    while (!done) {
+      MapReadView view = map.read();
+      const std::size_t k = view.numKnownVoxels();
+      mixed += k != before && k != after;
+      (void)view.classAt(mission().truth[5].position);
+      ++views;
+    }
+  });
+  const Expected<CorrectionStats> st = store.correct("husky1", truthOf(range(0, n)));
+  done = true;
+  reader.join();
+  ASSERT_TRUE(st.ok()) << st.error();
+  EXPECT_GT(views.load(), 0u);
+  EXPECT_EQ(mixed.load(), 0u);
+  expectSameMap(map, scratch);
 }
 
 TEST(ScanStore, ClampingMakesOrderMatter) {

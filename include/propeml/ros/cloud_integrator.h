@@ -6,6 +6,11 @@
 /// transform_timeout_s) and inserts it into the map. It tells which stamps
 /// it still holds (oldestPendingStamp) and calls a hook after each cloud it
 /// is done with, so that RSS reports can wait for the clouds of their instant.
+/// The same thread runs the keyed inputs' jobs (keyed scans, pose-graph
+/// corrections: keyed_inputs.h) in their arrival order, one between two
+/// clouds; they need no transform, so none waits on tf. With a scan store
+/// (NodeContext::scans) the clouds go through it too (kept as fixed scans,
+/// so a correction's rebuild does not lose them).
 
 #include <ros/time.h>
 #include <sensor_msgs/PointCloud2.h>
@@ -38,7 +43,16 @@ class CloudIntegrator {
   /// cloud with a zero stamp or one more than kMaxStampAhead_s ahead of ROS
   /// time is dropped at once (counted: scans_bad_stamp).
   void enqueue(const sensor_msgs::PointCloud2::ConstPtr& cloud, std::size_t robot);
-  /// Drops every queued cloud (after a jump back in time); returns how many.
+  /// A job of the keyed inputs, run on the integration thread in arrival order.
+  struct KeyedJob {
+    double stamp_s = 0.0;  ///< a keyed scan's stamp (oldestPendingStamp); ignored for corrections
+    bool scan = true;      ///< a keyed scan (dropped first when the queue is full) or a correction
+    std::function<void()> run;
+  };
+  /// Queues a keyed job; when keyed_queue_size jobs wait the oldest keyed
+  /// scan (else the oldest job) is dropped (counted: keyed_queue_full).
+  void enqueueKeyed(KeyedJob job);
+  /// Drops every queued cloud and keyed job (after a jump back in time); returns how many.
   std::size_t clear();
   /// The oldest stamp [s] of the clouds queued or being integrated (+inf:
   /// none): every cloud received with an older stamp is in the map (or was
@@ -62,13 +76,17 @@ class CloudIntegrator {
   };
   void loop();
   void integrate(const Pending& pc, const Eigen::Isometry3d& T);
+  /// The first cloud whose transform is there (into pc, T; true), dropping
+  /// those that waited too long (*dropped). mutex_ held.
+  bool takeReadyCloud(Pending* pc, Eigen::Isometry3d* T, bool* dropped);
 
   void progress();
 
   NodeContext& ctx_;
-  mutable std::mutex mutex_;  ///< guards queue_, in_flight_s_, stop_
+  mutable std::mutex mutex_;  ///< guards queue_, keyed_, in_flight_s_, stop_
   std::condition_variable cv_;
   std::deque<Pending> queue_;
+  std::deque<KeyedJob> keyed_;
   double in_flight_s_;  ///< stamp of the cloud being integrated (+inf: none)
   std::mutex hook_mutex_;  ///< held while on_progress_ runs
   std::function<void()> on_progress_;

@@ -11,9 +11,12 @@
 #include <string>
 #include <vector>
 
+#include "propeml/KeyedScan.h"
 #include "propeml/LinkFeatures.h"
+#include "propeml/PoseGraphUpdate.h"
 #include "propeml/common/expected.h"
 #include "propeml/features/link_features.h"
+#include "propeml/map/scan_store.h"
 #include "propeml/decisions/signal_map.h"
 #include "propeml/draw/top_view.h"
 
@@ -59,6 +62,18 @@ Expected<void> checkPose(const Eigen::Vector3d& translation, const geometry_msgs
 /// True if `stamp` is more than kMaxStampAhead_s ahead of `now`; never while
 /// `now` is zero (a simulated clock not received yet: nothing to judge by).
 bool stampAhead(const ros::Time& stamp, const ros::Time& now);
+
+/// A propeml/KeyedScan message of the robot `robot` (the robot of its topic)
+/// as the core's keyframe scan: its cloud's points in the keyframe frame, its
+/// pose (normalised). Errors: a robot_id naming another robot, a header frame
+/// other than `map_frame` (empty: the map frame), a pose checkPose refuses,
+/// a malformed cloud.
+Expected<KeyframeScan> keyframeScanOf(const propeml::KeyedScan& msg, const std::string& robot,
+                                      const std::string& map_frame);
+/// A propeml/PoseGraphUpdate message of `robot` as its corrected poses
+/// (normalised). Errors as keyframeScanOf, and as many keys as poses.
+Expected<std::vector<KeyPoseUpdate>> poseUpdatesOf(const propeml::PoseGraphUpdate& msg, const std::string& robot,
+                                                   const std::string& map_frame);
 
 /// The signal map as a cloud of x, y, z, rss_dbm (FLOAT32) and rgb (FLOAT32-packed, rviz's convention).
 sensor_msgs::PointCloud2 signalMapToCloud(const SignalMap& m, const TopViewParams& colours,

@@ -32,6 +32,7 @@
 #include "propeml/ros/cloud_integrator.h"
 #include "propeml/ros/connectivity_services.h"
 #include "propeml/ros/diagnostics.h"
+#include "propeml/ros/keyed_inputs.h"
 #include "propeml/ros/learning_worker.h"
 #include "propeml/ros/node_context.h"
 #include "propeml/ros/node_params.h"
@@ -77,6 +78,7 @@ class PropemlNode {
   QueryServices services_;
   ConnectivityServices connectivity_;
   RobotInputs inputs_;
+  KeyedInputs keyed_inputs_;
   std::vector<ros::Timer> timers_;
   ros::WallTimer time_jump_timer_;
   ros::Subscriber tf_static_sub_;

@@ -19,6 +19,7 @@
 #include "propeml/features/link_features.h"
 #include "propeml/learning/link_sampler.h"
 #include "propeml/map/occupancy_map.h"
+#include "propeml/map/scan_store.h"
 #include "propeml/learning/online_learner.h"
 #include "propeml/decisions/radio_graph.h"
 #include "propeml/decisions/relay_planning.h"
@@ -35,6 +36,10 @@ struct NodeCounters {
   // bad messages (NodeStatus documents each)
   std::atomic<std::uint64_t> scans_bad_stamp{0}, poses_refused{0}, poses_out_of_order{0}, transforms_refused{0},
       rss_bad_stamp{0}, relays_moved{0};
+  // keyed inputs (keyed_inputs.h)
+  std::atomic<std::uint64_t> keyed_received{0}, keyed_integrated{0}, keyed_refused{0}, keyed_queue_full{0},
+      pose_updates_received{0}, pose_updates_applied{0}, pose_updates_refused{0}, keyframes_moved{0},
+      keyframes_frozen{0};
   std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
 };
 
@@ -70,6 +75,10 @@ struct NodeContext {
 
   const NodeParams params;
   OccupancyMap map;  ///< thread-safe (see occupancy_map.h)
+  /// The scans pose-graph corrections move (thread-safe); only when a robot
+  /// has keyed inputs (NodeParams::keyedInputs), else null. Every scan then
+  /// goes through it.
+  std::unique_ptr<ScanStore> scans;
   const LinkFeatureExtractor extractor;
   std::unique_ptr<OnlineLearner> learner;  ///< thread-safe
   tf2_ros::Buffer tf_buffer;               ///< thread-safe

@@ -13,6 +13,7 @@
 #include "propeml/features/link_features.h"
 #include "propeml/io/mission.h"
 #include "propeml/map/occupancy_map.h"
+#include "propeml/map/scan_store.h"
 #include "propeml/learning/online_learner.h"
 #include "propeml/decisions/radio_graph.h"
 #include "propeml/decisions/relay_planning.h"
@@ -48,6 +49,12 @@ struct RobotParams {
   /// sensor_msgs/PointCloud2 topics of this robot's LiDARs: relative names
   /// (remap them in the launch file). Default ["<id>/points"].
   std::vector<std::string> cloud_topics;
+  /// propeml/KeyedScan topic of this robot's SLAM (keyframe scans with their
+  /// poses: no tf needed); a relative name, "" (default): none.
+  std::string keyed_scan_topic;
+  /// propeml/PoseGraphUpdate topic of this robot's SLAM back end (corrected
+  /// keyframe poses); a relative name, "" (default): none.
+  std::string pose_graph_topic;
 };
 
 /// A static radio known from the start (a base station, a relay placed before the run).
@@ -98,6 +105,12 @@ struct NodeParams {
   double transform_timeout_s = 0.5;
   /// Clouds waiting to be integrated; when full the oldest is dropped (counted). [1, 1000].
   int scan_queue_size = 10;
+  /// Keyed scans and pose-graph updates waiting for the integration thread
+  /// (a burst of minutes of keyframes); when full the oldest keyed scan is
+  /// dropped (counted). [1, 100000].
+  int keyed_queue_size = 2000;
+  /// Key "scan_store": the stored scans that pose-graph corrections move.
+  ScanStoreParams scan_store;
   /// tf robots: their pose is sampled from tf at this rate [Hz] for the radio tracks. [1, 200].
   double pose_sample_hz = 20.0;
   /// Queries (services) with an end farther than this [m] outside the box of
@@ -111,6 +124,8 @@ struct NodeParams {
 
   /// Throws ParamError naming the key (e.g. `robots[1].pose_topic`) and the value.
   void validate() const;
+  /// True if a robot has a keyed scan or pose-graph topic: the node keeps its scans (ScanStore).
+  bool keyedInputs() const;
 };
 
 const char* toString(PoseSource s);

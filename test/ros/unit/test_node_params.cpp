@@ -87,6 +87,9 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.map_frame, want.map_frame);
   EXPECT_EQ(got.transform_timeout_s, want.transform_timeout_s);
   EXPECT_EQ(got.scan_queue_size, want.scan_queue_size);
+  EXPECT_EQ(got.keyed_queue_size, want.keyed_queue_size);
+  EXPECT_EQ(got.scan_store.max_memory_mb, want.scan_store.max_memory_mb);
+  EXPECT_EQ(got.scan_store.point_quantum_m, want.scan_store.point_quantum_m);
   EXPECT_EQ(got.pose_sample_hz, want.pose_sample_hz);
   EXPECT_EQ(got.query_margin_m, want.query_margin_m);
   EXPECT_EQ(got.status_hz, want.status_hz);
@@ -219,6 +222,7 @@ XmlRpcValue everyKeyNonDefault() {
   v["map_frame"] = str("world");
   v["transform_timeout_s"] = 0.25;
   v["scan_queue_size"] = 25;
+  v["keyed_queue_size"] = 500;
   v["pose_sample_hz"] = 10.0;
   v["query_margin_m"] = 50.0;
   v["status_hz"] = 2.0;
@@ -346,6 +350,10 @@ XmlRpcValue everyKeyNonDefault() {
   dg["signal_map_warn_periods"] = 6.0;
   dg["signal_map_error_periods"] = 30.0;
 
+  XmlRpcValue& ss = v["scan_store"];
+  ss["max_memory_mb"] = 512.0;
+  ss["point_quantum_m"] = 0.002;
+
   XmlRpcValue& sd = v["on_shutdown"];
   sd["models_directory"] = str("/tmp/shutdown_models");
   sd["top_view_png"] = str("/tmp/top_view.png");
@@ -362,6 +370,9 @@ NodeParams everyKeyNonDefaultExpected() {
   n.map_frame = "world";
   n.transform_timeout_s = 0.25;
   n.scan_queue_size = 25;
+  n.keyed_queue_size = 500;
+  n.scan_store.max_memory_mb = 512.0;
+  n.scan_store.point_quantum_m = 0.002;
   n.pose_sample_hz = 10.0;
   n.query_margin_m = 50.0;
   n.status_hz = 2.0;
@@ -540,6 +551,9 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   const NodeParams a = everyKeyNonDefaultExpected();
   const NodeParams d;
   EXPECT_NE(a.map.resolution_m, d.map.resolution_m);
+  EXPECT_NE(a.keyed_queue_size, d.keyed_queue_size);
+  EXPECT_NE(a.scan_store.max_memory_mb, d.scan_store.max_memory_mb);
+  EXPECT_NE(a.scan_store.point_quantum_m, d.scan_store.point_quantum_m);
   EXPECT_NE(a.map.one_ray_per_end_voxel, d.map.one_ray_per_end_voxel);
   EXPECT_NE(a.map.surface_planes, d.map.surface_planes);
   EXPECT_NE(a.map.surface_max_thickness_m, d.map.surface_max_thickness_m);
@@ -670,6 +684,8 @@ TEST(ParseNodeParams, RobotEveryKey) {
   off[2] = 1;
   r["antenna_offset_m"] = off;
   r["cloud_topics"] = slist({"spot/front", "spot/rear"});
+  r["keyed_scan_topic"] = str("spot/lamp/keyed_scans");
+  r["pose_graph_topic"] = str("spot/lamp/pose_graph_incremental");
   XmlRpcValue r2 = robot("husky");
   r2["pose_source"] = str("pose");
   r2["pose_topic"] = str("husky/pose_cov");
@@ -689,6 +705,11 @@ TEST(ParseNodeParams, RobotEveryKey) {
   EXPECT_EQ(a.pose_topic, "spot/odom");
   EXPECT_EQ(a.antenna_offset_m, Eigen::Vector3d(0.1, 0.0, 1.0));
   EXPECT_EQ(a.cloud_topics, std::vector<std::string>({"spot/front", "spot/rear"}));
+  EXPECT_EQ(a.keyed_scan_topic, "spot/lamp/keyed_scans");
+  EXPECT_EQ(a.pose_graph_topic, "spot/lamp/pose_graph_incremental");
+  EXPECT_TRUE(p.keyedInputs());
+  EXPECT_EQ(p.robots[1].keyed_scan_topic, "");  // none by default
+  EXPECT_EQ(p.robots[1].pose_graph_topic, "");
   EXPECT_EQ(p.robots[1].id, "husky");
   EXPECT_EQ(p.robots[1].pose_source, PoseSource::kPose);
   EXPECT_EQ(p.robots[1].pose_topic, "husky/pose_cov");
@@ -1010,6 +1031,23 @@ std::vector<BadCase> badCases() {
         v["robots"] = list({a, b});
       },
       "robots[1].cloud_topics[1]", "'a/points'");
+  add("robot_keyed_scan_topic_is_a_cloud_topic",
+      [](XmlRpcValue& v) {
+        XmlRpcValue a = robot("a");
+        a["cloud_topics"] = slist({"a/points"});
+        a["keyed_scan_topic"] = str("a/points");
+        v["robots"] = list({a});
+      },
+      "robots[0].keyed_scan_topic", "'a/points'");
+  add("robot_pose_graph_topic_absolute",
+      [](XmlRpcValue& v) {
+        XmlRpcValue a = robot("a");
+        a["pose_graph_topic"] = str("/a/pose_graph");
+        v["robots"] = list({a});
+      },
+      "robots[0].pose_graph_topic", "'/a/pose_graph'");
+  add("scan_store_quantum_short_of_max_range",
+      [](XmlRpcValue& v) { v["scan_store"]["point_quantum_m"] = 0.001; }, "scan_store.point_quantum_m", "0.001");
   add("robot_cloud_topic_twice_in_one_robot",
       [](XmlRpcValue& v) {
         XmlRpcValue a = robot("a");

@@ -1,0 +1,94 @@
+#include "propeml/ros/keyed_inputs.h"
+
+#include <ros/console.h>
+
+#include <boost/function.hpp>
+#include <algorithm>
+#include <stdexcept>
+
+#include "propeml/ros/conversions.h"
+
+namespace propeml {
+
+KeyedInputs::KeyedInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator& integrator)
+    : ctx_(ctx), integrator_(integrator) {
+  const NodeParams& p = ctx_.params;
+  if (p.keyedInputs() && !ctx_.scans) throw std::logic_error("KeyedInputs: keyed topics but no scan store");
+  // A burst of buffered keyframes arrives faster than it is integrated: the
+  // callbacks only queue (keyed_queue_size), the subscriber queue holds the rest.
+  const std::uint32_t queue = std::uint32_t(std::max(100, std::min(p.keyed_queue_size, 10000)));
+  for (std::size_t i = 0; i < p.robots.size(); ++i) {
+    const RobotParams& r = p.robots[i];
+    if (!r.keyed_scan_topic.empty()) {
+      subs_.push_back(nh.subscribe<propeml::KeyedScan>(
+          r.keyed_scan_topic, queue,
+          boost::function<void(const propeml::KeyedScan::ConstPtr&)>(
+              [this, i](const propeml::KeyedScan::ConstPtr& m) { onKeyedScan(i, m); }),
+          ros::VoidConstPtr(), ros::TransportHints().tcpNoDelay()));
+    }
+    if (!r.pose_graph_topic.empty()) {
+      subs_.push_back(nh.subscribe<propeml::PoseGraphUpdate>(
+          r.pose_graph_topic, 100,
+          boost::function<void(const propeml::PoseGraphUpdate::ConstPtr&)>(
+              [this, i](const propeml::PoseGraphUpdate::ConstPtr& m) { onPoseGraph(i, m); })));
+    }
+  }
+}
+
+void KeyedInputs::shutdown() {
+  for (auto& s : subs_) s.shutdown();
+}
+
+void KeyedInputs::onKeyedScan(std::size_t robot, const propeml::KeyedScan::ConstPtr& msg) {
+  ++ctx_.counters.keyed_received;
+  CloudIntegrator::KeyedJob job;
+  job.stamp_s = msg->header.stamp.toSec();
+  job.scan = true;
+  job.run = [this, robot, msg] { integrate(robot, *msg); };
+  integrator_.enqueueKeyed(std::move(job));
+}
+
+void KeyedInputs::onPoseGraph(std::size_t robot, const propeml::PoseGraphUpdate::ConstPtr& msg) {
+  ++ctx_.counters.pose_updates_received;
+  CloudIntegrator::KeyedJob job;
+  job.scan = false;
+  job.run = [this, robot, msg] { correct(robot, *msg); };
+  integrator_.enqueueKeyed(std::move(job));
+}
+
+void KeyedInputs::integrate(std::size_t robot, const propeml::KeyedScan& msg) {
+  const std::string& id = ctx_.params.robots[robot].id;
+  Expected<KeyframeScan> scan = keyframeScanOf(msg, id, ctx_.params.map_frame);
+  Expected<ScanStats> st = scan ? ctx_.scans->addKeyed(scan.value()) : Expected<ScanStats>::failure(scan.error());
+  if (!st) {
+    ++ctx_.counters.keyed_refused;
+    ROS_WARN_THROTTLE(5.0, "propeml: keyed scan of robot %s refused: %s", id.c_str(), st.error().c_str());
+    return;
+  }
+  ++ctx_.counters.keyed_integrated;
+  ctx_.counters.points_integrated += st->points_used;
+}
+
+void KeyedInputs::correct(std::size_t robot, const propeml::PoseGraphUpdate& msg) {
+  const std::string& id = ctx_.params.robots[robot].id;
+  const Expected<std::vector<KeyPoseUpdate>> poses = poseUpdatesOf(msg, id, ctx_.params.map_frame);
+  const ros::WallTime start = ros::WallTime::now();
+  const Expected<CorrectionStats> st =
+      poses ? ctx_.scans->correct(id, poses.value()) : Expected<CorrectionStats>::failure(poses.error());
+  if (!st) {
+    ++ctx_.counters.pose_updates_refused;
+    ROS_WARN_THROTTLE(5.0, "propeml: pose-graph update of robot %s refused: %s", id.c_str(), st.error().c_str());
+    return;
+  }
+  ++ctx_.counters.pose_updates_applied;
+  ctx_.counters.keyframes_moved += st->moved;
+  ctx_.counters.keyframes_frozen += st->frozen;
+  if (st->moved > 0) {
+    ROS_INFO("propeml: pose-graph update of robot %s: %zu keyframes moved (%zu frozen), %zu blocks rebuilt from %zu "
+             "scans in %.3f s",
+             id.c_str(), st->moved, st->frozen, st->blocks_rebuilt, st->scans_replayed,
+             (ros::WallTime::now() - start).toSec());
+  }
+}
+
+}  // namespace propeml
