@@ -19,6 +19,7 @@
 #include "propeml/models/mlp.h"
 #include "propeml/models/models.h"
 #include "propeml/map/occupancy_map.h"
+#include "propeml/map/scan_store.h"
 #include "propeml/decisions/signal_map.h"
 #include "propeml/io/synthetic.h"
 
@@ -470,6 +471,94 @@ void BM_SignalMap_Field(benchmark::State& state) {
 BENCHMARK(BM_SignalMap_Full)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_Field)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// --- pose-graph corrections: keyed scans moved and their blocks re-integrated ----
+
+/// A robot along a 300 m tunnel: a keyframe every metre (250), 16 x 1024
+/// rays each, stored in the keyframe frame; the drifted poses (1.5 % of the
+/// distance, a yaw walk of 0.2 deg a keyframe) and the true ones.
+struct CorrectionFixture {
+  std::vector<propeml::KeyframeScan> scans;           // at the drifted poses
+  std::vector<propeml::KeyframePose> truth, drift;
+};
+
+const CorrectionFixture& correctionFixture() {
+  static const CorrectionFixture f = [] {
+    CorrectionFixture out;
+    const propeml::BoxWorld world = propeml::straightTunnel(300.0, 4.0, 3.0);
+    propeml::LidarModel lidar;
+    lidar.range_noise_m = 0.02;
+    for (int i = 0; i < 250; ++i) {
+      propeml::KeyframePose t;
+      t.position = Eigen::Vector3d(20.0 + i, 0.3, 1.0);
+      propeml::KeyframePose d;
+      d.position = t.position + Eigen::Vector3d(0.0045 * i, 0.015 * i, 0.0);
+      d.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(0.0035 * i, Eigen::Vector3d::UnitZ()));
+      propeml::KeyframeScan s;
+      s.robot = "husky1";
+      s.key = std::uint64_t(i);
+      s.pose = d;
+      for (const auto& p : propeml::simulateScan(world, t.position, lidar, std::uint64_t(i))) {
+        s.points.push_back((p.cast<double>() - t.position).cast<float>());  // the keyframe frame (not rotated)
+      }
+      out.scans.push_back(std::move(s));
+      out.truth.push_back(t);
+      out.drift.push_back(d);
+    }
+    return out;
+  }();
+  return f;
+}
+
+/// Corrects keyframes [250 - range(0), 250) of the tunnel, alternately to the
+/// true and back to the drifted poses (each iteration one correction of that
+/// many keyframes); scans_replayed and blocks are per correction.
+void BM_Correction(benchmark::State& state) {
+  const CorrectionFixture& f = correctionFixture();
+  const std::size_t n = f.scans.size(), moved = std::size_t(state.range(0));
+  propeml::OccupancyMap map;
+  propeml::ScanStore store(map);
+  for (const auto& s : f.scans) {
+    if (!store.addKeyed(s).ok()) {
+      state.SkipWithError("addKeyed failed");
+      return;
+    }
+  }
+  std::vector<propeml::KeyPoseUpdate> to_truth, to_drift;
+  for (std::size_t i = n - moved; i < n; ++i) {
+    to_truth.push_back({std::uint64_t(i), f.truth[i]});
+    to_drift.push_back({std::uint64_t(i), f.drift[i]});
+  }
+  bool back = false;
+  propeml::CorrectionStats last;
+  for (auto _ : state) {
+    auto st = store.correct("husky1", back ? to_drift : to_truth);
+    if (!st) {
+      state.SkipWithError(st.error().c_str());
+      return;
+    }
+    last = st.value();
+    back = !back;
+  }
+  state.counters["keyframes_moved"] = double(last.moved);
+  state.counters["scans_replayed"] = double(last.scans_replayed);
+  state.counters["blocks"] = double(last.blocks_rebuilt);
+  state.counters["stored_MB"] = double(store.stats().bytes) / 1e6;
+}
+
+/// A local correction (one loop: 100 keyframes) and a global one (all 250).
+BENCHMARK(BM_Correction)->Arg(100)->Arg(250)->Iterations(4)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// Integrating the same 250 keyed scans from scratch (the reference of a global correction).
+void BM_Correction_FromScratch(benchmark::State& state) {
+  const CorrectionFixture& f = correctionFixture();
+  for (auto _ : state) {
+    propeml::OccupancyMap map;
+    propeml::ScanStore store(map);
+    for (const auto& s : f.scans) benchmark::DoNotOptimize(store.addKeyed(s));
+  }
+}
+BENCHMARK(BM_Correction_FromScratch)->Iterations(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // --- one Adam step of the 16-unit MLP (test/bench/torch_adam_step.py: the same in PyTorch)
 
