@@ -189,6 +189,9 @@ class OccupancyMap {
   /// insertScan's work under the write mutex (held by the caller).
   ScanStats integrateLocked(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
                             const std::vector<Eigen::Vector3f>& points, const Gate& gate);
+  /// A scan's class changes and planes to the readers (gate.publish), or
+  /// its planes to the rebuild's; the surface flags (writer mutex held).
+  void publishScan(const Gate& gate);
   /// Validates the origin: its float point's key, or the error.
   Expected<octomap::OcTreeKey> originKey(const Eigen::Vector3d& sensor_origin) const;
   /// The rebuild's start and end (writer mutex held).

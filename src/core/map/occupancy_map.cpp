@@ -369,7 +369,11 @@ ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, co
     });
   }
   if (planes.valid()) planes.get();  // rethrows what the surface job threw
-  if (st.points_used == 0) return st;
+  if (st.points_used > 0) publishScan(gate);
+  return st;
+}
+
+void OccupancyMap::publishScan(const Gate& gate) {
   if (gate.publish) {
     std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
     for (const Update& u : updates_) grid_.set(u.key, u.cls);
@@ -381,7 +385,6 @@ ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, co
   }
   for (const auto& [id, plane] : plane_updates_) surfaces_.at(keyOfId(id)).plane = true;
   for (const std::uint64_t id : plane_removals_) surfaces_.at(keyOfId(id)).plane = false;
-  return st;
 }
 
 // ---------------------------------------------------------------------------
