@@ -177,7 +177,7 @@ gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "cor
 # scripts/test.sh runs under ThreadSanitizer, without compiling every test.
 add_executable(propeml_concurrency_tests EXCLUDE_FROM_ALL
   test/core/test_occupancy_map.cpp test/core/test_online_learner.cpp test/core/test_signal_map.cpp
-  test/core/test_link_field.cpp)
+  test/core/test_link_field.cpp test/core/test_signal_map_cancel.cpp test/ros/unit/test_worker_cancel.cpp)
 target_include_directories(propeml_concurrency_tests PRIVATE test)
 target_link_libraries(propeml_concurrency_tests PRIVATE propeml_core propeml_cli GTest::gtest GTest::gtest_main pthread)
 target_compile_options(propeml_concurrency_tests PRIVATE ${PROPEML_WARNINGS})

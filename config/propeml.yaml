@@ -112,6 +112,9 @@ signal_map:                 # the predicted-RSS map over the explored space (cor
   connectivity_threshold_dbm: -85.0  # double [dBm], [-200, 50]. A cell at least this strong has a link
   max_cells: 100000         # int, >= 1. Bound on the cells of one refresh
   threads: 1                # int, [1, 64]. Worker threads of one refresh
+  max_refresh_s: 0.0        # double [s], [0, 3600]. Time budget of one refresh; 0 = none. A refresh at its budget
+                            #   keeps the previous values of the cells it did not reach, and the next one starts there
+                            #   (round-robin)
   link_field: false         # bool. Features from link fields: one traversal per link, the Fresnel search read from
                             #   distances computed once per refresh (see docs/propem.md "Link fields"); every refresh is
                             #   then a full one

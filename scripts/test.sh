@@ -54,7 +54,8 @@ PROPEML_BUILD_TARGETS="propeml_concurrency_tests" "$root/scripts/build.sh" "$roo
   -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" -DPROPEML_WITH_ROS=OFF \
   -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
-tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap LinkField)
+tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap LinkField CancelSignalMap
+             PeriodicWorkerCancel)
 tsan_filter=$(printf '%s.*:' "${tsan_suites[@]}")
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build/tsan/devel/lib/propeml/propeml_concurrency_tests" \
   --gtest_filter="${tsan_filter%:}" \

@@ -367,11 +367,14 @@ void ConnectivityServices::publishAdvice() {
   std_msgs::Header h;
   h.frame_id = ctx_.params.map_frame;
   h.stamp = ros::Time::now();
+  RelayContext context = relayContext(*s);
+  context.cancel = &worker_.cancelToken();  // a node stop ends the advice in progress
   for (const RobotParams& r : ctx_.params.robots) {
+    if (context.cancel->cancelled()) return;
     const auto p = robotPosition(r.id);
     if (!p) continue;  // no pose yet
     auto a = adviseRelay(s->cells, s->p_connected, p->position_m, {}, linkProbability(r.tx_power_dbm),
-                         ctx_.params.relay_advice, relayContext(*s));
+                         ctx_.params.relay_advice, context);
     if (!a) {
       ROS_DEBUG_THROTTLE(30.0, "propeml: no relay advice for %s: %s", r.id.c_str(), a.error().c_str());
       continue;

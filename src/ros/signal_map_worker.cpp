@@ -119,7 +119,8 @@ void SignalMapWorker::refresh() {
   Expected<void> result = Expected<void>::success();
   if (graph) {
     auto c = computeConnectivityMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, *graph,
-                                    ctx_.params.planning, ctx_.params.relay_advice.p_min, &cache_);
+                                    ctx_.params.planning, ctx_.params.relay_advice.p_min, &cache_,
+                                    &worker_.cancelToken());
     if (c) {
       shared = c->signal_map;
       state = std::make_shared<ConnectivityState>();
@@ -132,7 +133,8 @@ void SignalMapWorker::refresh() {
       result = Expected<void>::failure(c.error());
     }
   } else {
-    auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, nullptr, &cache_);
+    auto m = computeSignalMap(ctx_.map, ctx_.extractor, *model, radios, ctx_.params.signal_map, nullptr, &cache_,
+                              &worker_.cancelToken());
     if (m) {
       m.value().p_min = ctx_.params.relay_advice.p_min;
       shared = std::make_shared<const SignalMap>(std::move(m.value()));
@@ -140,6 +142,7 @@ void SignalMapWorker::refresh() {
       result = Expected<void>::failure(m.error());
     }
   }
+  if (!shared && result.error() == kCancelledError) return;  // a stop: the previous map and its state stay
   {
     std::lock_guard<std::mutex> lock(mutex_);
     last_refresh_ = result;

@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "propeml/decisions/connectivity_map.h"
+#include "propeml/ros/periodic_worker.h"
 #include "propeml/features/link_features.h"
 #include "propeml/models/mlp.h"
 #include "propeml/models/models.h"
@@ -467,7 +468,41 @@ void BM_SignalMap_Field(benchmark::State& state) {
   signalMapCounters(state, last);
 }
 
+/// The node's stop with a refresh in progress: a PeriodicWorker (as the
+/// node's signal-map worker) runs a full refresh with the worker's cancel
+/// token; after `delay` ms the worker is stopped, and the iteration's time
+/// is stop()'s (until the refresh returned "cancelled" and the thread
+/// joined). Args: thousands of cells, delay [ms] (500: while the cells are
+/// found; 3000: while the links are computed), 1 = link fields.
+void BM_SignalMap_StopLatency(benchmark::State& state) {
+  const MineFixture& f = pillarMine(int(state.range(0)));
+  propeml::SignalMapParams p = f.params;
+  p.link_field = state.range(2) != 0;
+  std::string outcome;
+  std::unique_ptr<propeml::PeriodicWorker> worker;
+  worker = std::make_unique<propeml::PeriodicWorker>([&] {
+    auto m = propeml::computeSignalMap(*f.map, f.extractor, *f.model, f.radios, p, f.graph.get(), nullptr,
+                                       &worker->cancelToken());
+    outcome = m ? "finished before the stop" : m.error();
+  });
+  for (auto _ : state) {
+    worker->start();
+    worker->trigger();
+    std::this_thread::sleep_for(std::chrono::milliseconds(state.range(1)));
+    const auto t0 = std::chrono::steady_clock::now();
+    worker->stop();
+    state.SetIterationTime(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    if (outcome != propeml::kCancelledError) {
+      state.SkipWithError(("the refresh was not cancelled: " + outcome).c_str());
+      return;
+    }
+  }
+}
+
 BENCHMARK(BM_SignalMap_Full)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SignalMap_StopLatency)
+    ->Args({100, 500, 0})->Args({100, 3000, 0})->Args({100, 500, 1})->Args({100, 3000, 1})
+    ->Unit(benchmark::kMillisecond)->UseManualTime()->Iterations(1)->Repetitions(5);
 BENCHMARK(BM_SignalMap_Field)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 

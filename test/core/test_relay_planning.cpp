@@ -107,6 +107,42 @@ TEST(AdviseRelay, WellConnectedKeepsGoing) {
   EXPECT_EQ(a->action, RelayAction::kKeepGoing) << a->reason;
 }
 
+TEST(AdviseRelay, CancelTokenStopsTheAdvice) {
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  CancelToken token;
+  RelayContext context;
+  context.cancel = &token;
+  std::size_t calls = 0;
+  const LinkProbabilityFn counted = [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    ++calls;
+    return linkWithin30m(a, b);
+  };
+  const Eigen::Vector3d robot(60.5, 0.5, 0.5);  // lost: weighs the drop candidates
+  const auto full = adviseRelay(g, d.p, robot, {}, counted, RelayAdviceParams(), context);
+  ASSERT_TRUE(full.ok()) << full.error();
+  const std::size_t all_calls = calls;
+  ASSERT_GT(all_calls, 10u);
+  // set before the call: no link weighed
+  token.cancel();
+  calls = 0;
+  auto a = adviseRelay(g, d.p, robot, {}, counted, RelayAdviceParams(), context);
+  ASSERT_FALSE(a.ok());
+  EXPECT_EQ(a.error(), kCancelledError);
+  EXPECT_EQ(calls, 0u);
+  // set while the candidates are weighed (by the 5th link): the candidate in progress is finished, no other
+  token.reset();
+  calls = 0;
+  const LinkProbabilityFn cancelling = [&](const Eigen::Vector3d& x, const Eigen::Vector3d& y) {
+    if (++calls == 5) token.cancel();
+    return linkWithin30m(x, y);
+  };
+  a = adviseRelay(g, d.p, robot, {}, cancelling, RelayAdviceParams(), context);
+  ASSERT_FALSE(a.ok());
+  EXPECT_EQ(a.error(), kCancelledError);
+  EXPECT_LT(calls, all_calls);
+}
+
 TEST(AdviseRelay, FadingLinkAtTheBestSpotDropsNow) {
   Drift d;
   const CellGraph g = graphOf(d.cells);

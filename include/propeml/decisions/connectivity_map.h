@@ -80,12 +80,15 @@ struct ConnectivityMap {
 };
 
 /// computeSignalMap(map, extractor, model, radios, signal_params, &graph,
-/// cache) then CellGraph::build over its cells (the node's signal-map
-/// refresh and the relay simulation both call this). Errors: theirs.
+/// cache, cancel) then CellGraph::build over its cells (the node's
+/// signal-map refresh and the relay simulation both call this); `cancel` is
+/// polled again before the cell graph is built. Errors: theirs,
+/// kCancelledError.
 Expected<ConnectivityMap> computeConnectivityMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                                  const PathLossModel& model, const std::vector<StaticRadio>& radios,
                                                  const SignalMapParams& signal_params, const RadioGraph& graph,
                                                  const CellGraphParams& cell_params, double p_min,
-                                                 SignalMapCache* cache = nullptr);
+                                                 SignalMapCache* cache = nullptr,
+                                                 const CancelToken* cancel = nullptr);
 
 }  // namespace propeml

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "propeml/common/cancel.h"
 #include "propeml/common/expected.h"
 #include "propeml/decisions/radio_graph.h"
 
@@ -212,6 +213,9 @@ struct RelayContext {
   const RouteLinks* route = nullptr;
   const RadioGraph* radio_graph = nullptr;
   MeasuredLinkParams measured;
+  /// Polled before the advice and per drop candidate weighed (each costs
+  /// targets x p_link): once set, adviseRelay returns kCancelledError.
+  const CancelToken* cancel = nullptr;
 };
 
 enum class RelayAction { kKeepGoing, kDropNow, kGoBack, kNoneKnown };

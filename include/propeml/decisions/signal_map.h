@@ -11,10 +11,12 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <unordered_map>
 #include <vector>
 
+#include "propeml/common/cancel.h"
 #include "propeml/common/expected.h"
 #include "propeml/features/link_features.h"
 #include "propeml/models/models.h"
@@ -46,6 +48,16 @@ struct SignalMapParams {
   std::size_t max_cells = 100000;
   /// Worker threads of computeSignalMap, [1, 64].
   int threads = 1;
+  /// Time budget of one refresh [s], [0, 3600]; 0: none. With a
+  /// SignalMapCache (the node keeps one), a per-link refresh that reaches it
+  /// stops after the cells in progress: the map then has the cells it
+  /// computed and, for the others, the previous refresh's values (their age
+  /// in SignalCell::age_refreshes; a cell never computed yet is left out),
+  /// and the next refresh starts at the cell where this one stopped
+  /// (round-robin through the sorted cells), so a map too big for the
+  /// budget still advances. Link-field refreshes and refreshes without a
+  /// cache are always full.
+  double max_refresh_s = 0.0;
   /// Features from link fields (link_field.h): one traversal per (cell,
   /// radio) link, with the Fresnel-zone search read from distances computed
   /// once per refresh instead of searched around every sample; the line of
@@ -87,6 +99,9 @@ struct SignalCell {
   double p_connected = 0.0;
   int first_radio = -1;
   int hops = -1;
+  /// Refreshes since this cell was computed: 0 by this one, k > 0 carried
+  /// over from the refresh k before (SignalMapParams::max_refresh_s).
+  int age_refreshes = 0;
 };
 
 struct SignalMap {
@@ -108,6 +123,10 @@ struct SignalMap {
   bool has_connectivity = false;
   /// The features came from link fields (SignalMapParams::link_field).
   bool link_field = false;
+  /// Cells computed by this refresh (the others, if any, carried over).
+  std::size_t cells_computed = 0;
+  /// The refresh stopped at SignalMapParams::max_refresh_s before every cell.
+  bool partial = false;
   /// Cells below this p_connected count as not connected (drawn faint and
   /// hatched; the node sets relay_advice.p_min), [0, 1].
   double p_min = 0.8;
@@ -134,6 +153,10 @@ class SignalMapCache {
   bool empty() const { return !data.valid; }
   /// Links whose features are kept.
   std::size_t links() const { return data.features.size(); }
+  /// The clock of SignalMapParams::max_refresh_s [s] (monotonic; called
+  /// from the refresh's threads): std::chrono::steady_clock unless set (a
+  /// test sets one that advances with the work done).
+  void setClock(std::function<double()> clock) { clock_ = std::move(clock); }
 
   /// What computeSignalMap keeps between refreshes.
   struct Data {
@@ -145,12 +168,19 @@ class SignalMapCache {
     std::vector<Eigen::Vector3d> cells;
     std::vector<Eigen::Vector3d> radios;       ///< radio positions (the features do not depend on the power)
     std::vector<LinkFeatureSet> features;      ///< cells.size() x radios.size(), a row per cell
-    std::vector<unsigned char> features_ok;    ///< the extractor gave features (else the link was skipped)
+    /// 1: the extractor gave features, 0: it refused the link (skipped),
+    /// kNotComputed: the refresh stopped at its budget before the link
+    std::vector<unsigned char> features_ok;
+    std::vector<SignalCell> results;           ///< per cell: the map's value (computed or carried over)
+    std::vector<unsigned char> result_valid;   ///< per cell: results[i] is in the map
+    std::size_t next_start = 0;                ///< the cell the next refresh starts at (round-robin)
   };
+  static constexpr unsigned char kNotComputed = 2;
 
  private:
   friend struct SignalMapCacheAccess;  // computeSignalMap's (signal_map.cpp)
   Data data;
+  std::function<double()> clock_;
 };
 
 /// Candidate receiver positions over the explored free space. For each known
@@ -192,12 +222,20 @@ Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, c
 /// radios' vertices), at no further prediction; has_connectivity is set.
 /// With `cache` (kept by the caller from one refresh to the next, see
 /// SignalMapCache): an incremental refresh, the same result; the cache is
-/// updated to this refresh (cleared on an error).
-/// Errors: invalid params, no radio, a non-finite radio position or power.
+/// updated to this refresh (cleared on an error). With a cache and
+/// p.max_refresh_s: the time budget (see there; the refresh's cells then
+/// start at the cache's next_start).
+/// With `cancel`: polled per map tile while the cells are found, per row of
+/// voxels while a link field is built, per cell (per-link path) or per 512
+/// cells (link fields) while the links are computed, so a refresh returns
+/// within a few ms of it being set (on any thread), with the error
+/// kCancelledError and the cache as it was before the call.
+/// Errors: invalid params, no radio, a non-finite radio position or power,
+/// kCancelledError.
 Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
                                      const SignalMapParams& p, const RadioGraph* graph = nullptr,
-                                     SignalMapCache* cache = nullptr);
+                                     SignalMapCache* cache = nullptr, const CancelToken* cancel = nullptr);
 
 /// Writes `x_m,y_m,z_m,rss_dbm,best_radio_id,connected,rss_std_db,p_link`
 /// (connected: 0/1; p_link to 4 decimals), with connectivity

@@ -45,6 +45,7 @@
 #include <optional>
 #include <vector>
 
+#include "propeml/common/cancel.h"
 #include "propeml/common/expected.h"
 #include "propeml/features/link_features.h"
 #include "propeml/map/occupancy_map.h"
@@ -72,11 +73,13 @@ class LinkField {
   /// Reads the map (under read views: the map may be updated meanwhile; a
   /// scan integrated during the build may be partly seen). Errors: a
   /// non-finite or non-addressable cell or radio, a box of more than
-  /// params.max_voxels voxels, bad params.
+  /// params.max_voxels voxels, bad params, kCancelledError once `cancel`
+  /// is set (polled per row of voxels: a few ms on a 20M-voxel box).
   static Expected<LinkField> build(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                    const std::vector<Eigen::Vector3d>& cells,
                                    const std::vector<Eigen::Vector3d>& radios,
-                                   const LinkFieldParams& params = LinkFieldParams());
+                                   const LinkFieldParams& params = LinkFieldParams(),
+                                   const CancelToken* cancel = nullptr);
 
   std::size_t numCells() const { return cells_.size(); }
   const std::vector<Eigen::Vector3d>& cells() const { return cells_; }
@@ -89,8 +92,10 @@ class LinkField {
   /// min_link_distance_m, longer than max_link_distance_m). Traverses the
   /// map under a fresh read view per 512 cells (a scan integration waits
   /// for one chunk at most). Throws std::out_of_range for a bad radio index.
-  void compute(const OccupancyMap& map, std::size_t radio, std::vector<LinkFeatureSet>& out,
-               std::vector<unsigned char>& ok) const;
+  /// Returns false, with `out` incomplete, once `cancel` is set (polled per
+  /// chunk); true when every cell is done.
+  bool compute(const OccupancyMap& map, std::size_t radio, std::vector<LinkFeatureSet>& out,
+               std::vector<unsigned char>& ok, const CancelToken* cancel = nullptr) const;
 
  private:
   /// One of the five Fresnel search axes of a voxel: x, y, x+y, x-y, z.

@@ -8,6 +8,9 @@
 /// to the ROS callbacks and the scan integration, so a busy map does not
 /// delay /tf and the clouds (measured: the paper-scale mission at 1x with
 /// the other core busy, clouds dropped for a /tf that came > 0.5 s late).
+/// stop() sets the worker's CancelToken before it joins: a job that passes
+/// cancelToken() to its computation (the signal-map refresh) returns within
+/// a few ms instead of running to its end.
 
 #include <atomic>
 #include <cerrno>
@@ -19,6 +22,8 @@
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
+
+#include "propeml/common/cancel.h"
 
 namespace propeml {
 
@@ -35,7 +40,10 @@ class PeriodicWorker {
   void start() {
     std::lock_guard<std::mutex> lock(mutex_);
     stop_ = false;
-    if (!thread_.joinable()) thread_ = std::thread(&PeriodicWorker::loop, this);
+    if (!thread_.joinable()) {
+      cancel_.reset();  // after a stop: the jobs run again
+      thread_ = std::thread(&PeriodicWorker::loop, this);
+    }
   }
   void trigger() {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -48,12 +56,17 @@ class PeriodicWorker {
   int requestedNice() const { return requested_nice_.load(); }
   static constexpr int kNoRequest = -1000;
 
-  /// Waits for a running job to finish, then joins; idempotent.
+  /// What the job's computations poll: set by stop(), cleared by start().
+  const CancelToken& cancelToken() const { return cancel_; }
+
+  /// Cancels the running job (cancelToken()), waits for it to return, then
+  /// joins; idempotent.
   void stop() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       stop_ = true;
     }
+    cancel_.cancel();
     cv_.notify_all();
     if (thread_.joinable()) thread_.join();
   }
@@ -85,6 +98,7 @@ class PeriodicWorker {
   std::condition_variable cv_;
   bool stop_ = false, due_ = false;
   std::atomic<int> requested_nice_{kNoRequest};
+  CancelToken cancel_;
   std::thread thread_;
 };
 

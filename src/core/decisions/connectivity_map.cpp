@@ -122,10 +122,11 @@ Expected<ConnectivityMap> computeConnectivityMap(const OccupancyMap& map, const 
                                                  const PathLossModel& model, const std::vector<StaticRadio>& radios,
                                                  const SignalMapParams& signal_params, const RadioGraph& graph,
                                                  const CellGraphParams& cell_params, double p_min,
-                                                 SignalMapCache* cache) {
+                                                 SignalMapCache* cache, const CancelToken* cancel) {
   using R = Expected<ConnectivityMap>;
-  auto m = computeSignalMap(map, extractor, model, radios, signal_params, &graph, cache);
+  auto m = computeSignalMap(map, extractor, model, radios, signal_params, &graph, cache, cancel);
   if (!m) return R::failure(m.error());
+  if (isCancelled(cancel)) return R::failure(kCancelledError);
   m.value().p_min = p_min;
   ConnectivityMap out;
   std::vector<Eigen::Vector3d> positions;

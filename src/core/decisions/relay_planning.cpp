@@ -471,7 +471,8 @@ struct BestDrop {
 
 BestDrop bestDrop(const CellGraph& graph, const std::vector<double>& p_connected, const CellGraph::Paths& paths,
                   const std::vector<std::size_t>& chosen, const std::vector<std::size_t>& targets,
-                  std::size_t robot_cell, const LinkProbabilityFn& p_link, const RelayAdviceParams& params) {
+                  std::size_t robot_cell, const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                  const CancelToken* cancel) {
   auto gain = [&](std::size_t c) {
     std::size_t n = 0;
     const double p_c = pConnectedOf(p_connected, c);
@@ -486,6 +487,7 @@ BestDrop bestDrop(const CellGraph& graph, const std::vector<double>& p_connected
   best.cell = chosen.front();
   bool have = false;
   for (std::size_t c : chosen) {
+    if (isCancelled(cancel)) break;  // the caller returns the cancelled error
     const std::size_t g = gain(c);
     if (c == robot_cell) best.robot_gain = g;
     if (!have || g > best.gain || (g == best.gain && paths.length_m[c] < paths.length_m[best.cell])) {
@@ -562,6 +564,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   if (const auto ok = checkAdviceInputs(graph, p_connected, goals, p_link, params, context); !ok) {
     return R::failure(ok.error());
   }
+  if (isCancelled(context.cancel)) return R::failure(kCancelledError);
   const auto s = graph.snap(robot);
   if (!s) return R::failure(s.error());
   const CellGraph::Paths paths = graph.shortestPaths(*s);
@@ -587,7 +590,8 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   const bool robot_qualifies = robot_linked && mayDrop(graph, params, context, *s);
   if (robot_qualifies && std::find(chosen.begin(), chosen.end(), *s) == chosen.end()) chosen.insert(chosen.begin(), *s);
 
-  const BestDrop best = bestDrop(graph, p_connected, paths, chosen, cells.targets, *s, p_link, params);
+  const BestDrop best = bestDrop(graph, p_connected, paths, chosen, cells.targets, *s, p_link, params, context.cancel);
+  if (isCancelled(context.cancel)) return R::failure(kCancelledError);
   advice.drop_position = graph.cell(best.cell);
   advice.drop_p_connected = pConnectedOf(p_connected, best.cell);
   advice.cells_gained = best.gain;

@@ -1,5 +1,6 @@
 #include "propeml/decisions/signal_map.h"
 
+#include "propeml/common/cancel.h"
 #include "propeml/common/param_table.h"
 
 #include "propeml/io/io.h"
@@ -31,6 +32,7 @@ namespace propeml {
 /// The one reader and writer of SignalMapCache's data.
 struct SignalMapCacheAccess {
   static SignalMapCache::Data& data(SignalMapCache& c) { return c.data; }
+  static const std::function<double()>& clock(const SignalMapCache& c) { return c.clock_; }
 };
 
 template <>
@@ -51,6 +53,10 @@ const ParamTable<SignalMapParams>& paramTable<SignalMapParams>() {
        "A cell at least this strong has a link", ""},
       {"max_cells", &P::max_cells, R::atLeast(1), "", "Bound on the cells of one refresh", ""},
       {"threads", &P::threads, R::closed(1, 64), "", "Worker threads of one refresh", ""},
+      {"max_refresh_s", &P::max_refresh_s, R::closed(0.0, 3600.0), "s",
+       "Time budget of one refresh; 0 = none. A refresh at its budget keeps the previous values of the cells it did "
+       "not reach, and the next one starts there (round-robin)",
+       ""},
       {"link_field", &P::link_field, R::any(), "",
        "Features from link fields: one traversal per link, the Fresnel search read from distances computed once "
        "per refresh (see docs/propem.md \"Link fields\"); every refresh is then a full one",
@@ -118,7 +124,8 @@ std::uint64_t voxelPrint(MapReadView& view, const octomap::OcTreeKey& k, VoxelCl
 /// Cells without the max_cells bound (every bin, sorted). With `blocks`:
 /// also the fingerprint of every block with a known voxel (SignalMapCache).
 Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p,
-                                                std::unordered_map<std::uint64_t, std::uint64_t>* blocks = nullptr) {
+                                                std::unordered_map<std::uint64_t, std::uint64_t>* blocks = nullptr,
+                                                const CancelToken* cancel = nullptr) {
   // Sweep the known voxels tile by tile (map_iterator.h): z outermost inside
   // a tile, so consecutive lookups stay in one 16^3 block; the iterator takes
   // a fresh read view per row of tiles, so the map's shared lock is held
@@ -146,6 +153,7 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
     print_any = false;
   };
   for (MapTileIterator it(map); !it.isPastEnd(); ++it) {
+    if (isCancelled(cancel)) return Expected<std::vector<Eigen::Vector3d>>::failure(kCancelledError);
     MapReadView& view = it.view();
     col.fill(Column());
     it->forEachVoxel(view, [&](const octomap::OcTreeKey& k, VoxelClass cls, std::size_t ci) {
@@ -406,7 +414,8 @@ void runWithModelClones(std::size_t n_threads, const PathLossModel& model, Work&
 /// per-link path does. The same result for any number of threads.
 Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, const PathLossModel& model,
                               const std::vector<StaticRadio>& radios, const SignalMapParams& p,
-                              const RadioGraph* graph, const std::vector<int>& vertex_of, SignalMap& out) {
+                              const RadioGraph* graph, const std::vector<int>& vertex_of, SignalMap& out,
+                              const CancelToken* cancel) {
   const std::size_t n_cells = field.numCells(), n_radios = radios.size();
   struct LinkPrediction {
     double rss_dbm, std_db, p_link;
@@ -421,8 +430,9 @@ Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, c
       std::vector<LinkFeatureSet> features;
       std::vector<unsigned char> ok;
       for (std::size_t r = next_radio++; r < n_radios; r = next_radio++) {
-        field.compute(map, r, features, ok);
+        if (!field.compute(map, r, features, ok, cancel)) break;
         for (std::size_t i = 0; i < n_cells; ++i) {
+          if (i % 256 == 0 && isCancelled(cancel)) break;
           if (!ok[i]) continue;
           const Prediction pr = m.predictDistribution(features[i]);
           LinkPrediction& lp = pred[i * n_radios + r];
@@ -441,6 +451,7 @@ Expected<void> fieldSignalMap(const OccupancyMap& map, const LinkField& field, c
   const std::size_t n_threads = std::max<std::size_t>(1, std::min<std::size_t>(std::size_t(p.threads), n_radios));
   runWithModelClones(n_threads, model, work);
   if (!error.empty()) return Expected<void>::failure(error);
+  if (isCancelled(cancel)) return Expected<void>::failure(kCancelledError);
 
   // each cell: its best radio, as the per-link path
   const std::vector<Eigen::Vector3d>& cells = field.cells();
@@ -506,10 +517,11 @@ std::vector<int> radioVertices(const std::vector<StaticRadio>& radios, const Rad
 /// The link field of the cells and the radios' positions (an error: e.g. a
 /// box too big for a field).
 Expected<LinkField> radioLinkField(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
-                                   const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios) {
+                                   const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios,
+                                   const CancelToken* cancel) {
   std::vector<Eigen::Vector3d> positions;
   for (const StaticRadio& r : radios) positions.push_back(r.position);
-  return LinkField::build(map, extractor, cells, positions);
+  return LinkField::build(map, extractor, cells, positions, LinkFieldParams(), cancel);
 }
 
 /// Incremental refresh: which links keep the features of the previous one.
@@ -550,10 +562,28 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached,
   return plan;
 }
 
-/// A cell of the per-link path: valid once a radio predicted it.
+/// A cell of the per-link path: valid once a radio predicted it; computed
+/// once this refresh reached it (the time budget may stop it before).
 struct Slot {
   SignalCell cell;
-  bool valid = false;
+  bool valid = false, computed = false;
+};
+
+/// The time budget of a refresh (SignalMapParams::max_refresh_s): over()
+/// once the clock advanced by the budget since the start.
+class RefreshBudget {
+ public:
+  RefreshBudget() = default;
+  RefreshBudget(double budget_s, std::function<double()> clock) : budget_s_(budget_s), clock_(std::move(clock)) {
+    if (!clock_) clock_ = [] { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); };
+    start_s_ = clock_();
+  }
+  bool limited() const { return budget_s_ > 0.0; }
+  bool over() const { return limited() && clock_() - start_s_ >= budget_s_; }
+
+ private:
+  double budget_s_ = 0.0, start_s_ = 0.0;
+  std::function<double()> clock_;
 };
 
 /// The per-link path of computeSignalMap: each link's features from the
@@ -566,14 +596,16 @@ class PerLinkRefresh {
   PerLinkRefresh(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                  const std::vector<StaticRadio>& radios, const std::vector<Eigen::Vector3d>& cells,
                  const SignalMapParams& p, const RadioGraph* graph, const std::vector<int>& vertex_of,
-                 const SignalMapCache::Data& before, const ReusePlan& plan, bool keep)
+                 const SignalMapCache::Data& before, const ReusePlan& plan, bool keep, const CancelToken* cancel,
+                 const RefreshBudget& budget, std::size_t start)
       : kept_features(keep ? cells.size() * radios.size() : 0),
-        kept_ok(keep ? cells.size() * radios.size() : 0, 0),
+        kept_ok(keep ? cells.size() * radios.size() : 0, SignalMapCache::kNotComputed),
         map_(map), extractor_(extractor), fp_(extractor.params()), radios_(radios), cells_(cells), p_(p),
         graph_(graph), vertex_of_(vertex_of), before_(before), plan_(plan),
         // how far from its segment a link's features read the map
         reach_base_(std::max(fp_.floor_search_m, fp_.max_edge_search_m) + 2.0 * map.resolution()),
-        wavelength_(fp_.wavelength_m()), keep_(keep) {}
+        wavelength_(fp_.wavelength_m()), keep_(keep), cancel_(cancel), budget_(budget),
+        start_(cells.empty() ? 0 : start % cells.size()) {}
 
   /// Computes every cell on n_threads threads, each with its own clone of
   /// the model: rounds of cells taken one at a time (dynamic load balance;
@@ -588,20 +620,67 @@ class PerLinkRefresh {
     auto work = [&](const PathLossModel& m) { worker(m, rendezvous); };
     runWithModelClones(n_threads, model, work);
     if (!error_.empty()) return Expected<void>::failure(error_);
+    if (isCancelled(cancel_)) return Expected<void>::failure(kCancelledError);
     out.links = links_;
     out.links_reused = links_reused_;
-    out.cells.reserve(slots_.size());
-    for (const Slot& s : slots_) {
-      if (s.valid) out.cells.push_back(s.cell);
-    }
+    collect(out);
     return Expected<void>::success();
   }
 
   std::vector<LinkFeatureSet> kept_features;
   std::vector<unsigned char> kept_ok;
+  std::vector<SignalCell> kept_results;      // with keep: per cell, its value in the map
+  std::vector<unsigned char> kept_valid;     // with keep: per cell, in the map
+  std::size_t next_start = 0;                // the cell the next refresh starts at
 
  private:
-  /// One worker thread: rounds of cells until none is left (or one failed).
+  /// The map's cells in their order: the computed ones and, for the others
+  /// (the budget stopped the refresh before them), the previous refresh's
+  /// values, one refresh older. Sets cells_computed, partial, next_start
+  /// (the first cell not reached, in the order the refresh took them).
+  void collect(SignalMap& out) {
+    const std::size_t n = slots_.size();
+    if (keep_) {
+      kept_results.assign(n, SignalCell());
+      kept_valid.assign(n, 0);
+    }
+    out.cells.reserve(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const Slot& s = slots_[i];
+      const SignalCell* cell = s.valid ? &s.cell : nullptr;
+      SignalCell carried;
+      if (s.computed) {
+        ++out.cells_computed;
+      } else if (keep_) {
+        carryFeatures(i);
+      }
+      if (!s.computed && plan_.reuse && plan_.old_cell[i] >= 0 && before_.result_valid.size() == before_.cells.size() &&
+          before_.result_valid[std::size_t(plan_.old_cell[i])]) {
+        carried = before_.results[std::size_t(plan_.old_cell[i])];
+        carried.position = cells_[i];
+        ++carried.age_refreshes;
+        cell = &carried;
+      }
+      if (!cell) continue;
+      out.cells.push_back(*cell);
+      if (keep_) {
+        kept_results[i] = *cell;
+        kept_valid[i] = 1;
+      }
+    }
+    out.partial = out.cells_computed < n;
+    next_start = start_;
+    for (std::size_t k = 0; k < n; ++k) {
+      if (!slots_[(start_ + k) % n].computed) {
+        next_start = (start_ + k) % n;
+        break;
+      }
+    }
+  }
+
+  /// One worker thread: rounds of cells until none is left (or one failed,
+  /// the token is set, the budget is over). The k-th cell taken is cell
+  /// (start_ + k) mod n.
   void worker(const PathLossModel& m, Rendezvous& rendezvous) {
     std::size_t my_links = 0, my_reused = 0;
     std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
@@ -611,8 +690,12 @@ class PerLinkRefresh {
         MapReadView view = map_.read();
         LinkFeatureExtractor::BatchCache link_cache;  // lives with this round's view only
         const auto round_end = Clock::now() + kRound;
-        for (std::size_t i = next_cell_++; i < cells_.size() && !failed_; i = next_cell_++) {
-          computeCell(view, link_cache, m, i, p_to_vertex, my_links, my_reused);
+        // the token and the budget are polled per cell (one cell: its links to every radio, ~1 ms)
+        while (!failed_ && !isCancelled(cancel_) && !over_budget_) {
+          const std::size_t k = next_cell_++;
+          if (k >= cells_.size()) break;
+          computeCell(view, link_cache, m, (start_ + k) % cells_.size(), p_to_vertex, my_links, my_reused);
+          if (budget_.over()) over_budget_ = true;
           if (Clock::now() >= round_end) break;
         }
       } catch (const std::exception& e) {
@@ -621,7 +704,8 @@ class PerLinkRefresh {
         failed_ = true;
       }
       // every view is released here: a waiting scan integration gets in
-      go_on = rendezvous.arriveAndWait([&] { return !failed_ && next_cell_ < cells_.size(); });
+      go_on = rendezvous.arriveAndWait(
+          [&] { return !failed_ && !isCancelled(cancel_) && !over_budget_ && next_cell_ < cells_.size(); });
     }
     links_ += my_links;
     links_reused_ += my_reused;
@@ -631,6 +715,8 @@ class PerLinkRefresh {
   void computeCell(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, const PathLossModel& m,
                    std::size_t i, std::vector<double>& p_to_vertex, std::size_t& my_links, std::size_t& my_reused) {
     Slot& s = slots_[i];
+    s.computed = true;
+    for (std::size_t r = 0; keep_ && r < radios_.size(); ++r) kept_ok[i * radios_.size() + r] = 0;
     if (graph_) p_to_vertex.assign(graph_->vertices.size(), std::numeric_limits<double>::quiet_NaN());
     for (std::size_t r = 0; r < radios_.size(); ++r) {
       Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
@@ -664,21 +750,11 @@ class PerLinkRefresh {
                                      std::size_t r, Expected<LinkFeatureSet>& f, std::size_t& my_reused) {
     const LinkFeatureSet* features = nullptr;
     const std::size_t slot = i * radios_.size() + r;
-    bool reused = false;
-    if (plan_.reuse && plan_.old_cell[i] >= 0 && plan_.old_radio[r] >= 0) {
-      const double d = (cells_[i] - radios_[r].position).norm();
-      const double reach =
-          std::max(reach_base_, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_) +
-                                    2.0 * map_.resolution());
-      if (!touchesChange(radios_[r].position, cells_[i], reach, plan_.changed)) {
-        const std::size_t o =
-            std::size_t(plan_.old_cell[i]) * before_.radios.size() + std::size_t(plan_.old_radio[r]);
-        reused = true;
-        if (before_.features_ok[o]) {
-          features = &before_.features[o];
-          ++my_reused;
-        }
-      }
+    const std::size_t o = reusable(i, r);
+    const bool reused = o != kNone;
+    if (reused && before_.features_ok[o]) {
+      features = &before_.features[o];
+      ++my_reused;
     }
     if (!reused) {
       f = extractor_.compute(view, radios_[r].position, cells_[i], link_cache);
@@ -689,6 +765,34 @@ class PerLinkRefresh {
       kept_ok[slot] = 1;
     }
     return features;
+  }
+
+  static constexpr std::size_t kNone = std::size_t(-1);
+
+  /// The previous refresh's link of radio r -> cell i (its index in
+  /// before_.features) if its features still hold: the same cell and radio
+  /// position, computed then (not stopped by its budget), and no changed
+  /// block within its reach; else kNone.
+  std::size_t reusable(std::size_t i, std::size_t r) const {
+    if (!plan_.reuse || plan_.old_cell[i] < 0 || plan_.old_radio[r] < 0) return kNone;
+    const std::size_t o = std::size_t(plan_.old_cell[i]) * before_.radios.size() + std::size_t(plan_.old_radio[r]);
+    if (before_.features_ok[o] == SignalMapCache::kNotComputed) return kNone;
+    const double d = (cells_[i] - radios_[r].position).norm();
+    const double reach =
+        std::max(reach_base_, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_) +
+                                  2.0 * map_.resolution());
+    return touchesChange(radios_[r].position, cells_[i], reach, plan_.changed) ? kNone : o;
+  }
+
+  /// With keep, for a cell this refresh did not reach: the previous
+  /// features of its links that still hold (the others: kNotComputed).
+  void carryFeatures(std::size_t i) {
+    for (std::size_t r = 0; r < radios_.size(); ++r) {
+      const std::size_t o = reusable(i, r), slot = i * radios_.size() + r;
+      if (o == kNone) continue;
+      kept_ok[slot] = before_.features_ok[o];
+      if (kept_ok[slot]) kept_features[slot] = before_.features[o];
+    }
   }
 
   const OccupancyMap& map_;
@@ -703,6 +807,10 @@ class PerLinkRefresh {
   const ReusePlan& plan_;
   const double reach_base_, wavelength_;
   const bool keep_;
+  const CancelToken* cancel_;
+  const RefreshBudget& budget_;
+  const std::size_t start_;
+  std::atomic<bool> over_budget_{false};
   std::vector<Slot> slots_;
   std::atomic<std::size_t> next_cell_{0};
   std::atomic<std::size_t> links_{0}, links_reused_{0};
@@ -726,23 +834,30 @@ void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMap
   for (const StaticRadio& r : radios) d.radios.push_back(r.position);
   d.features = std::move(refresh.kept_features);
   d.features_ok = std::move(refresh.kept_ok);
+  d.results = std::move(refresh.kept_results);
+  d.result_valid = std::move(refresh.kept_valid);
+  d.next_start = refresh.next_start;
 }
 
 }  // namespace
 
-Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+namespace {
+
+/// computeSignalMap once the cache's previous refresh is taken out of it
+/// (`before`; the cache is empty meanwhile and is refilled on success).
+Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
-                                     const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache) {
+                                     const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache,
+                                     const SignalMapCache::Data& before, const CancelToken* cancel) {
   using Result = Expected<SignalMap>;
   const auto start = Clock::now();
-  // the cache is rebuilt below; on an error it is left empty
-  SignalMapCache::Data before;
-  if (cache) {
-    before = std::move(SignalMapCacheAccess::data(*cache));
-    cache->clear();
-  }
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
   if (const Expected<void> st = checkRadios(radios); !st) return Result::failure(st.error());
+  if (isCancelled(cancel)) return Result::failure(kCancelledError);
+  // the budget needs the cache: the next refresh goes on where this one stopped
+  const RefreshBudget budget = cache && p.max_refresh_s > 0.0
+                                   ? RefreshBudget(p.max_refresh_s, SignalMapCacheAccess::clock(*cache))
+                                   : RefreshBudget();
   const std::vector<int> vertex_of = radioVertices(radios, graph);
 
   SignalMap out;
@@ -751,7 +866,7 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   out.connectivity_threshold_dbm = p.connectivity_threshold_dbm;
   out.resolution_m = p.resolution_m;
   std::unordered_map<std::uint64_t, std::uint64_t> blocks;
-  auto all = allCells(map, p, cache ? &blocks : nullptr);
+  auto all = allCells(map, p, cache ? &blocks : nullptr, cancel);
   if (!all) return Result::failure(all.error());
   std::vector<Eigen::Vector3d> cells = std::move(all.value());
   out.candidate_cells = cells.size();
@@ -761,24 +876,45 @@ Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureE
   }
 
   if (p.link_field) {
-    const Expected<LinkField> field = radioLinkField(map, extractor, cells, radios);
+    const Expected<LinkField> field = radioLinkField(map, extractor, cells, radios, cancel);
     if (field) {
-      const Expected<void> done = fieldSignalMap(map, field.value(), model, radios, p, graph, vertex_of, out);
+      const Expected<void> done = fieldSignalMap(map, field.value(), model, radios, p, graph, vertex_of, out, cancel);
       if (!done) return Result::failure(done.error());
       out.link_field = true;
       out.links_reused = 0;
+      out.cells_computed = cells.size();
       out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
       return out;
     }
+    if (field.error() == kCancelledError) return Result::failure(field.error());
     // else (a box too big for a field): the per-link features below
   }
 
   const FeatureParams& fp = extractor.params();
   const ReusePlan plan = planReuse(before, cache != nullptr, blocks, cells, radios, map, fp, p, out);
-  PerLinkRefresh refresh(map, extractor, radios, cells, p, graph, vertex_of, before, plan, cache != nullptr);
+  PerLinkRefresh refresh(map, extractor, radios, cells, p, graph, vertex_of, before, plan, cache != nullptr, cancel,
+                         budget, plan.reuse ? before.next_start : 0);
   if (const Expected<void> done = refresh.run(model, out); !done) return Result::failure(done.error());
   if (cache) keepRefresh(*cache, fp, p, map, std::move(blocks), cells, radios, refresh);
   out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return out;
+}
+
+}  // namespace
+
+Expected<SignalMap> computeSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
+                                     const PathLossModel& model, const std::vector<StaticRadio>& radios,
+                                     const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache,
+                                     const CancelToken* cancel) {
+  // the cache is rebuilt by the refresh; on an error it is left empty, on a
+  // cancellation it gets the previous refresh back (the next one stays incremental)
+  SignalMapCache::Data before;
+  if (cache) {
+    before = std::move(SignalMapCacheAccess::data(*cache));
+    cache->clear();
+  }
+  Expected<SignalMap> out = refreshSignalMap(map, extractor, model, radios, p, graph, cache, before, cancel);
+  if (!out && cache && out.error() == kCancelledError) SignalMapCacheAccess::data(*cache) = std::move(before);
   return out;
 }
 

@@ -112,6 +112,7 @@ struct LinkField::Builder {
   const KeyCoder& keys;
   int margin;  // a row leaving the box is walked on this many voxels
   double max_edge_search_m;
+  const CancelToken* cancel = nullptr;  // polled once per row of voxels
 
   struct Voxel {
     VoxelClass cls;
@@ -146,13 +147,15 @@ struct LinkField::Builder {
     return {c, c == VoxelClass::kOccupied ? view.surfaceOf(k) : nullptr};
   }
 
-  /// Classes, surface planes, insideness of each voxel's centre.
-  void readVoxels() {
+  /// Classes, surface planes, insideness of each voxel's centre; false:
+  /// cancelled (the field is then incomplete).
+  bool readVoxels() {
     const std::size_t n = std::size_t(f.nx_) * std::size_t(f.ny_) * std::size_t(f.nz_);
     f.cls_.assign(n, 0);
     f.plane_of_.assign(n, -1);
     for (int z = 0; z < f.nz_; ++z) {
       for (int y = 0; y < f.ny_; ++y) {
+        if (isCancelled(cancel)) return false;
         for (int x = 0; x < f.nx_; ++x) {
           const octomap::OcTreeKey k = keyAt(x, y, z);
           const VoxelClass c = view.classAt(k);
@@ -171,6 +174,7 @@ struct LinkField::Builder {
         }
       }
     }
+    return true;
   }
 
   /// The Fresnel search distances: for each voxel and direction, from its
@@ -178,8 +182,8 @@ struct LinkField::Builder {
   /// first air (a centre inside an obstacle), as the extractor's traversal
   /// finds them but along the row of voxel centres. A recurrence along each
   /// row (the voxel ahead first); rows leaving the box are walked on for
-  /// `margin` voxels through the view.
-  void searchDistances() {
+  /// `margin` voxels through the view. False: cancelled.
+  bool searchDistances() {
     Search far_search;
     std::fill(std::begin(far_search.d), std::end(far_search.d), kFar);
     f.search_.assign(f.cls_.size(), far_search);
@@ -190,18 +194,21 @@ struct LinkField::Builder {
       const std::array<int, 3>& e = dirs[di];
       const Way w{e, Eigen::Vector3d(e[0], e[1], e[2]).normalized(),
                   f.resolution_ * Eigen::Vector3d(e[0], e[1], e[2]).norm()};
-      searchDirection(w, di, plane_cur, plane_prev);
+      if (!searchDirection(w, di, plane_cur, plane_prev)) return false;
     }
+    return true;
   }
 
   /// The search distances along direction di, row by row (the voxel ahead
   /// first); plane_cur / plane_prev: the z plane being done and the one before.
-  void searchDirection(const Way& w, std::size_t di, std::vector<HitAir>& plane_cur, std::vector<HitAir>& plane_prev) {
+  /// False: cancelled.
+  bool searchDirection(const Way& w, std::size_t di, std::vector<HitAir>& plane_cur, std::vector<HitAir>& plane_prev) {
     const std::array<int, 3>& e = w.e;
     auto order = [](int count, int step, int i) { return step > 0 ? count - 1 - i : i; };  // the voxel ahead first
     for (int zi = 0; zi < f.nz_; ++zi) {
       const int z = order(f.nz_, e[2], zi);
       for (int yi = 0; yi < f.ny_; ++yi) {
+        if (isCancelled(cancel)) return false;
         const int y = order(f.ny_, e[1], yi);
         for (int xi = 0; xi < f.nx_; ++xi) {
           const int x = order(f.nx_, e[0], xi);
@@ -216,6 +223,7 @@ struct LinkField::Builder {
       }
       std::swap(plane_cur, plane_prev);
     }
+    return true;
   }
 
   /// The first obstacle and air from the centre of (x, y, z) along w, from
@@ -299,8 +307,10 @@ struct LinkField::Builder {
 
 Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const std::vector<Eigen::Vector3d>& cells,
-                                     const std::vector<Eigen::Vector3d>& radios, const LinkFieldParams& params) {
+                                     const std::vector<Eigen::Vector3d>& radios, const LinkFieldParams& params,
+                                     const CancelToken* cancel) {
   using Result = Expected<LinkField>;
+  if (isCancelled(cancel)) return Result::failure(kCancelledError);
   if (params.max_voxels < 1) return Result::failure("link field: max_voxels must be >= 1");
   if (params.exact_radius_voxels < 0 || params.exact_radius_voxels > 64) {
     return Result::failure("link field: exact_radius_voxels must be in [0, 64], got " +
@@ -336,13 +346,16 @@ Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureE
   const int margin = int(std::ceil(reach / res)) + 1;
 
   MapReadView view = map.read();
-  Builder builder{f, view, keys, margin, fp.max_edge_search_m};
-  builder.readVoxels();
+  Builder builder{f, view, keys, margin, fp.max_edge_search_m, cancel};
+  if (!builder.readVoxels()) return Result::failure(kCancelledError);
   f.cell_floor_.resize(cells.size());
-  for (std::size_t i = 0; i < cells.size(); ++i) f.cell_floor_[i] = extractor.floorHeight(view, cells[i]);
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    if (i % 1024 == 0 && isCancelled(cancel)) return Result::failure(kCancelledError);
+    f.cell_floor_[i] = extractor.floorHeight(view, cells[i]);
+  }
   f.radio_floor_.resize(radios.size());
   for (std::size_t i = 0; i < radios.size(); ++i) f.radio_floor_[i] = extractor.floorHeight(view, radios[i]);
-  builder.searchDistances();
+  if (!builder.searchDistances()) return Result::failure(kCancelledError);
   return Result(std::move(f));
 }
 
@@ -560,12 +573,12 @@ struct LinkField::LinkWalk {
 
 };
 
-void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<LinkFeatureSet>& out,
-                        std::vector<unsigned char>& ok) const {
+bool LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<LinkFeatureSet>& out,
+                        std::vector<unsigned char>& ok, const CancelToken* cancel) const {
   if (radio >= radios_.size()) throw std::out_of_range("LinkField::compute: no radio " + std::to_string(radio));
   out.assign(cells_.size(), LinkFeatureSet());
   ok.assign(cells_.size(), 0);
-  if (cells_.empty()) return;
+  if (cells_.empty()) return !isCancelled(cancel);
   const FeatureParams& fp = extractor_.params();
   const Eigen::Vector3d& R = radios_[radio];
   const KeyCoder keys(resolution_);
@@ -576,6 +589,7 @@ void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<
   constexpr std::size_t kChunk = 512;
   for (std::size_t begin = 0; begin < cells_.size(); begin += kChunk) {
     const std::size_t end = std::min(cells_.size(), begin + kChunk);
+    if (isCancelled(cancel)) return false;
     MapReadView view = map.read();
     LinkFeatureExtractor::BatchCache cache;
     for (std::size_t i = begin; i < end; ++i) {
@@ -598,6 +612,7 @@ void LinkField::compute(const OccupancyMap& map, std::size_t radio, std::vector<
       ok[i] = 1;
     }
   }
+  return true;
 }
 
 }  // namespace propeml
