@@ -182,6 +182,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.signal_map.connectivity_threshold_dbm, want.signal_map.connectivity_threshold_dbm);
   EXPECT_EQ(got.signal_map.max_cells, want.signal_map.max_cells);
   EXPECT_EQ(got.signal_map.threads, want.signal_map.threads);
+  EXPECT_EQ(got.signal_map.max_refresh_s, want.signal_map.max_refresh_s);
   EXPECT_EQ(got.signal_map.link_field, want.signal_map.link_field);
   // top_view
   EXPECT_EQ(got.top_view.pixels_per_m, want.top_view.pixels_per_m);
@@ -305,6 +306,7 @@ XmlRpcValue everyKeyNonDefault() {
   sm["connectivity_threshold_dbm"] = -80.0;
   sm["max_cells"] = 5000;
   sm["threads"] = 3;
+  sm["max_refresh_s"] = 4.0;
   sm["link_field"] = true;
 
   XmlRpcValue& tv = v["top_view"];
@@ -438,6 +440,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.uncertainty.carrier_frequency_hz = 5.8e9;  // the node sets it to the features' carrier
   n.signal_map.max_cells = 5000;
   n.signal_map.threads = 3;
+  n.signal_map.max_refresh_s = 4.0;
   n.signal_map.link_field = true;
   n.top_view.pixels_per_m = 4.0;
   n.top_view.rss_min_dbm = -110.0;
