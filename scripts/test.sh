@@ -23,15 +23,15 @@ mkdir -p "$root/build"
 # (CMakeLists.txt adds -g1 / -gline-tables-only with PROPEML_SANITIZE: every
 # frame of a report named, at a fraction of -g's compile time), and without
 # ROS where nothing of ROS is built (the core needs none: checked here).
-# The test files themselves at -O1 (PROPEML_TEST_OPTIMIZATION; the core at -O2):
-# under ASan + UBSan a test file compiles in ~0.6x the CPU time of -O2.
-san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG"
-           -DPROPEML_TEST_OPTIMIZATION=-O1)
+san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG")
 echo "== propeml: core tests under ASan + UBSan, built without ROS (build/asan)"
 stage_start=$SECONDS
-# scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log
+# scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log.
+# The 31 test files at -O1 (PROPEML_TEST_OPTIMIZATION; the core they test at
+# -O2): under ASan + UBSan a test file compiles in ~0.6x the CPU time of -O2.
 PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features propeml_eval" \
   "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" \
+  -DPROPEML_TEST_OPTIMIZATION=-O1 \
   -DPROPEML_WITH_ROS=OFF -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF \
   -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "ASan build failed"; exit 1; }
 echo "ASan build: $((SECONDS - stage_start)) s"
@@ -58,21 +58,33 @@ echo "fuzz stage: $((SECONDS - stage_start)) s"
 echo "== propeml: concurrency tests under ThreadSanitizer, built without ROS (build/tsan)"
 stage_start=$SECONDS
 PROPEML_BUILD_TARGETS="propeml_concurrency_tests" "$root/scripts/build.sh" "$root/build/tsan" \
-  -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" -DPROPEML_WITH_ROS=OFF \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" -DPROPEML_TEST_OPTIMIZATION= -DPROPEML_WITH_ROS=OFF \
   -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
 tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap LinkField ScanStore CancelSignalMap SignalMapBudget
              PeriodicWorkerCancel)
 tsan_filter=$(printf '%s.*:' "${tsan_suites[@]}")
-TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build/tsan/devel/lib/propeml/propeml_concurrency_tests" \
-  --gtest_filter="${tsan_filter%:}" \
-  >"$root/build/tsan-tests.log" 2>&1 || { tail -80 "$root/build/tsan-tests.log"; echo "TSan stage failed"; exit 1; }
+# gtest's shards, one process per core (each test runs in exactly one shard).
+shard_pids=()
+rm -f "$root/build/tsan-tests".[0-9]*.log
+for ((i = 0; i < jobs; i++)); do
+  GTEST_TOTAL_SHARDS=$jobs GTEST_SHARD_INDEX=$i TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
+    "$root/build/tsan/devel/lib/propeml/propeml_concurrency_tests" --gtest_filter="${tsan_filter%:}" \
+    >"$root/build/tsan-tests.$i.log" 2>&1 &
+  shard_pids+=($!)
+done
+tsan_failed=0
+for i in "${!shard_pids[@]}"; do
+  wait "${shard_pids[$i]}" || { tail -80 "$root/build/tsan-tests.$i.log"; tsan_failed=1; }
+done
+cat "$root/build/tsan-tests".[0-9]*.log >"$root/build/tsan-tests.log"
+((tsan_failed == 0)) || { echo "TSan stage failed"; exit 1; }
 # every suite of the filter ran tests (a renamed suite would match nothing and pass)
 for s in "${tsan_suites[@]}"; do
   grep -qE "^\[       OK \] $s\." "$root/build/tsan-tests.log" || {
     echo "TSan stage failed: no test of $s ran (--gtest_filter matched none)"; exit 1; }
 done
-tail -2 "$root/build/tsan-tests.log"
+echo "TSan: $(grep -hE '^\[  PASSED  \]' "$root/build/tsan-tests".[0-9]*.log | awk '{n += $4} END {print n}') tests passed in $jobs shards"
 echo "TSan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: every other test (build-release; the core's ran in the ASan stage)"
