@@ -48,68 +48,47 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()
 
+find_package(rostest QUIET)
+# One rostest: test/ros/rostest/test_NAME.cpp built as propeml_NAME_test, run
+# by run.sh (a bag of the bundled urban mission, then NAME.test under its own
+# roscore) as ctest ros.NAME in OUT_DIR, one at a time.
+function(propeml_rostest name out_dir timeout_s)
+  add_executable(propeml_${name}_test test/ros/rostest/test_${name}.cpp)
+  target_include_directories(propeml_${name}_test PRIVATE test)
+  target_link_libraries(propeml_${name}_test PRIVATE propeml_ros GTest::gtest)
+  target_compile_options(propeml_${name}_test PRIVATE ${PROPEML_WARNINGS})
+  add_test(NAME ros.${name}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
+            ${CMAKE_CURRENT_BINARY_DIR}/${out_dir} ${name})
+  set_tests_properties(ros.${name} PROPERTIES TIMEOUT ${timeout_s} RUN_SERIAL TRUE)
+endfunction()
+
 # rostest: the node's interface end to end (a bag in, services and topics
 # checked against the core). Registered with ctest; needs no running roscore.
-find_package(rostest QUIET)
-add_executable(propeml_node_interface_test test/ros/rostest/test_node_interface.cpp)
-target_include_directories(propeml_node_interface_test PRIVATE test)
-target_link_libraries(propeml_node_interface_test PRIVATE propeml_ros GTest::gtest)
-target_compile_options(propeml_node_interface_test PRIVATE ${PROPEML_WARNINGS})
-add_test(NAME ros.node_interface
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/rostest_node)
-set_tests_properties(ros.node_interface PROPERTIES TIMEOUT 900)
-set_tests_properties(ros.node_interface PROPERTIES RUN_SERIAL TRUE)
+propeml_rostest(node_interface rostest_node 900)
 
 # rostest: the same bag with bad messages on every input interleaved; the
 # node counts each cause and answers on the good data as the core does.
-add_executable(propeml_bad_messages_test test/ros/rostest/test_bad_messages.cpp)
-target_include_directories(propeml_bad_messages_test PRIVATE test)
-target_link_libraries(propeml_bad_messages_test PRIVATE propeml_ros GTest::gtest)
-target_compile_options(propeml_bad_messages_test PRIVATE ${PROPEML_WARNINGS})
-add_test(NAME ros.bad_messages
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
-          ${CMAKE_CURRENT_BINARY_DIR}/rostest_bad_messages bad_messages)
-set_tests_properties(ros.bad_messages PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+propeml_rostest(bad_messages rostest_bad_messages 600)
 
 # rostest under simulated time: the test publishes /clock, feeds part of the
 # bag, moves the clock back (rosbag play -l) and feeds it again; clouds of a
 # PoseStamped and an Odometry robot against the core map.
-add_executable(propeml_time_jump_test test/ros/rostest/test_time_jump.cpp)
-target_include_directories(propeml_time_jump_test PRIVATE test)
-target_link_libraries(propeml_time_jump_test PRIVATE propeml_ros GTest::gtest)
-target_compile_options(propeml_time_jump_test PRIVATE ${PROPEML_WARNINGS})
-add_test(NAME ros.time_jump
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
-          ${CMAKE_CURRENT_BINARY_DIR}/rostest_time_jump time_jump)
-set_tests_properties(ros.time_jump PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+propeml_rostest(time_jump rostest_time_jump 600)
 
 # rostest under simulated time (the node and the evaluator agree): starting models fitted by the
 # core on the mine mission, a 40 s urban bag played into the node by rosbag
 # play at rate 2; every model's whole-run online MAE (~online_scores) within
 # 0.5 dB of the core's evaluator (onlineScore) on the same slice.
-add_executable(propeml_online_scores_test test/ros/rostest/test_online_scores.cpp)
-target_include_directories(propeml_online_scores_test PRIVATE test)
-target_link_libraries(propeml_online_scores_test PRIVATE propeml_ros GTest::gtest)
-target_compile_options(propeml_online_scores_test PRIVATE ${PROPEML_WARNINGS})
-add_test(NAME ros.online_scores
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
-          ${CMAKE_CURRENT_BINARY_DIR}/rostest_online_scores online_scores)
 # The node agrees with the evaluator to ~1e-6 dB here: a report waits for the
 # clouds of its instant (RobotInputs) and a sample that came while its
 # period's update was due or training waits for it to be scored (OnlineLearner).
-set_tests_properties(ros.online_scores PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+propeml_rostest(online_scores rostest_online_scores 600)
 
 # rostest of the keyed inputs: a burst of five-minute-old keyed scans at
 # drifted poses (no tf), a pose-graph update with the true poses; the node's
 # map must be the core's of the true poses (voxel count, link features).
-add_executable(propeml_keyed_scans_test test/ros/rostest/test_keyed_scans.cpp)
-target_include_directories(propeml_keyed_scans_test PRIVATE test)
-target_link_libraries(propeml_keyed_scans_test PRIVATE propeml_ros GTest::gtest)
-target_compile_options(propeml_keyed_scans_test PRIVATE ${PROPEML_WARNINGS})
-add_test(NAME ros.keyed_scans
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
-          ${CMAKE_CURRENT_BINARY_DIR}/rostest_keyed_scans keyed_scans)
-set_tests_properties(ros.keyed_scans PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
+propeml_rostest(keyed_scans rostest_keyed_scans 600)
 
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.

@@ -1,9 +1,12 @@
 #pragma once
-// A path-loss model for the cancellation tests: log-distance (40 + 25
-// log10 d), counting its predictions; the prediction numbered `pause_at`
+// What the cancellation tests share: a path-loss model, log-distance (40 +
+// 25 log10 d), counting its predictions; the prediction numbered `pause_at`
 // calls the hook's onPause() and waits there until release() (on the
 // thread that predicts it, a worker thread of the refresh), so a test can
-// act at a known point of a refresh without sleeps or timing.
+// act at a known point of a refresh without sleeps or timing. And the
+// corridor and the two radios they refresh.
+#include <gtest/gtest.h>
+
 #include <atomic>
 #include <cmath>
 #include <condition_variable>
@@ -11,6 +14,8 @@
 #include <memory>
 #include <mutex>
 
+#include "propeml/decisions/signal_map.h"
+#include "propeml/map/occupancy_map.h"
 #include "propeml/models/models.h"
 
 namespace propeml {
@@ -63,6 +68,24 @@ class HookedModel : public PathLossModel {
  private:
   std::shared_ptr<PredictionHook> hook_;
 };
+
+/// A 20 m x 4 m corridor at 0.5 m (a floor under 3 m of free voxels): 320
+/// cells at a 0.5 m signal-map resolution.
+inline void corridor(OccupancyMap& map) {
+  const double r = map.resolution();
+  for (double x = 0.5 * r; x < 20.0; x += r) {
+    for (double y = 0.5 * r; y < 4.0; y += r) {
+      for (double z = -0.5 + 0.5 * r; z < 3.0; z += r) {
+        ASSERT_TRUE(map.setVoxel({x, y, z}, z < 0.0 ? VoxelClass::kOccupied : VoxelClass::kFree));
+      }
+    }
+  }
+}
+
+/// A base at one end of the corridor, a relay near the other.
+inline std::vector<StaticRadio> twoRadios() {
+  return {{"base", Eigen::Vector3d(1.0, 2.0, 1.5), 20.0}, {"relay", Eigen::Vector3d(17.0, 1.0, 1.2), 10.0}};
+}
 
 }  // namespace test
 }  // namespace propeml

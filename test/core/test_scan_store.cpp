@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "keyframe_fixture.h"
 #include "propeml/io/synthetic.h"
 #include "propeml/map/scan_store.h"
 
@@ -49,13 +50,6 @@ void expectSameMap(const OccupancyMap& a, const OccupancyMap& b) {
   EXPECT_EQ(wrong_class, 0u);
 }
 
-/// A robot in the L tunnel: keyframes every 2 m, each keyframe's frame yawed
-/// along the route (and a little more), its scan in that frame.
-struct Mission {
-  std::vector<KeyframePose> truth;
-  std::vector<std::vector<Eigen::Vector3f>> local_points;
-};
-
 Eigen::Isometry3d isometry(const KeyframePose& p) {
   Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
   t.linear() = p.orientation.toRotationMatrix();
@@ -63,29 +57,12 @@ Eigen::Isometry3d isometry(const KeyframePose& p) {
   return t;
 }
 
-const Mission& mission() {
-  static const Mission m = [] {
-    Mission out;
-    const BoxWorld world = straightAndLTunnel();
-    LidarModel lidar;
-    lidar.azimuth_steps = 360;
-    lidar.range_noise_m = 0.02;
-    const std::vector<Eigen::Vector3d> route = straightAndLTunnelRoute(2.0);
-    for (std::size_t i = 0; i < route.size(); ++i) {
-      KeyframePose p;
-      p.position = route[i];
-      const double yaw = (route[i].y() > 0.5 ? M_PI / 2 : 0.0) + 0.05 * std::sin(double(i));
-      p.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
-      const Eigen::Isometry3d to_local = isometry(p).inverse();
-      std::vector<Eigen::Vector3f> local;
-      for (const Eigen::Vector3f& w : simulateScan(world, route[i], lidar, i)) {
-        local.push_back((to_local * w.cast<double>()).cast<float>());
-      }
-      out.truth.push_back(p);
-      out.local_points.push_back(std::move(local));
-    }
-    return out;
-  }();
+/// A robot in the L tunnel: keyframes every 2 m, each keyframe's frame yawed
+/// along the route (and a little more), its scan in that frame.
+const test::KeyframedRoute& mission() {
+  static const test::KeyframedRoute m = test::keyframedLTunnel(360, [](std::size_t i, const Eigen::Vector3d& p) {
+    return (p.y() > 0.5 ? M_PI / 2 : 0.0) + 0.05 * std::sin(double(i));
+  });
   return m;
 }
 

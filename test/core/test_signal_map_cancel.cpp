@@ -19,22 +19,8 @@
 namespace propeml {
 namespace {
 
-/// A 20 m x 4 m corridor at 0.5 m (a floor under 3 m of free voxels): 320
-/// cells at a 0.5 m signal-map resolution.
-void corridor(OccupancyMap& map) {
-  const double r = map.resolution();
-  for (double x = 0.5 * r; x < 20.0; x += r) {
-    for (double y = 0.5 * r; y < 4.0; y += r) {
-      for (double z = -0.5 + 0.5 * r; z < 3.0; z += r) {
-        ASSERT_TRUE(map.setVoxel({x, y, z}, z < 0.0 ? VoxelClass::kOccupied : VoxelClass::kFree));
-      }
-    }
-  }
-}
-
-std::vector<StaticRadio> twoRadios() {
-  return {{"base", Eigen::Vector3d(1.0, 2.0, 1.5), 20.0}, {"relay", Eigen::Vector3d(17.0, 1.0, 1.2), 10.0}};
-}
+using test::corridor;
+using test::twoRadios;
 
 SignalMapParams params(bool link_field, int threads) {
   SignalMapParams p;

@@ -55,16 +55,7 @@ class BlockGrid {
   /// Calls f(key, voxel) for every voxel of block `id` (nothing if it does not exist).
   template <class F>
   void forEachOfBlock(std::uint64_t id, F&& f) {
-    Block* block = find(id);
-    if (!block) return;
-    const int bx = int(id & 0xFFFF) << kBlockBits, by = int((id >> 16) & 0xFFFF) << kBlockBits,
-              bz = int((id >> 32) & 0xFFFF) << kBlockBits;
-    for (int i = 0; i < kBlockVoxels; ++i) {
-      const octomap::OcTreeKey k(static_cast<octomap::key_type>(bx + (i & (kBlockSize - 1))),
-                                 static_cast<octomap::key_type>(by + ((i >> kBlockBits) & (kBlockSize - 1))),
-                                 static_cast<octomap::key_type>(bz + (i >> (2 * kBlockBits))));
-      f(k, (*block)[std::size_t(i)]);
-    }
+    if (Block* block = find(id)) forEachVoxel(id, *block, f);
   }
 
   /// Removes everything.
@@ -78,16 +69,7 @@ class BlockGrid {
   /// Calls f(key, voxel) for every voxel of every block.
   template <class F>
   void forEach(F&& f) const {
-    for (const auto& [id, block] : storage_) {
-      const int bx = int(id & 0xFFFF) << kBlockBits, by = int((id >> 16) & 0xFFFF) << kBlockBits,
-                bz = int((id >> 32) & 0xFFFF) << kBlockBits;
-      for (int i = 0; i < kBlockVoxels; ++i) {
-        const octomap::OcTreeKey k(static_cast<octomap::key_type>(bx + (i & (kBlockSize - 1))),
-                                   static_cast<octomap::key_type>(by + ((i >> kBlockBits) & (kBlockSize - 1))),
-                                   static_cast<octomap::key_type>(bz + (i >> (2 * kBlockBits))));
-        f(k, (*block)[std::size_t(i)]);
-      }
-    }
+    for (const auto& [id, block] : storage_) forEachVoxel(id, *block, f);
   }
 
   static std::uint64_t blockId(const octomap::OcTreeKey& k) {
@@ -121,6 +103,19 @@ class BlockGrid {
   };
 
  private:
+  /// f(key, voxel) for every voxel of `block`, the block of id `id`.
+  template <class B, class F>
+  static void forEachVoxel(std::uint64_t id, B& block, F& f) {
+    const int bx = int(id & 0xFFFF) << kBlockBits, by = int((id >> 16) & 0xFFFF) << kBlockBits,
+              bz = int((id >> 32) & 0xFFFF) << kBlockBits;
+    for (int i = 0; i < kBlockVoxels; ++i) {
+      const octomap::OcTreeKey k(static_cast<octomap::key_type>(bx + (i & (kBlockSize - 1))),
+                                 static_cast<octomap::key_type>(by + ((i >> kBlockBits) & (kBlockSize - 1))),
+                                 static_cast<octomap::key_type>(bz + (i >> (2 * kBlockBits))));
+      f(k, block[std::size_t(i)]);
+    }
+  }
+
   static constexpr std::uint64_t kEmptySlot = ~std::uint64_t{0};
   std::size_t slotOf(std::uint64_t id) const {
     return static_cast<std::size_t>((id * 0x9E3779B97F4A7C15ull) >> hash_shift_);

@@ -171,6 +171,10 @@ class OccupancyMap {
     if (log_odds <= free_log_odds_) return VoxelClass::kFree;
     return VoxelClass::kMaybeOccupied;
   }
+  /// classify(), and unknown for a voxel never observed (NaN log-odds).
+  VoxelClass classOf(float log_odds) const {
+    return log_odds != log_odds ? VoxelClass::kUnknown : classify(log_odds);
+  }
 
  private:
   struct Update {

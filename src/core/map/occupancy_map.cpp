@@ -90,7 +90,7 @@ OccupancyMap::~OccupancyMap() = default;
 
 void OccupancyMap::apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta) {
   float& lo = v.log_odds;
-  const VoxelClass before = lo != lo ? VoxelClass::kUnknown : classify(lo);
+  const VoxelClass before = classOf(lo);
   lo = updated(lo, delta);
   const VoxelClass after = classify(lo);
   if (after != before) updates_.push_back({k, after});
@@ -440,7 +440,7 @@ void OccupancyMap::commitRebuild() {
   updates_.clear();
   for (const std::uint64_t id : rebuild_blocks_) {
     log_odds_.forEachOfBlock(id, [&](const octomap::OcTreeKey& k, const LogOddsVoxel& v) {
-      const VoxelClass c = v.log_odds != v.log_odds ? VoxelClass::kUnknown : classify(v.log_odds);
+      const VoxelClass c = classOf(v.log_odds);
       if (grid_.get(k) != c) updates_.push_back({k, c});
     });
   }

@@ -42,6 +42,7 @@
 #include "propeml/models/model_store.h"
 #include "propeml/map/occupancy_map.h"
 #include "test_util.h"
+#include "rostest_util.h"
 
 namespace propeml {
 
@@ -61,27 +62,6 @@ inline bool call(const std::string& name, Srv& srv) {
   return c.call(srv);
 }
 inline double g_window_s = 30.0;
-
-/// A query end in `frame` ("" : the map frame).
-inline geometry_msgs::PointStamped pt(const Eigen::Vector3d& v, const std::string& frame = "") {
-  geometry_msgs::PointStamped p;
-  p.header.frame_id = frame;
-  p.point.x = v.x();
-  p.point.y = v.y();
-  p.point.z = v.z();
-  return p;
-}
-
-/// Spins until `done()` or the wall-time deadline; false on timeout.
-inline bool waitFor(const std::function<bool()>& done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    // blocks until a message or service reply arrives (at most 10 ms), no sleep
-    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
-    if (done()) return true;
-  }
-  return done();
-}
 
 /// What a test sends the node besides the bag (test_bad_messages.cpp); the
 /// bag alone when left empty (test_node_interface.cpp).

@@ -22,6 +22,8 @@
 #include "propeml/io/synthetic.h"
 #include "propeml/map/scan_store.h"
 #include "propeml/ros/conversions.h"
+#include "keyframe_fixture.h"
+#include "rostest_util.h"
 
 namespace propeml {
 namespace {
@@ -33,16 +35,6 @@ bool g_have_status = false;
 propeml::NodeStatus status() {
   std::lock_guard<std::mutex> lock(g_mutex);
   return g_status;
-}
-
-/// Spins until `done()` or the wall-time deadline; false on timeout.
-bool waitFor(const std::function<bool()>& done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
-    if (done()) return true;
-  }
-  return done();
 }
 
 geometry_msgs::Pose poseMsg(const KeyframePose& p) {
@@ -67,31 +59,19 @@ struct Keyframes {
 
 const Keyframes& keyframes() {
   static const Keyframes k = [] {
+    test::KeyframedRoute route =
+        test::keyframedLTunnel(512, [](std::size_t, const Eigen::Vector3d& p) { return p.y() > 0.5 ? M_PI / 2 : 0.0; });
     Keyframes out;
-    const BoxWorld world = straightAndLTunnel();
-    LidarModel lidar;
-    lidar.azimuth_steps = 512;
-    lidar.range_noise_m = 0.02;
-    const std::vector<Eigen::Vector3d> route = straightAndLTunnelRoute(2.0);
-    for (std::size_t i = 0; i < route.size(); ++i) {
-      KeyframePose t;
-      t.position = route[i];
-      t.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(route[i].y() > 0.5 ? M_PI / 2 : 0.0, Eigen::Vector3d::UnitZ()));
-      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-      T.linear() = t.orientation.toRotationMatrix();
-      T.translation() = t.position;
-      std::vector<Eigen::Vector3f> local;
-      for (const Eigen::Vector3f& p : simulateScan(world, route[i], lidar, i)) {
-        local.push_back((T.inverse() * p.cast<double>()).cast<float>());
-      }
+    for (std::size_t i = 0; i < route.truth.size(); ++i) {
+      const KeyframePose& t = route.truth[i];
       const double s = 2.0 * double(i);
       KeyframePose d;
       d.position = t.position + Eigen::Vector3d(0.0045 * s, 0.015 * s, 0.0);
       d.orientation = Eigen::Quaterniond(Eigen::AngleAxisd(0.0035 * double(i), Eigen::Vector3d::UnitZ())) * t.orientation;
-      out.truth.push_back(t);
       out.drift.push_back(d);
-      out.local.push_back(std::move(local));
     }
+    out.truth = std::move(route.truth);
+    out.local = std::move(route.local_points);
     return out;
   }();
   return k;
@@ -179,12 +159,8 @@ TEST_F(KeyedScansTest, LateBurstThenCorrectionGivesTheMapOfTheTruePoses) {
   for (int l = 0; l < 40; ++l) {
     const Eigen::Vector3d tx = keyframes().truth[pick(rng)].position, rx = keyframes().truth[pick(rng)].position;
     propeml::GetLinkFeatures srv;
-    srv.request.tx.point.x = tx.x();
-    srv.request.tx.point.y = tx.y();
-    srv.request.tx.point.z = tx.z();
-    srv.request.rx.point.x = rx.x();
-    srv.request.rx.point.y = rx.y();
-    srv.request.rx.point.z = rx.z();
+    srv.request.tx = pt(tx);
+    srv.request.rx = pt(rx);
     ASSERT_TRUE(ros::service::call("/propeml/get_link_features", srv));
     const auto f = ex.compute(core, tx, rx);
     ASSERT_EQ(srv.response.success, f.ok()) << srv.response.message;

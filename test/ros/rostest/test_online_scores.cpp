@@ -35,23 +35,13 @@
 #include "propeml/learning/online_schedule.h"
 #include "propeml/learning/replay.h"
 #include "test_util.h"
+#include "rostest_util.h"
 
 namespace propeml {
 namespace {
 
 std::string g_bag, g_urban, g_mine;
 double g_window_s = 40.0, g_train_s = 60.0, g_rate = 2.0, g_update_period_s = 10.0;
-
-/// Spins until `done()` or the wall-time deadline; false on timeout.
-bool waitFor(const std::function<bool()>& done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    // blocks until a message or service reply arrives (at most 10 ms), no sleep
-    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
-    if (done()) return true;
-  }
-  return done();
-}
 
 /// The events of a mission in [start, start + duration_s], as mission_to_bag --duration-s writes them.
 Mission slice(const Mission& m, double duration_s) {

@@ -19,25 +19,13 @@
 namespace propeml {
 namespace {
 
-void corridor(OccupancyMap& map) {
-  const double r = map.resolution();
-  for (double x = 0.5 * r; x < 20.0; x += r) {
-    for (double y = 0.5 * r; y < 4.0; y += r) {
-      for (double z = -0.5 + 0.5 * r; z < 3.0; z += r) {
-        ASSERT_TRUE(map.setVoxel({x, y, z}, z < 0.0 ? VoxelClass::kOccupied : VoxelClass::kFree));
-      }
-    }
-  }
-}
-
 TEST(PeriodicWorkerCancel, StopCancelsTheRefreshInProgressAndThePreviousMapStays) {
   OccupancyMap map;
-  corridor(map);
+  test::corridor(map);
   const LinkFeatureExtractor extractor;
   auto hook = std::make_shared<test::PredictionHook>();
   const test::HookedModel model(hook);
-  const std::vector<StaticRadio> radios = {{"base", Eigen::Vector3d(1.0, 2.0, 1.5), 20.0},
-                                           {"relay", Eigen::Vector3d(17.0, 1.0, 1.2), 10.0}};
+  const std::vector<StaticRadio> radios = test::twoRadios();
   SignalMapParams p;
   p.resolution_m = 0.5;  // 320 cells x 2 radios
   p.threads = 1;  // the refresh stops after the cell of the paused prediction
