@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds and runs every propeml test (the README's test command; .ci/run runs it).
 #  1. the core tests under AddressSanitizer + UndefinedBehaviorSanitizer
-#     (build/asan, built without ROS): any sanitizer report fails the run;
+#     (build/asan, clang, built without ROS): any sanitizer report fails the run;
 #  2. every libFuzzer target (test/fuzz) for PROPEML_FUZZ_SECONDS (default 20)
 #     on its seed corpus, ASan + UBSan (build/fuzz, clang): any crash,
 #     sanitizer report, leak or input slower than 10 s fails the run;
@@ -24,13 +24,17 @@ mkdir -p "$root/build"
 # frame of a report named, at a fraction of -g's compile time), and without
 # ROS where nothing of ROS is built (the core needs none: checked here).
 san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG")
-echo "== propeml: core tests under ASan + UBSan, built without ROS (build/asan)"
+# The ASan tree with clang, as the fuzz tree: under ASan + UBSan a file
+# compiles in 0.47-0.74x the CPU time of g++ 12 (the same sanitizers; g++
+# builds the Release stage, with -Werror).
+clang=(-DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++)
+echo "== propeml: core tests under ASan + UBSan, clang, built without ROS (build/asan)"
 stage_start=$SECONDS
 # scripts/build.sh prints its progress; its whole output is in BUILD_DIR/build.log.
 # The 31 test files at -O1 (PROPEML_TEST_OPTIMIZATION; the core they test at
 # -O2): under ASan + UBSan a test file compiles in ~0.6x the CPU time of -O2.
 PROPEML_BUILD_TARGETS="propeml_core_tests propeml_pcl_tests propeml_features propeml_eval" \
-  "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" \
+  "$root/scripts/build.sh" "$root/build/asan" -DCMAKE_BUILD_TYPE=RelWithDebInfo "${clang[@]}" "${san_flags[@]}" \
   -DPROPEML_TEST_OPTIMIZATION=-O1 \
   -DPROPEML_WITH_ROS=OFF -DPROPEML_SANITIZE=address,undefined -DPROPEML_BUILD_BENCH=OFF \
   -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "ASan build failed"; exit 1; }

@@ -119,7 +119,7 @@ TEST(ResidualScale, KnownGaussianNoiseGivesCalibratedIntervals) {
 TEST(ResidualScale, OnlineCalibrationFollowsADriftingNoiseScale) {
   const auto train = noisy(3000, 3, [](int) { return 2.0; });
   const int n = 6000;
-  const auto stream = noisy(n, 4, [n](int i) { return i < n / 2 ? 2.0 : 6.0; });
+  const auto stream = noisy(n, 4, [](int i) { return i < n / 2 ? 2.0 : 6.0; });
   auto m = makeModel("simple_path_loss");
   ASSERT_TRUE(m);
   ASSERT_TRUE(m.value()->fit(train));
