@@ -6,7 +6,7 @@
 #     on its seed corpus, ASan + UBSan (build/fuzz, clang): any crash,
 #     sanitizer report, leak or input slower than 10 s fails the run;
 #  3. the concurrency tests (their own binary) under ThreadSanitizer
-#     (build/tsan, built without ROS);
+#     (build/tsan, clang, built without ROS);
 #  4. every other test in the Release build (build-release), with ctest: the
 #     node, its rostests, the tools, the simulator's smoke test. The core's
 #     test binaries ran in stage 1 and are not built here
@@ -24,9 +24,10 @@ mkdir -p "$root/build"
 # frame of a report named, at a fraction of -g's compile time), and without
 # ROS where nothing of ROS is built (the core needs none: checked here).
 san_flags=("-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG" "-DCMAKE_C_FLAGS_RELWITHDEBINFO=-O2 -DNDEBUG")
-# The ASan tree with clang, as the fuzz tree: under ASan + UBSan a file
-# compiles in 0.47-0.74x the CPU time of g++ 12 (the same sanitizers; g++
-# builds the Release stage, with -Werror).
+# The sanitizer trees with clang, as the fuzz tree (the same sanitizers; g++
+# builds the Release stage, with -Werror): under ASan + UBSan a file compiles
+# in 0.47-0.74x the CPU time of g++ 12, under TSan in 0.80-0.97x, and the
+# TSan tests run in ~0.6x the time.
 clang=(-DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++)
 echo "== propeml: core tests under ASan + UBSan, clang, built without ROS (build/asan)"
 stage_start=$SECONDS
@@ -59,10 +60,10 @@ PROPEML_FUZZ_FRESH=1 "$root/scripts/fuzz.sh" all "${PROPEML_FUZZ_SECONDS:-20}" >
 tail -7 "$root/build/fuzz-run.log"
 echo "fuzz stage: $((SECONDS - stage_start)) s"
 
-echo "== propeml: concurrency tests under ThreadSanitizer, built without ROS (build/tsan)"
+echo "== propeml: concurrency tests under ThreadSanitizer, clang, built without ROS (build/tsan)"
 stage_start=$SECONDS
 PROPEML_BUILD_TARGETS="propeml_concurrency_tests" "$root/scripts/build.sh" "$root/build/tsan" \
-  -DCMAKE_BUILD_TYPE=RelWithDebInfo "${san_flags[@]}" -DPROPEML_TEST_OPTIMIZATION= -DPROPEML_WITH_ROS=OFF \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo "${clang[@]}" "${san_flags[@]}" -DPROPEML_TEST_OPTIMIZATION= -DPROPEML_WITH_ROS=OFF \
   -DPROPEML_SANITIZE=thread -DPROPEML_BUILD_BENCH=OFF -DPROPEML_SIM_SMOKE_TEST=OFF || { echo "TSan build failed"; exit 1; }
 # halt_on_error: the first data race or lock-order inversion fails the stage.
 tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap LinkField ScanStore CancelSignalMap SignalMapBudget
