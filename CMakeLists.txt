@@ -40,6 +40,15 @@ if(PROPEML_SANITIZE)
   add_link_options(-fsanitize=${PROPEML_SANITIZE})
 endif()
 
+# The test files' own optimisation (the code they test keeps the build
+# type's): scripts/test.sh uses -O1 in its ASan stage (a test file under
+# ASan + UBSan compiles in ~0.6x the CPU time of -O2) and its Release stage
+# (the wrapper's unit tests, the rostests, the mission_to_bag tests).
+set(PROPEML_TEST_OPTIMIZATION "" CACHE STRING "Optimisation flag of the test files, e.g. -O1 (empty: the build type's)")
+# Unity builds (CMake's UNITY_BUILD) of the ROS wrapper and its unit tests:
+# scripts/test.sh's Release stage compiles them so, a few files per unit.
+option(PROPEML_UNITY_BUILD "Compile the ROS wrapper and its unit tests as unity builds" OFF)
+
 set(PROPEML_WARNINGS -Wall -Wextra -Wpedantic)
 if(PROPEML_WERROR)
   list(APPEND PROPEML_WARNINGS -Werror)
@@ -157,10 +166,6 @@ enable_testing()
 # scripts/test.sh runs them once, under ASan + UBSan (build/asan), and turns
 # them off in its Release build (build-release), which runs every other test.
 option(PROPEML_CORE_TESTS "Build the core's test binaries (propeml_core_tests, propeml_concurrency_tests, propeml_pcl_tests)" ON)
-# The test files' own optimisation (the core they test keeps the build
-# type's): scripts/test.sh's sanitizer stages use -O1, as a test file under
-# ASan + UBSan compiles in ~0.6x the CPU time of -O2.
-set(PROPEML_TEST_OPTIMIZATION "" CACHE STRING "Optimisation flag of the core's test files, e.g. -O1 (empty: the build type's)")
 if(PROPEML_CORE_TESTS)
 find_package(GTest REQUIRED)
 include(GoogleTest)

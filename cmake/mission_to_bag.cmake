@@ -21,7 +21,7 @@ target_include_directories(test_mission_to_bag PRIVATE test)
 target_include_directories(test_mission_to_bag SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
 target_link_libraries(test_mission_to_bag PRIVATE propeml_core ${catkin_LIBRARIES}
   GTest::gtest GTest::gtest_main pthread)
-target_compile_options(test_mission_to_bag PRIVATE ${PROPEML_WARNINGS})
+target_compile_options(test_mission_to_bag PRIVATE ${PROPEML_WARNINGS} ${PROPEML_TEST_OPTIMIZATION})
 target_compile_definitions(test_mission_to_bag PRIVATE
   MISSION_TO_BAG_EXE="$<TARGET_FILE:mission_to_bag>"
   PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions")

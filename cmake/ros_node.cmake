@@ -20,6 +20,8 @@ target_include_directories(propeml_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
 target_link_libraries(propeml_ros PUBLIC propeml_core ${catkin_LIBRARIES})
 target_compile_options(propeml_ros PRIVATE ${PROPEML_WARNINGS})
 add_dependencies(propeml_ros ${${PROJECT_NAME}_EXPORTED_TARGETS})
+# two units of seven files (PROPEML_UNITY_BUILD)
+set_target_properties(propeml_ros PROPERTIES UNITY_BUILD ${PROPEML_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE 7)
 
 add_executable(propeml_node src/propeml_node.cpp)
 target_link_libraries(propeml_node PRIVATE propeml_ros)
@@ -40,7 +42,8 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
   add_executable(propeml_ros_unit_tests ${PROPEML_ROS_UNIT_TEST_SOURCES})
   target_include_directories(propeml_ros_unit_tests PRIVATE test)
   target_link_libraries(propeml_ros_unit_tests PRIVATE propeml_ros GTest::gtest GTest::gtest_main)
-  target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS})
+  target_compile_options(propeml_ros_unit_tests PRIVATE ${PROPEML_WARNINGS} ${PROPEML_TEST_OPTIMIZATION})
+  set_target_properties(propeml_ros_unit_tests PROPERTIES UNITY_BUILD ${PROPEML_UNITY_BUILD} UNITY_BUILD_BATCH_SIZE 5)
   target_compile_definitions(propeml_ros_unit_tests PRIVATE
     PROPEML_CONFIG_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/propeml.yaml"
     PROPEML_ROBOTS_EXAMPLE_YAML="${CMAKE_CURRENT_SOURCE_DIR}/config/robots.example.yaml"
@@ -56,7 +59,7 @@ function(propeml_rostest name out_dir timeout_s)
   add_executable(propeml_${name}_test test/ros/rostest/test_${name}.cpp)
   target_include_directories(propeml_${name}_test PRIVATE test)
   target_link_libraries(propeml_${name}_test PRIVATE propeml_ros GTest::gtest)
-  target_compile_options(propeml_${name}_test PRIVATE ${PROPEML_WARNINGS})
+  target_compile_options(propeml_${name}_test PRIVATE ${PROPEML_WARNINGS} ${PROPEML_TEST_OPTIMIZATION})
   add_test(NAME ros.${name}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/ros/rostest/run.sh ${CMAKE_BINARY_DIR}
             ${CMAKE_CURRENT_BINARY_DIR}/${out_dir} ${name})

@@ -94,7 +94,11 @@ echo "TSan stage: $((SECONDS - stage_start)) s"
 
 echo "== propeml: every other test (build-release; the core's ran in the ASan stage)"
 stage_start=$SECONDS
-"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON -DPROPEML_CORE_TESTS=OFF || { echo "Release build failed"; exit 1; }
+# The test files at -O1 (the node, the wrapper and the tools they test at -O3)
+# and the wrapper and its unit tests as unity builds: PROPEML_TEST_OPTIMIZATION
+# and PROPEML_UNITY_BUILD in CMakeLists.txt.
+"$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON -DPROPEML_CORE_TESTS=OFF \
+  -DPROPEML_TEST_OPTIMIZATION=-O1 -DPROPEML_UNITY_BUILD=ON || { echo "Release build failed"; exit 1; }
 echo "Release build: $((SECONDS - stage_start)) s; the tests follow (ctest's closing line last; $SECONDS s so far)"
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure
