@@ -226,7 +226,8 @@ if(PROPEML_SIM_SMOKE_TEST)
   add_test(NAME sim.quick_smoke
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/test/sim/quick_smoke.sh $<TARGET_FILE:propeml_features>
             ${CMAKE_CURRENT_BINARY_DIR}/sim_smoke)
-  set_tests_properties(sim.quick_smoke PROPERTIES TIMEOUT 900)
+  # COST: ctest starts it first (a fresh build has no timings of earlier runs)
+  set_tests_properties(sim.quick_smoke PROPERTIES TIMEOUT 900 COST 1000)
 endif()
 
 endif()  # CATKIN_ENABLE_TESTING
