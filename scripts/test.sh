@@ -18,6 +18,16 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 jobs=$(nproc)
 mkdir -p "$root/build"
+# The Debian packages first (build.sh checks them again, in a second), then
+# the Release stage's simulator smoke test's venv (Sionna RT from PyPI into
+# build/sim-venv, scripts/sim/run.sh) in the background beside the builds:
+# on a fresh clone its install is not the smoke test's any more, whose
+# serial tail then runs with one core idle. Waited for (and a failure
+# reported) before the Release tests.
+"$root/scripts/install_deps.sh"
+(venv_start=$SECONDS; "$root/scripts/sim/run.sh" --help >/dev/null
+ echo "sim venv ready after $((SECONDS - venv_start)) s (beside the builds)") >"$root/build/sim-venv-install.log" 2>&1 &
+venv_pid=$!
 
 # The sanitizer builds: optimised as RelWithDebInfo but with line tables only
 # (CMakeLists.txt adds -g1 / -gline-tables-only with PROPEML_SANITIZE: every
@@ -100,5 +110,7 @@ stage_start=$SECONDS
 "$root/scripts/build.sh" "$root/build-release" -DPROPEML_WERROR=ON -DPROPEML_CORE_TESTS=OFF \
   -DPROPEML_TEST_OPTIMIZATION=-O1 -DPROPEML_UNITY_BUILD=ON || { echo "Release build failed"; exit 1; }
 echo "Release build: $((SECONDS - stage_start)) s; the tests follow (ctest's closing line last; $SECONDS s so far)"
+wait "$venv_pid" || { tail -20 "$root/build/sim-venv-install.log"; echo "the simulator's venv failed to install"; exit 1; }
+tail -1 "$root/build/sim-venv-install.log"
 cd "$root/build-release"
 ctest -j"$jobs" --output-on-failure
