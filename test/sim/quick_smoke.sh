@@ -7,14 +7,6 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 exe=$1
 work=$2
 rm -rf "$work"
-mkdir -p "$work"
-# Sionna RT's venv first (run.sh installs it when missing; the two runs below
-# must not both install it), then the two runs of the same seed at once, one
-# thread each: the second is the determinism check at the end.
-"$root/scripts/sim/run.sh" --help >/dev/null
-"$root/scripts/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/again" >"$work/again.log" 2>&1 &
-again_pid=$!
-trap 'kill "$again_pid" 2>/dev/null || true' EXIT
 "$root/scripts/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/mission" 2>&1 | tail -2
 # The link gain from Sionna RT's arrays: valid ([rx, tx, path]) must mask a
 # ([rx, rx ant, tx, tx ant, path]) path by path. Three receivers, two
@@ -54,6 +46,6 @@ samples=$(($(wc -l < "$work/samples.csv") - 1))
 # "; 0 rows": a bare "0 rows skipped" would also match "10 rows skipped"
 grep -q "; 0 rows skipped at load" "$work/replay.log" || { echo "rows skipped"; exit 1; }
 # deterministic: the same seed (one thread) gives the same RSS reports, bit for bit
-wait "$again_pid" || { tail -20 "$work/again.log"; echo "the second run failed"; exit 1; }
+"$root/scripts/sim/run.sh" --quick --family urban --seed 2 --threads 1 --out "$work/again" >/dev/null 2>&1
 cmp "$work/mission/rss.csv" "$work/again/rss.csv" || { echo "not deterministic"; exit 1; }
 echo "sim smoke: $scans scans, $reports reports, $samples samples, deterministic"
