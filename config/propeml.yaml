@@ -158,6 +158,7 @@ relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~neare
   retreat_p_lost: 0.5       # double, [0, 1]. The retreat: lost when a relay where the robot last measured would connect with p below this (0: off)
   route_place_radius_m: 1.0  # double [m], (0, 100]. The retreat's memory: reports within this of a place of the robot's route measure that place
   route_max_places: 2000    # int, [1, 1e5]. The retreat's memory: places kept per robot (the oldest forgotten first)
+  measured_places: true     # bool. The cells of the places a robot measured take p from its measurements there, not the prediction
 
 robots: []                  # list. One entry per robot (config/robots.example.yaml: a whole team):
 #  - id: husky1                       # string, required, unique

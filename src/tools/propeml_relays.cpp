@@ -163,6 +163,13 @@ Options parse(int argc, char** argv) {
   app.add_option("--retreat-on-loss", o.params.retreat_on_loss,
                  "propeml: a robot that lost the chain by its measurements, with no drop the advice trusts, walks back "
                  "to its newest point with a measured link and drops there (0/1)");
+  app.add_option("--measured-places", o.params.advice.measured_places,
+                 "propeml: the cells where a robot measured take p from its measurements there, not the prediction "
+                 "(relay_advice/measured_places; 0/1)");
+  app.add_option("--p-keep", o.params.advice.p_keep,
+                 "propeml: above this the robot's own connection is comfortable (relay_advice/p_keep)")
+      ->type_name("P")
+      ->check(propeml::cli::finite());
   app.add_option("--min-static-spacing-m", o.params.advice.min_static_spacing_m,
                  "propeml: no drop within this of a base or relay (relay_advice/min_static_spacing_m)")
       ->type_name("M")
@@ -415,6 +422,7 @@ void printDiagnostic(const std::vector<Row>& rows, const propeml::TruthLinks& tr
                   d.truth_best_any_radio.empty() ? "-" : d.truth_best_any_radio.c_str(),
                   dbm(d.truth_best_any_hop_rss_dbm).c_str(), d.false_confident ? " FALSE CONFIDENT" : "",
                   d.stranded_robot_steps);
+      if (!d.advice.empty()) std::printf("    advice: %s\n", d.advice.c_str());
     }
   }
 }
@@ -467,6 +475,7 @@ void writeJson(const Options& opt, const propeml::Mission& mission, const propem
       jd["x_m"] = pt.position_m.x();
       jd["y_m"] = pt.position_m.y();
       jd["reason"] = x.reason;
+      jd["advice"] = x.advice;
       jd["predicted_p_connected"] = x.predicted_p_connected;
       jd["predicted_p_at_point"] = x.predicted_p_at_point;
       jd["advised_offset_m"] = x.advised_offset_m;

@@ -329,11 +329,19 @@ struct RetreatWorld {
 
 double alwaysUp(const Eigen::Vector3d&, const Eigen::Vector3d&) { return 1.0; }
 
+/// The retreat alone: the measured places off (they would turn the
+/// measured silence into the advice's own go_back; see MeasuredPlaces below).
+RelayAdviceParams retreatOnly() {
+  RelayAdviceParams p;
+  p.measured_places = false;
+  return p;
+}
+
 TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNewestMeasuredLink) {
   RetreatWorld w;
   const CellGraph g = graphOf(w.cells);
   const Eigen::Vector3d robot(60.5, 0.5, 0.5);
-  const auto a = adviseRelay(g, w.p, robot, {}, alwaysUp, RelayAdviceParams(), w.context);
+  const auto a = adviseRelay(g, w.p, robot, {}, alwaysUp, retreatOnly(), w.context);
   ASSERT_TRUE(a.ok()) << a.error();
   // the map (blind) says all is well; the robot's own measurements say it is lost
   EXPECT_EQ(a->action, RelayAction::kKeepGoing) << a->reason;
@@ -350,7 +358,7 @@ TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNew
 
   // where it heard the base last, it is not lost: no retreat
   RetreatWorld near(30.0, 30.0);
-  const auto b = adviseRelay(g, near.p, {30.5, 0.5, 0.5}, {}, alwaysUp, RelayAdviceParams(), near.context);
+  const auto b = adviseRelay(g, near.p, {30.5, 0.5, 0.5}, {}, alwaysUp, retreatOnly(), near.context);
   ASSERT_TRUE(b.ok()) << b.error();
   EXPECT_FALSE(b->retreat.lost);
   EXPECT_FALSE(b->retreat.advised);
@@ -359,15 +367,15 @@ TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNew
   // no relay left, no route, or the retreat off: none
   RelayContext none = w.context;
   none.relays_left = 0;
-  const auto c = adviseRelay(g, w.p, robot, {}, alwaysUp, RelayAdviceParams(), none);
+  const auto c = adviseRelay(g, w.p, robot, {}, alwaysUp, retreatOnly(), none);
   ASSERT_TRUE(c.ok());
   EXPECT_FALSE(c->retreat.lost || c->retreat.advised);
   none = w.context;
   none.route = nullptr;
-  const auto d = adviseRelay(g, w.p, robot, {}, alwaysUp, RelayAdviceParams(), none);
+  const auto d = adviseRelay(g, w.p, robot, {}, alwaysUp, retreatOnly(), none);
   ASSERT_TRUE(d.ok());
   EXPECT_FALSE(d->retreat.advised);
-  RelayAdviceParams off;
+  RelayAdviceParams off = retreatOnly();
   off.retreat_p_lost = 0.0;
   const auto e = adviseRelay(g, w.p, robot, {}, alwaysUp, off, w.context);
   ASSERT_TRUE(e.ok());
@@ -375,7 +383,7 @@ TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNew
 
   // heard only near the base (within min_static_spacing_m of it): lost, but no place qualifies
   RetreatWorld close(8.0);
-  const auto f = adviseRelay(g, close.p, robot, {}, alwaysUp, RelayAdviceParams(), close.context);
+  const auto f = adviseRelay(g, close.p, robot, {}, alwaysUp, retreatOnly(), close.context);
   ASSERT_TRUE(f.ok());
   EXPECT_TRUE(f->retreat.lost);
   EXPECT_FALSE(f->retreat.found);
@@ -386,7 +394,7 @@ TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNew
   RetreatWorld weak;
   weak.route.heard({40.5, 0.5, 0.5}, 61.0, "base", -105.0);  // revisited x = 40 later, weakly heard
   weak.route.silent({60.5, 0.5, 0.5}, 62.0, "base");         // and back where it is lost
-  const auto h = adviseRelay(g, weak.p, robot, {}, alwaysUp, RelayAdviceParams(), weak.context);
+  const auto h = adviseRelay(g, weak.p, robot, {}, alwaysUp, retreatOnly(), weak.context);
   ASSERT_TRUE(h.ok());
   ASSERT_TRUE(h->retreat.advised) << h->retreat.reason;
   EXPECT_NEAR(h->retreat.point.x(), 30.5, 1e-9);
@@ -399,7 +407,7 @@ TEST(AdviseRelay, AGoBackTheMeasurementsTrustGoesBeforeTheRetreat) {
   Drift d;
   const CellGraph g = graphOf(d.cells);
   RetreatWorld w;
-  const auto a = adviseRelay(g, d.p, {60.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), w.context);
+  const auto a = adviseRelay(g, d.p, {60.5, 0.5, 0.5}, {}, linkWithin30m, retreatOnly(), w.context);
   ASSERT_TRUE(a.ok()) << a.error();
   ASSERT_EQ(a->action, RelayAction::kGoBack) << a->reason;
   ASSERT_GT(a->cells_gained, 0u);
@@ -410,12 +418,57 @@ TEST(AdviseRelay, AGoBackTheMeasurementsTrustGoesBeforeTheRetreat) {
   EXPECT_FALSE(a->retreat.advised) << a->retreat.reason;
   // the same route but silent everywhere past x = 10: the go_back's place is not trusted
   RetreatWorld s(10.0);  // x = 10 is just 10 m from the base: a place that qualifies
-  const auto b = adviseRelay(g, d.p, {60.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams(), s.context);
+  const auto b = adviseRelay(g, d.p, {60.5, 0.5, 0.5}, {}, linkWithin30m, retreatOnly(), s.context);
   ASSERT_TRUE(b.ok()) << b.error();
   ASSERT_EQ(b->action, RelayAction::kGoBack);
   ASSERT_TRUE(b->retreat.found) << b->retreat.reason;
   EXPECT_TRUE(b->retreat.advised) << b->retreat.reason;
   EXPECT_NEAR(b->retreat.point.x(), 10.5, 1e-9);
+}
+
+TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePrediction) {
+  // the drift's map predicts a fading link at x = 28.5 (p 0.93: drop now)
+  // and a comfortable one at x = 14.5 (0.99); the robot measured otherwise
+  // at those places of its route: the base strong at x = 28.5 (-60 dB),
+  // silent at x = 14.5
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  RetreatWorld w(30.0, 30.0);  // heard at x = 2 .. 30 (places at x + 0.5)
+  RelayAdviceParams on;
+  on.measured_places = true;
+  on.retreat_p_lost = 0.0;  // the advice's own action only
+  RelayAdviceParams off = on;
+  off.measured_places = false;
+  const Eigen::Vector3d fading(28.5, 0.5, 0.5);
+  const auto predicted = adviseRelay(g, d.p, fading, {}, linkWithin30m, off, w.context);
+  ASSERT_TRUE(predicted.ok()) << predicted.error();
+  EXPECT_EQ(predicted->action, RelayAction::kDropNow) << predicted->reason;
+  EXPECT_NEAR(predicted->robot_p_connected, 0.93, 1e-9);
+  // measured strong where it stands: comfortable, keep going
+  const auto measured = adviseRelay(g, d.p, fading, {}, linkWithin30m, on, w.context);
+  ASSERT_TRUE(measured.ok()) << measured.error();
+  EXPECT_EQ(measured->action, RelayAction::kKeepGoing) << measured->reason;
+  EXPECT_GT(measured->robot_p_connected, 0.99);
+  // measured silent where the map says 0.99: lost there, go back to a place it heard the base
+  RetreatWorld s(10.0, 16.0);  // heard at x = 2 .. 10, silent at 12 .. 16
+  std::vector<bool> passed(d.cells.size(), false);  // it can drop where it has been
+  for (std::size_t i = 0; i < d.cells.size(); ++i) passed[i] = d.cells[i].x() <= 14.5;
+  s.context.droppable = &passed;
+  const auto silent = adviseRelay(g, d.p, {14.5, 0.5, 0.5}, {}, linkWithin30m, on, s.context);
+  ASSERT_TRUE(silent.ok()) << silent.error();
+  EXPECT_LT(silent->robot_p_connected, 0.01);
+  EXPECT_EQ(silent->action, RelayAction::kGoBack) << silent->reason;
+  EXPECT_LT(silent->drop_position.x(), 14.0);  // back, not where it stands
+  EXPECT_NE(silent->drop_position.x(), 12.5);  // nor at the place measured silent
+  const auto blind = adviseRelay(g, d.p, {14.5, 0.5, 0.5}, {}, linkWithin30m, off, s.context);
+  ASSERT_TRUE(blind.ok());
+  EXPECT_EQ(blind->action, RelayAction::kKeepGoing) << blind->reason;
+  // without a route or a graph, the prediction
+  RelayContext none = s.context;
+  none.route = nullptr;
+  const auto unknown = adviseRelay(g, d.p, {14.5, 0.5, 0.5}, {}, linkWithin30m, on, none);
+  ASSERT_TRUE(unknown.ok());
+  EXPECT_NEAR(unknown->robot_p_connected, 0.99, 1e-9);
 }
 
 TEST(RouteLinks, PlacesMergeWithinTheRadiusAreBoundedAndIgnoreBadInput) {

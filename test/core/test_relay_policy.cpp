@@ -588,14 +588,16 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   p.policy = RelayPolicyKind::kPropeml;
   p.advice_period_s = 30.0;
   LearningParams lp;
-  auto run = [&](bool retreat) {
+  auto run = [&](bool retreat, bool measured_places) {
     p.retreat_on_loss = retreat;
+    p.advice.measured_places = measured_places;
     const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0));
     auto r = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
     EXPECT_TRUE(r.ok()) << r.error();
     return std::move(r.value());
   };
-  const RelayPolicyResult without = run(false), with = run(true);
+  // the retreat alone (the measured places off: they make the advice see the loss itself, below)
+  const RelayPolicyResult without = run(false, false), with = run(true, false);
   EXPECT_TRUE(without.drops.empty());
   EXPECT_EQ(without.advice_retreats, 0u);
   ASSERT_GE(with.drops.size(), 1u);
@@ -609,6 +611,14 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   EXPECT_GE(x, 30.0);  // the newest such point, not one near the base
   EXPECT_GT(with.walk_s, 0.0);  // the walk back is paid
   EXPECT_GT(with.connectedFraction(), without.connectedFraction() + 0.2);
+  // the measured places alone: the silence where the robot stands is its own
+  // connection, so the advice itself sends it back to where it heard the base
+  const RelayPolicyResult measured = run(false, true);
+  ASSERT_GE(measured.drops.size(), 1u);
+  EXPECT_EQ(measured.advice_retreats, 0u);
+  EXPECT_EQ(measured.drops[0].reason, "go_back");
+  EXPECT_TRUE(measured.drops[0].truth_connected);
+  EXPECT_GT(measured.connectedFraction(), without.connectedFraction() + 0.2);
 }
 
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {

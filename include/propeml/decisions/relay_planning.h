@@ -119,6 +119,11 @@ struct RelayAdviceParams {
   /// RouteLinks: at most this many places per robot (the oldest forgotten
   /// first), [1, 1e5].
   int route_max_places = 2000;
+  /// With RelayContext::route and radio_graph: the cells of the places the
+  /// robot measured take the probability from what it measured there
+  /// (measuredRelayProbability) instead of the prediction, for the robot's
+  /// own connection and for the drop candidates (evidence over prediction).
+  bool measured_places = true;
   void validate() const;  ///< throws ParamError (`relay_advice.<field>`)
 };
 

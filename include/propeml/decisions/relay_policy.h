@@ -79,7 +79,11 @@
 ///   cells.resolution_m, at most cells.max_cells) and adviseRelay with the
 ///   model's link probability at the relay's power (modelLinkProbability),
 ///   offering as drop places only the cells near the robot's own past route
-///   points (droppable). The drop point is the robot's past route point
+///   points (droppable). A relay another robot is walking back to drop is
+///   counted as in place (a committed drop: in the graph with predicted links
+///   only, not silent, and in the spacing), so two robots in convoy do not
+///   both drop at one place; the cells where the robot measured take p from
+///   its measurements there (relay_advice.measured_places). The drop point is the robot's past route point
 ///   nearest the advised cell; the probability that decides is the one at
 ///   that point, with what the robot measured there (the RSS it heard from
 ///   each static radio when it passed; silence as the noise floor) instead
@@ -346,6 +350,9 @@ struct RelayDrop {
   /// "distance", "junction", "rss", "rss_ladder", "marble_first", "marble_spacing",
   /// "marble_junction", "marble_turn", "drop_now", "go_back", "oracle_now", "oracle_back"
   std::string reason;
+  /// propeml: the advice's sentence that led to the drop (RelayAdvice::reason,
+  /// or the retreat's); "" for the rules and the oracle.
+  std::string advice;
 
   // --- prediction (NaN / "" without a model)
   /// The predicted probability that the drop point is connected to a base

@@ -142,6 +142,8 @@ const ParamTable<RelayAdviceParams>& paramTable<RelayAdviceParams>() {
        "The retreat's memory: reports within this of a place of the robot's route measure that place", ""},
       {"route_max_places", &P::route_max_places, R::closed(1, 100000), "",
        "The retreat's memory: places kept per robot (the oldest forgotten first)", ""},
+      {"measured_places", &P::measured_places, R::any(), "",
+       "The cells of the places a robot measured take p from its measurements there, not the prediction", ""},
   };
   return t;
 }
@@ -554,16 +556,39 @@ void adviseWhileConnected(const CellGraph& graph, const std::vector<double>& p_c
   }
 }
 
+/// The cells' p with evidence over prediction (measured_places): each cell
+/// holding a place of the robot's route gets measuredRelayProbability at
+/// that place (the newest place of a cell wins).
+std::vector<double> withMeasuredPlaces(const CellGraph& graph, const std::vector<double>& p_connected,
+                                       const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
+                                       const RelayContext& context, std::size_t& n_measured) {
+  std::vector<double> p = p_connected;
+  n_measured = 0;
+  if (!params.measured_places || !context.route || !context.radio_graph) return p;
+  std::vector<double> newest(graph.size(), -kInf);
+  for (const RoutePlace& place : context.route->places()) {
+    if (place.heard.empty()) continue;
+    const auto c = graph.snap(place.position_m);
+    if (!c || !(place.last_t_s > newest[*c])) continue;
+    if (!std::isfinite(newest[*c])) ++n_measured;
+    newest[*c] = place.last_t_s;
+    p[*c] = measuredRelayProbability(*context.radio_graph, &place, place.position_m, p_link, context.measured);
+  }
+  return p;
+}
+
 }  // namespace
 
-Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_connected,
+Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_predicted,
                                   const Eigen::Vector3d& robot, const std::vector<Eigen::Vector3d>& goals,
                                   const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
                                   const RelayContext& context) {
   using R = Expected<RelayAdvice>;
-  if (const auto ok = checkAdviceInputs(graph, p_connected, goals, p_link, params, context); !ok) {
+  if (const auto ok = checkAdviceInputs(graph, p_predicted, goals, p_link, params, context); !ok) {
     return R::failure(ok.error());
   }
+  std::size_t n_measured = 0;
+  const std::vector<double> p_connected = withMeasuredPlaces(graph, p_predicted, p_link, params, context, n_measured);
   if (isCancelled(context.cancel)) return R::failure(kCancelledError);
   const auto s = graph.snap(robot);
   if (!s) return R::failure(s.error());

@@ -534,7 +534,11 @@ class RelaySimulation {
   void placeRobots(double t);
   void hearReports(double t, std::size_t step);
   const PathLossModel* currentModel(std::shared_ptr<const ModelSet>& keep) const;
-  Expected<RadioGraph> radioGraph(const PathLossModel& model, double t, bool with_robots) const;
+  /// The node's radio graph of the static radios (and the robots); with
+  /// `planned`, also the relays robots are walking back to drop (committed
+  /// drops: the advice for the other robots counts them as in place).
+  Expected<RadioGraph> radioGraph(const PathLossModel& model, double t, bool with_robots, bool planned = false) const;
+  std::vector<StaticState> plannedStatics() const;
   std::vector<TruthRadio> truthRadios() const;
   bool occupied(std::size_t point) const;
   double nearestStaticM(const Eigen::Vector3d& p, bool bases_only) const;
@@ -838,7 +842,21 @@ const PathLossModel* RelaySimulation::currentModel(std::shared_ptr<const ModelSe
   return keep->find(learner_->params().default_model);
 }
 
-Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, double t, bool with_robots) const {
+std::vector<StaticState> RelaySimulation::plannedStatics() const {
+  std::vector<StaticState> out = statics_;
+  for (const RobotState& rb : robots_) {
+    if (rb.walk != Walk::kBack) continue;
+    StaticState s;
+    s.id = "planned_" + rb.id;
+    s.radio.point = rb.target_point;
+    s.radio.tx_power_dbm = p_.relay_tx_power_dbm;
+    out.push_back(s);
+  }
+  return out;
+}
+
+Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, double t, bool with_robots,
+                                                 bool planned) const {
   std::vector<RadioVertex> vertices;
   for (const StaticState& s : statics_) {
     vertices.push_back({s.id, s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay,
@@ -859,6 +877,14 @@ Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, dou
   }
   // the node's code (the signal-map worker: silence, then the graph)
   meas = withSilence(vertices, std::move(meas), t, rgp_.measurement_window_s, p_.noise_floor_dbm);
+  // the planned relays after the silence: not on the air yet, so not silent either (predicted links only)
+  if (planned) {
+    const std::vector<StaticState> all = plannedStatics();
+    for (std::size_t i = statics_.size(); i < all.size(); ++i) {
+      vertices.push_back({all[i].id, RadioVertexKind::kRelay, truth_.point(all[i].radio.point).position_m,
+                          all[i].radio.tx_power_dbm});
+    }
+  }
   return predictRadioGraph(map_, extractor_, model, std::move(vertices), meas, t, rgp_);
 }
 
@@ -1045,8 +1071,8 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   std::size_t cm_statics = 0;
   for (RobotState& rb : robots_) {
     if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
-    if (!cm || cm_statics != statics_.size()) {
-      cm_statics = statics_.size();
+    if (!cm || cm_statics != plannedStatics().size()) {
+      cm_statics = plannedStatics().size();
       if (auto st = connectivityNow(*model, t, cm, cm_graph); !st) return st;
     }
     if (!cm) {
@@ -1065,15 +1091,19 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     // what the node's ~suggest_relay gets from a team: the static radios in place and the budget
     RelayContext ctx;
     ctx.droppable = &droppable;
-    for (const StaticState& st : statics_) ctx.statics.push_back(truth_.point(st.radio.point).position_m);
+    // (with the drops other robots are walking back to make: committed, as good as in place)
+    for (const StaticState& st : plannedStatics()) ctx.statics.push_back(truth_.point(st.radio.point).position_m);
     ctx.relays_left = rb.relays_left;
     ctx.time_left_s = mission_.endTime() - t;
     ctx.since_last_drop_s = t - rb.last_drop_t;
-    // and what the node keeps of the robot's route: the retreat's evidence
-    if (p_.retreat_on_loss) ctx.route = &rb.route;
+    // and what the node keeps of the robot's route: what it measured where
+    // (the measured places' evidence, and the retreat's unless it is off)
+    ctx.route = &rb.route;
     ctx.radio_graph = &*cm_graph;
     ctx.measured = measuredLinkParams();
-    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, p_.advice, ctx);
+    RelayAdviceParams advice_params = p_.advice;
+    if (!p_.retreat_on_loss) advice_params.retreat_p_lost = 0.0;
+    auto adv = adviseRelay(cm->cells, cm->p_connected, rb.position, goals, p_link, advice_params, ctx);
     if (!adv) {
       ++res_.advice_errors;
       continue;
@@ -1104,6 +1134,7 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     auto rg_static = radioGraph(*model, t, false);
     if (!rg_static) return V::failure(rg_static.error());
     RelayDrop d;
+    d.advice = adv->reason;
     predictDrop(*model, rg_static.value(), adv->drop_position, point, d);
     d.decided_p_connected = pointProbability(*cm_graph, rb, point, p_link);
     if (!(d.decided_p_connected >= p_.advice.p_drop)) {
@@ -1125,10 +1156,10 @@ Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, doub
                                                std::optional<ConnectivityMap>& cm, std::optional<RadioGraph>& graph) {
   cm.reset();
   graph.reset();
-  auto rg = radioGraph(model, t, true);
+  auto rg = radioGraph(model, t, true, true);
   if (!rg) return Expected<void>::failure(rg.error());
   std::vector<StaticRadio> radios;
-  for (const StaticState& s : statics_) {
+  for (const StaticState& s : plannedStatics()) {
     radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
   }
   auto c = computeConnectivityMap(map_, extractor_, model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
@@ -1200,6 +1231,7 @@ void RelaySimulation::retreat(const PathLossModel& model, const RadioGraph& rg, 
     return;
   }
   RelayDrop d;
+  d.advice = r.reason;
   predictDrop(model, rg, truth_.point(point).position_m, point, d);
   d.decided_p_connected = r.p_connected;
   ++res_.advice_retreats;

@@ -214,6 +214,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.relay_advice.retreat_p_lost, want.relay_advice.retreat_p_lost);
   EXPECT_EQ(got.relay_advice.route_place_radius_m, want.relay_advice.route_place_radius_m);
   EXPECT_EQ(got.relay_advice.route_max_places, want.relay_advice.route_max_places);
+  EXPECT_EQ(got.relay_advice.measured_places, want.relay_advice.measured_places);
 }
 
 /// A tree setting EVERY key of propeml_node (robots / static_radios: empty
@@ -341,6 +342,7 @@ XmlRpcValue everyKeyNonDefault() {
   ra["retreat_p_lost"] = 0.3;
   ra["route_place_radius_m"] = 2.0;
   ra["route_max_places"] = 500;
+  ra["measured_places"] = false;
 
   XmlRpcValue& dg = v["diagnostics"];
   dg["lag_warn_s"] = 0.5;
@@ -478,6 +480,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.relay_advice.retreat_p_lost = 0.3;
   n.relay_advice.route_place_radius_m = 2.0;
   n.relay_advice.route_max_places = 500;
+  n.relay_advice.measured_places = false;
   n.diagnostics.lag_warn_s = 0.5;
   n.diagnostics.lag_error_s = 3.0;
   n.diagnostics.drop_warn_fraction = 0.1;
@@ -577,6 +580,7 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   EXPECT_NE(a.relay_advice.retreat_p_lost, d.relay_advice.retreat_p_lost);
   EXPECT_NE(a.relay_advice.route_place_radius_m, d.relay_advice.route_place_radius_m);
   EXPECT_NE(a.relay_advice.route_max_places, d.relay_advice.route_max_places);
+  EXPECT_NE(a.relay_advice.measured_places, d.relay_advice.measured_places);
   EXPECT_NE(a.status_hz, d.status_hz);
   EXPECT_NE(a.diagnostics.lag_warn_s, d.diagnostics.lag_warn_s);
   EXPECT_NE(a.diagnostics.drop_error_fraction, d.diagnostics.drop_error_fraction);
