@@ -114,7 +114,10 @@ TEST(SuggestRelayRetreat, TheNodeRemembersWhatTheRobotHeardAlongItsRouteAndItsSi
 }
 
 TEST(SuggestRelayRetreat, ARobotThatLostTheChainWithRelaysLeftIsToldToRetreatAndNotOtherwise) {
-  const NodeParams params = teamParams();
+  NodeParams params = teamParams();
+  // the retreat alone: with the measured places the advice itself sees the
+  // silence where the robot stands (below)
+  params.relay_advice.measured_places = false;
   const ConnectivityState state = blindState();
   RouteLinks route;
   for (int k = 1; k <= 30; ++k) {
@@ -168,6 +171,14 @@ TEST(SuggestRelayRetreat, ARobotThatLostTheChainWithRelaysLeftIsToldToRetreatAnd
   suggestRelayAnswer(state, params.robots[0], {60.5, 0.5, 0.5}, {}, req, RouteLinks(), alwaysUp, params, h, res);
   ASSERT_TRUE(res.success) << res.message;
   EXPECT_FALSE(res.retreat);
+
+  // the measured places (the default): the node's advice takes the robot's
+  // own connection from the silence where it stands, not from the blind map
+  params.relay_advice.measured_places = true;
+  suggestRelayAnswer(state, params.robots[0], {60.5, 0.5, 0.5}, {}, req, route, alwaysUp, params, h, res);
+  ASSERT_TRUE(res.success) << res.message;
+  EXPECT_NE(res.advice.action_name, "keep_going") << res.advice.reason;
+  EXPECT_LT(res.advice.robot_p_connected, 0.01);
 }
 
 }  // namespace
