@@ -4,7 +4,9 @@
 /// and the live node, so both make the same samples from the same data:
 /// - an RSS report becomes a sample if both radios' positions are known at
 ///   its time (robots: a pose within TrackParams::max_pose_gap_s, the 1 s
-///   rule; static radios: put down before it and not an outlier);
+///   rule, or, for a robot that follows its keyframes, its keyframes around
+///   that time: KeyframeTracks; static radios: put down before it and not an
+///   outlier);
 /// - augmentation: a pair of radios, both positions known, with no report in
 ///   either direction for ReplayParams::augment_silence_s gets a noise-floor
 ///   sample every augment_period_s.
@@ -15,6 +17,7 @@
 #include <vector>
 
 #include "propeml/io/mission.h"
+#include "propeml/learning/keyframe_tracks.h"
 #include "propeml/learning/replay.h"
 
 namespace propeml {
@@ -37,6 +40,21 @@ class LinkSampler {
   /// Where the radios are: add samples here (RadioTracks::addSample).
   RadioTracks& tracks() { return tracks_; }
   const RadioTracks& tracks() const { return tracks_; }
+  /// The radios whose positions come from their robot's keyframes
+  /// (KeyframeTracks::addRadio), in place of tracks(). Default: none, a
+  /// keyframe gap of kDefaultKeyframeGap_s.
+  KeyframeTracks& keyframes() { return keyframes_; }
+  const KeyframeTracks& keyframes() const { return keyframes_; }
+  static constexpr double kDefaultKeyframeGap_s = 10.0;
+  /// Where radio `id` is at t_s as known now: its keyframes' if it follows
+  /// them, else its track's.
+  RadioPosition positionOf(const std::string& id, double t_s) const;
+  /// A sample after a pose-graph correction: each of its radios that follows
+  /// keyframes is placed again at the sample's time as the keyframes are
+  /// now (one whose position became unknown keeps its old one). True if a
+  /// position changed (by more than kMoved_m): its features must be computed again.
+  bool replace(Sample& s) const;
+  static constexpr double kMoved_m = 1e-6;
 
   enum class Outcome { kSample, kUnknownRadio, kSameRadio, kOutlier, kUnknownPosition };
   /// One RSS report. On kSample, `out` holds the sample (features not yet
@@ -66,6 +84,7 @@ class LinkSampler {
   std::map<std::string, std::size_t> index_;
   std::vector<std::vector<PairState>> pairs_;  // [max][min] (lower triangle)
   RadioTracks tracks_;
+  KeyframeTracks keyframes_;
 };
 
 }  // namespace propeml

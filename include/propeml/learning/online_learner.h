@@ -41,6 +41,7 @@
 /// meant for one worker thread (concurrent update() calls are serialised).
 
 #include <deque>
+#include <functional>
 #include <limits>
 #include <map>
 #include <memory>
@@ -153,6 +154,18 @@ class OnlineLearner {
   /// node, the evaluator and the relay simulation use updateDue(); this is
   /// for tests and tools that want an update now.
   UpdateReport update();
+
+  /// Re-places and re-featurises the stored samples (after a pose-graph
+  /// correction moved their radios or the map under them: the node's
+  /// NodeContext::refreshSamples). `refresh` is called on a copy of every
+  /// stored sample, oldest first, in chunks, outside the learner's lock; a
+  /// copy it changed (returned true) replaces the stored sample, unless that
+  /// one was dropped meanwhile (max_samples). The updates after it train on
+  /// the new positions and features; the scores of the samples already
+  /// scored stay as they were (prequential: predicted from what was known
+  /// then), and so do the waiting samples' (scored on what they came with).
+  /// Serialised with the updates. Returns how many samples were replaced.
+  std::size_t refreshSamples(const std::function<bool(Sample&)>& refresh);
 
   /// The current models (an immutable snapshot: keep it for a batch of
   /// predictions), with their std calibrated up to the newest sample.

@@ -115,6 +115,7 @@ struct CorrectionStats {
   std::size_t frozen = 0;          ///< evicted, or their footprint touches a sealed block: not moved
   std::size_t blocks_rebuilt = 0;  ///< map blocks cleared and re-integrated
   std::size_t scans_replayed = 0;  ///< stored scans re-integrated into them
+  OccupancyMap::BlockIds rebuilt;  ///< the blocks rebuilt (sorted; blocks_rebuilt of them)
 };
 
 /// The store's state.

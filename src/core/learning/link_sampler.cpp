@@ -15,7 +15,10 @@ const ReplayParams& validated(const ReplayParams& p) {
 }  // namespace
 
 LinkSampler::LinkSampler(const ReplayParams& params, double noise_floor_dbm)
-    : params_(validated(params)), noise_floor_dbm_(noise_floor_dbm), tracks_(params.tracks) {
+    : params_(validated(params)),
+      noise_floor_dbm_(noise_floor_dbm),
+      tracks_(params.tracks),
+      keyframes_(kDefaultKeyframeGap_s, params.tracks.max_pose_gap_s) {
   if (!std::isfinite(noise_floor_dbm)) throw paramError("noise_floor_dbm", noise_floor_dbm, "must be finite");
 }
 
@@ -42,6 +45,22 @@ const Radio* LinkSampler::radio(const std::string& id) const {
   return it == index_.end() ? nullptr : &radios_[it->second];
 }
 
+RadioPosition LinkSampler::positionOf(const std::string& id, double t_s) const {
+  return keyframes_.has(id) ? keyframes_.at(id, t_s) : tracks_.at(id, t_s);
+}
+
+bool LinkSampler::replace(Sample& s) const {
+  bool moved = false;
+  for (auto [id, pos] : {std::pair<const std::string*, Eigen::Vector3d*>{&s.tx_id, &s.tx}, {&s.rx_id, &s.rx}}) {
+    if (!keyframes_.has(*id)) continue;
+    const RadioPosition p = keyframes_.at(*id, s.t_s);
+    if (!p.known() || (p.position - *pos).norm() <= kMoved_m) continue;
+    *pos = p.position;
+    moved = true;
+  }
+  return moved;
+}
+
 LinkSampler::PairState& LinkSampler::pair(std::size_t a, std::size_t b) {
   return a > b ? pairs_[a][b] : pairs_[b][a];
 }
@@ -55,8 +74,8 @@ LinkSampler::Outcome LinkSampler::onReport(const RssRecord& row, Sample& out) {
   // already heard (late, from a buffer) does not move the silence back.
   ps.last_report = ps.heard ? std::max(ps.last_report, row.t_s) : row.t_s;
   ps.heard = true;
-  const RadioPosition tx = tracks_.at(row.tx_id, row.t_s);
-  const RadioPosition rx = tracks_.at(row.rx_id, row.t_s);
+  const RadioPosition tx = positionOf(row.tx_id, row.t_s);
+  const RadioPosition rx = positionOf(row.rx_id, row.t_s);
   if (tx.status == RadioPosition::Status::kOutlier || rx.status == RadioPosition::Status::kOutlier) {
     return Outcome::kOutlier;
   }
@@ -78,7 +97,7 @@ std::vector<Sample> LinkSampler::tick(double t_s) {
   if (!params_.augment) return out;
   const std::size_t n = radios_.size();
   std::vector<RadioPosition> pos(n);
-  for (std::size_t i = 0; i < n; ++i) pos[i] = tracks_.at(radios_[i].id, t_s);
+  for (std::size_t i = 0; i < n; ++i) pos[i] = positionOf(radios_[i].id, t_s);
   for (std::size_t i = 0; i < n; ++i) {
     for (std::size_t j = i + 1; j < n; ++j) {
       PairState& ps = pair(i, j);

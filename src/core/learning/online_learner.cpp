@@ -320,6 +320,42 @@ UpdateReport OnlineLearner::update() {
   return rep;
 }
 
+std::size_t OnlineLearner::refreshSamples(const std::function<bool(Sample&)>& refresh) {
+  std::lock_guard<std::mutex> serial(update_mutex_);
+  constexpr std::size_t kChunk = 4096;
+  std::size_t replaced = 0;
+  std::size_t next = 0;  // the next sample to look at, as an added_ count
+  std::vector<Sample> chunk;
+  std::vector<std::size_t> changed;
+  while (true) {
+    std::size_t first = 0;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      // samples_ holds the samples added_ - samples_.size() ... added_ - 1
+      const std::size_t oldest = added_ - samples_.size();
+      first = std::max(next, oldest);
+      if (first >= added_) break;
+      const std::size_t n = std::min(kChunk, added_ - first);
+      chunk.assign(samples_.begin() + long(first - oldest), samples_.begin() + long(first - oldest + n));
+    }
+    changed.clear();
+    for (std::size_t i = 0; i < chunk.size(); ++i) {
+      if (refresh(chunk[i])) changed.push_back(i);
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      const std::size_t oldest = added_ - samples_.size();
+      for (const std::size_t i : changed) {
+        if (first + i < oldest) continue;  // dropped meanwhile (max_samples)
+        samples_[first + i - oldest] = std::move(chunk[i]);
+        ++replaced;
+      }
+    }
+    next = first + chunk.size();
+  }
+  return replaced;
+}
+
 void OnlineLearner::train(const std::vector<Example>& recent, const std::vector<Example>& all,
                           const std::shared_ptr<const ModelSet>& current, UpdateReport& rep) {
   const auto t0 = std::chrono::steady_clock::now();

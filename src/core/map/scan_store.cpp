@@ -235,7 +235,9 @@ Expected<CorrectionStats> ScanStore::correct(const std::string& robot, const std
   }
   st.moved = moves.size();
   st.blocks_rebuilt = affected.size();
-  OccupancyMap::Rebuild rebuild = map_->rebuild(OccupancyMap::BlockIds(affected.begin(), affected.end()));
+  st.rebuilt.assign(affected.begin(), affected.end());
+  std::sort(st.rebuilt.begin(), st.rebuilt.end());
+  OccupancyMap::Rebuild rebuild = map_->rebuild(st.rebuilt);
   for (const Stored& s : scans_) {
     const bool touches =
         std::any_of(s.blocks.begin(), s.blocks.end(), [&](std::uint64_t b) { return affected.count(b) > 0; });
