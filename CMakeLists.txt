@@ -84,7 +84,7 @@ if(PROPEML_WITH_ROS)
     KeyedScan.msg PoseGraphUpdate.msg)
   add_service_files(FILES
     GetLinkFeatures.srv PredictRss.srv SaveModels.srv LoadModels.srv SaveSignalMap.srv
-    GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv GetOnlineScores.srv)
+    GetConnectivity.srv GetNearestConnected.srv SuggestRelay.srv GetOnlineScores.srv SaveMap.srv)
   generate_messages(DEPENDENCIES std_msgs geometry_msgs nav_msgs sensor_msgs)
 
   # What a package using propeml's headers and libraries needs: the ROS

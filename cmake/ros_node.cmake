@@ -90,6 +90,13 @@ propeml_rostest(online_scores rostest_online_scores 600)
 # map must be the core's of the true poses (voxel count, link features).
 propeml_rostest(keyed_scans rostest_keyed_scans 600)
 
+# rostest of a mission with drift and loop closures (io/drift.h: planDrift, as
+# mission_to_bag --keyed), under simulated time: keyed scans at drifted poses,
+# a burst of late keyframes and reports, corrections at the loop closures; the
+# node's map (~save_map) and link features against the core's of the true
+# poses, the samples re-placed.
+propeml_rostest(pose_graph rostest_pose_graph 300)
+
 # rviz with rviz/propeml.rviz under Xvfb on a short bag: the screenshot
 # (kept as a CI artifact in <build>/artifacts/) must show RSS-coloured cells.
 file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/artifacts)

@@ -59,6 +59,8 @@ sampling:                   # RSS reports -> training samples (core: ReplayParam
   augment_silence_s: 120.0  # double [s], (0, 3600]. ... silent (no report either way) for this long
   augment_period_s: 1.0     # double [s], (0, 60]. ... one per pair per this period
   noise_floor_dbm: -94.0    # double [dBm], [-200, 0]. RSS of an augmented sample
+  max_keyframe_gap_s: 10.0  # double [s], (0, 600]. Keyframe robots: a report is placed between the keyframes around
+                            #   it if at most this far apart (and waits this long past its stamp for the one after it)
 
 learning:                   # online learning (core: LearningParams)
   models_directory: ""      # string. Starting models (propeml_eval --save-models DIR); "" = untrained (log-distance prior)

@@ -47,3 +47,8 @@ uint64 keyframes_frozen             # keyframes an update could not move: evicte
 uint64 stored_scans                 # scans the scan store keeps (keyed and the clouds without a keyframe; 0: no store)
 uint64 stored_scans_evicted         # scans evicted past scan_store/max_memory_mb (oldest first)
 float64 stored_scans_mb             # memory of the stored scans [MB] (<= scan_store/max_memory_mb)
+uint64 sample_refreshes             # times the stored samples followed the corrections (at a learning update after one)
+uint64 samples_replaced             # ... samples placed again: a radio of them follows keyframes a correction moved
+uint64 samples_refeaturised         # ... samples whose features were computed again (replaced, or their link may read
+                                    # a rebuilt map block)
+bool samples_refresh_pending        # a correction was applied since the last refresh (done at the next learning update)

@@ -27,6 +27,13 @@ double CloudIntegrator::oldestPendingStamp() const {
   return oldest;
 }
 
+std::size_t CloudIntegrator::keyedScansPending() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::size_t n = keyed_in_flight_ ? 1 : 0;
+  for (const KeyedJob& j : keyed_) n += j.scan;
+  return n;
+}
+
 void CloudIntegrator::setOnProgress(std::function<void()> hook) {
   std::lock_guard<std::mutex> lock(hook_mutex_);
   on_progress_ = std::move(hook);
@@ -157,6 +164,7 @@ void CloudIntegrator::loop() {
         keyed_.pop_front();
         keyed = true;
         if (job.scan) in_flight_s_ = job.stamp_s;
+        keyed_in_flight_ = job.scan;
       }
     }
     if (keyed) {
@@ -164,6 +172,7 @@ void CloudIntegrator::loop() {
       {
         std::lock_guard<std::mutex> lock(mutex_);
         in_flight_s_ = kNone;
+        keyed_in_flight_ = false;
       }
       progress();
     }

@@ -67,6 +67,17 @@ void KeyedInputs::integrate(std::size_t robot, const propeml::KeyedScan& msg) {
   }
   ++ctx_.counters.keyed_integrated;
   ctx_.counters.points_integrated += st->points_used;
+  const RobotParams& r = ctx_.params.robots[robot];
+  if (r.pose_source != PoseSource::kKeyframes) return;
+  // the robot's radio is placed from its keyframes (also a report waiting for this one)
+  std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
+  const double stamp = msg.header.stamp.toSec();
+  if (const Expected<void> k = ctx_.sampler.keyframes().addKeyframe(id, scan->key, stamp, scan->pose); !k) {
+    ROS_WARN_THROTTLE(5.0, "propeml: keyframe of robot %s not a position: %s", id.c_str(), k.error().c_str());
+    return;
+  }
+  double& last = ctx_.last_pose_t[r.radio_id];
+  last = std::max(last, stamp);
 }
 
 void KeyedInputs::correct(std::size_t robot, const propeml::PoseGraphUpdate& msg) {
@@ -79,6 +90,13 @@ void KeyedInputs::correct(std::size_t robot, const propeml::PoseGraphUpdate& msg
     ++ctx_.counters.pose_updates_refused;
     ROS_WARN_THROTTLE(5.0, "propeml: pose-graph update of robot %s refused: %s", id.c_str(), st.error().c_str());
     return;
+  }
+  if (st->moved > 0) {
+    // the samples follow at the next learning update (NodeContext::refreshSamples);
+    // noted before it is counted: a status counting it shows the refresh pending
+    std::vector<std::uint64_t> keys;
+    for (const KeyPoseUpdate& u : poses.value()) keys.push_back(u.key);
+    ctx_.noteCorrection(id, keys, st->rebuilt);
   }
   ++ctx_.counters.pose_updates_applied;
   ctx_.counters.keyframes_moved += st->moved;

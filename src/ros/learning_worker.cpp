@@ -50,6 +50,9 @@ void LearningWorker::forgetTimes() {
 }
 
 void LearningWorker::update() {
+  // the samples follow the pose-graph corrections since the last update
+  // (re-placed, re-featurised), then the update trains on them
+  if (ctx_.learner->numDue() > 0) ctx_.refreshSamples();
   const std::uint64_t samples = ctx_.learner->numMeasured() + ctx_.learner->numAugmented();
   const UpdateReport rep = ctx_.learner->updateDue();
   if (!rep.ran) return;

@@ -155,6 +155,10 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
   st.pose_updates_refused = c.pose_updates_refused;
   st.keyframes_moved = c.keyframes_moved;
   st.keyframes_frozen = c.keyframes_frozen;
+  st.sample_refreshes = c.sample_refreshes;
+  st.samples_replaced = c.samples_replaced;
+  st.samples_refeaturised = c.samples_refeaturised;
+  st.samples_refresh_pending = ctx_.refreshPending();
   if (ctx_.scans) {
     const ScanStoreStats ss = ctx_.scans->stats();
     st.stored_scans = ss.keyed_scans + ss.fixed_scans;

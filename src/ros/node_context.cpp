@@ -1,5 +1,9 @@
 #include "propeml/ros/node_context.h"
 
+#include <ros/console.h>
+#include <ros/time.h>
+
+#include <optional>
 #include <set>
 #include <stdexcept>
 
@@ -20,7 +24,63 @@ NodeContext::NodeContext(const NodeParams& p)
       extractor(p.features),
       learner(makeLearner(p.learning)),
       tf_buffer(ros::Duration(30.0)),
-      sampler(p.sampling, p.sampling_node.noise_floor_dbm) {}
+      sampler(p.sampling, p.sampling_node.noise_floor_dbm),
+      changes_(p.features, p.map.resolution_m) {
+  sampler.keyframes() = KeyframeTracks(p.sampling_node.max_keyframe_gap_s, p.sampling.tracks.max_pose_gap_s);
+}
+
+void NodeContext::noteCorrection(const std::string& robot, const std::vector<std::uint64_t>& keys,
+                                 const OccupancyMap::BlockIds& rebuilt) {
+  if (scans) {
+    std::lock_guard<std::mutex> lock(sampler_mutex);
+    for (const std::uint64_t key : keys) {
+      // the pose the map holds (a frozen keyframe kept its old one)
+      if (const std::optional<KeyframePose> p = scans->poseOf(robot, key)) sampler.keyframes().setPose(robot, key, *p);
+    }
+  }
+  std::lock_guard<std::mutex> lock(changes_mutex_);
+  changes_.addRebuilt(rebuilt);
+  corrected_ = true;
+}
+
+bool NodeContext::refreshPending() const {
+  std::lock_guard<std::mutex> lock(changes_mutex_);
+  return corrected_;
+}
+
+void NodeContext::refreshSamples() {
+  MapChanges changes(params.features, params.map.resolution_m);
+  {
+    std::lock_guard<std::mutex> lock(changes_mutex_);
+    if (!corrected_) return;
+    std::swap(changes, changes_);
+    corrected_ = false;
+  }
+  std::uint64_t replaced = 0, refeaturised = 0;
+  const ros::WallTime start = ros::WallTime::now();
+  learner->refreshSamples([&](Sample& s) {
+    Sample next = s;
+    bool moved = false;
+    {
+      std::lock_guard<std::mutex> lock(sampler_mutex);
+      moved = sampler.replace(next);
+    }
+    if (!moved && !changes.linkTouches(next.tx, next.rx)) return false;
+    auto f = extractor.compute(map, next.tx, next.rx);
+    if (!f) return false;  // degenerate where it is now (radios on top of each other): kept as it was
+    next.features = f.value();
+    s = std::move(next);
+    replaced += moved;
+    ++refeaturised;
+    return true;
+  });
+  ROS_INFO("propeml: samples followed the corrections: %llu re-placed, %llu re-featurised (%zu rebuilt blocks) in %.3f s",
+           static_cast<unsigned long long>(replaced), static_cast<unsigned long long>(refeaturised), changes.numBlocks(),
+           (ros::WallTime::now() - start).toSec());
+  ++counters.sample_refreshes;
+  counters.samples_replaced += replaced;
+  counters.samples_refeaturised += refeaturised;
+}
 
 void NodeContext::addSample(Sample& s) {
   if (!s.augmented) {

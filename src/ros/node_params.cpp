@@ -19,6 +19,8 @@ const char* toString(PoseSource s) {
       return "pose";
     case PoseSource::kOdometry:
       return "odometry";
+    case PoseSource::kKeyframes:
+      return "keyframes";
   }
   return "?";
 }
@@ -51,6 +53,10 @@ const ParamTable<NodeSamplingParams>& paramTable<NodeSamplingParams>() {
   using P = NodeSamplingParams;
   static const ParamTable<P> t = {
       {"noise_floor_dbm", &P::noise_floor_dbm, ParamRange::closed(-200.0, 0.0), "dBm", "RSS of an augmented sample", ""},
+      {"max_keyframe_gap_s", &P::max_keyframe_gap_s, ParamRange::leftOpen(0.0, 600.0), "s",
+       "Keyframe robots: a report is placed between the keyframes around it if at most this far apart (and waits "
+       "this long past its stamp for the one after it)",
+       ""},
   };
   return t;
 }
@@ -141,7 +147,12 @@ void NodeParams::validate() const {
     }
     checkPower(k + "tx_power_dbm", r.tx_power_dbm);
     checkFrame(k + "frame", r.frame);
-    if (r.pose_source != PoseSource::kTf) checkTopic(k + "pose_topic", r.pose_topic);
+    if (r.pose_source == PoseSource::kPose || r.pose_source == PoseSource::kOdometry) {
+      checkTopic(k + "pose_topic", r.pose_topic);
+    }
+    if (r.pose_source == PoseSource::kKeyframes && r.keyed_scan_topic.empty()) {
+      throw paramError(k + "pose_source", "keyframes", "needs a keyed_scan_topic (its keyframes)");
+    }
     if (!r.antenna_offset_m.allFinite() || r.antenna_offset_m.norm() > 10.0) {
       throw paramError(k + "antenna_offset_m", r.antenna_offset_m.transpose(), "must be finite, at most 10 m");
     }

@@ -216,11 +216,15 @@ NodeParams parseNodeParams(const XmlRpc::XmlRpcValue& root_value) {
       r.pose_source = PoseSource::kPose;
     } else if (source == "odometry") {
       r.pose_source = PoseSource::kOdometry;
+    } else if (source == "keyframes") {
+      r.pose_source = PoseSource::kKeyframes;
     } else {
-      throw paramError(s.key("pose_source"), "'" + source + "'", "must be tf, pose or odometry");
+      throw paramError(s.key("pose_source"), "'" + source + "'", "must be tf, pose, odometry or keyframes");
     }
     s.get("frame", r.frame);
-    if (r.pose_source != PoseSource::kTf) r.pose_topic = r.id + (r.pose_source == PoseSource::kPose ? "/pose" : "/odom");
+    if (r.pose_source == PoseSource::kPose || r.pose_source == PoseSource::kOdometry) {
+      r.pose_topic = r.id + (r.pose_source == PoseSource::kPose ? "/pose" : "/odom");
+    }
     s.get("pose_topic", r.pose_topic);
     s.get("antenna_offset_m", r.antenna_offset_m);
     r.cloud_topics = {r.id + "/points"};

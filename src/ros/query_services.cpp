@@ -24,6 +24,7 @@ QueryServices::QueryServices(NodeContext& ctx, ros::NodeHandle& pnh, std::functi
   services_.push_back(pnh.advertiseService("save_models", &QueryServices::saveModels, this));
   services_.push_back(pnh.advertiseService("load_models", &QueryServices::loadModels, this));
   services_.push_back(pnh.advertiseService("save_signal_map", &QueryServices::saveSignalMap, this));
+  services_.push_back(pnh.advertiseService("save_map", &QueryServices::saveMap, this));
 }
 
 bool QueryServices::getLinkFeatures(propeml::GetLinkFeatures::Request& req,
@@ -138,6 +139,21 @@ bool QueryServices::saveSignalMap(propeml::SaveSignalMap::Request& req, propeml:
     res.message = written ? std::to_string(m->cells.size()) + " cells, " + std::to_string(m->radios.size()) +
                                 " radios, computed in " + fmt(m->compute_s, 3) + " s"
                           : written.error();
+    return true;
+  });
+}
+
+bool QueryServices::saveMap(propeml::SaveMap::Request& req, propeml::SaveMap::Response& res) {
+  return guarded("save_map", res, [&] {
+    res.success = false;
+    if (req.path.empty()) {
+      res.message = "empty path";
+      return true;
+    }
+    res.known_voxels = ctx_.map.numKnownVoxels();
+    const Expected<void> written = ctx_.map.writeBinary(req.path);
+    res.success = written.ok();
+    res.message = written ? std::to_string(res.known_voxels) + " known voxels written to " + req.path : written.error();
     return true;
   });
 }

@@ -18,7 +18,13 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
   bool any_tf = false;
   {
     std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
-    for (const RobotParams& r : p.robots) ctx_.sampler.setRadio({r.radio_id, RadioKind::kRobot, r.tx_power_dbm});
+    for (const RobotParams& r : p.robots) {
+      ctx_.sampler.setRadio({r.radio_id, RadioKind::kRobot, r.tx_power_dbm});
+      if (r.pose_source == PoseSource::kKeyframes) {
+        ctx_.sampler.keyframes().addRadio(r.radio_id, r.id, r.antenna_offset_m);
+        keyframe_radios_.insert(r.radio_id);
+      }
+    }
     for (const StaticRadioParams& s : p.static_radios) {
       ctx_.sampler.setRadio({s.id, s.kind, s.tx_power_dbm});
       // known from the start (the loader checked the position)
@@ -47,9 +53,9 @@ RobotInputs::RobotInputs(NodeContext& ctx, ros::NodeHandle& nh, CloudIntegrator&
           r.pose_topic, 50,
           boost::function<void(const nav_msgs::Odometry::ConstPtr&)>(
               [this, i](const nav_msgs::Odometry::ConstPtr& m) { onRobotPose(i, m->header, m->pose.pose); })));
-    } else {
+    } else if (r.pose_source == PoseSource::kTf) {
       any_tf = true;
-    }
+    }  // (keyframes: KeyedInputs adds its keyframes to the sampler)
   }
   // tf2's TransformListener would put every transform into the buffer; these
   // check each first (see onTf)
@@ -100,6 +106,7 @@ void RobotInputs::forgetTimes() {
   flushReports();  // placed on the tracks from before the jump
   std::lock_guard<std::mutex> lock(ctx_.sampler_mutex);
   LinkSampler fresh(ctx_.params.sampling, ctx_.params.sampling_node.noise_floor_dbm);
+  fresh.keyframes() = ctx_.sampler.keyframes();  // the keyframes stay (they are the map's)
   for (const Radio& r : ctx_.sampler.radios()) {
     fresh.setRadio(r);
     if (!r.isStatic()) continue;
@@ -279,12 +286,26 @@ void RobotInputs::processReports(bool all) {
     // every cloud stamped before this is in the map (a cloud finishing
     // during the pass only makes it wait longer)
     const double oldest_cloud_s = all ? 0.0 : integrator_.oldestPendingStamp();
+    const bool keyed_pending = !all && integrator_.keyedScansPending() > 0;
     while (true) {
       RssRecord row;
       {
         std::lock_guard<std::mutex> lock(reports_mutex_);
         if (reports_.empty()) break;
         const WaitingReport& w = reports_.front();
+        if (!all && reports_.size() <= kMaxWaitingReports && !keyframe_radios_.empty() &&
+            (wall_now - w.arrived).toSec() < kMaxKeyframeWait_s) {
+          // a keyframe robot's report waits for the keyframe after it: live,
+          // until max_keyframe_gap_s past its stamp; from a burst, while the
+          // integrator still holds keyed scans (it may be among them)
+          std::lock_guard<std::mutex> sampler(ctx_.sampler_mutex);
+          bool waits = false;
+          for (const std::string* id : {&w.row.tx_id, &w.row.rx_id}) {
+            if (!keyframe_radios_.count(*id) || ctx_.sampler.keyframes().newestStamp(*id) >= w.row.t_s) continue;
+            waits = waits || now < w.row.t_s + ctx_.params.sampling_node.max_keyframe_gap_s || keyed_pending;
+          }
+          if (waits) break;
+        }
         if (!all && reports_.size() <= kMaxWaitingReports && now < w.row.t_s + gap) {
           // settled: every robot of the report has a pose at or after its stamp
           std::lock_guard<std::mutex> sampler(ctx_.sampler_mutex);

@@ -244,7 +244,7 @@ TEST(ParamTable, ConfigYamlMatchesTheTables) {
   expectYamlSection<RelayAdviceParams>(leaves, "relay_advice.", covered);
   expectYamlSection<ScanStoreParams>(leaves, "scan_store.", covered);
   // Every key of these sections is a table's (the node's own keys aside).
-  const std::set<std::string> node_keys = {"sampling.noise_floor_dbm"};
+  const std::set<std::string> node_keys = {"sampling.noise_floor_dbm", "sampling.max_keyframe_gap_s"};
   for (const auto& [key, leaf] : leaves) {
     for (const char* s : {"map.", "features.", "sampling.", "learning.", "signal_map.", "top_view.", "radio_graph.",
                           "planning.", "relay_advice.", "scan_store."}) {

@@ -58,6 +58,8 @@ class CloudIntegrator {
   /// none): every cloud received with an older stamp is in the map (or was
   /// dropped, counted).
   double oldestPendingStamp() const;
+  /// Keyed scans queued or being integrated.
+  std::size_t keyedScansPending() const;
   /// Called on the integration thread, outside every lock of the
   /// integrator, after each cloud it integrated or dropped ({} : none).
   /// Setting it waits for a call in progress to end.
@@ -88,6 +90,7 @@ class CloudIntegrator {
   std::deque<Pending> queue_;
   std::deque<KeyedJob> keyed_;
   double in_flight_s_;  ///< stamp of the cloud being integrated (+inf: none)
+  bool keyed_in_flight_ = false;  ///< a keyed scan is being integrated
   std::mutex hook_mutex_;  ///< held while on_progress_ runs
   std::function<void()> on_progress_;
   bool stop_ = false;

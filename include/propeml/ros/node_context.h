@@ -40,6 +40,8 @@ struct NodeCounters {
   std::atomic<std::uint64_t> keyed_received{0}, keyed_integrated{0}, keyed_refused{0}, keyed_queue_full{0},
       pose_updates_received{0}, pose_updates_applied{0}, pose_updates_refused{0}, keyframes_moved{0},
       keyframes_frozen{0};
+  // the samples after corrections (NodeContext::refreshSamples)
+  std::atomic<std::uint64_t> sample_refreshes{0}, samples_replaced{0}, samples_refeaturised{0};
   std::atomic<double> lag_s{0.0}, lag_max_s{0.0};
 };
 
@@ -94,6 +96,24 @@ struct NodeContext {
   /// sample whose features cannot be computed is counted (rss_degenerate).
   /// A sample that makes an online update due calls on_update_due.
   void addSample(Sample& s);
+  /// After a pose-graph correction (KeyedInputs, on the integration
+  /// thread): the keyframes of `robot` in `keys` take the poses the scan
+  /// store holds now (into the sampler's keyframe tracks), and the rebuilt
+  /// blocks are noted for the next refreshSamples().
+  void noteCorrection(const std::string& robot, const std::vector<std::uint64_t>& keys,
+                      const OccupancyMap::BlockIds& rebuilt);
+  /// The stored samples follow the corrections noted since the last call
+  /// (the learning worker calls it before each update): every sample is
+  /// placed again at its time (LinkSampler::replace: its keyframe robots'
+  /// radios at their keyframes as they are now), and its features computed
+  /// again on the current map if a radio moved or its link may read a
+  /// rebuilt block (MapChanges::linkTouches); OnlineLearner::refreshSamples.
+  /// Nothing if no correction came since. Counted: sample_refreshes,
+  /// samples_replaced (a radio moved), samples_refeaturised.
+  void refreshSamples();
+  /// A correction came since the last refreshSamples().
+  bool refreshPending() const;
+
   /// Called (on the thread adding the sample) when a sample makes an online
   /// update due (OnlineLearner::addSample); set once before the node spins.
   std::function<void()> on_update_due;
@@ -126,6 +146,9 @@ struct NodeContext {
   void noteRouteSilence(double now_s);
 
  private:
+  mutable std::mutex changes_mutex_;  // guards changes_ and corrected_
+  MapChanges changes_;        // rebuilt blocks since the last refreshSamples
+  bool corrected_ = false;    // a correction moved keyframes since the last refreshSamples
   mutable std::mutex signal_mutex_;  // guards signal_map_ and connectivity_
   std::shared_ptr<const SignalMap> signal_map_;
   std::shared_ptr<const ConnectivityState> connectivity_;

@@ -29,6 +29,10 @@ enum class PoseSource {
   kTf,        ///< tf2: map_frame -> frame
   kPose,      ///< geometry_msgs/PoseStamped on pose_topic (map frame)
   kOdometry,  ///< nav_msgs/Odometry on pose_topic (pose in the map frame)
+  /// its keyframes (keyed_scan_topic, corrected by pose_graph_topic):
+  /// KeyframeTracks, interpolated between the keyframes around a report,
+  /// moved by every correction
+  kKeyframes,
 };
 
 /// One robot: its radio, its pose source and its LiDAR topics.
@@ -69,6 +73,11 @@ struct StaticRadioParams {
 /// the noise floor from the mission file).
 struct NodeSamplingParams {
   double noise_floor_dbm = -94.0;  ///< RSS of an augmented sample [dBm], [-200, 0]
+  /// Keyframe robots (pose_source keyframes): a report is placed between the
+  /// keyframes before and after it if they are at most this far apart [s]
+  /// (else held at the nearest within max_pose_gap_s), and waits at most
+  /// this long past its stamp for the keyframe after it. (0, 600].
+  double max_keyframe_gap_s = 10.0;
 };
 
 /// Key "on_shutdown": written when the node shuts down ("" : not written).

@@ -2,7 +2,8 @@
 /// @file query_services.h
 /// The services of propeml_node (README "Services"): link features and RSS
 /// predictions on the current map, saving / loading the models, writing the
-/// signal map. Each runs on a spinner thread; none waits on integration.
+/// signal map and the occupancy map. Each runs on a spinner thread; none
+/// waits on integration.
 
 #include <geometry_msgs/PointStamped.h>
 #include <ros/node_handle.h>
@@ -17,6 +18,7 @@
 #include "propeml/LoadModels.h"
 #include "propeml/PredictRss.h"
 #include "propeml/SaveModels.h"
+#include "propeml/SaveMap.h"
 #include "propeml/SaveSignalMap.h"
 #include "propeml/common/expected.h"
 #include "propeml/ros/node_context.h"
@@ -34,6 +36,7 @@ class QueryServices {
   bool saveModels(propeml::SaveModels::Request& req, propeml::SaveModels::Response& res);
   bool loadModels(propeml::LoadModels::Request& req, propeml::LoadModels::Response& res);
   bool saveSignalMap(propeml::SaveSignalMap::Request& req, propeml::SaveSignalMap::Response& res);
+  bool saveMap(propeml::SaveMap::Request& req, propeml::SaveMap::Response& res);
 
  private:
   struct Ends {

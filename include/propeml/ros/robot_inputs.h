@@ -73,7 +73,11 @@ class RobotInputs {
   /// come on different topics, the small report often first) and the
   /// integrator holds no cloud stamped at or before it; at most
   /// kMaxCloudWait_s of wall time in all (a cloud whose transform never
-  /// comes; the end of a bag, when the clock stops).
+  /// comes; the end of a bag, when the clock stops). A report of a keyframe
+  /// robot (pose_source keyframes) first waits for a keyframe of it at or
+  /// after its stamp: until ROS time is sampling/max_keyframe_gap_s past the
+  /// stamp, or, for an older report (a burst), while keyed scans wait in the
+  /// integrator; at most kMaxKeyframeWait_s of wall time.
   void onRss(const propeml::RssMeasurement::ConstPtr& msg);
   /// Featurises every waiting report as the poses stand (before a shutdown
   /// or a time jump).
@@ -92,6 +96,10 @@ class RobotInputs {
   static constexpr double kReportSettle_s = 0.05;
   /// The most a report waits for the clouds of its instant [s of wall time].
   static constexpr double kMaxCloudWait_s = 2.0;
+  /// The most a keyframe robot's report waits for the keyframe after it [s
+  /// of wall time] (a burst of keyed scans being integrated, a correction
+  /// being rebuilt meanwhile).
+  static constexpr double kMaxKeyframeWait_s = 60.0;
 
  private:
   void onPoseSampleTimer(const ros::TimerEvent&);
@@ -117,6 +125,7 @@ class RobotInputs {
   ros::Time last_tf_now_;                  ///< ROS time of the last /tf message
   std::map<std::string, geometry_msgs::TransformStamped> static_tfs_;  ///< by child frame
   std::set<std::string> robot_radios_;     ///< the robots' radio ids
+  std::set<std::string> keyframe_radios_;  ///< those of them placed from their keyframes
   std::mutex process_mutex_;               ///< held by the one thread in processReports; taken before reports_mutex_
   std::atomic<bool> look_again_{false};    ///< a report came while another thread was processing
   std::mutex reports_mutex_;               ///< guards reports_; taken before sampler_mutex, never inside it

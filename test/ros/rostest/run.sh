@@ -2,8 +2,8 @@
 # ctest ros.node_interface, ros.bad_messages, ros.time_jump, ros.online_scores: writes a
 # 30 s bag (online_scores: 40 s) of the bundled urban mission and its robots yaml, then
 # runs the rostest NAME.test (test_NAME.cpp; its own roscore on a free port).
-#   run.sh BUILD_DIR OUT_DIR [NAME]   (NAME: node_interface, the default, bad_messages, time_jump, keyed_scans
-#                                      or online_scores)
+#   run.sh BUILD_DIR OUT_DIR [NAME]   (NAME: node_interface, the default, bad_messages, time_jump, keyed_scans,
+#                                      pose_graph or online_scores)
 set -euo pipefail
 build=$1
 out=$2

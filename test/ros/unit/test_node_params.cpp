@@ -139,6 +139,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.sampling.augment_silence_s, want.sampling.augment_silence_s);
   EXPECT_EQ(got.sampling.augment_period_s, want.sampling.augment_period_s);
   EXPECT_EQ(got.sampling_node.noise_floor_dbm, want.sampling_node.noise_floor_dbm);
+  EXPECT_EQ(got.sampling_node.max_keyframe_gap_s, want.sampling_node.max_keyframe_gap_s);
   // learning
   EXPECT_EQ(got.learning.models_directory, want.learning.models_directory);
   EXPECT_EQ(got.learning.default_model, want.learning.default_model);
@@ -262,6 +263,7 @@ XmlRpcValue everyKeyNonDefault() {
   s["augment_silence_s"] = 90.0;
   s["augment_period_s"] = 2.0;
   s["noise_floor_dbm"] = -97.0;
+  s["max_keyframe_gap_s"] = 4.0;
 
   XmlRpcValue& l = v["learning"];
   l["models_directory"] = str("/tmp/models");
@@ -407,6 +409,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.sampling.augment_silence_s = 90.0;
   n.sampling.augment_period_s = 2.0;
   n.sampling_node.noise_floor_dbm = -97.0;
+  n.sampling_node.max_keyframe_gap_s = 4.0;
   n.learning.models_directory = "/tmp/models";
   n.learning.default_model = "knife_edge";
   n.learning.update_period_s = 30.0;
@@ -671,6 +674,15 @@ TEST(ParseNodeParams, RobotDefaults) {
   const NodeParams q = parseNodeParams(root);
   EXPECT_EQ(q.robots[0].pose_topic, "a/pose");
   EXPECT_EQ(q.robots[1].pose_topic, "b/odom");
+  // keyframe robots: placed from their keyed scans, no pose topic
+  XmlRpcValue k = robot("k");
+  k["pose_source"] = str("keyframes");
+  k["keyed_scan_topic"] = str("k/keyed_scans");
+  root["robots"] = list({k});
+  const NodeParams kp = parseNodeParams(root);
+  EXPECT_EQ(kp.robots[0].pose_source, PoseSource::kKeyframes);
+  EXPECT_EQ(kp.robots[0].pose_topic, "");
+  EXPECT_STREQ(toString(kp.robots[0].pose_source), "keyframes");
 }
 
 TEST(ParseNodeParams, RobotEveryKey) {
@@ -1034,6 +1046,14 @@ std::vector<BadCase> badCases() {
         v["robots"] = list({a, b});
       },
       "robots[1].cloud_topics[1]", "'a/points'");
+  add("robot_keyframes_without_keyed_scans",
+      [](XmlRpcValue& v) {
+        XmlRpcValue a = robot("a");
+        a["pose_source"] = str("keyframes");
+        a["pose_graph_topic"] = str("a/pose_graph");
+        v["robots"] = list({a});
+      },
+      "robots[0].pose_source", "keyframes");
   add("robot_keyed_scan_topic_is_a_cloud_topic",
       [](XmlRpcValue& v) {
         XmlRpcValue a = robot("a");
