@@ -14,6 +14,8 @@
 #include <sensor_msgs/PointField.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <propeml/KeyedScan.h>
+#include <propeml/PoseGraphUpdate.h>
 #include <propeml/RelayAnnouncement.h>
 #include <propeml/RssMeasurement.h>
 
@@ -41,6 +43,7 @@
 #include <vector>
 
 #include "cli.h"
+#include "propeml/io/drift.h"
 #include "propeml/io/io.h"
 #include "propeml/io/mission.h"
 #include "propeml/ros/conversions.h"
@@ -94,6 +97,31 @@ Topics:
 At equal times the bag holds, in this order: /tf_static, robot tf, relays,
 (lidar tf +) cloud, rss.
 
+--keyed: a SLAM's view instead of clouds and tf (io/drift.h). Every scan of a
+robot is a keyframe (key = its scans.csv row index, 0-based, over the whole
+file), written as
+  /<robot>/keyed_scans  propeml/KeyedScan: the cloud (PCD points minus the scan
+                        origin) in the keyframe frame, the keyframe pose
+                        DRIFTED: a scale error of +-(--drift-scale) of the
+                        distance between keyframes and a heading random walk
+                        of --drift-yaw-walk-deg deg/sqrt(m) (seeded,
+                        --drift-seed), restarted from the true pose at each
+                        correction;
+  /<robot>/pose_graph   propeml/PoseGraphUpdate at each loop closure (a
+                        keyframe within --loop-radius-m of one at least
+                        --loop-min-age-s older, at most one per that time)
+                        and at the robot's last keyframe: the true poses
+                        (scan origin, identity orientation) of every keyframe
+                        of the robot up to it;
+and no /tf, /tf_static or /<robot>/points (the params yaml places the robots
+by their keyframes: pose_source keyframes). --out-of-range ROBOT:START:END
+(seconds from the mission start, repeatable): what the robot stamps in
+[START, END) (keyed scans, its RSS reports, its corrections) is written at
+bag time END, in stamp order (keyframes, then reports, then corrections),
+with its own header stamps: the burst of a robot back in range.
+--no-corrections: the same drift without /<robot>/pose_graph (the map of a
+node that gets no back end's corrections).
+
 Exit status: 0 ok (skipped scans and mission warnings are printed on stderr);
 2 bad command line, mission load failure, a lidar offset that is not
 constant, unwritable output.
@@ -113,6 +141,10 @@ struct Options {
   std::optional<double> duration_s;
   std::string map_frame;  // empty: the mission's frame_id
   bool per_scan_lidar_tf = false;
+  bool keyed = false;
+  bool no_corrections = false;  // --keyed: drift, but no pose-graph update
+  propeml::DriftParams drift;
+  std::vector<propeml::OutOfRange> out_of_range;  // seconds from the mission start (shifted in run())
 };
 
 /// An error that ends the program with exit status 2.
@@ -176,7 +208,56 @@ Options parseArgs(int argc, char** argv) {
   app.add_flag("--per-scan-lidar-tf", o.per_scan_lidar_tf,
                "FRAME -> <robot>/lidar on /tf at every scan instead of a static base_link -> lidar (for "
                "missions whose lidar offset is not constant)");
+  app.add_flag("--keyed", o.keyed,
+               "write keyed scans at drifted poses and pose-graph corrections instead of clouds and tf (see below)");
+  app.add_flag("--no-corrections", o.no_corrections,
+               "--keyed: write no /<robot>/pose_graph (the drifted map as it stays without a back end); the drift "
+               "still restarts at each loop closure, as with the corrections");
+  app.add_option("--drift-scale", o.drift.scale_error, "--keyed: odometry scale error (0.015: 1.5 % of the distance)")
+      ->type_name("F")
+      ->default_str("0.015")
+      ->check(CLI::Range(0.0, 0.2));
+  app.add_option("--drift-yaw-walk-deg", o.drift.yaw_walk_deg_per_sqrt_m, "--keyed: heading random walk [deg/sqrt(m)]")
+      ->type_name("DEG")
+      ->default_str("0.3")
+      ->check(CLI::Range(0.0, 10.0));
+  app.add_option("--drift-seed", o.drift.seed, "--keyed: seed of the drift")->type_name("N")->default_str("1");
+  app.add_option("--loop-radius-m", o.drift.loop_radius_m, "--keyed: a loop closes within this distance [m]")
+      ->type_name("M")
+      ->default_str("3")
+      ->check(CLI::Range(1e-3, 100.0));
+  app.add_option("--loop-min-age-s", o.drift.loop_min_age_s,
+                 "--keyed: ... of a keyframe at least this much older [s] (and at most one closure per this time)")
+      ->type_name("S")
+      ->default_str("60")
+      ->check(CLI::Range(1e-3, 1e5));
+  app.add_option_function<std::vector<std::string>>(
+         "--out-of-range",
+         [&o](const std::vector<std::string>& v) {
+           for (const std::string& spec : v) {
+             const std::size_t a = spec.find(':'), b = spec.rfind(':');
+             propeml::OutOfRange w;
+             char* end = nullptr;
+             bool ok = a != std::string::npos && b != a && a > 0;
+             if (ok) {
+               w.robot = spec.substr(0, a);
+               const std::string s0 = spec.substr(a + 1, b - a - 1), s1 = spec.substr(b + 1);
+               w.start_s = std::strtod(s0.c_str(), &end);
+               ok = !s0.empty() && *end == '\0';
+               w.end_s = std::strtod(s1.c_str(), &end);
+               ok = ok && !s1.empty() && *end == '\0' && std::isfinite(w.start_s) && std::isfinite(w.end_s) &&
+                    w.start_s >= 0.0 && w.end_s > w.start_s;
+             }
+             if (!ok) throw CLI::ValidationError("--out-of-range", "'" + spec + "' is not ROBOT:START:END with 0 <= START < END");
+             o.out_of_range.push_back(w);
+           }
+         },
+         "--keyed: ROBOT is out of range in [START, END) s from the mission start (repeatable)")
+      ->type_name("ROBOT:START:END");
   propeml::cli::parseOrExit(app, argc, argv);
+  if (!o.keyed && !o.out_of_range.empty()) propeml::cli::usageError(app, "--out-of-range needs --keyed");
+  if (!o.keyed && o.no_corrections) propeml::cli::usageError(app, "--no-corrections needs --keyed");
+  if (o.keyed && o.per_scan_lidar_tf) propeml::cli::usageError(app, "--keyed writes no lidar tf: drop --per-scan-lidar-tf");
   if (o.mission_dir.empty()) propeml::cli::usageError(app, "empty MISSION_DIR");
   if (o.bag_path.empty()) propeml::cli::usageError(app, "empty OUT.bag");
   if (app.count("--params") && o.params_path.empty()) propeml::cli::usageError(app, "--params: empty path");
@@ -352,7 +433,7 @@ std::map<std::string, LidarOffset> estimateLidarOffsets(const propeml::Mission& 
 
 /// One message (or message pair) to write, sorted by time then rank.
 struct Event {
-  enum Kind { kRobotTf = 0, kRelay = 1, kScan = 2, kRss = 3 };
+  enum Kind { kRobotTf = 0, kRelay = 1, kScan = 2, kRss = 3, kCorrection = 4 };
   double t = 0.0;  // bag (write) time, mission time
   Kind kind = kRobotTf;
   std::size_t seq = 0;  // source order among equal (t, kind)
@@ -360,7 +441,14 @@ struct Event {
   const std::string* radio = nullptr;  // robot / static radio id
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
   double stamp_t = 0.0;  // header stamp (mission time; differs from t only for pre-window relays)
-  std::size_t index = 0;  // scan / rss index
+  std::size_t index = 0;  // scan / rss index; --keyed: a correction's index in KeyedPlan::plan.events
+  std::size_t keyframe = 0;  // --keyed: a scan's keyframe index (KeyedPlan)
+};
+
+/// --keyed: the keyframes (every scan of a robot in the window) and the drift plan of them.
+struct KeyedPlan {
+  std::vector<std::size_t> scan_of;  // keyframe index -> scans.csv index
+  propeml::DriftPlan plan;
 };
 
 struct TopicCount {
@@ -392,14 +480,27 @@ std::string buildParams(const propeml::Mission& m, const Options& o, const std::
     y << "\n  - id: " << yamlString(r.id) << "\n";
     y << "    radio_id: " << yamlString(r.id) << "\n";
     y << "    tx_power_dbm: " << yamlFloat(r.tx_power_dbm) << "\n";
-    y << "    pose_source: tf\n";
-    y << "    frame: " << yamlString(r.id + "/base_link") << "\n";
-    y << "    antenna_offset_m: [0.0, 0.0, 0.0]\n";
-    y << "    cloud_topics: [" << yamlString(r.id + "/points") << "]";
+    if (o.keyed) {
+      y << "    pose_source: keyframes\n";
+      y << "    antenna_offset_m: [0.0, 0.0, 0.0]\n";
+      y << "    cloud_topics: []\n";
+      y << "    keyed_scan_topic: " << yamlString(r.id + "/keyed_scans") << "\n";
+      y << "    pose_graph_topic: " << yamlString(r.id + "/pose_graph");
+    } else {
+      y << "    pose_source: tf\n";
+      y << "    frame: " << yamlString(r.id + "/base_link") << "\n";
+      y << "    antenna_offset_m: [0.0, 0.0, 0.0]\n";
+      y << "    cloud_topics: [" << yamlString(r.id + "/points") << "]";
+    }
   }
   y << (any ? "\n" : " []\n");
-  y << "# the node subscribes to rss, relays and <robot>/points (relative names): in the root namespace\n"
-       "# they are this bag's /rss, /relays and /<robot>/points\n";
+  if (o.keyed) {
+    y << "# the node subscribes to rss, relays, <robot>/keyed_scans and <robot>/pose_graph (relative names):\n"
+         "# in the root namespace they are this bag's topics\n";
+  } else {
+    y << "# the node subscribes to rss, relays and <robot>/points (relative names): in the root namespace\n"
+         "# they are this bag's /rss, /relays and /<robot>/points\n";
+  }
   return y.str();
 }
 
@@ -474,15 +575,22 @@ struct Tally {
 class EventCollector {
  public:
   EventCollector(const propeml::Mission& m, const Window& w, const propeml::RadioTracks& tracks,
-                 const std::map<std::string, LidarOffset>& lidar_offsets, Tally& tally)
-      : m_(m), w_(w), tracks_(tracks), lidar_offsets_(lidar_offsets), tally_(tally) {}
+                 const std::map<std::string, LidarOffset>& lidar_offsets, Tally& tally, KeyedPlan* keyed = nullptr,
+                 const std::vector<propeml::OutOfRange>* out_of_range = nullptr,
+                 const propeml::DriftParams* drift = nullptr, bool no_corrections = false)
+      : m_(m), w_(w), tracks_(tracks), lidar_offsets_(lidar_offsets), tally_(tally), keyed_(keyed),
+        out_of_range_(out_of_range), drift_(drift), no_corrections_(no_corrections) {}
 
   /// Every event, sorted by time, then kind, then source order.
   std::vector<Event> collect() {
-    robotPoses();
     staticRadios();
-    scans();
-    rss();
+    if (keyed_) {
+      keyedEvents();
+    } else {
+      robotPoses();
+      scans();
+      rss();
+    }
     std::sort(events_.begin(), events_.end(), [](const Event& a, const Event& b) {
       if (a.t != b.t) return a.t < b.t;
       if (a.kind != b.kind) return a.kind < b.kind;
@@ -597,11 +705,86 @@ class EventCollector {
     }
   }
 
+  /// --keyed: every scan of a robot a keyframe, its rss rows and the
+  /// corrections, at their delivery times (planDrift).
+  void keyedEvents() {
+    std::vector<std::size_t> idx;
+    for (std::size_t i = 0; i < m_.scans.size(); ++i) {
+      const propeml::Radio* radio = m_.radio(m_.scans[i].robot_id);
+      if (!w_.contains(m_.scans[i].t_s)) continue;
+      if (!radio || radio->kind != propeml::RadioKind::kRobot) {
+        std::cerr << "mission_to_bag: warning: scans.csv:" << m_.scans[i].line << ": robot_id '"
+                  << m_.scans[i].robot_id << "' is no robot of radios.csv: scan skipped (--keyed)\n";
+        ++tally_.scans_skipped;
+        continue;
+      }
+      idx.push_back(i);
+    }
+    // each robot's keyframes in time order (planDrift's input order)
+    std::stable_sort(idx.begin(), idx.end(), [this](std::size_t a, std::size_t b) {
+      return m_.scans[a].t_s < m_.scans[b].t_s;
+    });
+    std::vector<propeml::TrueKeyframe> keyframes;
+    for (const std::size_t i : idx) {
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.translation() = m_.scans[i].origin;
+      keyframes.push_back({m_.scans[i].robot_id, m_.scans[i].t_s, T});
+      keyed_->scan_of.push_back(i);
+    }
+    std::vector<propeml::PlannedReport> reports;
+    std::vector<std::size_t> rss_of;
+    for (std::size_t i = 0; i < m_.rss.size(); ++i) {
+      if (!w_.contains(m_.rss[i].t_s)) continue;
+      propeml::PlannedReport r{m_.rss[i].t_s, {}};
+      for (const std::string* id : {&m_.rss[i].tx_id, &m_.rss[i].rx_id}) {
+        const propeml::Radio* radio = m_.radio(*id);
+        if (radio && radio->kind == propeml::RadioKind::kRobot) r.robots.push_back(*id);
+      }
+      reports.push_back(r);
+      rss_of.push_back(i);
+    }
+    std::vector<propeml::OutOfRange> windows = *out_of_range_;
+    for (propeml::OutOfRange& w : windows) {
+      w.start_s += w_.start;
+      w.end_s += w_.start;
+    }
+    keyed_->plan = propeml::planDrift(keyframes, reports, *drift_, windows);
+    const auto& events = keyed_->plan.events;
+    for (std::size_t k = 0; k < events.size(); ++k) {
+      const propeml::DriftEvent& d = events[k];
+      Event e;
+      e.t = d.deliver_s;
+      e.stamp_t = d.stamp_s;
+      e.seq = seq_++;
+      switch (d.kind) {
+        case propeml::DriftEvent::Kind::kKeyframe:
+          e.kind = Event::kScan;
+          e.keyframe = d.index;
+          e.index = keyed_->scan_of[d.index];
+          break;
+        case propeml::DriftEvent::Kind::kReport:
+          e.kind = Event::kRss;
+          e.index = rss_of[d.index];
+          break;
+        case propeml::DriftEvent::Kind::kCorrection:
+          if (no_corrections_) continue;
+          e.kind = Event::kCorrection;
+          e.index = k;
+          break;
+      }
+      events_.push_back(e);
+    }
+  }
+
   const propeml::Mission& m_;
   const Window& w_;
   const propeml::RadioTracks& tracks_;
   const std::map<std::string, LidarOffset>& lidar_offsets_;
   Tally& tally_;
+  KeyedPlan* keyed_;
+  const std::vector<propeml::OutOfRange>* out_of_range_;
+  const propeml::DriftParams* drift_;
+  bool no_corrections_;
   std::vector<Event> events_;
   std::size_t seq_ = 0;
   std::map<std::string, std::set<double>> pose_row_times_;  // robot -> times with a base_link transform
@@ -611,8 +794,8 @@ class EventCollector {
 class BagWriter {
  public:
   BagWriter(rosbag::Bag& bag, const Options& o, const propeml::Mission& m, const std::string& map_frame,
-            const Window& w, Tally& tally)
-      : bag_(bag), o_(o), m_(m), map_frame_(map_frame), w_(w), tally_(tally) {}
+            const Window& w, Tally& tally, const KeyedPlan* keyed = nullptr)
+      : bag_(bag), o_(o), m_(m), map_frame_(map_frame), w_(w), tally_(tally), keyed_(keyed) {}
 
   /// One latched message (as a robot's static_transform_publisher): rosbag
   /// play publishes it latched, so a node started later gets it too.
@@ -644,11 +827,12 @@ class BagWriter {
         break;
       }
       case Event::kRelay: relay(e, bt); break;
-      case Event::kScan: scan(e, bt); break;
+      case Event::kScan: keyed_ ? keyedScan(e, bt) : scan(e, bt); break;
+      case Event::kCorrection: correction(e, bt); break;
       case Event::kRss: {
         const propeml::RssRecord& r = m_.rss[e.index];
         propeml::RssMeasurement msg;
-        msg.header.stamp = bt;
+        msg.header.stamp = bagTime(e.stamp_t, w_.offset);  // (--keyed: a late one keeps its stamp)
         msg.tx_id = r.tx_id;
         msg.rx_id = r.rx_id;
         msg.rss_dbm = static_cast<float>(r.rss_dbm);
@@ -703,12 +887,69 @@ class BagWriter {
     tally_.counts[topic].add(e.t);
   }
 
+  /// --keyed: the scan as a keyed scan at its keyframe's drifted pose.
+  void keyedScan(const Event& e, const ros::Time& bt) {
+    const propeml::ScanRecord& s = m_.scans[e.index];
+    auto pcd = propeml::loadPcd(s.path);
+    if (!pcd) {
+      std::cerr << "mission_to_bag: warning: scans.csv:" << s.line << ": scan skipped: " << pcd.error() << "\n";
+      ++tally_.scans_skipped;
+      return;
+    }
+    const ros::Time stamp = bagTime(e.stamp_t, w_.offset);
+    propeml::KeyedScan msg;
+    msg.header.stamp = stamp;
+    msg.header.frame_id = map_frame_;
+    msg.robot_id = s.robot_id;
+    msg.key = e.index;
+    msg.pose = poseMsg(keyed_->plan.drifted[e.keyframe]);
+    msg.cloud = cloudMessage(pcd.value(), s.origin, stamp, s.robot_id + "/keyframe");
+    if (!msg.cloud.is_dense) ++tally_.nonfinite_clouds;
+    tally_.points += pcd.value().size();
+    const std::string topic = "/" + s.robot_id + "/keyed_scans";
+    bag_.write(topic, bt, msg);
+    tally_.counts[topic].add(e.t);
+  }
+
+  /// --keyed: a loop closure's corrected poses (the true ones).
+  void correction(const Event& e, const ros::Time& bt) {
+    const propeml::DriftEvent& d = keyed_->plan.events[e.index];
+    propeml::PoseGraphUpdate msg;
+    msg.header.stamp = bagTime(e.stamp_t, w_.offset);
+    msg.header.frame_id = map_frame_;
+    msg.robot_id = d.robot;
+    for (const std::size_t k : d.keyframes) {
+      const std::size_t scan = keyed_->scan_of[k];
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.translation() = m_.scans[scan].origin;
+      msg.keys.push_back(scan);
+      msg.poses.push_back(poseMsg(T));
+    }
+    const std::string topic = "/" + d.robot + "/pose_graph";
+    bag_.write(topic, bt, msg);
+    tally_.counts[topic].add(e.t);
+  }
+
+  static geometry_msgs::Pose poseMsg(const Eigen::Isometry3d& T) {
+    geometry_msgs::Pose p;
+    const Eigen::Quaterniond q(T.linear());
+    p.position.x = T.translation().x();
+    p.position.y = T.translation().y();
+    p.position.z = T.translation().z();
+    p.orientation.x = q.x();
+    p.orientation.y = q.y();
+    p.orientation.z = q.z();
+    p.orientation.w = q.w();
+    return p;
+  }
+
   rosbag::Bag& bag_;
   const Options& o_;
   const propeml::Mission& m_;
   const std::string& map_frame_;
   const Window& w_;
   Tally& tally_;
+  const KeyedPlan* keyed_;
 };
 
 /// Files removed when it goes out of scope (the temporary outputs).
@@ -723,7 +964,7 @@ struct Cleanup {
 /// and renamed at the end.
 void writeOutputs(const Options& o, const propeml::Mission& m, const std::string& map_frame, const Window& w,
                   const std::map<std::string, LidarOffset>& lidar_offsets, const std::vector<Event>& events,
-                  Tally& tally) {
+                  Tally& tally, const KeyedPlan* keyed) {
   const std::string bag_tmp = tmpName(o.bag_path);
   const std::string params_tmp = o.params_path.empty() ? std::string() : tmpName(o.params_path);
   Cleanup cleanup;
@@ -744,7 +985,7 @@ void writeOutputs(const Options& o, const propeml::Mission& m, const std::string
       throw Fatal{"cannot write the bag '" + o.bag_path + "': " + e.what()};
     }
     try {
-      BagWriter writer(bag, o, m, map_frame, w, tally);
+      BagWriter writer(bag, o, m, map_frame, w, tally, keyed);
       if (!events.empty() && !lidar_offsets.empty()) writer.tfStatic(lidar_offsets);
       for (const Event& e : events) writer.event(e);
       bag.close();
@@ -834,13 +1075,23 @@ int run(int argc, char** argv) {
   const Window w = eventWindow(o, m);
   // The same interpolation and outlier rules as the replay (RadioTracks itself).
   const propeml::RadioTracks tracks(m, propeml::TrackParams{});
-  std::map<std::string, LidarOffset> lidar_offsets;  // empty with --per-scan-lidar-tf
-  if (!o.per_scan_lidar_tf) lidar_offsets = estimateLidarOffsets(m, tracks);
+  std::map<std::string, LidarOffset> lidar_offsets;  // empty with --per-scan-lidar-tf or --keyed
+  if (!o.per_scan_lidar_tf && !o.keyed) lidar_offsets = estimateLidarOffsets(m, tracks);
   Tally tally;
-  const std::vector<Event> events = EventCollector(m, w, tracks, lidar_offsets, tally).collect();
-  writeOutputs(o, m, map_frame, w, lidar_offsets, events, tally);
+  KeyedPlan keyed;
+  const std::vector<Event> events =
+      EventCollector(m, w, tracks, lidar_offsets, tally, o.keyed ? &keyed : nullptr, &o.out_of_range, &o.drift,
+                     o.no_corrections)
+          .collect();
+  writeOutputs(o, m, map_frame, w, lidar_offsets, events, tally, o.keyed ? &keyed : nullptr);
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   printSummary(o, m, map_frame, w, lidar_offsets, tally, report, wall_s);
+  if (o.keyed) {
+    std::cout << "  keyed:         " << keyed.scan_of.size() << " keyframes (" << keyed.plan.late_keyframes
+              << " late), " << (o.no_corrections ? 0 : keyed.plan.corrections) << " corrections, " << keyed.plan.late_reports
+              << " late RSS reports; drift " << fmt(100.0 * o.drift.scale_error, 2) << " % of distance, yaw walk "
+              << fmt(o.drift.yaw_walk_deg_per_sqrt_m, 2) << " deg/sqrt(m), seed " << o.drift.seed << "\n";
+  }
   return 0;
 }
 

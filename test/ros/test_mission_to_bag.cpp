@@ -9,6 +9,8 @@
 #include <tf2/buffer_core.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <propeml/KeyedScan.h>
+#include <propeml/PoseGraphUpdate.h>
 #include <propeml/RelayAnnouncement.h>
 #include <propeml/RssMeasurement.h>
 
@@ -533,6 +535,119 @@ TEST(MissionToBag, RadiosPutDownBeforeTheWindowAreAnnouncedAtItsStart) {
   ASSERT_FALSE(bag.order.empty());
   EXPECT_NEAR(bag.order.front().second.toSec() - offset, t0, 1e-6);
   EXPECT_LE(bag.order.back().second.toSec() - offset, t0 + 10.0 + 1e-6);
+}
+
+// --keyed: the first 60 s of the urban mission as a SLAM sends it, robot1 out
+// of range in [20, 40) s: every scan a keyed scan (its cloud in the keyframe
+// frame, the keyframe pose drifted), the late ones written at 40 s with their
+// own stamps, the reports too, and corrections carrying the true poses of
+// every keyframe before them; no tf, no clouds.
+TEST(MissionToBag, KeyedWritesDriftedKeyframesLateBurstsAndCorrections) {
+  const std::string mission_dir = std::string(PROPEML_MISSIONS_DIR) + "/urban_seed1";
+  const ScopedDir scoped;
+  const std::string& dir = scoped.path();
+  const auto r = runTool({mission_dir, dir + "/keyed.bag", "--params", dir + "/keyed.yaml", "--duration-s", "60",
+                          "--keyed", "--out-of-range", "robot1:20:40", "--loop-min-age-s", "20", "--drift-seed", "3"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("keyed: "), std::string::npos) << r.out;
+  const auto m = propeml::loadMission(mission_dir);
+  ASSERT_TRUE(m.ok());
+  const double t0 = m->startTime(), offset = 1000.0;
+  const std::string yaml = readFile(dir + "/keyed.yaml");
+  EXPECT_NE(yaml.find("pose_source: keyframes"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("keyed_scan_topic: robot1/keyed_scans"), std::string::npos) << yaml;
+  EXPECT_NE(yaml.find("pose_graph_topic: robot1/pose_graph"), std::string::npos) << yaml;
+  rosbag::Bag bag(dir + "/keyed.bag", rosbag::bagmode::Read);
+  rosbag::View view(bag);
+  std::map<std::uint64_t, std::pair<ros::Time, propeml::KeyedScan>> keyed;  // key -> (bag time, message)
+  std::map<std::string, std::set<std::uint64_t>> seen;  // robot -> keys written so far
+  std::size_t corrections = 0, late_rss = 0, rss = 0, late_keyed = 0;
+  std::map<std::string, std::size_t> last_correction;  // robot -> keys of its last correction
+  double last_t = 0.0;
+  for (const rosbag::MessageInstance& mi : view) {
+    const double bt = mi.getTime().toSec() - offset;
+    EXPECT_GE(bt, last_t - 1e-9) << "bag order";
+    last_t = bt;
+    EXPECT_EQ(mi.getTopic().find("/tf"), std::string::npos) << mi.getTopic();
+    EXPECT_EQ(mi.getTopic().find("/points"), std::string::npos) << mi.getTopic();
+    if (auto k = mi.instantiate<propeml::KeyedScan>()) {
+      ASSERT_EQ(mi.getTopic(), "/" + k->robot_id + "/keyed_scans");
+      ASSERT_LT(k->key, m->scans.size());
+      const propeml::ScanRecord& s = m->scans[k->key];
+      EXPECT_EQ(s.robot_id, k->robot_id);
+      const double stamp = k->header.stamp.toSec() - offset;
+      EXPECT_NEAR(stamp, s.t_s, 1e-6);
+      const bool out = k->robot_id == "robot1" && s.t_s >= t0 + 20.0 && s.t_s < t0 + 40.0;
+      EXPECT_NEAR(bt, out ? t0 + 40.0 : s.t_s, 1e-6) << "key " << k->key;
+      late_keyed += out;
+      // the cloud: the PCD's points in the keyframe frame (the scan origin, no turn)
+      const auto pcd = propeml::loadPcd(s.path);
+      ASSERT_TRUE(pcd.ok());
+      const auto pts = cloudPoints(k->cloud);
+      ASSERT_EQ(pts.size(), pcd->size());
+      for (std::size_t i = 0; i < pts.size(); i += 97) {
+        EXPECT_NEAR((pts[i].cast<double>() + s.origin - pcd.value()[i].cast<double>()).norm(), 0.0, 1e-4);
+      }
+      EXPECT_TRUE(seen[k->robot_id].insert(k->key).second) << "key " << k->key << " twice";
+      keyed[k->key] = {mi.getTime(), *k};
+    } else if (auto u = mi.instantiate<propeml::PoseGraphUpdate>()) {
+      ASSERT_EQ(mi.getTopic(), "/" + u->robot_id + "/pose_graph");
+      ASSERT_EQ(u->keys.size(), u->poses.size());
+      // the true poses of keyframes already written (every one of the robot up to its stamp)
+      std::set<std::uint64_t> before;
+      for (std::size_t i = 0; i < u->keys.size(); ++i) {
+        const std::uint64_t key = u->keys[i];
+        ASSERT_TRUE(seen[u->robot_id].count(key)) << "a correction of key " << key << " before its scan";
+        const propeml::ScanRecord& s = m->scans[key];
+        EXPECT_LE(s.t_s, u->header.stamp.toSec() - offset + 1e-6);
+        const auto& p = u->poses[i];
+        EXPECT_NEAR((Eigen::Vector3d(p.position.x, p.position.y, p.position.z) - s.origin).norm(), 0.0, 1e-9);
+        EXPECT_NEAR(std::abs(p.orientation.w), 1.0, 1e-12);
+        before.insert(key);
+      }
+      for (const std::uint64_t key : seen[u->robot_id]) {
+        if (m->scans[key].t_s <= u->header.stamp.toSec() - offset + 1e-6) EXPECT_TRUE(before.count(key)) << key;
+      }
+      last_correction[u->robot_id] = u->keys.size();
+      ++corrections;
+    } else if (auto q = mi.instantiate<propeml::RssMeasurement>()) {
+      const double stamp = q->header.stamp.toSec() - offset;
+      const bool out = (q->tx_id == "robot1" || q->rx_id == "robot1") && stamp >= t0 + 20.0 && stamp < t0 + 40.0;
+      EXPECT_NEAR(bt, out ? t0 + 40.0 : stamp, 1e-6);
+      late_rss += out;
+      ++rss;
+    } else {
+      EXPECT_EQ(mi.getTopic(), "/relays") << mi.getDataType();
+    }
+  }
+  bag.close();
+  // every scan of a robot in the window, once
+  std::size_t scans = 0;
+  for (const auto& s : m->scans) {
+    if (s.t_s <= t0 + 60.0 && m->radio(s.robot_id) && m->radio(s.robot_id)->kind == propeml::RadioKind::kRobot) ++scans;
+  }
+  EXPECT_EQ(keyed.size(), scans);
+  std::size_t robot1_out = 0;  // robot1's scans stamped in [20, 40) s
+  for (const auto& s : m->scans) robot1_out += s.robot_id == "robot1" && s.t_s >= t0 + 20.0 && s.t_s < t0 + 40.0;
+  EXPECT_GT(robot1_out, 3u);
+  EXPECT_EQ(late_keyed, robot1_out);
+  EXPECT_GT(late_rss, 5u);
+  EXPECT_GT(rss, late_rss);
+  // each robot's last correction covers all its keyframes (final_correction)
+  for (const auto& [robot, keys] : seen) {
+    ASSERT_TRUE(last_correction.count(robot)) << robot;
+    EXPECT_EQ(last_correction[robot], keys.size()) << robot;
+  }
+  EXPECT_GE(corrections, seen.size());
+  // drift: most keyframes off their true pose, by less than 20 % of the route so far
+  std::size_t off = 0;
+  for (const auto& [key, tk] : keyed) {
+    const auto& p = tk.second.pose.position;
+    const double e = (Eigen::Vector3d(p.x, p.y, p.z) - m->scans[key].origin).norm();
+    off += e > 1e-3;
+    EXPECT_LT(e, 0.2 * 60.0 * 3.0) << key;
+  }
+  EXPECT_GT(off, keyed.size() / 2);
 }
 
 // ---------------------------------------------------------------------------
