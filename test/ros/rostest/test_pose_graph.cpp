@@ -352,7 +352,7 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
   const std::string bt = std::string(dir) + "/map.bt";
   propeml::SaveMap save;
   save.request.path = bt;
-  ASSERT_TRUE(ros::service::call("/propeml/save_map", save));
+  ASSERT_TRUE(call("/propeml/save_map", save));  // (node_fixture.h: a persistent connection, one reconnect)
   ASSERT_TRUE(save.response.success) << save.response.message;
   EXPECT_EQ(save.response.known_voxels, same_order.numKnownVoxels());
   octomap::OcTree node_tree(same_order.resolution());
@@ -396,7 +396,7 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
     propeml::GetLinkFeatures srv;
     srv.request.tx = pt(tx);
     srv.request.rx = pt(rx);
-    ASSERT_TRUE(ros::service::call("/propeml/get_link_features", srv));
+    ASSERT_TRUE(call("/propeml/get_link_features", srv)) << "link " << l;
     const auto f = ex.compute(same_order, tx, rx);
     const auto r = ex.compute(replay, tx, rx);
     ASSERT_EQ(srv.response.success, f.ok()) << srv.response.message;
