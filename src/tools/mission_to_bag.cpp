@@ -112,7 +112,8 @@ file), written as
                         --loop-min-age-s older, at most one per that time)
                         and at the robot's last keyframe: the true poses
                         (scan origin, identity orientation) of every keyframe
-                        of the robot up to it;
+                        of the robot up to it, written 0.5 s after that
+                        keyframe is;
 and no /tf, /tf_static or /<robot>/points (the params yaml places the robots
 by their keyframes: pose_source keyframes). --out-of-range ROBOT:START:END
 (seconds from the mission start, repeatable): what the robot stamps in
@@ -128,6 +129,11 @@ constant, unwritable output.
 )";
 
 constexpr double kMinBagTime_s = 1000.0;
+/// --keyed: a correction is written this long [s] after the keyframe that
+/// closes its loop is delivered (a back end's optimisation takes time; a
+/// player publishes topics independently, and a correction that overtook
+/// its keyframe's scan would be refused).
+constexpr double kCorrectionDelay_s = 0.5;
 constexpr double kRelayMoved_m = 0.01;
 /// The largest spread [m] (per axis, from the median) of a robot's scan origin
 /// minus pose that still is one static base_link -> lidar transform.
@@ -770,6 +776,7 @@ class EventCollector {
           if (no_corrections_) continue;
           e.kind = Event::kCorrection;
           e.index = k;
+          e.t += kCorrectionDelay_s;  // the back end's optimisation; its keyframe's scan is in by then
           break;
       }
       events_.push_back(e);

@@ -608,6 +608,10 @@ TEST(MissionToBag, KeyedWritesDriftedKeyframesLateBurstsAndCorrections) {
       for (const std::uint64_t key : seen[u->robot_id]) {
         if (m->scans[key].t_s <= u->header.stamp.toSec() - offset + 1e-6) EXPECT_TRUE(before.count(key)) << key;
       }
+      // written 0.5 s after its closing keyframe is delivered (robot1's late ones: at 40.5 s)
+      const double closing = u->header.stamp.toSec() - offset;
+      const bool out = u->robot_id == "robot1" && closing >= t0 + 20.0 && closing < t0 + 40.0;
+      EXPECT_NEAR(bt, (out ? t0 + 40.0 : closing) + 0.5, 1e-6);
       last_correction[u->robot_id] = u->keys.size();
       ++corrections;
     } else if (auto q = mi.instantiate<propeml::RssMeasurement>()) {

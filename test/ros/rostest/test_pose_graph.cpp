@@ -263,9 +263,11 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
         return scans_.getNumSubscribers() > 0 && graph_.getNumSubscribers() > 0 && rss_.getNumSubscribers() > 0;
       },
       30.0));
-  // Every message at its delivery time, in delivery order. Before a report,
-  // the keyframes delivered before it are in (as a bag's would be by then:
-  // they came first on their own topic).
+  // Every message at its delivery time, in delivery order. Before a report
+  // or a correction, the node has received the keyframes delivered before it
+  // (two topics: a small message can overtake a large one published just
+  // before it; a correction naming a keyframe not yet integrated is refused,
+  // and mission_to_bag --keyed writes a correction 0.5 s after its keyframe).
   std::size_t published = 0, corrections = 0;
   std::vector<std::size_t> order;  // the keyframes in delivery (= integration) order
   for (const DriftEvent& e : m.plan.events) {
@@ -291,6 +293,8 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
         break;
       }
       case DriftEvent::Kind::kCorrection: {
+        ASSERT_TRUE(waitSim([published] { return status().keyed_scans_received >= published; }, 60.0))
+            << status().keyed_scans_received << " of " << published << " keyed scans received";
         propeml::PoseGraphUpdate u;
         u.header.stamp = ros::Time(kStart_s + e.stamp_s);
         u.header.frame_id = "map";
@@ -317,7 +321,8 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
         return s.pose_updates_applied >= corrections && !s.samples_refresh_pending;
       },
       120.0, 0.05))
-      << status().pose_updates_applied << " of " << corrections << " corrections; refresh pending "
+      << status().pose_updates_applied << " of " << corrections << " corrections applied ("
+      << status().pose_updates_received << " received, " << status().pose_updates_refused << " refused); refresh pending "
       << int(status().samples_refresh_pending);
   const propeml::NodeStatus st = status();
   // no keyed scan dropped; memory bounded (scan_store/max_memory_mb: 64 in pose_graph.test)
