@@ -606,7 +606,9 @@ TEST(MissionToBag, KeyedWritesDriftedKeyframesLateBurstsAndCorrections) {
         before.insert(key);
       }
       for (const std::uint64_t key : seen[u->robot_id]) {
-        if (m->scans[key].t_s <= u->header.stamp.toSec() - offset + 1e-6) EXPECT_TRUE(before.count(key)) << key;
+        if (m->scans[key].t_s <= u->header.stamp.toSec() - offset + 1e-6) {
+          EXPECT_TRUE(before.count(key)) << key;
+        }
       }
       // written 0.5 s after its closing keyframe is delivered (robot1's late ones: at 40.5 s)
       const double closing = u->header.stamp.toSec() - offset;
