@@ -91,7 +91,9 @@ TEST(PlanDrift, LoopClosuresLateBurstsAndDeliveryOrder) {
     if (i > 0) {
       const DriftEvent& prev = plan.events[i - 1];
       EXPECT_LE(prev.deliver_s, e.deliver_s);
-      if (prev.deliver_s == e.deliver_s) EXPECT_LE(int(prev.kind), int(e.kind));
+      if (prev.deliver_s == e.deliver_s) {
+        EXPECT_LE(int(prev.kind), int(e.kind));
+      }
     }
     if (e.kind == DriftEvent::Kind::kKeyframe) {
       ++keyframes;
