@@ -28,14 +28,6 @@
 namespace propeml {
 namespace {
 
-std::mutex g_mutex;
-propeml::NodeStatus g_status;
-bool g_have_status = false;
-
-propeml::NodeStatus status() {
-  std::lock_guard<std::mutex> lock(g_mutex);
-  return g_status;
-}
 
 geometry_msgs::Pose poseMsg(const KeyframePose& p) {
   geometry_msgs::Pose m;
@@ -92,13 +84,7 @@ class KeyedScansTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     ros::NodeHandle nh;
-    status_sub_ = nh.subscribe<propeml::NodeStatus>(
-        "/propeml/status", 10, boost::function<void(const propeml::NodeStatus::ConstPtr&)>(
-                                   [](const propeml::NodeStatus::ConstPtr& m) {
-                                     std::lock_guard<std::mutex> lock(g_mutex);
-                                     g_status = *m;
-                                     g_have_status = true;
-                                   }));
+    status_sub_ = subscribeStatus(nh);
     scans_ = nh.advertise<propeml::KeyedScan>("/husky1/keyed_scans", 1000);
     graph_ = nh.advertise<propeml::PoseGraphUpdate>("/husky1/pose_graph", 10);
   }
@@ -112,7 +98,7 @@ class KeyedScansTest : public ::testing::Test {
 };
 
 TEST_F(KeyedScansTest, LateBurstThenCorrectionGivesTheMapOfTheTruePoses) {
-  ASSERT_TRUE(waitFor([] { return g_have_status; }, 30.0)) << "no /propeml/status";
+  ASSERT_TRUE(waitFor([] { return haveStatus(); }, 30.0)) << "no /propeml/status";
   ASSERT_TRUE(waitFor([] { return scans_.getNumSubscribers() > 0 && graph_.getNumSubscribers() > 0; }, 30.0));
   const std::size_t n = keyframes().truth.size();
   // A burst of keyframes buffered while out of range: five minutes old, no tf ever.
@@ -178,7 +164,7 @@ TEST_F(KeyedScansTest, LateBurstThenCorrectionGivesTheMapOfTheTruePoses) {
 }
 
 TEST_F(KeyedScansTest, BadKeyedMessagesAreCountedAndChangeNothing) {
-  ASSERT_TRUE(waitFor([] { return g_have_status; }, 30.0)) << "no /propeml/status";
+  ASSERT_TRUE(waitFor([] { return haveStatus(); }, 30.0)) << "no /propeml/status";
   ASSERT_TRUE(waitFor([] { return scans_.getNumSubscribers() > 0 && graph_.getNumSubscribers() > 0; }, 30.0));
   const propeml::NodeStatus before = status();
   propeml::KeyedScan other = keyedMsg(0, ros::Time::now());

@@ -42,40 +42,6 @@
 namespace propeml {
 namespace {
 
-// ---- the clock (as test_time_jump.cpp)
-
-ros::Publisher g_clock_pub;
-ros::Time g_clock;
-
-void setClock(const ros::Time& t) {
-  g_clock = t;
-  rosgraph_msgs::Clock c;
-  c.clock = t;
-  g_clock_pub.publish(c);
-}
-void clockTo(const ros::Time& t) { setClock(std::max(g_clock, t)); }
-
-/// Spins until `done()` or the wall-time deadline; the simulated clock runs
-/// on by `step_s` a pass, so that the node's ROS timers fire.
-bool waitSim(const std::function<bool()>& done, double timeout_s, double step_s = 0.005) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    setClock(g_clock + ros::Duration(step_s));
-    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
-    if (done()) return true;
-  }
-  return done();
-}
-
-std::mutex g_mutex;
-propeml::NodeStatus g_status;
-bool g_have_status = false;
-
-propeml::NodeStatus status() {
-  std::lock_guard<std::mutex> lock(g_mutex);
-  return g_status;
-}
-
 geometry_msgs::Pose poseMsg(const Eigen::Isometry3d& T) {
   geometry_msgs::Pose m;
   const Eigen::Quaterniond q(T.linear());
@@ -227,14 +193,8 @@ class PoseGraphTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     ros::NodeHandle nh;
-    g_clock_pub = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
-    status_sub_ = nh.subscribe<propeml::NodeStatus>(
-        "/propeml/status", 10, boost::function<void(const propeml::NodeStatus::ConstPtr&)>(
-                                   [](const propeml::NodeStatus::ConstPtr& m) {
-                                     std::lock_guard<std::mutex> lock(g_mutex);
-                                     g_status = *m;
-                                     g_have_status = true;
-                                   }));
+    simClock().publisher = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
+    status_sub_ = subscribeStatus(nh);
     scans_ = nh.advertise<propeml::KeyedScan>("/husky1/keyed_scans", 1000);
     graph_ = nh.advertise<propeml::PoseGraphUpdate>("/husky1/pose_graph", 10);
     rss_ = nh.advertise<propeml::RssMeasurement>("/rss", 1000);
@@ -244,7 +204,7 @@ class PoseGraphTest : public ::testing::Test {
     scans_.shutdown();
     graph_.shutdown();
     rss_.shutdown();
-    g_clock_pub.shutdown();
+    simClock().publisher.shutdown();
   }
   static inline ros::Subscriber status_sub_;
   static inline ros::Publisher scans_, graph_, rss_;
@@ -255,9 +215,9 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
   ASSERT_GE(m.plan.corrections, 3u);  // two loop closures on the way back and the end
   ASSERT_GT(m.plan.late_keyframes, 20u);
   ASSERT_GT(m.plan.late_reports, 50u);
-  ASSERT_TRUE(waitSim([] { return g_clock_pub.getNumSubscribers() > 0; }, 30.0)) << "nobody listens to /clock";
+  ASSERT_TRUE(waitSim([] { return simClock().publisher.getNumSubscribers() > 0; }, 30.0)) << "nobody listens to /clock";
   setClock(ros::Time(kStart_s - 1.0));
-  ASSERT_TRUE(waitSim([] { return g_have_status; }, 30.0)) << "no /propeml/status";
+  ASSERT_TRUE(waitSim([] { return haveStatus(); }, 30.0)) << "no /propeml/status";
   ASSERT_TRUE(waitSim(
       [] {
         return scans_.getNumSubscribers() > 0 && graph_.getNumSubscribers() > 0 && rss_.getNumSubscribers() > 0;

@@ -38,6 +38,7 @@
 #include "propeml/features/link_features.h"
 #include "propeml/io/mission.h"
 #include "propeml/map/occupancy_map.h"
+#include "rostest_util.h"
 
 namespace propeml {
 namespace {
@@ -45,52 +46,16 @@ namespace {
 std::string g_bag, g_mission;
 double g_feed_s = 10.0;
 
-// ---- the clock
-
-ros::Publisher g_clock_pub;
-ros::Time g_clock;
-
-void setClock(const ros::Time& t) {
-  g_clock = t;
-  rosgraph_msgs::Clock c;
-  c.clock = t;
-  g_clock_pub.publish(c);
-}
-
-/// The clock at least at `t` (messages are published at their stamp, as
-/// rosbag play does); it never goes back here.
-void clockTo(const ros::Time& t) { setClock(std::max(g_clock, t)); }
-
-/// Spins until `done()` or the wall-time deadline; false on timeout. The
-/// simulated clock runs on by 5 ms per pass (at most ~half real time), so
-/// that the node's ROS timers (~status) fire.
-bool waitFor(const std::function<bool()>& done, double timeout_s) {
-  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout_s);
-  while (ros::ok() && ros::WallTime::now() < end) {
-    setClock(g_clock + ros::Duration(0.005));
-    ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.01));
-    if (done()) return true;
-  }
-  return done();
-}
 
 // ---- the node
 
-std::mutex g_mutex;
-propeml::NodeStatus g_status;
-bool g_have_status = false;
-
-propeml::NodeStatus status() {
-  std::lock_guard<std::mutex> lock(g_mutex);
-  return g_status;
-}
 
 /// The next ~status (published after `now`): counters that include
 /// everything the node received before.
 propeml::NodeStatus freshStatus() {
-  const ros::Time after = g_clock;
+  const ros::Time after = simClock().now;
   propeml::NodeStatus st;
-  waitFor(
+  waitSim(
       [&] {
         st = status();
         return st.header.stamp > after;
@@ -181,11 +146,11 @@ class TimeJumpFixture : public ::testing::Test {
   static void feedCloud(ros::Publisher& pub, const sensor_msgs::PointCloud2& cloud) {
     const std::string& frame = cloud.header.frame_id;
     const ros::Time stamp = cloud.header.stamp;
-    REQUIRE(waitFor([&] { return nodeResolves(frame, stamp); }, 30.0),
+    REQUIRE(waitSim([&] { return nodeResolves(frame, stamp); }, 30.0),
             "the node cannot place " << frame << " at " << stamp);
     pub.publish(cloud);
     ++clouds_;
-    REQUIRE(waitFor(
+    REQUIRE(waitSim(
                 [] {
                   const auto st = status();
                   return st.scans_integrated + st.scans_dropped_no_transform + st.scans_dropped_queue_full +
@@ -311,15 +276,9 @@ class TimeJumpFixture : public ::testing::Test {
 
   static void setupImpl() {
     ros::NodeHandle nh;
-    g_clock_pub = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
-    REQUIRE(waitFor([] { return g_clock_pub.getNumSubscribers() > 0; }, 30.0), "nobody listens to /clock");
-    status_sub_ = nh.subscribe<propeml::NodeStatus>(
-        "/propeml/status", 10,
-        boost::function<void(const propeml::NodeStatus::ConstPtr&)>([](const propeml::NodeStatus::ConstPtr& m) {
-          std::lock_guard<std::mutex> lock(g_mutex);
-          g_status = *m;
-          g_have_status = true;
-        }));
+    simClock().publisher = nh.advertise<rosgraph_msgs::Clock>("/clock", 10);
+    REQUIRE(waitSim([] { return simClock().publisher.getNumSubscribers() > 0; }, 30.0), "nobody listens to /clock");
+    status_sub_ = subscribeStatus(nh);
 
     rosbag::Bag bag(g_bag, rosbag::bagmode::Read);
     rosbag::View view(bag);
@@ -354,9 +313,9 @@ class TimeJumpFixture : public ::testing::Test {
                                         &odombot_cloud_pub_};
     for (auto& [topic, pub] : cloud_pubs_) all.push_back(&pub);
     for (ros::Publisher* p : all) {
-      REQUIRE(waitFor([p] { return p->getNumSubscribers() > 0; }, 30.0), p->getTopic() << " has no subscriber");
+      REQUIRE(waitSim([p] { return p->getNumSubscribers() > 0; }, 30.0), p->getTopic() << " has no subscriber");
     }
-    REQUIRE(waitFor([] { return g_have_status; }, 30.0), "no /propeml/status");
+    REQUIRE(waitSim([] { return haveStatus(); }, 30.0), "no /propeml/status");
 
     // the static transforms: the bag's (robot1/2 base_link -> lidar), the pose
     // robots', and map -> fixture_static (a frame of the static buffer only)
@@ -382,7 +341,7 @@ class TimeJumpFixture : public ::testing::Test {
     fixed.child_frame_id = "fixture_static";
     statics.transforms.push_back(fixed);
     tf_static_pub_.publish(statics);
-    REQUIRE(waitFor([] { return nodeResolves("fixture_static"); }, 30.0), "the node never got /tf_static");
+    REQUIRE(waitSim([] { return nodeResolves("fixture_static"); }, 30.0), "the node never got /tf_static");
 
     auto mission = loadMission(g_mission);
     REQUIRE(mission, mission.error());
@@ -401,9 +360,9 @@ class TimeJumpFixture : public ::testing::Test {
     REQUIRE(nodeResolves("robot1/base_link"), "robot1 has no pose before the jump");
 
     // the jump: ROS time back to the bag start, as rosbag play -l does
-    jumped_from_ = g_clock;
+    jumped_from_ = simClock().now;
     setClock(bag_start_);
-    REQUIRE(waitFor([] { return status().time_jumps >= 1u && status().header.stamp < jumped_from_; }, 30.0),
+    REQUIRE(waitSim([] { return status().time_jumps >= 1u && status().header.stamp < jumped_from_; }, 30.0),
             "the node did not notice ROS time going back from " << jumped_from_ << " to " << bag_start_);
     // before any new /tf: the buffer holds the static transforms only
     dynamic_resolves_after_jump_ = nodeResolves("robot1/base_link");
