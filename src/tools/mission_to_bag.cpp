@@ -868,16 +868,22 @@ class BagWriter {
     tally_.counts["/relays"].add(e.t);
   }
 
-  /// The scan's cloud (skipped with a warning if its PCD cannot be read),
-  /// after FRAME -> <robot>/lidar with --per-scan-lidar-tf.
-  void scan(const Event& e, const ros::Time& bt) {
-    const propeml::ScanRecord& s = m_.scans[e.index];
+  /// The scan's PCD; an error is warned about and counted as a skipped scan.
+  auto loadScan(const propeml::ScanRecord& s) -> decltype(propeml::loadPcd(s.path)) {
     auto pcd = propeml::loadPcd(s.path);
     if (!pcd) {
       std::cerr << "mission_to_bag: warning: scans.csv:" << s.line << ": scan skipped: " << pcd.error() << "\n";
       ++tally_.scans_skipped;
-      return;
     }
+    return pcd;
+  }
+
+  /// The scan's cloud (skipped with a warning if its PCD cannot be read),
+  /// after FRAME -> <robot>/lidar with --per-scan-lidar-tf.
+  void scan(const Event& e, const ros::Time& bt) {
+    const propeml::ScanRecord& s = m_.scans[e.index];
+    auto pcd = loadScan(s);
+    if (!pcd) return;
     const std::string lidar = s.robot_id + "/lidar";
     if (o_.per_scan_lidar_tf) {
       tf2_msgs::TFMessage tf;
@@ -897,12 +903,8 @@ class BagWriter {
   /// --keyed: the scan as a keyed scan at its keyframe's drifted pose.
   void keyedScan(const Event& e, const ros::Time& bt) {
     const propeml::ScanRecord& s = m_.scans[e.index];
-    auto pcd = propeml::loadPcd(s.path);
-    if (!pcd) {
-      std::cerr << "mission_to_bag: warning: scans.csv:" << s.line << ": scan skipped: " << pcd.error() << "\n";
-      ++tally_.scans_skipped;
-      return;
-    }
+    auto pcd = loadScan(s);
+    if (!pcd) return;
     const ros::Time stamp = bagTime(e.stamp_t, w_.offset);
     propeml::KeyedScan msg;
     msg.header.stamp = stamp;
