@@ -561,16 +561,14 @@ void adviseWhileConnected(const CellGraph& graph, const std::vector<double>& p_c
 /// that place (the newest place of a cell wins).
 std::vector<double> withMeasuredPlaces(const CellGraph& graph, const std::vector<double>& p_connected,
                                        const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
-                                       const RelayContext& context, std::size_t& n_measured) {
+                                       const RelayContext& context) {
   std::vector<double> p = p_connected;
-  n_measured = 0;
   if (!params.measured_places || !context.route || !context.radio_graph) return p;
   std::vector<double> newest(graph.size(), -kInf);
   for (const RoutePlace& place : context.route->places()) {
     if (place.heard.empty()) continue;
     const auto c = graph.snap(place.position_m);
     if (!c || !(place.last_t_s > newest[*c])) continue;
-    if (!std::isfinite(newest[*c])) ++n_measured;
     newest[*c] = place.last_t_s;
     p[*c] = measuredRelayProbability(*context.radio_graph, &place, place.position_m, p_link, context.measured);
   }
@@ -587,8 +585,7 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   if (const auto ok = checkAdviceInputs(graph, p_predicted, goals, p_link, params, context); !ok) {
     return R::failure(ok.error());
   }
-  std::size_t n_measured = 0;
-  const std::vector<double> p_connected = withMeasuredPlaces(graph, p_predicted, p_link, params, context, n_measured);
+  const std::vector<double> p_connected = withMeasuredPlaces(graph, p_predicted, p_link, params, context);
   if (isCancelled(context.cancel)) return R::failure(kCancelledError);
   const auto s = graph.snap(robot);
   if (!s) return R::failure(s.error());

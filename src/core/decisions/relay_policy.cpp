@@ -1071,8 +1071,9 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   std::size_t cm_statics = 0;
   for (RobotState& rb : robots_) {
     if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
-    if (!cm || cm_statics != plannedStatics().size()) {
-      cm_statics = plannedStatics().size();
+    const std::size_t n_statics = plannedStatics().size();
+    if (!cm || cm_statics != n_statics) {
+      cm_statics = n_statics;
       if (auto st = connectivityNow(*model, t, cm, cm_graph); !st) return st;
     }
     if (!cm) {
