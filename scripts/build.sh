@@ -34,6 +34,19 @@ else
     "(ccache makes a rebuild faster)"
 fi
 start=$SECONDS
+# A folder configured with another C++ compiler than the one asked for: cmake
+# would wipe its cache itself and re-run with the compiler alone, losing the
+# other -D options (the python below among them, and the configure fails).
+# Start that folder's configuration afresh instead.
+for arg in "$@"; do
+  [[ $arg == -DCMAKE_CXX_COMPILER=* && -f $build/CMakeCache.txt ]] || continue
+  want=$(command -v "${arg#*=}" || echo "${arg#*=}")
+  have=$(sed -n 's/^CMAKE_CXX_COMPILER:[A-Z]*=//p' "$build/CMakeCache.txt")
+  if [[ -n $have && $(readlink -f "$have") != $(readlink -f "$want") ]]; then
+    echo "build.sh: $build was configured with $have, not ${arg#*=}: configuring it afresh"
+    rm -rf "$build/CMakeCache.txt" "$build/CMakeFiles"
+  fi
+done
 # Debian's ROS (ROS_DISTRO=Debian); catkin_pkg lives in Debian's python3, not pyenv's.
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release \
   -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 "$@" >"$log" 2>&1 || {
