@@ -155,7 +155,7 @@ relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~neare
   goal_radius_m: 10.0       # double [m], (0, 1000]. With goals: the cells within this of a goal are what should stay connected
   publish_period_s: 5.0     # double [s], [0.5, 3600]. ~relay_advice: each robot's advice is published this often (worker thread)
   min_static_spacing_m: 10.0  # double [m], [0, 1000]. No drop cell within this of a base or relay (it would connect little new)
-  ahead_share: 0.5          # double, (0, 1]. With goals: drop now while still well connected when this share of the goal cells is not connected
+  ahead_share: 0.75         # double, (0, 1]. With goals: drop now while still well connected when this share of the goal cells is not connected
   pace_share: 0.5           # double, [0, 10]. With a budget: an early drop waits pace_share x (time left / relays left) after the last
   retreat_p_lost: 0.5       # double, [0, 1]. The retreat: lost when a relay where the robot last measured would connect with p below this (0: off)
   route_place_radius_m: 1.0  # double [m], (0, 100]. The retreat's memory: reports within this of a place of the robot's route measure that place

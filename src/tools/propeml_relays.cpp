@@ -151,7 +151,8 @@ Options parse(int argc, char** argv) {
   app.add_option("--rss-drop-dbm", o.params.rss_drop_dbm, "rss: drop below this from every static radio")
       ->type_name("DBM")
       ->check(propeml::cli::finite());
-  app.add_option("--advice-period-s", o.params.advice_period_s, "propeml: advice period of mission time")
+  app.add_option("--advice-period-s", o.params.advice.publish_period_s,
+                 "propeml: advice period of mission time (relay_advice/publish_period_s: the node's ~relay_advice period)")
       ->type_name("S")
       ->check(propeml::cli::finite());
   app.add_option("--advice-lookahead-s", o.params.advice_lookahead_s,
@@ -495,6 +496,12 @@ void writeJson(const Options& opt, const propeml::Mission& mission, const propem
       jd["false_confident"] = x.false_confident;
       jd["stranded_robot_steps"] = x.stranded_robot_steps;
       jdrops.push_back(std::move(jd));
+    }
+    auto& jsteps = jr["timeline"] = propeml::cli::Json::array();
+    for (const auto& st : r.timeline) {
+      jsteps.push_back({{"t_s", st.t_s}, {"robot", st.robot}, {"x_m", st.position_m.x()}, {"y_m", st.position_m.y()},
+                        {"walk", st.walk}, {"relays_left", st.relays_left}, {"p_connected", st.p_connected},
+                        {"connected", st.connected}});
     }
     const auto& g = r.diagnostic;
     auto frac = [&r](std::size_t n) { return r.robot_steps ? double(n) / double(r.robot_steps) : 0.0; };

@@ -471,6 +471,35 @@ TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePre
   EXPECT_NEAR(unknown->robot_p_connected, 0.99, 1e-9);
 }
 
+TEST(AdviseRelay, TheRobotsOwnConnectionComesFromThePlaceItMeasuredLastWhenThatIsNextToIt) {
+  // The robot reported last at x = 26.5 (the base at -60 dB) and stands at
+  // x = 27.5, a cell with no measurement of its own, where the map predicts
+  // a fading link (p 0.93). Its latest measurement, one cell back, says it
+  // is comfortable: keep going, no drop. Three cells on (x = 29.5, 3 m from
+  // the last report, more than two cells) the prediction judges again.
+  Drift d;
+  const CellGraph g = graphOf(d.cells);
+  RetreatWorld w(26.0, 26.0);  // heard at x = 2 .. 26 (places at x + 0.5)
+  ASSERT_EQ(w.route.places()[std::size_t(w.route.latest())].position_m.x(), 26.5);
+  RelayAdviceParams on;
+  on.retreat_p_lost = 0.0;  // the advice's own action only
+  RelayAdviceParams off = on;
+  off.measured_places = false;
+  const Eigen::Vector3d between(27.5, 0.5, 0.5);
+  const auto measured = adviseRelay(g, d.p, between, {}, linkWithin30m, on, w.context);
+  ASSERT_TRUE(measured.ok()) << measured.error();
+  EXPECT_GT(measured->robot_p_connected, 0.99);
+  EXPECT_EQ(measured->action, RelayAction::kKeepGoing) << measured->reason;
+  const auto predicted = adviseRelay(g, d.p, between, {}, linkWithin30m, off, w.context);
+  ASSERT_TRUE(predicted.ok()) << predicted.error();
+  EXPECT_NEAR(predicted->robot_p_connected, 0.93, 1e-9);
+  EXPECT_EQ(predicted->action, RelayAction::kDropNow) << predicted->reason;
+  const auto far = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, on, w.context);
+  ASSERT_TRUE(far.ok()) << far.error();
+  EXPECT_NEAR(far->robot_p_connected, 0.93, 1e-9);
+  EXPECT_EQ(far->action, RelayAction::kDropNow) << far->reason;
+}
+
 TEST(RouteLinks, PlacesMergeWithinTheRadiusAreBoundedAndIgnoreBadInput) {
   RouteLinks r(1.0, 3);
   r.heard({0, 0, 0}, 0.0, "base", -60.0);

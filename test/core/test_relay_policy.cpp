@@ -543,7 +543,8 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   LearningParams lp;
   const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model));
   p.policy = RelayPolicyKind::kPropeml;
-  p.advice_period_s = 2.0;
+  p.advice.publish_period_s = 2.0;
+  p.advice.ahead_share = 0.5;  // the drop at x = 20 below: half of the goal's cells lost
   auto pm = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
   ASSERT_TRUE(pm.ok()) << pm.error();
   std::string advice;
@@ -586,7 +587,7 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   p.noise_std_db = 0.0;
   p.relays_per_robot = 2;
   p.policy = RelayPolicyKind::kPropeml;
-  p.advice_period_s = 30.0;
+  p.advice.publish_period_s = 30.0;
   LearningParams lp;
   auto run = [&](bool retreat, bool measured_places) {
     p.retreat_on_loss = retreat;

@@ -60,6 +60,7 @@ class CellGraph {
 
   /// The cells neighbouring cell i and the distances to them.
   const std::vector<std::pair<std::size_t, double>>& neighbours(std::size_t i) const { return adj_[i]; }
+  const CellGraphParams& params() const { return params_; }
 
  private:
   std::vector<Eigen::Vector3d> cells_;
@@ -103,7 +104,7 @@ struct RelayAdviceParams {
   /// With goals, a robot still well connected (p >= p_keep) is told to drop
   /// now when at least this share of the cells near its goals are not
   /// connected (the link ahead falls) and its own cell would connect them, (0, 1].
-  double ahead_share = 0.5;
+  double ahead_share = 0.75;
   /// Pacing, with a budget in RelayContext: such an early drop (before the
   /// robot's own link fades) is advised only once the time since the robot's
   /// last drop reaches pace_share x (mission time left / relays left), the

@@ -71,7 +71,7 @@
 ///   marble_junction_clear_m, at a turn (>= marble_turn_move_m moved and >=
 ///   marble_turn_deg of heading change since the last heading taken) unless
 ///   one is within marble_turn_clear_m;
-/// - kPropeml: every advice_period_s, the node's advice for the robot's goal
+/// - kPropeml: every advice.publish_period_s (the node's ~relay_advice period), the node's advice for the robot's goal
 ///   (its route advice_lookahead_s ahead: the autonomy's planned path, what
 ///   a team passes to ~suggest_relay as goals): the radio graph
 ///   (predictRadioGraph with the recent reports and silence), the
@@ -285,8 +285,6 @@ struct RelayPolicyParams {
   JunctionParams junction;
   /// rss: drop when the measured RSS from every static radio is below this [dBm], [-200, 50].
   double rss_drop_dbm = -75.0;
-  /// propeml: advice every this much mission time [s], [0.1, 3600].
-  double advice_period_s = 10.0;
   /// propeml: the robot's goal for the advice (~suggest_relay's goals): where
   /// its own route has it this much later [s] (its planned path; the cells
   /// within advice.goal_radius_m of it are what should stay connected); 0:
@@ -445,11 +443,26 @@ struct ReliabilityTable {
   double ece() const;
 };
 
+/// One robot at one step of the replay (RelayPolicyResult::timeline).
+struct RelayStep {
+  double t_s = 0.0;
+  std::string robot;
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< its route point
+  /// "route" (following it), "back" (walking back to drop), "forth" (returning after a drop)
+  std::string walk;
+  int relays_left = 0;
+  /// Predicted p of a connection to a base (the model of reliability_steps); NaN: none
+  double p_connected = std::numeric_limits<double>::quiet_NaN();
+  bool connected = false;  ///< in truth
+};
+
 struct RelayPolicyResult {
   std::size_t robot_steps = 0;      ///< (robot, step) with the robot's position known
   std::size_t connected_steps = 0;  ///< ... of which the robot was connected to a base
   std::map<std::string, std::size_t> robot_steps_by_robot, connected_steps_by_robot;
   std::vector<RelayDrop> drops;
+  /// Every robot-step in time order, robots in mission order within a step.
+  std::vector<RelayStep> timeline;
   RelayDiagnostic diagnostic;
   std::size_t steps = 0;
   std::size_t samples_measured = 0, samples_augmented = 0;  ///< fed to the learner

@@ -575,6 +575,20 @@ std::vector<double> withMeasuredPlaces(const CellGraph& graph, const std::vector
   return p;
 }
 
+/// measured_places, for the robot's own cell: the place it measured last
+/// (RouteLinks::latest(): where it stands, as far as its measurements go),
+/// when that place is within two cells of the robot. A robot between two
+/// reports stands in a cell next to the one measured last, which the
+/// prediction alone would otherwise judge; NaN when nothing qualifies.
+double robotMeasuredProbability(const CellGraph& graph, const Eigen::Vector3d& robot, const LinkProbabilityFn& p_link,
+                                const RelayAdviceParams& params, const RelayContext& context) {
+  constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+  if (!params.measured_places || !context.route || !context.radio_graph || context.route->latest() < 0) return nan;
+  const RoutePlace& here = context.route->places()[std::size_t(context.route->latest())];
+  if (here.heard.empty() || (here.position_m - robot).norm() > 2.0 * graph.params().resolution_m) return nan;
+  return measuredRelayProbability(*context.radio_graph, &here, here.position_m, p_link, context.measured);
+}
+
 }  // namespace
 
 Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<double>& p_predicted,
@@ -585,10 +599,13 @@ Expected<RelayAdvice> adviseRelay(const CellGraph& graph, const std::vector<doub
   if (const auto ok = checkAdviceInputs(graph, p_predicted, goals, p_link, params, context); !ok) {
     return R::failure(ok.error());
   }
-  const std::vector<double> p_connected = withMeasuredPlaces(graph, p_predicted, p_link, params, context);
+  std::vector<double> p_connected = withMeasuredPlaces(graph, p_predicted, p_link, params, context);
   if (isCancelled(context.cancel)) return R::failure(kCancelledError);
   const auto s = graph.snap(robot);
   if (!s) return R::failure(s.error());
+  if (const double own = robotMeasuredProbability(graph, robot, p_link, params, context); std::isfinite(own)) {
+    p_connected[*s] = own;
+  }
   const CellGraph::Paths paths = graph.shortestPaths(*s);
 
   RelayAdvice advice;

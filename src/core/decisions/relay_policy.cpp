@@ -59,7 +59,6 @@ const ParamTable<RelayPolicyParams>& paramTable<RelayPolicyParams>() {
       {"rss_drop_dbm", &P::rss_drop_dbm, R::closed(-200.0, 50.0), "dBm", "rss: drop below this from every radio", ""},
       {"advice_lookahead_s", &P::advice_lookahead_s, R::closed(0.0, 3600.0), "s",
        "propeml: the goal is the robot's route this far ahead", ""},
-      {"advice_period_s", &P::advice_period_s, R::closed(0.1, 3600.0), "s", "propeml: advice period", ""},
       {"ladder_start_dbm", &P::ladder_start_dbm, R::closed(-200.0, 50.0), "dBm", "rss_ladder: first step", ""},
       {"ladder_step_db", &P::ladder_step_db, R::closed(0.0, 100.0), "dB", "rss_ladder: step down per relay", ""},
       {"ladder_floor_dbm", &P::ladder_floor_dbm, R::closed(-200.0, 50.0), "dBm", "rss_ladder: lowest step", ""},
@@ -1056,7 +1055,7 @@ Expected<void> RelaySimulation::decideRules(double t) {
 Expected<void> RelaySimulation::decidePropeml(double t) {
   using V = Expected<void>;
   if (t + 1e-9 < next_advice_) return V::success();
-  while (next_advice_ <= t + 1e-9) next_advice_ += p_.advice_period_s;
+  while (next_advice_ <= t + 1e-9) next_advice_ += p_.advice.publish_period_s;
   bool any = false;
   for (const RobotState& rb : robots_) any = any || (rb.known && rb.relays_left > 0 && rb.walk == Walk::kRoute);
   if (!any) return V::success();
@@ -1293,9 +1292,19 @@ void RelaySimulation::scoreStep(double t) {
     ++res_.robot_steps;
     ++res_.robot_steps_by_robot[rb.id];
     const TruthLinkState ls = truthRobotLinkState(truth_, radios, conn, rb.point, rb.tx_power_dbm, p_.threshold_dbm, &linked);
+    RelayStep& step = res_.timeline.emplace_back();
+    step.t_s = t;
+    step.robot = rb.id;
+    step.position_m = truth_.point(rb.point).position_m;
+    step.walk = rb.walk == Walk::kRoute ? "route" : rb.walk == Walk::kBack ? "back" : "forth";
+    step.relays_left = rb.relays_left;
+    step.connected = ls == TruthLinkState::kConnected;
     if (rg) {
       const int v = rg->find(rb.id);
-      if (v >= 0) res_.reliability_steps.add(rg->connectivity[std::size_t(v)].p_connected, ls == TruthLinkState::kConnected);
+      if (v >= 0) {
+        step.p_connected = rg->connectivity[std::size_t(v)].p_connected;
+        res_.reliability_steps.add(step.p_connected, step.connected);
+      }
     }
     if (ls == TruthLinkState::kConnected) {
       ++res_.connected_steps;
@@ -1324,7 +1333,7 @@ void RelaySimulation::scoreStep(double t) {
 Expected<RelayPolicyResult> RelaySimulation::run() {
   if (auto st = setUp(); !st) return E::failure(st.error());
   const double start = mission_.startTime(), end = mission_.endTime();
-  next_advice_ = start + p_.advice_period_s;
+  next_advice_ = start + p_.advice.publish_period_s;
   for (RobotState& rb : robots_) rb.last_drop_t = start;
   next_junction_cells_ = start;
   for (std::size_t k = 0;; ++k) {
