@@ -149,7 +149,7 @@ planning:                   # paths through the explored free space (the signal 
 relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~nearest_connected
   p_drop: 0.9               # double, (0, 1]. A relay is dropped only where its own connection is at least this
   p_min: 0.8                # double, (0, 1]. A cell counts as connected at this probability
-  p_keep: 0.97              # double, (0, 1]. Above this the robot's own connection is comfortable: keep exploring (>= p_drop)
+  p_keep: 0.995             # double, (0, 1]. Above this the robot's own connection is comfortable: keep exploring (>= p_drop)
   max_candidates: 40        # int, [1, 10000]. Candidate drop cells evaluated
   max_link_distance_m: 150.0  # double [m], (0, 10000]. Cells farther than this from a candidate are not counted as covered by it
   goal_radius_m: 10.0       # double [m], (0, 1000]. With goals: the cells within this of a goal are what should stay connected

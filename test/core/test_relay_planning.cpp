@@ -92,7 +92,7 @@ struct Drift {
     for (int x = 0; x <= 100; ++x) {
       cells.emplace_back(x + 0.5, 0.5, 0.5);
       const double d = x + 0.5;
-      p.push_back(d <= 20 ? 0.99 : d <= 30 ? 0.93 : d <= 35 ? 0.5 : 0.0);
+      p.push_back(d <= 20 ? 0.999 : d <= 30 ? 0.93 : d <= 35 ? 0.5 : 0.0);
     }
   }
 };
@@ -190,7 +190,7 @@ TEST(AdviseRelay, GoalsSelectTheTargetsAndNothingConnectedIsNoneKnown) {
 }
 
 TEST(AdviseRelay, TheLinkAheadFallingDropsWhileTheRobotIsStillConnected) {
-  // At x = 15.5 the robot is well connected (p 0.99 >= p_keep); its goal at
+  // At x = 15.5 the robot is well connected (p 0.999 >= p_keep); its goal at
   // x = 40.5 (its route ahead) is not: the cells within 5 m (35.5 .. 45.5)
   // are all below p_min. A relay where it stands reaches them (30 m), as
   // far as one at the farthest drop cell (29.5) does: drop now, no walk back.
@@ -293,7 +293,7 @@ TEST(AdviseRelay, NoDropNextToAStaticRadio) {
 
 
 /// The retreat's world: the drift's cells, all predicted connected (a blind
-/// model: p_connected 0.99 everywhere, every link up), a base at x = 0 whose
+/// model: p_connected 0.999 everywhere, every link up), a base at x = 0 whose
 /// graph is only itself, and a route x = 2, 4, ..., 60 along which the robot
 /// heard the base (path gain -60 dB: -40 dBm from 20 dBm, linked) up to
 /// x = 30 and nothing after (silence).
@@ -306,7 +306,7 @@ struct RetreatWorld {
   RetreatWorld(double heard_until_x = 30.0, double route_until_x = 60.0) {
     for (int x = 0; x <= 100; ++x) {
       cells.emplace_back(x + 0.5, 0.5, 0.5);
-      p.push_back(0.99);
+      p.push_back(0.999);
     }
     auto g = solveRadioGraph({{"base", RadioVertexKind::kBase, {0.5, 0.5, 0.5}, 20.0}}, {}, RadioGraphParams());
     EXPECT_TRUE(g.ok()) << g.error();
@@ -428,7 +428,7 @@ TEST(AdviseRelay, AGoBackTheMeasurementsTrustGoesBeforeTheRetreat) {
 
 TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePrediction) {
   // the drift's map predicts a fading link at x = 28.5 (p 0.93: drop now)
-  // and a comfortable one at x = 14.5 (0.99); the robot measured otherwise
+  // and a comfortable one at x = 14.5 (0.999); the robot measured otherwise
   // at those places of its route: the base strong at x = 28.5 (-60 dB),
   // silent at x = 14.5
   Drift d;
@@ -449,7 +449,7 @@ TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePre
   ASSERT_TRUE(measured.ok()) << measured.error();
   EXPECT_EQ(measured->action, RelayAction::kKeepGoing) << measured->reason;
   EXPECT_GT(measured->robot_p_connected, 0.99);
-  // measured silent where the map says 0.99: lost there, go back to a place it heard the base
+  // measured silent where the map says 0.999: lost there, go back to a place it heard the base
   RetreatWorld s(10.0, 16.0);  // heard at x = 2 .. 10, silent at 12 .. 16
   std::vector<bool> passed(d.cells.size(), false);  // it can drop where it has been
   for (std::size_t i = 0; i < d.cells.size(); ++i) passed[i] = d.cells[i].x() <= 14.5;
@@ -468,7 +468,7 @@ TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePre
   none.route = nullptr;
   const auto unknown = adviseRelay(g, d.p, {14.5, 0.5, 0.5}, {}, linkWithin30m, on, none);
   ASSERT_TRUE(unknown.ok());
-  EXPECT_NEAR(unknown->robot_p_connected, 0.99, 1e-9);
+  EXPECT_NEAR(unknown->robot_p_connected, 0.999, 1e-9);
 }
 
 TEST(AdviseRelay, TheRobotsOwnConnectionComesFromThePlaceItMeasuredLastWhenThatIsNextToIt) {

@@ -89,7 +89,7 @@ struct RelayAdviceParams {
   /// A cell counts as connected at this probability, (0, 1].
   double p_min = 0.8;
   /// Above this the robot's own connection is comfortable: keep exploring, [p_drop, 1].
-  double p_keep = 0.97;
+  double p_keep = 0.995;
   /// Candidate drop cells evaluated (spread evenly over the reachable candidates), [1, 10000].
   int max_candidates = 40;
   /// Cells farther than this from a candidate are not counted as covered by it [m], (0, 1e4].
