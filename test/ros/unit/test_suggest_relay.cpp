@@ -42,7 +42,7 @@ ConnectivityState blindState() {
   std::vector<Eigen::Vector3d> cells;
   for (int x = 0; x <= 100; ++x) {
     cells.emplace_back(x + 0.5, 0.5, 0.5);
-    s.p_connected.push_back(0.99);
+    s.p_connected.push_back(0.999);  // above relay_advice/p_keep: comfortable
   }
   auto g = CellGraph::build(cells, CellGraphParams());
   EXPECT_TRUE(g) << g.error();
