@@ -501,7 +501,8 @@ void writeJson(const Options& opt, const propeml::Mission& mission, const propem
     for (const auto& st : r.timeline) {
       jsteps.push_back({{"t_s", st.t_s}, {"robot", st.robot}, {"x_m", st.position_m.x()}, {"y_m", st.position_m.y()},
                         {"walk", st.walk}, {"relays_left", st.relays_left}, {"p_connected", st.p_connected},
-                        {"connected", st.connected}});
+                        {"connected", st.connected}, {"advice", st.advice},
+                        {"advice_robot_p", st.advice_robot_p}});
     }
     const auto& g = r.diagnostic;
     auto frac = [&r](std::size_t n) { return r.robot_steps ? double(n) / double(r.robot_steps) : 0.0; };

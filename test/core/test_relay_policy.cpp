@@ -558,6 +558,23 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   EXPECT_TRUE(first.truth_connected);
   EXPECT_GE(first.decided_p_connected, 0.9);
   EXPECT_DOUBLE_EQ(pm->walk_s, 0.0);
+  // the timeline: every robot-step, its truth adding up to the score, the drop's step advised drop_now
+  ASSERT_EQ(pm->timeline.size(), pm->robot_steps);
+  std::size_t connected = 0, advised = 0;
+  for (const RelayStep& st : pm->timeline) {
+    connected += st.connected ? 1u : 0u;
+    advised += st.advice.empty() ? 0u : 1u;
+    EXPECT_EQ(st.advice.empty(), std::isnan(st.advice_robot_p)) << st.t_s;
+    if (st.t_s == first.t_s) {
+      EXPECT_EQ(st.advice, "drop_now");
+      EXPECT_EQ(st.relays_left, 1);  // scored after the step's drop
+      EXPECT_NEAR(st.position_m.x(), truth->point(first.point).position_m.x(), 1e-9);
+    }
+  }
+  EXPECT_EQ(connected, pm->connected_steps);
+  std::size_t advice_total = 0;
+  for (const auto& [a, n] : pm->advice) advice_total += n;
+  EXPECT_EQ(advised, advice_total);
   // at x = 20 half of the cells around the goal (x 30 .. 50) lie beyond the
   // base's range; the second relay is paced: with 1 relay left and 60 s to
   // go at t = 40, not before 0.5 x 60 / 1 = 30 s after the first (t = 48,

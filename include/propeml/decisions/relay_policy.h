@@ -454,6 +454,11 @@ struct RelayStep {
   /// Predicted p of a connection to a base (the model of reliability_steps); NaN: none
   double p_connected = std::numeric_limits<double>::quiet_NaN();
   bool connected = false;  ///< in truth
+  /// propeml: the advice's action for the robot at this step (RelayAction's
+  /// name, or "retreat"); "" when it was not advised at this step
+  std::string advice;
+  /// ... and the robot's own p_connected in that advice (NaN: not advised)
+  double advice_robot_p = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct RelayPolicyResult {

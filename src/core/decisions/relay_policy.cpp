@@ -489,6 +489,9 @@ struct RobotState {
   /// What it heard from the static radios at its route points (the node's
   /// memory of a robot's recent route, fed at the route point it stands on).
   RouteLinks route;
+  /// propeml: the advice given at this step ("" before the step's decision), for the timeline
+  std::string advised;
+  double advised_p = std::numeric_limits<double>::quiet_NaN();  ///< ... its robot_p_connected
 };
 
 struct StaticState {
@@ -1109,6 +1112,8 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
       continue;
     }
     ++res_.advice[toString(adv->action)];
+    rb.advised = adv->retreat.advised ? "retreat" : toString(adv->action);
+    rb.advised_p = adv->robot_p_connected;
     noteAdviceAgainstTruth(adv.value(), rb);
     // lost by its own measurements with no go_back the measurements trust: the advice's retreat
     if (adv->retreat.advised) {
@@ -1299,6 +1304,8 @@ void RelaySimulation::scoreStep(double t) {
     step.walk = rb.walk == Walk::kRoute ? "route" : rb.walk == Walk::kBack ? "back" : "forth";
     step.relays_left = rb.relays_left;
     step.connected = ls == TruthLinkState::kConnected;
+    step.advice = rb.advised;
+    step.advice_robot_p = rb.advised_p;
     if (rg) {
       const int v = rg->find(rb.id);
       if (v >= 0) {
@@ -1341,6 +1348,10 @@ Expected<RelayPolicyResult> RelaySimulation::run() {
     if (t > end + 1e-9) break;
     ++res_.steps;
     auto t0 = Clock::now();
+    for (RobotState& rb : robots_) {
+      rb.advised.clear();
+      rb.advised_p = std::numeric_limits<double>::quiet_NaN();
+    }
     placeRobots(t);
     integrateScans(t);
     res_.seconds_map += since(t0);
