@@ -115,11 +115,18 @@ propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::strin
   return m;
 }
 
-RelayContext relayContext(const ConnectivityState& s) {
+RelayContext relayContext(const ConnectivityState& s, const RobotParams& robot, const RouteLinks& route,
+                          const NodeParams& params) {
   RelayContext c;
   for (const RadioVertex& v : s.graph.vertices) {
     if (v.kind != RadioVertexKind::kRobot) c.statics.push_back(v.position_m);
   }
+  c.route = &route;
+  c.radio_graph = &s.graph;
+  c.measured.relay_tx_power_dbm = robot.tx_power_dbm;
+  c.measured.measurement_std_db = params.radio_graph.measurement_std_db;
+  c.measured.noise_floor_dbm = params.sampling_node.noise_floor_dbm;
+  c.measured.min_link_distance_m = params.features.min_link_distance_m;
   return c;
 }
 
@@ -132,7 +139,7 @@ void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, co
   res.retreat_point = geometry_msgs::Point();
   res.retreat_p_connected = 0.0;
   res.retreat_reason.clear();
-  RelayContext context = relayContext(s);
+  RelayContext context = relayContext(s, robot, route, params);
   if (req.relays_left > 0) {
     context.relays_left = req.relays_left;  // the retreat needs only the relays; the pacing the rest too
     if (req.mission_time_left_s > 0 && std::isfinite(req.mission_time_left_s) && std::isfinite(req.since_last_drop_s) &&
@@ -141,12 +148,6 @@ void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, co
       context.since_last_drop_s = req.since_last_drop_s;
     }
   }
-  context.route = &route;
-  context.radio_graph = &s.graph;
-  context.measured.relay_tx_power_dbm = robot.tx_power_dbm;
-  context.measured.measurement_std_db = params.radio_graph.measurement_std_db;
-  context.measured.noise_floor_dbm = params.sampling_node.noise_floor_dbm;
-  context.measured.min_link_distance_m = params.features.min_link_distance_m;
   auto a = adviseRelay(s.cells, s.p_connected, position, goals, p_link, params.relay_advice, context);
   if (!a) {
     res.message = a.error();
@@ -367,12 +368,15 @@ void ConnectivityServices::publishAdvice() {
   std_msgs::Header h;
   h.frame_id = ctx_.params.map_frame;
   h.stamp = ros::Time::now();
-  RelayContext context = relayContext(*s);
-  context.cancel = &worker_.cancelToken();  // a node stop ends the advice in progress
+  ctx_.noteRouteSilence(h.stamp.toSec());  // the routes' silence up to now, as ~suggest_relay
   for (const RobotParams& r : ctx_.params.robots) {
-    if (context.cancel->cancelled()) return;
+    if (worker_.cancelToken().cancelled()) return;
     const auto p = robotPosition(r.id);
     if (!p) continue;  // no pose yet
+    // the same advice as ~suggest_relay without a budget or goals: the robot's measured route too
+    const RouteLinks route = ctx_.routeLinks(r.radio_id);
+    RelayContext context = relayContext(*s, r, route, ctx_.params);
+    context.cancel = &worker_.cancelToken();  // a node stop ends the advice in progress
     auto a = adviseRelay(s->cells, s->p_connected, p->position_m, {}, linkProbability(r.tx_power_dbm),
                          ctx_.params.relay_advice, context);
     if (!a) {

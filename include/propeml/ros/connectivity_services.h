@@ -45,6 +45,14 @@ nav_msgs::Path pathToMsg(const std::vector<Eigen::Vector3d>& points, const std_m
 propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::string& robot_id,
                                       const std_msgs::Header& header);
 
+/// The advice's context for one robot from a refresh, as ~suggest_relay and
+/// ~relay_advice both use it: the bases and relays of its graph (no drop
+/// next to one), that graph, the robot's measured route (`route`: must
+/// outlive the context) and how its measurements are judged (the robot's
+/// power, radio_graph.measurement_std_db, the noise floor); no budget.
+RelayContext relayContext(const ConnectivityState& s, const RobotParams& robot, const RouteLinks& route,
+                          const NodeParams& params);
+
 /// What ~suggest_relay answers from a refresh's state (the service without
 /// its tf lookups; unit-tested in test/ros/unit/test_markers.cpp): the core
 /// advice (adviseRelay) for `robot` at `position` with the goals, the
@@ -53,9 +61,6 @@ propeml::RelaySuggestion relayAdviceToMsg(const RelayAdvice& a, const std::strin
 /// robot's measured route, NodeContext::routeLinks) through that graph at
 /// the robot's power. `res`: success and message (the advice's reason, then
 /// the retreat's when advised), advice and the retreat fields.
-/// The advice's context from a refresh: the bases and relays of its graph (no drop next to one).
-RelayContext relayContext(const ConnectivityState& s);
-
 void suggestRelayAnswer(const ConnectivityState& s, const RobotParams& robot, const Eigen::Vector3d& position,
                         const std::vector<Eigen::Vector3d>& goals, const propeml::SuggestRelay::Request& req,
                         const RouteLinks& route, const LinkProbabilityFn& p_link, const NodeParams& params,

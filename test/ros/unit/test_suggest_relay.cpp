@@ -181,5 +181,45 @@ TEST(SuggestRelayRetreat, ARobotThatLostTheChainWithRelaysLeftIsToldToRetreatAnd
   EXPECT_LT(res.advice.robot_p_connected, 0.01);
 }
 
+TEST(SuggestRelayRetreat, TheTopicsAdviceContextCarriesTheRobotsRouteAsTheServiceDoes) {
+  // ~relay_advice advises each robot with relayContext as ~suggest_relay
+  // does (no budget): the robot silent where it stands is not comfortable,
+  // whatever the blind map says; the context has the graph's base as a
+  // static radio and judges the robot's measurements at its own power
+  const NodeParams params = teamParams();
+  const ConnectivityState state = blindState();
+  RouteLinks route;
+  for (int k = 1; k <= 30; ++k) {
+    const Eigen::Vector3d at(2.0 * k + 0.5, 0.5, 0.5);
+    if (k <= 15) {
+      route.heard(at, double(k), "base", -60.0);
+    } else {
+      route.silent(at, double(k), "base");
+    }
+  }
+  const RelayContext context = relayContext(state, params.robots[0], route, params);
+  ASSERT_EQ(context.statics.size(), 1u);  // the base, not the robot
+  EXPECT_NEAR(context.statics[0].x(), 0.5, 1e-12);
+  EXPECT_EQ(context.route, &route);
+  EXPECT_EQ(context.radio_graph, &state.graph);
+  EXPECT_DOUBLE_EQ(context.measured.relay_tx_power_dbm, 17.0);
+  EXPECT_DOUBLE_EQ(context.measured.measurement_std_db, params.radio_graph.measurement_std_db);
+  EXPECT_FALSE(context.hasBudget());
+  const auto topic = adviseRelay(state.cells, state.p_connected, {60.5, 0.5, 0.5}, {}, alwaysUp,
+                                 params.relay_advice, context);
+  ASSERT_TRUE(topic.ok()) << topic.error();
+  EXPECT_LT(topic->robot_p_connected, 0.01);
+  EXPECT_NE(topic->action, RelayAction::kKeepGoing) << topic->reason;
+  // and the service's answer without a budget is that advice
+  std_msgs::Header h;
+  h.frame_id = "map";
+  propeml::SuggestRelay::Request req;
+  propeml::SuggestRelay::Response res;
+  suggestRelayAnswer(state, params.robots[0], {60.5, 0.5, 0.5}, {}, req, route, alwaysUp, params, h, res);
+  ASSERT_TRUE(res.success) << res.message;
+  EXPECT_EQ(res.advice.action_name, toString(topic->action));
+  EXPECT_DOUBLE_EQ(res.advice.robot_p_connected, topic->robot_p_connected);
+}
+
 }  // namespace
 }  // namespace propeml
