@@ -102,6 +102,8 @@ learning:                   # online learning (core: LearningParams)
     shrinkage_examples: 50.0  # double, [0, 1e6]. Offline: a bin's std is shrunk to the global one
     max_log_scale: 3.0      # double, (0, 10]. The online log scales stay within +- this (3: 20x)
     link_step: 0.03         # double, [0, 1]. Online recalibration of p_link, step per sample; 0: the Gaussian's probability
+    link_step_unknown: 0.05  # double, [0, 1]. ... step of its own offset and slope for the links whose std is mostly
+                             #   unseen space or novelty (weighted by that share of the variance); 0: every link shares one
     max_waveguide_gain_db: 10.0  # double [dB], [0, 100]. No model predicts a path loss below free space
                                  #   (features/carrier_frequency_hz) minus this: the most a tunnel gives over free space
     unknown_std_db_per_m: 0.5    # double [dB/m], [0, 100]. Std added in quadrature per metre of the line of sight in

@@ -179,6 +179,10 @@ Options parse(int argc, char** argv) {
   app.add_option("--link-step", o.params.uncertainty.link_step,
                  "uncertainty.link_step: online step of the link-probability recalibration (0: the Gaussian's)")
       ->type_name("S");
+  app.add_option("--link-step-unknown", o.params.uncertainty.link_step_unknown,
+                 "uncertainty.link_step_unknown: online step of that recalibration's own offset and slope for links "
+                 "whose std is mostly unseen space or novelty (0: one recalibration for every link)")
+      ->type_name("S");
   app.add_option("--max-waveguide-gain-db", o.params.uncertainty.max_waveguide_gain_db,
                  "uncertainty.max_waveguide_gain_db: no path loss predicted below free space minus this [dB]")
       ->type_name("DB");

@@ -3,6 +3,7 @@
 // the revisit bands of the evaluation.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -233,7 +234,7 @@ TEST(ModelFile, ACorruptUncertaintyLineIsRefused) {
   std::stringstream all;
   all << in.rdbuf();
   std::string text = all.str();
-  const auto u0 = text.find("uncertainty 4 ");
+  const auto u0 = text.find("uncertainty 5 ");
   ASSERT_NE(u0, std::string::npos);
   text.replace(u0, 14, "uncertainty 7 ");
   std::ofstream(path) << text;
@@ -345,6 +346,81 @@ TEST(ResidualScale, LinkProbabilityIsRecalibratedOnline) {
       EXPECT_EQ(model.uncertainty().linkOffset(), 0.0);
     }
   }
+}
+
+// Links whose std is mostly ignorance (unseen space) are lost more often
+// than the Gaussian and the known links' (a, c) say: a wide std only pulls
+// their p towards Phi(c). The terms for the ignorance share w learn their
+// own offset and slope; with link_step_unknown 0 both kinds share one
+// recalibration and the links through unseen space stay too optimistic. The
+// reference (constant std, w = 0) is stepped the same way and its d, e stay
+// 0; the terms are kept by a model file's uncertainty line (version 5).
+TEST(ResidualScale, LinksThroughUnseenSpaceGetTheirOwnLinkRecalibration) {
+  LinkFeatureSet known, unseen;
+  known.distance_m = unseen.distance_m = 40.0;
+  known.strictly_not_visible = unseen.strictly_not_visible = true;
+  unseen.unknown_length_m = 30.0;  // 1 dB/m: u = 20 dB (the cap), w = 400 / (400 + 64)
+  // the probability of a link at the mean's threshold (z = 0), as a prediction gives it
+  const auto p0 = [](const ResidualScale& s, const LinkFeatureSet& f) {
+    const Prediction pr = s.prediction(100.0, f);
+    EXPECT_EQ(pr.std_db, s.stdDb(f));
+    return pr.linkProbability(20.0, 20.0 - 100.0);  // margin 0
+  };
+  std::array<double, 2> brier_unseen{};  // the second half's links through unseen space: with the terms, without
+  std::array<double, 2> ref_offset{};
+  for (const int k : {0, 1}) {
+    SCOPED_TRACE(k);
+    UncertaintyParams up;
+    up.unknown_std_db_per_m = 1.0;
+    up.novelty_std_db = 0.0;
+    up.link_step_unknown = k == 0 ? 0.05 : 0.0;
+    ResidualScale s(up);  // the prior 8 dB as the learned part
+    const double w_known = s.stdParts(known).unknownShare(), w_unseen = s.stdParts(unseen).unknownShare();
+    EXPECT_EQ(w_known, 0.0);
+    EXPECT_NEAR(w_unseen, 400.0 / 464.0, 1e-12);
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> zd(-2.0, 2.0), ud(0.0, 1.0);
+    std::size_t n_unseen = 0;
+    const int n = 40000;
+    for (int i = 0; i < n; ++i) {
+      const bool through_unseen = i % 2 == 1;
+      const double z = zd(rng), w = through_unseen ? w_unseen : w_known;
+      // known links: the Gaussian is right; links through unseen space: lost far more often
+      const double truth = through_unseen ? normalCdf(2.0 * z - 1.0) : normalCdf(z);
+      const bool linked = ud(rng) < truth;
+      const double p = normalCdf(s.linkSlope(w) * z + s.linkOffset(w));
+      if (through_unseen && i >= n / 2) {
+        brier_unseen[std::size_t(k)] += (p - (linked ? 1.0 : 0.0)) * (p - (linked ? 1.0 : 0.0));
+        ++n_unseen;
+      }
+      s.observeLink(z, w, linked);
+      s.observeReferenceLink(z, linked);
+    }
+    brier_unseen[std::size_t(k)] /= double(n_unseen);
+    // the reference has no ignorance share: the same step of (a, c) only, whatever link_step_unknown
+    ref_offset[std::size_t(k)] = s.referencePrediction(100.0).link_offset;
+    if (k == 0) {
+      EXPECT_NEAR(p0(s, known), 0.5, 0.06);
+      EXPECT_LT(p0(s, unseen), 0.3);  // the truth at z = 0: Phi(-1) = 0.16 (w = 1)
+      EXPECT_LT(s.linkUnknownOffset(), -0.5);
+      EXPECT_GT(s.linkUnknownSlope(), 0.3);
+      std::stringstream io;
+      s.write(io);
+      ResidualScale back(up);
+      ASSERT_TRUE(back.read(io));
+      EXPECT_EQ(back.linkUnknownOffset(), s.linkUnknownOffset());
+      EXPECT_EQ(back.linkUnknownSlope(), s.linkUnknownSlope());
+      EXPECT_EQ(back.linkOffset(w_unseen), s.linkOffset(w_unseen));
+      EXPECT_EQ(back.linkSlope(w_unseen), s.linkSlope(w_unseen));
+    } else {
+      EXPECT_EQ(s.linkUnknownOffset(), 0.0);
+      EXPECT_EQ(s.linkUnknownSlope(), 0.0);
+      EXPECT_NEAR(p0(s, unseen), p0(s, known), 1e-12);  // one recalibration for both
+      EXPECT_GT(p0(s, unseen), 0.3);
+    }
+  }
+  EXPECT_LT(brier_unseen[0], brier_unseen[1] - 0.005) << brier_unseen[0] << " " << brier_unseen[1];
+  EXPECT_EQ(ref_offset[0], ref_offset[1]);
 }
 
 // The node's learner calibrates every model's std with each measured

@@ -592,7 +592,10 @@ TEST(OnlineLearner, ScoresAsComputedByHand) {
       }
       const double tx = s.rss_dbm + s.path_loss_db;
       const double y = !s.augmented && s.rss_dbm >= thr ? 1.0 : 0.0;
-      const double pr = normalCdf(scale.linkSlope() * (tx - thr - mu) / sd + scale.linkOffset());
+      // the recalibration at the link's ignorance share w = u^2 / std^2, by hand
+      const double u = scale.unknownStdDb(s.features), w = u * u / (sd * sd);
+      const double slope = std::clamp(scale.linkSlope() + scale.linkUnknownSlope() * w, 0.1, 10.0);
+      const double pr = normalCdf(slope * (tx - thr - mu) / sd + scale.linkOffset() + scale.linkUnknownOffset() * w);
       const double pc = normalCdf(ra * (tx - thr - mu) / c + rc), praw = normalCdf((tx - thr - mu) / c);
       brier += (pr - y) * (pr - y);
       brier_c += (pc - y) * (pc - y);
@@ -625,7 +628,7 @@ TEST(OnlineLearner, ScoresAsComputedByHand) {
       bpc[bc] += pc;
       byc[bc] += y;
       // then the std and the link probability learn from it
-      scale.observeLink((tx - thr - mu) / sd, y > 0);
+      scale.observeLink((tx - thr - mu) / sd, w, y > 0);
       if (!s.augmented) scale.observe(s.features, s.path_loss_db - mu);
     }
     double ece = 0, ece_c = 0;
@@ -677,6 +680,8 @@ TEST(OnlineLearner, ScoresAsComputedByHand) {
     for (const Sample& s : samples) EXPECT_NEAR(learned.stdDb(s.features), scale.stdDb(s.features), 1e-12);
     EXPECT_NEAR(learned.linkSlope(), scale.linkSlope(), 1e-12);
     EXPECT_NEAR(learned.linkOffset(), scale.linkOffset(), 1e-12);
+    EXPECT_NEAR(learned.linkUnknownSlope(), scale.linkUnknownSlope(), 1e-12);
+    EXPECT_NEAR(learned.linkUnknownOffset(), scale.linkUnknownOffset(), 1e-12);
   }
   // the calibration is not trivial here: some links predicted unlikely, some likely
   const CalibrationScore& k = total.at("nn_all").calibration;

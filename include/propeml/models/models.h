@@ -79,10 +79,9 @@ class PathLossModel {
 
   /// The predictive distribution of the path loss: mean predict(f), std
   /// uncertainty().stdDb(f) (finite, >= UncertaintyParams::min_std_db).
-  /// The link probability's online recalibration (ResidualScale::observeLink) comes with it.
-  Prediction predictDistribution(const LinkFeatureSet& f) const {
-    return {predict(f), uncertainty_.stdDb(f), uncertainty_.linkSlope(), uncertainty_.linkOffset()};
-  }
+  /// The link probability's online recalibration (ResidualScale::observeLink,
+  /// at the link's ignorance share) comes with it.
+  Prediction predictDistribution(const LinkFeatureSet& f) const { return uncertainty_.prediction(predict(f), f); }
   /// P(RSS >= threshold_dbm) of the link for a transmit power [dBm]:
   /// predictDistribution(f).linkProbability(tx_power_dbm, threshold_dbm).
   double linkProbability(const LinkFeatureSet& f, double tx_power_dbm, double threshold_dbm) const {

@@ -40,15 +40,23 @@
 ///    (as wide as the unseen space says); once its samples show the links
 ///    through unseen space are covered more often than 90 %, h shrinks that
 ///    part, and only that part (offline fitting resets h to 0);
-///  - the link probability P(RSS >= threshold) = Phi(a z + c), z = (tx -
-///    threshold - mean) / std, with (a, c) = (1, 0) (the Gaussian) corrected
-///    online from every sample, measured or noise floor (a lost link), by a
-///    stochastic step towards calibration: a -= step (p - y) z, c -= step
-///    (p - y), y = 1 for a link at UncertaintyParams::link_threshold_dbm.
-///    Its fixed point has E[p - y] = 0 and E[(p - y) z] = 0. The intervals
-///    stay those of the Gaussian. The constant-std reference of the scores
-///    (constantStdDb) gets a recalibration of its own with the same step
-///    (referencePrediction), so that it is compared on equal terms.
+///  - the link probability P(RSS >= threshold) = Phi((a + e w) z + c + d
+///    w), z = (tx - threshold - mean) / std, w = (u e^h)^2 / std^2 the share
+///    of the variance that is ignorance (unseen space, novelty), with (a,
+///    c, d, e) = (1, 0, 0, 0) (the Gaussian) corrected online from every
+///    sample, measured or noise floor (a lost link), by a stochastic step
+///    towards calibration: a -= step (p - y) z, c -= step (p - y), d -=
+///    step_u (p - y) w, e -= step_u (p - y) w z (step = link_step, step_u =
+///    link_step_unknown), y = 1 for a link at
+///    UncertaintyParams::link_threshold_dbm; a + e w is kept in [0.1, 10].
+///    Its fixed point has E[p - y] = 0 and E[(p - y) z] = 0, and the same
+///    weighted by w: a link whose std is mostly ignorance gets its own
+///    offset and slope (a wide std alone only pulls its p towards Phi(c),
+///    the offset learned on the known links). The intervals stay those of
+///    the Gaussian. The constant-std reference of the scores
+///    (constantStdDb) gets a recalibration of its own by the same step
+///    (referencePrediction): its std has no ignorance part (w = 0), so d
+///    and e stay 0 for it, and it is compared on equal terms.
 /// See docs/propem.md, "The predictive distribution".
 
 #include <array>
@@ -109,6 +117,10 @@ struct UncertaintyParams {
   double link_threshold_dbm = -85.0;
   /// Step of that recalibration per sample, [0, 1]; 0: the Gaussian's probability.
   double link_step = 0.03;
+  /// Step of its terms for the ignorance share w of the variance (the
+  /// offset d and slope e of the links whose std is mostly unseen space or
+  /// novelty), [0, 1]; 0: none (every link shares a and c).
+  double link_step_unknown = 0.05;
   /// The lower bound of every predicted path loss is free space minus this
   /// [dB], [0, 100]: the most a tunnel (waveguide, multipath) can give over
   /// free space. 10 dB: tunnel measurements at 2.4 GHz find path-loss
@@ -184,19 +196,42 @@ class ResidualScale {
   /// One step of the link-probability recalibration with a sample of the
   /// link event at params().link_threshold_dbm: `z` as in
   /// Prediction::linkProbability for that threshold (clamped to +-10),
-  /// `linked` whether the RSS reached it (false for a noise-floor sample).
-  /// A non-finite z is ignored.
-  void observeLink(double z, bool linked);
+  /// `unknown_share` the link's w (StdParts::unknownShare, clamped to [0,
+  /// 1]), `linked` whether the RSS reached it (false for a noise-floor
+  /// sample). A non-finite z or share is ignored.
+  void observeLink(double z, double unknown_share, bool linked);
+  /// a and c (the recalibration of a link with w = 0).
   double linkSlope() const { return link_a_; }
   double linkOffset() const { return link_c_; }
+  /// e and d (what w adds to the slope and the offset).
+  double linkUnknownSlope() const { return link_e_; }
+  double linkUnknownOffset() const { return link_d_; }
+  /// The recalibration of a link with ignorance share w: a + e w (in [0.1, 10]) and c + d w.
+  double linkSlope(double unknown_share) const;
+  double linkOffset(double unknown_share) const;
   /// The same step for the constant-std reference: `z` with constantStdDb()
-  /// as the std (the scores' reference, not part of any prediction).
+  /// as the std, no ignorance share (the scores' reference, not part of
+  /// any prediction).
   void observeReferenceLink(double z, bool linked);
   /// The reference distribution of the scores: `mean_db`, constantStdDb(),
   /// the reference's own link recalibration.
   Prediction referencePrediction(double mean_db) const {
     return {mean_db, constant_std_db_, ref_link_a_, ref_link_c_};
   }
+
+  /// The two parts of a link's std, each computed once.
+  struct StdParts {
+    double scaled_db = 1.0;   ///< scaledStdDb
+    double unknown_db = 0.0;  ///< unknownStdDb
+    double stdDb() const { return std::sqrt(scaled_db * scaled_db + unknown_db * unknown_db); }
+    /// w = unknown^2 / std^2, in [0, 1].
+    double unknownShare() const;
+  };
+  StdParts stdParts(const LinkFeatureSet& f) const { return {scaledStdDb(f), unknownStdDb(f)}; }
+  /// The predictive distribution of a link with mean `mean_db`: stdDb(f)
+  /// and the link recalibration at its ignorance share (what
+  /// PathLossModel::predictDistribution returns).
+  Prediction prediction(double mean_db, const LinkFeatureSet& f) const;
 
   /// The predictive std [dB] of a link (>= min_std_db, finite):
   /// sqrt(scaledStdDb^2 + unknownStdDb^2).
@@ -223,11 +258,12 @@ class ResidualScale {
   double globalLogScale() const { return global_log_; }
   std::size_t observations() const { return n_observed_; }
 
-  /// Text form: one line `uncertainty 4 <fitted> <constant> <global> <n>
+  /// Text form: one line `uncertainty 5 <fitted> <constant> <global> <n>
   /// <12 sigma> <12 log offsets> <link slope> <link offset> <h> <8 feature
-  /// means> <8 feature stds> <references seen> <k> <k x 8 references>`
-  /// (version 3, without the novelty part, 2, without h, and 1, without
-  /// the link and h, also read: no novelty).
+  /// means> <8 feature stds> <references seen> <k> <k x 8 references>
+  /// <link unknown offset> <link unknown slope>` (version 4, without the
+  /// last two (0), 3, without the novelty part, 2, without h, and 1,
+  /// without the link and h, also read: no novelty).
   void write(std::ostream& out) const;
   /// Reads write()'s line (this scale is unchanged on an error).
   Expected<void> read(std::istream& in);
@@ -240,7 +276,7 @@ class ResidualScale {
   std::size_t n_observed_ = 0;
   std::array<double, kBins> sigma_db_ = filled(UncertaintyParams().prior_std_db);
   std::array<double, kBins> bin_log_ = filled(0.0);
-  double link_a_ = 1.0, link_c_ = 0.0;
+  double link_a_ = 1.0, link_c_ = 0.0, link_d_ = 0.0, link_e_ = 0.0;
   double ref_link_a_ = 1.0, ref_link_c_ = 0.0;  // the reference's (not saved: a score's state)
   double unknown_log_ = 0.0;
   // the novelty references, z-scored (row-major, kNoveltyDims a row)

@@ -191,7 +191,7 @@ void OnlineLearner::scorePending() {
         ResidualScale& scale = scales_[i];
         const double mu = mean[j * k + i];
         // PathLossModel::predictDistribution of the model as it is now
-        const Prediction p{mu, scale.stdDb(s.features), scale.linkSlope(), scale.linkOffset()};
+        const Prediction p = scale.prediction(mu, s.features);
         const Prediction ref = scale.referencePrediction(mu);
         const bool first = s.t_s - first_t_ < 600.0;
         total_[i].add(p, ref, s, threshold, first, band);

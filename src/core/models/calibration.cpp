@@ -77,6 +77,10 @@ const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
        "Online recalibration of p_link at signal_map/connectivity_threshold_dbm, step per sample; 0: the Gaussian's "
        "probability",
        ""},
+      {"link_step_unknown", &P::link_step_unknown, R::closed(0.0, 1.0), "",
+       "... step of its own offset and slope for the links whose std is mostly unseen space or novelty (weighted by "
+       "that share of the variance); 0: every link shares one",
+       ""},
       {"max_waveguide_gain_db", &P::max_waveguide_gain_db, R::closed(0.0, 100.0), "dB",
        "No model predicts a path loss below free space (features.carrier_frequency_hz) minus this: the most a tunnel "
        "gives over free space (path-loss exponents down to ~1.5-1.8 at 2.4 GHz)",
@@ -199,6 +203,8 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
   bin_log_ = filled(0.0);
   link_a_ = 1.0;
   link_c_ = 0.0;
+  link_d_ = 0.0;
+  link_e_ = 0.0;
   ref_link_a_ = 1.0;
   ref_link_c_ = 0.0;
   unknown_log_ = 0.0;
@@ -233,7 +239,8 @@ void ResidualScale::observe(const LinkFeatureSet& f, double residual_db) {
   if (!std::isfinite(residual_db)) return;
   const std::size_t b = std::size_t(bin(f));
   // stdDb's parts, each once (the unknown part's novelty is the costly one)
-  const double sc = scaledStdDb(f), u = unknownStdDb(f), std_db = std::sqrt(sc * sc + u * u);
+  const StdParts parts = stdParts(f);
+  const double u = parts.unknown_db, std_db = parts.stdDb();
   const bool miss = std::fabs(residual_db) > kZ90 * std_db;
   const double step = (miss ? 1.0 : 0.0) - kMissRate;
   const double m = params_.max_log_scale;
@@ -299,21 +306,62 @@ double ResidualScale::novelty(const LinkFeatureSet& f) const {
 }
 
 namespace {
-/// One stochastic step of the link recalibration Phi(a z + c) (see the file comment of prediction.h).
-void stepLink(double z, bool linked, double step, double& a, double& c) {
-  if (!std::isfinite(z) || step <= 0) return;
+/// The recalibration's coefficients (see the file comment of prediction.h).
+struct LinkTerms {
+  double &a, &c, &d, &e;
+  double slope(double w) const { return std::clamp(a + e * w, 0.1, 10.0); }
+  double offset(double w) const { return c + d * w; }
+};
+/// One stochastic step of the link recalibration Phi((a + e w) z + c + d w).
+void stepLink(double z, double w, bool linked, double step, double step_unknown, LinkTerms t) {
+  if (!std::isfinite(z) || !std::isfinite(w)) return;
   z = std::clamp(z, -10.0, 10.0);
-  const double p = normalCdf(a * z + c);
-  const double g = p - (linked ? 1.0 : 0.0);
-  a = std::clamp(a - step * g * z, 0.1, 10.0);
-  c = std::clamp(c - step * g, -10.0, 10.0);
+  w = std::clamp(w, 0.0, 1.0);
+  const double g = normalCdf(t.slope(w) * z + t.offset(w)) - (linked ? 1.0 : 0.0);
+  if (step > 0) {
+    t.a = std::clamp(t.a - step * g * z, 0.1, 10.0);
+    t.c = std::clamp(t.c - step * g, -10.0, 10.0);
+  }
+  if (step_unknown > 0 && w > 0) {
+    t.d = std::clamp(t.d - step_unknown * g * w, -10.0, 10.0);
+    t.e = std::clamp(t.e - step_unknown * g * w * z, -10.0, 10.0);
+  }
 }
 }  // namespace
 
-void ResidualScale::observeLink(double z, bool linked) { stepLink(z, linked, params_.link_step, link_a_, link_c_); }
+void ResidualScale::observeLink(double z, double unknown_share, bool linked) {
+  stepLink(z, unknown_share, linked, params_.link_step, params_.link_step_unknown,
+           {link_a_, link_c_, link_d_, link_e_});
+}
 
 void ResidualScale::observeReferenceLink(double z, bool linked) {
-  stepLink(z, linked, params_.link_step, ref_link_a_, ref_link_c_);
+  // the same step; a constant std has no ignorance share, so its d and e never move
+  double d = 0.0, e = 0.0;
+  stepLink(z, 0.0, linked, params_.link_step, params_.link_step_unknown, {ref_link_a_, ref_link_c_, d, e});
+}
+
+double ResidualScale::linkSlope(double unknown_share) const {
+  double a = link_a_, c = link_c_, d = link_d_, e = link_e_;
+  const double w = std::isfinite(unknown_share) ? std::clamp(unknown_share, 0.0, 1.0) : 0.0;
+  return LinkTerms{a, c, d, e}.slope(w);
+}
+
+double ResidualScale::linkOffset(double unknown_share) const {
+  double a = link_a_, c = link_c_, d = link_d_, e = link_e_;
+  const double w = std::isfinite(unknown_share) ? std::clamp(unknown_share, 0.0, 1.0) : 0.0;
+  return LinkTerms{a, c, d, e}.offset(w);
+}
+
+double ResidualScale::StdParts::unknownShare() const {
+  const double v = scaled_db * scaled_db + unknown_db * unknown_db;
+  const double w = v > 0 ? unknown_db * unknown_db / v : 0.0;
+  return std::isfinite(w) ? std::clamp(w, 0.0, 1.0) : 0.0;
+}
+
+Prediction ResidualScale::prediction(double mean_db, const LinkFeatureSet& f) const {
+  const StdParts parts = stdParts(f);
+  const double w = parts.unknownShare();
+  return {mean_db, parts.stdDb(), linkSlope(w), linkOffset(w)};
 }
 
 double ResidualScale::scaledStdDb(const LinkFeatureSet& f) const {
@@ -345,12 +393,11 @@ double ResidualScale::stdDb(const LinkFeatureSet& f) const {
   // of that scale (the ACI's g, b) neither shrinks nor multiplies it; only
   // its own factor exp(h) does. The ACI sees the whole std (observe), so it
   // calibrates the sum.
-  const double s = scaledStdDb(f), u = unknownStdDb(f);
-  return std::sqrt(s * s + u * u);
+  return stdParts(f).stdDb();
 }
 
 void ResidualScale::write(std::ostream& out) const {
-  out << std::setprecision(17) << "uncertainty 4 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
+  out << std::setprecision(17) << "uncertainty 5 " << (fitted_ ? 1 : 0) << " " << constant_std_db_ << " "
       << global_log_ << " " << n_observed_;
   for (double s : sigma_db_) out << " " << s;
   for (double l : bin_log_) out << " " << l;
@@ -359,7 +406,7 @@ void ResidualScale::write(std::ostream& out) const {
   for (double d : feat_std_) out << " " << d;
   out << " " << refs_seen_ << " " << noveltyReferences();
   for (double r : refs_) out << " " << r;
-  out << "\n";
+  out << " " << link_d_ << " " << link_e_ << "\n";
 }
 
 Expected<void> ResidualScale::read(std::istream& in) {
@@ -367,8 +414,8 @@ Expected<void> ResidualScale::read(std::istream& in) {
   int version = 0, fitted = 0;
   ResidualScale r(*this);
   if (!(in >> key) || key != "uncertainty") return Expected<void>::failure("no uncertainty line");
-  if (!(in >> version) || version < 1 || version > 4) {
-    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 to 4)");
+  if (!(in >> version) || version < 1 || version > 5) {
+    return Expected<void>::failure("unsupported uncertainty version (this build reads 1 to 5)");
   }
   if (!(in >> fitted >> r.constant_std_db_ >> r.global_log_ >> r.n_observed_)) return Expected<void>::failure("corrupt uncertainty line");
   for (double& s : r.sigma_db_) {
@@ -406,6 +453,10 @@ Expected<void> ResidualScale::read(std::istream& in) {
       if (!(in >> x) || !std::isfinite(x)) return Expected<void>::failure("corrupt uncertainty novelty");
     }
   }
+  r.link_d_ = 0.0;
+  r.link_e_ = 0.0;
+  if (version >= 5 && !(in >> r.link_d_ >> r.link_e_)) return Expected<void>::failure("corrupt uncertainty line");
+  if (!std::isfinite(r.link_d_) || !std::isfinite(r.link_e_)) return Expected<void>::failure("corrupt uncertainty values");
   if (!(r.constant_std_db_ > 0) || !std::isfinite(r.constant_std_db_) || !std::isfinite(r.global_log_)) {
     return Expected<void>::failure("corrupt uncertainty values");
   }

@@ -456,7 +456,8 @@ void calibrateScale(ResidualScale& scale, const Example& e, double mean_db) {
   if (std::isfinite(e.tx_power_dbm)) {
     const double thr = scale.params().link_threshold_dbm;
     const bool linked = !e.augmented && e.tx_power_dbm - e.path_loss_db >= thr;
-    scale.observeLink((e.tx_power_dbm - thr - mean_db) / scale.stdDb(e.features), linked);
+    const ResidualScale::StdParts parts = scale.stdParts(e.features);
+    scale.observeLink((e.tx_power_dbm - thr - mean_db) / parts.stdDb(), parts.unknownShare(), linked);
     scale.observeReferenceLink((e.tx_power_dbm - thr - mean_db) / scale.constantStdDb(), linked);
   }
   if (!e.augmented) scale.observe(e.features, e.path_loss_db - mean_db);

@@ -169,6 +169,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.learning.uncertainty.shrinkage_examples, want.learning.uncertainty.shrinkage_examples);
   EXPECT_EQ(got.learning.uncertainty.max_log_scale, want.learning.uncertainty.max_log_scale);
   EXPECT_EQ(got.learning.uncertainty.link_step, want.learning.uncertainty.link_step);
+  EXPECT_EQ(got.learning.uncertainty.link_step_unknown, want.learning.uncertainty.link_step_unknown);
   EXPECT_EQ(got.learning.uncertainty.link_threshold_dbm, want.learning.uncertainty.link_threshold_dbm);
   EXPECT_EQ(got.learning.uncertainty.max_waveguide_gain_db, want.learning.uncertainty.max_waveguide_gain_db);
   EXPECT_EQ(got.learning.uncertainty.unknown_std_db_per_m, want.learning.uncertainty.unknown_std_db_per_m);
@@ -297,6 +298,7 @@ XmlRpcValue everyKeyNonDefault() {
   u["shrinkage_examples"] = 20.0;
   u["max_log_scale"] = 2.0;
   u["link_step"] = 0.1;
+  u["link_step_unknown"] = 0.2;
   u["max_waveguide_gain_db"] = 6.0;
   u["unknown_std_db_per_m"] = 0.25;
   u["max_unknown_std_db"] = 12.0;
@@ -440,6 +442,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.learning.uncertainty.shrinkage_examples = 20.0;
   n.learning.uncertainty.max_log_scale = 2.0;
   n.learning.uncertainty.link_step = 0.1;
+  n.learning.uncertainty.link_step_unknown = 0.2;
   n.learning.uncertainty.max_waveguide_gain_db = 6.0;
   n.learning.uncertainty.unknown_std_db_per_m = 0.25;
   n.learning.uncertainty.max_unknown_std_db = 12.0;

@@ -89,6 +89,8 @@ learning:                   # online learning (core: LearningParams)
     shrinkage_examples: 50.0  # double, [0, 1e6]. Offline: a bin's std is shrunk to the global one
     max_log_scale: 3.0      # double, (0, 10]. The online log scales stay within +- this (3: 20x)
     link_step: 0.03         # double, [0, 1]. Online recalibration of p_link, step per sample; 0: the Gaussian's probability
+    link_step_unknown: 0.05  # double, [0, 1]. ... step of its own offset and slope for the links whose std is mostly
+                             #   unseen space or novelty (weighted by that share of the variance); 0: every link shares one
 
 signal_map:                 # the predicted-RSS map over the explored space (core: SignalMapParams)
   resolution_m: 1.0         # double [m], (0, 20]. Cell edge (>= map.resolution_m)
