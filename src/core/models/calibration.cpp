@@ -306,50 +306,46 @@ double ResidualScale::novelty(const LinkFeatureSet& f) const {
 }
 
 namespace {
-/// The recalibration's coefficients (see the file comment of prediction.h).
-struct LinkTerms {
-  double &a, &c, &d, &e;
-  double slope(double w) const { return std::clamp(a + e * w, 0.1, 10.0); }
-  double offset(double w) const { return c + d * w; }
-};
+/// The recalibration's slope a + e w and offset c + d w at an ignorance
+/// share w (see the file comment of prediction.h).
+double linkSlopeAt(double a, double e, double w) { return std::clamp(a + e * w, 0.1, 10.0); }
+double linkOffsetAt(double c, double d, double w) { return c + d * w; }
+double clampedShare(double w) { return std::isfinite(w) ? std::clamp(w, 0.0, 1.0) : 0.0; }
+
 /// One stochastic step of the link recalibration Phi((a + e w) z + c + d w).
-void stepLink(double z, double w, bool linked, double step, double step_unknown, LinkTerms t) {
+void stepLink(double z, double w, bool linked, double step, double step_unknown, double& a, double& c, double& d,
+              double& e) {
   if (!std::isfinite(z) || !std::isfinite(w)) return;
   z = std::clamp(z, -10.0, 10.0);
   w = std::clamp(w, 0.0, 1.0);
-  const double g = normalCdf(t.slope(w) * z + t.offset(w)) - (linked ? 1.0 : 0.0);
+  const double g = normalCdf(linkSlopeAt(a, e, w) * z + linkOffsetAt(c, d, w)) - (linked ? 1.0 : 0.0);
   if (step > 0) {
-    t.a = std::clamp(t.a - step * g * z, 0.1, 10.0);
-    t.c = std::clamp(t.c - step * g, -10.0, 10.0);
+    a = std::clamp(a - step * g * z, 0.1, 10.0);
+    c = std::clamp(c - step * g, -10.0, 10.0);
   }
   if (step_unknown > 0 && w > 0) {
-    t.d = std::clamp(t.d - step_unknown * g * w, -10.0, 10.0);
-    t.e = std::clamp(t.e - step_unknown * g * w * z, -10.0, 10.0);
+    d = std::clamp(d - step_unknown * g * w, -10.0, 10.0);
+    e = std::clamp(e - step_unknown * g * w * z, -10.0, 10.0);
   }
 }
 }  // namespace
 
 void ResidualScale::observeLink(double z, double unknown_share, bool linked) {
-  stepLink(z, unknown_share, linked, params_.link_step, params_.link_step_unknown,
-           {link_a_, link_c_, link_d_, link_e_});
+  stepLink(z, unknown_share, linked, params_.link_step, params_.link_step_unknown, link_a_, link_c_, link_d_, link_e_);
 }
 
 void ResidualScale::observeReferenceLink(double z, bool linked) {
   // the same step; a constant std has no ignorance share, so its d and e never move
   double d = 0.0, e = 0.0;
-  stepLink(z, 0.0, linked, params_.link_step, params_.link_step_unknown, {ref_link_a_, ref_link_c_, d, e});
+  stepLink(z, 0.0, linked, params_.link_step, params_.link_step_unknown, ref_link_a_, ref_link_c_, d, e);
 }
 
 double ResidualScale::linkSlope(double unknown_share) const {
-  double a = link_a_, c = link_c_, d = link_d_, e = link_e_;
-  const double w = std::isfinite(unknown_share) ? std::clamp(unknown_share, 0.0, 1.0) : 0.0;
-  return LinkTerms{a, c, d, e}.slope(w);
+  return linkSlopeAt(link_a_, link_e_, clampedShare(unknown_share));
 }
 
 double ResidualScale::linkOffset(double unknown_share) const {
-  double a = link_a_, c = link_c_, d = link_d_, e = link_e_;
-  const double w = std::isfinite(unknown_share) ? std::clamp(unknown_share, 0.0, 1.0) : 0.0;
-  return LinkTerms{a, c, d, e}.offset(w);
+  return linkOffsetAt(link_c_, link_d_, clampedShare(unknown_share));
 }
 
 double ResidualScale::StdParts::unknownShare() const {
