@@ -421,6 +421,17 @@ TEST(ResidualScale, LinksThroughUnseenSpaceGetTheirOwnLinkRecalibration) {
   }
   EXPECT_LT(brier_unseen[0], brier_unseen[1] - 0.005) << brier_unseen[0] << " " << brier_unseen[1];
   EXPECT_EQ(ref_offset[0], ref_offset[1]);
+  // link_step 0: the Gaussian's probability, the ignorance terms included
+  UncertaintyParams up;
+  up.unknown_std_db_per_m = 1.0;
+  up.link_step = 0.0;
+  up.link_step_unknown = 0.05;
+  ResidualScale g(up);
+  const double w = g.stdParts(unseen).unknownShare();
+  for (int i = 0; i < 1000; ++i) g.observeLink(0.5, w, false);
+  EXPECT_EQ(g.linkUnknownOffset(), 0.0);
+  EXPECT_EQ(g.linkUnknownSlope(), 0.0);
+  EXPECT_EQ(p0(g, unseen), 0.5);
 }
 
 // The node's learner calibrates every model's std with each measured

@@ -119,7 +119,8 @@ struct UncertaintyParams {
   double link_step = 0.03;
   /// Step of its terms for the ignorance share w of the variance (the
   /// offset d and slope e of the links whose std is mostly unseen space or
-  /// novelty), [0, 1]; 0: none (every link shares a and c).
+  /// novelty), [0, 1]; 0: none (every link shares a and c). With link_step
+  /// 0 nothing is recalibrated, these terms neither.
   double link_step_unknown = 0.05;
   /// The lower bound of every predicted path loss is free space minus this
   /// [dB], [0, 100]: the most a tunnel (waveguide, multipath) can give over

@@ -315,14 +315,12 @@ double clampedShare(double w) { return std::isfinite(w) ? std::clamp(w, 0.0, 1.0
 /// One stochastic step of the link recalibration Phi((a + e w) z + c + d w).
 void stepLink(double z, double w, bool linked, double step, double step_unknown, double& a, double& c, double& d,
               double& e) {
-  if (!std::isfinite(z) || !std::isfinite(w)) return;
+  if (!std::isfinite(z) || !std::isfinite(w) || !(step > 0)) return;  // step 0: the Gaussian's, all of it
   z = std::clamp(z, -10.0, 10.0);
   w = std::clamp(w, 0.0, 1.0);
   const double g = normalCdf(linkSlopeAt(a, e, w) * z + linkOffsetAt(c, d, w)) - (linked ? 1.0 : 0.0);
-  if (step > 0) {
-    a = std::clamp(a - step * g * z, 0.1, 10.0);
-    c = std::clamp(c - step * g, -10.0, 10.0);
-  }
+  a = std::clamp(a - step * g * z, 0.1, 10.0);
+  c = std::clamp(c - step * g, -10.0, 10.0);
   if (step_unknown > 0 && w > 0) {
     d = std::clamp(d - step_unknown * g * w, -10.0, 10.0);
     e = std::clamp(e - step_unknown * g * w * z, -10.0, 10.0);
