@@ -99,6 +99,12 @@ TEST(ModelStore, ASavedSetPredictsExactlyAsBefore) {
   auto committed = committedModelSetDirectory(dir);
   ASSERT_TRUE(committed.ok()) << committed.error();
   EXPECT_EQ(committed.value(), dir + "/set-1");
+  // missing parents are made (--save-models build/models/mine_seed1 in a fresh checkout)
+  const std::string nested = tmp / "a/b/models";
+  ASSERT_EQ(saveModelSet(a, nested).error(), "");
+  auto again = loadModelSet(nested);
+  ASSERT_TRUE(again.ok()) << again.error();
+  EXPECT_EQ(predictions(again.value()), predictions(a));
 }
 
 TEST(ModelStore, PlainDirectoriesOfModelFilesStillLoad) {

@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <optional>
 #include <sstream>
@@ -173,6 +174,13 @@ Expected<void> saveModelSet(const ModelSet& models, const std::string& directory
   if (directory.empty()) return R::failure("empty directory");
   if (models.models().empty()) return R::failure(directory + ": no model to save");
   if (!isDirectory(directory)) {
+    // its missing parents first (build/models/mine_seed1 in a fresh checkout)
+    const std::string parent = parentDirectory(directory);
+    std::error_code ec;
+    if (!parent.empty() && !isDirectory(parent) && !std::filesystem::create_directories(parent, ec) &&
+        !isDirectory(parent)) {
+      return R::failure(directory + ": cannot create its parent directory " + parent + ": " + ec.message());
+    }
     if (::mkdir(directory.c_str(), 0777) != 0 && !(errno == EEXIST && isDirectory(directory))) {
       return R::failure(sysError(directory, "cannot create the directory"));
     }
