@@ -181,9 +181,10 @@ target_compile_options(propeml_core_tests PRIVATE ${PROPEML_WARNINGS} ${PROPEML_
 target_compile_definitions(propeml_core_tests PRIVATE
   PROPEML_FEATURES_EXE="$<TARGET_FILE:propeml_features>"
   PROPEML_EVAL_EXE="$<TARGET_FILE:propeml_eval>"
+  PROPEML_SCALE_MISSION_EXE="$<TARGET_FILE:propeml_scale_mission>"
   PROPEML_MISSIONS_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/missions"
   PROPEML_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
-add_dependencies(propeml_core_tests propeml_features propeml_eval)
+add_dependencies(propeml_core_tests propeml_features propeml_eval propeml_scale_mission)
 gtest_discover_tests(propeml_core_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "core.")
 
 # The suites with threads (the map's lock, the map's integration threads, the

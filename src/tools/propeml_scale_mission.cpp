@@ -6,13 +6,15 @@
 // node at 1x), not radio accuracy: no ray tracing.
 //
 //   propeml_scale_mission --out DIR [--duration-s 4800] [--robots 6]
-//                         [--static-radios 14] [--scan-period-s 4] [--seed 1] ...
+//                         [--static-radios 14] [--scan-period-s 4] [--seed 1]
+//                         [--truth-links [--truth-spacing-m 2]] ...
 //
 // scripts/scale_mission.sh generates it and times propeml_eval on it.
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstring>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -58,6 +60,13 @@ of every pair of known radios >= 0.5 m apart:
         + N(0, --rss-noise-db),
 rock_m being the length of the straight tx-rx segment outside the free
 space; a report is written if rss >= --sensitivity-dbm; los = (rock_m == 0).
+--truth-links also writes route_points.csv and truth_links.csv
+(docs/mission_format.md, "Truth links"): a route point at the first pose of
+each robot, then at each pose >= --truth-spacing-m of path (summed over the
+poses) after the last point, and the base; a row for every pair of points
+whose noise-free gain (the same function as the RSS, without the noise; d
+taken as >= 0.5 m) is >= --sensitivity-dbm - max(--tx-power-dbm,
+--relay-power-dbm), the weakest gain any transmitter of the mission is heard at.
 A robot drops a relay (--relay-power-dbm) when its best RSS from every static
 radio is below --relay-threshold-dbm and it is >= --relay-spacing-m from
 every static radio, until there are --static-radios static radios (base
@@ -96,6 +105,8 @@ struct Options {
   double noise_floor_dbm = -94.0;
   unsigned seed = 1;
   int threads = 2;
+  bool truth_links = false;
+  double truth_spacing_m = 2.0;
 };
 
 Options parse(int argc, char** argv) {
@@ -148,6 +159,12 @@ Options parse(int argc, char** argv) {
   app.add_option("--threads", o.threads, "threads simulating the scans")
       ->type_name("N")
       ->check(CLI::Range(1, 64).description(""));
+  app.add_flag("--truth-links", o.truth_links,
+               "also write route_points.csv and truth_links.csv (the noise-free radio model between route points)");
+  app.add_option("--truth-spacing-m", o.truth_spacing_m,
+                 "--truth-links: a route point every M of each robot's path (the table grows with its square)")
+      ->type_name("M")
+      ->check(finite);
   propeml::cli::parseOrExit(app, argc, argv);
   auto positive = [&](double v, const char* name) {
     if (!(v > 0.0)) propeml::cli::usageError(app, std::string(name) + " must be > 0");
@@ -163,6 +180,7 @@ Options parse(int argc, char** argv) {
   positive(o.range_m, "--range-m");
   positive(o.frequency_hz, "--frequency-hz");
   positive(o.exponent, "--exponent");
+  positive(o.truth_spacing_m, "--truth-spacing-m");
   if (!(o.fov_deg > 0.0 && o.fov_deg < 180.0)) propeml::cli::usageError(app, "--fov-deg must be in (0, 180)");
   if (o.noise_m < 0.0 || o.rss_noise_db < 0.0 || o.rock_loss_db_per_m < 0.0 || o.relay_spacing_m < 0.0) {
     propeml::cli::usageError(app, "--noise-m, --rss-noise-db, --rock-loss-db-per-m and --relay-spacing-m must be >= 0");
@@ -210,7 +228,8 @@ double rockLength(const std::vector<Eigen::AlignedBox3d>& free, const Eigen::Vec
   const Eigen::Vector3d d = b - a;
   const double len = d.norm();
   if (len <= 0.0) return 0.0;
-  std::vector<std::pair<double, double>> in;  // parameter intervals inside a box
+  thread_local std::vector<std::pair<double, double>> in;  // parameter intervals inside a box
+  in.clear();
   for (const auto& box : free) {
     double t0 = 0.0, t1 = 1.0;
     bool hit = true;
@@ -237,6 +256,26 @@ double rockLength(const std::vector<Eigen::AlignedBox3d>& free, const Eigen::Vec
     }
   }
   return std::max(0.0, (1.0 - covered) * len);
+}
+
+/// Radios closer than this are not reported (rss.csv); the truth table takes
+/// such a pair's distance as this.
+constexpr double kMinLinkDistance_m = 0.5;
+
+/// The cheap radio model without its noise: log-distance + a loss per metre
+/// of rock on the straight segment a-b. What rss.csv's reports and
+/// truth_links.csv's rows both come from.
+struct LinkGain {
+  double path_gain_db;
+  bool line_of_sight;
+};
+
+LinkGain pathGain(const Options& o, const Mine& mine, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const double lambda = 299792458.0 / o.frequency_hz;
+  const double fspl1 = 20.0 * std::log10(4.0 * kPi / lambda);
+  const double d = std::max((a - b).norm(), kMinLinkDistance_m);
+  const double rock = rockLength(mine.free, a, b);
+  return {-(fspl1 + 10.0 * o.exponent * std::log10(d)) - o.rock_loss_db_per_m * rock, rock <= 1e-6};
 }
 
 // ---------------------------------------------------------------------------
@@ -402,6 +441,8 @@ std::size_t simulateScans(const Options& o, const Mine& mine, const std::vector<
 /// relays in drop order), poses.csv and rss.csv.
 struct RadioLog {
   std::vector<Radio> statics;
+  /// Each robot's poses (t, antenna position), as written to poses.csv.
+  std::vector<std::vector<std::pair<double, Eigen::Vector3d>>> robot_poses;
   std::ostringstream poses, rss;
   std::size_t reports = 0, los_reports = 0;
 };
@@ -413,16 +454,13 @@ struct RadioLog {
 std::vector<double> reportLinks(const Options& o, const Mine& mine, const std::vector<Radio>& radios,
                                 std::size_t n_robots, const std::string& ts, std::mt19937_64& rng,
                                 std::normal_distribution<double>& noise, RadioLog& radio_log) {
-  const double lambda = 299792458.0 / o.frequency_hz;
-  const double fspl1 = 20.0 * std::log10(4.0 * kPi / lambda);
   std::vector<double> best(n_robots, -std::numeric_limits<double>::infinity());
   for (std::size_t i = 0; i < radios.size(); ++i) {
     for (std::size_t j = i + 1; j < radios.size(); ++j) {
-      const double d = (radios[i].pos - radios[j].pos).norm();
-      if (d < 0.5) continue;
-      const double rock = rockLength(mine.free, radios[i].pos, radios[j].pos);
-      const double gain = -(fspl1 + 10.0 * o.exponent * std::log10(d)) - o.rock_loss_db_per_m * rock;
-      const int los = rock <= 1e-6 ? 1 : 0;
+      if ((radios[i].pos - radios[j].pos).norm() < kMinLinkDistance_m) continue;
+      const LinkGain link = pathGain(o, mine, radios[i].pos, radios[j].pos);
+      const double gain = link.path_gain_db;
+      const int los = link.line_of_sight ? 1 : 0;
       for (int dir = 0; dir < 2; ++dir) {
         const Radio& tx = dir == 0 ? radios[i] : radios[j];
         const Radio& rx = dir == 0 ? radios[j] : radios[i];
@@ -466,6 +504,7 @@ void simulateRadios(const Options& o, const Mine& mine, const Robots& robots, st
                     RadioLog& radio_log) {
   radio_log.statics = {{"base", "base", o.tx_power_dbm, {0.5 * o.drift_m, 0.5 * o.drift_m, 1.5}}};
   std::vector<int> relays_dropped(robots.size(), 0);
+  radio_log.robot_poses.assign(robots.size(), {});
   radio_log.poses << "t_s,radio_id,x_m,y_m,z_m\n";
   radio_log.rss << "t_s,tx_id,rx_id,rss_dbm,los\n";
   const Eigen::Vector3d& base = radio_log.statics[0].pos;
@@ -478,6 +517,7 @@ void simulateRadios(const Options& o, const Mine& mine, const Robots& robots, st
     for (; next_pose <= t + 1e-9; next_pose += o.pose_period_s) {
       for (std::size_t r = 0; r < robots.size(); ++r) {
         const Eigen::Vector3d p = robots.at(r, next_pose, kAntennaHeight_m);
+        radio_log.robot_poses[r].emplace_back(next_pose, p);
         radio_log.poses << fmt(next_pose, 3) << "," << robots.ids[r] << "," << fmt(p.x(), 3) << "," << fmt(p.y(), 3)
                         << "," << fmt(p.z(), 3) << "\n";
       }
@@ -490,6 +530,105 @@ void simulateRadios(const Options& o, const Mine& mine, const Robots& robots, st
     const std::vector<double> best = reportLinks(o, mine, radios, robots.size(), ts, rng, noise, radio_log);
     dropRelays(o, robots, t, ts, best, relays_dropped, radio_log);
   }
+}
+
+struct RoutePoint {
+  std::string id, robot_id;
+  Eigen::Vector3d pos;
+  double t_s;
+};
+
+/// The base, then each robot's route points: its first pose, then each pose
+/// >= --truth-spacing-m of path (summed over the poses) after the last one.
+std::vector<RoutePoint> routePoints(const Options& o, const Robots& robots, const RadioLog& radio_log) {
+  std::vector<RoutePoint> points{{"base", "", radio_log.statics[0].pos, 0.0}};
+  for (std::size_t r = 0; r < robots.size(); ++r) {
+    const auto& poses = radio_log.robot_poses[r];
+    double path = 0.0;
+    std::size_t n = 0;
+    for (std::size_t k = 0; k < poses.size(); ++k) {
+      if (k > 0) path += (poses[k].second - poses[k - 1].second).norm();
+      if (k > 0 && path < o.truth_spacing_m - 1e-9) continue;
+      char id[64];
+      std::snprintf(id, sizeof id, "%s_p%04zu", robots.ids[r].c_str(), n++);
+      points.push_back({id, robots.ids[r], poses[k].second, poses[k].first});
+      path = 0.0;
+    }
+  }
+  return points;
+}
+
+struct TruthStats {
+  std::size_t points = 0, rows = 0, bytes = 0;
+  double min_gain_db = 0.0, seconds = 0.0;
+};
+
+/// route_points.csv and truth_links.csv: every pair of route points whose
+/// noise-free gain (pathGain) is >= the sensitivity at the strongest
+/// transmitter power, computed on --threads threads, block by block.
+TruthStats writeTruthLinks(const Options& o, const Mine& mine, const Robots& robots, const RadioLog& radio_log) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::vector<RoutePoint> points = routePoints(o, robots, radio_log);
+  TruthStats st;
+  st.points = points.size();
+  st.min_gain_db = o.sensitivity_dbm - std::max(o.tx_power_dbm, o.relay_power_dbm);
+  {
+    auto f = openOut(o.out + "/route_points.csv");
+    f << "point_id,x_m,y_m,z_m,robot_id,t_s\n";
+    for (const auto& p : points) {
+      f << p.id << "," << fmt(p.pos.x(), 3) << "," << fmt(p.pos.y(), 3) << "," << fmt(p.pos.z(), 3) << ","
+        << p.robot_id << "," << fmt(p.t_s, 3) << "\n";
+    }
+  }
+  const std::string path = o.out + "/truth_links.csv";
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) fail(path + ": cannot write");
+  const char* header = "a,b,path_gain_db\n";
+  std::fputs(header, f);
+  st.bytes = std::strlen(header);
+  constexpr std::size_t kBlock = 128;
+  std::vector<std::string> out(kBlock);
+  std::vector<std::size_t> rows(kBlock);
+  for (std::size_t start = 0; start < points.size(); start += kBlock) {
+    const std::size_t end = std::min(points.size(), start + kBlock);
+    std::atomic<std::size_t> next{start};
+    auto worker = [&] {
+      for (std::size_t i = next++; i < end; i = next++) {
+        std::string& s = out[i - start];
+        s.clear();
+        std::size_t n = 0;
+        char buf[32];
+        for (std::size_t j = i + 1; j < points.size(); ++j) {
+          const double g = pathGain(o, mine, points[i].pos, points[j].pos).path_gain_db;
+          if (!(g >= st.min_gain_db)) continue;
+          std::snprintf(buf, sizeof buf, ",%.3f\n", g);
+          s += points[i].id;
+          s += ',';
+          s += points[j].id;
+          s += buf;
+          ++n;
+        }
+        rows[i - start] = n;
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int k = 0; k < o.threads; ++k) pool.emplace_back(worker);
+    for (auto& th : pool) th.join();
+    for (std::size_t i = start; i < end; ++i) {
+      if (std::fwrite(out[i - start].data(), 1, out[i - start].size(), f) != out[i - start].size()) {
+        std::fclose(f);
+        fail(path + ": write failed");
+      }
+      st.bytes += out[i - start].size();
+      st.rows += rows[i - start];
+    }
+    if (start / kBlock % 20 == 19) {
+      std::fprintf(stderr, "[scale] truth links: %zu / %zu points, %zu rows\n", end, points.size(), st.rows);
+    }
+  }
+  if (std::fclose(f) != 0) fail(path + ": write failed");
+  st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return st;
 }
 
 /// radios.csv, poses.csv, rss.csv, scans.csv and mission.yaml (its
@@ -549,6 +688,8 @@ int main(int argc, char** argv) {
   RadioLog radio_log;
   simulateRadios(o, mine, robots, rng, radio_log);
   writeMissionFiles(o, mine, robots, radio_log, scans, argc, argv);
+  TruthStats truth;
+  if (o.truth_links) truth = writeTruthLinks(o, mine, robots, radio_log);
 
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   std::printf(
@@ -558,6 +699,14 @@ int main(int argc, char** argv) {
       scans.size(),
       scans.empty() ? 0.0 : double(points) / double(scans.size()), points, radio_log.reports,
       radio_log.reports ? 100.0 * double(radio_log.los_reports) / double(radio_log.reports) : 0.0, wall);
+  if (o.truth_links) {
+    std::printf(
+        "propeml_scale_mission: truth links: %zu route points (every %.1f m of path, the base), %zu rows with a path "
+        "gain >= %.1f dB (%.1f %% of the pairs), truth_links.csv %.1f MB, %.0f s\n",
+        truth.points, o.truth_spacing_m, truth.rows, truth.min_gain_db,
+        truth.points > 1 ? 200.0 * double(truth.rows) / (double(truth.points) * double(truth.points - 1)) : 0.0,
+        double(truth.bytes) / 1e6, truth.seconds);
+  }
   if (int(radio_log.statics.size()) < o.static_radios) {
     std::fprintf(stderr, "propeml_scale_mission: warning: only %zu of %d static radios were dropped\n",
                  radio_log.statics.size(), o.static_radios);
