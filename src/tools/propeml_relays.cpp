@@ -6,6 +6,8 @@
 //                  [--relays-per-robot K] [--threshold-dbm T] [--seed S] [--json OUT]
 
 #include <algorithm>
+#include <thread>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -13,6 +15,8 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -109,6 +113,7 @@ struct Options {
   int relays_per_robot = -1;  ///< -1: from the mission
   double relay_power_dbm = std::nan("");
   double update_period_s = propeml::LearningParams().update_period_s;
+  int jobs = 2;
   propeml::RelayPolicyParams params;
 };
 
@@ -185,6 +190,11 @@ Options parse(int argc, char** argv) {
                  "(relay_advice/pace_share; 0: no pacing)")
       ->type_name("X")
       ->check(propeml::cli::finite());
+  app.add_option("--jobs", o.jobs,
+                 "run up to N of: the rules (side by side on one map), propeml, oracle at once (the results do not "
+                 "depend on N; memory: a map each)")
+      ->type_name("N")
+      ->check(CLI::Range(1, 16).description(""));
   app.add_option("--update-period-s", o.update_period_s, "propeml: the learner's update period (learning/update_period_s)")
       ->type_name("S")
       ->check(propeml::cli::finite());
@@ -264,52 +274,102 @@ propeml::LearningParams learningParams(const Options& opt, const propeml::Missio
   return lp;
 }
 
-/// Runs every policy of `kinds` on the mission, in turn.
+/// Runs every policy of `kinds` on the mission: the rules side by side on
+/// one map (runRelayPolicies: their robots never walk back, so their maps
+/// are the same, integrated once), propeml and oracle each on its own map;
+/// these (up to) three jobs run --jobs at a time on threads of their own
+/// (each has its own map, learners and state: the results do not depend on
+/// it). The rows are in the order of `kinds`.
 std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::RelayPolicyKind>& kinds,
                              const propeml::Mission& mission, const propeml::TruthLinks& truth) {
   propeml::MapParams map_params;
   propeml::FeatureParams feature_params;
   feature_params.carrier_frequency_hz = mission.carrier_frequency_hz;
   const propeml::LearningParams lp = learningParams(opt, mission);
-  std::vector<Row> rows;
-  for (const auto kind : kinds) {
-    propeml::RelayPolicyParams p = opt.params;
-    p.policy = kind;
+  auto createLearner = [&]() {
+    auto l = propeml::OnlineLearner::create(lp);
+    if (!l) badInput(l.error());
+    return std::move(l.value());
+  };
+  struct Policy {
+    std::size_t row = 0;  // index into kinds
     std::unique_ptr<propeml::OnlineLearner> learner;
-    if (kind == propeml::RelayPolicyKind::kPropeml) {
-      if (opt.models.empty()) std::cerr << "warning: --policy propeml without --models: untrained models\n";
-      auto l = propeml::OnlineLearner::create(lp);
-      if (!l) badInput(l.error());
-      learner = std::move(l.value());
-    }
     // The rules' drops are scored, for information, by the starting models'
     // default model (not learning: the rules' runs simulate no reports
     // between static radios and feed no learner).
     std::unique_ptr<propeml::OnlineLearner> diagnostic_learner;
-    const propeml::PathLossModel* diagnostic_model = nullptr;
     std::shared_ptr<const propeml::ModelSet> diagnostic_models;
-    if (kind != propeml::RelayPolicyKind::kPropeml && !opt.models.empty()) {
-      auto l = propeml::OnlineLearner::create(lp);
-      if (!l) badInput(l.error());
-      diagnostic_learner = std::move(l.value());
-      diagnostic_models = diagnostic_learner->models();
-      diagnostic_model = diagnostic_models->find(lp.default_model);
+    propeml::RelayPolicyRun run;
+  };
+  auto makePolicy = [&](std::size_t i) {
+    auto job = std::make_unique<Policy>();
+    job->row = i;
+    job->run.params = opt.params;
+    job->run.params.policy = kinds[i];
+    if (kinds[i] == propeml::RelayPolicyKind::kPropeml) {
+      if (opt.models.empty()) std::cerr << "warning: --policy propeml without --models: untrained models\n";
+      job->learner = createLearner();
+      job->run.learner = job->learner.get();
+    } else if (!opt.models.empty()) {
+      job->diagnostic_learner = createLearner();
+      job->diagnostic_models = job->diagnostic_learner->models();
+      job->run.diagnostic_model = job->diagnostic_models->find(lp.default_model);
     }
-    const auto t0 = std::chrono::steady_clock::now();
-    auto r = propeml::runRelayPolicy(mission, truth, p, map_params, feature_params, learner.get(),
-                                     diagnostic_model);
-    if (!r) fail(r.error());
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    for (const auto& w : r->warnings) std::cerr << "warning: " << w << "\n";
-    std::fprintf(stderr,
-                 "[relays] %s: %.1f s (map %.1f, learning %.1f, policy %.1f), %zu samples (+%zu noise floor), "
-                 "%zu updates\n",
-                 propeml::toString(kind), s, r->seconds_map, r->seconds_learning, r->seconds_policy,
-                 r->samples_measured, r->samples_augmented, r->learner_updates);
-    rows.push_back({propeml::toString(kind), r.value(), s});
+    return job;
+  };
+  auto isRule = [](propeml::RelayPolicyKind k) {
+    return k != propeml::RelayPolicyKind::kPropeml && k != propeml::RelayPolicyKind::kOracle;
+  };
+  // the jobs: the rules together, then propeml and oracle each alone
+  std::vector<std::vector<std::unique_ptr<Policy>>> jobs(1);
+  for (std::size_t i = 0; i < kinds.size(); ++i) {
+    if (isRule(kinds[i])) {
+      jobs[0].push_back(makePolicy(i));
+    } else {
+      jobs.emplace_back();
+      jobs.back().push_back(makePolicy(i));
+    }
   }
-
-  return rows;
+  if (jobs[0].empty()) jobs.erase(jobs.begin());
+  std::vector<std::optional<Row>> rows(kinds.size());
+  std::vector<std::string> errors(jobs.size());
+  std::mutex print_mutex;
+  auto runJob = [&](std::size_t j) {
+    std::vector<propeml::RelayPolicyRun> runs;
+    for (const auto& p : jobs[j]) runs.push_back(p->run);
+    auto r = propeml::runRelayPolicies(mission, truth, runs, map_params, feature_params);
+    if (!r) {
+      errors[j] = r.error();
+      return;
+    }
+    const std::lock_guard<std::mutex> lock(print_mutex);  // each job's lines when it ends
+    for (std::size_t k = 0; k < runs.size(); ++k) {
+      const std::size_t i = jobs[j][k]->row;
+      const propeml::RelayPolicyResult& res = r.value()[k];
+      for (const auto& w : res.warnings) std::cerr << "warning: " << w << "\n";
+      std::fprintf(stderr,
+                   "[relays] %s: %.1f s (map %.1f, learning %.1f, policy %.1f), %zu samples (+%zu noise floor), "
+                   "%zu updates\n",
+                   propeml::toString(kinds[i]), res.seconds_total, res.seconds_map, res.seconds_learning,
+                   res.seconds_policy, res.samples_measured, res.samples_augmented, res.learner_updates);
+      const double seconds = res.seconds_total;
+      rows[i] = Row{propeml::toString(kinds[i]), std::move(r.value()[k]), seconds};
+    }
+  };
+  std::atomic<std::size_t> next{0};
+  std::vector<std::thread> pool;
+  for (int w = 0; w < std::min<int>(opt.jobs, int(jobs.size())); ++w) {
+    pool.emplace_back([&] {
+      for (std::size_t j = next++; j < jobs.size(); j = next++) runJob(j);
+    });
+  }
+  for (auto& th : pool) th.join();
+  for (const auto& e : errors) {
+    if (!e.empty()) fail(e);
+  }
+  std::vector<Row> out;
+  for (auto& row : rows) out.push_back(std::move(*row));
+  return out;
 }
 
 double perRelay(const propeml::RelayPolicyResult& r) {

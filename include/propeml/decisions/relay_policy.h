@@ -483,6 +483,8 @@ struct RelayPolicyResult {
   /// Mission time robots spent walking back and forth for go_back drops [s].
   double walk_s = 0.0;
   double seconds_map = 0.0, seconds_learning = 0.0, seconds_policy = 0.0;  ///< wall time by part
+  /// Wall time of the whole run (runRelayPolicies: of this policy's steps; 0 from runRelayPolicy).
+  double seconds_total = 0.0;
   std::vector<std::string> warnings;
   /// connected_steps / robot_steps (0 without a robot step).
   double connectedFraction() const {
@@ -508,5 +510,23 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
                                            const RelayPolicyParams& params, const MapParams& map_params,
                                            const FeatureParams& feature_params, OnlineLearner* learner,
                                            const PathLossModel* diagnostic_model = nullptr);
+
+/// One policy of runRelayPolicies(): runRelayPolicy()'s arguments.
+struct RelayPolicyRun {
+  RelayPolicyParams params;
+  OnlineLearner* learner = nullptr;
+  const PathLossModel* diagnostic_model = nullptr;
+};
+
+/// runRelayPolicy() for each run, step by step side by side (each run's
+/// result is the same as on its own). The rules' robots never walk back, so
+/// their route times, hence their maps, are the same: they share one map,
+/// its scans integrated once (by the first rule run) instead of once per
+/// rule; propeml and oracle keep their own. Every run needs the same step_s.
+/// Memory: one map for the rules plus one per propeml / oracle run, all at once.
+Expected<std::vector<RelayPolicyResult>> runRelayPolicies(const Mission& mission, const TruthLinks& truth,
+                                                          const std::vector<RelayPolicyRun>& runs,
+                                                          const MapParams& map_params,
+                                                          const FeatureParams& feature_params);
 
 }  // namespace propeml

@@ -505,7 +505,7 @@ class RelaySimulation {
  public:
   RelaySimulation(const Mission& mission, const TruthLinks& truth, const RelayPolicyParams& params,
                   const MapParams& map_params, const FeatureParams& feature_params, OnlineLearner* learner,
-                  const PathLossModel* diagnostic_model)
+                  const PathLossModel* diagnostic_model, OccupancyMap* shared_map = nullptr, bool integrates = true)
       : mission_(mission),
         truth_(truth),
         p_(params),
@@ -513,7 +513,9 @@ class RelaySimulation {
         learner_(learner),
         diagnostic_model_(diagnostic_model),
         tracks_(mission, TrackParams()),
-        map_(map_params),
+        own_map_(shared_map ? nullptr : std::make_unique<OccupancyMap>(map_params)),
+        map_(shared_map ? *shared_map : *own_map_),
+        integrates_(integrates || !shared_map),
         extractor_(feature_params) {
     cgp_.resolution_m = p_.cells.resolution_m;
     // the node's 0.6 m step per 1 m cell: the same slope on the coarser cells
@@ -525,6 +527,14 @@ class RelaySimulation {
   }
 
   Expected<RelayPolicyResult> run();
+  /// run() in parts: start(), then step(k) for k = 0, 1, ... while it
+  /// returns true, then finish().
+  Expected<void> start();
+  Expected<bool> step(std::size_t k);
+  RelayPolicyResult finish();
+  /// Each robot's largest route time so far (what its scans entered the map by).
+  std::vector<double> maxRouteTimes() const;
+  double seconds() const { return seconds_; }
 
  private:
   using E = Expected<RelayPolicyResult>;
@@ -579,8 +589,11 @@ class RelaySimulation {
   OnlineLearner* learner_;
   const PathLossModel* diagnostic_model_;
   RadioTracks tracks_;
-  OccupancyMap map_;
+  std::unique_ptr<OccupancyMap> own_map_;  // null: a map shared with other policies
+  OccupancyMap& map_;
+  bool integrates_;  // false: another policy integrates the shared map's scans
   LinkFeatureExtractor extractor_;
+  double seconds_ = 0.0;  // wall time in step()
   CellGraphParams cgp_;
   RadioGraphParams rgp_;
   RelayPolicyResult res_;
@@ -1330,19 +1343,46 @@ void RelaySimulation::scoreStep(double t) {
   }
 }
 
-Expected<RelayPolicyResult> RelaySimulation::run() {
-  if (auto st = setUp(); !st) return E::failure(st.error());
-  const double start = mission_.startTime(), end = mission_.endTime();
+Expected<void> RelaySimulation::start() {
+  if (auto st = setUp(); !st) return st;
+  const double start = mission_.startTime();
   next_advice_ = start + p_.advice.publish_period_s;
   for (RobotState& rb : robots_) rb.last_drop_t = start;
   next_junction_cells_ = start;
+  return Expected<void>::success();
+}
+
+std::vector<double> RelaySimulation::maxRouteTimes() const {
+  std::vector<double> v;
+  for (const RobotState& rb : robots_) v.push_back(rb.max_route_t);
+  return v;
+}
+
+Expected<RelayPolicyResult> RelaySimulation::run() {
+  if (auto st = start(); !st) return E::failure(st.error());
   for (std::size_t k = 0;; ++k) {
-    const double t = start + double(k) * p_.step_s;
-    if (t > end + 1e-9) break;
+    auto more = step(k);
+    if (!more) return E::failure(more.error());
+    if (!more.value()) break;
+  }
+  return finish();
+}
+
+RelayPolicyResult RelaySimulation::finish() {
+  summarizeDrops(res_.drops, p_.threshold_dbm, res_.diagnostic);
+  return std::move(res_);
+}
+
+Expected<bool> RelaySimulation::step(std::size_t k) {
+  using B = Expected<bool>;
+  const auto t_step = Clock::now();
+  {
+    const double t = mission_.startTime() + double(k) * p_.step_s;
+    if (t > mission_.endTime() + 1e-9) return false;
     ++res_.steps;
     auto t0 = Clock::now();
     placeRobots(t);
-    integrateScans(t);
+    if (integrates_) integrateScans(t);
     res_.seconds_map += since(t0);
     // a robot back at its go_back point drops there
     for (RobotState& rb : robots_) {
@@ -1361,21 +1401,25 @@ Expected<RelayPolicyResult> RelaySimulation::run() {
     t0 = Clock::now();
     switch (p_.policy) {
       case RelayPolicyKind::kPropeml:
-        if (auto st = decidePropeml(t); !st) return E::failure(st.error());
+        if (auto st = decidePropeml(t); !st) return B::failure(st.error());
         break;
       case RelayPolicyKind::kOracle:
         decideOracle(t);
         break;
       default:
-        if (auto st = decideRules(t); !st) return E::failure(st.error());
+        if (auto st = decideRules(t); !st) return B::failure(st.error());
         break;
     }
     res_.seconds_policy += since(t0);
     scoreStep(t);
   }
-  summarizeDrops(res_.drops, p_.threshold_dbm, res_.diagnostic);
-  return std::move(res_);
+  seconds_ += since(t_step);
+  return true;
 }
+
+/// A policy whose robots never walk back: its robots' route times are the
+/// mission time, so its map is that of every other such policy.
+bool followsTheRoutes(RelayPolicyKind k) { return k != RelayPolicyKind::kPropeml && k != RelayPolicyKind::kOracle; }
 
 }  // namespace
 
@@ -1393,6 +1437,69 @@ Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLi
   if (params.policy != RelayPolicyKind::kPropeml) learner = nullptr;  // the rules learn nothing
   RelaySimulation sim(mission, truth, params, map_params, feature_params, learner, diagnostic_model);
   return sim.run();
+}
+
+Expected<std::vector<RelayPolicyResult>> runRelayPolicies(const Mission& mission, const TruthLinks& truth,
+                                                          const std::vector<RelayPolicyRun>& runs,
+                                                          const MapParams& map_params,
+                                                          const FeatureParams& feature_params) {
+  using E = Expected<std::vector<RelayPolicyResult>>;
+  for (const auto& valid : {validateParams(map_params), validateParams(feature_params)}) {
+    if (!valid) return E::failure(valid.error());
+  }
+  std::unique_ptr<OccupancyMap> shared;
+  std::vector<std::unique_ptr<RelaySimulation>> sims;
+  long leader = -1;  // the first policy on the shared map: it integrates the scans
+  for (const RelayPolicyRun& run : runs) {
+    const RelayPolicyParams& params = run.params;
+    if (auto valid = validateParams(params); !valid) return E::failure(valid.error());
+    if (params.policy == RelayPolicyKind::kPropeml && !run.learner) {
+      return E::failure("the propeml policy needs the online learner (models)");
+    }
+    if (!runs.empty() && params.step_s != runs.front().params.step_s) {
+      return E::failure("policies run side by side need the same step_s");
+    }
+    OnlineLearner* learner = params.policy == RelayPolicyKind::kPropeml ? run.learner : nullptr;
+    OccupancyMap* map = nullptr;
+    bool integrates = true;
+    if (followsTheRoutes(params.policy)) {
+      if (!shared) shared = std::make_unique<OccupancyMap>(map_params);
+      map = shared.get();
+      integrates = leader < 0;
+      if (leader < 0) leader = long(sims.size());
+    }
+    sims.push_back(std::make_unique<RelaySimulation>(mission, truth, params, map_params, feature_params, learner,
+                                                     run.diagnostic_model, map, integrates));
+  }
+  for (auto& sim : sims) {
+    if (auto st = sim->start(); !st) return E::failure(st.error());
+  }
+  std::vector<bool> running(sims.size(), true);
+  for (std::size_t k = 0;; ++k) {
+    bool any = false;
+    for (std::size_t i = 0; i < sims.size(); ++i) {  // the leader integrates this step's scans before the others read the map
+      if (!running[i]) continue;
+      auto more = sims[i]->step(k);
+      if (!more) return E::failure(toString(runs[i].params.policy) + std::string(": ") + more.error());
+      running[i] = more.value();
+      any = any || running[i];
+    }
+    // the shared map is right for a policy only while its robots' route times are the leader's
+    for (std::size_t i = 0; leader >= 0 && i < sims.size(); ++i) {
+      if (long(i) == leader || !followsTheRoutes(runs[i].params.policy)) continue;
+      if (sims[i]->maxRouteTimes() != sims[std::size_t(leader)]->maxRouteTimes()) {
+        return E::failure(std::string("internal: ") + toString(runs[i].params.policy) +
+                          "'s route times left the shared map's at step " + std::to_string(k));
+      }
+    }
+    if (!any) break;
+  }
+  std::vector<RelayPolicyResult> out;
+  for (std::size_t i = 0; i < sims.size(); ++i) {
+    out.push_back(sims[i]->finish());
+    out.back().seconds_total = sims[i]->seconds();
+  }
+  return out;
 }
 
 }  // namespace propeml
