@@ -570,6 +570,80 @@ TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsI
   EXPECT_GT(pm->connectedFraction(), rss->connectedFraction() + 0.3);
 }
 
+bool sameNumber(double a, double b) { return a == b || (std::isnan(a) && std::isnan(b)); }
+
+TEST(RelayPolicy, PoliciesRunSideBySideGiveTheResultsTheyGiveAlone) {
+  // The mapped corridor: the rules score their robot-steps and drops with a
+  // model on the map, so a rule whose shared map lagged or ran ahead of its
+  // own scans would predict other p_connected; propeml learns and walks
+  // back, oracle walks back: each on its own map.
+  auto truth = wallCorridor();
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  const auto dir = test::tempDir();
+  const Mission mission = mappedCorridorMission(dir.path());
+  LearningParams lp;
+  const RangeModel diagnostic(lp.default_model);
+  RelayPolicyParams p;
+  p.relays_per_robot = 2;
+  p.advice.publish_period_s = 2.0;
+  std::vector<RelayPolicyRun> runs;
+  std::vector<std::unique_ptr<OnlineLearner>> learners;  // one per propeml run (it learns)
+  std::vector<RelayPolicyResult> alone;
+  for (const RelayPolicyKind k : allRelayPolicies()) {
+    RelayPolicyRun run;
+    run.params = p;
+    run.params.policy = k;
+    run.diagnostic_model = &diagnostic;
+    OnlineLearner* learner_alone = nullptr;
+    if (k == RelayPolicyKind::kPropeml) {
+      learners.push_back(learnerWith(std::make_unique<RangeModel>(lp.default_model)));
+      learner_alone = learners.back().get();
+      learners.push_back(learnerWith(std::make_unique<RangeModel>(lp.default_model)));
+      run.learner = learners.back().get();
+    }
+    auto r = runRelayPolicy(mission, *truth, run.params, MapParams(), FeatureParams(), learner_alone, &diagnostic);
+    ASSERT_TRUE(r.ok()) << toString(k) << ": " << r.error();
+    alone.push_back(std::move(r.value()));
+    runs.push_back(run);
+  }
+  auto together = runRelayPolicies(mission, *truth, runs, MapParams(), FeatureParams());
+  ASSERT_TRUE(together.ok()) << together.error();
+  ASSERT_EQ(together->size(), alone.size());
+  std::size_t scored = 0, drops = 0;
+  for (std::size_t i = 0; i < alone.size(); ++i) {
+    const RelayPolicyResult &a = alone[i], &b = together.value()[i];
+    const std::string name = toString(runs[i].params.policy);
+    EXPECT_EQ(a.steps, b.steps) << name;
+    EXPECT_EQ(a.connected_steps, b.connected_steps) << name;
+    EXPECT_EQ(a.samples_measured, b.samples_measured) << name;
+    EXPECT_TRUE(sameNumber(a.walk_s, b.walk_s)) << name;
+    ASSERT_EQ(a.drops.size(), b.drops.size()) << name;
+    for (std::size_t d = 0; d < a.drops.size(); ++d) {
+      EXPECT_EQ(a.drops[d].point, b.drops[d].point) << name << " drop " << d;
+      EXPECT_EQ(a.drops[d].t_s, b.drops[d].t_s) << name << " drop " << d;
+      EXPECT_EQ(a.drops[d].reason, b.drops[d].reason) << name << " drop " << d;
+      EXPECT_TRUE(sameNumber(a.drops[d].predicted_p_connected, b.drops[d].predicted_p_connected)) << name << " drop " << d;
+      ++drops;
+    }
+    ASSERT_EQ(a.timeline.size(), b.timeline.size()) << name;
+    for (std::size_t k = 0; k < a.timeline.size(); ++k) {
+      EXPECT_EQ(a.timeline[k].t_s, b.timeline[k].t_s) << name << " step " << k;
+      EXPECT_EQ(a.timeline[k].position_m, b.timeline[k].position_m) << name << " step " << k;
+      EXPECT_EQ(a.timeline[k].walk, b.timeline[k].walk) << name << " step " << k;
+      EXPECT_EQ(a.timeline[k].connected, b.timeline[k].connected) << name << " step " << k;
+      ASSERT_TRUE(sameNumber(a.timeline[k].p_connected, b.timeline[k].p_connected))
+          << name << " step " << k << ": " << a.timeline[k].p_connected << " alone, " << b.timeline[k].p_connected
+          << " side by side";
+      scored += std::isfinite(a.timeline[k].p_connected) ? 1 : 0;
+    }
+  }
+  EXPECT_GT(scored, 100u);  // the map-based predictions were compared
+  EXPECT_GT(drops, 4u);
+  // policies side by side need one step
+  runs[1].params.step_s = 2.0 * runs[0].params.step_s;
+  EXPECT_FALSE(runRelayPolicies(mission, *truth, runs, MapParams(), FeatureParams()).ok());
+}
+
 TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDropsThere) {
   // The same corridor with a blind model: it says the base reaches 200 m, so
   // the advice never sees a cell to gain. Past x = 40 the robot hears the
