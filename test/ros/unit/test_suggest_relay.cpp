@@ -55,6 +55,20 @@ ConnectivityState blindState() {
   return s;
 }
 
+/// A robot's route x = 2.5 .. 60.5 that heard the base (-60 dB) up to x = 30.5 and was silent beyond.
+RouteLinks lostRoute() {
+  RouteLinks route;
+  for (int k = 1; k <= 30; ++k) {
+    const Eigen::Vector3d at(2.0 * k + 0.5, 0.5, 0.5);
+    if (k <= 15) {
+      route.heard(at, double(k), "base", -60.0);
+    } else {
+      route.silent(at, double(k), "base");
+    }
+  }
+  return route;
+}
+
 double alwaysUp(const Eigen::Vector3d&, const Eigen::Vector3d&) { return 1.0; }
 
 TEST(SuggestRelayRetreat, TheNodeRemembersWhatTheRobotHeardAlongItsRouteAndItsSilence) {
@@ -119,15 +133,7 @@ TEST(SuggestRelayRetreat, ARobotThatLostTheChainWithRelaysLeftIsToldToRetreatAnd
   // silence where the robot stands (below)
   params.relay_advice.measured_places = false;
   const ConnectivityState state = blindState();
-  RouteLinks route;
-  for (int k = 1; k <= 30; ++k) {
-    const Eigen::Vector3d at(2.0 * k + 0.5, 0.5, 0.5);
-    if (k <= 15) {
-      route.heard(at, double(k), "base", -60.0);
-    } else {
-      route.silent(at, double(k), "base");
-    }
-  }
+  const RouteLinks route = lostRoute();
   std_msgs::Header h;
   h.frame_id = "map";
   propeml::SuggestRelay::Request req;
@@ -188,15 +194,7 @@ TEST(SuggestRelayRetreat, TheTopicsAdviceContextCarriesTheRobotsRouteAsTheServic
   // static radio and judges the robot's measurements at its own power
   const NodeParams params = teamParams();
   const ConnectivityState state = blindState();
-  RouteLinks route;
-  for (int k = 1; k <= 30; ++k) {
-    const Eigen::Vector3d at(2.0 * k + 0.5, 0.5, 0.5);
-    if (k <= 15) {
-      route.heard(at, double(k), "base", -60.0);
-    } else {
-      route.silent(at, double(k), "base");
-    }
-  }
+  const RouteLinks route = lostRoute();
   const RelayContext context = relayContext(state, params.robots[0], route, params);
   ASSERT_EQ(context.statics.size(), 1u);  // the base, not the robot
   EXPECT_NEAR(context.statics[0].x(), 0.5, 1e-12);
