@@ -911,7 +911,7 @@ class BagWriter {
     msg.header.frame_id = map_frame_;
     msg.robot_id = s.robot_id;
     msg.key = e.index;
-    msg.pose = poseMsg(keyed_->plan.drifted[e.keyframe]);
+    msg.pose = propeml::toPoseMsg(keyed_->plan.drifted[e.keyframe]);
     msg.cloud = cloudMessage(pcd.value(), s.origin, stamp, s.robot_id + "/keyframe");
     if (!msg.cloud.is_dense) ++tally_.nonfinite_clouds;
     tally_.points += pcd.value().size();
@@ -932,24 +932,11 @@ class BagWriter {
       Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
       T.translation() = m_.scans[scan].origin;
       msg.keys.push_back(scan);
-      msg.poses.push_back(poseMsg(T));
+      msg.poses.push_back(propeml::toPoseMsg(T));
     }
     const std::string topic = "/" + d.robot + "/pose_graph";
     bag_.write(topic, bt, msg);
     tally_.counts[topic].add(e.t);
-  }
-
-  static geometry_msgs::Pose poseMsg(const Eigen::Isometry3d& T) {
-    geometry_msgs::Pose p;
-    const Eigen::Quaterniond q(T.linear());
-    p.position.x = T.translation().x();
-    p.position.y = T.translation().y();
-    p.position.z = T.translation().z();
-    p.orientation.x = q.x();
-    p.orientation.y = q.y();
-    p.orientation.z = q.z();
-    p.orientation.w = q.w();
-    return p;
   }
 
   rosbag::Bag& bag_;

@@ -6,8 +6,6 @@
 //                  [--relays-per-robot K] [--threshold-dbm T] [--seed S] [--json OUT]
 
 #include <algorithm>
-#include <thread>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "propeml/common/parallel_for.h"
 #include "propeml/io/io.h"
 #include "propeml/io/mission.h"
 #include "propeml/learning/online_learner.h"
@@ -317,13 +316,10 @@ std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::Rela
     }
     return job;
   };
-  auto isRule = [](propeml::RelayPolicyKind k) {
-    return k != propeml::RelayPolicyKind::kPropeml && k != propeml::RelayPolicyKind::kOracle;
-  };
   // the jobs: the rules together, then propeml and oracle each alone
   std::vector<std::vector<std::unique_ptr<Policy>>> jobs(1);
   for (std::size_t i = 0; i < kinds.size(); ++i) {
-    if (isRule(kinds[i])) {
+    if (propeml::followsTheRoutes(kinds[i])) {
       jobs[0].push_back(makePolicy(i));
     } else {
       jobs.emplace_back();
@@ -356,14 +352,7 @@ std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::Rela
       rows[i] = Row{propeml::toString(kinds[i]), std::move(r.value()[k]), seconds};
     }
   };
-  std::atomic<std::size_t> next{0};
-  std::vector<std::thread> pool;
-  for (int w = 0; w < std::min<int>(opt.jobs, int(jobs.size())); ++w) {
-    pool.emplace_back([&] {
-      for (std::size_t j = next++; j < jobs.size(); j = next++) runJob(j);
-    });
-  }
-  for (auto& th : pool) th.join();
+  propeml::parallelFor(jobs.size(), opt.jobs, runJob);
   for (const auto& e : errors) {
     if (!e.empty()) fail(e);
   }

@@ -30,6 +30,7 @@
 #include <utility>
 #include <vector>
 
+#include "propeml/common/parallel_for.h"
 #include "propeml/io/io.h"
 #include "propeml/io/synthetic.h"
 #include "cli.h"
@@ -591,29 +592,24 @@ TruthStats writeTruthLinks(const Options& o, const Mine& mine, const Robots& rob
   std::vector<std::size_t> rows(kBlock);
   for (std::size_t start = 0; start < points.size(); start += kBlock) {
     const std::size_t end = std::min(points.size(), start + kBlock);
-    std::atomic<std::size_t> next{start};
-    auto worker = [&] {
-      for (std::size_t i = next++; i < end; i = next++) {
-        std::string& s = out[i - start];
-        s.clear();
-        std::size_t n = 0;
-        char buf[32];
-        for (std::size_t j = i + 1; j < points.size(); ++j) {
-          const double g = pathGain(o, mine, points[i].pos, points[j].pos).path_gain_db;
-          if (!(g >= st.min_gain_db)) continue;
-          std::snprintf(buf, sizeof buf, ",%.3f\n", g);
-          s += points[i].id;
-          s += ',';
-          s += points[j].id;
-          s += buf;
-          ++n;
-        }
-        rows[i - start] = n;
+    propeml::parallelFor(end - start, o.threads, [&](std::size_t k) {
+      const std::size_t i = start + k;
+      std::string& s = out[k];
+      s.clear();
+      std::size_t n = 0;
+      char buf[32];
+      for (std::size_t j = i + 1; j < points.size(); ++j) {
+        const double g = pathGain(o, mine, points[i].pos, points[j].pos).path_gain_db;
+        if (!(g >= st.min_gain_db)) continue;
+        std::snprintf(buf, sizeof buf, ",%.3f\n", g);
+        s += points[i].id;
+        s += ',';
+        s += points[j].id;
+        s += buf;
+        ++n;
       }
-    };
-    std::vector<std::thread> pool;
-    for (int k = 0; k < o.threads; ++k) pool.emplace_back(worker);
-    for (auto& th : pool) th.join();
+      rows[k] = n;
+    });
     for (std::size_t i = start; i < end; ++i) {
       if (std::fwrite(out[i - start].data(), 1, out[i - start].size(), f) != out[i - start].size()) {
         std::fclose(f);

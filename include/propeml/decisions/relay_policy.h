@@ -255,6 +255,9 @@ enum class RelayPolicyKind { kDistance, kRss, kRssLadder, kMarble, kPropeml, kOr
 const char* toString(RelayPolicyKind k);
 /// Every policy, in the order of the table.
 std::vector<RelayPolicyKind> allRelayPolicies();
+/// The rules (distance, rss, rss_ladder, marble): their robots never walk back, so their
+/// route times, and the maps built from them, are the mission's (runRelayPolicies shares one).
+bool followsTheRoutes(RelayPolicyKind k);
 /// "distance", "rss", "rss_ladder", "marble", "propeml", "oracle"; an error otherwise.
 Expected<RelayPolicyKind> parseRelayPolicy(const std::string& name);
 

@@ -59,8 +59,6 @@ class KeyframeTracks {
   RadioPosition at(const std::string& radio_id, double t_s) const;
   std::size_t numKeyframes(const std::string& robot) const;
 
-  double maxKeyframeGap() const { return max_gap_s_; }
-
  private:
   struct Radio {
     std::string robot;

@@ -3,6 +3,7 @@
 /// Conversions between ROS messages and the core types (no node state).
 
 #include <geometry_msgs/Point.h>
+#include <geometry_msgs/Pose.h>
 #include <geometry_msgs/Quaternion.h>
 #include <ros/time.h>
 #include <sensor_msgs/PointCloud2.h>
@@ -42,6 +43,21 @@ inline geometry_msgs::Point toPointMsg(const Eigen::Vector3d& v) {
   p.y = v.y();
   p.z = v.z();
   return p;
+}
+
+/// A pose message of a position and an orientation (copied as they are, not normalised).
+inline geometry_msgs::Pose toPoseMsg(const Eigen::Vector3d& position, const Eigen::Quaterniond& q) {
+  geometry_msgs::Pose m;
+  m.position = toPointMsg(position);
+  m.orientation.x = q.x();
+  m.orientation.y = q.y();
+  m.orientation.z = q.z();
+  m.orientation.w = q.w();
+  return m;
+}
+
+inline geometry_msgs::Pose toPoseMsg(const Eigen::Isometry3d& T) {
+  return toPoseMsg(T.translation(), Eigen::Quaterniond(T.linear()));
 }
 
 /// tf2's tolerance on |q|^2 - 1: tf2::BufferCore refuses a transform whose

@@ -1383,56 +1383,52 @@ RelayPolicyResult RelaySimulation::finish() {
 Expected<bool> RelaySimulation::step(std::size_t k) {
   using B = Expected<bool>;
   const auto t_step = Clock::now();
-  {
-    const double t = mission_.startTime() + double(k) * p_.step_s;
-    if (t > mission_.endTime() + 1e-9) return false;
-    ++res_.steps;
-    auto t0 = Clock::now();
-    for (RobotState& rb : robots_) {
-      rb.advised.clear();
-      rb.advised_p = std::numeric_limits<double>::quiet_NaN();
-    }
-    placeRobots(t);
-    if (integrates_) integrateScans(t);
-    res_.seconds_map += since(t0);
-    // a robot back at its go_back point drops there
-    for (RobotState& rb : robots_) {
-      if (rb.walk != Walk::kBack || rb.route_t > rb.target_route_t + 1e-9) continue;
-      rb.point = rb.target_point;
-      if (!occupied(rb.target_point)) {
-        dropRelay(rb, rb.target_point, t, p_.policy == RelayPolicyKind::kOracle ? "oracle_back" : "go_back",
-                  std::move(rb.pending));
-      }
-      rb.walk = Walk::kForth;
-      rb.walk_started_t = t - (rb.turn_route_t - rb.target_route_t);  // the walk forth starts now
-    }
-    t0 = Clock::now();
-    hearReports(t, k);
-    res_.seconds_learning += since(t0);
-    t0 = Clock::now();
-    switch (p_.policy) {
-      case RelayPolicyKind::kPropeml:
-        if (auto st = decidePropeml(t); !st) return B::failure(st.error());
-        break;
-      case RelayPolicyKind::kOracle:
-        decideOracle(t);
-        break;
-      default:
-        if (auto st = decideRules(t); !st) return B::failure(st.error());
-        break;
-    }
-    res_.seconds_policy += since(t0);
-    scoreStep(t);
+  const double t = mission_.startTime() + double(k) * p_.step_s;
+  if (t > mission_.endTime() + 1e-9) return false;
+  ++res_.steps;
+  auto t0 = Clock::now();
+  for (RobotState& rb : robots_) {
+    rb.advised.clear();
+    rb.advised_p = std::numeric_limits<double>::quiet_NaN();
   }
+  placeRobots(t);
+  if (integrates_) integrateScans(t);
+  res_.seconds_map += since(t0);
+  // a robot back at its go_back point drops there
+  for (RobotState& rb : robots_) {
+    if (rb.walk != Walk::kBack || rb.route_t > rb.target_route_t + 1e-9) continue;
+    rb.point = rb.target_point;
+    if (!occupied(rb.target_point)) {
+      dropRelay(rb, rb.target_point, t, p_.policy == RelayPolicyKind::kOracle ? "oracle_back" : "go_back",
+                std::move(rb.pending));
+    }
+    rb.walk = Walk::kForth;
+    rb.walk_started_t = t - (rb.turn_route_t - rb.target_route_t);  // the walk forth starts now
+  }
+  t0 = Clock::now();
+  hearReports(t, k);
+  res_.seconds_learning += since(t0);
+  t0 = Clock::now();
+  switch (p_.policy) {
+    case RelayPolicyKind::kPropeml:
+      if (auto st = decidePropeml(t); !st) return B::failure(st.error());
+      break;
+    case RelayPolicyKind::kOracle:
+      decideOracle(t);
+      break;
+    default:
+      if (auto st = decideRules(t); !st) return B::failure(st.error());
+      break;
+  }
+  res_.seconds_policy += since(t0);
+  scoreStep(t);
   seconds_ += since(t_step);
   return true;
 }
 
-/// A policy whose robots never walk back: its robots' route times are the
-/// mission time, so its map is that of every other such policy.
-bool followsTheRoutes(RelayPolicyKind k) { return k != RelayPolicyKind::kPropeml && k != RelayPolicyKind::kOracle; }
-
 }  // namespace
+
+bool followsTheRoutes(RelayPolicyKind k) { return k != RelayPolicyKind::kPropeml && k != RelayPolicyKind::kOracle; }
 
 Expected<RelayPolicyResult> runRelayPolicy(const Mission& mission, const TruthLinks& truth,
                                            const RelayPolicyParams& params, const MapParams& map_params,
@@ -1467,7 +1463,7 @@ Expected<std::vector<RelayPolicyResult>> runRelayPolicies(const Mission& mission
     if (params.policy == RelayPolicyKind::kPropeml && !run.learner) {
       return E::failure("the propeml policy needs the online learner (models)");
     }
-    if (!runs.empty() && params.step_s != runs.front().params.step_s) {
+    if (params.step_s != runs.front().params.step_s) {
       return E::failure("policies run side by side need the same step_s");
     }
     OnlineLearner* learner = params.policy == RelayPolicyKind::kPropeml ? run.learner : nullptr;

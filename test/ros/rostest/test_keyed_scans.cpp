@@ -28,19 +28,6 @@
 namespace propeml {
 namespace {
 
-
-geometry_msgs::Pose poseMsg(const KeyframePose& p) {
-  geometry_msgs::Pose m;
-  m.position.x = p.position.x();
-  m.position.y = p.position.y();
-  m.position.z = p.position.z();
-  m.orientation.x = p.orientation.x();
-  m.orientation.y = p.orientation.y();
-  m.orientation.z = p.orientation.z();
-  m.orientation.w = p.orientation.w();
-  return m;
-}
-
 /// The L tunnel driven by one robot: a keyframe every 2 m, yawed along the
 /// route, its scan in its own frame; the drift: 1.5 % of the distance and a
 /// yaw walk of ~0.2 deg a keyframe.
@@ -75,7 +62,7 @@ propeml::KeyedScan keyedMsg(std::size_t i, const ros::Time& stamp) {
   m.header.frame_id = "map";
   m.robot_id = "husky1";
   m.key = 5000 + i;
-  m.pose = poseMsg(keyframes().drift[i]);
+  m.pose = toPoseMsg(keyframes().drift[i].position, keyframes().drift[i].orientation);
   m.cloud = pointsToCloud(keyframes().local[i], "husky1/keyframe");
   return m;
 }
@@ -112,7 +99,7 @@ TEST_F(KeyedScansTest, LateBurstThenCorrectionGivesTheMapOfTheTruePoses) {
   u.robot_id = "husky1";
   for (std::size_t i = 0; i < n; ++i) {
     u.keys.push_back(5000 + i);
-    u.poses.push_back(poseMsg(keyframes().truth[i]));
+    u.poses.push_back(toPoseMsg(keyframes().truth[i].position, keyframes().truth[i].orientation));
   }
   graph_.publish(u);
   ASSERT_TRUE(waitFor([] { return status().pose_updates_applied >= 1; }, 120.0));
@@ -176,7 +163,7 @@ TEST_F(KeyedScansTest, BadKeyedMessagesAreCountedAndChangeNothing) {
   scans_.publish(repeated);
   propeml::PoseGraphUpdate u;
   u.keys = {123456};  // never integrated
-  u.poses = {poseMsg(keyframes().truth[0])};
+  u.poses = {toPoseMsg(keyframes().truth[0].position, keyframes().truth[0].orientation)};
   graph_.publish(u);
   ASSERT_TRUE(waitFor(
       [&before] {

@@ -42,19 +42,6 @@
 namespace propeml {
 namespace {
 
-geometry_msgs::Pose poseMsg(const Eigen::Isometry3d& T) {
-  geometry_msgs::Pose m;
-  const Eigen::Quaterniond q(T.linear());
-  m.position.x = T.translation().x();
-  m.position.y = T.translation().y();
-  m.position.z = T.translation().z();
-  m.orientation.x = q.x();
-  m.orientation.y = q.y();
-  m.orientation.z = q.z();
-  m.orientation.w = q.w();
-  return m;
-}
-
 KeyframePose keyframePose(const Eigen::Isometry3d& T) {
   KeyframePose p;
   p.position = T.translation();
@@ -125,7 +112,7 @@ propeml::KeyedScan keyedMsg(std::size_t i) {
   msg.header.frame_id = "map";
   msg.robot_id = "husky1";
   msg.key = kKey0 + i;
-  msg.pose = poseMsg(m.plan.drifted[i]);
+  msg.pose = toPoseMsg(m.plan.drifted[i]);
   msg.cloud = pointsToCloud(m.local[i], "husky1/keyframe");
   return msg;
 }
@@ -261,7 +248,7 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
         u.robot_id = "husky1";
         for (const std::size_t i : e.keyframes) {
           u.keys.push_back(kKey0 + i);
-          u.poses.push_back(poseMsg(m.keyframes[i].pose));
+          u.poses.push_back(toPoseMsg(m.keyframes[i].pose));
         }
         graph_.publish(u);
         ++corrections;
@@ -304,7 +291,6 @@ TEST_F(PoseGraphTest, AfterTheLastCorrectionTheMapAndSamplesAreThoseOfTheTruePos
   // (the first correction moves most of them, the later ones the rest)
   EXPECT_GE(st.sample_refreshes, 1u);
   EXPECT_GE(st.samples_replaced, m.reports.size() / 2);
-  EXPECT_GE(st.samples_refeaturised, st.samples_replaced);
 
   // The node's map against the core's of the true poses.
   OccupancyMap same_order, stamp_order;

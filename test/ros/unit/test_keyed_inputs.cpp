@@ -14,18 +14,6 @@
 namespace propeml {
 namespace {
 
-geometry_msgs::Pose poseMsg(const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
-  geometry_msgs::Pose m;
-  m.position.x = p.x();
-  m.position.y = p.y();
-  m.position.z = p.z();
-  m.orientation.x = q.x();
-  m.orientation.y = q.y();
-  m.orientation.z = q.z();
-  m.orientation.w = q.w();
-  return m;
-}
-
 const Eigen::Quaterniond kYaw(Eigen::AngleAxisd(0.6, Eigen::Vector3d::UnitZ()));
 
 propeml::KeyedScan keyedMsg(std::uint64_t key, const std::vector<Eigen::Vector3f>& local) {
@@ -34,7 +22,7 @@ propeml::KeyedScan keyedMsg(std::uint64_t key, const std::vector<Eigen::Vector3f
   m.header.stamp = ros::Time(100.0);
   m.robot_id = "husky1";
   m.key = key;
-  m.pose = poseMsg(Eigen::Vector3d(10.0, 0.5, 1.0), kYaw);
+  m.pose = toPoseMsg(Eigen::Vector3d(10.0, 0.5, 1.0), kYaw);
   m.cloud = pointsToCloud(local, "husky1/keyframe");
   return m;
 }
@@ -81,7 +69,7 @@ TEST(PoseUpdatesOf, KeysWithTheirPosesAndBadMessagesNamed) {
   propeml::PoseGraphUpdate u;
   u.robot_id = "husky1";
   u.keys = {3, 4};
-  u.poses = {poseMsg(Eigen::Vector3d(1, 2, 3), kYaw), poseMsg(Eigen::Vector3d(4, 5, 6), Eigen::Quaterniond::Identity())};
+  u.poses = {toPoseMsg(Eigen::Vector3d(1, 2, 3), kYaw), toPoseMsg(Eigen::Vector3d(4, 5, 6), Eigen::Quaterniond::Identity())};
   const Expected<std::vector<KeyPoseUpdate>> p = poseUpdatesOf(u, "husky1", "map");
   ASSERT_TRUE(p.ok()) << p.error();
   ASSERT_EQ(p->size(), 2u);
@@ -89,7 +77,7 @@ TEST(PoseUpdatesOf, KeysWithTheirPosesAndBadMessagesNamed) {
   EXPECT_EQ((*p)[1].pose.position, Eigen::Vector3d(4, 5, 6));
   u.poses.pop_back();
   EXPECT_NE(errorOf(poseUpdatesOf(u, "husky1", "map")).find("2 keys and 1 poses"), std::string::npos);
-  u.poses.push_back(poseMsg(Eigen::Vector3d(4, 5, 6), Eigen::Quaterniond::Identity()));
+  u.poses.push_back(toPoseMsg(Eigen::Vector3d(4, 5, 6), Eigen::Quaterniond::Identity()));
   u.poses[1].orientation.w = 0.0;
   EXPECT_NE(errorOf(poseUpdatesOf(u, "husky1", "map")).find("key 4"), std::string::npos);
   u.poses[1].orientation.w = 1.0;
@@ -112,7 +100,7 @@ TEST(KeyframeScanOf, AMessagesScanMapsAsTheCoresAndMovesWithItsKeyframe) {
     local.push_back((truth.inverse() * p.cast<double>()).cast<float>());
   }
   propeml::KeyedScan m = keyedMsg(9, local);
-  m.pose = poseMsg(at + Eigen::Vector3d(0.4, 0.3, 0.0), kYaw);  // drifted
+  m.pose = toPoseMsg(at + Eigen::Vector3d(0.4, 0.3, 0.0), kYaw);  // drifted
   OccupancyMap map, direct;
   ScanStore store(map), reference(direct);
   const Expected<KeyframeScan> s = keyframeScanOf(m, "husky1", "map");
@@ -120,7 +108,7 @@ TEST(KeyframeScanOf, AMessagesScanMapsAsTheCoresAndMovesWithItsKeyframe) {
   ASSERT_TRUE(store.addKeyed(s.value()).ok());
   propeml::PoseGraphUpdate u;
   u.keys = {9};
-  u.poses = {poseMsg(at, kYaw)};
+  u.poses = {toPoseMsg(at, kYaw)};
   const Expected<std::vector<KeyPoseUpdate>> p = poseUpdatesOf(u, "husky1", "map");
   ASSERT_TRUE(p.ok()) << p.error();
   const Expected<CorrectionStats> st = store.correct("husky1", p.value());
