@@ -6,6 +6,7 @@
 
 #include <tf2_eigen/tf2_eigen.h>
 
+#include <cmath>
 #include <limits>
 #include <map>
 #include <optional>
@@ -36,7 +37,10 @@ std::vector<RadioVertex> SignalMapWorker::graphVertices(NodeContext& ctx, const 
       const Radio* known = ctx.sampler.radio(r.id);
       const RadioVertexKind kind =
           known && known->kind == RadioKind::kBase ? RadioVertexKind::kBase : RadioVertexKind::kRelay;
-      out.push_back({r.id, kind, r.position, r.tx_power_dbm});
+      // on the air since it was put down (its first position: configured radios at 0)
+      const double since = ctx.sampler.tracks().firstTime(r.id);
+      out.push_back({r.id, kind, r.position, r.tx_power_dbm,
+                     std::isfinite(since) ? since : -std::numeric_limits<double>::infinity()});
     }
   }
   for (const RobotParams& r : ctx.params.robots) {

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -209,6 +210,30 @@ TEST(WithSilence, SilentPairsOnTheAirGetANoiseFloorReport) {
   ASSERT_TRUE(added.count(std::make_pair(0, 2)));
   EXPECT_DOUBLE_EQ(added[std::make_pair(0, 1)], 100.0);
   EXPECT_DOUBLE_EQ(added[std::make_pair(0, 2)], 99.0);
+}
+
+TEST(WithSilence, ARadioPutDownLatelyIsNotSilentBeforeItCouldBeHeard) {
+  // base, relay r, robot a reporting (newest at 100 s: it heard the base only)
+  std::vector<RadioVertex> v = {vertex("base", K::kBase), vertex("r", K::kRelay), vertex("a", K::kRobot)};
+  const std::vector<LinkMeasurement> m = {{0, 2, 100.0, -70.0, 20.0}};
+  auto silent = [&](double now_s) {
+    std::set<std::pair<int, int>> pairs;
+    const auto out = withSilence(v, m, now_s, 10.0, -94.0);
+    for (std::size_t i = m.size(); i < out.size(); ++i) pairs.insert({int(out[i].a), int(out[i].b)});
+    return pairs;
+  };
+  // r dropped at a's newest report (100 s): nobody could have heard it yet
+  v[1].on_air_since_s = 100.0;
+  EXPECT_TRUE(silent(100.0).empty());
+  EXPECT_TRUE(silent(100.5).empty());
+  // the base's reports a second later would have had it: base-r silent, not r-a (a's newest is older)
+  EXPECT_EQ(silent(101.0), (std::set<std::pair<int, int>>{{0, 1}}));
+  // on the air a second before a's newest report: both
+  v[1].on_air_since_s = 99.0;
+  EXPECT_EQ(silent(100.0), (std::set<std::pair<int, int>>{{0, 1}, {1, 2}}));
+  // the default (on the air since before any window) is the rule without the drop time
+  v[1].on_air_since_s = -std::numeric_limits<double>::infinity();
+  EXPECT_EQ(silent(100.0), (std::set<std::pair<int, int>>{{0, 1}, {1, 2}}));
 }
 
 TEST(ConnectCell, BestFirstRadioTimesItsPath) {

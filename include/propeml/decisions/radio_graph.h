@@ -38,6 +38,10 @@ struct RadioVertex {
   RadioVertexKind kind = RadioVertexKind::kRelay;
   Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< antenna, map frame
   double tx_power_dbm = 20.0;
+  /// A static radio on the air since [s] (its drop or announcement; -inf:
+  /// since before any report window). A pair is not silent before both
+  /// ends could have been heard (withSilence).
+  double on_air_since_s = -std::numeric_limits<double>::infinity();
 };
 
 /// One undirected link of the graph.
@@ -112,7 +116,12 @@ void combineWithMeasurements(std::vector<RadioEdge>& edges, const std::vector<Ra
 /// kMovingPairWindow_s of the robot's newest report (the robot moved: the
 /// report is at that newest time, so it is the pair's newest). A relay that hears the robot but not the base thus counts as
 /// evidence against the predicted relay-base link (combineWithMeasurements).
-/// Robot-robot pairs get none (robots do not relay).
+/// Robot-robot pairs get none (robots do not relay). A radio put down lately
+/// (RadioVertex::on_air_since_s) is not silent before it could be heard:
+/// its static ends must have been on the air kMovingPairWindow_s before the
+/// silence's time (now_s for a static pair, the robot's newest report for
+/// a robot's; the same report rate that window assumes). Until then its
+/// links are predicted only (a relay dropped this instant is not a dead one).
 std::vector<LinkMeasurement> withSilence(const std::vector<RadioVertex>& vertices,
                                          std::vector<LinkMeasurement> measurements, double now_s, double window_s,
                                          double noise_floor_dbm);

@@ -130,6 +130,9 @@ class RadioTracks {
   /// Static radios: unknown before their first row, then the latest row at
   /// or before t (kOutlier if that row is an outlier).
   RadioPosition at(const std::string& radio_id, double t_s) const;
+  /// The time of a radio's first sample (a static radio: when it was put
+  /// down); NaN for a radio with none.
+  double firstTime(const std::string& radio_id) const;
 
  private:
   struct Track {

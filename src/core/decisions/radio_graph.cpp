@@ -135,6 +135,10 @@ std::vector<LinkMeasurement> withSilence(const std::vector<RadioVertex>& vertice
       // a robot's pair is silent when it was not heard at the robot's latest
       // reports (the robot moved since); a static pair, over the window
       const double at = r < n ? newest[r] : now_s;
+      // ... and only once it could have been heard: its static ends on the air long enough
+      const double since = std::max(r == a ? -std::numeric_limits<double>::infinity() : vertices[a].on_air_since_s,
+                                    r == b ? -std::numeric_limits<double>::infinity() : vertices[b].on_air_since_s);
+      if (since > at - kMovingPairWindow_s) continue;
       if (it != pair_newest.end() && (r == n || it->second >= at - kMovingPairWindow_s)) continue;
       measurements.push_back({a, b, at, noise_floor_dbm, vertices[a].tx_power_dbm});
     }

@@ -497,6 +497,7 @@ struct RobotState {
 struct StaticState {
   std::string id;
   TruthRadio radio;
+  double on_air_since_s = -std::numeric_limits<double>::infinity();  ///< its drop (bases: from the start)
 };
 
 struct Report {
@@ -875,7 +876,7 @@ Expected<RadioGraph> RelaySimulation::radioGraph(const PathLossModel& model, dou
   std::vector<RadioVertex> vertices;
   for (const StaticState& s : statics_) {
     vertices.push_back({s.id, s.radio.is_base ? RadioVertexKind::kBase : RadioVertexKind::kRelay,
-                        truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
+                        truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm, s.on_air_since_s});
   }
   if (with_robots) {
     for (const RobotState& rb : robots_) {
@@ -986,6 +987,7 @@ void RelaySimulation::dropRelay(RobotState& rb, std::size_t point, double t, con
   s.id = "relay_" + rb.id + "_" + std::to_string(rb.dropped + 1);
   s.radio.point = point;
   s.radio.tx_power_dbm = p_.relay_tx_power_dbm;
+  s.on_air_since_s = t;
   statics_.push_back(s);
   d.robot_id = rb.id;
   d.relay_id = s.id;

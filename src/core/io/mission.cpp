@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -416,6 +417,12 @@ RadioTracks::RadioTracks(const Mission& mission, const TrackParams& params) : pa
     }
     tracks_[radio.id] = std::move(tr);
   }
+}
+
+double RadioTracks::firstTime(const std::string& radio_id) const {
+  const auto it = tracks_.find(radio_id);
+  if (it == tracks_.end() || it->second.samples.empty()) return std::numeric_limits<double>::quiet_NaN();
+  return it->second.samples.front().t_s;
 }
 
 RadioPosition RadioTracks::at(const std::string& radio_id, double t_s) const {
