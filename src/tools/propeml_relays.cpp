@@ -168,6 +168,9 @@ Options parse(int argc, char** argv) {
   app.add_option("--retreat-on-loss", o.params.retreat_on_loss,
                  "propeml: a robot that lost the chain by its measurements, with no drop the advice trusts, walks back "
                  "to its newest point with a measured link and drops there (0/1)");
+  app.add_option("--ask-on-loss", o.params.ask_on_loss,
+                 "propeml: a robot that stops hearing the chain asks for advice at once, not at the next advice "
+                 "period (0/1)");
   app.add_option("--measured-places", o.params.advice.measured_places,
                  "propeml: the cells where a robot measured take p from its measurements there, not the prediction "
                  "(relay_advice/measured_places; 0/1)");
@@ -415,9 +418,11 @@ void printReliability(const std::vector<Row>& rows) {
     std::printf("  %-6s ECE %.3f over %zu:%s\n", what, t.ece(), t.total(), line.empty() ? " none" : line.c_str());
   };
   for (const Row& row : rows) {
-    std::printf("%s (walks %.0f s, advice refused at the drop point %zu, no free point %zu, retreats %zu)\n",
-                row.name.c_str(), row.r.walk_s, row.r.advice_refused_at_point, row.r.advice_no_free_point,
-                row.r.advice_retreats);
+    std::printf(
+        "%s (walks %.0f s, advice refused at the drop point %zu, drop_now where the robot heard no static radio %zu, "
+        "no free point %zu, retreats %zu)\n",
+        row.name.c_str(), row.r.walk_s, row.r.advice_refused_at_point, row.r.advice_refused_unheard,
+        row.r.advice_no_free_point, row.r.advice_retreats);
     reliabilityLine("steps", row.r.reliability_steps);
     reliabilityLine("drops", row.r.reliability_drops);
   }
@@ -505,6 +510,7 @@ void writeJson(const Options& opt, const propeml::Mission& mission, const propem
                          {"drops", reliabilityJson(r.reliability_drops)}};
     jr["walk_s"] = r.walk_s;
     jr["advice_refused_at_point"] = r.advice_refused_at_point;
+    jr["advice_refused_unheard"] = r.advice_refused_unheard;
     jr["advice_retreats"] = r.advice_retreats;
     jr["advice_no_free_point"] = r.advice_no_free_point;
     auto& jrob = jr["per_robot"] = propeml::cli::Json::object();

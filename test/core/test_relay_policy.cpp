@@ -713,6 +713,49 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   EXPECT_GT(measured.connectedFraction(), without.connectedFraction() + 0.2);
 }
 
+TEST(RelayPolicy, ARobotThatStopsHearingTheChainAsksAtOnceNotAtTheNextPeriod) {
+  // The blind model's corridor again, advice every 30 s: past x = 40 the
+  // robot hears the base no more. Asking at once, it is advised at the step
+  // it lost the chain (not a period: 30 s, 60 s) and walks back from there;
+  // asking at the periods only, it walks on until t = 60 s, cut off.
+  auto truth = wallCorridor();
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  const auto dir = test::tempDir();
+  const Mission mission = mappedCorridorMission(dir.path());
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relays_per_robot = 2;
+  p.policy = RelayPolicyKind::kPropeml;
+  p.advice.publish_period_s = 30.0;
+  LearningParams lp;
+  auto run = [&](bool ask) {
+    p.ask_on_loss = ask;
+    const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0));
+    auto r = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
+    EXPECT_TRUE(r.ok()) << r.error();
+    return std::move(r.value());
+  };
+  const RelayPolicyResult asks = run(true), waits = run(false);
+  auto firstLoss = [](const RelayPolicyResult& r) {
+    for (const RelayStep& st : r.timeline) {
+      if (!st.connected) return st;
+    }
+    return RelayStep();
+  };
+  const RelayStep lost = firstLoss(asks);
+  ASSERT_FALSE(lost.robot.empty());
+  EXPECT_GT(lost.t_s, 30.0);
+  EXPECT_LT(lost.t_s, 60.0);
+  EXPECT_FALSE(lost.advice.empty()) << lost.t_s;  // advised at the step it lost the chain
+  EXPECT_DOUBLE_EQ(firstLoss(waits).t_s, lost.t_s);
+  EXPECT_TRUE(firstLoss(waits).advice.empty());
+  ASSERT_GE(asks.drops.size(), 1u);
+  ASSERT_GE(waits.drops.size(), 1u);
+  EXPECT_TRUE(asks.drops[0].truth_connected);
+  EXPECT_LT(asks.drops[0].t_s, waits.drops[0].t_s);
+  EXPECT_GT(asks.connected_steps, waits.connected_steps);
+}
+
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {
   const TruthLinks truth = corridor(51);  // gain -40 - d, x = 0 .. 100
   const Mission mission = corridorMission(100.0);

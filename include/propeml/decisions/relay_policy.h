@@ -302,6 +302,11 @@ struct RelayPolicyParams {
   /// RetreatAdvice: back to the newest place whose measured link makes a
   /// relay there connected, drop there); false: no route, no retreat.
   bool retreat_on_loss = true;
+  /// propeml: a robot that hears the chain at this step no longer (no static
+  /// radio at the connectivity threshold, where it did at its step before)
+  /// asks for advice at once (~suggest_relay), not at the next advice
+  /// period; false: every robot is advised at the periods only.
+  bool ask_on_loss = true;
   /// propeml: the advice's settings.
   RelayAdviceParams advice;
   /// propeml and the junction test: the signal-map cells (coarse by
@@ -486,6 +491,9 @@ struct RelayPolicyResult {
   /// propeml: advice to drop that the p at the drop point (with the robot's
   /// measurements) refused, and go_back advice with no free route point.
   std::size_t advice_refused_at_point = 0, advice_no_free_point = 0;
+  /// propeml: drop_now advice not taken because the robot's report of that
+  /// step heard no static radio at the connectivity threshold.
+  std::size_t advice_refused_unheard = 0;
   /// propeml: walks back to the newest point with a measured link (RelayPolicyParams::retreat_on_loss).
   std::size_t advice_retreats = 0;
   /// Mission time robots spent walking back and forth for go_back drops [s].

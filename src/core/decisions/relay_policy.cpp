@@ -486,6 +486,7 @@ struct RobotState {
   double heading_rad = 0.0;
   bool turned = false;
   double best_static_rss_dbm = -std::numeric_limits<double>::infinity();  ///< this step, noisy
+  bool heard_chain = false;  ///< at its step before: a static radio at the connectivity threshold
   /// What it heard from the static radios at its route points (the node's
   /// memory of a robot's recent route, fed at the route point it stands on).
   RouteLinks route;
@@ -1072,22 +1073,27 @@ Expected<void> RelaySimulation::decideRules(double t) {
 
 Expected<void> RelaySimulation::decidePropeml(double t) {
   using V = Expected<void>;
-  if (t + 1e-9 < next_advice_) return V::success();
+  const double thr = p_.threshold_dbm;
+  // the advice period (~relay_advice), and between periods a robot that just lost the chain asks (~suggest_relay)
+  const bool period = t + 1e-9 >= next_advice_;
   while (next_advice_ <= t + 1e-9) next_advice_ += p_.advice.publish_period_s;
+  auto asks = [&](const RobotState& rb) {
+    if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) return false;
+    return period || (p_.ask_on_loss && rb.heard_chain && !(rb.best_static_rss_dbm >= thr));
+  };
   bool any = false;
-  for (const RobotState& rb : robots_) any = any || (rb.known && rb.relays_left > 0 && rb.walk == Walk::kRoute);
+  for (const RobotState& rb : robots_) any = any || asks(rb);
   if (!any) return V::success();
   std::shared_ptr<const ModelSet> keep;
   const PathLossModel* model = currentModel(keep);
   if (!model) return V::failure("no model '" + learner_->params().default_model + "'");
   std::shared_ptr<const PathLossModel> shared_model(keep, model);
-  const double thr = p_.threshold_dbm;
   // the node's connectivity map with the static radios as they are now (again after a drop)
   std::optional<ConnectivityMap> cm;
   std::optional<RadioGraph> cm_graph;  // the graph the map's cells connect through
   std::size_t cm_statics = 0;
   for (RobotState& rb : robots_) {
-    if (!rb.known || rb.relays_left <= 0 || rb.walk != Walk::kRoute) continue;
+    if (!asks(rb)) continue;
     const std::size_t n_statics = plannedStatics().size();
     if (!cm || cm_statics != n_statics) {
       cm_statics = n_statics;
@@ -1141,6 +1147,11 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     // dropped where the robot's own link fades keeps the route ahead connected
     if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) continue;
     if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
+    // not where the robot's report of this step heard no static radio at the threshold
+    if (adv->action == RelayAction::kDropNow && !(rb.best_static_rss_dbm >= thr)) {
+      ++res_.advice_refused_unheard;
+      continue;
+    }
     // the drop point: the robot's own (drop_now) or its free past route point nearest the advised cell
     std::size_t point = rb.point;
     if (adv->action == RelayAction::kGoBack || occupied(point)) {
@@ -1423,6 +1434,7 @@ Expected<bool> RelaySimulation::step(std::size_t k) {
       break;
   }
   res_.seconds_policy += since(t0);
+  for (RobotState& rb : robots_) rb.heard_chain = rb.best_static_rss_dbm >= p_.threshold_dbm;
   scoreStep(t);
   seconds_ += since(t_step);
   return true;
