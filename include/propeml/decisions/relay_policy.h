@@ -71,7 +71,8 @@
 ///   marble_junction_clear_m, at a turn (>= marble_turn_move_m moved and >=
 ///   marble_turn_deg of heading change since the last heading taken) unless
 ///   one is within marble_turn_clear_m;
-/// - kPropeml: every advice.publish_period_s (the node's ~relay_advice period), the node's advice for the robot's goal
+/// - kPropeml: every advice.publish_period_s (the node's ~relay_advice period),
+///   and at once for a robot that stops hearing the chain (ask_on_loss), the node's advice for the robot's goal
 ///   (its route advice_lookahead_s ahead: the autonomy's planned path, what
 ///   a team passes to ~suggest_relay as goals): the radio graph
 ///   (predictRadioGraph with the recent reports and silence), the
@@ -87,7 +88,9 @@
 ///   nearest the advised cell; the probability that decides is the one at
 ///   that point, with what the robot measured there (the RSS it heard from
 ///   each static radio when it passed; silence as the noise floor) instead
-///   of the prediction for those radios: below advice.p_drop, no drop.
+///   of the prediction for those radios: below advice.p_drop, no drop; no
+///   drop_now at a step whose report heard no static radio at the threshold.
+///   A relay is on the air from its drop (RadioVertex::on_air_since_s).
 ///   drop_now drops at the robot's point; go_back walks back (see route
 ///   time); keep_going / none_known, or advice that connects no new cell,
 ///   do nothing. The retreat is the advice's too (RetreatAdvice, with each
