@@ -149,7 +149,7 @@ planning:                   # paths through the explored free space (the signal 
   snap_distance_m: 2.0      # double [m], (0, 100]. A query position is snapped to the nearest cell within this
 
 relay_advice:               # ~suggest_relay, ~relay_advice, and p_min of ~nearest_connected
-  p_drop: 0.9               # double, (0, 1]. A relay is dropped only where its own connection is at least this
+  p_drop: 0.98              # double, (0, 1]. A relay is dropped only where its own connection is at least this
   p_min: 0.8                # double, (0, 1]. A cell counts as connected at this probability
   p_keep: 0.995             # double, (0, 1]. Above this the robot's own connection is comfortable: keep exploring (>= p_drop)
   max_candidates: 40        # int, [1, 10000]. Candidate drop cells evaluated

@@ -174,6 +174,10 @@ Options parse(int argc, char** argv) {
   app.add_option("--measured-places", o.params.advice.measured_places,
                  "propeml: the cells where a robot measured take p from its measurements there, not the prediction "
                  "(relay_advice/measured_places; 0/1)");
+  app.add_option("--p-drop", o.params.advice.p_drop,
+                 "propeml: a relay is dropped only where its own connection is at least this (relay_advice/p_drop)")
+      ->type_name("P")
+      ->check(propeml::cli::finite());
   app.add_option("--p-keep", o.params.advice.p_keep,
                  "propeml: above this the robot's own connection is comfortable (relay_advice/p_keep)")
       ->type_name("P")

@@ -92,7 +92,7 @@ struct Drift {
     for (int x = 0; x <= 100; ++x) {
       cells.emplace_back(x + 0.5, 0.5, 0.5);
       const double d = x + 0.5;
-      p.push_back(d <= 20 ? 0.999 : d <= 30 ? 0.93 : d <= 35 ? 0.5 : 0.0);
+      p.push_back(d <= 20 ? 0.999 : d <= 30 ? 0.99 : d <= 35 ? 0.5 : 0.0);
     }
   }
 };
@@ -146,7 +146,7 @@ TEST(AdviseRelay, CancelTokenStopsTheAdvice) {
 TEST(AdviseRelay, FadingLinkAtTheBestSpotDropsNow) {
   Drift d;
   const CellGraph g = graphOf(d.cells);
-  // at x = 29.5 the robot's p is 0.93 (< p_keep, >= p_drop); no farther cell qualifies
+  // at x = 29.5 the robot's p is 0.99 (< p_keep, >= p_drop); no farther cell qualifies
   const auto a = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, RelayAdviceParams());
   ASSERT_TRUE(a.ok()) << a.error();
   EXPECT_EQ(a->action, RelayAction::kDropNow) << a->reason;
@@ -205,7 +205,7 @@ TEST(AdviseRelay, TheLinkAheadFallingDropsWhileTheRobotIsStillConnected) {
   EXPECT_NEAR(a->drop_position.x(), 15.5, 1e-9);
   EXPECT_EQ(a->cells_target, 11u);
   EXPECT_EQ(a->cells_gained, 11u);
-  // the goal still connected (x = 25.5: 20.5 .. 30.5, p >= 0.93): keep going
+  // the goal still connected (x = 25.5: 20.5 .. 30.5, p >= 0.99): keep going
   const auto near = adviseRelay(g, d.p, robot, {{25.5, 0.5, 0.5}}, linkWithin30m, p);
   ASSERT_TRUE(near.ok());
   EXPECT_EQ(near->action, RelayAction::kKeepGoing) << near->reason;
@@ -257,7 +257,7 @@ TEST(AdviseRelay, TheBudgetPacesEarlyDropsButNeverAFadingLink) {
   const auto unpaced = adviseRelay(g, d.p, {15.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
   ASSERT_TRUE(unpaced.ok());
   EXPECT_EQ(unpaced->action, RelayAction::kDropNow);
-  // a fading link (x = 29.5, p 0.93) drops now whatever the pace
+  // a fading link (x = 29.5, p 0.99) drops now whatever the pace
   p.pace_share = 10.0;
   ctx.since_last_drop_s = 0.0;
   const auto fading = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {goal}, linkWithin30m, p, ctx);
@@ -402,7 +402,7 @@ TEST(AdviseRelay, ARobotThatLostTheChainByItsMeasurementsIsToldToRetreatToItsNew
 
 TEST(AdviseRelay, AGoBackTheMeasurementsTrustGoesBeforeTheRetreat) {
   // the drift's map: the robot at x = 60 is cut off, the best drop cell is
-  // near x = 30 (p 0.93), which it measured well: the go_back is trusted;
+  // near x = 30 (p 0.99), which it measured well: the go_back is trusted;
   // measured silence there instead: the retreat is advised
   Drift d;
   const CellGraph g = graphOf(d.cells);
@@ -427,7 +427,7 @@ TEST(AdviseRelay, AGoBackTheMeasurementsTrustGoesBeforeTheRetreat) {
 }
 
 TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePrediction) {
-  // the drift's map predicts a fading link at x = 28.5 (p 0.93: drop now)
+  // the drift's map predicts a fading link at x = 28.5 (p 0.99: drop now)
   // and a comfortable one at x = 14.5 (0.999); the robot measured otherwise
   // at those places of its route: the base strong at x = 28.5 (-60 dB),
   // silent at x = 14.5
@@ -443,7 +443,7 @@ TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePre
   const auto predicted = adviseRelay(g, d.p, fading, {}, linkWithin30m, off, w.context);
   ASSERT_TRUE(predicted.ok()) << predicted.error();
   EXPECT_EQ(predicted->action, RelayAction::kDropNow) << predicted->reason;
-  EXPECT_NEAR(predicted->robot_p_connected, 0.93, 1e-9);
+  EXPECT_NEAR(predicted->robot_p_connected, 0.99, 1e-9);
   // measured strong where it stands: comfortable, keep going
   const auto measured = adviseRelay(g, d.p, fading, {}, linkWithin30m, on, w.context);
   ASSERT_TRUE(measured.ok()) << measured.error();
@@ -474,7 +474,7 @@ TEST(AdviseRelay, MeasuredPlacesTakeTheirProbabilityFromTheMeasurementsNotThePre
 TEST(AdviseRelay, TheRobotsOwnConnectionComesFromThePlaceItMeasuredLastWhenThatIsNextToIt) {
   // The robot reported last at x = 26.5 (the base at -60 dB) and stands at
   // x = 27.5, a cell with no measurement of its own, where the map predicts
-  // a fading link (p 0.93). Its latest measurement, one cell back, says it
+  // a fading link (p 0.99). Its latest measurement, one cell back, says it
   // is comfortable: keep going, no drop. Three cells on (x = 29.5, 3 m from
   // the last report, more than two cells) the prediction judges again.
   Drift d;
@@ -492,11 +492,11 @@ TEST(AdviseRelay, TheRobotsOwnConnectionComesFromThePlaceItMeasuredLastWhenThatI
   EXPECT_EQ(measured->action, RelayAction::kKeepGoing) << measured->reason;
   const auto predicted = adviseRelay(g, d.p, between, {}, linkWithin30m, off, w.context);
   ASSERT_TRUE(predicted.ok()) << predicted.error();
-  EXPECT_NEAR(predicted->robot_p_connected, 0.93, 1e-9);
+  EXPECT_NEAR(predicted->robot_p_connected, 0.99, 1e-9);
   EXPECT_EQ(predicted->action, RelayAction::kDropNow) << predicted->reason;
   const auto far = adviseRelay(g, d.p, {29.5, 0.5, 0.5}, {}, linkWithin30m, on, w.context);
   ASSERT_TRUE(far.ok()) << far.error();
-  EXPECT_NEAR(far->robot_p_connected, 0.93, 1e-9);
+  EXPECT_NEAR(far->robot_p_connected, 0.99, 1e-9);
   EXPECT_EQ(far->action, RelayAction::kDropNow) << far->reason;
 }
 

@@ -458,12 +458,13 @@ TEST(RelayPolicy, SilenceBetweenARelayAndTheBaseCorrectsAPredictionOfALink) {
 /// it is pessimistic about the relays, which reach farther in truth).
 class RangeModel : public PathLossModel {
  public:
-  explicit RangeModel(std::string name, double range_m = 40.0) : name_(std::move(name)), range_m_(range_m) {}
+  explicit RangeModel(std::string name, double range_m = 40.0, double db_per_m = 1.0)
+      : name_(std::move(name)), range_m_(range_m), db_per_m_(db_per_m) {}
   std::string name() const override { return name_; }
   Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
   bool fitted() const override { return true; }
   double predictUnbounded(const LinkFeatureSet& f) const override {
-    return f.distance_m <= range_m_ ? 40.0 + f.distance_m : 125.0;  // -105 dBm from 20 dBm: unheard
+    return f.distance_m <= range_m_ ? 40.0 + db_per_m_ * f.distance_m : 125.0;  // -105 dBm from 20 dBm: unheard
   }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<RangeModel>(*this); }
   Expected<void> save(const std::string&) const override { return Expected<void>::failure("not saved"); }
@@ -474,6 +475,7 @@ class RangeModel : public PathLossModel {
  private:
   std::string name_;
   double range_m_;
+  double db_per_m_;
 };
 
 /// The corridor mission mapped at t = 0 (by no robot of the mission): a
@@ -754,6 +756,47 @@ TEST(RelayPolicy, ARobotThatStopsHearingTheChainAsksAtOnceNotAtTheNextPeriod) {
   EXPECT_TRUE(asks.drops[0].truth_connected);
   EXPECT_LT(asks.drops[0].t_s, waits.drops[0].t_s);
   EXPECT_GT(asks.connected_steps, waits.connected_steps);
+}
+
+TEST(RelayPolicy, AFadingLinkBelowPDropStepsBackToDropNotOnlyOnceLost) {
+  // The plain corridor (the base's RSS falls 1 dB a metre: the robot hears it
+  // at the threshold up to x = 65 m), mapped, and a model blind to it (0.5 dB
+  // a metre: the whole corridor predicted connected, no cell ever to gain). Where what the robot measured fades below p_drop
+  // but it is not lost (p >= retreat_p_lost), it steps back to the nearest
+  // cell where a relay connects at p_drop and drops there, while it still
+  // hears the chain: it is never cut off. (Skipping that go_back, as a relay
+  // "that connects nothing new", it walked on until it was lost past 65 m.)
+  const TruthLinks truth = corridor(51);
+  const auto dir = test::tempDir();
+  const Mission mission = mappedCorridorMission(dir.path());
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relays_per_robot = 2;
+  p.policy = RelayPolicyKind::kPropeml;
+  p.advice.p_keep = p.advice.p_drop;  // no drop_now band: below p_drop it must step back
+  LearningParams lp;
+  const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0, 0.5));
+  auto r = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), learner.get());
+  ASSERT_TRUE(r.ok()) << r.error();
+  ASSERT_GE(r->drops.size(), 1u);
+  const RelayDrop& d = r->drops[0];
+  EXPECT_EQ(d.reason, "go_back") << d.advice << " at t " << d.t_s << " p " << d.decided_p_connected;
+  EXPECT_TRUE(d.truth_connected);
+  EXPECT_GE(d.decided_p_connected, p.advice.p_drop);
+  EXPECT_GT(r->walk_s, 0.0);
+  // decided while fading, not lost: the advice at the step the walk began
+  bool found = false;
+  for (const RelayStep& st : r->timeline) {
+    if (st.advice != "go_back") continue;
+    found = true;
+    EXPECT_GE(st.advice_robot_p, p.advice.retreat_p_lost) << st.t_s;
+    EXPECT_LT(st.advice_robot_p, p.advice.p_drop) << st.t_s;
+    EXPECT_LT(st.position_m.x(), 65.0);
+    break;
+  }
+  EXPECT_TRUE(found);
+  EXPECT_EQ(r->advice_retreats, 0u);
+  EXPECT_EQ(r->connected_steps, r->robot_steps);
 }
 
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {

@@ -85,7 +85,7 @@ Expected<NearestConnected> nearestConnected(const CellGraph& graph, const std::v
 
 struct RelayAdviceParams {
   /// A relay is dropped only where its own connection to a base is at least this, (0, 1].
-  double p_drop = 0.9;
+  double p_drop = 0.98;
   /// A cell counts as connected at this probability, (0, 1].
   double p_min = 0.8;
   /// Above this the robot's own connection is comfortable: keep exploring, [p_drop, 1].

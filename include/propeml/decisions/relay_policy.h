@@ -412,7 +412,7 @@ struct RelayDrop {
 /// The drops' diagnostic summed over a run (RelayDrop), and why robots were
 /// not connected (TruthLinkState at each robot-step).
 struct RelayDiagnostic {
-  double p_drop = 0.9;               ///< the confidence threshold used (advice.p_drop)
+  double p_drop = 0.98;              ///< the confidence threshold used (advice.p_drop)
   std::size_t drops_predicted = 0;   ///< drops with a prediction
   std::size_t drops_connected = 0;   ///< drops connected in truth when dropped
   std::size_t false_confident = 0;   ///< RelayDrop::false_confident

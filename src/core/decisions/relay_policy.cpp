@@ -1144,8 +1144,12 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
       continue;
     }
     // a relay that connects nothing new is not worth walking back for; one
-    // dropped where the robot's own link fades keeps the route ahead connected
-    if (adv->cells_gained == 0 && !(p_.fading_drop && adv->action == RelayAction::kDropNow)) continue;
+    // dropped where the robot's own link fades keeps the route ahead
+    // connected: here, or (below p_drop, not lost: the retreat has those)
+    // at the nearest cell where a relay connects at p_drop, a step back
+    const bool fading = adv->action == RelayAction::kDropNow ||
+                        (adv->action == RelayAction::kGoBack && adv->robot_p_connected >= advice_params.retreat_p_lost);
+    if (adv->cells_gained == 0 && !(p_.fading_drop && fading)) continue;
     if (adv->action != RelayAction::kDropNow && adv->action != RelayAction::kGoBack) continue;
     // not where the robot's report of this step heard no static radio at the threshold
     if (adv->action == RelayAction::kDropNow && !(rb.best_static_rss_dbm >= thr)) {
