@@ -1,5 +1,5 @@
 // propeml_bench_integration: replays a mission's scans into propeml's map and
-// into a plain octomap::OcTree (insertPointCloud, per point, the way an
+// into a plain octomap::OcTree (insertPointCloud per scan, the way an
 // OctoMap user integrates scans), side by side in one run, and prints the
 // speed of each, their ratio and the confusion table of the four voxel
 // classes of the two maps.
@@ -7,6 +7,12 @@
 //   propeml_bench_integration --mission DIR [--resolution 0.5 --resolution 0.2]
 //                             [--max-range-m 60] [--max-scans N] [--one-ray-per-end-voxel]
 //                             [--no-surface-planes] [--integration-threads N] [--propeml-only]
+//                             [--no-octomap-lazy]
+//
+// OctoMap is timed twice: insertPointCloud per scan as it comes (eager: the
+// inner nodes updated and pruned after every scan), and its fastest
+// equivalent path, insertPointCloud(..., lazy_eval = true) per scan and one
+// updateInnerOccupancy() at the end; the two trees' leaves are checked equal.
 //
 // Not part of the test run (scripts/bench.sh runs it): speed is measured
 // here, not asserted in tests.
@@ -41,6 +47,29 @@ propeml::VoxelClass classOf(const propeml::OccupancyMap& map, const octomap::OcT
   return n ? map.classify(n->getLogOdds()) : propeml::VoxelClass::kUnknown;
 }
 
+/// Nodes where the two trees' leaves differ: a leaf of one that the other
+/// does not know, or other log-odds. The trees may be pruned differently
+/// (the eager update prunes, the lazy one does not), so each tree's leaves
+/// are looked up in the other at their own depth.
+std::size_t leafDifferences(const octomap::OcTree& a, const octomap::OcTree& b) {
+  std::size_t differ = 0;
+  auto oneWay = [&differ](const octomap::OcTree& x, const octomap::OcTree& y) {
+    for (auto it = x.begin_leafs(), end = x.end_leafs(); it != end; ++it) {
+      // y's node there: a leaf (at that depth or pruned above), an inner
+      // node (y finer: its leaves are checked the other way), or none
+      const octomap::OcTreeNode* n = y.search(it.getKey(), it.getDepth());
+      if (!n) {
+        ++differ;
+      } else if (!y.nodeHasChildren(n) && n->getLogOdds() != it->getLogOdds()) {
+        ++differ;
+      }
+    }
+  };
+  oneWay(a, b);
+  oneWay(b, a);
+  return differ;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -51,7 +80,7 @@ int main(int argc, char** argv) {
   double max_range_m = 60.0;
   std::size_t max_scans = 0;
   int threads = propeml::MapParams().integration_threads;
-  bool one_ray = false, no_planes = false, propeml_only = false;
+  bool one_ray = false, no_planes = false, propeml_only = false, no_lazy = false;
   app.add_option("--mission", mission_dir, "mission directory (propeml-mission/1)")->required();
   app.add_option("--resolution", resolutions, "voxel size [m] (repeatable; default 0.5 and 0.2)");
   app.add_option("--max-range-m", max_range_m, "rays longer than this clear free space only [m]");
@@ -59,6 +88,7 @@ int main(int argc, char** argv) {
   app.add_option("--integration-threads", threads, "propeml: map.integration_threads");
   app.add_flag("--one-ray-per-end-voxel", one_ray, "propeml: map.one_ray_per_end_voxel");
   app.add_flag("--no-surface-planes", no_planes, "propeml: map.surface_planes false");
+  app.add_flag("--no-octomap-lazy", no_lazy, "skip OctoMap's lazy_eval run (insertPointCloud eager only)");
   app.add_flag("--propeml-only", propeml_only, "time propeml alone (for a profiler): no OcTree, no table");
   propeml::cli::parseOrExit(app, argc, argv);
   if (resolutions.empty()) resolutions = {0.5, 0.2};
@@ -120,12 +150,43 @@ int main(int argc, char** argv) {
                             max_range_m);
     }
     const auto t3 = Clock::now();
-    const double tp = seconds(t0, t1), to = seconds(t2, t3);
+    // OctoMap's fastest equivalent path: lazy_eval per scan (no inner-node
+    // update, no pruning), one updateInnerOccupancy() at the end; the same leaves.
+    octomap::OcTree lazy(res);
+    lazy.setProbHit(p.prob_hit);
+    lazy.setProbMiss(p.prob_miss);
+    lazy.setClampingThresMin(p.clamping_min);
+    lazy.setClampingThresMax(p.clamping_max);
+    Clock::time_point t4 = t3, t5 = t3;
+    if (!no_lazy) {
+      t4 = Clock::now();
+      for (const Scan& s : scans) {
+        lazy.insertPointCloud(s.cloud, octomap::point3d(float(s.origin.x()), float(s.origin.y()), float(s.origin.z())),
+                              max_range_m, /*lazy_eval=*/true);
+      }
+      lazy.updateInnerOccupancy();
+      t5 = Clock::now();
+    }
+    const double tp = seconds(t0, t1), to = seconds(t2, t3), tl = seconds(t4, t5);
     std::printf("\n== %.2f m voxels (surface planes %s, one ray per end voxel %s, %d integration thread%s)\n", res,
                 no_planes ? "off" : "on", one_ray ? "on" : "off", threads, threads > 1 ? "s" : "");
     std::printf("  propeml   %8.2f s  %10.0f points/s\n", tp, double(points) / tp);
     std::printf("  OctoMap   %8.2f s  %10.0f points/s  (OcTree::insertPointCloud)\n", to, double(points) / to);
-    std::printf("  ratio     %8.2fx\n", to / tp);
+    if (!no_lazy) {
+      std::printf("  OctoMap   %8.2f s  %10.0f points/s  (insertPointCloud lazy_eval, one updateInnerOccupancy)\n", tl,
+                  double(points) / tl);
+    }
+    std::printf("  ratio     %8.2fx", to / tp);
+    if (!no_lazy) std::printf(" (eager), %.2fx (lazy)", tl / tp);
+    std::printf("\n");
+    if (!no_lazy) {
+      const std::size_t differ = leafDifferences(lazy, tree);
+      std::printf("  lazy vs eager OcTree: %zu leaves differ\n", differ);
+      if (differ != 0) {
+        std::cerr << "propeml_bench_integration: the lazy OcTree's leaves differ from the eager one's\n";
+        return 1;
+      }
+    }
 
     // Confusion table over every voxel either map knows.
     std::size_t table[4][4] = {};
