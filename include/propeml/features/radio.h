@@ -3,6 +3,8 @@
 /// Closed-form radio propagation terms used by the link features.
 /// All functions are pure and defined for every finite input (no NaN out).
 
+#include <cmath>
+
 namespace propeml {
 
 /// Speed of light in vacuum [m/s].
@@ -20,11 +22,17 @@ double knifeEdgeLoss_db(double v);
 /// relative to the line of sight (h < 0: clearance below/beside the ray) at
 /// distances d1, d2 [m] from the two antennas: v = h sqrt(2 (d1 + d2) /
 /// (lambda d1 d2)). d1, d2 must be > 0.
-double fresnelV(double h_m, double d1_m, double d2_m, double wavelength_m);
+inline double fresnelV(double h_m, double d1_m, double d2_m, double wavelength_m) {
+  return h_m * std::sqrt(2.0 * (d1_m + d2_m) / (wavelength_m * d1_m * d2_m));
+}
 
 /// Radius [m] of the first Fresnel zone at distances d1, d2 from the ends:
 /// sqrt(lambda d1 d2 / (d1 + d2)); 0 when d1 or d2 is 0.
-double fresnelRadius_m(double d1_m, double d2_m, double wavelength_m);
+inline double fresnelRadius_m(double d1_m, double d2_m, double wavelength_m) {
+  const double d = d1_m + d2_m;
+  if (!(d1_m > 0.0 && d2_m > 0.0)) return 0.0;
+  return std::sqrt(wavelength_m * d1_m * d2_m / d);
+}
 
 /// Two-ray ground reflection term [dB] of the paper (reflection coefficient
 /// -1): RL = 10 log10 |1 - exp(i 2 pi (l' - l) / lambda)|^2 with

@@ -21,6 +21,8 @@ class KeyCoder {
  public:
   explicit KeyCoder(double resolution) : resolution_(resolution), inv_resolution_(1.0 / resolution) {}
   double resolution() const { return resolution_; }
+  /// 1 / resolution(), as keyOf() multiplies by it.
+  double inverseResolution() const { return inv_resolution_; }
   /// p is addressable iff every coordinate c satisfies
   /// -32768 <= floor(c / resolution) < 32768 (OctoMap's 16-bit keys):
   /// +-16.4 km at 0.5 m. NaN / Inf are not addressable.

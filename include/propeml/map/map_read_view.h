@@ -21,6 +21,7 @@
 
 #include "propeml/map/class_grid.h"
 #include "propeml/map/key_coder.h"
+#include "propeml/map/plane_table.h"
 #include "propeml/map/surface_plane.h"
 #include "propeml/map/voxel_class.h"
 #include "propeml/common/writer_preferring_mutex.h"
@@ -57,7 +58,24 @@ class MapReadView {
   /// to stop early. Returns false (and visits nothing) if an end is not
   /// finite or outside the addressable map.
   template <typename Visit>
-  bool traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit);
+  bool traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit) {
+    return traverse(traversalStart(from), to, visit);
+  }
+
+  /// Where traversals from one point start: its key (none if not
+  /// addressable) and its float coordinates. Several traversals from the
+  /// same point (the sweep's four directions) compute it once.
+  struct TraversalStart {
+    std::optional<octomap::OcTreeKey> key;
+    octomap::point3d origin;
+  };
+  TraversalStart traversalStart(const Eigen::Vector3d& from) const {
+    return {coder_.keyOf(from), octomap::point3d(static_cast<float>(from.x()), static_cast<float>(from.y()),
+                                                 static_cast<float>(from.z()))};
+  }
+  /// traverse(from, to, visit) with start = traversalStart(from): the same voxels, the same t.
+  template <typename Visit>
+  bool traverse(const TraversalStart& start, const Eigen::Vector3d& to, Visit&& visit);
 
   /// Per-class voxel counts and lengths [m] of the segment from -> to (the
   /// voxels of traverse()); all zero if an end is not addressable. With
@@ -71,7 +89,9 @@ class MapReadView {
 
   /// The surface plane of voxel k, or nullptr (no plane: an occupied voxel is
   /// solid throughout).
-  const SurfacePlane* surfaceOf(const octomap::OcTreeKey& k) const;
+  const SurfacePlane* surfaceOf(const octomap::OcTreeKey& k) const {
+    return planes_ ? planes_->find(keyId(k)) : nullptr;
+  }
 
   /// The part [t0, t1] of the segment from + t dir (dir a unit vector) that
   /// lies in voxel k, known to be occupied: the first t at which it is inside
@@ -118,12 +138,15 @@ class MapReadView {
 
  private:
   friend class OccupancyMap;
-  using PlaneMap = std::unordered_map<std::uint64_t, SurfacePlane>;
+  using PlaneMap = PlaneTable;
   MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
       : lock_(m), cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
   /// share(): no lock (the parent view's is held).
   MapReadView(const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
       : cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
+  /// tally() with (kPlanes) or without the surface planes.
+  template <bool kPlanes>
+  ClassTally tallyImpl(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m);
   /// Signed distance of from + t dir from the plane of voxel k.
   double signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
                         const Eigen::Vector3d& dir, double t) const;
@@ -139,13 +162,13 @@ class MapReadView {
 // MapReadView::traverse (template)
 
 template <typename Visit>
-bool MapReadView::traverse(const Eigen::Vector3d& from, const Eigen::Vector3d& to, Visit&& visit) {
-  const std::optional<octomap::OcTreeKey> from_key = coder_.keyOf(from), to_key = coder_.keyOf(to);
-  if (!from_key || !to_key) return false;
-  const octomap::OcTreeKey &key_from = *from_key, &key_to = *to_key;
+bool MapReadView::traverse(const TraversalStart& start, const Eigen::Vector3d& to, Visit&& visit) {
+  if (!start.key) return false;
+  const std::optional<octomap::OcTreeKey> to_key = coder_.keyOf(to);
+  if (!to_key) return false;
+  const octomap::OcTreeKey &key_from = *start.key, &key_to = *to_key;
   // Same float/double arithmetic as OcTreeBaseImpl::computeRayKeys.
-  const octomap::point3d o(static_cast<float>(from.x()), static_cast<float>(from.y()),
-                           static_cast<float>(from.z()));
+  const octomap::point3d& o = start.origin;
   const octomap::point3d e(static_cast<float>(to.x()), static_cast<float>(to.y()),
                            static_cast<float>(to.z()));
   octomap::point3d dir = e - o;

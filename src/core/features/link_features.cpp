@@ -21,33 +21,75 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-/// True unless no voxel of the key box around the segment a -> b (widened
-/// by `margin_m`, plus the float rounding of far coordinates, on every axis)
-/// is occupied: a traversal of that segment (float ends, so a little off
-/// the double segment) visits no voxel outside it. Not addressable, or a box
-/// of more than 12 voxels: true (the caller traverses).
-bool mayMeetOccupied(MapReadView& view, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double margin_m) {
-  const Eigen::Vector3d m =
-      Eigen::Vector3d::Constant(margin_m + 1e-6 * std::max(a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff()));
-  const std::optional<octomap::OcTreeKey> lo = view.keys().keyOf(a.cwiseMin(b) - m);
-  const std::optional<octomap::OcTreeKey> hi = view.keys().keyOf(a.cwiseMax(b) + m);
-  if (!lo || !hi) return true;
-  // a box much bigger than the voxels a traversal visits (a diagonal segment) costs more than it saves
-  const long volume = (long((*hi)[0]) - (*lo)[0] + 1) * (long((*hi)[1]) - (*lo)[1] + 1) * (long((*hi)[2]) - (*lo)[2] + 1);
-  if (volume > 12) return true;
-  octomap::OcTreeKey k;
-  for (int x = (*lo)[0]; x <= int((*hi)[0]); ++x) {
-    k[0] = static_cast<octomap::key_type>(x);
-    for (int y = (*lo)[1]; y <= int((*hi)[1]); ++y) {
-      k[1] = static_cast<octomap::key_type>(y);
-      for (int z = (*lo)[2]; z <= int((*hi)[2]); ++z) {
-        k[2] = static_cast<octomap::key_type>(z);
-        if (view.classAt(k) == VoxelClass::kOccupied) return true;
-      }
+/// floor(s) as an int, for |s| < 2^31 (the key range): truncation, one
+/// down for a negative non-integer (no SSE4.1 round instruction needed).
+inline int floorToInt(double s) {
+  const int t = static_cast<int>(s);
+  return t - (static_cast<double>(t) > s);
+}
+
+/// Whether a traversal from one sweep sample p along a direction, up to a
+/// distance s <= s_max, may meet an occupied voxel: false only if no voxel of
+/// the key box around the segment p -> p + s dir is occupied, the box widened
+/// on every axis by margin_m plus the float rounding of far coordinates
+/// (1e-6 of the largest coordinate the segment reaches), so that it holds
+/// every voxel the traversal (float ends, a little off the double segment)
+/// visits. The sample's own part of the box is computed once for its four
+/// directions. A box of more than 12 voxels, or one not addressable: true
+/// (the caller traverses; a diagonal segment's box costs more than it saves).
+class SampleBox {
+ public:
+  SampleBox(const KeyCoder& keys, const Eigen::Vector3d& p, double s_max, double margin_m)
+      : p_(p), inv_(keys.inverseResolution()), m_(margin_m + 1e-6 * (p.cwiseAbs().maxCoeff() + s_max)) {
+    for (int i = 0; i < 3; ++i) {
+      const double lo = inv_ * (p[i] - m_), hi = inv_ * (p[i] + m_);
+      ok_ = ok_ && lo >= -kKeyCentre && hi < kKeyCentre;
+      lo_[i] = ok_ ? floorToInt(lo) : 0;
+      hi_[i] = ok_ ? floorToInt(hi) : 0;
     }
   }
-  return false;
-}
+
+  bool mayMeetOccupied(MapReadView& view, const Eigen::Vector3d& dir, double s) const {
+    if (!ok_) return true;
+    int lo[3], hi[3];
+    long volume = 1;
+    for (int i = 0; i < 3; ++i) {
+      const double e = p_[i] + s * dir[i];  // the segment's end, as p + s dir gives it
+      lo[i] = lo_[i];
+      hi[i] = hi_[i];
+      if (e > p_[i]) {
+        const double x = inv_ * (e + m_);
+        if (!(x < kKeyCentre)) return true;
+        hi[i] = floorToInt(x);
+      } else if (e < p_[i]) {
+        const double x = inv_ * (e - m_);
+        if (!(x >= -kKeyCentre)) return true;
+        lo[i] = floorToInt(x);
+      }
+      volume *= long(hi[i]) - lo[i] + 1;
+    }
+    if (volume > 12) return true;
+    octomap::OcTreeKey k;
+    for (int x = lo[0]; x <= hi[0]; ++x) {
+      k[0] = static_cast<octomap::key_type>(x + kKeyCentre);
+      for (int y = lo[1]; y <= hi[1]; ++y) {
+        k[1] = static_cast<octomap::key_type>(y + kKeyCentre);
+        for (int z = lo[2]; z <= hi[2]; ++z) {
+          k[2] = static_cast<octomap::key_type>(z + kKeyCentre);
+          if (view.classAt(k) == VoxelClass::kOccupied) return true;
+        }
+      }
+    }
+    return false;
+  }
+
+ private:
+  Eigen::Vector3d p_;
+  double inv_;
+  double m_;
+  bool ok_ = true;
+  int lo_[3], hi_[3];  ///< the sample's own box, in keys - kKeyCentre
+};
 
 std::string formatPoint(const Eigen::Vector3d& p) {
   std::ostringstream os;
@@ -419,7 +461,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
   //   a traversal cut there is a prefix of the full one (same ends, same
   //   arithmetic), so whatever it finds below r' is what the full one finds.
   // - a clear sample's direction is not traversed at all when no voxel of
-  //   the key box around the part that matters is occupied (mayMeetOccupied;
+  //   the key box around the part that matters is occupied (SampleBox;
   //   the margin covers the traversal's float ends, ~1e-5 m at 100 m).
   constexpr double kBoxMargin_m = 1e-3;
   const DiffractionSweep sweep =
@@ -463,8 +505,9 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
       const double k = fresnelV(1.0, d1, d2, wavelength_m_);
       const double h_out = best_v > 0.0 ? best_v / k * (1.0 - 1e-9) : -kInf;
       double h = params_.max_edge_search_m;
+      const MapReadView::TraversalStart start = view.traversalStart(p);
       for (const Eigen::Vector3d& dir : dirs) {
-        view.traverse(p, p + params_.max_edge_search_m * dir,
+        view.traverse(start, p + params_.max_edge_search_m * dir,
                       [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
                         if (t0 >= h) return false;  // air here or beyond cannot lower h
                         const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
@@ -494,11 +537,14 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
         limit = -best_v / k * (1.0 + 1e-9) + 1e-12;
       }
       double clearance = radius;
+      std::optional<MapReadView::TraversalStart> start;  // computed for the first traversal
+      const SampleBox box(view.keys(), p, radius, kBoxMargin_m);
       for (const Eigen::Vector3d& dir : dirs) {
         const double stop = std::min(limit, clearance);
         // No occupied voxel in the box of the part that matters: nothing to find (exact).
-        if (!mayMeetOccupied(view, p, p + std::min(stop, radius) * dir, kBoxMargin_m)) continue;
-        view.traverse(p, p + radius * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
+        if (!box.mayMeetOccupied(view, dir, std::min(stop, radius))) continue;
+        if (!start) start = view.traversalStart(p);
+        view.traverse(*start, p + radius * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
           if (t0 >= stop) return false;  // an obstacle here or beyond changes nothing
           if (c != VoxelClass::kOccupied) return true;
           const double hit = view.obstacleEntry(key, p, dir, t0, t1);

@@ -11,16 +11,6 @@ double knifeEdgeLoss_db(double v) {
   return 6.9 + 20.0 * std::log10(std::sqrt(a * a + 1.0) + a);
 }
 
-double fresnelV(double h_m, double d1_m, double d2_m, double wavelength_m) {
-  return h_m * std::sqrt(2.0 * (d1_m + d2_m) / (wavelength_m * d1_m * d2_m));
-}
-
-double fresnelRadius_m(double d1_m, double d2_m, double wavelength_m) {
-  const double d = d1_m + d2_m;
-  if (!(d1_m > 0.0 && d2_m > 0.0)) return 0.0;
-  return std::sqrt(wavelength_m * d1_m * d2_m / d);
-}
-
 double twoRayReflection_db(double horizontal_distance_m, double h_tx_m, double h_rx_m, double wavelength_m,
                            double floor_db) {
   const double d2 = horizontal_distance_m * horizontal_distance_m;

@@ -9,12 +9,6 @@ namespace propeml {
 // ---------------------------------------------------------------------------
 // MapReadView
 
-const SurfacePlane* MapReadView::surfaceOf(const octomap::OcTreeKey& k) const {
-  if (!planes_) return nullptr;
-  const auto it = planes_->find(keyId(k));
-  return it == planes_->end() ? nullptr : &it->second;
-}
-
 double MapReadView::signedDistance(const octomap::OcTreeKey& k, const SurfacePlane& s, const Eigen::Vector3d& from,
                                    const Eigen::Vector3d& dir, double t) const {
   return s.normal.cast<double>().dot(from + t * dir - coder_.centre(k)) - double(s.offset_m);
@@ -62,22 +56,29 @@ VoxelClass MapReadView::classAt(const Eigen::Vector3d& p) {
 }
 
 ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m) {
+  return planes_ ? tallyImpl<true>(from, to, end_clearance_m) : tallyImpl<false>(from, to, end_clearance_m);
+}
+
+template <bool kPlanes>
+ClassTally MapReadView::tallyImpl(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m) {
   // Accumulate runs of one class: the tally arrays are touched only where
   // the class changes, so the per-voxel work is one well-predicted compare
   // (a switch per voxel mispredicts at every wall; an array indexed per
-  // voxel chains each step on a store-to-load round trip).
+  // voxel chains each step on a store-to-load round trip). Without planes
+  // (kPlanes false) the visit has no plane test at all.
   ClassTally t;
   VoxelClass run_class = VoxelClass::kUnknown;
   int run_count = 0;
   double run_start = 0.0, run_end = 0.0;
   const double length = (to - from).norm();
   const Eigen::Vector3d dir = length > 0.0 ? Eigen::Vector3d((to - from) / length) : Eigen::Vector3d::UnitX();
+  const double far_clear = length - end_clearance_m;
   traverse(from, to, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
     // A surface voxel the segment does not meet is air for this segment.
-    if (planes_ && (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied) &&
+    if (kPlanes && (c == VoxelClass::kOccupied || c == VoxelClass::kMaybeOccupied) &&
         obstacleEntry(k, from, dir, t0, t1) == std::numeric_limits<double>::infinity()) {
       c = VoxelClass::kFree;
-    } else if (c == VoxelClass::kUnknown && (t1 <= end_clearance_m || t0 >= length - end_clearance_m)) {
+    } else if (c == VoxelClass::kUnknown && (t1 <= end_clearance_m || t0 >= far_clear)) {
       c = VoxelClass::kFree;  // beside an antenna: air
     }
     if (c != run_class) {

@@ -377,10 +377,10 @@ void OccupancyMap::publishScan(const Gate& gate) {
   if (gate.publish) {
     std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
     for (const Update& u : updates_) grid_.set(u.key, u.cls);
-    for (const auto& [id, plane] : plane_updates_) planes_[id] = plane;
+    for (const auto& [id, plane] : plane_updates_) planes_.set(id, plane);
     for (const std::uint64_t id : plane_removals_) planes_.erase(id);
   } else if (rebuilding_) {  // the rebuild's classes are read from the log-odds at commit
-    for (const auto& [id, plane] : plane_updates_) rebuild_planes_[id] = plane;
+    for (const auto& [id, plane] : plane_updates_) rebuild_planes_.set(id, plane);
     for (const std::uint64_t id : plane_removals_) rebuild_planes_.erase(id);
   }
   for (const auto& [id, plane] : plane_updates_) surfaces_.at(keyOfId(id)).plane = true;
@@ -445,14 +445,14 @@ void OccupancyMap::commitRebuild() {
     });
   }
   std::vector<std::uint64_t> stale;
-  for (const auto& entry : planes_) {
-    if (rebuild_blocks_.count(BlockGrid<SurfaceVoxel>::blockId(keyOfId(entry.first)))) stale.push_back(entry.first);
-  }
+  planes_.forEach([&](std::uint64_t id, const SurfacePlane&) {
+    if (rebuild_blocks_.count(BlockGrid<SurfaceVoxel>::blockId(keyOfId(id)))) stale.push_back(id);
+  });
   {
     std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
     for (const Update& u : updates_) grid_.set(u.key, u.cls);
     for (const std::uint64_t id : stale) planes_.erase(id);
-    for (const auto& [id, plane] : rebuild_planes_) planes_[id] = plane;
+    rebuild_planes_.forEach([&](std::uint64_t id, const SurfacePlane& plane) { planes_.set(id, plane); });
   }
   updates_.clear();
   rebuilding_ = false;
@@ -463,8 +463,7 @@ void OccupancyMap::commitRebuild() {
 const SurfacePlane* OccupancyMap::committedPlane(std::uint64_t nid, const octomap::OcTreeKey& nk) const {
   const MapReadView::PlaneMap& from =
       rebuilding_ && rebuild_blocks_.count(BlockGrid<SurfaceVoxel>::blockId(nk)) ? rebuild_planes_ : planes_;
-  const auto it = from.find(nid);
-  return it != from.end() ? &it->second : nullptr;
+  return from.find(nid);
 }
 
 void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points,
