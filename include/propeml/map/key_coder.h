@@ -15,6 +15,15 @@
 
 namespace propeml {
 
+/// floor(s) as an int for |s| < 2^31 (every addressable coordinate over the
+/// resolution): the truncation, one less for a negative non-integer; the
+/// same as static_cast<int>(std::floor(s)) without a call to floor (x86-64
+/// without SSE4.1 has no rounding instruction).
+inline int floorToInt(double s) {
+  const int t = static_cast<int>(s);
+  return t - (static_cast<double>(t) > s ? 1 : 0);
+}
+
 /// OctoMap's key arithmetic for one resolution (same formulae as
 /// OcTreeBaseImpl::coordToKey / keyToCoord).
 class KeyCoder {
@@ -38,9 +47,7 @@ class KeyCoder {
   std::optional<octomap::OcTreeKey> keyOf(const Eigen::Vector3d& p) const {
     if (!addressable(p)) return std::nullopt;
     octomap::OcTreeKey key;
-    for (int i = 0; i < 3; ++i) {
-      key[i] = static_cast<octomap::key_type>(static_cast<int>(std::floor(inv_resolution_ * p[i])) + kKeyCentre);
-    }
+    for (int i = 0; i < 3; ++i) key[i] = static_cast<octomap::key_type>(floorToInt(inv_resolution_ * p[i]) + kKeyCentre);
     return key;
   }
   /// Centre of the voxel `key`.

@@ -21,13 +21,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-/// floor(s) as an int, for |s| < 2^31 (the key range): truncation, one
-/// down for a negative non-integer (no SSE4.1 round instruction needed).
-inline int floorToInt(double s) {
-  const int t = static_cast<int>(s);
-  return t - (static_cast<double>(t) > s);
-}
-
 /// Whether a traversal from one sweep sample p along a direction, up to a
 /// distance s <= s_max, may meet an occupied voxel: false only if no voxel of
 /// the key box around the segment p -> p + s dir is occupied, the box widened
@@ -525,17 +518,27 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
   // Clear samples: h = -(distance to the nearest obstacle in the Fresnel zone), v <= 0.
   // Every 8th first: a good best_v early shortens the other searches.
   if (!(best_v > 0.0)) {
+    // Every sample's search radius and K first, in a loop of independent
+    // iterations (their square roots and divisions overlap instead of
+    // delaying each sample's search); the same values as computed in place.
+    // fresnelV(h, d1, d2) is h * fresnelV(1, d1, d2) exactly (h sqrt(x)).
+    thread_local std::vector<double> radii, ks;
+    radii.resize(std::size_t(n));
+    ks.resize(std::size_t(n));
+    for (int i = 0; i < n; ++i) {
+      const double t = sampleT(i);
+      const double d1 = t, d2 = d - t;
+      radii[std::size_t(i)] = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
+      ks[std::size_t(i)] = fresnelV(1.0, d1, d2, wavelength_m_);
+    }
     auto clearSample = [&](int i) {
       if (inside[std::size_t(i)]) return;
       const double t = sampleT(i);
-      const double d1 = t, d2 = d - t;
       const Eigen::Vector3d p = tx + t * u;
-      const double radius = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
+      const double radius = radii[std::size_t(i)];
+      const double k = ks[std::size_t(i)];
       double limit = kInf;  // c beyond this cannot reach best_v
-      if (best_v > -kInf) {
-        const double k = fresnelV(1.0, d1, d2, wavelength_m_);
-        limit = -best_v / k * (1.0 + 1e-9) + 1e-12;
-      }
+      if (best_v > -kInf) limit = -best_v / k * (1.0 + 1e-9) + 1e-12;
       double clearance = radius;
       std::optional<MapReadView::TraversalStart> start;  // computed for the first traversal
       const SampleBox box(view.keys(), p, radius, kBoxMargin_m);
@@ -554,7 +557,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
         });
       }
       if (!(clearance < limit)) return;
-      consider(i, fresnelV(-clearance, d1, d2, wavelength_m_), t);
+      consider(i, -clearance * k, t);
     };
     constexpr int kStride = 8;
     for (int i = kStride / 2; i < n; i += kStride) clearSample(i);
