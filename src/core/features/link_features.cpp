@@ -84,6 +84,26 @@ class SampleBox {
   int lo_[3], hi_[3];  ///< the sample's own box, in keys - kKeyCentre
 };
 
+/// The sweep's search from a sample p inside an obstacle: the distance to
+/// the nearest air along the directions, at most max_edge_m; stops (with a
+/// value below h_out) once it is below h_out.
+double edgeDistance(MapReadView& view, const Eigen::Vector3d& p, const std::array<Eigen::Vector3d, 4>& dirs,
+                    double max_edge_m, double h_out) {
+  double h = max_edge_m;
+  const MapReadView::TraversalStart start = view.traversalStart(p);
+  for (const Eigen::Vector3d& dir : dirs) {
+    view.traverse(start, p + max_edge_m * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
+      if (t0 >= h) return false;  // air here or beyond cannot lower h
+      const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
+      if (!(air < kInf)) return true;
+      h = std::min(h, air);
+      return false;
+    });
+    if (h < h_out) break;
+  }
+  return h;
+}
+
 std::string formatPoint(const Eigen::Vector3d& p) {
   std::ostringstream os;
   os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
@@ -497,19 +517,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
       // h below h_out cannot reach best_v: stop searching this sample.
       const double k = fresnelV(1.0, d1, d2, wavelength_m_);
       const double h_out = best_v > 0.0 ? best_v / k * (1.0 - 1e-9) : -kInf;
-      double h = params_.max_edge_search_m;
-      const MapReadView::TraversalStart start = view.traversalStart(p);
-      for (const Eigen::Vector3d& dir : dirs) {
-        view.traverse(start, p + params_.max_edge_search_m * dir,
-                      [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
-                        if (t0 >= h) return false;  // air here or beyond cannot lower h
-                        const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
-                        if (!(air < kInf)) return true;
-                        h = std::min(h, air);
-                        return false;
-                      });
-        if (h < h_out) break;
-      }
+      const double h = edgeDistance(view, p, dirs, params_.max_edge_search_m, h_out);
       if (h < h_out) continue;
       consider(i, fresnelV(h, d1, d2, wavelength_m_), t);
     }
