@@ -6,8 +6,9 @@
 #     one thread);
 #  2. propeml_bench_integration: a long-range room-and-pillar mine mission's
 #     scans replayed into propeml's map and into OcTree::insertPointCloud at
-#     0.5 m and 0.2 m, with the ratio and the confusion table of the voxel
-#     classes. The mission is made once by the simulator (scripts/sim/run.sh,
+#     0.5 m and 0.2 m (eager, and lazy_eval with one updateInnerOccupancy(),
+#     whose leaves are checked equal), with the ratios and the confusion
+#     table of the voxel classes. The mission is made once by the simulator (scripts/sim/run.sh,
 #     ~5 min, cached in build/bench/mine_lr; 3 robots, 16 x 512 beams, 60 m).
 # Arguments go to propeml_bench (Google Benchmark), e.g.
 #   scripts/bench.sh --benchmark_filter=LosCounts
