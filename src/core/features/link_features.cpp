@@ -21,32 +21,87 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-/// True unless no voxel of the key box around the segment a -> b (widened
-/// by `margin_m`, plus the float rounding of far coordinates, on every axis)
-/// is occupied: a traversal of that segment (float ends, so a little off
-/// the double segment) visits no voxel outside it. Not addressable, or a box
-/// of more than 12 voxels: true (the caller traverses).
-bool mayMeetOccupied(MapReadView& view, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double margin_m) {
-  const Eigen::Vector3d m =
-      Eigen::Vector3d::Constant(margin_m + 1e-6 * std::max(a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff()));
-  const std::optional<octomap::OcTreeKey> lo = view.keys().keyOf(a.cwiseMin(b) - m);
-  const std::optional<octomap::OcTreeKey> hi = view.keys().keyOf(a.cwiseMax(b) + m);
-  if (!lo || !hi) return true;
-  // a box much bigger than the voxels a traversal visits (a diagonal segment) costs more than it saves
-  const long volume = (long((*hi)[0]) - (*lo)[0] + 1) * (long((*hi)[1]) - (*lo)[1] + 1) * (long((*hi)[2]) - (*lo)[2] + 1);
-  if (volume > 12) return true;
-  octomap::OcTreeKey k;
-  for (int x = (*lo)[0]; x <= int((*hi)[0]); ++x) {
-    k[0] = static_cast<octomap::key_type>(x);
-    for (int y = (*lo)[1]; y <= int((*hi)[1]); ++y) {
-      k[1] = static_cast<octomap::key_type>(y);
-      for (int z = (*lo)[2]; z <= int((*hi)[2]); ++z) {
-        k[2] = static_cast<octomap::key_type>(z);
-        if (view.classAt(k) == VoxelClass::kOccupied) return true;
-      }
+/// Whether a traversal from one sweep sample p along a direction, up to a
+/// distance s <= s_max, may meet an occupied voxel: false only if no voxel of
+/// the key box around the segment p -> p + s dir is occupied, the box widened
+/// on every axis by margin_m plus the float rounding of far coordinates
+/// (1e-6 of the largest coordinate the segment reaches), so that it holds
+/// every voxel the traversal (float ends, a little off the double segment)
+/// visits. The sample's own part of the box is computed once for its four
+/// directions. A box of more than 12 voxels, or one not addressable: true
+/// (the caller traverses; a diagonal segment's box costs more than it saves).
+class SampleBox {
+ public:
+  SampleBox(const KeyCoder& keys, const Eigen::Vector3d& p, double s_max, double margin_m)
+      : p_(p), inv_(keys.inverseResolution()), m_(margin_m + 1e-6 * (p.cwiseAbs().maxCoeff() + s_max)) {
+    for (int i = 0; i < 3; ++i) {
+      const double lo = inv_ * (p[i] - m_), hi = inv_ * (p[i] + m_);
+      ok_ = ok_ && lo >= -kKeyCentre && hi < kKeyCentre;
+      lo_[i] = ok_ ? floorToInt(lo) : 0;
+      hi_[i] = ok_ ? floorToInt(hi) : 0;
     }
   }
-  return false;
+
+  bool mayMeetOccupied(MapReadView& view, const Eigen::Vector3d& dir, double s) const {
+    if (!ok_) return true;
+    int lo[3], hi[3];
+    long volume = 1;
+    for (int i = 0; i < 3; ++i) {
+      const double e = p_[i] + s * dir[i];  // the segment's end, as p + s dir gives it
+      lo[i] = lo_[i];
+      hi[i] = hi_[i];
+      if (e > p_[i]) {
+        const double x = inv_ * (e + m_);
+        if (!(x < kKeyCentre)) return true;
+        hi[i] = floorToInt(x);
+      } else if (e < p_[i]) {
+        const double x = inv_ * (e - m_);
+        if (!(x >= -kKeyCentre)) return true;
+        lo[i] = floorToInt(x);
+      }
+      volume *= long(hi[i]) - lo[i] + 1;
+    }
+    if (volume > 12) return true;
+    octomap::OcTreeKey k;
+    for (int x = lo[0]; x <= hi[0]; ++x) {
+      k[0] = static_cast<octomap::key_type>(x + kKeyCentre);
+      for (int y = lo[1]; y <= hi[1]; ++y) {
+        k[1] = static_cast<octomap::key_type>(y + kKeyCentre);
+        for (int z = lo[2]; z <= hi[2]; ++z) {
+          k[2] = static_cast<octomap::key_type>(z + kKeyCentre);
+          if (view.classAt(k) == VoxelClass::kOccupied) return true;
+        }
+      }
+    }
+    return false;
+  }
+
+ private:
+  Eigen::Vector3d p_;
+  double inv_;
+  double m_;
+  bool ok_ = true;
+  int lo_[3], hi_[3];  ///< the sample's own box, in keys - kKeyCentre
+};
+
+/// The sweep's search from a sample p inside an obstacle: the distance to
+/// the nearest air along the directions, at most max_edge_m; stops (with a
+/// value below h_out) once it is below h_out.
+double edgeDistance(MapReadView& view, const Eigen::Vector3d& p, const std::array<Eigen::Vector3d, 4>& dirs,
+                    double max_edge_m, double h_out) {
+  double h = max_edge_m;
+  const MapReadView::TraversalStart start = view.traversalStart(p);
+  for (const Eigen::Vector3d& dir : dirs) {
+    view.traverse(start, p + max_edge_m * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
+      if (t0 >= h) return false;  // air here or beyond cannot lower h
+      const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
+      if (!(air < kInf)) return true;
+      h = std::min(h, air);
+      return false;
+    });
+    if (h < h_out) break;
+  }
+  return h;
 }
 
 std::string formatPoint(const Eigen::Vector3d& p) {
@@ -419,7 +474,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
   //   a traversal cut there is a prefix of the full one (same ends, same
   //   arithmetic), so whatever it finds below r' is what the full one finds.
   // - a clear sample's direction is not traversed at all when no voxel of
-  //   the key box around the part that matters is occupied (mayMeetOccupied;
+  //   the key box around the part that matters is occupied (SampleBox;
   //   the margin covers the traversal's float ends, ~1e-5 m at 100 m).
   constexpr double kBoxMargin_m = 1e-3;
   const DiffractionSweep sweep =
@@ -462,18 +517,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
       // h below h_out cannot reach best_v: stop searching this sample.
       const double k = fresnelV(1.0, d1, d2, wavelength_m_);
       const double h_out = best_v > 0.0 ? best_v / k * (1.0 - 1e-9) : -kInf;
-      double h = params_.max_edge_search_m;
-      for (const Eigen::Vector3d& dir : dirs) {
-        view.traverse(p, p + params_.max_edge_search_m * dir,
-                      [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
-                        if (t0 >= h) return false;  // air here or beyond cannot lower h
-                        const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
-                        if (!(air < kInf)) return true;
-                        h = std::min(h, air);
-                        return false;
-                      });
-        if (h < h_out) break;
-      }
+      const double h = edgeDistance(view, p, dirs, params_.max_edge_search_m, h_out);
       if (h < h_out) continue;
       consider(i, fresnelV(h, d1, d2, wavelength_m_), t);
     }
@@ -482,23 +526,36 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
   // Clear samples: h = -(distance to the nearest obstacle in the Fresnel zone), v <= 0.
   // Every 8th first: a good best_v early shortens the other searches.
   if (!(best_v > 0.0)) {
+    // Every sample's search radius and K first, in a loop of independent
+    // iterations (their square roots and divisions overlap instead of
+    // delaying each sample's search); the same values as computed in place.
+    // fresnelV(h, d1, d2) is h * fresnelV(1, d1, d2) exactly (h sqrt(x)).
+    thread_local std::vector<double> radii, ks;
+    radii.resize(std::size_t(n));
+    ks.resize(std::size_t(n));
+    for (int i = 0; i < n; ++i) {
+      const double t = sampleT(i);
+      const double d1 = t, d2 = d - t;
+      radii[std::size_t(i)] = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
+      ks[std::size_t(i)] = fresnelV(1.0, d1, d2, wavelength_m_);
+    }
     auto clearSample = [&](int i) {
       if (inside[std::size_t(i)]) return;
       const double t = sampleT(i);
-      const double d1 = t, d2 = d - t;
       const Eigen::Vector3d p = tx + t * u;
-      const double radius = params_.fresnel_search_factor * fresnelRadius_m(d1, d2, wavelength_m_);
+      const double radius = radii[std::size_t(i)];
+      const double k = ks[std::size_t(i)];
       double limit = kInf;  // c beyond this cannot reach best_v
-      if (best_v > -kInf) {
-        const double k = fresnelV(1.0, d1, d2, wavelength_m_);
-        limit = -best_v / k * (1.0 + 1e-9) + 1e-12;
-      }
+      if (best_v > -kInf) limit = -best_v / k * (1.0 + 1e-9) + 1e-12;
       double clearance = radius;
+      std::optional<MapReadView::TraversalStart> start;  // computed for the first traversal
+      const SampleBox box(view.keys(), p, radius, kBoxMargin_m);
       for (const Eigen::Vector3d& dir : dirs) {
         const double stop = std::min(limit, clearance);
         // No occupied voxel in the box of the part that matters: nothing to find (exact).
-        if (!mayMeetOccupied(view, p, p + std::min(stop, radius) * dir, kBoxMargin_m)) continue;
-        view.traverse(p, p + radius * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
+        if (!box.mayMeetOccupied(view, dir, std::min(stop, radius))) continue;
+        if (!start) start = view.traversalStart(p);
+        view.traverse(*start, p + radius * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
           if (t0 >= stop) return false;  // an obstacle here or beyond changes nothing
           if (c != VoxelClass::kOccupied) return true;
           const double hit = view.obstacleEntry(key, p, dir, t0, t1);
@@ -508,7 +565,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
         });
       }
       if (!(clearance < limit)) return;
-      consider(i, fresnelV(-clearance, d1, d2, wavelength_m_), t);
+      consider(i, -clearance * k, t);
     };
     constexpr int kStride = 8;
     for (int i = kStride / 2; i < n; i += kStride) clearSample(i);
