@@ -18,6 +18,8 @@
 #include <limits>
 #include <map>
 #include <string>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "propeml/common/cancel.h"
@@ -45,7 +47,9 @@ class CellGraph {
   std::size_t size() const { return cells_.size(); }
   const Eigen::Vector3d& cell(std::size_t i) const { return cells_[i]; }
   /// The nearest cell within snap_distance_m of p, or an error saying how
-  /// far the nearest one is ("not in the explored free space").
+  /// far the nearest one is ("not in the explored free space"). Of cells
+  /// at the same distance, the lowest index. Searches the grid bins around
+  /// p outwards (a full scan only when p is far from every bin).
   Expected<std::size_t> snap(const Eigen::Vector3d& p) const;
 
   /// Shortest path lengths [m] from `start` to every cell (+inf: unreachable)
@@ -63,9 +67,23 @@ class CellGraph {
   const CellGraphParams& params() const { return params_; }
 
  private:
+  /// The nearest cell to p (finite) and its distance: the bins around p's,
+  /// ring by ring, until no farther ring can hold a nearer cell.
+  std::pair<std::size_t, double> nearest(const Eigen::Vector3d& p) const;
+  /// The same by a scan of every cell.
+  std::pair<std::size_t, double> nearestByScan(const Eigen::Vector3d& p) const;
+
   std::vector<Eigen::Vector3d> cells_;
   std::vector<std::vector<std::pair<std::size_t, double>>> adj_;
   CellGraphParams params_;
+  /// The cells of each horizontal bin (resolution_m), in index order; the bins' range.
+  struct BinHash {
+    std::size_t operator()(const std::pair<long, long>& b) const {
+      return std::hash<long>()(b.first) * 1000003u ^ std::hash<long>()(b.second);
+    }
+  };
+  std::unordered_map<std::pair<long, long>, std::vector<std::size_t>, BinHash> bins_;
+  long bin_min_x_ = 0, bin_max_x_ = -1, bin_min_y_ = 0, bin_max_y_ = -1;
 };
 
 /// Where a robot gets its link back.

@@ -108,6 +108,7 @@
 #include <cstdint>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -140,10 +141,11 @@ class TruthLinks {
     std::string a, b;
     double path_gain_db = 0.0;
   };
-  /// Loads DIR/route_points.csv and DIR/truth_links.csv. Errors (naming the
+  /// Loads DIR/route_points.csv and DIR/truth_links.csv (the links row by
+  /// row: ~12 bytes a row at its peak, 8 once loaded). Errors (naming the
   /// file and line): a missing file or column, a bad or non-finite number, a
   /// duplicated point id, a link row naming an unknown point, a == b, or a
-  /// pair given twice; no point at all.
+  /// pair given twice (the first row that repeats a pair); no point at all.
   static Expected<TruthLinks> load(const std::string& directory);
   /// The same from memory (tests). The same errors.
   static Expected<TruthLinks> create(std::vector<RoutePoint> points, const std::vector<Gain>& gains);
@@ -154,7 +156,7 @@ class TruthLinks {
   long find(const std::string& id) const;
   /// Path gain of the pair [dB]: -inf without a row, +inf for i == j (the same place).
   double gainDb(std::size_t i, std::size_t j) const;
-  std::size_t links() const { return gain_.size(); }
+  std::size_t links() const { return link_to_.size(); }
 
   /// The nearest point to p of all.
   std::size_t nearest(const Eigen::Vector3d& p) const;
@@ -168,8 +170,25 @@ class TruthLinks {
   std::vector<RoutePoint> points_;
   std::map<std::string, std::size_t> index_;
   std::map<std::string, std::vector<std::size_t>> by_robot_;  // sorted by t_s
-  std::unordered_map<std::uint64_t, float> gain_;
-  static std::uint64_t key(std::size_t i, std::size_t j);
+  // The links by their lower point i (rows): link_to_[k] (the higher point
+  // j, ascending within a row) and link_gain_db_[k] for k in
+  // [row_start_[i], row_start_[i + 1]).
+  std::vector<std::size_t> row_start_;
+  std::vector<std::uint32_t> link_to_;
+  std::vector<float> link_gain_db_;
+  /// A link as read: its points (lower first), gain, and the row it came
+  /// from (its line or index; the top bit: the row named the higher point first).
+  struct Link {
+    std::uint32_t lo, hi;
+    float gain_db;
+    std::uint32_t row;
+  };
+  static constexpr std::uint32_t kSwapped = 0x80000000u;
+  /// Checks and indexes the points (the ids once each, the robots' points by time).
+  static Expected<void> setPoints(TruthLinks& t, std::vector<RoutePoint> points);
+  /// The links into the rows; on a pair given twice, its first repetition
+  /// in the rows' order (and nothing is set).
+  static std::optional<Link> setLinks(TruthLinks& t, std::vector<Link> links);
 };
 
 /// A static radio at a route point.

@@ -3,8 +3,11 @@
 /// File input/output of the core: PCD point clouds and header-addressed CSV.
 
 #include <Eigen/Core>
+#include <fstream>
 #include <map>
+#include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "propeml/common/expected.h"
@@ -51,6 +54,41 @@ class CsvTable {
   std::map<std::string, std::size_t> index_;
   std::vector<std::vector<std::string>> cells_;
   std::vector<int> lines_;
+};
+
+/// A CSV file read row by row (files too big for CsvTable: no row is kept).
+/// The same format and errors as CsvTable: a header row, cells separated by
+/// commas and trimmed, blank and '#' lines skipped, every row as wide as the
+/// header.
+class CsvReader {
+ public:
+  /// Opens `path` and reads its header. Fails with "<path>: ..." on an
+  /// unreadable file, an empty file or a bad header.
+  static Expected<CsvReader> open(const std::string& path);
+
+  const std::string& name() const { return name_; }
+  /// Index of a column, -1 if none.
+  long column(const std::string& name) const;
+  /// As CsvTable::requireColumns.
+  Expected<void> requireColumns(const std::vector<std::string>& columns) const;
+  /// The next data row: true and its cells (views into the reader's line,
+  /// valid until the next call), false at the end of the file. Fails with
+  /// "<path>:<line>: ..." on a row of another width or a read error.
+  Expected<bool> next(std::vector<std::string_view>& cells);
+  /// Line number in the file (1-based) of the row next() gave last.
+  int line() const { return line_; }
+  /// A cell of that row as a finite number, as CsvTable::number (the same
+  /// parse and messages: "<path>:<line>: column '<c>': ...").
+  Expected<double> number(std::string_view cell, const std::string& column) const;
+
+ private:
+  std::string name_;
+  std::unique_ptr<std::ifstream> in_;
+  std::unique_ptr<char[]> buffer_;
+  std::map<std::string, std::size_t> index_;
+  std::size_t width_ = 0;
+  std::string text_;
+  int line_ = 0;
 };
 
 /// Writes `bytes` to `path` atomically: to `path`.tmp, then renamed over

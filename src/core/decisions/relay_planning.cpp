@@ -16,12 +16,6 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-struct BinHash {
-  std::size_t operator()(const std::pair<long, long>& b) const {
-    return std::hash<long>()(b.first) * 1000003u ^ std::hash<long>()(b.second);
-  }
-};
-
 std::string formatPoint(const Eigen::Vector3d& p) {
   std::ostringstream os;
   os.precision(3);
@@ -263,7 +257,7 @@ Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, 
   g.params_ = params;
   g.cells_ = cells;
   g.adj_.assign(cells.size(), {});
-  std::unordered_map<std::pair<long, long>, std::vector<std::size_t>, BinHash> bins;
+  auto& bins = g.bins_;
   for (std::size_t i = 0; i < cells.size(); ++i) {
     if (!cells[i].allFinite() || cells[i].cwiseAbs().maxCoeff() > 1e7) {
       return R::failure("cell " + std::to_string(i) + " has a non-finite or absurd position");
@@ -271,6 +265,14 @@ Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, 
     const std::pair<long, long> b{long(std::floor(cells[i].x() / params.resolution_m)),
                                   long(std::floor(cells[i].y() / params.resolution_m))};
     bins[b].push_back(i);
+    if (i == 0) {
+      g.bin_min_x_ = g.bin_max_x_ = b.first;
+      g.bin_min_y_ = g.bin_max_y_ = b.second;
+    }
+    g.bin_min_x_ = std::min(g.bin_min_x_, b.first);
+    g.bin_max_x_ = std::max(g.bin_max_x_, b.first);
+    g.bin_min_y_ = std::min(g.bin_min_y_, b.second);
+    g.bin_max_y_ = std::max(g.bin_max_y_, b.second);
   }
   for (std::size_t i = 0; i < cells.size(); ++i) {
     const long bx = long(std::floor(cells[i].x() / params.resolution_m));
@@ -290,10 +292,7 @@ Expected<CellGraph> CellGraph::build(const std::vector<Eigen::Vector3d>& cells, 
   return g;
 }
 
-Expected<std::size_t> CellGraph::snap(const Eigen::Vector3d& p) const {
-  using R = Expected<std::size_t>;
-  if (!p.allFinite()) return R::failure("the position is not finite");
-  if (cells_.empty()) return R::failure("the map has no cells yet (nothing explored)");
+std::pair<std::size_t, double> CellGraph::nearestByScan(const Eigen::Vector3d& p) const {
   std::size_t best = 0;
   double best_d = kInf;
   for (std::size_t i = 0; i < cells_.size(); ++i) {
@@ -303,6 +302,58 @@ Expected<std::size_t> CellGraph::snap(const Eigen::Vector3d& p) const {
       best = i;
     }
   }
+  return {best, best_d};
+}
+
+std::pair<std::size_t, double> CellGraph::nearest(const Eigen::Vector3d& p) const {
+  // (beyond 1e9 m the bin numbers would not fit; cells are within 1e7 m)
+  if (std::fabs(p.x()) > 1e9 || std::fabs(p.y()) > 1e9) return nearestByScan(p);
+  const double res = params_.resolution_m;
+  const long bx = long(std::floor(p.x() / res)), by = long(std::floor(p.y() / res));
+  // ring r: the bins at Chebyshev distance r from p's; past r_all every bin was seen
+  const long r_all = std::max(std::max(std::labs(bx - bin_min_x_), std::labs(bx - bin_max_x_)),
+                              std::max(std::labs(by - bin_min_y_), std::labs(by - bin_max_y_)));
+  std::size_t best = 0;
+  double best_d = kInf;
+  std::size_t bins_seen = 0;
+  auto visit = [&](long x, long y) {
+    ++bins_seen;
+    const auto it = bins_.find({x, y});
+    if (it == bins_.end()) return;
+    for (std::size_t i : it->second) {
+      const double d = (cells_[i] - p).norm();
+      if (d < best_d || (d == best_d && i < best)) {  // the scan's choice: the lowest index of the nearest
+        best_d = d;
+        best = i;
+      }
+    }
+  };
+  for (long r = 0; r <= r_all; ++r) {
+    // a cell in ring r or beyond is at least (r - 1) bins away horizontally
+    // (a margin for the rounding of the bin numbers)
+    if (double(r - 1) * res > best_d * (1.0 + 1e-9) + 1e-6) break;
+    if (bins_seen > cells_.size()) return nearestByScan(p);  // far from the cells: a scan is cheaper
+    if (r == 0) {
+      visit(bx, by);
+      continue;
+    }
+    for (long x = bx - r; x <= bx + r; ++x) {
+      visit(x, by - r);
+      visit(x, by + r);
+    }
+    for (long y = by - r + 1; y <= by + r - 1; ++y) {
+      visit(bx - r, y);
+      visit(bx + r, y);
+    }
+  }
+  return {best, best_d};
+}
+
+Expected<std::size_t> CellGraph::snap(const Eigen::Vector3d& p) const {
+  using R = Expected<std::size_t>;
+  if (!p.allFinite()) return R::failure("the position is not finite");
+  if (cells_.empty()) return R::failure("the map has no cells yet (nothing explored)");
+  const auto [best, best_d] = nearest(p);
   if (best_d > params_.snap_distance_m) {
     std::ostringstream os;
     os.precision(3);

@@ -9,6 +9,8 @@
 #include <memory>
 #include <optional>
 #include <set>
+#include <string_view>
+#include <unordered_map>
 #include <utility>
 
 #include "propeml/decisions/connectivity_map.h"
@@ -126,16 +128,10 @@ Expected<RelayPolicyKind> parseRelayPolicy(const std::string& name) {
 // ---------------------------------------------------------------------------
 // Truth table
 
-std::uint64_t TruthLinks::key(std::size_t i, std::size_t j) {
-  if (i > j) std::swap(i, j);
-  return (std::uint64_t(i) << 32) | std::uint64_t(j);
-}
-
-Expected<TruthLinks> TruthLinks::create(std::vector<RoutePoint> points, const std::vector<Gain>& gains) {
-  using E = Expected<TruthLinks>;
-  TruthLinks t;
+Expected<void> TruthLinks::setPoints(TruthLinks& t, std::vector<RoutePoint> points) {
+  using E = Expected<void>;
   if (points.empty()) return E::failure("no route point");
-  if (points.size() >= (std::size_t(1) << 32)) return E::failure("too many route points");
+  if (points.size() >= (std::size_t(1) << 31)) return E::failure("too many route points");
   for (std::size_t i = 0; i < points.size(); ++i) {
     const RoutePoint& p = points[i];
     if (p.id.empty()) return E::failure("route point " + std::to_string(i) + ": empty id");
@@ -148,14 +144,55 @@ Expected<TruthLinks> TruthLinks::create(std::vector<RoutePoint> points, const st
     std::stable_sort(idx.begin(), idx.end(),
                      [&t](std::size_t a, std::size_t b) { return t.points_[a].t_s < t.points_[b].t_s; });
   }
-  for (const Gain& g : gains) {
+  return E::success();
+}
+
+std::optional<TruthLinks::Link> TruthLinks::setLinks(TruthLinks& t, std::vector<Link> links) {
+  auto rowOf = [](const Link& x) { return x.row & ~kSwapped; };
+  auto before = [&rowOf](const Link& x, const Link& y) {
+    if (x.lo != y.lo) return x.lo < y.lo;
+    if (x.hi != y.hi) return x.hi < y.hi;
+    return rowOf(x) < rowOf(y);
+  };
+  if (!std::is_sorted(links.begin(), links.end(), before)) std::sort(links.begin(), links.end(), before);
+  // a pair given twice: the first row (in the rows' order) that repeats a pair
+  std::optional<Link> twice;
+  for (std::size_t k = 1; k < links.size(); ++k) {
+    if (links[k].lo != links[k - 1].lo || links[k].hi != links[k - 1].hi) continue;
+    if (!twice || rowOf(links[k]) < rowOf(*twice)) twice = links[k];
+  }
+  if (twice) return twice;
+  t.row_start_.assign(t.points_.size() + 1, 0);
+  t.link_to_.resize(links.size());
+  t.link_gain_db_.resize(links.size());
+  for (std::size_t k = 0; k < links.size(); ++k) {
+    ++t.row_start_[links[k].lo + 1];
+    t.link_to_[k] = links[k].hi;
+    t.link_gain_db_[k] = links[k].gain_db;
+  }
+  for (std::size_t i = 0; i < t.points_.size(); ++i) t.row_start_[i + 1] += t.row_start_[i];
+  return std::nullopt;
+}
+
+Expected<TruthLinks> TruthLinks::create(std::vector<RoutePoint> points, const std::vector<Gain>& gains) {
+  using E = Expected<TruthLinks>;
+  TruthLinks t;
+  if (auto st = setPoints(t, std::move(points)); !st) return E::failure(st.error());
+  if (gains.size() >= (std::size_t(1) << 31)) return E::failure("too many links");
+  std::vector<Link> links;
+  links.reserve(gains.size());
+  for (std::size_t r = 0; r < gains.size(); ++r) {
+    const Gain& g = gains[r];
     const long a = t.find(g.a), b = t.find(g.b);
     if (a < 0 || b < 0) return E::failure("link " + g.a + "," + g.b + ": unknown point '" + (a < 0 ? g.a : g.b) + "'");
     if (a == b) return E::failure("link " + g.a + "," + g.b + ": a point with itself");
     if (!std::isfinite(g.path_gain_db)) return E::failure("link " + g.a + "," + g.b + ": path gain not finite");
-    if (!t.gain_.emplace(key(std::size_t(a), std::size_t(b)), float(g.path_gain_db)).second) {
-      return E::failure("link " + g.a + "," + g.b + " given twice");
-    }
+    links.push_back({std::uint32_t(std::min(a, b)), std::uint32_t(std::max(a, b)), float(g.path_gain_db),
+                     std::uint32_t(r)});
+  }
+  if (const auto twice = setLinks(t, std::move(links))) {
+    const Gain& g = gains[twice->row & ~kSwapped];
+    return E::failure("link " + g.a + "," + g.b + " given twice");
   }
   return t;
 }
@@ -186,20 +223,47 @@ Expected<TruthLinks> TruthLinks::load(const std::string& directory) {
     if (p.id.empty()) return E::failure(rp->name() + ":" + std::to_string(rp->line(r)) + ": empty point_id");
     points.push_back(std::move(p));
   }
-  auto tl = CsvTable::read(joinPath(directory, "truth_links.csv"));
-  if (!tl) return E::failure(tl.error());
+  TruthLinks t;
+  if (auto st = setPoints(t, std::move(points)); !st) return E::failure(directory + ": " + st.error());
+  // the links row by row: the points by id (views of the points' own ids), no row kept as text
+  auto opened = CsvReader::open(joinPath(directory, "truth_links.csv"));
+  if (!opened) return E::failure(opened.error());
+  CsvReader* tl = &opened.value();
   if (auto st = tl->requireColumns({"a", "b", "path_gain_db"}); !st) return E::failure(st.error());
-  std::vector<Gain> gains;
-  gains.reserve(tl->rows());
-  for (std::size_t r = 0; r < tl->rows(); ++r) {
-    auto g = tl->number(r, "path_gain_db");
+  const std::size_t col_a = std::size_t(tl->column("a")), col_b = std::size_t(tl->column("b")),
+                    col_g = std::size_t(tl->column("path_gain_db"));
+  std::unordered_map<std::string_view, std::uint32_t> id_index;
+  id_index.reserve(t.points_.size());
+  for (std::size_t i = 0; i < t.points_.size(); ++i) id_index.emplace(t.points_[i].id, std::uint32_t(i));
+  auto where = [tl](std::string_view a, std::string_view b) {
+    return tl->name() + ":" + std::to_string(tl->line()) + ": link " + std::string(a) + "," + std::string(b);
+  };
+  std::vector<Link> links;
+  std::vector<std::string_view> cells;
+  while (true) {
+    auto more = tl->next(cells);
+    if (!more) return E::failure(more.error());
+    if (!more.value()) break;
+    const auto g = tl->number(cells[col_g], "path_gain_db");
     if (!g) return E::failure(g.error());
-    gains.push_back({tl->text(r, "a"), tl->text(r, "b"), g.value()});
+    const std::string_view a = cells[col_a], b = cells[col_b];
+    const auto ia = id_index.find(a), ib = id_index.find(b);
+    if (ia == id_index.end() || ib == id_index.end()) {
+      return E::failure(where(a, b) + ": unknown point '" + std::string(ia == id_index.end() ? a : b) + "'");
+    }
+    if (ia->second == ib->second) return E::failure(where(a, b) + ": a point with itself");
+    if (tl->line() < 0 || std::uint32_t(tl->line()) >= kSwapped) return E::failure(where(a, b) + ": too many lines");
+    const bool swapped = ia->second > ib->second;
+    links.push_back({std::min(ia->second, ib->second), std::max(ia->second, ib->second), float(g.value()),
+                     std::uint32_t(tl->line()) | (swapped ? kSwapped : 0u)});
   }
-  auto t = create(std::move(points), gains);
-  if (!t) {
-    // name the file (line numbers: the row order is kept, but create() names the ids)
-    return E::failure(directory + ": " + t.error());
+  if (const auto twice = setLinks(t, std::move(links))) {
+    // the line of the repetition, its ids as that row names them
+    const bool swapped = (twice->row & kSwapped) != 0;
+    const std::string& a = t.points_[swapped ? twice->hi : twice->lo].id;
+    const std::string& b = t.points_[swapped ? twice->lo : twice->hi].id;
+    return E::failure(tl->name() + ":" + std::to_string(twice->row & ~kSwapped) + ": link " + a + "," + b +
+                      " given twice");
   }
   return t;
 }
@@ -211,8 +275,13 @@ long TruthLinks::find(const std::string& id) const {
 
 double TruthLinks::gainDb(std::size_t i, std::size_t j) const {
   if (i == j) return std::numeric_limits<double>::infinity();
-  const auto it = gain_.find(key(i, j));
-  return it == gain_.end() ? -std::numeric_limits<double>::infinity() : double(it->second);
+  if (i > j) std::swap(i, j);
+  if (j >= points_.size()) return -std::numeric_limits<double>::infinity();
+  const auto first = link_to_.begin() + std::ptrdiff_t(row_start_[i]);
+  const auto last = link_to_.begin() + std::ptrdiff_t(row_start_[i + 1]);
+  const auto it = std::lower_bound(first, last, std::uint32_t(j));
+  if (it == last || *it != j) return -std::numeric_limits<double>::infinity();
+  return double(link_gain_db_[std::size_t(it - link_to_.begin())]);
 }
 
 std::size_t TruthLinks::nearest(const Eigen::Vector3d& p) const {
@@ -610,6 +679,7 @@ class RelaySimulation {
   std::map<std::pair<std::string, std::string>, double> last_heard_;
   double next_advice_ = 0.0, next_junction_cells_ = 0.0;
   std::unique_ptr<CellGraph> junction_graph_;
+  SignalMapCache cells_cache_;  // propeml: the connectivity map's incremental refresh (connectivityNow)
 };
 
 Expected<void> RelaySimulation::setUp() {
@@ -1180,7 +1250,10 @@ Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, doub
   for (const StaticState& s : plannedStatics()) {
     radios.push_back({s.id, truth_.point(s.radio.point).position_m, s.radio.tx_power_dbm});
   }
-  auto c = computeConnectivityMap(map_, extractor_, model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min);
+  // with the node's cache (the signal-map worker keeps one too): the features
+  // of the links the map did not change near are the previous refresh's
+  auto c = computeConnectivityMap(map_, extractor_, model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min,
+                                  &cells_cache_);
   if (c && c->cells.size() > 0) {
     cm = std::move(c.value());
     graph = std::move(rg.value());

@@ -462,18 +462,114 @@ const std::string& CsvTable::text(std::size_t r, const std::string& column) cons
   return cells_.at(r).at(index_.at(column));
 }
 
-Expected<double> CsvTable::number(std::size_t r, const std::string& column) const {
-  const std::string& s = text(r, column);
-  const std::string where = name_ + ":" + std::to_string(lines_[r]) + ": column '" + column + "': ";
-  if (s.empty()) return Expected<double>::failure(where + "empty cell");
+namespace {
+
+/// A cell as a finite number (CsvTable::number, CsvReader::number);
+/// `where()` starts the messages.
+template <class Where>
+Expected<double> parseCsvNumber(const std::string& s, const Where& where) {
+  if (s.empty()) return Expected<double>::failure(where() + "empty cell");
   errno = 0;
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
   if (end != s.c_str() + s.size() || errno == ERANGE) {
-    return Expected<double>::failure(where + "'" + s + "' is not a number");
+    return Expected<double>::failure(where() + "'" + s + "' is not a number");
   }
-  if (!std::isfinite(v)) return Expected<double>::failure(where + "'" + s + "' is not finite");
+  if (!std::isfinite(v)) return Expected<double>::failure(where() + "'" + s + "' is not finite");
   return v;
+}
+
+std::string_view trimView(std::string_view s) {
+  const auto b = s.find_first_not_of(" \t\r");
+  if (b == std::string_view::npos) return {};
+  const auto e = s.find_last_not_of(" \t\r");
+  return s.substr(b, e - b + 1);
+}
+
+/// The trimmed cells of a trimmed line: n commas give n + 1 cells (CsvTable's split).
+void splitView(std::string_view line, std::vector<std::string_view>& cells) {
+  cells.clear();
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = line.find(',', start);
+    if (comma == std::string_view::npos) {
+      cells.push_back(trimView(line.substr(start)));
+      return;
+    }
+    cells.push_back(trimView(line.substr(start, comma - start)));
+    start = comma + 1;
+  }
+}
+
+}  // namespace
+
+Expected<double> CsvTable::number(std::size_t r, const std::string& column) const {
+  return parseCsvNumber(text(r, column),
+                        [&] { return name_ + ":" + std::to_string(lines_[r]) + ": column '" + column + "': "; });
+}
+
+Expected<CsvReader> CsvReader::open(const std::string& path) {
+  using Result = Expected<CsvReader>;
+  CsvReader r;
+  r.name_ = path;
+  r.buffer_.reset(new char[1 << 20]);
+  r.in_ = std::make_unique<std::ifstream>();
+  r.in_->rdbuf()->pubsetbuf(r.buffer_.get(), 1 << 20);
+  r.in_->open(path);
+  if (!*r.in_) return Result::failure(path + ": cannot open file");
+  std::vector<std::string_view> cells;
+  while (std::getline(*r.in_, r.text_)) {
+    ++r.line_;
+    const std::string_view stripped = trimView(r.text_);
+    if (stripped.empty() || stripped[0] == '#') continue;
+    splitView(stripped, cells);
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      const std::string cell(cells[i]);
+      if (cell.empty()) return Result::failure(path + ":" + std::to_string(r.line_) + ": empty column name");
+      if (!r.index_.emplace(cell, i).second) {
+        return Result::failure(path + ":" + std::to_string(r.line_) + ": duplicated column '" + cell + "'");
+      }
+    }
+    r.width_ = cells.size();
+    return r;
+  }
+  if (r.in_->bad()) return Result::failure(path + ": cannot read file");
+  return Result::failure(path + ": empty file (no header row)");
+}
+
+long CsvReader::column(const std::string& name) const {
+  const auto it = index_.find(name);
+  return it == index_.end() ? -1 : long(it->second);
+}
+
+Expected<void> CsvReader::requireColumns(const std::vector<std::string>& columns) const {
+  std::string missing;
+  for (const auto& c : columns) {
+    if (column(c) < 0) missing += (missing.empty() ? "" : ", ") + c;
+  }
+  if (!missing.empty()) return Expected<void>::failure(name_ + ": missing column(s): " + missing);
+  return Expected<void>::success();
+}
+
+Expected<bool> CsvReader::next(std::vector<std::string_view>& cells) {
+  while (std::getline(*in_, text_)) {
+    ++line_;
+    const std::string_view stripped = trimView(text_);
+    if (stripped.empty() || stripped[0] == '#') continue;
+    splitView(stripped, cells);
+    if (cells.size() != width_) {
+      return Expected<bool>::failure(name_ + ":" + std::to_string(line_) + ": " + std::to_string(cells.size()) +
+                                     " cells, the header has " + std::to_string(width_));
+    }
+    return true;
+  }
+  if (in_->bad()) return Expected<bool>::failure(name_ + ": cannot read file");
+  return false;
+}
+
+Expected<double> CsvReader::number(std::string_view cell, const std::string& column) const {
+  return parseCsvNumber(std::string(cell),
+                        [&] { return name_ + ":" + std::to_string(line_) + ": column '" + column + "': "; });
 }
 
 std::string parentDirectory(const std::string& path) {
