@@ -209,6 +209,93 @@ TEST(ComputeSignalMapWithGraph, EveryCellConnectsThroughItsBestFirstRadio) {
   EXPECT_LT(connected, with->cells.size());
 }
 
+/// The visibility model fitted on PL = 40 + 20 log10(d) in line of sight,
+/// 60 + 30 log10(d) without: a wall across the corridor changes the
+/// predictions behind it.
+std::unique_ptr<PathLossModel> visibilityModel() {
+  std::vector<Example> ex;
+  for (double d = 1.0; d < 200.0; d *= 1.3) {
+    for (bool los : {true, false}) {
+      Example e;
+      e.features.distance_m = d;
+      e.features.log10_distance = std::log10(d);
+      e.features.strictly_visible = los;
+      e.path_loss_db = los ? 40.0 + 20.0 * std::log10(d) : 60.0 + 30.0 * std::log10(d);
+      ex.push_back(e);
+    }
+  }
+  UncertaintyParams u;
+  u.novelty_std_db = 0.0;
+  auto m = makeModel("visibility", MlpParams(), u);
+  EXPECT_TRUE(m) << m.error();
+  auto r = m.value()->fit(ex);
+  EXPECT_TRUE(r) << r.error();
+  return std::move(m.value());
+}
+
+TEST(ConnectivityMapCache, AChangeNearSomeLinksComputesThemAgainReusesTheOthersAndGivesTheMapWithoutCache) {
+  Fixture f;
+  const auto model = visibilityModel();
+  auto g = predictRadioGraph(f.map, f.extractor, *model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
+                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  SignalMapParams sp;
+  sp.resolution_m = 2.0;
+  sp.connectivity_threshold_dbm = -55.0;
+  CellGraphParams cp;
+  cp.resolution_m = 2.0;
+  cp.max_step_m = 1.2;
+  cp.snap_distance_m = 3.0;
+  SignalMapCache cache;
+  auto connectivity = [&](SignalMapCache* c) {
+    auto m = computeConnectivityMap(f.map, f.extractor, *model, radios, sp, *g, cp, 0.8, c);
+    EXPECT_TRUE(m) << m.error();
+    return m ? m.value() : ConnectivityMap();
+  };
+  auto expectSame = [](const ConnectivityMap& got, const ConnectivityMap& want) {
+    ASSERT_EQ(got.p_connected, want.p_connected);
+    ASSERT_EQ(got.cells.size(), want.cells.size());
+    const SignalMap &a = *got.signal_map, &b = *want.signal_map;
+    ASSERT_EQ(a.cells.size(), b.cells.size());
+    EXPECT_EQ(a.links, b.links);
+    for (std::size_t i = 0; i < a.cells.size(); ++i) {
+      EXPECT_EQ(a.cells[i].position, b.cells[i].position) << i;
+      EXPECT_EQ(a.cells[i].rss_dbm, b.cells[i].rss_dbm) << i;
+      EXPECT_EQ(a.cells[i].p_link, b.cells[i].p_link) << i;
+      EXPECT_EQ(a.cells[i].best_radio, b.cells[i].best_radio) << i;
+      EXPECT_EQ(a.cells[i].first_radio, b.cells[i].first_radio) << i;
+      EXPECT_EQ(a.cells[i].hops, b.cells[i].hops) << i;
+    }
+  };
+  const ConnectivityMap first = connectivity(&cache);
+  expectSame(first, connectivity(nullptr));
+  EXPECT_EQ(first.signal_map->links_reused, 0u);
+  ASSERT_GT(first.signal_map->cells.size(), 40u);
+  const ConnectivityMap again = connectivity(&cache);  // nothing changed: every link reused
+  expectSame(again, first);
+  EXPECT_EQ(again.signal_map->links_reused, again.signal_map->links);
+
+  // a wall across the corridor at x = 50 m
+  fillBox(f.map, {50.0, 0.0, 0.0}, {50.5, 4.0, 3.0}, VoxelClass::kOccupied);
+  const ConnectivityMap cached = connectivity(&cache), fresh = connectivity(nullptr);
+  expectSame(cached, fresh);
+  const SignalMap& m = *cached.signal_map;
+  EXPECT_GT(m.blocks_changed, 0u);
+  std::size_t near_start = 0, behind = 0, behind_changed = 0;
+  for (const SignalCell& c : m.cells) {
+    if (c.position.x() < 25.0) ++near_start;  // both radios' links end 25 m or more before the wall's block
+    if (c.position.x() <= 52.0) continue;
+    ++behind;  // both radios' links cross the wall
+    for (const SignalCell& b : first.signal_map->cells) behind_changed += b.position == c.position && b.rss_dbm != c.rss_dbm;
+  }
+  ASSERT_GT(near_start, 5u);
+  ASSERT_GT(behind, 2u);
+  EXPECT_EQ(behind_changed, behind);  // computed again: their reuse would have been wrong
+  EXPECT_GE(m.links_reused, 2 * near_start);
+  EXPECT_LE(m.links_reused, m.links - 2 * behind);
+}
+
 /// The PNG's pixels (cairo RGB24/ARGB32 words 0x00RRGGBB), or empty.
 std::vector<std::uint32_t> readPixels(const std::string& path, int& w, int& h) {
   std::vector<std::uint32_t> px;

@@ -7,6 +7,8 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "propeml/io/io.h"
 #include "test_util.h"
@@ -48,6 +50,96 @@ TEST(CsvTable, ErrorsNameFileLineAndColumn) {
   auto none = CsvTable::read("/nonexistent/x.csv");
   ASSERT_FALSE(none);
   EXPECT_NE(none.error().find("/nonexistent/x.csv"), std::string::npos);
+}
+
+TEST(CsvReader, GivesTheRowsCsvTableGivesWithTheirLines) {
+  const std::string text = "# comment\nb, a ,extra\n1, 2.5, x\n\n  -3e2,4,y \r\n# late comment\n,7,\n";
+  const test::TempDir dir;
+  const std::string path = dir / "t.csv";
+  std::ofstream(path) << text;
+  auto table = CsvTable::parse(text, path);
+  ASSERT_TRUE(table) << table.error();
+  auto opened = CsvReader::open(path);
+  ASSERT_TRUE(opened) << opened.error();
+  CsvReader* r = &opened.value();
+  EXPECT_TRUE(r->requireColumns({"a", "b", "extra"}).ok());
+  EXPECT_EQ(r->requireColumns({"a", "c"}).error(), path + ": missing column(s): c");
+  const long a = r->column("a"), b = r->column("b"), extra = r->column("extra");
+  ASSERT_TRUE(a >= 0 && b >= 0 && extra >= 0);
+  EXPECT_EQ(r->column("nope"), -1);
+  std::vector<std::string_view> cells;
+  std::size_t row = 0;
+  while (true) {
+    auto more = r->next(cells);
+    ASSERT_TRUE(more) << more.error();
+    if (!more.value()) break;
+    ASSERT_LT(row, table->rows());
+    EXPECT_EQ(r->line(), table->line(row));
+    EXPECT_EQ(std::string(cells[std::size_t(a)]), table->text(row, "a"));
+    EXPECT_EQ(std::string(cells[std::size_t(b)]), table->text(row, "b"));
+    EXPECT_EQ(std::string(cells[std::size_t(extra)]), table->text(row, "extra"));
+    const auto want = table->number(row, "b");
+    const auto got = r->number(cells[std::size_t(b)], "b");
+    ASSERT_EQ(got.ok(), want.ok());
+    if (want) {
+      EXPECT_EQ(got.value(), want.value());
+    } else {
+      EXPECT_EQ(got.error(), want.error());  // the last row's empty cell
+    }
+    ++row;
+  }
+  EXPECT_EQ(row, 3u);
+}
+
+TEST(CsvReader, ErrorsAreCsvTables) {
+  const test::TempDir dir;
+  auto check = [&](const std::string& text, const std::string& column) {
+    const std::string path = dir / "e.csv";
+    std::ofstream(path) << text;
+    auto table = CsvTable::parse(text, path);
+    auto r = CsvReader::open(path);
+    std::string got, want;
+    if (r) {
+      CsvReader& reader = r.value();
+      std::vector<std::string_view> cells;
+      while (true) {
+        auto more = reader.next(cells);
+        if (!more) {
+          got = more.error();
+          break;
+        }
+        if (!more.value()) break;
+        const auto v = reader.number(cells[std::size_t(reader.column(column))], column);
+        if (!v) {
+          got = v.error();
+          break;
+        }
+      }
+    } else {
+      got = r.error();
+    }
+    if (table) {
+      for (std::size_t row = 0; row < table->rows() && want.empty(); ++row) {
+        const auto v = table->number(row, column);
+        if (!v) want = v.error();
+      }
+    } else {
+      want = table.error();
+    }
+    EXPECT_FALSE(got.empty()) << text;
+    EXPECT_EQ(got, want) << text;
+  };
+  check("a,b\n1,2\n1,zz\n", "b");
+  check("a,b\n1,2\n3,nan\n", "b");
+  check("a,b\n1,2\n4,\n", "b");
+  check("a,b\n1,2\n1,1e999\n", "b");
+  check("a,b\n1,2\n1,2,3\n", "b");
+  check("a,a\n1,2\n", "a");
+  check("a,,b\n", "a");
+  check("\n# only a comment\n", "a");
+  auto none = CsvReader::open("/nonexistent/x.csv");
+  ASSERT_FALSE(none);
+  EXPECT_EQ(none.error(), "/nonexistent/x.csv: cannot open file");
 }
 
 TEST(Paths, JoinAndParent) {

@@ -2,6 +2,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
+#include <random>
+#include <sstream>
+#include <vector>
 
 #include "propeml/decisions/relay_planning.h"
 
@@ -59,6 +63,60 @@ TEST(CellGraph, StepsTooHighAreNoMoveAndFarPositionsAreRefused) {
   const auto b = CellGraph::build({}, bad);
   ASSERT_FALSE(b.ok());
   EXPECT_NE(b.error().find("planning.max_step_m"), std::string::npos);
+}
+
+TEST(CellGraph, SnapIsTheNearestCellOfAllTheLowestIndexOnTies) {
+  // cells in clumps and strays (several in one bin, bins far apart, two levels,
+  // repeated positions for ties), queries near and far: the snap of a scan
+  // over every cell
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Eigen::Vector3d> cells;
+  for (int i = 0; i < 400; ++i) {
+    const double cx = 40.0 * std::floor(4.0 * u(rng)), cy = 30.0 * std::floor(3.0 * u(rng));
+    cells.emplace_back(cx + 12.0 * u(rng), cy + 9.0 * u(rng), u(rng) < 0.3 ? 4.0 + u(rng) : u(rng));
+  }
+  for (int i = 0; i < 40; ++i) cells.push_back(cells[std::size_t(37 * i % 400)]);  // the same place twice
+  cells.emplace_back(-250.0, 900.0, 0.0);                                           // a stray far away
+  for (double res : {0.5, 1.0, 2.0, 7.0}) {
+    CellGraphParams params;
+    params.resolution_m = res;
+    params.snap_distance_m = 2.5;
+    auto g = CellGraph::build(cells, params);
+    ASSERT_TRUE(g) << g.error();
+    for (int q = 0; q < 3000; ++q) {
+      Eigen::Vector3d p;
+      if (q < 40) {
+        p = cells[std::size_t(37 * q % 400)];  // a tie: the first of the two
+      } else if (q % 10 == 0) {
+        p = Eigen::Vector3d(-2000.0 + 4000.0 * u(rng), -2000.0 + 4000.0 * u(rng), 20.0 * u(rng));
+      } else if (q == 51) {
+        p = Eigen::Vector3d(5e9, -3e9, 0.0);
+      } else {
+        p = Eigen::Vector3d(-10.0 + 180.0 * u(rng), -10.0 + 110.0 * u(rng), 6.0 * u(rng));
+      }
+      std::size_t best = 0;
+      double best_d = std::numeric_limits<double>::infinity();
+      for (std::size_t i = 0; i < cells.size(); ++i) {
+        const double d = (cells[i] - p).norm();
+        if (d < best_d) {
+          best_d = d;
+          best = i;
+        }
+      }
+      const auto s = g->snap(p);
+      if (best_d <= params.snap_distance_m) {
+        ASSERT_TRUE(s) << s.error();
+        EXPECT_EQ(*s, best) << "query " << q << " at resolution " << res;
+      } else {
+        ASSERT_FALSE(s) << "query " << q;
+        std::ostringstream d;
+        d.precision(3);
+        d << best_d;
+        EXPECT_NE(s.error().find("the nearest cell is " + d.str() + " m away"), std::string::npos) << s.error();
+      }
+    }
+  }
 }
 
 TEST(NearestConnected, NearestByPathNotByStraightLine) {

@@ -7,6 +7,7 @@
 #include <limits>
 #include <fstream>
 #include <string>
+#include <vector>
 #include <unistd.h>
 
 #include "propeml/io/io.h"
@@ -131,6 +132,65 @@ TEST(RelayPolicy, LoadsTheCsvFilesAndNamesWhatIsWrong) {
   std::remove((dir + "/route_points.csv").c_str());
   std::remove((dir + "/truth_links.csv").c_str());
   rmdir(dir.c_str());
+}
+
+TEST(RelayPolicy, TheTruthTableReadRowByRowHasEachRowsGainAndNamesTheLineOfAnError) {
+  const test::TempDir dir;
+  std::ofstream(dir / "route_points.csv") << "point_id,x_m,y_m,z_m,robot_id,t_s\nbase,0,0,1.5,,0\n"
+                                             "r_p0000,1,0,0.9,r,0\nr_p0001,3,0,0.9,r,2\nr_p0002,5,0,0.9,r,4\n"
+                                             "r_p0003,7,0,0.9,r,6\n";
+  // rows in no order, either point first, a comment, a blank line, spaces, extra columns
+  const std::vector<TruthLinks::Gain> gains = {{"r_p0003", "base", -71.25},  {"r_p0000", "r_p0002", -52.5},
+                                               {"base", "r_p0000", -40.125}, {"r_p0002", "r_p0001", -45.0},
+                                               {"r_p0001", "base", -55.0625}, {"r_p0003", "r_p0000", -61.0}};
+  {
+    std::ofstream out(dir / "truth_links.csv");
+    out << "b,path_gain_db,a,note\n";
+    for (std::size_t i = 0; i < gains.size(); ++i) {
+      if (i == 2) out << "# a comment\n\n";
+      out << gains[i].b << ", " << gains[i].path_gain_db << " ," << gains[i].a << ",x\n";
+    }
+  }
+  auto loaded = TruthLinks::load(dir.path());
+  ASSERT_TRUE(loaded) << loaded.error();
+  std::vector<RoutePoint> pts;
+  for (std::size_t i = 0; i < loaded->size(); ++i) pts.push_back(loaded->point(i));
+  auto made = TruthLinks::create(pts, gains);
+  ASSERT_TRUE(made) << made.error();
+  EXPECT_EQ(loaded->links(), gains.size());
+  EXPECT_EQ(made->links(), gains.size());
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = 0; j < pts.size(); ++j) {
+      double want = i == j ? std::numeric_limits<double>::infinity() : -std::numeric_limits<double>::infinity();
+      for (const auto& g : gains) {
+        const long a = loaded->find(g.a), b = loaded->find(g.b);
+        if ((std::size_t(a) == i && std::size_t(b) == j) || (std::size_t(a) == j && std::size_t(b) == i)) {
+          want = double(float(g.path_gain_db));
+        }
+      }
+      EXPECT_EQ(loaded->gainDb(i, j), want) << i << "," << j;
+      EXPECT_EQ(made->gainDb(i, j), want) << i << "," << j;
+    }
+  }
+  EXPECT_EQ(loaded->gainDb(0, 99), -std::numeric_limits<double>::infinity());  // no such point
+
+  auto errorOf = [&](const std::string& rows) {
+    std::ofstream(dir / "truth_links.csv") << "a,b,path_gain_db\n" << rows;
+    auto t = TruthLinks::load(dir.path());
+    return t ? std::string() : t.error();
+  };
+  const std::string file = dir / "truth_links.csv";
+  // the first row that repeats a pair, its ids as it names them
+  EXPECT_EQ(errorOf("base,r_p0000,-40\nr_p0001,r_p0002,-41\nr_p0002,r_p0001,-42\nr_p0000,base,-43\n"),
+            file + ":4: link r_p0002,r_p0001 given twice");
+  EXPECT_EQ(errorOf("base,r_p0000,-40\nbase,zz,-41\n"), file + ":3: link base,zz: unknown point 'zz'");
+  EXPECT_EQ(errorOf("r_p0001,r_p0001,-40\n"), file + ":2: link r_p0001,r_p0001: a point with itself");
+  EXPECT_EQ(errorOf("base,r_p0000,-40\nbase,r_p0001,inf\n"), file + ":3: column 'path_gain_db': 'inf' is not finite");
+  EXPECT_EQ(errorOf("base,r_p0000\n"), file + ":2: 2 cells, the header has 3");
+  std::ofstream(dir / "truth_links.csv") << "a,b\nbase,r_p0000\n";
+  auto no_gain = TruthLinks::load(dir.path());
+  ASSERT_FALSE(no_gain);
+  EXPECT_EQ(no_gain.error(), file + ": missing column(s): path_gain_db");
 }
 
 TEST(RelayPolicy, TruthConnectivityFollowsHopsAtOrAboveTheThreshold) {
