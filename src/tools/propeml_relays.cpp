@@ -344,10 +344,17 @@ std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::Rela
       const propeml::RelayPolicyResult& res = r.value()[k];
       for (const auto& w : res.warnings) std::cerr << "warning: " << w << "\n";
       std::fprintf(stderr,
-                   "[relays] %s: %.1f s (map %.1f, learning %.1f, policy %.1f), %zu samples (+%zu noise floor), "
-                   "%zu updates\n",
+                   "[relays] %s: %.1f s (map %.1f, learning %.1f, policy %.1f, scoring %.1f), %zu samples (+%zu noise "
+                   "floor), %zu updates\n",
                    propeml::toString(kinds[i]), res.seconds_total, res.seconds_map, res.seconds_learning,
-                   res.seconds_policy, res.samples_measured, res.samples_augmented, res.learner_updates);
+                   res.seconds_policy, res.seconds_score, res.samples_measured, res.samples_augmented,
+                   res.learner_updates);
+      if (res.connectivity_maps > 0) {
+        std::fprintf(stderr, "[relays] %s: %zu connectivity maps (%.1f s of the policy's), %zu links, %zu reused (%.1f %%)\n",
+                     propeml::toString(kinds[i]), res.connectivity_maps, res.seconds_connectivity,
+                     res.connectivity_links, res.connectivity_links_reused,
+                     100.0 * double(res.connectivity_links_reused) / double(std::max<std::size_t>(1, res.connectivity_links)));
+      }
       const double seconds = res.seconds_total;
       rows[i] = Row{propeml::toString(kinds[i]), std::move(r.value()[k]), seconds};
     }

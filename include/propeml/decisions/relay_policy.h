@@ -510,6 +510,11 @@ struct RelayPolicyResult {
   /// Mission time robots spent walking back and forth for go_back drops [s].
   double walk_s = 0.0;
   double seconds_map = 0.0, seconds_learning = 0.0, seconds_policy = 0.0;  ///< wall time by part
+  /// ... of which (policy) propeml's connectivity maps, and the scoring of the robot-steps [s]
+  double seconds_connectivity = 0.0, seconds_score = 0.0;
+  /// propeml: connectivity maps computed, their (cell, radio) links and the
+  /// links whose features the previous map's (its SignalMapCache) gave.
+  std::size_t connectivity_maps = 0, connectivity_links = 0, connectivity_links_reused = 0;
   /// Wall time of the whole run (runRelayPolicies: of this policy's steps; 0 from runRelayPolicy).
   double seconds_total = 0.0;
   std::vector<std::string> warnings;

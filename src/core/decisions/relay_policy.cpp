@@ -1242,6 +1242,7 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
 
 Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, double t,
                                                std::optional<ConnectivityMap>& cm, std::optional<RadioGraph>& graph) {
+  const auto t0 = Clock::now();
   cm.reset();
   graph.reset();
   auto rg = radioGraph(model, t, true, true);
@@ -1254,10 +1255,16 @@ Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, doub
   // of the links the map did not change near are the previous refresh's
   auto c = computeConnectivityMap(map_, extractor_, model, radios, p_.cells, rg.value(), cgp_, p_.advice.p_min,
                                   &cells_cache_);
+  if (c) {
+    ++res_.connectivity_maps;
+    res_.connectivity_links += c->signal_map->links;
+    res_.connectivity_links_reused += c->signal_map->links_reused;
+  }
   if (c && c->cells.size() > 0) {
     cm = std::move(c.value());
     graph = std::move(rg.value());
   }
+  res_.seconds_connectivity += since(t0);
   return Expected<void>::success();
 }
 
@@ -1494,7 +1501,9 @@ Expected<bool> RelaySimulation::step(std::size_t k) {
       break;
   }
   res_.seconds_policy += since(t0);
+  t0 = Clock::now();
   scoreStep(t);
+  res_.seconds_score += since(t0);
   seconds_ += since(t_step);
   return true;
 }
