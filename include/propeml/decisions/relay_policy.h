@@ -142,7 +142,8 @@ class TruthLinks {
     double path_gain_db = 0.0;
   };
   /// Loads DIR/route_points.csv and DIR/truth_links.csv (the links row by
-  /// row: ~12 bytes a row at its peak, 8 once loaded). Errors (naming the
+  /// row: ~24 bytes a row at the peak of the read, the rows as read and then
+  /// the sorted links; 8 once loaded). Errors (naming the
   /// file and line): a missing file or column, a bad or non-finite number, a
   /// duplicated point id, a link row naming an unknown point, a == b, or a
   /// pair given twice (the first row that repeats a pair); no point at all.
