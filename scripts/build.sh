@@ -42,6 +42,8 @@ for arg in "$@"; do
   [[ $arg == -DCMAKE_CXX_COMPILER=* && -f $build/CMakeCache.txt ]] || continue
   want=$(command -v "${arg#*=}" || echo "${arg#*=}")
   have=$(sed -n 's/^CMAKE_CXX_COMPILER:[A-Z]*=//p' "$build/CMakeCache.txt")
+  # (a cache made with -DCMAKE_CXX_COMPILER=clang++ holds the bare name: resolve it on PATH as `want` is)
+  [[ -n $have && $have != /* ]] && have=$(command -v "$have" || echo "$have")
   if [[ -n $have && $(readlink -f "$have") != $(readlink -f "$want") ]]; then
     echo "build.sh: $build was configured with $have, not ${arg#*=}: configuring it afresh"
     rm -rf "$build/CMakeCache.txt" "$build/CMakeFiles"

@@ -30,6 +30,7 @@
 #include "propeml/io/io.h"
 #include "propeml/io/mission.h"
 #include "propeml/map/occupancy_map.h"
+#include "octree_leaves.h"
 
 namespace {
 
@@ -47,28 +48,6 @@ propeml::VoxelClass classOf(const propeml::OccupancyMap& map, const octomap::OcT
   return n ? map.classify(n->getLogOdds()) : propeml::VoxelClass::kUnknown;
 }
 
-/// Nodes where the two trees' leaves differ: a leaf of one that the other
-/// does not know, or other log-odds. The trees may be pruned differently
-/// (the eager update prunes, the lazy one does not), so each tree's leaves
-/// are looked up in the other at their own depth.
-std::size_t leafDifferences(const octomap::OcTree& a, const octomap::OcTree& b) {
-  std::size_t differ = 0;
-  auto oneWay = [&differ](const octomap::OcTree& x, const octomap::OcTree& y) {
-    for (auto it = x.begin_leafs(), end = x.end_leafs(); it != end; ++it) {
-      // y's node there: a leaf (at that depth or pruned above), an inner
-      // node (y finer: its leaves are checked the other way), or none
-      const octomap::OcTreeNode* n = y.search(it.getKey(), it.getDepth());
-      if (!n) {
-        ++differ;
-      } else if (!y.nodeHasChildren(n) && n->getLogOdds() != it->getLogOdds()) {
-        ++differ;
-      }
-    }
-  };
-  oneWay(a, b);
-  oneWay(b, a);
-  return differ;
-}
 
 }  // namespace
 
@@ -180,7 +159,7 @@ int main(int argc, char** argv) {
     if (!no_lazy) std::printf(" (eager), %.2fx (lazy)", tl / tp);
     std::printf("\n");
     if (!no_lazy) {
-      const std::size_t differ = leafDifferences(lazy, tree);
+      const std::size_t differ = propeml::bench::leafDifferences(lazy, tree);
       std::printf("  lazy vs eager OcTree: %zu leaves differ\n", differ);
       if (differ != 0) {
         std::cerr << "propeml_bench_integration: the lazy OcTree's leaves differ from the eager one's\n";

@@ -23,6 +23,7 @@
 #include "propeml/map/scan_store.h"
 #include "propeml/decisions/signal_map.h"
 #include "propeml/io/synthetic.h"
+#include "octree_leaves.h"
 
 namespace {
 
@@ -95,77 +96,54 @@ std::unique_ptr<octomap::OcTree> octreeLike(const propeml::MapParams& p) {
   return tree;
 }
 
-/// Nodes where the two trees' leaves differ: a leaf of one that the other
-/// does not know, or other log-odds. The trees may be pruned differently
-/// (the eager update prunes, the lazy one does not), so each tree's leaves
-/// are looked up in the other at their own depth.
-std::size_t leafDifferences(const octomap::OcTree& a, const octomap::OcTree& b) {
-  std::size_t differ = 0;
-  auto oneWay = [&differ](const octomap::OcTree& x, const octomap::OcTree& y) {
-    for (auto it = x.begin_leafs(), end = x.end_leafs(); it != end; ++it) {
-      // y's node there: a leaf (at that depth or pruned above), an inner
-      // node (y finer: its leaves are checked the other way), or none
-      const octomap::OcTreeNode* n = y.search(it.getKey(), it.getDepth());
-      if (!n) {
-        ++differ;
-      } else if (!y.nodeHasChildren(n) && n->getLogOdds() != it->getLogOdds()) {
-        ++differ;
-      }
-    }
-  };
-  oneWay(a, b);
-  oneWay(b, a);
-  return differ;
+
+/// Scan k of the tunnel's cycle into `tree` with OcTree::insertPointCloud; returns its points.
+std::size_t insertOctoMapScan(octomap::OcTree& tree, const ScanSet& scans, std::size_t k, double max_range_m,
+                              bool lazy) {
+  const Eigen::Vector3d& o = scans.origins[k];
+  tree.insertPointCloud(scans.clouds[k], octomap::point3d(float(o.x()), float(o.y()), float(o.z())), max_range_m,
+                        lazy);
+  return scans.clouds[k].size();
+}
+
+/// One scan per iteration into `tree`; lazy: one updateInnerOccupancy() per
+/// cycle of kScanCycle scans (in the timed iteration of the cycle's last
+/// scan). Returns the scans inserted.
+std::size_t timeOctoMapInserts(benchmark::State& state, octomap::OcTree& tree, const ScanSet& scans,
+                               double max_range_m, bool lazy) {
+  std::size_t i = 0, points = 0;
+  for (auto _ : state) {
+    const std::size_t k = i++ % scans.origins.size();
+    points += insertOctoMapScan(tree, scans, k, max_range_m, lazy);
+    if (lazy && k + 1 == scans.origins.size()) tree.updateInnerOccupancy();
+  }
+  state.SetItemsProcessed(std::int64_t(points));
+  state.counters["points_per_s"] = benchmark::Counter(double(points), benchmark::Counter::kIsRate);
+  return i;
 }
 
 /// OcTree::insertPointCloud per scan, eager (lazy_eval = false): the
 /// inner nodes are updated (and pruned) after every scan.
 void BM_InsertScan_OctoMap(benchmark::State& state) {
-  const double res = state.range(0) / 10.0;
   const ScanSet& scans = tunnelScans();
-  const propeml::MapParams p = mapParams(res);
+  const propeml::MapParams p = mapParams(state.range(0) / 10.0);
   const std::unique_ptr<octomap::OcTree> tree = octreeLike(p);
-  std::size_t i = 0, points = 0;
-  for (auto _ : state) {
-    const std::size_t k = i++ % scans.origins.size();
-    const Eigen::Vector3d& o = scans.origins[k];
-    tree->insertPointCloud(scans.clouds[k], octomap::point3d(float(o.x()), float(o.y()), float(o.z())),
-                           p.max_range_m);
-    points += scans.clouds[k].size();
-  }
-  state.SetItemsProcessed(std::int64_t(points));
-  state.counters["points_per_s"] = benchmark::Counter(double(points), benchmark::Counter::kIsRate);
+  timeOctoMapInserts(state, *tree, scans, p.max_range_m, false);
 }
 
 /// OctoMap's fastest equivalent path: insertPointCloud(..., lazy_eval =
 /// true) per scan and one updateInnerOccupancy() per cycle of kScanCycle
-/// scans (in the timed iteration of the cycle's last scan). After timing,
-/// the tree's leaves are checked against an eager tree of the same scans.
+/// scans. After timing, the tree's leaves are checked against an eager
+/// tree of the same scans.
 void BM_InsertScan_OctoMapLazy(benchmark::State& state) {
-  const double res = state.range(0) / 10.0;
   const ScanSet& scans = tunnelScans();
-  const propeml::MapParams p = mapParams(res);
+  const propeml::MapParams p = mapParams(state.range(0) / 10.0);
   const std::unique_ptr<octomap::OcTree> tree = octreeLike(p);
-  std::size_t i = 0, points = 0;
-  for (auto _ : state) {
-    const std::size_t k = i++ % scans.origins.size();
-    const Eigen::Vector3d& o = scans.origins[k];
-    tree->insertPointCloud(scans.clouds[k], octomap::point3d(float(o.x()), float(o.y()), float(o.z())),
-                           p.max_range_m, /*lazy_eval=*/true);
-    if (k + 1 == scans.origins.size()) tree->updateInnerOccupancy();
-    points += scans.clouds[k].size();
-  }
-  state.SetItemsProcessed(std::int64_t(points));
-  state.counters["points_per_s"] = benchmark::Counter(double(points), benchmark::Counter::kIsRate);
+  const std::size_t n = timeOctoMapInserts(state, *tree, scans, p.max_range_m, true);
   // The same scans, in the same order, eagerly (untimed): the same leaves.
   const std::unique_ptr<octomap::OcTree> eager = octreeLike(p);
-  for (std::size_t j = 0; j < i; ++j) {
-    const std::size_t k = j % scans.origins.size();
-    const Eigen::Vector3d& o = scans.origins[k];
-    eager->insertPointCloud(scans.clouds[k], octomap::point3d(float(o.x()), float(o.y()), float(o.z())),
-                            p.max_range_m);
-  }
-  const std::size_t differ = leafDifferences(*tree, *eager);
+  for (std::size_t j = 0; j < n; ++j) insertOctoMapScan(*eager, scans, j % scans.origins.size(), p.max_range_m, false);
+  const std::size_t differ = propeml::bench::leafDifferences(*tree, *eager);
   state.counters["leaves_differing"] = double(differ);
   if (differ != 0 || tree->size() == 0) state.SkipWithError("the lazy tree's leaves differ from the eager tree's");
 }

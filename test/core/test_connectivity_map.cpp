@@ -34,6 +34,20 @@ void corridor(OccupancyMap& map) {
   fillBox(map, {0, 0, 0}, {60, 4, 3}, VoxelClass::kFree);
 }
 
+/// Model `name` fitted on `ex` with no novelty width: the training links
+/// have no voxel counts, so every link of a test map would be novel
+/// (UncertaintyParams::novelty_std_db), and the tests here are about the
+/// paths, not about the width.
+std::unique_ptr<PathLossModel> fittedWithoutNovelty(const std::string& name, const std::vector<Example>& ex) {
+  UncertaintyParams u;
+  u.novelty_std_db = 0.0;
+  auto m = makeModel(name, MlpParams(), u);
+  EXPECT_TRUE(m) << m.error();
+  auto r = m.value()->fit(ex);
+  EXPECT_TRUE(r) << r.error();
+  return std::move(m.value());
+}
+
 /// simple_path_loss fitted on exact PL = 40 + 25 log10(d).
 std::unique_ptr<PathLossModel> logDistanceModel() {
   std::vector<Example> ex;
@@ -44,16 +58,7 @@ std::unique_ptr<PathLossModel> logDistanceModel() {
     e.path_loss_db = 40.0 + 25.0 * std::log10(d);
     ex.push_back(e);
   }
-  // its training links have no voxel counts: every link of the test map
-  // would be novel (UncertaintyParams::novelty_std_db) and the graph tests
-  // here are about the paths, not about the width
-  UncertaintyParams u;
-  u.novelty_std_db = 0.0;
-  auto m = makeModel("simple_path_loss", MlpParams(), u);
-  EXPECT_TRUE(m) << m.error();
-  auto r = m.value()->fit(ex);
-  EXPECT_TRUE(r) << r.error();
-  return std::move(m.value());
+  return fittedWithoutNovelty("simple_path_loss", ex);
 }
 
 double pl(double d) { return 40.0 + 25.0 * std::log10(d); }
@@ -224,13 +229,7 @@ std::unique_ptr<PathLossModel> visibilityModel() {
       ex.push_back(e);
     }
   }
-  UncertaintyParams u;
-  u.novelty_std_db = 0.0;
-  auto m = makeModel("visibility", MlpParams(), u);
-  EXPECT_TRUE(m) << m.error();
-  auto r = m.value()->fit(ex);
-  EXPECT_TRUE(r) << r.error();
-  return std::move(m.value());
+  return fittedWithoutNovelty("visibility", ex);
 }
 
 TEST(ConnectivityMapCache, AChangeNearSomeLinksComputesThemAgainReusesTheOthersAndGivesTheMapWithoutCache) {

@@ -577,6 +577,24 @@ std::unique_ptr<OnlineLearner> learnerWith(std::unique_ptr<PathLossModel> model)
   return std::move(learner.value());
 }
 
+/// The propeml policy without noise, 2 relays a robot (the corridor tests').
+RelayPolicyParams noiselessPropeml() {
+  RelayPolicyParams p;
+  p.noise_std_db = 0.0;
+  p.relays_per_robot = 2;
+  p.policy = RelayPolicyKind::kPropeml;
+  return p;
+}
+
+/// A run of `p` whose learner's default model is RangeModel(range_m, db_per_m).
+RelayPolicyResult runWithRangeModel(const Mission& mission, const TruthLinks& truth, const RelayPolicyParams& p,
+                                    double range_m, double db_per_m = 1.0) {
+  const auto learner = learnerWith(std::make_unique<RangeModel>(LearningParams().default_model, range_m, db_per_m));
+  auto r = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), learner.get());
+  EXPECT_TRUE(r.ok()) << r.error();
+  return r ? std::move(r.value()) : RelayPolicyResult();
+}
+
 TEST(RelayPolicy, PropemlDropsBeforeTheRobotLeavesTheChainsRangeWhereRssStrandsIt) {
   // The wall corridor (the base reaches nothing beyond x = 40 m; a relay at
   // 17 dBm reaches 62 m), mapped before the mission (a floor 3 m wide). The
@@ -736,19 +754,12 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   ASSERT_TRUE(truth.ok()) << truth.error();
   const auto dir = test::tempDir();  // removed with its scans at the end
   const Mission mission = mappedCorridorMission(dir.path());
-  RelayPolicyParams p;
-  p.noise_std_db = 0.0;
-  p.relays_per_robot = 2;
-  p.policy = RelayPolicyKind::kPropeml;
+  RelayPolicyParams p = noiselessPropeml();
   p.advice.publish_period_s = 30.0;
-  LearningParams lp;
   auto run = [&](bool retreat, bool measured_places) {
     p.retreat_on_loss = retreat;
     p.advice.measured_places = measured_places;
-    const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0));
-    auto r = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
-    EXPECT_TRUE(r.ok()) << r.error();
-    return std::move(r.value());
+    return runWithRangeModel(mission, *truth, p, 200.0);
   };
   // the retreat alone (the measured places off: they make the advice see the loss itself, below)
   const RelayPolicyResult without = run(false, false), with = run(true, false);
@@ -784,18 +795,11 @@ TEST(RelayPolicy, ARobotThatStopsHearingTheChainAsksAtOnceNotAtTheNextPeriod) {
   ASSERT_TRUE(truth.ok()) << truth.error();
   const auto dir = test::tempDir();
   const Mission mission = mappedCorridorMission(dir.path());
-  RelayPolicyParams p;
-  p.noise_std_db = 0.0;
-  p.relays_per_robot = 2;
-  p.policy = RelayPolicyKind::kPropeml;
+  RelayPolicyParams p = noiselessPropeml();
   p.advice.publish_period_s = 30.0;
-  LearningParams lp;
   auto run = [&](bool ask) {
     p.ask_on_loss = ask;
-    const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0));
-    auto r = runRelayPolicy(mission, *truth, p, MapParams(), FeatureParams(), learner.get());
-    EXPECT_TRUE(r.ok()) << r.error();
-    return std::move(r.value());
+    return runWithRangeModel(mission, *truth, p, 200.0);
   };
   const RelayPolicyResult asks = run(true), waits = run(false);
   auto firstLoss = [](const RelayPolicyResult& r) {
@@ -829,24 +833,18 @@ TEST(RelayPolicy, AFadingLinkBelowPDropStepsBackToDropNotOnlyOnceLost) {
   const TruthLinks truth = corridor(51);
   const auto dir = test::tempDir();
   const Mission mission = mappedCorridorMission(dir.path());
-  RelayPolicyParams p;
-  p.noise_std_db = 0.0;
-  p.relays_per_robot = 2;
-  p.policy = RelayPolicyKind::kPropeml;
+  RelayPolicyParams p = noiselessPropeml();
   p.advice.p_keep = p.advice.p_drop;  // no drop_now band: below p_drop it must step back
-  LearningParams lp;
-  const auto learner = learnerWith(std::make_unique<RangeModel>(lp.default_model, 200.0, 0.5));
-  auto r = runRelayPolicy(mission, truth, p, MapParams(), FeatureParams(), learner.get());
-  ASSERT_TRUE(r.ok()) << r.error();
-  ASSERT_GE(r->drops.size(), 1u);
-  const RelayDrop& d = r->drops[0];
+  const RelayPolicyResult r = runWithRangeModel(mission, truth, p, 200.0, 0.5);
+  ASSERT_GE(r.drops.size(), 1u);
+  const RelayDrop& d = r.drops[0];
   EXPECT_EQ(d.reason, "go_back") << d.advice << " at t " << d.t_s << " p " << d.decided_p_connected;
   EXPECT_TRUE(d.truth_connected);
   EXPECT_GE(d.decided_p_connected, p.advice.p_drop);
-  EXPECT_GT(r->walk_s, 0.0);
+  EXPECT_GT(r.walk_s, 0.0);
   // decided while fading, not lost: the advice at the step the walk began
   bool found = false;
-  for (const RelayStep& st : r->timeline) {
+  for (const RelayStep& st : r.timeline) {
     if (st.advice != "go_back") continue;
     found = true;
     EXPECT_GE(st.advice_robot_p, p.advice.retreat_p_lost) << st.t_s;
@@ -855,8 +853,8 @@ TEST(RelayPolicy, AFadingLinkBelowPDropStepsBackToDropNotOnlyOnceLost) {
     break;
   }
   EXPECT_TRUE(found);
-  EXPECT_EQ(r->advice_retreats, 0u);
-  EXPECT_EQ(r->connected_steps, r->robot_steps);
+  EXPECT_EQ(r.advice_retreats, 0u);
+  EXPECT_EQ(r.connected_steps, r.robot_steps);
 }
 
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {

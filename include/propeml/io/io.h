@@ -23,6 +23,8 @@ Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path);
 /// rename). Fails with "<path>: cannot write PCD file".
 Expected<void> savePcd(const std::string& path, const std::vector<Eigen::Vector3f>& points);
 
+class CsvReader;
+
 /// A CSV table with a header row. Columns are addressed by name, so column
 /// order is free and extra columns are ignored. Cells are separated by
 /// commas and trimmed of surrounding blanks; quoting is not supported.
@@ -35,6 +37,8 @@ class CsvTable {
   static Expected<CsvTable> read(const std::string& path);
   /// Parses text (for tests); `name` stands for the path in messages.
   static Expected<CsvTable> parse(const std::string& text, const std::string& name);
+  /// Every row of `reader` (its errors as they are).
+  static Expected<CsvTable> fromReader(Expected<CsvReader> reader);
 
   const std::string& name() const { return name_; }
   std::size_t rows() const { return cells_.size(); }
@@ -65,6 +69,8 @@ class CsvReader {
   /// Opens `path` and reads its header. Fails with "<path>: ..." on an
   /// unreadable file, an empty file or a bad header.
   static Expected<CsvReader> open(const std::string& path);
+  /// Reads `text` (CsvTable::parse); `name` stands for the path in messages.
+  static Expected<CsvReader> fromText(const std::string& text, const std::string& name);
 
   const std::string& name() const { return name_; }
   /// Index of a column, -1 if none.
@@ -80,10 +86,15 @@ class CsvReader {
   /// A cell of that row as a finite number, as CsvTable::number (the same
   /// parse and messages: "<path>:<line>: column '<c>': ...").
   Expected<double> number(std::string_view cell, const std::string& column) const;
+  /// The header: column name -> index.
+  const std::map<std::string, std::size_t>& columns() const { return index_; }
 
  private:
   std::string name_;
-  std::unique_ptr<std::ifstream> in_;
+  /// The header, from the stream's first data line.
+  static Expected<CsvReader> withHeader(CsvReader r);
+
+  std::unique_ptr<std::istream> in_;
   std::unique_ptr<char[]> buffer_;
   std::map<std::string, std::size_t> index_;
   std::size_t width_ = 0;

@@ -393,70 +393,30 @@ std::string formatFixed(double v, int decimals) {
   return os.str();
 }
 
-namespace {
 
-std::vector<std::string> split(const std::string& line) {
-  std::vector<std::string> out;
-  std::string cell;
-  std::istringstream is(line);
-  while (std::getline(is, cell, ',')) out.push_back(trim(cell));
-  if (!line.empty() && line.back() == ',') out.emplace_back();
-  return out;
-}
-}  // namespace
-
-Expected<CsvTable> CsvTable::read(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return Expected<CsvTable>::failure(path + ": cannot open file");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return parse(ss.str(), path);
-}
+Expected<CsvTable> CsvTable::read(const std::string& path) { return fromReader(CsvReader::open(path)); }
 
 Expected<CsvTable> CsvTable::parse(const std::string& text, const std::string& name) {
-  using Result = Expected<CsvTable>;
-  CsvTable t;
-  t.name_ = name;
-  std::istringstream is(text);
-  std::string line;
-  int lineno = 0;
-  bool have_header = false;
-  std::size_t width = 0;
-  while (std::getline(is, line)) {
-    ++lineno;
-    const std::string stripped = trim(line);
-    if (stripped.empty() || stripped[0] == '#') continue;
-    std::vector<std::string> cells = split(stripped);
-    if (!have_header) {
-      for (std::size_t i = 0; i < cells.size(); ++i) {
-        if (cells[i].empty()) return Result::failure(name + ":" + std::to_string(lineno) + ": empty column name");
-        if (!t.index_.emplace(cells[i], i).second) {
-          return Result::failure(name + ":" + std::to_string(lineno) + ": duplicated column '" + cells[i] + "'");
-        }
-      }
-      width = cells.size();
-      have_header = true;
-      continue;
-    }
-    if (cells.size() != width) {
-      return Result::failure(name + ":" + std::to_string(lineno) + ": " + std::to_string(cells.size()) +
-                             " cells, the header has " + std::to_string(width));
-    }
-    t.cells_.push_back(std::move(cells));
-    t.lines_.push_back(lineno);
-  }
-  if (!have_header) return Result::failure(name + ": empty file (no header row)");
-  return t;
+  return fromReader(CsvReader::fromText(text, name));
 }
 
-Expected<void> CsvTable::requireColumns(const std::vector<std::string>& columns) const {
-  std::string missing;
-  for (const auto& c : columns) {
-    if (!has(c)) missing += (missing.empty() ? "" : ", ") + c;
+Expected<CsvTable> CsvTable::fromReader(Expected<CsvReader> reader) {
+  using Result = Expected<CsvTable>;
+  if (!reader) return Result::failure(reader.error());
+  CsvReader& r = reader.value();
+  CsvTable t;
+  t.name_ = r.name();
+  t.index_ = r.columns();
+  std::vector<std::string_view> cells;
+  while (true) {
+    const auto more = r.next(cells);
+    if (!more) return Result::failure(more.error());
+    if (!more.value()) return t;
+    t.cells_.emplace_back(cells.begin(), cells.end());
+    t.lines_.push_back(r.line());
   }
-  if (!missing.empty()) return Expected<void>::failure(name_ + ": missing column(s): " + missing);
-  return Expected<void>::success();
 }
+
 
 const std::string& CsvTable::text(std::size_t r, const std::string& column) const {
   return cells_.at(r).at(index_.at(column));
@@ -509,14 +469,27 @@ Expected<double> CsvTable::number(std::size_t r, const std::string& column) cons
 }
 
 Expected<CsvReader> CsvReader::open(const std::string& path) {
-  using Result = Expected<CsvReader>;
   CsvReader r;
   r.name_ = path;
   r.buffer_.reset(new char[1 << 20]);
-  r.in_ = std::make_unique<std::ifstream>();
-  r.in_->rdbuf()->pubsetbuf(r.buffer_.get(), 1 << 20);
-  r.in_->open(path);
-  if (!*r.in_) return Result::failure(path + ": cannot open file");
+  auto in = std::make_unique<std::ifstream>();
+  in->rdbuf()->pubsetbuf(r.buffer_.get(), 1 << 20);
+  in->open(path);
+  if (!*in) return Expected<CsvReader>::failure(path + ": cannot open file");
+  r.in_ = std::move(in);
+  return withHeader(std::move(r));
+}
+
+Expected<CsvReader> CsvReader::fromText(const std::string& text, const std::string& name) {
+  CsvReader r;
+  r.name_ = name;
+  r.in_ = std::make_unique<std::istringstream>(text);
+  return withHeader(std::move(r));
+}
+
+Expected<CsvReader> CsvReader::withHeader(CsvReader r) {
+  using Result = Expected<CsvReader>;
+  const std::string& path = r.name_;
   std::vector<std::string_view> cells;
   while (std::getline(*r.in_, r.text_)) {
     ++r.line_;
@@ -542,13 +515,27 @@ long CsvReader::column(const std::string& name) const {
   return it == index_.end() ? -1 : long(it->second);
 }
 
-Expected<void> CsvReader::requireColumns(const std::vector<std::string>& columns) const {
+namespace {
+
+/// "<name>: missing column(s): c, d" for the columns `index` lacks.
+Expected<void> requireColumnsIn(const std::string& name, const std::map<std::string, std::size_t>& index,
+                                const std::vector<std::string>& columns) {
   std::string missing;
   for (const auto& c : columns) {
-    if (column(c) < 0) missing += (missing.empty() ? "" : ", ") + c;
+    if (!index.count(c)) missing += (missing.empty() ? "" : ", ") + c;
   }
-  if (!missing.empty()) return Expected<void>::failure(name_ + ": missing column(s): " + missing);
+  if (!missing.empty()) return Expected<void>::failure(name + ": missing column(s): " + missing);
   return Expected<void>::success();
+}
+
+}  // namespace
+
+Expected<void> CsvReader::requireColumns(const std::vector<std::string>& columns) const {
+  return requireColumnsIn(name_, index_, columns);
+}
+
+Expected<void> CsvTable::requireColumns(const std::vector<std::string>& columns) const {
+  return requireColumnsIn(name_, index_, columns);
 }
 
 Expected<bool> CsvReader::next(std::vector<std::string_view>& cells) {
