@@ -121,7 +121,8 @@ signal_map:                 # the predicted-RSS map over the explored space (cor
   antenna_height_m: 0.5     # double [m], (0, 5]. Receiver antenna height above the floor
   floor_search_m: 3.0       # double [m], (0, 20]. The floor is searched this far below a free voxel
   min_clearance_m: 1.5      # double [m], [0, 10]. Headroom a cell needs above its floor (no occupied voxel); 0 = no check
-  refresh_period_s: 10.0    # double [s], [0.5, 3600]. Recomputed this often (worker thread)
+  refresh_period_s: 10.0    # double [s], [0.5, 3600]. Recomputed this often (worker thread), and at once when an
+                            #   announcement adds or moves a static radio
   connectivity_threshold_dbm: -85.0  # double [dBm], [-200, 50]. A cell at least this strong has a link
   max_cells: 100000         # int, >= 1. Bound on the cells of one refresh
   threads: 1                # int, [1, 64]. Worker threads of one refresh

@@ -39,6 +39,7 @@ PropemlNode::PropemlNode(ros::NodeHandle nh, ros::NodeHandle pnh, const NodePara
   // propeml_eval --online): a sample passing an update boundary makes one
   // due; this timer, when the samples stopped (OnlineLearner::tick).
   ctx_.on_update_due = [this] { learning_.trigger(); };
+  ctx_.on_static_radio = [this] { signal_map_.trigger(); };  // (triggers coalesce: one refresh after a burst)
   timers_.push_back(nh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) {
     if (ctx_.learner->tick(ros::Time::now().toSec())) learning_.trigger();
   }));

@@ -413,10 +413,14 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
                        msg->header.stamp.toSec(), why.c_str());
     return;
   }
+  bool changed = !existing || existing->kind != kind;  // a new static radio (or a relay that became a base)
   if (existing) {
     // a relay picked up and dropped elsewhere: accepted (reports before now keep the old position), counted
     const RadioPosition before = ctx_.sampler.tracks().at(msg->radio_id, std::numeric_limits<double>::max());
-    if (before.known() && (before.position - p).norm() > kRelayMoved_m) ++ctx_.counters.relays_moved;
+    if (before.known() && (before.position - p).norm() > kRelayMoved_m) {
+      ++ctx_.counters.relays_moved;
+      changed = true;
+    }
   }
   ctx_.sampler.setRadio({msg->radio_id, kind, power});
   relay_t_[msg->radio_id] = t;
@@ -427,6 +431,8 @@ void RobotInputs::onRelay(const propeml::RelayAnnouncement::ConstPtr& msg) {
   }
   ROS_INFO("propeml: %s %s at (%.2f, %.2f, %.2f), %.1f dBm", kind == RadioKind::kBase ? "base" : "relay",
            msg->radio_id.c_str(), p.x(), p.y(), p.z(), power);
+  // the maps and the advice take the new radio at once (an announcement repeated in place changes nothing)
+  if (changed && ctx_.on_static_radio) ctx_.on_static_radio();
 }
 
 void RobotInputs::onAugmentTimer(const ros::TimerEvent&) {

@@ -63,9 +63,12 @@ hear each other (silence). Policies:
               moved, >= 30 deg) unless one is within 15 m;
   propeml     every --advice-period-s, the node's own advice (the radio
               graph with the recent reports and silence, the connectivity
-              map, adviseRelay) on the models learning online, offering only
+              map as the node keeps it: refreshed every 10 s of
+              signal_map/refresh_period_s and when a relay is dropped,
+              adviseRelay) on the models learning online, offering only
               places near the robot's past route points; the p at the drop
-              point, with what the robot measured there, must reach 0.9;
+              point, with what the robot measured there, must reach
+              relay_advice/p_drop (--p-drop, 0.98);
   oracle      knows the truth: drops where the robot is connected and would
               not be one step ahead; a robot already cut off walks back to
               its latest point where a relay connects (the same actions and
@@ -113,6 +116,7 @@ struct Options {
   double relay_power_dbm = std::nan("");
   double update_period_s = propeml::LearningParams().update_period_s;
   int jobs = 2;
+  int threads = 2;  ///< propeml's learning updates and connectivity maps
   propeml::RelayPolicyParams params;
 };
 
@@ -201,7 +205,17 @@ Options parse(int argc, char** argv) {
                  "depend on N; memory: a map each)")
       ->type_name("N")
       ->check(CLI::Range(1, 16).description(""));
+  app.add_option("--threads", o.threads,
+                 "propeml: threads of its learner's updates (learning/threads) and of its connectivity maps "
+                 "(signal_map/threads); the results do not depend on N")
+      ->type_name("N")
+      ->check(CLI::Range(1, 64).description(""));
   app.add_option("--update-period-s", o.update_period_s, "propeml: the learner's update period (learning/update_period_s)")
+      ->type_name("S")
+      ->check(propeml::cli::finite());
+  app.add_option("--refresh-period-s", o.params.cells.refresh_period_s,
+                 "propeml: its connectivity map is computed this often (signal_map/refresh_period_s) and when a relay "
+                 "is dropped")
       ->type_name("S")
       ->check(propeml::cli::finite());
   app.add_option("--cells-resolution-m", o.params.cells.resolution_m, "propeml / junctions: cell edge")
@@ -211,6 +225,7 @@ Options parse(int argc, char** argv) {
       ->type_name("N")
       ->check(propeml::cli::nonNegativeInteger());
   propeml::cli::parseOrExit(app, argc, argv);
+  o.params.cells.threads = o.threads;
   for (const std::string& p : o.policies) {
     if (p == "all") continue;
     auto k = propeml::parseRelayPolicy(p);
@@ -277,6 +292,7 @@ propeml::LearningParams learningParams(const Options& opt, const propeml::Missio
   lp.uncertainty.link_threshold_dbm = opt.params.threshold_dbm;
   lp.uncertainty.carrier_frequency_hz = mission.carrier_frequency_hz;  // the physical bound's
   lp.update_period_s = opt.update_period_s;
+  lp.threads = opt.threads;
   return lp;
 }
 
@@ -357,10 +373,13 @@ std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::Rela
                    res.seconds_policy, res.seconds_score, res.samples_measured, res.samples_augmented,
                    res.learner_updates);
       if (res.connectivity_maps > 0) {
-        std::fprintf(stderr, "[relays] %s: %zu connectivity maps (%.1f s of the policy's), %zu links, %zu reused (%.1f %%)\n",
+        std::fprintf(stderr,
+                     "[relays] %s: %zu connectivity maps (%.1f s of the policy's), %zu links, %zu reused (%.1f %%); "
+                     "%zu over --max-cells (at most %zu candidate cells), %zu advice errors\n",
                      propeml::toString(kinds[i]), res.connectivity_maps, res.seconds_connectivity,
                      res.connectivity_links, res.connectivity_links_reused,
-                     100.0 * double(res.connectivity_links_reused) / double(std::max<std::size_t>(1, res.connectivity_links)));
+                     100.0 * double(res.connectivity_links_reused) / double(std::max<std::size_t>(1, res.connectivity_links)),
+                     res.connectivity_maps_truncated, res.connectivity_most_candidate_cells, res.advice_errors);
       }
       const double seconds = res.seconds_total;
       rows[i] = Row{propeml::toString(kinds[i]), std::move(r.value()[k]), seconds};

@@ -5,6 +5,7 @@
 #include <cairo.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -230,6 +231,62 @@ std::unique_ptr<PathLossModel> visibilityModel() {
     }
   }
   return fittedWithoutNovelty("visibility", ex);
+}
+
+TEST(ConnectivityMap, PastMaxCellsItKeepsTheCellsAroundTheRobotsNotTheFirstInOrder) {
+  // The 60 m corridor has 60 cells of 2 m; at most 12 of them: the 12
+  // nearest a robot (robot1 at x = 38, robot2 at x = 55), so both robots
+  // have their own cell to be advised from. (The first 12 in the sorted
+  // order are x < 8: neither robot had a cell.)
+  Fixture f;
+  auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
+  ASSERT_TRUE(g) << g.error();
+  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
+                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  SignalMapParams sp;
+  sp.resolution_m = 2.0;
+  sp.connectivity_threshold_dbm = -55.0;
+  CellGraphParams cp;
+  cp.resolution_m = 2.0;
+  cp.max_step_m = 1.2;
+  cp.snap_distance_m = 3.0;
+  auto all = signalMapCells(f.map, sp);
+  ASSERT_TRUE(all) << all.error();
+  ASSERT_GT(all->size(), 12u);
+  sp.max_cells = 12;
+  auto m = computeConnectivityMap(f.map, f.extractor, *f.model, radios, sp, *g, cp, 0.8);
+  ASSERT_TRUE(m) << m.error();
+  EXPECT_TRUE(m->signal_map->truncated);
+  EXPECT_EQ(m->signal_map->candidate_cells, all->size());
+  ASSERT_EQ(m->cells.size(), 12u);
+  // the kept cells are the 12 nearest a robot, in the sorted order
+  auto robotDistance = [&](const Eigen::Vector3d& c) {
+    return std::min((c - f.vertices[2].position_m).norm(), (c - f.vertices[3].position_m).norm());
+  };
+  std::vector<double> d;
+  for (const Eigen::Vector3d& c : *all) d.push_back(robotDistance(c));
+  std::sort(d.begin(), d.end());
+  for (std::size_t i = 0; i < m->cells.size(); ++i) {
+    EXPECT_LE(robotDistance(m->cells.cell(i)), d[11] + 1e-9) << i;
+    if (i > 0) {
+      EXPECT_LT(m->cells.cell(i - 1).x(), m->cells.cell(i).x() + 1e-9);
+    }
+  }
+  for (std::size_t r : {2u, 3u}) {
+    auto c = m->cells.snap(f.vertices[r].position_m);
+    EXPECT_TRUE(c) << f.vertices[r].id << ": " << c.error();
+  }
+  // the same bound for the cells alone, around given points
+  const std::vector<Eigen::Vector3d> near = {f.vertices[3].position_m};
+  bool truncated = false;
+  auto some = signalMapCells(f.map, sp, &truncated, &near);
+  ASSERT_TRUE(some);
+  EXPECT_TRUE(truncated);
+  ASSERT_EQ(some->size(), 12u);
+  for (const Eigen::Vector3d& c : *some) EXPECT_GT(c.x(), 40.0);
+  auto first = signalMapCells(f.map, sp);  // no points: the first in order, as before
+  ASSERT_TRUE(first);
+  for (std::size_t i = 0; i < first->size(); ++i) EXPECT_EQ((*first)[i], (*all)[i]);
 }
 
 TEST(ConnectivityMapCache, AChangeNearSomeLinksComputesThemAgainReusesTheOthersAndGivesTheMapWithoutCache) {

@@ -857,6 +857,44 @@ TEST(RelayPolicy, AFadingLinkBelowPDropStepsBackToDropNotOnlyOnceLost) {
   EXPECT_EQ(r.connected_steps, r.robot_steps);
 }
 
+TEST(RelayPolicy, TheAdviceReadsTheNodesConnectivityMapRefreshedEveryPeriodAndAfterADrop) {
+  // As the node's signal-map worker keeps it: the connectivity map is
+  // computed every cells.refresh_period_s (10 s) and again once a relay is
+  // dropped; the advice every 2 s between reads the latest one. So over the
+  // corridor's mission at most one map per period and one per drop, though
+  // the robot is advised at every 2 s period; with the period at 2 s, a map
+  // at (nearly) every advice.
+  auto truth = wallCorridor();
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  const auto dir = test::tempDir();
+  const Mission mission = mappedCorridorMission(dir.path());
+  RelayPolicyParams p = noiselessPropeml();
+  p.advice.publish_period_s = 2.0;
+  auto run = [&](double refresh_s) {
+    p.cells.refresh_period_s = refresh_s;
+    return runWithRangeModel(mission, *truth, p, 200.0);
+  };
+  const RelayPolicyResult every10 = run(10.0), every2 = run(2.0);
+  auto advisedSteps = [](const RelayPolicyResult& r) {
+    std::size_t n = 0;
+    for (const RelayStep& st : r.timeline) n += st.advice.empty() ? 0u : 1u;
+    return n;
+  };
+  const double duration_s = mission.endTime() - mission.startTime();
+  ASSERT_GE(every10.drops.size(), 1u);
+  ASSERT_GT(every10.connectivity_maps, 0u);
+  EXPECT_LE(every10.connectivity_maps, std::size_t(duration_s / 10.0) + every10.drops.size());
+  EXPECT_GT(advisedSteps(every10), 2 * every10.connectivity_maps);
+  // none before the first refresh, a period after the start (the node has no map to advise from)
+  for (const RelayStep& st : every10.timeline) {
+    if (st.t_s < mission.startTime() + 10.0 - 1e-9) {
+      EXPECT_TRUE(st.advice.empty()) << st.t_s;
+    }
+  }
+  EXPECT_GE(every2.connectivity_maps, advisedSteps(every2) / 2);
+  EXPECT_GT(every2.connectivity_maps, 3 * every10.connectivity_maps);
+}
+
 TEST(RelayPolicy, TheRssLadderAndMarbleRulesDropWhereTheirSourcesSay) {
   const TruthLinks truth = corridor(51);  // gain -40 - d, x = 0 .. 100
   const Mission mission = corridorMission(100.0);

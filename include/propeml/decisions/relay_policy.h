@@ -77,7 +77,10 @@
 ///   a team passes to ~suggest_relay as goals): the radio graph
 ///   (predictRadioGraph with the recent reports and silence), the
 ///   connectivity map over signal-map cells (computeConnectivityMap, coarse:
-///   cells.resolution_m, at most cells.max_cells) and adviseRelay with the
+///   cells.resolution_m, at most cells.max_cells; as the node's signal-map
+///   worker keeps it: computed every cells.refresh_period_s and again when a
+///   static radio is added, the advice between reading the latest one) and
+///   adviseRelay with the
 ///   model's link probability at the relay's power (modelLinkProbability),
 ///   offering as drop places only the cells near the robot's own past route
 ///   points (droppable). A relay another robot is walking back to drop is
@@ -527,6 +530,9 @@ struct RelayPolicyResult {
   /// propeml: connectivity maps computed, their (cell, radio) links and the
   /// links whose features the previous map's (its SignalMapCache) gave.
   std::size_t connectivity_maps = 0, connectivity_links = 0, connectivity_links_reused = 0;
+  /// ... of those maps, how many had more candidate cells than cells.max_cells
+  /// (they keep the cells nearest the robots), and the most candidates of one.
+  std::size_t connectivity_maps_truncated = 0, connectivity_most_candidate_cells = 0;
   /// Wall time of the whole run (runRelayPolicies: of this policy's steps; 0 from runRelayPolicy).
   double seconds_total = 0.0;
   std::vector<std::string> warnings;

@@ -37,14 +37,20 @@ struct SignalMapParams {
   /// maybe-occupied voxel (a robot fits there): it keeps cells off the tops
   /// of partly mapped walls under a ceiling. [0, 10]; 0: no check.
   double min_clearance_m = 1.5;
-  /// Used by the node: the map is recomputed every this [s], [0.5, 3600].
+  /// Used by the node (and the relay simulation, which keeps the node's
+  /// connectivity map): the map is recomputed every this [s], [0.5, 3600],
+  /// and at once when an announcement adds or moves a static radio.
   double refresh_period_s = 10.0;
   /// A cell whose best RSS is at least this [dBm] has a link, [-200, 50];
   /// also the threshold of SignalCell::p_link.
   double connectivity_threshold_dbm = -85.0;
   /// Bound on the work of one refresh, >= 1: beyond this many candidate
-  /// cells, the first max_cells (in the sorted order) are kept and
-  /// SignalMap::truncated is set.
+  /// cells, the max_cells nearest to a robot are kept where robots are
+  /// known (computeSignalMap with a graph that has robot vertices;
+  /// signalMapCells with `near`), else the first max_cells in the sorted
+  /// order; SignalMap::truncated is set. (The first in the sorted order
+  /// are the lowest x: a robot exploring beyond them had no cell to be
+  /// advised from, on a mine larger than max_cells cells.)
   std::size_t max_cells = 100000;
   /// Worker threads of computeSignalMap, [1, 64].
   int threads = 1;
@@ -195,11 +201,14 @@ class SignalMapCache {
 /// if that mean is not in a free voxel (a stepped floor), the bin's point
 /// nearest to the mean. Multi-level spaces (a drift above another) give
 /// several z bins. Sorted by bin index (x, then y, then z), at most max_cells
-/// (`*truncated` says whether more were found).
+/// (`*truncated` says whether more were found): with `near` (non-empty),
+/// the max_cells nearest to any of its points (ties: the lower bin index),
+/// else the first max_cells; those kept stay in the sorted order.
 /// Errors: invalid params (the ParamError message), resolution_m below the
 /// map resolution.
 Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, const SignalMapParams& p,
-                                                      bool* truncated = nullptr);
+                                                      bool* truncated = nullptr,
+                                                      const std::vector<Eigen::Vector3d>* near = nullptr);
 
 /// For every cell of signalMapCells and every radio: rss = tx_power_dbm -
 /// model.predict(features(radio -> cell)); the best radio is kept (with its

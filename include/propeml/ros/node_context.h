@@ -117,6 +117,11 @@ struct NodeContext {
   /// Called (on the thread adding the sample) when a sample makes an online
   /// update due (OnlineLearner::addSample); set once before the node spins.
   std::function<void()> on_update_due;
+  /// Called (on the callback thread) when a relay or base announcement adds
+  /// a static radio or moves one: the node refreshes its signal and
+  /// connectivity maps then, not only every signal_map/refresh_period_s, so
+  /// the advice after a drop knows the relay; set once before the node spins.
+  std::function<void()> on_static_radio;
 
   std::shared_ptr<const SignalMap> signalMap() const;
   void setSignalMap(std::shared_ptr<const SignalMap> m);

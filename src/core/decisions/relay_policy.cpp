@@ -682,6 +682,13 @@ class RelaySimulation {
   double next_advice_ = 0.0, next_junction_cells_ = 0.0;
   std::unique_ptr<CellGraph> junction_graph_;
   SignalMapCache cells_cache_;  // propeml: the connectivity map's incremental refresh (connectivityNow)
+  // propeml: the node's connectivity state, the latest refresh (decidePropeml)
+  static constexpr double kNoMap_s = -std::numeric_limits<double>::infinity();
+  std::optional<ConnectivityMap> cm_;
+  std::optional<RadioGraph> cm_graph_;  // the graph its cells connect through
+  std::size_t cm_statics_ = 0;          // the static radios it was computed with
+  double cm_time_ = kNoMap_s;           // when it was computed (kNoMap_s: not yet)
+  double next_refresh_ = 0.0;           // the next periodic refresh
 };
 
 Expected<void> RelaySimulation::setUp() {
@@ -1087,7 +1094,11 @@ bool RelaySimulation::junctionAt(const RobotState& rb, double t) {
   if (t >= next_junction_cells_ || !junction_graph_) {
     next_junction_cells_ = t + p_.junction_period_s;
     junction_graph_.reset();
-    auto cells = signalMapCells(map_, p_.cells);
+    std::vector<Eigen::Vector3d> near;  // past max_cells: the cells around the robots
+    for (const RobotState& r : robots_) {
+      if (r.known) near.push_back(r.position);
+    }
+    auto cells = signalMapCells(map_, p_.cells, nullptr, &near);
     if (cells && !cells->empty()) {
       auto g = CellGraph::build(cells.value(), cgp_);
       if (g) junction_graph_ = std::make_unique<CellGraph>(std::move(g.value()));
@@ -1158,21 +1169,27 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   const PathLossModel* model = currentModel(keep);
   if (!model) return V::failure("no model '" + learner_->params().default_model + "'");
   std::shared_ptr<const PathLossModel> shared_model(keep, model);
-  // the node's connectivity map with the static radios as they are now (again after a drop)
-  std::optional<ConnectivityMap> cm;
-  std::optional<RadioGraph> cm_graph;  // the graph the map's cells connect through
-  std::size_t cm_statics = 0;
+  // The node's connectivity state (the signal-map worker's): computed every
+  // signal_map/refresh_period_s, and again when a static radio is added (a
+  // relay announced triggers a refresh); the advice between refreshes reads
+  // the latest one, as ~relay_advice and ~suggest_relay do.
+  const bool refresh_due = t + 1e-9 >= next_refresh_;
+  while (next_refresh_ <= t + 1e-9) next_refresh_ += p_.cells.refresh_period_s;
   for (RobotState& rb : robots_) {
     if (!asks(rb)) continue;
     const std::size_t n_statics = plannedStatics().size();
-    if (!cm || cm_statics != n_statics) {
-      cm_statics = n_statics;
-      if (auto st = connectivityNow(*model, t, cm, cm_graph); !st) return st;
+    if ((refresh_due && cm_time_ < t) || (cm_time_ > kNoMap_s && cm_statics_ != n_statics)) {
+      cm_statics_ = n_statics;
+      cm_time_ = t;
+      if (auto st = connectivityNow(*model, t, cm_, cm_graph_); !st) return st;
     }
-    if (!cm) {
+    if (cm_time_ == kNoMap_s) continue;  // before the first refresh the node has no map to advise from
+    if (!cm_) {
       ++res_.advice_errors;
       continue;
     }
+    const ConnectivityMap* cm = &*cm_;
+    const RadioGraph* cm_graph = &*cm_graph_;
     const std::vector<std::size_t> passed = truth_.passedPoints(rb.id, rb.route_t);
     const std::vector<bool> droppable = droppableCells(*cm, rb, passed);
     const LinkProbabilityFn p_link = modelLinkProbability(map_, extractor_, shared_model, p_.relay_tx_power_dbm, thr);
@@ -1276,6 +1293,9 @@ Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, doub
     ++res_.connectivity_maps;
     res_.connectivity_links += c->signal_map->links;
     res_.connectivity_links_reused += c->signal_map->links_reused;
+    if (c->signal_map->truncated) ++res_.connectivity_maps_truncated;
+    res_.connectivity_most_candidate_cells =
+        std::max(res_.connectivity_most_candidate_cells, c->signal_map->candidate_cells);
   }
   if (c && c->cells.size() > 0) {
     cm = std::move(c.value());
@@ -1451,6 +1471,7 @@ Expected<void> RelaySimulation::start() {
   if (auto st = setUp(); !st) return st;
   const double start = mission_.startTime();
   next_advice_ = start + p_.advice.publish_period_s;
+  next_refresh_ = start + p_.cells.refresh_period_s;  // the worker's timer: the first refresh a period after the start
   for (RobotState& rb : robots_) rb.last_drop_t = start;
   next_junction_cells_ = start;
   return Expected<void>::success();

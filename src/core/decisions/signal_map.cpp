@@ -48,7 +48,7 @@ const ParamTable<SignalMapParams>& paramTable<SignalMapParams>() {
       {"min_clearance_m", &P::min_clearance_m, R::closed(0.0, 10.0), "m",
        "Headroom a cell needs above its floor (no occupied voxel); 0 = no check", ""},
       {"refresh_period_s", &P::refresh_period_s, R::closed(0.5, 3600.0), "s",
-       "Recomputed this often (worker thread)", ""},
+       "Recomputed this often (worker thread), and at once when an announcement adds or moves a static radio", ""},
       {"connectivity_threshold_dbm", &P::connectivity_threshold_dbm, R::closed(-200.0, 50.0), "dBm",
        "A cell at least this strong has a link", ""},
       {"max_cells", &P::max_cells, R::atLeast(1), "", "Bound on the cells of one refresh", ""},
@@ -225,15 +225,42 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
 
 }  // namespace
 
+namespace {
+
+/// Keeps `max` of the sorted `cells`: the first, or with `near` (non-empty)
+/// the nearest to any of its points (ties: the lower index), in their order.
+void boundCells(std::vector<Eigen::Vector3d>& cells, std::size_t max, const std::vector<Eigen::Vector3d>* near) {
+  if (cells.size() <= max) return;
+  if (!near || near->empty()) {
+    cells.resize(max);
+    return;
+  }
+  std::vector<std::pair<double, std::size_t>> by_distance(cells.size());
+  for (std::size_t i = 0; i < cells.size(); ++i) {
+    double d2 = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector3d& q : *near) d2 = std::min(d2, (cells[i] - q).squaredNorm());
+    by_distance[i] = {d2, i};
+  }
+  std::nth_element(by_distance.begin(), by_distance.begin() + long(max), by_distance.end());
+  std::vector<std::size_t> keep(max);
+  for (std::size_t k = 0; k < max; ++k) keep[k] = by_distance[k].second;
+  std::sort(keep.begin(), keep.end());
+  std::vector<Eigen::Vector3d> kept(max);
+  for (std::size_t k = 0; k < max; ++k) kept[k] = cells[keep[k]];
+  cells = std::move(kept);
+}
+
+}  // namespace
+
 Expected<std::vector<Eigen::Vector3d>> signalMapCells(const OccupancyMap& map, const SignalMapParams& p,
-                                                      bool* truncated) {
+                                                      bool* truncated, const std::vector<Eigen::Vector3d>* near) {
   using Result = Expected<std::vector<Eigen::Vector3d>>;
   if (truncated) *truncated = false;
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
   auto cells = allCells(map, p);
   if (!cells) return cells;
   if (cells->size() > p.max_cells) {
-    cells.value().resize(p.max_cells);
+    boundCells(cells.value(), p.max_cells, near);
     if (truncated) *truncated = true;
   }
   return cells;
@@ -871,7 +898,13 @@ Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureE
   std::vector<Eigen::Vector3d> cells = std::move(all.value());
   out.candidate_cells = cells.size();
   if (cells.size() > p.max_cells) {
-    cells.resize(p.max_cells);
+    std::vector<Eigen::Vector3d> robots;  // the graph's robots: the cells around them are the ones advised from
+    if (graph) {
+      for (const RadioVertex& v : graph->vertices) {
+        if (v.kind == RadioVertexKind::kRobot) robots.push_back(v.position_m);
+      }
+    }
+    boundCells(cells, p.max_cells, &robots);
     out.truncated = true;
   }
 

@@ -15,6 +15,8 @@
 #include <propeml/GetLinkFeatures.h>
 #include <propeml/NodeStatus.h>
 #include <propeml/PredictRss.h>
+#include <propeml/RadioNetwork.h>
+#include <propeml/RelayAnnouncement.h>
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <rosbag/bag.h>
@@ -458,6 +460,48 @@ TEST_F(TimeJumpFixture, AfterTheJumpTheNodeStillPredicts) {
   in_robot.request.tx = pt(Eigen::Vector3d::Zero(), "robot1/base_link");
   ASSERT_TRUE(call("/propeml/predict_rss", in_robot));
   EXPECT_EQ(in_robot.response.message.find("is in frame"), std::string::npos) << in_robot.response.message;
+}
+
+/// A relay announced is in the node's maps at once: its signal_map
+/// refresh_period_s is 3600 s here, so only the announcement's trigger
+/// refreshes them (the radio graph, published at every refresh, then has
+/// the relay).
+TEST_F(TimeJumpFixture, ARelayAnnouncedRefreshesTheMapsAtOnceNotAtTheNextPeriod) {
+  ros::NodeHandle nh;
+  std::mutex m;
+  std::vector<propeml::RadioNetwork::ConstPtr> graphs;
+  ros::Subscriber sub = nh.subscribe<propeml::RadioNetwork>(
+      "/propeml/radio_graph", 10, [&](const propeml::RadioNetwork::ConstPtr& g) {
+        std::lock_guard<std::mutex> lock(m);
+        graphs.push_back(g);
+      });
+  ros::Publisher pub = nh.advertise<propeml::RelayAnnouncement>("/relays", 10);
+  ASSERT_TRUE(waitSim([&] { return pub.getNumSubscribers() > 0; }, 30.0)) << "the node does not subscribe /relays";
+  const Eigen::Vector3d c = core_map_->knownBounds().center();
+  auto announce = [&](const std::string& id, std::uint8_t kind, const Eigen::Vector3d& at) {
+    propeml::RelayAnnouncement a;
+    a.header.frame_id = "map";
+    a.header.stamp = simClock().now;
+    a.radio_id = id;
+    a.kind = kind;
+    a.position.x = at.x();
+    a.position.y = at.y();
+    a.position.z = at.z();
+    a.tx_power_dbm = 17.0;
+    pub.publish(a);
+  };
+  auto has = [&](const std::string& id) {
+    std::lock_guard<std::mutex> lock(m);
+    for (const auto& g : graphs) {
+      for (const auto& v : g->vertices) {
+        if (v.id == id) return true;
+      }
+    }
+    return false;
+  };
+  announce("trigger_base", propeml::RelayAnnouncement::BASE, c);
+  announce("trigger_relay", propeml::RelayAnnouncement::RELAY, c + Eigen::Vector3d(3.0, 0.0, 0.0));
+  ASSERT_TRUE(waitSim([&] { return has("trigger_relay"); }, 60.0)) << "no refresh after the announcement";
 }
 
 }  // namespace
