@@ -50,6 +50,10 @@ if(PROPEML_ROS_UNIT_TEST_SOURCES)
     PROPEML_REFERENCE_MD="${CMAKE_CURRENT_SOURCE_DIR}/docs/reference.md")
   gtest_discover_tests(propeml_ros_unit_tests DISCOVERY_MODE PRE_TEST TEST_PREFIX "ros.")
 endif()
+# The unity-built folders (src/ros/, test/ros/unit/) compile in any batching:
+# no namespace-scope name is defined in two files of one folder.
+add_test(NAME ros.unity_names COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_unity_names.py
+                                      ${CMAKE_CURRENT_SOURCE_DIR})
 
 find_package(rostest QUIET)
 # One rostest: test/ros/rostest/test_NAME.cpp built as propeml_NAME_test, run

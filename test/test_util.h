@@ -7,6 +7,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -14,6 +15,14 @@
 
 namespace propeml {
 namespace test {
+
+/// Non-finite inputs for the tests of bad values (one definition: the ROS
+/// unit tests are a unity build, where two files' file-scope constants of
+/// the same name would collide in one batch).
+inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+inline constexpr double kInf = std::numeric_limits<double>::infinity();
+inline constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+inline constexpr float kInff = std::numeric_limits<float>::infinity();
 
 /// A fresh directory under /tmp, removed with everything in it when the
 /// object goes out of scope. Keep the object (not a copy of its path) alive

@@ -19,12 +19,13 @@
 #include "propeml/features/link_features.h"
 #include "propeml/map/occupancy_map.h"
 #include "propeml/io/synthetic.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
 
-constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-constexpr float kInf = std::numeric_limits<float>::infinity();
+using test::kNaNf;
+using test::kInff;
 
 // --- parameters ------------------------------------------------------------
 
@@ -220,7 +221,7 @@ TEST(OccupancyMap, TwoIntegrationThreadsGiveTheSameMapAsOne) {
 TEST(OccupancyMap, NanAndInfPointsAreDroppedAndCounted) {
   OccupancyMap map;
   const Eigen::Vector3d o(0.1, 0.1, 0.1);
-  std::vector<Eigen::Vector3f> pts = {{kNaN, 0, 0}, {3.1f, 0.1f, 0.1f}, {0, kInf, 0}, {0, 0, -kInf},
+  std::vector<Eigen::Vector3f> pts = {{kNaNf, 0, 0}, {3.1f, 0.1f, 0.1f}, {0, kInff, 0}, {0, 0, -kInff},
                                       {1e9f, 0, 0}};
   auto st = map.insertScan(o, pts);
   ASSERT_TRUE(st) << st.error();

@@ -17,7 +17,7 @@
 namespace propeml {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using test::kNaN;
 
 /// Sets every voxel (resolution 0.5) whose centre lies in [lo, hi) to c.
 void fillBox(OccupancyMap& map, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi, VoxelClass c) {

@@ -19,10 +19,10 @@
 namespace propeml {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
-constexpr float kInff = std::numeric_limits<float>::infinity();
+using test::kNaN;
+using test::kInf;
+using test::kNaNf;
+using test::kInff;
 
 /// The bad messages sent, by the status counter each must raise.
 struct Sent {

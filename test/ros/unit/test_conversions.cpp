@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "propeml/ros/conversions.h"
+#include "test_util.h"
 
 namespace propeml {
 namespace {
@@ -15,7 +16,7 @@ namespace {
 using sensor_msgs::PointCloud2;
 using sensor_msgs::PointField;
 
-const float kNaNf = std::numeric_limits<float>::quiet_NaN();
+using test::kNaNf;
 
 Eigen::Isometry3d someTransform() {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();

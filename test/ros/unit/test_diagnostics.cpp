@@ -18,7 +18,7 @@
 namespace propeml {
 namespace {
 
-const double kNaN = std::numeric_limits<double>::quiet_NaN();
+using test::kNaN;
 
 TEST(HealthLevel, BelowWarnOkBelowErrorWarnElseError) {
   EXPECT_EQ(levelFor(0.0, 1.0, 2.0), HealthLevel::kOk);

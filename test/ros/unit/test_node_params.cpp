@@ -790,7 +790,7 @@ struct BadCase {
 
 std::ostream& operator<<(std::ostream& os, const BadCase& c) { return os << c.name; }
 
-const double kNaN = std::numeric_limits<double>::quiet_NaN();
+using test::kNaN;
 
 std::vector<BadCase> badCases() {
   std::vector<BadCase> c;
