@@ -85,16 +85,16 @@ Expected<std::vector<Eigen::Vector3f>> cloudToPoints(const sensor_msgs::PointClo
 }
 
 namespace {
-/// Why a keyed message of `robot` is refused ("" : it is not): another robot's id, another frame.
-std::string keyedHeaderError(const std::string& what, const std::string& robot_id, const std::string& frame_id,
-                             const std::string& robot, const std::string& map_frame) {
+/// A keyed message of `robot` accepted by its header, or why it is refused: another robot's id, another frame.
+Expected<void> checkKeyedHeader(const std::string& what, const std::string& robot_id, const std::string& frame_id,
+                                const std::string& robot, const std::string& map_frame) {
   if (!robot_id.empty() && robot_id != robot) {
-    return what + " of robot '" + robot_id + "' on the topic of robot '" + robot + "'";
+    return Expected<void>::failure(what + " of robot '" + robot_id + "' on the topic of robot '" + robot + "'");
   }
   if (!frame_id.empty() && frame_id != map_frame) {
-    return what + " in frame '" + frame_id + "', not the map frame '" + map_frame + "'";
+    return Expected<void>::failure(what + " in frame '" + frame_id + "', not the map frame '" + map_frame + "'");
   }
-  return "";
+  return Expected<void>::success();
 }
 
 /// The pose as the core's keyframe pose, or why it is refused (checkPose).
@@ -112,8 +112,8 @@ Expected<KeyframeScan> keyframeScanOf(const propeml::KeyedScan& msg, const std::
                                       const std::string& map_frame) {
   using R = Expected<KeyframeScan>;
   const std::string what = "keyed scan " + std::to_string(msg.key);
-  if (const std::string e = keyedHeaderError(what, msg.robot_id, msg.header.frame_id, robot, map_frame); !e.empty()) {
-    return R::failure(e);
+  if (const Expected<void> ok = checkKeyedHeader(what, msg.robot_id, msg.header.frame_id, robot, map_frame); !ok) {
+    return R::failure(ok.error());
   }
   const Expected<KeyframePose> pose = keyframePoseOf(msg.pose);
   if (!pose) return R::failure(what + ": pose " + pose.error());
@@ -130,9 +130,10 @@ Expected<KeyframeScan> keyframeScanOf(const propeml::KeyedScan& msg, const std::
 Expected<std::vector<KeyPoseUpdate>> poseUpdatesOf(const propeml::PoseGraphUpdate& msg, const std::string& robot,
                                                    const std::string& map_frame) {
   using R = Expected<std::vector<KeyPoseUpdate>>;
-  if (const std::string e = keyedHeaderError("pose-graph update", msg.robot_id, msg.header.frame_id, robot, map_frame);
-      !e.empty()) {
-    return R::failure(e);
+  if (const Expected<void> ok =
+          checkKeyedHeader("pose-graph update", msg.robot_id, msg.header.frame_id, robot, map_frame);
+      !ok) {
+    return R::failure(ok.error());
   }
   if (msg.keys.size() != msg.poses.size()) {
     return R::failure("pose-graph update with " + std::to_string(msg.keys.size()) + " keys and " +
