@@ -17,6 +17,7 @@
 #include <limits>
 #include <optional>
 #include <shared_mutex>
+#include <type_traits>
 #include <unordered_map>
 
 #include "propeml/map/class_grid.h"
@@ -35,6 +36,41 @@ struct ClassTally {
   std::array<double, 4> length_m{};
   int of(VoxelClass c) const { return count[static_cast<std::size_t>(c)]; }
   double lengthOf(VoxelClass c) const { return length_m[static_cast<std::size_t>(c)]; }
+};
+
+/// A ClassTally built from a line's voxels in order ([t0, t1] each), one run
+/// of a class at a time: the tally's arrays are touched only where the class
+/// changes, so the work per voxel is one well-predicted compare (a switch per
+/// voxel mispredicts at every wall; an array indexed per voxel chains each
+/// step on a store-to-load round trip). MapReadView::tally and the link
+/// field's walk share it.
+class ClassTallyRuns {
+ public:
+  void add(VoxelClass c, double t0, double t1) {
+    if (c != run_class_) {
+      flush();
+      run_class_ = c;
+      run_count_ = 0;
+      run_start_ = t0;
+    }
+    ++run_count_;
+    run_end_ = t1;
+  }
+  /// The tally of every voxel added; call once, after the last add().
+  ClassTally finish() {
+    flush();
+    return tally_;
+  }
+
+ private:
+  void flush() {
+    tally_.count[static_cast<std::size_t>(run_class_)] += run_count_;
+    tally_.length_m[static_cast<std::size_t>(run_class_)] += run_end_ - run_start_;
+  }
+  ClassTally tally_;
+  VoxelClass run_class_ = VoxelClass::kUnknown;
+  int run_count_ = 0;
+  double run_start_ = 0.0, run_end_ = 0.0;
 };
 
 class OccupancyMap;
@@ -220,30 +256,29 @@ bool MapReadView::traverse(const TraversalStart& start, const Eigen::Vector3d& t
   long budget = 4;
   for (int i = 0; i < 3; ++i) budget += std::labs(long(key_to[i]) - long(key_from[i])) + 1;
   VoxelClass c = VoxelClass::kUnknown;
+  // One step across the border of axis A (t_a: that border's distance, s: the step's sign).
+  auto cross = [&](auto axis, double& t_a, int s) {
+    constexpr int kA = decltype(axis)::value;
+    t_enter = t_a;
+    key[kA] = static_cast<octomap::key_type>(key[kA] + s);
+    t_a += t_delta[kA];
+    c = cursor.template stepped<kA>(key, s);
+  };
+  using X = std::integral_constant<int, 0>;
+  using Y = std::integral_constant<int, 1>;
+  using Z = std::integral_constant<int, 2>;
   while (budget-- > 0) {
     // Same tie-breaking as computeRayKeys: x only if strictly smallest, then y, else z.
     if (tx < ty) {
       if (tx < tz) {
-        t_enter = tx;
-        key[0] = static_cast<octomap::key_type>(key[0] + sx);
-        tx += t_delta[0];
-        c = cursor.template stepped<0>(key, sx);
+        cross(X{}, tx, sx);
       } else {
-        t_enter = tz;
-        key[2] = static_cast<octomap::key_type>(key[2] + sz);
-        tz += t_delta[2];
-        c = cursor.template stepped<2>(key, sz);
+        cross(Z{}, tz, sz);
       }
     } else if (ty < tz) {
-      t_enter = ty;
-      key[1] = static_cast<octomap::key_type>(key[1] + sy);
-      ty += t_delta[1];
-      c = cursor.template stepped<1>(key, sy);
+      cross(Y{}, ty, sy);
     } else {
-      t_enter = tz;
-      key[2] = static_cast<octomap::key_type>(key[2] + sz);
-      tz += t_delta[2];
-      c = cursor.template stepped<2>(key, sz);
+      cross(Z{}, tz, sz);
     }
     if (key == key_to) break;
     t_exit = std::min(std::min(tx, ty), tz);

@@ -77,29 +77,30 @@ namespace {
 const double kS2 = std::sqrt(0.5);
 const Eigen::Vector3d kSearchAxes[5] = {{1, 0, 0}, {0, 1, 0}, {kS2, kS2, 0}, {kS2, -kS2, 0}, {0, 0, 1}};
 
-/// Extends the key box [lo, hi] over the cells and the radios; the error of
-/// the first that is not finite or not addressable, "" if none.
-std::string extendKeyBox(const KeyCoder& keys, const std::vector<Eigen::Vector3d>& cells,
-                         const std::vector<Eigen::Vector3d>& radios, int lo[3], int hi[3]) {
-  auto extend = [&](const Eigen::Vector3d& p, const char* what, std::size_t i) -> std::string {
+/// Extends the key box [lo, hi] over the cells and the radios; or the error
+/// of the first that is not finite or not addressable.
+Expected<void> extendKeyBox(const KeyCoder& keys, const std::vector<Eigen::Vector3d>& cells,
+                            const std::vector<Eigen::Vector3d>& radios, int lo[3], int hi[3]) {
+  auto extend = [&](const Eigen::Vector3d& p, const char* what, std::size_t i) -> Expected<void> {
     if (!p.allFinite() || !keys.addressable(p)) {
-      return std::string("link field: ") + what + " " + std::to_string(i) + " " + formatPoint(p) +
-             (p.allFinite() ? " is outside the addressable map" : " is not finite");
+      return Expected<void>::failure(std::string("link field: ") + what + " " + std::to_string(i) + " " +
+                                     formatPoint(p) +
+                                     (p.allFinite() ? " is outside the addressable map" : " is not finite"));
     }
     const octomap::OcTreeKey k = *keys.keyOf(p);
     for (int a = 0; a < 3; ++a) {
       lo[a] = std::min(lo[a], int(k[a]));
       hi[a] = std::max(hi[a], int(k[a]));
     }
-    return {};
+    return Expected<void>::success();
   };
   for (std::size_t i = 0; i < cells.size(); ++i) {
-    if (std::string e = extend(cells[i], "cell", i); !e.empty()) return e;
+    if (Expected<void> ok = extend(cells[i], "cell", i); !ok) return ok;
   }
   for (std::size_t i = 0; i < radios.size(); ++i) {
-    if (std::string e = extend(radios[i], "radio", i); !e.empty()) return e;
+    if (Expected<void> ok = extend(radios[i], "radio", i); !ok) return ok;
   }
-  return {};
+  return Expected<void>::success();
 }
 
 }  // namespace
@@ -318,7 +319,7 @@ Expected<LinkField> LinkField::build(const OccupancyMap& map, const LinkFeatureE
   }
   const KeyCoder& keys = map.keys();
   int lo[3] = {INT_MAX, INT_MAX, INT_MAX}, hi[3] = {INT_MIN, INT_MIN, INT_MIN};
-  if (const std::string e = extendKeyBox(keys, cells, radios, lo, hi); !e.empty()) return Result::failure(e);
+  if (const Expected<void> ok = extendKeyBox(keys, cells, radios, lo, hi); !ok) return Result::failure(ok.error());
   LinkField f(extractor);
   f.params_ = params;
   f.resolution_ = map.resolution();
@@ -382,10 +383,7 @@ struct LinkField::LinkWalk {
   // the extractor's search directions from a sample (diffraction()'s)
   Eigen::Vector3d side_dir, up_dir;
   // the line-of-sight tally, a run of voxels of one class at a time
-  ClassTally tally;
-  VoxelClass run_class = VoxelClass::kUnknown;
-  int run_count = 0;
-  double run_start = 0.0, run_end = 0.0;
+  ClassTallyRuns tally;
 
   LinkWalk(const LinkField& field, MapReadView& v, const KeyCoder& k, const Eigen::Vector3d& radio,
            const Eigen::Vector3d& cell, double distance)
@@ -420,9 +418,7 @@ struct LinkField::LinkWalk {
     view.traverse(R, P, [&](const octomap::OcTreeKey& k, VoxelClass c, double t0, double t1) {
       return visit(k, c, t0, t1);
     });
-    tally.count[static_cast<std::size_t>(run_class)] += run_count;
-    tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-    LinkFeatureExtractor::setLineOfSight(tally, f);
+    LinkFeatureExtractor::setLineOfSight(tally.finish(), f);
     // two-ray: exact (the antennas' floor heights were searched in build())
     const std::optional<double>& tx_h = lf.radio_floor_[radio];
     const std::optional<double>& rx_h = lf.cell_floor_[cell];
@@ -448,15 +444,7 @@ struct LinkField::LinkWalk {
     } else if (c == VoxelClass::kUnknown && (t1 <= fp.end_clearance_m || t0 >= d - fp.end_clearance_m)) {
       c = VoxelClass::kFree;
     }
-    if (c != run_class) {
-      tally.count[static_cast<std::size_t>(run_class)] += run_count;
-      tally.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-      run_class = c;
-      run_count = 0;
-      run_start = t0;
-    }
-    ++run_count;
-    run_end = t1;
+    tally.add(c, t0, t1);
     // the extractor's samples in this voxel's part of the line
     const int j0 = std::max(0, int(std::ceil(t0 / spacing - 0.5)));
     if (j0 >= n_samples || (double(j0) + 0.5) * spacing > t1) return true;

@@ -61,15 +61,8 @@ ClassTally MapReadView::tally(const Eigen::Vector3d& from, const Eigen::Vector3d
 
 template <bool kPlanes>
 ClassTally MapReadView::tallyImpl(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m) {
-  // Accumulate runs of one class: the tally arrays are touched only where
-  // the class changes, so the per-voxel work is one well-predicted compare
-  // (a switch per voxel mispredicts at every wall; an array indexed per
-  // voxel chains each step on a store-to-load round trip). Without planes
-  // (kPlanes false) the visit has no plane test at all.
-  ClassTally t;
-  VoxelClass run_class = VoxelClass::kUnknown;
-  int run_count = 0;
-  double run_start = 0.0, run_end = 0.0;
+  // Without planes (kPlanes false) the visit has no plane test at all.
+  ClassTallyRuns runs;
   const double length = (to - from).norm();
   const Eigen::Vector3d dir = length > 0.0 ? Eigen::Vector3d((to - from) / length) : Eigen::Vector3d::UnitX();
   const double far_clear = length - end_clearance_m;
@@ -81,20 +74,10 @@ ClassTally MapReadView::tallyImpl(const Eigen::Vector3d& from, const Eigen::Vect
     } else if (c == VoxelClass::kUnknown && (t1 <= end_clearance_m || t0 >= far_clear)) {
       c = VoxelClass::kFree;  // beside an antenna: air
     }
-    if (c != run_class) {
-      t.count[static_cast<std::size_t>(run_class)] += run_count;
-      t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-      run_class = c;
-      run_count = 0;
-      run_start = t0;
-    }
-    ++run_count;
-    run_end = t1;
+    runs.add(c, t0, t1);
     return true;
   });
-  t.count[static_cast<std::size_t>(run_class)] += run_count;
-  t.length_m[static_cast<std::size_t>(run_class)] += run_end - run_start;
-  return t;
+  return runs.finish();
 }
 
 }  // namespace propeml
