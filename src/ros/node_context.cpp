@@ -124,10 +124,6 @@ void NodeContext::setSignalMap(std::shared_ptr<const SignalMap> m) {
   signal_map_ = std::move(m);
 }
 
-}  // namespace propeml
-
-namespace propeml {
-
 std::shared_ptr<const ConnectivityState> NodeContext::connectivity() const {
   std::lock_guard<std::mutex> lock(signal_mutex_);
   return connectivity_;

@@ -2,7 +2,7 @@
 // with one error convention. --help prints CLI11's help and exits 0; a bad
 // command line prints "<tool>: <what is wrong>" and "(see <tool> --help)" on
 // stderr and exits 2; a tool exits 1 for a run that fails (files, data),
-// through fail(). The tools' JSON: jsonText().
+// through fail(). The tools' JSON: jsonText(); their numbers in text: fmt().
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -14,6 +14,8 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include "propeml/io/io.h"
 
 namespace propeml {
 namespace cli {
@@ -37,6 +39,10 @@ inline void configure(CLI::App& app) {
   std::cerr << toolName() << ": " << msg << "\n";
   std::exit(1);
 }
+
+/// `v` with `decimals` digits after the point (formatFixed), for the tools'
+/// messages and text files.
+inline std::string fmt(double v, int decimals) { return formatFixed(v, decimals); }
 
 /// A tool's JSON document (nlohmann-json, keys in the order they were set).
 using Json = nlohmann::ordered_json;

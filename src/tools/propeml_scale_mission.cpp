@@ -38,6 +38,7 @@
 namespace {
 
 using propeml::cli::fail;
+using propeml::cli::fmt;
 
 const char* kDescription =
     "Generates a paper-scale mission (80 min, 6 robots, 14 static radios, ~30k-point scans) in a box-world "
@@ -341,8 +342,6 @@ std::vector<Route> makeRoutes(const Options& o, const Mine& m, std::mt19937_64& 
 
 // ---------------------------------------------------------------------------
 // Output helpers
-
-std::string fmt(double v, int decimals) { return propeml::formatFixed(v, decimals); }
 
 std::ofstream openOut(const std::string& path) {
   std::ofstream f(path);

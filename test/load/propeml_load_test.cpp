@@ -52,6 +52,8 @@
 
 namespace {
 
+using propeml::cli::fmt;
+
 const char* kDescription =
     "Load generator and meter for propeml_node (needs a roscore and the node; scripts/load_test.sh starts both).";
 
@@ -240,8 +242,6 @@ double percentile(std::vector<double> v, double q) {  // nearest rank
   return v[std::min(idx, v.size() - 1)];
 }
 
-std::string fmt(double v, int decimals = 2) { return propeml::formatFixed(v, decimals); }
-
 /// utime + stime [s] of /proc/<path>/stat; < 0 if unreadable.
 double cpuSeconds(const std::string& stat_path, std::string* comm = nullptr) {
   std::ifstream f(stat_path);
@@ -388,12 +388,14 @@ int offlineBreakdown(const Options& o, const std::vector<RobotScans>& robots, do
                                    std::chrono::duration<double>(Clock::now() - cpu0).count();
       std::cout << "  one_ray_per_end_voxel " << (one_ray ? "true " : "false") << " pass " << pass
                 << (pass == 1 ? " (empty map)" : " (same scans again)") << ": per scan cloudToPoints "
-                << fmt(t_conv / dn) << " ms, insertScan " << fmt(t_insert / dn) << " ms (" << fmt(1000.0 * dn / (t_conv + t_insert), 1)
-                << " scans/s on one core); raw OctoMap: end-voxel dedup " << fmt(t_dedup / dn) << " ms, computeUpdate "
-                << fmt(t_compute / dn) << " ms, updateNode " << fmt(t_update / dn) << " ms (lazy_eval + one updateInnerOccupancy: "
-                << fmt(t_lazy / dn) << " ms); rays " << fmt(double(rays) / dn, 0)
+                << fmt(t_conv / dn, 2) << " ms, insertScan " << fmt(t_insert / dn, 2) << " ms ("
+                << fmt(1000.0 * dn / (t_conv + t_insert), 1) << " scans/s on one core); raw OctoMap: end-voxel dedup "
+                << fmt(t_dedup / dn, 2) << " ms, computeUpdate " << fmt(t_compute / dn, 2) << " ms, updateNode "
+                << fmt(t_update / dn, 2) << " ms (lazy_eval + one updateInnerOccupancy: " << fmt(t_lazy / dn, 2)
+                << " ms); rays " << fmt(double(rays) / dn, 0)
                 << ", free keys " << fmt(double(free_keys) / dn, 0) << ", hit keys " << fmt(double(hit_keys) / dn, 0)
-                << ", voxels updated " << fmt(double(voxels) / dn, 0) << "; wall/CPU " << fmt(wall_over_cpu) << "\n";
+                << ", voxels updated " << fmt(double(voxels) / dn, 0) << "; wall/CPU " << fmt(wall_over_cpu, 2)
+                << "\n";
     }
   }
   return 0;
@@ -477,8 +479,9 @@ PredictStats runPredictor(ros::NodeHandle& nh, const std::string& service, const
 }
 
 void printPredict(const char* label, const PredictStats& p) {
-  std::cout << label << "p50 " << fmt(percentile(p.ms, 0.5)) << ", p90 " << fmt(percentile(p.ms, 0.9)) << ", p99 "
-            << fmt(percentile(p.ms, 0.99)) << ", max " << fmt(percentile(p.ms, 1.0)) << "; count " << p.ms.size()
+  std::cout << label << "p50 " << fmt(percentile(p.ms, 0.5), 2) << ", p90 " << fmt(percentile(p.ms, 0.9), 2)
+            << ", p99 " << fmt(percentile(p.ms, 0.99), 2) << ", max " << fmt(percentile(p.ms, 1.0), 2) << "; count "
+            << p.ms.size()
             << " (" << fmt(double(p.ms.size()) / std::max(1e-9, p.elapsed_s), 1) << "/s; success " << p.ok
             << ", refused " << p.refused << ", call failed " << p.failed << ")\n";
   if (!p.last_refusal.empty()) std::cout << "  last refusal: " << p.last_refusal << "\n";
@@ -729,7 +732,7 @@ int main(int argc, char** argv) {
   std::cout << "load average            start " << load0 << " | end " << load1 << "\n";
   std::cout << "scans published         " << published << " (" << fmt(double(published) / window_s, 1)
             << "/s; publisher max lateness " << fmt(max_late_ms, 1) << " ms, publish p50 "
-            << fmt(percentile(publish_ms, 0.5)) << " ms / max " << fmt(percentile(publish_ms, 1.0)) << " ms)\n";
+            << fmt(percentile(publish_ms, 0.5), 2) << " ms / max " << fmt(percentile(publish_ms, 1.0), 2) << " ms)\n";
   std::cout << "scans received          " << received << " (not received: " << (published >= received ? published - received : 0)
             << ")\n";
   std::cout << "scans integrated        " << integrated << " (" << fmt(100.0 * double(integrated) / double(published), 1)

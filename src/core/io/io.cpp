@@ -26,7 +26,8 @@ struct PcdField {
 };
 
 
-std::string fail(const std::string& path, const std::string& what) { return path + ": " + what; }
+/// "<path>: <what>", the message of a file that cannot be read.
+std::string fileError(const std::string& path, const std::string& what) { return path + ": " + what; }
 
 double readValue(const unsigned char* p, const PcdField& f) {
   switch (f.type) {
@@ -132,25 +133,25 @@ Expected<void> readPcdHeaderLine(const std::string& path, const std::string& key
   } else if (key == "SIZE") {
     for (const auto& v : vals) {
       if (!parseInteger(v, 1, 8, n) || (n != 1 && n != 2 && n != 4 && n != 8)) {
-        return Result::failure(fail(path, where + "bad size '" + v + "'"));
+        return Result::failure(fileError(path, where + "bad size '" + v + "'"));
       }
       keys.sizes.push_back(int(n));
     }
   } else if (key == "TYPE") {
     for (const auto& v : vals) {
       if (v.size() != 1 || (v[0] != 'F' && v[0] != 'I' && v[0] != 'U')) {
-        return Result::failure(fail(path, where + "bad type '" + v + "'"));
+        return Result::failure(fileError(path, where + "bad type '" + v + "'"));
       }
       keys.types.push_back(v[0]);
     }
   } else if (key == "COUNT") {
     for (const auto& v : vals) {
-      if (!parseInteger(v, 1, 1 << 20, n)) return Result::failure(fail(path, where + "bad count '" + v + "'"));
+      if (!parseInteger(v, 1, 1 << 20, n)) return Result::failure(fileError(path, where + "bad count '" + v + "'"));
       keys.counts.push_back(int(n));
     }
   } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
     if (vals.size() != 1 || !parseInteger(vals[0], 0, 1LL << 40, n)) {
-      return Result::failure(fail(path, where + "bad value"));
+      return Result::failure(fileError(path, where + "bad value"));
     }
     if (key == "WIDTH") {
       keys.width = std::size_t(n);
@@ -163,12 +164,12 @@ Expected<void> readPcdHeaderLine(const std::string& path, const std::string& key
     }
   } else if (key == "DATA") {
     if (vals.size() != 1 || (vals[0] != "ascii" && vals[0] != "binary" && vals[0] != "binary_compressed")) {
-      return Result::failure(fail(path, where + "unknown data encoding"));
+      return Result::failure(fileError(path, where + "unknown data encoding"));
     }
     keys.data = vals[0];
   } else {
     return Result::failure(
-        fail(path, "not a PCD file (unexpected '" + key + "' on line " + std::to_string(line_no) + ")"));
+        fileError(path, "not a PCD file (unexpected '" + key + "' on line " + std::to_string(line_no) + ")"));
   }
   return Result::success();
 }
@@ -178,19 +179,19 @@ Expected<void> readPcdHeaderLine(const std::string& path, const std::string& key
 Expected<void> layOutPcdFields(const std::string& path, PcdHeaderKeys keys, PcdHeader& h) {
   using Result = Expected<void>;
   for (const auto& name : keys.names) h.fields.push_back({name});
-  if (h.fields.empty()) return Result::failure(fail(path, "PCD header has no FIELDS"));
+  if (h.fields.empty()) return Result::failure(fileError(path, "PCD header has no FIELDS"));
   if (keys.counts.empty()) keys.counts.assign(h.fields.size(), 1);
   if (keys.sizes.size() != h.fields.size() || keys.types.size() != h.fields.size() ||
       keys.counts.size() != h.fields.size()) {
-    return Result::failure(fail(path, "PCD header: FIELDS, SIZE, TYPE and COUNT differ in length"));
+    return Result::failure(fileError(path, "PCD header: FIELDS, SIZE, TYPE and COUNT differ in length"));
   }
   if (!keys.have_points) {
-    if (!keys.have_width) return Result::failure(fail(path, "PCD header has neither POINTS nor WIDTH"));
+    if (!keys.have_width) return Result::failure(fileError(path, "PCD header has neither POINTS nor WIDTH"));
     h.points = keys.width * keys.height;
   } else {
     h.points = keys.points;
     if (keys.have_width && keys.width * keys.height != h.points) {
-      return Result::failure(fail(path, "PCD header: POINTS differs from WIDTH x HEIGHT"));
+      return Result::failure(fileError(path, "PCD header: POINTS differs from WIDTH x HEIGHT"));
     }
   }
   int ix = -1, iy = -1, iz = -1;
@@ -200,7 +201,7 @@ Expected<void> layOutPcdFields(const std::string& path, PcdHeaderKeys keys, PcdH
     f.type = keys.types[i];
     f.count = keys.counts[i];
     if (f.type == 'F' && f.size != 4 && f.size != 8) {
-      return Result::failure(fail(path, "PCD field '" + f.name + "': float of size " + std::to_string(f.size)));
+      return Result::failure(fileError(path, "PCD field '" + f.name + "': float of size " + std::to_string(f.size)));
     }
     f.offset = h.record_size;
     h.record_size += std::size_t(f.size) * std::size_t(f.count);
@@ -208,7 +209,7 @@ Expected<void> layOutPcdFields(const std::string& path, PcdHeaderKeys keys, PcdH
     if (f.name == "y") iy = int(i);
     if (f.name == "z") iz = int(i);
   }
-  if (ix < 0 || iy < 0 || iz < 0) return Result::failure(fail(path, "PCD file has no x, y, z fields"));
+  if (ix < 0 || iy < 0 || iz < 0) return Result::failure(fileError(path, "PCD file has no x, y, z fields"));
   h.xyz[0] = std::size_t(ix);
   h.xyz[1] = std::size_t(iy);
   h.xyz[2] = std::size_t(iz);
@@ -222,13 +223,13 @@ Expected<PcdHeader> parsePcdHeader(const std::string& path, const std::string& b
   std::size_t pos = 0;
   int line_no = 0;
   while (keys.data.empty()) {
-    if (pos >= bytes.size()) return Result::failure(fail(path, "not a PCD file (no DATA line)"));
+    if (pos >= bytes.size()) return Result::failure(fileError(path, "not a PCD file (no DATA line)"));
     std::size_t eol = bytes.find('\n', pos);
     if (eol == std::string::npos) eol = bytes.size();
     std::string line = bytes.substr(pos, eol - pos);
     pos = eol + 1;
     ++line_no;
-    if (line_no > 64) return Result::failure(fail(path, "not a PCD file (no DATA line in the first 64 lines)"));
+    if (line_no > 64) return Result::failure(fileError(path, "not a PCD file (no DATA line in the first 64 lines)"));
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.empty() || line[0] == '#') continue;
     std::istringstream ls(line);
@@ -259,7 +260,7 @@ Expected<PcdPoints> readPcdAscii(const std::string& path, const PcdHeader& h, co
     values_per_point += std::size_t(f.count);
   }
   // Each point takes at least two bytes ("0\n"): refuse absurd counts before reserving.
-  if (h.points > remaining) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+  if (h.points > remaining) return Result::failure(fileError(path, "PCD file is shorter than its POINTS"));
   PcdPoints points;
   points.reserve(h.points);
   std::istringstream data(bytes.substr(h.body_start));
@@ -272,7 +273,7 @@ Expected<PcdPoints> readPcdAscii(const std::string& path, const PcdHeader& h, co
     for (std::string c; ls >> c;) cells.push_back(c);
     if (cells.empty()) continue;
     if (cells.size() != values_per_point) {
-      return Result::failure(fail(path, "line " + std::to_string(data_line) + ": " + std::to_string(cells.size()) +
+      return Result::failure(fileError(path, "line " + std::to_string(data_line) + ": " + std::to_string(cells.size()) +
                                             " values, expected " + std::to_string(values_per_point)));
     }
     Eigen::Vector3f p;
@@ -281,13 +282,13 @@ Expected<PcdPoints> readPcdAscii(const std::string& path, const PcdHeader& h, co
       char* end = nullptr;
       const double v = std::strtod(c.c_str(), &end);
       if (end == c.c_str() || *end != '\0') {
-        return Result::failure(fail(path, "line " + std::to_string(data_line) + ": '" + c + "' is not a number"));
+        return Result::failure(fileError(path, "line " + std::to_string(data_line) + ": '" + c + "' is not a number"));
       }
       p[k] = float(v);  // nan stays nan: the map drops and counts it
     }
     points.push_back(p);
   }
-  if (points.size() != h.points) return Result::failure(fail(path, "PCD file is shorter than its POINTS"));
+  if (points.size() != h.points) return Result::failure(fileError(path, "PCD file is shorter than its POINTS"));
   return points;
 }
 
@@ -295,7 +296,7 @@ Expected<PcdPoints> readPcdAscii(const std::string& path, const PcdHeader& h, co
 Expected<PcdPoints> readPcdBinary(const std::string& path, const PcdHeader& h, const std::string& bytes) {
   const std::size_t remaining = bytes.size() - h.body_start;
   if (h.record_size == 0 || remaining / h.record_size < h.points) {
-    return Expected<PcdPoints>::failure(fail(path, "PCD file is shorter than its POINTS"));
+    return Expected<PcdPoints>::failure(fileError(path, "PCD file is shorter than its POINTS"));
   }
   const unsigned char* data = reinterpret_cast<const unsigned char*>(bytes.data()) + h.body_start;
   const PcdField* xyz[3] = {&h.fields[h.xyz[0]], &h.fields[h.xyz[1]], &h.fields[h.xyz[2]]};
@@ -316,22 +317,22 @@ Expected<PcdPoints> readPcdBinaryCompressed(const std::string& path, const PcdHe
   using Result = Expected<PcdPoints>;
   const std::size_t remaining = bytes.size() - h.body_start;
   const unsigned char* data = reinterpret_cast<const unsigned char*>(bytes.data()) + h.body_start;
-  if (remaining < 8) return Result::failure(fail(path, "PCD compressed data is truncated"));
+  if (remaining < 8) return Result::failure(fileError(path, "PCD compressed data is truncated"));
   std::uint32_t csize = 0, usize = 0;
   std::memcpy(&csize, data, 4);
   std::memcpy(&usize, data + 4, 4);
-  if (csize > remaining - 8) return Result::failure(fail(path, "PCD compressed data is truncated"));
+  if (csize > remaining - 8) return Result::failure(fileError(path, "PCD compressed data is truncated"));
   if (h.record_size == 0 || usize != h.record_size * h.points) {
-    return Result::failure(fail(path, "PCD compressed data size does not match POINTS x record size"));
+    return Result::failure(fileError(path, "PCD compressed data size does not match POINTS x record size"));
   }
   // LZF expands at most ~33x (a 3-byte back reference yields 264 bytes):
   // refuse a header that claims more before allocating it.
   if (std::uint64_t(usize) > 100 * (std::uint64_t(csize) + 1)) {
-    return Result::failure(fail(path, "PCD compressed data is corrupt (impossible compression ratio)"));
+    return Result::failure(fileError(path, "PCD compressed data is corrupt (impossible compression ratio)"));
   }
   std::vector<unsigned char> raw(usize);
   if (usize > 0 && !lzfDecompress(data + 8, csize, raw.data(), usize)) {
-    return Result::failure(fail(path, "PCD compressed data is corrupt"));
+    return Result::failure(fileError(path, "PCD compressed data is corrupt"));
   }
   const PcdField* xyz[3] = {&h.fields[h.xyz[0]], &h.fields[h.xyz[1]], &h.fields[h.xyz[2]]};
   std::size_t field_start[3] = {0, 0, 0};
@@ -354,7 +355,7 @@ Expected<PcdPoints> readPcdBinaryCompressed(const std::string& path, const PcdHe
 Expected<std::vector<Eigen::Vector3f>> loadPcd(const std::string& path) {
   using Result = Expected<PcdPoints>;
   std::ifstream in(path, std::ios::binary);
-  if (!in) return Result::failure(fail(path, "cannot open PCD file"));
+  if (!in) return Result::failure(fileError(path, "cannot open PCD file"));
   std::stringstream buf;
   buf << in.rdbuf();
   const std::string bytes = buf.str();
