@@ -284,7 +284,7 @@ bool ConnectivityServices::connectivity(propeml::GetConnectivity::Request& req,
     res.bottleneck_rss_dbm = c->bottleneck_rss_dbm;
     for (std::size_t k : c->path) res.path.push_back(s.value()->graph.vertices[k].id);
     if (!c->connected()) {
-      res.message = "no path to a base: no base or connected relay has a link to " + formatPoint(p.value());
+      res.message = "no path to a base: no base or connected relay has a link to " + formatPointFixed(p.value(), 2);
     }
     return true;
   });
@@ -322,7 +322,7 @@ bool ConnectivityServices::nearestConnected(propeml::GetNearestConnected::Reques
     h.stamp = ros::Time::now();
     res.path.header = h;
     if (!n->found) {
-      res.message = "none known: no explored cell reachable from " + formatPoint(start) +
+      res.message = "none known: no explored cell reachable from " + formatPointFixed(start, 2) +
                     " has a probability of a connection to a base >= " + fmt(p_min, 2) + " (relay_advice/p_min)";
       return true;
     }

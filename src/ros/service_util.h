@@ -32,11 +32,6 @@ bool guarded(const char* service, Res& res, F&& handler) {
   }
 }
 
-/// "(x, y, z)" with 2 decimals, for messages.
-inline std::string formatPoint(const Eigen::Vector3d& v) {
-  return "(" + fmt(v.x()) + ", " + fmt(v.y()) + ", " + fmt(v.z()) + ")";
-}
-
 /// `p` in the map frame (tf2 at its stamp; an empty frame is the map frame),
 /// finite and within query_margin_m of the mapped space; or why not
 /// (`name`: the request field, e.g. tx, position, goals[2]).
@@ -57,7 +52,7 @@ inline Expected<Eigen::Vector3d> queryPointInMapFrame(const NodeContext& ctx, co
   const Eigen::AlignedBox3d box = ctx.map.knownBounds();
   const double margin = ctx.params.query_margin_m;
   if (!box.isEmpty() && box.exteriorDistance(v) > margin) {
-    return Result::failure(name + " " + formatPoint(v) + " is " + fmt(box.exteriorDistance(v), 1) +
+    return Result::failure(name + " " + formatPointFixed(v, 2) + " is " + fmt(box.exteriorDistance(v), 1) +
                            " m outside the mapped space (query_margin_m " + fmt(margin, 1) +
                            "): wrong frame or coordinates?");
   }

@@ -113,6 +113,12 @@ std::string trim(const std::string& s);
 /// `v` with `decimals` digits after the point (std::fixed), for messages.
 std::string formatFixed(double v, int decimals);
 
+/// "(x, y, z)" with `significant` significant digits each (the stream's
+/// default 6, e.g. "(1.5, -2, 0.333333)"), for messages.
+std::string formatPoint(const Eigen::Vector3d& p, int significant = 6);
+/// "(x, y, z)" with `decimals` digits after the point each (formatFixed).
+std::string formatPointFixed(const Eigen::Vector3d& p, int decimals);
+
 /// Directory part of a path ("" -> ".").
 std::string parentDirectory(const std::string& path);
 /// `relative` resolved against `directory` unless it is absolute.

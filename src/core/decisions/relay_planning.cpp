@@ -1,6 +1,7 @@
 #include "propeml/decisions/relay_planning.h"
 
 #include "propeml/common/param_table.h"
+#include "propeml/io/io.h"
 
 #include <algorithm>
 #include <cmath>
@@ -15,13 +16,6 @@ namespace propeml {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-std::string formatPoint(const Eigen::Vector3d& p) {
-  std::ostringstream os;
-  os.precision(3);
-  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
-  return os.str();
-}
 
 /// The retreat of adviseRelay (RetreatAdvice), once the action is known.
 void retreatFrom(const Eigen::Vector3d& robot, const LinkProbabilityFn& p_link, const RelayAdviceParams& params,
@@ -79,7 +73,7 @@ void retreatFrom(const Eigen::Vector3d& robot, const LinkProbabilityFn& p_link, 
         measuredRelayProbability(rg, place, advice.drop_position, p_link, context.measured) >= params.p_drop;
   }
   os << "; the newest place where it measured a link that makes a relay connected (p = " << r.p_connected
-     << ") is " << formatPoint(r.point) << ", measured " << std::lround(r.since_s) << " s ago";
+     << ") is " << formatPoint(r.point, 3) << ", measured " << std::lround(r.since_s) << " s ago";
   if (trusted_go_back) {
     os << "; the advised go_back is trusted by the measurements there and goes first";
   } else {
@@ -357,7 +351,7 @@ Expected<std::size_t> CellGraph::snap(const Eigen::Vector3d& p) const {
   if (best_d > params_.snap_distance_m) {
     std::ostringstream os;
     os.precision(3);
-    os << "the position " << formatPoint(p) << " is not in the explored free space (the nearest cell is " << best_d
+    os << "the position " << formatPoint(p, 3) << " is not in the explored free space (the nearest cell is " << best_d
        << " m away, more than " << params_.snap_distance_m << " m)";
     return R::failure(os.str());
   }
@@ -557,7 +551,7 @@ void adviseGoBack(const std::string& why, const CellGraph& graph, const CellGrap
                   const BestDrop& best, std::size_t n_targets, RelayAdvice& advice) {
   advice.action = RelayAction::kGoBack;
   for (std::size_t i : paths.to(best.cell)) advice.path.push_back(graph.cell(i));
-  advice.reason = why + "; the best drop point " + formatPoint(advice.drop_position) + " is " +
+  advice.reason = why + "; the best drop point " + formatPoint(advice.drop_position, 3) + " is " +
                   std::to_string(int(std::lround(paths.length_m[best.cell]))) + " m back and would connect " +
                   std::to_string(best.gain) + " of " + std::to_string(n_targets) + " cells";
 }
@@ -600,7 +594,7 @@ void adviseWhileConnected(const CellGraph& graph, const std::vector<double>& p_c
   }
   advice.action = RelayAction::kKeepGoing;
   advice.reason = "the robot is still well connected (p = " + std::to_string(advice.robot_p_connected) +
-                  "); the best drop point so far is " + formatPoint(advice.drop_position);
+                  "); the best drop point so far is " + formatPoint(advice.drop_position, 3);
   if (falls) {
     advice.reason += "; the link ahead falls, but the relay budget's pace allows the next drop in " +
                      std::to_string(int(std::ceil(wait_s))) + " s";

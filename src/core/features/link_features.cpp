@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "propeml/features/radio.h"
+#include "propeml/io/io.h"
 
 namespace propeml {
 
@@ -102,12 +103,6 @@ double edgeDistance(MapReadView& view, const Eigen::Vector3d& p, const std::arra
     if (h < h_out) break;
   }
   return h;
-}
-
-std::string formatPoint(const Eigen::Vector3d& p) {
-  std::ostringstream os;
-  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
-  return os.str();
 }
 
 /// One feature column: its name and how to read it.

@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "propeml/features/radio.h"
+#include "propeml/io/io.h"
 
 namespace propeml {
 
@@ -51,13 +52,6 @@ double planeAirEntry(const SurfacePlane& s, const Eigen::Vector3d& centre, const
   const double s1 = signedDistance(s, centre, from + t1 * dir);
   return s1 > 0.0 ? t0 + (t1 - t0) * s0 / (s0 - s1) : kInf;
 }
-
-std::string formatPoint(const Eigen::Vector3d& p) {
-  std::ostringstream os;
-  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
-  return os.str();
-}
-
 
 /// v of a Fresnel sample at t from the radio, d2 before the cell: an
 /// obstacle height h >= 0 (inside), or a clearance -h searched up to

@@ -25,7 +25,6 @@ struct PcdField {
   std::size_t offset = 0;  // in a packed (binary) record
 };
 
-
 /// "<path>: <what>", the message of a file that cannot be read.
 std::string fileError(const std::string& path, const std::string& what) { return path + ": " + what; }
 
@@ -394,6 +393,17 @@ std::string formatFixed(double v, int decimals) {
   return os.str();
 }
 
+std::string formatPoint(const Eigen::Vector3d& p, int significant) {
+  std::ostringstream os;
+  os.precision(significant);
+  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ")";
+  return os.str();
+}
+
+std::string formatPointFixed(const Eigen::Vector3d& p, int decimals) {
+  return "(" + formatFixed(p.x(), decimals) + ", " + formatFixed(p.y(), decimals) + ", " + formatFixed(p.z(), decimals) +
+         ")";
+}
 
 Expected<CsvTable> CsvTable::read(const std::string& path) { return fromReader(CsvReader::open(path)); }
 
@@ -417,7 +427,6 @@ Expected<CsvTable> CsvTable::fromReader(Expected<CsvReader> reader) {
     t.lines_.push_back(r.line());
   }
 }
-
 
 const std::string& CsvTable::text(std::size_t r, const std::string& column) const {
   return cells_.at(r).at(index_.at(column));
