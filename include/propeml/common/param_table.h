@@ -150,7 +150,8 @@ using ParamTable = std::vector<ParamDecl<P>>;
 
 /// The table of P; specialised for every Params struct in the .cpp file of
 /// the module that owns the struct, next to its validate(): MapParams
-/// (map/occupancy_map.cpp), FeatureParams (features/link_features.cpp),
+/// (map/occupancy_map.cpp), ScanStoreParams (map/scan_store.cpp),
+/// FeatureParams (features/link_features.cpp),
 /// TrackParams (io/mission.cpp), ReplayParams (learning/replay.cpp),
 /// MlpParams (models/models.cpp), UncertaintyParams (models/calibration.cpp),
 /// LearningParams (learning/online_learner.cpp), SignalMapParams
@@ -158,7 +159,8 @@ using ParamTable = std::vector<ParamDecl<P>>;
 /// CellGraphParams and RelayAdviceParams (decisions/relay_planning.cpp),
 /// JunctionParams and RelayPolicyParams (decisions/relay_policy.cpp),
 /// TopViewParams (draw/top_view.cpp), and the ROS wrapper's
-/// DiagnosticsParams and NodeParams.
+/// DiagnosticsParams (ros/diagnostics.cpp), NodeParams, NodeSamplingParams
+/// and ShutdownParams (ros/node_params.cpp).
 template <class P>
 const ParamTable<P>& paramTable();
 
