@@ -78,17 +78,6 @@ namespace {
 void checkPower(const std::string& key, double v) {
   if (!(v >= -30.0 && v <= 40.0)) throw paramError(key, v, "must be in [-30, 40] dBm");
 }
-/// Runs a core validate() whose messages use another prefix than the node's key.
-template <typename F>
-void renamed(const std::string& core_prefix, const std::string& node_prefix, F&& validate) {
-  try {
-    validate();
-  } catch (const ParamError& e) {
-    std::string m = e.what();
-    if (m.rfind(core_prefix, 0) == 0) m = node_prefix + m.substr(core_prefix.size());
-    throw ParamError(m);
-  }
-}
 
 void checkFrame(const std::string& key, const std::string& v);
 
@@ -119,10 +108,9 @@ void NodeParams::validate() const {
   checkFrame("map_frame", map_frame);
   map.validate();
   features.validate();
-  renamed("replay.", "sampling.", [this] { sampling.validate(); });
+  sampling.validate("sampling.");
   checkRanges(sampling_node, "sampling.");
-  renamed("uncertainty.", "learning.uncertainty.",
-          [this] { renamed("mlp.", "learning.mlp.", [this] { learning.validate(); }); });
+  learning.validate();
   signal_map.validate();
   if (signal_map.resolution_m < map.resolution_m) {
     throw paramError("signal_map.resolution_m", signal_map.resolution_m,

@@ -104,7 +104,8 @@ struct TrackParams {
   /// A static radio's pose row farther than this [m] from the median of its
   /// rows is an outlier: samples using it are dropped.
   double static_outlier_m = 3.0;
-  void validate() const;  ///< throws ParamError (`replay.<field>`)
+  /// Throws ParamError (`<prefix><field>`; the node's keys: sampling.).
+  void validate(const std::string& prefix = "replay.") const;
 };
 
 /// Position lookups over a mission's pose rows.

@@ -77,7 +77,7 @@ struct LearningParams {
   MlpParams mlp;
   /// The predictive std of every model (prediction.h), calibrated online with every measured sample.
   UncertaintyParams uncertainty;
-  void validate() const;  ///< throws ParamError (`learning.<field>`)
+  void validate() const;  ///< throws ParamError (`learning.<field>`, `learning.mlp.<field>`, `learning.uncertainty.<field>`)
 };
 
 /// What one update did.

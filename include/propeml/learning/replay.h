@@ -33,7 +33,8 @@ struct ReplayParams {
   /// `--threads`): not in the parameter table, so not a node parameter (the
   /// node featurises on its own threads).
   int feature_threads = 1;
-  void validate() const;  ///< throws ParamError (`replay.<field>`)
+  /// Throws ParamError (`<prefix><field>`; the node's keys: sampling.).
+  void validate(const std::string& prefix = "replay.") const;
 };
 
 struct ReplayStats {

@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <string>
 
 namespace propeml {
 
@@ -41,7 +42,8 @@ struct MlpParams {
   double online_rehearsal = 1.0;
 
   /// Throws ParamError (`mlp.<field>`) for a value outside its range (param_table.h).
-  void validate() const;
+  /// Throws ParamError (`<prefix><field>`; in LearningParams: learning.mlp.).
+  void validate(const std::string& prefix = "mlp.") const;
 };
 
 struct MlpTrainReport {

@@ -148,7 +148,8 @@ struct UncertaintyParams {
   /// own: whoever builds the models sets it to features.carrier_frequency_hz
   /// (the node, propeml_eval: the mission's).
   double carrier_frequency_hz = 2.4e9;
-  void validate() const;  ///< throws ParamError (`uncertainty.<field>`)
+  /// Throws ParamError (`<prefix><field>`; in LearningParams: learning.uncertainty.).
+  void validate(const std::string& prefix = "uncertainty.") const;
 };
 
 /// Free-space path loss 20 log10(4 pi d f / c) [dB] (negative below d =

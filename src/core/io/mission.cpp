@@ -349,7 +349,7 @@ const ParamTable<TrackParams>& paramTable<TrackParams>() {
   return t;
 }
 
-void TrackParams::validate() const { checkRanges(*this, "replay."); }
+void TrackParams::validate(const std::string& prefix) const { checkRanges(*this, prefix); }
 
 RadioTracks::RadioTracks(const TrackParams& params) : params_(params) { params_.validate(); }
 

@@ -48,8 +48,8 @@ void LearningParams::validate() const {
     throw paramError("learning.default_model", "'" + default_model + "'", "must be one of " + all);
   }
   checkRanges(*this, "learning.");
-  mlp.validate();
-  uncertainty.validate();
+  mlp.validate("learning.mlp.");
+  uncertainty.validate("learning.uncertainty.");
 }
 
 Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningParams& params) {

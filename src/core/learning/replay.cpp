@@ -27,12 +27,12 @@ const ParamTable<ReplayParams>& paramTable<ReplayParams>() {
   return t;
 }
 
-void ReplayParams::validate() const {
-  tracks.validate();
-  checkRanges(*this, "replay.");
+void ReplayParams::validate(const std::string& prefix) const {
+  tracks.validate(prefix);
+  checkRanges(*this, prefix);
   // not in the table (not a node parameter)
   if (feature_threads < 1 || feature_threads > 64) {
-    throw paramError("replay.feature_threads", feature_threads, "must be in [1, 64]");
+    throw paramError(prefix + "feature_threads", feature_threads, "must be in [1, 64]");
   }
 }
 

@@ -101,15 +101,15 @@ const ParamTable<UncertaintyParams>& paramTable<UncertaintyParams>() {
   return t;
 }
 
-void UncertaintyParams::validate() const {
-  checkRanges(*this, "uncertainty.");
+void UncertaintyParams::validate(const std::string& prefix) const {
+  checkRanges(*this, prefix);
   // not a key of the table (set by the node and by propeml_eval)
   if (!(link_threshold_dbm >= -200 && link_threshold_dbm <= 50)) {
-    throw paramError("uncertainty.link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
+    throw paramError(prefix + "link_threshold_dbm", link_threshold_dbm, "must be in [-200, 50] dBm");
   }
   // not a key either: features.carrier_frequency_hz, set by whoever builds the models
   if (!(carrier_frequency_hz > 1e6 && carrier_frequency_hz < 1e12)) {
-    throw paramError("uncertainty.carrier_frequency_hz", carrier_frequency_hz, "must be in (1e6, 1e12) Hz");
+    throw paramError(prefix + "carrier_frequency_hz", carrier_frequency_hz, "must be in (1e6, 1e12) Hz");
   }
 }
 

@@ -45,7 +45,7 @@ const ParamTable<MlpParams>& paramTable<MlpParams>() {
   return t;
 }
 
-void MlpParams::validate() const { checkRanges(*this, "mlp."); }
+void MlpParams::validate(const std::string& prefix) const { checkRanges(*this, prefix); }
 
 const std::vector<std::string>& modelNames() {
   static const std::vector<std::string> names = {
