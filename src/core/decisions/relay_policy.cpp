@@ -640,6 +640,12 @@ class RelaySimulation {
   bool junctionAt(const RobotState& rb, double t);
   Expected<void> decideRules(double t);
   Expected<void> decidePropeml(double t);
+  /// The node's connectivity state (the signal-map worker's) in cm_: computed
+  /// at a periodic refresh (`refresh_due`, every cells.refresh_period_s) and
+  /// again when a static radio was added since (a relay announced triggers a
+  /// refresh); the advice between refreshes reads the latest one, as
+  /// ~relay_advice and ~suggest_relay do.
+  Expected<void> keepConnectivity(const PathLossModel& model, double t, bool refresh_due);
   /// The connectivity map (and the graph its cells connect through) with the
   /// static radios as they are now; empty when it has no cell.
   Expected<void> connectivityNow(const PathLossModel& model, double t, std::optional<ConnectivityMap>& cm,
@@ -1169,20 +1175,11 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
   const PathLossModel* model = currentModel(keep);
   if (!model) return V::failure("no model '" + learner_->params().default_model + "'");
   std::shared_ptr<const PathLossModel> shared_model(keep, model);
-  // The node's connectivity state (the signal-map worker's): computed every
-  // signal_map/refresh_period_s, and again when a static radio is added (a
-  // relay announced triggers a refresh); the advice between refreshes reads
-  // the latest one, as ~relay_advice and ~suggest_relay do.
   const bool refresh_due = t + 1e-9 >= next_refresh_;
   while (next_refresh_ <= t + 1e-9) next_refresh_ += p_.cells.refresh_period_s;
   for (RobotState& rb : robots_) {
     if (!asks(rb)) continue;
-    const std::size_t n_statics = plannedStatics().size();
-    if ((refresh_due && cm_time_ < t) || (cm_time_ > kNoMap_s && cm_statics_ != n_statics)) {
-      cm_statics_ = n_statics;
-      cm_time_ = t;
-      if (auto st = connectivityNow(*model, t, cm_, cm_graph_); !st) return st;
-    }
+    if (auto st = keepConnectivity(*model, t, refresh_due); !st) return st;
     if (cm_time_ == kNoMap_s) continue;  // before the first refresh the node has no map to advise from
     if (!cm_) {
       ++res_.advice_errors;
@@ -1272,6 +1269,16 @@ Expected<void> RelaySimulation::decidePropeml(double t) {
     }
   }
   return V::success();
+}
+
+Expected<void> RelaySimulation::keepConnectivity(const PathLossModel& model, double t, bool refresh_due) {
+  const std::size_t n_statics = plannedStatics().size();
+  if ((refresh_due && cm_time_ < t) || (cm_time_ > kNoMap_s && cm_statics_ != n_statics)) {
+    cm_statics_ = n_statics;
+    cm_time_ = t;
+    return connectivityNow(model, t, cm_, cm_graph_);
+  }
+  return Expected<void>::success();
 }
 
 Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, double t,
