@@ -20,6 +20,9 @@ import os
 import re
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from long_functions import blank  # comments, literals and preprocessor lines blanked, lines kept  # noqa: E402
+
 FOLDERS = ["src/ros", "test/ros/unit"]
 
 DECL = [
@@ -34,41 +37,10 @@ SKIP = re.compile(r"(?:namespace\b|using\s+namespace\b|using\s+[\w:]+::\w+\s*;|r
                   r"INSTANTIATE_|#|template\s*<\s*>|extern\s+\"C\")")
 
 
-def strip(text):
-    """The text with comments, string and character literals blanked (line breaks kept)."""
-    out, i, n = [], 0, len(text)
-    while i < n:
-        c = text[i]
-        if text.startswith("//", i):
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-        elif text.startswith("/*", i):
-            j = text.find("*/", i + 2)
-            j = n if j < 0 else j + 2
-            out.append("\n" * text.count("\n", i, j))
-            i = j
-        elif text.startswith('R"', i):
-            m = re.match(r'R"([^(]*)\(', text[i:])
-            end = text.find(")" + m.group(1) + '"', i) if m else -1
-            j = n if end < 0 else end + len(m.group(1)) + 2
-            out.append('""' + "\n" * text.count("\n", i, j))
-            i = j
-        elif c in "\"'":
-            j = i + 1
-            while j < n and text[j] != c and text[j] != "\n":
-                j += 2 if text[j] == "\\" else 1
-            out.append(c + c)
-            i = j + 1
-        else:
-            out.append(c)
-            i += 1
-    return "".join(out)
-
-
 def names_at_namespace_scope(path):
     """The names a file declares at namespace scope, with their line numbers."""
     with open(path, encoding="utf-8", errors="replace") as f:
-        lines = strip(f.read()).split("\n")
+        lines = blank(f.read()).split("\n")
     found, stack, pending_namespace, after_template_spec = [], [], False, False
     for number, line in enumerate(lines, 1):
         s = line.strip()

@@ -75,11 +75,28 @@ struct Fixture {
       {"robot2", RadioVertexKind::kRobot, Eigen::Vector3d(55.0, 2.0, 1.0), 15.0},
   };
   RadioGraphParams params;
+  /// the static radios of `vertices` (the base, relay1)
+  std::vector<StaticRadio> radios = {{"base", vertices[0].position_m, 20.0}, {"relay1", vertices[1].position_m, 20.0}};
   Fixture() {
     corridor(map);
     params.connectivity_threshold_dbm = -55.0;  // the base reaches 25 m, the relay 25 m on, robot1 (-56 dBm) barely
   }
 };
+
+/// Cells of 2 m at the fixture's threshold, and the moves between them.
+SignalMapParams coarseCells() {
+  SignalMapParams sp;
+  sp.resolution_m = 2.0;
+  sp.connectivity_threshold_dbm = -55.0;
+  return sp;
+}
+CellGraphParams coarseCellGraph() {
+  CellGraphParams cp;
+  cp.resolution_m = 2.0;
+  cp.max_step_m = 1.2;
+  cp.snap_distance_m = 3.0;
+  return cp;
+}
 
 TEST(PredictRadioGraph, EdgesArePredictedInTheWeakerDirectionAndRobotsDoNotRelay) {
   Fixture f;
@@ -184,8 +201,7 @@ TEST(ComputeSignalMapWithGraph, EveryCellConnectsThroughItsBestFirstRadio) {
   Fixture f;
   auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
   ASSERT_TRUE(g) << g.error();
-  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
-                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  const std::vector<StaticRadio>& radios = f.radios;
   SignalMapParams sp;
   sp.connectivity_threshold_dbm = -55.0;
   auto without = computeSignalMap(f.map, f.extractor, *f.model, radios, sp);
@@ -241,15 +257,9 @@ TEST(ConnectivityMap, PastMaxCellsItKeepsTheCellsAroundTheRobotsNotTheFirstInOrd
   Fixture f;
   auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
   ASSERT_TRUE(g) << g.error();
-  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
-                                           {"relay1", f.vertices[1].position_m, 20.0}};
-  SignalMapParams sp;
-  sp.resolution_m = 2.0;
-  sp.connectivity_threshold_dbm = -55.0;
-  CellGraphParams cp;
-  cp.resolution_m = 2.0;
-  cp.max_step_m = 1.2;
-  cp.snap_distance_m = 3.0;
+  const std::vector<StaticRadio>& radios = f.radios;
+  SignalMapParams sp = coarseCells();
+  const CellGraphParams cp = coarseCellGraph();
   auto all = signalMapCells(f.map, sp);
   ASSERT_TRUE(all) << all.error();
   ASSERT_GT(all->size(), 12u);
@@ -294,15 +304,9 @@ TEST(ConnectivityMapCache, AChangeNearSomeLinksComputesThemAgainReusesTheOthersA
   const auto model = visibilityModel();
   auto g = predictRadioGraph(f.map, f.extractor, *model, f.vertices, {}, 0.0, f.params);
   ASSERT_TRUE(g) << g.error();
-  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
-                                           {"relay1", f.vertices[1].position_m, 20.0}};
-  SignalMapParams sp;
-  sp.resolution_m = 2.0;
-  sp.connectivity_threshold_dbm = -55.0;
-  CellGraphParams cp;
-  cp.resolution_m = 2.0;
-  cp.max_step_m = 1.2;
-  cp.snap_distance_m = 3.0;
+  const std::vector<StaticRadio>& radios = f.radios;
+  SignalMapParams sp = coarseCells();
+  const CellGraphParams cp = coarseCellGraph();
   SignalMapCache cache;
   auto connectivity = [&](SignalMapCache* c) {
     auto m = computeConnectivityMap(f.map, f.extractor, *model, radios, sp, *g, cp, 0.8, c);
@@ -377,8 +381,7 @@ TEST(TopViewWithConnectivity, ASecondViewColouredByPConnectedBesideAnUnchangedRs
   Fixture f;
   auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
   ASSERT_TRUE(g) << g.error();
-  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
-                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  const std::vector<StaticRadio>& radios = f.radios;
   SignalMapParams sp;
   sp.connectivity_threshold_dbm = -55.0;
   auto without = computeSignalMap(f.map, f.extractor, *f.model, radios, sp);
@@ -430,8 +433,7 @@ TEST(SignalMapCsvWithConnectivity, ThreeMoreColumns) {
   Fixture f;
   auto g = predictRadioGraph(f.map, f.extractor, *f.model, f.vertices, {}, 0.0, f.params);
   ASSERT_TRUE(g) << g.error();
-  const std::vector<StaticRadio> radios = {{"base", f.vertices[0].position_m, 20.0},
-                                           {"relay1", f.vertices[1].position_m, 20.0}};
+  const std::vector<StaticRadio>& radios = f.radios;
   SignalMapParams sp;
   sp.connectivity_threshold_dbm = -55.0;
   auto with = computeSignalMap(f.map, f.extractor, *f.model, radios, sp, &*g);

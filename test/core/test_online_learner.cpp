@@ -274,6 +274,38 @@ TEST(OnlineLearner, UpdatesOnTheEvaluatorsScheduleWithItsSamples) {
   EXPECT_EQ(r2.recent, 200u);
 }
 
+TEST(OnlineLearner, PastMaxSamplesTheOldestGoFirstAndTheUpdatesTrainOnTheNewest) {
+  LearningParams p;
+  p.update_period_s = 20.0;
+  p.window_s = 20.0;
+  p.max_samples = 150;
+  auto l = OnlineLearner::create(p);
+  ASSERT_TRUE(l);
+  OnlineLearner& learner = *l.value();
+  // 0.1 s apart from t = 3: boundaries at 23, 43
+  auto a = stream(52.0, 3.1, 3.0, 401, 11);
+  for (std::size_t i = 0; i < a.size(); ++i) a[i].rss_dbm = double(i);  // (which sample it is)
+  for (std::size_t i = 0; i < 200; ++i) learner.addSample(a[i]);
+  ASSERT_TRUE(learner.addSample(a[200]));
+  const UpdateReport r = learner.updateDue();
+  ASSERT_TRUE(r.ran);
+  EXPECT_EQ(r.all, 149u);  // the kept samples before the boundary: 51 ... 199 (200 is kept, after it)
+  EXPECT_EQ(r.recent, 149u);
+  for (std::size_t i = 201; i < a.size(); ++i) learner.addSample(a[i]);  // the last at t = 43
+  EXPECT_EQ(learner.numSamples(), 401u);  // every sample counted, kept or not
+  const UpdateReport r2 = learner.updateDue();
+  EXPECT_EQ(r2.all, 149u);  // 251 ... 399
+  EXPECT_EQ(r2.recent, 149u);
+  // the kept ones are the newest 150, oldest first
+  std::vector<double> kept;
+  learner.refreshSamples([&](Sample& s) {
+    kept.push_back(s.rss_dbm);
+    return false;
+  });
+  ASSERT_EQ(kept.size(), 150u);
+  for (std::size_t i = 0; i < kept.size(); ++i) EXPECT_EQ(kept[i], double(251 + i)) << i;
+}
+
 TEST(OnlineLearner, TheClockMakesAnUpdateDueWhenTheSamplesStop) {
   LearningParams p;
   p.update_period_s = 10.0;

@@ -180,6 +180,7 @@ class OnlineLearner {
   /// error the current models stay).
   Expected<void> load(const std::string& directory);
 
+  /// Samples ever added (also those dropped past max_samples), measured and augmented.
   std::size_t numSamples() const;
   std::size_t numMeasured() const;
   std::size_t numAugmented() const;
@@ -211,7 +212,7 @@ class OnlineLearner {
   /// Trains a copy of `current` on the sets and swaps it in (update_mutex_ held, mutex_ not).
   void train(const std::vector<Example>& recent, const std::vector<Example>& all,
              const std::shared_ptr<const ModelSet>& current, UpdateReport& rep);
-  std::vector<Sample> samples_;    // this mission, oldest first
+  std::deque<Sample> samples_;     // this mission, oldest first (a deque: max_samples drops at the front in O(1))
   std::size_t added_ = 0;          // samples ever added (samples_ holds the newest of them)
   OnlineSchedule schedule_;
   struct DueUpdate {

@@ -126,9 +126,7 @@ bool OnlineLearner::addSample(const Sample& s) {
       first_t_ = s.t_s;
     }
     samples_.push_back(s);
-    if (samples_.size() > std::size_t(params_.max_samples)) {
-      samples_.erase(samples_.begin(), samples_.begin() + long(samples_.size() - std::size_t(params_.max_samples)));
-    }
+    while (samples_.size() > std::size_t(params_.max_samples)) samples_.pop_front();
     ++added_;
     newest_t_ = std::max(newest_t_, s.t_s);
     (s.augmented ? n_augmented_ : n_measured_)++;
