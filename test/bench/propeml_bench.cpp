@@ -8,7 +8,9 @@
 
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <memory>
 #include <random>
@@ -22,6 +24,8 @@
 #include "propeml/map/occupancy_map.h"
 #include "propeml/map/scan_store.h"
 #include "propeml/decisions/signal_map.h"
+#include "propeml/io/io.h"
+#include "propeml/io/mission.h"
 #include "propeml/io/synthetic.h"
 #include "octree_leaves.h"
 
@@ -637,6 +641,85 @@ void BM_Correction_FromScratch(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_Correction_FromScratch)->Iterations(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+/// A global correction of a whole mission's map: PROPEML_BENCH_MISSION names
+/// a mission folder (e.g. build/scale-mission, the paper-scale mission of
+/// docs/propem.md); skipped without it. Every scan becomes a keyframe (its
+/// origin, the identity rotation; robot and index as the key) of a store
+/// bound to hold them all; then one correction moves every keyframe: the
+/// map turned by 0.5 deg about the first scan's origin and shifted 0.2 m
+/// (the shape of a correction after a loop closure near the base).
+/// Counters: the points, the seconds of reading and integrating the scans
+/// (from scratch: the reference) and of the correction, its blocks and scans.
+void BM_Correction_Mission(benchmark::State& state) {
+  const char* dir = std::getenv("PROPEML_BENCH_MISSION");
+  if (!dir || !*dir) {
+    state.SkipWithError("set PROPEML_BENCH_MISSION to a mission folder (e.g. build/scale-mission)");
+    return;
+  }
+  const propeml::Expected<propeml::Mission> mission = propeml::loadMission(dir);
+  if (!mission) {
+    state.SkipWithError(mission.error().c_str());
+    return;
+  }
+  using Clock = std::chrono::steady_clock;
+  auto seconds = [](Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); };
+  for (auto _ : state) {
+    propeml::OccupancyMap map;
+    propeml::ScanStoreParams sp;
+    sp.max_memory_mb = 1e5;  // every scan kept: the whole map can move
+    propeml::ScanStore store(map, sp);
+    std::map<std::string, std::vector<propeml::KeyPoseUpdate>> moved;
+    const Eigen::Vector3d pivot = mission->scans.empty() ? Eigen::Vector3d::Zero() : mission->scans.front().origin;
+    Eigen::Isometry3d correction = Eigen::Isometry3d::Identity();
+    correction.linear() = Eigen::AngleAxisd(0.5 * 3.14159265358979323846 / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    correction.translation() = pivot - correction.linear() * pivot + Eigen::Vector3d(0.2, 0.0, 0.0);
+    double points = 0;
+    const auto t_integrate = Clock::now();
+    for (std::size_t i = 0; i < mission->scans.size(); ++i) {
+      const propeml::ScanRecord& r = mission->scans[i];
+      auto pts = propeml::loadPcd(r.path);
+      if (!pts) {
+        state.SkipWithError(pts.error().c_str());
+        return;
+      }
+      propeml::KeyframeScan k;
+      k.robot = r.robot_id;
+      k.key = i;
+      k.pose.position = r.origin;
+      k.points.reserve(pts->size());
+      for (const Eigen::Vector3f& p : pts.value()) k.points.push_back(p - r.origin.cast<float>());
+      points += double(k.points.size());
+      if (!store.addKeyed(k).ok()) continue;  // (an origin the map cannot address: as the node)
+      propeml::KeyPoseUpdate u;
+      u.key = i;
+      u.pose.position = correction * r.origin;
+      u.pose.orientation = Eigen::Quaterniond(correction.linear());
+      moved[r.robot_id].push_back(u);
+    }
+    const double integrate_s = seconds(t_integrate);
+    const auto t_correct = Clock::now();
+    std::size_t blocks = 0, replayed = 0, keyframes = 0;
+    for (const auto& [robot, poses] : moved) {
+      auto st = store.correct(robot, poses);
+      if (!st) {
+        state.SkipWithError(st.error().c_str());
+        return;
+      }
+      blocks += st->blocks_rebuilt;
+      replayed += st->scans_replayed;
+      keyframes += st->moved;
+    }
+    state.counters["correct_s"] = seconds(t_correct);
+    state.counters["read_and_integrate_s"] = integrate_s;
+    state.counters["points_M"] = points / 1e6;
+    state.counters["keyframes_moved"] = double(keyframes);
+    state.counters["scans_replayed"] = double(replayed);
+    state.counters["blocks"] = double(blocks);
+    state.counters["stored_MB"] = double(store.stats().bytes) / 1e6;
+  }
+}
+BENCHMARK(BM_Correction_Mission)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
 // --- one Adam step of the 16-unit MLP (test/bench/torch_adam_step.py: the same in PyTorch)
 

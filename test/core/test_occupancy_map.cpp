@@ -4,6 +4,7 @@
 #include <sys/syscall.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
@@ -216,6 +217,93 @@ TEST(OccupancyMap, TwoIntegrationThreadsGiveTheSameMapAsOne) {
     }
   }
   EXPECT_GT(planes, 100u);
+}
+
+/// Scans that make ties: origins on block corners and edges, rays along the
+/// axes, the block diagonals and the block faces, points at the origin and
+/// beyond max range, a NaN and an unaddressable point; and random ones.
+std::vector<std::pair<Eigen::Vector3d, std::vector<Eigen::Vector3f>>> blockWalkScans(const MapParams& p) {
+  const double block_m = 16 * p.resolution_m;
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), range(0.0, 1.6 * p.max_range_m);
+  std::vector<std::pair<Eigen::Vector3d, std::vector<Eigen::Vector3f>>> out;
+  for (int scan = 0; scan < 24; ++scan) {
+    Eigen::Vector3d o;
+    if (scan % 3 == 0) {
+      o = block_m * Eigen::Vector3d(scan % 5 - 2, scan % 7 - 3, 1);  // a block corner
+    } else if (scan % 3 == 1) {
+      o = Eigen::Vector3d(block_m * (scan % 4), 7.0 * u(rng), block_m);  // on two block faces
+    } else {
+      o = Eigen::Vector3d(20.0 * u(rng), 20.0 * u(rng), 2.0 + u(rng));
+    }
+    std::vector<Eigen::Vector3f> pts;
+    for (int i = 0; i < 1500; ++i) {
+      Eigen::Vector3d d;
+      switch (i % 6) {
+        case 0: d = Eigen::Vector3d::Unit(i % 3) * (i % 2 ? 1.0 : -1.0); break;
+        case 1: d = Eigen::Vector3d(i % 4 < 2 ? 1 : -1, i % 8 < 4 ? 1 : -1, i % 3 - 1.0); break;
+        case 2: d = Eigen::Vector3d(u(rng), u(rng), 0.0); break;
+        default: d = Eigen::Vector3d(u(rng), u(rng), u(rng)); break;
+      }
+      if (d.norm() < 1e-9) d = Eigen::Vector3d::UnitX();
+      const double r = i % 97 == 0 ? 1e-4 : i % 5 == 0 ? block_m * (1 + i % 4) : range(rng);
+      pts.push_back((o + r * d.normalized()).cast<float>());
+    }
+    pts.push_back(o.cast<float>());
+    pts.push_back(Eigen::Vector3f(std::nanf(""), 0.f, 0.f));
+    pts.push_back(Eigen::Vector3f(1e7f, 0.f, 0.f));
+    out.emplace_back(o, pts);
+  }
+  return out;
+}
+
+TEST(OccupancyMap, BlocksReachedHoldEveryBlockAScanTouchesAndFewMore) {
+  MapParams p;
+  p.resolution_m = 0.2;
+  p.max_range_m = 12.0;
+  OccupancyMap map(p);
+  std::size_t touched_total = 0, reached_total = 0;
+  for (const auto& [o, pts] : blockWalkScans(p)) {
+    const Expected<OccupancyMap::BlockIds> touched = map.blocksTouched(o, pts);
+    const Expected<OccupancyMap::BlockIds> reached = map.blocksReached(o, pts);
+    ASSERT_TRUE(touched.ok() && reached.ok());
+    ASSERT_TRUE(std::is_sorted(reached->begin(), reached->end()));
+    ASSERT_TRUE(std::adjacent_find(reached->begin(), reached->end()) == reached->end());  // distinct
+    EXPECT_TRUE(std::includes(reached->begin(), reached->end(), touched->begin(), touched->end()))
+        << "origin " << o.transpose();
+    // and ray by ray (in a whole scan the other rays hide a block one ray missed)
+    for (const Eigen::Vector3f& pt : pts) {
+      const Expected<OccupancyMap::BlockIds> t1 = map.blocksTouched(o, {pt});
+      const Expected<OccupancyMap::BlockIds> r1 = map.blocksReached(o, {pt});
+      ASSERT_TRUE(t1.ok() && r1.ok());
+      ASSERT_TRUE(std::includes(r1->begin(), r1->end(), t1->begin(), t1->end()))
+          << "origin " << o.transpose() << " point " << pt.transpose();
+      touched_total += t1->size();
+      reached_total += r1->size();
+    }
+    ASSERT_TRUE(map.insertScan(o, pts).ok());  // (neither depends on what the map holds)
+  }
+  ASSERT_GT(touched_total, 10000u);
+  // the extra blocks: at ties and at the rays' ends
+  EXPECT_LE(double(reached_total), 1.15 * double(touched_total));
+  EXPECT_FALSE(map.blocksReached(Eigen::Vector3d(std::nan(""), 0, 0), {}).ok());
+}
+
+TEST(OccupancyMap, BlocksReachedWhileScansAreIntegrated) {
+  MapParams p;
+  p.resolution_m = 0.2;
+  p.max_range_m = 12.0;
+  OccupancyMap map(p);
+  const auto scans = blockWalkScans(p);
+  std::vector<OccupancyMap::BlockIds> alone;
+  for (const auto& [o, pts] : scans) alone.push_back(map.blocksReached(o, pts).value());
+  std::thread writer([&] {
+    for (const auto& [o, pts] : scans) ASSERT_TRUE(map.insertScan(o, pts).ok());
+  });
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    EXPECT_EQ(map.blocksReached(scans[i].first, scans[i].second).value(), alone[i]) << i;
+  }
+  writer.join();
 }
 
 TEST(OccupancyMap, NanAndInfPointsAreDroppedAndCounted) {

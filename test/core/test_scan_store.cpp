@@ -153,7 +153,8 @@ TEST(ScanStore, LocalCorrectionRebuildsOnlyTheBlocksItMoves) {
   std::set<std::uint64_t> moved_blocks;
   const double q = ScanStoreParams().point_quantum_m;
   for (std::size_t i = first_moved; i < n; ++i) {
-    for (const KeyframePose& pose : {drifted(i), mission().truth[i]}) {
+    for (const bool old_pose : {true, false}) {
+      const KeyframePose pose = old_pose ? drifted(i) : mission().truth[i];
       Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
       t.linear() = pose.orientation.normalized().toRotationMatrix();
       t.translation() = pose.position;
@@ -163,7 +164,9 @@ TEST(ScanStore, LocalCorrectionRebuildsOnlyTheBlocksItMoves) {
                                         q * double(std::lround(p.z() / q)));
         w.push_back((t * quantised).cast<float>());
       }
-      const Expected<OccupancyMap::BlockIds> b = footprint.blocksTouched(pose.position, w);
+      // (the drifted pose's as it was integrated, the new one's as correct() finds it)
+      const Expected<OccupancyMap::BlockIds> b =
+          old_pose ? footprint.blocksTouched(pose.position, w) : footprint.blocksReached(pose.position, w);
       ASSERT_TRUE(b.ok());
       moved_blocks.insert(b.value().begin(), b.value().end());
     }

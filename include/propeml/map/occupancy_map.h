@@ -85,8 +85,20 @@ class OccupancyMap {
                                  BlockIds* touched_blocks);
   /// The blocks insertScan(sensor_origin, points) would visit, changing
   /// nothing (a superset with one_ray_per_end_voxel: every ray counted).
-  /// Takes the write mutex (waits for a scan being integrated).
+  /// Takes the write mutex (waits for a scan being integrated). The
+  /// reference blocksReached is tested against (corrections use that).
   Expected<BlockIds> blocksTouched(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
+  /// A superset of blocksTouched(sensor_origin, points), found a block at a
+  /// time instead of a voxel at a time (~16x fewer steps per ray): the
+  /// blocks each ray's segment passes through, with the ray arithmetic of
+  /// insertScan; where a ray leaves a block within 1 um of one of its edges
+  /// or corners, the blocks of either order; a block entered at the ray's
+  /// end (insertScan stops in the voxel before it). A few blocks more than
+  /// blocksTouched, never one fewer (tested). Reads only the map's key
+  /// arithmetic: no lock, callable from any thread while the map is written.
+  /// Fails as blocksTouched on an origin the map cannot address.
+  Expected<BlockIds> blocksReached(const Eigen::Vector3d& sensor_origin,
+                                   const std::vector<Eigen::Vector3f>& points) const;
 
   /// A rebuild of some blocks (map/scan_store.h drives it): rebuild(blocks)
   /// clears their log-odds and surface sums, Rebuild::insertScan() integrates

@@ -11,6 +11,7 @@
 #include <limits>
 #include <optional>
 #include <sstream>
+#include <unordered_set>
 
 namespace propeml {
 
@@ -185,6 +186,119 @@ void castRayKeys(const KeyCoder& coder, const octomap::point3d& origin, const oc
   }
 }
 
+/// Calls block(bx, by, bz) for the blocks (BlockGrid's 16^3 voxels, block
+/// coordinates: key >> kBlockBits) that the ray origin -> end passes
+/// through, as castRayKeys parametrises it (t along the float direction,
+/// the c-th voxel border of axis i at t_max[i] + c t_delta[i]), a block at
+/// a time: a superset of the blocks of the voxels castRayKeys visits. Where
+/// two or three axes leave the block within kTie of each other (castRayKeys'
+/// order there rests on rounding), the blocks of either order are called
+/// too; a block is entered while its entry lies within the ray (t <= length
+/// + kTie: castRayKeys visits a voxel only if it leaves it by then). Blocks
+/// may repeat. Nothing if the end is not addressable or in the origin's voxel.
+template <class Block>
+void castRayBlocks(const KeyCoder& coder, const octomap::point3d& origin, const octomap::OcTreeKey& key_origin,
+                   const octomap::point3d& end, Block&& block) {
+  octomap::OcTreeKey key_end;
+  if (!keyOfPoint(coder, end, &key_end)) return;
+  if (key_origin == key_end) return;
+  octomap::point3d direction = end - origin;
+  const float length = static_cast<float>(direction.norm());
+  direction /= length;
+  const double resolution = coder.resolution();
+  constexpr int kBits = BlockGrid<LogOddsVoxel>::kBlockBits;
+  constexpr int kMask = (1 << kBits) - 1;
+  constexpr int kMaxBlock = (1 << (16 - kBits)) - 1;  // 16-bit keys
+  constexpr double kTie = 1e-6;  // [m of t]: castRayKeys' sums drift by ~1e-11 over a ray
+  int step[3], voxel[3], b[3];
+  double t_max[3], t_delta[3];
+  long crossed[3] = {0, 0, 0};
+  for (unsigned i = 0; i < 3; ++i) {  // castRayKeys' set-up, the same arithmetic
+    step[i] = direction(i) > 0.0 ? 1 : direction(i) < 0.0 ? -1 : 0;
+    if (step[i] != 0) {
+      double border = (double(int(key_origin[i]) - kKeyCentre) + 0.5) * resolution;
+      border += static_cast<float>(step[i] * resolution * 0.5);
+      t_max[i] = (border - origin(i)) / direction(i);
+      t_delta[i] = resolution / std::fabs(direction(i));
+    } else {
+      t_max[i] = std::numeric_limits<double>::infinity();
+      t_delta[i] = std::numeric_limits<double>::infinity();
+    }
+    voxel[i] = int(key_origin[i]);
+    b[i] = voxel[i] >> kBits;
+  }
+  const double len = length;
+  auto call = [&block](int x, int y, int z) {
+    if (x >= 0 && y >= 0 && z >= 0 && x <= kMaxBlock && y <= kMaxBlock && z <= kMaxBlock) block(x, y, z);
+  };
+  call(b[0], b[1], b[2]);
+  // (a bound on the steps: every step leaves a block along the ray)
+  const int max_steps = 3 * (int(len / (resolution * (kMask + 1))) + 2);
+  for (int n = 0; n < max_steps; ++n) {
+    double t_exit[3];
+    int to_border[3] = {0, 0, 0};
+    for (int i = 0; i < 3; ++i) {
+      if (step[i] == 0) {
+        t_exit[i] = std::numeric_limits<double>::infinity();
+        continue;
+      }
+      to_border[i] = step[i] > 0 ? kMask + 1 - (voxel[i] & kMask) : (voxel[i] & kMask) + 1;
+      t_exit[i] = t_max[i] + double(crossed[i] + to_border[i] - 1) * t_delta[i];
+    }
+    const double t_min = std::min(std::min(t_exit[0], t_exit[1]), t_exit[2]);
+    if (!(t_min <= len + kTie)) return;  // the ray ends in this block (NaN: no walk)
+    int tied = 0;
+    for (int i = 0; i < 3; ++i) tied |= (step[i] != 0 && t_exit[i] <= t_min + kTie) << i;
+    // two or three axes at once: the blocks on the way of every order
+    for (int sub = (tied - 1) & tied; sub > 0; sub = (sub - 1) & tied) {
+      call(b[0] + ((sub & 1) ? step[0] : 0), b[1] + ((sub & 2) ? step[1] : 0), b[2] + ((sub & 4) ? step[2] : 0));
+    }
+    for (int i = 0; i < 3; ++i) {
+      if (!(tied & (1 << i))) continue;
+      crossed[i] += to_border[i];
+      voxel[i] += step[i] * to_border[i];
+      b[i] += step[i];
+    }
+    call(b[0], b[1], b[2]);
+  }
+}
+
+/// The distinct blocks of one scan (block coordinates), flags in a dense
+/// box around the origin's block (a hash set past it).
+class BlockSet {
+ public:
+  BlockSet(const int centre[3], int radius) : radius_(radius), side_(2 * radius + 1) {
+    for (int i = 0; i < 3; ++i) low_[i] = centre[i] - radius;
+    const long cells = long(side_) * side_ * side_;
+    if (cells <= kMaxDense) seen_.assign(std::size_t(cells), 0);
+  }
+  void add(int x, int y, int z) {
+    const int u = x - low_[0], v = y - low_[1], w = z - low_[2];
+    const std::uint64_t id = std::uint64_t(x) | (std::uint64_t(y) << 16) | (std::uint64_t(z) << 32);
+    if (!seen_.empty() && u >= 0 && v >= 0 && w >= 0 && u < side_ && v < side_ && w < side_) {
+      std::uint8_t& f = seen_[(std::size_t(w) * side_ + std::size_t(v)) * side_ + std::size_t(u)];
+      if (!f) {
+        f = 1;
+        ids_.push_back(id);
+      }
+    } else if (other_.insert(id).second) {
+      ids_.push_back(id);
+    }
+  }
+  OccupancyMap::BlockIds sorted() && {
+    std::sort(ids_.begin(), ids_.end());
+    return std::move(ids_);
+  }
+
+ private:
+  static constexpr long kMaxDense = 1L << 22;  // 4 MB of flags
+  int radius_, side_;
+  int low_[3];
+  std::vector<std::uint8_t> seen_;
+  std::unordered_set<std::uint64_t> other_;
+  OccupancyMap::BlockIds ids_;
+};
+
 }  // namespace
 
 namespace {
@@ -273,6 +387,36 @@ Expected<OccupancyMap::BlockIds> OccupancyMap::blocksTouched(const Eigen::Vector
   (void)integrateLocked(sensor_origin, key_origin.value(), points, gate);
   sortUnique(&seen);
   return seen;
+}
+
+Expected<OccupancyMap::BlockIds> OccupancyMap::blocksReached(const Eigen::Vector3d& sensor_origin,
+                                                             const std::vector<Eigen::Vector3f>& points) const {
+  const Expected<octomap::OcTreeKey> key_origin = originKey(sensor_origin);
+  if (!key_origin.ok()) return Expected<BlockIds>::failure(key_origin.error());
+  constexpr int kBits = BlockGrid<LogOddsVoxel>::kBlockBits;
+  const octomap::OcTreeKey& ko = key_origin.value();
+  const int centre[3] = {ko[0] >> kBits, ko[1] >> kBits, ko[2] >> kBits};
+  const double max_range = params_.max_range_m;
+  BlockSet blocks(centre, int(std::ceil(max_range / (params_.resolution_m * (1 << kBits)))) + 2);
+  auto add = [&blocks](int x, int y, int z) { blocks.add(x, y, z); };
+  const octomap::point3d origin = floatPoint(sensor_origin);
+  // integrateLocked's passes, every ray cast (none merged): its end voxel's
+  // block (a hit) and the blocks on its way
+  for (const Eigen::Vector3f& p : points) {
+    const Eigen::Vector3d pd = p.cast<double>();
+    if (!pd.allFinite() || !coder_.addressable(pd)) continue;
+    const octomap::point3d pf(p.x(), p.y(), p.z());
+    if ((pf - origin).norm() > max_range) {
+      const octomap::point3d end = origin + (pf - origin).normalized() * static_cast<float>(max_range);
+      castRayBlocks(coder_, origin, ko, end, add);
+      continue;
+    }
+    const bool at_origin = (pd - sensor_origin).squaredNorm() < 1e-6;
+    const octomap::OcTreeKey key_end = at_origin ? ko : *coder_.keyOf(pd);
+    add(key_end[0] >> kBits, key_end[1] >> kBits, key_end[2] >> kBits);
+    if (!at_origin) castRayBlocks(coder_, origin, ko, pf, add);
+  }
+  return std::move(blocks).sorted();
 }
 
 ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,

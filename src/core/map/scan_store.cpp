@@ -5,6 +5,7 @@
 #include <limits>
 #include <sstream>
 
+#include "propeml/common/parallel_for.h"
 #include "propeml/common/param_table.h"
 
 namespace propeml {
@@ -204,15 +205,32 @@ Expected<std::vector<ScanStore::Move>> ScanStore::planMoves(const std::string& r
       ++st->unchanged;
       continue;
     }
-    Expected<OccupancyMap::BlockIds> blocks = map_->blocksTouched(pose.translation(), mapPoints(s, pose));
-    if (!blocks.ok()) return Out::failure("pose-graph update: " + keyName(robot, s.key) + ": " + blocks.error());
-    if (touchesSealed(s.blocks) || touchesSealed(blocks.value())) {
+    moves.push_back({std::size_t(index), pose, {}});
+  }
+  // The new footprints (blocksReached: a superset of the blocks the scan
+  // touches at its new pose, walked a block at a time), the scans side by
+  // side on the map's integration threads.
+  std::vector<std::string> errors(moves.size());
+  parallelFor(moves.size(), map_->params().integration_threads, [&](std::size_t i) {
+    Move& m = moves[i];
+    Expected<OccupancyMap::BlockIds> blocks = map_->blocksReached(m.pose.translation(), mapPoints(scans_[m.index], m.pose));
+    if (blocks.ok()) {
+      m.blocks = std::move(blocks.value());
+    } else {
+      errors[i] = blocks.error();
+    }
+  });
+  std::vector<Move> kept;
+  for (std::size_t i = 0; i < moves.size(); ++i) {
+    const Stored& s = scans_[moves[i].index];
+    if (!errors[i].empty()) return Out::failure("pose-graph update: " + keyName(robot, s.key) + ": " + errors[i]);
+    if (touchesSealed(s.blocks) || touchesSealed(moves[i].blocks)) {
       ++st->frozen;
       continue;
     }
-    moves.push_back({std::size_t(index), pose, std::move(blocks.value())});
+    kept.push_back(std::move(moves[i]));
   }
-  return moves;
+  return kept;
 }
 
 Expected<CorrectionStats> ScanStore::correct(const std::string& robot, const std::vector<KeyPoseUpdate>& poses) {
@@ -242,7 +260,7 @@ Expected<CorrectionStats> ScanStore::correct(const std::string& robot, const std
     const bool touches =
         std::any_of(s.blocks.begin(), s.blocks.end(), [&](std::uint64_t b) { return affected.count(b) > 0; });
     if (!touches) continue;
-    // Its origin was integrated (or checked by blocksTouched) before: it is addressable.
+    // Its origin was integrated (or checked by blocksReached) before: it is addressable.
     if (rebuild.insertScan(s.pose.translation(), mapPoints(s, s.pose)).ok()) ++st.scans_replayed;
   }
   rebuild.commit();
