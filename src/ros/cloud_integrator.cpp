@@ -150,6 +150,7 @@ void CloudIntegrator::loop() {
     Pending pc;
     Eigen::Isometry3d T;
     KeyedJob job;
+    std::vector<KeyedJob> batch;  // job and the corrections queued right after it (run_batch)
     bool ready = false, dropped = false, keyed = false;
     {
       std::unique_lock<std::mutex> lock(mutex_);
@@ -165,10 +166,21 @@ void CloudIntegrator::loop() {
         keyed = true;
         if (job.scan) in_flight_s_ = job.stamp_s;
         keyed_in_flight_ = job.scan;
+        if (!job.scan && job.run_batch) {
+          batch.push_back(std::move(job));
+          while (!keyed_.empty() && !keyed_.front().scan && keyed_.front().run_batch) {
+            batch.push_back(std::move(keyed_.front()));
+            keyed_.pop_front();
+          }
+        }
       }
     }
     if (keyed) {
-      job.run();
+      if (batch.empty()) {
+        job.run();
+      } else {
+        batch.front().run_batch(batch);
+      }
       {
         std::lock_guard<std::mutex> lock(mutex_);
         in_flight_s_ = kNone;

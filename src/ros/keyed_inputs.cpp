@@ -52,7 +52,15 @@ void KeyedInputs::onPoseGraph(std::size_t robot, const propeml::PoseGraphUpdate:
   ++ctx_.counters.pose_updates_received;
   CloudIntegrator::KeyedJob job;
   job.scan = false;
-  job.run = [this, robot, msg] { correct(robot, *msg); };
+  job.robot = robot;
+  job.correction = msg;
+  job.run = [this, robot, msg] {
+    CloudIntegrator::KeyedJob one;
+    one.robot = robot;
+    one.correction = msg;
+    correct({one});
+  };
+  job.run_batch = [this](const std::vector<CloudIntegrator::KeyedJob>& jobs) { correct(jobs); };
   integrator_.enqueueKeyed(std::move(job));
 }
 
@@ -80,31 +88,53 @@ void KeyedInputs::integrate(std::size_t robot, const propeml::KeyedScan& msg) {
   last = std::max(last, stamp);
 }
 
-void KeyedInputs::correct(std::size_t robot, const propeml::PoseGraphUpdate& msg) {
-  const std::string& id = ctx_.params.robots[robot].id;
-  const Expected<std::vector<KeyPoseUpdate>> poses = poseUpdatesOf(msg, id, ctx_.params.map_frame);
+void KeyedInputs::correct(const std::vector<CloudIntegrator::KeyedJob>& corrections) {
   const ros::WallTime start = ros::WallTime::now();
-  const Expected<CorrectionStats> st =
-      poses ? ctx_.scans->correct(id, poses.value()) : Expected<CorrectionStats>::failure(poses.error());
-  if (!st) {
-    ++ctx_.counters.pose_updates_refused;
-    ROS_WARN_THROTTLE(5.0, "propeml: pose-graph update of robot %s refused: %s", id.c_str(), st.error().c_str());
-    return;
+  // the messages that convert, applied at once; the others refused here
+  std::vector<ScanStore::RobotPoses> updates;
+  for (const CloudIntegrator::KeyedJob& job : corrections) {
+    const std::string& id = ctx_.params.robots[job.robot].id;
+    Expected<std::vector<KeyPoseUpdate>> poses = poseUpdatesOf(*job.correction, id, ctx_.params.map_frame);
+    if (!poses) {
+      ++ctx_.counters.pose_updates_refused;
+      ROS_WARN_THROTTLE(5.0, "propeml: pose-graph update of robot %s refused: %s", id.c_str(), poses.error().c_str());
+      continue;
+    }
+    updates.push_back({id, std::move(poses.value())});
   }
-  if (st->moved > 0) {
-    // the samples follow at the next learning update (NodeContext::refreshSamples);
-    // noted before it is counted: a status counting it shows the refresh pending
-    std::vector<std::uint64_t> keys;
-    for (const KeyPoseUpdate& u : poses.value()) keys.push_back(u.key);
-    ctx_.noteCorrection(id, keys, st->rebuilt);
+  if (updates.empty()) return;
+  const std::vector<Expected<CorrectionStats>> results = ctx_.scans->correctAll(updates);
+  std::size_t moved = 0, frozen = 0, applied = 0;
+  const CorrectionStats* rebuild = nullptr;
+  for (std::size_t k = 0; k < results.size(); ++k) {
+    const std::string& id = updates[k].robot;
+    const Expected<CorrectionStats>& st = results[k];
+    if (!st) {
+      ++ctx_.counters.pose_updates_refused;
+      ROS_WARN_THROTTLE(5.0, "propeml: pose-graph update of robot %s refused: %s", id.c_str(), st.error().c_str());
+      continue;
+    }
+    if (st->moved > 0) {
+      // the samples follow at the next learning update (NodeContext::refreshSamples);
+      // noted before it is counted: a status counting it shows the refresh pending
+      std::vector<std::uint64_t> keys;
+      for (const KeyPoseUpdate& u : updates[k].poses) keys.push_back(u.key);
+      ctx_.noteCorrection(id, keys, st->rebuilt);
+      rebuild = &st.value();
+    }
+    ++ctx_.counters.pose_updates_applied;
+    ctx_.counters.keyframes_moved += st->moved;
+    ctx_.counters.keyframes_frozen += st->frozen;
+    moved += st->moved;
+    frozen += st->frozen;
+    ++applied;
   }
-  ++ctx_.counters.pose_updates_applied;
-  ctx_.counters.keyframes_moved += st->moved;
-  ctx_.counters.keyframes_frozen += st->frozen;
-  if (st->moved > 0) {
-    ROS_INFO("propeml: pose-graph update of robot %s: %zu keyframes moved (%zu frozen), %zu blocks rebuilt from %zu "
+  if (rebuild) {
+    const std::string who = updates.size() == 1 ? "robot " + updates.front().robot
+                                                : std::to_string(applied) + " updates (robots at once)";
+    ROS_INFO("propeml: pose-graph update of %s: %zu keyframes moved (%zu frozen), %zu blocks rebuilt from %zu "
              "scans in %.3f s",
-             id.c_str(), st->moved, st->frozen, st->blocks_rebuilt, st->scans_replayed,
+             who.c_str(), moved, frozen, rebuild->blocks_rebuilt, rebuild->scans_replayed,
              (ros::WallTime::now() - start).toSec());
   }
 }

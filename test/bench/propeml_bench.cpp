@@ -648,7 +648,9 @@ BENCHMARK(BM_Correction_FromScratch)->Iterations(2)->Unit(benchmark::kMillisecon
 /// origin, the identity rotation; robot and index as the key) of a store
 /// bound to hold them all; then one correction moves every keyframe: the
 /// map turned by 0.5 deg about the first scan's origin and shifted 0.2 m
-/// (the shape of a correction after a loop closure near the base).
+/// (the shape of a correction after a loop closure near the base), every
+/// robot's update at once (/1: ScanStore::correctAll, one rebuild) or one
+/// robot's after another (/0: correct() per robot, as separate messages).
 /// Counters: the points, the seconds of reading and integrating the scans
 /// (from scratch: the reference) and of the correction, its blocks and scans.
 void BM_Correction_Mission(benchmark::State& state) {
@@ -700,15 +702,25 @@ void BM_Correction_Mission(benchmark::State& state) {
     const double integrate_s = seconds(t_integrate);
     const auto t_correct = Clock::now();
     std::size_t blocks = 0, replayed = 0, keyframes = 0;
-    for (const auto& [robot, poses] : moved) {
-      auto st = store.correct(robot, poses);
+    std::vector<propeml::ScanStore::RobotPoses> updates;
+    for (const auto& [robot, poses] : moved) updates.push_back({robot, poses});
+    // range(0) 1: the robots' updates at once (correctAll: one rebuild); 0: one robot's after another
+    std::vector<propeml::Expected<propeml::CorrectionStats>> results;
+    if (state.range(0) == 1) {
+      results = store.correctAll(updates);
+    } else {
+      for (const auto& u : updates) results.push_back(store.correct(u.robot, u.poses));
+    }
+    for (const auto& st : results) {
       if (!st) {
         state.SkipWithError(st.error().c_str());
         return;
       }
-      blocks += st->blocks_rebuilt;
-      replayed += st->scans_replayed;
       keyframes += st->moved;
+      if (state.range(0) == 0 || &st == &results.back()) {
+        blocks += st->blocks_rebuilt;
+        replayed += st->scans_replayed;
+      }
     }
     state.counters["correct_s"] = seconds(t_correct);
     state.counters["read_and_integrate_s"] = integrate_s;
@@ -719,7 +731,7 @@ void BM_Correction_Mission(benchmark::State& state) {
     state.counters["stored_MB"] = double(store.stats().bytes) / 1e6;
   }
 }
-BENCHMARK(BM_Correction_Mission)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_Correction_Mission)->Arg(1)->Arg(0)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
 // --- one Adam step of the 16-unit MLP (test/bench/torch_adam_step.py: the same in PyTorch)
 

@@ -125,6 +125,43 @@ TEST(ScanStore, GlobalCorrectionEqualsTheMapOfTheTruePoses) {
   EXPECT_EQ(p->position, mission().truth[5].position);
 }
 
+TEST(ScanStore, ATeamsUpdatesAtOnceGiveTheMapOfEachInTurnReplayingEachScanOnce) {
+  // two robots sharing the tunnel (alternate keyframes), both drifted
+  const std::size_t n = mission().truth.size();
+  auto robot = [](std::size_t i) { return std::string(i % 2 ? "husky2" : "husky1"); };
+  OccupancyMap at_once, in_turn, scratch;
+  ScanStore a(at_once), b(in_turn), truth(scratch);
+  for (std::size_t i = 0; i < n; ++i) {
+    ASSERT_TRUE(a.addKeyed(keyed(i, drifted(i), robot(i))).ok());
+    ASSERT_TRUE(b.addKeyed(keyed(i, drifted(i), robot(i))).ok());
+  }
+  buildTrue(truth, range(0, n));
+  std::vector<std::size_t> even, odd;
+  for (std::size_t i = 0; i < n; ++i) (i % 2 ? odd : even).push_back(i);
+  // the same robot twice: its later poses win (a first, wrong update of husky1's last keyframes)
+  std::vector<KeyPoseUpdate> wrong = truthOf({even[even.size() - 1], even[even.size() - 2]});
+  for (KeyPoseUpdate& u : wrong) u.pose.position.x() += 3.0;
+  std::vector<KeyPoseUpdate> bad = truthOf({odd[0]});
+  bad.push_back({999999, mission().truth[0]});  // no such keyframe: this update alone is refused
+  const std::vector<Expected<CorrectionStats>> r =
+      a.correctAll({{"husky1", wrong}, {"husky2", bad}, {"husky1", truthOf(even)}, {"husky2", truthOf(odd)}});
+  ASSERT_EQ(r.size(), 4u);
+  EXPECT_TRUE(r[0].ok() && r[2].ok() && r[3].ok());
+  ASSERT_FALSE(r[1].ok());
+  EXPECT_NE(r[1].error().find("999999"), std::string::npos) << r[1].error();
+  EXPECT_EQ(r[3].value().moved, odd.size());
+  EXPECT_EQ(r[3].value().scans_replayed, n);  // one rebuild, every scan once
+  EXPECT_EQ(r[2].value().rebuilt, r[3].value().rebuilt);
+  const Expected<CorrectionStats> b1 = b.correct("husky1", truthOf(even));
+  const Expected<CorrectionStats> b2 = b.correct("husky2", truthOf(odd));
+  ASSERT_TRUE(b1.ok() && b2.ok());
+  EXPECT_GT(b1->scans_replayed + b2->scans_replayed, n);  // in turn: replayed twice where both robots were
+  expectSameMap(at_once, scratch);
+  expectSameMap(in_turn, scratch);
+  EXPECT_EQ(a.poseOf("husky1", 1000 + even.back())->position, mission().truth[even.back()].position);
+  EXPECT_EQ(a.stats().corrections, 3u);  // the refused one not counted
+}
+
 TEST(ScanStore, ExactWithOneRayPerEndVoxel) {
   // Rays merged in their end voxel outside the rebuilt blocks stay merged in a rebuild.
   MapParams mp;

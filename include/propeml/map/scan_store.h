@@ -149,6 +149,19 @@ class ScanStore {
   /// this changes. Fails, and changes nothing, on an unknown robot or key
   /// (named), or a pose that is not finite or not a unit quaternion.
   Expected<CorrectionStats> correct(const std::string& robot, const std::vector<KeyPoseUpdate>& poses);
+  /// The pose-graph updates of several robots (or several of one) at once,
+  /// as a team's optimisation sends them: each is applied as by correct(),
+  /// in order (a later pose of a keyframe wins), and refused alone (named,
+  /// changing nothing of it) as correct() refuses it; the map is the same
+  /// as after correct() of each in turn, but rebuilt once: a scan that the
+  /// blocks of several updates touch is replayed once. Per update its
+  /// result: moved, unchanged and frozen its own; blocks_rebuilt,
+  /// scans_replayed and rebuilt those of the one rebuild.
+  struct RobotPoses {
+    std::string robot;
+    std::vector<KeyPoseUpdate> poses;
+  };
+  std::vector<Expected<CorrectionStats>> correctAll(const std::vector<RobotPoses>& updates);
 
   /// The pose the map holds for a stored keyframe (nullopt: never integrated, or evicted).
   std::optional<KeyframePose> poseOf(const std::string& robot, std::uint64_t key) const;

@@ -22,7 +22,9 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
+#include "propeml/PoseGraphUpdate.h"
 #include "propeml/ros/node_context.h"
 
 namespace propeml {
@@ -48,6 +50,13 @@ class CloudIntegrator {
     double stamp_s = 0.0;  ///< a keyed scan's stamp (oldestPendingStamp); ignored for corrections
     bool scan = true;      ///< a keyed scan (dropped first when the queue is full) or a correction
     std::function<void()> run;
+    /// Set for a correction: the corrections queued right after it (no
+    /// keyed scan between) are taken with it, and the first one's
+    /// run_batch gets them all, in order, instead of each run() (one map
+    /// rebuild for a team's updates: ScanStore::correctAll).
+    std::function<void(const std::vector<KeyedJob>&)> run_batch;
+    std::size_t robot = 0;                          ///< a correction's robot (an index of params.robots)
+    propeml::PoseGraphUpdate::ConstPtr correction;  ///< a correction's message
   };
   /// Queues a keyed job; when keyed_queue_size jobs wait the oldest keyed
   /// scan (else the oldest job) is dropped (counted: keyed_queue_full).

@@ -41,8 +41,9 @@ class KeyedInputs {
  private:
   /// On the integration thread: converts and integrates the scan (counted).
   void integrate(std::size_t robot, const propeml::KeyedScan& msg);
-  /// On the integration thread: converts and applies the correction (counted).
-  void correct(std::size_t robot, const propeml::PoseGraphUpdate& msg);
+  /// On the integration thread: converts and applies the corrections (each
+  /// counted, refused alone), all at once (ScanStore::correctAll: one rebuild).
+  void correct(const std::vector<CloudIntegrator::KeyedJob>& corrections);
 
   NodeContext& ctx_;
   CloudIntegrator& integrator_;

@@ -234,39 +234,67 @@ Expected<std::vector<ScanStore::Move>> ScanStore::planMoves(const std::string& r
 }
 
 Expected<CorrectionStats> ScanStore::correct(const std::string& robot, const std::vector<KeyPoseUpdate>& poses) {
+  return correctAll({{robot, poses}}).front();
+}
+
+std::vector<Expected<CorrectionStats>> ScanStore::correctAll(const std::vector<RobotPoses>& updates) {
   std::lock_guard<std::mutex> lock(mutex_);
-  CorrectionStats st;
-  Expected<std::vector<Move>> planned = planMoves(robot, poses, &st);
-  if (!planned.ok()) return Expected<CorrectionStats>::failure(planned.error());
-  std::vector<Move>& moves = planned.value();
-  if (moves.empty()) return st;
-  // The blocks the moved scans touched at their old pose or touch at the new one.
+  std::vector<CorrectionStats> stats(updates.size());
+  std::vector<std::string> errors(updates.size());
+  // The blocks the moved scans touched at their old pose or touch at the new
+  // one; each update planned against the poses the ones before it gave.
   std::unordered_set<std::uint64_t> affected;
-  for (Move& m : moves) {
-    Stored& s = scans_[m.index];
-    affected.insert(s.blocks.begin(), s.blocks.end());
-    affected.insert(m.blocks.begin(), m.blocks.end());
-    bytes_ += m.blocks.size() * sizeof(std::uint64_t);
-    bytes_ -= s.blocks.size() * sizeof(std::uint64_t);
-    s.pose = m.pose;
-    s.blocks = std::move(m.blocks);
+  for (std::size_t u = 0; u < updates.size(); ++u) {
+    Expected<std::vector<Move>> planned = planMoves(updates[u].robot, updates[u].poses, &stats[u]);
+    if (!planned.ok()) {
+      errors[u] = planned.error();
+      stats[u] = CorrectionStats();
+      continue;
+    }
+    for (Move& m : planned.value()) {
+      Stored& s = scans_[m.index];
+      affected.insert(s.blocks.begin(), s.blocks.end());
+      affected.insert(m.blocks.begin(), m.blocks.end());
+      bytes_ += m.blocks.size() * sizeof(std::uint64_t);
+      bytes_ -= s.blocks.size() * sizeof(std::uint64_t);
+      s.pose = m.pose;
+      s.blocks = std::move(m.blocks);
+    }
+    stats[u].moved = planned.value().size();
+    if (stats[u].moved > 0) ++corrections_;
   }
-  st.moved = moves.size();
-  st.blocks_rebuilt = affected.size();
-  st.rebuilt.assign(affected.begin(), affected.end());
-  std::sort(st.rebuilt.begin(), st.rebuilt.end());
-  OccupancyMap::Rebuild rebuild = map_->rebuild(st.rebuilt);
-  for (const Stored& s : scans_) {
-    const bool touches =
-        std::any_of(s.blocks.begin(), s.blocks.end(), [&](std::uint64_t b) { return affected.count(b) > 0; });
-    if (!touches) continue;
-    // Its origin was integrated (or checked by blocksReached) before: it is addressable.
-    if (rebuild.insertScan(s.pose.translation(), mapPoints(s, s.pose)).ok()) ++st.scans_replayed;
+  CorrectionStats all;
+  if (!affected.empty()) {
+    all.blocks_rebuilt = affected.size();
+    all.rebuilt.assign(affected.begin(), affected.end());
+    std::sort(all.rebuilt.begin(), all.rebuilt.end());
+    OccupancyMap::Rebuild rebuild = map_->rebuild(all.rebuilt);
+    for (const Stored& s : scans_) {
+      const bool touches =
+          std::any_of(s.blocks.begin(), s.blocks.end(), [&](std::uint64_t b) { return affected.count(b) > 0; });
+      if (!touches) continue;
+      // Its origin was integrated (or checked by blocksReached) before: it is addressable.
+      if (rebuild.insertScan(s.pose.translation(), mapPoints(s, s.pose)).ok()) ++all.scans_replayed;
+    }
+    rebuild.commit();
+    enforceBound();
   }
-  rebuild.commit();
-  ++corrections_;
-  enforceBound();
-  return st;
+  std::vector<Expected<CorrectionStats>> out;
+  out.reserve(updates.size());
+  for (std::size_t u = 0; u < updates.size(); ++u) {
+    if (!errors[u].empty()) {
+      out.push_back(Expected<CorrectionStats>::failure(errors[u]));
+      continue;
+    }
+    CorrectionStats st = stats[u];
+    if (st.moved > 0) {  // (an update that moved nothing reports no rebuild, as correct() alone)
+      st.blocks_rebuilt = all.blocks_rebuilt;
+      st.scans_replayed = all.scans_replayed;
+      st.rebuilt = all.rebuilt;
+    }
+    out.push_back(std::move(st));
+  }
+  return out;
 }
 
 std::optional<KeyframePose> ScanStore::poseOf(const std::string& robot, std::uint64_t key) const {
