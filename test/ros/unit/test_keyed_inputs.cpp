@@ -1,15 +1,22 @@
 // Keyed scans and pose-graph updates: the messages as the core's keyframe
 // scans and corrected poses (no roscore), and a message's scan in the store
-// giving the map of the same scan given to the core directly.
+// giving the map of the same scan given to the core directly; the
+// integration thread's order of keyed jobs (corrections queued back to back
+// run as one).
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <future>
 #include <limits>
+#include <mutex>
 #include <string>
 #include <vector>
 
 #include "propeml/io/synthetic.h"
+#include "propeml/ros/cloud_integrator.h"
 #include "propeml/ros/conversions.h"
+#include "propeml/ros/node_context.h"
 
 namespace propeml {
 namespace {
@@ -131,6 +138,54 @@ TEST(KeyframeScanOf, AMessagesScanMapsAsTheCoresAndMovesWithItsKeyframe) {
   }
   EXPECT_EQ(differing, 0u);
   EXPECT_EQ(map.numKnownVoxels(), direct.numKnownVoxels());
+}
+
+TEST(CloudIntegratorKeyedJobs, CorrectionsQueuedBackToBackRunAsOneJobNeverPastAKeyedScan) {
+  ros::Time::init();
+  NodeContext ctx{NodeParams()};
+  CloudIntegrator integrator(ctx);
+  std::mutex m;
+  std::vector<std::string> ran;  // what ran, in order
+  std::promise<void> done;
+  auto correction = [&](std::size_t robot) {
+    CloudIntegrator::KeyedJob j;
+    j.scan = false;
+    j.robot = robot;
+    j.run = [&, robot] {
+      std::lock_guard<std::mutex> lock(m);
+      ran.push_back("alone " + std::to_string(robot));
+    };
+    j.run_batch = [&](const std::vector<CloudIntegrator::KeyedJob>& jobs) {
+      std::string s = "together";
+      for (const CloudIntegrator::KeyedJob& x : jobs) s += " " + std::to_string(x.robot);
+      std::lock_guard<std::mutex> lock(m);
+      ran.push_back(s);
+    };
+    return j;
+  };
+  auto scan = [&](const std::string& name, bool last) {
+    CloudIntegrator::KeyedJob j;
+    j.stamp_s = 1.0;
+    j.run = [&, name, last] {
+      {
+        std::lock_guard<std::mutex> lock(m);
+        ran.push_back(name);
+      }
+      if (last) done.set_value();
+    };
+    return j;
+  };
+  // queued before the thread starts: what it finds is known
+  integrator.enqueueKeyed(correction(0));
+  integrator.enqueueKeyed(correction(1));
+  integrator.enqueueKeyed(correction(3));
+  integrator.enqueueKeyed(scan("scan a", false));
+  integrator.enqueueKeyed(correction(2));
+  integrator.enqueueKeyed(scan("scan b", true));
+  integrator.start();
+  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(60)), std::future_status::ready);
+  integrator.stop();
+  EXPECT_EQ(ran, (std::vector<std::string>{"together 0 1 3", "scan a", "together 2", "scan b"}));
 }
 
 }  // namespace
