@@ -7,6 +7,7 @@
 // Not part of the test run: speed is measured here, not asserted in tests.
 
 #include <benchmark/benchmark.h>
+#include <sys/resource.h>
 
 #include <chrono>
 #include <cmath>
@@ -642,6 +643,13 @@ void BM_Correction_FromScratch(benchmark::State& state) {
 }
 BENCHMARK(BM_Correction_FromScratch)->Iterations(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+/// The process's peak resident memory so far [MB].
+double peakMb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_maxrss) / 1024.0;
+}
+
 /// A global correction of a whole mission's map: PROPEML_BENCH_MISSION names
 /// a mission folder (e.g. build/scale-mission, the paper-scale mission of
 /// docs/propem.md); skipped without it. Every scan becomes a keyframe (its
@@ -700,6 +708,7 @@ void BM_Correction_Mission(benchmark::State& state) {
       moved[r.robot_id].push_back(u);
     }
     const double integrate_s = seconds(t_integrate);
+    state.counters["peak_MB_integrated"] = peakMb();
     const auto t_correct = Clock::now();
     std::size_t blocks = 0, replayed = 0, keyframes = 0;
     std::vector<propeml::ScanStore::RobotPoses> updates;
@@ -729,6 +738,7 @@ void BM_Correction_Mission(benchmark::State& state) {
     state.counters["scans_replayed"] = double(replayed);
     state.counters["blocks"] = double(blocks);
     state.counters["stored_MB"] = double(store.stats().bytes) / 1e6;
+    state.counters["peak_MB_corrected"] = peakMb();
   }
 }
 BENCHMARK(BM_Correction_Mission)->Arg(1)->Arg(0)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();

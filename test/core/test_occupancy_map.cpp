@@ -289,6 +289,24 @@ TEST(OccupancyMap, BlocksReachedHoldEveryBlockAScanTouchesAndFewMore) {
   EXPECT_FALSE(map.blocksReached(Eigen::Vector3d(std::nan(""), 0, 0), {}).ok());
 }
 
+TEST(OccupancyMap, AScansTouchedBlocksHoldNoMoreMemoryThanTheirIds) {
+  // (a ScanStore keeps them per scan and counts them by size: the visits
+  // they are found from, one per block change of every ray, must not stay)
+  MapParams p;
+  p.resolution_m = 0.2;
+  p.max_range_m = 12.0;
+  OccupancyMap map(p);
+  const auto scans = blockWalkScans(p);
+  OccupancyMap::BlockIds touched;
+  ASSERT_TRUE(map.insertScan(scans[2].first, scans[2].second, &touched).ok());
+  ASSERT_GT(touched.size(), 10u);
+  EXPECT_EQ(touched.capacity(), touched.size());
+  const Expected<OccupancyMap::BlockIds> again = map.blocksTouched(scans[2].first, scans[2].second);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again.value(), touched);
+  EXPECT_EQ(again->capacity(), again->size());
+}
+
 TEST(OccupancyMap, BlocksReachedWhileScansAreIntegrated) {
   MapParams p;
   p.resolution_m = 0.2;

@@ -330,9 +330,13 @@ class GatedCursor {
   Grid::Block* block_ = nullptr;
 };
 
+/// Sorted, each once, and no more capacity than that: a scan's visits (one
+/// id per block change of every ray, megabytes) shrink to its blocks (a few
+/// kilobytes), which a ScanStore keeps per scan and counts by size.
 void sortUnique(OccupancyMap::BlockIds* ids) {
   std::sort(ids->begin(), ids->end());
   ids->erase(std::unique(ids->begin(), ids->end()), ids->end());
+  ids->shrink_to_fit();
 }
 
 }  // namespace
