@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include <algorithm>
+#include <array>
 #include <limits>
 #include <optional>
 #include <sstream>
@@ -267,7 +268,7 @@ void castRayBlocks(const KeyCoder& coder, const octomap::point3d& origin, const 
 /// box around the origin's block (a hash set past it).
 class BlockSet {
  public:
-  BlockSet(const int centre[3], int radius) : radius_(radius), side_(2 * radius + 1) {
+  BlockSet(const std::array<int, 3>& centre, int radius) : radius_(radius), side_(2 * radius + 1) {
     for (int i = 0; i < 3; ++i) low_[i] = centre[i] - radius;
     const long cells = long(side_) * side_ * side_;
     if (cells <= kMaxDense) seen_.assign(std::size_t(cells), 0);
@@ -287,7 +288,17 @@ class BlockSet {
   }
   OccupancyMap::BlockIds sorted() && {
     std::sort(ids_.begin(), ids_.end());
+    ids_.shrink_to_fit();
     return std::move(ids_);
+  }
+  /// The box's radius [blocks] for the rays of a map's scans (max range and a margin).
+  static int radiusFor(const MapParams& p) {
+    return int(std::ceil(p.max_range_m / (p.resolution_m * (1 << BlockGrid<LogOddsVoxel>::kBlockBits)))) + 2;
+  }
+  /// The block coordinates of key k.
+  static std::array<int, 3> of(const octomap::OcTreeKey& k) {
+    constexpr int b = BlockGrid<LogOddsVoxel>::kBlockBits;
+    return {int(k[0] >> b), int(k[1] >> b), int(k[2] >> b)};
   }
 
  private:
@@ -309,14 +320,14 @@ namespace {
 class GatedCursor {
  public:
   using Grid = BlockGrid<LogOddsVoxel>;
-  GatedCursor(Grid& grid, const std::unordered_set<std::uint64_t>* only, OccupancyMap::BlockIds* seen)
+  GatedCursor(Grid& grid, const std::unordered_set<std::uint64_t>* only, BlockSet* seen)
       : grid_(&grid), only_(only), seen_(seen) {}
   /// Voxel k (created with its block), or nullptr if outside the gate.
   LogOddsVoxel* at(const octomap::OcTreeKey& k) {
     const std::uint64_t id = Grid::blockId(k);
     if (id != id_) {
       id_ = id;
-      if (seen_) seen_->push_back(id);
+      if (seen_) seen_->add(int(k[0] >> Grid::kBlockBits), int(k[1] >> Grid::kBlockBits), int(k[2] >> Grid::kBlockBits));
       block_ = only_ && !only_->count(id) ? nullptr : &grid_->blockOf(k);
     }
     return block_ ? &(*block_)[Grid::localIndex(k)] : nullptr;
@@ -325,7 +336,7 @@ class GatedCursor {
  private:
   Grid* grid_;
   const std::unordered_set<std::uint64_t>* only_;
-  OccupancyMap::BlockIds* seen_;
+  BlockSet* seen_;
   std::uint64_t id_ = ~std::uint64_t{0};
   Grid::Block* block_ = nullptr;
 };
@@ -399,9 +410,8 @@ Expected<OccupancyMap::BlockIds> OccupancyMap::blocksReached(const Eigen::Vector
   if (!key_origin.ok()) return Expected<BlockIds>::failure(key_origin.error());
   constexpr int kBits = BlockGrid<LogOddsVoxel>::kBlockBits;
   const octomap::OcTreeKey& ko = key_origin.value();
-  const int centre[3] = {ko[0] >> kBits, ko[1] >> kBits, ko[2] >> kBits};
   const double max_range = params_.max_range_m;
-  BlockSet blocks(centre, int(std::ceil(max_range / (params_.resolution_m * (1 << kBits)))) + 2);
+  BlockSet blocks(BlockSet::of(ko), BlockSet::radiusFor(params_));
   auto add = [&blocks](int x, int y, int z) { blocks.add(x, y, z); };
   const octomap::point3d origin = floatPoint(sensor_origin);
   // integrateLocked's passes, every ray cast (none merged): its end voxel's
@@ -439,7 +449,10 @@ ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, co
   const std::uint32_t free_stamp = static_cast<std::uint32_t>(2 * scan_count_);
   const std::uint32_t hit_stamp = free_stamp + 1;
   const double max_range = params_.max_range_m;
-  GatedCursor cursor(log_odds_, gate.only, gate.seen);
+  // the blocks visited, each once (a rays' walk changes block ~10 times a ray)
+  std::optional<BlockSet> seen;
+  if (gate.seen) seen.emplace(BlockSet::of(key_origin), BlockSet::radiusFor(params_));
+  GatedCursor cursor(log_odds_, gate.only, seen ? &*seen : nullptr);
   // Pass 1: the end voxels (hits). They go first: a voxel both crossed and
   // hit in one scan counts as a hit (as insertPointCloud's computeUpdate).
   for (const Eigen::Vector3f& p : points) {
@@ -517,6 +530,7 @@ ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, co
     });
   }
   if (planes.valid()) planes.get();  // rethrows what the surface job threw
+  if (seen) *gate.seen = std::move(*seen).sorted();
   if (st.points_used > 0) publishScan(gate);
   return st;
 }
