@@ -9,7 +9,8 @@
 /// a burst of minutes-old scans is integrated, not dropped; a correction
 /// moves the keyframes' scans and rebuilds the map blocks they touch
 /// (docs/propem.md "Keyed scans and pose-graph corrections"), while live
-/// clouds wait in their own queue.
+/// clouds wait in their own queue. Corrections queued back to back (a
+/// team's back end sends every robot's at once) run as one job: one rebuild.
 
 #include <ros/node_handle.h>
 #include <ros/subscriber.h>
