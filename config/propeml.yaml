@@ -11,6 +11,8 @@ transform_timeout_s: 0.5    # double [s], (0, 10]. A cloud waits this long for i
 scan_queue_size: 10         # int, [1, 1000]. Clouds waiting for integration; when full the oldest is dropped
 keyed_queue_size: 2000      # int, [1, 100000]. Keyed scans and pose-graph updates waiting for integration (bursts);
                             #       when full the oldest keyed scan is dropped
+correction_batch_window_s: 0.05 # double [s], [0, 10]. A pose-graph update waits this long for more (a team's, sent at
+                            #       once; a keyed scan ends the wait): one rebuild for them all
 pose_sample_hz: 20.0        # double [Hz], [1, 200]. tf robots: how often their pose is sampled for the radio tracks
 query_margin_m: 100.0       # double [m], [0, 1e5]. Service queries farther than this outside the mapped box are refused
 status_hz: 1.0              # double [Hz], [0.1, 100]. Rate of ~status

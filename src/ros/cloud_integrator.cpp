@@ -167,10 +167,26 @@ void CloudIntegrator::loop() {
         if (job.scan) in_flight_s_ = job.stamp_s;
         keyed_in_flight_ = job.scan;
         if (!job.scan && job.run_batch) {
+          // the corrections queued right after it, and those that come
+          // within correction_batch_window_s (a team's, sent at once) unless
+          // a keyed scan comes first: they cannot run past it
           batch.push_back(std::move(job));
-          while (!keyed_.empty() && !keyed_.front().scan && keyed_.front().run_batch) {
-            batch.push_back(std::move(keyed_.front()));
-            keyed_.pop_front();
+          const auto until = std::chrono::steady_clock::now() +
+                             std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                 std::chrono::duration<double>(ctx_.params.correction_batch_window_s));
+          auto take = [&] {
+            while (!keyed_.empty() && !keyed_.front().scan && keyed_.front().run_batch) {
+              batch.push_back(std::move(keyed_.front()));
+              keyed_.pop_front();
+            }
+          };
+          while (true) {
+            take();
+            if (!keyed_.empty() || stop_) break;  // a keyed scan is next (or the node stops)
+            if (cv_.wait_until(lock, until) == std::cv_status::timeout) {
+              take();
+              break;
+            }
           }
         }
       }

@@ -39,6 +39,10 @@ const ParamTable<NodeParams>& paramTable<NodeParams>() {
        "Keyed scans and pose-graph updates waiting for integration (bursts); when full the oldest keyed scan is "
        "dropped",
        ""},
+      {"correction_batch_window_s", &P::correction_batch_window_s, R::closed(0.0, 10.0), "s",
+       "A pose-graph update waits this long for more (a team's, sent at once; a keyed scan ends the wait): one "
+       "rebuild for them all",
+       ""},
       {"pose_sample_hz", &P::pose_sample_hz, R::closed(1.0, 200.0), "Hz",
        "tf robots: how often their pose is sampled for the radio tracks", ""},
       {"query_margin_m", &P::query_margin_m, R::closed(0.0, 1e5), "m",

@@ -118,6 +118,10 @@ struct NodeParams {
   /// (a burst of minutes of keyframes); when full the oldest keyed scan is
   /// dropped (counted). [1, 100000].
   int keyed_queue_size = 2000;
+  /// A pose-graph update the integration thread takes waits this long [s] for
+  /// more (a team's back end sends every robot's at once; a keyed scan queued
+  /// ends the wait): they are rebuilt together, once. 0: no wait. [0, 10].
+  double correction_batch_window_s = 0.05;
   /// Key "scan_store": the stored scans that pose-graph corrections move.
   ScanStoreParams scan_store;
   /// tf robots: their pose is sampled from tf at this rate [Hz] for the radio tracks. [1, 200].

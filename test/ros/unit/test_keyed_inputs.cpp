@@ -140,6 +140,18 @@ TEST(KeyframeScanOf, AMessagesScanMapsAsTheCoresAndMovesWithItsKeyframe) {
   EXPECT_EQ(map.numKnownVoxels(), direct.numKnownVoxels());
 }
 
+/// Keyed jobs that record what ran, in order: corrections (alone or
+/// together) and scans; a promise kept when a given job has run.
+struct KeyedJobLog {
+  std::mutex m;
+  std::vector<std::string> ran;
+  std::promise<void> done, first;
+  std::vector<std::string> get() {
+    std::lock_guard<std::mutex> lock(m);
+    return ran;
+  }
+};
+
 TEST(CloudIntegratorKeyedJobs, CorrectionsQueuedBackToBackRunAsOneJobNeverPastAKeyedScan) {
   ros::Time::init();
   NodeContext ctx{NodeParams()};
@@ -186,6 +198,59 @@ TEST(CloudIntegratorKeyedJobs, CorrectionsQueuedBackToBackRunAsOneJobNeverPastAK
   ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(60)), std::future_status::ready);
   integrator.stop();
   EXPECT_EQ(ran, (std::vector<std::string>{"together 0 1 3", "scan a", "together 2", "scan b"}));
+}
+
+/// A correction job of `log` for robot `robot` (its first batch keeps log.first).
+CloudIntegrator::KeyedJob loggedCorrection(KeyedJobLog& log, std::size_t robot) {
+  CloudIntegrator::KeyedJob j;
+  j.scan = false;
+  j.robot = robot;
+  j.run = [] { ADD_FAILURE() << "a correction ran alone, not through run_batch"; };
+  j.run_batch = [&log](const std::vector<CloudIntegrator::KeyedJob>& jobs) {
+    std::string s = "together";
+    for (const CloudIntegrator::KeyedJob& x : jobs) s += " " + std::to_string(x.robot);
+    std::lock_guard<std::mutex> lock(log.m);
+    if (log.ran.empty()) log.first.set_value();
+    log.ran.push_back(s);
+  };
+  return j;
+}
+
+CloudIntegrator::KeyedJob loggedScan(KeyedJobLog& log) {
+  CloudIntegrator::KeyedJob j;
+  j.stamp_s = 1.0;
+  j.run = [&log] {
+    {
+      std::lock_guard<std::mutex> lock(log.m);
+      log.ran.push_back("scan");
+    }
+    log.done.set_value();
+  };
+  return j;
+}
+
+TEST(CloudIntegratorKeyedJobs, ACorrectionWaitsItsWindowForMoreAndAKeyedScanEndsTheWait) {
+  ros::Time::init();
+  for (const double window_s : {30.0, 0.0}) {
+    NodeParams p;
+    p.correction_batch_window_s = window_s;
+    NodeContext ctx(p);
+    CloudIntegrator integrator(ctx);
+    KeyedJobLog log;
+    integrator.start();  // running: it may take the first correction at once
+    integrator.enqueueKeyed(loggedCorrection(log, 0));
+    if (window_s == 0.0) {  // no window: the first runs alone before the second comes
+      ASSERT_EQ(log.first.get_future().wait_for(std::chrono::seconds(60)), std::future_status::ready);
+    }
+    integrator.enqueueKeyed(loggedCorrection(log, 1));
+    integrator.enqueueKeyed(loggedScan(log));  // ends a window at once (the test takes no 30 s)
+    ASSERT_EQ(log.done.get_future().wait_for(std::chrono::seconds(60)), std::future_status::ready);
+    integrator.stop();
+    const std::vector<std::string> want =
+        window_s > 0 ? std::vector<std::string>{"together 0 1", "scan"}
+                     : std::vector<std::string>{"together 0", "together 1", "scan"};
+    EXPECT_EQ(log.get(), want) << "window " << window_s << " s";
+  }
 }
 
 }  // namespace

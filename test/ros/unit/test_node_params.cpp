@@ -88,6 +88,7 @@ void expectSameParams(const NodeParams& got, const NodeParams& want) {
   EXPECT_EQ(got.transform_timeout_s, want.transform_timeout_s);
   EXPECT_EQ(got.scan_queue_size, want.scan_queue_size);
   EXPECT_EQ(got.keyed_queue_size, want.keyed_queue_size);
+  EXPECT_EQ(got.correction_batch_window_s, want.correction_batch_window_s);
   EXPECT_EQ(got.scan_store.max_memory_mb, want.scan_store.max_memory_mb);
   EXPECT_EQ(got.scan_store.point_quantum_m, want.scan_store.point_quantum_m);
   EXPECT_EQ(got.pose_sample_hz, want.pose_sample_hz);
@@ -227,6 +228,7 @@ XmlRpcValue everyKeyNonDefault() {
   v["transform_timeout_s"] = 0.25;
   v["scan_queue_size"] = 25;
   v["keyed_queue_size"] = 500;
+  v["correction_batch_window_s"] = 0.5;
   v["pose_sample_hz"] = 10.0;
   v["query_margin_m"] = 50.0;
   v["status_hz"] = 2.0;
@@ -379,6 +381,7 @@ NodeParams everyKeyNonDefaultExpected() {
   n.transform_timeout_s = 0.25;
   n.scan_queue_size = 25;
   n.keyed_queue_size = 500;
+  n.correction_batch_window_s = 0.5;
   n.scan_store.max_memory_mb = 512.0;
   n.scan_store.point_quantum_m = 0.002;
   n.pose_sample_hz = 10.0;
@@ -564,6 +567,7 @@ TEST(ParseNodeParams, EveryKeyNonDefaultValuesDifferFromTheDefaults) {
   const NodeParams d;
   EXPECT_NE(a.map.resolution_m, d.map.resolution_m);
   EXPECT_NE(a.keyed_queue_size, d.keyed_queue_size);
+  EXPECT_NE(a.correction_batch_window_s, d.correction_batch_window_s);
   EXPECT_NE(a.scan_store.max_memory_mb, d.scan_store.max_memory_mb);
   EXPECT_NE(a.scan_store.point_quantum_m, d.scan_store.point_quantum_m);
   EXPECT_NE(a.map.one_ray_per_end_voxel, d.map.one_ray_per_end_voxel);
