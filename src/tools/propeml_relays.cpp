@@ -63,8 +63,8 @@ hear each other (silence). Policies:
               moved, >= 30 deg) unless one is within 15 m;
   propeml     every --advice-period-s, the node's own advice (the radio
               graph with the recent reports and silence, the connectivity
-              map as the node keeps it: refreshed every 10 s of
-              signal_map/refresh_period_s and when a relay is dropped,
+              map as the node keeps it: refreshed every
+              --refresh-period-s (10 s) and when a relay is dropped,
               adviseRelay) on the models learning online, offering only
               places near the robot's past route points; the p at the drop
               point, with what the robot measured there, must reach

@@ -219,6 +219,14 @@ TEST(OccupancyMap, TwoIntegrationThreadsGiveTheSameMapAsOne) {
   EXPECT_GT(planes, 100u);
 }
 
+/// The map of the block-walk tests: blocks of 3.2 m, rays of 12 m.
+MapParams blockWalkParams() {
+  MapParams p;
+  p.resolution_m = 0.2;
+  p.max_range_m = 12.0;
+  return p;
+}
+
 /// Scans that make ties: origins on block corners and edges, rays along the
 /// axes, the block diagonals and the block faces, points at the origin and
 /// beyond max range, a NaN and an unaddressable point; and random ones.
@@ -258,9 +266,7 @@ std::vector<std::pair<Eigen::Vector3d, std::vector<Eigen::Vector3f>>> blockWalkS
 }
 
 TEST(OccupancyMap, BlocksReachedHoldEveryBlockAScanTouchesAndFewMore) {
-  MapParams p;
-  p.resolution_m = 0.2;
-  p.max_range_m = 12.0;
+  const MapParams p = blockWalkParams();
   OccupancyMap map(p);
   std::size_t touched_total = 0, reached_total = 0;
   for (const auto& [o, pts] : blockWalkScans(p)) {
@@ -292,9 +298,7 @@ TEST(OccupancyMap, BlocksReachedHoldEveryBlockAScanTouchesAndFewMore) {
 TEST(OccupancyMap, AScansTouchedBlocksHoldNoMoreMemoryThanTheirIds) {
   // (a ScanStore keeps them per scan and counts them by size: the visits
   // they are found from, one per block change of every ray, must not stay)
-  MapParams p;
-  p.resolution_m = 0.2;
-  p.max_range_m = 12.0;
+  const MapParams p = blockWalkParams();
   OccupancyMap map(p);
   const auto scans = blockWalkScans(p);
   OccupancyMap::BlockIds touched;
@@ -308,9 +312,7 @@ TEST(OccupancyMap, AScansTouchedBlocksHoldNoMoreMemoryThanTheirIds) {
 }
 
 TEST(OccupancyMap, BlocksReachedWhileScansAreIntegrated) {
-  MapParams p;
-  p.resolution_m = 0.2;
-  p.max_range_m = 12.0;
+  const MapParams p = blockWalkParams();
   OccupancyMap map(p);
   const auto scans = blockWalkScans(p);
   std::vector<OccupancyMap::BlockIds> alone;

@@ -214,7 +214,7 @@ void castRayBlocks(const KeyCoder& coder, const octomap::point3d& origin, const 
   int step[3], voxel[3], b[3];
   double t_max[3], t_delta[3];
   long crossed[3] = {0, 0, 0};
-  for (unsigned i = 0; i < 3; ++i) {  // castRayKeys' set-up, the same arithmetic
+  for (unsigned i = 0; i < 3; ++i) {  // castRayKeys' set-up, the same arithmetic (kept apart: its loop is the hot one)
     step[i] = direction(i) > 0.0 ? 1 : direction(i) < 0.0 ? -1 : 0;
     if (step[i] != 0) {
       double border = (double(int(key_origin[i]) - kKeyCentre) + 0.5) * resolution;
@@ -268,7 +268,7 @@ void castRayBlocks(const KeyCoder& coder, const octomap::point3d& origin, const 
 /// box around the origin's block (a hash set past it).
 class BlockSet {
  public:
-  BlockSet(const std::array<int, 3>& centre, int radius) : radius_(radius), side_(2 * radius + 1) {
+  BlockSet(const std::array<int, 3>& centre, int radius) : side_(2 * radius + 1) {
     for (int i = 0; i < 3; ++i) low_[i] = centre[i] - radius;
     const long cells = long(side_) * side_ * side_;
     if (cells <= kMaxDense) seen_.assign(std::size_t(cells), 0);
@@ -303,7 +303,7 @@ class BlockSet {
 
  private:
   static constexpr long kMaxDense = 1L << 22;  // 4 MB of flags
-  int radius_, side_;
+  int side_;
   int low_[3];
   std::vector<std::uint8_t> seen_;
   std::unordered_set<std::uint64_t> other_;
@@ -327,7 +327,10 @@ class GatedCursor {
     const std::uint64_t id = Grid::blockId(k);
     if (id != id_) {
       id_ = id;
-      if (seen_) seen_->add(int(k[0] >> Grid::kBlockBits), int(k[1] >> Grid::kBlockBits), int(k[2] >> Grid::kBlockBits));
+      if (seen_) {
+        const std::array<int, 3> b = BlockSet::of(k);
+        seen_->add(b[0], b[1], b[2]);
+      }
       block_ = only_ && !only_->count(id) ? nullptr : &grid_->blockOf(k);
     }
     return block_ ? &(*block_)[Grid::localIndex(k)] : nullptr;
@@ -408,7 +411,6 @@ Expected<OccupancyMap::BlockIds> OccupancyMap::blocksReached(const Eigen::Vector
                                                              const std::vector<Eigen::Vector3f>& points) const {
   const Expected<octomap::OcTreeKey> key_origin = originKey(sensor_origin);
   if (!key_origin.ok()) return Expected<BlockIds>::failure(key_origin.error());
-  constexpr int kBits = BlockGrid<LogOddsVoxel>::kBlockBits;
   const octomap::OcTreeKey& ko = key_origin.value();
   const double max_range = params_.max_range_m;
   BlockSet blocks(BlockSet::of(ko), BlockSet::radiusFor(params_));
@@ -427,7 +429,8 @@ Expected<OccupancyMap::BlockIds> OccupancyMap::blocksReached(const Eigen::Vector
     }
     const bool at_origin = (pd - sensor_origin).squaredNorm() < 1e-6;
     const octomap::OcTreeKey key_end = at_origin ? ko : *coder_.keyOf(pd);
-    add(key_end[0] >> kBits, key_end[1] >> kBits, key_end[2] >> kBits);
+    const std::array<int, 3> b = BlockSet::of(key_end);
+    add(b[0], b[1], b[2]);
     if (!at_origin) castRayBlocks(coder_, origin, ko, pf, add);
   }
   return std::move(blocks).sorted();

@@ -152,54 +152,6 @@ struct KeyedJobLog {
   }
 };
 
-TEST(CloudIntegratorKeyedJobs, CorrectionsQueuedBackToBackRunAsOneJobNeverPastAKeyedScan) {
-  ros::Time::init();
-  NodeContext ctx{NodeParams()};
-  CloudIntegrator integrator(ctx);
-  std::mutex m;
-  std::vector<std::string> ran;  // what ran, in order
-  std::promise<void> done;
-  auto correction = [&](std::size_t robot) {
-    CloudIntegrator::KeyedJob j;
-    j.scan = false;
-    j.robot = robot;
-    j.run = [&, robot] {
-      std::lock_guard<std::mutex> lock(m);
-      ran.push_back("alone " + std::to_string(robot));
-    };
-    j.run_batch = [&](const std::vector<CloudIntegrator::KeyedJob>& jobs) {
-      std::string s = "together";
-      for (const CloudIntegrator::KeyedJob& x : jobs) s += " " + std::to_string(x.robot);
-      std::lock_guard<std::mutex> lock(m);
-      ran.push_back(s);
-    };
-    return j;
-  };
-  auto scan = [&](const std::string& name, bool last) {
-    CloudIntegrator::KeyedJob j;
-    j.stamp_s = 1.0;
-    j.run = [&, name, last] {
-      {
-        std::lock_guard<std::mutex> lock(m);
-        ran.push_back(name);
-      }
-      if (last) done.set_value();
-    };
-    return j;
-  };
-  // queued before the thread starts: what it finds is known
-  integrator.enqueueKeyed(correction(0));
-  integrator.enqueueKeyed(correction(1));
-  integrator.enqueueKeyed(correction(3));
-  integrator.enqueueKeyed(scan("scan a", false));
-  integrator.enqueueKeyed(correction(2));
-  integrator.enqueueKeyed(scan("scan b", true));
-  integrator.start();
-  ASSERT_EQ(done.get_future().wait_for(std::chrono::seconds(60)), std::future_status::ready);
-  integrator.stop();
-  EXPECT_EQ(ran, (std::vector<std::string>{"together 0 1 3", "scan a", "together 2", "scan b"}));
-}
-
 /// A correction job of `log` for robot `robot` (its first batch keeps log.first).
 CloudIntegrator::KeyedJob loggedCorrection(KeyedJobLog& log, std::size_t robot) {
   CloudIntegrator::KeyedJob j;
@@ -216,17 +168,36 @@ CloudIntegrator::KeyedJob loggedCorrection(KeyedJobLog& log, std::size_t robot) 
   return j;
 }
 
-CloudIntegrator::KeyedJob loggedScan(KeyedJobLog& log) {
+/// A keyed scan job of `log` named `name`; the `last` one keeps log.done.
+CloudIntegrator::KeyedJob loggedScan(KeyedJobLog& log, const std::string& name = "scan", bool last = true) {
   CloudIntegrator::KeyedJob j;
   j.stamp_s = 1.0;
-  j.run = [&log] {
+  j.run = [&log, name, last] {
     {
       std::lock_guard<std::mutex> lock(log.m);
-      log.ran.push_back("scan");
+      log.ran.push_back(name);
     }
-    log.done.set_value();
+    if (last) log.done.set_value();
   };
   return j;
+}
+
+TEST(CloudIntegratorKeyedJobs, CorrectionsQueuedBackToBackRunAsOneJobNeverPastAKeyedScan) {
+  ros::Time::init();
+  NodeContext ctx{NodeParams()};
+  CloudIntegrator integrator(ctx);
+  KeyedJobLog log;
+  // queued before the thread starts: what it finds is known
+  integrator.enqueueKeyed(loggedCorrection(log, 0));
+  integrator.enqueueKeyed(loggedCorrection(log, 1));
+  integrator.enqueueKeyed(loggedCorrection(log, 3));
+  integrator.enqueueKeyed(loggedScan(log, "scan a", false));
+  integrator.enqueueKeyed(loggedCorrection(log, 2));
+  integrator.enqueueKeyed(loggedScan(log, "scan b", true));
+  integrator.start();
+  ASSERT_EQ(log.done.get_future().wait_for(std::chrono::seconds(60)), std::future_status::ready);
+  integrator.stop();
+  EXPECT_EQ(log.get(), (std::vector<std::string>{"together 0 1 3", "scan a", "together 2", "scan b"}));
 }
 
 TEST(CloudIntegratorKeyedJobs, ACorrectionWaitsItsWindowForMoreAndAKeyedScanEndsTheWait) {
