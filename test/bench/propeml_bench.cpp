@@ -710,7 +710,8 @@ void BM_Correction_Mission(benchmark::State& state) {
     const double integrate_s = seconds(t_integrate);
     state.counters["peak_MB_integrated"] = peakMb();
     const auto t_correct = Clock::now();
-    std::size_t blocks = 0, replayed = 0, keyframes = 0;
+    std::size_t blocks = 0, replayed = 0, keyframes = 0, straddling = 0;
+    int sides = 1;
     std::vector<propeml::ScanStore::RobotPoses> updates;
     for (const auto& [robot, poses] : moved) updates.push_back({robot, poses});
     // range(0) 1: the robots' updates at once (correctAll: one rebuild); 0: one robot's after another
@@ -729,6 +730,8 @@ void BM_Correction_Mission(benchmark::State& state) {
       if (state.range(0) == 0 || &st == &results.back()) {
         blocks += st->blocks_rebuilt;
         replayed += st->scans_replayed;
+        straddling += st->scans_straddling;
+        sides = std::max(sides, st->replay_sides);
       }
     }
     state.counters["correct_s"] = seconds(t_correct);
@@ -737,6 +740,8 @@ void BM_Correction_Mission(benchmark::State& state) {
     state.counters["keyframes_moved"] = double(keyframes);
     state.counters["scans_replayed"] = double(replayed);
     state.counters["blocks"] = double(blocks);
+    state.counters["replay_sides"] = double(sides);
+    state.counters["scans_straddling"] = double(straddling);
     state.counters["stored_MB"] = double(store.stats().bytes) / 1e6;
     state.counters["peak_MB_corrected"] = peakMb();
   }

@@ -50,6 +50,26 @@ void expectSameMap(const OccupancyMap& a, const OccupancyMap& b) {
   EXPECT_EQ(wrong_class, 0u);
 }
 
+/// The same surface plane on every known voxel (bit for bit), and as many planes.
+void expectSamePlanes(const OccupancyMap& a, const OccupancyMap& b) {
+  EXPECT_EQ(a.numSurfacePlanes(), b.numSurfacePlanes());
+  MapReadView va = a.read();
+  MapReadView vb = b.read();
+  std::size_t planes = 0, differing = 0;
+  for (const auto& [id, lo] : voxelsOf(a)) {
+    const SurfacePlane* pa = va.surfaceOf(keyOfId(id));
+    const SurfacePlane* pb = vb.surfaceOf(keyOfId(id));
+    planes += pa != nullptr;
+    if (!pa || !pb) {
+      differing += (pa == nullptr) != (pb == nullptr);
+      continue;
+    }
+    differing += pa->normal != pb->normal || pa->offset_m != pb->offset_m || pa->oriented != pb->oriented;
+  }
+  EXPECT_GT(planes, 0u);
+  EXPECT_EQ(differing, 0u) << "of " << planes << " planes";
+}
+
 Eigen::Isometry3d isometry(const KeyframePose& p) {
   Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
   t.linear() = p.orientation.toRotationMatrix();
@@ -160,6 +180,45 @@ TEST(ScanStore, ATeamsUpdatesAtOnceGiveTheMapOfEachInTurnReplayingEachScanOnce) 
   expectSameMap(in_turn, scratch);
   EXPECT_EQ(a.poseOf("husky1", 1000 + even.back())->position, mission().truth[even.back()].position);
   EXPECT_EQ(a.stats().corrections, 3u);  // the refused one not counted
+}
+
+TEST(ScanStore, AReplaySplitBetweenTwoThreadsGivesTheMapOfOneThreadVoxelForVoxelAndPlaneForPlane) {
+  // A global correction of the L tunnel, replayed on one ray-casting thread
+  // and split across a plane between two (the scans across it cast by both),
+  // with rays merged per end voxel and without.
+  const std::size_t n = mission().truth.size();
+  for (const bool merge : {false, true}) {
+    SCOPED_TRACE(merge ? "one ray per end voxel" : "every ray");
+    MapParams one, two;
+    one.integration_threads = 1;
+    two.integration_threads = 2;
+    one.one_ray_per_end_voxel = two.one_ray_per_end_voxel = merge;
+    OccupancyMap serial(one), split(two), scratch(one);
+    ScanStore a(serial), b(split), truth(scratch);
+    for (std::size_t i = 0; i < n; ++i) {
+      ASSERT_TRUE(a.addKeyed(keyed(i, drifted(i))).ok());
+      ASSERT_TRUE(b.addKeyed(keyed(i, drifted(i))).ok());
+    }
+    buildTrue(truth, range(0, n));
+    const Expected<CorrectionStats> sa = a.correct("husky1", truthOf(range(0, n)));
+    const Expected<CorrectionStats> sb = b.correct("husky1", truthOf(range(0, n)));
+    ASSERT_TRUE(sa.ok() && sb.ok());
+    EXPECT_EQ(sa->replay_sides, 1);
+    EXPECT_EQ(sa->scans_straddling, 0u);
+    EXPECT_EQ(sb->replay_sides, 2);
+    EXPECT_GT(sb->scans_straddling, 0u);  // the plane crosses scans: both threads cast them
+    EXPECT_LT(sb->scans_straddling, n);  // but not every scan
+    EXPECT_EQ(sb->scans_replayed, n);
+    EXPECT_EQ(sb->rebuilt, sa->rebuilt);
+    expectSameMap(split, serial);
+    expectSameMap(split, scratch);
+    expectSamePlanes(split, serial);
+    expectSamePlanes(split, scratch);
+    // and the map goes on from there as the serial one: the next scans' stamps are new
+    ASSERT_TRUE(a.addKeyed(keyed(n - 1, mission().truth[n - 1], "husky9")).ok());
+    ASSERT_TRUE(b.addKeyed(keyed(n - 1, mission().truth[n - 1], "husky9")).ok());
+    expectSameMap(split, serial);
+  }
 }
 
 TEST(ScanStore, ExactWithOneRayPerEndVoxel) {

@@ -39,6 +39,11 @@ class BlockGrid {
     if (Block* b = find(id)) return *b;
     return insert(id);
   }
+  /// The block of a blockId(), created if missing.
+  Block& blockOfId(std::uint64_t id) {
+    if (Block* b = find(id)) return *b;
+    return insert(id);
+  }
   /// The block holding k, or nullptr.
   const Block* findBlock(const octomap::OcTreeKey& k) const { return find(blockId(k)); }
   /// The block of a blockId(), or nullptr.

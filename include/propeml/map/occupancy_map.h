@@ -33,6 +33,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -110,6 +111,21 @@ class OccupancyMap {
   /// (a voxel's log-odds depend only on the updates it got, in their order).
   /// The Rebuild holds the write mutex for its lifetime: other writers wait;
   /// readers keep seeing the map as it was until commit().
+  /// A scan of Rebuild::replay: its origin, the blocks it touches (sorted
+  /// ids; a superset will do: they decide which side of a split replays it)
+  /// and its number of points (what the split weighs). Null blocks: it may
+  /// reach any block (the replay then runs on one ray-casting thread).
+  struct ReplayScan {
+    Eigen::Vector3d origin;
+    const BlockIds* blocks = nullptr;
+    std::size_t points = 0;
+  };
+  /// What a replay did.
+  struct ReplayStats {
+    std::size_t integrated = 0;  ///< scans integrated (an origin the map cannot address is skipped)
+    int sides = 1;               ///< 2: the blocks were split between two ray-casting threads
+    std::size_t straddling = 0;  ///< scans that reach both sides (cast by both threads)
+  };
   class Rebuild {
    public:
     Rebuild(Rebuild&& other) noexcept;
@@ -119,6 +135,20 @@ class OccupancyMap {
     ~Rebuild();
     /// OccupancyMap::insertScan restricted to the rebuilt blocks.
     Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
+    /// insertScan on each scan in turn, the same map voxel for voxel and
+    /// plane for plane, on up to three threads when params().integration_threads
+    /// is 2: the rebuilt blocks split in two by a plane across x, y or z
+    /// (where the scans' blocks put the least ray casting on the busier side),
+    /// each side's log-odds cast by its own thread from the scans that reach
+    /// it (a scan across the plane by both: each updates only its side's
+    /// voxels, which is exact: a voxel's log-odds depend only on its own
+    /// updates, in their order) while the caller's thread fits the surfaces
+    /// of every scan in turn (they read no log-odds). One thread casts
+    /// everything when no plane would save a tenth of the work.
+    /// `points_of(i)` gives scan i's points; it is called from the threads
+    /// at once (once per thread that needs scan i).
+    ReplayStats replay(const std::vector<ReplayScan>& scans,
+                       const std::function<std::vector<Eigen::Vector3f>(std::size_t)>& points_of);
     /// Publishes the rebuilt blocks (once; the destructor calls it if needed).
     void commit();
 
@@ -202,6 +232,32 @@ class OccupancyMap {
     bool publish = true;
     bool surfaces = true;
   };
+  class GatedCursor;  // occupancy_map.cpp: the log-odds voxels one integration may update
+  /// One integration's ray-casting scratch (each thread its own in a replay).
+  struct RayScratch {
+    std::vector<Update> updates;              // the scan's class changes
+    std::vector<octomap::point3d> ray_ends;   // its rays (their end voxels are not free-updated)
+    octomap::KeySet far_keys;                 // one_ray_per_end_voxel: end voxels of rays beyond max range
+    octomap::KeySet gated_end_keys;           // one_ray_per_end_voxel: end voxels outside a rebuild's blocks
+  };
+  /// Pass 1 of an integration's ray casting: the end voxels (hits, stamped
+  /// hit_stamp) and the rays into scratch.ray_ends; st's point counts.
+  void castHits(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
+                const std::vector<Eigen::Vector3f>& points, std::uint32_t hit_stamp, GatedCursor& cursor,
+                RayScratch& scratch, ScanStats& st) const;
+  /// The keys [from, to) along one axis that a replay's side holds.
+  struct KeySpan {
+    int axis;
+    int from, to;
+  };
+  /// Pass 2: the voxels the rays cross, each updated once as a miss (stamped
+  /// free_stamp); with `span`, the rays that cannot reach it are not cast.
+  void castMisses(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
+                  std::uint32_t free_stamp, GatedCursor& cursor, RayScratch& scratch, ScanStats& st,
+                  const KeySpan* span = nullptr) const;
+  /// Rebuild::replay's work (writer mutex held, a rebuild begun).
+  ReplayStats replayLocked(const std::vector<ReplayScan>& scans,
+                           const std::function<std::vector<Eigen::Vector3f>(std::size_t)>& points_of);
   /// insertScan's work under the write mutex (held by the caller).
   ScanStats integrateLocked(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
                             const std::vector<Eigen::Vector3f>& points, const Gate& gate);
@@ -242,17 +298,14 @@ class OccupancyMap {
     return log_odds;
   }
   /// Applies one update to voxel v (key k): new log-odds, and the class
-  /// change (if any) queued for the class cache.
-  void apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta);
+  /// change (if any) queued in `updates` for the class cache.
+  void apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta, std::vector<Update>& updates) const;
 
   float clamp_min_, clamp_max_, hit_log_odds_, miss_log_odds_;
 
   mutable std::mutex write_mutex_;  // serialises writers; guards log_odds_ and what follows
   BlockGrid<LogOddsVoxel> log_odds_;
-  std::vector<Update> updates_;              // this scan's class changes
-  std::vector<octomap::point3d> ray_ends_;   // this scan's rays (their end voxels are not free-updated)
-  octomap::KeySet far_keys_;                 // one_ray_per_end_voxel: end voxels of this scan's rays beyond max range
-  octomap::KeySet gated_end_keys_;           // one_ray_per_end_voxel: end voxels outside a rebuild's blocks
+  RayScratch scratch_;                // the writer's (a replay's threads have their own)
   BlockGrid<SurfaceVoxel> surfaces_;  // guarded by write_mutex_, as what follows
   std::vector<HitStats> hit_stats_;   // SurfaceVoxel::hits - 1 indexes it
   std::uint64_t scan_count_ = 0;

@@ -115,6 +115,8 @@ struct CorrectionStats {
   std::size_t frozen = 0;          ///< evicted, or their footprint touches a sealed block: not moved
   std::size_t blocks_rebuilt = 0;  ///< map blocks cleared and re-integrated
   std::size_t scans_replayed = 0;  ///< stored scans re-integrated into them
+  int replay_sides = 1;            ///< 2: the blocks split between two ray-casting threads (Rebuild::replay)
+  std::size_t scans_straddling = 0;  ///< scans replayed on both sides of that split
   OccupancyMap::BlockIds rebuilt;  ///< the blocks rebuilt (sorted; blocks_rebuilt of them)
 };
 
@@ -178,6 +180,7 @@ class ScanStore {
     std::vector<Eigen::Vector3f> raw;     ///< fixed: map-frame points
     OccupancyMap::BlockIds blocks;        ///< touched at `pose`
     std::size_t bytes() const;
+    std::size_t numPoints() const { return keyed ? quantised.size() / 3 : raw.size(); }
   };
   /// The scan's points in the map frame and its origin at pose `pose`.
   std::vector<Eigen::Vector3f> mapPoints(const Stored& s, const Eigen::Isometry3d& pose) const;

@@ -90,12 +90,13 @@ OccupancyMap::OccupancyMap(const MapParams& params) : params_(validated(params))
 
 OccupancyMap::~OccupancyMap() = default;
 
-void OccupancyMap::apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta) {
+void OccupancyMap::apply(LogOddsVoxel& v, const octomap::OcTreeKey& k, float delta,
+                         std::vector<Update>& updates) const {
   float& lo = v.log_odds;
   const VoxelClass before = classOf(lo);
   lo = updated(lo, delta);
   const VoxelClass after = classify(lo);
-  if (after != before) updates_.push_back({k, after});
+  if (after != before) updates.push_back({k, after});
 }
 
 namespace {
@@ -312,12 +313,11 @@ class BlockSet {
 
 }  // namespace
 
-namespace {
-
 /// The log-odds voxels one integration may update: only those of the gate's
 /// blocks (all without a gate), recording the blocks visited. Remembers the
-/// last block, so most steps of a ray skip the hash lookups.
-class GatedCursor {
+/// last block, so most steps of a ray skip the hash lookups. A gate's
+/// blocks that exist are only looked up (a replay's threads share the grid).
+class OccupancyMap::GatedCursor {
  public:
   using Grid = BlockGrid<LogOddsVoxel>;
   GatedCursor(Grid& grid, const std::unordered_set<std::uint64_t>* only, BlockSet* seen)
@@ -343,6 +343,8 @@ class GatedCursor {
   std::uint64_t id_ = ~std::uint64_t{0};
   Grid::Block* block_ = nullptr;
 };
+
+namespace {
 
 /// Sorted, each once, and no more capacity than that: a scan's visits (one
 /// id per block change of every ray, megabytes) shrink to its blocks (a few
@@ -438,71 +440,17 @@ Expected<OccupancyMap::BlockIds> OccupancyMap::blocksReached(const Eigen::Vector
 
 ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
                                         const std::vector<Eigen::Vector3f>& points, const Gate& gate) {
-  const octomap::point3d origin = floatPoint(sensor_origin);
   ScanStats st;
-  st.points_in = points.size();
-  ray_ends_.clear();
-  ray_ends_.reserve(points.size());
-  far_keys_.clear();
-  gated_end_keys_.clear();
-  updates_.clear();
   ++scan_count_;
   // This scan's stamps: a voxel stamped >= free_stamp was updated by it
   // (hit_stamp: as a hit). Stamps replace OctoMap's per-scan key sets.
   const std::uint32_t free_stamp = static_cast<std::uint32_t>(2 * scan_count_);
-  const std::uint32_t hit_stamp = free_stamp + 1;
-  const double max_range = params_.max_range_m;
   // the blocks visited, each once (a rays' walk changes block ~10 times a ray)
   std::optional<BlockSet> seen;
   if (gate.seen) seen.emplace(BlockSet::of(key_origin), BlockSet::radiusFor(params_));
   GatedCursor cursor(log_odds_, gate.only, seen ? &*seen : nullptr);
-  // Pass 1: the end voxels (hits). They go first: a voxel both crossed and
-  // hit in one scan counts as a hit (as insertPointCloud's computeUpdate).
-  for (const Eigen::Vector3f& p : points) {
-    const Eigen::Vector3d pd = p.cast<double>();
-    if (!pd.allFinite()) {
-      ++st.dropped_nonfinite;
-      continue;
-    }
-    if (!coder_.addressable(pd)) {
-      ++st.dropped_out_of_bounds;
-      continue;
-    }
-    const octomap::point3d pf(p.x(), p.y(), p.z());
-    if ((pf - origin).norm() > max_range) {  // OctoMap's test, in its arithmetic
-      ++st.beyond_max_range;
-      const octomap::point3d end = origin + (pf - origin).normalized() * static_cast<float>(max_range);
-      if (params_.one_ray_per_end_voxel && !far_keys_.insert(*coder_.keyOf(pd)).second) {
-        ++st.rays_merged;
-        continue;
-      }
-      ray_ends_.push_back(end);
-      continue;
-    }
-    const double range_sq = (pd - sensor_origin).squaredNorm();
-    // Within 1 mm of the origin: a ray of length 0, ending in the origin's
-    // voxel (a point 1e-29 m across a voxel border from the origin has
-    // length 0 in float, and a ray walk would divide by it).
-    const bool at_origin = range_sq < 1e-6;
-    const octomap::OcTreeKey key_end = at_origin ? key_origin : *coder_.keyOf(pd);  // addressable: checked above
-    if (LogOddsVoxel* v = cursor.at(key_end)) {
-      if (v->stamp == hit_stamp) {
-        if (params_.one_ray_per_end_voxel) {
-          ++st.rays_merged;
-          continue;
-        }
-      } else {
-        v->stamp = hit_stamp;
-        apply(*v, key_end, hit_log_odds_);
-        ++st.voxels_updated;
-      }
-    } else if (params_.one_ray_per_end_voxel && !gated_end_keys_.insert(key_end).second) {
-      ++st.rays_merged;  // outside the gate: the same rays merged as when the voxel is updated
-      continue;
-    }
-    ray_ends_.push_back(at_origin ? origin : pf);
-  }
-  st.points_used = ray_ends_.size() + st.rays_merged;
+  scratch_.updates.clear();
+  castHits(sensor_origin, key_origin, points, free_stamp + 1, cursor, scratch_, st);
   // The surface planes need none of what the ray casting writes (they read
   // the hits and the planes, never the log-odds): with two integration
   // threads they are fitted beside it.
@@ -521,27 +469,118 @@ ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, co
       job();
     }
   }
-  // Pass 2: the voxels the rays cross, each updated once as a miss.
-  for (const octomap::point3d& end : ray_ends_) {
-    castRayKeys(coder_, origin, key_origin, end, [&](const octomap::OcTreeKey& k) {
-      LogOddsVoxel* v = cursor.at(k);
-      if (!v || v->stamp >= free_stamp) return;  // outside the gate, or this scan's already (free or hit)
-      v->stamp = free_stamp;
-      ++st.voxels_updated;
-      if (v->log_odds <= clamp_min_) return;  // free and clamped: a miss changes nothing
-      apply(*v, k, miss_log_odds_);
-    });
-  }
+  castMisses(sensor_origin, key_origin, free_stamp, cursor, scratch_, st);
   if (planes.valid()) planes.get();  // rethrows what the surface job threw
   if (seen) *gate.seen = std::move(*seen).sorted();
   if (st.points_used > 0) publishScan(gate);
   return st;
 }
 
+void OccupancyMap::castHits(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
+                            const std::vector<Eigen::Vector3f>& points, std::uint32_t hit_stamp,
+                            GatedCursor& cursor_in, RayScratch& scratch, ScanStats& st_out) const {
+  // Locals while the loop runs (through the references the compiler kept
+  // storing them at every step: ~8 % of an integration).
+  ScanStats st = st_out;
+  GatedCursor cursor = cursor_in;
+  const octomap::point3d origin = floatPoint(sensor_origin);
+  st.points_in = points.size();
+  scratch.ray_ends.clear();
+  scratch.ray_ends.reserve(points.size());
+  scratch.far_keys.clear();
+  scratch.gated_end_keys.clear();
+  const double max_range = params_.max_range_m;
+  // The end voxels (hits) go first: a voxel both crossed and hit in one
+  // scan counts as a hit (as insertPointCloud's computeUpdate).
+  for (const Eigen::Vector3f& p : points) {
+    const Eigen::Vector3d pd = p.cast<double>();
+    if (!pd.allFinite()) {
+      ++st.dropped_nonfinite;
+      continue;
+    }
+    if (!coder_.addressable(pd)) {
+      ++st.dropped_out_of_bounds;
+      continue;
+    }
+    const octomap::point3d pf(p.x(), p.y(), p.z());
+    if ((pf - origin).norm() > max_range) {  // OctoMap's test, in its arithmetic
+      ++st.beyond_max_range;
+      const octomap::point3d end = origin + (pf - origin).normalized() * static_cast<float>(max_range);
+      if (params_.one_ray_per_end_voxel && !scratch.far_keys.insert(*coder_.keyOf(pd)).second) {
+        ++st.rays_merged;
+        continue;
+      }
+      scratch.ray_ends.push_back(end);
+      continue;
+    }
+    const double range_sq = (pd - sensor_origin).squaredNorm();
+    // Within 1 mm of the origin: a ray of length 0, ending in the origin's
+    // voxel (a point 1e-29 m across a voxel border from the origin has
+    // length 0 in float, and a ray walk would divide by it).
+    const bool at_origin = range_sq < 1e-6;
+    const octomap::OcTreeKey key_end = at_origin ? key_origin : *coder_.keyOf(pd);  // addressable: checked above
+    if (LogOddsVoxel* v = cursor.at(key_end)) {
+      if (v->stamp == hit_stamp) {
+        if (params_.one_ray_per_end_voxel) {
+          ++st.rays_merged;
+          continue;
+        }
+      } else {
+        v->stamp = hit_stamp;
+        apply(*v, key_end, hit_log_odds_, scratch.updates);
+        ++st.voxels_updated;
+      }
+    } else if (params_.one_ray_per_end_voxel && !scratch.gated_end_keys.insert(key_end).second) {
+      ++st.rays_merged;  // outside the gate: the same rays merged as when the voxel is updated
+      continue;
+    }
+    scratch.ray_ends.push_back(at_origin ? origin : pf);
+  }
+  st.points_used = scratch.ray_ends.size() + st.rays_merged;
+  st_out = st;
+  cursor_in = cursor;
+}
+
+namespace {
+/// How far a walk may stray past its end key along an axis [voxels]
+/// (rounding: a voxel; a block is far more than it can).
+constexpr int kSpanMargin = 16;
+}  // namespace
+
+void OccupancyMap::castMisses(const Eigen::Vector3d& sensor_origin, const octomap::OcTreeKey& key_origin,
+                              std::uint32_t free_stamp, GatedCursor& cursor_in, RayScratch& scratch,
+                              ScanStats& st, const KeySpan* span) const {
+  const octomap::point3d origin = floatPoint(sensor_origin);
+  GatedCursor cursor = cursor_in;  // a local, as castHits'
+  std::size_t updated = 0;
+  for (const octomap::point3d& end : scratch.ray_ends) {
+    if (span) {
+      // A walk's keys go from the origin's to the end's, axis by axis, and
+      // stop there (a rounding may take it a voxel further): a ray whose
+      // two ends lie a block beyond the span cannot reach it.
+      octomap::OcTreeKey key_end;
+      if (!keyOfPoint(coder_, end, &key_end)) continue;  // (castRayKeys casts nothing either)
+      const int a = span->axis;
+      const int lo = std::min<int>(key_origin[a], key_end[a]), hi = std::max<int>(key_origin[a], key_end[a]);
+      if (hi + kSpanMargin < span->from || lo >= span->to + kSpanMargin) continue;
+    }
+    castRayKeys(coder_, origin, key_origin, end, [&](const octomap::OcTreeKey& k) {
+      LogOddsVoxel* v = cursor.at(k);
+      if (!v || v->stamp >= free_stamp) return;  // outside the gate, or this scan's already (free or hit)
+      v->stamp = free_stamp;
+      ++updated;
+      if (v->log_odds <= clamp_min_) return;  // free and clamped: a miss changes nothing
+      apply(*v, k, miss_log_odds_, scratch.updates);
+    });
+  }
+  st.voxels_updated += updated;
+  cursor_in = cursor;
+}
+
 void OccupancyMap::publishScan(const Gate& gate) {
   if (gate.publish) {
     std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
-    for (const Update& u : updates_) grid_.set(u.key, u.cls);
+    for (const Update& u : scratch_.updates) grid_.set(u.key, u.cls);
     for (const auto& [id, plane] : plane_updates_) planes_.set(id, plane);
     for (const std::uint64_t id : plane_removals_) planes_.erase(id);
   } else if (rebuilding_) {  // the rebuild's classes are read from the log-odds at commit
@@ -576,6 +615,172 @@ Expected<ScanStats> OccupancyMap::Rebuild::insertScan(const Eigen::Vector3d& sen
   return map_->integrateLocked(sensor_origin, key_origin.value(), points, gate);
 }
 
+OccupancyMap::ReplayStats OccupancyMap::Rebuild::replay(
+    const std::vector<ReplayScan>& scans, const std::function<std::vector<Eigen::Vector3f>(std::size_t)>& points_of) {
+  if (!map_) return ReplayStats();  // committed: nothing to replay into
+  return map_->replayLocked(scans, points_of);
+}
+
+namespace {
+
+/// The block coordinate of a blockId() along axis a (0 x, 1 y, 2 z).
+std::uint32_t blockCoordinate(std::uint64_t id, int axis) { return std::uint32_t((id >> (16 * axis)) & 0xFFFF); }
+
+/// A split of a replay's blocks: those below `cut` along `axis`, the rest.
+struct BlockSplit {
+  int axis = 0;
+  std::uint32_t cut = 0;
+  std::vector<std::size_t> low, high;  // the scans that reach each side, in order
+};
+
+/// The plane across x, y or z that leaves the least ray casting (the scans'
+/// points that reach a side) on the busier side, or nothing if that side
+/// would keep more than 90 % of the whole (a second thread would not pay).
+std::optional<BlockSplit> splitReplay(const std::vector<OccupancyMap::ReplayScan>& scans,
+                                      const std::unordered_set<std::uint64_t>& blocks) {
+  double total = 0.0;
+  for (const auto& s : scans) {
+    if (!s.blocks) return std::nullopt;  // a scan that may reach anywhere: one thread
+    total += double(s.points);
+  }
+  std::optional<BlockSplit> best;
+  double best_cost = 0.9 * total;
+  for (int axis = 0; axis < 3; ++axis) {
+    // each scan's extent along the axis over the rebuilt blocks it reaches
+    std::vector<std::pair<std::uint32_t, double>> lows, highs;
+    for (const auto& s : scans) {
+      std::uint32_t lo = std::numeric_limits<std::uint32_t>::max(), hi = 0;
+      for (const std::uint64_t b : *s.blocks) {
+        if (!blocks.count(b)) continue;
+        lo = std::min(lo, blockCoordinate(b, axis));
+        hi = std::max(hi, blockCoordinate(b, axis));
+      }
+      if (lo > hi) continue;  // reaches none of them
+      lows.emplace_back(lo, double(s.points));
+      highs.emplace_back(hi, double(s.points));
+    }
+    if (lows.empty()) return std::nullopt;
+    std::sort(lows.begin(), lows.end());
+    std::sort(highs.begin(), highs.end());
+    // cut at c: the low side's scans start below c, the high side's end at or above it
+    double high_cost = 0.0;
+    for (const auto& h : highs) high_cost += h.second;
+    double low_cost = 0.0;
+    std::size_t li = 0, hi = 0;
+    for (const auto& candidate : lows) {
+      const std::uint32_t c = candidate.first;
+      while (li < lows.size() && lows[li].first < c) low_cost += lows[li++].second;
+      while (hi < highs.size() && highs[hi].first < c) high_cost -= highs[hi++].second;
+      const double cost = std::max(low_cost, high_cost);
+      if (low_cost > 0.0 && cost < best_cost) {
+        best_cost = cost;
+        best = BlockSplit{axis, c, {}, {}};
+      }
+    }
+  }
+  if (!best) return std::nullopt;
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    bool low = false, high = false;
+    for (const std::uint64_t b : *scans[i].blocks) {
+      if (!blocks.count(b)) continue;
+      (blockCoordinate(b, best->axis) < best->cut ? low : high) = true;
+    }
+    if (low) best->low.push_back(i);
+    if (high) best->high.push_back(i);
+  }
+  return best;
+}
+
+/// Whether a scan has a point the map takes (finite, addressable): what
+/// makes an integration fit and publish surfaces.
+bool hasUsablePoint(const KeyCoder& coder, const std::vector<Eigen::Vector3f>& points) {
+  return std::any_of(points.begin(), points.end(), [&](const Eigen::Vector3f& p) {
+    const Eigen::Vector3d pd = p.cast<double>();
+    return pd.allFinite() && coder.addressable(pd);
+  });
+}
+
+}  // namespace
+
+OccupancyMap::ReplayStats OccupancyMap::replayLocked(
+    const std::vector<ReplayScan>& scans, const std::function<std::vector<Eigen::Vector3f>(std::size_t)>& points_of) {
+  ReplayStats rs;
+  std::optional<BlockSplit> split;
+  if (params_.integration_threads >= 2) split = splitReplay(scans, rebuild_blocks_);
+  if (!split) {
+    Gate gate;
+    gate.only = &rebuild_blocks_;
+    gate.publish = false;
+    for (std::size_t i = 0; i < scans.size(); ++i) {
+      const Expected<octomap::OcTreeKey> key_origin = originKey(scans[i].origin);
+      if (!key_origin.ok()) continue;
+      (void)integrateLocked(scans[i].origin, key_origin.value(), points_of(i), gate);
+      ++rs.integrated;
+    }
+    return rs;
+  }
+  rs.sides = 2;
+  std::unordered_set<std::uint64_t> low_blocks, high_blocks;
+  for (const std::uint64_t b : rebuild_blocks_) {
+    (blockCoordinate(b, split->axis) < split->cut ? low_blocks : high_blocks).insert(b);
+    log_odds_.blockOfId(b);  // made now: the threads then only look blocks up
+  }
+  {
+    std::vector<bool> in_low(scans.size(), false);
+    for (const std::size_t i : split->low) in_low[i] = true;
+    for (const std::size_t i : split->high) rs.straddling += in_low[i];
+  }
+  // each side's keys along the split's axis
+  constexpr int kBlockVoxels1D = 1 << BlockGrid<LogOddsVoxel>::kBlockBits;
+  const int cut_key = int(split->cut) * kBlockVoxels1D;
+  const KeySpan low_span{split->axis, 0, cut_key};
+  const KeySpan high_span{split->axis, cut_key, 1 << 16};
+  // Scan i's stamps are those the i-th integration in turn would have had.
+  const std::uint64_t first = scan_count_;
+  auto cast = [&](const std::unordered_set<std::uint64_t>& side, const std::vector<std::size_t>& order,
+                  KeySpan span) {
+    RayScratch scratch;
+    for (const std::size_t i : order) {
+      const Expected<octomap::OcTreeKey> key_origin = originKey(scans[i].origin);
+      if (!key_origin.ok()) continue;
+      const std::vector<Eigen::Vector3f> points = points_of(i);
+      const std::uint32_t free_stamp = static_cast<std::uint32_t>(2 * (first + i + 1));
+      GatedCursor cursor(log_odds_, &side, nullptr);
+      ScanStats st;
+      castHits(scans[i].origin, key_origin.value(), points, free_stamp + 1, cursor, scratch, st);
+      castMisses(scans[i].origin, key_origin.value(), free_stamp, cursor, scratch, st, &span);
+    }
+  };
+  std::future<void> low, high;
+  try {
+    low = std::async(std::launch::async, cast, std::cref(low_blocks), std::cref(split->low), low_span);
+    high = std::async(std::launch::async, cast, std::cref(high_blocks), std::cref(split->high), high_span);
+  } catch (const std::system_error&) {  // no thread to be had: the same work, in turn
+    if (!low.valid()) cast(low_blocks, split->low, low_span);
+    if (!high.valid()) cast(high_blocks, split->high, high_span);
+  }
+  // The surfaces of every scan in turn, on this thread.
+  Gate gate;
+  gate.only = &rebuild_blocks_;
+  gate.publish = false;
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    if (!originKey(scans[i].origin).ok()) continue;
+    ++rs.integrated;
+    scan_count_ = first + i + 1;
+    if (!params_.surface_planes) continue;
+    const std::vector<Eigen::Vector3f> points = points_of(i);
+    if (!hasUsablePoint(coder_, points)) continue;
+    plane_updates_.clear();
+    plane_removals_.clear();
+    fitSurfaces(scans[i].origin, points, &rebuild_blocks_);
+    publishScan(gate);
+  }
+  scan_count_ = first + scans.size();
+  if (low.valid()) low.get();  // rethrows what a side threw
+  if (high.valid()) high.get();
+  return rs;
+}
+
 void OccupancyMap::Rebuild::commit() {
   if (!map_) return;
   map_->commitRebuild();
@@ -602,11 +807,12 @@ void OccupancyMap::beginRebuild(const BlockIds& blocks) {
 void OccupancyMap::commitRebuild() {
   // Only writers change grid_ and planes_, and this is the writer: the
   // changes are found without the readers' lock and applied under it.
-  updates_.clear();
+  std::vector<Update>& updates = scratch_.updates;
+  updates.clear();
   for (const std::uint64_t id : rebuild_blocks_) {
     log_odds_.forEachOfBlock(id, [&](const octomap::OcTreeKey& k, const LogOddsVoxel& v) {
       const VoxelClass c = classOf(v.log_odds);
-      if (grid_.get(k) != c) updates_.push_back({k, c});
+      if (grid_.get(k) != c) updates.push_back({k, c});
     });
   }
   std::vector<std::uint64_t> stale;
@@ -615,11 +821,11 @@ void OccupancyMap::commitRebuild() {
   });
   {
     std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
-    for (const Update& u : updates_) grid_.set(u.key, u.cls);
+    for (const Update& u : updates) grid_.set(u.key, u.cls);
     for (const std::uint64_t id : stale) planes_.erase(id);
     rebuild_planes_.forEach([&](std::uint64_t id, const SurfacePlane& plane) { planes_.set(id, plane); });
   }
-  updates_.clear();
+  updates.clear();
   rebuilding_ = false;
   rebuild_blocks_.clear();
   rebuild_planes_.clear();

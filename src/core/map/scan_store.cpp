@@ -269,13 +269,21 @@ std::vector<Expected<CorrectionStats>> ScanStore::correctAll(const std::vector<R
     all.rebuilt.assign(affected.begin(), affected.end());
     std::sort(all.rebuilt.begin(), all.rebuilt.end());
     OccupancyMap::Rebuild rebuild = map_->rebuild(all.rebuilt);
+    std::vector<const Stored*> touching;
+    std::vector<OccupancyMap::ReplayScan> replayed;
     for (const Stored& s : scans_) {
       const bool touches =
           std::any_of(s.blocks.begin(), s.blocks.end(), [&](std::uint64_t b) { return affected.count(b) > 0; });
       if (!touches) continue;
-      // Its origin was integrated (or checked by blocksReached) before: it is addressable.
-      if (rebuild.insertScan(s.pose.translation(), mapPoints(s, s.pose)).ok()) ++all.scans_replayed;
+      touching.push_back(&s);
+      replayed.push_back({s.pose.translation(), &s.blocks, s.numPoints()});
     }
+    // Their origins were integrated (or checked by blocksReached) before: addressable.
+    const OccupancyMap::ReplayStats rs =
+        rebuild.replay(replayed, [&](std::size_t i) { return mapPoints(*touching[i], touching[i]->pose); });
+    all.scans_replayed = rs.integrated;
+    all.replay_sides = rs.sides;
+    all.scans_straddling = rs.straddling;
     rebuild.commit();
     enforceBound();
   }
@@ -290,6 +298,8 @@ std::vector<Expected<CorrectionStats>> ScanStore::correctAll(const std::vector<R
     if (st.moved > 0) {  // (an update that moved nothing reports no rebuild, as correct() alone)
       st.blocks_rebuilt = all.blocks_rebuilt;
       st.scans_replayed = all.scans_replayed;
+      st.replay_sides = all.replay_sides;
+      st.scans_straddling = all.scans_straddling;
       st.rebuilt = all.rebuilt;
     }
     out.push_back(std::move(st));
