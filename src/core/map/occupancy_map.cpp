@@ -204,13 +204,36 @@ void castRayBlocks(const KeyCoder& coder, const octomap::point3d& origin, const 
   octomap::OcTreeKey key_end;
   if (!keyOfPoint(coder, end, &key_end)) return;
   if (key_origin == key_end) return;
+  constexpr int kBits = BlockGrid<LogOddsVoxel>::kBlockBits;
+  constexpr int kMask = (1 << kBits) - 1;
+  constexpr int kMaxBlock = (1 << (16 - kBits)) - 1;  // 16-bit keys
+  auto call = [&block](int x, int y, int z) {
+    if (x >= 0 && y >= 0 && z >= 0 && x <= kMaxBlock && y <= kMaxBlock && z <= kMaxBlock) block(x, y, z);
+  };
+  {
+    // A short ray: castRayKeys' keys go from the origin's to the end's, axis
+    // by axis (a voxel further where rounding takes it past the end), so
+    // where that box, a voxel wider, holds one block or two side by side,
+    // those are the blocks: no walk.
+    int lo[3], hi[3], blocks = 1;
+    for (int i = 0; i < 3; ++i) {
+      lo[i] = (std::min<int>(key_origin[i], key_end[i]) - 1) >> kBits;
+      hi[i] = (std::max<int>(key_origin[i], key_end[i]) + 1) >> kBits;
+      blocks *= hi[i] - lo[i] + 1;
+    }
+    if (blocks <= 2) {
+      for (int x = lo[0]; x <= hi[0]; ++x) {
+        for (int y = lo[1]; y <= hi[1]; ++y) {
+          for (int z = lo[2]; z <= hi[2]; ++z) call(x, y, z);
+        }
+      }
+      return;
+    }
+  }
   octomap::point3d direction = end - origin;
   const float length = static_cast<float>(direction.norm());
   direction /= length;
   const double resolution = coder.resolution();
-  constexpr int kBits = BlockGrid<LogOddsVoxel>::kBlockBits;
-  constexpr int kMask = (1 << kBits) - 1;
-  constexpr int kMaxBlock = (1 << (16 - kBits)) - 1;  // 16-bit keys
   constexpr double kTie = 1e-6;  // [m of t]: castRayKeys' sums drift by ~1e-11 over a ray
   int step[3], voxel[3], b[3];
   double t_max[3], t_delta[3];
@@ -230,9 +253,6 @@ void castRayBlocks(const KeyCoder& coder, const octomap::point3d& origin, const 
     b[i] = voxel[i] >> kBits;
   }
   const double len = length;
-  auto call = [&block](int x, int y, int z) {
-    if (x >= 0 && y >= 0 && z >= 0 && x <= kMaxBlock && y <= kMaxBlock && z <= kMaxBlock) block(x, y, z);
-  };
   call(b[0], b[1], b[2]);
   // (a bound on the steps: every step leaves a block along the ray)
   const int max_steps = 3 * (int(len / (resolution * (kMask + 1))) + 2);
