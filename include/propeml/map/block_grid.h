@@ -7,7 +7,9 @@
 /// is an array access instead of a descent of the 16-level tree, and the
 /// surface bookkeeping (SurfaceVoxel) likewise.
 ///
-/// Not thread-safe: only the map's writer (under its write mutex) uses them.
+/// Not thread-safe: only the map's writer (under its write mutex) uses them
+/// (a rebuild's replay makes its blocks first; its threads then only look
+/// them up and write the voxels of disjoint blocks).
 
 #include <octomap/octomap_types.h>  // first: OcTreeKey.h needs its includes (vector, uint16_t)
 #include <octomap/OcTreeKey.h>

@@ -101,16 +101,6 @@ class OccupancyMap {
   Expected<BlockIds> blocksReached(const Eigen::Vector3d& sensor_origin,
                                    const std::vector<Eigen::Vector3f>& points) const;
 
-  /// A rebuild of some blocks (map/scan_store.h drives it): rebuild(blocks)
-  /// clears their log-odds and surface sums, Rebuild::insertScan() integrates
-  /// a scan into those blocks only (its updates elsewhere are dropped), and
-  /// commit() (or the destructor) publishes the blocks' classes and planes
-  /// to the readers in one exclusive lock of the class cache. Replaying, in
-  /// their original order, every scan that touched the blocks gives them the
-  /// log-odds a map built from scratch from those scans has, voxel for voxel
-  /// (a voxel's log-odds depend only on the updates it got, in their order).
-  /// The Rebuild holds the write mutex for its lifetime: other writers wait;
-  /// readers keep seeing the map as it was until commit().
   /// A scan of Rebuild::replay: its origin, the blocks it touches (sorted
   /// ids; a superset will do: they decide which side of a split replays it)
   /// and its number of points (what the split weighs). Null blocks: it may
@@ -126,6 +116,16 @@ class OccupancyMap {
     int sides = 1;               ///< 2: the blocks were split between two ray-casting threads
     std::size_t straddling = 0;  ///< scans that reach both sides (cast by both threads)
   };
+  /// A rebuild of some blocks (map/scan_store.h drives it): rebuild(blocks)
+  /// clears their log-odds and surface sums, Rebuild::replay() integrates
+  /// scans into those blocks only (their updates elsewhere are dropped), and
+  /// commit() (or the destructor) publishes the blocks' classes and planes
+  /// to the readers in one exclusive lock of the class cache. Replaying, in
+  /// their original order, every scan that touched the blocks gives them the
+  /// log-odds a map built from scratch from those scans has, voxel for voxel
+  /// (a voxel's log-odds depend only on the updates it got, in their order).
+  /// The Rebuild holds the write mutex for its lifetime: other writers wait;
+  /// readers keep seeing the map as it was until commit().
   class Rebuild {
    public:
     Rebuild(Rebuild&& other) noexcept;
@@ -133,11 +133,11 @@ class OccupancyMap {
     Rebuild& operator=(const Rebuild&) = delete;
     Rebuild& operator=(Rebuild&&) = delete;
     ~Rebuild();
-    /// OccupancyMap::insertScan restricted to the rebuilt blocks.
-    Expected<ScanStats> insertScan(const Eigen::Vector3d& sensor_origin, const std::vector<Eigen::Vector3f>& points);
-    /// insertScan on each scan in turn, the same map voxel for voxel and
-    /// plane for plane, on up to three threads when params().integration_threads
-    /// is 2: the rebuilt blocks split in two by a plane across x, y or z
+    /// OccupancyMap::insertScan restricted to the rebuilt blocks on each
+    /// scan in turn (an origin it cannot address skipped; nothing once
+    /// committed), the same map voxel for voxel and plane for plane, on up
+    /// to three threads when params().integration_threads is 2: the
+    /// rebuilt blocks split in two by a plane across x, y or z
     /// (where the scans' blocks put the least ray casting on the busier side),
     /// each side's log-odds cast by its own thread from the scans that reach
     /// it (a scan across the plane by both: each updates only its side's

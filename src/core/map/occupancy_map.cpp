@@ -624,17 +624,6 @@ OccupancyMap::Rebuild::Rebuild(Rebuild&& other) noexcept : map_(other.map_), wri
 
 OccupancyMap::Rebuild::~Rebuild() { commit(); }
 
-Expected<ScanStats> OccupancyMap::Rebuild::insertScan(const Eigen::Vector3d& sensor_origin,
-                                                      const std::vector<Eigen::Vector3f>& points) {
-  if (!map_) return Expected<ScanStats>::failure("Rebuild::insertScan: the rebuild is committed");
-  const Expected<octomap::OcTreeKey> key_origin = map_->originKey(sensor_origin);
-  if (!key_origin.ok()) return Expected<ScanStats>::failure(key_origin.error());
-  Gate gate;
-  gate.only = &map_->rebuild_blocks_;
-  gate.publish = false;
-  return map_->integrateLocked(sensor_origin, key_origin.value(), points, gate);
-}
-
 OccupancyMap::ReplayStats OccupancyMap::Rebuild::replay(
     const std::vector<ReplayScan>& scans, const std::function<std::vector<Eigen::Vector3f>(std::size_t)>& points_of) {
   if (!map_) return ReplayStats();  // committed: nothing to replay into
