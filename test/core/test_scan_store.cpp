@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <atomic>
 #include <string>
@@ -50,21 +51,32 @@ void expectSameMap(const OccupancyMap& a, const OccupancyMap& b) {
   EXPECT_EQ(wrong_class, 0u);
 }
 
+/// The surface planes of these voxels (nullopt: none), read through one view
+/// (taken after toOcTree: a thread holding a view must not call the writer).
+std::vector<std::optional<SurfacePlane>> planesOf(const OccupancyMap& map, const VoxelMap& voxels) {
+  std::vector<std::optional<SurfacePlane>> out;
+  MapReadView view = map.read();
+  for (const auto& entry : voxels) {
+    const SurfacePlane* p = view.surfaceOf(keyOfId(entry.first));
+    out.push_back(p ? std::optional<SurfacePlane>(*p) : std::nullopt);
+  }
+  return out;
+}
+
 /// The same surface plane on every known voxel (bit for bit), and as many planes.
 void expectSamePlanes(const OccupancyMap& a, const OccupancyMap& b) {
   EXPECT_EQ(a.numSurfacePlanes(), b.numSurfacePlanes());
-  MapReadView va = a.read();
-  MapReadView vb = b.read();
+  const VoxelMap voxels = voxelsOf(a);
+  const std::vector<std::optional<SurfacePlane>> pa = planesOf(a, voxels), pb = planesOf(b, voxels);
   std::size_t planes = 0, differing = 0;
-  for (const auto& [id, lo] : voxelsOf(a)) {
-    const SurfacePlane* pa = va.surfaceOf(keyOfId(id));
-    const SurfacePlane* pb = vb.surfaceOf(keyOfId(id));
-    planes += pa != nullptr;
-    if (!pa || !pb) {
-      differing += (pa == nullptr) != (pb == nullptr);
+  for (std::size_t i = 0; i < pa.size(); ++i) {
+    planes += pa[i].has_value();
+    if (!pa[i] || !pb[i]) {
+      differing += pa[i].has_value() != pb[i].has_value();
       continue;
     }
-    differing += pa->normal != pb->normal || pa->offset_m != pb->offset_m || pa->oriented != pb->oriented;
+    differing += pa[i]->normal != pb[i]->normal || pa[i]->offset_m != pb[i]->offset_m ||
+                 pa[i]->oriented != pb[i]->oriented;
   }
   EXPECT_GT(planes, 0u);
   EXPECT_EQ(differing, 0u) << "of " << planes << " planes";
