@@ -469,7 +469,6 @@ ScanStats OccupancyMap::integrateLocked(const Eigen::Vector3d& sensor_origin, co
   std::optional<BlockSet> seen;
   if (gate.seen) seen.emplace(BlockSet::of(key_origin), BlockSet::radiusFor(params_));
   GatedCursor cursor(log_odds_, gate.only, seen ? &*seen : nullptr);
-  scratch_.updates.clear();
   castHits(sensor_origin, key_origin, points, free_stamp + 1, cursor, scratch_, st);
   // The surface planes need none of what the ray casting writes (they read
   // the hits and the planes, never the log-odds): with two integration
@@ -505,6 +504,7 @@ void OccupancyMap::castHits(const Eigen::Vector3d& sensor_origin, const octomap:
   GatedCursor cursor = cursor_in;
   const octomap::point3d origin = floatPoint(sensor_origin);
   st.points_in = points.size();
+  scratch.updates.clear();  // a scan's scratch starts here (a replay's side reuses its own for every scan)
   scratch.ray_ends.clear();
   scratch.ray_ends.reserve(points.size());
   scratch.far_keys.clear();
@@ -652,21 +652,31 @@ std::optional<BlockSplit> splitReplay(const std::vector<OccupancyMap::ReplayScan
     if (!s.blocks) return std::nullopt;  // a scan that may reach anywhere: one thread
     total += double(s.points);
   }
+  // each scan's extent along x, y and z over the rebuilt blocks it reaches
+  // (lo > hi: none of them)
+  struct Extent {
+    std::array<std::uint32_t, 3> lo{}, hi{};
+  };
+  std::vector<Extent> extents(scans.size());
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    Extent& e = extents[i];
+    e.lo.fill(std::numeric_limits<std::uint32_t>::max());
+    for (const std::uint64_t b : *scans[i].blocks) {
+      if (!blocks.count(b)) continue;
+      for (int axis = 0; axis < 3; ++axis) {
+        e.lo[axis] = std::min(e.lo[axis], blockCoordinate(b, axis));
+        e.hi[axis] = std::max(e.hi[axis], blockCoordinate(b, axis));
+      }
+    }
+  }
   std::optional<BlockSplit> best;
   double best_cost = 0.9 * total;
   for (int axis = 0; axis < 3; ++axis) {
-    // each scan's extent along the axis over the rebuilt blocks it reaches
     std::vector<std::pair<std::uint32_t, double>> lows, highs;
-    for (const auto& s : scans) {
-      std::uint32_t lo = std::numeric_limits<std::uint32_t>::max(), hi = 0;
-      for (const std::uint64_t b : *s.blocks) {
-        if (!blocks.count(b)) continue;
-        lo = std::min(lo, blockCoordinate(b, axis));
-        hi = std::max(hi, blockCoordinate(b, axis));
-      }
-      if (lo > hi) continue;  // reaches none of them
-      lows.emplace_back(lo, double(s.points));
-      highs.emplace_back(hi, double(s.points));
+    for (std::size_t i = 0; i < scans.size(); ++i) {
+      if (extents[i].lo[axis] > extents[i].hi[axis]) continue;
+      lows.emplace_back(extents[i].lo[axis], double(scans[i].points));
+      highs.emplace_back(extents[i].hi[axis], double(scans[i].points));
     }
     if (lows.empty()) return std::nullopt;
     std::sort(lows.begin(), lows.end());
@@ -689,13 +699,10 @@ std::optional<BlockSplit> splitReplay(const std::vector<OccupancyMap::ReplayScan
   }
   if (!best) return std::nullopt;
   for (std::size_t i = 0; i < scans.size(); ++i) {
-    bool low = false, high = false;
-    for (const std::uint64_t b : *scans[i].blocks) {
-      if (!blocks.count(b)) continue;
-      (blockCoordinate(b, best->axis) < best->cut ? low : high) = true;
-    }
-    if (low) best->low.push_back(i);
-    if (high) best->high.push_back(i);
+    const Extent& e = extents[i];
+    if (e.lo[best->axis] > e.hi[best->axis]) continue;
+    if (e.lo[best->axis] < best->cut) best->low.push_back(i);
+    if (e.hi[best->axis] >= best->cut) best->high.push_back(i);
   }
   return best;
 }
