@@ -402,5 +402,29 @@ TEST(Novelty, ANewKindOfLinkWidensTheDistributionBeforeAnyOnlineUpdate) {
   EXPECT_LE(scale.noveltyReferences(), ResidualScale::kNoveltyReferences);
 }
 
+TEST(Novelty, ThePastFreeSearchThatStopsEarlyGivesTheWholeSearchsAnswer) {
+  const std::vector<Sample> all = shiftingStream(7);
+  const std::vector<Sample> first(all.begin(), all.begin() + 600);
+  auto set = ModelSet::create(MlpParams(), UncertaintyParams());
+  ASSERT_TRUE(set);
+  ASSERT_TRUE(set.value().fit(first));
+  const ResidualScale& scale = set.value().find("simple_path_loss")->uncertainty();
+  ASSERT_GT(scale.noveltyReferences(), 100u);
+  int zero = 0, past = 0;
+  for (const double free : {0.0, 0.25, 0.5, 1.0, 2.0}) {
+    for (const Sample& s : all) {
+      const double n = scale.novelty(s.features);
+      // bit for bit: the std it feeds must not move
+      EXPECT_EQ(scale.noveltyPast(s.features, free), std::max(0.0, n - free)) << "free " << free << " n " << n;
+      ++(n <= free ? zero : past);
+    }
+  }
+  // both sides of the threshold were met (the early stop and the whole search)
+  EXPECT_GT(zero, 500);
+  EXPECT_GT(past, 500);
+  ResidualScale none;  // no references: no novelty
+  EXPECT_EQ(none.noveltyPast(all.front().features, 0.5), 0.0);
+}
+
 }  // namespace
 }  // namespace propeml

@@ -247,6 +247,11 @@ class ResidualScale {
   double priorUnknownStdDb(const LinkFeatureSet& f) const;
   /// n(f): the feature-space distance to the nearest reference (0 with none).
   double novelty(const LinkFeatureSet& f) const;
+  /// max(0, n(f) - free), exactly, without the whole search when it is 0:
+  /// the search stops at the first reference within `free` (most links of
+  /// a familiar place have one among the first references). What the std
+  /// reads (priorUnknownStdDb, with free = novelty_free).
+  double noveltyPast(const LinkFeatureSet& f, double free) const;
   /// References of the novelty (offline examples, then the online reservoir), at most kNoveltyReferences.
   std::size_t noveltyReferences() const { return refs_.size() / kNoveltyDims; }
   static constexpr int kNoveltyDims = 8;

@@ -305,6 +305,27 @@ double ResidualScale::novelty(const LinkFeatureSet& f) const {
   return std::isfinite(best) ? std::sqrt(best) : 0.0;
 }
 
+double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
+  const std::size_t k = noveltyReferences();
+  if (k == 0) return 0.0;
+  const auto z = zScored(f);
+  double best = std::numeric_limits<double>::infinity();
+  const double* r = refs_.data();
+  for (std::size_t i = 0; i < k; ++i, r += kNoveltyDims) {
+    double s = 0;
+    for (int d = 0; d < kNoveltyDims; ++d) {
+      const double e = z[std::size_t(d)] - r[d];
+      s += e * e;
+    }
+    if (s < best) {
+      best = s;
+      // sqrt is monotone: the nearest's root is no larger, so the answer is 0
+      if (std::sqrt(best) <= free) return 0.0;
+    }
+  }
+  return std::isfinite(best) ? std::max(0.0, std::sqrt(best) - free) : std::max(0.0, -free);
+}
+
 namespace {
 /// The recalibration's slope a + e w and offset c + d w at an ignorance
 /// share w (see the file comment of prediction.h).
@@ -375,7 +396,7 @@ double ResidualScale::priorUnknownStdDb(const LinkFeatureSet& f) const {
   }
   double v = 0.0;
   if (params_.novelty_std_db > 0 && noveltyReferences() > 0) {
-    v = params_.novelty_std_db * std::max(0.0, novelty(f) - params_.novelty_free);
+    v = params_.novelty_std_db * noveltyPast(f, params_.novelty_free);
   }
   const double u = std::sqrt(m * m + v * v);
   return std::isfinite(u) ? std::clamp(u, 0.0, cap) : cap;
