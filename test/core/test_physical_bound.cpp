@@ -411,7 +411,7 @@ TEST(Novelty, ThePastFreeSearchThatStopsEarlyGivesTheWholeSearchsAnswer) {
   const ResidualScale& scale = set.value().find("simple_path_loss")->uncertainty();
   ASSERT_GT(scale.noveltyReferences(), 100u);
   int zero = 0, past = 0;
-  for (const double free : {0.0, 0.25, 0.5, 1.0, 2.0}) {
+  for (const double free : {0.0, 1e-3, 0.1, 0.25, 0.3, 0.5, 0.7, 1.0, 2.0}) {
     for (const Sample& s : all) {
       const double n = scale.novelty(s.features);
       // bit for bit: the std it feeds must not move

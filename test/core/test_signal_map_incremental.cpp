@@ -102,6 +102,26 @@ TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
   EXPECT_EQ(b.blocks_changed, 0u);
   EXPECT_EQ(b.links_reused, b.links);
 
+  // a change that moves no cell (a beam across the drift just above every
+  // cell's headroom, min_clearance_m): the same cells in the same order, so
+  // the previous features are kept in place and only the links within the
+  // beam's reach are computed anew and written in
+  for (double y = -1.75; y < 2.0; y += 0.5) ASSERT_TRUE(map_.setVoxel({30.25, y, 1.75}, VoxelClass::kOccupied));
+  SignalMap b2 = incremental(*model, radios);
+  expectSameMap(b2, full(*model, radios));
+  ASSERT_EQ(b2.cells.size(), b.cells.size());
+  for (std::size_t i = 0; i < b.cells.size(); ++i) ASSERT_EQ(b2.cells[i].position, b.cells[i].position);
+  EXPECT_GT(b2.blocks_changed, 0u);
+  EXPECT_GT(b2.links_reused, 0u);
+  EXPECT_LT(b2.links_reused, b2.links);
+  std::size_t moved = 0;  // the beam changed predictions (else a stale cache would pass below)
+  for (std::size_t i = 0; i < b.cells.size(); ++i) moved += b2.cells[i].rss_dbm != b.cells[i].rss_dbm;
+  EXPECT_GT(moved, 0u);
+  // the next refresh reuses every link, the ones written in included: still the full refresh's map
+  SignalMap b3 = incremental(*model, radios);
+  expectSameMap(b3, full(*model, radios));
+  EXPECT_EQ(b3.links_reused, b3.links);
+
   // more scans (the drift's end and the branch): new cells, changed blocks near them
   scan(12, 24);
   SignalMap c = incremental(*model, radios);

@@ -554,6 +554,10 @@ Expected<LinkField> radioLinkField(const OccupancyMap& map, const LinkFeatureExt
 /// Incremental refresh: which links keep the features of the previous one.
 struct ReusePlan {
   bool reuse = false;  // the previous refresh's features fit (same params, map resolution)
+  /// reuse, and the same cells and radios in the same order: a link's slot
+  /// is its slot before, so the previous features are kept where they lie
+  /// (no copy of the reused ones) and only the recomputed links are written.
+  bool same_layout = false;
   std::vector<std::ptrdiff_t> old_cell, old_radio;  // index in the previous refresh, -1: none
   ChangedBlocks changed;
 };
@@ -572,17 +576,30 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached,
   if (plan.reuse) {
     plan.changed = changedBlocks(before.blocks, blocks, map.keys());
     out.blocks_changed = plan.changed.boxes.size();
-    std::unordered_map<PointBits, std::size_t, PointBitsHash> index;
-    for (std::size_t i = 0; i < before.cells.size(); ++i) index.emplace(bitsOf(before.cells[i]), i);
-    for (std::size_t i = 0; i < cells.size(); ++i) {
-      const auto it = index.find(bitsOf(cells[i]));
-      if (it != index.end()) plan.old_cell[i] = std::ptrdiff_t(it->second);
+    const bool same_cells =
+        before.cells.size() == cells.size() &&
+        std::equal(cells.begin(), cells.end(), before.cells.begin(),
+                   [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return bitsOf(a) == bitsOf(b); });
+    if (same_cells) {  // a stable map: each cell where it was (no index needed)
+      for (std::size_t i = 0; i < cells.size(); ++i) plan.old_cell[i] = std::ptrdiff_t(i);
+    } else {
+      std::unordered_map<PointBits, std::size_t, PointBitsHash> index;
+      for (std::size_t i = 0; i < before.cells.size(); ++i) index.emplace(bitsOf(before.cells[i]), i);
+      for (std::size_t i = 0; i < cells.size(); ++i) {
+        const auto it = index.find(bitsOf(cells[i]));
+        if (it != index.end()) plan.old_cell[i] = std::ptrdiff_t(it->second);
+      }
     }
+    bool same_radios = before.radios.size() == radios.size();
     for (std::size_t r = 0; r < radios.size(); ++r) {
       for (std::size_t o = 0; o < before.radios.size(); ++o) {
         if (bitsOf(before.radios[o]) == bitsOf(radios[r].position)) plan.old_radio[r] = std::ptrdiff_t(o);
       }
+      same_radios = same_radios && plan.old_radio[r] == std::ptrdiff_t(r);
     }
+    const std::size_t links = cells.size() * radios.size();
+    plan.same_layout = same_cells && same_radios && before.features.size() == links &&
+                       before.features_ok.size() == links;
   } else if (cached) {
     out.blocks_changed = blocks.size();
   }
@@ -625,7 +642,7 @@ class PerLinkRefresh {
                  const SignalMapParams& p, const RadioGraph* graph, const std::vector<int>& vertex_of,
                  const SignalMapCache::Data& before, const ReusePlan& plan, bool keep, const CancelToken* cancel,
                  const RefreshBudget& budget, std::size_t start)
-      : kept_features(keep ? cells.size() * radios.size() : 0),
+      : kept_features(keep && !plan.same_layout ? cells.size() * radios.size() : 0),
         kept_ok(keep ? cells.size() * radios.size() : 0, SignalMapCache::kNotComputed),
         map_(map), extractor_(extractor), fp_(extractor.params()), radios_(radios), cells_(cells), p_(p),
         graph_(graph), vertex_of_(vertex_of), before_(before), plan_(plan),
@@ -654,7 +671,11 @@ class PerLinkRefresh {
     return Expected<void>::success();
   }
 
+  /// With keep: every link's features (a row per cell), or, with the plan's
+  /// same_layout, empty: the previous refresh's features are kept in place
+  /// and `fresh` holds the links computed anew (keepRefresh writes them in).
   std::vector<LinkFeatureSet> kept_features;
+  std::vector<std::pair<std::size_t, LinkFeatureSet>> fresh;  // (slot, features)
   std::vector<unsigned char> kept_ok;
   std::vector<SignalCell> kept_results;      // with keep: per cell, its value in the map
   std::vector<unsigned char> kept_valid;     // with keep: per cell, in the map
@@ -710,6 +731,7 @@ class PerLinkRefresh {
   /// (start_ + k) mod n.
   void worker(const PathLossModel& m, Rendezvous& rendezvous) {
     std::size_t my_links = 0, my_reused = 0;
+    std::vector<std::pair<std::size_t, LinkFeatureSet>> my_fresh;  // same_layout: the links computed anew
     std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
     bool go_on = true;
     while (go_on) {
@@ -721,7 +743,7 @@ class PerLinkRefresh {
         while (!failed_ && !isCancelled(cancel_) && !over_budget_) {
           const std::size_t k = next_cell_++;
           if (k >= cells_.size()) break;
-          computeCell(view, link_cache, m, (start_ + k) % cells_.size(), p_to_vertex, my_links, my_reused);
+          computeCell(view, link_cache, m, (start_ + k) % cells_.size(), p_to_vertex, my_fresh, my_links, my_reused);
           if (budget_.over()) over_budget_ = true;
           if (Clock::now() >= round_end) break;
         }
@@ -736,18 +758,24 @@ class PerLinkRefresh {
     }
     links_ += my_links;
     links_reused_ += my_reused;
+    if (!my_fresh.empty()) {
+      std::lock_guard<std::mutex> lock(error_mutex_);
+      fresh.insert(fresh.end(), std::make_move_iterator(my_fresh.begin()), std::make_move_iterator(my_fresh.end()));
+    }
   }
 
   /// Cell i from each radio: its best radio, largest p_link, connectivity.
   void computeCell(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, const PathLossModel& m,
-                   std::size_t i, std::vector<double>& p_to_vertex, std::size_t& my_links, std::size_t& my_reused) {
+                   std::size_t i, std::vector<double>& p_to_vertex,
+                   std::vector<std::pair<std::size_t, LinkFeatureSet>>& my_fresh, std::size_t& my_links,
+                   std::size_t& my_reused) {
     Slot& s = slots_[i];
     s.computed = true;
     for (std::size_t r = 0; keep_ && r < radios_.size(); ++r) kept_ok[i * radios_.size() + r] = 0;
     if (graph_) p_to_vertex.assign(graph_->vertices.size(), std::numeric_limits<double>::quiet_NaN());
     for (std::size_t r = 0; r < radios_.size(); ++r) {
       Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
-      const LinkFeatureSet* features = linkFeatures(view, link_cache, i, r, f, my_reused);
+      const LinkFeatureSet* features = linkFeatures(view, link_cache, i, r, f, my_fresh, my_reused);
       if (!features) continue;
       const Prediction pred = m.predictDistribution(*features);
       const double rss = radios_[r].tx_power_dbm - pred.mean_db;
@@ -774,7 +802,9 @@ class PerLinkRefresh {
   /// refresh's if the link could not have read a changed block, else the
   /// extractor's (into `f`). Kept with `keep`.
   const LinkFeatureSet* linkFeatures(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, std::size_t i,
-                                     std::size_t r, Expected<LinkFeatureSet>& f, std::size_t& my_reused) {
+                                     std::size_t r, Expected<LinkFeatureSet>& f,
+                                     std::vector<std::pair<std::size_t, LinkFeatureSet>>& my_fresh,
+                                     std::size_t& my_reused) {
     const LinkFeatureSet* features = nullptr;
     const std::size_t slot = i * radios_.size() + r;
     const std::size_t o = reusable(i, r);
@@ -788,7 +818,11 @@ class PerLinkRefresh {
       if (f) features = &f.value();
     }
     if (keep_ && features) {
-      kept_features[slot] = *features;
+      if (!plan_.same_layout) {
+        kept_features[slot] = *features;
+      } else if (!reused) {  // (a reused link's features stay where they are: slot o is this slot)
+        my_fresh.emplace_back(slot, *features);
+      }
       kept_ok[slot] = 1;
     }
     return features;
@@ -818,7 +852,7 @@ class PerLinkRefresh {
       const std::size_t o = reusable(i, r), slot = i * radios_.size() + r;
       if (o == kNone) continue;
       kept_ok[slot] = before_.features_ok[o];
-      if (kept_ok[slot]) kept_features[slot] = before_.features[o];
+      if (kept_ok[slot] && !plan_.same_layout) kept_features[slot] = before_.features[o];
     }
   }
 
@@ -847,9 +881,12 @@ class PerLinkRefresh {
 };
 
 /// Keeps this refresh in the cache for the next one.
+/// With the plan's same_layout the previous refresh's features (`before`)
+/// are taken over and the links computed anew written into them.
 void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMapParams& p, const OccupancyMap& map,
                  std::unordered_map<std::uint64_t, std::uint64_t>&& blocks, const std::vector<Eigen::Vector3d>& cells,
-                 const std::vector<StaticRadio>& radios, PerLinkRefresh& refresh) {
+                 const std::vector<StaticRadio>& radios, const ReusePlan& plan, SignalMapCache::Data& before,
+                 PerLinkRefresh& refresh) {
   SignalMapCache::Data& d = SignalMapCacheAccess::data(cache);
   d.valid = true;
   d.features_params = fp;
@@ -859,7 +896,12 @@ void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMap
   d.cells = cells;
   d.radios.clear();
   for (const StaticRadio& r : radios) d.radios.push_back(r.position);
-  d.features = std::move(refresh.kept_features);
+  if (plan.same_layout) {
+    d.features = std::move(before.features);
+    for (auto& [slot, f] : refresh.fresh) d.features[slot] = std::move(f);
+  } else {
+    d.features = std::move(refresh.kept_features);
+  }
   d.features_ok = std::move(refresh.kept_ok);
   d.results = std::move(refresh.kept_results);
   d.result_valid = std::move(refresh.kept_valid);
@@ -871,11 +913,12 @@ void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMap
 namespace {
 
 /// computeSignalMap once the cache's previous refresh is taken out of it
-/// (`before`; the cache is empty meanwhile and is refilled on success).
+/// (`before`; the cache is empty meanwhile and is refilled on success,
+/// when `before`'s features may be taken over: see keepRefresh).
 Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                                      const PathLossModel& model, const std::vector<StaticRadio>& radios,
                                      const SignalMapParams& p, const RadioGraph* graph, SignalMapCache* cache,
-                                     const SignalMapCache::Data& before, const CancelToken* cancel) {
+                                     SignalMapCache::Data& before, const CancelToken* cancel) {
   using Result = Expected<SignalMap>;
   const auto start = Clock::now();
   if (const Expected<void> st = checkParams(map, p); !st) return Result::failure(st.error());
@@ -928,7 +971,7 @@ Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureE
   PerLinkRefresh refresh(map, extractor, radios, cells, p, graph, vertex_of, before, plan, cache != nullptr, cancel,
                          budget, plan.reuse ? before.next_start : 0);
   if (const Expected<void> done = refresh.run(model, out); !done) return Result::failure(done.error());
-  if (cache) keepRefresh(*cache, fp, p, map, std::move(blocks), cells, radios, refresh);
+  if (cache) keepRefresh(*cache, fp, p, map, std::move(blocks), cells, radios, plan, before, refresh);
   out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
   return out;
 }

@@ -308,8 +308,16 @@ double ResidualScale::novelty(const LinkFeatureSet& f) const {
 double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
   const std::size_t k = noveltyReferences();
   if (k == 0) return 0.0;
+  // the largest squared distance whose root is within `free` (sqrt is
+  // monotone and correctly rounded: one or two steps from free^2)
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double within = free >= 0.0 ? free * free : -1.0;
+  while (within > 0.0 && std::sqrt(within) > free) within = std::nextafter(within, 0.0);
+  while (within >= 0.0 && within < kInf && std::sqrt(std::nextafter(within, kInf)) <= free) {
+    within = std::nextafter(within, kInf);
+  }
   const auto z = zScored(f);
-  double best = std::numeric_limits<double>::infinity();
+  double best = kInf;
   const double* r = refs_.data();
   for (std::size_t i = 0; i < k; ++i, r += kNoveltyDims) {
     double s = 0;
@@ -317,11 +325,8 @@ double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
       const double e = z[std::size_t(d)] - r[d];
       s += e * e;
     }
-    if (s < best) {
-      best = s;
-      // sqrt is monotone: the nearest's root is no larger, so the answer is 0
-      if (std::sqrt(best) <= free) return 0.0;
-    }
+    best = std::min(best, s);
+    if (best <= within) return 0.0;  // the nearest is no farther: the answer is 0
   }
   return std::isfinite(best) ? std::max(0.0, std::sqrt(best) - free) : std::max(0.0, -free);
 }
