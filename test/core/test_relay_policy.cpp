@@ -786,6 +786,56 @@ TEST(RelayPolicy, ARobotThatLostTheChainWalksBackToWhereItLastMeasuredALinkAndDr
   EXPECT_GT(measured.connectedFraction(), without.connectedFraction() + 0.2);
 }
 
+TEST(RelayPolicy, AReportOnlyTheStaticRadioHeardIsTheRobotsEvidenceThereToo) {
+  // A base of 14 dBm (a relay carries 17, the robot 20) and a one-way band:
+  // up to x = 40 the base reaches the robot (-40 - d dB), from 40 to 50 the
+  // gain is -110 dB, so the base hears the robot (20 - 110 = -90 dBm, above
+  // the -92 dBm sensitivity) but the robot does not hear the base (-96),
+  // and beyond 50 nothing. A relay anywhere in the band is cut off (14 -
+  // 110 = -96 dBm < -85). The blind model says the base reaches 200 m (40 +
+  // d / 2 dB: -51 dBm from the base at 50 m, p ~ 1). The
+  // robot gets lost beyond 50 and walks back to where its measurements say
+  // a relay connects: the band's places have the base's reports of the
+  // robot (the node puts a report of either direction on the robot's
+  // route), so it walks on back to x <= 40 and drops where the relay is
+  // connected. (With the static radio's reports left out, the band had no
+  // evidence and took the blind model's word: no relay was dropped at all,
+  // checked.)
+  auto pts = line(51, 2.0, "robot1");
+  std::vector<TruthLinks::Gain> g;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    for (std::size_t j = i + 1; j < pts.size(); ++j) {
+      const double d = (pts[i].position_m - pts[j].position_m).norm();
+      if (pts[i].id != "base") {
+        g.push_back({pts[i].id, pts[j].id, -40.0 - d});
+      } else if (pts[j].position_m.x() <= 40.5) {
+        g.push_back({pts[i].id, pts[j].id, -40.0 - d});
+      } else if (pts[j].position_m.x() <= 50.5) {
+        g.push_back({pts[i].id, pts[j].id, -110.0});
+      }
+    }
+  }
+  auto truth = TruthLinks::create(pts, g);
+  ASSERT_TRUE(truth.ok()) << truth.error();
+  const auto dir = test::tempDir();
+  Mission mission = mappedCorridorMission(dir.path());
+  ASSERT_EQ(mission.radios[0].id, "base");
+  mission.radios[0].tx_power_dbm = 14.0;
+  RelayPolicyParams p = noiselessPropeml();
+  p.advice.publish_period_s = 30.0;
+  for (const bool measured_places : {false, true}) {
+    SCOPED_TRACE(measured_places ? "measured places" : "the retreat alone");
+    p.advice.measured_places = measured_places;
+    const RelayPolicyResult r = runWithRangeModel(mission, *truth, p, 200.0, 0.5);
+    ASSERT_GE(r.drops.size(), 1u);
+    const RelayDrop& d = r.drops[0];
+    EXPECT_EQ(d.reason, "go_back");
+    EXPECT_LE(truth->point(d.point).position_m.x(), 40.0);  // not in the one-way band
+    EXPECT_TRUE(d.truth_connected);
+    EXPECT_FALSE(d.false_confident);
+  }
+}
+
 TEST(RelayPolicy, ARobotThatStopsHearingTheChainAsksAtOnceNotAtTheNextPeriod) {
   // The blind model's corridor again, advice every 30 s: past x = 40 the
   // robot hears the base no more. Asking at once, it is advised at the step
@@ -834,6 +884,13 @@ TEST(RelayPolicy, AFadingLinkBelowPDropStepsBackToDropNotOnlyOnceLost) {
   const auto dir = test::tempDir();
   const Mission mission = mappedCorridorMission(dir.path());
   RelayPolicyParams p = noiselessPropeml();
+  // Without noise a place's measured link has std 1 / sqrt(2) dB (1 dB a
+  // report, the reports of both directions on the robot's route as the node
+  // keeps them): a relay at x = 60 (-83 dBm) connects with p = 0.9976 and
+  // at x = 62 with 0.5, so between route points 2 m apart the band from the
+  // default p_drop (0.98) to lost (retreat_p_lost, 0.5) holds no point. A
+  // p_drop of 0.999 puts x = 60 in it.
+  p.advice.p_drop = 0.999;
   p.advice.p_keep = p.advice.p_drop;  // no drop_now band: below p_drop it must step back
   const RelayPolicyResult r = runWithRangeModel(mission, truth, p, 200.0, 0.5);
   ASSERT_GE(r.drops.size(), 1u);

@@ -916,6 +916,11 @@ void RelaySimulation::hearReports(double t, std::size_t step) {
         if (tx.is_static && rx.robot) {
           rx.robot->best_static_rss_dbm = std::max(rx.robot->best_static_rss_dbm, rss);
           rx.robot->route.heard(truth_.point(rx.point).position_m, t, *tx.id, rss - tx.power);
+        } else if (rx.is_static && tx.robot) {
+          // the static radio heard the robot: the robot's route heard that link there too, as the
+          // node's does from a report in either direction (NodeContext::addSample); the gain is the
+          // link's either way, whoever sent
+          tx.robot->route.heard(truth_.point(tx.point).position_m, t, *rx.id, rss - tx.power);
         }
         if (tx.is_static || rx.is_static) reports_.push_back({*tx.id, *rx.id, t, rss, tx.power});
         if (learner_) addSample(tx, rx, rss, false);
