@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <optional>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -47,13 +48,19 @@ TruthLinks corridor(int n, double slope_db_per_m = 1.0) {
 }
 
 /// The corridor's gains, except that the base reaches nothing beyond x = 40 m
-/// (a wall no model knows of): those pairs have no truth row.
-Expected<TruthLinks> wallCorridor() {
+/// (a wall no model knows of): those pairs have no truth row. With a
+/// `band_gain_db`, the base's links to the points in (40, 50] m have that
+/// gain instead (none beyond 50 m).
+Expected<TruthLinks> wallCorridor(std::optional<double> band_gain_db = std::nullopt) {
   auto pts = line(51, 2.0, "robot1");
   std::vector<TruthLinks::Gain> g;
   for (std::size_t i = 0; i < pts.size(); ++i) {
     for (std::size_t j = i + 1; j < pts.size(); ++j) {
-      if (pts[i].id == "base" && pts[j].position_m.x() > 40.5) continue;
+      const double x = pts[j].position_m.x();
+      if (pts[i].id == "base" && x > 40.5) {
+        if (band_gain_db && x <= 50.5) g.push_back({pts[i].id, pts[j].id, *band_gain_db});
+        continue;
+      }
       g.push_back({pts[i].id, pts[j].id, -40.0 - (pts[i].position_m - pts[j].position_m).norm()});
     }
   }
@@ -801,21 +808,7 @@ TEST(RelayPolicy, AReportOnlyTheStaticRadioHeardIsTheRobotsEvidenceThereToo) {
   // connected. (With the static radio's reports left out, the band had no
   // evidence and took the blind model's word: no relay was dropped at all,
   // checked.)
-  auto pts = line(51, 2.0, "robot1");
-  std::vector<TruthLinks::Gain> g;
-  for (std::size_t i = 0; i < pts.size(); ++i) {
-    for (std::size_t j = i + 1; j < pts.size(); ++j) {
-      const double d = (pts[i].position_m - pts[j].position_m).norm();
-      if (pts[i].id != "base") {
-        g.push_back({pts[i].id, pts[j].id, -40.0 - d});
-      } else if (pts[j].position_m.x() <= 40.5) {
-        g.push_back({pts[i].id, pts[j].id, -40.0 - d});
-      } else if (pts[j].position_m.x() <= 50.5) {
-        g.push_back({pts[i].id, pts[j].id, -110.0});
-      }
-    }
-  }
-  auto truth = TruthLinks::create(pts, g);
+  auto truth = wallCorridor(-110.0);
   ASSERT_TRUE(truth.ok()) << truth.error();
   const auto dir = test::tempDir();
   Mission mission = mappedCorridorMission(dir.path());

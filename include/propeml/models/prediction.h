@@ -292,6 +292,9 @@ class ResidualScale {
   std::uint64_t refs_seen_ = 0;  // examples offered to the reservoir so far
   static std::array<double, kNoveltyDims> noveltyVector(const LinkFeatureSet& f);
   std::array<double, kNoveltyDims> zScored(const LinkFeatureSet& f) const;  // noveltyVector, z-scored
+  /// The squared distance of f's z-scores to the nearest reference (+inf
+  /// with none), the search stopped at the first within `stop_at`.
+  double nearestSquared(const LinkFeatureSet& f, double stop_at) const;
   void offerReference(const LinkFeatureSet& f);
 
   static std::array<double, kBins> filled(double v) {

@@ -759,7 +759,7 @@ class PerLinkRefresh {
     links_ += my_links;
     links_reused_ += my_reused;
     if (!my_fresh.empty()) {
-      std::lock_guard<std::mutex> lock(error_mutex_);
+      std::lock_guard<std::mutex> lock(error_mutex_);  // (it guards `fresh` too)
       fresh.insert(fresh.end(), std::make_move_iterator(my_fresh.begin()), std::make_move_iterator(my_fresh.end()));
     }
   }

@@ -288,26 +288,30 @@ void ResidualScale::offerReference(const LinkFeatureSet& f) {
   std::copy(z.begin(), z.end(), refs_.begin() + long(slot * kNoveltyDims));
 }
 
-double ResidualScale::novelty(const LinkFeatureSet& f) const {
-  const std::size_t k = noveltyReferences();
-  if (k == 0) return 0.0;
+double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at) const {
   const auto z = zScored(f);
   double best = std::numeric_limits<double>::infinity();
   const double* r = refs_.data();
-  for (std::size_t i = 0; i < k; ++i, r += kNoveltyDims) {
+  for (std::size_t i = 0, k = noveltyReferences(); i < k; ++i, r += kNoveltyDims) {
     double s = 0;
     for (int d = 0; d < kNoveltyDims; ++d) {
       const double e = z[std::size_t(d)] - r[d];
       s += e * e;
     }
     best = std::min(best, s);
+    if (best <= stop_at) break;
   }
+  return best;
+}
+
+double ResidualScale::novelty(const LinkFeatureSet& f) const {
+  if (noveltyReferences() == 0) return 0.0;
+  const double best = nearestSquared(f, -1.0);  // (a squared distance is never below -1: the whole search)
   return std::isfinite(best) ? std::sqrt(best) : 0.0;
 }
 
 double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
-  const std::size_t k = noveltyReferences();
-  if (k == 0) return 0.0;
+  if (noveltyReferences() == 0) return 0.0;
   // the largest squared distance whose root is within `free` (sqrt is
   // monotone and correctly rounded: one or two steps from free^2)
   constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -316,18 +320,8 @@ double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
   while (within >= 0.0 && within < kInf && std::sqrt(std::nextafter(within, kInf)) <= free) {
     within = std::nextafter(within, kInf);
   }
-  const auto z = zScored(f);
-  double best = kInf;
-  const double* r = refs_.data();
-  for (std::size_t i = 0; i < k; ++i, r += kNoveltyDims) {
-    double s = 0;
-    for (int d = 0; d < kNoveltyDims; ++d) {
-      const double e = z[std::size_t(d)] - r[d];
-      s += e * e;
-    }
-    best = std::min(best, s);
-    if (best <= within) return 0.0;  // the nearest is no farther: the answer is 0
-  }
+  const double best = nearestSquared(f, within);
+  if (best <= within) return 0.0;  // the nearest is no farther: the answer is 0
   return std::isfinite(best) ? std::max(0.0, std::sqrt(best) - free) : std::max(0.0, -free);
 }
 
