@@ -51,7 +51,7 @@ class HookedModel : public PathLossModel {
  public:
   explicit HookedModel(std::shared_ptr<PredictionHook> hook) : hook_(std::move(hook)) {}
   std::string name() const override { return "hooked_log_distance"; }
-  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
+  Expected<bool> updateMean(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
   bool fitted() const override { return true; }
   std::unique_ptr<PathLossModel> clone() const override { return std::make_unique<HookedModel>(hook_); }
   Expected<void> save(const std::string& path) const override {

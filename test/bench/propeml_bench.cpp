@@ -462,6 +462,8 @@ void signalMapCounters(benchmark::State& state, const propeml::SignalMap& m) {
   state.counters["cells"] = double(m.cells.size());
   state.counters["links"] = double(m.links);
   state.counters["links_reused"] = double(m.links_reused);
+  state.counters["predictions_reused"] = double(m.predictions_reused);
+  state.counters["cells_reused"] = m.cells_reused ? 1.0 : 0.0;
   state.counters["links_per_s"] =
       benchmark::Counter(double(m.links) * double(state.iterations()), benchmark::Counter::kIsRate);
 }
@@ -496,6 +498,28 @@ void BM_SignalMap_IncrementalStable(benchmark::State& state) {
     auto m = propeml::computeSignalMap(*f.map, f.extractor, *f.model, f.radios, f.params, f.graph.get(), &cache);
     last = std::move(m.value());
   }
+  signalMapCounters(state, last);
+}
+
+/// The same stable map, with a model that changed between the refreshes
+/// (as after an online update: a new PathLossModel::revision, so every
+/// link is predicted again; the features are still reused).
+void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
+  const MineFixture& f = pillarMine(int(state.range(0)));
+  const std::unique_ptr<propeml::PathLossModel> model = f.model->clone();
+  propeml::SignalMapCache cache;
+  auto first = propeml::computeSignalMap(*f.map, f.extractor, *model, f.radios, f.params, f.graph.get(), &cache);
+  if (!first) {
+    state.SkipWithError(first.error().c_str());
+    return;
+  }
+  propeml::SignalMap last;
+  for (auto _ : state) {
+    (void)model->uncertainty();  // a new revision, the same predictions
+    auto m = propeml::computeSignalMap(*f.map, f.extractor, *model, f.radios, f.params, f.graph.get(), &cache);
+    last = std::move(m.value());
+  }
+  if (last.predictions_reused != 0) state.SkipWithError("predictions were reused");
   signalMapCounters(state, last);
 }
 
@@ -554,6 +578,7 @@ BENCHMARK(BM_SignalMap_StopLatency)
     ->Unit(benchmark::kMillisecond)->UseManualTime()->Iterations(1)->Repetitions(5);
 BENCHMARK(BM_SignalMap_Field)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SignalMap_IncrementalStableNewModel)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // --- pose-graph corrections: keyed scans moved and their blocks re-integrated ----
 

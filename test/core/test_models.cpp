@@ -186,6 +186,43 @@ TEST(Models, AFailedFitLeavesTheModelAsItWas) {
   EXPECT_EQ(nn->predict(ex[0].features), nn_before);
 }
 
+TEST(Models, TheRevisionChangesWithWhatThePredictionsReadAndACloneKeepsIt) {
+  const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 14, 200);
+  for (const char* n : {"simple_path_loss", "nn_vis"}) {
+    auto made = makeModel(n);
+    ASSERT_TRUE(made);
+    PathLossModel& m = *made.value();
+    std::uint64_t r = m.revision();
+    EXPECT_NE(r, 0u) << n;
+    ASSERT_TRUE(m.fit(ex)) << n;
+    EXPECT_NE(m.revision(), r) << n;
+    r = m.revision();
+    const std::unique_ptr<PathLossModel> copy = m.clone();
+    EXPECT_EQ(copy->revision(), r) << n;  // the same predictions
+    EXPECT_EQ(copy->predictDistribution(ex[0].features).std_db, m.predictDistribution(ex[0].features).std_db);
+    Example e = ex[1];
+    e.tx_power_dbm = 20.0;
+    e.path_loss_db += 15.0;  // a surprise: the std widens
+    m.calibrateOnline(e);
+    EXPECT_NE(m.revision(), r) << n;
+    EXPECT_EQ(copy->revision(), r) << n;  // the copy did not change
+    EXPECT_NE(copy->predictDistribution(e.features).std_db, m.predictDistribution(e.features).std_db) << n;
+    r = m.revision();
+    ASSERT_TRUE(m.update({ex.begin(), ex.begin() + 40}, ex, 2)) << n;
+    EXPECT_NE(m.revision(), r) << n;
+    r = m.revision();
+    (void)m.uncertainty();  // the mutable scale: whoever asks may change it
+    EXPECT_NE(m.revision(), r) << n;
+    r = m.revision();
+    (void)static_cast<const PathLossModel&>(m).uncertainty();
+    (void)m.predictDistribution(ex[0].features);
+    EXPECT_EQ(m.revision(), r) << n;
+    auto other = makeModel(n);
+    ASSERT_TRUE(other);
+    EXPECT_NE(other.value()->revision(), m.revision()) << n;
+  }
+}
+
 TEST(Models, OnlineUpdateAdaptsToANewEnvironment) {
   const auto old_env = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 11, 2000);
   const auto new_env = synthetic([](const LinkFeatureSet& f) { return 50.0 + 30.0 * f.log10_distance; }, 1.0, 12, 400);

@@ -350,6 +350,32 @@ TEST(OccupancyMap, EmptyScanChangesNothing) {
   EXPECT_TRUE(map.knownBounds().isEmpty());
 }
 
+TEST(OccupancyMap, TheVersionChangesWithEveryChangeAndOnlyThen) {
+  OccupancyMap map, other;
+  EXPECT_NE(map.version(), 0u);
+  EXPECT_NE(map.version(), other.version());  // unique across maps
+  std::uint64_t v = map.version();
+  ASSERT_TRUE(map.insertScan({0, 0, 0}, {}));  // an empty scan, a bad origin: nothing changed
+  EXPECT_FALSE(map.insertScan({std::nan(""), 0, 0}, {{1, 1, 1}}));
+  EXPECT_EQ(map.version(), v);
+  ASSERT_TRUE(map.insertScan({0, 0, 0}, {{3.1f, 0.1f, 0.1f}}));
+  EXPECT_NE(map.version(), v);
+  v = map.version();
+  {
+    const MapReadView view = map.read();
+    EXPECT_EQ(view.version(), v);
+    EXPECT_EQ(view.share().version(), v);
+  }
+  ASSERT_TRUE(map.setVoxel({5.1, 0.1, 0.1}, VoxelClass::kOccupied));
+  EXPECT_NE(map.version(), v);
+  v = map.version();
+  EXPECT_FALSE(map.setVoxel({std::nan(""), 0.0, 0.0}, VoxelClass::kFree));
+  EXPECT_EQ(map.version(), v);
+  map.clear();
+  EXPECT_NE(map.version(), v);
+  EXPECT_NE(map.version(), other.version());
+}
+
 TEST(OccupancyMap, BadOriginIsAnErrorAndChangesNothing) {
   OccupancyMap map;
   const std::vector<Eigen::Vector3f> pts = {{1, 1, 1}};

@@ -409,7 +409,7 @@ TEST(RelayPolicy, FalseConfidentDropsAreClassifiedByTheirFirstHop) {
 class CorridorModel : public PathLossModel {
  public:
   std::string name() const override { return "corridor"; }
-  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
+  Expected<bool> updateMean(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
   CorridorModel() {
     // the corridors have no scans: every link crosses unknown space, which
     // this test model does not widen (the tests check the relay logic)
@@ -528,7 +528,7 @@ class RangeModel : public PathLossModel {
   explicit RangeModel(std::string name, double range_m = 40.0, double db_per_m = 1.0)
       : name_(std::move(name)), range_m_(range_m), db_per_m_(db_per_m) {}
   std::string name() const override { return name_; }
-  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
+  Expected<bool> updateMean(const std::vector<Example>&, const std::vector<Example>&, int) override { return false; }
   bool fitted() const override { return true; }
   double predictUnbounded(const LinkFeatureSet& f) const override {
     return f.distance_m <= range_m_ ? 40.0 + db_per_m_ * f.distance_m : 125.0;  // -105 dBm from 20 dBm: unheard

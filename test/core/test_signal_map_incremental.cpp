@@ -101,6 +101,8 @@ TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
   expectSameMap(b, full(*model, radios));
   EXPECT_EQ(b.blocks_changed, 0u);
   EXPECT_EQ(b.links_reused, b.links);
+  EXPECT_TRUE(b.cells_reused);                 // the map's version did not change: no sweep
+  EXPECT_EQ(b.predictions_reused, b.links);    // nor did the model
 
   // a change that moves no cell (a beam across the drift just above every
   // cell's headroom, min_clearance_m): the same cells in the same order, so
@@ -114,6 +116,8 @@ TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
   EXPECT_GT(b2.blocks_changed, 0u);
   EXPECT_GT(b2.links_reused, 0u);
   EXPECT_LT(b2.links_reused, b2.links);
+  EXPECT_FALSE(b2.cells_reused);
+  EXPECT_EQ(b2.predictions_reused, b2.links_reused);
   std::size_t moved = 0;  // the beam changed predictions (else a stale cache would pass below)
   for (std::size_t i = 0; i < b.cells.size(); ++i) moved += b2.cells[i].rss_dbm != b.cells[i].rss_dbm;
   EXPECT_GT(moved, 0u);
@@ -153,6 +157,7 @@ TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
   expectSameMap(f, full(*other, radios));
   EXPECT_GT(f.links_reused, 0u);
   EXPECT_LT(f.links_reused, f.links);
+  EXPECT_EQ(f.predictions_reused, 0u);
 
   // other feature parameters: everything again
   FeatureParams fp;
@@ -173,6 +178,46 @@ TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
   auto want_i = computeSignalMap(map_, wider, *other, radios, params_);
   ASSERT_TRUE(want_i);
   expectSameMap(i, *want_i);
+}
+
+TEST_F(IncrementalSignalMap, AChangedModelPowerOrThresholdIsPredictedAgain) {
+  const auto model = mlpModel(3.0);
+  std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}, {"relay", {40.0, 1.0, 0.8}, 10.0}};
+  scan(0, 12);
+  const SignalMap a = incremental(*model, radios);
+  ASSERT_GT(a.links, 100u);
+  const SignalMap b = incremental(*model, radios);
+  EXPECT_EQ(b.predictions_reused, b.links);
+
+  // the model's std calibrated online (as every learner update does): every link predicted again
+  Example surprise;
+  surprise.features.log10_distance = 1.0;
+  surprise.path_loss_db = 200.0;
+  surprise.tx_power_dbm = 20.0;
+  for (int k = 0; k < 20; ++k) model->calibrateOnline(surprise);
+  const SignalMap c = incremental(*model, radios);
+  expectSameMap(c, full(*model, radios));
+  EXPECT_TRUE(c.cells_reused);
+  EXPECT_EQ(c.links_reused, c.links);
+  EXPECT_EQ(c.predictions_reused, 0u);
+  std::size_t wider = 0;  // the new std is in the map (else a stale prediction would pass above)
+  for (std::size_t i = 0; i < b.cells.size(); ++i) wider += c.cells[i].rss_std_db > b.cells[i].rss_std_db;
+  EXPECT_GT(wider, b.cells.size() / 2);
+
+  // another power for the relay: its links only
+  radios[1].tx_power_dbm = 5.0;
+  const SignalMap d = incremental(*model, radios);
+  expectSameMap(d, full(*model, radios));
+  EXPECT_GT(d.predictions_reused, 0u);
+  EXPECT_LT(d.predictions_reused, d.links);
+  EXPECT_EQ(d.predictions_reused + d.predictions_reused, d.links);  // one link to each radio per cell
+
+  // another threshold (p_link reads it): every link
+  params_.connectivity_threshold_dbm = -70.0;
+  const SignalMap e = incremental(*model, radios);
+  expectSameMap(e, full(*model, radios));
+  EXPECT_EQ(e.predictions_reused, 0u);
+  EXPECT_EQ(e.links_reused, e.links);
 }
 
 TEST_F(IncrementalSignalMap, AnErrorEmptiesTheCache) {

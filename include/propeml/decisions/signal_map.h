@@ -125,6 +125,15 @@ struct SignalMap {
   /// With a SignalMapCache: map blocks (16^3 voxels) whose classes or surface
   /// planes changed since the previous refresh.
   std::size_t blocks_changed = 0;
+  /// With a SignalMapCache: the map's version (OccupancyMap::version) was
+  /// the one the previous refresh swept, so its cells and block
+  /// fingerprints were taken over without a sweep of the map.
+  bool cells_reused = false;
+  /// With a SignalMapCache: links whose prediction was taken over with their
+  /// features (the model's revision, PathLossModel::revision, the radio's
+  /// power and the threshold as in the previous refresh; counted in
+  /// links_reused too).
+  std::size_t predictions_reused = 0;
   /// computeSignalMap had a radio graph: the cells' p_connected, first_radio, hops are set.
   bool has_connectivity = false;
   /// The features came from link fields (SignalMapParams::link_field).
@@ -142,16 +151,20 @@ struct SignalMap {
 /// refresh, computeSignalMap's `cache`): a fingerprint of every block of
 /// 16^3 voxels (their classes and surface planes, taken in the sweep that
 /// finds the cells), and the features of every (cell, radio) link. The
-/// next refresh computes the features only of the links that are new (a
+/// next refresh sweeps the map again only if its version changed
+/// (OccupancyMap::version; else the cells and fingerprints are the same)
+/// and computes the features only of the links that are new (a
 /// new cell position or a radio at a new position) or whose reach (the
 /// segment widened by everything the extractor reads: the Fresnel search,
 /// max_edge_search_m, floor_search_m, plus two voxels) meets a block whose
-/// fingerprint changed; every link is predicted again (the model may have
-/// changed). The result equals that of a refresh without the cache (tested),
+/// fingerprint changed; a link whose features are taken over keeps its
+/// prediction too while the model's revision (PathLossModel::revision),
+/// the radio's power and the threshold are the same, else it is predicted
+/// again. The result equals that of a refresh without the cache (tested),
 /// except that a change made and undone while a refresh runs may go
 /// unnoticed until the link's reach changes again. Different feature or
 /// cell parameters, or another map resolution, start afresh.
-/// Memory: one LinkFeatureSet (~150 bytes) per link kept.
+/// Memory: one LinkFeatureSet (~150 bytes) and one prediction (24 bytes) per link kept.
 /// One cache per signal map; not thread-safe (one refresh at a time).
 class SignalMapCache {
  public:
@@ -171,12 +184,31 @@ class SignalMapCache {
     SignalMapParams cell_params;
     double map_resolution_m = 0.0;
     std::unordered_map<std::uint64_t, std::uint64_t> blocks;  ///< block id -> fingerprint
+    /// The map's version from the start to the end of the sweep that found
+    /// the cells and blocks (0: it changed meanwhile; the next refresh sweeps).
+    std::uint64_t map_version = 0;
     std::vector<Eigen::Vector3d> cells;
+    /// The cells before the max_cells bound, if it left some out (else they are `cells`).
+    std::vector<Eigen::Vector3d> candidates;
+    bool candidates_cut = false;
     std::vector<Eigen::Vector3d> radios;       ///< radio positions (the features do not depend on the power)
     std::vector<LinkFeatureSet> features;      ///< cells.size() x radios.size(), a row per cell
     /// 1: the extractor gave features, 0: it refused the link (skipped),
     /// kNotComputed: the refresh stopped at its budget before the link
     std::vector<unsigned char> features_ok;
+    /// One link's prediction: rss_dbm (NaN: not finite), std, p_link.
+    struct LinkPrediction {
+      double rss_dbm = 0.0, std_db = 0.0, p_link = 0.0;
+    };
+    /// The links' predictions (a row per cell, as `features`; those with
+    /// features_ok 1) by the model of revision model_revision (0: none
+    /// kept, e.g. the refresh stopped at its budget) for these radio powers
+    /// and this connectivity threshold: a link whose features are taken
+    /// over is not predicted again while all of them hold.
+    std::vector<LinkPrediction> predictions;
+    std::uint64_t model_revision = 0;
+    std::vector<double> tx_power_dbm;  ///< per radio
+    double threshold_dbm = 0.0;
     std::vector<SignalCell> results;           ///< per cell: the map's value (computed or carried over)
     std::vector<unsigned char> result_valid;   ///< per cell: results[i] is in the map
     std::size_t next_start = 0;                ///< the cell the next refresh starts at (round-robin)

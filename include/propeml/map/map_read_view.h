@@ -150,7 +150,12 @@ class MapReadView {
   /// (LinkFeatureExtractor::computeBatch): its own lookup cursor, no lock of
   /// its own. It borrows this view's shared lock, so it is valid only while
   /// this view lives; destroy it first. Each thread uses its own.
-  MapReadView share() const { return MapReadView(*grid_, coder_, planes_); }
+  MapReadView share() const { return MapReadView(*grid_, coder_, planes_, version_); }
+
+  /// The map's version as this view sees it (OccupancyMap::version): equal
+  /// for two views only if they saw the same classes and surface planes of
+  /// the same map.
+  std::uint64_t version() const { return version_; }
 
   /// Number of known (observed) voxels, as this view sees the map.
   std::size_t numKnownVoxels() const { return grid_->numKnown(); }
@@ -175,11 +180,12 @@ class MapReadView {
  private:
   friend class OccupancyMap;
   using PlaneMap = PlaneTable;
-  MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
-      : lock_(m), cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
+  MapReadView(WriterPreferringMutex& m, const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes,
+              const std::uint64_t& version)
+      : lock_(m), cursor_(g), grid_(&g), coder_(coder), planes_(planes), version_(version) {}
   /// share(): no lock (the parent view's is held).
-  MapReadView(const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes)
-      : cursor_(g), grid_(&g), coder_(coder), planes_(planes) {}
+  MapReadView(const ClassGrid& g, const KeyCoder& coder, const PlaneMap* planes, std::uint64_t version)
+      : cursor_(g), grid_(&g), coder_(coder), planes_(planes), version_(version) {}
   /// tally() with (kPlanes) or without the surface planes.
   template <bool kPlanes>
   ClassTally tallyImpl(const Eigen::Vector3d& from, const Eigen::Vector3d& to, double end_clearance_m);
@@ -192,6 +198,7 @@ class MapReadView {
   const ClassGrid* grid_;
   KeyCoder coder_;
   const PlaneMap* planes_;  ///< nullptr: surface planes are off
+  std::uint64_t version_;   ///< read under the lock (lock_ is initialised first)
 };
 
 // ---------------------------------------------------------------------------

@@ -174,8 +174,16 @@ class OccupancyMap {
 
   /// A read view (shared lock) for queries.
   MapReadView read() const {
-    return MapReadView(grid_mutex_, grid_, coder_, params_.surface_planes ? &planes_ : nullptr);
+    return MapReadView(grid_mutex_, grid_, coder_, params_.surface_planes ? &planes_ : nullptr, version_);
   }
+  /// The version of what read views see (the voxel classes and surface
+  /// planes): it changes whenever a writer changes either (a scan or a
+  /// rebuild that changed a class or a plane, setVoxel, clear) and is
+  /// unique across the maps of the process (never 0), so an equal version
+  /// means the same content of the same map (SignalMapCache skips its
+  /// sweep then). Takes a read view for this one call (a thread holding a
+  /// view asks the view).
+  std::uint64_t version() const { return read().version(); }
 
   /// Key arithmetic of this map.
   const KeyCoder& keys() const { return coder_; }
@@ -326,9 +334,10 @@ class OccupancyMap {
   std::unordered_set<std::uint64_t> rebuild_blocks_;
   MapReadView::PlaneMap rebuild_planes_;
 
-  mutable WriterPreferringMutex grid_mutex_;  // guards grid_ and planes_
+  mutable WriterPreferringMutex grid_mutex_;  // guards grid_, planes_ and version_
   ClassGrid grid_;
   MapReadView::PlaneMap planes_;
+  std::uint64_t version_;  // version(): a new value of nextMapVersion() at every published change
 };
 
 }  // namespace propeml

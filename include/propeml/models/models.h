@@ -7,6 +7,7 @@
 /// model's ResidualScale, prediction.h).
 
 #include <algorithm>
+#include <cstdint>
 #include <limits>
 #include <map>
 #include <memory>
@@ -65,8 +66,7 @@ class PathLossModel {
   /// examples included; otherwise it stays exactly as it was. An untrained
   /// MLP is fitted on `all` instead. The value: whether the model changed
   /// (false: the guard kept it). A failed update leaves the model as it was.
-  virtual Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all,
-                                int epochs) = 0;
+  Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all, int epochs);
   /// Predicted path loss [dB]: max(pathLossLowerBoundDb(f, uncertainty().params()),
   /// predictUnbounded(f)), so never below free space minus
   /// UncertaintyParams::max_waveguide_gain_db; finite for any finite features.
@@ -97,9 +97,20 @@ class PathLossModel {
   /// so the residuals are prequential (onlineScore and
   /// OnlineLearner::addSample do).
   void calibrateOnline(const Example& arrived);
-  /// The residual-scale model (state saved with the model).
+  /// The residual-scale model (state saved with the model). The non-const
+  /// form gives the model a new revision() (whoever asks for it may change it).
   const ResidualScale& uncertainty() const { return uncertainty_; }
-  ResidualScale& uncertainty() { return uncertainty_; }
+  ResidualScale& uncertainty() {
+    revision_ = nextRevision();
+    return uncertainty_;
+  }
+  /// A value that changes whenever anything predictDistribution reads may
+  /// have changed (fit, update, calibrateOnline, the non-const
+  /// uncertainty()), unique across the models of the process, never 0. A
+  /// clone (or copy) keeps its original's revision: it predicts the same,
+  /// until either changes. Equal revisions: the same predictions
+  /// (SignalMapCache keeps a refresh's predictions by it).
+  std::uint64_t revision() const { return revision_; }
   /// Fitted parameters by name ("environment inference"); empty for MLPs.
   virtual std::map<std::string, double> parameters() const { return {}; }
   virtual bool fitted() const = 0;
@@ -111,9 +122,18 @@ class PathLossModel {
  protected:
   /// The fit of the mean (fit() then calibrates the std).
   virtual Expected<void> fitMean(const std::vector<Example>& examples) = 0;
+  /// The online update of the mean (what update() does; update() then
+  /// gives the model a new revision).
+  virtual Expected<bool> updateMean(const std::vector<Example>& recent, const std::vector<Example>& all,
+                                    int epochs) = 0;
   /// The model's own mean [dB], before the lower bound (finite for finite features).
   virtual double predictUnbounded(const LinkFeatureSet& f) const = 0;
   ResidualScale uncertainty_;
+
+ private:
+  /// A new revision (a process-wide counter).
+  static std::uint64_t nextRevision();
+  std::uint64_t revision_ = nextRevision();
 };
 
 /// One online calibration step of a model's scale with an example it was

@@ -295,6 +295,9 @@ class ResidualScale {
   /// The squared distance of f's z-scores to the nearest reference (+inf
   /// with none), the search stopped at the first within `stop_at`.
   double nearestSquared(const LinkFeatureSet& f, double stop_at) const;
+  /// The largest squared distance whose root is within `free` (-1 for a negative free).
+  static double squaredWithin(double free);
+  double novelty_within_ = squaredWithin(UncertaintyParams().novelty_free);  // of params_.novelty_free
   void offerReference(const LinkFeatureSet& f);
 
   static std::array<double, kBins> filled(double v) {

@@ -552,6 +552,37 @@ Expected<LinkField> radioLinkField(const OccupancyMap& map, const LinkFeatureExt
 }
 
 /// Incremental refresh: which links keep the features of the previous one.
+/// The cells a refresh starts from: found by a sweep of the map, or taken
+/// over from the previous refresh when the map's version is the one that
+/// refresh swept (SignalMap::cells_reused).
+struct Sweep {
+  std::vector<Eigen::Vector3d> cells;  // every candidate cell, sorted (before the max_cells bound)
+  std::unordered_map<std::uint64_t, std::uint64_t> blocks;  // a sweep with a cache: the fingerprints
+  std::uint64_t version = 0;  // the map's version throughout the sweep (0: it changed meanwhile, or no cache)
+  bool reused = false;        // taken over: the fingerprints are the previous refresh's (`before.blocks`)
+};
+
+/// The sweep of a refresh (see Sweep): with a cache whose sweep was of
+/// this version of the map and with these cell parameters, its cells.
+Expected<Sweep> sweepCells(const OccupancyMap& map, const SignalMapParams& p, const SignalMapCache::Data& before,
+                           bool cached, const CancelToken* cancel) {
+  Sweep sweep;
+  const std::uint64_t version = cached ? map.version() : 0;
+  if (cached && before.valid && before.map_version != 0 && before.map_version == version &&
+      sameCellParams(before.cell_params, p) && before.map_resolution_m == map.resolution()) {
+    sweep.cells = before.candidates_cut ? before.candidates : before.cells;
+    sweep.version = version;
+    sweep.reused = true;
+    return sweep;
+  }
+  auto all = allCells(map, p, cached ? &sweep.blocks : nullptr, cancel);
+  if (!all) return Expected<Sweep>::failure(all.error());
+  sweep.cells = std::move(all.value());
+  // the tiles were read under views of their own: only a version that held throughout names what was swept
+  if (cached && map.version() == version) sweep.version = version;
+  return sweep;
+}
+
 struct ReusePlan {
   bool reuse = false;  // the previous refresh's features fit (same params, map resolution)
   /// reuse, and the same cells and radios in the same order: a link's slot
@@ -564,8 +595,7 @@ struct ReusePlan {
 
 /// The reuse plan of a refresh against the cache's previous one (`cached`:
 /// there is a cache); sets out.blocks_changed with a cache.
-ReusePlan planReuse(const SignalMapCache::Data& before, bool cached,
-                    const std::unordered_map<std::uint64_t, std::uint64_t>& blocks,
+ReusePlan planReuse(const SignalMapCache::Data& before, bool cached, const Sweep& sweep,
                     const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios,
                     const OccupancyMap& map, const FeatureParams& fp, const SignalMapParams& p, SignalMap& out) {
   ReusePlan plan;
@@ -574,7 +604,8 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached,
   plan.old_cell.assign(cells.size(), -1);
   plan.old_radio.assign(radios.size(), -1);
   if (plan.reuse) {
-    plan.changed = changedBlocks(before.blocks, blocks, map.keys());
+    // a sweep taken over: the map is as the previous refresh swept it, no block changed
+    if (!sweep.reused) plan.changed = changedBlocks(before.blocks, sweep.blocks, map.keys());
     out.blocks_changed = plan.changed.boxes.size();
     const bool same_cells =
         before.cells.size() == cells.size() &&
@@ -601,7 +632,7 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached,
     plan.same_layout = same_cells && same_radios && before.features.size() == links &&
                        before.features_ok.size() == links;
   } else if (cached) {
-    out.blocks_changed = blocks.size();
+    out.blocks_changed = sweep.reused ? before.blocks.size() : sweep.blocks.size();
   }
   return plan;
 }
@@ -637,11 +668,16 @@ class RefreshBudget {
 /// per cell).
 class PerLinkRefresh {
  public:
+  using LinkPrediction = SignalMapCache::Data::LinkPrediction;
+  /// `revision`: the model's (PathLossModel::revision). With the plan's
+  /// same_layout, `in_place` is the previous refresh's predictions (those of
+  /// `before`), written over where a link is predicted anew.
   PerLinkRefresh(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                  const std::vector<StaticRadio>& radios, const std::vector<Eigen::Vector3d>& cells,
                  const SignalMapParams& p, const RadioGraph* graph, const std::vector<int>& vertex_of,
                  const SignalMapCache::Data& before, const ReusePlan& plan, bool keep, const CancelToken* cancel,
-                 const RefreshBudget& budget, std::size_t start)
+                 const RefreshBudget& budget, std::size_t start, std::uint64_t revision,
+                 std::vector<LinkPrediction>* in_place)
       : kept_features(keep && !plan.same_layout ? cells.size() * radios.size() : 0),
         kept_ok(keep ? cells.size() * radios.size() : 0, SignalMapCache::kNotComputed),
         map_(map), extractor_(extractor), fp_(extractor.params()), radios_(radios), cells_(cells), p_(p),
@@ -649,7 +685,26 @@ class PerLinkRefresh {
         // how far from its segment a link's features read the map
         reach_base_(std::max(fp_.floor_search_m, fp_.max_edge_search_m) + 2.0 * map.resolution()),
         wavelength_(fp_.wavelength_m()), keep_(keep), cancel_(cancel), budget_(budget),
-        start_(cells.empty() ? 0 : start % cells.size()) {}
+        start_(cells.empty() ? 0 : start % cells.size()) {
+    const std::size_t links = cells.size() * radios.size();
+    // the previous predictions hold for this model and threshold (per radio: for its power)
+    reuse_predictions_ = plan.reuse && before.model_revision != 0 && before.model_revision == revision &&
+                         before.threshold_dbm == p.connectivity_threshold_dbm &&
+                         before.predictions.size() == before.features_ok.size() &&
+                         before.tx_power_dbm.size() == before.radios.size();
+    same_power_.assign(radios.size(), 0);
+    for (std::size_t r = 0; reuse_predictions_ && r < radios.size(); ++r) {
+      const std::ptrdiff_t o = plan.old_radio[r];
+      same_power_[r] = o >= 0 && before.tx_power_dbm[std::size_t(o)] == radios[r].tx_power_dbm;
+    }
+    if (!keep) return;
+    if (plan.same_layout && in_place && in_place->size() == links) {
+      predictions_ = in_place;
+    } else {
+      kept_predictions.assign(links, LinkPrediction());
+      predictions_ = &kept_predictions;
+    }
+  }
 
   /// Computes every cell on n_threads threads, each with its own clone of
   /// the model: rounds of cells taken one at a time (dynamic load balance;
@@ -667,6 +722,7 @@ class PerLinkRefresh {
     if (isCancelled(cancel_)) return Expected<void>::failure(kCancelledError);
     out.links = links_;
     out.links_reused = links_reused_;
+    out.predictions_reused = predictions_reused_;
     collect(out);
     return Expected<void>::success();
   }
@@ -677,6 +733,10 @@ class PerLinkRefresh {
   std::vector<LinkFeatureSet> kept_features;
   std::vector<std::pair<std::size_t, LinkFeatureSet>> fresh;  // (slot, features)
   std::vector<unsigned char> kept_ok;
+  /// With keep and without in_place: every link's prediction (a row per cell).
+  std::vector<LinkPrediction> kept_predictions;
+  /// Where this refresh's predictions are (kept_predictions or in_place; nullptr without keep).
+  bool predictionsInPlace() const { return predictions_ && predictions_ != &kept_predictions; }
   std::vector<SignalCell> kept_results;      // with keep: per cell, its value in the map
   std::vector<unsigned char> kept_valid;     // with keep: per cell, in the map
   std::size_t next_start = 0;                // the cell the next refresh starts at
@@ -730,7 +790,7 @@ class PerLinkRefresh {
   /// the token is set, the budget is over). The k-th cell taken is cell
   /// (start_ + k) mod n.
   void worker(const PathLossModel& m, Rendezvous& rendezvous) {
-    std::size_t my_links = 0, my_reused = 0;
+    std::size_t my_links = 0, my_reused = 0, my_predictions = 0;
     std::vector<std::pair<std::size_t, LinkFeatureSet>> my_fresh;  // same_layout: the links computed anew
     std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
     bool go_on = true;
@@ -743,7 +803,8 @@ class PerLinkRefresh {
         while (!failed_ && !isCancelled(cancel_) && !over_budget_) {
           const std::size_t k = next_cell_++;
           if (k >= cells_.size()) break;
-          computeCell(view, link_cache, m, (start_ + k) % cells_.size(), p_to_vertex, my_fresh, my_links, my_reused);
+          computeCell(view, link_cache, m, (start_ + k) % cells_.size(), p_to_vertex, my_fresh, my_links, my_reused,
+                      my_predictions);
           if (budget_.over()) over_budget_ = true;
           if (Clock::now() >= round_end) break;
         }
@@ -758,6 +819,7 @@ class PerLinkRefresh {
     }
     links_ += my_links;
     links_reused_ += my_reused;
+    predictions_reused_ += my_predictions;
     if (!my_fresh.empty()) {
       std::lock_guard<std::mutex> lock(error_mutex_);  // (it guards `fresh` too)
       fresh.insert(fresh.end(), std::make_move_iterator(my_fresh.begin()), std::make_move_iterator(my_fresh.end()));
@@ -768,24 +830,26 @@ class PerLinkRefresh {
   void computeCell(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, const PathLossModel& m,
                    std::size_t i, std::vector<double>& p_to_vertex,
                    std::vector<std::pair<std::size_t, LinkFeatureSet>>& my_fresh, std::size_t& my_links,
-                   std::size_t& my_reused) {
+                   std::size_t& my_reused, std::size_t& my_predictions) {
     Slot& s = slots_[i];
     s.computed = true;
     for (std::size_t r = 0; keep_ && r < radios_.size(); ++r) kept_ok[i * radios_.size() + r] = 0;
     if (graph_) p_to_vertex.assign(graph_->vertices.size(), std::numeric_limits<double>::quiet_NaN());
     for (std::size_t r = 0; r < radios_.size(); ++r) {
       Expected<LinkFeatureSet> f = Expected<LinkFeatureSet>::failure("");
-      const LinkFeatureSet* features = linkFeatures(view, link_cache, i, r, f, my_fresh, my_reused);
+      std::size_t from = kNone;
+      const LinkFeatureSet* features = linkFeatures(view, link_cache, i, r, f, my_fresh, my_reused, from);
       if (!features) continue;
-      const Prediction pred = m.predictDistribution(*features);
-      const double rss = radios_[r].tx_power_dbm - pred.mean_db;
+      const LinkPrediction lp = linkPrediction(m, *features, r, from, my_predictions);
+      if (predictions_) (*predictions_)[i * radios_.size() + r] = lp;
+      const double rss = lp.rss_dbm;
       ++my_links;
       if (!std::isfinite(rss)) continue;
-      const double p_link = pred.linkProbability(radios_[r].tx_power_dbm, p_.connectivity_threshold_dbm);
+      const double p_link = lp.p_link;
       if (!s.valid || rss > s.cell.rss_dbm) {
         s.cell.rss_dbm = rss;
         s.cell.best_radio = int(r);
-        s.cell.rss_std_db = pred.std_db;
+        s.cell.rss_std_db = lp.std_db;
       }
       s.cell.p_link = s.valid ? std::max(s.cell.p_link, p_link) : p_link;
       s.valid = true;
@@ -798,19 +862,40 @@ class PerLinkRefresh {
     }
   }
 
+  /// The prediction of radio r's link with these features: the previous
+  /// refresh's (`from`: its index there, kNone if the features are new)
+  /// while it holds (reuse_predictions_, the radio's power), else the model's.
+  LinkPrediction linkPrediction(const PathLossModel& m, const LinkFeatureSet& features, std::size_t r,
+                                std::size_t from, std::size_t& my_predictions) const {
+    if (from != kNone && reuse_predictions_ && same_power_[r]) {
+      ++my_predictions;
+      return before_.predictions[from];
+    }
+    const Prediction pred = m.predictDistribution(features);
+    LinkPrediction lp;
+    lp.rss_dbm = radios_[r].tx_power_dbm - pred.mean_db;
+    lp.std_db = pred.std_db;
+    lp.p_link = std::isfinite(lp.rss_dbm)
+                    ? pred.linkProbability(radios_[r].tx_power_dbm, p_.connectivity_threshold_dbm)
+                    : std::numeric_limits<double>::quiet_NaN();
+    return lp;
+  }
+
   /// The features of radio r -> cell i (nullptr: none): the previous
-  /// refresh's if the link could not have read a changed block, else the
-  /// extractor's (into `f`). Kept with `keep`.
+  /// refresh's (`from`: their index there) if the link could not have read
+  /// a changed block, else the extractor's (into `f`; `from` kNone). Kept
+  /// with `keep`.
   const LinkFeatureSet* linkFeatures(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, std::size_t i,
                                      std::size_t r, Expected<LinkFeatureSet>& f,
                                      std::vector<std::pair<std::size_t, LinkFeatureSet>>& my_fresh,
-                                     std::size_t& my_reused) {
+                                     std::size_t& my_reused, std::size_t& from) {
     const LinkFeatureSet* features = nullptr;
     const std::size_t slot = i * radios_.size() + r;
     const std::size_t o = reusable(i, r);
     const bool reused = o != kNone;
     if (reused && before_.features_ok[o]) {
       features = &before_.features[o];
+      from = o;
       ++my_reused;
     }
     if (!reused) {
@@ -874,7 +959,10 @@ class PerLinkRefresh {
   std::atomic<bool> over_budget_{false};
   std::vector<Slot> slots_;
   std::atomic<std::size_t> next_cell_{0};
-  std::atomic<std::size_t> links_{0}, links_reused_{0};
+  std::atomic<std::size_t> links_{0}, links_reused_{0}, predictions_reused_{0};
+  bool reuse_predictions_ = false;
+  std::vector<unsigned char> same_power_;  // per radio: its power is the previous refresh's
+  std::vector<LinkPrediction>* predictions_ = nullptr;
   std::atomic<bool> failed_{false};
   std::mutex error_mutex_;
   std::string error_;
@@ -884,15 +972,18 @@ class PerLinkRefresh {
 /// With the plan's same_layout the previous refresh's features (`before`)
 /// are taken over and the links computed anew written into them.
 void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMapParams& p, const OccupancyMap& map,
-                 std::unordered_map<std::uint64_t, std::uint64_t>&& blocks, const std::vector<Eigen::Vector3d>& cells,
-                 const std::vector<StaticRadio>& radios, const ReusePlan& plan, SignalMapCache::Data& before,
-                 PerLinkRefresh& refresh) {
+                 Sweep&& sweep, const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios,
+                 const ReusePlan& plan, SignalMapCache::Data& before, PerLinkRefresh& refresh,
+                 std::uint64_t revision, bool partial) {
   SignalMapCache::Data& d = SignalMapCacheAccess::data(cache);
   d.valid = true;
   d.features_params = fp;
   d.cell_params = p;
   d.map_resolution_m = map.resolution();
-  d.blocks = std::move(blocks);
+  d.blocks = sweep.reused ? std::move(before.blocks) : std::move(sweep.blocks);
+  d.map_version = sweep.version;
+  d.candidates_cut = sweep.cells.size() != cells.size();
+  if (d.candidates_cut) d.candidates = std::move(sweep.cells);
   d.cells = cells;
   d.radios.clear();
   for (const StaticRadio& r : radios) d.radios.push_back(r.position);
@@ -903,6 +994,12 @@ void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMap
     d.features = std::move(refresh.kept_features);
   }
   d.features_ok = std::move(refresh.kept_ok);
+  d.predictions = refresh.predictionsInPlace() ? std::move(before.predictions) : std::move(refresh.kept_predictions);
+  // a refresh stopped at its budget left the cells it did not reach with older predictions
+  d.model_revision = partial ? 0 : revision;
+  d.threshold_dbm = p.connectivity_threshold_dbm;
+  d.tx_power_dbm.clear();
+  for (const StaticRadio& r : radios) d.tx_power_dbm.push_back(r.tx_power_dbm);
   d.results = std::move(refresh.kept_results);
   d.result_valid = std::move(refresh.kept_valid);
   d.next_start = refresh.next_start;
@@ -935,10 +1032,11 @@ Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureE
   out.has_connectivity = graph != nullptr;
   out.connectivity_threshold_dbm = p.connectivity_threshold_dbm;
   out.resolution_m = p.resolution_m;
-  std::unordered_map<std::uint64_t, std::uint64_t> blocks;
-  auto all = allCells(map, p, cache ? &blocks : nullptr, cancel);
-  if (!all) return Result::failure(all.error());
-  std::vector<Eigen::Vector3d> cells = std::move(all.value());
+  Expected<Sweep> swept = sweepCells(map, p, before, cache != nullptr, cancel);
+  if (!swept) return Result::failure(swept.error());
+  Sweep& sweep = swept.value();
+  out.cells_reused = sweep.reused;
+  std::vector<Eigen::Vector3d> cells = sweep.cells;
   out.candidate_cells = cells.size();
   if (cells.size() > p.max_cells) {
     std::vector<Eigen::Vector3d> robots;  // the graph's robots: the cells around them are the ones advised from
@@ -967,11 +1065,18 @@ Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureE
   }
 
   const FeatureParams& fp = extractor.params();
-  const ReusePlan plan = planReuse(before, cache != nullptr, blocks, cells, radios, map, fp, p, out);
+  const ReusePlan plan = planReuse(before, cache != nullptr, sweep, cells, radios, map, fp, p, out);
   PerLinkRefresh refresh(map, extractor, radios, cells, p, graph, vertex_of, before, plan, cache != nullptr, cancel,
-                         budget, plan.reuse ? before.next_start : 0);
-  if (const Expected<void> done = refresh.run(model, out); !done) return Result::failure(done.error());
-  if (cache) keepRefresh(*cache, fp, p, map, std::move(blocks), cells, radios, plan, before, refresh);
+                         budget, plan.reuse ? before.next_start : 0, model.revision(), &before.predictions);
+  if (const Expected<void> done = refresh.run(model, out); !done) {
+    // (a cancelled refresh gives `before` back to the cache: its predictions may be partly this model's now)
+    if (refresh.predictionsInPlace()) before.model_revision = 0;
+    return Result::failure(done.error());
+  }
+  if (cache) {
+    keepRefresh(*cache, fp, p, map, std::move(sweep), cells, radios, plan, before, refresh, model.revision(),
+                out.partial);
+  }
   out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();
   return out;
 }

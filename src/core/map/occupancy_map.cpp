@@ -8,6 +8,7 @@
 #include <system_error>
 
 #include <algorithm>
+#include <atomic>
 #include <array>
 #include <limits>
 #include <optional>
@@ -78,7 +79,16 @@ const MapParams& validated(const MapParams& p) {
 }
 }  // namespace
 
-OccupancyMap::OccupancyMap(const MapParams& params) : params_(validated(params)), coder_(params_.resolution_m) {
+namespace {
+/// Map versions, unique across the process's maps (OccupancyMap::version).
+std::uint64_t nextMapVersion() {
+  static std::atomic<std::uint64_t> next{1};
+  return next.fetch_add(1, std::memory_order_relaxed);
+}
+}  // namespace
+
+OccupancyMap::OccupancyMap(const MapParams& params)
+    : params_(validated(params)), coder_(params_.resolution_m), version_(nextMapVersion()) {
   free_log_odds_ = octomap::logodds(params_.free_threshold);
   occupied_log_odds_ = octomap::logodds(params_.occupied_threshold);
   // The same float values as OcTree's setClampingThresMin/Max, setProbHit/Miss.
@@ -603,6 +613,7 @@ void OccupancyMap::publishScan(const Gate& gate) {
     for (const Update& u : scratch_.updates) grid_.set(u.key, u.cls);
     for (const auto& [id, plane] : plane_updates_) planes_.set(id, plane);
     for (const std::uint64_t id : plane_removals_) planes_.erase(id);
+    if (!scratch_.updates.empty() || !plane_updates_.empty() || !plane_removals_.empty()) version_ = nextMapVersion();
   } else if (rebuilding_) {  // the rebuild's classes are read from the log-odds at commit
     for (const auto& [id, plane] : plane_updates_) rebuild_planes_.set(id, plane);
     for (const std::uint64_t id : plane_removals_) rebuild_planes_.erase(id);
@@ -840,6 +851,7 @@ void OccupancyMap::commitRebuild() {
     for (const Update& u : updates) grid_.set(u.key, u.cls);
     for (const std::uint64_t id : stale) planes_.erase(id);
     rebuild_planes_.forEach([&](std::uint64_t id, const SurfacePlane& plane) { planes_.set(id, plane); });
+    version_ = nextMapVersion();
   }
   updates.clear();
   rebuilding_ = false;
@@ -980,6 +992,7 @@ Expected<void> OccupancyMap::setVoxel(const Eigen::Vector3d& p, VoxelClass c) {
   std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.set(k, c);
   planes_.erase(keyId(k));
+  version_ = nextMapVersion();
   return Expected<void>::success();
 }
 
@@ -991,6 +1004,7 @@ void OccupancyMap::clear() {
   std::unique_lock<WriterPreferringMutex> lock(grid_mutex_);
   grid_.clear();
   planes_.clear();
+  version_ = nextMapVersion();
 }
 
 HitStats OccupancyMap::hitStatsOf(const octomap::OcTreeKey& k) const {

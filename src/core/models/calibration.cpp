@@ -127,6 +127,7 @@ double pathLossLowerBoundDb(const LinkFeatureSet& f, const UncertaintyParams& p)
 
 ResidualScale::ResidualScale(const UncertaintyParams& p) : params_(p) {
   params_.validate();
+  novelty_within_ = squaredWithin(p.novelty_free);
   constant_std_db_ = p.prior_std_db;
   sigma_db_ = filled(p.prior_std_db);
 }
@@ -135,6 +136,7 @@ void ResidualScale::setParams(const UncertaintyParams& p) {
   p.validate();
   const bool prior = !fitted_;
   params_ = p;
+  novelty_within_ = squaredWithin(p.novelty_free);
   if (prior) {
     constant_std_db_ = p.prior_std_db;
     sigma_db_ = filled(p.prior_std_db);
@@ -292,10 +294,28 @@ double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at) co
   const auto z = zScored(f);
   double best = std::numeric_limits<double>::infinity();
   const double* r = refs_.data();
-  for (std::size_t i = 0, k = noveltyReferences(); i < k; ++i, r += kNoveltyDims) {
+  const std::size_t k = noveltyReferences();
+  std::size_t i = 0;
+  // four references at a time: four independent sums (each in the order of
+  // its dimensions, so each distance is the one-at-a-time value to the bit)
+  // and a stop test per four; a stop returns a distance within stop_at, not
+  // necessarily the first such
+  constexpr std::size_t kBlock = 4;
+  for (; i + kBlock <= k; i += kBlock, r += kBlock * kNoveltyDims) {
+    double s[kBlock] = {0.0, 0.0, 0.0, 0.0};
+    for (std::size_t d = 0; d < std::size_t(kNoveltyDims); ++d) {
+      for (std::size_t j = 0; j < kBlock; ++j) {
+        const double e = z[d] - r[j * kNoveltyDims + d];
+        s[j] += e * e;
+      }
+    }
+    best = std::min({best, s[0], s[1], s[2], s[3]});
+    if (best <= stop_at) return best;
+  }
+  for (; i < k; ++i, r += kNoveltyDims) {
     double s = 0;
-    for (int d = 0; d < kNoveltyDims; ++d) {
-      const double e = z[std::size_t(d)] - r[d];
+    for (std::size_t d = 0; d < std::size_t(kNoveltyDims); ++d) {
+      const double e = z[d] - r[d];
       s += e * e;
     }
     best = std::min(best, s);
@@ -310,16 +330,21 @@ double ResidualScale::novelty(const LinkFeatureSet& f) const {
   return std::isfinite(best) ? std::sqrt(best) : 0.0;
 }
 
-double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
-  if (noveltyReferences() == 0) return 0.0;
-  // the largest squared distance whose root is within `free` (sqrt is
-  // monotone and correctly rounded: one or two steps from free^2)
+double ResidualScale::squaredWithin(double free) {
+  // sqrt is monotone and correctly rounded: one or two steps from free^2
   constexpr double kInf = std::numeric_limits<double>::infinity();
   double within = free >= 0.0 ? free * free : -1.0;
   while (within > 0.0 && std::sqrt(within) > free) within = std::nextafter(within, 0.0);
   while (within >= 0.0 && within < kInf && std::sqrt(std::nextafter(within, kInf)) <= free) {
     within = std::nextafter(within, kInf);
   }
+  return within;
+}
+
+double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
+  if (noveltyReferences() == 0) return 0.0;
+  // the largest squared distance whose root is within `free` (the std's: computed with the params)
+  const double within = free == params_.novelty_free ? novelty_within_ : squaredWithin(free);
   const double best = nearestSquared(f, within);
   if (best <= within) return 0.0;  // the nearest is no farther: the answer is 0
   return std::isfinite(best) ? std::max(0.0, std::sqrt(best) - free) : std::max(0.0, -free);

@@ -7,6 +7,7 @@
 #include <ceres/ceres.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -194,7 +195,7 @@ class ConventionalModel : public PathLossModel {
     return Expected<void>::success();
   }
 
-  Expected<bool> update(const std::vector<Example>&, const std::vector<Example>& all, int) override {
+  Expected<bool> updateMean(const std::vector<Example>&, const std::vector<Example>& all, int) override {
     // the std keeps its offline scale and online corrections
     if (const Expected<void> r = fitMean(all); !r) return Expected<bool>::failure(r.error());
     return true;
@@ -354,7 +355,7 @@ class MlpModel : public PathLossModel {
     return Expected<void>::success();
   }
 
-  Expected<bool> update(const std::vector<Example>& recent, const std::vector<Example>& all, int epochs) override {
+  Expected<bool> updateMean(const std::vector<Example>& recent, const std::vector<Example>& all, int epochs) override {
     if (recent.empty()) return false;
     // An untrained network (no starting model) gets a full fit on everything
     // so far first: a few epochs from random weights predict nonsense.
@@ -419,8 +420,21 @@ class MlpModel : public PathLossModel {
 
 Expected<void> PathLossModel::fit(const std::vector<Example>& examples) { return fit(examples, {}, 0); }
 
+std::uint64_t PathLossModel::nextRevision() {
+  static std::atomic<std::uint64_t> next{1};
+  return next.fetch_add(1, std::memory_order_relaxed);
+}
+
+Expected<bool> PathLossModel::update(const std::vector<Example>& recent, const std::vector<Example>& all,
+                                     int epochs) {
+  Expected<bool> r = updateMean(recent, all, epochs);
+  revision_ = nextRevision();  // (also when the guard kept the model: a revision too many costs one re-prediction)
+  return r;
+}
+
 Expected<void> PathLossModel::fit(const std::vector<Example>& examples, const std::vector<int>& fold, int folds) {
   Expected<void> r = fitMean(examples);
+  revision_ = nextRevision();  // (after it: a fitMean may assign a whole copy of the model)
   if (!r) return r;
   std::vector<Residual> residuals;
   residuals.reserve(examples.size());
@@ -449,6 +463,7 @@ Expected<void> PathLossModel::fit(const std::vector<Example>& examples, const st
     }
   }
   uncertainty_.fitOffline(residuals);
+  revision_ = nextRevision();
   return r;
 }
 
@@ -463,7 +478,10 @@ void calibrateScale(ResidualScale& scale, const Example& e, double mean_db) {
   if (!e.augmented) scale.observe(e.features, e.path_loss_db - mean_db);
 }
 
-void PathLossModel::calibrateOnline(const Example& e) { calibrateScale(uncertainty_, e, predict(e.features)); }
+void PathLossModel::calibrateOnline(const Example& e) {
+  calibrateScale(uncertainty_, e, predict(e.features));
+  revision_ = nextRevision();
+}
 
 std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f) {
   const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;
