@@ -18,7 +18,10 @@
 # PROPEML_ROS_PORT (11621), PROPEML_SOAK_OUT (build/soak),
 # PROPEML_BUILD_DIR (the build folder, default build-release),
 # PROPEML_NO_BUILD=1 (use it as it is).
-# Prints a line a minute (memory, map size, scans) while it runs.
+# Prints a line a minute (memory, map size, scans) while it runs. Also
+# records every ~status message (build/soak/status.csv, `rostopic echo -p`):
+# the summary gives the longest time between two signal-map refreshes and
+# the longest refresh, in ROS time.
 # The paper-scale mission (scripts/scale_mission.sh): PROPEML_SOAK_RATE=1
 # PROPEML_SOAK_MINUTES=80 PROPEML_SOAK_MISSION=<its directory>.
 set -euo pipefail
@@ -70,10 +73,12 @@ for _ in $(seq 1 300); do
   sleep 0.2
 done
 [ -n "$node_pid" ] || { echo "propeml_node did not start (log: $out/node.log)"; exit 1; }
+rostopic echo -p /propeml/status >"$out/status.csv" 2>"$out/status.log" &
+pids=("$!" "${pids[@]}")
 rosbag play --loop --clock --quiet --rate "$rate" "$out/mission.bag" >"$out/player.log" 2>&1 &
 pids=("$!" "${pids[@]}")
 hz=$(getconf CLK_TCK)
-fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp"
+fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp signal_map_compute_s signal_map_cells signal_map_radios"
 echo "minute,wall_s,rss_mb,hwm_mb,cpu_s,${fields// /,}" >"$out/soak.csv"
 start=$(date +%s)
 echo "soak: $minutes min, bag looped at ${rate}x, node pid $node_pid; rows in $out/soak.csv"
@@ -113,7 +118,7 @@ plot "$out/soak.csv" every ::1 using 1:3 with linespoints title "VmRSS [MB]", \
      "" every ::1 using 1:(\$12/1e6) axes x1y2 with lines title "known voxels"
 GP
 
-/usr/bin/python3 - "$out/soak.csv" "$out/node.log" <<'PY'
+/usr/bin/python3 - "$out/soak.csv" "$out/node.log" "$out/status.csv" <<'PY'
 import csv, sys, re
 rows = [r for r in csv.DictReader(open(sys.argv[1])) if r["scans_received"]]
 if len(rows) < 2:
@@ -142,6 +147,29 @@ print(f"  dropped: no transform {last['scans_dropped_no_transform']}, queue full
       f"max integration lag {float(last['integration_lag_max_s']):.2f} s (ROS time)")
 print(f"  time jumps (bag loops): {last['time_jumps']}; learning updates {last['updates']}; "
       f"signal-map refreshes {last['signal_map_refreshes']}; node CPU {last['cpu_s']} s")
+# the refreshes from every ~status message: the longest gap between two
+# (a time jump of a bag loop starts the count of gaps again)
+try:
+    st = list(csv.DictReader(open(sys.argv[3])))
+except OSError:
+    st = []
+gap, longest, prev_t, prev_n = 0.0, 0.0, None, None
+for r in st:
+    try:
+        t, n = float(r["%time"]) * 1e-9, int(r["field.signal_map_refreshes"])
+        longest = max(longest, float(r["field.signal_map_compute_s"]))
+    except (KeyError, ValueError):
+        continue
+    if prev_t is not None and t < prev_t:  # ROS time went back
+        prev_t, prev_n = None, None
+    if prev_n is None or n != prev_n:
+        if prev_n is not None and n > prev_n:
+            gap = max(gap, t - last_change)
+        last_change = t
+    prev_t, prev_n = t, n
+if st:
+    print(f"  signal map: longest time between two refreshes {gap:.1f} s, longest refresh {longest:.2f} s "
+          f"(ROS time, from {len(st)} ~status messages; the first refresh after the start not counted)")
 print(f"  node ERROR lines: {len(errors)}")
 for l in errors[:5]:
     print("    " + re.sub(r"\x1b\[[0-9;]*m", "", l))

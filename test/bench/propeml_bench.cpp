@@ -501,12 +501,40 @@ void BM_SignalMap_IncrementalStable(benchmark::State& state) {
   signalMapCounters(state, last);
 }
 
+/// nn_all fitted on 2,000 of the mine's own links (random floor points to
+/// the radios, 40 + 25 log10 d dB): a model as the node has after a
+/// mission, with the full 400 novelty references (the fixture's model has 24).
+std::unique_ptr<propeml::PathLossModel> missionModel(const MineFixture& f, int cells_k) {
+  const double side = std::floor(std::sqrt(cells_k * 1000.0 * 9.0 / 8.0));
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.5, side - 0.5);
+  std::vector<propeml::Example> ex;
+  while (ex.size() < 2000) {
+    const Eigen::Vector3d rx(u(rng), u(rng), 0.5);
+    if (std::fmod(rx.x(), 15.0) >= 10.0 && std::fmod(rx.y(), 15.0) >= 10.0) continue;  // a pillar
+    auto lf = f.extractor.compute(*f.map, f.radios[ex.size() % f.radios.size()].position, rx);
+    if (!lf) continue;
+    propeml::Example e;
+    e.features = lf.value();
+    e.path_loss_db = 40.0 + 25.0 * e.features.log10_distance + 3.0 * double(e.features.n_occupied > 0);
+    ex.push_back(e);
+  }
+  propeml::MlpParams mp;
+  mp.max_epochs = 30;
+  auto m = propeml::makeModel("nn_all", mp);
+  (void)m.value()->fit(ex);
+  return std::move(m.value());
+}
+
 /// The same stable map, with a model that changed between the refreshes
 /// (as after an online update: a new PathLossModel::revision, so every
-/// link is predicted again; the features are still reused).
+/// link is predicted again; the features are still reused). Args:
+/// thousands of cells, 1 = missionModel (else the fixture's model).
 void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
   const MineFixture& f = pillarMine(int(state.range(0)));
-  const std::unique_ptr<propeml::PathLossModel> model = f.model->clone();
+  const std::unique_ptr<propeml::PathLossModel> model =
+      state.range(1) ? missionModel(f, int(state.range(0))) : f.model->clone();
+  state.counters["novelty_references"] = double(model->uncertainty().noveltyReferences());
   propeml::SignalMapCache cache;
   auto first = propeml::computeSignalMap(*f.map, f.extractor, *model, f.radios, f.params, f.graph.get(), &cache);
   if (!first) {
@@ -578,7 +606,12 @@ BENCHMARK(BM_SignalMap_StopLatency)
     ->Unit(benchmark::kMillisecond)->UseManualTime()->Iterations(1)->Repetitions(5);
 BENCHMARK(BM_SignalMap_Field)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_SignalMap_IncrementalStableNewModel)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SignalMap_IncrementalStableNewModel)
+    ->Args({10, 0})
+    ->Args({100, 0})
+    ->Args({100, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // --- pose-graph corrections: keyed scans moved and their blocks re-integrated ----
 
