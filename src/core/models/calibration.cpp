@@ -294,28 +294,10 @@ double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at) co
   const auto z = zScored(f);
   double best = std::numeric_limits<double>::infinity();
   const double* r = refs_.data();
-  const std::size_t k = noveltyReferences();
-  std::size_t i = 0;
-  // four references at a time: four independent sums (each in the order of
-  // its dimensions, so each distance is the one-at-a-time value to the bit)
-  // and a stop test per four; a stop returns a distance within stop_at, not
-  // necessarily the first such
-  constexpr std::size_t kBlock = 4;
-  for (; i + kBlock <= k; i += kBlock, r += kBlock * kNoveltyDims) {
-    double s[kBlock] = {0.0, 0.0, 0.0, 0.0};
-    for (std::size_t d = 0; d < std::size_t(kNoveltyDims); ++d) {
-      for (std::size_t j = 0; j < kBlock; ++j) {
-        const double e = z[d] - r[j * kNoveltyDims + d];
-        s[j] += e * e;
-      }
-    }
-    best = std::min({best, s[0], s[1], s[2], s[3]});
-    if (best <= stop_at) return best;
-  }
-  for (; i < k; ++i, r += kNoveltyDims) {
+  for (std::size_t i = 0, k = noveltyReferences(); i < k; ++i, r += kNoveltyDims) {
     double s = 0;
-    for (std::size_t d = 0; d < std::size_t(kNoveltyDims); ++d) {
-      const double e = z[d] - r[d];
+    for (int d = 0; d < kNoveltyDims; ++d) {
+      const double e = z[std::size_t(d)] - r[d];
       s += e * e;
     }
     best = std::min(best, s);
