@@ -543,7 +543,7 @@ void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
   }
   propeml::SignalMap last;
   for (auto _ : state) {
-    (void)model->uncertainty();  // a new revision, the same predictions
+    (void)model->mutableUncertainty();  // a new revision, the same predictions
     auto m = propeml::computeSignalMap(*f.map, f.extractor, *model, f.radios, f.params, f.graph.get(), &cache);
     last = std::move(m.value());
   }

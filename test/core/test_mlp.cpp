@@ -74,6 +74,28 @@ TEST(Mlp, AdamFitsAKnownFunction) {
   EXPECT_LT(r->validation_mse, 0.05 * var);
 }
 
+TEST(Mlp, OneInputPredictsAsABatchOfOneToTheBitWhateverCameBeforeOnTheThread) {
+  Eigen::MatrixXd X;
+  Eigen::VectorXd y;
+  knownFunction(200, 21, X, y);
+  MlpParams p;
+  p.max_epochs = 20;
+  Mlp narrow(3, p);
+  ASSERT_TRUE(narrow.train(X, y));
+  p.hidden = 40;  // a wider network on two of the inputs: other workspace sizes on the same thread
+  p.layers = 2;
+  Mlp wide(2, p);
+  const Eigen::MatrixXd X2 = X.topRows(2);
+  ASSERT_TRUE(wide.train(X2, y));
+  for (Eigen::Index i = 0; i < X.cols(); ++i) {
+    // (a batch of many is another product kernel: the same to ~1e-6 dB, not to the bit)
+    const Eigen::MatrixXd one = X.col(i), one2 = X2.col(i);
+    ASSERT_EQ(narrow.predict(Eigen::VectorXd(X.col(i))), narrow.predict(one)(0)) << i;
+    ASSERT_EQ(wide.predict(Eigen::VectorXd(X2.col(i))), wide.predict(one2)(0)) << i;
+  }
+  EXPECT_NE(narrow.predict(Eigen::VectorXd(X.col(0))), wide.predict(Eigen::VectorXd(X2.col(0))));
+}
+
 TEST(Mlp, DeterministicForASeed) {
   Eigen::MatrixXd X;
   Eigen::VectorXd y;

@@ -211,10 +211,10 @@ TEST(Models, TheRevisionChangesWithWhatThePredictionsReadAndACloneKeepsIt) {
     ASSERT_TRUE(m.update({ex.begin(), ex.begin() + 40}, ex, 2)) << n;
     EXPECT_NE(m.revision(), r) << n;
     r = m.revision();
-    (void)m.uncertainty();  // the mutable scale: whoever asks may change it
+    (void)m.mutableUncertainty();  // whoever asks for it may change it
     EXPECT_NE(m.revision(), r) << n;
     r = m.revision();
-    (void)static_cast<const PathLossModel&>(m).uncertainty();
+    (void)m.uncertainty();
     (void)m.predictDistribution(ex[0].features);
     EXPECT_EQ(m.revision(), r) << n;
     auto other = makeModel(n);

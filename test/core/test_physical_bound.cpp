@@ -426,5 +426,69 @@ TEST(Novelty, ThePastFreeSearchThatStopsEarlyGivesTheWholeSearchsAnswer) {
   EXPECT_EQ(none.noveltyPast(all.front().features, 0.5), 0.0);
 }
 
+/// The novelty by a search of every reference, from the scale's text form
+/// (write(): the feature means and stds, then the references, z-scored):
+/// what the ordered search with its bounds must give, to the bit.
+double noveltyOfEveryReference(const ResidualScale& scale, const LinkFeatureSet& f) {
+  std::ostringstream text;
+  scale.write(text);
+  std::istringstream in(text.str());
+  std::vector<double> tok;
+  std::string word;
+  in >> word;  // "uncertainty"
+  for (double x; in >> x;) tok.push_back(x);
+  // version, fitted, constant, global, n, 12 sigma, 12 log offsets, a, c, h: 32 numbers; then the novelty part
+  constexpr std::size_t kMeans = 32, kDims = ResidualScale::kNoveltyDims;
+  const std::size_t k = std::size_t(tok.at(kMeans + 2 * kDims + 1));
+  const double d = std::isfinite(f.distance_m) && f.distance_m > 0 ? f.distance_m : 1.0;
+  const double v[kDims] = {std::log10(std::max(d, 0.01)), double(f.n_occupied), double(f.n_maybe),
+                           double(f.n_free), double(f.n_unknown), f.strictly_visible ? 1.0 : 0.0,
+                           f.strictly_not_visible ? 1.0 : 0.0,
+                           std::isfinite(f.diffraction_loss_db) ? f.diffraction_loss_db : 0.0};
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < k; ++i) {
+    double sum = 0;
+    for (std::size_t j = 0; j < kDims; ++j) {
+      const double z = (v[j] - tok.at(kMeans + j)) / tok.at(kMeans + kDims + j);
+      const double e = z - tok.at(kMeans + 2 * kDims + 2 + i * kDims + j);
+      sum += e * e;
+    }
+    best = std::min(best, sum);
+  }
+  return k == 0 ? 0.0 : std::sqrt(best);
+}
+
+TEST(Novelty, TheOrderedSearchFindsTheNearestOfEveryReference) {
+  const std::vector<Sample> all = shiftingStream(9);
+  const std::vector<Sample> first(all.begin(), all.begin() + 600);
+  auto set = ModelSet::create(MlpParams(), UncertaintyParams());
+  ASSERT_TRUE(set);
+  ASSERT_TRUE(set.value().fit(first));
+  ResidualScale scale = set.value().find("simple_path_loss")->uncertainty();
+  ASSERT_GT(scale.noveltyReferences(), 100u);
+  auto check = [&](const ResidualScale& sc, const std::string& what) {
+    std::size_t far = 0;
+    for (const Sample& s : all) {
+      const double want = noveltyOfEveryReference(sc, s.features);
+      EXPECT_EQ(sc.novelty(s.features), want) << what;
+      far += want > 0.5;
+    }
+    return far;
+  };
+  // the second half's links are far from every reference: searches that do not stop early
+  EXPECT_GT(check(scale, "offline references"), 100u);
+  // references taken online (the reservoir fills, then replaces): the order is kept up to date
+  for (std::size_t i = 600; i < 1100; ++i) scale.observe(all[i].features, 0.0);
+  ASSERT_EQ(scale.noveltyReferences(), ResidualScale::kNoveltyReferences);
+  (void)check(scale, "online references");
+  // and a scale read back from its text form
+  std::ostringstream text;
+  scale.write(text);
+  std::istringstream in(text.str());
+  ResidualScale read;
+  ASSERT_TRUE(read.read(in));
+  (void)check(read, "read back");
+}
+
 }  // namespace
 }  // namespace propeml

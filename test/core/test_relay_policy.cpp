@@ -415,7 +415,7 @@ class CorridorModel : public PathLossModel {
     // this test model does not widen (the tests check the relay logic)
     UncertaintyParams p;
     p.unknown_std_db_per_m = 0.0;
-    uncertainty().setParams(p);
+    mutableUncertainty().setParams(p);
   }
   bool fitted() const override { return true; }
   double predictUnbounded(const LinkFeatureSet& f) const override { return 40.0 + f.distance_m; }
@@ -576,7 +576,7 @@ std::unique_ptr<OnlineLearner> learnerWith(std::unique_ptr<PathLossModel> model)
   for (auto& m : models.models()) {
     if (m->name() == lp.default_model) {
       m = std::move(model);
-      m->uncertainty().setParams(lp.uncertainty);
+      m->mutableUncertainty().setParams(lp.uncertainty);
     }
   }
   auto learner = OnlineLearner::create(lp, std::move(models));

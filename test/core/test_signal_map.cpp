@@ -551,7 +551,7 @@ TEST(ComputeSignalMap, PLinkIsTheBestRadiosLinkProbability) {
   auto model = logDistanceModel();
   UncertaintyParams up;
   up.prior_std_db = 6.0;  // the test model has no residuals to learn a scale from: a known std
-  model->uncertainty() = ResidualScale(up);
+  model->mutableUncertainty() = ResidualScale(up);
   const auto radios = twoRadios();
   SignalMapParams p;
   p.connectivity_threshold_dbm = -45.0;

@@ -168,8 +168,16 @@ class Mlp {
 
   /// Prediction for one input (n_inputs) / for columns of X.
   double predict(const Eigen::VectorXd& x) const {
-    Eigen::MatrixXd X = x;
-    return predict(X)(0);
+    // predict(X) of one column, to the bit, in workspaces of this thread
+    // (they allocate only when the sizes change: a link at a time without
+    // heap traffic)
+    thread_local Eigen::MatrixXd X;
+    thread_local Matrix Xs;
+    thread_local Forward fw;
+    X = x;
+    Xs = ((X.cast<float>().colwise() - x_mean_).array().colwise() / x_std_.array()).matrix();
+    forward(Xs, fw);
+    return double(fw.out(0)) * y_std_ + y_mean_;
   }
   Eigen::VectorXd predict(const Eigen::MatrixXd& X) const {
     Matrix Xs = standardize(X);

@@ -97,16 +97,17 @@ class PathLossModel {
   /// so the residuals are prequential (onlineScore and
   /// OnlineLearner::addSample do).
   void calibrateOnline(const Example& arrived);
-  /// The residual-scale model (state saved with the model). The non-const
-  /// form gives the model a new revision() (whoever asks for it may change it).
+  /// The residual-scale model (state saved with the model).
   const ResidualScale& uncertainty() const { return uncertainty_; }
-  ResidualScale& uncertainty() {
+  /// The same to change: the model gets a new revision() (whoever asks for
+  /// it may change it). Not while other threads read the model.
+  ResidualScale& mutableUncertainty() {
     revision_ = nextRevision();
     return uncertainty_;
   }
   /// A value that changes whenever anything predictDistribution reads may
-  /// have changed (fit, update, calibrateOnline, the non-const
-  /// uncertainty()), unique across the models of the process, never 0. A
+  /// have changed (fit, update, calibrateOnline, mutableUncertainty),
+  /// unique across the models of the process, never 0. A
   /// clone (or copy) keeps its original's revision: it predicts the same,
   /// until either changes. Equal revisions: the same predictions
   /// (SignalMapCache keeps a refresh's predictions by it).

@@ -290,10 +290,20 @@ class ResidualScale {
   std::array<double, kNoveltyDims> feat_mean_{}, feat_std_{1, 1, 1, 1, 1, 1, 1, 1};
   std::vector<double> refs_;
   std::uint64_t refs_seen_ = 0;  // examples offered to the reservoir so far
+  /// refs_ again, the rows sorted by their first z-score (nearestSquared's
+  /// search order and bound); rebuilt by indexReferences whenever refs_ changes.
+  std::vector<double> sorted_refs_;
+  void indexReferences();
   static std::array<double, kNoveltyDims> noveltyVector(const LinkFeatureSet& f);
   std::array<double, kNoveltyDims> zScored(const LinkFeatureSet& f) const;  // noveltyVector, z-scored
   /// The squared distance of f's z-scores to the nearest reference (+inf
-  /// with none), the search stopped at the first within `stop_at`.
+  /// with none), the search stopped at the first within `stop_at` (then a
+  /// distance within stop_at, not necessarily the nearest). Each distance is
+  /// summed in the order of the dimensions, so the nearest is the same
+  /// double as a search of every reference; the search goes outward from
+  /// f's first z-score through the sorted references and leaves out those
+  /// that cannot be nearer (a sum of non-negative terms, rounded, is never
+  /// below a partial sum of them).
   double nearestSquared(const LinkFeatureSet& f, double stop_at) const;
   /// The largest squared distance whose root is within `free` (-1 for a negative free).
   static double squaredWithin(double free);

@@ -78,7 +78,7 @@ Expected<std::unique_ptr<OnlineLearner>> OnlineLearner::create(const LearningPar
   for (std::size_t i = 0; same && i < names.size(); ++i) same = models.models()[i]->name() == names[i];
   if (!same) return R::failure("the starting models are not the eleven models in table order");
   // the learner's settings of the std, as loading them with params.uncertainty gives (the learned scales stay)
-  for (auto& m : models.models()) m->uncertainty().setParams(params.uncertainty);
+  for (auto& m : models.models()) m->mutableUncertainty().setParams(params.uncertainty);
   std::unique_ptr<OnlineLearner> l(new OnlineLearner(params));
   l->models_ = std::make_shared<const ModelSet>(std::move(models));
   l->takeScales();
@@ -99,7 +99,7 @@ void OnlineLearner::publishScales() const {
   if (!scales_changed_) return;
   auto next = std::make_shared<ModelSet>(*models_);
   for (std::size_t i = 0; i < next->models().size() && i < scales_.size(); ++i) {
-    next->models()[i]->uncertainty() = scales_[i];
+    next->models()[i]->mutableUncertainty() = scales_[i];
   }
   models_ = std::move(next);
   scales_changed_ = false;
@@ -379,7 +379,7 @@ void OnlineLearner::train(const std::vector<Example>& recent, const std::vector<
     if (!current->models()[i]->uncertainty().fitted() && next.models()[i]->uncertainty().fitted()) {
       scales_[i] = next.models()[i]->uncertainty();
     } else {
-      next.models()[i]->uncertainty() = scales_[i];
+      next.models()[i]->mutableUncertainty() = scales_[i];
     }
   }
   scales_changed_ = false;

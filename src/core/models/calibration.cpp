@@ -186,6 +186,7 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
       refs_seen_ = raw.size();
     }
   }
+  indexReferences();
   std::array<std::vector<double>, kBins> abs_by_bin;
   std::vector<double> all;
   double sum_sq = 0;
@@ -288,20 +289,74 @@ void ResidualScale::offerReference(const LinkFeatureSet& f) {
     refs_.resize(refs_.size() + kNoveltyDims);
   }
   std::copy(z.begin(), z.end(), refs_.begin() + long(slot * kNoveltyDims));
+  indexReferences();
+}
+
+void ResidualScale::indexReferences() {
+  const std::size_t k = noveltyReferences();
+  std::vector<std::size_t> order(k);
+  for (std::size_t i = 0; i < k; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return refs_[a * kNoveltyDims] < refs_[b * kNoveltyDims]; });
+  sorted_refs_.resize(refs_.size());
+  for (std::size_t i = 0; i < k; ++i) {
+    std::copy_n(refs_.begin() + long(order[i] * kNoveltyDims), kNoveltyDims,
+                sorted_refs_.begin() + long(i * kNoveltyDims));
+  }
 }
 
 double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at) const {
   const auto z = zScored(f);
   double best = std::numeric_limits<double>::infinity();
-  const double* r = refs_.data();
-  for (std::size_t i = 0, k = noveltyReferences(); i < k; ++i, r += kNoveltyDims) {
+  const std::size_t k = sorted_refs_.size() / kNoveltyDims;
+  if (k == 0) return best;
+  const double* refs = sorted_refs_.data();
+  // the squared distance to reference i, or any value >= best once a partial sum reaches it
+  auto distance = [&](std::size_t i) {
+    const double* r = refs + i * kNoveltyDims;
     double s = 0;
-    for (int d = 0; d < kNoveltyDims; ++d) {
-      const double e = z[std::size_t(d)] - r[d];
+    for (std::size_t d = 0; d < std::size_t(kNoveltyDims) && s < best; ++d) {
+      const double e = z[d] - r[d];
       s += e * e;
     }
-    best = std::min(best, s);
-    if (best <= stop_at) break;
+    return s;
+  };
+  // outward from z's place among the first z-scores: the first term alone
+  // bounds a side's remaining references (sorted: they only grow)
+  std::size_t lo = 0, hi = k;  // the first reference whose first z-score is >= z[0]
+  while (lo < hi) {
+    const std::size_t mid = (lo + hi) / 2;
+    if (refs[mid * kNoveltyDims] < z[0]) {
+      lo = mid + 1;
+    } else {
+      hi = mid;
+    }
+  }
+  std::size_t up = lo, down = lo;  // the next upward is `up`, the next downward `down - 1`
+  bool up_open = up < k, down_open = down > 0;
+  while (up_open || down_open) {
+    // the side whose next reference is nearer in the first z-score
+    double e_up = 0, e_down = 0;
+    if (up_open) e_up = z[0] - refs[up * kNoveltyDims];
+    if (down_open) e_down = z[0] - refs[(down - 1) * kNoveltyDims];
+    const bool go_up = up_open && (!down_open || e_up * e_up <= e_down * e_down);
+    const double e = go_up ? e_up : e_down;
+    if (!(e * e < best)) {  // that side's rest is no nearer (and the other's first term is larger still)
+      if (go_up) {
+        up_open = false;
+      } else {
+        down_open = false;
+      }
+      continue;
+    }
+    const std::size_t i = go_up ? up++ : --down;
+    if (go_up) {
+      up_open = up < k;
+    } else {
+      down_open = down > 0;
+    }
+    best = std::min(best, distance(i));
+    if (best <= stop_at) return best;
   }
   return best;
 }
@@ -488,6 +543,7 @@ Expected<void> ResidualScale::read(std::istream& in) {
     }
   }
   r.fitted_ = fitted != 0;
+  r.indexReferences();
   *this = r;
   return Expected<void>::success();
 }

@@ -334,11 +334,69 @@ bool isConventional(const std::string& name) {
 // ---------------------------------------------------------------------------
 // MLP models
 
+/// The inputs of each MLP (mlpInputs), by kind: a link's inputs without a
+/// look-up of the name or an allocation.
+enum class MlpInputs { kNone, kVis, kVox, kRef, kDiff, kAll };
+
+MlpInputs mlpInputsOf(const std::string& model) {
+  if (model == "nn_vis") return MlpInputs::kVis;
+  if (model == "nn_vox") return MlpInputs::kVox;
+  if (model == "nn_ref") return MlpInputs::kRef;
+  if (model == "nn_diff") return MlpInputs::kDiff;
+  if (model == "nn_all") return MlpInputs::kAll;
+  return MlpInputs::kNone;
+}
+
+std::size_t mlpInputCount(MlpInputs kind) {
+  switch (kind) {
+    case MlpInputs::kVis: return 3;
+    case MlpInputs::kVox: return 5;
+    case MlpInputs::kRef:
+    case MlpInputs::kDiff: return 2;
+    case MlpInputs::kAll: return 8;
+    case MlpInputs::kNone: break;
+  }
+  return 0;
+}
+
+/// Writes mlpInputCount(kind) values.
+void fillMlpInputs(MlpInputs kind, const LinkFeatureSet& f, double* in) {
+  if (kind == MlpInputs::kNone) return;  // (no inputs: not an MLP)
+  const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;
+  in[0] = f.log10_distance;  // every MLP's first input
+  switch (kind) {
+    case MlpInputs::kVis:
+      in[1] = vis;
+      in[2] = nvis;
+      return;
+    case MlpInputs::kVox:
+    case MlpInputs::kAll:
+      in[1] = double(f.n_occupied);
+      in[2] = double(f.n_maybe);
+      in[3] = double(f.n_free);
+      in[4] = double(f.n_unknown);
+      if (kind == MlpInputs::kAll) {
+        in[5] = vis;
+        in[6] = nvis;
+        in[7] = f.diffraction_loss_db;
+      }
+      return;
+    case MlpInputs::kRef:
+      in[1] = f.reflection_loss_db;
+      return;
+    case MlpInputs::kDiff:
+      in[1] = f.diffraction_loss_db;
+      return;
+    case MlpInputs::kNone:
+      return;
+  }
+}
+
 class MlpModel : public PathLossModel {
  public:
   MlpModel(std::string name, const MlpParams& params)
-      : name_(std::move(name)), mlp_(int(mlpInputs(name_, LinkFeatureSet()).size()), params) {}
-  MlpModel(std::string name, Mlp mlp) : name_(std::move(name)), mlp_(std::move(mlp)) {}
+      : name_(std::move(name)), inputs_(mlpInputsOf(name_)), mlp_(int(mlpInputCount(inputs_)), params) {}
+  MlpModel(std::string name, Mlp mlp) : name_(std::move(name)), inputs_(mlpInputsOf(name_)), mlp_(std::move(mlp)) {}
 
   std::string name() const override { return name_; }
   bool fitted() const override { return mlp_.trained(); }
@@ -386,8 +444,9 @@ class MlpModel : public PathLossModel {
 
   double predictUnbounded(const LinkFeatureSet& f) const override {
     if (!mlp_.trained()) return 40.0 + 20.0 * f.log10_distance;  // untrained: free-space-like prior
-    const std::vector<double> in = mlpInputs(name_, f);
-    const Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(in.data(), Eigen::Index(in.size()));
+    thread_local Eigen::VectorXd x;  // (no allocation per link)
+    x.resize(Eigen::Index(mlpInputCount(inputs_)));
+    fillMlpInputs(inputs_, f, x.data());
     const double p = mlp_.predict(x);
     return std::isfinite(p) ? p : 40.0 + 20.0 * f.log10_distance;
   }
@@ -413,6 +472,7 @@ class MlpModel : public PathLossModel {
   }
 
   std::string name_;
+  MlpInputs inputs_;
   Mlp mlp_;
 };
 
@@ -484,18 +544,10 @@ void PathLossModel::calibrateOnline(const Example& e) {
 }
 
 std::vector<double> mlpInputs(const std::string& model, const LinkFeatureSet& f) {
-  const double vis = f.strictly_visible ? 1.0 : 0.0, nvis = f.strictly_not_visible ? 1.0 : 0.0;
-  if (model == "nn_vis") return {f.log10_distance, vis, nvis};
-  if (model == "nn_vox") {
-    return {f.log10_distance, double(f.n_occupied), double(f.n_maybe), double(f.n_free), double(f.n_unknown)};
-  }
-  if (model == "nn_ref") return {f.log10_distance, f.reflection_loss_db};
-  if (model == "nn_diff") return {f.log10_distance, f.diffraction_loss_db};
-  if (model == "nn_all") {
-    return {f.log10_distance, double(f.n_occupied), double(f.n_maybe), double(f.n_free), double(f.n_unknown),
-            vis, nvis, f.diffraction_loss_db};
-  }
-  return {};
+  const MlpInputs kind = mlpInputsOf(model);
+  std::vector<double> in(mlpInputCount(kind));
+  fillMlpInputs(kind, f, in.data());
+  return in;
 }
 
 Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, const MlpParams& mlp,
@@ -516,7 +568,7 @@ Expected<std::unique_ptr<PathLossModel>> makeModel(const std::string& name, cons
   } else {
     m = std::make_unique<MlpModel>(name, mlp);
   }
-  m->uncertainty() = ResidualScale(uncertainty);
+  m->mutableUncertainty() = ResidualScale(uncertainty);
   return Result(std::move(m));
 }
 
@@ -541,7 +593,7 @@ Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, cons
   if (isConventional(name)) {
     auto m = std::make_unique<ConventionalModel>(conventionalSpec(name));
     if (const Expected<void> st = m->read(in); !st) return Result::failure(path + ": " + st.error());
-    m->uncertainty() = scale;
+    m->mutableUncertainty() = scale;
     return Result(std::move(m));
   }
   if (mlpInputs(name, LinkFeatureSet()).empty()) return Result::failure(path + ": unknown model '" + name + "'");
@@ -552,7 +604,7 @@ Expected<std::unique_ptr<PathLossModel>> loadModel(const std::string& path, cons
                            " inputs, the file has " + std::to_string(m->inputs()));
   }
   auto model = std::make_unique<MlpModel>(name, m.value());
-  model->uncertainty() = scale;
+  model->mutableUncertainty() = scale;
   return Result(std::move(model));
 }
 
