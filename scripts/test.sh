@@ -57,7 +57,7 @@ export LSAN_OPTIONS="suppressions=$root/test/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 # --no-tests=error: a pattern that matched nothing fails; on a failure, ctest's
 # output but the passed tests' lines (the failures' output stays visible).
-(cd "$root/build/asan" && ctest -j"$jobs" --output-on-failure --no-tests=error -R '^core\.' \
+(cd "$root/build/asan" && ctest -j"$jobs" --timeout 300 --output-on-failure --no-tests=error -R '^core\.' \
   >"$root/build/asan-tests.log" 2>&1) || {
   grep -vE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Passed' "$root/build/asan-tests.log"; echo "ASan stage failed"; exit 1; }
 grep -E 'tests passed|Total Test time' "$root/build/asan-tests.log"
@@ -79,18 +79,22 @@ PROPEML_BUILD_TARGETS="propeml_concurrency_tests" "$root/scripts/build.sh" "$roo
 tsan_suites=(WriterPreferringMutex OccupancyMap OnlineLearner ComputeSignalMap LinkField ScanStore CancelSignalMap SignalMapBudget
              PeriodicWorkerCancel)
 tsan_filter=$(printf '%s.*:' "${tsan_suites[@]}")
-# gtest's shards, one process per core (each test runs in exactly one shard).
+# gtest's shards, one process per core (each test runs in exactly one shard);
+# a shard still running after 600 s (all of them take < 90 s) is a hang: it is
+# killed and its log names the test it was in.
 shard_pids=()
 rm -f "$root/build/tsan-tests".[0-9]*.log
 for ((i = 0; i < jobs; i++)); do
   GTEST_TOTAL_SHARDS=$jobs GTEST_SHARD_INDEX=$i TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 \
-    "$root/build/tsan/devel/lib/propeml/propeml_concurrency_tests" --gtest_filter="${tsan_filter%:}" \
+    timeout -k 10 600 "$root/build/tsan/devel/lib/propeml/propeml_concurrency_tests" --gtest_filter="${tsan_filter%:}" \
     >"$root/build/tsan-tests.$i.log" 2>&1 &
   shard_pids+=($!)
 done
 tsan_failed=0
 for i in "${!shard_pids[@]}"; do
-  wait "${shard_pids[$i]}" || { tail -80 "$root/build/tsan-tests.$i.log"; tsan_failed=1; }
+  rc=0; wait "${shard_pids[$i]}" || rc=$?
+  ((rc == 0)) || { tail -80 "$root/build/tsan-tests.$i.log"; tsan_failed=1; }
+  ((rc != 124 && rc != 137)) || echo "TSan shard $i hung: killed after 600 s in the test above"
 done
 cat "$root/build/tsan-tests".[0-9]*.log >"$root/build/tsan-tests.log"
 ((tsan_failed == 0)) || { echo "TSan stage failed"; exit 1; }
@@ -113,4 +117,5 @@ echo "Release build: $((SECONDS - stage_start)) s; the tests follow (ctest's clo
 wait "$venv_pid" || { tail -20 "$root/build/sim-venv-install.log"; echo "the simulator's venv failed to install"; exit 1; }
 tail -1 "$root/build/sim-venv-install.log"
 cd "$root/build-release"
-ctest -j"$jobs" --output-on-failure
+# --timeout: a test without its own TIMEOUT property that runs past 300 s has hung
+ctest -j"$jobs" --timeout 300 --output-on-failure

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -402,13 +403,19 @@ TEST(Novelty, ANewKindOfLinkWidensTheDistributionBeforeAnyOnlineUpdate) {
   EXPECT_LE(scale.noveltyReferences(), ResidualScale::kNoveltyReferences);
 }
 
-TEST(Novelty, ThePastFreeSearchThatStopsEarlyGivesTheWholeSearchsAnswer) {
-  const std::vector<Sample> all = shiftingStream(7);
+/// The scale of simple_path_loss fitted on the stream's first half (its
+/// offline novelty references: the first half's links).
+ResidualScale firstHalfScale(const std::vector<Sample>& all) {
   const std::vector<Sample> first(all.begin(), all.begin() + 600);
   auto set = ModelSet::create(MlpParams(), UncertaintyParams());
-  ASSERT_TRUE(set);
-  ASSERT_TRUE(set.value().fit(first));
-  const ResidualScale& scale = set.value().find("simple_path_loss")->uncertainty();
+  EXPECT_TRUE(set);
+  EXPECT_TRUE(set.value().fit(first));
+  return set.value().find("simple_path_loss")->uncertainty();
+}
+
+TEST(Novelty, ThePastFreeSearchThatStopsEarlyGivesTheWholeSearchsAnswer) {
+  const std::vector<Sample> all = shiftingStream(7);
+  const ResidualScale scale = firstHalfScale(all);
   ASSERT_GT(scale.noveltyReferences(), 100u);
   int zero = 0, past = 0;
   for (const double free : {0.0, 1e-3, 0.1, 0.25, 0.3, 0.5, 0.7, 1.0, 2.0}) {
@@ -426,10 +433,15 @@ TEST(Novelty, ThePastFreeSearchThatStopsEarlyGivesTheWholeSearchsAnswer) {
   EXPECT_EQ(none.noveltyPast(all.front().features, 0.5), 0.0);
 }
 
-/// The novelty by a search of every reference, from the scale's text form
-/// (write(): the feature means and stds, then the references, z-scored):
-/// what the ordered search with its bounds must give, to the bit.
-double noveltyOfEveryReference(const ResidualScale& scale, const LinkFeatureSet& f) {
+/// A scale's novelty references as its text form gives them (write(): the
+/// feature means and stds, then the references, z-scored).
+struct NoveltyReferences {
+  static constexpr std::size_t kDims = ResidualScale::kNoveltyDims;
+  std::array<double, kDims> mean{}, std{};
+  std::vector<double> refs;  // kDims a row
+};
+
+NoveltyReferences referencesOf(const ResidualScale& scale) {
   std::ostringstream text;
   scale.write(text);
   std::istringstream in(text.str());
@@ -438,38 +450,49 @@ double noveltyOfEveryReference(const ResidualScale& scale, const LinkFeatureSet&
   in >> word;  // "uncertainty"
   for (double x; in >> x;) tok.push_back(x);
   // version, fitted, constant, global, n, 12 sigma, 12 log offsets, a, c, h: 32 numbers; then the novelty part
-  constexpr std::size_t kMeans = 32, kDims = ResidualScale::kNoveltyDims;
+  constexpr std::size_t kMeans = 32, kDims = NoveltyReferences::kDims;
+  NoveltyReferences r;
+  for (std::size_t j = 0; j < kDims; ++j) {
+    r.mean[j] = tok.at(kMeans + j);
+    r.std[j] = tok.at(kMeans + kDims + j);
+  }
   const std::size_t k = std::size_t(tok.at(kMeans + 2 * kDims + 1));
+  const auto from = tok.begin() + long(kMeans + 2 * kDims + 2);
+  r.refs.assign(from, from + long(k * kDims));
+  return r;
+}
+
+/// The novelty by a search of every reference: what the ordered search
+/// with its bounds must give, to the bit.
+double noveltyOfEveryReference(const NoveltyReferences& r, const LinkFeatureSet& f) {
+  constexpr std::size_t kDims = NoveltyReferences::kDims;
   const double d = std::isfinite(f.distance_m) && f.distance_m > 0 ? f.distance_m : 1.0;
   const double v[kDims] = {std::log10(std::max(d, 0.01)), double(f.n_occupied), double(f.n_maybe),
                            double(f.n_free), double(f.n_unknown), f.strictly_visible ? 1.0 : 0.0,
                            f.strictly_not_visible ? 1.0 : 0.0,
                            std::isfinite(f.diffraction_loss_db) ? f.diffraction_loss_db : 0.0};
   double best = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < k; ++i) {
+  for (std::size_t i = 0; i < r.refs.size() / kDims; ++i) {
     double sum = 0;
     for (std::size_t j = 0; j < kDims; ++j) {
-      const double z = (v[j] - tok.at(kMeans + j)) / tok.at(kMeans + kDims + j);
-      const double e = z - tok.at(kMeans + 2 * kDims + 2 + i * kDims + j);
+      const double z = (v[j] - r.mean[j]) / r.std[j];
+      const double e = z - r.refs[i * kDims + j];
       sum += e * e;
     }
     best = std::min(best, sum);
   }
-  return k == 0 ? 0.0 : std::sqrt(best);
+  return r.refs.empty() ? 0.0 : std::sqrt(best);
 }
 
 TEST(Novelty, TheOrderedSearchFindsTheNearestOfEveryReference) {
   const std::vector<Sample> all = shiftingStream(9);
-  const std::vector<Sample> first(all.begin(), all.begin() + 600);
-  auto set = ModelSet::create(MlpParams(), UncertaintyParams());
-  ASSERT_TRUE(set);
-  ASSERT_TRUE(set.value().fit(first));
-  ResidualScale scale = set.value().find("simple_path_loss")->uncertainty();
+  ResidualScale scale = firstHalfScale(all);
   ASSERT_GT(scale.noveltyReferences(), 100u);
   auto check = [&](const ResidualScale& sc, const std::string& what) {
+    const NoveltyReferences refs = referencesOf(sc);
     std::size_t far = 0;
     for (const Sample& s : all) {
-      const double want = noveltyOfEveryReference(sc, s.features);
+      const double want = noveltyOfEveryReference(refs, s.features);
       EXPECT_EQ(sc.novelty(s.features), want) << what;
       far += want > 0.5;
     }

@@ -24,7 +24,7 @@ TEST(PeriodicWorkerCancel, StopCancelsTheRefreshInProgressAndThePreviousMapStays
   test::corridor(map);
   const LinkFeatureExtractor extractor;
   auto hook = std::make_shared<test::PredictionHook>();
-  const test::HookedModel model(hook);
+  test::HookedModel model(hook);
   const std::vector<StaticRadio> radios = test::twoRadios();
   SignalMapParams p;
   p.resolution_m = 0.5;  // 320 cells x 2 radios
@@ -55,6 +55,9 @@ TEST(PeriodicWorkerCancel, StopCancelsTheRefreshInProgressAndThePreviousMapStays
   const std::size_t kept = cache.links();
 
   // the second refresh pauses at its 300th prediction; stop() then cancels it
+  // (a new model revision, as after a learner update: on a stable map with
+  // the same model the refresh would take every prediction over and make none)
+  (void)model.mutableUncertainty();
   hook->pause_at = hook->predictions + 300;
   worker->trigger();
   hook->waitReached();
