@@ -5,9 +5,11 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <memory>
 #include <vector>
 
+#include "propeml/features/radio.h"
 #include "propeml/models/models.h"
 #include "propeml/decisions/signal_map.h"
 #include "propeml/io/synthetic.h"
@@ -178,6 +180,57 @@ TEST_F(IncrementalSignalMap, EqualsAFullRefreshAfterEveryKindOfChange) {
   auto want_i = computeSignalMap(map_, wider, *other, radios, params_);
   ASSERT_TRUE(want_i);
   expectSameMap(i, *want_i);
+}
+
+TEST_F(IncrementalSignalMap, ALinkIsComputedAgainWhereItsFeaturesReadAChangeAndOnlyThere) {
+  // A solid block across the drift, x in [24, 32), 12 m wide and 10 m high:
+  // the links through it have samples inside an obstacle, whose free edge is
+  // searched up to max_edge_search_m (10 m) from the line; a link clear of
+  // it reads only its Fresnel zone (here < 2 m). One radio: every link is
+  // its cell's best, and the model reads max_v (a stale link shows in the map).
+  auto knife = makeModel("knife_edge", MlpParams());
+  ASSERT_TRUE(knife) << knife.error();
+  std::vector<Example> ex;
+  for (int i = 0; i < 50; ++i) {
+    Example e;
+    e.features.log10_distance = 0.1 + 0.04 * i;
+    e.features.distance_m = std::pow(10.0, e.features.log10_distance);
+    e.features.max_v = 0.2 * (i % 10) - 0.5;
+    e.features.diffraction_loss_db = knifeEdgeLoss_db(e.features.max_v);
+    e.path_loss_db = 40 + 20 * e.features.log10_distance + e.features.diffraction_loss_db + (i % 3);
+    ex.push_back(e);
+  }
+  ASSERT_TRUE(knife.value()->fit(ex));
+  const PathLossModel* model = knife.value().get();
+  const std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}};
+  scan(0, route_.size());
+  for (double x = 24.25; x < 32.0; x += 0.5) {
+    for (double y = -8.75; y < 9.0; y += 0.5) {
+      for (double z = -7.75; z < 9.0; z += 0.5) ASSERT_TRUE(map_.setVoxel({x, y, z}, VoxelClass::kOccupied));
+    }
+  }
+  const SignalMap a = incremental(*model, radios);
+  expectSameMap(a, full(*model, radios));
+  // a gallery of air through the block 7.25 m above the links (z in [8,
+  // 8.5), too low for a cell): the nearest free edge of the links through
+  // the block is now up there (their max_v changes); the map block of 8 m
+  // that holds it (z in [8, 16)) is beyond the Fresnel reach of every link
+  for (double x = 24.25; x < 32.0; x += 0.5) {
+    for (double y = -1.75; y < 2.0; y += 0.5) ASSERT_TRUE(map_.setVoxel({x, y, 8.25}, VoxelClass::kFree));
+  }
+  const SignalMap b = incremental(*model, radios);
+  expectSameMap(b, full(*model, radios));  // fails if a link through the block kept its features
+  ASSERT_EQ(b.cells.size(), a.cells.size());
+  std::size_t moved = 0;
+  for (std::size_t i = 0; i < a.cells.size(); ++i) moved += b.cells[i].rss_dbm != a.cells[i].rss_dbm;
+  EXPECT_GT(moved, 10u);  // the links through the block read the gallery
+  // the drift's cells 4 m or more before the block are clear of it: kept (an
+  // 11 m reach around every link, the edge search's, kept none from x = 13 m)
+  std::size_t clear_far = 0;
+  for (const SignalCell& c : b.cells) clear_far += c.position.y() < 2.0 && c.position.x() < 20.0;
+  EXPECT_GT(clear_far, 50u);
+  EXPECT_GE(b.links_reused, clear_far);
+  EXPECT_LT(b.links_reused, b.links);
 }
 
 TEST_F(IncrementalSignalMap, AChangedModelPowerOrThresholdIsPredictedAgain) {

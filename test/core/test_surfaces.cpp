@@ -53,6 +53,38 @@ TEST(SurfacePlanes, AFlatPatchInAVoxelGivesItsPlaneOrientedToTheSensor) {
   EXPECT_NEAR(v.airEntry(k, {0.25, 0.25, 0.02}, Eigen::Vector3d(0, 0, 1), 0.0, 0.48), 0.08, 1e-5);
 }
 
+TEST(SurfacePlanes, AScanThatChangesNoPlaneNorClassLeavesTheMapsVersion) {
+  auto offsetAfter = [](const OccupancyMap& map) {
+    const MapReadView v = map.read();
+    const SurfacePlane* s = v.surfaceOf(*v.keys().keyOf({0.25, 0.25, 0.1}));
+    return s ? double(s->offset_m) : std::numeric_limits<double>::quiet_NaN();
+  };
+  const Eigen::Vector3d sensor(0.25, 0.25, 2.0);
+  OccupancyMap map;
+  ASSERT_TRUE(map.insertScan(sensor, floorPatch(0.02, 0.02, 0.1, 0.46, 6)));
+  EXPECT_NEAR(offsetAfter(map), 0.1 - 0.25, 1e-6);
+  // the same hits again: the same plane, no class changed: the map is as it was
+  std::uint64_t v = map.version();
+  ASSERT_TRUE(map.insertScan(sensor, floorPatch(0.02, 0.02, 0.1, 0.46, 6)));
+  EXPECT_EQ(map.version(), v);
+  // 5 mm higher: the plane moves to the fit of all the hits
+  ASSERT_TRUE(map.insertScan(sensor, floorPatch(0.02, 0.02, 0.105, 0.46, 6)));
+  EXPECT_NE(map.version(), v);
+  EXPECT_NEAR(offsetAfter(map), (0.1 + 0.1 + 0.105) / 3.0 - 0.25, 1e-5);
+  // a voxel whose hits give no plane (a floor and a wall in it): scanned
+  // again, there is no plane to remove and the map is as it was
+  std::vector<Eigen::Vector3f> corner = floorPatch(5.02, 0.02, 0.05, 0.46, 5);
+  for (int i = 0; i < 5; ++i) {
+    for (int j = 0; j < 5; ++j) corner.emplace_back(5.45f, float(0.02 + 0.09 * i), float(0.05 + 0.09 * j));
+  }
+  const std::size_t planes = map.numSurfacePlanes();
+  ASSERT_TRUE(map.insertScan({5.25, 0.25, 2.0}, corner));
+  v = map.version();
+  ASSERT_TRUE(map.insertScan({5.25, 0.25, 2.0}, corner));
+  EXPECT_EQ(map.version(), v);
+  EXPECT_EQ(map.numSurfacePlanes(), planes);
+}
+
 TEST(SurfacePlanes, ACornerOrTooFewHitsStaySolid) {
   OccupancyMap map;
   // A floor and a wall in one voxel: not a plane.

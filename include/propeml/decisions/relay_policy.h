@@ -530,6 +530,8 @@ struct RelayPolicyResult {
   /// propeml: connectivity maps computed, their (cell, radio) links and the
   /// links whose features the previous map's (its SignalMapCache) gave.
   std::size_t connectivity_maps = 0, connectivity_links = 0, connectivity_links_reused = 0;
+  /// ... their cells, and of those the ones at a cell of the map before (SignalMap::cells_matched).
+  std::size_t connectivity_cells = 0, connectivity_cells_matched = 0;
   /// ... of those maps, how many had more candidate cells than cells.max_cells
   /// (they keep the cells nearest the robots), and the most candidates of one.
   std::size_t connectivity_maps_truncated = 0, connectivity_most_candidate_cells = 0;

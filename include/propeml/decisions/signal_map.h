@@ -122,6 +122,9 @@ struct SignalMap {
   /// With a SignalMapCache: (cell, radio) links whose features were reused
   /// from the previous refresh (counted in `links` too: they are predicted).
   std::size_t links_reused = 0;
+  /// With a SignalMapCache: cells at a position of a cell of the previous
+  /// refresh (bit for bit; only their links can take features over).
+  std::size_t cells_matched = 0;
   /// With a SignalMapCache: map blocks (16^3 voxels) whose classes or surface
   /// planes changed since the previous refresh.
   std::size_t blocks_changed = 0;
@@ -154,10 +157,11 @@ struct SignalMap {
 /// next refresh sweeps the map again only if its version changed
 /// (OccupancyMap::version; else the cells and fingerprints are the same)
 /// and computes the features only of the links that are new (a
-/// new cell position or a radio at a new position) or whose reach (the
-/// segment widened by everything the extractor reads: the Fresnel search,
-/// max_edge_search_m, floor_search_m, plus two voxels) meets a block whose
-/// fingerprint changed; a link whose features are taken over keeps its
+/// new cell position or a radio at a new position) or whose reach (what
+/// the extractor reads, plus two voxels: the segment widened by its Fresnel
+/// search, or by max_edge_search_m if a sample of it was inside an obstacle
+/// then (max_v >= 0), and the floor search straight down from each antenna)
+/// meets a block whose fingerprint changed; a link whose features are taken over keeps its
 /// prediction too while the model's revision (PathLossModel::revision),
 /// the radio's power and the threshold are the same, else it is predicted
 /// again. The result equals that of a refresh without the cache (tested),

@@ -628,6 +628,8 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached, const Sweep
       }
       same_radios = same_radios && plan.old_radio[r] == std::ptrdiff_t(r);
     }
+    out.cells_matched = std::size_t(std::count_if(plan.old_cell.begin(), plan.old_cell.end(),
+                                                  [](std::ptrdiff_t o) { return o >= 0; }));
     const std::size_t links = cells.size() * radios.size();
     plan.same_layout = same_cells && same_radios && before.features.size() == links &&
                        before.features_ok.size() == links;
@@ -682,10 +684,19 @@ class PerLinkRefresh {
         kept_ok(keep ? cells.size() * radios.size() : 0, SignalMapCache::kNotComputed),
         map_(map), extractor_(extractor), fp_(extractor.params()), radios_(radios), cells_(cells), p_(p),
         graph_(graph), vertex_of_(vertex_of), before_(before), plan_(plan),
-        // how far from its segment a link's features read the map
-        reach_base_(std::max(fp_.floor_search_m, fp_.max_edge_search_m) + 2.0 * map.resolution()),
-        wavelength_(fp_.wavelength_m()), keep_(keep), cancel_(cancel), budget_(budget),
-        start_(cells.empty() ? 0 : start % cells.size()) {
+        margin_(2.0 * map.resolution()), wavelength_(fp_.wavelength_m()), keep_(keep), cancel_(cancel),
+        budget_(budget), start_(cells.empty() ? 0 : start % cells.size()) {
+    // the floor searches straight down from the antennas (a cell's for every
+    // radio, a radio's for every cell): did one read a changed block?
+    if (plan.reuse && !plan.changed.boxes.empty()) {
+      auto floorChanged = [&](const Eigen::Vector3d& a) {
+        return touchesChange(a, a - Eigen::Vector3d(0.0, 0.0, fp_.floor_search_m), margin_, plan.changed);
+      };
+      cell_floor_changed_.resize(cells.size());
+      for (std::size_t i = 0; i < cells.size(); ++i) cell_floor_changed_[i] = floorChanged(cells[i]);
+      radio_floor_changed_.resize(radios.size());
+      for (std::size_t r = 0; r < radios.size(); ++r) radio_floor_changed_[r] = floorChanged(radios[r].position);
+    }
     const std::size_t links = cells.size() * radios.size();
     // the previous predictions hold for this model and threshold (per radio: for its power)
     reuse_predictions_ = plan.reuse && before.model_revision != 0 && before.model_revision == revision &&
@@ -918,16 +929,28 @@ class PerLinkRefresh {
   /// The previous refresh's link of radio r -> cell i (its index in
   /// before_.features) if its features still hold: the same cell and radio
   /// position, computed then (not stopped by its budget), and no changed
-  /// block within its reach; else kNone.
+  /// block within what its features read; else kNone.
+  ///
+  /// What LinkFeatureExtractor reads of the map, two voxels added for the
+  /// voxels a traversal meets: the segment (line of sight, the diffraction
+  /// sweep's samples), within end_clearance_m of the antennas, the floor
+  /// straight down from each antenna (floor_search_m), and around each
+  /// sample of the sweep its Fresnel radius (fresnel_search_factor, largest
+  /// at the middle) or, at a sample inside an obstacle, max_edge_search_m.
+  /// A sample inside an obstacle has v >= 0, a clear one v <= 0: a link whose
+  /// max_v was < 0 had none, and none of its samples can be inside one now
+  /// unless a block within its Fresnel reach changed (the segment is in it).
   std::size_t reusable(std::size_t i, std::size_t r) const {
     if (!plan_.reuse || plan_.old_cell[i] < 0 || plan_.old_radio[r] < 0) return kNone;
     const std::size_t o = std::size_t(plan_.old_cell[i]) * before_.radios.size() + std::size_t(plan_.old_radio[r]);
     if (before_.features_ok[o] == SignalMapCache::kNotComputed) return kNone;
+    if (plan_.changed.boxes.empty()) return o;
+    if (cell_floor_changed_[i] || radio_floor_changed_[r]) return kNone;
     const double d = (cells_[i] - radios_[r].position).norm();
-    const double reach =
-        std::max(reach_base_, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_) +
-                                  2.0 * map_.resolution());
-    return touchesChange(radios_[r].position, cells_[i], reach, plan_.changed) ? kNone : o;
+    double reach = std::max(fp_.end_clearance_m, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_));
+    const bool clear = before_.features_ok[o] == 1 && before_.features[o].max_v < 0.0;
+    if (!clear) reach = std::max(reach, fp_.max_edge_search_m);
+    return touchesChange(radios_[r].position, cells_[i], reach + margin_, plan_.changed) ? kNone : o;
   }
 
   /// With keep, for a cell this refresh did not reach: the previous
@@ -951,7 +974,8 @@ class PerLinkRefresh {
   const std::vector<int>& vertex_of_;
   const SignalMapCache::Data& before_;
   const ReusePlan& plan_;
-  const double reach_base_, wavelength_;
+  const double margin_, wavelength_;  // margin_: two voxels
+  std::vector<unsigned char> cell_floor_changed_, radio_floor_changed_;  // with changed blocks: see the constructor
   const bool keep_;
   const CancelToken* cancel_;
   const RefreshBudget& budget_;

@@ -895,19 +895,28 @@ void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::
   }
   // Own planes first, then the voxels without one try their neighbours'
   // (this scan's new planes included).
+  // A plane goes to the readers only where it differs from theirs, and a
+  // removal only where they have one: a scan that changed no plane (and no
+  // class) leaves the map's version. The surface flag says whether there
+  // is one (a fresh fit of this scan sets it only after this test).
+  auto moved = [&](const Touched& t, const SurfacePlane& plane) {
+    const SurfacePlane* committed = surfaces_.get(t.key).plane ? committedPlane(t.id, t.key) : nullptr;
+    return !committed || committed->normal != plane.normal || committed->offset_m != plane.offset_m ||
+           committed->oriented != plane.oriented;
+  };
   fresh_planes_.clear();
   for (const Touched& t : touched_) {
     if (const auto plane = hit_stats_[t.hits].fit(params_.surface_max_thickness_m, params_.resolution_m)) {
       fresh_planes_[t.id] = *plane;
-      plane_updates_.emplace_back(t.id, *plane);
+      if (moved(t, *plane)) plane_updates_.emplace_back(t.id, *plane);
       surfaces_.at(t.key).plane = true;  // (false again at the end of the scan if it has none then)
     }
   }
   for (const Touched& t : touched_) {
     if (fresh_planes_.count(t.id)) continue;
     if (const auto plane = extendNeighbourPlane(t.key, hit_stats_[t.hits])) {
-      plane_updates_.emplace_back(t.id, *plane);
-    } else {
+      if (moved(t, *plane)) plane_updates_.emplace_back(t.id, *plane);
+    } else if (surfaces_.get(t.key).plane && committedPlane(t.id, t.key)) {
       plane_removals_.push_back(t.id);
     }
   }
