@@ -21,6 +21,11 @@ uint64 signal_map_refreshes
 uint32 signal_map_cells             # cells of the last signal map
 uint32 signal_map_radios            # static radios of the last signal map
 float64 signal_map_compute_s        # wall time of the last signal-map refresh
+uint64 signal_map_links             # (cell, radio) links of the last signal map
+uint64 signal_map_links_reused      # ... whose features it took over from the refresh before (no changed map block
+                                    # within what they read)
+uint64 signal_map_predictions_reused  # ... whose prediction too (the same model revision, radio power, threshold)
+uint32 signal_map_blocks_changed    # map blocks (16^3 voxels) whose classes or planes changed since the refresh before
 uint64 map_known_voxels
 uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once
 uint32 radios_known                 # radios (robots, bases, relays) the node knows

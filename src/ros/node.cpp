@@ -139,6 +139,10 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
     st.signal_map_cells = std::uint32_t(m->cells.size());
     st.signal_map_radios = std::uint32_t(m->radios.size());
     st.signal_map_compute_s = m->compute_s;
+    st.signal_map_links = m->links;
+    st.signal_map_links_reused = m->links_reused;
+    st.signal_map_predictions_reused = m->predictions_reused;
+    st.signal_map_blocks_changed = std::uint32_t(m->blocks_changed);
   }
   st.map_known_voxels = ctx_.map.numKnownVoxels();
   st.relays_refused = c.relays_refused;

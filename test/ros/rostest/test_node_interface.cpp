@@ -69,6 +69,19 @@ TEST_F(NodeFixture, EveryCloudIsIntegrated) {
   EXPECT_EQ(st.rss_dropped_unknown_radio, 0u);
 }
 
+TEST_F(NodeFixture, ARefreshOfTheUnchangedMapTakesItsLinksOver) {
+  // every cloud is integrated and the models are not updated (update_period_s
+  // 3600): once a refresh has seen the map and the model as they are, the
+  // next takes every link's features and prediction over (~status)
+  const std::uint64_t r0 = status().signal_map_refreshes;
+  ASSERT_TRUE(waitFor([&] { return status().signal_map_refreshes >= r0 + 3; }, 60.0));
+  const auto st = status();
+  EXPECT_GT(st.signal_map_links, 100u);
+  EXPECT_EQ(st.signal_map_links_reused, st.signal_map_links);
+  EXPECT_EQ(st.signal_map_predictions_reused, st.signal_map_links);
+  EXPECT_EQ(st.signal_map_blocks_changed, 0u);
+}
+
 TEST_F(NodeFixture, LinkFeaturesEqualTheCoreOnTheSameScans) {
   const LinkFeatureExtractor ex{FeatureParams()};
   int compared = 0;
