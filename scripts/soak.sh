@@ -164,7 +164,7 @@ for r in st:
     if prev_t is not None and t < prev_t:  # ROS time went back
         prev_t, prev_n = None, None
     if prev_n is None or n != prev_n:
-        if prev_n is not None and n > prev_n:
+        if prev_n is not None and n > prev_n > 0:  # (not the wait for the first refresh)
             gap = max(gap, t - last_change)
         last_change = t
         try:
