@@ -161,10 +161,10 @@ struct SignalMap {
 /// the extractor reads, plus two voxels: the segment widened by its Fresnel
 /// search, or by max_edge_search_m if a sample of it was inside an obstacle
 /// then (max_v >= 0), and the floor search straight down from each antenna)
-/// meets a block whose fingerprint changed; a link whose features are taken over keeps its
-/// prediction too while the model's revision (PathLossModel::revision),
-/// the radio's power and the threshold are the same, else it is predicted
-/// again. The result equals that of a refresh without the cache (tested),
+/// meets a block whose fingerprint changed; a link whose features are taken
+/// over keeps its prediction too while the model's revision
+/// (PathLossModel::revision), the radio's power and the threshold are the
+/// same, else it is predicted again. The result equals that of a refresh without the cache (tested),
 /// except that a change made and undone while a refresh runs may go
 /// unnoticed until the link's reach changes again. Different feature or
 /// cell parameters, or another map resolution, start afresh.

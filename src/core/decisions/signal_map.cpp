@@ -947,7 +947,8 @@ class PerLinkRefresh {
     if (plan_.changed.boxes.empty()) return o;
     if (cell_floor_changed_[i] || radio_floor_changed_[r]) return kNone;
     const double d = (cells_[i] - radios_[r].position).norm();
-    double reach = std::max(fp_.end_clearance_m, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_));
+    double reach =
+        std::max(fp_.end_clearance_m, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_));
     const bool clear = before_.features_ok[o] == 1 && before_.features[o].max_v < 0.0;
     if (!clear) reach = std::max(reach, fp_.max_edge_search_m);
     return touchesChange(radios_[r].position, cells_[i], reach + margin_, plan_.changed) ? kNone : o;
