@@ -687,15 +687,20 @@ class PerLinkRefresh {
         margin_(2.0 * map.resolution()), wavelength_(fp_.wavelength_m()), keep_(keep), cancel_(cancel),
         budget_(budget), start_(cells.empty() ? 0 : start % cells.size()) {
     // the floor searches straight down from the antennas (a cell's for every
-    // radio, a radio's for every cell): did one read a changed block?
+    // radio, a radio's for every cell): did one read a changed block? (Only
+    // for the cells and radios of the refresh before: no other reuses.)
     if (plan.reuse && !plan.changed.boxes.empty()) {
       auto floorChanged = [&](const Eigen::Vector3d& a) {
         return touchesChange(a, a - Eigen::Vector3d(0.0, 0.0, fp_.floor_search_m), margin_, plan.changed);
       };
       cell_floor_changed_.resize(cells.size());
-      for (std::size_t i = 0; i < cells.size(); ++i) cell_floor_changed_[i] = floorChanged(cells[i]);
+      for (std::size_t i = 0; i < cells.size(); ++i) {
+        cell_floor_changed_[i] = plan.old_cell[i] >= 0 && floorChanged(cells[i]);
+      }
       radio_floor_changed_.resize(radios.size());
-      for (std::size_t r = 0; r < radios.size(); ++r) radio_floor_changed_[r] = floorChanged(radios[r].position);
+      for (std::size_t r = 0; r < radios.size(); ++r) {
+        radio_floor_changed_[r] = plan.old_radio[r] >= 0 && floorChanged(radios[r].position);
+      }
     }
     const std::size_t links = cells.size() * radios.size();
     // the previous predictions hold for this model and threshold (per radio: for its power)

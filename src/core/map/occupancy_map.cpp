@@ -899,8 +899,9 @@ void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::
   // removal only where they have one: a scan that changed no plane (and no
   // class) leaves the map's version. The surface flag says whether there
   // is one (a fresh fit of this scan sets it only after this test).
+  auto readers = [&](const Touched& t) { return surfaces_.get(t.key).plane ? committedPlane(t.id, t.key) : nullptr; };
   auto moved = [&](const Touched& t, const SurfacePlane& plane) {
-    const SurfacePlane* committed = surfaces_.get(t.key).plane ? committedPlane(t.id, t.key) : nullptr;
+    const SurfacePlane* committed = readers(t);
     return !committed || committed->normal != plane.normal || committed->offset_m != plane.offset_m ||
            committed->oriented != plane.oriented;
   };
@@ -916,7 +917,7 @@ void OccupancyMap::fitSurfaces(const Eigen::Vector3d& sensor_origin, const std::
     if (fresh_planes_.count(t.id)) continue;
     if (const auto plane = extendNeighbourPlane(t.key, hit_stats_[t.hits])) {
       if (moved(t, *plane)) plane_updates_.emplace_back(t.id, *plane);
-    } else if (surfaces_.get(t.key).plane && committedPlane(t.id, t.key)) {
+    } else if (readers(t)) {
       plane_removals_.push_back(t.id);
     }
   }
