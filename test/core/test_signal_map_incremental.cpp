@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -231,6 +233,76 @@ TEST_F(IncrementalSignalMap, ALinkIsComputedAgainWhereItsFeaturesReadAChangeAndO
   EXPECT_GT(clear_far, 50u);
   EXPECT_GE(b.links_reused, clear_far);
   EXPECT_LT(b.links_reused, b.links);
+}
+
+TEST_F(IncrementalSignalMap, ALinkThroughAnObstacleReadsOnlyAsFarAsItsSearchWent) {
+  // A pillar in the drift, 1.5 x 1 m and 2.5 m high: the links from the base
+  // behind it have samples inside it, whose search for the free edge stops
+  // at the pillar's side, under a metre away (read_reach_m), not at
+  // max_edge_search_m (10 m). A voxel of rock made occupied 6 m beside the
+  // drift changes its 8 m map block; the links that read nothing within
+  // reach of that block keep their features, the pillar's among them,
+  // and the map is a full refresh's.
+  const auto model = mlpModel(3.0);
+  const std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}};
+  scan(0, route_.size());
+  for (double x = 24.25; x < 25.5; x += 0.5) {
+    for (double y = -0.25; y < 0.5; y += 0.5) {
+      for (double z = 0.25; z < 2.5; z += 0.5) ASSERT_TRUE(map_.setVoxel({x, y, z}, VoxelClass::kOccupied));
+    }
+  }
+  const SignalMap a = incremental(*model, radios);
+  expectSameMap(a, full(*model, radios));
+
+  const Eigen::Vector3d change(30.25, -8.25, 1.25);
+  ASSERT_EQ(map_.classAt(change), VoxelClass::kUnknown);  // rock no scan saw
+  // its map block (16 voxels a side), widened by a voxel
+  const KeyCoder& keys = map_.keys();
+  const octomap::OcTreeKey k = *keys.keyOf(change);
+  octomap::OcTreeKey lo, hi;
+  for (int i = 0; i < 3; ++i) {
+    lo[i] = static_cast<octomap::key_type>(k[i] & ~0xF);
+    hi[i] = static_cast<octomap::key_type>(lo[i] + 15);
+  }
+  const Eigen::Vector3d box_lo = keys.centre(lo).array() - 0.5, box_hi = keys.centre(hi).array() + 0.5;
+  // the links whose every point is farther (max-norm) from the block than
+  // what their features read plus the refresh's two-voxel margin, with 0.1 m
+  // to spare for the sampling of the segment: these have to be kept
+  const double wavelength = extractor_.params().wavelength_m();
+  std::size_t keepable = 0, pillar_kept = 0;
+  for (const SignalCell& c : a.cells) {
+    auto f = extractor_.compute(map_, radios[0].position, c.position);
+    ASSERT_TRUE(f) << f.error();
+    const double d = f->distance_m;
+    const double reach = std::max({extractor_.params().end_clearance_m,
+                                   extractor_.params().fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength),
+                                   f->read_reach_m});
+    double nearest = std::numeric_limits<double>::infinity();
+    for (double t = 0.0; t <= 1.0; t += 0.05 / d) {
+      const Eigen::Vector3d p = radios[0].position + t * (c.position - radios[0].position);
+      const Eigen::Vector3d gap = (box_lo - p).cwiseMax(p - box_hi).cwiseMax(0.0);
+      nearest = std::min(nearest, gap.maxCoeff());
+    }
+    if (!(nearest > reach + 2 * map_.resolution() + 0.1)) continue;
+    ++keepable;
+    // inside the pillar, read less than 2 m, within max_edge_search_m of the block
+    if (f->max_v >= 0.0 && f->read_reach_m < 2.0 && nearest < extractor_.params().max_edge_search_m) ++pillar_kept;
+  }
+  EXPECT_GT(pillar_kept, 20u);  // (a reach of max_edge_search_m for them would compute them again)
+
+  ASSERT_TRUE(map_.setVoxel(change, VoxelClass::kOccupied));
+  const SignalMap b = incremental(*model, radios);
+  expectSameMap(b, full(*model, radios));
+  EXPECT_GE(b.blocks_changed, 1u);
+  EXPECT_GE(b.links_reused, keepable);  // (with max_edge_search_m, not the pillar's links)
+
+  // the pillar made 0.5 m wider on one side: its links read that, computed again
+  for (double x = 24.25; x < 25.5; x += 0.5) {
+    for (double z = 0.25; z < 2.5; z += 0.5) ASSERT_TRUE(map_.setVoxel({x, 0.75, z}, VoxelClass::kOccupied));
+  }
+  const SignalMap c = incremental(*model, radios);
+  expectSameMap(c, full(*model, radios));
+  EXPECT_LT(c.links_reused + pillar_kept / 2, c.links);
 }
 
 TEST_F(IncrementalSignalMap, AChangedModelPowerOrThresholdIsPredictedAgain) {

@@ -159,8 +159,10 @@ struct SignalMap {
 /// and computes the features only of the links that are new (a
 /// new cell position or a radio at a new position) or whose reach (what
 /// the extractor reads, plus two voxels: the segment widened by its Fresnel
-/// search, or by max_edge_search_m if a sample of it was inside an obstacle
-/// then (max_v >= 0), and the floor search straight down from each antenna)
+/// search or, if a sample of it was inside an obstacle then, by as far as
+/// that sample's search for the free edge went (LinkFeatureSet::
+/// read_reach_m, at most max_edge_search_m), and the floor search straight
+/// down from each antenna)
 /// meets a block whose fingerprint changed; a link whose features are taken
 /// over keeps its prediction too while the model's revision
 /// (PathLossModel::revision), the radio's power and the threshold are the

@@ -85,6 +85,16 @@ struct LinkFeatureSet {
   double diffraction_loss_db = 0.0;  ///< J(max_v) of ITU-R P.526, >= 0
   double fresnel_radius_m = 0.0;     ///< first Fresnel radius at mid-link
 
+  /// Not a feature (not in linkFeatureNames()): how far from the segment
+  /// the sweep's searches from samples inside an obstacle read the map [m]
+  /// (the farthest voxel whose class they used; 0: none inside). With the
+  /// segment, the antennas' floor columns and the Fresnel zone, every voxel
+  /// compute() read lies within this (+ a voxel's diagonal): the
+  /// incremental signal-map refresh takes the features over while no voxel
+  /// there changed. computeReference() sets max_edge_search_m (it reads
+  /// that far).
+  double read_reach_m = 0.0;
+
   int n_not_free() const { return n_occupied + n_maybe + n_unknown; }
   int n_voxels() const { return n_free + n_occupied + n_maybe + n_unknown; }
 };

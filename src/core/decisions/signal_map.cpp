@@ -941,10 +941,11 @@ class PerLinkRefresh {
   /// sweep's samples), within end_clearance_m of the antennas, the floor
   /// straight down from each antenna (floor_search_m), and around each
   /// sample of the sweep its Fresnel radius (fresnel_search_factor, largest
-  /// at the middle) or, at a sample inside an obstacle, max_edge_search_m.
-  /// A sample inside an obstacle has v >= 0, a clear one v <= 0: a link whose
-  /// max_v was < 0 had none, and none of its samples can be inside one now
-  /// unless a block within its Fresnel reach changed (the segment is in it).
+  /// at the middle) or, at a sample inside an obstacle, as far as its
+  /// search used the map (LinkFeatureSet::read_reach_m, at most
+  /// max_edge_search_m). The computation is the same function of the same
+  /// voxels as long as none of those it read changed: what it reads next
+  /// depends only on what it read so far. (A refused link: max_edge_search_m.)
   std::size_t reusable(std::size_t i, std::size_t r) const {
     if (!plan_.reuse || plan_.old_cell[i] < 0 || plan_.old_radio[r] < 0) return kNone;
     const std::size_t o = std::size_t(plan_.old_cell[i]) * before_.radios.size() + std::size_t(plan_.old_radio[r]);
@@ -954,8 +955,7 @@ class PerLinkRefresh {
     const double d = (cells_[i] - radios_[r].position).norm();
     double reach =
         std::max(fp_.end_clearance_m, fp_.fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength_));
-    const bool clear = before_.features_ok[o] == 1 && before_.features[o].max_v < 0.0;
-    if (!clear) reach = std::max(reach, fp_.max_edge_search_m);
+    reach = std::max(reach, before_.features_ok[o] == 1 ? before_.features[o].read_reach_m : fp_.max_edge_search_m);
     return touchesChange(radios_[r].position, cells_[i], reach + margin_, plan_.changed) ? kNone : o;
   }
 

@@ -87,14 +87,16 @@ class SampleBox {
 
 /// The sweep's search from a sample p inside an obstacle: the distance to
 /// the nearest air along the directions, at most max_edge_m; stops (with a
-/// value below h_out) once it is below h_out.
+/// value below h_out) once it is below h_out. `farthest`: raised to the far
+/// end (along its direction) of every voxel whose class the search used.
 double edgeDistance(MapReadView& view, const Eigen::Vector3d& p, const std::array<Eigen::Vector3d, 4>& dirs,
-                    double max_edge_m, double h_out) {
+                    double max_edge_m, double h_out, double& farthest) {
   double h = max_edge_m;
   const MapReadView::TraversalStart start = view.traversalStart(p);
   for (const Eigen::Vector3d& dir : dirs) {
     view.traverse(start, p + max_edge_m * dir, [&](const octomap::OcTreeKey& key, VoxelClass c, double t0, double t1) {
       if (t0 >= h) return false;  // air here or beyond cannot lower h
+      farthest = std::max(farthest, t1);
       const double air = c == VoxelClass::kOccupied ? view.airEntry(key, p, dir, t0, t1) : t0;
       if (!(air < kInf)) return true;
       h = std::min(h, air);
@@ -452,6 +454,7 @@ void LinkFeatureExtractor::diffraction(MapReadView& view, const Eigen::Vector3d&
   f.max_v = best_v;
   f.max_v_distance_m = best_t;
   f.diffraction_loss_db = knifeEdgeLoss_db(best_v);
+  f.read_reach_m = params_.max_edge_search_m;
 }
 
 void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vector3d& tx, const Eigen::Vector3d& rx,
@@ -512,7 +515,7 @@ void LinkFeatureExtractor::diffractionPruned(MapReadView& view, const Eigen::Vec
       // h below h_out cannot reach best_v: stop searching this sample.
       const double k = fresnelV(1.0, d1, d2, wavelength_m_);
       const double h_out = best_v > 0.0 ? best_v / k * (1.0 - 1e-9) : -kInf;
-      const double h = edgeDistance(view, p, dirs, params_.max_edge_search_m, h_out);
+      const double h = edgeDistance(view, p, dirs, params_.max_edge_search_m, h_out, f.read_reach_m);
       if (h < h_out) continue;
       consider(i, fresnelV(h, d1, d2, wavelength_m_), t);
     }
