@@ -374,11 +374,14 @@ std::vector<Row> runPolicies(const Options& opt, const std::vector<propeml::Rela
                    res.learner_updates);
       if (res.connectivity_maps > 0) {
         std::fprintf(stderr,
-                     "[relays] %s: %zu connectivity maps (%.1f s of the policy's), %zu links, %zu reused (%.1f %%); "
+                     "[relays] %s: %zu connectivity maps (%.1f s of the policy's), %zu links, %zu reused (%.1f %%; "
+                     "their prediction %zu, else their mean %zu, their novelty term %zu, its search updated %zu); "
                      "%zu cells, %zu at a cell of the map before (%.1f %%); %zu over --max-cells (at most %zu candidate cells), %zu advice errors\n",
                      propeml::toString(kinds[i]), res.connectivity_maps, res.seconds_connectivity,
                      res.connectivity_links, res.connectivity_links_reused,
                      100.0 * double(res.connectivity_links_reused) / double(std::max<std::size_t>(1, res.connectivity_links)),
+                     res.connectivity_predictions_reused, res.connectivity_means_reused,
+                     res.connectivity_novelties_reused, res.connectivity_novelties_updated,
                      res.connectivity_cells, res.connectivity_cells_matched,
                      100.0 * double(res.connectivity_cells_matched) / double(std::max<std::size_t>(1, res.connectivity_cells)),
                      res.connectivity_maps_truncated, res.connectivity_most_candidate_cells, res.advice_errors);

@@ -463,6 +463,9 @@ void signalMapCounters(benchmark::State& state, const propeml::SignalMap& m) {
   state.counters["links"] = double(m.links);
   state.counters["links_reused"] = double(m.links_reused);
   state.counters["predictions_reused"] = double(m.predictions_reused);
+  state.counters["means_reused"] = double(m.means_reused);
+  state.counters["novelties_reused"] = double(m.novelties_reused);
+  state.counters["novelties_updated"] = double(m.novelties_updated);
   state.counters["cells_reused"] = m.cells_reused ? 1.0 : 0.0;
   state.counters["links_per_s"] =
       benchmark::Counter(double(m.links) * double(state.iterations()), benchmark::Counter::kIsRate);
@@ -526,14 +529,34 @@ std::unique_ptr<propeml::PathLossModel> missionModel(const MineFixture& f, int c
   return std::move(m.value());
 }
 
-/// The same stable map, with a model that changed between the refreshes
-/// (as after an online update: a new PathLossModel::revision, so every
-/// link is predicted again; the features are still reused). Args:
-/// thousands of cells, 1 = missionModel (else the fixture's model).
+/// The same stable map, with a model that changed between the refreshes,
+/// so that every link is predicted again (the features are still reused).
+/// Args: thousands of cells; 1 = missionModel (else the fixture's model);
+/// what changed: 0 = the std's calibration only (a new
+/// PathLossModel::revision, as the learner publishes between its updates:
+/// each link's mean and novelty term are taken over), 1 = the whole model
+/// (with missionModel: two models fitted alike, one after the other: new
+/// mean and novelty revisions, as after an update the guard applied), 2 =
+/// the std's calibration with 20 samples of the mine's links observed
+/// before each refresh (as the learner between two refreshes: each is
+/// offered to the novelty reservoir, which takes some).
 void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
   const MineFixture& f = pillarMine(int(state.range(0)));
-  const std::unique_ptr<propeml::PathLossModel> model =
-      state.range(1) ? missionModel(f, int(state.range(0))) : f.model->clone();
+  auto make = [&] { return state.range(1) ? missionModel(f, int(state.range(0))) : f.model->clone(); };
+  std::unique_ptr<propeml::PathLossModel> model = make();
+  std::unique_ptr<propeml::PathLossModel> other = state.range(2) == 1 ? make() : nullptr;
+  std::vector<propeml::LinkFeatureSet> observed;  // change 2: links of the mine, observed in turn
+  {
+    const double side = std::floor(std::sqrt(double(state.range(0)) * 1000.0 * 9.0 / 8.0));
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> u(0.5, side - 0.5);
+    for (int k = 0; state.range(2) == 2 && k < 2000; ++k) {
+      const Eigen::Vector3d rx(u(rng), u(rng), 0.5);
+      auto lf = f.extractor.compute(*f.map, f.radios[std::size_t(k) % f.radios.size()].position, rx);
+      if (lf) observed.push_back(lf.value());
+    }
+  }
+  std::size_t next_observed = 0;
   state.counters["novelty_references"] = double(model->uncertainty().noveltyReferences());
   propeml::SignalMapCache cache;
   auto first = propeml::computeSignalMap(*f.map, f.extractor, *model, f.radios, f.params, f.graph.get(), &cache);
@@ -543,11 +566,20 @@ void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
   }
   propeml::SignalMap last;
   for (auto _ : state) {
-    (void)model->mutableUncertainty();  // a new revision, the same predictions
+    if (other) {
+      std::swap(model, other);
+    } else if (!observed.empty()) {
+      for (int k = 0; k < 20; ++k) model->mutableUncertainty().observe(observed[next_observed++ % observed.size()], 1.0);
+    } else {
+      (void)model->mutableUncertainty();  // a new revision, the same predictions
+    }
     auto m = propeml::computeSignalMap(*f.map, f.extractor, *model, f.radios, f.params, f.graph.get(), &cache);
     last = std::move(m.value());
   }
   if (last.predictions_reused != 0) state.SkipWithError("predictions were reused");
+  if (other && state.range(1) && (last.means_reused != 0 || last.novelties_reused != 0)) {
+    state.SkipWithError("a part was reused");
+  }
   signalMapCounters(state, last);
 }
 
@@ -607,9 +639,11 @@ BENCHMARK(BM_SignalMap_StopLatency)
 BENCHMARK(BM_SignalMap_Field)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStable)->Arg(10)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SignalMap_IncrementalStableNewModel)
-    ->Args({10, 0})
-    ->Args({100, 0})
-    ->Args({100, 1})
+    ->Args({10, 0, 0})
+    ->Args({100, 0, 0})
+    ->Args({100, 1, 0})
+    ->Args({100, 1, 1})
+    ->Args({100, 1, 2})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

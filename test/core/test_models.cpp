@@ -223,6 +223,83 @@ TEST(Models, TheRevisionChangesWithWhatThePredictionsReadAndACloneKeepsIt) {
   }
 }
 
+TEST(Models, APredictionFromItsPartsIsTheSameAndEachPartHasItsOwnRevision) {
+  const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 14, 200);
+  auto far = synthetic([](const LinkFeatureSet& f) { return 60.0 + 35.0 * f.log10_distance; }, 1.0, 15, 60);
+  for (Example& e : far) e.features.n_occupied += 25;  // unlike any training link: a novelty term
+  for (const char* n : {"simple_path_loss", "nn_vis"}) {
+    auto made = makeModel(n);
+    ASSERT_TRUE(made);
+    PathLossModel& m = *made.value();
+    ASSERT_TRUE(m.fit(ex)) << n;
+    ASSERT_GT(m.uncertainty().noveltyReferences(), 0u) << n;
+    auto samePrediction = [&](const LinkFeatureSet& f, const PathLossModel::PredictionParts& parts) {
+      const Prediction a = m.predictDistribution(f), b = m.predictDistribution(f, parts);
+      EXPECT_EQ(a.mean_db, b.mean_db) << n;
+      EXPECT_EQ(a.std_db, b.std_db) << n;
+      EXPECT_EQ(a.linkProbability(20.0, -85.0), b.linkProbability(20.0, -85.0)) << n;
+    };
+    std::size_t novel = 0;  // links whose std has a novelty term (else the second part is not tested)
+    for (const auto& set : {ex, far}) {
+      for (const Example& e : set) {
+        samePrediction(e.features, m.predictionParts(e.features));
+        novel += m.predictionParts(e.features).novelty_past > 0;
+      }
+    }
+    EXPECT_GT(novel, 10u) << n;
+
+    const LinkFeatureSet f = far[3].features;
+    const PathLossModel::PredictionParts parts = m.predictionParts(f);
+    const std::uint64_t mean = m.meanRevision(), novelty = m.uncertainty().noveltyRevision();
+    EXPECT_NE(mean, 0u);
+    EXPECT_NE(novelty, 0u);
+    // the link recalibration and the std's online factors: neither part changes
+    for (int k = 0; k < 30; ++k) m.mutableUncertainty().observeLink(2.0, 0.5, false);
+    EXPECT_EQ(m.meanRevision(), mean) << n;
+    EXPECT_EQ(m.uncertainty().noveltyRevision(), novelty) << n;
+    samePrediction(f, parts);
+    // an example the reservoir takes (fewer than 400 references): the novelty term's revision
+    ASSERT_LT(m.uncertainty().noveltyReferences(), ResidualScale::kNoveltyReferences);
+    Example e = far[0];
+    e.tx_power_dbm = 20.0;
+    m.calibrateOnline(e);
+    EXPECT_EQ(m.meanRevision(), mean) << n;
+    EXPECT_NE(m.uncertainty().noveltyRevision(), novelty) << n;
+    EXPECT_EQ(m.clone()->meanRevision(), m.meanRevision()) << n;
+    EXPECT_EQ(m.clone()->uncertainty().noveltyRevision(), m.uncertainty().noveltyRevision()) << n;
+    // new params: the novelty term's revision
+    const std::uint64_t before_params = m.uncertainty().noveltyRevision();
+    UncertaintyParams up = m.uncertainty().params();
+    up.novelty_free = 0.25;
+    m.mutableUncertainty().setParams(up);
+    EXPECT_NE(m.uncertainty().noveltyRevision(), before_params) << n;
+    // a fit: the mean's
+    ASSERT_TRUE(m.fit(far)) << n;
+    EXPECT_NE(m.meanRevision(), mean) << n;
+  }
+}
+
+TEST(Models, AnUpdateTheGuardKeptKeepsTheMeansRevision) {
+  const auto ex = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 0.5, 16, 400);
+  auto m = fitted("nn_vox", ex);
+  // the same function again: the guard finds no update that beats the model by 0.3 dB
+  const auto same = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 0.5, 17, 80);
+  const double before = m->predict(same[0].features);
+  const std::uint64_t mean = m->meanRevision(), whole = m->revision();
+  const Expected<bool> kept = m->update(same, ex, 3);
+  ASSERT_TRUE(kept) << kept.error();
+  ASSERT_FALSE(kept.value()) << "the guard applied the update: the test needs one it keeps";
+  EXPECT_EQ(m->predict(same[0].features), before);
+  EXPECT_EQ(m->meanRevision(), mean);
+  EXPECT_NE(m->revision(), whole);
+  // a new environment: applied, a new mean
+  const auto other = synthetic([](const LinkFeatureSet& f) { return 55.0 + 35.0 * f.log10_distance; }, 0.5, 18, 200);
+  const Expected<bool> applied = m->update(other, other, 10);
+  ASSERT_TRUE(applied) << applied.error();
+  ASSERT_TRUE(applied.value());
+  EXPECT_NE(m->meanRevision(), mean);
+}
+
 TEST(Models, OnlineUpdateAdaptsToANewEnvironment) {
   const auto old_env = synthetic([](const LinkFeatureSet& f) { return 35.0 + 25.0 * f.log10_distance; }, 1.0, 11, 2000);
   const auto new_env = synthetic([](const LinkFeatureSet& f) { return 50.0 + 30.0 * f.log10_distance; }, 1.0, 12, 400);

@@ -513,5 +513,50 @@ TEST(Novelty, TheOrderedSearchFindsTheNearestOfEveryReference) {
   (void)check(read, "read back");
 }
 
+TEST(Novelty, ASearchBroughtUpToDateWithTheReferencesTakenSinceGivesTheWholeSearchsAnswer) {
+  const std::vector<Sample> all = shiftingStream(9);
+  ResidualScale scale = firstHalfScale(all);
+  ASSERT_GT(scale.noveltyReferences(), 100u);
+  // every link's memo, at the scale as it is
+  std::vector<ResidualScale::NoveltyMemo> memos(all.size());
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    EXPECT_EQ(scale.noveltyPart(all[i].features, memos[i]), scale.noveltyPart(all[i].features));
+  }
+  std::size_t updated = 0, searched = 0, novel = 0;
+  auto check = [&](const ResidualScale& now, const ResidualScale::NoveltyState& then, const std::string& what) {
+    const auto added = now.referencesSince(then);
+    ASSERT_TRUE(added) << what;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      bool all_searched = false;
+      const double got = now.noveltyPartUpdated(all[i].features, memos[i], *added, &all_searched);
+      EXPECT_EQ(got, now.noveltyPart(all[i].features)) << what << " link " << i;
+      (all_searched ? searched : updated) += 1;
+      novel += got > 0.0;
+    }
+  };
+  // references the reservoir takes, in steps (it fills, then replaces some of its slots)
+  for (std::size_t from = 600; from < all.size(); from += 100) {
+    const ResidualScale::NoveltyState then = scale.noveltyState();
+    for (std::size_t i = from; i < from + 100 && i < all.size(); ++i) scale.observe(all[i].features, 0.0);
+    check(scale, then, "after the samples from " + std::to_string(from));
+  }
+  EXPECT_GT(updated, 10 * searched);  // most memos brought up to date, without the whole search
+  EXPECT_GT(searched, 0u);            // and some whose nearest reference was dropped
+  EXPECT_GT(novel, 20u);              // links with a novelty term among them
+  // a copy keeps the state; new params or a fit: no memo can be brought up to date
+  const ResidualScale copy = scale;
+  ASSERT_TRUE(copy.referencesSince(scale.noveltyState()));
+  EXPECT_TRUE(copy.referencesSince(scale.noveltyState())->empty());
+  ResidualScale changed = scale;
+  changed.setParams(scale.params());
+  EXPECT_FALSE(changed.referencesSince(scale.noveltyState()));
+  std::ostringstream text;
+  scale.write(text);
+  std::istringstream in(text.str());
+  ResidualScale read;
+  ASSERT_TRUE(read.read(in));
+  EXPECT_FALSE(read.referencesSince(scale.noveltyState()));
+}
+
 }  // namespace
 }  // namespace propeml

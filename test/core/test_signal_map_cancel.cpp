@@ -195,7 +195,7 @@ TEST(SignalMapBudget, StopsAtTheBudgetKeepsThePreviousValuesAndGoesOnRoundRobin)
   corridor(map);
   const LinkFeatureExtractor extractor;
   auto hook = std::make_shared<test::PredictionHook>();
-  const test::HookedModel model(hook);
+  test::HookedModel model(hook);
   SignalMapCache cache;
   cache.setClock(workClock(hook));
   SignalMapParams p = params(false, 1);
@@ -208,6 +208,10 @@ TEST(SignalMapBudget, StopsAtTheBudgetKeepsThePreviousValuesAndGoesOnRoundRobin)
   // 10 dB more from every radio: the cells computed show it, the others keep the old value
   std::vector<StaticRadio> louder = twoRadios();
   for (StaticRadio& r : louder) r.tx_power_dbm += 10.0;
+  // and a new mean (a fit: the same function), so that every link computed
+  // computes its mean, which the budget's clock counts (a link of the same
+  // mean would take it over from the cache: SignalMap::means_reused)
+  ASSERT_TRUE(model.fit({}));
   p.max_refresh_s = 0.0995;  // 100 predictions (0.1 s exactly would meet rounding)
   constexpr std::size_t kPerRefresh = 50;
   std::vector<int> computed_in(kCells, -1);  // the budgeted refresh that last computed each cell

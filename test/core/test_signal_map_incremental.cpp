@@ -19,13 +19,8 @@
 namespace propeml {
 namespace {
 
-/// An MLP on several features (n_free, n_occupied, visibility, distance):
-/// its predictions change when the map does.
-std::unique_ptr<PathLossModel> mlpModel(double wall_db) {
-  MlpParams mp;
-  mp.max_epochs = 20;
-  auto nn = makeModel("nn_all", mp);
-  EXPECT_TRUE(nn) << nn.error();
+/// Examples on several features (n_free, n_occupied, visibility, distance).
+std::vector<Example> mlpExamples(double wall_db) {
   std::vector<Example> ex;
   for (int i = 0; i < 200; ++i) {
     Example e;
@@ -36,7 +31,16 @@ std::unique_ptr<PathLossModel> mlpModel(double wall_db) {
     e.path_loss_db = 40 + 22 * e.features.log10_distance + wall_db * e.features.n_occupied;
     ex.push_back(e);
   }
-  EXPECT_TRUE(nn.value()->fit(ex));
+  return ex;
+}
+
+/// An MLP fitted on mlpExamples: its predictions change when the map does.
+std::unique_ptr<PathLossModel> mlpModel(double wall_db) {
+  MlpParams mp;
+  mp.max_epochs = 20;
+  auto nn = makeModel("nn_all", mp);
+  EXPECT_TRUE(nn) << nn.error();
+  EXPECT_TRUE(nn.value()->fit(mlpExamples(wall_db)));
   return std::move(nn.value());
 }
 
@@ -343,6 +347,61 @@ TEST_F(IncrementalSignalMap, AChangedModelPowerOrThresholdIsPredictedAgain) {
   expectSameMap(e, full(*model, radios));
   EXPECT_EQ(e.predictions_reused, 0u);
   EXPECT_EQ(e.links_reused, e.links);
+}
+
+TEST_F(IncrementalSignalMap, AStdCalibrationAloneKeepsEachLinksMeanAndNoveltyTerm) {
+  const auto model = mlpModel(3.0);
+  const std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}, {"relay", {40.0, 1.0, 0.8}, 10.0}};
+  scan(0, 12);
+  const SignalMap a = incremental(*model, radios);
+  ASSERT_GT(a.links, 100u);
+  std::size_t novel = 0;  // links with a novelty term: else keeping it is not tested
+  LinkFeatureSet unlike;  // one of them
+  for (std::size_t i = 0; i < a.cells.size(); i += 7) {
+    const auto f = extractor_.compute(map_, radios[0].position, a.cells[i].position);
+    if (!f || !(model->uncertainty().noveltyPart(f.value()) > 0.0)) continue;
+    ++novel;
+    unlike = f.value();
+  }
+  ASSERT_GT(novel, 0u);
+
+  // the link recalibration steps (the learner's between two updates): the
+  // means and the novelty terms are the previous refresh's, the rest anew
+  for (int k = 0; k < 40; ++k) model->mutableUncertainty().observeLink(1.5, 0.3, false);
+  const SignalMap b = incremental(*model, radios);
+  expectSameMap(b, full(*model, radios));
+  EXPECT_EQ(b.links_reused, b.links);
+  EXPECT_EQ(b.predictions_reused, 0u);
+  EXPECT_EQ(b.means_reused, b.links);
+  EXPECT_EQ(b.novelties_reused, b.links);
+  std::size_t moved = 0;  // the recalibration is in the map (else stale predictions would pass above)
+  for (std::size_t i = 0; i < a.cells.size(); ++i) moved += b.cells[i].p_link != a.cells[i].p_link;
+  EXPECT_GT(moved, a.cells.size() / 2);
+
+  // a sample of a link of the map that had a novelty term, which the
+  // reservoir takes (the model has fewer than 400 references): the means,
+  // and each link's novelty search brought up to date with that reference
+  ASSERT_LT(model->uncertainty().noveltyReferences(), ResidualScale::kNoveltyReferences);
+  Example e;
+  e.features = unlike;
+  e.path_loss_db = 95.0;
+  e.tx_power_dbm = 20.0;
+  model->calibrateOnline(e);
+  ASSERT_EQ(model->uncertainty().noveltyPart(unlike), 0.0);
+  const SignalMap c = incremental(*model, radios);
+  expectSameMap(c, full(*model, radios));
+  EXPECT_EQ(c.means_reused, c.links);
+  EXPECT_EQ(c.novelties_reused, 0u);
+  EXPECT_EQ(c.novelties_updated, c.links);  // (a reference added, none dropped)
+
+  // a new mean (a fit): nothing of the predictions
+  ASSERT_TRUE(model->fit(mlpExamples(6.0)));
+  const SignalMap d = incremental(*model, radios);
+  expectSameMap(d, full(*model, radios));
+  EXPECT_EQ(d.links_reused, d.links);
+  EXPECT_EQ(d.means_reused, 0u);
+  EXPECT_EQ(d.novelties_reused, 0u);
+  EXPECT_EQ(d.novelties_updated, 0u);  // (new references: every search made again)
 }
 
 TEST_F(IncrementalSignalMap, AnErrorEmptiesTheCache) {

@@ -530,6 +530,12 @@ struct RelayPolicyResult {
   /// propeml: connectivity maps computed, their (cell, radio) links and the
   /// links whose features the previous map's (its SignalMapCache) gave.
   std::size_t connectivity_maps = 0, connectivity_links = 0, connectivity_links_reused = 0;
+  /// ... of the links, those whose prediction, or (predicted anew) mean,
+  /// novelty term or novelty search the previous map gave
+  /// (SignalMap::predictions_reused, means_reused, novelties_reused,
+  /// novelties_updated).
+  std::size_t connectivity_predictions_reused = 0, connectivity_means_reused = 0, connectivity_novelties_reused = 0,
+              connectivity_novelties_updated = 0;
   /// ... their cells, and of those the ones at a cell of the map before (SignalMap::cells_matched).
   std::size_t connectivity_cells = 0, connectivity_cells_matched = 0;
   /// ... of those maps, how many had more candidate cells than cells.max_cells

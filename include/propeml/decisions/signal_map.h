@@ -137,6 +137,16 @@ struct SignalMap {
   /// power and the threshold as in the previous refresh; counted in
   /// links_reused too).
   std::size_t predictions_reused = 0;
+  /// With a SignalMapCache: links predicted anew (not in predictions_reused)
+  /// from the previous refresh's mean of their features (the model's
+  /// meanRevision unchanged: e.g. only the std's online calibration
+  /// changed); from its novelty term (the scale's noveltyRevision
+  /// unchanged); and from its novelty search brought up to date with the
+  /// references taken since (only those searched: the nearest one then is
+  /// still held). The prediction is the same as one made from scratch.
+  std::size_t means_reused = 0;
+  std::size_t novelties_reused = 0;
+  std::size_t novelties_updated = 0;
   /// computeSignalMap had a radio graph: the cells' p_connected, first_radio, hops are set.
   bool has_connectivity = false;
   /// The features came from link fields (SignalMapParams::link_field).
@@ -202,17 +212,25 @@ class SignalMapCache {
     /// 1: the extractor gave features, 0: it refused the link (skipped),
     /// kNotComputed: the refresh stopped at its budget before the link
     std::vector<unsigned char> features_ok;
-    /// One link's prediction: rss_dbm (NaN: not finite), std, p_link.
+    /// One link's prediction: rss_dbm (NaN: not finite), std, p_link, and
+    /// the costly parts it was made from (PathLossModel::PredictionParts).
     struct LinkPrediction {
       double rss_dbm = 0.0, std_db = 0.0, p_link = 0.0;
+      double unbounded_db = 0.0;
+      ResidualScale::NoveltyMemo novelty;  ///< the novelty term's search (ResidualScale::noveltyPart)
     };
     /// The links' predictions (a row per cell, as `features`; those with
     /// features_ok 1) by the model of revision model_revision (0: none
     /// kept, e.g. the refresh stopped at its budget) for these radio powers
     /// and this connectivity threshold: a link whose features are taken
-    /// over is not predicted again while all of them hold.
+    /// over is not predicted again while all of them hold. Else its parts
+    /// are: unbounded_db while the model's meanRevision is mean_revision,
+    /// the novelty term while its scale's noveltyRevision is
+    /// novelty_revision (0 with model_revision), or brought up to date
+    /// from novelty_state (ResidualScale::noveltyPartUpdated).
     std::vector<LinkPrediction> predictions;
-    std::uint64_t model_revision = 0;
+    std::uint64_t model_revision = 0, mean_revision = 0, novelty_revision = 0;
+    ResidualScale::NoveltyState novelty_state;
     std::vector<double> tx_power_dbm;  ///< per radio
     double threshold_dbm = 0.0;
     std::vector<SignalCell> results;           ///< per cell: the map's value (computed or carried over)

@@ -82,6 +82,24 @@ class PathLossModel {
   /// The link probability's online recalibration (ResidualScale::observeLink,
   /// at the link's ignorance share) comes with it.
   Prediction predictDistribution(const LinkFeatureSet& f) const { return uncertainty_.prediction(predict(f), f); }
+  /// The two costly parts of predictDistribution(f), each of which changes
+  /// less often than the whole: the model's own mean before the bound (it
+  /// changes with meanRevision()) and the std's novelty term (it changes
+  /// with uncertainty().noveltyRevision()). A cache of a link's parts stays
+  /// valid while its revision does.
+  struct PredictionParts {
+    double unbounded_db = 0.0;  ///< the mean before pathLossLowerBoundDb
+    double novelty_past = 0.0;  ///< ResidualScale::noveltyPart
+  };
+  PredictionParts predictionParts(const LinkFeatureSet& f) const { return {meanPart(f), uncertainty_.noveltyPart(f)}; }
+  /// The first part alone: the model's own mean before the bound [dB].
+  double meanPart(const LinkFeatureSet& f) const { return predictUnbounded(f); }
+  /// predictDistribution(f) from its parts: the same value, to the bit,
+  /// when `parts` are predictionParts(f) of a model of the same
+  /// meanRevision() and noveltyRevision() (the rest, cheap, is computed).
+  Prediction predictDistribution(const LinkFeatureSet& f, const PredictionParts& parts) const {
+    return uncertainty_.prediction(std::max(lowerBoundDb(f), parts.unbounded_db), f, parts.novelty_past);
+  }
   /// P(RSS >= threshold_dbm) of the link for a transmit power [dBm]:
   /// predictDistribution(f).linkProbability(tx_power_dbm, threshold_dbm).
   double linkProbability(const LinkFeatureSet& f, double tx_power_dbm, double threshold_dbm) const {
@@ -112,6 +130,11 @@ class PathLossModel {
   /// until either changes. Equal revisions: the same predictions
   /// (SignalMapCache keeps a refresh's predictions by it).
   std::uint64_t revision() const { return revision_; }
+  /// A value that changes whenever the mean model (what predictUnbounded
+  /// reads) may have changed: fit, an update that changed the model (not
+  /// one the guard kept as it was), never the std's calibration. Unique
+  /// across the models of the process, never 0; a clone keeps it.
+  std::uint64_t meanRevision() const { return mean_revision_; }
   /// Fitted parameters by name ("environment inference"); empty for MLPs.
   virtual std::map<std::string, double> parameters() const { return {}; }
   virtual bool fitted() const = 0;
@@ -124,7 +147,8 @@ class PathLossModel {
   /// The fit of the mean (fit() then calibrates the std).
   virtual Expected<void> fitMean(const std::vector<Example>& examples) = 0;
   /// The online update of the mean (what update() does; update() then
-  /// gives the model a new revision).
+  /// gives the model a new revision, and a new meanRevision unless this
+  /// returned false: the model must then be exactly as it was).
   virtual Expected<bool> updateMean(const std::vector<Example>& recent, const std::vector<Example>& all,
                                     int epochs) = 0;
   /// The model's own mean [dB], before the lower bound (finite for finite features).
@@ -135,6 +159,7 @@ class PathLossModel {
   /// A new revision (a process-wide counter).
   static std::uint64_t nextRevision();
   std::uint64_t revision_ = nextRevision();
+  std::uint64_t mean_revision_ = nextRevision();
 };
 
 /// One online calibration step of a model's scale with an example it was

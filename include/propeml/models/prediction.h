@@ -63,6 +63,8 @@
 #include <cmath>
 #include <cstdint>
 #include <iosfwd>
+#include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -229,11 +231,18 @@ class ResidualScale {
     /// w = unknown^2 / std^2, in [0, 1].
     double unknownShare() const;
   };
-  StdParts stdParts(const LinkFeatureSet& f) const { return {scaledStdDb(f), unknownStdDb(f)}; }
+  StdParts stdParts(const LinkFeatureSet& f) const { return stdParts(f, noveltyPart(f)); }
+  /// The same with the link's noveltyPart given (`novelty_past`).
+  StdParts stdParts(const LinkFeatureSet& f, double novelty_past) const {
+    return {scaledStdDb(f), priorUnknownStdDb(f, novelty_past) * std::exp(unknown_log_)};
+  }
   /// The predictive distribution of a link with mean `mean_db`: stdDb(f)
   /// and the link recalibration at its ignorance share (what
   /// PathLossModel::predictDistribution returns).
-  Prediction prediction(double mean_db, const LinkFeatureSet& f) const;
+  Prediction prediction(double mean_db, const LinkFeatureSet& f) const { return prediction(mean_db, f, noveltyPart(f)); }
+  /// The same with the link's noveltyPart given: the same value, to the
+  /// bit, while noveltyRevision() is the one it was computed at.
+  Prediction prediction(double mean_db, const LinkFeatureSet& f, double novelty_past) const;
 
   /// The predictive std [dB] of a link (>= min_std_db, finite):
   /// sqrt(scaledStdDb^2 + unknownStdDb^2).
@@ -244,7 +253,53 @@ class ResidualScale {
   /// + maybe_length_m), max_unknown_std_db) * exp(h) [dB] (finite, >= 0).
   double unknownStdDb(const LinkFeatureSet& f) const { return priorUnknownStdDb(f) * std::exp(unknown_log_); }
   /// The same before the online factor exp(h).
-  double priorUnknownStdDb(const LinkFeatureSet& f) const;
+  double priorUnknownStdDb(const LinkFeatureSet& f) const { return priorUnknownStdDb(f, noveltyPart(f)); }
+  double priorUnknownStdDb(const LinkFeatureSet& f, double novelty_past) const;
+  /// What the std reads of the novelty: noveltyPast(f, novelty_free), or 0
+  /// where the std has no novelty term (novelty_std_db 0, no reference).
+  /// The costly part of a prediction's std; it changes only with
+  /// noveltyRevision().
+  double noveltyPart(const LinkFeatureSet& f) const {
+    NoveltyMemo memo;
+    return noveltyPart(f, memo);
+  }
+  /// What noveltyPart's search ended at for a link: the squared distance
+  /// and the reference that gave it (its stamp; 0: no search, no
+  /// reference), so that the part can be brought up to date after the
+  /// references changed (noveltyPartUpdated) without the whole search.
+  struct NoveltyMemo {
+    double best2 = std::numeric_limits<double>::infinity();
+    std::uint64_t ref = 0;
+  };
+  /// noveltyPart(f), and its memo.
+  double noveltyPart(const LinkFeatureSet& f, NoveltyMemo& memo) const;
+  /// noveltyPart of the memo's answer, as it was when made (while
+  /// noveltyRevision is the same: the part itself).
+  double noveltyPartOf(const NoveltyMemo& memo) const;
+  /// The references as they are (the base of their z-scoring and the
+  /// stamps of those held, ascending): what a later scale compares against.
+  struct NoveltyState {
+    std::uint64_t base = 0;
+    std::vector<std::uint64_t> stamps;
+  };
+  NoveltyState noveltyState() const { return {novelty_base_, stamps_ascending_}; }
+  /// The slots of this scale's references that `then` did not hold (the
+  /// references taken since), or nothing if memos made at `then` cannot be
+  /// brought up to date (another base: fitOffline, read, setParams since).
+  std::optional<std::vector<std::size_t>> referencesSince(const NoveltyState& then) const;
+  /// noveltyPart(f), the same value to the bit, from a memo made by a scale
+  /// at state `then` and `added` = referencesSince(then): while the memo's
+  /// reference is still held, only the added ones are searched; else the
+  /// whole search. The memo is brought up to date.
+  /// `searched_all` (if given): whether the whole search was made.
+  double noveltyPartUpdated(const LinkFeatureSet& f, NoveltyMemo& memo, const std::vector<std::size_t>& added,
+                            bool* searched_all = nullptr) const;
+  /// A value that changes whenever noveltyPart may have changed (the
+  /// references or their z-scoring: fitOffline, a reference the online
+  /// reservoir takes, read; the params), never with the std's online
+  /// factors or the link recalibration. Unique across the scales of the
+  /// process, never 0; a copy keeps it.
+  std::uint64_t noveltyRevision() const { return novelty_revision_; }
   /// n(f): the feature-space distance to the nearest reference (0 with none).
   double novelty(const LinkFeatureSet& f) const;
   /// max(0, n(f) - free), exactly, without the whole search when it is 0:
@@ -291,7 +346,8 @@ class ResidualScale {
   std::vector<double> refs_;
   std::uint64_t refs_seen_ = 0;  // examples offered to the reservoir so far
   /// refs_ again, the rows sorted by their first z-score (nearestSquared's
-  /// search order and bound); rebuilt by indexReferences whenever refs_ changes.
+  /// search order and bound); rebuilt by indexReferences whenever refs_
+  /// changes (it renews novelty_revision_).
   std::vector<double> sorted_refs_;
   void indexReferences();
   static std::array<double, kNoveltyDims> noveltyVector(const LinkFeatureSet& f);
@@ -304,10 +360,29 @@ class ResidualScale {
   /// f's first z-score through the sorted references and leaves out those
   /// that cannot be nearer (a sum of non-negative terms, rounded, is never
   /// below a partial sum of them).
-  double nearestSquared(const LinkFeatureSet& f, double stop_at) const;
+  double nearestSquared(const LinkFeatureSet& f, double stop_at, std::uint64_t* nearest = nullptr) const;
+  /// The squared distance of z-scores z to reference row r, summed in the
+  /// order of the dimensions; once a partial sum reaches `bound`, that
+  /// partial sum (>= bound: a nearer one is not this).
+  static double squaredDistance(const std::array<double, kNoveltyDims>& z, const double* r, double bound);
+  /// noveltyPast's answer from a search's squared distance `best2`, for
+  /// `free` and its squaredWithin `within`.
+  static double pastFrom(double best2, double within, double free);
+  /// The same with the params' novelty_free.
+  double pastOf(double best2) const { return pastFrom(best2, novelty_within_, params_.novelty_free); }
   /// The largest squared distance whose root is within `free` (-1 for a negative free).
   static double squaredWithin(double free);
   double novelty_within_ = squaredWithin(UncertaintyParams().novelty_free);  // of params_.novelty_free
+  std::uint64_t novelty_revision_ = nextNoveltyRevision();
+  static std::uint64_t nextNoveltyRevision();  // a process-wide counter (the stamps' too)
+  // the z-scoring and params the references are searched with (renewed by
+  // fitOffline, read, setParams: every memo void), and each slot's stamp
+  // (renewed whenever the slot is written): unique in the process
+  std::uint64_t novelty_base_ = nextNoveltyRevision();
+  std::vector<std::uint64_t> ref_stamps_;         // per slot of refs_
+  std::vector<std::uint64_t> sorted_ref_stamps_;  // per row of sorted_refs_
+  std::vector<std::uint64_t> stamps_ascending_;   // ref_stamps_, sorted
+  void restampAll();                              // a new base and a new stamp for every slot
   void offerReference(const LinkFeatureSet& f);
 
   static std::array<double, kBins> filled(double v) {

@@ -1305,6 +1305,10 @@ Expected<void> RelaySimulation::connectivityNow(const PathLossModel& model, doub
     ++res_.connectivity_maps;
     res_.connectivity_links += c->signal_map->links;
     res_.connectivity_links_reused += c->signal_map->links_reused;
+    res_.connectivity_predictions_reused += c->signal_map->predictions_reused;
+    res_.connectivity_means_reused += c->signal_map->means_reused;
+    res_.connectivity_novelties_reused += c->signal_map->novelties_reused;
+    res_.connectivity_novelties_updated += c->signal_map->novelties_updated;
     res_.connectivity_cells += c->signal_map->cells_computed;
     res_.connectivity_cells_matched += c->signal_map->cells_matched;
     if (c->signal_map->truncated) ++res_.connectivity_maps_truncated;

@@ -23,6 +23,7 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <thread>
 #include <unordered_map>
@@ -663,6 +664,23 @@ class RefreshBudget {
   std::function<double()> clock_;
 };
 
+/// What a refresh's predictions were made at: the model's revision (the
+/// whole prediction), its meanRevision and its scale's noveltyRevision
+/// (the parts, PathLossModel::PredictionParts).
+struct Revisions {
+  std::uint64_t whole = 0, mean = 0, novelty = 0;
+  const ResidualScale* scale = nullptr;  // the model's (of() sets it)
+  static Revisions of(const PathLossModel& m) {
+    return {m.revision(), m.meanRevision(), m.uncertainty().noveltyRevision(), &m.uncertainty()};
+  }
+};
+
+/// A worker's count of what its predictions took over: whole ones, means,
+/// novelty terms, novelty searches brought up to date.
+struct PredictionCounts {
+  std::size_t whole = 0, means = 0, novelties = 0, novelties_updated = 0;
+};
+
 /// The per-link path of computeSignalMap: each link's features from the
 /// extractor, or from the previous refresh where the map did not change
 /// near the link; each cell takes its best radio. With `keep`, every link's
@@ -671,14 +689,14 @@ class RefreshBudget {
 class PerLinkRefresh {
  public:
   using LinkPrediction = SignalMapCache::Data::LinkPrediction;
-  /// `revision`: the model's (PathLossModel::revision). With the plan's
+  /// `revisions`: the model's (Revisions::of). With the plan's
   /// same_layout, `in_place` is the previous refresh's predictions (those of
   /// `before`), written over where a link is predicted anew.
   PerLinkRefresh(const OccupancyMap& map, const LinkFeatureExtractor& extractor,
                  const std::vector<StaticRadio>& radios, const std::vector<Eigen::Vector3d>& cells,
                  const SignalMapParams& p, const RadioGraph* graph, const std::vector<int>& vertex_of,
                  const SignalMapCache::Data& before, const ReusePlan& plan, bool keep, const CancelToken* cancel,
-                 const RefreshBudget& budget, std::size_t start, std::uint64_t revision,
+                 const RefreshBudget& budget, std::size_t start, const Revisions& revisions,
                  std::vector<LinkPrediction>* in_place)
       : kept_features(keep && !plan.same_layout ? cells.size() * radios.size() : 0),
         kept_ok(keep ? cells.size() * radios.size() : 0, SignalMapCache::kNotComputed),
@@ -704,10 +722,14 @@ class PerLinkRefresh {
     }
     const std::size_t links = cells.size() * radios.size();
     // the previous predictions hold for this model and threshold (per radio: for its power)
-    reuse_predictions_ = plan.reuse && before.model_revision != 0 && before.model_revision == revision &&
+    const bool kept = plan.reuse && before.model_revision != 0 && before.predictions.size() == before.features_ok.size();
+    reuse_predictions_ = kept && before.model_revision == revisions.whole &&
                          before.threshold_dbm == p.connectivity_threshold_dbm &&
-                         before.predictions.size() == before.features_ok.size() &&
                          before.tx_power_dbm.size() == before.radios.size();
+    // (neither part reads the power nor the threshold)
+    reuse_means_ = kept && before.mean_revision == revisions.mean;
+    reuse_novelties_ = kept && before.novelty_revision == revisions.novelty;
+    if (kept && !reuse_novelties_) added_refs_ = revisions.scale->referencesSince(before.novelty_state);
     same_power_.assign(radios.size(), 0);
     for (std::size_t r = 0; reuse_predictions_ && r < radios.size(); ++r) {
       const std::ptrdiff_t o = plan.old_radio[r];
@@ -739,6 +761,9 @@ class PerLinkRefresh {
     out.links = links_;
     out.links_reused = links_reused_;
     out.predictions_reused = predictions_reused_;
+    out.means_reused = means_reused_;
+    out.novelties_reused = novelties_reused_;
+    out.novelties_updated = novelties_updated_;
     collect(out);
     return Expected<void>::success();
   }
@@ -806,7 +831,8 @@ class PerLinkRefresh {
   /// the token is set, the budget is over). The k-th cell taken is cell
   /// (start_ + k) mod n.
   void worker(const PathLossModel& m, Rendezvous& rendezvous) {
-    std::size_t my_links = 0, my_reused = 0, my_predictions = 0;
+    std::size_t my_links = 0, my_reused = 0;
+    PredictionCounts my_predictions;
     std::vector<std::pair<std::size_t, LinkFeatureSet>> my_fresh;  // same_layout: the links computed anew
     std::vector<double> p_to_vertex;  // a cell's p_link to each graph vertex (NaN: no link)
     bool go_on = true;
@@ -835,7 +861,10 @@ class PerLinkRefresh {
     }
     links_ += my_links;
     links_reused_ += my_reused;
-    predictions_reused_ += my_predictions;
+    predictions_reused_ += my_predictions.whole;
+    means_reused_ += my_predictions.means;
+    novelties_reused_ += my_predictions.novelties;
+    novelties_updated_ += my_predictions.novelties_updated;
     if (!my_fresh.empty()) {
       std::lock_guard<std::mutex> lock(error_mutex_);  // (it guards `fresh` too)
       fresh.insert(fresh.end(), std::make_move_iterator(my_fresh.begin()), std::make_move_iterator(my_fresh.end()));
@@ -846,7 +875,7 @@ class PerLinkRefresh {
   void computeCell(MapReadView& view, LinkFeatureExtractor::BatchCache& link_cache, const PathLossModel& m,
                    std::size_t i, std::vector<double>& p_to_vertex,
                    std::vector<std::pair<std::size_t, LinkFeatureSet>>& my_fresh, std::size_t& my_links,
-                   std::size_t& my_reused, std::size_t& my_predictions) {
+                   std::size_t& my_reused, PredictionCounts& my_predictions) {
     Slot& s = slots_[i];
     s.computed = true;
     for (std::size_t r = 0; keep_ && r < radios_.size(); ++r) kept_ok[i * radios_.size() + r] = 0;
@@ -882,13 +911,35 @@ class PerLinkRefresh {
   /// refresh's (`from`: its index there, kNone if the features are new)
   /// while it holds (reuse_predictions_, the radio's power), else the model's.
   LinkPrediction linkPrediction(const PathLossModel& m, const LinkFeatureSet& features, std::size_t r,
-                                std::size_t from, std::size_t& my_predictions) const {
+                                std::size_t from, PredictionCounts& my_predictions) const {
     if (from != kNone && reuse_predictions_ && same_power_[r]) {
-      ++my_predictions;
+      ++my_predictions.whole;
       return before_.predictions[from];
     }
-    const Prediction pred = m.predictDistribution(features);
+    // the costly parts from the previous refresh where they hold (the same values: the features are)
+    PathLossModel::PredictionParts parts;
+    const LinkPrediction* old = from != kNone ? &before_.predictions[from] : nullptr;
+    if (old && reuse_means_) {
+      parts.unbounded_db = old->unbounded_db;
+      ++my_predictions.means;
+    } else {
+      parts.unbounded_db = m.meanPart(features);
+    }
     LinkPrediction lp;
+    if (old && reuse_novelties_) {
+      lp.novelty = old->novelty;
+      parts.novelty_past = m.uncertainty().noveltyPartOf(lp.novelty);
+      ++my_predictions.novelties;
+    } else if (old && added_refs_) {
+      lp.novelty = old->novelty;
+      bool searched_all = false;
+      parts.novelty_past = m.uncertainty().noveltyPartUpdated(features, lp.novelty, *added_refs_, &searched_all);
+      if (!searched_all) ++my_predictions.novelties_updated;
+    } else {
+      parts.novelty_past = m.uncertainty().noveltyPart(features, lp.novelty);
+    }
+    const Prediction pred = m.predictDistribution(features, parts);
+    lp.unbounded_db = parts.unbounded_db;
     lp.rss_dbm = radios_[r].tx_power_dbm - pred.mean_db;
     lp.std_db = pred.std_db;
     lp.p_link = std::isfinite(lp.rss_dbm)
@@ -989,8 +1040,11 @@ class PerLinkRefresh {
   std::atomic<bool> over_budget_{false};
   std::vector<Slot> slots_;
   std::atomic<std::size_t> next_cell_{0};
-  std::atomic<std::size_t> links_{0}, links_reused_{0}, predictions_reused_{0};
+  std::atomic<std::size_t> links_{0}, links_reused_{0}, predictions_reused_{0}, means_reused_{0},
+      novelties_reused_{0}, novelties_updated_{0};
   bool reuse_predictions_ = false;
+  bool reuse_means_ = false, reuse_novelties_ = false;  // the parts of a link predicted anew
+  std::optional<std::vector<std::size_t>> added_refs_;  // else: the references taken since (noveltyPartUpdated)
   std::vector<unsigned char> same_power_;  // per radio: its power is the previous refresh's
   std::vector<LinkPrediction>* predictions_ = nullptr;
   std::atomic<bool> failed_{false};
@@ -1004,7 +1058,7 @@ class PerLinkRefresh {
 void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMapParams& p, const OccupancyMap& map,
                  Sweep&& sweep, const std::vector<Eigen::Vector3d>& cells, const std::vector<StaticRadio>& radios,
                  const ReusePlan& plan, SignalMapCache::Data& before, PerLinkRefresh& refresh,
-                 std::uint64_t revision, bool partial) {
+                 const Revisions& revisions, bool partial) {
   SignalMapCache::Data& d = SignalMapCacheAccess::data(cache);
   d.valid = true;
   d.features_params = fp;
@@ -1026,7 +1080,10 @@ void keepRefresh(SignalMapCache& cache, const FeatureParams& fp, const SignalMap
   d.features_ok = std::move(refresh.kept_ok);
   d.predictions = refresh.predictionsInPlace() ? std::move(before.predictions) : std::move(refresh.kept_predictions);
   // a refresh stopped at its budget left the cells it did not reach with older predictions
-  d.model_revision = partial ? 0 : revision;
+  d.model_revision = partial ? 0 : revisions.whole;
+  d.mean_revision = partial ? 0 : revisions.mean;
+  d.novelty_revision = partial ? 0 : revisions.novelty;
+  d.novelty_state = partial ? ResidualScale::NoveltyState() : revisions.scale->noveltyState();
   d.threshold_dbm = p.connectivity_threshold_dbm;
   d.tx_power_dbm.clear();
   for (const StaticRadio& r : radios) d.tx_power_dbm.push_back(r.tx_power_dbm);
@@ -1097,14 +1154,14 @@ Expected<SignalMap> refreshSignalMap(const OccupancyMap& map, const LinkFeatureE
   const FeatureParams& fp = extractor.params();
   const ReusePlan plan = planReuse(before, cache != nullptr, sweep, cells, radios, map, fp, p, out);
   PerLinkRefresh refresh(map, extractor, radios, cells, p, graph, vertex_of, before, plan, cache != nullptr, cancel,
-                         budget, plan.reuse ? before.next_start : 0, model.revision(), &before.predictions);
+                         budget, plan.reuse ? before.next_start : 0, Revisions::of(model), &before.predictions);
   if (const Expected<void> done = refresh.run(model, out); !done) {
     // (a cancelled refresh gives `before` back to the cache: its predictions may be partly this model's now)
     if (refresh.predictionsInPlace()) before.model_revision = 0;
     return Result::failure(done.error());
   }
   if (cache) {
-    keepRefresh(*cache, fp, p, map, std::move(sweep), cells, radios, plan, before, refresh, model.revision(),
+    keepRefresh(*cache, fp, p, map, std::move(sweep), cells, radios, plan, before, refresh, Revisions::of(model),
                 out.partial);
   }
   out.compute_s = std::chrono::duration<double>(Clock::now() - start).count();

@@ -1,4 +1,5 @@
 #include <algorithm>
+#include <atomic>
 
 #include "propeml/common/param_table.h"
 #include <boost/math/special_functions/erf.hpp>
@@ -137,6 +138,8 @@ void ResidualScale::setParams(const UncertaintyParams& p) {
   const bool prior = !fitted_;
   params_ = p;
   novelty_within_ = squaredWithin(p.novelty_free);
+  novelty_revision_ = nextNoveltyRevision();
+  novelty_base_ = nextNoveltyRevision();  // (novelty_free, novelty_std_db: every memo void)
   if (prior) {
     constant_std_db_ = p.prior_std_db;
     sigma_db_ = filled(p.prior_std_db);
@@ -186,6 +189,7 @@ void ResidualScale::fitOffline(const std::vector<Residual>& residuals) {
       refs_seen_ = raw.size();
     }
   }
+  restampAll();
   indexReferences();
   std::array<std::vector<double>, kBins> abs_by_bin;
   std::vector<double> all;
@@ -276,7 +280,8 @@ void ResidualScale::offerReference(const LinkFeatureSet& f) {
   const auto z = zScored(f);
   ++refs_seen_;
   std::size_t slot = noveltyReferences();
-  if (slot >= kNoveltyReferences) {
+  const bool append = slot < kNoveltyReferences;
+  if (!append) {
     // reservoir sampling: keep it with probability k / seen, in a slot by a hash of the count
     std::uint64_t x = refs_seen_ * 0x9E3779B97F4A7C15ull;
     x ^= x >> 31;
@@ -287,40 +292,60 @@ void ResidualScale::offerReference(const LinkFeatureSet& f) {
     slot = std::size_t(j);
   } else {
     refs_.resize(refs_.size() + kNoveltyDims);
+    ref_stamps_.resize(slot + 1);
   }
   std::copy(z.begin(), z.end(), refs_.begin() + long(slot * kNoveltyDims));
+  ref_stamps_[slot] = nextNoveltyRevision();
   indexReferences();
 }
 
+std::uint64_t ResidualScale::nextNoveltyRevision() {
+  static std::atomic<std::uint64_t> next{1};
+  return next.fetch_add(1, std::memory_order_relaxed);
+}
+
+void ResidualScale::restampAll() {
+  novelty_base_ = nextNoveltyRevision();
+  ref_stamps_.resize(noveltyReferences());
+  for (std::uint64_t& s : ref_stamps_) s = nextNoveltyRevision();
+}
+
 void ResidualScale::indexReferences() {
+  novelty_revision_ = nextNoveltyRevision();
   const std::size_t k = noveltyReferences();
   std::vector<std::size_t> order(k);
   for (std::size_t i = 0; i < k; ++i) order[i] = i;
   std::sort(order.begin(), order.end(),
             [&](std::size_t a, std::size_t b) { return refs_[a * kNoveltyDims] < refs_[b * kNoveltyDims]; });
   sorted_refs_.resize(refs_.size());
+  sorted_ref_stamps_.resize(k);
   for (std::size_t i = 0; i < k; ++i) {
     std::copy_n(refs_.begin() + long(order[i] * kNoveltyDims), kNoveltyDims,
                 sorted_refs_.begin() + long(i * kNoveltyDims));
+    sorted_ref_stamps_[i] = ref_stamps_[order[i]];
   }
+  stamps_ascending_ = ref_stamps_;
+  std::sort(stamps_ascending_.begin(), stamps_ascending_.end());
 }
 
-double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at) const {
+double ResidualScale::squaredDistance(const std::array<double, kNoveltyDims>& z, const double* r, double bound) {
+  double s = 0;
+  for (std::size_t d = 0; d < std::size_t(kNoveltyDims) && s < bound; ++d) {
+    const double e = z[d] - r[d];
+    s += e * e;
+  }
+  return s;
+}
+
+double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at, std::uint64_t* nearest) const {
   const auto z = zScored(f);
   double best = std::numeric_limits<double>::infinity();
+  if (nearest) *nearest = 0;
   const std::size_t k = sorted_refs_.size() / kNoveltyDims;
   if (k == 0) return best;
   const double* refs = sorted_refs_.data();
   // the squared distance to reference i, or any value >= best once a partial sum reaches it
-  auto distance = [&](std::size_t i) {
-    const double* r = refs + i * kNoveltyDims;
-    double s = 0;
-    for (std::size_t d = 0; d < std::size_t(kNoveltyDims) && s < best; ++d) {
-      const double e = z[d] - r[d];
-      s += e * e;
-    }
-    return s;
-  };
+  auto distance = [&](std::size_t i) { return squaredDistance(z, refs + i * kNoveltyDims, best); };
   // outward from z's place among the first z-scores: the first term alone
   // bounds a side's remaining references (sorted: they only grow)
   std::size_t lo = 0, hi = k;  // the first reference whose first z-score is >= z[0]
@@ -355,7 +380,11 @@ double ResidualScale::nearestSquared(const LinkFeatureSet& f, double stop_at) co
     } else {
       down_open = down > 0;
     }
-    best = std::min(best, distance(i));
+    const double d = distance(i);
+    if (d < best) {
+      best = d;
+      if (nearest) *nearest = sorted_ref_stamps_[i];
+    }
     if (best <= stop_at) return best;
   }
   return best;
@@ -382,9 +411,54 @@ double ResidualScale::noveltyPast(const LinkFeatureSet& f, double free) const {
   if (noveltyReferences() == 0) return 0.0;
   // the largest squared distance whose root is within `free` (the std's: computed with the params)
   const double within = free == params_.novelty_free ? novelty_within_ : squaredWithin(free);
-  const double best = nearestSquared(f, within);
-  if (best <= within) return 0.0;  // the nearest is no farther: the answer is 0
-  return std::isfinite(best) ? std::max(0.0, std::sqrt(best) - free) : std::max(0.0, -free);
+  return pastFrom(nearestSquared(f, within), within, free);
+}
+
+double ResidualScale::pastFrom(double best2, double within, double free) {
+  if (best2 <= within) return 0.0;  // the nearest is no farther: the answer is 0
+  return std::isfinite(best2) ? std::max(0.0, std::sqrt(best2) - free) : std::max(0.0, -free);
+}
+
+double ResidualScale::noveltyPart(const LinkFeatureSet& f, NoveltyMemo& memo) const {
+  memo = NoveltyMemo();
+  if (!(params_.novelty_std_db > 0) || noveltyReferences() == 0) return 0.0;
+  memo.best2 = nearestSquared(f, novelty_within_, &memo.ref);
+  return pastOf(memo.best2);
+}
+
+double ResidualScale::noveltyPartOf(const NoveltyMemo& memo) const {
+  return memo.ref == 0 ? 0.0 : pastOf(memo.best2);
+}
+
+std::optional<std::vector<std::size_t>> ResidualScale::referencesSince(const NoveltyState& then) const {
+  if (then.base != novelty_base_) return std::nullopt;
+  std::vector<std::size_t> added;
+  for (std::size_t slot = 0; slot < ref_stamps_.size(); ++slot) {
+    if (!std::binary_search(then.stamps.begin(), then.stamps.end(), ref_stamps_[slot])) added.push_back(slot);
+  }
+  return added;
+}
+
+double ResidualScale::noveltyPartUpdated(const LinkFeatureSet& f, NoveltyMemo& memo,
+                                         const std::vector<std::size_t>& added, bool* searched_all) const {
+  const bool held = memo.ref != 0 && std::binary_search(stamps_ascending_.begin(), stamps_ascending_.end(), memo.ref);
+  if (searched_all) *searched_all = !held;
+  if (!held) return noveltyPart(f, memo);  // (no search then, or its nearest was dropped since)
+  // the nearest of the references held then that are still held is the
+  // memo's (or, had the search stopped early, one within novelty_free is
+  // still held): only the added ones can be nearer. Each distance summed in
+  // the order of the dimensions, as the search sums it: the same doubles.
+  if (memo.best2 <= novelty_within_) return 0.0;
+  const auto z = zScored(f);
+  for (const std::size_t slot : added) {
+    if (slot >= ref_stamps_.size()) return noveltyPart(f, memo);  // (not this scale's: cannot be, unless misused)
+    const double s = squaredDistance(z, refs_.data() + slot * kNoveltyDims, memo.best2);
+    if (s < memo.best2) {
+      memo.best2 = s;
+      memo.ref = ref_stamps_[slot];
+    }
+  }
+  return pastOf(memo.best2);
 }
 
 namespace {
@@ -434,8 +508,8 @@ double ResidualScale::StdParts::unknownShare() const {
   return std::isfinite(w) ? std::clamp(w, 0.0, 1.0) : 0.0;
 }
 
-Prediction ResidualScale::prediction(double mean_db, const LinkFeatureSet& f) const {
-  const StdParts parts = stdParts(f);
+Prediction ResidualScale::prediction(double mean_db, const LinkFeatureSet& f, double novelty_past) const {
+  const StdParts parts = stdParts(f, novelty_past);
   const double w = parts.unknownShare();
   return {mean_db, parts.stdDb(), linkSlope(w), linkOffset(w)};
 }
@@ -446,7 +520,7 @@ double ResidualScale::scaledStdDb(const LinkFeatureSet& f) const {
   return std::isfinite(s) ? std::max(params_.min_std_db, s) : params_.prior_std_db;
 }
 
-double ResidualScale::priorUnknownStdDb(const LinkFeatureSet& f) const {
+double ResidualScale::priorUnknownStdDb(const LinkFeatureSet& f, double novelty_past) const {
   const double k = params_.unknown_std_db_per_m, cap = params_.max_unknown_std_db;
   if (!(cap > 0)) return 0.0;
   double m = 0.0;
@@ -455,10 +529,7 @@ double ResidualScale::priorUnknownStdDb(const LinkFeatureSet& f) const {
     if (!std::isfinite(len)) return cap;  // no finite length: as unknown as it gets
     m = k * len;
   }
-  double v = 0.0;
-  if (params_.novelty_std_db > 0 && noveltyReferences() > 0) {
-    v = params_.novelty_std_db * noveltyPast(f, params_.novelty_free);
-  }
+  const double v = params_.novelty_std_db * novelty_past;
   const double u = std::sqrt(m * m + v * v);
   return std::isfinite(u) ? std::clamp(u, 0.0, cap) : cap;
 }
@@ -543,6 +614,7 @@ Expected<void> ResidualScale::read(std::istream& in) {
     }
   }
   r.fitted_ = fitted != 0;
+  r.restampAll();
   r.indexReferences();
   *this = r;
   return Expected<void>::success();

@@ -489,12 +489,14 @@ Expected<bool> PathLossModel::update(const std::vector<Example>& recent, const s
                                      int epochs) {
   Expected<bool> r = updateMean(recent, all, epochs);
   revision_ = nextRevision();  // (also when the guard kept the model: a revision too many costs one re-prediction)
+  if (!r || r.value()) mean_revision_ = nextRevision();  // (kept by the guard: the same mean)
   return r;
 }
 
 Expected<void> PathLossModel::fit(const std::vector<Example>& examples, const std::vector<int>& fold, int folds) {
   Expected<void> r = fitMean(examples);
   revision_ = nextRevision();  // (after it: a fitMean may assign a whole copy of the model)
+  mean_revision_ = nextRevision();
   if (!r) return r;
   std::vector<Residual> residuals;
   residuals.reserve(examples.size());

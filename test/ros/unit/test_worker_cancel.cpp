@@ -55,9 +55,10 @@ TEST(PeriodicWorkerCancel, StopCancelsTheRefreshInProgressAndThePreviousMapStays
   const std::size_t kept = cache.links();
 
   // the second refresh pauses at its 300th prediction; stop() then cancels it
-  // (a new model revision, as after a learner update: on a stable map with
-  // the same model the refresh would take every prediction over and make none)
-  (void)model.mutableUncertainty();
+  // (a new mean, as after a learner update the guard applied: on a stable
+  // map with the same mean the refresh would take every link's mean over
+  // and reach no prediction hook)
+  ASSERT_TRUE(model.fit({}));
   hook->pause_at = hook->predictions + 300;
   worker->trigger();
   hook->waitReached();
