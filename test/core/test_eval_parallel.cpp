@@ -138,15 +138,46 @@ TEST(EvalParallel, ReplayFeatureThreadsAreValidated) {
 
 // --- revisitBands ----------------------------------------------------------
 
-/// revisitBands as it was: for each sample, every earlier measured sample
-/// of the same radio id.
-std::vector<int> revisitBandsBruteForce(const std::vector<Sample>& samples, double period_s) {
+/// revisitBands by brute force: for each sample, every earlier measured
+/// sample of the same radio id kept by the merge rule (per radio id,
+/// groups of positions: a sample joins the group at its exact position,
+/// else the nearest within kRevisitMerge_m, the first made of equally near
+/// ones, among those at a finite position within 1e9 m; its other end is
+/// kept unless one kept in the group is within kRevisitMerge_m).
+std::vector<int> revisitBandsBruteForce(const std::vector<Sample>& samples, double period_s,
+                                        std::size_t* kept = nullptr) {
   constexpr double kSamePlace2 = 0.5 * 0.5;
   std::vector<int> bands(samples.size(), 3);
-  struct Seen {
-    Eigen::Vector3d here, other;
+  struct Group {
+    Eigen::Vector3d here;
+    std::vector<Eigen::Vector3d> others;
   };
-  std::map<std::string, std::vector<Seen>> seen;
+  std::map<std::string, std::vector<Group>> seen;
+  if (kept) *kept = 0;
+  auto hashable = [](const Eigen::Vector3d& p) { return p.allFinite() && p.cwiseAbs().maxCoeff() <= 1e9; };
+  auto keep = [&](const std::string& id, const Eigen::Vector3d& here, const Eigen::Vector3d& other) {
+    std::vector<Group>& groups = seen[id];
+    std::size_t g = groups.size();
+    for (std::size_t k = 0; k < groups.size() && g == groups.size(); ++k) {
+      if (std::memcmp(groups[k].here.data(), here.data(), 3 * sizeof(double)) == 0) g = k;  // the same bits
+    }
+    if (g == groups.size() && hashable(here)) {
+      double best2 = std::numeric_limits<double>::infinity();
+      for (std::size_t k = 0; k < groups.size(); ++k) {
+        const double d2 = (groups[k].here - here).squaredNorm();
+        if (hashable(groups[k].here) && revisitMergeable(d2) && d2 < best2) {
+          best2 = d2;
+          g = k;
+        }
+      }
+    }
+    if (g == groups.size()) groups.push_back({here, {}});
+    for (const Eigen::Vector3d& o : groups[g].others) {
+      if (hashable(other) && hashable(o) && revisitMergeable((o - other).squaredNorm())) return;
+    }
+    groups[g].others.push_back(other);
+    if (kept) ++*kept;
+  };
   if (samples.empty() || !(period_s > 0)) return bands;
   const double t0 = samples.front().t_s;
   std::size_t learned = 0;
@@ -156,15 +187,16 @@ std::vector<int> revisitBandsBruteForce(const std::vector<Sample>& samples, doub
     for (; learned < i && samples[learned].t_s < period_start; ++learned) {
       const Sample& e = samples[learned];
       if (e.augmented) continue;
-      seen[e.tx_id].push_back({e.tx, e.rx});
-      seen[e.rx_id].push_back({e.rx, e.tx});
+      keep(e.tx_id, e.tx, e.rx);
+      keep(e.rx_id, e.rx, e.tx);
     }
     double best2 = std::numeric_limits<double>::infinity();
     auto look = [&](const std::string& id, const Eigen::Vector3d& at, const Eigen::Vector3d& other) {
       const auto it = seen.find(id);
       if (it == seen.end()) return;
-      for (const Seen& e : it->second) {
-        if ((e.here - at).squaredNorm() <= kSamePlace2) best2 = std::min(best2, (e.other - other).squaredNorm());
+      for (const Group& g : it->second) {
+        if (!((g.here - at).squaredNorm() <= kSamePlace2)) continue;
+        for (const Eigen::Vector3d& o : g.others) best2 = std::min(best2, (o - other).squaredNorm());
       }
     };
     look(s.tx_id, s.tx, s.rx);
@@ -241,6 +273,36 @@ TEST(EvalParallel, RevisitBandsEqualTheBruteForce) {
       }
     }
   }
+}
+
+TEST(EvalParallel, TheRevisitTrackerKeepsWhatTheSpaceHoldsNotWhatTheTimeDoes) {
+  // a robot back and forth along a 40 m drift for 4,000 s (5 samples/s
+  // with the base; a pose interpolated: never twice the same position)
+  std::vector<Sample> s;
+  for (double t = 0; t < 4000.0; t += 0.2) {
+    Sample x;
+    x.t_s = t;
+    x.tx_id = "base";
+    x.rx_id = "r1";
+    x.tx = Eigen::Vector3d(0, 0, 1);
+    const double along = std::fmod(t * 1.013, 80.0);
+    x.rx = Eigen::Vector3d(along < 40.0 ? along : 80.0 - along, 0.4 * std::sin(0.37 * t), 0.5 + 0.05 * std::cos(t));
+    s.push_back(x);
+  }
+  RevisitTracker tracker(60.0);
+  std::size_t kept_at_1000 = 0;
+  std::vector<int> got;
+  for (const Sample& x : s) {
+    got.push_back(tracker.add(x));
+    if (x.t_s < 1000.0) kept_at_1000 = tracker.kept();
+  }
+  std::size_t want_kept = 0;
+  EXPECT_EQ(got, revisitBandsBruteForce(s, 60.0, &want_kept));
+  EXPECT_EQ(tracker.kept(), want_kept);
+  // 40,000 entries without the merge (two a sample); the drift is covered after ~1,000 s
+  EXPECT_LT(tracker.kept(), s.size() / 5);
+  EXPECT_LT(double(tracker.kept()), 1.25 * double(kept_at_1000));
+  EXPECT_GT(kept_at_1000, 100u);
 }
 
 TEST(EvalParallel, RevisitBandsEqualTheBruteForceOnOddPositions) {

@@ -29,8 +29,9 @@
 /// MAE, the calibration of the link event RSS >= uncertainty.link_threshold_dbm
 /// and the MAE by revisit band, over the whole run (totalScores), per update
 /// period (UpdateReport::period_scores) and per minute (minuteScores). The
-/// revisit tracker keeps the positions of every measured sample of the run
-/// (not capped by max_samples; a static radio's distinct positions once).
+/// revisit tracker keeps the positions of the run's measured samples (not
+/// capped by max_samples) kRevisitMerge_m apart: it grows with the space
+/// the radios measured in, not with time.
 ///
 /// Threads: an update trains the models side by side on `threads` threads,
 /// and a batch of waiting samples is predicted by the models side by side;

@@ -5,6 +5,7 @@
 /// calibration of the predictive distribution and the MAE by revisit band.
 
 #include <array>
+#include <cmath>
 #include <cstddef>
 #include <deque>
 #include <memory>
@@ -24,6 +25,10 @@ constexpr int kReliabilityBins = 10;
 /// position from the nearest position measured earlier with the same static
 /// radio (RevisitTracker): 0-2 m, 2-10 m, > 10 m, never.
 constexpr int kRevisitBands = 4;
+/// Positions nearer than this to a kept one are not kept again [m] (RevisitTracker).
+constexpr double kRevisitMerge_m = 0.25;
+/// Whether a squared distance d2 is within kRevisitMerge_m: sqrt(d2) <= it (NaN: no).
+inline bool revisitMergeable(double d2) { return std::sqrt(d2) <= kRevisitMerge_m; }
 const std::array<const char*, kRevisitBands>& revisitBandNames();  ///< "0-2m", "2-10m", "gt10m", "never"
 
 /// How well a model's predictive distribution is calibrated over a set of
@@ -122,6 +127,12 @@ struct ScoreAccumulator {
 /// first sample's time, OnlineSchedule's boundaries): the samples the models
 /// had learned from when this one was predicted. The earlier positions are
 /// hashed (a query looks only at those that could be within 2 m or 10 m).
+/// Memory grows with the space measured in, not with time: an earlier
+/// sample within kRevisitMerge_m of one kept (both of its ends) is not kept
+/// again, so a band can be off by up to that much at its edges (0.5 m for
+/// the same place, 2 m, 10 m). (Before, every distinct position of every
+/// measured sample was kept: ~280 bytes a sample, ~29 MB an hour at 29
+/// samples/s.)
 class RevisitTracker {
  public:
   /// period_s > 0 (else every band is 3).
@@ -133,6 +144,10 @@ class RevisitTracker {
   int add(const Sample& s);
   /// Forgets every sample (a new stream).
   void clear();
+  /// The (radio, other end's position) entries kept so far: each sample
+  /// adds two at most (one per end), none within kRevisitMerge_m of one
+  /// kept in the same group.
+  std::size_t kept() const { return kept_; }
 
  private:
   struct Radios;
@@ -147,6 +162,7 @@ class RevisitTracker {
   double t0_ = 0.0;
   std::deque<Pending> pending_;  // samples of the current period and later, not yet among the earlier ones
   std::unique_ptr<Radios> seen_;  // per radio id: the earlier measured samples it was in
+  std::size_t kept_ = 0;
 };
 
 /// RevisitTracker's bands of every sample, in order.

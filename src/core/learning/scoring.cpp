@@ -5,7 +5,6 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
-#include <unordered_set>
 
 namespace propeml {
 
@@ -203,15 +202,18 @@ int bandOf(double best2) {
 
 /// The `other` positions of one radio's earlier measured samples at one
 /// exact position `here`. Few: a list; many (a static radio): hashed into
-/// 2 m and 10 m cells (each distinct position once), so that a query looks
+/// 2 m and 10 m cells (none within kRevisitMerge_m of another), so that a query looks
 /// only at the positions that could be within 2 m or 10 m of it.
 class RevisitGroup {
  public:
   explicit RevisitGroup(const Eigen::Vector3d& here) : here_(here) {}
   const Eigen::Vector3d& here() const { return here_; }
 
-  void add(const Eigen::Vector3d& other) {
+  /// Keeps `other` unless a kept position is within kRevisitMerge_m of it
+  /// (revisitMergeable); the value: whether it was kept.
+  bool add(const Eigen::Vector3d& other) {
     if (!hashed_) {
+      if (fitsCellHash(other) && revisitMergeable(minSquaredDistance(list_, other))) return false;
       list_.push_back(other);
       if (list_.size() >= kHashFrom) {
         hashed_ = true;
@@ -219,9 +221,9 @@ class RevisitGroup {
         l.swap(list_);
         for (const auto& o : l) insertHashed(o);
       }
-      return;
+      return true;
     }
-    insertHashed(other);
+    return insertHashed(other);
   }
 
   /// min(floor, bandOf(least squared distance of `other` to this group's
@@ -232,7 +234,7 @@ class RevisitGroup {
     if (!hashed_) return std::min(floor, bandOf(minSquaredDistance(list_, other)));
     // the positions that are not hashed (none in a map's coordinates)
     if (!unhashed_.empty()) floor = std::min(floor, bandOf(minSquaredDistance(unhashed_, other)));
-    if (floor == 0 || distinct_.empty()) return floor;
+    if (floor == 0 || distinct_list_.empty()) return floor;
     if (!fitsCellHash(other)) return std::min(floor, bandOf(minSquaredDistance(distinct_list_, other)));
     // `other` and the hashed positions are finite and below 1e9 m: so is
     // every distance between them
@@ -247,15 +249,16 @@ class RevisitGroup {
   static constexpr double kNearCell_m = 2.0, kFarCell_m = 10.0;
   using Grid = std::unordered_map<Cell, std::vector<Eigen::Vector3d>, CellHash>;
 
-  void insertHashed(const Eigen::Vector3d& o) {
+  bool insertHashed(const Eigen::Vector3d& o) {
     if (!fitsCellHash(o)) {
       unhashed_.push_back(o);
-      return;
+      return true;
     }
-    if (!distinct_.insert(keyOf(o)).second) return;  // the same position again: the same distances
+    if (within(near_, kNearCell_m, kRevisitMerge_m, o)) return false;  // one kept as near: (almost) the same distances
     distinct_list_.push_back(o);
     near_[cellOf(o, kNearCell_m)].push_back(o);
     far_[cellOf(o, kFarCell_m)].push_back(o);
+    return true;
   }
 
   /// Whether some position p of `grid` has sqrt((p - q).squaredNorm()) <= limit.
@@ -281,31 +284,59 @@ class RevisitGroup {
   bool hashed_ = false;
   std::vector<Eigen::Vector3d> list_;      ///< before hashing: every position
   std::vector<Eigen::Vector3d> unhashed_;  ///< hashed: the positions that are not fitsCellHash()
-  std::unordered_set<PointKey, PointKeyHash> distinct_;
   std::vector<Eigen::Vector3d> distinct_list_;  ///< the hashed positions, for a query that is not fitsCellHash()
   Grid near_, far_;
 };
 
-/// One radio id's earlier measured samples: groups by exact position, the
-/// groups hashed by position in 1 m cells.
+/// One radio id's earlier measured samples: groups by position (a sample
+/// within kRevisitMerge_m of a group's position joins it), the groups
+/// hashed by position in 1 m cells.
 struct RevisitRadio {
   static constexpr double kHereCell_m = 1.0;
   std::vector<RevisitGroup> groups;
-  std::unordered_map<PointKey, std::size_t, PointKeyHash> by_point;
+  std::unordered_map<PointKey, std::size_t, PointKeyHash> by_point;  ///< the groups' exact positions
   std::unordered_map<Cell, std::vector<std::size_t>, CellHash> by_cell;
   std::vector<std::size_t> unhashed;  ///< groups whose position is not fitsCellHash()
 
-  void add(const Eigen::Vector3d& here, const Eigen::Vector3d& other) {
-    const auto [it, inserted] = by_point.emplace(keyOf(here), groups.size());
-    if (inserted) {
+  /// Whether `other` was kept (not within kRevisitMerge_m of one kept in its group).
+  bool add(const Eigen::Vector3d& here, const Eigen::Vector3d& other) {
+    std::size_t g = nearGroup(here);
+    if (g == groups.size()) {
+      by_point.emplace(keyOf(here), g);
       groups.emplace_back(here);
       if (fitsCellHash(here)) {
-        by_cell[cellOf(here, kHereCell_m)].push_back(it->second);
+        by_cell[cellOf(here, kHereCell_m)].push_back(g);
       } else {
-        unhashed.push_back(it->second);
+        unhashed.push_back(g);
       }
     }
-    groups[it->second].add(other);
+    return groups[g].add(other);
+  }
+
+  /// The group at `here` exactly, else the nearest one within
+  /// kRevisitMerge_m of it (revisitMergeable; of equally near ones the
+  /// first made), else groups.size(). A group at a position that is not
+  /// fitsCellHash() is joined only at that exact position.
+  std::size_t nearGroup(const Eigen::Vector3d& here) const {
+    if (const auto it = by_point.find(keyOf(here)); it != by_point.end()) return it->second;
+    std::size_t found = groups.size();
+    if (!fitsCellHash(here)) return found;
+    double best2 = std::numeric_limits<double>::infinity();
+    Cell lo, hi;
+    cellRange(here, kRevisitMerge_m, kHereCell_m, lo, hi);
+    forCells(lo, hi, [&](const Cell& c) {
+      const auto it = by_cell.find(c);
+      if (it == by_cell.end()) return false;
+      for (std::size_t g : it->second) {
+        const double d2 = (groups[g].here() - here).squaredNorm();
+        if (revisitMergeable(d2) && (d2 < best2 || (d2 == best2 && g < found))) {
+          best2 = d2;
+          found = g;
+        }
+      }
+      return false;
+    });
+    return found;
   }
 
   /// min(floor, the band of (at, other) against the groups within 0.5 m of `at`).
@@ -354,6 +385,7 @@ RevisitTracker& RevisitTracker::operator=(RevisitTracker&&) noexcept = default;
 
 void RevisitTracker::clear() {
   started_ = false;
+  kept_ = 0;
   pending_.clear();
   seen_ = std::make_unique<Radios>();
 }
@@ -371,8 +403,8 @@ int RevisitTracker::add(const Sample& s) {
   for (; !pending_.empty() && pending_.front().t_s < period_start; pending_.pop_front()) {
     const Pending& e = pending_.front();
     if (e.augmented) continue;
-    seen[e.tx_id].add(e.tx, e.rx);
-    seen[e.rx_id].add(e.rx, e.tx);
+    kept_ += seen[e.tx_id].add(e.tx, e.rx) ? 1 : 0;
+    kept_ += seen[e.rx_id].add(e.rx, e.tx) ? 1 : 0;
   }
   int best = 3;
   if (const auto it = seen.find(s.tx_id); it != seen.end()) best = it->second.band(s.tx, s.rx, best);
