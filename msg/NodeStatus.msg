@@ -25,6 +25,11 @@ uint64 signal_map_links             # (cell, radio) links of the last signal map
 uint64 signal_map_links_reused      # ... whose features it took over from the refresh before (no changed map block
                                     # within what they read)
 uint64 signal_map_predictions_reused  # ... whose prediction too (the same model revision, radio power, threshold)
+uint64 signal_map_means_reused      # ... else (predicted anew) whose mean (the same meanRevision: e.g. only the std
+                                    # was calibrated since)
+uint64 signal_map_novelties_reused  # ... else whose novelty term (the same novelty references)
+uint64 signal_map_novelties_updated # ... else whose novelty search was brought up to date with the references taken
+                                    # since (the nearest one then still held)
 uint32 signal_map_blocks_changed    # map blocks (16^3 voxels) whose classes or planes changed since the refresh before
 uint64 map_known_voxels
 uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once

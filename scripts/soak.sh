@@ -78,7 +78,7 @@ pids=("$!" "${pids[@]}")
 rosbag play --loop --clock --quiet --rate "$rate" "$out/mission.bag" >"$out/player.log" 2>&1 &
 pids=("$!" "${pids[@]}")
 hz=$(getconf CLK_TCK)
-fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp signal_map_compute_s signal_map_cells signal_map_radios signal_map_links signal_map_links_reused signal_map_predictions_reused signal_map_blocks_changed"
+fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp signal_map_compute_s signal_map_cells signal_map_radios signal_map_links signal_map_links_reused signal_map_predictions_reused signal_map_blocks_changed signal_map_means_reused signal_map_novelties_reused signal_map_novelties_updated"
 echo "minute,wall_s,rss_mb,hwm_mb,cpu_s,${fields// /,}" >"$out/soak.csv"
 start=$(date +%s)
 echo "soak: $minutes min, bag looped at ${rate}x, node pid $node_pid; rows in $out/soak.csv"
@@ -154,7 +154,7 @@ try:
 except OSError:
     st = []
 gap, longest, prev_t, prev_n = 0.0, 0.0, None, None
-links = reused = predicted_reused = 0  # summed over the refreshes seen (one ~status message each)
+links = reused = predicted_reused = means_reused = novelty_reused = 0  # summed over the refreshes seen (one ~status message each)
 for r in st:
     try:
         t, n = float(r["%time"]) * 1e-9, int(r["field.signal_map_refreshes"])
@@ -171,6 +171,9 @@ for r in st:
             links += int(r["field.signal_map_links"])
             reused += int(r["field.signal_map_links_reused"])
             predicted_reused += int(r["field.signal_map_predictions_reused"])
+            means_reused += int(r.get("field.signal_map_means_reused", 0) or 0)
+            novelty_reused += int(r.get("field.signal_map_novelties_reused", 0) or 0) + \
+                int(r.get("field.signal_map_novelties_updated", 0) or 0)
         except (KeyError, ValueError):
             pass
     prev_t, prev_n = t, n
@@ -179,7 +182,9 @@ if st:
           f"(ROS time, from {len(st)} ~status messages; the first refresh after the start not counted)")
     if links:
         print(f"  signal map: of the links of the refreshes seen, {100.0 * reused / links:.1f} % took their features "
-              f"over from the refresh before, {100.0 * predicted_reused / links:.1f} % their prediction too")
+              f"over from the refresh before, {100.0 * predicted_reused / links:.1f} % their prediction too; "
+              f"of the others predicted anew, {100.0 * means_reused / links:.1f} % of all links their mean, "
+              f"{100.0 * novelty_reused / links:.1f} % their novelty term or search")
 print(f"  node ERROR lines: {len(errors)}")
 for l in errors[:5]:
     print("    " + re.sub(r"\x1b\[[0-9;]*m", "", l))

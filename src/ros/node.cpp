@@ -142,6 +142,9 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
     st.signal_map_links = m->links;
     st.signal_map_links_reused = m->links_reused;
     st.signal_map_predictions_reused = m->predictions_reused;
+    st.signal_map_means_reused = m->means_reused;
+    st.signal_map_novelties_reused = m->novelties_reused;
+    st.signal_map_novelties_updated = m->novelties_updated;
     st.signal_map_blocks_changed = std::uint32_t(m->blocks_changed);
   }
   st.map_known_voxels = ctx_.map.numKnownVoxels();

@@ -79,6 +79,10 @@ TEST_F(NodeFixture, ARefreshOfTheUnchangedMapTakesItsLinksOver) {
   EXPECT_GT(st.signal_map_links, 100u);
   EXPECT_EQ(st.signal_map_links_reused, st.signal_map_links);
   EXPECT_EQ(st.signal_map_predictions_reused, st.signal_map_links);
+  // (the parts count only links predicted anew: none)
+  EXPECT_EQ(st.signal_map_means_reused, 0u);
+  EXPECT_EQ(st.signal_map_novelties_reused, 0u);
+  EXPECT_EQ(st.signal_map_novelties_updated, 0u);
   EXPECT_EQ(st.signal_map_blocks_changed, 0u);
 }
 
