@@ -51,6 +51,7 @@ echo "== scale_mission.sh at $commit ($dirty files changed in the tree), $(nproc
 
 if [[ ! -f $out/mission.yaml ]]; then
   echo "== generating $out (propeml_scale_mission ${gen[*]})"
+  mkdir -p "$(dirname "$out")"  # (its logs sit beside it: OUT_DIR.generate.log)
   /usr/bin/time -v "$bin/propeml_scale_mission" --out "$out" "${gen[@]}" >"$out.generate.log" 2>&1 || {
     tail -30 "$out.generate.log"; echo "scale_mission.sh: generation failed" >&2; exit 1; }
   grep '^propeml_scale_mission:' "$out.generate.log"
