@@ -31,6 +31,8 @@ uint64 signal_map_novelties_reused  # ... else whose novelty term (the same nove
 uint64 signal_map_novelties_updated # ... else whose novelty search was brought up to date with the references taken
                                     # since (the nearest one then still held)
 uint32 signal_map_blocks_changed    # map blocks (16^3 voxels) whose classes or planes changed since the refresh before
+uint32 signal_map_sub_blocks_changed  # ... of their 4^3-voxel sub-blocks, those that changed (a link is computed again
+                                    # only where one is within what its features read)
 uint64 map_known_voxels
 uint32 robots_with_pose             # robots whose pose (tf or topic) has been received at least once
 uint32 radios_known                 # radios (robots, bases, relays) the node knows

@@ -78,7 +78,7 @@ pids=("$!" "${pids[@]}")
 rosbag play --loop --clock --quiet --rate "$rate" "$out/mission.bag" >"$out/player.log" 2>&1 &
 pids=("$!" "${pids[@]}")
 hz=$(getconf CLK_TCK)
-fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp signal_map_compute_s signal_map_cells signal_map_radios signal_map_links signal_map_links_reused signal_map_predictions_reused signal_map_blocks_changed signal_map_means_reused signal_map_novelties_reused signal_map_novelties_updated"
+fields="scans_received scans_integrated scans_dropped_no_transform scans_dropped_queue_full scans_dropped_bad time_jumps map_known_voxels updates signal_map_refreshes integration_lag_max_s rss_received scans_dropped_bad_stamp signal_map_compute_s signal_map_cells signal_map_radios signal_map_links signal_map_links_reused signal_map_predictions_reused signal_map_blocks_changed signal_map_means_reused signal_map_novelties_reused signal_map_novelties_updated signal_map_sub_blocks_changed"
 echo "minute,wall_s,rss_mb,hwm_mb,cpu_s,${fields// /,}" >"$out/soak.csv"
 start=$(date +%s)
 echo "soak: $minutes min, bag looped at ${rate}x, node pid $node_pid; rows in $out/soak.csv"

@@ -146,6 +146,7 @@ void PropemlNode::onStatusTimer(const ros::TimerEvent&) {
     st.signal_map_novelties_reused = m->novelties_reused;
     st.signal_map_novelties_updated = m->novelties_updated;
     st.signal_map_blocks_changed = std::uint32_t(m->blocks_changed);
+    st.signal_map_sub_blocks_changed = std::uint32_t(m->sub_blocks_changed);
   }
   st.map_known_voxels = ctx_.map.numKnownVoxels();
   st.relays_refused = c.relays_refused;

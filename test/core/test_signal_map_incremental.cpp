@@ -59,6 +59,61 @@ void expectSameMap(const SignalMap& got, const SignalMap& want) {
   }
 }
 
+/// A knife-edge model fitted on synthetic links: it reads max_v, so a
+/// link whose Fresnel clearance changed shows in the map.
+std::unique_ptr<PathLossModel> knifeModel() {
+  auto knife = makeModel("knife_edge", MlpParams());
+  EXPECT_TRUE(knife) << knife.error();
+  if (!knife) return nullptr;
+  std::vector<Example> ex;
+  for (int i = 0; i < 50; ++i) {
+    Example e;
+    e.features.log10_distance = 0.1 + 0.04 * i;
+    e.features.distance_m = std::pow(10.0, e.features.log10_distance);
+    e.features.max_v = 0.2 * (i % 10) - 0.5;
+    e.features.diffraction_loss_db = knifeEdgeLoss_db(e.features.max_v);
+    e.path_loss_db = 40 + 20 * e.features.log10_distance + e.features.diffraction_loss_db + (i % 3);
+    ex.push_back(e);
+  }
+  EXPECT_TRUE(knife.value()->fit(ex));
+  return std::move(knife.value());
+}
+
+/// The box [m] of the cube of 2^bits voxels a side of the map's key grid
+/// (a map block: 4, a sub-block: 2) that holds p, widened by half a voxel.
+Eigen::AlignedBox3d alignedCube(const OccupancyMap& map, const Eigen::Vector3d& p, int bits) {
+  const KeyCoder& keys = map.keys();
+  const octomap::OcTreeKey k = *keys.keyOf(p);
+  octomap::OcTreeKey lo, hi;
+  for (int i = 0; i < 3; ++i) {
+    lo[i] = static_cast<octomap::key_type>(k[i] & ~((1 << bits) - 1));
+    hi[i] = static_cast<octomap::key_type>(lo[i] + (1 << bits) - 1);
+  }
+  return Eigen::AlignedBox3d(keys.centre(lo).array() - map.resolution(), keys.centre(hi).array() + map.resolution());
+}
+
+/// The least max-norm distance from the segment a - b (sampled every 5 cm) to the box.
+double segmentGap(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::AlignedBox3d& box) {
+  const double d = (b - a).norm();
+  double nearest = std::numeric_limits<double>::infinity();
+  for (double t = 0.0; t <= 1.0; t += 0.05 / d) {
+    const Eigen::Vector3d p = a + t * (b - a);
+    nearest = std::min(nearest, (box.min() - p).cwiseMax(p - box.max()).cwiseMax(0.0).maxCoeff());
+  }
+  return nearest;
+}
+
+/// How far from its segment the features of a link read (the refresh's
+/// reach of it, before its two-voxel margin), and that margin with 0.1 m
+/// to spare for segmentGap's sampling.
+double linkReach(const LinkFeatureExtractor& ex, const LinkFeatureSet& f) {
+  const double d = f.distance_m;
+  return std::max({ex.params().end_clearance_m,
+                   ex.params().fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, ex.params().wavelength_m()),
+                   f.read_reach_m});
+}
+double linkMargin(const OccupancyMap& map) { return 2 * map.resolution() + 0.1; }
+
 class IncrementalSignalMap : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -194,20 +249,9 @@ TEST_F(IncrementalSignalMap, ALinkIsComputedAgainWhereItsFeaturesReadAChangeAndO
   // searched up to max_edge_search_m (10 m) from the line; a link clear of
   // it reads only its Fresnel zone (here < 2 m). One radio: every link is
   // its cell's best, and the model reads max_v (a stale link shows in the map).
-  auto knife = makeModel("knife_edge", MlpParams());
-  ASSERT_TRUE(knife) << knife.error();
-  std::vector<Example> ex;
-  for (int i = 0; i < 50; ++i) {
-    Example e;
-    e.features.log10_distance = 0.1 + 0.04 * i;
-    e.features.distance_m = std::pow(10.0, e.features.log10_distance);
-    e.features.max_v = 0.2 * (i % 10) - 0.5;
-    e.features.diffraction_loss_db = knifeEdgeLoss_db(e.features.max_v);
-    e.path_loss_db = 40 + 20 * e.features.log10_distance + e.features.diffraction_loss_db + (i % 3);
-    ex.push_back(e);
-  }
-  ASSERT_TRUE(knife.value()->fit(ex));
-  const PathLossModel* model = knife.value().get();
+  const auto knife = knifeModel();
+  ASSERT_TRUE(knife);
+  const PathLossModel* model = knife.get();
   const std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}};
   scan(0, route_.size());
   for (double x = 24.25; x < 32.0; x += 0.5) {
@@ -260,34 +304,17 @@ TEST_F(IncrementalSignalMap, ALinkThroughAnObstacleReadsOnlyAsFarAsItsSearchWent
 
   const Eigen::Vector3d change(30.25, -8.25, 1.25);
   ASSERT_EQ(map_.classAt(change), VoxelClass::kUnknown);  // rock no scan saw
-  // its map block (16 voxels a side), widened by a voxel
-  const KeyCoder& keys = map_.keys();
-  const octomap::OcTreeKey k = *keys.keyOf(change);
-  octomap::OcTreeKey lo, hi;
-  for (int i = 0; i < 3; ++i) {
-    lo[i] = static_cast<octomap::key_type>(k[i] & ~0xF);
-    hi[i] = static_cast<octomap::key_type>(lo[i] + 15);
-  }
-  const Eigen::Vector3d box_lo = keys.centre(lo).array() - 0.5, box_hi = keys.centre(hi).array() + 0.5;
-  // the links whose every point is farther (max-norm) from the block than
-  // what their features read plus the refresh's two-voxel margin, with 0.1 m
-  // to spare for the sampling of the segment: these have to be kept
-  const double wavelength = extractor_.params().wavelength_m();
+  // the links whose every point is farther (max-norm) from its map block
+  // (16 voxels a side; its sub-block of 4 is inside it) than what their
+  // features read plus the refresh's margin: these have to be kept
+  const Eigen::AlignedBox3d block = alignedCube(map_, change, 4);
   std::size_t keepable = 0, pillar_kept = 0;
   for (const SignalCell& c : a.cells) {
     auto f = extractor_.compute(map_, radios[0].position, c.position);
     ASSERT_TRUE(f) << f.error();
-    const double d = f->distance_m;
-    const double reach = std::max({extractor_.params().end_clearance_m,
-                                   extractor_.params().fresnel_search_factor * fresnelRadius_m(0.5 * d, 0.5 * d, wavelength),
-                                   f->read_reach_m});
-    double nearest = std::numeric_limits<double>::infinity();
-    for (double t = 0.0; t <= 1.0; t += 0.05 / d) {
-      const Eigen::Vector3d p = radios[0].position + t * (c.position - radios[0].position);
-      const Eigen::Vector3d gap = (box_lo - p).cwiseMax(p - box_hi).cwiseMax(0.0);
-      nearest = std::min(nearest, gap.maxCoeff());
-    }
-    if (!(nearest > reach + 2 * map_.resolution() + 0.1)) continue;
+    const double reach = linkReach(extractor_, f.value());
+    const double nearest = segmentGap(radios[0].position, c.position, block);
+    if (!(nearest > reach + linkMargin(map_))) continue;
     ++keepable;
     // inside the pillar, read less than 2 m, within max_edge_search_m of the block
     if (f->max_v >= 0.0 && f->read_reach_m < 2.0 && nearest < extractor_.params().max_edge_search_m) ++pillar_kept;
@@ -307,6 +334,59 @@ TEST_F(IncrementalSignalMap, ALinkThroughAnObstacleReadsOnlyAsFarAsItsSearchWent
   const SignalMap c = incremental(*model, radios);
   expectSameMap(c, full(*model, radios));
   EXPECT_LT(c.links_reused + pillar_kept / 2, c.links);
+}
+
+TEST_F(IncrementalSignalMap, AChangeRecomputesTheLinksNearItsSubBlockNotAcrossItsWholeBlock) {
+  // Two voxels of one map block (8 m a side: x in [24, 32), y in [-8, 0),
+  // z in [0, 8)) made occupied at its opposite corners: one of the drift's
+  // air 0.75 m from its wall (x 30.25 m; its sub-block of 2 m: x in [30,
+  // 32), y in [-2, 0), z in [0, 2)), one of rock no scan saw 5 m beside the
+  // drift (x 24.25 m; x in [24, 26), y in [-8, -6)). The block reaches across
+  // the drift's half and every link beside it; the two sub-blocks (and
+  // the box around both, nearly the block) only the links that pass near
+  // them. The links whose reach stays clear of both sub-blocks keep their
+  // features (more than would with the whole block), those that read the
+  // drift's voxel are computed again (the knife-edge model reads their
+  // Fresnel clearance), and the map is a full refresh's.
+  const auto model = knifeModel();
+  ASSERT_TRUE(model);
+  const std::vector<StaticRadio> radios = {{"base", {1.0, 0.0, 1.0}, 20.0}};
+  scan(0, route_.size());
+  const SignalMap a = incremental(*model, radios);
+  const Eigen::Vector3d air(30.25, -1.25, 1.25), rock(24.25, -7.75, 1.25);
+  ASSERT_EQ(map_.classAt(air), VoxelClass::kFree);
+  ASSERT_EQ(map_.classAt(rock), VoxelClass::kUnknown);
+  const Eigen::AlignedBox3d block = alignedCube(map_, air, 4), sub_air = alignedCube(map_, air, 2),
+                            sub_rock = alignedCube(map_, rock, 2);
+  ASSERT_TRUE(block.isApprox(alignedCube(map_, rock, 4)));  // one block
+  std::size_t keep_sub = 0, keep_block = 0;
+  std::vector<LinkFeatureSet> before;
+  for (const SignalCell& c : a.cells) {
+    auto f = extractor_.compute(map_, radios[0].position, c.position);
+    ASSERT_TRUE(f) << f.error();
+    const double need = linkReach(extractor_, f.value()) + linkMargin(map_);
+    keep_sub += segmentGap(radios[0].position, c.position, sub_air) > need &&
+                segmentGap(radios[0].position, c.position, sub_rock) > need;
+    keep_block += segmentGap(radios[0].position, c.position, block) > need;
+    before.push_back(f.value());
+  }
+  EXPECT_GT(keep_sub, keep_block + 10);
+
+  ASSERT_TRUE(map_.setVoxel(air, VoxelClass::kOccupied));
+  ASSERT_TRUE(map_.setVoxel(rock, VoxelClass::kOccupied));
+  std::size_t read_it = 0;  // links whose features changed: they must be computed again
+  for (std::size_t i = 0; i < a.cells.size(); ++i) {
+    auto f = extractor_.compute(map_, radios[0].position, a.cells[i].position);
+    ASSERT_TRUE(f) << f.error();
+    read_it += f->max_v != before[i].max_v || f->n_occupied != before[i].n_occupied;
+  }
+  EXPECT_GT(read_it, 0u);
+  const SignalMap b = incremental(*model, radios);
+  expectSameMap(b, full(*model, radios));  // fails if a link that read the voxel kept its features
+  EXPECT_EQ(b.blocks_changed, 1u);
+  EXPECT_EQ(b.sub_blocks_changed, 2u);
+  EXPECT_GE(b.links_reused, keep_sub);  // (fails with the whole block as the change: checked)
+  EXPECT_LE(b.links_reused + read_it, b.links);
 }
 
 TEST_F(IncrementalSignalMap, AChangedModelPowerOrThresholdIsPredictedAgain) {

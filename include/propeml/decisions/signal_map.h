@@ -9,6 +9,7 @@
 /// on a worker thread while scans are integrated.
 
 #include <Eigen/Core>
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -126,8 +127,11 @@ struct SignalMap {
   /// refresh (bit for bit; only their links can take features over).
   std::size_t cells_matched = 0;
   /// With a SignalMapCache: map blocks (16^3 voxels) whose classes or surface
-  /// planes changed since the previous refresh.
+  /// planes changed since the previous refresh, and of their 4^3-voxel
+  /// sub-blocks those that changed (a link is computed again only if one of
+  /// these is within its reach).
   std::size_t blocks_changed = 0;
+  std::size_t sub_blocks_changed = 0;
   /// With a SignalMapCache: the map's version (OccupancyMap::version) was
   /// the one the previous refresh swept, so its cells and block
   /// fingerprints were taken over without a sweep of the map.
@@ -161,9 +165,10 @@ struct SignalMap {
 };
 
 /// What a refresh of the signal map keeps for the next one (incremental
-/// refresh, computeSignalMap's `cache`): a fingerprint of every block of
-/// 16^3 voxels (their classes and surface planes, taken in the sweep that
-/// finds the cells), and the features of every (cell, radio) link. The
+/// refresh, computeSignalMap's `cache`): a fingerprint of every sub-block
+/// of 4^3 voxels (their classes and surface planes, taken in the sweep that
+/// finds the cells; kept by block of 16^3 voxels, Data::BlockPrint), and
+/// the features of every (cell, radio) link. The
 /// next refresh sweeps the map again only if its version changed
 /// (OccupancyMap::version; else the cells and fingerprints are the same)
 /// and computes the features only of the links that are new (a
@@ -173,14 +178,15 @@ struct SignalMap {
 /// that sample's search for the free edge went (LinkFeatureSet::
 /// read_reach_m, at most max_edge_search_m), and the floor search straight
 /// down from each antenna)
-/// meets a block whose fingerprint changed; a link whose features are taken
+/// meets a sub-block whose fingerprint changed; a link whose features are taken
 /// over keeps its prediction too while the model's revision
 /// (PathLossModel::revision), the radio's power and the threshold are the
 /// same, else it is predicted again. The result equals that of a refresh without the cache (tested),
 /// except that a change made and undone while a refresh runs may go
 /// unnoticed until the link's reach changes again. Different feature or
 /// cell parameters, or another map resolution, start afresh.
-/// Memory: one LinkFeatureSet (~150 bytes) and one prediction (24 bytes) per link kept.
+/// Memory: one LinkFeatureSet (~150 bytes) and one prediction (48 bytes) per link kept,
+/// 512 bytes per block with a known voxel.
 /// One cache per signal map; not thread-safe (one refresh at a time).
 class SignalMapCache {
  public:
@@ -199,7 +205,16 @@ class SignalMapCache {
     FeatureParams features_params;
     SignalMapParams cell_params;
     double map_resolution_m = 0.0;
-    std::unordered_map<std::uint64_t, std::uint64_t> blocks;  ///< block id -> fingerprint
+    /// A map block's fingerprints: of each of its 4^3-voxel sub-blocks
+    /// (the sum of its known voxels' prints: key, class, surface plane; 0:
+    /// none known). A link reads the same voxels as before if no sub-block
+    /// within its reach changed.
+    struct BlockPrint {
+      static constexpr int kSubBits = 2;  ///< a sub-block: 2^kSubBits voxels a side
+      static constexpr int kSubsPerAxis = 1 << (4 - kSubBits);  ///< in a 16^3 block
+      std::array<std::uint64_t, kSubsPerAxis * kSubsPerAxis * kSubsPerAxis> sub{};
+    };
+    std::unordered_map<std::uint64_t, BlockPrint> blocks;  ///< block id -> fingerprints (blocks with a known voxel)
     /// The map's version from the start to the end of the sweep that found
     /// the cells and blocks (0: it changed meanwhile; the next refresh sweeps).
     std::uint64_t map_version = 0;

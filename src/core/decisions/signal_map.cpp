@@ -104,8 +104,19 @@ std::uint64_t blockIdOf(const octomap::OcTreeKey& k) {
   return (std::uint64_t{k[0]} >> b) | ((std::uint64_t{k[1]} >> b) << 16) | ((std::uint64_t{k[2]} >> b) << 32);
 }
 
+using BlockPrint = SignalMapCache::Data::BlockPrint;
+using BlockPrints = std::unordered_map<std::uint64_t, BlockPrint>;
+static_assert(ClassGrid::kBlockBits == 4, "BlockPrint counts its sub-blocks in a 16^3 block");
+
+/// The slot of the sub-block of k in its block's BlockPrint.
+std::size_t subBlockOf(const octomap::OcTreeKey& k) {
+  constexpr unsigned kMask = ClassGrid::kBlockSize - 1, kB = BlockPrint::kSubBits;
+  constexpr unsigned kN = BlockPrint::kSubsPerAxis;
+  return ((k[0] & kMask) >> kB) + kN * (((k[1] & kMask) >> kB) + kN * ((k[2] & kMask) >> kB));
+}
+
 /// Fingerprint of one known voxel: its key, class and surface plane (what
-/// the link features read of it). Summed over a block (order-free).
+/// the link features read of it). Summed over a sub-block (order-free).
 std::uint64_t voxelPrint(MapReadView& view, const octomap::OcTreeKey& k, VoxelClass cls) {
   std::uint64_t h = mix64(keyId(k) * 4 + std::uint64_t(cls));
   if (cls == VoxelClass::kOccupied || cls == VoxelClass::kMaybeOccupied) {
@@ -123,9 +134,9 @@ std::uint64_t voxelPrint(MapReadView& view, const octomap::OcTreeKey& k, VoxelCl
 }
 
 /// Cells without the max_cells bound (every bin, sorted). With `blocks`:
-/// also the fingerprint of every block with a known voxel (SignalMapCache).
+/// also the fingerprints of every block with a known voxel (SignalMapCache).
 Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const SignalMapParams& p,
-                                                std::unordered_map<std::uint64_t, std::uint64_t>* blocks = nullptr,
+                                                BlockPrints* blocks = nullptr,
                                                 const CancelToken* cancel = nullptr) {
   // Sweep the known voxels tile by tile (map_iterator.h): z outermost inside
   // a tile, so consecutive lookups stay in one 16^3 block; the iterator takes
@@ -146,11 +157,12 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
   auto binOf = [r](double v) { return static_cast<std::int64_t>(std::floor(v / r)); };
 
   // a tile is one block column swept z outermost: its blocks come one after the other
-  std::uint64_t print_block = ~std::uint64_t{0}, print = 0;
+  std::uint64_t print_block = ~std::uint64_t{0};
+  BlockPrint print;
   bool print_any = false;
   auto flushPrint = [&] {
     if (blocks && print_any) (*blocks)[print_block] = print;
-    print = 0;
+    print = BlockPrint();
     print_any = false;
   };
   for (MapTileIterator it(map); !it.isPastEnd(); ++it) {
@@ -164,7 +176,7 @@ Expected<std::vector<Eigen::Vector3d>> allCells(const OccupancyMap& map, const S
           flushPrint();
           print_block = id;  // each block lies in one tile
         }
-        print += voxelPrint(view, k, cls);
+        print.sub[subBlockOf(k)] += voxelPrint(view, k, cls);
         print_any = true;
       }
       Column& c = col[ci];
@@ -358,33 +370,51 @@ bool segmentMeetsBox(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const E
   return true;
 }
 
-/// The changed blocks of an incremental refresh, as boxes [m], and their union.
+/// The changed blocks of an incremental refresh, as boxes [m], each with
+/// its changed sub-blocks (`subs[j]`: those of `boxes[j]`), and the union
+/// of the changed sub-blocks.
 struct ChangedBlocks {
   std::vector<Eigen::AlignedBox3d> boxes;
+  std::vector<std::vector<Eigen::AlignedBox3d>> subs;
+  std::size_t num_subs = 0;
   Eigen::AlignedBox3d all;  // empty: nothing changed
 };
 
-ChangedBlocks changedBlocks(const std::unordered_map<std::uint64_t, std::uint64_t>& before,
-                            const std::unordered_map<std::uint64_t, std::uint64_t>& now, const KeyCoder& keys) {
+ChangedBlocks changedBlocks(const BlockPrints& before, const BlockPrints& now, const KeyCoder& keys) {
   ChangedBlocks c;
-  auto add = [&](std::uint64_t id) {
-    constexpr int b = ClassGrid::kBlockBits;
-    octomap::OcTreeKey lo, hi;
-    for (int i = 0; i < 3; ++i) {
-      lo[i] = static_cast<octomap::key_type>(((id >> (16 * i)) & 0xFFFF) << b);
-      hi[i] = static_cast<octomap::key_type>(lo[i] + ClassGrid::kBlockSize - 1);
+  const BlockPrint none;  // a block with no known voxel
+  const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * keys.resolution());
+  // the box of the voxels [lo, lo + side) of each axis
+  auto box = [&](const octomap::OcTreeKey& lo, int side) {
+    octomap::OcTreeKey hi;
+    for (int i = 0; i < 3; ++i) hi[i] = static_cast<octomap::key_type>(lo[i] + side - 1);
+    return Eigen::AlignedBox3d(keys.centre(lo) - h, keys.centre(hi) + h);
+  };
+  auto compare = [&](std::uint64_t id, const BlockPrint& a, const BlockPrint& b) {
+    constexpr int kB = ClassGrid::kBlockBits, kN = BlockPrint::kSubsPerAxis, kSide = 1 << BlockPrint::kSubBits;
+    std::vector<Eigen::AlignedBox3d> subs;
+    octomap::OcTreeKey lo;
+    for (int i = 0; i < 3; ++i) lo[i] = static_cast<octomap::key_type>(((id >> (16 * i)) & 0xFFFF) << kB);
+    for (std::size_t s = 0; s < a.sub.size(); ++s) {
+      if (a.sub[s] == b.sub[s]) continue;
+      const int sx = int(s) % kN, sy = (int(s) / kN) % kN, sz = int(s) / (kN * kN);
+      const octomap::OcTreeKey sub_lo(static_cast<octomap::key_type>(lo[0] + sx * kSide),
+                                      static_cast<octomap::key_type>(lo[1] + sy * kSide),
+                                      static_cast<octomap::key_type>(lo[2] + sz * kSide));
+      subs.push_back(box(sub_lo, kSide));
     }
-    const Eigen::Vector3d h = Eigen::Vector3d::Constant(0.5 * keys.resolution());
-    const Eigen::AlignedBox3d box(keys.centre(lo) - h, keys.centre(hi) + h);
-    c.boxes.push_back(box);
-    c.all.extend(box);
+    if (subs.empty()) return;
+    c.num_subs += subs.size();
+    c.boxes.push_back(box(lo, ClassGrid::kBlockSize));
+    for (const Eigen::AlignedBox3d& b : subs) c.all.extend(b);
+    c.subs.push_back(std::move(subs));
   };
   for (const auto& [id, print] : now) {
     const auto it = before.find(id);
-    if (it == before.end() || it->second != print) add(id);
+    compare(id, it == before.end() ? none : it->second, print);
   }
   for (const auto& [id, print] : before) {
-    if (now.find(id) == now.end()) add(id);
+    if (now.find(id) == now.end()) compare(id, print, none);
   }
   return c;
 }
@@ -396,9 +426,14 @@ bool touchesChange(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double re
   const Eigen::Vector3d r = Eigen::Vector3d::Constant(reach);
   Eigen::AlignedBox3d link(a.cwiseMin(b) - r, a.cwiseMax(b) + r);
   if (!link.intersects(c.all)) return false;
-  for (const Eigen::AlignedBox3d& box : c.boxes) {
-    if (!link.intersects(box)) continue;
-    if (segmentMeetsBox(a, b, Eigen::AlignedBox3d(box.min() - r, box.max() + r))) return true;
+  auto meets = [&](const Eigen::AlignedBox3d& box) {
+    return link.intersects(box) && segmentMeetsBox(a, b, Eigen::AlignedBox3d(box.min() - r, box.max() + r));
+  };
+  for (std::size_t j = 0; j < c.boxes.size(); ++j) {
+    if (!meets(c.boxes[j])) continue;
+    for (const Eigen::AlignedBox3d& sub : c.subs[j]) {
+      if (meets(sub)) return true;
+    }
   }
   return false;
 }
@@ -558,7 +593,7 @@ Expected<LinkField> radioLinkField(const OccupancyMap& map, const LinkFeatureExt
 /// refresh swept (SignalMap::cells_reused).
 struct Sweep {
   std::vector<Eigen::Vector3d> cells;  // every candidate cell, sorted (before the max_cells bound)
-  std::unordered_map<std::uint64_t, std::uint64_t> blocks;  // a sweep with a cache: the fingerprints
+  BlockPrints blocks;  // a sweep with a cache: the fingerprints
   std::uint64_t version = 0;  // the map's version throughout the sweep (0: it changed meanwhile, or no cache)
   bool reused = false;        // taken over: the fingerprints are the previous refresh's (`before.blocks`)
 };
@@ -608,6 +643,7 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached, const Sweep
     // a sweep taken over: the map is as the previous refresh swept it, no block changed
     if (!sweep.reused) plan.changed = changedBlocks(before.blocks, sweep.blocks, map.keys());
     out.blocks_changed = plan.changed.boxes.size();
+    out.sub_blocks_changed = plan.changed.num_subs;
     const bool same_cells =
         before.cells.size() == cells.size() &&
         std::equal(cells.begin(), cells.end(), before.cells.begin(),
@@ -634,8 +670,13 @@ ReusePlan planReuse(const SignalMapCache::Data& before, bool cached, const Sweep
     const std::size_t links = cells.size() * radios.size();
     plan.same_layout = same_cells && same_radios && before.features.size() == links &&
                        before.features_ok.size() == links;
-  } else if (cached) {
-    out.blocks_changed = sweep.reused ? before.blocks.size() : sweep.blocks.size();
+  } else if (cached) {  // (nothing to compare with: every block and sub-block with a known voxel)
+    const BlockPrints& blocks = sweep.reused ? before.blocks : sweep.blocks;
+    out.blocks_changed = blocks.size();
+    for (const auto& [id, print] : blocks) {
+      out.sub_blocks_changed += std::size_t(std::count_if(print.sub.begin(), print.sub.end(),
+                                                          [](std::uint64_t h) { return h != 0; }));
+    }
   }
   return plan;
 }

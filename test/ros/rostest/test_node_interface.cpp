@@ -84,6 +84,7 @@ TEST_F(NodeFixture, ARefreshOfTheUnchangedMapTakesItsLinksOver) {
   EXPECT_EQ(st.signal_map_novelties_reused, 0u);
   EXPECT_EQ(st.signal_map_novelties_updated, 0u);
   EXPECT_EQ(st.signal_map_blocks_changed, 0u);
+  EXPECT_EQ(st.signal_map_sub_blocks_changed, 0u);
 }
 
 TEST_F(NodeFixture, LinkFeaturesEqualTheCoreOnTheSameScans) {
