@@ -539,12 +539,16 @@ std::unique_ptr<propeml::PathLossModel> missionModel(const MineFixture& f, int c
 /// mean and novelty revisions, as after an update the guard applied), 2 =
 /// the std's calibration with 20 samples of the mine's links observed
 /// before each refresh (as the learner between two refreshes: each is
-/// offered to the novelty reservoir, which takes some).
+/// offered to the novelty reservoir, which takes some), 3 = a new mean
+/// with the std, novelty references included, carried over (two models
+/// fitted alike in turn, each given the other's scale: as after an update
+/// the guard applied, whose snapshot the learner gives its live scales).
 void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
   const MineFixture& f = pillarMine(int(state.range(0)));
   auto make = [&] { return state.range(1) ? missionModel(f, int(state.range(0))) : f.model->clone(); };
   std::unique_ptr<propeml::PathLossModel> model = make();
-  std::unique_ptr<propeml::PathLossModel> other = state.range(2) == 1 ? make() : nullptr;
+  const bool carry_scale = state.range(2) == 3;
+  std::unique_ptr<propeml::PathLossModel> other = state.range(2) == 1 || carry_scale ? make() : nullptr;
   std::vector<propeml::LinkFeatureSet> observed;  // change 2: links of the mine, observed in turn
   {
     const double side = std::floor(std::sqrt(double(state.range(0)) * 1000.0 * 9.0 / 8.0));
@@ -568,6 +572,7 @@ void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
   for (auto _ : state) {
     if (other) {
       std::swap(model, other);
+      if (carry_scale) model->mutableUncertainty() = other->uncertainty();
     } else if (!observed.empty()) {
       for (int k = 0; k < 20; ++k) model->mutableUncertainty().observe(observed[next_observed++ % observed.size()], 1.0);
     } else {
@@ -577,8 +582,11 @@ void BM_SignalMap_IncrementalStableNewModel(benchmark::State& state) {
     last = std::move(m.value());
   }
   if (last.predictions_reused != 0) state.SkipWithError("predictions were reused");
-  if (other && state.range(1) && (last.means_reused != 0 || last.novelties_reused != 0)) {
+  if (other && !carry_scale && state.range(1) && (last.means_reused != 0 || last.novelties_reused != 0)) {
     state.SkipWithError("a part was reused");
+  }
+  if (carry_scale && state.range(1) && (last.means_reused != 0 || last.novelties_reused != last.links)) {
+    state.SkipWithError("a mean was reused, or a novelty term computed again");
   }
   signalMapCounters(state, last);
 }
@@ -644,6 +652,7 @@ BENCHMARK(BM_SignalMap_IncrementalStableNewModel)
     ->Args({100, 1, 0})
     ->Args({100, 1, 1})
     ->Args({100, 1, 2})
+    ->Args({100, 1, 3})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
